@@ -1,0 +1,358 @@
+"""Declaring node types: ports and parameters as data, compute as a plain function.
+
+A node type is a subclass of :class:`Node` with class attributes only::
+
+    class Add(Node):
+        '''Add two numbers.'''
+        type_id = "math.add"
+        version = 1
+        inputs = (In("a", FLOAT, default=0.0, optional=True), In("b", FLOAT, default=0.0, optional=True))
+        outputs = (Out("value", FLOAT),)
+
+        def compute(self, ctx, a, b):
+            return {"value": a + b}
+
+Every :class:`Param` is also an input port of the same name (Grasshopper's habit:
+a slider may drive any parameter); a link to it overrides the stored value, and
+the linked value is validated like a typed-in one. ``compute`` receives every
+input and every parameter by name and returns a dict of outputs by name.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+from .types import ANY, BOOL, FLOAT, INT, LIST, STRING, VECTOR, PortType, port_type
+
+__all__ = ["In", "Out", "Param", "Node", "NodeContext", "NodeError", "ParamError", "Cancelled"]
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_TYPE_ID = re.compile(r"^[a-z][a-z0-9_]*\.[a-z][a-z0-9_]*$")
+
+
+class NodeError(Exception):
+    """A node's compute failed for a reason worth showing the user as is."""
+
+
+class ParamError(NodeError, ValueError):
+    """A parameter value is of the wrong kind or out of range."""
+
+
+class Cancelled(Exception):
+    """Raised inside compute (by ``ctx.check_cancelled``) when evaluation is cancelled."""
+
+
+@dataclass(frozen=True)
+class In:
+    """An input port."""
+
+    name: str
+    type: PortType | str = ANY
+    doc: str = ""
+    optional: bool = False
+    default: Any = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "type", port_type(self.type))
+
+
+@dataclass(frozen=True)
+class Out:
+    """An output port."""
+
+    name: str
+    type: PortType | str = ANY
+    doc: str = ""
+
+    def __post_init__(self):
+        object.__setattr__(self, "type", port_type(self.type))
+
+
+_KIND_TYPES = {
+    "float": FLOAT,
+    "int": INT,
+    "bool": BOOL,
+    "str": STRING,
+    "choice": STRING,
+    "path": STRING,
+    "vector": VECTOR,
+    "points": LIST,
+}
+
+
+@dataclass(frozen=True)
+class Param:
+    """A typed parameter: what a slider, spin box, check box or text field edits.
+
+    ``kind`` is one of ``float``, ``int``, ``bool``, ``str``, ``choice``, ``path``,
+    ``vector`` (three floats) or ``points`` (a list of three-float points).
+    Values are stored in graph files as JSON (vectors and points as lists).
+    """
+
+    name: str
+    kind: str
+    default: Any
+    min: float | None = None
+    max: float | None = None
+    step: float | None = None
+    choices: tuple = ()
+    unit: str = ""
+    doc: str = ""
+    min_count: int = 0  # for kind "points": fewest points accepted
+
+    def __post_init__(self):
+        if self.kind not in _KIND_TYPES:
+            raise ValueError(f"param {self.name!r}: unknown kind {self.kind!r}")
+        object.__setattr__(self, "choices", tuple(self.choices))
+        # the default must itself be valid
+        object.__setattr__(self, "default", self.validate(self.default))
+
+    @property
+    def port_type(self) -> PortType:
+        return _KIND_TYPES[self.kind]
+
+    def validate(self, value: Any) -> Any:
+        """Return ``value`` coerced to this kind (JSON-friendly), or raise ParamError.
+
+        The message names the parameter and the value.
+        """
+        k = self.kind
+        bad = lambda why: ParamError(f"param {self.name!r}: {why}, got {_short(value)}")  # noqa: E731
+        if k == "bool":
+            if isinstance(value, bool):
+                return value
+            if isinstance(value, numbers.Integral) and value in (0, 1):
+                return bool(value)
+            raise bad("expected true or false")
+        if k in ("float", "int"):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                try:  # numpy scalars and 0-d arrays
+                    import numpy as np
+
+                    if isinstance(value, np.ndarray) and value.shape == ():
+                        value = value.item()
+                    else:
+                        raise TypeError
+                except Exception:
+                    raise bad(f"expected a number ({k})") from None
+                if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                    raise bad(f"expected a number ({k})")
+            if k == "int":
+                if isinstance(value, numbers.Integral):
+                    v: Any = int(value)
+                elif float(value).is_integer():
+                    v = int(value)
+                else:
+                    raise bad("expected an integer")
+            else:
+                v = float(value)
+                if not math.isfinite(v):
+                    raise bad("expected a finite number")
+            if self.min is not None and v < self.min:
+                raise bad(f"must be >= {self.min}")
+            if self.max is not None and v > self.max:
+                raise bad(f"must be <= {self.max}")
+            return v
+        if k in ("str", "path"):
+            if not isinstance(value, str):
+                raise bad("expected text")
+            if "\x00" in value:
+                raise bad("text contains a NUL character")
+            return value
+        if k == "choice":
+            if value not in self.choices:
+                raise bad(f"expected one of {list(self.choices)}")
+            return value
+        if k == "vector":
+            return _vector(value, bad)
+        if k == "points":
+            if not isinstance(value, (list, tuple)) and not hasattr(value, "tolist"):
+                raise bad("expected a list of [x, y, z] points")
+            if hasattr(value, "tolist"):
+                value = value.tolist()
+            pts = [_vector(p, bad) for p in value]
+            if len(pts) < self.min_count:
+                raise bad(f"expected at least {self.min_count} points")
+            return pts
+        raise AssertionError(k)  # pragma: no cover
+
+
+def _vector(value, bad):
+    if hasattr(value, "tolist"):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise bad("expected a vector [x, y, z]")
+    out = []
+    for c in value:
+        if isinstance(c, bool) or not isinstance(c, numbers.Real) or not math.isfinite(float(c)):
+            raise bad("expected a vector of three finite numbers")
+        out.append(float(c))
+    return out
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    try:
+        text = repr(value)
+    except Exception:  # pragma: no cover
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class NodeContext:
+    """What a running compute may ask of the engine.
+
+    Attributes
+    ----------
+    node_id, type_id : str
+    out_dir : Path or None
+        Where export nodes write (``output_path`` resolves under it).
+    max_points : int
+        Size guard: ``check_size`` refuses outputs larger than this.
+    base_dir : Path or None
+        Folder of the graph file (subgraph paths are relative to it).
+    """
+
+    def __init__(
+        self,
+        node_id: str,
+        type_id: str,
+        *,
+        out_dir: Path | None = None,
+        base_dir: Path | None = None,
+        max_points: int = 20_000_000,
+        allow_outside_out: bool = False,
+        cancel_event=None,
+        meta: dict | None = None,
+    ):
+        self.node_id = node_id
+        self.type_id = type_id
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.base_dir = Path(base_dir) if base_dir is not None else None
+        self.max_points = int(max_points)
+        self.allow_outside_out = allow_outside_out
+        self.meta = dict(meta or {})
+        self._cancel = cancel_event
+        self.warnings: list[str] = []
+        self.written: list[Path] = []
+
+    def warn(self, message: str) -> None:
+        """Record a warning; the node's state becomes ``warning``."""
+        self.warnings.append(str(message))
+
+    def check_cancelled(self) -> None:
+        """Raise :class:`Cancelled` if evaluation was cancelled (call in long loops)."""
+        if self._cancel is not None and self._cancel.is_set():
+            raise Cancelled()
+
+    def check_size(self, n_points: int, what: str = "output") -> None:
+        """Refuse an output of more than ``max_points`` points with a clear error."""
+        if n_points > self.max_points:
+            raise NodeError(
+                f"{what} would have {int(n_points):,} points, over the budget of "
+                f"{self.max_points:,} (raise it with --max-points)"
+            )
+
+    def output_path(self, relpath: str) -> Path:
+        """Resolve an export path under ``out_dir``; refuse absolute or escaping paths."""
+        if not relpath:
+            raise ParamError("param 'path': an export needs a file name, got ''")
+        out = (self.out_dir or Path("out")).resolve()
+        p = Path(relpath)
+        target = (p if p.is_absolute() else out / p).resolve()
+        if not self.allow_outside_out:
+            if p.is_absolute() or (target != out and out not in target.parents):
+                raise ParamError(
+                    f"param 'path': {relpath!r} is outside the output directory {str(out)!r} "
+                    "(use a relative path, or --allow-outside-out)"
+                )
+        target.parent.mkdir(parents=True, exist_ok=True)
+        self.written.append(target)
+        return target
+
+
+class Node:
+    """Base class of node types. Subclasses declare class attributes only.
+
+    Class attributes
+    ----------------
+    type_id : str
+        Stable id ``category.snake_name`` (graph files name it).
+    version : int
+        Bumped when ports or params change incompatibly; files written with an
+        older version are upgraded by registered migrations.
+    title : str
+        Shown on the node (default: from the type id).
+    category : str
+        Palette group (default: the part of ``type_id`` before the dot).
+    inputs, outputs, params : tuples of In, Out, Param
+    cacheable : bool
+        False for nodes whose result must not be reused (clocks, file readers).
+    is_export : bool
+        True for nodes that write files; ``hyparflow run`` evaluates every one.
+    preview : str or None
+        Name of the output a viewer shows by default (None: the first output).
+    """
+
+    type_id: ClassVar[str] = ""
+    version: ClassVar[int] = 1
+    title: ClassVar[str] = ""
+    category: ClassVar[str] = ""
+    inputs: ClassVar[tuple[In, ...]] = ()
+    outputs: ClassVar[tuple[Out, ...]] = ()
+    params: ClassVar[tuple[Param, ...]] = ()
+    cacheable: ClassVar[bool] = True
+    is_export: ClassVar[bool] = False
+    preview: ClassVar[str | None] = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if not cls.type_id:
+            return  # abstract intermediate class
+        if not _TYPE_ID.match(cls.type_id):
+            raise ValueError(f"{cls.__name__}: type_id {cls.type_id!r} is not 'category.snake_name'")
+        if not cls.category:
+            cls.category = cls.type_id.split(".", 1)[0]
+        if not cls.title:
+            cls.title = cls.type_id.split(".", 1)[1].replace("_", " ").title()
+        names = [p.name for p in cls.inputs] + [p.name for p in cls.params]
+        for n in names + [o.name for o in cls.outputs]:
+            if not _NAME.match(n):
+                raise ValueError(f"{cls.type_id}: port or param name {n!r} is not an identifier")
+        if len(set(names)) != len(names):
+            raise ValueError(f"{cls.type_id}: input and param names must be distinct: {names}")
+        if len({o.name for o in cls.outputs}) != len(cls.outputs):
+            raise ValueError(f"{cls.type_id}: duplicate output names")
+
+    # -- introspection used by the engine, the CLI and the GUI ---------------
+    @classmethod
+    def doc(cls) -> str:
+        return (cls.__doc__ or "").strip()
+
+    @classmethod
+    def input_ports(cls) -> dict[str, PortType]:
+        """Every linkable input: declared inputs, then params (by name -> type)."""
+        ports = {i.name: i.type for i in cls.inputs}
+        ports.update({p.name: p.port_type for p in cls.params})
+        return ports
+
+    @classmethod
+    def output_ports(cls) -> dict[str, PortType]:
+        return {o.name: o.type for o in cls.outputs}
+
+    @classmethod
+    def param(cls, name: str) -> Param:
+        for p in cls.params:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+    @classmethod
+    def default_params(cls) -> dict[str, Any]:
+        return {p.name: p.default for p in cls.params}
+
+    def compute(self, ctx: NodeContext, **values) -> dict[str, Any]:  # pragma: no cover
+        raise NotImplementedError

@@ -1,0 +1,88 @@
+"""Errors of the geometry kernel and the input checks that raise them."""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "GeometryError",
+    "ShapeError",
+    "NonFiniteError",
+    "DegenerateError",
+    "RegularityError",
+    "as_points",
+    "as_polyline",
+    "as_net",
+    "as_vector",
+]
+
+
+class GeometryError(ValueError):
+    """Bad geometric input or a configuration the construction cannot handle.
+
+    The message names the quantity and, where there is one, the index.
+    """
+
+
+class ShapeError(GeometryError):
+    """An array of the wrong shape, or too few points."""
+
+
+class NonFiniteError(GeometryError):
+    """NaN or inf in an input (or produced from one)."""
+
+
+class DegenerateError(GeometryError):
+    """Zero-length edges, vanishing determinants and other singular configurations."""
+
+
+class RegularityError(DegenerateError):
+    """A regularity condition of a construction (e.g. eq. 11 of Björling) is violated."""
+
+
+def _first_bad(a: np.ndarray) -> tuple:
+    idx = np.argwhere(~np.isfinite(a))[0]
+    return tuple(int(i) for i in idx)
+
+
+def as_points(name: str, a, *, ndim: int, min_shape: tuple[int, ...] = ()) -> np.ndarray:
+    """Return ``a`` as a float64 array of shape (..., 3) with ``ndim`` dimensions.
+
+    Raises ShapeError for a wrong shape or too few points and NonFiniteError for
+    NaN or inf, naming ``name`` and the offending index.
+    """
+    try:
+        arr = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name}: expected an array of numbers, got {type(a).__name__} ({exc})") from None
+    if arr.ndim != ndim or arr.shape[-1] != 3:
+        want = "(" + ", ".join(["n"] * (ndim - 1) + ["3"]) + ")"
+        raise ShapeError(f"{name}: expected shape {want}, got {arr.shape}")
+    for axis, m in enumerate(min_shape):
+        if arr.shape[axis] < m:
+            raise ShapeError(f"{name}: needs at least {m} points along axis {axis}, got {arr.shape[axis]}")
+    if not np.isfinite(arr).all():
+        raise NonFiniteError(f"{name}: non-finite value at index {_first_bad(arr)}")
+    return arr
+
+
+def as_polyline(name: str, a, *, min_points: int = 2) -> np.ndarray:
+    """A (K, 3) float64 polyline with K >= ``min_points``, finite."""
+    return as_points(name, a, ndim=2, min_shape=(min_points,))
+
+
+def as_net(name: str, a, *, min_shape: tuple[int, int] = (2, 2)) -> np.ndarray:
+    """An (M, N, 3) float64 net, finite, at least ``min_shape`` vertices."""
+    return as_points(name, a, ndim=3, min_shape=min_shape)
+
+
+def as_vector(name: str, a) -> np.ndarray:
+    """A finite 3-vector."""
+    try:
+        v = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ShapeError(f"{name}: expected a 3-vector, got {a!r}") from None
+    if v.shape != (3,):
+        raise ShapeError(f"{name}: expected a 3-vector, got shape {v.shape}")
+    if not np.isfinite(v).all():
+        raise NonFiniteError(f"{name}: non-finite component in {v.tolist()}")
+    return v

@@ -1,0 +1,109 @@
+"""The discrete Lelievre transform (paper eq. 5): translational net n -> affine minimal net f."""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import DegenerateError, as_vector
+from .types import AffineMinimalNet, TranslationalNet
+
+__all__ = ["lelievre", "lelievre_net", "conormal_determinants", "singular_faces", "shift_origin"]
+
+
+def _check(n) -> TranslationalNet:
+    if not isinstance(n, TranslationalNet):
+        raise TypeError(f"normals: expected a TranslationalNet, got {type(n).__name__}")
+    return n
+
+
+def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Discrete Lelievre equations (eq. 5), integrated in closed form.
+
+    f_{i+1,j} - f_ij = n_ij x n_{i+1,j},  f_{i,j+1} - f_ij = n_{i,j+1} x n_ij,
+    with n_ij = u_i + v_j (eq. 4).  Substituting (4) gives the closed form
+
+        f_ij = a_i + b_j + v_j x u_i,
+        a_{i+1} - a_i = u_i x u_{i+1},   b_{j+1} - b_j = v_{j+1} x v_j,
+
+    with a_0 = b_0 = 0, so that f_00 = v_0 x u_0 + ``origin``.  The (M, N, 3)
+    result is one matrix product of the (M, 7) rows (u_i, 1, a_i) with a
+    (7, 3N) matrix built from the v_j, a single pass over the output.
+
+    Parameters
+    ----------
+    n : TranslationalNet
+        The co-normal net (should be star-shaped w.r.t. the origin; see
+        :func:`singular_faces`).
+    origin : 3-vector
+        Added to every point (the integration constant).
+
+    Returns
+    -------
+    (M, N, 3) float64 C-contiguous array.
+
+    Examples
+    --------
+    >>> n = TranslationalNet([[1, 0, 1], [0, 1, 1]], [[0, 0, 0], [1, 1, 0]])
+    >>> f = lelievre(n)
+    >>> bool(np.allclose(f[1, 0] - f[0, 0], np.cross(n.points[0, 0], n.points[1, 0])))
+    True
+    """
+    n = _check(n)
+    u, v = n.u, n.v
+    M, N = u.shape[0], v.shape[0]
+    a = np.zeros((M, 3))
+    np.cumsum(np.cross(u[:-1], u[1:]), axis=0, out=a[1:])
+    b = np.zeros((N, 3))
+    np.cumsum(np.cross(v[1:], v[:-1]), axis=0, out=b[1:])
+    b += as_vector("origin", origin)
+    # left (M, 7): u_i, 1, a_i
+    left = np.empty((M, 7))
+    left[:, :3] = u
+    left[:, 3] = 1.0
+    left[:, 4:] = a
+    # right (7, N, 3): (v_j x u)_k = sum_m W[j, k, m] u_m with W[j] = skew(v_j)
+    right = np.zeros((7, N, 3))
+    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
+    # (v x u)_0 = vy*uz - vz*uy ; _1 = vz*ux - vx*uz ; _2 = vx*uy - vy*ux
+    right[2, :, 0] = vy
+    right[1, :, 0] = -vz
+    right[0, :, 1] = vz
+    right[2, :, 1] = -vx
+    right[1, :, 2] = vx
+    right[0, :, 2] = -vy
+    right[3] = b
+    right[4, :, 0] = 1.0
+    right[5, :, 1] = 1.0
+    right[6, :, 2] = 1.0
+    f = left @ right.reshape(7, 3 * N)
+    return f.reshape(M, N, 3)
+
+
+def lelievre_net(n: TranslationalNet, origin=(0.0, 0.0, 0.0)) -> AffineMinimalNet:
+    """:func:`lelievre` wrapped with its co-normals as an :class:`AffineMinimalNet`."""
+    return AffineMinimalNet(lelievre(n, origin), _check(n))
+
+
+def conormal_determinants(n: TranslationalNet) -> np.ndarray:
+    """det(n_ij, n_{i+1,j}, n_{i,j+1}) per face, shape (M-1, N-1) (fig. 3)."""
+    p = _check(n).points
+    a, b, c = p[:-1, :-1], p[1:, :-1], p[:-1, 1:]
+    return np.einsum("...k,...k->...", a, np.cross(b, c))
+
+
+def singular_faces(n: TranslationalNet, *, rtol: float = 1e-12) -> np.ndarray:
+    """Faces of n where the net is not star-shaped w.r.t. the origin (fig. 3).
+
+    Returns a (k, 2) int array of face indices (i, j) whose determinant
+    det(n_ij, n_{i+1,j}, n_{i,j+1}) is zero or has the sign opposite to the
+    majority of faces: there f has singular edges.
+    """
+    d = conormal_determinants(n)
+    scale = np.abs(d).max() if d.size else 0.0
+    s = np.sign(np.where(np.abs(d) <= rtol * scale, 0.0, d))
+    dominant = 1.0 if (s > 0).sum() >= (s < 0).sum() else -1.0
+    return np.argwhere(s != dominant)
+
+
+def shift_origin(n: TranslationalNet, vector) -> TranslationalNet:
+    """n' = n + v (sec. 3, fig. 8); its Lelievre net is f' = f + v x n (up to a constant)."""
+    return _check(n).shifted(as_vector("vector", vector))
