@@ -1,0 +1,123 @@
+"""Port types of the geometry node library and the value classes that flow along them.
+
+=====================  =======================================================
+port type              value
+=====================  =======================================================
+``polyline``           (K, 3) float64 array
+``net``                any quad net: an (M, N, 3) array, an AffineMinimalNet or
+                       a TranslationalNet (use :func:`net_points`)
+``translational_net``  :class:`nodes.geometry.TranslationalNet` (a ``net``)
+``affine_minimal_net`` :class:`nodes.geometry.AffineMinimalNet` (a ``net``)
+``mesh``               :class:`Mesh` (triangles of the bilinear surface)
+``lines``              :class:`Lines` (segments: rulings, net polylines)
+``field``              :class:`Field` (scalars on a net, for colour maps)
+``glyphs``             :class:`Glyphs` (arrows: axes, normals)
+``table``              :class:`Table` (named columns, e.g. the panel schedule)
+=====================  =======================================================
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from graph_engine.types import PortType, register_port_type
+from nodes.geometry.types import AffineMinimalNet, TranslationalNet
+
+__all__ = [
+    "POLYLINE", "NET", "TRANSLATIONAL_NET", "AFFINE_MINIMAL_NET", "MESH", "LINES", "FIELD", "GLYPHS", "TABLE",
+    "Mesh", "Lines", "Field", "Glyphs", "Table", "net_points", "net_conormals",
+]
+
+POLYLINE = register_port_type(PortType("polyline", doc="a polyline, (K, 3) points", color="#ff9800"))
+NET = register_port_type(PortType("net", doc="a quad net, (M, N, 3) points", color="#2196f3"))
+TRANSLATIONAL_NET = register_port_type(
+    PortType("translational_net", parents=("net",), doc="a translational net n_ij = u_i + v_j (eq. 4)", color="#9c27b0")
+)
+AFFINE_MINIMAL_NET = register_port_type(
+    PortType("affine_minimal_net", parents=("net",), doc="a discrete affine minimal net with its co-normals", color="#03a9f4")
+)
+MESH = register_port_type(PortType("mesh", doc="a triangle mesh of the bilinear surface", color="#cddc39"))
+LINES = register_port_type(PortType("lines", doc="line segments (rulings, polylines)", color="#795548"))
+FIELD = register_port_type(PortType("field", doc="scalar values on a net, for colour maps", color="#e91e63"))
+GLYPHS = register_port_type(PortType("glyphs", doc="arrows (axes, normals)", color="#f44336"))
+TABLE = register_port_type(PortType("table", doc="a table of named columns", color="#607d8b"))
+
+
+def net_points(value) -> np.ndarray:
+    """The (M, N, 3) points of any net value (array, AffineMinimalNet, TranslationalNet)."""
+    if isinstance(value, AffineMinimalNet):
+        return value.points
+    if isinstance(value, TranslationalNet):
+        return value.points
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim != 3 or arr.shape[-1] != 3:
+        raise TypeError(f"expected a net of shape (M, N, 3), got shape {arr.shape}")
+    return arr
+
+
+def net_conormals(value) -> TranslationalNet | None:
+    """The co-normal net carried by a net value, if any."""
+    if isinstance(value, AffineMinimalNet):
+        return value.conormals
+    return None
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A triangle mesh: ``vertices`` (V, 3), ``triangles`` (T, 3) int, optional ``normals`` (V, 3).
+
+    ``grid_shape`` is the (rows, cols) of the vertex grid when the mesh is a
+    tessellated net (vertices in row-major grid order), else None.
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    normals: np.ndarray | None = None
+    grid_shape: tuple[int, int] | None = None
+    scalars: dict = field(default_factory=dict)  # name -> (V,) per-vertex values
+
+
+@dataclass(frozen=True, eq=False)
+class Lines:
+    """Line segments ``segments`` (L, 2, 3), with an optional name per family."""
+
+    segments: np.ndarray
+    name: str = "lines"
+
+
+@dataclass(frozen=True, eq=False)
+class Field:
+    """Scalars on a net for colour maps.
+
+    ``location`` is ``"vertex"`` ((M, N) values), ``"face"`` ((M-1, N-1)),
+    ``"edge_u"`` ((M-1, N), edges f_ij f_i+1,j) or ``"edge_v"`` ((M, N-1)).
+    ``points`` is the (M, N, 3) net the values live on.
+    """
+
+    points: np.ndarray
+    values: np.ndarray
+    location: str
+    name: str
+    unit: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Glyphs:
+    """Arrows: ``origins`` (K, 3) and ``directions`` (K, 3)."""
+
+    origins: np.ndarray
+    directions: np.ndarray
+    name: str = "glyphs"
+
+
+@dataclass(frozen=True, eq=False)
+class Table:
+    """Named columns of equal length (``columns``: name -> 1-D array or list), in order."""
+
+    columns: dict
+    title: str = ""
+
+    @property
+    def n_rows(self) -> int:
+        return len(next(iter(self.columns.values()))) if self.columns else 0
