@@ -1,0 +1,186 @@
+"""Analysis nodes: smoothness certificates, patch axes, Gauss image, ruling angles, isotropic torsion, panels.
+
+They read any quad net and report; they never change it. The smoothness
+certificates are those of Theorem 2 (planar vertex stars, conoidal strips)
+and Lemma 1 (C1 joins across every interior edge).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from graph_engine.node import In, NodeError, Out, Param
+from graph_engine.node import Node
+from graph_engine.types import FLOAT, INT
+from nodes.base import input_net, kernel_errors
+from nodes.geometry import analysis as kernel
+from nodes.types import FIELD, GLYPHS, NET, TABLE, Field, Glyphs, Table, net_conormals
+
+__all__ = ["Smoothness", "Rulings", "Panels"]
+
+
+def _worst(values: np.ndarray) -> tuple[int, ...]:
+    return tuple(int(k) for k in np.unravel_index(int(np.argmax(values)), values.shape))
+
+
+class Smoothness(Node):
+    """The smoothness certificates of a net of bilinear patches (Theorem 2, Lemma 1).
+
+    Scalar outputs are the maxima over the net: ``star_planarity`` (planar
+    vertex stars, Thm 2 (i); dimensionless), ``conoidal`` (edges joining two
+    neighbouring net polylines parallel to a plane, Thm 2 (ii); dimensionless)
+    and ``c1_angle`` (the largest angle in radians between the tangent planes
+    of neighbouring patches, sampled at ``samples`` points along every
+    interior edge). All three vanish (to rounding) exactly when the patches
+    join to a C1 surface.
+
+    Field outputs, for colour maps: ``star_field`` per vertex; ``conoidal_u``
+    per edge f_ij f_i+1,j (the value of its strip i) and ``conoidal_v`` per
+    edge f_ij f_i,j+1 (strip j); ``c1_u`` per edge f_ij f_i+1,j and ``c1_v``
+    per edge f_ij f_i,j+1 (border edges, shared by one patch only, are 0).
+    A maximum above ``tolerance`` is reported as a warning naming where it is.
+    """
+
+    type_id = "analyze.smoothness"
+    inputs = (In("net", NET, doc="any quad net"),)
+    params = (
+        Param("samples", "int", 5, min=1, max=65, doc="points per edge at which the tangent planes are compared"),
+        Param("tolerance", "float", 1e-8, min=0.0, doc="warn when a certificate exceeds this"),
+    )
+    outputs = (
+        Out("star_planarity", FLOAT, doc="max vertex-star planarity defect (Thm 2 i)"),
+        Out("conoidal", FLOAT, doc="max conoidal-strip defect (Thm 2 ii)"),
+        Out("c1_angle", FLOAT, doc="max tangent-plane angle across interior edges, radians (Lemma 1)"),
+        Out("star_field", FIELD, doc="star planarity per vertex"),
+        Out("conoidal_u", FIELD, doc="conoidal defect of strip i on the edges f_ij f_i+1,j"),
+        Out("conoidal_v", FIELD, doc="conoidal defect of strip j on the edges f_ij f_i,j+1"),
+        Out("c1_u", FIELD, doc="tangent-plane angle across the edges f_ij f_i+1,j"),
+        Out("c1_v", FIELD, doc="tangent-plane angle across the edges f_ij f_i,j+1"),
+    )
+    preview = "star_field"
+
+    def compute(self, ctx, *, net, samples, tolerance):
+        f = input_net("net", net)
+        M, N = f.shape[:2]
+        with kernel_errors():
+            star = kernel.star_planarity(f)
+            rows, cols = kernel.conoidal_defect(f)
+            along_rows, along_cols = kernel.c1_defect(f, samples)
+        c1_v = np.zeros((M, N - 1))
+        c1_v[1:-1] = along_rows
+        c1_u = np.zeros((M - 1, N))
+        c1_u[:, 1:-1] = along_cols
+        con_u = np.broadcast_to(rows[:, None], (M - 1, N)).copy()
+        con_v = np.broadcast_to(cols[None, :], (M, N - 1)).copy()
+        maxima = {
+            "star_planarity": float(star.max()),
+            "conoidal": float(max(rows.max(initial=0.0), cols.max(initial=0.0))),
+            "c1_angle": float(max(along_rows.max(initial=0.0), along_cols.max(initial=0.0))),
+        }
+        if maxima["star_planarity"] > tolerance:
+            ctx.warn(f"star_planarity {maxima['star_planarity']:.3g} > tolerance {tolerance:g} at vertex (i, j) = {_worst(star)}")
+        if maxima["conoidal"] > tolerance:
+            where = f"strip i = {int(rows.argmax())}" if rows.max(initial=0) >= cols.max(initial=0) else f"strip j = {int(cols.argmax())}"
+            ctx.warn(f"conoidal {maxima['conoidal']:.3g} > tolerance {tolerance:g} at {where}")
+        if maxima["c1_angle"] > tolerance:
+            if c1_v.max() >= c1_u.max():
+                where = f"edge f[i,j] f[i,j+1] at (i, j) = {_worst(c1_v)}"
+            else:
+                where = f"edge f[i,j] f[i+1,j] at (i, j) = {_worst(c1_u)}"
+            ctx.warn(f"c1_angle {maxima['c1_angle']:.3g} rad > tolerance {tolerance:g} at {where}")
+        return {
+            **maxima,
+            "star_field": Field(f, star, "vertex", "star_planarity"),
+            "conoidal_u": Field(f, con_u, "edge_u", "conoidal"),
+            "conoidal_v": Field(f, con_v, "edge_v", "conoidal"),
+            "c1_u": Field(f, c1_u, "edge_u", "c1_angle", "rad"),
+            "c1_v": Field(f, c1_v, "edge_v", "c1_angle", "rad"),
+        }
+
+
+class Rulings(Node):
+    """The angle between the two rulings at the corners of each patch (sec. 2, discrete minimal surfaces).
+
+    Practical panels want the two families of straight lines far from parallel.
+    ``field`` gives per patch the sharpest corner angle min(theta, 180 - theta)
+    in degrees (90 for an orthogonal net, as on a Thomsen surface, eq. 6);
+    ``min_angle`` and ``mean_angle`` summarise it. A patch sharper than
+    ``warn_below`` degrees is reported as a warning naming it.
+    """
+
+    type_id = "analyze.rulings"
+    inputs = (In("net", NET, doc="any quad net"),)
+    params = (Param("warn_below", "float", 10.0, min=0.0, max=90.0, unit="deg", doc="warn for patches sharper than this"),)
+    outputs = (
+        Out("field", FIELD, doc="sharpest ruling angle per patch, degrees"),
+        Out("min_angle", FLOAT, doc="the smallest ruling angle, degrees"),
+        Out("mean_angle", FLOAT, doc="the mean of the per-patch ruling angles, degrees"),
+    )
+
+    def compute(self, ctx, *, net, warn_below):
+        f = input_net("net", net)
+        with kernel_errors():
+            ang = np.degrees(kernel.ruling_angles(f))
+        sharp = np.minimum(ang, 180.0 - ang).min(axis=-1)
+        lo = float(sharp.min())
+        if lo < warn_below:
+            ctx.warn(f"ruling angle {lo:.3g} deg < warn_below {warn_below:g} at patch (i, j) = {_worst(-sharp)}")
+        return {
+            "field": Field(f, sharp, "face", "ruling_angle", "deg"),
+            "min_angle": lo,
+            "mean_angle": float(sharp.mean()),
+        }
+
+
+_CORNERS = (("c00", "f_ij"), ("c10", "f_i+1,j"), ("c11", "f_i+1,j+1"), ("c01", "f_i,j+1"))
+
+
+class Panels(Node):
+    """The panel schedule: one row per bilinear patch, for fabrication (sec. 2).
+
+    Columns: ``i``, ``j`` (patch index), the four corners ``c00_x`` ...
+    ``c01_z`` (c00 = f_ij, c10 = f_i+1,j, c11 = f_i+1,j+1, c01 = f_i,j+1),
+    the unit axis direction ``axis_x``, ``axis_y``, ``axis_z`` (parallel to
+    f_ij - f_i+1,j + f_i+1,j+1 - f_i,j+1, sec. 2; (0, 0, 0) for a planar patch,
+    which has none — reported as a warning), ``twist`` (|axis vector| / mean
+    edge length), ``area`` (net units squared), ``ruling_angle_deg`` (sharpest
+    corner angle between the rulings) and ``warp`` (distance of the diagonals /
+    mean edge length). Rows in row-major patch order. ``panel_count`` and
+    ``total_area`` summarise it.
+    """
+
+    type_id = "analyze.panels"
+    inputs = (In("net", NET, doc="any quad net"),)
+    params = (Param("title", "str", "panel schedule", doc="title of the table"),)
+    outputs = (
+        Out("table", TABLE, doc="one row per patch"),
+        Out("panel_count", INT, doc="number of patches"),
+        Out("total_area", FLOAT, doc="sum of the patch areas"),
+        Out("max_warp", FLOAT, doc="largest warp"),
+    )
+
+    def compute(self, ctx, *, net, title):
+        f = input_net("net", net)
+        with kernel_errors():
+            t = kernel.panel_table(f)
+        cols: dict = {"i": t["i"].astype(np.int64), "j": t["j"].astype(np.int64)}
+        for k, (name, _) in enumerate(_CORNERS):
+            for c, axis in enumerate("xyz"):
+                cols[f"{name}_{axis}"] = t["corners"][:, k, c].copy()
+        axis = t["axis"]
+        flat = ~np.isfinite(axis).all(axis=1)
+        if flat.any():
+            idx = [(int(t["i"][k]), int(t["j"][k])) for k in np.flatnonzero(flat)[:5]]
+            ctx.warn(f"{int(flat.sum())} planar patch(es) without an axis, e.g. (i, j) = {idx}; axis written as (0, 0, 0)")
+            axis = np.where(flat[:, None], 0.0, axis)
+        for c, name in enumerate("xyz"):
+            cols[f"axis_{name}"] = axis[:, c].copy()
+        cols["twist"] = t["twist"]
+        cols["area"] = t["area"]
+        cols["ruling_angle_deg"] = np.degrees(t["ruling_angle"])
+        cols["warp"] = t["warp"]
+        return {
+            "table": Table(cols, title),
+            "panel_count": int(len(cols["i"])),
+            "total_area": float(t["area"].sum()),
+            "max_warp": float(t["warp"].max()),
+        }
