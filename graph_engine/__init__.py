@@ -1,0 +1,72 @@
+"""hyparflow's generic dataflow engine: typed node graphs, lazy cached evaluation, undo.
+
+The public names are re-exported here; the file format (``load``, ``loads``,
+``save``, ``dumps``, ``GraphFileError``) is imported on first use.
+"""
+from __future__ import annotations
+
+from .types import ANY, BOOL, FLOAT, INT, LIST, STRING, VECTOR, PortType, compatible, port_type, register_port_type
+from .node import Cancelled, In, Node, NodeContext, NodeError, Out, Param, ParamError
+from .registry import MigrationError, Registry, default_registry
+from .events import GRAPH_EVENTS, Events
+from .graph import (
+    Graph,
+    Link,
+    LinkError,
+    NodeInstance,
+    Signature,
+    downstream,
+    evaluation_order,
+    find_cycle,
+    parse_endpoint,
+    upstream,
+)
+
+_LAZY = {
+    "load": "fileformat",
+    "loads": "fileformat",
+    "save": "fileformat",
+    "dumps": "fileformat",
+    "to_dict": "fileformat",
+    "GraphFileError": "fileformat",
+    "register_format_migration": "fileformat",
+    "NodeState": "evaluate",
+    "Evaluator": "evaluate",
+    "Cache": "cache",
+    "Command": "commands",
+    "AddNode": "commands",
+    "RemoveNode": "commands",
+    "AddLink": "commands",
+    "RemoveLink": "commands",
+    "SetParam": "commands",
+    "SetBypass": "commands",
+    "SetPreview": "commands",
+    "MoveNodes": "commands",
+    "Compound": "commands",
+    "UndoStack": "commands",
+    "Subgraph": "subgraph",
+    "SubgraphError": "subgraph",
+}
+
+__all__ = [
+    "ANY", "BOOL", "FLOAT", "INT", "LIST", "STRING", "VECTOR", "PortType", "compatible", "port_type",
+    "register_port_type", "Cancelled", "In", "Node", "NodeContext", "NodeError", "Out", "Param", "ParamError",
+    "MigrationError", "Registry", "default_registry", "GRAPH_EVENTS", "Events", "Graph", "Link", "LinkError",
+    "NodeInstance", "Signature", "downstream", "evaluation_order", "find_cycle", "parse_endpoint", "upstream",
+    *_LAZY,
+]
+
+
+def __getattr__(name: str):
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'graph_engine' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{mod}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -214,6 +214,10 @@ class NodeContext:
         Size guard: ``check_size`` refuses outputs larger than this.
     base_dir : Path or None
         Folder of the graph file (subgraph paths are relative to it).
+    registry : Registry or None
+        The graph's registry (nested graphs resolve their types in it).
+    cache : Cache or None
+        The evaluator's result cache (nested evaluations share it).
     """
 
     def __init__(
@@ -227,6 +231,8 @@ class NodeContext:
         allow_outside_out: bool = False,
         cancel_event=None,
         meta: dict | None = None,
+        registry=None,
+        cache=None,
     ):
         self.node_id = node_id
         self.type_id = type_id
@@ -236,8 +242,15 @@ class NodeContext:
         self.allow_outside_out = allow_outside_out
         self.meta = dict(meta or {})
         self._cancel = cancel_event
+        self.registry = registry  # the graph's Registry (subgraphs resolve types in it)
+        self.cache = cache  # the evaluator's Cache (nested evaluations may share it)
         self.warnings: list[str] = []
         self.written: list[Path] = []
+
+    @property
+    def cancel_event(self):
+        """The ``threading.Event`` that cancels this evaluation (or None)."""
+        return self._cancel
 
     def warn(self, message: str) -> None:
         """Record a warning; the node's state becomes ``warning``."""
@@ -295,6 +308,9 @@ class Node:
         True for nodes that write files; ``hyparflow run`` evaluates every one.
     preview : str or None
         Name of the output a viewer shows by default (None: the first output).
+    signature_params : tuple of str
+        Params whose value changes the ports (see :meth:`signature`); the graph
+        asks for the signature again when one of them is set.
     """
 
     type_id: ClassVar[str] = ""
@@ -307,6 +323,7 @@ class Node:
     cacheable: ClassVar[bool] = True
     is_export: ClassVar[bool] = False
     preview: ClassVar[str | None] = None
+    signature_params: ClassVar[tuple[str, ...]] = ()
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -353,6 +370,22 @@ class Node:
     @classmethod
     def default_params(cls) -> dict[str, Any]:
         return {p.name: p.default for p in cls.params}
+
+    @classmethod
+    def signature(cls, params: dict, base_dir: Path | None = None, registry=None) -> tuple:
+        """Ports and params of one *instance*: ``(inputs, outputs, params[, token])``.
+
+        The default is the class attributes. A type whose ports depend on a
+        param value (a subgraph: the included file declares them) overrides this
+        and lists that param in ``signature_params``. ``params`` holds the
+        instance's current values (possibly partial), ``base_dir`` the folder
+        of the graph file, ``registry`` the graph's registry. The optional
+        ``token`` (str) identifies the content behind the signature (a file's
+        hash); it is part of every cache key of the instance. Raising here
+        leaves the instance with the class ports and an error state showing
+        the message.
+        """
+        return cls.inputs, cls.outputs, cls.params
 
     def compute(self, ctx: NodeContext, **values) -> dict[str, Any]:  # pragma: no cover
         raise NotImplementedError

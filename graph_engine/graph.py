@@ -1,0 +1,731 @@
+"""The graph model: node instances, typed links, and functions over its topology.
+
+A :class:`Graph` holds node instances (a type, validated params, a position and
+two flags) and links ``"node.port" -> "node.port"``. The topology is a
+``networkx.MultiDiGraph`` (``Graph.nx``, one edge per link, keyed by the
+destination port); the small functions below work on any ``networkx`` digraph.
+
+Rules enforced when linking: both ends exist, the port types are compatible
+(:func:`graph_engine.types.compatible`), an input takes one link (an output
+feeds any number), and no link closes a cycle. Every refusal is a
+:class:`LinkError` naming the ports and types, or the cycle.
+
+Examples
+--------
+>>> from graph_engine.node import Node, Out, Param
+>>> from graph_engine.registry import Registry
+>>> reg = Registry()
+>>> @reg.register
+... class Num(Node):
+...     type_id = "demo.num"
+...     params = (Param("x", "float", 0.0),)
+...     outputs = (Out("value", "float"),)
+...     def compute(self, ctx, x):
+...         return {"value": x}
+>>> g = Graph(reg)
+>>> g.add_node("demo.num", params={"x": 2.0})
+'num1'
+>>> g.add_node("demo.num")
+'num2'
+>>> g.link("num1.value", "num2.x").dst
+'num2.x'
+>>> g.link("num2.value", "num1.x")
+Traceback (most recent call last):
+...
+graph_engine.graph.LinkError: cannot link num2.value to num1.x: it would close the cycle num2 -> num1 -> num2
+"""
+from __future__ import annotations
+
+import copy as _copy
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import networkx as nx
+
+from .events import Events
+from .node import In, Node, Out, Param, ParamError
+from .registry import Registry, default_registry
+from .types import PortType, compatible
+
+__all__ = [
+    "NodeInstance",
+    "Link",
+    "LinkError",
+    "Signature",
+    "Graph",
+    "upstream",
+    "downstream",
+    "evaluation_order",
+    "find_cycle",
+    "parse_endpoint",
+]
+
+_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_LOG_LIMIT = 4096  # change-log entries kept for incremental snapshots
+
+
+class LinkError(ValueError):
+    """A link was refused: unknown node/port, incompatible types, taken input, or a cycle."""
+
+
+# -- functions over a networkx digraph ------------------------------------------------------
+
+
+def upstream(g: nx.DiGraph, node: str) -> set[str]:
+    """Every node ``node`` depends on (its ancestors).
+
+    >>> g = nx.DiGraph([("a", "b"), ("b", "c")])
+    >>> sorted(upstream(g, "c")), sorted(upstream(g, "a"))
+    (['a', 'b'], [])
+    """
+    return set(nx.ancestors(g, node))
+
+
+def downstream(g: nx.DiGraph, node: str) -> set[str]:
+    """Every node that depends on ``node`` (its descendants).
+
+    >>> g = nx.DiGraph([("a", "b"), ("b", "c")])
+    >>> sorted(downstream(g, "a")), sorted(downstream(g, "c"))
+    (['b', 'c'], [])
+    """
+    return set(nx.descendants(g, node))
+
+
+def evaluation_order(g: nx.DiGraph, targets: Iterable[str] | None = None, order=None) -> list[str]:
+    """The nodes needed for ``targets`` (all nodes if None), dependencies first.
+
+    Ties are broken by ``order`` (a mapping node -> rank; default: the
+    digraph's node order), so the result is deterministic.
+
+    >>> g = nx.DiGraph([("c", "b"), ("b", "a")])
+    >>> g.add_node("d")
+    >>> evaluation_order(g)
+    ['c', 'b', 'a', 'd']
+    >>> evaluation_order(g, ["b"])
+    ['c', 'b']
+    """
+    if order is None:
+        order = {n: i for i, n in enumerate(g.nodes)}
+    if targets is None:
+        sub = g
+    else:
+        need: set[str] = set()
+        for t in targets:
+            if t not in g:
+                raise KeyError(f"no node {t!r}")
+            if t not in need:
+                need.add(t)
+                need |= nx.ancestors(g, t)
+        sub = g.subgraph(need)
+    return list(nx.lexicographical_topological_sort(sub, key=order.__getitem__))
+
+
+def find_cycle(g: nx.DiGraph) -> list[str] | None:
+    """A cycle as a closed node list ``[a, b, ..., a]``, or None for a DAG.
+
+    >>> find_cycle(nx.DiGraph([("a", "b"), ("b", "c")])) is None
+    True
+    >>> find_cycle(nx.DiGraph([("a", "b"), ("b", "c"), ("c", "a")]))
+    ['a', 'b', 'c', 'a']
+    """
+    try:
+        edges = nx.find_cycle(g)
+    except nx.NetworkXNoCycle:
+        return None
+    nodes = [e[0] for e in edges]
+    return nodes + [nodes[0]]
+
+
+def parse_endpoint(text: str) -> tuple[str, str]:
+    """Split ``"node.port"`` into ``("node", "port")``.
+
+    >>> parse_endpoint("grid1.net")
+    ('grid1', 'net')
+    """
+    if not isinstance(text, str) or text.count(".") != 1:
+        raise LinkError(f"link endpoint {text!r} is not 'node.port'")
+    node, port = text.split(".")
+    if not node or not port:
+        raise LinkError(f"link endpoint {text!r} is not 'node.port'")
+    return node, port
+
+
+# -- model objects ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Signature:
+    """Ports and params of one node instance (usually its class's; dynamic for subgraphs)."""
+
+    inputs: tuple[In, ...]
+    outputs: tuple[Out, ...]
+    params: tuple[Param, ...]
+    token: str = ""
+    error: str | None = None
+    in_map: dict = field(init=False, repr=False)
+    param_map: dict = field(init=False, repr=False)
+    input_ports: dict = field(init=False, repr=False)
+    output_ports: dict = field(init=False, repr=False)
+
+    def __post_init__(self):
+        s = object.__setattr__
+        s(self, "inputs", tuple(self.inputs))
+        s(self, "outputs", tuple(self.outputs))
+        s(self, "params", tuple(self.params))
+        s(self, "in_map", {i.name: i for i in self.inputs})
+        s(self, "param_map", {p.name: p for p in self.params})
+        ports = {i.name: i.type for i in self.inputs}
+        ports.update({p.name: p.port_type for p in self.params})
+        s(self, "input_ports", ports)
+        s(self, "output_ports", {o.name: o.type for o in self.outputs})
+
+    def same_as(self, other: "Signature") -> bool:
+        return (
+            self.inputs == other.inputs
+            and self.outputs == other.outputs
+            and self.params == other.params
+            and self.token == other.token
+            and self.error == other.error
+        )
+
+
+@dataclass
+class NodeInstance:
+    """One node of a graph. ``params`` is complete and validated."""
+
+    id: str
+    type: type[Node]
+    params: dict
+    pos: tuple[float, float] = (0.0, 0.0)
+    preview: bool = True
+    bypass: bool = False
+    signature: Signature | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def type_id(self) -> str:
+        return self.type.type_id
+
+
+@dataclass(frozen=True)
+class Link:
+    """A link from an output port to an input port."""
+
+    src_node: str
+    src_port: str
+    dst_node: str
+    dst_port: str
+
+    @property
+    def src(self) -> str:
+        return f"{self.src_node}.{self.src_port}"
+
+    @property
+    def dst(self) -> str:
+        return f"{self.dst_node}.{self.dst_port}"
+
+    def __str__(self) -> str:
+        return f"{self.src} -> {self.dst}"
+
+
+def _class_signature(cls: type[Node]) -> Signature:
+    sig = cls.__dict__.get("_hyparflow_signature")
+    if sig is None:
+        sig = Signature(cls.inputs, cls.outputs, cls.params)
+        setattr(cls, "_hyparflow_signature", sig)
+    return sig
+
+
+def _pos(pos) -> tuple[float, float]:
+    try:
+        x, y = pos
+        x, y = float(x), float(y)
+    except Exception:
+        raise ValueError(f"position must be two numbers (x, y), got {pos!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"position must be finite, got {pos!r}")
+    return (x, y)
+
+
+def _insert_at(d: dict, key, value, index: int | None) -> None:
+    if index is None or index >= len(d):
+        d[key] = value
+        return
+    items = list(d.items())
+    items.insert(max(0, index), (key, value))
+    d.clear()
+    d.update(items)
+
+
+class Graph:
+    """A node graph: instances, links, graph inputs/outputs, metadata and events.
+
+    Parameters
+    ----------
+    registry : Registry, optional
+        Where type ids are looked up (default: :func:`default_registry`).
+    meta : dict, optional
+        ``title``, ``description``, ``created_with`` (free text).
+    base_dir : path, optional
+        Folder of the graph file; relative paths (subgraphs) resolve against it.
+    """
+
+    def __init__(self, registry: Registry | None = None, *, meta: dict | None = None, base_dir=None):
+        self.registry = registry if registry is not None else default_registry()
+        self.events = Events()
+        self.meta: dict = {"title": "", "description": "", "created_with": _created_with()}
+        if meta:
+            self.meta.update(meta)
+        self._base_dir = Path(base_dir) if base_dir is not None else None
+        self.inputs: dict[str, str] = {}
+        self.outputs: dict[str, str] = {}
+        self.nx = nx.MultiDiGraph()
+        self._nodes: dict[str, NodeInstance] = {}
+        self._links: dict[tuple[str, str], Link] = {}
+        self._next_n: dict[str, int] = {}
+        self._topo_version = 0
+        self._log: list[str] = []
+        self._log_base = 0
+
+    # -- versions for incremental evaluation ----------------------------------------------
+    @property
+    def topology_version(self) -> int:
+        """Bumped by every change of nodes, links or signatures."""
+        return self._topo_version
+
+    @property
+    def change_version(self) -> int:
+        """Bumped by every change that affects evaluation (params, bypass, topology)."""
+        return self._log_base + len(self._log)
+
+    def changes_since(self, version: int) -> tuple[int, set[str] | None]:
+        """``(now, ids)``: the nodes whose params/bypass changed since ``version``.
+
+        ``ids`` is None when the log no longer reaches back that far (treat
+        every node as changed).
+        """
+        now = self._log_base + len(self._log)
+        start = version - self._log_base
+        if start < 0 or version > now:
+            return now, None
+        return now, set(self._log[start:])
+
+    def _touch(self, node_id: str) -> None:
+        if len(self._log) >= _LOG_LIMIT:
+            self._log_base += len(self._log)
+            self._log = []
+        self._log.append(node_id)
+
+    def _topology_changed(self, node_id: str | None = None) -> None:
+        self._topo_version += 1
+        if node_id is not None:
+            self._touch(node_id)
+
+    @property
+    def base_dir(self) -> Path | None:
+        return self._base_dir
+
+    @base_dir.setter
+    def base_dir(self, value) -> None:
+        self._base_dir = Path(value) if value is not None else None
+        self.refresh_signatures()
+
+    # -- nodes -----------------------------------------------------------------------------
+    def _new_id(self, cls: type[Node]) -> str:
+        stem = cls.type_id.split(".", 1)[1]
+        n = self._next_n.get(stem, 1)
+        while f"{stem}{n}" in self._nodes:
+            n += 1
+        self._next_n[stem] = n + 1
+        return f"{stem}{n}"
+
+    def _signature(self, cls: type[Node], params: dict) -> Signature:
+        if cls.signature.__func__ is Node.signature.__func__:
+            return _class_signature(cls)
+        try:
+            res = cls.signature(dict(params), self._base_dir, self.registry)
+            if len(res) == 3:
+                ins, outs, prms = res
+                token = ""
+            else:
+                ins, outs, prms, token = res
+            return Signature(ins, outs, prms, str(token))
+        except Exception as exc:
+            base = _class_signature(cls)
+            return Signature(base.inputs, base.outputs, base.params, error=_exc_text(exc))
+
+    def add_node(
+        self,
+        type_id: str,
+        node_id: str | None = None,
+        params: dict | None = None,
+        pos=(0, 0),
+        *,
+        preview: bool = True,
+        bypass: bool = False,
+        index: int | None = None,
+    ) -> str:
+        """Add a node of ``type_id``; returns its id (auto: type name + number, ``add1``).
+
+        ``params`` may be partial (the rest are defaults); each value is
+        validated (:class:`ParamError` names the param and value). ``index``
+        inserts at that position of :meth:`node_ids` (used by undo).
+        """
+        cls = self.registry.get(type_id)
+        if node_id is None:
+            node_id = self._new_id(cls)
+        elif not isinstance(node_id, str) or not _ID.match(node_id):
+            raise ValueError(f"node id {node_id!r} is not an identifier (letters, digits, _)")
+        elif node_id in self._nodes:
+            raise ValueError(f"node id {node_id!r} is already taken")
+        given = dict(params or {})
+        raw = {**cls.default_params(), **given}
+        sig = self._signature(cls, raw)
+        full = _fill_params(node_id, cls, sig, given)
+        inst = NodeInstance(node_id, cls, full, _pos(pos), bool(preview), bool(bypass), sig)
+        _insert_at(self._nodes, node_id, inst, index)
+        self.nx.add_node(node_id)
+        self._topology_changed(node_id)
+        self.events.emit("node_added", node_id=node_id)
+        return node_id
+
+    def remove_node(self, node_id: str) -> None:
+        """Remove a node, its links (``link_removed`` first) and graph inputs/outputs naming it."""
+        self.node(node_id)
+        for lk in [lk for lk in self._links.values() if node_id in (lk.src_node, lk.dst_node)]:
+            self.unlink(lk.dst)
+        io = False
+        for table in (self.inputs, self.outputs):
+            for name in [k for k, v in table.items() if v.split(".", 1)[0] == node_id]:
+                del table[name]
+                io = True
+        del self._nodes[node_id]
+        self.nx.remove_node(node_id)
+        self._topology_changed(node_id)
+        if io:
+            self.events.emit("io_changed")
+        self.events.emit("node_removed", node_id=node_id)
+
+    def node(self, node_id: str) -> NodeInstance:
+        """The instance ``node_id``; KeyError naming close ids."""
+        try:
+            return self._nodes[node_id]
+        except (KeyError, TypeError):
+            import difflib
+
+            near = difflib.get_close_matches(str(node_id), list(self._nodes), n=3)
+            hint = f"; did you mean {', '.join(map(repr, near))}?" if near else ""
+            raise KeyError(f"no node {node_id!r}{hint}") from None
+
+    def __contains__(self, node_id: object) -> bool:
+        return node_id in self._nodes
+
+    def __len__(self) -> int:
+        return len(self._nodes)
+
+    def node_ids(self) -> list[str]:
+        """Node ids in insertion order."""
+        return list(self._nodes)
+
+    def index_of(self, node_id: str) -> int:
+        """Position of ``node_id`` in :meth:`node_ids`."""
+        self.node(node_id)
+        return list(self._nodes).index(node_id)
+
+    def export_nodes(self) -> list[str]:
+        """Ids of nodes whose type writes files (``is_export``)."""
+        return [n for n, inst in self._nodes.items() if inst.type.is_export]
+
+    # -- per-instance ports ----------------------------------------------------------------
+    def signature(self, node_id: str) -> Signature:
+        return self.node(node_id).signature
+
+    def input_ports(self, node_id: str) -> dict[str, PortType]:
+        """Linkable inputs of this instance (declared inputs, then params): name -> type."""
+        return dict(self.node(node_id).signature.input_ports)
+
+    def output_ports(self, node_id: str) -> dict[str, PortType]:
+        """Outputs of this instance: name -> type."""
+        return dict(self.node(node_id).signature.output_ports)
+
+    def params_of(self, node_id: str) -> tuple[Param, ...]:
+        """The Param declarations of this instance."""
+        return self.node(node_id).signature.params
+
+    def inputs_of(self, node_id: str) -> tuple[In, ...]:
+        """The In declarations of this instance (params excluded)."""
+        return self.node(node_id).signature.inputs
+
+    def outputs_of(self, node_id: str) -> tuple[Out, ...]:
+        return self.node(node_id).signature.outputs
+
+    def refresh_signatures(self) -> list[str]:
+        """Ask dynamic node types for their ports again (after files changed); returns changed ids."""
+        return [n for n, inst in list(self._nodes.items()) if inst.type.signature_params and self._resignature(n)]
+
+    def _resignature(self, node_id: str) -> bool:
+        inst = self._nodes[node_id]
+        sig = self._signature(inst.type, inst.params)
+        if sig.same_as(inst.signature):
+            return False
+        old_params = inst.params
+        inst.signature = sig
+        new = {}
+        for p in sig.params:
+            if p.name in old_params:
+                try:
+                    new[p.name] = p.validate(old_params[p.name])
+                    continue
+                except ParamError:
+                    pass
+            new[p.name] = p.default
+        if sig.error is not None:  # keep what we cannot check, so a save round-trips
+            for k, v in old_params.items():
+                new.setdefault(k, v)
+        inst.params = new
+        for lk in list(self._links.values()):
+            if lk.dst_node == node_id:
+                t = sig.input_ports.get(lk.dst_port)
+                src_t = self._nodes[lk.src_node].signature.output_ports.get(lk.src_port)
+                if t is None or src_t is None or not compatible(src_t, t):
+                    self.unlink(lk.dst)
+            elif lk.src_node == node_id:
+                t = sig.output_ports.get(lk.src_port)
+                dst_t = self._nodes[lk.dst_node].signature.input_ports.get(lk.dst_port)
+                if t is None or dst_t is None or not compatible(t, dst_t):
+                    self.unlink(lk.dst)
+        self._topology_changed(node_id)
+        self.events.emit("signature_changed", node_id=node_id)
+        return True
+
+    # -- params and flags ------------------------------------------------------------------
+    def param_spec(self, node_id: str, name: str) -> Param:
+        inst = self.node(node_id)
+        try:
+            return inst.signature.param_map[name]
+        except KeyError:
+            known = list(inst.signature.param_map)
+            raise ParamError(f"node {node_id!r} ({inst.type_id}) has no param {name!r}; params: {known}") from None
+
+    def set_param(self, node_id: str, name: str, value: Any) -> Any:
+        """Validate and store a param value; emits ``param_changed``; returns the stored value.
+
+        Setting the value already stored changes nothing and emits nothing.
+        """
+        inst = self.node(node_id)
+        v = self.param_spec(node_id, name).validate(value)
+        old = inst.params.get(name, _MISSING)
+        if old is not _MISSING and type(old) is type(v) and old == v:
+            return v
+        inst.params[name] = v
+        self._touch(node_id)
+        self.events.emit("param_changed", node_id=node_id, name=name, value=v)
+        if name in inst.type.signature_params:
+            self._resignature(node_id)
+        return v
+
+    def set_preview(self, node_id: str, flag: bool) -> None:
+        inst = self.node(node_id)
+        if inst.preview != bool(flag):
+            inst.preview = bool(flag)
+            self.events.emit("flags_changed", node_id=node_id, preview=inst.preview, bypass=inst.bypass)
+
+    def set_bypass(self, node_id: str, flag: bool) -> None:
+        inst = self.node(node_id)
+        if inst.bypass != bool(flag):
+            inst.bypass = bool(flag)
+            self._touch(node_id)
+            self.events.emit("flags_changed", node_id=node_id, preview=inst.preview, bypass=inst.bypass)
+
+    def move_node(self, node_id: str, pos) -> None:
+        inst = self.node(node_id)
+        p = _pos(pos)
+        if p != inst.pos:
+            inst.pos = p
+            self.events.emit("node_moved", node_id=node_id, pos=p)
+
+    def set_meta(self, key: str, value: Any) -> None:
+        self.meta[key] = value
+        self.events.emit("meta_changed")
+
+    # -- links -----------------------------------------------------------------------------
+    def link(self, src: str, dst: str, *, replace: bool = False, index: int | None = None) -> Link:
+        """Link output ``src`` ("node.port") to input ``dst``; returns the Link.
+
+        Refused with :class:`LinkError`: unknown node or port, incompatible
+        types (the message names both ports and both types), ``dst`` already
+        linked (unless ``replace``), or a link closing a cycle. Linking the
+        same pair again returns the existing link.
+        """
+        sn, sp = parse_endpoint(src)
+        dn, dp = parse_endpoint(dst)
+        for n in (sn, dn):
+            if n not in self._nodes:
+                raise LinkError(f"cannot link {src} to {dst}: no node {n!r}")
+        s_inst, d_inst = self._nodes[sn], self._nodes[dn]
+        s_t = s_inst.signature.output_ports.get(sp)
+        if s_t is None:
+            raise LinkError(
+                f"cannot link {src} to {dst}: node {sn!r} ({s_inst.type_id}) has no output {sp!r}; "
+                f"outputs: {list(s_inst.signature.output_ports)}"
+            )
+        d_t = d_inst.signature.input_ports.get(dp)
+        if d_t is None:
+            raise LinkError(
+                f"cannot link {src} to {dst}: node {dn!r} ({d_inst.type_id}) has no input {dp!r}; "
+                f"inputs: {list(d_inst.signature.input_ports)}"
+            )
+        if not compatible(s_t, d_t):
+            raise LinkError(
+                f"cannot link {src} ({s_t.name}) to {dst} ({d_t.name}): "
+                f"a {s_t.name!r} output cannot feed a {d_t.name!r} input"
+            )
+        old = self._links.get((dn, dp))
+        if old is not None:
+            if (old.src_node, old.src_port) == (sn, sp):
+                return old
+            if not replace:
+                raise LinkError(f"cannot link {src} to {dst}: {dst} is already linked from {old.src} (unlink it first)")
+        if sn == dn:
+            raise LinkError(f"cannot link {src} to {dst}: it would close the cycle {sn} -> {sn}")
+        if nx.has_path(self.nx, dn, sn):
+            path = nx.shortest_path(self.nx, dn, sn)
+            chain = " -> ".join([sn] + path)
+            raise LinkError(f"cannot link {src} to {dst}: it would close the cycle {chain}")
+        if old is not None:
+            if index is None:
+                index = list(self._links).index((dn, dp))
+            self.unlink(dst)
+        lk = Link(sn, sp, dn, dp)
+        _insert_at(self._links, (dn, dp), lk, index)
+        self.nx.add_edge(sn, dn, key=dp, src_port=sp)
+        self._topology_changed(dn)
+        self.events.emit("link_added", src=lk.src, dst=lk.dst)
+        return lk
+
+    def unlink(self, dst: str) -> Link | None:
+        """Remove the link into input ``dst``; returns it (None if there was none)."""
+        dn, dp = parse_endpoint(dst)
+        lk = self._links.pop((dn, dp), None)
+        if lk is None:
+            return None
+        self.nx.remove_edge(lk.src_node, dn, key=dp)
+        self._topology_changed(dn)
+        self.events.emit("link_removed", src=lk.src, dst=lk.dst)
+        return lk
+
+    def links(self) -> list[Link]:
+        """Every link, in the order they were made."""
+        return list(self._links.values())
+
+    def link_to(self, dst: str) -> Link | None:
+        """The link into input ``dst`` ("node.port"), or None."""
+        return self._links.get(parse_endpoint(dst))
+
+    def links_from(self, node_id: str) -> list[Link]:
+        return [lk for lk in self._links.values() if lk.src_node == node_id]
+
+    def links_into(self, node_id: str) -> list[Link]:
+        return [lk for lk in self._links.values() if lk.dst_node == node_id]
+
+    def link_index(self, dst: str) -> int:
+        """Position of the link into ``dst`` in :meth:`links`."""
+        return list(self._links).index(parse_endpoint(dst))
+
+    # -- graph inputs / outputs --------------------------------------------------------------
+    def set_input(self, name: str, target: str) -> None:
+        """Declare graph input ``name`` bound to param ``target`` ("node.param")."""
+        if not _ID.match(name):
+            raise ValueError(f"graph input name {name!r} is not an identifier")
+        n, p = parse_endpoint(target)
+        self.param_spec(n, p)
+        self.inputs[name] = target
+        self.events.emit("io_changed")
+
+    def set_output(self, name: str, source: str) -> None:
+        """Declare graph output ``name`` as output port ``source`` ("node.port")."""
+        if not _ID.match(name):
+            raise ValueError(f"graph output name {name!r} is not an identifier")
+        n, p = parse_endpoint(source)
+        if p not in self.node(n).signature.output_ports:
+            raise LinkError(f"graph output {name!r}: node {n!r} has no output {p!r}")
+        self.outputs[name] = source
+        self.events.emit("io_changed")
+
+    def remove_input(self, name: str) -> None:
+        if self.inputs.pop(name, None) is not None:
+            self.events.emit("io_changed")
+
+    def remove_output(self, name: str) -> None:
+        if self.outputs.pop(name, None) is not None:
+            self.events.emit("io_changed")
+
+    # -- topology queries ----------------------------------------------------------------------
+    def upstream(self, node_id: str) -> set[str]:
+        self.node(node_id)
+        return upstream(self.nx, node_id)
+
+    def downstream(self, node_id: str) -> set[str]:
+        self.node(node_id)
+        return downstream(self.nx, node_id)
+
+    def evaluation_order(self, targets: Iterable[str] | None = None) -> list[str]:
+        """Nodes needed for ``targets`` (default all), dependencies first, ties by insertion order."""
+        order = {n: i for i, n in enumerate(self._nodes)}
+        return evaluation_order(self.nx, targets, order)
+
+    # -- copies ------------------------------------------------------------------------------
+    def copy(self) -> "Graph":
+        """An independent copy (same registry and base_dir; no event listeners)."""
+        g = Graph(self.registry, meta=_copy.deepcopy(self.meta), base_dir=self._base_dir)
+        for nid, inst in self._nodes.items():
+            g._nodes[nid] = NodeInstance(
+                nid, inst.type, _copy.deepcopy(inst.params), inst.pos, inst.preview, inst.bypass, inst.signature
+            )
+            g.nx.add_node(nid)
+        for key, lk in self._links.items():
+            g._links[key] = lk
+            g.nx.add_edge(lk.src_node, lk.dst_node, key=lk.dst_port, src_port=lk.src_port)
+        g.inputs = dict(self.inputs)
+        g.outputs = dict(self.outputs)
+        g._next_n = dict(self._next_n)
+        return g
+
+    def __repr__(self) -> str:
+        return f"<Graph {self.meta.get('title') or ''!r}: {len(self._nodes)} nodes, {len(self._links)} links>"
+
+
+_MISSING = object()
+
+
+def _fill_params(node_id: str, cls: type[Node], sig: Signature, given: dict) -> dict:
+    full = {p.name: p.default for p in sig.params}
+    for name, value in given.items():
+        spec = sig.param_map.get(name)
+        if spec is None:
+            if sig.error is not None:
+                full[name] = value  # ports unknown right now; keep the stored value as is
+                continue
+            raise ParamError(f"node {node_id!r} ({cls.type_id}) has no param {name!r}; params: {list(sig.param_map)}")
+        full[name] = spec.validate(value)
+    return full
+
+
+def _exc_text(exc: BaseException) -> str:
+    from .node import NodeError
+
+    if isinstance(exc, (NodeError, LinkError, KeyError, ValueError, OSError)):
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+        return str(msg)
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _created_with() -> str:
+    try:
+        from importlib.metadata import version
+
+        return f"hyparflow {version('hyparflow')}"
+    except Exception:  # pragma: no cover - not installed
+        return "hyparflow"

@@ -1,0 +1,163 @@
+"""The ``graph.subgraph`` node: another graph file used as one node.
+
+The included file's declared ``inputs`` (graph input name -> ``node.param``)
+become this node's params — and so its linkable inputs, since every param is
+a port — with the inner param's kind, range and current value as default; its
+``outputs`` (name -> ``node.port``) become this node's outputs with the inner
+port types. The ports are therefore per instance: :meth:`Subgraph.signature`
+computes them from the ``path`` param, and the graph asks again when ``path``
+changes.
+
+``path`` is relative to the including graph's folder (``Graph.base_dir``).
+A file that includes itself, directly or through other files, is refused: the
+node's error names the chain (``a.json -> b.json -> a.json``). The inner graph
+is evaluated by its own :class:`~graph_engine.evaluate.Evaluator` sharing the
+outer cache, so a subgraph used twice with the same inputs computes once.
+
+Each instance's cache keys include a hash of the file's text (the signature
+token); after editing an included file, ``Graph.refresh_signatures()`` picks
+the change up (loading the outer file again does too).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import threading
+from pathlib import Path
+
+from .node import Node, NodeContext, NodeError, Out, Param
+
+__all__ = ["Subgraph", "SubgraphError"]
+
+_CYCLE = "subgraph cycle: "
+_local = threading.local()
+_cache_lock = threading.Lock()
+_loaded: dict = {}  # (resolved path, mtime_ns, size, id(registry)) -> (graph, token)
+_LOADED_MAX = 64
+
+
+class SubgraphError(NodeError):
+    """The included graph file is missing, invalid, or includes itself."""
+
+
+def _resolve(path: str, base_dir: Path | None) -> Path:
+    p = Path(path)
+    if not p.is_absolute():
+        p = (Path(base_dir) if base_dir is not None else Path.cwd()) / p
+    return p.resolve()
+
+
+def _load(path: str, base_dir: Path | None, registry):
+    """The included graph (shared: copy before editing) and its content token."""
+    if registry is None:
+        from .registry import default_registry
+
+        registry = default_registry()
+    resolved = _resolve(path, base_dir)
+    stack: list[Path] = getattr(_local, "stack", None) or []
+    if resolved in stack:
+        chain = stack[stack.index(resolved):] + [resolved]
+        raise SubgraphError(f"{_CYCLE}param 'path': {path!r} includes itself: " + " -> ".join(p.name for p in chain))
+    try:
+        st = resolved.stat()
+    except OSError:
+        raise SubgraphError(f"param 'path': graph file {path!r} not found (looked at {str(resolved)!r})") from None
+    key = (resolved, st.st_mtime_ns, st.st_size, id(registry))
+    with _cache_lock:
+        hit = _loaded.get(key)
+    if hit is None:
+        from . import fileformat  # the file format sits above this module
+
+        data = resolved.read_bytes()
+        token = hashlib.sha1(data).hexdigest()
+        _local.stack = stack + [resolved]
+        try:
+            graph = fileformat.loads(data, base_dir=resolved.parent, registry=registry)
+        except SubgraphError:
+            raise
+        except Exception as exc:
+            text = str(exc)
+            if _CYCLE in text:
+                raise SubgraphError(text[text.index(_CYCLE):]) from None
+            raise SubgraphError(f"param 'path': cannot load {path!r}: {text}") from None
+        finally:
+            _local.stack = stack
+        hit = (graph, token)
+        with _cache_lock:
+            if len(_loaded) >= _LOADED_MAX:
+                _loaded.pop(next(iter(_loaded)))
+            _loaded[key] = hit
+    graph = hit[0]
+    for nid in graph.node_ids():  # a cycle further down makes this file unusable too
+        err = graph.node(nid).signature.error
+        if err and _CYCLE in err:
+            raise SubgraphError(err[err.index(_CYCLE):])
+    return hit
+
+
+class Subgraph(Node):
+    """Evaluate another graph file as one node (its inputs become params, its outputs outputs)."""
+
+    type_id = "graph.subgraph"
+    version = 1
+    title = "Subgraph"
+    params = (Param("path", "path", "", doc="graph file, relative to this graph's folder"),)
+    signature_params = ("path",)
+
+    @classmethod
+    def signature(cls, params, base_dir=None, registry=None):
+        path = params.get("path") or ""
+        if not path:
+            return cls.inputs, cls.outputs, cls.params
+        graph, token = _load(path, base_dir, registry)
+        prms = [cls.params[0]]
+        for name, target in graph.inputs.items():
+            if name == "path":
+                raise SubgraphError(f"param 'path': {path!r} declares an input named 'path', which this node uses itself")
+            n, p = target.split(".", 1)
+            spec = graph.param_spec(n, p)
+            prms.append(dataclasses.replace(spec, name=name, default=graph.node(n).params[p]))
+        outs = []
+        for name, source in graph.outputs.items():
+            n, p = source.split(".", 1)
+            outs.append(Out(name, graph.output_ports(n)[p], doc=f"{source} of {Path(path).name}"))
+        return (), tuple(outs), tuple(prms), token
+
+    def compute(self, ctx: NodeContext, path: str, **values):
+        from .evaluate import Evaluator
+
+        if not path:
+            raise NodeError("param 'path': no graph file given, got ''")
+        template, _ = _load(path, ctx.base_dir, ctx.registry)
+        g = template.copy()
+        for name, target in g.inputs.items():
+            n, p = target.split(".", 1)
+            if name in values:
+                g.set_param(n, p, values[name])
+        targets = list(dict.fromkeys(src.split(".", 1)[0] for src in g.outputs.values()))
+        ev = Evaluator(
+            g,
+            cache=ctx.cache,
+            out_dir=ctx.out_dir,
+            max_points=ctx.max_points,
+            allow_outside_out=ctx.allow_outside_out,
+        )
+        states = ev.evaluate(targets, cancel_event=ctx.cancel_event)
+        ctx.check_cancelled()
+        for nid, st in states.items():
+            if st.status == "warning":
+                for m in st.messages:
+                    ctx.warn(f"inner node {nid!r}: {m}")
+        for nid, st in states.items():
+            if st.status == "error":
+                inst = g.node(nid)
+                raise NodeError(f"{Path(path).name}: inner node {nid!r} ({inst.type_id}): {'; '.join(st.messages)}")
+        out = {}
+        for name, source in g.outputs.items():
+            n, p = source.split(".", 1)
+            st = states.get(n)
+            if st is None or st.status not in ("ok", "warning"):
+                why = "; ".join(st.messages) if st else "not evaluated"
+                raise NodeError(f"{Path(path).name}: output {name!r} ({source}) has no value: {why}")
+            out[name] = ev.value(n, p)
+        return out
