@@ -15,11 +15,11 @@ from __future__ import annotations
 
 from graph_engine.node import Node
 
-from nodes import analysis, inputs, math
+from nodes import analysis, curves, inputs, math, nets, transforms
 
 __all__ = ["MODULES", "node_types", "register"]
 
-MODULES = (inputs, math, analysis)
+MODULES = (inputs, math, curves, nets, transforms, analysis)
 """The modules whose Node classes make up the library, in palette order."""
 
 
