@@ -1,0 +1,351 @@
+"""Off-screen pictures of nets, meshes, lines and fields (pyvista, EGL).
+
+One scene builder serves every picture of hyparflow: ``export.image``, the
+README's pictures (``examples/render_pictures.py``) and any viewer that wants
+the same look (:func:`add_scene` takes any pyvista plotter).
+
+The look: the bilinear surface smoothly shaded in a warm light colour, the net
+polylines as thin dark lines over it, rulings and other lines in a darker tone,
+a field as a colour map with a scalar bar, on a soft gradient background (or a
+dark one), anti-aliased, the camera framed on the object.
+
+pyvista is imported inside the functions, so importing this module is cheap;
+``VTK_DEFAULT_OPENGL_WINDOW`` defaults to EGL before the first import (no
+display is needed).
+
+Examples
+--------
+>>> import numpy as np
+>>> i, j = np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5), indexing="ij")
+>>> img = render_image(net=np.stack([i, j, i * j], axis=-1), width=64, height=48)
+>>> img.shape, img.dtype.name
+((48, 64, 3), 'uint8')
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from nodes.types import Field, Lines, Mesh, net_points
+
+__all__ = [
+    "VIEWS",
+    "BACKGROUNDS",
+    "SURFACE_COLOR",
+    "NET_COLOR",
+    "LINES_COLOR",
+    "import_pyvista",
+    "net_mesh",
+    "quad_polydata",
+    "polyline_polydata",
+    "segments_polydata",
+    "add_scene",
+    "frame_camera",
+    "render_image",
+    "write_png",
+]
+
+#: View directions (from the object towards the camera) and up vectors.
+VIEWS = {
+    "iso": ((-1.0, -1.35, 0.95), (0.0, 0.0, 1.0)),
+    "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+    "front": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
+}
+#: Background name -> (bottom colour, top colour) of a vertical gradient.
+BACKGROUNDS = {
+    "light": ("#f7f8fa", "#c9d3df"),
+    "dark": ("#1b1e23", "#3b424c"),
+    "white": ("#ffffff", "#ffffff"),
+}
+SURFACE_COLOR = "#e2cfae"
+NET_COLOR = "#2a2d33"
+LINES_COLOR = "#8a3b12"
+_DARK_NET_COLOR = "#d8dde4"
+_DARK_LINES_COLOR = "#f0a35e"
+
+
+def import_pyvista():
+    """Import pyvista for off-screen rendering (EGL unless the environment chose otherwise)."""
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    import pyvista
+
+    return pyvista
+
+
+def net_mesh(net, samples: int = 4) -> Mesh:
+    """The bilinear surface of a net as a :class:`Mesh` (``samples`` cells per patch side)."""
+    from nodes.geometry.surface import bilinear_mesh
+
+    f = net_points(net)
+    vertices, triangles, normals = bilinear_mesh(f, samples)
+    M, N = f.shape[:2]
+    k = int(samples)
+    return Mesh(vertices, triangles, normals, grid_shape=((M - 1) * k + 1, (N - 1) * k + 1))
+
+
+def _polydata_faces(faces: np.ndarray) -> np.ndarray:
+    """VTK's flat cell array [n, i0, ..., n, ...] of an (F, n) int array."""
+    faces = np.asarray(faces, dtype=np.int64)
+    cells = np.empty((faces.shape[0], faces.shape[1] + 1), dtype=np.int64)
+    cells[:, 0] = faces.shape[1]
+    cells[:, 1:] = faces
+    return cells.ravel()
+
+
+def mesh_polydata(mesh: Mesh):
+    """A pyvista ``PolyData`` of a :class:`Mesh` (its normals as the active normals, scalars as point data)."""
+    pv = import_pyvista()
+    poly = pv.PolyData(np.asarray(mesh.vertices, dtype=np.float64), _polydata_faces(mesh.triangles))
+    if mesh.normals is not None:
+        poly.point_data["Normals"] = np.asarray(mesh.normals, dtype=np.float64)
+        poly.point_data.active_normals_name = "Normals"
+    for name, values in (mesh.scalars or {}).items():
+        poly.point_data[str(name)] = np.asarray(values)
+    return poly
+
+
+def quad_faces(shape: tuple[int, int]) -> np.ndarray:
+    """(F, 4) vertex indices of the quads (f_ij, f_i+1,j, f_i+1,j+1, f_i,j+1) of an M x N grid, row-major.
+
+    >>> quad_faces((2, 3)).tolist()
+    [[0, 3, 4, 1], [1, 4, 5, 2]]
+    """
+    M, N = shape
+    idx = np.arange(M * N).reshape(M, N)
+    return np.stack([idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]], axis=-1).reshape(-1, 4)
+
+
+def quad_polydata(points: np.ndarray):
+    """The quads of an (M, N, 3) net as a pyvista ``PolyData`` (vertices row-major)."""
+    pv = import_pyvista()
+    f = np.asarray(points, dtype=np.float64)
+    return pv.PolyData(f.reshape(-1, 3).copy(), _polydata_faces(quad_faces(f.shape[:2])))
+
+
+def polyline_polydata(points: np.ndarray):
+    """The row polylines f_i. and column polylines f_.j of an (M, N, 3) net as line cells."""
+    pv = import_pyvista()
+    f = np.asarray(points, dtype=np.float64)
+    M, N = f.shape[:2]
+    idx = np.arange(M * N).reshape(M, N)
+    rows = np.concatenate([np.full((M, 1), N), idx], axis=1).ravel()
+    cols = np.concatenate([np.full((N, 1), M), idx.T], axis=1).ravel()
+    return pv.PolyData(f.reshape(-1, 3).copy(), lines=np.concatenate([rows, cols]))
+
+
+def segments_polydata(segments: np.ndarray):
+    """(L, 2, 3) line segments as a pyvista ``PolyData`` of L lines."""
+    pv = import_pyvista()
+    seg = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 3)
+    L = seg.shape[0]
+    cells = np.column_stack([np.full(L, 2), 2 * np.arange(L), 2 * np.arange(L) + 1]).ravel()
+    return pv.PolyData(seg.reshape(-1, 3).copy(), lines=cells)
+
+
+def _field_polydata(field: Field, samples: int = 4):
+    """The field's values on its net: the coloured bilinear surface (vertex, face fields) or coloured edges.
+
+    A vertex field is interpolated bilinearly over each patch; a face field is
+    constant on each patch (each triangle of the tessellation takes the value
+    of the patch it lies in).
+    """
+    f = np.asarray(field.points, dtype=np.float64)
+    values = np.asarray(field.values, dtype=np.float64)
+    M, N = f.shape[:2]
+    name = field.name + (f" [{field.unit}]" if field.unit else "")
+    if field.location in ("vertex", "face"):
+        k = int(samples)
+        mesh = net_mesh(f, k)
+        poly = mesh_polydata(mesh)
+        R, C = mesh.grid_shape
+        if field.location == "vertex":
+            vals = values.reshape(M, N)
+            r = np.arange(R) / k
+            c = np.arange(C) / k
+            i = np.minimum(r.astype(int), M - 2)
+            j = np.minimum(c.astype(int), N - 2)
+            a = (r - i)[:, None]
+            b = (c - j)[None, :]
+            I, J = np.meshgrid(i, j, indexing="ij")
+            grid = ((1 - a) * (1 - b) * vals[I, J] + a * (1 - b) * vals[I + 1, J]
+                    + (1 - a) * b * vals[I, J + 1] + a * b * vals[I + 1, J + 1])
+            poly.point_data[name] = grid.ravel()
+        else:
+            tri = np.asarray(mesh.triangles)
+            rows, cols = tri // C, tri % C
+            pi = np.minimum(rows.min(axis=1) // k, M - 2)
+            pj = np.minimum(cols.min(axis=1) // k, N - 2)
+            poly.cell_data[name] = values.reshape(M - 1, N - 1)[pi, pj]
+        return poly, name, False
+    if field.location == "edge_u":
+        seg = np.stack([f[:-1, :], f[1:, :]], axis=2).reshape(-1, 2, 3)
+    elif field.location == "edge_v":
+        seg = np.stack([f[:, :-1], f[:, 1:]], axis=2).reshape(-1, 2, 3)
+    else:
+        raise ValueError(f"field {field.name!r}: unknown location {field.location!r}")
+    poly = segments_polydata(seg)
+    poly.cell_data[name] = values.reshape(-1)
+    return poly, name, True
+
+
+def add_scene(
+    plotter,
+    *,
+    mesh: Mesh | None = None,
+    net=None,
+    lines: Lines | None = None,
+    field: Field | None = None,
+    dark: bool = False,
+    line_scale: float = 1.0,
+    surface_samples: int = 4,
+) -> list:
+    """Add the actors of a scene to ``plotter``; returns them.
+
+    ``mesh`` is drawn as a smooth surface; a ``net`` adds its polylines (and,
+    without a ``mesh``, its bilinear surface, ``surface_samples`` cells per
+    patch side); ``lines`` are drawn as thin lines; a vertex or face ``field`` colours
+    its net's quads (taking the place of the plain surface), an edge field
+    colours the edges; both with a scalar bar.  ``line_scale`` thickens lines
+    for large pictures.
+    """
+    actors = []
+    net_color = _DARK_NET_COLOR if dark else NET_COLOR
+    lines_color = _DARK_LINES_COLOR if dark else LINES_COLOR
+    surface_opts = dict(smooth_shading=True, ambient=0.18, diffuse=0.78, specular=0.25, specular_power=24)
+    covers_surface = field is not None and field.location in ("vertex", "face")
+    if mesh is None and net is not None and not covers_surface:
+        mesh = net_mesh(net, surface_samples)
+    if mesh is not None and not covers_surface:
+        actors.append(plotter.add_mesh(mesh_polydata(mesh), color=SURFACE_COLOR, **surface_opts))
+    if field is not None:
+        poly, name, is_lines = _field_polydata(field, surface_samples)
+        bar = dict(title=name, color="#e8e8e8" if dark else "#222222", vertical=True, position_x=0.88,
+                   position_y=0.12, height=0.7, width=0.06, fmt="%.3g", n_labels=5)
+        finite = np.asarray(field.values, dtype=float)
+        finite = finite[np.isfinite(finite)]
+        clim = [float(finite.min()), float(finite.max())] if finite.size else None
+        if clim is not None and clim[0] == clim[1]:
+            clim = [clim[0] - 0.5, clim[1] + 0.5]
+        if is_lines:
+            actors.append(plotter.add_mesh(poly, scalars=name, cmap="viridis", clim=clim, line_width=3.0 * line_scale,
+                                           scalar_bar_args=bar, nan_color="#ff00ff"))
+        else:
+            actors.append(plotter.add_mesh(poly, scalars=name, cmap="viridis", clim=clim, scalar_bar_args=bar,
+                                           nan_color="#ff00ff", **surface_opts))
+    if net is not None:
+        actors.append(plotter.add_mesh(polyline_polydata(net_points(net)), color=net_color,
+                                       line_width=1.2 * line_scale, lighting=False))
+    if lines is not None and len(lines.segments):
+        actors.append(plotter.add_mesh(segments_polydata(lines.segments), color=lines_color,
+                                       line_width=0.9 * line_scale, lighting=False))
+    for actor in actors:  # surfaces pushed back in depth: lines on them are drawn without z-fighting
+        mapper = getattr(actor, "mapper", None)
+        if mapper is not None:
+            mapper.SetResolveCoincidentTopologyToPolygonOffset()
+            mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(2.0, 4.0)
+            mapper.SetRelativeCoincidentTopologyLineOffsetParameters(-1.0, -2.0)
+    return actors
+
+
+def frame_camera(plotter, view: str = "iso", points=None, margin: float = 1.12) -> None:
+    """Point the camera along ``view`` ("iso", "top", "front") and frame ``points`` tightly.
+
+    The distance is the least one at which every point of ``points`` ((K, 3);
+    default: the eight corners of the actors' bounds) fits the view angle in
+    both directions, times ``margin``; the focal point is the centre of their
+    bounding box.
+    """
+    if view not in VIEWS:
+        raise ValueError(f"view: expected one of {sorted(VIEWS)}, got {view!r}")
+    direction, up = VIEWS[view]
+    if points is None:
+        b = np.asarray(plotter.bounds, dtype=float)
+        lo, hi = b[0::2], b[1::2]
+        points = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    center = 0.5 * (lo + hi)
+    back = np.asarray(direction, dtype=float)
+    back /= np.linalg.norm(back)  # from the object towards the camera
+    right = np.cross(-back, np.asarray(up, dtype=float))
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, -back)
+    rel = points - center
+    # centre the picture on the extent seen across the view direction
+    center = center + 0.5 * (np.max(rel @ right) + np.min(rel @ right)) * right
+    center = center + 0.5 * (np.max(rel @ true_up) + np.min(rel @ true_up)) * true_up
+    corners = points - center
+    width, height = plotter.window_size
+    tan_v = np.tan(np.radians(plotter.camera.view_angle) / 2.0)
+    tan_h = tan_v * width / max(height, 1)
+    x, y, z = corners @ right, corners @ true_up, corners @ back
+    dist = float(np.max(np.maximum(z + np.abs(y) * margin / tan_v, z + np.abs(x) * margin / tan_h)))
+    dist = max(dist, 1e-9 + float(np.max(z)))
+    cam = plotter.camera
+    cam.focal_point = center.tolist()
+    cam.position = (center + back * dist).tolist()
+    cam.up = true_up.tolist()
+    plotter.reset_camera_clipping_range()
+
+
+def _scene_points(mesh, net, lines, field, limit: int = 200_000) -> np.ndarray:
+    """The points to frame (at most about ``limit``, evenly subsampled)."""
+    parts = []
+    if mesh is not None:
+        parts.append(np.asarray(mesh.vertices, dtype=float).reshape(-1, 3))
+    if net is not None:
+        parts.append(net_points(net).reshape(-1, 3))
+    if lines is not None:
+        parts.append(np.asarray(lines.segments, dtype=float).reshape(-1, 3))
+    if field is not None:
+        parts.append(np.asarray(field.points, dtype=float).reshape(-1, 3))
+    pts = np.concatenate(parts) if parts else np.zeros((1, 3))
+    step = max(1, len(pts) // limit)
+    return pts[::step] if step > 1 else pts
+
+
+def render_image(
+    *,
+    mesh: Mesh | None = None,
+    net=None,
+    lines: Lines | None = None,
+    field: Field | None = None,
+    width: int = 1200,
+    height: int = 900,
+    view: str = "iso",
+    background: str = "light",
+    anti_aliasing: bool = True,
+    surface_samples: int = 4,
+) -> np.ndarray:
+    """Render a scene off-screen; returns the (height, width, 3) uint8 picture.
+
+    See :func:`add_scene` for what is drawn; ``background`` is one of
+    :data:`BACKGROUNDS`, ``view`` one of :data:`VIEWS`.
+    """
+    if mesh is None and net is None and lines is None and field is None:
+        raise ValueError("render_image: nothing to draw (give a mesh, net, lines or field)")
+    if background not in BACKGROUNDS:
+        raise ValueError(f"background: expected one of {sorted(BACKGROUNDS)}, got {background!r}")
+    pv = import_pyvista()
+    plotter = pv.Plotter(off_screen=True, window_size=(int(width), int(height)))
+    try:
+        bottom, top = BACKGROUNDS[background]
+        plotter.set_background(bottom, top=top)
+        scale = max(1.0, min(width, height) / 700.0)
+        add_scene(plotter, mesh=mesh, net=net, lines=lines, field=field, dark=background == "dark",
+                  line_scale=scale, surface_samples=surface_samples)
+        if anti_aliasing:
+            plotter.enable_anti_aliasing("ssaa")
+        frame_camera(plotter, view, points=_scene_points(mesh, net, lines, field))
+        img = plotter.screenshot(return_img=True)
+    finally:
+        plotter.close()
+    return np.ascontiguousarray(np.asarray(img)[..., :3], dtype=np.uint8)
+
+
+def write_png(file, image: np.ndarray) -> None:
+    """Write an (H, W, 3) uint8 picture as PNG to a path or an open binary file."""
+    from PIL import Image
+
+    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(file, format="PNG", optimize=False)
