@@ -12,10 +12,13 @@ from graph_engine.node import In, NodeError, Out, Param
 from graph_engine.node import Node
 from graph_engine.types import FLOAT, INT
 from nodes.base import input_net, kernel_errors
+from nodes.geometry import affine
 from nodes.geometry import analysis as kernel
+from nodes.geometry.errors import GeometryError
+from nodes.geometry.types import TranslationalNet
 from nodes.types import FIELD, GLYPHS, NET, TABLE, Field, Glyphs, Table, net_conormals
 
-__all__ = ["Smoothness", "Rulings", "Panels"]
+__all__ = ["Smoothness", "Rulings", "Panels", "Axes", "GaussImage"]
 
 
 def _worst(values: np.ndarray) -> tuple[int, ...]:
@@ -61,7 +64,7 @@ class Smoothness(Node):
     def compute(self, ctx, *, net, samples, tolerance):
         f = input_net("net", net)
         M, N = f.shape[:2]
-        with kernel_errors():
+        with kernel_errors("input 'net': "):
             star = kernel.star_planarity(f)
             rows, cols = kernel.conoidal_defect(f)
             along_rows, along_cols = kernel.c1_defect(f, samples)
@@ -118,7 +121,7 @@ class Rulings(Node):
 
     def compute(self, ctx, *, net, warn_below):
         f = input_net("net", net)
-        with kernel_errors():
+        with kernel_errors("input 'net': "):
             ang = np.degrees(kernel.ruling_angles(f))
         sharp = np.minimum(ang, 180.0 - ang).min(axis=-1)
         lo = float(sharp.min())
@@ -160,7 +163,7 @@ class Panels(Node):
 
     def compute(self, ctx, *, net, title):
         f = input_net("net", net)
-        with kernel_errors():
+        with kernel_errors("input 'net': "):
             t = kernel.panel_table(f)
         cols: dict = {"i": t["i"].astype(np.int64), "j": t["j"].astype(np.int64)}
         for k, (name, _) in enumerate(_CORNERS):
@@ -184,3 +187,85 @@ class Panels(Node):
             "total_area": float(t["area"].sum()),
             "max_warp": float(t["warp"].max()),
         }
+
+
+def _conormals_of(ctx, net, f: np.ndarray):
+    """The co-normal net carried by ``net``, or recovered from f (eqs. 1, 3), or None with a warning."""
+    n = net_conormals(net)
+    if n is not None:
+        return n
+    try:
+        return affine.conormals(f)
+    except GeometryError as exc:
+        ctx.warn(f"net: no co-normals ({exc})")
+        return None
+
+
+class Axes(Node):
+    """The patch axes (sec. 2) and the discrete affine normals (sec. 3.1, eq. 9) as arrows.
+
+    ``axes``: at the centre of every patch, its unit axis direction (parallel
+    to f_ij - f_i+1,j + f_i+1,j+1 - f_i,j+1) drawn ``length`` mean edge lengths
+    long. ``affine_normals``: the affine normals
+    a_ij = det(n_ij, n_i,j+1, n_i+1,j)^-1 (f_ij - f_i+1,j - f_i,j+1 + f_i+1,j+1),
+    which satisfy <n, a_ij> = 1 at the four corners (eq. 9), drawn at true
+    length times ``length``; they need the co-normals (carried by the net or
+    recovered from it; a net that is not affine minimal gives none, with a
+    warning). ``max_tilt`` is the largest angle (degrees) between an axis and
+    the vertical: 0 for the nets of sec. 4.
+    """
+
+    type_id = "analyze.axes"
+    inputs = (In("net", NET, doc="a net of twisted bilinear patches"),)
+    params = (Param("length", "float", 0.5, min=0.0, doc="arrow length in mean edge lengths (axes) / scale (affine normals)"),)
+    outputs = (
+        Out("axes", GLYPHS, doc="unit patch axes at the patch centres"),
+        Out("affine_normals", GLYPHS, doc="affine normals (eq. 9) at the patch centres"),
+        Out("max_tilt", FLOAT, doc="largest angle between an axis and the z axis, degrees"),
+    )
+
+    def compute(self, ctx, *, net, length):
+        f = input_net("net", net)
+        centres = 0.25 * (f[:-1, :-1] + f[1:, :-1] + f[1:, 1:] + f[:-1, 1:])
+        with kernel_errors("input 'net': "):
+            ax = affine.patch_axes(f)
+        edge = float(np.mean(np.linalg.norm(np.diff(f, axis=0), axis=-1)))
+        tilt = float(np.degrees(np.arccos(np.clip(np.abs(ax[..., 2]), 0.0, 1.0))).max())
+        n = _conormals_of(ctx, net, f)
+        if n is not None:
+            with kernel_errors("input 'net': "):
+                a = affine.affine_normals(f, n)
+            normals = Glyphs(centres.reshape(-1, 3), length * a.reshape(-1, 3), "affine_normals")
+        else:
+            normals = Glyphs(np.zeros((0, 3)), np.zeros((0, 3)), "affine_normals")
+        return {
+            "axes": Glyphs(centres.reshape(-1, 3), length * edge * ax.reshape(-1, 3), "axes"),
+            "affine_normals": normals,
+            "max_tilt": tilt,
+        }
+
+
+class GaussImage(Node):
+    """The discrete Gaussian image n / |n| of a net's co-normals on the unit sphere (sec. 3, fig. 7).
+
+    Takes an affine minimal net (its co-normals, carried or recovered, eqs. 1
+    and 3) or a translational net n directly. A polyline of n in a plane
+    through the origin maps to a great circle, and the matching polyline of f
+    is straight (sec. 3).
+    """
+
+    type_id = "analyze.gauss_image"
+    inputs = (In("net", NET, doc="an affine minimal net, or a co-normal net n"),)
+    outputs = (Out("net", NET, doc="the (M, N, 3) unit vectors n_ij / |n_ij|"),)
+
+    def compute(self, ctx, *, net):
+        if isinstance(net, TranslationalNet):
+            n = net
+        else:
+            f = input_net("net", net)
+            n = net_conormals(net)
+            if n is None:
+                with kernel_errors("input 'net': "):
+                    n = affine.conormals(f)
+        with kernel_errors("input 'net': "):
+            return {"net": affine.gauss_image(n)}

@@ -15,11 +15,11 @@ from __future__ import annotations
 
 from graph_engine.node import Node
 
-from nodes import analysis, curves, inputs, math, nets, transforms
+from nodes import analysis, curves, export, inputs, math, nets, surface, transforms
 
 __all__ = ["MODULES", "node_types", "register"]
 
-MODULES = (inputs, math, curves, nets, transforms, analysis)
+MODULES = (inputs, math, curves, nets, transforms, surface, analysis, export)
 """The modules whose Node classes make up the library, in palette order."""
 
 
