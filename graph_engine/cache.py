@@ -1,0 +1,157 @@
+"""A result cache addressed by content keys, bounded by a memory budget (LRU).
+
+Keys are computed by the evaluator from a node's type id, type version,
+validated params and the keys of its inputs, so equal work has equal keys:
+undoing a change, or revisiting a sweep point, finds the old result.
+
+Sizes are estimated without copying: anything with an integer ``nbytes``
+(numpy arrays, and value classes that define it) counts that; containers and
+plain objects count their items and attributes; scalars a few dozen bytes.
+
+Examples
+--------
+>>> c = Cache(budget_bytes=150)   # each value below counts 59 bytes
+>>> c.put("a", "x" * 10)
+>>> c.put("b", "y" * 10)
+>>> c.get("a")
+'xxxxxxxxxx'
+>>> c.put("c", "z" * 10)   # over budget: the least recently used ("b") goes
+>>> "b" in c, "a" in c, "c" in c
+(False, True, True)
+"""
+from __future__ import annotations
+
+import sys
+import threading
+from collections import OrderedDict
+from typing import Any, Hashable
+
+__all__ = ["Cache", "sizeof", "DEFAULT_BUDGET"]
+
+DEFAULT_BUDGET = 2 * 1024**3  # bytes
+
+_SCALARS = (int, float, bool, complex, type(None))
+
+
+def sizeof(value: Any, _depth: int = 0) -> int:
+    """Rough number of bytes held by ``value`` (``nbytes`` when it has one).
+
+    >>> import numpy as np
+    >>> sizeof(np.zeros(1000)) >= 8000
+    True
+    >>> sizeof(1.0) < 100
+    True
+    """
+    t = type(value)
+    if t in _SCALARS:
+        return 32
+    if t is str or t is bytes:
+        return 49 + len(value)
+    nb = getattr(value, "nbytes", None)
+    if isinstance(nb, int) and not isinstance(nb, bool):
+        return 96 + nb
+    if _depth > 6:
+        return sys.getsizeof(value, 64)
+    if t is dict or isinstance(value, dict):
+        return 64 + sum(sizeof(k, _depth + 1) + sizeof(v, _depth + 1) for k, v in value.items())
+    if isinstance(value, (list, tuple, set, frozenset)):
+        n = len(value)
+        if n > 64:  # sample: big lists are uniform in practice
+            items = list(value)[:64] if not isinstance(value, (list, tuple)) else value[:64]
+            return 56 + 8 * n + sum(sizeof(v, _depth + 1) for v in items) * n // 64
+        return 56 + 8 * n + sum(sizeof(v, _depth + 1) for v in value)
+    d = getattr(value, "__dict__", None)
+    if isinstance(d, dict):
+        return 64 + sum(sizeof(v, _depth + 1) for v in d.values())
+    slots = getattr(t, "__slots__", None)
+    if slots:
+        names = (slots,) if isinstance(slots, str) else slots
+        return 64 + sum(sizeof(getattr(value, s, None), _depth + 1) for s in names)
+    return sys.getsizeof(value, 64)
+
+
+class Cache:
+    """Least-recently-used results within ``budget_bytes``; safe to share between threads.
+
+    Parameters
+    ----------
+    budget_bytes : int
+        Upper bound of the summed estimated sizes (default 2 GiB). A single
+        result larger than the budget is not stored.
+    """
+
+    def __init__(self, budget_bytes: int = DEFAULT_BUDGET):
+        self._d: OrderedDict[Hashable, tuple[Any, int]] = OrderedDict()
+        self._bytes = 0
+        self._budget = int(budget_bytes)
+        self._lock = threading.Lock()
+        self.hits = 0
+        self.misses = 0
+        self.evictions = 0
+
+    @property
+    def budget_bytes(self) -> int:
+        return self._budget
+
+    @budget_bytes.setter
+    def budget_bytes(self, value: int) -> None:
+        with self._lock:
+            self._budget = int(value)
+            self._evict()
+
+    @property
+    def nbytes(self) -> int:
+        """Summed estimated size of the stored results."""
+        return self._bytes
+
+    def get(self, key: Hashable, default: Any = None) -> Any:
+        """The value stored under ``key`` (and mark it recently used), else ``default``."""
+        with self._lock:
+            item = self._d.get(key)
+            if item is None:
+                self.misses += 1
+                return default
+            self._d.move_to_end(key)
+            self.hits += 1
+            return item[0]
+
+    def put(self, key: Hashable, value: Any, nbytes: int | None = None) -> None:
+        """Store ``value`` under ``key`` (size estimated by :func:`sizeof` unless given)."""
+        n = sizeof(value) if nbytes is None else int(nbytes)
+        with self._lock:
+            old = self._d.pop(key, None)
+            if old is not None:
+                self._bytes -= old[1]
+            if n > self._budget:
+                return
+            self._d[key] = (value, n)
+            self._bytes += n
+            if self._bytes > self._budget:
+                self._evict()
+
+    def _evict(self) -> None:
+        d = self._d
+        while self._bytes > self._budget and d:
+            _, (_, n) = d.popitem(last=False)
+            self._bytes -= n
+            self.evictions += 1
+
+    def discard(self, key: Hashable) -> None:
+        with self._lock:
+            old = self._d.pop(key, None)
+            if old is not None:
+                self._bytes -= old[1]
+
+    def clear(self) -> None:
+        with self._lock:
+            self._d.clear()
+            self._bytes = 0
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._d
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+    def __repr__(self) -> str:
+        return f"<Cache {len(self._d)} results, {self._bytes:,} of {self._budget:,} bytes>"

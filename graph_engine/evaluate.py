@@ -1,0 +1,862 @@
+"""Pull-based, cached, incremental evaluation of a :class:`~graph_engine.graph.Graph`.
+
+Evaluating targets computes only what they depend on. Every result is stored
+in a :class:`~graph_engine.cache.Cache` under a *content key*::
+
+    key = hash((type_id, type version, signature token, wiring),
+               hash(json of the validated params, sorted), bypass,
+               keys of the linked inputs)
+
+so changing a param recomputes exactly its downstream cone, and setting it
+back (undo) finds every old result in the cache. Keys are 64-bit ``hash``
+values of tuples of ints and strings — cheap, and with the odds of a clash
+among ``n`` stored results about ``n**2 / 2**65``; they are meaningful within
+one process only.
+
+Incremental work
+----------------
+The evaluator reads the graph through *snapshots* taken on the calling
+thread: an immutable plan per topology version (order, wiring, per-node
+contexts) and per-node param entries, copied only for the nodes the graph's
+change log names. A node is *valid* when its result reflects the current
+snapshot; a change invalidates the node and its downstream cone (stopping at
+nodes already invalid), and an evaluation visits only invalid nodes among the
+targets' ancestors — re-evaluating after changing the last node of a chain is
+O(1) work. Nodes whose key did not change (a param set back) reuse their last
+result without a cache look-up.
+
+States
+------
+``ok``, ``warning`` (``ctx.warn``), ``error`` (an exception in compute, a
+linked value a param refuses, an unconnected required input), ``blocked`` (an
+upstream node failed or passes no value), ``stale`` (not evaluated since a
+change). An exception never reaches the caller; unexpected exceptions give
+``"TypeName: message"`` and their traceback goes to ``logging.debug``.
+
+Uncacheable types (``cacheable = False``) run in every evaluation that needs
+them, and so does their downstream cone. Export nodes (``is_export``) run only
+with ``run_exports=True``; their results never enter the shared cache; an
+export runs again when anything upstream changed, when ``out_dir`` changed,
+or when a file it wrote last time is gone — otherwise it is up to date.
+
+Threads
+-------
+:meth:`Evaluator.submit` evaluates on one worker thread; a newer request
+(submit or evaluate) cancels an older one, which stops between nodes (and
+inside nodes that call ``ctx.check_cancelled``). Snapshots are taken on the
+caller's thread at request time, so the graph may be edited while a request
+runs. Param values are treated as immutable (``Graph.set_param`` always stores
+a new validated object); don't mutate them in place.
+"""
+from __future__ import annotations
+
+import itertools
+import json
+import logging
+import numbers
+import threading
+import time
+from collections import Counter
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+from .cache import Cache, sizeof
+from .node import Cancelled, NodeContext, NodeError
+from .types import compatible
+
+__all__ = ["NodeState", "Evaluator"]
+
+log = logging.getLogger(__name__)
+
+_OK, _WARN, _ERR, _BLOCKED, _STALE = 0, 1, 2, 3, 4
+_CODES = {"ok": _OK, "warning": _WARN, "error": _ERR, "blocked": _BLOCKED, "stale": _STALE}
+_MISSING = object()
+_perf = time.perf_counter
+
+
+@dataclass(slots=True)
+class NodeState:
+    """How a node fared in the last evaluation.
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"``, ``"warning"``, ``"error"``, ``"blocked"`` or ``"stale"``.
+    messages : list of str
+        Warnings or the error; each names the param/port and the value.
+    time : float
+        Seconds spent in compute (0 for cache hits).
+    cached : bool
+        Whether the result came from the cache instead of compute.
+    """
+
+    status: str
+    messages: list = field(default_factory=list)
+    time: float = 0.0
+    cached: bool = False
+
+    @property
+    def ok(self) -> bool:
+        """True for ``ok`` and ``warning``: the outputs are available."""
+        return self.status == "ok" or self.status == "warning"
+
+
+def _json_default(v):
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    return repr(v)
+
+
+def _params_key(params: dict) -> int:
+    return hash(json.dumps(params, sort_keys=True, separators=(",", ":"), default=_json_default))
+
+
+def _to_float(v):
+    if isinstance(v, numbers.Integral) and not isinstance(v, bool):
+        return float(v)
+    return v
+
+
+class _Entry:
+    """Per-node evaluation plan: fixed for one topology version."""
+
+    __slots__ = (
+        "id", "idx", "type_id", "obj", "type_key", "links", "defaults", "static_error", "n_links",
+        "src0", "succ", "out_names", "n_out", "reuse", "uncacheable", "is_export", "ctx", "bypass_map",
+    )
+
+
+class _Plan:
+    """Order, wiring and contexts of every node of one topology version of a graph."""
+
+    def __init__(self, graph, ev: "Evaluator"):
+        self.topo_version = graph.topology_version
+        self.base_dir = graph.base_dir
+        order = graph.evaluation_order()
+        self.ids = order
+        index = self.index = {nid: i for i, nid in enumerate(order)}
+        into: dict[str, dict[str, Any]] = {}
+        for lk in graph.links():
+            into.setdefault(lk.dst_node, {})[lk.dst_port] = lk
+        entries = []
+        succ: list[list[int]] = [[] for _ in order]
+        meta = dict(graph.meta)
+        for i, nid in enumerate(order):
+            inst = graph.node(nid)
+            cls = inst.type
+            sig = inst.signature
+            e = _Entry()
+            e.id, e.idx, e.type_id = nid, i, cls.type_id
+            e.obj = cls()
+            links_in = into.get(nid, {})
+            links, defaults, missing = [], [], []
+            for inp in sig.inputs:
+                lk = links_in.get(inp.name)
+                if lk is not None:
+                    src_t = graph.node(lk.src_node).signature.output_ports[lk.src_port]
+                    cast = _to_float if (inp.type.name == "float" and src_t.name != "float") else None
+                    links.append((inp.name, index[lk.src_node], lk.src_port, None, cast))
+                elif inp.optional:
+                    defaults.append((inp.name, inp.default))
+                else:
+                    missing.append(inp.name)
+            for p in sig.params:
+                lk = links_in.get(p.name)
+                if lk is not None:
+                    links.append((p.name, index[lk.src_node], lk.src_port, p, None))
+            e.links = tuple(links)
+            e.defaults = tuple(defaults)
+            e.n_links = len(links)
+            e.src0 = links[0][1] if links else -1
+            for _, si, _, _, _ in links:
+                if i not in succ[si]:
+                    succ[si].append(i)
+            if sig.error:
+                e.static_error = sig.error
+            elif missing:
+                e.static_error = "; ".join(f"input {m!r} is not connected" for m in missing)
+            else:
+                e.static_error = None
+            wiring = tuple((name, sp) for name, _, sp, _, _ in links)
+            e.type_key = hash((cls.type_id, cls.version, sig.token, wiring))
+            e.out_names = tuple(o.name for o in sig.outputs)
+            e.n_out = len(e.out_names)
+            e.is_export = bool(cls.is_export)
+            e.uncacheable = not cls.cacheable
+            e.reuse = cls.cacheable and not cls.is_export
+            e.ctx = NodeContext(
+                nid,
+                cls.type_id,
+                out_dir=ev.out_dir,
+                base_dir=graph.base_dir,
+                max_points=ev.max_points,
+                allow_outside_out=ev.allow_outside_out,
+                meta=meta,
+                registry=graph.registry,
+                cache=ev.cache,
+            )
+            candidates = list(sig.inputs) + list(sig.params)
+            bmap = []
+            for o in sig.outputs:
+                src_name = None
+                for c in candidates:
+                    ctype = c.type if hasattr(c, "optional") else c.port_type
+                    if compatible(ctype, o.type):
+                        src_name = c.name
+                        break
+                bmap.append((o.name, src_name))
+            e.bypass_map = tuple(bmap)
+            entries.append(e)
+        for e in entries:
+            e.succ = tuple(succ[e.idx])
+        self.entries = entries
+        self.uncacheable = tuple(e.idx for e in entries if e.uncacheable)
+        self.exports = tuple(e.idx for e in entries if e.is_export)
+        self._needed: dict = {}
+
+    def needed(self, targets, run_exports: bool):
+        """(sorted indices, frozenset) of the nodes to evaluate for ``targets``."""
+        key = (targets, run_exports)
+        hit = self._needed.get(key)
+        if hit is not None:
+            return hit
+        entries = self.entries
+        skip: set[int] = set()
+        if not run_exports:  # exports, and whatever depends on them, wait for run_exports
+            stack = list(self.exports)
+            while stack:
+                i = stack.pop()
+                if i not in skip:
+                    skip.add(i)
+                    stack.extend(entries[i].succ)
+        if targets is None:
+            idx = [e.idx for e in entries if e.idx not in skip]
+        else:
+            seen: set[int] = set()
+            stack = []
+            for t in targets:
+                try:
+                    stack.append(self.index[t])
+                except KeyError:
+                    raise KeyError(f"no node {t!r} to evaluate") from None
+            while stack:
+                i = stack.pop()
+                if i in seen:
+                    continue
+                seen.add(i)
+                stack.extend(lk[1] for lk in entries[i].links)
+            idx = [i for i in seen if i not in skip]
+        idx.sort()
+        hit = (tuple(idx), frozenset(idx))
+        if len(self._needed) > 64:
+            self._needed.clear()
+        self._needed[key] = hit
+        return hit
+
+
+class _Snapshot:
+    __slots__ = ("seq", "plan", "params", "changed", "prev", "topo_version", "change_version", "base_dir")
+
+
+class _AnyEvent:
+    """Set when any of its events is set (a request's own event and the caller's)."""
+
+    __slots__ = ("events",)
+
+    def __init__(self, *events):
+        self.events = tuple(e for e in events if e is not None)
+
+    def is_set(self) -> bool:
+        for e in self.events:
+            if e.is_set():
+                return True
+        return False
+
+    def set(self) -> None:
+        self.events[0].set()
+
+
+def _stale(e: _Entry) -> NodeState:
+    if e.is_export:
+        return NodeState("stale", ["export not run (exports run with run_exports=True)"])
+    return NodeState("stale")
+
+
+class Evaluator:
+    """Evaluates a graph lazily, with cached results and per-node states.
+
+    Parameters
+    ----------
+    graph : Graph
+    cache : Cache, optional
+        Shared result cache (default: a private one with ``cache_budget`` bytes).
+    out_dir : path, optional
+        Where export nodes write (``NodeContext.output_path``).
+    max_points : int
+        Size guard passed to every node (``NodeContext.check_size``).
+    allow_outside_out : bool
+        Let exports write outside ``out_dir``.
+    cache_budget : int, optional
+        Budget in bytes of the private cache (default 2 GiB).
+
+    Examples
+    --------
+    >>> from graph_engine.node import Node, In, Out, Param
+    >>> from graph_engine.registry import Registry
+    >>> from graph_engine.graph import Graph
+    >>> reg = Registry()
+    >>> @reg.register
+    ... class AddOne(Node):
+    ...     type_id = "demo.add_one"
+    ...     inputs = (In("x", "float", optional=True, default=0.0),)
+    ...     outputs = (Out("value", "float"),)
+    ...     def compute(self, ctx, x):
+    ...         return {"value": x + 1}
+    >>> g = Graph(reg)
+    >>> a, b = g.add_node("demo.add_one"), g.add_node("demo.add_one")
+    >>> _ = g.link(f"{a}.value", f"{b}.x")
+    >>> ev = Evaluator(g)
+    >>> ev.evaluate()[b].status, ev.value(b, "value"), ev.compute_count
+    ('ok', 2.0, 2)
+    >>> _ = ev.evaluate(); ev.compute_count   # nothing changed: nothing computed
+    2
+    """
+
+    def __init__(
+        self,
+        graph,
+        *,
+        cache: Cache | None = None,
+        out_dir=None,
+        max_points: int = 20_000_000,
+        allow_outside_out: bool = False,
+        cache_budget: int | None = None,
+    ):
+        self.graph = graph
+        self.cache = cache if cache is not None else (Cache(cache_budget) if cache_budget else Cache())
+        self._out_dir = Path(out_dir) if out_dir is not None else None
+        self._max_points = int(max_points)
+        self._allow_outside_out = bool(allow_outside_out)
+        self.compute_count = 0
+        self.compute_counts: Counter = Counter()
+        self.last_cancelled = False
+        self._snap_lock = threading.Lock()
+        self._run_lock = threading.RLock()
+        self._snap: _Snapshot | None = None
+        self._seq = 0
+        # worker-side state (under _run_lock)
+        self._plan: _Plan | None = None
+        self._absorbed = 0
+        self._keys: list = []
+        self._outs: list = []
+        self._codes: list[int] = []
+        self._last: list = []  # last real (non-stale) state per node
+        self._roots: list = []  # id of the failed node behind an error/blocked state
+        self._invalid: set[int] = set()
+        self._states: dict[str, NodeState] = {}
+        self._export_info: dict[str, tuple] = {}
+        self._nonce = itertools.count()
+        # requests
+        self._executor: ThreadPoolExecutor | None = None
+        self._req_lock = threading.Lock()
+        self._req_cancel: threading.Event | None = None
+        self._req_future: Future | None = None
+
+    # -- settings passed to every NodeContext --------------------------------------------------
+    @property
+    def out_dir(self) -> Path | None:
+        return self._out_dir
+
+    @out_dir.setter
+    def out_dir(self, value) -> None:
+        self._out_dir = Path(value) if value is not None else None
+        self._update_contexts()
+
+    @property
+    def max_points(self) -> int:
+        return self._max_points
+
+    @max_points.setter
+    def max_points(self, value: int) -> None:
+        self._max_points = int(value)
+        self._update_contexts(invalidate=True)
+
+    @property
+    def allow_outside_out(self) -> bool:
+        return self._allow_outside_out
+
+    @allow_outside_out.setter
+    def allow_outside_out(self, value: bool) -> None:
+        self._allow_outside_out = bool(value)
+        self._update_contexts()
+
+    def _update_contexts(self, invalidate: bool = False) -> None:
+        with self._run_lock:
+            plans = [self._plan]
+            if self._snap is not None and self._snap.plan is not self._plan:
+                plans.append(self._snap.plan)
+            for plan in filter(None, plans):
+                for e in plan.entries:
+                    e.ctx.out_dir = self._out_dir
+                    e.ctx.max_points = self._max_points
+                    e.ctx.allow_outside_out = self._allow_outside_out
+            if invalidate and self._plan is not None:
+                # a size guard changes what may succeed: evaluate everything again (cache hits stay)
+                for i in range(len(self._plan.entries)):
+                    self._invalidate(i)
+                for i in range(len(self._plan.entries)):
+                    self._keys[i] = None
+
+    # -- snapshots (caller's thread) ---------------------------------------------------------------
+    def _snapshot(self) -> _Snapshot:
+        g = self.graph
+        with self._snap_lock:
+            s = self._snap
+            if (
+                s is not None
+                and s.topo_version == g.topology_version
+                and s.change_version == g.change_version
+                and s.base_dir == g.base_dir
+            ):
+                return s
+            if s is None:
+                now, dirty = g.change_version, None
+            else:
+                now, dirty = g.changes_since(s.change_version)
+            nodes = g._nodes
+            if s is None or s.topo_version != g.topology_version or s.base_dir != g.base_dir:
+                plan = _Plan(g, self)
+                old = {} if s is None else dict(zip(s.plan.ids, s.params))
+                params = []
+                for nid in plan.ids:
+                    pe = old.get(nid) if (dirty is not None and nid not in dirty) else None
+                    if pe is None:
+                        inst = nodes[nid]
+                        pe = (dict(inst.params), _params_key(inst.params), inst.bypass)
+                    params.append(pe)
+                changed = None
+            else:
+                plan = s.plan
+                params = list(s.params)
+                changed = []
+                for nid in (dirty if dirty is not None else plan.ids):
+                    i = plan.index.get(nid)
+                    inst = nodes.get(nid)
+                    if i is None or inst is None:
+                        continue
+                    params[i] = (dict(inst.params), _params_key(inst.params), inst.bypass)
+                    changed.append(i)
+            self._seq += 1
+            n = _Snapshot()
+            n.seq, n.plan, n.params, n.changed, n.prev = self._seq, plan, params, changed, s
+            n.topo_version, n.change_version, n.base_dir = g.topology_version, now, g.base_dir
+            self._snap = n
+            return n
+
+    # -- worker side ---------------------------------------------------------------------------------
+    def _absorb(self, snap: _Snapshot) -> bool:
+        """Bring the per-node results up to ``snap``; False if ``snap`` is older than what we hold."""
+        if snap.seq <= self._absorbed:
+            return snap.seq == self._absorbed
+        if snap.plan is not self._plan:
+            self._adopt(snap.plan)
+        else:
+            changed: set[int] = set()
+            s = snap
+            full = False
+            while s is not None and s.seq > self._absorbed:
+                if s.changed is None or s.plan is not snap.plan:
+                    full = True
+                    break
+                changed.update(s.changed)
+                s = s.prev
+            if s is None and self._absorbed:
+                full = True
+            if full:
+                for i in range(len(snap.plan.entries)):
+                    self._invalidate(i)
+            else:
+                for i in changed:
+                    self._invalidate(i)
+        self._absorbed = snap.seq
+        snap.prev = None
+        return True
+
+    def _adopt(self, plan: _Plan) -> None:
+        old = self._plan
+        n = len(plan.entries)
+        keys, outs, codes, last, roots = [None] * n, [None] * n, [_STALE] * n, [None] * n, [None] * n
+        if old is not None:
+            for i, nid in enumerate(plan.ids):
+                j = old.index.get(nid)
+                if j is not None:
+                    keys[i], outs[i], last[i] = self._keys[j], self._outs[j], self._last[j]
+        self._plan = plan
+        self._keys, self._outs, self._codes, self._last, self._roots = keys, outs, codes, last, roots
+        self._invalid = set(range(n))
+        self._states = {e.id: _stale(e) for e in plan.entries}
+        self._export_info = {k: v for k, v in self._export_info.items() if k in plan.index}
+
+    def _invalidate(self, i: int) -> None:
+        # invariant: an invalid node's downstream is invalid too, so the walk stops there
+        invalid = self._invalid
+        if i in invalid:
+            return
+        entries = self._plan.entries
+        codes, states = self._codes, self._states
+        stack = [i]
+        while stack:
+            j = stack.pop()
+            if j in invalid:
+                continue
+            invalid.add(j)
+            codes[j] = _STALE
+            e = entries[j]
+            states[e.id] = _stale(e)
+            stack.extend(e.succ)
+
+    def _export_fresh(self, e: _Entry) -> bool:
+        info = self._export_info.get(e.id)
+        if info is None or info[0] != self._out_dir:
+            return False
+        return all(p.exists() for p in info[1])
+
+    def _run(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> dict[str, NodeState]:
+        with self._run_lock:
+            if not self._absorb(snap) or (cancel is not None and cancel.is_set()):
+                self.last_cancelled = True
+                return dict(self._states)
+            return self._evaluate_locked(snap, targets, run_exports, cancel)
+
+    def _evaluate_locked(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> dict[str, NodeState]:
+        plan = snap.plan
+        entries = plan.entries
+        P = snap.params
+        need_t, need_s = plan.needed(targets, run_exports)
+        invalid = self._invalid
+        for i in plan.uncacheable:
+            if i in need_s:
+                self._invalidate(i)
+        if run_exports:
+            for i in plan.exports:
+                if i in need_s and i not in invalid and not self._export_fresh(entries[i]):
+                    self._invalidate(i)
+        if len(invalid) * 4 < len(need_t):
+            todo = sorted(invalid.intersection(need_s))
+        else:
+            todo = [i for i in need_t if i in invalid]
+        events = self.graph.events
+        emit_state = events.has_listeners("node_state")
+        emit_prog = events.has_listeners("progress")
+        if events.has_listeners("evaluation_started"):
+            events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
+        keys, outs, codes, last, roots = self._keys, self._outs, self._codes, self._last, self._roots
+        states = self._states
+        cache = self.cache
+        cget, cput = cache.get, cache.put
+        counts = self.compute_counts
+        is_set = cancel.is_set if cancel is not None else None
+        total = len(todo)
+        done = 0
+        cancelled = False
+        for i in todo:
+            if is_set is not None and is_set():
+                cancelled = True
+                break
+            e = entries[i]
+            pe = P[i]
+            nid = e.id
+            bypass = pe[2]
+            st = None
+            res = None
+            root = None
+            k = None
+            # 1) upstream failures block this node
+            for lk in e.links:
+                c = codes[lk[1]]
+                if c > _WARN:
+                    src = entries[lk[1]]
+                    if c == _STALE:
+                        msg = f"upstream node {src.id!r} was not evaluated"
+                    else:
+                        root = roots[lk[1]]
+                        msg = f"upstream node {root!r} failed"
+                    st = NodeState("blocked", [msg])
+                    code = _BLOCKED
+                    break
+            if st is None and e.static_error is not None and not bypass:
+                st = NodeState("error", [e.static_error])
+                code = _ERR
+                root = nid
+            if st is None:
+                # 2) content key
+                if e.n_links == 1:
+                    k = hash((e.type_key, pe[1], bypass, keys[e.src0]))
+                elif e.n_links == 0:
+                    k = hash((e.type_key, pe[1], bypass))
+                else:
+                    k = hash((e.type_key, pe[1], bypass, tuple([keys[lk[1]] for lk in e.links])))
+                if e.uncacheable:
+                    k = hash((k, next(self._nonce)))
+                if e.reuse and k == keys[i] and last[i] is not None:
+                    prev = last[i]
+                    if prev.status == "ok" or prev.status == "warning":
+                        st = NodeState(prev.status, list(prev.messages), 0.0, True)
+                        code = _OK if prev.status == "ok" else _WARN
+                    else:
+                        st = prev
+                        code = _CODES[prev.status]
+                        root = nid if code == _ERR else roots[i]
+                    res = outs[i]
+                elif e.reuse and not bypass and (hit := cget(k)) is not None:
+                    res, warns = hit
+                    if warns:
+                        st = NodeState("warning", list(warns), 0.0, True)
+                        code = _WARN
+                    else:
+                        st = NodeState("ok", [], 0.0, True)
+                        code = _OK
+                else:
+                    # 3) gather values
+                    values = pe[0].copy()
+                    err = None
+                    for name, si, sp, spec, cast in e.links:
+                        v = outs[si].get(sp, _MISSING)
+                        if v is _MISSING:
+                            st = NodeState(
+                                "blocked",
+                                [f"upstream node {entries[si].id!r} is bypassed and passes no value to output {sp!r}"],
+                            )
+                            code = _BLOCKED
+                            root = entries[si].id
+                            break
+                        if spec is not None:
+                            try:
+                                v = spec.validate(v)
+                            except Exception as exc:
+                                err = f"linked value from {entries[si].id}.{sp}: {exc}"
+                                break
+                        elif cast is not None:
+                            v = cast(v)
+                        values[name] = v
+                    if st is not None:
+                        pass
+                    elif err is not None:
+                        st = NodeState("error", [err])
+                        code = _ERR
+                        root = nid
+                    elif bypass:
+                        for name, default in e.defaults:
+                            values[name] = default
+                        res = {o: values[n] for o, n in e.bypass_map if n is not None and n in values}
+                        st = NodeState("ok", ["bypassed"])
+                        code = _OK
+                    else:
+                        for name, default in e.defaults:
+                            values[name] = default
+                        ctx = e.ctx
+                        ctx._cancel = cancel
+                        if ctx.warnings:
+                            ctx.warnings = []
+                        if ctx.written:
+                            ctx.written = []
+                        t0 = _perf()
+                        try:
+                            res = e.obj.compute(ctx, **values)
+                        except Cancelled:
+                            cancelled = True
+                            break
+                        except NodeError as exc:
+                            err = str(exc) or type(exc).__name__
+                        except Exception as exc:
+                            err = f"{type(exc).__name__}: {exc}"
+                            log.debug("node %s (%s) raised", nid, e.type_id, exc_info=True)
+                        dt = _perf() - t0
+                        self.compute_count += 1
+                        counts[nid] += 1
+                        if err is None:
+                            if type(res) is not dict or len(res) != e.n_out:
+                                err = _bad_result(res, e.out_names)
+                            else:
+                                for o in e.out_names:
+                                    if o not in res:
+                                        err = _bad_result(res, e.out_names)
+                                        break
+                        if err is not None:
+                            st = NodeState("error", [err], dt)
+                            code = _ERR
+                            root = nid
+                            res = None
+                        else:
+                            if ctx.warnings:
+                                st = NodeState("warning", list(ctx.warnings), dt)
+                                code = _WARN
+                            else:
+                                st = NodeState("ok", [], dt)
+                                code = _OK
+                            if e.reuse:
+                                cput(k, (res, tuple(ctx.warnings)), sizeof(res))
+                            elif e.is_export:
+                                self._export_info[nid] = (self._out_dir, tuple(ctx.written))
+            if code > _WARN:
+                res = None
+                if k is None or code == _BLOCKED:
+                    k = None
+            keys[i] = k
+            outs[i] = res
+            codes[i] = code
+            last[i] = st
+            roots[i] = root
+            states[nid] = st
+            invalid.discard(i)
+            done += 1
+            if emit_state:
+                events.emit("node_state", node_id=nid, state=st)
+            if emit_prog:
+                events.emit("progress", done=done, total=total, node_id=nid)
+        self.last_cancelled = cancelled
+        result = dict(states)
+        if events.has_listeners("evaluation_finished"):
+            events.emit("evaluation_finished", states=result)
+        return result
+
+    # -- public API ------------------------------------------------------------------------------------
+    def evaluate(
+        self,
+        targets: Iterable[str] | None = None,
+        *,
+        run_exports: bool | None = None,
+        cancel_event: threading.Event | None = None,
+    ) -> dict[str, NodeState]:
+        """Evaluate ``targets`` (node ids; None = every node) and return every node's state.
+
+        Only the targets' ancestors are computed, and of those only the ones
+        changed since the last evaluation. Exports run only when
+        ``run_exports`` is True. Supersedes a running :meth:`submit`.
+        """
+        targets = _norm_targets(targets)
+        snap = self._snapshot()
+        own = self._new_request()
+        cancel = _AnyEvent(own, cancel_event) if cancel_event is not None else own
+        return self._run(snap, targets, bool(run_exports), cancel)
+
+    def submit(
+        self,
+        targets: Iterable[str] | None = None,
+        *,
+        run_exports: bool | None = None,
+        cancel_event: threading.Event | None = None,
+    ) -> Future:
+        """Evaluate on the worker thread; returns a Future of the states dict.
+
+        The graph is read now (a snapshot); a later submit or evaluate cancels
+        this request (a queued one never starts; a running one stops between
+        nodes and gives the states so far, the rest ``stale``).
+        """
+        targets = _norm_targets(targets)
+        snap = self._snapshot()
+        own = self._new_request()
+        cancel = _AnyEvent(own, cancel_event) if cancel_event is not None else own
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hyparflow-eval")
+        fut = self._executor.submit(self._run, snap, targets, bool(run_exports), cancel)
+        with self._req_lock:
+            self._req_future = fut
+        return fut
+
+    def _new_request(self) -> threading.Event:
+        ev = threading.Event()
+        with self._req_lock:
+            old, oldf = self._req_cancel, self._req_future
+            self._req_cancel, self._req_future = ev, None
+        if old is not None:
+            old.set()
+        if oldf is not None:
+            oldf.cancel()
+        return ev
+
+    def cancel(self) -> None:
+        """Cancel the running or queued request, if any."""
+        with self._req_lock:
+            ev, fut = self._req_cancel, self._req_future
+        if ev is not None:
+            ev.set()
+        if fut is not None:
+            fut.cancel()
+
+    def prepare(self) -> None:
+        """Take a snapshot of the graph and plan it now (otherwise done by the next evaluation)."""
+        snap = self._snapshot()
+        with self._run_lock:
+            self._absorb(snap)
+
+    def _refresh(self) -> None:
+        snap = self._snapshot()
+        if self._run_lock.acquire(blocking=False):
+            try:
+                self._absorb(snap)
+            finally:
+                self._run_lock.release()
+
+    def state(self, node_id: str) -> NodeState:
+        """The node's state: ``stale`` before its first evaluation and after an upstream change."""
+        self._refresh()
+        try:
+            return self._states[node_id]
+        except KeyError:
+            raise KeyError(f"no node {node_id!r}") from None
+
+    def states(self) -> dict[str, NodeState]:
+        """Every node's current state."""
+        self._refresh()
+        return dict(self._states)
+
+    def values(self, node_id: str) -> dict[str, Any]:
+        """The outputs of ``node_id`` from its last successful evaluation (may be stale: see :meth:`state`)."""
+        plan = self._plan
+        i = plan.index.get(node_id) if plan is not None else None
+        res = self._outs[i] if i is not None else None
+        if res is None:
+            raise KeyError(f"node {node_id!r} has no values (not evaluated, or it failed)")
+        return dict(res)
+
+    def value(self, node_id: str, port: str) -> Any:
+        """One output value of ``node_id`` from its last successful evaluation."""
+        vals = self.values(node_id)
+        try:
+            return vals[port]
+        except KeyError:
+            raise KeyError(f"node {node_id!r} has no output {port!r}; outputs: {list(vals)}") from None
+
+    def close(self) -> None:
+        """Cancel requests and stop the worker thread."""
+        self.cancel()
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _norm_targets(targets):
+    if targets is None:
+        return None
+    if isinstance(targets, str):
+        return (targets,)
+    return tuple(dict.fromkeys(targets))
+
+
+def _bad_result(res, out_names) -> str:
+    if not isinstance(res, dict):
+        return f"compute returned {type(res).__name__}, expected a dict of outputs {list(out_names)}"
+    missing = [o for o in out_names if o not in res]
+    if missing:
+        return f"compute returned no value for output {missing[0]!r} (outputs: {list(out_names)})"
+    extra = [o for o in res if o not in out_names]
+    return f"compute returned unknown output {extra[0]!r} (outputs: {list(out_names)})"
