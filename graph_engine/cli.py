@@ -1,0 +1,500 @@
+"""The ``hyparflow`` command line: run, inspect and sweep graph files, list node types, open the studio.
+
+A thin shell over the engine (``fileformat``, ``Evaluator``, ``sweep``). It
+never shows a traceback: every failure is one clear line on stderr (an invalid
+graph file lists each problem) and an exit code —
+
+====  ==========================================================
+0     every node ok (or warning); every sweep variant ok
+1     a node failed (``run``), a variant failed (``sweep``)
+2     the graph file is invalid, or the command line is wrong
+====  ==========================================================
+
+Extra node packs: ``HYPARFLOW_EXTRA_NODES=module:function[,...]`` (see FORMAT.md).
+
+Examples
+--------
+>>> main(["--version"])  # doctest: +ELLIPSIS
+hyparflow ...
+0
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+__all__ = ["main", "build_parser", "CliError", "EXIT_OK", "EXIT_FAILED", "EXIT_INVALID"]
+
+log = logging.getLogger(__name__)
+
+EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
+GUI_MISSING = "the desktop app needs the gui extra: pip install 'hyparflow[gui]'"
+
+
+class CliError(Exception):
+    """A failure to report as one line (``code``: the exit code)."""
+
+    def __init__(self, message: str, code: int = EXIT_INVALID):
+        super().__init__(message)
+        self.code = code
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line instead of usage + error
+        raise CliError(f"{message} (see {self.prog} --help)", EXIT_INVALID)
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("hyparflow")
+    except Exception:  # pragma: no cover - not installed
+        return "unknown"
+
+
+def _count(text: str) -> int:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not math.isfinite(v) or not v.is_integer() or v < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return int(v)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``hyparflow`` (subcommands run, nodes, inspect, sweep, studio)."""
+    p = _Parser(prog="hyparflow", description="Parametric node graphs for smooth surfaces from hypar patches.")
+    p.add_argument("--version", action="version", version=f"hyparflow {_version()}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    def limits(sp):
+        sp.add_argument("--allow-outside-out", action="store_true",
+                        help="let export paths in the graph leave the output folder (absolute or ../ paths)")
+        sp.add_argument("--max-points", type=_count, default=20_000_000, metavar="N",
+                        help="refuse node outputs with more points than N (default 2e7)")
+
+    r = sub.add_parser("run", help="evaluate a graph and write its exports")
+    r.add_argument("graph", metavar="GRAPH", help="graph file (.json)")
+    r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a graph input or node.param (VALUE as JSON, else text); repeatable")
+    r.add_argument("--out", default="out", metavar="DIR", help="output folder for exports (default ./out)")
+    r.add_argument("--json", action="store_true", help="print a JSON report instead of one line per node")
+    limits(r)
+    r.set_defaults(func=cmd_run)
+
+    n = sub.add_parser("nodes", help="list the node types with their ports and params")
+    n.add_argument("--json", action="store_true", help="print the catalogue as JSON")
+    n.set_defaults(func=cmd_nodes)
+
+    i = sub.add_parser("inspect", help="show a graph's inputs, outputs, nodes, links and exports")
+    i.add_argument("graph", metavar="GRAPH")
+    i.add_argument("--json", action="store_true", help="print as JSON")
+    i.set_defaults(func=cmd_inspect)
+
+    s = sub.add_parser("sweep", help="evaluate a graph over ranges of its inputs; write sweep.csv")
+    s.add_argument("graph", metavar="GRAPH")
+    s.add_argument("--vary", action="append", default=[], required=True, metavar="NAME=START:STOP:COUNT",
+                   help="an input or node.param over COUNT values from START to STOP inclusive; repeatable")
+    s.add_argument("--zip", action="store_true", help="pair the --vary ranges instead of the full grid")
+    s.add_argument("--metric", action="append", default=[], metavar="NAME",
+                   help="a scalar graph output or node.output to record (default: every graph output)")
+    s.add_argument("--scheduler", default="inprocess", metavar="WHERE",
+                   help="inprocess (default), processes, dask (local cluster) or tcp://HOST:PORT")
+    s.add_argument("--workers", type=_count, default=None, metavar="N", help="worker processes (default: CPUs)")
+    s.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
+    s.add_argument("--exports", action="store_true", help="write each variant's exports to DIR/variant-NNNN/")
+    limits(s)
+    s.set_defaults(func=cmd_sweep)
+
+    st = sub.add_parser("studio", help="open the desktop editor")
+    st.add_argument("graph", nargs="?", metavar="GRAPH")
+    st.add_argument("--screenshot", metavar="FILE.png", help="render the window to FILE.png and quit")
+    st.set_defaults(func=cmd_studio)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (never raises, never prints a traceback)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as e:  # --help, --version
+            return int(e.code or 0) if not isinstance(e.code, str) else EXIT_INVALID
+        return int(args.func(args) or 0)
+    except CliError as e:
+        _err(f"hyparflow: error: {e}")
+        return e.code
+    except KeyboardInterrupt:
+        _err("hyparflow: interrupted")
+        return 130
+    except BrokenPipeError:  # e.g. `hyparflow nodes | head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:  # pragma: no cover
+            pass
+        return EXIT_OK
+    except Exception as e:
+        from .fileformat import GraphFileError
+
+        if isinstance(e, GraphFileError):
+            _err(f"hyparflow: error: {e}")
+            return EXIT_INVALID
+        log.debug("unexpected error", exc_info=True)
+        _err(f"hyparflow: internal error: {type(e).__name__}: {e}")
+        return EXIT_FAILED
+
+
+# -- helpers -------------------------------------------------------------------------------
+def _err(text: str) -> None:
+    stream = sys.stderr
+    enc = getattr(stream, "encoding", None) or "utf-8"
+    stream.write(text.encode(enc, "backslashreplace").decode(enc, "replace") + "\n")
+    stream.flush()
+
+
+def _out(text: str = "") -> None:
+    stream = sys.stdout
+    enc = getattr(stream, "encoding", None) or "utf-8"
+    stream.write(text.encode(enc, "backslashreplace").decode(enc, "replace") + "\n")
+
+
+def _registry():
+    from .sweep import SweepError, configured_registry
+
+    try:
+        return configured_registry()
+    except SweepError as e:
+        raise CliError(str(e)) from None
+
+
+def _read(path: str) -> bytes:
+    from .fileformat import MAX_FILE_BYTES
+
+    try:
+        with open(path, "rb") as f:
+            return f.read(MAX_FILE_BYTES + 1)
+    except OSError as e:
+        raise CliError(f"cannot read the graph file {path!r}: {e.strerror or e}") from None
+
+
+def _load(path: str):
+    from .fileformat import loads
+
+    data = _read(path)
+    return loads(data, base_dir=Path(path).resolve().parent, registry=_registry(), source=path), data
+
+
+def _parse_sets(items: Sequence[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise CliError(f"--set {item!r}: expected NAME=VALUE")
+        try:
+            value = json.loads(text)
+        except (ValueError, RecursionError):
+            value = text
+        out[name] = value
+    return out
+
+
+def _apply_sets(graph, sets: dict[str, Any]) -> None:
+    from .node import ParamError
+    from .sweep import SweepError, resolve_input
+
+    for name, value in sets.items():
+        try:
+            nid, param = resolve_input(graph, name)
+            graph.set_param(nid, param, value)
+        except (SweepError, ParamError) as e:
+            raise CliError(f"--set {name}: {e}") from None
+
+
+def _jsonable(value: Any) -> Any:
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value if not (isinstance(value, float) and not math.isfinite(value)) else str(value)
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if hasattr(value, "tolist"):
+        return _jsonable(value.tolist())
+    return repr(value)
+
+
+# -- run ---------------------------------------------------------------------------------------
+def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
+    if not folder.is_dir():
+        return {}
+    out = {}
+    for p in folder.rglob("*"):
+        try:
+            if p.is_file():
+                st = p.stat()
+                out[str(p)] = (st.st_mtime_ns, st.st_size)
+        except OSError:  # pragma: no cover
+            pass
+    return out
+
+
+def cmd_run(args) -> int:
+    from .evaluate import Evaluator
+    from .progress import ProgressBar
+    from .sweep import scalar_value
+
+    graph, _ = _load(args.graph)
+    _apply_sets(graph, _parse_sets(args.set))
+    out_dir = Path(args.out)
+    targets = list(dict.fromkeys(graph.export_nodes() + [s.split(".", 1)[0] for s in graph.outputs.values()]))
+    ev = Evaluator(graph, out_dir=out_dir, max_points=args.max_points, allow_outside_out=args.allow_outside_out)
+    before = _snapshot(out_dir.resolve())
+    t0 = time.perf_counter()
+    bar = ProgressBar()
+    detach = bar.attach(graph.events)
+    try:
+        states = ev.evaluate(targets or None, run_exports=True)
+    finally:
+        detach()
+        bar.close()
+    wall = time.perf_counter() - t0
+    files = _files_written(out_dir.resolve(), before)
+    order = [n for n in graph.evaluation_order(targets or None) if n in states]
+    states = {n: states[n] for n in order}  # the nodes this run needed
+    failed = [nid for nid, st in states.items() if st.status in ("error", "blocked", "stale")]
+    code = EXIT_FAILED if failed else EXIT_OK
+    outputs, non_scalar = {}, {}
+    for name, source in graph.outputs.items():
+        nid, port = source.split(".", 1)
+        st = states.get(nid)
+        if st is None or st.status not in ("ok", "warning"):
+            outputs[name] = None
+            continue
+        try:
+            outputs[name] = scalar_value(ev.value(nid, port))
+        except (TypeError, KeyError) as e:
+            non_scalar[name] = str(e)
+    if args.json:
+        report = {
+            "graph": args.graph,
+            "ok": not failed,
+            "exit_code": code,
+            "time": wall,
+            "out_dir": str(out_dir.resolve()),
+            "nodes": {
+                nid: {
+                    "type": graph.node(nid).type_id,
+                    "state": states[nid].status,
+                    "time": states[nid].time,
+                    "cached": bool(getattr(states[nid], "cached", False)),
+                    "messages": list(states[nid].messages),
+                }
+                for nid in order
+            },
+            "outputs": _jsonable(outputs),
+            "non_scalar_outputs": non_scalar,
+            "files": files,
+        }
+        _out(json.dumps(report, indent=2, sort_keys=True, ensure_ascii=False))
+        return code
+    width = max((len(n) for n in order), default=4)
+    for nid in order:
+        st = states[nid]
+        type_id = graph.node(nid).type_id
+        cached = "  (cached)" if getattr(st, "cached", False) else ""
+        _out(f"{st.status:<8} {st.time:8.3f}s  {nid:<{width}}  {type_id}{cached}")
+        for m in st.messages:
+            _out(f"{'':8} {'':9}  {nid} ({type_id}): {m}")
+    for name, value in outputs.items():
+        if value is not None:
+            _out(f"output   {name} = {value!r}")
+    for f in files:
+        _out(f"wrote    {f}")
+    counts = {}
+    for st in states.values():
+        counts[st.status] = counts.get(st.status, 0) + 1
+    summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+    _out(f"{len(states)} nodes ({summary}) in {wall:.3f}s")
+    return code
+
+
+def _files_written(out_dir: Path, before: dict) -> list[str]:
+    """Files under ``out_dir`` created or changed since the ``before`` snapshot."""
+    after = _snapshot(out_dir)
+    return sorted(p for p, sig in after.items() if before.get(p) != sig)
+
+
+# -- nodes -----------------------------------------------------------------------------------
+def _catalogue(registry) -> list[dict]:
+    out = []
+    for cls in registry.types():
+        out.append({
+            "type_id": cls.type_id,
+            "version": cls.version,
+            "title": cls.title,
+            "category": cls.category,
+            "doc": cls.doc(),
+            "is_export": bool(cls.is_export),
+            "inputs": [{"name": i.name, "type": i.type.name, "optional": i.optional,
+                        "default": _jsonable(i.default), "doc": i.doc} for i in cls.inputs],
+            "params": [{"name": p.name, "kind": p.kind, "default": _jsonable(p.default), "min": p.min,
+                        "max": p.max, "step": p.step, "choices": _jsonable(list(p.choices)), "unit": p.unit,
+                        "doc": p.doc} for p in cls.params],
+            "outputs": [{"name": o.name, "type": o.type.name, "doc": o.doc} for o in cls.outputs],
+        })
+    return out
+
+
+def cmd_nodes(args) -> int:
+    registry = _registry()
+    cat = _catalogue(registry)
+    if args.json:
+        _out(json.dumps({"nodes": cat, "load_errors": list(getattr(registry, "load_errors", []))},
+                        indent=2, sort_keys=True, ensure_ascii=False))
+        return EXIT_OK
+    for err in getattr(registry, "load_errors", []):
+        _err(f"hyparflow: warning: {err}")
+    for entry in cat:
+        first = entry["doc"].splitlines()[0] if entry["doc"] else ""
+        export = "  [export]" if entry["is_export"] else ""
+        _out(f"{entry['type_id']}  v{entry['version']}  {entry['title']}{export}")
+        if first:
+            _out(f"    {first}")
+        for i in entry["inputs"]:
+            opt = f", optional, default {i['default']!r}" if i["optional"] else ""
+            _out(f"    in     {i['name']}: {i['type']}{opt}" + (f" — {i['doc']}" if i["doc"] else ""))
+        for p in entry["params"]:
+            rng = ""
+            if p["min"] is not None or p["max"] is not None:
+                lo = "" if p["min"] is None else p["min"]
+                hi = "" if p["max"] is None else p["max"]
+                rng = f" [{lo}, {hi}]"
+            choices = f" {p['choices']}" if p["choices"] else ""
+            unit = f" {p['unit']}" if p["unit"] else ""
+            _out(f"    param  {p['name']}: {p['kind']} = {p['default']!r}{rng}{choices}{unit}"
+                 + (f" — {p['doc']}" if p["doc"] else ""))
+        for o in entry["outputs"]:
+            _out(f"    out    {o['name']}: {o['type']}" + (f" — {o['doc']}" if o["doc"] else ""))
+    _out(f"{len(cat)} node types")
+    return EXIT_OK
+
+
+# -- inspect ---------------------------------------------------------------------------------
+def _describe(graph, path: str) -> dict:
+    def param_value(target):
+        nid, p = target.split(".", 1)
+        return graph.node(nid).params.get(p)
+
+    return {
+        "graph": path,
+        "meta": dict(graph.meta),
+        "inputs": {name: {"target": t, "value": _jsonable(param_value(t)),
+                          "kind": graph.param_spec(*t.split(".", 1)).kind} for name, t in graph.inputs.items()},
+        "outputs": {name: {"source": s, "type": graph.output_ports(s.split(".", 1)[0])[s.split(".", 1)[1]].name}
+                    for name, s in graph.outputs.items()},
+        "nodes": [{"id": nid, "type": graph.node(nid).type_id, "params": _jsonable(graph.node(nid).params),
+                   "bypass": graph.node(nid).bypass, "error": graph.signature(nid).error}
+                  for nid in graph.node_ids()],
+        "links": [{"from": lk.src, "to": lk.dst} for lk in graph.links()],
+        "exports": [{"id": nid, "type": graph.node(nid).type_id,
+                     "path": graph.node(nid).params.get("path")} for nid in graph.export_nodes()],
+    }
+
+
+def cmd_inspect(args) -> int:
+    graph, _ = _load(args.graph)
+    info = _describe(graph, args.graph)
+    if args.json:
+        _out(json.dumps(info, indent=2, sort_keys=True, ensure_ascii=False))
+        return EXIT_OK
+    title = info["meta"].get("title") or "(untitled)"
+    _out(f"{args.graph}: {title}")
+    if info["meta"].get("description"):
+        _out(f"  {info['meta']['description']}")
+    _out(f"inputs ({len(info['inputs'])}):")
+    for name, d in info["inputs"].items():
+        _out(f"  {name} = {d['value']!r}  ({d['target']}, {d['kind']})")
+    _out(f"outputs ({len(info['outputs'])}):")
+    for name, d in info["outputs"].items():
+        _out(f"  {name} <- {d['source']}  ({d['type']})")
+    _out(f"nodes ({len(info['nodes'])}):")
+    for d in info["nodes"]:
+        params = ", ".join(f"{k}={v!r}" for k, v in d["params"].items())
+        flags = "  [bypass]" if d["bypass"] else ""
+        _out(f"  {d['id']}  {d['type']}{flags}" + (f"  {params}" if params else ""))
+        if d["error"]:
+            _out(f"    error: {d['error']}")
+    _out(f"links ({len(info['links'])}):")
+    for d in info["links"]:
+        _out(f"  {d['from']} -> {d['to']}")
+    _out(f"exports ({len(info['exports'])}):")
+    for d in info["exports"]:
+        _out(f"  {d['id']}  {d['type']}" + (f"  -> {d['path']}" if d["path"] else ""))
+    return EXIT_OK
+
+
+# -- sweep ---------------------------------------------------------------------------------------
+def cmd_sweep(args) -> int:
+    from .progress import ProgressBar
+    from .sweep import SweepError, sweep
+
+    graph, data = _load(args.graph)  # invalid files stop here with exit 2
+    out_dir = Path(args.out)
+    bar = ProgressBar()
+    t0 = time.perf_counter()
+    try:
+        rows = sweep(
+            data,
+            args.vary,
+            zip=args.zip,
+            metrics=args.metric,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            out_dir=out_dir,
+            exports=args.exports,
+            base_dir=Path(args.graph).resolve().parent,
+            max_points=args.max_points,
+            allow_outside_out=args.allow_outside_out,
+            progress=lambda done, total: bar.update(done, total, "variants"),
+        )
+    except SweepError as e:
+        raise CliError(str(e)) from None
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t0
+    counts: dict[str, int] = {}
+    for row in rows:
+        counts[row["state"]] = counts.get(row["state"], 0) + 1
+    failed = [row for row in rows if row["state"] == "error"]
+    for row in failed[:10]:
+        _out(f"variant {row['variant']:04d}: error: {row['error']}")
+    if len(failed) > 10:
+        _out(f"... and {len(failed) - 10} more failed variants (see sweep.csv)")
+    summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+    _out(f"{len(rows)} variants ({summary}) in {wall:.2f}s -> {out_dir / 'sweep.csv'}")
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+# -- studio ------------------------------------------------------------------------------------
+def cmd_studio(args) -> int:
+    argv = ([args.graph] if args.graph else []) + (["--screenshot", args.screenshot] if args.screenshot else [])
+    try:
+        app = importlib.import_module("gui.app")
+    except ImportError as e:
+        log.debug("gui import failed: %s", e)
+        raise CliError(GUI_MISSING, EXIT_INVALID) from None
+    rc = app.main(argv)
+    return int(rc or 0)
