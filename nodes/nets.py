@@ -147,8 +147,8 @@ class PointGrid(Node):
     """A quad net from an explicit list of points in row-major order (M rows of N points).
 
     For nets designed elsewhere (e.g. read from a spreadsheet) that should be
-    analysed (``analyze.smoothness``) or turned into co-normals
-    (``transform.conormals``).
+    checked against Theorem 2 (``analyze.smoothness``) or turned into
+    co-normals (``transform.conormals``, eqs. 1 and 3).
     """
 
     type_id = "net.points"
