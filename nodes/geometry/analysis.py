@@ -69,6 +69,20 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
+def _sdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot product of component-first (3, ...) arrays."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _scross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of component-first (3, ...) arrays."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a[1] * b[2], a[2] * b[1], out=out[0])
+    np.subtract(a[2] * b[0], a[0] * b[2], out=out[1])
+    np.subtract(a[0] * b[1], a[1] * b[0], out=out[2])
+    return out
+
+
 def _norm(a: np.ndarray) -> np.ndarray:
     return np.sqrt(_dot(a, a))
 
@@ -107,51 +121,46 @@ def _star_rows(f: np.ndarray, i0: int, i1: int) -> np.ndarray:
     """Star planarity defect of vertex rows i0..i1-1 (edges already checked)."""
     M, N = f.shape[:2]
     lo, hi = max(i0 - 1, 0), min(i1 + 1, M)
-    g = f[lo:hi]
+    g = np.ascontiguousarray(np.moveaxis(f[lo:hi], -1, 0))  # (3, rows, N), components first
     r0 = i0 - lo  # row of g that is vertex row i0
     R = i1 - i0
-    u1 = _unit(g[1:] - g[:-1])  # (hi-lo-1, N, 3)
-    u2 = _unit(f[i0:i1, 1:] - f[i0:i1, :-1])  # (R, N-1, 3)
+    e1 = g[:, 1:] - g[:, :-1]
+    u1 = e1 / np.sqrt(_sdot(e1, e1))
+    e2 = g[:, r0 : r0 + R, 1:] - g[:, r0 : r0 + R, :-1]
+    u2 = e2 / np.sqrt(_sdot(e2, e2))
     # outgoing unit edges a (to i+1), b (to j+1), c (to i-1), d (to j-1); zero where absent
-    A = np.zeros((R, N, 3))
-    C = np.zeros((R, N, 3))
-    for k in range(R):
-        gi = r0 + k
-        if gi < u1.shape[0]:
-            A[k] = u1[gi]
-        if gi - 1 >= 0:
-            C[k] = -u1[gi - 1]
-    B = np.zeros((R, N, 3))
-    D = np.zeros((R, N, 3))
-    B[:, :-1] = u2
-    D[:, 1:] = -u2
-    m = _cross(A, B) + _cross(B, C) + _cross(C, D) + _cross(D, A)
-    mn = _norm(m)
-    nedges = (
-        (np.arange(i0, i1) < M - 1)[:, None].astype(int)
-        + (np.arange(i0, i1) > 0)[:, None]
-        + (np.arange(N) < N - 1)[None, :]
-        + (np.arange(N) > 0)[None, :]
-    )
+    A = np.zeros((3, R, N))
+    C = np.zeros((3, R, N))
+    ka = min(R, u1.shape[1] - r0)  # vertex rows that have an edge to i+1
+    A[:, :ka] = u1[:, r0 : r0 + ka]
+    kc = 1 if r0 == 0 else 0  # the first row of the net has no edge to i-1
+    C[:, kc:] = -u1[:, r0 - 1 + kc : r0 - 1 + R]
+    B = np.zeros((3, R, N))
+    D = np.zeros((3, R, N))
+    B[:, :, :-1] = u2
+    D[:, :, 1:] = -u2
+    m = _scross(A, B) + _scross(B, C) + _scross(C, D) + _scross(D, A)
+    mn = np.sqrt(_sdot(m, m))
+    rows = np.arange(i0, i1)[:, None]
+    cols = np.arange(N)[None, :]
+    nedges = (rows < M - 1).astype(int) + (rows > 0) + (cols < N - 1) + (cols > 0)
     bad = (mn < 1e-12) & (nedges > 2)
     if bad.any():
         i, j = (int(k) for k in np.argwhere(bad)[0])
         raise DegenerateError(f"net: vertex star at index (i, j) = ({i + i0}, {j}) has collinear edges")
     mn[mn == 0] = 1.0
-    m /= mn[..., None]
-    # an in-plane unit vector t1 from the first present edge, t2 = m x t1
-    E0 = np.where((nedges > 0)[..., None] & (np.abs(A).sum(-1) > 0)[..., None], A, -C)
-    t1 = E0 - _dot(E0, m)[..., None] * m
-    t1 /= np.maximum(_norm(t1), 1e-300)[..., None]
-    t2 = _cross(m, t1)
+    m /= mn
+    # an in-plane unit vector t1 from the edge to i+1 (to i-1 on the last row), t2 = m x t1
+    E0 = np.where((rows < M - 1)[None], A, -C)
+    t1 = E0 - _sdot(E0, m) * m
+    t1 /= np.maximum(np.sqrt(_sdot(t1, t1)), 1e-300)
+    t2 = _scross(m, t1)
     # least squares: min over w = m + x1 t1 + x2 t2 of sum <e_k, w>^2 / |w|^2
     Spp = Spq = Sqq = Spr = Sqr = 0.0
-    ps, qs, rs = [], [], []
+    pqr = []
     for E in (A, B, C, D):
-        p, q, r = _dot(E, t1), _dot(E, t2), _dot(E, m)
-        ps.append(p)
-        qs.append(q)
-        rs.append(r)
+        p, q, r = _sdot(E, t1), _sdot(E, t2), _sdot(E, m)
+        pqr.append((p, q, r))
         Spp = Spp + p * p
         Spq = Spq + p * q
         Sqq = Sqq + q * q
@@ -162,7 +171,7 @@ def _star_rows(f: np.ndarray, i0: int, i1: int) -> np.ndarray:
     x1 = -(Sqq * Spr - Spq * Sqr) / det
     x2 = -(Spp * Sqr - Spq * Spr) / det
     Q = 0.0
-    for p, q, r in zip(ps, qs, rs):
+    for p, q, r in pqr:
         res = r + x1 * p + x2 * q
         Q = Q + res * res
     out = np.sqrt(Q / (1.0 + x1 * x1 + x2 * x2))
@@ -279,21 +288,31 @@ def _c1_family(f: np.ndarray, samples: int) -> np.ndarray:
     ts = np.linspace(0.0, 1.0, samples) if samples > 1 else np.array([0.5])
     for i0 in range(1, M - 1, _CHUNK):
         i1 = min(i0 + _CHUNK, M - 1)
-        g = f[i0 - 1 : i1 + 1]
-        E1 = g[1:] - g[:-1]  # (R+1, N, 3) edges along i
-        e = g[1:-1, 1:] - g[1:-1, :-1]  # (R, N-1, 3) the shared edges
-        ee = _dot(e, e)
-        lo0, lo1 = E1[:-1, :-1], E1[:-1, 1:]  # patch P_{i-1,j}: x_s at s = 1
-        hi0, hi1 = E1[1:, :-1], E1[1:, 1:]  # patch P_{i,j}:   x_s at s = 0
-        best = np.zeros(e.shape[:2])
+        # components first (3, rows, N): contiguous planes make the arithmetic fast
+        g = np.ascontiguousarray(np.moveaxis(f[i0 - 1 : i1 + 1], -1, 0))
+        E1 = g[:, 1:] - g[:, :-1]  # (3, R+1, N) edges along i
+        e = g[:, 1:-1, 1:] - g[:, 1:-1, :-1]  # (3, R, N-1) the shared edges
+        ee = _sdot(e, e)
+        lo0, lo1 = E1[:, :-1, :-1], E1[:, :-1, 1:]  # patch P_{i-1,j}: x_s at s = 1
+        hi0, hi1 = E1[:, 1:, :-1], E1[:, 1:, 1:]  # patch P_{i,j}:   x_s at s = 0
+        L = np.sqrt(_sdot(E1, E1))
+        nA0, nA1, nB0, nB1 = L[:-1, :-1], L[:-1, 1:], L[1:, :-1], L[1:, 1:]
+        # A(t) = A0 + t dA, B(t) = B0 + t dB: every quantity below is a polynomial in t
+        A0, B0 = lo0, hi0
+        dA, dB = lo1 - lo0, hi1 - hi0
+        w0, w1 = _scross(e, B0), _scross(e, dB)
+        c0, c1, c2 = _sdot(A0, w0), _sdot(dA, w0) + _sdot(A0, w1), _sdot(dA, w1)  # det(A, e, B)
+        p0, p1, p2 = _sdot(A0, B0), _sdot(dA, B0) + _sdot(A0, dB), _sdot(dA, dB)  # <A, B>
+        a0, a1 = _sdot(A0, e), _sdot(dA, e)  # <A, e>
+        b0, b1 = _sdot(B0, e), _sdot(dB, e)  # <B, e>
+        le = np.sqrt(ee)
+        best = np.zeros(e.shape[1:])
         for t in ts:
-            A = (1.0 - t) * lo0 + t * lo1
-            B = (1.0 - t) * hi0 + t * hi1
             # n_lo = A x e, n_hi = B x e; |n_lo x n_hi| = |det(A, e, B)| |e|
-            num = np.abs(_dot(A, _cross(e, B))) * np.sqrt(ee)
-            den = _dot(A, B) * ee - _dot(A, e) * _dot(B, e)
+            num = np.abs(c0 + t * (c1 + t * c2)) * le
+            den = (p0 + t * (p1 + t * p2)) * ee - (a0 + t * a1) * (b0 + t * b1)
             hyp = np.hypot(num, den)  # = |n_lo| |n_hi|
-            scale = _norm(A) * _norm(B) * ee
+            scale = ((1.0 - t) * nA0 + t * nA1) * ((1.0 - t) * nB0 + t * nB1) * ee
             bad = hyp <= 1e-14 * scale
             if bad.any():
                 i, j = (int(k) for k in np.argwhere(bad)[0])
