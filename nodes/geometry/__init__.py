@@ -1,0 +1,94 @@
+"""The geometry kernel: smooth surfaces from bilinear patches (discrete affine minimal nets).
+
+Pure numpy.  Nets are (M, N, 3) float arrays, polylines (K, 3); see
+:mod:`nodes.geometry.types`.  Typical use::
+
+    from nodes import geometry as g
+    n = g.thomsen_type1(0.6)               # translational co-normal net (eq. 6)
+    f = g.lelievre(n)                      # affine minimal net (eq. 5)
+    g.smoothness(f)                        # planar stars, conoidal strips, C1 angle
+    V, T, N = g.bilinear_mesh(f, k=4)      # the hypar patchwork as triangles
+"""
+from .errors import (
+    DegenerateError,
+    GeometryError,
+    NonFiniteError,
+    RegularityError,
+    ShapeError,
+)
+from .types import AffineMinimalNet, TranslationalNet
+from .lelievre import conormal_determinants, lelievre, lelievre_net, shift_origin, singular_faces
+from .curves import ellipse_arc, hyperbola, line, parabola, polyline, subdivide_4pt
+from .translational import enneper, enneper_surface, thomsen_type1, thomsen_type1_surface, translational_net
+from .analysis import (
+    c1_defect,
+    conoidal_defect,
+    panel_table,
+    patch_area,
+    ruling_angles,
+    smoothness,
+    star_planarity,
+    twist,
+    warp,
+)
+from .affine import (
+    affine_map_to_corners,
+    affine_normals,
+    apply_affine,
+    conormals,
+    fit_corners,
+    gauss_image,
+    patch_axes,
+)
+from .surface import bilinear_mesh, rulings
+
+__all__ = [
+    # errors and types
+    "GeometryError",
+    "ShapeError",
+    "NonFiniteError",
+    "DegenerateError",
+    "RegularityError",
+    "TranslationalNet",
+    "AffineMinimalNet",
+    # Lelievre transform
+    "lelievre",
+    "lelievre_net",
+    "conormal_determinants",
+    "singular_faces",
+    "shift_origin",
+    # curves
+    "line",
+    "ellipse_arc",
+    "hyperbola",
+    "parabola",
+    "polyline",
+    "subdivide_4pt",
+    # translational nets
+    "translational_net",
+    "thomsen_type1",
+    "enneper",
+    "thomsen_type1_surface",
+    "enneper_surface",
+    # certificates and panel measures
+    "star_planarity",
+    "conoidal_defect",
+    "c1_defect",
+    "smoothness",
+    "ruling_angles",
+    "twist",
+    "warp",
+    "patch_area",
+    "panel_table",
+    # affine notions
+    "conormals",
+    "affine_normals",
+    "patch_axes",
+    "gauss_image",
+    "fit_corners",
+    "affine_map_to_corners",
+    "apply_affine",
+    # surface output
+    "bilinear_mesh",
+    "rulings",
+]
