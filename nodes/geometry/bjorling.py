@@ -188,12 +188,12 @@ def bjorling(
 
     Examples
     --------
-    >>> t = np.linspace(0.0, 1.0, 4)
-    >>> f = np.stack([t, 0.3 * t ** 2, 0.1 * t ** 3], axis=1)
-    >>> a = np.array([[0.1 * k, 0.2, 1.0] for k in range(3)])
-    >>> net = bjorling(f, a, first_normal=[0.0, -0.3, 1.0])
+    >>> t = np.linspace(0.0, 1.2, 5)
+    >>> f = np.stack([2 * np.cos(t), 2 * np.sin(t), 0.2 * t], axis=1)
+    >>> n = initial_diagonal_normals(f)
+    >>> net = bjorling(f, initial_axes(n), first_normal=n[0])
     >>> net.shape, bool(np.allclose(np.diagonal(net.points).T, f))
-    ((4, 4), True)
+    ((5, 5), True)
     """
     p = _diagonal("bjorling: diagonal_points", diagonal_points)
     N = p.shape[0]
