@@ -12,8 +12,8 @@ from graph_engine.node import In, NodeError, Out, Param
 from graph_engine.node import Node
 from graph_engine.types import FLOAT, INT
 from nodes.base import input_net, kernel_errors
-from nodes.geometry import affine
-from nodes.geometry import analysis as kernel
+import nodes.geometry.affine as affine
+import nodes.geometry.analysis as kernel
 from nodes.geometry.errors import GeometryError
 from nodes.geometry.types import TranslationalNet
 from nodes.types import FIELD, GLYPHS, NET, TABLE, Field, Glyphs, Table, net_conormals

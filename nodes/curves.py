@@ -12,7 +12,7 @@ import numpy as np
 
 from graph_engine.node import In, Node, Out, Param, ParamError
 from nodes.base import input_polyline, kernel_errors, param_vector
-from nodes.geometry import curves as kernel
+import nodes.geometry.curves as kernel
 from nodes.types import POLYLINE
 
 __all__ = ["Line", "Ellipse", "Hyperbola", "Parabola", "Points", "Subdivide", "Zigzag", "Translate"]

@@ -11,11 +11,14 @@ import numpy as np
 
 from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
 from nodes.base import input_polyline, input_translational, kernel_errors, param_vector
-from nodes.geometry import lelievre as lel
-from nodes.geometry import translational as trans
+from nodes.geometry.lelievre import shift_origin
+import nodes.geometry.translational as trans
 from nodes.types import NET, POLYLINE, TRANSLATIONAL_NET
 
 __all__ = ["Translational", "Thomsen", "Enneper", "Shift", "PointGrid", "Generators"]
+
+
+_COSH_LIMIT = 700.0
 
 
 def _counts(ctx, u_count: int, v_count: int) -> None:
@@ -80,6 +83,9 @@ class Thomsen(Node):
     def compute(self, ctx, *, alpha, u_min, u_max, v_min, v_max, u_count, v_count):
         if not 0.0 < alpha < math.pi / 2:
             raise ParamError(f"param 'alpha': must be strictly between 0 and pi/2 (eq. 6), got {alpha!r}")
+        for name, value in (("v_min", v_min), ("v_max", v_max)):
+            if abs(value) > _COSH_LIMIT:
+                raise ParamError(f"param {name!r}: cosh v overflows beyond |v| = {_COSH_LIMIT:g}, got {value!r}")
         _range("u_min", u_min, "u_max", u_max)
         _range("v_min", v_min, "v_max", v_max)
         _counts(ctx, u_count, v_count)
@@ -109,8 +115,13 @@ class Enneper(Node):
 class Shift(Node):
     """Move the origin of the co-normals: n' = n + v (sec. 3, fig. 8).
 
-    The affine minimal net of n' is f' = f + v x n (up to a translation): the
-    mean, up to scale, of f and the flat net v x n in the plane normal to v.
+    The paper states that the affine minimal net of n' is f' = f + v x n. Checked
+    numerically, that holds along the u polylines only: from eq. 5,
+    f'_i+1,j - f'_ij = (f_i+1,j - f_ij) + v x (u_i+1 - u_i) but
+    f'_i,j+1 - f'_ij = (f_i,j+1 - f_ij) - v x (v_j+1 - v_j), so with n_ij = u_i + v_j
+    the true relation is f' = f + v x (u_i - v_j) up to a translation. The
+    added net v x (u_i - v_j) is still flat, in the plane normal to v, as the
+    paper's fig. 8 shows.
     """
 
     type_id = "net.shift"
@@ -121,7 +132,7 @@ class Shift(Node):
     def compute(self, ctx, *, net, vector):
         n = input_translational("net", net)
         with kernel_errors():
-            return {"net": lel.shift_origin(n, param_vector("vector", vector))}
+            return {"net": shift_origin(n, param_vector("vector", vector))}
 
 
 class Generators(Node):

@@ -10,7 +10,7 @@ import numpy as np
 
 from graph_engine.node import In, Node, Out, Param
 from nodes.base import input_net, kernel_errors
-from nodes.geometry import surface as kernel
+import nodes.geometry.surface as kernel
 from nodes.types import LINES, MESH, NET, Lines, Mesh
 
 __all__ = ["Bilinear", "Rulings", "Polylines"]

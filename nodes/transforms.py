@@ -15,8 +15,8 @@ import numpy as np
 from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
 from nodes.base import input_net, input_translational, kernel_errors, param_vector
 from graph_engine.types import FLOAT
-from nodes.geometry import affine
-from nodes.geometry import lelievre as lel
+import nodes.geometry.affine as affine
+from nodes.geometry.lelievre import lelievre_net, singular_faces
 from nodes.geometry.types import AffineMinimalNet, TranslationalNet
 from nodes.types import AFFINE_MINIMAL_NET, NET, TRANSLATIONAL_NET, net_conormals
 
@@ -43,8 +43,8 @@ class Lelievre(Node):
         M, N = n.shape
         ctx.check_size(M * N, "net")
         with kernel_errors():
-            net = lel.lelievre_net(n, param_vector("origin", origin))
-            bad = lel.singular_faces(n)
+            net = lelievre_net(n, param_vector("origin", origin))
+            bad = singular_faces(n)
         if len(bad):
             faces = ", ".join(f"({int(i)}, {int(j)})" for i, j in bad[:8])
             more = f" and {len(bad) - 8} more" if len(bad) > 8 else ""
