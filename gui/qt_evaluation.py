@@ -1,0 +1,227 @@
+"""Evaluation off the GUI thread, coalescing requests: the latest wins.
+
+:class:`QtEvaluation` holds one engine :class:`~graph_engine.evaluate.Evaluator`
+for the document's graph and runs it with ``Evaluator.submit`` (the engine's
+worker thread; the graph is read into a snapshot on the GUI thread when the
+request starts, so the user may keep editing). At most one evaluation runs
+and at most one waits: requests made while one runs fold into a single
+follow-up that starts when the running one ends and reads the graph as it is
+then. A slider drag of a hundred steps therefore evaluates a handful of times,
+always ending on the last value, and every intermediate result is shown.
+
+The engine's evaluation events (``node_state``, ``progress``) are emitted on the
+worker thread; they reach the GUI thread as queued Qt signals, as does the
+end of the request. :meth:`QtEvaluation.cancel` stops the running evaluation
+between nodes (and inside nodes that check) and drops the waiting request.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+from PySide6.QtCore import QCoreApplication, QElapsedTimer, QEventLoop, QObject, Qt, QThread, Signal, Slot
+
+__all__ = ["QtEvaluation"]
+
+
+class QtEvaluation(QObject):
+    """Runs the engine's Evaluator for a graph without blocking the GUI thread.
+
+    Parameters
+    ----------
+    graph : graph_engine.Graph
+        The document's graph.
+
+    Signals
+    -------
+    started()
+        An evaluation began (also each coalesced follow-up).
+    node_state(str, object)
+        A node's NodeState, as soon as the worker knows it.
+    progress(int, int, str)
+        done, total, node id.
+    finished(object)
+        The states dict of the finished (or cancelled) evaluation; ``values``
+        now answers from it.
+    failed(str)
+        The engine itself raised (node failures are states, not this).
+    busy_changed(bool)
+    """
+
+    started = Signal()
+    node_state = Signal(str, object)
+    progress = Signal(int, int, str)
+    finished = Signal(object)
+    failed = Signal(str)
+    busy_changed = Signal(bool)
+    _state_relay = Signal(int, str, object)
+    _progress_relay = Signal(int, int, int, str)
+    _done_relay = Signal(int, object, float)
+
+    def __init__(self, graph, parent=None, *, out_dir=None):
+        super().__init__(parent)
+        self._state_relay.connect(self._on_state, Qt.QueuedConnection)
+        self._progress_relay.connect(self._on_progress, Qt.QueuedConnection)
+        self._done_relay.connect(self._on_done, Qt.QueuedConnection)
+        self._number = 0
+        self._running: tuple[int, threading.Event, float] | None = None
+        self._pending: dict | None = None
+        self.evaluator = None
+        self.graph = None
+        self._offs = []
+        self.states: dict = {}
+        self.last_time = 0.0
+        self.last_cancelled = False
+        self.evaluations = 0      # evaluations started (coalescing is visible here)
+        self.requests = 0
+        self.out_dir = out_dir
+        self.set_graph(graph)
+
+    # -- document ---------------------------------------------------------------------------------
+    def set_graph(self, graph) -> None:
+        """Evaluate another document's graph (a fresh evaluator and cache)."""
+        from graph_engine.evaluate import Evaluator
+
+        self.cancel()
+        self.wait(30.0)
+        for off in self._offs:
+            off()
+        self.graph = graph
+        self.evaluator = Evaluator(graph, out_dir=self.out_dir)
+        self.states = {}
+        self._offs = [
+            graph.events.connect("node_state", self._relay_state),
+            graph.events.connect("progress", self._relay_progress),
+        ]
+
+    # worker thread -> queued signals
+    def _relay_state(self, node_id, state) -> None:
+        running = self._running
+        self._state_relay.emit(running[0] if running else 0, str(node_id), state)
+
+    def _relay_progress(self, done, total, node_id) -> None:
+        running = self._running
+        self._progress_relay.emit(running[0] if running else 0, int(done), int(total), str(node_id or ""))
+
+    # -- requests ---------------------------------------------------------------------------------
+    def request(self, targets=None, *, run_exports: bool = False) -> None:
+        """Evaluate ``targets`` (None: every node) of the graph as it is when the evaluation starts."""
+        self.requests += 1
+        req = {"targets": None if targets is None else list(targets), "run_exports": bool(run_exports)}
+        if self._running is None:
+            self._start(req)
+        else:
+            if self._pending is not None:
+                req = _merge_requests(self._pending, req)
+            self._pending = req
+
+    def _start(self, req: dict) -> None:
+        was_busy = self._running is not None
+        self._number += 1
+        number = self._number
+        cancel = threading.Event()
+        self._running = (number, cancel, time.perf_counter())
+        self.evaluations += 1
+        self.started.emit()
+        if not was_busy:
+            self.busy_changed.emit(True)
+        if req["run_exports"] and self.out_dir is not None:
+            self.evaluator.out_dir = self.out_dir
+        try:
+            fut = self.evaluator.submit(req["targets"], run_exports=req["run_exports"], cancel_event=cancel)
+        except Exception as exc:  # e.g. an unknown target id
+            self._running = None
+            self.failed.emit(f"{type(exc).__name__}: {exc}")
+            self.busy_changed.emit(False)
+            return
+        fut.add_done_callback(lambda f, n=number: self._done_relay.emit(n, f, time.perf_counter()))
+
+    def cancel(self) -> bool:
+        """Cancel the running evaluation and drop the waiting request; returns whether one was running."""
+        self._pending = None
+        if self._running is not None:
+            self._running[1].set()
+            return True
+        return False
+
+    @property
+    def busy(self) -> bool:
+        return self._running is not None or self._pending is not None
+
+    # -- results ------------------------------------------------------------------------------------
+    def values(self, node_id: str) -> dict:
+        """Outputs of ``node_id`` from its last successful evaluation (KeyError if none)."""
+        return self.evaluator.values(node_id)
+
+    def state(self, node_id: str):
+        return self.states.get(node_id)
+
+    def wait(self, timeout: float = 60.0) -> bool:
+        """Process events until nothing runs or waits (for scripts and tests); False on timeout."""
+        timer = QElapsedTimer()
+        timer.start()
+        while self.busy:
+            if timer.elapsed() > timeout * 1000:
+                return False
+            QCoreApplication.processEvents(QEventLoop.AllEvents, 20)
+            if self.busy:
+                QThread.msleep(2)
+        QCoreApplication.processEvents()
+        return True
+
+    def shutdown(self) -> None:
+        """Cancel, wait for the worker to stop, and stop listening to the graph."""
+        self.cancel()
+        self.wait(30.0)
+        for off in self._offs:
+            off()
+        self._offs = []
+
+    # -- GUI thread ---------------------------------------------------------------------------------
+    @Slot(int, str, object)
+    def _on_state(self, number: int, node_id: str, state) -> None:
+        if self._running is not None and number in (0, self._running[0]):
+            self.node_state.emit(node_id, state)
+
+    @Slot(int, int, int, str)
+    def _on_progress(self, number: int, done: int, total: int, node_id: str) -> None:
+        if self._running is not None and number in (0, self._running[0]):
+            self.progress.emit(done, total, node_id)
+
+    @Slot(int, object, float)
+    def _on_done(self, number: int, future, t_end: float) -> None:
+        if self._running is None or number != self._running[0]:
+            return
+        t0 = self._running[2]
+        self._running = None
+        self.last_time = t_end - t0
+        error = None
+        states = None
+        if future.cancelled():
+            self.last_cancelled = True
+        else:
+            exc = future.exception()
+            if exc is not None:
+                error = f"{type(exc).__name__}: {exc}"
+            else:
+                states = future.result()
+                self.last_cancelled = bool(getattr(self.evaluator, "last_cancelled", False))
+        if states is not None:
+            self.states = dict(states)
+        if error is not None:
+            self.failed.emit(error)
+        else:
+            self.finished.emit(self.states)
+        nxt, self._pending = self._pending, None
+        if nxt is not None:
+            self._start(nxt)
+        elif self._running is None:
+            self.busy_changed.emit(False)
+
+
+def _merge_requests(a: dict, b: dict) -> dict:
+    if a["targets"] is None or b["targets"] is None:
+        targets = None
+    else:
+        targets = list(dict.fromkeys(a["targets"] + b["targets"]))
+    return {"targets": targets, "run_exports": a["run_exports"] or b["run_exports"]}

@@ -1,0 +1,267 @@
+"""The inspector dock: the selected node's doc, state, ports and every param with its doc,
+unit and range, and a reset-to-default button per param.
+
+Edits go through the same path as the canvas editors (``QtNodeScene.edit_param``:
+an engine command on the undo stack); the inspector follows the graph's
+``param_changed`` and link events.
+"""
+from __future__ import annotations
+
+import html
+
+import numpy as np
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import (
+    QFormLayout,
+    QFrame,
+    QGridLayout,
+    QLabel,
+    QScrollArea,
+    QSizePolicy,
+    QStyle,
+    QToolButton,
+    QVBoxLayout,
+    QWidget,
+)
+
+from . import theme
+from .qt_param_widgets import format_value, make_param_widget, range_text
+
+__all__ = ["QtInspector", "describe_value"]
+
+
+def describe_value(value) -> str:
+    """A one-line summary of an output value (for the inspector).
+
+    >>> describe_value(2.5)
+    '2.5'
+    >>> describe_value(np.zeros((3, 4, 3)))
+    'array (3, 4, 3)'
+    """
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, (int, float, np.floating, np.integer)):
+        return f"{float(value):.6g}"
+    if isinstance(value, np.ndarray):
+        return f"array {tuple(value.shape)}"
+    if isinstance(value, str):
+        return value if len(value) < 60 else value[:57] + "..."
+    pts = getattr(value, "points", None)
+    if isinstance(pts, np.ndarray):
+        return f"{type(value).__name__} {pts.shape[0]}×{pts.shape[1]}" if pts.ndim == 3 else f"{type(value).__name__}"
+    verts = getattr(value, "vertices", None)
+    if isinstance(verts, np.ndarray):
+        tris = getattr(value, "triangles", None)
+        nt = len(tris) if tris is not None else 0
+        return f"{type(value).__name__} {len(verts)} vertices, {nt} triangles"
+    segs = getattr(value, "segments", None)
+    if isinstance(segs, np.ndarray):
+        return f"{type(value).__name__} {len(segs)} segments"
+    if isinstance(value, (list, tuple)):
+        return f"{type(value).__name__} of {len(value)}"
+    return type(value).__name__
+
+
+class QtInspector(QScrollArea):
+    """Shows one node (``show_node``) of a :class:`~gui.qt_node_editor.QtNodeScene`'s graph."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.setWidgetResizable(True)
+        self.setFrameShape(QFrame.NoFrame)
+        self.scene = None
+        self.node_id: str | None = None
+        self.editors: dict[str, object] = {}
+        self.reset_buttons: dict[str, QToolButton] = {}
+        self._value_labels: dict[str, QLabel] = {}
+        self._state_label: QLabel | None = None
+        self._offs = []
+        self._empty()
+
+    # -- wiring ------------------------------------------------------------------------------------
+    def set_scene(self, scene) -> None:
+        for off in self._offs:
+            off()
+        self.scene = scene
+        g = scene.graph
+        self._offs = [
+            g.events.connect("param_changed", self._on_param_changed),
+            g.events.connect("link_added", self._on_link_changed),
+            g.events.connect("link_removed", self._on_link_changed),
+            g.events.connect("node_removed", self._on_node_removed),
+            g.events.connect("signature_changed", self._on_node_changed),
+        ]
+        self.show_node(None)
+
+    def _on_param_changed(self, node_id, name, value) -> None:
+        if node_id == self.node_id and name in self.editors:
+            self.editors[name].set_value(value)
+            self._update_reset(name)
+
+    def _on_link_changed(self, src, dst) -> None:
+        if self.node_id is not None and dst.split(".")[0] == self.node_id:
+            self.show_node(self.node_id)
+
+    def _on_node_removed(self, node_id) -> None:
+        if node_id == self.node_id:
+            self.show_node(None)
+
+    def _on_node_changed(self, node_id) -> None:
+        if node_id == self.node_id:
+            self.show_node(node_id)
+
+    # -- content -------------------------------------------------------------------------------------
+    def _empty(self) -> None:
+        w = QLabel("Select a node to see its parameters.")
+        w.setAlignment(Qt.AlignCenter)
+        w.setObjectName("ParamDoc")
+        self.setWidget(w)
+        self.editors = {}
+        self.reset_buttons = {}
+        self._value_labels = {}
+        self._state_label = None
+
+    def show_node(self, node_id: str | None) -> None:
+        """Show ``node_id`` (None: nothing)."""
+        self.node_id = node_id
+        if node_id is None or self.scene is None or node_id not in self.scene.graph:
+            self.node_id = None
+            self._empty()
+            return
+        g = self.scene.graph
+        inst = g.node(node_id)
+        cls = inst.type
+        sig = g.signature(node_id)
+        root = QWidget()
+        col = QVBoxLayout(root)
+        col.setContentsMargins(10, 8, 10, 8)
+        col.setSpacing(6)
+        title = QLabel(f"{html.escape(cls.title)}  <span style='color:{theme.TEXT_DIM}; font-size:9pt'>"
+                       f"{node_id} · {cls.type_id} v{cls.version}</span>")
+        title.setObjectName("InspectorTitle")
+        title.setTextFormat(Qt.RichText)
+        col.addWidget(title)
+        doc = cls.doc()
+        if doc:
+            d = QLabel(html.escape(doc.split("\n\n", 1)[0]).replace("\n", " "))
+            d.setWordWrap(True)
+            d.setObjectName("ParamDoc")
+            col.addWidget(d)
+        self._state_label = QLabel()
+        self._state_label.setWordWrap(True)
+        self._state_label.setTextFormat(Qt.RichText)
+        col.addWidget(self._state_label)
+        self.editors = {}
+        self.reset_buttons = {}
+        if sig.params:
+            col.addWidget(_section("Parameters"))
+            grid = QGridLayout()
+            grid.setHorizontalSpacing(6)
+            grid.setVerticalSpacing(2)
+            row = 0
+            for p in sig.params:
+                name = QLabel(f"<b>{html.escape(p.name)}</b>" + (f" <span style='color:{theme.TEXT_DIM}'>[{html.escape(p.unit)}]</span>" if p.unit else ""))
+                name.setTextFormat(Qt.RichText)
+                grid.addWidget(name, row, 0, Qt.AlignLeft | Qt.AlignVCenter)
+                lk = g.link_to(f"{node_id}.{p.name}")
+                editor = make_param_widget(p, inst.params.get(p.name, p.default), compact=False)
+                editor.edited.connect(lambda value, key, n=p.name: self._edit(n, value, key))
+                editor.setEnabled(lk is None)
+                self.editors[p.name] = editor
+                grid.addWidget(editor, row, 1)
+                reset = QToolButton()
+                reset.setIcon(self.style().standardIcon(QStyle.SP_BrowserReload))
+                reset.setToolTip(f"reset {p.name} to its default ({format_value(p, p.default)})")
+                reset.setAutoRaise(True)
+                reset.clicked.connect(lambda _=False, n=p.name: self.reset_param(n))
+                self.reset_buttons[p.name] = reset
+                grid.addWidget(reset, row, 2)
+                row += 1
+                bits = [html.escape(p.doc)] if p.doc else []
+                rng = range_text(p)
+                if rng:
+                    bits.append(html.escape(rng))
+                bits.append(f"default {html.escape(format_value(p, p.default))}")
+                if lk is not None:
+                    bits.append(f"<span style='color:{theme.ACCENT}'>linked from {html.escape(lk.src)}</span>")
+                info = QLabel(" · ".join(bits))
+                info.setTextFormat(Qt.RichText)
+                info.setWordWrap(True)
+                info.setObjectName("ParamDoc")
+                grid.addWidget(info, row, 0, 1, 3)
+                row += 1
+                self._update_reset(p.name)
+            grid.setColumnStretch(1, 1)
+            col.addLayout(grid)
+        if sig.inputs:
+            col.addWidget(_section("Inputs"))
+            form = QFormLayout()
+            for i in sig.inputs:
+                lk = g.link_to(f"{node_id}.{i.name}")
+                where = f"← {lk.src}" if lk else ("optional" if i.optional else "<span style='color:#ff9800'>not connected</span>")
+                lab = QLabel(f"<span style='color:{i.type.color}'>●</span> {html.escape(i.type.name)} · {where}"
+                             + (f"<br><span style='color:{theme.TEXT_DIM}'>{html.escape(i.doc)}</span>" if i.doc else ""))
+                lab.setTextFormat(Qt.RichText)
+                lab.setWordWrap(True)
+                form.addRow(f"{i.name}", lab)
+            col.addLayout(form)
+        self._value_labels = {}
+        if sig.outputs:
+            col.addWidget(_section("Outputs"))
+            form = QFormLayout()
+            for o in sig.outputs:
+                lab = QLabel()
+                lab.setTextFormat(Qt.RichText)
+                lab.setWordWrap(True)
+                self._value_labels[o.name] = (lab, o)
+                form.addRow(o.name, lab)
+            col.addLayout(form)
+        col.addStretch(1)
+        self.setWidget(root)
+        self.refresh_state()
+
+    def refresh_state(self, values: dict | None = None) -> None:
+        """Update the state line and output summaries (``values``: the node's outputs, if known)."""
+        if self.node_id is None or self._state_label is None:
+            return
+        st = self.scene.states.get(self.node_id) if self.scene is not None else None
+        if st is None:
+            self._state_label.setText(f"<span style='color:{theme.TEXT_DIM}'>not evaluated yet</span>")
+        else:
+            color = theme.STATE_COLORS.get(st.status, theme.TEXT)
+            when = "cached" if st.cached else f"{st.time * 1000:.1f} ms"
+            msgs = "".join(f"<br>{html.escape(m)}" for m in st.messages)
+            self._state_label.setText(f"<span style='color:{color}'><b>{st.status}</b></span> · {when}{msgs}")
+        for name, (lab, o) in self._value_labels.items():
+            v = None if values is None else values.get(name)
+            text = describe_value(v) if v is not None else "—"
+            lab.setText(f"<span style='color:{o.type.color}'>●</span> {html.escape(o.type.name)} · {html.escape(text)}")
+
+    # -- edits ---------------------------------------------------------------------------------------------
+    def _edit(self, name: str, value, key) -> None:
+        if self.scene is not None and self.node_id is not None:
+            ok = self.scene.edit_param(self.node_id, name, value, key)
+            if not ok:
+                self.editors[name].set_value(self.scene.graph.node(self.node_id).params[name])
+
+    def reset_param(self, name: str) -> None:
+        """Set ``name`` back to its default (one undo step)."""
+        if self.scene is None or self.node_id is None:
+            return
+        p = self.scene.graph.param_spec(self.node_id, name)
+        self.scene.edit_param(self.node_id, name, p.default, None)
+
+    def _update_reset(self, name: str) -> None:
+        btn = self.reset_buttons.get(name)
+        if btn is None or self.scene is None or self.node_id is None:
+            return
+        g = self.scene.graph
+        p = g.param_spec(self.node_id, name)
+        btn.setEnabled(g.node(self.node_id).params.get(name) != p.default)
+
+
+def _section(text: str) -> QLabel:
+    lab = QLabel(text.upper())
+    lab.setStyleSheet(f"color: {theme.TEXT_DIM}; font-size: 8pt; font-weight: 600; letter-spacing: 1px;"
+                      " padding-top: 6px; border-bottom: 1px solid #33373d;")
+    return lab

@@ -1,0 +1,778 @@
+"""The studio's main window: node editor, 3D viewport, plots, inspector, messages, files.
+
+One document at a time: a :class:`~graph_engine.graph.Graph`, the file it came
+from, and a ``QUndoStack`` of engine commands. The views follow the graph's
+events; every evaluation runs on a worker thread (:class:`~gui.qt_evaluation.QtEvaluation`)
+and its results colour the nodes, fill the messages and update the previews of
+the nodes whose eye is open.
+
+The small module-level ``ask_*`` functions are the only places that block on a
+dialog; tests replace them.
+"""
+from __future__ import annotations
+
+import html
+import json
+import logging
+import os
+from pathlib import Path
+
+from PySide6.QtCore import QSettings, QSize, Qt, QTimer, Signal
+from PySide6.QtGui import QAction, QKeySequence, QUndoStack
+from PySide6.QtWidgets import (
+    QApplication,
+    QDockWidget,
+    QFileDialog,
+    QLabel,
+    QMainWindow,
+    QMessageBox,
+    QProgressBar,
+    QPushButton,
+    QWidget,
+)
+
+from graph_engine import fileformat
+from graph_engine.graph import Graph
+from graph_engine.registry import default_registry
+
+from . import theme
+from .qt_evaluation import QtEvaluation
+from .qt_inspector import QtInspector
+from .qt_messages import QtMessages
+from .qt_node_editor import QtNodeEditor, QtNodeScene
+from .qt_search import QtPalette
+from .recovery import AUTOSAVE_INTERVAL_MS, Autosaver, RecentFiles, Recovery, find_recoveries, recovery_dir
+
+__all__ = [
+    "QtMainWindow",
+    "examples_dir",
+    "list_examples",
+    "ask_save_changes",
+    "ask_recover",
+    "ask_open_path",
+    "ask_save_path",
+    "show_error",
+]
+
+log = logging.getLogger(__name__)
+
+FILE_FILTER = "hyparflow graphs (*.json);;All files (*)"
+APP_NAME = "hyparflow studio"
+
+
+# -- dialogs (replaced in tests) -----------------------------------------------------------------
+def ask_save_changes(parent, name: str) -> str:
+    """Ask whether to save the changes to ``name``: "save", "discard" or "cancel"."""
+    box = QMessageBox(parent)
+    box.setIcon(QMessageBox.Warning)
+    box.setWindowTitle(APP_NAME)
+    box.setText(f"Save the changes to {name}?")
+    box.setInformativeText("Your changes will be lost if you don't save them.")
+    box.setStandardButtons(QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel)
+    box.setDefaultButton(QMessageBox.Save)
+    answer = box.exec()
+    return {QMessageBox.Save: "save", QMessageBox.Discard: "discard"}.get(answer, "cancel")
+
+
+def ask_recover(parent, recovery: Recovery) -> bool:
+    """Offer a recovery file left by a studio that did not exit cleanly."""
+    import time
+
+    what = recovery.source or "an untitled graph"
+    when = time.strftime("%Y-%m-%d %H:%M", time.localtime(recovery.saved_at)) if recovery.saved_at else "earlier"
+    answer = QMessageBox.question(
+        parent,
+        APP_NAME,
+        f"hyparflow studio did not close properly. Work on {what} was autosaved at {when}.\n\nRecover it?",
+        QMessageBox.Yes | QMessageBox.No,
+        QMessageBox.Yes,
+    )
+    return answer == QMessageBox.Yes
+
+
+def ask_open_path(parent, start: str) -> str | None:
+    path, _ = QFileDialog.getOpenFileName(parent, "Open graph", start, FILE_FILTER)
+    return path or None
+
+
+def ask_save_path(parent, start: str) -> str | None:
+    path, _ = QFileDialog.getSaveFileName(parent, "Save graph as", start, FILE_FILTER)
+    if path and not Path(path).suffix:
+        path += ".json"
+    return path or None
+
+
+def show_error(parent, title: str, text: str) -> None:
+    QMessageBox.critical(parent, title, text)
+
+
+# -- examples ---------------------------------------------------------------------------------------
+def examples_dir() -> Path:
+    """The shipped ``examples/`` folder (next to the packages)."""
+    import gui
+
+    return Path(gui.__file__).resolve().parent.parent / "examples"
+
+
+def list_examples() -> list[tuple[Path, str]]:
+    """(path, title) of every shipped example graph, by file name."""
+    out = []
+    folder = examples_dir()
+    if not folder.is_dir():
+        return out
+    for p in sorted(folder.glob("*.json")):
+        title = ""
+        try:
+            doc = json.loads(p.read_text(encoding="utf-8"))
+            title = str((doc.get("meta") or {}).get("title") or "") if isinstance(doc, dict) else ""
+        except (OSError, ValueError, AttributeError):
+            pass
+        out.append((p, title))
+    return out
+
+
+def _make_viewport(parent):
+    """G2's 3D viewport."""
+    from .qt_viewport import QtViewport
+
+    return QtViewport(parent)
+
+
+def _make_plots(parent):
+    try:
+        from .qt_plots import QtPlots
+    except ImportError as exc:  # the plots dock is optional
+        log.warning("plots unavailable: %s", exc)
+        return None
+    return QtPlots(parent)
+
+
+class QtMainWindow(QMainWindow):
+    """hyparflow studio.
+
+    Parameters
+    ----------
+    registry : Registry, optional
+        Node types (default: the process-wide registry with the node library).
+    settings : QSettings, optional
+        Where recent files and the window layout are kept.
+    recovery_directory : path, optional
+        Where autosaves go (default :func:`gui.recovery.recovery_dir`).
+    viewport, plots : bool
+        Build the 3D viewport and the plots dock.
+    autosave_interval_ms : int
+    """
+
+    document_changed = Signal()
+    evaluation_done = Signal()
+
+    def __init__(self, *, registry=None, settings: QSettings | None = None, recovery_directory=None,
+                 viewport: bool = True, plots: bool = True, autosave_interval_ms: int = AUTOSAVE_INTERVAL_MS):
+        super().__init__()
+        self.registry = registry if registry is not None else default_registry()
+        self.settings = settings if settings is not None else QSettings("hyparflow", "studio")
+        self.recent = RecentFiles(self.settings)
+        self.path: Path | None = None
+        self.example_name: str | None = None
+        self._forced_dirty = False
+        self._shown: dict[str, tuple] = {}
+        self._offs = []
+        self.setWindowTitle(APP_NAME)
+        self.setDockOptions(QMainWindow.AnimatedDocks | QMainWindow.AllowTabbedDocks)
+        self.setCorner(Qt.BottomLeftCorner, Qt.LeftDockWidgetArea)
+        self.setCorner(Qt.BottomRightCorner, Qt.RightDockWidgetArea)
+
+        self.undo_stack = QUndoStack(self)
+        self.undo_stack.cleanChanged.connect(lambda _c: self._update_title())
+        self.undo_stack.indexChanged.connect(self._on_undo_index)
+
+        self.graph = Graph(self.registry)
+        self.scene = QtNodeScene(self.graph, self.undo_stack, self)
+        self.editor = QtNodeEditor(self.scene, self)
+        self.setCentralWidget(self.editor)
+        self.evaluation = QtEvaluation(self.graph, self)
+
+        self.viewport = _make_viewport(self) if viewport else None
+        self.plots = _make_plots(self) if plots else None
+        self.inspector = QtInspector(self)
+        self.messages = QtMessages(self)
+        self.palette_widget = QtPalette(self.registry, self)
+        self._build_docks()
+        self._build_status_bar()
+        self._build_actions()
+        self._build_menus()
+        self._wire_evaluation()
+
+        self.autosaver = Autosaver(self._autosave_snapshot, recovery_directory, autosave_interval_ms, self)
+        self._eval_timer = QTimer(self)
+        self._eval_timer.setSingleShot(True)
+        self._eval_timer.setInterval(0)
+        self._eval_timer.timeout.connect(self.evaluate)
+        self._stale_timer = QTimer(self)
+        self._stale_timer.setSingleShot(True)
+        self._stale_timer.setInterval(250)
+        self._stale_timer.timeout.connect(self._mark_pending_stale)
+        self._stale_pending: set[str] = set()
+        self._progress_timer = QTimer(self)
+        self._progress_timer.setSingleShot(True)
+        self._progress_timer.setInterval(300)
+        self._progress_timer.timeout.connect(self._show_progress)
+
+        self._attach_graph(self.graph)
+        self.resize(1600, 1000)
+        self._update_title()
+
+    # -- layout ---------------------------------------------------------------------------------------
+    def _dock(self, title: str, widget: QWidget, area, name: str) -> QDockWidget:
+        dock = QDockWidget(title, self)
+        dock.setObjectName(name)
+        dock.setWidget(widget)
+        dock.setFeatures(QDockWidget.DockWidgetMovable | QDockWidget.DockWidgetFloatable | QDockWidget.DockWidgetClosable)
+        self.addDockWidget(area, dock)
+        return dock
+
+    def _build_docks(self) -> None:
+        self.palette_dock = self._dock("Nodes", self.palette_widget, Qt.LeftDockWidgetArea, "palette")
+        self.inspector_dock = self._dock("Inspector", self.inspector, Qt.LeftDockWidgetArea, "inspector")
+        self.splitDockWidget(self.palette_dock, self.inspector_dock, Qt.Vertical)
+        self.viewport_dock = None
+        if self.viewport is not None:
+            self.viewport_dock = self._dock("3D View", self.viewport, Qt.RightDockWidgetArea, "viewport")
+        self.plots_dock = None
+        if self.plots is not None:
+            self.plots_dock = self._dock("Plots", self.plots, Qt.RightDockWidgetArea, "plots")
+            if self.viewport_dock is not None:
+                self.splitDockWidget(self.viewport_dock, self.plots_dock, Qt.Vertical)
+        self.messages_dock = self._dock("Messages", self.messages, Qt.BottomDockWidgetArea, "messages")
+        self.resizeDocks([self.palette_dock, self.inspector_dock], [330, 560], Qt.Vertical)
+        self.resizeDocks([self.palette_dock], [280], Qt.Horizontal)
+        if self.viewport_dock is not None:
+            self.resizeDocks([self.viewport_dock], [720], Qt.Horizontal)
+            if self.plots_dock is not None:
+                self.resizeDocks([self.viewport_dock, self.plots_dock], [640, 260], Qt.Vertical)
+        self.resizeDocks([self.messages_dock], [130], Qt.Vertical)
+
+    def _build_status_bar(self) -> None:
+        bar = self.statusBar()
+        bar.setSizeGripEnabled(False)
+        self.eval_label = QLabel("")
+        self.eval_label.setStyleSheet(f"color: {theme.TEXT_DIM}; padding: 0 8px;")
+        self.progress_bar = QProgressBar()
+        self.progress_bar.setFixedWidth(180)
+        self.progress_bar.setTextVisible(True)
+        self.progress_bar.setVisible(False)
+        self.cancel_button = QPushButton("Cancel")
+        self.cancel_button.setToolTip("Cancel the running evaluation (Esc)")
+        self.cancel_button.setVisible(False)
+        self.cancel_button.clicked.connect(self.cancel_evaluation)
+        bar.addPermanentWidget(self.progress_bar)
+        bar.addPermanentWidget(self.cancel_button)
+        bar.addPermanentWidget(self.eval_label)
+
+    def _build_actions(self) -> None:
+        def act(text, slot, keys=None, tip=None):
+            a = QAction(text, self)
+            if keys is not None:
+                a.setShortcuts(keys if isinstance(keys, list) else [keys])
+            if tip:
+                a.setStatusTip(tip)
+            a.triggered.connect(slot)
+            self.addAction(a)
+            return a
+
+        self.new_action = act("&New", self.new_document, QKeySequence(QKeySequence.New), "Start an empty graph")
+        self.open_action = act("&Open…", lambda: self.open_file(), QKeySequence(QKeySequence.Open), "Open a graph file")
+        self.save_action = act("&Save", self.save, QKeySequence(QKeySequence.Save), "Save the graph")
+        self.save_as_action = act("Save &As…", lambda: self.save_as(), QKeySequence(QKeySequence.SaveAs),
+                                  "Save the graph under a new name")
+        if self.save_as_action.shortcuts() == []:  # platforms without a standard Save As key
+            self.save_as_action.setShortcut(QKeySequence("Ctrl+Shift+S"))
+        self.screenshot_action = act("Save Screenshot…", self._on_screenshot_action, None,
+                                     "Save a picture of the whole window")
+        self.quit_action = act("&Quit", self.close, QKeySequence(QKeySequence.Quit))
+        self.undo_action = self.undo_stack.createUndoAction(self, "&Undo")
+        self.undo_action.setShortcuts(QKeySequence.Undo)
+        self.redo_action = self.undo_stack.createRedoAction(self, "&Redo")
+        redo_keys = QKeySequence.keyBindings(QKeySequence.Redo)
+        if QKeySequence("Ctrl+Shift+Z") not in redo_keys:
+            redo_keys.append(QKeySequence("Ctrl+Shift+Z"))
+        self.redo_action.setShortcuts(redo_keys)
+        self.addAction(self.undo_action)
+        self.addAction(self.redo_action)
+        self.evaluate_action = act("&Evaluate Now", self.evaluate, QKeySequence("F5"), "Evaluate every node")
+        self.run_exports_action = act("Run &Exports", self.run_exports, QKeySequence("Ctrl+E"),
+                                      "Evaluate and write every export node's files")
+        self.cancel_action = act("&Cancel Evaluation", self.cancel_evaluation, QKeySequence(Qt.Key_Escape),
+                                 "Stop the running evaluation")
+        self.auto_action = QAction("&Auto Evaluate", self)
+        self.auto_action.setCheckable(True)
+        self.auto_action.setChecked(True)
+        self.auto_action.toggled.connect(lambda on: on and self.schedule_evaluation())
+
+    def _build_menus(self) -> None:
+        mb = self.menuBar()
+        m = mb.addMenu("&File")
+        m.addAction(self.new_action)
+        m.addAction(self.open_action)
+        self.recent_menu = m.addMenu("Open &Recent")
+        self.recent_menu.aboutToShow.connect(self._fill_recent_menu)
+        self.examples_menu = m.addMenu("Open E&xample")
+        self._fill_examples_menu()
+        m.addSeparator()
+        m.addAction(self.save_action)
+        m.addAction(self.save_as_action)
+        m.addSeparator()
+        m.addAction(self.screenshot_action)
+        m.addSeparator()
+        m.addAction(self.quit_action)
+        e = mb.addMenu("&Edit")
+        e.addAction(self.undo_action)
+        e.addAction(self.redo_action)
+        e.addSeparator()
+        for a in (self.editor.copy_action, self.editor.paste_action, self.editor.duplicate_action,
+                  self.editor.delete_action, self.editor.select_all_action):
+            e.addAction(a)
+        e.addSeparator()
+        e.addAction(self.editor.search_action)
+        v = mb.addMenu("&View")
+        v.addAction(self.editor.frame_action)
+        if self.viewport is not None:
+            cams = v.addMenu("&Camera")
+            for preset in ("iso", "top", "front"):
+                cams.addAction(preset.capitalize(), lambda p=preset: self.viewport.set_camera(p))
+            cams.addAction("Reset", self.viewport.reset_camera)
+        v.addSeparator()
+        for dock in (self.palette_dock, self.inspector_dock, self.viewport_dock, self.plots_dock, self.messages_dock):
+            if dock is not None:
+                v.addAction(dock.toggleViewAction())
+        ev = mb.addMenu("E&valuate")
+        ev.addAction(self.evaluate_action)
+        ev.addAction(self.run_exports_action)
+        ev.addAction(self.cancel_action)
+        ev.addSeparator()
+        ev.addAction(self.auto_action)
+
+    def _fill_recent_menu(self) -> None:
+        self.recent_menu.clear()
+        paths = self.recent.paths()
+        if not paths:
+            a = self.recent_menu.addAction("(none)")
+            a.setEnabled(False)
+            return
+        for p in paths:
+            self.recent_menu.addAction(p, lambda p=p: self.open_file(p))
+        self.recent_menu.addSeparator()
+        self.recent_menu.addAction("Clear", self.recent.clear)
+
+    def _fill_examples_menu(self) -> None:
+        self.examples_menu.clear()
+        examples = list_examples()
+        if not examples:
+            a = self.examples_menu.addAction("(no examples found)")
+            a.setEnabled(False)
+            return
+        for path, title in examples:
+            label = f"{path.stem}  —  {title}" if title else path.stem
+            self.examples_menu.addAction(label, lambda p=path: self.open_example(p))
+
+    # -- document --------------------------------------------------------------------------------------
+    def _attach_graph(self, graph: Graph) -> None:
+        for off in self._offs:
+            off()
+        ev = graph.events
+        self._offs = [
+            ev.connect("param_changed", lambda node_id, name, value: self._graph_changed([node_id])),
+            ev.connect("link_added", lambda src, dst: self._graph_changed([dst.split(".")[0]])),
+            ev.connect("link_removed", lambda src, dst: self._graph_changed([dst.split(".")[0]])),
+            ev.connect("node_added", lambda node_id: self._graph_changed([node_id])),
+            ev.connect("node_removed", self._on_node_removed),
+            ev.connect("flags_changed", self._on_flags_changed),
+            ev.connect("signature_changed", lambda node_id: self._graph_changed([node_id])),
+        ]
+        self.scene.selected_nodes_changed.connect(self._on_selection)
+        self.scene.status.connect(self._show_status)
+        self.inspector.set_scene(self.scene)
+
+    def _set_document(self, graph: Graph, path: Path | None, *, example: str | None = None, dirty: bool = False) -> None:
+        """Make ``graph`` the open document (the views follow it)."""
+        self.evaluation.cancel()
+        self.evaluation.wait(30.0)
+        old_scene = self.scene
+        old_scene.close()
+        try:
+            old_scene.selected_nodes_changed.disconnect(self._on_selection)
+            old_scene.status.disconnect(self._show_status)
+        except (RuntimeError, TypeError):
+            pass
+        self.undo_stack.clear()
+        self.graph = graph
+        self.path = Path(path).resolve() if path is not None else None
+        self.example_name = example
+        self._forced_dirty = dirty
+        self.scene = QtNodeScene(graph, self.undo_stack, self)
+        self.editor.setScene(self.scene)
+        old_scene.deleteLater()
+        self.evaluation.set_graph(graph)
+        self._attach_graph(graph)
+        self._shown.clear()
+        if self.viewport is not None:
+            self.viewport.clear()
+        if self.plots is not None:
+            self.plots.clear()
+        self.messages.clear_all()
+        self.inspector.show_node(None)
+        self._update_title()
+        if dirty:
+            self.autosaver.mark_dirty()
+        else:
+            self.autosaver.discard()
+        QTimer.singleShot(0, self.editor.frame_all)
+        self.editor.frame_all()
+        self.document_changed.emit()
+        self.schedule_evaluation()
+
+    @property
+    def is_modified(self) -> bool:
+        return self._forced_dirty or not self.undo_stack.isClean()
+
+    def document_name(self) -> str:
+        if self.path is not None:
+            return self.path.name
+        if self.example_name:
+            return f"{self.example_name} (example)"
+        return "untitled"
+
+    def _update_title(self) -> None:
+        self.setWindowTitle(f"{self.document_name()}[*] — {APP_NAME}")
+        self.setWindowModified(self.is_modified)
+
+    def _on_undo_index(self, _i: int) -> None:
+        self.autosaver.mark_dirty()
+        self._update_title()
+
+    def maybe_save(self) -> bool:
+        """With unsaved changes, ask Save / Discard / Cancel; True when it is fine to go on."""
+        if not self.is_modified:
+            return True
+        answer = ask_save_changes(self, self.document_name())
+        if answer == "save":
+            return self.save()
+        return answer == "discard"
+
+    def new_document(self) -> bool:
+        if not self.maybe_save():
+            return False
+        self._set_document(Graph(self.registry), None)
+        return True
+
+    def open_file(self, path=None) -> bool:
+        """Open a graph file (asks for one when ``path`` is None); False if cancelled or invalid."""
+        if not self.maybe_save():
+            return False
+        if path is None:
+            start = str(self.path.parent) if self.path is not None else os.getcwd()
+            path = ask_open_path(self, start)
+            if path is None:
+                return False
+        path = Path(path)
+        try:
+            graph = fileformat.load(path, registry=self.registry)
+        except (fileformat.GraphFileError, OSError) as exc:
+            show_error(self, "Cannot open graph", f"{path}:\n{exc}")
+            self.recent.remove(path) if not path.exists() else None
+            return False
+        self._set_document(graph, path)
+        self.recent.add(path)
+        self._show_status(f"opened {path}", 4000)
+        return True
+
+    def open_example(self, path) -> bool:
+        """Open a shipped example as a new, untitled document (saving asks for a name)."""
+        if not self.maybe_save():
+            return False
+        path = Path(path)
+        try:
+            graph = fileformat.load(path, registry=self.registry)
+        except (fileformat.GraphFileError, OSError) as exc:
+            show_error(self, "Cannot open example", f"{path}:\n{exc}")
+            return False
+        self._set_document(graph, None, example=path.name)
+        return True
+
+    def save(self) -> bool:
+        if self.path is None:
+            return self.save_as()
+        return self._write(self.path)
+
+    def save_as(self, path=None) -> bool:
+        if path is None:
+            start = str(self.path) if self.path is not None else str(Path(os.getcwd()) / (
+                self.example_name or "untitled.json"))
+            path = ask_save_path(self, start)
+            if path is None:
+                return False
+        return self._write(Path(path))
+
+    def _write(self, path: Path) -> bool:
+        try:
+            fileformat.save(self.graph, path)
+        except (OSError, ValueError) as exc:
+            show_error(self, "Cannot save graph", f"{path}:\n{exc}")
+            return False
+        path = path.resolve()
+        if self.path != path:
+            self.path = path
+            self.example_name = None
+            if self.graph.base_dir != path.parent:
+                self.graph.base_dir = path.parent
+        self._forced_dirty = False
+        self.undo_stack.setClean()
+        self.recent.add(path)
+        self.autosaver.discard()
+        self._update_title()
+        self._show_status(f"saved {path}", 4000)
+        return True
+
+    # -- recovery ---------------------------------------------------------------------------------------
+    def _autosave_snapshot(self):
+        return fileformat.dumps(self.graph), self.path
+
+    def offer_recovery(self) -> bool:
+        """If a studio crashed with autosaved work, offer it back; True when a recovery was opened."""
+        found = find_recoveries(self.autosaver.directory)
+        for rec in found:
+            if not ask_recover(self, rec):
+                rec.discard()
+                continue
+            try:
+                base = Path(rec.source).parent if rec.source else None
+                graph = fileformat.loads(rec.text(), base_dir=base, registry=self.registry)
+            except (fileformat.GraphFileError, OSError) as exc:
+                show_error(self, "Cannot recover", f"{rec.path}:\n{exc}")
+                rec.discard()
+                continue
+            self._set_document(graph, rec.source, dirty=True)
+            rec.discard()
+            self.autosaver.autosave(force=True)
+            self._show_status("recovered the autosaved graph — save it to keep it", 8000)
+            for other in found:
+                if other is not rec and other.path.exists():
+                    pass  # offered again next start
+            return True
+        return False
+
+    # -- evaluation ---------------------------------------------------------------------------------------
+    def _wire_evaluation(self) -> None:
+        ev = self.evaluation
+        ev.node_state.connect(self._on_node_state)
+        ev.progress.connect(self._on_progress)
+        ev.finished.connect(self._on_evaluation_finished)
+        ev.failed.connect(lambda text: self._show_status(f"evaluation failed: {text}", 10000))
+        ev.busy_changed.connect(self._on_busy)
+
+    def schedule_evaluation(self) -> None:
+        """Evaluate soon (edits of one event-loop turn make one request)."""
+        if self.auto_action.isChecked() and not self._eval_timer.isActive():
+            self._eval_timer.start()
+
+    def evaluate(self) -> None:
+        self.evaluation.request()
+
+    def run_exports(self) -> None:
+        out = (self.path.parent if self.path is not None else Path(os.getcwd())) / "out"
+        self.evaluation.out_dir = out
+        self.evaluation.request(run_exports=True)
+        self._show_status(f"running exports into {out}", 5000)
+
+    def cancel_evaluation(self) -> None:
+        if self.evaluation.cancel():
+            self._show_status("evaluation cancelled", 4000)
+
+    def _graph_changed(self, node_ids) -> None:
+        cone = set()
+        for n in node_ids:
+            if n in self.graph:
+                cone.add(n)
+                cone |= self.graph.downstream(n)
+        self._stale_pending |= cone
+        if not self._stale_timer.isActive():
+            self._stale_timer.start()
+        self.schedule_evaluation()
+
+    def _mark_pending_stale(self) -> None:
+        if self.evaluation.busy:
+            self.scene.mark_stale(self._stale_pending)
+        self._stale_pending = set()
+
+    def _on_node_removed(self, node_id: str) -> None:
+        self._shown.pop(node_id, None)
+        if self.viewport is not None:
+            self.viewport.remove_node(node_id)
+        if self.plots is not None:
+            self.plots.remove_node(node_id)
+        self.messages.remove_node(node_id)
+        self._graph_changed([])
+
+    def _on_flags_changed(self, node_id: str, preview: bool, bypass: bool) -> None:
+        self._update_preview(node_id)
+        self._graph_changed([node_id])
+
+    def _on_node_state(self, node_id: str, state) -> None:
+        self._stale_pending.discard(node_id)
+        self.scene.set_node_state(node_id, state)
+        self.messages.set_state(node_id, state)
+        if node_id == self.inspector.node_id:
+            self.inspector.refresh_state(self._values_or_none(node_id))
+
+    def _on_progress(self, done: int, total: int, node_id: str) -> None:
+        self.progress_bar.setMaximum(max(total, 1))
+        self.progress_bar.setValue(done)
+        self.progress_bar.setFormat(f"{done}/{total}  {node_id}")
+
+    def _on_busy(self, busy: bool) -> None:
+        if busy:
+            self._progress_timer.start()
+            self.eval_label.setText("evaluating…")
+        else:
+            self._progress_timer.stop()
+            self.progress_bar.setVisible(False)
+            self.cancel_button.setVisible(False)
+
+    def _show_progress(self) -> None:
+        if self.evaluation.busy:
+            self.progress_bar.setVisible(True)
+            self.cancel_button.setVisible(True)
+
+    def _on_evaluation_finished(self, states: dict) -> None:
+        for node_id, state in states.items():
+            if node_id in self.scene.node_items:
+                self.scene.set_node_state(node_id, state)
+        self.messages.set_states({n: s for n, s in states.items() if n in self.graph})
+        for node_id in self.graph.node_ids():
+            self._update_preview(node_id)
+        if self.viewport is not None:
+            self.viewport.set_highlight(set(self.scene.selected_node_ids()))
+        if self.inspector.node_id is not None:
+            self.inspector.refresh_state(self._values_or_none(self.inspector.node_id))
+        counts = self.messages.counts()
+        bits = [f"{len(self.graph)} nodes", f"{self.evaluation.last_time * 1000:.0f} ms"]
+        if self.evaluation.last_cancelled:
+            bits.append("cancelled")
+        if counts["error"]:
+            bits.append(f"{counts['error']} error{'s' if counts['error'] > 1 else ''}")
+        if counts["warning"]:
+            bits.append(f"{counts['warning']} warning{'s' if counts['warning'] > 1 else ''}")
+        self.eval_label.setText(" · ".join(bits))
+        self.evaluation_done.emit()
+
+    def _values_or_none(self, node_id: str):
+        try:
+            return self.evaluation.values(node_id)
+        except KeyError:
+            return None
+
+    def preview_values(self, node_id: str) -> dict | None:
+        """The outputs the viewport shows for a node: its type's ``preview`` output, else the first."""
+        values = self._values_or_none(node_id)
+        if values is None:
+            return None
+        cls = self.graph.node(node_id).type
+        name = cls.preview
+        if name is None or name not in values:
+            outs = self.graph.outputs_of(node_id)
+            name = outs[0].name if outs else None
+        if name is None or name not in values:
+            return None
+        return {name: values[name]}
+
+    def _update_preview(self, node_id: str) -> None:
+        if node_id not in self.graph:
+            return
+        inst = self.graph.node(node_id)
+        st = self.evaluation.state(node_id)
+        values = None
+        if inst.preview and not inst.type.is_export and st is not None and st.status in ("ok", "warning"):
+            values = self.preview_values(node_id)
+        if values is None:
+            if st is not None and st.status == "stale" and inst.preview:
+                return  # keep the last picture until a new one arrives
+            if self._shown.pop(node_id, None) is not None:
+                if self.viewport is not None:
+                    self.viewport.remove_node(node_id)
+                if self.plots is not None:
+                    self.plots.remove_node(node_id)
+            return
+        key = tuple((k, id(v)) for k, v in values.items())
+        if self._shown.get(node_id) == key:
+            return
+        self._shown[node_id] = key
+        if self.viewport is not None:
+            try:
+                self.viewport.show_values(node_id, values)
+            except Exception as exc:  # a value the viewport cannot draw must not stop the others
+                log.warning("viewport: %s: %s", node_id, exc)
+        if self.plots is not None:
+            try:
+                self.plots.show_values(node_id, values)
+            except Exception as exc:
+                log.warning("plots: %s: %s", node_id, exc)
+
+    # -- selection and messages ---------------------------------------------------------------------------
+    def _on_selection(self, node_ids: list) -> None:
+        self.inspector.show_node(node_ids[0] if len(node_ids) == 1 else None)
+        if len(node_ids) == 1:
+            self.inspector.refresh_state(self._values_or_none(node_ids[0]))
+        if self.viewport is not None:
+            self.viewport.set_highlight(set(node_ids))
+
+    def select_node(self, node_id: str) -> None:
+        """Select ``node_id`` and bring it into view (what clicking a message does)."""
+        if node_id not in self.scene.node_items:
+            return
+        self.scene.select_nodes([node_id])
+        self.editor.centerOn(self.scene.node_items[node_id])
+
+    def _show_status(self, text: str, timeout: int = 4000) -> None:
+        self.statusBar().showMessage(text, timeout)
+
+    # -- screenshot / close -----------------------------------------------------------------------------------
+    def grab_window(self):
+        """A picture of the whole window with the viewport freshly rendered."""
+        QApplication.processEvents()
+        if self.viewport is not None:
+            self.viewport.render()
+        QApplication.processEvents()
+        return self.grab()
+
+    def save_screenshot(self, path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        pix = self.grab_window()
+        tmp = path.with_name(f".{path.name}.tmp.png")
+        if not pix.save(str(tmp), "PNG"):
+            raise OSError(f"screenshot: could not write {path}")
+        os.replace(tmp, path)
+        return path
+
+    def _on_screenshot_action(self) -> None:
+        name, _ = QFileDialog.getSaveFileName(self, "Save screenshot", "studio.png", "PNG pictures (*.png)")
+        if name:
+            self.save_screenshot(name if name.lower().endswith(".png") else name + ".png")
+
+    def _on_shutdown(self) -> None:
+        self.autosaver.stop()
+        self.evaluation.shutdown()
+        self.autosaver.discard()
+        if self.viewport is not None:
+            self.viewport.close_plotter()
+
+    def closeEvent(self, event):  # noqa: N802
+        if not self.maybe_save():
+            event.ignore()
+            return
+        self._on_shutdown()
+        self.scene.close()
+        super().closeEvent(event)
+
+    def sizeHint(self) -> QSize:  # noqa: N802
+        return QSize(1600, 1000)

@@ -1,0 +1,825 @@
+"""The node editor: a QGraphicsScene mirroring a Graph, and the QGraphicsView around it.
+
+:class:`QtNodeScene` listens to ``graph.events`` (node added/removed, link
+added/removed, param changed, node moved, flags and signature changed) and keeps
+one :class:`~gui.qt_node_item.QtNodeItem` per node and one
+:class:`~gui.qt_wire_item.QtWireItem` per link. It never changes the graph
+directly: every edit — add, delete, link, unlink, move, param, paste — is an
+engine command pushed on the undo stack (:func:`gui.qt_commands.push`). What
+the mouse does and what the tests call are the same methods
+(:meth:`QtNodeScene.add_node`, :meth:`QtNodeScene.link`, ...).
+
+:class:`QtNodeEditor` is the view: zoom around the cursor (wheel), pan (middle
+drag or space + drag), rubber-band selection, frame all (F), Tab or a
+double-click for the quick search, and drops from the palette.
+"""
+from __future__ import annotations
+
+import json
+import re
+
+from PySide6.QtCore import QEvent, QPointF, QRectF, Qt, QTimer, Signal
+from PySide6.QtGui import QAction, QColor, QKeySequence, QPainter, QPen, QTransform
+from PySide6.QtWidgets import QApplication, QGraphicsScene, QGraphicsView, QToolTip
+
+from graph_engine.graph import LinkError
+from graph_engine.node import ParamError
+
+from . import theme
+from .qt_commands import QtFlagCommand, push
+from .qt_node_item import QtNodeItem, QtPortItem
+from .qt_search import NODE_TYPE_MIME, QtQuickSearch
+from .qt_wire_item import QtWireItem
+
+__all__ = ["QtNodeScene", "QtNodeEditor", "CLIPBOARD_MIME"]
+
+CLIPBOARD_MIME = "application/x-hyparflow-nodes"
+_TRAILING_DIGITS = re.compile(r"\d+$")
+
+
+def _commands():
+    import graph_engine.commands as commands
+
+    return commands
+
+
+class QtNodeScene(QGraphicsScene):
+    """The canvas of one graph.
+
+    Parameters
+    ----------
+    graph : graph_engine.Graph
+    undo_stack : QUndoStack
+        Where edits go (one per open document).
+
+    Signals
+    -------
+    status(str, int)
+        A message for the status bar and its timeout in ms (refused links, bad params).
+    selected_nodes_changed(list)
+        Ids of the selected nodes.
+    """
+
+    status = Signal(str, int)
+    selected_nodes_changed = Signal(list)
+
+    def __init__(self, graph, undo_stack, parent=None):
+        super().__init__(parent)
+        self.graph = graph
+        self.undo_stack = undo_stack
+        self.node_items: dict[str, QtNodeItem] = {}
+        self.wires: dict[str, QtWireItem] = {}   # by destination "node.port"
+        self.states: dict[str, object] = {}
+        self.last_refusal: str | None = None
+        self._drag = None          # wire being drawn: dict(wire, fixed port, picked-up link)
+        self._hover_port = None
+        self._syncing = False
+        self._paste_count = 0
+        self.setSceneRect(QRectF(-50_000, -50_000, 100_000, 100_000))
+        self.setItemIndexMethod(QGraphicsScene.NoIndex)
+        self._offs = [
+            graph.events.connect(name, getattr(self, f"_on_{name}"))
+            for name in ("node_added", "node_removed", "link_added", "link_removed", "param_changed",
+                         "node_moved", "flags_changed", "signature_changed")
+        ]
+        for node_id in graph.node_ids():
+            self._on_node_added(node_id)
+        for lk in graph.links():
+            self._on_link_added(lk.src, lk.dst)
+        self.selectionChanged.connect(self._on_selection_changed)
+
+    def close(self) -> None:
+        """Stop listening to the graph (before dropping this scene)."""
+        for off in self._offs:
+            off()
+        self._offs = []
+
+    # -- model -> view -------------------------------------------------------------------------
+    def _on_node_added(self, node_id: str) -> None:
+        item = QtNodeItem(self, node_id)
+        self.addItem(item)
+        self.node_items[node_id] = item
+        inst = self.graph.node(node_id)
+        item.set_flags(inst.preview, inst.bypass)
+        if node_id in self.states:
+            item.set_state(self.states[node_id])
+
+    def _on_node_removed(self, node_id: str) -> None:
+        item = self.node_items.pop(node_id, None)
+        self.states.pop(node_id, None)
+        if item is not None:
+            for dst in [d for d, w in self.wires.items() if w.src_port.node_item is item or w.dst_port.node_item is item]:
+                self.removeItem(self.wires.pop(dst))
+            self.removeItem(item)
+
+    def _on_link_added(self, src: str, dst: str) -> None:
+        sn, sp = src.split(".")
+        dn, dp = dst.split(".")
+        s_item, d_item = self.node_items.get(sn), self.node_items.get(dn)
+        if s_item is None or d_item is None or sp not in s_item.outputs or dp not in d_item.ports:
+            return
+        old = self.wires.pop(dst, None)
+        if old is not None:
+            self.removeItem(old)
+        s_port = s_item.outputs[sp]
+        wire = QtWireItem(s_port, d_item.ports[dp], color=s_port.ptype.color)
+        self.addItem(wire)
+        self.wires[dst] = wire
+        d_item.set_linked(dp, src)
+        s_item.set_output_linked(sp, True)
+
+    def _on_link_removed(self, src: str, dst: str) -> None:
+        wire = self.wires.pop(dst, None)
+        if wire is not None:
+            self.removeItem(wire)
+        dn, dp = dst.split(".")
+        sn, sp = src.split(".")
+        if dn in self.node_items:
+            self.node_items[dn].set_linked(dp, None)
+        if sn in self.node_items:
+            still = any(w.src == src for w in self.wires.values())
+            self.node_items[sn].set_output_linked(sp, still)
+
+    def _on_param_changed(self, node_id: str, name: str, value) -> None:
+        item = self.node_items.get(node_id)
+        if item is not None:
+            item.set_param(name, value)
+
+    def _on_node_moved(self, node_id: str, pos) -> None:
+        item = self.node_items.get(node_id)
+        if item is not None:
+            self._syncing = True
+            try:
+                item.setPos(QPointF(*pos))
+            finally:
+                self._syncing = False
+
+    def _on_flags_changed(self, node_id: str, preview: bool, bypass: bool) -> None:
+        item = self.node_items.get(node_id)
+        if item is not None:
+            item.set_flags(preview, bypass)
+
+    def _on_signature_changed(self, node_id: str) -> None:
+        item = self.node_items.get(node_id)
+        if item is None:
+            return
+        selected = item.isSelected()
+        self._on_node_removed(node_id)
+        self._on_node_added(node_id)
+        for lk in self.graph.links_into(node_id) + self.graph.links_from(node_id):
+            self._on_link_added(lk.src, lk.dst)
+        self.node_items[node_id].setSelected(selected)
+
+    def _on_selection_changed(self) -> None:
+        self.selected_nodes_changed.emit(self.selected_node_ids())
+
+    # -- evaluation states ---------------------------------------------------------------------
+    def set_node_state(self, node_id: str, state) -> None:
+        self.states[node_id] = state
+        item = self.node_items.get(node_id)
+        if item is not None:
+            item.set_state(state)
+
+    def mark_stale(self, node_ids) -> None:
+        for n in node_ids:
+            item = self.node_items.get(n)
+            if item is not None and item.state is not None and item.state.status != "stale":
+                item.set_state(_Stale(item.state))
+
+    # -- selection -----------------------------------------------------------------------------
+    def selected_node_ids(self) -> list[str]:
+        order = {n: i for i, n in enumerate(self.graph.node_ids())}
+        ids = [it.node_id for it in self.selectedItems() if isinstance(it, QtNodeItem)]
+        return sorted(ids, key=lambda n: order.get(n, 0))
+
+    def select_nodes(self, node_ids) -> None:
+        self.blockSignals(True)
+        try:
+            self.clearSelection()
+            for n in node_ids:
+                if n in self.node_items:
+                    self.node_items[n].setSelected(True)
+        finally:
+            self.blockSignals(False)
+        self._on_selection_changed()
+
+    # -- edits (all through engine commands on the undo stack) ---------------------------------
+    def _push(self, command) -> bool:
+        try:
+            push(self.undo_stack, self.graph, command)
+        except (LinkError, ParamError, KeyError, ValueError) as exc:
+            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+            self.status.emit(str(msg), 6000)
+            return False
+        return True
+
+    def add_node(self, type_id: str, pos=(0.0, 0.0), params: dict | None = None) -> str | None:
+        """Add a node of ``type_id`` at scene position ``pos``; returns its id (None if refused)."""
+        if isinstance(pos, QPointF):
+            pos = (pos.x(), pos.y())
+        cmd = _commands().AddNode(type_id, None, params, (round(pos[0]), round(pos[1])))
+        before = set(self.graph.node_ids())
+        if not self._push(cmd):
+            return None
+        new = [n for n in self.graph.node_ids() if n not in before]
+        node_id = new[0] if new else getattr(cmd, "node_id", None)
+        if node_id in self.node_items:
+            self.select_nodes([node_id])
+        return node_id
+
+    def check_link(self, src: str, dst: str) -> str | None:
+        """The engine's refusal text for linking ``src`` to ``dst`` (None: it would be accepted)."""
+        trial = self.graph.copy()
+        try:
+            trial.link(src, dst, replace=True)
+        except LinkError as exc:
+            return str(exc)
+        return None
+
+    def link(self, src: str, dst: str) -> bool:
+        """Link output ``src`` to input ``dst`` (replacing a link into ``dst``), as one undo step.
+
+        A refused link returns False, keeps the message in :attr:`last_refusal`
+        and emits it on :attr:`status`.
+        """
+        refusal = self.check_link(src, dst)
+        if refusal is not None:
+            self._refuse(refusal)
+            return False
+        c = _commands()
+        old = self.graph.link_to(dst)
+        if old is not None and old.src == src:
+            return True
+        if old is not None:
+            cmd = c.Compound(f"Link {src} → {dst}", [c.RemoveLink(dst), c.AddLink(src, dst)])
+        else:
+            cmd = c.AddLink(src, dst)
+        self.last_refusal = None
+        return self._push(cmd)
+
+    def _refuse(self, message: str) -> None:
+        self.last_refusal = message
+        self.status.emit(message, 8000)
+
+    def unlink(self, dst: str) -> bool:
+        if self.graph.link_to(dst) is None:
+            return False
+        return self._push(_commands().RemoveLink(dst))
+
+    def remove_nodes(self, node_ids) -> bool:
+        node_ids = [n for n in node_ids if n in self.graph]
+        if not node_ids:
+            return False
+        c = _commands()
+        if len(node_ids) == 1:
+            return self._push(c.RemoveNode(node_ids[0]))
+        return self._push(c.Compound(f"Delete {len(node_ids)} nodes", [c.RemoveNode(n) for n in node_ids]))
+
+    def delete_selection(self) -> bool:
+        """Delete the selected nodes and wires (one undo step)."""
+        nodes = self.selected_node_ids()
+        gone = set(nodes)
+        wires = [it.dst for it in self.selectedItems() if isinstance(it, QtWireItem)
+                 and it.src_port.node_item.node_id not in gone and it.dst_port.node_item.node_id not in gone]
+        if not nodes and not wires:
+            return False
+        c = _commands()
+        parts = [c.RemoveLink(d) for d in wires] + [c.RemoveNode(n) for n in nodes]
+        if len(parts) == 1:
+            return self._push(parts[0])
+        return self._push(c.Compound(f"Delete {len(parts)} items", parts))
+
+    def edit_param(self, node_id: str, name: str, value, merge_key=None) -> bool:
+        """Set a param through the undo stack; values of one slider drag share ``merge_key``."""
+        c = _commands()
+        try:
+            cmd = c.SetParam(node_id, name, value, merge_key=merge_key)
+        except TypeError:
+            cmd = c.SetParam(node_id, name, value)
+        ok = self._push(cmd)
+        if not ok:
+            item = self.node_items.get(node_id)
+            if item is not None and node_id in self.graph:
+                item.set_param(name, self.graph.node(node_id).params.get(name))
+        return ok
+
+    def toggle_flag(self, node_id: str, flag: str) -> None:
+        inst = self.graph.node(node_id)
+        self.set_flag(node_id, flag, not getattr(inst, flag))
+
+    def set_flag(self, node_id: str, flag: str, value: bool) -> None:
+        """Preview or bypass on/off, undoable."""
+        if bool(getattr(self.graph.node(node_id), flag)) == bool(value):
+            return
+        self.undo_stack.push(QtFlagCommand(self.graph, node_id, flag, bool(value)))
+
+    def move_nodes(self, positions: dict) -> bool:
+        """Move nodes to ``{id: (x, y)}`` as one undo step."""
+        moves = {n: (round(float(x), 1), round(float(y), 1)) for n, (x, y) in positions.items()
+                 if n in self.graph and tuple(self.graph.node(n).pos) != (round(float(x), 1), round(float(y), 1))}
+        if not moves:
+            return False
+        return self._push(_commands().MoveNodes(moves))
+
+    def commit_item_moves(self) -> bool:
+        """Turn node items dragged by the mouse into one MoveNodes command."""
+        moves = {}
+        for n, item in self.node_items.items():
+            p = item.pos()
+            if tuple(self.graph.node(n).pos) != (round(p.x(), 1), round(p.y(), 1)):
+                moves[n] = (p.x(), p.y())
+        return self.move_nodes(moves)
+
+    def node_item_moved(self, item: QtNodeItem) -> None:
+        for w in self.wires.values():
+            if w.src_port.node_item is item or w.dst_port.node_item is item:
+                w.update_path()
+
+    # -- clipboard -------------------------------------------------------------------------------
+    def copy_selection(self) -> str | None:
+        """The selected nodes and the links between them as clipboard JSON (None if nothing selected)."""
+        ids = self.selected_node_ids()
+        if not ids:
+            return None
+        keep = set(ids)
+        nodes = []
+        for n in ids:
+            inst = self.graph.node(n)
+            nodes.append({"id": n, "type": inst.type_id, "params": inst.params, "pos": list(inst.pos),
+                          "preview": inst.preview, "bypass": inst.bypass})
+        links = [{"from": lk.src, "to": lk.dst} for lk in self.graph.links()
+                 if lk.src_node in keep and lk.dst_node in keep]
+        return json.dumps({"format": CLIPBOARD_MIME, "nodes": nodes, "links": links}, default=_json_default)
+
+    def paste(self, text: str, at: QPointF | None = None) -> list[str]:
+        """Add the nodes of clipboard JSON ``text`` (as one undo step); returns the new ids.
+
+        ``at``: scene position of the pasted group's top-left (default: offset from the originals).
+        Only JSON is read; unknown types are reported and skipped.
+        """
+        try:
+            doc = json.loads(text)
+        except (TypeError, ValueError):
+            self.status.emit("paste: the clipboard holds no hyparflow nodes", 4000)
+            return []
+        if not isinstance(doc, dict) or doc.get("format") != CLIPBOARD_MIME or not isinstance(doc.get("nodes"), list):
+            self.status.emit("paste: the clipboard holds no hyparflow nodes", 4000)
+            return []
+        entries = [e for e in doc["nodes"] if isinstance(e, dict) and isinstance(e.get("type"), str)]
+        unknown = sorted({e["type"] for e in entries if e["type"] not in self.graph.registry})
+        entries = [e for e in entries if e["type"] in self.graph.registry]
+        if not entries:
+            if unknown:
+                self.status.emit(f"paste: unknown node types {unknown}", 6000)
+            return []
+        xs = [float(e.get("pos", [0, 0])[0]) for e in entries]
+        ys = [float(e.get("pos", [0, 0])[1]) for e in entries]
+        if at is None:
+            self._paste_count += 1
+            dx = dy = 40.0 * self._paste_count
+        else:
+            dx, dy = at.x() - min(xs), at.y() - min(ys)
+        taken = set(self.graph.node_ids())
+        id_map: dict[str, str] = {}
+        c = _commands()
+        parts = []
+        for e, x, y in zip(entries, xs, ys):
+            old = str(e.get("id", "node"))
+            new = _fresh_id(old, taken)
+            taken.add(new)
+            id_map[old] = new
+            params = e.get("params") if isinstance(e.get("params"), dict) else None
+            parts.append(c.AddNode(e["type"], new, params, (round(x + dx), round(y + dy))))
+        for lk in doc.get("links", []):
+            try:
+                (sn, sp), (dn, dp) = lk["from"].split("."), lk["to"].split(".")
+            except (KeyError, TypeError, ValueError, AttributeError):
+                continue
+            if sn in id_map and dn in id_map:
+                parts.append(c.AddLink(f"{id_map[sn]}.{sp}", f"{id_map[dn]}.{dp}"))
+        if not self._push(c.Compound(f"Paste {len(entries)} nodes", parts)):
+            return []
+        new_ids = list(id_map.values())
+        for e in entries:
+            n = id_map[str(e.get("id", "node"))]
+            if e.get("preview") is False:
+                self.graph.set_preview(n, False)
+            if e.get("bypass") is True:
+                self.graph.set_bypass(n, True)
+        self.select_nodes(new_ids)
+        if unknown:
+            self.status.emit(f"paste: skipped unknown node types {unknown}", 6000)
+        return new_ids
+
+    def duplicate_selection(self) -> list[str]:
+        text = self.copy_selection()
+        if text is None:
+            return []
+        self._paste_count = 0
+        return self.paste(text)
+
+    # -- wire drawing ------------------------------------------------------------------------------
+    def port_at(self, scene_pos: QPointF, *, radius: float = 12.0):
+        """The port under ``scene_pos`` (or within ``radius`` of it)."""
+        best, best_d = None, radius
+        area = QRectF(scene_pos.x() - radius, scene_pos.y() - radius, 2 * radius, 2 * radius)
+        for it in self.items(area):
+            if isinstance(it, QtPortItem):
+                d = (it.scenePos() - scene_pos).manhattanLength()
+                if d <= best_d:
+                    best, best_d = it, d
+        return best
+
+    def begin_wire(self, port: QtPortItem) -> None:
+        """Start drawing a wire from ``port`` (from a linked input: pick its wire up)."""
+        picked = None
+        fixed = port
+        if not port.is_output:
+            lk = self.graph.link_to(port.address)
+            if lk is not None:
+                picked = lk.dst
+                sn, sp = lk.src_node, lk.src_port
+                fixed = self.node_items[sn].outputs[sp]
+                self.wires[picked].setVisible(False)
+        wire = QtWireItem(fixed if fixed.is_output else None, None if fixed.is_output else fixed,
+                          color=fixed.ptype.color, temporary=True)
+        wire.set_free_end(port.scenePos())
+        self.addItem(wire)
+        self._drag = {"wire": wire, "fixed": fixed, "picked": picked}
+
+    def drag_wire_to(self, scene_pos: QPointF) -> None:
+        d = self._drag
+        d["wire"].set_free_end(scene_pos)
+        port = self.port_at(scene_pos)
+        if port is not self._hover_port:
+            if self._hover_port is not None:
+                self._hover_port.set_hint(None)
+            self._hover_port = port
+            d["wire"].set_refused(False)
+            if port is not None and port is not d["fixed"]:
+                refusal = self._wire_refusal(d["fixed"], port, d["picked"])
+                port.set_hint("refused" if refusal else "ok")
+                d["wire"].set_refused(refusal is not None)
+                if refusal:
+                    self.status.emit(refusal, 4000)
+
+    def _wire_refusal(self, a: QtPortItem, b: QtPortItem, picked: str | None) -> str | None:
+        if a.is_output == b.is_output:
+            side = "outputs" if a.is_output else "inputs"
+            return f"cannot link {a.address} to {b.address}: both are {side} (drag from an output to an input)"
+        src, dst = (a, b) if a.is_output else (b, a)
+        if picked is not None and dst.address == picked:
+            return None
+        return self.check_link(src.address, dst.address)
+
+    def end_wire(self, scene_pos: QPointF) -> bool:
+        """Finish the wire being drawn at ``scene_pos``; returns whether the graph changed."""
+        d, self._drag = self._drag, None
+        if self._hover_port is not None:
+            self._hover_port.set_hint(None)
+            self._hover_port = None
+        wire, fixed, picked = d["wire"], d["fixed"], d["picked"]
+        if picked is not None and picked in self.wires:
+            self.wires[picked].setVisible(True)
+        target = self.port_at(scene_pos)
+        changed = False
+        if target is None or target is fixed:
+            self.removeItem(wire)
+            if picked is not None and target is None:
+                changed = self.unlink(picked)
+            return changed
+        refusal = self._wire_refusal(fixed, target, picked)
+        if refusal is not None:
+            self._refuse(refusal)
+            wire.set_refused(True)
+            QToolTip.showText(_cursor_global(self), refusal)
+            QTimer.singleShot(1200, lambda w=wire: w.scene() is self and self.removeItem(w))
+            return False
+        self.removeItem(wire)
+        src, dst = (fixed, target) if fixed.is_output else (target, fixed)
+        if picked is not None and picked != dst.address:
+            c = _commands()
+            parts = [c.RemoveLink(picked)]
+            if self.graph.link_to(dst.address) is not None:
+                parts.append(c.RemoveLink(dst.address))
+            parts.append(c.AddLink(src.address, dst.address))
+            return self._push(c.Compound(f"Relink {src.address} → {dst.address}", parts))
+        if picked == dst.address:
+            return False
+        return self.link(src.address, dst.address)
+
+    @property
+    def drawing_wire(self) -> bool:
+        return self._drag is not None
+
+    # -- mouse -------------------------------------------------------------------------------------
+    def mousePressEvent(self, event):  # noqa: N802
+        if event.button() == Qt.LeftButton:
+            port = self.port_at(event.scenePos(), radius=9.0)
+            if port is not None:
+                self.begin_wire(port)
+                event.accept()
+                return
+        super().mousePressEvent(event)
+
+    def mouseMoveEvent(self, event):  # noqa: N802
+        if self._drag is not None:
+            self.drag_wire_to(event.scenePos())
+            event.accept()
+            return
+        super().mouseMoveEvent(event)
+
+    def mouseReleaseEvent(self, event):  # noqa: N802
+        if self._drag is not None and event.button() == Qt.LeftButton:
+            self.end_wire(event.scenePos())
+            event.accept()
+            return
+        super().mouseReleaseEvent(event)
+        if event.button() == Qt.LeftButton:
+            self.commit_item_moves()
+
+    # -- background --------------------------------------------------------------------------------
+    def drawBackground(self, painter: QPainter, rect: QRectF) -> None:  # noqa: N802
+        painter.fillRect(rect, QColor(theme.CANVAS))
+        scale = painter.worldTransform().m11()
+        for step, color in ((25, theme.CANVAS_GRID), (125, theme.CANVAS_GRID_MAJOR)):
+            if step * scale < 7:
+                continue
+            pen = QPen(QColor(color), 0)
+            painter.setPen(pen)
+            left = int(rect.left()) - int(rect.left()) % step
+            top = int(rect.top()) - int(rect.top()) % step
+            x = left
+            lines = []
+            while x < rect.right():
+                painter.drawLine(QPointF(x, rect.top()), QPointF(x, rect.bottom()))
+                x += step
+            y = top
+            while y < rect.bottom():
+                painter.drawLine(QPointF(rect.left(), y), QPointF(rect.right(), y))
+                y += step
+            del lines
+
+
+class _Stale:
+    """A previous state shown greyed while a new evaluation is due."""
+
+    def __init__(self, prev):
+        self.status = "stale"
+        self.messages = list(prev.messages)
+        self.time = prev.time
+        self.cached = prev.cached
+
+
+def _fresh_id(old: str, taken: set[str]) -> str:
+    stem = _TRAILING_DIGITS.sub("", old) or "node"
+    n = 1
+    while f"{stem}{n}" in taken:
+        n += 1
+    return f"{stem}{n}"
+
+
+def _json_default(value):
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    raise TypeError(f"cannot copy a value of type {type(value).__name__}")
+
+
+def _cursor_global(scene: QGraphicsScene):
+    from PySide6.QtGui import QCursor
+
+    return QCursor.pos()
+
+
+class QtNodeEditor(QGraphicsView):
+    """The view of a :class:`QtNodeScene`: zoom, pan, frame, quick search, palette drops.
+
+    Signals
+    -------
+    search_requested(QPointF)
+    """
+
+    MIN_ZOOM, MAX_ZOOM = 0.15, 2.5
+
+    def __init__(self, scene: QtNodeScene | None = None, parent=None):
+        super().__init__(parent)
+        self.setRenderHints(QPainter.Antialiasing | QPainter.TextAntialiasing | QPainter.SmoothPixmapTransform)
+        self.setViewportUpdateMode(QGraphicsView.FullViewportUpdate)
+        self.setDragMode(QGraphicsView.RubberBandDrag)
+        self.setRubberBandSelectionMode(Qt.IntersectsItemShape)
+        self.setTransformationAnchor(QGraphicsView.AnchorUnderMouse)
+        self.setResizeAnchor(QGraphicsView.AnchorViewCenter)
+        self.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+        self.setVerticalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+        self.setAcceptDrops(True)
+        self.setFocusPolicy(Qt.StrongFocus)
+        self.setFrameShape(QGraphicsView.NoFrame)
+        self._pan_from = None
+        self._space = False
+        self.search: QtQuickSearch | None = None
+        self._search_pos = QPointF()
+        if scene is not None:
+            self.setScene(scene)
+        self._make_actions()
+
+    # -- actions (shortcuts active while the editor has focus) ----------------------------------
+    def _make_actions(self) -> None:
+        def act(text, keys, slot):
+            a = QAction(text, self)
+            a.setShortcuts(keys if isinstance(keys, list) else [keys])
+            a.setShortcutContext(Qt.WidgetWithChildrenShortcut)
+            a.triggered.connect(slot)
+            self.addAction(a)
+            return a
+
+        self.copy_action = act("&Copy", QKeySequence(QKeySequence.Copy), self.copy)
+        self.paste_action = act("&Paste", QKeySequence(QKeySequence.Paste), self.paste)
+        self.duplicate_action = act("&Duplicate", QKeySequence("Ctrl+D"), self.duplicate)
+        self.delete_action = act("&Delete", [QKeySequence(QKeySequence.Delete), QKeySequence(Qt.Key_Backspace)],
+                                 self.delete)
+        self.frame_action = act("&Frame All", QKeySequence("F"), self.frame_all)
+        self.select_all_action = act("Select &All", QKeySequence(QKeySequence.SelectAll), self.select_all)
+        self.search_action = act("&Add Node…", QKeySequence(Qt.Key_Tab), lambda: self.open_search())
+
+    @property
+    def node_scene(self) -> QtNodeScene:
+        return self.scene()
+
+    # -- editing shortcuts --------------------------------------------------------------------------
+    def copy(self) -> None:
+        text = self.node_scene.copy_selection()
+        if text is None:
+            return
+        from PySide6.QtCore import QMimeData
+
+        mime = QMimeData()
+        mime.setData(CLIPBOARD_MIME, text.encode("utf-8"))
+        mime.setText(text)
+        QApplication.clipboard().setMimeData(mime)
+
+    def paste(self) -> list[str]:
+        mime = QApplication.clipboard().mimeData()
+        if mime is None:
+            return []
+        if mime.hasFormat(CLIPBOARD_MIME):
+            text = bytes(mime.data(CLIPBOARD_MIME)).decode("utf-8")
+        else:
+            text = mime.text()
+        at = self.mapToScene(self.mapFromGlobal(self.cursor().pos()))
+        inside = self.viewport().rect().contains(self.mapFromGlobal(self.cursor().pos()))
+        return self.node_scene.paste(text, at if inside else None)
+
+    def duplicate(self) -> list[str]:
+        return self.node_scene.duplicate_selection()
+
+    def delete(self) -> None:
+        self.node_scene.delete_selection()
+
+    def select_all(self) -> None:
+        for it in self.node_scene.node_items.values():
+            it.setSelected(True)
+
+    def frame_all(self) -> None:
+        """Fit every node in the view (zoom capped at 1:1)."""
+        items = list(self.node_scene.node_items.values())
+        if not items:
+            self.resetTransform()
+            self.centerOn(0, 0)
+            return
+        rect = items[0].sceneBoundingRect()
+        for it in items[1:]:
+            rect = rect.united(it.sceneBoundingRect())
+        rect = rect.adjusted(-40, -40, 40, 40)
+        self.fitInView(rect, Qt.KeepAspectRatio)
+        if self.transform().m11() > 1.0:
+            self.setTransform(QTransform())
+            self.centerOn(rect.center())
+        elif self.transform().m11() < self.MIN_ZOOM:
+            self.setTransform(QTransform.fromScale(self.MIN_ZOOM, self.MIN_ZOOM))
+            self.centerOn(rect.center())
+
+    def zoom(self) -> float:
+        return self.transform().m11()
+
+    # -- quick search ---------------------------------------------------------------------------------
+    def open_search(self, scene_pos: QPointF | None = None) -> QtQuickSearch:
+        """Show the quick search; the chosen type is placed at ``scene_pos`` (default: the cursor)."""
+        cursor = self.mapFromGlobal(self.cursor().pos())
+        if scene_pos is None:
+            if not self.viewport().rect().contains(cursor):
+                cursor = self.viewport().rect().center()
+            scene_pos = self.mapToScene(cursor)
+        self._search_pos = QPointF(scene_pos)
+        if self.search is None:
+            self.search = QtQuickSearch(self.node_scene.graph.registry.types(), self)
+            self.search.chosen.connect(self._on_search_chosen)
+        else:
+            self.search.types = self.node_scene.graph.registry.types()
+            self.search.edit.clear()
+        self.search.popup(self.viewport().mapToGlobal(self.mapFromScene(scene_pos)))
+        return self.search
+
+    def _on_search_chosen(self, type_id: str) -> None:
+        self.node_scene.add_node(type_id, self._search_pos)
+        self.setFocus()
+
+    def add_node_at_center(self, type_id: str) -> str | None:
+        pos = self.mapToScene(self.viewport().rect().center())
+        return self.node_scene.add_node(type_id, pos - QPointF(100, 40))
+
+    # -- events ----------------------------------------------------------------------------------------
+    def event(self, event):
+        # Tab opens the search instead of moving the focus (unless an inline editor has it)
+        if event.type() == QEvent.KeyPress and event.key() == Qt.Key_Tab and not self._editing_inline():
+            self.open_search()
+            return True
+        return super().event(event)
+
+    def _editing_inline(self) -> bool:
+        scene = self.scene()
+        return scene is not None and scene.focusItem() is not None
+
+    def wheelEvent(self, event):  # noqa: N802
+        delta = event.angleDelta().y() or event.pixelDelta().y()
+        if not delta:
+            return
+        factor = 1.0015 ** delta
+        z = self.zoom()
+        factor = max(self.MIN_ZOOM / z, min(self.MAX_ZOOM / z, factor))
+        self.scale(factor, factor)
+        event.accept()
+
+    def keyPressEvent(self, event):  # noqa: N802
+        if event.key() == Qt.Key_Space and not event.isAutoRepeat() and not self._editing_inline():
+            self._space = True
+            self.viewport().setCursor(Qt.OpenHandCursor)
+            event.accept()
+            return
+        super().keyPressEvent(event)
+
+    def keyReleaseEvent(self, event):  # noqa: N802
+        if event.key() == Qt.Key_Space and not event.isAutoRepeat():
+            self._space = False
+            self.viewport().unsetCursor()
+        super().keyReleaseEvent(event)
+
+    def mousePressEvent(self, event):  # noqa: N802
+        if event.button() == Qt.MiddleButton or (event.button() == Qt.LeftButton and self._space):
+            self._pan_from = event.position()
+            self.viewport().setCursor(Qt.ClosedHandCursor)
+            event.accept()
+            return
+        super().mousePressEvent(event)
+
+    def mouseMoveEvent(self, event):  # noqa: N802
+        if self._pan_from is not None:
+            d = event.position() - self._pan_from
+            self._pan_from = event.position()
+            self.pan(d.x(), d.y())
+            event.accept()
+            return
+        super().mouseMoveEvent(event)
+
+    def mouseReleaseEvent(self, event):  # noqa: N802
+        if self._pan_from is not None and event.button() in (Qt.MiddleButton, Qt.LeftButton):
+            self._pan_from = None
+            if self._space:
+                self.viewport().setCursor(Qt.OpenHandCursor)
+            else:
+                self.viewport().unsetCursor()
+            event.accept()
+            return
+        super().mouseReleaseEvent(event)
+
+    def pan(self, dx: float, dy: float) -> None:
+        """Move the canvas by (dx, dy) view pixels."""
+        self.horizontalScrollBar().setValue(self.horizontalScrollBar().value() - int(dx))
+        self.verticalScrollBar().setValue(self.verticalScrollBar().value() - int(dy))
+
+    def mouseDoubleClickEvent(self, event):  # noqa: N802
+        if event.button() == Qt.LeftButton and self.itemAt(event.position().toPoint()) is None:
+            self.open_search(self.mapToScene(event.position().toPoint()))
+            event.accept()
+            return
+        super().mouseDoubleClickEvent(event)
+
+    def dragEnterEvent(self, event):  # noqa: N802
+        if event.mimeData().hasFormat(NODE_TYPE_MIME):
+            event.acceptProposedAction()
+        else:
+            super().dragEnterEvent(event)
+
+    def dragMoveEvent(self, event):  # noqa: N802
+        if event.mimeData().hasFormat(NODE_TYPE_MIME):
+            event.acceptProposedAction()
+        else:
+            super().dragMoveEvent(event)
+
+    def dropEvent(self, event):  # noqa: N802
+        if event.mimeData().hasFormat(NODE_TYPE_MIME):
+            type_id = bytes(event.mimeData().data(NODE_TYPE_MIME)).decode("utf-8")
+            self.node_scene.add_node(type_id, self.mapToScene(event.position().toPoint()))
+            event.acceptProposedAction()
+            self.setFocus()
+        else:
+            super().dropEvent(event)

@@ -1,0 +1,404 @@
+"""A node on the canvas: a rounded box with a title bar coloured by category, typed ports,
+inline parameter editors, a preview (eye) and a bypass toggle, and its evaluation state.
+
+Layout, top to bottom (Blender's order, which leaves room for inline editors):
+title bar · output rows (port on the right) · input rows (port on the left) ·
+param rows (port on the left, editor on the right) · a footer with the state.
+Every param is also an input port; when it is linked the editor hides and the row
+names the source.
+"""
+from __future__ import annotations
+
+import html
+
+from PySide6.QtCore import QPointF, QRectF, Qt
+from PySide6.QtGui import QBrush, QColor, QFont, QFontMetricsF, QPainter, QPainterPath, QPen
+from PySide6.QtWidgets import QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget
+
+from . import theme
+from .qt_param_widgets import format_value, make_param_widget
+
+__all__ = ["QtNodeItem", "QtPortItem", "state_tooltip"]
+
+TITLE_H = 28.0
+ROW_H = 26.0
+FOOTER_H = 18.0
+PORT_R = 5.5
+RADIUS = 7.0
+LABEL_W = 78.0
+
+
+def _font(size: float = 9.0, bold: bool = False) -> QFont:
+    f = QFont()
+    f.setPointSizeF(size)
+    f.setBold(bold)
+    return f
+
+
+class QtPortItem(QGraphicsItem):
+    """A port: a coloured dot on the node's edge. ``address`` is ``"node.port"``."""
+
+    def __init__(self, node_item, name: str, ptype, *, kind: str, doc: str = ""):
+        super().__init__(node_item)
+        self.node_item = node_item
+        self.name = name
+        self.ptype = ptype
+        self.kind = kind  # "output" | "input" | "param"
+        self.doc = doc
+        self._hover = False
+        self._hint: str | None = None  # "ok" | "refused" while a wire is dragged over it
+        self.linked = False
+        self.setAcceptHoverEvents(True)
+        self.setZValue(2)
+        tip = f"<b>{html.escape(name)}</b> : {html.escape(ptype.name)}"
+        if doc:
+            tip += f"<br>{html.escape(doc)}"
+        elif ptype.doc:
+            tip += f"<br>{html.escape(ptype.doc)}"
+        self.setToolTip(tip)
+
+    @property
+    def is_output(self) -> bool:
+        return self.kind == "output"
+
+    @property
+    def address(self) -> str:
+        return f"{self.node_item.node_id}.{self.name}"
+
+    def anchor(self) -> QPointF:
+        return self.scenePos()
+
+    def set_hint(self, hint: str | None) -> None:
+        self._hint = hint
+        self.update()
+
+    def boundingRect(self) -> QRectF:  # noqa: N802
+        r = PORT_R + 4
+        return QRectF(-r, -r, 2 * r, 2 * r)
+
+    def shape(self):
+        path = QPainterPath()
+        path.addEllipse(QPointF(0, 0), PORT_R + 4, PORT_R + 4)
+        return path
+
+    def paint(self, painter: QPainter, option, widget=None) -> None:
+        r = PORT_R + (1.5 if self._hover or self._hint else 0)
+        color = QColor(self.ptype.color)
+        painter.setRenderHint(QPainter.Antialiasing)
+        if self._hint == "refused":
+            painter.setPen(QPen(QColor("#ff4d4d"), 2.5))
+        elif self._hint == "ok":
+            painter.setPen(QPen(QColor("#ffffff"), 2.0))
+        else:
+            painter.setPen(QPen(QColor("#15171a"), 1.6))
+        painter.setBrush(color if (self.linked or self.is_output) else color.darker(135))
+        painter.drawEllipse(QPointF(0, 0), r, r)
+        if not (self.linked or self.is_output):
+            painter.setPen(Qt.NoPen)
+            painter.setBrush(QColor("#15171a"))
+            painter.drawEllipse(QPointF(0, 0), r * 0.38, r * 0.38)
+
+    def hoverEnterEvent(self, event):  # noqa: N802
+        self._hover = True
+        self.update()
+
+    def hoverLeaveEvent(self, event):  # noqa: N802
+        self._hover = False
+        self.update()
+
+
+def state_tooltip(node_id: str, type_id: str, state) -> str:
+    """The hover text of a node: its state, compute time and messages."""
+    lines = [f"<b>{html.escape(node_id)}</b> <span style='color:#9aa1ab'>{html.escape(type_id)}</span>"]
+    if state is None:
+        lines.append("not evaluated yet")
+    else:
+        color = theme.STATE_COLORS.get(state.status, theme.TEXT)
+        when = "cached" if getattr(state, "cached", False) else f"{state.time * 1000:.1f} ms"
+        lines.append(f"<span style='color:{color}'><b>{html.escape(state.status)}</b></span> · {when}")
+        for m in state.messages:
+            lines.append(html.escape(m))
+    return "<br>".join(lines)
+
+
+class QtNodeItem(QGraphicsObject):
+    """The canvas view of one node instance (``scene.graph.node(node_id)``).
+
+    The item keeps no graph state of its own: the scene updates it from the
+    graph's events (params, links, flags, position) and the evaluator's states.
+    """
+
+    def __init__(self, scene_ctrl, node_id: str):
+        super().__init__()
+        self.ctrl = scene_ctrl
+        self.node_id = node_id
+        inst = scene_ctrl.graph.node(node_id)
+        self.cls = inst.type
+        self.preview = bool(inst.preview)
+        self.bypass = bool(inst.bypass)
+        self.state = None
+        self.ports: dict[str, QtPortItem] = {}      # inputs and params by name
+        self.outputs: dict[str, QtPortItem] = {}
+        self.editors: dict[str, object] = {}        # param name -> QtParamWidget
+        self._proxies: dict[str, QGraphicsProxyWidget] = {}
+        self._linked_from: dict[str, str] = {}
+        self.setFlags(
+            QGraphicsItem.ItemIsMovable
+            | QGraphicsItem.ItemIsSelectable
+            | QGraphicsItem.ItemSendsGeometryChanges
+        )
+        self.setAcceptHoverEvents(True)
+        self.setZValue(1)
+        self.sig = scene_ctrl.graph.signature(node_id)
+        self._build(inst)
+        self.setPos(QPointF(*inst.pos))
+        self._update_tooltip()
+
+    # -- construction ---------------------------------------------------------
+    def _build(self, inst) -> None:
+        cls = self.cls
+        sig = self.sig
+        fm = QFontMetricsF(_font(10.0, True))
+        has_editor = bool(sig.params)
+        title_w = fm.horizontalAdvance(cls.title) + 70
+        label_fm = QFontMetricsF(_font(9.0))
+        longest = max(
+            [label_fm.horizontalAdvance(n) for n in [i.name for i in sig.inputs] + [o.name for o in sig.outputs]] or [0]
+        )
+        self.width = max(190.0 if not has_editor else 272.0, title_w, longest * 2 + 40)
+        y = TITLE_H + 4
+        self._rows: list[tuple[str, str, float]] = []  # (kind, name, y centre)
+        for out in sig.outputs:
+            port = QtPortItem(self, out.name, out.type, kind="output", doc=out.doc)
+            port.setPos(self.width, y + ROW_H / 2)
+            self.outputs[out.name] = port
+            self._rows.append(("output", out.name, y + ROW_H / 2))
+            y += ROW_H
+        for inp in sig.inputs:
+            port = QtPortItem(self, inp.name, inp.type, kind="input", doc=inp.doc)
+            port.setPos(0, y + ROW_H / 2)
+            self.ports[inp.name] = port
+            self._rows.append(("input", inp.name, y + ROW_H / 2))
+            y += ROW_H
+        for p in sig.params:
+            port = QtPortItem(self, p.name, p.port_type, kind="param", doc=p.doc)
+            port.setPos(0, y + ROW_H / 2)
+            self.ports[p.name] = port
+            editor = make_param_widget(p, inst.params.get(p.name, p.default), compact=True)
+            editor.setAttribute(Qt.WA_TranslucentBackground)
+            editor.edited.connect(lambda value, key, name=p.name: self.ctrl.edit_param(self.node_id, name, value, key))
+            proxy = QGraphicsProxyWidget(self)
+            proxy.setWidget(editor)
+            proxy.setZValue(3)
+            w = self.width - LABEL_W - 14
+            proxy.resize(w, ROW_H - 6)
+            proxy.setPos(LABEL_W + 4, y + 3)
+            self.editors[p.name] = editor
+            self._proxies[p.name] = proxy
+            self._rows.append(("param", p.name, y + ROW_H / 2))
+            y += ROW_H
+        self.height = y + 4 + FOOTER_H
+        self.prepareGeometryChange()
+
+    # -- updates from the scene ------------------------------------------------
+    def set_param(self, name: str, value) -> None:
+        editor = self.editors.get(name)
+        if editor is not None:
+            editor.set_value(value)
+
+    def set_linked(self, name: str, src: str | None) -> None:
+        """Mark an input or param port as linked from ``src`` (None: unlinked)."""
+        port = self.ports.get(name)
+        if port is None:
+            return
+        port.linked = src is not None
+        port.update()
+        if src is None:
+            self._linked_from.pop(name, None)
+        else:
+            self._linked_from[name] = src
+        proxy = self._proxies.get(name)
+        if proxy is not None:
+            proxy.setVisible(src is None)
+        self.update()
+
+    def set_output_linked(self, name: str, linked: bool) -> None:
+        port = self.outputs.get(name)
+        if port is not None:
+            port.linked = linked
+            port.update()
+
+    def set_flags(self, preview: bool, bypass: bool) -> None:
+        self.preview = bool(preview)
+        self.bypass = bool(bypass)
+        self.setOpacity(0.55 if self.bypass else 1.0)
+        self.update()
+
+    def set_state(self, state) -> None:
+        self.state = state
+        self._update_tooltip()
+        self.update()
+
+    def _update_tooltip(self) -> None:
+        doc = self.cls.doc().split("\n\n", 1)[0].strip()
+        tip = state_tooltip(self.node_id, self.cls.type_id, self.state)
+        if doc:
+            tip += f"<hr><span style='color:#9aa1ab'>{html.escape(doc)}</span>"
+        self.setToolTip(tip)
+
+    # -- geometry ---------------------------------------------------------------
+    def boundingRect(self) -> QRectF:  # noqa: N802
+        return QRectF(-3, -3, self.width + 6, self.height + 6)
+
+    def eye_rect(self) -> QRectF:
+        return QRectF(self.width - 48, 6, 18, 16)
+
+    def bypass_rect(self) -> QRectF:
+        return QRectF(self.width - 25, 6, 16, 16)
+
+    def port_at(self, scene_pos: QPointF):
+        for port in list(self.ports.values()) + list(self.outputs.values()):
+            if port.contains(port.mapFromScene(scene_pos)):
+                return port
+        return None
+
+    # -- painting ----------------------------------------------------------------
+    def paint(self, painter: QPainter, option, widget=None) -> None:
+        painter.setRenderHint(QPainter.Antialiasing)
+        painter.setRenderHint(QPainter.TextAntialiasing)
+        body = QRectF(0, 0, self.width, self.height)
+        status = self.state.status if self.state is not None else "stale"
+        # shadow
+        painter.setPen(Qt.NoPen)
+        painter.setBrush(QColor(0, 0, 0, 70))
+        painter.drawRoundedRect(body.translated(2.5, 3.5), RADIUS, RADIUS)
+        # body
+        painter.setBrush(QColor(theme.NODE_BODY_BYPASS if self.bypass else theme.NODE_BODY))
+        painter.drawRoundedRect(body, RADIUS, RADIUS)
+        # title bar
+        title = QPainterPath()
+        title.setFillRule(Qt.WindingFill)
+        title.addRoundedRect(QRectF(0, 0, self.width, TITLE_H), RADIUS, RADIUS)
+        title.addRect(QRectF(0, TITLE_H - RADIUS, self.width, RADIUS))
+        color = theme.category_color(self.cls.category)
+        if status == "stale":
+            color = color.darker(135)
+        painter.setBrush(color)
+        painter.drawPath(title.simplified())
+        # blocked: hatched body
+        if status == "blocked":
+            painter.setBrush(QBrush(QColor(160, 50, 50, 90), Qt.BDiagPattern))
+            painter.drawRoundedRect(body, RADIUS, RADIUS)
+        # title text
+        painter.setPen(QColor("#ffffff"))
+        painter.setFont(_font(10.0, True))
+        painter.drawText(QRectF(10, 0, self.width - 66, TITLE_H), Qt.AlignVCenter | Qt.AlignLeft,
+                         QFontMetricsF(_font(10.0, True)).elidedText(self.cls.title, Qt.ElideRight, self.width - 66))
+        self._paint_eye(painter)
+        self._paint_bypass(painter)
+        # rows
+        painter.setFont(_font(9.0))
+        for kind, name, yc in self._rows:
+            rect = QRectF(12, yc - ROW_H / 2, self.width - 24, ROW_H)
+            if kind == "output":
+                painter.setPen(QColor(theme.TEXT))
+                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, name)
+            elif kind == "input":
+                src = self._linked_from.get(name)
+                painter.setPen(QColor(theme.TEXT))
+                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignLeft, name)
+                if src is None and not self._input_optional(name):
+                    painter.setPen(QColor(theme.TEXT_DIM))
+                    painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, "required")
+            else:
+                src = self._linked_from.get(name)
+                painter.setPen(QColor(theme.TEXT))
+                fm = QFontMetricsF(painter.font())
+                painter.drawText(QRectF(12, rect.y(), LABEL_W - 10, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
+                                 fm.elidedText(name, Qt.ElideRight, LABEL_W - 10))
+                if src is not None:
+                    painter.setPen(QColor(theme.TEXT_DIM))
+                    painter.drawText(QRectF(LABEL_W + 4, rect.y(), self.width - LABEL_W - 16, ROW_H),
+                                     Qt.AlignVCenter | Qt.AlignLeft, fm.elidedText(f"← {src}", Qt.ElideLeft,
+                                                                                     self.width - LABEL_W - 16))
+        # footer: state and time
+        painter.setFont(_font(8.0))
+        state_color = QColor(theme.STATE_COLORS.get(status, theme.TEXT_DIM))
+        painter.setPen(state_color if status != "ok" else QColor(theme.TEXT_DIM))
+        painter.drawText(QRectF(10, self.height - FOOTER_H - 1, self.width - 20, FOOTER_H),
+                         Qt.AlignVCenter | Qt.AlignLeft, self._footer_text(status))
+        # border: state colour; selection outside it
+        width = 2.0 if status in ("error", "warning", "blocked") else 1.3
+        painter.setBrush(Qt.NoBrush)
+        painter.setPen(QPen(state_color, width))
+        painter.drawRoundedRect(body.adjusted(0.5, 0.5, -0.5, -0.5), RADIUS, RADIUS)
+        if self.isSelected():
+            painter.setPen(QPen(QColor(theme.ACCENT).lighter(120), 2.2))
+            painter.drawRoundedRect(body.adjusted(-2.5, -2.5, 2.5, 2.5), RADIUS + 2, RADIUS + 2)
+
+    def _footer_text(self, status: str) -> str:
+        if self.bypass:
+            return "bypassed"
+        st = self.state
+        if st is None:
+            return "not evaluated"
+        if status == "ok":
+            return "cached" if st.cached else f"{st.time * 1000:.1f} ms"
+        first = st.messages[0] if st.messages else status
+        n = len(st.messages)
+        more = f"  (+{n - 1})" if n > 1 else ""
+        fm = QFontMetricsF(_font(8.0))
+        return fm.elidedText(f"{status}: {first}", Qt.ElideRight, self.width - 40 - 8 * len(more)) + more
+
+    def _input_optional(self, name: str) -> bool:
+        spec = self.sig.in_map.get(name)
+        return True if spec is None else spec.optional
+
+    def _paint_eye(self, painter: QPainter) -> None:
+        r = self.eye_rect()
+        on = self.preview
+        painter.setPen(QPen(QColor(255, 255, 255, 235 if on else 110), 1.5))
+        painter.setBrush(Qt.NoBrush)
+        eye = QPainterPath()
+        c = r.center()
+        eye.moveTo(r.left() + 1, c.y())
+        eye.quadTo(c.x(), r.top() - 1, r.right() - 1, c.y())
+        eye.quadTo(c.x(), r.bottom() + 1, r.left() + 1, c.y())
+        painter.drawPath(eye)
+        if on:
+            painter.setBrush(QColor(255, 255, 255, 235))
+            painter.drawEllipse(c, 2.6, 2.6)
+        else:
+            painter.drawLine(QPointF(r.left() + 2, r.bottom() - 1), QPointF(r.right() - 2, r.top() + 1))
+
+    def _paint_bypass(self, painter: QPainter) -> None:
+        r = self.bypass_rect()
+        on = self.bypass
+        painter.setPen(QPen(QColor("#ffcc66") if on else QColor(255, 255, 255, 110), 1.5))
+        painter.setBrush(Qt.NoBrush)
+        y = r.center().y()
+        # a wire jumping over a box: the bypass sign
+        painter.drawRect(QRectF(r.left() + 4, y - 1, r.width() - 8, 7))
+        path = QPainterPath(QPointF(r.left(), y + 2))
+        path.cubicTo(QPointF(r.left() + 3, r.top() - 2), QPointF(r.right() - 3, r.top() - 2), QPointF(r.right(), y + 2))
+        painter.drawPath(path)
+
+    # -- interaction -------------------------------------------------------------
+    def mousePressEvent(self, event):  # noqa: N802
+        if event.button() == Qt.LeftButton:
+            if self.eye_rect().adjusted(-2, -2, 2, 2).contains(event.pos()):
+                self.ctrl.toggle_flag(self.node_id, "preview")
+                event.accept()
+                return
+            if self.bypass_rect().adjusted(-2, -2, 2, 2).contains(event.pos()):
+                self.ctrl.toggle_flag(self.node_id, "bypass")
+                event.accept()
+                return
+        super().mousePressEvent(event)
+
+    def itemChange(self, change, value):  # noqa: N802
+        if change == QGraphicsItem.ItemPositionHasChanged:
+            self.ctrl.node_item_moved(self)
+        elif change == QGraphicsItem.ItemSelectedHasChanged:
+            self.setZValue(2 if self.isSelected() else 1)
+        return super().itemChange(change, value)

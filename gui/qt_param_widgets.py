@@ -1,0 +1,451 @@
+"""Editors for node parameters, shared by the nodes on the canvas and the inspector.
+
+:func:`make_param_widget` picks the editor from the :class:`~graph_engine.node.Param`
+kind: a slider with a numeric entry for bounded numbers, spin boxes, a check box,
+a combo box, three fields for a vector, a line edit for text and paths. Every
+editor emits ``edited(value, merge_key)``: ``merge_key`` is the same object for
+all the values of one slider drag (so the undo stack folds them into one step)
+and ``None`` for a single edit. Editors never touch the graph; whoever owns the
+editor turns ``edited`` into an engine command.
+"""
+from __future__ import annotations
+
+import math
+import re
+
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QDoubleSpinBox,
+    QFileDialog,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QPlainTextEdit,
+    QPushButton,
+    QSizePolicy,
+    QSlider,
+    QSpinBox,
+    QToolButton,
+    QVBoxLayout,
+    QWidget,
+)
+
+__all__ = ["QtParamWidget", "make_param_widget", "decimals_for", "parse_points", "format_value"]
+
+_INT_LIMIT = 2**31 - 1
+_SLIDER_STEPS = 1000
+
+
+def decimals_for(param) -> int:
+    """Decimals a float editor shows: from ``step`` when given, else from the range.
+
+    >>> from graph_engine.node import Param
+    >>> decimals_for(Param("a", "float", 0.5, min=0, max=1, step=0.01))
+    2
+    >>> decimals_for(Param("b", "float", 10.0, min=0, max=1000))
+    2
+    """
+    if param.step:
+        return max(0, min(6, int(math.ceil(-math.log10(abs(param.step)) - 1e-9))))
+    if param.min is not None and param.max is not None and param.max > param.min:
+        span = param.max - param.min
+        return max(2, min(6, 3 - int(math.floor(math.log10(span)))))
+    return 3
+
+
+def format_value(param, value) -> str:
+    """A short text of a param value (for tooltips and linked rows)."""
+    if param.kind == "float":
+        return f"{float(value):.{decimals_for(param)}f}"
+    if param.kind == "vector":
+        return "(" + ", ".join(f"{float(c):g}" for c in value) + ")"
+    if param.kind == "points":
+        return f"{len(value)} points"
+    return str(value)
+
+
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def parse_points(text: str) -> list[list[float]]:
+    """Points from text, one ``x, y, z`` per line (numbers only; nothing is evaluated).
+
+    >>> parse_points("0, 0, 0\\n1 2 3.5")
+    [[0.0, 0.0, 0.0], [1.0, 2.0, 3.5]]
+    >>> parse_points("1, 2")
+    Traceback (most recent call last):
+    ...
+    ValueError: line 1: expected three numbers x, y, z, got '1, 2'
+    """
+    points = []
+    for k, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        rest = _NUMBER.sub(" ", stripped).replace(",", " ").replace(";", " ").strip()
+        nums = _NUMBER.findall(stripped)
+        if rest or len(nums) != 3:
+            raise ValueError(f"line {k}: expected three numbers x, y, z, got {stripped!r}")
+        points.append([float(n) for n in nums])
+    return points
+
+
+class _NoWheelMixin:
+    """Spin boxes and combos take the wheel only when focused (the canvas zooms otherwise)."""
+
+    def wheelEvent(self, event):  # noqa: N802
+        if self.hasFocus():
+            super().wheelEvent(event)
+        else:
+            event.ignore()
+
+
+class _SpinBox(_NoWheelMixin, QSpinBox):
+    pass
+
+
+class _DoubleSpinBox(_NoWheelMixin, QDoubleSpinBox):
+    pass
+
+
+class _ComboBox(_NoWheelMixin, QComboBox):
+    pass
+
+
+class _Slider(_NoWheelMixin, QSlider):
+    pass
+
+
+class QtParamWidget(QWidget):
+    """Base of the param editors: ``edited(value, merge_key)``, ``set_value(value)``, ``value()``."""
+
+    edited = Signal(object, object)
+
+    def __init__(self, param, parent=None):
+        super().__init__(parent)
+        self.param = param
+        self._value = param.default
+        lay = QHBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.setSpacing(4)
+        self.setToolTip(param_tooltip(param))
+
+    def value(self):
+        return self._value
+
+    def set_value(self, value) -> None:
+        """Show ``value`` without emitting ``edited``."""
+        self._value = value
+        self.blockSignals(True)
+        try:
+            self._show(value)
+        finally:
+            self.blockSignals(False)
+
+    def _show(self, value) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _emit(self, value, key=None) -> None:
+        self._value = value
+        self.edited.emit(value, key)
+
+
+def param_tooltip(param) -> str:
+    """Doc, unit and range of a param as one tooltip text."""
+    bits = [f"<b>{param.name}</b> ({param.kind})"]
+    if param.doc:
+        bits.append(param.doc)
+    rng = range_text(param)
+    if rng:
+        bits.append(rng)
+    bits.append(f"default: {format_value(param, param.default)}")
+    return "<br>".join(bits)
+
+
+def range_text(param) -> str:
+    parts = []
+    if param.min is not None or param.max is not None:
+        lo = "−∞" if param.min is None else f"{param.min:g}"
+        hi = "∞" if param.max is None else f"{param.max:g}"
+        parts.append(f"range {lo} … {hi}")
+    if param.step:
+        parts.append(f"step {param.step:g}")
+    if param.unit:
+        parts.append(f"unit {param.unit}")
+    if param.kind == "choice":
+        parts.append("one of " + ", ".join(map(str, param.choices)))
+    return ", ".join(parts)
+
+
+class _NumberWidget(QtParamWidget):
+    """Float or int: a slider (when the range is bounded) and a spin box."""
+
+    def __init__(self, param, parent=None, *, compact=True):
+        super().__init__(param, parent)
+        self._integer = param.kind == "int"
+        self._drag_key = None
+        lo = param.min if param.min is not None else (-_INT_LIMIT if self._integer else -1e9)
+        hi = param.max if param.max is not None else (_INT_LIMIT if self._integer else 1e9)
+        if self._integer:
+            self.spin = _SpinBox()
+            self.spin.setRange(int(max(lo, -_INT_LIMIT)), int(min(hi, _INT_LIMIT)))
+            if param.step:
+                self.spin.setSingleStep(max(1, int(param.step)))
+        else:
+            self.spin = _DoubleSpinBox()
+            self.spin.setDecimals(decimals_for(param))
+            self.spin.setRange(float(lo), float(hi))
+            self.spin.setSingleStep(param.step or _nice_step(lo, hi))
+        self.spin.setKeyboardTracking(False)
+        self.spin.setFocusPolicy(Qt.StrongFocus)
+        self.spin.setButtonSymbols(QSpinBox.NoButtons if compact else QSpinBox.UpDownArrows)
+        self.spin.setAlignment(Qt.AlignRight | Qt.AlignVCenter)
+        self.spin.valueChanged.connect(self._on_spin)
+        if param.unit and not compact:
+            self.spin.setSuffix(f" {param.unit}")
+        self.slider = None
+        bounded = param.min is not None and param.max is not None and param.max > param.min
+        if bounded and (not self._integer or param.max - param.min <= 10_000):
+            self.slider = _Slider(Qt.Horizontal)
+            self.slider.setFocusPolicy(Qt.StrongFocus)
+            if self._integer:
+                self.slider.setRange(int(param.min), int(param.max))
+            else:
+                self.slider.setRange(0, _SLIDER_STEPS)
+            self.slider.sliderPressed.connect(self._on_slider_pressed)
+            self.slider.sliderReleased.connect(self._on_slider_released)
+            self.slider.valueChanged.connect(self._on_slider)
+            self.slider.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Fixed)
+            self.layout().addWidget(self.slider, 3)
+            self.spin.setFixedWidth(64 if compact else 96)
+        self.layout().addWidget(self.spin, 1 if self.slider else 3)
+        self.set_value(param.default)
+
+    # slider position <-> value
+    def _to_slider(self, v) -> int:
+        if self._integer:
+            return int(v)
+        p = self.param
+        return int(round((float(v) - p.min) / (p.max - p.min) * _SLIDER_STEPS))
+
+    def _from_slider(self, i: int):
+        if self._integer:
+            return int(i)
+        p = self.param
+        v = p.min + (p.max - p.min) * i / _SLIDER_STEPS
+        if p.step:
+            v = p.min + round((v - p.min) / p.step) * p.step
+        v = round(v, decimals_for(p))
+        return float(min(max(v, p.min), p.max))
+
+    def _show(self, value) -> None:
+        if self._integer:
+            self.spin.setValue(int(value))
+        else:
+            self.spin.setValue(float(value))
+        if self.slider is not None:
+            self.slider.blockSignals(True)
+            self.slider.setValue(self._to_slider(value))
+            self.slider.blockSignals(False)
+
+    def _on_spin(self, v) -> None:
+        v = int(v) if self._integer else float(v)
+        if self.slider is not None:
+            self.slider.blockSignals(True)
+            self.slider.setValue(self._to_slider(v))
+            self.slider.blockSignals(False)
+        self._emit(v, None)
+
+    def _on_slider_pressed(self) -> None:
+        self._drag_key = object()
+
+    def _on_slider_released(self) -> None:
+        self._drag_key = None
+
+    def _on_slider(self, i: int) -> None:
+        v = self._from_slider(i)
+        self.spin.blockSignals(True)
+        self.spin.setValue(v)
+        self.spin.blockSignals(False)
+        key = self._drag_key if (self.slider is not None and self.slider.isSliderDown()) else None
+        if v != self._value:
+            self._emit(v, key)
+
+    def begin_drag(self) -> None:
+        """Start one undo step for the following slider moves (what pressing the handle does)."""
+        self._drag_key = object()
+        if self.slider is not None:
+            self.slider.setSliderDown(True)
+
+    def end_drag(self) -> None:
+        if self.slider is not None:
+            self.slider.setSliderDown(False)
+        self._drag_key = None
+
+
+def _nice_step(lo: float, hi: float) -> float:
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi - lo > 1e6:
+        return 0.1
+    return 10 ** math.floor(math.log10(max(hi - lo, 1e-9)) - 2)
+
+
+class _BoolWidget(QtParamWidget):
+    def __init__(self, param, parent=None, *, compact=True):
+        super().__init__(param, parent)
+        self.box = QCheckBox()
+        self.box.toggled.connect(lambda on: self._emit(bool(on)))
+        self.layout().addWidget(self.box)
+        self.layout().addStretch(1)
+        self.set_value(param.default)
+
+    def _show(self, value) -> None:
+        self.box.blockSignals(True)
+        self.box.setChecked(bool(value))
+        self.box.blockSignals(False)
+
+
+class _ChoiceWidget(QtParamWidget):
+    def __init__(self, param, parent=None, *, compact=True):
+        super().__init__(param, parent)
+        self.combo = _ComboBox()
+        self.combo.setFocusPolicy(Qt.StrongFocus)
+        for c in param.choices:
+            self.combo.addItem(str(c), c)
+        self.combo.activated.connect(lambda i: self._emit(self.combo.itemData(i)))
+        self.layout().addWidget(self.combo, 1)
+        self.set_value(param.default)
+
+    def _show(self, value) -> None:
+        self.combo.blockSignals(True)
+        i = self.combo.findData(value)
+        self.combo.setCurrentIndex(max(i, 0))
+        self.combo.blockSignals(False)
+
+
+class _VectorWidget(QtParamWidget):
+    def __init__(self, param, parent=None, *, compact=True):
+        super().__init__(param, parent)
+        self.fields = []
+        for axis in "xyz":
+            f = _DoubleSpinBox()
+            f.setRange(-1e9, 1e9)
+            f.setDecimals(3)
+            f.setKeyboardTracking(False)
+            f.setFocusPolicy(Qt.StrongFocus)
+            f.setButtonSymbols(QSpinBox.NoButtons)
+            f.setToolTip(f"{param.name}.{axis}")
+            f.valueChanged.connect(self._on_field)
+            self.fields.append(f)
+            self.layout().addWidget(f, 1)
+        self.set_value(param.default)
+
+    def _show(self, value) -> None:
+        for f, c in zip(self.fields, value):
+            f.blockSignals(True)
+            f.setValue(float(c))
+            f.blockSignals(False)
+
+    def _on_field(self, _v) -> None:
+        self._emit([float(f.value()) for f in self.fields])
+
+
+class _TextWidget(QtParamWidget):
+    def __init__(self, param, parent=None, *, compact=True):
+        super().__init__(param, parent)
+        self.edit = QLineEdit()
+        self.edit.editingFinished.connect(self._on_finished)
+        self.layout().addWidget(self.edit, 1)
+        if param.kind == "path" and not compact:
+            browse = QToolButton()
+            browse.setText("…")
+            browse.setToolTip("choose a file")
+            browse.clicked.connect(self._browse)
+            self.layout().addWidget(browse)
+        self.set_value(param.default)
+
+    def _show(self, value) -> None:
+        self.edit.setText(str(value))
+
+    def _on_finished(self) -> None:
+        text = self.edit.text()
+        if text != self._value:
+            self._emit(text)
+
+    def _browse(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, f"{self.param.name}", self.edit.text())
+        if path:
+            self.edit.setText(path)
+            self._on_finished()
+
+
+class _PointsWidget(QtParamWidget):
+    """A list of points: a count on the canvas, an editable ``x, y, z`` per line in the inspector."""
+
+    def __init__(self, param, parent=None, *, compact=True):
+        super().__init__(param, parent)
+        self.compact = compact
+        self.error = None
+        if compact:
+            self.label = QLabel()
+            self.layout().addWidget(self.label, 1)
+            self.text = None
+        else:
+            box = QWidget()
+            col = QVBoxLayout(box)
+            col.setContentsMargins(0, 0, 0, 0)
+            self.text = QPlainTextEdit()
+            self.text.setMinimumHeight(80)
+            self.text.setPlaceholderText("x, y, z per line")
+            apply = QPushButton("Apply")
+            apply.clicked.connect(self._apply)
+            self.error = QLabel()
+            self.error.setObjectName("ParamDoc")
+            self.error.setWordWrap(True)
+            col.addWidget(self.text)
+            row = QHBoxLayout()
+            row.addWidget(self.error, 1)
+            row.addWidget(apply)
+            col.addLayout(row)
+            self.layout().addWidget(box, 1)
+        self.set_value(param.default)
+
+    def _show(self, value) -> None:
+        if self.text is None:
+            self.label.setText(f"{len(value)} points")
+        else:
+            self.text.setPlainText("\n".join(", ".join(f"{c:g}" for c in p) for p in value))
+
+    def _apply(self) -> None:
+        try:
+            pts = parse_points(self.text.toPlainText())
+        except ValueError as exc:
+            self.error.setText(f"{self.param.name}: {exc}")
+            return
+        self.error.setText("")
+        self._emit(pts)
+
+
+_EDITORS = {
+    "float": _NumberWidget,
+    "int": _NumberWidget,
+    "bool": _BoolWidget,
+    "choice": _ChoiceWidget,
+    "vector": _VectorWidget,
+    "str": _TextWidget,
+    "path": _TextWidget,
+    "points": _PointsWidget,
+}
+
+
+def make_param_widget(param, value=None, parent=None, *, compact: bool = True) -> QtParamWidget:
+    """The editor of ``param`` showing ``value`` (the default when None).
+
+    ``compact`` editors fit a node on the canvas; the inspector uses the full ones.
+    """
+    cls = _EDITORS[param.kind]
+    w = cls(param, parent, compact=compact)
+    if value is not None:
+        w.set_value(value)
+    return w
