@@ -222,15 +222,9 @@ def test_bad_nets_raise_named_errors(fn):
     assert issubclass(DegenerateError, GeometryError)
 
 
-def test_collinear_star_and_singular_patch_are_named():
-    f = grid_paraboloid(3, 3).copy()
-    f[1, 1] = [1.0, 1.0, 1.0]
-    f[:, :, 2] = 0.0
-    f[0, 1] = [0.0, 1.0, 0.0]
-    f[1, 0], f[1, 2] = [1.0, 0.0, 0.0], [1.0, 2.0, 0.0]
-    f[2, 1] = [2.0, 1.0, 0.0]
-    f[1, 1] = [1.0, 1.0, 0.0]
-    # make the star at (1, 1) collinear: all four neighbours on the x axis through it
+def test_collinear_star_is_named():
+    f = grid_paraboloid(3, 3) * np.array([1.0, 1.0, 0.0])
+    # all four neighbours of f_11 = (1, 1, 0) on the line y = 1
     f[0, 1], f[2, 1], f[1, 0], f[1, 2] = [0.0, 1.0, 0.0], [2.0, 1.0, 0.0], [0.5, 1.0, 0.0], [1.5, 1.0, 0.0]
     with pytest.raises(DegenerateError, match=r"\(1, 1\).*collinear"):
         star_planarity(f)
