@@ -48,7 +48,7 @@ __all__ = [
 
 #: View directions (from the object towards the camera) and up vectors.
 VIEWS = {
-    "iso": ((-1.0, -1.35, 0.95), (0.0, 0.0, 1.0)),
+    "iso": ((-1.0, -1.35, 0.8), (0.0, 0.0, 1.0)),
     "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
     "front": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
 }
@@ -212,7 +212,7 @@ def add_scene(
     actors = []
     net_color = _DARK_NET_COLOR if dark else NET_COLOR
     lines_color = _DARK_LINES_COLOR if dark else LINES_COLOR
-    surface_opts = dict(smooth_shading=True, ambient=0.18, diffuse=0.78, specular=0.25, specular_power=24)
+    surface_opts = dict(smooth_shading=True, ambient=0.26, diffuse=0.72, specular=0.22, specular_power=24)
     covers_surface = field is not None and field.location in ("vertex", "face")
     if mesh is None and net is not None and not covers_surface:
         mesh = net_mesh(net, surface_samples)
@@ -251,10 +251,11 @@ def add_scene(
 def frame_camera(plotter, view: str = "iso", points=None, margin: float = 1.12) -> None:
     """Point the camera along ``view`` ("iso", "top", "front") and frame ``points`` tightly.
 
-    The distance is the least one at which every point of ``points`` ((K, 3);
-    default: the eight corners of the actors' bounds) fits the view angle in
-    both directions, times ``margin``; the focal point is the centre of their
-    bounding box.
+    ``points`` ((K, 3); default: the eight corners of the actors' bounds) are
+    centred in the picture and fill it up to ``margin`` (1.12: a 12 % border
+    on the tighter side), measured in the perspective projection itself: the
+    camera is moved across and along the view direction a few times until the
+    projected extent settles.
     """
     if view not in VIEWS:
         raise ValueError(f"view: expected one of {sorted(VIEWS)}, got {view!r}")
@@ -265,26 +266,32 @@ def frame_camera(plotter, view: str = "iso", points=None, margin: float = 1.12) 
         points = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     lo, hi = points.min(axis=0), points.max(axis=0)
-    center = 0.5 * (lo + hi)
+    focal = 0.5 * (lo + hi)
     back = np.asarray(direction, dtype=float)
     back /= np.linalg.norm(back)  # from the object towards the camera
     right = np.cross(-back, np.asarray(up, dtype=float))
     right /= np.linalg.norm(right)
     true_up = np.cross(right, -back)
-    rel = points - center
-    # centre the picture on the extent seen across the view direction
-    center = center + 0.5 * (np.max(rel @ right) + np.min(rel @ right)) * right
-    center = center + 0.5 * (np.max(rel @ true_up) + np.min(rel @ true_up)) * true_up
-    corners = points - center
     width, height = plotter.window_size
     tan_v = np.tan(np.radians(plotter.camera.view_angle) / 2.0)
     tan_h = tan_v * width / max(height, 1)
-    x, y, z = corners @ right, corners @ true_up, corners @ back
-    dist = float(np.max(np.maximum(z + np.abs(y) * margin / tan_v, z + np.abs(x) * margin / tan_h)))
-    dist = max(dist, 1e-9 + float(np.max(z)))
+    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-9)
+    dist = radius / tan_v * margin + radius
+    for _ in range(6):
+        rel = points - (focal + back * dist)  # from the camera
+        depth = np.maximum(-(rel @ back), 1e-9 * dist)
+        xs = (rel @ right) / depth / tan_h
+        ys = (rel @ true_up) / depth / tan_v
+        cx, cy = 0.5 * (xs.max() + xs.min()), 0.5 * (ys.max() + ys.min())
+        extent = max(0.5 * (xs.max() - xs.min()), 0.5 * (ys.max() - ys.min()), 1e-12)
+        focal = focal + cx * tan_h * dist * right + cy * tan_v * dist * true_up
+        # a distance change scales the projection of the (near) object by about (dist - depth)/(dist' - depth)
+        near = float(np.mean(dist - depth))
+        dist = near + (dist - near) * extent * margin
+        dist = max(dist, float(np.max((points - focal) @ back)) + 1e-6 * radius)
     cam = plotter.camera
-    cam.focal_point = center.tolist()
-    cam.position = (center + back * dist).tolist()
+    cam.focal_point = focal.tolist()
+    cam.position = (focal + back * dist).tolist()
     cam.up = true_up.tolist()
     plotter.reset_camera_clipping_range()
 
