@@ -106,25 +106,28 @@ class Cache:
 
     def get(self, key: Hashable, default: Any = None) -> Any:
         """The value stored under ``key`` (and mark it recently used), else ``default``."""
-        with self._lock:
-            item = self._d.get(key)
-            if item is None:
-                self.misses += 1
-                return default
+        # single C-level operations on the OrderedDict are atomic under the GIL: no lock needed
+        item = self._d.get(key)
+        if item is None:
+            self.misses += 1
+            return default
+        try:
             self._d.move_to_end(key)
-            self.hits += 1
-            return item[0]
+        except KeyError:  # evicted by another thread meanwhile; the value is still good
+            pass
+        self.hits += 1
+        return item[0]
 
     def put(self, key: Hashable, value: Any, nbytes: int | None = None) -> None:
         """Store ``value`` under ``key`` (size estimated by :func:`sizeof` unless given)."""
-        n = sizeof(value) if nbytes is None else int(nbytes)
+        n = sizeof(value) if nbytes is None else nbytes
         with self._lock:
-            old = self._d.pop(key, None)
-            if old is not None:
-                self._bytes -= old[1]
+            d = self._d
+            if key in d:
+                self._bytes -= d.pop(key)[1]
             if n > self._budget:
                 return
-            self._d[key] = (value, n)
+            d[key] = (value, n)
             self._bytes += n
             if self._bytes > self._budget:
                 self._evict()

@@ -56,7 +56,6 @@ import logging
 import numbers
 import threading
 import time
-from collections import Counter
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,6 +73,7 @@ _OK, _WARN, _ERR, _BLOCKED, _STALE = 0, 1, 2, 3, 4
 _CODES = {"ok": _OK, "warning": _WARN, "error": _ERR, "blocked": _BLOCKED, "stale": _STALE}
 _MISSING = object()
 _perf = time.perf_counter
+_SCALARS = frozenset((int, float, bool, type(None)))
 
 
 @dataclass(slots=True)
@@ -125,6 +125,7 @@ class _Entry:
     __slots__ = (
         "id", "idx", "type_id", "obj", "type_key", "links", "defaults", "static_error", "n_links",
         "src0", "succ", "out_names", "n_out", "reuse", "uncacheable", "is_export", "ctx", "bypass_map",
+        "stale",
     )
 
 
@@ -134,6 +135,7 @@ class _Plan:
     def __init__(self, graph, ev: "Evaluator"):
         self.topo_version = graph.topology_version
         self.base_dir = graph.base_dir
+        self.ctx_version = ev._ctx_version
         order = graph.evaluation_order()
         self.ids = order
         index = self.index = {nid: i for i, nid in enumerate(order)}
@@ -180,7 +182,7 @@ class _Plan:
             else:
                 e.static_error = None
             wiring = tuple((name, sp) for name, _, sp, _, _ in links)
-            e.type_key = hash((cls.type_id, cls.version, sig.token, wiring))
+            e.type_key = hash((cls.type_id, cls.version, sig.token, wiring, ev.max_points))
             e.out_names = tuple(o.name for o in sig.outputs)
             e.n_out = len(e.out_names)
             e.is_export = bool(cls.is_export)
@@ -208,9 +210,15 @@ class _Plan:
                         break
                 bmap.append((o.name, src_name))
             e.bypass_map = tuple(bmap)
+            e.stale = _stale(e)
             entries.append(e)
         for e in entries:
             e.succ = tuple(succ[e.idx])
+        self.hot = [
+            (e.id, e.links, e.n_links, e.src0, e.type_key, e.reuse and e.static_error is None, e.obj, e.ctx,
+             e.out_names, e.n_out, e.defaults)
+            for e in entries
+        ]
         self.entries = entries
         self.uncacheable = tuple(e.idx for e in entries if e.uncacheable)
         self.exports = tuple(e.idx for e in entries if e.is_export)
@@ -339,10 +347,12 @@ class Evaluator:
         self._out_dir = Path(out_dir) if out_dir is not None else None
         self._max_points = int(max_points)
         self._allow_outside_out = bool(allow_outside_out)
-        self.compute_count = 0
-        self.compute_counts: Counter = Counter()
+        self._ccount: list[int] = []  # compute() calls per plan index
+        self._ccount_base = 0  # calls counted under earlier plans
+        self._ccount_old: dict[str, int] = {}
         self.last_cancelled = False
         self._snap_lock = threading.Lock()
+        self._ctx_version = 0
         self._run_lock = threading.RLock()
         self._snap: _Snapshot | None = None
         self._seq = 0
@@ -393,21 +403,9 @@ class Evaluator:
         self._update_contexts()
 
     def _update_contexts(self, invalidate: bool = False) -> None:
-        with self._run_lock:
-            plans = [self._plan]
-            if self._snap is not None and self._snap.plan is not self._plan:
-                plans.append(self._snap.plan)
-            for plan in filter(None, plans):
-                for e in plan.entries:
-                    e.ctx.out_dir = self._out_dir
-                    e.ctx.max_points = self._max_points
-                    e.ctx.allow_outside_out = self._allow_outside_out
-            if invalidate and self._plan is not None:
-                # a size guard changes what may succeed: evaluate everything again (cache hits stay)
-                for i in range(len(self._plan.entries)):
-                    self._invalidate(i)
-                for i in range(len(self._plan.entries)):
-                    self._keys[i] = None
+        # the next snapshot plans again with new contexts (and, for the size guard, new keys)
+        with self._snap_lock:
+            self._ctx_version += 1
 
     # -- snapshots (caller's thread) ---------------------------------------------------------------
     def _snapshot(self) -> _Snapshot:
@@ -419,6 +417,7 @@ class Evaluator:
                 and s.topo_version == g.topology_version
                 and s.change_version == g.change_version
                 and s.base_dir == g.base_dir
+                and s.plan.ctx_version == self._ctx_version
             ):
                 return s
             if s is None:
@@ -426,7 +425,12 @@ class Evaluator:
             else:
                 now, dirty = g.changes_since(s.change_version)
             nodes = g._nodes
-            if s is None or s.topo_version != g.topology_version or s.base_dir != g.base_dir:
+            if (
+                s is None
+                or s.topo_version != g.topology_version
+                or s.base_dir != g.base_dir
+                or s.plan.ctx_version != self._ctx_version
+            ):
                 plan = _Plan(g, self)
                 old = {} if s is None else dict(zip(s.plan.ids, s.params))
                 params = []
@@ -493,10 +497,16 @@ class Evaluator:
                 j = old.index.get(nid)
                 if j is not None:
                     keys[i], outs[i], last[i] = self._keys[j], self._outs[j], self._last[j]
+        if old is not None:
+            for nid, c in zip(old.ids, self._ccount):
+                if c:
+                    self._ccount_old[nid] = self._ccount_old.get(nid, 0) + c
+            self._ccount_base += sum(self._ccount)
+        self._ccount = [0] * n
         self._plan = plan
         self._keys, self._outs, self._codes, self._last, self._roots = keys, outs, codes, last, roots
         self._invalid = set(range(n))
-        self._states = {e.id: _stale(e) for e in plan.entries}
+        self._states = {e.id: e.stale for e in plan.entries}
         self._export_info = {k: v for k, v in self._export_info.items() if k in plan.index}
 
     def _invalidate(self, i: int) -> None:
@@ -514,7 +524,7 @@ class Evaluator:
             invalid.add(j)
             codes[j] = _STALE
             e = entries[j]
-            states[e.id] = _stale(e)
+            states[e.id] = e.stale
             stack.extend(e.succ)
 
     def _export_fresh(self, e: _Entry) -> bool:
@@ -556,81 +566,68 @@ class Evaluator:
         states = self._states
         cache = self.cache
         cget, cput = cache.get, cache.put
-        counts = self.compute_counts
+        ccount = self._ccount
+        hot = plan.hot
         is_set = cancel.is_set if cancel is not None else None
         total = len(todo)
         done = 0
         cancelled = False
+        ok_state = NodeState
         for i in todo:
             if is_set is not None and is_set():
                 cancelled = True
                 break
-            e = entries[i]
-            pe = P[i]
-            nid = e.id
-            bypass = pe[2]
-            st = None
-            res = None
-            root = None
+            nid, links, n_links, src0, type_key, fast, obj, ctx, out_names, n_out, defaults = hot[i]
+            params, pkey, bypass = P[i]
             k = None
-            # 1) upstream failures block this node
-            for lk in e.links:
-                c = codes[lk[1]]
-                if c > _WARN:
-                    src = entries[lk[1]]
-                    if c == _STALE:
-                        msg = f"upstream node {src.id!r} was not evaluated"
-                    else:
-                        root = roots[lk[1]]
-                        msg = f"upstream node {root!r} failed"
-                    st = NodeState("blocked", [msg])
-                    code = _BLOCKED
-                    break
-            if st is None and e.static_error is not None and not bypass:
-                st = NodeState("error", [e.static_error])
-                code = _ERR
-                root = nid
-            if st is None:
-                # 2) content key
-                if e.n_links == 1:
-                    k = hash((e.type_key, pe[1], bypass, keys[e.src0]))
-                elif e.n_links == 0:
-                    k = hash((e.type_key, pe[1], bypass))
+            if fast and not bypass:
+                # the common case: a cacheable node whose inputs are all available
+                if n_links == 1:
+                    if codes[src0] < 2:
+                        k = hash((type_key, pkey, keys[src0]))
+                elif n_links == 0:
+                    k = hash((type_key, pkey))
                 else:
-                    k = hash((e.type_key, pe[1], bypass, tuple([keys[lk[1]] for lk in e.links])))
-                if e.uncacheable:
-                    k = hash((k, next(self._nonce)))
-                if e.reuse and k == keys[i] and last[i] is not None:
-                    prev = last[i]
-                    if prev.status == "ok" or prev.status == "warning":
-                        st = NodeState(prev.status, list(prev.messages), 0.0, True)
-                        code = _OK if prev.status == "ok" else _WARN
+                    for lk in links:
+                        if codes[lk[1]] > 1:
+                            break
                     else:
-                        st = prev
-                        code = _CODES[prev.status]
-                        root = nid if code == _ERR else roots[i]
-                    res = outs[i]
-                elif e.reuse and not bypass and (hit := cget(k)) is not None:
+                        k = hash((type_key, pkey, tuple([keys[lk[1]] for lk in links])))
+            if k is None:
+                r = self._slow(entries[i], P[i], cancel)
+                if r is None:
+                    cancelled = True
+                    break
+                st, code, root, k, res = r
+            elif k == keys[i] and last[i] is not None:
+                # same content as the result we hold (a param set back): reuse it
+                prev = last[i]
+                code = _CODES[prev.status]
+                if code < 2:
+                    st = ok_state(prev.status, list(prev.messages), 0.0, True)
+                    root = None
+                else:
+                    st = prev
+                    root = roots[i]
+                res = outs[i]
+            else:
+                hit = cget(k)
+                root = None
+                if hit is not None:
                     res, warns = hit
                     if warns:
-                        st = NodeState("warning", list(warns), 0.0, True)
+                        st = ok_state("warning", list(warns), 0.0, True)
                         code = _WARN
                     else:
-                        st = NodeState("ok", [], 0.0, True)
+                        st = ok_state("ok", [], 0.0, True)
                         code = _OK
                 else:
-                    # 3) gather values
-                    values = pe[0].copy()
+                    values = params.copy()
                     err = None
-                    for name, si, sp, spec, cast in e.links:
+                    for name, si, sp, spec, cast in links:
                         v = outs[si].get(sp, _MISSING)
-                        if v is _MISSING:
-                            st = NodeState(
-                                "blocked",
-                                [f"upstream node {entries[si].id!r} is bypassed and passes no value to output {sp!r}"],
-                            )
-                            code = _BLOCKED
-                            root = entries[si].id
+                        if v is _MISSING:  # a bypassed source without this output
+                            err = _MISSING
                             break
                         if spec is not None:
                             try:
@@ -641,22 +638,11 @@ class Evaluator:
                         elif cast is not None:
                             v = cast(v)
                         values[name] = v
-                    if st is not None:
-                        pass
-                    elif err is not None:
-                        st = NodeState("error", [err])
-                        code = _ERR
-                        root = nid
-                    elif bypass:
-                        for name, default in e.defaults:
+                    if err is _MISSING:
+                        st, code, root, k, res = self._slow(entries[i], P[i], cancel)
+                    elif err is None:
+                        for name, default in defaults:
                             values[name] = default
-                        res = {o: values[n] for o, n in e.bypass_map if n is not None and n in values}
-                        st = NodeState("ok", ["bypassed"])
-                        code = _OK
-                    else:
-                        for name, default in e.defaults:
-                            values[name] = default
-                        ctx = e.ctx
                         ctx._cancel = cancel
                         if ctx.warnings:
                             ctx.warnings = []
@@ -664,7 +650,7 @@ class Evaluator:
                             ctx.written = []
                         t0 = _perf()
                         try:
-                            res = e.obj.compute(ctx, **values)
+                            res = obj.compute(ctx, **values)
                         except Cancelled:
                             cancelled = True
                             break
@@ -672,55 +658,146 @@ class Evaluator:
                             err = str(exc) or type(exc).__name__
                         except Exception as exc:
                             err = f"{type(exc).__name__}: {exc}"
-                            log.debug("node %s (%s) raised", nid, e.type_id, exc_info=True)
+                            log.debug("node %s raised", nid, exc_info=True)
                         dt = _perf() - t0
-                        self.compute_count += 1
-                        counts[nid] += 1
+                        ccount[i] += 1
                         if err is None:
-                            if type(res) is not dict or len(res) != e.n_out:
-                                err = _bad_result(res, e.out_names)
+                            if type(res) is not dict or len(res) != n_out:
+                                err = _bad_result(res, out_names)
                             else:
-                                for o in e.out_names:
+                                for o in out_names:
                                     if o not in res:
-                                        err = _bad_result(res, e.out_names)
+                                        err = _bad_result(res, out_names)
                                         break
-                        if err is not None:
-                            st = NodeState("error", [err], dt)
-                            code = _ERR
-                            root = nid
-                            res = None
+                    else:
+                        dt = 0.0
+                    if err is _MISSING:
+                        pass
+                    elif err is not None:
+                        st = ok_state("error", [err], dt)
+                        code = _ERR
+                        root = nid
+                        res = None
+                    else:
+                        nb = 64
+                        for v in res.values():
+                            nb += 32 if type(v) in _SCALARS else sizeof(v)
+                        if ctx.warnings:
+                            st = ok_state("warning", list(ctx.warnings), dt)
+                            code = _WARN
+                            cput(k, (res, tuple(ctx.warnings)), nb)
                         else:
-                            if ctx.warnings:
-                                st = NodeState("warning", list(ctx.warnings), dt)
-                                code = _WARN
-                            else:
-                                st = NodeState("ok", [], dt)
-                                code = _OK
-                            if e.reuse:
-                                cput(k, (res, tuple(ctx.warnings)), sizeof(res))
-                            elif e.is_export:
-                                self._export_info[nid] = (self._out_dir, tuple(ctx.written))
-            if code > _WARN:
-                res = None
-                if k is None or code == _BLOCKED:
-                    k = None
+                            st = ok_state("ok", [], dt)
+                            code = _OK
+                            cput(k, (res, ()), nb)
             keys[i] = k
             outs[i] = res
             codes[i] = code
             last[i] = st
             roots[i] = root
             states[nid] = st
-            invalid.discard(i)
             done += 1
             if emit_state:
                 events.emit("node_state", node_id=nid, state=st)
             if emit_prog:
                 events.emit("progress", done=done, total=total, node_id=nid)
+        invalid.difference_update(todo if done == total else todo[:done])
         self.last_cancelled = cancelled
         result = dict(states)
         if events.has_listeners("evaluation_finished"):
             events.emit("evaluation_finished", states=result)
         return result
+
+    def _slow(self, e: _Entry, pe: tuple, cancel):
+        """One node off the fast path: blocked, static error, bypassed, uncacheable or export.
+
+        Returns ``(state, code, root, key, outputs)``, or None when cancelled.
+        """
+        i = e.idx
+        entries = self._plan.entries
+        codes, keys, outs, roots = self._codes, self._keys, self._outs, self._roots
+        params, pkey, bypass = pe
+        for lk in e.links:
+            c = codes[lk[1]]
+            if c > _WARN:
+                src = entries[lk[1]]
+                if c == _STALE:
+                    return NodeState("blocked", [f"upstream node {src.id!r} was not evaluated"]), _BLOCKED, src.id, None, None
+                root = roots[lk[1]]
+                return NodeState("blocked", [f"upstream node {root!r} failed"]), _BLOCKED, root, None, None
+        if e.static_error is not None and not bypass:
+            return NodeState("error", [e.static_error]), _ERR, e.id, None, None
+        ik = tuple([keys[lk[1]] for lk in e.links])
+        k = hash((e.type_key, pkey, "bypass" if bypass else "", ik))
+        if e.uncacheable:
+            k = hash((k, next(self._nonce)))
+        if bypass and k == keys[i] and self._last[i] is not None and outs[i] is not None:
+            return self._last[i], _OK, None, k, outs[i]
+        values = params.copy()
+        for name, si, sp, spec, cast in e.links:
+            v = outs[si].get(sp, _MISSING)
+            if v is _MISSING:
+                src = entries[si]
+                msg = f"upstream node {src.id!r} is bypassed and passes no value to output {sp!r}"
+                return NodeState("blocked", [msg]), _BLOCKED, src.id, None, None
+            if spec is not None:
+                try:
+                    v = spec.validate(v)
+                except Exception as exc:
+                    return NodeState("error", [f"linked value from {entries[si].id}.{sp}: {exc}"]), _ERR, e.id, k, None
+            elif cast is not None:
+                v = cast(v)
+            values[name] = v
+        for name, default in e.defaults:
+            values[name] = default
+        if bypass:
+            res = {o: values[n] for o, n in e.bypass_map if n is not None and n in values}
+            missing = [o for o in e.out_names if o not in res]
+            msgs = ["bypassed"] + [f"bypassed: no input passes a value to output {o!r}" for o in missing]
+            return NodeState("ok", msgs), _OK, None, k, res
+        ctx = e.ctx
+        ctx._cancel = cancel
+        ctx.warnings = []
+        ctx.written = []
+        err = None
+        t0 = _perf()
+        try:
+            res = e.obj.compute(ctx, **values)
+        except Cancelled:
+            return None
+        except NodeError as exc:
+            err = str(exc) or type(exc).__name__
+        except Exception as exc:
+            err = f"{type(exc).__name__}: {exc}"
+            log.debug("node %s raised", e.id, exc_info=True)
+        dt = _perf() - t0
+        self._ccount[i] += 1
+        if err is None and (not isinstance(res, dict) or set(res) != set(e.out_names)):
+            err = _bad_result(res, e.out_names)
+        if err is not None:
+            return NodeState("error", [err], dt), _ERR, e.id, k, None
+        if e.is_export:
+            self._export_info[e.id] = (self._out_dir, tuple(ctx.written))
+        elif e.reuse:
+            self.cache.put(k, (res, tuple(ctx.warnings)))
+        if ctx.warnings:
+            return NodeState("warning", list(ctx.warnings), dt), _WARN, None, k, res
+        return NodeState("ok", [], dt), _OK, None, k, res
+
+    @property
+    def compute_count(self) -> int:
+        """How many times compute() ran (summed over nodes; cache hits and reuse excluded)."""
+        return self._ccount_base + sum(self._ccount)
+
+    @property
+    def compute_counts(self) -> dict[str, int]:
+        """compute() calls per node id (nodes never computed are absent)."""
+        out = dict(self._ccount_old)
+        if self._plan is not None:
+            for nid, c in zip(self._plan.ids, self._ccount):
+                if c:
+                    out[nid] = out.get(nid, 0) + c
+        return out
 
     # -- public API ------------------------------------------------------------------------------------
     def evaluate(

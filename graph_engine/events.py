@@ -62,7 +62,7 @@ class Events:
         self._any: list[Callable] = []
         self._lock = threading.Lock()
 
-    def connect(self, name: str, callback: Callable) -> Callable[[], None]:
+    def connect(self, name: str, callback: Callable, /) -> Callable[[], None]:
         """Call ``callback(**payload)`` on every ``emit(name, ...)``; returns a disconnect function."""
         if name not in self.names:
             raise KeyError(f"unknown event {name!r}; known: {sorted(self.names)}")
@@ -83,7 +83,7 @@ class Events:
         return disconnect
 
     def connect_all(self, callback: Callable) -> Callable[[], None]:
-        """Call ``callback(name, **payload)`` on every event (logging, recording)."""
+        """Call ``callback(name, payload)`` (payload: a dict) on every event (logging, recording)."""
         with self._lock:
             self._any = self._any + [callback]
 
@@ -97,7 +97,7 @@ class Events:
         """Whether emitting ``name`` would call anything (lets hot loops skip building payloads)."""
         return bool(self._any) or name in self._callbacks
 
-    def emit(self, name: str, **payload) -> None:
+    def emit(self, name: str, /, **payload) -> None:
         """Call the callbacks of ``name`` in connection order; their exceptions are logged."""
         cbs = self._callbacks.get(name)
         if cbs:
@@ -109,6 +109,6 @@ class Events:
         if self._any:
             for cb in self._any:
                 try:
-                    cb(name, **payload)
+                    cb(name, payload)
                 except Exception:
                     log.exception("callback %r for event %r failed", cb, name)
