@@ -13,6 +13,7 @@ import numpy as np
 from graph_engine.node import In, Node, Out, Param, ParamError
 from nodes.base import input_polyline, kernel_errors, param_vector
 import nodes.geometry.curves as kernel
+from nodes.geometry.zigzag import zigzag_polygon
 from nodes.types import POLYLINE
 
 __all__ = ["Line", "Ellipse", "Hyperbola", "Parabola", "Points", "Subdivide", "Zigzag", "Translate"]
@@ -175,8 +176,8 @@ class Zigzag(Node):
                 f"input 'curve': a zigzag needs an odd number of points (c(i) and c(i + 1/2)), got {len(c)}"
             )
         v = param_vector("vector", vector, nonzero=True)
-        signs = np.where(np.arange(len(c)) % 2 == 0, 1.0, -1.0)[:, None]
-        return {"curve": c + signs * v}
+        with kernel_errors("input 'curve': "):
+            return {"curve": zigzag_polygon(c, v)}
 
 
 class Translate(Node):

@@ -1,0 +1,221 @@
+"""Construction nodes: affine minimal nets from data along a diagonal, by refinement, with vertical axes.
+
+Each node exposes the inputs and free parameters of its section of the paper:
+the affine Björling problem (sec. 3.1, Theorem 7), diagonal strips (sec. 3.2),
+zigzag polygons (sec. 3.3, Theorem 9), refinement (sec. 3.4), vertical axes
+(sec. 4.1) and the Clifford sweep (sec. 4.3, Theorem 12). Every result is an
+exact affine minimal net carrying its co-normals.
+
+A zero vector in a ``first_normal``/``last_axis``-style param means
+"automatic" (the kernel's documented default); a zero ``scale`` or
+``parameter`` likewise.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
+from graph_engine.types import LIST
+from nodes.base import input_polyline, kernel_errors
+from nodes.geometry.affine import affine_normals
+from nodes.geometry.lelievre import singular_faces
+from nodes.geometry.bjorling import bjorling, diagonal_strip, initial_axes, initial_diagonal_normals
+from nodes.geometry.zigzag import zigzag_net
+from nodes.types import AFFINE_MINIMAL_NET, GLYPHS, POLYLINE, Glyphs
+
+__all__ = ["Bjorling", "DiagonalStrip", "Zigzag"]
+
+
+def _auto(vector):
+    """None for the zero vector ("automatic"), else the vector as an array."""
+    v = np.asarray(vector, dtype=np.float64)
+    return None if not np.any(v) else v
+
+
+def _diagonal_glyphs(net):
+    """Co-normals n_ii at the knots and affine normals a_ii (eq. 9) at the diagonal patch centres."""
+    f = net.points
+    n = net.conormals
+    N = min(f.shape[0], f.shape[1])
+    k = np.arange(N)
+    normals = Glyphs(f[k, k].copy(), n.points[k, k].copy(), "conormals")
+    a = affine_normals(f, n)
+    k1 = np.arange(N - 1)
+    centres = 0.25 * (f[k1, k1] + f[k1 + 1, k1] + f[k1 + 1, k1 + 1] + f[k1, k1 + 1])
+    axes = Glyphs(centres, a[k1, k1].copy(), "axes")
+    return normals, axes
+
+
+def _warn_singular(ctx, net) -> None:
+    """With allow_singular, name the faces where the co-normals are not star-shaped (fig. 3)."""
+    bad = singular_faces(net.conormals)
+    if len(bad):
+        faces = ", ".join(f"({int(i)}, {int(j)})" for i, j in bad[:8])
+        ctx.warn(f"allow_singular: the co-normals are not star-shaped at {len(bad)} face(s) (i, j) = {faces}; "
+                 "the net has singular edges there (fig. 3)")
+
+
+def _offsets(port: str, values, count: int, uniform: float) -> np.ndarray:
+    out = np.full(count, float(uniform))
+    if values is None:
+        return out
+    try:
+        arr = np.asarray(values, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise NodeError(f"input {port!r}: expected a list of numbers, got {type(values).__name__}") from None
+    if arr.size != count:
+        raise NodeError(f"input {port!r}: expected {count} values (one per {'knot' if 'normal' in port else 'diagonal patch'}), got {arr.size}")
+    if not np.isfinite(arr).all():
+        raise NodeError(f"input {port!r}: non-finite value at index {int(np.argwhere(~np.isfinite(arr))[0][0])}")
+    return out + arr
+
+
+_SINGULAR = Param("allow_singular", "bool", False, doc="accept co-normals that are not star-shaped (singular edges, fig. 3)")
+
+
+class Bjorling(Node):
+    """The discrete affine Björling problem (sec. 3.1, Theorem 7, eqs. 10-12, remark 8, fig. 9).
+
+    From the diagonal knots f_ii (input ``diagonal``, N points) and the patch
+    axes a_ii of the diagonal patches (input ``axes``, N - 1 vectors as the
+    rows of a polyline; unconnected: the initial axes of sec. 3.2 with their
+    initial first normal), solve
+    the linear systems (10) for the co-normals along the diagonal, fill in
+    the rest by eq. 12 and translationality, and integrate f by Lelievre
+    (eq. 5). The diagonal is reproduced exactly and each diagonal patch has
+    the affine normal a_ii.
+
+    Free parameters (remark 8): ``first_normal`` (the direction of n_00; zero:
+    along a_00) and ``last_axis`` (the extra axis a_NN beyond the end; zero:
+    none). ``axis_scale`` multiplies all axes: fig. 9 shows the same diagonal
+    with different axis lengths. A violated regularity condition (11) is an
+    error naming i.
+    """
+
+    type_id = "construct.bjorling"
+    inputs = (
+        In("diagonal", POLYLINE, doc="the diagonal knots f_00, f_11, ..., f_N-1,N-1"),
+        In("axes", POLYLINE, optional=True, doc="the axes a_ii as N - 1 (or N) rows; default: sec. 3.2's initial axes"),
+    )
+    params = (
+        Param("axis_scale", "float", 1.0, min=1e-9, doc="factor applied to every axis (fig. 9)"),
+        Param("first_normal", "vector", [0.0, 0.0, 0.0], doc="direction of n_00 (zero: along a_00)"),
+        Param("last_axis", "vector", [0.0, 0.0, 0.0], doc="remark 8's extra axis a_NN (zero: none)"),
+        _SINGULAR,
+    )
+    outputs = (
+        Out("net", AFFINE_MINIMAL_NET, doc="the N x N affine minimal net"),
+        Out("normals", GLYPHS, doc="the co-normals n_ii at the diagonal knots"),
+        Out("axes", GLYPHS, doc="the affine normals a_ii of the diagonal patches"),
+    )
+
+    def compute(self, ctx, *, diagonal, axes, axis_scale, first_normal, last_axis, allow_singular):
+        f = input_polyline("diagonal", diagonal, min_points=2)
+        N = len(f)
+        ctx.check_size(N * N, "net")
+        if axes is None:
+            if N < 3:
+                raise NodeError(f"input 'axes': not connected, and the automatic axes need at least 3 knots, got {N}")
+            with kernel_errors("input 'diagonal': "):
+                n0 = initial_diagonal_normals(f)
+                a = initial_axes(n0)
+            if _auto(first_normal) is None:
+                first_normal = n0[0]
+        else:
+            a = input_polyline("axes", axes, min_points=1)
+            if len(a) not in (N - 1, N):
+                raise NodeError(f"input 'axes': expected {N - 1} axes (one per diagonal patch) or {N}, got {len(a)}")
+        last = _auto(last_axis)
+        with kernel_errors():
+            net = bjorling(
+                f, axis_scale * a, first_normal=_auto(first_normal),
+                last_axis=None if last is None else axis_scale * last, allow_singular=allow_singular,
+            )
+            normals, glyph_axes = _diagonal_glyphs(net)
+        _warn_singular(ctx, net)
+        return {"net": net, "normals": normals, "axes": glyph_axes}
+
+
+class DiagonalStrip(Node):
+    """An affine minimal net designed along its diagonal by normals and axes (sec. 3.2, fig. 10).
+
+    The steps of sec. 3.2: initial co-normals n_ii satisfying eq. 8; the
+    normal design, translating n_ii along (f_i-1,i-1 - f_ii) x (f_i+1,i+1 - f_ii)
+    by ``normal_offset`` (plus ``normal_offsets[i]``, one per knot, e.g. from
+    ``math.series``); the initial axes a_ii (sec. 3.2's formula, eq. 9); the
+    axis design, translating a_ii along n_ii x n_i+1,i+1 by ``axis_offset``
+    (plus ``axis_offsets[i]``, one per diagonal patch); then the Björling
+    procedure (sec. 3.1). ``first_normal`` (zero: automatic) and ``scale``
+    (|n_ii|; zero: automatic, square-ish patches) set the initial normals.
+    """
+
+    type_id = "construct.diagonal_strip"
+    inputs = (
+        In("diagonal", POLYLINE, doc="the diagonal knots f_00, ..., f_N-1,N-1 (N >= 3)"),
+        In("normal_offsets", LIST, optional=True, doc="per-knot offsets of the normals (N numbers)"),
+        In("axis_offsets", LIST, optional=True, doc="per-patch offsets of the axes (N - 1 numbers)"),
+    )
+    params = (
+        Param("normal_offset", "float", 0.0, doc="offset of every n_ii along (f_i-1 - f_i) x (f_i+1 - f_i)"),
+        Param("axis_offset", "float", 0.0, doc="offset of every a_ii along n_ii x n_i+1,i+1"),
+        Param("first_normal", "vector", [0.0, 0.0, 0.0], doc="direction of the initial n_00 (zero: automatic)"),
+        Param("scale", "float", 0.0, min=0.0, doc="length |n_ii| of the initial normals (zero: automatic)"),
+        _SINGULAR,
+    )
+    outputs = (
+        Out("net", AFFINE_MINIMAL_NET, doc="the N x N affine minimal net"),
+        Out("normals", GLYPHS, doc="the co-normals n_ii at the diagonal knots"),
+        Out("axes", GLYPHS, doc="the affine normals a_ii of the diagonal patches"),
+    )
+
+    def compute(self, ctx, *, diagonal, normal_offsets, axis_offsets, normal_offset, axis_offset,
+                first_normal, scale, allow_singular):
+        f = input_polyline("diagonal", diagonal, min_points=3)
+        N = len(f)
+        ctx.check_size(N * N, "net")
+        dn = _offsets("normal_offsets", normal_offsets, N, normal_offset)
+        da = _offsets("axis_offsets", axis_offsets, N - 1, axis_offset)
+        with kernel_errors():
+            net = diagonal_strip(
+                f, dn, da, first_normal=_auto(first_normal), scale=scale or None, allow_singular=allow_singular
+            )
+            normals, axes = _diagonal_glyphs(net)
+        _warn_singular(ctx, net)
+        return {"net": net, "normals": normals, "axes": axes}
+
+
+class Zigzag(Node):
+    """The affine minimal net extending a zigzag polygon (sec. 3.3, Theorem 9, fig. 11).
+
+    Input ``polygon``: f_00, f_01, f_11, f_12, ..., f_N-1,N-1 (2N - 1 points,
+    e.g. from ``curve.zigzag``, remark 10). ``first_normal`` and
+    ``last_normal`` are the normal directions at the two end knots (zero:
+    extrapolated along the polygon). ``parameter`` is Theorem 9's free
+    parameter: |f_10 - f_01| / |f_11 - f_00| (zero: the balanced choice).
+    A polygon whose torsion does not alternate in sign (e.g. a planar curve
+    with an inflection) cannot be extended: an error naming the edge.
+    """
+
+    type_id = "construct.zigzag"
+    inputs = (In("polygon", POLYLINE, doc="the zigzag polygon f_00, f_01, f_11, ... (odd number of points)"),)
+    params = (
+        Param("parameter", "float", 0.0, min=0.0, doc="Theorem 9's free parameter |f_10 - f_01| / |f_11 - f_00| (zero: balanced)"),
+        Param("first_normal", "vector", [0.0, 0.0, 0.0], doc="normal direction at f_00 (zero: automatic)"),
+        Param("last_normal", "vector", [0.0, 0.0, 0.0], doc="normal direction at f_N-1,N-1 (zero: automatic)"),
+        _SINGULAR,
+    )
+    outputs = (Out("net", AFFINE_MINIMAL_NET, doc="the N x N affine minimal net containing the polygon"),)
+
+    def compute(self, ctx, *, polygon, parameter, first_normal, last_normal, allow_singular):
+        z = input_polyline("polygon", polygon, min_points=3)
+        if len(z) % 2 == 0:
+            raise NodeError(f"input 'polygon': a zigzag has an odd number of points (2N - 1), got {len(z)}")
+        N = (len(z) + 1) // 2
+        ctx.check_size(N * N, "net")
+        with kernel_errors():
+            net = zigzag_net(
+                z, first_normal=_auto(first_normal), last_normal=_auto(last_normal),
+                parameter=parameter or None, allow_singular=allow_singular,
+            )
+        _warn_singular(ctx, net)
+        return {"net": net}

@@ -1,0 +1,149 @@
+"""Construction nodes (sec. 3.1-3.4, sec. 4) through the engine: what each construction promises, and its errors."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graph_engine import Evaluator, Graph, default_registry
+from nodes.geometry.analysis import smoothness
+from nodes.geometry.types import AffineMinimalNet
+from nodes.types import net_points
+
+TOL = 1e-10
+
+
+def run(nodes: dict, links=(), **ev_kw):
+    g = Graph(default_registry())
+    for nid, (tid, params) in nodes.items():
+        g.add_node(tid, nid, params=params)
+    for src, dst in links:
+        g.link(src, dst)
+    ev = Evaluator(g, **ev_kw)
+    return ev, ev.evaluate()
+
+
+def assert_error(state, *needles):
+    assert state.status == "error", state
+    text = " ".join(state.messages)
+    assert "Traceback" not in text
+    for needle in needles:
+        assert needle in text, (needle, text)
+
+
+def assert_smooth(net, tol=TOL):
+    s = smoothness(net_points(net))
+    assert max(s.values()) < tol, s
+
+
+def helix(count=6):
+    t = np.linspace(0.0, 1.2, count)
+    return np.stack([2 * np.cos(t), 2 * np.sin(t), 0.2 * t], axis=1)
+
+
+DIAG = {"d": ("curve.points", {"points": helix().tolist()})}
+
+
+def test_diagonal_strip_reproduces_the_diagonal_and_is_smooth():
+    ev, st = run({**DIAG, "s": ("construct.diagonal_strip", {"normal_offset": 0.05, "axis_offset": 0.02}),
+                  "plain": ("construct.diagonal_strip", {})},
+                 [("d.curve", "s.diagonal"), ("d.curve", "plain.diagonal")])
+    assert st["s"].status == "ok", st["s"]
+    net = ev.value("s", "net")
+    assert isinstance(net, AffineMinimalNet) and net.shape == (6, 6)
+    assert np.allclose(np.diagonal(net.points).T, helix())
+    assert_smooth(net)
+    # the design offsets changed the net, the diagonal stayed
+    assert not np.allclose(net.points, ev.value("plain", "net").points)
+    n, a = ev.value("s", "normals"), ev.value("s", "axes")
+    assert n.directions.shape == (6, 3) and a.directions.shape == (5, 3)
+    # eq. 9: <a_ii, n_ii> = <a_ii, n_i+1,i+1> = 1
+    assert np.allclose(np.einsum("ik,ik->i", a.directions, n.directions[:-1]), 1)
+    assert np.allclose(np.einsum("ik,ik->i", a.directions, n.directions[1:]), 1)
+
+
+def test_diagonal_strip_per_knot_offsets_from_a_series():
+    ev, st = run({**DIAG, "ser": ("math.series", {"start": 0.0, "step": 0.02, "count": 6}),
+                  "bad": ("math.series", {"count": 4}),
+                  "s": ("construct.diagonal_strip", {}), "s2": ("construct.diagonal_strip", {})},
+                 [("d.curve", "s.diagonal"), ("ser.values", "s.normal_offsets"),
+                  ("d.curve", "s2.diagonal"), ("bad.values", "s2.axis_offsets")])
+    assert st["s"].status == "ok", st["s"]
+    assert_smooth(ev.value("s", "net"))
+    assert_error(st["s2"], "input 'axis_offsets'", "expected 5 values", "got 4")
+
+
+def test_bjorling_meets_the_given_axes():
+    from nodes.geometry.bjorling import initial_axes, initial_diagonal_normals
+
+    n0 = initial_diagonal_normals(helix())
+    axes = (1.2 * initial_axes(n0)).tolist()
+    first = n0[0].tolist()
+    ev, st = run({**DIAG, "a": ("input.points", {"points": axes}),
+                  "b": ("construct.bjorling", {"first_normal": first}),
+                  "b2": ("construct.bjorling", {"first_normal": first, "axis_scale": 0.8 / 1.2})},
+                 [("d.curve", "b.diagonal"), ("a.curve", "b.axes"), ("d.curve", "b2.diagonal"), ("a.curve", "b2.axes")])
+    assert st["b"].status == "ok", st["b"]
+    net = ev.value("b", "net")
+    assert np.allclose(np.diagonal(net.points).T, helix())
+    assert_smooth(net)
+    assert np.allclose(ev.value("b", "axes").directions, axes)  # the diagonal patches have the given affine normals
+    assert st["b2"].status == "ok", st["b2"]  # fig. 9: other axis lengths, same diagonal
+    assert np.allclose(ev.value("b2", "axes").directions, 0.8 / 1.2 * np.array(axes))
+    assert np.allclose(np.diagonal(ev.value("b2", "net").points).T, helix())
+    assert not np.allclose(ev.value("b2", "net").points, net.points)
+
+
+def test_bjorling_default_axes_equal_the_diagonal_strip():
+    ev, st = run({**DIAG, "b": ("construct.bjorling", {}), "s": ("construct.diagonal_strip", {})},
+                 [("d.curve", "b.diagonal"), ("d.curve", "s.diagonal")])
+    assert st["b"].status == "ok", st["b"]
+    assert np.allclose(ev.value("b", "net").points, ev.value("s", "net").points)
+
+
+def test_bjorling_errors_name_the_place():
+    t = np.linspace(0.0, 1.0, 4)
+    diag = np.stack([t, 0.3 * t**2, 0.1 * t**3], axis=1)
+    same = [[0.0, 0.2, 1.0]] * 3  # a_i+1 - a_i = 0: the regularity condition (11) fails
+    _, st = run({"d": ("curve.points", {"points": diag.tolist()}), "a": ("input.points", {"points": same}),
+                 "b": ("construct.bjorling", {}),
+                 "few": ("input.points", {"points": same[:2]}), "b2": ("construct.bjorling", {})},
+                [("d.curve", "b.diagonal"), ("a.curve", "b.axes"), ("d.curve", "b2.diagonal"), ("few.curve", "b2.axes")])
+    assert_error(st["b"], "(11)", "i = 0")
+    assert_error(st["b2"], "input 'axes'", "expected 3 axes", "got 2")
+
+
+ZIG = {
+    "c": ("curve.parabola", {"origin": [0, 0, 0], "a": [0.3, 0, 0], "b": [0, 0, 0.09], "t_min": 0.0, "t_max": 4.0,
+                             "samples": 9}),
+    "z": ("curve.zigzag", {"vector": [0.0, -0.05, 0.0]}),
+}
+ZIG_LINKS = [("c.curve", "z.curve")]
+
+
+def test_zigzag_net_contains_the_polygon_and_has_a_free_parameter():
+    ev, st = run({**ZIG, "n": ("construct.zigzag", {}), "n2": ("construct.zigzag", {"parameter": 0.0})},
+                 ZIG_LINKS + [("z.curve", "n.polygon"), ("z.curve", "n2.polygon")])
+    assert st["n"].status == "ok", st["n"]
+    net = ev.value("n", "net").points
+    z = ev.value("z", "curve")
+    assert net.shape == (5, 5, 3)
+    k = np.arange(5)
+    assert np.allclose(net[k, k], z[0::2]) and np.allclose(net[k[:-1], k[:-1] + 1], z[1::2])
+    assert_smooth(net)
+    p0 = np.linalg.norm(net[1, 0] - net[0, 1]) / np.linalg.norm(net[1, 1] - net[0, 0])
+    ev2, st2 = run({**ZIG, "n": ("construct.zigzag", {"parameter": 0.8 * p0})}, ZIG_LINKS + [("z.curve", "n.polygon")])
+    other = ev2.value("n", "net").points
+    assert np.allclose(other[k, k], z[0::2]) and not np.allclose(other, net)  # same polygon, another member
+    assert np.linalg.norm(other[1, 0] - other[0, 1]) / np.linalg.norm(other[1, 1] - other[0, 0]) == pytest.approx(0.8 * p0)
+    assert_smooth(other)
+
+
+def test_zigzag_with_an_inflection_cannot_close():
+    t = np.linspace(-1.0, 1.0, 9)
+    s_curve = np.stack([t, t**3, 0 * t], axis=1)  # planar with an inflection at t = 0
+    _, st = run({"c": ("curve.points", {"points": s_curve.tolist()}), "z": ("curve.zigzag", {"vector": [0, 0, 0.05]}),
+                 "n": ("construct.zigzag", {}), "even": ("curve.points", {"points": s_curve[:4].tolist()}),
+                 "n2": ("construct.zigzag", {})},
+                [("c.curve", "z.curve"), ("z.curve", "n.polygon"), ("even.curve", "n2.polygon")])
+    assert_error(st["n"], "zigzag")
+    assert_error(st["n2"], "input 'polygon'", "odd number", "got 4")
