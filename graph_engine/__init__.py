@@ -21,6 +21,22 @@ from .graph import (
     parse_endpoint,
     upstream,
 )
+from .cache import Cache, sizeof
+from .evaluate import Evaluator, NodeState
+from .commands import (
+    AddLink,
+    AddNode,
+    Command,
+    Compound,
+    MoveNodes,
+    RemoveLink,
+    RemoveNode,
+    SetBypass,
+    SetParam,
+    SetPreview,
+    UndoStack,
+)
+from .subgraph import Subgraph, SubgraphError
 
 _LAZY = {
     "load": "fileformat",
@@ -30,22 +46,6 @@ _LAZY = {
     "to_dict": "fileformat",
     "GraphFileError": "fileformat",
     "register_format_migration": "fileformat",
-    "NodeState": "evaluate",
-    "Evaluator": "evaluate",
-    "Cache": "cache",
-    "Command": "commands",
-    "AddNode": "commands",
-    "RemoveNode": "commands",
-    "AddLink": "commands",
-    "RemoveLink": "commands",
-    "SetParam": "commands",
-    "SetBypass": "commands",
-    "SetPreview": "commands",
-    "MoveNodes": "commands",
-    "Compound": "commands",
-    "UndoStack": "commands",
-    "Subgraph": "subgraph",
-    "SubgraphError": "subgraph",
 }
 
 __all__ = [
@@ -53,6 +53,8 @@ __all__ = [
     "register_port_type", "Cancelled", "In", "Node", "NodeContext", "NodeError", "Out", "Param", "ParamError",
     "MigrationError", "Registry", "default_registry", "GRAPH_EVENTS", "Events", "Graph", "Link", "LinkError",
     "NodeInstance", "Signature", "downstream", "evaluation_order", "find_cycle", "parse_endpoint", "upstream",
+    "Cache", "sizeof", "Evaluator", "NodeState", "Command", "AddNode", "RemoveNode", "AddLink", "RemoveLink",
+    "SetParam", "SetBypass", "SetPreview", "MoveNodes", "Compound", "UndoStack", "Subgraph", "SubgraphError",
     *_LAZY,
 ]
 
