@@ -113,7 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="inprocess (default), processes, dask (local cluster) or tcp://HOST:PORT")
     s.add_argument("--workers", type=_count, default=None, metavar="N", help="worker processes (default: CPUs)")
     s.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
-    s.add_argument("--exports", action="store_true", help="write each variant's exports to DIR/variant-NNNN/")
+    s.add_argument("--exports", action="store_true", help="write each variant's exports to DIR/variant-NNNN/ (NNNN: the row's variant number)")
     limits(s)
     s.set_defaults(func=cmd_sweep)
 

@@ -484,7 +484,7 @@ def sweep(
     for (i, combo, _), res in builtins.zip(tasks, results):
         row: dict[str, Any] = {"variant": i, **combo}
         row.update({m: res["metrics"].get(m) for m in metrics})
-        row.update(state=res["state"], time=res["time"], error=res["error"])
+        row.update(state=res["state"], time=round(res["time"], 6), error=res["error"])
         rows.append(row)
     if out is not None:
         write_csv(rows, out / "sweep.csv", ["variant", *names, *metrics, "state", "time", "error"])

@@ -1,0 +1,251 @@
+"""Sweeps: ranges, grid and zip, failing variants as rows, CSV, exports, worker caches, process pool, Dask."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+FIXTURES = Path(__file__).parent / "fixtures"
+sys.path.insert(0, str(FIXTURES))
+
+from graph_engine import cli, sweep as sw  # noqa: E402
+from graph_engine.fileformat import GraphFileError  # noqa: E402
+from graph_engine.progress import ProgressBar  # noqa: E402
+
+DEMO = FIXTURES / "demo_graph.json"
+TEXT = DEMO.read_text(encoding="utf-8")
+EXTRA = ["demo_nodes:register"]
+
+
+@pytest.fixture(autouse=True)
+def demo_nodes_env(monkeypatch):
+    monkeypatch.setenv("HYPARFLOW_EXTRA_NODES", "demo_nodes:register")
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(FIXTURES), os.environ.get("PYTHONPATH", "")]))
+
+
+def read_csv(path):
+    with open(path, newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+# -- ranges and variants ----------------------------------------------------------------------
+def test_parse_vary():
+    assert sw.parse_vary("alpha=0:1:3") == ("alpha", [0.0, 0.5, 1.0])
+    assert sw.parse_vary("n=1:10:10") == ("n", list(range(1, 11)))
+    assert sw.parse_vary("n=1:2:3") == ("n", [1.0, 1.5, 2.0])  # not whole steps: floats
+    assert sw.parse_vary("x.y=-1e-3:1e-3:1") == ("x.y", [-0.001])
+    name, values = sw.parse_vary("t=0.1:0.7:7")
+    assert values[0] == 0.1 and values[-1] == 0.7 and len(values) == 7
+    for bad in ["alpha", "alpha=0:1", "alpha=0:1:0", "alpha=0:1:2.5", "alpha=a:1:2", "=0:1:2", "a=0:inf:2",
+                "a=0:1:99999999"]:
+        with pytest.raises(sw.SweepError):
+            sw.parse_vary(bad)
+
+
+def test_variants_grid_and_zip():
+    grid = sw.variants(["a=0:1:2", "b=10:30:3"])
+    assert grid == [{"a": a, "b": b} for a in (0, 1) for b in (10, 20, 30)]
+    assert sw.variants({"a": [1, 2], "b": [3, 4]}, zip=True) == [{"a": 1, "b": 3}, {"a": 2, "b": 4}]
+    with pytest.raises(sw.SweepError, match="same COUNT"):
+        sw.variants(["a=0:1:2", "b=0:1:3"], zip=True)
+    with pytest.raises(sw.SweepError, match="given twice"):
+        sw.variants(["a=0:1:2", "a=0:1:3"])
+
+
+# -- in-process sweeps ------------------------------------------------------------------------
+def test_grid_sweep_rows_and_csv(tmp_path):
+    seen = []
+    rows = sw.sweep(TEXT, ["value=0:3:4", "factor=1:2:2"], metrics=["result", "s.value"], out_dir=tmp_path,
+                    extra_nodes=EXTRA, progress=lambda d, t: seen.append((d, t)))
+    assert [(r["value"], r["factor"]) for r in rows] == [(v, f) for v in range(4) for f in (1, 2)]
+    assert all(r["state"] == "ok" and r["error"] == "" for r in rows)
+    assert [r["result"] for r in rows] == [float(v * f) for v in range(4) for f in (1, 2)]
+    assert [r["s.value"] for r in rows] == [r["result"] for r in rows]
+    assert seen == [(i, 8) for i in range(1, 9)]
+    table = read_csv(tmp_path / "sweep.csv")
+    assert list(table[0]) == ["variant", "value", "factor", "result", "s.value", "state", "time", "error"]
+    assert [float(r["result"]) for r in table] == [r["result"] for r in rows]
+    assert [int(r["variant"]) for r in table] == list(range(8))
+    assert not [p for p in tmp_path.iterdir() if p.name != "sweep.csv"]  # no temp files, no exports
+
+
+def test_zip_sweep_and_default_metrics(tmp_path):
+    rows = sw.sweep(TEXT, ["value=1:3:3", "factor=3:1:3"], zip=True, extra_nodes=EXTRA)
+    assert [(r["value"], r["factor"], r["result"]) for r in rows] == [(1, 3, 3.0), (2, 2, 4.0), (3, 1, 3.0)]
+    assert set(rows[0]) == {"variant", "value", "factor", "result", "state", "time", "error"}
+
+
+def test_failing_variants_are_rows_not_aborts(tmp_path):
+    # value * 3 over the limit of 10 fails in demo.check; value 2e6 is refused by the param itself
+    rows = sw.sweep(TEXT, {"value": [1, 4, 2e6, 3]}, out_dir=tmp_path, extra_nodes=EXTRA)
+    assert [r["state"] for r in rows] == ["ok", "error", "error", "ok"]
+    assert rows[1]["error"] == "c (demo.check): x = 12.0 is over the limit 10.0" and rows[1]["result"] is None
+    assert "param 'value'" in rows[2]["error"] and "must be <= 1000000.0" in rows[2]["error"]
+    assert rows[3]["result"] == 9.0  # the sweep went on, and the failed variants left nothing behind
+    table = read_csv(tmp_path / "sweep.csv")
+    assert [r["state"] for r in table] == ["ok", "error", "error", "ok"] and table[1]["result"] == ""
+
+
+def test_warning_state(tmp_path):
+    rows = sw.sweep(TEXT, {"value": [1, 3], "c.warn_above": [5, 5]}, zip=True, extra_nodes=EXTRA)
+    assert [r["state"] for r in rows] == ["ok", "warning"] and rows[1]["result"] == 9.0
+
+
+def test_non_scalar_metric_is_a_row_error():
+    d = json.loads(TEXT)
+    d["nodes"].append({"id": "g", "type": "demo.grid", "type_version": 1, "params": {"n": 2}})
+    rows = sw.sweep(json.dumps(d), {"value": [1]}, metrics=["g.points", "result"], extra_nodes=EXTRA)
+    assert rows[0]["state"] == "error" and "metric 'g.points'" in rows[0]["error"]
+    assert "not a scalar (ndarray of shape (4, 2))" in rows[0]["error"] and rows[0]["result"] == 3.0
+
+
+def test_exports_per_variant(tmp_path):
+    rows = sw.sweep(TEXT, {"value": [1, 2, 3]}, out_dir=tmp_path, exports=True, extra_nodes=EXTRA)
+    assert [r["state"] for r in rows] == ["ok"] * 3
+    assert [json.loads((tmp_path / f"variant-{i:04d}" / "value.json").read_text()) for i in range(3)] == [3.0, 6.0, 9.0]
+    with pytest.raises(sw.SweepError, match="output folder"):
+        sw.sweep(TEXT, {"value": [1]}, exports=True, extra_nodes=EXTRA)
+
+
+def test_export_path_safety_in_a_sweep(tmp_path):
+    d = json.loads(TEXT)
+    d["nodes"][3]["params"]["path"] = "../../escape.json"
+    rows = sw.sweep(json.dumps(d), {"value": [1]}, out_dir=tmp_path / "o", exports=True, extra_nodes=EXTRA)
+    assert rows[0]["state"] == "error" and "outside the output directory" in rows[0]["error"]
+    assert not (tmp_path / "escape.json").exists()
+
+
+def test_setup_errors_raise_before_running():
+    with pytest.raises(sw.SweepError, match="neither a graph input"):
+        sw.sweep(TEXT, {"nope": [1]}, extra_nodes=EXTRA)
+    with pytest.raises(sw.SweepError, match="no output 'nope'"):
+        sw.sweep(TEXT, {"value": [1]}, metrics=["s.nope"], extra_nodes=EXTRA)
+    with pytest.raises(sw.SweepError, match="unknown scheduler"):
+        sw.sweep(TEXT, {"value": [1]}, scheduler="cloud", extra_nodes=EXTRA)
+    with pytest.raises(sw.SweepError, match="reserved"):  # a graph output named like a column
+        sw.sweep(TEXT.replace('"result": "c.value"', '"state": "c.value"'), {"value": [1]}, extra_nodes=EXTRA)
+    with pytest.raises(GraphFileError):
+        sw.sweep(TEXT.replace("demo.scale", "demo.scail"), {"value": [1]}, extra_nodes=EXTRA)
+
+
+def test_worker_cache_reuses_graphs_and_resets_params():
+    sw._WORKER_GRAPHS.clear()
+    first = sw.run_variant(TEXT, {"value": 3}, metrics=["result"], extra_nodes=EXTRA)
+    entry = next(iter(sw._WORKER_GRAPHS.values()))
+    computed = entry.evaluator.compute_count
+    again = sw.run_variant(TEXT, {"value": 3}, metrics=["result"], extra_nodes=EXTRA)
+    assert first["metrics"] == again["metrics"] == {"result": 9.0}
+    assert len(sw._WORKER_GRAPHS) == 1 and entry.evaluator.compute_count == computed  # all from cache
+    # a later variant not setting "value" sees the file's value again (2.0), not the last variant's
+    other = sw.run_variant(TEXT, {"factor": 1}, metrics=["result"], extra_nodes=EXTRA)
+    assert other["metrics"] == {"result": 2.0}
+
+
+def test_csv_write_is_atomic(tmp_path, monkeypatch):
+    target = tmp_path / "sweep.csv"
+    target.write_text("old\n")
+
+    def crash(src, dst):
+        raise OSError("simulated")
+
+    monkeypatch.setattr(os, "replace", crash)
+    with pytest.raises(OSError):
+        sw.write_csv([{"a": 1}], target, ["a"])
+    assert target.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["sweep.csv"]
+
+
+# -- the command line ---------------------------------------------------------------------------
+def test_cli_sweep(tmp_path, capsys):
+    code = cli.main(["sweep", str(DEMO), "--vary", "value=1:4:4", "--metric", "result", "--out", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert code == 1  # value 4 -> 12 fails the check
+    assert "variant 0003: error: c (demo.check): x = 12.0 is over the limit 10.0" in out
+    assert "4 variants (1 error, 3 ok)" in out and err == ""  # no bar: stderr is not a terminal
+    assert [r["state"] for r in read_csv(tmp_path / "sweep.csv")] == ["ok", "ok", "ok", "error"]
+    code = cli.main(["sweep", str(DEMO), "--vary", "value=1:3:3", "--vary", "factor=1:2:2", "--zip",
+                     "--out", str(tmp_path)])
+    assert code == 2 and "same COUNT" in capsys.readouterr().err
+    code = cli.main(["sweep", str(DEMO), "--vary", "value=0:1:2", "--out", str(tmp_path), "--exports"])
+    assert code == 0 and (tmp_path / "variant-0001" / "value.json").exists()
+    assert cli.main(["sweep", str(DEMO), "--out", str(tmp_path)]) == 2  # --vary is required
+
+
+def test_progress_bar_draws_only_on_a_terminal():
+    quiet = io.StringIO()
+    bar = ProgressBar(stream=quiet)
+    bar.update(1, 2)
+    bar.close()
+    assert quiet.getvalue() == ""
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Tty()
+    with ProgressBar(stream=tty, width=4, min_interval=0) as bar:
+        bar.update(1, 4, "a")
+        bar.update(4, 4, "b")
+    text = tty.getvalue()
+    assert text.startswith("\r[#...] 1/4  25%  a") and "\r[####] 4/4 100%  b" in text and text.endswith(" \n")
+
+
+def test_progress_bar_follows_an_evaluation():
+    from graph_engine.evaluate import Evaluator
+    from graph_engine.fileformat import loads
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    g = loads(TEXT, registry=sw.configured_registry(EXTRA))
+    tty = Tty()
+    bar = ProgressBar(stream=tty, min_interval=0)
+    detach = bar.attach(g.events)
+    Evaluator(g).evaluate(["c"])
+    detach()
+    text = tty.getvalue()
+    assert "1/3" in text and "3/3 100%" in text and text.endswith("\n")
+
+
+# -- parallel schedulers --------------------------------------------------------------------------
+WORK = json.dumps({
+    "format": "hyparflow-graph",
+    "version": 1,
+    "nodes": [
+        {"id": "a", "type": "demo.number", "type_version": 1, "params": {"value": 0.0}},
+        {"id": "w", "type": "demo.work", "type_version": 1, "params": {"iterations": 3}},
+        {"id": "c", "type": "demo.check", "type_version": 1, "params": {"limit": 2.5}},
+    ],
+    "links": [{"from": "a.value", "to": "w.x"}, {"from": "w.value", "to": "c.x"}],
+    "inputs": {"x": "a.value", "iterations": "w.iterations"},
+    "outputs": {"y": "c.value", "w": "w.value"},
+})
+
+
+def _values(rows):
+    return [{k: v for k, v in r.items() if k != "time"} for r in rows]
+
+
+def test_process_pool_equals_in_process():
+    varies = ["x=0:3:4", "iterations=1:2:2"]
+    local = sw.sweep(WORK, varies, extra_nodes=EXTRA)
+    pool = sw.sweep(WORK, varies, scheduler="processes", workers=2, extra_nodes=EXTRA)
+    assert _values(pool) == _values(local)
+    assert [r["state"] for r in local].count("error") == 2  # x = 3 fails the check in both
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_dask_local_cluster_equals_in_process(tmp_path):
+    pytest.importorskip("distributed")
+    varies = ["x=0:3:4", "iterations=1:2:2"]
+    local = sw.sweep(WORK, varies, extra_nodes=EXTRA)
+    remote = sw.sweep(WORK, varies, scheduler="dask", workers=2, extra_nodes=EXTRA, out_dir=tmp_path)
+    assert _values(remote) == _values(local)
+    assert [r["w"] for r in remote] == [r["w"] for r in local]  # bit for bit
+    assert [r["state"] for r in read_csv(tmp_path / "sweep.csv")] == [r["state"] for r in local]
