@@ -20,10 +20,12 @@ from nodes.base import input_polyline, kernel_errors
 from nodes.geometry.affine import affine_normals
 from nodes.geometry.lelievre import singular_faces
 from nodes.geometry.bjorling import bjorling, diagonal_strip, initial_axes, initial_diagonal_normals
+from nodes.geometry.refine import net_from_corners_and_normals, refine
+from nodes.geometry.types import AffineMinimalNet
 from nodes.geometry.zigzag import zigzag_net
-from nodes.types import AFFINE_MINIMAL_NET, GLYPHS, POLYLINE, Glyphs
+from nodes.types import AFFINE_MINIMAL_NET, GLYPHS, NET, POLYLINE, Glyphs
 
-__all__ = ["Bjorling", "DiagonalStrip", "Zigzag"]
+__all__ = ["Bjorling", "DiagonalStrip", "Zigzag", "Refine"]
 
 
 def _auto(vector):
@@ -219,3 +221,69 @@ class Zigzag(Node):
             )
         _warn_singular(ctx, net)
         return {"net": net}
+
+
+class Refine(Node):
+    """Design coarse, refine exactly: refinement of an affine minimal net (sec. 3.4, fig. 12).
+
+    The coarse net is the input ``net`` (any affine minimal net with its
+    co-normals) or, unconnected, the 3 x 3 net fixed by its four ``corners``
+    and the directions of its three diagonal co-normals ``normals`` (n_00,
+    n_11, n_22; 18 degrees of freedom, a nonlinear system whose solution
+    nearest to the bilinear patch through the corners is taken). It is
+    refined ``levels`` times by subdividing the generating polylines of its
+    co-normal net with the 4-point scheme (tension ``w``) and applying the
+    Lelievre transform again: an exact affine minimal net of
+    ((M-1) 2^L + 1) x ((N-1) 2^L + 1) vertices keeping the coarse normal
+    directions. The refined corners drift slightly; ``fit`` maps them back
+    onto the coarse corners by an affine map (which tilts the normals a
+    little, as the paper notes).
+
+    ``corners`` are f_00, f_M0, f_MN, f_0N (the paper's f_11, f_31, f_33,
+    f_13), the order of ``transform.fit_corners``.
+    """
+
+    type_id = "construct.refine"
+    inputs = (In("net", NET, optional=True, doc="a coarse affine minimal net (default: the 3 x 3 net of corners and normals)"),)
+    params = (
+        Param("corners", "points", [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 1.0], [0.0, 2.0, 0.0]],
+              min_count=4, unit="m", doc="the coarse 3 x 3 net's corners f_00, f_M0, f_MN, f_0N"),
+        Param("normals", "points", [[0.0, 0.0, 1.0], [-0.2, -0.2, 1.0], [-0.5, -0.5, 1.0]],
+              min_count=3, doc="directions of the co-normals n_00, n_11, n_22 of the coarse 3 x 3 net"),
+        Param("levels", "int", 2, min=0, max=10, doc="refinement steps (each doubles the patches per side)"),
+        Param("w", "float", 1.0 / 16.0, min=-0.5, max=0.5, doc="4-point tension (1/16: cubic precision)"),
+        Param("fit", "bool", True, doc="map the refined corners back onto the coarse corners"),
+        _SINGULAR,
+    )
+    outputs = (
+        Out("net", AFFINE_MINIMAL_NET, doc="the refined net"),
+        Out("coarse", AFFINE_MINIMAL_NET, doc="the coarse net that was refined"),
+    )
+
+    def compute(self, ctx, *, net, corners, normals, levels, w, fit, allow_singular):
+        if net is None:
+            if len(corners) != 4:
+                raise ParamError(f"param 'corners': expected 4 points f_00, f_M0, f_MN, f_0N, got {len(corners)}")
+            if len(normals) != 3:
+                raise ParamError(f"param 'normals': expected 3 directions n_00, n_11, n_22, got {len(normals)}")
+            for k, d in enumerate(normals):
+                if not any(d):
+                    raise ParamError(f"param 'normals': direction {k} is the zero vector")
+            c00, cM0, cMN, c0N = corners
+            with kernel_errors("params 'corners'/'normals': "):
+                coarse = net_from_corners_and_normals([c00, cM0, c0N, cMN], normals, allow_singular=allow_singular)
+        else:
+            if not isinstance(net, AffineMinimalNet) or net.conormals is None:
+                raise NodeError(
+                    f"input 'net': refinement needs an affine minimal net with its co-normals, got {type(net).__name__}"
+                    " (recover them with transform.conormals and transform.lelievre)"
+                )
+            coarse = net
+        M, N = coarse.shape
+        ctx.check_size(((M - 1) * 2**levels + 1) * ((N - 1) * 2**levels + 1), "net")
+        f = coarse.points
+        target = [f[0, 0], f[-1, 0], f[0, -1], f[-1, -1]] if fit else None
+        with kernel_errors("input 'net': " if net is not None else ""):
+            fine = refine(coarse, levels, w, corners=target)
+        _warn_singular(ctx, fine)
+        return {"net": fine, "coarse": coarse}

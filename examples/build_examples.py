@@ -1,0 +1,313 @@
+"""Write the example graphs of the paper's figures (``examples/*.json``) with the engine's own saver.
+
+Run ``python examples/build_examples.py`` after changing a node's params or
+this file; the output is byte-stable (``graph_engine.fileformat.save``), so
+``git diff`` shows exactly what changed. ``pavilion.json`` is not written here.
+
+Each graph is declared as a list of ``(id, type, params)`` and links; the
+layout is computed: a node's column is its depth in the graph (sources at the
+left, 260 px per column), nodes of one column are stacked 140 px apart.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from graph_engine import Graph, default_registry
+from graph_engine.fileformat import save
+
+HERE = Path(__file__).resolve().parent
+COLUMN, ROW = 260, 140
+
+SMOOTHNESS_OUTPUTS = {"star_planarity": "smooth.star_planarity", "conoidal": "smooth.conoidal",
+                      "c1_angle": "smooth.c1_angle"}
+
+
+def build(title: str, description: str, nodes, links, *, inputs=None, outputs=None) -> Graph:
+    """A graph from ``nodes`` [(id, type_id, params)], ``links`` [(src, dst)], graph inputs and outputs."""
+    g = Graph(default_registry(), meta={"title": title, "description": description})
+    for nid, type_id, params in nodes:
+        g.add_node(type_id, nid, params=params)
+    for src, dst in links:
+        g.link(src, dst)
+    depth: dict[str, int] = {}
+    for nid in g.evaluation_order():
+        depth[nid] = max((depth[l.src_node] + 1 for l in g.links_into(nid)), default=0)
+    rows: dict[int, int] = {}
+    for nid in g.node_ids():
+        col = depth[nid]
+        g.move_node(nid, (col * COLUMN, rows.get(col, 0) * ROW))
+        rows[col] = rows.get(col, 0) + 1
+    for name, target in (inputs or {}).items():
+        g.set_input(name, target)
+    for name, source in (outputs or {}).items():
+        g.set_output(name, source)
+    return g
+
+
+def _finish(main: str, stem: str, nodes: list, links: list, *, smooth: bool = True) -> None:
+    """Append the smoothness certificates of ``main`` and its ``export.array`` (every example ends so)."""
+    if smooth:
+        nodes.append(("smooth", "analyze.smoothness", {}))
+        links.append((f"{main}.net", "smooth.net"))
+    nodes.append(("array", "export.array", {"path": f"{stem}.npz"}))
+    links.append((f"{main}.net", "array.net"))
+
+
+# -- the examples ----------------------------------------------------------------------------
+
+
+def thomsen() -> Graph:
+    nodes = [
+        ("normals", "net.thomsen", {"alpha": 0.6, "u_min": -math.pi / 2, "u_max": math.pi / 2,
+                                     "v_min": -1.0, "v_max": 1.0, "u_count": 17, "v_count": 17}),
+        ("surface", "transform.lelievre", {}),
+        ("mesh", "surface.bilinear", {"samples": 8}),
+        ("panels", "analyze.panels", {"title": "Thomsen surface, type 1: panel schedule"}),
+        ("rulings", "analyze.rulings", {}),
+        ("obj", "export.mesh", {"path": "thomsen.obj"}),
+        ("rhino", "export.rhino", {"path": "thomsen.3dm"}),
+        ("schedule", "export.table", {"path": "thomsen.csv"}),
+        ("picture", "export.image", {"path": "thomsen.png", "width": 1200, "height": 900}),
+    ]
+    links = [
+        ("normals.net", "surface.normals"), ("surface.net", "mesh.net"), ("surface.net", "panels.net"),
+        ("surface.net", "rulings.net"), ("mesh.mesh", "obj.mesh"), ("surface.net", "rhino.net"),
+        ("panels.table", "schedule.table"), ("mesh.mesh", "picture.mesh"), ("surface.net", "picture.net"),
+    ]
+    _finish("surface", "thomsen", nodes, links)
+    return build(
+        "Thomsen surface, type 1 (fig. 4)",
+        "The flagship: a translational co-normal net n sampled from eq. 6 (an ellipse translated along a hyperbola "
+        "branch, alpha = 0.6) is turned by the discrete Lelievre equations (eq. 5) into 256 bilinear patches that "
+        "join smoothly: a discrete surface that is affine minimal and, nearly, Euclidean minimal (its rulings are "
+        "almost orthogonal). Writes the surface (.obj), a Rhino model (.3dm), the net (.npz), the panel schedule "
+        "(.csv) and a picture (.png).",
+        nodes, links,
+        inputs={"alpha": "normals.alpha", "u_count": "normals.u_count", "v_count": "normals.v_count"},
+        outputs={"net": "surface.net", **SMOOTHNESS_OUTPUTS, "panel_count": "panels.panel_count",
+                 "total_area": "panels.total_area", "min_ruling_angle": "rulings.min_angle"},
+    )
+
+
+def enneper() -> Graph:
+    nodes = [
+        ("normals", "net.enneper", {"u_min": -1.0, "u_max": 1.0, "v_min": -1.0, "v_max": 1.0,
+                                     "u_count": 13, "v_count": 13}),
+        ("surface", "transform.lelievre", {}),
+        ("mesh", "surface.bilinear", {"samples": 6}),
+        ("rulings", "analyze.rulings", {}),
+    ]
+    links = [("normals.net", "surface.normals"), ("surface.net", "mesh.net"), ("surface.net", "rulings.net")]
+    _finish("surface", "enneper", nodes, links)
+    return build(
+        "Discrete Enneper surface (fig. 5)",
+        "The rotational paraboloid n(u, v) = (u, v, u^2 + v^2 - 1/4) of eq. 7, focus at the origin, sampled on a "
+        "13 x 13 grid, through the Lelievre transform (eq. 5): a smooth union of bilinear patches, a discrete "
+        "Enneper minimal surface (Thomsen's type 2).",
+        nodes, links,
+        inputs={"size": "normals.u_max", "count": "normals.u_count"},
+        outputs={"net": "surface.net", **SMOOTHNESS_OUTPUTS, "min_ruling_angle": "rulings.min_angle"},
+    )
+
+
+def twist() -> Graph:
+    nodes = [
+        ("bend", "input.number", {"value": 60.0, "min": 0.0, "max": 120.0, "step": 1.0}),
+        ("start", "math.expression", {"formula": "-radians(x) / 2"}),
+        ("end", "math.expression", {"formula": "radians(x) / 2"}),
+        ("arc", "curve.ellipse", {"origin": [0.0, 0.0, 0.0], "a": [1.0, 0.0, 0.0], "b": [0.0, 1.0, 0.0],
+                                  "samples": 9}),
+        ("profile", "curve.parabola", {"origin": [0.0, 0.0, 0.0], "a": [0.0, 0.0, 1.0], "b": [0.3, 0.0, 0.0],
+                                       "t_min": -1.0, "t_max": 1.0, "samples": 9}),
+        ("normals", "net.translational", {}),
+        ("surface", "transform.lelievre", {}),
+        ("mesh", "surface.bilinear", {"samples": 6}),
+    ]
+    links = [
+        ("bend.value", "start.x"), ("bend.value", "end.x"), ("start.value", "arc.t_min"), ("end.value", "arc.t_max"),
+        ("arc.curve", "normals.u"), ("profile.curve", "normals.v"), ("normals.net", "surface.normals"),
+        ("surface.net", "mesh.net"),
+    ]
+    _finish("surface", "twist", nodes, links)
+    return build(
+        "Twisting by bending the normals (fig. 6)",
+        "A translational co-normal net whose u polyline is a horizontal arc bent around the vertical axis by the "
+        "angle 'bend' and whose v polyline is a near-vertical parabola: its column polylines are near-vertical "
+        "curves turned against each other by that angle, and the affine minimal net (eq. 5) is twisted by roughly "
+        "the same angle between its top and bottom boundary polylines (sec. 3).",
+        nodes, links,
+        inputs={"bend": "bend.value"},
+        outputs={"net": "surface.net", **SMOOTHNESS_OUTPUTS},
+    )
+
+
+def shifted_origin() -> Graph:
+    nodes = [
+        ("normals", "net.enneper", {"u_count": 11, "v_count": 11}),
+        ("shift", "net.shift", {"vector": [0.3, 0.0, 0.0]}),
+        ("original", "transform.lelievre", {}),
+        ("shifted", "transform.lelievre", {}),
+        ("original_array", "export.array", {"path": "shifted_origin_original.npz"}),
+    ]
+    links = [("normals.net", "original.normals"), ("normals.net", "shift.net"), ("shift.net", "shifted.normals"),
+             ("original.net", "original_array.net")]
+    _finish("shifted", "shifted_origin", nodes, links)
+    return build(
+        "Moving the origin of the normals (fig. 8)",
+        "The Enneper co-normal net (eq. 7) and the same net translated by v: the affine minimal net of n + v is the "
+        "original one plus the flat net v x (u_i - v_j) in the plane normal to v (sec. 3; the paper prints "
+        "v x n, which holds along one family only). Both nets are written; the shifted one is the main result.",
+        nodes, links,
+        inputs={"shift": "shift.vector"},
+        outputs={"net": "shifted.net", "original": "original.net", **SMOOTHNESS_OUTPUTS},
+    )
+
+
+def _helix(count: int) -> np.ndarray:
+    t = np.linspace(0.0, 1.2, count)
+    return np.stack([2.0 * np.cos(t), 2.0 * np.sin(t), 0.2 * t], axis=1)
+
+
+def _rounded(a) -> list:
+    return np.round(np.asarray(a, dtype=float), 6).tolist()
+
+
+def bjorling() -> Graph:
+    from nodes.geometry.bjorling import initial_axes, initial_diagonal_normals
+
+    diag = np.round(_helix(8), 6)
+    n0 = initial_diagonal_normals(diag)
+    nodes = [
+        ("diagonal", "curve.points", {"points": _rounded(diag)}),
+        ("axes", "input.points", {"points": _rounded(initial_axes(n0))}),
+        ("axis_scale", "input.number", {"value": 1.2, "min": 0.8, "max": 1.5, "step": 0.05}),
+        ("net", "construct.bjorling", {"first_normal": _rounded(n0[0])}),
+        ("mesh", "surface.bilinear", {"samples": 6}),
+    ]
+    links = [("diagonal.curve", "net.diagonal"), ("axes.curve", "net.axes"), ("axis_scale.value", "net.axis_scale"),
+             ("net.net", "mesh.net")]
+    _finish("net", "bjorling", nodes, links)
+    return build(
+        "Affine Björling problem (fig. 9)",
+        "An affine minimal net from a diagonal polyline f_ii (a helix arc) and the patch axes a_ii along it "
+        "(Theorem 7): the co-normals along the diagonal solve the linear systems (10), eq. 12 and translationality "
+        "give the rest, the Lelievre equations (5) give f. The slider 'axis_scale' changes the axis lengths with "
+        "the same diagonal, as in fig. 9; 'first_normal' is the free direction of n_00 (remark 8).",
+        nodes, links,
+        inputs={"axis_scale": "axis_scale.value"},
+        outputs={"net": "net.net", **SMOOTHNESS_OUTPUTS},
+    )
+
+
+def diagonal_strips() -> Graph:
+    diag = np.round(_helix(8), 6)
+    nodes = [
+        ("diagonal", "curve.points", {"points": _rounded(diag)}),
+        ("initial", "construct.diagonal_strip", {}),
+        ("normals_moved", "construct.diagonal_strip", {"normal_offset": 0.1}),
+        ("axes_moved", "construct.diagonal_strip", {"normal_offset": 0.1, "axis_offset": 0.05}),
+        ("mesh", "surface.bilinear", {"samples": 6}),
+    ]
+    links = [("diagonal.curve", "initial.diagonal"), ("diagonal.curve", "normals_moved.diagonal"),
+             ("diagonal.curve", "axes_moved.diagonal"), ("axes_moved.net", "mesh.net")]
+    _finish("axes_moved", "diagonal_strips", nodes, links)
+    return build(
+        "Affine minimal nets from diagonal strips (fig. 10)",
+        "Three nets on the same diagonal (sec. 3.2): the initial normals satisfying eq. 8 and the initial axes; "
+        "the normals n_ii translated along (f_i-1 - f_i) x (f_i+1 - f_i); then the axes translated along "
+        "n_ii x n_i+1,i+1 as well. Each is completed by the Björling procedure (sec. 3.1).",
+        nodes, links,
+        inputs={"normal_offset": "axes_moved.normal_offset", "axis_offset": "axes_moved.axis_offset"},
+        outputs={"net": "axes_moved.net", "initial": "initial.net", "normals_moved": "normals_moved.net",
+                 **SMOOTHNESS_OUTPUTS},
+    )
+
+
+def zigzag() -> Graph:
+    nodes = [
+        ("curve", "curve.parabola", {"origin": [0.0, 0.0, 0.0], "a": [0.3, 0.0, 0.0], "b": [0.0, 0.0, 0.09],
+                                     "t_min": 0.0, "t_max": 6.0, "samples": 13}),
+        ("polygon", "curve.zigzag", {"vector": [0.0, -0.05, 0.0]}),
+        ("balanced", "construct.zigzag", {}),
+        ("other", "construct.zigzag", {"parameter": ZIGZAG_OTHER}),
+        ("mesh", "surface.bilinear", {"samples": 6}),
+    ]
+    links = [("curve.curve", "polygon.curve"), ("polygon.curve", "balanced.polygon"),
+             ("polygon.curve", "other.polygon"), ("balanced.net", "mesh.net")]
+    _finish("balanced", "zigzag", nodes, links)
+    return build(
+        "Affine minimal nets from a zigzag polygon (fig. 11)",
+        "A zigzag polygon f_00, f_01, f_11, ... from a planar curve c without inflections and a vector v "
+        "(remark 10: f_ii = c(i) + v, f_i,i+1 = c(i + 1/2) - v), extended to affine minimal nets (Theorem 9) for "
+        "two values of the free parameter: the balanced one and another.",
+        nodes, links,
+        inputs={"parameter": "other.parameter", "offset": "polygon.vector"},
+        outputs={"net": "balanced.net", "other": "other.net", **SMOOTHNESS_OUTPUTS},
+    )
+
+
+ZIGZAG_OTHER = 0.0  # set in main() from the balanced member
+
+
+def refinement() -> Graph:
+    nodes = [
+        ("refined", "construct.refine", {
+            "corners": [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 1.0], [0.0, 2.0, 0.0]],
+            "normals": [[0.0, 0.0, 1.0], [-0.2, -0.2, 1.0], [-0.5, -0.5, 1.0]],
+            "levels": 2, "fit": True}),
+        ("coarse_array", "export.array", {"path": "refinement_coarse.npz"}),
+        ("mesh", "surface.bilinear", {"samples": 4}),
+    ]
+    links = [("refined.coarse", "coarse_array.net"), ("refined.net", "mesh.net")]
+    _finish("refined", "refinement", nodes, links)
+    return build(
+        "Refinement of a 3 x 3 affine minimal net (fig. 12)",
+        "A 3 x 3 affine minimal net fixed by its four corners and the normal directions along its diagonal "
+        "(18 degrees of freedom), refined twice by 4-point subdivision of the generating polylines of its "
+        "co-normal net and the Lelievre transform (sec. 3.4), then mapped affinely back onto the corners.",
+        nodes, links,
+        inputs={"levels": "refined.levels"},
+        outputs={"net": "refined.net", "coarse": "refined.coarse", **SMOOTHNESS_OUTPUTS},
+    )
+
+
+EXAMPLES = {
+    "thomsen": thomsen,
+    "enneper": enneper,
+    "twist": twist,
+    "shifted_origin": shifted_origin,
+    "bjorling": bjorling,
+    "diagonal_strips": diagonal_strips,
+    "zigzag": zigzag,
+    "refinement": refinement,
+}
+
+
+def _zigzag_other() -> float:
+    """A second member of the zigzag family: 1.15 times the balanced parameter, rounded (the regular window is narrow)."""
+    from graph_engine import Evaluator
+
+    g = zigzag()
+    ev = Evaluator(g)
+    ev.evaluate(["balanced"])
+    f = ev.value("balanced", "net").points
+    p = np.linalg.norm(f[1, 0] - f[0, 1]) / np.linalg.norm(f[1, 1] - f[0, 0])
+    return round(1.15 * float(p), 4)
+
+
+def main(argv=None) -> int:
+    global ZIGZAG_OTHER
+    names = list(argv if argv is not None else sys.argv[1:]) or list(EXAMPLES)
+    ZIGZAG_OTHER = _zigzag_other()
+    for name in names:
+        path = save(EXAMPLES[name](), HERE / f"{name}.json")
+        print(path.relative_to(HERE.parent))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
