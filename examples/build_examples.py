@@ -275,6 +275,56 @@ def refinement() -> Graph:
     )
 
 
+def vertical_axes() -> Graph:
+    nodes = [
+        ("plan_u", "curve.parabola", {"origin": [0.0, 0.0, 0.0], "a": [1.0, 0.0, 0.0], "b": [0.0, 0.02, 0.0],
+                                      "t_min": 0.0, "t_max": 10.0, "samples": 11}),
+        ("plan_v", "curve.parabola", {"origin": [0.0, 0.0, 0.0], "a": [0.0, 1.0, 0.0], "b": [-0.03, 0.0, 0.0],
+                                      "t_min": 0.0, "t_max": 8.0, "samples": 9}),
+        ("roof", "construct.vertical_axes", {"height_00": 6.0, "height_m0": 4.0, "height_mn": 6.0, "height_0n": 4.0}),
+        ("axes", "analyze.axes", {}),
+        ("isotropic", "analyze.isotropic", {}),
+        ("mesh", "surface.bilinear", {"samples": 6}),
+    ]
+    links = [("plan_u.curve", "roof.top_u"), ("plan_v.curve", "roof.top_v"), ("roof.net", "axes.net"),
+             ("roof.net", "isotropic.net"), ("roof.net", "mesh.net")]
+    _finish("roof", "vertical_axes", nodes, links)
+    return build(
+        "Hypar patches with vertical axes from a plan and corner heights (fig. 13)",
+        "A 10 m x 8 m roof of 80 hypar panels whose axes are all vertical (sec. 4.1): the plan is the translational "
+        "net of two gently curved polygons, the co-normals lie in a horizontal plane, and the four corner heights "
+        "(6 m, 4 m, 6 m, 4 m) fix the rest. In isotropic geometry it has constant relative curvature K = -tau^2 "
+        "(sec. 4.3).",
+        nodes, links,
+        inputs={"height_00": "roof.height_00", "height_m0": "roof.height_m0", "height_mn": "roof.height_mn",
+                "height_0n": "roof.height_0n"},
+        outputs={"net": "roof.net", "max_axis_tilt": "axes.max_tilt", "K": "isotropic.K", "tau": "isotropic.tau",
+                 **SMOOTHNESS_OUTPUTS},
+    )
+
+
+def clifford_sweep() -> Graph:
+    nodes = [
+        ("generator", "curve.parabola", {"origin": [0.0, 0.0, 0.0], "a": [1.0, 0.0, 0.0], "b": [0.0, 0.1, 0.0],
+                                         "t_min": 0.0, "t_max": 3.0, "samples": 7}),
+        ("sweep", "isotropic.clifford_sweep", {"tau": 0.5, "step": [0.1, 0.5, 0.0], "count": 8}),
+        ("isotropic", "analyze.isotropic", {}),
+        ("mesh", "surface.bilinear", {"samples": 6}),
+    ]
+    links = [("generator.curve", "sweep.generator"), ("sweep.net", "isotropic.net"), ("sweep.net", "mesh.net")]
+    _finish("sweep", "clifford_sweep", nodes, links)
+    return build(
+        "Clifford translational net of constant relative curvature (sec. 4.3, Theorem 12)",
+        "A generating polygon of isotropic torsion tau = 0.5 swept by eight right Clifford translations (eq. 14): "
+        "an affine minimal net with vertical axes whose polylines have isotropic torsion +tau and -tau (eq. 19) "
+        "and whose relative curvature is K = -tau^2 = -0.25 on every patch.",
+        nodes, links,
+        inputs={"tau": "sweep.tau"},
+        outputs={"net": "sweep.net", "K": "sweep.K", "K_measured": "isotropic.K", "tau": "isotropic.tau",
+                 "K_spread": "isotropic.K_spread", **SMOOTHNESS_OUTPUTS},
+    )
+
+
 EXAMPLES = {
     "thomsen": thomsen,
     "enneper": enneper,
@@ -284,6 +334,8 @@ EXAMPLES = {
     "diagonal_strips": diagonal_strips,
     "zigzag": zigzag,
     "refinement": refinement,
+    "vertical_axes": vertical_axes,
+    "clifford_sweep": clifford_sweep,
 }
 
 

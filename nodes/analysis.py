@@ -15,10 +15,11 @@ from nodes.base import input_net, kernel_errors
 import nodes.geometry.affine as affine
 import nodes.geometry.analysis as kernel
 from nodes.geometry.errors import GeometryError
+from nodes.geometry.isotropic import isotropic_torsion, relative_curvature
 from nodes.geometry.types import TranslationalNet
 from nodes.types import FIELD, GLYPHS, NET, TABLE, Field, Glyphs, Table, net_conormals
 
-__all__ = ["Smoothness", "Rulings", "Panels", "Axes", "GaussImage"]
+__all__ = ["Smoothness", "Rulings", "Panels", "Axes", "GaussImage", "Isotropic"]
 
 
 def _worst(values: np.ndarray) -> tuple[int, ...]:
@@ -269,3 +270,48 @@ class GaussImage(Node):
                     n = affine.conormals(f)
         with kernel_errors("input 'net': "):
             return {"net": affine.gauss_image(n)}
+
+
+class Isotropic(Node):
+    """Isotropic torsion and relative curvature of a net, the z axis isotropic (sec. 4.2-4.3, eqs. 17, 19).
+
+    ``torsion_u`` on the edges f_ij f_i+1,j and ``torsion_v`` on the edges
+    f_ij f_i,j+1: sigma / s, the signed isotropic angle of the tangent planes
+    at the ends over the edge's isotropic length (eq. 19). ``curvature`` per
+    patch: the discrete relative curvature K (eq. 17). For a net with
+    vertical axes (sec. 4) the torsion is +tau on one family and -tau on the
+    other and K = -tau^2 everywhere (Theorem 12): ``tau`` and ``K`` are the
+    means, ``torsion_spread`` and ``K_spread`` the largest deviations from
+    constant (0 up to rounding for such a net).
+    """
+
+    type_id = "analyze.isotropic"
+    inputs = (In("net", NET, doc="a net without vertical tangent planes"),)
+    outputs = (
+        Out("K", FLOAT, doc="mean relative curvature"),
+        Out("tau", FLOAT, doc="mean isotropic torsion of the first family (f_ij f_i+1,j)"),
+        Out("K_spread", FLOAT, doc="largest |K_ij - K|"),
+        Out("torsion_spread", FLOAT, doc="largest deviation of |torsion| from tau over both families"),
+        Out("torsion_u", FIELD, doc="isotropic torsion on the edges f_ij f_i+1,j"),
+        Out("torsion_v", FIELD, doc="isotropic torsion on the edges f_ij f_i,j+1"),
+        Out("curvature", FIELD, doc="relative curvature per patch"),
+    )
+    preview = "curvature"
+
+    def compute(self, ctx, *, net):
+        f = input_net("net", net)
+        with kernel_errors("input 'net': "):
+            t1, t2 = isotropic_torsion(f)
+            k = relative_curvature(f)
+        tau = float(t1.mean())
+        K = float(k.mean())
+        spread = float(max(np.abs(np.abs(t1) - abs(tau)).max(), np.abs(np.abs(t2) - abs(tau)).max()))
+        return {
+            "K": K,
+            "tau": tau,
+            "K_spread": float(np.abs(k - K).max()),
+            "torsion_spread": spread,
+            "torsion_u": Field(f, t1, "edge_u", "isotropic_torsion", "1/m"),
+            "torsion_v": Field(f, t2, "edge_v", "isotropic_torsion", "1/m"),
+            "curvature": Field(f, k, "face", "relative_curvature", "1/m^2"),
+        }

@@ -15,17 +15,18 @@ from __future__ import annotations
 import numpy as np
 
 from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
-from graph_engine.types import LIST
+from graph_engine.types import FLOAT, LIST
 from nodes.base import input_polyline, kernel_errors
 from nodes.geometry.affine import affine_normals
 from nodes.geometry.lelievre import singular_faces
 from nodes.geometry.bjorling import bjorling, diagonal_strip, initial_axes, initial_diagonal_normals
+from nodes.geometry.isotropic import clifford_sweep, vertical_axis_net
 from nodes.geometry.refine import net_from_corners_and_normals, refine
 from nodes.geometry.types import AffineMinimalNet
 from nodes.geometry.zigzag import zigzag_net
 from nodes.types import AFFINE_MINIMAL_NET, GLYPHS, NET, POLYLINE, Glyphs
 
-__all__ = ["Bjorling", "DiagonalStrip", "Zigzag", "Refine"]
+__all__ = ["Bjorling", "DiagonalStrip", "Zigzag", "Refine", "VerticalAxes", "CliffordSweep"]
 
 
 def _auto(vector):
@@ -287,3 +288,90 @@ class Refine(Node):
             fine = refine(coarse, levels, w, corners=target)
         _warn_singular(ctx, fine)
         return {"net": fine, "coarse": coarse}
+
+
+class VerticalAxes(Node):
+    """An affine minimal net whose patches all have vertical axes, from its top view and four corner heights (sec. 4.1, fig. 13).
+
+    The top view is the translational net f'_ij = top_u[i] + top_v[j] - top_u[0]
+    of two plan polygons (``top_u``: f_00, f_10, ..., f_M-1,0; ``top_v``:
+    f_00, f_01, ..., f_0,N-1, starting at the same point; their z is ignored).
+    The co-normals lie in a horizontal plane, C-orthogonal to the top view,
+    and the heights follow, fitted to the four corner heights by the
+    isotropic affine map z -> lambda z + c0 + c1 x + c2 y (all the freedom
+    there is). Hypars with vertical axes are the structurally preferred
+    ones. Heights whose twist h_00 - h_M0 + h_MN - h_0N has the wrong sign
+    for the plan's orientation describe the mirror image: an error (swap
+    top_u and top_v).
+    """
+
+    type_id = "construct.vertical_axes"
+    inputs = (
+        In("top_u", POLYLINE, doc="plan of the first column f_00, f_10, ..., f_M-1,0"),
+        In("top_v", POLYLINE, doc="plan of the first row f_00, f_01, ..., f_0,N-1"),
+    )
+    params = (
+        Param("height_00", "float", 0.0, unit="m", doc="height of corner f_00"),
+        Param("height_m0", "float", 0.0, unit="m", doc="height of corner f_M-1,0"),
+        Param("height_mn", "float", 1.0, unit="m", doc="height of corner f_M-1,N-1"),
+        Param("height_0n", "float", 0.0, unit="m", doc="height of corner f_0,N-1"),
+    )
+    outputs = (Out("net", AFFINE_MINIMAL_NET, doc="the net with vertical patch axes"),)
+
+    def compute(self, ctx, *, top_u, top_v, height_00, height_m0, height_mn, height_0n):
+        u = input_polyline("top_u", top_u)
+        v = input_polyline("top_v", top_v)
+        if not np.allclose(u[0, :2], v[0, :2]):
+            raise NodeError(
+                f"input 'top_v': must start at the first point of top_u {u[0, :2].tolist()}, got {v[0, :2].tolist()}"
+            )
+        ctx.check_size(len(u) * len(v), "net")
+        with kernel_errors():
+            net = vertical_axis_net(u[:, :2], v[:, :2], [height_00, height_0n, height_m0, height_mn])
+        return {"net": net}
+
+
+class CliffordSweep(Node):
+    """A vertical-axis affine minimal net swept by Clifford translations (sec. 4.2-4.3, eq. 14, Theorem 12).
+
+    The ``generator`` polygon (isotropic torsion ``tau``) is carried step by
+    step by Clifford translations whose top views are the ``translations``
+    (rows of a polyline, z ignored; unconnected: ``count`` equal steps
+    ``step``): right translations for tau > 0 (the generator is the first
+    column), left ones for tau < 0 (the first row). The net is a discrete
+    surface of constant relative curvature K = -tau^2 whose polylines have
+    isotropic torsion +-tau (eq. 19). With ``use_heights`` off only the
+    generator's plan counts and its heights are made to fit tau; with it on,
+    the generator must already lie in the linear complex of parameter tau.
+    """
+
+    type_id = "isotropic.clifford_sweep"
+    inputs = (
+        In("generator", POLYLINE, doc="the generating polygon"),
+        In("translations", POLYLINE, optional=True, doc="top-view steps (a, b) as rows (z ignored)"),
+    )
+    params = (
+        Param("tau", "float", 0.5, unit="1/m", doc="isotropic torsion of the generator (nonzero); K = -tau^2"),
+        Param("step", "vector", [0.0, 1.0, 0.0], unit="m", doc="top-view step of each translation (when translations is unconnected)"),
+        Param("count", "int", 8, min=1, max=100_000, doc="number of translations (when translations is unconnected)"),
+        Param("use_heights", "bool", False, doc="keep the generator's heights (it must have torsion tau)"),
+    )
+    outputs = (
+        Out("net", AFFINE_MINIMAL_NET, doc="the Clifford translational net"),
+        Out("K", FLOAT, doc="its relative curvature K = -tau^2 (sec. 4.3)"),
+    )
+
+    def compute(self, ctx, *, generator, translations, tau, step, count, use_heights):
+        if tau == 0:
+            raise ParamError("param 'tau': must be nonzero (tau = 0 gives a flat net), got 0.0")
+        g = input_polyline("generator", generator)
+        if translations is None:
+            if not any(step[:2]):
+                raise ParamError(f"param 'step': the top-view step must not be zero, got {list(step)}")
+            steps = np.tile(np.asarray(step[:2], dtype=np.float64), (count, 1))
+        else:
+            steps = input_polyline("translations", translations, min_points=1)[:, :2]
+        ctx.check_size(len(g) * (len(steps) + 1), "net")
+        with kernel_errors():
+            net = clifford_sweep(g if use_heights else g[:, :2], steps, tau)
+        return {"net": net, "K": -tau * tau}
