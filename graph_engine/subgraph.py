@@ -29,7 +29,7 @@ from .node import Node, NodeContext, NodeError, Out, Param
 
 __all__ = ["Subgraph", "SubgraphError"]
 
-_CYCLE = "subgraph cycle: "
+_CYCLE = " includes itself: "  # how a cycle error reads; nested files pass it up as is
 _local = threading.local()
 _cache_lock = threading.Lock()
 _loaded: dict = {}  # (resolved path, mtime_ns, size, id(registry)) -> (graph, token)
@@ -57,7 +57,7 @@ def _load(path: str, base_dir: Path | None, registry):
     stack: list[Path] = getattr(_local, "stack", None) or []
     if resolved in stack:
         chain = stack[stack.index(resolved):] + [resolved]
-        raise SubgraphError(f"{_CYCLE}param 'path': {path!r} includes itself: " + " -> ".join(p.name for p in chain))
+        raise SubgraphError(f"param 'path': {path!r}{_CYCLE}" + " -> ".join(p.name for p in chain))
     try:
         st = resolved.stat()
     except OSError:
@@ -78,7 +78,7 @@ def _load(path: str, base_dir: Path | None, registry):
         except Exception as exc:
             text = str(exc)
             if _CYCLE in text:
-                raise SubgraphError(text[text.index(_CYCLE):]) from None
+                raise SubgraphError(text) from None
             raise SubgraphError(f"param 'path': cannot load {path!r}: {text}") from None
         finally:
             _local.stack = stack
@@ -91,7 +91,7 @@ def _load(path: str, base_dir: Path | None, registry):
     for nid in graph.node_ids():  # a cycle further down makes this file unusable too
         err = graph.node(nid).signature.error
         if err and _CYCLE in err:
-            raise SubgraphError(err[err.index(_CYCLE):])
+            raise SubgraphError(err)
     return hit
 
 
