@@ -108,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="an input or node.param over COUNT values from START to STOP inclusive; repeatable")
     s.add_argument("--zip", action="store_true", help="pair the --vary ranges instead of the full grid")
     s.add_argument("--metric", action="append", default=[], metavar="NAME",
-                   help="a scalar graph output or node.output to record (default: every graph output)")
+                   help="a scalar graph output or node.output to record (default: the scalar graph outputs)")
     s.add_argument("--scheduler", default="inprocess", metavar="WHERE",
                    help="inprocess (default), processes, dask (local cluster) or tcp://HOST:PORT")
     s.add_argument("--workers", type=_count, default=None, metavar="N", help="worker processes (default: CPUs)")

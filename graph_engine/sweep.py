@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import builtins
 import csv
+from decimal import Decimal, localcontext
 import hashlib
 import importlib
 import io
@@ -61,6 +62,7 @@ __all__ = [
     "resolve_input",
     "apply_overrides",
     "scalar_value",
+    "scalar_outputs",
 ]
 
 log = logging.getLogger(__name__)
@@ -117,12 +119,30 @@ def load_extra_nodes(registry, specs: Iterable[str]) -> None:
             _loaded_specs.add(key)
 
 
-def configured_registry(specs: Iterable[str] | None = None):
-    """The process-wide registry (entry points) plus the extra node packs ``specs`` (default: from the environment)."""
-    from .registry import default_registry
+_CONFIGURED: dict[tuple[str, ...], Any] = {}
 
-    reg = default_registry()
-    load_extra_nodes(reg, extra_node_specs() if specs is None else specs)
+
+def configured_registry(specs: Iterable[str] | None = None):
+    """The node types of this installation plus the extra node packs ``specs``.
+
+    Without extras this is :func:`default_registry` (the entry points). With
+    extras (default: from ``HYPARFLOW_EXTRA_NODES``) it is a separate registry
+    — entry points and the extras, made once per process and list — so the
+    process-wide registry is never changed behind the back of other users.
+    """
+    from .registry import Registry, default_registry
+
+    specs = tuple(extra_node_specs() if specs is None else specs)
+    if not specs:
+        return default_registry()
+    with _spec_lock:
+        reg = _CONFIGURED.get(specs)
+    if reg is None:
+        reg = Registry()
+        reg.load_entry_points()
+        load_extra_nodes(reg, specs)
+        with _spec_lock:
+            reg = _CONFIGURED.setdefault(specs, reg)
     return reg
 
 
@@ -176,6 +196,19 @@ def resolve_metric(graph, name: str) -> tuple[str, str]:
     raise SweepError(f"metric {name!r} is neither a graph output (outputs: {sorted(graph.outputs)}) nor 'node.output'")
 
 
+def scalar_outputs(graph) -> list[str]:
+    """Names of the graph outputs whose port type is a scalar (number, bool or text): the default metrics."""
+    from .types import BOOL, FLOAT, STRING, compatible
+
+    names = []
+    for name, source in graph.outputs.items():
+        nid, port = source.split(".", 1)
+        t = graph.output_ports(nid).get(port)
+        if t is not None and t.name != "any" and any(compatible(t, s) for s in (FLOAT, BOOL, STRING)):
+            names.append(name)
+    return names
+
+
 def scalar_value(value: Any) -> bool | int | float | str:
     """``value`` as a plain scalar (numpy scalars and 0-d arrays included); TypeError otherwise.
 
@@ -197,22 +230,22 @@ def scalar_value(value: Any) -> bool | int | float | str:
 
 
 # -- the variants -------------------------------------------------------------------------
-def _number(text: str, what: str) -> int | float:
+def _number(text: str, what: str) -> Decimal:
     text = text.strip()
     if not _NUMBER.match(text):
         raise SweepError(f"--vary {what}: {text!r} is not a number")
-    if re.match(r"^[+-]?\d+$", text):
-        return int(text)
-    v = float(text)
-    if not math.isfinite(v):
-        raise SweepError(f"--vary {what}: {text!r} is not finite")
-    return v
+    return Decimal(text)
 
 
 def parse_vary(text: str) -> tuple[str, list]:
     """``"NAME=START:STOP:COUNT"`` -> ``(NAME, values)``: COUNT values from START to STOP inclusive.
 
-    Integer START and STOP with whole steps give integers (for ``int`` params).
+    The values are the decimal linspace rounded once to floats (``0.3:0.9:4``
+    gives 0.7, not 0.7000000000000001). Integer START and STOP with whole steps
+    give integers (for ``int`` params).
+
+    >>> parse_vary("t=0.3:0.9:4")
+    ('t', [0.3, 0.5, 0.7, 0.9])
     """
     name, sep, rng = text.partition("=")
     name = name.strip()
@@ -221,19 +254,24 @@ def parse_vary(text: str) -> tuple[str, list]:
     parts = rng.split(":")
     if len(parts) != 3:
         raise SweepError(f"--vary {text!r}: expected NAME=START:STOP:COUNT")
-    start, stop = _number(parts[0], name), _number(parts[1], name)
-    count = _number(parts[2], name)
-    if not isinstance(count, int) or count < 1:
+    start, stop, count = (_number(p, name) for p in parts)
+    if count != count.to_integral_value() or count < 1 or "." in parts[2] or "e" in parts[2].lower():
         raise SweepError(f"--vary {name}: COUNT must be a whole number >= 1, got {parts[2].strip()!r}")
+    count = int(count)
     if count > 1_000_000:
         raise SweepError(f"--vary {name}: COUNT {count} is more than 1,000,000 variants")
+    whole = all(re.match(r"^[+-]?\d+$", p.strip()) for p in parts[:2])
     if count == 1:
-        return name, [start]
-    step = (stop - start) / (count - 1)
-    if isinstance(start, int) and isinstance(stop, int) and float(step).is_integer():
-        return name, [start + int(step) * i for i in range(count)]
-    # linspace, exact at both ends
-    return name, [float(start) + (float(stop) - float(start)) * i / (count - 1) for i in range(count - 1)] + [float(stop)]
+        return name, [int(start) if whole else float(start)]
+    with localcontext() as ctx:
+        ctx.prec = 40
+        values = [start + (stop - start) * i / (count - 1) for i in range(count)]
+    if whole and all(v == v.to_integral_value() for v in values):
+        return name, [int(v) for v in values]
+    out = [float(v) for v in values]
+    if not all(math.isfinite(v) for v in out):
+        raise SweepError(f"--vary {name}: the range does not fit floats")
+    return name, out
 
 
 def _as_varies(varies) -> list[tuple[str, list]]:
@@ -423,7 +461,8 @@ def sweep(
     zip : bool
         Pair the value lists element by element instead of the full grid.
     metrics : sequence of str
-        Graph output names or ``node.output`` (default: every graph output); each must be a scalar.
+        Graph output names or ``node.output`` (default: the graph outputs of scalar type); each
+        value must be a scalar, else the row records the error.
     scheduler : str
         ``"inprocess"``, ``"processes"``, ``"dask"`` or ``"tcp://host:port"``.
     workers : int, optional
@@ -463,7 +502,7 @@ def sweep(
     names = [n for n, _ in items]
     for name in names:
         resolve_input(graph, name)
-    metrics = list(dict.fromkeys(metrics)) if metrics else list(graph.outputs)
+    metrics = list(dict.fromkeys(metrics)) if metrics else scalar_outputs(graph)
     for m in metrics:
         resolve_metric(graph, m)
     clash = (set(names) & set(metrics)) | ((set(names) | set(metrics)) & set(_RESERVED))

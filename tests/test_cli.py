@@ -243,3 +243,10 @@ def test_console_script_invalid_file_exit_2(tmp_path):
     proc = subprocess.run(cmd + ["run", str(bad)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "newer hyparflow" in proc.stderr and "Traceback" not in proc.stderr and proc.stdout == ""
+
+
+def test_extra_nodes_leave_the_process_wide_registry_alone(capsys):
+    from graph_engine.registry import default_registry
+
+    assert run(["inspect", DEMO], capsys)[0] == 0
+    assert "demo.number" not in default_registry()

@@ -39,10 +39,12 @@ def test_parse_vary():
     assert sw.parse_vary("n=1:10:10") == ("n", list(range(1, 11)))
     assert sw.parse_vary("n=1:2:3") == ("n", [1.0, 1.5, 2.0])  # not whole steps: floats
     assert sw.parse_vary("x.y=-1e-3:1e-3:1") == ("x.y", [-0.001])
+    assert sw.parse_vary("t=0.3:0.9:4") == ("t", [0.3, 0.5, 0.7, 0.9])  # decimal linspace, rounded once
+    assert sw.parse_vary("t=1:0:3") == ("t", [1, 0.5, 0])
     name, values = sw.parse_vary("t=0.1:0.7:7")
     assert values[0] == 0.1 and values[-1] == 0.7 and len(values) == 7
     for bad in ["alpha", "alpha=0:1", "alpha=0:1:0", "alpha=0:1:2.5", "alpha=a:1:2", "=0:1:2", "a=0:inf:2",
-                "a=0:1:99999999"]:
+                "a=0:1:99999999", "a=0:1e400:2", "a=0:1:1e1"]:
         with pytest.raises(sw.SweepError):
             sw.parse_vary(bad)
 
@@ -102,6 +104,9 @@ def test_non_scalar_metric_is_a_row_error():
     rows = sw.sweep(json.dumps(d), {"value": [1]}, metrics=["g.points", "result"], extra_nodes=EXTRA)
     assert rows[0]["state"] == "error" and "metric 'g.points'" in rows[0]["error"]
     assert "not a scalar (ndarray of shape (4, 2))" in rows[0]["error"] and rows[0]["result"] == 3.0
+    d["outputs"]["pts"] = "g.points"  # by default only the scalar graph outputs are metrics
+    rows = sw.sweep(json.dumps(d), {"value": [1]}, extra_nodes=EXTRA)
+    assert rows[0]["state"] == "ok" and "pts" not in rows[0] and rows[0]["result"] == 3.0
 
 
 def test_exports_per_variant(tmp_path):
