@@ -161,6 +161,20 @@ def _net_arrays(value, port: str = "net") -> np.ndarray:
     return f
 
 
+def _segments(lines) -> np.ndarray:
+    """The validated (L, 2, 3) segments of a Lines value arriving at input 'lines'."""
+    if not isinstance(lines, Lines):
+        raise NodeError(f"input 'lines': expected Lines, got {type(lines).__name__}")
+    seg = np.asarray(lines.segments, dtype=np.float64)
+    if seg.size == 0:
+        return seg.reshape(0, 2, 3)
+    if seg.ndim != 3 or seg.shape[1:] != (2, 3):
+        raise NodeError(f"input 'lines': segments must have shape (L, 2, 3), got {seg.shape}")
+    if not np.isfinite(seg).all():
+        raise NodeError(f"input 'lines': non-finite segment {int(np.argwhere(~np.isfinite(seg))[0][0])}")
+    return seg
+
+
 def net_vertex_normals(f: np.ndarray) -> np.ndarray | None:
     """Unit normals at the vertices of an (M, N, 3) net, or None if one is degenerate.
 
@@ -253,10 +267,12 @@ class ExportMesh(Node):
     Give input ``mesh`` (the tessellated bilinear surface of ``surface.bilinear``)
     or input ``net`` (the quad net itself, one quad per patch), not both.
     OBJ is written exactly (shortest round-trip floats) with vertex normals
-    (``vn``) and faces ``v//vn``; PLY and VTP keep the normals and per-vertex
-    scalars of the mesh; STL holds triangles only (quads are split along the
-    diagonal f_ij f_i+1,j+1) in float32, as the format prescribes.  A net's
-    vertex normals are the normals of its vertex stars (exact for an A-net).
+    (``vn``) and faces ``v//vn``; VTP keeps float64 points, the normals and
+    the per-vertex scalars of the mesh; binary PLY keeps them in float32; STL
+    holds triangles only (quads are split along the diagonal f_ij f_i+1,j+1),
+    in float32, as the format prescribes.  A net's vertex normals are the
+    normals of its vertex stars (exact for an A-net, see
+    :func:`net_vertex_normals`).
     """
 
     type_id = "export.mesh"
@@ -292,7 +308,7 @@ class ExportMesh(Node):
             what = f"{f.shape[0]} x {f.shape[1]} net, {len(faces)} quads"
         ctx.check_size(len(vertices), "mesh export")
         if suffix == ".obj":
-            title = ctx.meta.get("title", "") if getattr(ctx, "meta", None) else ""
+            title = str(ctx.meta.get("title", "") or "")
             comment = "hyparflow export.mesh" + (f": {title}" if title else "") + f"\n{what}"
 
             def write(tmp):
@@ -357,9 +373,25 @@ def bilinear_nurbs(rhino3dm, f00, f10, f01, f11):
 
 
 def _rulings(f: np.ndarray, count: int) -> np.ndarray:
+    from nodes.base import kernel_errors
     from nodes.geometry.surface import rulings
 
-    return np.asarray(rulings(f, count), dtype=np.float64).reshape(-1, 2, 3)
+    with kernel_errors("input 'net': "):
+        return np.asarray(rulings(f, count), dtype=np.float64).reshape(-1, 2, 3)
+
+
+def _ruling_names(M: int, N: int, count: int) -> list[str]:
+    """Names of the segments of :func:`nodes.geometry.surface.rulings`, in its order.
+
+    ``ruling e2 i,j k`` is the k-th ruling of the e^2-regulus of patch P_ij
+    (the lines x(c, 0) -> x(c, 1), like the edges f_ij f_i,j+1), ``ruling e1
+    i,j k`` the k-th of its e^1-regulus (x(0, c) -> x(1, c), like f_ij f_i+1,j).
+
+    >>> _ruling_names(2, 3, 1)
+    ['ruling e2 0,0 0', 'ruling e2 0,1 0', 'ruling e1 0,0 0', 'ruling e1 0,1 0']
+    """
+    return [f"ruling {fam} {i},{j} {k}" for fam in ("e2", "e1") for i in range(M - 1) for j in range(N - 1)
+            for k in range(count)]
 
 
 # The 3dm archive (openNURBS): a 32-byte header "3D Geometry File Format " + the
@@ -477,22 +509,14 @@ class ExportRhino(Node):
     def compute(self, ctx, *, net, lines=None, path, units, rulings):
         target = export_target(ctx, path, self.SUFFIXES, self.type_id)
         f = _net_arrays(net)
-        if lines is not None and not isinstance(lines, Lines):
-            raise NodeError(f"input 'lines': expected Lines, got {type(lines).__name__}")
-        extra = None
-        if lines is not None:
-            extra = np.asarray(lines.segments, dtype=np.float64)
-            if extra.size and (extra.ndim != 3 or extra.shape[1:] != (2, 3)):
-                raise NodeError(f"input 'lines': segments must have shape (L, 2, 3), got {extra.shape}")
-            if not np.isfinite(extra).all():
-                raise NodeError(f"input 'lines': non-finite segment {int(np.argwhere(~np.isfinite(extra))[0][0])}")
+        extra = None if lines is None else _segments(lines)
         import rhino3dm
 
         unit_name, scale = RHINO_UNITS[units]
         M, N = f.shape[:2]
         ctx.check_size(M * N, "Rhino model")
         fs = f * scale
-        meta = dict(getattr(ctx, "meta", None) or {})
+        meta = ctx.meta
         title = str(meta.get("title", "") or "")
         description = str(meta.get("description", "") or "")
         model = rhino3dm.File3dm()
@@ -512,9 +536,13 @@ class ExportRhino(Node):
         if extra is not None:
             layers["curves"] = model.Layers.AddLayer("curves", (33, 150, 243, 255))
 
-        def attrs(layer: str, name: str):
-            a = rhino3dm.ObjectAttributes()
-            a.LayerIndex = layers[layer]
+        per_layer = {}
+        for layer, index in layers.items():
+            per_layer[layer] = rhino3dm.ObjectAttributes()
+            per_layer[layer].LayerIndex = index
+
+        def attrs(layer: str, name: str):  # the object table copies the attributes on each add
+            a = per_layer[layer]
             a.Name = name
             return a
 
@@ -530,8 +558,8 @@ class ExportRhino(Node):
             model.Objects.AddCurve(rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()]),
                                    attrs("net", f"column {j}"))
         if rulings:
-            for k, (a, b) in enumerate((_rulings(f, rulings) * scale).tolist()):
-                model.Objects.AddCurve(rhino3dm.LineCurve(P(*a), P(*b)), attrs("rulings", f"ruling {k}"))
+            for name, (a, b) in zip(_ruling_names(M, N, rulings), (_rulings(f, rulings) * scale).tolist()):
+                model.Objects.AddCurve(rhino3dm.LineCurve(P(*a), P(*b)), attrs("rulings", name))
         if extra is not None:
             for k, (a, b) in enumerate((extra * scale).tolist()):
                 model.Objects.AddCurve(rhino3dm.LineCurve(P(*a), P(*b)), attrs("curves", f"{lines.name} {k}"))
@@ -722,7 +750,7 @@ class ExportTable(Node):
             names = [name for name, _ in cols]
             n = len(cols[0][1]) if cols else 0
             rows = [[_nested(arr[r]) for _, arr in cols] for r in range(n)]
-            doc = {"title": table.title or (ctx.meta.get("title", "") if getattr(ctx, "meta", None) else ""),
+            doc = {"title": table.title or str(ctx.meta.get("title", "") or ""),
                    "columns": names, "rows": rows}
             text = _json_table(doc)
 
@@ -793,17 +821,25 @@ class ExportImage(Node):
             _mesh_arrays(mesh)
         if net is not None:
             _net_arrays(net)
-        if lines is not None and not isinstance(lines, Lines):
-            raise NodeError(f"input 'lines': expected Lines, got {type(lines).__name__}")
+        if lines is not None:
+            _segments(lines)
         if field is not None:
             if not isinstance(field, Field):
                 raise NodeError(f"input 'field': expected a Field, got {type(field).__name__}")
-            if field.location not in ("vertex", "face", "edge_u", "edge_v"):
-                raise NodeError(f"input 'field': unknown location {field.location!r}")
+            fp = _net_arrays(field.points, "field")
+            M, N = fp.shape[:2]
+            shapes = {"vertex": (M, N), "face": (M - 1, N - 1), "edge_u": (M - 1, N), "edge_v": (M, N - 1)}
+            if field.location not in shapes:
+                raise NodeError(f"input 'field': unknown location {field.location!r}; expected one of {list(shapes)}")
+            if np.shape(field.values) != shapes[field.location]:
+                raise NodeError(f"input 'field': {field.location} values of {field.name!r} must have shape "
+                                f"{shapes[field.location]} on a {M} x {N} net, got {np.shape(field.values)}")
+        from nodes.base import kernel_errors
         from nodes.render import render_image, write_png
 
-        image = render_image(mesh=mesh, net=net, lines=lines, field=field, width=width, height=height,
-                             view=view, background=background, surface_samples=samples)
+        with kernel_errors("input 'net': "):
+            image = render_image(mesh=mesh, net=net, lines=lines, field=field, width=width, height=height,
+                                 view=view, background=background, surface_samples=samples)
 
         def write(tmp):
             with open(tmp, "wb") as fh:

@@ -448,3 +448,31 @@ def test_check_suffix_is_case_insensitive_and_names_the_value():
     assert export.check_suffix("ROOF.OBJ", (".obj",), "export.mesh") == ".obj"
     with pytest.raises(ParamError, match=r"param 'path': export.mesh writes \.obj; 'roof' has no extension"):
         export.check_suffix("roof", (".obj",), "export.mesh")
+
+
+def test_rhino_rulings_are_named_by_patch_and_family(tmp_path):
+    ev, state = _export(tmp_path, "export.rhino", {"path": "r.3dm", "rulings": 1}, [("surface.net", "save.net")])
+    assert state.status == "ok", state.messages
+    f = _net(ev)
+    _, objects = _read_3dm(tmp_path / "r.3dm")
+    rulings = {name: g for name, layer, g in objects if layer == "rulings"}
+    # the single e2 ruling of P_ij runs from x(1/2, 0) to x(1/2, 1), the e1 ruling from x(0, 1/2) to x(1, 1/2)
+    i, j = 3, 2
+    e2, e1 = rulings[f"ruling e2 {i},{j} 0"], rulings[f"ruling e1 {i},{j} 0"]
+    ends = lambda c: np.array([[c.PointAtStart.X, c.PointAtStart.Y, c.PointAtStart.Z],  # noqa: E731
+                               [c.PointAtEnd.X, c.PointAtEnd.Y, c.PointAtEnd.Z]])
+    assert np.allclose(ends(e2), [(f[i, j] + f[i + 1, j]) / 2, (f[i, j + 1] + f[i + 1, j + 1]) / 2], atol=1e-12)
+    assert np.allclose(ends(e1), [(f[i, j] + f[i, j + 1]) / 2, (f[i + 1, j] + f[i + 1, j + 1]) / 2], atol=1e-12)
+
+
+def test_image_refuses_a_field_of_the_wrong_shape(tmp_path):
+    from nodes.types import Field
+
+    f = np.zeros((3, 4, 3))
+    f[..., 0], f[..., 1] = np.meshgrid(np.arange(3.0), np.arange(4.0), indexing="ij")
+    ctx = NodeContext("save", "export.image", out_dir=tmp_path)
+    bad = Field(f, np.zeros((3, 4)), "face", "twist")
+    with pytest.raises(NodeError, match=r"input 'field': face values of 'twist' must have shape \(2, 3\)"):
+        export.ExportImage().compute(ctx, field=bad, path="f.png", width=32, height=32, view="top",
+                                     background="white", samples=2)
+    assert not list(tmp_path.iterdir())
