@@ -52,13 +52,13 @@ def _residual(x: np.ndarray, d: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 def _jacobian(x: np.ndarray, d: np.ndarray, target: np.ndarray) -> np.ndarray:
     """(S, 9, 9); the residual is quadratic, so central differences are exact up to rounding."""
-    h = 1e-3 * (1.0 + np.abs(x))
-    J = np.empty((x.shape[0], 9, 9))
-    for k in range(9):
-        e = np.zeros_like(x)
-        e[:, k] = h[:, k]
-        J[:, :, k] = (_residual(x + e, d, target) - _residual(x - e, d, target)) / (2.0 * h[:, k : k + 1])
-    return J
+    S = x.shape[0]
+    h = 1e-3 * (1.0 + np.abs(x))  # (S, 9)
+    step = h[:, None, :] * np.eye(9)[None]  # (S, 9 directions, 9)
+    xp = (x[:, None, :] + step).reshape(S * 9, 9)
+    xm = (x[:, None, :] - step).reshape(S * 9, 9)
+    diff = (_residual(xp, d, target) - _residual(xm, d, target)).reshape(S, 9, 9)  # (S, direction, component)
+    return np.transpose(diff, (0, 2, 1)) / (2.0 * h[:, None, :])
 
 
 def _levenberg_marquardt(x: np.ndarray, d: np.ndarray, target: np.ndarray, iters: int = 80) -> np.ndarray:
