@@ -147,3 +147,95 @@ def test_zigzag_with_an_inflection_cannot_close():
                 [("c.curve", "z.curve"), ("z.curve", "n.polygon"), ("even.curve", "n2.polygon")])
     assert_error(st["n"], "zigzag")
     assert_error(st["n2"], "input 'polygon'", "odd number", "got 4")
+
+
+# -- refinement (sec. 3.4) -------------------------------------------------------------------------
+
+CORNERS = [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 1.0], [0.0, 2.0, 0.0]]
+NORMALS = [[0.0, 0.0, 1.0], [-0.2, -0.2, 1.0], [-0.5, -0.5, 1.0]]
+
+
+def test_refine_from_corners_and_normals():
+    ev, st = run({"r": ("construct.refine", {"corners": CORNERS, "normals": NORMALS, "levels": 2, "fit": True}),
+                  "r0": ("construct.refine", {"corners": CORNERS, "normals": NORMALS, "levels": 1, "fit": False})})
+    assert st["r"].status == "ok", st["r"]
+    coarse, fine = ev.value("r", "coarse"), ev.value("r", "net")
+    assert coarse.shape == (3, 3) and fine.shape == (9, 9)
+    f = coarse.points
+    assert np.allclose([f[0, 0], f[-1, 0], f[-1, -1], f[0, -1]], CORNERS)  # order f_00, f_M0, f_MN, f_0N
+    g = fine.points
+    assert np.allclose([g[0, 0], g[-1, 0], g[-1, -1], g[0, -1]], CORNERS)  # fitted back onto the corners
+    n = coarse.conormals.points
+    for k, d in enumerate(NORMALS):  # the diagonal co-normals point along the given directions
+        assert np.allclose(np.cross(n[k, k], d), 0, atol=1e-9)
+    assert_smooth(coarse)
+    assert_smooth(fine)
+    # without the fit the refined net keeps the coarse normal directions at the coarse vertices (interpolatory)
+    unfit = ev.value("r0", "net")
+    assert np.allclose(unfit.conormals.points[::2, ::2], n)
+
+
+def test_refine_an_input_net_and_errors():
+    ev, st = run({"t": ("net.thomsen", {"u_count": 4, "v_count": 4}), "f": ("transform.lelievre", {}),
+                  "r": ("construct.refine", {"levels": 1}), "plain": ("net.points", {}),
+                  "r2": ("construct.refine", {}),
+                  "r3": ("construct.refine", {"normals": [[0, 0, 1], [0, 0, 0], [1, 0, 1]]})},
+                 [("t.net", "f.normals"), ("f.net", "r.net"), ("plain.net", "r2.net")])
+    assert ev.value("r", "net").shape == (7, 7)
+    assert_smooth(ev.value("r", "net"))
+    assert_error(st["r2"], "input 'net'", "co-normals")
+    assert_error(st["r3"], "param 'normals'", "direction 1")
+
+
+# -- vertical axes, Clifford sweep, isotropic analysis (sec. 4) -----------------------------------
+
+
+def test_vertical_axes_net():
+    ev, st = run({
+        "pu": ("curve.points", {"points": [[0, 0, 0], [1, 0, 0], [2, 0.2, 0]]}),
+        "pv": ("curve.points", {"points": [[0, 0, 0], [0, 1, 0], [0.1, 2, 0]]}),
+        "va": ("construct.vertical_axes", {"height_00": 0.0, "height_m0": 0.0, "height_mn": 1.0, "height_0n": 0.0}),
+        "iso": ("analyze.isotropic", {}), "ax": ("analyze.axes", {}),
+        "mirror": ("construct.vertical_axes", {"height_00": 0.0, "height_m0": 1.0, "height_mn": 0.0, "height_0n": 0.0}),
+        "off": ("curve.points", {"points": [[1, 0, 0], [1, 1, 0]]}), "va2": ("construct.vertical_axes", {}),
+    }, [("pu.curve", "va.top_u"), ("pv.curve", "va.top_v"), ("va.net", "iso.net"), ("va.net", "ax.net"),
+        ("pu.curve", "mirror.top_u"), ("pv.curve", "mirror.top_v"), ("pu.curve", "va2.top_u"), ("off.curve", "va2.top_v")])
+    assert st["va"].status == "ok", st["va"]
+    f = ev.value("va", "net").points
+    assert np.allclose(f[..., :2][:, 0], [[0, 0], [1, 0], [2, 0.2]])  # the plan of the first column
+    assert np.allclose([f[0, 0, 2], f[-1, 0, 2], f[-1, -1, 2], f[0, -1, 2]], [0, 0, 1, 0])
+    assert_smooth(f)
+    assert ev.value("ax", "max_tilt") < 1e-6  # all axes vertical
+    assert ev.value("iso", "K") == pytest.approx(-ev.value("iso", "tau") ** 2)
+    assert ev.value("iso", "K_spread") < 1e-12 and ev.value("iso", "torsion_spread") < 1e-12
+    assert_error(st["mirror"], "twist", "swap top_u and top_v")
+    assert_error(st["va2"], "input 'top_v'", "must start at the first point of top_u")
+
+
+def test_clifford_sweep_constant_torsion_and_curvature():
+    gen = [[0, 0, 0], [1, 0.1, 0], [2, 0.4, 0], [3, 0.9, 0]]
+    ev, st = run({
+        "g": ("curve.points", {"points": gen}),
+        "s": ("isotropic.clifford_sweep", {"tau": 0.5, "step": [0.1, 1.0, 0.0], "count": 5}),
+        "neg": ("isotropic.clifford_sweep", {"tau": -0.5, "count": 3}),
+        "steps": ("input.points", {"points": [[0.1, 1, 0], [0, 1, 0], [-0.1, 1, 0]]}),
+        "s2": ("isotropic.clifford_sweep", {"tau": 0.5}),
+        "iso": ("analyze.isotropic", {}), "iso_neg": ("analyze.isotropic", {}),
+        "zero": ("isotropic.clifford_sweep", {"tau": 0.0}),
+        "heights": ("isotropic.clifford_sweep", {"tau": 0.5, "use_heights": True}),
+        "bent": ("curve.points", {"points": [[0, 0, 0], [1, 0.1, 0.5], [2, 0.4, -0.3], [3, 0.9, 0.8]]}),
+    }, [("g.curve", "s.generator"), ("g.curve", "neg.generator"), ("g.curve", "s2.generator"),
+        ("steps.curve", "s2.translations"), ("s.net", "iso.net"), ("neg.net", "iso_neg.net"),
+        ("g.curve", "zero.generator"), ("bent.curve", "heights.generator")])
+    assert st["s"].status == "ok", st["s"]
+    net = ev.value("s", "net")
+    assert net.shape == (4, 6) and ev.value("s", "K") == -0.25
+    assert_smooth(net)
+    assert ev.value("iso", "K") == pytest.approx(-0.25) and ev.value("iso", "tau") == pytest.approx(0.5)
+    t1, t2 = ev.value("iso", "torsion_u").values, ev.value("iso", "torsion_v").values
+    assert np.allclose(t1, 0.5) and np.allclose(t2, -0.5)  # eq. 19: +tau and -tau on the two families
+    assert ev.value("neg", "net").shape == (4, 4)  # tau < 0: the generator becomes the first row
+    assert ev.value("iso_neg", "K") == pytest.approx(-0.25)
+    assert ev.value("s2", "net").shape == (4, 4)
+    assert_error(st["zero"], "param 'tau'", "nonzero")
+    assert_error(st["heights"], "torsion")
