@@ -125,7 +125,7 @@ class _Entry:
     __slots__ = (
         "id", "idx", "type_id", "obj", "type_key", "links", "defaults", "static_error", "n_links",
         "src0", "succ", "out_names", "n_out", "reuse", "uncacheable", "is_export", "ctx", "bypass_map",
-        "stale",
+        "stale", "sig",
     )
 
 
@@ -136,7 +136,7 @@ class _Plan:
         self.topo_version = graph.topology_version
         self.base_dir = graph.base_dir
         self.ctx_version = ev._ctx_version
-        order = graph.evaluation_order()
+        order = _topological_order(graph)
         self.ids = order
         index = self.index = {nid: i for i, nid in enumerate(order)}
         into: dict[str, dict[str, Any]] = {}
@@ -144,7 +144,18 @@ class _Plan:
             into.setdefault(lk.dst_node, {})[lk.dst_port] = lk
         entries = []
         succ: list[list[int]] = [[] for _ in order]
-        meta = dict(graph.meta)
+        base_ctx = NodeContext(
+            "",
+            "",
+            out_dir=ev.out_dir,
+            base_dir=graph.base_dir,
+            max_points=ev.max_points,
+            allow_outside_out=ev.allow_outside_out,
+            meta=graph.meta,
+            registry=graph.registry,
+            cache=ev.cache,
+        ).__dict__
+        new_ctx = NodeContext.__new__
         for i, nid in enumerate(order):
             inst = graph.node(nid)
             cls = inst.type
@@ -188,28 +199,12 @@ class _Plan:
             e.is_export = bool(cls.is_export)
             e.uncacheable = not cls.cacheable
             e.reuse = cls.cacheable and not cls.is_export
-            e.ctx = NodeContext(
-                nid,
-                cls.type_id,
-                out_dir=ev.out_dir,
-                base_dir=graph.base_dir,
-                max_points=ev.max_points,
-                allow_outside_out=ev.allow_outside_out,
-                meta=meta,
-                registry=graph.registry,
-                cache=ev.cache,
-            )
-            candidates = list(sig.inputs) + list(sig.params)
-            bmap = []
-            for o in sig.outputs:
-                src_name = None
-                for c in candidates:
-                    ctype = c.type if hasattr(c, "optional") else c.port_type
-                    if compatible(ctype, o.type):
-                        src_name = c.name
-                        break
-                bmap.append((o.name, src_name))
-            e.bypass_map = tuple(bmap)
+            ctx = new_ctx(NodeContext)
+            ctx.__dict__.update(base_ctx)
+            ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
+            e.ctx = ctx
+            e.sig = sig
+            e.bypass_map = None  # worked out when first bypassed
             e.stale = _stale(e)
             entries.append(e)
         for e in entries:
@@ -284,6 +279,49 @@ class _AnyEvent:
 
     def set(self) -> None:
         self.events[0].set()
+
+
+def _topological_order(graph) -> list[str]:
+    """Node ids, dependencies first, ties broken by insertion order (Kahn's algorithm).
+
+    Same result as ``graph.evaluation_order()`` without networkx overhead.
+    """
+    import heapq
+
+    ids = graph.node_ids()
+    rank = {nid: i for i, nid in enumerate(ids)}
+    indeg = [0] * len(ids)
+    succ: list[list[int]] = [[] for _ in ids]
+    seen = set()
+    for lk in graph.links():
+        pair = (rank[lk.src_node], rank[lk.dst_node])
+        if pair not in seen:
+            seen.add(pair)
+            succ[pair[0]].append(pair[1])
+            indeg[pair[1]] += 1
+    heap = [i for i, d in enumerate(indeg) if d == 0]
+    heapq.heapify(heap)
+    out = []
+    while heap:
+        i = heapq.heappop(heap)
+        out.append(ids[i])
+        for j in succ[i]:
+            indeg[j] -= 1
+            if indeg[j] == 0:
+                heapq.heappush(heap, j)
+    if len(out) != len(ids):  # pragma: no cover - Graph.link refuses cycles
+        raise ValueError("the graph has a cycle")
+    return out
+
+
+def _bypass_map(sig) -> tuple:
+    """For each output, the first input or param whose type may feed it (None: no value)."""
+    candidates = [(i.name, i.type) for i in sig.inputs] + [(p.name, p.port_type) for p in sig.params]
+    out = []
+    for o in sig.outputs:
+        src = next((name for name, t in candidates if compatible(t, o.type)), None)
+        out.append((o.name, src))
+    return tuple(out)
 
 
 def _stale(e: _Entry) -> NodeState:
@@ -381,8 +419,10 @@ class Evaluator:
 
     @out_dir.setter
     def out_dir(self, value) -> None:
-        self._out_dir = Path(value) if value is not None else None
-        self._update_contexts()
+        value = Path(value) if value is not None else None
+        if value != self._out_dir:
+            self._out_dir = value
+            self._update_contexts()
 
     @property
     def max_points(self) -> int:
@@ -390,8 +430,9 @@ class Evaluator:
 
     @max_points.setter
     def max_points(self, value: int) -> None:
-        self._max_points = int(value)
-        self._update_contexts(invalidate=True)
+        if int(value) != self._max_points:
+            self._max_points = int(value)
+            self._update_contexts()
 
     @property
     def allow_outside_out(self) -> bool:
@@ -399,10 +440,11 @@ class Evaluator:
 
     @allow_outside_out.setter
     def allow_outside_out(self, value: bool) -> None:
-        self._allow_outside_out = bool(value)
-        self._update_contexts()
+        if bool(value) != self._allow_outside_out:
+            self._allow_outside_out = bool(value)
+            self._update_contexts()
 
-    def _update_contexts(self, invalidate: bool = False) -> None:
+    def _update_contexts(self) -> None:
         # the next snapshot plans again with new contexts (and, for the size guard, new keys)
         with self._snap_lock:
             self._ctx_version += 1
@@ -751,6 +793,8 @@ class Evaluator:
         for name, default in e.defaults:
             values[name] = default
         if bypass:
+            if e.bypass_map is None:
+                e.bypass_map = _bypass_map(e.sig)
             res = {o: values[n] for o, n in e.bypass_map if n is not None and n in values}
             missing = [o for o in e.out_names if o not in res]
             msgs = ["bypassed"] + [f"bypassed: no input passes a value to output {o!r}" for o in missing]
