@@ -696,7 +696,11 @@ def _table_columns(table) -> list[tuple[str, np.ndarray | list]]:
 
 
 def table_records(table) -> list[dict]:
-    """The rows of a Table as dicts (vector columns as nested lists, NaN as None)."""
+    """The rows of a Table as dicts (vector columns as nested lists, NaN as None).
+
+    >>> table_records(Table({"i": np.array([0, 1]), "axis": np.array([[0.0, 0.0, 1.0], [np.nan] * 3])}))
+    [{'i': 0, 'axis': [0.0, 0.0, 1.0]}, {'i': 1, 'axis': [None, None, None]}]
+    """
     cols = _table_columns(table)
     n = len(cols[0][1]) if cols else 0
     return [{name: _nested(arr[r]) for name, arr in cols} for r in range(n)]

@@ -37,6 +37,8 @@ __all__ = [
     "LINES_COLOR",
     "import_pyvista",
     "net_mesh",
+    "mesh_polydata",
+    "quad_faces",
     "quad_polydata",
     "polyline_polydata",
     "segments_polydata",
