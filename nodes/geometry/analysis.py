@@ -306,21 +306,34 @@ def _c1_family(f: np.ndarray, samples: int) -> np.ndarray:
         a0, a1 = _sdot(A0, e), _sdot(dA, e)  # <A, e>
         b0, b1 = _sdot(B0, e), _sdot(dB, e)  # <B, e>
         le = np.sqrt(ee)
-        best = np.zeros(e.shape[1:])
+        # the largest angle atan2(num, den) over the samples, compared as rays in the upper
+        # half plane (num >= 0) without evaluating atan2 per sample
+        bn = bd = None
+        worst = None  # smallest (|n_lo| |n_hi|)^2 over the samples, for the singularity check
         for t in ts:
             # n_lo = A x e, n_hi = B x e; |n_lo x n_hi| = |det(A, e, B)| |e|
             num = np.abs(c0 + t * (c1 + t * c2)) * le
             den = (p0 + t * (p1 + t * p2)) * ee - (a0 + t * a1) * (b0 + t * b1)
-            hyp = np.hypot(num, den)  # = |n_lo| |n_hi|
-            scale = ((1.0 - t) * nA0 + t * nA1) * ((1.0 - t) * nB0 + t * nB1) * ee
-            bad = hyp <= 1e-14 * scale
-            if bad.any():
-                i, j = (int(k) for k in np.argwhere(bad)[0])
-                raise DegenerateError(
-                    f"net: a patch next to the edge f[i,j] f[i,j+1] at (i, j) = ({i + i0}, {j}) "
-                    f"has no tangent plane at parameter t = {t:g} (singular point)"
-                )
-            np.maximum(best, np.arctan2(num, den), out=best)
+            hyp2 = num * num + den * den  # = (|n_lo| |n_hi|)^2
+            if bn is None:
+                bn, bd, worst, tworst = num, den, hyp2, np.full(hyp2.shape, t)
+                continue
+            low = hyp2 < worst
+            worst = np.where(low, hyp2, worst)
+            tworst[low] = t
+            cr = num * bd - den * bn  # > 0: the new ray has the larger angle
+            up = (cr > 0) | ((cr == 0) & (den < bd))
+            bn = np.where(up, num, bn)
+            bd = np.where(up, den, bd)
+        scale = np.maximum(nA0, nA1) * np.maximum(nB0, nB1) * ee
+        bad = worst <= (1e-14 * scale) ** 2
+        if bad.any():
+            i, j = (int(k) for k in np.argwhere(bad)[0])
+            raise DegenerateError(
+                f"net: a patch next to the edge f[i,j] f[i,j+1] at (i, j) = ({i + i0}, {j}) "
+                f"has no tangent plane at parameter t = {tworst[i, j]:g} (singular point)"
+            )
+        best = np.arctan2(bn, bd)
         out[i0 - 1 : i1 - 1] = best
     return out
 
@@ -418,8 +431,19 @@ def _corners(f: np.ndarray):
     return f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]
 
 
-def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.arctan2(_norm(_cross(a, b)), _dot(a, b))
+def _pcorners(g: np.ndarray):
+    """f00, f10, f11, f01 of every patch of a component-first net: views (3, M-1, N-1)."""
+    return g[:, :-1, :-1], g[:, 1:, :-1], g[:, 1:, 1:], g[:, :-1, 1:]
+
+
+def _planes(f: np.ndarray) -> np.ndarray:
+    """The net component-first, (3, M, N) contiguous: plane arithmetic is much faster."""
+    return np.ascontiguousarray(np.moveaxis(f, -1, 0))
+
+
+def _sangle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    c = _scross(a, b)
+    return np.arctan2(np.sqrt(_sdot(c, c)), _sdot(a, b))
 
 
 def ruling_angles(f) -> np.ndarray:
@@ -443,17 +467,27 @@ def ruling_angles(f) -> np.ndarray:
     """
     f = _net(f)
     _check_edges(f)
-    f00, f10, f11, f01 = _corners(f)
-    out = np.empty(f00.shape[:2] + (4,))
-    out[..., 0] = _angle(f10 - f00, f01 - f00)
-    out[..., 1] = _angle(f11 - f10, f00 - f10)
-    out[..., 2] = _angle(f01 - f11, f10 - f11)
-    out[..., 3] = _angle(f00 - f01, f11 - f01)
+    g = _planes(f)
+    f00, f10, f11, f01 = _pcorners(g)
+    out = np.empty(f00.shape[1:] + (4,))
+    out[..., 0] = _sangle(f10 - f00, f01 - f00)
+    out[..., 1] = _sangle(f11 - f10, f00 - f10)
+    out[..., 2] = _sangle(f01 - f11, f10 - f11)
+    out[..., 3] = _sangle(f00 - f01, f11 - f01)
     return out
 
 
 def _mean_edge(f00, f10, f11, f01) -> np.ndarray:
     return 0.25 * (_norm(f10 - f00) + _norm(f11 - f10) + _norm(f01 - f11) + _norm(f00 - f01))
+
+
+def _smean_edge(g: np.ndarray) -> np.ndarray:
+    """Mean edge length of every patch of a component-first net (3, M, N)."""
+    e1 = g[:, 1:] - g[:, :-1]
+    l1 = np.sqrt(_sdot(e1, e1))
+    e2 = g[:, :, 1:] - g[:, :, :-1]
+    l2 = np.sqrt(_sdot(e2, e2))
+    return 0.25 * ((l1[:, :-1] + l1[:, 1:]) + (l2[:-1] + l2[1:]))
 
 
 def _twist_vectors(f: np.ndarray) -> np.ndarray:
@@ -481,7 +515,10 @@ def twist(f) -> np.ndarray:
     """
     f = _net(f)
     _check_edges(f)
-    return _norm(_twist_vectors(f)) / _mean_edge(*_corners(f))
+    g = _planes(f)
+    f00, f10, f11, f01 = _pcorners(g)
+    t = (f00 - f10) + (f11 - f01)
+    return np.sqrt(_sdot(t, t)) / _smean_edge(g)
 
 
 def warp(f) -> np.ndarray:
@@ -508,15 +545,16 @@ def warp(f) -> np.ndarray:
     """
     f = _net(f)
     _check_edges(f)
-    f00, f10, f11, f01 = _corners(f)
+    g = _planes(f)
+    f00, f10, f11, f01 = _pcorners(g)
     d1, d2 = f11 - f00, f01 - f10
-    c = _cross(d1, d2)
-    cn = _norm(c)
-    bad = cn <= 1e-14 * _norm(d1) * _norm(d2)
+    c = _scross(d1, d2)
+    cn = np.sqrt(_sdot(c, c))
+    bad = cn <= 1e-14 * np.sqrt(_sdot(d1, d1) * _sdot(d2, d2))
     if bad.any():
         i, j = (int(k) for k in np.argwhere(bad)[0])
         raise DegenerateError(f"net: patch (i, j) = ({i}, {j}) has parallel diagonals")
-    return np.abs(_dot(f10 - f00, c)) / cn / _mean_edge(f00, f10, f11, f01)
+    return np.abs(_sdot(f10 - f00, c)) / cn / _smean_edge(g)
 
 
 def patch_area(f, order: int = 4) -> np.ndarray:
