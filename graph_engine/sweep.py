@@ -432,6 +432,8 @@ def _run_variant(result, graph_json, overrides, metrics, out_dir, exports, base_
 
 # -- the driver -------------------------------------------------------------------------------
 _RESERVED = ("variant", "state", "time", "error")
+CONNECT_TIMEOUT = "20s"
+"""How long to try reaching a ``tcp://`` Dask scheduler."""
 
 
 def sweep(
@@ -597,7 +599,7 @@ def _run_dask(scheduler, workers, graph_json, tasks, kwargs, finished) -> None:
             client = stack.enter_context(Client(cluster))
         else:
             try:
-                client = stack.enter_context(Client(scheduler, timeout="20s"))
+                client = stack.enter_context(Client(scheduler, timeout=CONNECT_TIMEOUT))
             except Exception as e:
                 raise SweepError(f"cannot connect to the Dask scheduler {scheduler}: {e}") from None
         token = hashlib.sha1(graph_json.encode("utf-8", "surrogatepass")).hexdigest()[:12]

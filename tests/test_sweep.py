@@ -246,7 +246,7 @@ def test_process_pool_equals_in_process():
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-def test_dask_local_cluster_equals_in_process(tmp_path):
+def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
     pytest.importorskip("distributed")
     varies = ["x=0:3:4", "iterations=1:2:2"]
     local = sw.sweep(WORK, varies, extra_nodes=EXTRA)
@@ -254,3 +254,15 @@ def test_dask_local_cluster_equals_in_process(tmp_path):
     assert _values(remote) == _values(local)
     assert [r["w"] for r in remote] == [r["w"] for r in local]  # bit for bit
     assert [r["state"] for r in read_csv(tmp_path / "sweep.csv")] == [r["state"] for r in local]
+    # an existing scheduler, reached by its tcp:// address
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      host="127.0.0.1") as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        rows = sw.sweep(WORK, varies, scheduler=address, extra_nodes=EXTRA)
+    assert _values(rows) == _values(local)
+    monkeypatch.setattr(sw, "CONNECT_TIMEOUT", "1s")
+    with pytest.raises(sw.SweepError, match="cannot connect"):
+        sw.sweep(WORK, ["x=0:1:2"], scheduler="tcp://127.0.0.1:9", extra_nodes=EXTRA)
