@@ -230,3 +230,16 @@ def test_collinear_star_is_named():
         star_planarity(f)
     with pytest.raises(ShapeError, match="samples"):
         c1_defect(grid_paraboloid(), samples=0)
+
+
+def test_singular_point_on_an_edge_is_named():
+    # the lower patch's x_s at t = 0 is parallel to the shared edge f_10 f_11: no tangent plane there
+    f = np.array(
+        [
+            [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.3]],
+            [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]],
+            [[0.0, 1.0, 0.2], [1.0, 1.0, 0.5]],
+        ]
+    )
+    with pytest.raises(DegenerateError, match=r"f\[i,j\] f\[i,j\+1\] at \(i, j\) = \(1, 0\).*t = 0"):
+        c1_defect(f)

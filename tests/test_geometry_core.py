@@ -401,3 +401,16 @@ def test_rulings_are_straight_lines_of_the_patches():
         assert np.allclose(seg[0], bilinear(f, i, j, 0.0, c[kk])) and np.allclose(seg[1], bilinear(f, i, j, 1.0, c[kk]))
     with pytest.raises(ShapeError, match="count"):
         rulings(f, 0)
+
+
+# ------------------------------------------------------------------ docstring examples
+
+
+@pytest.mark.parametrize("module", ["analysis", "curves", "translational", "affine", "surface"])
+def test_docstring_examples(module):
+    import doctest
+    import importlib
+
+    mod = importlib.import_module(f"nodes.geometry.{module}")
+    result = doctest.testmod(mod, extraglobs={"np": np}, optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0
