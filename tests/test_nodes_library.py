@@ -114,7 +114,7 @@ def test_geometry_nodes_cite_the_paper():
     for cls in library.node_types():
         if cls.category in {"net", "transform", "construct", "isotropic", "analyze", "surface"}:
             doc = cls.doc()
-            assert any(k in doc for k in ("eq.", "sec.", "fig.", "Theorem", "Lemma", "remark")), cls.type_id
+            assert any(k in doc for k in ("eq.", "eqs.", "sec.", "fig.", "Theorem", "Lemma", "remark")), cls.type_id
 
 
 # -- inputs ----------------------------------------------------------------------------------
