@@ -190,8 +190,8 @@ def star_planarity(f) -> np.ndarray:
     The defect at f_ij is the smallest singular value of the k x 3 matrix of
     the unit edge vectors leaving f_ij (k = 4 inside, 3 on the border), i.e.
     sqrt(sum_k <e_k, m>^2) for the best-fitting plane normal m: dimensionless,
-    0 exactly for a planar star, about sqrt(2) * angle for one edge tilted out
-    of the plane of the others by a small angle.  The four corner vertices
+    0 exactly for a planar star, sqrt(2) sin(angle / 2) ~ angle / sqrt(2) for
+    one edge of four tilted out of the plane of the others.  The four corner vertices
     (two edges) always have defect 0.  It is computed from the cross-product
     vertex normal refined by one least-squares step, which is accurate to
     relative O(defect^2) and keeps planar stars at rounding level (~1e-16).
