@@ -50,7 +50,7 @@ __all__ = [
 
 #: View directions (from the object towards the camera) and up vectors.
 VIEWS = {
-    "iso": ((-1.0, -1.35, 0.8), (0.0, 0.0, 1.0)),
+    "iso": ((-1.0, -1.35, 0.55), (0.0, 0.0, 1.0)),  # from the south-west, 22 degrees up
     "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
     "front": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
 }
