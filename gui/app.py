@@ -105,7 +105,7 @@ def _screenshot(app, window, out: Path, timeout: float) -> int:
 
     app.processEvents()
     deadline = time.monotonic() + timeout
-    if not window.evaluation.wait(timeout):
+    if not window.wait_for_evaluation(timeout):
         print(f"hyparflow studio: the evaluation did not finish within {timeout:g} s", file=sys.stderr)
         window._on_shutdown()
         return 1
@@ -116,7 +116,7 @@ def _screenshot(app, window, out: Path, timeout: float) -> int:
     window.editor.frame_all()
     if window.viewport is not None:
         window.viewport.reset_camera()
-    window.evaluation.wait(max(1.0, deadline - time.monotonic()))
+    window.wait_for_evaluation(max(1.0, deadline - time.monotonic()))
     path = window.save_screenshot(out)
     print(f"wrote {path}")
     window.undo_stack.setClean()

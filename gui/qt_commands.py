@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
-__all__ = ["QtEngineCommand", "QtFlagCommand", "push"]
+__all__ = ["QtEngineCommand", "push"]
 
 _ENGINE_ID = 0x4859  # every engine command shares one id; the engine decides what merges
 
@@ -57,30 +57,6 @@ class QtEngineCommand(QUndoCommand):
         if merged:
             self.setText(getattr(self.command, "text", self.text()))
         return merged
-
-
-class QtFlagCommand(QUndoCommand):
-    """Toggle a node's preview or bypass flag (view-level flags kept in the file's layout)."""
-
-    def __init__(self, graph, node_id: str, flag: str, value: bool):
-        if flag not in ("preview", "bypass"):
-            raise ValueError(f"unknown node flag {flag!r}; expected 'preview' or 'bypass'")
-        super().__init__(f"{'Preview' if flag == 'preview' else 'Bypass'} {node_id} {'on' if value else 'off'}")
-        self.graph = graph
-        self.node_id = node_id
-        self.flag = flag
-        self.value = bool(value)
-        self.old = bool(getattr(graph.node(node_id), flag))
-
-    def _set(self, value: bool) -> None:
-        setter = self.graph.set_preview if self.flag == "preview" else self.graph.set_bypass
-        setter(self.node_id, value)
-
-    def redo(self) -> None:
-        self._set(self.value)
-
-    def undo(self) -> None:
-        self._set(self.old)
 
 
 def push(stack: QUndoStack, graph, command) -> QtEngineCommand:

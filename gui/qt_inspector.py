@@ -25,7 +25,7 @@ from PySide6.QtWidgets import (
 )
 
 from . import theme
-from .qt_param_widgets import format_value, make_param_widget, range_text
+from .qt_param_widgets import format_value, make_param_widget, plain_doc, range_text, slider_range
 
 __all__ = ["QtInspector", "describe_value"]
 
@@ -69,6 +69,7 @@ class QtInspector(QScrollArea):
         super().__init__(parent)
         self.setWidgetResizable(True)
         self.setFrameShape(QFrame.NoFrame)
+        self.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
         self.scene = None
         self.node_id: str | None = None
         self.editors: dict[str, object] = {}
@@ -97,6 +98,8 @@ class QtInspector(QScrollArea):
         if node_id == self.node_id and name in self.editors:
             self.editors[name].set_value(value)
             self._update_reset(name)
+            if name in ("min", "max", "step"):
+                self._update_slider_range()
 
     def _on_link_changed(self, src, dst) -> None:
         if self.node_id is not None and dst.split(".")[0] == self.node_id:
@@ -143,7 +146,7 @@ class QtInspector(QScrollArea):
         col.addWidget(title)
         doc = cls.doc()
         if doc:
-            d = QLabel(html.escape(doc.split("\n\n", 1)[0]).replace("\n", " "))
+            d = QLabel(html.escape(plain_doc(doc)))
             d.setWordWrap(True)
             d.setObjectName("ParamDoc")
             col.addWidget(d)
@@ -177,7 +180,7 @@ class QtInspector(QScrollArea):
                 self.reset_buttons[p.name] = reset
                 grid.addWidget(reset, row, 2)
                 row += 1
-                bits = [html.escape(p.doc)] if p.doc else []
+                bits = [html.escape(plain_doc(p.doc))] if p.doc else []
                 rng = range_text(p)
                 if rng:
                     bits.append(html.escape(rng))
@@ -193,6 +196,7 @@ class QtInspector(QScrollArea):
                 self._update_reset(p.name)
             grid.setColumnStretch(1, 1)
             col.addLayout(grid)
+            self._update_slider_range()
         if sig.inputs:
             col.addWidget(_section("Inputs"))
             form = QFormLayout()
@@ -250,6 +254,15 @@ class QtInspector(QScrollArea):
             return
         p = self.scene.graph.param_spec(self.node_id, name)
         self.scene.edit_param(self.node_id, name, p.default, None)
+
+    def _update_slider_range(self) -> None:
+        if self.scene is None or self.node_id is None:
+            return
+        g = self.scene.graph
+        rng = slider_range(g.params_of(self.node_id), g.node(self.node_id).params)
+        editor = self.editors.get("value")
+        if rng is not None and hasattr(editor, "set_range"):
+            editor.set_range(*rng)
 
     def _update_reset(self, name: str) -> None:
         btn = self.reset_buttons.get(name)

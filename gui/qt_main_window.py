@@ -109,9 +109,7 @@ def show_error(parent, title: str, text: str) -> None:
 # -- examples ---------------------------------------------------------------------------------------
 def examples_dir() -> Path:
     """The shipped ``examples/`` folder (next to the packages)."""
-    import gui
-
-    return Path(gui.__file__).resolve().parent.parent / "examples"
+    return Path(__file__).resolve().parent.parent / "examples"
 
 
 def list_examples() -> list[tuple[Path, str]]:
@@ -183,7 +181,7 @@ class QtMainWindow(QMainWindow):
         self.setCorner(Qt.BottomRightCorner, Qt.RightDockWidgetArea)
 
         self.undo_stack = QUndoStack(self)
-        self.undo_stack.cleanChanged.connect(lambda _c: self._update_title())
+        self.undo_stack.cleanChanged.connect(self._on_clean_changed)
         self.undo_stack.indexChanged.connect(self._on_undo_index)
 
         self.graph = Graph(self.registry)
@@ -446,6 +444,9 @@ class QtMainWindow(QMainWindow):
         self.setWindowTitle(f"{self.document_name()}[*] — {APP_NAME}")
         self.setWindowModified(self.is_modified)
 
+    def _on_clean_changed(self, _clean: bool) -> None:
+        self._update_title()
+
     def _on_undo_index(self, _i: int) -> None:
         self.autosaver.mark_dirty()
         self._update_title()
@@ -576,7 +577,25 @@ class QtMainWindow(QMainWindow):
             self._eval_timer.start()
 
     def evaluate(self) -> None:
+        self._eval_timer.stop()
         self.evaluation.request()
+
+    def wait_for_evaluation(self, timeout: float = 60.0) -> bool:
+        """Process events until the scheduled and running evaluations are done; False on timeout."""
+        import time
+
+        deadline = time.monotonic() + timeout
+        while True:
+            QApplication.processEvents()
+            if self._eval_timer.isActive():
+                self.evaluate()
+            if not self.evaluation.wait(max(0.0, deadline - time.monotonic())):
+                return False
+            QApplication.processEvents()
+            if not self._eval_timer.isActive() and not self.evaluation.busy:
+                return True
+            if time.monotonic() > deadline:
+                return False
 
     def run_exports(self) -> None:
         out = (self.path.parent if self.path is not None else Path(os.getcwd())) / "out"

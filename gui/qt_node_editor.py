@@ -26,7 +26,7 @@ from graph_engine.graph import LinkError
 from graph_engine.node import ParamError
 
 from . import theme
-from .qt_commands import QtFlagCommand, push
+from .qt_commands import push
 from .qt_node_item import QtNodeItem, QtPortItem
 from .qt_search import NODE_TYPE_MIME, QtQuickSearch
 from .qt_wire_item import QtWireItem
@@ -250,12 +250,8 @@ class QtNodeScene(QGraphicsScene):
         old = self.graph.link_to(dst)
         if old is not None and old.src == src:
             return True
-        if old is not None:
-            cmd = c.Compound(f"Link {src} → {dst}", [c.RemoveLink(dst), c.AddLink(src, dst)])
-        else:
-            cmd = c.AddLink(src, dst)
         self.last_refusal = None
-        return self._push(cmd)
+        return self._push(c.AddLink(src, dst, replace=True))
 
     def _refuse(self, message: str) -> None:
         self.last_refusal = message
@@ -291,12 +287,7 @@ class QtNodeScene(QGraphicsScene):
 
     def edit_param(self, node_id: str, name: str, value, merge_key=None) -> bool:
         """Set a param through the undo stack; values of one slider drag share ``merge_key``."""
-        c = _commands()
-        try:
-            cmd = c.SetParam(node_id, name, value, merge_key=merge_key)
-        except TypeError:
-            cmd = c.SetParam(node_id, name, value)
-        ok = self._push(cmd)
+        ok = self._push(_commands().SetParam(node_id, name, value, merge_key=merge_key))
         if not ok:
             item = self.node_items.get(node_id)
             if item is not None and node_id in self.graph:
@@ -311,7 +302,9 @@ class QtNodeScene(QGraphicsScene):
         """Preview or bypass on/off, undoable."""
         if bool(getattr(self.graph.node(node_id), flag)) == bool(value):
             return
-        self.undo_stack.push(QtFlagCommand(self.graph, node_id, flag, bool(value)))
+        c = _commands()
+        cls = {"preview": c.SetPreview, "bypass": c.SetBypass}[flag]
+        self._push(cls(node_id, bool(value)))
 
     def move_nodes(self, positions: dict) -> bool:
         """Move nodes to ``{id: (x, y)}`` as one undo step."""
@@ -389,7 +382,8 @@ class QtNodeScene(QGraphicsScene):
             taken.add(new)
             id_map[old] = new
             params = e.get("params") if isinstance(e.get("params"), dict) else None
-            parts.append(c.AddNode(e["type"], new, params, (round(x + dx), round(y + dy))))
+            parts.append(c.AddNode(e["type"], new, params, (round(x + dx), round(y + dy)),
+                                   preview=e.get("preview") is not False, bypass=e.get("bypass") is True))
         for lk in doc.get("links", []):
             try:
                 (sn, sp), (dn, dp) = lk["from"].split("."), lk["to"].split(".")
@@ -400,12 +394,6 @@ class QtNodeScene(QGraphicsScene):
         if not self._push(c.Compound(f"Paste {len(entries)} nodes", parts)):
             return []
         new_ids = list(id_map.values())
-        for e in entries:
-            n = id_map[str(e.get("id", "node"))]
-            if e.get("preview") is False:
-                self.graph.set_preview(n, False)
-            if e.get("bypass") is True:
-                self.graph.set_bypass(n, True)
         self.select_nodes(new_ids)
         if unknown:
             self.status.emit(f"paste: skipped unknown node types {unknown}", 6000)
@@ -499,10 +487,7 @@ class QtNodeScene(QGraphicsScene):
         src, dst = (fixed, target) if fixed.is_output else (target, fixed)
         if picked is not None and picked != dst.address:
             c = _commands()
-            parts = [c.RemoveLink(picked)]
-            if self.graph.link_to(dst.address) is not None:
-                parts.append(c.RemoveLink(dst.address))
-            parts.append(c.AddLink(src.address, dst.address))
+            parts = [c.RemoveLink(picked), c.AddLink(src.address, dst.address, replace=True)]
             return self._push(c.Compound(f"Relink {src.address} → {dst.address}", parts))
         if picked == dst.address:
             return False

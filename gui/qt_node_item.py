@@ -16,7 +16,7 @@ from PySide6.QtGui import QBrush, QColor, QFont, QFontMetricsF, QPainter, QPaint
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget
 
 from . import theme
-from .qt_param_widgets import format_value, make_param_widget
+from .qt_param_widgets import make_param_widget, plain_doc, slider_range
 
 __all__ = ["QtNodeItem", "QtPortItem", "state_tooltip"]
 
@@ -186,6 +186,7 @@ class QtNodeItem(QGraphicsObject):
             self.ports[p.name] = port
             editor = make_param_widget(p, inst.params.get(p.name, p.default), compact=True)
             editor.setAttribute(Qt.WA_TranslucentBackground)
+            editor.setFont(_font(8.5))
             editor.edited.connect(lambda value, key, name=p.name: self.ctrl.edit_param(self.node_id, name, value, key))
             proxy = QGraphicsProxyWidget(self)
             proxy.setWidget(editor)
@@ -199,12 +200,21 @@ class QtNodeItem(QGraphicsObject):
             y += ROW_H
         self.height = y + 4 + FOOTER_H
         self.prepareGeometryChange()
+        self._update_slider_range(inst.params)
+
+    def _update_slider_range(self, params: dict) -> None:
+        rng = slider_range(self.sig.params, params)
+        editor = self.editors.get("value")
+        if rng is not None and hasattr(editor, "set_range"):
+            editor.set_range(*rng)
 
     # -- updates from the scene ------------------------------------------------
     def set_param(self, name: str, value) -> None:
         editor = self.editors.get(name)
         if editor is not None:
             editor.set_value(value)
+        if name in ("min", "max", "step"):
+            self._update_slider_range(self.ctrl.graph.node(self.node_id).params)
 
     def set_linked(self, name: str, src: str | None) -> None:
         """Mark an input or param port as linked from ``src`` (None: unlinked)."""
@@ -240,7 +250,7 @@ class QtNodeItem(QGraphicsObject):
         self.update()
 
     def _update_tooltip(self) -> None:
-        doc = self.cls.doc().split("\n\n", 1)[0].strip()
+        doc = plain_doc(self.cls.doc())
         tip = state_tooltip(self.node_id, self.cls.type_id, self.state)
         if doc:
             tip += f"<hr><span style='color:#9aa1ab'>{html.escape(doc)}</span>"

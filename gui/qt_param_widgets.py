@@ -32,7 +32,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-__all__ = ["QtParamWidget", "make_param_widget", "decimals_for", "parse_points", "format_value"]
+__all__ = ["QtParamWidget", "make_param_widget", "decimals_for", "parse_points", "format_value", "slider_range",
+           "plain_doc"]
 
 _INT_LIMIT = 2**31 - 1
 _SLIDER_STEPS = 1000
@@ -53,6 +54,22 @@ def decimals_for(param) -> int:
         span = param.max - param.min
         return max(2, min(6, 3 - int(math.floor(math.log10(span)))))
     return 3
+
+
+_RST_LITERAL = re.compile(r"``([^`]+)``")
+_RST_ROLE = re.compile(r":[a-z]+:`~?([^`]+)`")
+
+
+def plain_doc(text: str) -> str:
+    """A docstring's first paragraph as plain text (reST literals and roles unwrapped).
+
+    >>> plain_doc("A slider: ``value`` in [``min``, ``max``] (:class:`Param`).\n\nMore.")
+    'A slider: value in [min, max] (Param).'
+    """
+    first = (text or "").strip().split("\n\n", 1)[0]
+    first = _RST_ROLE.sub(lambda m: m.group(1).rsplit(".", 1)[-1], first)
+    first = _RST_LITERAL.sub(r"\1", first)
+    return " ".join(first.split())
 
 
 def format_value(param, value) -> str:
@@ -92,6 +109,15 @@ def parse_points(text: str) -> list[list[float]]:
     return points
 
 
+def _compact_spin(spin, compact: bool) -> None:
+    # the arrows are hidden by the style sheet (#compact): QAbstractSpinBox.NoButtons
+    # with a style sheet stops Fusion from drawing the text
+    if compact:
+        spin.setObjectName("compact")
+    spin.setAlignment(Qt.AlignRight | Qt.AlignVCenter)
+    spin.setMinimumWidth(28)
+
+
 class _NoWheelMixin:
     """Spin boxes and combos take the wheel only when focused (the canvas zooms otherwise)."""
 
@@ -107,7 +133,47 @@ class _SpinBox(_NoWheelMixin, QSpinBox):
 
 
 class _DoubleSpinBox(_NoWheelMixin, QDoubleSpinBox):
-    pass
+    """Holds values to 12 decimals, shows ``display_decimals`` (tiny values in ``%g`` form)."""
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.display_decimals = 3
+        QDoubleSpinBox.setDecimals(self, 12)
+
+    def setDecimals(self, n: int) -> None:  # noqa: N802
+        self.display_decimals = int(n)
+        self.update()
+
+    def decimals(self) -> int:
+        return self.display_decimals
+
+    def textFromValue(self, v: float) -> str:  # noqa: N802
+        d = self.display_decimals
+        if v != 0 and abs(v) < 0.5 * 10.0 ** -d:
+            return f"{v:.3g}"
+        if abs(v - round(v, d)) > 1e-12 * max(1.0, abs(v)):
+            return f"{v:.6g}" if abs(v) < 1e6 else f"{v:.{d}f}"
+        return f"{v:.{d}f}"
+
+    def valueFromText(self, text: str) -> float:  # noqa: N802
+        try:
+            return float(text.strip().replace(self.suffix(), "").strip() or 0.0)
+        except ValueError:
+            return self.value()
+
+    def validate(self, text: str, pos: int):
+        from PySide6.QtGui import QValidator
+
+        body = text.replace(self.suffix(), "").strip() if self.suffix() else text.strip()
+        if body in ("", "-", "+", ".", "-.", "+.") or body.lower().endswith(("e", "e-", "e+")):
+            return QValidator.Intermediate, text, pos
+        try:
+            v = float(body)
+        except ValueError:
+            return QValidator.Invalid, text, pos
+        if v < self.minimum() or v > self.maximum():
+            return QValidator.Intermediate, text, pos
+        return QValidator.Acceptable, text, pos
 
 
 class _ComboBox(_NoWheelMixin, QComboBox):
@@ -156,7 +222,7 @@ def param_tooltip(param) -> str:
     """Doc, unit and range of a param as one tooltip text."""
     bits = [f"<b>{param.name}</b> ({param.kind})"]
     if param.doc:
-        bits.append(param.doc)
+        bits.append(plain_doc(param.doc))
     rng = range_text(param)
     if rng:
         bits.append(rng)
@@ -180,83 +246,114 @@ def range_text(param) -> str:
 
 
 class _NumberWidget(QtParamWidget):
-    """Float or int: a slider (when the range is bounded) and a spin box."""
+    """Float or int: a slider (when the range is bounded) and a spin box.
+
+    The range is the param's ``min``/``max`` unless :meth:`set_range` gives
+    another (a number-slider node's own ``min``/``max``/``step`` params).
+    """
 
     def __init__(self, param, parent=None, *, compact=True):
         super().__init__(param, parent)
         self._integer = param.kind == "int"
+        self._compact = compact
         self._drag_key = None
-        lo = param.min if param.min is not None else (-_INT_LIMIT if self._integer else -1e9)
-        hi = param.max if param.max is not None else (_INT_LIMIT if self._integer else 1e9)
+        self.bounded = False
+        self.lo = self.hi = self.step = None
         if self._integer:
             self.spin = _SpinBox()
-            self.spin.setRange(int(max(lo, -_INT_LIMIT)), int(min(hi, _INT_LIMIT)))
-            if param.step:
-                self.spin.setSingleStep(max(1, int(param.step)))
         else:
             self.spin = _DoubleSpinBox()
             self.spin.setDecimals(decimals_for(param))
-            self.spin.setRange(float(lo), float(hi))
-            self.spin.setSingleStep(param.step or _nice_step(lo, hi))
         self.spin.setKeyboardTracking(False)
         self.spin.setFocusPolicy(Qt.StrongFocus)
-        self.spin.setButtonSymbols(QSpinBox.NoButtons if compact else QSpinBox.UpDownArrows)
-        self.spin.setAlignment(Qt.AlignRight | Qt.AlignVCenter)
+        _compact_spin(self.spin, compact)
         self.spin.valueChanged.connect(self._on_spin)
         if param.unit and not compact:
             self.spin.setSuffix(f" {param.unit}")
-        self.slider = None
-        bounded = param.min is not None and param.max is not None and param.max > param.min
-        if bounded and (not self._integer or param.max - param.min <= 10_000):
-            self.slider = _Slider(Qt.Horizontal)
-            self.slider.setFocusPolicy(Qt.StrongFocus)
+        self.slider = _Slider(Qt.Horizontal)
+        self.slider.setFocusPolicy(Qt.StrongFocus)
+        self.slider.sliderPressed.connect(self._on_slider_pressed)
+        self.slider.sliderReleased.connect(self._on_slider_released)
+        self.slider.valueChanged.connect(self._on_slider)
+        self.slider.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Fixed)
+        self.layout().addWidget(self.slider, 3)
+        self.layout().addWidget(self.spin, 1)
+        self.set_range(param.min, param.max, param.step)
+        self.set_value(param.default)
+
+    def set_range(self, lo, hi, step=None) -> None:
+        """Bounds of the editor (None: open); a slider shows when both ends are finite."""
+        p = self.param
+        lo = p.min if lo is None else (lo if p.min is None else max(lo, p.min))
+        hi = p.max if hi is None else (hi if p.max is None else min(hi, p.max))
+        self.lo, self.hi = lo, hi
+        self.step = step if step else p.step
+        bounded = lo is not None and hi is not None and hi > lo
+        if self._integer:
+            bounded = bounded and hi - lo <= 100_000
+            self.spin.setRange(int(max(lo if lo is not None else -_INT_LIMIT, -_INT_LIMIT)),
+                               int(min(hi if hi is not None else _INT_LIMIT, _INT_LIMIT)))
+            if self.step:
+                self.spin.setSingleStep(max(1, int(self.step)))
+        else:
+            self.spin.setRange(float(lo if lo is not None else -1e12), float(hi if hi is not None else 1e12))
+            self.spin.setSingleStep(self.step or _nice_step(lo if lo is not None else -1e12,
+                                                           hi if hi is not None else 1e12))
+            if self.step:
+                self.spin.setDecimals(max(decimals_for(p), _step_decimals(self.step)))
+        self.bounded = bounded
+        self.slider.setVisible(bounded)
+        if bounded:
+            self.slider.blockSignals(True)
             if self._integer:
-                self.slider.setRange(int(param.min), int(param.max))
+                self.slider.setRange(int(lo), int(hi))
+                self.slider.setSingleStep(max(1, int(self.step or 1)))
             else:
                 self.slider.setRange(0, _SLIDER_STEPS)
-            self.slider.sliderPressed.connect(self._on_slider_pressed)
-            self.slider.sliderReleased.connect(self._on_slider_released)
-            self.slider.valueChanged.connect(self._on_slider)
-            self.slider.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Fixed)
-            self.layout().addWidget(self.slider, 3)
-            self.spin.setFixedWidth(64 if compact else 96)
-        self.layout().addWidget(self.spin, 1 if self.slider else 3)
-        self.set_value(param.default)
+            self.slider.setValue(self._to_slider(self._value))
+            self.slider.blockSignals(False)
+            self.spin.setFixedWidth(64 if self._compact else 96)
+        else:
+            self.spin.setMinimumWidth(0)
+            self.spin.setMaximumWidth(16777215)
 
     # slider position <-> value
     def _to_slider(self, v) -> int:
         if self._integer:
             return int(v)
-        p = self.param
-        return int(round((float(v) - p.min) / (p.max - p.min) * _SLIDER_STEPS))
+        span = (self.hi - self.lo) or 1.0
+        return int(round((float(v) - self.lo) / span * _SLIDER_STEPS))
 
     def _from_slider(self, i: int):
         if self._integer:
-            return int(i)
-        p = self.param
-        v = p.min + (p.max - p.min) * i / _SLIDER_STEPS
-        if p.step:
-            v = p.min + round((v - p.min) / p.step) * p.step
-        v = round(v, decimals_for(p))
-        return float(min(max(v, p.min), p.max))
+            v = int(i)
+            if self.step and self.step > 1:
+                v = int(self.lo + round((v - self.lo) / self.step) * self.step)
+            return int(min(max(v, self.lo), self.hi))
+        v = self.lo + (self.hi - self.lo) * i / _SLIDER_STEPS
+        if self.step:
+            v = self.lo + round((v - self.lo) / self.step) * self.step
+        v = round(v, max(decimals_for(self.param), _step_decimals(self.step)))
+        return float(min(max(v, self.lo), self.hi))
 
     def _show(self, value) -> None:
         if self._integer:
             self.spin.setValue(int(value))
         else:
             self.spin.setValue(float(value))
-        if self.slider is not None:
+        if self.bounded:
             self.slider.blockSignals(True)
             self.slider.setValue(self._to_slider(value))
             self.slider.blockSignals(False)
 
     def _on_spin(self, v) -> None:
         v = int(v) if self._integer else float(v)
-        if self.slider is not None:
+        if self.bounded:
             self.slider.blockSignals(True)
             self.slider.setValue(self._to_slider(v))
             self.slider.blockSignals(False)
-        self._emit(v, None)
+        if v != self._value:
+            self._emit(v, None)
 
     def _on_slider_pressed(self) -> None:
         self._drag_key = object()
@@ -269,20 +366,24 @@ class _NumberWidget(QtParamWidget):
         self.spin.blockSignals(True)
         self.spin.setValue(v)
         self.spin.blockSignals(False)
-        key = self._drag_key if (self.slider is not None and self.slider.isSliderDown()) else None
+        key = self._drag_key if self.slider.isSliderDown() else None
         if v != self._value:
             self._emit(v, key)
 
     def begin_drag(self) -> None:
         """Start one undo step for the following slider moves (what pressing the handle does)."""
+        self.slider.setSliderDown(True)
         self._drag_key = object()
-        if self.slider is not None:
-            self.slider.setSliderDown(True)
 
     def end_drag(self) -> None:
-        if self.slider is not None:
-            self.slider.setSliderDown(False)
+        self.slider.setSliderDown(False)
         self._drag_key = None
+
+
+def _step_decimals(step) -> int:
+    if not step:
+        return 0
+    return max(0, min(6, int(math.ceil(-math.log10(abs(step)) - 1e-9))))
 
 
 def _nice_step(lo: float, hi: float) -> float:
@@ -334,7 +435,7 @@ class _VectorWidget(QtParamWidget):
             f.setDecimals(3)
             f.setKeyboardTracking(False)
             f.setFocusPolicy(Qt.StrongFocus)
-            f.setButtonSymbols(QSpinBox.NoButtons)
+            _compact_spin(f, True)
             f.setToolTip(f"{param.name}.{axis}")
             f.valueChanged.connect(self._on_field)
             self.fields.append(f)
@@ -449,3 +550,23 @@ def make_param_widget(param, value=None, parent=None, *, compact: bool = True) -
     if value is not None:
         w.set_value(value)
     return w
+
+
+def slider_range(params_spec, values: dict):
+    """``(lo, hi, step)`` of a number-slider node's ``value`` param, else None.
+
+    A node with params ``value``, ``min``, ``max`` (and optionally ``step``) of a
+    number kind is a slider whose range is its own ``min``/``max`` (Grasshopper's
+    number slider; ``input.number``, ``input.integer``).
+    """
+    names = {p.name: p for p in params_spec}
+    v = names.get("value")
+    if v is None or v.kind not in ("float", "int") or "min" not in names or "max" not in names:
+        return None
+    if names["min"].kind not in ("float", "int") or names["max"].kind not in ("float", "int"):
+        return None
+    lo, hi = values.get("min"), values.get("max")
+    if lo is None or hi is None or not hi > lo:
+        return None
+    step = values.get("step") if "step" in names else None
+    return lo, hi, step or None

@@ -23,6 +23,7 @@ from PySide6.QtWidgets import (
 )
 
 from . import theme
+from .qt_param_widgets import plain_doc
 
 __all__ = ["fuzzy_score", "rank_types", "QtQuickSearch", "QtPalette", "NODE_TYPE_MIME"]
 
@@ -99,7 +100,7 @@ def _swatch(color: QColor) -> QIcon:
 
 
 def _type_tooltip(cls) -> str:
-    doc = html.escape(cls.doc().split("\n\n", 1)[0])
+    doc = html.escape(plain_doc(cls.doc()))
     ins = ", ".join(i.name for i in cls.inputs) or "—"
     prms = ", ".join(p.name for p in cls.params) or "—"
     outs = ", ".join(o.name for o in cls.outputs) or "—"

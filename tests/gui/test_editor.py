@@ -1,0 +1,344 @@
+"""The node editor, driven through its own actions: search, palette, wires, sliders, clipboard, undo."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QPoint, QPointF, Qt
+from PySide6.QtGui import QWheelEvent
+from PySide6.QtWidgets import QApplication
+
+from graph_engine import fileformat
+
+
+
+pytestmark = pytest.mark.gui
+
+
+def wait_eval(window, timeout=60.0):
+    assert window.wait_for_evaluation(timeout), "evaluation did not finish"
+
+
+def _search_add(window, qtbot, text, pos=(0.0, 0.0)):
+    """Tab-search ``text`` and press Enter: the first match is placed at ``pos``."""
+    before = set(window.graph.node_ids())
+    popup = window.editor.open_search(QPointF(*pos))
+    qtbot.keyClicks(popup.edit, text)
+    qtbot.keyClick(popup.edit, Qt.Key_Return)
+    new = [n for n in window.graph.node_ids() if n not in before]
+    assert len(new) == 1, f"search {text!r} added {new}"
+    return new[0]
+
+
+def _palette_add(window, type_id):
+    before = set(window.graph.node_ids())
+    assert type_id in window.palette_widget.type_ids()
+    window.palette_widget.activated.emit(type_id)  # what a double-click on the palette entry sends
+    (new,) = [n for n in window.graph.node_ids() if n not in before]
+    return new
+
+
+def _connect_palette(window):
+    window.palette_widget.activated.connect(window.editor.add_node_at_center)
+
+
+def test_build_thomsen_surface_through_the_ui_and_drag_a_slider(make_window, qtbot):
+    w = make_window(viewport=True)
+    _connect_palette(w)
+    normals = _search_add(w, qtbot, "thomsen", (0, 0))
+    surface = _palette_add(w, "transform.lelievre")
+    mesh = _palette_add(w, "surface.bilinear")
+    assert w.graph.node(normals).type_id == "net.thomsen"
+    scene = w.scene
+    assert scene.link(f"{normals}.net", f"{surface}.normals")
+    assert scene.link(f"{surface}.net", f"{mesh}.net")
+    assert [(lk.src, lk.dst) for lk in w.graph.links()] == [(f"{normals}.net", f"{surface}.normals"),
+                                                           (f"{surface}.net", f"{mesh}.net")]
+    wait_eval(w)
+    assert w.evaluation.states[mesh].status == "ok"
+    before = np.array(w.viewport.actors_for(mesh)["mesh"].points, copy=True)
+    assert before.shape[0] > 100
+
+    # drag the alpha slider on the node: one undo step however many values it passes
+    editor = scene.node_items[normals].editors["alpha"]
+    steps = w.undo_stack.count()
+    editor.begin_drag()
+    for pos in (300, 450, 600, 700):
+        editor.slider.setValue(pos)
+        QApplication.processEvents()
+    editor.end_drag()
+    wait_eval(w)
+    alpha = w.graph.node(normals).params["alpha"]
+    assert alpha == pytest.approx(editor.param.max * 0.7, abs=2e-3)
+    assert w.undo_stack.count() == steps + 1
+    after = np.asarray(w.viewport.actors_for(mesh)["mesh"].points)
+    assert after.shape == before.shape and not np.allclose(after, before)
+
+    w.undo_stack.undo()
+    wait_eval(w)
+    assert w.graph.node(normals).params["alpha"] == pytest.approx(0.6)
+    assert w.evaluation.states[mesh].cached               # undo is a cache hit
+    shown = np.asarray(w.viewport.actors_for(mesh)["mesh"].points)
+    np.testing.assert_allclose(shown, w.evaluation.values(mesh)["mesh"].vertices)
+    # the cached result itself is untouched by the viewport's in-place updates
+    np.testing.assert_allclose(shown, before)
+
+
+def test_undo_redo_round_trip_gives_the_exact_graph_json(make_window):
+    w = make_window()
+    s = w.scene
+    snapshots = [fileformat.dumps(w.graph)]
+
+    def step(ok):
+        assert ok is not False and ok is not None
+        snapshots.append(fileformat.dumps(w.graph))
+
+    a = s.add_node("demo.number", (0, 0)); step(a)
+    b = s.add_node("demo.scale", (250, 40)); step(b)
+    c = s.add_node("demo.add", (500, 0)); step(c)
+    step(s.link(f"{a}.value", f"{b}.x"))
+    step(s.link(f"{b}.value", f"{c}.a"))
+    step(s.link(f"{a}.value", f"{c}.b"))
+    step(s.edit_param(b, "factor", 3.5))
+    step(s.move_nodes({a: (-40, 80), c: (520, 60)}))
+    step(s.set_flag(b, "bypass", True) is None)
+    step(s.link(f"{a}.value", f"{b}.factor"))          # a param is a linkable input
+    s.select_nodes([a]); step(s.delete_selection())     # removes its three links too
+    assert w.undo_stack.count() == len(snapshots) - 1
+    for expected in reversed(snapshots[:-1]):
+        w.undo_stack.undo()
+        assert fileformat.dumps(w.graph) == expected
+    for expected in snapshots[1:]:
+        w.undo_stack.redo()
+        assert fileformat.dumps(w.graph) == expected
+
+
+def test_incompatible_and_cycle_links_are_refused_with_the_engine_text(make_window):
+    w = make_window()
+    s = w.scene
+    label = s.add_node("demo.label", (0, 0))
+    scale = s.add_node("demo.scale", (300, 0))
+    scale2 = s.add_node("demo.scale", (600, 0))
+    steps = w.undo_stack.count()
+    assert not s.link(f"{label}.text", f"{scale}.x")
+    assert "cannot link" in s.last_refusal and "'str'" in s.last_refusal and "'float'" in s.last_refusal
+    assert w.statusBar().currentMessage() == s.last_refusal
+    assert w.graph.links() == [] and w.undo_stack.count() == steps
+
+    assert s.link(f"{scale}.value", f"{scale2}.x")
+    assert not s.link(f"{scale2}.value", f"{scale}.x")
+    assert "cycle" in s.last_refusal
+
+    # the same refusal while drawing the wire: it turns red and stays out of the graph
+    src = s.node_items[label].outputs["text"]
+    dst = s.node_items[scale].ports["x"]
+    s.begin_wire(src)
+    s.drag_wire_to(dst.scenePos())
+    wire = s._drag["wire"]
+    assert wire.refused and dst._hint == "refused"
+    assert not s.end_wire(dst.scenePos())
+    assert wire.refused and wire.scene() is s         # shown red for a moment
+    assert "cannot link" in s.last_refusal
+    assert len(w.graph.links()) == 1
+
+
+def test_drawing_wires_by_dragging_ports_with_the_mouse(make_window, qtbot):
+    w = make_window(size=(1000, 700))
+    s = w.scene
+    a = s.add_node("demo.number", (0, 0))
+    b = s.add_node("demo.scale", (300, 0))
+    w.editor.resetTransform()
+    w.editor.centerOn(QPointF(250, 60))
+    QApplication.processEvents()
+    vp = w.editor.viewport()
+
+    def at(port):
+        return w.editor.mapFromScene(port.scenePos())
+
+    out_port, in_port = s.node_items[a].outputs["value"], s.node_items[b].ports["x"]
+    qtbot.mousePress(vp, Qt.LeftButton, pos=at(out_port))
+    assert s.drawing_wire
+    qtbot.mouseMove(vp, at(in_port) + QPoint(-30, 5))
+    qtbot.mouseMove(vp, at(in_port))
+    qtbot.mouseRelease(vp, Qt.LeftButton, pos=at(in_port))
+    assert not s.drawing_wire
+    assert [lk.dst for lk in w.graph.links()] == [f"{b}.x"]
+    assert f"{b}.x" in s.wires
+
+    # pick the wire up at the input and drop it on empty canvas: unlinked, one undo step
+    qtbot.mousePress(vp, Qt.LeftButton, pos=at(in_port))
+    empty = at(in_port) + QPoint(0, 200)
+    qtbot.mouseMove(vp, empty)
+    qtbot.mouseRelease(vp, Qt.LeftButton, pos=empty)
+    assert w.graph.links() == []
+    w.undo_stack.undo()
+    assert [lk.dst for lk in w.graph.links()] == [f"{b}.x"]
+
+    # drag a node by its title: one MoveNodes step, the wire follows
+    item = s.node_items[a]
+    title = w.editor.mapFromScene(item.scenePos() + QPointF(40, 12))
+    qtbot.mousePress(vp, Qt.LeftButton, pos=title)
+    qtbot.mouseMove(vp, title + QPoint(20, 30))
+    qtbot.mouseMove(vp, title + QPoint(40, 60))
+    qtbot.mouseRelease(vp, Qt.LeftButton, pos=title + QPoint(40, 60))
+    x, y = w.graph.node(a).pos
+    assert (x, y) != (0.0, 0.0)
+    assert s.wires[f"{b}.x"].path().pointAtPercent(0) == item.outputs["value"].scenePos()
+    count = w.undo_stack.count()
+    w.undo_stack.undo()
+    assert w.graph.node(a).pos == (0.0, 0.0) and w.undo_stack.index() == count - 1
+    assert item.pos() == QPointF(0, 0)
+
+
+def test_copy_paste_duplicate_delete_and_multi_move_are_single_steps(make_window, qapp):
+    w = make_window()
+    s = w.scene
+    a = s.add_node("demo.number", (0, 0))
+    b = s.add_node("demo.scale", (300, 0))
+    s.link(f"{a}.value", f"{b}.x")
+    s.edit_param(b, "factor", 4.0)
+    s.select_nodes([a, b])
+    w.editor.copy()
+    steps = w.undo_stack.count()
+    new = w.editor.paste()
+    assert len(new) == 2 and w.undo_stack.count() == steps + 1
+    assert sorted(s.selected_node_ids()) == sorted(new)
+    a2, b2 = new
+    assert w.graph.node(b2).params["factor"] == 4.0
+    assert w.graph.link_to(f"{b2}.x").src == f"{a2}.value"
+    dup = w.editor.duplicate()
+    assert len(dup) == 2 and len(w.graph) == 6
+    # garbage on the clipboard is not code: nothing happens
+    assert s.paste("__import__('os').system('echo no')") == []
+    assert s.paste('{"format": "application/x-hyparflow-nodes", "nodes": [{"type": "no.such"}]}') == []
+
+    s.select_nodes([a, b])
+    moved = {n: s.node_items[n].pos() + QPointF(50, 70) for n in (a, b)}
+    for n, p in moved.items():
+        s.node_items[n].setPos(p)
+    steps = w.undo_stack.count()
+    assert s.commit_item_moves()
+    assert w.undo_stack.count() == steps + 1
+    assert w.graph.node(a).pos == (50.0, 70.0) and w.graph.node(b).pos == (350.0, 70.0)
+
+    s.select_nodes(dup)
+    w.editor.delete()
+    assert len(w.graph) == 4 and w.undo_stack.count() == steps + 2
+    w.undo_stack.undo()
+    assert len(w.graph) == 6 and w.graph.link_to(f"{dup[1]}.x").src == f"{dup[0]}.value"
+    w.undo_stack.undo()
+    assert w.graph.node(a).pos == (0.0, 0.0) and w.graph.node(b).pos == (300.0, 0.0)
+
+
+def test_keyboard_shortcuts_on_the_editor(make_window, qtbot):
+    w = make_window()
+    s = w.scene
+    a = s.add_node("demo.number", (0, 0))
+    w.activateWindow()
+    if QApplication.activeWindow() is not w and hasattr(QApplication, "setActiveWindow"):
+        QApplication.setActiveWindow(w)
+    qtbot.waitUntil(lambda: QApplication.activeWindow() is w, timeout=3000)
+    w.editor.setFocus()
+    s.select_nodes([a])
+    qtbot.keyClick(w.editor, Qt.Key_D, Qt.ControlModifier)
+    assert len(w.graph) == 2
+    qtbot.keyClick(w.editor, Qt.Key_Delete)
+    assert len(w.graph) == 1
+    qtbot.keyClick(w.editor, Qt.Key_Z, Qt.ControlModifier)
+    assert len(w.graph) == 2
+    qtbot.keyClick(w.editor, Qt.Key_Z, Qt.ControlModifier | Qt.ShiftModifier)
+    assert len(w.graph) == 1
+    qtbot.keyClick(w.editor, Qt.Key_Tab)
+    assert w.editor.search is not None and w.editor.search.isVisible()
+    qtbot.keyClicks(w.editor.search.edit, "lel")
+    assert w.editor.search.matches()[0] == "transform.lelievre"
+    qtbot.keyClick(w.editor.search.edit, Qt.Key_Escape)
+    assert not w.editor.search.isVisible() and len(w.graph) == 1
+
+
+def test_zoom_pan_and_frame_all(make_window):
+    w = make_window(size=(1000, 700))
+    s = w.scene
+    for i in range(4):
+        s.add_node("demo.number", (i * 600, i * 300))
+    ed = w.editor
+    ed.frame_all()
+    view_rect = ed.mapToScene(ed.viewport().rect()).boundingRect()
+    for item in s.node_items.values():
+        assert view_rect.contains(item.sceneBoundingRect())
+    z = ed.zoom()
+    centre = QPointF(ed.viewport().rect().center())
+    ev = QWheelEvent(centre, ed.viewport().mapToGlobal(centre), QPoint(0, 0), QPoint(0, 240),
+                     Qt.NoButton, Qt.NoModifier, Qt.NoScrollPhase, False)
+    QApplication.sendEvent(ed.viewport(), ev)
+    assert ed.zoom() == pytest.approx(z * 1.0015 ** 240, rel=1e-6)
+    before = ed.mapToScene(ed.viewport().rect().center())
+    ed.pan(100, 0)
+    after = ed.mapToScene(ed.viewport().rect().center())
+    assert after.x() < before.x()
+
+
+def test_param_editors_inline_and_in_the_inspector(make_window):
+    w = make_window()
+    s = w.scene
+    lab = s.add_node("demo.label", (0, 0))
+    item = s.node_items[lab]
+    assert set(item.editors) == {"text", "mode", "flag", "origin", "corners"}
+    item.editors["flag"].box.setChecked(True)
+    item.editors["mode"].combo.setCurrentIndex(2)
+    item.editors["mode"].combo.activated.emit(2)
+    item.editors["origin"].fields[1].setValue(2.5)
+    item.editors["text"].edit.setText("roof")
+    item.editors["text"].edit.editingFinished.emit()
+    p = w.graph.node(lab).params
+    assert p["flag"] is True and p["mode"] == "c" and p["origin"] == [0.0, 2.5, 0.0] and p["text"] == "roof"
+
+    num = s.add_node("input.number", (0, 300))   # a slider whose range is its own min/max params
+    s.select_nodes([num])
+    insp = w.inspector
+    assert insp.node_id == num and set(insp.editors) == {"value", "min", "max", "step"}
+    s.edit_param(num, "max", 4.0)
+    assert s.node_items[num].editors["value"].hi == 4.0 and insp.editors["value"].hi == 4.0
+    insp.editors["value"].spin.setValue(3.25)
+    assert w.graph.node(num).params["value"] == 3.25
+    assert s.node_items[num].editors["value"].value() == 3.25
+    assert insp.reset_buttons["value"].isEnabled()
+    insp.reset_param("value")
+    assert w.graph.node(num).params["value"] == 0.5 and not insp.reset_buttons["value"].isEnabled()
+    # a linked param shows its source instead of an editor
+    src = s.add_node("demo.number", (-300, 300))
+    s.link(f"{src}.value", f"{num}.step")
+    assert not s.node_items[num]._proxies["step"].isVisible()
+    s.select_nodes([num])
+    assert not insp.editors["step"].isEnabled()
+    # an out-of-range value is refused by the engine and the editor shows the stored value again
+    assert not s.edit_param(lab, "mode", "zzz")
+    assert "mode" in w.statusBar().currentMessage()
+
+
+def test_preview_and_bypass_toggles_on_the_title_bar(make_window, qtbot):
+    w = make_window()
+    s = w.scene
+    n = s.add_node("demo.number", (0, 0))
+    item = s.node_items[n]
+    w.editor.resetTransform()
+    w.editor.centerOn(item)
+    QApplication.processEvents()
+    eye = w.editor.mapFromScene(item.mapToScene(item.eye_rect().center()))
+    qtbot.mouseClick(w.editor.viewport(), Qt.LeftButton, pos=eye)
+    assert w.graph.node(n).preview is False and item.preview is False
+    byp = w.editor.mapFromScene(item.mapToScene(item.bypass_rect().center()))
+    qtbot.mouseClick(w.editor.viewport(), Qt.LeftButton, pos=byp)
+    assert w.graph.node(n).bypass is True and item.opacity() < 1
+    w.undo_stack.undo()
+    w.undo_stack.undo()
+    assert w.graph.node(n).preview is True and w.graph.node(n).bypass is False
+
+
+def test_fuzzy_search_ranks_type_ids_and_titles(registry):
+    from gui.qt_search import fuzzy_score, rank_types
+
+    assert rank_types("lelievre", registry.types())[0].type_id == "transform.lelievre"
+    assert rank_types("thoms", registry.types())[0].type_id == "net.thomsen"
+    assert rank_types("srfbil", registry.types())[0].type_id == "surface.bilinear"
+    assert fuzzy_score("zzz", "net.thomsen") is None
+    assert fuzzy_score("net", "net.thomsen") > fuzzy_score("net", "analyze.gauss_image_net_x")
