@@ -476,3 +476,33 @@ def test_image_refuses_a_field_of_the_wrong_shape(tmp_path):
         export.ExportImage().compute(ctx, field=bad, path="f.png", width=32, height=32, view="top",
                                      background="white", samples=2)
     assert not list(tmp_path.iterdir())
+
+
+def test_image_of_lines_alone(tmp_path):
+    from PIL import Image
+
+    g = _graph()
+    g.add_node("surface.rulings", "lines", {"count": 2})
+    g.link("surface.net", "lines.net")
+    _, state = _export(tmp_path, "export.image", {"path": "lines.png", "width": 120, "height": 90,
+                                                   "background": "white"}, [("lines.lines", "save.lines")], graph=g)
+    assert state.status == "ok", state.messages
+    img = np.asarray(Image.open(tmp_path / "lines.png").convert("RGB"), dtype=float)
+    assert img.shape == (90, 120, 3)
+    drawn = img.sum(axis=-1) < 600  # anything not white
+    assert 0.01 < drawn.mean() < 0.6
+
+
+def test_vtp_keeps_mesh_scalars(tmp_path):
+    import pyvista as pv
+
+    from nodes.types import Mesh
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.5]], float)
+    mesh = Mesh(v, np.array([[0, 1, 3], [0, 3, 2]]), None, scalars={"height": v[:, 2]})
+    ctx = NodeContext("save", "export.mesh", out_dir=tmp_path)
+    export.ExportMesh().compute(ctx, mesh=mesh, path="s.vtp")
+    back = pv.read(tmp_path / "s.vtp")
+    assert np.array_equal(np.asarray(back.point_data["height"]), v[:, 2])
+    with pytest.raises(NodeError, match=r"input 'mesh': triangle 1 has vertex indices \[0, 3, 4\] outside 0..3"):
+        export.ExportMesh().compute(ctx, mesh=Mesh(v, np.array([[0, 1, 3], [0, 3, 4]])), path="bad.vtp")
