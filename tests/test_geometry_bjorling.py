@@ -1,10 +1,10 @@
 """Affine Björling (sec. 3.1, thm 7) and diagonal strips (sec. 3.2): formulas checked on known nets, certificates."""
 import doctest
+import importlib
 
 import numpy as np
 import pytest
 
-from nodes.geometry import bjorling as bj
 from nodes.geometry.analysis import smoothness, star_planarity
 from nodes.geometry.bjorling import (
     bjorling,
@@ -270,4 +270,4 @@ def test_diagonal_strip_errors():
 
 
 def test_doctests():
-    assert doctest.testmod(bj).failed == 0
+    assert doctest.testmod(importlib.import_module("nodes.geometry.bjorling")).failed == 0

@@ -1,10 +1,10 @@
 """Vertical-axis nets in isotropic space (sec. 4): construction, torsion +-tau, K = -tau^2, Clifford sweeps."""
 import doctest
+import importlib
 
 import numpy as np
 import pytest
 
-from nodes.geometry import isotropic as iso
 from nodes.geometry.analysis import smoothness
 from nodes.geometry.errors import DegenerateError, GeometryError, RegularityError, ShapeError
 from nodes.geometry.isotropic import (
@@ -217,4 +217,4 @@ def test_tangent_planes_of_a_vertical_axis_net_are_its_conormal_planes():
 
 
 def test_doctests():
-    assert doctest.testmod(iso).failed == 0
+    assert doctest.testmod(importlib.import_module("nodes.geometry.isotropic")).failed == 0

@@ -1,10 +1,10 @@
 """3 x 3 nets from corners and diagonal normals, refinement through the co-normal net (sec. 3.4, fig. 12)."""
 import doctest
+import importlib
 
 import numpy as np
 import pytest
 
-from nodes.geometry import refine as rf
 from nodes.geometry.analysis import smoothness
 from nodes.geometry.errors import GeometryError, RegularityError, ShapeError
 from nodes.geometry.lelievre import lelievre
@@ -151,4 +151,4 @@ def test_refine_needs_consistent_conormals():
 
 
 def test_doctests():
-    assert doctest.testmod(rf).failed == 0
+    assert doctest.testmod(importlib.import_module("nodes.geometry.refine")).failed == 0

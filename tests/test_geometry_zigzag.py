@@ -1,10 +1,10 @@
 """Zigzag nets (sec. 3.3, thm 9, remark 10): exact reconstruction, certificates, the torsion condition."""
 import doctest
+import importlib
 
 import numpy as np
 import pytest
 
-from nodes.geometry import zigzag as zz
 from nodes.geometry.analysis import smoothness
 from nodes.geometry.errors import DegenerateError, GeometryError, RegularityError, ShapeError
 from nodes.geometry.lelievre import lelievre
@@ -181,4 +181,4 @@ def test_singular_members_are_refused_unless_allowed():
 
 
 def test_doctests():
-    assert doctest.testmod(zz).failed == 0
+    assert doctest.testmod(importlib.import_module("nodes.geometry.zigzag")).failed == 0

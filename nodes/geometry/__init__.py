@@ -92,3 +92,13 @@ __all__ = [
     "bilinear_mesh",
     "rulings",
 ]
+from .bjorling import *  # noqa: E402,F401,F403  (sec. 3.1-3.2)
+from .zigzag import *  # noqa: E402,F401,F403  (sec. 3.3)
+from .refine import *  # noqa: E402,F401,F403  (sec. 3.4)
+from .isotropic import *  # noqa: E402,F401,F403  (sec. 4)
+from .bjorling import __all__ as _bjorling_all  # noqa: E402
+from .zigzag import __all__ as _zigzag_all  # noqa: E402
+from .refine import __all__ as _refine_all  # noqa: E402
+from .isotropic import __all__ as _isotropic_all  # noqa: E402
+
+__all__ += _bjorling_all + _zigzag_all + _refine_all + _isotropic_all
