@@ -19,7 +19,7 @@ from nodes.geometry.isotropic import isotropic_torsion, relative_curvature
 from nodes.geometry.types import TranslationalNet
 from nodes.types import FIELD, GLYPHS, NET, TABLE, Field, Glyphs, Table, net_conormals
 
-__all__ = ["Smoothness", "Rulings", "Panels", "Axes", "GaussImage", "Isotropic"]
+__all__ = ["Smoothness", "Rulings", "Panels", "Axes", "GaussImage", "Isotropic", "Extent"]
 
 
 def _worst(values: np.ndarray) -> tuple[int, ...]:
@@ -314,4 +314,44 @@ class Isotropic(Node):
             "torsion_u": Field(f, t1, "edge_u", "isotropic_torsion", "1/m"),
             "torsion_v": Field(f, t2, "edge_v", "isotropic_torsion", "1/m"),
             "curvature": Field(f, k, "face", "relative_curvature", "1/m^2"),
+        }
+
+
+class Extent(Node):
+    """The size of a net: vertex counts, bounding box and mean edge lengths (the patch size, sec. 2).
+
+    For checking a design against its site and its panel sizes: ``width``,
+    ``depth``, ``height`` are the extents along x, y, z in the net's units;
+    ``edge_u`` and ``edge_v`` the mean lengths of the edges f_ij f_i+1,j and
+    f_ij f_i,j+1.
+    """
+
+    type_id = "analyze.extent"
+    inputs = (In("net", NET, doc="any quad net"),)
+    outputs = (
+        Out("rows", INT, doc="vertex rows M"),
+        Out("columns", INT, doc="vertex columns N"),
+        Out("width", FLOAT, doc="extent along x"),
+        Out("depth", FLOAT, doc="extent along y"),
+        Out("height", FLOAT, doc="extent along z"),
+        Out("minimum", "vector", doc="lowest corner of the bounding box"),
+        Out("maximum", "vector", doc="highest corner of the bounding box"),
+        Out("edge_u", FLOAT, doc="mean length of the edges f_ij f_i+1,j"),
+        Out("edge_v", FLOAT, doc="mean length of the edges f_ij f_i,j+1"),
+    )
+
+    def compute(self, ctx, *, net):
+        f = input_net("net", net)
+        lo, hi = f.reshape(-1, 3).min(axis=0), f.reshape(-1, 3).max(axis=0)
+        size = hi - lo
+        return {
+            "rows": int(f.shape[0]),
+            "columns": int(f.shape[1]),
+            "width": float(size[0]),
+            "depth": float(size[1]),
+            "height": float(size[2]),
+            "minimum": lo.tolist(),
+            "maximum": hi.tolist(),
+            "edge_u": float(np.linalg.norm(np.diff(f, axis=0), axis=-1).mean()),
+            "edge_v": float(np.linalg.norm(np.diff(f, axis=1), axis=-1).mean()),
         }

@@ -10,12 +10,13 @@ import math
 import numpy as np
 
 from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
-from nodes.base import input_polyline, input_translational, kernel_errors, param_vector
+from graph_engine.types import LIST
+from nodes.base import input_net, input_polyline, input_translational, kernel_errors, param_vector
 from nodes.geometry.lelievre import shift_origin
 import nodes.geometry.translational as trans
 from nodes.types import NET, POLYLINE, TRANSLATIONAL_NET
 
-__all__ = ["Translational", "Thomsen", "Enneper", "Shift", "PointGrid", "Generators"]
+__all__ = ["Translational", "Thomsen", "Enneper", "Shift", "PointGrid", "Generators", "Corners"]
 
 
 _COSH_LIMIT = 700.0
@@ -183,3 +184,19 @@ class PointGrid(Node):
         if rows < 2:
             raise ParamError(f"param 'points': {len(pts)} points make fewer than 2 rows of {columns}")
         return {"net": pts.reshape(rows, columns, 3)}
+
+
+class Corners(Node):
+    """The four corners f_00, f_M0, f_MN, f_0N of a net (the paper's f_11, f_M1, f_MN, f_1N; sec. 3.4, 4.1).
+
+    In the order ``transform.fit_corners`` and ``construct.refine`` expect,
+    so a net's corners can be linked to (or edited into) another's.
+    """
+
+    type_id = "net.corners"
+    inputs = (In("net", NET, doc="any quad net"),)
+    outputs = (Out("corners", LIST, doc="[f_00, f_M0, f_MN, f_0N] as [x, y, z] lists"),)
+
+    def compute(self, ctx, *, net):
+        f = input_net("net", net)
+        return {"corners": [f[0, 0].tolist(), f[-1, 0].tolist(), f[-1, -1].tolist(), f[0, -1].tolist()]}

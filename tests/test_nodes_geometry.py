@@ -361,3 +361,24 @@ def test_analysis_of_a_net_with_a_flat_patch():
                  "t": ("analyze.panels", {})}, [("p.net", "a.net"), ("p.net", "t.net")])
     assert_error(st["a"], "input 'net'", "patch (i, j) = (0, 0)", "no axis")
     assert st["t"].status == "warning" and "planar" in st["t"].messages[0]
+
+
+def test_generators_corners_extent_and_lists():
+    ev, st = run({**THOMSEN, "gen": ("net.generators", {}), "sub": ("curve.subdivide", {"levels": 1}),
+                  "nt": ("net.translational", {}), "c": ("net.corners", {}), "fit": ("transform.fit_corners", {}),
+                  "x": ("analyze.extent", {}), "last": ("list.item", {"index": -1}), "len": ("list.length", {}),
+                  "oob": ("list.item", {"index": 4})},
+                 THOMSEN_LINKS + [("n.net", "gen.net"), ("gen.u", "sub.curve"), ("sub.curve", "nt.u"), ("gen.v", "nt.v"),
+                                  ("f.net", "c.net"), ("f.net", "fit.net"), ("c.corners", "fit.corners"),
+                                  ("f.net", "x.net"), ("c.corners", "last.values"), ("c.corners", "len.values"),
+                                  ("c.corners", "oob.values")])
+    n = ev.value("n", "net")
+    assert np.allclose(ev.value("gen", "u"), n.u) and np.allclose(ev.value("gen", "v"), n.v)
+    assert ev.value("nt", "net").shape == (13, 6)  # the u generator subdivided once (sec. 3.4)
+    f = ev.value("f", "net").points
+    assert np.allclose(net_points(ev.value("fit", "net")), f)  # a net fitted to its own corners is unchanged
+    assert ev.value("last", "value") == f[0, -1].tolist() and ev.value("len", "value") == 4
+    assert_error(st["oob"], "param 'index'", "4", "4 element(s)")
+    assert (ev.value("x", "rows"), ev.value("x", "columns")) == (7, 6)
+    assert ev.value("x", "height") == pytest.approx(np.ptp(f[..., 2]))
+    assert ev.value("x", "edge_u") == pytest.approx(np.linalg.norm(np.diff(f, axis=0), axis=-1).mean())
