@@ -28,7 +28,11 @@ from nodes.geometry.errors import GeometryError
 from nodes.geometry.types import AffineMinimalNet, TranslationalNet
 from nodes.types import net_points
 
+MAX_COORDINATE = 1e100
+"""Coordinates beyond this overflow the products the constructions take (cross products, determinants)."""
+
 __all__ = [
+    "MAX_COORDINATE",
     "kernel_errors",
     "input_net",
     "input_translational",
@@ -69,7 +73,19 @@ def input_net(port: str, value, *, min_shape=(2, 2)) -> np.ndarray:
     if not np.isfinite(pts).all():
         idx = tuple(int(i) for i in np.argwhere(~np.isfinite(pts))[0][:2])
         raise NodeError(f"input {port!r}: non-finite point at index {idx}")
+    _check_magnitude(port, pts, 2)
     return pts
+
+
+def _check_magnitude(port: str, pts: np.ndarray, index_dims: int) -> None:
+    big = np.abs(pts) > MAX_COORDINATE
+    if big.any():
+        idx = tuple(int(i) for i in np.argwhere(big)[0][:index_dims])
+        where = idx if index_dims > 1 else idx[0]
+        raise NodeError(
+            f"input {port!r}: coordinate {float(pts[big][0]):.3g} at index {where} is beyond "
+            f"{MAX_COORDINATE:g} (it would overflow)"
+        )
 
 
 def input_translational(port: str, value) -> TranslationalNet:
@@ -96,6 +112,7 @@ def input_polyline(port: str, value, *, min_points: int = 2) -> np.ndarray:
     if not np.isfinite(arr).all():
         k = int(np.argwhere(~np.isfinite(arr))[0][0])
         raise NodeError(f"input {port!r}: non-finite point at index {k}")
+    _check_magnitude(port, arr, 1)
     return arr
 
 

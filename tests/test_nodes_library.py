@@ -267,3 +267,73 @@ def test_series_range_vector():
     g.add_node("math.series", "s")
     with pytest.raises(ParamError, match="param 'count'"):
         g.set_param("s", "count", 0)
+
+
+# -- robustness: defaults and degenerate inputs never crash a node -------------------------------
+
+import re
+
+import numpy as np
+
+_CRASH = re.compile(r"^[A-Za-z_.]*(Error|Exception|Warning)\b.*:")
+
+
+def _no_crash(state, where):
+    for m in state.messages:
+        assert not _CRASH.match(m), (where, m)
+        assert "Traceback" not in m, (where, m)
+
+
+def _library_ids(exclude=("export.",)):
+    return [c.type_id for c in library.node_types() if not c.type_id.startswith(exclude)]
+
+
+@pytest.mark.parametrize("type_id", _library_ids())
+def test_defaults_give_a_result_or_a_clear_error(type_id):
+    _, st = run({"x": (type_id, {})})
+    s = st["x"]
+    _no_crash(s, type_id)
+    cls = default_registry().get(type_id)
+    required = [i.name for i in cls.inputs if not i.optional]
+    if required:
+        assert s.status == "error" and "not connected" in s.messages[0], (type_id, s)
+    else:
+        assert s.status in ("ok", "warning"), (type_id, s)
+
+
+_BAD_NETS = {
+    "collapsed": [[0.0, 0.0, 0.0]] * 9,  # every edge of length zero
+    "flat": [[i, j, 0.0] for i in range(3) for j in range(3)],  # planar patches: no axes, no co-normals
+    "huge": [[1e300 * i, j, 1e300 * i * j] for i in range(3) for j in range(3)],
+}
+
+
+@pytest.mark.parametrize("bad", sorted(_BAD_NETS))
+@pytest.mark.parametrize("type_id", [t for t in _library_ids() if "net" in
+                                     {i.name for i in default_registry().get(t).inputs}
+                                     and str(default_registry().get(t).input_ports()["net"]) == "net"])
+def test_degenerate_nets_are_clear_errors(type_id, bad):
+    ev, st = run({"p": ("net.points", {"points": _BAD_NETS[bad], "columns": 3}), "x": (type_id, {})},
+                 [("p.net", "x.net")])
+    _no_crash(st["x"], (type_id, bad))
+    if st["x"].status == "error":
+        assert st["x"].messages and "net" in st["x"].messages[0], (type_id, bad, st["x"])
+    else:  # a result is never a silent NaN
+        for name, value in ev.values("x").items():
+            for arr in _arrays(value):
+                assert np.isfinite(arr).all(), (type_id, bad, name)
+
+
+def _arrays(value):
+    if isinstance(value, (int, float)):
+        yield np.asarray(value, dtype=float)
+    elif isinstance(value, np.ndarray):
+        yield value
+    elif hasattr(value, "columns"):
+        for col in value.columns.values():
+            yield np.asarray(col, dtype=float)
+    elif hasattr(value, "__dataclass_fields__"):
+        for f in value.__dataclass_fields__:
+            v = getattr(value, f)
+            if isinstance(v, np.ndarray) and v.dtype.kind == "f":
+                yield v
