@@ -202,6 +202,7 @@ class _Plan:
             ctx = new_ctx(NodeContext)
             ctx.__dict__.update(base_ctx)
             ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
+            ctx.signature_token = sig.token
             e.ctx = ctx
             e.sig = sig
             e.bypass_map = None  # worked out when first bypassed
@@ -857,7 +858,7 @@ class Evaluator:
         changed since the last evaluation. Exports run only when
         ``run_exports`` is True. Supersedes a running :meth:`submit`.
         """
-        targets = _norm_targets(targets)
+        targets = self._check_targets(targets)
         snap = self._snapshot()
         own = self._new_request()
         cancel = _AnyEvent(own, cancel_event) if cancel_event is not None else own
@@ -876,7 +877,7 @@ class Evaluator:
         this request (a queued one never starts; a running one stops between
         nodes and gives the states so far, the rest ``stale``).
         """
-        targets = _norm_targets(targets)
+        targets = self._check_targets(targets)
         snap = self._snapshot()
         own = self._new_request()
         cancel = _AnyEvent(own, cancel_event) if cancel_event is not None else own
@@ -886,6 +887,14 @@ class Evaluator:
         with self._req_lock:
             self._req_future = fut
         return fut
+
+    def _check_targets(self, targets):
+        targets = _norm_targets(targets)
+        if targets is not None:
+            for t in targets:
+                if t not in self.graph:
+                    self.graph.node(t)  # KeyError naming close ids
+        return targets
 
     def _new_request(self) -> threading.Event:
         ev = threading.Event()

@@ -218,6 +218,9 @@ class NodeContext:
         The graph's registry (nested graphs resolve their types in it).
     cache : Cache or None
         The evaluator's result cache (nested evaluations share it).
+    signature_token : str
+        The token of the instance's signature (see :meth:`Node.signature`):
+        which version of the content behind its ports the evaluation planned for.
     """
 
     def __init__(
@@ -244,6 +247,7 @@ class NodeContext:
         self._cancel = cancel_event
         self.registry = registry  # the graph's Registry (subgraphs resolve types in it)
         self.cache = cache  # the evaluator's Cache (nested evaluations may share it)
+        self.signature_token = ""
         self.warnings: list[str] = []
         self.written: list[Path] = []
 

@@ -33,6 +33,7 @@ _CYCLE = " includes itself: "  # how a cycle error reads; nested files pass it u
 _local = threading.local()
 _cache_lock = threading.Lock()
 _loaded: dict = {}  # (resolved path, mtime_ns, size, id(registry)) -> (graph, token)
+_by_token: dict = {}  # (token, id(registry)) -> graph: the version an instance's ports were read from
 _LOADED_MAX = 64
 
 
@@ -84,9 +85,11 @@ def _load(path: str, base_dir: Path | None, registry):
             _local.stack = stack
         hit = (graph, token)
         with _cache_lock:
-            if len(_loaded) >= _LOADED_MAX:
-                _loaded.pop(next(iter(_loaded)))
+            for table in (_loaded, _by_token):
+                if len(table) >= _LOADED_MAX:
+                    table.pop(next(iter(table)))
             _loaded[key] = hit
+            _by_token[(token, id(registry))] = graph
     graph = hit[0]
     for nid in graph.node_ids():  # a cycle further down makes this file unusable too
         err = graph.node(nid).signature.error
@@ -128,7 +131,22 @@ class Subgraph(Node):
 
         if not path:
             raise NodeError("param 'path': no graph file given, got ''")
-        template, _ = _load(path, ctx.base_dir, ctx.registry)
+        template, token = _load(path, ctx.base_dir, ctx.registry)
+        want = getattr(ctx, "signature_token", "")
+        if want and want != token:
+            # the file changed after this node's ports were read: evaluate the version they describe
+            registry = ctx.registry
+            if registry is None:
+                from .registry import default_registry
+
+                registry = default_registry()
+            with _cache_lock:
+                template = _by_token.get((want, id(registry)))
+            if template is None:
+                raise SubgraphError(
+                    f"param 'path': {path!r} changed on disk since its ports were read; "
+                    "reload the graph (or call Graph.refresh_signatures())"
+                )
         g = template.copy()
         for name, target in g.inputs.items():
             n, p = target.split(".", 1)

@@ -174,3 +174,29 @@ def test_changing_path_changes_ports_and_undo_restores(reg, tmp_path, inner):
     ev = Evaluator(g)
     ev.evaluate()
     assert ev.value("after", "value") == 7.0  # x = 4 (linked) + offset 3
+
+
+def test_file_edited_after_loading_keeps_ports_and_results_consistent(reg, tmp_path, inner):
+    import os
+
+    g = Graph(reg, base_dir=tmp_path)
+    g.add_node("graph.subgraph", "sub", params={"path": "parts/inner.json"})
+    ev = Evaluator(g)
+    ev.evaluate()
+    assert ev.value("sub", "sum") == 3.0
+    write_graph(
+        inner,
+        [("x", "t.number", {"value": 2.0}), ("plus", "t.add", {"k": 100.0})],
+        [("x.value", "plus.a")],
+        inputs={"x": "x.value", "offset": "plus.k"},
+        outputs={"sum": "plus.value", "extra": "x.value"},
+    )
+    st = os.stat(inner)
+    os.utime(inner, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    g.set_param("sub", "x", 4.0)
+    ev.evaluate()
+    assert ev.value("sub", "sum") == 5.0  # still the version the ports were read from
+    assert g.refresh_signatures() == ["sub"]
+    assert "extra" in g.output_ports("sub")
+    ev.evaluate()
+    assert ev.value("sub", "extra") == 4.0 and ev.value("sub", "sum") == 5.0  # offset param kept at 1.0
