@@ -337,3 +337,32 @@ def _arrays(value):
             v = getattr(value, f)
             if isinstance(v, np.ndarray) and v.dtype.kind == "f":
                 yield v
+
+
+_BAD_POLYLINES = {
+    "collapsed": [[1.0, 2.0, 3.0]] * 5,
+    "two": [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]],
+    "straight": [[float(k), 0.0, 0.0] for k in range(5)],
+    "huge": [[1e200 * k, 0.0, 0.0] for k in range(5)],
+}
+
+
+def _polyline_consumers():
+    out = []
+    for cls in library.node_types():
+        ports = [i.name for i in cls.inputs if str(i.type) == "polyline" and not i.optional]
+        if ports and not cls.type_id.startswith("export."):
+            out.append((cls.type_id, tuple(ports)))
+    return out
+
+
+@pytest.mark.parametrize("bad", sorted(_BAD_POLYLINES))
+@pytest.mark.parametrize("type_id, ports", _polyline_consumers())
+def test_degenerate_polylines_are_clear_errors(type_id, ports, bad):
+    ev, st = run({"p": ("input.points", {"points": _BAD_POLYLINES[bad]}), "x": (type_id, {})},
+                 [("p.curve", f"x.{port}") for port in ports])
+    _no_crash(st["x"], (type_id, bad))
+    if st["x"].status != "error":
+        for name, value in ev.values("x").items():
+            for arr in _arrays(value):
+                assert np.isfinite(arr).all(), (type_id, bad, name)
