@@ -193,7 +193,7 @@ def _parse(data: str | bytes, problems: _Problems) -> Any:
         except UnicodeDecodeError as e:
             problems.fail(None, "file", "UTF-8 text", f"the byte 0x{data[e.start]:02x} at offset {e.start}, which is not UTF-8")
     elif isinstance(data, str):
-        text = data
+        text = data[1:] if data.startswith("\ufeff") else data
         if len(text) > MAX_FILE_BYTES:
             problems.fail(None, "file", f"at most {MAX_FILE_BYTES:,} characters", f"{len(text):,} characters")
     else:

@@ -474,7 +474,8 @@ def sweep(
     exports : bool
         Run the export nodes of each variant into ``out_dir/variant-NNNN/``.
     base_dir : path, optional
-        The graph file's folder (for subgraphs).
+        The graph file's folder (for subgraphs; workers of a remote cluster must
+        see the included files under the same path).
     extra_nodes : sequence of str, optional
         ``module:function`` node packs for every worker (default: ``HYPARFLOW_EXTRA_NODES``).
     progress : callable, optional
