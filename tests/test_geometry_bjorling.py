@@ -271,3 +271,28 @@ def test_diagonal_strip_errors():
 
 def test_doctests():
     assert doctest.testmod(importlib.import_module("nodes.geometry.bjorling")).failed == 0
+
+
+# ----------------------------------------------------------------------------- property: the round trip
+
+from hypothesis import assume, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+coef = st.floats(-0.5, 0.5, allow_nan=False)
+
+
+@settings(max_examples=25, deadline=None)
+@given(coef, coef, coef, coef, st.tuples(coef, coef, coef), st.integers(3, 7))
+def test_bjorling_round_trip_on_random_lelievre_nets(p, q, r, t, shift, N):
+    s = np.linspace(-0.3, 0.3, N)
+    u = np.stack([s, p * s**2, s**2 - 0.25 + q * s**3], 1) + 0.1 * np.array(shift)
+    v = np.stack([r * s, s, s**2 + t * s**3], 1)
+    n = TranslationalNet(u, v)
+    f, P = lelievre(n), n.points
+    ad = diag(printed_axes(f, P))
+    df = np.diff(diag(f), axis=0)
+    conds = [np.linalg.cond(np.array([ad[i], ad[i + 1] - ad[i], df[i]])) for i in range(N - 2)]
+    assume(max(conds, default=1.0) < 1e6)
+    g = bjorling(diag(f), ad, first_normal=P[0, 0], last_axis=P[-1, -1] / (P[-1, -1] @ P[-1, -1]), allow_singular=True)
+    assert np.abs(g.points - f).max() < 1e-7 * (1 + np.abs(f).max())
+    assert star_planarity(g).max() < TOL

@@ -218,3 +218,24 @@ def test_tangent_planes_of_a_vertical_axis_net_are_its_conormal_planes():
 
 def test_doctests():
     assert doctest.testmod(importlib.import_module("nodes.geometry.isotropic")).failed == 0
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.floats(-0.4, 0.4), st.floats(-0.4, 0.4), st.integers(2, 6), st.integers(2, 6),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3), st.floats(0.05, 3.0),
+)
+def test_corner_heights_are_met_for_any_admissible_heights(a, b, M, N, h3, twist):
+    s, t = np.linspace(0, 1, M), np.linspace(0, 1, N)
+    tu, tv = np.stack([s, a * s**2], 1), np.stack([b * t**2, t], 1)
+    du, dv = tu[-1] - tu[0], tv[-1] - tv[0]
+    sign = np.sign(du[0] * dv[1] - du[1] * dv[0])
+    h = np.array([h3[0], h3[1], h3[2], h3[1] + h3[2] - h3[0] + sign * twist])  # twist of the top view's sign
+    net = vertical_axis_net(tu, tv, h)
+    assert np.abs(corner_z(net.points) - h).max() < 1e-9 * (1 + np.abs(h).max())
+    t1, t2 = isotropic_torsion(net)
+    assert np.ptp(t1) < 1e-8 * t1.max() and np.abs(t1[0, 0] + t2).max() < 1e-8 * t1.max()

@@ -116,10 +116,9 @@ def _net_from_diagonal_normals(points: np.ndarray, normals: np.ndarray, axes: np
 
 
 def _axes_input(axes, N: int):
-    a = np.asarray(axes, dtype=float) if not isinstance(axes, np.ndarray) else axes.astype(float)
-    if a.ndim != 2 or a.shape[-1] != 3 or a.shape[0] not in (N - 1, N):
+    a = as_polyline("bjorling: diagonal_axes", axes, min_points=1)
+    if a.shape[0] not in (N - 1, N):
         raise ShapeError(f"bjorling: diagonal_axes must have shape ({N - 1}, 3) or ({N}, 3) for {N} knots, got {a.shape}")
-    a = as_polyline("bjorling: diagonal_axes", a, min_points=1)
     z = np.sqrt(_dot(a, a)) == 0.0
     if z.any():
         raise DegenerateError(f"bjorling: diagonal axis a_ii is the zero vector at i = {int(np.argmax(z))}")

@@ -23,11 +23,13 @@ Facts used and checked numerically (tests):
   and -lambda on every second-family edge, and the relative curvature
   (area ratio of the slope image to the top view, :func:`relative_curvature`)
   is -lambda^2 on every patch: tau = lambda.
-* Theorem 12: consecutive second-family polylines f_.j and f_.j+1 are related
-  by the *right* Clifford translation with parameter tau (eq. 14 with
-  epsilon = +1, z' = c + tau (b x - a y) + z), consecutive first-family polylines
-  by left ones.  Eq. 14 as printed is the case tau = 1; for torsion tau the
-  Clifford translations are those of eq. 14 conjugated by z -> tau z.
+* Theorem 12: the polylines f_.j (j fixed, made of first-family edges,
+  torsion +tau) are carried into each other, f_.j -> f_.j+1, by *right*
+  Clifford translations with parameter tau (eq. 14 with epsilon = +1,
+  z' = c + tau (b x - a y) + z); the polylines f_i. (second-family edges,
+  torsion -tau) by left ones (epsilon = -1).  Eq. 14 as printed is the case
+  tau = 1; for torsion tau the Clifford translations are those of eq. 14
+  conjugated by z -> tau z.
 """
 from __future__ import annotations
 
@@ -421,6 +423,11 @@ def vertical_axis_net(top_u, top_v, corner_heights) -> AffineMinimalNet:
     rhs = h - lam * z
     Amat = np.column_stack([np.ones(4), xy])
     c, *_ = np.linalg.lstsq(Amat, rhs, rcond=None)
+    miss = float(np.abs(Amat @ c - rhs).max())
+    if miss > 1e-9 * scale:
+        raise DegenerateError(
+            f"{who}: the top views of the four corners are collinear; their heights cannot be met (off by {miss:.3g})"
+        )
     return _isotropic_fit(base, lam, *c)
 
 
@@ -445,9 +452,10 @@ def clifford_sweep(generator, translations, tau: float) -> AffineMinimalNet:
 
     The generating polygon is swept by Clifford translations whose top views
     are the given steps.  What is exactly true (module docstring): in such a
-    net the first-family polylines f_.j have isotropic torsion +tau > 0 and
-    are carried into each other by right translations (epsilon = +1), the
-    second-family polylines f_i. have -tau and are carried by left ones.  So:
+    net the polylines f_.j (first-family edges) have isotropic torsion
+    +tau > 0 and are carried into each other by right translations
+    (epsilon = +1), the polylines f_i. (second-family edges) have -tau and are
+    carried by left ones.  So:
 
     * tau > 0: ``generator`` becomes f[:, 0] (K x (L+1) net) and column j+1 is
       the right Clifford translation (parameter tau) of column j with top-view
