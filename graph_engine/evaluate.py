@@ -392,7 +392,8 @@ class Evaluator:
         self.last_cancelled = False
         self._snap_lock = threading.Lock()
         self._ctx_version = 0
-        self._run_lock = threading.RLock()
+        self._run_lock = threading.Lock()
+        self._runner: int | None = None  # thread id of the running evaluation
         self._snap: _Snapshot | None = None
         self._seq = 0
         # worker-side state (under _run_lock)
@@ -577,11 +578,17 @@ class Evaluator:
         return all(p.exists() for p in info[1])
 
     def _run(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> dict[str, NodeState]:
+        if self._runner == threading.get_ident():
+            raise RuntimeError("evaluate() was called from inside an evaluation (an event callback or a compute)")
         with self._run_lock:
-            if not self._absorb(snap) or (cancel is not None and cancel.is_set()):
-                self.last_cancelled = True
-                return dict(self._states)
-            return self._evaluate_locked(snap, targets, run_exports, cancel)
+            self._runner = threading.get_ident()
+            try:
+                if not self._absorb(snap) or (cancel is not None and cancel.is_set()):
+                    self.last_cancelled = True
+                    return dict(self._states)
+                return self._evaluate_locked(snap, targets, run_exports, cancel)
+            finally:
+                self._runner = None
 
     def _evaluate_locked(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> dict[str, NodeState]:
         plan = snap.plan
@@ -858,6 +865,8 @@ class Evaluator:
         changed since the last evaluation. Exports run only when
         ``run_exports`` is True. Supersedes a running :meth:`submit`.
         """
+        if self._runner == threading.get_ident():
+            raise RuntimeError("evaluate() was called from inside an evaluation (an event callback or a compute)")
         targets = self._check_targets(targets)
         snap = self._snapshot()
         own = self._new_request()
@@ -919,6 +928,8 @@ class Evaluator:
     def prepare(self) -> None:
         """Take a snapshot of the graph and plan it now (otherwise done by the next evaluation)."""
         snap = self._snapshot()
+        if self._runner == threading.get_ident():
+            raise RuntimeError("prepare() was called from inside an evaluation")
         with self._run_lock:
             self._absorb(snap)
 

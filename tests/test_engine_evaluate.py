@@ -525,3 +525,20 @@ def test_size_guard_reaches_nodes(reg):
     assert st.status == "error" and "grid would have 1,000 points, over the budget of 100" in st.messages[0]
     ev.max_points = 10_000
     assert ev.evaluate()["b"].status == "ok"
+
+
+def test_callbacks_may_read_states_but_not_reenter(g, caplog):
+    diamond(g)
+    ev = Evaluator(g)
+    seen = []
+
+    def on_state(node_id, state):
+        seen.append((node_id, ev.state(node_id).status))
+        if node_id == "a":
+            ev.evaluate()  # refused: logged by the event hub, the evaluation goes on
+
+    g.events.connect("node_state", on_state)
+    states = ev.evaluate()
+    assert all(s.status == "ok" for s in states.values())
+    assert ("a", "ok") in seen and len(seen) == 5
+    assert "called from inside an evaluation" in caplog.text
