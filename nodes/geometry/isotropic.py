@@ -81,6 +81,14 @@ def _points_of(f) -> np.ndarray:
 def i_distance(p, q) -> np.ndarray:
     """Isotropic distance (eq. 15): the Euclidean distance of the top views.
 
+    Parameters
+    ----------
+    p, q : (..., 3) arrays (broadcast)
+
+    Returns
+    -------
+    (...) array
+
     Examples
     --------
     >>> float(i_distance([0, 0, 5], [3, 4, -2]))
@@ -95,6 +103,15 @@ def i_angle(P, Q) -> np.ndarray:
     """Isotropic angle of the planes z = P0 x + P1 y + P2 and z = Q0 x + Q1 y + Q2 (sec. 4.2).
 
     sigma^2 = (P0 - Q0)^2 + (P1 - Q1)^2: the Euclidean distance of the slopes.
+
+    Parameters
+    ----------
+    P, Q : (..., 3) arrays (broadcast)
+        Plane coefficients (a, b, c) of z = a x + b y + c.
+
+    Returns
+    -------
+    (...) array
 
     Examples
     --------
@@ -113,6 +130,14 @@ def duality_plane(p) -> np.ndarray:
     (Checked: the polarity of x^2 + y^2 - 2zw maps (p1, p2, p3, 1) to the
     plane p1 x + p2 y - z - p3 = 0, and a point of the sphere to its tangent
     plane.)  i_angle(duality_plane(p), duality_plane(q)) = i_distance(p, q).
+
+    Parameters
+    ----------
+    p : (..., 3) array
+
+    Returns
+    -------
+    (..., 3) array of plane coefficients
 
     Examples
     --------

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .affine import affine_map_to_corners
-from .bjorling import _check_star_shaped, _dot
+from .bjorling import _check_star_shaped
 from .curves import subdivide_4pt
 from .errors import GeometryError, RegularityError, ShapeError, as_points
 from .lelievre import lelievre
