@@ -95,7 +95,7 @@ def thomsen() -> Graph:
 
 def enneper() -> Graph:
     nodes = [
-        ("normals", "net.enneper", {"u_min": -1.0, "u_max": 1.0, "v_min": -1.0, "v_max": 1.0,
+        ("normals", "net.enneper", {"u_min": -0.5, "u_max": 0.5, "v_min": -0.5, "v_max": 0.5,
                                      "u_count": 13, "v_count": 13}),
         ("surface", "transform.lelievre", {}),
         ("mesh", "surface.bilinear", {"samples": 6}),
@@ -106,7 +106,7 @@ def enneper() -> Graph:
     return build(
         "Discrete Enneper surface (fig. 5)",
         "The rotational paraboloid n(u, v) = (u, v, u^2 + v^2 - 1/4) of eq. 7, focus at the origin, sampled on a "
-        "13 x 13 grid, through the Lelievre transform (eq. 5): a smooth union of bilinear patches, a discrete "
+        "13 x 13 grid of [-1/2, 1/2]^2, through the Lelievre transform (eq. 5): a smooth union of bilinear patches, a discrete "
         "Enneper minimal surface (Thomsen's type 2).",
         nodes, links,
         inputs={"size": "normals.u_max", "count": "normals.u_count"},
@@ -147,7 +147,8 @@ def twist() -> Graph:
 
 def shifted_origin() -> Graph:
     nodes = [
-        ("normals", "net.enneper", {"u_count": 11, "v_count": 11}),
+        ("normals", "net.enneper", {"u_min": -0.5, "u_max": 0.5, "v_min": -0.5, "v_max": 0.5,
+                                     "u_count": 11, "v_count": 11}),
         ("shift", "net.shift", {"vector": [0.3, 0.0, 0.0]}),
         ("original", "transform.lelievre", {}),
         ("shifted", "transform.lelievre", {}),
@@ -231,7 +232,7 @@ def zigzag() -> Graph:
     nodes = [
         ("curve", "curve.parabola", {"origin": [0.0, 0.0, 0.0], "a": [0.3, 0.0, 0.0], "b": [0.0, 0.0, 0.09],
                                      "t_min": 0.0, "t_max": 6.0, "samples": 13}),
-        ("polygon", "curve.zigzag", {"vector": [0.0, -0.05, 0.0]}),
+        ("polygon", "curve.zigzag", {"vector": [0.0, -0.15, 0.0]}),
         ("balanced", "construct.zigzag", {}),
         ("other", "construct.zigzag", {"parameter": ZIGZAG_OTHER}),
         ("mesh", "surface.bilinear", {"samples": 6}),
@@ -256,8 +257,8 @@ ZIGZAG_OTHER = 0.0  # set in main() from the balanced member
 def refinement() -> Graph:
     nodes = [
         ("refined", "construct.refine", {
-            "corners": [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 1.0], [0.0, 2.0, 0.0]],
-            "normals": [[0.0, 0.0, 1.0], [-0.2, -0.2, 1.0], [-0.5, -0.5, 1.0]],
+            "corners": [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 2.0], [0.0, 2.0, 0.0]],
+            "normals": [[0.1, 0.0, 1.0], [-0.5, -0.4, 1.0], [-1.2, -0.9, 1.0]],
             "levels": 2, "fit": True}),
         ("coarse_array", "export.array", {"path": "refinement_coarse.npz"}),
         ("mesh", "surface.bilinear", {"samples": 4}),
@@ -307,7 +308,7 @@ def clifford_sweep() -> Graph:
     nodes = [
         ("generator", "curve.parabola", {"origin": [0.0, 0.0, 0.0], "a": [1.0, 0.0, 0.0], "b": [0.0, 0.1, 0.0],
                                          "t_min": 0.0, "t_max": 3.0, "samples": 7}),
-        ("sweep", "isotropic.clifford_sweep", {"tau": 0.5, "step": [0.1, 0.5, 0.0], "count": 8}),
+        ("sweep", "isotropic.clifford_sweep", {"tau": 0.25, "step": [0.1, 0.5, 0.0], "count": 8}),
         ("isotropic", "analyze.isotropic", {}),
         ("mesh", "surface.bilinear", {"samples": 6}),
     ]
@@ -315,9 +316,9 @@ def clifford_sweep() -> Graph:
     _finish("sweep", "clifford_sweep", nodes, links)
     return build(
         "Clifford translational net of constant relative curvature (sec. 4.3, Theorem 12)",
-        "A generating polygon of isotropic torsion tau = 0.5 swept by eight right Clifford translations (eq. 14): "
+        "A generating polygon of isotropic torsion tau = 0.25 swept by eight right Clifford translations (eq. 14): "
         "an affine minimal net with vertical axes whose polylines have isotropic torsion +tau and -tau (eq. 19) "
-        "and whose relative curvature is K = -tau^2 = -0.25 on every patch.",
+        "and whose relative curvature is K = -tau^2 = -0.0625 on every patch.",
         nodes, links,
         inputs={"tau": "sweep.tau"},
         outputs={"net": "sweep.net", "K": "sweep.K", "K_measured": "isotropic.K", "tau": "isotropic.tau",
