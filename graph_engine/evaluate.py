@@ -398,6 +398,7 @@ class Evaluator:
         self._seq = 0
         # worker-side state (under _run_lock)
         self._plan: _Plan | None = None
+        self._view: tuple = (None, [])
         self._absorbed = 0
         self._keys: list = []
         self._outs: list = []
@@ -549,6 +550,7 @@ class Evaluator:
         self._ccount = [0] * n
         self._plan = plan
         self._keys, self._outs, self._codes, self._last, self._roots = keys, outs, codes, last, roots
+        self._view = (plan, outs)  # read together by values() on other threads
         self._invalid = set(range(n))
         self._states = {e.id: e.stale for e in plan.entries}
         self._export_info = {k: v for k, v in self._export_info.items() if k in plan.index}
@@ -956,9 +958,9 @@ class Evaluator:
 
     def values(self, node_id: str) -> dict[str, Any]:
         """The outputs of ``node_id`` from its last successful evaluation (may be stale: see :meth:`state`)."""
-        plan = self._plan
+        plan, outs = self._view
         i = plan.index.get(node_id) if plan is not None else None
-        res = self._outs[i] if i is not None else None
+        res = outs[i] if i is not None else None
         if res is None:
             raise KeyError(f"node {node_id!r} has no values (not evaluated, or it failed)")
         return dict(res)
