@@ -206,3 +206,63 @@ def test_limit_drops_oldest(g):
     for _ in range(5):
         stack.undo()
     assert g.node("n").params["value"] == 1.0
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_IDS = ["n1", "n2", "a1", "a2", "a3"]
+_op = st.one_of(
+    st.tuples(st.just("add"), st.sampled_from(_IDS), st.floats(-5, 5, allow_nan=False)),
+    st.tuples(st.just("remove"), st.sampled_from(_IDS)),
+    st.tuples(st.just("link"), st.sampled_from(_IDS), st.sampled_from(_IDS), st.sampled_from(["a", "b", "k"]),
+              st.booleans()),
+    st.tuples(st.just("unlink"), st.sampled_from(_IDS), st.sampled_from(["a", "b", "k"])),
+    st.tuples(st.just("set"), st.sampled_from(_IDS), st.floats(-5, 5, allow_nan=False), st.booleans()),
+    st.tuples(st.just("move"), st.lists(st.sampled_from(_IDS), min_size=1, max_size=3, unique=True),
+              st.integers(-50, 50), st.booleans()),
+    st.tuples(st.just("bypass"), st.sampled_from(_IDS), st.booleans()),
+)
+
+
+def _command(op, g):
+    kind = op[0]
+    if kind == "add":
+        nid = op[1]
+        name = "value" if nid.startswith("n") else "k"
+        return AddNode("t.number" if nid.startswith("n") else "t.add", nid, params={name: op[2]})
+    if kind == "remove":
+        return RemoveNode(op[1])
+    if kind == "link":
+        return AddLink(f"{op[1]}.value", f"{op[2]}.{op[3]}", replace=op[4])
+    if kind == "unlink":
+        return RemoveLink(f"{op[1]}.{op[2]}")
+    if kind == "set":
+        name = "value" if op[1].startswith("n") else "k"
+        return SetParam(op[1], name, op[2], merge_key="drag" if op[3] else None)
+    if kind == "move":
+        return MoveNodes({k: (op[2], -op[2]) for k in op[1]}, merge_key="m" if op[3] else None)
+    return SetBypass(op[1], op[2])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(_op, min_size=1, max_size=25))
+def test_any_edit_sequence_undoes_and_redoes_exactly(ops):
+    r = Registry()
+    r.register(Number)
+    r.register(Add)
+    g = Graph(r)
+    stack = UndoStack(g)
+    start = picture(g)
+    for op in ops:
+        try:
+            stack.push(_command(op, g))
+        except (KeyError, ValueError):  # refused edits (unknown node, taken id, bad link) leave no trace
+            pass
+    end = picture(g)
+    while stack.can_undo:
+        stack.undo()
+    assert picture(g) == start
+    while stack.can_redo:
+        stack.redo()
+    assert picture(g) == end
