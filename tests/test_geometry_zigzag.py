@@ -9,7 +9,7 @@ from nodes.geometry.analysis import smoothness
 from nodes.geometry.errors import DegenerateError, GeometryError, RegularityError, ShapeError
 from nodes.geometry.lelievre import lelievre
 from nodes.geometry.types import AffineMinimalNet, TranslationalNet
-from nodes.geometry.zigzag import zigzag_net, zigzag_polygon
+from nodes.geometry.zigzag import zigzag_net, zigzag_parameter_window, zigzag_polygon
 
 TOL = 1e-9
 
@@ -178,6 +178,33 @@ def test_singular_members_are_refused_unless_allowed():
         zigzag_net(z, P[0, 0], P[-1, -1], 0.3 * ratio(f))
     g = zigzag_net(z, P[0, 0], P[-1, -1], 0.3 * ratio(f), allow_singular=True)
     assert smoothness(g)["star_planarity"] < TOL
+
+
+@pytest.mark.parametrize(
+    "curve, vector", [(parabola, [0.0, -0.05, 0.0]), (circle, [0.0, 0.0, 0.2])], ids=["parabola", "circle"]
+)
+def test_the_parameter_window_is_exact(curve, vector):
+    z = zigzag_polygon(curve, vector, 6)
+    win = zigzag_parameter_window(z)
+    assert len(win) >= 1
+    for lo, hi in win:
+        hi_ = hi if np.isfinite(hi) else 4 * lo
+        for r in np.linspace(lo, hi_, 7)[1:-1]:
+            certified(zigzag_net(z, parameter=r))
+        for r in (lo * (1 - 1e-3), hi * (1 + 1e-3)):
+            if 0 < r < np.inf and not any(a < r < b for a, b in win):
+                with pytest.raises(RegularityError, match="regular nets for parameter in"):
+                    zigzag_net(z, parameter=r)
+    # the balanced default lies in the window
+    f = zigzag_net(z).points
+    assert any(a < ratio(f) < b for a, b in win)
+
+
+def test_the_window_contains_the_true_parameter_of_a_known_net():
+    f, n = reference_net()
+    P = n.points
+    win = zigzag_parameter_window(staircase(f), P[0, 0], P[-1, -1])
+    assert any(a < ratio(f) < b for a, b in win)
 
 
 def test_doctests():

@@ -40,7 +40,7 @@ from .bjorling import _dot, _finish
 from .errors import DegenerateError, GeometryError, RegularityError, ShapeError, as_polyline, as_vector
 from .types import AffineMinimalNet, TranslationalNet
 
-__all__ = ["zigzag_polygon", "zigzag_net"]
+__all__ = ["zigzag_polygon", "zigzag_net", "zigzag_parameter_window"]
 
 
 def _vertex_name(k: int) -> str:
@@ -103,21 +103,21 @@ def zigzag_polygon(curve, vector, count: int | None = None) -> np.ndarray:
     return c + sign[:, None] * v
 
 
-def _end_direction(name: str, value, edge: np.ndarray, default_other: np.ndarray | None) -> np.ndarray:
+def _end_direction(who: str, name: str, value, edge: np.ndarray, default_other: np.ndarray | None) -> np.ndarray:
     """A unit normal direction orthogonal to ``edge`` (the only known edge at an end knot)."""
     ee = _dot(edge, edge)
     if value is None:
         if default_other is None:
-            raise ShapeError(f"zigzag_net: {name} is required for a polygon of 3 vertices (no default)")
+            raise ShapeError(f"{who}: {name} is required for a polygon of 3 vertices (no default)")
         d = np.cross(default_other, edge)
         ref = np.linalg.norm(default_other) * np.sqrt(ee)
     else:
-        d = as_vector(f"zigzag_net: {name}", value)
+        d = as_vector(f"{who}: {name}", value)
         ref = np.linalg.norm(d)
         d = d - _dot(d, edge) / ee * edge
     L = np.linalg.norm(d)
     if not L > 1e-12 * ref:
-        raise DegenerateError(f"zigzag_net: {name} is parallel to the polygon edge at that end (no normal direction)")
+        raise DegenerateError(f"{who}: {name} is parallel to the polygon edge at that end (no normal direction)")
     return d / L
 
 
@@ -148,7 +148,8 @@ def zigzag_net(
         ratio of the two diagonals of the first patch; f_10 moves along the line
         of intersection of the knot planes at f_00 and f_11.  Only a window of
         values gives a regular (star-shaped) net, the wider the shorter the
-        polygon.  Default: the balanced choice, where the co-normals at the
+        polygon (:func:`zigzag_parameter_window` computes it exactly; the
+        error for a singular net quotes it).  Default: the balanced choice, where the co-normals at the
         knots f_ii and at the knots f_{i,i+1} have the same mean log-length
         (the free scaling multiplies the former by t and the latter by 1/t);
         it lies inside that window for smooth zigzags.
@@ -180,11 +181,6 @@ def zigzag_net(
     >>> net.shape, bool(np.allclose(net.points[1, 2], z[3]))
     ((5, 5), True)
     """
-    p = as_polyline("zigzag_net: polygon", polygon, min_points=3)
-    K = p.shape[0]
-    if K % 2 == 0:
-        raise ShapeError(f"zigzag_net: polygon needs an odd number 2N-1 of vertices (f_00, f_01, ..., f_NN), got {K}")
-    N = (K + 1) // 2
     if parameter is not None:
         try:
             rho = float(parameter)
@@ -192,13 +188,38 @@ def zigzag_net(
             raise GeometryError(f"zigzag_net: parameter must be a positive number, got {parameter!r}") from None
         if not (np.isfinite(rho) and rho > 0):
             raise GeometryError(f"zigzag_net: parameter must be a positive finite number, got {parameter!r}")
+    p, d, lam, rho1 = _setup("zigzag_net", polygon, first_normal, last_normal)
+    if parameter is None:
+        la = np.log(np.abs(lam))
+        t = np.exp(0.5 * (la[1::2].mean() - la[0::2].mean()))
+    else:
+        t = np.sqrt(rho / rho1)
+    even, odd = _parts(lam, d)
+    n = TranslationalNet(t * even.u + odd.u / t, t * even.v + odd.v / t)
+    if not (np.isfinite(n.u).all() and np.isfinite(n.v).all()):
+        raise GeometryError("zigzag_net: the co-normals overflowed")
+    try:
+        return _finish(n, (0, 0), p[0], "zigzag_net", allow_singular)
+    except RegularityError as exc:
+        win = _windows(even, odd, rho1)
+        hint = ("; no value of the parameter gives a regular net with these end normals" if not win else
+                f"; this parameter is {t * t * rho1:.6g}, regular nets for parameter in " + _format_windows(win))
+        raise RegularityError(str(exc) + hint) from None
+
+
+def _setup(who: str, polygon, first_normal, last_normal):
+    """Checks, knot-plane directions d_k and the scales lambda_k at t = 1; rho1 = parameter at t = 1."""
+    p = as_polyline(f"{who}: polygon", polygon, min_points=3)
+    K = p.shape[0]
+    if K % 2 == 0:
+        raise ShapeError(f"{who}: polygon needs an odd number 2N-1 of vertices (f_00, f_01, ..., f_NN), got {K}")
     e = np.diff(p, axis=0)
     L = np.sqrt(_dot(e, e))
     scale = float(L.max())
     bad = L <= 1e-13 * scale
     if bad.any():
         k = int(np.argmax(bad))
-        raise DegenerateError(f"zigzag_net: polygon vertices {k} and {k + 1} ({_vertex_name(k)}, {_vertex_name(k + 1)}) coincide")
+        raise DegenerateError(f"{who}: polygon vertices {k} and {k + 1} ({_vertex_name(k)}, {_vertex_name(k + 1)}) coincide")
     # knot planes
     d = np.empty((K, 3))
     inner = np.cross(e[:-1], e[1:])
@@ -206,10 +227,10 @@ def zigzag_net(
     bad = ni <= 1e-12 * L[:-1] * L[1:]
     if bad.any():
         k = int(np.argmax(bad)) + 1
-        raise DegenerateError(f"zigzag_net: the two polygon edges at vertex {k} ({_vertex_name(k)}) are collinear (no knot plane)")
+        raise DegenerateError(f"{who}: the two polygon edges at vertex {k} ({_vertex_name(k)}) are collinear (no knot plane)")
     d[1:-1] = inner / ni[:, None]
-    d[0] = _end_direction("first_normal", first_normal, e[0], None if K < 5 else 2.0 * e[1] - e[3])
-    d[-1] = _end_direction("last_normal", last_normal, e[-1], None if K < 5 else -(2.0 * e[-2] - e[-4]))
+    d[0] = _end_direction(who, "first_normal", first_normal, e[0], None if K < 5 else 2.0 * e[1] - e[3])
+    d[-1] = _end_direction(who, "last_normal", last_normal, e[-1], None if K < 5 else -(2.0 * e[-2] - e[-4]))
     # torsion signs (parameter independent)
     if K >= 4:
         tau = _dot(np.cross(e[:-2], e[1:-1]), e[2:])  # k = 1..K-3
@@ -219,7 +240,7 @@ def zigzag_net(
         if small.any():
             k = int(ks[np.argmax(small)])
             raise DegenerateError(
-                f"zigzag_net: polygon edges {k - 1}, {k}, {k + 1} are coplanar (zero torsion at edge {k}, "
+                f"{who}: polygon edges {k - 1}, {k}, {k + 1} are coplanar (zero torsion at edge {k}, "
                 f"{_vertex_name(k)} -> {_vertex_name(k + 1)}): the knot planes there are parallel"
             )
         q = np.sign(tau) * want
@@ -227,14 +248,14 @@ def zigzag_net(
         if len(brk):
             k = int(ks[brk[0] + 1])
             raise RegularityError(
-                f"zigzag_net: the torsion signs of the polygon stop alternating at edge {k} "
+                f"{who}: the torsion signs of the polygon stop alternating at edge {k} "
                 f"({_vertex_name(k)} -> {_vertex_name(k + 1)}): det(e_k-1, e_k, e_k+1) = {tau[k - 1]:.3g} has the sign "
                 f"of det at edge {k - 1}; row and column polylines need torsions of opposite signs "
                 "(remark 10: e.g. a planar curve c must not have an inflection)"
             )
         if q[0] < 0:
             raise RegularityError(
-                "zigzag_net: the torsion signs det(e_k-1, e_k, e_k+1) of the polygon alternate in the opposite phase "
+                f"{who}: the torsion signs det(e_k-1, e_k, e_k+1) of the polygon alternate in the opposite phase "
                 f"(det = {tau[0]:.3g} at edge 1, must be negative): it is the mirror image of a zigzag of this labelling; "
                 "reverse the order of the polygon"
             )
@@ -245,34 +266,135 @@ def zigzag_net(
     if bad.any():
         k = int(np.argmax(bad))
         raise DegenerateError(
-            f"zigzag_net: the knot planes at {_vertex_name(k)} and {_vertex_name(k + 1)} are parallel (polygon edge {k})"
+            f"{who}: the knot planes at {_vertex_name(k)} and {_vertex_name(k + 1)} are parallel (polygon edge {k})"
         )
     sgn = np.where(np.arange(K - 1) % 2 == 0, -1.0, 1.0)  # e_k = n_{k+1} x n_k (k even), n_k x n_{k+1} (k odd)
     c = sgn * _dot(e, w) / (wn * wn)
     # the free parameter: f_10 - f_01 = lambda_0 lambda_2 d_0 x d_2, lambda_0 lambda_2 = lambda_0^2 c_1 / c_0
     w02 = np.linalg.norm(np.cross(d[0], d[2]))
     if w02 <= 1e-12:
-        raise DegenerateError("zigzag_net: the knot planes at f[0,0] and f[1,1] are parallel (no line for f[1,0])")
+        raise DegenerateError(f"{who}: the knot planes at f[0,0] and f[1,1] are parallel (no line for f[1,0])")
     diag0 = np.linalg.norm(p[2] - p[0])
     lam = np.empty(K)
     lam[0] = 1.0
     for k in range(K - 1):
         lam[k + 1] = c[k] / lam[k]
-    if parameter is None:
-        la = np.log(np.abs(lam))
-        t = np.exp(0.5 * (la[1::2].mean() - la[0::2].mean()))
-    else:
-        t = np.sqrt(rho * diag0 * abs(c[0]) / (abs(c[1]) * w02))
-    lam[0::2] *= t
-    lam[1::2] /= t
+    if not np.isfinite(lam).all():
+        raise GeometryError(f"{who}: the co-normal scales overflowed")
+    return p, d, lam, abs(c[1]) * w02 / (diag0 * abs(c[0]))
+
+
+def _parts(lam: np.ndarray, d: np.ndarray) -> tuple[TranslationalNet, TranslationalNet]:
+    """The co-normal net as t * even + odd / t: the parts from the knots f_ii and from the knots f_i,i+1."""
     nk = lam[:, None] * d
-    if not np.isfinite(nk).all():
-        raise GeometryError("zigzag_net: the co-normals overflowed")
-    diag, up = nk[0::2], nk[1::2]
-    u = np.empty((N, 3))
-    v = np.zeros((N, 3))
-    u[0] = diag[0]
-    v[1:] = np.cumsum(up - diag[:-1], axis=0)
-    u[1:] = diag[1:] - v[1:]
-    n = TranslationalNet(u, v)
-    return _finish(n, (0, 0), p[0], "zigzag_net", allow_singular)
+    K = nk.shape[0]
+    N = (K + 1) // 2
+
+    def complete(diag, up):
+        u = np.empty((N, 3))
+        v = np.zeros((N, 3))
+        u[0] = diag[0]
+        v[1:] = np.cumsum(up - diag[:-1], axis=0)
+        u[1:] = diag[1:] - v[1:]
+        return u, v
+
+    z = np.zeros_like(nk)
+    ue, ve = complete(nk[0::2], z[1::2])
+    uo, vo = complete(z[0::2], nk[1::2])
+    return _Pair(ue, ve), _Pair(uo, vo)
+
+
+class _Pair:
+    """Generating polylines without the checks of TranslationalNet (a part may vanish identically)."""
+
+    def __init__(self, u, v):
+        self.u, self.v = u, v
+
+    @property
+    def points(self):
+        return self.u[:, None, :] + self.v[None, :, :]
+
+
+def _face_polynomials(even: _Pair, odd: _Pair) -> np.ndarray:
+    """Coefficients (c3, c2, c1, c0) per face of t^3 det(n_ij, n_i+1,j, n_i,j+1) as a cubic in s = t^2."""
+    E, O = even.points, odd.points
+
+    def det(a, b, c):
+        return np.einsum("...k,...k->...", a, np.cross(b, c))
+
+    Ea, Eb, Ec = E[:-1, :-1], E[1:, :-1], E[:-1, 1:]
+    Oa, Ob, Oc = O[:-1, :-1], O[1:, :-1], O[:-1, 1:]
+    return np.stack(
+        [
+            det(Ea, Eb, Ec),
+            det(Oa, Eb, Ec) + det(Ea, Ob, Ec) + det(Ea, Eb, Oc),
+            det(Ea, Ob, Oc) + det(Oa, Eb, Oc) + det(Oa, Ob, Ec),
+            det(Oa, Ob, Oc),
+        ],
+        axis=-1,
+    ).reshape(-1, 4)
+
+
+def _windows(even: _Pair, odd: _Pair, rho1: float) -> list[tuple[float, float]]:
+    """Open intervals of the parameter where every face determinant has one sign (no singular edges)."""
+    C = _face_polynomials(even, odd)
+    scale = np.abs(C).max(axis=1, keepdims=True)
+    scale[scale == 0] = 1.0
+    C = C / scale
+    roots = []
+    for row in C:
+        nz = np.flatnonzero(np.abs(row) > 1e-14)
+        if len(nz) == 0:
+            continue
+        r = np.roots(row[nz[0]:])
+        r = r[np.abs(r.imag) <= 1e-9 * np.maximum(1.0, np.abs(r.real))].real
+        roots.extend(r[r > 0].tolist())
+    b = np.unique(np.array(roots)) if roots else np.array([])
+    edges = np.concatenate([[0.0], b, [np.inf]])
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        if lo == 0.0:
+            s = 1.0 if not np.isfinite(hi) else 0.5 * hi
+        else:
+            s = 2.0 * lo if not np.isfinite(hi) else np.sqrt(lo * hi)
+        vals = ((C[:, 0] * s + C[:, 1]) * s + C[:, 2]) * s + C[:, 3]
+        sg = np.sign(vals)
+        if (sg != 0).all() and (sg == sg[0]).all():
+            out.append((float(lo * rho1), float(hi * rho1)))
+    return out
+
+
+def _format_windows(win) -> str:
+    return ", ".join(f"({lo:.6g}, {hi:.6g})" for lo, hi in win)
+
+
+def zigzag_parameter_window(polygon, first_normal=None, last_normal=None) -> list[tuple[float, float]]:
+    """The values of Theorem 9's parameter that give a net without singular edges.
+
+    With the polygon and the end normals fixed, the co-normal net is
+    n(t) = t E + O / t (E from the knots f_ii, O from the knots f_{i,i+1}) and the
+    parameter is rho = t^2 rho_1.  Each face determinant
+    det(n_ij, n_{i+1,j}, n_{i,j+1}) times t^3 is a cubic polynomial in t^2, so
+    the set of parameters where all faces have one sign (the co-normal net is
+    star-shaped w.r.t. the origin, fig. 3) is a union of open intervals
+    between roots of these cubics; it is computed exactly here.
+
+    Parameters
+    ----------
+    polygon, first_normal, last_normal :
+        As for :func:`zigzag_net`.
+
+    Returns
+    -------
+    list of (lo, hi)
+        Open intervals (hi may be inf); empty if no parameter gives a regular net.
+
+    Examples
+    --------
+    >>> z = zigzag_polygon(lambda t: [0.3 * t, 0.0, (0.3 * t) ** 2], [0, -0.05, 0], 5)
+    >>> [(round(lo, 3), round(hi, 3)) for lo, hi in zigzag_parameter_window(z)]
+    [(0.491, 0.982)]
+    """
+    p, d, lam, rho1 = _setup("zigzag_parameter_window", polygon, first_normal, last_normal)
+    even, odd = _parts(lam, d)
+    return _windows(even, odd, rho1)
