@@ -61,8 +61,8 @@ def _jacobian(x: np.ndarray, d: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.transpose(diff, (0, 2, 1)) / (2.0 * h[:, None, :])
 
 
-def _levenberg_marquardt(x: np.ndarray, d: np.ndarray, target: np.ndarray, iters: int = 80) -> np.ndarray:
-    """Batched damped Gauss-Newton; returns the final iterates."""
+def _levenberg_marquardt(x: np.ndarray, d: np.ndarray, target: np.ndarray, iters: int = 80):
+    """Batched damped Gauss-Newton; returns the final iterates and their squared residuals."""
     mu = np.full(x.shape[0], 1e-3)
     r = _residual(x, d, target)
     cost = np.einsum("sk,sk->s", r, r)
