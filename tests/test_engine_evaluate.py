@@ -542,3 +542,52 @@ def test_callbacks_may_read_states_but_not_reenter(g, caplog):
     assert all(s.status == "ok" for s in states.values())
     assert ("a", "ok") in seen and len(seen) == 5
     assert "called from inside an evaluation" in caplog.text
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_NODES = ["n0", "n1", "a0", "a1", "a2", "a3"]
+_edit = st.one_of(
+    st.tuples(st.just("set"), st.sampled_from(_NODES), st.integers(-3, 3)),
+    st.tuples(st.just("link"), st.sampled_from(_NODES), st.sampled_from(_NODES[2:]), st.sampled_from(["a", "b", "k"])),
+    st.tuples(st.just("unlink"), st.sampled_from(_NODES[2:]), st.sampled_from(["a", "b", "k"])),
+    st.tuples(st.just("bypass"), st.sampled_from(_NODES[2:]), st.booleans()),
+    st.tuples(st.just("targets"), st.lists(st.sampled_from(_NODES), max_size=2)),
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(_edit, min_size=1, max_size=20))
+def test_incremental_results_equal_a_fresh_evaluation(edits):
+    r = Registry()
+    r.register(Number)
+    r.register(Add)
+    g = Graph(r)
+    g.add_node("t.number", "n0", params={"value": 1.0})
+    g.add_node("t.number", "n1", params={"value": 2.0})
+    for i in range(4):
+        g.add_node("t.add", f"a{i}", params={"k": float(i)})
+    g.link("n0.value", "a0.a")
+    ev = Evaluator(g)
+    for e in edits:
+        try:
+            if e[0] == "set":
+                g.set_param(e[1], "value" if e[1].startswith("n") else "k", float(e[2]))
+            elif e[0] == "link":
+                g.link(f"{e[1]}.value", f"{e[2]}.{e[3]}", replace=True)
+            elif e[0] == "unlink":
+                g.unlink(f"{e[1]}.{e[2]}")
+            elif e[0] == "bypass":
+                g.set_bypass(e[1], e[2])
+        except ValueError:  # a cycle: refused
+            pass
+        targets = e[1] if e[0] == "targets" and e[1] else None
+        got = ev.evaluate(targets)
+        fresh = Evaluator(g)
+        want = fresh.evaluate(targets)
+        needed = set(g.evaluation_order(targets))
+        for nid in needed:
+            assert (got[nid].status, got[nid].messages) == (want[nid].status, want[nid].messages), nid
+            if want[nid].ok:
+                assert ev.values(nid) == fresh.values(nid), nid
