@@ -36,12 +36,22 @@ _SCALARS = (int, float, bool, complex, type(None))
 def sizeof(value: Any, _depth: int = 0) -> int:
     """Rough number of bytes held by ``value`` (``nbytes`` when it has one).
 
+    Never raises: an object that cannot be measured counts 1 KiB.
+
     >>> import numpy as np
     >>> sizeof(np.zeros(1000)) >= 8000
     True
     >>> sizeof(1.0) < 100
     True
     """
+    try:
+        return _sizeof(value, _depth)
+    except Exception:
+        return 1024
+
+
+def _sizeof(value: Any, _depth: int) -> int:
+    sizeof = _sizeof
     t = type(value)
     if t in _SCALARS:
         return 32

@@ -22,8 +22,14 @@ change log names. A node is *valid* when its result reflects the current
 snapshot; a change invalidates the node and its downstream cone (stopping at
 nodes already invalid), and an evaluation visits only invalid nodes among the
 targets' ancestors — re-evaluating after changing the last node of a chain is
-O(1) work. Nodes whose key did not change (a param set back) reuse their last
-result without a cache look-up.
+O(1) Python work (plus two C-level copies, of the param-entry list and of the
+returned states dict, about 10 ns per node). Nodes whose key did not change (a
+param set back) reuse their last result without a cache look-up.
+
+Values flow by reference: a compute must not modify its inputs in place (the
+same object is the cached result of the node upstream). The evaluator keeps
+the latest outputs of every node (``value``/``values``) besides the cache, so
+the memory budget bounds the *history*, not the current results.
 
 States
 ------
