@@ -105,5 +105,14 @@ def singular_faces(n: TranslationalNet, *, rtol: float = 1e-12) -> np.ndarray:
 
 
 def shift_origin(n: TranslationalNet, vector) -> TranslationalNet:
-    """n' = n + v (sec. 3, fig. 8); its Lelievre net is f' = f + v x n (up to a constant)."""
+    """n' = n + v: moving the origin of the co-normals by -v (sec. 3, fig. 8).
+
+    The paper states that the Lelievre net of n' is f' = f + v x n.  With the
+    Lelievre equations (5) as printed that is a misprint: the factor order is
+    reversed along j, and what holds is
+
+        f'_ij = f_ij + v x (u_i - v_j) + const,
+
+    a flat net in the plane normal to v added to f (checked in the tests).
+    """
     return _check(n).shifted(as_vector("vector", vector))
