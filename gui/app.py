@@ -3,6 +3,8 @@
 With ``--screenshot`` the studio opens GRAPH, waits for its evaluation to
 finish, writes a picture of the whole main window and exits (this is how the
 README's pictures are made; it works headless with ``QT_QPA_PLATFORM=offscreen``).
+If the file's layout makes node boxes overlap, the nodes are arranged first
+(View ▸ Arrange Nodes) so the picture is readable; the file is not written.
 Without a display and without ``QT_QPA_PLATFORM`` it says so in one line and
 exits with status 2.
 """
@@ -113,7 +115,15 @@ def _screenshot(app, window, out: Path, timeout: float) -> int:
     for _ in range(5):
         app.processEvents()
         time.sleep(0.02)
+    if window.scene.overlapping():
+        # a layout written for smaller boxes: arrange it so the picture is readable (the file is not changed)
+        window.scene.arrange()
+    window._size_docks()
+    app.processEvents()
     window.editor.frame_all()
+    sources = [n for n in window.graph.node_ids() if not window.graph.links_into(n) and window.graph.params_of(n)]
+    if sources:  # show a node's parameters in the inspector
+        window.scene.select_nodes(sources[:1])
     if window.viewport is not None:
         window.viewport.reset_camera()
     window.wait_for_evaluation(max(1.0, deadline - time.monotonic()))

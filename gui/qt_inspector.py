@@ -143,12 +143,14 @@ class QtInspector(QScrollArea):
                        f"{node_id} · {cls.type_id} v{cls.version}</span>")
         title.setObjectName("InspectorTitle")
         title.setTextFormat(Qt.RichText)
+        title.setWordWrap(True)
         col.addWidget(title)
         doc = cls.doc()
         if doc:
             d = QLabel(html.escape(plain_doc(doc)))
             d.setWordWrap(True)
             d.setObjectName("ParamDoc")
+            d.setMinimumWidth(10)
             col.addWidget(d)
         self._state_label = QLabel()
         self._state_label.setWordWrap(True)
@@ -165,11 +167,14 @@ class QtInspector(QScrollArea):
             for p in sig.params:
                 name = QLabel(f"<b>{html.escape(p.name)}</b>" + (f" <span style='color:{theme.TEXT_DIM}'>[{html.escape(p.unit)}]</span>" if p.unit else ""))
                 name.setTextFormat(Qt.RichText)
+                name.setWordWrap(True)
+                name.setMaximumWidth(110)
                 grid.addWidget(name, row, 0, Qt.AlignLeft | Qt.AlignVCenter)
                 lk = g.link_to(f"{node_id}.{p.name}")
                 editor = make_param_widget(p, inst.params.get(p.name, p.default), compact=False)
                 editor.edited.connect(lambda value, key, n=p.name: self._edit(n, value, key))
                 editor.setEnabled(lk is None)
+                editor.setMinimumWidth(60)
                 self.editors[p.name] = editor
                 grid.addWidget(editor, row, 1)
                 reset = QToolButton()
@@ -200,6 +205,7 @@ class QtInspector(QScrollArea):
         if sig.inputs:
             col.addWidget(_section("Inputs"))
             form = QFormLayout()
+            form.setRowWrapPolicy(QFormLayout.WrapLongRows)
             for i in sig.inputs:
                 lk = g.link_to(f"{node_id}.{i.name}")
                 where = f"← {lk.src}" if lk else ("optional" if i.optional else "<span style='color:#ff9800'>not connected</span>")
@@ -213,6 +219,7 @@ class QtInspector(QScrollArea):
         if sig.outputs:
             col.addWidget(_section("Outputs"))
             form = QFormLayout()
+            form.setRowWrapPolicy(QFormLayout.WrapLongRows)
             for o in sig.outputs:
                 lab = QLabel()
                 lab.setTextFormat(Qt.RichText)

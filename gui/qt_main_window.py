@@ -200,6 +200,8 @@ class QtMainWindow(QMainWindow):
         self._build_actions()
         self._build_menus()
         self._wire_evaluation()
+        self.messages.node_activated.connect(self.select_node)
+        self.palette_widget.activated.connect(self.editor.add_node_at_center)
 
         self.autosaver = Autosaver(self._autosave_snapshot, recovery_directory, autosave_interval_ms, self)
         self._eval_timer = QTimer(self)
@@ -218,6 +220,7 @@ class QtMainWindow(QMainWindow):
 
         self._attach_graph(self.graph)
         self.resize(1600, 1000)
+        self._docks_sized = False
         self._update_title()
 
     # -- layout ---------------------------------------------------------------------------------------
@@ -242,13 +245,18 @@ class QtMainWindow(QMainWindow):
             if self.viewport_dock is not None:
                 self.splitDockWidget(self.viewport_dock, self.plots_dock, Qt.Vertical)
         self.messages_dock = self._dock("Messages", self.messages, Qt.BottomDockWidgetArea, "messages")
-        self.resizeDocks([self.palette_dock, self.inspector_dock], [330, 560], Qt.Vertical)
-        self.resizeDocks([self.palette_dock], [280], Qt.Horizontal)
+        self._size_docks()
+
+    def _size_docks(self) -> None:
+        """Sensible proportions: editor widest, viewport beside it, narrow side docks."""
+        w, h = max(self.width(), 1000), max(self.height(), 700)
+        self.resizeDocks([self.palette_dock], [int(w * 0.18)], Qt.Horizontal)
+        self.resizeDocks([self.palette_dock, self.inspector_dock], [int(h * 0.36), int(h * 0.64)], Qt.Vertical)
         if self.viewport_dock is not None:
-            self.resizeDocks([self.viewport_dock], [720], Qt.Horizontal)
+            self.resizeDocks([self.viewport_dock], [int(w * 0.36)], Qt.Horizontal)
             if self.plots_dock is not None:
-                self.resizeDocks([self.viewport_dock, self.plots_dock], [640, 260], Qt.Vertical)
-        self.resizeDocks([self.messages_dock], [130], Qt.Vertical)
+                self.resizeDocks([self.viewport_dock, self.plots_dock], [int(h * 0.66), int(h * 0.34)], Qt.Vertical)
+        self.resizeDocks([self.messages_dock], [int(h * 0.12)], Qt.Vertical)
 
     def _build_status_bar(self) -> None:
         bar = self.statusBar()
@@ -334,6 +342,7 @@ class QtMainWindow(QMainWindow):
         e.addAction(self.editor.search_action)
         v = mb.addMenu("&View")
         v.addAction(self.editor.frame_action)
+        v.addAction(self.editor.arrange_action)
         if self.viewport is not None:
             cams = v.addMenu("&Camera")
             for preset in ("iso", "top", "front"):
@@ -792,6 +801,12 @@ class QtMainWindow(QMainWindow):
         self._on_shutdown()
         self.scene.close()
         super().closeEvent(event)
+
+    def showEvent(self, event):  # noqa: N802
+        super().showEvent(event)
+        if not self._docks_sized:
+            self._docks_sized = True
+            self._size_docks()
 
     def sizeHint(self) -> QSize:  # noqa: N802
         return QSize(1600, 1000)

@@ -323,6 +323,53 @@ class QtNodeScene(QGraphicsScene):
                 moves[n] = (p.x(), p.y())
         return self.move_nodes(moves)
 
+    def overlapping(self) -> bool:
+        """Whether any two node boxes overlap (e.g. a file laid out by a script)."""
+        rects = [it.sceneBoundingRect().adjusted(4, 4, -4, -4) for it in self.node_items.values()]
+        return any(a.intersects(b) for i, a in enumerate(rects) for b in rects[i + 1:])
+
+    def arranged_positions(self, *, gap_x: float = 70.0, gap_y: float = 26.0) -> dict:
+        """Positions that lay the nodes out in columns by dependency depth, without overlaps.
+
+        A node's column is the length of the longest chain of links feeding it;
+        within a column nodes keep the order of their sources (then of their
+        current height); columns are as wide as their widest node.
+        """
+        g = self.graph
+        order = g.evaluation_order()
+        preds: dict[str, list[str]] = {n: [] for n in order}
+        for lk in g.links():
+            preds[lk.dst_node].append(lk.src_node)
+        depth: dict[str, int] = {}
+        for n in order:
+            depth[n] = 1 + max((depth[p] for p in preds[n]), default=-1)
+        columns: dict[int, list[str]] = {}
+        for n in order:
+            columns.setdefault(depth[n], []).append(n)
+        rank: dict[str, float] = {}
+        positions = {}
+        x = min((it.pos().x() for it in self.node_items.values()), default=0.0)
+        top = min((it.pos().y() for it in self.node_items.values()), default=0.0)
+        for d in sorted(columns):
+            col = columns[d]
+
+            def key(n):
+                ps = [rank[p] for p in preds[n] if p in rank]
+                return (sum(ps) / len(ps) if ps else float("inf"), self.node_items[n].pos().y(), n)
+
+            col.sort(key=key)
+            y = top
+            for i, n in enumerate(col):
+                rank[n] = i
+                positions[n] = (x, y)
+                y += self.node_items[n].height + gap_y
+            x += max(self.node_items[n].width for n in col) + gap_x
+        return positions
+
+    def arrange(self) -> bool:
+        """Lay every node out without overlaps (one undo step)."""
+        return self.move_nodes(self.arranged_positions())
+
     def node_item_moved(self, item: QtNodeItem) -> None:
         for w in self.wires.values():
             if w.src_port.node_item is item or w.dst_port.node_item is item:
@@ -625,6 +672,7 @@ class QtNodeEditor(QGraphicsView):
         self.frame_action = act("&Frame All", QKeySequence("F"), self.frame_all)
         self.select_all_action = act("Select &All", QKeySequence(QKeySequence.SelectAll), self.select_all)
         self.search_action = act("&Add Node…", QKeySequence(Qt.Key_Tab), lambda: self.open_search())
+        self.arrange_action = act("A&rrange Nodes", QKeySequence("Ctrl+L"), self.arrange)
 
     @property
     def node_scene(self) -> QtNodeScene:
@@ -663,6 +711,10 @@ class QtNodeEditor(QGraphicsView):
     def select_all(self) -> None:
         for it in self.node_scene.node_items.values():
             it.setSelected(True)
+
+    def arrange(self) -> None:
+        if self.node_scene.arrange():
+            self.frame_all()
 
     def frame_all(self) -> None:
         """Fit every node in the view (zoom capped at 1:1)."""

@@ -16,16 +16,16 @@ from PySide6.QtGui import QBrush, QColor, QFont, QFontMetricsF, QPainter, QPaint
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget
 
 from . import theme
-from .qt_param_widgets import make_param_widget, plain_doc, slider_range
+from .qt_param_widgets import fit_height, make_param_widget, plain_doc, slider_range
 
 __all__ = ["QtNodeItem", "QtPortItem", "state_tooltip"]
 
-TITLE_H = 28.0
-ROW_H = 26.0
-FOOTER_H = 18.0
+TITLE_H = 24.0
+ROW_H = 20.0
+FOOTER_H = 15.0
 PORT_R = 5.5
 RADIUS = 7.0
-LABEL_W = 78.0
+LABEL_W = 70.0
 
 
 def _font(size: float = 9.0, bold: bool = False) -> QFont:
@@ -156,49 +156,56 @@ class QtNodeItem(QGraphicsObject):
 
     # -- construction ---------------------------------------------------------
     def _build(self, inst) -> None:
+        """Rows: inputs on the left beside outputs on the right (Grasshopper), then one row per param."""
         cls = self.cls
         sig = self.sig
-        fm = QFontMetricsF(_font(10.0, True))
-        has_editor = bool(sig.params)
-        title_w = fm.horizontalAdvance(cls.title) + 70
-        label_fm = QFontMetricsF(_font(9.0))
-        longest = max(
-            [label_fm.horizontalAdvance(n) for n in [i.name for i in sig.inputs] + [o.name for o in sig.outputs]] or [0]
-        )
-        self.width = max(190.0 if not has_editor else 272.0, title_w, longest * 2 + 40)
-        y = TITLE_H + 4
-        self._rows: list[tuple[str, str, float]] = []  # (kind, name, y centre)
-        for out in sig.outputs:
-            port = QtPortItem(self, out.name, out.type, kind="output", doc=out.doc)
-            port.setPos(self.width, y + ROW_H / 2)
-            self.outputs[out.name] = port
-            self._rows.append(("output", out.name, y + ROW_H / 2))
-            y += ROW_H
-        for inp in sig.inputs:
-            port = QtPortItem(self, inp.name, inp.type, kind="input", doc=inp.doc)
-            port.setPos(0, y + ROW_H / 2)
-            self.ports[inp.name] = port
-            self._rows.append(("input", inp.name, y + ROW_H / 2))
+        title_w = QFontMetricsF(_font(9.5, True)).horizontalAdvance(cls.title) + 64
+        label_fm = QFontMetricsF(_font(8.5))
+        ins = [i.name for i in sig.inputs]
+        outs = [o.name for o in sig.outputs]
+        pair_w = max([label_fm.horizontalAdvance(a) + label_fm.horizontalAdvance(b)
+                      for a, b in zip(ins + [""] * len(outs), outs + [""] * len(ins))] or [0]) + 44
+        self.width = float(min(max(176.0 if not sig.params else 230.0, title_w, pair_w), 320.0))
+        y = TITLE_H + 3
+        self._rows: list[tuple[str, str, float, bool]] = []  # (kind, name, y centre, shares its row)
+        for k in range(max(len(ins), len(outs))):
+            yc = y + ROW_H / 2
+            both = k < len(ins) and k < len(outs)
+            if k < len(outs):
+                out = sig.outputs[k]
+                port = QtPortItem(self, out.name, out.type, kind="output", doc=out.doc)
+                port.setPos(self.width, yc)
+                self.outputs[out.name] = port
+                self._rows.append(("output", out.name, yc, both))
+            if k < len(ins):
+                inp = sig.inputs[k]
+                port = QtPortItem(self, inp.name, inp.type, kind="input", doc=inp.doc)
+                port.setPos(0, yc)
+                self.ports[inp.name] = port
+                self._rows.append(("input", inp.name, yc, both))
             y += ROW_H
         for p in sig.params:
+            yc = y + ROW_H / 2
             port = QtPortItem(self, p.name, p.port_type, kind="param", doc=p.doc)
-            port.setPos(0, y + ROW_H / 2)
+            port.setPos(0, yc)
             self.ports[p.name] = port
             editor = make_param_widget(p, inst.params.get(p.name, p.default), compact=True)
             editor.setAttribute(Qt.WA_TranslucentBackground)
-            editor.setFont(_font(8.5))
+            editor.setFont(_font(8.0))
+            fit_height(editor, int(ROW_H - 3))
             editor.edited.connect(lambda value, key, name=p.name: self.ctrl.edit_param(self.node_id, name, value, key))
             proxy = QGraphicsProxyWidget(self)
             proxy.setWidget(editor)
             proxy.setZValue(3)
-            w = self.width - LABEL_W - 14
-            proxy.resize(w, ROW_H - 6)
-            proxy.setPos(LABEL_W + 4, y + 3)
+            proxy.setMinimumSize(0, 0)
+            proxy.resize(self.width - LABEL_W - 10, ROW_H - 3)
+            proxy.setPos(LABEL_W, y + 1.5)
+            proxy.setMaximumSize(self.width - LABEL_W - 10, ROW_H - 3)
             self.editors[p.name] = editor
             self._proxies[p.name] = proxy
-            self._rows.append(("param", p.name, y + ROW_H / 2))
+            self._rows.append(("param", p.name, yc, False))
             y += ROW_H
-        self.height = y + 4 + FOOTER_H
+        self.height = y + 2 + FOOTER_H
         self.prepareGeometryChange()
         self._update_slider_range(inst.params)
 
@@ -261,10 +268,10 @@ class QtNodeItem(QGraphicsObject):
         return QRectF(-3, -3, self.width + 6, self.height + 6)
 
     def eye_rect(self) -> QRectF:
-        return QRectF(self.width - 48, 6, 18, 16)
+        return QRectF(self.width - 44, 4, 17, 16)
 
     def bypass_rect(self) -> QRectF:
-        return QRectF(self.width - 25, 6, 16, 16)
+        return QRectF(self.width - 22, 4, 15, 16)
 
     def port_at(self, scene_pos: QPointF):
         for port in list(self.ports.values()) + list(self.outputs.values()):
@@ -301,41 +308,43 @@ class QtNodeItem(QGraphicsObject):
             painter.drawRoundedRect(body, RADIUS, RADIUS)
         # title text
         painter.setPen(QColor("#ffffff"))
-        painter.setFont(_font(10.0, True))
-        painter.drawText(QRectF(10, 0, self.width - 66, TITLE_H), Qt.AlignVCenter | Qt.AlignLeft,
-                         QFontMetricsF(_font(10.0, True)).elidedText(self.cls.title, Qt.ElideRight, self.width - 66))
+        painter.setFont(_font(9.5, True))
+        painter.drawText(QRectF(9, 0, self.width - 62, TITLE_H), Qt.AlignVCenter | Qt.AlignLeft,
+                         QFontMetricsF(_font(9.5, True)).elidedText(self.cls.title, Qt.ElideRight, self.width - 62))
         self._paint_eye(painter)
         self._paint_bypass(painter)
         # rows
-        painter.setFont(_font(9.0))
-        for kind, name, yc in self._rows:
-            rect = QRectF(12, yc - ROW_H / 2, self.width - 24, ROW_H)
+        painter.setFont(_font(8.5))
+        fm = QFontMetricsF(painter.font())
+        half = self.width / 2 - 14
+        for kind, name, yc, shared in self._rows:
+            rect = QRectF(11, yc - ROW_H / 2, self.width - 22, ROW_H)
+            room = half if shared else rect.width()
             if kind == "output":
                 painter.setPen(QColor(theme.TEXT))
-                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, name)
+                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, fm.elidedText(name, Qt.ElideRight, room))
             elif kind == "input":
                 src = self._linked_from.get(name)
                 painter.setPen(QColor(theme.TEXT))
-                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignLeft, name)
-                if src is None and not self._input_optional(name):
-                    painter.setPen(QColor(theme.TEXT_DIM))
+                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignLeft, fm.elidedText(name, Qt.ElideRight, room))
+                if src is None and not self._input_optional(name) and not shared:
+                    painter.setPen(QColor(theme.STATE_COLORS["warning"]).darker(115))
                     painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, "required")
             else:
                 src = self._linked_from.get(name)
                 painter.setPen(QColor(theme.TEXT))
-                fm = QFontMetricsF(painter.font())
-                painter.drawText(QRectF(12, rect.y(), LABEL_W - 10, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
-                                 fm.elidedText(name, Qt.ElideRight, LABEL_W - 10))
+                painter.drawText(QRectF(11, rect.y(), LABEL_W - 13, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
+                                 fm.elidedText(name, Qt.ElideRight, LABEL_W - 13))
                 if src is not None:
                     painter.setPen(QColor(theme.TEXT_DIM))
-                    painter.drawText(QRectF(LABEL_W + 4, rect.y(), self.width - LABEL_W - 16, ROW_H),
-                                     Qt.AlignVCenter | Qt.AlignLeft, fm.elidedText(f"← {src}", Qt.ElideLeft,
-                                                                                     self.width - LABEL_W - 16))
+                    w = self.width - LABEL_W - 10
+                    painter.drawText(QRectF(LABEL_W, rect.y(), w, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
+                                     fm.elidedText(f"← {src}", Qt.ElideLeft, w))
         # footer: state and time
-        painter.setFont(_font(8.0))
+        painter.setFont(_font(7.5))
         state_color = QColor(theme.STATE_COLORS.get(status, theme.TEXT_DIM))
         painter.setPen(state_color if status != "ok" else QColor(theme.TEXT_DIM))
-        painter.drawText(QRectF(10, self.height - FOOTER_H - 1, self.width - 20, FOOTER_H),
+        painter.drawText(QRectF(9, self.height - FOOTER_H - 1, self.width - 18, FOOTER_H),
                          Qt.AlignVCenter | Qt.AlignLeft, self._footer_text(status))
         # border: state colour; selection outside it
         width = 2.0 if status in ("error", "warning", "blocked") else 1.3
@@ -357,7 +366,7 @@ class QtNodeItem(QGraphicsObject):
         first = st.messages[0] if st.messages else status
         n = len(st.messages)
         more = f"  (+{n - 1})" if n > 1 else ""
-        fm = QFontMetricsF(_font(8.0))
+        fm = QFontMetricsF(_font(7.5))
         return fm.elidedText(f"{status}: {first}", Qt.ElideRight, self.width - 40 - 8 * len(more)) + more
 
     def _input_optional(self, name: str) -> bool:

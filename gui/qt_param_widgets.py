@@ -33,7 +33,7 @@ from PySide6.QtWidgets import (
 )
 
 __all__ = ["QtParamWidget", "make_param_widget", "decimals_for", "parse_points", "format_value", "slider_range",
-           "plain_doc"]
+           "plain_doc", "fit_height"]
 
 _INT_LIMIT = 2**31 - 1
 _SLIDER_STEPS = 1000
@@ -312,9 +312,9 @@ class _NumberWidget(QtParamWidget):
                 self.slider.setRange(0, _SLIDER_STEPS)
             self.slider.setValue(self._to_slider(self._value))
             self.slider.blockSignals(False)
-            self.spin.setFixedWidth(64 if self._compact else 96)
+            self.spin.setFixedWidth(64 if self._compact else 84)
         else:
-            self.spin.setMinimumWidth(0)
+            self.spin.setMinimumWidth(28)
             self.spin.setMaximumWidth(16777215)
 
     # slider position <-> value
@@ -550,6 +550,16 @@ def make_param_widget(param, value=None, parent=None, *, compact: bool = True) -
     if value is not None:
         w.set_value(value)
     return w
+
+
+def fit_height(editor: QWidget, height: int) -> None:
+    """Make a compact editor and its parts exactly ``height`` pixels tall (a row on a node)."""
+    for child in editor.findChildren(QWidget):
+        child.setMinimumHeight(1)
+        child.setMaximumHeight(height)
+        if child.minimumWidth() == 0 and child.minimumSizeHint().width() > 40:
+            child.setMinimumWidth(28)
+    editor.setFixedHeight(height)
 
 
 def slider_range(params_spec, values: dict):

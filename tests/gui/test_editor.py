@@ -37,13 +37,8 @@ def _palette_add(window, type_id):
     return new
 
 
-def _connect_palette(window):
-    window.palette_widget.activated.connect(window.editor.add_node_at_center)
-
-
 def test_build_thomsen_surface_through_the_ui_and_drag_a_slider(make_window, qtbot):
     w = make_window(viewport=True)
-    _connect_palette(w)
     normals = _search_add(w, qtbot, "thomsen", (0, 0))
     surface = _palette_add(w, "transform.lelievre")
     mesh = _palette_add(w, "surface.bilinear")

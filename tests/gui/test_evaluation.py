@@ -1,0 +1,98 @@
+"""Evaluation off the GUI thread: failures turn nodes red, requests coalesce, long runs cancel."""
+from __future__ import annotations
+
+import time
+
+import pytest
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import QApplication
+
+from gui import theme
+
+pytestmark = pytest.mark.gui
+
+
+def test_a_node_that_raises_turns_red_and_the_app_keeps_running(make_window):
+    w = make_window()
+    s = w.scene
+    num = s.add_node("demo.number", (0, 0))
+    boom = s.add_node("test.boom", (250, 0))
+    after = s.add_node("demo.scale", (500, 0))
+    other = s.add_node("demo.count", (0, 200))
+    s.link(f"{num}.value", f"{boom}.x")
+    s.link(f"{boom}.value", f"{after}.x")
+    assert w.wait_for_evaluation()
+    assert s.node_items[boom].state.status == "ok"
+
+    s.edit_param(num, "value", 5.0)           # over the limit: compute raises RuntimeError
+    assert w.wait_for_evaluation()
+    st = s.node_items[boom].state
+    assert st.status == "error" and "RuntimeError" in st.messages[0] and "x = 5.0" in st.messages[0]
+    assert s.node_items[after].state.status == "blocked"
+    assert s.node_items[other].state.status == "ok"          # unaffected
+    assert "error" in s.node_items[boom].toolTip() and "x = 5.0" in s.node_items[boom].toolTip()
+    rows = w.messages.rows()
+    assert (boom, "error", st.messages[0]) in rows and any(r[0] == after and r[1] == "blocked" for r in rows)
+    assert theme.STATE_COLORS["error"] != theme.STATE_COLORS["ok"]
+    # clicking the message selects the node
+    w.messages.node_activated.emit(boom)
+    assert s.selected_node_ids() == [boom] and w.inspector.node_id == boom
+
+    # the app is alive: the event loop runs, edits keep working, and the error clears
+    fired = []
+    QTimer.singleShot(0, lambda: fired.append(True))
+    QApplication.processEvents()
+    assert fired
+    s.edit_param(num, "value", 0.5)
+    assert w.wait_for_evaluation()
+    assert s.node_items[boom].state.status == "ok" and s.node_items[after].state.status == "ok"
+    assert w.messages.rows() == []
+
+
+def test_requests_coalesce_during_a_slider_drag_latest_wins(make_window):
+    w = make_window()
+    s = w.scene
+    num = s.add_node("demo.number", (0, 0))
+    slow = s.add_node("test.slow", (250, 0))
+    s.edit_param(slow, "seconds", 0.15)
+    s.link(f"{num}.value", f"{slow}.x")
+    assert w.wait_for_evaluation()
+    ev = w.evaluation
+    requests, evaluations = ev.requests, ev.evaluations
+    editor = s.node_items[num].editors["value"]
+    t0 = time.perf_counter()
+    steps = w.undo_stack.count()
+    for k in range(40):                        # 40 values in well under one evaluation each
+        editor.spin.setValue(float(k))
+        QApplication.processEvents()
+    typing_time = time.perf_counter() - t0
+    assert w.wait_for_evaluation()
+    made = ev.evaluations - evaluations
+    assert ev.requests - requests >= 40
+    assert 1 <= made <= 40 * typing_time / 0.15 + 3, (made, typing_time)
+    assert made < 20
+    assert ev.values(slow)["value"] == 40.0    # the last value won
+    assert w.undo_stack.count() == steps + 40  # typed values are separate steps (no drag key)
+
+
+def test_a_long_evaluation_shows_progress_never_blocks_and_cancels(make_window, qtbot):
+    w = make_window()
+    s = w.scene
+    slow = s.add_node("test.slow", (0, 0))
+    s.edit_param(slow, "seconds", 20.0)
+    t0 = time.perf_counter()
+    ticks = []
+    timer = QTimer()
+    timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
+    timer.start(20)
+    qtbot.waitUntil(lambda: w.progress_bar.isVisible() and w.cancel_button.isVisible(), timeout=5000)
+    assert w.evaluation.busy
+    assert len(ticks) >= 5                     # the GUI thread kept running while the node computed
+    w.cancel_action.trigger()                  # Esc
+    assert w.wait_for_evaluation(10.0)
+    timer.stop()
+    assert time.perf_counter() - t0 < 10.0
+    assert w.evaluation.last_cancelled
+    assert not w.progress_bar.isVisible()
+    assert s.node_items[slow].state is None or s.node_items[slow].state.status in ("stale", "error")
+    assert "cancelled" in w.eval_label.text()

@@ -1,0 +1,218 @@
+"""Files, unsaved changes, autosave and crash recovery, the shipped examples, screenshots."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PySide6.QtGui import QImage
+
+import gui.qt_main_window as mw
+from graph_engine import fileformat
+from gui.recovery import find_recoveries
+
+pytestmark = pytest.mark.gui
+
+REPO = Path(__file__).resolve().parents[2]
+EXAMPLES = sorted((REPO / "examples").glob("*.json"))
+
+
+def _small_graph(w):
+    s = w.scene
+    a = s.add_node("demo.number", (0, 0))
+    b = s.add_node("demo.scale", (260, 20))
+    s.link(f"{a}.value", f"{b}.x")
+    s.edit_param(b, "factor", 3.0)
+    return a, b
+
+
+def test_save_open_round_trip_title_and_recent_files(make_window, tmp_path):
+    w = make_window()
+    assert w.windowTitle().startswith("untitled") and not w.isWindowModified()
+    _small_graph(w)
+    assert w.isWindowModified() and w.is_modified
+    path = tmp_path / "roof.json"
+    text = fileformat.dumps(w.graph)
+    assert w.save_as(path)
+    assert path.read_text(encoding="utf-8") == text
+    assert w.windowTitle() == "roof.json[*] — hyparflow studio" and not w.isWindowModified()
+    assert w.recent.paths()[0] == str(path.resolve())
+
+    assert w.new_document() and len(w.graph) == 0
+    assert w.open_file(path)
+    assert fileformat.dumps(w.graph) == text
+    assert not w.is_modified and w.path == path.resolve()
+    assert set(w.scene.node_items) == set(w.graph.node_ids()) and len(w.scene.wires) == 1
+    # an edit, undone, is clean again
+    w.scene.edit_param("scale1", "factor", 5.0)
+    assert w.is_modified
+    w.undo_stack.undo()
+    assert not w.is_modified
+    # a broken file is refused with the engine's message and the document stays
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "hyparflow-graph", "version": 1, "nodes": [{"id": "x", "type": "no.such"}]}')
+    assert not w.open_file(bad)
+    assert "no.such" in w.answers["errors"][-1]
+    assert w.path == path.resolve()
+
+
+def test_unsaved_changes_ask_save_discard_or_cancel(make_window, tmp_path, monkeypatch):
+    w = make_window()
+    _small_graph(w)
+    asked = []
+    monkeypatch.setattr(mw, "ask_save_changes", lambda parent, name: asked.append(name) or "cancel")
+    assert not w.new_document()
+    assert asked == ["untitled"] and len(w.graph) == 2
+    assert not w.close()                                     # cancel keeps the window open
+    assert w.isVisible()
+
+    target = tmp_path / "kept.json"
+    monkeypatch.setattr(mw, "ask_save_path", lambda parent, start: str(target))
+    monkeypatch.setattr(mw, "ask_save_changes", lambda parent, name: "save")
+    assert w.new_document()                                   # saved first, then a new graph
+    assert fileformat.load(target, registry=w.registry).node_ids() == ["number1", "scale1"]
+    assert len(w.graph) == 0
+
+    _small_graph(w)
+    monkeypatch.setattr(mw, "ask_save_changes", lambda parent, name: "discard")
+    assert w.open_file(target) and len(w.graph) == 2
+
+
+def test_autosave_writes_a_recovery_file_and_a_crash_is_offered_back(make_window, tmp_path, monkeypatch, qtbot):
+    rec_dir = tmp_path / "recovery"
+    w = make_window(autosave_interval_ms=50, recovery_directory=rec_dir)
+    _small_graph(w)
+    qtbot.waitUntil(lambda: w.autosaver.path.exists(), timeout=3000)   # the timer wrote it
+    text = fileformat.dumps(w.graph)
+    assert w.autosaver.path.read_text(encoding="utf-8") == text
+    # a clean save removes it; an edit writes it again
+    assert w.save_as(tmp_path / "doc.json") and not w.autosaver.path.exists()
+    w.scene.edit_param("scale1", "factor", 7.0)
+    qtbot.waitUntil(lambda: w.autosaver.path.exists(), timeout=3000)
+    crashed = w.autosaver.path.read_text(encoding="utf-8")
+
+    # simulate the crash: the recovery file belongs to a process that is gone
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead_pid = int(dead.stdout)
+    info = json.loads(w.autosaver.info_path.read_text())
+    assert info["source"] == str((tmp_path / "doc.json").resolve())
+    info["pid"] = dead_pid
+    (rec_dir / f"autosave-{dead_pid}.json").write_text(crashed, encoding="utf-8")
+    (rec_dir / f"autosave-{dead_pid}.info.json").write_text(json.dumps(info), encoding="utf-8")
+    assert [r.pid for r in find_recoveries(rec_dir)] == [dead_pid]   # our own live file is not offered
+
+    offered = []
+    monkeypatch.setattr(mw, "ask_recover", lambda parent, rec: offered.append(rec) or True)
+    w2 = make_window(recovery_directory=rec_dir)
+    assert w2.offer_recovery()
+    assert [r.pid for r in offered] == [dead_pid]
+    assert fileformat.dumps(w2.graph) == crashed
+    assert w2.graph.node("scale1").params["factor"] == 7.0
+    assert w2.is_modified and w2.path == (tmp_path / "doc.json").resolve()
+    assert not (rec_dir / f"autosave-{dead_pid}.json").exists()        # taken over by w2's own autosave
+    assert w2.autosaver.path.exists()
+    # declining discards it
+    (rec_dir / f"autosave-{dead_pid}.json").write_text(crashed, encoding="utf-8")
+    (rec_dir / f"autosave-{dead_pid}.info.json").write_text(json.dumps(info), encoding="utf-8")
+    monkeypatch.setattr(mw, "ask_recover", lambda parent, rec: False)
+    assert not w2.offer_recovery()
+    assert not (rec_dir / f"autosave-{dead_pid}.json").exists()
+
+
+@pytest.mark.skipif(not EXAMPLES, reason="no shipped examples")
+def test_open_every_shipped_example_and_evaluate(make_window):
+    w = make_window()
+    listed = [p.name for p, _title in mw.list_examples()]
+    assert listed == [p.name for p in EXAMPLES]
+    for path in EXAMPLES:
+        assert w.open_example(path), path
+        assert w.wait_for_evaluation(120), path
+        states = w.evaluation.states
+        assert set(states) == set(w.graph.node_ids()), path
+        bad = {n: (s.status, s.messages) for n, s in states.items() if s.status in ("error", "blocked")}
+        assert not bad, f"{path.name}: {bad}"
+        assert w.windowTitle().startswith(f"{path.name} (example)")
+        for node_id, item in w.scene.node_items.items():
+            assert item.state is not None and item.state.status == states[node_id].status
+
+
+def _image_stats(path):
+    img = QImage(str(path))
+    assert not img.isNull()
+    ptr = img.convertToFormat(QImage.Format_RGB888)
+    arr = np.frombuffer(ptr.constBits(), np.uint8, ptr.sizeInBytes()).reshape(ptr.height(), ptr.bytesPerLine())
+    return img.width(), img.height(), arr[:, : 3 * ptr.width()].reshape(ptr.height(), ptr.width(), 3)
+
+
+@pytest.mark.skipif(not (REPO / "examples" / "thomsen.json").exists(), reason="no thomsen example yet")
+def test_screenshot_of_the_main_window_with_the_thomsen_example(make_window, tmp_path):
+    w = make_window(viewport=True, plots=True, size=(1600, 1000))
+    assert w.open_example(REPO / "examples" / "thomsen.json")
+    assert w.wait_for_evaluation(120)
+    shown = [n for n in w.graph.node_ids() if w.viewport.actors_for(n)]
+    assert shown, "the viewport shows nothing"
+    out = w.save_screenshot(tmp_path / "studio.png")
+    width, height, rgb = _image_stats(out)
+    assert (width, height) == (1600, 1000)
+    # the viewport area holds a rendered picture, not a flat background
+    vp = w.viewport.mapTo(w, w.viewport.rect().topLeft())
+    area = rgb[vp.y(): vp.y() + w.viewport.height(), vp.x(): vp.x() + w.viewport.width()]
+    assert area.std() > 10
+    colours = np.unique(area.reshape(-1, 3)[::7], axis=0)
+    assert len(colours) > 200
+
+
+def _env_without_display():
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM")}
+    return env
+
+
+def test_no_display_says_so_in_one_line_and_exits_2():
+    r = subprocess.run([sys.executable, "-m", "gui"], env=_env_without_display(), capture_output=True, text=True,
+                       timeout=60, cwd=REPO)
+    assert r.returncode == 2
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 1 and "no display" in lines[0] and "QT_QPA_PLATFORM=offscreen" in lines[0]
+    assert "Traceback" not in r.stderr
+
+
+@pytest.mark.skipif(not (REPO / "examples" / "thomsen.json").exists(), reason="no thomsen example yet")
+def test_cli_studio_screenshot(tmp_path):
+    out = tmp_path / "studio.png"
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", HYPARFLOW_RECOVERY_DIR=str(tmp_path / "rec"))
+    r = subprocess.run([sys.executable, "-m", "graph_engine", "studio", str(REPO / "examples" / "thomsen.json"),
+                        "--screenshot", str(out)], env=env, capture_output=True, text=True, timeout=180, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    width, height, rgb = _image_stats(out)
+    assert (width, height) == (1600, 1000) and rgb.std() > 10
+    assert not list((tmp_path / "rec").glob("autosave-*"))   # a clean exit leaves no recovery file
+
+
+STRESS = r"""
+from PySide6.QtCore import QCoreApplication, QObject, Signal
+app = QCoreApplication([])
+class Source(QObject):
+    changed = Signal(object, object)
+    flag = Signal(bool)
+src = Source()
+seen = []
+src.changed.connect(lambda v, k: seen.append(v))
+src.flag.connect(lambda b: seen.append(b))
+for i in range(6000):
+    src.changed.emit(float(i), None)
+    src.flag.emit(i % 2 == 0)
+assert len(seen) == 12000, len(seen)
+print("ok", len(seen))
+"""
+
+
+def test_pyside_signal_stress_in_a_subprocess():
+    """Thousands of Python-side emits must not abort the interpreter (PySide6 6.12.0 on 3.11 does)."""
+    r = subprocess.run([sys.executable, "-c", STRESS], capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, QT_QPA_PLATFORM="offscreen"))
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    assert r.stdout.split() == ["ok", "12000"]
