@@ -101,11 +101,15 @@ class Slow(Node):
     outputs = (Out("value", "float"),)
     started = threading.Event()
 
+    steps_done = 0
+
     def compute(self, ctx, a, steps):
+        Slow.steps_done = 0
         Slow.started.set()
         for _ in range(steps):
             ctx.check_cancelled()
             time.sleep(0.002)
+            Slow.steps_done += 1
         return {"value": a + steps}
 
 
@@ -453,11 +457,10 @@ def test_cancel_inside_a_slow_node(g):
     Slow.started.clear()
     fut = ev.submit()
     assert Slow.started.wait(5)
-    t0 = time.perf_counter()
     ev.cancel()
     states = fut.result(timeout=5)
-    assert time.perf_counter() - t0 < 0.5  # 400 steps of 2 ms would take 0.8 s
-    assert states["slow"].status == "stale" and ev.compute_count == 0
+    assert Slow.steps_done < 400  # stopped inside the node
+    assert states["slow"].status == "stale" and ev.compute_count == 0 and ev.last_cancelled
     ev.close()
 
 
@@ -591,3 +594,29 @@ def test_incremental_results_equal_a_fresh_evaluation(edits):
             assert (got[nid].status, got[nid].messages) == (want[nid].status, want[nid].messages), nid
             if want[nid].ok:
                 assert ev.values(nid) == fresh.values(nid), nid
+
+
+def test_editing_while_requests_run_stays_consistent(g):
+    """Edits on this thread, evaluations on the worker: the last request sees the final graph."""
+    g.add_node("t.number", "n")
+    prev = "n"
+    for i in range(30):
+        g.add_node("t.add", f"a{i}")
+        g.link(f"{prev}.value", f"a{i}.a")
+        prev = f"a{i}"
+    ev = Evaluator(g)
+    futures = []
+    for step in range(60):
+        g.set_param("n", "value", float(step % 7))
+        g.set_param(f"a{step % 30}", "k", float(step % 5))
+        if step % 9 == 0:
+            g.set_bypass(f"a{step % 30}", step % 2 == 0)
+        futures.append(ev.submit())
+    last = futures[-1].result(timeout=10)
+    for f in futures[:-1]:
+        assert f.done()
+    fresh = Evaluator(g)
+    want = fresh.evaluate()
+    assert {k: s.status for k, s in last.items()} == {k: s.status for k, s in want.items()}
+    assert ev.value(prev, "value") == fresh.value(prev, "value")
+    ev.close()
