@@ -115,8 +115,12 @@ def _json_default(v):
     return repr(v)
 
 
+_encode = json.JSONEncoder(sort_keys=True, separators=(",", ":"), default=_json_default).encode
+
+
 def _params_key(params: dict) -> int:
-    return hash(json.dumps(params, sort_keys=True, separators=(",", ":"), default=_json_default))
+    """Content key of validated params: the hash of their canonical JSON text."""
+    return hash(_encode(params))
 
 
 def _to_float(v):
@@ -846,7 +850,7 @@ class Evaluator:
 
     @property
     def compute_count(self) -> int:
-        """How many times compute() ran (summed over nodes; cache hits and reuse excluded)."""
+        """How many compute() calls finished (cache hits, reuse and cancelled calls excluded)."""
         return self._ccount_base + sum(self._ccount)
 
     @property
