@@ -1,0 +1,514 @@
+"""The 3D viewport: every previewed node's values drawn through the visual registry.
+
+:class:`QtViewport` holds, per node, the :class:`gui.visuals.Visual` datasets
+it shows.  :meth:`QtViewport.show_values` draws a node's outputs; when a value
+comes back with the same topology (a slider drag), the points of the existing
+datasets are updated in place and no actor is rebuilt.  Rendering is
+coalesced: changes schedule one render on the event loop (``render()``
+renders at once).
+
+Two back ends, one API:
+
+* ``interactive=True`` — pyvistaqt's ``QtInteractor`` (an OpenGL widget with
+  VTK's trackball interaction).  Needs a platform with OpenGL windows: xcb
+  (also on Xvfb), wayland, windows, cocoa.
+* ``interactive=False`` — an off-screen pyvista ``Plotter`` (EGL where
+  there is no display) rendered into an image shown in a ``QLabel``; the
+  mouse orbits (left), pans (middle/right) and zooms (wheel).  This is what
+  ``QT_QPA_PLATFORM=offscreen`` gets, so screenshots work headless.
+
+``interactive=None`` picks the first where the Qt platform can do OpenGL
+windows, else the second.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QSize, Qt, QTimer, Signal
+from PySide6.QtGui import QAction, QGuiApplication, QImage, QPixmap
+from PySide6.QtWidgets import QFileDialog, QLabel, QSizePolicy, QToolBar, QVBoxLayout, QWidget
+
+from gui.visuals import HIGHLIGHT_COLOR, Visual, update_dataset, visuals_for
+
+__all__ = ["QtViewport", "CAMERA_PRESETS", "GL_PLATFORMS", "BACKGROUND_BOTTOM", "BACKGROUND_TOP"]
+
+log = logging.getLogger(__name__)
+
+#: Qt platforms whose windows can hold an OpenGL context (QtInteractor works there)
+GL_PLATFORMS = frozenset({"xcb", "wayland", "wayland-egl", "windows", "cocoa", "eglfs"})
+#: preset -> (direction from the object towards the camera, view up)
+CAMERA_PRESETS = {
+    "iso": ((-1.0, -1.35, 0.95), (0.0, 0.0, 1.0)),
+    "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+    "front": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
+}
+BACKGROUND_BOTTOM = "#1b1e23"   # matches the app's dark window colour
+BACKGROUND_TOP = "#3a4049"
+EDGE_COLOR = "#2a2d33"
+_RENDER_INTERVAL_MS = 15        # coalescing window of scheduled renders
+
+
+@dataclass(eq=False)
+class _Item:
+    visual: Visual
+    actor: object
+    highlight: list = field(default_factory=list)  # extra actors drawn while the node is selected
+
+
+def _style_key(style: dict) -> dict:
+    return {k: v for k, v in style.items() if k != "clim"}
+
+
+class _ImageView(QLabel):
+    """The picture of an off-screen plotter, with mouse orbit, pan and zoom."""
+
+    def __init__(self, viewport: "QtViewport"):
+        super().__init__(viewport)
+        self._viewport = viewport
+        self._last = None
+        self.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
+        self.setMinimumSize(64, 48)
+        self.setStyleSheet(f"background-color: {BACKGROUND_BOTTOM};")
+
+    def sizeHint(self) -> QSize:  # noqa: N802 - Qt API
+        return QSize(640, 480)
+
+    def resizeEvent(self, event):  # noqa: N802 - Qt API
+        super().resizeEvent(event)
+        self._viewport._on_image_resized()
+
+    def mousePressEvent(self, event):  # noqa: N802 - Qt API
+        self._last = event.position()
+        event.accept()
+
+    def mouseReleaseEvent(self, event):  # noqa: N802 - Qt API
+        self._last = None
+        event.accept()
+
+    def mouseMoveEvent(self, event):  # noqa: N802 - Qt API
+        if self._last is None:
+            return
+        pos = event.position()
+        dx, dy = pos.x() - self._last.x(), pos.y() - self._last.y()
+        self._last = pos
+        cam = self._viewport.plotter.camera
+        if event.buttons() & Qt.MouseButton.LeftButton:
+            cam.Azimuth(-0.4 * dx)
+            cam.Elevation(0.4 * dy)
+            cam.OrthogonalizeViewUp()
+        else:  # pan in the view plane
+            fp, pos3 = np.array(cam.focal_point), np.array(cam.position)
+            up = np.array(cam.up)
+            back = pos3 - fp
+            dist = np.linalg.norm(back)
+            right = np.cross(up, back)
+            right /= np.linalg.norm(right) or 1.0
+            scale = 2.0 * dist * np.tan(np.radians(cam.view_angle) / 2.0) / max(self.height(), 1)
+            shift = (-dx * right + dy * up) * scale
+            cam.focal_point = (fp + shift).tolist()
+            cam.position = (pos3 + shift).tolist()
+        self._viewport.plotter.reset_camera_clipping_range()
+        self._viewport.schedule_render()
+        event.accept()
+
+    def wheelEvent(self, event):  # noqa: N802 - Qt API
+        steps = event.angleDelta().y() / 120.0
+        self._viewport.plotter.camera.Zoom(1.15 ** steps)
+        self._viewport.plotter.reset_camera_clipping_range()
+        self._viewport.schedule_render()
+        event.accept()
+
+
+class QtViewport(QWidget):
+    """The 3D preview of the graph's nodes.
+
+    Parameters
+    ----------
+    parent : QWidget, optional
+    interactive : bool or None
+        True: pyvistaqt ``QtInteractor``; False: an off-screen plotter shown
+        as an image; None: ``QtInteractor`` when the Qt platform has OpenGL
+        windows (see :data:`GL_PLATFORMS`), else the image.
+
+    Signals
+    -------
+    rendered
+        After every render.
+    """
+
+    rendered = Signal()
+
+    def __init__(self, parent=None, *, interactive: bool | None = None):
+        super().__init__(parent)
+        if interactive is None:
+            interactive = QGuiApplication.platformName() in GL_PLATFORMS
+        self.interactive = bool(interactive)
+        self._items: dict[str, dict[str, _Item]] = {}
+        self._highlight: set[str] = set()
+        self._show_edges = False
+        self._framed = False
+        self._closed = False
+        self.problems: dict[str, str] = {}  # node id -> why a value could not be drawn
+
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.setSpacing(0)
+        self.toolbar = self._make_toolbar()
+        layout.addWidget(self.toolbar)
+
+        if self.interactive:
+            from pyvistaqt import QtInteractor
+
+            self.plotter = QtInteractor(self, off_screen=False, auto_update=False, multi_samples=4)
+            self._view = self.plotter.interactor
+        else:
+            import pyvista as pv
+
+            self.plotter = pv.Plotter(off_screen=True, window_size=(640, 480))
+            self._view = _ImageView(self)
+        layout.addWidget(self._view, 1)
+
+        self._timer = QTimer(self)
+        self._timer.setSingleShot(True)
+        self._timer.setInterval(_RENDER_INTERVAL_MS)
+        self._timer.timeout.connect(self.render)
+
+        self._setup_scene()
+
+    # ------------------------------------------------------------------ setup
+    def _make_toolbar(self) -> QToolBar:
+        bar = QToolBar("Viewport", self)
+        bar.setIconSize(QSize(14, 14))
+        bar.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextOnly)
+        bar.setStyleSheet(
+            "QToolBar { background: #25282d; border: none; border-bottom: 1px solid #15171a; spacing: 2px; padding: 2px; }"
+            "QToolButton { color: #d7dbe0; background: transparent; border: 1px solid transparent;"
+            " border-radius: 3px; padding: 2px 8px; }"
+            "QToolButton:hover { background: #343840; border-color: #454a53; }"
+            "QToolButton:checked { background: #3a4350; border-color: #4f8fe6; }"
+        )
+        self.actions_by_name: dict[str, QAction] = {}
+        for preset, tip in (("iso", "Isometric view"), ("top", "Top view (looking down z)"),
+                            ("front", "Front view (looking along +y)")):
+            act = bar.addAction(preset.capitalize(), lambda p=preset: self.set_camera(p))
+            act.setToolTip(tip)
+            self.actions_by_name[preset] = act
+        act = bar.addAction("Reset", self.reset_camera)
+        act.setToolTip("Frame everything shown")
+        self.actions_by_name["reset"] = act
+        bar.addSeparator()
+        act = bar.addAction("Edges")
+        act.setCheckable(True)
+        act.setToolTip("Show the mesh edges of surfaces")
+        act.toggled.connect(self.set_show_edges)
+        self.actions_by_name["edges"] = act
+        bar.addSeparator()
+        act = bar.addAction("Screenshot…", self._on_screenshot_action)
+        act.setToolTip("Save the view as a PNG picture")
+        self.actions_by_name["screenshot"] = act
+        return bar
+
+    def _setup_scene(self) -> None:
+        from vtkmodules.vtkRenderingCore import vtkMapper
+
+        vtkMapper.SetResolveCoincidentTopologyToPolygonOffset()  # net lines over the surface they bound
+        p = self.plotter
+        p.set_background(BACKGROUND_BOTTOM, top=BACKGROUND_TOP)
+        p.add_axes(line_width=2, color="#d7dbe0", labels_off=False)
+        if not self.interactive:  # QtInteractor multisamples; EGL has no FXAA, supersample instead
+            p.enable_anti_aliasing("msaa", multi_samples=8)
+        self.set_camera("iso")
+
+    # ------------------------------------------------------------------ values
+    def show_values(self, node_id: str, values: dict) -> None:
+        """Draw a node's outputs (every value the visual registry can draw).
+
+        Visuals whose dataset keeps its topology are updated in place; the
+        others are rebuilt; visuals the node no longer produces are removed.
+        A value that cannot be drawn is skipped and its reason kept in
+        :attr:`problems` (and logged).
+        """
+        visuals: list[Visual] = []
+        problems = []
+        for port, value in (values or {}).items():
+            try:
+                visuals.extend(visuals_for(value, str(port)))
+            except (TypeError, ValueError) as exc:
+                problems.append(f"{port}: {exc}")
+                log.warning("viewport: node %r output %r not drawn: %s", node_id, port, exc)
+        if problems:
+            self.problems[node_id] = "; ".join(problems)
+        else:
+            self.problems.pop(node_id, None)
+
+        items = self._items.setdefault(node_id, {})
+        seen = set()
+        for vis in visuals:
+            seen.add(vis.name)
+            old = items.get(vis.name)
+            if (old is not None and _style_key(old.visual.style) == _style_key(vis.style)
+                    and update_dataset(old.visual.dataset, vis)):
+                clim = vis.style.get("clim")
+                if clim is not None:
+                    old.actor.mapper.scalar_range = clim
+                old.visual = Visual(vis.name, old.visual.dataset, vis.style, vis.role)
+                continue
+            if old is not None:
+                self._remove_item(node_id, old)
+            items[vis.name] = self._add_item(node_id, vis)
+        for name in [n for n in items if n not in seen]:
+            self._remove_item(node_id, items.pop(name))
+        if not items:
+            del self._items[node_id]
+        if not self._framed and self._items:
+            self._framed = True
+            self.set_camera("iso")
+        self.schedule_render()
+
+    def _actor_name(self, node_id: str, vis_name: str) -> str:
+        return f"{node_id}/{vis_name}"
+
+    def _add_item(self, node_id: str, vis: Visual) -> _Item:
+        style = dict(vis.style)
+        if self._show_edges and vis.role == "surface":
+            style.update(show_edges=True, edge_color=EDGE_COLOR)
+        actor = self.plotter.add_mesh(vis.dataset, name=self._actor_name(node_id, vis.name), reset_camera=False,
+                                      render=False, **style)
+        if vis.layer:
+            mapper = actor.mapper
+            mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(-1.0 * vis.layer, -1.0 * vis.layer)
+            mapper.SetRelativeCoincidentTopologyLineOffsetParameters(-1.0 * vis.layer, -1.0 * vis.layer)
+        title = (vis.style.get("scalar_bar_args") or {}).get("title")
+        bar = self.plotter.scalar_bars[title] if title and title in self.plotter.scalar_bars else None
+        if bar is not None:
+            bar.SetVerticalTitleSeparation(8)
+            bar.GetTitleTextProperty().SetBold(False)
+        item = _Item(vis, actor)
+        if node_id in self._highlight:
+            self._apply_highlight(node_id, item, True)
+        return item
+
+    def _release(self, actor) -> None:
+        """Free an actor's OpenGL resources now, with the context current.
+
+        Left to the actor's destructor (whenever Python collects it), the release
+        runs with whatever context state there is and can corrupt the next frame
+        (seen with software OpenGL).
+        """
+        rw = self.plotter.render_window
+        if rw is not None:
+            rw.MakeCurrent()
+            actor.ReleaseGraphicsResources(rw)
+
+    def _remove_item(self, node_id: str, item: _Item) -> None:
+        self._apply_highlight(node_id, item, False)
+        self._release(item.actor)
+        self.plotter.remove_actor(item.actor, render=False)
+        title = (item.visual.style.get("scalar_bar_args") or {}).get("title")
+        if title and title in self.plotter.scalar_bars and not any(
+            (it.visual.style.get("scalar_bar_args") or {}).get("title") == title
+            for nid, its in self._items.items() for it in its.values() if it is not item
+        ):
+            self.plotter.remove_scalar_bar(title, render=False)
+
+    def remove_node(self, node_id: str) -> None:
+        """Stop drawing a node (no error if it is not shown)."""
+        items = self._items.pop(node_id, {})
+        for item in items.values():
+            self._remove_item(node_id, item)
+        self.problems.pop(node_id, None)
+        if items:
+            self.schedule_render()
+
+    def clear(self) -> None:
+        """Remove every node's visuals."""
+        for node_id in list(self._items):
+            self.remove_node(node_id)
+        self._framed = False
+        self.schedule_render()
+
+    def actors_for(self, node_id: str) -> dict:
+        """The datasets currently shown for ``node_id``, by visual name."""
+        return {name: item.visual.dataset for name, item in self._items.get(node_id, {}).items()}
+
+    def node_ids(self) -> list[str]:
+        """The nodes currently drawn."""
+        return list(self._items)
+
+    # ------------------------------------------------------------------ look
+    def set_highlight(self, node_ids) -> None:
+        """Highlight the geometry of ``node_ids`` (the selection) in orange; others return to normal."""
+        new = set(node_ids or ())
+        for node_id, items in self._items.items():
+            on = node_id in new
+            if on != (node_id in self._highlight):
+                for item in items.values():
+                    self._apply_highlight(node_id, item, on)
+        self._highlight = new
+        self.schedule_render()
+
+    def highlighted(self) -> set[str]:
+        """The node ids currently highlighted."""
+        return set(self._highlight)
+
+    def _apply_highlight(self, node_id: str, item: _Item, on: bool) -> None:
+        prop = item.actor.prop
+        style = item.visual.style
+        if item.visual.role in ("lines", "points"):
+            if on:
+                prop.color = HIGHLIGHT_COLOR
+                prop.line_width = float(style.get("line_width", 1.0)) + 1.5
+                prop.point_size = float(style.get("point_size", 5.0)) + 2.0
+                item.actor.mapper.scalar_visibility = False
+            else:
+                prop.color = style.get("color", "white") or "white"
+                prop.line_width = float(style.get("line_width", 1.0))
+                prop.point_size = float(style.get("point_size", 5.0))
+                item.actor.mapper.scalar_visibility = style.get("scalars") is not None
+            return
+        for actor in item.highlight:
+            self._release(actor)
+            self.plotter.remove_actor(actor, render=False)
+        item.highlight = []
+        if on:
+            # an outline that follows the dataset (silhouette + border edges, recomputed as points move)
+            item.highlight.append(self.plotter.add_silhouette(item.visual.dataset, color=HIGHLIGHT_COLOR,
+                                                              line_width=3.0))
+
+    def set_show_edges(self, flag: bool) -> None:
+        """Show or hide the mesh edges of every surface."""
+        self._show_edges = bool(flag)
+        act = self.actions_by_name["edges"]
+        if act.isChecked() != self._show_edges:
+            act.setChecked(self._show_edges)
+        for items in self._items.values():
+            for item in items.values():
+                if item.visual.role == "surface":
+                    item.actor.prop.show_edges = self._show_edges
+                    item.actor.prop.edge_color = EDGE_COLOR
+        self.schedule_render()
+
+    # ------------------------------------------------------------------ camera
+    def set_camera(self, preset: str) -> None:
+        """Look from a preset direction ("iso", "top", "front") and frame everything."""
+        if preset not in CAMERA_PRESETS:
+            raise ValueError(f"camera preset: expected one of {sorted(CAMERA_PRESETS)}, got {preset!r}")
+        direction, up = CAMERA_PRESETS[preset]
+        self.plotter.view_vector(direction, viewup=up, render=False)
+        self.reset_camera()
+
+    def reset_camera(self) -> None:
+        """Frame everything shown, keeping the view direction."""
+        self.plotter.reset_camera(render=False)
+        self.schedule_render()
+
+    # ------------------------------------------------------------------ rendering
+    def schedule_render(self) -> None:
+        """Render soon, once for any number of changes in a short while."""
+        if not self._closed and not self._timer.isActive():
+            self._timer.start()
+
+    def render(self) -> None:
+        """Render now (and emit :attr:`rendered`)."""
+        if self._closed:
+            return
+        self._timer.stop()
+        if self.interactive:
+            self.plotter._render()  # synchronous, on the GUI thread
+        else:
+            self._show_image(self._grab())
+        self.rendered.emit()
+
+    def _grab(self) -> np.ndarray:
+        """Render the off-screen window and read the frame it just drew (H, W, 3)."""
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+        from vtkmodules.vtkRenderingCore import vtkWindowToImageFilter
+
+        p = self.plotter
+        if p._first_time:  # pyvista frames the camera once, before the first picture
+            p._on_first_render_request()
+        rw = p.render_window
+        rw.Render()
+        grab = vtkWindowToImageFilter()
+        grab.SetInput(rw)
+        grab.SetInputBufferTypeToRGB()
+        grab.ReadFrontBufferOff()  # the frame just rendered, not whatever was last swapped
+        grab.ShouldRerenderOff()
+        grab.Update()
+        out = grab.GetOutput()
+        w, h, _ = out.GetDimensions()
+        img = vtk_to_numpy(out.GetPointData().GetScalars()).reshape(h, w, 3)
+        return img[::-1]
+
+    def _show_image(self, img: np.ndarray) -> None:
+        img = np.ascontiguousarray(np.asarray(img)[..., :3])
+        self._last_image = img
+        h, w = img.shape[:2]
+        qimg = QImage(img.data, w, h, 3 * w, QImage.Format.Format_RGB888).copy()
+        pix = QPixmap.fromImage(qimg)
+        pix.setDevicePixelRatio(self._view.devicePixelRatioF())
+        self._view.setPixmap(pix)
+
+    def _on_image_resized(self) -> None:
+        if self._closed:
+            return
+        ratio = self._view.devicePixelRatioF()
+        size = (max(int(self._view.width() * ratio), 16), max(int(self._view.height() * ratio), 16))
+        if tuple(self.plotter.window_size) != size:
+            self.plotter.window_size = size
+            self.schedule_render()
+
+    def image(self) -> np.ndarray:
+        """The current picture, (H, W, 3) uint8, rendered now."""
+        if self.interactive:
+            self.render()
+            return np.ascontiguousarray(np.asarray(self.plotter.screenshot(return_img=True))[..., :3])
+        self.render()
+        return self._last_image
+
+    def screenshot(self, path) -> Path:
+        """Write the view as a PNG to ``path`` (atomically: a temp file, then rename); returns the path."""
+        path = Path(path)
+        if path.suffix.lower() != ".png":
+            raise ValueError(f"screenshot: expected a .png path, got {str(path)!r}")
+        img = self.image()
+        h, w = img.shape[:2]
+        qimg = QImage(img.data, w, h, 3 * w, QImage.Format.Format_RGB888)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".screenshot-", suffix=".png", dir=path.parent)
+        os.close(fd)
+        try:
+            if not qimg.save(tmp, "PNG"):
+                raise OSError(f"screenshot: could not write {path}")
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    def _on_screenshot_action(self) -> None:
+        name, _ = QFileDialog.getSaveFileName(self, "Save screenshot", "viewport.png", "PNG pictures (*.png)")
+        if name:
+            if not name.lower().endswith(".png"):
+                name += ".png"
+            self.screenshot(name)
+
+    # ------------------------------------------------------------------ teardown
+    def close_plotter(self) -> None:
+        """Release the render window (idempotent; the widget shows nothing afterwards)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._timer.stop()
+        self._items.clear()
+        self.plotter.close()
+
+    def closeEvent(self, event):  # noqa: N802 - Qt API
+        self.close_plotter()
+        super().closeEvent(event)
