@@ -410,6 +410,7 @@ class Evaluator:
         self._plan: _Plan | None = None
         self._view: tuple = (None, [])
         self._absorbed = 0
+        self._absorbed_snap: _Snapshot | None = None
         self._keys: list = []
         self._outs: list = []
         self._codes: list[int] = []
@@ -540,6 +541,7 @@ class Evaluator:
                 for i in changed:
                     self._invalidate(i)
         self._absorbed = snap.seq
+        self._absorbed_snap = snap
         snap.prev = None
         return True
 
@@ -595,7 +597,10 @@ class Evaluator:
         with self._run_lock:
             self._runner = threading.get_ident()
             try:
-                if not self._absorb(snap) or (cancel is not None and cancel.is_set()):
+                if not self._absorb(snap):
+                    # a later snapshot was absorbed meanwhile (state() after an edit): evaluate that one
+                    snap = self._absorbed_snap
+                if cancel is not None and cancel.is_set():
                     self.last_cancelled = True
                     return dict(self._states)
                 return self._evaluate_locked(snap, targets, run_exports, cancel)
