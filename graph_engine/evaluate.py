@@ -172,7 +172,11 @@ class _Plan:
             sig = inst.signature
             e = _Entry()
             e.id, e.idx, e.type_id = nid, i, cls.type_id
-            e.obj = cls()
+            try:
+                e.obj = cls()
+                init_error = None
+            except Exception as exc:  # a node class that cannot even be made: that node's error
+                e.obj, init_error = None, f"{type(exc).__name__}: {exc}"
             links_in = into.get(nid, {})
             links, defaults, missing = [], [], []
             for inp in sig.inputs:
@@ -196,8 +200,8 @@ class _Plan:
             for _, si, _, _, _ in links:
                 if i not in succ[si]:
                     succ[si].append(i)
-            if sig.error:
-                e.static_error = sig.error
+            if sig.error or init_error:
+                e.static_error = sig.error or init_error
             elif missing:
                 e.static_error = "; ".join(f"input {m!r} is not connected" for m in missing)
             else:
