@@ -1,0 +1,209 @@
+"""The plots dock: top views of nets, the generating curves of translational nets, sweeps (pyqtgraph).
+
+Three tabs:
+
+* **Top view** — the (x, y) projection of every previewed net: its two
+  families of polylines f_i. and f_.j (one curve per family, polylines
+  separated by gaps), polylines and line segments likewise.
+* **Generating curves** — the (x, y) projection of the polylines u and v of
+  each translational net n_ij = u_i + v_j (eq. 4), with their vertices.
+* **Sweep** — a sweep's metric against its parameter (:meth:`QtPlots.show_sweep`).
+
+Which values are plotted how is a table (:data:`PLOTTERS`), like the 3D
+viewport's :data:`gui.visuals.VISUALS`.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtWidgets import QTabWidget, QVBoxLayout, QWidget
+
+from gui.visuals import CONORMAL_COLOR, LINES_COLOR, NET_COLOR, POLYLINE_COLOR
+from nodes.geometry.types import AffineMinimalNet, TranslationalNet
+from nodes.types import Lines
+
+__all__ = ["QtPlots", "PLOTTERS", "PLOT_BACKGROUND", "U_COLOR", "V_COLOR"]
+
+PLOT_BACKGROUND = "#1f2227"
+PLOT_FOREGROUND = "#c9ced6"
+U_COLOR = "#ff7a59"   # the generating polyline u (index i)
+V_COLOR = "#4dd0b5"   # the generating polyline v (index j)
+SWEEP_COLOR = "#ffd54f"
+
+# (plot name, curve label, x, y, pen colour, symbol or None); x and y may hold NaN gaps
+Curve = tuple[str, str, np.ndarray, np.ndarray, str, str | None]
+
+
+def _gapped(polylines) -> tuple[np.ndarray, np.ndarray]:
+    """Concatenate (K, >=2) polylines into x, y arrays with a NaN between consecutive polylines."""
+    xs, ys = [], []
+    for line in polylines:
+        xs.extend([line[:, 0], [np.nan]])
+        ys.extend([line[:, 1], [np.nan]])
+    if not xs:
+        return np.empty(0), np.empty(0)
+    return np.concatenate(xs[:-1]), np.concatenate(ys[:-1])
+
+
+def _families(points: np.ndarray, color: str, what: str) -> list[Curve]:
+    """The polylines f_i. (rows) and f_.j (columns) of an (M, N, 3) net, one curve per family."""
+    M, N = points.shape[:2]
+    # a NaN column/row after each polyline separates them; one reshape, no Python loop
+    rows = np.concatenate([points[..., :2], np.full((M, 1, 2), np.nan)], axis=1).reshape(-1, 2)[:-1]
+    cols = np.concatenate([points.transpose(1, 0, 2)[..., :2], np.full((N, 1, 2), np.nan)], axis=1).reshape(-1, 2)[:-1]
+    return [("top", f"{what} f_i.", rows[:, 0], rows[:, 1], color, None),
+            ("top", f"{what} f_.j", cols[:, 0], cols[:, 1], color, None)]
+
+
+def _net_curves(value, port: str) -> list[Curve]:
+    points = np.asarray(value.points if isinstance(value, AffineMinimalNet) else value, dtype=float)
+    return _families(points, NET_COLOR, port)
+
+
+def _translational_curves(n: TranslationalNet, port: str) -> list[Curve]:
+    curves = _families(n.points, CONORMAL_COLOR, port)
+    curves.append(("curves", f"{port} u", n.u[:, 0], n.u[:, 1], U_COLOR, "o"))
+    curves.append(("curves", f"{port} v", n.v[:, 0], n.v[:, 1], V_COLOR, "s"))
+    return curves
+
+
+def _array_curves(arr: np.ndarray, port: str) -> list[Curve]:
+    if arr.dtype.kind not in "fiu" or arr.shape[-1:] != (3,):
+        return []
+    if arr.ndim == 3 and min(arr.shape[:2]) >= 1:
+        return _net_curves(arr, port)
+    if arr.ndim == 2 and arr.shape[0] >= 2:
+        a = np.asarray(arr, dtype=float)
+        return [("top", port, a[:, 0], a[:, 1], POLYLINE_COLOR, None)]
+    return []
+
+
+def _lines_curves(lines: Lines, port: str) -> list[Curve]:
+    seg = np.asarray(lines.segments, dtype=float).reshape(-1, 2, 3)
+    if not len(seg):
+        return []
+    x, y = _gapped(seg)
+    return [("top", f"{port} ({lines.name})", x, y, LINES_COLOR, None)]
+
+
+#: value type -> fn(value, port) -> curves
+PLOTTERS: dict[type, Callable[[object, str], list[Curve]]] = {
+    AffineMinimalNet: _net_curves,
+    TranslationalNet: _translational_curves,
+    np.ndarray: _array_curves,
+    Lines: _lines_curves,
+}
+
+
+def _curves_for(value, port: str) -> list[Curve]:
+    for cls in type(value).__mro__:
+        fn = PLOTTERS.get(cls)
+        if fn is not None:
+            return fn(value, port)
+    return []
+
+
+class QtPlots(QWidget):
+    """2D plots of the previewed nets and of sweeps (see the module docstring)."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        pg.setConfigOptions(background=PLOT_BACKGROUND, foreground=PLOT_FOREGROUND, antialias=True)
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        self.tabs = QTabWidget(self)
+        layout.addWidget(self.tabs)
+        self.plots: dict[str, pg.PlotWidget] = {}
+        for key, title, xl, yl, equal in (("top", "Top view", "x", "y", True),
+                                           ("curves", "Generating curves", "x", "y", True),
+                                           ("sweep", "Sweep", "", "", False)):
+            w = pg.PlotWidget(self)
+            item = w.getPlotItem()
+            item.showGrid(x=True, y=True, alpha=0.18)
+            item.setLabel("bottom", xl)
+            item.setLabel("left", yl)
+            if equal:
+                w.setAspectLocked(True)
+            item.addLegend(offset=(8, 8), labelTextColor=PLOT_FOREGROUND, brush=pg.mkBrush(31, 34, 39, 200))
+            self.plots[key] = w
+            self.tabs.addTab(w, title)
+        self._items: dict[str, list[tuple[str, pg.PlotDataItem]]] = {}
+        self.sweep_item: pg.PlotDataItem | None = None
+
+    # ------------------------------------------------------------------ nodes
+    def show_values(self, node_id: str, values: dict) -> None:
+        """Plot a node's nets, translational nets, polylines and lines (replacing its previous curves)."""
+        self.remove_node(node_id)
+        items = []
+        for port, value in (values or {}).items():
+            for plot, label, x, y, color, symbol in _curves_for(value, str(port)):
+                pen = pg.mkPen(color, width=2 if plot == "curves" else 1.2)
+                kw = dict(symbol=symbol, symbolSize=6, symbolBrush=color, symbolPen=None) if symbol else {}
+                item = pg.PlotDataItem(x, y, pen=pen, connect="finite", name=f"{node_id}.{label}", **kw)
+                self.plots[plot].addItem(item)
+                items.append((plot, item))
+        if items:
+            self._items[node_id] = items
+            for plot in {p for p, _ in items}:
+                self.plots[plot].getPlotItem().enableAutoRange()
+
+    def items_for(self, node_id: str) -> list[pg.PlotDataItem]:
+        """The curves currently plotted for ``node_id``."""
+        return [item for _, item in self._items.get(node_id, [])]
+
+    def remove_node(self, node_id: str) -> None:
+        """Remove a node's curves (no error if it has none)."""
+        for plot, item in self._items.pop(node_id, []):
+            self.plots[plot].removeItem(item)
+
+    def clear(self) -> None:
+        """Remove every node's curves and the sweep."""
+        for node_id in list(self._items):
+            self.remove_node(node_id)
+        if self.sweep_item is not None:
+            self.plots["sweep"].removeItem(self.sweep_item)
+            self.sweep_item = None
+
+    # ------------------------------------------------------------------ sweeps
+    def show_sweep(self, rows: list[dict], x: str, y: str) -> pg.PlotDataItem:
+        """Plot column ``y`` of a sweep's rows against column ``x`` (sorted by x) and show the Sweep tab.
+
+        Rows whose ``y`` is missing, None or NaN (a failed sweep point) are left out.
+        Raises ValueError naming the column and row when a column is absent from
+        every row or a value is not a number.
+        """
+        if not rows:
+            raise ValueError("sweep: no rows to plot")
+        for col in (x, y):
+            if not any(col in r for r in rows):
+                known = sorted({k for r in rows for k in r})
+                raise ValueError(f"sweep: column {col!r} is in no row (columns: {', '.join(known)})")
+        xs, ys = [], []
+        for k, r in enumerate(rows):
+            vx, vy = r.get(x), r.get(y)
+            if vy is None or vx is None:
+                continue
+            for col, v in ((x, vx), (y, vy)):
+                if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                    raise ValueError(f"sweep: row {k}, column {col!r}: expected a number, got {v!r}")
+            if math.isnan(float(vy)) or math.isnan(float(vx)):
+                continue
+            xs.append(float(vx))
+            ys.append(float(vy))
+        order = np.argsort(xs, kind="stable")
+        xa, ya = np.asarray(xs)[order], np.asarray(ys)[order]
+        plot = self.plots["sweep"]
+        if self.sweep_item is not None:
+            plot.removeItem(self.sweep_item)
+        self.sweep_item = pg.PlotDataItem(xa, ya, pen=pg.mkPen(SWEEP_COLOR, width=2), symbol="o", symbolSize=7,
+                                          symbolBrush=SWEEP_COLOR, symbolPen=None, name=f"{y} vs {x}")
+        plot.addItem(self.sweep_item)
+        item = plot.getPlotItem()
+        item.setLabel("bottom", x)
+        item.setLabel("left", y)
+        item.enableAutoRange()
+        self.tabs.setCurrentWidget(plot)
+        return self.sweep_item
