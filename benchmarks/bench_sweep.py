@@ -96,7 +96,10 @@ def main(argv=None) -> int:
             if ref is None:
                 ref = values
             elif values != ref:
-                raise SystemExit(f"{name}: results differ from the in-process ones")
+                diff = [(i, a, b) for i, (a, b) in enumerate(zip(ref, values)) if a != b]
+                i, a, b = diff[0]
+                raise SystemExit(f"{name}: {len(diff)} results differ from the in-process ones, "
+                                 f"first: variant {i}: {a!r} != {b!r}")
             best[name] = min(best.get(name, float("inf")), wall)
     t_in = best["inprocess"]
     print(f"per-variant time in-process: {t_in / args.variants:.3f} s")

@@ -414,6 +414,7 @@ def _run_variant(result, graph_json, overrides, metrics, out_dir, exports, base_
     states = ev.evaluate(targets or None, run_exports=exports)
     states = {nid: states[nid] for nid in needed if nid in states and (exports or not graph.node(nid).type.is_export)}
     errors = [_message(graph, nid, st) for nid, st in states.items() if st.status in ("error", "blocked")]
+    errors += [f"{nid}: not evaluated (cancelled)" for nid, st in states.items() if st.status == "stale"]
     warnings = [_message(graph, nid, st) for nid, st in states.items() if st.status == "warning"]
     for name, (nid, port) in wanted.items():
         st = states.get(nid)
