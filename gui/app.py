@@ -71,7 +71,14 @@ def main(argv=None) -> int:
     app.setApplicationName("hyparflow studio")
     app.setOrganizationName("hyparflow")
     apply_dark_theme(app)
-    window = QtMainWindow()
+    settings = None
+    if args.screenshot:  # a picture independent of this user's saved layout and recent files
+        import tempfile
+
+        from PySide6.QtCore import QSettings
+
+        settings = QSettings(str(Path(tempfile.mkdtemp(prefix="hyparflow-shot-")) / "studio.ini"), QSettings.IniFormat)
+    window = QtMainWindow(settings=settings)
     window.resize(width, height)
     window.show()
 

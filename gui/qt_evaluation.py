@@ -86,6 +86,7 @@ class QtEvaluation(QObject):
         self.wait(30.0)
         for off in self._offs:
             off()
+        self._release_evaluator()
         self.graph = graph
         self.evaluator = Evaluator(graph, out_dir=self.out_dir)
         self.states = {}
@@ -176,6 +177,13 @@ class QtEvaluation(QObject):
         for off in self._offs:
             off()
         self._offs = []
+        self._release_evaluator()
+
+    def _release_evaluator(self) -> None:
+        # the engine's submit() keeps one worker thread per evaluator; let it end
+        executor = getattr(self.evaluator, "_executor", None)
+        if executor is not None:
+            executor.shutdown(wait=False)
 
     # -- GUI thread ---------------------------------------------------------------------------------
     @Slot(int, str, object)

@@ -57,6 +57,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 FILE_FILTER = "hyparflow graphs (*.json);;All files (*)"
+_LAYOUT_VERSION = "1"
 APP_NAME = "hyparflow studio"
 
 
@@ -798,6 +799,7 @@ class QtMainWindow(QMainWindow):
         if not self.maybe_save():
             event.ignore()
             return
+        self._save_layout()
         self._on_shutdown()
         self.scene.close()
         super().closeEvent(event)
@@ -807,6 +809,14 @@ class QtMainWindow(QMainWindow):
         if not self._docks_sized:
             self._docks_sized = True
             self._size_docks()
+            state = self.settings.value("windowState")
+            if state is not None and self.settings.value("layoutVersion") == _LAYOUT_VERSION:
+                self.restoreState(state)
+
+    def _save_layout(self) -> None:
+        self.settings.setValue("windowState", self.saveState())
+        self.settings.setValue("layoutVersion", _LAYOUT_VERSION)
+        self.settings.sync()
 
     def sizeHint(self) -> QSize:  # noqa: N802
         return QSize(1600, 1000)

@@ -833,6 +833,42 @@ class QtNodeEditor(QGraphicsView):
         self.horizontalScrollBar().setValue(self.horizontalScrollBar().value() - int(dx))
         self.verticalScrollBar().setValue(self.verticalScrollBar().value() - int(dy))
 
+    def contextMenuEvent(self, event):  # noqa: N802
+        """Right click: node actions on a node, wire actions on a wire, else add / paste / arrange."""
+        from PySide6.QtWidgets import QMenu
+
+        scene = self.node_scene
+        pos = self.mapToScene(event.pos())
+        item = self.itemAt(event.pos())
+        while item is not None and not isinstance(item, (QtNodeItem, QtWireItem)):
+            item = item.parentItem()
+        menu = QMenu(self)
+        if isinstance(item, QtNodeItem):
+            if not item.isSelected():
+                scene.select_nodes([item.node_id])
+            inst = scene.graph.node(item.node_id)
+            a = menu.addAction("Preview", lambda: scene.set_flag(item.node_id, "preview", not inst.preview))
+            a.setCheckable(True)
+            a.setChecked(inst.preview)
+            b = menu.addAction("Bypass", lambda: scene.set_flag(item.node_id, "bypass", not inst.bypass))
+            b.setCheckable(True)
+            b.setChecked(inst.bypass)
+            menu.addSeparator()
+            menu.addAction(self.copy_action)
+            menu.addAction(self.duplicate_action)
+            menu.addAction(self.delete_action)
+        elif isinstance(item, QtWireItem):
+            dst = item.dst
+            menu.addAction(f"Unlink {dst}", lambda: scene.unlink(dst))
+        else:
+            menu.addAction("Add Node…", lambda: self.open_search(pos))
+            menu.addAction(self.paste_action)
+            menu.addSeparator()
+            menu.addAction(self.select_all_action)
+            menu.addAction(self.arrange_action)
+            menu.addAction(self.frame_action)
+        menu.exec(event.globalPos())
+
     def mouseDoubleClickEvent(self, event):  # noqa: N802
         if event.button() == Qt.LeftButton and self.itemAt(event.position().toPoint()) is None:
             self.open_search(self.mapToScene(event.position().toPoint()))

@@ -337,3 +337,47 @@ def test_fuzzy_search_ranks_type_ids_and_titles(registry):
     assert rank_types("srfbil", registry.types())[0].type_id == "surface.bilinear"
     assert fuzzy_score("zzz", "net.thomsen") is None
     assert fuzzy_score("net", "net.thomsen") > fuzzy_score("net", "analyze.gauss_image_net_x")
+
+
+def test_dragging_a_palette_entry_onto_the_canvas_adds_it_there(make_window):
+    from PySide6.QtCore import QMimeData
+    from PySide6.QtGui import QDragEnterEvent, QDropEvent
+
+    from gui.qt_search import NODE_TYPE_MIME
+
+    w = make_window()
+    ed = w.editor
+    mime = QMimeData()
+    mime.setData(NODE_TYPE_MIME, b"net.enneper")
+    where = QPointF(ed.viewport().rect().center()) + QPointF(30, 20)
+    enter = QDragEnterEvent(where.toPoint(), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
+    QApplication.sendEvent(ed.viewport(), enter)
+    assert enter.isAccepted()
+    drop = QDropEvent(where, Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
+    QApplication.sendEvent(ed.viewport(), drop)
+    (node,) = w.graph.node_ids()
+    assert w.graph.node(node).type_id == "net.enneper"
+    expected = ed.mapToScene(where.toPoint())
+    assert w.graph.node(node).pos == (round(expected.x()), round(expected.y()))
+    assert w.palette_widget.type_ids() and "net.enneper" in w.palette_widget.type_ids()
+    w.palette_widget.filter.setText("enn")
+    assert w.palette_widget.type_ids()[0] == "net.enneper"
+
+
+def test_arrange_lays_overlapping_nodes_out_in_one_step(make_window):
+    w = make_window()
+    s = w.scene
+    a = s.add_node("demo.number", (0, 0))
+    b = s.add_node("demo.scale", (10, 10))
+    c = s.add_node("demo.add", (20, 20))
+    s.link(f"{a}.value", f"{b}.x")
+    s.link(f"{b}.value", f"{c}.a")
+    s.link(f"{a}.value", f"{c}.b")
+    assert s.overlapping()
+    steps = w.undo_stack.count()
+    assert s.arrange()
+    assert not s.overlapping() and w.undo_stack.count() == steps + 1
+    xs = [w.graph.node(n).pos[0] for n in (a, b, c)]
+    assert xs[0] < xs[1] < xs[2]                  # columns follow the links
+    w.undo_stack.undo()
+    assert s.overlapping()

@@ -48,6 +48,16 @@ def test_a_node_that_raises_turns_red_and_the_app_keeps_running(make_window):
     assert s.node_items[boom].state.status == "ok" and s.node_items[after].state.status == "ok"
     assert w.messages.rows() == []
 
+    # a warning is orange, with its message
+    chk = s.add_node("demo.check", (250, 200))
+    s.edit_param(chk, "warn_above", 0.1)
+    s.link(f"{num}.value", f"{chk}.x")
+    assert w.wait_for_evaluation()
+    st = s.node_items[chk].state
+    assert st.status == "warning" and "above" in st.messages[0]
+    assert w.messages.rows() == [(chk, "warning", st.messages[0])]
+    assert "1 warning" in w.eval_label.text()
+
 
 def test_requests_coalesce_during_a_slider_drag_latest_wins(make_window):
     w = make_window()
