@@ -45,6 +45,7 @@ import re
 import tempfile
 import threading
 import time
+import weakref
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -95,7 +96,7 @@ def extra_node_specs(value: str | None = None) -> list[str]:
     return specs
 
 
-_loaded_specs: set[tuple[int, str]] = set()
+_loaded_specs: "weakref.WeakKeyDictionary[Any, set[str]]" = weakref.WeakKeyDictionary()
 _spec_lock = threading.Lock()
 
 
@@ -106,9 +107,9 @@ def load_extra_nodes(registry, specs: Iterable[str]) -> None:
     file never causes an import.
     """
     for spec in specs:
-        key = (id(registry), spec)
         with _spec_lock:
-            if key in _loaded_specs:
+            done = _loaded_specs.setdefault(registry, set())
+            if spec in done:
                 continue
             mod_name, fn_name = spec.split(":", 1)
             try:
@@ -116,7 +117,7 @@ def load_extra_nodes(registry, specs: Iterable[str]) -> None:
                 fn(registry)
             except Exception as e:
                 raise SweepError(f"{EXTRA_NODES_ENV}: cannot load {spec!r}: {type(e).__name__}: {e}") from None
-            _loaded_specs.add(key)
+            done.add(spec)
 
 
 _CONFIGURED: dict[tuple[str, ...], Any] = {}
