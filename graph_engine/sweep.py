@@ -36,7 +36,6 @@ import hashlib
 import importlib
 import io
 import itertools
-import json
 import logging
 import math
 import numbers
@@ -376,8 +375,9 @@ def run_variant(
     """Evaluate one variant; never raises. Top-level so process pools and Dask can call it by name.
 
     Returns ``{"state", "time", "metrics", "error", "warnings", "files"}`` —
-    ``state`` is ``ok``, ``warning`` or ``error``; ``time`` the seconds spent
-    evaluating; ``metrics`` name -> scalar (None when unavailable).
+    ``state`` is ``ok``, ``warning`` or ``error``; ``time`` the seconds the
+    variant took in its worker (a worker's first variant includes loading the
+    graph); ``metrics`` name -> scalar (None when unavailable).
     """
     t0 = time.perf_counter()
     result: dict[str, Any] = {"state": "error", "time": 0.0, "metrics": {m: None for m in metrics},

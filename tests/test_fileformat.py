@@ -16,7 +16,6 @@ import demo_nodes  # noqa: E402
 
 from graph_engine import fileformat as ff  # noqa: E402
 from graph_engine.evaluate import Evaluator  # noqa: E402
-from graph_engine.graph import Graph  # noqa: E402
 from graph_engine.registry import Registry  # noqa: E402
 
 DEMO = FIXTURES / "demo_graph.json"
