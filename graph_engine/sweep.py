@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import builtins
 import csv
-from decimal import Decimal, localcontext
 import hashlib
 import importlib
 import io
@@ -45,6 +44,7 @@ import tempfile
 import threading
 import time
 import weakref
+from decimal import Decimal, localcontext
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
