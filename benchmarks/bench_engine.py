@@ -131,7 +131,7 @@ def main(argv=None) -> int:
         res["undo"].append(best(undo_last, 10))
         res["noop"].append(best(noop, 10))
     for _ in range(max(3, r // 3)):
-        res["cold"].append(best(cold, 1))
+        res["cold"].append(best(cold, 2))
     b = {k: min(v) for k, v in res.items()}
 
     before = ev.compute_count
