@@ -148,6 +148,7 @@ class QtInspector(QScrollArea):
         doc = cls.doc()
         if doc:
             d = QLabel(html.escape(plain_doc(doc)))
+            d.setTextFormat(Qt.RichText)
             d.setWordWrap(True)
             d.setObjectName("ParamDoc")
             d.setMinimumWidth(10)

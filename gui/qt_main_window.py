@@ -175,6 +175,7 @@ class QtMainWindow(QMainWindow):
         self.example_name: str | None = None
         self._forced_dirty = False
         self._shown: dict[str, tuple] = {}
+        self._bypassed: dict[str, bool] = {}
         self._offs = []
         self.setWindowTitle(APP_NAME)
         self.setDockOptions(QMainWindow.AnimatedDocks | QMainWindow.AllowTabbedDocks)
@@ -423,6 +424,7 @@ class QtMainWindow(QMainWindow):
         self.evaluation.set_graph(graph)
         self._attach_graph(graph)
         self._shown.clear()
+        self._bypassed = {n: graph.node(n).bypass for n in graph.node_ids()}
         if self.viewport is not None:
             self.viewport.clear()
         if self.plots is not None:
@@ -644,7 +646,9 @@ class QtMainWindow(QMainWindow):
 
     def _on_flags_changed(self, node_id: str, preview: bool, bypass: bool) -> None:
         self._update_preview(node_id)
-        self._graph_changed([node_id])
+        if self._bypassed.get(node_id, False) != bool(bypass):  # a preview toggle computes nothing
+            self._bypassed[node_id] = bool(bypass)
+            self._graph_changed([node_id])
 
     def _on_node_state(self, node_id: str, state) -> None:
         self._stale_pending.discard(node_id)

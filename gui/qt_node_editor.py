@@ -122,7 +122,10 @@ class QtNodeScene(QGraphicsScene):
         if old is not None:
             self.removeItem(old)
         s_port = s_item.outputs[sp]
-        wire = QtWireItem(s_port, d_item.ports[dp], color=s_port.ptype.color)
+        d_port = d_item.ports[dp]
+        wire = QtWireItem(s_port, d_port, color=s_port.ptype.color)
+        wire.setToolTip(f"{src} → {dst}<br><span style='color:{s_port.ptype.color}'>{s_port.ptype.name}</span>"
+                        f" → {d_port.ptype.name}<br><i>right-click or select + Del to unlink</i>")
         self.addItem(wire)
         self.wires[dst] = wire
         d_item.set_linked(dp, src)

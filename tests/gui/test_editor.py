@@ -381,3 +381,30 @@ def test_arrange_lays_overlapping_nodes_out_in_one_step(make_window):
     assert xs[0] < xs[1] < xs[2]                  # columns follow the links
     w.undo_stack.undo()
     assert s.overlapping()
+
+
+def test_double_click_on_the_canvas_opens_the_search_and_space_drag_pans(make_window, qtbot):
+    w = make_window(size=(1000, 700))
+    ed = w.editor
+    vp = ed.viewport()
+    spot = vp.rect().center()
+    qtbot.mouseDClick(vp, Qt.LeftButton, pos=spot)
+    assert ed.search is not None and ed.search.isVisible()
+    qtbot.keyClicks(ed.search.edit, "bilinear")
+    qtbot.keyClick(ed.search.edit, Qt.Key_Return)
+    (node,) = w.graph.node_ids()
+    placed = ed.mapToScene(spot)
+    assert w.graph.node(node).type_id == "surface.bilinear"
+    assert w.graph.node(node).pos == (round(placed.x()), round(placed.y()))
+
+    ed.setFocus()
+    before = ed.mapToScene(vp.rect().center())
+    qtbot.keyPress(ed, Qt.Key_Space)
+    empty = QPoint(20, vp.height() - 20)
+    qtbot.mousePress(vp, Qt.LeftButton, pos=empty)
+    qtbot.mouseMove(vp, empty + QPoint(120, -40))
+    qtbot.mouseRelease(vp, Qt.LeftButton, pos=empty + QPoint(120, -40))
+    qtbot.keyRelease(ed, Qt.Key_Space)
+    after = ed.mapToScene(vp.rect().center())
+    assert after.x() < before.x() - 50 and after.y() > before.y() + 10
+    assert w.graph.node(node).pos == (round(placed.x()), round(placed.y()))   # panning moves no node
