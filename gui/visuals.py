@@ -78,7 +78,7 @@ LINES_COLOR = "#ffd54f"        # rulings and other segments
 POLYLINE_COLOR = "#ff9f43"     # curves
 GLYPH_COLOR = "#ef5350"        # arrows
 HIGHLIGHT_COLOR = "#ff8c00"    # the selected nodes' geometry
-#: samples per patch side of the bilinear surface a vertex or face field is drawn on
+#: cells per patch side of the bilinear surface a vertex or face field is drawn on (as surface.bilinear's samples)
 FIELD_SAMPLES = 4
 #: nets with at most this many vertices also show their vertices as dots
 MAX_NET_VERTICES = 1600
@@ -193,14 +193,15 @@ def _quad_faces(M: int, N: int) -> np.ndarray:
 
 
 def _bilinear_grid(f: np.ndarray, k: int) -> np.ndarray:
-    """The (R, C, d) grid of k x k samples per patch of the bilinear patches of an (M, N, d) net.
+    """The (R, C, d) grid of the bilinear patches of an (M, N, d) net, k x k cells per patch.
 
-    R = (M - 1)(k - 1) + 1 and C likewise; patch (i, j) is
+    R = (M - 1) k + 1 and C likewise; patch (i, j) is
     x(s, t) = (1-s)(1-t) f_ij + s(1-t) f_i+1,j + (1-s)t f_i,j+1 + st f_i+1,j+1
-    sampled at s, t in linspace(0, 1, k), shared samples on patch borders.
+    sampled at s, t = 0, 1/k, ..., 1, shared samples on patch borders (the
+    grid of ``surface.bilinear`` with ``samples=k``).
     """
     M, N, d = f.shape
-    s = np.linspace(0.0, 1.0, k)[:-1]
+    s = np.arange(k) / k
     # rows: for every patch row i and sample s (plus the last row), interpolate between rows i and i+1
     rows = (f[:-1, None] * (1.0 - s)[None, :, None, None] + f[1:, None] * s[None, :, None, None]).reshape(-1, N, d)
     rows = np.concatenate([rows, f[-1:]], axis=0)
@@ -210,13 +211,14 @@ def _bilinear_grid(f: np.ndarray, k: int) -> np.ndarray:
 
 
 def _grid_triangles(R: int, C: int) -> np.ndarray:
-    """Two triangles (q0, q1, q2), (q0, q2, q3) per cell of an R x C vertex grid, all first halves first."""
+    """Two triangles (00, 10, 11), (00, 11, 01) per cell of an R x C vertex grid, cell by cell
+    (the triangulation of ``surface.bilinear``, so a field coincides with the surface it colours)."""
     q = _quad_faces(R, C)
-    return np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+    return np.stack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3)
 
 
 def _bilinear_polydata(points: np.ndarray, k: int) -> pv.PolyData:
-    """The bilinear patches of a net, k x k samples each, as a smooth triangle surface."""
+    """The bilinear patches of a net, k x k cells each, as a smooth triangle surface."""
     grid = _bilinear_grid(points, k)
     R, C = grid.shape[:2]
     poly = pv.PolyData.from_regular_faces(_flat_points(grid), _grid_triangles(R, C))
@@ -226,17 +228,17 @@ def _bilinear_polydata(points: np.ndarray, k: int) -> pv.PolyData:
 
 
 def _patch_polydata(points: np.ndarray, k: int) -> pv.PolyData:
-    """The bilinear patches of a net, each with its own k x k vertices (patch-major), as triangles."""
+    """The bilinear patches of a net, k x k cells each with its own (k+1)^2 vertices (patch-major)."""
     grid = _bilinear_grid(points, k)
     normals = _grid_normals(grid).reshape(grid.shape)
     M, N = points.shape[:2]
-    a = np.arange(k)
-    r = (np.arange(M - 1) * (k - 1))[:, None] + a[None, :]          # (M-1, k) grid rows of patch row i
-    c = (np.arange(N - 1) * (k - 1))[:, None] + a[None, :]          # (N-1, k)
-    rr, cc = r[:, None, :, None], c[None, :, None, :]               # -> (M-1, N-1, k, k)
+    a = np.arange(k + 1)
+    r = (np.arange(M - 1) * k)[:, None] + a[None, :]                # (M-1, k+1) grid rows of patch row i
+    c = (np.arange(N - 1) * k)[:, None] + a[None, :]                # (N-1, k+1)
+    rr, cc = r[:, None, :, None], c[None, :, None, :]               # -> (M-1, N-1, k+1, k+1)
     pts, nrm = grid[rr, cc], normals[rr, cc]
-    local = _grid_triangles(k, k)
-    offsets = (np.arange((M - 1) * (N - 1)) * (k * k))[:, None, None]
+    local = _grid_triangles(k + 1, k + 1)
+    offsets = (np.arange((M - 1) * (N - 1)) * ((k + 1) ** 2))[:, None, None]
     tris = (local[None] + offsets).reshape(-1, 3)
     poly = pv.PolyData.from_regular_faces(_flat_points(pts), tris)
     poly.point_data["Normals"] = _flat_points(nrm)
@@ -399,7 +401,7 @@ def _field_visuals(f: Field, name: str) -> list[Visual]:
     if f.location == "face":
         # every patch has its own k x k vertices, all carrying the patch's value: flat colours per patch
         poly = _patch_polydata(points, FIELD_SAMPLES)
-        poly.point_data[title] = np.repeat(values.reshape(-1), FIELD_SAMPLES * FIELD_SAMPLES)
+        poly.point_data[title] = np.repeat(values.reshape(-1), (FIELD_SAMPLES + 1) ** 2)
         style["preference"] = "point"
         style.update(_SURFACE_LOOK)
         return [Visual(name, poly, style, "surface", layer=1)]
