@@ -954,6 +954,29 @@ class Evaluator:
         with self._run_lock:
             self._absorb(snap)
 
+    def invalidate(self, node_ids: Iterable[str] | None = None) -> None:
+        """Forget the results of ``node_ids`` (None: every node) so the next evaluation computes
+        them and their downstream again (a "recompute" after files they read changed).
+
+        Their entries leave the cache too; waits for a running evaluation to finish its node.
+        """
+        if self._runner == threading.get_ident():
+            raise RuntimeError("invalidate() was called from inside an evaluation")
+        snap = self._snapshot()
+        with self._run_lock:
+            self._absorb(snap)
+            plan = self._plan
+            ids = plan.ids if node_ids is None else [node_ids] if isinstance(node_ids, str) else list(node_ids)
+            for nid in ids:
+                i = plan.index.get(nid)
+                if i is None:
+                    raise KeyError(f"no node {nid!r}")
+                if self._keys[i] is not None:
+                    self.cache.discard(self._keys[i])
+                self._keys[i] = None
+                self._last[i] = None
+                self._invalidate(i)
+
     def _refresh(self) -> None:
         snap = self._snapshot()
         if self._run_lock.acquire(blocking=False):

@@ -620,3 +620,18 @@ def test_editing_while_requests_run_stays_consistent(g):
     assert {k: s.status for k, s in last.items()} == {k: s.status for k, s in want.items()}
     assert ev.value(prev, "value") == fresh.value(prev, "value")
     ev.close()
+
+
+def test_invalidate_forces_a_recompute_of_the_cone(g):
+    diamond(g)
+    ev = Evaluator(g)
+    ev.evaluate()
+    ev.invalidate("a")
+    assert ev.state("a").status == "stale" and ev.state("b").status == "stale"
+    ev.evaluate()
+    assert ev.compute_counts == {"s1": 1, "s2": 1, "a": 2, "b": 1, "c": 1}  # b: a's result is the same
+    ev.invalidate()
+    ev.evaluate()
+    assert ev.compute_counts == {"s1": 2, "s2": 2, "a": 3, "b": 2, "c": 2}
+    with pytest.raises(KeyError, match="no node 'zz'"):
+        ev.invalidate("zz")
