@@ -1,0 +1,38 @@
+"""Tests that hold a real pyvistaqt ``QtInteractor`` (an OpenGL widget): they need an X server.
+
+They run in their own pytest process, ``QT_QPA_PLATFORM=xcb pytest tests/viewport``, where the
+pytest-xvfb plugin starts a virtual X server (Xvfb) and sets DISPLAY. Anywhere else (the main
+run uses the ``offscreen`` platform, where a QOpenGLWidget cannot make a context and creating
+one crashes the process) every test here is skipped before any widget exists.
+
+Render windows: ``QtInteractor`` always makes its own ``vtkGenericOpenGLRenderWindow`` inside
+the Qt widget, so ``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow`` (the test-wide default for
+off-screen plotters) does not affect it; measured under Xvfb + xcb both with that variable set
+and unset. It is kept, so an off-screen ``pyvista.Plotter`` in the same process still uses EGL.
+``PYVISTA_OFF_SCREEN=true`` would make ``QtInteractor`` render off-screen by default; the
+viewport passes ``off_screen=False`` explicitly.
+"""
+from __future__ import annotations
+
+import os
+
+import pytest
+
+REASON = "needs QT_QPA_PLATFORM=xcb and an X server (run: QT_QPA_PLATFORM=xcb pytest tests/viewport)"
+
+
+def x_server_available() -> bool:
+    return os.environ.get("QT_QPA_PLATFORM") == "xcb" and bool(os.environ.get("DISPLAY"))
+
+
+@pytest.fixture(autouse=True)
+def _needs_x_server():
+    if not x_server_available():
+        pytest.skip(REASON)
+
+
+def pytest_collection_modifyitems(config, items):
+    here = os.path.dirname(__file__)
+    for item in items:
+        if str(item.fspath).startswith(here):
+            item.add_marker(pytest.mark.viewport)
