@@ -408,3 +408,32 @@ def test_double_click_on_the_canvas_opens_the_search_and_space_drag_pans(make_wi
     after = ed.mapToScene(vp.rect().center())
     assert after.x() < before.x() - 50 and after.y() > before.y() + 10
     assert w.graph.node(node).pos == (round(placed.x()), round(placed.y()))   # panning moves no node
+
+
+def test_a_subgraph_node_grows_the_ports_of_its_file(make_window, tmp_path):
+    """Editing ``path`` of graph.subgraph changes its ports: the node is rebuilt, undo shrinks it back."""
+    from graph_engine.graph import Graph
+
+    w = make_window()
+    inner = Graph(w.registry)
+    a = inner.add_node("demo.number", "a")
+    b = inner.add_node("demo.scale", "b")
+    inner.link("a.value", "b.x")
+    inner.set_input("amount", "a.value")
+    inner.set_output("result", "b.value")
+    fileformat.save(inner, tmp_path / "inner.json")
+    assert w.save_as(tmp_path / "outer.json")          # base_dir for the relative path
+    s = w.scene
+    sub = s.add_node("graph.subgraph", (0, 0))
+    assert set(s.node_items[sub].outputs) == set()
+    assert s.edit_param(sub, "path", "inner.json")
+    item = s.node_items[sub]
+    assert set(item.outputs) == {"result"} and "amount" in item.ports and "amount" in item.editors
+    src = s.add_node("demo.number", (-300, 0))
+    assert s.link(f"{src}.value", f"{sub}.amount")
+    s.edit_param(src, "value", 2.5)
+    assert w.wait_for_evaluation()
+    assert w.evaluation.values(sub)["result"] == 5.0
+    for _ in range(4):                                   # value, link, node, path
+        w.undo_stack.undo()
+    assert set(s.node_items[sub].outputs) == set() and w.graph.node(sub).params["path"] == ""
