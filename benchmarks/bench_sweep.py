@@ -66,6 +66,13 @@ def timed(label: str, text: str, varies, **kw):
     return wall, [r["y"] for r in rows]
 
 
+def _load() -> str:
+    try:
+        return "%.2f" % os.getloadavg()[0]
+    except OSError:  # pragma: no cover - not on this platform
+        return "n/a"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variants", type=int, default=64)
@@ -78,7 +85,7 @@ def main(argv=None) -> int:
     text = graph_json(iterations)
     varies = [f"x=0:1:{args.variants}"]
     print(f"{args.variants} variants, demo.work iterations={iterations} (~{args.seconds} s each), "
-          f"{os.cpu_count()} CPUs, best of {args.repeat} interleaved rounds")
+          f"{os.cpu_count()} CPUs, best of {args.repeat} interleaved rounds, load average {_load()}")
     schedulers = {"inprocess": {}, "processes": dict(scheduler="processes", workers=2)}
     if not args.no_dask:
         try:
@@ -101,6 +108,7 @@ def main(argv=None) -> int:
                 raise SystemExit(f"{name}: {len(diff)} results differ from the in-process ones, "
                                  f"first: variant {i}: {a!r} != {b!r}")
             best[name] = min(best.get(name, float("inf")), wall)
+    print(f"load average after: {_load()} (other work on the machine lowers the parallel speed-up)")
     t_in = best["inprocess"]
     print(f"per-variant time in-process: {t_in / args.variants:.3f} s")
     print(f"sweep_speedup_2_workers={t_in / best['processes']:.2f}")
