@@ -27,6 +27,7 @@ import logging
 import math
 import os
 import sys
+import textwrap
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -423,7 +424,7 @@ def cmd_inspect(args) -> int:
     title = info["meta"].get("title") or "(untitled)"
     _out(f"{args.graph}: {title}")
     if info["meta"].get("description"):
-        _out(f"  {info['meta']['description']}")
+        _out(textwrap.fill(info["meta"]["description"], width=100, initial_indent="  ", subsequent_indent="  "))
     _out(f"inputs ({len(info['inputs'])}):")
     for name, d in info["inputs"].items():
         _out(f"  {name} = {d['value']!r}  ({d['target']}, {d['kind']})")
