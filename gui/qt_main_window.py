@@ -705,18 +705,19 @@ class QtMainWindow(QMainWindow):
             return None
 
     def preview_values(self, node_id: str) -> dict | None:
-        """The outputs the viewport shows for a node: its type's ``preview`` output, else the first."""
+        """The outputs the viewport and plots get for a node.
+
+        Every output (the viewport draws what it can), unless the node type names
+        the one a viewer should show (``Node.preview``, e.g. one colour field of
+        an analysis that has several).
+        """
         values = self._values_or_none(node_id)
         if values is None:
             return None
-        cls = self.graph.node(node_id).type
-        name = cls.preview
-        if name is None or name not in values:
-            outs = self.graph.outputs_of(node_id)
-            name = outs[0].name if outs else None
-        if name is None or name not in values:
-            return None
-        return {name: values[name]}
+        name = self.graph.node(node_id).type.preview
+        if name is not None and name in values:
+            return {name: values[name]}
+        return dict(values)
 
     def _update_preview(self, node_id: str) -> None:
         if node_id not in self.graph:
