@@ -118,10 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
     limits(s)
     s.set_defaults(func=cmd_sweep)
 
-    st = sub.add_parser("studio", help="open the desktop editor")
-    st.add_argument("graph", nargs="?", metavar="GRAPH")
-    st.add_argument("--screenshot", metavar="FILE.png", help="render the window to FILE.png and quit")
-    st.set_defaults(func=cmd_studio)
+    st = sub.add_parser("studio", help="open the desktop editor (needs the gui extra)", add_help=False)
+    st.add_argument("args", nargs=argparse.REMAINDER, metavar="[GRAPH] [--screenshot FILE.png] ...",
+                    help="passed to the desktop app as they are")
+    st.set_defaults(func=lambda args: cmd_studio(args.args))
     return p
 
 
@@ -129,6 +129,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (never raises, never prints a traceback)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv[:1] == ["studio"]:  # the app parses its own options (and --help)
+            return cmd_studio(argv[1:])
         parser = build_parser()
         try:
             args = parser.parse_args(argv)
@@ -490,12 +492,12 @@ def cmd_sweep(args) -> int:
 
 
 # -- studio ------------------------------------------------------------------------------------
-def cmd_studio(args) -> int:
-    argv = ([args.graph] if args.graph else []) + (["--screenshot", args.screenshot] if args.screenshot else [])
+def cmd_studio(argv: Sequence[str]) -> int:
+    """Hand ``argv`` to the desktop app, imported only now (``gui.app.main``)."""
     try:
         app = importlib.import_module("gui.app")
     except ImportError as e:
         log.debug("gui import failed: %s", e)
         raise CliError(GUI_MISSING, EXIT_INVALID) from None
-    rc = app.main(argv)
+    rc = app.main(list(argv))
     return int(rc or 0)

@@ -189,9 +189,11 @@ def test_studio_dispatches_to_the_gui(monkeypatch, capsys):
     fake = types.ModuleType("gui.app")
     fake.main = lambda argv: seen.append(argv) or 0
     monkeypatch.setitem(sys.modules, "gui.app", fake)
-    assert run(["studio", DEMO, "--screenshot", "shot.png"], capsys)[0] == 0
+    assert run(["studio", DEMO, "--screenshot", "shot.png", "--size", "800x600"], capsys)[0] == 0
     assert run(["studio"], capsys)[0] == 0
-    assert seen == [[str(DEMO), "--screenshot", "shot.png"], []]
+    assert run(["studio", "--help"], capsys)[0] == 0  # the app's own help
+    assert seen == [[str(DEMO), "--screenshot", "shot.png", "--size", "800x600"], [], ["--help"]]
+    assert "studio" in run(["--help"], capsys)[1]
 
 
 def test_no_static_gui_import():
