@@ -257,7 +257,7 @@ class QtViewport(QWidget):
                 clim = vis.style.get("clim")
                 if clim is not None:
                     old.actor.mapper.scalar_range = clim
-                old.visual = Visual(vis.name, old.visual.dataset, vis.style, vis.role)
+                old.visual.style = vis.style
                 continue
             if old is not None:
                 self._remove_item(node_id, old)

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -86,7 +85,6 @@ MAX_NET_VERTICES = 1600
 _SURFACE_LOOK = dict(ambient=0.2, diffuse=0.8, specular=0.3, specular_power=30.0, interpolation="phong")
 
 
-@dataclass(eq=False)
 class Visual:
     """One drawable piece of a value.
 
@@ -96,6 +94,8 @@ class Visual:
         Unique within a node's values ("net", "net.vertices", ...).
     dataset : pyvista.DataSet
         What is drawn.  The viewport keeps it and updates it in place.
+        A builder may pass ``build`` (a callable returning the dataset)
+        instead: the dataset is then made on first access only.
     style : dict
         Keyword arguments for ``Plotter.add_mesh`` (colour, line width, scalars, ...).
     role : str
@@ -103,13 +103,37 @@ class Visual:
     layer : int
         Drawn in front of coincident geometry of lower layers (a field over
         the plain surface it colours).
+    points, triangles, point_arrays
+        Optional, for triangle surfaces: the (V, 3) points, (T, 3) triangles
+        and named (V, ...) point arrays the dataset is made of.  With them
+        :func:`update_dataset` updates an old dataset without building the
+        new one.
     """
 
-    name: str
-    dataset: pv.DataSet
-    style: dict = field(default_factory=dict)
-    role: str = "surface"
-    layer: int = 0
+    def __init__(self, name: str, dataset: pv.DataSet | None = None, style: dict | None = None,
+                 role: str = "surface", layer: int = 0, *, build: Callable[[], pv.DataSet] | None = None,
+                 points: np.ndarray | None = None, triangles: np.ndarray | None = None,
+                 point_arrays: dict | None = None):
+        if dataset is None and build is None:
+            raise ValueError(f"visual {name!r}: give a dataset or a build function")
+        self.name = name
+        self.style = dict(style or {})
+        self.role = role
+        self.layer = layer
+        self.points = points
+        self.triangles = triangles
+        self.point_arrays = point_arrays
+        self._dataset = dataset
+        self._build = build
+
+    @property
+    def dataset(self) -> pv.DataSet:
+        if self._dataset is None:
+            self._dataset = self._build()
+        return self._dataset
+
+    def __repr__(self) -> str:
+        return f"Visual({self.name!r}, role={self.role!r})"
 
 
 Builder = Callable[[object, str], list[Visual]]
@@ -296,7 +320,6 @@ def _mesh_visuals(mesh: Mesh, name: str) -> list[Visual]:
             k = int(np.argmax((triangles < 0).any(axis=1) | (triangles >= len(vertices)).any(axis=1)))
             raise ValueError(f"{name}: mesh triangle {k} = {triangles[k].tolist()} indexes outside the "
                              f"{len(vertices)} vertices")
-    poly = pv.PolyData.from_regular_faces(np.ascontiguousarray(vertices), triangles.astype(np.int64, copy=False))
     if mesh.normals is not None:
         normals = _points(f"{name}: mesh normals", mesh.normals, "(V, 3)", 2)
         if normals.shape != vertices.shape:
@@ -305,15 +328,23 @@ def _mesh_visuals(mesh: Mesh, name: str) -> list[Visual]:
         normals = _grid_normals(vertices.reshape(*mesh.grid_shape, 3))
     else:
         normals = _triangle_normals(vertices, triangles)
-    poly.point_data["Normals"] = normals
-    poly.point_data.active_normals_name = "Normals"
+    arrays = {"Normals": normals}
     for key, values in (mesh.scalars or {}).items():
         arr = np.asarray(values, dtype=np.float64).reshape(-1)
         if arr.shape[0] != len(vertices):
             raise ValueError(f"{name}: mesh scalars {key!r}: expected {len(vertices)} values, got {arr.shape[0]}")
-        poly.point_data[str(key)] = arr
+        arrays[str(key)] = arr
+
+    def build() -> pv.PolyData:
+        poly = pv.PolyData.from_regular_faces(np.ascontiguousarray(vertices), triangles.astype(np.int64, copy=False))
+        for key, arr in arrays.items():
+            poly.point_data[key] = arr
+        poly.point_data.active_normals_name = "Normals"
+        return poly
+
     style = dict(color=SURFACE_COLOR, **_SURFACE_LOOK, scalars=None, show_scalar_bar=False)
-    return [Visual(name, poly, style, "surface")]
+    return [Visual(name, style=style, role="surface", build=build, points=vertices, triangles=triangles,
+                   point_arrays=arrays)]
 
 
 def _net_visuals(points: np.ndarray, name: str, *, color: str, vertices: bool = True,
@@ -479,6 +510,33 @@ def _same_arrays(a, b) -> bool:
     return all(a[k].shape == b[k].shape and a[k].dtype == b[k].dtype for k in a.keys())
 
 
+def _update_triangles(old: pv.DataSet, new: Visual) -> bool:
+    """update_dataset for a triangle surface given as arrays: compared and copied without a new dataset."""
+    tris, pts, arrays = new.triangles, new.points, new.point_arrays
+    if type(old) is not pv.PolyData or old.n_points != len(pts):
+        return False
+    polys = old.GetPolys()
+    if (polys.GetNumberOfCells() != len(tris) or old.GetVerts().GetNumberOfCells() or old.GetLines().GetNumberOfCells()
+            or old.GetStrips().GetNumberOfCells() or old.cell_data.keys()):
+        return False
+    if len(tris):
+        if polys.IsHomogeneous() != 3:  # every cell a triangle (cheap: VTK keeps the offsets implicit)
+            return False
+        if not np.array_equal(vtk_to_numpy(polys.GetConnectivityArray()), tris.reshape(-1)):
+            return False
+    pd = old.point_data
+    if set(pd.keys()) != set(arrays) or any(pd[k].shape != np.shape(a) for k, a in arrays.items()):
+        return False
+    if len(pts):
+        old.points[:] = pts
+        old.GetPoints().Modified()
+    for key, arr in arrays.items():
+        pd[key][:] = arr
+        pd.GetAbstractArray(key).Modified()
+    old.Modified()
+    return True
+
+
 def update_dataset(old: pv.DataSet, new: Visual) -> bool:
     """Copy ``new``'s points and data arrays into ``old`` when the topology is unchanged.
 
@@ -494,6 +552,8 @@ def update_dataset(old: pv.DataSet, new: Visual) -> bool:
     >>> update_dataset(a, visuals_for(np.array([[0., 0, 0], [0, 2, 0], [0, 3, 0]]))[0])
     False
     """
+    if new.triangles is not None and new.points is not None and new.point_arrays is not None:
+        return _update_triangles(old, new)
     ds = new.dataset
     if not (_same_topology(old, ds) and _same_arrays(old.point_data, ds.point_data)
             and _same_arrays(old.cell_data, ds.cell_data)):
