@@ -51,6 +51,7 @@ BACKGROUND_BOTTOM = "#1b1e23"   # matches the app's dark window colour
 BACKGROUND_TOP = "#3a4049"
 EDGE_COLOR = "#2a2d33"
 _RENDER_INTERVAL_MS = 15        # coalescing window of scheduled renders
+_MULTI_SAMPLES = 8              # anti-aliasing of the off-screen picture
 
 
 @dataclass(eq=False)
@@ -85,10 +86,12 @@ class _ImageView(QLabel):
 
     def mousePressEvent(self, event):  # noqa: N802 - Qt API
         self._last = event.position()
+        self._viewport._set_dragging(True)
         event.accept()
 
     def mouseReleaseEvent(self, event):  # noqa: N802 - Qt API
         self._last = None
+        self._viewport._set_dragging(False)
         event.accept()
 
     def mouseMoveEvent(self, event):  # noqa: N802 - Qt API
@@ -154,6 +157,7 @@ class QtViewport(QWidget):
         self._show_edges = False
         self._framed = False
         self._closed = False
+        self._dragging = False
         self.problems: dict[str, str] = {}  # node id -> why a value could not be drawn
 
         layout = QVBoxLayout(self)
@@ -221,8 +225,8 @@ class QtViewport(QWidget):
         p = self.plotter
         p.set_background(BACKGROUND_BOTTOM, top=BACKGROUND_TOP)
         p.add_axes(line_width=2, color="#d7dbe0", labels_off=False)
-        if not self.interactive:  # QtInteractor multisamples; EGL has no FXAA, supersample instead
-            p.enable_anti_aliasing("msaa", multi_samples=8)
+        if not self.interactive:  # QtInteractor multisamples itself; EGL has no FXAA
+            p.render_window.SetMultiSamples(_MULTI_SAMPLES)
         self.set_camera("iso")
 
     # ------------------------------------------------------------------ values
@@ -284,11 +288,8 @@ class QtViewport(QWidget):
             mapper = actor.mapper
             mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(-1.0 * vis.layer, -1.0 * vis.layer)
             mapper.SetRelativeCoincidentTopologyLineOffsetParameters(-1.0 * vis.layer, -1.0 * vis.layer)
-        title = (vis.style.get("scalar_bar_args") or {}).get("title")
-        bar = self.plotter.scalar_bars[title] if title and title in self.plotter.scalar_bars else None
-        if bar is not None:
-            bar.SetVerticalTitleSeparation(8)
-            bar.GetTitleTextProperty().SetBold(False)
+        if (vis.style.get("scalar_bar_args") or {}).get("title"):
+            self._layout_scalar_bars()
         item = _Item(vis, actor)
         if node_id in self._highlight:
             self._apply_highlight(node_id, item, True)
@@ -316,6 +317,21 @@ class QtViewport(QWidget):
             for nid, its in self._items.items() for it in its.values() if it is not item
         ):
             self.plotter.remove_scalar_bar(title, render=False)
+            self._layout_scalar_bars()
+
+    def _layout_scalar_bars(self) -> None:
+        """Horizontal scalar bars stacked up from the bottom right, the oldest lowest, none overlapping."""
+        bars = list(self.plotter.scalar_bars.values())
+        for k, bar in enumerate(bars):
+            bar.SetOrientationToHorizontal()
+            bar.SetTextPositionToPrecedeScalarBar()  # labels under the bar, the title above it
+            bar.GetPositionCoordinate().SetValue(0.46, 0.03 + 0.13 * k)
+            bar.GetPosition2Coordinate().SetValue(0.5, 0.11)
+            bar.SetBarRatio(0.28)
+            bar.SetVerticalTitleSeparation(2)
+            bar.SetNumberOfLabels(4)
+            bar.GetTitleTextProperty().SetBold(False)
+            bar.GetLabelTextProperty().SetBold(False)
 
     def remove_node(self, node_id: str) -> None:
         """Stop drawing a node (no error if it is not shown)."""
@@ -422,8 +438,17 @@ class QtViewport(QWidget):
         if self.interactive:
             self.plotter._render()  # synchronous, on the GUI thread
         else:
+            rw = self.plotter.render_window
+            samples = 0 if self._dragging else _MULTI_SAMPLES  # software GL: fast frames while the mouse drags
+            if rw.GetMultiSamples() != samples:
+                rw.SetMultiSamples(samples)
             self._show_image(self._grab())
         self.rendered.emit()
+
+    def _set_dragging(self, flag: bool) -> None:
+        self._dragging = bool(flag)
+        if not flag:
+            self.schedule_render()  # the full-quality picture once the mouse lets go
 
     def _grab(self) -> np.ndarray:
         """Render the off-screen window and read the frame it just drew (H, W, 3)."""

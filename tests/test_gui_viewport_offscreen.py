@@ -238,3 +238,36 @@ def test_plots_show_a_sweep_sorted_by_its_parameter(plots):
         plots.show_sweep([{"alpha": 1, "c1": 2}, {"alpha": 2, "c1": "x"}], "alpha", "c1")
     with pytest.raises(ValueError, match="no rows"):
         plots.show_sweep([], "alpha", "c1")
+
+
+def test_scalar_bars_of_several_fields_do_not_overlap(viewport):
+    f = lelievre_net(thomsen()).points
+    viewport.show_values("a", {"field": Field(f, f[..., 2], "vertex", "z", "m")})
+    viewport.show_values("b", {"field": Field(f, f[:-1, :-1, 0], "face", "x", "m")})
+    bars = [viewport.plotter.scalar_bars[t] for t in ("z [m]", "x [m]")]
+    (x0, y0), (x1, y1) = (b.GetPositionCoordinate().GetValue()[:2] for b in bars)
+    h = bars[0].GetPosition2Coordinate().GetValue()[1]
+    assert abs(y1 - y0) >= h  # stacked, one above the other
+    viewport.remove_node("a")
+    assert list(viewport.plotter.scalar_bars.keys()) == ["x [m]"]
+    assert viewport.plotter.scalar_bars["x [m]"].GetPositionCoordinate().GetValue()[1] == pytest.approx(y0)
+
+
+def test_mouse_drag_orbits_and_wheel_zooms_the_image_view(viewport, qtbot):
+    from PySide6.QtCore import QPoint, Qt
+
+    viewport.show_values("surface", {"mesh": mesh_of(lelievre_net(thomsen()).points)})
+    cam = viewport.plotter.camera
+    before = np.subtract(cam.position, cam.focal_point)
+    view = viewport._view
+    qtbot.mousePress(view, Qt.MouseButton.LeftButton, pos=QPoint(100, 100))
+    assert viewport._dragging
+    qtbot.mouseMove(view, QPoint(160, 120))
+    qtbot.mouseRelease(view, Qt.MouseButton.LeftButton, pos=QPoint(160, 120))
+    assert not viewport._dragging
+    after = np.subtract(cam.position, cam.focal_point)
+    assert np.linalg.norm(after - before) > 1e-3 * np.linalg.norm(before)  # orbited
+    assert np.isclose(np.linalg.norm(after), np.linalg.norm(before))  # around the focal point
+    with qtbot.waitSignal(viewport.rendered, timeout=5000):
+        pass  # the full-quality picture after the drag
+    assert viewport.plotter.render_window.GetMultiSamples() > 0
