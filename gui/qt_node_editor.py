@@ -75,6 +75,11 @@ class QtNodeScene(QGraphicsScene):
         self._hover_port = None
         self._syncing = False
         self._paste_count = 0
+        self._refused_wires: list[QtWireItem] = []   # shown red for a moment after a refused drop
+        self._refused_timer = QTimer(self)
+        self._refused_timer.setSingleShot(True)
+        self._refused_timer.setInterval(1200)
+        self._refused_timer.timeout.connect(self._clear_refused_wires)
         self.setSceneRect(QRectF(-50_000, -50_000, 100_000, 100_000))
         self.setItemIndexMethod(QGraphicsScene.NoIndex)
         self._offs = [
@@ -510,6 +515,12 @@ class QtNodeScene(QGraphicsScene):
             return None
         return self.check_link(src.address, dst.address)
 
+    def _clear_refused_wires(self) -> None:
+        for wire in self._refused_wires:
+            if wire.scene() is self:
+                self.removeItem(wire)
+        self._refused_wires = []
+
     def end_wire(self, scene_pos: QPointF) -> bool:
         """Finish the wire being drawn at ``scene_pos``; returns whether the graph changed."""
         d, self._drag = self._drag, None
@@ -531,7 +542,8 @@ class QtNodeScene(QGraphicsScene):
             self._refuse(refusal)
             wire.set_refused(True)
             QToolTip.showText(_cursor_global(self), refusal)
-            QTimer.singleShot(1200, lambda w=wire: w.scene() is self and self.removeItem(w))
+            self._refused_wires.append(wire)
+            self._refused_timer.start()
             return False
         self.removeItem(wire)
         src, dst = (fixed, target) if fixed.is_output else (target, fixed)

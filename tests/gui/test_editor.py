@@ -229,8 +229,7 @@ def test_keyboard_shortcuts_on_the_editor(make_window, qtbot):
     s = w.scene
     a = s.add_node("demo.number", (0, 0))
     w.activateWindow()
-    if QApplication.activeWindow() is not w and hasattr(QApplication, "setActiveWindow"):
-        QApplication.setActiveWindow(w)
+    w.windowHandle().requestActivate()
     qtbot.waitUntil(lambda: QApplication.activeWindow() is w, timeout=3000)
     w.editor.setFocus()
     s.select_nodes([a])
