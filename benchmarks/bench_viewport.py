@@ -18,9 +18,11 @@ Measured side by side in one run (medians over ``--frames`` slider values):
 
 * ``slider_to_viewport_ms`` — the frame above (goal: <= 33 ms, 30 frames a second);
 * ``engine_ms`` and ``viewport_update_ms`` — its two parts;
-* ``viewport_rebuild_ms`` — the same mesh shown by building a new actor
-  (what an in-place update avoids), and ``rebuild_over_inplace`` the ratio;
-* ``render_ms`` — one render of the updated scene (off-screen, EGL, read back into the view).
+* ``render_ms`` — one render of the updated scene (off-screen, EGL, read back into the view);
+* ``viewport_rebuild_ms`` and ``rebuild_render_ms`` — the same, with the
+  actor rebuilt on every frame instead (what the in-place update avoids),
+  and ``update_and_render_rebuild_over_inplace`` the ratio of the two
+  update + render times.
 
 Run: ``.venv/bin/python benchmarks/bench_viewport.py [--frames 30] [--size 100] [--samples 4]``
 """
@@ -87,12 +89,12 @@ def main(argv=None) -> int:
     print(f"net {args.size} x {args.size}, samples {args.samples}: mesh {len(mesh.vertices)} vertices, "
           f"{len(mesh.triangles)} triangles")
 
-    total, engine, update, rebuild, render = [], [], [], [], []
+    total, engine, update, render, rebuild, rebuild_render = [], [], [], [], [], []
     alphas = 0.45 + 0.5 * np.arange(args.frames + 1) / args.frames  # every frame a new value: no cache hits
     gc.collect()
     gc.disable()
     try:
-        for k, alpha in enumerate(alphas):
+        for k, alpha in enumerate(alphas):  # the slider drag: points updated in place
             t0 = time.perf_counter()
             graph.set_param("thomsen", "alpha", float(alpha))
             values = evaluate()
@@ -100,30 +102,41 @@ def main(argv=None) -> int:
             vp.show_values("surface", values)
             t2 = time.perf_counter()
             shown = vp.actors_for("surface")["mesh"]
-            if shown is not dataset or not np.array_equal(shown.points[:5], values["mesh"].vertices[:5]):
+            if shown is not dataset or not np.array_equal(shown.points[-5:], values["mesh"].vertices[-5:]):
                 raise SystemExit("bench_viewport: the mesh was not updated in place")
             vp.render()
             t3 = time.perf_counter()
-            vp.show_values("rebuilt", values)  # a new node: actors built from scratch
-            t4 = time.perf_counter()
-            vp.remove_node("rebuilt")
-            if k == 0:
-                continue  # warm-up frame
-            total.append(t2 - t0)
-            engine.append(t1 - t0)
-            update.append(t2 - t1)
-            render.append(t3 - t2)
-            rebuild.append(t4 - t3)
+            if k:  # the first frame warms up
+                total.append(t2 - t0)
+                engine.append(t1 - t0)
+                update.append(t2 - t1)
+                render.append(t3 - t2)
+            gc.collect(0)
+        for k, alpha in enumerate(alphas[:: max(1, len(alphas) // 10)]):  # side by side: rebuilt every frame
+            graph.set_param("thomsen", "alpha", float(alpha) + 1e-3)
+            values = evaluate()
+            vp.remove_node("surface")
+            t1 = time.perf_counter()
+            vp.show_values("surface", values)
+            t2 = time.perf_counter()
+            vp.render()
+            t3 = time.perf_counter()
+            if k:
+                rebuild.append(t2 - t1)
+                rebuild_render.append(t3 - t2)
             gc.collect(0)
     finally:
         gc.enable()
     ms = lambda xs: 1000.0 * statistics.median(xs)  # noqa: E731
+    med = statistics.median
     print(f"engine_ms={ms(engine):.2f}")
-    print(f"viewport_update_ms={ms(update):.2f}")
-    print(f"viewport_rebuild_ms={ms(rebuild):.2f}")
-    print(f"rebuild_over_inplace={statistics.median(rebuild) / statistics.median(update):.1f}")
-    print(f"render_ms={ms(render):.1f}  (software OpenGL, {vp.plotter.window_size[0]} x {vp.plotter.window_size[1]}; "
-          f"reported, not judged)")
+    print(f"viewport_update_ms={ms(update):.2f}  (in place)")
+    print(f"viewport_rebuild_ms={ms(rebuild):.2f}  (new actor, for comparison)")
+    print(f"render_ms={ms(render):.1f}  (after the in-place update; software OpenGL, "
+          f"{vp.plotter.window_size[0]} x {vp.plotter.window_size[1]}: reported, not judged)")
+    print(f"rebuild_render_ms={ms(rebuild_render):.1f}")
+    print(f"update_and_render_rebuild_over_inplace="
+          f"{(med(rebuild) + med(rebuild_render)) / (med(update) + med(render)):.2f}")
     median = ms(total)
     print(f"slider_to_viewport_ms={median:.2f}  (goal <= 33; max {1000 * max(total):.2f} over {len(total)} frames)")
     vp.close_plotter()
