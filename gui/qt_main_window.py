@@ -41,6 +41,7 @@ from .qt_inspector import QtInspector
 from .qt_messages import QtMessages
 from .qt_node_editor import QtNodeEditor, QtNodeScene
 from .qt_search import QtPalette
+from .qt_sweep import QtSweep, QtSweepDialog
 from .recovery import AUTOSAVE_INTERVAL_MS, Autosaver, RecentFiles, Recovery, find_recoveries, recovery_dir
 
 __all__ = [
@@ -203,6 +204,10 @@ class QtMainWindow(QMainWindow):
         self._build_menus()
         self._wire_evaluation()
         self.messages.node_activated.connect(self.select_node)
+        self.sweeper = QtSweep(self)
+        self.sweeper.progress.connect(self._on_sweep_progress)
+        self.sweeper.finished.connect(self._on_sweep_finished)
+        self.sweeper.failed.connect(lambda text: self._show_status(f"sweep failed: {text}", 10000))
         self.palette_widget.activated.connect(self.editor.add_node_at_center)
 
         self.autosaver = Autosaver(self._autosave_snapshot, recovery_directory, autosave_interval_ms, self)
@@ -312,6 +317,8 @@ class QtMainWindow(QMainWindow):
                                       "Evaluate and write every export node's files")
         self.cancel_action = act("&Cancel Evaluation", self.cancel_evaluation, QKeySequence(Qt.Key_Escape),
                                  "Stop the running evaluation")
+        self.sweep_action = act("&Sweep…", self.open_sweep_dialog, None,
+                                "Vary a number param and plot a scalar output against it")
         self.auto_action = QAction("&Auto Evaluate", self)
         self.auto_action.setCheckable(True)
         self.auto_action.setChecked(True)
@@ -358,6 +365,8 @@ class QtMainWindow(QMainWindow):
         ev.addAction(self.evaluate_action)
         ev.addAction(self.run_exports_action)
         ev.addAction(self.cancel_action)
+        ev.addSeparator()
+        ev.addAction(self.sweep_action)
         ev.addSeparator()
         ev.addAction(self.auto_action)
 
@@ -750,6 +759,36 @@ class QtMainWindow(QMainWindow):
                 self.plots.show_values(node_id, values)
             except Exception as exc:
                 log.warning("plots: %s: %s", node_id, exc)
+
+    # -- sweeps ---------------------------------------------------------------------------------------------
+    def open_sweep_dialog(self) -> None:
+        dialog = QtSweepDialog(self.graph, self)
+        if dialog.exec() == QtSweepDialog.Accepted:
+            self.start_sweep(*dialog.spec())
+
+    def start_sweep(self, param: str, start: float, stop: float, count: int, metric: str) -> bool:
+        """Sweep ``param`` (``node.param``) and plot ``metric`` (``node.output``) against it."""
+        node, name = param.split(".")
+        integer = self.graph.param_spec(node, name).kind == "int"
+        ok = self.sweeper.start(fileformat.dumps(self.graph), param, start, stop, count, metric,
+                                base_dir=self.graph.base_dir, integer=integer)
+        if ok:
+            self._show_status(f"sweeping {param} over {count} values…", 0)
+        return ok
+
+    def _on_sweep_progress(self, done: int, total: int) -> None:
+        self._show_status(f"sweep: {done}/{total}", 0)
+
+    def _on_sweep_finished(self, rows, x: str, y: str) -> None:
+        failed = sum(1 for r in rows if r.get("error"))
+        self._show_status(f"sweep done: {len(rows)} variants" + (f", {failed} failed" if failed else ""), 8000)
+        if self.plots is not None:
+            try:
+                self.plots.show_sweep(rows, x, y)
+            except ValueError as exc:
+                self._show_status(f"sweep: {exc}", 10000)
+            if self.plots_dock is not None:
+                self.plots_dock.raise_()
 
     # -- selection and messages ---------------------------------------------------------------------------
     def _on_selection(self, node_ids: list) -> None:

@@ -216,3 +216,31 @@ def test_pyside_signal_stress_in_a_subprocess():
                        env=dict(os.environ, QT_QPA_PLATFORM="offscreen"))
     assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
     assert r.stdout.split() == ["ok", "12000"]
+
+
+def test_a_sweep_plots_a_metric_against_a_param(make_window):
+    from gui.qt_sweep import QtSweepDialog, scalar_outputs, sweepable_params
+
+    w = make_window(plots=True)
+    s = w.scene
+    normals = s.add_node("net.thomsen", (0, 0))
+    s.edit_param(normals, "u_count", 5)
+    s.edit_param(normals, "v_count", 5)
+    surface = s.add_node("transform.lelievre", (260, 0))
+    smooth = s.add_node("analyze.smoothness", (520, 0))
+    s.link(f"{normals}.net", f"{surface}.normals")
+    s.link(f"{surface}.net", f"{smooth}.net")
+    assert f"{normals}.alpha" in [n for n, _ in sweepable_params(w.graph)]
+    assert f"{smooth}.c1_angle" in scalar_outputs(w.graph)
+    dialog = QtSweepDialog(w.graph, w)
+    dialog.param.setCurrentIndex(dialog.param.findData(f"{normals}.alpha"))
+    assert (dialog.start.value(), dialog.stop.value()) == pytest.approx((0.0, 1.5707963), abs=1e-6)
+    dialog.close()
+    assert w.start_sweep(f"{normals}.alpha", 0.2, 1.2, 4, f"{smooth}.star_planarity")
+    assert w.sweeper.wait(60)
+    rows = w.sweeper.rows
+    assert [round(r[f"{normals}.alpha"], 6) for r in rows] == [0.2, 0.533333, 0.866667, 1.2]
+    assert all(r["state"] in ("ok", "warning") and r[f"{smooth}.star_planarity"] < 1e-9 for r in rows)
+    item = w.plots.sweep_item
+    xs, ys = item.getData()
+    np.testing.assert_allclose(xs, [r[f"{normals}.alpha"] for r in rows])
