@@ -5,8 +5,10 @@ Three tabs:
 * **Top view** — the (x, y) projection of every previewed net: its two
   families of polylines f_i. and f_.j (one curve per family, polylines
   separated by gaps), polylines and line segments likewise.
-* **Generating curves** — the (x, y) projection of the polylines u and v of
-  each translational net n_ij = u_i + v_j (eq. 4), with their vertices.
+* **Generating curves** — the polylines u and v of each translational net
+  n_ij = u_i + v_j (eq. 4), with their vertices, in the viewport's
+  isometric view (a parallel projection: the curves are often planar in
+  vertical planes, which a top view would flatten to segments).
 * **Sweep** — a sweep's metric against its parameter (:meth:`QtPlots.show_sweep`).
 
 Which values are plotted how is a table (:data:`PLOTTERS`), like the 3D
@@ -25,7 +27,7 @@ from gui.visuals import CONORMAL_COLOR, LINES_COLOR, NET_COLOR, POLYLINE_COLOR
 from nodes.geometry.types import AffineMinimalNet, TranslationalNet
 from nodes.types import Lines
 
-__all__ = ["QtPlots", "PLOTTERS", "PLOT_BACKGROUND", "U_COLOR", "V_COLOR"]
+__all__ = ["QtPlots", "PLOTTERS", "PLOT_BACKGROUND", "U_COLOR", "V_COLOR", "ISO_VIEW", "iso_projection"]
 
 PLOT_BACKGROUND = "#1f2227"
 PLOT_FOREGROUND = "#c9ced6"
@@ -63,10 +65,31 @@ def _net_curves(value, port: str) -> list[Curve]:
     return _families(points, NET_COLOR, port)
 
 
+#: the parallel projection of the generating-curves plot: the viewport's iso view direction and up vector
+ISO_VIEW = ((-1.0, -1.35, 0.95), (0.0, 0.0, 1.0))
+
+
+def iso_projection(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Screen coordinates (right, up) of 3D points seen along :data:`ISO_VIEW`.
+
+    >>> r, u = iso_projection(np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]]))
+    >>> float(r[1]), round(float(u[1]), 3)
+    (0.0, 0.87)
+    """
+    d, up = (np.asarray(v, dtype=float) for v in ISO_VIEW)
+    d /= np.linalg.norm(d)
+    right = np.cross(-d, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, -d)
+    p = np.asarray(points, dtype=float)
+    return p @ right, p @ true_up
+
+
 def _translational_curves(n: TranslationalNet, port: str) -> list[Curve]:
     curves = _families(n.points, CONORMAL_COLOR, port)
-    curves.append(("curves", f"{port} u", n.u[:, 0], n.u[:, 1], U_COLOR, "o"))
-    curves.append(("curves", f"{port} v", n.v[:, 0], n.v[:, 1], V_COLOR, "s"))
+    for label, poly, color, symbol in (("u", n.u, U_COLOR, "o"), ("v", n.v, V_COLOR, "s")):
+        r, u = iso_projection(poly)
+        curves.append(("curves", f"{port} {label}", r, u, color, symbol))
     return curves
 
 
@@ -118,7 +141,7 @@ class QtPlots(QWidget):
         layout.addWidget(self.tabs)
         self.plots: dict[str, pg.PlotWidget] = {}
         for key, title, xl, yl, equal in (("top", "Top view", "x", "y", True),
-                                           ("curves", "Generating curves", "x", "y", True),
+                                           ("curves", "Generating curves", "iso view", "", True),
                                            ("sweep", "Sweep", "", "", False)):
             w = pg.PlotWidget(self)
             item = w.getPlotItem()

@@ -214,7 +214,8 @@ def test_plots_draw_nets_and_generating_curves(plots):
     rows = f.points[..., :2]
     assert np.isnan(x).sum() == 6 and np.allclose(x[~np.isnan(x)], rows[..., 0].ravel())  # 7 polylines, 6 gaps
     u_item = plots.items_for("normals")[2]
-    assert np.allclose(u_item.getData()[0], n.u[:, 0])
+    from gui.qt_plots import iso_projection
+    assert np.allclose(u_item.getData()[0], iso_projection(n.u)[0])
     plots.show_values("lelievre", {"net": f})  # replaces, does not add
     assert len(plots.items_for("lelievre")) == 2
     plots.remove_node("normals")
