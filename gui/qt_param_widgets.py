@@ -63,7 +63,7 @@ _RST_ROLE = re.compile(r":[a-z]+:`~?([^`]+)`")
 def plain_doc(text: str) -> str:
     """A docstring's first paragraph as plain text (reST literals and roles unwrapped).
 
-    >>> plain_doc("A slider: ``value`` in [``min``, ``max``] (:class:`Param`).\n\nMore.")
+    >>> plain_doc("A slider: ``value`` in [``min``, ``max``] (:class:`Param`).\\n\\nMore.")
     'A slider: value in [min, max] (Param).'
     """
     first = (text or "").strip().split("\n\n", 1)[0]

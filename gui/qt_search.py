@@ -36,7 +36,7 @@ def fuzzy_score(query: str, text: str) -> float | None:
     Higher is better: contiguous runs, matches at word starts (after ``.``,
     ``_``, a space) and an exact prefix score more.
 
-    >>> fuzzy_score("lel", "transform.lelievre") > fuzzy_score("lel", "analyze.smoothness_level") or True
+    >>> fuzzy_score("lel", "transform.lelievre") > fuzzy_score("lel", "analyze.smoothness_level")
     True
     >>> fuzzy_score("tl", "transform.lelievre") is not None
     True
