@@ -55,15 +55,40 @@ def calibrate(seconds: float) -> int:
     return max(1, round(probe * seconds / t))
 
 
-def timed(label: str, text: str, varies, **kw):
+def timed(label: str, text: str, varies, note: str = "", **kw):
     t0 = time.perf_counter()
     rows = sw.sweep(text, varies, metrics=["y"], extra_nodes=["demo_nodes:register"], **kw)
     wall = time.perf_counter() - t0
     bad = [r for r in rows if r["state"] != "ok"]
     if bad:
         raise SystemExit(f"{label}: {len(bad)} variants failed, first: {bad[0]['error']}")
-    print(f"{label:<28} {wall:7.2f} s   {len(rows) / wall:6.2f} variants/s")
+    print(f"{label:<32} {wall:7.2f} s   {len(rows) / wall:6.2f} variants/s   {note}")
     return wall, [r["y"] for r in rows]
+
+
+def _idle_fraction(seconds: float = 1.0) -> float | None:
+    """Share of all CPUs idle during the next ``seconds`` (Linux /proc/stat; None elsewhere)."""
+    def sample():
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+        return v[3] + v[4], sum(v)
+
+    try:
+        i0, t0 = sample()
+        time.sleep(seconds)
+        i1, t1 = sample()
+    except OSError:
+        return None
+    return (i1 - i0) / max(t1 - t0, 1)
+
+
+def wait_for_idle(max_wait: float, threshold: float = 0.9) -> str:
+    """Wait (up to ``max_wait`` s) until the machine is idle, so other work does not skew the ratio."""
+    start = time.perf_counter()
+    idle = _idle_fraction()
+    while idle is not None and idle < threshold and time.perf_counter() - start < max_wait:
+        idle = _idle_fraction()
+    return "n/a" if idle is None else f"{idle:.0%} idle"
 
 
 def _load() -> str:
@@ -79,6 +104,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=0.2, help="target time of one variant")
     ap.add_argument("--repeat", type=int, default=2, help="rounds; the best time of each scheduler counts")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--wait-idle", type=float, default=60.0, metavar="S",
+                    help="before each timed sweep wait up to S seconds for idle CPUs (0: don't)")
     args = ap.parse_args(argv)
 
     iterations = calibrate(args.seconds)
@@ -99,7 +126,8 @@ def main(argv=None) -> int:
     for r in range(args.repeat):
         for name, kw in schedulers.items():
             label = name if name == "inprocess" else f"{name}, 2 workers"
-            wall, values = timed(f"round {r + 1}: {label}", text, varies, **kw)
+            idle = wait_for_idle(args.wait_idle) if args.wait_idle > 0 else "not checked"
+            wall, values = timed(f"round {r + 1}: {label}", text, varies, note=f"(before: {idle})", **kw)
             if ref is None:
                 ref = values
             elif values != ref:

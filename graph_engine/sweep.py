@@ -597,7 +597,7 @@ def _run_dask(scheduler, workers, graph_json, tasks, kwargs, finished) -> None:
             n = max(1, int(workers or os.cpu_count() or 1))
             cluster = stack.enter_context(LocalCluster(
                 n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                host="127.0.0.1", silence_logs=logging.ERROR,
+                host="127.0.0.1", silence_logs=logging.CRITICAL,  # variant errors are rows; no log noise
             ))
             client = stack.enter_context(Client(cluster))
         else:
