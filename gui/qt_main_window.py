@@ -11,7 +11,6 @@ dialog; tests replace them.
 """
 from __future__ import annotations
 
-import html
 import json
 import logging
 import os
@@ -42,7 +41,7 @@ from .qt_messages import QtMessages
 from .qt_node_editor import QtNodeEditor, QtNodeScene
 from .qt_search import QtPalette
 from .qt_sweep import QtSweep, QtSweepDialog
-from .recovery import AUTOSAVE_INTERVAL_MS, Autosaver, RecentFiles, Recovery, find_recoveries, recovery_dir
+from .recovery import AUTOSAVE_INTERVAL_MS, Autosaver, RecentFiles, Recovery, find_recoveries
 
 __all__ = [
     "QtMainWindow",
@@ -577,10 +576,7 @@ class QtMainWindow(QMainWindow):
             rec.discard()
             self.autosaver.autosave(force=True)
             self._show_status("recovered the autosaved graph — save it to keep it", 8000)
-            for other in found:
-                if other is not rec and other.path.exists():
-                    pass  # offered again next start
-            return True
+            return True  # further recovery files are offered at the next start
         return False
 
     # -- evaluation ---------------------------------------------------------------------------------------

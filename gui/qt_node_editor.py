@@ -19,7 +19,7 @@ import json
 import re
 
 from PySide6.QtCore import QEvent, QPointF, QRectF, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QColor, QKeySequence, QPainter, QPen, QTransform
+from PySide6.QtGui import QAction, QColor, QCursor, QKeySequence, QPainter, QPen, QTransform
 from PySide6.QtWidgets import QApplication, QGraphicsScene, QGraphicsView, QToolTip
 
 from graph_engine.graph import LinkError
@@ -541,7 +541,7 @@ class QtNodeScene(QGraphicsScene):
         if refusal is not None:
             self._refuse(refusal)
             wire.set_refused(True)
-            QToolTip.showText(_cursor_global(self), refusal)
+            QToolTip.showText(QCursor.pos(), refusal)
             self._refused_wires.append(wire)
             self._refused_timer.start()
             return False
@@ -597,7 +597,6 @@ class QtNodeScene(QGraphicsScene):
             left = int(rect.left()) - int(rect.left()) % step
             top = int(rect.top()) - int(rect.top()) % step
             x = left
-            lines = []
             while x < rect.right():
                 painter.drawLine(QPointF(x, rect.top()), QPointF(x, rect.bottom()))
                 x += step
@@ -605,7 +604,6 @@ class QtNodeScene(QGraphicsScene):
             while y < rect.bottom():
                 painter.drawLine(QPointF(rect.left(), y), QPointF(rect.right(), y))
                 y += step
-            del lines
 
 
 class _Stale:
@@ -630,12 +628,6 @@ def _json_default(value):
     if hasattr(value, "tolist"):
         return value.tolist()
     raise TypeError(f"cannot copy a value of type {type(value).__name__}")
-
-
-def _cursor_global(scene: QGraphicsScene):
-    from PySide6.QtGui import QCursor
-
-    return QCursor.pos()
 
 
 class QtNodeEditor(QGraphicsView):
