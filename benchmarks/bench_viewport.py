@@ -112,7 +112,9 @@ def main(argv=None) -> int:
                 update.append(t2 - t1)
                 render.append(t3 - t2)
             gc.collect(0)
-        for k, alpha in enumerate(alphas[:: max(1, len(alphas) // 10)]):  # side by side: rebuilt every frame
+        # side by side: the actor rebuilt on every frame (a second node stays shown, so the camera is kept)
+        vp.show_values("anchor", {"curve": np.array([[0.0, 0.0, 0.0], [1e-3, 0.0, 0.0]])})
+        for k, alpha in enumerate(alphas[:: max(1, len(alphas) // 10)]):
             graph.set_param("thomsen", "alpha", float(alpha) + 1e-3)
             values = evaluate()
             vp.remove_node("surface")

@@ -339,6 +339,8 @@ class QtViewport(QWidget):
         for item in items.values():
             self._remove_item(node_id, item)
         self.problems.pop(node_id, None)
+        if not self._items:
+            self._framed = False  # the next geometry is framed afresh
         if items:
             self.schedule_render()
 
@@ -421,7 +423,7 @@ class QtViewport(QWidget):
 
     def reset_camera(self) -> None:
         """Frame everything shown, keeping the view direction."""
-        self.plotter.reset_camera(render=False)
+        self.plotter.renderer.reset_camera(render=False)  # Plotter.reset_camera renders regardless
         self.schedule_render()
 
     # ------------------------------------------------------------------ rendering

@@ -63,6 +63,7 @@ __all__ = [
     "NET_COLOR",
     "CONORMAL_COLOR",
     "LINES_COLOR",
+    "LINE_COLORS",
     "POLYLINE_COLOR",
     "GLYPH_COLOR",
     "HIGHLIGHT_COLOR",
@@ -77,6 +78,8 @@ LINES_COLOR = "#ffd54f"        # rulings and other segments
 POLYLINE_COLOR = "#ff9f43"     # curves
 GLYPH_COLOR = "#ef5350"        # arrows
 HIGHLIGHT_COLOR = "#ff8c00"    # the selected nodes' geometry
+#: colours of line families by ``Lines.name`` (others: LINES_COLOR)
+LINE_COLORS = {"net": NET_COLOR, "rulings": LINES_COLOR, "polylines": NET_COLOR}
 #: cells per patch side of the bilinear surface a vertex or face field is drawn on (as surface.bilinear's samples)
 FIELD_SAMPLES = 4
 #: nets with at most this many vertices also show their vertices as dots
@@ -181,7 +184,13 @@ def _points(what: str, a, shape_text: str, ndim: int) -> np.ndarray:
 
 
 def _flat_points(arr: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(arr.reshape(-1, 3))
+    """A new (n, 3) float64 array of the points.
+
+    Always a copy: pyvista wraps a contiguous numpy array without copying, and
+    the viewport later writes new points into the dataset in place — into
+    the value itself (an evaluator's cached result) if it were shared.
+    """
+    return np.array(arr.reshape(-1, 3), dtype=np.float64, order="C", copy=True)
 
 
 def _grid_normals(grid: np.ndarray) -> np.ndarray:
@@ -336,9 +345,10 @@ def _mesh_visuals(mesh: Mesh, name: str) -> list[Visual]:
         arrays[str(key)] = arr
 
     def build() -> pv.PolyData:
-        poly = pv.PolyData.from_regular_faces(np.ascontiguousarray(vertices), triangles.astype(np.int64, copy=False))
+        # copies: the dataset is written in place later, the mesh must stay as it is
+        poly = pv.PolyData.from_regular_faces(_flat_points(vertices), triangles.astype(np.int64, copy=True))
         for key, arr in arrays.items():
-            poly.point_data[key] = arr
+            poly.point_data[key] = np.array(arr, copy=True)
         poly.point_data.active_normals_name = "Normals"
         return poly
 
@@ -385,7 +395,7 @@ def _array_visuals(arr: np.ndarray, name: str) -> list[Visual]:
         return _net_visuals(_points(f"{name}: net", arr, "(M, N, 3)", 3), name, color=NET_COLOR)
     if arr.ndim == 2 and arr.shape[-1] == 3 and arr.dtype.kind in "fiu" and arr.shape[0] >= 2:
         pts = _points(f"{name}: polyline", arr, "(K, 3)", 2)
-        poly = pv.PolyData(np.ascontiguousarray(pts), lines=np.concatenate([[len(pts)], np.arange(len(pts))]))
+        poly = pv.PolyData(_flat_points(pts), lines=np.concatenate([[len(pts)], np.arange(len(pts))]))
         return [Visual(name, poly, dict(color=POLYLINE_COLOR, line_width=3.0, lighting=False), "lines")]
     return []  # vectors, scalars, other arrays: nothing to draw
 
@@ -399,7 +409,8 @@ def _lines_visuals(lines: Lines, name: str) -> list[Visual]:
         raise ValueError(f"{name}: lines {lines.name!r}: expected segments of shape (L, 2, 3), got {seg.shape}")
     seg = _points(f"{name}: lines {lines.name!r}", seg, "(L, 2, 3)", 3)
     poly = pv.PolyData(_flat_points(seg), lines=_segment_lines(seg.shape[0]))
-    return [Visual(name, poly, dict(color=LINES_COLOR, line_width=1.5, lighting=False), "lines")]
+    color = LINE_COLORS.get(lines.name, LINES_COLOR)
+    return [Visual(name, poly, dict(color=color, line_width=1.5, lighting=False), "lines")]
 
 
 @register_visual(Field)

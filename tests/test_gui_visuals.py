@@ -231,3 +231,26 @@ def test_a_thomsen_scene_renders_off_screen():
     background = np.array([0x1B, 0x1E, 0x23])
     covered = np.any(np.abs(img.astype(int) - background) > 12, axis=-1).mean()
     assert 0.05 < covered < 0.95
+
+
+@pytest.mark.parametrize("make", [
+    lambda f: grid_mesh(f, 2),
+    lambda f: f,
+    lambda f: AffineMinimalNet(f),
+    lambda f: f[0],
+    lambda f: Lines(np.stack([f[:-1, 0], f[1:, 0]], axis=1)),
+    lambda f: Field(f, f[..., 2].copy(), "vertex", "z"),
+])
+def test_in_place_updates_never_write_into_the_value_drawn_first(make):
+    # an evaluator caches its results: the viewport must own its datasets' buffers
+    f = saddle(4, 5)
+    first = make(f)
+    keep = {k: np.array(v, copy=True) for k, v in vars(first).items() if isinstance(v, np.ndarray)} \
+        if not isinstance(first, np.ndarray) else {"array": first.copy()}
+    olds = visuals_for(first, "v")
+    for old, new in zip(olds, visuals_for(make(f * 2.0 + 1.0), "v")):
+        assert update_dataset(old.dataset, new)
+    now = {k: v for k, v in vars(first).items() if isinstance(v, np.ndarray)} \
+        if not isinstance(first, np.ndarray) else {"array": first}
+    for k in keep:
+        assert np.array_equal(now[k], keep[k]), k
