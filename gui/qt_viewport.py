@@ -424,6 +424,18 @@ class QtViewport(QWidget):
     def reset_camera(self) -> None:
         """Frame everything shown, keeping the view direction."""
         self.plotter.renderer.reset_camera(render=False)  # Plotter.reset_camera renders regardless
+        n_bars = len(self.plotter.scalar_bars)
+        if n_bars:  # leave the bottom strip with the scalar bars free: shrink a little and lift the picture
+            frac = min(0.5, 0.03 + 0.13 * n_bars)
+            cam = self.plotter.camera
+            cam.Zoom(1.0 - 0.6 * frac)
+            fp, pos, up = (np.asarray(v, dtype=float) for v in (cam.focal_point, cam.position, cam.up))
+            dist = np.linalg.norm(pos - fp)
+            height = 2.0 * dist * np.tan(np.radians(cam.view_angle) / 2.0)
+            shift = -up / (np.linalg.norm(up) or 1.0) * height * frac / 2.0
+            cam.focal_point = (fp + shift).tolist()
+            cam.position = (pos + shift).tolist()
+            self.plotter.renderer.reset_camera_clipping_range()
         self.schedule_render()
 
     # ------------------------------------------------------------------ rendering
