@@ -272,3 +272,12 @@ def test_mouse_drag_orbits_and_wheel_zooms_the_image_view(viewport, qtbot):
     with qtbot.waitSignal(viewport.rendered, timeout=5000):
         pass  # the full-quality picture after the drag
     assert viewport.plotter.render_window.GetMultiSamples() > 0
+
+
+def test_plots_docstring_examples():
+    import doctest
+
+    import gui.qt_plots
+
+    result = doctest.testmod(gui.qt_plots)
+    assert result.attempted >= 1 and result.failed == 0

@@ -254,3 +254,10 @@ def test_in_place_updates_never_write_into_the_value_drawn_first(make):
         if not isinstance(first, np.ndarray) else {"array": first}
     for k in keep:
         assert np.array_equal(now[k], keep[k]), k
+
+
+def test_docstring_examples():
+    import doctest
+
+    result = doctest.testmod(V, optionflags=doctest.ELLIPSIS)
+    assert result.attempted >= 5 and result.failed == 0
