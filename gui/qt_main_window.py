@@ -16,6 +16,7 @@ import logging
 import os
 from pathlib import Path
 
+import numpy as np
 from PySide6.QtCore import QSettings, QSize, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (
@@ -811,7 +812,21 @@ class QtMainWindow(QMainWindow):
         if self.viewport is not None:
             self.viewport.render()
         QApplication.processEvents()
-        return self.grab()
+        pix = self.grab()
+        vp = self.viewport
+        if vp is not None and getattr(vp, "interactive", False) and vp.isVisible():
+            # an OpenGL window does not show in QWidget.grab(): paint its own rendering over it
+            from PySide6.QtGui import QImage, QPainter
+
+            img = np.ascontiguousarray(vp.image())
+            h, w = img.shape[:2]
+            qimg = QImage(img.data, w, h, 3 * w, QImage.Format_RGB888)
+            view = getattr(vp, "_view", vp)
+            target = view.rect().translated(view.mapTo(self, view.rect().topLeft()))
+            painter = QPainter(pix)
+            painter.drawImage(target, qimg)
+            painter.end()
+        return pix
 
     def save_screenshot(self, path) -> Path:
         path = Path(path)

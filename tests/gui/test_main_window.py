@@ -145,7 +145,8 @@ def _image_stats(path):
     assert not img.isNull()
     ptr = img.convertToFormat(QImage.Format_RGB888)
     arr = np.frombuffer(ptr.constBits(), np.uint8, ptr.sizeInBytes()).reshape(ptr.height(), ptr.bytesPerLine())
-    return img.width(), img.height(), arr[:, : 3 * ptr.width()].reshape(ptr.height(), ptr.width(), 3)
+    rgb = arr[:, : 3 * ptr.width()].reshape(ptr.height(), ptr.width(), 3).copy()  # own the pixels: ptr dies here
+    return img.width(), img.height(), rgb
 
 
 @pytest.mark.skipif(not (REPO / "examples" / "thomsen.json").exists(), reason="no thomsen example yet")
@@ -244,3 +245,22 @@ def test_a_sweep_plots_a_metric_against_a_param(make_window):
     item = w.plots.sweep_item
     xs, ys = item.getData()
     np.testing.assert_allclose(xs, [r[f"{normals}.alpha"] for r in rows])
+
+
+@pytest.mark.skipif(not (REPO / "examples" / "thomsen.json").exists(), reason="no thomsen example yet")
+@pytest.mark.skipif(__import__("shutil").which("xvfb-run") is None, reason="needs xvfb-run")
+def test_cli_screenshot_with_the_opengl_viewport_on_a_virtual_x_server(tmp_path):
+    """Under xcb the viewport is pyvistaqt's OpenGL widget, which QWidget.grab() misses: its own
+    rendering is painted in, so the picture's viewport area is not a flat background."""
+    out = tmp_path / "studio_xcb.png"
+    env = dict(os.environ, QT_QPA_PLATFORM="xcb", HYPARFLOW_RECOVERY_DIR=str(tmp_path / "rec"))
+    env.pop("VTK_DEFAULT_OPENGL_WINDOW", None)
+    env.pop("DISPLAY", None)
+    r = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1920x1200x24", sys.executable, "-m", "gui",
+                        str(REPO / "examples" / "thomsen.json"), "--screenshot", str(out)],
+                       env=env, capture_output=True, text=True, timeout=180, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    width, height, rgb = _image_stats(out)
+    assert (width, height) == (1600, 1000)
+    right = rgb[80:600, 1050:1580]            # the 3D view's area in the default layout
+    assert right.std() > 10 and len(np.unique(right.reshape(-1, 3)[::5], axis=0)) > 200
