@@ -295,21 +295,8 @@ class QtViewport(QWidget):
             self._apply_highlight(node_id, item, True)
         return item
 
-    def _release(self, actor) -> None:
-        """Free an actor's OpenGL resources now, with the context current.
-
-        Left to the actor's destructor (whenever Python collects it), the release
-        runs with whatever context state there is and can corrupt the next frame
-        (seen with software OpenGL).
-        """
-        rw = self.plotter.render_window
-        if rw is not None:
-            rw.MakeCurrent()
-            actor.ReleaseGraphicsResources(rw)
-
     def _remove_item(self, node_id: str, item: _Item) -> None:
         self._apply_highlight(node_id, item, False)
-        self._release(item.actor)
         self.plotter.remove_actor(item.actor, render=False)
         title = (item.visual.style.get("scalar_bar_args") or {}).get("title")
         if title and title in self.plotter.scalar_bars and not any(
@@ -391,7 +378,6 @@ class QtViewport(QWidget):
                 item.actor.mapper.scalar_visibility = style.get("scalars") is not None
             return
         for actor in item.highlight:
-            self._release(actor)
             self.plotter.remove_actor(actor, render=False)
         item.highlight = []
         if on:
@@ -477,7 +463,9 @@ class QtViewport(QWidget):
         grab = vtkWindowToImageFilter()
         grab.SetInput(rw)
         grab.SetInputBufferTypeToRGB()
-        grab.ReadFrontBufferOff()  # the frame just rendered, not whatever was last swapped
+        # the frame just rendered: pyvista's screenshot reads the front buffer, which with EGL here
+        # sometimes still held an earlier frame (removed actors visible, new ones half drawn)
+        grab.ReadFrontBufferOff()
         grab.ShouldRerenderOff()
         grab.Update()
         out = grab.GetOutput()
