@@ -252,6 +252,13 @@ class QtMainWindow(QMainWindow):
             if self.viewport_dock is not None:
                 self.splitDockWidget(self.viewport_dock, self.plots_dock, Qt.Vertical)
         self.messages_dock = self._dock("Messages", self.messages, Qt.BottomDockWidgetArea, "messages")
+        from PySide6.QtWidgets import QUndoView
+
+        self.history = QUndoView(self.undo_stack)
+        self.history.setEmptyLabel("<opened>")
+        self.history_dock = self._dock("History", self.history, Qt.BottomDockWidgetArea, "history")
+        self.tabifyDockWidget(self.messages_dock, self.history_dock)
+        self.messages_dock.raise_()
         self._size_docks()
 
     def _size_docks(self) -> None:
@@ -358,7 +365,8 @@ class QtMainWindow(QMainWindow):
                 cams.addAction(preset.capitalize(), lambda p=preset: self.viewport.set_camera(p))
             cams.addAction("Reset", self.viewport.reset_camera)
         v.addSeparator()
-        for dock in (self.palette_dock, self.inspector_dock, self.viewport_dock, self.plots_dock, self.messages_dock):
+        for dock in (self.palette_dock, self.inspector_dock, self.viewport_dock, self.plots_dock, self.messages_dock,
+                     self.history_dock):
             if dock is not None:
                 v.addAction(dock.toggleViewAction())
         ev = mb.addMenu("E&valuate")
@@ -369,6 +377,11 @@ class QtMainWindow(QMainWindow):
         ev.addAction(self.sweep_action)
         ev.addSeparator()
         ev.addAction(self.auto_action)
+        h = mb.addMenu("&Help")
+        h.addAction("&Keyboard Shortcuts", self.show_shortcuts)
+        h.addAction("&About hyparflow studio", lambda: QMessageBox.about(
+            self, APP_NAME, "<b>hyparflow studio</b><br>Smooth freeform surfaces from bilinear patches: "
+            "a node graph of discrete affine minimal nets (Käferböck &amp; Pottmann)."))
 
     def _fill_recent_menu(self) -> None:
         self.recent_menu.clear()
@@ -756,6 +769,29 @@ class QtMainWindow(QMainWindow):
                 self.plots.show_values(node_id, values)
             except Exception as exc:
                 log.warning("plots: %s: %s", node_id, exc)
+
+    def shortcut_text(self) -> str:
+        """Every shortcut of the studio as an HTML table (Help ▸ Keyboard Shortcuts)."""
+        rows = []
+        actions = [self.new_action, self.open_action, self.save_action, self.save_as_action, self.undo_action,
+                   self.redo_action, self.editor.copy_action, self.editor.paste_action,
+                   self.editor.duplicate_action, self.editor.delete_action, self.editor.select_all_action,
+                   self.editor.search_action, self.editor.frame_action, self.editor.arrange_action,
+                   self.evaluate_action, self.run_exports_action, self.cancel_action]
+        for a in actions:
+            keys = ", ".join(k.toString(QKeySequence.NativeText) for k in a.shortcuts())
+            rows.append(f"<tr><td>{a.text().replace('&', '')}</td><td><b>{keys}</b></td></tr>")
+        rows += [f"<tr><td>{what}</td><td><b>{how}</b></td></tr>" for what, how in (
+            ("Add a node", "Tab, double-click the canvas, or drag from the Nodes dock"),
+            ("Link ports", "drag from a port to a port (from a linked input: move or remove its wire)"),
+            ("Zoom", "mouse wheel (around the cursor)"),
+            ("Pan", "middle-drag, or Space + drag"),
+            ("Select", "click, Shift/Ctrl+click, or drag a rectangle"),
+        )]
+        return "<table cellspacing=6>" + "".join(rows) + "</table>"
+
+    def show_shortcuts(self) -> None:
+        QMessageBox.information(self, "Keyboard shortcuts", self.shortcut_text())
 
     # -- sweeps ---------------------------------------------------------------------------------------------
     def open_sweep_dialog(self) -> None:

@@ -489,6 +489,21 @@ class QtNodeScene(QGraphicsScene):
         wire.set_free_end(port.scenePos())
         self.addItem(wire)
         self._drag = {"wire": wire, "fixed": fixed, "picked": picked}
+        self._dim_incompatible(fixed)
+
+    def _dim_incompatible(self, fixed: QtPortItem | None) -> None:
+        """While a wire is drawn, dim the ports that cannot take it (type or direction)."""
+        from graph_engine.types import compatible
+
+        for item in self.node_items.values():
+            for port in list(item.ports.values()) + list(item.outputs.values()):
+                if fixed is None:
+                    port.set_dimmed(False)
+                elif port.is_output == fixed.is_output or port.node_item is fixed.node_item:
+                    port.set_dimmed(port is not fixed)
+                else:
+                    src, dst = (fixed, port) if fixed.is_output else (port, fixed)
+                    port.set_dimmed(not compatible(src.ptype, dst.ptype))
 
     def drag_wire_to(self, scene_pos: QPointF) -> None:
         d = self._drag
@@ -524,6 +539,7 @@ class QtNodeScene(QGraphicsScene):
     def end_wire(self, scene_pos: QPointF) -> bool:
         """Finish the wire being drawn at ``scene_pos``; returns whether the graph changed."""
         d, self._drag = self._drag, None
+        self._dim_incompatible(None)
         if self._hover_port is not None:
             self._hover_port.set_hint(None)
             self._hover_port = None

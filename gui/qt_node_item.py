@@ -47,6 +47,7 @@ class QtPortItem(QGraphicsItem):
         self.doc = doc
         self._hover = False
         self._hint: str | None = None  # "ok" | "refused" while a wire is dragged over it
+        self.dimmed = False            # cannot take the wire being drawn
         self.linked = False
         self.setAcceptHoverEvents(True)
         self.setZValue(2)
@@ -71,6 +72,11 @@ class QtPortItem(QGraphicsItem):
     def set_hint(self, hint: str | None) -> None:
         self._hint = hint
         self.update()
+
+    def set_dimmed(self, dimmed: bool) -> None:
+        if self.dimmed != dimmed:
+            self.dimmed = dimmed
+            self.setOpacity(0.25 if dimmed else 1.0)
 
     def boundingRect(self) -> QRectF:  # noqa: N802
         r = PORT_R + 4

@@ -127,6 +127,9 @@ def test_incompatible_and_cycle_links_are_refused_with_the_engine_text(make_wind
     src = s.node_items[label].outputs["text"]
     dst = s.node_items[scale].ports["x"]
     s.begin_wire(src)
+    assert dst.dimmed                                    # a str output fits no float input
+    assert s.node_items[label].ports["text"].dimmed      # nor an input of its own node
+    assert not src.dimmed
     s.drag_wire_to(dst.scenePos())
     wire = s._drag["wire"]
     assert wire.refused and dst._hint == "refused"
@@ -134,6 +137,7 @@ def test_incompatible_and_cycle_links_are_refused_with_the_engine_text(make_wind
     assert wire.refused and wire.scene() is s         # shown red for a moment
     assert "cannot link" in s.last_refusal
     assert len(w.graph.links()) == 1
+    assert not any(p.dimmed for it in s.node_items.values() for p in [*it.ports.values(), *it.outputs.values()])
 
 
 def test_drawing_wires_by_dragging_ports_with_the_mouse(make_window, qtbot):
@@ -247,6 +251,10 @@ def test_keyboard_shortcuts_on_the_editor(make_window, qtbot):
     assert w.editor.search.matches()[0] == "transform.lelievre"
     qtbot.keyClick(w.editor.search.edit, Qt.Key_Escape)
     assert not w.editor.search.isVisible() and len(w.graph) == 1
+    table = w.shortcut_text()
+    for keys in ("Ctrl+D", "Ctrl+Z", "Ctrl+Shift+Z", "Ctrl+Shift+S", "Del", "Tab", "F", "Esc"):
+        assert f"<b>{keys}" in table or f", {keys}" in table, keys
+    assert w.history.stack() is w.undo_stack and w.undo_stack.count() >= 3
 
 
 def test_zoom_pan_and_frame_all(make_window):
