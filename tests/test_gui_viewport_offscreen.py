@@ -281,3 +281,22 @@ def test_plots_docstring_examples():
 
     result = doctest.testmod(gui.qt_plots)
     assert result.attempted >= 1 and result.failed == 0
+
+
+def _beige(img):
+    px = img.reshape(-1, 3).astype(int)
+    r, g, b = px[:, 0], px[:, 1], px[:, 2]
+    return int(((r > 170) & (g > 140) & (b > 110) & (r - b > 20) & (r - b < 90)).sum())
+
+
+def test_a_removed_surface_leaves_the_very_next_picture(viewport):
+    # the picture is read from the frame just rendered (a stale front buffer once showed removed actors)
+    f = lelievre_net(thomsen()).points
+    for k in range(3):
+        viewport.show_values("surface", {"mesh": mesh_of(f)})
+        viewport.show_values("net", {"net": f})
+        assert _beige(viewport.image()) > 2000  # the warm surface is there
+        viewport.show_values("field", {"field": Field(f, f[:-1, :-1, 0] + 10.0, "face", "x")})  # viridis: no beige
+        viewport.remove_node("surface")
+        assert _beige(viewport.image()) < 200, f"round {k}: the removed surface is still drawn"
+        viewport.clear()
