@@ -62,7 +62,8 @@ def timed(label: str, text: str, varies, note: str = "", **kw):
     bad = [r for r in rows if r["state"] != "ok"]
     if bad:
         raise SystemExit(f"{label}: {len(bad)} variants failed, first: {bad[0]['error']}")
-    print(f"{label:<32} {wall:7.2f} s   {len(rows) / wall:6.2f} variants/s   {note}")
+    per = sorted(r["time"] for r in rows)[len(rows) // 2]
+    print(f"{label:<32} {wall:7.2f} s   {len(rows) / wall:6.2f} variants/s   median variant {per:.3f} s   {note}")
     return wall, [r["y"] for r in rows]
 
 
@@ -102,7 +103,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variants", type=int, default=64)
     ap.add_argument("--seconds", type=float, default=0.2, help="target time of one variant")
-    ap.add_argument("--repeat", type=int, default=2, help="rounds; the best time of each scheduler counts")
+    ap.add_argument("--repeat", type=int, default=3, help="rounds; the best time of each scheduler counts")
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--wait-idle", type=float, default=60.0, metavar="S",
                     help="before each timed sweep wait up to S seconds for idle CPUs (0: don't)")
