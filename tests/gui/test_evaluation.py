@@ -106,3 +106,44 @@ def test_a_long_evaluation_shows_progress_never_blocks_and_cancels(make_window, 
     assert not w.progress_bar.isVisible()
     assert s.node_items[slow].state is None or s.node_items[slow].state.status in ("stale", "error")
     assert "cancelled" in w.eval_label.text()
+
+
+def test_at_most_one_evaluation_runs_and_one_waits(qapp, registry):
+    from graph_engine.graph import Graph
+    from gui.qt_evaluation import QtEvaluation
+
+    g = Graph(registry)
+    num = g.add_node("demo.number")
+    slow = g.add_node("test.slow", params={"seconds": 0.3})
+    g.link(f"{num}.value", f"{slow}.x")
+    ev = QtEvaluation(g)
+    started = []
+    ev.started.connect(lambda: started.append(g.node(num).params["value"]))
+    ev.request()
+    for k in range(1, 11):                     # ten edits while the first evaluation runs
+        g.set_param(num, "value", float(k))
+        ev.request()
+    assert ev.busy
+    assert ev.wait(20)
+    assert ev.evaluations == 2 and ev.requests == 11
+    assert started == [1.0, 10.0]              # the first as requested, then one follow-up
+    assert ev.values(slow)["value"] == 11.0    # the follow-up read the graph as it was last
+    ev.shutdown()
+
+
+def test_downstream_nodes_grey_out_while_a_slow_evaluation_catches_up(make_window, qtbot):
+    w = make_window()
+    s = w.scene
+    num = s.add_node("demo.number", (0, 0))
+    slow = s.add_node("test.slow", (250, 0))
+    after = s.add_node("demo.scale", (500, 0))
+    s.edit_param(slow, "seconds", 0.05)
+    s.link(f"{num}.value", f"{slow}.x")
+    s.link(f"{slow}.value", f"{after}.x")
+    assert w.wait_for_evaluation()
+    assert s.node_items[after].state.status == "ok"
+    s.edit_param(slow, "seconds", 1.5)
+    qtbot.waitUntil(lambda: s.node_items[after].state.status == "stale", timeout=1400)
+    assert s.node_items[num].state.status == "ok"          # upstream of the change: untouched
+    assert w.wait_for_evaluation()
+    assert s.node_items[after].state.status == "ok"
