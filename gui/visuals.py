@@ -40,6 +40,7 @@ Examples
 """
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 
@@ -193,13 +194,33 @@ def _flat_points(arr: np.ndarray) -> np.ndarray:
     return np.array(arr.reshape(-1, 3), dtype=np.float64, order="C", copy=True)
 
 
+def _differences(grid: np.ndarray, axis: int) -> np.ndarray:
+    """Central differences along ``axis`` (one-sided at the ends; zero for a single row)."""
+    g = np.moveaxis(grid, axis, 0)
+    d = np.zeros_like(g)
+    if g.shape[0] > 1:
+        np.subtract(g[2:], g[:-2], out=d[1:-1])
+        np.subtract(g[1], g[0], out=d[0])
+        np.subtract(g[-1], g[-2], out=d[-1])
+    return np.moveaxis(d, 0, axis)
+
+
+def _unit(n: np.ndarray) -> np.ndarray:
+    """Rows of an (n, 3) array scaled to unit length (zero rows stay zero), in place."""
+    length = np.sqrt(np.einsum("ij,ij->i", n, n))
+    length[length == 0] = 1.0
+    n /= length[:, None]
+    return n
+
+
 def _grid_normals(grid: np.ndarray) -> np.ndarray:
-    """Unit vertex normals of an (M, N, 3) grid surface from central differences."""
-    du = np.gradient(grid, axis=0) if grid.shape[0] > 1 else np.zeros_like(grid)
-    dv = np.gradient(grid, axis=1) if grid.shape[1] > 1 else np.zeros_like(grid)
-    n = np.cross(du, dv).reshape(-1, 3)
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+    """Unit vertex normals (V, 3) of an (M, N, 3) grid surface from central differences."""
+    du, dv = _differences(grid, 0), _differences(grid, 1)
+    n = np.empty(grid.shape[:2] + (3,))
+    n[..., 0] = du[..., 1] * dv[..., 2] - du[..., 2] * dv[..., 1]
+    n[..., 1] = du[..., 2] * dv[..., 0] - du[..., 0] * dv[..., 2]
+    n[..., 2] = du[..., 0] * dv[..., 1] - du[..., 1] * dv[..., 0]
+    return _unit(n.reshape(-1, 3))
 
 
 def _triangle_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -243,40 +264,73 @@ def _bilinear_grid(f: np.ndarray, k: int) -> np.ndarray:
     return np.concatenate([cols, rows[:, -1:]], axis=1)
 
 
+@functools.lru_cache(maxsize=16)
 def _grid_triangles(R: int, C: int) -> np.ndarray:
     """Two triangles (00, 10, 11), (00, 11, 01) per cell of an R x C vertex grid, cell by cell
-    (the triangulation of ``surface.bilinear``, so a field coincides with the surface it colours)."""
+    (the triangulation of ``surface.bilinear``, so a field coincides with the surface it colours).
+
+    Cached and read-only: a slider drag asks for the same grid again and again.
+    """
     q = _quad_faces(R, C)
-    return np.stack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3)
+    tris = np.stack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3)
+    tris.flags.writeable = False
+    return tris
 
 
-def _bilinear_polydata(points: np.ndarray, k: int) -> pv.PolyData:
-    """The bilinear patches of a net, k x k cells each, as a smooth triangle surface."""
+@functools.lru_cache(maxsize=16)
+def _patch_triangles(P: int, k: int) -> np.ndarray:
+    """The triangles of P patches of (k+1)^2 vertices each (patch-major), each a k x k grid."""
+    local = _grid_triangles(k + 1, k + 1)
+    offsets = (np.arange(P) * ((k + 1) ** 2))[:, None, None]
+    tris = (local[None] + offsets).reshape(-1, 3)
+    tris.flags.writeable = False
+    return tris
+
+
+def _surface_visual(name: str, points: np.ndarray, triangles: np.ndarray, arrays: dict, style: dict,
+                    role: str = "surface", layer: int = 0) -> Visual:
+    """A triangle-surface visual from arrays, its dataset built only when first needed.
+
+    ``arrays`` are point arrays ("Normals" becomes the active normals).  All
+    are copied into the dataset, so it owns its buffers.
+    """
+
+    def build() -> pv.PolyData:
+        poly = pv.PolyData.from_regular_faces(_flat_points(points), np.array(triangles, dtype=np.int64))
+        for key, arr in arrays.items():
+            poly.point_data[key] = np.array(arr, copy=True)
+        if "Normals" in arrays:
+            poly.point_data.active_normals_name = "Normals"
+        return poly
+
+    return Visual(name, style=style, role=role, layer=layer, build=build, points=points, triangles=triangles,
+                  point_arrays=arrays)
+
+
+def _shading_normals(points: np.ndarray, k: int) -> np.ndarray:
+    """Unit normals on the k-cell grid of a net's patches, for shading: the net's vertex normals
+    (central differences) interpolated over each patch — smooth, and cheap for large nets."""
+    at_vertices = _grid_normals(points).reshape(points.shape)
+    return _unit(_bilinear_grid(at_vertices, k).reshape(-1, 3))
+
+
+def _bilinear_surface(points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The bilinear patches of a net, k x k cells each: (V, 3) points, (T, 3) triangles, (V, 3) normals."""
     grid = _bilinear_grid(points, k)
     R, C = grid.shape[:2]
-    poly = pv.PolyData.from_regular_faces(_flat_points(grid), _grid_triangles(R, C))
-    poly.point_data["Normals"] = _grid_normals(grid)
-    poly.point_data.active_normals_name = "Normals"
-    return poly
+    return grid.reshape(-1, 3), _grid_triangles(R, C), _shading_normals(points, k)
 
 
-def _patch_polydata(points: np.ndarray, k: int) -> pv.PolyData:
+def _patch_surface(points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The bilinear patches of a net, k x k cells each with its own (k+1)^2 vertices (patch-major)."""
     grid = _bilinear_grid(points, k)
-    normals = _grid_normals(grid).reshape(grid.shape)
+    normals = _shading_normals(points, k).reshape(grid.shape)
     M, N = points.shape[:2]
     a = np.arange(k + 1)
     r = (np.arange(M - 1) * k)[:, None] + a[None, :]                # (M-1, k+1) grid rows of patch row i
     c = (np.arange(N - 1) * k)[:, None] + a[None, :]                # (N-1, k+1)
     rr, cc = r[:, None, :, None], c[None, :, None, :]               # -> (M-1, N-1, k+1, k+1)
-    pts, nrm = grid[rr, cc], normals[rr, cc]
-    local = _grid_triangles(k + 1, k + 1)
-    offsets = (np.arange((M - 1) * (N - 1)) * ((k + 1) ** 2))[:, None, None]
-    tris = (local[None] + offsets).reshape(-1, 3)
-    poly = pv.PolyData.from_regular_faces(_flat_points(pts), tris)
-    poly.point_data["Normals"] = _flat_points(nrm)
-    poly.point_data.active_normals_name = "Normals"
-    return poly
+    return grid[rr, cc].reshape(-1, 3), _patch_triangles((M - 1) * (N - 1), k), normals[rr, cc].reshape(-1, 3)
 
 
 def _net_lines(M: int, N: int) -> np.ndarray:
@@ -344,17 +398,8 @@ def _mesh_visuals(mesh: Mesh, name: str) -> list[Visual]:
             raise ValueError(f"{name}: mesh scalars {key!r}: expected {len(vertices)} values, got {arr.shape[0]}")
         arrays[str(key)] = arr
 
-    def build() -> pv.PolyData:
-        # copies: the dataset is written in place later, the mesh must stay as it is
-        poly = pv.PolyData.from_regular_faces(_flat_points(vertices), triangles.astype(np.int64, copy=True))
-        for key, arr in arrays.items():
-            poly.point_data[key] = np.array(arr, copy=True)
-        poly.point_data.active_normals_name = "Normals"
-        return poly
-
     style = dict(color=SURFACE_COLOR, **_SURFACE_LOOK, scalars=None, show_scalar_bar=False)
-    return [Visual(name, style=style, role="surface", build=build, points=vertices, triangles=triangles,
-                   point_arrays=arrays)]
+    return [_surface_visual(name, vertices, triangles, arrays, style)]
 
 
 def _net_visuals(points: np.ndarray, name: str, *, color: str, vertices: bool = True,
@@ -431,22 +476,23 @@ def _field_visuals(f: Field, name: str) -> list[Visual]:
                  scalar_bar_args=dict(title=title, vertical=True, position_x=0.86, position_y=0.1, width=0.07,
                                       height=0.6, fmt="%.3g", n_labels=5, color="#e3e6ea",
                                       title_font_size=14, label_font_size=12))
-    # Values go in as point data only: cell scalars are drawn through a cell-colour texture that
-    # software OpenGL (llvmpipe) sometimes leaves unbound after another actor is removed.
+    if f.location in ("edge_u", "edge_v"):
+        return _edge_field(f, name, points, values, title, style)
+    # values as point data (a face value repeated on its patch's own vertices): one kind of surface,
+    # updated in place like the mesh
     if f.location == "vertex":
-        poly = _bilinear_polydata(points, FIELD_SAMPLES)
+        pts, tris, normals = _bilinear_surface(points, FIELD_SAMPLES)
         # bilinear interpolation of the vertex values over each patch, like the surface itself
-        poly.point_data[title] = _bilinear_grid(values[..., None], FIELD_SAMPLES).reshape(-1)
-        style["preference"] = "point"
-        style.update(_SURFACE_LOOK)
-        return [Visual(name, poly, style, "surface", layer=1)]
-    if f.location == "face":
-        # every patch has its own k x k vertices, all carrying the patch's value: flat colours per patch
-        poly = _patch_polydata(points, FIELD_SAMPLES)
-        poly.point_data[title] = np.repeat(values.reshape(-1), (FIELD_SAMPLES + 1) ** 2)
-        style["preference"] = "point"
-        style.update(_SURFACE_LOOK)
-        return [Visual(name, poly, style, "surface", layer=1)]
+        colours = _bilinear_grid(values[..., None], FIELD_SAMPLES).reshape(-1)
+    else:
+        # every patch has its own vertices, all carrying the patch's value: flat colours per patch
+        pts, tris, normals = _patch_surface(points, FIELD_SAMPLES)
+        colours = np.repeat(values.reshape(-1), (FIELD_SAMPLES + 1) ** 2)
+    style.update(_SURFACE_LOOK, preference="point")
+    return [_surface_visual(name, pts, tris, {"Normals": normals, title: colours}, style, layer=1)]
+
+
+def _edge_field(f: Field, name: str, points: np.ndarray, values: np.ndarray, title: str, style: dict):
     if f.location == "edge_u":
         seg = np.stack([points[:-1, :], points[1:, :]], axis=2)
     else:
@@ -539,11 +585,12 @@ def _update_triangles(old: pv.DataSet, new: Visual) -> bool:
     if set(pd.keys()) != set(arrays) or any(pd[k].shape != np.shape(a) for k, a in arrays.items()):
         return False
     if len(pts):
-        old.points[:] = pts
+        np.copyto(vtk_to_numpy(old.GetPoints().GetData()), pts)  # into the VTK buffer itself
         old.GetPoints().Modified()
     for key, arr in arrays.items():
-        pd[key][:] = arr
-        pd.GetAbstractArray(key).Modified()
+        vtk_arr = pd.GetAbstractArray(key)
+        np.copyto(vtk_to_numpy(vtk_arr).reshape(np.shape(arr)), arr)
+        vtk_arr.Modified()
     old.Modified()
     return True
 
@@ -570,11 +617,12 @@ def update_dataset(old: pv.DataSet, new: Visual) -> bool:
             and _same_arrays(old.cell_data, ds.cell_data)):
         return False
     if old.n_points:
-        old.points[:] = ds.points
+        np.copyto(vtk_to_numpy(old.GetPoints().GetData()), vtk_to_numpy(ds.GetPoints().GetData()))
         old.GetPoints().Modified()
     for src, dst in ((ds.point_data, old.point_data), (ds.cell_data, old.cell_data)):
         for key in src.keys():
-            dst[key][:] = src[key]
-            dst.GetAbstractArray(key).Modified()
+            target = dst.GetAbstractArray(key)
+            np.copyto(vtk_to_numpy(target), vtk_to_numpy(src.GetAbstractArray(key)))
+            target.Modified()
     old.Modified()
     return True
