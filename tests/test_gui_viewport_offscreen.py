@@ -300,3 +300,15 @@ def test_a_removed_surface_leaves_the_very_next_picture(viewport):
         viewport.remove_node("surface")
         assert _beige(viewport.image()) < 200, f"round {k}: the removed surface is still drawn"
         viewport.clear()
+
+
+def test_a_field_updates_in_place_with_its_colour_range(viewport):
+    f = lelievre_net(thomsen()).points
+    viewport.show_values("k", {"field": Field(f, f[..., 2] + 5.0, "vertex", "z", "m")})
+    ds = viewport.actors_for("k")["field"]
+    actor = viewport._items["k"]["field"].actor
+    values = f[..., 2] * 3.0 + 7.0
+    viewport.show_values("k", {"field": Field(f, values, "vertex", "z", "m")})
+    assert viewport.actors_for("k")["field"] is ds and viewport._items["k"]["field"].actor is actor
+    assert np.isclose(ds.point_data["z [m]"].min(), values.min()) and np.isclose(ds.point_data["z [m]"].max(), values.max())
+    assert np.allclose(actor.mapper.scalar_range, (values.min(), values.max()))
