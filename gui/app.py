@@ -79,6 +79,7 @@ def main(argv=None) -> int:
 
         settings = QSettings(str(Path(tempfile.mkdtemp(prefix="hyparflow-shot-")) / "studio.ini"), QSettings.IniFormat)
     window = QtMainWindow(settings=settings)
+    app.aboutToQuit.connect(window.on_quit)  # a quit that skips closeEvent keeps unsaved work
     window.resize(width, height)
     window.show()
 

@@ -880,11 +880,27 @@ class QtMainWindow(QMainWindow):
             self.save_screenshot(name if name.lower().endswith(".png") else name + ".png")
 
     def _on_shutdown(self) -> None:
+        """Stop evaluating and autosaving; the work is saved or knowingly discarded."""
+        self._shut_down = True
         self.autosaver.stop()
         self.evaluation.shutdown()
         self.autosaver.discard()
         if self.viewport is not None:
             self.viewport.close_plotter()
+
+    def on_quit(self) -> None:
+        """The application quits without closing this window: keep unsaved work for recovery."""
+        if getattr(self, "_shut_down", False):
+            return
+        if self.is_modified:
+            self.autosaver.autosave(force=True)
+            self.autosaver.stop()
+            self._shut_down = True
+            self.evaluation.shutdown()
+            if self.viewport is not None:
+                self.viewport.close_plotter()
+        else:
+            self._on_shutdown()
 
     def closeEvent(self, event):  # noqa: N802
         if not self.maybe_save():

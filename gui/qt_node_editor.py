@@ -530,6 +530,20 @@ class QtNodeScene(QGraphicsScene):
             return None
         return self.check_link(src.address, dst.address)
 
+    def _port_on_node_at(self, scene_pos: QPointF, fixed: QtPortItem):
+        """A wire dropped on a node's body goes to its first compatible port (an unlinked one first)."""
+        from graph_engine.types import compatible
+
+        node = next((it for it in self.items(scene_pos) if isinstance(it, QtNodeItem)), None)
+        if node is None or node is fixed.node_item:
+            return None
+        if fixed.is_output:
+            ports = [p for p in node.ports.values() if compatible(fixed.ptype, p.ptype)]
+            ports.sort(key=lambda p: (p.linked, p.kind != "input"))
+        else:
+            ports = [p for p in node.outputs.values() if compatible(p.ptype, fixed.ptype)]
+        return ports[0] if ports else None
+
     def _clear_refused_wires(self) -> None:
         for wire in self._refused_wires:
             if wire.scene() is self:
@@ -547,6 +561,8 @@ class QtNodeScene(QGraphicsScene):
         if picked is not None and picked in self.wires:
             self.wires[picked].setVisible(True)
         target = self.port_at(scene_pos)
+        if target is None:
+            target = self._port_on_node_at(scene_pos, fixed)
         changed = False
         if target is None or target is fixed:
             self.removeItem(wire)

@@ -444,3 +444,18 @@ def test_a_subgraph_node_grows_the_ports_of_its_file(make_window, tmp_path):
     for _ in range(4):                                   # value, link, node, path
         w.undo_stack.undo()
     assert set(s.node_items[sub].outputs) == set() and w.graph.node(sub).params["path"] == ""
+
+
+def test_a_wire_dropped_on_a_node_body_takes_its_first_compatible_input(make_window):
+    w = make_window()
+    s = w.scene
+    num = s.add_node("demo.number", (0, 0))
+    scale = s.add_node("demo.scale", (300, 0))
+    body = s.node_items[scale].sceneBoundingRect().center() + QPointF(10, 0)
+    s.begin_wire(s.node_items[num].outputs["value"])
+    s.drag_wire_to(body)
+    assert s.end_wire(body)
+    assert w.graph.link_to(f"{scale}.x").src == f"{num}.value"      # the declared input before the param
+    s.begin_wire(s.node_items[num].outputs["value"])
+    assert s.end_wire(body)
+    assert w.graph.link_to(f"{scale}.factor").src == f"{num}.value"  # then the next unlinked one

@@ -264,3 +264,13 @@ def test_cli_screenshot_with_the_opengl_viewport_on_a_virtual_x_server(tmp_path)
     assert (width, height) == (1600, 1000)
     right = rgb[80:600, 1050:1580]            # the 3D view's area in the default layout
     assert right.std() > 10 and len(np.unique(right.reshape(-1, 3)[::5], axis=0)) > 200
+
+
+def test_quitting_without_closing_keeps_unsaved_work_for_recovery(make_window, tmp_path):
+    w = make_window(recovery_directory=tmp_path / "rec")
+    _small_graph(w)
+    w.on_quit()
+    assert w.autosaver.path.read_text(encoding="utf-8") == fileformat.dumps(w.graph)
+    w2 = make_window(recovery_directory=tmp_path / "rec2")
+    w2.on_quit()                                   # nothing unsaved: nothing left behind
+    assert not w2.autosaver.path.exists()
