@@ -28,6 +28,7 @@ from PySide6.QtWidgets import (
     QMessageBox,
     QProgressBar,
     QPushButton,
+    QUndoView,
     QWidget,
 )
 
@@ -132,18 +133,16 @@ def list_examples() -> list[tuple[Path, str]]:
 
 
 def _make_viewport(parent):
-    """G2's 3D viewport."""
+    """The 3D viewport (pyvista)."""
     from .qt_viewport import QtViewport
 
     return QtViewport(parent)
 
 
 def _make_plots(parent):
-    try:
-        from .qt_plots import QtPlots
-    except ImportError as exc:  # the plots dock is optional
-        log.warning("plots unavailable: %s", exc)
-        return None
+    """The plots dock (pyqtgraph)."""
+    from .qt_plots import QtPlots
+
     return QtPlots(parent)
 
 
@@ -252,8 +251,6 @@ class QtMainWindow(QMainWindow):
             if self.viewport_dock is not None:
                 self.splitDockWidget(self.viewport_dock, self.plots_dock, Qt.Vertical)
         self.messages_dock = self._dock("Messages", self.messages, Qt.BottomDockWidgetArea, "messages")
-        from PySide6.QtWidgets import QUndoView
-
         self.history = QUndoView(self.undo_stack)
         self.history.setEmptyLabel("<opened>")
         self.history_dock = self._dock("History", self.history, Qt.BottomDockWidgetArea, "history")
