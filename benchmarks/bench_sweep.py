@@ -105,7 +105,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=0.2, help="target time of one variant")
     ap.add_argument("--repeat", type=int, default=3, help="rounds; the best time of each scheduler counts")
     ap.add_argument("--no-dask", action="store_true")
-    ap.add_argument("--wait-idle", type=float, default=60.0, metavar="S",
+    ap.add_argument("--wait-idle", type=float, default=20.0, metavar="S",
                     help="before each timed sweep wait up to S seconds for idle CPUs (0: don't)")
     args = ap.parse_args(argv)
 
