@@ -21,10 +21,12 @@ Measured side by side in one run (medians over ``--frames`` slider values):
 * ``render_ms`` — one render of the updated scene (off-screen, EGL, read back into the view);
 * ``viewport_rebuild_ms`` and ``rebuild_render_ms`` — the same, with the
   actor rebuilt on every frame instead (what the in-place update avoids),
-  and ``update_and_render_rebuild_over_inplace`` the ratio of the two
-  update + render times.
+  and ``rebuild_over_inplace_update`` the ratio of the two update times.
+  The render times of software OpenGL on a shared machine vary by 2x from
+  run to run; they are not compared.
 
 Run: ``.venv/bin/python benchmarks/bench_viewport.py [--frames 30] [--size 100] [--samples 4]``
+(the off-screen viewport; with ``--interactive`` under ``QT_QPA_PLATFORM=xcb xvfb-run -a`` the QtInteractor one).
 """
 from __future__ import annotations
 
@@ -61,6 +63,8 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--size", type=int, default=100, help="net size M = N")
     ap.add_argument("--samples", type=int, default=4, help="cells per patch side (surface.bilinear samples)")
+    ap.add_argument("--interactive", action="store_true",
+                    help="use the QtInteractor viewport (needs an X server: QT_QPA_PLATFORM=xcb xvfb-run -a ...)")
     args = ap.parse_args(argv)
 
     from PySide6.QtWidgets import QApplication
@@ -69,7 +73,7 @@ def main(argv=None) -> int:
     from gui.qt_viewport import QtViewport
 
     graph, ev = build_graph(args.size, args.samples)
-    vp = QtViewport(interactive=False)
+    vp = QtViewport(interactive=args.interactive)
     vp.resize(960, 720)
     vp.show()
     app.processEvents()
@@ -134,11 +138,11 @@ def main(argv=None) -> int:
     print(f"engine_ms={ms(engine):.2f}")
     print(f"viewport_update_ms={ms(update):.2f}  (in place)")
     print(f"viewport_rebuild_ms={ms(rebuild):.2f}  (new actor, for comparison)")
-    print(f"render_ms={ms(render):.1f}  (after the in-place update; software OpenGL, "
+    kind = "QtInteractor" if vp.interactive else "off-screen"
+    print(f"render_ms={ms(render):.1f}  (after the in-place update; {kind}, software OpenGL, "
           f"{vp.plotter.window_size[0]} x {vp.plotter.window_size[1]}: reported, not judged)")
     print(f"rebuild_render_ms={ms(rebuild_render):.1f}")
-    print(f"update_and_render_rebuild_over_inplace="
-          f"{(med(rebuild) + med(rebuild_render)) / (med(update) + med(render)):.2f}")
+    print(f"rebuild_over_inplace_update={med(rebuild) / med(update):.2f}")
     median = ms(total)
     print(f"slider_to_viewport_ms={median:.2f}  (goal <= 33; max {1000 * max(total):.2f} over {len(total)} frames)")
     vp.close_plotter()
