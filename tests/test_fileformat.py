@@ -364,3 +364,27 @@ def test_subgraph_params_and_ports_come_from_the_included_file(reg, tmp_path):
     with pytest.raises(ff.GraphFileError) as info:
         ff.load(path, registry=reg)
     assert {(p.node_id, p.field) for p in info.value.problems} == {("sub", "params.nope"), ("sub", "links[1].from")}
+
+
+def test_subgraph_with_a_missing_file_keeps_its_params(reg, tmp_path):
+    outer = {
+        "format": "hyparflow-graph",
+        "version": 1,
+        "nodes": [
+            {"id": "sub", "type": "graph.subgraph", "type_version": 1, "params": {"path": "gone.json", "value": 1.5}},
+            {"id": "k", "type": "demo.scale", "type_version": 2, "params": {}},
+        ],
+        "links": [{"from": "sub.result", "to": "k.x"}],
+    }
+    (p,) = problems_of_at(json.dumps(outer), reg, tmp_path)
+    assert (p.node_id, p.field) == ("sub", "links[0].from") and "'gone.json' not found" in p.found
+    outer["links"] = []
+    g = ff.loads(json.dumps(outer), registry=reg, base_dir=tmp_path)
+    assert g.node("sub").params == {"path": "gone.json", "value": 1.5}  # kept for when the file is back
+    assert json.loads(ff.dumps(g))["nodes"][0]["params"] == {"path": "gone.json", "value": 1.5}
+
+
+def problems_of_at(text, reg, base_dir):
+    with pytest.raises(ff.GraphFileError) as info:
+        ff.loads(text, registry=reg, base_dir=base_dir)
+    return info.value.problems
