@@ -176,6 +176,7 @@ class QtMainWindow(QMainWindow):
         self._forced_dirty = False
         self._shown: dict[str, tuple] = {}
         self._bypassed: dict[str, bool] = {}
+        self._frame_viewport = True
         self._offs = []
         self.setWindowTitle(APP_NAME)
         self.setDockOptions(QMainWindow.AnimatedDocks | QMainWindow.AllowTabbedDocks)
@@ -440,6 +441,14 @@ class QtMainWindow(QMainWindow):
         self.scene = QtNodeScene(graph, self.undo_stack, self)
         self.editor.setScene(self.scene)
         old_scene.deleteLater()
+        if example is not None and self.scene.overlapping():
+            # an untitled copy of a shipped example: lay it out for these node boxes as part of opening it
+            from graph_engine.commands import MoveNodes
+
+            MoveNodes(self.scene.arranged_positions()).do(graph)
+        elif self.scene.overlapping():
+            self._show_status("some nodes overlap: View ▸ Arrange Nodes (Ctrl+L) lays them out", 8000)
+        self._frame_viewport = True
         self.evaluation.set_graph(graph)
         self._attach_graph(graph)
         self._shown.clear()
@@ -701,6 +710,9 @@ class QtMainWindow(QMainWindow):
             self._update_preview(node_id)
         if self.viewport is not None:
             self.viewport.set_highlight(set(self.scene.selected_node_ids()))
+            if self._frame_viewport and self._shown:
+                self._frame_viewport = False  # a new document: frame everything it shows, once
+                self.viewport.reset_camera()
         if self.inspector.node_id is not None:
             self.inspector.refresh_state(self._values_or_none(self.inspector.node_id))
         counts = self.messages.counts()

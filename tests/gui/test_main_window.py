@@ -274,3 +274,12 @@ def test_quitting_without_closing_keeps_unsaved_work_for_recovery(make_window, t
     w2 = make_window(recovery_directory=tmp_path / "rec2")
     w2.on_quit()                                   # nothing unsaved: nothing left behind
     assert not w2.autosaver.path.exists()
+
+
+@pytest.mark.skipif(not (REPO / "examples" / "thomsen.json").exists(), reason="no thomsen example yet")
+def test_an_example_opens_laid_out_and_clean(make_window):
+    w = make_window()
+    assert w.open_example(REPO / "examples" / "thomsen.json")
+    assert not w.scene.overlapping()
+    assert not w.is_modified and w.undo_stack.count() == 0
+    assert w.path is None                                  # saving asks for a name: the example stays as shipped
