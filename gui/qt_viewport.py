@@ -236,8 +236,10 @@ class QtViewport(QWidget):
         Visuals whose dataset keeps its topology are updated in place; the
         others are rebuilt; visuals the node no longer produces are removed.
         A value that cannot be drawn is skipped and its reason kept in
-        :attr:`problems` (and logged).
+        :attr:`problems` (and logged).  After :meth:`close_plotter` it does nothing.
         """
+        if self._closed:
+            return
         visuals: list[Visual] = []
         problems = []
         for port, value in (values or {}).items():
@@ -350,6 +352,8 @@ class QtViewport(QWidget):
     def set_highlight(self, node_ids) -> None:
         """Highlight the geometry of ``node_ids`` (the selection) in orange; others return to normal."""
         new = set(node_ids or ())
+        if self._closed:
+            return
         for node_id, items in self._items.items():
             on = node_id in new
             if on != (node_id in self._highlight):
@@ -403,12 +407,16 @@ class QtViewport(QWidget):
         """Look from a preset direction ("iso", "top", "front") and frame everything."""
         if preset not in CAMERA_PRESETS:
             raise ValueError(f"camera preset: expected one of {sorted(CAMERA_PRESETS)}, got {preset!r}")
+        if self._closed:
+            return
         direction, up = CAMERA_PRESETS[preset]
         self.plotter.view_vector(direction, viewup=up, render=False)
         self.reset_camera()
 
     def reset_camera(self) -> None:
         """Frame everything shown, keeping the view direction."""
+        if self._closed:
+            return
         self.plotter.renderer.reset_camera(render=False)  # Plotter.reset_camera renders regardless
         n_bars = len(self.plotter.scalar_bars)
         if n_bars:  # leave the bottom strip with the scalar bars free: shrink a little and lift the picture

@@ -312,3 +312,17 @@ def test_a_field_updates_in_place_with_its_colour_range(viewport):
     assert viewport.actors_for("k")["field"] is ds and viewport._items["k"]["field"].actor is actor
     assert np.isclose(ds.point_data["z [m]"].min(), values.min()) and np.isclose(ds.point_data["z [m]"].max(), values.max())
     assert np.allclose(actor.mapper.scalar_range, (values.min(), values.max()))
+
+
+def test_after_close_the_viewport_ignores_new_values(qtbot):
+    vp = QtViewport(interactive=False)
+    qtbot.addWidget(vp)
+    vp.close_plotter()
+    vp.show_values("a", {"net": lelievre_net(thomsen())})
+    vp.set_highlight({"a"})
+    vp.set_camera("top")
+    vp.remove_node("a")
+    vp.clear()
+    vp.render()
+    assert vp.node_ids() == []
+    vp.close_plotter()  # idempotent
