@@ -2,11 +2,13 @@
 
 Run ``python examples/build_examples.py`` after changing a node's params or
 this file; the output is byte-stable (``graph_engine.fileformat.save``), so
-``git diff`` shows exactly what changed. ``pavilion.json`` is not written here.
+``git diff`` shows exactly what changed. ``pavilion.json`` is designed by hand: only its layout is rewritten here.
 
 Each graph is declared as a list of ``(id, type, params)`` and links; the
 layout is computed: a node's column is its depth in the graph (sources at the
-left, 260 px per column), nodes of one column are stacked 140 px apart.
+left, 300 px per column), nodes of one column are stacked by their drawn height
+(a title bar, a row per port pair and per param) with a 30 px gap. Analysis
+nodes start with their preview off, so the viewport shows the surface itself.
 """
 from __future__ import annotations
 
@@ -17,10 +19,11 @@ from pathlib import Path
 import numpy as np
 
 from graph_engine import Graph, default_registry
-from graph_engine.fileformat import save
+from graph_engine.fileformat import load, save
 
 HERE = Path(__file__).resolve().parent
-COLUMN, ROW = 260, 140
+COLUMN, GAP = 300, 30
+TITLE_H, ROW_H, FOOTER_H = 24, 20, 15
 
 SMOOTHNESS_OUTPUTS = {"star_planarity": "smooth.star_planarity", "conoidal": "smooth.conoidal",
                       "c1_angle": "smooth.c1_angle"}
@@ -33,19 +36,32 @@ def build(title: str, description: str, nodes, links, *, inputs=None, outputs=No
         g.add_node(type_id, nid, params=params)
     for src, dst in links:
         g.link(src, dst)
-    depth: dict[str, int] = {}
-    for nid in g.evaluation_order():
-        depth[nid] = max((depth[l.src_node] + 1 for l in g.links_into(nid)), default=0)
-    rows: dict[int, int] = {}
-    for nid in g.node_ids():
-        col = depth[nid]
-        g.move_node(nid, (col * COLUMN, rows.get(col, 0) * ROW))
-        rows[col] = rows.get(col, 0) + 1
+    arrange(g)
     for name, target in (inputs or {}).items():
         g.set_input(name, target)
     for name, source in (outputs or {}).items():
         g.set_output(name, source)
     return g
+
+
+def node_height(g: Graph, nid: str) -> int:
+    """The height of a node box as the editor draws it."""
+    rows = max(len(g.inputs_of(nid)), len(g.outputs_of(nid))) + len(g.params_of(nid))
+    return TITLE_H + 3 + ROW_H * rows + FOOTER_H
+
+
+def arrange(g: Graph) -> None:
+    """Columns by depth, boxes stacked by height; analysis previews off."""
+    depth: dict[str, int] = {}
+    for nid in g.evaluation_order():
+        depth[nid] = max((depth[l.src_node] + 1 for l in g.links_into(nid)), default=0)
+    tops: dict[int, int] = {}
+    for nid in g.node_ids():
+        col = depth[nid]
+        g.move_node(nid, (col * COLUMN, tops.get(col, 0)))
+        tops[col] = tops.get(col, 0) + node_height(g, nid) + GAP
+        if g.node(nid).type.category == "analyze":
+            g.set_preview(nid, False)
 
 
 def _finish(main: str, stem: str, nodes: list, links: list, *, smooth: bool = True) -> None:
@@ -354,10 +370,15 @@ def _zigzag_other() -> float:
 
 def main(argv=None) -> int:
     global ZIGZAG_OTHER
-    names = list(argv if argv is not None else sys.argv[1:]) or list(EXAMPLES)
+    names = list(argv if argv is not None else sys.argv[1:]) or [*EXAMPLES, "pavilion"]
     ZIGZAG_OTHER = _zigzag_other()
     for name in names:
-        path = save(EXAMPLES[name](), HERE / f"{name}.json")
+        if name == "pavilion":
+            graph = load(HERE / "pavilion.json")
+            arrange(graph)
+        else:
+            graph = EXAMPLES[name]()
+        path = save(graph, HERE / f"{name}.json")
         print(path.relative_to(HERE.parent))
     return 0
 
