@@ -114,7 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="inprocess (default), processes, dask (local cluster) or tcp://HOST:PORT")
     s.add_argument("--workers", type=_count, default=None, metavar="N", help="worker processes (default: CPUs)")
     s.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
-    s.add_argument("--exports", action="store_true", help="write each variant's exports to DIR/variant-NNNN/ (NNNN: the row's variant number)")
+    s.add_argument("--exports", action="store_true",
+                   help="write each variant's exports to DIR/variant-NNNN/ (NNNN: the row's variant number)")
     limits(s)
     s.set_defaults(func=cmd_sweep)
 
@@ -499,5 +500,8 @@ def cmd_studio(argv: Sequence[str]) -> int:
     except ImportError as e:
         log.debug("gui import failed: %s", e)
         raise CliError(GUI_MISSING, EXIT_INVALID) from None
-    rc = app.main(list(argv))
+    try:
+        rc = app.main(list(argv))
+    except SystemExit as e:  # an app that exits through sys.exit
+        rc = e.code if isinstance(e.code, int) or e.code is None else EXIT_INVALID
     return int(rc or 0)
