@@ -137,7 +137,8 @@ def _short(value: Any, limit: int = 60) -> str:
         kinds = sorted({_kind(v) for v in value[:50]})
         text = f"a list of {len(value)} ({', '.join(kinds)})" if value else "an empty list"
     else:
-        text = json.dumps(value, ensure_ascii=False) if isinstance(value, (str, bool, int, float)) or value is None else repr(value)
+        plain = isinstance(value, (str, bool, int, float)) or value is None
+        text = json.dumps(value, ensure_ascii=False) if plain else repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
@@ -191,7 +192,8 @@ def _parse(data: str | bytes, problems: _Problems) -> Any:
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError as e:
-            problems.fail(None, "file", "UTF-8 text", f"the byte 0x{data[e.start]:02x} at offset {e.start}, which is not UTF-8")
+            problems.fail(None, "file", "UTF-8 text",
+                          f"the byte 0x{data[e.start]:02x} at offset {e.start}, which is not UTF-8")
     elif isinstance(data, str):
         text = data[1:] if data.startswith("\ufeff") else data
         if len(text) > MAX_FILE_BYTES:
@@ -321,7 +323,8 @@ def _upgrade(doc: Any, problems: _Problems) -> dict:
         if doc.get("version", 0) == 0 and isinstance(doc.get("nodes"), list):
             version = 0  # written before the format had a name
         else:
-            problems.fail(None, "format", f'"{FORMAT}"', "nothing (the key is missing): this is not a hyparflow graph file")
+            problems.fail(None, "format", f'"{FORMAT}"',
+                          "nothing (the key is missing): this is not a hyparflow graph file")
     else:
         fmt = doc["format"]
         if fmt != FORMAT:

@@ -190,7 +190,8 @@ def resolve_metric(graph, name: str) -> tuple[str, str]:
         nid, port = m.groups()
         if port in graph.output_ports(nid):
             return nid, port
-        raise SweepError(f"metric {name!r}: node {nid!r} has no output {port!r} (outputs: {list(graph.output_ports(nid))})")
+        outs = list(graph.output_ports(nid))
+        raise SweepError(f"metric {name!r}: node {nid!r} has no output {port!r} (outputs: {outs})")
     if m:
         raise SweepError(f"metric {name!r}: there is no node {m.group(1)!r}")
     raise SweepError(f"metric {name!r} is neither a graph output (outputs: {sorted(graph.outputs)}) nor 'node.output'")
