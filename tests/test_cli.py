@@ -252,3 +252,13 @@ def test_extra_nodes_leave_the_process_wide_registry_alone(capsys):
 
     assert run(["inspect", DEMO], capsys)[0] == 0
     assert "demo.number" not in default_registry()
+
+
+@pytest.mark.parametrize("name", ["graph_engine.fileformat", "graph_engine.sweep", "graph_engine.progress",
+                                  "graph_engine.cli"])
+def test_docstring_examples(name):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0
