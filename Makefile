@@ -30,7 +30,7 @@ studio: sysdeps $(STAMP)
 	$(VENV)/bin/hyparflow studio $(GRAPH)
 
 pictures: sysdeps $(STAMP)
-	$(PY) examples/render_pictures.py --out docs/pictures
+	$(PY) examples/render_pictures.py --out docs/pictures --width 800 --height 600
 	QT_QPA_PLATFORM=offscreen $(VENV)/bin/hyparflow studio examples/thomsen.json --screenshot docs/pictures/studio.png
 
 venv: $(STAMP)

@@ -728,6 +728,7 @@ class QtNodeEditor(QGraphicsView):
         mime.setData(CLIPBOARD_MIME, text.encode("utf-8"))
         mime.setText(text)
         QApplication.clipboard().setMimeData(mime)
+        _release_clipboard_at_exit()
 
     def paste(self) -> list[str]:
         mime = QApplication.clipboard().mimeData()
@@ -935,3 +936,27 @@ class QtNodeEditor(QGraphicsView):
             self.setFocus()
         else:
             super().dropEvent(event)
+
+
+_clipboard_hook = False
+
+
+def _release_clipboard_at_exit() -> None:
+    """Clear our clipboard data while Python is still alive at exit.
+
+    Qt destroys the clipboard's QMimeData in a C++ exit handler, after the
+    interpreter is finalised; destroying a Python-made QMimeData then crashes
+    inside shiboken. An atexit hook runs before finalisation.
+    """
+    global _clipboard_hook
+    if _clipboard_hook:
+        return
+    import atexit
+
+    def release() -> None:
+        app = QApplication.instance()
+        if app is not None:
+            app.clipboard().clear()
+
+    atexit.register(release)
+    _clipboard_hook = True

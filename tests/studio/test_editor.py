@@ -459,3 +459,35 @@ def test_a_wire_dropped_on_a_node_body_takes_its_first_compatible_input(make_win
     s.begin_wire(s.node_items[num].outputs["value"])
     assert s.end_wire(body)
     assert w.graph.link_to(f"{scale}.factor").src == f"{num}.value"  # then the next unlinked one
+
+
+def test_process_exits_cleanly_after_copying_nodes(tmp_path):
+    """Qt frees the clipboard's data after Python is finalised; copying must not make exit crash."""
+    import subprocess
+    import sys
+
+    script = """
+import sys
+from PySide6.QtWidgets import QApplication
+from PySide6.QtCore import QSettings
+app = QApplication(sys.argv)
+import nodes.library
+from graph_engine import Registry
+from gui.qt_main_window import QtMainWindow
+reg = Registry(); nodes.library.register(reg)
+w = QtMainWindow(registry=reg, settings=QSettings(sys.argv[1], QSettings.IniFormat),
+                 viewport=False, plots=False, recovery_directory=sys.argv[2])
+w.show()
+nid = w.graph.add_node("input.number")
+w.scene.select_nodes([nid]) if hasattr(w.scene, "select_nodes") else None
+for item in w.scene.items():
+    item.setSelected(True)
+w.editor.copy()
+assert app.clipboard().text(), "nothing was copied"
+print("copied")
+"""
+    proc = subprocess.run([sys.executable, "-c", script, str(tmp_path / "s.ini"), str(tmp_path / "rec")],
+                          capture_output=True, text=True, timeout=120,
+                          env={**__import__("os").environ, "QT_QPA_PLATFORM": "offscreen"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "copied" in proc.stdout
