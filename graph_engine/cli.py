@@ -241,20 +241,6 @@ def _jsonable(value: Any) -> Any:
 
 
 # -- run ---------------------------------------------------------------------------------------
-def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
-    if not folder.is_dir():
-        return {}
-    out = {}
-    for p in folder.rglob("*"):
-        try:
-            if p.is_file():
-                st = p.stat()
-                out[str(p)] = (st.st_mtime_ns, st.st_size)
-        except OSError:  # pragma: no cover
-            pass
-    return out
-
-
 def cmd_run(args) -> int:
     from .evaluate import Evaluator
     from .progress import ProgressBar
@@ -265,7 +251,6 @@ def cmd_run(args) -> int:
     out_dir = Path(args.out)
     targets = list(dict.fromkeys(graph.export_nodes() + [s.split(".", 1)[0] for s in graph.outputs.values()]))
     ev = Evaluator(graph, out_dir=out_dir, max_points=args.max_points, allow_outside_out=args.allow_outside_out)
-    before = _snapshot(out_dir.resolve())
     t0 = time.perf_counter()
     bar = ProgressBar()
     detach = bar.attach(graph.events)
@@ -275,7 +260,7 @@ def cmd_run(args) -> int:
         detach()
         bar.close()
     wall = time.perf_counter() - t0
-    files = _files_written(out_dir.resolve(), before)
+    files = [str(p) for p in ev.written_files()]
     order = [n for n in graph.evaluation_order(targets or None) if n in states]
     states = {n: states[n] for n in order}  # the nodes this run needed
     failed = [nid for nid, st in states.items() if st.status in ("error", "blocked", "stale")]
@@ -333,12 +318,6 @@ def cmd_run(args) -> int:
     summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
     _out(f"{len(states)} nodes ({summary}) in {wall:.3f}s")
     return code
-
-
-def _files_written(out_dir: Path, before: dict) -> list[str]:
-    """Files under ``out_dir`` created or changed since the ``before`` snapshot."""
-    after = _snapshot(out_dir)
-    return sorted(p for p, sig in after.items() if before.get(p) != sig)
 
 
 # -- nodes -----------------------------------------------------------------------------------

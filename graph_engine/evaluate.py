@@ -1015,11 +1015,16 @@ class Evaluator:
         except KeyError:
             raise KeyError(f"node {node_id!r} has no output {port!r}; outputs: {list(vals)}") from None
 
-    def close(self) -> None:
-        """Cancel requests and stop the worker thread."""
+    def written_files(self) -> list[Path]:
+        """The files the export nodes wrote in their latest successful run, sorted."""
+        files = {Path(p) for _, written in self._export_info.values() for p in written}
+        return sorted(files)
+
+    def close(self, *, wait: bool = True) -> None:
+        """Cancel requests and stop the worker thread (``wait=False``: let a running node finish alone)."""
         self.cancel()
         if self._executor is not None:
-            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor.shutdown(wait=wait, cancel_futures=True)
             self._executor = None
 
     def __enter__(self):

@@ -181,9 +181,8 @@ class QtEvaluation(QObject):
 
     def _release_evaluator(self) -> None:
         # the engine's submit() keeps one worker thread per evaluator; let it end
-        executor = getattr(self.evaluator, "_executor", None)
-        if executor is not None:
-            executor.shutdown(wait=False)
+        if self.evaluator is not None:
+            self.evaluator.close(wait=False)
 
     # -- GUI thread ---------------------------------------------------------------------------------
     @Slot(int, str, object)
