@@ -218,12 +218,11 @@ def _parse_sets(items: Sequence[str]) -> dict[str, Any]:
 
 def _apply_sets(graph, sets: dict[str, Any]) -> None:
     from .node import ParamError
-    from .sweep import SweepError, resolve_input
+    from .sweep import SweepError, apply_overrides
 
     for name, value in sets.items():
         try:
-            nid, param = resolve_input(graph, name)
-            graph.set_param(nid, param, value)
+            apply_overrides(graph, {name: value})
         except (SweepError, ParamError) as e:
             raise CliError(f"--set {name}: {e}") from None
 

@@ -172,10 +172,15 @@ def apply_overrides(graph, overrides: Mapping[str, Any]) -> dict[tuple[str, str]
     Returns ``{(node_id, param): stored value}``; a bad name is a SweepError,
     a bad value the param's ParamError (naming the param and the value).
     """
+    from .node import ParamError
+
     done = {}
     for name, value in overrides.items():
         nid, param = resolve_input(graph, name)
-        done[(nid, param)] = graph.set_param(nid, param, value)
+        try:
+            done[(nid, param)] = graph.set_param(nid, param, value)
+        except ParamError as e:
+            raise ParamError(f"node {nid!r} ({graph.node(nid).type.type_id}): {e}") from None
     return done
 
 
