@@ -4,35 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from graph_engine import Evaluator, Graph, default_registry
-from nodes.geometry.analysis import smoothness
 from nodes.geometry.types import AffineMinimalNet
-from nodes.types import net_points
-
-TOL = 1e-10
-
-
-def run(nodes: dict, links=(), **ev_kw):
-    g = Graph(default_registry())
-    for nid, (tid, params) in nodes.items():
-        g.add_node(tid, nid, params=params)
-    for src, dst in links:
-        g.link(src, dst)
-    ev = Evaluator(g, **ev_kw)
-    return ev, ev.evaluate()
-
-
-def assert_error(state, *needles):
-    assert state.status == "error", state
-    text = " ".join(state.messages)
-    assert "Traceback" not in text
-    for needle in needles:
-        assert needle in text, (needle, text)
-
-
-def assert_smooth(net, tol=TOL):
-    s = smoothness(net_points(net))
-    assert max(s.values()) < tol, s
+from node_helpers import TOL, assert_error, assert_smooth, run
 
 
 def helix(count=6):

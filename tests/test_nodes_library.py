@@ -5,29 +5,12 @@ import math
 
 import pytest
 
-from graph_engine import Evaluator, Graph, Registry, default_registry
+from graph_engine import Graph, Registry, default_registry
 from graph_engine.node import ParamError
 from nodes import library
 from nodes.math import evaluate_formula, parse_formula
 
-
-def run(nodes: dict, links=(), **ev_kw):
-    """Build a graph of ``{id: (type_id, params)}`` with ``links``, evaluate everything."""
-    g = Graph(default_registry())
-    for nid, (tid, params) in nodes.items():
-        g.add_node(tid, nid, params=params)
-    for src, dst in links:
-        g.link(src, dst)
-    ev = Evaluator(g, **ev_kw)
-    return ev, ev.evaluate()
-
-
-def assert_error(state, *needles):
-    assert state.status == "error", state
-    text = " ".join(state.messages)
-    assert "Traceback" not in text
-    for needle in needles:
-        assert needle in text, (needle, text)
+from node_helpers import assert_error, run
 
 
 # -- the catalogue ---------------------------------------------------------------------------
