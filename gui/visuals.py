@@ -354,11 +354,31 @@ def scalar_title(f: Field) -> str:
     return f.name + (f" [{f.unit}]" if f.unit else "")
 
 
+#: a field whose values differ by less than this (relative to max(1, |value|)) is constant up to round-off
+ROUND_OFF = 1e-12
+
+
 def _clim(values: np.ndarray, diverging: bool) -> list[float] | None:
+    """The colour range of a field's values.
+
+    A field that is constant up to floating-point round-off (a smoothness
+    certificate of an exact construction: every value about 1e-15) gets the
+    range of a constant, so the noise is not spread over the whole colour map.
+
+    >>> _clim(np.array([0.0, 6.5e-16, 1.95e-15]), False)
+    [-0.5, 0.5]
+    >>> _clim(np.array([84.6, 89.6]), False)
+    [84.6, 89.6]
+    """
     finite = values[np.isfinite(values)]
     if finite.size == 0:
         return None
     lo, hi = float(finite.min()), float(finite.max())
+    scale = max(1.0, abs(lo), abs(hi))
+    if hi - lo <= ROUND_OFF * scale:
+        mid = 0.5 * (lo + hi)
+        lo = hi = 0.0 if abs(mid) <= ROUND_OFF else mid
+        diverging = False
     if diverging:
         m = max(abs(lo), abs(hi)) or 1.0
         return [-m, m]

@@ -261,3 +261,19 @@ def test_docstring_examples():
 
     result = doctest.testmod(V, optionflags=doctest.ELLIPSIS)
     assert result.attempted >= 5 and result.failed == 0
+
+
+@pytest.mark.parametrize("noise", [np.array([0.0, 6.5e-16, 1.95e-15, 1e-15]), np.array([-3e-16, 2e-15, 0.0, 1e-16])])
+def test_a_field_that_is_zero_up_to_round_off_is_coloured_as_a_constant(noise):
+    # a smoothness certificate of an exact construction: every value is round-off; the colour map must not
+    # spread that noise from one end to the other (it would read as a real variation)
+    f = saddle(3, 3)
+    values = np.resize(noise, (2, 2))
+    (vis,) = visuals_for(Field(f, values, "face", "star_planarity"), "s")
+    lo, hi = vis.style["clim"]
+    assert lo < 0.0 < hi and hi - lo >= 0.5          # every value sits in the middle of the map
+    assert np.ptp(values) / (hi - lo) < 1e-12
+    # a real variation keeps its own range, however small its numbers
+    small = np.array([[1e-6, 2e-6], [3e-6, 4e-6]])
+    (vis,) = visuals_for(Field(f, small, "face", "twist"), "t")
+    assert vis.style["clim"] == [1e-6, 4e-6]
