@@ -113,6 +113,10 @@ class QtPortItem(QGraphicsItem):
         self.update()
 
 
+#: alpha of the state colour washed over a node's body
+STATE_WASH = {"error": 60, "warning": 38}
+
+
 def state_tooltip(node_id: str, type_id: str, state) -> str:
     """The hover text of a node: its state, compute time and messages."""
     lines = [f"<b>{html.escape(node_id)}</b> <span style='color:#9aa1ab'>{html.escape(type_id)}</span>"]
@@ -298,6 +302,13 @@ class QtNodeItem(QGraphicsObject):
         # body
         painter.setBrush(QColor(theme.NODE_BODY_BYPASS if self.bypass else theme.NODE_BODY))
         painter.drawRoundedRect(body, RADIUS, RADIUS)
+        # error / warning: the whole body washed in the state colour (readable at any zoom, selected or not)
+        wash = STATE_WASH.get(status)
+        if wash is not None:
+            tint = QColor(theme.STATE_COLORS[status])
+            tint.setAlpha(wash)
+            painter.setBrush(tint)
+            painter.drawRoundedRect(body, RADIUS, RADIUS)
         # title bar
         title = QPainterPath()
         title.setFillRule(Qt.WindingFill)

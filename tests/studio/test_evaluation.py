@@ -147,3 +147,40 @@ def test_downstream_nodes_grey_out_while_a_slow_evaluation_catches_up(make_windo
     assert s.node_items[num].state.status == "ok"          # upstream of the change: untouched
     assert w.wait_for_evaluation()
     assert s.node_items[after].state.status == "ok"
+
+
+def _body_colour(scene, item):
+    """The colour drawn at an empty spot of a node's body (right end of its footer)."""
+    from PySide6.QtCore import QPointF, QRectF
+    from PySide6.QtGui import QImage, QPainter
+
+    at = item.mapToScene(QPointF(item.width - 12, item.height - 5))
+    img = QImage(8, 8, QImage.Format_ARGB32)
+    img.fill(0)
+    p = QPainter(img)
+    scene.render(p, QRectF(0, 0, 8, 8), QRectF(at.x() - 4, at.y() - 4, 8, 8))
+    p.end()
+    return img.pixelColor(4, 4)
+
+
+def test_error_and_warning_nodes_are_washed_in_their_colour_even_when_selected(make_window):
+    w = make_window()
+    s = w.scene
+    num = s.add_node("demo.number", (0, 0))
+    boom = s.add_node("test.boom", (300, 0))
+    s.link(f"{num}.value", f"{boom}.x")
+    assert w.wait_for_evaluation()
+    item = s.node_items[boom]
+    ok = _body_colour(s, item)
+    assert abs(ok.red() - ok.blue()) < 12                   # ok: the neutral grey body
+
+    s.edit_param(num, "value", 5.0)
+    assert w.wait_for_evaluation() and item.state.status == "error"
+    s.select_nodes([boom])
+    err = _body_colour(s, item)
+    assert err.red() - max(err.green(), err.blue()) > 25     # unmistakably red, selection outline or not
+
+    s.edit_param(num, "value", 0.5)
+    assert w.wait_for_evaluation() and item.state.status == "ok"
+    back = _body_colour(s, item)
+    assert abs(back.red() - back.blue()) < 12
