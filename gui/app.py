@@ -67,6 +67,7 @@ def main(argv=None) -> int:
     from .qt_main_window import QtMainWindow
     from .theme import apply_dark_theme
 
+    _quiet_offscreen_warnings()
     app = QApplication.instance() or QApplication(["hyparflow studio"])
     app.setApplicationName("hyparflow studio")
     app.setOrganizationName("hyparflow")
@@ -107,6 +108,24 @@ def main(argv=None) -> int:
         return _screenshot(app, window, Path(args.screenshot), args.timeout)
     status = app.exec()
     return int(status)
+
+
+#: what the offscreen platform says each time a window's size hints change: harmless, and many a run
+_OFFSCREEN_NOISE = "This plugin does not support propagateSizeHints()"
+
+
+def _quiet_offscreen_warnings() -> None:
+    """On the offscreen platform drop its per-window size-hint notice; every other Qt message goes to stderr."""
+    if os.environ.get("QT_QPA_PLATFORM", "").split(":")[0] != "offscreen":
+        return
+    from PySide6.QtCore import qFormatLogMessage, qInstallMessageHandler
+
+    def handler(mode, context, message):
+        if message == _OFFSCREEN_NOISE:
+            return
+        sys.stderr.write(qFormatLogMessage(mode, context, message) + "\n")
+
+    qInstallMessageHandler(handler)
 
 
 def _screenshot(app, window, out: Path, timeout: float) -> int:

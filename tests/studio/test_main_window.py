@@ -188,6 +188,7 @@ def test_cli_studio_screenshot(tmp_path):
     r = subprocess.run([sys.executable, "-m", "graph_engine", "studio", str(REPO / "examples" / "thomsen.json"),
                         "--screenshot", str(out)], env=env, capture_output=True, text=True, timeout=180, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
+    assert "propagateSizeHints" not in r.stderr     # the offscreen platform's per-window notice is not repeated
     width, height, rgb = _image_stats(out)
     assert (width, height) == (1600, 1000) and rgb.std() > 10
     assert not list((tmp_path / "rec").glob("autosave-*"))   # a clean exit leaves no recovery file
