@@ -75,8 +75,8 @@ MAX_DEPTH = 32
 """Deepest nesting of JSON arrays/objects accepted (a graph file needs about 6)."""
 _MAX_INT_DIGITS = 30
 
-_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_REF = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_]*)$")
+_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
+_REF = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_]*)\Z")
 _TOP_KEYS = ("format", "version", "meta", "nodes", "links", "inputs", "outputs", "layout")
 _NODE_KEYS = ("id", "type", "type_version", "params")
 _LAYOUT_KEYS = ("pos", "preview", "bypass")

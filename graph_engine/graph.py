@@ -63,7 +63,7 @@ __all__ = [
     "parse_endpoint",
 ]
 
-_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
 _LOG_LIMIT = 4096  # change-log entries kept for incremental snapshots
 
 

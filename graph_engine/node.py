@@ -30,8 +30,8 @@ from .types import ANY, BOOL, FLOAT, INT, LIST, STRING, VECTOR, PortType, port_t
 
 __all__ = ["In", "Out", "Param", "Node", "NodeContext", "NodeError", "ParamError", "Cancelled"]
 
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_TYPE_ID = re.compile(r"^[a-z][a-z0-9_]*\.[a-z][a-z0-9_]*$")
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
+_TYPE_ID = re.compile(r"^[a-z][a-z0-9_]*\.[a-z][a-z0-9_]*\Z")
 
 
 class NodeError(Exception):

@@ -281,6 +281,25 @@ def test_file_level_problems(reg, data, field, found):
     assert probs[0].field == field and found in probs[0].found, probs
 
 
+def test_names_must_be_identifiers_to_the_end(reg):
+    # a regex ending in "$" also matches before a final newline: "a\n" must not pass as an id or name
+    d = doc()
+    d["nodes"].append({"id": "z\n", "type": "demo.number", "type_version": 1, "params": {}})
+    d["inputs"]["v\n"] = "a.value"
+    d["outputs"]["r\n"] = "c.value"
+    d["links"].append({"from": "a.value\n", "to": "c.limit"})
+    probs = problems_of(json.dumps(d), reg)
+    assert {p.field for p in probs} == {"nodes[4].id", "inputs.v\n", "outputs.r\n", "links[3].from"}
+    from graph_engine import Graph, Node, Out
+
+    with pytest.raises(ValueError, match="not an identifier"):
+        Graph(reg).add_node("demo.number", "x\n")
+    with pytest.raises(ValueError, match="not an identifier"):
+        Graph(reg).set_input("v\n", "a.value")
+    with pytest.raises(ValueError, match="not 'category.snake_name'"):
+        type("Bad", (Node,), {"type_id": "demo.bad\n", "outputs": (Out("x"),)})
+
+
 def test_newer_version_says_so(reg):
     (p,) = problems_of('{"format": "hyparflow-graph", "version": 2, "nodes": []}', reg)
     assert "newer hyparflow" in p.expected
