@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import stat
 import threading
 from pathlib import Path
 
@@ -63,13 +64,20 @@ def _load(path: str, base_dir: Path | None, registry):
         st = resolved.stat()
     except OSError:
         raise SubgraphError(f"param 'path': graph file {path!r} not found (looked at {str(resolved)!r})") from None
+    if not stat.S_ISREG(st.st_mode):  # a folder, a device such as /dev/zero, a pipe: never read
+        raise SubgraphError(f"param 'path': {path!r} is not a graph file but a {_file_kind(st.st_mode)} "
+                            f"(looked at {str(resolved)!r})")
     key = (resolved, st.st_mtime_ns, st.st_size, id(registry))
     with _cache_lock:
         hit = _loaded.get(key)
     if hit is None:
         from . import fileformat  # the file format sits above this module
 
-        data = resolved.read_bytes()
+        try:
+            with open(resolved, "rb") as f:  # bounded: loads() refuses what is over the limit
+                data = f.read(fileformat.MAX_FILE_BYTES + 1)
+        except OSError as exc:
+            raise SubgraphError(f"param 'path': cannot read {path!r}: {exc.strerror or exc}") from None
         token = hashlib.sha1(data).hexdigest()
         _local.stack = stack + [resolved]
         try:
@@ -96,6 +104,18 @@ def _load(path: str, base_dir: Path | None, registry):
         if err and _CYCLE in err:
             raise SubgraphError(err)
     return hit
+
+
+def _file_kind(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "folder"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "device"
+    if stat.S_ISFIFO(mode):
+        return "pipe"
+    if stat.S_ISSOCK(mode):
+        return "socket"
+    return "special file"
 
 
 class Subgraph(Node):

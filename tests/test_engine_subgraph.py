@@ -149,6 +149,28 @@ def test_missing_file_is_a_node_error_not_an_exception(reg, tmp_path):
     assert st.status == "error" and "graph file 'nope.json' not found" in st.messages[0]
 
 
+def test_a_folder_or_device_is_refused_without_reading_it(reg, tmp_path, monkeypatch):
+    import os
+
+    (tmp_path / "parts").mkdir()
+    g = Graph(reg, base_dir=tmp_path)
+    g.add_node("graph.subgraph", "s", params={"path": "parts"})
+    st = Evaluator(g).evaluate()["s"]
+    assert st.status == "error" and st.messages[0].startswith("param 'path': 'parts' is not a graph file but a folder")
+    if os.path.exists("/dev/zero"):  # endless: reading it would exhaust memory
+        import pathlib
+
+        from graph_engine import subgraph
+
+        def no_read(*args, **kw):
+            raise AssertionError(f"read {args[0]!r}")
+
+        monkeypatch.setattr(subgraph, "open", no_read, raising=False)
+        monkeypatch.setattr(pathlib.Path, "read_bytes", no_read)
+        g.set_param("s", "path", "/dev/zero")
+        assert g.signature("s").error.startswith("param 'path': '/dev/zero' is not a graph file but a device")
+
+
 def test_changing_path_changes_ports_and_undo_restores(reg, tmp_path, inner):
     write_graph(
         tmp_path / "other.json",
