@@ -201,8 +201,9 @@ def _load(path: str):
     return loads(data, base_dir=Path(path).resolve().parent, registry=_registry(), source=path), data
 
 
-def _parse_sets(items: Sequence[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
+def _parse_sets(items: Sequence[str]) -> dict[str, tuple[Any, str]]:
+    """``NAME=VALUE`` items -> ``{name: (value parsed as JSON, else the text; the text as given)}``."""
+    out: dict[str, tuple[Any, str]] = {}
     for item in items:
         name, sep, text = item.partition("=")
         name = name.strip()
@@ -212,16 +213,23 @@ def _parse_sets(items: Sequence[str]) -> dict[str, Any]:
             value = json.loads(text)
         except (ValueError, RecursionError):
             value = text
-        out[name] = value
+        out[name] = (value, text)
     return out
 
 
-def _apply_sets(graph, sets: dict[str, Any]) -> None:
+def _apply_sets(graph, sets: dict[str, tuple[Any, str]]) -> None:
+    """Set each value; a text param takes the text as typed (``--set title=2024`` is the text "2024")."""
     from .node import ParamError
-    from .sweep import SweepError, apply_overrides
+    from .sweep import SweepError, apply_overrides, resolve_input
 
-    for name, value in sets.items():
+    for name, (value, text) in sets.items():
         try:
+            if not isinstance(value, str):
+                nid, param = resolve_input(graph, name)
+                spec = graph.param_spec(nid, param)
+                if spec.kind in ("str", "path") or (spec.kind == "choice" and text in spec.choices
+                                                    and value not in spec.choices):
+                    value = text
             apply_overrides(graph, {name: value})
         except (SweepError, ParamError) as e:
             raise CliError(f"--set {name}: {e}") from None

@@ -67,6 +67,15 @@ def test_set_plain_string_fallback_and_json_values(tmp_path, capsys):
     assert (tmp_path / "sub dir" / "v.json").exists()
 
 
+def test_set_text_param_takes_the_text_as_typed(tmp_path, capsys):
+    # "2024" parses as a JSON number, but save.path is a path param: it gets the text
+    code, _, err = run(["run", DEMO, "--out", tmp_path, "--set", "save.path=2024"], capsys)
+    assert code == 0, err
+    assert json.loads((tmp_path / "2024").read_text()) == 6.0
+    code, _, err = run(["run", DEMO, "--out", tmp_path, "--set", "value=2024"], capsys)  # a number stays one
+    assert code == 1 and err == ""
+
+
 @pytest.mark.parametrize(
     "setting, message",
     [
