@@ -14,9 +14,10 @@ node's error names the chain (``a.json -> b.json -> a.json``). The inner graph
 is evaluated by its own :class:`~graph_engine.evaluate.Evaluator` sharing the
 outer cache, so a subgraph used twice with the same inputs computes once.
 
-Each instance's cache keys include a hash of the file's text (the signature
-token); after editing an included file, ``Graph.refresh_signatures()`` picks
-the change up (loading the outer file again does too).
+Each instance's cache keys include a hash of the file's text and of the files
+it includes in turn (the signature token); after editing an included file, at
+any depth, ``Graph.refresh_signatures()`` picks the change up (loading the
+outer file again does too).
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ __all__ = ["Subgraph", "SubgraphError"]
 _CYCLE = " includes itself: "  # how a cycle error reads; nested files pass it up as is
 _local = threading.local()
 _cache_lock = threading.Lock()
-_loaded: dict = {}  # (resolved path, mtime_ns, size, id(registry)) -> (graph, token)
+_loaded: dict = {}  # (resolved path, id(registry)) -> (graph, token, ((file, stat), ...) it was read from)
 _by_token: dict = {}  # (token, id(registry)) -> graph: the version an instance's ports were read from
 _LOADED_MAX = 64
 
@@ -49,27 +50,50 @@ def _resolve(path: str, base_dir: Path | None) -> Path:
     return p.resolve()
 
 
+def _stat_sig(path: Path):
+    """What tells a changed file apart: (mtime, size, kind), or None when it is missing."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return st.st_mtime_ns, st.st_size, stat.S_IFMT(st.st_mode)
+
+
+def _note_dep(path: Path, sig) -> None:
+    acc = getattr(_local, "deps", None)
+    if acc is not None:
+        acc[path] = sig
+
+
 def _load(path: str, base_dir: Path | None, registry):
-    """The included graph (shared: copy before editing) and its content token."""
+    """The included graph (shared: copy before editing) and its content token.
+
+    The token hashes the file's bytes and the tokens of the files it includes
+    in turn, and a loaded graph is reused only while none of those files
+    (nor one that was missing) changed, so an edit anywhere down the chain is
+    seen by ``Graph.refresh_signatures()`` and by loading the outer file again.
+    """
     if registry is None:
         from .registry import default_registry
 
         registry = default_registry()
     resolved = _resolve(path, base_dir)
+    sig = _stat_sig(resolved)
+    _note_dep(resolved, sig)  # the including file depends on this one, even when it is missing or bad
     stack: list[Path] = getattr(_local, "stack", None) or []
     if resolved in stack:
         chain = stack[stack.index(resolved):] + [resolved]
         raise SubgraphError(f"param 'path': {path!r}{_CYCLE}" + " -> ".join(p.name for p in chain))
-    try:
-        st = resolved.stat()
-    except OSError:
-        raise SubgraphError(f"param 'path': graph file {path!r} not found (looked at {str(resolved)!r})") from None
-    if not stat.S_ISREG(st.st_mode):  # a folder, a device such as /dev/zero, a pipe: never read
-        raise SubgraphError(f"param 'path': {path!r} is not a graph file but a {_file_kind(st.st_mode)} "
+    if sig is None:
+        raise SubgraphError(f"param 'path': graph file {path!r} not found (looked at {str(resolved)!r})")
+    if not stat.S_ISREG(sig[2]):  # a folder, a device such as /dev/zero, a pipe: never read
+        raise SubgraphError(f"param 'path': {path!r} is not a graph file but a {_file_kind(sig[2])} "
                             f"(looked at {str(resolved)!r})")
-    key = (resolved, st.st_mtime_ns, st.st_size, id(registry))
+    key = (resolved, id(registry))
     with _cache_lock:
         hit = _loaded.get(key)
+    if hit is not None and any(_stat_sig(p) != old for p, old in hit[2]):
+        hit = None  # this file or one it includes changed
     if hit is None:
         from . import fileformat  # the file format sits above this module
 
@@ -78,8 +102,10 @@ def _load(path: str, base_dir: Path | None, registry):
                 data = f.read(fileformat.MAX_FILE_BYTES + 1)
         except OSError as exc:
             raise SubgraphError(f"param 'path': cannot read {path!r}: {exc.strerror or exc}") from None
-        token = hashlib.sha1(data).hexdigest()
+        outer_deps = getattr(_local, "deps", None)
+        nested: dict = {}
         _local.stack = stack + [resolved]
+        _local.deps = nested
         try:
             graph = fileformat.loads(data, base_dir=resolved.parent, registry=registry)
         except SubgraphError:
@@ -91,19 +117,29 @@ def _load(path: str, base_dir: Path | None, registry):
             raise SubgraphError(f"param 'path': cannot load {path!r}: {text}") from None
         finally:
             _local.stack = stack
-        hit = (graph, token)
+            _local.deps = outer_deps
+        h = hashlib.sha1(data)
+        for nid in graph.node_ids():  # the content behind nested subgraphs is part of this file's content
+            inst = graph.node(nid)
+            if inst.type.signature_params:
+                h.update(b"\0" + nid.encode() + b"=" + inst.signature.token.encode())
+        token = h.hexdigest()
+        nested.pop(resolved, None)
+        hit = (graph, token, ((resolved, sig), *nested.items()))
         with _cache_lock:
             for table in (_loaded, _by_token):
                 if len(table) >= _LOADED_MAX:
                     table.pop(next(iter(table)))
             _loaded[key] = hit
             _by_token[(token, id(registry))] = graph
+    for dep, dep_sig in hit[2][1:]:
+        _note_dep(dep, dep_sig)
     graph = hit[0]
     for nid in graph.node_ids():  # a cycle further down makes this file unusable too
         err = graph.node(nid).signature.error
         if err and _CYCLE in err:
             raise SubgraphError(err)
-    return hit
+    return graph, hit[1]
 
 
 def _file_kind(mode: int) -> str:

@@ -222,3 +222,34 @@ def test_file_edited_after_loading_keeps_ports_and_results_consistent(reg, tmp_p
     assert "extra" in g.output_ports("sub")
     ev.evaluate()
     assert ev.value("sub", "extra") == 4.0 and ev.value("sub", "sum") == 5.0  # offset param kept at 1.0
+
+
+def test_an_edit_further_down_the_chain_is_picked_up(reg, tmp_path, inner):
+    import os
+
+    def bump(path):  # a second edit within the file system's time resolution still counts
+        st = os.stat(path)
+        os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+
+    write_graph(tmp_path / "parts" / "wrap.json", [("s", "graph.subgraph", {"path": "inner.json"})],
+                inputs={"y": "s.x"}, outputs={"out": "s.sum"})
+    write_graph(tmp_path / "parts" / "other.json", [("s", "graph.subgraph", {"path": "later.json"})],
+                outputs={})
+    top = write_graph(tmp_path / "top.json", [("w", "graph.subgraph", {"path": "parts/wrap.json"}),
+                                              ("o", "graph.subgraph", {"path": "parts/other.json"})])
+    g = load(top, registry=reg)
+    ev = Evaluator(g)
+    ev.evaluate()
+    assert ev.value("w", "out") == 3.0  # 2 + 1
+    write_graph(inner, [("x", "t.number", {"value": 2.0}), ("plus", "t.add", {"k": 40.0})],
+                [("x.value", "plus.a")], inputs={"x": "x.value", "offset": "plus.k"}, outputs={"sum": "plus.value"})
+    bump(inner)
+    assert g.refresh_signatures() == ["w"]  # wrap.json itself did not change; the file it includes did
+    ev.evaluate()
+    assert ev.value("w", "out") == 42.0
+    again = Evaluator(load(top, registry=reg))
+    again.evaluate()
+    assert again.value("w", "out") == 42.0
+    # a missing file further down that appears later counts as a change too
+    write_graph(tmp_path / "parts" / "later.json", [("n", "t.number", {"value": 5.0})], outputs={"v": "n.value"})
+    assert g.refresh_signatures() == ["o"]
