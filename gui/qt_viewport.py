@@ -54,6 +54,23 @@ _RENDER_INTERVAL_MS = 15        # coalescing window of scheduled renders
 _MULTI_SAMPLES = 8              # anti-aliasing of the off-screen picture
 
 
+#: how much of the highlight colour a selected plain surface takes on
+HIGHLIGHT_TINT = 0.45
+#: coincident-topology offset of a selected surface's outline (fields are offset by their layer, 1 or 2)
+OUTLINE_OFFSET = 8.0
+
+
+def _blend(a: str, b: str, t: float) -> str:
+    """``a`` moved a fraction ``t`` towards ``b`` (hex colours).
+
+    >>> _blend("#000000", "#ffffff", 0.5)
+    '#808080'
+    """
+    ca = [int(a[k:k + 2], 16) for k in (1, 3, 5)]
+    cb = [int(b[k:k + 2], 16) for k in (1, 3, 5)]
+    return "#" + "".join(f"{round(x + (y - x) * t):02x}" for x, y in zip(ca, cb))
+
+
 @dataclass(eq=False)
 class _Item:
     visual: Visual
@@ -384,10 +401,16 @@ class QtViewport(QWidget):
         for actor in item.highlight:
             self.plotter.remove_actor(actor, render=False)
         item.highlight = []
+        solid = style.get("scalars") is None and style.get("color") is not None
+        if solid:  # a plain surface takes on the highlight colour; a field keeps its colour map
+            prop.color = _blend(style["color"], HIGHLIGHT_COLOR, HIGHLIGHT_TINT) if on else style["color"]
         if on:
-            # an outline that follows the dataset (silhouette + border edges, recomputed as points move)
-            item.highlight.append(self.plotter.add_silhouette(item.visual.dataset, color=HIGHLIGHT_COLOR,
-                                                              line_width=3.0))
+            # an outline that follows the dataset (silhouette + border edges, recomputed as points move),
+            # drawn in front of what lies on the same surface (fields, net polylines)
+            outline = self.plotter.add_silhouette(item.visual.dataset, color=HIGHLIGHT_COLOR, line_width=3.5)
+            outline.mapper.GetInputAlgorithm().BorderEdgesOn()  # vtkPolyDataSilhouette: the boundary too
+            outline.mapper.SetRelativeCoincidentTopologyLineOffsetParameters(-OUTLINE_OFFSET, -OUTLINE_OFFSET)
+            item.highlight.append(outline)
 
     def set_show_edges(self, flag: bool) -> None:
         """Show or hide the mesh edges of every surface."""

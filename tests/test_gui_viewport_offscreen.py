@@ -163,6 +163,29 @@ def test_highlight_turns_selected_geometry_orange(viewport):
     assert len(viewport.plotter.renderer.actors) == n_actors
 
 
+def _orange(img):
+    r, g, b = (img[..., k].astype(int) for k in range(3))
+    return ((r > 200) & (g > 90) & (g < 180) & (b < 80)).mean()
+
+
+def test_a_selected_surface_stands_out_under_a_field_and_its_net(viewport):
+    # the architect selects the surface node while an analysis field and the net cover the same surface:
+    # its outline (border and silhouette) is drawn in front of them, and a plain surface takes on the colour
+    f = lelievre_net(thomsen())
+    viewport.show_values("net", {"net": f})
+    viewport.show_values("surface", {"mesh": mesh_of(f.points)})
+    viewport.show_values("field", {"field": Field(f.points, np.arange(81.0).reshape(9, 9), "vertex", "height")})
+    before = _orange(viewport.image())
+    surface = viewport._items["surface"]["mesh"].actor
+    base = surface.prop.color.hex_rgb
+    viewport.set_highlight({"surface"})
+    after = _orange(viewport.image())
+    assert before < 1e-3 and after > 5e-3, (before, after)
+    assert surface.prop.color.hex_rgb != base
+    viewport.set_highlight(set())
+    assert surface.prop.color.hex_rgb == base and _orange(viewport.image()) < 1e-3
+
+
 def test_edges_toggle_and_toolbar(viewport):
     viewport.show_values("surface", {"mesh": mesh_of(lelievre_net(thomsen()).points)})
     actor = viewport._items["surface"]["mesh"].actor
