@@ -26,13 +26,26 @@ import numpy as np
 from graph_engine.node import NodeError, ParamError
 from nodes.geometry.errors import GeometryError
 from nodes.geometry.types import AffineMinimalNet, TranslationalNet
-from nodes.types import net_points
+from nodes.types import net_points, real_array
 
-MAX_COORDINATE = 1e100
-"""Coordinates beyond this overflow the products the constructions take (cross products, determinants)."""
+MAX_COORDINATE = 1e30
+"""Largest coordinate a node accepts (in a net, a polyline or a param).
+
+The constructions and certificates take products of up to about ten
+coordinates (cross products of cross products, determinants, squared
+norms of those), which overflow float64 beyond about 1e30: measured, a net
+of coordinates 1e40 already overflows ``analyze.smoothness``. Refusing
+larger values up front gives an error naming the port or param instead of
+an overflow warning and a misleading message later.
+"""
+
+MAX_CONORMAL = math.sqrt(MAX_COORDINATE)
+"""Largest co-normal coordinate: the Lelievre net f (eq. 5) is made of products n x n'."""
 
 __all__ = [
     "MAX_COORDINATE",
+    "MAX_CONORMAL",
+    "check_magnitude",
     "kernel_errors",
     "input_net",
     "input_translational",
@@ -77,23 +90,48 @@ def input_net(port: str, value, *, min_shape=(2, 2)) -> np.ndarray:
     return pts
 
 
-def _check_magnitude(port: str, pts: np.ndarray, index_dims: int) -> None:
-    big = np.abs(pts) > MAX_COORDINATE
+def _check_magnitude(port: str, pts: np.ndarray, index_dims: int, limit: float = MAX_COORDINATE) -> None:
+    big = np.abs(pts) > limit
     if big.any():
         idx = tuple(int(i) for i in np.argwhere(big)[0][:index_dims])
         where = idx if index_dims > 1 else idx[0]
         raise NodeError(
             f"input {port!r}: coordinate {float(pts[big][0]):.3g} at index {where} is beyond "
-            f"{MAX_COORDINATE:g} (it would overflow)"
+            f"{limit:g} (it would overflow)"
         )
+
+
+def check_magnitude(**params) -> None:
+    """Refuse a number, vector or point list param beyond :data:`MAX_COORDINATE`, naming it and its value.
+
+    Examples
+    --------
+    >>> check_magnitude(a=[1.0, 0.0, 0.0], t_max=2.0)
+    >>> check_magnitude(t_max=1e308)
+    Traceback (most recent call last):
+    ...
+    graph_engine.node.ParamError: param 't_max': 1e+308 is beyond 1e+30 in magnitude (it would overflow), got 1e+308
+    """
+    for name, value in params.items():
+        arr = np.abs(np.asarray(value, dtype=np.float64))
+        if arr.size and float(arr.max()) > MAX_COORDINATE:
+            raise ParamError(
+                f"param {name!r}: {float(arr.max()):g} is beyond {MAX_COORDINATE:g} in magnitude "
+                f"(it would overflow), got {short(value)}"
+            )
 
 
 def input_translational(port: str, value) -> TranslationalNet:
     """A :class:`TranslationalNet` arriving at ``port`` (the co-normals of an affine minimal net are accepted)."""
-    if isinstance(value, TranslationalNet):
-        return value
     if isinstance(value, AffineMinimalNet) and value.conormals is not None:
-        return value.conormals
+        value = value.conormals
+    if isinstance(value, TranslationalNet):
+        pts = np.asarray(value.points)
+        if not np.isfinite(pts).all():
+            idx = tuple(int(i) for i in np.argwhere(~np.isfinite(pts))[0][:2])
+            raise NodeError(f"input {port!r}: non-finite co-normal at index {idx}")
+        _check_magnitude(port, pts, 2, MAX_CONORMAL)
+        return value
     raise NodeError(
         f"input {port!r}: expected a translational net n_ij = u_i + v_j (eq. 4), got {type(value).__name__}"
     )
@@ -102,9 +140,9 @@ def input_translational(port: str, value) -> TranslationalNet:
 def input_polyline(port: str, value, *, min_points: int = 2) -> np.ndarray:
     """A finite (K, 3) polyline arriving at ``port`` with at least ``min_points`` points."""
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise NodeError(f"input {port!r}: expected a polyline of (K, 3) points, got {short(value)}") from None
+        arr = real_array(value)
+    except TypeError as exc:
+        raise NodeError(f"input {port!r}: expected a polyline of (K, 3) points, got {short(value)} ({exc})") from None
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise NodeError(f"input {port!r}: expected a polyline of (K, 3) points, got shape {arr.shape}")
     if arr.shape[0] < min_points:

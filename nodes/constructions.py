@@ -16,7 +16,7 @@ import numpy as np
 
 from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
 from graph_engine.types import FLOAT, LIST
-from nodes.base import input_polyline, kernel_errors
+from nodes.base import check_magnitude, input_polyline, kernel_errors
 from nodes.geometry.affine import affine_normals
 from nodes.geometry.lelievre import singular_faces
 from nodes.geometry.bjorling import bjorling, diagonal_strip, initial_axes, initial_diagonal_normals
@@ -24,7 +24,7 @@ from nodes.geometry.isotropic import clifford_sweep, vertical_axis_net
 from nodes.geometry.refine import net_from_corners_and_normals, refine
 from nodes.geometry.types import AffineMinimalNet
 from nodes.geometry.zigzag import zigzag_net
-from nodes.types import AFFINE_MINIMAL_NET, GLYPHS, NET, POLYLINE, Glyphs
+from nodes.types import AFFINE_MINIMAL_NET, GLYPHS, NET, POLYLINE, Glyphs, real_array
 
 __all__ = ["Bjorling", "DiagonalStrip", "Zigzag", "Refine", "VerticalAxes", "CliffordSweep"]
 
@@ -63,13 +63,14 @@ def _offsets(port: str, values, count: int, uniform: float) -> np.ndarray:
     if values is None:
         return out
     try:
-        arr = np.asarray(values, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise NodeError(f"input {port!r}: expected a list of numbers, got {type(values).__name__}") from None
+        arr = real_array(values).reshape(-1)
+    except TypeError as exc:
+        raise NodeError(f"input {port!r}: expected a list of numbers, got {type(values).__name__} ({exc})") from None
     if arr.size != count:
         raise NodeError(f"input {port!r}: expected {count} values (one per {'knot' if 'normal' in port else 'diagonal patch'}), got {arr.size}")
     if not np.isfinite(arr).all():
         raise NodeError(f"input {port!r}: non-finite value at index {int(np.argwhere(~np.isfinite(arr))[0][0])}")
+    check_magnitude(**{port: arr})
     return out + arr
 
 
@@ -113,6 +114,7 @@ class Bjorling(Node):
     )
 
     def compute(self, ctx, *, diagonal, axes, axis_scale, first_normal, last_axis, allow_singular):
+        check_magnitude(axis_scale=axis_scale, first_normal=first_normal, last_axis=last_axis)
         f = input_polyline("diagonal", diagonal, min_points=2)
         N = len(f)
         ctx.check_size(N * N, "net")
@@ -129,6 +131,7 @@ class Bjorling(Node):
             if len(a) not in (N - 1, N):
                 raise NodeError(f"input 'axes': expected {N - 1} axes (one per diagonal patch) or {N}, got {len(a)}")
         last = _auto(last_axis)
+        check_magnitude(axis_scale=axis_scale * np.asarray(a), last_axis=axis_scale * np.asarray(last_axis))
         with kernel_errors():
             net = bjorling(
                 f, axis_scale * a, first_normal=_auto(first_normal),
@@ -173,6 +176,7 @@ class DiagonalStrip(Node):
 
     def compute(self, ctx, *, diagonal, normal_offsets, axis_offsets, normal_offset, axis_offset,
                 first_normal, scale, allow_singular):
+        check_magnitude(normal_offset=normal_offset, axis_offset=axis_offset, first_normal=first_normal, scale=scale)
         f = input_polyline("diagonal", diagonal, min_points=3)
         N = len(f)
         ctx.check_size(N * N, "net")
@@ -210,6 +214,7 @@ class Zigzag(Node):
     outputs = (Out("net", AFFINE_MINIMAL_NET, doc="the N x N affine minimal net containing the polygon"),)
 
     def compute(self, ctx, *, polygon, parameter, first_normal, last_normal, allow_singular):
+        check_magnitude(parameter=parameter, first_normal=first_normal, last_normal=last_normal)
         z = input_polyline("polygon", polygon, min_points=3)
         if len(z) % 2 == 0:
             raise NodeError(f"input 'polygon': a zigzag has an odd number of points (2N - 1), got {len(z)}")
@@ -262,6 +267,7 @@ class Refine(Node):
     )
 
     def compute(self, ctx, *, net, corners, normals, levels, w, fit, allow_singular):
+        check_magnitude(corners=corners, normals=normals)
         if net is None:
             if len(corners) != 4:
                 raise ParamError(f"param 'corners': expected 4 points f_00, f_M0, f_MN, f_0N, got {len(corners)}")
@@ -319,6 +325,7 @@ class VerticalAxes(Node):
     outputs = (Out("net", AFFINE_MINIMAL_NET, doc="the net with vertical patch axes"),)
 
     def compute(self, ctx, *, top_u, top_v, height_00, height_m0, height_mn, height_0n):
+        check_magnitude(height_00=height_00, height_m0=height_m0, height_mn=height_mn, height_0n=height_0n)
         u = input_polyline("top_u", top_u)
         v = input_polyline("top_v", top_v)
         if not np.allclose(u[0, :2], v[0, :2]):
@@ -362,6 +369,7 @@ class CliffordSweep(Node):
     )
 
     def compute(self, ctx, *, generator, translations, tau, step, count, use_heights):
+        check_magnitude(tau=tau, step=step)
         if tau == 0:
             raise ParamError("param 'tau': must be nonzero (tau = 0 gives a flat net), got 0.0")
         g = input_polyline("generator", generator)

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from graph_engine.node import In, Node, Out, Param, ParamError
-from nodes.base import input_polyline, kernel_errors, param_vector
+from nodes.base import MAX_COORDINATE, check_magnitude, input_polyline, kernel_errors, param_vector
 import nodes.geometry.curves as kernel
 from nodes.geometry.zigzag import zigzag_polygon
 from nodes.types import POLYLINE
@@ -37,6 +37,16 @@ def _t_range(t_min: float, t_max: float) -> None:
         raise ParamError(f"param 't_max': must be greater than t_min = {t_min!r}, got {t_max!r}")
 
 
+def _sampled(curve: np.ndarray, names: str) -> dict:
+    """The ``curve`` output, refused (naming the params) if it overflows or leaves the coordinate range."""
+    if not np.isfinite(curve).all() or np.abs(curve).max() > MAX_COORDINATE:
+        big = np.abs(np.nan_to_num(curve, nan=np.inf)).max()
+        raise ParamError(
+            f"params {names}: the curve reaches a coordinate of {big:.3g}, beyond {MAX_COORDINATE:g} (it would overflow)"
+        )
+    return {"curve": curve}
+
+
 class Line(Node):
     """``samples`` equally spaced points on the segment from ``start`` to ``end``.
 
@@ -53,6 +63,7 @@ class Line(Node):
     outputs = (Out("curve", POLYLINE, doc="the sampled segment"),)
 
     def compute(self, ctx, *, start, end, samples):
+        check_magnitude(start=start, end=end)
         if list(start) == list(end):
             raise ParamError(f"param 'end': must differ from start, got {list(end)}")
         ctx.check_size(samples, "curve")
@@ -72,10 +83,12 @@ class Ellipse(Node):
     outputs = (Out("curve", POLYLINE, doc="the sampled arc"),)
 
     def compute(self, ctx, *, origin, a, b, t_min, t_max, samples):
+        check_magnitude(origin=origin, a=a, b=b, t_min=t_min, t_max=t_max)
         _t_range(t_min, t_max)
         ctx.check_size(samples, "curve")
         with kernel_errors():
-            return {"curve": kernel.ellipse_arc(origin, a, b, t_min, t_max, samples)}
+            curve = kernel.ellipse_arc(origin, a, b, t_min, t_max, samples)
+        return _sampled(curve, "'origin', 'a', 'b', 't_min', 't_max'")
 
 
 class Hyperbola(Node):
@@ -90,10 +103,12 @@ class Hyperbola(Node):
     outputs = (Out("curve", POLYLINE, doc="the sampled branch"),)
 
     def compute(self, ctx, *, origin, a, b, t_min, t_max, samples):
+        check_magnitude(origin=origin, a=a, b=b, t_min=t_min, t_max=t_max)
         _t_range(t_min, t_max)
         ctx.check_size(samples, "curve")
         with kernel_errors():
-            return {"curve": kernel.hyperbola(origin, a, b, t_min, t_max, samples)}
+            curve = kernel.hyperbola(origin, a, b, t_min, t_max, samples)
+        return _sampled(curve, "'origin', 'a', 'b', 't_min', 't_max'")
 
 
 class Parabola(Node):
@@ -108,10 +123,12 @@ class Parabola(Node):
     outputs = (Out("curve", POLYLINE, doc="the sampled parabola"),)
 
     def compute(self, ctx, *, origin, a, b, t_min, t_max, samples):
+        check_magnitude(origin=origin, a=a, b=b, t_min=t_min, t_max=t_max)
         _t_range(t_min, t_max)
         ctx.check_size(samples, "curve")
         with kernel_errors():
-            return {"curve": kernel.parabola(origin, a, b, t_min, t_max, samples)}
+            curve = kernel.parabola(origin, a, b, t_min, t_max, samples)
+        return _sampled(curve, "'origin', 'a', 'b', 't_min', 't_max'")
 
 
 class Points(Node):
@@ -127,6 +144,7 @@ class Points(Node):
     outputs = (Out("curve", POLYLINE, doc="the polyline"),)
 
     def compute(self, ctx, *, points):
+        check_magnitude(points=points)
         with kernel_errors("param 'points': "):
             return {"curve": kernel.polyline(points)}
 
@@ -175,6 +193,7 @@ class Zigzag(Node):
             raise ParamError(
                 f"input 'curve': a zigzag needs an odd number of points (c(i) and c(i + 1/2)), got {len(c)}"
             )
+        check_magnitude(vector=vector)
         v = param_vector("vector", vector, nonzero=True)
         with kernel_errors("input 'curve': "):
             return {"curve": zigzag_polygon(c, v)}
@@ -189,4 +208,5 @@ class Translate(Node):
     outputs = (Out("curve", POLYLINE, doc="the moved polyline"),)
 
     def compute(self, ctx, *, curve, vector):
-        return {"curve": input_polyline("curve", curve) + param_vector("vector", vector)}
+        check_magnitude(vector=vector)
+        return _sampled(input_polyline("curve", curve) + param_vector("vector", vector), "'vector'")

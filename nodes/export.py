@@ -149,16 +149,10 @@ def _mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
 
 
 def _net_arrays(value, port: str = "net") -> np.ndarray:
-    try:
-        f = net_points(value)
-    except (TypeError, ValueError) as exc:
-        raise NodeError(f"input {port!r}: expected a quad net, got {type(value).__name__} ({exc})") from None
-    if f.shape[0] < 2 or f.shape[1] < 2:
-        raise NodeError(f"input {port!r}: needs at least 2 x 2 vertices, got {f.shape[0]} x {f.shape[1]}")
-    if not np.isfinite(f).all():
-        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(f))[0][:2])
-        raise NodeError(f"input {port!r}: non-finite point at index {idx}")
-    return f
+    """The (M, N, 3) points of a net at ``port``: at least 2 x 2, finite, within MAX_COORDINATE."""
+    from nodes.base import input_net
+
+    return input_net(port, value)
 
 
 def _segments(lines) -> np.ndarray:

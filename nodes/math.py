@@ -103,7 +103,10 @@ FUNCTIONS = {
     "sinh": math.sinh, "cosh": math.cosh, "tanh": math.tanh,
     "asinh": math.asinh, "acosh": math.acosh, "atanh": math.atanh,
     "sqrt": math.sqrt, "exp": math.exp, "log": math.log, "log10": math.log10, "log2": math.log2,
-    "abs": abs, "min": min, "max": max, "floor": math.floor, "ceil": math.ceil,
+    "abs": abs, "min": min, "max": max,
+    # floats, not Python ints: an int result would turn later products and powers into exact
+    # big-integer arithmetic (floor(9.0) ** floor(9e7) runs for minutes), never overflowing
+    "floor": lambda v: float(math.floor(v)), "ceil": lambda v: float(math.ceil(v)),
     "hypot": math.hypot, "radians": math.radians, "degrees": math.degrees, "pow": math.pow,
 }
 """Functions a formula may call (by name)."""
@@ -196,7 +199,7 @@ def _eval(node: ast.AST, env: dict) -> float:
     if isinstance(node, ast.UnaryOp):
         return _UNARY[type(node.op)](_eval(node.operand, env))
     if isinstance(node, ast.Call):
-        return FUNCTIONS[node.func.id](*[_eval(a, env) for a in node.args])
+        return float(FUNCTIONS[node.func.id](*[_eval(a, env) for a in node.args]))  # floats only
     raise AssertionError(type(node))  # parse_formula let nothing else through
 
 

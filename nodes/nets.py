@@ -11,7 +11,9 @@ import numpy as np
 
 from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
 from graph_engine.types import LIST
-from nodes.base import input_net, input_polyline, input_translational, kernel_errors, param_vector
+from nodes.base import (
+    MAX_CONORMAL, check_magnitude, input_net, input_polyline, input_translational, kernel_errors, param_vector,
+)
 from nodes.geometry.lelievre import shift_origin
 import nodes.geometry.translational as trans
 from nodes.types import NET, POLYLINE, TRANSLATIONAL_NET
@@ -19,7 +21,7 @@ from nodes.types import NET, POLYLINE, TRANSLATIONAL_NET
 __all__ = ["Translational", "Thomsen", "Enneper", "Shift", "PointGrid", "Generators", "Corners"]
 
 
-_COSH_LIMIT = 700.0
+_COSH_LIMIT = math.floor(math.acosh(MAX_CONORMAL))  # 34: cosh v stays a co-normal coordinate f can be built from
 
 
 def _counts(ctx, u_count: int, v_count: int) -> None:
@@ -86,7 +88,11 @@ class Thomsen(Node):
             raise ParamError(f"param 'alpha': must be strictly between 0 and pi/2 (eq. 6), got {alpha!r}")
         for name, value in (("v_min", v_min), ("v_max", v_max)):
             if abs(value) > _COSH_LIMIT:
-                raise ParamError(f"param {name!r}: cosh v overflows beyond |v| = {_COSH_LIMIT:g}, got {value!r}")
+                raise ParamError(
+                    f"param {name!r}: cosh v is beyond {MAX_CONORMAL:g} for |v| > {_COSH_LIMIT:g} "
+                    f"(the net f = n x n' would overflow), got {value!r}"
+                )
+        check_magnitude(u_min=u_min, u_max=u_max)
         _range("u_min", u_min, "u_max", u_max)
         _range("v_min", v_min, "v_max", v_max)
         _counts(ctx, u_count, v_count)
@@ -106,6 +112,7 @@ class Enneper(Node):
     outputs = (Out("net", TRANSLATIONAL_NET, doc="the co-normal net n of eq. 7"),)
 
     def compute(self, ctx, *, u_min, u_max, v_min, v_max, u_count, v_count):
+        check_magnitude(u_min=u_min, u_max=u_max, v_min=v_min, v_max=v_max)
         _range("u_min", u_min, "u_max", u_max)
         _range("v_min", v_min, "v_max", v_max)
         _counts(ctx, u_count, v_count)
@@ -132,6 +139,7 @@ class Shift(Node):
 
     def compute(self, ctx, *, net, vector):
         n = input_translational("net", net)
+        check_magnitude(vector=vector)
         with kernel_errors():
             return {"net": shift_origin(n, param_vector("vector", vector))}
 
@@ -175,6 +183,7 @@ class PointGrid(Node):
     outputs = (Out("net", NET, doc="the (M, N, 3) net"),)
 
     def compute(self, ctx, *, points, columns):
+        check_magnitude(points=points)
         pts = np.asarray(points, dtype=np.float64)
         if len(pts) % columns:
             raise ParamError(

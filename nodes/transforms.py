@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
-from nodes.base import input_net, input_translational, kernel_errors, param_vector
+from nodes.base import check_magnitude, input_net, input_translational, kernel_errors, param_vector
 from graph_engine.types import FLOAT
 import nodes.geometry.affine as affine
 from nodes.geometry.lelievre import lelievre_net, singular_faces
@@ -40,6 +40,7 @@ class Lelievre(Node):
 
     def compute(self, ctx, *, normals, origin):
         n = input_translational("normals", normals)
+        check_magnitude(origin=origin)
         M, N = n.shape
         ctx.check_size(M * N, "net")
         with kernel_errors():
@@ -115,6 +116,7 @@ class Affine(Node):
     outputs = (Out("net", NET, doc="the transformed net (with co-normals when the input had them)"),)
 
     def compute(self, ctx, *, net, scale, rotation, translation, centre):
+        check_magnitude(scale=scale, translation=translation, centre=centre)
         for k, axis in enumerate("xyz"):
             if scale[k] == 0:
                 raise ParamError(f"param 'scale': the {axis} factor must not be 0, got {list(scale)}")
@@ -158,6 +160,7 @@ class FitCorners(Node):
     def compute(self, ctx, *, net, corners):
         if len(corners) != 4:
             raise ParamError(f"param 'corners': expected 4 points (f_00, f_M0, f_MN, f_0N), got {len(corners)}")
+        check_magnitude(corners=corners)
         f = input_net("net", net)
         value = net if isinstance(net, AffineMinimalNet) else f
         with kernel_errors("input 'net': "):

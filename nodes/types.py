@@ -26,7 +26,7 @@ from nodes.geometry.types import AffineMinimalNet, TranslationalNet
 
 __all__ = [
     "POLYLINE", "NET", "TRANSLATIONAL_NET", "AFFINE_MINIMAL_NET", "MESH", "LINES", "FIELD", "GLYPHS", "TABLE",
-    "Mesh", "Lines", "Field", "Glyphs", "Table", "net_points", "net_conormals",
+    "Mesh", "Lines", "Field", "Glyphs", "Table", "net_points", "net_conormals", "real_array",
 ]
 
 POLYLINE = register_port_type(PortType("polyline", doc="a polyline, (K, 3) points", color="#ff9800"))
@@ -50,10 +50,33 @@ def net_points(value) -> np.ndarray:
         return value.points
     if isinstance(value, TranslationalNet):
         return value.points
-    arr = np.asarray(value, dtype=np.float64)
+    arr = real_array(value)
     if arr.ndim != 3 or arr.shape[-1] != 3:
         raise TypeError(f"expected a net of shape (M, N, 3), got shape {arr.shape}")
     return arr
+
+
+def real_array(value) -> np.ndarray:
+    """``value`` as a float64 array, or TypeError if it holds anything but real numbers.
+
+    Complex numbers (whose imaginary part a cast would drop with a warning),
+    integers too large for a float, text and other objects are refused.
+
+    >>> real_array([[1, 2.5, True]]).tolist()
+    [[1.0, 2.5, 1.0]]
+    >>> real_array([1j])
+    Traceback (most recent call last):
+    ...
+    TypeError: expected real numbers, got complex128 values
+    """
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError, OverflowError) as exc:  # ragged nesting
+        raise TypeError(f"expected an array of numbers ({exc})") from None
+    if arr.dtype.kind not in "biuf":
+        kind = "big integers or objects" if arr.dtype.kind == "O" else f"{arr.dtype} values"
+        raise TypeError(f"expected real numbers, got {kind}")
+    return arr.astype(np.float64, copy=False)
 
 
 def net_conormals(value) -> TranslationalNet | None:

@@ -5,8 +5,9 @@ import math
 
 import pytest
 
-from graph_engine import Graph, Registry, default_registry
-from graph_engine.node import ParamError
+from graph_engine import Evaluator, Graph, Registry, default_registry
+from graph_engine.node import Node, Out, Param
+from graph_engine.node import NodeError, ParamError
 from nodes import library
 from nodes.math import evaluate_formula, parse_formula
 
@@ -236,6 +237,16 @@ def test_expression_runtime_errors_name_the_formula(formula, needle):
     assert_error(st["e"], "param 'formula'", needle, "x=0.0")
 
 
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("formula", ["floor(9.0) ** floor(9e7)", "floor(1e300) * ceil(1e300)", "abs(floor(1e300)) * 1e300"])
+def test_expression_integer_results_stay_floats(formula):
+    """floor and ceil give floats: no exact big-integer arithmetic (minutes of it), an overflow named as such."""
+    with pytest.raises(NodeError) as info:
+        evaluate_formula(formula)
+    assert "param 'formula'" in str(info.value) and formula in str(info.value)
+    assert type(evaluate_formula("floor(x) + ceil(x)", 2.5)) is float
+
+
 def test_series_range_vector():
     ev, st = run({
         "s": ("math.series", {"start": 1.0, "step": 0.5, "count": 4}),
@@ -284,20 +295,58 @@ def test_defaults_give_a_result_or_a_clear_error(type_id):
         assert s.status in ("ok", "warning"), (type_id, s)
 
 
+_HELIX = [[2.0 * math.cos(t), 2.0 * math.sin(t), 0.2 * t] for t in np.linspace(0.0, 1.2, 6)]
+
+
+class _Value(Node):
+    """A source of any value, for feeding nodes what an untyped ('any') link may carry."""
+
+    type_id = "test.value"
+    params = (Param("key", "str", ""),)
+    outputs = (Out("value", "any"),)
+    VALUES = {"complex": np.array([[1j, 0, 0], [0, 1, 0], [0, 0, 1]]), "bigint": [[10**400, 0, 0], [1, 0, 0]],
+              "text": np.array([["a", "b", "c"]] * 3), "ragged": [[0, 0, 0], [1, 0]]}
+
+    def compute(self, ctx, *, key):
+        return {"value": self.VALUES[key]}
+
+
+def _run_fed(type_id, feeds, extra=(), links=(), out_dir=None):
+    """Evaluate ``type_id`` as node 'x' with each input of ``feeds`` fed the given value through an 'any' link."""
+    reg = Registry()
+    library.register(reg)
+    reg.register(_Value)
+    g = Graph(reg)
+    g.add_node(type_id, "x")
+    for k, (port, value) in enumerate(feeds.items()):
+        _Value.VALUES[f"feed{k}"] = value
+        g.add_node("test.value", f"s{k}", {"key": f"feed{k}"})
+        g.link(f"s{k}.value", f"x.{port}")
+    for nid, (tid, params) in dict(extra).items():
+        g.add_node(tid, nid, params)
+    for src, dst in links:
+        g.link(src, dst)
+    ev = Evaluator(g, out_dir=out_dir)
+    return ev, ev.evaluate(run_exports=out_dir is not None)
+
+
+
 _BAD_NETS = {
     "collapsed": [[0.0, 0.0, 0.0]] * 9,  # every edge of length zero
     "flat": [[i, j, 0.0] for i in range(3) for j in range(3)],  # planar patches: no axes, no co-normals
     "huge": [[1e300 * i, j, 1e300 * i * j] for i in range(3) for j in range(3)],
+    "large": [[1e40 * i, 1e40 * j, 1e40 * (i * j + 0.3 * i * i)] for i in range(3) for j in range(3)],  # overflows x^8
 }
 
 
+@pytest.mark.filterwarnings("error")  # a numpy overflow warning becomes that node's error, which _no_crash refuses
 @pytest.mark.parametrize("bad", sorted(_BAD_NETS))
 @pytest.mark.parametrize("type_id", [t for t in _library_ids() if "net" in
                                      {i.name for i in default_registry().get(t).inputs}
                                      and str(default_registry().get(t).input_ports()["net"]) == "net"])
 def test_degenerate_nets_are_clear_errors(type_id, bad):
-    ev, st = run({"p": ("net.points", {"points": _BAD_NETS[bad], "columns": 3}), "x": (type_id, {})},
-                 [("p.net", "x.net")])
+    net = np.array(_BAD_NETS[bad], dtype=float).reshape(3, 3, 3)
+    ev, st = _run_fed(type_id, {"net": net})
     _no_crash(st["x"], (type_id, bad))
     if st["x"].status == "error":
         assert st["x"].messages and "net" in st["x"].messages[0], (type_id, bad, st["x"])
@@ -327,6 +376,7 @@ _BAD_POLYLINES = {
     "two": [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]],
     "straight": [[float(k), 0.0, 0.0] for k in range(5)],
     "huge": [[1e200 * k, 0.0, 0.0] for k in range(5)],
+    "large": [[1e40 * k, 1e40 * k * k, 1e40 * k ** 3] for k in range(5)],
 }
 
 
@@ -339,6 +389,7 @@ def _polyline_consumers():
     return out
 
 
+@pytest.mark.filterwarnings("error")
 @pytest.mark.parametrize("bad", sorted(_BAD_POLYLINES))
 @pytest.mark.parametrize("type_id, ports", _polyline_consumers())
 def test_degenerate_polylines_are_clear_errors(type_id, ports, bad):
@@ -349,3 +400,51 @@ def test_degenerate_polylines_are_clear_errors(type_id, ports, bad):
         for name, value in ev.values("x").items():
             for arr in _arrays(value):
                 assert np.isfinite(arr).all(), (type_id, bad, name)
+
+
+# -- params beyond the coordinate range, values of the wrong kind through an untyped link -------
+
+_NET = {"n": ("net.thomsen", {"u_count": 4, "v_count": 4}), "f": ("transform.lelievre", {})}
+_NET_LINKS = [("n.net", "f.normals")]
+_HUGE = [  # (type id, params, extra nodes, links into x)
+    ("curve.parabola", {"t_max": 1e308}, {}, []),  # was a silent NaN curve
+    ("curve.ellipse", {"a": [1e308, 1e308, 1e308]}, {}, []),
+    ("curve.line", {"end": [1e31, 0.0, 0.0]}, {}, []),
+    ("net.enneper", {"u_max": 1e308}, {}, []),
+    ("net.thomsen", {"v_max": 600.0}, {}, []),
+    ("transform.affine", {"scale": [1e308, 1e308, 1e308]}, _NET, [*_NET_LINKS, ("f.net", "x.net")]),
+    ("transform.fit_corners", {"corners": [[1e308, 0.0, 0.0]] * 4}, _NET, [*_NET_LINKS, ("f.net", "x.net")]),
+    ("construct.bjorling", {"axis_scale": 1e308}, {"d": ("curve.points", {"points": _HELIX})},
+     [("d.curve", "x.diagonal")]),
+    ("construct.zigzag", {"first_normal": [1e308, 1e308, 1e308]},
+     {"c": ("curve.parabola", {"a": [0.3, 0.0, 0.0], "b": [0.0, 0.0, 0.09], "t_min": 0.0, "t_max": 6.0, "samples": 9}),
+      "z": ("curve.zigzag", {"vector": [0.0, -0.15, 0.0]})},
+     [("c.curve", "z.curve"), ("z.curve", "x.polygon")]),
+]
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("type_id, params, extra, links", _HUGE, ids=[c[0] + "-" + next(iter(c[1])) for c in _HUGE])
+def test_params_beyond_the_coordinate_range_are_named(type_id, params, extra, links):
+    ev, st = run({**extra, "x": (type_id, params)}, links)
+    assert all(st[k].status == "ok" for k in extra), st
+    (name,) = params
+    assert_error(st["x"], f"param {name!r}")
+    _no_crash(st["x"], type_id)
+
+
+@pytest.mark.filterwarnings("error")  # numpy's ComplexWarning on a cast that drops the imaginary part
+@pytest.mark.parametrize("key", sorted(_Value.VALUES))
+@pytest.mark.parametrize("type_id, port", [("net.translational", "u"), ("curve.subdivide", "curve"),
+                                           ("analyze.smoothness", "net"), ("surface.bilinear", "net"),
+                                           ("construct.diagonal_strip", "normal_offsets"), ("export.array", "net")])
+def test_values_that_are_not_real_numbers_are_named(tmp_path, type_id, port, key):
+    value = _Value.VALUES[key]
+    feeds = {"u": value, "v": value} if type_id == "net.translational" else {port: value}
+    extra, links = {}, []
+    if type_id == "construct.diagonal_strip":
+        extra, links = {"d": ("curve.points", {"points": _HELIX})}, [("d.curve", "x.diagonal")]
+    _, st = _run_fed(type_id, feeds, extra, links, out_dir=tmp_path)
+    assert_error(st["x"], f"input {port!r}")
+    _no_crash(st["x"], (type_id, key))
+    assert not list(tmp_path.iterdir())
