@@ -148,7 +148,23 @@ def configured_registry(specs: Iterable[str] | None = None):
 
 # -- names and values ---------------------------------------------------------------------
 def resolve_input(graph, name: str) -> tuple[str, str]:
-    """``(node_id, param)`` for a graph input name or a ``node.param``; SweepError otherwise."""
+    """``(node_id, param)`` for a graph input name or a ``node.param``; SweepError otherwise.
+
+    A linked param is refused too: its link overrides any value set, so every
+    variant would compute the same thing.
+    """
+    nid, param = _resolve_input(graph, name)
+    lk = graph.link_to(f"{nid}.{param}")
+    if lk is not None:
+        what = f"{name!r} ({nid}.{param})" if name != f"{nid}.{param}" else repr(name)
+        raise SweepError(
+            f"{what} is linked from {lk.src}, and the link overrides a value set here "
+            f"(set a param of {lk.src_node!r} instead, or unlink it)"
+        )
+    return nid, param
+
+
+def _resolve_input(graph, name: str) -> tuple[str, str]:
     target = graph.inputs.get(name)
     if target is not None:
         nid, param = target.split(".", 1)

@@ -93,6 +93,14 @@ def test_bad_set_is_exit_2_with_one_line(tmp_path, capsys, setting, message):
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
 
 
+def test_set_of_a_linked_param_is_refused(tmp_path, capsys):
+    g = graph_file(tmp_path, lambda d: d["links"].append({"from": "a.value", "to": "c.limit"}))
+    code, out, err = run(["run", g, "--out", tmp_path, "--set", "c.limit=100"], capsys)
+    assert code == 2 and out == ""
+    assert err == ("hyparflow: error: --set c.limit: 'c.limit' is linked from a.value, and the link overrides "
+                   "a value set here (set a param of 'a' instead, or unlink it)\n")
+
+
 def test_failing_node_is_exit_1_and_names_the_node(tmp_path, capsys):
     code, out, _ = run(["run", DEMO, "--out", tmp_path, "--set", "value=5"], capsys)  # 15 > limit 10
     assert code == 1

@@ -138,6 +138,18 @@ def test_setup_errors_raise_before_running():
         sw.sweep(TEXT.replace("demo.scale", "demo.scail"), {"value": [1]}, extra_nodes=EXTRA)
 
 
+def test_a_linked_param_cannot_be_varied():
+    # the link overrides the stored value: every variant would compute the same thing
+    d = json.loads(TEXT)
+    d["links"].append({"from": "a.value", "to": "c.warn_above"})
+    d["inputs"]["warn"] = "c.warn_above"
+    for name in ("warn", "c.warn_above"):
+        with pytest.raises(sw.SweepError, match="is linked from a.value, and the link overrides"):
+            sw.sweep(json.dumps(d), {name: [1, 2]}, extra_nodes=EXTRA)
+    rows = sw.sweep(json.dumps(d), {"value": [1, 2]}, extra_nodes=EXTRA)  # its source can be varied
+    assert [r["result"] for r in rows] == [3.0, 6.0]
+
+
 def test_worker_cache_reuses_graphs_and_resets_params():
     sw._WORKER_GRAPHS.clear()
     first = sw.run_variant(TEXT, {"value": 3}, metrics=["result"], extra_nodes=EXTRA)
