@@ -311,6 +311,28 @@ def test_panels_table():
     assert all(np.asarray(cols["warp"]) > 0)
 
 
+@pytest.mark.parametrize("h", [0.5, 1.0, 3.0])
+def test_panel_of_the_hypar_z_xy_by_hand(h):
+    """The unit hypar f00 = 0, f10 = e1, f01 = e2, f11 = (1, 1, h): every schedule column worked out by hand."""
+    pts = [[0, 0, 0], [0, 1, 0], [1, 0, 0], [1, 1, h]]
+    ev, st = run({"p": ("net.points", {"points": pts, "columns": 2}), "t": ("analyze.panels", {})},
+                 [("p.net", "t.net")])
+    assert st["t"].status == "ok", st["t"]
+    row = {k: float(np.asarray(v)[0]) for k, v in ev.value("t", "table").columns.items()}
+    mean_edge = (2.0 + 2.0 * math.hypot(1.0, h)) / 4.0
+    assert [row["axis_x"], row["axis_y"], abs(row["axis_z"])] == pytest.approx([0.0, 0.0, 1.0])
+    assert row["twist"] == pytest.approx(h / mean_edge)  # |f00 - f10 + f11 - f01| / mean edge length
+    # warp: distance of the diagonal lines f00 f11 and f10 f01 (d1 x d2 = (-h, -h, 2)) over the mean edge length
+    assert row["warp"] == pytest.approx(h / math.sqrt(2.0 * h * h + 4.0) / mean_edge)
+    # the sharpest ruling angle is at f11, between (0, -1, -h) and (-1, 0, -h)
+    assert row["ruling_angle_deg"] == pytest.approx(math.degrees(math.acos(h * h / (1.0 + h * h))))
+    # area of z = h x y over the unit square, by a fine midpoint rule (the schedule's 4 x 4 Gauss rule is
+    # within 1e-7 of it for h = 1 and 1.5e-5 for the steep h = 3)
+    x = (np.arange(1000) + 0.5) / 1000
+    X, Y = np.meshgrid(x, x)
+    assert row["area"] == pytest.approx(np.sqrt(1.0 + h * h * (X * X + Y * Y)).mean(), rel=1e-6 if h <= 1 else 1e-4)
+
+
 def test_axes_affine_normals_and_gauss_image():
     ev, st = run({**THOMSEN, "a": ("analyze.axes", {"length": 1.0}), "gi": ("analyze.gauss_image", {}),
                   "gn": ("analyze.gauss_image", {})},
