@@ -7,6 +7,7 @@ must round-trip byte-identically through the canonical writer.
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -25,7 +26,7 @@ REG = Registry()
 demo_nodes.register(REG)
 BASE = json.loads((FIXTURES / "demo_graph.json").read_text(encoding="utf-8"))
 BASE_V0 = json.loads((FIXTURES / "graph_v0.json").read_text(encoding="utf-8"))
-# a richer base: every param kind, a subgraph-free graph of all demo types
+# a richer base: every param kind, every demo type and a subgraph of a fixture file
 BASE_ALL = {
     "format": "hyparflow-graph",
     "version": 1,
@@ -35,8 +36,11 @@ BASE_ALL = {
         {"id": "g", "type": "demo.grid", "type_version": 1, "params": {"n": 3}},
         {"id": "n", "type": "demo.count", "type_version": 1, "params": {"n": 4}},
         {"id": "w", "type": "demo.write", "type_version": 1, "params": {"path": "g.json"}},
+        {"id": "sub", "type": "graph.subgraph", "type_version": 1,
+         "params": {"path": "demo_graph.json", "value": 1.5, "factor": 2.0}},
     ],
-    "links": [{"from": "g.points", "to": "w.value"}, {"from": "n.n", "to": "g.n"}],
+    "links": [{"from": "g.points", "to": "w.value"}, {"from": "n.n", "to": "g.n"},
+              {"from": "n.n", "to": "sub.value"}],
     "inputs": {"text": "l.text"},
     "outputs": {"points": "g.points", "label": "l.text"},
     "layout": {"l": {"pos": [0, 0], "preview": False}, "w": {"pos": [1, 2], "bypass": True}},
@@ -51,7 +55,8 @@ garbage = st.recursive(
     | st.integers(min_value=-(10**30), max_value=10**30)
     | st.sampled_from([0, -1, 1, 2**53, 2**63, 10**29, -(10**29)])
     | st.floats(allow_nan=False, allow_infinity=False)
-    | st.sampled_from(["", "a.value", "s.x", "demo.number", "hyparflow-graph", "x" * 300, "\x00", "ä.ö", "a..b"])
+    | st.sampled_from(["", "a.value", "s.x", "demo.number", "hyparflow-graph", "x" * 300, "\x00", "ä.ö", "a..b",
+                       "graph.subgraph", "demo_graph.json", "graph_v0.json", "/dev/zero", "..", "a\n"])
     | st.text(max_size=12),
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4),
     max_leaves=8,
@@ -116,7 +121,7 @@ def mutated_doc(draw):
 
 def _check(data):
     try:
-        g = ff.loads(data, registry=REG)
+        g = ff.loads(data, registry=REG, base_dir=FIXTURES)  # subgraph paths resolve among the fixtures
     except ff.GraphFileError as e:
         assert e.problems and str(e).strip()
         for p in e.problems:
@@ -125,8 +130,10 @@ def _check(data):
             assert p.node_id is None or isinstance(p.node_id, str)
             assert p.expected and p.found
         return None
+    names = [*g.node_ids(), *g.inputs, *g.outputs]
+    assert all(re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", n) for n in names), names  # the format's id rule
     text = ff.dumps(g)  # anything accepted can be written and read back identically
-    assert ff.dumps(ff.loads(text, registry=REG)) == text
+    assert ff.dumps(ff.loads(text, registry=REG, base_dir=FIXTURES)) == text
     return g
 
 
