@@ -18,6 +18,7 @@ from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
 from graph_engine.types import FLOAT, LIST
 from nodes.base import check_magnitude, input_polyline, kernel_errors
 from nodes.geometry.affine import affine_normals
+from nodes.geometry.errors import GeometryError
 from nodes.geometry.lelievre import singular_faces
 from nodes.geometry.bjorling import bjorling, diagonal_strip, initial_axes, initial_diagonal_normals
 from nodes.geometry.isotropic import clifford_sweep, vertical_axis_net
@@ -380,6 +381,22 @@ class CliffordSweep(Node):
         else:
             steps = input_polyline("translations", translations, min_points=1)[:, :2]
         ctx.check_size(len(g) * (len(steps) + 1), "net")
-        with kernel_errors():
+        scale = max(float(np.ptp(np.vstack([g[:, :2], steps]), axis=0).max()), 1e-300)
+        short_edge = np.linalg.norm(np.diff(g[:, :2], axis=0), axis=1) <= 1e-14 * scale
+        if short_edge.any():
+            k = int(np.argmax(short_edge))
+            raise NodeError(f"input 'generator': points {k} and {k + 1} coincide in the top view, "
+                            f"got {g[k, :2].tolist()} and {g[k + 1, :2].tolist()}")
+        zero_step = np.linalg.norm(steps, axis=1) <= 1e-14 * scale
+        if zero_step.any():
+            k = int(np.argmax(zero_step))
+            where = "param 'step'" if translations is None else "input 'translations'"
+            raise NodeError(f"{where}: translation {k} has no top-view step, got {steps[k].tolist()}")
+        try:
             net = clifford_sweep(g if use_heights else g[:, :2], steps, tau)
+        except GeometryError as exc:  # the kernel's top_u / top_v are the generator and the translation path
+            gen, path = ("top_u", "top_v") if tau > 0 else ("top_v", "top_u")
+            text = str(exc).replace(f"{gen} and {path} steps parallel", "a generator edge parallel to a translation")
+            text = text.replace(f"{path} and {gen} steps parallel", "a generator edge parallel to a translation")
+            raise NodeError(f"inputs 'generator'/'translations': {text}") from None
         return {"net": net, "K": -tau * tau}

@@ -18,6 +18,7 @@ from nodes.types import POLYLINE
 
 __all__ = ["Line", "Ellipse", "Hyperbola", "Parabola", "Points", "Subdivide", "Zigzag", "Translate"]
 
+_COSH_LIMIT = math.floor(math.acosh(MAX_COORDINATE))  # 69
 _SAMPLES = dict(min=2, max=1_000_000, doc="number of points on the curve")
 
 
@@ -104,6 +105,12 @@ class Hyperbola(Node):
 
     def compute(self, ctx, *, origin, a, b, t_min, t_max, samples):
         check_magnitude(origin=origin, a=a, b=b, t_min=t_min, t_max=t_max)
+        for name, t in (("t_min", t_min), ("t_max", t_max)):
+            if abs(t) > _COSH_LIMIT:
+                raise ParamError(
+                    f"param {name!r}: cosh t overflows the coordinate range ({MAX_COORDINATE:g}) for |t| > {_COSH_LIMIT:g}, "
+                    f"got {t!r}"
+                )
         _t_range(t_min, t_max)
         ctx.check_size(samples, "curve")
         with kernel_errors():

@@ -212,3 +212,20 @@ def test_clifford_sweep_constant_torsion_and_curvature():
     assert ev.value("s2", "net").shape == (4, 4)
     assert_error(st["zero"], "param 'tau'", "nonzero")
     assert_error(st["heights"], "torsion")
+
+
+def test_clifford_sweep_degenerate_top_views_name_the_port():
+    gen = [[0, 0, 0], [1, 0.1, 0], [2, 0.4, 0], [3, 0.9, 0]]
+    _, st = run({
+        "g": ("curve.points", {"points": gen}),
+        "twice": ("input.points", {"points": [[0, 0, 0], [1, 0.1, 0], [1, 0.1, 0.5], [3, 0.9, 0]]}),
+        "zero_step": ("input.points", {"points": [[0.1, 1, 0], [0, 0, 0.3]]}),
+        "along": ("input.points", {"points": [[1, 0.1, 0], [0.1, 1, 0]]}),  # parallel to the first generator edge
+        "a": ("isotropic.clifford_sweep", {"tau": 0.5}), "b": ("isotropic.clifford_sweep", {"tau": 0.5}),
+        "c": ("isotropic.clifford_sweep", {"tau": -0.5}),
+    }, [("twice.curve", "a.generator"), ("g.curve", "b.generator"), ("zero_step.curve", "b.translations"),
+        ("g.curve", "c.generator"), ("along.curve", "c.translations")])
+    assert_error(st["a"], "input 'generator'", "points 1 and 2 coincide in the top view", "[1.0, 0.1]")
+    assert_error(st["b"], "input 'translations'", "translation 1", "[0.0, 0.0]")
+    assert_error(st["c"], "'generator'", "'translations'", "patch (i, j)", "parallel to a translation")
+    assert "top_u" not in st["c"].messages[0] and "top_v" not in st["c"].messages[0]

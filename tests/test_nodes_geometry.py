@@ -51,7 +51,8 @@ def test_curves_shapes_and_formulas():
         ({"l": ("curve.line", {"start": [1, 1, 1], "end": [1, 1, 1]})}, "l", ("param 'end'", "[1.0, 1.0, 1.0]")),
         ({"e": ("curve.ellipse", {"a": [1, 0, 0], "b": [2, 0, 0]})}, "e", ("a=[1.0, 0.0, 0.0]", "linearly independent")),
         ({"e": ("curve.parabola", {"t_min": 1.0, "t_max": 1.0})}, "e", ("param 't_max'", "t_min = 1.0")),
-        ({"h": ("curve.hyperbola", {"t_min": -800.0, "t_max": 1.0})}, "h", ("overflows",)),
+        ({"h": ("curve.hyperbola", {"t_min": -800.0, "t_max": 1.0})}, "h", ("param 't_min'", "overflows", "-800.0")),
+        ({"h": ("curve.hyperbola", {"t_max": 100.0})}, "h", ("param 't_max'", "overflows", "100.0")),
         ({"p": ("curve.points", {"points": [[0, 0, 0], [0, 0, 0], [1, 0, 0]]})}, "p", ("param 'points'", "between points 0 and 1")),
     ],
 )
