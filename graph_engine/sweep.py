@@ -539,8 +539,8 @@ def sweep(
         raise SweepError("exports need an output folder (out_dir)")
     combos = variants(items, zip=zip)
     out = Path(out_dir) if out_dir is not None else None
-    tasks = [
-        (i, combo, str(out / f"variant-{i:04d}") if exports else None)
+    tasks = [  # absolute: a worker of a remote cluster has its own working folder
+        (i, combo, str((out / f"variant-{i:04d}").absolute()) if exports else None)
         for i, combo in enumerate(combos)
     ]
     kwargs = dict(metrics=tuple(metrics), exports=exports, base_dir=base, extra_nodes=tuple(specs),

@@ -117,6 +117,17 @@ def test_exports_per_variant(tmp_path):
         sw.sweep(TEXT, {"value": [1]}, exports=True, extra_nodes=EXTRA)
 
 
+def test_workers_get_absolute_variant_folders(tmp_path, monkeypatch):
+    seen = []
+    real = sw.run_variant
+    monkeypatch.setattr(sw, "run_variant", lambda *a, **kw: seen.append(kw["out_dir"]) or real(*a, **kw))
+    monkeypatch.chdir(tmp_path)
+    rows = sw.sweep(TEXT, {"value": [1, 2]}, out_dir="rel", exports=True, extra_nodes=EXTRA)
+    assert [r["state"] for r in rows] == ["ok", "ok"]
+    assert seen == [str(tmp_path / "rel" / f"variant-{i:04d}") for i in range(2)]
+    assert (tmp_path / "rel" / "sweep.csv").exists()
+
+
 def test_export_path_safety_in_a_sweep(tmp_path):
     d = json.loads(TEXT)
     d["nodes"][3]["params"]["path"] = "../../escape.json"
