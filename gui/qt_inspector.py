@@ -61,6 +61,10 @@ def describe_value(value) -> str:
     return type(value).__name__
 
 
+#: the inspector's least width (px): room for a name, a slider, its entry and the reset button
+MIN_WIDTH = 280
+
+
 class QtInspector(QScrollArea):
     """Shows one node (``show_node``) of a :class:`~gui.qt_node_editor.QtNodeScene`'s graph."""
 
@@ -69,6 +73,7 @@ class QtInspector(QScrollArea):
         self.setWidgetResizable(True)
         self.setFrameShape(QFrame.NoFrame)
         self.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+        self.setMinimumWidth(MIN_WIDTH)  # narrower and a number row's slider is squeezed to nothing
         self.scene = None
         self.node_id: str | None = None
         self.editors: dict[str, object] = {}

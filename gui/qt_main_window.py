@@ -58,6 +58,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+#: the least default width of the palette / inspector column (px)
+SIDE_DOCK_WIDTH = 300
+
 FILE_FILTER = "hyparflow graphs (*.json);;All files (*)"
 _LAYOUT_VERSION = "1"
 APP_NAME = "hyparflow studio"
@@ -262,7 +265,9 @@ class QtMainWindow(QMainWindow):
     def _size_docks(self) -> None:
         """Sensible proportions: editor widest, viewport beside it, narrow side docks."""
         w, h = max(self.width(), 1000), max(self.height(), 700)
-        self.resizeDocks([self.palette_dock], [int(w * 0.18)], Qt.Horizontal)
+        # the side column: wide enough for the inspector's slider rows on a laptop screen
+        side = min(max(int(w * 0.18), SIDE_DOCK_WIDTH), int(w * 0.3))
+        self.resizeDocks([self.palette_dock], [side], Qt.Horizontal)
         self.resizeDocks([self.palette_dock, self.inspector_dock], [int(h * 0.36), int(h * 0.64)], Qt.Vertical)
         if self.viewport_dock is not None:
             self.resizeDocks([self.viewport_dock], [int(w * 0.36)], Qt.Horizontal)

@@ -27,6 +27,8 @@ from PySide6.QtWidgets import (
     QSizePolicy,
     QSlider,
     QSpinBox,
+    QStyle,
+    QStyleOptionSlider,
     QToolButton,
     QVBoxLayout,
     QWidget,
@@ -181,7 +183,37 @@ class _ComboBox(_NoWheelMixin, QComboBox):
 
 
 class _Slider(_NoWheelMixin, QSlider):
-    pass
+    """A slider whose handle jumps to a left click on its groove and is dragged from there.
+
+    Qt's own groove click steps a page at a time and repeats while the button
+    is held: many separate edits (and undo steps) for one gesture. Here the
+    press puts the slider down first (``sliderPressed``: a new drag), then
+    moves the handle under the cursor, so the jump and the drag that follows
+    are one edit.
+    """
+
+    def mousePressEvent(self, event):  # noqa: N802
+        if event.button() != Qt.LeftButton or self.maximum() <= self.minimum():
+            super().mousePressEvent(event)
+            return
+        opt = QStyleOptionSlider()
+        self.initStyleOption(opt)
+        style = self.style()
+        handle = style.subControlRect(QStyle.CC_Slider, opt, QStyle.SC_SliderHandle, self)
+        pos = event.position().toPoint()
+        if not handle.contains(pos):
+            groove = style.subControlRect(QStyle.CC_Slider, opt, QStyle.SC_SliderGroove, self)
+            if self.orientation() == Qt.Horizontal:
+                length, start, at = handle.width(), groove.x(), pos.x()
+                span = groove.width() - length
+            else:
+                length, start, at = handle.height(), groove.y(), pos.y()
+                span = groove.height() - length
+            value = QStyle.sliderValueFromPosition(self.minimum(), self.maximum(), at - start - length // 2,
+                                                   max(span, 1), opt.upsideDown)
+            self.setSliderDown(True)
+            self.setValue(value)
+        super().mousePressEvent(event)  # on the handle now: Qt starts the drag
 
 
 class QtParamWidget(QWidget):

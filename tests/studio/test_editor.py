@@ -317,6 +317,34 @@ def test_param_editors_inline_and_in_the_inspector(make_window):
     assert "mode" in w.statusBar().currentMessage()
 
 
+def test_a_click_on_a_slider_groove_jumps_there_and_the_drag_after_it_is_one_undo_step(make_window, qtbot):
+    w = make_window()
+    s = w.scene
+    num = s.add_node("input.number", (0, 0))
+    s.edit_param(num, "max", 10.0)
+    s.select_nodes([num])
+    qtbot.wait(50)                                     # the inspector lays its new rows out
+    slider = w.inspector.editors["value"].slider
+    assert slider.width() >= 50                        # the side column leaves the slider room to move in
+    lo, hi = w.graph.node(num).params["min"], w.graph.node(num).params["max"]
+    start = w.graph.node(num).params["value"]
+    steps = w.undo_stack.count()
+    y = slider.height() // 2
+    at = QPoint(int(slider.width() * 0.8), y)          # far from the handle (value 0.5 of 0..10)
+    qtbot.mousePress(slider, Qt.LeftButton, Qt.NoModifier, at)
+    jumped = w.graph.node(num).params["value"]
+    assert abs(jumped - (lo + 0.8 * (hi - lo))) < 0.1 * (hi - lo)   # the handle is under the cursor at once
+    qtbot.wait(120)                                    # Qt's groove click would page-step again here
+    for dx in (-4, -8, -12):
+        qtbot.mouseMove(slider, at + QPoint(dx, 0))
+    qtbot.mouseRelease(slider, Qt.LeftButton, Qt.NoModifier, at + QPoint(-12, 0))
+    end = w.graph.node(num).params["value"]
+    assert end < jumped
+    assert w.undo_stack.count() == steps + 1           # the jump and the drag: one step
+    w.undo_stack.undo()
+    assert w.graph.node(num).params["value"] == start
+
+
 def test_preview_and_bypass_toggles_on_the_title_bar(make_window, qtbot):
     w = make_window()
     s = w.scene
