@@ -22,6 +22,8 @@ from nodes.geometry.lelievre import lelievre
 from nodes.geometry.types import TranslationalNet
 
 ROOT = Path(__file__).resolve().parents[1]
+_SCRIPT = Path(sys.executable).with_name("hyparflow")  # the console script `make demo` runs
+HYPARFLOW = [str(_SCRIPT)] if _SCRIPT.is_file() else [sys.executable, "-m", "graph_engine"]
 EXAMPLES = sorted((ROOT / "examples").glob("*.json"))
 NAMES = [p.stem for p in EXAMPLES]
 TOL = 1e-9  # the certificates are dimensionless (unit vectors, radians), so this holds at any scale
@@ -32,7 +34,7 @@ REQUIRED = {"thomsen", "enneper", "twist", "shifted_origin", "bjorling", "diagon
 
 def _run(path: Path, out: Path) -> dict:
     proc = subprocess.run(
-        [sys.executable, "-m", "graph_engine", "run", str(path), "--out", str(out), "--json"],
+        [*HYPARFLOW, "run", str(path), "--out", str(out), "--json"],
         capture_output=True, text=True, timeout=240, cwd=ROOT, env={**os.environ},
     )
     return {"returncode": proc.returncode, "stdout": proc.stdout, "stderr": proc.stderr, "out": out}
@@ -83,6 +85,17 @@ def test_example_net_is_smooth(runs, name):
     assert f.dtype == np.float64 and f.ndim == 3 and f.shape[2] == 3 and min(f.shape[:2]) >= 3
     s = smoothness(f)
     assert s["star_planarity"] < TOL and s["conoidal"] < TOL and s["c1_angle"] < TOL, s
+    # negative control: one interior vertex moved off its tangent plane by a millionth of the size fails
+    size = float(np.ptp(f.reshape(-1, 3), axis=0).max())
+    i, j = f.shape[0] // 2, f.shape[1] // 2
+    normal = np.cross(f[i + 1, j] - f[i - 1, j], f[i, j + 1] - f[i, j - 1])
+    bent = f.copy()
+    bent[i, j] += 1e-6 * size * normal / np.linalg.norm(normal)
+    s = smoothness(bent)
+    assert s["star_planarity"] > 100 * TOL and s["c1_angle"] > 100 * TOL, s
+    # and the net is no flat sheet, for which the certificates hold trivially
+    axis = f[:-1, :-1] - f[1:, :-1] + f[1:, 1:] - f[:-1, 1:]
+    assert np.linalg.norm(axis, axis=-1).max() > 1e-3 * size
     if "conormals" in data:
         n = data["conormals"]
         assert n.shape == f.shape

@@ -23,6 +23,8 @@ from nodes.geometry.lelievre import singular_faces
 from nodes.geometry.types import TranslationalNet
 
 ROOT = Path(__file__).resolve().parents[1]
+_SCRIPT = Path(sys.executable).with_name("hyparflow")  # the console script `make demo` runs
+HYPARFLOW = [str(_SCRIPT)] if _SCRIPT.is_file() else [sys.executable, "-m", "graph_engine"]
 EXAMPLE = ROOT / "examples" / "pavilion.json"
 
 
@@ -30,7 +32,7 @@ EXAMPLE = ROOT / "examples" / "pavilion.json"
 def out(tmp_path_factory):
     out = tmp_path_factory.mktemp("pavilion")
     env = dict(os.environ, VTK_DEFAULT_OPENGL_WINDOW=os.environ.get("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow"))
-    run = subprocess.run([sys.executable, "-m", "graph_engine", "run", str(EXAMPLE), "--out", str(out)],
+    run = subprocess.run([*HYPARFLOW, "run", str(EXAMPLE), "--out", str(out)],
                          capture_output=True, text=True, env=env, timeout=120)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "warning" not in run.stdout and "error" not in run.stdout, run.stdout
