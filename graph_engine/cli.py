@@ -256,6 +256,8 @@ def cmd_run(args) -> int:
     graph, _ = _load(args.graph)
     _apply_sets(graph, _parse_sets(args.set))
     out_dir = Path(args.out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CliError(f"--out {args.out!r} is a file, not a folder")
     targets = list(dict.fromkeys(graph.export_nodes() + [s.split(".", 1)[0] for s in graph.outputs.values()]))
     ev = Evaluator(graph, out_dir=out_dir, max_points=args.max_points, allow_outside_out=args.allow_outside_out)
     t0 = time.perf_counter()

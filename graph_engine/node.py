@@ -286,7 +286,12 @@ class NodeContext:
                     f"param 'path': {relpath!r} is outside the output directory {str(out)!r} "
                     "(use a relative path, or --allow-outside-out)"
                 )
-        target.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise NodeError(
+                f"param 'path': cannot create the folder {str(target.parent)!r} for {relpath!r}: {e.strerror or e}"
+            ) from None
         self.written.append(target)
         return target
 

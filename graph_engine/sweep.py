@@ -537,6 +537,11 @@ def sweep(
         raise SweepError(f"column names used twice or reserved ({list(_RESERVED)}): {sorted(clash)}")
     if exports and out_dir is None:
         raise SweepError("exports need an output folder (out_dir)")
+    if out_dir is not None:  # before any variant runs, not after all of them
+        try:
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise SweepError(f"cannot use {str(out_dir)!r} as the output folder: {e.strerror or e}") from None
     combos = variants(items, zip=zip)
     out = Path(out_dir) if out_dir is not None else None
     tasks = [  # absolute: a worker of a remote cluster has its own working folder

@@ -147,6 +147,17 @@ def test_exports_outside_the_output_folder_are_refused(tmp_path, capsys, path):
     assert not (tmp_path / "escape.json").exists() and not Path("/tmp/hyparflow-absolute-escape.json").exists()
 
 
+def test_out_that_is_a_file(tmp_path, capsys):
+    (tmp_path / "taken").write_text("x")
+    code, out, err = run(["run", DEMO, "--out", tmp_path / "taken"], capsys)
+    assert code == 2 and out == "" and err.endswith("is a file, not a folder\n")
+    code, out, err = run(["sweep", DEMO, "--vary", "value=1:2:2", "--out", tmp_path / "taken"], capsys)
+    assert code == 2 and out == "" and "as the output folder: File exists" in err and "internal" not in err
+    # an export whose folder cannot be made names the param and the folder
+    code, out, _ = run(["run", DEMO, "--out", tmp_path, "--set", "save.path=taken/v.json"], capsys)
+    assert code == 1 and "save (demo.write): param 'path': cannot create the folder" in out and "File exists" in out
+
+
 def test_allow_outside_out(tmp_path, capsys):
     g = graph_file(tmp_path, lambda d: d["nodes"][3]["params"].update(path="../escape.json"))
     code, _, err = run(["run", g, "--out", tmp_path / "out", "--allow-outside-out"], capsys)
