@@ -103,7 +103,7 @@ FUNCTIONS = {
     "sinh": math.sinh, "cosh": math.cosh, "tanh": math.tanh,
     "asinh": math.asinh, "acosh": math.acosh, "atanh": math.atanh,
     "sqrt": math.sqrt, "exp": math.exp, "log": math.log, "log10": math.log10, "log2": math.log2,
-    "abs": abs, "min": min, "max": max,
+    "abs": abs, "min": lambda *a: min(a), "max": lambda *a: max(a),  # of numbers, never of an iterable
     # floats, not Python ints: an int result would turn later products and powers into exact
     # big-integer arithmetic (floor(9.0) ** floor(9e7) runs for minutes), never overflowing
     "floor": lambda v: float(math.floor(v)), "ceil": lambda v: float(math.ceil(v)),

@@ -220,7 +220,7 @@ def test_expression_whitelist_refuses(formula, token):
 
 @pytest.mark.parametrize(
     "formula, x, expected",
-    [("2 ** 10", 0, 1024.0), ("-x + pi", 1.0, math.pi - 1.0), ("max(x, 3, 1)", 5.0, 5.0),
+    [("2 ** 10", 0, 1024.0), ("-x + pi", 1.0, math.pi - 1.0), ("max(x, 3, 1)", 5.0, 5.0), ("max(x)", 5.0, 5.0), ("min(x, -1)", 5.0, -1.0),
      ("sqrt(abs(x))", -4.0, 2.0), ("atan2(1, 1) * 4", 0, math.pi), ("7 % 3", 0, 1.0), ("e ** 0", 0, 1.0)],
 )
 def test_expression_values(formula, x, expected):
