@@ -647,6 +647,10 @@ class QtMainWindow(QMainWindow):
 
     def cancel_evaluation(self) -> None:
         if self.evaluation.cancel():
+            # the evaluation stops at the running node's next check (a node may finish its step first)
+            self.cancel_button.setEnabled(False)
+            self.cancel_button.setText("Cancelling…")
+            self.eval_label.setText("cancelling…")
             self._show_status("evaluation cancelled", 4000)
 
     def _graph_changed(self, node_ids) -> None:
@@ -700,6 +704,8 @@ class QtMainWindow(QMainWindow):
             self._progress_timer.stop()
             self.progress_bar.setVisible(False)
             self.cancel_button.setVisible(False)
+            self.cancel_button.setEnabled(True)
+            self.cancel_button.setText("Cancel")
 
     def _show_progress(self) -> None:
         if self.evaluation.busy:

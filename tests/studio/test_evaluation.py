@@ -99,6 +99,8 @@ def test_a_long_evaluation_shows_progress_never_blocks_and_cancels(make_window, 
     assert w.evaluation.busy
     assert len(ticks) >= 5                     # the GUI thread kept running while the node computed
     w.cancel_action.trigger()                  # Esc
+    # until the node reaches its next check the button says so and cannot be pressed twice
+    assert w.evaluation.busy and not w.cancel_button.isEnabled() and "Cancelling" in w.cancel_button.text()
     assert w.wait_for_evaluation(10.0)
     timer.stop()
     assert time.perf_counter() - t0 < 10.0
@@ -106,6 +108,7 @@ def test_a_long_evaluation_shows_progress_never_blocks_and_cancels(make_window, 
     assert not w.progress_bar.isVisible()
     assert s.node_items[slow].state is None or s.node_items[slow].state.status in ("stale", "error")
     assert "cancelled" in w.eval_label.text()
+    assert w.cancel_button.isEnabled() and w.cancel_button.text() == "Cancel"   # ready for the next run
 
 
 def test_at_most_one_evaluation_runs_and_one_waits(qapp, registry):
