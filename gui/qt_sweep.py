@@ -54,9 +54,9 @@ class QtSweepDialog(QDialog):
         self._params = sweepable_params(graph)
         for name, _p in self._params:
             self.param.addItem(name, name)
-        self.metric = QComboBox()
+        self.metric_box = QComboBox()
         for name in scalar_outputs(graph):
-            self.metric.addItem(name, name)
+            self.metric_box.addItem(name, name)
         self.start = QDoubleSpinBox()
         self.stop = QDoubleSpinBox()
         for box in (self.start, self.stop):
@@ -72,7 +72,7 @@ class QtSweepDialog(QDialog):
         form.addRow("from", self.start)
         form.addRow("to", self.stop)
         form.addRow("count", self.count)
-        form.addRow("metric", self.metric)
+        form.addRow("metric", self.metric_box)
         form.addRow(self.info)
         buttons = QDialogButtonBox(QDialogButtonBox.Ok | QDialogButtonBox.Cancel)
         buttons.accepted.connect(self.accept)
@@ -81,7 +81,7 @@ class QtSweepDialog(QDialog):
         self.ok_button = buttons.button(QDialogButtonBox.Ok)
         self.param.currentIndexChanged.connect(self._on_param)
         self._on_param(self.param.currentIndex())
-        if not self._params or not self.metric.count():
+        if not self._params or not self.metric_box.count():
             self.ok_button.setEnabled(False)
             self.info.setText("A sweep needs an unlinked number param and a node with a number output.")
 
@@ -102,7 +102,7 @@ class QtSweepDialog(QDialog):
     def spec(self) -> tuple[str, float, float, int, str]:
         """(param, start, stop, count, metric) as chosen."""
         return (self.param.currentData(), self.start.value(), self.stop.value(), self.count.value(),
-                self.metric.currentData())
+                self.metric_box.currentData())
 
 
 class QtSweep(QObject):

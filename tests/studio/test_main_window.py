@@ -284,3 +284,29 @@ def test_an_example_opens_laid_out_and_clean(make_window):
     assert not w.scene.overlapping()
     assert not w.is_modified and w.undo_stack.count() == 0
     assert w.path is None                                  # saving asks for a name: the example stays as shipped
+
+
+SWEEP_DIALOG = r"""
+import sys
+from PySide6.QtWidgets import QApplication
+app = QApplication([])
+from graph_engine import fileformat
+from graph_engine.registry import default_registry
+from gui.qt_sweep import QtSweepDialog
+graph = fileformat.load(sys.argv[1], registry=default_registry())
+dialog = QtSweepDialog(graph)
+dialog.show()
+app.processEvents()
+picture = dialog.grab()                 # paints through QPaintDevice.metric
+assert not picture.isNull() and picture.width() > 100
+print("ok", dialog.spec()[4])
+"""
+
+
+def test_the_sweep_dialog_paints_into_a_picture(tmp_path):
+    """Its widgets must not shadow Qt's virtuals (a ``metric`` attribute crashed any grab or print)."""
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    r = subprocess.run([sys.executable, "-c", SWEEP_DIALOG, str(REPO / "examples" / "thomsen.json")], env=env,
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.startswith("ok ")
