@@ -39,6 +39,9 @@ __all__ = ["QtParamWidget", "make_param_widget", "decimals_for", "parse_points",
 
 _INT_LIMIT = 2**31 - 1
 _SLIDER_STEPS = 1000
+#: the widest int range edited with a slider (wider ones: the entry alone, so no click jumps a count by
+#: thousands and starts a huge evaluation)
+INT_SLIDER_SPAN = 1000
 
 
 def decimals_for(param) -> int:
@@ -322,7 +325,7 @@ class _NumberWidget(QtParamWidget):
         self.step = step if step else p.step
         bounded = lo is not None and hi is not None and hi > lo
         if self._integer:
-            bounded = bounded and hi - lo <= 100_000
+            bounded = bounded and hi - lo <= INT_SLIDER_SPAN  # 2 ... 100000: a pixel would be hundreds
             self.spin.setRange(int(max(lo if lo is not None else -_INT_LIMIT, -_INT_LIMIT)),
                                int(min(hi if hi is not None else _INT_LIMIT, _INT_LIMIT)))
             if self.step:

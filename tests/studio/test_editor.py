@@ -345,6 +345,16 @@ def test_a_click_on_a_slider_groove_jumps_there_and_the_drag_after_it_is_one_und
     assert w.graph.node(num).params["value"] == start
 
 
+def test_an_int_with_a_huge_range_gets_an_entry_without_a_slider(qapp):
+    from graph_engine.node import Param
+    from gui.qt_param_widgets import make_param_widget
+
+    counts = make_param_widget(Param("u_count", "int", 17, min=2, max=100_000), 17, compact=True)
+    samples = make_param_widget(Param("samples", "int", 8, min=1, max=256), 8, compact=True)
+    assert not counts.bounded and counts.slider.isHidden() and counts.spin.maximum() == 100_000
+    assert samples.bounded and not samples.slider.isHidden()
+
+
 def test_preview_and_bypass_toggles_on_the_title_bar(make_window, qtbot):
     w = make_window()
     s = w.scene
