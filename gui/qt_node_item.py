@@ -304,7 +304,7 @@ class QtNodeItem(QGraphicsObject):
         painter.drawRoundedRect(body, RADIUS, RADIUS)
         # error / warning: the whole body washed in the state colour (readable at any zoom, selected or not)
         wash = STATE_WASH.get(status)
-        if wash is not None:
+        if wash is not None and not self.waiting_for_input():  # a node just dropped in is incomplete, not failed
             tint = QColor(theme.STATE_COLORS[status])
             tint.setAlpha(wash)
             painter.setBrush(tint)
@@ -385,6 +385,10 @@ class QtNodeItem(QGraphicsObject):
         more = f"  (+{n - 1})" if n > 1 else ""
         fm = QFontMetricsF(_font(7.5))
         return fm.elidedText(f"{status}: {first}", Qt.ElideRight, self.width - 40 - 8 * len(more)) + more
+
+    def waiting_for_input(self) -> bool:
+        """Whether a required input is unconnected (the node cannot run yet: its border, not its body, says so)."""
+        return any(not i.optional and i.name not in self._linked_from for i in self.sig.inputs)
 
     def _input_optional(self, name: str) -> bool:
         spec = self.sig.in_map.get(name)

@@ -187,3 +187,10 @@ def test_error_and_warning_nodes_are_washed_in_their_colour_even_when_selected(m
     assert w.wait_for_evaluation() and item.state.status == "ok"
     back = _body_colour(s, item)
     assert abs(back.red() - back.blue()) < 12
+
+    # a node just dropped in, its required input not yet wired: an error, shown by its border, not washed
+    fresh = s.add_node("demo.scale", (0, 300))
+    assert w.wait_for_evaluation() and s.node_items[fresh].state.status == "error"
+    assert s.node_items[fresh].waiting_for_input()
+    plain = _body_colour(s, s.node_items[fresh])
+    assert abs(plain.red() - plain.blue()) < 12
