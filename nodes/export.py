@@ -838,6 +838,9 @@ class ExportImage(Node):
         with kernel_errors("input 'net': "):
             image = render_image(mesh=mesh, net=net, lines=lines, field=field, width=width, height=height,
                                  view=view, background=background, surface_samples=samples)
+        if not (image != image[:1, :1]).any():  # one colour: the renderer drew nothing (e.g. a failed framebuffer)
+            raise NodeError(f"params 'width', 'height': the off-screen renderer gave a blank {width} x {height} "
+                            "picture; try a smaller one")
 
         def write(tmp):
             with open(tmp, "wb") as fh:

@@ -32,6 +32,7 @@ from nodes.types import Field, Lines, Mesh, net_points
 __all__ = [
     "VIEWS",
     "BACKGROUNDS",
+    "SSAA_MAX_SIZE",
     "SURFACE_COLOR",
     "NET_COLOR",
     "LINES_COLOR",
@@ -60,6 +61,10 @@ BACKGROUNDS = {
     "dark": ("#1b1e23", "#3b424c"),
     "white": ("#ffffff", "#ffffff"),
 }
+SSAA_MAX_SIZE = 4096
+"""Widest picture side rendered with super-sampling: VTK's SSAA pass renders at twice the size, and beyond
+the graphics driver's largest framebuffer (8192 x 2 already fails off-screen with EGL) the picture comes back
+blank. Pictures this large have pixels small enough to go without it."""
 SURFACE_COLOR = "#e2cfae"
 NET_COLOR = "#2a2d33"
 LINES_COLOR = "#8a3b12"
@@ -344,7 +349,7 @@ def render_image(
         scale = max(1.0, min(width, height) / 700.0)
         add_scene(plotter, mesh=mesh, net=net, lines=lines, field=field, dark=background == "dark",
                   line_scale=scale, surface_samples=surface_samples)
-        if anti_aliasing:
+        if anti_aliasing and max(width, height) <= SSAA_MAX_SIZE:
             plotter.enable_anti_aliasing("ssaa")
         frame_camera(plotter, view, points=_scene_points(mesh, net, lines, field))
         img = plotter.screenshot(return_img=True)

@@ -506,3 +506,25 @@ def test_vtp_keeps_mesh_scalars(tmp_path):
     assert np.array_equal(np.asarray(back.point_data["height"]), v[:, 2])
     with pytest.raises(NodeError, match=r"input 'mesh': triangle 1 has vertex indices \[0, 3, 4\] outside 0..3"):
         export.ExportMesh().compute(ctx, mesh=Mesh(v, np.array([[0, 1, 3], [0, 3, 4]])), path="bad.vtp")
+
+
+def test_image_at_the_largest_width_is_drawn(tmp_path):
+    """8192 px wide: past the framebuffer size VTK's super-sampling can take, it used to come back blank."""
+    from PIL import Image
+
+    ev, state = _export(tmp_path, "export.image", {"path": "wide.png", "width": 8192, "height": 48,
+                                                   "background": "white"}, [("surface.net", "save.net")])
+    assert state.status == "ok", state.messages
+    img = np.asarray(Image.open(tmp_path / "wide.png").convert("RGB"), dtype=float)
+    assert img.shape == (48, 8192, 3)
+    assert (img.sum(axis=-1) < 700).mean() > 0.001  # the surface is there, not just the white background
+
+
+def test_a_blank_render_is_an_error_not_a_picture(tmp_path, monkeypatch):
+    import nodes.render
+
+    monkeypatch.setattr(nodes.render, "render_image", lambda **kw: np.full((kw["height"], kw["width"], 3), 255, np.uint8))
+    _, state = _export(tmp_path, "export.image", {"path": "blank.png", "width": 64, "height": 48},
+                       [("surface.net", "save.net")])
+    assert state.status == "error" and "param" in state.messages[0] and "blank 64 x 48" in state.messages[0]
+    assert not (tmp_path / "blank.png").exists()
