@@ -131,6 +131,10 @@ class Bjorling(Node):
             a = input_polyline("axes", axes, min_points=1)
             if len(a) not in (N - 1, N):
                 raise NodeError(f"input 'axes': expected {N - 1} axes (one per diagonal patch) or {N}, got {len(a)}")
+            zero = ~np.any(a, axis=1)
+            if zero.any():
+                k = int(np.argmax(zero))
+                raise NodeError(f"input 'axes': axis a_ii {k} is the zero vector, got {a[k].tolist()}")
         last = _auto(last_axis)
         check_magnitude(axis_scale=axis_scale * np.asarray(a), last_axis=axis_scale * np.asarray(last_axis))
         with kernel_errors():

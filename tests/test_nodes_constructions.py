@@ -229,3 +229,11 @@ def test_clifford_sweep_degenerate_top_views_name_the_port():
     assert_error(st["b"], "input 'translations'", "translation 1", "[0.0, 0.0]")
     assert_error(st["c"], "'generator'", "'translations'", "patch (i, j)", "parallel to a translation")
     assert "top_u" not in st["c"].messages[0] and "top_v" not in st["c"].messages[0]
+
+
+def test_bjorling_zero_axis_names_the_axes_input():
+    diag = [[2.0 * np.cos(t), 2.0 * np.sin(t), 0.2 * t] for t in np.linspace(0.0, 1.2, 4)]
+    _, st = run({"d": ("curve.points", {"points": diag}),
+                 "a": ("input.points", {"points": [[0, 0, 1], [0, 0, 0], [0, 0, 1]]}),
+                 "b": ("construct.bjorling", {})}, [("d.curve", "b.diagonal"), ("a.curve", "b.axes")])
+    assert_error(st["b"], "input 'axes'", "axis a_ii 1", "[0.0, 0.0, 0.0]")
