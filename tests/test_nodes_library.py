@@ -224,17 +224,29 @@ def test_expression_whitelist_refuses(formula, token):
      ("sqrt(abs(x))", -4.0, 2.0), ("atan2(1, 1) * 4", 0, math.pi), ("7 % 3", 0, 1.0), ("e ** 0", 0, 1.0)],
 )
 def test_expression_values(formula, x, expected):
+    assert type(evaluate_formula(formula, x)) is float
     assert evaluate_formula(formula, x) == pytest.approx(expected)
 
 
 @pytest.mark.parametrize(
     "formula, needle",
     [("1 / x", "division by zero"), ("sqrt(x - 1)", "math domain error"), ("10 ** 400", "overflows"),
-     ("(-8) ** (1 / 3)", "not real"), ("exp(1000)", "overflows")],
+     ("(-8) ** (1 / 3)", "not real"), ("exp(1000)", "overflows"), ("9**9**9", "overflows"),
+     ("2 ** 2 ** 2 ** 2 ** 2 ** 2", "overflows")],
 )
 def test_expression_runtime_errors_name_the_formula(formula, needle):
     _, st = run({"e": ("math.expression", {"formula": formula})})
     assert_error(st["e"], "param 'formula'", needle, "x=0.0")
+
+
+@pytest.mark.parametrize("text", ["-" * 998 + "x", "(" * 499 + "x" + ")" * 499, "abs(" * 199 + "x" + ")" * 199])
+def test_expression_deep_nesting_is_evaluated_or_refused_cleanly(text):
+    try:  # how deep the parser and the evaluator reach depends on the stack left; either outcome is clean
+        value = evaluate_formula(text, 2.0)
+    except ParamError as exc:
+        assert str(exc).startswith("param 'formula'") and "nested" in str(exc), exc
+    else:
+        assert value == 2.0
 
 
 @pytest.mark.timeout(30)
