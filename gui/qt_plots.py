@@ -35,7 +35,7 @@ U_COLOR = "#ff7a59"   # the generating polyline u (index i)
 V_COLOR = "#4dd0b5"   # the generating polyline v (index j)
 SWEEP_COLOR = "#ffd54f"
 
-# (plot name, curve label, x, y, pen colour, symbol or None); x and y may hold NaN gaps
+# (plot name, curve label or None, x, y, pen colour, symbol or None); x and y may hold NaN gaps
 Curve = tuple[str, str, np.ndarray, np.ndarray, str, str | None]
 
 
@@ -56,8 +56,9 @@ def _families(points: np.ndarray, color: str, what: str) -> list[Curve]:
     # a NaN column/row after each polyline separates them; one reshape, no Python loop
     rows = np.concatenate([points[..., :2], np.full((M, 1, 2), np.nan)], axis=1).reshape(-1, 2)[:-1]
     cols = np.concatenate([points.transpose(1, 0, 2)[..., :2], np.full((N, 1, 2), np.nan)], axis=1).reshape(-1, 2)[:-1]
-    return [("top", f"{what} f_i.", rows[:, 0], rows[:, 1], color, None),
-            ("top", f"{what} f_.j", cols[:, 0], cols[:, 1], color, None)]
+    # one legend entry per net: its two families share the colour (the second curve has no label)
+    return [("top", what, rows[:, 0], rows[:, 1], color, None),
+            ("top", None, cols[:, 0], cols[:, 1], color, None)]
 
 
 def _net_curves(value, port: str) -> list[Curve]:
@@ -165,7 +166,8 @@ class QtPlots(QWidget):
             for plot, label, x, y, color, symbol in _curves_for(value, str(port)):
                 pen = pg.mkPen(color, width=2 if plot == "curves" else 1.2)
                 kw = dict(symbol=symbol, symbolSize=6, symbolBrush=color, symbolPen=None) if symbol else {}
-                item = pg.PlotDataItem(x, y, pen=pen, connect="finite", name=f"{node_id}.{label}", **kw)
+                name = f"{node_id}.{label}" if label is not None else None  # None: not in the legend
+                item = pg.PlotDataItem(x, y, pen=pen, connect="finite", name=name, **kw)
                 self.plots[plot].addItem(item)
                 items.append((plot, item))
         if items:

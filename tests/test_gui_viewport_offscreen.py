@@ -231,6 +231,9 @@ def test_plots_draw_nets_and_generating_curves(plots):
     assert len(plots.items_for("lelievre")) == 2
     assert len(plots.items_for("curve")) == 2
     top = plots.plots["top"].getPlotItem()
+    # one legend entry per net (its two families share the colour), named by node and port
+    assert [label.text for _, label in top.legend.items] == ["normals.net", "lelievre.net", "curve.polyline",
+                                                              "curve.lines (rulings)"]
     assert len(top.listDataItems()) == 4 + 2 - 2 + 2  # the u/v curves are in the other tab
     assert len(plots.plots["curves"].getPlotItem().listDataItems()) == 2
     x, y = plots.items_for("lelievre")[0].getData()
