@@ -809,16 +809,18 @@ def dumps(graph: Graph) -> str:
 def save(graph: Graph, path) -> Path:
     """Write ``graph`` to ``path`` atomically: a temp file in the same folder, then ``os.replace``.
 
+    When ``path`` is a symlink, the file it points to is replaced and the link kept.
+
     If anything fails before the rename, the old file is left untouched and
     the temp file removed. Returns the path written.
     """
     path = Path(path)
     data = dumps(graph).encode("utf-8")
-    folder = path.resolve().parent
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
+    real = path.resolve()  # through a symlink: the file it points to is replaced, the link stays
+    fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=".tmp")
     try:
         try:  # keep the old file's permissions; a new file gets the usual 0o666 & ~umask
-            mode = os.stat(path).st_mode & 0o777
+            mode = os.stat(real).st_mode & 0o777
         except OSError:
             umask = os.umask(0)
             os.umask(umask)
@@ -828,7 +830,7 @@ def save(graph: Graph, path) -> Path:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        os.replace(tmp, real)
     except BaseException:
         try:
             os.unlink(tmp)

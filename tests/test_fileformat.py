@@ -130,6 +130,18 @@ def test_save_is_atomic(reg, tmp_path, monkeypatch):
     assert stat.S_IMODE(target.stat().st_mode) == 0o640  # permissions of the replaced file kept
 
 
+def test_save_through_a_symlink_keeps_the_link(reg, tmp_path):
+    (tmp_path / "real").mkdir()
+    target = tmp_path / "real" / "graph.json"
+    target.write_text("old\n", encoding="utf-8")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    g = ff.load(DEMO, registry=reg)
+    ff.save(g, link)
+    assert link.is_symlink() and target.read_text(encoding="utf-8") == ff.dumps(g)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["graph.json", "link.json", "real"]
+
+
 def test_unserialisable_meta_fails_before_touching_the_file(reg, tmp_path):
     target = tmp_path / "graph.json"
     target.write_text("old\n", encoding="utf-8")
