@@ -174,6 +174,10 @@ class Subgraph(Node):
             if name == "path":
                 raise SubgraphError(f"param 'path': {path!r} declares an input named 'path', which this node uses itself")
             n, p = target.split(".", 1)
+            lk = graph.link_to(target)
+            if lk is not None:  # the link would override every value given through this node
+                raise SubgraphError(f"param 'path': {path!r} declares the input {name!r} on {target}, which is "
+                                    f"linked from {lk.src}, so a value set here would be ignored")
             spec = graph.param_spec(n, p)
             prms.append(dataclasses.replace(spec, name=name, default=graph.node(n).params[p]))
         outs = []

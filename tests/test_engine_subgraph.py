@@ -142,6 +142,16 @@ def test_self_inclusion_is_refused_naming_the_chain(reg, tmp_path, indirect):
     assert st.status == "error" and chain in st.messages[0]
 
 
+def test_an_input_on_a_linked_inner_param_is_refused(reg, tmp_path):
+    # the inner link overrides the param: the subgraph's param of that name would do nothing
+    write_graph(tmp_path / "inner.json", [("n", "t.number", {}), ("plus", "t.add", {})], [("n.value", "plus.k")],
+                inputs={"k": "plus.k"}, outputs={"sum": "plus.value"})
+    g = Graph(reg, base_dir=tmp_path)
+    g.add_node("graph.subgraph", "s", params={"path": "inner.json"})
+    assert g.signature("s").error == ("param 'path': 'inner.json' declares the input 'k' on plus.k, "
+                                      "which is linked from n.value, so a value set here would be ignored")
+
+
 def test_missing_file_is_a_node_error_not_an_exception(reg, tmp_path):
     g = Graph(reg, base_dir=tmp_path)
     g.add_node("graph.subgraph", "s", params={"path": "nope.json"})
