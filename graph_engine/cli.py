@@ -88,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="evaluate a graph and write its exports")
     r.add_argument("graph", metavar="GRAPH", help="graph file (.json)")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a graph input or node.param (VALUE as JSON, else text); repeatable")
+                   help="set a graph input or node.param (VALUE as JSON, else text; a text param takes "
+                        "the text as typed); repeatable")
     r.add_argument("--out", default="out", metavar="DIR", help="output folder for exports (default ./out)")
     r.add_argument("--json", action="store_true", help="print a JSON report instead of one line per node")
     limits(r)
