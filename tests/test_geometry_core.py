@@ -406,7 +406,7 @@ def test_rulings_are_straight_lines_of_the_patches():
 # ------------------------------------------------------------------ docstring examples
 
 
-@pytest.mark.parametrize("module", ["analysis", "curves", "translational", "affine", "surface"])
+@pytest.mark.parametrize("module", ["analysis", "curves", "translational", "affine", "surface", "errors", "lelievre"])
 def test_docstring_examples(module):
     import doctest
     import importlib

@@ -12,6 +12,7 @@ Pure numpy.  Nets are (M, N, 3) float arrays, polylines (K, 3); see
 from .errors import (
     DegenerateError,
     GeometryError,
+    InputTypeError,
     NonFiniteError,
     RegularityError,
     ShapeError,
@@ -49,6 +50,7 @@ __all__ = [
     "NonFiniteError",
     "DegenerateError",
     "RegularityError",
+    "InputTypeError",
     "TranslationalNet",
     "AffineMinimalNet",
     # Lelievre transform

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .analysis import _check_edges, _cross, _dot, _net, _norm, _twist_vectors
-from .errors import DegenerateError, RegularityError, ShapeError, as_net, as_points
+from .errors import DegenerateError, RegularityError, ShapeError, as_net, as_points, as_vector
 from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = [
@@ -325,10 +325,10 @@ def apply_affine(f, A, t=(0.0, 0.0, 0.0)):
     >>> apply_affine(np.zeros((2, 2, 3)), 2 * np.eye(3), [1, 0, 0])[1, 1].tolist()
     [1.0, 0.0, 0.0]
     """
-    A = np.asarray(A, dtype=float)
-    if A.shape != (3, 3) or not np.isfinite(A).all():
+    A = as_points("apply_affine: A", A, ndim=2)
+    if A.shape != (3, 3):
         raise ShapeError(f"apply_affine: A must be a finite (3, 3) matrix, got shape {A.shape}")
-    t = as_points("apply_affine: t", np.asarray(t, dtype=float)[None], ndim=2)[0]
+    t = as_vector("apply_affine: t", t)
     if isinstance(f, AffineMinimalNet):
         pts = as_net("net", f.points) @ A.T + t
         cn = None
@@ -337,11 +337,11 @@ def apply_affine(f, A, t=(0.0, 0.0, 0.0)):
             B = np.sqrt(d) * np.linalg.inv(A).T
             cn = TranslationalNet(f.conormals.u @ B.T, f.conormals.v @ B.T)
         return AffineMinimalNet(pts, cn)
-    p = np.asarray(f, dtype=float)
-    if p.ndim < 1 or p.shape[-1] != 3:
-        raise ShapeError(f"apply_affine: points must have shape (..., 3), got {p.shape}")
-    if not np.isfinite(p).all():
-        raise ShapeError("apply_affine: non-finite point coordinates")
+    try:
+        nd = np.ndim(f)
+    except (TypeError, ValueError):
+        nd = 0
+    p = as_points("apply_affine: points", f, ndim=max(int(nd), 1))
     return p @ A.T + t
 
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import DegenerateError, ShapeError, as_net
+from .errors import DegenerateError, ShapeError, as_integer, as_net
 from .types import AffineMinimalNet
 
 __all__ = [
@@ -383,9 +383,7 @@ def c1_defect(f, samples: int = 5) -> tuple[np.ndarray, np.ndarray]:
     ((2, 3), (3, 2), True)
     """
     f = _net(f)
-    samples = int(samples)
-    if samples < 1:
-        raise ShapeError(f"c1_defect: samples must be >= 1, got {samples}")
+    samples = as_integer("c1_defect: samples", samples, 1, 1000)
     _check_edges(f)
     return _c1(f, samples)
 
@@ -408,9 +406,7 @@ def smoothness(f, samples: int = 5) -> dict[str, float]:
     (['c1_angle', 'conoidal', 'star_planarity'], True)
     """
     f = _net(f)
-    samples = int(samples)
-    if samples < 1:
-        raise ShapeError(f"smoothness: samples must be >= 1, got {samples}")
+    samples = as_integer("smoothness: samples", samples, 1, 1000)
     _check_edges(f)
 
     def mx(*arrays):
@@ -576,9 +572,7 @@ def patch_area(f, order: int = 4) -> np.ndarray:
     6.0
     """
     f = _net(f)
-    order = int(order)
-    if order < 1:
-        raise ShapeError(f"patch_area: order must be >= 1, got {order}")
+    order = as_integer("patch_area: order", order, 1, 100)
     _check_edges(f)
     x, w = np.polynomial.legendre.leggauss(order)
     x, w = 0.5 * (x + 1.0), 0.5 * w

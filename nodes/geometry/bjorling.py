@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import DegenerateError, GeometryError, RegularityError, ShapeError, as_polyline, as_vector
+from .errors import DegenerateError, GeometryError, RegularityError, ShapeError, as_polyline, as_real, as_vector
 from .lelievre import conormal_determinants, lelievre
 from .types import AffineMinimalNet, TranslationalNet
 
@@ -319,8 +319,8 @@ def initial_diagonal_normals(diagonal_points, *, first_normal=None, scale=None) 
                 "orthogonal to every step); give scale explicitly or another first_normal"
             )
         scale = 1.0 / np.sqrt(m)
-    scale = float(scale)
-    if not (np.isfinite(scale) and scale > 0):
+    scale = as_real("initial_diagonal_normals: scale", scale)
+    if not scale > 0:
         raise GeometryError(f"initial_diagonal_normals: scale must be a positive finite number, got {scale}")
     return n * scale
 
@@ -343,7 +343,10 @@ def _binormal_directions(p: np.ndarray) -> np.ndarray:
 
 
 def _offsets(name: str, offsets, count: int) -> np.ndarray:
-    o = np.asarray(offsets, dtype=float)
+    try:
+        o = np.asarray(offsets, dtype=float)
+    except (TypeError, ValueError):
+        raise ShapeError(f"{name}: offsets must be numbers, got {offsets!r}") from None
     if o.ndim == 0:
         o = np.full(count, float(o))
     if o.shape != (count,):

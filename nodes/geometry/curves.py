@@ -10,28 +10,21 @@ import math
 
 import numpy as np
 
-from .errors import DegenerateError, GeometryError, NonFiniteError, ShapeError, as_polyline, as_vector
+from .errors import DegenerateError, GeometryError, ShapeError, as_integer, as_polyline, as_real, as_vector
 
 __all__ = ["line", "ellipse_arc", "hyperbola", "parabola", "polyline", "subdivide_4pt"]
 
 
+#: Most points a sampled curve or a subdivision may have.
+MAX_POINTS = 50_000_000
+
+
 def _samples(name: str, samples) -> int:
-    try:
-        k = int(samples)
-    except (TypeError, ValueError):
-        raise ShapeError(f"{name}: samples must be an integer >= 2, got {samples!r}") from None
-    if k != samples or k < 2:
-        raise ShapeError(f"{name}: samples must be an integer >= 2, got {samples!r}")
-    return k
+    return as_integer(f"{name}: samples", samples, 2, MAX_POINTS)
 
 
 def _range(name: str, t_min, t_max) -> tuple[float, float]:
-    try:
-        a, b = float(t_min), float(t_max)
-    except (TypeError, ValueError):
-        raise GeometryError(f"{name}: parameter range must be numbers, got ({t_min!r}, {t_max!r})") from None
-    if not (math.isfinite(a) and math.isfinite(b)):
-        raise NonFiniteError(f"{name}: parameter range must be finite, got t_min={a}, t_max={b}")
+    a, b = as_real(f"{name}: t_min", t_min), as_real(f"{name}: t_max", t_max)
     if not b > a:
         raise GeometryError(f"{name}: parameter range needs t_max > t_min, got t_min={a}, t_max={b}")
     return a, b
@@ -196,16 +189,9 @@ def subdivide_4pt(poly, levels: int = 1, w: float = 1.0 / 16.0) -> np.ndarray:
     """
     p = as_polyline("subdivide_4pt: poly", poly, min_points=2)
     _check_steps("subdivide_4pt: poly", p)
-    try:
-        lv = int(levels)
-    except (TypeError, ValueError):
-        raise ShapeError(f"subdivide_4pt: levels must be an integer >= 0, got {levels!r}") from None
-    if lv != levels or lv < 0:
-        raise ShapeError(f"subdivide_4pt: levels must be an integer >= 0, got {levels!r}")
-    w = float(w)
-    if not math.isfinite(w):
-        raise NonFiniteError(f"subdivide_4pt: tension w must be finite, got {w}")
-    if (p.shape[0] - 1) * 2**lv + 1 > 50_000_000:
+    lv = as_integer("subdivide_4pt: levels", levels, 0, 64)
+    w = as_real("subdivide_4pt: tension w", w)
+    if (p.shape[0] - 1) * 2**lv + 1 > MAX_POINTS:
         raise ShapeError(f"subdivide_4pt: {levels} levels of {p.shape[0]} points give too many points")
     p = p.copy()
     for _ in range(lv):

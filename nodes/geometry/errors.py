@@ -9,11 +9,22 @@ __all__ = [
     "NonFiniteError",
     "DegenerateError",
     "RegularityError",
+    "InputTypeError",
+    "MAX_COORDINATE",
     "as_points",
     "as_polyline",
     "as_net",
     "as_vector",
+    "as_integer",
+    "as_real",
 ]
+
+#: Largest accepted |coordinate|.  Products of three coordinates (volumes,
+#: determinants, cross products of cross products) stay far from overflow
+#: (1e300 < 1.8e308), so every computation of the kernel on accepted input is
+#: finite; larger input is refused with a NonFiniteError instead of turning
+#: into inf/NaN halfway through.
+MAX_COORDINATE = 1e100
 
 
 class GeometryError(ValueError):
@@ -39,6 +50,13 @@ class RegularityError(DegenerateError):
     """A regularity condition of a construction (e.g. eq. 11 of Björling) is violated."""
 
 
+class InputTypeError(ShapeError, TypeError):
+    """An argument of the wrong kind (e.g. an array where a TranslationalNet is needed).
+
+    Also a TypeError, so code that caught the plain TypeError keeps working.
+    """
+
+
 def _first_bad(a: np.ndarray) -> tuple:
     idx = np.argwhere(~np.isfinite(a))[0]
     return tuple(int(i) for i in idx)
@@ -62,7 +80,17 @@ def as_points(name: str, a, *, ndim: int, min_shape: tuple[int, ...] = ()) -> np
             raise ShapeError(f"{name}: needs at least {m} points along axis {axis}, got {arr.shape[axis]}")
     if not np.isfinite(arr).all():
         raise NonFiniteError(f"{name}: non-finite value at index {_first_bad(arr)}")
+    _check_magnitude(name, arr)
     return arr
+
+
+def _check_magnitude(name: str, arr: np.ndarray) -> None:
+    if arr.size and float(np.abs(arr).max()) > MAX_COORDINATE:
+        idx = tuple(int(i) for i in np.unravel_index(int(np.argmax(np.abs(arr))), arr.shape))
+        raise NonFiniteError(
+            f"{name}: value {arr[idx]:.3g} at index {idx} exceeds {MAX_COORDINATE:g} in magnitude "
+            "(the computation would overflow)"
+        )
 
 
 def as_polyline(name: str, a, *, min_points: int = 2) -> np.ndarray:
@@ -85,4 +113,48 @@ def as_vector(name: str, a) -> np.ndarray:
         raise ShapeError(f"{name}: expected a 3-vector, got shape {v.shape}")
     if not np.isfinite(v).all():
         raise NonFiniteError(f"{name}: non-finite component in {v.tolist()}")
+    _check_magnitude(name, v)
     return v
+
+
+def as_integer(name: str, value, minimum: int, maximum: int | None = None) -> int:
+    """``value`` as an int in [minimum, maximum]; ShapeError naming ``name`` otherwise.
+
+    Accepts integral floats (2.0) but not 2.5, NaN, inf, strings or None.
+
+    Examples
+    --------
+    >>> as_integer("k", 3.0, 1)
+    3
+    """
+    if isinstance(value, (bool, np.bool_)):
+        raise ShapeError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    try:
+        k = int(value)
+        integral = k == value
+    except (TypeError, ValueError, OverflowError):
+        raise ShapeError(f"{name} must be an integer >= {minimum}, got {value!r}") from None
+    if not integral or k < minimum:
+        raise ShapeError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if maximum is not None and k > maximum:
+        raise ShapeError(f"{name} must be an integer <= {maximum}, got {value!r}")
+    return k
+
+
+def as_real(name: str, value) -> float:
+    """``value`` as a finite float; GeometryError (NonFiniteError for NaN/inf) naming ``name``.
+
+    Examples
+    --------
+    >>> as_real("w", "0.5")
+    0.5
+    """
+    try:
+        x = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise GeometryError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(x):
+        raise NonFiniteError(f"{name} must be finite, got {x}")
+    if abs(x) > MAX_COORDINATE:
+        raise NonFiniteError(f"{name} = {x:.3g} exceeds {MAX_COORDINATE:g} in magnitude")
+    return x

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from .affine import apply_affine
-from .errors import DegenerateError, GeometryError, NonFiniteError, RegularityError, ShapeError, as_net
+from .errors import DegenerateError, GeometryError, NonFiniteError, RegularityError, ShapeError, _check_magnitude, as_net
 from .lelievre import lelievre
 from .types import AffineMinimalNet, TranslationalNet
 
@@ -64,6 +64,7 @@ def _arr(name: str, a, last: int | tuple[int, ...] = 3) -> np.ndarray:
     if not np.isfinite(x).all():
         idx = tuple(int(i) for i in np.argwhere(~np.isfinite(x))[0])
         raise NonFiniteError(f"{name}: non-finite value at index {idx}")
+    _check_magnitude(name, x)
     return x
 
 

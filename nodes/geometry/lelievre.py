@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import DegenerateError, as_vector
+from .errors import DegenerateError, InputTypeError, as_vector
 from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = ["lelievre", "lelievre_net", "conormal_determinants", "singular_faces", "shift_origin"]
@@ -11,7 +11,7 @@ __all__ = ["lelievre", "lelievre_net", "conormal_determinants", "singular_faces"
 
 def _check(n) -> TranslationalNet:
     if not isinstance(n, TranslationalNet):
-        raise TypeError(f"normals: expected a TranslationalNet, got {type(n).__name__}")
+        raise InputTypeError(f"normals: expected a TranslationalNet, got {type(n).__name__}")
     return n
 
 

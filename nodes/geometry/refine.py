@@ -13,7 +13,7 @@ import numpy as np
 from .affine import affine_map_to_corners
 from .bjorling import _check_star_shaped
 from .curves import subdivide_4pt
-from .errors import GeometryError, RegularityError, ShapeError, as_points
+from .errors import GeometryError, RegularityError, ShapeError, as_integer, as_points, as_real
 from .lelievre import lelievre
 from .types import AffineMinimalNet, TranslationalNet
 
@@ -297,6 +297,8 @@ def refine(net: AffineMinimalNet, levels: int = 1, w: float = 1.0 / 16.0, *, cor
         raise GeometryError(f"refine: expected an AffineMinimalNet, got {type(net).__name__}")
     if net.conormals is None:
         raise GeometryError("refine: the net carries no co-normals (refinement works on the co-normal net)")
+    levels = as_integer("refine: levels", levels, 0, 64)
+    w = as_real("refine: w", w)
     n = net.conormals
     f = as_points("refine: net", net.points, ndim=3)
     if f.shape[:2] != n.shape:

@@ -4,18 +4,20 @@ from __future__ import annotations
 import numpy as np
 
 from .analysis import _check_edges, _cross, _dot, _net
-from .errors import DegenerateError, ShapeError
+from .errors import DegenerateError, ShapeError, as_integer
 
 __all__ = ["bilinear_mesh", "rulings"]
 
 
-def _count(name: str, k, minimum: int) -> int:
-    try:
-        kk = int(k)
-    except (TypeError, ValueError):
-        raise ShapeError(f"{name} must be an integer >= {minimum}, got {k!r}") from None
-    if kk != k or kk < minimum:
-        raise ShapeError(f"{name} must be an integer >= {minimum}, got {k!r}")
+#: Most sample points (vertices, segment ends) one call may produce.
+MAX_SAMPLES = 200_000_000
+
+
+def _count(name: str, k, minimum: int, per: int = 1) -> int:
+    """An integer >= minimum whose output of about per * k^2 (or per * k) samples stays below MAX_SAMPLES."""
+    kk = as_integer(name, k, minimum)
+    if per * kk > MAX_SAMPLES:
+        raise ShapeError(f"{name} = {kk} gives more than {MAX_SAMPLES} samples")
     return kk
 
 
@@ -112,9 +114,11 @@ def bilinear_mesh(f, k: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     [0.0, 0.5, 0.0]
     """
     f = _net(f)
-    k = _count("bilinear_mesh: k", k, 1)
-    _check_edges(f)
     M, N = f.shape[:2]
+    k = _count("bilinear_mesh: k", k, 1)
+    if ((M - 1) * k + 1) * ((N - 1) * k + 1) > MAX_SAMPLES:
+        raise ShapeError(f"bilinear_mesh: k = {k} gives more than {MAX_SAMPLES} vertices for a {M} x {N} net")
+    _check_edges(f)
     R, C = (M - 1) * k + 1, (N - 1) * k + 1
     f00, f10, f11, f01 = f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]
     V = _patchwise_grid(f00, f10, f01, f11, k, np.empty((R, C, 3)))
@@ -153,7 +157,7 @@ def rulings(f, count: int = 3) -> np.ndarray:
     ((2, 2, 3), [[0.5, 0.0, 0.0], [0.5, 1.0, 0.5]])
     """
     f = _net(f)
-    count = _count("rulings: count", count, 1)
+    count = _count("rulings: count", count, 1, 4 * (f.shape[0] - 1) * (f.shape[1] - 1))
     _check_edges(f)
     c = ((np.arange(count) + 0.5) / count)[None, None, :, None]
     f00, f10, f11, f01 = (x[:, :, None, :] for x in (f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]))

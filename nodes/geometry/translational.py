@@ -16,7 +16,8 @@ import math
 import numpy as np
 
 from .curves import _check_steps
-from .errors import GeometryError, NonFiniteError, ShapeError, as_polyline
+from .curves import MAX_POINTS
+from .errors import GeometryError, NonFiniteError, ShapeError, as_integer, as_polyline, as_real
 from .types import TranslationalNet
 
 __all__ = [
@@ -57,24 +58,18 @@ def translational_net(u, v) -> TranslationalNet:
 
 def _grid(name: str, rng, count) -> np.ndarray:
     try:
-        a, b = (float(x) for x in rng)
+        a, b = rng
     except (TypeError, ValueError):
         raise GeometryError(f"{name}: expected a (min, max) pair, got {rng!r}") from None
-    if not (math.isfinite(a) and math.isfinite(b)):
-        raise NonFiniteError(f"{name}: range must be finite, got ({a}, {b})")
+    a, b = as_real(f"{name} min", a), as_real(f"{name} max", b)
     if not b > a:
         raise GeometryError(f"{name}: range needs max > min, got ({a}, {b})")
-    try:
-        k = int(count)
-    except (TypeError, ValueError):
-        raise ShapeError(f"{name}: count must be an integer >= 2, got {count!r}") from None
-    if k != count or k < 2:
-        raise ShapeError(f"{name}: count must be an integer >= 2, got {count!r}")
+    k = as_integer(name.replace("_range", "_count"), count, 2, MAX_POINTS)
     return np.linspace(a, b, k)
 
 
 def _alpha(alpha) -> float:
-    a = float(alpha)
+    a = as_real("thomsen: alpha", alpha)
     if not (0.0 < a < math.pi / 2):
         raise GeometryError(f"thomsen: alpha must lie in (0, pi/2), got {alpha!r}")
     return a
@@ -153,11 +148,17 @@ def enneper(
 
 
 def _uv(u, v) -> tuple[np.ndarray, np.ndarray]:
-    u = np.asarray(u, dtype=float)
-    v = np.asarray(v, dtype=float)
+    try:
+        u = np.asarray(u, dtype=float)
+        v = np.asarray(v, dtype=float)
+        u, v = np.broadcast_arrays(u, v)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"surface parameters: u and v must be arrays of numbers that broadcast ({exc})") from None
     if not (np.isfinite(u).all() and np.isfinite(v).all()):
         raise NonFiniteError("surface parameters: non-finite u or v")
-    return np.broadcast_arrays(u, v)
+    if u.size and max(np.abs(u).max(), np.abs(v).max()) > 1e6:
+        raise NonFiniteError("surface parameters: |u|, |v| must stay below 1e6 (the polynomials overflow beyond)")
+    return u, v
 
 
 def thomsen_type1_surface(alpha: float, u, v) -> np.ndarray:
@@ -187,6 +188,8 @@ def thomsen_type1_surface(alpha: float, u, v) -> np.ndarray:
     """
     a = _alpha(alpha)
     u, v = _uv(u, v)
+    if v.size and np.abs(v).max() > 700:
+        raise NonFiniteError(f"thomsen_type1_surface: |v| = {np.abs(v).max():g} > 700 overflows cosh, sinh")
     c, s = math.cos(a), math.sin(a)
     return np.stack(
         [-(np.sinh(v) * np.cos(u) + s * v) / c, -(u + s * np.cosh(v) * np.sin(u)) / c, -np.sinh(v) * np.sin(u)],

@@ -37,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 
 from .bjorling import _dot, _finish
-from .errors import DegenerateError, GeometryError, RegularityError, ShapeError, as_polyline, as_vector
+from .errors import DegenerateError, GeometryError, RegularityError, ShapeError, as_integer, as_polyline, as_vector
 from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = ["zigzag_polygon", "zigzag_net", "zigzag_parameter_window"]
@@ -78,9 +78,7 @@ def zigzag_polygon(curve, vector, count: int | None = None) -> np.ndarray:
     if callable(curve):
         if count is None:
             raise ShapeError("zigzag_polygon: count (the number N of diagonal knots) is required with a callable curve")
-        N = int(count)
-        if N != count or N < 2:
-            raise ShapeError(f"zigzag_polygon: count must be an integer >= 2, got {count!r}")
+        N = as_integer("zigzag_polygon: count", count, 2, 1_000_000)
         samples = []
         for k in range(2 * N - 1):
             try:
@@ -97,7 +95,7 @@ def zigzag_polygon(curve, vector, count: int | None = None) -> np.ndarray:
             raise ShapeError(
                 f"zigzag_polygon: curve needs an odd number 2N-1 of samples at t = 0, 1/2, ..., N-1, got {c.shape[0]}"
             )
-        if count is not None and c.shape[0] != 2 * int(count) - 1:
+        if count is not None and c.shape[0] != 2 * as_integer("zigzag_polygon: count", count, 2) - 1:
             raise ShapeError(f"zigzag_polygon: count = {count} needs {2 * int(count) - 1} samples, got {c.shape[0]}")
     sign = np.where(np.arange(c.shape[0]) % 2 == 0, 1.0, -1.0)
     return c + sign[:, None] * v
