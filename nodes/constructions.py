@@ -281,9 +281,8 @@ class Refine(Node):
             for k, d in enumerate(normals):
                 if not any(d):
                     raise ParamError(f"param 'normals': direction {k} is the zero vector")
-            c00, cM0, cMN, c0N = corners
             with kernel_errors("params 'corners'/'normals': "):
-                coarse = net_from_corners_and_normals([c00, cM0, c0N, cMN], normals, allow_singular=allow_singular)
+                coarse = net_from_corners_and_normals(corners, normals, allow_singular=allow_singular)
         else:
             if not isinstance(net, AffineMinimalNet) or net.conormals is None:
                 raise NodeError(
@@ -294,7 +293,7 @@ class Refine(Node):
         M, N = coarse.shape
         ctx.check_size(((M - 1) * 2**levels + 1) * ((N - 1) * 2**levels + 1), "net")
         f = coarse.points
-        target = [f[0, 0], f[-1, 0], f[0, -1], f[-1, -1]] if fit else None
+        target = [f[0, 0], f[-1, 0], f[-1, -1], f[0, -1]] if fit else None
         with kernel_errors("input 'net': " if net is not None else ""):
             fine = refine(coarse, levels, w, corners=target)
         _warn_singular(ctx, fine)
@@ -339,7 +338,7 @@ class VerticalAxes(Node):
             )
         ctx.check_size(len(u) * len(v), "net")
         with kernel_errors():
-            net = vertical_axis_net(u[:, :2], v[:, :2], [height_00, height_0n, height_m0, height_mn])
+            net = vertical_axis_net(u[:, :2], v[:, :2], [height_00, height_m0, height_mn, height_0n])
         return {"net": net}
 
 

@@ -40,10 +40,10 @@ def certified(net):
 
 
 def corner_z(f):
-    return f[[0, 0, -1, -1], [0, -1, 0, -1], 2]  # f_00, f_0N, f_M0, f_MN
+    return f[[0, -1, -1, 0], [0, 0, -1, -1], 2]  # f_00, f_M0, f_MN, f_0N: around the boundary
 
 
-@pytest.mark.parametrize("heights", [[0.1, 0.3, -0.2, 1.5], [0.0, 0.0, 0.0, 0.05], [5.0, -1.0, 2.0, 9.0]])
+@pytest.mark.parametrize("heights", [[0.1, -0.2, 1.5, 0.3], [0.0, 0.0, 0.05, 0.0], [5.0, 2.0, 9.0, -1.0]])
 def test_vertical_axis_net(heights):
     tu, tv = top_views()
     net = vertical_axis_net(tu, tv, heights)
@@ -69,7 +69,7 @@ def _smooth_K_error(M):
     s = np.linspace(0.0, 1.0, M)
     tu = np.stack([s, 0.3 * np.sin(s)], 1)
     tv = np.stack([-0.2 * s**2, s], 1)
-    net = vertical_axis_net(tu, tv, [0.0, 0.2, -0.1, 0.6])
+    net = vertical_axis_net(tu, tv, [0.0, -0.1, 0.6, 0.2])
     tau = isotropic_torsion(net)[0].mean()
     f = net.points
     i0 = j0 = M // 2
@@ -96,19 +96,19 @@ def test_non_vertical_nets_have_varying_torsion():
 def test_vertical_axis_net_errors():
     tu, tv = top_views()
     with pytest.raises(RegularityError, match="opposite to the top view"):
-        vertical_axis_net(tu, tv, [0.0, 0.0, 0.0, -1.0])
-    certified(vertical_axis_net(tv, tu, [0.0, 0.0, 0.0, -1.0]))  # swapping the families fixes it
+        vertical_axis_net(tu, tv, [0.0, 0.0, -1.0, 0.0])
+    certified(vertical_axis_net(tv, tu, [0.0, 0.0, -1.0, 0.0]))  # swapping the families fixes it
     with pytest.raises(DegenerateError, match="zero twist"):
-        vertical_axis_net(tu, tv, [1.0, 2.0, 3.0, 4.0])
+        vertical_axis_net(tu, tv, [1.0, 3.0, 4.0, 2.0])
     with pytest.raises(GeometryError, match="same point"):
-        vertical_axis_net(tu + 0.1, tv, [0.0, 0.0, 0.0, 1.0])
+        vertical_axis_net(tu + 0.1, tv, [0.0, 0.0, 1.0, 0.0])
     with pytest.raises(ShapeError, match="corner_heights"):
         vertical_axis_net(tu, tv, [0.0, 1.0])
     folded = tu.copy()
     folded[3:, 1] = -folded[3:, 1] * 8 + 1.0
     folded[3:, 0] = folded[2, 0] - (folded[3:, 0] - folded[2, 0])
     with pytest.raises((RegularityError, DegenerateError), match="patch"):
-        vertical_axis_net(folded, tv, [0.0, 0.0, 0.0, 1.0])
+        vertical_axis_net(folded, tv, [0.0, 0.0, 1.0, 0.0])
 
 
 # ----------------------------------------------------------------------------- isotropic metric and duality
@@ -210,7 +210,7 @@ def test_clifford_sweep_with_heights():
 
 def test_tangent_planes_of_a_vertical_axis_net_are_its_conormal_planes():
     tu, tv = top_views()
-    net = vertical_axis_net(tu, tv, [0.1, 0.3, -0.2, 1.5])
+    net = vertical_axis_net(tu, tv, [0.1, -0.2, 1.5, 0.3])
     g = tangent_planes(net)
     n = net.conormals.points
     assert np.allclose(g[..., :2], -n[..., :2] / n[..., 2:3])
@@ -234,7 +234,7 @@ def test_corner_heights_are_met_for_any_admissible_heights(a, b, M, N, h3, twist
     tu, tv = np.stack([s, a * s**2], 1), np.stack([b * t**2, t], 1)
     du, dv = tu[-1] - tu[0], tv[-1] - tv[0]
     sign = np.sign(du[0] * dv[1] - du[1] * dv[0])
-    h = np.array([h3[0], h3[1], h3[2], h3[1] + h3[2] - h3[0] + sign * twist])  # twist of the top view's sign
+    h = np.array([h3[0], h3[2], h3[1] + h3[2] - h3[0] + sign * twist, h3[1]])  # twist of the top view's sign
     net = vertical_axis_net(tu, tv, h)
     assert np.abs(corner_z(net.points) - h).max() < 1e-9 * (1 + np.abs(h).max())
     t1, t2 = isotropic_torsion(net)

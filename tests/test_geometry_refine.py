@@ -24,7 +24,7 @@ def reference_net(N=3):
 
 
 def corners_of(f):
-    return f[[0, -1, 0, -1], [0, 0, -1, -1]]  # f_00, f_M0, f_0N, f_MN
+    return f[[0, -1, -1, 0], [0, 0, -1, -1]]  # f_00, f_M0, f_MN, f_0N: around the boundary
 
 
 def certified(net):
@@ -48,7 +48,7 @@ def test_recovers_a_known_3x3_net_from_corners_and_normal_directions():
 
 
 def test_corners_and_normal_directions_are_met():
-    corners = np.array([[0, 0, 0], [2, 0, 0.1], [0, 2, 0], [2, 2, 1.0]])
+    corners = np.array([[0, 0, 0], [2, 0, 0.1], [2, 2, 1.0], [0, 2, 0]])
     dirs = np.array([[0, 0, 1], [-0.2, -0.2, 1], [-0.5, -0.5, 1.0]])
     net = net_from_corners_and_normals(corners, dirs)
     assert net.shape == (3, 3)
@@ -81,7 +81,7 @@ def test_the_bilinear_patch_through_the_corners_is_a_solution():
 
 def test_a_configuration_without_solution_raises():
     # all three co-normals parallel to e_z force f_22 - f_00 = n_01 x (n_00 + n_11) + ... _|_ e_z
-    corners = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 1.0]]
+    corners = [[0, 0, 0], [1, 0, 0], [1, 1, 1.0], [0, 1, 0]]
     with pytest.raises(GeometryError, match="no 3 x 3 affine minimal net"):
         net_from_corners_and_normals(corners, [[0, 0, 1]] * 3)
 
@@ -97,7 +97,7 @@ def test_input_errors():
 
 @pytest.mark.parametrize("levels", [1, 2, 3])
 def test_refined_net_is_certified_and_keeps_the_coarse_conormals(levels):
-    coarse = net_from_corners_and_normals([[0, 0, 0], [2, 0, 0], [0, 2, 0], [2, 2, 1]],
+    coarse = net_from_corners_and_normals([[0, 0, 0], [2, 0, 0], [2, 2, 1], [0, 2, 0]],
                                           [[0, 0, 1], [-0.2, -0.2, 1], [-0.5, -0.5, 1]])
     fine = refine(coarse, levels)
     K = 2**levels
@@ -147,7 +147,7 @@ def test_corner_fit_meets_the_corners_and_keeps_valid_conormals():
 
 
 def test_orientation_reversing_fit_raises():
-    corners = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [2, 2, 1.0]])
+    corners = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 1.0], [0, 2, 0]])
     coarse = net_from_corners_and_normals(corners, [[0, 0, 1], [-0.2, -0.2, 1], [-0.5, -0.5, 1]])
     with pytest.raises(RegularityError, match="reverses orientation"):
         refine(coarse, 1, corners=corners * [1, 1, -1])
@@ -167,3 +167,32 @@ def test_refine_needs_consistent_conormals():
 
 def test_doctests():
     assert doctest.testmod(importlib.import_module("nodes.geometry.refine")).failed == 0
+
+
+def test_one_corner_order_for_every_corner_argument():
+    # corner_points, affine_map_to_corners, net_from_corners_and_normals, refine(corners=) and
+    # vertical_axis_net(corner_heights) all take f_00, f_M0, f_MN, f_0N (around the boundary)
+    from nodes.geometry import affine_map_to_corners, corner_points, vertical_axis_net
+
+    ref = reference_net()
+    f = ref.points
+    c = corner_points(ref)
+    assert np.array_equal(c, [f[0, 0], f[-1, 0], f[-1, -1], f[0, -1]])
+    assert np.abs(affine_map_to_corners(f, c) - f).max() < 1e-12
+    P = ref.conormals.points
+    net = net_from_corners_and_normals(c, [P[0, 0], P[1, 1], P[2, 2]])
+    assert np.abs(net.points - f).max() < 1e-10
+    fine = refine(net, 2, corners=c)
+    assert np.abs(corner_points(fine) - c).max() < 1e-12
+    # a distinct height at each corner: every one lands where corner_points puts it
+    heights = np.array([0.0, 0.3, 1.7, 0.2])
+    va = vertical_axis_net([[0, 0], [1, 0], [2, 0.2]], [[0, 0], [0, 1], [0.1, 2]], heights)
+    assert np.abs(corner_points(va)[:, 2] - heights).max() < 1e-12
+    # the orders printed in sec. 3.4 (f_11, f_31, f_13, f_33) and sec. 4.1 (f_11, f_1N, f_M1, f_MN) are not accepted
+    # silently as the same thing: they describe other corners
+    swapped = c[[0, 1, 3, 2]]
+    try:
+        other = net_from_corners_and_normals(swapped, [P[0, 0], P[1, 1], P[2, 2]], allow_singular=True)
+        assert np.abs(other.points - f).max() > 1e-3
+    except GeometryError:
+        pass

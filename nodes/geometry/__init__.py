@@ -37,6 +37,7 @@ from .affine import (
     affine_normals,
     apply_affine,
     conormals,
+    corner_points,
     fit_corners,
     gauss_image,
     patch_axes,
@@ -90,6 +91,7 @@ __all__ = [
     "fit_corners",
     "affine_map_to_corners",
     "apply_affine",
+    "corner_points",
     # surface output
     "bilinear_mesh",
     "rulings",

@@ -19,6 +19,7 @@ __all__ = [
     "fit_corners",
     "affine_map_to_corners",
     "apply_affine",
+    "corner_points",
 ]
 
 
@@ -272,6 +273,36 @@ def _corner_points(f: np.ndarray) -> np.ndarray:
     return np.stack([f[0, 0], f[-1, 0], f[-1, -1], f[0, -1]])
 
 
+def corner_points(f) -> np.ndarray:
+    """The four corners of a net in the kernel's one corner order, around the boundary.
+
+    f_{0,0}, f_{M-1,0}, f_{M-1,N-1}, f_{0,N-1} (the paper's f_11, f_M1, f_MN,
+    f_1N): along the first column, then the last row, back along the last
+    column.  Every function that takes four corners (or corner heights) uses
+    this order: :func:`affine_map_to_corners`,
+    :func:`~nodes.geometry.refine.net_from_corners_and_normals`,
+    :func:`~nodes.geometry.refine.refine` (``corners=``) and
+    :func:`~nodes.geometry.isotropic.vertical_axis_net` (``corner_heights``,
+    the z of these points).  (The paper lists corners in other orders in
+    sec. 3.4 and 4.1; only the order here is accepted.)
+
+    Parameters
+    ----------
+    f : (M, N, 3) array or AffineMinimalNet
+
+    Returns
+    -------
+    (4, 3) array
+
+    Examples
+    --------
+    >>> i, j = np.meshgrid(np.arange(3.0), np.arange(2.0), indexing="ij")
+    >>> corner_points(np.stack([i, j, 0 * i], axis=-1))[:, :2].tolist()
+    [[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]]
+    """
+    return _corner_points(_net(f)).copy()
+
+
 def fit_corners(source, target) -> tuple[np.ndarray, np.ndarray]:
     """The affine map x -> A x + t taking four points ``source`` to ``target``.
 
@@ -349,7 +380,8 @@ def affine_map_to_corners(f, corners):
     """Affinely transform a net so that its four corners land on ``corners`` (sec. 3.4, 4.1).
 
     The corners are taken in the order f_{0,0}, f_{M-1,0}, f_{M-1,N-1}, f_{0,N-1}
-    (the paper's f_11, f_M1, f_MN, f_1N).  Affine maps keep affine minimal nets
+    (the paper's f_11, f_M1, f_MN, f_1N), around the boundary: the order of
+    :func:`corner_points` and of every corner argument of the kernel.  Affine maps keep affine minimal nets
     affine minimal (patch normals change, fig. 12).  See :func:`fit_corners` for
     coplanar corners.  Returns the same kind as ``f`` (array or AffineMinimalNet).
 

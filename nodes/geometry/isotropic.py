@@ -397,8 +397,11 @@ def vertical_axis_net(top_u, top_v, corner_heights) -> AffineMinimalNet:
     top_v : (N, 2) or (N, 3) array
         Top view of f_00, f_01, ..., f_{0,N-1}; top_v[0] must equal top_u[0].
     corner_heights : (4,) array
-        z of f_00, f_{0,N-1}, f_{M-1,0}, f_{M-1,N-1} (the paper's f_11, f_1N,
-        f_M1, f_MN, its order in sec. 4.1).
+        z of f_00, f_{M-1,0}, f_{M-1,N-1}, f_{0,N-1}: the order around the
+        boundary used by every corner argument of the kernel
+        (:func:`~nodes.geometry.affine.corner_points`).  Note that sec. 4.1
+        lists them as f_11, f_1N, f_M1, f_MN; that order is *not* the one
+        taken here.
 
     Returns
     -------
@@ -416,7 +419,7 @@ def vertical_axis_net(top_u, top_v, corner_heights) -> AffineMinimalNet:
 
     Examples
     --------
-    >>> net = vertical_axis_net([[0, 0], [1, 0], [2, 0.2]], [[0, 0], [0, 1], [0.1, 2]], [0, 0, 0, 1])
+    >>> net = vertical_axis_net([[0, 0], [1, 0], [2, 0.2]], [[0, 0], [0, 1], [0.1, 2]], [0, 0, 1, 0])
     >>> net.points[-1, -1].round(12).tolist()
     [2.1, 2.2, 1.0]
     """
@@ -425,7 +428,8 @@ def vertical_axis_net(top_u, top_v, corner_heights) -> AffineMinimalNet:
     tv = _top(f"{who}: top_v", top_v)
     h = _arr(f"{who}: corner_heights", corner_heights, last=4)
     if h.shape != (4,):
-        raise ShapeError(f"{who}: corner_heights must be 4 numbers (f_00, f_0N, f_M0, f_MN), got shape {h.shape}")
+        raise ShapeError(f"{who}: corner_heights must be 4 numbers (f_00, f_M0, f_MN, f_0N), got shape {h.shape}")
+    h = h[[0, 3, 1, 2]]  # from the boundary order to (f_00, f_0N, f_M0, f_MN), the order of the lines below
     _check_top_view(tu, tv, who)
     base = _vertical_base(tu, tv)
     z = base.points[[0, 0, -1, -1], [0, -1, 0, -1], 2]

@@ -141,7 +141,10 @@ def net_from_corners_and_normals(corners, normal_directions, *, allow_singular: 
     Parameters
     ----------
     corners : (4, 3) array
-        f_00, f_20, f_02, f_22 (the paper's f_11, f_31, f_13, f_33, in its order).
+        f_00, f_20, f_22, f_02: the order around the boundary used by every
+        corner argument of the kernel (:func:`~nodes.geometry.affine.corner_points`).
+        Note that sec. 3.4 lists them as f_11, f_31, f_13, f_33; that order
+        is *not* the one taken here.
     normal_directions : (3, 3) array
         Directions of n_00, n_11, n_22 (any nonzero length, either sign).
     allow_singular : bool
@@ -162,7 +165,7 @@ def net_from_corners_and_normals(corners, normal_directions, *, allow_singular: 
 
     Examples
     --------
-    >>> corners = [[0, 0, 0], [2, 0, 0], [0, 2, 0], [2, 2, 1]]
+    >>> corners = [[0, 0, 0], [2, 0, 0], [2, 2, 1], [0, 2, 0]]   # f_00, f_20, f_22, f_02
     >>> dirs = [[0, 0, 1], [-0.2, -0.2, 1], [-0.5, -0.5, 1]]
     >>> net = net_from_corners_and_normals(corners, dirs)
     >>> bool(np.allclose(net.points[2, 2], [2, 2, 1]))
@@ -170,7 +173,7 @@ def net_from_corners_and_normals(corners, normal_directions, *, allow_singular: 
     """
     c = as_points("net_from_corners_and_normals: corners", corners, ndim=2)
     if c.shape != (4, 3):
-        raise ShapeError(f"net_from_corners_and_normals: corners must be (4, 3) (f_00, f_20, f_02, f_22), got {c.shape}")
+        raise ShapeError(f"net_from_corners_and_normals: corners must be (4, 3) (f_00, f_20, f_22, f_02), got {c.shape}")
     d = as_points("net_from_corners_and_normals: normal_directions", normal_directions, ndim=2)
     if d.shape != (3, 3):
         raise ShapeError(
@@ -181,7 +184,7 @@ def net_from_corners_and_normals(corners, normal_directions, *, allow_singular: 
         k = int(np.argmax(dn == 0))
         raise GeometryError(f"net_from_corners_and_normals: normal direction {k} (n_{k}{k}) is the zero vector")
     d = d / dn[:, None]
-    target = np.concatenate([c[1] - c[0], c[2] - c[0], c[3] - c[0]])
+    target = np.concatenate([c[1] - c[0], c[3] - c[0], c[2] - c[0]])  # f20 - f00, f02 - f00, f22 - f00
     L = float(np.abs(target).max())
     if not L > 0:
         raise GeometryError("net_from_corners_and_normals: the four corners coincide")
@@ -267,8 +270,9 @@ def refine(net: AffineMinimalNet, levels: int = 1, w: float = 1.0 / 16.0, *, cor
         4-point tension (1/16: cubic precision).
     corners : (4, 3) array, optional
         If given, the refined net is mapped by the affine map that takes its
-        corners f_00, f_{M-1,0}, f_{0,N-1}, f_{M-1,N-1} (this order, as in
-        :func:`net_from_corners_and_normals`) to these points (fig. 12).  An
+        corners f_00, f_{M-1,0}, f_{M-1,N-1}, f_{0,N-1} (this order, around the
+        boundary, as in :func:`net_from_corners_and_normals` and
+        :func:`~nodes.geometry.affine.corner_points`) to these points (fig. 12).  An
         affine image of an affine minimal net is one; the co-normals transform
         as n -> sqrt(det A) A^-T n (from (Bx) x (By) = det(B) B^-T (x x y)), which
         needs det A > 0.
@@ -287,7 +291,7 @@ def refine(net: AffineMinimalNet, levels: int = 1, w: float = 1.0 / 16.0, *, cor
 
     Examples
     --------
-    >>> corners = [[0, 0, 0], [2, 0, 0], [0, 2, 0], [2, 2, 1]]
+    >>> corners = [[0, 0, 0], [2, 0, 0], [2, 2, 1], [0, 2, 0]]
     >>> coarse = net_from_corners_and_normals(corners, [[0, 0, 1], [-0.2, -0.2, 1], [-0.5, -0.5, 1]])
     >>> fine = refine(coarse, 2, corners=corners)
     >>> fine.shape, bool(np.allclose(fine.points[-1, -1], [2, 2, 1]))
@@ -321,8 +325,8 @@ def refine(net: AffineMinimalNet, levels: int = 1, w: float = 1.0 / 16.0, *, cor
         return out
     c = as_points("refine: corners", corners, ndim=2)
     if c.shape != (4, 3):
-        raise ShapeError(f"refine: corners must be (4, 3) (f_00, f_M-1,0, f_0,N-1, f_M-1,N-1), got {c.shape}")
-    fitted = affine_map_to_corners(out, c[[0, 1, 3, 2]])
+        raise ShapeError(f"refine: corners must be (4, 3) (f_00, f_M-1,0, f_M-1,N-1, f_0,N-1), got {c.shape}")
+    fitted = affine_map_to_corners(out, c)
     if fitted.conormals is None:
         raise RegularityError(
             "refine: the affine map onto the corners reverses orientation (det A <= 0); "
