@@ -58,7 +58,8 @@ def bench_lelievre(repeats: int) -> None:
     n = thomsen_type1(0.6, u_count=2000, v_count=2000)
     n1, n2 = n.u, n.v
     tw, tb = best_pair(lambda: lelievre(n), lambda: n1[:, None, :] + n2[None, :, :], repeats)
-    print(f"lelievre_2000 seconds={tw:.4f} broadcast_add_seconds={tb:.4f} ratio_vs_broadcast_add={tw / tb:.2f}")
+    print(f"lelievre_2000 ratio_vs_broadcast_add={tw / tb:.2f} seconds={tw:.4f} broadcast_add_seconds={tb:.4f} "
+          f"goal<=1.5 {'met' if tw / tb <= 1.5 else 'MISSED'} (includes the fig. 3 star-shape check)")
 
 
 def bench_tessellation(repeats: int) -> None:

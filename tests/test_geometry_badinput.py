@@ -151,6 +151,7 @@ def _finite(x) -> bool:
 def _run(call, arg):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.simplefilter("ignore", g.SingularFacesWarning)  # the kernel's own report on fig. 3 nets
         try:
             out = call(arg)
         except GeometryError as exc:

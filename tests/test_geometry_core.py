@@ -414,3 +414,27 @@ def test_docstring_examples(module):
     mod = importlib.import_module(f"nodes.geometry.{module}")
     result = doctest.testmod(mod, extraglobs={"np": np}, optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_lelievre_warns_about_singular_faces_and_still_returns_the_net():
+    import warnings
+
+    from nodes.geometry import SingularFacesWarning
+
+    u = ellipse_arc([0, 0, 2.0], [1.0, 0, 0], [0, 0, 1.0], -2.0, 2.0, 9)
+    n = TranslationalNet(u, line([0, -1.0, 0], [0, 1.0, 0], 7))
+    with pytest.warns(SingularFacesWarning, match=r"not star-shaped .* first \(i, j\) = \(\d, \d\)") as rec:
+        f = lelievre(n)
+    assert f.shape == (9, 7, 3) and np.isfinite(f).all()
+    faces = rec[0].message.faces
+    assert {tuple(x) for x in faces} == {tuple(x) for x in singular_faces(n)}
+    with pytest.warns(SingularFacesWarning):
+        lelievre_net(n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lelievre(n, warn=False)
+        lelievre(thomsen_type1(0.6))  # star-shaped: silent
+    # the determinants by the two-product formula agree with det(n_ij, n_i+1,j, n_i,j+1) from the points
+    p = n.points
+    direct = np.einsum("...k,...k->...", p[:-1, :-1], np.cross(p[1:, :-1], p[:-1, 1:]))
+    assert np.abs(conormal_determinants(n) - direct).max() < 1e-13

@@ -16,6 +16,7 @@ from .errors import (
     NonFiniteError,
     RegularityError,
     ShapeError,
+    SingularFacesWarning,
 )
 from .types import AffineMinimalNet, TranslationalNet
 from .lelievre import conormal_determinants, lelievre, lelievre_net, shift_origin, singular_faces
@@ -52,6 +53,7 @@ __all__ = [
     "DegenerateError",
     "RegularityError",
     "InputTypeError",
+    "SingularFacesWarning",
     "TranslationalNet",
     "AffineMinimalNet",
     # Lelievre transform

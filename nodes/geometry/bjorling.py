@@ -85,7 +85,7 @@ def _finish(n: TranslationalNet, index: tuple[int, int], point: np.ndarray, who:
     """Lelievre net of n translated so that f[index] = point, with the star-shape check."""
     if not allow_singular:
         _check_star_shaped(n, who)
-    f = lelievre(n)
+    f = lelievre(n, warn=False)  # star shape checked above unless allowed
     f += point - f[index]
     if not np.isfinite(f).all():
         raise GeometryError(f"{who}: the construction overflowed (non-finite vertices)")

@@ -10,6 +10,7 @@ __all__ = [
     "DegenerateError",
     "RegularityError",
     "InputTypeError",
+    "SingularFacesWarning",
     "MAX_COORDINATE",
     "as_points",
     "as_polyline",
@@ -48,6 +49,19 @@ class DegenerateError(GeometryError):
 
 class RegularityError(DegenerateError):
     """A regularity condition of a construction (e.g. eq. 11 of Björling) is violated."""
+
+
+class SingularFacesWarning(UserWarning):
+    """A co-normal net that is not star-shaped w.r.t. the origin: the net f has singular edges (fig. 3).
+
+    ``faces`` holds the (k, 2) indices (i, j) of the faces of n whose
+    determinant det(n_ij, n_{i+1,j}, n_{i,j+1}) is zero or has the minority
+    sign.  A warning, not an error: such nets are still A-nets.
+    """
+
+    def __init__(self, message: str, faces=None):
+        super().__init__(message)
+        self.faces = faces
 
 
 class InputTypeError(ShapeError, TypeError):

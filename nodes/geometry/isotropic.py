@@ -346,7 +346,7 @@ def _vertical_base(tu: np.ndarray, tv: np.ndarray) -> AffineMinimalNet:
     u = np.column_stack([P, np.ones(len(P))])
     v = np.column_stack([Q, np.zeros(len(Q))])
     n = TranslationalNet(u, v)
-    f = lelievre(n)
+    f = lelievre(n, warn=False)
     f += np.array([tu[0, 0], tu[0, 1], 0.0]) - f[0, 0]
     return AffineMinimalNet(f, n)
 

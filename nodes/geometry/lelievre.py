@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import DegenerateError, InputTypeError, as_vector
+import warnings
+
+from .errors import DegenerateError, InputTypeError, SingularFacesWarning, as_vector
 from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = ["lelievre", "lelievre_net", "conormal_determinants", "singular_faces", "shift_origin"]
@@ -15,7 +17,43 @@ def _check(n) -> TranslationalNet:
     return n
 
 
-def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
+def _determinants(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """det(n_ij, n_{i+1,j}, n_{i,j+1}) for n_ij = u_i + v_j as two small matrix products.
+
+    det(n, n + du_i, n + dv_j) = <n, du_i x dv_j> = <u_i x du_i, dv_j> + <du_i, dv_j x v_j>.
+    """
+    du, dv = np.diff(u, axis=0), np.diff(v, axis=0)
+    return np.cross(u[:-1], du) @ dv.T + du @ np.cross(dv, v[:-1]).T
+
+
+def _singular(d: np.ndarray, rtol: float) -> np.ndarray:
+    scale = np.abs(d).max() if d.size else 0.0
+    s = np.sign(np.where(np.abs(d) <= rtol * scale, 0.0, d))
+    dominant = 1.0 if (s > 0).sum() >= (s < 0).sum() else -1.0
+    return np.argwhere(s != dominant)
+
+
+def _warn_singular(n: TranslationalNet, stacklevel: int = 3) -> None:
+    d = _determinants(n.u, n.v)
+    if d.size == 0 or (d > 0).all() or (d < 0).all():
+        tiny = d.size and np.abs(d).min() <= 1e-12 * np.abs(d).max()
+        if not tiny:
+            return
+    bad = _singular(d, 1e-12)
+    if len(bad):
+        i, j = (int(k) for k in bad[0])
+        warnings.warn(
+            SingularFacesWarning(
+                f"lelievre: the co-normal net is not star-shaped w.r.t. the origin at {len(bad)} face(s), first "
+                f"(i, j) = ({i}, {j}) (det(n_ij, n_i+1,j, n_i,j+1) = {d[i, j]:.3g}): the net has singular edges "
+                "there (fig. 3); singular_faces(n) lists them",
+                bad,
+            ),
+            stacklevel=stacklevel,
+        )
+
+
+def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True) -> np.ndarray:
     """Discrete Lelievre equations (eq. 5), integrated in closed form.
 
     f_{i+1,j} - f_ij = n_ij x n_{i+1,j},  f_{i,j+1} - f_ij = n_{i,j+1} x n_ij,
@@ -35,6 +73,12 @@ def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
         :func:`singular_faces`).
     origin : 3-vector
         Added to every point (the integration constant).
+    warn : bool
+        If True (default), a co-normal net that is not star-shaped w.r.t. the
+        origin (fig. 3) issues a :class:`~nodes.geometry.errors.SingularFacesWarning`
+        naming the faces (its ``faces`` attribute; the same as
+        :func:`singular_faces`).  The net is returned all the same: it is an
+        A-net with singular edges, not an error.
 
     Returns
     -------
@@ -48,6 +92,8 @@ def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
     True
     """
     n = _check(n)
+    if warn:
+        _warn_singular(n)
     u, v = n.u, n.v
     M, N = u.shape[0], v.shape[0]
     a = np.zeros((M, 3))
@@ -78,16 +124,29 @@ def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
     return f.reshape(M, N, 3)
 
 
-def lelievre_net(n: TranslationalNet, origin=(0.0, 0.0, 0.0)) -> AffineMinimalNet:
+def lelievre_net(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True) -> AffineMinimalNet:
     """:func:`lelievre` wrapped with its co-normals as an :class:`AffineMinimalNet`."""
-    return AffineMinimalNet(lelievre(n, origin), _check(n))
+    n = _check(n)
+    if warn:
+        _warn_singular(n)
+    return AffineMinimalNet(lelievre(n, origin, warn=False), n)
 
 
 def conormal_determinants(n: TranslationalNet) -> np.ndarray:
-    """det(n_ij, n_{i+1,j}, n_{i,j+1}) per face, shape (M-1, N-1) (fig. 3)."""
-    p = _check(n).points
-    a, b, c = p[:-1, :-1], p[1:, :-1], p[:-1, 1:]
-    return np.einsum("...k,...k->...", a, np.cross(b, c))
+    """det(n_ij, n_{i+1,j}, n_{i,j+1}) per face, shape (M-1, N-1) (fig. 3).
+
+    Computed as det(n_ij, du_i, dv_j) = <u_i x du_i, dv_j> + <du_i, dv_j x v_j>
+    (n_ij = u_i + v_j, du_i = u_{i+1} - u_i, dv_j = v_{j+1} - v_j): two matrix
+    products, no (M, N, 3) temporary.
+
+    Examples
+    --------
+    >>> n = TranslationalNet([[0, 0, 1], [1, 0, 1]], [[0, 0, 0], [0, 1, 0]])
+    >>> conormal_determinants(n).tolist()
+    [[1.0]]
+    """
+    n = _check(n)
+    return _determinants(n.u, n.v)
 
 
 def singular_faces(n: TranslationalNet, *, rtol: float = 1e-12) -> np.ndarray:
@@ -97,11 +156,7 @@ def singular_faces(n: TranslationalNet, *, rtol: float = 1e-12) -> np.ndarray:
     det(n_ij, n_{i+1,j}, n_{i,j+1}) is zero or has the sign opposite to the
     majority of faces: there f has singular edges.
     """
-    d = conormal_determinants(n)
-    scale = np.abs(d).max() if d.size else 0.0
-    s = np.sign(np.where(np.abs(d) <= rtol * scale, 0.0, d))
-    dominant = 1.0 if (s > 0).sum() >= (s < 0).sum() else -1.0
-    return np.argwhere(s != dominant)
+    return _singular(conormal_determinants(n), rtol)
 
 
 def shift_origin(n: TranslationalNet, vector) -> TranslationalNet:

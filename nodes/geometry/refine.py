@@ -235,7 +235,7 @@ def net_from_corners_and_normals(corners, normal_directions, *, allow_singular: 
             f"net_from_corners_and_normals: found {len(uniq)} solution(s), all with singular edges (co-normal net "
             "not star-shaped, fig. 3); pass allow_singular=True to accept one"
         )
-    f = lelievre(n)
+    f = lelievre(n, warn=False)  # star shape checked above unless allowed
     f += c[0] - f[0, 0]
     return AffineMinimalNet(f, n)
 
@@ -307,7 +307,7 @@ def refine(net: AffineMinimalNet, levels: int = 1, w: float = 1.0 / 16.0, *, cor
     f = as_points("refine: net", net.points, ndim=3)
     if f.shape[:2] != n.shape:
         raise ShapeError(f"refine: net points {f.shape[:2]} and co-normals {n.shape} differ in shape")
-    g = lelievre(n)
+    g = lelievre(n, warn=False)
     g += f[0, 0] - g[0, 0]
     size = max(float(np.ptp(f.reshape(-1, 3), axis=0).max()), np.finfo(float).tiny)
     err = float(np.abs(g - f).max())
