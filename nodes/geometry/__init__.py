@@ -8,6 +8,12 @@ Pure numpy.  Nets are (M, N, 3) float arrays, polylines (K, 3); see
     f = g.lelievre(n)                      # affine minimal net (eq. 5)
     g.smoothness(f)                        # planar stars, conoidal strips, C1 angle
     V, T, N = g.bilinear_mesh(f, k=4)      # the hypar patchwork as triangles
+
+Four corners (or corner heights) are always given around the boundary,
+f_00, f_M0, f_MN, f_0N (:func:`corner_points`), whatever order the paper
+lists them in.  Bad input raises a :class:`GeometryError` subclass naming the
+quantity and the index; a co-normal net that is not star-shaped gives a
+:class:`SingularFacesWarning` from :func:`lelievre`.
 """
 from .errors import (
     DegenerateError,

@@ -133,6 +133,9 @@ def enneper(
     fig. 5 without self-intersection (on [-1, 1]^2 the lobes already pass
     through each other).
 
+    (The caption of the paper's fig. 5 cites "equation (6)" for this
+    paraboloid; the paraboloid is eq. 7.)
+
     Examples
     --------
     >>> n = enneper(u_count=3, v_count=3)
