@@ -44,7 +44,7 @@ class Lelievre(Node):
         M, N = n.shape
         ctx.check_size(M * N, "net")
         with kernel_errors():
-            net = lelievre_net(n, param_vector("origin", origin))
+            net = lelievre_net(n, param_vector("origin", origin), warn=False)
             bad = singular_faces(n)
         if len(bad):
             faces = ", ".join(f"({int(i)}, {int(j)})" for i, j in bad[:8])

@@ -237,8 +237,11 @@ def test_conormals_of_thomsen_and_of_a_non_star_shaped_net():
     assert same_up_to_translation(lelievre(conormals(f)), f)
     u = ellipse_arc([0, 0, 2.0], [1.0, 0, 0], [0, 0, 1.0], -2.0, 2.0, 9)
     n = TranslationalNet(u, line([0, -1.0, 0], [0, 1.0, 0], 7))
-    g = lelievre(n)
-    assert same_up_to_translation(lelievre(conormals(g)), g)  # signs restored across singular faces
+    from nodes.geometry import SingularFacesWarning
+
+    with pytest.warns(SingularFacesWarning):
+        g = lelievre(n)
+    assert same_up_to_translation(lelievre(conormals(g), warn=False), g)  # signs restored across singular faces
 
 
 def test_conormals_mirror_image_and_rejections():
