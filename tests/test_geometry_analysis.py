@@ -243,3 +243,23 @@ def test_singular_point_on_an_edge_is_named():
     )
     with pytest.raises(DegenerateError, match=r"f\[i,j\] f\[i,j\+1\] at \(i, j\) = \(1, 0\).*t = 0"):
         c1_defect(f)
+
+
+@pytest.mark.parametrize("scale", [1e-60, 1e40, 1e99])
+def test_dimensionless_measures_hold_at_any_scale(scale):
+    """Certificates and panel ratios are scale-invariant: no overflow for huge nets, no underflow for tiny ones."""
+    import warnings
+
+    from nodes.geometry import lelievre, ruling_angles, smoothness, thomsen_type1, twist, warp
+
+    f = lelievre(thomsen_type1(0.6, u_count=6, v_count=5))
+    bent = f.copy()
+    bent[2, 2, 2] += 0.05
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = smoothness(f * scale)
+        assert max(s.values()) < 1e-12, s
+        assert smoothness(bent * scale)["c1_angle"] > 1e-3  # negative control at the same scale
+        np.testing.assert_allclose(twist(f * scale), twist(f), rtol=1e-12)
+        np.testing.assert_allclose(warp(f * scale), warp(f), rtol=1e-12)
+        np.testing.assert_allclose(ruling_angles(f * scale), ruling_angles(f), rtol=1e-12)

@@ -110,6 +110,20 @@ def _check_edges(f: np.ndarray, name: str = "net", *, rtol: float = 1e-13) -> No
                 )
 
 
+def _dimensionless(f: np.ndarray) -> np.ndarray:
+    """``f`` scaled by a power of two when its coordinates are huge or tiny.
+
+    The certificates and panel ratios are invariant under uniform scaling, but
+    they multiply up to about ten coordinates, which overflows float64 for
+    coordinates near 1e30 (and underflows for tiny ones). A power-of-two scale
+    is exact, and nets of ordinary size are returned untouched, bit for bit.
+    """
+    m = float(np.abs(f).max()) if f.size else 0.0
+    if m == 0.0 or 2.0**-32 <= m <= 2.0**32:
+        return f
+    return np.ldexp(f, -int(np.frexp(m)[1]))
+
+
 def _unit(e: np.ndarray) -> np.ndarray:
     return e / _norm(e)[..., None]
 
@@ -222,6 +236,7 @@ def star_planarity(f) -> np.ndarray:
     """
     f = _net(f)
     _check_edges(f)
+    f = _dimensionless(f)
     return _star_planarity(f)
 
 
@@ -273,6 +288,7 @@ def conoidal_defect(f) -> tuple[np.ndarray, np.ndarray]:
     """
     f = _net(f)
     _check_edges(f)
+    f = _dimensionless(f)
     return _conoidal(f)
 
 
@@ -385,6 +401,7 @@ def c1_defect(f, samples: int = 5) -> tuple[np.ndarray, np.ndarray]:
     f = _net(f)
     samples = as_integer("c1_defect: samples", samples, 1, 1000)
     _check_edges(f)
+    f = _dimensionless(f)
     return _c1(f, samples)
 
 
@@ -408,6 +425,7 @@ def smoothness(f, samples: int = 5) -> dict[str, float]:
     f = _net(f)
     samples = as_integer("smoothness: samples", samples, 1, 1000)
     _check_edges(f)
+    f = _dimensionless(f)
 
     def mx(*arrays):
         return float(max((a.max() for a in arrays if a.size), default=0.0))
@@ -463,6 +481,7 @@ def ruling_angles(f) -> np.ndarray:
     """
     f = _net(f)
     _check_edges(f)
+    f = _dimensionless(f)
     g = _planes(f)
     f00, f10, f11, f01 = _pcorners(g)
     out = np.empty(f00.shape[1:] + (4,))
@@ -511,6 +530,7 @@ def twist(f) -> np.ndarray:
     """
     f = _net(f)
     _check_edges(f)
+    f = _dimensionless(f)
     g = _planes(f)
     f00, f10, f11, f01 = _pcorners(g)
     t = (f00 - f10) + (f11 - f01)
@@ -541,6 +561,7 @@ def warp(f) -> np.ndarray:
     """
     f = _net(f)
     _check_edges(f)
+    f = _dimensionless(f)
     g = _planes(f)
     f00, f10, f11, f01 = _pcorners(g)
     d1, d2 = f11 - f00, f01 - f10
