@@ -66,9 +66,9 @@ class Smoothness(Node):
         f = input_net("net", net)
         M, N = f.shape[:2]
         with kernel_errors("input 'net': "):
-            star = kernel.star_planarity(f)
-            rows, cols = kernel.conoidal_defect(f)
-            along_rows, along_cols = kernel.c1_defect(f, samples)
+            d = kernel.smoothness_fields(f, samples, check=ctx.check_cancelled)
+        star, rows, cols = d["star"], d["conoidal_rows"], d["conoidal_cols"]
+        along_rows, along_cols = d["c1_along_rows"], d["c1_along_cols"]
         c1_v = np.zeros((M, N - 1))
         c1_v[1:-1] = along_rows
         c1_u = np.zeros((M - 1, N))
@@ -123,7 +123,7 @@ class Rulings(Node):
     def compute(self, ctx, *, net, warn_below):
         f = input_net("net", net)
         with kernel_errors("input 'net': "):
-            ang = np.degrees(kernel.ruling_angles(f))
+            ang = np.degrees(kernel.ruling_angles(f, check=ctx.check_cancelled))
         sharp = np.minimum(ang, 180.0 - ang).min(axis=-1)
         lo = float(sharp.min())
         if lo < warn_below:
@@ -165,7 +165,7 @@ class Panels(Node):
     def compute(self, ctx, *, net, title):
         f = input_net("net", net)
         with kernel_errors("input 'net': "):
-            t = kernel.panel_table(f)
+            t = kernel.panel_table(f, check=ctx.check_cancelled)
         cols: dict = {"i": t["i"].astype(np.int64), "j": t["j"].astype(np.int64)}
         for k, (name, _) in enumerate(_CORNERS):
             for c, axis in enumerate("xyz"):

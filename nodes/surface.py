@@ -36,7 +36,7 @@ class Bilinear(Node):
         rows, cols = (M - 1) * samples + 1, (N - 1) * samples + 1
         ctx.check_size(rows * cols, "mesh")
         with kernel_errors("input 'net': "):
-            vertices, triangles, normals = kernel.bilinear_mesh(f, samples)
+            vertices, triangles, normals = kernel.bilinear_mesh(f, samples, check=ctx.check_cancelled)
         return {"mesh": Mesh(vertices, triangles, normals, grid_shape=(rows, cols))}
 
 
@@ -58,7 +58,7 @@ class Rulings(Node):
         M, N = f.shape[:2]
         ctx.check_size(4 * count * (M - 1) * (N - 1), "lines")
         with kernel_errors("input 'net': "):
-            return {"lines": Lines(kernel.rulings(f, count), "rulings")}
+            return {"lines": Lines(kernel.rulings(f, count, check=ctx.check_cancelled), "rulings")}
 
 
 class Polylines(Node):

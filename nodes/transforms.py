@@ -44,8 +44,8 @@ class Lelievre(Node):
         M, N = n.shape
         ctx.check_size(M * N, "net")
         with kernel_errors():
-            net = lelievre_net(n, param_vector("origin", origin), warn=False)
-            bad = singular_faces(n)
+            net = lelievre_net(n, param_vector("origin", origin), warn=False, check=ctx.check_cancelled)
+            bad = singular_faces(n, check=ctx.check_cancelled)
         if len(bad):
             faces = ", ".join(f"({int(i)}, {int(j)})" for i, j in bad[:8])
             more = f" and {len(bad) - 8} more" if len(bad) > 8 else ""

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .analysis import _check_edges, _cross, _dot, _net, _norm, _twist_vectors
+from ._vec import cross as _cross, dot as _dot, norm as _norm
+from .analysis import _check_edges, _net, _twist_vectors
 from .errors import DegenerateError, RegularityError, ShapeError, as_net, as_points, as_vector
 from .types import AffineMinimalNet, TranslationalNet
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._vec import Check, chunk_rows, cross, dot, norm, planes, row_chunks, scross, sdot, snorm, unit
 from .errors import DegenerateError, ShapeError, as_integer, as_net
 from .types import AffineMinimalNet
 
@@ -34,15 +35,13 @@ __all__ = [
     "conoidal_defect",
     "c1_defect",
     "smoothness",
+    "smoothness_fields",
     "ruling_angles",
     "twist",
     "warp",
     "patch_area",
     "panel_table",
 ]
-
-# rows of vertices handled at once by the chunked per-vertex / per-patch loops
-_CHUNK = 128
 
 
 # --------------------------------------------------------------------------- helpers
@@ -54,60 +53,49 @@ def _net(f, name: str = "net") -> np.ndarray:
     return as_net(name, f)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (faster than np.cross for large arrays)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
-    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
-    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
-    return out
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
-
-
-def _sdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Dot product of component-first (3, ...) arrays."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _scross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of component-first (3, ...) arrays."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    np.subtract(a[1] * b[2], a[2] * b[1], out=out[0])
-    np.subtract(a[2] * b[0], a[0] * b[2], out=out[1])
-    np.subtract(a[0] * b[1], a[1] * b[0], out=out[2])
-    return out
-
-
-def _norm(a: np.ndarray) -> np.ndarray:
-    return np.sqrt(_dot(a, a))
-
-
-def _scale(f: np.ndarray) -> float:
-    ext = f.reshape(-1, 3).max(axis=0) - f.reshape(-1, 3).min(axis=0)
+def _scale(P: np.ndarray) -> float:
+    """Diagonal of the bounding box of a component-first net (3, M, N)."""
+    ext = np.array([float(P[k].max()) - float(P[k].min()) for k in range(3)])
     return float(np.sqrt((ext * ext).sum()))
 
 
-def _check_edges(f: np.ndarray, name: str = "net", *, rtol: float = 1e-13) -> None:
-    """Raise DegenerateError for the first zero-length edge (relative to the net's size)."""
-    tol = rtol * max(_scale(f), np.finfo(float).tiny)
-    for g, label in ((f, "f[i+1,j] - f[i,j]"), (f.transpose(1, 0, 2), "f[i,j+1] - f[i,j]")):
-        for i0 in range(0, g.shape[0] - 1, _CHUNK):
-            i1 = min(i0 + _CHUNK, g.shape[0] - 1)
-            e = g[i0 + 1 : i1 + 1] - g[i0:i1]
-            ee = _dot(e, e)
+def _first_zero_edge(P: np.ndarray, tol: float, name: str) -> None:
+    """Raise DegenerateError for the first edge shorter than ``tol`` (edges along i first, then along j)."""
+    for axis, label in ((1, "f[i+1,j] - f[i,j]"), (2, "f[i,j+1] - f[i,j]")):
+        n_rows = P.shape[1] - (axis == 1)
+        for i0, i1 in row_chunks(n_rows, P.shape[2]):
+            g = P[:, i0 : i1 + (axis == 1)]
+            e = np.diff(g, axis=axis)
+            ee = sdot(e, e)
             bad = ee <= tol * tol
             if bad.any():
                 a, b = (int(k) for k in np.argwhere(bad)[0])
-                i, j = (a + i0, b) if g is f else (b, a + i0)
                 raise DegenerateError(
-                    f"{name}: zero-length edge {label} at index (i, j) = ({i}, {j}), "
-                    f"length {float(np.sqrt(ee[bad][0])):.3g}"
+                    f"{name}: zero-length edge {label} at index (i, j) = ({a + i0}, {b}), "
+                    f"length {float(np.sqrt(ee[a, b])):.3g}"
                 )
+
+
+def _edge_tolerance(P: np.ndarray, rtol: float = 1e-13) -> float:
+    return rtol * max(_scale(P), np.finfo(float).tiny)
+
+
+def _check_edges(f: np.ndarray, name: str = "net", *, rtol: float = 1e-13, check: Check = None) -> None:
+    """Raise DegenerateError for the first zero-length edge (relative to the net's size)."""
+    P = planes(f)
+    tol = _edge_tolerance(P, rtol)
+    shortest = np.inf
+    for i0, i1 in row_chunks(P.shape[1], P.shape[2], check):
+        g = P[:, max(i0 - 1, 0) : i1]
+        for e in (g[:, 1:] - g[:, :-1], g[:, -(i1 - i0) :, 1:] - g[:, -(i1 - i0) :, :-1]):
+            if e.size:
+                shortest = min(shortest, float(sdot(e, e).min()))
+    if shortest <= tol * tol:
+        _first_zero_edge(P, tol, name)
+
+
+def _magnitude(f: np.ndarray) -> float:
+    return max(float(f.max()), -float(f.min())) if f.size else 0.0
 
 
 def _dimensionless(f: np.ndarray) -> np.ndarray:
@@ -118,87 +106,241 @@ def _dimensionless(f: np.ndarray) -> np.ndarray:
     coordinates near 1e30 (and underflows for tiny ones). A power-of-two scale
     is exact, and nets of ordinary size are returned untouched, bit for bit.
     """
-    m = float(np.abs(f).max()) if f.size else 0.0
+    m = _magnitude(f)
     if m == 0.0 or 2.0**-32 <= m <= 2.0**32:
         return f
     return np.ldexp(f, -int(np.frexp(m)[1]))
 
 
-def _unit(e: np.ndarray) -> np.ndarray:
-    return e / _norm(e)[..., None]
+# --------------------------------------------------------------------------- the passes
+
+
+class _Deferred:
+    """The first failure met in a pass, raised after it so that the cheapest diagnosis comes first."""
+
+    def __init__(self):
+        self.shortest = np.inf
+        self.collinear: tuple[int, int] | None = None
+        self.singular: tuple[int, int, float] | None = None
+
+
+def _star_chunk(W1: np.ndarray, W2: np.ndarray, rows: np.ndarray, R: int, C: int) -> tuple[np.ndarray, np.ndarray]:
+    """Star planarity of a block of vertex rows from its zero-padded unit edges.
+
+    ``W1`` (3, r + 1, C): unit edges between consecutive rows (W1[:, k] ends
+    at row k of the block), zero where the net has none; ``W2`` (3, r, C + 1):
+    unit edges along the rows, zero-padded at both ends.  Returns the defects
+    and the mask of stars whose edges are all collinear.
+
+    The squared singular values s1 >= s2 >= s3 of the k x 3 matrix of the
+    unit edges a, b, c, d are the roots of x^3 - e1 x^2 + e2 x - e3 with
+    e1 = sum |e|^2, e2 = sum over pairs |e_k x e_l|^2 and e3 = sum over
+    triples det(e_k, e_l, e_m)^2 (Cauchy-Binet).  Each is a sum of squares of
+    quantities computed directly from the edges, so e3 keeps its relative
+    precision however planar the star is; Newton's method from 0 converges
+    monotonically to the smallest root s3 (the cubic is concave there).
+    """
+    a, c = W1[:, 1:], W1[:, :-1]  # to i+1 and (negated) to i-1: signs do not matter below
+    b, d = W2[:, :, 1:], W2[:, :, :-1]  # to j+1 and (negated) to j-1
+    ab, cd = scross(a, b), scross(c, d)
+    e3 = sdot(ab, c) ** 2 + sdot(ab, d) ** 2 + sdot(a, cd) ** 2 + sdot(b, cd) ** 2
+    na, nb, nc, nd = sdot(a, a), sdot(b, b), sdot(c, c), sdot(d, d)  # 1, or 0 where there is no edge
+    e1 = na + nb + nc + nd
+    e2 = sdot(ab, ab) + sdot(cd, cd)
+    for x, y, nx, ny in ((a, c, na, nc), (a, d, na, nd), (b, c, nb, nc), (b, d, nb, nd)):
+        xy = sdot(x, y)
+        e2 += nx * ny - xy * xy
+    cols = np.arange(C)[None, :]
+    nedges = (rows < R - 1).astype(np.int8) + (rows > 0) + (cols < C - 1) + (cols > 0)
+    collinear = (e2 < 1e-24) & (nedges > 2)
+    e2 = np.where(collinear, 1.0, e2)
+    x = e3 / e2
+
+    def newton(x, e1, e2, e3):  # on p(x) = x^3 - e1 x^2 + e2 x - e3, from the left
+        return x - (((x - e1) * x + e2) * x - e3) / ((3.0 * x - 2.0 * e1) * x + e2)
+
+    x = newton(x, e1, e2, e3)  # a near-planar star (x << e2) is done after one step; far ones go on
+    far = np.flatnonzero(x > 1e-6 * e2)
+    if far.size:
+        xf, a1, a2, a3 = (v.ravel()[far] for v in (x, e1, e2, e3))
+        for _ in range(60):
+            xn = newton(xf, a1, a2, a3)
+            if np.array_equal(xn, xf):
+                break
+            xf = xn
+        x.ravel()[far] = xf
+    out = np.sqrt(np.maximum(x, 0.0))
+    out[nedges <= 2] = 0.0
+    return out, collinear
+
+
+def _plane_defects(U: np.ndarray) -> np.ndarray:
+    """Smallest singular value of each strip of unit vectors, U (3, S, K) -> (S,).
+
+    The best plane normal is the eigenvector of the smallest eigenvalue of
+    the 3 x 3 Gram matrix; the residuals <u_k, m> are then computed directly
+    and refined by one least-squares step in the eigenbasis, so the defect is
+    accurate to rounding even when it is 1e-16 (the Gram matrix alone squares
+    it away).  Sums run along contiguous rows: the same for any chunking.
+    """
+    S, K = U.shape[1], U.shape[2]
+    if K < 3 or S == 0:
+        return np.zeros(S)
+
+    def tot(x):
+        return np.ascontiguousarray(x).sum(axis=-1)
+
+    G = np.empty((S, 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            G[:, a, b] = G[:, b, a] = tot(U[a] * U[b])
+    G[~np.isfinite(G)] = 0.0  # a zero edge (reported after the pass): keep eigh quiet
+    _, V = np.linalg.eigh(G)  # ascending: V[..., 0] is the normal m, V[..., 1:] span the plane
+    m, t1, t2 = (V[:, :, k] for k in range(3))
+
+    def comp(w):
+        return w[:, 0, None] * U[0] + w[:, 1, None] * U[1] + w[:, 2, None] * U[2]
+
+    r, p, q = comp(m), comp(t1), comp(t2)
+    Spp, Spq, Sqq = tot(p * p), tot(p * q), tot(q * q)
+    Spr, Sqr, Srr = tot(p * r), tot(q * r), tot(r * r)
+    det = Spp * Sqq - Spq * Spq
+    ok = np.abs(det) > 1e-12 * np.maximum(Spp * Sqq, 1e-300)
+    det = np.where(ok, det, 1.0)
+    x1 = np.where(ok, -(Sqq * Spr - Spq * Sqr) / det, 0.0)
+    x2 = np.where(ok, -(Spp * Sqr - Spq * Spr) / det, 0.0)
+    Q = np.maximum(Srr + x1 * Spr + x2 * Sqr, 0.0)
+    return np.sqrt(Q / (1.0 + x1 * x1 + x2 * x2))
+
+
+def _c1_chunk(E1: np.ndarray, e: np.ndarray, ts: np.ndarray, i_first: int, bad: _Deferred) -> np.ndarray:
+    """Largest tangent-plane angle across the edges ``e`` (3, r, C-1) between the patches on either side.
+
+    ``E1`` (3, r + 1, C): the edges across (from the row before to the edge's
+    row, and from it to the next).  Every quantity is a polynomial in the edge
+    parameter t; the angle atan2(num, den) is compared between samples as rays
+    in the upper half plane, without evaluating atan2 per sample.
+    """
+    ee = sdot(e, e)
+    lo0, lo1 = E1[:, :-1, :-1], E1[:, :-1, 1:]  # patch P_{i-1,j}: x_s at s = 1
+    hi0, hi1 = E1[:, 1:, :-1], E1[:, 1:, 1:]  # patch P_{i,j}:   x_s at s = 0
+    L = snorm(E1)
+    nA0, nA1, nB0, nB1 = L[:-1, :-1], L[:-1, 1:], L[1:, :-1], L[1:, 1:]
+    A0, B0 = lo0, hi0
+    dA, dB = lo1 - lo0, hi1 - hi0
+    w0, w1 = scross(e, B0), scross(e, dB)
+    c0, c1, c2 = sdot(A0, w0), sdot(dA, w0) + sdot(A0, w1), sdot(dA, w1)  # det(A, e, B)
+    p0, p1, p2 = sdot(A0, B0), sdot(dA, B0) + sdot(A0, dB), sdot(dA, dB)  # <A, B>
+    a0, a1 = sdot(A0, e), sdot(dA, e)  # <A, e>
+    b0, b1 = sdot(B0, e), sdot(dB, e)  # <B, e>
+    le = np.sqrt(ee)
+    bn = bd = worst = tworst = None
+    for t in ts:
+        # n_lo = A x e, n_hi = B x e; |n_lo x n_hi| = |det(A, e, B)| |e|
+        num = np.abs(c0 + t * (c1 + t * c2)) * le
+        den = (p0 + t * (p1 + t * p2)) * ee - (a0 + t * a1) * (b0 + t * b1)
+        hyp2 = num * num + den * den  # = (|n_lo| |n_hi|)^2
+        if bn is None:
+            bn, bd, worst, tworst = num, den, hyp2, np.full(hyp2.shape, t)
+            continue
+        low = hyp2 < worst
+        worst = np.where(low, hyp2, worst)
+        tworst[low] = t
+        cr = num * bd - den * bn  # > 0: the new ray has the larger angle
+        up = (cr > 0) | ((cr == 0) & (den < bd))
+        bn = np.where(up, num, bn)
+        bd = np.where(up, den, bd)
+    scale = np.maximum(nA0, nA1) * np.maximum(nB0, nB1) * ee
+    sing = worst <= (1e-14 * scale) ** 2
+    if bad.singular is None and sing.any():
+        i, j = (int(k) for k in np.argwhere(sing)[0])
+        bad.singular = (i + i_first, j, float(tworst[i, j]))
+    return np.arctan2(bn, bd)
+
+
+def _family_pass(G: np.ndarray, check: Check, bad: _Deferred, *, star: bool = False, samples: int = 0,
+                 conoidal: bool = False, edges: bool = False):
+    """One pass over the rows of a component-first net G (3, R, C), in chunks of rows.
+
+    Computes what is asked for: the star defects (R, C), the C1 angles across
+    the edges along the rows (R-2, C-1; ``samples`` points per edge), the
+    conoidal defects of the strips between consecutive rows (R-1,), and (with
+    ``edges``) the shortest edge.  Failures are recorded in ``bad``.
+    """
+    _, R, C = G.shape
+    out_star = np.empty((R, C)) if star else None
+    out_c1 = np.empty((max(R - 2, 0), C - 1)) if samples else None
+    out_con = np.empty(R - 1) if conoidal else None
+    ts = (np.linspace(0.0, 1.0, samples) if samples > 1 else np.array([0.5])) if samples else None
+    for i0, i1 in row_chunks(R, C, check):
+        lo, hi = max(i0 - 1, 0), min(i1 + 1, R)
+        g = G[:, lo:hi]
+        E1 = g[:, 1:] - g[:, :-1]  # E1[:, k]: the edges from row lo + k to lo + k + 1
+        need_e2 = star or samples or edges
+        if need_e2:
+            gi = g[:, i0 - lo : i1 - lo]
+            E2 = gi[:, :, 1:] - gi[:, :, :-1]  # the edges along the rows i0..i1-1
+        if edges:
+            bad.shortest = min(bad.shortest, float(sdot(E1, E1).min()), float(sdot(E2, E2).min()) if E2.size else np.inf)
+        U1 = None
+        if star or conoidal:
+            U1 = E1 / snorm(E1)
+        if star:
+            rr = i1 - i0
+            W1 = np.zeros((3, rr + 1, C))
+            ka, kb = max(0, 1 - i0), min(rr + 1, R - i0)  # W1[:, k] ends at vertex row i0 + k
+            W1[:, ka:kb] = U1[:, i0 - 1 + ka - lo : i0 - 1 + kb - lo]
+            W2 = np.zeros((3, rr, C + 1))
+            W2[:, :, 1:C] = E2 / snorm(E2)
+            s, col = _star_chunk(W1, W2, np.arange(i0, i1)[:, None], R, C)
+            out_star[i0:i1] = s
+            if bad.collinear is None and col.any():
+                a, b = (int(k) for k in np.argwhere(col)[0])
+                bad.collinear = (a + i0, b)
+        if conoidal:
+            s0, s1 = i0, min(i1, R - 1)
+            if s1 > s0:
+                out_con[s0:s1] = _plane_defects(U1[:, s0 - lo : s1 - lo])
+        if samples:
+            ra, rb = max(i0, 1), min(i1, R - 1)  # interior rows of the chunk
+            if rb > ra:
+                out_c1[ra - 1 : rb - 1] = _c1_chunk(E1[:, ra - 1 - lo : rb - lo], E2[:, ra - i0 : rb - i0], ts, ra, bad)
+    return out_star, out_c1, out_con
+
+
+def _certificates(f: np.ndarray, check: Check, *, star: bool = False, samples: int = 0, conoidal: bool = False,
+                  name: str = "net"):
+    """star (M, N), (c1 along rows, c1 along cols), (conoidal rows, cols) of a validated net; errors in order."""
+    P = planes(_dimensionless(f))
+    bad = _Deferred()
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        st, c1r, conr = _family_pass(P, check, bad, star=star, samples=samples, conoidal=conoidal, edges=True)
+        tol = _edge_tolerance(P)
+        if bad.shortest <= tol * tol:
+            _first_zero_edge(P, tol, name)
+        if bad.collinear is not None:
+            i, j = bad.collinear
+            raise DegenerateError(f"{name}: vertex star at index (i, j) = ({i}, {j}) has collinear edges")
+        c1c = conc = None
+        if samples or conoidal:
+            _, c1c, conc = _family_pass(P.transpose(0, 2, 1), check, bad, samples=samples, conoidal=conoidal)
+    if bad.singular is not None:
+        i, j, t = bad.singular
+        # (i, j) index the family the edge belongs to: for the edges f_ij f_i+1,j it is (j, i) of f
+        raise DegenerateError(
+            f"{name}: a patch next to the edge f[i,j] f[i,j+1] at (i, j) = ({i}, {j}) "
+            f"has no tangent plane at parameter t = {t:g} (singular point)"
+        )
+    return st, (c1r, None if c1c is None else c1c.T), (conr, conc)
 
 
 # --------------------------------------------------------------------------- (i) planar stars
 
 
-def _star_rows(f: np.ndarray, i0: int, i1: int) -> np.ndarray:
-    """Star planarity defect of vertex rows i0..i1-1 (edges already checked)."""
-    M, N = f.shape[:2]
-    lo, hi = max(i0 - 1, 0), min(i1 + 1, M)
-    g = np.ascontiguousarray(np.moveaxis(f[lo:hi], -1, 0))  # (3, rows, N), components first
-    r0 = i0 - lo  # row of g that is vertex row i0
-    R = i1 - i0
-    e1 = g[:, 1:] - g[:, :-1]
-    u1 = e1 / np.sqrt(_sdot(e1, e1))
-    e2 = g[:, r0 : r0 + R, 1:] - g[:, r0 : r0 + R, :-1]
-    u2 = e2 / np.sqrt(_sdot(e2, e2))
-    # outgoing unit edges a (to i+1), b (to j+1), c (to i-1), d (to j-1); zero where absent
-    A = np.zeros((3, R, N))
-    C = np.zeros((3, R, N))
-    ka = min(R, u1.shape[1] - r0)  # vertex rows that have an edge to i+1
-    A[:, :ka] = u1[:, r0 : r0 + ka]
-    kc = 1 if r0 == 0 else 0  # the first row of the net has no edge to i-1
-    C[:, kc:] = -u1[:, r0 - 1 + kc : r0 - 1 + R]
-    B = np.zeros((3, R, N))
-    D = np.zeros((3, R, N))
-    B[:, :, :-1] = u2
-    D[:, :, 1:] = -u2
-    m = _scross(A, B) + _scross(B, C) + _scross(C, D) + _scross(D, A)
-    mn = np.sqrt(_sdot(m, m))
-    rows = np.arange(i0, i1)[:, None]
-    cols = np.arange(N)[None, :]
-    nedges = (rows < M - 1).astype(int) + (rows > 0) + (cols < N - 1) + (cols > 0)
-    bad = (mn < 1e-12) & (nedges > 2)
-    if bad.any():
-        i, j = (int(k) for k in np.argwhere(bad)[0])
-        raise DegenerateError(f"net: vertex star at index (i, j) = ({i + i0}, {j}) has collinear edges")
-    mn[mn == 0] = 1.0
-    m /= mn
-    # an in-plane unit vector t1 from the edge to i+1 (to i-1 on the last row), t2 = m x t1
-    E0 = np.where((rows < M - 1)[None], A, -C)
-    t1 = E0 - _sdot(E0, m) * m
-    t1 /= np.maximum(np.sqrt(_sdot(t1, t1)), 1e-300)
-    t2 = _scross(m, t1)
-    # least squares: min over w = m + x1 t1 + x2 t2 of sum <e_k, w>^2 / |w|^2
-    Spp = Spq = Sqq = Spr = Sqr = 0.0
-    pqr = []
-    for E in (A, B, C, D):
-        p, q, r = _sdot(E, t1), _sdot(E, t2), _sdot(E, m)
-        pqr.append((p, q, r))
-        Spp = Spp + p * p
-        Spq = Spq + p * q
-        Sqq = Sqq + q * q
-        Spr = Spr + p * r
-        Sqr = Sqr + q * r
-    det = Spp * Sqq - Spq * Spq
-    det = np.where(np.abs(det) < 1e-300, 1.0, det)
-    x1 = -(Sqq * Spr - Spq * Sqr) / det
-    x2 = -(Spp * Sqr - Spq * Spr) / det
-    Q = 0.0
-    for p, q, r in pqr:
-        res = r + x1 * p + x2 * q
-        Q = Q + res * res
-    out = np.sqrt(Q / (1.0 + x1 * x1 + x2 * x2))
-    out[nedges <= 2] = 0.0
-    return out
+# --------------------------------------------------------------------------- (i) planar stars
 
 
-def _star_planarity(f: np.ndarray) -> np.ndarray:
-    M = f.shape[0]
-    return np.concatenate([_star_rows(f, i0, min(i0 + _CHUNK, M)) for i0 in range(0, M, _CHUNK)])
-
-
-def star_planarity(f) -> np.ndarray:
+def star_planarity(f, *, check: Check = None) -> np.ndarray:
     """Planarity defect of every vertex star (Theorem 2 (i), A-net condition).
 
     The defect at f_ij is the smallest singular value of the k x 3 matrix of
@@ -235,35 +377,13 @@ def star_planarity(f) -> np.ndarray:
     True
     """
     f = _net(f)
-    _check_edges(f)
-    f = _dimensionless(f)
-    return _star_planarity(f)
+    return _certificates(f, check, star=True)[0]
 
 
 # --------------------------------------------------------------------------- (ii) conoidal strips
 
 
-def _plane_defect_rows(U: np.ndarray) -> np.ndarray:
-    """Smallest singular value of each (K, 3) stack of unit vectors in U (S, K, 3)."""
-    if U.shape[1] < 3:
-        return np.zeros(U.shape[0])
-    return np.linalg.svd(U, compute_uv=False)[:, -1]
-
-
-def _conoidal_family(g: np.ndarray) -> np.ndarray:
-    M = g.shape[0]
-    parts = []
-    for i0 in range(0, M - 1, _CHUNK):
-        i1 = min(i0 + _CHUNK, M - 1)
-        parts.append(_plane_defect_rows(_unit(g[i0 + 1 : i1 + 1] - g[i0:i1])))
-    return np.concatenate(parts)
-
-
-def _conoidal(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return _conoidal_family(f), _conoidal_family(f.transpose(1, 0, 2))
-
-
-def conoidal_defect(f) -> tuple[np.ndarray, np.ndarray]:
+def conoidal_defect(f, *, check: Check = None) -> tuple[np.ndarray, np.ndarray]:
     """How far each strip is from being conoidal (Theorem 2 (ii), Lemma 1 2.).
 
     ``rows[i]`` measures the strip between the row polylines f_i. and
@@ -287,80 +407,13 @@ def conoidal_defect(f) -> tuple[np.ndarray, np.ndarray]:
     ((2,), (3,), True)
     """
     f = _net(f)
-    _check_edges(f)
-    f = _dimensionless(f)
-    return _conoidal(f)
+    return _certificates(f, check, conoidal=True)[2]
 
 
 # --------------------------------------------------------------------------- C1 across edges
 
 
-def _c1_family(f: np.ndarray, samples: int) -> np.ndarray:
-    """Max tangent-plane angle across the interior edges f_ij f_{i,j+1}, i = 1..M-2."""
-    M, N = f.shape[:2]
-    out = np.zeros((max(M - 2, 0), N - 1))
-    if M < 3:
-        return out
-    ts = np.linspace(0.0, 1.0, samples) if samples > 1 else np.array([0.5])
-    for i0 in range(1, M - 1, _CHUNK):
-        i1 = min(i0 + _CHUNK, M - 1)
-        # components first (3, rows, N): contiguous planes make the arithmetic fast
-        g = np.ascontiguousarray(np.moveaxis(f[i0 - 1 : i1 + 1], -1, 0))
-        E1 = g[:, 1:] - g[:, :-1]  # (3, R+1, N) edges along i
-        e = g[:, 1:-1, 1:] - g[:, 1:-1, :-1]  # (3, R, N-1) the shared edges
-        ee = _sdot(e, e)
-        lo0, lo1 = E1[:, :-1, :-1], E1[:, :-1, 1:]  # patch P_{i-1,j}: x_s at s = 1
-        hi0, hi1 = E1[:, 1:, :-1], E1[:, 1:, 1:]  # patch P_{i,j}:   x_s at s = 0
-        L = np.sqrt(_sdot(E1, E1))
-        nA0, nA1, nB0, nB1 = L[:-1, :-1], L[:-1, 1:], L[1:, :-1], L[1:, 1:]
-        # A(t) = A0 + t dA, B(t) = B0 + t dB: every quantity below is a polynomial in t
-        A0, B0 = lo0, hi0
-        dA, dB = lo1 - lo0, hi1 - hi0
-        w0, w1 = _scross(e, B0), _scross(e, dB)
-        c0, c1, c2 = _sdot(A0, w0), _sdot(dA, w0) + _sdot(A0, w1), _sdot(dA, w1)  # det(A, e, B)
-        p0, p1, p2 = _sdot(A0, B0), _sdot(dA, B0) + _sdot(A0, dB), _sdot(dA, dB)  # <A, B>
-        a0, a1 = _sdot(A0, e), _sdot(dA, e)  # <A, e>
-        b0, b1 = _sdot(B0, e), _sdot(dB, e)  # <B, e>
-        le = np.sqrt(ee)
-        # the largest angle atan2(num, den) over the samples, compared as rays in the upper
-        # half plane (num >= 0) without evaluating atan2 per sample
-        bn = bd = None
-        worst = None  # smallest (|n_lo| |n_hi|)^2 over the samples, for the singularity check
-        for t in ts:
-            # n_lo = A x e, n_hi = B x e; |n_lo x n_hi| = |det(A, e, B)| |e|
-            num = np.abs(c0 + t * (c1 + t * c2)) * le
-            den = (p0 + t * (p1 + t * p2)) * ee - (a0 + t * a1) * (b0 + t * b1)
-            hyp2 = num * num + den * den  # = (|n_lo| |n_hi|)^2
-            if bn is None:
-                bn, bd, worst, tworst = num, den, hyp2, np.full(hyp2.shape, t)
-                continue
-            low = hyp2 < worst
-            worst = np.where(low, hyp2, worst)
-            tworst[low] = t
-            cr = num * bd - den * bn  # > 0: the new ray has the larger angle
-            up = (cr > 0) | ((cr == 0) & (den < bd))
-            bn = np.where(up, num, bn)
-            bd = np.where(up, den, bd)
-        scale = np.maximum(nA0, nA1) * np.maximum(nB0, nB1) * ee
-        bad = worst <= (1e-14 * scale) ** 2
-        if bad.any():
-            i, j = (int(k) for k in np.argwhere(bad)[0])
-            raise DegenerateError(
-                f"net: a patch next to the edge f[i,j] f[i,j+1] at (i, j) = ({i + i0}, {j}) "
-                f"has no tangent plane at parameter t = {tworst[i, j]:g} (singular point)"
-            )
-        best = np.arctan2(bn, bd)
-        out[i0 - 1 : i1 - 1] = best
-    return out
-
-
-def _c1(f: np.ndarray, samples: int) -> tuple[np.ndarray, np.ndarray]:
-    along_rows = _c1_family(f, samples)
-    along_cols = _c1_family(f.transpose(1, 0, 2), samples).T
-    return along_rows, along_cols
-
-
-def c1_defect(f, samples: int = 5) -> tuple[np.ndarray, np.ndarray]:
+def c1_defect(f, samples: int = 5, *, check: Check = None) -> tuple[np.ndarray, np.ndarray]:
     """Angle between the tangent planes of the two patches at every interior edge.
 
     At ``samples`` equally spaced points of each shared edge (end points
@@ -400,12 +453,10 @@ def c1_defect(f, samples: int = 5) -> tuple[np.ndarray, np.ndarray]:
     """
     f = _net(f)
     samples = as_integer("c1_defect: samples", samples, 1, 1000)
-    _check_edges(f)
-    f = _dimensionless(f)
-    return _c1(f, samples)
+    return _certificates(f, check, samples=samples)[1]
 
 
-def smoothness(f, samples: int = 5) -> dict[str, float]:
+def smoothness(f, samples: int = 5, *, check: Check = None) -> dict[str, float]:
     """The three smoothness certificates reduced to their maxima.
 
     Returns
@@ -424,17 +475,40 @@ def smoothness(f, samples: int = 5) -> dict[str, float]:
     """
     f = _net(f)
     samples = as_integer("smoothness: samples", samples, 1, 1000)
-    _check_edges(f)
-    f = _dimensionless(f)
+    st, c1, con = _certificates(f, check, star=True, samples=samples, conoidal=True)
 
     def mx(*arrays):
         return float(max((a.max() for a in arrays if a.size), default=0.0))
 
     return {
-        "star_planarity": mx(_star_planarity(f)),
-        "conoidal": mx(*_conoidal(f)),
-        "c1_angle": mx(*_c1(f, samples)),
+        "star_planarity": mx(st),
+        "conoidal": mx(*con),
+        "c1_angle": mx(*c1),
     }
+
+
+def smoothness_fields(f, samples: int = 5, *, check: Check = None) -> dict[str, np.ndarray]:
+    """All three certificates at once, per vertex, strip and edge (one pass over the net for each family).
+
+    Returns
+    -------
+    dict
+        ``star`` (:func:`star_planarity`), ``conoidal_rows``,
+        ``conoidal_cols`` (:func:`conoidal_defect`), ``c1_along_rows``,
+        ``c1_along_cols`` (:func:`c1_defect`): the same arrays, computed
+        together, with the same errors.
+
+    Examples
+    --------
+    >>> i, j = np.meshgrid(np.arange(3.0), np.arange(4.0), indexing="ij")
+    >>> d = smoothness_fields(np.stack([i, j, i * j], axis=-1))
+    >>> d["star"].shape, d["c1_along_rows"].shape, d["conoidal_cols"].shape
+    ((3, 4), (1, 3), (3,))
+    """
+    f = _net(f)
+    samples = as_integer("smoothness: samples", samples, 1, 1000)
+    st, (c1r, c1c), (conr, conc) = _certificates(f, check, star=True, samples=samples, conoidal=True)
+    return {"star": st, "conoidal_rows": conr, "conoidal_cols": conc, "c1_along_rows": c1r, "c1_along_cols": c1c}
 
 
 # --------------------------------------------------------------------------- panel measures
@@ -456,11 +530,36 @@ def _planes(f: np.ndarray) -> np.ndarray:
 
 
 def _sangle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    c = _scross(a, b)
-    return np.arctan2(np.sqrt(_sdot(c, c)), _sdot(a, b))
+    c = scross(a, b)
+    return np.arctan2(np.sqrt(sdot(c, c)), sdot(a, b))
 
 
-def ruling_angles(f) -> np.ndarray:
+def _per_patch(f: np.ndarray, kernel, check: Check, *, ratios: bool = True) -> np.ndarray:
+    """``kernel(g)`` (g: component-first rows of the net) over chunks of patch rows, concatenated.
+
+    Every measure is local to its patch, so the chunking does not change a bit
+    of the result.  ``ratios``: the measure is invariant under scaling, so the
+    net is made dimensionless first (see :func:`_dimensionless`).
+    """
+    _check_edges(f, check=check)
+    if ratios:
+        f = _dimensionless(f)
+    M, N = f.shape[:2]
+    parts = [kernel(planes(f[i0 : i1 + 1])) for i0, i1 in row_chunks(M - 1, N, check)]
+    return np.concatenate(parts) if parts else np.zeros((0, N - 1))
+
+
+def _ruling_kernel(g: np.ndarray) -> np.ndarray:
+    f00, f10, f11, f01 = _pcorners(g)
+    out = np.empty(f00.shape[1:] + (4,))
+    out[..., 0] = _sangle(f10 - f00, f01 - f00)
+    out[..., 1] = _sangle(f11 - f10, f00 - f10)
+    out[..., 2] = _sangle(f01 - f11, f10 - f11)
+    out[..., 3] = _sangle(f00 - f01, f11 - f01)
+    return out
+
+
+def ruling_angles(f, *, check: Check = None) -> np.ndarray:
     """Angle between the two rulings at each corner of each patch (radians, in (0, pi)).
 
     For P_ij the corners are ordered f_ij, f_{i+1,j}, f_{i+1,j+1}, f_{i,j+1};
@@ -479,29 +578,19 @@ def ruling_angles(f) -> np.ndarray:
     >>> bool(np.allclose(ruling_angles(f)[0, 0, 0], np.pi / 2))
     True
     """
-    f = _net(f)
-    _check_edges(f)
-    f = _dimensionless(f)
-    g = _planes(f)
-    f00, f10, f11, f01 = _pcorners(g)
-    out = np.empty(f00.shape[1:] + (4,))
-    out[..., 0] = _sangle(f10 - f00, f01 - f00)
-    out[..., 1] = _sangle(f11 - f10, f00 - f10)
-    out[..., 2] = _sangle(f01 - f11, f10 - f11)
-    out[..., 3] = _sangle(f00 - f01, f11 - f01)
-    return out
+    return _per_patch(_net(f), _ruling_kernel, check)
 
 
 def _mean_edge(f00, f10, f11, f01) -> np.ndarray:
-    return 0.25 * (_norm(f10 - f00) + _norm(f11 - f10) + _norm(f01 - f11) + _norm(f00 - f01))
+    return 0.25 * (norm(f10 - f00) + norm(f11 - f10) + norm(f01 - f11) + norm(f00 - f01))
 
 
 def _smean_edge(g: np.ndarray) -> np.ndarray:
     """Mean edge length of every patch of a component-first net (3, M, N)."""
     e1 = g[:, 1:] - g[:, :-1]
-    l1 = np.sqrt(_sdot(e1, e1))
+    l1 = np.sqrt(sdot(e1, e1))
     e2 = g[:, :, 1:] - g[:, :, :-1]
-    l2 = np.sqrt(_sdot(e2, e2))
+    l2 = np.sqrt(sdot(e2, e2))
     return 0.25 * ((l1[:, :-1] + l1[:, 1:]) + (l2[:-1] + l2[1:]))
 
 
@@ -511,7 +600,13 @@ def _twist_vectors(f: np.ndarray) -> np.ndarray:
     return (f00 - f10) + (f11 - f01)
 
 
-def twist(f) -> np.ndarray:
+def _twist_kernel(g: np.ndarray) -> np.ndarray:
+    f00, f10, f11, f01 = _pcorners(g)
+    t = (f00 - f10) + (f11 - f01)
+    return np.sqrt(sdot(t, t)) / _smean_edge(g)
+
+
+def twist(f, *, check: Check = None) -> np.ndarray:
     """Dimensionless twist of every patch: |x_st| / mean edge length.
 
     x_st = f_ij - f_{i+1,j} + f_{i+1,j+1} - f_{i,j+1} is the (constant) mixed
@@ -528,16 +623,40 @@ def twist(f) -> np.ndarray:
     >>> round(float(twist(f)[0, 0]), 6)   # |(0, 0, -2)| / sqrt(2)
     1.414214
     """
-    f = _net(f)
-    _check_edges(f)
-    f = _dimensionless(f)
-    g = _planes(f)
+    return _per_patch(_net(f), _twist_kernel, check)
+
+
+def _warp_kernel(g: np.ndarray) -> np.ndarray:
     f00, f10, f11, f01 = _pcorners(g)
-    t = (f00 - f10) + (f11 - f01)
-    return np.sqrt(_sdot(t, t)) / _smean_edge(g)
+    d1, d2 = f11 - f00, f01 - f10
+    c = scross(d1, d2)
+    cn = np.sqrt(sdot(c, c))
+    bad = cn <= 1e-14 * np.sqrt(sdot(d1, d1) * sdot(d2, d2))
+    if bad.any():
+        raise _ParallelDiagonals(np.argwhere(bad)[0])
+    return np.abs(sdot(f10 - f00, c)) / cn / _smean_edge(g)
 
 
-def warp(f) -> np.ndarray:
+class _ParallelDiagonals(Exception):
+    def __init__(self, where):
+        self.where = where
+
+
+def _warps(f: np.ndarray, check: Check) -> np.ndarray:
+    M, N = f.shape[:2]
+    _check_edges(f, check=check)
+    g = _dimensionless(f)
+    parts = []
+    for i0, i1 in row_chunks(M - 1, N, check):
+        try:
+            parts.append(_warp_kernel(planes(g[i0 : i1 + 1])))
+        except _ParallelDiagonals as exc:
+            i, j = (int(k) for k in exc.where)
+            raise DegenerateError(f"net: patch (i, j) = ({i + i0}, {j}) has parallel diagonals") from None
+    return np.concatenate(parts)
+
+
+def warp(f, *, check: Check = None) -> np.ndarray:
     """Distance between the two diagonals of every patch / mean edge length.
 
     The diagonal lines f_ij f_{i+1,j+1} and f_{i+1,j} f_{i,j+1} meet iff the
@@ -559,22 +678,33 @@ def warp(f) -> np.ndarray:
     >>> round(float(warp(f)[0, 0]), 6)   # diagonals at z = -0.5 and z = 0.5, edges sqrt(2)
     0.707107
     """
-    f = _net(f)
-    _check_edges(f)
-    f = _dimensionless(f)
-    g = _planes(f)
+    return _warps(_net(f), check)
+
+
+def _area_weights(order: int) -> tuple[np.ndarray, np.ndarray]:
+    """(W (order^2, 4), w (order^2,)): x_s x x_t at the Gauss points from PR, PS, QR, QS, and the weights."""
+    x, w = np.polynomial.legendre.leggauss(order)
+    x, w = 0.5 * (x + 1.0), 0.5 * w
+    s, t = np.repeat(x, order), np.tile(x, order)
+    W = np.stack([(1 - t) * (1 - s), (1 - t) * s, t * (1 - s), t * s], axis=1)
+    return W, np.repeat(w, order) * np.tile(w, order)
+
+
+def _area_kernel(g: np.ndarray, W: np.ndarray, wts: np.ndarray) -> np.ndarray:
     f00, f10, f11, f01 = _pcorners(g)
-    d1, d2 = f11 - f00, f01 - f10
-    c = _scross(d1, d2)
-    cn = np.sqrt(_sdot(c, c))
-    bad = cn <= 1e-14 * np.sqrt(_sdot(d1, d1) * _sdot(d2, d2))
-    if bad.any():
-        i, j = (int(k) for k in np.argwhere(bad)[0])
-        raise DegenerateError(f"net: patch (i, j) = ({i}, {j}) has parallel diagonals")
-    return np.abs(_sdot(f10 - f00, c)) / cn / _smean_edge(g)
+    P, Q = f10 - f00, f11 - f01  # x_s = (1-t) P + t Q
+    Rr, S = f01 - f00, f11 - f10  # x_t = (1-s) R + s S
+    X = np.stack([scross(P, Rr), scross(P, S), scross(Q, Rr), scross(Q, S)], axis=1)  # (3, 4, r, C)
+    shape = X.shape[2:]
+    X = X.reshape(3, 4, -1)
+    sq = 0.0
+    for k in range(3):  # the normal x_s x x_t at every Gauss point: one small matrix product per component
+        Ck = W @ X[k]
+        sq = sq + Ck * Ck
+    return (wts @ np.sqrt(sq)).reshape(shape)
 
 
-def patch_area(f, order: int = 4) -> np.ndarray:
+def patch_area(f, order: int = 4, *, check: Check = None) -> np.ndarray:
     """Area of every bilinear patch by order x order Gauss-Legendre quadrature.
 
     The integrand |x_s x x_t| is the norm of a bilinear vector polynomial; the
@@ -594,22 +724,11 @@ def patch_area(f, order: int = 4) -> np.ndarray:
     """
     f = _net(f)
     order = as_integer("patch_area: order", order, 1, 100)
-    _check_edges(f)
-    x, w = np.polynomial.legendre.leggauss(order)
-    x, w = 0.5 * (x + 1.0), 0.5 * w
-    f00, f10, f11, f01 = _corners(f)
-    P, Q = f10 - f00, f11 - f01  # x_s = (1-t) P + t Q
-    R, S = f01 - f00, f11 - f10  # x_t = (1-s) R + s S
-    PR, PS, QR, QS = _cross(P, R), _cross(P, S), _cross(Q, R), _cross(Q, S)
-    area = np.zeros(f00.shape[:2])
-    for s, ws in zip(x, w):
-        for t, wt in zip(x, w):
-            C = (1 - t) * (1 - s) * PR + (1 - t) * s * PS + t * (1 - s) * QR + t * s * QS
-            area += (ws * wt) * _norm(C)
-    return area
+    W, wts = _area_weights(order)
+    return _per_patch(f, lambda g: _area_kernel(g, W, wts), check, ratios=False)
 
 
-def panel_table(f) -> dict[str, np.ndarray]:
+def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     """A panel schedule: one row per patch, as a dict of equally long arrays.
 
     Keys: ``i``, ``j`` (int, patch index), ``corners`` (P, 4, 3) in the order
@@ -627,24 +746,44 @@ def panel_table(f) -> dict[str, np.ndarray]:
     (6, (6, 4, 3), [0.0, 0.0, 1.0])
     """
     f = _net(f)
-    _check_edges(f)
+    _check_edges(f, check=check)
     M, N = f.shape[:2]
-    ii, jj = np.meshgrid(np.arange(M - 1), np.arange(N - 1), indexing="ij")
-    f00, f10, f11, f01 = _corners(f)
-    corners = np.stack([f00, f10, f11, f01], axis=2).reshape(-1, 4, 3)
-    tv = _twist_vectors(f)
-    tn = _norm(tv)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        axis = np.where((tn > 1e-14 * _mean_edge(f00, f10, f11, f01))[..., None], tv / tn[..., None], np.nan)
-    ang = ruling_angles(f)
-    sharp = np.minimum(ang, np.pi - ang).min(axis=-1)
-    return {
-        "i": ii.ravel(),
-        "j": jj.ravel(),
-        "corners": corners,
-        "axis": axis.reshape(-1, 3),
-        "twist": twist(f).ravel(),
-        "area": patch_area(f).ravel(),
-        "ruling_angle": sharp.ravel(),
-        "warp": warp(f).ravel(),
+    P = (M - 1) * (N - 1)
+    out = {
+        "i": np.repeat(np.arange(M - 1), N - 1),
+        "j": np.tile(np.arange(N - 1), M - 1),
+        "corners": np.empty((M - 1, N - 1, 4, 3)),
+        "axis": np.empty((M - 1, N - 1, 3)),
+        "twist": np.empty((M - 1, N - 1)),
+        "area": np.empty((M - 1, N - 1)),
+        "ruling_angle": np.empty((M - 1, N - 1)),
+        "warp": np.empty((M - 1, N - 1)),
     }
+    W, wts = _area_weights(4)
+    g = _dimensionless(f)
+    for i0, i1 in row_chunks(M - 1, 16 * N, check):
+        rows = f[i0 : i1 + 1]
+        f00, f10, f11, f01 = _corners(rows)
+        c = out["corners"][i0:i1]
+        c[:, :, 0], c[:, :, 1], c[:, :, 2], c[:, :, 3] = f00, f10, f11, f01
+        tv = (f00 - f10) + (f11 - f01)
+        tn = norm(tv)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out["axis"][i0:i1] = np.where((tn > 1e-14 * _mean_edge(f00, f10, f11, f01))[..., None],
+                                          tv / tn[..., None], np.nan)
+        pr = planes(rows)
+        out["area"][i0:i1] = _area_kernel(pr, W, wts)
+        pg = planes(g[i0 : i1 + 1])
+        ang = _ruling_kernel(pg)
+        out["ruling_angle"][i0:i1] = np.minimum(ang, np.pi - ang).min(axis=-1)
+        out["twist"][i0:i1] = _twist_kernel(pg)
+        try:
+            out["warp"][i0:i1] = _warp_kernel(pg)
+        except _ParallelDiagonals as exc:
+            i, j = (int(k) for k in exc.where)
+            raise DegenerateError(f"net: patch (i, j) = ({i + i0}, {j}) has parallel diagonals") from None
+    out["corners"] = out["corners"].reshape(P, 4, 3)
+    out["axis"] = out["axis"].reshape(P, 3)
+    for key in ("twist", "area", "ruling_angle", "warp"):
+        out[key] = out[key].reshape(P)
+    return out

@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._vec import dot as _dot
 from .errors import DegenerateError, GeometryError, RegularityError, ShapeError, as_polyline, as_real, as_vector
-from .lelievre import conormal_determinants, lelievre
+from .lelievre import _finish
 from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = [
@@ -44,10 +45,6 @@ _RTOL = 1e-10
 # --------------------------------------------------------------------------- shared private helpers
 
 
-def _dot(a, b):
-    return np.einsum("...k,...k->...", a, b)
-
-
 def _diagonal(name: str, points) -> np.ndarray:
     p = as_polyline(name, points, min_points=2)
     d = np.diff(p, axis=0)
@@ -58,38 +55,6 @@ def _diagonal(name: str, points) -> np.ndarray:
         i = int(np.argmax(bad))
         raise DegenerateError(f"{name}: knots {i} and {i + 1} coincide (|f_(i+1) - f_i| = {L[i]:.3g})")
     return p
-
-
-def _check_star_shaped(n: TranslationalNet, who: str) -> None:
-    """Raise RegularityError at the first face where n is not star-shaped w.r.t. the origin (fig. 3)."""
-    d = conormal_determinants(n)
-    if d.size == 0:
-        return
-    ref = float(np.abs(d).max())
-    if ref == 0.0:
-        raise RegularityError(f"{who}: every face of the co-normal net is degenerate (det = 0)")
-    s = np.sign(np.where(np.abs(d) <= 1e-12 * ref, 0.0, d))
-    dominant = 1.0 if (s > 0).sum() >= (s < 0).sum() else -1.0
-    bad = np.argwhere(s != dominant)
-    if len(bad):
-        i, j = (int(k) for k in bad[0])
-        raise RegularityError(
-            f"{who}: the co-normal net is not star-shaped at face (i, j) = ({i}, {j}) "
-            f"(det(n_ij, n_i+1,j, n_i,j+1) = {d[i, j]:.3g} against sign {dominant:+.0f} elsewhere; "
-            f"{len(bad)} such face(s)): the net has singular edges there (fig. 3); "
-            "pass allow_singular=True to accept it"
-        )
-
-
-def _finish(n: TranslationalNet, index: tuple[int, int], point: np.ndarray, who: str, allow_singular: bool):
-    """Lelievre net of n translated so that f[index] = point, with the star-shape check."""
-    if not allow_singular:
-        _check_star_shaped(n, who)
-    f = lelievre(n, warn=False)  # star shape checked above unless allowed
-    f += point - f[index]
-    if not np.isfinite(f).all():
-        raise GeometryError(f"{who}: the construction overflowed (non-finite vertices)")
-    return AffineMinimalNet(f, n)
 
 
 def _net_from_diagonal_and_subdiagonal(diag: np.ndarray, sub: np.ndarray) -> TranslationalNet:

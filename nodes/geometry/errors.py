@@ -92,14 +92,18 @@ def as_points(name: str, a, *, ndim: int, min_shape: tuple[int, ...] = ()) -> np
     for axis, m in enumerate(min_shape):
         if arr.shape[axis] < m:
             raise ShapeError(f"{name}: needs at least {m} points along axis {axis}, got {arr.shape[axis]}")
-    if not np.isfinite(arr).all():
-        raise NonFiniteError(f"{name}: non-finite value at index {_first_bad(arr)}")
     _check_magnitude(name, arr)
     return arr
 
 
 def _check_magnitude(name: str, arr: np.ndarray) -> None:
-    if arr.size and float(np.abs(arr).max()) > MAX_COORDINATE:
+    """NonFiniteError for NaN, inf or a value beyond MAX_COORDINATE (two reductions, no temporary)."""
+    if not arr.size:
+        return
+    hi, lo = float(arr.max()), float(arr.min())
+    if not (np.isfinite(hi) and np.isfinite(lo)):
+        raise NonFiniteError(f"{name}: non-finite value at index {_first_bad(arr)}")
+    if max(hi, -lo) > MAX_COORDINATE:
         idx = tuple(int(i) for i in np.unravel_index(int(np.argmax(np.abs(arr))), arr.shape))
         raise NonFiniteError(
             f"{name}: value {arr[idx]:.3g} at index {idx} exceeds {MAX_COORDINATE:g} in magnitude "

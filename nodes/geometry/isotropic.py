@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._vec import cross2 as _cross2
 from .affine import apply_affine
 from .errors import DegenerateError, GeometryError, NonFiniteError, RegularityError, ShapeError, _check_magnitude, as_net
 from .lelievre import lelievre
@@ -66,10 +67,6 @@ def _arr(name: str, a, last: int | tuple[int, ...] = 3) -> np.ndarray:
         raise NonFiniteError(f"{name}: non-finite value at index {idx}")
     _check_magnitude(name, x)
     return x
-
-
-def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
 def _points_of(f) -> np.ndarray:

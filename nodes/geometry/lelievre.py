@@ -1,11 +1,12 @@
 """The discrete Lelievre transform (paper eq. 5): translational net n -> affine minimal net f."""
 from __future__ import annotations
 
-import numpy as np
-
 import warnings
 
-from .errors import DegenerateError, InputTypeError, SingularFacesWarning, as_vector
+import numpy as np
+
+from ._vec import Check, row_chunks
+from .errors import DegenerateError, GeometryError, InputTypeError, RegularityError, SingularFacesWarning, as_vector
 from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = ["lelievre", "lelievre_net", "conormal_determinants", "singular_faces", "shift_origin"]
@@ -17,13 +18,35 @@ def _check(n) -> TranslationalNet:
     return n
 
 
-def _determinants(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """det(n_ij, n_{i+1,j}, n_{i,j+1}) for n_ij = u_i + v_j as two small matrix products.
+def _determinant_factors(u: np.ndarray, v: np.ndarray):
+    du, dv = np.diff(u, axis=0), np.diff(v, axis=0)
+    left = np.concatenate([np.cross(u[:-1], du), du], axis=1)  # (M-1, 6)
+    right = np.concatenate([dv, np.cross(dv, v[:-1])], axis=1)  # (N-1, 6)
+    return left, np.ascontiguousarray(right.T)
+
+
+def _determinants(u: np.ndarray, v: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
+    """det(n_ij, n_{i+1,j}, n_{i,j+1}) for n_ij = u_i + v_j (face rows ``rows``) as one small matrix product.
 
     det(n, n + du_i, n + dv_j) = <n, du_i x dv_j> = <u_i x du_i, dv_j> + <du_i, dv_j x v_j>.
     """
-    du, dv = np.diff(u, axis=0), np.diff(v, axis=0)
-    return np.cross(u[:-1], du) @ dv.T + du @ np.cross(dv, v[:-1]).T
+    left, right = _determinant_factors(u, v)
+    return left[rows] @ right
+
+
+def _sign_summary(u: np.ndarray, v: np.ndarray, check: Check = None) -> tuple[bool, float, float]:
+    """(every face has one sign, smallest |det|, largest |det|) in chunks of face rows."""
+    left, right = _determinant_factors(u, v)
+    pos = neg = False
+    lo, hi = np.inf, 0.0
+    for i0, i1 in row_chunks(left.shape[0], right.shape[1], check):
+        d = left[i0:i1] @ right
+        dmin, dmax = float(d.min()), float(d.max())
+        pos |= dmax > 0 or dmin > 0
+        neg |= dmin < 0 or dmax < 0
+        a = np.abs(d)
+        lo, hi = min(lo, float(a.min())), max(hi, float(a.max()))
+    return not (pos and neg), lo, hi
 
 
 def _singular(d: np.ndarray, rtol: float) -> np.ndarray:
@@ -33,12 +56,11 @@ def _singular(d: np.ndarray, rtol: float) -> np.ndarray:
     return np.argwhere(s != dominant)
 
 
-def _warn_singular(n: TranslationalNet, stacklevel: int = 3) -> None:
+def _warn_singular(n: TranslationalNet, stacklevel: int = 3, check: Check = None) -> None:
+    one_sign, lo, hi = _sign_summary(n.u, n.v, check)
+    if one_sign and not lo <= 1e-12 * hi:
+        return
     d = _determinants(n.u, n.v)
-    if d.size == 0 or (d > 0).all() or (d < 0).all():
-        tiny = d.size and np.abs(d).min() <= 1e-12 * np.abs(d).max()
-        if not tiny:
-            return
     bad = _singular(d, 1e-12)
     if len(bad):
         i, j = (int(k) for k in bad[0])
@@ -53,7 +75,7 @@ def _warn_singular(n: TranslationalNet, stacklevel: int = 3) -> None:
         )
 
 
-def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True) -> np.ndarray:
+def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True, check: Check = None) -> np.ndarray:
     """Discrete Lelievre equations (eq. 5), integrated in closed form.
 
     f_{i+1,j} - f_ij = n_ij x n_{i+1,j},  f_{i,j+1} - f_ij = n_{i,j+1} x n_ij,
@@ -79,6 +101,10 @@ def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True) 
         naming the faces (its ``faces`` attribute; the same as
         :func:`singular_faces`).  The net is returned all the same: it is an
         A-net with singular edges, not an error.
+    check : callable, optional
+        Called between chunks of rows (about every millisecond of work); it
+        may raise to stop the computation (cancellation).  The result is the
+        same bit for bit whatever the chunking.
 
     Returns
     -------
@@ -93,7 +119,7 @@ def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True) 
     """
     n = _check(n)
     if warn:
-        _warn_singular(n)
+        _warn_singular(n, check=check)
     u, v = n.u, n.v
     M, N = u.shape[0], v.shape[0]
     a = np.zeros((M, 3))
@@ -120,16 +146,20 @@ def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True) 
     right[4, :, 0] = 1.0
     right[5, :, 1] = 1.0
     right[6, :, 2] = 1.0
-    f = left @ right.reshape(7, 3 * N)
+    right = right.reshape(7, 3 * N)
+    f = np.empty((M, 3 * N))
+    for i0, i1 in row_chunks(M, 3 * N, check):
+        np.matmul(left[i0:i1], right, out=f[i0:i1])
     return f.reshape(M, N, 3)
 
 
-def lelievre_net(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True) -> AffineMinimalNet:
+def lelievre_net(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True,
+                 check: Check = None) -> AffineMinimalNet:
     """:func:`lelievre` wrapped with its co-normals as an :class:`AffineMinimalNet`."""
     n = _check(n)
     if warn:
-        _warn_singular(n)
-    return AffineMinimalNet(lelievre(n, origin, warn=False), n)
+        _warn_singular(n, check=check)
+    return AffineMinimalNet(lelievre(n, origin, warn=False, check=check), n)
 
 
 def conormal_determinants(n: TranslationalNet) -> np.ndarray:
@@ -149,13 +179,19 @@ def conormal_determinants(n: TranslationalNet) -> np.ndarray:
     return _determinants(n.u, n.v)
 
 
-def singular_faces(n: TranslationalNet, *, rtol: float = 1e-12) -> np.ndarray:
+def singular_faces(n: TranslationalNet, *, rtol: float = 1e-12, check: Check = None) -> np.ndarray:
     """Faces of n where the net is not star-shaped w.r.t. the origin (fig. 3).
 
     Returns a (k, 2) int array of face indices (i, j) whose determinant
     det(n_ij, n_{i+1,j}, n_{i,j+1}) is zero or has the sign opposite to the
-    majority of faces: there f has singular edges.
+    majority of faces: there f has singular edges.  The determinants are
+    summarised in chunks of rows first (``check`` is called between them);
+    only a net with such faces has them all computed at once.
     """
+    n = _check(n)
+    one_sign, lo, hi = _sign_summary(n.u, n.v, check)
+    if one_sign and not lo <= rtol * hi:
+        return np.zeros((0, 2), dtype=np.int64)
     return _singular(conormal_determinants(n), rtol)
 
 
@@ -171,3 +207,38 @@ def shift_origin(n: TranslationalNet, vector) -> TranslationalNet:
     a flat net in the plane normal to v added to f (checked in the tests).
     """
     return _check(n).shifted(as_vector("vector", vector))
+
+
+# --------------------------------------------------------------------------- for the constructions
+
+
+def _check_star_shaped(n: TranslationalNet, who: str) -> None:
+    """Raise RegularityError at the first face where n is not star-shaped w.r.t. the origin (fig. 3)."""
+    d = conormal_determinants(n)
+    if d.size == 0:
+        return
+    ref = float(np.abs(d).max())
+    if ref == 0.0:
+        raise RegularityError(f"{who}: every face of the co-normal net is degenerate (det = 0)")
+    s = np.sign(np.where(np.abs(d) <= 1e-12 * ref, 0.0, d))
+    dominant = 1.0 if (s > 0).sum() >= (s < 0).sum() else -1.0
+    bad = np.argwhere(s != dominant)
+    if len(bad):
+        i, j = (int(k) for k in bad[0])
+        raise RegularityError(
+            f"{who}: the co-normal net is not star-shaped at face (i, j) = ({i}, {j}) "
+            f"(det(n_ij, n_i+1,j, n_i,j+1) = {d[i, j]:.3g} against sign {dominant:+.0f} elsewhere; "
+            f"{len(bad)} such face(s)): the net has singular edges there (fig. 3); "
+            "pass allow_singular=True to accept it"
+        )
+
+
+def _finish(n: TranslationalNet, index: tuple[int, int], point: np.ndarray, who: str, allow_singular: bool):
+    """Lelievre net of n translated so that f[index] = point, with the star-shape check."""
+    if not allow_singular:
+        _check_star_shaped(n, who)
+    f = lelievre(n, warn=False)  # star shape checked above unless allowed
+    f += point - f[index]
+    if not np.isfinite(f).all():
+        raise GeometryError(f"{who}: the construction overflowed (non-finite vertices)")
+    return AffineMinimalNet(f, n)

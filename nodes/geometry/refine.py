@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .affine import affine_map_to_corners
-from .bjorling import _check_star_shaped
+from .lelievre import _check_star_shaped
 from .curves import subdivide_4pt
 from .errors import GeometryError, RegularityError, ShapeError, as_integer, as_points, as_real
 from .lelievre import lelievre

@@ -36,7 +36,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .bjorling import _dot, _finish
+from ._vec import dot as _dot
+from .lelievre import _finish
 from .errors import DegenerateError, GeometryError, RegularityError, ShapeError, as_integer, as_polyline, as_vector
 from .types import AffineMinimalNet, TranslationalNet
 

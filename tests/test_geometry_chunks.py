@@ -1,0 +1,180 @@
+"""The long kernel steps work in chunks: a ``check`` hook stops them early, chunking changes no bit, and
+the vectorised certificates agree with the per-sample code they replaced (tests/reference_certificates.py)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import tests.reference_certificates as ref
+from nodes.geometry import _vec
+from nodes.geometry import (
+    bilinear_mesh,
+    c1_defect,
+    conoidal_defect,
+    lelievre,
+    panel_table,
+    patch_area,
+    rulings,
+    ruling_angles,
+    singular_faces,
+    smoothness,
+    smoothness_fields,
+    star_planarity,
+    thomsen_type1,
+    twist,
+    warp,
+)
+
+
+class Stop(Exception):
+    pass
+
+
+def _stopper(after: int):
+    calls = {"n": 0}
+
+    def check():
+        calls["n"] += 1
+        if calls["n"] > after:
+            raise Stop
+
+    return check, calls
+
+
+def _count(step) -> int:
+    calls = {"n": 0}
+
+    def check():
+        calls["n"] += 1
+
+    step(check)
+    return calls["n"]
+
+
+N = 120  # small enough to be quick, large enough for many chunks once they are shrunk
+
+
+@pytest.fixture
+def small_chunks(monkeypatch):
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 512)
+
+
+@pytest.fixture(scope="module")
+def net():
+    return thomsen_type1(0.6, u_count=N, v_count=N - 7)
+
+
+STEPS = {
+    "lelievre": lambda n, f, check: lelievre(n, check=check),
+    "singular_faces": lambda n, f, check: singular_faces(n, check=check),
+    "smoothness": lambda n, f, check: smoothness(f, check=check),
+    "bilinear_mesh": lambda n, f, check: bilinear_mesh(f, 3, check=check),
+    "panel_table": lambda n, f, check: panel_table(f, check=check),
+    "rulings": lambda n, f, check: rulings(f, 2, check=check),
+    "twist": lambda n, f, check: twist(f, check=check),
+}
+
+
+@pytest.mark.parametrize("name", sorted(STEPS))
+def test_a_raising_check_stops_the_step_early(net, small_chunks, name):
+    f = lelievre(net)
+    step = STEPS[name]
+    total = _count(lambda check: step(net, f, check))
+    assert total >= 10, total  # chunked: many chances to stop
+    check, calls = _stopper(2)
+    with pytest.raises(Stop):
+        step(net, f, check)
+    assert calls["n"] == 3  # it stopped at the first check that raised, not at the end
+
+
+def _equal(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray):
+        return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
+    return a == b
+
+
+@pytest.mark.parametrize("chunk", [1, 97, 4096])
+def test_chunking_changes_no_bit(net, monkeypatch, chunk):
+    rng = np.random.default_rng(5)
+    f = lelievre(net) + 1e-4 * rng.standard_normal((N, N - 7, 3))  # not smooth: every certificate nonzero
+    steps = {
+        "lelievre": lambda: lelievre(net),
+        "fields": lambda: smoothness_fields(f),
+        "star": lambda: star_planarity(f),
+        "conoidal": lambda: conoidal_defect(f),
+        "c1": lambda: c1_defect(f, 4),
+        "mesh": lambda: bilinear_mesh(f, 3),
+        "panels": lambda: panel_table(f),
+        "rulings": lambda: rulings(f, 3),
+        "area": lambda: patch_area(f),
+        "angles": lambda: ruling_angles(f),
+        "warp": lambda: warp(f),
+    }
+    whole = {k: s() for k, s in steps.items()}
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", chunk)
+    for k, s in steps.items():
+        assert _equal(s(), whole[k]), k
+
+
+def _svd_star(f: np.ndarray) -> np.ndarray:
+    """The definition itself: the smallest singular value of the unit edges at each vertex."""
+    M, N = f.shape[:2]
+    out = np.zeros((M, N))
+    for i in range(M):
+        for j in range(N):
+            nb = [(i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)]
+            E = np.array([f[a, b] - f[i, j] for a, b in nb if 0 <= a < M and 0 <= b < N])
+            E /= np.linalg.norm(E, axis=1)[:, None]
+            out[i, j] = np.linalg.svd(E, compute_uv=False)[-1] if len(E) > 2 else 0.0
+    return out
+
+
+@pytest.mark.parametrize("noise", [0.0, 1e-9, 1e-5, 1e-2, 0.2])
+def test_certificates_agree_with_the_per_sample_code(noise):
+    rng = np.random.default_rng(11)
+    f = lelievre(thomsen_type1(0.7, u_count=23, v_count=17)) + noise * rng.standard_normal((23, 17, 3))
+    star = star_planarity(f)
+    # the star defect is the smallest singular value itself, to rounding, at any size of defect
+    exact = _svd_star(f)
+    assert (np.abs(star - exact) <= 1e-15 + 1e-13 * exact).all()
+    if noise <= 1e-5:  # where the first code's one refinement step was accurate too
+        assert np.abs(star - ref.star_planarity(f)).max() < 1e-14
+    for new, old in zip(conoidal_defect(f), ref.conoidal_defect(f)):
+        assert np.abs(new - old).max() < 1e-14
+    for new, old in zip(c1_defect(f, 5), ref.c1_defect(f, 5)):
+        assert np.array_equal(new, old)  # the same closed forms per sample, only chunked
+    s, r = smoothness(f), ref.smoothness(f)
+    assert s.keys() == r.keys()
+    for k in s:
+        assert abs(s[k] - r[k]) <= 1e-14 + (1e-9 * r[k] if k != "star_planarity" or noise <= 1e-5 else r[k])
+    if noise == 0.0:
+        assert max(s.values()) < 1e-12  # a Lelievre net is smooth (thm 3)
+    else:
+        assert min(s.values()) > 1e-3 * noise  # and a perturbed one is not: the negative control
+
+
+def test_panel_measures_agree_with_the_per_patch_code():
+    rng = np.random.default_rng(3)
+    f = lelievre(thomsen_type1(0.6, u_count=31, v_count=12)) + 1e-2 * rng.standard_normal((31, 12, 3))
+    new, old = panel_table(f), ref.panel_table(f)
+    assert new.keys() == old.keys()
+    for k in new:
+        if new[k].dtype.kind == "f":
+            assert np.allclose(new[k], old[k], rtol=1e-13, atol=1e-15, equal_nan=True), k
+        else:
+            assert np.array_equal(new[k], old[k]), k
+    assert np.allclose(patch_area(f, 6), ref.patch_area(f, 6), rtol=1e-13)
+    assert np.array_equal(twist(f), ref.twist(f)) and np.array_equal(warp(f), ref.warp(f))
+
+
+def test_triangle_index_is_shared_per_grid_size():
+    f = lelievre(thomsen_type1(0.6, u_count=9, v_count=8))
+    _, t1, _ = bilinear_mesh(f, 3)
+    _, t2, _ = bilinear_mesh(f + 1.0, 3)
+    assert t1 is t2 and not t1.flags.writeable
+    _, t3, _ = bilinear_mesh(f, 2)
+    assert t3 is not t1 and t3.shape == (2 * 8 * 7 * 4, 3)
