@@ -20,14 +20,8 @@ type id            formats                inputs
 from __future__ import annotations
 
 import contextlib
-import csv
-import io
-import json
-import math
 import os
 import secrets
-import struct
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +29,10 @@ import numpy as np
 from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
 from graph_engine.types import STRING
 from nodes.types import FIELD, LINES, MESH, NET, TABLE, Field, Lines, Mesh, Table, net_conormals, net_points
+from nodes.writers import WRITERS, suffixes
+from nodes.writers.mesh import write_obj
+from nodes.writers.rhino import RHINO_MODES, RHINO_UNITS, rhino_objects, set_3dm_properties, write_3dm
+from nodes.writers.table import _nested, write_csv, write_json
 
 __all__ = [
     "ExportMesh",
@@ -50,7 +48,29 @@ __all__ = [
     "set_3dm_properties",
     "table_records",
     "RHINO_UNITS",
+    "RHINO_OBJECT_POINTS",
 ]
+
+#: Memory of one object of a Rhino model in net points (a point is 24 bytes; an object about 1 KB): the
+#: budget ``--max-points`` counts a model's objects (panels, polylines, rulings) at this rate.
+RHINO_OBJECT_POINTS = 40
+
+
+def write_file(target: Path, suffix: str, *args, what: str = "param 'path'", **kwargs) -> Path:
+    """Write ``target`` atomically with the writer of ``suffix`` (text files as UTF-8 with newlines)."""
+    writer = WRITERS[suffix]
+
+    def write(tmp):
+        if writer.text is None:  # the writer opens the file itself (rhino3dm writes to a path)
+            writer.write(tmp, *args, **kwargs)
+        elif writer.text:
+            with open(tmp, "w", encoding="utf-8", newline="\n" if suffix == ".obj" else "") as fh:
+                writer.write(fh, *args, **kwargs)
+        else:
+            with open(tmp, "wb") as fh:
+                writer.write(fh, *args, **kwargs)
+
+    return atomic_write(target, write, what=what)
 
 
 # --------------------------------------------------------------------------- shared helpers
@@ -136,7 +156,7 @@ def _mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     t = np.asarray(mesh.triangles)
     if t.ndim != 2 or t.shape[1] != 3 or (t.size and t.dtype.kind not in "iu"):
         raise NodeError(f"input 'mesh': triangles must be an (n, 3) integer array, got shape {t.shape} {t.dtype}")
-    t = t.astype(np.int64)
+    t = np.asarray(t, dtype=np.int64)  # no copy of an int64 (e.g. the shared, read-only) index
     if t.size and (t.min() < 0 or t.max() >= len(v)):
         k = int(np.argwhere((t < 0) | (t >= len(v)))[0][0])
         raise NodeError(f"input 'mesh': triangle {k} has vertex indices {t[k].tolist()} outside 0..{len(v) - 1}")
@@ -201,49 +221,6 @@ def _quads(shape: tuple[int, int]) -> np.ndarray:
     return np.stack([idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]], axis=-1).reshape(-1, 4)
 
 
-def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None,
-              *, comment: str = "") -> None:
-    """Write a Wavefront OBJ: ``v`` lines, ``vn`` lines (if ``normals``) and 1-based ``f`` lines.
-
-    Coordinates are written with Python's shortest round-trip repr, so reading
-    the file back gives the exact float64 values.  Faces may be triangles or
-    quads ((F, 3) or (F, 4) vertex indices); with normals every corner is
-    ``v//vn`` (normal k belongs to vertex k).
-
-    Examples
-    --------
-    >>> buf = io.StringIO()
-    >>> write_obj(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 0.1, 0]]), np.array([[0, 1, 2]]))
-    >>> print(buf.getvalue().strip())
-    v 0.0 0.0 0.0
-    v 1.0 0.0 0.0
-    v 0.0 0.1 0.0
-    f 1 2 3
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces, dtype=np.int64) + 1
-    if comment:
-        file.write("".join(f"# {line}\n" for line in comment.splitlines()))
-    chunk = 100_000
-    for a in range(0, len(v), chunk):
-        part = v[a:a + chunk]
-        file.write(("v {} {} {}\n" * len(part)).format(*part.ravel().tolist()))
-    if normals is not None:
-        n = np.asarray(normals, dtype=np.float64)
-        for a in range(0, len(n), chunk):
-            part = n[a:a + chunk]
-            file.write(("vn {} {} {}\n" * len(part)).format(*part.ravel().tolist()))
-    k = faces.shape[1]
-    if normals is not None:
-        faces = np.repeat(faces, 2, axis=1)  # v//vn with vn = v
-        line = "f " + " ".join(["{}//{}"] * k) + "\n"
-    else:
-        line = "f " + " ".join(["{}"] * k) + "\n"
-    for a in range(0, len(faces), chunk):
-        part = faces[a:a + chunk]
-        file.write((line * len(part)).format(*part.ravel().tolist()))
-
-
 def _need_one(ctx, mesh, net, type_id: str) -> None:
     if mesh is None and net is None:
         raise NodeError(f"{type_id} needs input 'mesh' (the tessellated surface) or input 'net' (the quads); "
@@ -262,7 +239,7 @@ class ExportMesh(Node):
     or input ``net`` (the quad net itself, one quad per patch), not both.
     OBJ is written exactly (shortest round-trip floats) with vertex normals
     (``vn``) and faces ``v//vn``; VTP keeps float64 points, the normals and
-    the per-vertex scalars of the mesh; binary PLY keeps them in float32; STL
+    the per-vertex scalars of the mesh; binary PLY keeps points and normals in float64; STL
     holds triangles only (quads are split along the diagonal f_ij f_i+1,j+1),
     in float32, as the format prescribes.  A net's vertex normals are the
     normals of its vertex stars (exact for an A-net, see
@@ -279,7 +256,7 @@ class ExportMesh(Node):
     outputs = (Out("path", STRING, doc="the file written"),)
     cacheable = False
     is_export = True
-    SUFFIXES = (".obj", ".ply", ".stl", ".vtp")
+    SUFFIXES = suffixes("mesh")
 
     def compute(self, ctx, *, mesh=None, net=None, path):
         _need_one(ctx, mesh, net, self.type_id)
@@ -300,172 +277,22 @@ class ExportMesh(Node):
             else:
                 normals = normals.reshape(-1, 3)
             what = f"{f.shape[0]} x {f.shape[1]} net, {len(faces)} quads"
-        ctx.check_size(len(vertices), "mesh export")
-        if suffix == ".obj":
-            title = str(ctx.meta.get("title", "") or "")
-            comment = "hyparflow export.mesh" + (f": {title}" if title else "") + f"\n{what}"
-
-            def write(tmp):
-                with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
-                    write_obj(fh, vertices, faces, normals, comment=comment)
-        else:
-            if suffix == ".stl" and faces.shape[1] == 4:
-                faces = np.concatenate([faces[:, [0, 1, 2]], faces[:, [0, 2, 3]]])
-            poly = _polydata(vertices, faces, normals, scalars, ply=suffix == ".ply")
-
-            def write(tmp):
-                poly.save(str(tmp), binary=True, recompute_normals=False)
-        atomic_write(target, write)
+        ctx.check_size(len(vertices), "input 'mesh': the exported mesh")
+        title = str(ctx.meta.get("title", "") or "")
+        comment = "hyparflow export.mesh" + (f": {title}" if title else "") + f"\n{what}"
+        extra = {"scalars": scalars} if suffix == ".vtp" else {}
+        write_file(target, suffix, vertices, faces, normals, comment=comment, check=ctx.check_cancelled, **extra)
         return {"path": str(target)}
-
-
-def _polydata(vertices, faces, normals, scalars, *, ply: bool = False):
-    from nodes.render import import_pyvista
-
-    pv = import_pyvista()
-    cells = np.empty((faces.shape[0], faces.shape[1] + 1), dtype=np.int64)
-    cells[:, 0] = faces.shape[1]
-    cells[:, 1:] = faces
-    poly = pv.PolyData(np.ascontiguousarray(vertices, dtype=np.float64), cells.ravel())
-    if normals is not None:  # float32: the only normals vtkPLYWriter writes
-        poly.point_data["Normals"] = np.ascontiguousarray(normals, dtype=np.float32 if ply else np.float64)
-        poly.point_data.active_normals_name = "Normals"
-    for name, values in scalars.items():
-        values = np.asarray(values)
-        if values.shape[:1] == (len(vertices),):
-            poly.point_data[str(name)] = values
-    return poly
 
 
 # --------------------------------------------------------------------------- export.rhino
 
-#: Rhino unit system name -> (rhino3dm.UnitSystem member, model units per metre).
-RHINO_UNITS = {
-    "meters": ("Meters", 1.0),
-    "millimeters": ("Millimeters", 1000.0),
-    "centimeters": ("Centimeters", 100.0),
-    "feet": ("Feet", 1.0 / 0.3048),
-    "inches": ("Inches", 1.0 / 0.0254),
-}
-
-
-def bilinear_nurbs(rhino3dm, f00, f10, f01, f11):
-    """The bilinear patch with corners f00, f10, f01, f11 as an exact degree-(1, 1) NURBS surface.
-
-    Order 2 x 2, two control points per direction (the corners: point [a, b]
-    is f_ab), knots (0, 1) in both directions, non-rational: it evaluates to
-    (1-s)(1-t) f00 + s(1-t) f10 + (1-s)t f01 + st f11 on the domain [0, 1]^2.
-    """
-    srf = rhino3dm.NurbsSurface.Create(3, False, 2, 2, 2, 2)
-    pts = srf.Points
-    for (a, b), p in (((0, 0), f00), ((1, 0), f10), ((0, 1), f01), ((1, 1), f11)):
-        pts[a, b] = rhino3dm.Point4d(float(p[0]), float(p[1]), float(p[2]), 1.0)
-    for knots in (srf.KnotsU, srf.KnotsV):
-        knots[0] = 0.0
-        knots[1] = 1.0
-    return srf
-
-
-def _rulings(f: np.ndarray, count: int) -> np.ndarray:
+def _rulings(f: np.ndarray, count: int, ctx) -> np.ndarray:
     from nodes.base import kernel_errors
     from nodes.geometry.surface import rulings
 
     with kernel_errors("input 'net': "):
-        return np.asarray(rulings(f, count), dtype=np.float64).reshape(-1, 2, 3)
-
-
-def _ruling_names(M: int, N: int, count: int) -> list[str]:
-    """Names of the segments of :func:`nodes.geometry.surface.rulings`, in its order.
-
-    ``ruling e2 i,j k`` is the k-th ruling of the e^2-regulus of patch P_ij
-    (the lines x(c, 0) -> x(c, 1), like the edges f_ij f_i,j+1), ``ruling e1
-    i,j k`` the k-th of its e^1-regulus (x(0, c) -> x(1, c), like f_ij f_i+1,j).
-
-    >>> _ruling_names(2, 3, 1)
-    ['ruling e2 0,0 0', 'ruling e2 0,1 0', 'ruling e1 0,0 0', 'ruling e1 0,1 0']
-    """
-    return [f"ruling {fam} {i},{j} {k}" for fam in ("e2", "e1") for i in range(M - 1) for j in range(N - 1)
-            for k in range(count)]
-
-
-# The 3dm archive (openNURBS): a 32-byte header "3D Geometry File Format " + the
-# archive version, then chunks (uint32 typecode, int64 length or value for
-# archives >= 50).  rhino3dm cannot set a model's notes, so they are written
-# here as a TCODE_PROPERTIES_NOTES record of the properties table, exactly as
-# ON_3dmNotes::Write lays it out; the record of the file's own name is set to
-# the final name (the model is written to a temporary file first).
-_TCODE_SHORT = 0x80000000
-_TCODE_PROPERTIES_TABLE = 0x10000014
-_TCODE_PROPERTIES_NOTES = 0x20008022  # TABLEREC | CRC | 0x22
-_TCODE_PROPERTIES_AS_FILE_NAME = 0x20008027  # TABLEREC | CRC | 0x27
-_TCODE_ENDOFTABLE = 0xFFFFFFFF
-_TCODE_ENDOFFILE = 0x00007FFF
-
-
-def _3dm_chunks(data: bytes, start: int, end: int) -> list[tuple[int, int, int]]:
-    """(typecode, start, stop) of the chunks in data[start:end] (8-byte lengths)."""
-    out, pos = [], start
-    while pos < end:
-        if pos + 12 > end:
-            raise OSError(f"truncated 3dm chunk at byte {pos}")
-        tc, value = struct.unpack_from("<Iq", data, pos)
-        stop = pos + 12 + (0 if tc & _TCODE_SHORT else value)
-        if stop > end or stop < pos + 12:
-            raise OSError(f"3dm chunk {tc:#x} at byte {pos} overruns its container")
-        out.append((tc, pos, stop))
-        pos = stop
-    return out
-
-
-def _3dm_string(text: str) -> bytes:
-    """ON_BinaryArchive::WriteString(ON_wString): uint32 UTF-16 count (with the NUL), UTF-16LE."""
-    if not text:
-        return struct.pack("<I", 0)
-    units = (text + "\0").encode("utf-16-le")
-    return struct.pack("<I", len(units) // 2) + units
-
-
-def _3dm_crc_record(typecode: int, body: bytes) -> bytes:
-    return struct.pack("<Iq", typecode, len(body) + 4) + body + struct.pack("<I", zlib.crc32(body) & 0xFFFFFFFF)
-
-
-def set_3dm_properties(path, *, notes: str | None = None, file_name: str | None = None) -> None:
-    """Set the notes and the saved file name of a version >= 5 .3dm file in place.
-
-    The notes record is ON_3dmNotes::Write: chunk version 1.0, m_bHTML = 0,
-    the text, m_bVisible = 0, the window rectangle (0, 0, 0, 0), then the
-    record's CRC32; the properties table's length and the end-of-file size
-    are updated.  Rhino (``File3dm.ReadNotes``) reads the notes back.
-    """
-    path = Path(path)
-    data = path.read_bytes()
-    if data[:24] != b"3D Geometry File Format " or not data[24:32].strip().isdigit():
-        raise OSError(f"{str(path)!r} is not a .3dm file")
-    if int(data[24:32]) < 50:
-        raise OSError(f"{str(path)!r}: 3dm archive version {int(data[24:32])} is older than 5")
-    top = _3dm_chunks(data, 32, len(data))
-    out = [data[:32]]
-    for tc, a, b in top:
-        if tc == _TCODE_PROPERTIES_TABLE:
-            records = []
-            for rtc, ra, rb in _3dm_chunks(data, a + 12, b):
-                if rtc == _TCODE_PROPERTIES_NOTES and notes is not None:
-                    continue
-                if rtc == _TCODE_PROPERTIES_AS_FILE_NAME and file_name is not None:
-                    records.append(_3dm_crc_record(rtc, _3dm_string(file_name)))
-                    continue
-                if rtc == _TCODE_ENDOFTABLE and notes:
-                    body = bytes([0x10]) + struct.pack("<i", 0) + _3dm_string(notes) + struct.pack("<5i", 0, 0, 0, 0, 0)
-                    records.append(_3dm_crc_record(_TCODE_PROPERTIES_NOTES, body))
-                records.append(data[ra:rb])
-            content = b"".join(records)
-            out.append(struct.pack("<Iq", tc, len(content)) + content)
-        elif tc == _TCODE_ENDOFFILE:
-            size = sum(map(len, out)) + (b - a)
-            out.append(struct.pack("<IqQ", tc, 8, size) + data[a + 20:b])
-        else:
-            out.append(data[a:b])
-    path.write_bytes(b"".join(out))
+        return np.asarray(rulings(f, count, check=ctx.check_cancelled), dtype=np.float64).reshape(-1, 2, 3)
 
 
 class ExportRhino(Node):
@@ -480,7 +307,11 @@ class ExportRhino(Node):
     model's unit system is ``units``: coordinates are taken as metres and
     scaled to it (1 m = 1000 mm).  The graph's title and description are the
     model's notes, and are also kept as document user text (``title``,
-    ``description``).
+    ``description``).  ``panels="mesh"`` writes the panels as one joined mesh
+    ``panels`` instead (one object instead of one per patch, for very large
+    nets).  The model's objects count against ``--max-points``
+    (:data:`RHINO_OBJECT_POINTS` each): a model that would not fit is refused
+    before it is built, naming the param.
     """
 
     type_id = "export.rhino"
@@ -493,77 +324,32 @@ class ExportRhino(Node):
         Param("path", "path", "surface.3dm", doc="file under the output directory: .3dm"),
         Param("units", "choice", "meters", choices=tuple(RHINO_UNITS), doc="the model's unit system"),
         Param("rulings", "int", 2, min=0, max=32, doc="rulings of each family per patch"),
+        Param("panels", "choice", "patches", choices=RHINO_MODES,
+              doc="one NURBS surface per patch, or one joined mesh of the quads (for very large nets)"),
     )
     outputs = (Out("path", STRING, doc="the file written"),)
     cacheable = False
     is_export = True
-    SUFFIXES = (".3dm",)
+    SUFFIXES = suffixes("rhino")
     VERSION = 7  # 3dm archive version: Rhino 7 and 8 read it
 
-    def compute(self, ctx, *, net, lines=None, path, units, rulings):
+    def compute(self, ctx, *, net, lines=None, path, units, rulings, panels="patches"):
         target = export_target(ctx, path, self.SUFFIXES, self.type_id)
         f = _net_arrays(net)
         extra = None if lines is None else _segments(lines)
-        import rhino3dm
-
         unit_name, scale = RHINO_UNITS[units]
         M, N = f.shape[:2]
-        ctx.check_size(M * N, "Rhino model")
-        fs = f * scale
+        objects = rhino_objects(M, N, rulings, 0 if extra is None else len(extra), panels)
+        param = "rulings" if rulings and 2 * rulings * (M - 1) * (N - 1) > (M - 1) * (N - 1) else "panels"
+        ctx.check_size(objects * RHINO_OBJECT_POINTS,
+                       f"param {param!r}: the Rhino model of {objects:,} objects ({M} x {N} net, "
+                       f"rulings={rulings}, panels={panels!r}; {RHINO_OBJECT_POINTS} points each)")
+        segs = _rulings(f, rulings, ctx) if rulings else None
         meta = ctx.meta
-        title = str(meta.get("title", "") or "")
-        description = str(meta.get("description", "") or "")
-        model = rhino3dm.File3dm()
-        model.Settings.ModelUnitSystem = getattr(rhino3dm.UnitSystem, unit_name)
-        model.Settings.ModelAbsoluteTolerance = 1e-4 * scale  # 0.1 mm
-        model.ApplicationName = "hyparflow"
-        model.ApplicationDetails = title or "net of bilinear patches"
-        if title:
-            model.Strings["title"] = title
-        if description:
-            model.Strings["description"] = description
-        layers = {
-            "patches": model.Layers.AddLayer("patches", (226, 207, 174, 255)),
-            "net": model.Layers.AddLayer("net", (42, 45, 51, 255)),
-            "rulings": model.Layers.AddLayer("rulings", (138, 59, 18, 255)),
-        }
-        if extra is not None:
-            layers["curves"] = model.Layers.AddLayer("curves", (33, 150, 243, 255))
-
-        per_layer = {}
-        for layer, index in layers.items():
-            per_layer[layer] = rhino3dm.ObjectAttributes()
-            per_layer[layer].LayerIndex = index
-
-        def attrs(layer: str, name: str):  # the object table copies the attributes on each add
-            a = per_layer[layer]
-            a.Name = name
-            return a
-
-        P = rhino3dm.Point3d
-        for i in range(M - 1):
-            ctx.check_cancelled()
-            for j in range(N - 1):
-                srf = bilinear_nurbs(rhino3dm, fs[i, j], fs[i + 1, j], fs[i, j + 1], fs[i + 1, j + 1])
-                model.Objects.AddSurface(srf, attrs("patches", f"patch {i},{j}"))
-        for i in range(M):
-            model.Objects.AddCurve(rhino3dm.PolylineCurve([P(*p) for p in fs[i].tolist()]), attrs("net", f"row {i}"))
-        for j in range(N):
-            model.Objects.AddCurve(rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()]),
-                                   attrs("net", f"column {j}"))
-        if rulings:
-            for name, (a, b) in zip(_ruling_names(M, N, rulings), (_rulings(f, rulings) * scale).tolist()):
-                model.Objects.AddCurve(rhino3dm.LineCurve(P(*a), P(*b)), attrs("rulings", name))
-        if extra is not None:
-            for k, (a, b) in enumerate((extra * scale).tolist()):
-                model.Objects.AddCurve(rhino3dm.LineCurve(P(*a), P(*b)), attrs("curves", f"{lines.name} {k}"))
-        notes = title + (("\n\n" + description) if description else "")
-
-        def write(tmp):
-            if not model.Write(str(tmp), self.VERSION):
-                raise OSError(f"rhino3dm could not write a version {self.VERSION} .3dm")
-            set_3dm_properties(tmp, notes=notes or None, file_name=str(target))
-        atomic_write(target, write)
+        write_file(target, ".3dm", f, scale=scale, unit_name=unit_name, rulings_segments=segs, ruling_count=rulings,
+                   extra=extra, extra_name=lines.name if lines is not None else "",
+                   title=str(meta.get("title", "") or ""), description=str(meta.get("description", "") or ""),
+                   file_name=str(target), mode=panels, version=self.VERSION, check=ctx.check_cancelled)
         return {"path": str(target)}
 
 
@@ -587,7 +373,7 @@ class ExportArray(Node):
     outputs = (Out("path", STRING, doc="the file written"),)
     cacheable = False
     is_export = True
-    SUFFIXES = (".npz",)
+    SUFFIXES = suffixes("array")
 
     def compute(self, ctx, *, net, path):
         target = export_target(ctx, path, self.SUFFIXES, self.type_id)
@@ -602,73 +388,11 @@ class ExportArray(Node):
                 raise NodeError(f"input 'net': co-normals of shape {arrays['conormals'].shape} "
                                 f"for a net of shape {f.shape}")
 
-        def write(tmp):
-            with open(tmp, "wb") as fh:  # a file object: np.savez appends no suffix
-                np.savez(fh, **arrays)
-        atomic_write(target, write)
+        write_file(target, ".npz", arrays, check=ctx.check_cancelled)
         return {"path": str(target)}
 
 
 # --------------------------------------------------------------------------- export.table
-
-_XYZ = ("x", "y", "z")
-_CORNERS = ("00", "10", "11", "01")
-
-
-def _column_names(name: str, shape: tuple[int, ...]) -> list[str]:
-    """CSV column names of a column whose rows have ``shape``.
-
-    A last axis of length 3 is x, y, z; a ``corners`` column of (4, 3) rows
-    (panel corners f_ij, f_i+1,j, f_i+1,j+1, f_i,j+1) becomes corner00_x ..
-    corner01_z; other axes append their index.
-
-    >>> _column_names("axis", (3,))
-    ['axis_x', 'axis_y', 'axis_z']
-    >>> _column_names("corners", (4, 3))[:4]
-    ['corner00_x', 'corner00_y', 'corner00_z', 'corner10_x']
-    >>> _column_names("w", (2,))
-    ['w_0', 'w_1']
-    """
-    if not shape:
-        return [name]
-    if name == "corners" and shape == (4, 3):
-        return [f"corner{c}_{x}" for c in _CORNERS for x in _XYZ]
-    names = [name]
-    for axis, size in enumerate(shape):
-        last = axis == len(shape) - 1
-        labels = _XYZ if (last and size == 3) else [str(k) for k in range(size)]
-        sep = "_" if (axis == 0 or last) else ""
-        names = [f"{n}{sep}{lab}" for n in names for lab in labels]
-    return names
-
-
-def _cell(value):
-    """A JSON-ready scalar: float (NaN/inf -> None), int, bool or str."""
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    if isinstance(value, (str, np.str_)):
-        return str(value)
-    if value is None:
-        return None
-    raise TypeError(type(value).__name__)
-
-
-def _csv_text(value) -> str:
-    if isinstance(value, (bool, np.bool_)):
-        return "true" if value else "false"
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, (float, np.floating)):
-        return repr(float(value))  # shortest round-trip repr; nan, inf, -inf as such
-    if value is None:
-        return ""
-    return str(value)
-
 
 def _table_columns(table) -> list[tuple[str, np.ndarray | list]]:
     if not isinstance(table, Table):
@@ -700,19 +424,8 @@ def table_records(table) -> list[dict]:
     return [{name: _nested(arr[r]) for name, arr in cols} for r in range(n)]
 
 
-def _nested(value):
-    if isinstance(value, np.ndarray):
-        return [_nested(v) for v in value]
-    return _cell(value.item() if isinstance(value, np.generic) else value)
-
-
-def _json_table(doc: dict) -> str:
-    """The table document with one row per line (diff-friendly); NaN is refused (use None)."""
-    dump = lambda v: json.dumps(v, allow_nan=False, ensure_ascii=False)  # noqa: E731
-    rows = ",\n".join("    " + dump(r) for r in doc["rows"])
-    return (f'{{\n  "title": {dump(doc["title"])},\n  "columns": {dump(doc["columns"])},\n'
-            f'  "rows": [\n{rows}\n  ]\n}}\n' if doc["rows"] else
-            f'{{\n  "title": {dump(doc["title"])},\n  "columns": {dump(doc["columns"])},\n  "rows": []\n}}\n')
+#: Cells of a table per net point of the ``--max-points`` budget (a cell is one float, a point three).
+TABLE_CELLS_PER_POINT = 3
 
 
 class ExportTable(Node):
@@ -736,45 +449,29 @@ class ExportTable(Node):
     outputs = (Out("path", STRING, doc="the file written"),)
     cacheable = False
     is_export = True
-    SUFFIXES = (".csv", ".json")
+    SUFFIXES = suffixes("table")
 
     def compute(self, ctx, *, table, path):
         suffix = check_suffix(path, self.SUFFIXES, self.type_id)
         target = export_target(ctx, path, self.SUFFIXES, self.type_id)
         cols = _table_columns(table)
+        n_rows = len(cols[0][1]) if cols else 0
+        n_cols = sum(int(np.prod(arr.shape[1:], dtype=np.int64)) for _, arr in cols)
+        ctx.check_size(n_rows * n_cols // TABLE_CELLS_PER_POINT,
+                       f"input 'table': {n_rows:,} rows x {n_cols} columns ({TABLE_CELLS_PER_POINT} cells a point)")
         if suffix == ".csv":
-            text = self._csv(cols)
+            write_file(target, suffix, cols, check=ctx.check_cancelled)
         else:
-            names = [name for name, _ in cols]
-            n = len(cols[0][1]) if cols else 0
-            rows = [[_nested(arr[r]) for _, arr in cols] for r in range(n)]
-            doc = {"title": table.title or str(ctx.meta.get("title", "") or ""),
-                   "columns": names, "rows": rows}
-            text = _json_table(doc)
-
-        def write(tmp):
-            with open(tmp, "w", encoding="utf-8", newline="") as fh:
-                fh.write(text)
-        atomic_write(target, write)
+            write_file(target, suffix, cols, table.title or str(ctx.meta.get("title", "") or ""),
+                       check=ctx.check_cancelled)
         return {"path": str(target)}
-
-    @staticmethod
-    def _csv(cols) -> str:
-        header, flat = [], []
-        for name, arr in cols:
-            header += _column_names(name, arr.shape[1:])
-            flat.append(arr.reshape(len(arr), -1) if arr.ndim > 1 else arr.reshape(-1, 1))
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(header)
-        n = len(cols[0][1]) if cols else 0
-        lists = [a.tolist() for a in flat]
-        for r in range(n):
-            writer.writerow([_csv_text(v) for cells in lists for v in cells[r]])
-        return buf.getvalue()
 
 
 # --------------------------------------------------------------------------- export.image
+
+
+#: Rendered pixels per net point of the ``--max-points`` budget (RGBA and depth: 8 bytes a pixel, 24 a point).
+PIXELS_PER_POINT = 3
 
 
 class ExportImage(Node):
@@ -808,7 +505,7 @@ class ExportImage(Node):
     outputs = (Out("path", STRING, doc="the file written"),)
     cacheable = False
     is_export = True
-    SUFFIXES = (".png",)
+    SUFFIXES = suffixes("image")
 
     def compute(self, ctx, *, mesh=None, net=None, lines=None, field=None, path, width, height, view,
                 background, samples):
@@ -833,7 +530,17 @@ class ExportImage(Node):
                 raise NodeError(f"input 'field': {field.location} values of {field.name!r} must have shape "
                                 f"{shapes[field.location]} on a {M} x {N} net, got {np.shape(field.values)}")
         from nodes.base import kernel_errors
-        from nodes.render import render_image, write_png
+        from nodes.render import SSAA_MAX_SIZE, render_image
+
+        surface = mesh is None and (net is not None or (field is not None and field.location in ("vertex", "face")))
+        if surface:
+            M, N = _net_arrays(net if net is not None else field.points).shape[:2]
+            ctx.check_size(((M - 1) * samples + 1) * ((N - 1) * samples + 1),
+                           f"param 'samples': the picture's surface at samples={samples} ({M} x {N} net)")
+        ssaa = 4 if max(width, height) <= SSAA_MAX_SIZE else 1
+        ctx.check_size(width * height * ssaa // PIXELS_PER_POINT,
+                       f"params 'width', 'height': a {width} x {height} picture ({ssaa} samples a pixel, "
+                       f"{PIXELS_PER_POINT} pixels a point)")
 
         with kernel_errors("input 'net': "):
             image = render_image(mesh=mesh, net=net, lines=lines, field=field, width=width, height=height,
@@ -842,8 +549,5 @@ class ExportImage(Node):
             raise NodeError(f"params 'width', 'height': the off-screen renderer gave a blank {width} x {height} "
                             "picture; try a smaller one")
 
-        def write(tmp):
-            with open(tmp, "wb") as fh:
-                write_png(fh, image)
-        atomic_write(target, write)
+        write_file(target, ".png", image)
         return {"path": str(target)}

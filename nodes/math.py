@@ -275,6 +275,8 @@ class Series(Node):
     outputs = (Out("values", LIST, doc="the series as a list of numbers"),)
 
     def compute(self, ctx, *, start, step, count):
+        if ctx is not None:  # a list value costs about as much memory as a net point
+            ctx.check_size(count, f"param 'count': a series of {count:,} values")
         values = [start + k * step for k in range(count)]
         check_finite("math.series last value", values[-1])
         return {"values": values}

@@ -342,7 +342,7 @@ def render_image(
     if background not in BACKGROUNDS:
         raise ValueError(f"background: expected one of {sorted(BACKGROUNDS)}, got {background!r}")
     pv = import_pyvista()
-    plotter = pv.Plotter(off_screen=True, window_size=(int(width), int(height)))
+    plotter = _shared_plotter(pv, int(width), int(height))
     try:
         bottom, top = BACKGROUNDS[background]
         plotter.set_background(bottom, top=top)
@@ -353,9 +353,46 @@ def render_image(
             plotter.enable_anti_aliasing("ssaa")
         frame_camera(plotter, view, points=_scene_points(mesh, net, lines, field))
         img = plotter.screenshot(return_img=True)
+    except BaseException:
+        _drop_plotter()
+        raise
     finally:
-        plotter.close()
+        _reset_plotter(plotter)
     return np.ascontiguousarray(np.asarray(img)[..., :3], dtype=np.uint8)
+
+
+_PLOTTER: list = []  # the process's one off-screen plotter: its render window and GL context are made once
+
+
+def _shared_plotter(pv, width: int, height: int):
+    """The off-screen plotter of this process, emptied and sized (its creation is most of a picture's cost)."""
+    if _PLOTTER and not getattr(_PLOTTER[0], "_closed", False):
+        plotter = _PLOTTER[0]
+        plotter.window_size = (width, height)
+        return plotter
+    plotter = pv.Plotter(off_screen=True, window_size=(width, height))
+    _PLOTTER[:] = [plotter]
+    return plotter
+
+
+def _reset_plotter(plotter) -> None:
+    """Remove what a picture added, so the next one starts from an empty scene; drop the plotter if that fails."""
+    try:
+        plotter.disable_anti_aliasing()
+        for name in list(getattr(plotter, "scalar_bars", {}) or {}):
+            plotter.remove_scalar_bar(name, render=False)
+        plotter.clear_actors()
+    except Exception:  # pragma: no cover - a broken plotter is replaced by a fresh one
+        _drop_plotter()
+
+
+def _drop_plotter() -> None:
+    if _PLOTTER:
+        plotter = _PLOTTER.pop()
+        try:
+            plotter.close()
+        except Exception:  # pragma: no cover
+            pass
 
 
 def write_png(file, image: np.ndarray) -> None:

@@ -1,0 +1,193 @@
+"""Mesh files: Wavefront OBJ (exact text), binary PLY (float64), binary STL (float32), VTK XML PolyData (.vtp).
+
+Pure numpy: no VTK. Every writer takes an open binary file and writes in
+chunks of rows, so its temporaries stay a few megabytes whatever the mesh's
+size, and calls ``check()`` between chunks (cancellation).
+"""
+from __future__ import annotations
+
+import io
+import struct
+
+import numpy as np
+
+__all__ = ["write_obj", "write_ply", "write_stl", "write_vtp", "CHUNK_ROWS"]
+
+CHUNK_ROWS = 100_000
+"""Vertices or faces formatted per chunk."""
+
+
+def _chunks(n: int, check=None, rows: int | None = None):
+    step = rows or CHUNK_ROWS
+    for a in range(0, n, step):
+        if check is not None:
+            check()
+        yield a, min(a + step, n)
+
+
+def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None,
+              *, comment: str = "", check=None) -> None:
+    """Write a Wavefront OBJ: ``v`` lines, ``vn`` lines (if ``normals``) and 1-based ``f`` lines.
+
+    Coordinates are written with Python's shortest round-trip repr, so reading
+    the file back gives the exact float64 values.  Faces may be triangles or
+    quads ((F, 3) or (F, 4) vertex indices); with normals every corner is
+    ``v//vn`` (normal k belongs to vertex k).
+
+    Examples
+    --------
+    >>> buf = io.StringIO()
+    >>> write_obj(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 0.1, 0]]), np.array([[0, 1, 2]]))
+    >>> print(buf.getvalue().strip())
+    v 0.0 0.0 0.0
+    v 1.0 0.0 0.0
+    v 0.0 0.1 0.0
+    f 1 2 3
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if comment:
+        file.write("".join(f"# {line}\n" for line in comment.splitlines()))
+    for a, b in _chunks(len(v), check):
+        file.write(("v {} {} {}\n" * (b - a)).format(*v[a:b].ravel().tolist()))
+    if normals is not None:
+        n = np.asarray(normals, dtype=np.float64)
+        for a, b in _chunks(len(n), check):
+            file.write(("vn {} {} {}\n" * (b - a)).format(*n[a:b].ravel().tolist()))
+    k = faces.shape[1]
+    line = "f " + " ".join(["{}//{}" if normals is not None else "{}"] * k) + "\n"
+    for a, b in _chunks(len(faces), check):
+        part = faces[a:b] + 1
+        if normals is not None:
+            part = np.repeat(part, 2, axis=1)  # v//vn with vn = v
+        file.write((line * (b - a)).format(*part.ravel().tolist()))
+
+
+def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None, *, comment: str = "",
+              check=None) -> None:
+    """Binary little-endian PLY: vertex x y z (and nx ny nz) as float64 ("double"), faces as uchar + int32 lists.
+
+    Examples
+    --------
+    >>> buf = io.BytesIO()
+    >>> write_ply(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.1]]), np.array([[0, 1, 2]]))
+    >>> buf.getvalue().split(b"end_header\n")[0].decode().splitlines()[:4]
+    ['ply', 'format binary_little_endian 1.0', 'element vertex 3', 'property double x']
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    head = ["ply", "format binary_little_endian 1.0"]
+    head += [f"comment {line}" for line in comment.splitlines()]
+    head += [f"element vertex {len(v)}", "property double x", "property double y", "property double z"]
+    if normals is not None:
+        head += ["property double nx", "property double ny", "property double nz"]
+    head += [f"element face {len(f)}", "property list uchar int vertex_indices", "end_header"]
+    file.write(("\n".join(head) + "\n").encode("ascii", "replace"))
+    cols = 6 if normals is not None else 3
+    for a, b in _chunks(len(v), check):
+        block = np.empty((b - a, cols), dtype="<f8")
+        block[:, :3] = v[a:b]
+        if normals is not None:
+            block[:, 3:] = np.asarray(normals[a:b], dtype=np.float64)
+        file.write(block.tobytes())
+    k = f.shape[1]
+    rec = np.dtype([("n", "u1"), ("idx", "<i4", (k,))])
+    for a, b in _chunks(len(f), check):
+        block = np.empty(b - a, dtype=rec)
+        block["n"] = k
+        block["idx"] = f[a:b]
+        file.write(block.tobytes())
+
+
+def write_stl(file, vertices: np.ndarray, faces: np.ndarray, normals=None, *, comment: str = "", check=None) -> None:
+    """Binary STL (float32, as the format prescribes): triangles only; quads split along their first diagonal.
+
+    Facet normals are those of the triangles (right-handed with the vertex order).
+
+    Examples
+    --------
+    >>> buf = io.BytesIO()
+    >>> write_stl(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]]))
+    >>> len(buf.getvalue()), struct.unpack("<I", buf.getvalue()[80:84])[0]
+    (134, 1)
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if f.shape[1] == 4:
+        f = np.concatenate([f[:, [0, 1, 2]], f[:, [0, 2, 3]]])
+    header = (comment.splitlines()[0] if comment else "hyparflow").encode("ascii", "replace")[:80].ljust(80, b" ")
+    file.write(header + struct.pack("<I", len(f)))
+    rec = np.dtype([("n", "<f4", (3,)), ("p", "<f4", (3, 3)), ("attr", "<u2")])
+    for a, b in _chunks(len(f), check):
+        tri = v[f[a:b]]  # (t, 3, 3)
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        ln = np.linalg.norm(n, axis=1)
+        n /= np.where(ln > 0, ln, 1.0)[:, None]
+        block = np.zeros(b - a, dtype=rec)
+        block["n"] = n
+        block["p"] = tri
+        file.write(block.tobytes())
+
+
+def _vtp_array(name: str, a: np.ndarray, components: int, offset: int) -> tuple[str, int]:
+    kind = {"f": "Float64", "i": "Int64", "u": "UInt64"}.get(a.dtype.kind, "Float64")
+    comp = f' NumberOfComponents="{components}"' if components > 1 else ""
+    tag = f'<DataArray type="{kind}" Name="{name}"{comp} format="appended" offset="{offset}"/>'
+    return tag, offset + 8 + a.size * 8
+
+
+def write_vtp(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None, *,
+              scalars: dict | None = None, comment: str = "", check=None) -> None:
+    """VTK XML PolyData (.vtp, version 1.0, raw appended little-endian data, UInt64 headers): float64 points,
+    the faces as polygons, the normals and per-vertex scalars as point data; ParaView and pyvista read it.
+
+    Examples
+    --------
+    >>> buf = io.BytesIO()
+    >>> write_vtp(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.1]]), np.array([[0, 1, 2]]))
+    >>> b'NumberOfPolys="1"' in buf.getvalue()
+    True
+    """
+    v = np.ascontiguousarray(vertices, dtype="<f8")
+    f = np.asarray(faces, dtype=np.int64)
+    k = f.shape[1]
+    point_data = []
+    if normals is not None:
+        point_data.append(("Normals", np.ascontiguousarray(normals, dtype="<f8"), 3))
+    for name, values in (scalars or {}).items():
+        values = np.asarray(values)
+        if values.shape[:1] == (len(v),) and values.dtype.kind in "fiub":
+            values = np.ascontiguousarray(values, dtype="<f8" if values.dtype.kind == "f" else "<i8")
+            point_data.append((str(name), values, int(np.prod(values.shape[1:], dtype=np.int64)) or 1))
+    offsets = (np.arange(1, len(f) + 1, dtype="<i8") * k)
+    arrays, tags, offset = [], {}, 0
+    for group, name, a, comps in ([("point", n, a, c) for n, a, c in point_data] + [("points", "Points", v, 3)]
+                                  + [("polys", "connectivity", f, 1), ("polys", "offsets", offsets, 1)]):
+        tag, nxt = _vtp_array(name, a, comps, offset)
+        tags.setdefault(group, []).append(tag)
+        arrays.append(a)
+        offset = nxt
+    normals_attr = ' Normals="Normals"' if normals is not None else ""
+    xml = (
+        '<?xml version="1.0"?>\n'
+        + (f"<!-- {comment.replace('--', '- -')} -->\n" if comment else "")
+        + '<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n'
+        + "<PolyData>\n"
+        + f'<Piece NumberOfPoints="{len(v)}" NumberOfVerts="0" NumberOfLines="0" NumberOfStrips="0" '
+        + f'NumberOfPolys="{len(f)}">\n'
+        + f"<PointData{normals_attr}>\n" + "".join(t + "\n" for t in tags.get("point", [])) + "</PointData>\n"
+        + "<Points>\n" + tags["points"][0] + "\n</Points>\n"
+        + "<Polys>\n" + "".join(t + "\n" for t in tags["polys"]) + "</Polys>\n"
+        + "</Piece>\n</PolyData>\n"
+        + '<AppendedData encoding="raw">\n_'
+    )
+    file.write(xml.encode("utf-8"))
+    for a in arrays:
+        flat = a.reshape(-1)
+        file.write(struct.pack("<Q", flat.size * 8))
+        step = 3 * CHUNK_ROWS
+        for s in range(0, flat.size, step):
+            if check is not None:
+                check()
+            file.write(np.ascontiguousarray(flat[s:s + step], dtype="<i8" if a.dtype.kind in "iu" else "<f8").tobytes())
+    file.write(b"\n</AppendedData>\n</VTKFile>\n")

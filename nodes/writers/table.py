@@ -1,0 +1,125 @@
+"""Tables (.csv, .json): a header row and one row per table row, written in chunks of rows."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+
+__all__ = ["write_csv", "write_json", "column_names"]
+
+CHUNK_ROWS = 20_000
+
+
+_XYZ = ("x", "y", "z")
+_CORNERS = ("00", "10", "11", "01")
+
+
+def _column_names(name: str, shape: tuple[int, ...]) -> list[str]:
+    """CSV column names of a column whose rows have ``shape``.
+
+    A last axis of length 3 is x, y, z; a ``corners`` column of (4, 3) rows
+    (panel corners f_ij, f_i+1,j, f_i+1,j+1, f_i,j+1) becomes corner00_x ..
+    corner01_z; other axes append their index.
+
+    >>> _column_names("axis", (3,))
+    ['axis_x', 'axis_y', 'axis_z']
+    >>> _column_names("corners", (4, 3))[:4]
+    ['corner00_x', 'corner00_y', 'corner00_z', 'corner10_x']
+    >>> _column_names("w", (2,))
+    ['w_0', 'w_1']
+    """
+    if not shape:
+        return [name]
+    if name == "corners" and shape == (4, 3):
+        return [f"corner{c}_{x}" for c in _CORNERS for x in _XYZ]
+    names = [name]
+    for axis, size in enumerate(shape):
+        last = axis == len(shape) - 1
+        labels = _XYZ if (last and size == 3) else [str(k) for k in range(size)]
+        sep = "_" if (axis == 0 or last) else ""
+        names = [f"{n}{sep}{lab}" for n in names for lab in labels]
+    return names
+
+
+def _cell(value):
+    """A JSON-ready scalar: float (NaN/inf -> None), int, bool or str."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, (str, np.str_)):
+        return str(value)
+    if value is None:
+        return None
+    raise TypeError(type(value).__name__)
+
+
+def _csv_text(value) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))  # shortest round-trip repr; nan, inf, -inf as such
+    if value is None:
+        return ""
+    return str(value)
+
+
+def _nested(value):
+    if isinstance(value, np.ndarray):
+        return [_nested(v) for v in value]
+    return _cell(value.item() if isinstance(value, np.generic) else value)
+
+
+def _json_table(doc: dict) -> str:  # kept for callers that build the document themselves
+    """The table document with one row per line (diff-friendly); NaN is refused (use None)."""
+    dump = lambda v: json.dumps(v, allow_nan=False, ensure_ascii=False)  # noqa: E731
+    rows = ",\n".join("    " + dump(r) for r in doc["rows"])
+    return (f'{{\n  "title": {dump(doc["title"])},\n  "columns": {dump(doc["columns"])},\n'
+            f'  "rows": [\n{rows}\n  ]\n}}\n' if doc["rows"] else
+            f'{{\n  "title": {dump(doc["title"])},\n  "columns": {dump(doc["columns"])},\n  "rows": []\n}}\n')
+
+
+column_names = _column_names
+
+
+def write_csv(file, cols, *, check=None) -> None:
+    """CSV of [(name, array)] columns to a text file: vector columns flattened into named columns, floats exact."""
+    header, flat = [], []
+    for name, arr in cols:
+        header += _column_names(name, arr.shape[1:])
+        flat.append(arr.reshape(len(arr), -1) if arr.ndim > 1 else arr.reshape(-1, 1))
+    writer = csv.writer(file, lineterminator="\n")
+    writer.writerow(header)
+    n = len(cols[0][1]) if cols else 0
+    for a in range(0, n, CHUNK_ROWS):
+        if check is not None:
+            check()
+        b = min(a + CHUNK_ROWS, n)
+        lists = [x[a:b].tolist() for x in flat]
+        writer.writerows([_csv_text(v) for cells in lists for v in cells[r]] for r in range(b - a))
+
+
+def write_json(file, cols, title: str, *, check=None) -> None:
+    """``{"title", "columns", "rows"}`` with one row per line; NaN as null."""
+    dump = lambda v: json.dumps(v, allow_nan=False, ensure_ascii=False)  # noqa: E731
+    names = [name for name, _ in cols]
+    n = len(cols[0][1]) if cols else 0
+    file.write(f'{{\n  "title": {dump(title)},\n  "columns": {dump(names)},\n')
+    if not n:
+        file.write('  "rows": []\n}\n')
+        return
+    file.write('  "rows": [\n')
+    for a in range(0, n, CHUNK_ROWS):
+        if check is not None:
+            check()
+        b = min(a + CHUNK_ROWS, n)
+        rows = [[_nested(arr[r]) for _, arr in cols] for r in range(a, b)]
+        file.write(",\n".join("    " + dump(r) for r in rows) + (",\n" if b < n else "\n"))
+    file.write("  ]\n}\n")
