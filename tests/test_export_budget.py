@@ -75,4 +75,4 @@ def test_within_budget_the_same_nodes_run(tmp_path):
 
     model = rhino3dm.File3dm.Read(str(tmp_path / "a.3dm"))
     meshes = [o.Geometry for o in model.Objects if isinstance(o.Geometry, rhino3dm.Mesh)]
-    assert len(meshes) == 1 and meshes[0].Faces.Count == 64 and meshes[0].Vertices.Count == 81
+    assert len(meshes) == 1 and len(meshes[0].Faces) == 64 and len(meshes[0].Vertices) == 81
