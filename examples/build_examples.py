@@ -111,28 +111,34 @@ def thomsen() -> Graph:
 
 def enneper() -> Graph:
     nodes = [
+        ("size", "input.number", {"value": 0.5, "min": 0.1, "max": 1.0, "step": 0.05}),
+        ("count", "input.integer", {"value": 13, "min": 3, "max": 201, "step": 2}),
+        ("low", "math.expression", {"formula": "-x"}),
         ("normals", "net.enneper", {"u_min": -0.5, "u_max": 0.5, "v_min": -0.5, "v_max": 0.5,
                                      "u_count": 13, "v_count": 13}),
         ("surface", "transform.lelievre", {}),
         ("mesh", "surface.bilinear", {"samples": 6}),
         ("rulings", "analyze.rulings", {}),
     ]
-    links = [("normals.net", "surface.normals"), ("surface.net", "mesh.net"), ("surface.net", "rulings.net")]
+    links = [("size.value", "low.x"), ("size.value", "normals.u_max"), ("size.value", "normals.v_max"),
+             ("low.value", "normals.u_min"), ("low.value", "normals.v_min"), ("count.value", "normals.u_count"),
+             ("count.value", "normals.v_count"),
+             ("normals.net", "surface.normals"), ("surface.net", "mesh.net"), ("surface.net", "rulings.net")]
     _finish("surface", "enneper", nodes, links)
     return build(
         "Discrete Enneper surface (fig. 5)",
         "The rotational paraboloid n(u, v) = (u, v, u^2 + v^2 - 1/4) of eq. 7, focus at the origin, sampled on a "
-        "13 x 13 grid of [-1/2, 1/2]^2, through the Lelievre transform (eq. 5): a smooth union of bilinear patches, a discrete "
+        "count x count grid of [-size, size]^2 (13 x 13 of [-1/2, 1/2]^2), through the Lelievre transform (eq. 5): a smooth union of bilinear patches, a discrete "
         "Enneper minimal surface (Thomsen's type 2).",
         nodes, links,
-        inputs={"size": "normals.u_max", "count": "normals.u_count"},
+        inputs={"size": "size.value", "count": "count.value"},
         outputs={"net": "surface.net", **SMOOTHNESS_OUTPUTS, "min_ruling_angle": "rulings.min_angle"},
     )
 
 
 def twist() -> Graph:
     nodes = [
-        ("bend", "input.number", {"value": 60.0, "min": 0.0, "max": 120.0, "step": 1.0}),
+        ("bend", "input.number", {"value": 60.0, "min": 10.0, "max": 120.0, "step": 1.0}),
         ("start", "math.expression", {"formula": "-radians(x) / 2"}),
         ("end", "math.expression", {"formula": "radians(x) / 2"}),
         ("arc", "curve.ellipse", {"origin": [0.0, 0.0, 0.0], "a": [1.0, 0.0, 0.0], "b": [0.0, 1.0, 0.0],
@@ -152,7 +158,7 @@ def twist() -> Graph:
     return build(
         "Twisting by bending the normals (fig. 6)",
         "A translational co-normal net whose u polyline is a horizontal arc bent around the vertical axis by the "
-        "angle 'bend' and whose v polyline is a near-vertical parabola: its column polylines are near-vertical "
+        "angle 'bend' (10 to 120 degrees; at 0 the arc would be a single point) and whose v polyline is a near-vertical parabola: its column polylines are near-vertical "
         "curves turned against each other by that angle, and the affine minimal net (eq. 5) is twisted by roughly "
         "the same angle between its top and bottom boundary polylines (sec. 3).",
         nodes, links,
@@ -308,8 +314,9 @@ def vertical_axes() -> Graph:
     _finish("roof", "vertical_axes", nodes, links)
     return build(
         "Hypar patches with vertical axes from a plan and corner heights (fig. 13)",
-        "A 10 m x 8 m roof of 80 hypar panels whose axes are all vertical (sec. 4.1): the plan is the translational "
-        "net of two gently curved polygons, the co-normals lie in a horizontal plane, and the four corner heights "
+        "A roof of 80 hypar panels whose axes are all vertical (sec. 4.1) over a curved quadrilateral plan with "
+        "corners (0, 0), (10, 2), (8.08, 10) and (-1.92, 8) m: the plan is the translational net of two parabolic "
+        "polygons (10 m along x rising 2 m, 8 m along y bending back 1.92 m), the co-normals lie in a horizontal plane, and the four corner heights "
         "(6 m, 4 m, 6 m, 4 m) fix the rest. In isotropic geometry it has constant relative curvature K = -tau^2 "
         "(sec. 4.3).",
         nodes, links,

@@ -205,3 +205,22 @@ def test_example_files_are_what_the_builder_writes():
         text = (ROOT / "examples" / f"{name}.json").read_text(encoding="utf-8")
         assert dumps(make()) == text, f"examples/{name}.json is out of date: run python examples/build_examples.py"
         assert dumps(load(ROOT / "examples" / f"{name}.json")) == text  # load -> save round trip is byte-stable
+
+
+@pytest.mark.parametrize("end", ["min", "max"])
+def test_twist_runs_at_the_ends_of_its_slider(tmp_path, end):
+    bend = load(ROOT / "examples" / "twist.json").node("bend").params[end]
+    proc = subprocess.run([*HYPARFLOW, "run", str(ROOT / "examples" / "twist.json"), "--out", str(tmp_path),
+                           "--set", f"bend={bend}"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_enneper_count_and_size_drive_both_directions(tmp_path):
+    proc = subprocess.run([*HYPARFLOW, "run", str(ROOT / "examples" / "enneper.json"), "--out", str(tmp_path),
+                           "--set", "count=7", "--set", "size=0.3"], capture_output=True, text=True, timeout=120,
+                          cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    with np.load(tmp_path / "enneper.npz") as data:
+        u, v = data["u"], data["v"]
+        assert data["points"].shape == (7, 7, 3)
+    assert np.allclose([u[0, 0], u[-1, 0], v[0, 1] - v[0, 1] * 0, v[-1, 1]], [-0.3, 0.3, -0.3, 0.3])

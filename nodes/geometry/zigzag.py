@@ -21,7 +21,9 @@ v), and f follows from n by Lelievre.  f_10 = f_01 + n_00 x n_11 then lies on
 the line of intersection of the knot planes at f_00 and f_11, as Theorem 9
 says, but only on one half of it (n_00 x n_11 = lambda_0^2 (c_1/c_0) d_0 x d_2
 has a fixed sign): the family is parametrised here by the distance of f_10
-from f_01 relative to |f_11 - f_00| (a positive number).
+from f_01 relative to |f_11 - f_00| (a positive number).  A knot f_10 on the
+other half of the line gives only folded nets: neighbouring patches then meet
+with opposite orientation, an oriented C1 angle of pi, never a smooth surface.
 
 Torsion.  For the result, det(e_{k-1}, e_k, e_{k+1}) = -D D' (k odd) and
 +D D' (k even), D, D' the determinants det(n_ij, n_{i+1,j}, n_{i,j+1}) of the
@@ -186,7 +188,10 @@ def zigzag_net(
         except (TypeError, ValueError):
             raise GeometryError(f"zigzag_net: parameter must be a positive number, got {parameter!r}") from None
         if not (np.isfinite(rho) and rho > 0):
-            raise GeometryError(f"zigzag_net: parameter must be a positive finite number, got {parameter!r}")
+            raise GeometryError(
+                f"zigzag_net: parameter must be a positive finite number, got {parameter!r} (f_10 on the other "
+                "half of the knot planes' intersection line gives only folded nets, oriented C1 angle pi)"
+            )
     p, d, lam, rho1 = _setup("zigzag_net", polygon, first_normal, last_normal)
     if parameter is None:
         la = np.log(np.abs(lam))
