@@ -28,7 +28,7 @@ from typing import Any, ClassVar
 
 from .types import ANY, BOOL, FLOAT, INT, LIST, STRING, VECTOR, PortType, port_type
 
-__all__ = ["In", "Out", "Param", "Node", "NodeContext", "NodeError", "ParamError", "Cancelled"]
+__all__ = ["In", "Out", "Param", "Node", "NodeContext", "NodeError", "ParamError", "Cancelled", "UNITS"]
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
 _TYPE_ID = re.compile(r"^[a-z][a-z0-9_]*\.[a-z][a-z0-9_]*\Z")
@@ -60,16 +60,26 @@ class In:
         object.__setattr__(self, "type", port_type(self.type))
 
 
+#: The units an output port may declare (``Out.unit``), each with its power of length:
+#: lengths are in metres, so a value in ``"m^2"`` scales by the square of a change of
+#: length unit (``hyparflow serve`` gives ``total_area`` to a millimetre model in mm²).
+#: Angles and ``""`` (a count, a ratio, anything without a unit) never scale.
+UNITS = {"": 0, "m": 1, "m^2": 2, "m^3": 3, "1/m": -1, "1/m^2": -2, "rad": 0, "deg": 0}
+
+
 @dataclass(frozen=True)
 class Out:
-    """An output port."""
+    """An output port; ``unit`` is one of :data:`UNITS` (``""``: none)."""
 
     name: str
     type: PortType | str = ANY
     doc: str = ""
+    unit: str = ""
 
     def __post_init__(self):
         object.__setattr__(self, "type", port_type(self.type))
+        if self.unit not in UNITS:
+            raise ValueError(f"output {self.name!r}: unknown unit {self.unit!r}; units: {list(UNITS)}")
 
 
 _KIND_TYPES = {

@@ -53,7 +53,7 @@ class Smoothness(Node):
     outputs = (
         Out("star_planarity", FLOAT, doc="max vertex-star planarity defect (Thm 2 i)"),
         Out("conoidal", FLOAT, doc="max conoidal-strip defect (Thm 2 ii)"),
-        Out("c1_angle", FLOAT, doc="max tangent-plane angle across interior edges, radians (Lemma 1)"),
+        Out("c1_angle", FLOAT, doc="max tangent-plane angle across interior edges, radians (Lemma 1)", unit="rad"),
         Out("star_field", FIELD, doc="star planarity per vertex"),
         Out("conoidal_u", FIELD, doc="conoidal defect of strip i on the edges f_ij f_i+1,j"),
         Out("conoidal_v", FIELD, doc="conoidal defect of strip j on the edges f_ij f_i,j+1"),
@@ -116,8 +116,8 @@ class Rulings(Node):
     params = (Param("warn_below", "float", 10.0, min=0.0, max=90.0, unit="deg", doc="warn for patches sharper than this"),)
     outputs = (
         Out("field", FIELD, doc="sharpest ruling angle per patch, degrees"),
-        Out("min_angle", FLOAT, doc="the smallest ruling angle, degrees"),
-        Out("mean_angle", FLOAT, doc="the mean of the per-patch ruling angles, degrees"),
+        Out("min_angle", FLOAT, doc="the smallest ruling angle, degrees", unit="deg"),
+        Out("mean_angle", FLOAT, doc="the mean of the per-patch ruling angles, degrees", unit="deg"),
     )
 
     def compute(self, ctx, *, net, warn_below):
@@ -158,7 +158,7 @@ class Panels(Node):
     outputs = (
         Out("table", TABLE, doc="one row per patch"),
         Out("panel_count", INT, doc="number of patches"),
-        Out("total_area", FLOAT, doc="sum of the patch areas"),
+        Out("total_area", FLOAT, doc="sum of the patch areas", unit="m^2"),
         Out("max_warp", FLOAT, doc="largest warp"),
     )
 
@@ -222,7 +222,7 @@ class Axes(Node):
     outputs = (
         Out("axes", GLYPHS, doc="unit patch axes at the patch centres"),
         Out("affine_normals", GLYPHS, doc="affine normals (eq. 9) at the patch centres"),
-        Out("max_tilt", FLOAT, doc="largest angle between an axis and the z axis, degrees"),
+        Out("max_tilt", FLOAT, doc="largest angle between an axis and the z axis, degrees", unit="deg"),
     )
 
     def compute(self, ctx, *, net, length):
@@ -288,10 +288,10 @@ class Isotropic(Node):
     type_id = "analyze.isotropic"
     inputs = (In("net", NET, doc="a net without vertical tangent planes"),)
     outputs = (
-        Out("K", FLOAT, doc="mean relative curvature"),
-        Out("tau", FLOAT, doc="mean isotropic torsion of the first family (f_ij f_i+1,j)"),
-        Out("K_spread", FLOAT, doc="largest |K_ij - K|"),
-        Out("torsion_spread", FLOAT, doc="largest deviation of |torsion| from tau over both families"),
+        Out("K", FLOAT, doc="mean relative curvature", unit="1/m^2"),
+        Out("tau", FLOAT, doc="mean isotropic torsion of the first family (f_ij f_i+1,j)", unit="1/m"),
+        Out("K_spread", FLOAT, doc="largest |K_ij - K|", unit="1/m^2"),
+        Out("torsion_spread", FLOAT, doc="largest deviation of |torsion| from tau over both families", unit="1/m"),
         Out("torsion_u", FIELD, doc="isotropic torsion on the edges f_ij f_i+1,j"),
         Out("torsion_v", FIELD, doc="isotropic torsion on the edges f_ij f_i,j+1"),
         Out("curvature", FIELD, doc="relative curvature per patch"),
@@ -331,13 +331,13 @@ class Extent(Node):
     outputs = (
         Out("rows", INT, doc="vertex rows M"),
         Out("columns", INT, doc="vertex columns N"),
-        Out("width", FLOAT, doc="extent along x"),
-        Out("depth", FLOAT, doc="extent along y"),
-        Out("height", FLOAT, doc="extent along z"),
-        Out("minimum", "vector", doc="lowest corner of the bounding box"),
-        Out("maximum", "vector", doc="highest corner of the bounding box"),
-        Out("edge_u", FLOAT, doc="mean length of the edges f_ij f_i+1,j"),
-        Out("edge_v", FLOAT, doc="mean length of the edges f_ij f_i,j+1"),
+        Out("width", FLOAT, doc="extent along x", unit="m"),
+        Out("depth", FLOAT, doc="extent along y", unit="m"),
+        Out("height", FLOAT, doc="extent along z", unit="m"),
+        Out("minimum", "vector", doc="lowest corner of the bounding box", unit="m"),
+        Out("maximum", "vector", doc="highest corner of the bounding box", unit="m"),
+        Out("edge_u", FLOAT, doc="mean length of the edges f_ij f_i+1,j", unit="m"),
+        Out("edge_v", FLOAT, doc="mean length of the edges f_ij f_i,j+1", unit="m"),
     )
 
     def compute(self, ctx, *, net):

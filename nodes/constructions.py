@@ -369,7 +369,7 @@ class CliffordSweep(Node):
     )
     outputs = (
         Out("net", AFFINE_MINIMAL_NET, doc="the Clifford translational net"),
-        Out("K", FLOAT, doc="its relative curvature K = -tau^2 (sec. 4.3)"),
+        Out("K", FLOAT, doc="its relative curvature K = -tau^2 (sec. 4.3)", unit="1/m^2"),
     )
 
     def compute(self, ctx, *, generator, translations, tau, step, count, use_heights):

@@ -204,7 +204,7 @@ class Corners(Node):
 
     type_id = "net.corners"
     inputs = (In("net", NET, doc="any quad net"),)
-    outputs = (Out("corners", LIST, doc="[f_00, f_M0, f_MN, f_0N] as [x, y, z] lists"),)
+    outputs = (Out("corners", LIST, doc="[f_00, f_M0, f_MN, f_0N] as [x, y, z] lists", unit="m"),)
 
     def compute(self, ctx, *, net):
         f = input_net("net", net)

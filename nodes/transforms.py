@@ -154,7 +154,7 @@ class FitCorners(Node):
     )
     outputs = (
         Out("net", NET, doc="the fitted net"),
-        Out("miss", FLOAT, doc="largest distance between a fitted corner and its target"),
+        Out("miss", FLOAT, doc="largest distance between a fitted corner and its target", unit="m"),
     )
 
     def compute(self, ctx, *, net, corners):
