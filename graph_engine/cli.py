@@ -120,6 +120,16 @@ def build_parser() -> argparse.ArgumentParser:
     limits(s)
     s.set_defaults(func=cmd_sweep)
 
+    sv = sub.add_parser("serve", help="serve graphs to Grasshopper's Hops component (http://HOST:PORT/<name>)")
+    sv.add_argument("graphs", nargs="+", metavar="GRAPH|FOLDER", help="graph files, or folders of them (*.json)")
+    sv.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
+    sv.add_argument("--port", type=int, default=5000, help="port (default 5000; 0 takes a free one)")
+    sv.add_argument("--out", default=None, metavar="DIR",
+                    help="let export nodes write, under DIR/<name>/ (default: exports do not run)")
+    sv.add_argument("--max-points", type=_count, default=20_000_000, metavar="N",
+                    help="refuse node outputs and curves coming in with more points than N (default 2e7)")
+    sv.set_defaults(func=cmd_serve)
+
     st = sub.add_parser("studio", help="open the desktop editor (needs the gui extra)", add_help=False)
     st.add_argument("args", nargs=argparse.REMAINDER, metavar="[GRAPH] [--screenshot FILE.png] ...",
                     help="passed to the desktop app as they are")
@@ -479,6 +489,17 @@ def cmd_sweep(args) -> int:
     summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
     _out(f"{len(rows)} variants ({summary}) in {wall:.2f}s -> {out_dir / 'sweep.csv'}")
     return EXIT_FAILED if failed else EXIT_OK
+
+
+# -- serve -------------------------------------------------------------------------------------
+def cmd_serve(args) -> int:
+    from .hops import ServeError, serve
+
+    try:
+        return serve(args.graphs, host=args.host, port=args.port, out_dir=args.out, max_points=args.max_points,
+                     registry=_registry())
+    except ServeError as e:
+        raise CliError(str(e)) from None
 
 
 # -- studio ------------------------------------------------------------------------------------

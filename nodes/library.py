@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from graph_engine.node import Node
 
-from nodes import analysis, constructions, curves, export, inputs, lists, math, nets, surface, transforms
+from nodes import analysis, constructions, curves, export, hops, inputs, lists, math, nets, surface, transforms
 
 __all__ = ["MODULES", "node_types", "register"]
 
@@ -39,6 +39,7 @@ def node_types() -> list[type[Node]]:
 
 
 def register(registry) -> None:
-    """Register every node type of the library in ``registry``."""
+    """Register every node type of the library in ``registry`` (and how its values cross the Hops wire)."""
     for cls in node_types():
         registry.register(cls)
+    hops.register_codecs()
