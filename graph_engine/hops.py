@@ -669,8 +669,10 @@ class Endpoint:
                 self.notes.append(f"output {name!r} ({ptype.name}) is left out: Grasshopper has no type for it")
                 continue
             self.outputs.append(_Output(name, nid, port, codec, UNITS.get(getattr(out, "unit", ""), 0)))
-        self.exports = graph.export_nodes() if self.out_dir is not None else []
-        self.targets = list(dict.fromkeys([o.node for o in self.outputs] + self.exports))
+        all_exports = set(graph.export_nodes())
+        self.exports = sorted(all_exports) if self.out_dir is not None else []
+        self.idle = set() if self.out_dir is not None else {o.node for o in self.outputs if o.node in all_exports}
+        self.targets = list(dict.fromkeys([o.node for o in self.outputs if o.node not in self.idle] + self.exports))
         self.order = graph.evaluation_order(self.targets) if self.targets else []
         out = self.out_dir / self.name if self.out_dir is not None else None
         self.evaluator = Evaluator(graph, out_dir=out, max_points=self.max_points, allow_outside_out=False,
@@ -813,9 +815,12 @@ class Endpoint:
             values = []
             for o in outputs:
                 st = states.get(o.node)
+                if o.node in self.idle:
+                    warnings.append(f"output {o.name!r}: the export node {o.node!r} writes only when the server "
+                                    "has an output folder (--out)")
                 if st is None or not st.ok:
                     values.append(None)
-                    if st is not None and st.status == "stale":
+                    if st is not None and st.status == "stale" and o.node not in self.idle:
                         errors.append(f"output {o.name!r}: node {o.node!r} was not evaluated")
                     continue
                 values.append(self.evaluator.value(o.node, o.port))
@@ -1105,15 +1110,25 @@ class HopsServer:
 
     def __init__(self, app: HopsApp, host: str = "127.0.0.1", port: int = 5000,
                  say: Callable[[str], None] | None = None):
+        import socket
         from http.server import ThreadingHTTPServer
 
         self.app = app
-        handler = _handler_class(app, say or (lambda line: None))
+        say = say or (lambda line: None)
+
+        class Server(ThreadingHTTPServer):
+            daemon_threads = True
+            address_family = socket.AF_INET6 if ":" in host else socket.AF_INET
+
+            def handle_error(self, request, client_address):  # one line, never a traceback
+                exc = sys.exc_info()[1]
+                if not isinstance(exc, (ConnectionError, TimeoutError)):
+                    say(f"connection from {client_address[0]}: {type(exc).__name__}: {_one_line(exc)}")
+
         try:
-            self.httpd = ThreadingHTTPServer((host, port), handler)
+            self.httpd = Server((host, port), _handler_class(app, say))
         except OSError as e:
             raise ServeError(f"cannot listen on {host}:{port}: {e.strerror or e}") from None
-        self.httpd.daemon_threads = True
         self._thread: threading.Thread | None = None
 
     @property

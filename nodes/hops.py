@@ -320,3 +320,6 @@ def register_codecs() -> None:
     """Register :data:`CODECS` with the Hops server (idempotent)."""
     for name, codec in CODECS.items():
         register_codec(name, codec)
+
+
+register_codecs()  # like the port types of nodes.types: known as soon as the library is imported

@@ -285,6 +285,14 @@ def test_an_arc_is_sampled_to_the_model_tolerance(server):
     assert 50 < len(p) < 400
 
 
+def test_answers_keep_the_branch_of_a_grafted_input(server):
+    req = fixture("thomsen_m.json")
+    for v in req["values"]:
+        v["InnerTree"] = {"{2}": v["InnerTree"]["{0}"]}  # the third solve of a grafted list
+    out = outputs(solve(server, req)[1])
+    assert list(out["net"]) == [f"{{2;{i}}}" for i in range(8)] and list(out["total_area"]) == ["{2}"]
+
+
 # -- failures ---------------------------------------------------------------------------------------------------
 def test_a_failing_node_is_a_component_error(server):
     status, ans = solve(server, "roof_even_polygon.json")
@@ -454,16 +462,30 @@ def test_a_repeated_or_revisited_request_is_served_from_the_caches(server):
 
 # -- safety ----------------------------------------------------------------------------------------------------
 def test_exports_write_only_with_an_output_folder(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
+    doc = json.loads(ROOF.read_text())
+    doc["outputs"]["saved"] = "array.path"  # an output of the export node itself
+    graph = tmp_path / "graphs" / "roof.json"
+    graph.parent.mkdir()
+    graph.write_text(json.dumps(doc))
+    run_dir = tmp_path / "cwd"
+    run_dir.mkdir()
+    monkeypatch.chdir(run_dir)
     reg = configured_registry()
     body = (FIX / "roof_mm.json").read_bytes()
-    app = HopsApp({"roof": ROOF}, registry=reg)
-    assert app.solve(body)[0] == 200
-    assert list(tmp_path.iterdir()) == []  # no ./out, nothing anywhere
-    app = HopsApp({"roof": ROOF}, registry=reg, out_dir=tmp_path / "served")
+    status, answer, _ = HopsApp({"roof": graph}, registry=reg).solve(body)
+    answer = json.loads(answer)
+    assert status == 200 and answer["errors"] == []
+    assert answer["warnings"] == ["output 'saved': the export node 'array' writes only when the server has an "
+                                  "output folder (--out)"]
+    assert outputs(answer)["saved"] == {} and outputs(answer)["patches"] != {}
+    assert list(run_dir.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["cwd", "graphs"]
+    app = HopsApp({"roof": graph}, registry=reg, out_dir=tmp_path / "served")
     status, answer, _ = app.solve(body)
-    assert status == 200 and json.loads(answer)["errors"] == []
-    with np.load(tmp_path / "served" / "roof" / "roof.npz") as z:
+    answer = json.loads(answer)
+    assert status == 200 and answer["errors"] == answer["warnings"] == []
+    target = tmp_path / "served" / "roof" / "roof.npz"
+    assert scalar(outputs(answer)["saved"]) == str(target)
+    with np.load(target) as z:
         assert z["points"].shape == (7, 7, 3)
 
 
