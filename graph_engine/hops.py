@@ -594,7 +594,6 @@ class _Input:
     decode: Decoder
     many: bool
     power: int
-    optional: bool
     meta: dict
 
 
@@ -629,7 +628,6 @@ class Endpoint:
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.max_points = int(max_points)
         self.lock = threading.Lock()
-        self.solves = 0
         self.error: str | None = None
         self._stamp = None
         self._load()
@@ -729,7 +727,7 @@ class Endpoint:
             "Minimum": spec.min if not power and spec.kind in ("float", "int") else None,
             "Maximum": spec.max if not power and spec.kind in ("float", "int") else None,
         }
-        return _Input(name, nid, param, param_type, decode, many, power, optional, meta)
+        return _Input(name, nid, param, param_type, decode, many, power, meta)
 
     def refresh(self) -> None:
         """Read the graph file again if it changed since it was read (call under ``lock``)."""
@@ -801,7 +799,6 @@ class Endpoint:
             if errors:
                 return [_tree_text(o.name, [], base) for o in outputs], errors, []
             states = self.evaluator.evaluate(self.targets, run_exports=bool(self.exports)) if self.targets else {}
-            self.solves += 1
             warnings = []
             for nid in self.order:
                 st = states.get(nid)

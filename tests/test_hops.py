@@ -293,6 +293,16 @@ def test_answers_keep_the_branch_of_a_grafted_input(server):
     assert list(out["net"]) == [f"{{2;{i}}}" for i in range(8)] and list(out["total_area"]) == ["{2}"]
 
 
+def test_points_with_every_property_newtonsoft_may_write(server):
+    req = fixture("roof_mm.json")
+    plain = solve(server, req)[1]
+    for item in req["values"][2]["InnerTree"]["{0}"]:
+        p = json.loads(item["data"])
+        item["data"] = json.dumps({**p, "IsValid": True, "MinimumCoordinate": min(p.values()),
+                                   "MaximumCoordinate": max(p.values())})
+    assert solve(server, req)[1] == plain
+
+
 # -- failures ---------------------------------------------------------------------------------------------------
 def test_a_failing_node_is_a_component_error(server):
     status, ans = solve(server, "roof_even_polygon.json")
