@@ -475,7 +475,8 @@ def _kind(v) -> str:
 def parse_tree(entry, where: str) -> tuple[str, dict[tuple[int, ...], list[Item]]]:
     """One ``values`` entry: ``(ParamName, {path: items})``; RequestError when malformed."""
     if not isinstance(entry, dict):
-        raise RequestError(f"{where}: expected a data tree {{\"ParamName\": ..., \"InnerTree\": ...}}, got {_kind(entry)}")
+        raise RequestError(f"{where}: expected a data tree {{\"ParamName\": ..., \"InnerTree\": ...}}, "
+                           f"got {_kind(entry)}")
     name = entry.get("ParamName")
     if not isinstance(name, str):
         raise RequestError(f"{where}: the data tree has no \"ParamName\" text")
@@ -940,7 +941,7 @@ class HopsApp:
                            max_points=max_points)
             for name, path in files.items()
         }
-        self._slots = threading.BoundedSemaphore(MAX_SOLVES)
+        self.slots = threading.BoundedSemaphore(MAX_SOLVES)  # taken by the HTTP server around each solve
 
     def get(self, path: str) -> tuple[int, bytes]:
         """``GET``: the list of endpoints (``/``) or one endpoint's metadata."""
@@ -972,8 +973,7 @@ class HopsApp:
             ep = self.endpoints.get(req.pointer)
             if ep is None:
                 raise RequestError(self._unknown(req.pointer), 404)
-            with self._slots:
-                texts, errors, warnings = ep.solve(req, self.encoded)
+            texts, errors, warnings = ep.solve(req, self.encoded)
         except RequestError as e:
             errs = ([e.first] if e.first else []) + [str(e)]
             return e.status, _dumps({"values": [], "errors": errs, "warnings": []}), f"{e.status}: {e}"
@@ -1011,7 +1011,9 @@ def _handler_class(app: HopsApp, say: Callable[[str], None]):
     class Handler(BaseHTTPRequestHandler):
         protocol_version = "HTTP/1.1"  # keep-alive and 100-continue, as .NET's HttpClient expects
         server_version = "hyparflow-serve"
-        timeout = 60  # seconds a connection may sit idle (or trickle a body)
+        # seconds a connection may sit idle (or trickle a body): longer than HTTP clients keep idle
+        # connections (.NET Framework: 100 s), so that a client never sends on one closed under it
+        timeout = 300
 
         def log_message(self, format, *args):  # the server prints its own one-liners
             pass
@@ -1082,12 +1084,16 @@ def _handler_class(app: HopsApp, say: Callable[[str], None]):
             n = self._length()
             if n is None:
                 return
-            body = self.rfile.read(n)
-            if len(body) < n:
+            try:
+                with app.slots:  # bodies are read, and solved, MAX_SOLVES at a time
+                    body = self.rfile.read(n)
+                    if len(body) < n:
+                        self.close_connection = True
+                        return
+                    status, answer, summary = app.solve(body)
+            except (ConnectionError, TimeoutError):  # the client went away, or stopped sending
                 self.close_connection = True
                 return
-            try:
-                status, answer, summary = app.solve(body)
             except Exception as e:  # never a traceback
                 log.debug("solve failed", exc_info=True)
                 status, summary = 500, f"internal error: {type(e).__name__}: {_one_line(e)}"

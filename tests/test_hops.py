@@ -83,7 +83,7 @@ def decode(item):
 
 
 def surfaces(tree):
-    """The control points of a surface tree: (rows of patches, patches per row, 2, 2, 3), checking each is degree (1, 1)."""
+    """The control points of a surface tree, (patch rows, patches per row, 2, 2, 3); each patch checked degree (1, 1)."""
     rows = []
     for key in sorted(tree, key=lambda k: [int(t) for t in k.strip("{}").split(";")]):
         row = []
@@ -162,7 +162,7 @@ def test_metadata_of_thomsen(server):
     assert alpha == {"Name": "alpha", "Nickname": "alpha", "Description": alpha["Description"], "ParamType": "Number",
                      "AtLeast": 1, "AtMost": 1, "Default": 0.6, "Minimum": 0.0, "Maximum": math.pi / 2}
     assert "[rad]" in alpha["Description"]
-    assert (u_count["ParamType"], u_count["Default"], u_count["Minimum"], u_count["Maximum"]) == ("Integer", 17, 2, 100000)
+    assert [u_count[k] for k in ("ParamType", "Default", "Minimum", "Maximum")] == ["Integer", 17, 2, 100000]
     types = {o["Name"]: o["ParamType"] for o in meta["Outputs"]}
     assert types == {"c1_angle": "Number", "conoidal": "Number", "min_ruling_angle": "Number", "net": "Surface",
                      "panel_count": "Integer", "star_planarity": "Number", "total_area": "Number"}
@@ -180,8 +180,9 @@ def test_metadata_of_geometry_inputs_and_outputs(server):
     assert ins["corners"]["Default"] is None and "model's units" in ins["corners"]["Description"]
     assert (ins["samples"]["ParamType"], ins["samples"]["Default"]) == ("Integer", 2)
     types = {o["Name"]: o["ParamType"] for o in roof["Outputs"]}
-    assert types == {"c1_angle": "Number", "lowest": "Vector", "mesh": "Mesh", "miss": "Number", "panel_count": "Integer",
-                     "patches": "Surface", "rulings": "Line", "schedule": "Text", "total_area": "Number", "width": "Number"}
+    assert types == {"c1_angle": "Number", "lowest": "Vector", "mesh": "Mesh", "miss": "Number",
+                     "panel_count": "Integer", "patches": "Surface", "rulings": "Line", "schedule": "Text",
+                     "total_area": "Number", "width": "Number"}
     zig = json.loads(request(server, "GET", "/zigzag")[2])
     offset = next(i for i in zig["Inputs"] if i["Name"] == "offset")
     assert (offset["ParamType"], offset["AtLeast"], offset["Default"]) == ("Vector", 0, None)
@@ -202,7 +203,8 @@ def test_thomsen_in_metres_matches_run(server, tmp_path, capsys):
     assert status == 200 and ans["errors"] == [] and ans["warnings"] == []
     assert (ans["pointer"], ans["modelunits"], ans["dataversion"]) == ("thomsen", "Meters", 7)
     out = outputs(ans)
-    assert list(out) == ["c1_angle", "conoidal", "min_ruling_angle", "net", "panel_count", "star_planarity", "total_area"]
+    assert list(out) == ["c1_angle", "conoidal", "min_ruling_angle", "net", "panel_count", "star_planarity",
+                         "total_area"]
     ran, f = run_graph(THOMSEN, tmp_path, capsys, "alpha=0.8", "u_count=9", "v_count=7")
     assert f.shape == (9, 7, 3)
     # one branch per patch row, {0;i}, each with a surface per patch j: exactly the net's corners

@@ -28,7 +28,7 @@ FEET = Wire("Feet", 1 / 0.3048)
 
 
 def items(branches):
-    return [[(t, json.loads(d) if t != "System.String" else json.loads(d)) for t, d in b] for b in branches]
+    return [[(t, json.loads(d)) for t, d in b] for b in branches]
 
 
 # -- units --------------------------------------------------------------------------------------------------
@@ -39,7 +39,8 @@ def test_output_units_are_a_closed_vocabulary():
 
 
 def test_wire_converts_each_power_of_length_exactly_for_metric_models():
-    assert (MM.to_model(1.5), MM.to_model(2.0, 2), MM.to_model(0.5, -1), MM.to_model(3.0, -2)) == (1500.0, 2e6, 5e-4, 3e-6)
+    assert [MM.to_model(1.5), MM.to_model(2.0, 2), MM.to_model(0.5, -1), MM.to_model(3.0, -2)] == [1500.0, 2e6, 5e-4,
+                                                                                                  3e-6]
     assert (MM.from_model(1500.0), MM.from_model(2e6, 2), MM.from_model(5e-4, -1)) == (1.5, 2.0, 0.5)
     assert MM.to_model(0.7, 0) == 0.7 and Wire().to_model(1.25, 3) == 1.25
     assert FEET.to_model(0.3048) == pytest.approx(1.0, rel=1e-15)
@@ -149,7 +150,8 @@ def test_scalars_vectors_and_lists():
     assert enc("float", 2.5, 2, MM) == [[("System.Double", 2.5e6)]]
     assert enc("int", np.int64(7)) == [[("System.Int32", 7)]] and enc("bool", True) == [[("System.Boolean", True)]]
     assert enc("str", "a \"b\"\nc") == [[("System.String", "a \"b\"\nc")]]
-    assert enc("vector", [1.0, 2.0, 3.0], 1, MM) == [[("Rhino.Geometry.Vector3d", {"X": 1000.0, "Y": 2000.0, "Z": 3000.0})]]
+    assert enc("vector", [1.0, 2.0, 3.0], 1, MM) == [[("Rhino.Geometry.Vector3d",
+                                                       {"X": 1000.0, "Y": 2000.0, "Z": 3000.0})]]
     assert enc("list", [[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]], 1, MM)[1][2] == ("System.Double", 5000.0)
     assert enc("list", [1, 2.5]) == [[("System.Double", 1.0), ("System.Double", 2.5)]]
     with pytest.raises(EncodeError, match="does not fit a Grasshopper Integer"):
