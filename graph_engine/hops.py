@@ -795,6 +795,9 @@ class Endpoint:
                     self.graph.set_param(inp.node, inp.param, value)
                 except (InputError, ValueError) as e:
                     errors.append(f"input {inp.name!r}: {_one_line(e)}")
+                except Exception as e:  # a decoder's bug: the input's error, never a traceback
+                    log.debug("decoding input %s failed", inp.name, exc_info=True)
+                    errors.append(f"input {inp.name!r}: internal error: {type(e).__name__}: {_one_line(e)}")
             base = next(iter(paths)) if len(paths) == 1 else (0,)
             outputs = self.outputs
             if errors:
