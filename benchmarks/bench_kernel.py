@@ -1,25 +1,36 @@
-"""Geometry kernel speed, each figure measured side by side with a numpy baseline in one run.
+"""Geometry kernel speed as ratios to the write limit, measured side by side in one run.
 
-* ``lelievre_2000``: the discrete Lelievre transform (eq. 5) of a 2000 x 2000
-  translational net vs building the same net ``n1[:, None, :] + n2[None, :, :]``
-  (one pass over an output of the same size).  Goal: ratio <= 1.5.
-* ``tessellate_500_k4``: :func:`bilinear_mesh` of a 500 x 500 net at k = 4
-  (3 988 009 vertices, 7 968 032 triangles, normals) vs ``np.full`` of arrays
-  of the same shapes and dtypes.
-* ``analysis_1000``: ``smoothness`` + ``twist`` + ``warp`` + ``ruling_angles``
-  of a 1000 x 1000 net vs ``np.full`` of the per-vertex / per-edge / per-patch
-  arrays those certificates compute (star planarity (M, N), two C1 edge arrays,
-  two conoidal arrays, twist and warp (M-1, N-1), ruling angles (M-1, N-1, 4)).
+The *write limit* of a step is ``np.full`` of the arrays it produces (same
+shapes and dtypes, same run): no step can be faster than writing its output
+once.  Every line is ``name=ratio`` followed by the seconds on both sides and
+the machine's load average while it ran.
+
+* ``lelievre_vs_write``: :func:`lelievre` of a 2000 x 2000 translational net
+  (eq. 5, with the fig. 3 star-shape check) vs ``np.full`` of the (2000, 2000, 3)
+  net.  Goal <= 2.
+* ``smoothness_vs_write``: :func:`smoothness` (star planarity, conoidal
+  strips, C1 angle at 5 samples per edge) of the 2000 x 2000 affine minimal
+  net vs ``np.full`` of the per-vertex, per-edge and per-strip arrays it
+  certifies (:func:`smoothness_fields`' shapes).  Goal <= 20.
+* ``bilinear_mesh_vs_write``: :func:`bilinear_mesh` of a 500 x 500 net at
+  k = 8 (15.9M vertices, normals, 31.8M triangles) vs ``np.full`` of its
+  vertices, normals and triangles.  Goal <= 3.
+* ``panel_table_vs_write``: :func:`panel_table` of a 500 x 500 net vs
+  ``np.full`` of its columns.  Goal <= 10.
+* ``lelievre_blas_1_vs_2``: the matrix products of the transform (the
+  star-shape check's) with one OpenBLAS thread vs two (threadpoolctl).
 
 Each is the best of ``--repeats`` runs (after a warm-up), interleaved with its
-baseline so that both see the same machine load.
+baseline so that both see the same machine load.  Peak memory: about 1.5 GB
+(the 2000 x 2000 net and its temporaries; the 500 x 500 mesh at k = 8).
 
-Run:  .venv/bin/python benchmarks/bench_kernel.py [--repeats 5]
+Run:  .venv/bin/python benchmarks/bench_kernel.py [--repeats 3] [--only NAME]
 """
 from __future__ import annotations
 
 import argparse
 import gc
+import os
 import time
 
 import numpy as np
@@ -27,18 +38,24 @@ import numpy as np
 from nodes.geometry import (
     bilinear_mesh,
     lelievre,
-    ruling_angles,
+    panel_table,
     smoothness,
+    smoothness_fields,
     thomsen_type1,
-    twist,
-    warp,
 )
+
+
+def load() -> str:
+    """The 1-minute load average and the number of CPUs, for the record."""
+    return f"load={os.getloadavg()[0]:.2f}/{os.cpu_count()}cpu"
 
 
 def best_pair(work, baseline, repeats: int) -> tuple[float, float]:
     """Best-of-``repeats`` seconds of ``work`` and ``baseline``, run alternately."""
-    work()
-    baseline()  # warm-up: first touches of fresh memory, imports, caches
+    out = work()
+    del out
+    out = baseline()  # warm-up: first touches of fresh memory, imports, caches
+    del out
     tw, tb = [], []
     for _ in range(repeats):
         gc.collect()
@@ -54,54 +71,89 @@ def best_pair(work, baseline, repeats: int) -> tuple[float, float]:
     return min(tw), min(tb)
 
 
-def bench_lelievre(repeats: int) -> None:
-    n = thomsen_type1(0.6, u_count=2000, v_count=2000)
-    n1, n2 = n.u, n.v
-    tw, tb = best_pair(lambda: lelievre(n), lambda: n1[:, None, :] + n2[None, :, :], repeats)
-    print(f"lelievre_2000 ratio_vs_broadcast_add={tw / tb:.2f} seconds={tw:.4f} broadcast_add_seconds={tb:.4f} "
-          f"goal<=1.5 {'met' if tw / tb <= 1.5 else 'MISSED'} (includes the fig. 3 star-shape check)")
+def report(name: str, tw: float, tb: float, goal: float, limit: str = "write") -> None:
+    r = tw / tb
+    print(f"{name}={r:.2f} seconds={tw:.4f} {limit}_seconds={tb:.4f} goal<={goal:g} "
+          f"{'met' if r <= goal else 'MISSED'} {load()}", flush=True)
 
 
-def bench_tessellation(repeats: int) -> None:
-    f = lelievre(thomsen_type1(0.6, u_count=500, v_count=500))
-    k = 4
-    R = C = 499 * k + 1
-    V, T = R * C, 2 * (R - 1) * (C - 1)
-
+def write_limit(*specs):
+    """A baseline writing arrays of the given (shape, dtype) once."""
     def baseline():
-        return np.full((V, 3), 1.0), np.full((T, 3), 1, dtype=np.int64), np.full((V, 3), 1.0)
-
-    tw, tb = best_pair(lambda: bilinear_mesh(f, k), baseline, repeats)
-    print(f"tessellate_500_k4 seconds={tw:.4f} np_full_seconds={tb:.4f} ratio_vs_np_full={tw / tb:.2f}")
+        return [np.full(shape, 1, dtype=dtype) for shape, dtype in specs]
+    return baseline
 
 
-def bench_analysis(repeats: int) -> None:
-    M = N = 1000
-    f = lelievre(thomsen_type1(0.6, u_count=M, v_count=N))
+def bench_lelievre(repeats: int, M: int = 2000) -> None:
+    n = thomsen_type1(0.6, u_count=M, v_count=M)
+    tw, tb = best_pair(lambda: lelievre(n), write_limit(((M, M, 3), np.float64)), repeats)
+    report("lelievre_vs_write", tw, tb, 2.0)
 
-    def work():
-        return smoothness(f), twist(f), warp(f), ruling_angles(f)
 
-    def baseline():
-        shapes = [(M, N), (M - 2, N - 1), (M - 1, N - 2), (M - 1,), (N - 1,), (M - 1, N - 1), (M - 1, N - 1)]
-        return [np.full(s, 1.0) for s in shapes] + [np.full((M - 1, N - 1, 4), 1.0)]
+def bench_smoothness(repeats: int, M: int = 2000) -> None:
+    f = lelievre(thomsen_type1(0.6, u_count=M, v_count=M))
+    specs = [((M, M), np.float64), ((M - 1,), np.float64), ((M - 1,), np.float64),
+             ((M - 2, M - 1), np.float64), ((M - 1, M - 2), np.float64)]
+    tw, tb = best_pair(lambda: smoothness(f), write_limit(*specs), repeats)
+    report("smoothness_vs_write", tw, tb, 20.0)
+    print("smoothness_2000 " + " ".join(f"{k}={v:.2e}" for k, v in smoothness(f).items()), flush=True)
 
-    tw, tb = best_pair(work, baseline, repeats)
-    s = work()[0]
-    print(f"analysis_1000 seconds={tw:.4f} np_full_seconds={tb:.4f} ratio_vs_np_full={tw / tb:.1f}")
-    print(
-        "analysis_1000 certificates "
-        + " ".join(f"{key}={value:.2e}" for key, value in s.items())
-    )
+
+def bench_bilinear_mesh(repeats: int, M: int = 500, k: int = 8) -> None:
+    f = lelievre(thomsen_type1(0.6, u_count=M, v_count=M))
+    R = (M - 1) * k + 1
+    V, T = R * R, 2 * (R - 1) * (R - 1)
+    tri_dtype = bilinear_mesh(f[:3, :3], k)[1].dtype
+    specs = [((V, 3), np.float64), ((V, 3), np.float64), ((T, 3), tri_dtype)]
+    tw, tb = best_pair(lambda: bilinear_mesh(f, k), write_limit(*specs), repeats)
+    report("bilinear_mesh_vs_write", tw, tb, 3.0)
+
+
+def bench_panel_table(repeats: int, M: int = 500) -> None:
+    f = lelievre(thomsen_type1(0.6, u_count=M, v_count=M))
+    specs = [(((M - 1) ** 2,) + a.shape[1:], a.dtype) for a in panel_table(f[:3, :3]).values()]  # 4 patches
+    tw, tb = best_pair(lambda: panel_table(f), write_limit(*specs), repeats)
+    report("panel_table_vs_write", tw, tb, 10.0)
+
+
+def bench_blas(repeats: int, M: int = 2000) -> None:
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        print("lelievre_blas_1_vs_2=skipped (threadpoolctl is not installed)")
+        return
+    n = thomsen_type1(0.6, u_count=M, v_count=M)
+
+    def run(threads):
+        def go():
+            with threadpool_limits(limits=threads, user_api="blas"):
+                return lelievre(n)
+        return go
+
+    t1, t2 = best_pair(run(1), run(2), repeats)
+    print(f"lelievre_blas_1_vs_2={t1 / t2:.2f} one_thread_seconds={t1:.4f} two_threads_seconds={t2:.4f} "
+          f"(> 1: two threads are faster) {load()}", flush=True)
+
+
+BENCHES = {
+    "lelievre": bench_lelievre,
+    "smoothness": bench_smoothness,
+    "bilinear_mesh": bench_bilinear_mesh,
+    "panel_table": bench_panel_table,
+    "blas": bench_blas,
+}
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 epilog="Each line: name=ratio to the limit measured in the same run, the seconds, "
+                                        "the goal and the load average. Takes about a minute; about 1.5 GB of RAM.")
+    ap.add_argument("--repeats", type=int, default=3, help="best of this many runs of each side (default 3)")
+    ap.add_argument("--only", choices=tuple(BENCHES), action="append", help="run only this benchmark (repeatable)")
     args = ap.parse_args()
-    bench_lelievre(args.repeats)
-    bench_tessellation(args.repeats)
-    bench_analysis(max(2, args.repeats // 2))
+    for name in args.only or BENCHES:
+        BENCHES[name](args.repeats)
+        gc.collect()
 
 
 if __name__ == "__main__":

@@ -64,7 +64,7 @@ def write_file(target: Path, suffix: str, *args, what: str = "param 'path'", **k
         if writer.text is None:  # the writer opens the file itself (rhino3dm writes to a path)
             writer.write(tmp, *args, **kwargs)
         elif writer.text:
-            with open(tmp, "w", encoding="utf-8", newline="\n" if suffix == ".obj" else "") as fh:
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
                 writer.write(fh, *args, **kwargs)
         else:
             with open(tmp, "wb") as fh:

@@ -8,7 +8,7 @@ can be cancelled and its temporaries stay small. The nodes write through
 ================  =========================================  ==================
 suffix            writer                                     kind
 ================  =========================================  ==================
-.obj              :func:`~nodes.writers.mesh.write_obj`      mesh (text)
+.obj              :func:`~nodes.writers.mesh.write_obj`      mesh (exact text)
 .ply              :func:`~nodes.writers.mesh.write_ply`      mesh (binary)
 .stl              :func:`~nodes.writers.mesh.write_stl`      mesh (binary)
 .vtp              :func:`~nodes.writers.mesh.write_vtp`      mesh (binary)
@@ -54,7 +54,7 @@ class Writer(NamedTuple):
 
 
 WRITERS: dict[str, Writer] = {
-    ".obj": Writer("mesh", write_obj, True),
+    ".obj": Writer("mesh", write_obj, False),
     ".ply": Writer("mesh", write_ply, False),
     ".stl": Writer("mesh", write_stl, False),
     ".vtp": Writer("mesh", write_vtp, False),

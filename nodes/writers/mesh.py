@@ -11,6 +11,8 @@ import struct
 
 import numpy as np
 
+from ._text import float_rows, int_rows
+
 __all__ = ["write_obj", "write_ply", "write_stl", "write_vtp", "CHUNK_ROWS"]
 
 CHUNK_ROWS = 100_000
@@ -27,40 +29,38 @@ def _chunks(n: int, check=None, rows: int | None = None):
 
 def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None,
               *, comment: str = "", check=None) -> None:
-    """Write a Wavefront OBJ: ``v`` lines, ``vn`` lines (if ``normals``) and 1-based ``f`` lines.
+    """Write a Wavefront OBJ to a binary file: ``v`` lines, ``vn`` lines (if ``normals``) and 1-based ``f`` lines.
 
-    Coordinates are written with Python's shortest round-trip repr, so reading
-    the file back gives the exact float64 values.  Faces may be triangles or
-    quads ((F, 3) or (F, 4) vertex indices); with normals every corner is
-    ``v//vn`` (normal k belongs to vertex k).
+    Every coordinate is written exactly: reading the file back gives the same
+    float64 values (17 significant digits, or Python's shortest round-trip repr
+    for zeros and values outside [1e-5, 1e17); see :mod:`nodes.writers._text`,
+    which formats them with numpy, not one Python call per value).  Faces may
+    be triangles or quads ((F, 3) or (F, 4) vertex indices); with normals every
+    corner is ``v//vn`` (normal k belongs to vertex k).  The text is ASCII but
+    for the comment (UTF-8), with ``\n`` line ends.
 
     Examples
     --------
-    >>> buf = io.StringIO()
+    >>> buf = io.BytesIO()
     >>> write_obj(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 0.1, 0]]), np.array([[0, 1, 2]]))
-    >>> print(buf.getvalue().strip())
+    >>> print(buf.getvalue().decode().strip())
     v 0.0 0.0 0.0
     v 1.0 0.0 0.0
-    v 0.0 0.1 0.0
+    v 0.0 0.10000000000000001 0.0
     f 1 2 3
     """
     v = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     if comment:
-        file.write("".join(f"# {line}\n" for line in comment.splitlines()))
+        file.write("".join(f"# {line}\n" for line in comment.splitlines()).encode("utf-8"))
     for a, b in _chunks(len(v), check):
-        file.write(("v {} {} {}\n" * (b - a)).format(*v[a:b].ravel().tolist()))
+        file.write(float_rows("v", v[a:b]))
     if normals is not None:
         n = np.asarray(normals, dtype=np.float64)
         for a, b in _chunks(len(n), check):
-            file.write(("vn {} {} {}\n" * (b - a)).format(*n[a:b].ravel().tolist()))
-    k = faces.shape[1]
-    line = "f " + " ".join(["{}//{}" if normals is not None else "{}"] * k) + "\n"
+            file.write(float_rows("vn", n[a:b]))
     for a, b in _chunks(len(faces), check):
-        part = faces[a:b] + 1
-        if normals is not None:
-            part = np.repeat(part, 2, axis=1)  # v//vn with vn = v
-        file.write((line * (b - a)).format(*part.ravel().tolist()))
+        file.write(int_rows("f", faces[a:b] + 1, repeat=2 if normals is not None else 1))
 
 
 def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None, *, comment: str = "",

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["RHINO_UNITS", "RHINO_MODES", "bilinear_nurbs", "ruling_names", "set_3dm_properties", "rhino_objects",
-           "write_3dm"]
+           "rhino_model", "write_3dm", "release_memory"]
 
 #: Rhino unit system name -> (rhino3dm.UnitSystem member, model units per metre).
 RHINO_UNITS = {
@@ -150,15 +150,23 @@ def rhino_objects(M: int, N: int, rulings: int, extra_lines: int = 0, mode: str 
     return panels + M + N + 2 * rulings * (M - 1) * (N - 1) + extra_lines
 
 
-def write_3dm(path, f: np.ndarray, *, scale: float, unit_name: str, rulings_segments=None, ruling_count: int = 0,
-              extra=None, extra_name: str = "", title: str = "", description: str = "", file_name: str | None = None,
-              mode: str = "patches", version: int = 7, check=None) -> None:
-    """Write the model of the net ``f`` (coordinates in metres, scaled by ``scale``) to ``path``.
+def rhino_model(f: np.ndarray, *, scale: float, unit_name: str, rulings_segments=None, ruling_count: int = 0,
+                extra=None, extra_name: str = "", title: str = "", description: str = "", mode: str = "patches",
+                check=None):
+    """The rhino3dm ``File3dm`` of the net ``f`` (coordinates in metres, scaled by ``scale``), not yet written.
 
     Layers ``patches`` (one degree-(1, 1) NURBS surface per patch, ``patch i,j``,
     or with ``mode="mesh"`` one joined mesh ``panels`` of all the quads),
     ``net`` (``row i``, ``column j`` polylines), ``rulings`` and ``curves``.
     ``check()`` is called between rows of patches.
+
+    rhino3dm builds every object through its Python binding (a NurbsSurface
+    takes its four control points and knots one call each); this function adds
+    only the name of each object to that work (one ObjectAttributes per layer
+    is reused: the object table copies it on each add).  rhino3dm (8.x) has no
+    way to join surfaces into a polysurface (no ``Brep.Join``/``JoinBreps``,
+    nor the edge and trim tables to build one), so the joined alternative is
+    the mesh.
     """
     import rhino3dm
 
@@ -185,53 +193,96 @@ def write_3dm(path, f: np.ndarray, *, scale: float, unit_name: str, rulings_segm
         per_layer[layer] = rhino3dm.ObjectAttributes()
         per_layer[layer].LayerIndex = index
 
-    def attrs(layer: str, name: str):  # the object table copies the attributes on each add
-        a = per_layer[layer]
-        a.Name = name
-        return a
-
+    objects = model.Objects
     P = rhino3dm.Point3d
     if mode == "mesh":
         mesh = rhino3dm.Mesh()
         vertices = mesh.Vertices
+        add_vertex = vertices.Add
         for i in range(M):
             if check is not None:
                 check()
             for x, y, z in fs[i].tolist():
-                vertices.Add(x, y, z)
-        faces = mesh.Faces
+                add_vertex(x, y, z)
+        add_face = mesh.Faces.AddFace
         for i in range(M - 1):
             if check is not None:
                 check()
-            for j in range(N - 1):
-                a = i * N + j
-                faces.AddFace(a, a + N, a + N + 1, a + 1)
+            for a in range(i * N, i * N + N - 1):
+                add_face(a, a + N, a + N + 1, a + 1)
         mesh.Normals.ComputeNormals()
-        model.Objects.AddMesh(mesh, attrs("patches", "panels"))
+        a = per_layer["patches"]
+        a.Name = "panels"
+        objects.AddMesh(mesh, a)
     else:
-        rows = fs.tolist()
-        for i in range(M - 1):
-            if check is not None:
-                check()
-            r0, r1 = rows[i], rows[i + 1]
-            for j in range(N - 1):
-                srf = bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1], r1[j + 1])
-                model.Objects.AddSurface(srf, attrs("patches", f"patch {i},{j}"))
+        _add_patches(rhino3dm, objects, per_layer["patches"], fs, check)
+    a = per_layer["net"]
     for i in range(M):
-        model.Objects.AddCurve(rhino3dm.PolylineCurve([P(*p) for p in fs[i].tolist()]), attrs("net", f"row {i}"))
+        a.Name = f"row {i}"
+        objects.AddCurve(rhino3dm.PolylineCurve([P(*p) for p in fs[i].tolist()]), a)
     for j in range(N):
-        model.Objects.AddCurve(rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()]), attrs("net", f"column {j}"))
+        a.Name = f"column {j}"
+        objects.AddCurve(rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()]), a)
     if rulings_segments is not None and ruling_count:
-        seg = (rulings_segments * scale).tolist()
-        for k, name in enumerate(ruling_names(M, N, ruling_count)):
-            if check is not None and k % 65536 == 0:
-                check()
-            a, b = seg[k]
-            model.Objects.AddCurve(rhino3dm.LineCurve(P(*a), P(*b)), attrs("rulings", name))
+        _add_lines(rhino3dm, objects, per_layer["rulings"], rulings_segments * scale,
+                   ruling_names(M, N, ruling_count), check)
     if extra is not None:
-        for k, (a, b) in enumerate((extra * scale).tolist()):
-            model.Objects.AddCurve(rhino3dm.LineCurve(P(*a), P(*b)), attrs("curves", f"{extra_name} {k}"))
+        _add_lines(rhino3dm, objects, per_layer["curves"], extra * scale,
+                   (f"{extra_name} {k}" for k in range(len(extra))), check)
+    return model
+
+
+def _add_patches(rhino3dm, objects, attributes, fs: np.ndarray, check) -> None:
+    """One degree-(1, 1) NurbsSurface per patch of the scaled net ``fs``, named ``patch i,j``."""
+    M, N = fs.shape[:2]
+    add = objects.AddSurface
+    rows = fs.tolist()
+    for i in range(M - 1):
+        if check is not None:
+            check()
+        r0, r1 = rows[i], rows[i + 1]
+        for j in range(N - 1):
+            srf = bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1], r1[j + 1])
+            attributes.Name = f"patch {i},{j}"
+            add(srf, attributes)
+
+
+def _add_lines(rhino3dm, objects, attributes, segments: np.ndarray, names, check) -> None:
+    """One LineCurve per segment of ``segments`` (L, 2, 3), named from ``names``."""
+    P, line, add = rhino3dm.Point3d, rhino3dm.LineCurve, objects.AddCurve
+    for k, ((a, b), name) in enumerate(zip(segments.tolist(), names)):
+        if check is not None and k % 65536 == 0:
+            check()
+        attributes.Name = name
+        add(line(P(*a), P(*b)), attributes)
+
+
+def write_3dm(path, f: np.ndarray, *, scale: float, unit_name: str, rulings_segments=None, ruling_count: int = 0,
+              extra=None, extra_name: str = "", title: str = "", description: str = "", file_name: str | None = None,
+              mode: str = "patches", version: int = 7, check=None) -> None:
+    """Write the model of the net ``f`` (:func:`rhino_model`) to ``path``, with the notes and the file name set."""
+    model = rhino_model(f, scale=scale, unit_name=unit_name, rulings_segments=rulings_segments,
+                        ruling_count=ruling_count, extra=extra, extra_name=extra_name, title=title,
+                        description=description, mode=mode, check=check)
     notes = title + (("\n\n" + description) if description else "")
-    if not model.Write(str(path), version):
+    ok = model.Write(str(path), version)
+    del model
+    release_memory()
+    if not ok:
         raise OSError(f"rhino3dm could not write a version {version} .3dm")
     set_3dm_properties(path, notes=notes or None, file_name=file_name)
+
+
+def release_memory() -> None:
+    """Give the memory freed by a large model back to the operating system (glibc's ``malloc_trim``).
+
+    A model of a million objects leaves hundreds of megabytes in the C
+    allocator's free lists after it is deleted; without this the process keeps
+    them as resident memory for the rest of the run.  A no-op elsewhere.
+    """
+    import ctypes
+
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass

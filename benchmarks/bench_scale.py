@@ -1,0 +1,261 @@
+"""Exports and the shipped flagship at scale, each figure a ratio to its limit measured in the same run.
+
+Lines (``name=value``, then the figures behind it and the load average):
+
+* ``obj_mb_per_s``: :func:`~nodes.writers.mesh.write_obj` of the 65 x 65
+  flagship's surface mesh (k = 8: 263k vertices with normals, 524k triangles),
+  beside ``raw_write_mb_per_s``, the speed of writing the same bytes to the same
+  folder in one call.  Goal >= 200 MB/s.
+* ``rhino_vs_floor``: building the .3dm model of a 129 x 129 net's patches
+  (:func:`~nodes.writers.rhino.rhino_model`, rulings=0: 16 384 named patches
+  on layer ``patches`` and the 258 net polylines) vs the floor of rhino3dm
+  itself, a loop that only creates the same NurbsSurfaces and adds them to a
+  ``File3dm``.  Goal <= 1.5.  ``rhino_rulings_vs_floor``: the same with the
+  shipped rulings=2 (65 536 more named lines) vs a floor that also creates and
+  adds those lines.
+* ``picture_17_s``: the seconds of the shipped ``examples/thomsen.json``'s
+  ``export.image`` node in a fresh ``hyparflow run`` (17 x 17, its first
+  picture: the pyvista import and the off-screen context included), beside
+  ``python_start_s``, the same interpreter starting and importing numpy.
+  Goal <= 0.6 s.
+* ``flagship_257_s``, ``flagship_257_rss_gib`` (``--flagship``, takes about a
+  minute or more): the shipped ``examples/thomsen.json`` through the
+  ``hyparflow`` console script in a subprocess with ``--set u_count=257
+  --set v_count=257`` (every export: .obj, .3dm, .csv, .npz, .png), wall
+  seconds and peak RSS of the child (``getrusage(RUSAGE_CHILDREN)``), with the
+  per-node seconds.  Goals <= 30 s, <= 1 GiB.
+* ``flagship_1025_rss_ratio`` (``--heavy``, several minutes, a few GB): the
+  flagship at 1025 x 1025 with ``--max-points`` raised, its mesh (.obj, at
+  ``mesh.samples`` = ``--samples``, default 2) and array (.npz) exports only,
+  peak RSS / the bytes of the arrays those exports write.  Goal <= 3.
+
+Each subprocess is measured from a fresh intermediate process, so that one
+child's peak RSS is not mistaken for another's.
+
+Run:  .venv/bin/python benchmarks/bench_scale.py [--flagship] [--heavy]
+"""
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+FLAGSHIP = ROOT / "examples" / "thomsen.json"
+GIB = float(1 << 30)
+
+
+def load() -> str:
+    return f"load={os.getloadavg()[0]:.2f}/{os.cpu_count()}cpu"
+
+
+def hyparflow() -> str:
+    """The ``hyparflow`` console script beside this interpreter."""
+    exe = Path(sys.executable).with_name("hyparflow")
+    if not exe.exists():
+        sys.exit(f"bench_scale: no hyparflow console script at {exe}; run 'make venv'")
+    return str(exe)
+
+
+_MEASURE = r"""
+import json, resource, subprocess, sys, time
+t = time.perf_counter()
+p = subprocess.run(sys.argv[1:], capture_output=True, text=True)
+wall = time.perf_counter() - t
+rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+print(json.dumps({"code": p.returncode, "wall": wall, "rss": rss, "stdout": p.stdout, "stderr": p.stderr[-4000:]}))
+"""
+
+
+def measured_run(argv: list[str]) -> dict:
+    """Run ``argv`` as the only child of a fresh Python process: its wall seconds, peak RSS (bytes), output."""
+    p = subprocess.run([sys.executable, "-c", _MEASURE, *argv], capture_output=True, text=True, check=True)
+    out = json.loads(p.stdout)
+    if out["code"] != 0:
+        sys.exit(f"bench_scale: {' '.join(argv)} exited {out['code']}:\n{out['stderr']}{out['stdout'][-2000:]}")
+    return out
+
+
+def run_graph(graph: Path, out: Path, *sets: str, max_points: float | None = None) -> tuple[dict, dict]:
+    argv = [hyparflow(), "run", str(graph), "--out", str(out), "--json"]
+    for s in sets:
+        argv += ["--set", s]
+    if max_points is not None:
+        argv += ["--max-points", str(int(max_points))]
+    res = measured_run(argv)
+    return res, json.loads(res["stdout"])
+
+
+def node_seconds(report: dict) -> str:
+    return " ".join(f"{nid}={n['time']:.2f}" for nid, n in sorted(report["nodes"].items(), key=lambda kv: -kv[1]["time"])
+                    if n["time"] >= 0.05)
+
+
+# --------------------------------------------------------------------------- obj
+
+
+def bench_obj(tmp: Path, repeats: int) -> None:
+    from nodes.geometry import bilinear_mesh, lelievre, thomsen_type1
+    from nodes.writers.mesh import write_obj
+
+    f = lelievre(thomsen_type1(0.6, u_count=65, v_count=65))  # the flagship's ranges
+    vertices, triangles, normals = bilinear_mesh(f, 8)
+    path = tmp / "bench.obj"
+    raw = tmp / "raw.bin"
+    t_obj, t_raw = [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        with open(path, "wb") as fh:
+            write_obj(fh, vertices, triangles, normals)
+        t_obj.append(time.perf_counter() - t)
+        data = path.read_bytes()
+        t = time.perf_counter()
+        with open(raw, "wb") as fh:
+            fh.write(data)
+        t_raw.append(time.perf_counter() - t)
+        del data
+    mb = path.stat().st_size / 1e6
+    obj, rw = mb / min(t_obj), mb / min(t_raw)
+    print(f"obj_mb_per_s={obj:.1f} raw_write_mb_per_s={rw:.0f} obj_vs_raw={min(t_obj) / min(t_raw):.1f} "
+          f"megabytes={mb:.1f} vertices={len(vertices)} goal>=200 {'met' if obj >= 200 else 'MISSED'} {load()}",
+          flush=True)
+    path.unlink()
+    raw.unlink()
+
+
+# --------------------------------------------------------------------------- rhino
+
+
+def bench_rhino(repeats: int, M: int = 129) -> None:
+    import rhino3dm
+
+    from nodes.geometry import lelievre, thomsen_type1
+    from nodes.geometry.surface import rulings
+    from nodes.writers.rhino import bilinear_nurbs, rhino_model
+
+    f = lelievre(thomsen_type1(0.6, u_count=M, v_count=M))
+    seg = np.asarray(rulings(f, 2), dtype=np.float64).reshape(-1, 2, 3)
+
+    def floor(lines: bool):
+        model = rhino3dm.File3dm()
+        add = model.Objects.AddSurface
+        rows = f.tolist()
+        for i in range(M - 1):
+            r0, r1 = rows[i], rows[i + 1]
+            for j in range(M - 1):
+                add(bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1], r1[j + 1]))
+        if lines:
+            P, line, addc = rhino3dm.Point3d, rhino3dm.LineCurve, model.Objects.AddCurve
+            for a, b in seg.tolist():
+                addc(line(P(*a), P(*b)))
+        return model
+
+    def ours(count: int):
+        return rhino_model(f, scale=1.0, unit_name="Meters", rulings_segments=seg if count else None,
+                           ruling_count=count)
+
+    for name, work, base in (("rhino_vs_floor", lambda: ours(0), lambda: floor(False)),
+                             ("rhino_rulings_vs_floor", lambda: ours(2), lambda: floor(True))):
+        tw, tb = [], []
+        for _ in range(repeats):
+            gc.collect()
+            t = time.perf_counter()
+            m = work()
+            tw.append(time.perf_counter() - t)
+            del m
+            gc.collect()
+            t = time.perf_counter()
+            m = base()
+            tb.append(time.perf_counter() - t)
+            del m
+        r = min(tw) / min(tb)
+        print(f"{name}={r:.2f} seconds={min(tw):.3f} floor_seconds={min(tb):.3f} "
+              f"us_per_patch={1e6 * min(tw) / (M - 1) ** 2:.0f} goal<=1.5 {'met' if r <= 1.5 else 'MISSED'} {load()}",
+              flush=True)
+
+
+# --------------------------------------------------------------------------- picture and flagship
+
+
+def bench_picture(tmp: Path) -> None:
+    res, report = run_graph(FLAGSHIP, tmp / "p17")
+    start = measured_run([sys.executable, "-c", "import numpy"])
+    s = report["nodes"]["picture"]["time"]
+    print(f"picture_17_s={s:.3f} python_start_s={start['wall']:.3f} run_wall_s={res['wall']:.2f} goal<=0.6 "
+          f"{'met' if s <= 0.6 else 'MISSED'} {load()}", flush=True)
+
+
+def bench_flagship_257(tmp: Path) -> None:
+    res, report = run_graph(FLAGSHIP, tmp / "f257", "u_count=257", "v_count=257")
+    gib = res["rss"] / GIB
+    print(f"flagship_257_s={res['wall']:.1f} goal<=30 {'met' if res['wall'] <= 30 else 'MISSED'} {load()}")
+    print(f"flagship_257_rss_gib={gib:.2f} goal<=1 {'met' if gib <= 1 else 'MISSED'} nodes: {node_seconds(report)}",
+          flush=True)
+    shutil.rmtree(tmp / "f257", ignore_errors=True)
+
+
+def bench_flagship_1025(tmp: Path, samples: int) -> None:
+    """The flagship's mesh and array exports at 1025 x 1025 (the other exports dropped from a copy of the graph)."""
+    graph = json.loads(FLAGSHIP.read_text())
+    keep = {"normals", "surface", "mesh", "obj", "array"}
+    graph["nodes"] = [n for n in graph["nodes"] if n["id"] in keep]
+    graph["links"] = [lk for lk in graph["links"]
+                      if lk["from"].split(".")[0] in keep and lk["to"].split(".")[0] in keep]
+    graph["layout"] = {k: v for k, v in graph["layout"].items() if k in keep}
+    graph["outputs"] = {"net": "surface.net"}
+    path = tmp / "flagship_1025.json"
+    path.write_text(json.dumps(graph))
+    M = 1025
+    R = (M - 1) * samples + 1
+    V, T = R * R, 2 * (R - 1) ** 2
+    arrays = V * 3 * 8 * 2 + T * 3 * 8 + 2 * M * M * 3 * 8 + 2 * M * 3 * 8  # mesh: vertices, normals, triangles; npz
+    res, report = run_graph(path, tmp / "f1025", "u_count=1025", "v_count=1025", f"mesh.samples={samples}",
+                            max_points=4 * V)
+    ratio = res["rss"] / arrays
+    print(f"flagship_1025_rss_ratio={ratio:.2f} peak_rss_gib={res['rss'] / GIB:.2f} arrays_gib={arrays / GIB:.2f} "
+          f"seconds={res['wall']:.1f} mesh_vertices={V} goal<=3 {'met' if ratio <= 3 else 'MISSED'} {load()} "
+          f"nodes: {node_seconds(report)}", flush=True)
+    shutil.rmtree(tmp / "f1025", ignore_errors=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        epilog="Without flags: obj, rhino and picture lines (about a minute). --flagship adds the 257 x 257 flagship "
+               "(a minute or more, about 1 GB of RAM); --heavy adds the 1025 x 1025 mesh and array exports (several "
+               "minutes, a few GB of RAM and disk: run it deliberately).")
+    ap.add_argument("--flagship", action="store_true", help="also run the 257 x 257 flagship (a minute or more)")
+    ap.add_argument("--heavy", action="store_true", help="also run the 1025 x 1025 exports (minutes, GBs)")
+    ap.add_argument("--samples", type=int, default=2, help="mesh samples per patch side at 1025 x 1025 (default 2)")
+    ap.add_argument("--repeats", type=int, default=2, help="best of this many runs (default 2)")
+    ap.add_argument("--only", choices=("obj", "rhino", "picture", "flagship", "heavy"), action="append",
+                    help="run only this line (repeatable)")
+    args = ap.parse_args()
+    only = set(args.only or ["obj", "rhino", "picture"] + ["flagship"] * args.flagship + ["heavy"] * args.heavy)
+    tmp = Path(tempfile.mkdtemp(prefix="hyparflow-bench-"))
+    try:
+        if "obj" in only:
+            bench_obj(tmp, args.repeats)
+        if "rhino" in only:
+            bench_rhino(args.repeats)
+        if "picture" in only:
+            bench_picture(tmp)
+        if "flagship" in only:
+            bench_flagship_257(tmp)
+        if "heavy" in only:
+            bench_flagship_1025(tmp, args.samples)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,67 @@
+"""The exact text of the OBJ writer: every float64 reads back as itself, by Python, numpy and VTK."""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+
+from nodes.writers._text import float_rows, format_floats, int_rows
+from nodes.writers.mesh import write_obj
+
+EDGES = [0.0, -0.0, 1.0, -1.0, 0.5, 0.1, 0.2, 0.3, 1 / 3, 2 / 3, 1e-5, 9.999999999999999e-06, 1.0000000000000002e-05,
+         1e17, 99999999999999984.0, 1e16, 9999999999999998.0, 2.0**-17, 2.0**50, 2.0**53, 2.0**53 + 2, 5e-324,
+         2.2250738585072014e-308, 1.7976931348623157e308, 123456.789, 0.00012, 100.0, 1e15, 0.999999999999999,
+         np.nextafter(1.0, 0.0), np.nextafter(0.1, 1.0), np.inf, -np.inf]
+
+
+def _values(rng, n=20000):
+    decades = rng.standard_normal(n) * 10.0 ** rng.integers(-12, 22, n)
+    powers = np.ldexp(1.0, rng.integers(-40, 60, n // 4))
+    below = np.nextafter(powers, 0.0)
+    return np.concatenate([EDGES, decades, rng.uniform(-3, 3, n), -powers, below, np.round(rng.uniform(0, 100, n), 3)])
+
+
+def test_every_value_reads_back_bit_for_bit():
+    x = _values(np.random.default_rng(7))
+    text = [bytes(r[r != 0]).decode() for r in format_floats(x)]
+    back = np.array([float(t) for t in text])
+    assert np.array_equal(back.view(np.int64), x.view(np.int64))  # bit for bit, the sign of zero too
+    assert np.array_equal(np.array(text, dtype=float).view(np.int64), x.view(np.int64))  # numpy's C parser
+    assert all(len(t) <= 24 for t in text)
+    assert text[:5] == ["0.0", "-0.0", "1.0", "-1.0", "0.5"] and "5e-324" in text and "inf" in text
+
+
+def test_negative_control_a_wrong_digit_does_not_read_back():
+    x = np.array([0.1, 2.0 / 3.0, 123.456])
+    text = [bytes(r[r != 0]).decode() for r in format_floats(x)]
+    assert [float(t) for t in text] == x.tolist()
+    cut = [t[:-2] for t in text]  # two digits fewer: no longer the same double
+    assert [float(t) for t in cut] != x.tolist()
+
+
+def test_rows_and_integers():
+    assert float_rows("vn", np.array([[0.0, -0.5, 1e300], [2.0, 3.0, 4.0]])) == b"vn 0.0 -0.5 1e+300\nvn 2.0 3.0 4.0\n"
+    assert int_rows("f", np.array([[1, 10, 9], [100000000000, 7, 0]])) == b"f 1 10 9\nf 100000000000 7 0\n"
+    assert int_rows("f", np.array([[3, 40, 5]]), repeat=2) == b"f 3//3 40//40 5//5\n"
+    assert float_rows("v", np.zeros((0, 3))) == b""
+    with pytest.raises(ValueError):
+        int_rows("f", np.array([[-1, 0, 1]]))
+
+
+def test_obj_reads_back_exactly_in_pyvista(tmp_path):
+    import pyvista as pv
+
+    from nodes.geometry import bilinear_mesh, lelievre, thomsen_type1
+
+    v, t, n = bilinear_mesh(lelievre(thomsen_type1(0.6, u_count=9, v_count=7)), 3)
+    v = v * 1234.5678 + 0.1  # far from round numbers
+    with open(tmp_path / "s.obj", "wb") as fh:
+        write_obj(fh, v, t, n, comment="caf\u00e9 \u00b2")
+    back = pv.read(tmp_path / "s.obj")
+    assert back.points.dtype == np.float64 and np.array_equal(np.asarray(back.points), v)
+    assert np.array_equal(back.faces.reshape(-1, 4)[:, 1:], t)
+    buf = io.BytesIO()
+    write_obj(buf, v, t, n)
+    lines = buf.getvalue().decode("ascii").splitlines()
+    assert np.array_equal(np.array([ln.split()[1:] for ln in lines if ln.startswith("vn ")], dtype=float), n)
