@@ -2,7 +2,7 @@
 
 ``hyparflow run examples/pavilion.json`` in a subprocess, then: the .npz net
 passes the smoothness certificates (planar stars, conoidal strips, C1 joins),
-has no singular faces, sits at real scale (about 30 m x 18 m, 4..8 m high,
+has no singular faces, sits at real scale (exactly 30 m x 18 m in plan, corners 4 m and 8 m high,
 20 x 12 panels of about 1.5 m) with ruling angles far from 0 and pi; the
 panel schedule has one row per panel; the .3dm reads back with its patches
 on the net; the .obj and .png exist and are sound.
@@ -49,8 +49,10 @@ def test_net_is_smooth_at_real_scale(out):
         f, u, v = data["points"], data["u"], data["v"]
     assert f.shape == (21, 13, 3)  # 20 x 12 panels
     lo, hi = f.reshape(-1, 3).min(axis=0), f.reshape(-1, 3).max(axis=0)
-    assert np.allclose(lo[:2], 0.0, atol=1e-3) and abs(hi[0] - 30.0) < 1e-3 and 17.0 < hi[1] < 19.0  # metres
-    assert abs(lo[2] - 4.0) < 1e-3 and 7.5 < hi[2] <= 8.5
+    # what the description says, in metres: plan exactly 30 x 18, low corners at 4 and high corners at 8
+    assert np.allclose(lo, [0.0, 0.0, 4.0], rtol=0, atol=1e-9) and np.allclose(hi, [30.0, 18.0, 8.0], rtol=0, atol=1e-9)
+    corners = f[[0, 0, -1, -1], [0, -1, 0, -1], 2]
+    assert np.allclose(np.sort(corners), [4.0, 4.0, 8.0, 8.0], rtol=0, atol=1e-9), corners
     # the theorems (dimensionless, so scale-aware): planar stars, conoidal strips, C1 joins
     assert star_planarity(f).max() < 1e-12
     rows, cols = conoidal_defect(f)
