@@ -51,8 +51,10 @@ __all__ = [
     "RHINO_OBJECT_POINTS",
 ]
 
-#: Memory of one object of a Rhino model in net points (a point is 24 bytes; an object about 1 KB): the
-#: budget ``--max-points`` counts a model's objects (panels, polylines, rulings) at this rate.
+#: Cost of one object of a Rhino model in net points (a point is 24 bytes): the budget ``--max-points`` counts a
+#: model's objects (panels, polylines, rulings, curves) at this rate. The model is written in parts of
+#: ``nodes.writers.rhino.BATCH_OBJECTS`` objects (about 2.5 KB each in rhino3dm while their part is built, about
+#: 350 bytes each in the file), so memory stays that of one part; the budget bounds the time and the file.
 RHINO_OBJECT_POINTS = 40
 
 
@@ -309,7 +311,9 @@ class ExportRhino(Node):
     model's notes, and are also kept as document user text (``title``,
     ``description``).  ``panels="mesh"`` writes the panels as one joined mesh
     ``panels`` instead (one object instead of one per patch, for very large
-    nets).  The model's objects count against ``--max-points``
+    nets; rhino3dm cannot join surfaces, so there is no polysurface option).  The
+    model is written in parts, so its memory stays that of one part whatever its size.  The model's objects
+    count against ``--max-points``
     (:data:`RHINO_OBJECT_POINTS` each): a model that would not fit is refused
     before it is built, naming the param.
     """
@@ -325,7 +329,8 @@ class ExportRhino(Node):
         Param("units", "choice", "meters", choices=tuple(RHINO_UNITS), doc="the model's unit system"),
         Param("rulings", "int", 2, min=0, max=32, doc="rulings of each family per patch"),
         Param("panels", "choice", "patches", choices=RHINO_MODES,
-              doc="one NURBS surface per patch, or one joined mesh of the quads (for very large nets)"),
+              doc="one NURBS surface per patch, or one joined mesh of the quads (for very large nets); "
+                  "rhino3dm cannot join surfaces into a polysurface (no Brep join), so that is not offered"),
     )
     outputs = (Out("path", STRING, doc="the file written"),)
     cacheable = False

@@ -81,19 +81,21 @@ def format_floats(x: np.ndarray) -> np.ndarray:
         if rows.size:
             dd[z : z + _DIGITS, rows] = dd[:_DIGITS, rows]
             dd[:z, rows] = 48
-    np.maximum(E, 1, out=E)  # digits of dd before the point
+    E = np.maximum(E, 1).astype(np.int8)  # digits of dd before the point
+    E2 = E[None, :]
+    J = np.arange(23, dtype=np.int8)[:, None]
+    zero = dd == 48
+    lead = np.zeros_like(zero)  # leading zeros, but the units digit: m >= 10^15, so at most two of them
+    np.logical_and(zero[0], E > 1, out=lead[0])
+    np.logical_and(lead[0], zero[1], out=lead[1])
+    lead[1] &= E > 2
+    trail = zero  # trailing zeros, but one digit after the point (rows of n: fast, unlike accumulate on axis 0)
+    for j in range(21, -1, -1):
+        trail[j] &= trail[j + 1]
     body = np.zeros((23, n), dtype=np.uint8)  # the digits before the point, the point, the rest
-    run = np.ones(n, dtype=bool)
-    for j in range(23):  # leading zeros (but the units digit) go
-        run &= dd[j] == 48
-        keep = ~(run & (j < E - 1))
-        np.copyto(body[j], dd[j], where=keep & (j < E))
-    run[:] = True
-    for j in range(22, -1, -1):  # trailing zeros (but one digit after the point) go; digit j >= E moves right
-        run &= dd[j] == 48
-        if j + 1 < 23:
-            np.copyto(body[j + 1], dd[j], where=~run & (j >= E) | (j == E))
-    body[E, np.arange(n)] = 46
+    np.copyto(body, dd, where=(J < E2) & ~lead)
+    np.copyto(body[1:], dd[:-1], where=(J[:-1] >= E2) & (~trail[:-1] | (J[:-1] == E2)))
+    body[E, np.arange(n)] = 46  # "."
     out[:, 1:] = body.T
     out[:, 0] = np.where(x < 0, 45, 0)  # "-"
     out[~fast] = 0

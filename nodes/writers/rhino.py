@@ -4,6 +4,10 @@ rhino3dm is imported by the functions that need it.
 """
 from __future__ import annotations
 
+import contextlib
+import functools
+import itertools
+import os
 import struct
 import zlib
 from pathlib import Path
@@ -11,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["RHINO_UNITS", "RHINO_MODES", "bilinear_nurbs", "ruling_names", "set_3dm_properties", "rhino_objects",
-           "rhino_model", "write_3dm", "release_memory"]
+           "rhino_model", "write_3dm", "release_memory", "BATCH_OBJECTS"]
 
 #: Rhino unit system name -> (rhino3dm.UnitSystem member, model units per metre).
 RHINO_UNITS = {
@@ -150,28 +154,13 @@ def rhino_objects(M: int, N: int, rulings: int, extra_lines: int = 0, mode: str 
     return panels + M + N + 2 * rulings * (M - 1) * (N - 1) + extra_lines
 
 
-def rhino_model(f: np.ndarray, *, scale: float, unit_name: str, rulings_segments=None, ruling_count: int = 0,
-                extra=None, extra_name: str = "", title: str = "", description: str = "", mode: str = "patches",
-                check=None):
-    """The rhino3dm ``File3dm`` of the net ``f`` (coordinates in metres, scaled by ``scale``), not yet written.
+BATCH_OBJECTS = 32768
+"""Objects per part of a streamed .3dm (:func:`write_3dm`): a part's model is built, written and freed before the
+next, so a model of millions of objects needs the memory of one part (about 2.5 KB an object in rhino3dm)."""
 
-    Layers ``patches`` (one degree-(1, 1) NURBS surface per patch, ``patch i,j``,
-    or with ``mode="mesh"`` one joined mesh ``panels`` of all the quads),
-    ``net`` (``row i``, ``column j`` polylines), ``rulings`` and ``curves``.
-    ``check()`` is called between rows of patches.
 
-    rhino3dm builds every object through its Python binding (a NurbsSurface
-    takes its four control points and knots one call each); this function adds
-    only the name of each object to that work (one ObjectAttributes per layer
-    is reused: the object table copies it on each add).  rhino3dm (8.x) has no
-    way to join surfaces into a polysurface (no ``Brep.Join``/``JoinBreps``,
-    nor the edge and trim tables to build one), so the joined alternative is
-    the mesh.
-    """
-    import rhino3dm
-
-    M, N = f.shape[:2]
-    fs = f * scale
+def _new_model(rhino3dm, *, unit_name: str, scale: float, title: str, description: str, curves: bool):
+    """An empty File3dm with the settings, document strings and layers of a hyparflow model, and per-layer attributes."""
     model = rhino3dm.File3dm()
     model.Settings.ModelUnitSystem = getattr(rhino3dm.UnitSystem, unit_name)
     model.Settings.ModelAbsoluteTolerance = 1e-4 * scale  # 0.1 mm
@@ -186,19 +175,23 @@ def rhino_model(f: np.ndarray, *, scale: float, unit_name: str, rulings_segments
         "net": model.Layers.AddLayer("net", (42, 45, 51, 255)),
         "rulings": model.Layers.AddLayer("rulings", (138, 59, 18, 255)),
     }
-    if extra is not None:
+    if curves:
         layers["curves"] = model.Layers.AddLayer("curves", (33, 150, 243, 255))
     per_layer = {}
-    for layer, index in layers.items():
+    for layer, index in layers.items():  # one per layer, reused: the object table copies it on each add
         per_layer[layer] = rhino3dm.ObjectAttributes()
         per_layer[layer].LayerIndex = index
+    return model, per_layer
 
-    objects = model.Objects
+
+def _objects(rhino3dm, fs: np.ndarray, *, mode: str, rulings_segments, ruling_count: int, extra, extra_name: str,
+             check):
+    """(add method name, layer, name, geometry) of every object of the model of the scaled net ``fs``, in order."""
+    M, N = fs.shape[:2]
     P = rhino3dm.Point3d
     if mode == "mesh":
         mesh = rhino3dm.Mesh()
-        vertices = mesh.Vertices
-        add_vertex = vertices.Add
+        add_vertex = mesh.Vertices.Add
         for i in range(M):
             if check is not None:
                 check()
@@ -211,66 +204,164 @@ def rhino_model(f: np.ndarray, *, scale: float, unit_name: str, rulings_segments
             for a in range(i * N, i * N + N - 1):
                 add_face(a, a + N, a + N + 1, a + 1)
         mesh.Normals.ComputeNormals()
-        a = per_layer["patches"]
-        a.Name = "panels"
-        objects.AddMesh(mesh, a)
+        yield "AddMesh", "patches", "panels", mesh
     else:
-        _add_patches(rhino3dm, objects, per_layer["patches"], fs, check)
-    a = per_layer["net"]
+        rows = fs.tolist()
+        for i in range(M - 1):
+            if check is not None:
+                check()
+            r0, r1 = rows[i], rows[i + 1]
+            for j in range(N - 1):
+                yield "AddSurface", "patches", f"patch {i},{j}", bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1],
+                                                                                r1[j + 1])
     for i in range(M):
-        a.Name = f"row {i}"
-        objects.AddCurve(rhino3dm.PolylineCurve([P(*p) for p in fs[i].tolist()]), a)
+        yield "AddCurve", "net", f"row {i}", rhino3dm.PolylineCurve([P(*p) for p in fs[i].tolist()])
     for j in range(N):
-        a.Name = f"column {j}"
-        objects.AddCurve(rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()]), a)
+        yield "AddCurve", "net", f"column {j}", rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()])
+    lines = []
     if rulings_segments is not None and ruling_count:
-        _add_lines(rhino3dm, objects, per_layer["rulings"], rulings_segments * scale,
-                   ruling_names(M, N, ruling_count), check)
+        lines.append(("rulings", rulings_segments, ruling_names(M, N, ruling_count)))
     if extra is not None:
-        _add_lines(rhino3dm, objects, per_layer["curves"], extra * scale,
-                   (f"{extra_name} {k}" for k in range(len(extra))), check)
+        lines.append(("curves", extra, (f"{extra_name} {k}" for k in range(len(extra)))))
+    line = rhino3dm.LineCurve
+    for layer, segments, names in lines:
+        for k, ((a, b), name) in enumerate(zip(segments.tolist(), names)):
+            if check is not None and k % 65536 == 0:
+                check()
+            yield "AddCurve", layer, name, line(P(*a), P(*b))
+
+
+def _fill(model, per_layer: dict, objects, limit: int | None = None) -> int:
+    """Add up to ``limit`` objects of the stream ``objects`` to ``model``; the number added."""
+    table = model.Objects
+    adders = {"AddSurface": table.AddSurface, "AddCurve": table.AddCurve, "AddMesh": table.AddMesh}
+    n = 0
+    for method, layer, name, geometry in objects if limit is None else itertools.islice(objects, limit):
+        attributes = per_layer[layer]
+        attributes.Name = name
+        adders[method](geometry, attributes)
+        n += 1
+    return n
+
+
+def rhino_model(f: np.ndarray, *, scale: float, unit_name: str, rulings_segments=None, ruling_count: int = 0,
+                extra=None, extra_name: str = "", title: str = "", description: str = "", mode: str = "patches",
+                check=None):
+    """The whole rhino3dm ``File3dm`` of the net ``f`` (coordinates in metres, scaled by ``scale``), in memory.
+
+    Layers ``patches`` (one degree-(1, 1) NURBS surface per patch, ``patch i,j``,
+    or with ``mode="mesh"`` one joined mesh ``panels`` of all the quads),
+    ``net`` (``row i``, ``column j`` polylines), ``rulings`` and ``curves``.
+    ``check()`` is called between rows of patches.
+
+    rhino3dm builds every object through its Python binding (a NurbsSurface
+    takes its four control points and knots one call each); this adds only the
+    name of each object to that work.  rhino3dm (8.x) has no way to join
+    surfaces into a polysurface (no ``Brep.Join``/``JoinBreps``, nor the edge
+    and trim tables to build one), so the joined alternative is the mesh.
+    """
+    import rhino3dm
+
+    model, per_layer = _new_model(rhino3dm, unit_name=unit_name, scale=scale, title=title, description=description,
+                                  curves=extra is not None)
+    _fill(model, per_layer, _objects(rhino3dm, f * scale, mode=mode, rulings_segments=rulings_segments,
+                                     ruling_count=ruling_count, extra=extra, extra_name=extra_name, check=check))
     return model
 
 
-def _add_patches(rhino3dm, objects, attributes, fs: np.ndarray, check) -> None:
-    """One degree-(1, 1) NurbsSurface per patch of the scaled net ``fs``, named ``patch i,j``."""
-    M, N = fs.shape[:2]
-    add = objects.AddSurface
-    rows = fs.tolist()
-    for i in range(M - 1):
-        if check is not None:
-            check()
-        r0, r1 = rows[i], rows[i + 1]
-        for j in range(N - 1):
-            srf = bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1], r1[j + 1])
-            attributes.Name = f"patch {i},{j}"
-            add(srf, attributes)
+_TCODE_OBJECT_TABLE = 0x10000013
 
 
-def _add_lines(rhino3dm, objects, attributes, segments: np.ndarray, names, check) -> None:
-    """One LineCurve per segment of ``segments`` (L, 2, 3), named from ``names``."""
-    P, line, add = rhino3dm.Point3d, rhino3dm.LineCurve, objects.AddCurve
-    for k, ((a, b), name) in enumerate(zip(segments.tolist(), names)):
-        if check is not None and k % 65536 == 0:
-            check()
-        attributes.Name = name
-        add(line(P(*a), P(*b)), attributes)
+def _object_records(data: bytes) -> tuple[int, int, int, int]:
+    """(table start, table stop, records start, records stop) of the object table of a .3dm archive's bytes."""
+    for tc, a, b in _3dm_chunks(data, 32, len(data)):
+        if tc == _TCODE_OBJECT_TABLE:
+            records = _3dm_chunks(data, a + 12, b)
+            if not records or records[-1][0] != _TCODE_ENDOFTABLE:
+                raise OSError("3dm object table without its end record")
+            return a, b, a + 12, records[-1][1]
+    raise OSError("3dm archive without an object table")
+
+
+def _merge_objects(head: Path, parts: list[Path], target: Path) -> None:
+    """Write ``target``: the archive ``head`` with the object records of every archive of ``parts`` appended to its
+    object table (the parts have the same layers, in the same order), the end-of-file size updated."""
+    data = head.read_bytes()
+    t0, t1, r0, r1 = _object_records(data)
+    spans = []
+    for part in parts:
+        pdata = part.read_bytes()
+        _, _, a, b = _object_records(pdata)
+        spans.append((a, b))
+        del pdata
+    end = data[r1:t1]  # the end-of-table record
+    length = (r1 - r0) + sum(b - a for a, b in spans) + len(end)
+    with open(target, "wb") as out:
+        out.write(data[:t0])
+        out.write(struct.pack("<Iq", _TCODE_OBJECT_TABLE, length))
+        out.write(data[r0:r1])
+        for part, (a, b) in zip(parts, spans):
+            with open(part, "rb") as fh:
+                fh.seek(a)
+                remaining = b - a
+                while remaining:
+                    block = fh.read(min(remaining, 1 << 24))
+                    out.write(block)
+                    remaining -= len(block)
+        out.write(end)
+        for tc, a, b in _3dm_chunks(data, t1, len(data)):
+            if tc == _TCODE_ENDOFFILE:
+                size = out.tell() + (b - a)
+                out.write(struct.pack("<IqQ", tc, 8, size) + data[a + 20 : b])
+            else:
+                out.write(data[a:b])
 
 
 def write_3dm(path, f: np.ndarray, *, scale: float, unit_name: str, rulings_segments=None, ruling_count: int = 0,
               extra=None, extra_name: str = "", title: str = "", description: str = "", file_name: str | None = None,
               mode: str = "patches", version: int = 7, check=None) -> None:
-    """Write the model of the net ``f`` (:func:`rhino_model`) to ``path``, with the notes and the file name set."""
-    model = rhino_model(f, scale=scale, unit_name=unit_name, rulings_segments=rulings_segments,
-                        ruling_count=ruling_count, extra=extra, extra_name=extra_name, title=title,
-                        description=description, mode=mode, check=check)
+    """Write the model of the net ``f`` (that of :func:`rhino_model`) to ``path``, with the notes and file name set.
+
+    The model is streamed: its objects are built and written :data:`BATCH_OBJECTS`
+    at a time (each part a model of its own, in temporary files beside
+    ``path``), and the parts' object records are joined into one object
+    table, so the memory needed is that of one part, whatever the net's size.
+    """
+    import rhino3dm
+
+    path = Path(path)
+    objects = _objects(rhino3dm, f * scale, mode=mode, rulings_segments=rulings_segments, ruling_count=ruling_count,
+                       extra=extra, extra_name=extra_name, check=check)
+    new = functools.partial(_new_model, rhino3dm, unit_name=unit_name, scale=scale, title=title,
+                            description=description, curves=extra is not None)
     notes = title + (("\n\n" + description) if description else "")
-    ok = model.Write(str(path), version)
-    del model
-    release_memory()
-    if not ok:
-        raise OSError(f"rhino3dm could not write a version {version} .3dm")
-    set_3dm_properties(path, notes=notes or None, file_name=file_name)
+    head = path.with_name(path.name + ".head")
+    parts: list[Path] = []
+    try:
+        model, per_layer = new()
+        _fill(model, per_layer, objects, BATCH_OBJECTS)
+        ok = model.Write(str(head), version)
+        del model
+        while ok:
+            model, per_layer = new()
+            if not _fill(model, per_layer, objects, BATCH_OBJECTS):
+                break
+            parts.append(path.with_name(f"{path.name}.part{len(parts)}"))
+            ok = model.Write(str(parts[-1]), version)
+            del model
+            release_memory()
+        if not ok:
+            raise OSError(f"rhino3dm could not write a version {version} .3dm")
+        set_3dm_properties(head, notes=notes or None, file_name=file_name)
+        if parts:
+            _merge_objects(head, parts, path)
+        else:
+            os.replace(head, path)
+    finally:
+        release_memory()
+        for p in [head, *parts]:
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
 
 
 def release_memory() -> None:
