@@ -39,6 +39,7 @@ __all__ = [
     "import_pyvista",
     "net_mesh",
     "mesh_polydata",
+    "picture_mesh",
     "quad_faces",
     "quad_polydata",
     "polyline_polydata",
@@ -110,6 +111,38 @@ def mesh_polydata(mesh: Mesh):
     for name, values in (mesh.scalars or {}).items():
         poly.point_data[str(name)] = np.asarray(values)
     return poly
+
+
+def picture_mesh(mesh: Mesh, width: int, height: int) -> Mesh:
+    """``mesh``, or for a tessellated net finer than the picture its every s-th grid row and column (and the last).
+
+    A grid of more rows or columns than the picture has pixels along its
+    longer side cannot show them; the sub-grid keeps exact surface points
+    (with their normals and scalars), so the picture is the same to the pixel
+    while its render costs a fraction (a 257 x 257 net at k = 8 is a
+    2049 x 2049 grid: drawn 1025 x 1025 in a 1200 x 900 picture).
+
+    >>> from nodes.geometry import bilinear_mesh
+    >>> i, j = np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5), indexing="ij")
+    >>> v, t, n = bilinear_mesh(np.stack([i, j, i * j], axis=-1), 8)
+    >>> picture_mesh(Mesh(v, t, n, grid_shape=(33, 33)), 16, 12).grid_shape
+    (17, 17)
+    """
+    if mesh.grid_shape is None:
+        return mesh
+    R, C = mesh.grid_shape
+    side = max(int(width), int(height), 2)
+    step = max(1, -(-(max(R, C) - 1) // side))
+    if step == 1:
+        return mesh
+    rows = np.unique(np.r_[np.arange(0, R, step), R - 1])
+    cols = np.unique(np.r_[np.arange(0, C, step), C - 1])
+    keep = (rows[:, None] * C + cols[None, :]).ravel()
+    q = quad_faces((len(rows), len(cols)))
+    tri = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3)  # as bilinear_mesh orients them
+    pick = (lambda a: None if a is None else np.asarray(a)[keep])
+    return Mesh(np.asarray(mesh.vertices)[keep], tri, pick(mesh.normals), grid_shape=(len(rows), len(cols)),
+                scalars={k: pick(v) for k, v in (mesh.scalars or {}).items()})
 
 
 def quad_faces(shape: tuple[int, int]) -> np.ndarray:
@@ -341,6 +374,8 @@ def render_image(
         raise ValueError("render_image: nothing to draw (give a mesh, net, lines or field)")
     if background not in BACKGROUNDS:
         raise ValueError(f"background: expected one of {sorted(BACKGROUNDS)}, got {background!r}")
+    if mesh is not None:
+        mesh = picture_mesh(mesh, width, height)
     pv = import_pyvista()
     plotter = _shared_plotter(pv, int(width), int(height))
     try:
@@ -357,15 +392,17 @@ def render_image(
         _drop_plotter()
         raise
     finally:
-        _reset_plotter(plotter)
+        # a fresh plotter for every picture: a plotter emptied and used again draws the next scene differently
+        # (the net's lines through the surface, measured up to 160 grey levels off), so none is reused
+        _drop_plotter()
     return np.ascontiguousarray(np.asarray(img)[..., :3], dtype=np.uint8)
 
 
-_PLOTTER: list = []  # the process's one off-screen plotter: its render window and GL context are made once
+_PLOTTER: list = []  # the plotter of the picture being rendered (at most one)
 
 
 def _shared_plotter(pv, width: int, height: int):
-    """The off-screen plotter of this process, emptied and sized (its creation is most of a picture's cost)."""
+    """The off-screen plotter of the picture being made (dropped after it: see :func:`render_image`)."""
     if _PLOTTER and not getattr(_PLOTTER[0], "_closed", False):
         plotter = _PLOTTER[0]
         plotter.window_size = (width, height)
@@ -373,17 +410,6 @@ def _shared_plotter(pv, width: int, height: int):
     plotter = pv.Plotter(off_screen=True, window_size=(width, height))
     _PLOTTER[:] = [plotter]
     return plotter
-
-
-def _reset_plotter(plotter) -> None:
-    """Remove what a picture added, so the next one starts from an empty scene; drop the plotter if that fails."""
-    try:
-        plotter.disable_anti_aliasing()
-        for name in list(getattr(plotter, "scalar_bars", {}) or {}):
-            plotter.remove_scalar_bar(name, render=False)
-        plotter.clear_actors()
-    except Exception:  # pragma: no cover - a broken plotter is replaced by a fresh one
-        _drop_plotter()
 
 
 def _drop_plotter() -> None:

@@ -37,7 +37,7 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     which formats them with numpy, not one Python call per value).  Faces may
     be triangles or quads ((F, 3) or (F, 4) vertex indices); with normals every
     corner is ``v//vn`` (normal k belongs to vertex k).  The text is ASCII but
-    for the comment (UTF-8), with ``\n`` line ends.
+    for the comment (UTF-8), with Unix line ends.
 
     Examples
     --------
@@ -71,7 +71,7 @@ def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     --------
     >>> buf = io.BytesIO()
     >>> write_ply(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.1]]), np.array([[0, 1, 2]]))
-    >>> buf.getvalue().split(b"end_header\n")[0].decode().splitlines()[:4]
+    >>> buf.getvalue().split(b"end_header\\n")[0].decode().splitlines()[:4]
     ['ply', 'format binary_little_endian 1.0', 'element vertex 3', 'property double x']
     """
     v = np.asarray(vertices, dtype=np.float64)

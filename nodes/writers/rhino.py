@@ -148,7 +148,7 @@ def rhino_objects(M: int, N: int, rulings: int, extra_lines: int = 0, mode: str 
     """The number of objects a model of an M x N net holds: panels, net polylines, rulings and extra curves.
 
     >>> rhino_objects(17, 17, 2)
-    2338
+    1314
     """
     panels = (M - 1) * (N - 1) if mode == "patches" else 1
     return panels + M + N + 2 * rulings * (M - 1) * (N - 1) + extra_lines
