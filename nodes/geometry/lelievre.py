@@ -86,7 +86,12 @@ def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True, 
 
     with a_0 = b_0 = 0, so that f_00 = v_0 x u_0 + ``origin``.  The (M, N, 3)
     result is one matrix product of the (M, 7) rows (u_i, 1, a_i) with a
-    (7, 3N) matrix built from the v_j, a single pass over the output.
+    (7, 3N) matrix built from the v_j, a single pass over the output.  The
+    products are thin (inner dimension 7, in chunks of rows), so they are
+    bound by writing the output, not by arithmetic: one OpenBLAS thread does
+    them as fast as two (``benchmarks/bench_kernel.py --only blas`` measured
+    1-thread / 2-thread time 0.94 on a 2000 x 2000 net with the machine
+    loaded), and the thread count is left to the BLAS.
 
     Parameters
     ----------
