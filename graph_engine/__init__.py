@@ -8,6 +8,7 @@ from __future__ import annotations
 from .types import ANY, BOOL, FLOAT, INT, LIST, STRING, VECTOR, PortType, compatible, port_type, register_port_type
 from .node import Cancelled, In, Node, NodeContext, NodeError, Out, Param, ParamError
 from .registry import MigrationError, Registry, default_registry
+from .layout import Group, LayoutError, Note
 from .events import GRAPH_EVENTS, Events
 from .graph import (
     Graph,
@@ -34,6 +35,13 @@ from .commands import (
     SetBypass,
     SetParam,
     SetPreview,
+    SetNickname,
+    AddGroup,
+    RemoveGroup,
+    EditGroup,
+    AddNote,
+    RemoveNote,
+    EditNote,
     UndoStack,
 )
 from .subgraph import Subgraph, SubgraphError
@@ -55,6 +63,8 @@ __all__ = [
     "NodeInstance", "Signature", "downstream", "evaluation_order", "find_cycle", "parse_endpoint", "upstream",
     "Cache", "sizeof", "Evaluator", "NodeState", "Command", "AddNode", "RemoveNode", "AddLink", "RemoveLink",
     "SetParam", "SetBypass", "SetPreview", "MoveNodes", "Compound", "UndoStack", "Subgraph", "SubgraphError",
+    "Group", "Note", "LayoutError", "SetNickname", "AddGroup", "RemoveGroup", "EditGroup", "AddNote", "RemoveNote",
+    "EditNote",
     *_LAZY,
 ]
 

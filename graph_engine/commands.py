@@ -38,10 +38,13 @@ Examples
 from __future__ import annotations
 
 import copy
+import dataclasses
 from typing import Any, Iterable
 
 from .events import Events
 from .graph import Graph, Link, _insert_at, _pos
+from .layout import Group, Note
+from .names import endpoint_node
 
 __all__ = [
     "Command",
@@ -52,7 +55,14 @@ __all__ = [
     "SetParam",
     "SetBypass",
     "SetPreview",
+    "SetNickname",
     "MoveNodes",
+    "AddGroup",
+    "RemoveGroup",
+    "EditGroup",
+    "AddNote",
+    "RemoveNote",
+    "EditNote",
     "Compound",
     "UndoStack",
 ]
@@ -81,18 +91,20 @@ class AddNode(Command):
     """Add a node; undo removes it. The id chosen on the first ``do`` is kept for redo."""
 
     def __init__(self, type_id: str, node_id: str | None = None, params: dict | None = None, pos=(0, 0), *,
-                 preview: bool = True, bypass: bool = False):
+                 preview: bool = True, bypass: bool = False, nickname: str = ""):
         self.type_id = type_id
         self.node_id = node_id
         self.params = copy.deepcopy(params) if params else None
         self.pos = pos
         self.preview = preview
         self.bypass = bypass
+        self.nickname = nickname
         self.text = f"Add {type_id}"
 
     def do(self, graph: Graph) -> None:
         self.node_id = graph.add_node(
-            self.type_id, self.node_id, copy.deepcopy(self.params), self.pos, preview=self.preview, bypass=self.bypass
+            self.type_id, self.node_id, copy.deepcopy(self.params), self.pos, preview=self.preview,
+            bypass=self.bypass, nickname=self.nickname,
         )
 
     def undo(self, graph: Graph) -> None:
@@ -104,7 +116,7 @@ def _capture_io(graph: Graph, node_id: str) -> list[tuple[str, int, str, str]]:
     for table_name in ("inputs", "outputs"):
         table = getattr(graph, table_name)
         for i, (k, v) in enumerate(table.items()):
-            if v.split(".", 1)[0] == node_id:
+            if endpoint_node(v) == node_id:
                 out.append((table_name, i, k, v))
     return out
 
@@ -128,7 +140,8 @@ def _restore_links(graph: Graph, links: list[tuple[int, Link]]) -> None:
 
 
 class RemoveNode(Command):
-    """Remove a node with its links; undo restores node, params, position, flags, links and order."""
+    """Remove a node with its links; undo restores node, params, position, flags, nickname, links,
+    its place in groups, and order."""
 
     def __init__(self, node_id: str):
         self.node_id = node_id
@@ -137,22 +150,30 @@ class RemoveNode(Command):
     def do(self, graph: Graph) -> None:
         inst = graph.node(self.node_id)
         self._saved = (
-            inst.type_id,
+            inst.type,  # the class itself: a placeholder's type is in no registry
             copy.deepcopy(inst.params),
             inst.pos,
             inst.preview,
             inst.bypass,
+            inst.nickname,
             graph.index_of(self.node_id),
         )
         self._links = _capture_links(graph, self.node_id)
         self._io = _capture_io(graph, self.node_id)
+        self._groups = [(gid, grp.nodes.index(self.node_id)) for gid, grp in graph.groups.items()
+                        if self.node_id in grp.nodes]
         graph.remove_node(self.node_id)
 
     def undo(self, graph: Graph) -> None:
-        type_id, params, pos, preview, bypass, index = self._saved
-        graph.add_node(type_id, self.node_id, copy.deepcopy(params), pos, preview=preview, bypass=bypass, index=index)
+        cls, params, pos, preview, bypass, nickname, index = self._saved
+        graph.add_node(cls, self.node_id, copy.deepcopy(params), pos, preview=preview, bypass=bypass,
+                       nickname=nickname, index=index)
         _restore_links(graph, self._links)
         _restore_io(graph, self._io)
+        for gid, i in self._groups:
+            nodes = list(graph.group(gid).nodes)
+            nodes.insert(i, self.node_id)
+            graph.update_group(gid, nodes=tuple(nodes))
 
 
 class AddLink(Command):
@@ -271,6 +292,122 @@ class SetPreview(_SetFlag):
     """Show or hide a node's preview."""
 
     _flag = "preview"
+
+
+class SetNickname(Command):
+    """Name a node ("" removes the nickname)."""
+
+    def __init__(self, node_id: str, text: str):
+        self.node_id, self.nickname = node_id, text
+        self.text = f"Rename {node_id}"
+
+    def do(self, graph: Graph) -> None:
+        self._old = graph.node(self.node_id).nickname
+        graph.set_nickname(self.node_id, self.nickname)
+
+    def undo(self, graph: Graph) -> None:
+        graph.set_nickname(self.node_id, self._old)
+
+
+class _AddItem(Command):
+    _kind = ""
+
+    def __init__(self, item):
+        self.item = item
+        self.text = f"Add {self._kind} {item.id}"
+
+    def do(self, graph: Graph) -> None:
+        getattr(graph, f"add_{self._kind}")(self.item)
+
+    def undo(self, graph: Graph) -> None:
+        getattr(graph, f"remove_{self._kind}")(self.item.id)
+
+
+class _RemoveItem(Command):
+    _kind = ""
+
+    def __init__(self, item_id: str):
+        self.item_id = item_id
+        self.text = f"Remove {self._kind} {item_id}"
+
+    def do(self, graph: Graph) -> None:
+        items = getattr(graph, f"{self._kind}s")
+        self._index = list(items).index(self.item_id) if self.item_id in items else None
+        self._item = getattr(graph, f"remove_{self._kind}")(self.item_id)
+
+    def undo(self, graph: Graph) -> None:
+        getattr(graph, f"add_{self._kind}")(self._item, index=self._index)
+
+
+class _EditItem(Command):
+    _kind = ""
+
+    def __init__(self, item_id: str, *, merge_key: Any = None, **changes):
+        self.item_id, self.changes, self.merge_key = item_id, changes, merge_key
+        self.text = f"Edit {self._kind} {item_id}"
+        self._old = None
+
+    def do(self, graph: Graph) -> None:
+        if self._old is None:
+            self._old = getattr(graph, self._kind)(self.item_id)
+        getattr(graph, f"update_{self._kind}")(self.item_id, **self.changes)
+
+    def undo(self, graph: Graph) -> None:
+        old = {f.name: getattr(self._old, f.name) for f in dataclasses.fields(self._old) if f.name != "id"}
+        getattr(graph, f"update_{self._kind}")(self.item_id, **old)
+
+    def merge(self, other: Command) -> bool:
+        if (
+            type(other) is type(self)
+            and self.merge_key is not None
+            and other.merge_key == self.merge_key  # type: ignore[attr-defined]
+            and other.item_id == self.item_id  # type: ignore[attr-defined]
+        ):
+            self.changes = {**self.changes, **other.changes}  # type: ignore[attr-defined]
+            return True
+        return False
+
+
+class AddGroup(_AddItem):
+    """Add a :class:`~graph_engine.layout.Group`; undo removes it."""
+
+    _kind = "group"
+
+    def __init__(self, group: Group):
+        super().__init__(group)
+
+
+class RemoveGroup(_RemoveItem):
+    """Remove a group (its nodes stay); undo puts it back in its place."""
+
+    _kind = "group"
+
+
+class EditGroup(_EditItem):
+    """Change a group's ``title``, ``color`` or ``nodes``; edits with one (not None) ``merge_key`` merge."""
+
+    _kind = "group"
+
+
+class AddNote(_AddItem):
+    """Add a :class:`~graph_engine.layout.Note`; undo removes it."""
+
+    _kind = "note"
+
+    def __init__(self, note: Note):
+        super().__init__(note)
+
+
+class RemoveNote(_RemoveItem):
+    """Remove a note; undo puts it back in its place."""
+
+    _kind = "note"
+
+
+class EditNote(_EditItem):
+    """Change a note's ``text``, ``pos`` or ``size``; edits with one (not None) ``merge_key`` merge (a drag)."""
+
+    _kind = "note"
 
 
 class MoveNodes(Command):

@@ -20,7 +20,7 @@ Examples
 ...         return {"value": value}
 >>> reg = Registry()
 >>> _ = reg.register(Number)
->>> g = loads('{"format": "hyparflow-graph", "version": 1, '
+>>> g = loads('{"format": "hyparflow-graph", "version": 2, '
 ...           '"nodes": [{"id": "n", "type": "doc.number", "type_version": 1, "params": {}}]}',
 ...           registry=reg)
 >>> g.node("n").params
@@ -28,12 +28,12 @@ Examples
 >>> loads(dumps(g), registry=reg).node("n").params == g.node("n").params
 True
 >>> try:
-...     loads('{"format": "hyparflow-graph", "version": 1, "nodes": '
-...           '[{"id": "n", "type": "doc.numbr", "type_version": 1, "params": {"value": -1}}]}',
+...     loads('{"format": "hyparflow-graph", "version": 2, "nodes": '
+...           '[{"id": "n", "type": "doc.number", "type_version": 1, "params": {"value": -1}}]}',
 ...           registry=reg)
 ... except GraphFileError as e:
-...     print(e.problems[0].expected)
-a known node type (closest: 'doc.number')
+...     print(e.problems[0])
+node 'n', field 'params.value': expected a number >= 0.0, found number -1
 """
 from __future__ import annotations
 
@@ -42,12 +42,13 @@ import json
 import math
 import numbers
 import os
-import re
 import tempfile
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 from .graph import Graph
+from .layout import Group, LayoutError, Note, check_nickname
+from .names import IDENTIFIER, is_identifier, split_endpoint
 from .node import Param
 from .registry import Registry, default_registry
 from .types import compatible
@@ -68,18 +69,19 @@ __all__ = [
 ]
 
 FORMAT = "hyparflow-graph"
-VERSION = 1
+VERSION = 2
 MAX_FILE_BYTES = 32 * 1024 * 1024
 """Files larger than this are refused before parsing."""
 MAX_DEPTH = 32
 """Deepest nesting of JSON arrays/objects accepted (a graph file needs about 6)."""
 _MAX_INT_DIGITS = 30
 
-_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
-_REF = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_]*)\Z")
 _TOP_KEYS = ("format", "version", "meta", "nodes", "links", "inputs", "outputs", "layout")
-_NODE_KEYS = ("id", "type", "type_version", "params")
-_LAYOUT_KEYS = ("pos", "preview", "bypass")
+_NODE_KEYS = ("id", "type", "type_version", "params", "bypass")
+_LAYOUT_KEYS = ("nodes", "groups", "notes")
+_LAYOUT_NODE_KEYS = ("pos", "preview", "nickname")
+_GROUP_KEYS = ("id", "title", "color", "nodes")
+_NOTE_KEYS = ("id", "text", "pos", "size")
 
 
 # -- problems -----------------------------------------------------------------
@@ -316,6 +318,34 @@ def _v0_to_v1(doc: dict) -> dict:
 register_format_migration(0, _v0_to_v1)
 
 
+def _v1_to_v2(doc: dict) -> dict:
+    """Version 1 kept ``bypass`` in ``layout`` (which holds editor state, while bypass changes
+    results) and had no groups, notes or nicknames: see FORMAT.md, "Version 1".
+
+    Each node's ``bypass`` moves into its node entry; the per-node layout
+    entries move under ``layout.nodes``.
+    """
+    layout = doc.get("layout", {})
+    if not isinstance(layout, dict):
+        return doc  # left for validation to report
+    nodes = doc.get("nodes")
+    by_id = {n["id"]: n for n in nodes if isinstance(n, dict) and isinstance(n.get("id"), str)} \
+        if isinstance(nodes, list) else {}
+    entries = {}
+    for nid, entry in layout.items():
+        if isinstance(entry, dict) and "bypass" in entry and nid in by_id:
+            entry = dict(entry)
+            bypass = entry.pop("bypass")
+            if bypass is not False:  # true, or something validation reports on the node
+                by_id[nid]["bypass"] = bypass
+        entries[nid] = entry
+    doc["layout"] = {"nodes": entries, "groups": [], "notes": []}
+    return doc
+
+
+register_format_migration(1, _v1_to_v2)
+
+
 def _upgrade(doc: Any, problems: _Problems) -> dict:
     if not isinstance(doc, dict):
         problems.fail(None, "file", f"a JSON object with \"format\": \"{FORMAT}\"", _short(doc))
@@ -382,12 +412,7 @@ def _param_expectation(p: Param) -> str:
     return k  # pragma: no cover
 
 
-def _ref(value: Any) -> tuple[str, str] | None:
-    if isinstance(value, str):
-        m = _REF.match(value)
-        if m:
-            return m.group(1), m.group(2)
-    return None
+_ref = split_endpoint
 
 
 def _is_int(v: Any) -> bool:
@@ -414,16 +439,24 @@ def _check_meta(doc: dict, problems: _Problems) -> dict:
     return {k: v for k, v in meta.items() if isinstance(v, str)}
 
 
-def _check_layout(doc: dict, problems: _Problems) -> dict[str, dict]:
+def _check_layout(doc: dict, problems: _Problems) -> tuple[dict[str, dict], list, list]:
+    """The per-node layout entries (checked), and the raw groups and notes (checked once nodes exist)."""
     layout: dict[str, dict] = {}
     raw = doc.get("layout", {})
     if not isinstance(raw, dict):
-        problems.add(None, "layout", 'an object {"node_id": {"pos": [x, y]}}', _short(raw))
-        return layout
-    for nid, entry in raw.items():
-        where = f"layout.{nid}"
+        problems.add(None, "layout", 'an object {"nodes": {...}, "groups": [...], "notes": [...]}', _short(raw))
+        return layout, [], []
+    for key in raw:
+        if key not in _LAYOUT_KEYS:
+            problems.add(None, f"layout.{key}", f"only the keys {list(_LAYOUT_KEYS)}", "an unknown key")
+    entries = raw.get("nodes", {})
+    if not isinstance(entries, dict):
+        problems.add(None, "layout.nodes", 'an object {"node_id": {"pos": [x, y]}}', _short(entries))
+        entries = {}
+    for nid, entry in entries.items():
+        where = f"layout.nodes.{nid}"
         if not isinstance(entry, dict):
-            problems.add(nid, where, '{"pos": [x, y], "preview"?: bool, "bypass"?: bool}', _short(entry))
+            problems.add(nid, where, '{"pos": [x, y], "preview"?: false, "nickname"?: text}', _short(entry))
             layout[nid] = {}
             continue
         item: dict[str, Any] = {}
@@ -437,15 +470,67 @@ def _check_layout(doc: dict, problems: _Problems) -> dict[str, dict]:
                     item["pos"] = (value[0], value[1])
                 else:
                     problems.add(nid, f"{where}.pos", "[x, y] with finite numbers (|x|, |y| < 1e9)", _short(value))
-            elif key in ("preview", "bypass"):
+            elif key == "preview":
                 if isinstance(value, bool):
                     item[key] = value
                 else:
                     problems.add(nid, f"{where}.{key}", "true or false", _described(value))
+            elif key == "nickname":
+                try:
+                    item[key] = check_nickname(value)
+                except LayoutError as e:
+                    problems.add(nid, f"{where}.{key}", e.expected, e.found)
             else:
-                problems.add(nid, f"{where}.{key}", f"only the keys {list(_LAYOUT_KEYS)}", "an unknown key")
+                problems.add(nid, f"{where}.{key}", f"only the keys {list(_LAYOUT_NODE_KEYS)}", "an unknown key")
         layout[nid] = item
-    return layout
+    lists = []
+    for key in ("groups", "notes"):
+        items = raw.get(key, [])
+        if not isinstance(items, list):
+            problems.add(None, f"layout.{key}", f"a list of {key}", _short(items))
+            items = []
+        lists.append(items)
+    return layout, lists[0], lists[1]
+
+
+def _check_layout_items(graph: Graph, groups: list, notes: list, declared: set[str], problems: _Problems) -> None:
+    """Validate the groups and notes and add them to ``graph``."""
+    for key, items, cls, keys in (("groups", groups, Group, _GROUP_KEYS), ("notes", notes, Note, _NOTE_KEYS)):
+        seen: set[str] = set()
+        for i, item in enumerate(items):
+            where = f"layout.{key}[{i}]"
+            if not isinstance(item, dict):
+                problems.add(None, where, "an object {" + ", ".join(keys) + "}", _short(item))
+                continue
+            bad = False
+            for k in item:
+                if k not in keys:
+                    problems.add(None, f"{where}.{k}", f"only the keys {list(keys)}", "an unknown key")
+                    bad = True
+            missing = [k for k in keys if k not in item]
+            for k in missing:
+                problems.add(None, f"{where}.{k}", "a value", "nothing (the key is missing)")
+            if bad or missing:
+                continue
+            try:
+                obj = cls(**item)
+            except LayoutError as e:
+                problems.add(None, f"{where}.{e.field}", e.expected, e.found)
+                continue
+            if obj.id in seen:
+                problems.add(None, f"{where}.id", f"an id unique among the {key}", f"a second {obj.id!r}")
+                continue
+            seen.add(obj.id)
+            if isinstance(obj, Group):
+                ghosts = [j for j, n in enumerate(obj.nodes) if n not in declared]
+                for j in ghosts:
+                    problems.add(None, f"{where}.nodes[{j}]", "the id of a node of the graph",
+                                 f"{obj.nodes[j]!r}: no node has this id")
+                if ghosts or any(n not in graph for n in obj.nodes):
+                    continue  # a broken node is reported already
+                graph.add_group(obj)
+            else:
+                graph.add_note(obj)
 
 
 def _check_params(nid, cls, params: dict, specs: dict, keep_unknown: bool, problems: _Problems) -> dict:
@@ -483,8 +568,8 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
             problems.add(None, where, "a node object {id, type, type_version, params}", _short(node))
             continue
         nid = node.get("id")
-        if not isinstance(nid, str) or not _ID.match(nid):
-            problems.add(None, f"{where}.id", "an identifier ([A-Za-z_][A-Za-z0-9_]*)",
+        if not is_identifier(nid):
+            problems.add(None, f"{where}.id", f"an identifier ({IDENTIFIER})",
                          "nothing (the key is missing)" if "id" not in node else _described(nid))
             continue
         if nid in declared:
@@ -519,7 +604,11 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
         if not isinstance(params, dict):
             problems.add(nid, "params", "an object of parameter values", _short(params))
             params = None
-        if cls is None or tv is None or params is None:
+        bypass = node.get("bypass", False)
+        if not isinstance(bypass, bool):
+            problems.add(nid, "bypass", "true or false", _described(bypass))
+            bypass = None
+        if cls is None or tv is None or params is None or bypass is None:
             continue
         if tv < cls.version:
             try:
@@ -545,13 +634,13 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
         valid = _check_params(nid, cls, params, specs, keep, problems)
         lay = layout.get(nid, {})
         try:
-            graph.add_node(cls.type_id, node_id=nid, params=valid, pos=lay.get("pos", (0, 0)),
-                           preview=lay.get("preview", True), bypass=lay.get("bypass", False))
+            graph.add_node(cls, node_id=nid, params=valid, pos=lay.get("pos", (0, 0)),
+                           preview=lay.get("preview", True), bypass=bypass, nickname=lay.get("nickname", ""))
         except Exception as e:  # the engine refused something the checks let through
             problems.add(nid, "params", "values the node type accepts", f"{type(e).__name__}: {str(e)[:160]}")
     for nid in layout:
         if nid not in declared:
-            problems.add(None, f"layout.{nid}", "the layout of an existing node", "no node has this id")
+            problems.add(None, f"layout.nodes.{nid}", "the layout of an existing node", "no node has this id")
     return declared
 
 
@@ -626,8 +715,8 @@ def _check_io(doc, graph: Graph, declared: set[str], problems: _Problems) -> Non
             continue
         for name, value in raw.items():
             where = f"{section}.{name}"
-            if not _ID.match(name):
-                problems.add(None, where, "a name matching [A-Za-z_][A-Za-z0-9_]*", repr(name)[:60])
+            if not is_identifier(name):
+                problems.add(None, where, f"a name matching {IDENTIFIER}", repr(name)[:60])
                 continue
             ref = _ref(value)
             if ref is None:
@@ -657,10 +746,11 @@ def _load_doc(doc: dict, registry: Registry, base_dir, problems: _Problems) -> G
         if key not in _TOP_KEYS:
             problems.add(None, str(key), f"only the keys {list(_TOP_KEYS)}", "an unknown key")
     graph = Graph(registry, meta=_check_meta(doc, problems), base_dir=base_dir)
-    layout = _check_layout(doc, problems)
+    layout, groups, notes = _check_layout(doc, problems)
     declared = _check_nodes(doc, graph, layout, problems)
     _check_links(doc, graph, declared, problems)
     _check_io(doc, graph, declared, problems)
+    _check_layout_items(graph, groups, notes, declared, problems)
     problems.raise_if_any()
     return graph
 
@@ -728,13 +818,19 @@ def to_dict(graph: Graph) -> dict:
     for nid in ids:
         inst = graph.node(nid)
         params = {str(k): _jsonable(v) for k, v in inst.params.items()}
-        nodes.append({"id": nid, "type": inst.type.type_id, "type_version": inst.type.version, "params": params})
-        entry: dict[str, Any] = {"pos": [_coord(inst.pos[0]), _coord(inst.pos[1])]}
+        node: dict[str, Any] = {"id": nid, "type": inst.type.type_id, "type_version": inst.type.version,
+                                "params": params}
+        if inst.bypass:
+            node["bypass"] = True
+        nodes.append(node)
+        entry: dict[str, Any] = {"pos": _pair(inst.pos)}
         if not inst.preview:
             entry["preview"] = False
-        if inst.bypass:
-            entry["bypass"] = True
+        if inst.nickname:
+            entry["nickname"] = inst.nickname
         layout[nid] = entry
+    groups = [{"id": g.id, "title": g.title, "color": g.color, "nodes": list(g.nodes)} for g in graph.groups.values()]
+    notes = [{"id": n.id, "text": n.text, "pos": _pair(n.pos), "size": _pair(n.size)} for n in graph.notes.values()]
 
     def link_key(link):
         ports = list(graph.input_ports(link.dst_node))
@@ -750,8 +846,12 @@ def to_dict(graph: Graph) -> dict:
         "links": links,
         "inputs": dict(graph.inputs),
         "outputs": dict(graph.outputs),
-        "layout": layout,
+        "layout": {"nodes": layout, "groups": groups, "notes": notes},
     }
+
+
+def _pair(xy) -> list:
+    return [_coord(xy[0]), _coord(xy[1])]
 
 
 def _jsonable(value: Any) -> Any:
@@ -764,14 +864,18 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-_INLINE = {("links", "*"), ("layout", "*")}
-"""Paths whose value is written on one line: each link, each node's layout entry."""
+_INLINE = (("links", "*"), ("layout", "nodes", "*"), ("layout", "groups", "*"))
+"""Paths whose value is written on one line: each link, each node's layout entry, each group."""
+
+
+def _inline(path: tuple) -> bool:
+    return any(len(p) == len(path) and all(a == "*" or a == b for a, b in zip(p, path)) for p in _INLINE)
 
 
 def _write(value: Any, path: tuple, out: list[str]) -> None:
-    """Canonical JSON: sorted keys, 2-space indent; scalar arrays, links and layout entries on one line."""
+    """Canonical JSON: sorted keys, 2-space indent; scalar arrays, links, layout entries and groups on one line."""
     pad = "  " * len(path)
-    inline = len(path) == 2 and (path[0], "*") in _INLINE
+    inline = _inline(path)
     if isinstance(value, dict) and value and not inline:
         out.append("{")
         keys = sorted(value)

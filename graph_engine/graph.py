@@ -1,7 +1,8 @@
 """The graph model: node instances, typed links, and functions over its topology.
 
-A :class:`Graph` holds node instances (a type, validated params, a position and
-two flags) and links ``"node.port" -> "node.port"``. The topology is a
+A :class:`Graph` holds node instances (a type, validated params, a position, a
+nickname and two flags), links ``"node.port" -> "node.port"``, and the editor's
+groups and notes (:mod:`graph_engine.layout`). The topology is a
 ``networkx.MultiDiGraph`` (``Graph.nx``, one edge per link, keyed by the
 destination port); the small functions below work on any ``networkx`` digraph.
 
@@ -37,8 +38,8 @@ graph_engine.graph.LinkError: cannot link num2.value to num1.x: it would close t
 from __future__ import annotations
 
 import copy as _copy
+import dataclasses
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -46,6 +47,8 @@ from typing import Any, Iterable
 import networkx as nx
 
 from .events import Events
+from .layout import Group, LayoutError, Note, check_nickname
+from .names import endpoint_node, is_identifier, split_endpoint, type_name
 from .node import In, Node, Out, Param, ParamError
 from .registry import Registry, default_registry
 from .types import PortType, compatible
@@ -63,7 +66,6 @@ __all__ = [
     "parse_endpoint",
 ]
 
-_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
 _LOG_LIMIT = 4096  # change-log entries kept for incremental snapshots
 
 
@@ -145,12 +147,10 @@ def parse_endpoint(text: str) -> tuple[str, str]:
     >>> parse_endpoint("grid1.net")
     ('grid1', 'net')
     """
-    if not isinstance(text, str) or text.count(".") != 1:
+    ends = split_endpoint(text)
+    if ends is None:
         raise LinkError(f"link endpoint {text!r} is not 'node.port'")
-    node, port = text.split(".")
-    if not node or not port:
-        raise LinkError(f"link endpoint {text!r} is not 'node.port'")
-    return node, port
+    return ends
 
 
 # -- model objects ----------------------------------------------------------------------------
@@ -194,7 +194,11 @@ class Signature:
 
 @dataclass
 class NodeInstance:
-    """One node of a graph. ``params`` is complete and validated."""
+    """One node of a graph. ``params`` is complete and validated.
+
+    ``nickname`` is the name the user gave it ("" for none: editors show the
+    type's title); it is editor state and changes no result.
+    """
 
     id: str
     type: type[Node]
@@ -203,6 +207,7 @@ class NodeInstance:
     preview: bool = True
     bypass: bool = False
     signature: Signature | None = field(default=None, repr=False, compare=False)
+    nickname: str = ""
 
     @property
     def type_id(self) -> str:
@@ -284,6 +289,8 @@ class Graph:
         self.nx = nx.MultiDiGraph()
         self._nodes: dict[str, NodeInstance] = {}
         self._links: dict[tuple[str, str], Link] = {}
+        self._groups: dict[str, Group] = {}
+        self._notes: dict[str, Note] = {}
         self._next_n: dict[str, int] = {}
         self._topo_version = 0
         self._log: list[str] = []
@@ -334,7 +341,7 @@ class Graph:
 
     # -- nodes -----------------------------------------------------------------------------
     def _new_id(self, cls: type[Node]) -> str:
-        stem = cls.type_id.split(".", 1)[1]
+        stem = type_name(cls.type_id)
         n = self._next_n.get(stem, 1)
         while f"{stem}{n}" in self._nodes:
             n += 1
@@ -358,33 +365,36 @@ class Graph:
 
     def add_node(
         self,
-        type_id: str,
+        type_id: str | type[Node],
         node_id: str | None = None,
         params: dict | None = None,
         pos=(0, 0),
         *,
         preview: bool = True,
         bypass: bool = False,
+        nickname: str = "",
         index: int | None = None,
     ) -> str:
         """Add a node of ``type_id``; returns its id (auto: type name + number, ``add1``).
 
-        ``params`` may be partial (the rest are defaults); each value is
-        validated (:class:`ParamError` names the param and value). ``index``
-        inserts at that position of :meth:`node_ids` (used by undo).
+        ``type_id`` is a registered id, or a node class itself (undo passes the
+        class of the node it removed). ``params`` may be partial (the rest are
+        defaults); each value is validated (:class:`ParamError` names the param
+        and value). ``index`` inserts at that position of :meth:`node_ids` (used by undo).
         """
-        cls = self.registry.get(type_id)
+        cls = type_id if isinstance(type_id, type) else self.registry.get(type_id)
         if node_id is None:
             node_id = self._new_id(cls)
-        elif not isinstance(node_id, str) or not _ID.match(node_id):
+        elif not is_identifier(node_id):
             raise ValueError(f"node id {node_id!r} is not an identifier (letters, digits, _)")
         elif node_id in self._nodes:
             raise ValueError(f"node id {node_id!r} is already taken")
+        nickname = check_nickname(nickname)
         given = dict(params or {})
         raw = {**cls.default_params(), **given}
         sig = self._signature(cls, raw)
         full = _fill_params(node_id, cls, sig, given)
-        inst = NodeInstance(node_id, cls, full, _pos(pos), bool(preview), bool(bypass), sig)
+        inst = NodeInstance(node_id, cls, full, _pos(pos), bool(preview), bool(bypass), sig, nickname)
         _insert_at(self._nodes, node_id, inst, index)
         self.nx.add_node(node_id)
         self._topology_changed(node_id)
@@ -392,13 +402,18 @@ class Graph:
         return node_id
 
     def remove_node(self, node_id: str) -> None:
-        """Remove a node, its links (``link_removed`` first) and graph inputs/outputs naming it."""
+        """Remove a node, its links (``link_removed`` first), graph inputs/outputs naming it,
+        and its place in groups (``group_changed``)."""
         self.node(node_id)
         for lk in [lk for lk in self._links.values() if node_id in (lk.src_node, lk.dst_node)]:
             self.unlink(lk.dst)
+        for gid, grp in list(self._groups.items()):
+            if node_id in grp.nodes:
+                self._groups[gid] = dataclasses.replace(grp, nodes=tuple(n for n in grp.nodes if n != node_id))
+                self.events.emit("group_changed", group_id=gid)
         io = False
         for table in (self.inputs, self.outputs):
-            for name in [k for k, v in table.items() if v.split(".", 1)[0] == node_id]:
+            for name in [k for k, v in table.items() if endpoint_node(v) == node_id]:
                 del table[name]
                 io = True
         del self._nodes[node_id]
@@ -550,6 +565,102 @@ class Graph:
         self.meta[key] = value
         self.events.emit("meta_changed")
 
+    def set_nickname(self, node_id: str, text: str) -> None:
+        """Name a node (printable, at most 80 characters; "" removes the nickname).
+
+        A :class:`~graph_engine.layout.LayoutError` (a ValueError) refuses other text.
+        Emits ``nickname_changed(node_id, nickname)`` when it changes.
+        """
+        inst = self.node(node_id)
+        text = check_nickname(text)
+        if text != inst.nickname:
+            inst.nickname = text
+            self.events.emit("nickname_changed", node_id=node_id, nickname=text)
+
+    # -- groups and notes (editor objects; they change no result) ----------------------------
+    @property
+    def groups(self) -> dict[str, Group]:
+        """The groups by id, in the order they were added (a copy: edit through the methods)."""
+        return dict(self._groups)
+
+    @property
+    def notes(self) -> dict[str, Note]:
+        """The notes by id, in the order they were added (a copy: edit through the methods)."""
+        return dict(self._notes)
+
+    def _check_group_nodes(self, group: Group) -> None:
+        for i, nid in enumerate(group.nodes):
+            if nid not in self._nodes:
+                raise LayoutError(f"nodes[{i}]", "the id of a node of the graph", repr(nid))
+
+    def add_group(self, group: Group, *, index: int | None = None) -> None:
+        """Add ``group`` (its id not taken, its nodes in the graph); emits ``group_added(group_id)``."""
+        if not isinstance(group, Group):
+            raise TypeError(f"add_group expects a Group, got {type(group).__name__}")
+        if group.id in self._groups:
+            raise ValueError(f"group id {group.id!r} is already taken")
+        self._check_group_nodes(group)
+        _insert_at(self._groups, group.id, group, index)
+        self.events.emit("group_added", group_id=group.id)
+
+    def remove_group(self, group_id: str) -> Group:
+        """Remove a group (its nodes stay); emits ``group_removed(group_id)``; returns it."""
+        grp = self.group(group_id)
+        del self._groups[group_id]
+        self.events.emit("group_removed", group_id=group_id)
+        return grp
+
+    def update_group(self, group_id: str, **changes) -> Group:
+        """Change ``title``, ``color`` or ``nodes`` of a group (validated); emits ``group_changed``."""
+        grp = self.group(group_id)
+        if "id" in changes:
+            raise ValueError("a group's id cannot change (remove it and add another)")
+        new = dataclasses.replace(grp, **changes)
+        self._check_group_nodes(new)
+        if new != grp:
+            self._groups[group_id] = new
+            self.events.emit("group_changed", group_id=group_id)
+        return new
+
+    def group(self, group_id: str) -> Group:
+        try:
+            return self._groups[group_id]
+        except (KeyError, TypeError):
+            raise KeyError(f"no group {group_id!r}") from None
+
+    def add_note(self, note: Note, *, index: int | None = None) -> None:
+        """Add ``note`` (its id not taken); emits ``note_added(note_id)``."""
+        if not isinstance(note, Note):
+            raise TypeError(f"add_note expects a Note, got {type(note).__name__}")
+        if note.id in self._notes:
+            raise ValueError(f"note id {note.id!r} is already taken")
+        _insert_at(self._notes, note.id, note, index)
+        self.events.emit("note_added", note_id=note.id)
+
+    def remove_note(self, note_id: str) -> Note:
+        """Remove a note; emits ``note_removed(note_id)``; returns it."""
+        note = self.note(note_id)
+        del self._notes[note_id]
+        self.events.emit("note_removed", note_id=note_id)
+        return note
+
+    def update_note(self, note_id: str, **changes) -> Note:
+        """Change ``text``, ``pos`` or ``size`` of a note (validated); emits ``note_changed``."""
+        note = self.note(note_id)
+        if "id" in changes:
+            raise ValueError("a note's id cannot change (remove it and add another)")
+        new = dataclasses.replace(note, **changes)
+        if new != note:
+            self._notes[note_id] = new
+            self.events.emit("note_changed", note_id=note_id)
+        return new
+
+    def note(self, note_id: str) -> Note:
+        try:
+            return self._notes[note_id]
+        except (KeyError, TypeError):
+            raise KeyError(f"no note {note_id!r}") from None
+
     # -- links -----------------------------------------------------------------------------
     def link(self, src: str, dst: str, *, replace: bool = False, index: int | None = None) -> Link:
         """Link output ``src`` ("node.port") to input ``dst``; returns the Link.
@@ -637,7 +748,7 @@ class Graph:
     # -- graph inputs / outputs --------------------------------------------------------------
     def set_input(self, name: str, target: str) -> None:
         """Declare graph input ``name`` bound to param ``target`` ("node.param")."""
-        if not _ID.match(name):
+        if not is_identifier(name):
             raise ValueError(f"graph input name {name!r} is not an identifier")
         n, p = parse_endpoint(target)
         self.param_spec(n, p)
@@ -646,7 +757,7 @@ class Graph:
 
     def set_output(self, name: str, source: str) -> None:
         """Declare graph output ``name`` as output port ``source`` ("node.port")."""
-        if not _ID.match(name):
+        if not is_identifier(name):
             raise ValueError(f"graph output name {name!r} is not an identifier")
         n, p = parse_endpoint(source)
         if p not in self.node(n).signature.output_ports:
@@ -682,7 +793,8 @@ class Graph:
         g = Graph(self.registry, meta=_copy.deepcopy(self.meta), base_dir=self._base_dir)
         for nid, inst in self._nodes.items():
             g._nodes[nid] = NodeInstance(
-                nid, inst.type, _copy.deepcopy(inst.params), inst.pos, inst.preview, inst.bypass, inst.signature
+                nid, inst.type, _copy.deepcopy(inst.params), inst.pos, inst.preview, inst.bypass, inst.signature,
+                inst.nickname,
             )
             g.nx.add_node(nid)
         for key, lk in self._links.items():
@@ -690,6 +802,8 @@ class Graph:
             g.nx.add_edge(lk.src_node, lk.dst_node, key=lk.dst_port, src_port=lk.src_port)
         g.inputs = dict(self.inputs)
         g.outputs = dict(self.outputs)
+        g._groups = dict(self._groups)
+        g._notes = dict(self._notes)
         g._next_n = dict(self._next_n)
         return g
 

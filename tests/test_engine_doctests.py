@@ -14,6 +14,9 @@ MODULES = [
     "graph_engine.cache",
     "graph_engine.evaluate",
     "graph_engine.commands",
+    "graph_engine.layout",
+    "graph_engine.names",
+    "graph_engine.fileformat",
 ]
 
 

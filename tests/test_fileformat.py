@@ -63,7 +63,7 @@ def test_canonical_text(reg):
     top = [ln.split('"')[1] for ln in lines if ln.startswith('  "')]
     assert top == sorted(top) == ["format", "inputs", "layout", "links", "meta", "nodes", "outputs", "version"]
     assert '    {"from": "a.value", "to": "s.x"},' in lines  # one line per link
-    assert '    "s": {"pos": [260, 0]},' in lines  # one line per layout entry
+    assert '      "s": {"pos": [260, 0]},' in lines  # one line per layout entry
     assert all((len(ln) - len(ln.lstrip(" "))) % 2 == 0 for ln in lines)
     assert json.loads(text)["nodes"][0]["params"] == {"value": 2.0}
 
@@ -83,7 +83,8 @@ def test_moving_a_node_changes_one_line(reg):
     g.move_node("s", (300, -20.5))
     after = ff.dumps(g).splitlines()
     changed = [(a, b) for a, b in zip(before, after) if a != b]
-    assert len(before) == len(after) and changed == [('    "s": {"pos": [260, 0]},', '    "s": {"pos": [300, -20.5]},')]
+    assert len(before) == len(after) and changed == [('      "s": {"pos": [260, 0]},',
+                                                     '      "s": {"pos": [300, -20.5]},')]
 
 
 def test_node_and_link_order_is_stable(reg):
@@ -106,7 +107,9 @@ def test_flags_and_meta_round_trip(reg, tmp_path):
     back = ff.load(path, registry=reg)
     assert back.node("a").preview is False and back.node("s").bypass is True
     assert back.meta["title"] == "Käferböck — Pottmann"
-    assert json.loads(raw)["layout"]["a"] == {"pos": [0, 0], "preview": False}
+    saved = json.loads(raw)
+    assert saved["layout"]["nodes"]["a"] == {"pos": [0, 0], "preview": False}
+    assert saved["nodes"][1]["bypass"] is True and "bypass" not in saved["nodes"][0]  # bypass changes results
     assert back.base_dir == tmp_path.resolve()
 
 
@@ -162,7 +165,7 @@ def test_v0_fixture_is_migrated(reg, tmp_path):
     # demo.scale was at version 1 then (param "k"); the node type migration renamed it
     assert g.node("s").params == {"factor": 4.0}
     saved = json.loads(ff.dumps(g))
-    assert saved["format"] == "hyparflow-graph" and saved["version"] == 1
+    assert saved["format"] == "hyparflow-graph" and saved["version"] == ff.VERSION
     assert {n["id"]: n["type_version"] for n in saved["nodes"]} == {"a": 1, "s": 2, "save": 1}
     states = Evaluator(g, out_dir=tmp_path).evaluate(["save"], run_exports=True)
     assert states["save"].status == "ok"
@@ -253,9 +256,9 @@ def test_many_problems_reported_at_once(reg):
         ("c", "inputs.y"),
         ("c", "inputs.z"),
         ("c", "outputs.r"),
-        (None, "layout.ghost"),
-        ("d", "layout.d.pos"),
-        ("d", "layout.d.colour"),
+        (None, "layout.nodes.ghost"),
+        ("d", "layout.nodes.d.pos"),
+        ("d", "layout.nodes.d.colour"),
     }
     assert got == expected, sorted(got ^ expected, key=str)
     by = {(p.node_id, p.field): p for p in probs}
@@ -313,7 +316,7 @@ def test_names_must_be_identifiers_to_the_end(reg):
 
 
 def test_newer_version_says_so(reg):
-    (p,) = problems_of('{"format": "hyparflow-graph", "version": 2, "nodes": []}', reg)
+    (p,) = problems_of('{"format": "hyparflow-graph", "version": %d, "nodes": []}' % (ff.VERSION + 1), reg)
     assert "newer hyparflow" in p.expected
 
 
