@@ -45,6 +45,7 @@ from .commands import (
     UndoStack,
 )
 from .subgraph import Subgraph, SubgraphError
+from .placeholder import Placeholder
 
 _LAZY = {
     "load": "fileformat",
@@ -64,7 +65,7 @@ __all__ = [
     "Cache", "sizeof", "Evaluator", "NodeState", "Command", "AddNode", "RemoveNode", "AddLink", "RemoveLink",
     "SetParam", "SetBypass", "SetPreview", "MoveNodes", "Compound", "UndoStack", "Subgraph", "SubgraphError",
     "Group", "Note", "LayoutError", "SetNickname", "AddGroup", "RemoveGroup", "EditGroup", "AddNote", "RemoveNote",
-    "EditNote",
+    "EditNote", "Placeholder",
     *_LAZY,
 ]
 

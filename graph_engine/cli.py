@@ -391,15 +391,21 @@ def _describe(graph, path: str) -> dict:
         nid, p = target.split(".", 1)
         return graph.node(nid).params.get(p)
 
+    def param_kind(target):
+        nid, p = target.split(".", 1)
+        spec = graph.node(nid).signature.param_map.get(p)
+        return spec.kind if spec is not None else "unknown"  # a placeholder's params are not known
+
     return {
         "graph": path,
         "meta": dict(graph.meta),
         "inputs": {name: {"target": t, "value": _jsonable(param_value(t)),
-                          "kind": graph.param_spec(*t.split(".", 1)).kind} for name, t in graph.inputs.items()},
+                          "kind": param_kind(t)} for name, t in graph.inputs.items()},
         "outputs": {name: {"source": s, "type": graph.output_ports(s.split(".", 1)[0])[s.split(".", 1)[1]].name}
                     for name, s in graph.outputs.items()},
         "nodes": [{"id": nid, "type": graph.node(nid).type_id, "params": _jsonable(graph.node(nid).params),
-                   "bypass": graph.node(nid).bypass, "error": graph.signature(nid).error}
+                   "bypass": graph.node(nid).bypass, "error": graph.signature(nid).error,
+                   "installed": graph.node(nid).placeholder_for is None}
                   for nid in graph.node_ids()],
         "links": [{"from": lk.src, "to": lk.dst} for lk in graph.links()],
         "exports": [{"id": nid, "type": graph.node(nid).type_id,
@@ -426,7 +432,7 @@ def cmd_inspect(args) -> int:
     _out(f"nodes ({len(info['nodes'])}):")
     for d in info["nodes"]:
         params = ", ".join(f"{k}={v!r}" for k, v in d["params"].items())
-        flags = "  [bypass]" if d["bypass"] else ""
+        flags = ("  [bypass]" if d["bypass"] else "") + ("" if d["installed"] else "  [not installed]")
         _out(f"  {d['id']}  {d['type']}{flags}" + (f"  {params}" if params else ""))
         if d["error"]:
             _out(f"    error: {d['error']}")

@@ -788,6 +788,8 @@ class Evaluator:
         entries = self._plan.entries
         codes, keys, outs, roots = self._codes, self._keys, self._outs, self._roots
         params, pkey, bypass = pe
+        if e.static_error is not None and not bypass:  # its own fault first (a missing type, an unlinked input)
+            return NodeState("error", [e.static_error]), _ERR, e.id, None, None
         for lk in e.links:
             c = codes[lk[1]]
             if c > _WARN:
@@ -796,8 +798,6 @@ class Evaluator:
                     return NodeState("blocked", [f"upstream node {src.id!r} was not evaluated"]), _BLOCKED, src.id, None, None
                 root = roots[lk[1]]
                 return NodeState("blocked", [f"upstream node {root!r} failed"]), _BLOCKED, root, None, None
-        if e.static_error is not None and not bypass:
-            return NodeState("error", [e.static_error]), _ERR, e.id, None, None
         ik = tuple([keys[lk[1]] for lk in e.links])
         k = hash((e.type_key, pkey, "bypass" if bypass else "", ik))
         if e.uncacheable:

@@ -48,8 +48,9 @@ from typing import Any, Callable, NamedTuple
 
 from .graph import Graph
 from .layout import Group, LayoutError, Note, check_nickname
-from .names import IDENTIFIER, is_identifier, split_endpoint
+from .names import IDENTIFIER, is_identifier, is_type_id, split_endpoint
 from .node import Param
+from .placeholder import missing_hint, placeholder_type
 from .registry import Registry, default_registry
 from .types import compatible
 
@@ -551,6 +552,29 @@ def _check_params(nid, cls, params: dict, specs: dict, keep_unknown: bool, probl
     return valid
 
 
+def _used_ports(doc: dict) -> dict[str, tuple[list[str], list[str]]]:
+    """node id -> (input ports, output ports) the links and graph outputs name, in file order:
+    the ports of a placeholder (its type is not installed, so only the file knows them)."""
+    ports: dict[str, tuple[list[str], list[str]]] = {}
+
+    def note(endpoint, side: int) -> None:
+        ref = _ref(endpoint)
+        if ref is not None:
+            names = ports.setdefault(ref[0], ([], []))[side]
+            if ref[1] not in names:
+                names.append(ref[1])
+
+    links = doc.get("links")
+    for link in links if isinstance(links, list) else ():
+        if isinstance(link, dict):
+            note(link.get("to"), 0)
+            note(link.get("from"), 1)
+    outputs = doc.get("outputs")
+    for source in outputs.values() if isinstance(outputs, dict) else ():
+        note(source, 1)
+    return ports
+
+
 def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[str]:
     """Validate ``doc["nodes"]`` and add the valid ones to ``graph``; returns every declared id."""
     registry = graph.registry
@@ -562,6 +586,7 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
     if not isinstance(raw_nodes, list):
         problems.add(None, "nodes", "a list of nodes", _short(raw_nodes))
         return declared
+    ports = _used_ports(doc)
     for i, node in enumerate(raw_nodes):
         where = f"nodes[{i}]"
         if not isinstance(node, dict):
@@ -581,15 +606,18 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
                 problems.add(nid, str(key), f"only the keys {list(_NODE_KEYS)}", "an unknown key")
         type_id = node.get("type")
         cls = None
+        missing = False
         if not isinstance(type_id, str):
             problems.add(nid, "type", "a node type id (text)",
                          "nothing (the key is missing)" if "type" not in node else _described(type_id))
-        elif type_id not in registry:
-            near = registry.closest(type_id)
-            hint = f" (closest: {', '.join(map(repr, near))})" if near else " (none is close)"
-            problems.add(nid, "type", f"a known node type{hint}", repr(type_id)[:80])
-        else:
+        elif type_id in registry:
             cls = registry.get(type_id)
+        elif is_type_id(type_id):
+            missing = True  # not installed here: a placeholder keeps it
+        else:
+            near = registry.closest(type_id)
+            hint = f" (closest: {', '.join(map(repr, near))})" if near else ""
+            problems.add(nid, "type", f"a node type id 'category.snake_name'{hint}", repr(type_id)[:80])
         tv = node.get("type_version")
         if not _is_int(tv) or tv < 1:
             problems.add(nid, "type_version", "an integer >= 1",
@@ -608,6 +636,13 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
         if not isinstance(bypass, bool):
             problems.add(nid, "bypass", "true or false", _described(bypass))
             bypass = None
+        if missing and tv is not None and params is not None and bypass is not None:
+            ins, outs = ports.get(nid, ((), ()))
+            cls = placeholder_type(type_id, tv, inputs=ins, outputs=outs, hint=missing_hint(type_id, registry))
+            lay = layout.get(nid, {})
+            graph.add_node(cls, node_id=nid, params=params, pos=lay.get("pos", (0, 0)),
+                           preview=lay.get("preview", True), bypass=bypass, nickname=lay.get("nickname", ""))
+            continue
         if cls is None or tv is None or params is None or bypass is None:
             continue
         if tv < cls.version:
@@ -730,7 +765,7 @@ def _check_io(doc, graph: Graph, declared: set[str], problems: _Problems) -> Non
                 continue
             names = list(graph.output_ports(nid)) if outward else [p.name for p in graph.params_of(nid)]
             kind = "output" if outward else "param"
-            if port not in names:
+            if port not in names and graph.node(nid).placeholder_for is None:
                 problems.add(nid, where, f"a{'n' if outward else ''} {kind} of {graph.node(nid).type_id!r} "
                              f"(one of {names})", f"{value!r}: no such {kind}")
                 continue

@@ -213,6 +213,12 @@ class NodeInstance:
     def type_id(self) -> str:
         return self.type.type_id
 
+    @property
+    def placeholder_for(self) -> str | None:
+        """The type id of a node type that is not installed, for a placeholder node; else None
+        (see :mod:`graph_engine.placeholder`)."""
+        return getattr(self.type, "placeholder_for", None)
+
 
 @dataclass(frozen=True)
 class Link:
@@ -521,6 +527,8 @@ class Graph:
         try:
             return inst.signature.param_map[name]
         except KeyError:
+            if inst.placeholder_for is not None:
+                raise ParamError(f"node {node_id!r}: {inst.signature.error}; its params cannot be set") from None
             known = list(inst.signature.param_map)
             raise ParamError(f"node {node_id!r} ({inst.type_id}) has no param {name!r}; params: {known}") from None
 
@@ -751,7 +759,8 @@ class Graph:
         if not is_identifier(name):
             raise ValueError(f"graph input name {name!r} is not an identifier")
         n, p = parse_endpoint(target)
-        self.param_spec(n, p)
+        if self.node(n).placeholder_for is None:  # a placeholder's params are unknown: kept as the file says
+            self.param_spec(n, p)
         self.inputs[name] = target
         self.events.emit("io_changed")
 

@@ -123,7 +123,7 @@ def test_warnings_keep_exit_0(tmp_path, capsys):
 
 def test_invalid_file_is_exit_2_listing_each_problem(tmp_path, capsys):
     def break_it(d):
-        d["nodes"][0]["type"] = "demo.numbr"
+        d["nodes"][0]["type"] = "demo.Number"
         d["links"].append({"from": "s.value", "to": "ghost.x"})
 
     code, out, err = run(["run", graph_file(tmp_path, break_it)], capsys)

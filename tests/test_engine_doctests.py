@@ -17,6 +17,7 @@ MODULES = [
     "graph_engine.layout",
     "graph_engine.names",
     "graph_engine.fileformat",
+    "graph_engine.placeholder",
 ]
 
 

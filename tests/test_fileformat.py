@@ -213,7 +213,7 @@ def test_many_problems_reported_at_once(reg):
         "nodes": [
             {"id": "a", "type": "demo.number", "type_version": 1, "params": {"value": 2e7}},  # out of range
             {"id": "a", "type": "demo.number", "type_version": 1, "params": {}},  # duplicate id
-            {"id": "t", "type": "demo.scael", "type_version": 1, "params": {}},  # unknown type
+            {"id": "t", "type": "demo.Scale", "type_version": 1, "params": {}},  # not a type id
             {"id": "c", "type": "demo.check", "type_version": 1, "params": {"limit": "ten", "colour": 1}},
             {"id": "d", "type": "demo.check", "type_version": 1, "params": {}},
             {"id": "2bad", "type": "demo.number", "type_version": 1},
@@ -262,14 +262,14 @@ def test_many_problems_reported_at_once(reg):
     }
     assert got == expected, sorted(got ^ expected, key=str)
     by = {(p.node_id, p.field): p for p in probs}
-    assert "closest: 'demo.scale'" in by[("t", "type")].expected
+    assert by[("t", "type")].expected.startswith("a node type id 'category.snake_name' (closest: 'demo.scale'")
     assert by[("a", "params.value")].expected == "a number in [-1000000.0, 1000000.0]"
     assert by[("a", "params.value")].found == "number 20000000.0"
     assert "cycle" in by[(None, "links[1]")].found and by[(None, "links[1]")].expected == "an acyclic graph"
     assert "one of ['a', 'b', 'c']" in by[("l", "params.mode")].expected
     text = str(ff.GraphFileError(probs, "g.json"))
     assert text.startswith(f"g.json: {len(probs)} problems")
-    assert "node 't', field 'type': expected a known node type (closest: 'demo.scale'" in text
+    assert "node 't', field 'type': expected a node type id 'category.snake_name' (closest: 'demo.scale'" in text
 
 
 @pytest.mark.parametrize(
@@ -355,10 +355,15 @@ def test_two_links_into_one_input(reg):
 def test_nothing_in_a_file_is_imported_or_evaluated(reg):
     before = set(sys.modules)
     d = doc()
-    d["nodes"][0]["type"] = "json.tool"  # an importable module name is still just an unknown type id
+    d["nodes"][0]["type"] = "json.tool"  # an importable module name is still just a type id: not installed
     d["nodes"][1]["params"] = {"factor": "__import__('os').system('false')"}
     probs = problems_of(json.dumps(d), reg)
-    assert {p.field for p in probs} >= {"type", "params.factor"}
+    assert [p.field for p in probs] == ["params.factor"]
+    d["nodes"][1]["params"] = {}
+    g = ff.loads(json.dumps(d), registry=reg)
+    assert g.node("a").placeholder_for == "json.tool"
+    assert Evaluator(g).evaluate()["a"].messages == ["node type 'json.tool' is not installed "
+                                                     "(install the node library that provides it)"]
     assert "json.tool" not in sys.modules
     assert not {m for m in set(sys.modules) - before if m.startswith(("json", "os"))}
 

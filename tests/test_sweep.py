@@ -146,7 +146,7 @@ def test_setup_errors_raise_before_running():
     with pytest.raises(sw.SweepError, match="reserved"):  # a graph output named like a column
         sw.sweep(TEXT.replace('"result": "c.value"', '"state": "c.value"'), {"value": [1]}, extra_nodes=EXTRA)
     with pytest.raises(GraphFileError):
-        sw.sweep(TEXT.replace("demo.scale", "demo.scail"), {"value": [1]}, extra_nodes=EXTRA)
+        sw.sweep(TEXT.replace("demo.scale", "demo.Scail"), {"value": [1]}, extra_nodes=EXTRA)
 
 
 def test_a_linked_param_cannot_be_varied():

@@ -54,9 +54,9 @@ def test_save_open_round_trip_title_and_recent_files(make_window, tmp_path):
     assert not w.is_modified
     # a broken file is refused with the engine's message and the document stays
     bad = tmp_path / "bad.json"
-    bad.write_text('{"format": "hyparflow-graph", "version": 1, "nodes": [{"id": "x", "type": "no.such"}]}')
+    bad.write_text('{"format": "hyparflow-graph", "version": 1, "nodes": [{"id": "x", "type": "No.such"}]}')
     assert not w.open_file(bad)
-    assert "no.such" in w.answers["errors"][-1]
+    assert "No.such" in w.answers["errors"][-1]
     assert w.path == path.resolve()
 
 
