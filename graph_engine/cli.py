@@ -263,7 +263,7 @@ def cmd_run(args) -> int:
     ev = Evaluator(graph, out_dir=out_dir, max_points=args.max_points, allow_outside_out=args.allow_outside_out)
     t0 = time.perf_counter()
     bar = ProgressBar()
-    detach = bar.attach(graph.events)
+    detach = bar.attach(ev.events)
     try:
         states = ev.evaluate(targets or None, run_exports=True)
     finally:

@@ -1,17 +1,29 @@
 """Pull-based, cached, incremental evaluation of a :class:`~graph_engine.graph.Graph`.
 
-Evaluating targets computes only what they depend on. Every result is stored
-in a :class:`~graph_engine.cache.Cache` under a *content key*::
+Evaluating targets computes only what they depend on. Every node runs through
+one function, :meth:`Evaluator._run_node`, whatever the mode (plain, bypassed,
+uncacheable, export, blocked). Its result is stored in a
+:class:`~graph_engine.cache.Cache` under a *content key*, a 128-bit BLAKE2b
+digest of a canonical encoding::
 
-    key = hash((type_id, type version, signature token, wiring),
-               hash(json of the validated params, sorted), bypass,
-               keys of the linked inputs)
+    key = blake2b(type key | params key | bypass | output keys of the linked sources)
+    type key = blake2b(json [type id, type version, signature token, wiring, max_points])
+    params key = blake2b(canonical json of the validated params, sorted keys)
 
-so changing a param recomputes exactly its downstream cone, and setting it
-back (undo) finds every old result in the cache. Keys are 64-bit ``hash``
-values of tuples of ints and strings — cheap, and with the odds of a clash
-among ``n`` stored results about ``n**2 / 2**65``; they are meaningful within
-one process only.
+Each part has a fixed length, so the encoding is unambiguous, and two different
+computations share a key only if BLAKE2b collides (odds about ``n**2 / 2**129``
+for ``n`` stored results: never, in practice). Changing a param recomputes its
+downstream cone; setting it back (undo) finds every old result in the cache.
+
+Early cutoff
+------------
+A node's *output key* names its outputs' content: the key it was computed under,
+unless its new outputs equal its previous ones (compared exactly: scalars by
+value and sign, arrays by shape, dtype and bytes, containers and plain value
+objects item by item), in which case it keeps the previous output key
+("backdating"). Downstream keys are built from output keys, so a change that
+does not change a node's outputs (a clamp whose input moves inside the clamped
+range) stops there: the nodes below are checked, not recomputed.
 
 Incremental work
 ----------------
@@ -21,10 +33,8 @@ contexts) and per-node param entries, copied only for the nodes the graph's
 change log names. A node is *valid* when its result reflects the current
 snapshot; a change invalidates the node and its downstream cone (stopping at
 nodes already invalid), and an evaluation visits only invalid nodes among the
-targets' ancestors — re-evaluating after changing the last node of a chain is
-O(1) Python work (plus two C-level copies, of the param-entry list and of the
-returned states dict, about 10 ns per node). Nodes whose key did not change (a
-param set back) reuse their last result without a cache look-up.
+targets' ancestors. A visited node whose type key, params and source output
+keys are the ones its result was made from takes that result back at once.
 
 Values flow by reference: a compute must not modify its inputs in place (the
 same object is the cached result of the node upstream). The evaluator keeps
@@ -34,31 +44,39 @@ the memory budget bounds the *history*, not the current results.
 States
 ------
 ``ok``, ``warning`` (``ctx.warn``), ``error`` (an exception in compute, a
-linked value a param refuses, an unconnected required input), ``blocked`` (an
-upstream node failed or passes no value), ``stale`` (not evaluated since a
-change). An exception never reaches the caller; unexpected exceptions give
-``"TypeName: message"`` and their traceback goes to ``logging.debug``.
+linked value a param refuses, an unconnected required input, a node type that
+is not installed), ``blocked`` (an upstream node failed or passes no value),
+``stale`` (not evaluated since a change). An exception never reaches the
+caller; unexpected exceptions give ``"TypeName: message"`` and their traceback
+goes to ``logging.debug``.
 
 Uncacheable types (``cacheable = False``) run in every evaluation that needs
-them, and so does their downstream cone. Export nodes (``is_export``) run only
-with ``run_exports=True``; their results never enter the shared cache; an
-export runs again when anything upstream changed, when ``out_dir`` changed,
-or when a file it wrote last time is gone — otherwise it is up to date.
+them; their downstream runs again only when their outputs changed. Export
+nodes (``is_export``) run only with ``run_exports=True``; their results never
+enter the shared cache; an export runs again when anything upstream changed,
+when ``out_dir`` changed, or when a file it wrote last time is gone — otherwise
+it is up to date.
 
-Threads
--------
-:meth:`Evaluator.submit` evaluates on one worker thread; a newer request
-(submit or evaluate) cancels an older one, which stops between nodes (and
-inside nodes that call ``ctx.check_cancelled``). Snapshots are taken on the
-caller's thread at request time, so the graph may be edited while a request
-runs. Param values are treated as immutable (``Graph.set_param`` always stores
-a new validated object); don't mutate them in place.
+Events and threads
+------------------
+Run events belong to the evaluator, not the graph (whose events are model
+edits): ``Evaluator.events`` emits ``evaluation_started(targets)``,
+``node_state(node_id, state)``, ``progress(done, total, node_id)`` and
+``evaluation_finished(states)`` (:data:`RUN_EVENTS`), on the thread that
+evaluates. :meth:`Evaluator.submit` evaluates on one worker thread; a newer
+request (submit or evaluate) cancels an older one, which stops between nodes
+(and inside nodes that call ``ctx.check_cancelled``). Snapshots are taken on
+the caller's thread at request time, so the graph may be edited while a
+request runs. Param values are treated as immutable (``Graph.set_param``
+always stores a new validated object); don't mutate them in place.
 """
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import logging
+import math
 import numbers
 import threading
 import time
@@ -68,18 +86,29 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from .cache import Cache, sizeof
+from .events import Events
 from .node import Cancelled, NodeContext, NodeError
+from .options import EvalOptions
 from .types import compatible
 
-__all__ = ["NodeState", "Evaluator"]
+__all__ = ["NodeState", "Evaluator", "RUN_EVENTS"]
 
 log = logging.getLogger(__name__)
+
+#: Event names of :attr:`Evaluator.events` (one evaluation's progress) and their payload keys.
+RUN_EVENTS: dict[str, tuple[str, ...]] = {
+    "evaluation_started": ("targets",),
+    "node_state": ("node_id", "state"),
+    "progress": ("done", "total", "node_id"),
+    "evaluation_finished": ("states",),
+}
 
 _OK, _WARN, _ERR, _BLOCKED, _STALE = 0, 1, 2, 3, 4
 _CODES = {"ok": _OK, "warning": _WARN, "error": _ERR, "blocked": _BLOCKED, "stale": _STALE}
 _MISSING = object()
 _perf = time.perf_counter
 _SCALARS = frozenset((int, float, bool, type(None)))
+_blake2b = hashlib.blake2b
 
 
 @dataclass(slots=True)
@@ -95,7 +124,7 @@ class NodeState:
     time : float
         Seconds spent in compute (0 for cache hits).
     cached : bool
-        Whether the result came from the cache instead of compute.
+        Whether the result came from the cache (or an earlier evaluation) instead of compute.
     """
 
     status: str
@@ -109,6 +138,11 @@ class NodeState:
         return self.status == "ok" or self.status == "warning"
 
 
+def _digest(data: bytes) -> bytes:
+    """The 16-byte BLAKE2b digest of ``data``: every key is one."""
+    return _blake2b(data, digest_size=16).digest()
+
+
 def _json_default(v):
     if hasattr(v, "tolist"):
         return v.tolist()
@@ -118,9 +152,9 @@ def _json_default(v):
 _encode = json.JSONEncoder(sort_keys=True, separators=(",", ":"), default=_json_default).encode
 
 
-def _params_key(params: dict) -> int:
-    """Content key of validated params: the hash of their canonical JSON text."""
-    return hash(_encode(params))
+def _params_key(params: dict) -> bytes:
+    """Content key of validated params: the digest of their canonical JSON text."""
+    return _digest(_encode(params).encode("utf-8", "surrogatepass"))
 
 
 def _to_float(v):
@@ -129,14 +163,86 @@ def _to_float(v):
     return v
 
 
+# -- exact equality of outputs (early cutoff) ------------------------------------------------------
+_EXACT = frozenset((int, bool, str, bytes, type(None)))
+_CHUNK = 1 << 20
+
+
+def _same(a: Any, b: Any, depth: int = 0) -> bool:
+    """Whether ``a`` and ``b`` are the same value, exactly; False whenever unsure.
+
+    >>> _same(0.5, 0.5), _same(0.0, -0.0), _same(float("nan"), float("nan")), _same(1, 1.0)
+    (True, False, False, False)
+    >>> import numpy as np
+    >>> _same(np.arange(3.0), np.arange(3.0)), _same(np.arange(3.0), np.arange(3))
+    (True, False)
+    """
+    if a is b:
+        return True
+    t = type(a)
+    if t is not type(b):
+        return False
+    if t is float:
+        return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+    if t in _EXACT:
+        return a == b
+    if depth > 8:
+        return False
+    if t is tuple or t is list:
+        return len(a) == len(b) and all(_same(x, y, depth + 1) for x, y in zip(a, b))
+    if t is dict:
+        return a.keys() == b.keys() and all(_same(a[k], b[k], depth + 1) for k in a)
+    shape = getattr(a, "shape", None)
+    if shape is not None and hasattr(a, "dtype") and hasattr(a, "tobytes"):
+        return _same_array(a, b)
+    d = getattr(a, "__dict__", None)
+    if isinstance(d, dict):
+        return _same(d, getattr(b, "__dict__", None), depth + 1)
+    slots = getattr(t, "__slots__", None)
+    if slots:
+        names = (slots,) if isinstance(slots, str) else slots
+        return all(_same(getattr(a, n, None), getattr(b, n, None), depth + 1) for n in names)
+    return False
+
+
+def _same_array(a, b) -> bool:
+    """Arrays equal byte for byte (shape and dtype too); compared in 1 MiB pieces, never copied whole."""
+    try:
+        if a.shape != b.shape or a.dtype != b.dtype:
+            return False
+        if a.dtype.hasobject or not (a.flags.c_contiguous and b.flags.c_contiguous):
+            return False
+        fa, fb = a.reshape(-1), b.reshape(-1)
+        step = max(1, _CHUNK // max(1, a.itemsize))
+        return all(fa[i:i + step].tobytes() == fb[i:i + step].tobytes() for i in range(0, fa.size, step))
+    except Exception:
+        return False
+
+
+# -- plans ------------------------------------------------------------------------------------------
 class _Entry:
     """Per-node evaluation plan: fixed for one topology version."""
 
     __slots__ = (
-        "id", "idx", "type_id", "obj", "type_key", "links", "defaults", "static_error", "n_links",
-        "src0", "succ", "out_names", "n_out", "reuse", "uncacheable", "is_export", "ctx", "bypass_map",
-        "stale", "sig",
+        "id", "idx", "type_id", "obj", "type_key", "links", "srcs", "defaults", "static_error", "succ",
+        "out_names", "out_set", "is_export", "uncacheable", "shared", "reusable", "ctx", "bypass_map", "stale",
+        "sig",
     )
+
+
+@dataclass(slots=True)
+class _Slot:
+    """What the evaluator knows of one node (worker side): its result and what it was made from."""
+
+    state: NodeState
+    code: int = _STALE
+    last: NodeState | None = None  # the last state it settled in (not stale)
+    root: str | None = None  # the failed node behind an error or blocked state
+    in_key: bytes | None = None
+    out_key: bytes | None = None
+    outs: dict | None = None
+    basis: tuple | None = None  # (type key, params entry, source output keys joined) of ``outs``
+    computed: int = 0
 
 
 class _Plan:
@@ -146,6 +252,7 @@ class _Plan:
         self.topo_version = graph.topology_version
         self.base_dir = graph.base_dir
         self.ctx_version = ev._ctx_version
+        opts = ev.options
         order = _topological_order(graph)
         self.ids = order
         index = self.index = {nid: i for i, nid in enumerate(order)}
@@ -155,14 +262,7 @@ class _Plan:
         entries = []
         succ: list[list[int]] = [[] for _ in order]
         base_ctx = NodeContext(
-            "",
-            "",
-            out_dir=ev.out_dir,
-            base_dir=graph.base_dir,
-            max_points=ev.max_points,
-            allow_outside_out=ev.allow_outside_out,
-            meta=graph.meta,
-            registry=graph.registry,
+            "", "", options=opts, base_dir=graph.base_dir, meta=graph.meta, registry=graph.registry,
             cache=ev.cache,
         ).__dict__
         new_ctx = NodeContext.__new__
@@ -194,10 +294,9 @@ class _Plan:
                 if lk is not None:
                     links.append((p.name, index[lk.src_node], lk.src_port, p, None))
             e.links = tuple(links)
+            e.srcs = tuple(lk[1] for lk in links)
             e.defaults = tuple(defaults)
-            e.n_links = len(links)
-            e.src0 = links[0][1] if links else -1
-            for _, si, _, _, _ in links:
+            for si in e.srcs:
                 if i not in succ[si]:
                     succ[si].append(i)
             if sig.error or init_error:
@@ -206,13 +305,14 @@ class _Plan:
                 e.static_error = "; ".join(f"input {m!r} is not connected" for m in missing)
             else:
                 e.static_error = None
-            wiring = tuple((name, sp) for name, _, sp, _, _ in links)
-            e.type_key = hash((cls.type_id, cls.version, sig.token, wiring, ev.max_points))
+            wiring = [[name, sp] for name, _, sp, _, _ in links]
+            e.type_key = _digest(json.dumps([cls.type_id, cls.version, sig.token, wiring, opts.max_points]).encode())
             e.out_names = tuple(o.name for o in sig.outputs)
-            e.n_out = len(e.out_names)
+            e.out_set = frozenset(e.out_names)
             e.is_export = bool(cls.is_export)
             e.uncacheable = not cls.cacheable
-            e.reuse = cls.cacheable and not cls.is_export
+            e.shared = cls.cacheable and not cls.is_export  # results go to the shared cache
+            e.reusable = cls.cacheable  # a result may be taken back when nothing it was made from changed
             ctx = new_ctx(NodeContext)
             ctx.__dict__.update(base_ctx)
             ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
@@ -224,11 +324,6 @@ class _Plan:
             entries.append(e)
         for e in entries:
             e.succ = tuple(succ[e.idx])
-        self.hot = [
-            (e.id, e.links, e.n_links, e.src0, e.type_key, e.reuse and e.static_error is None, e.obj, e.ctx,
-             e.out_names, e.n_out, e.defaults)
-            for e in entries
-        ]
         self.entries = entries
         self.uncacheable = tuple(e.idx for e in entries if e.uncacheable)
         self.exports = tuple(e.idx for e in entries if e.is_export)
@@ -264,7 +359,7 @@ class _Plan:
                 if i in seen:
                     continue
                 seen.add(i)
-                stack.extend(lk[1] for lk in entries[i].links)
+                stack.extend(entries[i].srcs)
             idx = [i for i in seen if i not in skip]
         idx.sort()
         hit = (tuple(idx), frozenset(idx))
@@ -351,16 +446,24 @@ class Evaluator:
     Parameters
     ----------
     graph : Graph
+    options : EvalOptions, optional
+        The evaluation's settings (default: ``EvalOptions()``); ``out_dir``,
+        ``max_points`` and ``allow_outside_out`` given here override its fields.
     cache : Cache, optional
         Shared result cache (default: a private one with ``cache_budget`` bytes).
     out_dir : path, optional
         Where export nodes write (``NodeContext.output_path``).
-    max_points : int
+    max_points : int, optional
         Size guard passed to every node (``NodeContext.check_size``).
-    allow_outside_out : bool
+    allow_outside_out : bool, optional
         Let exports write outside ``out_dir``.
     cache_budget : int, optional
         Budget in bytes of the private cache (default 2 GiB).
+
+    Attributes
+    ----------
+    events : Events
+        This evaluator's run events (:data:`RUN_EVENTS`).
 
     Examples
     --------
@@ -389,20 +492,21 @@ class Evaluator:
         self,
         graph,
         *,
+        options: EvalOptions | None = None,
         cache: Cache | None = None,
         out_dir=None,
-        max_points: int = 20_000_000,
-        allow_outside_out: bool = False,
+        max_points: int | None = None,
+        allow_outside_out: bool | None = None,
         cache_budget: int | None = None,
     ):
+        opts = options if options is not None else EvalOptions()
+        given = {"out_dir": out_dir, "max_points": max_points, "allow_outside_out": allow_outside_out}
+        given = {k: v for k, v in given.items() if v is not None}
+        self._options = opts.replace(**given) if given else opts
         self.graph = graph
+        self.events = Events(RUN_EVENTS)
         self.cache = cache if cache is not None else (Cache(cache_budget) if cache_budget else Cache())
-        self._out_dir = Path(out_dir) if out_dir is not None else None
-        self._max_points = int(max_points)
-        self._allow_outside_out = bool(allow_outside_out)
-        self._ccount: list[int] = []  # compute() calls per plan index
-        self._ccount_base = 0  # calls counted under earlier plans
-        self._ccount_old: dict[str, int] = {}
+        self._computed_gone: dict[str, int] = {}  # compute() calls of nodes no longer in the plan
         self.last_cancelled = False
         self._snap_lock = threading.Lock()
         self._ctx_version = 0
@@ -412,14 +516,10 @@ class Evaluator:
         self._seq = 0
         # worker-side state (under _run_lock)
         self._plan: _Plan | None = None
+        self._slots: list[_Slot] = []
         self._view: tuple = (None, [])
         self._absorbed = 0
         self._absorbed_snap: _Snapshot | None = None
-        self._keys: list = []
-        self._outs: list = []
-        self._codes: list[int] = []
-        self._last: list = []  # last real (non-stale) state per node
-        self._roots: list = []  # id of the failed node behind an error/blocked state
         self._invalid: set[int] = set()
         self._states: dict[str, NodeState] = {}
         self._export_info: dict[str, tuple] = {}
@@ -432,40 +532,42 @@ class Evaluator:
 
     # -- settings passed to every NodeContext --------------------------------------------------
     @property
+    def options(self) -> EvalOptions:
+        """The evaluation's settings (assign a new :class:`EvalOptions` to change them)."""
+        return self._options
+
+    @options.setter
+    def options(self, value: EvalOptions) -> None:
+        if not isinstance(value, EvalOptions):
+            raise TypeError(f"options must be EvalOptions, got {type(value).__name__}")
+        if value != self._options:
+            self._options = value
+            with self._snap_lock:  # the next snapshot plans again with new contexts (and keys)
+                self._ctx_version += 1
+
+    @property
     def out_dir(self) -> Path | None:
-        return self._out_dir
+        return self._options.out_dir
 
     @out_dir.setter
     def out_dir(self, value) -> None:
-        value = Path(value) if value is not None else None
-        if value != self._out_dir:
-            self._out_dir = value
-            self._update_contexts()
+        self.options = self._options.replace(out_dir=Path(value) if value is not None else None)
 
     @property
     def max_points(self) -> int:
-        return self._max_points
+        return self._options.max_points
 
     @max_points.setter
     def max_points(self, value: int) -> None:
-        if int(value) != self._max_points:
-            self._max_points = int(value)
-            self._update_contexts()
+        self.options = self._options.replace(max_points=int(value))
 
     @property
     def allow_outside_out(self) -> bool:
-        return self._allow_outside_out
+        return self._options.allow_outside_out
 
     @allow_outside_out.setter
     def allow_outside_out(self, value: bool) -> None:
-        if bool(value) != self._allow_outside_out:
-            self._allow_outside_out = bool(value)
-            self._update_contexts()
-
-    def _update_contexts(self) -> None:
-        # the next snapshot plans again with new contexts (and, for the size guard, new keys)
-        with self._snap_lock:
-            self._ctx_version += 1
+        self.options = self._options.replace(allow_outside_out=bool(value))
 
     # -- snapshots (caller's thread) ---------------------------------------------------------------
     def _snapshot(self) -> _Snapshot:
@@ -550,24 +652,22 @@ class Evaluator:
         return True
 
     def _adopt(self, plan: _Plan) -> None:
-        old = self._plan
-        n = len(plan.entries)
-        keys, outs, codes, last, roots = [None] * n, [None] * n, [_STALE] * n, [None] * n, [None] * n
-        if old is not None:
-            for i, nid in enumerate(plan.ids):
-                j = old.index.get(nid)
-                if j is not None:
-                    keys[i], outs[i], last[i] = self._keys[j], self._outs[j], self._last[j]
-        if old is not None:
-            for nid, c in zip(old.ids, self._ccount):
-                if c:
-                    self._ccount_old[nid] = self._ccount_old.get(nid, 0) + c
-            self._ccount_base += sum(self._ccount)
-        self._ccount = [0] * n
+        old, old_slots = self._plan, self._slots
+        by_id = dict(zip(old.ids, old_slots)) if old is not None else {}
+        slots = []
+        for e in plan.entries:
+            s = by_id.pop(e.id, None)
+            if s is None:
+                s = _Slot(e.stale)
+            s.code, s.state = _STALE, e.stale
+            slots.append(s)
+        for nid, s in by_id.items():  # nodes that are gone: keep their compute counts
+            if s.computed:
+                self._computed_gone[nid] = self._computed_gone.get(nid, 0) + s.computed
         self._plan = plan
-        self._keys, self._outs, self._codes, self._last, self._roots = keys, outs, codes, last, roots
-        self._view = (plan, outs)  # read together by values() on other threads
-        self._invalid = set(range(n))
+        self._slots = slots
+        self._view = (plan, slots)  # read together by values() on other threads
+        self._invalid = set(range(len(slots)))
         self._states = {e.id: e.stale for e in plan.entries}
         self._export_info = {k: v for k, v in self._export_info.items() if k in plan.index}
 
@@ -576,22 +676,22 @@ class Evaluator:
         invalid = self._invalid
         if i in invalid:
             return
-        entries = self._plan.entries
-        codes, states = self._codes, self._states
+        entries, slots, states = self._plan.entries, self._slots, self._states
         stack = [i]
         while stack:
             j = stack.pop()
             if j in invalid:
                 continue
             invalid.add(j)
-            codes[j] = _STALE
             e = entries[j]
+            s = slots[j]
+            s.code, s.state = _STALE, e.stale
             states[e.id] = e.stale
             stack.extend(e.succ)
 
     def _export_fresh(self, e: _Entry) -> bool:
         info = self._export_info.get(e.id)
-        if info is None or info[0] != self._out_dir:
+        if info is None or info[0] != self.out_dir:
             return False
         return all(p.exists() for p in info[1])
 
@@ -613,8 +713,7 @@ class Evaluator:
 
     def _evaluate_locked(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> dict[str, NodeState]:
         plan = snap.plan
-        entries = plan.entries
-        P = snap.params
+        entries, slots, P = plan.entries, self._slots, snap.params
         need_t, need_s = plan.needed(targets, run_exports)
         invalid = self._invalid
         for i in plan.uncacheable:
@@ -628,150 +727,32 @@ class Evaluator:
             todo = sorted(invalid.intersection(need_s))
         else:
             todo = [i for i in need_t if i in invalid]
-        events = self.graph.events
+        events = self.events
         emit_state = events.has_listeners("node_state")
         emit_prog = events.has_listeners("progress")
         if events.has_listeners("evaluation_started"):
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
-        keys, outs, codes, last, roots = self._keys, self._outs, self._codes, self._last, self._roots
         states = self._states
-        cache = self.cache
-        cget, cput = cache.get, cache.put
-        ccount = self._ccount
-        hot = plan.hot
+        run_node = self._run_node
         is_set = cancel.is_set if cancel is not None else None
         total = len(todo)
         done = 0
         cancelled = False
-        ok_state = NodeState
         for i in todo:
             if is_set is not None and is_set():
                 cancelled = True
                 break
-            nid, links, n_links, src0, type_key, fast, obj, ctx, out_names, n_out, defaults = hot[i]
-            params, pkey, bypass = P[i]
-            k = None
-            if fast and not bypass:
-                # the common case: a cacheable node whose inputs are all available
-                if n_links == 1:
-                    if codes[src0] < 2:
-                        k = hash((type_key, pkey, keys[src0]))
-                elif n_links == 0:
-                    k = hash((type_key, pkey))
-                else:
-                    for lk in links:
-                        if codes[lk[1]] > 1:
-                            break
-                    else:
-                        k = hash((type_key, pkey, tuple([keys[lk[1]] for lk in links])))
-            if k is None:
-                r = self._slow(entries[i], P[i], cancel)
-                if r is None:
-                    cancelled = True
-                    break
-                st, code, root, k, res = r
-            elif k == keys[i] and last[i] is not None:
-                # same content as the result we hold (a param set back): reuse it
-                prev = last[i]
-                code = _CODES[prev.status]
-                if code < 2:
-                    st = ok_state(prev.status, list(prev.messages), 0.0, True)
-                    root = None
-                else:
-                    st = prev
-                    root = roots[i]
-                res = outs[i]
-            else:
-                hit = cget(k)
-                root = None
-                if hit is not None:
-                    res, warns = hit
-                    if warns:
-                        st = ok_state("warning", list(warns), 0.0, True)
-                        code = _WARN
-                    else:
-                        st = ok_state("ok", [], 0.0, True)
-                        code = _OK
-                else:
-                    values = params.copy()
-                    err = None
-                    for name, si, sp, spec, cast in links:
-                        v = outs[si].get(sp, _MISSING)
-                        if v is _MISSING:  # a bypassed source without this output
-                            err = _MISSING
-                            break
-                        if spec is not None:
-                            try:
-                                v = spec.validate(v)
-                            except Exception as exc:
-                                err = f"linked value from {entries[si].id}.{sp}: {exc}"
-                                break
-                        elif cast is not None:
-                            v = cast(v)
-                        values[name] = v
-                    if err is _MISSING:
-                        st, code, root, k, res = self._slow(entries[i], P[i], cancel)
-                    elif err is None:
-                        for name, default in defaults:
-                            values[name] = default
-                        ctx._cancel = cancel
-                        if ctx.warnings:
-                            ctx.warnings = []
-                        if ctx.written:
-                            ctx.written = []
-                        t0 = _perf()
-                        try:
-                            res = obj.compute(ctx, **values)
-                        except Cancelled:
-                            cancelled = True
-                            break
-                        except NodeError as exc:
-                            err = str(exc) or type(exc).__name__
-                        except Exception as exc:
-                            err = f"{type(exc).__name__}: {exc}"
-                            log.debug("node %s raised", nid, exc_info=True)
-                        dt = _perf() - t0
-                        ccount[i] += 1
-                        if err is None:
-                            if type(res) is not dict or len(res) != n_out:
-                                err = _bad_result(res, out_names)
-                            else:
-                                for o in out_names:
-                                    if o not in res:
-                                        err = _bad_result(res, out_names)
-                                        break
-                    else:
-                        dt = 0.0
-                    if err is _MISSING:
-                        pass
-                    elif err is not None:
-                        st = ok_state("error", [err], dt)
-                        code = _ERR
-                        root = nid
-                        res = None
-                    else:
-                        nb = 64
-                        for v in res.values():
-                            nb += 32 if type(v) in _SCALARS else sizeof(v)
-                        if ctx.warnings:
-                            st = ok_state("warning", list(ctx.warnings), dt)
-                            code = _WARN
-                            cput(k, (res, tuple(ctx.warnings)), nb)
-                        else:
-                            st = ok_state("ok", [], dt)
-                            code = _OK
-                            cput(k, (res, ()), nb)
-            keys[i] = k
-            outs[i] = res
-            codes[i] = code
-            last[i] = st
-            roots[i] = root
-            states[nid] = st
+            e = entries[i]
+            s = slots[i]
+            if not run_node(e, s, P[i], cancel):
+                cancelled = True
+                break
+            states[e.id] = s.state
             done += 1
             if emit_state:
-                events.emit("node_state", node_id=nid, state=st)
+                events.emit("node_state", node_id=e.id, state=s.state)
             if emit_prog:
-                events.emit("progress", done=done, total=total, node_id=nid)
+                events.emit("progress", done=done, total=total, node_id=e.id)
         invalid.difference_update(todo if done == total else todo[:done])
         self.last_cancelled = cancelled
         result = dict(states)
@@ -779,43 +760,60 @@ class Evaluator:
             events.emit("evaluation_finished", states=result)
         return result
 
-    def _slow(self, e: _Entry, pe: tuple, cancel):
-        """One node off the fast path: blocked, static error, bypassed, uncacheable or export.
+    def _run_node(self, e: _Entry, s: _Slot, pe: tuple, cancel) -> bool:
+        """Bring node ``e`` up to date (every evaluation mode goes through here); False when cancelled.
 
-        Returns ``(state, code, root, key, outputs)``, or None when cancelled.
+        In order: the node's own static error; an upstream node that failed
+        or was not evaluated (blocked); the result it holds, when nothing it
+        was made from changed; the shared cache; otherwise gather the inputs
+        (a linked value a param refuses is an error) and bypass or compute.
+        A computed result equal to the previous one keeps its output key.
         """
-        i = e.idx
-        entries = self._plan.entries
-        codes, keys, outs, roots = self._codes, self._keys, self._outs, self._roots
         params, pkey, bypass = pe
-        if e.static_error is not None and not bypass:  # its own fault first (a missing type, an unlinked input)
-            return NodeState("error", [e.static_error]), _ERR, e.id, None, None
-        for lk in e.links:
-            c = codes[lk[1]]
-            if c > _WARN:
-                src = entries[lk[1]]
-                if c == _STALE:
-                    return NodeState("blocked", [f"upstream node {src.id!r} was not evaluated"]), _BLOCKED, src.id, None, None
-                root = roots[lk[1]]
-                return NodeState("blocked", [f"upstream node {root!r} failed"]), _BLOCKED, root, None, None
-        ik = tuple([keys[lk[1]] for lk in e.links])
-        k = hash((e.type_key, pkey, "bypass" if bypass else "", ik))
+        if e.static_error is not None and not bypass:  # its own fault first: a missing type, an unlinked input
+            return self._settle(s, _ERR, NodeState("error", [e.static_error]), e.id)
+        slots = self._slots
+        if e.srcs:
+            deps = []
+            for si in e.srcs:
+                src = slots[si]
+                if src.code > _WARN:
+                    return self._blocked(s, si, src)
+                deps.append(src.out_key)
+            tail = b"".join(deps)
+        else:
+            tail = b""
+        last = s.last
+        if (e.reusable and last is not None and s.basis is not None and s.basis[2] == tail and s.basis[1] is pe
+                and s.basis[0] is e.type_key and (not e.is_export or self._export_fresh(e))):
+            return self._reuse(s, last)
+        basis = (e.type_key, pe, tail)
+        k = _blake2b(e.type_key + pkey + (b"\1" if bypass else b"\0") + tail, digest_size=16).digest()
         if e.uncacheable:
-            k = hash((k, next(self._nonce)))
-        if bypass and k == keys[i] and self._last[i] is not None and outs[i] is not None:
-            return self._last[i], _OK, None, k, outs[i]
+            k = _digest(k + next(self._nonce).to_bytes(8, "little"))
+        elif k == s.in_key and last is not None and s.basis is not None and not e.is_export:
+            s.basis = basis  # the same content through other objects (a param set back and forth)
+            return self._reuse(s, last)
+        if e.shared:
+            hit = self.cache.get(k)
+            if hit is not None:
+                res, warns, out_key = hit
+                st = NodeState("warning", list(warns), 0.0, True) if warns else NodeState("ok", [], 0.0, True)
+                return self._settle(s, _WARN if warns else _OK, st, None, k, out_key, res, basis)
+        # gather the inputs
         values = params.copy()
         for name, si, sp, spec, cast in e.links:
-            v = outs[si].get(sp, _MISSING)
+            v = slots[si].outs.get(sp, _MISSING)
             if v is _MISSING:
-                src = entries[si]
-                msg = f"upstream node {src.id!r} is bypassed and passes no value to output {sp!r}"
-                return NodeState("blocked", [msg]), _BLOCKED, src.id, None, None
+                src_id = self._plan.entries[si].id
+                msg = f"upstream node {src_id!r} is bypassed and passes no value to output {sp!r}"
+                return self._settle(s, _BLOCKED, NodeState("blocked", [msg]), src_id)
             if spec is not None:
                 try:
                     v = spec.validate(v)
                 except Exception as exc:
-                    return NodeState("error", [f"linked value from {entries[si].id}.{sp}: {exc}"]), _ERR, e.id, k, None
+                    msg = f"linked value from {self._plan.entries[si].id}.{sp}: {exc}"
+                    return self._settle(s, _ERR, NodeState("error", [msg]), e.id, k, basis=basis)
             elif cast is not None:
                 v = cast(v)
             values[name] = v
@@ -825,51 +823,100 @@ class Evaluator:
             if e.bypass_map is None:
                 e.bypass_map = _bypass_map(e.sig)
             res = {o: values[n] for o, n in e.bypass_map if n is not None and n in values}
-            missing = [o for o in e.out_names if o not in res]
-            msgs = ["bypassed"] + [f"bypassed: no input passes a value to output {o!r}" for o in missing]
-            return NodeState("ok", msgs), _OK, None, k, res
+            msgs = ["bypassed"] + [f"bypassed: no input passes a value to output {o!r}"
+                                   for o in e.out_names if o not in res]
+            return self._settle(s, _OK, NodeState("ok", msgs), None, k, self._out_key(s, k, res), res, basis)
+        # compute
         ctx = e.ctx
         ctx._cancel = cancel
-        ctx.warnings = []
-        ctx.written = []
+        if ctx.warnings:
+            ctx.warnings = []
+        if ctx.written:
+            ctx.written = []
         err = None
         t0 = _perf()
         try:
             res = e.obj.compute(ctx, **values)
         except Cancelled:
-            return None
+            return False
         except NodeError as exc:
             err = str(exc) or type(exc).__name__
         except Exception as exc:
             err = f"{type(exc).__name__}: {exc}"
             log.debug("node %s raised", e.id, exc_info=True)
         dt = _perf() - t0
-        self._ccount[i] += 1
-        if err is None and (not isinstance(res, dict) or set(res) != set(e.out_names)):
+        s.computed += 1
+        if err is None and (type(res) is not dict or res.keys() != e.out_set):
             err = _bad_result(res, e.out_names)
         if err is not None:
-            return NodeState("error", [err], dt), _ERR, e.id, k, None
+            return self._settle(s, _ERR, NodeState("error", [err], dt), e.id, k, basis=basis)
+        out_key = self._out_key(s, k, res)
+        warns = tuple(ctx.warnings)
         if e.is_export:
-            self._export_info[e.id] = (self._out_dir, tuple(ctx.written))
-        elif e.reuse:
-            self.cache.put(k, (res, tuple(ctx.warnings)))
-        if ctx.warnings:
-            return NodeState("warning", list(ctx.warnings), dt), _WARN, None, k, res
-        return NodeState("ok", [], dt), _OK, None, k, res
+            self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
+        elif e.shared:
+            nb = 64
+            for v in res.values():
+                nb += 32 if type(v) in _SCALARS else sizeof(v)
+            self.cache.put(k, (res, warns, out_key), nb)
+        s.code = _WARN if warns else _OK
+        s.state = s.last = NodeState("warning", list(warns), dt) if warns else NodeState("ok", [], dt)
+        s.root, s.in_key, s.out_key, s.outs, s.basis = None, k, out_key, res, basis
+        return True
+
+    def _blocked(self, s: _Slot, si: int, src: _Slot) -> bool:
+        if src.code == _STALE:
+            root = self._plan.entries[si].id
+            return self._settle(s, _BLOCKED, NodeState("blocked", [f"upstream node {root!r} was not evaluated"]), root)
+        return self._settle(s, _BLOCKED, NodeState("blocked", [f"upstream node {src.root!r} failed"]), src.root)
+
+    @staticmethod
+    def _out_key(s: _Slot, k: bytes, res: dict) -> bytes:
+        """``k``, or the previous output key when the outputs did not change (early cutoff)."""
+        old = s.outs
+        if old is None or s.out_key is None or len(old) != len(res):
+            return k
+        for name, v in res.items():
+            o = old.get(name, _MISSING)
+            if v is o:
+                continue
+            if type(v) is float and type(o) is float:  # the common scalar, inline
+                if v != o or (v == 0.0 and math.copysign(1.0, v) != math.copysign(1.0, o)):
+                    return k
+            elif not _same(v, o):
+                return k
+        return s.out_key
+
+    @staticmethod
+    def _settle(s: _Slot, code: int, state: NodeState, root: str | None, in_key: bytes | None = None,
+                out_key: bytes | None = None, outs: dict | None = None, basis: tuple | None = None) -> bool:
+        s.code, s.state, s.last, s.root = code, state, state, root
+        s.in_key, s.out_key, s.outs, s.basis = in_key, out_key, outs, basis
+        return True
+
+    @staticmethod
+    def _reuse(s: _Slot, last: NodeState) -> bool:
+        if last.status == "ok" or last.status == "warning":
+            s.state = NodeState(last.status, list(last.messages), 0.0, True)
+        else:
+            s.state = last
+        s.code = _CODES[last.status]
+        return True
 
     @property
     def compute_count(self) -> int:
         """How many compute() calls finished (cache hits, reuse and cancelled calls excluded)."""
-        return self._ccount_base + sum(self._ccount)
+        return sum(self._computed_gone.values()) + sum(s.computed for s in self._slots)
 
     @property
     def compute_counts(self) -> dict[str, int]:
         """compute() calls per node id (nodes never computed are absent)."""
-        out = dict(self._ccount_old)
-        if self._plan is not None:
-            for nid, c in zip(self._plan.ids, self._ccount):
-                if c:
-                    out[nid] = out.get(nid, 0) + c
+        out = dict(self._computed_gone)
+        plan, slots = self._view
+        if plan is not None:
+            for nid, s in zip(plan.ids, slots):
+                if s.computed:
+                    out[nid] = out.get(nid, 0) + s.computed
         return out
 
     # -- public API ------------------------------------------------------------------------------------
@@ -971,10 +1018,10 @@ class Evaluator:
                 i = plan.index.get(nid)
                 if i is None:
                     raise KeyError(f"no node {nid!r}")
-                if self._keys[i] is not None:
-                    self.cache.discard(self._keys[i])
-                self._keys[i] = None
-                self._last[i] = None
+                slot = self._slots[i]
+                if slot.in_key is not None:
+                    self.cache.discard(slot.in_key)
+                slot.in_key = slot.out_key = slot.basis = slot.last = slot.outs = None
                 self._invalidate(i)
 
     def _refresh(self) -> None:
@@ -1000,9 +1047,9 @@ class Evaluator:
 
     def values(self, node_id: str) -> dict[str, Any]:
         """The outputs of ``node_id`` from its last successful evaluation (may be stale: see :meth:`state`)."""
-        plan, outs = self._view
+        plan, slots = self._view
         i = plan.index.get(node_id) if plan is not None else None
-        res = outs[i] if i is not None else None
+        res = slots[i].outs if i is not None else None
         if res is None:
             raise KeyError(f"node {node_id!r} has no values (not evaluated, or it failed)")
         return dict(res)

@@ -1,7 +1,8 @@
 """Synchronous, named events: the model emits, views and progress bars listen.
 
 The engine never imports Qt. Callbacks run synchronously on the thread that
-emits — evaluation events (``node_state``, ``progress``, ...) come from the
+emits. A graph's events are model edits (:data:`GRAPH_EVENTS`); an evaluation's
+progress is emitted by its own evaluator (``Evaluator.events``), from the
 evaluation thread when :meth:`Evaluator.submit` is used, so a GUI forwards them
 to its own thread (a queued signal). An exception in a callback is logged and
 never reaches the emitter.
@@ -46,10 +47,6 @@ GRAPH_EVENTS: dict[str, tuple[str, ...]] = {
     "signature_changed": ("node_id",),
     "io_changed": (),
     "meta_changed": (),
-    "node_state": ("node_id", "state"),
-    "evaluation_started": ("targets",),
-    "evaluation_finished": ("states",),
-    "progress": ("done", "total", "node_id"),
 }
 
 

@@ -21,17 +21,17 @@ from __future__ import annotations
 
 import math
 import numbers
-import re
-from dataclasses import dataclass, field
+import os
+import stat
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
+from .names import is_identifier, is_type_id, type_category, type_name
+from .options import EvalOptions
 from .types import ANY, BOOL, FLOAT, INT, LIST, STRING, VECTOR, PortType, port_type
 
 __all__ = ["In", "Out", "Param", "Node", "NodeContext", "NodeError", "ParamError", "Cancelled"]
-
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
-_TYPE_ID = re.compile(r"^[a-z][a-z0-9_]*\.[a-z][a-z0-9_]*\Z")
 
 
 class NodeError(Exception):
@@ -208,12 +208,15 @@ class NodeContext:
     Attributes
     ----------
     node_id, type_id : str
+    options : EvalOptions
+        The evaluation's settings; ``out_dir``, ``max_points``,
+        ``allow_outside_out`` and ``allow_outside_in`` are its fields.
     out_dir : Path or None
         Where export nodes write (``output_path`` resolves under it).
     max_points : int
         Size guard: ``check_size`` refuses outputs larger than this.
     base_dir : Path or None
-        Folder of the graph file (subgraph paths are relative to it).
+        Folder of the graph file (subgraph paths and ``input_path`` are relative to it).
     registry : Registry or None
         The graph's registry (nested graphs resolve their types in it).
     cache : Cache or None
@@ -228,21 +231,31 @@ class NodeContext:
         node_id: str,
         type_id: str,
         *,
+        options: EvalOptions | None = None,
         out_dir: Path | None = None,
         base_dir: Path | None = None,
-        max_points: int = 20_000_000,
-        allow_outside_out: bool = False,
+        max_points: int | None = None,
+        allow_outside_out: bool | None = None,
+        allow_outside_in: bool | None = None,
         cancel_event=None,
         meta: dict | None = None,
         registry=None,
         cache=None,
     ):
+        opts = options if options is not None else EvalOptions()
+        given = {"out_dir": out_dir, "max_points": max_points, "allow_outside_out": allow_outside_out,
+                 "allow_outside_in": allow_outside_in}
+        given = {k: v for k, v in given.items() if v is not None}
+        if given:
+            opts = opts.replace(**given)
         self.node_id = node_id
         self.type_id = type_id
-        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.options = opts
+        self.out_dir = opts.out_dir
         self.base_dir = Path(base_dir) if base_dir is not None else None
-        self.max_points = int(max_points)
-        self.allow_outside_out = allow_outside_out
+        self.max_points = opts.max_points
+        self.allow_outside_out = opts.allow_outside_out
+        self.allow_outside_in = opts.allow_outside_in
         self.meta = dict(meta or {})
         self._cancel = cancel_event
         self.registry = registry  # the graph's Registry (subgraphs resolve types in it)
@@ -272,6 +285,42 @@ class NodeContext:
                 f"{what} would have {int(n_points):,} points, over the budget of "
                 f"{self.max_points:,} (raise it with --max-points)"
             )
+
+    def input_path(self, value: str, *, param: str = "path", max_bytes: int = 512 * 1024**2) -> Path:
+        """Resolve a file to read, relative to the graph file's folder (``base_dir``).
+
+        Refused with a :class:`ParamError` naming ``param`` and ``value``: an
+        empty path or one with a NUL; an absolute path or one leaving that
+        folder (unless ``allow_outside_in``, the CLI's ``--allow-outside``); a
+        missing file; a folder, a device or anything but a regular file; a file
+        larger than ``max_bytes``.
+        """
+        what = f"param {param!r}"
+        if not isinstance(value, str) or not value:
+            raise ParamError(f"{what}: a file name is needed, got {value!r}")
+        if "\x00" in value:
+            raise ParamError(f"{what}: the path {value!r} contains a NUL character")
+        base = (self.base_dir or Path.cwd()).resolve()
+        p = Path(value)
+        target = (p if p.is_absolute() else base / p).resolve()
+        if not self.allow_outside_in and (p.is_absolute() or (target != base and base not in target.parents)):
+            raise ParamError(
+                f"{what}: {value!r} is outside the graph's folder {str(base)!r} "
+                "(use a path relative to the graph file, or --allow-outside)"
+            )
+        try:
+            st = os.stat(target)
+        except FileNotFoundError:
+            raise ParamError(f"{what}: no file {value!r} (looked at {str(target)!r})") from None
+        except OSError as e:
+            raise ParamError(f"{what}: cannot read {value!r}: {e.strerror or e}") from None
+        if not stat.S_ISREG(st.st_mode):
+            kind = "folder" if stat.S_ISDIR(st.st_mode) else (
+                "device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "special file")
+            raise ParamError(f"{what}: {value!r} is a {kind}, not a file")
+        if st.st_size > max_bytes:
+            raise ParamError(f"{what}: {value!r} has {st.st_size:,} bytes, over the limit of {max_bytes:,}")
+        return target
 
     def output_path(self, relpath: str) -> Path:
         """Resolve an export path under ``out_dir``; refuse absolute or escaping paths."""
@@ -338,15 +387,15 @@ class Node:
         super().__init_subclass__(**kwargs)
         if not cls.type_id:
             return  # abstract intermediate class
-        if not _TYPE_ID.match(cls.type_id):
+        if not is_type_id(cls.type_id):
             raise ValueError(f"{cls.__name__}: type_id {cls.type_id!r} is not 'category.snake_name'")
         if not cls.category:
-            cls.category = cls.type_id.split(".", 1)[0]
+            cls.category = type_category(cls.type_id)
         if not cls.title:
-            cls.title = cls.type_id.split(".", 1)[1].replace("_", " ").title()
+            cls.title = type_name(cls.type_id).replace("_", " ").title()
         names = [p.name for p in cls.inputs] + [p.name for p in cls.params]
         for n in names + [o.name for o in cls.outputs]:
-            if not _NAME.match(n):
+            if not is_identifier(n):
                 raise ValueError(f"{cls.type_id}: port or param name {n!r} is not an identifier")
         if len(set(names)) != len(names):
             raise ValueError(f"{cls.type_id}: input and param names must be distinct: {names}")

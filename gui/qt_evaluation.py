@@ -91,8 +91,8 @@ class QtEvaluation(QObject):
         self.evaluator = Evaluator(graph, out_dir=self.out_dir)
         self.states = {}
         self._offs = [
-            graph.events.connect("node_state", self._relay_state),
-            graph.events.connect("progress", self._relay_progress),
+            self.evaluator.events.connect("node_state", self._relay_state),
+            self.evaluator.events.connect("progress", self._relay_progress),
         ]
 
     # worker thread -> queued signals

@@ -18,6 +18,7 @@ MODULES = [
     "graph_engine.names",
     "graph_engine.fileformat",
     "graph_engine.placeholder",
+    "graph_engine.options",
 ]
 
 

@@ -420,10 +420,10 @@ def test_evaluation_events(g):
     diamond(g)
     ev = Evaluator(g)
     log = []
-    g.events.connect("evaluation_started", lambda targets: log.append(("started", targets)))
-    g.events.connect("node_state", lambda node_id, state: log.append(("state", node_id, state.status)))
-    g.events.connect("progress", lambda done, total, node_id: log.append(("progress", done, total)))
-    g.events.connect("evaluation_finished", lambda states: log.append(("finished", len(states))))
+    ev.events.connect("evaluation_started", lambda targets: log.append(("started", targets)))
+    ev.events.connect("node_state", lambda node_id, state: log.append(("state", node_id, state.status)))
+    ev.events.connect("progress", lambda done, total, node_id: log.append(("progress", done, total)))
+    ev.events.connect("evaluation_finished", lambda states: log.append(("finished", len(states))))
     ev.evaluate(["b"])
     assert log[0] == ("started", ["b"]) and log[-1] == ("finished", 5)
     assert [e[1] for e in log if e[0] == "state"] == ["s1", "s2", "a", "b"]
@@ -540,7 +540,7 @@ def test_callbacks_may_read_states_but_not_reenter(g, caplog):
         if node_id == "a":
             ev.evaluate()  # refused: logged by the event hub, the evaluation goes on
 
-    g.events.connect("node_state", on_state)
+    ev.events.connect("node_state", on_state)
     states = ev.evaluate()
     assert all(s.status == "ok" for s in states.values())
     assert ("a", "ok") in seen and len(seen) == 5
