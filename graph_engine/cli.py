@@ -1,4 +1,5 @@
-"""The ``hyparflow`` command line: run, inspect and sweep graph files, list node types, open the studio.
+"""The ``hyparflow`` command line: run, inspect and sweep graph files, list node types, and the
+commands installed packages add (the studio).
 
 A thin shell over the engine (``fileformat``, ``Evaluator``, ``sweep``). It
 never shows a traceback: every failure is one clear line on stderr (an invalid
@@ -11,6 +12,9 @@ graph file lists each problem) and an exit code —
 ====  ==========================================================
 
 Extra node packs: ``HYPARFLOW_EXTRA_NODES=module:function[,...]`` (see FORMAT.md).
+More commands come from the entry point group ``hyparflow.commands``: each
+names a function ``main(argv) -> int`` that parses its own arguments (the
+``studio`` command is the desktop app's).
 
 Examples
 --------
@@ -21,7 +25,6 @@ hyparflow ...
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import logging
 import math
@@ -32,12 +35,13 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-__all__ = ["main", "build_parser", "CliError", "EXIT_OK", "EXIT_FAILED", "EXIT_INVALID"]
+__all__ = ["main", "build_parser", "CliError", "EXIT_OK", "EXIT_FAILED", "EXIT_INVALID", "COMMANDS"]
 
 log = logging.getLogger(__name__)
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
-GUI_MISSING = "the desktop app needs the gui extra: pip install 'hyparflow[gui]'"
+COMMANDS = "hyparflow.commands"
+"""Entry point group of the commands installed packages add (``name = "module:main [extra]"``)."""
 
 
 class CliError(Exception):
@@ -72,18 +76,33 @@ def _count(text: str) -> int:
     return int(v)
 
 
+def _commands() -> dict:
+    """The installed commands by name (entry points of :data:`COMMANDS`), not loaded yet."""
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep for ep in sorted(entry_points(group=COMMANDS), key=lambda e: e.name)}
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``hyparflow`` (subcommands run, nodes, inspect, sweep, studio)."""
+    """The argument parser of ``hyparflow`` (run, nodes, inspect, sweep and the installed commands)."""
     p = _Parser(prog="hyparflow", description="Parametric node graphs for smooth surfaces from hypar patches.")
     p.add_argument("--version", action="version", version=f"hyparflow {_version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
     def limits(sp):
+        from .options import DEFAULT_MAX_NODES, DEFAULT_MAX_POINTS
+
         sp.add_argument("--allow-outside-out", action="store_true",
                         help="let export paths in the graph leave the output folder (absolute or ../ paths)")
-        sp.add_argument("--max-points", type=_count, default=20_000_000, metavar="N",
-                        help="refuse node outputs with more points than N (default 2e7)")
+        sp.add_argument("--max-points", type=_count, default=DEFAULT_MAX_POINTS, metavar="N",
+                        help=f"refuse node outputs with more points than N (default {DEFAULT_MAX_POINTS:.0e})")
+        if sp.prog.endswith(" run"):
+            sp.add_argument("--max-nodes", type=_count, default=DEFAULT_MAX_NODES, metavar="N",
+                            help="refuse to run more than N nodes, counting those inside every subgraph "
+                                 f"(default {DEFAULT_MAX_NODES:,})")
+            sp.add_argument("--allow-outside", action="store_true",
+                            help="let nodes read files outside the graph file's folder (absolute or ../ paths)")
 
     r = sub.add_parser("run", help="evaluate a graph and write its exports")
     r.add_argument("graph", metavar="GRAPH", help="graph file (.json)")
@@ -120,10 +139,13 @@ def build_parser() -> argparse.ArgumentParser:
     limits(s)
     s.set_defaults(func=cmd_sweep)
 
-    st = sub.add_parser("studio", help="open the desktop editor (needs the gui extra)", add_help=False)
-    st.add_argument("args", nargs=argparse.REMAINDER, metavar="[GRAPH] [--screenshot FILE.png] ...",
-                    help="passed to the desktop app as they are")
-    st.set_defaults(func=lambda args: cmd_studio(args.args))
+    for name, ep in _commands().items():
+        if name in sub.choices:
+            continue  # a plugin cannot replace a built-in command
+        dist = getattr(getattr(ep, "dist", None), "name", None) or "a plugin"
+        c = sub.add_parser(name, help=f"installed by {dist} ({name} --help: its options)", add_help=False)
+        c.add_argument("args", nargs=argparse.REMAINDER, help="passed to the command as they are")
+        c.set_defaults(func=lambda args, ep=ep: cmd_installed(ep, args.args))
     return p
 
 
@@ -131,8 +153,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (never raises, never prints a traceback)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        if argv[:1] == ["studio"]:  # the app parses its own options (and --help)
-            return cmd_studio(argv[1:])
+        if argv and not argv[0].startswith("-") and argv[0] not in _BUILTIN:
+            ep = _commands().get(argv[0])
+            if ep is not None:  # an installed command parses its own options (and --help)
+                return cmd_installed(ep, argv[1:])
         parser = build_parser()
         try:
             args = parser.parse_args(argv)
@@ -251,6 +275,9 @@ def _jsonable(value: Any) -> Any:
 # -- run ---------------------------------------------------------------------------------------
 def cmd_run(args) -> int:
     from .evaluate import Evaluator
+    from .names import endpoint_node
+    from .names import split_endpoint
+    from .options import EvalOptions
     from .progress import ProgressBar
     from .sweep import scalar_value
 
@@ -259,8 +286,10 @@ def cmd_run(args) -> int:
     out_dir = Path(args.out)
     if out_dir.exists() and not out_dir.is_dir():
         raise CliError(f"--out {args.out!r} is a file, not a folder")
-    targets = list(dict.fromkeys(graph.export_nodes() + [s.split(".", 1)[0] for s in graph.outputs.values()]))
-    ev = Evaluator(graph, out_dir=out_dir, max_points=args.max_points, allow_outside_out=args.allow_outside_out)
+    targets = list(dict.fromkeys(graph.export_nodes() + [endpoint_node(s) for s in graph.outputs.values()]))
+    options = EvalOptions(out_dir=out_dir, max_points=args.max_points, max_nodes=args.max_nodes,
+                          allow_outside_out=args.allow_outside_out, allow_outside_in=args.allow_outside)
+    ev = Evaluator(graph, options=options)
     t0 = time.perf_counter()
     bar = ProgressBar()
     detach = bar.attach(ev.events)
@@ -277,7 +306,7 @@ def cmd_run(args) -> int:
     code = EXIT_FAILED if failed else EXIT_OK
     outputs, non_scalar = {}, {}
     for name, source in graph.outputs.items():
-        nid, port = source.split(".", 1)
+        nid, port = split_endpoint(source)
         st = states.get(nid)
         if st is None or st.status not in ("ok", "warning"):
             outputs[name] = None
@@ -387,12 +416,14 @@ def cmd_nodes(args) -> int:
 
 # -- inspect ---------------------------------------------------------------------------------
 def _describe(graph, path: str) -> dict:
+    from .names import split_endpoint
+
     def param_value(target):
-        nid, p = target.split(".", 1)
+        nid, p = split_endpoint(target)
         return graph.node(nid).params.get(p)
 
     def param_kind(target):
-        nid, p = target.split(".", 1)
+        nid, p = split_endpoint(target)
         spec = graph.node(nid).signature.param_map.get(p)
         return spec.kind if spec is not None else "unknown"  # a placeholder's params are not known
 
@@ -401,7 +432,7 @@ def _describe(graph, path: str) -> dict:
         "meta": dict(graph.meta),
         "inputs": {name: {"target": t, "value": _jsonable(param_value(t)),
                           "kind": param_kind(t)} for name, t in graph.inputs.items()},
-        "outputs": {name: {"source": s, "type": graph.output_ports(s.split(".", 1)[0])[s.split(".", 1)[1]].name}
+        "outputs": {name: {"source": s, "type": graph.output_ports(split_endpoint(s)[0])[split_endpoint(s)[1]].name}
                     for name, s in graph.outputs.items()},
         "nodes": [{"id": nid, "type": graph.node(nid).type_id, "params": _jsonable(graph.node(nid).params),
                    "bypass": graph.node(nid).bypass, "error": graph.signature(nid).error,
@@ -487,16 +518,22 @@ def cmd_sweep(args) -> int:
     return EXIT_FAILED if failed else EXIT_OK
 
 
-# -- studio ------------------------------------------------------------------------------------
-def cmd_studio(argv: Sequence[str]) -> int:
-    """Hand ``argv`` to the desktop app, imported only now (``gui.app.main``)."""
+# -- installed commands (the studio) -------------------------------------------------------------
+_BUILTIN = frozenset({"run", "nodes", "inspect", "sweep"})
+
+
+def cmd_installed(ep, argv: Sequence[str]) -> int:
+    """Hand ``argv`` to the command of entry point ``ep``, loaded only now."""
     try:
-        app = importlib.import_module("gui.app")
+        fn = ep.load()
     except ImportError as e:
-        log.debug("gui import failed: %s", e)
-        raise CliError(GUI_MISSING, EXIT_INVALID) from None
+        log.debug("command %s failed to load: %s", ep.name, e)
+        extras = list(getattr(ep, "extras", None) or [])
+        hint = f"pip install 'hyparflow[{','.join(extras)}]'" if extras else f"({type(e).__name__}: {e})"
+        need = f"the {'/'.join(extras)} extra" if extras else "a package that is not installed"
+        raise CliError(f"the {ep.name!r} command needs {need}: {hint}", EXIT_INVALID) from None
     try:
-        rc = app.main(list(argv))
-    except SystemExit as e:  # an app that exits through sys.exit
+        rc = fn(list(argv))
+    except SystemExit as e:  # a command that exits through sys.exit
         rc = e.code if isinstance(e.code, int) or e.code is None else EXIT_INVALID
     return int(rc or 0)

@@ -88,9 +88,10 @@ class Command:
 
 
 class AddNode(Command):
-    """Add a node; undo removes it. The id chosen on the first ``do`` is kept for redo."""
+    """Add a node of ``type_id`` (an id, or a node class: a placeholder's); undo removes it.
+    The id chosen on the first ``do`` is kept for redo."""
 
-    def __init__(self, type_id: str, node_id: str | None = None, params: dict | None = None, pos=(0, 0), *,
+    def __init__(self, type_id, node_id: str | None = None, params: dict | None = None, pos=(0, 0), *,
                  preview: bool = True, bypass: bool = False, nickname: str = ""):
         self.type_id = type_id
         self.node_id = node_id
@@ -99,7 +100,7 @@ class AddNode(Command):
         self.preview = preview
         self.bypass = bypass
         self.nickname = nickname
-        self.text = f"Add {type_id}"
+        self.text = f"Add {getattr(type_id, 'type_id', type_id)}"
 
     def do(self, graph: Graph) -> None:
         self.node_id = graph.add_node(

@@ -66,6 +66,8 @@ __all__ = [
     "dumps",
     "to_dict",
     "save",
+    "dumps_fragment",
+    "loads_fragment",
     "register_format_migration",
 ]
 
@@ -943,6 +945,38 @@ def dumps(graph: Graph) -> str:
     out: list[str] = []
     _write(to_dict(graph), (), out)
     return "".join(out) + "\n"
+
+
+def dumps_fragment(graph: Graph, node_ids) -> str:
+    """Some nodes of ``graph`` as a graph file of their own (the clipboard's format).
+
+    The fragment holds those nodes (in graph order), the links between them,
+    their layout entries and the groups made only of them; graph inputs,
+    outputs and notes stay behind. :func:`loads_fragment` reads it back
+    through the same checks as any file.
+    """
+    keep = set(node_ids)
+    for nid in keep:
+        graph.node(nid)  # KeyError naming close ids
+    d = to_dict(graph)
+    d["nodes"] = [n for n in d["nodes"] if n["id"] in keep]
+    d["links"] = [lk for lk in d["links"] if split_endpoint(lk["from"])[0] in keep
+                  and split_endpoint(lk["to"])[0] in keep]
+    d["inputs"], d["outputs"] = {}, {}
+    d["meta"] = {"created_with": d["meta"]["created_with"]}
+    lay = d["layout"]
+    lay["nodes"] = {k: v for k, v in lay["nodes"].items() if k in keep}
+    lay["groups"] = [g for g in lay["groups"] if g["nodes"] and set(g["nodes"]) <= keep]
+    lay["notes"] = []
+    out: list[str] = []
+    _write(d, (), out)
+    return "".join(out) + "\n"
+
+
+def loads_fragment(text: str | bytes, *, registry: Registry | None = None, base_dir=None) -> Graph:
+    """A fragment (or any graph file's text) as a :class:`Graph`, checked like a file
+    (:class:`GraphFileError` lists every problem)."""
+    return loads(text, base_dir=base_dir, registry=registry, source="the clipboard")
 
 
 def save(graph: Graph, path) -> Path:

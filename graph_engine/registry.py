@@ -23,15 +23,28 @@ Examples
 from __future__ import annotations
 
 import difflib
+import functools
 import logging
 import threading
-from typing import Callable, Iterator
+from typing import Callable, Iterable, Iterator
 
 from .node import Node
 
-__all__ = ["Registry", "default_registry", "MigrationError"]
+__all__ = ["Registry", "default_registry", "MigrationError", "NODE_PACKS", "BUILTIN_PACKS"]
 
 log = logging.getLogger(__name__)
+
+NODE_PACKS = "hyparflow.nodes"
+"""The entry point group of node packs: each names a callable ``register(registry)``."""
+BUILTIN_PACKS = ("graph",)
+"""The packs of that group every :class:`Registry` loads (the engine's own ``graph.subgraph``)."""
+
+
+@functools.lru_cache(maxsize=8)
+def _entry_points(group: str) -> tuple:
+    from importlib.metadata import entry_points
+
+    return tuple(sorted(entry_points(group=group), key=lambda e: e.name))
 
 
 class MigrationError(ValueError):
@@ -44,7 +57,8 @@ class Registry:
     Parameters
     ----------
     builtins : bool
-        Register the engine's own node types (``graph.subgraph``); default True.
+        Load the engine's own pack (:data:`BUILTIN_PACKS`: ``graph.subgraph``),
+        found through its entry point like any other pack; default True.
     """
 
     def __init__(self, *, builtins: bool = True):
@@ -53,9 +67,7 @@ class Registry:
         self._loaded_groups: set[str] = set()
         self.load_errors: list[str] = []
         if builtins:
-            from .subgraph import Subgraph  # engine-internal, no plugin code
-
-            self.register(Subgraph)
+            self.load_entry_points(NODE_PACKS, names=BUILTIN_PACKS)
 
     # -- types ---------------------------------------------------------------
     def register(self, node_cls: type[Node]) -> type[Node]:
@@ -155,19 +167,24 @@ class Registry:
         return out
 
     # -- plugins -------------------------------------------------------------
-    def load_entry_points(self, group: str = "hyparflow.nodes") -> list[str]:
+    def load_entry_points(self, group: str = NODE_PACKS, *, names: Iterable[str] | None = None) -> list[str]:
         """Call every installed entry point ``register(registry)`` of ``group`` once.
 
-        A failing plugin is logged and recorded in ``load_errors``; the others
-        still load. Returns the names of the entry points loaded by this call.
+        ``names`` limits it to those entry points. A failing plugin is logged
+        and recorded in ``load_errors``; the others still load. Returns the
+        names of the entry points loaded by this call.
         """
-        from importlib.metadata import entry_points
-
-        if group in self._loaded_groups:
+        done = self._loaded_groups
+        wanted = None if names is None else set(names)
+        if group in done:
             return []
-        self._loaded_groups.add(group)
+        if wanted is None:
+            done.add(group)
         loaded = []
-        for ep in sorted(entry_points(group=group), key=lambda e: e.name):
+        for ep in _entry_points(group):
+            if (wanted is not None and ep.name not in wanted) or f"{group}:{ep.name}" in done:
+                continue
+            done.add(f"{group}:{ep.name}")
             try:
                 fn = ep.load()
                 fn(self)

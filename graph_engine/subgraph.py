@@ -18,6 +18,11 @@ Each instance's cache keys include a hash of the file's text and of the files
 it includes in turn (the signature token); after editing an included file, at
 any depth, ``Graph.refresh_signatures()`` picks the change up (loading the
 outer file again does too).
+
+The node type is a pack like any other: :func:`register` adds it to a
+registry (the entry point ``graph`` of ``hyparflow.nodes``, which every
+:class:`~graph_engine.registry.Registry` loads), and the file loader it reads
+included files with is passed in as ``Subgraph.loads``.
 """
 from __future__ import annotations
 
@@ -26,10 +31,15 @@ import hashlib
 import stat
 import threading
 from pathlib import Path
+from typing import Callable, ClassVar
 
+from .evaluate import Evaluator
+from .fileformat import MAX_FILE_BYTES, loads
+from .names import endpoint_node, split_endpoint
 from .node import Node, NodeContext, NodeError, Out, Param
+from .registry import default_registry
 
-__all__ = ["Subgraph", "SubgraphError"]
+__all__ = ["Subgraph", "SubgraphError", "register"]
 
 _CYCLE = " includes itself: "  # how a cycle error reads; nested files pass it up as is
 _local = threading.local()
@@ -65,7 +75,7 @@ def _note_dep(path: Path, sig) -> None:
         acc[path] = sig
 
 
-def _load(path: str, base_dir: Path | None, registry):
+def _load(path: str, base_dir: Path | None, registry, loader: Callable):
     """The included graph (shared: copy before editing) and its content token.
 
     The token hashes the file's bytes and the tokens of the files it includes
@@ -74,8 +84,6 @@ def _load(path: str, base_dir: Path | None, registry):
     seen by ``Graph.refresh_signatures()`` and by loading the outer file again.
     """
     if registry is None:
-        from .registry import default_registry
-
         registry = default_registry()
     resolved = _resolve(path, base_dir)
     sig = _stat_sig(resolved)
@@ -95,11 +103,9 @@ def _load(path: str, base_dir: Path | None, registry):
     if hit is not None and any(_stat_sig(p) != old for p, old in hit[2]):
         hit = None  # this file or one it includes changed
     if hit is None:
-        from . import fileformat  # the file format sits above this module
-
         try:
             with open(resolved, "rb") as f:  # bounded: loads() refuses what is over the limit
-                data = f.read(fileformat.MAX_FILE_BYTES + 1)
+                data = f.read(MAX_FILE_BYTES + 1)
         except OSError as exc:
             raise SubgraphError(f"param 'path': cannot read {path!r}: {exc.strerror or exc}") from None
         outer_deps = getattr(_local, "deps", None)
@@ -107,7 +113,7 @@ def _load(path: str, base_dir: Path | None, registry):
         _local.stack = stack + [resolved]
         _local.deps = nested
         try:
-            graph = fileformat.loads(data, base_dir=resolved.parent, registry=registry)
+            graph = loader(data, base_dir=resolved.parent, registry=registry)
         except SubgraphError:
             raise
         except Exception as exc:
@@ -162,18 +168,20 @@ class Subgraph(Node):
     title = "Subgraph"
     params = (Param("path", "path", "", doc="graph file, relative to this graph's folder"),)
     signature_params = ("path",)
+    loads: ClassVar[Callable] = staticmethod(loads)
+    """The graph file loader included files are read with (``fileformat.loads``)."""
 
     @classmethod
     def signature(cls, params, base_dir=None, registry=None):
         path = params.get("path") or ""
         if not path:
             return cls.inputs, cls.outputs, cls.params
-        graph, token = _load(path, base_dir, registry)
+        graph, token = _load(path, base_dir, registry, cls.loads)
         prms = [cls.params[0]]
         for name, target in graph.inputs.items():
             if name == "path":
                 raise SubgraphError(f"param 'path': {path!r} declares an input named 'path', which this node uses itself")
-            n, p = target.split(".", 1)
+            n, p = split_endpoint(target)
             lk = graph.link_to(target)
             if lk is not None:  # the link would override every value given through this node
                 raise SubgraphError(f"param 'path': {path!r} declares the input {name!r} on {target}, which is "
@@ -182,24 +190,18 @@ class Subgraph(Node):
             prms.append(dataclasses.replace(spec, name=name, default=graph.node(n).params[p]))
         outs = []
         for name, source in graph.outputs.items():
-            n, p = source.split(".", 1)
+            n, p = split_endpoint(source)
             outs.append(Out(name, graph.output_ports(n)[p], doc=f"{source} of {Path(path).name}"))
         return (), tuple(outs), tuple(prms), token
 
     def compute(self, ctx: NodeContext, path: str, **values):
-        from .evaluate import Evaluator
-
         if not path:
             raise NodeError("param 'path': no graph file given, got ''")
-        template, token = _load(path, ctx.base_dir, ctx.registry)
+        template, token = _load(path, ctx.base_dir, ctx.registry, self.loads)
         want = getattr(ctx, "signature_token", "")
         if want and want != token:
             # the file changed after this node's ports were read: evaluate the version they describe
-            registry = ctx.registry
-            if registry is None:
-                from .registry import default_registry
-
-                registry = default_registry()
+            registry = ctx.registry if ctx.registry is not None else default_registry()
             with _cache_lock:
                 template = _by_token.get((want, id(registry)))
             if template is None:
@@ -209,17 +211,11 @@ class Subgraph(Node):
                 )
         g = template.copy()
         for name, target in g.inputs.items():
-            n, p = target.split(".", 1)
+            n, p = split_endpoint(target)
             if name in values:
                 g.set_param(n, p, values[name])
-        targets = list(dict.fromkeys(src.split(".", 1)[0] for src in g.outputs.values()))
-        ev = Evaluator(
-            g,
-            cache=ctx.cache,
-            out_dir=ctx.out_dir,
-            max_points=ctx.max_points,
-            allow_outside_out=ctx.allow_outside_out,
-        )
+        targets = list(dict.fromkeys(endpoint_node(src) for src in g.outputs.values()))
+        ev = Evaluator(g, cache=ctx.cache, options=ctx.options)
         states = ev.evaluate(targets, cancel_event=ctx.cancel_event)
         ctx.check_cancelled()
         for nid, st in states.items():
@@ -232,10 +228,15 @@ class Subgraph(Node):
                 raise NodeError(f"{Path(path).name}: inner node {nid!r} ({inst.type_id}): {'; '.join(st.messages)}")
         out = {}
         for name, source in g.outputs.items():
-            n, p = source.split(".", 1)
+            n, p = split_endpoint(source)
             st = states.get(n)
             if st is None or st.status not in ("ok", "warning"):
                 why = "; ".join(st.messages) if st else "not evaluated"
                 raise NodeError(f"{Path(path).name}: output {name!r} ({source}) has no value: {why}")
             out[name] = ev.value(n, p)
         return out
+
+
+def register(registry) -> None:
+    """The engine's own pack: the ``graph.subgraph`` node type."""
+    registry.register(Subgraph)

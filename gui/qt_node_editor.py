@@ -15,7 +15,6 @@ double-click for the quick search, and drops from the palette.
 """
 from __future__ import annotations
 
-import json
 import re
 
 from PySide6.QtCore import QEvent, QPointF, QRectF, Qt, QTimer, Signal
@@ -385,43 +384,34 @@ class QtNodeScene(QGraphicsScene):
 
     # -- clipboard -------------------------------------------------------------------------------
     def copy_selection(self) -> str | None:
-        """The selected nodes and the links between them as clipboard JSON (None if nothing selected)."""
+        """The selected nodes and the links between them as a graph fragment (None if nothing selected)."""
         ids = self.selected_node_ids()
         if not ids:
             return None
-        keep = set(ids)
-        nodes = []
-        for n in ids:
-            inst = self.graph.node(n)
-            nodes.append({"id": n, "type": inst.type_id, "params": inst.params, "pos": list(inst.pos),
-                          "preview": inst.preview, "bypass": inst.bypass})
-        links = [{"from": lk.src, "to": lk.dst} for lk in self.graph.links()
-                 if lk.src_node in keep and lk.dst_node in keep]
-        return json.dumps({"format": CLIPBOARD_MIME, "nodes": nodes, "links": links}, default=_json_default)
+        from graph_engine.fileformat import dumps_fragment
+
+        return dumps_fragment(self.graph, ids)
 
     def paste(self, text: str, at: QPointF | None = None) -> list[str]:
-        """Add the nodes of clipboard JSON ``text`` (as one undo step); returns the new ids.
+        """Add the nodes of a graph fragment ``text`` (as one undo step); returns the new ids.
 
         ``at``: scene position of the pasted group's top-left (default: offset from the originals).
-        Only JSON is read; unknown types are reported and skipped.
+        The fragment is checked by the graph file loader; nodes of types that are not installed
+        come in as placeholders.
         """
+        from graph_engine.fileformat import loads_fragment
+
         try:
-            doc = json.loads(text)
-        except (TypeError, ValueError):
+            frag = loads_fragment(text, registry=self.graph.registry, base_dir=self.graph.base_dir)
+        except (TypeError, ValueError):  # GraphFileError is a ValueError
             self.status.emit("paste: the clipboard holds no hyparflow nodes", 4000)
             return []
-        if not isinstance(doc, dict) or doc.get("format") != CLIPBOARD_MIME or not isinstance(doc.get("nodes"), list):
+        ids = frag.node_ids()
+        if not ids:
             self.status.emit("paste: the clipboard holds no hyparflow nodes", 4000)
             return []
-        entries = [e for e in doc["nodes"] if isinstance(e, dict) and isinstance(e.get("type"), str)]
-        unknown = sorted({e["type"] for e in entries if e["type"] not in self.graph.registry})
-        entries = [e for e in entries if e["type"] in self.graph.registry]
-        if not entries:
-            if unknown:
-                self.status.emit(f"paste: unknown node types {unknown}", 6000)
-            return []
-        xs = [float(e.get("pos", [0, 0])[0]) for e in entries]
-        ys = [float(e.get("pos", [0, 0])[1]) for e in entries]
+        xs = [frag.node(n).pos[0] for n in ids]
+        ys = [frag.node(n).pos[1] for n in ids]
         if at is None:
             self._paste_count += 1
             dx = dy = 40.0 * self._paste_count
@@ -431,27 +421,19 @@ class QtNodeScene(QGraphicsScene):
         id_map: dict[str, str] = {}
         c = _commands()
         parts = []
-        for e, x, y in zip(entries, xs, ys):
-            old = str(e.get("id", "node"))
+        for old, x, y in zip(ids, xs, ys):
+            inst = frag.node(old)
             new = _fresh_id(old, taken)
             taken.add(new)
             id_map[old] = new
-            params = e.get("params") if isinstance(e.get("params"), dict) else None
-            parts.append(c.AddNode(e["type"], new, params, (round(x + dx), round(y + dy)),
-                                   preview=e.get("preview") is not False, bypass=e.get("bypass") is True))
-        for lk in doc.get("links", []):
-            try:
-                (sn, sp), (dn, dp) = lk["from"].split("."), lk["to"].split(".")
-            except (KeyError, TypeError, ValueError, AttributeError):
-                continue
-            if sn in id_map and dn in id_map:
-                parts.append(c.AddLink(f"{id_map[sn]}.{sp}", f"{id_map[dn]}.{dp}"))
-        if not self._push(c.Compound(f"Paste {len(entries)} nodes", parts)):
+            parts.append(c.AddNode(inst.type, new, inst.params, (round(x + dx), round(y + dy)),
+                                   preview=inst.preview, bypass=inst.bypass, nickname=inst.nickname))
+        for lk in frag.links():
+            parts.append(c.AddLink(f"{id_map[lk.src_node]}.{lk.src_port}", f"{id_map[lk.dst_node]}.{lk.dst_port}"))
+        if not self._push(c.Compound(f"Paste {len(ids)} nodes", parts)):
             return []
         new_ids = list(id_map.values())
         self.select_nodes(new_ids)
-        if unknown:
-            self.status.emit(f"paste: skipped unknown node types {unknown}", 6000)
         return new_ids
 
     def duplicate_selection(self) -> list[str]:
@@ -654,12 +636,6 @@ def _fresh_id(old: str, taken: set[str]) -> str:
     while f"{stem}{n}" in taken:
         n += 1
     return f"{stem}{n}"
-
-
-def _json_default(value):
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    raise TypeError(f"cannot copy a value of type {type(value).__name__}")
 
 
 class QtNodeEditor(QGraphicsView):

@@ -209,7 +209,7 @@ def test_studio_without_the_gui_extra(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "gui.app", None)  # import fails like a missing PySide6
     code, out, err = run(["studio", DEMO], capsys)
     assert code == 2
-    assert err == "hyparflow: error: the desktop app needs the gui extra: pip install 'hyparflow[gui]'\n"
+    assert err == "hyparflow: error: the 'studio' command needs the gui extra: pip install 'hyparflow[gui]'\n"
 
 
 def test_studio_dispatches_to_the_gui(monkeypatch, capsys):

@@ -51,3 +51,28 @@ def test_layer_contract_catches_a_violation(tmp_path):
     )
     assert proc.returncode != 0, proc.stdout
     assert "nodes.geometry._bad -> graph_engine" in proc.stdout
+
+
+def test_engine_layers_catch_an_upward_import(tmp_path):
+    """Negative control: the identifier module importing the file format breaks the engine's layers."""
+    import shutil
+
+    work = tmp_path / "tree"
+    for pkg in ("nodes", "graph_engine", "gui"):
+        shutil.copytree(ROOT / pkg, work / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", work / "pyproject.toml")
+    with open(work / "graph_engine" / "registry.py", "a", encoding="utf-8") as f:
+        f.write("\nfrom . import fileformat  # noqa\n")
+    exe = Path(sys.executable).with_name("lint-imports")
+    proc = subprocess.run(
+        [str(exe), "--config", str(work / "pyproject.toml"), "--no-cache"],
+        cwd=work, capture_output=True, text=True, timeout=120,
+        env={"PYTHONPATH": str(work), "PATH": "/usr/bin:/bin"},
+    )
+    assert proc.returncode != 0, proc.stdout
+    assert "graph_engine.registry -> graph_engine.fileformat" in proc.stdout
+
+
+def test_the_cli_names_no_gui():
+    src = (ROOT / "graph_engine" / "cli.py").read_text(encoding="utf-8")
+    assert "gui" not in src.lower()
