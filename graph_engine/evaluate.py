@@ -87,7 +87,7 @@ from typing import Any, Iterable
 
 from .cache import Cache, sizeof
 from .events import Events
-from .node import Cancelled, NodeContext, NodeError
+from .node import Cancelled, NodeContext, NodeError, PointLedger
 from .options import EvalOptions
 from .types import compatible
 
@@ -225,7 +225,7 @@ class _Entry:
 
     __slots__ = (
         "id", "idx", "type_id", "obj", "type_key", "links", "srcs", "defaults", "static_error", "succ",
-        "out_names", "out_set", "is_export", "uncacheable", "shared", "reusable", "ctx", "bypass_map", "stale",
+        "out_names", "out_set", "size", "is_export", "uncacheable", "shared", "reusable", "ctx", "bypass_map", "stale",
         "sig",
     )
 
@@ -309,6 +309,10 @@ class _Plan:
             e.type_key = _digest(json.dumps([cls.type_id, cls.version, sig.token, wiring, opts.max_points]).encode())
             e.out_names = tuple(o.name for o in sig.outputs)
             e.out_set = frozenset(e.out_names)
+            try:
+                e.size = 1 if sig.error else max(1, int(cls.node_count(sig.token, graph.registry)))
+            except Exception:  # a node type's count that fails counts as one node
+                e.size = 1
             e.is_export = bool(cls.is_export)
             e.uncacheable = not cls.cacheable
             e.shared = cls.cacheable and not cls.is_export  # results go to the shared cache
@@ -317,6 +321,8 @@ class _Plan:
             ctx.__dict__.update(base_ctx)
             ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
             ctx.signature_token = sig.token
+            ctx.ledger = None if ev._own_ledger else ev._ledger  # charged by check_size inside subgraphs
+            ctx.subgraph_ledger = ev._ledger  # what a subgraph instance hands to its file's evaluator
             e.ctx = ctx
             e.sig = sig
             e.bypass_map = None  # worked out when first bypassed
@@ -330,7 +336,7 @@ class _Plan:
         self._needed: dict = {}
 
     def needed(self, targets, run_exports: bool):
-        """(sorted indices, frozenset) of the nodes to evaluate for ``targets``."""
+        """(sorted indices, frozenset, nodes run counting subgraphs) of the nodes to evaluate for ``targets``."""
         key = (targets, run_exports)
         hit = self._needed.get(key)
         if hit is not None:
@@ -362,7 +368,7 @@ class _Plan:
                 stack.extend(entries[i].srcs)
             idx = [i for i in seen if i not in skip]
         idx.sort()
-        hit = (tuple(idx), frozenset(idx))
+        hit = (tuple(idx), frozenset(idx), sum(entries[i].size for i in idx))
         if len(self._needed) > 64:
             self._needed.clear()
         self._needed[key] = hit
@@ -459,6 +465,9 @@ class Evaluator:
         Let exports write outside ``out_dir``.
     cache_budget : int, optional
         Budget in bytes of the private cache (default 2 GiB).
+    ledger : PointLedger, optional
+        Given by a subgraph instance to the evaluator of its file: the points
+        its nodes hold count against one budget with every other instance's.
 
     Attributes
     ----------
@@ -498,6 +507,7 @@ class Evaluator:
         max_points: int | None = None,
         allow_outside_out: bool | None = None,
         cache_budget: int | None = None,
+        ledger: PointLedger | None = None,
     ):
         opts = options if options is not None else EvalOptions()
         given = {"out_dir": out_dir, "max_points": max_points, "allow_outside_out": allow_outside_out}
@@ -505,6 +515,9 @@ class Evaluator:
         self._options = opts.replace(**given) if given else opts
         self.graph = graph
         self.events = Events(RUN_EVENTS)
+        # inside a subgraph instance: the points of every instance of the outer evaluation add up
+        self._own_ledger = ledger is None
+        self._ledger = ledger if ledger is not None else PointLedger(self._options.max_points)
         self.cache = cache if cache is not None else (Cache(cache_budget) if cache_budget else Cache())
         self._computed_gone: dict[str, int] = {}  # compute() calls of nodes no longer in the plan
         self.last_cancelled = False
@@ -714,7 +727,12 @@ class Evaluator:
     def _evaluate_locked(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> dict[str, NodeState]:
         plan = snap.plan
         entries, slots, P = plan.entries, self._slots, snap.params
-        need_t, need_s = plan.needed(targets, run_exports)
+        need_t, need_s, work = plan.needed(targets, run_exports)
+        if self._own_ledger:
+            self._ledger.reset(self.max_points)
+        over = None
+        if work > self._options.max_nodes:  # a subgraph fan-out: refused by name, before any work
+            over = {i: self._over_budget(entries[i], work) for i in need_t if entries[i].size > 1}
         invalid = self._invalid
         for i in plan.uncacheable:
             if i in need_s:
@@ -744,7 +762,9 @@ class Evaluator:
                 break
             e = entries[i]
             s = slots[i]
-            if not run_node(e, s, P[i], cancel):
+            if over is not None and i in over:
+                self._settle(s, _ERR, NodeState("error", [over[i]]), e.id)
+            elif not run_node(e, s, P[i], cancel):
                 cancelled = True
                 break
             states[e.id] = s.state
@@ -863,6 +883,10 @@ class Evaluator:
         s.state = s.last = NodeState("warning", list(warns), dt) if warns else NodeState("ok", [], dt)
         s.root, s.in_key, s.out_key, s.outs, s.basis = None, k, out_key, res, basis
         return True
+
+    def _over_budget(self, e: _Entry, work: int) -> str:
+        return (f"this evaluation would run {work:,} nodes counting those inside subgraphs ({e.id!r} alone "
+                f"{e.size:,}), over the budget of {self._options.max_nodes:,} (raise it with --max-nodes)")
 
     def _blocked(self, s: _Slot, si: int, src: _Slot) -> bool:
         if src.code == _STALE:

@@ -718,9 +718,12 @@ def _check_links(doc, graph: Graph, declared: set[str], problems: _Problems) -> 
                 side = "an output" if outward else "an input"
                 type_id = graph.node(nid).type_id
                 sig_error = graph.signature(nid).error
-                why = f"no such port ({sig_error})" if sig_error else "no such port"
-                problems.add(nid, f"{where}.{end}", f"{side} port of {type_id!r} (one of {list(ports)})",
-                             f"{value!r}: {why}")
+                if sig_error:  # its ports cannot be known (a subgraph whose file is missing)
+                    problems.add(nid, f"{where}.{end}", f"{side} port of {type_id!r}",
+                                 f"{value!r}, but the node's ports are unknown: {sig_error}")
+                else:
+                    problems.add(nid, f"{where}.{end}", f"{side} port of {type_id!r} (one of {list(ports)})",
+                                 f"{value!r}: no such port")
                 ends.append(None)
                 continue
             ends.append((nid, port, ports[port]))
@@ -767,6 +770,11 @@ def _check_io(doc, graph: Graph, declared: set[str], problems: _Problems) -> Non
                 continue
             names = list(graph.output_ports(nid)) if outward else [p.name for p in graph.params_of(nid)]
             kind = "output" if outward else "param"
+            sig_error = graph.signature(nid).error
+            if port not in names and sig_error and graph.node(nid).placeholder_for is None:
+                problems.add(nid, where, f"a{'n' if outward else ''} {kind} of {graph.node(nid).type_id!r}",
+                             f"{value!r}, but the node's ports are unknown: {sig_error}")
+                continue
             if port not in names and graph.node(nid).placeholder_for is None:
                 problems.add(nid, where, f"a{'n' if outward else ''} {kind} of {graph.node(nid).type_id!r} "
                              f"(one of {names})", f"{value!r}: no such {kind}")

@@ -23,6 +23,7 @@ import math
 import numbers
 import os
 import stat
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -31,7 +32,7 @@ from .names import is_identifier, is_type_id, type_category, type_name
 from .options import EvalOptions
 from .types import ANY, BOOL, FLOAT, INT, LIST, STRING, VECTOR, PortType, port_type
 
-__all__ = ["In", "Out", "Param", "Node", "NodeContext", "NodeError", "ParamError", "Cancelled"]
+__all__ = ["In", "Out", "Param", "Node", "NodeContext", "NodeError", "ParamError", "Cancelled", "PointLedger"]
 
 
 class NodeError(Exception):
@@ -202,6 +203,33 @@ def _short(value: Any, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+class PointLedger:
+    """The points the nodes inside subgraph instances hold, added up over one evaluation.
+
+    Each instance's nodes pass ``check_size`` on their own; together, across
+    every instance of one evaluation, they stay within ``max_points`` too.
+    """
+
+    def __init__(self, limit: int):
+        self.limit = int(limit)
+        self.total = 0
+        self._lock = threading.Lock()
+
+    def reset(self, limit: int) -> None:
+        with self._lock:
+            self.limit, self.total = int(limit), 0
+
+    def charge(self, n_points: int, what: str) -> None:
+        with self._lock:
+            total = self.total + int(n_points)
+            if total > self.limit:
+                raise NodeError(
+                    f"{what} would bring the subgraph instances of this evaluation to {total:,} points "
+                    f"together, over the budget of {self.limit:,} (raise it with --max-points)"
+                )
+            self.total = total
+
+
 class NodeContext:
     """What a running compute may ask of the engine.
 
@@ -263,6 +291,8 @@ class NodeContext:
         self.signature_token = ""
         self.warnings: list[str] = []
         self.written: list[Path] = []
+        self.ledger: PointLedger | None = None  # set inside subgraph instances: their points add up
+        self.subgraph_ledger: PointLedger | None = None  # the evaluation's, for the subgraphs it runs
 
     @property
     def cancel_event(self):
@@ -285,6 +315,8 @@ class NodeContext:
                 f"{what} would have {int(n_points):,} points, over the budget of "
                 f"{self.max_points:,} (raise it with --max-points)"
             )
+        if self.ledger is not None:
+            self.ledger.charge(n_points, what)
 
     def input_path(self, value: str, *, param: str = "path", max_bytes: int = 512 * 1024**2) -> Path:
         """Resolve a file to read, relative to the graph file's folder (``base_dir``).
@@ -444,6 +476,12 @@ class Node:
         the message.
         """
         return cls.inputs, cls.outputs, cls.params
+
+    @classmethod
+    def node_count(cls, token: str, registry=None) -> int:
+        """How many nodes one instance runs: 1 (a subgraph: the nodes of its file, nested ones
+        included); ``token`` is the instance's signature token. Counted against ``--max-nodes``."""
+        return 1
 
     def compute(self, ctx: NodeContext, **values) -> dict[str, Any]:  # pragma: no cover
         raise NotImplementedError

@@ -36,16 +36,22 @@ from typing import Callable, ClassVar
 from .evaluate import Evaluator
 from .fileformat import MAX_FILE_BYTES, loads
 from .names import endpoint_node, split_endpoint
-from .node import Node, NodeContext, NodeError, Out, Param
+from .node import Node, NodeContext, NodeError, Out, Param, PointLedger
 from .registry import default_registry
 
-__all__ = ["Subgraph", "SubgraphError", "register"]
+__all__ = ["Subgraph", "SubgraphError", "register", "MAX_NESTING"]
+
+MAX_NESTING = 32
+"""Deepest chain of subgraphs including subgraphs (a graph file needs a few)."""
 
 _CYCLE = " includes itself: "  # how a cycle error reads; nested files pass it up as is
+_TOO_DEEP = " nests subgraphs more than "  # likewise for the nesting limit
+_PASS_UP = (_CYCLE, _TOO_DEEP)
 _local = threading.local()
 _cache_lock = threading.Lock()
 _loaded: dict = {}  # (resolved path, id(registry)) -> (graph, token, ((file, stat), ...) it was read from)
 _by_token: dict = {}  # (token, id(registry)) -> graph: the version an instance's ports were read from
+_counts: dict = {}  # (token, id(registry)) -> how many nodes an instance runs, nested ones included
 _LOADED_MAX = 64
 
 
@@ -91,7 +97,13 @@ def _load(path: str, base_dir: Path | None, registry, loader: Callable):
     stack: list[Path] = getattr(_local, "stack", None) or []
     if resolved in stack:
         chain = stack[stack.index(resolved):] + [resolved]
-        raise SubgraphError(f"param 'path': {path!r}{_CYCLE}" + " -> ".join(p.name for p in chain))
+        raise _passed_up(f"param 'path': {path!r}{_CYCLE}" + " -> ".join(p.name for p in chain))
+    if len(stack) >= MAX_NESTING:
+        raise _passed_up(f"param 'path': {stack[0].name!r}{_TOO_DEEP}{MAX_NESTING} levels deep "
+                         f"({stack[0].name} -> {stack[1].name} -> ... -> {Path(path).name})")
+    failed = getattr(_local, "failed", None)
+    if failed is not None and (resolved, sig) in failed:
+        raise SubgraphError(failed[(resolved, sig)])  # tried once already in this load: no second try
     if sig is None:
         raise SubgraphError(f"param 'path': graph file {path!r} not found (looked at {str(resolved)!r})")
     if not stat.S_ISREG(sig[2]):  # a folder, a device such as /dev/zero, a pipe: never read
@@ -112,18 +124,27 @@ def _load(path: str, base_dir: Path | None, registry, loader: Callable):
         nested: dict = {}
         _local.stack = stack + [resolved]
         _local.deps = nested
+        if not stack:
+            _local.failed = {}  # failures of this outermost load, by file: each file is tried once
         try:
             graph = loader(data, base_dir=resolved.parent, registry=registry)
-        except SubgraphError:
-            raise
         except Exception as exc:
             text = str(exc)
-            if _CYCLE in text:
-                raise SubgraphError(text) from None
-            raise SubgraphError(f"param 'path': cannot load {path!r}: {text}") from None
+            passed = getattr(_local, "passed_up", None)
+            if passed is not None:
+                message = passed  # a cycle or too deep a chain: said once, as it was found
+            elif isinstance(exc, SubgraphError):
+                message = text
+            else:
+                message = f"param 'path': cannot load {path!r}: {text}"
+            if getattr(_local, "failed", None) is not None:
+                _local.failed[(resolved, sig)] = message
+            raise SubgraphError(message) from None
         finally:
             _local.stack = stack
             _local.deps = outer_deps
+            if not stack:
+                _local.failed = _local.passed_up = None
         h = hashlib.sha1(data)
         for nid in graph.node_ids():  # the content behind nested subgraphs is part of this file's content
             inst = graph.node(nid)
@@ -141,11 +162,18 @@ def _load(path: str, base_dir: Path | None, registry, loader: Callable):
     for dep, dep_sig in hit[2][1:]:
         _note_dep(dep, dep_sig)
     graph = hit[0]
-    for nid in graph.node_ids():  # a cycle further down makes this file unusable too
+    for nid in graph.node_ids():  # a cycle or too deep a chain further down makes this file unusable too
         err = graph.node(nid).signature.error
-        if err and _CYCLE in err:
+        if err and any(m in err for m in _PASS_UP):
             raise SubgraphError(err)
     return graph, hit[1]
+
+
+def _passed_up(message: str) -> SubgraphError:
+    """An error every including level reports as it is (not wrapped once per level)."""
+    if getattr(_local, "passed_up", None) is None:
+        _local.passed_up = message
+    return SubgraphError(message)
 
 
 def _file_kind(mode: int) -> str:
@@ -194,6 +222,24 @@ class Subgraph(Node):
             outs.append(Out(name, graph.output_ports(n)[p], doc=f"{source} of {Path(path).name}"))
         return (), tuple(outs), tuple(prms), token
 
+    @classmethod
+    def node_count(cls, token: str, registry=None) -> int:
+        if not token:
+            return 1
+        registry = registry if registry is not None else default_registry()
+        key = (token, id(registry))
+        with _cache_lock:
+            n = _counts.get(key)
+            template = _by_token.get(key)
+        if n is None:
+            if template is None:
+                return 1
+            n = 1 + sum(inst.type.node_count(inst.signature.token, registry)
+                        for inst in (template.node(nid) for nid in template.node_ids()))
+            with _cache_lock:
+                _counts[key] = n
+        return n
+
     def compute(self, ctx: NodeContext, path: str, **values):
         if not path:
             raise NodeError("param 'path': no graph file given, got ''")
@@ -215,7 +261,8 @@ class Subgraph(Node):
             if name in values:
                 g.set_param(n, p, values[name])
         targets = list(dict.fromkeys(endpoint_node(src) for src in g.outputs.values()))
-        ev = Evaluator(g, cache=ctx.cache, options=ctx.options)
+        ev = Evaluator(g, cache=ctx.cache, options=ctx.options,
+                       ledger=ctx.subgraph_ledger or PointLedger(ctx.max_points))
         states = ev.evaluate(targets, cancel_event=ctx.cancel_event)
         ctx.check_cancelled()
         for nid, st in states.items():
