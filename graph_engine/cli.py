@@ -187,17 +187,38 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 # -- helpers -------------------------------------------------------------------------------
-def _err(text: str) -> None:
-    stream = sys.stderr
+def _write(stream, text: str) -> None:
     enc = getattr(stream, "encoding", None) or "utf-8"
     stream.write(text.encode(enc, "backslashreplace").decode(enc, "replace") + "\n")
-    stream.flush()
+
+
+def _err(text: str) -> None:
+    """One message on stderr; control characters from files escaped (``terminal.clean``)."""
+    from .terminal import clean
+
+    _write(sys.stderr, clean(text, newlines=True))
+    sys.stderr.flush()
 
 
 def _out(text: str = "") -> None:
-    stream = sys.stdout
-    enc = getattr(stream, "encoding", None) or "utf-8"
-    stream.write(text.encode(enc, "backslashreplace").decode(enc, "replace") + "\n")
+    """One line (or lines the program laid out) on stdout; control characters from files escaped."""
+    from .terminal import clean
+
+    _write(sys.stdout, clean(text, newlines=True))
+
+
+def _out_json(doc: Any) -> None:
+    """A JSON document on stdout; the characters JSON leaves raw that a terminal acts on escaped too."""
+    from .terminal import clean_json
+
+    _write(sys.stdout, clean_json(json.dumps(doc, indent=2, sort_keys=True, ensure_ascii=False)))
+
+
+def _one_line(text: Any) -> str:
+    """Text from a file for one line of output: line breaks escaped too."""
+    from .terminal import clean
+
+    return clean(text)
 
 
 def _registry():
@@ -273,6 +294,51 @@ def _jsonable(value: Any) -> Any:
 
 
 # -- run ---------------------------------------------------------------------------------------
+def _out_folder(text: str) -> Path:
+    """The ``--out`` folder, refused by name when it cannot be one."""
+    if not text:
+        raise CliError("--out '': an output folder is needed (the default is ./out)")
+    if "\x00" in text:
+        raise CliError(f"--out {text!r}: the path contains a NUL character")
+    out_dir = Path(text)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CliError(f"--out {text!r} is a file, not a folder")
+    return out_dir
+
+
+class _holding:
+    """While exports write: the ``--out`` folder locked (a second run exits 2 naming the holder's pid),
+    and the temporary files of dead runs in it removed first."""
+
+    def __init__(self, folder: Path, writes: bool):
+        self.folder, self.writes, self._lock = folder, writes, None
+
+    def __enter__(self):
+        if not self.writes:
+            return self
+        from .atomic import FolderLocked, lock_folder, remove_stale_temps
+
+        self._lock = lock_folder(self.folder)
+        try:
+            self._lock.__enter__()
+        except FolderLocked as e:
+            self._lock = None
+            who = f"pid {e.pid}" if e.pid else "another process"
+            raise CliError(f"--out {str(self.folder)!r} is in use by another hyparflow run ({who}); "
+                           "wait for it or choose another folder", EXIT_INVALID) from None
+        except OSError as e:
+            self._lock = None
+            raise CliError(f"--out {str(self.folder)!r}: cannot use the folder: {e.strerror or e}") from None
+        for p in remove_stale_temps(self.folder):
+            log.info("removed %s, left by a run that died", p)
+        return self
+
+    def __exit__(self, *exc):
+        if self._lock is not None:
+            self._lock.__exit__(*exc)
+        return False
+
+
 def cmd_run(args) -> int:
     from .evaluate import Evaluator
     from .names import endpoint_node
@@ -281,11 +347,9 @@ def cmd_run(args) -> int:
     from .progress import ProgressBar
     from .sweep import scalar_value
 
+    out_dir = _out_folder(args.out)
     graph, _ = _load(args.graph)
     _apply_sets(graph, _parse_sets(args.set))
-    out_dir = Path(args.out)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise CliError(f"--out {args.out!r} is a file, not a folder")
     targets = list(dict.fromkeys(graph.export_nodes() + [endpoint_node(s) for s in graph.outputs.values()]))
     options = EvalOptions(out_dir=out_dir, max_points=args.max_points, max_nodes=args.max_nodes,
                           allow_outside_out=args.allow_outside_out, allow_outside_in=args.allow_outside)
@@ -294,7 +358,8 @@ def cmd_run(args) -> int:
     bar = ProgressBar()
     detach = bar.attach(ev.events)
     try:
-        states = ev.evaluate(targets or None, run_exports=True)
+        with _holding(out_dir, bool(graph.export_nodes())):
+            states = ev.evaluate(targets or None, run_exports=True)
     finally:
         detach()
         bar.close()
@@ -336,7 +401,7 @@ def cmd_run(args) -> int:
             "non_scalar_outputs": non_scalar,
             "files": files,
         }
-        _out(json.dumps(report, indent=2, sort_keys=True, ensure_ascii=False))
+        _out_json(report)
         return code
     width = max((len(n) for n in order), default=4)
     for nid in order:
@@ -345,12 +410,12 @@ def cmd_run(args) -> int:
         cached = "  (cached)" if getattr(st, "cached", False) else ""
         _out(f"{st.status:<8} {st.time:8.3f}s  {nid:<{width}}  {type_id}{cached}")
         for m in st.messages:
-            _out(f"{'':8} {'':9}  {nid} ({type_id}): {m}")
+            _out(f"{'':8} {'':9}  {nid} ({type_id}): {_one_line(m)}")
     for name, value in outputs.items():
         if value is not None:
             _out(f"output   {name} = {value!r}")
     for f in files:
-        _out(f"wrote    {f}")
+        _out(f"wrote    {_one_line(f)}")
     counts = {}
     for st in states.values():
         counts[st.status] = counts.get(st.status, 0) + 1
@@ -384,8 +449,7 @@ def cmd_nodes(args) -> int:
     registry = _registry()
     cat = _catalogue(registry)
     if args.json:
-        _out(json.dumps({"nodes": cat, "load_errors": list(getattr(registry, "load_errors", []))},
-                        indent=2, sort_keys=True, ensure_ascii=False))
+        _out_json({"nodes": cat, "load_errors": list(getattr(registry, "load_errors", []))})
         return EXIT_OK
     for err in getattr(registry, "load_errors", []):
         _err(f"hyparflow: warning: {err}")
@@ -448,12 +512,13 @@ def cmd_inspect(args) -> int:
     graph, _ = _load(args.graph)
     info = _describe(graph, args.graph)
     if args.json:
-        _out(json.dumps(info, indent=2, sort_keys=True, ensure_ascii=False))
+        _out_json(info)
         return EXIT_OK
     title = info["meta"].get("title") or "(untitled)"
-    _out(f"{args.graph}: {title}")
+    _out(f"{_one_line(args.graph)}: {_one_line(title)}")
     if info["meta"].get("description"):
-        _out(textwrap.fill(info["meta"]["description"], width=100, initial_indent="  ", subsequent_indent="  "))
+        _out(textwrap.fill(_one_line(info["meta"]["description"]), width=100, initial_indent="  ",
+                           subsequent_indent="  "))
     _out(f"inputs ({len(info['inputs'])}):")
     for name, d in info["inputs"].items():
         _out(f"  {name} = {d['value']!r}  ({d['target']}, {d['kind']})")
@@ -466,13 +531,13 @@ def cmd_inspect(args) -> int:
         flags = ("  [bypass]" if d["bypass"] else "") + ("" if d["installed"] else "  [not installed]")
         _out(f"  {d['id']}  {d['type']}{flags}" + (f"  {params}" if params else ""))
         if d["error"]:
-            _out(f"    error: {d['error']}")
+            _out(f"    error: {_one_line(d['error'])}")
     _out(f"links ({len(info['links'])}):")
     for d in info["links"]:
         _out(f"  {d['from']} -> {d['to']}")
     _out(f"exports ({len(info['exports'])}):")
     for d in info["exports"]:
-        _out(f"  {d['id']}  {d['type']}" + (f"  -> {d['path']}" if d["path"] else ""))
+        _out(f"  {d['id']}  {d['type']}" + (f"  -> {_one_line(d['path'])}" if d["path"] else ""))
     return EXIT_OK
 
 

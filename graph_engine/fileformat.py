@@ -41,11 +41,11 @@ import copy
 import json
 import math
 import numbers
-import os
-import tempfile
+import re
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
+from .atomic import atomic_write
 from .graph import Graph
 from .layout import Group, LayoutError, Note, check_nickname
 from .names import IDENTIFIER, is_identifier, is_type_id, split_endpoint
@@ -59,6 +59,7 @@ __all__ = [
     "VERSION",
     "MAX_FILE_BYTES",
     "MAX_DEPTH",
+    "MAX_VALUES",
     "Problem",
     "GraphFileError",
     "load",
@@ -77,6 +78,9 @@ MAX_FILE_BYTES = 32 * 1024 * 1024
 """Files larger than this are refused before parsing."""
 MAX_DEPTH = 32
 """Deepest nesting of JSON arrays/objects accepted (a graph file needs about 6)."""
+MAX_VALUES = 2_000_000
+"""Most JSON values (numbers, texts, lists, objects...) a file may hold: counted before parsing,
+so the memory loading takes is bounded (about 100 bytes per value) whatever the file holds."""
 _MAX_INT_DIGITS = 30
 
 _TOP_KEYS = ("format", "version", "meta", "nodes", "links", "inputs", "outputs", "layout")
@@ -205,6 +209,7 @@ def _parse(data: str | bytes, problems: _Problems) -> Any:
             problems.fail(None, "file", f"at most {MAX_FILE_BYTES:,} characters", f"{len(text):,} characters")
     else:
         problems.fail(None, "file", "text or bytes", type(data).__name__)
+    _check_value_count(text, problems)
     duplicates: list[str] = []
 
     def pairs(items):
@@ -235,6 +240,24 @@ def _parse(data: str | bytes, problems: _Problems) -> Any:
     for k in sorted(set(duplicates)):
         problems.add(None, "file", "each key once per object", f"the key {k!r} repeated")
     return doc
+
+
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
+
+
+def _check_value_count(text: str, problems: _Problems) -> None:
+    """Refuse, before building any Python object, a file with more than MAX_VALUES values.
+
+    Each ``,`` outside strings separates two values and each ``[``/``{`` opens one, so
+    counting them bounds, from below, the objects ``json.loads`` would make.
+    """
+    if max(text.count(",") + 1, text.count("[") + text.count("{")) <= MAX_VALUES:
+        return  # the common case: no closer look needed
+    bare = _STRING.sub('""', text)
+    n = max(bare.count(",") + 1, bare.count("[") + bare.count("{"))  # at least this many values
+    if n > MAX_VALUES:
+        problems.fail(None, "file", f"at most {MAX_VALUES:,} JSON values (a graph file holds a few thousand)",
+                      f"at least {n:,} values")
 
 
 def _check_tree(doc: Any, problems: _Problems) -> None:
@@ -405,7 +428,7 @@ def _param_expectation(p: Param) -> str:
     if k == "bool":
         return "true or false"
     if k in ("str", "path"):
-        return "text"
+        return "text without NUL characters"
     if k == "choice":
         return f"one of {list(p.choices)}"
     if k == "vector":
@@ -988,34 +1011,16 @@ def loads_fragment(text: str | bytes, *, registry: Registry | None = None, base_
 
 
 def save(graph: Graph, path) -> Path:
-    """Write ``graph`` to ``path`` atomically: a temp file in the same folder, then ``os.replace``.
+    """Write ``graph`` to ``path`` atomically (:func:`graph_engine.atomic.atomic_write`): a
+    temporary file in the same folder, flushed to the disk, renamed over the target, the folder
+    flushed; the mode of the file it replaces is kept.
 
     When ``path`` is a symlink, the file it points to is replaced and the link kept.
-
-    If anything fails before the rename, the old file is left untouched and
-    the temp file removed. Returns the path written.
+    If anything fails before the rename, the old file is left untouched and the
+    temporary file removed. Returns the path written.
     """
     path = Path(path)
     data = dumps(graph).encode("utf-8")
     real = path.resolve()  # through a symlink: the file it points to is replaced, the link stays
-    fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=".tmp")
-    try:
-        try:  # keep the old file's permissions; a new file gets the usual 0o666 & ~umask
-            mode = os.stat(real).st_mode & 0o777
-        except OSError:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
-        os.chmod(tmp, mode)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, real)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    atomic_write(real, lambda tmp: tmp.write_bytes(data), what="save")
     return path

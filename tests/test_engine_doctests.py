@@ -19,6 +19,8 @@ MODULES = [
     "graph_engine.fileformat",
     "graph_engine.placeholder",
     "graph_engine.options",
+    "graph_engine.atomic",
+    "graph_engine.terminal",
 ]
 
 
