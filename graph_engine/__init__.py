@@ -48,6 +48,8 @@ from .subgraph import Subgraph, SubgraphError
 from .placeholder import Placeholder
 
 _LAZY = {
+    "run": "api",
+    "EvaluationError": "graph",
     "load": "fileformat",
     "loads": "fileformat",
     "save": "fileformat",

@@ -46,6 +46,7 @@ from typing import Any, Iterable
 
 import networkx as nx
 
+from .evaluate import Evaluator
 from .events import Events
 from .layout import Group, LayoutError, Note, check_nickname
 from .names import endpoint_node, is_identifier, split_endpoint, type_name
@@ -64,6 +65,7 @@ __all__ = [
     "evaluation_order",
     "find_cycle",
     "parse_endpoint",
+    "EvaluationError",
 ]
 
 _LOG_LIMIT = 4096  # change-log entries kept for incremental snapshots
@@ -71,6 +73,14 @@ _LOG_LIMIT = 4096  # change-log entries kept for incremental snapshots
 
 class LinkError(ValueError):
     """A link was refused: unknown node/port, incompatible types, taken input, or a cycle."""
+
+
+class EvaluationError(RuntimeError):
+    """:meth:`Graph.evaluate` could not give every output: ``states`` holds the failed nodes' states."""
+
+    def __init__(self, message: str, states: dict):
+        super().__init__(message)
+        self.states = states
 
 
 # -- functions over a networkx digraph ------------------------------------------------------
@@ -795,6 +805,53 @@ class Graph:
         """Nodes needed for ``targets`` (default all), dependencies first, ties by insertion order."""
         order = {n: i for i, n in enumerate(self._nodes)}
         return evaluation_order(self.nx, targets, order)
+
+    # -- scripting: set inputs by name, evaluate the outputs ---------------------------------
+    def set(self, values: dict | None = None, /, **inputs: Any) -> None:
+        """Set graph inputs by name (``alpha=0.8``), or ``"node.param"`` keys in ``values``.
+
+        Each value is validated like a typed-in one (:class:`ParamError` names it);
+        an unknown name is a KeyError listing the graph's inputs.
+        """
+        for name, value in {**(values or {}), **inputs}.items():
+            target = self.inputs.get(name)
+            if target is None:
+                ends = split_endpoint(name)
+                if ends is None or ends[0] not in self._nodes:
+                    raise KeyError(f"no graph input {name!r}; inputs: {sorted(self.inputs)}")
+                target = name
+            nid, param = parse_endpoint(target)
+            self.set_param(nid, param, value)
+
+    def evaluate(self, **options: Any) -> dict[str, Any]:
+        """Compute the graph outputs and return their values by name.
+
+        ``options`` are :class:`~graph_engine.options.EvalOptions` fields
+        (``out_dir="out"`` also runs the exports into that folder). The graph
+        keeps one evaluator and its cache, so evaluating again after
+        :meth:`set` recomputes only what changed. A node that fails is an
+        :class:`EvaluationError` naming it and its message.
+        """
+        ev = getattr(self, "_script_evaluator", None)
+        if ev is None:
+            ev = self._script_evaluator = Evaluator(self)
+        if options:
+            ev.options = ev.options.replace(**options)
+        targets = list(dict.fromkeys(endpoint_node(s) for s in self.outputs.values()))
+        run_exports = ev.options.out_dir is not None
+        if run_exports:
+            targets += [n for n in self.export_nodes() if n not in targets]
+        states = ev.evaluate(targets, run_exports=run_exports)
+        failed = {n: st for n in self.evaluation_order(targets) if not (st := states[n]).ok}
+        if failed:
+            lines = [f"{n} ({self._nodes[n].type_id}): {st.status}: {'; '.join(st.messages)}"
+                     for n, st in failed.items()]
+            raise EvaluationError("the graph could not be evaluated:\n  " + "\n  ".join(lines), failed)
+        out = {}
+        for name, source in self.outputs.items():
+            nid, port = split_endpoint(source)
+            out[name] = ev.value(nid, port)
+        return out
 
     # -- copies ------------------------------------------------------------------------------
     def copy(self) -> "Graph":
