@@ -26,18 +26,24 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
 import os
 import sys
 import textwrap
 import time
-from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 __all__ = ["main", "build_parser", "CliError", "EXIT_OK", "EXIT_FAILED", "EXIT_INVALID", "COMMANDS"]
 
-log = logging.getLogger(__name__)
+
+
+def _log():
+    import logging  # imported when something is logged, not for --help
+
+    return logging.getLogger(__name__)
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 COMMANDS = "hyparflow.commands"
@@ -76,22 +82,80 @@ def _count(text: str) -> int:
     return int(v)
 
 
-def _commands() -> dict:
-    """The installed commands by name (entry points of :data:`COMMANDS`), not loaded yet."""
-    from importlib.metadata import entry_points
+class _Command:
+    """An installed command, read from a distribution's ``entry_points.txt``; loaded when run."""
 
-    return {ep.name: ep for ep in sorted(entry_points(group=COMMANDS), key=lambda e: e.name)}
+    def __init__(self, name: str, value: str, dist: str):
+        self.name, self.dist = name, dist
+        target, _, extras = value.partition("[")
+        self.value = target.strip()
+        self.extras = [e.strip() for e in extras.rstrip("] ").split(",") if e.strip()]
+
+    def load(self):
+        import importlib
+
+        module, _, attr = self.value.partition(":")
+        obj = importlib.import_module(module.strip())
+        for part in filter(None, attr.strip().split(".")):
+            obj = getattr(obj, part)
+        return obj
+
+
+def _commands() -> dict:
+    """The installed commands by name (entry points of :data:`COMMANDS`), not loaded yet.
+
+    The entry point tables are read directly (``*.dist-info/entry_points.txt`` on
+    ``sys.path``) rather than through ``importlib.metadata``, whose import costs more
+    than the rest of ``hyparflow --help``.
+    """
+    found: dict = {}
+    for folder in sys.path:
+        try:
+            names = os.listdir(folder or ".")
+        except OSError:
+            continue
+        for info in names:
+            if not info.endswith((".dist-info", ".egg-info")):
+                continue
+            try:
+                with open(os.path.join(folder or ".", info, "entry_points.txt"), encoding="utf-8") as f:
+                    text = f.read()
+            except OSError:
+                continue
+            if COMMANDS not in text:
+                continue
+            section = None
+            dist = info.rsplit(".", 1)[0].split("-")[0]
+            for line in text.splitlines():
+                line = line.strip()
+                if line.startswith("[") and line.endswith("]"):
+                    section = line[1:-1].strip()
+                elif section == COMMANDS and "=" in line and not line.startswith(("#", ";")):
+                    name, _, value = line.partition("=")
+                    found.setdefault(name.strip(), _Command(name.strip(), value.strip(), dist))
+    return dict(sorted(found.items()))
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: the installed version, looked up only when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        sys.stdout.write(f"hyparflow {_version()}\n")
+        parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``hyparflow`` (run, nodes, inspect, sweep and the installed commands)."""
     p = _Parser(prog="hyparflow", description="Parametric node graphs for smooth surfaces from hypar patches.")
-    p.add_argument("--version", action="version", version=f"hyparflow {_version()}")
+    p.add_argument("--version", action=_VersionAction, help="show the version and exit")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
     def limits(sp):
-        from .options import DEFAULT_MAX_NODES, DEFAULT_MAX_POINTS
+        from .limits import DEFAULT_MAX_NODES, DEFAULT_MAX_POINTS
 
         sp.add_argument("--allow-outside-out", action="store_true",
                         help="let export paths in the graph leave the output folder (absolute or ../ paths)")
@@ -142,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, ep in _commands().items():
         if name in sub.choices:
             continue  # a plugin cannot replace a built-in command
-        dist = getattr(getattr(ep, "dist", None), "name", None) or "a plugin"
+        dist = ep.dist or "a plugin"
         c = sub.add_parser(name, help=f"installed by {dist} ({name} --help: its options)", add_help=False)
         c.add_argument("args", nargs=argparse.REMAINDER, help="passed to the command as they are")
         c.set_defaults(func=lambda args, ep=ep: cmd_installed(ep, args.args))
@@ -181,7 +245,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if isinstance(e, GraphFileError):
             _err(f"hyparflow: error: {e}")
             return EXIT_INVALID
-        log.debug("unexpected error", exc_info=True)
+        _log().debug("unexpected error", exc_info=True)
         _err(f"hyparflow: internal error: {type(e).__name__}: {e}")
         return EXIT_FAILED
 
@@ -244,6 +308,8 @@ def _load(path: str):
     from .fileformat import loads
 
     data = _read(path)
+    from pathlib import Path
+
     return loads(data, base_dir=Path(path).resolve().parent, registry=_registry(), source=path), data
 
 
@@ -300,6 +366,8 @@ def _out_folder(text: str) -> Path:
         raise CliError("--out '': an output folder is needed (the default is ./out)")
     if "\x00" in text:
         raise CliError(f"--out {text!r}: the path contains a NUL character")
+    from pathlib import Path
+
     out_dir = Path(text)
     if out_dir.exists() and not out_dir.is_dir():
         raise CliError(f"--out {text!r} is a file, not a folder")
@@ -330,7 +398,7 @@ class _holding:
             self._lock = None
             raise CliError(f"--out {str(self.folder)!r}: cannot use the folder: {e.strerror or e}") from None
         for p in remove_stale_temps(self.folder):
-            log.info("removed %s, left by a run that died", p)
+            _log().info("removed %s, left by a run that died", p)
         return self
 
     def __exit__(self, *exc):
@@ -546,6 +614,8 @@ def cmd_sweep(args) -> int:
     from .progress import ProgressBar
     from .sweep import SweepError, sweep
 
+    from pathlib import Path
+
     graph, data = _load(args.graph)  # invalid files stop here with exit 2
     out_dir = Path(args.out)
     bar = ProgressBar()
@@ -592,7 +662,7 @@ def cmd_installed(ep, argv: Sequence[str]) -> int:
     try:
         fn = ep.load()
     except ImportError as e:
-        log.debug("command %s failed to load: %s", ep.name, e)
+        _log().debug("command %s failed to load: %s", ep.name, e)
         extras = list(getattr(ep, "extras", None) or [])
         hint = f"pip install 'hyparflow[{','.join(extras)}]'" if extras else f"({type(e).__name__}: {e})"
         need = f"the {'/'.join(extras)} extra" if extras else "a package that is not installed"

@@ -398,36 +398,8 @@ class _AnyEvent:
 
 
 def _topological_order(graph) -> list[str]:
-    """Node ids, dependencies first, ties broken by insertion order (Kahn's algorithm).
-
-    Same result as ``graph.evaluation_order()`` without networkx overhead.
-    """
-    import heapq
-
-    ids = graph.node_ids()
-    rank = {nid: i for i, nid in enumerate(ids)}
-    indeg = [0] * len(ids)
-    succ: list[list[int]] = [[] for _ in ids]
-    seen = set()
-    for lk in graph.links():
-        pair = (rank[lk.src_node], rank[lk.dst_node])
-        if pair not in seen:
-            seen.add(pair)
-            succ[pair[0]].append(pair[1])
-            indeg[pair[1]] += 1
-    heap = [i for i, d in enumerate(indeg) if d == 0]
-    heapq.heapify(heap)
-    out = []
-    while heap:
-        i = heapq.heappop(heap)
-        out.append(ids[i])
-        for j in succ[i]:
-            indeg[j] -= 1
-            if indeg[j] == 0:
-                heapq.heappush(heap, j)
-    if len(out) != len(ids):  # pragma: no cover - Graph.link refuses cycles
-        raise ValueError("the graph has a cycle")
-    return out
+    """Node ids, dependencies first, ties broken by insertion order (the graph's own order)."""
+    return graph.evaluation_order()
 
 
 def _bypass_map(sig) -> tuple:

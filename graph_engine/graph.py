@@ -2,9 +2,11 @@
 
 A :class:`Graph` holds node instances (a type, validated params, a position, a
 nickname and two flags), links ``"node.port" -> "node.port"``, and the editor's
-groups and notes (:mod:`graph_engine.layout`). The topology is a
-``networkx.MultiDiGraph`` (``Graph.nx``, one edge per link, keyed by the
-destination port); the small functions below work on any ``networkx`` digraph.
+groups and notes (:mod:`graph_engine.layout`). Its topology is kept as plain
+successor and predecessor tables; ``Graph.nx`` gives it as a
+``networkx.MultiDiGraph`` (one edge per link, keyed by the destination port) for
+analysis, and the small functions below work on any ``networkx`` digraph
+(networkx is imported only when one of them is used).
 
 Rules enforced when linking: both ends exist, the port types are compatible
 (:func:`graph_engine.types.compatible`), an input takes one link (an output
@@ -39,12 +41,14 @@ from __future__ import annotations
 
 import copy as _copy
 import dataclasses
+import heapq
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable
 
-import networkx as nx
+if TYPE_CHECKING:
+    import networkx as nx
 
 from .evaluate import Evaluator
 from .events import Events
@@ -89,20 +93,26 @@ class EvaluationError(RuntimeError):
 def upstream(g: nx.DiGraph, node: str) -> set[str]:
     """Every node ``node`` depends on (its ancestors).
 
+    >>> import networkx as nx
     >>> g = nx.DiGraph([("a", "b"), ("b", "c")])
     >>> sorted(upstream(g, "c")), sorted(upstream(g, "a"))
     (['a', 'b'], [])
     """
+    import networkx as nx
+
     return set(nx.ancestors(g, node))
 
 
 def downstream(g: nx.DiGraph, node: str) -> set[str]:
     """Every node that depends on ``node`` (its descendants).
 
+    >>> import networkx as nx
     >>> g = nx.DiGraph([("a", "b"), ("b", "c")])
     >>> sorted(downstream(g, "a")), sorted(downstream(g, "c"))
     (['b', 'c'], [])
     """
+    import networkx as nx
+
     return set(nx.descendants(g, node))
 
 
@@ -112,6 +122,7 @@ def evaluation_order(g: nx.DiGraph, targets: Iterable[str] | None = None, order=
     Ties are broken by ``order`` (a mapping node -> rank; default: the
     digraph's node order), so the result is deterministic.
 
+    >>> import networkx as nx
     >>> g = nx.DiGraph([("c", "b"), ("b", "a")])
     >>> g.add_node("d")
     >>> evaluation_order(g)
@@ -119,6 +130,8 @@ def evaluation_order(g: nx.DiGraph, targets: Iterable[str] | None = None, order=
     >>> evaluation_order(g, ["b"])
     ['c', 'b']
     """
+    import networkx as nx
+
     if order is None:
         order = {n: i for i, n in enumerate(g.nodes)}
     if targets is None:
@@ -138,11 +151,14 @@ def evaluation_order(g: nx.DiGraph, targets: Iterable[str] | None = None, order=
 def find_cycle(g: nx.DiGraph) -> list[str] | None:
     """A cycle as a closed node list ``[a, b, ..., a]``, or None for a DAG.
 
+    >>> import networkx as nx
     >>> find_cycle(nx.DiGraph([("a", "b"), ("b", "c")])) is None
     True
     >>> find_cycle(nx.DiGraph([("a", "b"), ("b", "c"), ("c", "a")]))
     ['a', 'b', 'c', 'a']
     """
+    import networkx as nx
+
     try:
         edges = nx.find_cycle(g)
     except nx.NetworkXNoCycle:
@@ -302,7 +318,9 @@ class Graph:
         self._base_dir = Path(base_dir) if base_dir is not None else None
         self.inputs: dict[str, str] = {}
         self.outputs: dict[str, str] = {}
-        self.nx = nx.MultiDiGraph()
+        self._succ: dict[str, dict[str, int]] = {}  # node -> {successor: number of links}
+        self._pred: dict[str, dict[str, int]] = {}
+        self._nx_cache: tuple | None = None
         self._nodes: dict[str, NodeInstance] = {}
         self._links: dict[tuple[str, str], Link] = {}
         self._groups: dict[str, Group] = {}
@@ -412,7 +430,7 @@ class Graph:
         full = _fill_params(node_id, cls, sig, given)
         inst = NodeInstance(node_id, cls, full, _pos(pos), bool(preview), bool(bypass), sig, nickname)
         _insert_at(self._nodes, node_id, inst, index)
-        self.nx.add_node(node_id)
+        self._succ[node_id], self._pred[node_id] = {}, {}
         self._topology_changed(node_id)
         self.events.emit("node_added", node_id=node_id)
         return node_id
@@ -433,7 +451,7 @@ class Graph:
                 del table[name]
                 io = True
         del self._nodes[node_id]
-        self.nx.remove_node(node_id)
+        del self._succ[node_id], self._pred[node_id]
         self._topology_changed(node_id)
         if io:
             self.events.emit("io_changed")
@@ -719,8 +737,8 @@ class Graph:
                 raise LinkError(f"cannot link {src} to {dst}: {dst} is already linked from {old.src} (unlink it first)")
         if sn == dn:
             raise LinkError(f"cannot link {src} to {dst}: it would close the cycle {sn} -> {sn}")
-        if nx.has_path(self.nx, dn, sn):
-            path = nx.shortest_path(self.nx, dn, sn)
+        path = self._path(dn, sn)
+        if path is not None:
             chain = " -> ".join([sn] + path)
             raise LinkError(f"cannot link {src} to {dst}: it would close the cycle {chain}")
         if old is not None:
@@ -729,7 +747,8 @@ class Graph:
             self.unlink(dst)
         lk = Link(sn, sp, dn, dp)
         _insert_at(self._links, (dn, dp), lk, index)
-        self.nx.add_edge(sn, dn, key=dp, src_port=sp)
+        self._succ[sn][dn] = self._succ[sn].get(dn, 0) + 1
+        self._pred[dn][sn] = self._pred[dn].get(sn, 0) + 1
         self._topology_changed(dn)
         self.events.emit("link_added", src=lk.src, dst=lk.dst)
         return lk
@@ -740,7 +759,12 @@ class Graph:
         lk = self._links.pop((dn, dp), None)
         if lk is None:
             return None
-        self.nx.remove_edge(lk.src_node, dn, key=dp)
+        for table, a, b in ((self._succ, lk.src_node, dn), (self._pred, dn, lk.src_node)):
+            n = table[a][b] - 1
+            if n:
+                table[a][b] = n
+            else:
+                del table[a][b]
         self._topology_changed(dn)
         self.events.emit("link_removed", src=lk.src, dst=lk.dst)
         return lk
@@ -793,18 +817,89 @@ class Graph:
             self.events.emit("io_changed")
 
     # -- topology queries ----------------------------------------------------------------------
+    @property
+    def nx(self) -> "nx.MultiDiGraph":
+        """The topology as a ``networkx.MultiDiGraph`` (one edge per link, keyed by the destination
+        port; a snapshot, rebuilt after a change): for analysis, not for editing."""
+        cached = self._nx_cache
+        if cached is not None and cached[0] == self._topo_version:
+            return cached[1]
+        import networkx as nx
+
+        g = nx.MultiDiGraph()
+        g.add_nodes_from(self._nodes)
+        for lk in self._links.values():
+            g.add_edge(lk.src_node, lk.dst_node, key=lk.dst_port, src_port=lk.src_port)
+        self._nx_cache = (self._topo_version, g)
+        return g
+
+    def _reach(self, start: Iterable[str], table: dict) -> set[str]:
+        seen: set[str] = set()
+        stack = list(start)
+        while stack:
+            n = stack.pop()
+            for m in table[n]:
+                if m not in seen:
+                    seen.add(m)
+                    stack.append(m)
+        return seen
+
+    def _path(self, a: str, b: str) -> list[str] | None:
+        """A shortest path of links from ``a`` to ``b`` (both ends included), or None."""
+        if a == b:
+            return [a]
+        back = {a: None}
+        frontier = [a]
+        while frontier:
+            nxt = []
+            for n in frontier:
+                for m in self._succ[n]:
+                    if m not in back:
+                        back[m] = n
+                        if m == b:
+                            path = [m]
+                            while back[path[-1]] is not None:
+                                path.append(back[path[-1]])
+                            return path[::-1]
+                        nxt.append(m)
+            frontier = nxt
+        return None
+
     def upstream(self, node_id: str) -> set[str]:
+        """Every node ``node_id`` depends on."""
         self.node(node_id)
-        return upstream(self.nx, node_id)
+        return self._reach([node_id], self._pred)
 
     def downstream(self, node_id: str) -> set[str]:
+        """Every node that depends on ``node_id``."""
         self.node(node_id)
-        return downstream(self.nx, node_id)
+        return self._reach([node_id], self._succ)
 
     def evaluation_order(self, targets: Iterable[str] | None = None) -> list[str]:
-        """Nodes needed for ``targets`` (default all), dependencies first, ties by insertion order."""
-        order = {n: i for i, n in enumerate(self._nodes)}
-        return evaluation_order(self.nx, targets, order)
+        """Nodes needed for ``targets`` (default all), dependencies first, ties by insertion order
+        (Kahn's algorithm with the insertion rank as priority)."""
+        ids = list(self._nodes)
+        if targets is not None:
+            targets = list(targets)
+            for t in targets:
+                if t not in self._nodes:
+                    raise KeyError(f"no node {t!r}")
+            need = self._reach(targets, self._pred) | set(targets)
+            ids = [n for n in ids if n in need]
+        rank = {n: i for i, n in enumerate(ids)}
+        indeg = {n: sum(1 for m in self._pred[n] if m in rank) for n in ids}
+        heap = [rank[n] for n in ids if indeg[n] == 0]
+        heapq.heapify(heap)
+        out = []
+        while heap:
+            n = ids[heapq.heappop(heap)]
+            out.append(n)
+            for m in self._succ[n]:
+                if m in rank:
+                    indeg[m] -= 1
+                    if indeg[m] == 0:
+                        heapq.heappush(heap, rank[m])
+        return out
 
     # -- scripting: set inputs by name, evaluate the outputs ---------------------------------
     def set(self, values: dict | None = None, /, **inputs: Any) -> None:
@@ -862,10 +957,9 @@ class Graph:
                 nid, inst.type, _copy.deepcopy(inst.params), inst.pos, inst.preview, inst.bypass, inst.signature,
                 inst.nickname,
             )
-            g.nx.add_node(nid)
+            g._succ[nid], g._pred[nid] = dict(self._succ[nid]), dict(self._pred[nid])
         for key, lk in self._links.items():
             g._links[key] = lk
-            g.nx.add_edge(lk.src_node, lk.dst_node, key=lk.dst_port, src_port=lk.src_port)
         g.inputs = dict(self.inputs)
         g.outputs = dict(self.outputs)
         g._groups = dict(self._groups)

@@ -22,12 +22,10 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+
 __all__ = ["EvalOptions", "DEFAULT_MAX_POINTS", "DEFAULT_MAX_NODES"]
 
-DEFAULT_MAX_POINTS = 20_000_000
-"""Largest node output, in points, unless raised (``--max-points``)."""
-DEFAULT_MAX_NODES = 100_000
-"""Most nodes one evaluation may run, counting the nodes inside every subgraph instance (``--max-nodes``)."""
+from .limits import DEFAULT_MAX_NODES, DEFAULT_MAX_POINTS
 
 
 @dataclass(frozen=True)

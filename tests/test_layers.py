@@ -76,3 +76,15 @@ def test_engine_layers_catch_an_upward_import(tmp_path):
 def test_the_cli_names_no_gui():
     src = (ROOT / "graph_engine" / "cli.py").read_text(encoding="utf-8")
     assert "gui" not in src.lower()
+
+
+def test_help_and_a_graph_import_nothing_heavy():
+    """hyparflow --help, and building and evaluating a graph, leave networkx, numpy and the
+    metadata machinery alone (they cost more than the rest of the start-up)."""
+    mods = _imported_after("import contextlib, io; from graph_engine import cli; "
+                           "contextlib.redirect_stdout(io.StringIO()).__enter__(); cli.main(['--help'])")
+    assert not {m.split(".")[0] for m in mods} & {"networkx", "numpy", "nodes", "gui"}
+    assert "importlib.metadata" not in mods
+    mods = _imported_after("from graph_engine import Graph, Registry, Evaluator; g = Graph(Registry()); "
+                           "Evaluator(g).evaluate()")
+    assert not {m.split(".")[0] for m in mods} & {"networkx", "nodes", "gui"}
