@@ -11,14 +11,23 @@ SYSTEM_PACKAGES := libgl1 libegl1 libgl1-mesa-dri libxkbcommon0 libfontconfig1 l
 	xvfb xauth libxcb-cursor0 libxcb-icccm4 libxcb-image0 libxcb-keysyms1 libxcb-render-util0 \
 	libxcb-shape0 libxcb-xkb1 libxkbcommon-x11-0
 
-.PHONY: demo test test-fast test-viewport bench studio pictures sysdeps venv clean
+.PHONY: demo test test-fast test-viewport lint bench studio pictures sysdeps venv clean
 
 demo: sysdeps $(STAMP)
 	$(VENV)/bin/hyparflow run examples/thomsen.json --out out/
 
-test: sysdeps $(STAMP)
+test: sysdeps $(STAMP) lint
 	$(PY) -m pytest -p no:xvfb --ignore=tests/viewport -q
+	$(MAKE) --no-print-directory test-viewport
+
+# the viewport tests need an X server: pytest-xvfb starts a virtual one
+test-viewport: sysdeps $(STAMP)
 	QT_QPA_PLATFORM=xcb $(PY) -m pytest tests/viewport -q
+
+# ruff (rules in pyproject.toml) over the whole tree; mypy over the packages pyproject.toml lists
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -p no:xvfb --ignore=tests/viewport -q -x -m "not slow"

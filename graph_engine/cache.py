@@ -24,7 +24,8 @@ from __future__ import annotations
 import sys
 import threading
 from collections import OrderedDict
-from typing import Any, Hashable
+from collections.abc import Hashable
+from typing import Any
 
 __all__ = ["Cache", "sizeof", "DEFAULT_BUDGET"]
 

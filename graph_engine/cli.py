@@ -31,7 +31,8 @@ import os
 import sys
 import textwrap
 import time
-from typing import TYPE_CHECKING, Any, Sequence
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -379,7 +380,8 @@ class _holding:
     and the temporary files of dead runs in it removed first."""
 
     def __init__(self, folder: Path, writes: bool):
-        self.folder, self.writes, self._lock = folder, writes, None
+        self.folder, self.writes = folder, writes
+        self._lock: Any = None
 
     def __enter__(self):
         if not self.writes:
@@ -409,8 +411,7 @@ class _holding:
 
 def cmd_run(args) -> int:
     from .evaluate import Evaluator
-    from .names import endpoint_node
-    from .names import split_endpoint
+    from .names import endpoint, endpoint_node
     from .options import EvalOptions
     from .progress import ProgressBar
     from .sweep import scalar_value
@@ -437,9 +438,10 @@ def cmd_run(args) -> int:
     states = {n: states[n] for n in order}  # the nodes this run needed
     failed = [nid for nid, st in states.items() if st.status in ("error", "blocked", "stale")]
     code = EXIT_FAILED if failed else EXIT_OK
-    outputs, non_scalar = {}, {}
+    outputs: dict[str, Any] = {}
+    non_scalar: dict[str, str] = {}
     for name, source in graph.outputs.items():
-        nid, port = split_endpoint(source)
+        nid, port = endpoint(source)
         st = states.get(nid)
         if st is None or st.status not in ("ok", "warning"):
             outputs[name] = None
@@ -484,7 +486,7 @@ def cmd_run(args) -> int:
             _out(f"output   {name} = {value!r}")
     for f in files:
         _out(f"wrote    {_one_line(f)}")
-    counts = {}
+    counts: dict[str, int] = {}
     for st in states.values():
         counts[st.status] = counts.get(st.status, 0) + 1
     summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
@@ -548,14 +550,14 @@ def cmd_nodes(args) -> int:
 
 # -- inspect ---------------------------------------------------------------------------------
 def _describe(graph, path: str) -> dict:
-    from .names import split_endpoint
+    from .names import endpoint
 
     def param_value(target):
-        nid, p = split_endpoint(target)
+        nid, p = endpoint(target)
         return graph.node(nid).params.get(p)
 
     def param_kind(target):
-        nid, p = split_endpoint(target)
+        nid, p = endpoint(target)
         spec = graph.node(nid).signature.param_map.get(p)
         return spec.kind if spec is not None else "unknown"  # a placeholder's params are not known
 
@@ -564,7 +566,7 @@ def _describe(graph, path: str) -> dict:
         "meta": dict(graph.meta),
         "inputs": {name: {"target": t, "value": _jsonable(param_value(t)),
                           "kind": param_kind(t)} for name, t in graph.inputs.items()},
-        "outputs": {name: {"source": s, "type": graph.output_ports(split_endpoint(s)[0])[split_endpoint(s)[1]].name}
+        "outputs": {name: {"source": s, "type": graph.output_ports(endpoint(s)[0])[endpoint(s)[1]].name}
                     for name, s in graph.outputs.items()},
         "nodes": [{"id": nid, "type": graph.node(nid).type_id, "params": _jsonable(graph.node(nid).params),
                    "bypass": graph.node(nid).bypass, "error": graph.signature(nid).error,
@@ -611,10 +613,10 @@ def cmd_inspect(args) -> int:
 
 # -- sweep ---------------------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
+    from pathlib import Path
+
     from .progress import ProgressBar
     from .sweep import SweepError, sweep
-
-    from pathlib import Path
 
     graph, data = _load(args.graph)  # invalid files stop here with exit 2
     out_dir = Path(args.out)

@@ -39,7 +39,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 from .events import Events
 from .graph import Graph, Link, _insert_at, _pos
@@ -79,7 +80,7 @@ class Command:
     def undo(self, graph: Graph) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def merge(self, other: "Command") -> bool:
+    def merge(self, other: Command) -> bool:
         """Absorb ``other`` (already done) into this command; True if merged."""
         return False
 
@@ -109,6 +110,7 @@ class AddNode(Command):
         )
 
     def undo(self, graph: Graph) -> None:
+        assert self.node_id is not None, "undo before do"
         graph.remove_node(self.node_id)
 
 
@@ -346,7 +348,7 @@ class _EditItem(Command):
     def __init__(self, item_id: str, *, merge_key: Any = None, **changes):
         self.item_id, self.changes, self.merge_key = item_id, changes, merge_key
         self.text = f"Edit {self._kind} {item_id}"
-        self._old = None
+        self._old: Any = None
 
     def do(self, graph: Graph) -> None:
         if self._old is None:
@@ -354,6 +356,7 @@ class _EditItem(Command):
         getattr(graph, f"update_{self._kind}")(self.item_id, **self.changes)
 
     def undo(self, graph: Graph) -> None:
+        assert self._old is not None, "undo before do"
         old = {f.name: getattr(self._old, f.name) for f in dataclasses.fields(self._old) if f.name != "id"}
         getattr(graph, f"update_{self._kind}")(self.item_id, **old)
 
@@ -361,10 +364,10 @@ class _EditItem(Command):
         if (
             type(other) is type(self)
             and self.merge_key is not None
-            and other.merge_key == self.merge_key  # type: ignore[attr-defined]
-            and other.item_id == self.item_id  # type: ignore[attr-defined]
+            and other.merge_key == self.merge_key
+            and other.item_id == self.item_id
         ):
-            self.changes = {**self.changes, **other.changes}  # type: ignore[attr-defined]
+            self.changes = {**self.changes, **other.changes}
             return True
         return False
 

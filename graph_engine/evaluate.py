@@ -80,10 +80,11 @@ import math
 import numbers
 import threading
 import time
+from collections.abc import Iterable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from .cache import Cache, sizeof
 from .events import Events
@@ -228,6 +229,27 @@ class _Entry:
         "out_names", "out_set", "size", "is_export", "uncacheable", "shared", "reusable", "ctx", "bypass_map", "stale",
         "sig",
     )
+    id: str
+    idx: int
+    type_id: str
+    obj: Any
+    type_key: bytes
+    links: tuple  # (name, source index, source port, Param or None, cast or None) per linked input
+    srcs: tuple[int, ...]
+    defaults: tuple
+    static_error: str | None
+    succ: tuple[int, ...]
+    out_names: tuple[str, ...]
+    out_set: frozenset
+    size: int
+    is_export: bool
+    uncacheable: bool
+    shared: bool
+    reusable: bool
+    ctx: NodeContext
+    bypass_map: tuple | None
+    stale: NodeState
+    sig: Any
 
 
 @dataclass(slots=True)
@@ -248,7 +270,7 @@ class _Slot:
 class _Plan:
     """Order, wiring and contexts of every node of one topology version of a graph."""
 
-    def __init__(self, graph, ev: "Evaluator"):
+    def __init__(self, graph, ev: Evaluator):
         self.topo_version = graph.topology_version
         self.base_dir = graph.base_dir
         self.ctx_version = ev._ctx_version
@@ -377,6 +399,14 @@ class _Plan:
 
 class _Snapshot:
     __slots__ = ("seq", "plan", "params", "changed", "prev", "topo_version", "change_version", "base_dir")
+    seq: int
+    plan: _Plan
+    params: list
+    changed: list[int] | None
+    prev: _Snapshot | None
+    topo_version: int
+    change_version: int
+    base_dir: Path | None
 
 
 class _AnyEvent:
@@ -615,7 +645,7 @@ class Evaluator:
             self._adopt(snap.plan)
         else:
             changed: set[int] = set()
-            s = snap
+            s: _Snapshot | None = snap
             full = False
             while s is not None and s.seq > self._absorbed:
                 if s.changed is None or s.plan is not snap.plan:
@@ -661,7 +691,7 @@ class Evaluator:
         invalid = self._invalid
         if i in invalid:
             return
-        entries, slots, states = self._plan.entries, self._slots, self._states
+        entries, slots, states = self._entries, self._slots, self._states
         stack = [i]
         while stack:
             j = stack.pop()
@@ -673,6 +703,12 @@ class Evaluator:
             s.code, s.state = _STALE, e.stale
             states[e.id] = e.stale
             stack.extend(e.succ)
+
+    @property
+    def _entries(self) -> list[_Entry]:
+        plan = self._plan
+        assert plan is not None, "no plan adopted yet"
+        return plan.entries
 
     def _export_fresh(self, e: _Entry) -> bool:
         info = self._export_info.get(e.id)
@@ -686,7 +722,7 @@ class Evaluator:
         with self._run_lock:
             self._runner = threading.get_ident()
             try:
-                if not self._absorb(snap):
+                if not self._absorb(snap) and self._absorbed_snap is not None:
                     # a later snapshot was absorbed meanwhile (state() after an edit): evaluate that one
                     snap = self._absorbed_snap
                 if cancel is not None and cancel.is_set():
@@ -766,10 +802,10 @@ class Evaluator:
             return self._settle(s, _ERR, NodeState("error", [e.static_error]), e.id)
         slots = self._slots
         if e.srcs:
-            deps = []
+            deps: list[bytes] = []
             for si in e.srcs:
                 src = slots[si]
-                if src.code > _WARN:
+                if src.code > _WARN or src.out_key is None:
                     return self._blocked(s, si, src)
                 deps.append(src.out_key)
             tail = b"".join(deps)
@@ -797,14 +833,14 @@ class Evaluator:
         for name, si, sp, spec, cast in e.links:
             v = slots[si].outs.get(sp, _MISSING)
             if v is _MISSING:
-                src_id = self._plan.entries[si].id
+                src_id = self._entries[si].id
                 msg = f"upstream node {src_id!r} is bypassed and passes no value to output {sp!r}"
                 return self._settle(s, _BLOCKED, NodeState("blocked", [msg]), src_id)
             if spec is not None:
                 try:
                     v = spec.validate(v)
                 except Exception as exc:
-                    msg = f"linked value from {self._plan.entries[si].id}.{sp}: {exc}"
+                    msg = f"linked value from {self._entries[si].id}.{sp}: {exc}"
                     return self._settle(s, _ERR, NodeState("error", [msg]), e.id, k, basis=basis)
             elif cast is not None:
                 v = cast(v)
@@ -862,7 +898,7 @@ class Evaluator:
 
     def _blocked(self, s: _Slot, si: int, src: _Slot) -> bool:
         if src.code == _STALE:
-            root = self._plan.entries[si].id
+            root = self._entries[si].id
             return self._settle(s, _BLOCKED, NodeState("blocked", [f"upstream node {root!r} was not evaluated"]), root)
         return self._settle(s, _BLOCKED, NodeState("blocked", [f"upstream node {src.root!r} failed"]), src.root)
 
@@ -1009,6 +1045,7 @@ class Evaluator:
         with self._run_lock:
             self._absorb(snap)
             plan = self._plan
+            assert plan is not None
             ids = plan.ids if node_ids is None else [node_ids] if isinstance(node_ids, str) else list(node_ids)
             for nid in ids:
                 i = plan.index.get(nid)

@@ -42,13 +42,14 @@ import json
 import math
 import numbers
 import re
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple, NoReturn, TypeGuard
 
 from .atomic import atomic_write
 from .graph import Graph
 from .layout import Group, LayoutError, Note, check_nickname
-from .names import IDENTIFIER, is_identifier, is_type_id, split_endpoint
+from .names import IDENTIFIER, endpoint_node, is_identifier, is_type_id, split_endpoint
 from .node import Param
 from .placeholder import missing_hint, placeholder_type
 from .registry import Registry, default_registry
@@ -129,7 +130,7 @@ class _Problems:
     def add(self, node_id: str | None, field: str, expected: str, found: str) -> None:
         self.items.append(Problem(node_id, field, expected, found))
 
-    def fail(self, node_id, field, expected, found):
+    def fail(self, node_id, field, expected, found) -> NoReturn:
         self.add(node_id, field, expected, found)
         raise GraphFileError(self.items, self.source)
 
@@ -262,7 +263,7 @@ def _check_value_count(text: str, problems: _Problems) -> None:
 
 def _check_tree(doc: Any, problems: _Problems) -> None:
     """Refuse deep nesting and text that cannot be written back as UTF-8 (lone surrogates)."""
-    stack = [(doc, 1, "")]
+    stack: list[tuple[Any, int, str]] = [(doc, 1, "")]
     while stack:
         value, depth, where = stack.pop()
         if isinstance(value, (dict, list)):
@@ -272,7 +273,7 @@ def _check_tree(doc: Any, problems: _Problems) -> None:
             for k, v in items:
                 if isinstance(k, str):
                     _check_text(k, where or "file", problems)
-                child = f"{where}[{k}]" if isinstance(value, list) else (f"{where}.{k}" if where else k)
+                child = f"{where}[{k}]" if isinstance(value, list) else (f"{where}.{k}" if where else str(k))
                 stack.append((v, depth + 1, child))
         elif isinstance(value, str):
             _check_text(value, where or "file", problems)
@@ -441,7 +442,7 @@ def _param_expectation(p: Param) -> str:
 _ref = split_endpoint
 
 
-def _is_int(v: Any) -> bool:
+def _is_int(v: Any) -> TypeGuard[int]:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
@@ -490,7 +491,7 @@ def _check_layout(doc: dict, problems: _Problems) -> tuple[dict[str, dict], list
             if key == "pos":
                 if (
                     isinstance(value, list) and len(value) == 2
-                    and all(isinstance(c, numbers.Real) and not isinstance(c, bool) and math.isfinite(c)
+                    and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
                             and abs(c) < 1e9 for c in value)
                 ):
                     item["pos"] = (value[0], value[1])
@@ -661,8 +662,8 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
         if not isinstance(bypass, bool):
             problems.add(nid, "bypass", "true or false", _described(bypass))
             bypass = None
-        if missing and tv is not None and params is not None and bypass is not None:
-            ins, outs = ports.get(nid, ((), ()))
+        if missing and isinstance(type_id, str) and tv is not None and params is not None and bypass is not None:
+            ins, outs = ports.get(nid, ([], []))
             cls = placeholder_type(type_id, tv, inputs=ins, outputs=outs, hint=missing_hint(type_id, registry))
             lay = layout.get(nid, {})
             graph.add_node(cls, node_id=nid, params=params, pos=lay.get("pos", (0, 0)),
@@ -718,7 +719,7 @@ def _check_links(doc, graph: Graph, declared: set[str], problems: _Problems) -> 
         for key in link:
             if key not in ("from", "to"):
                 problems.add(None, f"{where}.{key}", 'only the keys ["from", "to"]', "an unknown key")
-        ends = []
+        ends: list[tuple[str, str, Any] | None] = []
         for end, outward in (("from", True), ("to", False)):
             value = link.get(end)
             ref = _ref(value)
@@ -752,7 +753,7 @@ def _check_links(doc, graph: Graph, declared: set[str], problems: _Problems) -> 
             ends.append((nid, port, ports[port]))
         if None in ends:
             continue
-        (sn, sp, st), (dn, dp, dt) = ends
+        (sn, sp, st), (dn, dp, dt) = ends  # type: ignore[misc]  # no None left: checked above
         dst = f"{dn}.{dp}"
         if not compatible(st, dt):
             problems.add(dn, where, f"a source of type {dt.name!r} for {dst}", f"{sn}.{sp} of type {st.name!r}")
@@ -905,7 +906,7 @@ def to_dict(graph: Graph) -> dict:
         pi = ports.index(link.dst_port) if link.dst_port in ports else len(ports)
         return (index.get(link.dst_node, len(ids)), pi, link.dst_port, link.src)
 
-    links = [{"from": l.src, "to": l.dst} for l in sorted(graph.links(), key=link_key)]
+    links = [{"from": lk.src, "to": lk.dst} for lk in sorted(graph.links(), key=link_key)]
     return {
         "format": FORMAT,
         "version": VERSION,
@@ -991,8 +992,7 @@ def dumps_fragment(graph: Graph, node_ids) -> str:
         graph.node(nid)  # KeyError naming close ids
     d = to_dict(graph)
     d["nodes"] = [n for n in d["nodes"] if n["id"] in keep]
-    d["links"] = [lk for lk in d["links"] if split_endpoint(lk["from"])[0] in keep
-                  and split_endpoint(lk["to"])[0] in keep]
+    d["links"] = [lk for lk in d["links"] if endpoint_node(lk["from"]) in keep and endpoint_node(lk["to"]) in keep]
     d["inputs"], d["outputs"] = {}, {}
     d["meta"] = {"created_with": d["meta"]["created_with"]}
     lay = d["layout"]
@@ -1022,5 +1022,8 @@ def save(graph: Graph, path) -> Path:
     path = Path(path)
     data = dumps(graph).encode("utf-8")
     real = path.resolve()  # through a symlink: the file it points to is replaced, the link stays
-    atomic_write(real, lambda tmp: tmp.write_bytes(data), what="save")
+    def write(tmp: Path) -> None:
+        tmp.write_bytes(data)
+
+    atomic_write(real, write, what="save")
     return path

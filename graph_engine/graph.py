@@ -43,9 +43,10 @@ import copy as _copy
 import dataclasses
 import heapq
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import networkx as nx
@@ -53,7 +54,7 @@ if TYPE_CHECKING:
 from .evaluate import Evaluator
 from .events import Events
 from .layout import Group, LayoutError, Note, check_nickname
-from .names import endpoint_node, is_identifier, split_endpoint, type_name
+from .names import endpoint, endpoint_node, is_identifier, split_endpoint, type_name
 from .node import In, Node, Out, Param, ParamError
 from .registry import Registry, default_registry
 from .types import PortType, compatible
@@ -208,7 +209,7 @@ class Signature:
         s(self, "input_ports", ports)
         s(self, "output_ports", {o.name: o.type for o in self.outputs})
 
-    def same_as(self, other: "Signature") -> bool:
+    def same_as(self, other: Signature) -> bool:
         return (
             self.inputs == other.inputs
             and self.outputs == other.outputs
@@ -232,7 +233,7 @@ class NodeInstance:
     pos: tuple[float, float] = (0.0, 0.0)
     preview: bool = True
     bypass: bool = False
-    signature: Signature | None = field(default=None, repr=False, compare=False)
+    signature: Signature = field(default_factory=lambda: Signature((), (), ()), repr=False, compare=False)
     nickname: str = ""
 
     @property
@@ -267,11 +268,14 @@ class Link:
         return f"{self.src} -> {self.dst}"
 
 
+_CLASS_SIGNATURES: dict[type, Signature] = {}
+_NODE_SIGNATURE = Node.__dict__["signature"].__func__
+
+
 def _class_signature(cls: type[Node]) -> Signature:
-    sig = cls.__dict__.get("_hyparflow_signature")
+    sig = _CLASS_SIGNATURES.get(cls)
     if sig is None:
-        sig = Signature(cls.inputs, cls.outputs, cls.params)
-        setattr(cls, "_hyparflow_signature", sig)
+        sig = _CLASS_SIGNATURES[cls] = Signature(cls.inputs, cls.outputs, cls.params)
     return sig
 
 
@@ -383,7 +387,7 @@ class Graph:
         return f"{stem}{n}"
 
     def _signature(self, cls: type[Node], params: dict) -> Signature:
-        if cls.signature.__func__ is Node.signature.__func__:
+        if getattr(cls.signature, "__func__", None) is _NODE_SIGNATURE:
             return _class_signature(cls)
         try:
             res = cls.signature(dict(params), self._base_dir, self.registry)
@@ -818,7 +822,7 @@ class Graph:
 
     # -- topology queries ----------------------------------------------------------------------
     @property
-    def nx(self) -> "nx.MultiDiGraph":
+    def nx(self) -> nx.MultiDiGraph:
         """The topology as a ``networkx.MultiDiGraph`` (one edge per link, keyed by the destination
         port; a snapshot, rebuilt after a change): for analysis, not for editing."""
         cached = self._nx_cache
@@ -848,7 +852,7 @@ class Graph:
         """A shortest path of links from ``a`` to ``b`` (both ends included), or None."""
         if a == b:
             return [a]
-        back = {a: None}
+        back: dict[str, str | None] = {a: None}
         frontier = [a]
         while frontier:
             nxt = []
@@ -858,8 +862,10 @@ class Graph:
                         back[m] = n
                         if m == b:
                             path = [m]
-                            while back[path[-1]] is not None:
-                                path.append(back[path[-1]])
+                            prev = back[m]
+                            while prev is not None:
+                                path.append(prev)
+                                prev = back[prev]
                             return path[::-1]
                         nxt.append(m)
             frontier = nxt
@@ -944,12 +950,12 @@ class Graph:
             raise EvaluationError("the graph could not be evaluated:\n  " + "\n  ".join(lines), failed)
         out = {}
         for name, source in self.outputs.items():
-            nid, port = split_endpoint(source)
+            nid, port = endpoint(source)
             out[name] = ev.value(nid, port)
         return out
 
     # -- copies ------------------------------------------------------------------------------
-    def copy(self) -> "Graph":
+    def copy(self) -> Graph:
         """An independent copy (same registry and base_dir; no event listeners)."""
         g = Graph(self.registry, meta=_copy.deepcopy(self.meta), base_dir=self._base_dir)
         for nid, inst in self._nodes.items():

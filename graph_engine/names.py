@@ -19,12 +19,14 @@ Examples
 from __future__ import annotations
 
 import re
+from typing import TypeGuard
 
 __all__ = [
     "IDENTIFIER",
     "is_identifier",
     "is_type_id",
     "split_endpoint",
+    "endpoint",
     "endpoint_node",
     "type_category",
     "type_name",
@@ -38,12 +40,12 @@ _TYPE_ID = re.compile(r"[a-z][a-z0-9_]*\.[a-z][a-z0-9_]*\Z")
 _ENDPOINT = re.compile(rf"({IDENTIFIER})\.({IDENTIFIER})\Z")
 
 
-def is_identifier(text: object) -> bool:
+def is_identifier(text: object) -> TypeGuard[str]:
     """Whether ``text`` is a str matching ``[A-Za-z_][A-Za-z0-9_]*`` entirely."""
     return isinstance(text, str) and _ID.match(text) is not None
 
 
-def is_type_id(text: object) -> bool:
+def is_type_id(text: object) -> TypeGuard[str]:
     """Whether ``text`` is a node type id ``category.snake_name`` (lower case).
 
     >>> is_type_id("net.thomsen"), is_type_id("Net.Thomsen"), is_type_id("thomsen")
@@ -58,6 +60,14 @@ def split_endpoint(text: object) -> tuple[str, str] | None:
         return None
     m = _ENDPOINT.match(text)
     return (m.group(1), m.group(2)) if m else None
+
+
+def endpoint(text: str) -> tuple[str, str]:
+    """``(node, port)`` of an endpoint known to be valid (one the graph holds); ValueError otherwise."""
+    ends = split_endpoint(text)
+    if ends is None:
+        raise ValueError(f"{text!r} is not 'node.port'")
+    return ends
 
 
 def endpoint_node(text: str) -> str:

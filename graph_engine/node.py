@@ -16,6 +16,14 @@ Every :class:`Param` is also an input port of the same name (Grasshopper's habit
 a slider may drive any parameter); a link to it overrides the stored value, and
 the linked value is validated like a typed-in one. ``compute`` receives every
 input and every parameter by name and returns a dict of outputs by name.
+
+>>> alpha = Param("alpha", "float", 0.6, min=0.0, max=1.5, unit="rad")
+>>> alpha.validate(1), alpha.port_type.name
+(1.0, 'float')
+>>> alpha.validate(2)
+Traceback (most recent call last):
+...
+graph_engine.node.ParamError: param 'alpha': must be <= 1.5, got 2
 """
 from __future__ import annotations
 
@@ -24,6 +32,7 @@ import numbers
 import os
 import stat
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -146,7 +155,7 @@ class Param:
                 if isinstance(value, numbers.Integral):
                     v: Any = int(value)
                 elif float(value).is_integer():
-                    v = int(value)
+                    v = int(float(value))
                 else:
                     raise bad("expected an integer")
             else:
@@ -377,6 +386,10 @@ class NodeContext:
         return target
 
 
+def _compute(self, ctx: NodeContext, **values: Any) -> dict[str, Any]:  # pragma: no cover
+    raise NotImplementedError(f"{type(self).__name__} defines no compute")
+
+
 class Node:
     """Base class of node types. Subclasses declare class attributes only.
 
@@ -442,13 +455,13 @@ class Node:
     @classmethod
     def input_ports(cls) -> dict[str, PortType]:
         """Every linkable input: declared inputs, then params (by name -> type)."""
-        ports = {i.name: i.type for i in cls.inputs}
+        ports = {i.name: port_type(i.type) for i in cls.inputs}
         ports.update({p.name: p.port_type for p in cls.params})
         return ports
 
     @classmethod
     def output_ports(cls) -> dict[str, PortType]:
-        return {o.name: o.type for o in cls.outputs}
+        return {o.name: port_type(o.type) for o in cls.outputs}
 
     @classmethod
     def param(cls, name: str) -> Param:
@@ -483,5 +496,6 @@ class Node:
         included); ``token`` is the instance's signature token. Counted against ``--max-nodes``."""
         return 1
 
-    def compute(self, ctx: NodeContext, **values) -> dict[str, Any]:  # pragma: no cover
-        raise NotImplementedError
+    compute: Callable[..., dict[str, Any]] = _compute
+    """``compute(ctx, **inputs_and_params) -> {output: value}``: each node type defines its own,
+    with the names of its ports as parameters."""

@@ -22,7 +22,6 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-
 __all__ = ["EvalOptions", "DEFAULT_MAX_POINTS", "DEFAULT_MAX_NODES"]
 
 from .limits import DEFAULT_MAX_NODES, DEFAULT_MAX_POINTS
@@ -65,6 +64,6 @@ class EvalOptions:
         for name in ("allow_outside_out", "allow_outside_in"):
             object.__setattr__(self, name, bool(getattr(self, name)))
 
-    def replace(self, **changes) -> "EvalOptions":
+    def replace(self, **changes) -> EvalOptions:
         """A copy with ``changes``."""
         return dataclasses.replace(self, **changes)

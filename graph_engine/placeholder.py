@@ -21,7 +21,8 @@ Examples
 from __future__ import annotations
 
 import difflib
-from typing import ClassVar, Iterable
+from collections.abc import Iterable
+from typing import ClassVar
 
 from .names import is_type_id
 from .node import In, Node, NodeError, Out

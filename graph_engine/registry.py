@@ -26,7 +26,7 @@ import difflib
 import functools
 import logging
 import threading
-from typing import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 
 from .node import Node
 
@@ -162,7 +162,8 @@ class Registry:
                     f"node type {type_id!r}: migration from version {v} failed: {type(exc).__name__}: {exc}"
                 ) from exc
             if not isinstance(out, dict):
-                raise MigrationError(f"node type {type_id!r}: migration from version {v} returned {type(out).__name__}, not dict")
+                raise MigrationError(f"node type {type_id!r}: migration from version {v} returned "
+                                     f"{type(out).__name__}, not dict")
             v += 1
         return out
 

@@ -30,12 +30,13 @@ import dataclasses
 import hashlib
 import stat
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, ClassVar
+from typing import ClassVar
 
-from .evaluate import Evaluator
+from .evaluate import Evaluator, NodeState
 from .fileformat import MAX_FILE_BYTES, loads
-from .names import endpoint_node, split_endpoint
+from .names import endpoint, endpoint_node
 from .node import Node, NodeContext, NodeError, Out, Param, PointLedger
 from .registry import default_registry
 
@@ -208,8 +209,9 @@ class Subgraph(Node):
         prms = [cls.params[0]]
         for name, target in graph.inputs.items():
             if name == "path":
-                raise SubgraphError(f"param 'path': {path!r} declares an input named 'path', which this node uses itself")
-            n, p = split_endpoint(target)
+                raise SubgraphError(f"param 'path': {path!r} declares an input named 'path', "
+                                    "which this node uses itself")
+            n, p = endpoint(target)
             lk = graph.link_to(target)
             if lk is not None:  # the link would override every value given through this node
                 raise SubgraphError(f"param 'path': {path!r} declares the input {name!r} on {target}, which is "
@@ -218,7 +220,7 @@ class Subgraph(Node):
             prms.append(dataclasses.replace(spec, name=name, default=graph.node(n).params[p]))
         outs = []
         for name, source in graph.outputs.items():
-            n, p = split_endpoint(source)
+            n, p = endpoint(source)
             outs.append(Out(name, graph.output_ports(n)[p], doc=f"{source} of {Path(path).name}"))
         return (), tuple(outs), tuple(prms), token
 
@@ -257,7 +259,7 @@ class Subgraph(Node):
                 )
         g = template.copy()
         for name, target in g.inputs.items():
-            n, p = split_endpoint(target)
+            n, p = endpoint(target)
             if name in values:
                 g.set_param(n, p, values[name])
         targets = list(dict.fromkeys(endpoint_node(src) for src in g.outputs.values()))
@@ -275,10 +277,10 @@ class Subgraph(Node):
                 raise NodeError(f"{Path(path).name}: inner node {nid!r} ({inst.type_id}): {'; '.join(st.messages)}")
         out = {}
         for name, source in g.outputs.items():
-            n, p = split_endpoint(source)
-            st = states.get(n)
-            if st is None or st.status not in ("ok", "warning"):
-                why = "; ".join(st.messages) if st else "not evaluated"
+            n, p = endpoint(source)
+            state: NodeState | None = states.get(n)
+            if state is None or state.status not in ("ok", "warning"):
+                why = "; ".join(state.messages) if state else "not evaluated"
                 raise NodeError(f"{Path(path).name}: output {name!r} ({source}) has no value: {why}")
             out[name] = ev.value(n, p)
         return out

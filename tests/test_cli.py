@@ -282,11 +282,14 @@ def test_extra_nodes_leave_the_process_wide_registry_alone(capsys):
     assert "demo.number" not in default_registry()
 
 
-@pytest.mark.parametrize("name", ["graph_engine.fileformat", "graph_engine.sweep", "graph_engine.progress",
-                                  "graph_engine.cli"])
-def test_docstring_examples(name):
-    import doctest
-    import importlib
+def test_every_engine_module_has_doctests_and_they_are_collected():
+    """pytest --doctest-modules (pyproject) runs the packages' docstring examples; each engine
+    module with public functions shows at least one."""
+    import tomllib
 
-    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
+    conf = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]
+    assert "--doctest-modules" in conf["addopts"] and {"graph_engine", "nodes"} <= set(conf["testpaths"])
+    bare = [p.name for p in (ROOT / "graph_engine").glob("*.py")
+            if ">>>" not in p.read_text(encoding="utf-8") and p.name not in ("__init__.py", "__main__.py",
+                                                                            "limits.py", "subgraph.py")]
+    assert bare == []

@@ -79,7 +79,8 @@ def test_points_of_subgraph_instances_add_up_to_one_budget(tmp_path):
     _file(tmp_path / "many.json", many, outputs={f"p{i}": f"s{i}.points" for i in range(60)})
     r = run_cli_bounded(["run", tmp_path / "many.json", "--out", tmp_path / "o", "--max-points", "1000000"])
     assert r["result"]["exit"] == 1, r["stdout"] + r["stderr"]
-    assert "subgraph instances of this evaluation to 1,0" in r["stdout"] and "over the budget of 1,000,000" in r["stdout"]
+    assert "subgraph instances of this evaluation to 1,0" in r["stdout"]
+    assert "over the budget of 1,000,000" in r["stdout"]
     # each instance alone is within the budget: ten of them pass
     _file(tmp_path / "few.json", many[:10], outputs={f"p{i}": f"s{i}.points" for i in range(10)})
     r = run_cli_bounded(["run", tmp_path / "few.json", "--out", tmp_path / "o", "--max-points", "1000000"])

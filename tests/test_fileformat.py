@@ -103,7 +103,7 @@ def test_flags_and_meta_round_trip(reg, tmp_path):
     g.meta["title"] = "Käferböck — Pottmann"
     path = ff.save(g, tmp_path / "g.json")
     raw = path.read_bytes()
-    assert "Käferböck".encode("utf-8") in raw  # UTF-8, not \u escapes
+    assert "Käferböck".encode() in raw  # UTF-8, not \u escapes
     back = ff.load(path, registry=reg)
     assert back.node("a").preview is False and back.node("s").bypass is True
     assert back.meta["title"] == "Käferböck — Pottmann"
@@ -316,7 +316,7 @@ def test_names_must_be_identifiers_to_the_end(reg):
 
 
 def test_newer_version_says_so(reg):
-    (p,) = problems_of('{"format": "hyparflow-graph", "version": %d, "nodes": []}' % (ff.VERSION + 1), reg)
+    (p,) = problems_of(f'{{"format": "hyparflow-graph", "version": {ff.VERSION + 1}, "nodes": []}}', reg)
     assert "newer hyparflow" in p.expected
 
 

@@ -158,9 +158,11 @@ def test_byte_damage(doc, data):
         i = data.draw(st.integers(0, len(raw)))
         raw[i:i] = data.draw(st.binary(min_size=1, max_size=8))
     elif how == "utf16":
-        raw = bytearray(bytes(raw).decode("utf-8").encode(data.draw(st.sampled_from(["utf-16", "utf-32", "utf-16-le"]))))
+        codec = data.draw(st.sampled_from(["utf-16", "utf-32", "utf-16-le"]))
+        raw = bytearray(bytes(raw).decode("utf-8").encode(codec))
     elif how == "latin1":
-        raw = bytearray(json.dumps({**doc, "meta": {"title": "Käfer"}}, ensure_ascii=False).encode("latin-1", "replace"))
+        text = json.dumps({**doc, "meta": {"title": "Käfer"}}, ensure_ascii=False)
+        raw = bytearray(text.encode("latin-1", "replace"))
     else:
         raw = bytearray(data.draw(st.binary(max_size=200)))
     _check(bytes(raw))
@@ -180,7 +182,8 @@ def test_deep_nesting(depth, opener, closed, as_param):
 
 def test_huge_numbers_everywhere():
     base = json.dumps(BASE)
-    for number in ["1e308", "-1e308", "1e309", "1" * 31, "-" + "9" * 5000, "0.1e-400", "123456789012345678901234567890"]:
+    numbers = ["1e308", "-1e308", "1e309", "1" * 31, "-" + "9" * 5000, "0.1e-400", "123456789012345678901234567890"]
+    for number in numbers:
         _check(base.replace("2.0", number, 1))
         _check(base.replace("[260, 0]", f"[{number}, 0]", 1))
         _check(base.replace('"version": 1', f'"version": {number}', 1))
