@@ -1,20 +1,24 @@
-"""Engine overhead on a 1000-node chain of trivial nodes (each adds ``step`` to its input).
+"""The engine's own cost, on real library nodes, side by side with ryvencore and with bare calls.
 
-Measured side by side in one run, best of several repeats:
+A chain of 1000 ``math.add`` nodes from the node library, each one's output linked into the
+next one's param ``a`` (a linked param: the engine validates every value it passes), measured
+in one process, interleaved, best of several rounds:
 
-* ``plain``: the same 1000 ``compute`` calls made directly in a Python loop
-  (the work itself, no engine);
-* ``full``: change the *first* node's param, evaluate — all 1000 nodes get
-  new content keys, miss the cache and run (dirty propagation, key hashing,
-  input gathering, output checks, states, cache inserts included);
-* ``cold``: a fresh Evaluator on the same graph, planning included
-  (topological order, wiring, contexts);
-* ``reeval_last``: change the *last* node's param, evaluate — one node's work
-  plus the dirty check;
-* ``undo_last``: set that param back — a cache hit.
+* ``plain``: the same 1000 ``compute`` calls in a Python loop (the work itself, no engine);
+* ``engine``: the first node's param changed, evaluate: every node gets a new key, misses the
+  cache and runs (dirty propagation, BLAKE2b keys, input gathering and validation, output
+  checks, early-cutoff comparison, states and cache inserts included);
+* ``ryvencore`` (when installed: the optional ``bench`` extra): the same chain of the same
+  library computes in ryvencore 0.5's data flow, the first node's input changed and pushed;
+* ``single_change``: the last node's param changed, evaluate: one node's work plus finding it;
+* ``cutoff``: a clamp in front of the chain, its input moved inside the clamped range: one
+  node recomputed, the 1000 below only checked;
+* ``keys``: the cost of one key, BLAKE2b-128 of the canonical encoding vs. a 64-bit ``hash``;
+* ``help``: the CPU time of ``hyparflow --help`` against ``python -c pass``.
 
-Prints ``engine_overhead_us_per_node`` = (full - plain) / 1000,
-``reeval_last_node_us`` and ``ratio_vs_plain_calls`` = full / plain.
+Prints ``engine_us_per_node``, ``ryvencore_us_per_node``, ``ratio_vs_ryvencore`` (goal <= 0.3),
+``single_change_1000_us`` (goal <= 20), ``cutoff_1000_us``, ``key_blake2b_us``/``key_hash_us``,
+``help_cpu_ratio`` (goal <= 3) and the load average.
 
 Run: ``.venv/bin/python benchmarks/bench_engine.py [--nodes N] [--repeats R]``
 """
@@ -22,43 +26,85 @@ from __future__ import annotations
 
 import argparse
 import gc
+import hashlib
+import os
+import resource
+import subprocess
+import sys
 import time
+from pathlib import Path
 
-from graph_engine import Evaluator, Graph, In, Node, Out, Param, Registry
+from graph_engine import Evaluator, Graph, Node, Out, Param, Registry
+from nodes.library import register as register_library
+from nodes.math import Add
 
 
-class AddStep(Node):
-    """value = x + step"""
+class Clamp(Node):
+    """value = x clamped to [0, 1] (the cut-off measurement's first node)."""
 
-    type_id = "bench.add_step"
-    inputs = (In("x", "float", optional=True, default=0.0),)
-    params = (Param("step", "float", 1.0),)
+    type_id = "bench.clamp"
+    params = (Param("x", "float", 5.0),)
     outputs = (Out("value", "float"),)
 
-    def compute(self, ctx, x, step):
-        return {"value": x + step}
+    def compute(self, ctx, x):
+        return {"value": min(max(x, 0.0), 1.0)}
 
 
-def build_chain(n: int) -> tuple[Graph, list[str]]:
+def build_chain(n: int, *, clamp: bool = False) -> tuple[Graph, list[str]]:
     reg = Registry()
-    reg.register(AddStep)
+    register_library(reg)
+    reg.register(Clamp)
     g = Graph(reg)
-    ids = [g.add_node("bench.add_step", f"n{i}") for i in range(n)]
+    ids = [g.add_node("math.add", f"n{i}", params={"b": 1.0}) for i in range(n)]
     for a, b in zip(ids, ids[1:]):
-        g.link(f"{a}.value", f"{b}.x")
+        g.link(f"{a}.value", f"{b}.a")
+    if clamp:
+        g.add_node("bench.clamp", "clamp")
+        g.link("clamp.value", f"{ids[0]}.a")
     return g, ids
 
 
 def plain_calls(n: int) -> float:
-    nodes = [AddStep() for _ in range(n)]
-    ctx = None
+    nodes = [Add() for _ in range(n)]
     t0 = time.perf_counter()
     x = 0.0
     for node in nodes:
-        x = node.compute(ctx, x=x, step=1.0)["value"]
+        x = node.compute(None, a=x, b=1.0)["value"]
     dt = time.perf_counter() - t0
     assert x == float(n)
     return dt
+
+
+def ryvencore_chain(n: int):
+    """The same chain in ryvencore (None when it is not installed): each node calls math.add's compute."""
+    try:
+        import ryvencore as rc
+    except ImportError:
+        return None
+
+    class RyvenAdd(rc.Node):
+        title = "add"
+        init_inputs = [rc.NodeInputType()]
+        init_outputs = [rc.NodeOutputType()]
+
+        def __init__(self, params):
+            super().__init__(params)
+            self.b = 1.0
+            self.impl = Add()
+
+        def update_event(self, inp=-1):
+            d = self.input(0)
+            a = d.payload if d is not None else 0.0
+            self.set_output_val(0, rc.Data(self.impl.compute(None, a=a, b=self.b)["value"]))
+
+    session = rc.Session()
+    session.register_node_types([RyvenAdd])
+    flow = session.create_flow("bench")
+    nodes = [flow.create_node(RyvenAdd) for _ in range(n)]
+    for a, b in zip(nodes, nodes[1:]):
+        flow.connect_nodes(a.outputs[0], b.inputs[0])
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 20 * n + 1000))  # it pushes recursively
+    return nodes
 
 
 def best(fn, repeats: int) -> float:
@@ -71,10 +117,17 @@ def best(fn, repeats: int) -> float:
         gc.enable()
 
 
+def child_cpu(argv: list[str]) -> float:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=1000)
-    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args(argv)
     n, r = args.nodes, args.repeats
 
@@ -85,71 +138,91 @@ def main(argv=None) -> int:
     first, last = ids[0], ids[-1]
     counter = iter(range(2, 10**9))
 
-    def full() -> float:
-        g.set_param(first, "step", float(next(counter)))  # a new value each time: all cache misses
+    def engine() -> float:
+        g.set_param(first, "b", float(next(counter)))  # a new value each time: all cache misses
         t0 = time.perf_counter()
         states = ev.evaluate()
         dt = time.perf_counter() - t0
         assert states[last].status == "ok" and not states[last].cached
         return dt
 
-    def cold() -> float:
-        e2 = Evaluator(g)
-        t0 = time.perf_counter()
-        e2.evaluate()
-        return time.perf_counter() - t0
-
-    def reeval_last() -> float:
-        g.set_param(last, "step", float(next(counter)))
+    def single_change() -> float:
+        g.set_param(last, "b", float(next(counter)))
         t0 = time.perf_counter()
         ev.evaluate()
         return time.perf_counter() - t0
 
-    def undo_last() -> float:
-        old = ev.value(last, "value") - ev.value(ids[-2], "value")
-        g.set_param(last, "step", old + 1.0)
-        ev.evaluate()
-        before = ev.compute_count
-        g.set_param(last, "step", old)
+    ry = ryvencore_chain(n)
+
+    def ryven() -> float:
+        ry[0].b = float(next(counter))
         t0 = time.perf_counter()
-        ev.evaluate()
+        ry[0].update()
         dt = time.perf_counter() - t0
-        assert ev.compute_count == before, "setting a param back must be a cache hit"
+        assert ry[-1].outputs[0].val.payload == ry[0].b + (n - 1)
         return dt
 
-    def noop() -> float:
+    gc_, cut_ids = build_chain(n, clamp=True)
+    cut = Evaluator(gc_)
+    cut.evaluate()
+    xs = iter(float(v) for v in range(6, 10**9))  # 5.0 is the start: a cache hit
+
+    def cutoff() -> float:
+        gc_.set_param("clamp", "x", next(xs))  # always above 1: the clamp gives 1.0 every time
+        before = cut.compute_count
         t0 = time.perf_counter()
-        ev.evaluate()
-        return time.perf_counter() - t0
+        cut.evaluate()
+        dt = time.perf_counter() - t0
+        assert cut.compute_count - before == 1
+        return dt
 
-    # interleave the measurements so machine noise hits them alike; best of r rounds
-    res = {"plain": [], "full": [], "cold": [], "reeval": [], "undo": [], "noop": []}
-    for _ in range(r):
+    parts = (os.urandom(16), os.urandom(16), b"\0", os.urandom(16))
+    ints = (hash(parts[0]), hash(parts[1]), False, hash(parts[3]))
+
+    def key_blake() -> float:
+        t0 = time.perf_counter()
+        for _ in range(10_000):
+            hashlib.blake2b(parts[0] + parts[1] + parts[2] + parts[3], digest_size=16).digest()
+        return (time.perf_counter() - t0) / 10_000
+
+    def key_hash() -> float:
+        t0 = time.perf_counter()
+        for _ in range(10_000):
+            hash(ints)
+        return (time.perf_counter() - t0) / 10_000
+
+    res: dict[str, list[float]] = {k: [] for k in ("plain", "engine", "ryven", "single", "cutoff", "blake", "hash")}
+    for _ in range(r):  # interleaved, so machine noise hits them alike
         res["plain"].append(best(lambda: plain_calls(n), 3))
-        res["full"].append(best(full, 3))
-        res["reeval"].append(best(reeval_last, 10))
-        res["undo"].append(best(undo_last, 10))
-        res["noop"].append(best(noop, 10))
-    for _ in range(max(3, r // 3)):
-        res["cold"].append(best(cold, 2))
-    b = {k: min(v) for k, v in res.items()}
+        res["engine"].append(best(engine, 3))
+        if ry is not None:
+            res["ryven"].append(best(ryven, 3))
+        res["single"].append(best(single_change, 10))
+        res["cutoff"].append(best(cutoff, 3))
+        res["blake"].append(best(key_blake, 3))
+        res["hash"].append(best(key_hash, 3))
+    b = {k: min(v) for k, v in res.items() if v}
 
-    before = ev.compute_count
-    g.set_param(last, "step", 123.0)
-    ev.evaluate()
-    recomputed = ev.compute_count - before
+    exe = Path(sys.executable)
+    pass_cpu = min(child_cpu([str(exe), "-c", "pass"]) for _ in range(5))
+    help_cpu = min(child_cpu([str(exe.with_name("hyparflow")), "--help"]) for _ in range(5))
 
     print(f"nodes={n} repeats={r}")
-    print(f"plain_calls_us={b['plain'] * 1e6:.1f}")
-    print(f"full_eval_us={b['full'] * 1e6:.1f}")
-    print(f"cold_eval_with_planning_us={b['cold'] * 1e6:.1f}")
-    print(f"engine_overhead_us_per_node={(b['full'] - b['plain']) / n * 1e6:.2f}")
-    print(f"cold_overhead_us_per_node={(b['cold'] - b['plain']) / n * 1e6:.2f}")
-    print(f"reeval_last_node_us={b['reeval'] * 1e6:.1f}")
-    print(f"undo_last_node_us={b['undo'] * 1e6:.1f}")
-    print(f"noop_eval_us={b['noop'] * 1e6:.1f}")
-    print(f"recomputed_after_last_change={recomputed}")
-    print(f"ratio_vs_plain_calls={b['full'] / b['plain']:.1f}")
+    print(f"plain_calls_us_per_node={b['plain'] / n * 1e6:.2f}")
+    print(f"engine_us_per_node={b['engine'] / n * 1e6:.2f}")
+    print(f"engine_overhead_us_per_node={(b['engine'] - b['plain']) / n * 1e6:.2f}")
+    if "ryven" in b:
+        print(f"ryvencore_us_per_node={b['ryven'] / n * 1e6:.2f}")
+        print(f"ratio_vs_ryvencore={b['engine'] / b['ryven']:.2f}  (goal <= 0.3)")
+    else:
+        print("ryvencore_us_per_node=nan  (not installed: pip install 'hyparflow[bench]')")
+    print(f"single_change_{n}_us={b['single'] * 1e6:.1f}  (goal <= 20)")
+    print(f"cutoff_{n}_us={b['cutoff'] * 1e6:.1f}  (1 node recomputed, {n} checked)")
+    print(f"key_blake2b_us={b['blake'] * 1e6:.3f}")
+    print(f"key_hash_us={b['hash'] * 1e6:.3f}")
+    print(f"help_cpu_s={help_cpu:.3f} python_pass_cpu_s={pass_cpu:.3f}")
+    print(f"help_cpu_ratio={help_cpu / max(pass_cpu, 1e-3):.2f}  (goal <= 3)")
+    print(f"loadavg={os.getloadavg()[0]:.2f}")
     return 0
 
 

@@ -131,6 +131,11 @@ class Param:
         The message names the parameter and the value.
         """
         k = self.kind
+        t = type(value)
+        if (t is float and k == "float" and math.isfinite(value)) or (t is int and k == "int"):
+            # the common case of a linked number, without the numbers ABCs (slow isinstance)
+            if (self.min is None or value >= self.min) and (self.max is None or value <= self.max):
+                return value
         bad = lambda why: ParamError(f"param {self.name!r}: {why}, got {_short(value)}")  # noqa: E731
         if k == "bool":
             if isinstance(value, bool):
