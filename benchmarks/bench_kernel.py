@@ -40,7 +40,6 @@ from nodes.geometry import (
     lelievre,
     panel_table,
     smoothness,
-    smoothness_fields,
     thomsen_type1,
 )
 

@@ -96,8 +96,8 @@ def run_graph(graph: Path, out: Path, *sets: str, max_points: float | None = Non
 
 
 def node_seconds(report: dict) -> str:
-    return " ".join(f"{nid}={n['time']:.2f}" for nid, n in sorted(report["nodes"].items(), key=lambda kv: -kv[1]["time"])
-                    if n["time"] >= 0.05)
+    nodes = sorted(report["nodes"].items(), key=lambda kv: -kv[1]["time"])
+    return " ".join(f"{nid}={n['time']:.2f}" for nid, n in nodes if n["time"] >= 0.05)
 
 
 # --------------------------------------------------------------------------- obj

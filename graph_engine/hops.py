@@ -54,9 +54,10 @@ import re
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 from .cache import Cache
 from .node import UNITS
@@ -234,7 +235,7 @@ def codec_for(ptype: PortType | str) -> Codec | None:
     seen: set[str] = set()
     level = [ptype.name if isinstance(ptype, PortType) else str(ptype)]
     while level:
-        nxt = []
+        nxt: list[str] = []
         for name in level:
             if name in seen:
                 continue
@@ -549,10 +550,11 @@ def parse_request(body: bytes, *, max_points: int = 20_000_000) -> SolveRequest:
     if units.strip().lower() in _UNITLESS:
         name, per_metre = units, 1.0
     else:
-        name = _UNIT_NAMES.get(units.strip().lower())
-        if name is None:
+        found = _UNIT_NAMES.get(units.strip().lower())
+        if found is None:
             raise RequestError(f"\"modelunits\" {units!r:.40} is not a Rhino unit system "
                                "(Millimeters, Centimeters, Meters, Inches, Feet, ...)")
+        name = found
         per_metre = UNIT_SYSTEMS[name]
     tol = doc.get("absolutetolerance", 0)
     if tol is None:
@@ -676,7 +678,7 @@ class Endpoint:
         out = self.out_dir / self.name if self.out_dir is not None else None
         self.evaluator = Evaluator(graph, out_dir=out, max_points=self.max_points, allow_outside_out=False,
                                    cache=self.cache)
-        self._metadata = None
+        self._metadata: dict | None = None
         self._stamp = stamp
         self.error = None
 
@@ -785,7 +787,7 @@ class Endpoint:
                     f"{self.name!r} has no input {unknown[0]!r} (inputs: {sorted(known)}); refresh the component",
                     500, first="Bad inputs")
             errors: list[str] = []
-            paths = set()
+            paths: set[str] = set()
             for inp in self.inputs:
                 tree = req.values.get(inp.name, {})
                 items = [it for p in sorted(tree) for it in tree[p]]
@@ -803,7 +805,7 @@ class Endpoint:
             if errors:
                 return [_tree_text(o.name, [], base) for o in outputs], errors, []
             states = self.evaluator.evaluate(self.targets, run_exports=bool(self.exports)) if self.targets else {}
-            warnings = []
+            warnings: list[str] = []
             for nid in self.order:
                 st = states.get(nid)
                 if st is None:
@@ -813,7 +815,7 @@ class Endpoint:
                     errors.extend(f"{label}: {m}" for m in st.messages)
                 elif st.status == "warning":
                     warnings.extend(f"{label}: {m}" for m in st.messages)
-            values = []
+            values: list[dict] = []
             for o in outputs:
                 st = states.get(o.node)
                 if o.node in self.idle:
@@ -870,7 +872,7 @@ class Endpoint:
                 return hit[1]
         branches = [_branch_text(b) for b in codec.encode(value, wire, o.power)]
         if key is not None:
-            encoded.put(key, (value, branches), 256 + sum(len(b) for b in branches))
+            encoded.put(key, (value, branches), 256 + sum(len(b) for b in branches))  # type: ignore[union-attr]
         return branches
 
 
@@ -951,10 +953,10 @@ class HopsApp:
         name = _endpoint_name(path)
         if name == "":
             metas = []
-            for ep in self.endpoints.values():
-                with ep.lock:
-                    ep.refresh()
-                    metas.append(ep.metadata())
+            for each in self.endpoints.values():
+                with each.lock:
+                    each.refresh()
+                    metas.append(each.metadata())
             return 200, _dumps(metas)
         if name == "solve":
             return 405, _dumps(_io_error("send solve requests with POST"))
@@ -1120,7 +1122,7 @@ class HopsServer:
         from http.server import ThreadingHTTPServer
 
         self.app = app
-        say = say or (lambda line: None)
+        say_line: Callable[[str], None] = say or (lambda line: None)
 
         class Server(ThreadingHTTPServer):
             daemon_threads = True
@@ -1129,10 +1131,10 @@ class HopsServer:
             def handle_error(self, request, client_address):  # one line, never a traceback
                 exc = sys.exc_info()[1]
                 if not isinstance(exc, (ConnectionError, TimeoutError)):
-                    say(f"connection from {client_address[0]}: {type(exc).__name__}: {_one_line(exc)}")
+                    say_line(f"connection from {client_address[0]}: {type(exc).__name__}: {_one_line(exc)}")
 
         try:
-            self.httpd = Server((host, port), _handler_class(app, say))
+            self.httpd = Server((host, port), _handler_class(app, say_line))
         except OSError as e:
             raise ServeError(f"cannot listen on {host}:{port}: {e.strerror or e}") from None
         self._thread: threading.Thread | None = None
@@ -1150,7 +1152,7 @@ class HopsServer:
         host = self.host if ":" not in self.host else f"[{self.host}]"
         return f"http://{host}:{self.port}/"
 
-    def start(self) -> "HopsServer":
+    def start(self) -> HopsServer:
         """Serve on a background thread."""
         self._thread = threading.Thread(target=self.httpd.serve_forever, name="hyparflow-serve", daemon=True)
         self._thread.start()

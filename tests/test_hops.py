@@ -83,7 +83,7 @@ def decode(item):
 
 
 def surfaces(tree):
-    """The control points of a surface tree, (patch rows, patches per row, 2, 2, 3); each patch checked degree (1, 1)."""
+    """Control points of a surface tree, (patch rows, patches per row, 2, 2, 3); each patch checked degree (1, 1)."""
     rows = []
     for key in sorted(tree, key=lambda k: [int(t) for t in k.strip("{}").split(";")]):
         row = []
@@ -119,7 +119,9 @@ def run_graph(graph, tmp_path, capsys, *sets):
         drop = {n["id"] for n in doc["nodes"] if n["type"].startswith("export.") and n["type"] != "export.array"}
         doc["nodes"] = [n for n in doc["nodes"] if n["id"] not in drop]
         doc["links"] = [lk for lk in doc["links"] if lk["to"].split(".")[0] not in drop]
-        doc["layout"] = {k: v for k, v in doc["layout"].items() if k not in drop}
+        layout = doc["layout"]["nodes"] if doc["version"] >= 2 else doc["layout"]  # version 1: keyed by node id
+        for k in drop:
+            layout.pop(k, None)
         copy = tmp_path / Path(graph).name
         copy.write_text(json.dumps(doc))
         argv = ["run", str(copy), "--out", str(tmp_path), "--json"]
@@ -565,7 +567,7 @@ def test_the_command_line_serves_and_warns_off_this_machine():
         first = proc.stdout.readline()
         assert first.startswith("hyparflow serve: 1 graph(s) at http://0.0.0.0:"), first + proc.stderr.read()
         port = int(first.split("http://0.0.0.0:")[1].split("/")[0])
-        assert "http://0.0.0.0:%d/profile  Profile" % port in proc.stdout.readline()
+        assert f"http://0.0.0.0:{port}/profile  Profile" in proc.stdout.readline()
         assert "not on this machine only" in proc.stderr.readline()
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
         conn.request("GET", "/profile")

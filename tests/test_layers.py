@@ -51,3 +51,40 @@ def test_layer_contract_catches_a_violation(tmp_path):
     )
     assert proc.returncode != 0, proc.stdout
     assert "nodes.geometry._bad -> graph_engine" in proc.stdout
+
+
+def test_engine_layers_catch_an_upward_import(tmp_path):
+    """Negative control: the identifier module importing the file format breaks the engine's layers."""
+    import shutil
+
+    work = tmp_path / "tree"
+    for pkg in ("nodes", "graph_engine", "gui"):
+        shutil.copytree(ROOT / pkg, work / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", work / "pyproject.toml")
+    with open(work / "graph_engine" / "registry.py", "a", encoding="utf-8") as f:
+        f.write("\nfrom . import fileformat  # noqa\n")
+    exe = Path(sys.executable).with_name("lint-imports")
+    proc = subprocess.run(
+        [str(exe), "--config", str(work / "pyproject.toml"), "--no-cache"],
+        cwd=work, capture_output=True, text=True, timeout=120,
+        env={"PYTHONPATH": str(work), "PATH": "/usr/bin:/bin"},
+    )
+    assert proc.returncode != 0, proc.stdout
+    assert "graph_engine.registry -> graph_engine.fileformat" in proc.stdout
+
+
+def test_the_cli_names_no_gui():
+    src = (ROOT / "graph_engine" / "cli.py").read_text(encoding="utf-8")
+    assert "gui" not in src.lower()
+
+
+def test_help_and_a_graph_import_nothing_heavy():
+    """hyparflow --help, and building and evaluating a graph, leave networkx, numpy and the
+    metadata machinery alone (they cost more than the rest of the start-up)."""
+    mods = _imported_after("import contextlib, io; from graph_engine import cli; "
+                           "contextlib.redirect_stdout(io.StringIO()).__enter__(); cli.main(['--help'])")
+    assert not {m.split(".")[0] for m in mods} & {"networkx", "numpy", "nodes", "gui"}
+    assert "importlib.metadata" not in mods
+    mods = _imported_after("from graph_engine import Graph, Registry, Evaluator; g = Graph(Registry()); "
+                           "Evaluator(g).evaluate()")
+    assert not {m.split(".")[0] for m in mods} & {"networkx", "nodes", "gui"}

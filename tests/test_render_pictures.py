@@ -1,4 +1,4 @@
-"""Pictures: the same scene gives the same picture whatever was rendered before; a fine grid is drawn as its sub-grid."""
+"""Pictures: a scene gives the same picture whatever was rendered before; a fine grid is drawn as its sub-grid."""
 from __future__ import annotations
 
 import numpy as np

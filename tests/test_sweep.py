@@ -146,7 +146,7 @@ def test_setup_errors_raise_before_running():
     with pytest.raises(sw.SweepError, match="reserved"):  # a graph output named like a column
         sw.sweep(TEXT.replace('"result": "c.value"', '"state": "c.value"'), {"value": [1]}, extra_nodes=EXTRA)
     with pytest.raises(GraphFileError):
-        sw.sweep(TEXT.replace("demo.scale", "demo.scail"), {"value": [1]}, extra_nodes=EXTRA)
+        sw.sweep(TEXT.replace("demo.scale", "demo.Scail"), {"value": [1]}, extra_nodes=EXTRA)
 
 
 def test_a_linked_param_cannot_be_varied():
@@ -233,8 +233,9 @@ def test_progress_bar_follows_an_evaluation():
     g = loads(TEXT, registry=sw.configured_registry(EXTRA))
     tty = Tty()
     bar = ProgressBar(stream=tty, min_interval=0)
-    detach = bar.attach(g.events)
-    Evaluator(g).evaluate(["c"])
+    ev = Evaluator(g)
+    detach = bar.attach(ev.events)
+    ev.evaluate(["c"])
     detach()
     text = tty.getvalue()
     assert "1/3" in text and "3/3 100%" in text and text.endswith("\n")

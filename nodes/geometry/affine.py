@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._vec import cross as _cross, dot as _dot, norm as _norm
+from ._vec import cross as _cross
+from ._vec import dot as _dot
+from ._vec import norm as _norm
 from .analysis import _check_edges, _net, _twist_vectors
 from .errors import DegenerateError, RegularityError, ShapeError, as_net, as_points, as_vector
 from .types import AffineMinimalNet, TranslationalNet

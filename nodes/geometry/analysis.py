@@ -281,7 +281,8 @@ def _family_pass(G: np.ndarray, check: Check, bad: _Deferred, *, star: bool = Fa
             gi = g[:, i0 - lo : i1 - lo]
             E2 = gi[:, :, 1:] - gi[:, :, :-1]  # the edges along the rows i0..i1-1
         if edges:
-            bad.shortest = min(bad.shortest, float(sdot(E1, E1).min()), float(sdot(E2, E2).min()) if E2.size else np.inf)
+            shortest2 = float(sdot(E2, E2).min()) if E2.size else np.inf
+            bad.shortest = min(bad.shortest, float(sdot(E1, E1).min()), shortest2)
         U1 = None
         if star or conoidal:
             U1 = E1 / snorm(E1)

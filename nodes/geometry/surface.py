@@ -69,7 +69,7 @@ def _patchwise_grid(c00, c10, c01, c11, k: int, out: np.ndarray, *, normalize: b
     return first_bad if normalize else out
 
 
-_TRIANGLES: "weakref.WeakValueDictionary[tuple[int, int], np.ndarray]" = weakref.WeakValueDictionary()
+_TRIANGLES: weakref.WeakValueDictionary[tuple[int, int], np.ndarray] = weakref.WeakValueDictionary()
 _LAST_TRIANGLES: list = []  # the most recent small index, kept alive (a slider moves, the grid stays)
 _KEEP_BYTES = 64 << 20
 

@@ -39,8 +39,8 @@ from __future__ import annotations
 import numpy as np
 
 from ._vec import dot as _dot
-from .lelievre import _finish
 from .errors import DegenerateError, GeometryError, RegularityError, ShapeError, as_integer, as_polyline, as_vector
+from .lelievre import _finish
 from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = ["zigzag_polygon", "zigzag_net", "zigzag_parameter_window"]

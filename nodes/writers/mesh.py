@@ -6,7 +6,6 @@ size, and calls ``check()`` between chunks (cancellation).
 """
 from __future__ import annotations
 
-import io
 import struct
 
 import numpy as np
@@ -41,6 +40,7 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
 
     Examples
     --------
+    >>> import io
     >>> buf = io.BytesIO()
     >>> write_obj(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 0.1, 0]]), np.array([[0, 1, 2]]))
     >>> print(buf.getvalue().decode().strip())
@@ -69,6 +69,7 @@ def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
 
     Examples
     --------
+    >>> import io
     >>> buf = io.BytesIO()
     >>> write_ply(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.1]]), np.array([[0, 1, 2]]))
     >>> buf.getvalue().split(b"end_header\\n")[0].decode().splitlines()[:4]
@@ -106,6 +107,7 @@ def write_stl(file, vertices: np.ndarray, faces: np.ndarray, normals=None, *, co
 
     Examples
     --------
+    >>> import io
     >>> buf = io.BytesIO()
     >>> write_stl(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]]))
     >>> len(buf.getvalue()), struct.unpack("<I", buf.getvalue()[80:84])[0]
@@ -143,6 +145,7 @@ def write_vtp(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
 
     Examples
     --------
+    >>> import io
     >>> buf = io.BytesIO()
     >>> write_vtp(buf, np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.1]]), np.array([[0, 1, 2]]))
     >>> b'NumberOfPolys="1"' in buf.getvalue()

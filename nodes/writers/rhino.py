@@ -160,7 +160,7 @@ next, so a model of millions of objects needs the memory of one part (about 2.5 
 
 
 def _new_model(rhino3dm, *, unit_name: str, scale: float, title: str, description: str, curves: bool):
-    """An empty File3dm with the settings, document strings and layers of a hyparflow model, and per-layer attributes."""
+    """An empty File3dm with the settings, document strings and layers of a hyparflow model, and layer attributes."""
     model = rhino3dm.File3dm()
     model.Settings.ModelUnitSystem = getattr(rhino3dm.UnitSystem, unit_name)
     model.Settings.ModelAbsoluteTolerance = 1e-4 * scale  # 0.1 mm
