@@ -113,8 +113,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a scalar graph output or node.output to record (default: the scalar graph outputs)")
     s.add_argument("--scheduler", default="inprocess", metavar="WHERE",
                    help="inprocess (default), processes, dask (local cluster) or tcp://HOST:PORT")
-    s.add_argument("--workers", type=_count, default=None, metavar="N", help="worker processes (default: CPUs)")
+    s.add_argument("--workers", type=_sweep_workers, default=None, metavar="N",
+                   help="worker processes (default: CPUs; never more than variants)")
+    s.add_argument("--workers-only", action="store_true",
+                   help="run every variant on the workers, even a sweep too small to pay for starting them")
     s.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
+    s.add_argument("--resume", action="store_true",
+                   help="finish an interrupted sweep in DIR: keep its rows, run only the missing variants")
     s.add_argument("--exports", action="store_true",
                    help="write each variant's exports to DIR/variant-NNNN/ (NNNN: the row's variant number)")
     limits(s)
@@ -440,34 +445,44 @@ def cmd_inspect(args) -> int:
 
 
 # -- sweep ---------------------------------------------------------------------------------------
+def _sweep_workers(text: str) -> int:
+    from .sweep import workers_arg
+
+    return workers_arg(text)
+
+
 def cmd_sweep(args) -> int:
     from .progress import ProgressBar
-    from .sweep import SweepError, sweep
+    from .sweep import SweepError, SweepInterrupted, SweepOptions, SweepWriteError, sweep
 
     graph, data = _load(args.graph)  # invalid files stop here with exit 2
     out_dir = Path(args.out)
+    notes: list[str] = []
     bar = ProgressBar()
     t0 = time.perf_counter()
+    options = SweepOptions(
+        zip=args.zip, metrics=args.metric, scheduler=args.scheduler, workers=args.workers, out_dir=out_dir,
+        exports=args.exports, base_dir=Path(args.graph).resolve().parent, max_points=args.max_points,
+        allow_outside_out=args.allow_outside_out, resume=args.resume, workers_only=args.workers_only,
+        progress=lambda done, total: bar.update(done, total, "variants"), note=notes.append,
+    )
     try:
-        rows = sweep(
-            data,
-            args.vary,
-            zip=args.zip,
-            metrics=args.metric,
-            scheduler=args.scheduler,
-            workers=args.workers,
-            out_dir=out_dir,
-            exports=args.exports,
-            base_dir=Path(args.graph).resolve().parent,
-            max_points=args.max_points,
-            allow_outside_out=args.allow_outside_out,
-            progress=lambda done, total: bar.update(done, total, "variants"),
-        )
+        rows = sweep(data, args.vary, options)
     except SweepError as e:
         raise CliError(str(e)) from None
+    except SweepInterrupted as e:
+        bar.close()
+        _err(f"hyparflow: interrupted: {e.kept} of {e.total} variants are done"
+             + (f" and kept in {e.path}; run the same command with --resume to finish" if e.path else ""))
+        return 128 + int(e.signal)
+    except SweepWriteError as e:
+        raise CliError(f"{e}; the {e.kept} rows written before are kept in {e.path}: free some space, then run "
+                       "the same command with --resume", EXIT_FAILED) from None
     finally:
         bar.close()
     wall = time.perf_counter() - t0
+    for text in notes:
+        _out(text)
     counts: dict[str, int] = {}
     for row in rows:
         counts[row["state"]] = counts.get(row["state"], 0) + 1

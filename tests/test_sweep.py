@@ -13,7 +13,7 @@ import pytest
 FIXTURES = Path(__file__).parent / "fixtures"
 sys.path.insert(0, str(FIXTURES))
 
-from graph_engine import cli, sweep as sw  # noqa: E402
+from graph_engine import cli, sweep as sw, sweep_worker  # noqa: E402
 from graph_engine.fileformat import GraphFileError  # noqa: E402
 from graph_engine.progress import ProgressBar  # noqa: E402
 
@@ -162,13 +162,15 @@ def test_a_linked_param_cannot_be_varied():
 
 
 def test_worker_cache_reuses_graphs_and_resets_params():
-    sw._WORKER_GRAPHS.clear()
+    sweep_worker._WORKER_GRAPHS.clear()
+    loads = sweep_worker.LOADS
     first = sw.run_variant(TEXT, {"value": 3}, metrics=["result"], extra_nodes=EXTRA)
-    entry = next(iter(sw._WORKER_GRAPHS.values()))
+    entry = next(iter(sweep_worker._WORKER_GRAPHS.values()))
     computed = entry.evaluator.compute_count
     again = sw.run_variant(TEXT, {"value": 3}, metrics=["result"], extra_nodes=EXTRA)
     assert first["metrics"] == again["metrics"] == {"result": 9.0}
-    assert len(sw._WORKER_GRAPHS) == 1 and entry.evaluator.compute_count == computed  # all from cache
+    assert len(sweep_worker._WORKER_GRAPHS) == 1 and entry.evaluator.compute_count == computed  # all from cache
+    assert sweep_worker.LOADS == loads + 1  # the graph was loaded once
     # a later variant not setting "value" sees the file's value again (2.0), not the last variant's
     other = sw.run_variant(TEXT, {"factor": 1}, metrics=["result"], extra_nodes=EXTRA)
     assert other["metrics"] == {"result": 2.0}
@@ -262,30 +264,83 @@ def _values(rows):
 def test_process_pool_equals_in_process():
     varies = ["x=0:3:4", "iterations=1:2:2"]
     local = sw.sweep(WORK, varies, extra_nodes=EXTRA)
-    pool = sw.sweep(WORK, varies, scheduler="processes", workers=2, extra_nodes=EXTRA)
+    notes = []
+    pool = sw.sweep(WORK, varies, scheduler="processes", workers=2, workers_only=True, extra_nodes=EXTRA,
+                    note=notes.append)
     assert _values(pool) == _values(local)
+    assert [r["w"] for r in pool] == [r["w"] for r in local]  # bit for bit
     assert [r["state"] for r in local].count("error") == 2  # x = 3 fails the check in both
+    assert notes == []  # every variant ran on the workers
+
+
+def test_pool_workers_load_the_graph_once_and_take_batches():
+    from collections import deque
+
+    from graph_engine.sweep_schedulers import ProcessPool
+
+    job = sweep_worker.Job(WORK, extra_nodes=tuple(EXTRA), metrics=("y",))
+    pending = deque(range(12))
+    pool = ProcessPool(job, lambda k: (k, {"x": k / 10}, None), 2, pending)
+    pool.start()
+    try:
+        while pool.starting():  # each worker loads the graph before it is ready
+            pool.poll(0.1)
+        sizes = []
+        results = []
+        while pending or pool.busy():
+            before = len(pending)
+            pool.dispatch(pending, lambda: 3)
+            sizes.append(before - len(pending))
+            results += pool.poll(1.0)
+    finally:
+        pool.close(wait=True)
+    assert sorted(k for k, _ in results) == list(range(12))
+    assert max(sizes) == 12 and all(r["state"] == "ok" for _, r in results)  # 2 workers x 2 batches of 3 ahead
+    assert len({r["worker"] for _, r in results}) == 2 and not any(s.process.is_alive() for s in pool.slots)
+    ref = {k: sw.run_variant(job, {"x": k / 10})["metrics"] for k in range(12)}
+    assert {k: r["metrics"] for k, r in results} == ref
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
     pytest.importorskip("distributed")
-    varies = ["x=0:3:4", "iterations=1:2:2"]
-    local = sw.sweep(WORK, varies, extra_nodes=EXTRA)
-    remote = sw.sweep(WORK, varies, scheduler="dask", workers=2, extra_nodes=EXTRA, out_dir=tmp_path)
-    assert _values(remote) == _values(local)
+    from graph_engine import sweep_dask, sweep_dask_cluster
+
+    started = []
+
+    class Spy(sweep_dask_cluster.LocalCluster):  # what the sweep's own cluster looks like from inside
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            with sweep_dask_cluster.Client(self, set_as_default=False) as client:
+                env = client.run(lambda: __import__("os").environ.get("MALLOC_TRIM_THRESHOLD_"))
+            started.append((len(self.scheduler_info["workers"]), sorted(set(env.values()), key=str)))
+
+    monkeypatch.setattr(sweep_dask_cluster, "LocalCluster", Spy)
+    before = os.environ.get("MALLOC_TRIM_THRESHOLD_")
+    two = ["x=0:3:2"]  # x = 0 passes the check, x = 3 fails it
+    local = sw.sweep(WORK, two, extra_nodes=EXTRA)
+    remote = sw.sweep(WORK, two, scheduler="dask", workers=min(8, sw.max_workers()), workers_only=True,
+                      extra_nodes=EXTRA, out_dir=tmp_path)
+    assert started == [(2, [None])]  # one worker per variant, not 8; glibc's malloc tuning, not Dask's
+    assert os.environ.get("MALLOC_TRIM_THRESHOLD_") == before  # nothing leaked into this process
+    assert _values(remote) == _values(local) and [r["state"] for r in local] == ["ok", "error"]
     assert [r["w"] for r in remote] == [r["w"] for r in local]  # bit for bit
-    assert [r["state"] for r in read_csv(tmp_path / "sweep.csv")] == [r["state"] for r in local]
+    assert [r["state"] for r in read_csv(tmp_path / "sweep.csv")] == ["ok", "error"]
     # an existing scheduler, reached by its tcp:// address
     from distributed import LocalCluster
 
+    varies = ["x=0:3:4", "iterations=1:2:2"]
+    local = sw.sweep(WORK, varies, extra_nodes=EXTRA)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                       host="127.0.0.1") as cluster:
         address = cluster.scheduler_address
         assert address.startswith("tcp://127.0.0.1:")
-        rows = sw.sweep(WORK, varies, scheduler=address, extra_nodes=EXTRA)
+        rows = sw.sweep(WORK, varies, scheduler=address, workers_only=True, extra_nodes=EXTRA)
+        with sweep_dask_cluster.Client(address, set_as_default=False) as client:
+            plugins = client.run(lambda dask_worker: sorted(dask_worker.plugins))
     assert _values(rows) == _values(local)
-    monkeypatch.setattr(sw, "CONNECT_TIMEOUT", "1s")
+    assert not [p for names in plugins.values() for p in names if p.startswith("hyparflow")]  # removed again
+    monkeypatch.setattr(sweep_dask, "CONNECT_TIMEOUT", "1s")
     with pytest.raises(sw.SweepError, match="cannot connect"):
         sw.sweep(WORK, ["x=0:1:2"], scheduler="tcp://127.0.0.1:9", extra_nodes=EXTRA)

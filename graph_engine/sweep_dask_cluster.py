@@ -1,0 +1,79 @@
+"""The Dask side of a sweep: the local cluster it starts, the worker plugin that warms each worker.
+
+Imported only when a sweep starts Dask workers (it imports ``distributed``).
+Every worker gets the sweep's graph once, through :class:`WarmGraph`, which
+loads it when the worker joins — workers that join later, or replace a dead
+one, too — so the tasks carry only the overrides of their batch of variants.
+
+The local cluster has a worker per variant at most, one thread each, and the
+allocator left as glibc tunes it: Dask's default worker environment sets
+``MALLOC_TRIM_THRESHOLD_=65536`` (``distributed.nanny.pre-spawn-environ``),
+which makes every large numpy allocation a fresh ``mmap`` and the
+allocation-heavy geometry kernels about 2.7 times slower. A value the user set
+(in the environment, or another value in the Dask configuration) is kept. On a
+cluster of your own, start the workers with ``MALLOC_TRIM_THRESHOLD_`` unset
+(``distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null`` in the
+Dask configuration).
+"""
+from __future__ import annotations
+
+import logging
+import os
+
+import dask
+from distributed import Client, LocalCluster, WorkerPlugin
+
+from .sweep_worker import Job, remember
+
+__all__ = ["Client", "WarmGraph", "local_cluster", "close_cluster"]
+
+_PRE_SPAWN = "distributed.nanny.pre-spawn-environ"
+_DASK_TRIM = "65536"  # distributed's shipped default for MALLOC_TRIM_THRESHOLD_
+
+
+class WarmGraph(WorkerPlugin):
+    """Load a sweep's graph on each worker as it joins: imports and loading once per worker, not per task."""
+
+    idempotent = True
+
+    def __init__(self, job: Job):
+        self.job = job
+
+    def setup(self, worker) -> None:
+        remember(self.job)
+
+
+def local_cluster(workers: int) -> LocalCluster:
+    """A loopback ``LocalCluster`` of ``workers`` single-threaded processes with glibc's own malloc tuning.
+
+    Dask's Nanny also copies its pre-spawn variables into this process's
+    environment; they are put back as they were.
+    """
+    env = dask.config.get(_PRE_SPAWN, default={}) or {}
+    changes = {}
+    if str(env.get("MALLOC_TRIM_THRESHOLD_")) == _DASK_TRIM and "MALLOC_TRIM_THRESHOLD_" not in os.environ:
+        changes[f"{_PRE_SPAWN}.MALLOC_TRIM_THRESHOLD_"] = None  # None: not set in the workers at all
+    saved = {k: os.environ.get(k) for k in env}
+    try:
+        with dask.config.set(changes):
+            return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                host="127.0.0.1", silence_logs=logging.CRITICAL)  # variant errors are rows
+    finally:
+        _restore(saved)
+
+
+def _restore(saved: dict[str, str | None]) -> None:
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+def close_cluster(cluster: LocalCluster) -> None:
+    """Close ``cluster``; the environment variables its Nanny set here are put back."""
+    saved = {k: os.environ.get(k) for k in (dask.config.get(_PRE_SPAWN, default={}) or {})}
+    try:
+        cluster.close()
+    finally:
+        _restore(saved)

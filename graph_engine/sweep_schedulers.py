@@ -1,0 +1,352 @@
+"""Where the variants of a sweep run: in this process, on a pool of worker processes, or on Dask.
+
+:func:`drive` is the one loop every scheduler goes through. It runs variants in
+this process while the rest of the sweep is too little work to pay for starting
+workers (the estimate is the measured time of the variants so far), and keeps
+doing so while the workers start; then it hands the rest to the workers in
+batches, sized so that a batch takes about :data:`BATCH_SECONDS`. A sweep too
+small for workers runs in this process from start to end, and says so.
+
+The process pool (:class:`ProcessPool`) is spawn-safe and keeps its workers
+warm: each loads the graph once, before its first variant. It answers per
+variant, so a worker that dies (killed, out of memory) loses only the variant it
+was running: the worker is replaced, that variant runs again once, and a
+variant whose worker dies twice is a failed row that says so.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import multiprocessing
+import os
+import signal
+import time
+from collections import deque
+from multiprocessing.connection import wait
+from typing import Any, Callable, Protocol
+
+from .sweep_worker import Job, pool_worker
+
+__all__ = ["BATCH_SECONDS", "PAYOFF", "Backend", "ProcessPool", "drive", "failed_result"]
+
+log = logging.getLogger(__name__)
+
+BATCH_SECONDS = 0.2
+"""About how long one batch of variants sent to a worker runs."""
+
+PAYOFF = 2.0
+"""Workers start only when the time they would save is more than this many times their start-up."""
+
+_OUTSTANDING = 2  # batches sent to a worker ahead, so it never waits for its parent
+_MAX_BATCH = 64
+
+Task = tuple[int, dict, "str | None"]  # variant number, overrides, variant folder
+
+
+class Backend(Protocol):
+    """Workers that run batches of variants (a process pool, a Dask cluster)."""
+
+    label: str
+    start_seconds: float  # about how long one worker takes to start and load the graph
+    workers: int
+    metrics: tuple[str, ...]
+    deaths: list[str]  # why each worker that died did (exit code, signal)
+
+    def why(self) -> str: ...  # why workers are gone (the last exit reason)
+
+    def start(self) -> None: ...
+    def starting(self) -> bool: ...  # some workers are still starting: this process keeps computing
+    def alive(self) -> bool: ...  # some workers can take batches (now or soon)
+    def busy(self) -> bool: ...  # batches are out
+    def dispatch(self, pending: deque, batch_size: Callable[[], int]) -> None: ...
+    def poll(self, timeout: float) -> list[tuple[int, dict]]: ...
+    def close(self, *, wait: bool) -> None: ...
+
+
+def failed_result(reason: str, metrics) -> dict[str, Any]:
+    """The result of a variant that no worker could run."""
+    return {"state": "error", "time": 0.0, "metrics": {m: None for m in metrics}, "error": reason,
+            "warnings": [], "files": [], "worker": None}
+
+
+class _Timing:
+    """Seconds per variant, as measured so far (the first variant of a process is not typical: it warms up)."""
+
+    def __init__(self):
+        self.first: float | None = None
+        self.recent: deque[float] = deque(maxlen=16)
+
+    def add(self, seconds: float) -> None:
+        if self.first is None:
+            self.first = seconds
+        else:
+            self.recent.append(seconds)
+
+    def per_variant(self) -> float | None:
+        if self.recent:
+            return sorted(self.recent)[len(self.recent) // 2]
+        return self.first
+
+
+def _pays(timing: _Timing, remaining: int, backend: Backend) -> bool | None:
+    """Whether starting ``backend`` pays for the ``remaining`` variants (None: not known yet)."""
+    if backend.workers < 2:
+        return False  # one worker process is never faster than this one
+    if timing.first is None:
+        return None
+    if not timing.recent and timing.first < backend.start_seconds:
+        return None  # one more variant tells the warm time
+    per = timing.per_variant() or 0.0
+    saved = per * remaining * (1 - 1 / backend.workers)
+    return saved > PAYOFF * backend.start_seconds
+
+
+def drive(
+    pending: deque,
+    run_here: Callable[[int], dict],
+    finished: Callable[[int, dict], None],
+    *,
+    backend: Backend | None = None,
+    workers_only: bool = False,
+    note: Callable[[str], None] = lambda text: None,
+) -> None:
+    """Run the variant numbers in ``pending``: here with ``run_here(k)``, or on ``backend``.
+
+    ``finished(k, result)`` is called once per variant as it finishes. With
+    ``workers_only`` every variant runs on the backend; otherwise variants run
+    here until the estimate says the backend pays, and while it starts. The
+    caller closes the backend.
+    """
+    timing = _Timing()
+
+    def here() -> None:
+        k = pending.popleft()
+        res = run_here(k)
+        timing.add(res["time"])
+        finished(k, res)
+
+    if backend is None:
+        while pending:
+            here()
+        return
+    total = len(pending)
+    if not workers_only:
+        while pending and not _pays(timing, len(pending), backend):
+            here()
+        if not pending:
+            per = timing.per_variant() or 0.0
+            why = ("one worker process is not faster than this one" if backend.workers < 2 else
+                   f"they cost less than starting {backend.label} would save (--workers-only runs them there)")
+            note(f"ran in-process: {total} variants of about {_ms(per)}; {why}")
+            return
+    measured = total - len(pending)
+    meanwhile = 0
+    backend.start()
+    sizes = _batches(pending, backend, timing)
+    while pending or backend.busy():
+        backend.dispatch(pending, sizes)
+        if pending and not backend.alive():
+            if workers_only:
+                reason = f"no worker could run it: {backend.label} did not start ({backend.why()})"
+                while pending:
+                    finished(pending.popleft(), failed_result(reason, backend.metrics))
+                break
+            here()
+            meanwhile += 1
+            continue
+        if pending and not workers_only and backend.starting():
+            here()
+            meanwhile += 1
+            results = backend.poll(0)
+        else:
+            results = backend.poll(0.25)
+        for k, res in results:
+            timing.add(res["time"])
+            finished(k, res)
+    deaths = backend.deaths
+    if deaths:
+        one = len(deaths) == 1
+        note(f"{backend.label}: {len(deaths)} died ({', '.join(sorted(set(deaths)))}) and "
+             f"{'was' if one else 'were'} replaced; {'its' if one else 'their'} unfinished variants ran again")
+    if not backend.alive() and meanwhile:
+        note(f"{backend.label} did not start ({backend.why()}): {measured + meanwhile} of {total} variants "
+             "ran in this process")
+    elif measured or meanwhile:
+        note(f"{backend.label}: {measured + meanwhile} of {total} variants ran in this process "
+             f"({measured} to measure them, {meanwhile} while the workers started)")
+
+
+def _batches(pending: deque, backend: Backend, timing: _Timing) -> Callable[[], int]:
+    """How many variants the next batch gets: about BATCH_SECONDS of work, fewer towards the end of the sweep."""
+
+    def size() -> int:
+        per = timing.per_variant()
+        by_time = _MAX_BATCH if not per else max(1, int(BATCH_SECONDS / per))
+        by_share = max(1, math.ceil(len(pending) / (2 * _OUTSTANDING * max(1, backend.workers))))
+        return max(1, min(by_time, by_share, _MAX_BATCH))
+
+    return size
+
+
+def _ms(seconds: float) -> str:
+    return f"{seconds * 1000:.0f} ms" if seconds < 1 else f"{seconds:.1f} s"
+
+
+# -- a pool of worker processes ---------------------------------------------------------------------
+def exit_reason(exitcode: int | None) -> str:
+    """``exit code 1``, ``killed by SIGKILL``, ... for a process's ``exitcode``."""
+    if exitcode is None:
+        return "still running"
+    if exitcode < 0:
+        try:
+            return f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"killed by signal {-exitcode}"
+    return f"exit code {exitcode}"
+
+
+class _Slot:
+    """One worker process of the pool and the variants sent to it, in the order it runs them."""
+
+    def __init__(self, ctx, job: Job, threads: int):
+        parent, child = ctx.Pipe()
+        self.process = ctx.Process(target=pool_worker, args=(child, job, threads), daemon=True,
+                                   name="hyparflow-sweep-worker")
+        self.process.start()
+        child.close()
+        self.conn = parent
+        self.ready = False
+        self.sent: deque[int] = deque()
+        self.batches: deque[int] = deque()  # the size of each batch out, oldest first
+        self.dead = False
+
+
+class ProcessPool:
+    """``workers`` spawned processes running the batches of one sweep (see the module docstring).
+
+    ``task(k)`` gives ``(k, overrides, variant folder)``; ``pending`` is the
+    driver's queue, into which the variants of a dead worker go back.
+    """
+
+    start_seconds = 0.5
+
+    def __init__(self, job: Job, task: Callable[[int], Task], workers: int, pending: deque):
+        self.job = job
+        self.task = task
+        self.workers = int(workers)
+        self.pending = pending
+        self.label = f"{self.workers} worker process" + ("es" if self.workers != 1 else "")
+        self.ctx = multiprocessing.get_context("spawn")
+        self.threads = max(1, (os.cpu_count() or 1) // self.workers)
+        self.slots: list[_Slot] = []
+        self.attempts: dict[int, int] = {}
+        self.start_failures = 0
+        self.deaths: list[str] = []
+        self.metrics = job.metrics
+
+    def why(self) -> str:
+        return self.deaths[-1] if self.deaths else "no reason given"
+
+    def start(self) -> None:
+        self.workers = max(1, min(self.workers, len(self.pending)))  # never more workers than variants
+        self.label = f"{self.workers} worker process" + ("es" if self.workers != 1 else "")
+        self.threads = max(1, (os.cpu_count() or 1) // self.workers)
+        self.slots = [_Slot(self.ctx, self.job, self.threads) for _ in range(self.workers)]
+
+    def _live(self) -> list[_Slot]:
+        return [s for s in self.slots if not s.dead]
+
+    def starting(self) -> bool:
+        return any(not s.ready for s in self._live())
+
+    def alive(self) -> bool:
+        return bool(self._live())
+
+    def busy(self) -> bool:
+        return any(s.sent for s in self._live())
+
+    def dispatch(self, pending: deque, batch_size: Callable[[], int]) -> None:
+        for slot in self._live():
+            while slot.ready and pending and len(slot.batches) < _OUTSTANDING:
+                n = min(batch_size(), len(pending))
+                ks = [pending.popleft() for _ in range(n)]
+                try:
+                    slot.conn.send([self.task(k) for k in ks])
+                except OSError:  # it died: poll() finds out; the batch waits for another worker
+                    pending.extendleft(reversed(ks))
+                    break
+                slot.sent.extend(ks)
+                slot.batches.append(n)
+
+    def poll(self, timeout: float) -> list[tuple[int, dict]]:
+        live = self._live()
+        if not live:
+            return []
+        ready = set(wait([s.conn for s in live] + [s.process.sentinel for s in live], timeout))
+        out: list[tuple[int, dict]] = []
+        for slot in live:
+            gone = slot.process.sentinel in ready
+            if slot.conn in ready or gone:
+                try:
+                    while slot.conn.poll():
+                        self._message(slot, slot.conn.recv(), out)
+                except (EOFError, OSError):
+                    gone = True
+            if gone:
+                self._died(slot, out)
+        return out
+
+    def _message(self, slot: _Slot, msg, out: list) -> None:
+        if msg[0] == "ready":
+            slot.ready = True
+            self.start_failures = 0
+        elif msg[0] == "done":
+            _, k, res = msg
+            if slot.sent and slot.sent[0] == k:
+                slot.sent.popleft()
+            else:  # pragma: no cover - a worker answers in order
+                slot.sent.remove(k)
+            slot.batches[0] -= 1
+            if slot.batches[0] == 0:
+                slot.batches.popleft()
+            out.append((k, res))
+
+    def _died(self, slot: _Slot, out: list) -> None:
+        slot.dead = True
+        slot.process.join(1.0)
+        reason = exit_reason(slot.process.exitcode)
+        slot.conn.close()
+        self.deaths.append(reason)
+        unfinished = list(slot.sent)
+        if not slot.ready:
+            self.start_failures += 1
+        elif unfinished:  # the first one was running
+            k = unfinished[0]
+            self.attempts[k] = self.attempts.get(k, 0) + 1
+            if self.attempts[k] >= 2:
+                out.append((k, failed_result(f"the worker process running this variant died twice ({reason})",
+                                             self.job.metrics)))
+                unfinished = unfinished[1:]
+        self.pending.extendleft(reversed(unfinished))
+        log.debug("sweep worker %s died (%s); %d variants go back", slot.process.pid, reason, len(unfinished))
+        if self.start_failures < 3 and (self.pending or self.busy()):
+            self.slots[self.slots.index(slot)] = _Slot(self.ctx, self.job, self.threads)
+
+    def close(self, *, wait: bool) -> None:
+        for slot in self._live():
+            if wait:
+                try:
+                    slot.conn.send(None)
+                except OSError:
+                    pass
+            else:
+                slot.process.terminate()
+        deadline = time.monotonic() + (5.0 if wait else 2.0)
+        for slot in self.slots:
+            slot.process.join(max(0.0, deadline - time.monotonic()))
+            if slot.process.is_alive():
+                slot.process.kill()
+                slot.process.join(1.0)
+            if not slot.dead:
+                slot.conn.close()
+                slot.dead = True
