@@ -1,95 +1,46 @@
-"""Sweep speed-up: 64 variants of a graph taking about 0.2 s each, 2 worker processes vs in-process.
+"""Sweep speed-ups on 2 workers, as the user runs them: one ``hyparflow sweep`` command per scheduler.
 
-The graph's middle node (``demo.work``) does real single-threaded numpy work
-(not a sleep) and is not cacheable, so every variant computes and a parallel
-speed-up is a real one. All schedulers run in this one process, side by side,
-and their results are compared value for value.
+Two sweeps of the shipped flagship graph, real library nodes, every scalar
+output recorded, no exports:
 
-Run:  .venv/bin/python benchmarks/bench_sweep.py [--variants 64] [--seconds 0.2] [--no-dask]
-Prints ``sweep_speedup_2_workers=X`` (process pool) and, with distributed
-installed, ``sweep_speedup_2_workers_dask=Y``. Goal: X >= 1.7 on 2 cores.
+- ``thomsen64``: ``examples/thomsen.json`` (17 x 17 net) x 64 values of alpha —
+  a few ms a variant, too little work to pay for starting workers: the parallel
+  schedulers must not be slower than in-process (they run it in-process and say
+  so). The same with ``--workers-only`` shows what starting the workers costs.
+- ``heavy``: the same graph at u_count = v_count = 129 (about 50 ms a variant)
+  x 256 values of alpha: the parallel schedulers must pay off.
+
+Each sweep runs in-process, on 2 worker processes and on a local Dask cluster of
+2 workers, one after the other in this one run, each a fresh command (its start,
+imports and the cluster's start and stop included). For the heavy sweep the
+physical limit is measured too: two in-process commands at once, on half of the
+variants each (``sweep_heavy_limit_speedup``). The tables must be equal
+value for value (the time column aside). Nothing is pinned: no thread counts set
+here, no waiting for idle CPUs; the load average is printed with each figure —
+other work on the machine lowers the speed-ups.
+
+Run:  .venv/bin/python benchmarks/bench_sweep.py [--heavy-variants 256] [--heavy-size 129] [--repeat 1]
+Prints ``sweep_<name>_<scheduler>_s=X`` and ``sweep_<name>_<scheduler>_speedup=Y`` (in-process time / X).
+Goals on 2 cores: thomsen64 speed-ups >= 1 (not slower), heavy: processes >= 1.7, dask >= 1.6.
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
+import resource
+import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-FIXTURES = ROOT / "tests" / "fixtures"
-sys.path.insert(0, str(FIXTURES))  # demo node types, for this process
-os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(FIXTURES), os.environ.get("PYTHONPATH", "")) if p)
-os.environ["HYPARFLOW_EXTRA_NODES"] = "demo_nodes:register"  # ... and for the worker processes
-for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(var, "1")
-
-from graph_engine import sweep as sw  # noqa: E402
-
-
-def graph_json(iterations: int) -> str:
-    return json.dumps({
-        "format": "hyparflow-graph",
-        "version": 1,
-        "meta": {"title": "sweep benchmark"},
-        "nodes": [
-            {"id": "a", "type": "demo.number", "type_version": 1, "params": {"value": 0.0}},
-            {"id": "w", "type": "demo.work", "type_version": 1, "params": {"iterations": iterations}},
-            {"id": "s", "type": "demo.scale", "type_version": 2, "params": {"factor": 2.0}},
-        ],
-        "links": [{"from": "a.value", "to": "w.x"}, {"from": "w.value", "to": "s.x"}],
-        "inputs": {"x": "a.value"},
-        "outputs": {"y": "s.value"},
-    })
-
-
-def calibrate(seconds: float) -> int:
-    """Iterations of ``demo.work`` for one variant of about ``seconds``."""
-    probe = 20
-    text = graph_json(probe)
-    sw.run_variant(text, {"x": 0.5}, metrics=["y"], extra_nodes=["demo_nodes:register"])  # warm up
-    t = min(sw.run_variant(text, {"x": 0.5}, metrics=["y"], extra_nodes=["demo_nodes:register"])["time"]
-            for _ in range(3))
-    return max(1, round(probe * seconds / t))
-
-
-def timed(label: str, text: str, varies, note: str = "", **kw):
-    t0 = time.perf_counter()
-    rows = sw.sweep(text, varies, metrics=["y"], extra_nodes=["demo_nodes:register"], **kw)
-    wall = time.perf_counter() - t0
-    bad = [r for r in rows if r["state"] != "ok"]
-    if bad:
-        raise SystemExit(f"{label}: {len(bad)} variants failed, first: {bad[0]['error']}")
-    per = sorted(r["time"] for r in rows)[len(rows) // 2]
-    print(f"{label:<32} {wall:7.2f} s   {len(rows) / wall:6.2f} variants/s   median variant {per:.3f} s   {note}")
-    return wall, [r["y"] for r in rows]
-
-
-def _idle_fraction(seconds: float = 1.0) -> float | None:
-    """Share of all CPUs idle during the next ``seconds`` (Linux /proc/stat; None elsewhere)."""
-    def sample():
-        with open("/proc/stat") as f:
-            v = [int(x) for x in f.readline().split()[1:]]
-        return v[3] + v[4], sum(v)
-
-    try:
-        i0, t0 = sample()
-        time.sleep(seconds)
-        i1, t1 = sample()
-    except OSError:
-        return None
-    return (i1 - i0) / max(t1 - t0, 1)
-
-
-def wait_for_idle(max_wait: float, threshold: float = 0.9) -> str:
-    """Wait (up to ``max_wait`` s) until the machine is idle, so other work does not skew the ratio."""
-    start = time.perf_counter()
-    idle = _idle_fraction()
-    while idle is not None and idle < threshold and time.perf_counter() - start < max_wait:
-        idle = _idle_fraction()
-    return "n/a" if idle is None else f"{idle:.0%} idle"
+THOMSEN = ROOT / "examples" / "thomsen.json"
+GOALS = {("thomsen64", "processes"): 1.0, ("thomsen64", "dask"): 1.0,
+         ("heavy", "processes"): 1.7, ("heavy", "dask"): 1.6}
 
 
 def _load() -> str:
@@ -99,50 +50,124 @@ def _load() -> str:
         return "n/a"
 
 
+def _command() -> list[str]:
+    exe = Path(sys.executable).with_name("hyparflow")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "graph_engine"]
+
+
+def run(graph: Path, count: int, scheduler: str, out: Path, *extra: str) -> tuple[float, float, list[str], list]:
+    """One ``hyparflow sweep``: (wall seconds, CPU seconds of it and its workers, its notes, its table)."""
+    cmd = _command() + ["sweep", str(graph), "--vary", f"alpha=0.2:1.2:{count}", "--out", str(out),
+                        "--scheduler", scheduler, "--workers", "2", *extra]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stdout}{proc.stderr}")
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    notes = [line for line in proc.stdout.splitlines() if not line.startswith(f"{count} variants (")]
+    with open(out / "sweep.csv", newline="", encoding="utf-8") as f:
+        table = list(csv.DictReader(f))
+    bad = [r for r in table if r["state"] != "ok"]
+    if bad:
+        raise SystemExit(f"{scheduler}: {len(bad)} variants failed, first: {bad[0]['error']}")
+    return wall, cpu, notes, table
+
+
+def limit(graph: Path, count: int, out: Path) -> tuple[float, float]:
+    """The physical limit of 2 workers: two in-process commands at once, each on one half of the values."""
+    cmds = []
+    for i, (a, b, n) in enumerate(_halves(count)):
+        cmds.append(_command() + ["sweep", str(graph), "--vary", f"alpha={a!r}:{b!r}:{n}", "--out", str(out / str(i))])
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    procs = [subprocess.Popen(c, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for c in cmds]
+    errors = [p.communicate()[1] for p in procs]
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if any(p.returncode for p in procs):
+        raise SystemExit(f"the two halves: {errors}")
+    return wall, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+
+
+def _halves(count: int) -> list[tuple[float, float, int]]:
+    step = (1.2 - 0.2) / (count - 1)
+    first = count // 2
+    return [(0.2, 0.2 + step * (first - 1), first), (0.2 + step * first, 1.2, count - first)]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--variants", type=int, default=64)
-    ap.add_argument("--seconds", type=float, default=0.2, help="target time of one variant")
-    ap.add_argument("--repeat", type=int, default=3, help="rounds; the best time of each scheduler counts")
+    ap.add_argument("--heavy-variants", type=int, default=256)
+    ap.add_argument("--heavy-size", type=int, default=129, help="u_count = v_count of the heavy sweep")
+    ap.add_argument("--repeat", type=int, default=1, help="rounds; the best time of each command counts")
     ap.add_argument("--no-dask", action="store_true")
-    ap.add_argument("--wait-idle", type=float, default=20.0, metavar="S",
-                    help="before each timed sweep wait up to S seconds for idle CPUs (0: don't)")
+    ap.add_argument("--no-forced", action="store_true", help="skip the thomsen64 runs with --workers-only")
     args = ap.parse_args(argv)
 
-    iterations = calibrate(args.seconds)
-    text = graph_json(iterations)
-    varies = [f"x=0:1:{args.variants}"]
-    print(f"{args.variants} variants, demo.work iterations={iterations} (~{args.seconds} s each), "
-          f"{os.cpu_count()} CPUs, best of {args.repeat} interleaved rounds, load average {_load()}")
-    schedulers = {"inprocess": {}, "processes": dict(scheduler="processes", workers=2)}
-    if not args.no_dask:
-        try:
-            import distributed  # noqa: F401
-        except ImportError:
-            print("dask: distributed not installed, skipped")
-        else:
-            schedulers["dask"] = dict(scheduler="dask", workers=2)
-    best: dict[str, float] = {}
-    ref = None
-    for r in range(args.repeat):
-        for name, kw in schedulers.items():
-            label = name if name == "inprocess" else f"{name}, 2 workers"
-            idle = wait_for_idle(args.wait_idle) if args.wait_idle > 0 else "not checked"
-            wall, values = timed(f"round {r + 1}: {label}", text, varies, note=f"(before: {idle})", **kw)
-            if ref is None:
-                ref = values
-            elif values != ref:
-                diff = [(i, a, b) for i, (a, b) in enumerate(zip(ref, values)) if a != b]
-                i, a, b = diff[0]
-                raise SystemExit(f"{name}: {len(diff)} results differ from the in-process ones, "
-                                 f"first: variant {i}: {a!r} != {b!r}")
-            best[name] = min(best.get(name, float("inf")), wall)
-    print(f"load average after: {_load()} (other work on the machine lowers the parallel speed-up)")
-    t_in = best["inprocess"]
-    print(f"per-variant time in-process: {t_in / args.variants:.3f} s")
-    print(f"sweep_speedup_2_workers={t_in / best['processes']:.2f}")
-    if "dask" in best:
-        print(f"sweep_speedup_2_workers_dask={t_in / best['dask']:.2f}")
+    schedulers = ["inprocess", "processes"]
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        print("dask: distributed not installed, skipped")
+    else:
+        if not args.no_dask:
+            schedulers.append("dask")
+    print(f"{os.cpu_count()} CPUs, load average {_load()}; best of {args.repeat} round(s); "
+          f"the physical limit on 2 workers is a speed-up of {min(2, os.cpu_count() or 1)}")
+    with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+        heavy = Path(tmp) / "thomsen-heavy.json"
+        d = json.loads(THOMSEN.read_text(encoding="utf-8"))
+        for node in d["nodes"]:
+            if node["id"] == "normals":
+                node["params"].update(u_count=args.heavy_size, v_count=args.heavy_size)
+        heavy.write_text(json.dumps(d), encoding="utf-8")
+        sweeps = [("thomsen64", THOMSEN, 64, [(s, ()) for s in schedulers]
+                   + ([] if args.no_forced else [(s, ("--workers-only",)) for s in schedulers[1:]])),
+                  ("heavy", heavy, args.heavy_variants, [(s, ()) for s in schedulers])]
+        met = True
+        for name, graph, count, runs in sweeps:
+            best: dict[str, float] = {}
+            reference = None
+            for r in range(args.repeat):
+                for scheduler, extra in runs:
+                    label = scheduler + ("_forced" if extra else "")
+                    load = _load()
+                    wall, cpu, notes, table = run(graph, count, scheduler, Path(tmp) / f"{name}-{label}-{r}", *extra)
+                    values = [{k: v for k, v in row.items() if k != "time"} for row in table]
+                    if reference is None:
+                        reference = values
+                        per = statistics.median(float(row["time"]) for row in table)
+                        print(f"{name}: {count} variants of the {graph.name} graph, median variant {per * 1000:.0f} ms "
+                              "in-process")
+                    elif values != reference:
+                        diff = next(i for i, (a, b) in enumerate(zip(reference, values)) if a != b)
+                        raise SystemExit(f"{name} {label}: variant {diff} differs from in-process: "
+                                         f"{values[diff]} != {reference[diff]}")
+                    best[label] = min(best.get(label, float("inf")), wall)
+                    print(f"  {label:<20} {wall:6.2f} s wall  {cpu:6.2f} s CPU  load {load}"
+                          + "".join(f"\n    {n}" for n in notes))
+            if name == "heavy":
+                load = _load()
+                wall, cpu = limit(graph, count, Path(tmp) / "limit")
+                best["limit"] = wall
+                print(f"  {'limit':<20} {wall:6.2f} s wall  {cpu:6.2f} s CPU  load {load}"
+                      "\n    two in-process commands at once, on half of the variants each: the best 2 workers can do")
+            print(f"sweep_{name}_inprocess_s={best['inprocess']:.3f}")
+            for label, wall in best.items():
+                if label == "inprocess":
+                    continue
+                speedup = best["inprocess"] / wall
+                print(f"sweep_{name}_{label}_s={wall:.3f}")
+                print(f"sweep_{name}_{label}_speedup={speedup:.2f}")
+                goal = GOALS.get((name, label))
+                if goal is not None and speedup < goal:
+                    met = False
+                    print(f"  goal {name} {label} >= {goal}: not met")
+        print(f"load average after: {_load()}; goals {'met' if met else 'not all met'} "
+              "(a busy machine lowers the speed-ups: measure on a quiet one)")
     return 0
 
 

@@ -254,10 +254,12 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
         if table is not None:
             table.close()
         raise
-    if backend is not None:
-        backend.close(wait=True)
-    if table is not None:
-        table.finish(rows)  # type: ignore[arg-type]
+    try:
+        if table is not None:
+            table.finish(rows)  # type: ignore[arg-type]
+    finally:
+        if backend is not None:
+            backend.close(wait=True)
     return rows  # type: ignore[return-value]
 
 

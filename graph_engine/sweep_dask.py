@@ -58,6 +58,7 @@ class DaskBackend:
         self.futures: dict = {}  # future -> variant numbers of its batch
         self.attempts: dict[int, int] = {}
         self.deaths: list[str] = []  # Dask replaces its workers itself
+        self.replaced = 0
         self.alone: set[int] = set()  # variants to run in a batch of their own (their batch failed)
         self.count = 0
         self._ready = threading.Event()

@@ -5,8 +5,9 @@ Every worker gets the sweep's graph once, through :class:`WarmGraph`, which
 loads it when the worker joins — workers that join later, or replace a dead
 one, too — so the tasks carry only the overrides of their batch of variants.
 
-The local cluster has a worker per variant at most, one thread each, and the
-allocator left as glibc tunes it: Dask's default worker environment sets
+The local cluster has a worker per variant at most, one thread each, no
+statistical profiler (there is no dashboard to show it), and the allocator
+left as glibc tunes it: Dask's default worker environment sets
 ``MALLOC_TRIM_THRESHOLD_=65536`` (``distributed.nanny.pre-spawn-environ``),
 which makes every large numpy allocation a fresh ``mmap`` and the
 allocation-heavy geometry kernels about 2.7 times slower. A value the user set
@@ -50,7 +51,7 @@ def local_cluster(workers: int) -> LocalCluster:
     environment; they are put back as they were.
     """
     env = dask.config.get(_PRE_SPAWN, default={}) or {}
-    changes = {}
+    changes: dict = {"distributed.worker.profile.enabled": False}  # no dashboard: no 10 ms stack sampling
     if str(env.get("MALLOC_TRIM_THRESHOLD_")) == _DASK_TRIM and "MALLOC_TRIM_THRESHOLD_" not in os.environ:
         changes[f"{_PRE_SPAWN}.MALLOC_TRIM_THRESHOLD_"] = None  # None: not set in the workers at all
     saved = {k: os.environ.get(k) for k in env}

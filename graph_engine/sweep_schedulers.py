@@ -31,7 +31,7 @@ __all__ = ["BATCH_SECONDS", "PAYOFF", "Backend", "ProcessPool", "drive", "failed
 
 log = logging.getLogger(__name__)
 
-BATCH_SECONDS = 0.2
+BATCH_SECONDS = 0.25
 """About how long one batch of variants sent to a worker runs."""
 
 PAYOFF = 2.0
@@ -51,6 +51,7 @@ class Backend(Protocol):
     workers: int
     metrics: tuple[str, ...]
     deaths: list[str]  # why each worker that died did (exit code, signal)
+    replaced: int  # how many of them were replaced
 
     def why(self) -> str: ...  # why workers are gone (the last exit reason)
 
@@ -163,11 +164,13 @@ def drive(
         for k, res in results:
             timing.add(res["time"])
             finished(k, res)
-    deaths = backend.deaths
+    deaths, replaced = backend.deaths, backend.replaced
     if deaths:
         one = len(deaths) == 1
-        note(f"{backend.label}: {len(deaths)} died ({', '.join(sorted(set(deaths)))}) and "
-             f"{'was' if one else 'were'} replaced; {'its' if one else 'their'} unfinished variants ran again")
+        how = (f"and {'was' if one else 'were'} replaced" if replaced == len(deaths) else
+               f"and {replaced} of them {'was' if replaced == 1 else 'were'} replaced")
+        note(f"{backend.label}: {len(deaths)} died ({', '.join(sorted(set(deaths)))}) {how}; "
+             f"{'its' if one else 'their'} unfinished variants ran again")
     if not backend.alive() and meanwhile:
         note(f"{backend.label} did not start ({backend.why()}): {measured + meanwhile} of {total} variants "
              "ran in this process")
@@ -242,16 +245,25 @@ class ProcessPool:
         self.attempts: dict[int, int] = {}
         self.start_failures = 0
         self.deaths: list[str] = []
+        self.replaced = 0
+        self._why = "no reason given"
         self.metrics = job.metrics
 
     def why(self) -> str:
-        return self.deaths[-1] if self.deaths else "no reason given"
+        return self._why
 
     def start(self) -> None:
         self.workers = max(1, min(self.workers, len(self.pending)))  # never more workers than variants
         self.label = f"{self.workers} worker process" + ("es" if self.workers != 1 else "")
         self.threads = max(1, (os.cpu_count() or 1) // self.workers)
-        self.slots = [_Slot(self.ctx, self.job, self.threads) for _ in range(self.workers)]
+        self.slots = [slot for slot in (self._spawn() for _ in range(self.workers)) if slot is not None]
+
+    def _spawn(self) -> _Slot | None:
+        try:
+            return _Slot(self.ctx, self.job, self.threads)
+        except OSError as e:  # no more processes here: the variants run in this process
+            self._why = f"cannot start a process: {e.strerror or e}"
+            return None
 
     def _live(self) -> list[_Slot]:
         return [s for s in self.slots if not s.dead]
@@ -317,6 +329,7 @@ class ProcessPool:
         reason = exit_reason(slot.process.exitcode)
         slot.conn.close()
         self.deaths.append(reason)
+        self._why = reason
         unfinished = list(slot.sent)
         if not slot.ready:
             self.start_failures += 1
@@ -330,7 +343,10 @@ class ProcessPool:
         self.pending.extendleft(reversed(unfinished))
         log.debug("sweep worker %s died (%s); %d variants go back", slot.process.pid, reason, len(unfinished))
         if self.start_failures < 3 and (self.pending or self.busy()):
-            self.slots[self.slots.index(slot)] = _Slot(self.ctx, self.job, self.threads)
+            new = self._spawn()
+            if new is not None:
+                self.slots[self.slots.index(slot)] = new
+                self.replaced += 1
 
     def close(self, *, wait: bool) -> None:
         for slot in self._live():

@@ -85,15 +85,19 @@ class SweepTable:
                     raise SweepError(
                         f"--resume: {str(self.partial)!r} holds another sweep (another graph file, ranges, metrics "
                         f"or options); run without --resume to start this one afresh")
-                reader = csv.reader(f)
-                if next(reader, None) != self.columns:
-                    raise SweepError(f"--resume: {str(self.partial)!r} has other columns than this sweep")
-                kept: dict[int, dict[str, Any]] = {}
+                text = f.read()
+            reader = csv.reader(io.StringIO(text[:text.rfind("\n") + 1]), strict=True)  # a cut-short row ends no line
+            if next(reader, None) != self.columns:
+                raise SweepError(f"--resume: {str(self.partial)!r} has other columns than this sweep")
+            kept: dict[int, dict[str, Any]] = {}
+            try:
                 for cells in reader:
                     row = self._row(cells, variant, total, names)
                     if row is not None:
                         kept.setdefault(row["variant"], row)
-        except (OSError, UnicodeDecodeError, csv.Error) as e:
+            except csv.Error:  # a row cut short inside a quoted cell: the rows before it count
+                pass
+        except (OSError, UnicodeDecodeError) as e:
             raise SweepError(f"--resume: cannot read {str(self.partial)!r}: {getattr(e, 'strerror', None) or e}") \
                 from None
         return kept

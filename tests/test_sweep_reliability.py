@@ -69,8 +69,8 @@ def without_time(table):
 
 
 def data_lines(path) -> int:
-    """Rows in a partial sweep file (after its mark line and header)."""
-    return max(0, len(Path(path).read_text(encoding="utf-8").splitlines()) - 2)
+    """Whole rows in a partial sweep file (after its mark line and header; a row cut short does not count)."""
+    return max(0, Path(path).read_text(encoding="utf-8").count("\n") - 2)
 
 
 def limited(address_space: int = 2 * GIB, file_size: int | None = None):
@@ -165,7 +165,7 @@ def test_an_interrupted_sweep_keeps_its_rows_and_resume_finishes_it(tmp_path, mo
     partial = out / "sweep.csv.partial"
     assert info.value.path == partial and data_lines(partial) == 3 and not (out / "sweep.csv").exists()
     with open(partial, "a", encoding="utf-8") as f:
-        f.write("3,1,2,2.0,o")  # a row cut short by the stop is dropped, not trusted
+        f.write('3,1,2,,error,0.1,"c (demo.check): x\n')  # a row cut short in a quoted cell is dropped
     ran = []
     real = sw.run_variant
     monkeypatch.setattr(sw, "run_variant", lambda *a, **kw: ran.append(a[1]) or real(*a, **kw))
