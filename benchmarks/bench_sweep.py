@@ -16,8 +16,10 @@ imports and the cluster's start and stop included). For the heavy sweep the
 physical limit is measured too: two in-process commands at once, on half of the
 variants each (``sweep_heavy_limit_speedup``). The tables must be equal
 value for value (the time column aside). Nothing is pinned: no thread counts set
-here, no waiting for idle CPUs; the load average is printed with each figure —
-other work on the machine lowers the speed-ups.
+here (the workers run one BLAS thread each, as Dask's do; in-process keeps the
+default), no waiting for idle CPUs; the median time of a variant (in its
+worker) and the load average are printed with each figure — other work on the
+machine lowers the speed-ups.
 
 Run:  .venv/bin/python benchmarks/bench_sweep.py [--heavy-variants 256] [--heavy-size 129] [--repeat 1]
 Prints ``sweep_<name>_<scheduler>_s=X`` and ``sweep_<name>_<scheduler>_speedup=Y`` (in-process time / X).
@@ -29,7 +31,6 @@ import argparse
 import csv
 import json
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -55,41 +56,42 @@ def _command() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "graph_engine"]
 
 
-def run(graph: Path, count: int, scheduler: str, out: Path, *extra: str) -> tuple[float, float, list[str], list]:
-    """One ``hyparflow sweep``: (wall seconds, CPU seconds of it and its workers, its notes, its table)."""
+def run(graph: Path, count: int, scheduler: str, out: Path, *extra: str) -> tuple[float, list[str], list]:
+    """One ``hyparflow sweep``: (wall seconds, its notes, its table)."""
     cmd = _command() + ["sweep", str(graph), "--vary", f"alpha=0.2:1.2:{count}", "--out", str(out),
                         "--scheduler", scheduler, "--workers", "2", *extra]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stdout}{proc.stderr}")
-    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     notes = [line for line in proc.stdout.splitlines() if not line.startswith(f"{count} variants (")]
     with open(out / "sweep.csv", newline="", encoding="utf-8") as f:
         table = list(csv.DictReader(f))
     bad = [r for r in table if r["state"] != "ok"]
     if bad:
         raise SystemExit(f"{scheduler}: {len(bad)} variants failed, first: {bad[0]['error']}")
-    return wall, cpu, notes, table
+    return wall, notes, table
 
 
-def limit(graph: Path, count: int, out: Path) -> tuple[float, float]:
-    """The physical limit of 2 workers: two in-process commands at once, each on one half of the values."""
+def limit(graph: Path, count: int, out: Path) -> float:
+    """The physical limit of 2 workers: two in-process commands at once, each on one half of the values.
+
+    Each runs one BLAS thread, as a worker does (``OMP_NUM_THREADS`` and its kin, where not set).
+    """
+    env = dict(os.environ)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, "1")
     cmds = []
     for i, (a, b, n) in enumerate(_halves(count)):
         cmds.append(_command() + ["sweep", str(graph), "--vary", f"alpha={a!r}:{b!r}:{n}", "--out", str(out / str(i))])
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    procs = [subprocess.Popen(c, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for c in cmds]
+    procs = [subprocess.Popen(c, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
     errors = [p.communicate()[1] for p in procs]
     wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if any(p.returncode for p in procs):
         raise SystemExit(f"the two halves: {errors}")
-    return wall, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    return wall
 
 
 def _halves(count: int) -> list[tuple[float, float, int]]:
@@ -135,26 +137,25 @@ def main(argv=None) -> int:
                 for scheduler, extra in runs:
                     label = scheduler + ("_forced" if extra else "")
                     load = _load()
-                    wall, cpu, notes, table = run(graph, count, scheduler, Path(tmp) / f"{name}-{label}-{r}", *extra)
+                    wall, notes, table = run(graph, count, scheduler, Path(tmp) / f"{name}-{label}-{r}", *extra)
                     values = [{k: v for k, v in row.items() if k != "time"} for row in table]
+                    per = statistics.median(float(row["time"]) for row in table)
                     if reference is None:
                         reference = values
-                        per = statistics.median(float(row["time"]) for row in table)
-                        print(f"{name}: {count} variants of the {graph.name} graph, median variant {per * 1000:.0f} ms "
-                              "in-process")
+                        print(f"{name}: {count} variants of the {graph.name} graph")
                     elif values != reference:
                         diff = next(i for i, (a, b) in enumerate(zip(reference, values)) if a != b)
                         raise SystemExit(f"{name} {label}: variant {diff} differs from in-process: "
                                          f"{values[diff]} != {reference[diff]}")
                     best[label] = min(best.get(label, float("inf")), wall)
-                    print(f"  {label:<20} {wall:6.2f} s wall  {cpu:6.2f} s CPU  load {load}"
+                    print(f"  {label:<20} {wall:6.2f} s   median variant {per * 1000:4.0f} ms   load {load}"
                           + "".join(f"\n    {n}" for n in notes))
             if name == "heavy":
                 load = _load()
-                wall, cpu = limit(graph, count, Path(tmp) / "limit")
+                wall = limit(graph, count, Path(tmp) / "limit")
                 best["limit"] = wall
-                print(f"  {'limit':<20} {wall:6.2f} s wall  {cpu:6.2f} s CPU  load {load}"
-                      "\n    two in-process commands at once, on half of the variants each: the best 2 workers can do")
+                print(f"  {'limit':<20} {wall:6.2f} s   load {load}\n    two in-process commands at once, on half "
+                      "of the variants each, one BLAS thread each: the best 2 workers can do")
             print(f"sweep_{name}_inprocess_s={best['inprocess']:.3f}")
             for label, wall in best.items():
                 if label == "inprocess":

@@ -44,7 +44,7 @@ from typing import Any, Callable, Sequence
 
 from .fileformat import loads
 from .sweep_dask import DaskBackend, dask_installed
-from .sweep_schedulers import ProcessPool, drive
+from .sweep_schedulers import ProcessPool, drive, preload_modules
 from .sweep_spec import (
     EXTRA_NODES_ENV,
     MAX_VARIANTS,
@@ -215,7 +215,7 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
     def task(k: int):  # absolute folders: a worker of a remote cluster has its own working folder
         return k, combos[k], vdirs(k)
 
-    backend = _backend(opts.scheduler, workers, job, task, pending)
+    backend = _backend(opts.scheduler, workers, job, task, pending, registry)
     table = None
     done = 0
 
@@ -263,17 +263,18 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
     return rows  # type: ignore[return-value]
 
 
-def _backend(scheduler: str, workers: int | None, job: Job, task, pending: deque):
+def _backend(scheduler: str, workers: int | None, job: Job, task, pending: deque, registry):
     """The workers ``scheduler`` names (None for in-process); SweepError for an unknown one or a missing extra."""
     n = max(1, min(workers or os.cpu_count() or 1, len(pending)))
     if scheduler == "inprocess":
         return None
     if scheduler == "processes":
-        return ProcessPool(job, task, n, pending)
+        return ProcessPool(job, task, n, pending, preload_modules(registry))
     if scheduler == "dask" or scheduler.startswith("tcp://"):
         if not dask_installed():
             raise SweepError("the dask scheduler needs the dask extra: pip install 'hyparflow[dask]'")
-        return DaskBackend(None if scheduler == "dask" else scheduler, job, task, n, pending)
+        return DaskBackend(None if scheduler == "dask" else scheduler, job, task, n, pending,
+                           preload_modules(registry))
     raise SweepError(f"unknown scheduler {scheduler!r}: use inprocess, processes, dask or tcp://HOST:PORT")
 
 

@@ -13,9 +13,9 @@ import importlib.util
 import logging
 import threading
 from collections import deque
-from typing import Callable
+from typing import Callable, Sequence
 
-from .sweep_schedulers import Task, failed_result
+from .sweep_schedulers import Task, failed_result, worker_context
 from .sweep_spec import SweepError
 from .sweep_worker import Job, run_batch_of
 
@@ -46,8 +46,10 @@ class DaskBackend:
     once (a SweepError when it cannot be reached).
     """
 
-    def __init__(self, address: str | None, job: Job, task: Callable[[int], Task], workers: int, pending: deque):
+    def __init__(self, address: str | None, job: Job, task: Callable[[int], Task], workers: int, pending: deque,
+                 preload: Sequence[str] = ()):
         self.address = address
+        self.preload = list(preload)
         self.job = job
         self.metrics = job.metrics
         self.task = task
@@ -89,6 +91,7 @@ class DaskBackend:
         if self.address is None:
             self.workers = max(1, min(self.workers, len(self.pending)))  # never more workers than variants
             self.label = self._label()
+            worker_context([*self.preload, "distributed"])  # the cluster's workers fork from it (main thread)
         self._thread = threading.Thread(target=self._start, name="hyparflow-dask-start", daemon=True)
         self._thread.start()
 

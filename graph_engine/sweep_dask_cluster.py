@@ -19,6 +19,7 @@ Dask configuration).
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 
 import dask
@@ -52,6 +53,8 @@ def local_cluster(workers: int) -> LocalCluster:
     """
     env = dask.config.get(_PRE_SPAWN, default={}) or {}
     changes: dict = {"distributed.worker.profile.enabled": False}  # no dashboard: no 10 ms stack sampling
+    if "forkserver" in multiprocessing.get_all_start_methods():  # see sweep_schedulers.worker_context
+        changes["distributed.worker.multiprocessing-method"] = "forkserver"
     if str(env.get("MALLOC_TRIM_THRESHOLD_")) == _DASK_TRIM and "MALLOC_TRIM_THRESHOLD_" not in os.environ:
         changes[f"{_PRE_SPAWN}.MALLOC_TRIM_THRESHOLD_"] = None  # None: not set in the workers at all
     saved = {k: os.environ.get(k) for k in env}

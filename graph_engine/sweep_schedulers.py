@@ -20,12 +20,14 @@ import math
 import multiprocessing
 import os
 import signal
+import threading
 import time
 from collections import deque
+from multiprocessing import forkserver
 from multiprocessing.connection import wait
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, Protocol, Sequence
 
-from .sweep_worker import Job, pool_worker
+from .sweep_worker import THREAD_VARIABLES, Job, pool_worker
 
 __all__ = ["BATCH_SECONDS", "PAYOFF", "Backend", "ProcessPool", "drive", "failed_result"]
 
@@ -195,6 +197,43 @@ def _ms(seconds: float) -> str:
     return f"{seconds * 1000:.0f} ms" if seconds < 1 else f"{seconds:.1f} s"
 
 
+# -- worker processes --------------------------------------------------------------------------------
+def worker_context(preload: Sequence[str] = ()):
+    """The multiprocessing context sweep workers start from: a fork server where there is one, else spawn.
+
+    The fork server is started (once per process) with ``preload`` — the
+    engine, the node packs — imported, so a worker starts by a cheap fork of a
+    warm process instead of a fresh interpreter importing everything again. It is
+    started from the main thread with Ctrl-C ignored, which its workers inherit
+    (this process stops them), and with one BLAS thread per worker (the
+    ``THREAD_VARIABLES`` the user did not set), like Dask's workers. A fork
+    server that is already running is used as it is.
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["__main__", "graph_engine.sweep_worker", *preload])  # only for a new server
+    saved = {var: os.environ.get(var) for var in THREAD_VARIABLES}
+    main = threading.current_thread() is threading.main_thread()
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        for var in THREAD_VARIABLES:
+            os.environ.setdefault(var, "1")
+        forkserver.ensure_running()
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, handler)
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+    return ctx
+
+
+def preload_modules(registry) -> list[str]:
+    """The modules of the node types in ``registry`` (what a worker imports to run them)."""
+    return sorted({cls.__module__ for cls in registry.types()})
+
+
 # -- a pool of worker processes ---------------------------------------------------------------------
 def exit_reason(exitcode: int | None) -> str:
     """``exit code 1``, ``killed by SIGKILL``, ... for a process's ``exitcode``."""
@@ -211,9 +250,9 @@ def exit_reason(exitcode: int | None) -> str:
 class _Slot:
     """One worker process of the pool and the variants sent to it, in the order it runs them."""
 
-    def __init__(self, ctx, job: Job, threads: int):
+    def __init__(self, ctx, job: Job):
         parent, child = ctx.Pipe()
-        self.process = ctx.Process(target=pool_worker, args=(child, job, threads), daemon=True,
+        self.process = ctx.Process(target=pool_worker, args=(child, job), daemon=True,
                                    name="hyparflow-sweep-worker")
         self.process.start()
         child.close()
@@ -233,14 +272,15 @@ class ProcessPool:
 
     start_seconds = 0.5
 
-    def __init__(self, job: Job, task: Callable[[int], Task], workers: int, pending: deque):
+    def __init__(self, job: Job, task: Callable[[int], Task], workers: int, pending: deque,
+                 preload: Sequence[str] = ()):
         self.job = job
         self.task = task
         self.workers = int(workers)
         self.pending = pending
+        self.preload = list(preload)
         self.label = f"{self.workers} worker process" + ("es" if self.workers != 1 else "")
-        self.ctx = multiprocessing.get_context("spawn")
-        self.threads = max(1, (os.cpu_count() or 1) // self.workers)
+        self.ctx = None
         self.slots: list[_Slot] = []
         self.attempts: dict[int, int] = {}
         self.start_failures = 0
@@ -255,12 +295,12 @@ class ProcessPool:
     def start(self) -> None:
         self.workers = max(1, min(self.workers, len(self.pending)))  # never more workers than variants
         self.label = f"{self.workers} worker process" + ("es" if self.workers != 1 else "")
-        self.threads = max(1, (os.cpu_count() or 1) // self.workers)
+        self.ctx = worker_context(self.preload)
         self.slots = [slot for slot in (self._spawn() for _ in range(self.workers)) if slot is not None]
 
     def _spawn(self) -> _Slot | None:
         try:
-            return _Slot(self.ctx, self.job, self.threads)
+            return _Slot(self.ctx, self.job)
         except OSError as e:  # no more processes here: the variants run in this process
             self._why = f"cannot start a process: {e.strerror or e}"
             return None

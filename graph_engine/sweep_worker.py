@@ -33,7 +33,7 @@ __all__ = ["Job", "run_variant", "run_batch", "run_batch_of", "remember", "warm"
 log = logging.getLogger(__name__)
 
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-"""The BLAS thread counts a pool worker sets (unless the user did) so that its workers share the CPUs."""
+"""The BLAS thread counts a pool worker sets to 1 (unless the user set them), as Dask does for its workers."""
 
 
 @dataclass(frozen=True)
@@ -213,17 +213,17 @@ def _run_variant(result: dict, job: Job, overrides: Mapping[str, Any], out_dir: 
 
 
 # -- a process-pool worker ------------------------------------------------------------------------
-def pool_worker(conn, job: Job, threads: int) -> None:
+def pool_worker(conn, job: Job) -> None:
     """Main function of a pool worker process: warm up, say ``("ready", pid)``, then run the batches received.
 
     Each variant is answered ``("done", number, result)`` as soon as it is
-    done. The worker ignores Ctrl-C (its parent stops it), sets the BLAS thread
-    counts to ``threads`` unless the user set them (before numpy is imported),
-    and ends at ``None`` or when its parent goes away.
+    done. The worker ignores Ctrl-C (its parent stops it), runs one BLAS thread
+    unless the user set the ``THREAD_VARIABLES`` (its siblings use the other
+    CPUs), and ends at ``None`` or when its parent goes away.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    for var in THREAD_VARIABLES:
-        os.environ.setdefault(var, str(threads))
+    for var in THREAD_VARIABLES:  # in a spawned worker, before numpy is imported
+        os.environ.setdefault(var, "1")
     try:
         warm(job)
         conn.send(("ready", os.getpid()))
