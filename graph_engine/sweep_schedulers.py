@@ -7,9 +7,10 @@ doing so while the workers start; then it hands the rest to the workers in
 batches, sized so that a batch takes about :data:`BATCH_SECONDS`. A sweep too
 small for workers runs in this process from start to end, and says so.
 
-The process pool (:class:`ProcessPool`) is spawn-safe and keeps its workers
-warm: each loads the graph once, before its first variant. It answers per
-variant, so a worker that dies (killed, out of memory) loses only the variant it
+The process pool (:class:`ProcessPool`) keeps its workers warm: they fork from
+a fork server that has the engine and the node packs imported
+(:func:`worker_context`), and each loads the graph once, before its first
+variant. It answers per variant, so a worker that dies (killed, out of memory) loses only the variant it
 was running: the worker is replaced, that variant runs again once, and a
 variant whose worker dies twice is a failed row that says so.
 """
@@ -29,7 +30,8 @@ from typing import Any, Callable, Protocol, Sequence
 
 from .sweep_worker import THREAD_VARIABLES, Job, pool_worker
 
-__all__ = ["BATCH_SECONDS", "PAYOFF", "Backend", "ProcessPool", "drive", "failed_result"]
+__all__ = ["BATCH_SECONDS", "PAYOFF", "Backend", "ProcessPool", "drive", "failed_result", "worker_context",
+           "preload_modules", "exit_reason"]
 
 log = logging.getLogger(__name__)
 
@@ -93,14 +95,15 @@ class _Timing:
 
 def _pays(timing: _Timing, remaining: int, backend: Backend) -> bool | None:
     """Whether starting ``backend`` pays for the ``remaining`` variants (None: not known yet)."""
-    if backend.workers < 2:
+    workers = min(backend.workers, remaining)
+    if workers < 2:
         return False  # one worker process is never faster than this one
     if timing.first is None:
         return None
     if not timing.recent and timing.first < backend.start_seconds:
         return None  # one more variant tells the warm time
     per = timing.per_variant() or 0.0
-    saved = per * remaining * (1 - 1 / backend.workers)
+    saved = per * remaining * (1 - 1 / workers)
     return saved > PAYOFF * backend.start_seconds
 
 
