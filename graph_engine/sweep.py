@@ -182,47 +182,18 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
     """
     opts = replace(options or SweepOptions(), **changes)
     note = opts.note or (lambda text: None)
-    specs = extra_node_specs() if opts.extra_nodes is None else list(opts.extra_nodes)
-    registry = configured_registry(specs)
-    base = str(Path(opts.base_dir).resolve()) if opts.base_dir is not None else None
-    graph = loads(graph_json, base_dir=base, registry=registry)  # GraphFileError before anything runs
-    if isinstance(graph_json, (bytes, bytearray)):
-        graph_json = bytes(graph_json).decode("utf-8-sig")
-    combos = Variants(varies, zip=opts.zip)
-    names = combos.names
-    for name in names:
-        resolve_input(graph, name)
-    metrics = list(dict.fromkeys(opts.metrics)) if opts.metrics else scalar_outputs(graph)
-    for m in metrics:
-        resolve_metric(graph, m)
-    clash = (set(names) & set(metrics)) | ((set(names) | set(metrics)) & set(_RESERVED))
-    if clash:
-        raise SweepError(f"column names used twice or reserved ({list(_RESERVED)}): {sorted(clash)}")
-    workers = check_workers(opts.workers)
-    out = Path(opts.out_dir) if opts.out_dir is not None else None
-    if opts.exports and out is None:
-        raise SweepError("exports need an output folder (out_dir)")
-    if opts.resume and out is None:
-        raise SweepError("resume needs the output folder of the sweep to finish (out_dir)")
-    job = Job(graph_json, base, tuple(specs), tuple(metrics), bool(opts.exports), int(opts.max_points),
-              bool(opts.allow_outside_out))
-    columns = ["variant", *names, *metrics, "state", "time", "error"]
-    total = len(combos)
+    plan = _plan(graph_json, varies, opts)
+    combos, total = plan.combos, len(plan.combos)
     rows: list[dict[str, Any] | None] = [None] * total
     pending: deque[int] = deque(range(total))
-    vdirs = (lambda k: str((out / f"variant-{k:04d}").absolute())) if opts.exports else (lambda k: None)
-
-    def task(k: int):  # absolute folders: a worker of a remote cluster has its own working folder
-        return k, combos[k], vdirs(k)
-
-    backend = _backend(opts.scheduler, workers, job, task, pending, registry)
+    backend = _backend(opts.scheduler, plan, pending)
     table = None
     done = 0
 
     def finished(k: int, res: dict) -> None:
         nonlocal done
         row: dict[str, Any] = {"variant": k, **combos[k]}
-        row.update({m: res["metrics"].get(m) for m in metrics})
+        row.update({m: res["metrics"].get(m) for m in plan.job.metrics})
         row.update(state=res["state"], time=round(res["time"], 6), error=res["error"])
         if table is not None:
             table.append(row)
@@ -232,11 +203,11 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
             opts.progress(done, total)
 
     def run_here(k: int) -> dict:
-        return run_variant(job, combos[k], out_dir=vdirs(k))
+        return run_variant(plan.job, combos[k], out_dir=plan.folder(k))
 
     try:
-        if out is not None:
-            table = _open_table(out, columns, _sweep_key(job, combos, opts), combos, opts.resume, note)
+        if plan.out is not None:
+            table = _open_table(plan, opts.resume, note)
             for k, row in table.kept.items():
                 rows[k] = row
             pending.clear()
@@ -263,46 +234,99 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
     return rows  # type: ignore[return-value]
 
 
-def _backend(scheduler: str, workers: int | None, job: Job, task, pending: deque, registry):
+@dataclass(frozen=True)
+class _Plan:
+    """A checked sweep: what its workers get, its variants, its columns and where it writes."""
+
+    job: Job
+    combos: Variants
+    columns: list[str]
+    out: Path | None
+    workers: int | None
+    registry: Any
+
+    def folder(self, k: int) -> str | None:
+        """Variant ``k``'s export folder, absolute (a worker of a remote cluster has its own working folder)."""
+        if not self.job.exports or self.out is None:
+            return None
+        return str((self.out / f"variant-{k:04d}").absolute())
+
+    def task(self, k: int):
+        return k, self.combos[k], self.folder(k)
+
+    @property
+    def key(self) -> str:
+        """A digest of everything the rows depend on (what ``resume`` checks)."""
+        job = self.job
+        h = hashlib.sha256(job.key.encode())
+        h.update(repr((job.metrics, job.exports, job.max_points, job.allow_outside_out, self.combos.zip)).encode())
+        for name, values in self.combos.items:
+            h.update(b"\0" + name.encode("utf-8", "surrogatepass") + b"=")
+            for v in values:
+                h.update(repr(v).encode("utf-8", "surrogatepass") + b",")
+        return h.hexdigest()[:32]
+
+
+def _plan(graph_json: str | bytes, varies, opts: SweepOptions) -> _Plan:
+    """Check everything about a sweep that can be checked before it runs (SweepError, GraphFileError)."""
+    specs = extra_node_specs() if opts.extra_nodes is None else list(opts.extra_nodes)
+    registry = configured_registry(specs)
+    base = str(Path(opts.base_dir).resolve()) if opts.base_dir is not None else None
+    graph = loads(graph_json, base_dir=base, registry=registry)
+    if isinstance(graph_json, (bytes, bytearray)):
+        graph_json = bytes(graph_json).decode("utf-8-sig")
+    combos = Variants(varies, zip=opts.zip)
+    names = combos.names
+    for name in names:
+        resolve_input(graph, name)
+    metrics = list(dict.fromkeys(opts.metrics)) if opts.metrics else scalar_outputs(graph)
+    for m in metrics:
+        resolve_metric(graph, m)
+    clash = (set(names) & set(metrics)) | ((set(names) | set(metrics)) & set(_RESERVED))
+    if clash:
+        raise SweepError(f"column names used twice or reserved ({list(_RESERVED)}): {sorted(clash)}")
+    workers = check_workers(opts.workers)
+    out = Path(opts.out_dir) if opts.out_dir is not None else None
+    if opts.exports and out is None:
+        raise SweepError("exports need an output folder (out_dir)")
+    if opts.resume and out is None:
+        raise SweepError("resume needs the output folder of the sweep to finish (out_dir)")
+    job = Job(graph_json, base, tuple(specs), tuple(metrics), bool(opts.exports), int(opts.max_points),
+              bool(opts.allow_outside_out))
+    return _Plan(job, combos, ["variant", *names, *metrics, "state", "time", "error"], out, workers, registry)
+
+
+def _backend(scheduler: str, plan: _Plan, pending: deque):
     """The workers ``scheduler`` names (None for in-process); SweepError for an unknown one or a missing extra."""
-    n = max(1, min(workers or os.cpu_count() or 1, len(pending)))
+    n = max(1, min(plan.workers or os.cpu_count() or 1, len(pending)))
     if scheduler == "inprocess":
         return None
     if scheduler == "processes":
-        return ProcessPool(job, task, n, pending, preload_modules(registry))
+        return ProcessPool(plan.job, plan.task, n, pending, preload_modules(plan.registry))
     if scheduler == "dask" or scheduler.startswith("tcp://"):
         if not dask_installed():
             raise SweepError("the dask scheduler needs the dask extra: pip install 'hyparflow[dask]'")
-        return DaskBackend(None if scheduler == "dask" else scheduler, job, task, n, pending,
-                           preload_modules(registry))
+        return DaskBackend(None if scheduler == "dask" else scheduler, plan.job, plan.task, n, pending,
+                           preload_modules(plan.registry))
     raise SweepError(f"unknown scheduler {scheduler!r}: use inprocess, processes, dask or tcp://HOST:PORT")
 
 
-def _open_table(out: Path, columns, key: str, combos: Variants, resume: bool, note) -> SweepTable:
+def _open_table(plan: _Plan, resume: bool, note) -> SweepTable:
+    out = plan.out
+    assert out is not None
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise SweepError(f"cannot use {str(out)!r} as the output folder: {e.strerror or e}") from None
-    table = SweepTable(out, columns, key)
+    table = SweepTable(out, plan.columns, plan.key)
     unfinished = table.partial.is_file()
-    table.start(combos.__getitem__, len(combos), combos.names, resume=resume)
+    table.start(plan.combos.__getitem__, len(plan.combos), plan.combos.names, resume=resume)
     if resume:
-        note(f"resumed: {len(table.kept)} of {len(combos)} variants were done" if unfinished else
+        note(f"resumed: {len(table.kept)} of {len(plan.combos)} variants were done" if unfinished else
              f"nothing to resume in {str(out)!r}: running every variant")
     elif unfinished:
         note(f"started afresh: the unfinished sweep in {str(table.partial)!r} was dropped (--resume continues one)")
     return table
-
-
-def _sweep_key(job: Job, combos: Variants, opts: SweepOptions) -> str:
-    """A digest of everything the rows of a sweep depend on (what ``resume`` checks)."""
-    h = hashlib.sha256(job.key.encode())
-    h.update(repr((job.metrics, job.exports, job.max_points, job.allow_outside_out, combos.zip)).encode())
-    for name, values in combos.items:
-        h.update(b"\0" + name.encode("utf-8", "surrogatepass") + b"=")
-        for v in values:
-            h.update(repr(v).encode("utf-8", "surrogatepass") + b",")
-    return h.hexdigest()[:32]
 
 
 @contextlib.contextmanager
