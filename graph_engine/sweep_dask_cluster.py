@@ -61,7 +61,10 @@ def local_cluster(workers: int) -> LocalCluster:
     try:
         with dask.config.set(changes):
             return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                                host="127.0.0.1", silence_logs=logging.CRITICAL)  # variant errors are rows
+                                host="127.0.0.1", silence_logs=logging.CRITICAL,  # variant errors are rows
+                                # its HTTP server (health, metrics) on a free loopback port, not 8787,
+                                # which another cluster may hold (a warning on the terminal)
+                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
     finally:
         _restore(saved)
 

@@ -1,11 +1,14 @@
 """Sweeps: ranges, grid and zip, failing variants as rows, CSV, exports, worker caches, process pool, Dask."""
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import os
+import socket
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
@@ -320,8 +323,15 @@ def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
     before = os.environ.get("MALLOC_TRIM_THRESHOLD_")
     two = ["x=0:3:2"]  # x = 0 passes the check, x = 3 fails it
     local = sw.sweep(WORK, two, extra_nodes=EXTRA)
-    remote = sw.sweep(WORK, two, scheduler="dask", workers=min(8, sw.max_workers()), workers_only=True,
-                      extra_nodes=EXTRA, out_dir=tmp_path)
+    holder = socket.socket()  # another cluster's port: the sweep's own cluster does not warn about it
+    with contextlib.suppress(OSError):
+        holder.bind(("127.0.0.1", 8787))
+        holder.listen()
+    with holder, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        remote = sw.sweep(WORK, two, scheduler="dask", workers=min(8, sw.max_workers()), workers_only=True,
+                          extra_nodes=EXTRA, out_dir=tmp_path)
+    assert not [w for w in caught if "already in use" in str(w.message)]
     assert started == [(2, [None])]  # one worker per variant, not 8; glibc's malloc tuning, not Dask's
     assert os.environ.get("MALLOC_TRIM_THRESHOLD_") == before  # nothing leaked into this process
     assert _values(remote) == _values(local) and [r["state"] for r in local] == ["ok", "error"]
