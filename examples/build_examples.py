@@ -342,6 +342,39 @@ def clifford_sweep() -> Graph:
     )
 
 
+def fit_roof() -> Graph:
+    nodes = [
+        ("roof", "import.rhino", {"path": "data/roof.3dm", "layer": "roof", "samples": 64}),
+        ("fit", "construct.fit", {"rows": 17, "columns": 13}),
+        ("mesh", "surface.bilinear", {"samples": 6}),
+        ("panels", "analyze.panels", {"title": "Roof fitted by 192 hypar panels: panel schedule"}),
+        ("rhino", "export.rhino", {"path": "fit_roof.3dm"}),
+        ("schedule", "export.table", {"path": "fit_roof_panels.csv"}),
+        ("report", "export.table", {"path": "fit_roof_report.csv"}),
+        ("picture", "export.image", {"path": "fit_roof.png", "width": 1200, "height": 900}),
+    ]
+    links = [
+        ("roof.mesh", "fit.target"), ("fit.net", "mesh.net"), ("fit.net", "panels.net"), ("fit.net", "rhino.net"),
+        ("panels.table", "schedule.table"), ("fit.report", "report.table"), ("fit.net", "picture.net"),
+        ("fit.deviation", "picture.field"),
+    ]
+    _finish("fit", "fit_roof", nodes, links)
+    return build(
+        "Design to a target: a NURBS roof fitted by smooth hypar panels",
+        "A saddle roof drawn in Rhino (examples/data/roof.3dm, 24 m x 18 m, a NURBS surface that is not affine "
+        "minimal) is read by import.rhino and fitted by a 17 x 13 affine minimal net (construct.fit): 192 "
+        "bilinear panels that join smoothly (C1 to round-off). The picture colours the net by its distance to "
+        "the roof; the report compares the fit with the best single hypar and with the kinked patchwork (the "
+        "roof sampled on the same grid, panels not smooth). Writes the Rhino model, the panel schedule, the "
+        "report and the net.",
+        nodes, links,
+        inputs={"rows": "fit.rows", "columns": "fit.columns", "fairness": "fit.fairness"},
+        outputs={"net": "fit.net", "rms": "fit.rms", "max": "fit.max", "iterations": "fit.iterations",
+                 "hypar_rms": "fit.hypar_rms", "kinked_rms": "fit.kinked_rms",
+                 "kinked_kink_deg": "fit.kinked_kink_deg", **SMOOTHNESS_OUTPUTS},
+    )
+
+
 EXAMPLES = {
     "thomsen": thomsen,
     "enneper": enneper,
@@ -353,6 +386,7 @@ EXAMPLES = {
     "refinement": refinement,
     "vertical_axes": vertical_axes,
     "clifford_sweep": clifford_sweep,
+    "fit_roof": fit_roof,
 }
 
 

@@ -15,11 +15,11 @@ from __future__ import annotations
 
 from graph_engine.node import Node
 
-from nodes import analysis, constructions, curves, export, inputs, lists, math, nets, surface, transforms
+from nodes import analysis, constructions, curves, export, fit, imports, inputs, lists, math, nets, surface, transforms
 
 __all__ = ["MODULES", "node_types", "register"]
 
-MODULES = (inputs, math, lists, curves, nets, transforms, constructions, surface, analysis, export)
+MODULES = (inputs, imports, math, lists, curves, nets, transforms, constructions, fit, surface, analysis, export)
 """The modules whose Node classes make up the library, in palette order."""
 
 

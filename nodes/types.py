@@ -13,6 +13,8 @@ port type              value
 ``field``              :class:`Field` (scalars on a net, for colour maps)
 ``glyphs``             :class:`Glyphs` (arrows: axes, normals)
 ``table``              :class:`Table` (named columns, e.g. the panel schedule)
+``points``             (K, 3) float64 array: a point cloud (e.g. a target)
+``polylines``          a list of (K, 3) float64 arrays (e.g. imported curves)
 =====================  =======================================================
 """
 from __future__ import annotations
@@ -27,6 +29,7 @@ from nodes.geometry.types import AffineMinimalNet, TranslationalNet
 __all__ = [
     "POLYLINE", "NET", "TRANSLATIONAL_NET", "AFFINE_MINIMAL_NET", "MESH", "LINES", "FIELD", "GLYPHS", "TABLE",
     "Mesh", "Lines", "Field", "Glyphs", "Table", "net_points", "net_conormals", "real_array",
+    "POINTS", "POLYLINES",
 ]
 
 POLYLINE = register_port_type(PortType("polyline", doc="a polyline, (K, 3) points", color="#ff9800"))
@@ -42,6 +45,8 @@ LINES = register_port_type(PortType("lines", doc="line segments (rulings, polyli
 FIELD = register_port_type(PortType("field", doc="scalar values on a net, for colour maps", color="#e91e63"))
 GLYPHS = register_port_type(PortType("glyphs", doc="arrows (axes, normals)", color="#f44336"))
 TABLE = register_port_type(PortType("table", doc="a table of named columns", color="#607d8b"))
+POINTS = register_port_type(PortType("points", doc="a point cloud, (K, 3) points", color="#ffc107"))
+POLYLINES = register_port_type(PortType("polylines", doc="a list of polylines, each (K, 3) points", color="#ff5722"))
 
 
 def net_points(value) -> np.ndarray:
@@ -92,6 +97,8 @@ class Mesh:
 
     ``grid_shape`` is the (rows, cols) of the vertex grid when the mesh is a
     tessellated net (vertices in row-major grid order), else None.
+    ``role`` says what the mesh is for: ``"surface"`` (a designed surface) or
+    ``"target"`` (reference geometry brought in, drawn semi-transparent).
     """
 
     vertices: np.ndarray
@@ -99,6 +106,7 @@ class Mesh:
     normals: np.ndarray | None = None
     grid_shape: tuple[int, int] | None = None
     scalars: dict = field(default_factory=dict)  # name -> (V,) per-vertex values
+    role: str = "surface"
 
 
 @dataclass(frozen=True, eq=False)

@@ -78,7 +78,8 @@ def test_closest_points_are_exact_against_brute_force():
 
 def _level(target, M, N, weights, handles, angle):
     (ba, bb), bs = F._border_data(target, "free", None, None, M, N)
-    spec = F._Spec(target, M, N, weights, "free", (ba, bb), bs, handles, math.cos(math.radians(angle)))
+    spec = F._Spec(target, M, N, weights, "free", (ba, bb), bs, handles,
+                   math.cos(math.radians(angle)))
     return F._Level(spec, M, N)
 
 
@@ -97,7 +98,7 @@ def test_analytic_jacobian_matches_finite_differences():
     truth = truth_net(2, M, N)
     target = target_of(truth, 6)
     handles = np.array([[2, 3, *target.to_local(truth[2, 3] + 0.3)], [6, 0, *target.to_local(truth[6, 0])]])
-    lvl = _level(target, M, N, F.FitWeights(fairness=1e-2, ruling=1.0, star=1.0), handles, 75.0)
+    lvl = _level(target, M, N, F.FitWeights(fairness=1e-2, spacing=1e-1, ruling=1.0, star=1.0), handles, 75.0)
     n = g.conormals(truth)
     sc = 1 / math.sqrt(target.scale)
     for trial in range(1):  # random generators near the target
@@ -160,7 +161,7 @@ def test_affine_alignment_jacobian_matches_finite_differences():
 
 @pytest.mark.parametrize("seed", [1, 4])
 def test_recovers_an_affine_minimal_net_from_its_surface(seed):
-    """The fit finds, by itself, the net whose bilinear surface the target is (to <= 1e-6 of the diagonal).
+    """The fit (regularisers off) finds, by itself, the net whose surface the target is (to <= 1e-6 of the diagonal).
 
     The target is the truth's bilinear surface triangulated with 8 x 8 cells per patch, so its vertices
     include the points the fit samples (vertices, edge midpoints, patch centres): the triangulation adds no
@@ -168,7 +169,7 @@ def test_recovers_an_affine_minimal_net_from_its_surface(seed):
     M, N = 9, 8
     truth = truth_net(seed, M, N)
     target = target_of(truth, 8)
-    res = F.fit(target, M, N, weights=F.FitWeights(fairness=0.0), tolerance=1e-14, max_iterations=300)
+    res = F.fit(target, M, N, weights=F.FitWeights(fairness=0.0, spacing=0.0), tolerance=1e-14, max_iterations=300)
     assert error_modulo_labelling(res.net.points, truth) <= 1e-6 * target.scale
     assert res.start == "cold" and res.converged
     hypar_error = error_modulo_labelling(res.hypar.points, truth)
@@ -221,7 +222,7 @@ def test_point_cloud_target():
     truth = truth_net(6, 7, 7)
     V, _, _ = g.bilinear_mesh(truth, k=6)
     target = F.prepare_target(V)  # no triangles: triangulated in the principal plane
-    res = F.fit(target, 7, 7, weights=F.FitWeights(fairness=0.0))
+    res = F.fit(target, 7, 7, weights=F.FitWeights(fairness=0.0, spacing=0.0))
     assert res.rms < 2e-3 * target.scale
 
 

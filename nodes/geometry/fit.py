@@ -28,7 +28,10 @@ What is measured (each group with a weight, as a root mean square):
 * ``handles``: vertex (i, j) at a point; corners are handles at the four corners;
 * regularisers: ``fairness`` (second differences of the generators),
   ``ruling`` (a soft lower bound on the angle between the rulings) and
-  ``star`` (co-normals kept star-shaped, no singular faces, fig. 3).
+  ``star`` (co-normals kept star-shaped, no singular faces, fig. 3) and
+  ``spacing`` (even steps along the generators: the smooth surface depends on
+  the generator curves, not on how they are sampled, so without it the fit
+  may crowd its vertices).
 
 The solve (:func:`fit`) is Levenberg-Marquardt (scipy's ``least_squares``,
 trust region, exact Jacobian).  It starts cold from the best-fitting single hypar --
@@ -100,11 +103,12 @@ class FitWeights:
     boundary: float = 3.0
     handles: float = 1.0
     fairness: float = 1e-4
+    spacing: float = 1e-2
     ruling: float = 1.0
     star: float = 1.0
 
     def checked(self) -> "FitWeights":
-        for name in ("surface", "boundary", "handles", "fairness", "ruling", "star"):
+        for name in ("surface", "boundary", "handles", "fairness", "spacing", "ruling", "star"):
             w = as_real(f"fit: weight {name}", getattr(self, name))
             if w < 0:
                 raise GeometryError(f"fit: weight {name} must be >= 0, got {w}")
@@ -514,6 +518,32 @@ class _Level:
                         Jb[rr[ok], a, col0 + 3 * k[ok] + a] += scale * cf
                 rs.append(r.ravel())
                 Js.append(Jb.reshape(-1, P))
+        if w.spacing > 0 and (m > 2 or n > 2):
+            # even spacing along the generators: (L_k+1 - L_k) / (L_k+1 + L_k), L_k = |g_k+1 - g_k|
+            cnt = max(m - 2, 0) + max(n - 2, 0)
+            coef = w.spacing / math.sqrt(cnt)
+            for gen, count, col0, first in ((u, m, 3, 0), (v, n, 3 * m, 1)):
+                if count < 3:
+                    continue
+                dg = gen[1:] - gen[:-1]
+                L = np.maximum(np.linalg.norm(dg, axis=1), 1e-300)
+                e = dg / L[:, None]
+                L0, L1 = L[:-1], L[1:]
+                S = L0 + L1
+                r = coef * (L1 - L0) / S
+                gL1 = coef * 2 * L0 / (S * S)  # d r / d L_k+1
+                gL0 = -coef * 2 * L1 / (S * S)  # d r / d L_k
+                J = np.zeros((count - 2, P))
+                rr = np.arange(count - 2)
+                # L_k depends on g_k (-e_k) and g_k+1 (+e_k); L_k+1 on g_k+1 (-e_k+1) and g_k+2 (+e_k+1)
+                for k_off, vec in ((0, -gL0[:, None] * e[:-1]), (1, gL0[:, None] * e[:-1] - gL1[:, None] * e[1:]),
+                                   (2, gL1[:, None] * e[1:])):
+                    k = rr + k_off
+                    ok = k >= first
+                    for a in range(3):
+                        J[rr[ok], col0 + 3 * k[ok] + a] += vec[ok, a]
+                rs.append(r)
+                Js.append(J)
         if w.star > 0 and m > 1 and n > 1:
             nn = u[:-1, None, :] + v[None, :-1, :]
             du = (u[1:] - u[:-1])[:, None, :]
