@@ -345,7 +345,7 @@ def clifford_sweep() -> Graph:
 def fit_roof() -> Graph:
     nodes = [
         ("roof", "import.rhino", {"path": "data/roof.3dm", "layer": "roof", "samples": 64}),
-        ("fit", "construct.fit", {"rows": 17, "columns": 13}),
+        ("fit", "construct.fit", {"rows": 17, "columns": 13, "tolerance": 1e-5}),
         ("mesh", "surface.bilinear", {"samples": 6}),
         ("panels", "analyze.panels", {"title": "Roof fitted by 192 hypar panels: panel schedule"}),
         ("rhino", "export.rhino", {"path": "fit_roof.3dm"}),

@@ -104,11 +104,14 @@ class ImportMesh(Node):
 
     type_id = "import.mesh"
     title = "Import Mesh"
-    params = (Param("path", "path", "target.obj", doc="file, relative to the graph's folder: .obj .stl .ply .vtp .vtk"),)
+    params = (Param("path", "path", "", doc="file, relative to the graph's folder: .obj .stl .ply .vtp .vtk"),)
     outputs = (Out("mesh", MESH, doc="the mesh (role: target)"),)
     SUFFIXES = (".obj", ".stl", ".ply", ".vtp", ".vtk")
 
     def compute(self, ctx, *, path):
+        if not path:
+            ctx.warn("param 'path': no file chosen yet")
+            return {"mesh": None}
         suffix = Path(path).suffix.lower()
         if suffix not in self.SUFFIXES:
             shown = f"extension {suffix!r}" if suffix else "no extension"
@@ -207,7 +210,7 @@ class ImportRhino(Node):
     type_id = "import.rhino"
     title = "Import Rhino"
     params = (
-        Param("path", "path", "model.3dm", doc="file, relative to the graph's folder: .3dm"),
+        Param("path", "path", "", doc="file, relative to the graph's folder: .3dm"),
         Param("layer", "str", "", doc="only objects on this layer (glob, empty: all)"),
         Param("name", "str", "", doc="only objects of this name (glob, empty: all)"),
         Param("tolerance", "float", 0.01, min=1e-9, unit="model units", doc="largest chord deviation of a curve"),
@@ -221,6 +224,9 @@ class ImportRhino(Node):
     )
 
     def compute(self, ctx, *, path, layer, name, tolerance, samples):
+        if not path:
+            ctx.warn("param 'path': no file chosen yet")
+            return {"mesh": None, "curves": [], "points": np.zeros((0, 3)), "count": 0}
         if Path(path).suffix.lower() != ".3dm":
             raise ParamError(f"param 'path': import.rhino reads .3dm; {path!r} is not one")
         target = input_path(ctx, path)
