@@ -26,7 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))
 
-from make_roof import roof_z  # noqa: E402
+from make_roof import roof_points  # noqa: E402
 
 from graph_engine import Evaluator  # noqa: E402
 from graph_engine.cache import Cache  # noqa: E402
@@ -38,8 +38,7 @@ from nodes.types import Mesh  # noqa: E402
 
 
 def roof_mesh(nx: int = 160, ny: int = 125) -> Mesh:
-    x, y = np.meshgrid(np.linspace(-12, 12, nx), np.linspace(-9, 9, ny), indexing="ij")
-    V = np.stack([x, y, roof_z(x, y)], axis=-1).reshape(-1, 3)
+    V = roof_points(nx, ny).reshape(-1, 3)
     idx = np.arange(nx * ny).reshape(nx, ny)
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     return Mesh(V, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]), role="target")
@@ -75,7 +74,7 @@ def main(argv=None) -> int:
     best = float("inf")
     for _ in range(max(3, args.repeats)):
         t0 = time.perf_counter()
-        lvl.residuals(res.x)
+        lvl.normal(lvl.evaluate(res.x, tgt.footpoints()))
         best = min(best, time.perf_counter() - t0)
     it_ms = 1e3 * best
     print(f"fit_21x21_ms={cold_ms:.1f}")

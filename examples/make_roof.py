@@ -2,16 +2,20 @@
 
     python examples/make_roof.py
 
-The roof spans 24 m x 18 m in plan: a hypar z = 6 - x y / 30 (its edges are
-straight rulings) with a sag that vanishes on the border and a gentle wave,
-written as a bicubic NURBS surface whose 9 x 7 control points sample
+The roof is a saddle over a cushion-shaped plan 24 m x 18 m: its corners are
+at heights 2.4 m and 9.6 m, its four edges bow out by 2.8 m and 2.1 m in plan and arch
+in height, and its middle sags by 25 cm.  Without the sag it would be a smooth
+affine minimal surface -- the Lelievre image (eq. 5) of the co-normals
+n(s, t) = (s, t, -1 + a s^2 + a t^2), a = 0.25, mapped affinely to the plan
+and heights -- with the sag it is not: the sag,
 
-    z(x, y) = 6 - x y / 30 + 0.8 (1 - x^2/144)(1 - y^2/81) + 0.15 sin(x / 4)(1 - y^2/81).
+    dz = -0.25 m (1 - s^2)(1 - t^2)   (s, t in [-1, 1]; zero on the edges),
 
-It is negatively curved everywhere but deliberately not affine minimal, so
-no net of smoothly joined hypar panels meets it exactly. The surface is on
-layer ``roof`` (named ``roof``), its four edges on layer ``edges``; the
-file is written atomically.
+is the part no net of smoothly joined hypar panels can follow once the net's
+boundary lies on the roof's edges.  The roof is written as a bicubic NURBS
+surface of 12 x 10 control points fitted by least squares to the design
+(within a few millimetres), on layer ``roof`` (named ``roof``), its four
+edges on layer ``edges``; the file is written atomically.
 """
 from __future__ import annotations
 
@@ -23,18 +27,70 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 TARGET = HERE / "data" / "roof.3dm"
-NU, NV = 9, 7  # control points along x and y
+NU, NV = 12, 10  # control points along s (x) and t (y)
+CAMBER = 0.25  # a in n = (s, t, -1 + a s^2 + a t^2)
+SAG = 0.25  # metres
 
 
-def roof_z(x, y):
-    """The sampled height function (metres)."""
-    return 6.0 - x * y / 30.0 + 0.8 * (1 - x * x / 144) * (1 - y * y / 81) + 0.15 * np.sin(x / 4) * (1 - y * y / 81)
+def roof_points(ns: int, nt: int) -> np.ndarray:
+    """The designed roof on an ns x nt grid of (s, t) in [-1, 1]^2: an (ns, nt, 3) array (metres).
+
+    The affine minimal saddle (the Lelievre net of the co-normals above,
+    computed in closed form on the grid: its limit as the grid is refined)
+    mapped so that its plan spans 24 m x 18 m and its corners lie at 2.4 m
+    and 9.6 m, minus the sag.
+    """
+    s, t = np.meshgrid(np.linspace(-1.0, 1.0, ns), np.linspace(-1.0, 1.0, nt), indexing="ij")
+    a = CAMBER
+    # f_s = n x n_s, f_t = n_t x n for n = (s, t, -1 + a s^2 + a t^2) integrate to
+    x = -t * (1.0 - a * s * s) - a * t**3 / 3.0
+    y = -s * (1.0 + a * s * s / 3.0) + a * s * t * t
+    z = -s * t
+    # to 24 m x 18 m in plan (x along s), corner heights 6 -+ 3.6 m
+    X, Y = -y, -x
+    X = 24.0 * (X - X.min()) / np.ptp(X) - 12.0
+    Y = 18.0 * (Y - Y.min()) / np.ptp(Y) - 9.0
+    Z = 6.0 - 3.6 * z / np.abs(z).max() - SAG * (1 - s * s) * (1 - t * t)
+    return np.stack([X, Y, Z], axis=-1)
 
 
 def clamped_knots(count: int, order: int) -> list[float]:
     """openNURBS knots (count + order - 2 of them) of a clamped uniform B-spline."""
     inner = count - order
     return [0.0] * (order - 1) + [float(k) for k in range(1, inner + 1)] + [float(inner + 1)] * (order - 1)
+
+
+def bspline_basis(t: np.ndarray, count: int, order: int = 4) -> np.ndarray:
+    """(len(t), count) values of the clamped uniform B-spline basis (Cox-de Boor) at parameters t."""
+    knots = np.array([0.0] + clamped_knots(count, order) + [float(count - order + 1)])
+    t = np.asarray(t, dtype=float)
+    end = knots[-1]
+    B = ((knots[:-1] <= t[:, None]) & (t[:, None] < knots[1:])).astype(float)
+    last = np.flatnonzero(knots[:-1] < end)[-1]  # the last non-empty span holds t = end
+    B[t >= end, :] = 0.0
+    B[t >= end, last] = 1.0
+    for k in range(2, order + 1):
+        nb = B.shape[1] - 1
+        out = np.zeros((len(t), nb))
+        for i in range(nb):
+            d1 = knots[i + k - 1] - knots[i]
+            d2 = knots[i + k] - knots[i + 1]
+            if d1 > 0:
+                out[:, i] += (t - knots[i]) / d1 * B[:, i]
+            if d2 > 0:
+                out[:, i] += (knots[i + k] - t) / d2 * B[:, i + 1]
+        B = out
+    return B
+
+
+def control_points() -> np.ndarray:
+    """(NU, NV, 3) control points: the least-squares bicubic fit to the design sampled on 97 x 73 points."""
+    ns, nt = 97, 73
+    P = roof_points(ns, nt)
+    Bu = bspline_basis(np.linspace(0.0, NU - 3.0, ns), NU)
+    Bv = bspline_basis(np.linspace(0.0, NV - 3.0, nt), NV)
+    pu, pv = np.linalg.pinv(Bu), np.linalg.pinv(Bv)
+    return np.einsum("ai,ijk,bj->abk", pu, P, pv)
 
 
 def build(rhino3dm):
@@ -44,10 +100,11 @@ def build(rhino3dm):
     roof_layer = model.Layers.AddLayer("roof", (200, 200, 210, 255))
     edge_layer = model.Layers.AddLayer("edges", (40, 40, 40, 255))
     srf = rhino3dm.NurbsSurface.Create(3, False, 4, 4, NU, NV)
-    xs, ys = np.linspace(-12.0, 12.0, NU), np.linspace(-9.0, 9.0, NV)
-    for a, x in enumerate(xs):
-        for b, y in enumerate(ys):
-            srf.Points[a, b] = rhino3dm.Point4d(float(x), float(y), float(roof_z(x, y)), 1.0)
+    C = control_points()
+    for a in range(NU):
+        for b in range(NV):
+            x, y, z = (float(c) for c in C[a, b])
+            srf.Points[a, b] = rhino3dm.Point4d(x, y, z, 1.0)
     for knots, count in ((srf.KnotsU, NU), (srf.KnotsV, NV)):
         for k, t in enumerate(clamped_knots(count, 4)):
             knots[k] = t

@@ -132,7 +132,8 @@ class Fit(Node):
         Param("spacing", "float", kernel.FitWeights.spacing, min=0.0, doc="even steps along the generators"),
         Param("min_ruling_angle", "float", 0.0, min=0.0, max=89.0, unit="deg", doc="soft lower bound (0: off)"),
         Param("max_iterations", "int", 100, min=1, max=10_000, doc="Levenberg-Marquardt iterations"),
-        Param("tolerance", "float", 1e-8, min=1e-15, max=0.1, doc="relative tolerance of the solve"),
+        Param("tolerance", "float", 1e-5, min=1e-15, max=0.1,
+              doc="stop when an iteration changes the rms by less than this fraction of the target's diagonal"),
         Param("warm_start", "bool", True, doc="start from this node's last solution when there is one"),
     )
     outputs = (
@@ -168,7 +169,8 @@ class Fit(Node):
         if corners is not None:
             c4 = real_array(corners)
             if c4.shape != (4, 3) or not np.isfinite(c4).all():
-                raise NodeError(f"input 'corners': expected four finite points f_00, f_M0, f_MN, f_0N, got shape {c4.shape}")
+                raise NodeError("input 'corners': expected four finite points f_00, f_M0, f_MN, f_0N, "
+                                f"got shape {c4.shape}")
         if initial is not None and (not isinstance(initial, AffineMinimalNet) or initial.conormals is None):
             raise NodeError(f"input 'initial': expected an affine minimal net with its co-normals, got "
                             f"{type(initial).__name__}")

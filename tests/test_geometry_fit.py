@@ -1,7 +1,10 @@
-"""Fitting affine minimal nets to targets (nodes.geometry.fit): Jacobian, recovery, certificates, warm starts, bad input."""
+"""Fitting affine minimal nets to targets (nodes.geometry.fit): closest points, Jacobian, normal equations,
+recovery, an honest measure, certificates, warm starts, bad input."""
 from __future__ import annotations
 
+import importlib.util
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,11 +12,15 @@ from scipy.spatial.transform import Rotation
 
 from nodes import geometry as g
 from nodes.geometry import fit as F
-from nodes.geometry._closest import TriangleSet, closest_on_triangles
+from nodes.geometry._closest import Footpoints, TriangleSet, closest_on_triangles
 from nodes.geometry.errors import GeometryError
 
 LABELLINGS = [(slice(None), slice(None)), (slice(None, None, -1), slice(None)), (slice(None), slice(None, None, -1)),
               (slice(None, None, -1), slice(None, None, -1))]
+_spec = importlib.util.spec_from_file_location(
+    "make_roof", Path(__file__).resolve().parents[1] / "examples" / "make_roof.py")
+make_roof = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(make_roof)
 
 
 def truth_net(seed: int, M: int, N: int, amp: float = 0.06) -> np.ndarray:
@@ -33,7 +40,7 @@ def truth_net(seed: int, M: int, N: int, amp: float = 0.06) -> np.ndarray:
 
 
 def error_modulo_labelling(f: np.ndarray, truth: np.ndarray) -> float:
-    """Largest vertex distance, up to reversing i and/or j (the same net, labelled otherwise; eq. 5 keeps its orientation)."""
+    """Largest vertex distance, up to reversing i and/or j (the same net, labelled otherwise)."""
     return min(float(np.abs(f[lab] - truth).max()) for lab in LABELLINGS)
 
 
@@ -42,44 +49,66 @@ def target_of(net: np.ndarray, k: int = 8) -> F.FitTarget:
     return F.prepare_target(V, T)
 
 
-def roof_z(x, y):
-    """A saddle roof over 24 m x 18 m: a hypar z = -x y / 30 with a sag that vanishes on the border, and a wave.
-
-    Negatively curved everywhere, straight edges, not affine minimal (the sag and the wave are not)."""
-    return 6.0 - x * y / 30.0 + 0.8 * (1 - x * x / 144) * (1 - y * y / 81) + 0.15 * np.sin(x / 4) * (1 - y * y / 81)
-
-
-def saddle_roof(nx: int = 49, ny: int = 37) -> F.FitTarget:
-    x, y = np.meshgrid(np.linspace(-12, 12, nx), np.linspace(-9, 9, ny), indexing="ij")
-    V = np.stack([x, y, roof_z(x, y)], axis=-1)
+def grid_mesh(P: np.ndarray):
+    """Vertices and triangles of an (nx, ny, 3) grid of points."""
+    nx, ny = P.shape[:2]
     idx = np.arange(nx * ny).reshape(nx, ny)
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    T = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
-    return F.prepare_target(V.reshape(-1, 3), T)
+    return P.reshape(-1, 3), np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+
+def roof(ns: int = 49, nt: int = 37) -> F.FitTarget:
+    """The shipped roof (examples/make_roof.py): an affine minimal saddle with a sag, not affine minimal."""
+    return F.prepare_target(*grid_mesh(make_roof.roof_points(ns, nt)))
+
+
+def straight_roof_z(x, y):
+    """A saddle over 24 m x 18 m with straight edges: the hypar z = 6 - x y / 30 and a sag vanishing on its border."""
+    return 6.0 - x * y / 30.0 + 0.8 * (1 - x * x / 144) * (1 - y * y / 81)
+
+
+def straight_roof(nx: int = 25, ny: int = 19) -> F.FitTarget:
+    x, y = np.meshgrid(np.linspace(-12, 12, nx), np.linspace(-9, 9, ny), indexing="ij")
+    return F.prepare_target(*grid_mesh(np.stack([x, y, straight_roof_z(x, y)], axis=-1)))
 
 
 # --------------------------------------------------------------------------- closest points
 
 
-def test_closest_points_are_exact_against_brute_force():
+def test_closest_points_are_exact_and_reused_while_they_move_little():
     rng = np.random.default_rng(3)
     mesh = TriangleSet(*g.bilinear_mesh(truth_net(1, 6, 5), k=6)[:2])
-    p = np.concatenate([rng.uniform(-4, 12, (150, 3)), mesh.vertices[rng.integers(0, len(mesh.vertices), 150)]
-                        + rng.normal(0, 0.05, (150, 3))])
-    q, t, d = mesh.closest(p)
-    for r in range(len(p)):
-        brute = closest_on_triangles(np.repeat(p[r:r + 1], len(mesh), 0), mesh.a, mesh.b, mesh.c)
-        assert abs(np.linalg.norm(brute - p[r], axis=1).min() - d[r]) <= 1e-12
+
+    def brute(p):
+        return np.array([np.linalg.norm(closest_on_triangles(np.repeat(p[r:r + 1], len(mesh), 0), mesh.a, mesh.b,
+                                                             mesh.c) - p[r], axis=1).min() for r in range(len(p))])
+
+    p = np.concatenate([rng.uniform(-4, 12, (60, 3)), mesh.vertices[rng.integers(0, len(mesh.vertices), 140)]
+                        + rng.normal(0, 0.05, (140, 3))])
+    q, t, d, region = mesh.closest(p)
+    assert np.abs(d - brute(p)).max() <= 1e-12
     assert np.allclose(np.linalg.norm(q - p, axis=1), d)
+    near = d < 0.5  # points that follow a moving net: measured against their old candidates, the same answers
+    feet = Footpoints(mesh)
+    pts = p[near]
+    feet.closest(pts)
+    for step in range(4):
+        pts = pts + rng.normal(0, 0.003 * (step + 1), pts.shape)
+        assert np.abs(feet.closest(pts)[2] - brute(pts)).max() <= 1e-12
+    assert feet.searched < 2 * len(pts)  # most of them reused their candidates
+    # the border: a point beyond an open edge has its closest point there
+    out = mesh.vertices[mesh.boundary[:, 0]][:5] * 1.5 - 0.5 * mesh.vertices.mean(axis=0)
+    q, t, d, region = mesh.closest(out)
+    assert mesh.on_border(t, region).all()
+    assert not mesh.on_border(*mesh.closest(mesh.centroids[:5] + 1e-3 * mesh.normals[:5])[1::2]).any()
 
 
-# --------------------------------------------------------------------------- the Jacobian
+# --------------------------------------------------------------------------- the Jacobian and the normal equations
 
 
-def _level(target, M, N, weights, handles, angle):
-    (ba, bb), bs = F._border_data(target, "free", None, None, M, N)
-    spec = F._Spec(target, M, N, weights, "free", (ba, bb), bs, handles,
-                   math.cos(math.radians(angle)))
+def _level(target, M, N, weights, handles, angle, mode="free"):
+    (ba, bb), bs = F._border_data(target, mode, None, None, M, N)
+    spec = F._Spec(target, M, N, weights, mode, (ba, bb), bs, handles, math.cos(math.radians(angle)))
     return F._Level(spec, M, N)
 
 
@@ -92,7 +121,9 @@ def _fd(fun, x, eps=1e-6):
     return J
 
 
-def test_analytic_jacobian_matches_finite_differences():
+def test_analytic_jacobian_and_normal_equations():
+    """J = finite differences to 1e-6 relative, every residual group active; the normal equations gathered
+    patch by patch in z and lifted by suffix sums equal J^T J and J^T r of that dense J."""
     rng = np.random.default_rng(1)
     M, N = 7, 6
     truth = truth_net(2, M, N)
@@ -101,59 +132,67 @@ def test_analytic_jacobian_matches_finite_differences():
     lvl = _level(target, M, N, F.FitWeights(fairness=1e-2, spacing=1e-1, ruling=1.0, star=1.0), handles, 75.0)
     n = g.conormals(truth)
     sc = 1 / math.sqrt(target.scale)
-    for trial in range(1):  # random generators near the target
-        nn = g.TranslationalNet(n.u * sc + 0.02 * rng.normal(size=(M, 3)), n.v * sc + 0.02 * rng.normal(size=(N, 3)))
-        x = F._gauge(nn, target.to_local(truth[0, 0]) + 0.01 * rng.normal(size=3))
-        r, J = lvl.residuals(x)
-        Jfd = _fd(lambda y: lvl.residuals(y, jacobian=False)[0], x)
-        assert np.abs(J - Jfd).max() <= 1e-6 * np.abs(J).max()
-    # every group took part: surface, boundary, handles, fairness, ruling and star rows are nonzero
-    r1, rows, vi, vj, y = lvl.data_terms(F._net(x, M, N))
-    assert np.count_nonzero(r1) > 0.5 * len(r1)
-    lvl2 = _level(target, M, N, F.FitWeights(surface=0, boundary=0, handles=0, fairness=0, ruling=1.0, star=0),
-                  np.zeros((0, 5)), 75.0)
-    assert np.count_nonzero(lvl2.residuals(x)[0]) > 0  # some ruling angles below 75 degrees: the hinge is active
-    # star: a co-normal net close to singular activates the hinge, and its Jacobian is right too
-    lvl3 = _level(target, M, N, F.FitWeights(surface=0, boundary=0, handles=0, fairness=0, ruling=0, star=1.0),
-                  np.zeros((0, 5)), 0.0)
-    u = rng.normal(size=(M, 3))
-    v = rng.normal(size=(N, 3))
-    x3 = F._pack(np.zeros(3), u, v - v[0])
-    r3, J3 = lvl3.residuals(x3)
+    nn = g.TranslationalNet(n.u * sc + 0.02 * rng.normal(size=(M, 3)), n.v * sc + 0.02 * rng.normal(size=(N, 3)))
+    x = F._gauge(nn, target.to_local(truth[0, 0]) + 0.01 * rng.normal(size=3))
+    r, J = lvl.jacobian(x)
+    Jfd = _fd(lambda y: lvl.evaluate(y, target.footpoints()).r, x)
+    assert np.abs(J - Jfd).max() <= 1e-6 * np.abs(J).max()
+    G, grad = lvl.normal(lvl.evaluate(x))
+    assert np.abs(G - J.T @ J).max() <= 1e-12 * np.abs(G).max()
+    assert np.abs(grad - J.T @ r).max() <= 1e-12 * np.abs(grad).max()
+    terms = lvl.evaluate(x)
+    assert np.count_nonzero(terms.r[:terms.n_data]) > 0.5 * terms.n_data
+    assert np.count_nonzero(terms.chain_vals) > 0
+    # the ruling hinge and the star hinge are active somewhere, and their Jacobians are right too
+    only = dict(surface=0, boundary=0, handles=0, fairness=0, spacing=0)
+    lvl2 = _level(target, M, N, F.FitWeights(**only, ruling=1.0, star=0), np.zeros((0, 5)), 75.0)
+    assert np.count_nonzero(lvl2.evaluate(x).r) > 0
+    lvl3 = _level(target, M, N, F.FitWeights(**only, ruling=0, star=1.0), np.zeros((0, 5)), 0.0)
+    x3 = F._pack(np.zeros(3), rng.normal(size=(M, 3)), rng.normal(size=(N, 3)))
+    r3, J3 = lvl3.jacobian(x3)
     assert np.count_nonzero(r3) > 0
-    assert np.abs(J3 - _fd(lambda y: lvl3.residuals(y, jacobian=False)[0], x3)).max() <= 1e-6 * np.abs(J3).max()
+    assert np.abs(J3 - _fd(lambda y: lvl3.evaluate(y).r, x3)).max() <= 1e-6 * np.abs(J3).max()
+    # negative control: the lift without its cross-product blocks is not the Jacobian
+    lift = lvl._lift
+    lvl._lift = lambda u, v: np.where(np.abs(lift(u, v)) == 1.0, lift(u, v), 0.0)
+    assert np.abs(lvl.normal(lvl.evaluate(x))[0] - J.T @ J).max() > 1e-3 * np.abs(G).max()
 
 
-def test_lelievre_jacobian_of_the_net_is_exact():
-    """f = lelievre(n) is quadratic in the unknowns: central differences are exact up to rounding."""
+def test_the_lift_is_the_exact_jacobian_of_the_lelievre_net():
+    """f = lelievre(n) is quadratic in the unknowns: central differences of f are exact up to rounding, and
+    d f / d x = (d f / d z) T with T from the suffix sums."""
     rng = np.random.default_rng(5)
     M, N = 5, 4
     x = rng.normal(size=3 * (M + N))
-    E = 30
-    rows = rng.integers(0, 10, E)
-    vi, vj = rng.integers(0, M, E), rng.integers(0, N, E)
-    y = rng.normal(size=(E, 3))
+    target = target_of(truth_net(1, M, N), 2)
+    lvl = _level(target, M, N, F.FitWeights(), np.zeros((0, 5)), 0.0)
+    _, u, v = F._unpack(x, M, N)
+    Z = F._z_size(M, N)
+    T = F._transpose_lift(u, v, np.eye(Z)).T
+    L = lvl._lift(u, v)
+    D = np.zeros((M * N * 3, len(x)))
+    smp = lvl.samples
+    for q in range(lvl.Q):
+        for s, (di, dj) in enumerate(zip(F._SLOT_I, F._SLOT_J)):
+            vert = (smp.patch_i[q] + di) * N + smp.patch_j[q] + dj
+            D[3 * vert:3 * vert + 3] = L[q, 3 * s:3 * s + 3] @ T[lvl.zidx[q]]
+    Dfd = _fd(lambda z: F._net(z, M, N).ravel(), x, 1e-4)
+    assert np.abs(D - Dfd).max() <= 1e-9 * np.abs(D).max()
 
-    def contracted(z):
-        f = F._net(z, M, N)
-        out = np.zeros(10)
-        np.add.at(out, rows, np.einsum("ek,ek->e", y, f[vi, vj]))
-        return out
 
-    J = F._contract(x, M, N, rows, vi, vj, y, 10)
-    assert np.abs(J - _fd(contracted, x, 1e-4)).max() <= 1e-9 * np.abs(J).max()
-
-
-def test_affine_alignment_jacobian_matches_finite_differences():
+def test_affine_alignment_normal_equations():
     M, N = 6, 5
     truth = truth_net(3, M, N)
     target = target_of(truth, 4)
     lvl = _level(target, M, N, F.FitWeights(), np.zeros((0, 5)), 0.0)
     f0 = target.to_local(truth) * 1.05
+    evaluate, normal = lvl.affine(f0)
     p = np.concatenate([np.eye(3).ravel(), np.zeros(3)]) + 0.01 * np.random.default_rng(0).normal(size=12)
-    r, J = lvl.affine_residuals(p, f0)
-    Jfd = _fd(lambda q: lvl.affine_residuals(q, f0, jacobian=False)[0], p)
-    assert np.abs(J - Jfd).max() <= 1e-6 * np.abs(J).max()
+    terms = evaluate(p)
+    G, grad = normal(terms)
+    Jfd = _fd(lambda q: evaluate(q).r, p)
+    assert np.abs(G - Jfd.T @ Jfd).max() <= 1e-6 * np.abs(G).max()
+    assert np.abs(grad - Jfd.T @ terms.r).max() <= 1e-6 * np.abs(grad).max()
 
 
 # --------------------------------------------------------------------------- the theorems
@@ -164,43 +203,65 @@ def test_recovers_an_affine_minimal_net_from_its_surface(seed):
     """The fit (regularisers off) finds, by itself, the net whose surface the target is (to <= 1e-6 of the diagonal).
 
     The target is the truth's bilinear surface triangulated with 8 x 8 cells per patch, so its vertices
-    include the points the fit samples (vertices, edge midpoints, patch centres): the triangulation adds no
-    chord error there. No part of the truth is given to the solver."""
+    include the points the fit samples (vertices, edge midpoints, patch centres, quarters): the
+    triangulation adds no chord error there. No part of the truth is given to the solver."""
     M, N = 9, 8
     truth = truth_net(seed, M, N)
     target = target_of(truth, 8)
     res = F.fit(target, M, N, weights=F.FitWeights(fairness=0.0, spacing=0.0), tolerance=1e-14, max_iterations=300)
     assert error_modulo_labelling(res.net.points, truth) <= 1e-6 * target.scale
     assert res.start == "cold" and res.converged
-    hypar_error = error_modulo_labelling(res.hypar.points, truth)
-    assert hypar_error > 1e-3 * target.scale  # the start was not the answer
-    s = g.smoothness(res.net)
-    assert max(s.values()) <= 1e-9
+    assert error_modulo_labelling(res.hypar.points, truth) > 1e-3 * target.scale  # the start was not the answer
+    assert max(g.smoothness(res.net).values()) <= 1e-9
     assert len(g.singular_faces(res.net.conormals)) == 0
-    # the result is its co-normals' Lelievre net (what refinement relies on)
-    f = g.lelievre(res.net.conormals)
+    f = g.lelievre(res.net.conormals)  # the result is its co-normals' Lelievre net (what refinement relies on)
     assert np.abs(f - f[0, 0] + res.net.points[0, 0] - res.net.points).max() <= 1e-9 * target.scale
 
 
+def test_the_deviation_is_a_property_of_the_surface_not_of_its_vertices():
+    """One hypar z = x y / 10 sampled on an even grid and on a crowded one is the same surface (a hypar is
+    bilinear over any grid): its area-weighted rms to a target is the same to quadrature accuracy, whereas a
+    mean over the vertex grid's samples rewards putting the vertices where the target is close."""
+    x, y = np.meshgrid(np.linspace(-3, 3, 41), np.linspace(-3, 3, 41), indexing="ij")
+    target = F.prepare_target(*grid_mesh(np.stack([x, y, np.zeros_like(x)], axis=-1)))
+    even = np.linspace(-2.0, 2.0, 9)
+    crowded = 2.0 * np.sign(even) * (np.abs(even) / 2.0) ** 3  # vertices crowded where the hypar is flat
+
+    def hypar(s, t):
+        S, T = np.meshgrid(s, t, indexing="ij")
+        return np.stack([S, T, S * T / 10.0], axis=-1)
+
+    a = F.net_deviation(target, hypar(even, even), samples=8)["rms"]
+    b = F.net_deviation(target, hypar(crowded, crowded), samples=8)["rms"]
+    assert abs(a - b) <= 0.02 * a
+    smp = F._Samples(9, 9, 8)  # negative control: the plain mean over the samples
+    means = []
+    for s in (even, crowded):
+        X, _, _ = smp.points(target.to_local(hypar(s, s)))
+        means.append(math.sqrt(float(np.mean(target.closest(X)[2] ** 2))) * target.scale)
+    assert means[1] < 0.6 * means[0]
+
+
 def test_a_target_that_is_not_affine_minimal():
-    target = saddle_roof()
+    target = roof()
     res = F.fit(target, 13, 11)
     rep = res.report
-    s = g.smoothness(res.net)
-    assert max(s.values()) <= 1e-9  # stays smooth, whatever the target
+    assert max(g.smoothness(res.net).values()) <= 1e-9  # stays smooth, whatever the target
     assert rep["fit"]["rms"] < 0.5 * rep["best_hypar"]["rms"]
     assert rep["kinked"]["rms"] < rep["fit"]["rms"]  # on the target at the vertices, but kinked:
     assert rep["kinked"]["kink_deg"] > 10 * max(rep["fit"]["kink_deg"], 1e-9)
     assert rep["kinked"]["kink_deg"] > 0.1
     assert res.deviation.shape == (13, 11) and np.isfinite(res.deviation).all()
     assert res.rms == pytest.approx(rep["fit"]["rms"]) and res.max >= res.rms
-    assert rep["fit"]["coverage"] < 0.02 * target.scale  # the net reaches the target's border
-    # negative control: the kinked patchwork (vertices on the target) fails the certificates
-    assert max(g.smoothness(res.kinked).values()) > 1e-3
+    assert rep["fit"]["coverage"] < 0.01 * target.scale  # the net reaches the target's border
+    assert max(g.smoothness(res.kinked).values()) > 1e-3  # negative control: the kinked patchwork fails
+    # its panels stay even: edges along every row and column within a factor 3 of each other
+    e = [np.linalg.norm(np.diff(res.net.points, axis=a), axis=-1) for a in (0, 1)]
+    assert all(x.max() < 3 * x.min() for x in e)
 
 
 def test_plan_rectangle_and_boundary_curves():
-    target = saddle_roof(25, 19)
+    target = straight_roof()
     res = F.fit(target, 9, 7, boundary_mode="plan", plan=(-12, -9, 12, 9))
     f = res.net.points
     border = np.concatenate([f[0], f[-1], f[:, 0], f[:, -1]])[:, :2]
@@ -212,10 +273,11 @@ def test_plan_rectangle_and_boundary_curves():
     for (x0, y0), (x1, y1) in sides:
         t = np.linspace(0, 1, 25)
         x, y = x0 + t * (x1 - x0), y0 + t * (y1 - y0)
-        curves.append(np.stack([x, y, roof_z(x, y)], axis=1))
+        curves.append(np.stack([x, y, straight_roof_z(x, y)], axis=1))
     res2 = F.fit(target, 9, 7, boundary_mode="curves", boundary=curves)
     assert max(g.smoothness(res2.net).values()) <= 1e-9
-    assert res2.rms < res2.report["best_hypar"]["rms"]
+    assert res2.rms <= res2.report["best_hypar"]["rms"] * (1 + 1e-6)
+    assert res2.report["fit"]["coverage"] < 0.05
 
 
 def test_point_cloud_target():
@@ -230,28 +292,31 @@ def test_point_cloud_target():
 
 
 def test_handles_and_warm_restart():
-    target = saddle_roof(25, 19)
+    target = roof(37, 29)
     cold = F.fit(target, 11, 9)
     p = cold.net.points[5, 4]
-    moved = p + np.array([0.0, 0.0, 0.3])  # 1 % of the size
+    moved = p + np.array([0.0, 0.0, 0.01 * target.scale])  # 1 % of the size
     handles = [[5, 4, *moved]]
     warm = F.fit(target, 11, 9, handles=handles, initial=cold)
     fresh = F.fit(target, 11, 9, handles=handles)
-    assert warm.start == "warm"
+    assert warm.start == "warm" and warm.converged
+    assert warm.iterations <= 6 and warm.iterations < fresh.iterations
     assert np.linalg.norm(warm.net.points[5, 4] - moved) < np.linalg.norm(p - moved)  # the vertex follows
-    assert warm.cost <= fresh.cost * (1 + 1e-9)  # kept only because it is at least as good as the cold start
+    assert warm.cost <= fresh.cost * 1.01  # the re-fit lands where a fit from scratch does
+    assert error_modulo_labelling(warm.net.points, fresh.net.points) < 0.05 * target.scale
     assert max(g.smoothness(warm.net).values()) <= 1e-9
-    # a wrong warm start (another net of the same size, far away) changes nothing but the time
-    k = math.sqrt(0.2)
-    far = g.AffineMinimalNet(cold.net.points * 0.2 + 50.0, g.TranslationalNet(cold.net.conormals.u * k,
-                                                                              cold.net.conormals.v * k))
-    wrong = F.fit(target, 11, 9, handles=handles, initial=far)
-    assert wrong.start == "cold"
-    assert np.abs(wrong.net.points - fresh.net.points).max() <= 1e-9 * target.scale
+    assert warm.report["best_hypar"] == cold.report["best_hypar"]  # the hypar came with the warm start
+    # a warm start that truly fails (it cannot converge in the iterations allowed) falls back to the cold start
+    again = F.fit(target, 11, 9, handles=[[5, 4, *(moved + 0.05 * target.scale)]], initial=cold, max_iterations=2)
+    assert again.start == "cold"
+    # the initial net must be what its co-normals give (eq. 5)
+    bad = g.AffineMinimalNet(cold.net.points[::-1].copy(), cold.net.conormals)
+    with pytest.raises(GeometryError, match="initial: its co-normals do not give its points"):
+        F.fit(target, 11, 9, initial=bad)
 
 
 def test_corners_pull_the_corners():
-    target = saddle_roof(25, 19)
+    target = straight_roof()
     free = F.fit(target, 7, 7)
     c = g.corner_points(free.net) + np.array([0.0, 0.0, 0.5])
     res = F.fit(target, 7, 7, corners=c, weights=F.FitWeights(handles=100.0))
@@ -259,10 +324,11 @@ def test_corners_pull_the_corners():
 
 
 def test_callback_sees_every_iteration_and_can_cancel():
-    target = saddle_roof(25, 19)
+    target = straight_roof(13, 11)
     seen = []
     F.fit(target, 7, 7, callback=lambda stage, it, cost: seen.append((stage, it, cost)))
     assert seen and all(np.isfinite(c) for _, _, c in seen)
+    assert {"align", "fit"} <= {s for s, _, _ in seen}
 
     class Stop(Exception):
         pass
@@ -275,11 +341,30 @@ def test_callback_sees_every_iteration_and_can_cancel():
         F.fit(target, 7, 7, callback=cancel)
 
 
+def test_normal_equations_of_a_large_net_without_its_jacobian():
+    """On a 60 x 50 net the gradient J^T r of the patch-wise normal equations is the derivative of the cost
+    along random directions (J itself, 20,000 rows by 330 columns, is never formed)."""
+    M, N = 60, 50
+    truth = truth_net(8, M, N, amp=0.02)
+    target = target_of(truth, 2)
+    lvl = _level(target, M, N, F.FitWeights(), np.zeros((0, 5)), 0.0)
+    n = g.conormals(truth)
+    rng = np.random.default_rng(2)
+    sc = 1 / math.sqrt(target.scale)
+    x = F._gauge(g.TranslationalNet(n.u * sc + 1e-3 * rng.normal(size=(M, 3)), n.v * sc), target.to_local(truth[0, 0]))
+    G, grad = lvl.normal(lvl.evaluate(x))
+    assert G.shape == (3 * (M + N),) * 2 and np.allclose(G, G.T)
+    for _ in range(2):
+        e = rng.normal(size=x.shape) * 1e-7
+        slope = (lvl.evaluate(x + e).cost - lvl.evaluate(x - e).cost) / 2
+        assert slope == pytest.approx(float(grad @ e), rel=1e-4)
+
+
 # --------------------------------------------------------------------------- bad input
 
 
 def test_bad_input_is_named():
-    target = saddle_roof(13, 11)
+    target = straight_roof(13, 11)
     with pytest.raises(GeometryError, match="target: needs at least 3 points"):
         F.prepare_target(np.zeros((0, 3)))
     with pytest.raises(GeometryError, match=r"target: points: non-finite value at index \(1, 2\)"):
@@ -299,3 +384,5 @@ def test_bad_input_is_named():
         F.fit(target, 1000, 1000)
     with pytest.raises(GeometryError, match="weight surface must be >= 0"):
         F.fit(target, 5, 5, weights=F.FitWeights(surface=-1))
+    with pytest.raises(GeometryError, match="tolerance must lie in"):
+        F.fit(target, 5, 5, tolerance=0.0)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_geometry_fit import make_roof
 
 from graph_engine import Evaluator, Graph, default_registry
 from graph_engine.node import ParamError
@@ -58,12 +59,14 @@ def test_input_path_confines_reading(tmp_path):
 
 
 def test_import_rhino_reads_the_roof():
-    out = ImportRhino().compute(Ctx(EXAMPLES), path="data/roof.3dm", layer="", name="", tolerance=0.001, samples=20)
+    out = ImportRhino().compute(Ctx(EXAMPLES), path="data/roof.3dm", layer="", name="", tolerance=0.001, samples=21)
     mesh = out["mesh"]
     assert isinstance(mesh, Mesh) and mesh.role == "target"
-    assert mesh.vertices.shape == (400, 3) and len(mesh.triangles) == 2 * 19 * 19
+    assert mesh.vertices.shape == (441, 3) and len(mesh.triangles) == 2 * 20 * 20
     lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
     assert np.allclose(lo[:2], [-12, -9]) and np.allclose(hi[:2], [12, 9])
+    # the surface sampled on its domain is the roof as designed (the NURBS holds it exactly)
+    assert np.abs(mesh.vertices - make_roof.roof_points(21, 21).reshape(-1, 3)).max() < 1e-9
     assert len(out["curves"]) == 4 and out["count"] == 5  # the surface and its four edges
     for c in out["curves"]:  # chords within the tolerance of the (cubic) edge curves
         assert c.shape[1] == 3 and len(c) >= 9

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from node_helpers import assert_error
-from test_geometry_fit import roof_z
+from test_geometry_fit import grid_mesh, make_roof
 
 from graph_engine import Evaluator, Graph, default_registry
 from graph_engine.cache import Cache
@@ -22,11 +22,7 @@ PARAMS = {p.name: p.default for p in Fit.params}
 
 
 def roof_mesh(nx=25, ny=19) -> Mesh:
-    x, y = np.meshgrid(np.linspace(-12, 12, nx), np.linspace(-9, 9, ny), indexing="ij")
-    V = np.stack([x, y, roof_z(x, y)], axis=-1).reshape(-1, 3)
-    idx = np.arange(nx * ny).reshape(nx, ny)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    return Mesh(V, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]), role="target")
+    return Mesh(*grid_mesh(make_roof.roof_points(nx, ny)), role="target")
 
 
 def compute(ctx, **kw):
@@ -91,7 +87,8 @@ def test_bad_input_names_the_port():
     cases = [
         (dict(target=None), "input 'target': not connected"),
         (dict(target=Mesh(np.zeros((0, 3)), np.zeros((0, 3), int))), "input 'target': the mesh is empty"),
-        (dict(target=np.array([[0, 0, 0], [1, np.nan, 0], [0, 1, 0.0]])), "input 'target': non-finite point at index 1"),
+        (dict(target=np.array([[0, 0, 0], [1, np.nan, 0], [0, 1, 0.0]])),
+         "input 'target': non-finite point at index 1"),
         (dict(target=roof_mesh(3, 3)), "input 'target': fit: the target has 9 points, fewer than the 48 unknowns"),
         (dict(handles=[[9, 0, 0, 0, 0]]), "input 'handles': fit: handles row 0: vertex (i, j) = (9, 0) is outside"),
         (dict(boundary=[np.zeros((1, 3))], boundary_mode="curves"), "input 'boundary': polyline 0 has 1 point(s)"),

@@ -2,25 +2,88 @@
 
 :class:`TriangleSet` holds a triangle mesh with a k-d tree of its triangle
 centroids.  :meth:`TriangleSet.closest` returns, for every query point, the
-exact closest point on the union of the triangles: candidates are the
-triangles whose centroid lies within ``d + R`` of the query (``d`` an upper
-bound of the distance found among the nearest centroids, ``R`` the largest
-centroid-to-corner distance), so no triangle that could be closer is skipped
-(for queries within a few triangle sizes of the mesh; farther away the closest
-of the 48 nearest centroids' triangles is taken).
+exact closest point on the union of the triangles.  A triangle t can hold a
+point at distance <= d from p only if its centroid c_t lies within d + r_t of
+p (r_t: the largest centroid-to-corner distance of t), so among the k nearest
+centroids only those passing that test are measured, against d = the distance
+to the nearest centroid's triangle; the answer is certified when the k-th
+centroid lies beyond d + R (R: the largest r_t), and otherwise the search
+widens (for queries within a few triangle sizes of the mesh; farther away the
+closest of the 4 k nearest centroids' triangles is taken).
+
+:class:`Footpoints` keeps the closest points of a set of query points that
+moves (the samples of a net being fitted): a point that moved by at most
+``slack`` since its candidates were gathered is measured against those
+candidates only -- the same exact answer without a tree search (the bound is
+in :meth:`Footpoints.closest`).
 """
 from __future__ import annotations
+
+from itertools import chain
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["TriangleSet", "closest_on_triangles", "closest_on_segments", "boundary_edges"]
+__all__ = ["TriangleSet", "Footpoints", "closest_on_triangles", "closest_on_segments", "boundary_edges",
+           "FACE", "EDGES", "VERTICES"]
 
-_K = 12  # nearest centroids tried first
+FACE = 0
+"""Region code: the closest point lies inside the triangle."""
+EDGES = (1, 2, 3)
+"""Region codes of the edges ab, bc, ca."""
+VERTICES = (4, 5, 6)
+"""Region codes of the corners a, b, c."""
 
 
 def _dot(a, b):
     return np.einsum("...k,...k->...", a, b)
+
+
+def closest_with_region(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """The closest point to p_k on the triangle (a_k, b_k, c_k) and where it lies on it (Ericson, sec. 5.1.5).
+
+    Returns (points (K, 3), region (K,) int8): :data:`FACE`, an edge code of
+    :data:`EDGES` (ab, bc, ca) or a corner code of :data:`VERTICES` (a, b, c).
+    """
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = _dot(ab, ap), _dot(ac, ap)
+    bp = p - b
+    d3, d4 = _dot(ab, bp), _dot(ac, bp)
+    cp = p - c
+    d5, d6 = _dot(ab, cp), _dot(ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    region = np.zeros(len(p), dtype=np.int8)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        e_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+        t_ab = np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0)
+        t_ac = np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0)
+        t_bc = np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0)
+    # barycentric (1 - s - t, s, t) of the closest point, region by region (later ones win, as in Ericson)
+    s = np.where(e_ab, t_ab, v)
+    t = np.where(e_ab, 0.0, w)
+    region[e_ab] = 1
+    s = np.where(e_ac, 0.0, s)
+    t = np.where(e_ac, t_ac, t)
+    region[e_ac] = 3
+    s = np.where(e_bc, 1.0 - t_bc, s)
+    t = np.where(e_bc, t_bc, t)
+    region[e_bc] = 2
+    at_a = (d1 <= 0) & (d2 <= 0)
+    at_b = (d3 >= 0) & (d4 <= d3)
+    at_c = (d6 >= 0) & (d5 <= d6)
+    s = np.where(at_a, 0.0, np.where(at_b, 1.0, np.where(at_c, 0.0, s)))
+    t = np.where(at_a, 0.0, np.where(at_b, 0.0, np.where(at_c, 1.0, t)))
+    region[at_a] = 4
+    region[at_b & ~at_a] = 5
+    region[at_c & ~at_a & ~at_b] = 6
+    return a + s[:, None] * ab + t[:, None] * ac, region
 
 
 def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -34,35 +97,7 @@ def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndar
     >>> closest_on_triangles(np.array([[2.0, -1.0, 0.0]]), a, b, c).tolist()
     [[1.0, 0.0, 0.0]]
     """
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = _dot(ab, ap), _dot(ac, ap)
-    bp = p - b
-    d3, d4 = _dot(ab, bp), _dot(ac, bp)
-    cp = p - c
-    d5, d6 = _dot(ab, cp), _dot(ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = va + vb + vc
-        v = np.where(denom != 0, vb / denom, 0.0)
-        w = np.where(denom != 0, vc / denom, 0.0)
-        out = a + v[:, None] * ab + w[:, None] * ac  # inside the face
-        # edge regions
-        t_ab = np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0)
-        e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        out = np.where(e_ab[:, None], a + t_ab[:, None] * ab, out)
-        t_ac = np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0)
-        e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        out = np.where(e_ac[:, None], a + t_ac[:, None] * ac, out)
-        t_bc = np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0)
-        e_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
-        out = np.where(e_bc[:, None], b + t_bc[:, None] * (c - b), out)
-    # vertex regions
-    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
-    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
-    return out
+    return closest_with_region(p, a, b, c)[0]
 
 
 def closest_on_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray, *, chunk: int = 4096):
@@ -83,15 +118,25 @@ def closest_on_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray, *, chunk: i
     dd = np.where(dd > 0, dd, 1.0)
     idx = np.empty(len(p), dtype=np.int64)
     par = np.empty(len(p))
-    for k0 in range(0, len(p), chunk):
-        q = p[k0:k0 + chunk]
-        s = np.clip(((q[:, None, :] - a[None]) * d[None]).sum(-1) / dd[None], 0.0, 1.0)
-        diff = a[None] + s[..., None] * d[None] - q[:, None, :]
-        dist = _dot(diff, diff)
+    rows = max(1, chunk * 64 // max(len(a), 1))
+    for k0 in range(0, len(p), rows):
+        q = p[k0:k0 + rows]
+        s = np.clip((q @ d.T - _dot(a, d)[None]) / dd[None], 0.0, 1.0)
+        # |a + s d - q|^2 = |a - q|^2 + s (2 (a - q).d + s |d|^2)
+        aq = _dot(a, a)[None] - 2.0 * (q @ a.T) + _dot(q, q)[:, None]
+        dist = aq + s * (2.0 * (_dot(a, d)[None] - q @ d.T) + s * _dot(d, d)[None])
         m = np.argmin(dist, axis=1)
-        idx[k0:k0 + chunk] = m
-        par[k0:k0 + chunk] = s[np.arange(len(q)), m]
+        idx[k0:k0 + rows] = m
+        par[k0:k0 + rows] = s[np.arange(len(q)), m]
     return idx, par, a[idx] + par[:, None] * d[idx]
+
+
+def _edge_keys(triangles: np.ndarray):
+    """The edges ab, bc, ca of every triangle as (3T, 2) vertex pairs and an integer key per undirected edge."""
+    t = np.asarray(triangles, dtype=np.int64)
+    e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    lo, hi = e.min(axis=1), e.max(axis=1)
+    return e, lo * (int(t.max(initial=0)) + 1) + hi
 
 
 def boundary_edges(triangles: np.ndarray) -> np.ndarray:
@@ -102,12 +147,9 @@ def boundary_edges(triangles: np.ndarray) -> np.ndarray:
     >>> boundary_edges(np.array([[0, 1, 2], [0, 2, 3]])).tolist()
     [[0, 1], [1, 2], [2, 3], [3, 0]]
     """
-    t = np.asarray(triangles, dtype=np.int64)
-    e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
-    key = np.sort(e, axis=1)
-    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    once = counts[inv.ravel()] == 1
-    return e[once]
+    e, key = _edge_keys(triangles)
+    _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    return e[counts[inv] == 1]
 
 
 class TriangleSet:
@@ -117,6 +159,13 @@ class TriangleSet:
     ----------
     vertices : (V, 3) float array
     triangles : (T, 3) int array (degenerate triangles are dropped)
+
+    Attributes
+    ----------
+    border_edge : (T, 3) bool
+        Edge ab, bc, ca of the triangle is on the mesh's boundary.
+    border_vertex : (T, 3) bool
+        Corner a, b, c of the triangle is on the mesh's boundary.
     """
 
     def __init__(self, vertices: np.ndarray, triangles: np.ndarray):
@@ -134,53 +183,246 @@ class TriangleSet:
         self.areas = 0.5 * area2[keep]
         cen = (self.a + self.b + self.c) / 3.0
         self.centroids = cen
-        r = np.sqrt(np.max([_dot(x - cen, x - cen) for x in (self.a, self.b, self.c)], axis=0))
-        self.radius = float(r.max()) if len(r) else 0.0
+        self.radii = np.sqrt(np.max([_dot(x - cen, x - cen) for x in (self.a, self.b, self.c)], axis=0))
+        self.radius = float(self.radii.max()) if len(self.radii) else 0.0
+        # rounding of the distances computed here, in absolute terms: bounds are widened by it
+        self.eps = 1e-10 * max(scale, float(np.abs(v).max(initial=0.0)), np.finfo(float).tiny)
         self.tree = cKDTree(cen)
+        # the boundary: edges used once, and their end points
+        T = len(self.triangles)
+        e, key = _edge_keys(self.triangles)
+        _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+        once = counts[inv] == 1
+        self.border_edge = once.reshape(3, T).T.copy()
+        on_border = np.zeros(len(v), dtype=bool)
+        on_border[e[once].ravel()] = True
+        self.border_vertex = on_border[self.triangles]
+        self.boundary = e[once]
 
     def __len__(self) -> int:
         return len(self.triangles)
 
-    def closest(self, p: np.ndarray):
-        """Exact closest points: (points (K, 3), triangle index (K,), distance (K,))."""
-        p = np.asarray(p, dtype=np.float64)
-        m = len(self.triangles)
-        k = min(_K, m)
-        dist, cand = self.tree.query(p, k=k)
-        cand = cand.reshape(len(p), k)
-        dist = dist.reshape(len(p), k)
-        best_q, best_t, best_d = self._best(p, cand)
-        # every triangle that could be closer has its centroid within best_d + radius
-        bound = best_d + self.radius * (1.0 + 1e-9) + 1e-300
-        open_ = np.flatnonzero(dist[:, -1] < bound) if k < m else np.empty(0, dtype=np.int64)
-        if open_.size:  # a second, wider batch
-            kk = min(4 * _K, m)
-            dist2, cand2 = self.tree.query(p[open_], k=kk)
-            cand2 = cand2.reshape(len(open_), kk)
-            q2, t2, d2 = self._best(p[open_], cand2)
-            better = d2 < best_d[open_]
-            rows = open_[better]
-            best_q[rows], best_t[rows], best_d[rows] = q2[better], t2[better], d2[better]
-            open_ = open_[dist2.reshape(len(open_), kk)[:, -1] < bound[open_]] if kk < m else open_[:0]
-        # exhaustive only near the surface; farther away the 48 nearest centroids decide (within
-        # a relative error of about (radius / distance)^2 of the distance)
-        open_ = open_[best_d[open_] <= 8.0 * self.radius]
-        for r in open_:
-            idx = np.asarray(self.tree.query_ball_point(p[r], bound[r]), dtype=np.int64)
-            if idx.size:
-                q3, t3, d3 = self._best(p[r:r + 1], idx[None])
-                if d3[0] < best_d[r]:
-                    best_q[r], best_t[r], best_d[r] = q3[0], t3[0], d3[0]
-        return best_q, best_t, best_d
+    def on_border(self, t: np.ndarray, region: np.ndarray) -> np.ndarray:
+        """Whether the closest point (triangle t, region code) lies on the mesh's boundary."""
+        out = np.zeros(len(t), dtype=bool)
+        for k, code in enumerate(EDGES):
+            sel = region == code
+            out[sel] = self.border_edge[t[sel], k]
+        for k, code in enumerate(VERTICES):
+            sel = region == code
+            out[sel] = self.border_vertex[t[sel], k]
+        return out
 
-    def _best(self, p: np.ndarray, cand: np.ndarray):
+    def closest(self, p: np.ndarray):
+        """Exact closest points: (points (K, 3), triangle index (K,), distance (K,), region (K,))."""
+        q, t, d, reg, _ = self.search(p, slack=0.0)
+        return q, t, d, reg
+
+    def disk_bound(self, p: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """A lower bound of the distance from p_k to triangle t_k: the distance to its circumscribing disk.
+
+        The disk lies in the triangle's plane, centred at its centroid with
+        radius r_t; it is much tighter than |p - c_t| - r_t above the surface.
+        """
+        w = p - self.centroids[t]
+        h = _dot(w, self.normals[t])
+        rho = np.sqrt(np.maximum(_dot(w, w) - h * h, 0.0))
+        return np.sqrt(h * h + np.maximum(rho - self.radii[t], 0.0) ** 2)
+
+    def search(self, p: np.ndarray, *, slack: float | None = None, k_far: int = 128):
+        """:meth:`closest`, and per point its candidate triangles with the slack they leave.
+
+        The nearest centroid's triangle gives an upper bound u of the distance;
+        every triangle that could be closer has its centroid within u + R, so
+        the centroids within rho = u + R + 2 ``slack`` (a ball query) are the
+        candidates, and the closest of them is exact.  Returns (q, t, d,
+        region, (indptr, candidates, lower bounds |c_t - p| - r_t, slack per
+        point)): while point k moves by at most (rho - d - R) / 2 >= ``slack``
+        its closest triangle stays among its candidates.  Points farther than
+        8 R from the mesh take the closest of their ``k_far`` nearest
+        centroids' triangles (within about twice the triangle size of the
+        distance, a small part of it) and no slack.  ``slack`` defaults to R / 4.
+        """
+        p = np.asarray(p, dtype=np.float64)
+        K, m = len(p), len(self.triangles)
+        want = 0.25 * self.radius if slack is None else float(slack)
+        R = self.radius + self.eps
+        _, c1 = self.tree.query(p, k=1)
+        c1 = np.asarray(c1, dtype=np.int64).reshape(K)
+        q1, _ = closest_with_region(p, self.a[c1], self.b[c1], self.c[c1])
+        ub = np.sqrt(_dot(q1 - p, q1 - p)) + self.eps
+        far = ub > 8.0 * self.radius
+        near = np.flatnonzero(~far)
+        rho = np.full(K, np.inf)
+        rho[near] = ub[near] + R + 2.0 * want
+        counts = np.zeros(K, dtype=np.int64)
+        lists = self.tree.query_ball_point(p[near], rho[near], return_sorted=False) if near.size else []
+        counts[near] = [len(x) for x in lists]
+        rows_far = np.flatnonzero(far)
+        kf = min(k_far, m)
+        if rows_far.size:
+            _, cf = self.tree.query(p[rows_far], k=kf)
+            cf = np.asarray(cf, dtype=np.int64).reshape(len(rows_far), kf)
+            counts[rows_far] = kf
+        indptr = np.concatenate([[0], np.cumsum(counts)])
+        cand = np.empty(indptr[-1], dtype=np.int64)
+        if near.size:
+            at = np.repeat(indptr[near], counts[near]) + np.arange(counts[near].sum()) - \
+                np.repeat(np.concatenate([[0], np.cumsum(counts[near])[:-1]]), counts[near])
+            cand[at] = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=len(at))
+        if rows_far.size:
+            cand[(indptr[rows_far][:, None] + np.arange(kf)).ravel()] = cf.ravel()
+        owner = np.repeat(np.arange(K), counts)
+        w = self.centroids[cand] - p[owner]
+        lb0 = np.sqrt(_dot(w, w)) - self.radii[cand]
+        q, t, d, reg = self._closest_among(p, owner, cand, lb0 <= ub[owner], ub, c1)
+        room = np.where(far, np.inf if kf == m else 0.0, 0.5 * (rho - d - R))
+        return q, t, d, reg, (indptr, cand, lb0, room)
+
+    def _closest_among(self, p, owner, cand, keep, ub, anchor):
+        """The closest of each point's candidates (``owner``-sorted pairs) that pass ``keep`` and the disk bound.
+
+        ``anchor``: per point the triangle whose distance is the bound ``ub`` (measured whatever the bounds say).
+        """
+        sel = np.flatnonzero(keep)
+        owner, tri = owner[sel], cand[sel]
+        ok = (self.disk_bound(p[owner], tri) <= ub[owner]) | (tri == anchor[owner])
+        owner, tri = owner[ok], tri[ok]
+        qq, rr = closest_with_region(p[owner], self.a[tri], self.b[tri], self.c[tri])
+        diff = qq - p[owner]
+        d2 = _dot(diff, diff)
+        pick = _first_of_least(d2, owner)
+        return qq[pick], tri[pick], np.sqrt(d2[pick]), rr[pick]
+
+    def _best(self, p: np.ndarray, cand: np.ndarray, dist):
+        """The closest of each row's candidate triangles; ``dist``: centroid distances (None: measure all)."""
         K, k = cand.shape
-        flat = cand.ravel()
-        pp = np.repeat(p, k, axis=0)
-        q = closest_on_triangles(pp, self.a[flat], self.b[flat], self.c[flat])
-        diff = q - pp
-        d = _dot(diff, diff).reshape(K, k)
-        j = np.argmin(d, axis=1)
         rows = np.arange(K)
-        sel = rows * k + j
-        return q[sel], flat[sel], np.sqrt(d[rows, j])
+        if dist is None or k == 1:
+            ri, ci = np.nonzero(np.ones((K, k), dtype=bool))
+        else:  # measure the nearest centroid's triangle, then only those that could be closer
+            t0 = cand[:, 0]
+            q0, _ = closest_with_region(p, self.a[t0], self.b[t0], self.c[t0])
+            ub = np.sqrt(_dot(q0 - p, q0 - p)) + self.eps
+            ri, ci = np.nonzero(dist - self.radii[cand] <= ub[:, None] + self.eps)
+            keep = self.disk_bound(p[ri], cand[ri, ci]) <= ub[ri]
+            keep |= ci == 0
+            ri, ci = ri[keep], ci[keep]
+        tri = cand[ri, ci]
+        q, reg = closest_with_region(p[ri], self.a[tri], self.b[tri], self.c[tri])
+        diff = q - p[ri]
+        d2 = np.full((K, k), np.inf)
+        d2[ri, ci] = _dot(diff, diff)
+        where = np.full((K, k), -1, dtype=np.int64)
+        where[ri, ci] = np.arange(len(ri))
+        sel = where[rows, np.argmin(d2, axis=1)]
+        return q[sel], tri[sel], np.sqrt(_dot(diff[sel], diff[sel])), reg[sel]
+
+
+def _first_of_least(values: np.ndarray, owners: np.ndarray) -> np.ndarray:
+    """For sorted ``owners``, the index of the first smallest value of each owner, in owner order."""
+    first = np.concatenate([[True], owners[1:] != owners[:-1]])
+    seg = np.cumsum(first) - 1
+    least = np.minimum.reduceat(values, np.flatnonzero(first))
+    at = np.flatnonzero(values == least[seg])
+    return at[np.concatenate([[True], seg[at][1:] != seg[at][:-1]])]
+
+
+class Footpoints:
+    """Closest points on a :class:`TriangleSet` of K query points that move a little between queries.
+
+    Each point keeps the candidates of its last tree search (its nearest
+    centroids, gathered at p0) and their slack s = (rho - d0 - R) / 2, with
+    rho the farthest candidate's centroid distance and d0 the distance found
+    at p0.  At a point p with |p - p0| <= s the closest triangle is among the
+    candidates: its distance d <= d0 + |p - p0|, and a triangle holding a point
+    that near has its centroid within d + R of p, hence within
+    d0 + R + 2 |p - p0| <= rho of p0.  Points that moved farther are searched
+    afresh.
+
+    Examples
+    --------
+    >>> i, j = np.meshgrid(np.arange(6.0), np.arange(6.0), indexing="ij")
+    >>> v = np.stack([i.ravel(), j.ravel(), np.zeros(36)], axis=1)
+    >>> idx = np.arange(36).reshape(6, 6)
+    >>> tri = np.concatenate([np.stack([idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()], 1),
+    ...                       np.stack([idx[:-1, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()], 1)])
+    >>> feet = Footpoints(TriangleSet(v, tri))
+    >>> p = np.array([[2.3, 2.6, 0.5], [4.1, 0.2, -0.3]])
+    >>> feet.closest(p)[2].tolist(), feet.closest(p + 0.01)[2].round(6).tolist(), feet.searched
+    ([0.5, 0.3], [0.51, 0.29], 2)
+    """
+
+    def __init__(self, mesh: TriangleSet, slack: float | None = None):
+        self.mesh = mesh
+        self.want = slack
+        self.p0 = None
+        self.best = None
+        self.csr = None
+        self.searched = 0  # points searched in the tree so far (the rest reused their candidates)
+
+    def copy(self) -> Footpoints:
+        out = Footpoints(self.mesh, self.want)
+        if self.p0 is not None:
+            out.p0, out.best = self.p0.copy(), self.best.copy()
+            out.csr = tuple(a.copy() for a in self.csr)
+        return out
+
+    def closest(self, p: np.ndarray):
+        """Exact closest points of ``p`` (K, 3): (points, triangle index, distance, region), as TriangleSet.closest."""
+        p = np.asarray(p, dtype=np.float64)
+        mesh = self.mesh
+        if self.p0 is None or len(self.p0) != len(p):
+            q, t, d, reg, self.csr = mesh.search(p, slack=self.want)
+            self.p0, self.best = p.copy(), t.copy()
+            self.searched += len(p)
+            return q, t, d, reg
+        indptr, cand, lb0, room = self.csr
+        moved = np.sqrt(_dot(p - self.p0, p - self.p0))
+        fresh = moved <= room - mesh.eps
+        q = np.empty_like(p)
+        t = np.empty(len(p), dtype=np.int64)
+        d = np.empty(len(p))
+        reg = np.empty(len(p), dtype=np.int8)
+        rows = np.flatnonzero(fresh)
+        if rows.size:
+            # an upper bound: the previous closest triangle (among the candidates)
+            t0 = self.best[rows]
+            q0, _ = closest_with_region(p[rows], mesh.a[t0], mesh.b[t0], mesh.c[t0])
+            ub = np.full(len(p), -np.inf)
+            ub[rows] = np.sqrt(_dot(q0 - p[rows], q0 - p[rows])) + mesh.eps
+            # |c - p| - r >= |c - p0| - r - |p - p0|: the stored bounds first, then the disk bound
+            owner = np.repeat(np.arange(len(p)), indptr[1:] - indptr[:-1])
+            anchor = np.full(len(p), -1, dtype=np.int64)
+            anchor[rows] = t0
+            qq, tt, dd, rr = mesh._closest_among(p, owner, cand, lb0 <= (ub + moved + mesh.eps)[owner], ub, anchor)
+            q[rows], t[rows], d[rows], reg[rows] = qq, tt, dd, rr
+            self.best[rows] = tt
+        stale = np.flatnonzero(~fresh)
+        if stale.size:
+            qs, ts, ds, rs, (ip2, c2, e2, room2) = mesh.search(p[stale], slack=self.want)
+            q[stale], t[stale], d[stale], reg[stale] = qs, ts, ds, rs
+            self.p0[stale], self.best[stale] = p[stale], ts
+            self.searched += stale.size
+            self.csr = _merge_csr(self.csr, fresh, (ip2, c2, e2, room2))
+        return q, t, d, reg
+
+
+def _merge_csr(old, keep: np.ndarray, new):
+    """The candidate lists of the points kept from ``old`` and, in order, of the others from ``new``."""
+    indptr, cand, cdist, room = old
+    ip2, c2, e2, room2 = new
+    counts = indptr[1:] - indptr[:-1]
+    counts2 = ip2[1:] - ip2[:-1]
+    out_counts = counts.copy()
+    out_counts[~keep] = counts2
+    keep_flat = np.repeat(keep, counts)
+    src_new = np.repeat(~keep, out_counts)
+    out_ptr = np.concatenate([[0], np.cumsum(out_counts)])
+    out_c = np.empty(out_ptr[-1], dtype=np.int64)
+    out_e = np.empty(out_ptr[-1])
+    out_c[~src_new], out_e[~src_new] = cand[keep_flat], cdist[keep_flat]
+    out_c[src_new], out_e[src_new] = c2, e2
+    out_room = room.copy()
+    out_room[~keep] = room2
+    return out_ptr, out_c, out_e, out_room

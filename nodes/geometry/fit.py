@@ -10,16 +10,19 @@ to round-off, whatever the target.  In closed form (see
     f_ij = f_00 + a_i + b_j + v_j x u_i,   a_i = sum_{k<i} u_k x u_{k+1},   b_j = sum_{k<j} v_{k+1} x v_k,
 
 with the gauge v_0 = 0 (u_i + w, v_j - w is the same co-normal net), so f is
-quadratic in the 3 (M + N) unknowns and its Jacobian is exact and cheap: a
-residual that depends on f through per-vertex weights y_ij contracts with
-it through prefix sums over i and j (:func:`_contract`).
+quadratic in the x = 3 (M + N) unknowns and its Jacobian is exact.
 
-What is measured (each group with a weight, as a root mean square):
+What is measured (each group with a weight):
 
-* ``surface``: the bilinear surface of the net, sampled on a grid, to the
-  target: the exact distance to the closest point on the target's triangles,
-  signed by the triangle's side (beyond the target's border: the distance to
-  the border triangle's plane, so the net may overhang without being pulled);
+* ``surface``: the area-weighted mean square distance of the net's bilinear
+  surface to the target, (1 / area of the target) times the integral of d^2
+  over the net (trapezoidal rule on samples at the vertices, edge midpoints
+  and patch centres; quarters too on small nets).  d is the exact distance to
+  the closest point on the target's triangles, signed by the triangle's side;
+  beyond the target's border the distance to the border triangle's plane, so
+  the net may overhang without being pulled.  Weighting by area makes the
+  measure a property of the surface, not of how the vertices sample it: a fit
+  cannot improve it by crowding its vertices where the target is easy;
 * ``boundary`` (coverage, so the net can neither shrink nor slide off):
   samples of the target's border -- its open mesh edges, given boundary
   polylines, or a plan rectangle -- to the net's boundary polygon, and the
@@ -27,26 +30,40 @@ What is measured (each group with a weight, as a root mean square):
   rectangle);
 * ``handles``: vertex (i, j) at a point; corners are handles at the four corners;
 * regularisers: ``fairness`` (second differences of the generators),
-  ``ruling`` (a soft lower bound on the angle between the rulings) and
-  ``star`` (co-normals kept star-shaped, no singular faces, fig. 3) and
-  ``spacing`` (even steps along the generators: the smooth surface depends on
-  the generator curves, not on how they are sampled, so without it the fit
-  may crowd its vertices).
+  ``spacing`` (even steps along the generators), ``ruling`` (a soft lower
+  bound on the angle between the rulings) and ``star`` (co-normals kept
+  star-shaped, no singular faces, fig. 3).
 
-The solve (:func:`fit`) is Levenberg-Marquardt (scipy's ``least_squares``,
-trust region, exact Jacobian).  It starts cold from the best-fitting single hypar --
-a hyperbolic paraboloid z = q(x, y) fitted in the target's principal frame,
-written over its asymptotic directions (a bilinear patch), sampled on the
-M x N grid and, since eq. 5 fixes the orientation, in the index orientation
-whose affine map from the standard Lelievre hypar n = (s, t, -1) has
-det > 0 -- aligns it by an affine map (f -> A f + b, co-normals
-n -> sqrt(det A) A^-T n; the alignment runs on a coarse sampling of the same
-hypar, whose straight generators are then resampled exactly) and fits all
-generators from there.  From the aligned hypar the fit lands in the basin of
-a net near a hypar: it recovers such a net from its surface to round-off.
-Or it starts warm from a given net (a re-fit after a small change converges
-in a few iterations); a warm start that does not converge, or ends worse
-than the single hypar, falls back to the cold start.
+The normal equations.  Every residual above depends on the vertices of one
+patch (data terms) or on u_i, u_i+1, v_j, v_j+1 (regularisers), so its
+gradient is local in z = (f_00, a, b, u, v): f_ij = f_00 + a_i + b_j + v_j x u_i
+touches five of those blocks.  The Gram matrix is gathered patch by patch in
+z (12 x 12 per patch on the vertices, lifted to the patch's 27 z-coordinates),
+and the prefix sums a(u), b(v) are applied after as suffix sums (x -> z is
+the linear map T, J^T J = T^T (J_z^T J_z) T): the cost is linear in the
+samples, and no row of the dense Jacobian is ever formed.
+
+The solve is a Levenberg-Marquardt iteration on those 3 (M + N) normal
+equations (Marquardt's scaling, Nielsen's damping update).  It stops when
+the Gauss-Newton model says the next iteration could improve the root mean
+square of the residuals by less than ``tolerance`` (a length: the fraction of
+the target's bounding-box diagonal), i.e. when the rms deviation would change
+by less than the tolerance.
+
+The start.  Cold: the best-fitting single hypar -- a hyperbolic paraboloid
+z = q(x, y) fitted in the target's principal frame, written over its
+asymptotic directions (a bilinear patch), sampled on a coarse grid and, since
+eq. 5 fixes the orientation, in the index orientation whose affine map from
+the standard Lelievre hypar n = (s, t, -1) has det > 0 -- aligned by an
+affine map (f -> A f + b, co-normals n -> sqrt(det A) A^-T n), then fitted
+coarse to fine: a net of about 6 x 6, its generators refined by the 4-point
+scheme (sec. 3.4) and fitted again at every doubling up to M x N.  From the
+aligned hypar the fit lands in the basin of a net near a hypar: it recovers
+such a net from its surface to round-off.  Warm: from a given net (a re-fit
+after a small change); it is kept when it converges, and the cold start runs
+only when it does not (or ends with singular faces).  Closest points are
+reused between iterations and between warm re-fits while the samples move
+less than a certified bound (:class:`~nodes.geometry._closest.Footpoints`).
 """
 from __future__ import annotations
 
@@ -55,11 +72,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.linalg import LinAlgError, cho_factor, cho_solve
 from scipy.spatial import Delaunay
 from threadpoolctl import threadpool_limits
 
-from ._closest import TriangleSet, boundary_edges, closest_on_segments
+from ._closest import Footpoints, TriangleSet, closest_on_segments
 from .analysis import c1_defect
 from .curves import subdivide_4pt
 from .errors import GeometryError, NonFiniteError, ShapeError, as_integer, as_points, as_real
@@ -83,17 +100,19 @@ BOUNDARY_MODES = ("free", "plan", "curves")
 """Coverage: the target's own border (``free``), a plan rectangle (``plan``) or given polylines (``curves``)."""
 
 MAX_FIT_VERTICES = 40_000
-"""Largest net (rows x columns) fitted directly; the Jacobian is dense in the 3 (M + N) unknowns.
+"""Largest net (rows x columns) fitted directly.
 
 Larger nets: fit a coarser one and refine it (sec. 3.4, :func:`~nodes.geometry.refine.refine`)."""
 
 _MAX_BOUNDARY_SAMPLES = 600
-_METHOD = "trf"
+_COARSE_GAIN = 1e-2  # a coarse stage stops when an iteration could gain less than 1 % of its rms
+_SLOT_I = np.array([0, 1, 0, 1])  # the vertices of a patch: (0, 0), (1, 0), (0, 1), (1, 1)
+_SLOT_J = np.array([0, 0, 1, 1])
 
 
 @dataclass(frozen=True)
 class FitWeights:
-    """Weights of the residual groups (each group enters as its root mean square).
+    """Weights of the residual groups.
 
     Distances are measured in units of the target's bounding-box diagonal, the
     regularisers are dimensionless.
@@ -103,7 +122,7 @@ class FitWeights:
     boundary: float = 3.0
     handles: float = 1.0
     fairness: float = 1e-4
-    spacing: float = 1e-2
+    spacing: float = 1e-1
     ruling: float = 1.0
     star: float = 1.0
 
@@ -189,23 +208,12 @@ class FitTarget:
         if len(used) < 3:
             raise GeometryError("target: the triangles use fewer than 3 points")
         self.points = vn[used]
-        be = boundary_edges(self.mesh.triangles)
+        be = self.mesh.boundary
         self.border = (vn[be[:, 0]], vn[be[:, 1]])
+        self.area = float(self.mesh.areas.sum())
         # per-vertex area weights (a third of the adjacent triangle areas)
-        w = np.zeros(len(vn))
-        np.add.at(w, self.mesh.triangles.ravel(), np.repeat(self.mesh.areas / 3.0, 3))
+        w = np.bincount(self.mesh.triangles.ravel(), np.repeat(self.mesh.areas / 3.0, 3), minlength=len(vn))
         self.point_weights = w[used]
-        flags = np.zeros((len(self.mesh.triangles), 3), dtype=bool)  # edge ab, bc, ca on the border
-        if len(be):
-            key = set(map(tuple, np.sort(be, axis=1).tolist()))
-            tt = self.mesh.triangles
-            for c, (p, q) in enumerate(((0, 1), (1, 2), (2, 0))):
-                pairs = np.sort(tt[:, [p, q]], axis=1)
-                flags[:, c] = [tuple(x) in key for x in pairs.tolist()]
-        on_border = np.zeros(len(vn), dtype=bool)
-        on_border[be.ravel()] = True
-        self._border_edge = flags
-        self._border_vertex = on_border[self.mesh.triangles]
 
     @property
     def n_points(self) -> int:
@@ -217,22 +225,18 @@ class FitTarget:
     def to_local(self, p: np.ndarray) -> np.ndarray:
         return (np.asarray(p, dtype=np.float64) - self.center) / self.scale
 
-    def closest(self, p: np.ndarray):
-        """(closest points, unit normals of their triangles, distance, on the target's border), normalised."""
-        q, t, d = self.mesh.closest(p)
-        n = self.mesh.normals[t]
-        a, b, c = self.mesh.a[t], self.mesh.b[t], self.mesh.c[t]
-        border = np.zeros(len(p), dtype=bool)
-        tol = 1e-12
-        for k, (x, y) in enumerate(((a, b), (b, c), (c, a))):
-            e = y - x
-            ee = np.einsum("ij,ij->i", e, e)
-            s = np.einsum("ij,ij->i", q - x, e) / np.where(ee > 0, ee, 1.0)
-            on = np.linalg.norm(x + s[:, None] * e - q, axis=1) <= tol * np.sqrt(ee)
-            border |= on & self._border_edge[t, k]
-        for k, x in enumerate((a, b, c)):
-            border |= (np.linalg.norm(q - x, axis=1) <= tol) & self._border_vertex[t, k]
-        return q, n, d, border
+    def closest(self, p: np.ndarray, feet: Footpoints | None = None):
+        """(closest points, unit normals of their triangles, distance, on the target's border), normalised.
+
+        ``feet``: a :class:`~nodes.geometry._closest.Footpoints` of these
+        query points (their candidates are reused while they move little).
+        """
+        q, t, d, region = (feet or self.mesh).closest(p)
+        return q, self.mesh.normals[t], d, self.mesh.on_border(t, region)
+
+    def footpoints(self) -> Footpoints:
+        """A closest-point cache for a set of query points that will move (see :class:`Footpoints`)."""
+        return Footpoints(self.mesh)
 
 
 def prepare_target(points, triangles=None) -> FitTarget:
@@ -248,7 +252,7 @@ def prepare_target(points, triangles=None) -> FitTarget:
     return FitTarget(points, triangles)
 
 
-# --------------------------------------------------------------------------- the Lelievre Jacobian
+# --------------------------------------------------------------------------- unknowns and the Lelievre map
 
 
 def _pack(c: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -275,40 +279,136 @@ def _net(x: np.ndarray, M: int, N: int) -> np.ndarray:
     return f + (c - f[0, 0])
 
 
-def _contract(x: np.ndarray, M: int, N: int, rows: np.ndarray, vi: np.ndarray, vj: np.ndarray,
-              y: np.ndarray, R: int) -> np.ndarray:
-    """J[r] = sum over entries e of row r of y_e . d f[vi_e, vj_e] / dx: an (R, 3 (M + N)) dense matrix.
+def _cross_rows(w: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """w_k x Y_k for w (k, 3) and Y (k, 3, K): the cross product along axis 1, column by column."""
+    w0, w1, w2 = w[:, 0, None], w[:, 1, None], w[:, 2, None]
+    return np.stack([w1 * Y[:, 2] - w2 * Y[:, 1], w2 * Y[:, 0] - w0 * Y[:, 2], w0 * Y[:, 1] - w1 * Y[:, 0]], axis=1)
 
-    With f_ij = c + a_i + b_j + v_j x u_i and y . ([w]_x d) = (y x w) . d:
-    d a_i / d u_k contributes  (T_k x u_k-1) - (T_k+1 x u_k+1)  (T_k = sum over i >= k of Y_i),
-    d b_j / d v_k contributes  (U_k+1 x v_k+1) - (U_k x v_k-1)  (U_k = sum over j >= k of Z_j),
-    and v_j x u_i gives y x v_j on u_i and -(y x u_i) on v_j.
+
+def _z_size(m: int, n: int) -> int:
+    return 3 + 6 * (m + n)
+
+
+def _transpose_lift(u: np.ndarray, v: np.ndarray, gz: np.ndarray) -> np.ndarray:
+    """T^T gz: gradients in z = (f_00, a, b, u, v) -> in x = (f_00, u, v_1..), for gz of shape (Z, K).
+
+    With a_i = sum_{k<i} u_k x u_k+1 and y . (w x d) = d . (y x w):
+    u_k gathers  u_k+1 x A_k+1 + A_k x u_k-1  (A_k = sum over i >= k of the a_i rows),
+    v_k gathers  B_k+1 x v_k+1 + v_k-1 x B_k  (B_k = sum over j >= k of the b_j rows);
+    a_0 = b_0 = 0 and v_0 = 0 are constants and drop out.
     """
-    _, u, v = _unpack(x, M, N)
-    P = 3 * (M + N)
-    J = np.zeros((R, P))
-    if len(rows) == 0:
-        return J
-    np.add.at(J[:, :3], rows, y)
-    Y = np.zeros((R, M, 3))
-    np.add.at(Y, (rows, vi), y)
-    Z = np.zeros((R, N, 3))
-    np.add.at(Z, (rows, vj), y)
-    T = np.cumsum(Y[:, ::-1], axis=1)[:, ::-1]  # T[:, k] = sum_{i >= k} Y_i
-    U = np.cumsum(Z[:, ::-1], axis=1)[:, ::-1]
-    Ju = np.zeros((R, M, 3))
-    if M > 1:
-        Ju[:, 1:] += np.cross(T[:, 1:], u[None, :-1])
-        Ju[:, :-1] -= np.cross(T[:, 1:], u[None, 1:])
-    Jv = np.zeros((R, N, 3))
-    if N > 1:
-        Jv[:, :-1] += np.cross(U[:, 1:], v[None, 1:])
-        Jv[:, 1:] -= np.cross(U[:, 1:], v[None, :-1])
-    np.add.at(Ju, (rows, vi), np.cross(y, v[vj]))
-    np.add.at(Jv, (rows, vj), -np.cross(y, u[vi]))
-    J[:, 3:3 + 3 * M] = Ju.reshape(R, -1)
-    J[:, 3 + 3 * M:] = Jv[:, 1:].reshape(R, -1)
-    return J
+    m, n = len(u), len(v)
+    K = gz.shape[1]
+    ga = gz[3:3 + 3 * m].reshape(m, 3, K)
+    gb = gz[3 + 3 * m:3 + 3 * (m + n)].reshape(n, 3, K)
+    gu = gz[3 + 3 * (m + n):3 + 6 * m + 3 * n].reshape(m, 3, K)
+    gv = gz[3 + 6 * m + 3 * n:].reshape(n, 3, K)
+    A = np.cumsum(ga[::-1], axis=0)[::-1]
+    B = np.cumsum(gb[::-1], axis=0)[::-1]
+    out_u = gu.copy()
+    out_u[:-1] += _cross_rows(u[1:], A[1:])
+    out_u[1:] -= _cross_rows(u[:-1], A[1:])
+    out_v = gv.copy()
+    out_v[:-1] -= _cross_rows(v[1:], B[1:])
+    out_v[1:] += _cross_rows(v[:-1], B[1:])
+    return np.concatenate([gz[:3], out_u.reshape(3 * m, K), out_v[1:].reshape(3 * (n - 1), K)])
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    """[w]_x for w (..., 3): (..., 3, 3) with [w]_x d = w x d."""
+    out = np.zeros(w.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -w[..., 2], w[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = w[..., 2], -w[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -w[..., 1], w[..., 0]
+    return out
+
+
+# --------------------------------------------------------------------------- samples of a net's surface
+
+
+class _Samples:
+    """Sample points of an m x n net's bilinear surface: k per patch side, with their patch and quadrature.
+
+    Sample s lies in patch ``pid[s]`` at local (alpha, beta); ``w`` are its
+    bilinear weights on the patch's vertices (slots (0,0), (1,0), (0,1),
+    (1,1)), ``ds``/``dt`` those of the partial derivatives, ``quad`` the
+    trapezoidal weights (per unit of parameter area, so sum(quad * |x_s x x_t|)
+    is the surface's area), ``vertex`` the samples at the vertices (m, n order).
+    """
+
+    def __init__(self, m: int, n: int, k: int):
+        self.m, self.n, self.k = m, n, k
+        s = np.arange((m - 1) * k + 1) / k
+        t = np.arange((n - 1) * k + 1) / k
+        S, T = np.meshgrid(s, t, indexing="ij")
+        S, T = S.ravel(), T.ravel()
+        pi = np.minimum(np.floor(S).astype(np.int64), m - 2)
+        pj = np.minimum(np.floor(T).astype(np.int64), n - 2)
+        a, b = S - pi, T - pj
+        self.pid = pi * (n - 1) + pj
+        self.w = np.stack([(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b], axis=1)
+        self.ds = np.stack([-(1 - b), 1 - b, -b, b], axis=1)
+        self.dt = np.stack([-(1 - a), -a, 1 - a, a], axis=1)
+        ts = np.where((s == 0) | (s == m - 1), 0.5, 1.0) / k
+        tt = np.where((t == 0) | (t == n - 1), 0.5, 1.0) / k
+        self.quad = np.outer(ts, tt).ravel()
+        nt = len(t)
+        self.vertex = (np.arange(m)[:, None] * k * nt + np.arange(n)[None, :] * k).ravel()
+        # the patches' vertices
+        qi, qj = np.meshgrid(np.arange(m - 1), np.arange(n - 1), indexing="ij")
+        self.patch_i, self.patch_j = qi.ravel(), qj.ravel()
+
+    def __len__(self) -> int:
+        return len(self.pid)
+
+    def corners(self, f: np.ndarray) -> np.ndarray:
+        """(Q, 4, 3): the vertices of every patch, in slot order."""
+        return f[self.patch_i[:, None] + _SLOT_I, self.patch_j[:, None] + _SLOT_J]
+
+    def points(self, f: np.ndarray, F: np.ndarray | None = None):
+        """Sample points, tangents x_s, x_t and area elements |x_s x x_t| of the net f."""
+        Fs = (self.corners(f) if F is None else F)[self.pid]
+        X = np.einsum("sc,sck->sk", self.w, Fs)
+        Xs = np.einsum("sc,sck->sk", self.ds, Fs)
+        Xt = np.einsum("sc,sck->sk", self.dt, Fs)
+        return X, Xs, Xt
+
+
+def _surface_stats(target: FitTarget, smp: _Samples, f: np.ndarray, feet=None, seen=None) -> dict:
+    """Deviation of the net f (normalised) from the target on the samples ``smp``: the parts of a report.
+
+    ``seen``: (X, area elements, closest points, normals, distances) of these samples, if measured already.
+    """
+    if seen is None:
+        X, Xs, Xt = smp.points(f)
+        q, nrm, d, _ = target.closest(X, feet)
+        A = np.linalg.norm(np.cross(Xs, Xt), axis=1)
+    else:
+        X, A, q, nrm, d = seen
+    area = smp.quad * A
+    total = float(area.sum())
+    rms = math.sqrt(float(area @ (d * d)) / total) if total > 0 else float(np.sqrt(np.mean(d * d)))
+    return {"rms": rms, "max": float(d.max()), "vertex": d[smp.vertex].reshape(smp.m, smp.n),
+            "coverage": _coverage(target, f), "feet": (X[smp.vertex], q[smp.vertex], nrm[smp.vertex])}
+
+
+def _loop(m: int, n: int):
+    """The boundary polygon of an m x n net, as vertex indices around it."""
+    ii = np.concatenate([np.arange(m), np.full(n - 1, m - 1), np.arange(m - 2, -1, -1), np.zeros(n - 2, int)])
+    jj = np.concatenate([np.zeros(m, int), np.arange(1, n), np.full(m - 1, n - 1), np.arange(n - 2, 0, -1)])
+    return ii.astype(np.int64), jj.astype(np.int64)
+
+
+def _coverage(target: FitTarget, f: np.ndarray) -> float:
+    """The largest distance of a target border point (edge midpoint) to the net's boundary polygon."""
+    ta, tb = target.border
+    if not len(ta):
+        return 0.0
+    ii, jj = _loop(*f.shape[:2])
+    poly = f[ii, jj]
+    mid = 0.5 * (ta + tb)
+    _, _, q = closest_on_segments(mid, poly, np.roll(poly, -1, axis=0))
+    return float(np.linalg.norm(q - mid, axis=1).max())
 
 
 # --------------------------------------------------------------------------- residuals
@@ -329,27 +429,49 @@ class _Spec:
     min_ruling_cos: float  # cos of the smallest ruling angle allowed (1: off)
 
 
+@dataclass
+class _Terms:
+    """The residuals of one evaluation and what their gradients need.
+
+    Data rows depend on the vertices of one patch: ``pid`` (R,), per-vertex
+    gradients ``Y`` (R, 4, 3) in slot order.  Star rows: one per patch,
+    gradients ``star_y`` (Q, 4, 3) on u_i, u_i+1, v_j, v_j+1.  Chain rows
+    (fairness, spacing): z-columns ``chain_cols`` (C, 9) and values.
+    """
+
+    x: np.ndarray
+    f: np.ndarray
+    r: np.ndarray
+    cost: float
+    n_data: int
+    pid: np.ndarray
+    Y: np.ndarray
+    star_y: np.ndarray | None
+    n_star: int
+    chain_cols: np.ndarray
+    chain_vals: np.ndarray
+    seen: tuple | None = None  # the surface samples: (X, area elements, closest points, normals, distances)
+
+
 class _Level:
-    """Residuals and Jacobians of one net size (m x n) for a :class:`_Spec`."""
+    """Residuals and normal equations of one net size (m x n) for a :class:`_Spec`."""
 
     def __init__(self, spec: _Spec, m: int, n: int):
         self.spec, self.m, self.n = spec, m, n
-        k = 2 if max(m, n) > 8 else 4  # vertices, edge midpoints, centres (and quarters on small nets)
-        self.k = k
-        s = np.arange((m - 1) * k + 1) / k
-        t = np.arange((n - 1) * k + 1) / k
-        S, T = np.meshgrid(s, t, indexing="ij")
-        S, T = S.ravel(), T.ravel()
-        pi = np.minimum(S.astype(np.int64), m - 2)
-        pj = np.minimum(T.astype(np.int64), n - 2)
-        a, b = S - pi, T - pj
-        self.sample_i = np.stack([pi, pi + 1, pi, pi + 1], axis=1)
-        self.sample_j = np.stack([pj, pj, pj + 1, pj + 1], axis=1)
-        self.sample_w = np.stack([(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b], axis=1)
-        # the boundary polygon of the net, as vertex indices around it
-        ii = np.concatenate([np.arange(m), np.full(n - 1, m - 1), np.arange(m - 2, -1, -1), np.zeros(n - 2, int)])
-        jj = np.concatenate([np.zeros(m, int), np.arange(1, n), np.full(m - 1, n - 1), np.arange(n - 2, 0, -1)])
-        self.loop = (ii.astype(np.int64), jj.astype(np.int64))
+        self.samples = smp = _Samples(m, n, 2 if max(m, n) > 8 else 4)
+        self.quad = smp.quad / spec.target.area
+        self.Q = (m - 1) * (n - 1)
+        self.feet = spec.target.footpoints()
+        # the boundary polygon: its vertices and segments, each with a patch and slots
+        li, lj = _loop(m, n)
+        self.loop = (li, lj)
+        pi, pj = np.minimum(li, m - 2), np.minimum(lj, n - 2)
+        self.loop_pid = pi * (n - 1) + pj
+        self.loop_slot = (li - pi) + 2 * (lj - pj)
+        ni, nj = np.roll(li, -1), np.roll(lj, -1)
+        si, sj = np.minimum(np.minimum(li, ni), m - 2), np.minimum(np.minimum(lj, nj), n - 2)
+        self.seg_pid = si * (n - 1) + sj
+        self.seg_slots = np.stack([(li - si) + 2 * (lj - sj), (ni - si) + 2 * (nj - sj)], axis=1)
         # handles at fractional positions of this level
         h = spec.handles
         if len(h):
@@ -358,171 +480,210 @@ class _Level:
             hi = np.minimum(np.floor(fi).astype(np.int64), m - 2)
             hj = np.minimum(np.floor(fj).astype(np.int64), n - 2)
             ha, hb = fi - hi, fj - hj
-            self.h_i = np.stack([hi, hi + 1, hi, hi + 1], axis=1)
-            self.h_j = np.stack([hj, hj, hj + 1, hj + 1], axis=1)
+            self.h_pid = hi * (n - 1) + hj
             self.h_w = np.stack([(1 - ha) * (1 - hb), ha * (1 - hb), (1 - ha) * hb, ha * hb], axis=1)
-        self.fair_scale = None
+        # z-indices of every patch's 27 coordinates: f_00, a_i, a_i+1, b_j, b_j+1, u_i, u_i+1, v_j, v_j+1
+        i, j = smp.patch_i, smp.patch_j
+        blocks = np.stack([np.zeros_like(i), 3 + 3 * i, 6 + 3 * i, 3 + 3 * m + 3 * j, 6 + 3 * m + 3 * j,
+                           3 + 3 * (m + n) + 3 * i, 6 + 3 * (m + n) + 3 * i,
+                           3 + 6 * m + 3 * n + 3 * j, 6 + 6 * m + 3 * n + 3 * j], axis=1)
+        self.zidx = (blocks[:, :, None] + np.arange(3)).reshape(self.Q, 27)
 
-    # -- the residual groups, each as values plus per-vertex weights y ------------------
+    # -- evaluation ---------------------------------------------------------------------
 
-    def data_terms(self, f: np.ndarray):
-        """Residuals that depend on the net f: (r, rows, vi, vj, y)."""
+    def evaluate(self, x: np.ndarray, feet: Footpoints | None = None) -> _Terms:
+        """All residuals at x (``feet``: the closest-point cache of the surface samples; default the level's)."""
+        m, n = self.m, self.n
+        f = _net(x, m, n)
+        rs, pids, Ys = [], [], []
+        seen = self._data_terms(f, rs, pids, Ys, self.feet if feet is None else feet)
+        n_data = sum(len(r) for r in rs)
+        _, u, v = _unpack(x, m, n)
+        star_r, star_y = self._star(u, v)
+        if star_r is not None:
+            rs.append(star_r)
+        chain_r, cols, vals = self._chains(u, v)
+        rs.append(chain_r)
+        r = np.concatenate(rs) if rs else np.zeros(0)
+        if not np.isfinite(r).all():
+            raise NonFiniteError("fit: non-finite residuals (the net degenerated)")
+        pid = np.concatenate(pids) if pids else np.zeros(0, np.int64)
+        Y = np.concatenate(Ys) if Ys else np.zeros((0, 4, 3))
+        return _Terms(x, f, r, 0.5 * float(r @ r), n_data, pid, Y, star_y, 0 if star_r is None else len(star_r),
+                      cols, vals, seen)
+
+    def _data_terms(self, f, rs, pids, Ys, feet):
+        """Append the data rows (residuals, patches, per-vertex gradients); returns what the surface samples saw."""
         spec, w = self.spec, self.spec.weights
-        out_r, out_rows, out_i, out_j, out_y = [], [], [], [], []
-        base = 0
-
-        def add(r, rows, vi, vj, y):
-            nonlocal base
-            out_r.append(r)
-            out_rows.append(rows + base)
-            out_i.append(vi)
-            out_j.append(vj)
-            out_y.append(y)
-            base += len(r)
-
-        # surface samples -> target
+        seen = None
+        # the surface: sqrt(quad A / area) times the signed distance, A = |x_s x x_t|
         if w.surface > 0:
-            W = self.sample_w
-            x = np.einsum("sc,sck->sk", W, f[self.sample_i, self.sample_j])
-            q, nrm, dist, border = spec.target.closest(x)
-            d = x - q
+            smp = self.samples
+            F = smp.corners(f)
+            X, Xs, Xt = smp.points(f, F)
+            q, nrm, dist, border = spec.target.closest(X, feet)
+            d = X - q
             g = nrm.copy()
             inner = (~border) & (dist > 1e-14)
             sign = np.sign(np.einsum("ij,ij->i", d, nrm))
             sign[sign == 0] = 1.0
             g[inner] = (d[inner] / dist[inner, None]) * sign[inner, None]
-            r = np.einsum("ij,ij->i", d, g)
-            coef = w.surface / math.sqrt(len(x))
-            S = len(x)
-            rows = np.repeat(np.arange(S), 4)
-            y = (coef * W.reshape(-1, 1)) * np.repeat(g, 4, axis=0)
-            add(coef * r, rows, self.sample_i.ravel(), self.sample_j.ravel(), y)
-        # coverage: target border samples -> the net's boundary polygon, and back
+            rho = np.einsum("ij,ij->i", d, g)
+            Nv = np.cross(Xs, Xt)
+            A = np.maximum(np.linalg.norm(Nv, axis=1), 1e-300)
+            nh = Nv / A[:, None]
+            sq = np.sqrt(self.quad * A)
+            coef = w.surface
+            dA_s, dA_t = np.cross(Xt, nh), np.cross(nh, Xs)
+            half = rho * self.quad / (2.0 * sq)
+            Y = coef * (sq[:, None, None] * smp.w[:, :, None] * g[:, None, :]
+                        + half[:, None, None] * (smp.ds[:, :, None] * dA_s[:, None, :]
+                                                 + smp.dt[:, :, None] * dA_t[:, None, :]))
+            rs.append(coef * sq * rho)
+            pids.append(smp.pid)
+            Ys.append(Y)
+            seen = (X, A, q, nrm, dist)
         if w.boundary > 0 and len(spec.border_samples):
-            li, lj = self.loop
-            poly = f[li, lj]
-            nxt = np.roll(np.arange(len(li)), -1)
-            plan = spec.mode == "plan"
-            P = poly[:, :2] if plan else poly
-            pa, pb = P, P[nxt]
-            ps = spec.border_samples
-            m_, s_, x_ = closest_on_segments(ps, pa, pb)
-            d = x_ - ps
-            e = pb[m_] - pa[m_]
-            L = np.linalg.norm(e, axis=1)
-            L = np.where(L > 0, L, 1.0)
-            t = e / L[:, None]
-            dim = ps.shape[1]
-            inner = (s_ > 0) & (s_ < 1)
-            Pp = np.eye(dim)[None] - t[:, :, None] * t[:, None, :]
-            Ja = np.where(inner[:, None, None], (1 - s_)[:, None, None] * Pp + t[:, :, None] * d[:, None, :] / L[:, None, None],
-                          np.where((s_ <= 0)[:, None, None], np.eye(dim)[None], 0.0))
-            Jb = np.where(inner[:, None, None], s_[:, None, None] * Pp - t[:, :, None] * d[:, None, :] / L[:, None, None],
-                          np.where((s_ >= 1)[:, None, None], np.eye(dim)[None], 0.0))
-            K = len(ps)
-            coef = w.boundary / math.sqrt(K + len(li))
-            rows = np.repeat(np.arange(K * dim), 2)
-            ia = np.stack([li[m_], li[nxt[m_]]], axis=1)
-            ja = np.stack([lj[m_], lj[nxt[m_]]], axis=1)
-            yy = np.stack([Ja, Jb], axis=2)  # (K, dim rows, 2 ends, dim)
-            yy = np.transpose(yy, (0, 1, 2, 3)).reshape(K * dim, 2, dim)
-            if plan:
-                yy = np.concatenate([yy, np.zeros((K * dim, 2, 1))], axis=2)
-            add(coef * d.ravel(), rows, np.repeat(ia, dim, axis=0).ravel(), np.repeat(ja, dim, axis=0).ravel(),
-                coef * yy.reshape(-1, 3))
-            # the net's boundary vertices -> the target's border
-            ta, tb = spec.border_segments
-            m2, s2, x2 = closest_on_segments(P, ta, tb)
-            d2 = P - x2
-            e2 = tb[m2] - ta[m2]
-            L2 = np.linalg.norm(e2, axis=1)
-            t2 = e2 / np.where(L2 > 0, L2, 1.0)[:, None]
-            inner2 = (s2 > 0) & (s2 < 1)
-            J2 = np.where(inner2[:, None, None], np.eye(dim)[None] - t2[:, :, None] * t2[:, None, :], np.eye(dim)[None])
-            r2 = np.einsum("kab,kb->ka", J2, d2)
-            Kv = len(li)
-            rows2 = np.arange(Kv * dim)
-            y2 = J2.reshape(Kv * dim, dim)
-            if plan:
-                y2 = np.concatenate([y2, np.zeros((Kv * dim, 1))], axis=1)
-            add(coef * r2.ravel(), rows2, np.repeat(li, dim), np.repeat(lj, dim), coef * y2)
+            self._coverage_terms(f, rs, pids, Ys)
         # handles (and corners)
         if len(spec.handles) and w.handles > 0:
-            H = len(spec.handles)
-            x = np.einsum("hc,hck->hk", self.h_w, f[self.h_i, self.h_j])
-            d = x - spec.handles[:, 2:5]
-            coef = w.handles / math.sqrt(H)
-            rows = np.repeat(np.arange(3 * H), 4)
-            e = np.tile(np.eye(3), (H, 1))  # row (h, k) -> e_k
-            wts = np.repeat(self.h_w, 3, axis=0)  # (3H, 4)
-            y = (coef * wts.reshape(-1, 1)) * np.repeat(e, 4, axis=0)
-            add(coef * d.ravel(), rows, np.repeat(self.h_i, 3, axis=0).ravel(), np.repeat(self.h_j, 3, axis=0).ravel(), y)
-        # the ruling angle, softly bounded from below
+            Hn = len(spec.handles)
+            F = f[(self.h_pid // (self.n - 1))[:, None] + _SLOT_I, (self.h_pid % (self.n - 1))[:, None] + _SLOT_J]
+            X = np.einsum("hc,hck->hk", self.h_w, F)
+            d = X - spec.handles[:, 2:5]
+            coef = w.handles / math.sqrt(Hn)
+            Y = np.zeros((Hn, 3, 4, 3))
+            for a in range(3):
+                Y[:, a, :, a] = coef * self.h_w
+            rs.append(coef * d.ravel())
+            pids.append(np.repeat(self.h_pid, 3))
+            Ys.append(Y.reshape(3 * Hn, 4, 3))
         if spec.min_ruling_cos < 1.0 and w.ruling > 0:
-            m, n = self.m, self.n
-            I, Jg = np.meshgrid(np.arange(m - 1), np.arange(n - 1), indexing="ij")
-            I, Jg = I.ravel(), Jg.ravel()
-            corners = [((0, 0), (1, 0), (0, 1)), ((1, 0), (1, 1), (0, 0)), ((1, 1), (0, 1), (1, 0)), ((0, 1), (0, 0), (1, 1))]
-            Q = len(I) * 4
-            coef = w.ruling / math.sqrt(Q)
-            r_all, vi_all, vj_all, y_all, rows_all = [], [], [], [], []
-            for c, (o, p, q) in enumerate(corners):
-                io, jo = I + o[0], Jg + o[1]
-                ip, jp = I + p[0], Jg + p[1]
-                iq, jq = I + q[0], Jg + q[1]
-                e1 = f[ip, jp] - f[io, jo]
-                e2 = f[iq, jq] - f[io, jo]
-                l1 = np.maximum(np.linalg.norm(e1, axis=1), 1e-300)
-                l2 = np.maximum(np.linalg.norm(e2, axis=1), 1e-300)
-                cos = np.einsum("ij,ij->i", e1, e2) / (l1 * l2)
-                sg = np.sign(cos)
-                act = (np.abs(cos) > spec.min_ruling_cos).astype(float)
-                r = act * (np.abs(cos) - spec.min_ruling_cos)
-                g1 = (act * sg)[:, None] * (e2 / (l1 * l2)[:, None] - cos[:, None] * e1 / (l1 * l1)[:, None])
-                g2 = (act * sg)[:, None] * (e1 / (l1 * l2)[:, None] - cos[:, None] * e2 / (l2 * l2)[:, None])
-                rows = c * len(I) + np.arange(len(I))
-                r_all.append(r)
-                rows_all += [rows, rows, rows]
-                vi_all += [ip, iq, io]
-                vj_all += [jp, jq, jo]
-                y_all += [g1, g2, -(g1 + g2)]
-            add(coef * np.concatenate(r_all), np.concatenate(rows_all), np.concatenate(vi_all), np.concatenate(vj_all),
-                coef * np.concatenate(y_all))
-        if not out_r:
-            return np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3))
-        return (np.concatenate(out_r), np.concatenate(out_rows), np.concatenate(out_i), np.concatenate(out_j),
-                np.concatenate(out_y))
+            self._ruling_terms(f, rs, pids, Ys)
+        return seen
 
-    def generator_terms(self, x: np.ndarray):
-        """Residuals on the generators themselves: fairness and star shape; (r, J)."""
+    def _coverage_terms(self, f, rs, pids, Ys):
+        """Target border samples -> the net's boundary polygon, and the net's boundary vertices -> the border."""
         spec, w = self.spec, self.spec.weights
+        li, lj = self.loop
+        poly = f[li, lj]
+        nxt = np.roll(np.arange(len(li)), -1)
+        plan = spec.mode == "plan"
+        P = poly[:, :2] if plan else poly
+        dim = P.shape[1]
+        eye = np.eye(dim)[None]
+        ps = spec.border_samples
+        seg, s, x = closest_on_segments(ps, P, P[nxt])
+        d = x - ps
+        e = P[nxt[seg]] - P[seg]
+        L = np.linalg.norm(e, axis=1)
+        L = np.where(L > 0, L, 1.0)
+        t = e / L[:, None]
+        inner = ((s > 0) & (s < 1))[:, None, None]
+        Pp = eye - t[:, :, None] * t[:, None, :]
+        td = t[:, :, None] * d[:, None, :] / L[:, None, None]
+        Ja = np.where(inner, (1 - s)[:, None, None] * Pp + td, np.where((s <= 0)[:, None, None], eye, 0.0))
+        Jb = np.where(inner, s[:, None, None] * Pp - td, np.where((s >= 1)[:, None, None], eye, 0.0))
+        K = len(ps)
+        coef = w.boundary / math.sqrt(K + len(li))
+        Y = np.zeros((K, dim, 4, 3))
+        rows = np.arange(K)
+        slots = self.seg_slots[seg]
+        Y[rows, :, slots[:, 0], :dim] = coef * Ja
+        Y[rows, :, slots[:, 1], :dim] += coef * Jb  # += : a one-segment loop would put both ends in one slot
+        rs.append(coef * d.ravel())
+        pids.append(np.repeat(self.seg_pid[seg], dim))
+        Ys.append(Y.reshape(K * dim, 4, 3))
+        # the net's boundary vertices -> the target's border
+        ta, tb = spec.border_segments
+        seg2, s2, x2 = closest_on_segments(P, ta, tb)
+        d2 = P - x2
+        e2 = tb[seg2] - ta[seg2]
+        L2 = np.linalg.norm(e2, axis=1)
+        t2 = e2 / np.where(L2 > 0, L2, 1.0)[:, None]
+        inner2 = ((s2 > 0) & (s2 < 1))[:, None, None]
+        J2 = np.where(inner2, eye - t2[:, :, None] * t2[:, None, :], eye)
+        Kv = len(li)
+        Y2 = np.zeros((Kv, dim, 4, 3))
+        Y2[np.arange(Kv), :, self.loop_slot, :dim] = coef * J2
+        rs.append(coef * np.einsum("kab,kb->ka", J2, d2).ravel())
+        pids.append(np.repeat(self.loop_pid, dim))
+        Ys.append(Y2.reshape(Kv * dim, 4, 3))
+
+    def _ruling_terms(self, f, rs, pids, Ys):
+        """The angle between the edges at every patch corner, softly bounded from below."""
+        spec, w = self.spec, self.spec.weights
+        F = self.samples.corners(f)
+        Q = self.Q
+        coef = w.ruling / math.sqrt(4 * Q)
+        for o, p, q in ((0, 1, 2), (1, 3, 0), (3, 2, 1), (2, 0, 3)):  # corner, and its two neighbours
+            e1, e2 = F[:, p] - F[:, o], F[:, q] - F[:, o]
+            l1 = np.maximum(np.linalg.norm(e1, axis=1), 1e-300)
+            l2 = np.maximum(np.linalg.norm(e2, axis=1), 1e-300)
+            cos = np.einsum("ij,ij->i", e1, e2) / (l1 * l2)
+            act = (np.abs(cos) > spec.min_ruling_cos).astype(float)
+            sg = (act * np.sign(cos))[:, None]
+            g1 = sg * (e2 / (l1 * l2)[:, None] - cos[:, None] * e1 / (l1 * l1)[:, None])
+            g2 = sg * (e1 / (l1 * l2)[:, None] - cos[:, None] * e2 / (l2 * l2)[:, None])
+            Y = np.zeros((Q, 4, 3))
+            Y[:, p], Y[:, q], Y[:, o] = coef * g1, coef * g2, -coef * (g1 + g2)
+            rs.append(coef * act * (np.abs(cos) - spec.min_ruling_cos))
+            pids.append(np.arange(Q))
+            Ys.append(Y)
+
+    def _star(self, u, v):
+        """Co-normals kept star-shaped: a hinge on det(n_ij, du_i, dv_j) / (|n| |du| |dv|) (fig. 3)."""
+        w = self.spec.weights.star
+        if not w > 0:
+            return None, None
+        nn = u[:-1, None, :] + v[None, :-1, :]
+        du = np.broadcast_to((u[1:] - u[:-1])[:, None, :], nn.shape)
+        dv = np.broadcast_to((v[1:] - v[:-1])[None, :, :], nn.shape)
+        D = np.einsum("ijk,ijk->ij", nn, np.cross(du, dv))
+        ln, lu, lv = (np.maximum(np.linalg.norm(a, axis=-1), 1e-300) for a in (nn, du, dv))
+        P = ln * lu * lv
+        Dt = D / P
+        sigma = 1.0 if (Dt > 0).sum() >= (Dt < 0).sum() else -1.0
+        tau = 0.05
+        act = (tau - sigma * Dt) > 0
+        coef = w / math.sqrt(D.size)
+        r = coef * np.where(act, tau - sigma * Dt, 0.0)
+        gn = np.cross(du, dv) / P[..., None] - Dt[..., None] * nn / (ln * ln)[..., None]
+        gdu = np.cross(dv, nn) / P[..., None] - Dt[..., None] * du / (lu * lu)[..., None]
+        gdv = np.cross(nn, du) / P[..., None] - Dt[..., None] * dv / (lv * lv)[..., None]
+        fac = (-sigma * coef * act)[..., None]
+        gn, gdu, gdv = gn * fac, gdu * fac, gdv * fac
+        # n = u_i + v_j, du = u_i+1 - u_i, dv = v_j+1 - v_j
+        Y = np.stack([gn - gdu, gdu, gn - gdv, gdv], axis=2).reshape(-1, 4, 3)
+        return r.ravel(), Y
+
+    def _chains(self, u, v):
+        """Fairness (second differences) and spacing (even steps) of the generators: rows on 3 generator points."""
+        w = self.spec.weights
         m, n = self.m, self.n
-        P = 3 * (m + n)
-        rs, Js = [], []
-        c, u, v = _unpack(x, m, n)
+        rs, cols, vals = [], [], []
+        gens = ((u, m, 3 + 3 * (m + n)), (v, n, 3 + 6 * m + 3 * n))  # a generator, its length, its z-offset
         if w.fairness > 0 and (m > 2 or n > 2):
-            cnt = 3 * max(m - 2, 0) + 3 * max(n - 2, 0)
-            coef = w.fairness / math.sqrt(cnt)
-            # column of component a of u_k: 3 + 3k + a; of v_k: 3m + 3k + a (v_0 = 0 is no unknown)
-            for gen, count, col0, first in ((u, m, 3, 0), (v, n, 3 * m, 1)):
+            coef = w.fairness / math.sqrt(3 * max(m - 2, 0) + 3 * max(n - 2, 0))
+            for gen, count, z0 in gens:
                 if count < 3:
                     continue
                 scale = coef * (count - 1) ** 2
-                r = scale * (gen[:-2] - 2 * gen[1:-1] + gen[2:])
-                Jb = np.zeros((count - 2, 3, P))
-                rr = np.arange(count - 2)
-                for off, cf in ((0, 1.0), (1, -2.0), (2, 1.0)):
-                    k = rr + off
-                    ok = k >= first
-                    for a in range(3):
-                        Jb[rr[ok], a, col0 + 3 * k[ok] + a] += scale * cf
-                rs.append(r.ravel())
-                Js.append(Jb.reshape(-1, P))
+                rs.append((scale * (gen[:-2] - 2 * gen[1:-1] + gen[2:])).ravel())
+                k = np.arange(count - 2)[:, None, None]
+                a = np.arange(3)[None, :, None]
+                c = z0 + 3 * (k + np.arange(3)[None, None, :]) + a  # (k, component, three points)
+                cv = np.zeros((count - 2, 3, 9), dtype=np.int64)
+                vv = np.zeros((count - 2, 3, 9))
+                cv[..., :3] = c
+                cv[..., 3:] = c[..., :1]
+                vv[..., :3] = scale * np.array([1.0, -2.0, 1.0])
+                cols.append(cv.reshape(-1, 9))
+                vals.append(vv.reshape(-1, 9))
         if w.spacing > 0 and (m > 2 or n > 2):
-            # even spacing along the generators: (L_k+1 - L_k) / (L_k+1 + L_k), L_k = |g_k+1 - g_k|
-            cnt = max(m - 2, 0) + max(n - 2, 0)
-            coef = w.spacing / math.sqrt(cnt)
-            for gen, count, col0, first in ((u, m, 3, 0), (v, n, 3 * m, 1)):
+            # (L_k+1 - L_k) / (L_k+1 + L_k), L_k = |g_k+1 - g_k|
+            coef = w.spacing / math.sqrt(max(m - 2, 0) + max(n - 2, 0))
+            for gen, count, z0 in gens:
                 if count < 3:
                     continue
                 dg = gen[1:] - gen[:-1]
@@ -530,90 +691,243 @@ class _Level:
                 e = dg / L[:, None]
                 L0, L1 = L[:-1], L[1:]
                 S = L0 + L1
-                r = coef * (L1 - L0) / S
-                gL1 = coef * 2 * L0 / (S * S)  # d r / d L_k+1
-                gL0 = -coef * 2 * L1 / (S * S)  # d r / d L_k
-                J = np.zeros((count - 2, P))
-                rr = np.arange(count - 2)
-                # L_k depends on g_k (-e_k) and g_k+1 (+e_k); L_k+1 on g_k+1 (-e_k+1) and g_k+2 (+e_k+1)
-                for k_off, vec in ((0, -gL0[:, None] * e[:-1]), (1, gL0[:, None] * e[:-1] - gL1[:, None] * e[1:]),
-                                   (2, gL1[:, None] * e[1:])):
-                    k = rr + k_off
-                    ok = k >= first
-                    for a in range(3):
-                        J[rr[ok], col0 + 3 * k[ok] + a] += vec[ok, a]
-                rs.append(r)
-                Js.append(J)
-        if w.star > 0 and m > 1 and n > 1:
-            nn = u[:-1, None, :] + v[None, :-1, :]
-            du = (u[1:] - u[:-1])[:, None, :]
-            dv = (v[1:] - v[:-1])[None, :, :]
-            du, dv = np.broadcast_to(du, nn.shape), np.broadcast_to(dv, nn.shape)
-            D = np.einsum("ijk,ijk->ij", nn, np.cross(du, dv))
-            ln, lu, lv = (np.maximum(np.linalg.norm(a, axis=-1), 1e-300) for a in (nn, du, dv))
-            Dt = D / (ln * lu * lv)
-            sigma = 1.0 if (Dt > 0).sum() >= (Dt < 0).sum() else -1.0
-            tau = 0.05
-            act = (tau - sigma * Dt) > 0
-            coef = w.star / math.sqrt(D.size)
-            r = coef * np.where(act, tau - sigma * Dt, 0.0)
-            # d Dt = dD / P - Dt (dln/ln + dlu/lu + dlv/lv)
-            gn = np.cross(du, dv) / (ln * lu * lv)[..., None] - Dt[..., None] * nn / (ln * ln)[..., None]
-            gdu = np.cross(dv, nn) / (ln * lu * lv)[..., None] - Dt[..., None] * du / (lu * lu)[..., None]
-            gdv = np.cross(nn, du) / (ln * lu * lv)[..., None] - Dt[..., None] * dv / (lv * lv)[..., None]
-            fac = (-sigma * coef * act)[..., None]
-            gn, gdu, gdv = gn * fac, gdu * fac, gdv * fac
-            Q = D.size
-            J = np.zeros((Q, P))
-            I, Jx = np.meshgrid(np.arange(m - 1), np.arange(n - 1), indexing="ij")
-            rows = np.arange(Q)
-            I, Jx = I.ravel(), Jx.ravel()
-            gn, gdu, gdv = gn.reshape(Q, 3), gdu.reshape(Q, 3), gdv.reshape(Q, 3)
-            for a in range(3):  # n = u_i + v_j, du = u_i+1 - u_i, dv = v_j+1 - v_j
-                np.add.at(J, (rows, 3 + 3 * I + a), gn[:, a] - gdu[:, a])
-                np.add.at(J, (rows, 3 + 3 * (I + 1) + a), gdu[:, a])
-                vj0 = Jx >= 1
-                np.add.at(J, (rows[vj0], 3 + 3 * m + 3 * (Jx[vj0] - 1) + a), gn[vj0, a] - gdv[vj0, a])
-                np.add.at(J, (rows, 3 + 3 * m + 3 * Jx + a), gdv[:, a])
-            rs.append(r.ravel())
-            Js.append(J)
+                rs.append(coef * (L1 - L0) / S)
+                gL1 = (coef * 2 * L0 / (S * S))[:, None]
+                gL0 = (-coef * 2 * L1 / (S * S))[:, None]
+                vv = np.concatenate([-gL0 * e[:-1], gL0 * e[:-1] - gL1 * e[1:], gL1 * e[1:]], axis=1)
+                k = np.arange(count - 2)[:, None]
+                cols.append(z0 + 3 * k + np.arange(9)[None, :])
+                vals.append(vv)
         if not rs:
-            return np.zeros(0), np.zeros((0, P))
-        return np.concatenate(rs), np.vstack(Js)
+            return np.zeros(0), np.zeros((0, 9), np.int64), np.zeros((0, 9))
+        return np.concatenate(rs), np.concatenate(cols), np.concatenate(vals)
 
-    # -- the two parametrisations ------------------------------------------------------
+    # -- the normal equations ---------------------------------------------------------------
 
-    def residuals(self, x: np.ndarray, *, jacobian: bool = True, lazy: bool = False):
-        """Residuals and Jacobian in the generator unknowns x (``lazy``: the Jacobian as a thunk)."""
+    def _lift(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """(Q, 12, 27): d f(patch vertices) / d z(patch coordinates).
+
+        df_ij = df_00 + da_i + db_j + [v_j]x du_i - [u_i]x dv_j.
+        """
+        smp = self.samples
+        L = np.zeros((self.Q, 4, 3, 9, 3))
+        eye = np.eye(3)
+        for s, (di, dj) in enumerate(zip(_SLOT_I, _SLOT_J)):
+            L[:, s, :, 0] = eye
+            L[:, s, :, 1 + di] = eye
+            L[:, s, :, 3 + dj] = eye
+            L[:, s, :, 5 + di] = _skew(v[smp.patch_j + dj])
+            L[:, s, :, 7 + dj] = -_skew(u[smp.patch_i + di])
+        return L.reshape(self.Q, 12, 27)
+
+    def normal(self, terms: _Terms):
+        """J^T J and J^T r in the unknowns x, gathered patch by patch in z (see the module docstring)."""
+        m, n, Q = self.m, self.n, self.Q
+        _, u, v = _unpack(terms.x, m, n)
+        Z = _z_size(m, n)
+        rd = terms.r[:terms.n_data]
+        Yf = terms.Y.reshape(-1, 12)
+        H = np.zeros((Q, 12, 12))
+        h = np.zeros((Q, 12))
+        if len(rd):  # the rows of every patch, padded to the longest: one batched product
+            order = np.argsort(terms.pid, kind="stable")
+            ps = terms.pid[order]
+            first = np.concatenate([[True], ps[1:] != ps[:-1]])
+            starts = np.flatnonzero(first)
+            seg = np.cumsum(first) - 1
+            pos = np.arange(len(ps)) - starts[seg]
+            Yp = np.zeros((len(starts), int(pos.max()) + 1, 12))
+            Yp[seg, pos] = Yf[order]
+            rp = np.zeros(Yp.shape[:2])
+            rp[seg, pos] = rd[order]
+            H[ps[starts]] = Yp.transpose(0, 2, 1) @ Yp
+            h[ps[starts]] = np.einsum("sci,sc->si", Yp, rp)
+        L = self._lift(u, v)
+        Lt = L.transpose(0, 2, 1)
+        Gp = Lt @ H @ L
+        gp = np.einsum("qab,qb->qa", Lt, h)
+        if terms.star_y is not None:
+            S = terms.star_y.reshape(Q, 12)
+            rsr = terms.r[terms.n_data:terms.n_data + terms.n_star]
+            Gp[:, 15:, 15:] += S[:, :, None] * S[:, None, :]
+            gp[:, 15:] += S * rsr[:, None]
+        Gz = np.zeros(Z * Z)
+        chunk = max(1, 2_000_000 // 729)
+        for q0 in range(0, Q, chunk):
+            idx = self.zidx[q0:q0 + chunk]
+            flat = (idx[:, :, None] * Z + idx[:, None, :]).ravel()
+            Gz += np.bincount(flat, Gp[q0:q0 + chunk].ravel(), minlength=Z * Z)
+        gz = np.bincount(self.zidx.ravel(), gp.ravel(), minlength=Z)
+        if len(terms.chain_cols):
+            cc, cv = terms.chain_cols, terms.chain_vals
+            rc = terms.r[terms.n_data + terms.n_star:]
+            Gz += np.bincount((cc[:, :, None] * Z + cc[:, None, :]).ravel(),
+                              (cv[:, :, None] * cv[:, None, :]).ravel(), minlength=Z * Z)
+            gz += np.bincount(cc.ravel(), (cv * rc[:, None]).ravel(), minlength=Z)
+        Gz = Gz.reshape(Z, Z)
+        G = _transpose_lift(u, v, _transpose_lift(u, v, Gz).T.copy())
+        g = _transpose_lift(u, v, gz[:, None])[:, 0]
+        return 0.5 * (G + G.T), g
+
+    def jacobian(self, x: np.ndarray):
+        """(r, J): the residuals and their dense Jacobian in x (for checks on small nets)."""
         m, n = self.m, self.n
-        f = _net(x, m, n)
-        r1, rows, vi, vj, y = self.data_terms(f)
-        r2, J2 = self.generator_terms(x)
-        r = np.concatenate([r1, r2])
-        if not jacobian:
-            return r, None
+        terms = self.evaluate(x, self.spec.target.footpoints())
+        _, u, v = _unpack(x, m, n)
+        Z = _z_size(m, n)
+        Jz = np.zeros((len(terms.r), Z))
+        nd = terms.n_data
+        if nd:
+            L = self._lift(u, v)
+            rows = np.arange(nd)
+            Jz[rows[:, None], self.zidx[terms.pid]] = np.einsum("rb,rbz->rz", terms.Y.reshape(nd, 12),
+                                                                 L[terms.pid])
+        if terms.star_y is not None:
+            rows = nd + np.arange(terms.n_star)
+            Jz[rows[:, None], self.zidx[:, 15:]] = terms.star_y.reshape(-1, 12)
+        rows = nd + terms.n_star + np.arange(len(terms.chain_cols))
+        np.add.at(Jz, (np.repeat(rows, 9), terms.chain_cols.ravel()), terms.chain_vals.ravel())
+        T = _transpose_lift(u, v, np.eye(Z)).T
+        return terms.r, Jz @ T
 
-        def jac():
-            return np.vstack([_contract(x, m, n, rows, vi, vj, y, len(r1)), J2])
+    # -- the affine alignment ---------------------------------------------------------------
 
-        return (r, jac) if lazy else (r, jac())
+    def affine(self, f0: np.ndarray):
+        """(evaluate, normal) of the data terms of the net A f0 + b, p = (A row-major, b)."""
+        corners = self.samples.corners(f0)
 
-    def affine_residuals(self, p: np.ndarray, f0: np.ndarray, *, jacobian: bool = True, lazy: bool = False):
-        """Residuals and Jacobian of the net A f0 + b, p = (A row-major, b): data terms only."""
+        def evaluate(p):
+            A, b = p[:9].reshape(3, 3), p[9:]
+            rs, pids, Ys = [], [], []
+            self._data_terms(f0 @ A.T + b, rs, pids, Ys, self.feet)
+            r = np.concatenate(rs)
+            if not np.isfinite(r).all():
+                raise NonFiniteError("fit: non-finite residuals in the alignment")
+            return _Terms(p, f0, r, 0.5 * float(r @ r), len(r), np.concatenate(pids), np.concatenate(Ys), None, 0,
+                          np.zeros((0, 9), np.int64), np.zeros((0, 9)))
+
+        def normal(terms):
+            F = corners[terms.pid]  # (R, 4, 3)
+            J = np.concatenate([np.einsum("rca,rcb->rab", terms.Y, F).reshape(-1, 9), terms.Y.sum(axis=1)], axis=1)
+            return J.T @ J, J.T @ terms.r
+
+        return evaluate, normal
+
+
+# --------------------------------------------------------------------------- Levenberg-Marquardt
+
+
+def _solve_damped(G: np.ndarray, g: np.ndarray, D: np.ndarray, lam: float):
+    """The step of (G + lam D) s = -g (D: Marquardt's diagonal), or None if the system is not definite."""
+    try:
+        return cho_solve(cho_factor(G + lam * np.diag(D), check_finite=False), -g, check_finite=False)
+    except LinAlgError:
+        return None
+
+
+def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance: float, stage: str, callback=None):
+    """Minimise 0.5 |r(x)|^2: (x, terms, iterations, converged).
+
+    An iteration forms the normal equations at x, then tries damped steps
+    until one lowers the cost.  Converged: the Gauss-Newton step could lower
+    |r| = sqrt(2 cost) by less than ``tolerance``; or the last two
+    iterations each lowered it by less than that (on a target the net cannot
+    meet exactly the iteration would otherwise creep along a shallow valley);
+    or no step lowers the cost any more (a minimum to round-off).
+    """
+    terms = evaluate(x0)
+    x, cost = np.array(x0, dtype=float), terms.cost
+    lam, nu = 1e-3, 2.0
+    iterations = 0
+    small = 0  # consecutive iterations that lowered |r| by less than the tolerance
+    while True:
+        G, g = normal(terms)
+        iterations += 1
+        if callback is not None:
+            callback(stage, iterations, cost)
+        if not (np.isfinite(G).all() and np.isfinite(g).all()):
+            raise NonFiniteError(f"fit: non-finite Jacobian in stage {stage} (the net degenerated)")
+        diag = np.diag(G)
+        D = np.maximum(diag, 1e-12 * max(float(diag.max(initial=0.0)), 1e-300))
+        gn = _solve_damped(G, g, D, 1e-10)
+        if gn is not None:
+            model = max(cost + float(g @ gn) + 0.5 * float(gn @ G @ gn), 0.0)
+            if math.sqrt(2.0 * cost) - math.sqrt(2.0 * model) <= tolerance:
+                return x, terms, iterations, True
+        if small >= 2:
+            return x, terms, iterations, True
+        if iterations >= max_iterations:
+            return x, terms, iterations, False
+        while True:
+            step = _solve_damped(G, g, D, lam)
+            if step is not None:
+                pred = -float(g @ step) - 0.5 * float(step @ G @ step)
+                try:
+                    trial = evaluate(x + step)
+                except NonFiniteError:
+                    trial = None
+                if trial is not None and pred > 0 and trial.cost < cost:
+                    rho = (cost - trial.cost) / pred
+                    if rho > 1e-4:
+                        gain = math.sqrt(2.0 * cost) - math.sqrt(2.0 * trial.cost)
+                        small = small + 1 if gain < tolerance else 0
+                        x, terms, cost = trial.x, trial, trial.cost
+                        lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                        nu = 2.0
+                        break
+                if float(np.linalg.norm(step)) <= 1e-15 * (float(np.linalg.norm(x)) + 1e-15):
+                    return x, terms, iterations, True  # no step lowers the cost: a minimum to round-off
+            lam *= nu
+            nu *= 2.0
+            if lam > 1e16:
+                return x, terms, iterations, True
+
+
+class _Solver:
+    """The levels of one fit, their closest-point caches, and the iterations spent."""
+
+    def __init__(self, spec: _Spec, *, max_iterations: int, tolerance: float, callback=None):
+        self.spec = spec
+        self.max_iterations = max_iterations
+        self.tolerance = tolerance
+        self.callback = callback
+        self.iterations = 0
+        self.levels: dict[tuple[int, int], _Level] = {}
+
+    def level(self, m: int, n: int) -> _Level:
+        key = (m, n)
+        if key not in self.levels:
+            self.levels[key] = _Level(self.spec, m, n)
+        return self.levels[key]
+
+    def align(self, x0: np.ndarray, m: int, n: int):
+        """The best affine image of the net x0 (its co-normals mapped by sqrt(det A) A^-T), or x0."""
+        lvl = self.level(m, n)
+        f0 = _net(x0, m, n)
+        evaluate, normal = lvl.affine(f0)
+        p0 = np.concatenate([np.eye(3).ravel(), np.zeros(3)])
+        p, _, its, _ = _levenberg_marquardt(evaluate, normal, p0, max_iterations=60, tolerance=self.tolerance,
+                                            stage="align", callback=self.callback)
+        self.iterations += its
         A, b = p[:9].reshape(3, 3), p[9:]
-        f = f0 @ A.T + b
-        r, rows, vi, vj, y = self.data_terms(f)
-        if not jacobian:
-            return r, None
+        det = float(np.linalg.det(A))
+        if not det > 0:
+            return x0
+        _, u, v = _unpack(x0, m, n)
+        Bn = math.sqrt(det) * np.linalg.inv(A).T
+        return _gauge(TranslationalNet(u @ Bn.T, v @ Bn.T), A @ f0[0, 0] + b)
 
-        def jac():
-            J = np.zeros((len(r), 12))
-            contrib = (y[:, :, None] * f0[vi, vj][:, None, :]).reshape(-1, 9)
-            np.add.at(J[:, :9], rows, contrib)
-            np.add.at(J[:, 9:], rows, y)
-            return J
+    def solve(self, x0: np.ndarray, m: int, n: int, stage: str, tolerance: float | None = None):
+        """(x, terms, converged) of Levenberg-Marquardt at size m x n."""
+        lvl = self.level(m, n)
+        x, terms, its, ok = _levenberg_marquardt(
+            lvl.evaluate, lvl.normal, x0, max_iterations=self.max_iterations,
+            tolerance=self.tolerance if tolerance is None else tolerance, stage=stage, callback=self.callback)
+        self.iterations += its
+        return x, terms, ok
 
-        return (r, jac) if lazy else (r, jac())
+    def cost(self, x: np.ndarray, m: int, n: int) -> float:
+        return self.level(m, n).evaluate(x).cost
 
 
 # --------------------------------------------------------------------------- the start
@@ -702,9 +1016,7 @@ def hypar_start(target: FitTarget, m: int, n: int, *, mode: str = "free", plan=N
     for swap in (False, True):
         a_lo, a_hi = (lo[1], hi[1]) if swap else (lo[0], hi[0])
         b_lo, b_hi = (lo[0], hi[0]) if swap else (lo[1], hi[1])
-        si = np.linspace(a_lo, a_hi, m)
-        tj = np.linspace(b_lo, b_hi, n)
-        SI, TJ = np.meshgrid(si, tj, indexing="ij")
+        SI, TJ = np.meshgrid(np.linspace(a_lo, a_hi, m), np.linspace(b_lo, b_hi, n), indexing="ij")
         D = hypar(TJ, SI) if swap else hypar(SI, TJ)
         # the affine map B L + b = D (exact: both are bilinear images of the grid)
         Lh = np.concatenate([L.reshape(-1, 3), np.ones((m * n, 1))], axis=1)
@@ -724,7 +1036,7 @@ def hypar_start(target: FitTarget, m: int, n: int, *, mode: str = "free", plan=N
     return x, info
 
 
-# --------------------------------------------------------------------------- solving
+# --------------------------------------------------------------------------- the result
 
 
 @dataclass
@@ -733,12 +1045,12 @@ class FitResult:
 
     ``net`` is an exact affine minimal net (f = lelievre(n) + f_00); ``deviation``
     the (M, N) distance of each vertex to the target; ``rms`` and ``max`` the
-    deviation of the net's bilinear surface (sampled, ``report["samples"]`` per
-    patch side) from the target; ``iterations`` the Levenberg-Marquardt
-    iterations of all stages; ``start`` "cold" or "warm"; ``report`` the
-    comparison with the best single hypar and the kinked patchwork (see
-    :func:`fit`); ``x`` and ``cost`` the solution in the solver's unknowns
-    (for a warm start).
+    deviation of the net's bilinear surface from the target (rms weighted by
+    area, on ``report["samples"]`` samples per patch side); ``iterations``
+    the Levenberg-Marquardt iterations of all stages; ``start`` "cold" or
+    "warm"; ``report`` the comparison with the best single hypar and the
+    kinked patchwork (see :func:`fit`); ``x`` and ``cost`` the solution in the
+    solver's unknowns (for a warm start).
     """
 
     net: AffineMinimalNet
@@ -755,76 +1067,10 @@ class FitResult:
     kinked: np.ndarray | None = None
     hypar_x: np.ndarray | None = field(default=None, repr=False)
     target_token: str = ""
+    memo: dict = field(default_factory=dict, repr=False)  # what a warm re-fit of the same target reuses
 
 
-class _Solver:
-    def __init__(self, spec: _Spec, *, max_iterations: int, tolerance: float, callback=None):
-        self.spec = spec
-        self.max_iterations = max_iterations
-        self.tolerance = tolerance
-        self.callback = callback
-        self.iterations = 0
-        self.levels: dict[tuple[int, int], _Level] = {}
-
-    def level(self, m: int, n: int) -> _Level:
-        key = (m, n)
-        if key not in self.levels:
-            self.levels[key] = _Level(self.spec, m, n)
-        return self.levels[key]
-
-    def _run(self, fun, x0, stage: str, max_iter: int):
-        """Levenberg-Marquardt (MINPACK through scipy's least_squares) on fun(x, lazy=True) -> (r, J thunk)."""
-        cache: dict = {}
-
-        def residual(x):
-            key = x.tobytes()
-            if cache.get("key") != key:
-                r, thunk = fun(x)
-                if not np.isfinite(r).all():
-                    raise NonFiniteError(f"fit: non-finite residuals in stage {stage} (the net degenerated)")
-                cache.update(key=key, r=r, thunk=thunk)
-            return cache["r"]
-
-        count = [0]
-
-        def jac(x):
-            r = residual(x)
-            count[0] += 1  # one Jacobian per iteration
-            if self.callback is not None:
-                self.callback(stage, count[0], 0.5 * float(r @ r))
-            J = cache["thunk"]()
-            if not np.isfinite(J).all():
-                raise NonFiniteError(f"fit: non-finite Jacobian in stage {stage} (the net degenerated)")
-            return J
-
-        tol = self.tolerance
-        res = least_squares(residual, x0, jac=jac, method=_METHOD, x_scale="jac", ftol=tol, xtol=tol, gtol=tol,
-                            max_nfev=max(2, max_iter))
-        self.iterations += count[0]
-        return res.x, float(res.cost), res.status > 0
-
-    def align(self, x0: np.ndarray, m: int, n: int, max_iter: int = 60):
-        """The best affine image of the net x0 (its co-normals mapped by sqrt(det A) A^-T)."""
-        lvl = self.level(m, n)
-        f0 = _net(x0, m, n)
-        p0 = np.concatenate([np.eye(3).ravel(), np.zeros(3)])
-        p, cost, ok = self._run(lambda p: lvl.affine_residuals(p, f0, lazy=True), p0, "align", max_iter)
-        A, b = p[:9].reshape(3, 3), p[9:]
-        det = float(np.linalg.det(A))
-        if not det > 0:
-            return x0, None
-        c, u, v = _unpack(x0, m, n)
-        Bn = math.sqrt(det) * np.linalg.inv(A).T
-        x = _gauge(TranslationalNet(u @ Bn.T, v @ Bn.T), A @ f0[0, 0] + b)
-        return x, cost
-
-    def solve(self, x0: np.ndarray, m: int, n: int, max_iter: int, stage: str = "fit"):
-        lvl = self.level(m, n)
-        return self._run(lambda x: lvl.residuals(x, lazy=True), x0, stage, max_iter)
-
-    def cost(self, x: np.ndarray, m: int, n: int) -> float:
-        r, _ = self.level(m, n).residuals(x, jacobian=False)
-        return 0.5 * float(r @ r)
+# --------------------------------------------------------------------------- levels and resampling
 
 
 def _resample(g: np.ndarray, count: int) -> np.ndarray:
@@ -858,9 +1104,9 @@ def _levels(M: int, N: int, coarsest: int = 6) -> list[tuple[int, int]]:
         return out[::-1]
 
     a, b = seq(M), seq(N)
-    L = max(len(a), len(b))
-    a = [a[0]] * (L - len(a)) + a
-    b = [b[0]] * (L - len(b)) + b
+    count = max(len(a), len(b))
+    a = [a[0]] * (count - len(a)) + a
+    b = [b[0]] * (count - len(b)) + b
     return list(zip(a, b))
 
 
@@ -870,37 +1116,17 @@ def _levels(M: int, N: int, coarsest: int = 6) -> list[tuple[int, int]]:
 def net_deviation(target: FitTarget, f: np.ndarray, *, samples: int = 4) -> dict:
     """How far a net's bilinear surface is from the target (world units).
 
-    Returns ``rms`` and ``max`` of the distance of the surface sampled with
-    ``samples`` points per patch side, ``vertex`` the (M, N) distance of each
-    vertex, and ``coverage``: the largest distance of a target border point to
-    the net's boundary polygon (how far the net falls short of the target's
-    extent).
+    Returns ``rms`` (weighted by area) and ``max`` of the distance of the
+    surface sampled with ``samples`` points per patch side, ``vertex`` the
+    (M, N) distance of each vertex, and ``coverage``: the largest distance of
+    a target border point to the net's boundary polygon (how far the net
+    falls short of the target's extent).
     """
     f = np.asarray(f, dtype=np.float64)
     M, N = f.shape[:2]
-    fl = target.to_local(f)
-    k = int(samples)
-    s = np.arange((M - 1) * k + 1) / k
-    t = np.arange((N - 1) * k + 1) / k
-    S, T = np.meshgrid(s, t, indexing="ij")
-    pi = np.minimum(S.astype(int), M - 2)
-    pj = np.minimum(T.astype(int), N - 2)
-    a, b = (S - pi)[..., None], (T - pj)[..., None]
-    x = ((1 - a) * (1 - b) * fl[pi, pj] + a * (1 - b) * fl[pi + 1, pj] + (1 - a) * b * fl[pi, pj + 1]
-         + a * b * fl[pi + 1, pj + 1]).reshape(-1, 3)
-    _, _, d = target.mesh.closest(x)
-    _, _, dv = target.mesh.closest(fl.reshape(-1, 3))
-    ta, tb = target.border
-    cov = 0.0
-    if len(ta):
-        ii = np.concatenate([np.arange(M), np.full(N - 1, M - 1), np.arange(M - 2, -1, -1), np.zeros(N - 2, int)])
-        jj = np.concatenate([np.zeros(M, int), np.arange(1, N), np.full(M - 1, N - 1), np.arange(N - 2, 0, -1)])
-        poly = fl[ii, jj]
-        _, _, q = closest_on_segments(0.5 * (ta + tb), poly, np.roll(poly, -1, axis=0))
-        cov = float(np.linalg.norm(q - 0.5 * (ta + tb), axis=1).max())
+    st = _surface_stats(target, _Samples(M, N, int(samples)), target.to_local(f))
     sc = target.scale
-    return {"rms": float(np.sqrt(np.mean(d * d))) * sc, "max": float(d.max()) * sc,
-            "vertex": dv.reshape(M, N) * sc, "coverage": cov * sc}
+    return {"rms": st["rms"] * sc, "max": st["max"] * sc, "vertex": st["vertex"] * sc, "coverage": st["coverage"] * sc}
 
 
 def kinked_patchwork(target: FitTarget, f: np.ndarray) -> np.ndarray:
@@ -913,10 +1139,13 @@ def kinked_patchwork(target: FitTarget, f: np.ndarray) -> np.ndarray:
     f = np.asarray(f, dtype=np.float64)
     x = target.to_local(f).reshape(-1, 3)
     q, n, _, _ = target.closest(x)
-    # onto the plane of the closest triangle: the closest point itself inside the target, and beyond its
-    # border the border triangle's plane (vertices overhanging a corner do not collapse onto it)
-    q = x - n * np.einsum("ij,ij->i", x - q, n)[:, None]
-    return target.to_world(q).reshape(f.shape)
+    return target.to_world(_onto_planes(x, q, n)).reshape(f.shape)
+
+
+def _onto_planes(x, q, n):
+    """x onto the plane of its closest triangle: the closest point itself inside the target, and beyond its
+    border the border triangle's plane (vertices overhanging a corner do not collapse onto it)."""
+    return x - n * np.einsum("ij,ij->i", x - q, n)[:, None]
 
 
 def _kink_deg(f: np.ndarray) -> float:
@@ -925,6 +1154,11 @@ def _kink_deg(f: np.ndarray) -> float:
     except GeometryError:
         return float("nan")
     return math.degrees(float(max(a.max(initial=0.0), b.max(initial=0.0))))
+
+
+def _report_row(stats: dict, f_world: np.ndarray, scale: float) -> dict:
+    return {"rms": stats["rms"] * scale, "max": stats["max"] * scale, "coverage": stats["coverage"] * scale,
+            "kink_deg": _kink_deg(f_world)}
 
 
 # --------------------------------------------------------------------------- the public solve
@@ -956,12 +1190,13 @@ def _check_handles(handles, M: int, N: int, name: str = "handles") -> np.ndarray
 def _border_data(target: FitTarget, mode: str, boundary, plan, M: int, N: int):
     """The target's border as segments and as samples (normalised; 2D for a plan rectangle)."""
     if mode == "plan":
-        lo, hi = target.to_local(np.array([plan[0], plan[1], 0.0])), target.to_local(np.array([plan[2], plan[3], 0.0]))
+        lo = target.to_local(np.array([plan[0], plan[1], 0.0]))
+        hi = target.to_local(np.array([plan[2], plan[3], 0.0]))
         corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
         a, b = corners, np.roll(corners, -1, axis=0)
     elif mode == "curves":
         segs_a, segs_b = [], []
-        for k, poly in enumerate(boundary):
+        for poly in boundary:
             p = target.to_local(poly)
             segs_a.append(p[:-1])
             segs_b.append(p[1:])
@@ -970,14 +1205,14 @@ def _border_data(target: FitTarget, mode: str, boundary, plan, M: int, N: int):
         a, b = target.border
     if len(a) == 0:
         return (a, b), np.zeros((0, a.shape[1] if a.ndim == 2 else 3))
-    L = np.linalg.norm(b - a, axis=1)
-    count = int(min(_MAX_BOUNDARY_SAMPLES, max(8 * (M + N), 64)))
-    step = L.sum() / count
-    per = np.maximum(1, np.round(L / max(step, 1e-300)).astype(int))
+    lengths = np.linalg.norm(b - a, axis=1)
+    count = int(min(_MAX_BOUNDARY_SAMPLES, max(4 * (M + N), 64)))
+    step = lengths.sum() / count
+    per = np.maximum(1, np.round(lengths / max(step, 1e-300)).astype(int))
     idx = np.repeat(np.arange(len(a)), per)
     frac = (np.concatenate([np.arange(k) for k in per]) + 0.5) / np.repeat(per, per)
     samples = a[idx] + frac[:, None] * (b - a)[idx]
-    keep = L[idx] > 0
+    keep = lengths[idx] > 0
     return (a, b), samples[keep]
 
 
@@ -1005,7 +1240,7 @@ def _fit(
     weights: FitWeights = FitWeights(),
     min_ruling_angle: float = 0.0,
     max_iterations: int = 100,
-    tolerance: float = 1e-8,
+    tolerance: float = 1e-5,
     callback=None,
 ) -> FitResult:
     """Fit a rows x columns affine minimal net to a target surface (see the module docstring).
@@ -1028,16 +1263,18 @@ def _fit(
     corners : (4, 3) array, optional
         f_00, f_M0, f_MN, f_0N (the kernel's corner order): handles at the corners.
     initial : AffineMinimalNet or FitResult, optional
-        A warm start (same size, or resampled to it).  Kept only if its solve
-        converges and ends below the single hypar's cost; otherwise the cold
-        start runs as well and the better result is returned.
+        A warm start (same size, or resampled to it).  Kept when its solve
+        converges without singular faces; otherwise the cold start runs.  A
+        FitResult of the same target also lends its closest points and its
+        best single hypar.
     weights : FitWeights
     min_ruling_angle : float
         Degrees; a soft lower bound on the angle between the rulings (0: off).
     max_iterations : int
         Levenberg-Marquardt iterations per stage.
     tolerance : float
-        Relative tolerance of the solve (cost, step and gradient).
+        Stop when an iteration could change the rms of the residuals by less
+        than this fraction of the target's bounding-box diagonal.
     callback : callable(stage, iteration, cost), optional
         Called every iteration (may raise to cancel).
 
@@ -1107,43 +1344,46 @@ def _fit(
         lo = target.to_local(np.array([plan[0], plan[1], 0.0]))
         hi = target.to_local(np.array([plan[2], plan[3], 0.0]))
         plan_local = (lo[0], lo[1], hi[0], hi[1])
+    key = (target.token, M, N, boundary_mode, None if plan is None else tuple(plan))
+    memo = initial.memo if isinstance(initial, FitResult) and initial.memo.get("key") == key else {}
+    final = solver.level(M, N)
+    if "feet" in memo:
+        final.feet = memo["feet"].copy()
 
-    # the best single hypar, aligned (the reference of the report and of a warm start)
+    # warm: kept when it converges by itself
+    result = None
+    if initial is not None:
+        x0 = _initial_x(initial, target, M, N)
+        try:
+            x, terms, ok = solver.solve(x0, M, N, "warm")
+        except NonFiniteError:
+            ok = False
+        if ok and not _has_singular(x, M, N):
+            result = (x, terms, "warm", True)
     levels = _levels(M, N)
     m0, n0 = levels[0]
-    xh0, info = hypar_start(target, m0, n0, mode=boundary_mode, plan=plan_local)
-    if isinstance(initial, FitResult) and initial.hypar_x is not None and initial.hypar_x.shape == xh0.shape \
-            and initial.target_token == target.token:
-        xh0 = initial.hypar_x  # the previous alignment: converges at once if nothing moved much
-    xh, hcost = solver.align(xh0, m0, n0)
-    if hcost is None:
-        xh = xh0
-    xh_full = _refine_x(xh, m0, n0, M, N)  # a hypar's generators are straight: exact
-    if len(h):  # handles name vertices: take the labelling (i and/or j reversed, eq. 5 keeps) that suits them
-        options = [_relabel(xh_full, M, N, ri, rj) for ri in (False, True) for rj in (False, True)]
-        xh_full = min(options, key=lambda z: solver.cost(z, M, N))
-    hypar_cost = solver.cost(xh_full, M, N)
-
-    x_init = None
-    if initial is not None:
-        x_init = _initial_x(initial, target, M, N)
-    best = warm = None
-    start = "cold"
-    if x_init is not None:
-        warm = solver.solve(x_init, M, N, max_iterations, "warm")
-        x, cost, ok = warm
-        if ok and cost <= hypar_cost * (1 + 1e-9) and not _has_singular(x, M, N):
-            best = warm
-            start = "warm"
-    if best is None:
-        best = solver.solve(xh_full, M, N, max_iterations, "fit")
-        if warm is not None and warm[1] < best[1] and not _has_singular(warm[0], M, N):
-            best = warm
-            start = "warm"
-    x, cost, ok = best
-    out = _result(target, solver, x, cost, ok, start, M, N, xh_full, info)
-    out.hypar_x = xh
-    out.target_token = target.token
+    if result is None or "hypar" not in memo:
+        xh = solver.align(hypar_start(target, m0, n0, mode=boundary_mode, plan=plan_local)[0], m0, n0)
+        if len(h):  # handles name vertices: take the labelling (i and/or j reversed, eq. 5 keeps) that suits them
+            labellings = [_relabel(xh, m0, n0, ri, rj) for ri in (False, True) for rj in (False, True)]
+            xh = min(labellings, key=lambda z: solver.cost(z, m0, n0))
+    else:
+        xh = memo["hypar_x"]
+    if result is None:  # cold: coarse to fine from the aligned hypar
+        x, (m, n) = xh, levels[0]
+        for k, (m2, n2) in enumerate(levels):
+            x = _refine_x(x, m, n, m2, n2)
+            m, n = m2, n2
+            last = k == len(levels) - 1
+            tol = tolerance
+            if not last:
+                r0 = math.sqrt(2.0 * solver.cost(x, m, n))
+                tol = max(tolerance, _COARSE_GAIN * r0)
+            x, terms, ok = solver.solve(x, m, n, "fit" if last else f"fit {m} x {n}", tol)
+        result = (x, terms, "cold", ok)
+    x, terms, start, ok = result
+    out = _result(target, solver, terms, start, ok, xh, levels[0], memo)
+    out.memo.update(key=key, feet=final.feet.copy(), hypar_x=xh)
     return out
 
 
@@ -1175,9 +1415,13 @@ def _initial_x(initial, target: FitTarget, M: int, N: int) -> np.ndarray:
     f = as_points("fit: initial", initial.points, ndim=3)
     if f.shape[:2] != n.shape:
         raise ShapeError(f"fit: initial net {f.shape[:2]} and its co-normals {n.shape} differ in shape")
+    g = lelievre(n, warn=False)
+    gap = float(np.abs(g - g[0, 0] + f[0, 0] - f).max())
+    if not gap <= 1e-6 * max(float(np.ptp(f, axis=(0, 1)).max()), 1e-300):
+        raise GeometryError(f"fit: initial: its co-normals do not give its points by eq. 5 (they differ by up to "
+                            f"{gap:.3g})")
     sc = 1.0 / math.sqrt(target.scale)  # co-normals scale with the square root of lengths
-    nl = TranslationalNet(n.u * sc, n.v * sc)
-    x = _gauge(nl, target.to_local(f[0, 0]))
+    x = _gauge(TranslationalNet(n.u * sc, n.v * sc), target.to_local(f[0, 0]))
     m, k = n.shape
     if (m, k) != (M, N):
         x = _refine_x(x, m, k, M, N)
@@ -1193,22 +1437,37 @@ def _world_net(target: FitTarget, x: np.ndarray, M: int, N: int) -> AffineMinima
     return AffineMinimalNet(f, n)
 
 
-def _result(target, solver, x, cost, ok, start, M, N, xh, info) -> FitResult:
-    net = _world_net(target, x, M, N)
-    hyp = _world_net(target, xh, M, N)
-    dev = net_deviation(target, net.points)
-    hdev = net_deviation(target, hyp.points)
-    kinked = kinked_patchwork(target, net.points)
-    kdev = net_deviation(target, kinked)
+def _result(target: FitTarget, solver: _Solver, terms: _Terms, start: str, converged: bool, xh: np.ndarray,
+            coarsest, memo) -> FitResult:
+    """The fitted net with its report (the best single hypar from ``memo`` when it holds it)."""
+    spec = solver.spec
+    M, N = spec.M, spec.N
+    level = solver.level(M, N)
+    sc = target.scale
+    net = _world_net(target, terms.x, M, N)
+    stats = _surface_stats(target, level.samples, terms.f, level.feet, terms.seen)
+    x_v, q_v, n_v = stats.pop("feet")
+    kinked_local = _onto_planes(x_v, q_v, n_v).reshape(M, N, 3)
+    kinked = target.to_world(kinked_local)
+    kstats = _surface_stats(target, level.samples, kinked_local)
+    kstats.pop("feet")
+    if "hypar" in memo:
+        hyp, hrow = memo["hypar"]
+    else:
+        hx = _refine_x(xh, *coarsest, M, N)  # a hypar's generators are straight: exact
+        hyp = _world_net(target, hx, M, N)
+        hstats = _surface_stats(target, level.samples, target.to_local(hyp.points))
+        hstats.pop("feet")
+        hrow = _report_row(hstats, hyp.points, sc)
     report = {
-        "fit": {"rms": dev["rms"], "max": dev["max"], "coverage": dev["coverage"], "kink_deg": _kink_deg(net.points)},
-        "best_hypar": {"rms": hdev["rms"], "max": hdev["max"], "coverage": hdev["coverage"],
-                       "kink_deg": _kink_deg(hyp.points)},
-        "kinked": {"rms": kdev["rms"], "max": kdev["max"], "coverage": kdev["coverage"],
-                   "kink_deg": _kink_deg(kinked)},
+        "fit": _report_row(stats, net.points, sc),
+        "best_hypar": hrow,
+        "kinked": _report_row(kstats, kinked, sc),
         "iterations": solver.iterations,
-        "samples": 4,
-        "i_along": info.get("i_along"),
+        "samples": level.samples.k,
     }
-    return FitResult(net, dev["vertex"], dev["rms"], dev["max"], solver.iterations, ok, start, cost, x, report,
-                     hyp, kinked)
+    out = FitResult(net, stats["vertex"] * sc, stats["rms"] * sc, stats["max"] * sc, solver.iterations,
+                    converged, start, terms.cost, terms.x, report, hyp, kinked,
+                    hypar_x=xh, target_token=target.token)
+    out.memo.update(hypar=(hyp, hrow))
+    return out
