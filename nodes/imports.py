@@ -19,8 +19,6 @@ type id             reads                        outputs
 from __future__ import annotations
 
 import fnmatch
-import os
-import stat
 from pathlib import Path
 
 import numpy as np
@@ -29,55 +27,23 @@ from graph_engine.node import Node, NodeError, Out, Param, ParamError
 from graph_engine.types import INT
 from nodes.types import MESH, POINTS, POLYLINES, Mesh
 
-__all__ = ["ImportRhino", "ImportMesh", "input_path", "MAX_IMPORT_BYTES"]
+__all__ = ["ImportRhino", "ImportMesh", "MAX_IMPORT_BYTES"]
 
 MAX_IMPORT_BYTES = 512 * 1024**2
 """Largest file an import node reads (512 MiB)."""
 
 
-def input_path(ctx, value: str, *, param: str = "path", max_bytes: int = MAX_IMPORT_BYTES) -> Path:
-    """Resolve a file to read: relative to the graph's folder, confined to it, a regular non-empty file.
+def _input_file(ctx, value: str, param: str = "path") -> Path:
+    """The file to read at param ``param``: the engine's confined path (:meth:`NodeContext.input_path`), not empty.
 
-    Raises ParamError naming ``param`` for an empty name, an absolute or
-    escaping path (unless ``ctx.allow_outside_in``), a missing file, a folder,
-    a device or other special file, an empty file or one over ``max_bytes``.
-
-    Examples
-    --------
-    >>> import tempfile, types
-    >>> d = Path(tempfile.mkdtemp()); _ = (d / "roof.obj").write_text("v 0 0 0")
-    >>> input_path(types.SimpleNamespace(base_dir=d), "roof.obj").name
-    'roof.obj'
-    >>> input_path(types.SimpleNamespace(base_dir=d), "../roof.obj")
-    Traceback (most recent call last):
-    ...
-    graph_engine.node.ParamError: param 'path': '../roof.obj' is outside the graph's folder ... (use a path inside it, or --allow-outside)
+    Relative to the graph file's folder; an absolute path or one leaving that
+    folder is refused unless the run allows it (``--allow-outside``), and so
+    are folders, devices, missing files, files over :data:`MAX_IMPORT_BYTES`
+    and -- an import of nothing -- empty ones.
     """
-    if not isinstance(value, str) or not value:
-        raise ParamError(f"param {param!r}: an import needs a file name, got {value!r}")
-    base_dir = getattr(ctx, "base_dir", None)
-    base = Path(base_dir if base_dir is not None else os.getcwd()).resolve()
-    p = Path(value)
-    target = (p if p.is_absolute() else base / p).resolve()
-    if not getattr(ctx, "allow_outside_in", False):
-        if p.is_absolute() or (target != base and base not in target.parents):
-            raise ParamError(f"param {param!r}: {value!r} is outside the graph's folder {str(base)!r} "
-                             "(use a path inside it, or --allow-outside)")
-    try:
-        st = os.stat(target)
-    except FileNotFoundError:
-        raise ParamError(f"param {param!r}: no file {value!r} (looked for {str(target)!r})") from None
-    except OSError as exc:
-        raise ParamError(f"param {param!r}: cannot read {value!r}: {exc.strerror or exc}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise ParamError(f"param {param!r}: {value!r} is a folder, not a file")
-    if not stat.S_ISREG(st.st_mode):
-        raise ParamError(f"param {param!r}: {value!r} is not a regular file (a device, pipe or socket)")
-    if st.st_size == 0:
+    target = ctx.input_path(value, param=param, max_bytes=MAX_IMPORT_BYTES)
+    if target.stat().st_size == 0:
         raise ParamError(f"param {param!r}: {value!r} is empty")
-    if st.st_size > max_bytes:
-        raise ParamError(f"param {param!r}: {value!r} has {st.st_size:,} bytes, over the import limit of "
-                         f"{max_bytes:,}")
     return target
 
 
@@ -116,7 +82,7 @@ class ImportMesh(Node):
         if suffix not in self.SUFFIXES:
             shown = f"extension {suffix!r}" if suffix else "no extension"
             raise ParamError(f"param 'path': import.mesh reads {', '.join(self.SUFFIXES)}; {path!r} has {shown}")
-        target = input_path(ctx, path)
+        target = _input_file(ctx, path)
         from nodes.render import import_pyvista
 
         pv = import_pyvista()
@@ -130,7 +96,8 @@ class ImportMesh(Node):
             surf = data.extract_surface() if not isinstance(data, pv.PolyData) else data
             surf = surf.triangulate()
         except Exception as exc:
-            raise NodeError(f"param 'path': {path!r} holds no surface ({type(exc).__name__}: {str(exc)[:200]})") from None
+            raise NodeError(f"param 'path': {path!r} holds no surface "
+                            f"({type(exc).__name__}: {str(exc)[:200]})") from None
         faces = np.asarray(surf.faces)
         tri = faces.reshape(-1, 4)[:, 1:] if faces.size and faces.size % 4 == 0 else np.zeros((0, 3), np.int64)
         return {"mesh": _check_mesh("path", path, np.asarray(surf.points, dtype=np.float64), tri, ctx)}
@@ -229,7 +196,7 @@ class ImportRhino(Node):
             return {"mesh": None, "curves": [], "points": np.zeros((0, 3)), "count": 0}
         if Path(path).suffix.lower() != ".3dm":
             raise ParamError(f"param 'path': import.rhino reads .3dm; {path!r} is not one")
-        target = input_path(ctx, path)
+        target = _input_file(ctx, path)
         rhino3dm = import_rhino3dm()
         model = rhino3dm.File3dm.Read(str(target))
         if model is None:
