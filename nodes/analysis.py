@@ -16,8 +16,10 @@ import nodes.geometry.affine as affine
 import nodes.geometry.analysis as kernel
 from nodes.geometry.errors import GeometryError
 from nodes.geometry.isotropic import isotropic_torsion, relative_curvature
+from nodes.geometry.panels import panel_families
 from nodes.geometry.types import TranslationalNet
 from nodes.types import FIELD, GLYPHS, NET, TABLE, Field, Glyphs, Table, net_conormals
+from nodes.writers.rhino import patch_id
 
 __all__ = ["Smoothness", "Rulings", "Panels", "Axes", "GaussImage", "Isotropic", "Extent"]
 
@@ -139,37 +141,56 @@ _CORNERS = (("c00", "f_ij"), ("c10", "f_i+1,j"), ("c11", "f_i+1,j+1"), ("c01", "
 
 
 class Panels(Node):
-    """The panel schedule: one row per bilinear patch, for fabrication (sec. 2).
+    """The panel schedule: one row per bilinear patch, for fabrication (sec. 2), and the panel families.
 
-    Columns: ``i``, ``j`` (patch index), the four corners ``c00_x`` ...
-    ``c01_z`` (c00 = f_ij, c10 = f_i+1,j, c11 = f_i+1,j+1, c01 = f_i,j+1),
-    the unit axis direction ``axis_x``, ``axis_y``, ``axis_z`` (parallel to
-    f_ij - f_i+1,j + f_i+1,j+1 - f_i,j+1, sec. 2; (0, 0, 0) for a planar patch,
-    which has none — reported as a warning), ``twist`` (|axis vector| / mean
-    edge length), ``area`` (net units squared), ``ruling_angle_deg`` (sharpest
-    corner angle between the rulings) and ``warp`` (distance of the diagonals /
-    mean edge length). Rows in row-major patch order. ``panel_count`` and
-    ``total_area`` summarise it.
+    Columns: ``id`` (``P i-j``, the name of the patch in the Rhino model of
+    ``export.rhino``), ``i``, ``j`` (patch index), the four corners ``c00_x``
+    ... ``c01_z`` (c00 = f_ij, c10 = f_i+1,j, c11 = f_i+1,j+1, c01 = f_i,j+1;
+    metres), the unit axis direction ``axis_x``, ``axis_y``, ``axis_z``
+    (parallel to f_ij - f_i+1,j + f_i+1,j+1 - f_i,j+1, sec. 2; (0, 0, 0) for a
+    planar patch, which has none — reported as a warning), ``twist`` (|axis
+    vector| / mean edge length), ``area`` (m^2), ``ruling_angle_deg``
+    (sharpest corner angle between the rulings), ``warp`` (distance of the
+    diagonals / mean edge length) and ``family``: panels congruent up to a
+    rigid motion share a family, numbered in the order of their first panel
+    (every corner within ``tolerance`` of its family's first panel after the
+    best alignment, the corners in their order around the quad up to its
+    symmetries; ``mirror``: a mirror image is the same part; see
+    :mod:`nodes.geometry.panels`). Rows in row-major patch order. The table
+    carries the unit of each column, so ``export.table`` writes it in the
+    unit system asked for (``area_mm2``, ...). ``panel_count``,
+    ``unique_panels`` (the number of families) and ``total_area`` summarise
+    it.
     """
 
     type_id = "analyze.panels"
     inputs = (In("net", NET, doc="any quad net"),)
-    params = (Param("title", "str", "panel schedule", doc="title of the table"),)
+    params = (
+        Param("title", "str", "panel schedule", doc="title of the table"),
+        Param("tolerance", "float", 0.001, min=0.0, unit="m",
+              doc="panels whose corners agree within this after the best rigid alignment are one family"),
+        Param("mirror", "bool", False, doc="a panel and its mirror image are one family"),
+    )
     outputs = (
         Out("table", TABLE, doc="one row per patch"),
         Out("panel_count", INT, doc="number of patches"),
+        Out("unique_panels", INT, doc="number of panel families (different parts to make)"),
         Out("total_area", FLOAT, doc="sum of the patch areas", unit="m^2"),
         Out("max_warp", FLOAT, doc="largest warp"),
     )
 
-    def compute(self, ctx, *, net, title):
+    def compute(self, ctx, *, net, title, tolerance=0.001, mirror=False):
         f = input_net("net", net)
         with kernel_errors("input 'net': "):
             t = kernel.panel_table(f, check=ctx.check_cancelled)
-        cols: dict = {"i": t["i"].astype(np.int64), "j": t["j"].astype(np.int64)}
+            family = panel_families(t["corners"], tolerance, mirror=mirror, check=ctx.check_cancelled)
+        i, j = t["i"].astype(np.int64), t["j"].astype(np.int64)
+        cols: dict = {"id": np.array([patch_id(a, b) for a, b in zip(i.tolist(), j.tolist())]), "i": i, "j": j}
+        units: dict = {}
         for k, (name, _) in enumerate(_CORNERS):
             for c, axis in enumerate("xyz"):
                 cols[f"{name}_{axis}"] = t["corners"][:, k, c].copy()
+                units[f"{name}_{axis}"] = "m"
         axis = t["axis"]
         flat = ~np.isfinite(axis).all(axis=1)
         if flat.any():
@@ -182,9 +203,12 @@ class Panels(Node):
         cols["area"] = t["area"]
         cols["ruling_angle_deg"] = np.degrees(t["ruling_angle"])
         cols["warp"] = t["warp"]
+        cols["family"] = family
+        units.update(area="m^2", ruling_angle_deg="deg")
         return {
-            "table": Table(cols, title),
-            "panel_count": int(len(cols["i"])),
+            "table": Table(cols, title, units),
+            "panel_count": int(len(i)),
+            "unique_panels": int(family.max()) + 1 if len(family) else 0,
             "total_area": float(t["area"].sum()),
             "max_warp": float(t["warp"].max()),
         }

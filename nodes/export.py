@@ -11,7 +11,7 @@ written.
 type id            formats                inputs
 =================  =====================  ===========================================
 ``export.mesh``    .obj .ply .stl .vtp    ``mesh`` (the tessellated surface) or ``net``
-``export.rhino``   .3dm                   ``net``, optional ``lines``
+``export.rhino``   .3dm                   ``net``, optional ``lines`` and ``target``
 ``export.array``   .npz                   ``net``
 ``export.table``   .csv .json             ``table``
 ``export.image``   .png                   ``mesh``, ``net``, ``lines``, ``field``
@@ -26,13 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
+from graph_engine.node import UNITS, In, Node, NodeError, Out, Param, ParamError
 from graph_engine.types import STRING
 from nodes.types import FIELD, LINES, MESH, NET, TABLE, Field, Lines, Mesh, Table, net_conormals, net_points
 from nodes.writers import WRITERS, suffixes
 from nodes.writers.mesh import write_obj
-from nodes.writers.rhino import RHINO_MODES, RHINO_UNITS, rhino_objects, set_3dm_properties, write_3dm
+from nodes.writers.rhino import RHINO_MODES, RHINO_UNITS, Model3dm, rhino_objects, set_3dm_properties, write_3dm
 from nodes.writers.table import _nested, write_csv, write_json
+from nodes.writers.units import UNIT_SYSTEMS
 
 __all__ = [
     "ExportMesh",
@@ -49,6 +50,10 @@ __all__ = [
     "table_records",
     "RHINO_UNITS",
     "RHINO_OBJECT_POINTS",
+    "NORMALS",
+    "STL_TOLERANCE",
+    "net_upness",
+    "mesh_upness",
 ]
 
 #: Cost of one object of a Rhino model in net points (a point is 24 bytes): the budget ``--max-points`` counts a
@@ -231,6 +236,65 @@ def _need_one(ctx, mesh, net, type_id: str) -> None:
         raise NodeError(f"{type_id} takes input 'mesh' or input 'net', not both; disconnect one")
 
 
+NORMALS = ("up", "down", "as built")
+"""The ``normals`` param of the surface exports: which way the patches and mesh faces face.
+
+``up``: the surface is turned over if its normals point down on average (the z component of its vector area,
+the integral of the unit normal over the surface, is negative), so a roof's faces look at the sky; ``down``: the
+reverse; ``as built``: the orientation of the net's quads f_ij, f_i+1,j, f_i+1,j+1, f_i,j+1 (or the mesh's
+triangles) as they are.  A surface whose vector area is horizontal (a vertical wall) stays as built."""
+
+
+def net_upness(f: np.ndarray) -> float:
+    """Twice the z component of the vector area of a net's bilinear patches (> 0: they face up on average).
+
+    The vector area of patch P_ij is (f_i+1,j+1 - f_ij) x (f_i,j+1 - f_i+1,j) / 2, exactly (its boundary's
+    1/2 closed integral of x dx).
+
+    >>> i, j = np.meshgrid(np.arange(3.0), np.arange(2.0), indexing="ij")
+    >>> net_upness(np.stack([i, j, i * j], axis=-1)), net_upness(np.stack([j, i, i * j], axis=-1))
+    (4.0, -4.0)
+    """
+    total = 0.0
+    for i0 in range(0, f.shape[0] - 1, 1024):
+        rows = f[i0 : i0 + 1025]
+        d1 = rows[1:, 1:] - rows[:-1, :-1]
+        d2 = rows[:-1, 1:] - rows[1:, :-1]
+        total += float((d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]).sum())
+    return total
+
+
+def mesh_upness(vertices: np.ndarray, triangles: np.ndarray) -> float:
+    """Twice the z component of the vector area of a triangle mesh (> 0: it faces up on average)."""
+    total = 0.0
+    for a in range(0, len(triangles), 1 << 20):
+        t = triangles[a : a + (1 << 20)]
+        p, q, r = vertices[t[:, 0], :2], vertices[t[:, 1], :2], vertices[t[:, 2], :2]
+        u, w = q - p, r - p
+        total += float((u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]).sum())
+    return total
+
+
+def _turn_over(normals: str, upness: float) -> bool:
+    """Whether the ``normals`` param asks to turn a surface of this upness over."""
+    return (normals == "up" and upness < 0.0) or (normals == "down" and upness > 0.0)
+
+
+#: Largest rounding of an STL's float32 coordinates, relative to the model's size, passed without a warning.
+STL_TOLERANCE = 1e-6
+
+
+def _float32_loss(vertices: np.ndarray) -> tuple[float, float]:
+    """(largest |float32(x) - x| over the coordinates, the diagonal of the bounding box)."""
+    if not len(vertices):
+        return 0.0, 0.0
+    loss = 0.0
+    for a in range(0, len(vertices), 1 << 20):
+        v = vertices[a : a + (1 << 20)]
+        loss = max(loss, float(np.abs(v.astype(np.float32).astype(np.float64) - v).max()))
+    return loss, float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
+
+
 # --------------------------------------------------------------------------- export.mesh
 
 
@@ -243,9 +307,13 @@ class ExportMesh(Node):
     (``vn``) and faces ``v//vn``; VTP keeps float64 points, the normals and
     the per-vertex scalars of the mesh; binary PLY keeps points and normals in float64; STL
     holds triangles only (quads are split along the diagonal f_ij f_i+1,j+1),
-    in float32, as the format prescribes.  A net's vertex normals are the
-    normals of its vertex stars (exact for an A-net, see
-    :func:`net_vertex_normals`).
+    in float32, as the format prescribes: the node warns when that rounds a
+    coordinate by more than :data:`STL_TOLERANCE` of the model's size (a
+    model far from the origin; use .obj, .ply or .vtp, or move it).  A net's
+    vertex normals are the normals of its vertex stars (exact for an A-net,
+    see :func:`net_vertex_normals`).  ``normals`` (:data:`NORMALS`): ``up``
+    turns the surface over (faces reversed, normals negated) if it faces
+    down on average, ``down`` the reverse, ``as built`` leaves it.
     """
 
     type_id = "export.mesh"
@@ -254,21 +322,27 @@ class ExportMesh(Node):
         In("mesh", MESH, optional=True, doc="the tessellated surface (surface.bilinear)"),
         In("net", NET, optional=True, doc="a quad net, written as its quads"),
     )
-    params = (Param("path", "path", "surface.obj", doc="file under the output directory: .obj .ply .stl .vtp"),)
+    params = (
+        Param("path", "path", "surface.obj", doc="file under the output directory: .obj .ply .stl .vtp"),
+        Param("normals", "choice", "up", choices=NORMALS,
+              doc="face up (+z) on average, down, or as built (the order of the net's quads)"),
+    )
     outputs = (Out("path", STRING, doc="the file written"),)
     cacheable = False
     is_export = True
     SUFFIXES = suffixes("mesh")
 
-    def compute(self, ctx, *, mesh=None, net=None, path):
+    def compute(self, ctx, *, mesh=None, net=None, path, normals="up"):
         _need_one(ctx, mesh, net, self.type_id)
         suffix = check_suffix(path, self.SUFFIXES, self.type_id)
         target = export_target(ctx, path, self.SUFFIXES, self.type_id)
         scalars = {}
+        facing = normals
         if mesh is not None:
             vertices, faces, normals = _mesh_arrays(mesh)
             scalars = dict(mesh.scalars or {})
             what = f"{len(vertices)} vertices, {len(faces)} triangles"
+            flip = _turn_over(facing, mesh_upness(vertices, faces))
         else:
             f = _net_arrays(net)
             vertices = f.reshape(-1, 3)
@@ -279,7 +353,17 @@ class ExportMesh(Node):
             else:
                 normals = normals.reshape(-1, 3)
             what = f"{f.shape[0]} x {f.shape[1]} net, {len(faces)} quads"
+            flip = _turn_over(facing, net_upness(f))
         ctx.check_size(len(vertices), "input 'mesh': the exported mesh")
+        if flip:  # the same faces, the other way round (each still starting at its first vertex)
+            faces = faces[:, [0, *range(faces.shape[1] - 1, 0, -1)]]
+            normals = None if normals is None else -normals
+        if suffix == ".stl":
+            loss, size = _float32_loss(vertices)
+            if loss > STL_TOLERANCE * size:
+                ctx.warn(f"param 'path': STL keeps float32 coordinates, which move points by up to {loss:.3g} "
+                         f"({loss / size:.2g} of the model's size {size:.6g}); write .obj, .ply or .vtp for exact "
+                         "coordinates")
         title = str(ctx.meta.get("title", "") or "")
         comment = "hyparflow export.mesh" + (f": {title}" if title else "") + f"\n{what}"
         extra = {"scalars": scalars} if suffix == ".vtp" else {}
@@ -298,24 +382,35 @@ def _rulings(f: np.ndarray, count: int, ctx) -> np.ndarray:
 
 
 class ExportRhino(Node):
-    """Write a Rhino model (.3dm, readable by Rhino 7 and 8) of a net of bilinear patches.
+    """Write a Rhino model (.3dm, readable by Rhino 7 and 8) of a net of bilinear patches, ready for fabrication.
 
-    Each patch P_ij is an exact degree-(1, 1) NURBS surface whose four control
-    points are the quad's corners, named ``patch i,j`` on layer ``patches``;
-    the net polylines (``row i``: f_i0 .. f_i,N-1; ``column j``) are polyline
-    curves on layer ``net``; ``rulings`` straight lines of each family per
-    patch (``surface.rulings``) are line curves on layer ``rulings``; the
-    segments of the optional input ``lines`` go to layer ``curves``.  The
-    model's unit system is ``units``: coordinates are taken as metres and
-    scaled to it (1 m = 1000 mm).  The graph's title and description are the
-    model's notes, and are also kept as document user text (``title``,
-    ``description``).  ``panels="mesh"`` writes the panels as one joined mesh
-    ``panels`` instead (one object instead of one per patch, for very large
-    nets; rhino3dm cannot join surfaces, so there is no polysurface option).  The
-    model is written in parts, so its memory stays that of one part whatever its size.  The model's objects
-    count against ``--max-points``
-    (:data:`RHINO_OBJECT_POINTS` each): a model that would not fit is refused
-    before it is built, naming the param.
+    Everything is on sublayers of one parent layer named after the graph's
+    title: ``patches``: each patch P_ij an exact degree-(1, 1) NURBS surface
+    whose four control points are the quad's corners, named ``P i-j`` (the
+    ``id`` of the panel schedule of ``analyze.panels``), in the group ``P i``
+    of its patch row, and carrying the panel schedule as user text (``id``,
+    ``i``, ``j``, ``area``, ``twist``, ``warp``, ``ruling_angle``, ``axis``,
+    ``units``; see :data:`nodes.writers.rhino.PATCH_KEYS`); ``net``: the net
+    polylines (``row i``: f_i0 .. f_i,N-1; ``column j``); ``rulings``:
+    ``rulings`` straight lines of each family per patch (``surface.rulings``);
+    ``curves``: the segments of the optional input ``lines``; ``target``: the
+    optional input mesh ``target`` (the reference surface a design was fitted
+    to), as given.  The model's unit system is ``units``: coordinates are
+    taken as metres and scaled to it (1 m = 1000 mm), areas by its square.
+    ``normals`` (:data:`NORMALS`): ``up`` (the default) turns the patches
+    over if they face down on average, so a roof's faces look at the sky
+    (a turned patch has its control points transposed, u along the net's j: the
+    same surface, exactly, its corner f_ij still at the parameter origin).
+    The graph's title and description are the model's notes, and are also
+    kept as document user text (``title``, ``description``).
+    ``panels="mesh"`` writes the panels as one joined mesh ``panels`` instead
+    (one object instead of one per patch, for very large nets, without the
+    per-patch user text; rhino3dm cannot join surfaces, so there is no
+    polysurface option).  The model is written in parts, so its memory stays
+    that of one part whatever its size.  The model's objects count against
+    ``--max-points`` (:data:`RHINO_OBJECT_POINTS` each, a target mesh's
+    vertices one point each): a model that would not fit is refused before
+    it is built, naming the param.
     """
 
     type_id = "export.rhino"
@@ -323,6 +418,7 @@ class ExportRhino(Node):
     inputs = (
         In("net", NET, doc="the net of bilinear patches"),
         In("lines", LINES, optional=True, doc="extra curves (layer 'curves')"),
+        In("target", MESH, optional=True, doc="a reference mesh, e.g. the target a net was fitted to (layer 'target')"),
     )
     params = (
         Param("path", "path", "surface.3dm", doc="file under the output directory: .3dm"),
@@ -331,6 +427,8 @@ class ExportRhino(Node):
         Param("panels", "choice", "patches", choices=RHINO_MODES,
               doc="one NURBS surface per patch, or one joined mesh of the quads (for very large nets); "
                   "rhino3dm cannot join surfaces into a polysurface (no Brep join), so that is not offered"),
+        Param("normals", "choice", "up", choices=NORMALS,
+              doc="the patches face up (+z) on average, down, or as built (the order of the net's quads)"),
     )
     outputs = (Out("path", STRING, doc="the file written"),)
     cacheable = False
@@ -338,24 +436,36 @@ class ExportRhino(Node):
     SUFFIXES = suffixes("rhino")
     VERSION = 7  # 3dm archive version: Rhino 7 and 8 read it
 
-    def compute(self, ctx, *, net, lines=None, path, units, rulings, panels="patches"):
-        target = export_target(ctx, path, self.SUFFIXES, self.type_id)
+    def compute(self, ctx, *, net, lines=None, target=None, path, units, rulings, panels="patches", normals="up"):
+        from nodes.base import kernel_errors
+        from nodes.geometry.analysis import panel_table
+
+        out = export_target(ctx, path, self.SUFFIXES, self.type_id)
         f = _net_arrays(net)
         extra = None if lines is None else _segments(lines)
-        unit_name, scale = RHINO_UNITS[units]
+        mesh = None
+        if target is not None:
+            v, t, _ = _mesh_arrays(target)
+            mesh = (v, t)
         M, N = f.shape[:2]
-        objects = rhino_objects(M, N, rulings, 0 if extra is None else len(extra), panels)
+        objects = rhino_objects(M, N, rulings, 0 if extra is None else len(extra), panels, mesh is not None)
         param = "rulings" if rulings and 2 * rulings * (M - 1) * (N - 1) > (M - 1) * (N - 1) else "panels"
-        ctx.check_size(objects * RHINO_OBJECT_POINTS,
+        ctx.check_size(objects * RHINO_OBJECT_POINTS + (0 if mesh is None else len(mesh[0])),
                        f"param {param!r}: the Rhino model of {objects:,} objects ({M} x {N} net, "
-                       f"rulings={rulings}, panels={panels!r}; {RHINO_OBJECT_POINTS} points each)")
+                       f"rulings={rulings}, panels={panels!r}; {RHINO_OBJECT_POINTS} points each"
+                       + ("" if mesh is None else f", and the target's {len(mesh[0]):,} vertices") + ")")
+        schedule = None
+        if panels == "patches":
+            with kernel_errors("input 'net': "):
+                schedule = panel_table(f, check=ctx.check_cancelled)
         segs = _rulings(f, rulings, ctx) if rulings else None
         meta = ctx.meta
-        write_file(target, ".3dm", f, scale=scale, unit_name=unit_name, rulings_segments=segs, ruling_count=rulings,
-                   extra=extra, extra_name=lines.name if lines is not None else "",
-                   title=str(meta.get("title", "") or ""), description=str(meta.get("description", "") or ""),
-                   file_name=str(target), mode=panels, version=self.VERSION, check=ctx.check_cancelled)
-        return {"path": str(target)}
+        content = Model3dm(f, units=units, title=str(meta.get("title", "") or ""),
+                           description=str(meta.get("description", "") or ""), mode=panels,
+                           flip=_turn_over(normals, net_upness(f)), rulings=segs, ruling_count=rulings, lines=extra,
+                           lines_name=lines.name if lines is not None else "lines", target=mesh, schedule=schedule)
+        write_file(out, ".3dm", content, file_name=str(out), version=self.VERSION, check=ctx.check_cancelled)
+        return {"path": str(out)}
 
 
 # --------------------------------------------------------------------------- export.array
@@ -418,6 +528,18 @@ def _table_columns(table) -> list[tuple[str, np.ndarray | list]]:
     return cols
 
 
+def _column_units(table, cols) -> dict:
+    """The table's column units, checked: each names a column and is one of ``UNITS``."""
+    units = dict(getattr(table, "units", None) or {})
+    names = {name for name, _ in cols}
+    for name, unit in units.items():
+        if name not in names:
+            raise NodeError(f"input 'table': a unit {unit!r} for column {name!r}, which the table does not have")
+        if unit not in UNITS:
+            raise NodeError(f"input 'table': column {name!r} has unknown unit {unit!r}; units: {list(UNITS)[1:]}")
+    return units
+
+
 def table_records(table) -> list[dict]:
     """The rows of a Table as dicts (vector columns as nested lists, NaN as None).
 
@@ -442,21 +564,31 @@ class ExportTable(Node):
     into named columns (``axis_x``, ``axis_y``, ``axis_z``; the panel corners as
     ``corner00_x`` .. ``corner01_z``, corners f_ij, f_i+1,j, f_i+1,j+1, f_i,j+1).
 
-    JSON: ``{"title": ..., "columns": [names], "rows": [[values]]}`` with the
-    table's own columns (vector columns as nested lists) and ``null`` for
-    undefined values.
+    JSON: ``{"title": ..., "units": ..., "columns": [names], "rows": [[values]]}``
+    with the table's own columns (vector columns as nested lists) and
+    ``null`` for undefined values.
+
+    ``units``: the unit system of every column that has a unit (the panel
+    schedule's corners in m, its areas in m^2): such a column is scaled to it
+    and its name ends with the unit (``c00_x_mm``, ``area_mm2``;
+    ``ruling_angle_deg`` stays in degrees), the same numbers an
+    ``export.rhino`` with the same ``units`` writes as its patches' user text.
     """
 
     type_id = "export.table"
     title = "Export Table"
     inputs = (In("table", TABLE, doc="the table"),)
-    params = (Param("path", "path", "table.csv", doc="file under the output directory: .csv .json"),)
+    params = (
+        Param("path", "path", "table.csv", doc="file under the output directory: .csv .json"),
+        Param("units", "choice", "meters", choices=tuple(UNIT_SYSTEMS),
+              doc="the unit system of the columns with a length unit (named with it: area_mm2)"),
+    )
     outputs = (Out("path", STRING, doc="the file written"),)
     cacheable = False
     is_export = True
     SUFFIXES = suffixes("table")
 
-    def compute(self, ctx, *, table, path):
+    def compute(self, ctx, *, table, path, units="meters"):
         suffix = check_suffix(path, self.SUFFIXES, self.type_id)
         target = export_target(ctx, path, self.SUFFIXES, self.type_id)
         cols = _table_columns(table)
@@ -464,11 +596,12 @@ class ExportTable(Node):
         n_cols = sum(int(np.prod(arr.shape[1:], dtype=np.int64)) for _, arr in cols)
         ctx.check_size(n_rows * n_cols // TABLE_CELLS_PER_POINT,
                        f"input 'table': {n_rows:,} rows x {n_cols} columns ({TABLE_CELLS_PER_POINT} cells a point)")
+        column_units = _column_units(table, cols)
         if suffix == ".csv":
-            write_file(target, suffix, cols, check=ctx.check_cancelled)
+            write_file(target, suffix, cols, units=column_units, system=units, check=ctx.check_cancelled)
         else:
             write_file(target, suffix, cols, table.title or str(ctx.meta.get("title", "") or ""),
-                       check=ctx.check_cancelled)
+                       units=column_units, system=units, check=ctx.check_cancelled)
         return {"path": str(target)}
 
 

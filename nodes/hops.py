@@ -34,6 +34,7 @@ import numpy as np
 
 from graph_engine.hops import Codec, EncodeError, InputError, Item, Wire, register_codec
 from nodes.types import Field, Glyphs, Lines, Mesh, Table, net_points
+from nodes.writers.units import labelled
 
 __all__ = ["CODECS", "register_codecs", "sample_curve", "bilinear_surface"]
 
@@ -188,12 +189,13 @@ def encode_table(value, wire: Wire, power: int):
     names, cols = [], []
     for name, col in value.columns.items():
         a = np.asarray(col)
+        unit = value.units.get(name, "")  # the columns stay in metres, and say so (area_m2)
         if a.ndim <= 1:
-            names.append(str(name))
+            names.append(labelled(str(name), unit, "meters"))
             cols.append(a.reshape(-1).tolist())
         else:
             flat = a.reshape(len(a), -1)
-            names.extend(f"{name}_{k}" for k in range(flat.shape[1]))
+            names.extend(labelled(f"{name}_{k}", unit, "meters") for k in range(flat.shape[1]))
             cols.extend(flat[:, k].tolist() for k in range(flat.shape[1]))
     n = value.n_rows
     wire.check_bytes(n * len(names) * 22, f"a table of {n:,} rows")

@@ -136,10 +136,15 @@ class Glyphs:
 
 @dataclass(frozen=True, eq=False)
 class Table:
-    """Named columns of equal length (``columns``: name -> 1-D array or list), in order."""
+    """Named columns of equal length (``columns``: name -> 1-D array or list), in order.
+
+    ``units``: column name -> the unit of its values (one of ``graph_engine.node.UNITS``: ``m``, ``m^2``, ``deg``,
+    ...); the exports scale such columns to their unit system and name them with it. Columns not named have none.
+    """
 
     columns: dict
     title: str = ""
+    units: dict = field(default_factory=dict)
 
     @property
     def n_rows(self) -> int:

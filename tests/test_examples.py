@@ -120,7 +120,7 @@ def test_thomsen_writes_the_five_files(runs):
         p = out / f"thomsen.{ext}"
         assert p.is_file() and p.stat().st_size > 100, p
     rows = (out / "thomsen.csv").read_text().splitlines()
-    assert rows[0].startswith("i,j,c00_x") and len(rows) == 1 + 16 * 16
+    assert rows[0].startswith("id,i,j,c00_x_m") and len(rows) == 1 + 16 * 16
     outs = runs["thomsen"]["report"]["outputs"]
     assert outs["panel_count"] == 256 and outs["c1_angle"] < TOL and outs["min_ruling_angle"] > 70
     assert _npz(runs, "thomsen")["points"].shape == (17, 17, 3)

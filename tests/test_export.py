@@ -62,7 +62,8 @@ def test_mesh_of_surface_reads_back(tmp_path, suffix):
     g = _graph()
     g.add_node("surface.bilinear", "mesh", {"samples": 3})
     g.link("surface.net", "mesh.net")
-    ev, state = _export(tmp_path, "export.mesh", {"path": f"roof{suffix}"}, [("mesh.mesh", "save.mesh")], graph=g)
+    ev, state = _export(tmp_path, "export.mesh", {"path": f"roof{suffix}", "normals": "as built"},
+                        [("mesh.mesh", "save.mesh")], graph=g)
     assert state.status == "ok", state.messages
     path = Path(ev.value("save", "path"))
     assert path == (tmp_path / f"roof{suffix}").resolve() and path.is_file()
@@ -85,7 +86,8 @@ def test_obj_is_exact_with_normals(tmp_path):
     g = _graph()
     g.add_node("surface.bilinear", "mesh", {"samples": 2})
     g.link("surface.net", "mesh.net")
-    ev, state = _export(tmp_path, "export.mesh", {"path": "exact.obj"}, [("mesh.mesh", "save.mesh")], graph=g)
+    ev, state = _export(tmp_path, "export.mesh", {"path": "exact.obj", "normals": "as built"},
+                        [("mesh.mesh", "save.mesh")], graph=g)
     assert state.status == "ok", state.messages
     mesh = ev.value("mesh", "mesh")
     lines = (tmp_path / "exact.obj").read_text().splitlines()
@@ -103,7 +105,8 @@ def test_obj_is_exact_with_normals(tmp_path):
 def test_net_is_written_as_its_quads(tmp_path, suffix):
     import pyvista as pv
 
-    ev, state = _export(tmp_path, "export.mesh", {"path": f"quads{suffix}"}, [("surface.net", "save.net")])
+    ev, state = _export(tmp_path, "export.mesh", {"path": f"quads{suffix}", "normals": "as built"},
+                        [("surface.net", "save.net")])
     assert state.status == "ok", state.messages
     f = _net(ev)
     back = pv.read(tmp_path / f"quads{suffix}")
@@ -150,51 +153,58 @@ def _read_3dm(path):
 
     model = rhino3dm.File3dm.Read(str(path))
     assert model is not None, f"rhino3dm cannot read {path}"
-    layers = {model.Layers[k].Index: model.Layers[k].Name for k in range(len(model.Layers))}
+    layers = {model.Layers[k].Index: model.Layers[k].FullPath for k in range(len(model.Layers))}
     objects = [(o.Attributes.Name, layers[o.Attributes.LayerIndex], o.Geometry) for o in model.Objects]
     return model, objects
 
 
-def test_rhino_patches_are_exact_bilinear_surfaces(tmp_path):
+@pytest.mark.parametrize("normals", ["as built", "up", "down"])
+def test_rhino_patches_are_exact_bilinear_surfaces(tmp_path, normals):
     import rhino3dm
 
-    ev, state = _export(tmp_path, "export.rhino", {"path": "model.3dm", "rulings": 2}, [("surface.net", "save.net")])
+    ev, state = _export(tmp_path, "export.rhino", {"path": "model.3dm", "rulings": 2, "normals": normals},
+                        [("surface.net", "save.net")])
     assert state.status == "ok", state.messages
     f = _net(ev)
     model, objects = _read_3dm(tmp_path / "model.3dm")
     assert model.Settings.ModelUnitSystem == rhino3dm.UnitSystem.Meters
     assert TITLE in rhino3dm.File3dm.ReadNotes(str(tmp_path / "model.3dm"))
     assert model.Strings["title"] == TITLE
-    assert sorted({layer for _, layer, _ in objects}) == ["net", "patches", "rulings"]
-    patches = {name: g for name, layer, g in objects if layer == "patches"}
-    assert sorted(patches) == sorted(f"patch {i},{j}" for i in range(M - 1) for j in range(N - 1))
+    assert sorted({layer for _, layer, _ in objects}) == [f"{TITLE}::{s}" for s in ("net", "patches", "rulings")]
+    patches = {name: g for name, layer, g in objects if layer.endswith("::patches")}
+    assert sorted(patches) == sorted(f"P {i}-{j}" for i in range(M - 1) for j in range(N - 1))
+    assert export.net_upness(f) < 0  # this Thomsen net's quads face down: 'up' turns the patches over
+    turned = normals == "up"
     scale = float(np.abs(f).max())
+    z = []
     for i in range(M - 1):
         for j in range(N - 1):
-            srf = patches[f"patch {i},{j}"]
+            srf = patches[f"P {i}-{j}"]
             assert isinstance(srf, rhino3dm.NurbsSurface)
             assert (srf.OrderU, srf.OrderV, srf.Points.CountU, srf.Points.CountV) == (2, 2, 2, 2)
             assert not srf.IsRational
             (u0, u1), (v0, v1) = (srf.Domain(0).T0, srf.Domain(0).T1), (srf.Domain(1).T0, srf.Domain(1).T1)
-            for (s, t), want in (((u0, v0), f[i, j]), ((u1, v0), f[i + 1, j]), ((u0, v1), f[i, j + 1]),
-                                 ((u1, v1), f[i + 1, j + 1])):
-                p = srf.PointAt(s, t)
+            at = (lambda s, t: srf.PointAt(v0 + t * (v1 - v0), u0 + s * (u1 - u0))) if turned else \
+                (lambda s, t: srf.PointAt(u0 + s * (u1 - u0), v0 + t * (v1 - v0)))  # noqa: E731
+            for (s, t), want in (((0, 0), f[i, j]), ((1, 0), f[i + 1, j]), ((0, 1), f[i, j + 1]),
+                                 ((1, 1), f[i + 1, j + 1]), ((0.5, 0.5), 0.25 * (f[i, j] + f[i + 1, j] + f[i, j + 1]
+                                                                                   + f[i + 1, j + 1]))):
+                p = at(s, t)
                 assert np.allclose([p.X, p.Y, p.Z], want, rtol=0, atol=1e-12 * scale)
-            p = srf.PointAt(0.5 * (u0 + u1), 0.5 * (v0 + v1))
-            mid = 0.25 * (f[i, j] + f[i + 1, j] + f[i, j + 1] + f[i + 1, j + 1])  # the bilinear midpoint
-            assert np.allclose([p.X, p.Y, p.Z], mid, rtol=0, atol=1e-12 * scale)
-            # and a generic point: x(s, t) of the patch
-            s, t = 0.3, 0.8
-            p = srf.PointAt(u0 + s * (u1 - u0), v0 + t * (v1 - v0))
+            s, t = 0.3, 0.8  # and a generic point x(s, t) of the patch
+            p = at(s, t)
             x = ((1 - s) * (1 - t) * f[i, j] + s * (1 - t) * f[i + 1, j] + (1 - s) * t * f[i, j + 1]
                  + s * t * f[i + 1, j + 1])
             assert np.allclose([p.X, p.Y, p.Z], x, rtol=0, atol=1e-12 * scale)
-    net = {name: g for name, layer, g in objects if layer == "net"}
+            n = srf.NormalAt(0.5 * (u0 + u1), 0.5 * (v0 + v1))
+            z.append(n.Z)
+    assert (np.mean(z) > 0) == (normals == "up")  # this net faces down as built, up when turned
+    net = {name: g for name, layer, g in objects if layer.endswith("::net")}
     assert sorted(net) == sorted([f"row {i}" for i in range(M)] + [f"column {j}" for j in range(N)])
     row = net["row 2"]
     assert isinstance(row, rhino3dm.PolylineCurve) and row.PointCount == N
     assert np.allclose([[row.Point(k).X, row.Point(k).Y, row.Point(k).Z] for k in range(N)], f[2], atol=1e-12 * scale)
-    rulings = [g for _, layer, g in objects if layer == "rulings"]
+    rulings = [g for _, layer, g in objects if layer.endswith("::rulings")]
     assert len(rulings) == 2 * 2 * (M - 1) * (N - 1)
     assert all(isinstance(r, rhino3dm.LineCurve) for r in rulings)
 
@@ -205,16 +215,17 @@ def test_rhino_units_scale_and_extra_curves(tmp_path):
     g = _graph()
     g.add_node("surface.rulings", "lines", {"count": 1})
     g.link("surface.net", "lines.net")
-    ev, state = _export(tmp_path, "export.rhino", {"path": "mm.3dm", "units": "millimeters", "rulings": 0},
+    ev, state = _export(tmp_path, "export.rhino", {"path": "mm.3dm", "units": "millimeters", "rulings": 0,
+                                                   "normals": "as built"},
                         [("surface.net", "save.net"), ("lines.lines", "save.lines")], graph=g)
     assert state.status == "ok", state.messages
     f = _net(ev)
     model, objects = _read_3dm(tmp_path / "mm.3dm")
     assert model.Settings.ModelUnitSystem == rhino3dm.UnitSystem.Millimeters
-    layers = {layer for _, layer, _ in objects}
+    layers = {layer.split("::")[-1] for _, layer, _ in objects}
     assert "rulings" not in layers and "curves" in layers
-    assert sum(layer == "curves" for _, layer, _ in objects) == len(ev.value("lines", "lines").segments)
-    srf = next(g for name, _, g in objects if name == "patch 0,0")
+    assert sum(layer.endswith("::curves") for _, layer, _ in objects) == len(ev.value("lines", "lines").segments)
+    srf = next(g for name, _, g in objects if name == "P 0-0")
     p = srf.PointAt(srf.Domain(0).T1, srf.Domain(1).T0)
     assert np.allclose([p.X, p.Y, p.Z], 1000.0 * f[1, 0], rtol=1e-13)
 
@@ -280,6 +291,9 @@ def _panels_graph():
     return g
 
 
+LABELS = {"m": "_m", "m^2": "_m2", "deg": ""}  # what the panel schedule's units add to its names, in metres
+
+
 def test_table_csv_round_trip(tmp_path):
     ev, state = _export(tmp_path, "export.table", {"path": "panels.csv"}, [("panels.table", "save.table")],
                         graph=_panels_graph())
@@ -288,10 +302,13 @@ def test_table_csv_round_trip(tmp_path):
     with open(tmp_path / "panels.csv", newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == table.n_rows == (M - 1) * (N - 1)
-    assert list(rows[0]) == list(table.columns)
-    for name, values in table.columns.items():
-        got = [float(r[name]) for r in rows]
-        assert got == [float(x) for x in values], name  # repr-exact floats
+    header = [name + LABELS.get(table.units.get(name, ""), "") for name in table.columns]
+    assert list(rows[0]) == header
+    assert header[:4] == ["id", "i", "j", "c00_x_m"] and "area_m2" in header and "ruling_angle_deg" in header
+    assert [r["id"] for r in rows] == [f"P {i}-{j}" for i in range(M - 1) for j in range(N - 1)]
+    for name, head in zip(list(table.columns)[1:], header[1:]):
+        got = [float(r[head]) for r in rows]
+        assert got == [float(x) for x in table.columns[name]], name  # repr-exact floats
 
 
 def test_table_json_round_trip(tmp_path):
@@ -300,7 +317,9 @@ def test_table_json_round_trip(tmp_path):
     assert state.status == "ok", state.messages
     table = ev.value("panels", "table")
     doc = json.loads((tmp_path / "panels.json").read_text(encoding="utf-8"))
-    assert doc["title"] == "schedule" and doc["columns"] == list(table.columns)
+    assert doc["title"] == "schedule" and doc["units"] == "meters"
+    assert doc["columns"] == [name + LABELS.get(table.units.get(name, ""), "") for name in table.columns]
+    doc["columns"] = list(table.columns)
     assert len(doc["rows"]) == table.n_rows
     for k, name in enumerate(doc["columns"]):
         assert [r[k] for r in doc["rows"]] == np.asarray(table.columns[name]).tolist()
@@ -455,7 +474,7 @@ def test_rhino_rulings_are_named_by_patch_and_family(tmp_path):
     assert state.status == "ok", state.messages
     f = _net(ev)
     _, objects = _read_3dm(tmp_path / "r.3dm")
-    rulings = {name: g for name, layer, g in objects if layer == "rulings"}
+    rulings = {name: g for name, layer, g in objects if layer.endswith("::rulings")}
     # the single e2 ruling of P_ij runs from x(1/2, 0) to x(1/2, 1), the e1 ruling from x(0, 1/2) to x(1, 1/2)
     i, j = 3, 2
     e2, e1 = rulings[f"ruling e2 {i},{j} 0"], rulings[f"ruling e1 {i},{j} 0"]

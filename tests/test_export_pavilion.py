@@ -4,8 +4,9 @@
 passes the smoothness certificates (planar stars, conoidal strips, C1 joins),
 has no singular faces, sits at real scale (exactly 30 m x 18 m in plan, corners 4 m and 8 m high,
 20 x 12 panels of about 1.5 m) with ruling angles far from 0 and pi; the
-panel schedule has one row per panel; the .3dm reads back with its patches
-on the net; the .obj and .png exist and are sound.
+panel schedule has one row per panel, named as the .3dm's patches; the .3dm
+reads back with its patches on the net, facing the sky, and their schedule
+as user text; the .obj faces up too; the .png exists and is sound.
 """
 from __future__ import annotations
 
@@ -82,9 +83,13 @@ def test_schedule_has_a_row_per_panel(out):
         rows = list(csv.DictReader(fh))
     assert len(rows) == 240
     assert {(int(r["i"]), int(r["j"])) for r in rows} == {(i, j) for i in range(20) for j in range(12)}
-    area = sum(float(r["area"]) for r in rows)
+    assert [r["id"] for r in rows] == [f"P {i}-{j}" for i in range(20) for j in range(12)]
+    area = sum(float(r["area_m2"]) for r in rows)
     assert 500.0 < area < 600.0  # m^2: the roof is a gently curved 30 m x 18 m
     assert all(30.0 < float(r["ruling_angle_deg"]) <= 90.0 for r in rows)
+    # the roof is symmetric about its two axes in plan: far fewer different panels than panels
+    families = {int(r["family"]) for r in rows}
+    assert families == set(range(len(families))) and len(families) <= 240 // 4 + 12
 
 
 def test_rhino_model_carries_the_net(out):
@@ -96,11 +101,19 @@ def test_rhino_model_carries_the_net(out):
     assert model is not None
     assert model.Settings.ModelUnitSystem == rhino3dm.UnitSystem.Meters
     assert "Pavilion" in rhino3dm.File3dm.ReadNotes(str(out / "pavilion.3dm"))
-    patches = {o.Attributes.Name: o.Geometry for o in model.Objects if o.Attributes.Name.startswith("patch ")}
-    assert len(patches) == 240
-    srf = patches["patch 19,11"]
+    layers = [layer.FullPath for layer in model.Layers]
+    assert layers[0] == "Pavilion roof: 20 x 12 hypar panels, 30 m x 18 m" and layers[1] == layers[0] + "::patches"
+    patches = {o.Attributes.Name: o for o in model.Objects if o.Attributes.LayerIndex == 1}
+    assert sorted(patches) == sorted(f"P {i}-{j}" for i in range(20) for j in range(12))
+    srf = patches["P 19-11"].Geometry
     p = srf.PointAt(srf.Domain(0).T1, srf.Domain(1).T1)
     assert np.allclose([p.X, p.Y, p.Z], f[20, 12], atol=1e-9)
+    # every panel faces the sky (the net's quads face down as built: normals=up turned them over)
+    normals = np.array([[n.X, n.Y, n.Z] for n in (o.Geometry.NormalAt(0.5, 0.5) for o in patches.values())])
+    assert normals[:, 2].min() > 0.9
+    text = dict(patches["P 7-3"].Attributes.GetUserStrings())
+    assert text["id"] == "P 7-3" and 1.0 < float(text["area"]) < 4.0 and text["units"].startswith("lengths m,")
+    assert patches["P 7-3"].Attributes.GetGroupList() == (7,)
 
 
 def test_mesh_and_picture(out):
@@ -108,5 +121,7 @@ def test_mesh_and_picture(out):
 
     text = (out / "pavilion.obj").read_text()
     assert text.count("\nv ") + text.startswith("v ") == (20 * 6 + 1) * (12 * 6 + 1)
+    normals = np.array([[float(x) for x in line.split()[1:]] for line in text.splitlines() if line.startswith("vn ")])
+    assert normals[:, 2].min() > 0.9  # the mesh faces up too
     img = np.asarray(Image.open(out / "pavilion.png").convert("RGB"), dtype=float)
     assert img.shape == (1000, 1600, 3) and img.std() > 10.0

@@ -260,8 +260,8 @@ def test_geometry_of_every_kind_in_a_millimetre_model(server, tmp_path, capsys):
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
     (rows,) = out["schedule"].values()
     text = [json.loads(it["data"]) for it in rows]
-    assert text[0].startswith("i,j,c00_x,") and len(text) == 1 + 36
-    assert text[1].split(",")[:2] == ["0", "0"] and text[-1].split(",")[:2] == ["5", "5"]
+    assert text[0].startswith("id,i,j,c00_x_m,") and "area_m2" in text[0] and len(text) == 1 + 36
+    assert text[1].split(",")[:3] == ["P 0-0", "0", "0"] and text[-1].split(",")[:3] == ["P 5-5", "5", "5"]
     assert scalar(out["total_area"]) == pytest.approx(ran["total_area"] * 1e6, rel=1e-12)
     assert scalar(out["width"]) == pytest.approx(ran["width"] * 1000.0, rel=1e-12)
     (lowest,) = out["lowest"]["{0}"]

@@ -319,7 +319,7 @@ def test_panel_of_the_hypar_z_xy_by_hand(h):
     ev, st = run({"p": ("net.points", {"points": pts, "columns": 2}), "t": ("analyze.panels", {})},
                  [("p.net", "t.net")])
     assert st["t"].status == "ok", st["t"]
-    row = {k: float(np.asarray(v)[0]) for k, v in ev.value("t", "table").columns.items()}
+    row = {k: float(np.asarray(v)[0]) for k, v in ev.value("t", "table").columns.items() if k != "id"}
     mean_edge = (2.0 + 2.0 * math.hypot(1.0, h)) / 4.0
     assert [row["axis_x"], row["axis_y"], abs(row["axis_z"])] == pytest.approx([0.0, 0.0, 1.0])
     assert row["twist"] == pytest.approx(h / mean_edge)  # |f00 - f10 + f11 - f01| / mean edge length

@@ -375,7 +375,8 @@ def _arrays(value):
         yield value
     elif hasattr(value, "columns"):
         for col in value.columns.values():
-            yield np.asarray(col, dtype=float)
+            if np.asarray(col).dtype.kind != "U":  # text columns (a panel's id) hold no numbers
+                yield np.asarray(col, dtype=float)
     elif hasattr(value, "__dataclass_fields__"):
         for f in value.__dataclass_fields__:
             v = getattr(value, f)

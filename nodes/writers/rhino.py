@@ -1,6 +1,11 @@
 """Rhino models (.3dm): the model of a net of bilinear patches, and the openNURBS chunks rhino3dm cannot set.
 
-rhino3dm is imported by the functions that need it.
+The model's layers: one parent layer named after the graph's title (see
+:func:`layer_name`) with the sublayers ``patches``, ``net``, ``rulings``,
+``curves`` (with extra lines) and ``target`` (with a target mesh).  Each
+patch P_ij is an exact degree-(1, 1) NURBS surface named ``P i-j``, in the
+group ``P i`` of its patch row, carrying the panel schedule as user text
+(:data:`PATCH_KEYS`).  rhino3dm is imported by the functions that need it.
 """
 from __future__ import annotations
 
@@ -8,26 +13,68 @@ import contextlib
 import functools
 import itertools
 import os
+import re
 import struct
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RHINO_UNITS", "RHINO_MODES", "bilinear_nurbs", "ruling_names", "set_3dm_properties", "rhino_objects",
-           "rhino_model", "write_3dm", "release_memory", "BATCH_OBJECTS"]
+from .units import UNIT_SYSTEMS, unit_factor, unit_label
+
+__all__ = ["RHINO_UNITS", "RHINO_MODES", "PATCH_KEYS", "Model3dm", "bilinear_nurbs", "ruling_names", "layer_name",
+           "patch_id", "set_3dm_properties", "rhino_objects", "rhino_model", "write_3dm", "release_memory",
+           "BATCH_OBJECTS"]
 
 #: Rhino unit system name -> (rhino3dm.UnitSystem member, model units per metre).
-RHINO_UNITS = {
-    "meters": ("Meters", 1.0),
-    "millimeters": ("Millimeters", 1000.0),
-    "centimeters": ("Centimeters", 100.0),
-    "feet": ("Feet", 1.0 / 0.3048),
-    "inches": ("Inches", 1.0 / 0.0254),
-}
+RHINO_UNITS = {name: (member, per_metre) for name, (member, _, per_metre) in UNIT_SYSTEMS.items()}
 
 RHINO_MODES = ("patches", "mesh")
 """How the panels go into the model: one NURBS surface per patch, or one joined mesh of all the quads."""
+
+PATCH_KEYS = ("id", "i", "j", "area", "twist", "warp", "ruling_angle", "axis", "units")
+"""The user text of every patch object: ``id`` (its name, ``P i-j``), the patch index ``i``, ``j``, its ``area``
+(in the model's units squared), ``twist`` and ``warp`` (ratios to the mean edge length), ``ruling_angle`` (the
+sharpest corner angle between the rulings, degrees), ``axis`` (the unit axis direction ``x,y,z``; ``0,0,0`` for a
+planar patch) and ``units`` (what the numbers are in).  Numbers are exact (shortest round-trip decimal)."""
+
+_LAYERS = {  # sublayer -> colour
+    "patches": (226, 207, 174, 255),
+    "net": (42, 45, 51, 255),
+    "rulings": (138, 59, 18, 255),
+    "curves": (33, 150, 243, 255),
+    "target": (96, 160, 96, 255),
+}
+
+
+@dataclass(frozen=True)
+class Model3dm:
+    """What goes into a Rhino model: the net (metres) and everything else written beside it.
+
+    ``schedule``: per-patch arrays of the panel schedule (``area`` in m^2,
+    ``twist``, ``warp``, ``ruling_angle`` in radians, ``axis`` (P, 3)), in
+    row-major patch order, for the patches' user text; ``flip``: the patches
+    (and the joined mesh) face the other way (-(x_s x x_t)); ``target``:
+    (vertices (V, 3) in metres, faces (F, 3) or (F, 4)), a reference mesh.
+    """
+
+    net: np.ndarray
+    units: str = "meters"
+    title: str = ""
+    description: str = ""
+    mode: str = "patches"
+    flip: bool = False
+    rulings: np.ndarray | None = None
+    ruling_count: int = 0
+    lines: np.ndarray | None = None
+    lines_name: str = "lines"
+    target: tuple[np.ndarray, np.ndarray] | None = None
+    schedule: dict | None = None
+
+    @property
+    def scale(self) -> float:
+        return unit_factor("m", self.units)
 
 
 def bilinear_nurbs(rhino3dm, f00, f10, f01, f11):
@@ -36,6 +83,9 @@ def bilinear_nurbs(rhino3dm, f00, f10, f01, f11):
     Order 2 x 2, two control points per direction (the corners: point [a, b]
     is f_ab), knots (0, 1) in both directions, non-rational: it evaluates to
     (1-s)(1-t) f00 + s(1-t) f10 + (1-s)t f01 + st f11 on the domain [0, 1]^2.
+    Its normal x_s x x_t is that of the quad f00 f10 f11 f01; swapping the
+    roles of f10 and f01 (``bilinear_nurbs(r, f00, f01, f10, f11)``, u and v
+    exchanged) gives the same surface, exactly, facing the other way.
     """
     srf = rhino3dm.NurbsSurface.Create(3, False, 2, 2, 2, 2)
     pts = srf.Points
@@ -50,6 +100,15 @@ def bilinear_nurbs(rhino3dm, f00, f10, f01, f11):
     return srf
 
 
+def patch_id(i: int, j: int) -> str:
+    """The name of patch P_ij in the model and the ``id`` of its row in the panel schedule.
+
+    >>> patch_id(3, 12)
+    'P 3-12'
+    """
+    return f"P {i}-{j}"
+
+
 def ruling_names(M: int, N: int, count: int) -> list[str]:
     """Names of the segments of :func:`nodes.geometry.surface.rulings`, in its order.
 
@@ -62,6 +121,23 @@ def ruling_names(M: int, N: int, count: int) -> list[str]:
     """
     return [f"ruling {fam} {i},{j} {k}" for fam in ("e2", "e1") for i in range(M - 1) for j in range(N - 1)
             for k in range(count)]
+
+
+def layer_name(title: str) -> str:
+    """The parent layer's name for a graph ``title``: a valid Rhino layer name, ``hyparflow`` for none.
+
+    openNURBS refuses names that begin with a space or a bracket, end with a
+    space or hold control characters (it would call the layer ``Layer 01``),
+    and ``::`` separates a layer from its parent; such characters become
+    spaces or a single colon.
+
+    >>> layer_name("Pavilion: a roof\\nof 20 x 12 panels"), layer_name(" (draft) a::b "), layer_name("")
+    ('Pavilion: a roof of 20 x 12 panels', 'draft) a:b', 'hyparflow')
+    """
+    name = re.sub(r"\s+", " ", "".join(c if c.isprintable() else " " for c in title))
+    name = re.sub(":{2,}", ":", name).strip()
+    name = name.lstrip("()[]{} ").strip()
+    return name or "hyparflow"
 
 
 # The 3dm archive (openNURBS): a 32-byte header "3D Geometry File Format " + the
@@ -144,14 +220,14 @@ def set_3dm_properties(path, *, notes: str | None = None, file_name: str | None 
     path.write_bytes(b"".join(out))
 
 
-def rhino_objects(M: int, N: int, rulings: int, extra_lines: int = 0, mode: str = "patches") -> int:
-    """The number of objects a model of an M x N net holds: panels, net polylines, rulings and extra curves.
+def rhino_objects(M: int, N: int, rulings: int, extra_lines: int = 0, mode: str = "patches", target: bool = False) -> int:
+    """The number of objects a model of an M x N net holds: panels, net polylines, rulings, extra curves, target.
 
     >>> rhino_objects(17, 17, 2)
     1314
     """
     panels = (M - 1) * (N - 1) if mode == "patches" else 1
-    return panels + M + N + 2 * rulings * (M - 1) * (N - 1) + extra_lines
+    return panels + M + N + 2 * rulings * (M - 1) * (N - 1) + extra_lines + int(target)
 
 
 BATCH_OBJECTS = 32768
@@ -159,113 +235,201 @@ BATCH_OBJECTS = 32768
 next, so a model of millions of objects needs the memory of one part (about 2.5 KB an object in rhino3dm)."""
 
 
-def _new_model(rhino3dm, *, unit_name: str, scale: float, title: str, description: str, curves: bool):
-    """An empty File3dm with the settings, document strings and layers of a hyparflow model, and per-layer attributes."""
+def _new_model(rhino3dm, content: Model3dm):
+    """An empty File3dm with the settings, document strings, layers and groups of ``content``'s model.
+
+    Every part of a streamed model gets the same layers and groups in the same order, so the layer and group
+    indices its objects carry mean the same in the joined file.  Returns the model and the attributes of each
+    sublayer (one each, reused: the object table copies them on each add).
+    """
     model = rhino3dm.File3dm()
-    model.Settings.ModelUnitSystem = getattr(rhino3dm.UnitSystem, unit_name)
-    model.Settings.ModelAbsoluteTolerance = 1e-4 * scale  # 0.1 mm
+    model.Settings.ModelUnitSystem = getattr(rhino3dm.UnitSystem, RHINO_UNITS[content.units][0])
+    model.Settings.ModelAbsoluteTolerance = 1e-4 * content.scale  # 0.1 mm
     model.ApplicationName = "hyparflow"
-    model.ApplicationDetails = title or "net of bilinear patches"
-    if title:
-        model.Strings["title"] = title
-    if description:
-        model.Strings["description"] = description
-    layers = {
-        "patches": model.Layers.AddLayer("patches", (226, 207, 174, 255)),
-        "net": model.Layers.AddLayer("net", (42, 45, 51, 255)),
-        "rulings": model.Layers.AddLayer("rulings", (138, 59, 18, 255)),
-    }
-    if curves:
-        layers["curves"] = model.Layers.AddLayer("curves", (33, 150, 243, 255))
+    model.ApplicationDetails = content.title or "net of bilinear patches"
+    if content.title:
+        model.Strings["title"] = content.title
+    if content.description:
+        model.Strings["description"] = content.description
+    parent = rhino3dm.Layer()
+    parent.Name = layer_name(content.title)
+    parent_index = model.Layers.Add(parent)
+    parent_id = model.Layers[parent_index].Id
+    names = ["patches", "net", "rulings"] + ["curves"] * (content.lines is not None) + \
+        ["target"] * (content.target is not None)
     per_layer = {}
-    for layer, index in layers.items():  # one per layer, reused: the object table copies it on each add
-        per_layer[layer] = rhino3dm.ObjectAttributes()
-        per_layer[layer].LayerIndex = index
+    for name in names:
+        layer = rhino3dm.Layer()
+        layer.Name = name
+        layer.Color = _LAYERS[name]
+        layer.ParentLayerId = parent_id
+        per_layer[name] = rhino3dm.ObjectAttributes()
+        per_layer[name].LayerIndex = model.Layers.Add(layer)
+    if content.mode == "patches":
+        for i in range(content.net.shape[0] - 1):
+            group = rhino3dm.Group()
+            group.Name = f"P {i}"
+            model.Groups.Add(group)
     return model, per_layer
 
 
-def _objects(rhino3dm, fs: np.ndarray, *, mode: str, rulings_segments, ruling_count: int, extra, extra_name: str,
-             check):
-    """(add method name, layer, name, geometry) of every object of the model of the scaled net ``fs``, in order."""
+def _schedule_rows(content: Model3dm):
+    """Per patch row i, the user text values of its patches: lists of strings (area, twist, warp, angle, axis)."""
+    M, N = content.net.shape[:2]
+    t = content.schedule
+    n = N - 1
+    area = np.asarray(t["area"], dtype=np.float64) * unit_factor("m^2", content.units)
+    angle = np.degrees(np.asarray(t["ruling_angle"], dtype=np.float64))
+    axis = np.asarray(t["axis"], dtype=np.float64)
+    axis = np.where(np.isfinite(axis), axis, 0.0)
+    for i in range(M - 1):
+        rows = slice(i * n, i * n + n)
+        ax = axis[rows].tolist()
+        yield list(zip(map(repr, area[rows].tolist()), map(repr, np.asarray(t["twist"][rows]).tolist()),
+                       map(repr, np.asarray(t["warp"][rows]).tolist()), map(repr, angle[rows].tolist()),
+                       (f"{x!r},{y!r},{z!r}" for x, y, z in ax)))
+
+
+def _units_text(system: str) -> str:
+    """The ``units`` user text: what the numbers of a patch are in.
+
+    >>> _units_text("millimeters")
+    'lengths mm, area mm2, ruling_angle deg, twist and warp ratios'
+    """
+    return (f"lengths {unit_label('m', system)}, area {unit_label('m^2', system)}, ruling_angle deg, "
+            "twist and warp ratios")
+
+
+def _mesh(rhino3dm, vertices: np.ndarray, faces, check):
+    """A rhino3dm Mesh with double-precision vertices (``Vertices.Add`` would round them to float32)."""
+    mesh = rhino3dm.Mesh()
+    verts = mesh.Vertices
+    verts.UseDoublePrecisionVertices = True
+    add_vertex = verts.AddPoint3d
+    for a in range(0, len(vertices), 65536):
+        if check is not None:
+            check()
+        for x, y, z in vertices[a : a + 65536].tolist():
+            add_vertex(x, y, z)
+    add_face = mesh.Faces.AddFace
+    for block in faces:
+        if check is not None:
+            check()
+        for face in block:
+            add_face(*face)
+    mesh.Normals.ComputeNormals()
+    return mesh
+
+
+def _objects(rhino3dm, content: Model3dm, check):
+    """(add method, layer, name, geometry, group, user text) of every object of the model, in order."""
+    fs = content.net * content.scale
     M, N = fs.shape[:2]
     P = rhino3dm.Point3d
-    if mode == "mesh":
-        mesh = rhino3dm.Mesh()
-        add_vertex = mesh.Vertices.Add
-        for i in range(M):
-            if check is not None:
-                check()
-            for x, y, z in fs[i].tolist():
-                add_vertex(x, y, z)
-        add_face = mesh.Faces.AddFace
-        for i in range(M - 1):
-            if check is not None:
-                check()
-            for a in range(i * N, i * N + N - 1):
-                add_face(a, a + N, a + N + 1, a + 1)
-        mesh.Normals.ComputeNormals()
-        yield "AddMesh", "patches", "panels", mesh
+    if content.mode == "mesh":
+        def quads():
+            for i in range(M - 1):
+                a = np.arange(i * N, i * N + N - 1)
+                q = np.stack([a, a + N, a + N + 1, a + 1], axis=1)
+                yield (q[:, [0, 3, 2, 1]] if content.flip else q).tolist()
+
+        yield ("AddMesh", "patches", "panels", _mesh(rhino3dm, fs.reshape(-1, 3), quads(), check), -1,
+               (("units", _units_text(content.units)),))
     else:
         rows = fs.tolist()
+        units = ("units", _units_text(content.units))
+        schedule = _schedule_rows(content) if content.schedule is not None else None
         for i in range(M - 1):
             if check is not None:
                 check()
             r0, r1 = rows[i], rows[i + 1]
+            values = next(schedule) if schedule is not None else None
+            si = str(i)
             for j in range(N - 1):
-                yield "AddSurface", "patches", f"patch {i},{j}", bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1],
-                                                                                r1[j + 1])
+                name = f"P {i}-{j}"
+                if content.flip:
+                    srf = bilinear_nurbs(rhino3dm, r0[j], r0[j + 1], r1[j], r1[j + 1])
+                else:
+                    srf = bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1], r1[j + 1])
+                if values is None:
+                    text = (("id", name), ("i", si), ("j", str(j)), units)
+                else:
+                    area, twist, warp, angle, axis = values[j]
+                    text = (("id", name), ("i", si), ("j", str(j)), ("area", area), ("twist", twist),
+                            ("warp", warp), ("ruling_angle", angle), ("axis", axis), units)
+                yield "AddSurface", "patches", name, srf, i, text
     for i in range(M):
-        yield "AddCurve", "net", f"row {i}", rhino3dm.PolylineCurve([P(*p) for p in fs[i].tolist()])
+        yield "AddCurve", "net", f"row {i}", rhino3dm.PolylineCurve([P(*p) for p in fs[i].tolist()]), -1, ()
     for j in range(N):
-        yield "AddCurve", "net", f"column {j}", rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()])
+        yield "AddCurve", "net", f"column {j}", rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()]), -1, ()
     lines = []
-    if rulings_segments is not None and ruling_count:
-        lines.append(("rulings", rulings_segments, ruling_names(M, N, ruling_count)))
-    if extra is not None:
-        lines.append(("curves", extra, (f"{extra_name} {k}" for k in range(len(extra)))))
+    if content.rulings is not None and content.ruling_count:
+        lines.append(("rulings", content.rulings * content.scale, ruling_names(M, N, content.ruling_count)))
+    if content.lines is not None:
+        lines.append(("curves", content.lines * content.scale,
+                      (f"{content.lines_name} {k}" for k in range(len(content.lines)))))
     line = rhino3dm.LineCurve
     for layer, segments, names in lines:
         for k, ((a, b), name) in enumerate(zip(segments.tolist(), names)):
             if check is not None and k % 65536 == 0:
                 check()
-            yield "AddCurve", layer, name, line(P(*a), P(*b))
+            yield "AddCurve", layer, name, line(P(*a), P(*b)), -1, ()
+    if content.target is not None:
+        vertices, faces = content.target
+        faces = np.asarray(faces)
+        blocks = (faces[a : a + 65536].tolist() for a in range(0, len(faces), 65536))
+        yield "AddMesh", "target", "target", _mesh(rhino3dm, vertices * content.scale, blocks, check), -1, ()
 
 
-def _fill(model, per_layer: dict, objects, limit: int | None = None) -> int:
-    """Add up to ``limit`` objects of the stream ``objects`` to ``model``; the number added."""
+def _fill(rhino3dm, model, per_layer: dict, objects, limit: int | None = None) -> int:
+    """Add up to ``limit`` objects of the stream ``objects`` to ``model``; the number added.
+
+    Objects of a group take that group's attributes (made on first use, on the layer of the object); the
+    user text is set on the attributes before each add (every patch sets the same keys, so none is stale).
+    """
     table = model.Objects
     adders = {"AddSurface": table.AddSurface, "AddCurve": table.AddCurve, "AddMesh": table.AddMesh}
+    grouped: dict[int, object] = {}
     n = 0
-    for method, layer, name, geometry in objects if limit is None else itertools.islice(objects, limit):
-        attributes = per_layer[layer]
+    for method, layer, name, geometry, group, text in objects if limit is None else itertools.islice(objects, limit):
+        if group < 0:
+            attributes = per_layer[layer]
+        else:
+            attributes = grouped.get(group)
+            if attributes is None:
+                attributes = grouped[group] = rhino3dm.ObjectAttributes()
+                attributes.LayerIndex = per_layer[layer].LayerIndex
+                attributes.AddToGroup(group)
         attributes.Name = name
+        set_text = attributes.SetUserString
+        for key, value in text:
+            set_text(key, value)
         adders[method](geometry, attributes)
         n += 1
     return n
 
 
-def rhino_model(f: np.ndarray, *, scale: float, unit_name: str, rulings_segments=None, ruling_count: int = 0,
-                extra=None, extra_name: str = "", title: str = "", description: str = "", mode: str = "patches",
-                check=None):
-    """The whole rhino3dm ``File3dm`` of the net ``f`` (coordinates in metres, scaled by ``scale``), in memory.
+def rhino_model(content: Model3dm, *, check=None):
+    """The whole rhino3dm ``File3dm`` of ``content``, in memory (:func:`write_3dm` streams it to a file instead).
 
-    Layers ``patches`` (one degree-(1, 1) NURBS surface per patch, ``patch i,j``,
-    or with ``mode="mesh"`` one joined mesh ``panels`` of all the quads),
-    ``net`` (``row i``, ``column j`` polylines), ``rulings`` and ``curves``.
-    ``check()`` is called between rows of patches.
+    Layers (under the parent named after the title): ``patches`` (one
+    degree-(1, 1) NURBS surface per patch, ``P i-j``, in the group ``P i``,
+    with the user text :data:`PATCH_KEYS`; or with ``mode="mesh"`` one joined
+    mesh ``panels`` of all the quads), ``net`` (``row i``, ``column j``
+    polylines), ``rulings``, ``curves`` and ``target``.  ``check()`` is called
+    between rows of patches.
 
     rhino3dm builds every object through its Python binding (a NurbsSurface
-    takes its four control points and knots one call each); this adds only the
-    name of each object to that work.  rhino3dm (8.x) has no way to join
-    surfaces into a polysurface (no ``Brep.Join``/``JoinBreps``, nor the edge
-    and trim tables to build one), so the joined alternative is the mesh.
+    takes its four control points and knots one call each, every user string
+    one call); this adds only the formatting of the numbers to that work.
+    rhino3dm (8.x) has no way to join surfaces into a polysurface (no
+    ``Brep.Join``/``JoinBreps``, nor the edge and trim tables to build one),
+    so the joined alternative is the mesh.
     """
     import rhino3dm
 
-    model, per_layer = _new_model(rhino3dm, unit_name=unit_name, scale=scale, title=title, description=description,
-                                  curves=extra is not None)
-    _fill(model, per_layer, _objects(rhino3dm, f * scale, mode=mode, rulings_segments=rulings_segments,
-                                     ruling_count=ruling_count, extra=extra, extra_name=extra_name, check=check))
+    model, per_layer = _new_model(rhino3dm, content)
+    _fill(rhino3dm, model, per_layer, _objects(rhino3dm, content, check))
     return model
 
 
@@ -317,10 +481,8 @@ def _merge_objects(head: Path, parts: list[Path], target: Path) -> None:
                 out.write(data[a:b])
 
 
-def write_3dm(path, f: np.ndarray, *, scale: float, unit_name: str, rulings_segments=None, ruling_count: int = 0,
-              extra=None, extra_name: str = "", title: str = "", description: str = "", file_name: str | None = None,
-              mode: str = "patches", version: int = 7, check=None) -> None:
-    """Write the model of the net ``f`` (that of :func:`rhino_model`) to ``path``, with the notes and file name set.
+def write_3dm(path, content: Model3dm, *, file_name: str | None = None, version: int = 7, check=None) -> None:
+    """Write the model of ``content`` (that of :func:`rhino_model`) to ``path``, with the notes and file name set.
 
     The model is streamed: its objects are built and written :data:`BATCH_OBJECTS`
     at a time (each part a model of its own, in temporary files beside
@@ -330,21 +492,19 @@ def write_3dm(path, f: np.ndarray, *, scale: float, unit_name: str, rulings_segm
     import rhino3dm
 
     path = Path(path)
-    objects = _objects(rhino3dm, f * scale, mode=mode, rulings_segments=rulings_segments, ruling_count=ruling_count,
-                       extra=extra, extra_name=extra_name, check=check)
-    new = functools.partial(_new_model, rhino3dm, unit_name=unit_name, scale=scale, title=title,
-                            description=description, curves=extra is not None)
-    notes = title + (("\n\n" + description) if description else "")
+    objects = _objects(rhino3dm, content, check)
+    new = functools.partial(_new_model, rhino3dm, content)
+    notes = content.title + (("\n\n" + content.description) if content.description else "")
     head = path.with_name(path.name + ".head")
     parts: list[Path] = []
     try:
         model, per_layer = new()
-        _fill(model, per_layer, objects, BATCH_OBJECTS)
+        _fill(rhino3dm, model, per_layer, objects, BATCH_OBJECTS)
         ok = model.Write(str(head), version)
         del model
         while ok:
             model, per_layer = new()
-            if not _fill(model, per_layer, objects, BATCH_OBJECTS):
+            if not _fill(rhino3dm, model, per_layer, objects, BATCH_OBJECTS):
                 break
             parts.append(path.with_name(f"{path.name}.part{len(parts)}"))
             ok = model.Write(str(parts[-1]), version)

@@ -1,4 +1,10 @@
-"""Tables (.csv, .json): a header row and one row per table row, written in chunks of rows."""
+"""Tables (.csv, .json): a header row and one row per table row, written in chunks of rows.
+
+Columns with a unit (a table's ``units``: column -> a unit of
+:data:`graph_engine.node.UNITS`) are written in one unit system: scaled to
+it and named with its label (``area_mm2``, ``c00_x_mm``; see
+:mod:`nodes.writers.units`).
+"""
 from __future__ import annotations
 
 import csv
@@ -7,7 +13,9 @@ import math
 
 import numpy as np
 
-__all__ = ["write_csv", "write_json", "column_names"]
+from .units import labelled, unit_factor
+
+__all__ = ["write_csv", "write_json", "column_names", "in_units"]
 
 CHUNK_ROWS = 20_000
 
@@ -77,23 +85,36 @@ def _nested(value):
     return _cell(value.item() if isinstance(value, np.generic) else value)
 
 
-def _json_table(doc: dict) -> str:  # kept for callers that build the document themselves
-    """The table document with one row per line (diff-friendly); NaN is refused (use None)."""
-    dump = lambda v: json.dumps(v, allow_nan=False, ensure_ascii=False)  # noqa: E731
-    rows = ",\n".join("    " + dump(r) for r in doc["rows"])
-    return (f'{{\n  "title": {dump(doc["title"])},\n  "columns": {dump(doc["columns"])},\n'
-            f'  "rows": [\n{rows}\n  ]\n}}\n' if doc["rows"] else
-            f'{{\n  "title": {dump(doc["title"])},\n  "columns": {dump(doc["columns"])},\n  "rows": []\n}}\n')
-
-
 column_names = _column_names
 
 
-def write_csv(file, cols, *, check=None) -> None:
-    """CSV of [(name, array)] columns to a text file: vector columns flattened into named columns, floats exact."""
-    header, flat = [], []
+def in_units(cols, units: dict | None, system: str):
+    """The columns [(name, array)] with every column of ``units`` scaled to ``system``, as [(name, array, label)].
+
+    The values keep their dtype where the factor is 1; a column with a length unit becomes float.
+
+    >>> [(n, a.tolist(), u) for n, a, u in in_units([("i", np.array([1])), ("area", np.array([2.0]))],
+    ...                                             {"area": "m^2"}, "millimeters")]
+    [('i', [1], ''), ('area', [2000000.0], 'm^2')]
+    """
+    out = []
     for name, arr in cols:
-        header += _column_names(name, arr.shape[1:])
+        unit = (units or {}).get(name, "")
+        factor = unit_factor(unit, system)
+        if factor != 1.0:
+            arr = np.asarray(arr, dtype=np.float64) * factor
+        out.append((name, arr, unit))
+    return out
+
+
+def write_csv(file, cols, *, units: dict | None = None, system: str = "meters", check=None) -> None:
+    """CSV of [(name, array)] columns to a text file: vector columns flattened into named columns, floats exact.
+
+    Columns named in ``units`` are scaled to the unit ``system`` and their names end in its label.
+    """
+    header, flat = [], []
+    for name, arr, unit in in_units(cols, units, system):
+        header += [labelled(n, unit, system) for n in _column_names(name, arr.shape[1:])]
         flat.append(arr.reshape(len(arr), -1) if arr.ndim > 1 else arr.reshape(-1, 1))
     writer = csv.writer(file, lineterminator="\n")
     writer.writerow(header)
@@ -106,12 +127,18 @@ def write_csv(file, cols, *, check=None) -> None:
         writer.writerows([_csv_text(v) for cells in lists for v in cells[r]] for r in range(b - a))
 
 
-def write_json(file, cols, title: str, *, check=None) -> None:
-    """``{"title", "columns", "rows"}`` with one row per line; NaN as null."""
+def write_json(file, cols, title: str, *, units: dict | None = None, system: str = "meters", check=None) -> None:
+    """``{"title", "units", "columns", "rows"}`` with one row per line; NaN as null.
+
+    ``units`` is the unit system; columns named in the table's ``units`` are scaled to it and named with its
+    label, as in :func:`write_csv` (vector columns stay nested lists).
+    """
     dump = lambda v: json.dumps(v, allow_nan=False, ensure_ascii=False)  # noqa: E731
-    names = [name for name, _ in cols]
+    cols = in_units(cols, units, system)
+    names = [labelled(name, unit, system) for name, _, unit in cols]
+    cols = [(name, arr) for name, arr, _ in cols]
     n = len(cols[0][1]) if cols else 0
-    file.write(f'{{\n  "title": {dump(title)},\n  "columns": {dump(names)},\n')
+    file.write(f'{{\n  "title": {dump(title)},\n  "units": {dump(system)},\n  "columns": {dump(names)},\n')
     if not n:
         file.write('  "rows": []\n}\n')
         return

@@ -1,0 +1,357 @@
+"""Panel families: which panels of a net are the same part, up to a rigid motion, within a tolerance.
+
+A fabricator makes one mould, one cutting pattern or one bending set-up per
+*family*.  Two panels belong to one family when a rigid motion (a rotation
+and a translation; with ``mirror=True`` also a reflection) brings every corner
+of one within ``tolerance`` of the corresponding corner of the other, the
+corners taken in their order around the quad, up to the quad's own
+symmetries (the 8 relabellings of the cycle c0 c1 c2 c3 that start at any
+corner and run either way).
+
+The search has two stages:
+
+1. *Invariants.*  A rigid motion keeps the six pairwise distances of the
+   corners (the four edges, the two diagonals) and, when it is proper, the
+   oriented volume det(c1 - c0, c2 - c0, c3 - c0) (a reflection flips its
+   sign).  Moving each corner by at most t changes each distance by at most
+   2t and the volume by at most a bound of :func:`volume_bound`, so panels
+   of one family have their sorted edge lengths, sorted diagonals and means
+   within 2t.  The panels are hashed on a grid of the mean edge and the mean
+   diagonal with cells of 4t; a panel's candidates are in its own cell and
+   the neighbouring cells on the sides it lies nearest (four cells), and
+   their invariants must agree within 2t.
+2. *Verification.*  For every relabelling whose distances (and, without
+   ``mirror``, signed volume) agree, the exact least-squares rigid alignment
+   of the four corners (Kabsch: the SVD of the 3 x 3 correlation matrix,
+   its last singular direction flipped when needed for a proper rotation)
+   is computed and the largest remaining corner distance compared with t.
+
+Families are formed in row-major panel order: a panel that matches no
+earlier family's first panel (its *representative*) starts a new family;
+otherwise it joins the earliest one it matches.  So every panel is within the
+tolerance of its family's representative (two members are within twice the
+tolerance of each other), and the result does not depend on how the panels
+were hashed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._vec import Check, CHUNK_ELEMENTS
+from .errors import GeometryError, ShapeError, as_points, as_real
+
+__all__ = ["RELABELLINGS", "corner_distances", "signed_volumes", "volume_bound", "congruent", "panel_families",
+           "TOLERANCE_FLOOR"]
+
+#: The relabellings of a quad's corner cycle (c0, c1, c2, c3): the four rotations, then the four reversals.
+RELABELLINGS = np.array([[0, 1, 2, 3], [1, 2, 3, 0], [2, 3, 0, 1], [3, 0, 1, 2],
+                         [0, 3, 2, 1], [3, 2, 1, 0], [2, 1, 0, 3], [1, 0, 3, 2]])
+
+#: Smallest tolerance used, relative to the size of the corners' bounding box: below it, rounding decides.
+TOLERANCE_FLOOR = 1e-12
+
+# the six corner pairs, in the order of corner_distances: the edges c0c1, c1c2, c2c3, c3c0, the diagonals c0c2, c1c3
+_PAIRS = ((0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3))
+_SLOT = {frozenset(p): k for k, p in enumerate(_PAIRS)}
+# distances of the relabelled panel: d(panel[sigma]) = d(panel)[_DIST_PERM[sigma]]
+_DIST_PERM = np.array([[_SLOT[frozenset((s[a], s[b]))] for a, b in _PAIRS] for s in RELABELLINGS])
+# a relabelling multiplies the oriented volume by its parity (a 4-cycle and a transposition are odd)
+_PARITY = np.array([round(float(np.linalg.det(np.eye(4)[s]))) for s in RELABELLINGS], dtype=np.float64)
+
+
+def _corners(corners, name: str = "corners") -> np.ndarray:
+    c = as_points(name, corners, ndim=3)
+    if c.shape[1] != 4:
+        raise ShapeError(f"{name}: expected shape (P, 4, 3) (four corners per panel), got {c.shape}")
+    return c
+
+
+def corner_distances(corners) -> np.ndarray:
+    """The six corner distances of every panel, (P, 6): edges c0c1, c1c2, c2c3, c3c0, diagonals c0c2, c1c3.
+
+    >>> q = np.array([[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]], float)
+    >>> corner_distances(q).round(6).tolist()
+    [[1.0, 1.0, 1.0, 1.0, 1.414214, 1.414214]]
+    """
+    c = np.asarray(corners, dtype=np.float64)
+    return np.stack([np.linalg.norm(c[:, b] - c[:, a], axis=-1) for a, b in _PAIRS], axis=1)
+
+
+def signed_volumes(corners) -> np.ndarray:
+    """det(c1 - c0, c2 - c0, c3 - c0) of every panel (six times the oriented volume of its tetrahedron), (P,).
+
+    A rotation keeps it, a reflection flips its sign; 0 for a planar panel.
+
+    >>> q = np.array([[[0, 0, 0], [1, 0, 0], [1, 1, 1], [0, 1, 0]]], float)
+    >>> signed_volumes(q).tolist(), signed_volumes(q * [1, 1, -1]).tolist()
+    ([-1.0], [1.0])
+    """
+    c = np.asarray(corners, dtype=np.float64)
+    a, b, d = c[:, 1] - c[:, 0], c[:, 2] - c[:, 0], c[:, 3] - c[:, 0]
+    return np.einsum("pi,pi->p", a, np.cross(b, d))
+
+
+def volume_bound(t: float, length: np.ndarray | float) -> np.ndarray | float:
+    """How far :func:`signed_volumes` can move when each corner moves by at most ``t``.
+
+    ``length`` bounds the corner distances.  The three edge vectors from c0
+    change by at most 2t each; expanding the determinant and Hadamard's
+    inequality give 3 (2t) L^2 + 3 (2t)^2 L + (2t)^3.
+
+    >>> volume_bound(0.5, 1.0)
+    7.0
+    """
+    return 6.0 * t * length * length + 12.0 * t * t * length + 8.0 * t ** 3
+
+
+def _kabsch_deviation(a: np.ndarray, b: np.ndarray, *, mirror: bool) -> np.ndarray:
+    """The largest corner distance after the least-squares rigid alignment of each centred b[n] onto centred a.
+
+    ``a`` (4, 3) or (n, 4, 3), ``b`` (n, 4, 3), all with their centroid at the origin.  With ``mirror`` the
+    better of the best proper and the best improper alignment.
+    """
+    a = np.broadcast_to(a, b.shape)
+    H = np.einsum("nki,nkj->nij", b, a)  # sum_k b_k a_k^T
+    U, _, Vt = np.linalg.svd(H)
+    V = np.swapaxes(Vt, 1, 2)
+    d = np.sign(np.linalg.det(V) * np.linalg.det(U))
+    d[d == 0] = 1.0
+    out = None
+    for sign in ((1.0, -1.0) if mirror else (1.0,)):
+        D = np.ones((len(b), 3))
+        D[:, 2] = sign * d
+        R = np.einsum("nij,nj,nkj->nik", V, D, U)  # V diag(D) U^T
+        moved = np.einsum("nkj,nij->nki", b, R)  # R b_k
+        dev = np.linalg.norm(moved - a, axis=-1).max(axis=1)
+        out = dev if out is None else np.minimum(out, dev)
+    return out
+
+
+def congruent(a, b, tolerance: float, *, mirror: bool = False) -> bool:
+    """Whether the quads ``a`` and ``b`` ((4, 3) corners in cycle order) are congruent within ``tolerance``.
+
+    True when some relabelling of b (see :data:`RELABELLINGS`) and a rigid
+    motion (proper, or with ``mirror`` also improper) bring every corner of b
+    within ``tolerance`` of the corresponding corner of a.
+
+    >>> a = np.array([[0, 0, 0], [1, 0, 0], [1.2, 0.9, 0.3], [0, 1.1, 0]])  # a twisted, irregular quad
+    >>> turn = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]], float)
+    >>> congruent(a, a[[2, 3, 0, 1]] @ turn.T + 5.0, 1e-9)
+    True
+    >>> congruent(a, a * [1, 1, -1], 1e-9), congruent(a, a * [1, 1, -1], 1e-9, mirror=True)
+    (False, True)
+    """
+    a = _corners(np.asarray(a, dtype=np.float64)[None], "congruent: a")[0]
+    b = _corners(np.asarray(b, dtype=np.float64)[None], "congruent: b")[0]
+    t = float(as_real("congruent: tolerance", tolerance))
+    a = a - a.mean(axis=0)
+    b = b - b.mean(axis=0)
+    dev = _kabsch_deviation(a, np.stack([b[s] for s in RELABELLINGS]), mirror=mirror)
+    return bool(dev.min() <= t)
+
+
+def _grid(g: np.ndarray, h: float, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cell (int64) of every value of g on a grid of step h, and the side (-1 or +1) of the neighbour cell that
+    can hold values within r (h = 2r: each value is within r of exactly one of its cell's two walls)."""
+    c = np.floor(g / h)
+    side = np.where(g - c * h < r, -1, 1)
+    return c.astype(np.int64), side
+
+
+def _rank(values: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """The index of each value in the sorted ``table``, or -1 where it is not in it."""
+    k = np.searchsorted(table, values)
+    k = np.minimum(k, len(table) - 1)
+    return np.where(table[k] == values, k, -1)
+
+
+def panel_families(corners, tolerance: float, *, mirror: bool = False, check: Check = None) -> np.ndarray:
+    """The family of every panel: panels congruent up to a rigid motion within ``tolerance`` share one.
+
+    Parameters
+    ----------
+    corners : (P, 4, 3) array
+        The corners of each panel around the quad (for a net's patch P_ij:
+        f_ij, f_i+1,j, f_i+1,j+1, f_i,j+1, as in ``panel_table``).
+    tolerance : float
+        The largest corner distance after the best alignment (same unit as
+        the corners); at least :data:`TOLERANCE_FLOOR` times the size of the
+        corners' bounding box is used.
+    mirror : bool
+        Whether a panel and its mirror image are one family (a reflection
+        counts as a rigid motion).
+
+    Returns
+    -------
+    (P,) int64 array
+        Family numbers 0, 1, ... in the order of their first panel (see the
+        module docstring for how families are formed).
+
+    Examples
+    --------
+    Nine squares, one of them stretched:
+
+    >>> i, j = np.meshgrid(np.arange(4.0), np.arange(4.0), indexing="ij")
+    >>> f = np.stack([i, j, 0 * i], axis=-1)
+    >>> f[3, :, 0] += 0.5
+    >>> q = np.stack([f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]], axis=2).reshape(-1, 4, 3)
+    >>> panel_families(q, 1e-9).tolist()
+    [0, 0, 0, 0, 0, 0, 1, 1, 1]
+    """
+    C = _corners(corners)
+    t = float(as_real("panel_families: tolerance", tolerance))
+    if t < 0.0:
+        raise GeometryError(f"panel_families: tolerance must be >= 0, got {t!r}")
+    P = len(C)
+    if P == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo, hi = C.reshape(-1, 3).min(axis=0), C.reshape(-1, 3).max(axis=0)
+    size = float(np.linalg.norm(hi - lo))
+    t = max(t, TOLERANCE_FLOOR * size, np.finfo(float).tiny)
+    r = 2.0 * t
+
+    # stage 1: invariants, in chunks of panels
+    X = np.empty_like(C)
+    dist = np.empty((P, 6))
+    vol = np.empty(P)
+    step = max(1, CHUNK_ELEMENTS // 4)
+    for a in range(0, P, step):
+        if check is not None:
+            check()
+        b = min(a + step, P)
+        X[a:b] = C[a:b] - C[a:b].mean(axis=1, keepdims=True)  # centred: alignment is a rotation about 0
+        dist[a:b] = corner_distances(X[a:b])
+        vol[a:b] = signed_volumes(X[a:b])
+    key = np.concatenate([np.sort(dist[:, :4], axis=1), np.sort(dist[:, 4:], axis=1)], axis=1)
+    reach = dist.max(axis=1)  # bounds the corner distances, for the volume bound
+
+    c1, s1 = _grid(key[:, :4].mean(axis=1), 2.0 * r, r)
+    c2, s2 = _grid(key[:, 4:].mean(axis=1), 2.0 * r, r)
+    u1, u2 = np.unique(c1), np.unique(c2)
+    n2 = len(u2)
+    cell = _rank(c1, u1) * n2 + _rank(c2, u2)
+    order = np.argsort(cell, kind="stable")
+    cells, starts, counts = np.unique(cell[order], return_index=True, return_counts=True)
+    probes = np.full((P, 4), -1, dtype=np.int64)  # the (up to) four cells where a panel's family can be
+    for k, (d1, d2) in enumerate(((0, 0), (1, 0), (0, 1), (1, 1))):
+        r1, r2 = _rank(c1 + d1 * s1, u1), _rank(c2 + d2 * s2, u2)
+        ok = (r1 >= 0) & (r2 >= 0)
+        probes[ok, k] = _rank(r1[ok] * n2 + r2[ok], cells)
+    population = np.where(probes >= 0, counts[np.maximum(probes, 0)], 0).sum(axis=1)
+
+    # stage 2: families in panel order; a panel alone in its cells is a family of its own
+    leader = np.full(P, -1, dtype=np.int64)
+    alone = population <= 1
+    leader[alone] = np.flatnonzero(alone)
+    pending = np.flatnonzero(~alone)
+    inv = (X, dist, vol, reach)
+    if population.max() <= _PAIRWISE_POPULATION:
+        _families_by_pairs(leader, pending, probes, order, starts, counts, key, inv, t, r, mirror, check)
+    else:
+        _families_one_by_one(leader, pending, probes, order, starts, counts, key, inv, t, r, mirror, check)
+    _, family = np.unique(leader, return_inverse=True)  # leaders are their family's first panel: numbered in order
+    return family.astype(np.int64).reshape(P)
+
+
+#: Below this many panels in a panel's cells, candidate pairs are listed and verified all at once.
+_PAIRWISE_POPULATION = 64
+
+
+def _families_by_pairs(leader, pending, probes, order, starts, counts, key, inv, t, r, mirror, check) -> None:
+    """Families when every cell is small: all candidate pairs verified at once, then resolved in rounds."""
+    X, dist, vol, reach = inv
+    slot_k, slot = np.nonzero(probes[pending] >= 0)
+    k_of = pending[slot_k]
+    c_of = probes[k_of, slot]
+    n_of = counts[c_of]
+    # the members of every probed cell, as pairs (k, l): a ragged arange over the cells
+    k = np.repeat(k_of, n_of)
+    first = np.repeat(starts[c_of] - np.cumsum(n_of) + n_of, n_of)
+    l = order[first + np.arange(len(k))]
+    keep = l > k
+    k, l = k[keep], l[keep]
+    keep = np.abs(key[k] - key[l]).max(axis=1) <= r
+    k, l = k[keep], l[keep]
+    hit = np.zeros(len(k), dtype=bool)
+    step = max(1, CHUNK_ELEMENTS // 8)
+    for a in range(0, len(k), step):
+        if check is not None:
+            check()
+        ka, la = k[a : a + step], l[a : a + step]
+        hit[a : a + step] = _matches(X[ka], dist[ka], vol[ka], reach[ka], X[la], dist[la], vol[la], reach[la],
+                                     t, r, mirror)
+    k, l = k[hit], l[hit]
+    # rounds: a panel with no undecided earlier match leads a family and takes its undecided matches
+    undecided = np.zeros(len(leader), dtype=bool)
+    undecided[pending] = True
+    todo = pending
+    while todo.size:
+        both = undecided[k] & undecided[l]
+        k, l = k[both], l[both]
+        follower = np.zeros(len(leader), dtype=bool)
+        follower[l] = True
+        heads = todo[~follower[todo]]
+        leader[heads] = heads
+        undecided[heads] = False
+        led = ~undecided[k] & (leader[k] == k)  # edges from this round's heads
+        taken = np.full(len(leader), np.iinfo(np.int64).max)
+        np.minimum.at(taken, l[led], k[led])
+        got = np.flatnonzero(taken < np.iinfo(np.int64).max)
+        leader[got] = taken[got]
+        undecided[got] = False
+        todo = todo[undecided[todo]]
+
+
+def _families_one_by_one(leader, pending, probes, order, starts, counts, key, inv, t, r, mirror, check) -> None:
+    """Families when some cells are crowded: one leader at a time takes its matches (no pair list)."""
+    X, dist, vol, reach = inv
+    done = leader >= 0
+    live: dict[int, np.ndarray] = {}  # the undecided members of large cells, shrunk as they are decided
+    step = max(1, CHUNK_ELEMENTS // 8)
+    for n, k in enumerate(pending.tolist()):
+        if done[k]:
+            continue
+        if check is not None and n % 1024 == 0:
+            check()
+        leader[k] = k
+        done[k] = True
+        parts = []
+        for c in probes[k].tolist():
+            if c < 0:
+                continue
+            members = live.get(c)
+            if members is None:
+                members = order[starts[c] : starts[c] + counts[c]]
+            members = members[~done[members]]
+            if counts[c] > _PAIRWISE_POPULATION:
+                live[c] = members
+            parts.append(members)
+        cand = np.concatenate(parts)
+        cand = cand[np.abs(key[cand] - key[k]).max(axis=1) <= r]
+        for a in range(0, len(cand), step):
+            sub = cand[a : a + step]
+            n_sub = len(sub)
+            rep = lambda x: np.broadcast_to(x[k], (n_sub,) + x.shape[1:])  # noqa: E731
+            sub = sub[_matches(rep(X), rep(dist), rep(vol), rep(reach), X[sub], dist[sub], vol[sub], reach[sub],
+                               t, r, mirror)]
+            leader[sub] = k
+            done[sub] = True
+
+
+def _matches(A, dA, vA, lA, B, dB, vB, lB, t: float, r: float, mirror: bool) -> np.ndarray:
+    """Whether each panel B[n] matches A[n] within t (centred corners, distances, volumes and reaches of both)."""
+    n = len(B)
+    # (n, 8): the relabellings whose six distances (and, without mirror, signed volume) agree
+    agree = np.abs(dB[:, _DIST_PERM] - dA[:, None, :]).max(axis=2) <= r
+    beta = volume_bound(t, np.maximum(lA, lB) + 2.0 * t)
+    if mirror:
+        agree &= (np.abs(np.abs(vB) - np.abs(vA)) <= beta)[:, None]
+    else:
+        agree &= np.abs(vB[:, None] * _PARITY - vA[:, None]) <= beta[:, None]
+    rows, perms = np.nonzero(agree)
+    ok = np.zeros(n, dtype=bool)
+    if rows.size:
+        Bs = B[rows[:, None], RELABELLINGS[perms]]  # (m, 4, 3) relabelled
+        hit = _kabsch_deviation(A[rows], Bs, mirror=mirror) <= t
+        ok[rows[hit]] = True
+    return ok
