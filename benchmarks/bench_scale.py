@@ -6,13 +6,21 @@ Lines (``name=value``, then the figures behind it and the load average):
   flagship's surface mesh (k = 8: 263k vertices with normals, 524k triangles),
   beside ``raw_write_mb_per_s``, the speed of writing the same bytes to the same
   folder in one call.  Goal >= 200 MB/s.
-* ``rhino_vs_floor``: building the .3dm model of a 129 x 129 net's patches
-  (:func:`~nodes.writers.rhino.rhino_model`, rulings=0: 16 384 named patches
-  on layer ``patches`` and the 258 net polylines) vs the floor of rhino3dm
-  itself, a loop that only creates the same NurbsSurfaces and adds them to a
-  ``File3dm``.  Goal <= 1.5.  ``rhino_rulings_vs_floor``: the same with the
-  shipped rulings=2 (65 536 more named lines) vs a floor that also creates and
-  adds those lines.
+* ``rhino_vs_floor``: building the .3dm model of a 129 x 129 net's patches as
+  ``export.rhino`` does (the panel schedule by ``panel_table``, then
+  :func:`~nodes.writers.rhino.rhino_model`, rulings=0, normals up: 16 384
+  patches named ``P i-j`` on the ``patches`` sublayer of the title's layer,
+  each with its nine user strings and in the group of its row, and the 258
+  net polylines) vs the floor of rhino3dm itself: a loop that only creates
+  the same NurbsSurfaces and polylines and adds them with the same
+  attributes, setting the same names, the same nine user strings (their
+  text made before the clock starts) and the same groups.  The user asked
+  for the user text and the groups, so the floor pays for them too (each
+  ``SetUserString`` is a binding call of its own, about as dear as the
+  surface); what the ratio measures is what hyparflow adds to rhino3dm's
+  per-object work.  Goal <= 1.5.  ``rhino_rulings_vs_floor``: the same with
+  the shipped rulings=2 (65 536 more named lines) vs a floor that also
+  creates and adds those lines with their names.
 * ``picture_17_s``: the seconds of the shipped ``examples/thomsen.json``'s
   ``export.image`` node in a fresh ``hyparflow run`` (17 x 17, its first
   picture: the pyvista import and the off-screen context included), beside
@@ -138,30 +146,61 @@ def bench_obj(tmp: Path, repeats: int) -> None:
 def bench_rhino(repeats: int, M: int = 129) -> None:
     import rhino3dm
 
-    from nodes.geometry import lelievre, thomsen_type1
+    from nodes.export import net_upness
+    from nodes.geometry import lelievre, panel_table, thomsen_type1
     from nodes.geometry.surface import rulings
-    from nodes.writers.rhino import bilinear_nurbs, rhino_model
+    from nodes.writers import rhino as rh
 
     f = lelievre(thomsen_type1(0.6, u_count=M, v_count=M))
     seg = np.asarray(rulings(f, 2), dtype=np.float64).reshape(-1, 2, 3)
+    title = "Thomsen surface, type 1"
+    flip = net_upness(f) < 0  # normals=up, as the node does
+    names = rh.ruling_names(M, M, 2)
+    # the floor's user text, made before the clock starts: the strings rhino_model writes
+    content = rh.Model3dm(f, title=title, flip=flip, schedule=panel_table(f))
+    texts = []
+    for i, row in enumerate(rh._schedule_rows(content)):
+        for j, values in enumerate(row):
+            texts.append(tuple(zip(rh.PATCH_KEYS, (f"P {i}-{j}", str(i), str(j), *values,
+                                                    rh._units_text("meters")))))
 
     def floor(lines: bool):
-        model = rhino3dm.File3dm()
-        add = model.Objects.AddSurface
+        model, per_layer = rh._new_model(rhino3dm, content)
+        add, addc = model.Objects.AddSurface, model.Objects.AddCurve
         rows = f.tolist()
+        k = 0
         for i in range(M - 1):
             r0, r1 = rows[i], rows[i + 1]
+            attributes = rhino3dm.ObjectAttributes()
+            attributes.LayerIndex = per_layer["patches"].LayerIndex
+            attributes.AddToGroup(i)
             for j in range(M - 1):
-                add(bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1], r1[j + 1]))
+                srf = rh.bilinear_nurbs(rhino3dm, r0[j], r0[j + 1], r1[j], r1[j + 1]) if flip else \
+                    rh.bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1], r1[j + 1])
+                text = texts[k]
+                k += 1
+                attributes.Name = text[0][1]
+                for key, value in text:
+                    attributes.SetUserString(key, value)
+                add(srf, attributes)
+        P, net = rhino3dm.Point3d, per_layer["net"]
+        for i in range(M):
+            net.Name = f"row {i}"
+            addc(rhino3dm.PolylineCurve([P(*p) for p in rows[i]]), net)
+        for j in range(M):
+            net.Name = f"column {j}"
+            addc(rhino3dm.PolylineCurve([P(*p) for p in f[:, j].tolist()]), net)
         if lines:
-            P, line, addc = rhino3dm.Point3d, rhino3dm.LineCurve, model.Objects.AddCurve
-            for a, b in seg.tolist():
-                addc(line(P(*a), P(*b)))
+            line, ruled = rhino3dm.LineCurve, per_layer["rulings"]
+            for (a, b), name in zip(seg.tolist(), names):
+                ruled.Name = name
+                addc(line(P(*a), P(*b)), ruled)
         return model
 
     def ours(count: int):
-        return rhino_model(f, scale=1.0, unit_name="Meters", rulings_segments=seg if count else None,
-                           ruling_count=count)
+        schedule = panel_table(f)
+        return rh.rhino_model(rh.Model3dm(f, title=title, flip=net_upness(f) < 0, schedule=schedule,
+                                          rulings=seg if count else None, ruling_count=count))
 
     for name, work, base in (("rhino_vs_floor", lambda: ours(0), lambda: floor(False)),
                              ("rhino_rulings_vs_floor", lambda: ours(2), lambda: floor(True))):

@@ -139,6 +139,10 @@ class Rulings(Node):
 
 _CORNERS = (("c00", "f_ij"), ("c10", "f_i+1,j"), ("c11", "f_i+1,j+1"), ("c01", "f_i,j+1"))
 
+#: Memory of one panel of ``analyze.panels`` in net points (24 bytes): its schedule row (about 220 bytes kept)
+#: and the families' temporaries (about 470 bytes at the peak, measured), counted against ``--max-points``.
+PANEL_POINTS = 20
+
 
 class Panels(Node):
     """The panel schedule: one row per bilinear patch, for fabrication (sec. 2), and the panel families.
@@ -181,6 +185,9 @@ class Panels(Node):
 
     def compute(self, ctx, *, net, title, tolerance=0.001, mirror=False):
         f = input_net("net", net)
+        P = (f.shape[0] - 1) * (f.shape[1] - 1)
+        ctx.check_size(P * PANEL_POINTS, f"input 'net': the panel schedule and families of {P:,} panels "
+                                         f"({PANEL_POINTS} points each)")
         with kernel_errors("input 'net': "):
             t = kernel.panel_table(f, check=ctx.check_cancelled)
             family = panel_families(t["corners"], tolerance, mirror=mirror, check=ctx.check_cancelled)

@@ -43,8 +43,9 @@ CASES = {
     # 199^2 patches, 64 rulings each and the polylines: 2.6M objects
     "rhino_rulings": (NET + [("x", "export.rhino", {"path": "a.3dm", "rulings": 32})],
                       NET_LINKS + [("f.net", "x.net")], "x", 20_000_000, "param 'rulings'"),
-    "table": (NET + [("p", "analyze.panels", {}), ("x", "export.table", {"path": "a.csv"})],
-              NET_LINKS + [("f.net", "p.net"), ("p.table", "x.table")], "x", 100_000, "input 'table'"),
+    # 199^2 panels: their schedule and the families' temporaries, 20 points each
+    "panels": (NET + [("p", "analyze.panels", {}), ("x", "export.table", {"path": "a.csv"})],
+               NET_LINKS + [("f.net", "p.net"), ("p.table", "x.table")], "p", 100_000, "input 'net'"),
     "series": ([("s", "math.series", {"count": 1_000_000})], [], "s", 100_000, "param 'count'"),
 }
 
@@ -76,3 +77,19 @@ def test_within_budget_the_same_nodes_run(tmp_path):
     model = rhino3dm.File3dm.Read(str(tmp_path / "a.3dm"))
     meshes = [o.Geometry for o in model.Objects if isinstance(o.Geometry, rhino3dm.Mesh)]
     assert len(meshes) == 1 and len(meshes[0].Faces) == 64 and len(meshes[0].Vertices) == 81
+
+
+def test_a_table_over_budget_is_refused_before_writing(tmp_path):
+    import numpy as np
+
+    from graph_engine.node import NodeContext, NodeError
+    from nodes.export import ExportTable
+    from nodes.types import Table
+
+    table = Table({"i": np.arange(30_000), "xyz": np.zeros((30_000, 3)), "area": np.ones(30_000)}, "", {"area": "m^2"})
+    ctx = NodeContext("x", "export.table", out_dir=tmp_path, max_points=100_000)
+    ExportTable().compute(ctx, table=table, path="ok.csv", units="millimeters")  # 30k rows x 5 cells: 50k points
+    ctx = NodeContext("x", "export.table", out_dir=tmp_path, max_points=40_000)
+    with pytest.raises(NodeError, match=r"input 'table': 30,000 rows x 5 columns .* over the budget of 40,000"):
+        ExportTable().compute(ctx, table=table, path="big.csv")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.csv"]

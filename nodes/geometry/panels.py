@@ -66,6 +66,11 @@ def _corners(corners, name: str = "corners") -> np.ndarray:
     return c
 
 
+def _centred(c: np.ndarray) -> np.ndarray:
+    """Corners with each panel's centroid at the origin (the best alignment is then a rotation about 0)."""
+    return c - c.mean(axis=1, keepdims=True)
+
+
 def corner_distances(corners) -> np.ndarray:
     """The six corner distances of every panel, (P, 6): edges c0c1, c1c2, c2c3, c3c0, diagonals c0c2, c1c3.
 
@@ -150,11 +155,19 @@ def congruent(a, b, tolerance: float, *, mirror: bool = False) -> bool:
     return bool(dev.min() <= t)
 
 
+def _near(da: np.ndarray, db: np.ndarray, r: float) -> np.ndarray:
+    """Whether the sorted edge lengths and sorted diagonals of two panels all agree within r (any relabelling
+    permutes the edges among themselves and the diagonals among themselves)."""
+    e = np.abs(np.sort(da[:, :4], axis=1) - np.sort(db[:, :4], axis=1)).max(axis=1)
+    d = np.abs(np.sort(da[:, 4:], axis=1) - np.sort(db[:, 4:], axis=1)).max(axis=1)
+    return (e <= r) & (d <= r)
+
+
 def _grid(g: np.ndarray, h: float, r: float) -> tuple[np.ndarray, np.ndarray]:
     """Cell (int64) of every value of g on a grid of step h, and the side (-1 or +1) of the neighbour cell that
     can hold values within r (h = 2r: each value is within r of exactly one of its cell's two walls)."""
     c = np.floor(g / h)
-    side = np.where(g - c * h < r, -1, 1)
+    side = np.where(g - c * h < r, -1, 1).astype(np.int8)
     return c.astype(np.int64), side
 
 
@@ -211,7 +224,6 @@ def panel_families(corners, tolerance: float, *, mirror: bool = False, check: Ch
     r = 2.0 * t
 
     # stage 1: invariants, in chunks of panels
-    X = np.empty_like(C)
     dist = np.empty((P, 6))
     vol = np.empty(P)
     step = max(1, CHUNK_ELEMENTS // 4)
@@ -219,36 +231,40 @@ def panel_families(corners, tolerance: float, *, mirror: bool = False, check: Ch
         if check is not None:
             check()
         b = min(a + step, P)
-        X[a:b] = C[a:b] - C[a:b].mean(axis=1, keepdims=True)  # centred: alignment is a rotation about 0
-        dist[a:b] = corner_distances(X[a:b])
-        vol[a:b] = signed_volumes(X[a:b])
-    key = np.concatenate([np.sort(dist[:, :4], axis=1), np.sort(dist[:, 4:], axis=1)], axis=1)
+        X = _centred(C[a:b])
+        dist[a:b] = corner_distances(X)
+        vol[a:b] = signed_volumes(X)
     reach = dist.max(axis=1)  # bounds the corner distances, for the volume bound
 
-    c1, s1 = _grid(key[:, :4].mean(axis=1), 2.0 * r, r)
-    c2, s2 = _grid(key[:, 4:].mean(axis=1), 2.0 * r, r)
+    c1, s1 = _grid(dist[:, :4].mean(axis=1), 2.0 * r, r)
+    c2, s2 = _grid(dist[:, 4:].mean(axis=1), 2.0 * r, r)
     u1, u2 = np.unique(c1), np.unique(c2)
     n2 = len(u2)
     cell = _rank(c1, u1) * n2 + _rank(c2, u2)
     order = np.argsort(cell, kind="stable")
     cells, starts, counts = np.unique(cell[order], return_index=True, return_counts=True)
-    probes = np.full((P, 4), -1, dtype=np.int64)  # the (up to) four cells where a panel's family can be
+    del cell
+    probes = np.full((P, 4), -1, dtype=np.int32)  # the (up to) four cells where a panel's family can be
+    population = np.zeros(P, dtype=np.int64)  # how many panels those cells hold
     for k, (d1, d2) in enumerate(((0, 0), (1, 0), (0, 1), (1, 1))):
         r1, r2 = _rank(c1 + d1 * s1, u1), _rank(c2 + d2 * s2, u2)
         ok = (r1 >= 0) & (r2 >= 0)
-        probes[ok, k] = _rank(r1[ok] * n2 + r2[ok], cells)
-    population = np.where(probes >= 0, counts[np.maximum(probes, 0)], 0).sum(axis=1)
-
+        found = np.full(P, -1, dtype=np.int64)
+        found[ok] = _rank(r1[ok] * n2 + r2[ok], cells)
+        probes[:, k] = found
+        population += np.where(found >= 0, counts[found], 0)
+        del found, ok, r1, r2
+    del c1, s1, c2, s2
     # stage 2: families in panel order; a panel alone in its cells is a family of its own
     leader = np.full(P, -1, dtype=np.int64)
     alone = population <= 1
     leader[alone] = np.flatnonzero(alone)
     pending = np.flatnonzero(~alone)
-    inv = (X, dist, vol, reach)
+    inv = (C, dist, vol, reach)
     if population.max() <= _PAIRWISE_POPULATION:
-        _families_by_pairs(leader, pending, probes, order, starts, counts, key, inv, t, r, mirror, check)
+        _families_by_pairs(leader, pending, probes, order, starts, counts, inv, t, r, mirror, check)
     else:
-        _families_one_by_one(leader, pending, probes, order, starts, counts, key, inv, t, r, mirror, check)
+        _families_one_by_one(leader, pending, probes, order, starts, counts, inv, t, r, mirror, check)
     _, family = np.unique(leader, return_inverse=True)  # leaders are their family's first panel: numbered in order
     return family.astype(np.int64).reshape(P)
 
@@ -257,30 +273,33 @@ def panel_families(corners, tolerance: float, *, mirror: bool = False, check: Ch
 _PAIRWISE_POPULATION = 64
 
 
-def _families_by_pairs(leader, pending, probes, order, starts, counts, key, inv, t, r, mirror, check) -> None:
-    """Families when every cell is small: all candidate pairs verified at once, then resolved in rounds."""
-    X, dist, vol, reach = inv
-    slot_k, slot = np.nonzero(probes[pending] >= 0)
-    k_of = pending[slot_k]
-    c_of = probes[k_of, slot]
-    n_of = counts[c_of]
-    # the members of every probed cell, as pairs (k, l): a ragged arange over the cells
-    k = np.repeat(k_of, n_of)
-    first = np.repeat(starts[c_of] - np.cumsum(n_of) + n_of, n_of)
-    l = order[first + np.arange(len(k))]
-    keep = l > k
-    k, l = k[keep], l[keep]
-    keep = np.abs(key[k] - key[l]).max(axis=1) <= r
-    k, l = k[keep], l[keep]
-    hit = np.zeros(len(k), dtype=bool)
+def _families_by_pairs(leader, pending, probes, order, starts, counts, inv, t, r, mirror, check) -> None:
+    """Families when every cell is small: the candidate pairs verified a chunk of panels at a time (only the
+    matching pairs are kept), then resolved in rounds."""
+    C, dist, vol, reach = inv
     step = max(1, CHUNK_ELEMENTS // 8)
-    for a in range(0, len(k), step):
+    hits_k, hits_l = [], []
+    for a in range(0, len(pending), step):
         if check is not None:
             check()
-        ka, la = k[a : a + step], l[a : a + step]
-        hit[a : a + step] = _matches(X[ka], dist[ka], vol[ka], reach[ka], X[la], dist[la], vol[la], reach[la],
-                                     t, r, mirror)
-    k, l = k[hit], l[hit]
+        ks = pending[a : a + step]
+        slot_k, slot = np.nonzero(probes[ks] >= 0)
+        k_of = ks[slot_k]
+        c_of = probes[k_of, slot]
+        n_of = counts[c_of]
+        # the members of every probed cell, as pairs (k, l): a ragged arange over the cells
+        k = np.repeat(k_of, n_of)
+        first = np.repeat(starts[c_of] - np.cumsum(n_of) + n_of, n_of)
+        l = order[first + np.arange(len(k))]
+        keep = l > k
+        k, l = k[keep], l[keep]
+        keep = _near(dist[k], dist[l], r)
+        k, l = k[keep], l[keep]
+        hit = _matches(_centred(C[k]), dist[k], vol[k], reach[k], _centred(C[l]), dist[l], vol[l], reach[l],
+                       t, r, mirror)
+        hits_k.append(k[hit])
+        hits_l.append(l[hit])
+    k, l = np.concatenate(hits_k), np.concatenate(hits_l)
     # rounds: a panel with no undecided earlier match leads a family and takes its undecided matches
     undecided = np.zeros(len(leader), dtype=bool)
     undecided[pending] = True
@@ -302,9 +321,9 @@ def _families_by_pairs(leader, pending, probes, order, starts, counts, key, inv,
         todo = todo[undecided[todo]]
 
 
-def _families_one_by_one(leader, pending, probes, order, starts, counts, key, inv, t, r, mirror, check) -> None:
+def _families_one_by_one(leader, pending, probes, order, starts, counts, inv, t, r, mirror, check) -> None:
     """Families when some cells are crowded: one leader at a time takes its matches (no pair list)."""
-    X, dist, vol, reach = inv
+    C, dist, vol, reach = inv
     done = leader >= 0
     live: dict[int, np.ndarray] = {}  # the undecided members of large cells, shrunk as they are decided
     step = max(1, CHUNK_ELEMENTS // 8)
@@ -327,13 +346,14 @@ def _families_one_by_one(leader, pending, probes, order, starts, counts, key, in
                 live[c] = members
             parts.append(members)
         cand = np.concatenate(parts)
-        cand = cand[np.abs(key[cand] - key[k]).max(axis=1) <= r]
+        cand = cand[_near(dist[cand], dist[k : k + 1], r)]
+        a0 = _centred(C[k : k + 1])
         for a in range(0, len(cand), step):
             sub = cand[a : a + step]
             n_sub = len(sub)
-            rep = lambda x: np.broadcast_to(x[k], (n_sub,) + x.shape[1:])  # noqa: E731
-            sub = sub[_matches(rep(X), rep(dist), rep(vol), rep(reach), X[sub], dist[sub], vol[sub], reach[sub],
-                               t, r, mirror)]
+            rep = lambda x: np.broadcast_to(x, (n_sub,) + x.shape[1:])  # noqa: E731
+            sub = sub[_matches(rep(a0), rep(dist[k : k + 1]), rep(vol[k : k + 1]), rep(reach[k : k + 1]),
+                               _centred(C[sub]), dist[sub], vol[sub], reach[sub], t, r, mirror)]
             leader[sub] = k
             done[sub] = True
 
