@@ -143,6 +143,9 @@ def test_bad_corners_are_named():
     with pytest.raises(GeometryError, match="tolerance must be >= 0"):
         pn.panel_families(np.zeros((1, 4, 3)), -1.0)
     assert pn.panel_families(np.zeros((0, 4, 3)), 1e-3).tolist() == []
+    one = np.array([[[0, 0, 0], [1, 0, 0], [1, 1, 0.5], [0, 1, 0]]], float)
+    assert pn.panel_families(one, 1e-3).tolist() == [0]
+    assert pn.panel_families(np.concatenate([one, one * 2, one * 3]), 1e-3).tolist() == [0, 1, 2]  # all different
 
 
 def test_analyze_panels_reports_families():

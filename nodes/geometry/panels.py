@@ -261,7 +261,9 @@ def panel_families(corners, tolerance: float, *, mirror: bool = False, check: Ch
     leader[alone] = np.flatnonzero(alone)
     pending = np.flatnonzero(~alone)
     inv = (C, dist, vol, reach)
-    if population.max() <= _PAIRWISE_POPULATION:
+    if not pending.size:
+        pass
+    elif population.max() <= _PAIRWISE_POPULATION:
         _families_by_pairs(leader, pending, probes, order, starts, counts, inv, t, r, mirror, check)
     else:
         _families_one_by_one(leader, pending, probes, order, starts, counts, inv, t, r, mirror, check)
