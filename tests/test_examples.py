@@ -121,6 +121,7 @@ def test_thomsen_writes_the_five_files(runs):
         assert p.is_file() and p.stat().st_size > 100, p
     rows = (out / "thomsen.csv").read_text().splitlines()
     assert rows[0].startswith("id,i,j,c00_x_m") and len(rows) == 1 + 16 * 16
+    assert len({r.split(",")[-1] for r in rows[1:]}) == 64  # panel families: the symmetric net's 256 panels, 64 parts
     outs = runs["thomsen"]["report"]["outputs"]
     assert outs["panel_count"] == 256 and outs["c1_angle"] < TOL and outs["min_ruling_angle"] > 70
     assert _npz(runs, "thomsen")["points"].shape == (17, 17, 3)

@@ -63,6 +63,60 @@ def test_the_hypar_has_its_symmetry_count(n, method):
     assert first == sorted(first)
 
 
+def _by_hand(q: np.ndarray, t: float, mirror: bool) -> list[int]:
+    """The rule, one panel at a time: a panel joins the earliest family whose first panel it matches, or starts one."""
+    leaders, out = [], []
+    for p in range(len(q)):
+        k = next((n for n, lead in enumerate(leaders) if pn.congruent(q[lead], q[p], t, mirror=mirror)), None)
+        if k is None:
+            leaders.append(p)
+            k = len(leaders) - 1
+        out.append(k)
+    return out
+
+
+@pytest.mark.parametrize("mirror", [False, True])
+def test_families_follow_the_rule_where_tolerance_chains(method, mirror):
+    """Shapes scattered by about the tolerance, so that matches chain (A ~ B ~ C, A !~ C): the families are
+    still exactly those of the rule taken one panel at a time."""
+    rng = np.random.default_rng(11)
+    base = rng.normal(size=(3, 4, 3))
+    t = 0.05
+    q = []
+    for k in range(90):
+        shape = base[k % 3] + rng.normal(size=(4, 3)) * 0.03
+        shape = shape * (-1 if mirror and k % 2 else 1)  # some mirror images
+        q.append((shape @ _rotation(k).T + rng.normal(size=3))[pn.RELABELLINGS[k % 8]])
+    q = np.array(q)
+    want = _by_hand(q, t, mirror)
+    assert len(set(want)) < 60 and len(set(want)) > 6  # neither all apart nor all together: chains exist
+    assert pn.panel_families(q, t, mirror=mirror).tolist() == want
+
+
+def test_a_panel_joins_the_earliest_leader_even_when_a_later_one_is_decided_first(method):
+    """Five panels along a chain of shapes, each matching only its neighbours in shape, in the index order
+    y, x, h2, h1, c with the shapes y - x - h2 - c - h1: y leads, x joins y, h2 leads (x is no leader), h1
+    leads, and c, matching h2 and h1, joins h2, the earlier of the two."""
+    def quad(s):
+        return np.array([[0, 0, 0], [1 + s, 0, 0], [1.1 + s, 0.9, 0.3], [0, 1.2, 0]])
+
+    t = 1e-3
+    lo, hi = 0.0, 0.1  # the step in s at which two of these quads stop matching
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if pn.congruent(quad(0), quad(mid), t) else (lo, mid)
+    step = 0.6 * lo
+    shapes = {"y": 0, "x": 1, "h2": 2, "c": 3, "h1": 4}
+    order = ["y", "x", "h2", "h1", "c"]
+    q = np.array([quad(step * shapes[name]) for name in order])
+    for a in range(5):  # the chain: neighbours in shape match, panels two steps apart do not
+        for b in range(5):
+            near = abs(shapes[order[a]] - shapes[order[b]]) <= 1
+            assert pn.congruent(q[a], q[b], t) == near, (order[a], order[b])
+    assert _by_hand(q, t, False) == [0, 0, 1, 2, 1]
+    assert pn.panel_families(q, t).tolist() == [0, 0, 1, 2, 1]
+
+
 def test_a_perturbed_panel_leaves_its_family(method):
     """Negative control: one vertex moved by 10 tolerances takes its four panels out of their families."""
     f = _hypar(8)

@@ -302,25 +302,44 @@ def _families_by_pairs(leader, pending, probes, order, starts, counts, inv, t, r
         hits_k.append(k[hit])
         hits_l.append(l[hit])
     k, l = np.concatenate(hits_k), np.concatenate(hits_l)
-    # rounds: a panel with no undecided earlier match leads a family and takes its undecided matches
-    undecided = np.zeros(len(leader), dtype=bool)
+    _resolve(leader, pending, k, l)
+
+
+def _resolve(leader: np.ndarray, pending: np.ndarray, k: np.ndarray, l: np.ndarray) -> None:
+    """The families of the ``pending`` panels from their matching pairs (k < l), in rounds, as panel order gives them.
+
+    The rule (that of a pass in panel order): a panel leads a family unless it matches an earlier leader, and
+    then joins the earliest one it matches.  Each round, a panel with no undecided earlier match and no leader
+    among its matches leads; a panel whose earliest matching leader comes before all its undecided earlier
+    matches (which might still lead) joins it; the rest wait.  The first undecided panel is always decided, so
+    the rounds end; usually one or two suffice.
+    """
+    none = np.iinfo(np.int64).max
+    P = len(leader)
+    undecided = np.zeros(P, dtype=bool)
     undecided[pending] = True
+    lead_of = np.full(P, none)  # the earliest leader each panel matches
     todo = pending
-    while todo.size:
+
+    def blocked():
         both = undecided[k] & undecided[l]
-        k, l = k[both], l[both]
-        follower = np.zeros(len(leader), dtype=bool)
-        follower[l] = True
-        heads = todo[~follower[todo]]
+        out = np.full(P, none)
+        np.minimum.at(out, l[both], k[both])  # the earliest undecided panel each panel matches
+        return out
+
+    while todo.size:
+        heads = todo[(blocked()[todo] == none) & (lead_of[todo] == none)]
         leader[heads] = heads
         undecided[heads] = False
-        led = ~undecided[k] & (leader[k] == k)  # edges from this round's heads
-        taken = np.full(len(leader), np.iinfo(np.int64).max)
-        np.minimum.at(taken, l[led], k[led])
-        got = np.flatnonzero(taken < np.iinfo(np.int64).max)
-        leader[got] = taken[got]
-        undecided[got] = False
+        led = ~undecided[k] & (leader[k] == k) & undecided[l]
+        np.minimum.at(lead_of, l[led], k[led])
+        early = blocked()
+        join = todo[undecided[todo] & (lead_of[todo] < early[todo])]
+        leader[join] = lead_of[join]
+        undecided[join] = False
         todo = todo[undecided[todo]]
+        keep = undecided[l] & undecided[k]  # the leaders' pairs are in lead_of; members' pairs no longer matter
+        k, l = k[keep], l[keep]
 
 
 def _families_one_by_one(leader, pending, probes, order, starts, counts, inv, t, r, mirror, check) -> None:
