@@ -59,7 +59,8 @@ __all__ = [
 #: Cost of one object of a Rhino model in net points (a point is 24 bytes): the budget ``--max-points`` counts a
 #: model's objects (panels, polylines, rulings, curves) at this rate. The model is written in parts of
 #: ``nodes.writers.rhino.BATCH_OBJECTS`` objects (about 2.5 KB each in rhino3dm while their part is built, about
-#: 350 bytes each in the file), so memory stays that of one part; the budget bounds the time and the file.
+#: 350 bytes each in the file, a patch with its user text about 1.4 KB), so memory stays that of one part; the
+#: budget bounds the time and the file.
 RHINO_OBJECT_POINTS = 40
 
 

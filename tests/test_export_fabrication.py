@@ -80,7 +80,7 @@ def test_schedule_and_model_share_ids_and_units(tmp_path):
         for key, column in (("area", "area_mm2"), ("twist", "twist"), ("warp", "warp"),
                             ("ruling_angle", "ruling_angle_deg")):
             assert float(text[key]) == float(row[column]), key  # the same number, to the last bit
-        assert text["units"].startswith("lengths mm, area mm2")
+        assert text["units"] == "mm, area mm2, ruling_angle deg"
         p = o.Geometry.PointAt(0.0, 0.0)  # corner f_ij of the patch, whichever way it faces
         assert [p.X, p.Y, p.Z] == pytest.approx([float(row[f"c00_{c}_mm"]) for c in "xyz"], rel=1e-15, abs=1e-9)
     k = 7
@@ -183,7 +183,7 @@ def test_joined_mesh_model_faces_up_and_says_its_units(tmp_path):
     ev, _ = _run(g, tmp_path)
     model = rhino3dm.File3dm.Read(str(tmp_path / "mesh.3dm"))
     (panels,) = [o for o in model.Objects if isinstance(o.Geometry, rhino3dm.Mesh)]
-    assert panels.Attributes.GetUserString("units").startswith("lengths ft, area ft2")
+    assert panels.Attributes.GetUserString("units") == "ft, area ft2, ruling_angle deg"
     mesh = panels.Geometry
     v = np.array([[p.X, p.Y, p.Z] for p in mesh.Vertices.ToPoint3dArray()])
     quads = np.array([list(mesh.Faces[k]) for k in range(len(mesh.Faces))])

@@ -112,7 +112,7 @@ def test_rhino_model_carries_the_net(out):
     normals = np.array([[n.X, n.Y, n.Z] for n in (o.Geometry.NormalAt(0.5, 0.5) for o in patches.values())])
     assert normals[:, 2].min() > 0.9
     text = dict(patches["P 7-3"].Attributes.GetUserStrings())
-    assert text["id"] == "P 7-3" and 1.0 < float(text["area"]) < 4.0 and text["units"].startswith("lengths m,")
+    assert text["id"] == "P 7-3" and 1.0 < float(text["area"]) < 4.0 and text["units"] == "m, area m2, ruling_angle deg"
     assert patches["P 7-3"].Attributes.GetGroupList() == (7,)
 
 

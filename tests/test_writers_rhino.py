@@ -105,7 +105,7 @@ def test_every_patch_carries_its_schedule(tmp_path):
         assert float(text["twist"]) == t["twist"][k] and float(text["warp"]) == t["warp"][k]
         assert float(text["ruling_angle"]) == np.degrees(t["ruling_angle"][k])
         assert [float(x) for x in text["axis"].split(",")] == t["axis"][k].tolist()
-        assert text["units"] == "lengths cm, area cm2, ruling_angle deg, twist and warp ratios"
+        assert text["units"] == "cm, area cm2, ruling_angle deg"
         # the area is the patch's: the user text of the surface it is attached to
         srf = o.Geometry
         assert np.allclose(_xyz(srf.PointAt(0, 0)), 100.0 * f[i, j], rtol=1e-14, atol=1e-12)

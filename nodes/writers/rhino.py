@@ -37,7 +37,9 @@ PATCH_KEYS = ("id", "i", "j", "area", "twist", "warp", "ruling_angle", "axis", "
 """The user text of every patch object: ``id`` (its name, ``P i-j``), the patch index ``i``, ``j``, its ``area``
 (in the model's units squared), ``twist`` and ``warp`` (ratios to the mean edge length), ``ruling_angle`` (the
 sharpest corner angle between the rulings, degrees), ``axis`` (the unit axis direction ``x,y,z``; ``0,0,0`` for a
-planar patch) and ``units`` (what the numbers are in).  Numbers are exact (shortest round-trip decimal)."""
+planar patch) and ``units`` (what the numbers are in: ``mm, area mm2, ruling_angle deg``).  Numbers are exact
+(shortest round-trip decimal), the same as in the panel schedule written in the same units.  The user text makes
+a patch's record in the file about 1 KB larger (openNURBS keeps it as user data of the object's attributes)."""
 
 _LAYERS = {  # sublayer -> colour
     "patches": (226, 207, 174, 255),
@@ -291,13 +293,12 @@ def _schedule_rows(content: Model3dm):
 
 
 def _units_text(system: str) -> str:
-    """The ``units`` user text: what the numbers of a patch are in.
+    """The ``units`` user text: what the numbers of a patch are in (twist and warp are ratios, in none).
 
     >>> _units_text("millimeters")
-    'lengths mm, area mm2, ruling_angle deg, twist and warp ratios'
+    'mm, area mm2, ruling_angle deg'
     """
-    return (f"lengths {unit_label('m', system)}, area {unit_label('m^2', system)}, ruling_angle deg, "
-            "twist and warp ratios")
+    return f"{unit_label('m', system)}, area {unit_label('m^2', system)}, ruling_angle deg"
 
 
 def _mesh(rhino3dm, vertices: np.ndarray, faces, check):
