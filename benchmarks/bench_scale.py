@@ -18,7 +18,9 @@ Lines (``name=value``, then the figures behind it and the load average):
   for the user text and the groups, so the floor pays for them too (each
   ``SetUserString`` is a binding call of its own, about as dear as the
   surface); what the ratio measures is what hyparflow adds to rhino3dm's
-  per-object work.  Goal <= 1.5.  ``rhino_rulings_vs_floor``: the same with
+  per-object work.  Goal <= 1.5.  Beside it ``bare_floor_seconds``: the
+  floor with the patches added without names, user text or groups, to show
+  what those cost in rhino3dm itself.  ``rhino_rulings_vs_floor``: the same with
   the shipped rulings=2 (65 536 more named lines) vs a floor that also
   creates and adds those lines with their names.
 * ``picture_17_s``: the seconds of the shipped ``examples/thomsen.json``'s
@@ -164,7 +166,7 @@ def bench_rhino(repeats: int, M: int = 129) -> None:
             texts.append(tuple(zip(rh.PATCH_KEYS, (f"P {i}-{j}", str(i), str(j), *values,
                                                     rh._units_text("meters")))))
 
-    def floor(lines: bool):
+    def floor(lines: bool, bare: bool = False):
         model, per_layer = rh._new_model(rhino3dm, content)
         add, addc = model.Objects.AddSurface, model.Objects.AddCurve
         rows = f.tolist()
@@ -177,6 +179,9 @@ def bench_rhino(repeats: int, M: int = 129) -> None:
             for j in range(M - 1):
                 srf = rh.bilinear_nurbs(rhino3dm, r0[j], r0[j + 1], r1[j], r1[j + 1]) if flip else \
                     rh.bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1], r1[j + 1])
+                if bare:
+                    add(srf)
+                    continue
                 text = texts[k]
                 k += 1
                 attributes.Name = text[0][1]
@@ -217,7 +222,17 @@ def bench_rhino(repeats: int, M: int = 129) -> None:
             tb.append(time.perf_counter() - t)
             del m
         r = min(tw) / min(tb)
-        print(f"{name}={r:.2f} seconds={min(tw):.3f} floor_seconds={min(tb):.3f} "
+        bare = ""
+        if name == "rhino_vs_floor":
+            tbare = []
+            for _ in range(repeats):
+                gc.collect()
+                t = time.perf_counter()
+                m = floor(False, bare=True)
+                tbare.append(time.perf_counter() - t)
+                del m
+            bare = f"bare_floor_seconds={min(tbare):.3f} "
+        print(f"{name}={r:.2f} seconds={min(tw):.3f} floor_seconds={min(tb):.3f} {bare}"
               f"us_per_patch={1e6 * min(tw) / (M - 1) ** 2:.0f} goal<=1.5 {'met' if r <= 1.5 else 'MISSED'} {load()}",
               flush=True)
 
