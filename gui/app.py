@@ -101,7 +101,8 @@ def main(argv=None) -> int:
                 window._on_shutdown()
                 return 2
         window.open_file(path)
-    elif not os.environ.get("HYPARFLOW_NO_AUTOSAVE_PROMPT"):
+    if not args.screenshot and not os.environ.get("HYPARFLOW_NO_AUTOSAVE_PROMPT"):
+        # at every start, with or without a file: work a crashed studio autosaved is offered back
         QTimer.singleShot(0, window.offer_recovery)
 
     if args.screenshot:

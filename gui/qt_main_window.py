@@ -80,20 +80,25 @@ def ask_save_changes(parent, name: str) -> str:
     return {QMessageBox.Save: "save", QMessageBox.Discard: "discard"}.get(answer, "cancel")
 
 
-def ask_recover(parent, recovery: Recovery) -> bool:
-    """Offer a recovery file left by a studio that did not exit cleanly."""
+def ask_recover(parent, recovery: Recovery) -> str:
+    """Offer a recovery file left by a studio that did not exit cleanly: "recover", "discard" or "later"."""
     import time
 
     what = recovery.source or "an untitled graph"
     when = time.strftime("%Y-%m-%d %H:%M", time.localtime(recovery.saved_at)) if recovery.saved_at else "earlier"
-    answer = QMessageBox.question(
-        parent,
-        APP_NAME,
-        f"hyparflow studio did not close properly. Work on {what} was autosaved at {when}.\n\nRecover it?",
-        QMessageBox.Yes | QMessageBox.No,
-        QMessageBox.Yes,
-    )
-    return answer == QMessageBox.Yes
+    box = QMessageBox(parent)
+    box.setIcon(QMessageBox.Question)
+    box.setWindowTitle(APP_NAME)
+    box.setText(f"hyparflow studio did not close properly. Work on {what} was autosaved at {when}.")
+    box.setInformativeText("Recover it now, discard it, or keep it to decide at the next start?")
+    recover = box.addButton("Recover", QMessageBox.AcceptRole)
+    discard = box.addButton("Discard", QMessageBox.DestructiveRole)
+    later = box.addButton("Later", QMessageBox.RejectRole)
+    box.setDefaultButton(recover)
+    box.setEscapeButton(later)
+    box.exec()
+    clicked = box.clickedButton()
+    return "recover" if clicked is recover else "discard" if clicked is discard else "later"
 
 
 def ask_open_path(parent, start: str) -> str | None:
@@ -584,24 +589,44 @@ class QtMainWindow(QMainWindow):
         return fileformat.dumps(self.graph), self.path
 
     def offer_recovery(self) -> bool:
-        """If a studio crashed with autosaved work, offer it back; True when a recovery was opened."""
-        found = find_recoveries(self.autosaver.directory)
-        for rec in found:
-            if not ask_recover(self, rec):
-                rec.discard()
-                continue
+        """Offer every unclaimed recovery file (a studio that crashed); True when one was opened.
+
+        Each is recovered, discarded or kept for the next start, as the user
+        chooses; a file is removed only after that choice, a recovered one once
+        this session has written its own copy. After one is recovered the others
+        stay for the next start (one document at a time).
+        """
+        found = find_recoveries(self.autosaver.directory, own_session=self.autosaver.session)
+        for k, rec in enumerate(found):
+            lock = rec.claim()
+            if rec.lock_path is not None and lock is None:
+                continue  # another studio starting now offers it
             try:
-                base = Path(rec.source).parent if rec.source else None
-                graph = fileformat.loads(rec.text(), base_dir=base, registry=self.registry)
-            except (fileformat.GraphFileError, OSError) as exc:
-                show_error(self, "Cannot recover", f"{rec.path}:\n{exc}")
-                rec.discard()
-                continue
-            self._set_document(graph, rec.source, dirty=True)
-            rec.discard()
-            self.autosaver.autosave(force=True)
-            self._show_status("recovered the autosaved graph — save it to keep it", 8000)
-            return True  # further recovery files are offered at the next start
+                answer = ask_recover(self, rec)
+                if answer == "discard":
+                    rec.discard()
+                    continue
+                if answer != "recover":
+                    continue
+                try:
+                    base = Path(rec.source).parent if rec.source else None
+                    graph = fileformat.loads(rec.text(), base_dir=base, registry=self.registry)
+                except (fileformat.GraphFileError, OSError) as exc:
+                    show_error(self, "Cannot recover", f"{rec.path}:\n{exc}\n\nThe file is kept in "
+                               f"{rec.path.parent}.")
+                    continue
+                if not self.maybe_save():
+                    return False
+                self._set_document(graph, rec.source, dirty=True)
+                if self.autosaver.autosave(force=True):  # our own copy first, then the crashed one goes
+                    rec.discard()
+                rest = len(found) - k - 1
+                more = f" ({rest} more recovery file{'s' if rest > 1 else ''} kept for the next start)" if rest else ""
+                self._show_status("recovered the autosaved graph — save it to keep it" + more, 8000)
+                return True
+            finally:
+                if lock is not None:
+                    lock.release()
         return False
 
     # -- evaluation ---------------------------------------------------------------------------------------
@@ -902,9 +927,8 @@ class QtMainWindow(QMainWindow):
     def _on_shutdown(self) -> None:
         """Stop evaluating and autosaving; the work is saved or knowingly discarded."""
         self._shut_down = True
-        self.autosaver.stop()
         self.evaluation.shutdown()
-        self.autosaver.discard()
+        self.autosaver.close()
         if self.viewport is not None:
             self.viewport.close_plotter()
 

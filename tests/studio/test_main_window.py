@@ -82,6 +82,14 @@ def test_unsaved_changes_ask_save_discard_or_cancel(make_window, tmp_path, monke
     assert w.open_file(target) and len(w.graph) == 2
 
 
+def _crash_files(rec_dir, session, text, info):
+    """The files a studio session leaves when it is killed: its autosave, side file and (unheld) lock."""
+    (rec_dir / f"autosave-{session}.json").write_text(text, encoding="utf-8")
+    (rec_dir / f"autosave-{session}.info.json").write_text(json.dumps(dict(info, session=session)),
+                                                            encoding="utf-8")
+    (rec_dir / f"autosave-{session}.lock").write_text("", encoding="utf-8")
+
+
 def test_autosave_writes_a_recovery_file_and_a_crash_is_offered_back(make_window, tmp_path, monkeypatch, qtbot):
     rec_dir = tmp_path / "recovery"
     w = make_window(autosave_interval_ms=50, recovery_directory=rec_dir)
@@ -89,38 +97,105 @@ def test_autosave_writes_a_recovery_file_and_a_crash_is_offered_back(make_window
     qtbot.waitUntil(lambda: w.autosaver.path.exists(), timeout=3000)   # the timer wrote it
     text = fileformat.dumps(w.graph)
     assert w.autosaver.path.read_text(encoding="utf-8") == text
+    assert w.autosaver.path.name == f"autosave-{w.autosaver.session}.json"
     # a clean save removes it; an edit writes it again
     assert w.save_as(tmp_path / "doc.json") and not w.autosaver.path.exists()
     w.scene.edit_param("scale1", "factor", 7.0)
     qtbot.waitUntil(lambda: w.autosaver.path.exists(), timeout=3000)
     crashed = w.autosaver.path.read_text(encoding="utf-8")
 
-    # simulate the crash: the recovery file belongs to a process that is gone
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
-    dead_pid = int(dead.stdout)
+    # simulate the crash: a session that is gone (nobody holds its lock)
     info = json.loads(w.autosaver.info_path.read_text())
     assert info["source"] == str((tmp_path / "doc.json").resolve())
-    info["pid"] = dead_pid
-    (rec_dir / f"autosave-{dead_pid}.json").write_text(crashed, encoding="utf-8")
-    (rec_dir / f"autosave-{dead_pid}.info.json").write_text(json.dumps(info), encoding="utf-8")
-    assert [r.pid for r in find_recoveries(rec_dir)] == [dead_pid]   # our own live file is not offered
+    _crash_files(rec_dir, "4242-1-dead", crashed, info)
+    assert [r.session for r in find_recoveries(rec_dir)] == ["4242-1-dead"]   # our own live file is not offered
 
     offered = []
-    monkeypatch.setattr(mw, "ask_recover", lambda parent, rec: offered.append(rec) or True)
+    monkeypatch.setattr(mw, "ask_recover", lambda parent, rec: offered.append(rec) or "recover")
     w2 = make_window(recovery_directory=rec_dir)
     assert w2.offer_recovery()
-    assert [r.pid for r in offered] == [dead_pid]
+    assert [r.session for r in offered] == ["4242-1-dead"]
     assert fileformat.dumps(w2.graph) == crashed
     assert w2.graph.node("scale1").params["factor"] == 7.0
     assert w2.is_modified and w2.path == (tmp_path / "doc.json").resolve()
-    assert not (rec_dir / f"autosave-{dead_pid}.json").exists()        # taken over by w2's own autosave
-    assert w2.autosaver.path.exists()
-    # declining discards it
-    (rec_dir / f"autosave-{dead_pid}.json").write_text(crashed, encoding="utf-8")
-    (rec_dir / f"autosave-{dead_pid}.info.json").write_text(json.dumps(info), encoding="utf-8")
-    monkeypatch.setattr(mw, "ask_recover", lambda parent, rec: False)
+    assert not (rec_dir / "autosave-4242-1-dead.json").exists()       # taken over by w2's own autosave
+    assert w2.autosaver.path.read_text(encoding="utf-8") == crashed
+
+    # "later" keeps it for the next start; "discard" removes it
+    _crash_files(rec_dir, "4242-2-dead", crashed, info)
+    monkeypatch.setattr(mw, "ask_recover", lambda parent, rec: "later")
     assert not w2.offer_recovery()
-    assert not (rec_dir / f"autosave-{dead_pid}.json").exists()
+    assert (rec_dir / "autosave-4242-2-dead.json").exists()
+    monkeypatch.setattr(mw, "ask_recover", lambda parent, rec: "discard")
+    assert not w2.offer_recovery()
+    assert not list(rec_dir.glob("autosave-4242-2-dead*"))
+
+
+def test_a_restarted_studio_with_the_same_pid_is_offered_the_crashed_work(make_window, tmp_path, monkeypatch,
+                                                                          qtbot):
+    """In a container the studio restarts as the same pid: the crashed session's file is not taken for its
+    own, its autosaves go elsewhere, and the crashed work is offered (also when a file is opened)."""
+    rec_dir = tmp_path / "recovery"
+    rec_dir.mkdir()
+    w0 = make_window(recovery_directory=tmp_path / "scratch")
+    _small_graph(w0)
+    eleven = fileformat.dumps(w0.graph)
+    crashed = f"{os.getpid()}-1700000000000-0badcafe"                      # the same pid, an earlier start
+    _crash_files(rec_dir, crashed, eleven, {"pid": os.getpid(), "source": None, "saved_at": 1.0})
+    doc = tmp_path / "other.json"
+    doc.write_text(fileformat.dumps(w0.graph), encoding="utf-8")
+
+    w = make_window(autosave_interval_ms=50, recovery_directory=rec_dir)
+    assert w.autosaver.session != crashed and w.autosaver.session.startswith(f"{os.getpid()}-")
+    assert w.open_file(doc)                                                # a start with a file
+    w.scene.edit_param("scale1", "factor", 9.0)
+    qtbot.waitUntil(lambda: w.autosaver.path.exists(), timeout=3000)
+    assert (rec_dir / f"autosave-{crashed}.json").read_text(encoding="utf-8") == eleven   # not overwritten
+    offered = []
+    monkeypatch.setattr(mw, "ask_recover", lambda parent, rec: offered.append(rec.session) or "later")
+    assert not w.offer_recovery()
+    assert offered == [crashed]
+
+    # a session that still runs (it holds its lock) is never offered, whatever its pid
+    from gui.recovery import SessionLock
+
+    alive = SessionLock(rec_dir / f"autosave-{crashed}.lock")
+    assert alive.acquire()
+    try:
+        assert find_recoveries(rec_dir) == []          # neither it nor this studio's own live session
+    finally:
+        alive.release()
+    assert [r.session for r in find_recoveries(rec_dir, own_session=w.autosaver.session)] == [crashed]
+
+
+RESTART = r"""
+import os, sys
+from PySide6.QtWidgets import QApplication
+app = QApplication([])
+from gui.qt_main_window import QtMainWindow
+w = QtMainWindow(viewport=False, plots=False, recovery_directory=sys.argv[1])
+if sys.argv[2] == "crash":
+    g = w.scene
+    a = g.add_node("input.number", (0, 0))
+    w.autosaver.autosave(force=True)
+    print(w.autosaver.session, flush=True)
+    os._exit(9)                                   # killed: no clean exit
+from gui.recovery import find_recoveries
+print(",".join(r.session for r in find_recoveries(sys.argv[1], own_session=w.autosaver.session)))
+w.autosaver.close()
+"""
+
+
+def test_a_killed_studio_leaves_work_that_the_next_one_finds(tmp_path):
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    run = lambda mode: subprocess.run([sys.executable, "-c", RESTART, str(tmp_path / "rec"), mode], env=env,  # noqa: E731
+                                      capture_output=True, text=True, timeout=120, cwd=REPO)
+    first = run("crash")
+    assert first.returncode == 9, first.stderr[-2000:]
+    session = first.stdout.split()[-1]
+    second = run("look")
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert second.stdout.strip() == session
 
 
 @pytest.mark.skipif(not EXAMPLES, reason="no shipped examples")
