@@ -91,6 +91,8 @@ class Param:
     ``kind`` is one of ``float``, ``int``, ``bool``, ``str``, ``choice``, ``path``,
     ``vector`` (three floats) or ``points`` (a list of three-float points).
     Values are stored in graph files as JSON (vectors and points as lists).
+    ``min_exclusive`` / ``max_exclusive`` make a bound open: the value must be
+    strictly above ``min`` / below ``max`` (alpha in (0, pi/2)).
     """
 
     name: str
@@ -103,6 +105,8 @@ class Param:
     unit: str = ""
     doc: str = ""
     min_count: int = 0  # for kind "points": fewest points accepted
+    min_exclusive: bool = False  # the value must be > min (an open bound), not >= min
+    max_exclusive: bool = False  # the value must be < max, not <= max
 
     def __post_init__(self):
         if self.kind not in _KIND_TYPES:
@@ -152,10 +156,10 @@ class Param:
                 v = float(value)
                 if not math.isfinite(v):
                     raise bad("expected a finite number")
-            if self.min is not None and v < self.min:
-                raise bad(f"must be >= {self.min}")
-            if self.max is not None and v > self.max:
-                raise bad(f"must be <= {self.max}")
+            if self.min is not None and (v <= self.min if self.min_exclusive else v < self.min):
+                raise bad(f"must be {'>' if self.min_exclusive else '>='} {self.min}")
+            if self.max is not None and (v >= self.max if self.max_exclusive else v > self.max):
+                raise bad(f"must be {'<' if self.max_exclusive else '<='} {self.max}")
             return v
         if k in ("str", "path"):
             if not isinstance(value, str):

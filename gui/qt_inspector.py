@@ -178,6 +178,7 @@ class QtInspector(QScrollArea):
                 lk = g.link_to(f"{node_id}.{p.name}")
                 editor = make_param_widget(p, inst.params.get(p.name, p.default), compact=False)
                 editor.edited.connect(lambda value, key, n=p.name: self._edit(n, value, key))
+                editor.refused.connect(self._on_refused)
                 editor.setEnabled(lk is None)
                 editor.setMinimumWidth(60)
                 self.editors[p.name] = editor
@@ -257,8 +258,14 @@ class QtInspector(QScrollArea):
     def _edit(self, name: str, value, key) -> None:
         if self.scene is not None and self.node_id is not None:
             ok = self.scene.edit_param(self.node_id, name, value, key)
-            if not ok:
-                self.editors[name].set_value(self.scene.graph.node(self.node_id).params[name])
+            if not ok:  # the engine refused it: the stored value stays, and the field says why
+                editor = self.editors[name]
+                editor.set_value(self.scene.graph.node(self.node_id).params[name])
+                editor.show_refusal(self.scene.last_error or f"param {name!r}: refused")
+
+    def _on_refused(self, reason: str) -> None:
+        if self.scene is not None:
+            self.scene.status.emit(reason, 6000)
 
     def reset_param(self, name: str) -> None:
         """Set ``name`` back to its default (one undo step)."""

@@ -71,6 +71,7 @@ class QtNodeScene(QGraphicsScene):
         self.wires: dict[str, QtWireItem] = {}   # by destination "node.port"
         self.states: dict[str, object] = {}
         self.last_refusal: str | None = None
+        self.last_error: str | None = None   # the engine's reason for the last refused edit
         self._drag = None          # wire being drawn: dict(wire, fixed port, picked-up link)
         self._hover_port = None
         self._syncing = False
@@ -217,8 +218,10 @@ class QtNodeScene(QGraphicsScene):
             push(self.undo_stack, self.graph, command)
         except (LinkError, ParamError, KeyError, ValueError) as exc:
             msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+            self.last_error = str(msg)
             self.status.emit(str(msg), 6000)
             return False
+        self.last_error = None
         return True
 
     def add_node(self, type_id: str, pos=(0.0, 0.0), params: dict | None = None) -> str | None:

@@ -204,6 +204,7 @@ class QtNodeItem(QGraphicsObject):
             editor.setFont(_font(8.0))
             fit_height(editor, int(ROW_H - 3))
             editor.edited.connect(lambda value, key, name=p.name: self.ctrl.edit_param(self.node_id, name, value, key))
+            editor.refused.connect(lambda reason: self.ctrl.status.emit(reason, 6000))
             proxy = QGraphicsProxyWidget(self)
             proxy.setWidget(editor)
             proxy.setZValue(3)

@@ -7,6 +7,13 @@ editor emits ``edited(value, merge_key)``: ``merge_key`` is the same object for
 all the values of one slider drag (so the undo stack folds them into one step)
 and ``None`` for a single edit. Editors never touch the graph; whoever owns the
 editor turns ``edited`` into an engine command.
+
+A value the param refuses (out of its range, an open bound reached, a negative
+count) is never edited in: the editor keeps the old value, emits
+``refused(reason)`` with the param's own message ("param 'u_count': must be
+>= 2, got -5"), and the full editor shows the reason under the field. Spin
+boxes take any number as typed (Qt's own range would silently clamp it or drop
+a sign); their arrows and the slider stop at the bounds, inside an open one.
 """
 from __future__ import annotations
 
@@ -38,6 +45,7 @@ __all__ = ["QtParamWidget", "make_param_widget", "decimals_for", "parse_points",
            "plain_doc", "fit_height"]
 
 _INT_LIMIT = 2**31 - 1
+_FLOAT_LIMIT = 1e300  # what a float entry takes as typed (the param refuses what it must)
 _SLIDER_STEPS = 1000
 #: the widest int range edited with a slider (wider ones: the entry alone, so no click jumps a count by
 #: thousands and starts a huge evaluation)
@@ -75,6 +83,31 @@ def plain_doc(text: str) -> str:
     first = _RST_ROLE.sub(lambda m: m.group(1).rsplit(".", 1)[-1], first)
     first = _RST_LITERAL.sub(r"\1", first)
     return " ".join(first.split())
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def slider_bounds(param, lo, hi, step=None):
+    """The values at the two ends of a slider over ``[lo, hi]``: inside an open bound by one step.
+
+    >>> import math
+    >>> from graph_engine.node import Param
+    >>> a = Param("alpha", "float", 0.6, min=0.0, max=math.pi / 2, min_exclusive=True, max_exclusive=True)
+    >>> lo, hi = slider_bounds(a, 0.0, math.pi / 2)
+    >>> 0.0 < lo < 0.002 and math.pi / 2 - 0.002 < hi < math.pi / 2
+    True
+    >>> slider_bounds(Param("n", "int", 3, min=2, max=9, min_exclusive=True), 2, 9)
+    (3, 9)
+    """
+    if lo is None or hi is None:
+        return lo, hi
+    integer = param.kind == "int"
+    delta = (max(1, int(step or 1)) if integer else (step or (hi - lo) / _SLIDER_STEPS))
+    open_lo = param.min_exclusive and param.min is not None and lo <= param.min
+    open_hi = param.max_exclusive and param.max is not None and hi >= param.max
+    return (lo + delta if open_lo else lo), (hi - delta if open_hi else hi)
 
 
 def format_value(param, value) -> str:
@@ -133,17 +166,37 @@ class _NoWheelMixin:
             event.ignore()
 
 
-class _SpinBox(_NoWheelMixin, QSpinBox):
-    pass
+class _LimitedSteps:
+    """Arrow keys and buttons stop at the editor's bounds (one step inside an open one);
+    a typed value is not clamped (the editor refuses it with a reason instead)."""
+
+    limits = (None, None, False, False)  # lo, hi, lo open, hi open
+
+    def stepBy(self, steps: int) -> None:  # noqa: N802
+        lo, hi, lo_open, hi_open = self.limits
+        v = self.value() + steps * self.singleStep()
+        if lo is not None and (v < lo or (lo_open and v <= lo)):
+            v = self.value() if lo_open else lo
+        if hi is not None and (v > hi or (hi_open and v >= hi)):
+            v = self.value() if hi_open else hi
+        if v != self.value():
+            self.setValue(v)
 
 
-class _DoubleSpinBox(_NoWheelMixin, QDoubleSpinBox):
-    """Holds values to 12 decimals, shows ``display_decimals`` (tiny values in ``%g`` form)."""
+class _SpinBox(_LimitedSteps, _NoWheelMixin, QSpinBox):
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.setRange(-_INT_LIMIT, _INT_LIMIT)  # "-5" stays -5 (and is refused by name), never becomes 5
+
+
+class _DoubleSpinBox(_LimitedSteps, _NoWheelMixin, QDoubleSpinBox):
+    """Holds values to 12 decimals, shows ``display_decimals`` (tiny and huge values in ``%g`` form)."""
 
     def __init__(self, *args):
         super().__init__(*args)
         self.display_decimals = 3
         QDoubleSpinBox.setDecimals(self, 12)
+        self.setRange(-_FLOAT_LIMIT, _FLOAT_LIMIT)
 
     def setDecimals(self, n: int) -> None:  # noqa: N802
         self.display_decimals = int(n)
@@ -156,13 +209,18 @@ class _DoubleSpinBox(_NoWheelMixin, QDoubleSpinBox):
         d = self.display_decimals
         if v != 0 and abs(v) < 0.5 * 10.0 ** -d:
             return f"{v:.3g}"
+        if abs(v) >= 1e9:
+            return f"{v:.6g}"
         if abs(v - round(v, d)) > 1e-12 * max(1.0, abs(v)):
             return f"{v:.6g}" if abs(v) < 1e6 else f"{v:.{d}f}"
         return f"{v:.{d}f}"
 
     def valueFromText(self, text: str) -> float:  # noqa: N802
+        body = text.strip()
+        if self.suffix():
+            body = body.replace(self.suffix().strip(), "").strip()
         try:
-            return float(text.strip().replace(self.suffix(), "").strip() or 0.0)
+            return float(body or 0.0)
         except ValueError:
             return self.value()
 
@@ -220,17 +278,34 @@ class _Slider(_NoWheelMixin, QSlider):
 
 
 class QtParamWidget(QWidget):
-    """Base of the param editors: ``edited(value, merge_key)``, ``set_value(value)``, ``value()``."""
+    """Base of the param editors: ``edited(value, merge_key)``, ``refused(reason)``, ``set_value(value)``, ``value()``.
+
+    Full (non-``compact``) editors show a refusal under the field (:attr:`message`).
+    """
 
     edited = Signal(object, object)
+    refused = Signal(str)
 
-    def __init__(self, param, parent=None):
+    def __init__(self, param, parent=None, *, compact: bool = True):
         super().__init__(parent)
         self.param = param
         self._value = param.default
-        lay = QHBoxLayout(self)
-        lay.setContentsMargins(0, 0, 0, 0)
-        lay.setSpacing(4)
+        outer = QVBoxLayout(self)
+        outer.setContentsMargins(0, 0, 0, 0)
+        outer.setSpacing(1)
+        self.row = QHBoxLayout()
+        self.row.setContentsMargins(0, 0, 0, 0)
+        self.row.setSpacing(4)
+        outer.addLayout(self.row)
+        self.message: QLabel | None = None
+        if not compact:
+            self.message = QLabel()
+            self.message.setObjectName("ParamRefusal")
+            self.message.setWordWrap(True)
+            self.message.setStyleSheet("color: #ff6b5e;")
+            self.message.setVisible(False)
+            outer.addWidget(self.message)
+        self.refusal: str | None = None
         self.setToolTip(param_tooltip(param))
 
     def value(self):
@@ -249,28 +324,76 @@ class QtParamWidget(QWidget):
         raise NotImplementedError
 
     def _emit(self, value, key=None) -> None:
+        self.clear_refusal()
         self._value = value
         self.edited.emit(value, key)
+
+    def show_refusal(self, reason: str) -> None:
+        """Keep the old value on show and say why the new one was refused (and emit ``refused``)."""
+        self.refusal = str(reason)
+        self.set_value(self._value)
+        if self.message is not None:
+            self.message.setText(self.refusal)
+            self.message.setVisible(True)
+        self.setToolTip(f"<span style='color:#ff6b5e'>{_html_escape(self.refusal)}</span><br>"
+                        + param_tooltip(self.param))
+        self.refused.emit(self.refusal)
+
+    def clear_refusal(self) -> None:
+        if self.refusal is None:
+            return
+        self.refusal = None
+        if self.message is not None:
+            self.message.clear()
+            self.message.setVisible(False)
+        self.setToolTip(param_tooltip(self.param))
+
+
+def _html_escape(text: str) -> str:
+    import html
+
+    return html.escape(text)
 
 
 def param_tooltip(param) -> str:
     """Doc, unit and range of a param as one tooltip text."""
     bits = [f"<b>{param.name}</b> ({param.kind})"]
     if param.doc:
-        bits.append(plain_doc(param.doc))
+        bits.append(_html_escape(plain_doc(param.doc)))
     rng = range_text(param)
     if rng:
-        bits.append(rng)
-    bits.append(f"default: {format_value(param, param.default)}")
+        bits.append(_html_escape(rng))
+    bits.append(f"default: {_html_escape(format_value(param, param.default))}")
     return "<br>".join(bits)
+
+
+def bounds_text(param) -> str:
+    """The param's range as inequalities (an open bound with ``<``).
+
+    >>> import math
+    >>> from graph_engine.node import Param
+    >>> bounds_text(Param("alpha", "float", 0.6, min=0.0, max=math.pi / 2, min_exclusive=True, max_exclusive=True))
+    '0 < alpha < 1.5708'
+    >>> bounds_text(Param("u_count", "int", 17, min=2))
+    'u_count ≥ 2'
+    """
+    lo, hi = param.min, param.max
+    lo_op = "<" if param.min_exclusive else "≤"
+    hi_op = "<" if param.max_exclusive else "≤"
+    if lo is not None and hi is not None:
+        return f"{_fmt(lo)} {lo_op} {param.name} {hi_op} {_fmt(hi)}"
+    if lo is not None:
+        return f"{param.name} {'>' if param.min_exclusive else '≥'} {_fmt(lo)}"
+    if hi is not None:
+        return f"{param.name} {hi_op} {_fmt(hi)}"
+    return ""
 
 
 def range_text(param) -> str:
     parts = []
-    if param.min is not None or param.max is not None:
-        lo = "−∞" if param.min is None else f"{param.min:g}"
-        hi = "∞" if param.max is None else f"{param.max:g}"
-        parts.append(f"range {lo} … {hi}")
+    bounds = bounds_text(param)
+    if bounds:
+        parts.append(bounds)
     if param.step:
         parts.append(f"step {param.step:g}")
     if param.unit:
@@ -288,7 +411,7 @@ class _NumberWidget(QtParamWidget):
     """
 
     def __init__(self, param, parent=None, *, compact=True):
-        super().__init__(param, parent)
+        super().__init__(param, parent, compact=compact)
         self._integer = param.kind == "int"
         self._compact = compact
         self._drag_key = None
@@ -311,27 +434,34 @@ class _NumberWidget(QtParamWidget):
         self.slider.sliderReleased.connect(self._on_slider_released)
         self.slider.valueChanged.connect(self._on_slider)
         self.slider.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Fixed)
-        self.layout().addWidget(self.slider, 3)
-        self.layout().addWidget(self.spin, 1)
+        self.row.addWidget(self.slider, 3)
+        self.row.addWidget(self.spin, 1)
         self.set_range(param.min, param.max, param.step)
         self.set_value(param.default)
 
     def set_range(self, lo, hi, step=None) -> None:
-        """Bounds of the editor (None: open); a slider shows when both ends are finite."""
+        """Bounds of the editor (None: open); a slider shows when both ends are finite.
+
+        A range given here (a number slider node's own ``min``/``max``) is
+        enforced like the param's: a value outside it is refused with a reason.
+        """
         p = self.param
+        self._extra = (lo, hi)
         lo = p.min if lo is None else (lo if p.min is None else max(lo, p.min))
         hi = p.max if hi is None else (hi if p.max is None else min(hi, p.max))
         self.lo, self.hi = lo, hi
         self.step = step if step else p.step
         bounded = lo is not None and hi is not None and hi > lo
+        s_lo, s_hi = slider_bounds(p, lo, hi, self.step)
+        if bounded and not s_hi > s_lo:
+            bounded = False
+        self.slider_lo, self.slider_hi = s_lo, s_hi
+        self.spin.limits = (lo, hi, bool(p.min_exclusive and lo == p.min), bool(p.max_exclusive and hi == p.max))
         if self._integer:
             bounded = bounded and hi - lo <= INT_SLIDER_SPAN  # 2 ... 100000: a pixel would be hundreds
-            self.spin.setRange(int(max(lo if lo is not None else -_INT_LIMIT, -_INT_LIMIT)),
-                               int(min(hi if hi is not None else _INT_LIMIT, _INT_LIMIT)))
             if self.step:
                 self.spin.setSingleStep(max(1, int(self.step)))
         else:
-            self.spin.setRange(float(lo if lo is not None else -1e12), float(hi if hi is not None else 1e12))
             self.spin.setSingleStep(self.step or _nice_step(lo if lo is not None else -1e12,
                                                            hi if hi is not None else 1e12))
             if self.step:
@@ -341,7 +471,7 @@ class _NumberWidget(QtParamWidget):
         if bounded:
             self.slider.blockSignals(True)
             if self._integer:
-                self.slider.setRange(int(lo), int(hi))
+                self.slider.setRange(int(s_lo), int(s_hi))
                 self.slider.setSingleStep(max(1, int(self.step or 1)))
             else:
                 self.slider.setRange(0, _SLIDER_STEPS)
@@ -352,24 +482,44 @@ class _NumberWidget(QtParamWidget):
             self.spin.setMinimumWidth(28)
             self.spin.setMaximumWidth(16777215)
 
+    def why_refused(self, v) -> str | None:
+        """The reason ``v`` cannot be edited in (the param's own message), or None."""
+        from graph_engine.node import ParamError
+
+        try:
+            self.param.validate(v)
+        except ParamError as exc:
+            return str(exc)
+        lo, hi = self._extra
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            lo_t = "−∞" if lo is None else _fmt(lo)
+            hi_t = "∞" if hi is None else _fmt(hi)
+            return (f"param {self.param.name!r}: must be within the slider's range {lo_t} … {hi_t} "
+                    f"(its min and max), got {v!r}")
+        return None
+
     # slider position <-> value
     def _to_slider(self, v) -> int:
         if self._integer:
             return int(v)
-        span = (self.hi - self.lo) or 1.0
-        return int(round((float(v) - self.lo) / span * _SLIDER_STEPS))
+        span = (self.slider_hi - self.slider_lo) or 1.0
+        return int(round((float(v) - self.slider_lo) / span * _SLIDER_STEPS))
 
     def _from_slider(self, i: int):
+        lo, hi = self.slider_lo, self.slider_hi
         if self._integer:
             v = int(i)
             if self.step and self.step > 1:
                 v = int(self.lo + round((v - self.lo) / self.step) * self.step)
-            return int(min(max(v, self.lo), self.hi))
-        v = self.lo + (self.hi - self.lo) * i / _SLIDER_STEPS
+            return int(min(max(v, lo), hi))
+        v = lo + (hi - lo) * i / _SLIDER_STEPS
         if self.step:
             v = self.lo + round((v - self.lo) / self.step) * self.step
         v = round(v, max(decimals_for(self.param), _step_decimals(self.step)))
-        return float(min(max(v, self.lo), self.hi))
+        v = float(min(max(v, lo), hi))
+        if self.why_refused(v) is not None:  # rounding reached an open bound: stay one position inside
+            v = float(lo if i < _SLIDER_STEPS / 2 else hi)
+        return v
 
     def _show(self, value) -> None:
         if self._integer:
@@ -383,12 +533,17 @@ class _NumberWidget(QtParamWidget):
 
     def _on_spin(self, v) -> None:
         v = int(v) if self._integer else float(v)
+        if v == self._value:
+            return
+        why = self.why_refused(v)
+        if why is not None:
+            self.show_refusal(why)  # the old value stays, on show and in the graph
+            return
         if self.bounded:
             self.slider.blockSignals(True)
             self.slider.setValue(self._to_slider(v))
             self.slider.blockSignals(False)
-        if v != self._value:
-            self._emit(v, None)
+        self._emit(v, None)
 
     def _on_slider_pressed(self) -> None:
         self._drag_key = object()
@@ -429,11 +584,11 @@ def _nice_step(lo: float, hi: float) -> float:
 
 class _BoolWidget(QtParamWidget):
     def __init__(self, param, parent=None, *, compact=True):
-        super().__init__(param, parent)
+        super().__init__(param, parent, compact=compact)
         self.box = QCheckBox()
         self.box.toggled.connect(lambda on: self._emit(bool(on)))
-        self.layout().addWidget(self.box)
-        self.layout().addStretch(1)
+        self.row.addWidget(self.box)
+        self.row.addStretch(1)
         self.set_value(param.default)
 
     def _show(self, value) -> None:
@@ -444,13 +599,13 @@ class _BoolWidget(QtParamWidget):
 
 class _ChoiceWidget(QtParamWidget):
     def __init__(self, param, parent=None, *, compact=True):
-        super().__init__(param, parent)
+        super().__init__(param, parent, compact=compact)
         self.combo = _ComboBox()
         self.combo.setFocusPolicy(Qt.StrongFocus)
         for c in param.choices:
             self.combo.addItem(str(c), c)
         self.combo.activated.connect(lambda i: self._emit(self.combo.itemData(i)))
-        self.layout().addWidget(self.combo, 1)
+        self.row.addWidget(self.combo, 1)
         self.set_value(param.default)
 
     def _show(self, value) -> None:
@@ -462,7 +617,7 @@ class _ChoiceWidget(QtParamWidget):
 
 class _VectorWidget(QtParamWidget):
     def __init__(self, param, parent=None, *, compact=True):
-        super().__init__(param, parent)
+        super().__init__(param, parent, compact=compact)
         self.fields = []
         for axis in "xyz":
             f = _DoubleSpinBox()
@@ -474,7 +629,7 @@ class _VectorWidget(QtParamWidget):
             f.setToolTip(f"{param.name}.{axis}")
             f.valueChanged.connect(self._on_field)
             self.fields.append(f)
-            self.layout().addWidget(f, 1)
+            self.row.addWidget(f, 1)
         self.set_value(param.default)
 
     def _show(self, value) -> None:
@@ -489,16 +644,16 @@ class _VectorWidget(QtParamWidget):
 
 class _TextWidget(QtParamWidget):
     def __init__(self, param, parent=None, *, compact=True):
-        super().__init__(param, parent)
+        super().__init__(param, parent, compact=compact)
         self.edit = QLineEdit()
         self.edit.editingFinished.connect(self._on_finished)
-        self.layout().addWidget(self.edit, 1)
+        self.row.addWidget(self.edit, 1)
         if param.kind == "path" and not compact:
             browse = QToolButton()
             browse.setText("…")
             browse.setToolTip("choose a file")
             browse.clicked.connect(self._browse)
-            self.layout().addWidget(browse)
+            self.row.addWidget(browse)
         self.set_value(param.default)
 
     def _show(self, value) -> None:
@@ -520,12 +675,12 @@ class _PointsWidget(QtParamWidget):
     """A list of points: a count on the canvas, an editable ``x, y, z`` per line in the inspector."""
 
     def __init__(self, param, parent=None, *, compact=True):
-        super().__init__(param, parent)
+        super().__init__(param, parent, compact=compact)
         self.compact = compact
         self.error = None
         if compact:
             self.label = QLabel()
-            self.layout().addWidget(self.label, 1)
+            self.row.addWidget(self.label, 1)
             self.text = None
         else:
             box = QWidget()
@@ -544,7 +699,7 @@ class _PointsWidget(QtParamWidget):
             row.addWidget(self.error, 1)
             row.addWidget(apply)
             col.addLayout(row)
-            self.layout().addWidget(box, 1)
+            self.row.addWidget(box, 1)
         self.set_value(param.default)
 
     def _show(self, value) -> None:

@@ -78,7 +78,7 @@ class Thomsen(Node):
 
     type_id = "net.thomsen"
     params = (
-        Param("alpha", "float", 0.6, min=0.0, max=math.pi / 2, unit="rad", doc="the constant alpha of eq. 6, 0 < alpha < pi/2"),
+        Param("alpha", "float", 0.6, min=0.0, max=math.pi / 2, min_exclusive=True, max_exclusive=True, unit="rad", doc="the constant alpha of eq. 6, 0 < alpha < pi/2"),
         *_grid_params(-math.pi / 2, math.pi / 2, -1.0, 1.0, 17),
     )
     outputs = (Out("net", TRANSLATIONAL_NET, doc="the co-normal net n of eq. 6"),)

@@ -123,7 +123,7 @@ def test_net_parameter_errors():
         "r": ("net.enneper", {"u_min": 1.0, "u_max": -1.0}),
         "big": ("net.thomsen", {"v_min": -800.0, "v_max": 1.0, "u_count": 3, "v_count": 3}),
     }, [("a0.value", "t.alpha")])
-    assert_error(st["t"], "param 'alpha'", "0.0", "pi/2")
+    assert_error(st["t"], "param 'alpha'", "0.0", "must be > 0.0")   # an open bound: 0 < alpha < pi/2
     assert_error(st["r"], "param 'u_max'", "u_min = 1.0", "-1.0")
     assert_error(st["big"], "param 'v_min'", "-800.0")
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from PySide6.QtCore import QPoint, QPointF, Qt
 from PySide6.QtGui import QWheelEvent
-from PySide6.QtWidgets import QApplication
+from PySide6.QtWidgets import QApplication, QLabel
 
 from graph_engine import fileformat
 
@@ -351,7 +351,9 @@ def test_an_int_with_a_huge_range_gets_an_entry_without_a_slider(qapp):
 
     counts = make_param_widget(Param("u_count", "int", 17, min=2, max=100_000), 17, compact=True)
     samples = make_param_widget(Param("samples", "int", 8, min=1, max=256), 8, compact=True)
-    assert not counts.bounded and counts.slider.isHidden() and counts.spin.maximum() == 100_000
+    assert not counts.bounded and counts.slider.isHidden()
+    counts.spin.stepBy(1_000_000)                      # the arrows stop at the bound
+    assert counts.spin.value() == 100_000
     assert samples.bounded and not samples.slider.isHidden()
 
 
@@ -529,3 +531,49 @@ print("copied")
                           env={**__import__("os").environ, "QT_QPA_PLATFORM": "offscreen"})
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "copied" in proc.stdout
+
+
+def test_open_bounds_refuse_a_typed_value_with_the_reason_and_keep_the_old_one(make_window):
+    import math
+
+    from graph_engine.node import Param, ParamError
+
+    half_pi = math.pi / 2
+    w = make_window()
+    s = w.scene
+    n = s.add_node("net.thomsen", (0, 0))
+    spec = w.graph.param_spec(n, "alpha")
+    assert spec.min_exclusive and spec.max_exclusive
+    with pytest.raises(ParamError, match=r"param 'alpha': must be < 1.5707963267948966, got 1.5707963267948966"):
+        w.graph.set_param(n, "alpha", half_pi)
+    with pytest.raises(ParamError, match="must be > 0.0"):
+        Param("a", "float", 0.5, min=0.0, min_exclusive=True).validate(0.0)
+    assert Param("a", "float", 0.0, min=0.0).validate(0.0) == 0.0          # a closed bound still takes its end
+
+    s.select_nodes([n])
+    insp = w.inspector
+    alpha = insp.editors["alpha"]
+    info = " ".join(lab.text() for lab in insp.findChildren(QLabel))
+    assert "0 &lt; alpha &lt; 1.5708" in info or "0 < alpha < 1.5708" in info
+    steps = w.undo_stack.count()
+    alpha.spin.setValue(half_pi)                       # typed: the open end
+    assert w.graph.node(n).params["alpha"] == 0.6 and w.undo_stack.count() == steps
+    assert alpha.spin.value() == 0.6                   # the field shows the old value again ...
+    assert alpha.message.isVisible() and "must be < 1.5707963267948966" in alpha.message.text()   # ... and why
+    assert "must be <" in w.statusBar().currentMessage()
+    alpha.slider.setValue(alpha.slider.maximum())      # the slider's end is inside the open interval
+    end = w.graph.node(n).params["alpha"]
+    assert 1.55 < end < half_pi and not alpha.message.isVisible()
+    alpha.slider.setValue(alpha.slider.minimum())
+    assert 0.0 < w.graph.node(n).params["alpha"] < 0.01
+    alpha.spin.stepBy(-1000)                           # the arrows stop one step inside, too
+    assert w.graph.node(n).params["alpha"] > 0.0
+
+    counts = insp.editors["u_count"]
+    counts.spin.lineEdit().setText("-5")               # typed, as a user would, then Enter
+    counts.spin.interpretText()
+    assert w.graph.node(n).params["u_count"] == 17 and counts.spin.value() == 17   # never made positive
+    assert "param 'u_count': must be >= 2, got -5" in counts.message.text()
+    # on the canvas the same refusal reaches the status bar
+    s.node_items[n].editors["u_count"].spin.setValue(1)
+    assert w.graph.node(n).params["u_count"] == 17 and "must be >= 2, got 1" in w.statusBar().currentMessage()
