@@ -13,11 +13,18 @@ The engine's evaluation events (``node_state``, ``progress``) are emitted on the
 worker thread; they reach the GUI thread as queued Qt signals, as does the
 end of the request. :meth:`QtEvaluation.cancel` stops the running evaluation
 between nodes (and inside nodes that check) and drops the waiting request.
+
+No event loop runs inside this class: another document (:meth:`set_graph`)
+gets a fresh evaluator at once while the old one's worker finishes its node
+unobserved, and :meth:`shutdown` blocks (without processing events) until the
+worker has stopped. Only :meth:`wait`, for scripts and tests, processes events.
 """
 from __future__ import annotations
 
 import threading
 import time
+
+from concurrent.futures import wait as wait_futures
 
 from PySide6.QtCore import QCoreApplication, QElapsedTimer, QEventLoop, QObject, Qt, QThread, Signal, Slot
 
@@ -66,6 +73,7 @@ class QtEvaluation(QObject):
         self._number = 0
         self._running: tuple[int, threading.Event, float] | None = None
         self._pending: dict | None = None
+        self._future = None
         self.evaluator = None
         self.graph = None
         self._offs = []
@@ -79,14 +87,20 @@ class QtEvaluation(QObject):
 
     # -- document ---------------------------------------------------------------------------------
     def set_graph(self, graph) -> None:
-        """Evaluate another document's graph (a fresh evaluator and cache)."""
+        """Evaluate another document's graph (a fresh evaluator and cache), without waiting.
+
+        A running evaluation of the old graph is cancelled; its worker ends at its
+        next check, and whatever it still reports is dropped.
+        """
         from graph_engine.evaluate import Evaluator
 
+        was_busy = self.busy
         self.cancel()
-        self.wait(30.0)
         for off in self._offs:
             off()
         self._release_evaluator()
+        self._running = None    # its end, when it comes, names a request that is no longer running
+        self._future = None
         self.graph = graph
         self.evaluator = Evaluator(graph, out_dir=self.out_dir)
         self.states = {}
@@ -94,6 +108,8 @@ class QtEvaluation(QObject):
             graph.events.connect("node_state", self._relay_state),
             graph.events.connect("progress", self._relay_progress),
         ]
+        if was_busy:
+            self.busy_changed.emit(False)
 
     # worker thread -> queued signals
     def _relay_state(self, node_id, state) -> None:
@@ -135,6 +151,7 @@ class QtEvaluation(QObject):
             self.failed.emit(f"{type(exc).__name__}: {exc}")
             self.busy_changed.emit(False)
             return
+        self._future = fut
         fut.add_done_callback(lambda f, n=number: self._done_relay.emit(n, f, time.perf_counter()))
 
     def cancel(self) -> bool:
@@ -170,14 +187,22 @@ class QtEvaluation(QObject):
         QCoreApplication.processEvents()
         return True
 
-    def shutdown(self) -> None:
-        """Cancel, wait for the worker to stop, and stop listening to the graph."""
+    def shutdown(self, timeout: float = 10.0) -> bool:
+        """Cancel, stop listening to the graph, and wait (no events processed) for the worker to stop.
+
+        Returns False when the worker was still inside a node after ``timeout`` seconds
+        (it then ends on its own; nothing it reports is shown).
+        """
         self.cancel()
-        self.wait(30.0)
         for off in self._offs:
             off()
         self._offs = []
+        fut, self._future, self._running = self._future, None, None
+        done = True
+        if fut is not None:
+            done = not wait_futures([fut], timeout=timeout).not_done
         self._release_evaluator()
+        return done
 
     def _release_evaluator(self) -> None:
         # the engine's submit() keeps one worker thread per evaluator; let it end
@@ -201,6 +226,7 @@ class QtEvaluation(QObject):
             return
         t0 = self._running[2]
         self._running = None
+        self._future = None
         self.last_time = t_end - t0
         error = None
         states = None

@@ -127,6 +127,7 @@ class QtInspector(QScrollArea):
         self.reset_buttons = {}
         self._value_labels = {}
         self._state_label = None
+        self._note_label = None
 
     def show_node(self, node_id: str | None) -> None:
         """Show ``node_id`` (None: nothing)."""
@@ -161,6 +162,13 @@ class QtInspector(QScrollArea):
         self._state_label.setWordWrap(True)
         self._state_label.setTextFormat(Qt.RichText)
         col.addWidget(self._state_label)
+        self._note_label = QLabel()
+        self._note_label.setWordWrap(True)
+        self._note_label.setStyleSheet(f"color: {theme.PREVIEW_NOTE};")
+        self._note_label.setVisible(False)
+        col.addWidget(self._note_label)
+        item = self.scene.node_items.get(node_id) if hasattr(self.scene, "node_items") else None
+        self.set_preview_note(getattr(item, "preview_note", None))
         self.editors = {}
         self.reset_buttons = {}
         if sig.params:
@@ -237,6 +245,14 @@ class QtInspector(QScrollArea):
         self.setWidget(root)
         self.refresh_state()
 
+    def set_preview_note(self, note: str | None) -> None:
+        """How the node's preview differs from its values (decimated to the budget, hidden)."""
+        label = getattr(self, "_note_label", None)
+        if label is None or self.node_id is None:
+            return
+        label.setText(f"preview: {note}" if note else "")
+        label.setVisible(bool(note))
+
     def refresh_state(self, values: dict | None = None) -> None:
         """Update the state line and output summaries (``values``: the node's outputs, if known)."""
         if self.node_id is None or self._state_label is None:
@@ -245,10 +261,12 @@ class QtInspector(QScrollArea):
         if st is None:
             self._state_label.setText(f"<span style='color:{theme.TEXT_DIM}'>not evaluated yet</span>")
         else:
-            color = theme.STATE_COLORS.get(st.status, theme.TEXT)
+            item = self.scene.node_items.get(self.node_id)
+            status = item.shown_status() if item is not None and item.state is st else st.status
+            color = theme.STATE_COLORS.get(status, theme.TEXT)
             when = "cached" if st.cached else f"{st.time * 1000:.1f} ms"
             msgs = "".join(f"<br>{html.escape(m)}" for m in st.messages)
-            self._state_label.setText(f"<span style='color:{color}'><b>{st.status}</b></span> · {when}{msgs}")
+            self._state_label.setText(f"<span style='color:{color}'><b>{status}</b></span> · {when}{msgs}")
         for name, (lab, o) in self._value_labels.items():
             v = None if values is None else values.get(name)
             text = describe_value(v) if v is not None else "—"

@@ -41,6 +41,7 @@ from .qt_evaluation import QtEvaluation
 from .qt_inspector import QtInspector
 from .qt_messages import QtMessages
 from .qt_node_editor import QtNodeEditor, QtNodeScene
+from .qt_previews import QtPreviews
 from .qt_search import QtPalette
 from .qt_sweep import QtSweep, QtSweepDialog
 from .recovery import AUTOSAVE_INTERVAL_MS, Autosaver, RecentFiles, Recovery, find_recoveries
@@ -53,6 +54,7 @@ __all__ = [
     "ask_recover",
     "ask_open_path",
     "ask_save_path",
+    "ask_preview_budget",
     "show_error",
 ]
 
@@ -111,6 +113,17 @@ def ask_save_path(parent, start: str) -> str | None:
     if path and not Path(path).suffix:
         path += ".json"
     return path or None
+
+
+def ask_preview_budget(parent, current: int) -> int | None:
+    """Ask for the preview budget (vertices per preview); None when cancelled."""
+    from PySide6.QtWidgets import QInputDialog
+
+    value, ok = QInputDialog.getInt(
+        parent, "Preview budget",
+        "Most vertices one preview may have before it is drawn decimated\n"
+        "(the values and the exports always keep every vertex):", current, 10_000, 50_000_000, 100_000)
+    return int(value) if ok else None
 
 
 def show_error(parent, title: str, text: str) -> None:
@@ -182,9 +195,9 @@ class QtMainWindow(QMainWindow):
         self.path: Path | None = None
         self.example_name: str | None = None
         self._forced_dirty = False
-        self._shown: dict[str, tuple] = {}
+        self._preview_tokens: dict[str, tuple] = {}      # node -> identity of the values it previews
+        self._delivered: dict[str, dict[str, tuple]] = {}  # node -> {"visuals"/"curves": token shown}
         self._bypassed: dict[str, bool] = {}
-        self._frame_viewport = True
         self._offs = []
         self.setWindowTitle(APP_NAME)
         self.setDockOptions(QMainWindow.AnimatedDocks | QMainWindow.AllowTabbedDocks)
@@ -212,11 +225,21 @@ class QtMainWindow(QMainWindow):
         self._build_menus()
         self._wire_evaluation()
         self.messages.node_activated.connect(self.select_node)
+        self.messages.status_of = self._shown_status
         self.sweeper = QtSweep(self)
         self.sweeper.progress.connect(self._on_sweep_progress)
         self.sweeper.finished.connect(self._on_sweep_finished)
         self.sweeper.failed.connect(lambda text: self._show_status(f"sweep failed: {text}", 10000))
         self.palette_widget.activated.connect(self.editor.add_node_at_center)
+
+        self.previews = QtPreviews(self, budget=self._saved_budget())
+        self.previews.ready.connect(self._on_preview_ready)
+        self.previews.idle.connect(self._on_previews_idle)
+        for dock in (self.viewport_dock, self.plots_dock):
+            if dock is not None:
+                dock.visibilityChanged.connect(self._on_dock_visibility)
+        if self.viewport is not None:
+            self.viewport.notes_changed.connect(self._update_preview_notes)
 
         self.autosaver = Autosaver(self._autosave_snapshot, recovery_directory, autosave_interval_ms, self)
         self._eval_timer = QTimer(self)
@@ -334,6 +357,14 @@ class QtMainWindow(QMainWindow):
                                  "Stop the running evaluation")
         self.sweep_action = act("&Sweep…", self.open_sweep_dialog, None,
                                 "Vary a number param and plot a scalar output against it")
+        self.zoom_extents_action = None
+        if self.viewport is not None:
+            from .qt_viewport import ZOOM_EXTENTS_KEYS
+
+            self.zoom_extents_action = act("&Zoom Extents", self.viewport.reset_camera,
+                                           QKeySequence(ZOOM_EXTENTS_KEYS[0]), "Frame everything the 3D view shows")
+        self.preview_budget_action = act("Preview &Budget…", self.choose_preview_budget, None,
+                                         "How many vertices a preview may have before it is drawn decimated")
         self.auto_action = QAction("&Auto Evaluate", self)
         self.auto_action.setCheckable(True)
         self.auto_action.setChecked(True)
@@ -371,7 +402,12 @@ class QtMainWindow(QMainWindow):
             cams = v.addMenu("&Camera")
             for preset in ("iso", "top", "front"):
                 cams.addAction(preset.capitalize(), lambda p=preset: self.viewport.set_camera(p))
-            cams.addAction("Reset", self.viewport.reset_camera)
+            cams.addSeparator()
+            cams.addAction(self.zoom_extents_action)
+            cons = v.addMenu("C&onstruction Geometry")
+            for mode in ("auto", "show", "hide"):
+                cons.addAction(self.viewport.actions_by_name[f"construction.{mode}"])
+        v.addAction(self.preview_budget_action)
         v.addSeparator()
         for dock in (self.palette_dock, self.inspector_dock, self.viewport_dock, self.plots_dock, self.messages_dock,
                      self.history_dock):
@@ -427,15 +463,21 @@ class QtMainWindow(QMainWindow):
             ev.connect("node_removed", self._on_node_removed),
             ev.connect("flags_changed", self._on_flags_changed),
             ev.connect("signature_changed", lambda node_id: self._graph_changed([node_id])),
+            ev.connect("io_changed", self._on_io_changed),
         ]
         self.scene.selected_nodes_changed.connect(self._on_selection)
         self.scene.status.connect(self._show_status)
         self.inspector.set_scene(self.scene)
 
     def _set_document(self, graph: Graph, path: Path | None, *, example: str | None = None, dirty: bool = False) -> None:
-        """Make ``graph`` the open document (the views follow it)."""
+        """Make ``graph`` the open document (the views follow it).
+
+        A running evaluation of the old document is cancelled and not waited for
+        (no event loop runs in here): its results, when its worker gets to its
+        next check, are dropped.
+        """
         self.evaluation.cancel()
-        self.evaluation.wait(30.0)
+        self.previews.clear()
         old_scene = self.scene
         old_scene.close()
         try:
@@ -458,13 +500,14 @@ class QtMainWindow(QMainWindow):
             MoveNodes(self.scene.arranged_positions()).do(graph)
         elif self.scene.overlapping():
             self._show_status("some nodes overlap: View ▸ Arrange Nodes (Ctrl+L) lays them out", 8000)
-        self._frame_viewport = True
         self.evaluation.set_graph(graph)
         self._attach_graph(graph)
-        self._shown.clear()
+        self._preview_tokens.clear()
+        self._delivered.clear()
         self._bypassed = {n: graph.node(n).bypass for n in graph.node_ids()}
         if self.viewport is not None:
             self.viewport.clear()
+            self.viewport.set_design_nodes(self.design_nodes())
         if self.plots is not None:
             self.plots.clear()
         self.messages.clear_all()
@@ -474,8 +517,8 @@ class QtMainWindow(QMainWindow):
             self.autosaver.mark_dirty()
         else:
             self.autosaver.discard()
-        QTimer.singleShot(0, self.editor.frame_all)
-        self.editor.frame_all()
+        QTimer.singleShot(0, lambda: self.editor.frame_all(readable=True))  # again once the docks have their size
+        self.editor.frame_all(readable=True)
         self.document_changed.emit()
         self.schedule_evaluation()
 
@@ -658,8 +701,10 @@ class QtMainWindow(QMainWindow):
                 self.evaluate()
             if not self.evaluation.wait(max(0.0, deadline - time.monotonic())):
                 return False
+            if not self.previews.wait(max(0.0, deadline - time.monotonic())):
+                return False
             QApplication.processEvents()
-            if not self._eval_timer.isActive() and not self.evaluation.busy:
+            if not self._eval_timer.isActive() and not self.evaluation.busy and not self.previews.busy:
                 return True
             if time.monotonic() > deadline:
                 return False
@@ -678,6 +723,16 @@ class QtMainWindow(QMainWindow):
             self.eval_label.setText("cancelling…")
             self._show_status("evaluation cancelled", 4000)
 
+    def _shown_status(self, node_id: str, state) -> str:
+        item = self.scene.node_items.get(node_id)
+        if state is not None and state.status == "error" and item is not None and item.waiting_for_input():
+            return "waiting"
+        return state.status if state is not None else "stale"
+
+    def _on_io_changed(self) -> None:
+        if self.viewport is not None:
+            self.viewport.set_design_nodes(self.design_nodes())
+
     def _graph_changed(self, node_ids) -> None:
         cone = set()
         for n in node_ids:
@@ -695,11 +750,7 @@ class QtMainWindow(QMainWindow):
         self._stale_pending = set()
 
     def _on_node_removed(self, node_id: str) -> None:
-        self._shown.pop(node_id, None)
-        if self.viewport is not None:
-            self.viewport.remove_node(node_id)
-        if self.plots is not None:
-            self.plots.remove_node(node_id)
+        self._drop_preview(node_id)
         self.messages.remove_node(node_id)
         self._graph_changed([])
 
@@ -746,9 +797,8 @@ class QtMainWindow(QMainWindow):
             self._update_preview(node_id)
         if self.viewport is not None:
             self.viewport.set_highlight(set(self.scene.selected_node_ids()))
-            if self._frame_viewport and self._shown:
-                self._frame_viewport = False  # a new document: frame everything it shows, once
-                self.viewport.reset_camera()
+            if not self.previews.busy:
+                self.viewport.settle()
         if self.inspector.node_id is not None:
             self.inspector.refresh_state(self._values_or_none(self.inspector.node_id))
         counts = self.messages.counts()
@@ -757,6 +807,8 @@ class QtMainWindow(QMainWindow):
             bits.append("cancelled")
         if counts["error"]:
             bits.append(f"{counts['error']} error{'s' if counts['error'] > 1 else ''}")
+        if counts["waiting"]:
+            bits.append(f"{counts['waiting']} waiting for input")
         if counts["warning"]:
             bits.append(f"{counts['warning']} warning{'s' if counts['warning'] > 1 else ''}")
         self.eval_label.setText(" · ".join(bits))
@@ -783,6 +835,41 @@ class QtMainWindow(QMainWindow):
             return {name: values[name]}
         return dict(values)
 
+    # -- previews: built off the GUI thread, only for the docks that show --------------------------------
+    def design_nodes(self) -> list[str]:
+        """The nodes of the design surface: the graph's geometric outputs (a net or a mesh), the
+        one named ``net``/``surface``/``mesh`` first. The viewport frames them and measures
+        construction geometry against them."""
+        geometric = ("net", "affine_minimal_net", "mesh")
+        found = []
+        for name, source in sorted(self.graph.outputs.items(),
+                                   key=lambda kv: (kv[0] not in ("net", "surface", "mesh"), kv[0])):
+            node, port = source.split(".", 1)
+            if node not in self.graph:
+                continue
+            ptype = self.graph.output_ports(node).get(port)
+            if ptype is not None and (ptype.name in geometric or set(getattr(ptype, "parents", ())) & {"net"}):
+                found.append(node)
+        return list(dict.fromkeys(found))
+
+    def _viewport_live(self) -> bool:
+        return self.viewport is not None and self.viewport.isVisible()
+
+    def _plots_live(self) -> bool:
+        return self.plots is not None and self.plots.isVisible()
+
+    def _drop_preview(self, node_id: str) -> None:
+        self._preview_tokens.pop(node_id, None)
+        self._delivered.pop(node_id, None)
+        self.previews.discard(node_id)
+        if self.viewport is not None:
+            self.viewport.remove_node(node_id)
+        if self.plots is not None:
+            self.plots.remove_node(node_id)
+        item = self.scene.node_items.get(node_id)
+        if item is not None:
+            item.set_preview_note(None)
+
     def _update_preview(self, node_id: str) -> None:
         if node_id not in self.graph:
             return
@@ -794,26 +881,85 @@ class QtMainWindow(QMainWindow):
         if values is None:
             if st is not None and st.status == "stale" and inst.preview:
                 return  # keep the last picture until a new one arrives
-            if self._shown.pop(node_id, None) is not None:
-                if self.viewport is not None:
-                    self.viewport.remove_node(node_id)
-                if self.plots is not None:
-                    self.plots.remove_node(node_id)
+            if node_id in self._preview_tokens:
+                self._drop_preview(node_id)
             return
-        key = tuple((k, id(v)) for k, v in values.items())
-        if self._shown.get(node_id) == key:
-            return
-        self._shown[node_id] = key
-        if self.viewport is not None:
+        token = tuple((k, id(v)) for k, v in values.items())
+        self._preview_tokens[node_id] = token
+        self._request_preview(node_id, values, token)
+
+    def _request_preview(self, node_id: str, values: dict, token) -> None:
+        """Ask for what the visible docks lack of this node's preview (a hidden dock gets nothing built)."""
+        got = self._delivered.get(node_id, {})
+        want_visuals = self._viewport_live() and got.get("visuals") != token
+        want_curves = self._plots_live() and got.get("curves") != token
+        if want_visuals or want_curves:
+            shown = self.viewport.shown_counts(node_id) if want_visuals else None
+            self.previews.request(node_id, values, token, visuals=want_visuals, curves=want_curves, shown=shown)
+
+    def _on_preview_ready(self, node_id: str, preview) -> None:
+        if self._preview_tokens.get(node_id) != preview.token or node_id not in self.graph:
+            return  # superseded, or the node is gone
+        got = self._delivered.setdefault(node_id, {})
+        if preview.visuals is not None and self.viewport is not None:
             try:
-                self.viewport.show_values(node_id, values)
+                self.viewport.show_visuals(node_id, preview.visuals, preview.problems)
             except Exception as exc:  # a value the viewport cannot draw must not stop the others
                 log.warning("viewport: %s: %s", node_id, exc)
-        if self.plots is not None:
+            got["visuals"] = preview.token
+        if preview.curves is not None and self.plots is not None:
             try:
-                self.plots.show_values(node_id, values)
+                self.plots.show_curves(node_id, preview.curves)
             except Exception as exc:
                 log.warning("plots: %s: %s", node_id, exc)
+            got["curves"] = preview.token
+
+    def _on_previews_idle(self) -> None:
+        if self.viewport is not None and not self.evaluation.busy:
+            self.viewport.settle()
+
+    def _on_dock_visibility(self, _visible: bool = True) -> None:
+        """A dock came into view: build what it missed while hidden (the latest values only)."""
+        for node_id, token in list(self._preview_tokens.items()):
+            values = self.preview_values(node_id)
+            if values is not None and tuple((k, id(v)) for k, v in values.items()) == token:
+                self._request_preview(node_id, values, token)
+
+    def _update_preview_notes(self) -> None:
+        """Tell each node how its picture differs from its values (decimated, hidden, not drawable)."""
+        notes = self.viewport.notes() if self.viewport is not None else {}
+        for node_id, item in self.scene.node_items.items():
+            item.set_preview_note(notes.get(node_id))
+        if self.inspector.node_id is not None:
+            self.inspector.set_preview_note(notes.get(self.inspector.node_id))
+
+    def _saved_budget(self) -> int:
+        from .visuals import DEFAULT_BUDGET
+
+        try:
+            value = int(self.settings.value("previewBudget", DEFAULT_BUDGET))
+        except (TypeError, ValueError):
+            value = DEFAULT_BUDGET
+        return max(10_000, value)
+
+    def set_preview_budget(self, vertices: int) -> None:
+        """Vertices a preview may have before it is decimated (kept in the settings); previews are rebuilt."""
+        vertices = max(10_000, int(vertices))
+        self.settings.setValue("previewBudget", vertices)
+        if vertices == self.previews.budget:
+            return
+        self.previews.budget = vertices
+        self._delivered.clear()
+        for node_id in list(self._preview_tokens):
+            values = self.preview_values(node_id)
+            if values is not None:
+                self._request_preview(node_id, values, self._preview_tokens[node_id])
+
+    def choose_preview_budget(self) -> None:
+        value = ask_preview_budget(self, self.previews.budget)
+        if value is not None:
+            self.set_preview_budget(value)
+            self._show_status(f"previews decimated beyond {value:,} vertices", 5000)
 
     def shortcut_text(self) -> str:
         """Every shortcut of the studio as an HTML table (Help ▸ Keyboard Shortcuts)."""
@@ -927,6 +1073,7 @@ class QtMainWindow(QMainWindow):
     def _on_shutdown(self) -> None:
         """Stop evaluating and autosaving; the work is saved or knowingly discarded."""
         self._shut_down = True
+        self.previews.shutdown()
         self.evaluation.shutdown()
         self.autosaver.close()
         if self.viewport is not None:
@@ -940,6 +1087,7 @@ class QtMainWindow(QMainWindow):
             self.autosaver.autosave(force=True)
             self.autosaver.stop()
             self._shut_down = True
+            self.previews.shutdown()
             self.evaluation.shutdown()
             if self.viewport is not None:
                 self.viewport.close_plotter()

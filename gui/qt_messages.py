@@ -10,7 +10,7 @@ from . import theme
 __all__ = ["QtMessages"]
 
 _SHOWN = ("error", "warning", "blocked")
-_ORDER = {"error": 0, "blocked": 1, "warning": 2}
+_ORDER = {"error": 0, "blocked": 1, "waiting": 2, "warning": 3}
 
 
 class QtMessages(QTreeWidget):
@@ -36,6 +36,10 @@ class QtMessages(QTreeWidget):
         self.header().setSectionResizeMode(1, QHeaderView.ResizeToContents)
         self.setWordWrap(False)
         self._states: dict[str, object] = {}
+        #: the state a node shows, ``fn(node_id, state) -> str`` ("waiting" for an unconnected required input)
+        self.status_of = lambda node_id, state: state.status
+        #: how a node is named in the list (its nickname where it has one)
+        self.label_of = lambda node_id: node_id
         self.itemClicked.connect(self._on_click)
         self.itemActivated.connect(self._on_click)
 
@@ -66,19 +70,22 @@ class QtMessages(QTreeWidget):
                 for i in range(self.topLevelItemCount())]
 
     def counts(self) -> dict[str, int]:
-        out = {"error": 0, "warning": 0, "blocked": 0}
-        for s in self._states.values():
-            out[s.status] = out.get(s.status, 0) + 1
+        out = {"error": 0, "warning": 0, "blocked": 0, "waiting": 0}
+        for node_id, s in self._states.items():
+            status = self.status_of(node_id, s)
+            out[status] = out.get(status, 0) + 1
         return out
 
     def _rebuild(self) -> None:
         self.clear()
-        for node_id, st in sorted(self._states.items(), key=lambda kv: (_ORDER.get(kv[1].status, 9), kv[0])):
-            messages = st.messages or [st.status]
+        shown = {n: self.status_of(n, st) for n, st in self._states.items()}
+        for node_id, st in sorted(self._states.items(), key=lambda kv: (_ORDER.get(shown[kv[0]], 9), kv[0])):
+            status = shown[node_id]
+            messages = st.messages or [status]
             for m in messages:
-                item = QTreeWidgetItem([node_id, st.status, m])
+                item = QTreeWidgetItem([self.label_of(node_id), status, m])
                 item.setData(0, Qt.UserRole, node_id)
-                item.setForeground(1, QColor(theme.STATE_COLORS.get(st.status, theme.TEXT)))
+                item.setForeground(1, QColor(theme.STATE_COLORS.get(status, theme.TEXT)))
                 item.setToolTip(2, m)
                 self.addTopLevelItem(item)
 

@@ -72,6 +72,7 @@ class QtNodeScene(QGraphicsScene):
         self.states: dict[str, object] = {}
         self.last_refusal: str | None = None
         self.last_error: str | None = None   # the engine's reason for the last refused edit
+        self.detail = True                   # False when the view is zoomed out below DETAIL_ZOOM
         self._drag = None          # wire being drawn: dict(wire, fixed port, picked-up link)
         self._hover_port = None
         self._syncing = False
@@ -107,6 +108,7 @@ class QtNodeScene(QGraphicsScene):
         self.node_items[node_id] = item
         inst = self.graph.node(node_id)
         item.set_flags(inst.preview, inst.bypass)
+        item.set_detail(self.detail)
         if node_id in self.states:
             item.set_state(self.states[node_id])
 
@@ -181,6 +183,14 @@ class QtNodeScene(QGraphicsScene):
 
     def _on_selection_changed(self) -> None:
         self.selected_nodes_changed.emit(self.selected_node_ids())
+
+    def set_detail(self, full: bool) -> None:
+        """Full node detail, or (zoomed out) boxes with their titles only."""
+        full = bool(full)
+        if full != self.detail:
+            self.detail = full
+            for item in self.node_items.values():
+                item.set_detail(full)
 
     # -- evaluation states ---------------------------------------------------------------------
     def set_node_state(self, node_id: str, state) -> None:
@@ -674,6 +684,10 @@ class QtNodeEditor(QGraphicsView):
     """
 
     MIN_ZOOM, MAX_ZOOM = 0.15, 2.5
+    #: below this zoom nodes show their box and title only (rows and inline editors would not be readable)
+    DETAIL_ZOOM = 0.5
+    #: the smallest on-screen size (px) of the nodes' row text when a document opens
+    READABLE_PX = 9.0
 
     def __init__(self, scene: QtNodeScene | None = None, parent=None):
         super().__init__(parent)
@@ -759,27 +773,57 @@ class QtNodeEditor(QGraphicsView):
         if self.node_scene.arrange():
             self.frame_all()
 
-    def frame_all(self) -> None:
-        """Fit every node in the view (zoom capped at 1:1)."""
+    def frame_all(self, *, readable: bool = False) -> None:
+        """Fit every node in the view (zoom capped at 1:1).
+
+        ``readable``: never below the zoom at which the nodes' text is
+        :data:`READABLE_PX` pixels tall; a graph too large for that shows its
+        top-left part (where its inputs are) — what opening a document does.
+        """
         items = list(self.node_scene.node_items.values())
         if not items:
             self.resetTransform()
             self.centerOn(0, 0)
+            self._zoom_changed()
             return
         rect = items[0].sceneBoundingRect()
         for it in items[1:]:
             rect = rect.united(it.sceneBoundingRect())
         rect = rect.adjusted(-40, -40, 40, 40)
         self.fitInView(rect, Qt.KeepAspectRatio)
+        least = max(self.MIN_ZOOM, self.readable_zoom()) if readable else self.MIN_ZOOM
         if self.transform().m11() > 1.0:
             self.setTransform(QTransform())
             self.centerOn(rect.center())
-        elif self.transform().m11() < self.MIN_ZOOM:
-            self.setTransform(QTransform.fromScale(self.MIN_ZOOM, self.MIN_ZOOM))
-            self.centerOn(rect.center())
+        elif self.transform().m11() < least:
+            self.setTransform(QTransform.fromScale(least, least))
+            if readable:  # the top-left corner of the graph at the top-left of the view
+                view = self.viewport().rect()
+                self.centerOn(rect.left() + view.width() / (2 * least), rect.top() + view.height() / (2 * least))
+            else:
+                self.centerOn(rect.center())
+        self._zoom_changed()
+
+    def readable_zoom(self) -> float:
+        """The zoom at which the nodes' row text (8.5 pt) is :data:`READABLE_PX` pixels tall."""
+        px = 8.5 * max(self.logicalDpiY(), 1) / 72.0
+        return min(1.0, self.READABLE_PX / px)
+
+    def text_px(self) -> float:
+        """How tall the nodes' row text is on screen now (px)."""
+        return 8.5 * max(self.logicalDpiY(), 1) / 72.0 * self.zoom()
 
     def zoom(self) -> float:
         return self.transform().m11()
+
+    def _zoom_changed(self) -> None:
+        scene = self.scene()
+        if isinstance(scene, QtNodeScene):
+            scene.set_detail(self.zoom() >= self.DETAIL_ZOOM)
+
+    def setScene(self, scene) -> None:  # noqa: N802 - Qt API
+        super().setScene(scene)
+        self._zoom_changed()
 
     # -- quick search ---------------------------------------------------------------------------------
     def open_search(self, scene_pos: QPointF | None = None) -> QtQuickSearch:
@@ -827,6 +871,7 @@ class QtNodeEditor(QGraphicsView):
         z = self.zoom()
         factor = max(self.MIN_ZOOM / z, min(self.MAX_ZOOM / z, factor))
         self.scale(factor, factor)
+        self._zoom_changed()
         event.accept()
 
     def keyPressEvent(self, event):  # noqa: N802

@@ -117,15 +117,16 @@ class QtPortItem(QGraphicsItem):
 STATE_WASH = {"error": 60, "warning": 38}
 
 
-def state_tooltip(node_id: str, type_id: str, state) -> str:
-    """The hover text of a node: its state, compute time and messages."""
+def state_tooltip(node_id: str, type_id: str, state, status: str | None = None) -> str:
+    """The hover text of a node: its state (``status``: as shown, e.g. "waiting"), compute time and messages."""
     lines = [f"<b>{html.escape(node_id)}</b> <span style='color:#9aa1ab'>{html.escape(type_id)}</span>"]
     if state is None:
         lines.append("not evaluated yet")
     else:
-        color = theme.STATE_COLORS.get(state.status, theme.TEXT)
+        status = status or state.status
+        color = theme.STATE_COLORS.get(status, theme.TEXT)
         when = "cached" if getattr(state, "cached", False) else f"{state.time * 1000:.1f} ms"
-        lines.append(f"<span style='color:{color}'><b>{html.escape(state.status)}</b></span> · {when}")
+        lines.append(f"<span style='color:{color}'><b>{html.escape(status)}</b></span> · {when}")
         for m in state.messages:
             lines.append(html.escape(m))
     return "<br>".join(lines)
@@ -152,6 +153,8 @@ class QtNodeItem(QGraphicsObject):
         self.editors: dict[str, object] = {}        # param name -> QtParamWidget
         self._proxies: dict[str, QGraphicsProxyWidget] = {}
         self._linked_from: dict[str, str] = {}
+        self.preview_note: str | None = None   # how the 3D view's picture differs from the values
+        self._detail = True                     # False when zoomed out: box and title only
         self.setFlags(
             QGraphicsItem.ItemIsMovable
             | QGraphicsItem.ItemIsSelectable
@@ -247,7 +250,8 @@ class QtNodeItem(QGraphicsObject):
             self._linked_from[name] = src
         proxy = self._proxies.get(name)
         if proxy is not None:
-            proxy.setVisible(src is None)
+            proxy.setVisible(src is None and self._detail)
+        self._update_tooltip()  # "waiting" comes and goes with the required links
         self.update()
 
     def set_output_linked(self, name: str, linked: bool) -> None:
@@ -267,9 +271,19 @@ class QtNodeItem(QGraphicsObject):
         self._update_tooltip()
         self.update()
 
+    def set_preview_note(self, note: str | None) -> None:
+        """Say on the node how its preview differs from its values (decimated, hidden), or nothing."""
+        if note == self.preview_note:
+            return
+        self.preview_note = note
+        self._update_tooltip()
+        self.update()
+
     def _update_tooltip(self) -> None:
         doc = plain_doc(self.cls.doc())
-        tip = state_tooltip(self.node_id, self.cls.type_id, self.state)
+        tip = state_tooltip(self.node_id, self.cls.type_id, self.state, self.shown_status())
+        if self.preview_note:
+            tip += f"<br><span style='color:{theme.PREVIEW_NOTE}'>preview: {html.escape(self.preview_note)}</span>"
         if doc:
             tip += f"<hr><span style='color:#9aa1ab'>{html.escape(doc)}</span>"
         self.setToolTip(tip)
@@ -291,11 +305,38 @@ class QtNodeItem(QGraphicsObject):
         return None
 
     # -- painting ----------------------------------------------------------------
+    def shown_status(self) -> str:
+        """The state the node shows: the engine's, except ``waiting`` for a node whose required
+        input is not connected yet (incomplete, not failed: orange, as in Grasshopper)."""
+        status = self.state.status if self.state is not None else "stale"
+        if status == "error" and self.waiting_for_input():
+            return "waiting"
+        return status
+
+    def set_detail(self, full: bool) -> None:
+        """Full detail (rows, inline editors) or, zoomed out, the box and its title only."""
+        full = bool(full)
+        if full == self._detail:
+            return
+        self._detail = full
+        for name, proxy in self._proxies.items():
+            proxy.setVisible(full and name not in self._linked_from)
+        for port in list(self.ports.values()) + list(self.outputs.values()):
+            port.setVisible(full)
+        self.update()
+
+    def title_text(self) -> str:
+        """What the title bar says: the node type's title."""
+        return self.cls.title
+
     def paint(self, painter: QPainter, option, widget=None) -> None:
         painter.setRenderHint(QPainter.Antialiasing)
         painter.setRenderHint(QPainter.TextAntialiasing)
         body = QRectF(0, 0, self.width, self.height)
-        status = self.state.status if self.state is not None else "stale"
+        status = self.shown_status()
+        if not self._detail:
+            self._paint_overview(painter, option, body, status)
+            return
         # shadow
         painter.setPen(Qt.NoPen)
         painter.setBrush(QColor(0, 0, 0, 70))
@@ -305,7 +346,7 @@ class QtNodeItem(QGraphicsObject):
         painter.drawRoundedRect(body, RADIUS, RADIUS)
         # error / warning: the whole body washed in the state colour (readable at any zoom, selected or not)
         wash = STATE_WASH.get(status)
-        if wash is not None and not self.waiting_for_input():  # a node just dropped in is incomplete, not failed
+        if wash is not None:  # a node just dropped in ("waiting") is incomplete, not failed: no wash
             tint = QColor(theme.STATE_COLORS[status])
             tint.setAlpha(wash)
             painter.setBrush(tint)
@@ -328,7 +369,7 @@ class QtNodeItem(QGraphicsObject):
         painter.setPen(QColor("#ffffff"))
         painter.setFont(_font(9.5, True))
         painter.drawText(QRectF(9, 0, self.width - 62, TITLE_H), Qt.AlignVCenter | Qt.AlignLeft,
-                         QFontMetricsF(_font(9.5, True)).elidedText(self.cls.title, Qt.ElideRight, self.width - 62))
+                         QFontMetricsF(_font(9.5, True)).elidedText(self.title_text(), Qt.ElideRight, self.width - 62))
         self._paint_eye(painter)
         self._paint_bypass(painter)
         # rows
@@ -364,14 +405,44 @@ class QtNodeItem(QGraphicsObject):
         painter.setPen(state_color if status != "ok" else QColor(theme.TEXT_DIM))
         painter.drawText(QRectF(9, self.height - FOOTER_H - 1, self.width - 18, FOOTER_H),
                          Qt.AlignVCenter | Qt.AlignLeft, self._footer_text(status))
+        if self.preview_note:  # the picture is not the whole value: say so where the eye is looked at
+            painter.setPen(QColor(theme.PREVIEW_NOTE))
+            tag = "hidden" if "hidden" in self.preview_note else "decimated" if "drawn" in self.preview_note else "preview"
+            painter.drawText(QRectF(9, self.height - FOOTER_H - 1, self.width - 18, FOOTER_H),
+                             Qt.AlignVCenter | Qt.AlignRight, f"◐ {tag}")
         # border: state colour; selection outside it
-        width = 2.0 if status in ("error", "warning", "blocked") else 1.3
+        width = 2.0 if status in ("error", "warning", "blocked", "waiting") else 1.3
         painter.setBrush(Qt.NoBrush)
         painter.setPen(QPen(state_color, width))
         painter.drawRoundedRect(body.adjusted(0.5, 0.5, -0.5, -0.5), RADIUS, RADIUS)
         if self.isSelected():
             painter.setPen(QPen(QColor(theme.ACCENT).lighter(120), 2.2))
             painter.drawRoundedRect(body.adjusted(-2.5, -2.5, 2.5, 2.5), RADIUS + 2, RADIUS + 2)
+
+    def _paint_overview(self, painter: QPainter, option, body: QRectF, status: str) -> None:
+        """Zoomed out: the box in its category colour, its state border and its title, large enough to read."""
+        color = theme.category_color(self.cls.category)
+        if status == "stale":
+            color = color.darker(135)
+        painter.setPen(Qt.NoPen)
+        painter.setBrush(QColor(theme.NODE_BODY_BYPASS if self.bypass else theme.NODE_BODY))
+        painter.drawRoundedRect(body, RADIUS, RADIUS)
+        band = QRectF(0, 0, self.width, min(self.height, max(TITLE_H, self.height * 0.45)))
+        painter.setBrush(color)
+        painter.drawRoundedRect(band, RADIUS, RADIUS)
+        zoom = max(option.levelOfDetailFromTransform(painter.worldTransform()), 0.05)
+        font = _font(min(9.5 / zoom, band.height() * 0.45), True)  # about 9.5 pt on screen
+        painter.setFont(font)
+        painter.setPen(QColor("#ffffff"))
+        painter.drawText(band.adjusted(8, 0, -8, 0), Qt.AlignCenter,
+                         QFontMetricsF(font).elidedText(self.title_text(), Qt.ElideRight, self.width - 16))
+        state_color = QColor(theme.STATE_COLORS.get(status, theme.TEXT_DIM))
+        painter.setBrush(Qt.NoBrush)
+        painter.setPen(QPen(state_color, 2.0 / zoom if status != "ok" else 1.0 / zoom))
+        painter.drawRoundedRect(body.adjusted(0.5, 0.5, -0.5, -0.5), RADIUS, RADIUS)
+        if self.isSelected():
+            painter.setPen(QPen(QColor(theme.ACCENT).lighter(120), 2.5 / zoom))
+            painter.drawRoundedRect(body.adjusted(-3, -3, 3, 3), RADIUS + 2, RADIUS + 2)
 
     def _footer_text(self, status: str) -> str:
         if self.bypass:

@@ -12,7 +12,10 @@ Three tabs:
 * **Sweep** — a sweep's metric against its parameter (:meth:`QtPlots.show_sweep`).
 
 Which values are plotted how is a table (:data:`PLOTTERS`), like the 3D
-viewport's :data:`gui.visuals.VISUALS`.
+viewport's :data:`gui.visuals.VISUALS`. The curves of a value are plain numpy
+(:func:`curves_for`, within a budget of points: a large net is drawn by every
+s-th polyline), so the studio makes them off the GUI thread;
+:meth:`QtPlots.show_curves` then updates a node's curves in place.
 """
 from __future__ import annotations
 
@@ -27,13 +30,16 @@ from gui.visuals import CONORMAL_COLOR, LINES_COLOR, NET_COLOR, POLYLINE_COLOR
 from nodes.geometry.types import AffineMinimalNet, TranslationalNet
 from nodes.types import Lines
 
-__all__ = ["QtPlots", "PLOTTERS", "PLOT_BACKGROUND", "U_COLOR", "V_COLOR", "ISO_VIEW", "iso_projection"]
+__all__ = ["QtPlots", "PLOTTERS", "PLOT_BACKGROUND", "U_COLOR", "V_COLOR", "ISO_VIEW", "iso_projection", "curves_for",
+           "PLOT_BUDGET"]
 
 PLOT_BACKGROUND = "#1f2227"
 PLOT_FOREGROUND = "#c9ced6"
 U_COLOR = "#ff7a59"   # the generating polyline u (index i)
 V_COLOR = "#4dd0b5"   # the generating polyline v (index j)
 SWEEP_COLOR = "#ffd54f"
+#: points one value's curves may have (a larger net is plotted by every s-th row and column)
+PLOT_BUDGET = 200_000
 
 # (plot name, curve label or None, x, y, pen colour, symbol or None); x and y may hold NaN gaps
 Curve = tuple[str, str, np.ndarray, np.ndarray, str, str | None]
@@ -50,9 +56,15 @@ def _gapped(polylines) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(xs[:-1]), np.concatenate(ys[:-1])
 
 
-def _families(points: np.ndarray, color: str, what: str) -> list[Curve]:
+def _families(points: np.ndarray, color: str, what: str, budget: int = PLOT_BUDGET) -> list[Curve]:
     """The polylines f_i. (rows) and f_.j (columns) of an (M, N, 3) net, one curve per family."""
+    from gui.visuals import grid_take, net_stride
+
     M, N = points.shape[:2]
+    if 2 * M * N > budget:  # every s-th row and column: the plot shows the net's shape, not each polyline
+        s = net_stride(M, N, budget // 2)
+        points = points[grid_take(M, s)][:, grid_take(N, s)]
+        M, N = points.shape[:2]
     # a NaN column/row after each polyline separates them; one reshape, no Python loop
     rows = np.concatenate([points[..., :2], np.full((M, 1, 2), np.nan)], axis=1).reshape(-1, 2)[:-1]
     cols = np.concatenate([points.transpose(1, 0, 2)[..., :2], np.full((N, 1, 2), np.nan)], axis=1).reshape(-1, 2)[:-1]
@@ -61,9 +73,9 @@ def _families(points: np.ndarray, color: str, what: str) -> list[Curve]:
             ("top", None, cols[:, 0], cols[:, 1], color, None)]
 
 
-def _net_curves(value, port: str) -> list[Curve]:
+def _net_curves(value, port: str, budget: int) -> list[Curve]:
     points = np.asarray(value.points if isinstance(value, AffineMinimalNet) else value, dtype=float)
-    return _families(points, NET_COLOR, port)
+    return _families(points, NET_COLOR, port, budget)
 
 
 #: the parallel projection of the generating-curves plot: the viewport's iso view direction and up vector
@@ -86,35 +98,36 @@ def iso_projection(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return p @ right, p @ true_up
 
 
-def _translational_curves(n: TranslationalNet, port: str) -> list[Curve]:
-    curves = _families(n.points, CONORMAL_COLOR, port)
+def _translational_curves(n: TranslationalNet, port: str, budget: int) -> list[Curve]:
+    curves = _families(n.points, CONORMAL_COLOR, port, budget)
     for label, poly, color, symbol in (("u", n.u, U_COLOR, "o"), ("v", n.v, V_COLOR, "s")):
         r, u = iso_projection(poly)
         curves.append(("curves", f"{port} {label}", r, u, color, symbol))
     return curves
 
 
-def _array_curves(arr: np.ndarray, port: str) -> list[Curve]:
+def _array_curves(arr: np.ndarray, port: str, budget: int) -> list[Curve]:
     if arr.dtype.kind not in "fiu" or arr.shape[-1:] != (3,):
         return []
     if arr.ndim == 3 and min(arr.shape[:2]) >= 1:
-        return _net_curves(arr, port)
+        return _net_curves(arr, port, budget)
     if arr.ndim == 2 and arr.shape[0] >= 2:
-        a = np.asarray(arr, dtype=float)
+        a = np.asarray(arr[:: max(1, -(-len(arr) // budget))], dtype=float)
         return [("top", port, a[:, 0], a[:, 1], POLYLINE_COLOR, None)]
     return []
 
 
-def _lines_curves(lines: Lines, port: str) -> list[Curve]:
-    seg = np.asarray(lines.segments, dtype=float).reshape(-1, 2, 3)
+def _lines_curves(lines: Lines, port: str, budget: int) -> list[Curve]:
+    seg = np.asarray(lines.segments).reshape(-1, 2, 3)
     if not len(seg):
         return []
+    seg = np.asarray(seg[:: max(1, -(-3 * len(seg) // budget))], dtype=float)
     x, y = _gapped(seg)
     return [("top", f"{port} ({lines.name})", x, y, LINES_COLOR, None)]
 
 
-#: value type -> fn(value, port) -> curves
-PLOTTERS: dict[type, Callable[[object, str], list[Curve]]] = {
+#: value type -> fn(value, port, budget) -> curves
+PLOTTERS: dict[type, Callable[[object, str, int], list[Curve]]] = {
     AffineMinimalNet: _net_curves,
     TranslationalNet: _translational_curves,
     np.ndarray: _array_curves,
@@ -122,12 +135,21 @@ PLOTTERS: dict[type, Callable[[object, str], list[Curve]]] = {
 }
 
 
-def _curves_for(value, port: str) -> list[Curve]:
+def curves_for(value, port: str, budget: int = PLOT_BUDGET) -> list[Curve]:
+    """The plot curves of one output value (no Qt: safe off the GUI thread), within ``budget`` points."""
     for cls in type(value).__mro__:
         fn = PLOTTERS.get(cls)
         if fn is not None:
-            return fn(value, port)
+            return fn(value, port, budget)
     return []
+
+
+def node_curves(values: dict, budget: int = PLOT_BUDGET) -> list[Curve]:
+    """The curves of every output of a node."""
+    out: list[Curve] = []
+    for port, value in (values or {}).items():
+        out.extend(curves_for(value, str(port), budget))
+    return out
 
 
 class QtPlots(QWidget):
@@ -156,24 +178,64 @@ class QtPlots(QWidget):
             self.tabs.addTab(w, title)
         self._items: dict[str, list[tuple[str, pg.PlotDataItem]]] = {}
         self.sweep_item: pg.PlotDataItem | None = None
+        self.node_label = lambda node_id: node_id
 
     # ------------------------------------------------------------------ nodes
     def show_values(self, node_id: str, values: dict) -> None:
         """Plot a node's nets, translational nets, polylines and lines (replacing its previous curves)."""
+        self.show_curves(node_id, node_curves(values))
+
+    def show_curves(self, node_id: str, curves: list) -> None:
+        """Show a node's curves: in place (``setData``) when they are the same curves with new points.
+
+        The view keeps the user's zoom then; new curves re-frame their plot.
+        """
+        old = self._items.get(node_id, [])
+        same = len(old) == len(curves) and all(
+            plot == c[0] and item.opts.get("name") == self._legend(node_id, c[1]) and item.opts["pen"].color().name()
+            == pg.mkColor(c[4]).name() for (plot, item), c in zip(old, curves))
+        if same:
+            for (plot, item), (_, _, x, y, _, _) in zip(old, curves):
+                item.setData(x, y)
+            return
         self.remove_node(node_id)
         items = []
-        for port, value in (values or {}).items():
-            for plot, label, x, y, color, symbol in _curves_for(value, str(port)):
-                pen = pg.mkPen(color, width=2 if plot == "curves" else 1.2)
-                kw = dict(symbol=symbol, symbolSize=6, symbolBrush=color, symbolPen=None) if symbol else {}
-                name = f"{node_id}.{label}" if label is not None else None  # None: not in the legend
-                item = pg.PlotDataItem(x, y, pen=pen, connect="finite", name=name, **kw)
-                self.plots[plot].addItem(item)
-                items.append((plot, item))
+        for plot, label, x, y, color, symbol in curves:
+            pen = pg.mkPen(color, width=2 if plot == "curves" else 1.2)
+            kw = dict(symbol=symbol, symbolSize=6, symbolBrush=color, symbolPen=None) if symbol else {}
+            item = pg.PlotDataItem(x, y, pen=pen, connect="finite", name=self._legend(node_id, label), **kw)
+            self.plots[plot].addItem(item)
+            items.append((plot, item))
         if items:
             self._items[node_id] = items
             for plot in {p for p, _ in items}:
                 self.plots[plot].getPlotItem().enableAutoRange()
+
+    def _legend(self, node_id: str, label: str | None) -> str | None:
+        """The legend entry of a curve: the node's name (its nickname) and the curve's label (None: none)."""
+        return None if label is None else f"{self.node_label(node_id)}.{label}"
+
+    def set_node_label(self, fn) -> None:
+        """How nodes are named in legends (``fn(node_id) -> str``, e.g. their nicknames)."""
+        self.node_label = fn
+
+    def rename_node(self, node_id: str) -> None:
+        """A node's name changed: rename its legend entries."""
+        items = self._items.get(node_id)
+        if not items:
+            return
+        curves = [(plot, item) for plot, item in items]
+        for plot, item in curves:
+            name = item.opts.get("name")
+            if name is None:
+                continue
+            label = name.split(".", 1)[1] if "." in name else name
+            new = self._legend(node_id, label)
+            item.opts["name"] = new
+            legend = self.plots[plot].getPlotItem().legend
+            if legend is not None:
+                legend.removeItem(item)
+                legend.addItem(item, new)
 
     def items_for(self, node_id: str) -> list[pg.PlotDataItem]:
         """The curves currently plotted for ``node_id``."""

@@ -1,13 +1,17 @@
 """Finding node types: the Tab quick search popup and the palette dock.
 
 :func:`fuzzy_score` ranks a node type by how well a typed query matches its type
-id or title (letters in order, bonus for word starts and runs); the popup lists
-the best matches and Enter places the first at the cursor. The palette lists
-every registered type by category; dragging one onto the canvas adds it there.
+id or title (letters in order, bonus for word starts and runs); the words of
+its description and a small table of synonyms (:data:`SYNONYMS`: "hypar",
+"bake", "slider", "3dm", "curvature", ...) find it too, ranked below a match
+of its name. The popup lists the best matches and Enter places the first at
+the cursor. The palette lists every registered type by category; dragging one
+onto the canvas adds it there.
 """
 from __future__ import annotations
 
 import html
+import re
 
 from PySide6.QtCore import QMimeData, QPoint, Qt, Signal
 from PySide6.QtGui import QColor, QDrag, QIcon, QPixmap, QPainter
@@ -25,7 +29,7 @@ from PySide6.QtWidgets import (
 from . import theme
 from .qt_param_widgets import plain_doc
 
-__all__ = ["fuzzy_score", "rank_types", "QtQuickSearch", "QtPalette", "NODE_TYPE_MIME"]
+__all__ = ["fuzzy_score", "rank_types", "QtQuickSearch", "QtPalette", "NODE_TYPE_MIME", "SYNONYMS"]
 
 NODE_TYPE_MIME = "application/x-hyparflow-node-type"
 
@@ -74,13 +78,87 @@ def fuzzy_score(query: str, text: str) -> float | None:
     return score - len(t) * 0.05
 
 
+#: words users type for what the library calls otherwise -> type ids, or type id prefixes ending in "."
+#: (entries for types that are not installed are ignored)
+SYNONYMS: dict[str, tuple[str, ...]] = {
+    "hypar": ("surface.bilinear", "transform.lelievre", "analyze.panels", "export.rhino"),
+    "bilinear": ("surface.bilinear", "export.rhino"),
+    "bake": ("export.rhino", "export.mesh"),
+    "3dm": ("export.rhino",),
+    "rhino": ("export.rhino",),
+    "nurbs": ("export.rhino",),
+    "obj": ("export.mesh",),
+    "stl": ("export.mesh",),
+    "ply": ("export.mesh",),
+    "csv": ("export.table",),
+    "png": ("export.image",),
+    "picture": ("export.image",),
+    "render": ("export.image",),
+    "npz": ("export.array",),
+    "numpy": ("export.array",),
+    "slider": ("input.number", "input.integer"),
+    "number": ("input.number",),
+    "integer": ("input.integer",),
+    "count": ("input.integer",),
+    "boolean": ("input.toggle",),
+    "curvature": ("analyze.isotropic", "analyze.gauss_image", "analyze.rulings"),
+    "gauss": ("analyze.gauss_image",),
+    "minimal": ("transform.lelievre", "net.thomsen", "net.enneper", "construct.bjorling", "construct.diagonal_strip"),
+    "smooth": ("analyze.smoothness",),
+    "c1": ("analyze.smoothness",),
+    "planarity": ("analyze.smoothness",),
+    "fit": ("construct.fit", "transform.fit_corners", "import."),
+    "target": ("construct.fit", "import."),
+    "import": ("import.",),
+    "panel": ("analyze.panels", "export.table"),
+    "schedule": ("analyze.panels", "export.table"),
+    "mesh": ("surface.bilinear", "export.mesh"),
+    "normals": ("transform.conormals", "analyze.axes"),
+    "include": ("graph.subgraph",),
+    "cluster": ("graph.subgraph",),
+    "formula": ("math.expression",),
+}
+_WORD = re.compile(r"[a-z0-9]+")
+
+
+def _synonym_rank(query: str, type_id: str) -> int | None:
+    """Where ``type_id`` stands among the synonyms of the query's words (None: it is none of them)."""
+    best = None
+    for word in _WORD.findall(query.lower()):
+        for k, target in enumerate(SYNONYMS.get(word, ())):
+            if type_id == target or (target.endswith(".") and type_id.startswith(target)):
+                best = k if best is None else min(best, k)
+    return best
+
+
+def _description_score(query: str, cls) -> float | None:
+    """Every word of ``query`` starts a word of the type's description (None: not all do)."""
+    words = _WORD.findall(query.lower())
+    if not words:
+        return None
+    text = set(_WORD.findall(plain_doc(cls.doc()).lower()))
+    for w in words:
+        if not any(t.startswith(w) for t in text):
+            return None
+    return 40.0 + 2.0 * sum(len(w) for w in words)
+
+
 def rank_types(query: str, types, limit: int = 30) -> list:
-    """Node classes best matching ``query`` on their type id or title, best first."""
+    """Node classes best matching ``query``, best first: on their type id or title (fuzzy), then on a
+    synonym of the library's words (``bake`` finds ``export.rhino``), then on their description."""
     scored = []
     for cls in types:
         s1 = fuzzy_score(query, cls.type_id)
         s2 = fuzzy_score(query, cls.title)
         best = max((s for s in (s1, s2) if s is not None), default=None)
+        if query.strip():
+            rank = _synonym_rank(query, cls.type_id)
+            if rank is not None:  # in the order the table lists them, just below a match of the name
+                best = max(best if best is not None else 0.0, 95.0 - rank)
+            if best is None or best < 40.0:
+                desc = _description_score(query, cls)
+                if desc is not None:
+                    best = max(best if best is not None else desc, desc)
         if best is not None:
             scored.append((-best, cls.type_id, cls))
     scored.sort(key=lambda t: (t[0], t[1]))
@@ -127,7 +205,7 @@ class QtQuickSearch(QFrame):
         lay.setContentsMargins(6, 6, 6, 6)
         lay.setSpacing(4)
         self.edit = QLineEdit()
-        self.edit.setPlaceholderText("search nodes…  (type id or title)")
+        self.edit.setPlaceholderText("search nodes…  (name, description, or e.g. bake, slider, 3dm)")
         self.edit.textChanged.connect(self._refilter)
         self.edit.returnPressed.connect(self.accept_current)
         self.edit.installEventFilter(self)

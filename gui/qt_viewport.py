@@ -1,11 +1,23 @@
 """The 3D viewport: every previewed node's values drawn through the visual registry.
 
 :class:`QtViewport` holds, per node, the :class:`gui.visuals.Visual` datasets
-it shows.  :meth:`QtViewport.show_values` draws a node's outputs; when a value
-comes back with the same topology (a slider drag), the points of the existing
-datasets are updated in place and no actor is rebuilt.  Rendering is
-coalesced: changes schedule one render on the event loop (``render()``
-renders at once).
+it shows.  :meth:`QtViewport.show_visuals` draws a node's visuals (built off the
+GUI thread, within the preview budget: :mod:`gui.qt_previews`);
+:meth:`QtViewport.show_values` builds them here first.  When a value comes back
+with the same topology (a slider drag), the points of the existing datasets are
+updated in place and no actor is rebuilt.
+
+One render per frame: every change (new points, a selection outline, a scalar
+bar, a camera move) schedules one coalesced render on the event loop; nothing
+renders synchronously but :meth:`render` itself. A viewport that is not visible
+(its dock hidden or tabbed away) renders nothing and catches up when shown.
+
+The camera frames the *design surface* (:meth:`set_design_nodes`, the graph's
+main output; else the largest preview) when a document opens and when geometry
+appears in an empty view; otherwise it stays where the user put it ("Zoom
+Extents" frames everything shown). Construction geometry (co-normal nets,
+glyphs) is drawn thin and ghosted, and in the "auto" mode hidden where it
+would dwarf the design surface.
 
 Two back ends, one API:
 
@@ -30,12 +42,13 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QSize, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QGuiApplication, QImage, QPixmap
-from PySide6.QtWidgets import QFileDialog, QLabel, QSizePolicy, QToolBar, QVBoxLayout, QWidget
+from PySide6.QtGui import QAction, QActionGroup, QGuiApplication, QImage, QKeySequence, QPixmap
+from PySide6.QtWidgets import QFileDialog, QLabel, QMenu, QSizePolicy, QToolBar, QToolButton, QVBoxLayout, QWidget
 
-from gui.visuals import HIGHLIGHT_COLOR, Visual, update_dataset, visuals_for
+from gui.visuals import HIGHLIGHT_COLOR, Visual, preview_visuals, update_dataset
 
-__all__ = ["QtViewport", "CAMERA_PRESETS", "GL_PLATFORMS", "BACKGROUND_BOTTOM", "BACKGROUND_TOP"]
+__all__ = ["QtViewport", "CAMERA_PRESETS", "GL_PLATFORMS", "BACKGROUND_BOTTOM", "BACKGROUND_TOP", "DWARF_RATIO",
+           "CONSTRUCTION_MODES", "ZOOM_EXTENTS_KEYS"]
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +71,15 @@ _MULTI_SAMPLES = 8              # anti-aliasing of the off-screen picture
 HIGHLIGHT_TINT = 0.45
 #: coincident-topology offset of a selected surface's outline (fields are offset by their layer, 1 or 2)
 OUTLINE_OFFSET = 8.0
+#: above this many points a selected surface is outlined by its border only (a silhouette is
+#: recomputed at every camera move)
+SILHOUETTE_LIMIT = 200_000
+#: construction geometry whose bounding box is this many times the design surface's is hidden ("auto")
+DWARF_RATIO = 1.5
+#: how construction geometry is shown: "auto" (ghosted, hidden where it would dwarf the design), "show", "hide"
+CONSTRUCTION_MODES = ("auto", "show", "hide")
+#: "Zoom Extents": Rhino's key, and Home (the view-all key of most 3D programs)
+ZOOM_EXTENTS_KEYS = ("Ctrl+Shift+E", "Home")
 
 
 def _blend(a: str, b: str, t: float) -> str:
@@ -76,6 +98,22 @@ class _Item:
     visual: Visual
     actor: object
     highlight: list = field(default_factory=list)  # extra actors drawn while the node is selected
+    bounds: tuple | None = None
+    hidden: bool = False  # construction geometry hidden by the construction mode
+
+
+def _diagonal(bounds) -> float:
+    if bounds is None:
+        return 0.0
+    return float(np.linalg.norm([bounds[1] - bounds[0], bounds[3] - bounds[2], bounds[5] - bounds[4]]))
+
+
+def _union(boxes) -> tuple | None:
+    boxes = [b for b in boxes if b is not None]
+    if not boxes:
+        return None
+    a = np.asarray(boxes, dtype=float)
+    return (a[:, 0].min(), a[:, 1].max(), a[:, 2].min(), a[:, 3].max(), a[:, 4].min(), a[:, 5].max())
 
 
 def _style_key(style: dict) -> dict:
@@ -104,6 +142,7 @@ class _ImageView(QLabel):
     def mousePressEvent(self, event):  # noqa: N802 - Qt API
         self._last = event.position()
         self._viewport._set_dragging(True)
+        self._viewport._on_user_camera()
         event.accept()
 
     def mouseReleaseEvent(self, event):  # noqa: N802 - Qt API
@@ -138,6 +177,7 @@ class _ImageView(QLabel):
         event.accept()
 
     def wheelEvent(self, event):  # noqa: N802 - Qt API
+        self._viewport._on_user_camera()
         steps = event.angleDelta().y() / 120.0
         self._viewport.plotter.camera.Zoom(1.15 ** steps)
         self._viewport.plotter.reset_camera_clipping_range()
@@ -160,9 +200,12 @@ class QtViewport(QWidget):
     -------
     rendered
         After every render.
+    notes_changed
+        What the viewport says about the nodes it draws changed (:meth:`notes`).
     """
 
     rendered = Signal()
+    notes_changed = Signal()
 
     def __init__(self, parent=None, *, interactive: bool | None = None):
         super().__init__(parent)
@@ -172,9 +215,13 @@ class QtViewport(QWidget):
         self._items: dict[str, dict[str, _Item]] = {}
         self._highlight: set[str] = set()
         self._show_edges = False
-        self._framed = False
         self._closed = False
         self._dragging = False
+        self._frame_pending = True        # frame the design once it shows (a new document, an empty view)
+        self._design: tuple[str, ...] = ()
+        self._render_deferred = False
+        self.construction_mode = "auto"
+        self.render_count = 0             # renders made (tests and benchmarks count them)
         self.problems: dict[str, str] = {}  # node id -> why a value could not be drawn
 
         layout = QVBoxLayout(self)
@@ -201,6 +248,15 @@ class QtViewport(QWidget):
         self._timer.timeout.connect(self.render)
 
         self._setup_scene()
+        self.vtk_renders = 0              # every Render() of the window, whoever asked for it
+        self.plotter.render_window.AddObserver("StartEvent", self._count_vtk_render)
+        if self.interactive:  # a user's orbit, pan or zoom: the camera is theirs from now on
+            self.plotter.iren.interactor.AddObserver("StartInteractionEvent", lambda *_: self._on_user_camera())
+            self.plotter.iren.interactor.AddObserver("MouseWheelForwardEvent", lambda *_: self._on_user_camera())
+            self.plotter.iren.interactor.AddObserver("MouseWheelBackwardEvent", lambda *_: self._on_user_camera())
+
+    def _count_vtk_render(self, *_):
+        self.vtk_renders += 1
 
     # ------------------------------------------------------------------ setup
     def _make_toolbar(self) -> QToolBar:
@@ -220,9 +276,26 @@ class QtViewport(QWidget):
             act = bar.addAction(preset.capitalize(), lambda p=preset: self.set_camera(p))
             act.setToolTip(tip)
             self.actions_by_name[preset] = act
-        act = bar.addAction("Reset", self.reset_camera)
-        act.setToolTip("Frame everything shown")
-        self.actions_by_name["reset"] = act
+        act = bar.addAction("Zoom Extents", self.reset_camera)
+        act.setToolTip(f"Frame everything shown ({' or '.join(ZOOM_EXTENTS_KEYS)})")
+        act.setShortcut(QKeySequence(ZOOM_EXTENTS_KEYS[1]))  # the window's View menu has the other
+        act.setShortcutContext(Qt.ShortcutContext.WidgetWithChildrenShortcut)
+        self.actions_by_name["reset"] = self.actions_by_name["extents"] = act
+        bar.addSeparator()
+        button = QToolButton(bar)
+        button.setText("Construction")
+        button.setToolTip("Co-normal nets and arrows: Auto hides what would dwarf the design surface")
+        button.setPopupMode(QToolButton.ToolButtonPopupMode.InstantPopup)
+        menu = QMenu(button)
+        group = QActionGroup(menu)
+        for mode, text in (("auto", "Auto (hide what dwarfs the design)"), ("show", "Show all"), ("hide", "Hide all")):
+            a = menu.addAction(text, lambda m=mode: self.set_construction_mode(m))
+            a.setCheckable(True)
+            a.setChecked(mode == "auto")
+            group.addAction(a)
+            self.actions_by_name[f"construction.{mode}"] = a
+        button.setMenu(menu)
+        bar.addWidget(button)
         bar.addSeparator()
         act = bar.addAction("Edges")
         act.setCheckable(True)
@@ -247,29 +320,33 @@ class QtViewport(QWidget):
         self.set_camera("iso")
 
     # ------------------------------------------------------------------ values
-    def show_values(self, node_id: str, values: dict) -> None:
-        """Draw a node's outputs (every value the visual registry can draw).
+    def show_values(self, node_id: str, values: dict, *, budget: int | None = None) -> None:
+        """Build the visuals of a node's outputs here (within ``budget`` vertices each) and draw them.
 
-        Visuals whose dataset keeps its topology are updated in place; the
-        others are rebuilt; visuals the node no longer produces are removed.
-        A value that cannot be drawn is skipped and its reason kept in
-        :attr:`problems` (and logged).  After :meth:`close_plotter` it does nothing.
+        The studio builds them off the GUI thread instead (:mod:`gui.qt_previews`)
+        and calls :meth:`show_visuals`.
         """
         if self._closed:
             return
-        visuals: list[Visual] = []
-        problems = []
-        for port, value in (values or {}).items():
-            try:
-                visuals.extend(visuals_for(value, str(port)))
-            except (TypeError, ValueError) as exc:
-                problems.append(f"{port}: {exc}")
-                log.warning("viewport: node %r output %r not drawn: %s", node_id, port, exc)
+        visuals, problems = preview_visuals(values or {}, budget)
+        self.show_visuals(node_id, visuals, problems)
+
+    def show_visuals(self, node_id: str, visuals: list, problems=()) -> None:
+        """Draw a node's visuals (every visual it has: those it no longer has are removed).
+
+        Visuals whose dataset keeps its topology are updated in place; the
+        others are rebuilt.  ``problems`` (values that could not be drawn) are
+        kept in :attr:`problems`.  After :meth:`close_plotter` it does nothing.
+        """
+        if self._closed:
+            return
+        for text in problems:
+            log.warning("viewport: node %r: not drawn: %s", node_id, text)
         if problems:
             self.problems[node_id] = "; ".join(problems)
         else:
             self.problems.pop(node_id, None)
-
+        was_empty = not self._items
         items = self._items.setdefault(node_id, {})
         seen = set()
         for vis in visuals:
@@ -281,6 +358,8 @@ class QtViewport(QWidget):
                 if clim is not None:
                     old.actor.mapper.scalar_range = clim
                 old.visual.style = vis.style
+                old.visual.note, old.visual.exact = vis.note, vis.exact
+                old.bounds = vis.bounds
                 continue
             if old is not None:
                 self._remove_item(node_id, old)
@@ -289,27 +368,40 @@ class QtViewport(QWidget):
             self._remove_item(node_id, items.pop(name))
         if not items:
             del self._items[node_id]
-        if not self._framed and self._items:
-            self._framed = True
-            self.set_camera("iso")
+        if was_empty and self._items:
+            self._frame_pending = True  # geometry in an empty view: frame it once it has settled
+        self._update_construction()
+        if self._frame_pending and node_id in self._items:
+            if node_id in self._design or not self._design:
+                self.frame_design()
+                if self._design:
+                    self._frame_pending = False  # the design surface is framed: the camera stays from now on
         self.schedule_render()
+        self.notes_changed.emit()
+
+    def shown_counts(self, node_id: str) -> dict[str, int]:
+        """Points of each visual shown for ``node_id`` (a builder may skip making datasets it can update)."""
+        return {name: item.visual.dataset.n_points for name, item in self._items.get(node_id, {}).items()}
 
     def _actor_name(self, node_id: str, vis_name: str) -> str:
         return f"{node_id}/{vis_name}"
 
     def _add_item(self, node_id: str, vis: Visual) -> _Item:
         style = dict(vis.style)
-        if self._show_edges and vis.role == "surface":
+        if self._show_edges and vis.role == "surface" and not vis.construction:
             style.update(show_edges=True, edge_color=EDGE_COLOR)
+        bar = style.get("scalar_bar_args")
+        if bar:
+            style["scalar_bar_args"] = dict(bar, render=False)  # a new scalar bar must not render the scene
         actor = self.plotter.add_mesh(vis.dataset, name=self._actor_name(node_id, vis.name), reset_camera=False,
                                       render=False, **style)
         if vis.layer:
             mapper = actor.mapper
             mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(-1.0 * vis.layer, -1.0 * vis.layer)
             mapper.SetRelativeCoincidentTopologyLineOffsetParameters(-1.0 * vis.layer, -1.0 * vis.layer)
-        if (vis.style.get("scalar_bar_args") or {}).get("title"):
+        if (bar or {}).get("title"):
             self._layout_scalar_bars()
-        item = _Item(vis, actor)
+        item = _Item(vis, actor, bounds=vis.bounds)
         if node_id in self._highlight:
             self._apply_highlight(node_id, item, True)
         return item
@@ -326,16 +418,26 @@ class QtViewport(QWidget):
             self._layout_scalar_bars()
 
     def _layout_scalar_bars(self) -> None:
-        """Horizontal scalar bars stacked up from the bottom right, the oldest lowest, none overlapping."""
-        bars = list(self.plotter.scalar_bars.values())
-        for k, bar in enumerate(bars):
+        """Horizontal scalar bars stacked up from the bottom right, the oldest lowest, none overlapping.
+
+        The bar of a field that is constant up to round-off is one colour, without
+        labels, and its title says "exact".
+        """
+        exact = {(it.visual.style.get("scalar_bar_args") or {}).get("title")
+                 for its in self._items.values() for it in its.values() if it.visual.exact is not None}
+        for k, (title, bar) in enumerate(self.plotter.scalar_bars.items()):
             bar.SetOrientationToHorizontal()
             bar.SetTextPositionToPrecedeScalarBar()  # labels under the bar, the title above it
             bar.GetPositionCoordinate().SetValue(0.46, 0.03 + 0.13 * k)
             bar.GetPosition2Coordinate().SetValue(0.5, 0.11)
             bar.SetBarRatio(0.28)
             bar.SetVerticalTitleSeparation(2)
-            bar.SetNumberOfLabels(4)
+            if title in exact:
+                bar.SetNumberOfLabels(0)
+                bar.SetTitle(f"{title}: exact")
+            else:
+                bar.SetNumberOfLabels(4)
+                bar.SetTitle(title)
             bar.GetTitleTextProperty().SetBold(False)
             bar.GetLabelTextProperty().SetBold(False)
 
@@ -346,15 +448,17 @@ class QtViewport(QWidget):
             self._remove_item(node_id, item)
         self.problems.pop(node_id, None)
         if not self._items:
-            self._framed = False  # the next geometry is framed afresh
+            self._frame_pending = True  # the next geometry is framed afresh
         if items:
+            self._update_construction()
             self.schedule_render()
+            self.notes_changed.emit()
 
     def clear(self) -> None:
-        """Remove every node's visuals."""
+        """Remove every node's visuals (a new document: its design is framed when it shows)."""
         for node_id in list(self._items):
             self.remove_node(node_id)
-        self._framed = False
+        self._frame_pending = True
         self.schedule_render()
 
     def actors_for(self, node_id: str) -> dict:
@@ -365,19 +469,86 @@ class QtViewport(QWidget):
         """The nodes currently drawn."""
         return list(self._items)
 
+    def notes(self) -> dict[str, str]:
+        """Per node, how its picture differs from its values: decimated to the budget, construction
+        geometry hidden, values that could not be drawn."""
+        out = {}
+        for node_id, items in self._items.items():
+            bits = list(dict.fromkeys(it.visual.note for it in items.values() if it.visual.note))
+            if items and all(it.hidden for it in items.values()):
+                why = ("3D View ▸ Construction: hidden" if self.construction_mode == "hide" else
+                       "hidden in the 3D view: it would dwarf the design surface (3D View ▸ Construction ▸ Show all)")
+                bits.append(why)
+            if node_id in self.problems:
+                bits.append(f"not drawn: {self.problems[node_id]}")
+            if bits:
+                out[node_id] = "; ".join(bits)
+        for node_id, text in self.problems.items():
+            out.setdefault(node_id, f"not drawn: {text}")
+        return out
+
+    # ------------------------------------------------------------------ construction geometry
+    def set_construction_mode(self, mode: str) -> None:
+        """"auto" (ghosted; hidden where it would dwarf the design surface), "show" or "hide"."""
+        if mode not in CONSTRUCTION_MODES:
+            raise ValueError(f"construction mode: expected one of {list(CONSTRUCTION_MODES)}, got {mode!r}")
+        self.construction_mode = mode
+        act = self.actions_by_name[f"construction.{mode}"]
+        if not act.isChecked():
+            act.setChecked(True)
+        if self._update_construction():
+            self.schedule_render()
+        self.notes_changed.emit()
+
+    def _design_bounds(self):
+        return _union(it.bounds for n in self._design for it in self._items.get(n, {}).values()
+                      if not it.visual.construction)
+
+    def _update_construction(self) -> bool:
+        """Show or hide construction visuals by the mode; True when any changed."""
+        design = _diagonal(self._design_bounds())
+        changed = False
+        for node_id, items in self._items.items():
+            for item in items.values():
+                if not item.visual.construction:
+                    continue
+                if self.construction_mode == "show":
+                    hide = False
+                elif self.construction_mode == "hide":
+                    hide = True
+                else:
+                    hide = design > 0 and _diagonal(item.bounds) > DWARF_RATIO * design
+                if hide != item.hidden:
+                    item.hidden = hide
+                    item.actor.SetVisibility(not hide)
+                    for h in item.highlight:
+                        h.SetVisibility(not hide)
+                    changed = True
+        return changed
+
+    def hidden_nodes(self) -> set[str]:
+        """Nodes whose every visual is hidden (construction geometry)."""
+        return {n for n, items in self._items.items() if items and all(it.hidden for it in items.values())}
+
     # ------------------------------------------------------------------ look
     def set_highlight(self, node_ids) -> None:
-        """Highlight the geometry of ``node_ids`` (the selection) in orange; others return to normal."""
+        """Highlight the geometry of ``node_ids`` (the selection) in orange; others return to normal.
+
+        Renders nothing itself: one coalesced render follows, and only if a drawn node changed.
+        """
         new = set(node_ids or ())
         if self._closed:
             return
+        changed = False
         for node_id, items in self._items.items():
             on = node_id in new
             if on != (node_id in self._highlight):
                 for item in items.values():
                     self._apply_highlight(node_id, item, on)
+                    changed = True
         self._highlight = new
-        self.schedule_render()
+        if changed:
+            self.schedule_render()
 
     def highlighted(self) -> set[str]:
         """The node ids currently highlighted."""
@@ -398,19 +569,54 @@ class QtViewport(QWidget):
                 prop.point_size = float(style.get("point_size", 5.0))
                 item.actor.mapper.scalar_visibility = style.get("scalars") is not None
             return
+        renderer = self.plotter.renderer
         for actor in item.highlight:
-            self.plotter.remove_actor(actor, render=False)
+            renderer.RemoveActor(actor)
         item.highlight = []
         solid = style.get("scalars") is None and style.get("color") is not None
         if solid:  # a plain surface takes on the highlight colour; a field keeps its colour map
             prop.color = _blend(style["color"], HIGHLIGHT_COLOR, HIGHLIGHT_TINT) if on else style["color"]
         if on:
-            # an outline that follows the dataset (silhouette + border edges, recomputed as points move),
-            # drawn in front of what lies on the same surface (fields, net polylines)
-            outline = self.plotter.add_silhouette(item.visual.dataset, color=HIGHLIGHT_COLOR, line_width=3.5)
-            outline.mapper.GetInputAlgorithm().BorderEdgesOn()  # vtkPolyDataSilhouette: the boundary too
-            outline.mapper.SetRelativeCoincidentTopologyLineOffsetParameters(-OUTLINE_OFFSET, -OUTLINE_OFFSET)
+            outline = self._outline(item.visual.dataset)
+            outline.SetVisibility(not item.hidden)
+            renderer.AddActor(outline)  # straight into the renderer: pyvista's add_* would render right away
             item.highlight.append(outline)
+
+    def _outline(self, dataset):
+        """An outline actor that follows the dataset as its points move: silhouette and border edges
+        (border edges only for a large surface), drawn in front of what lies on the same surface."""
+        from vtkmodules.vtkRenderingCore import vtkActor, vtkPolyDataMapper
+
+        if dataset.n_points <= SILHOUETTE_LIMIT:
+            from vtkmodules.vtkFiltersHybrid import vtkPolyDataSilhouette
+
+            alg = vtkPolyDataSilhouette()
+            alg.SetInputData(dataset)
+            alg.SetCamera(self.plotter.renderer.GetActiveCamera())
+            alg.SetEnableFeatureAngle(False)
+            alg.BorderEdgesOn()
+        else:
+            from vtkmodules.vtkFiltersCore import vtkFeatureEdges
+
+            alg = vtkFeatureEdges()
+            alg.SetInputData(dataset)
+            alg.BoundaryEdgesOn()
+            alg.FeatureEdgesOff()
+            alg.ManifoldEdgesOff()
+            alg.NonManifoldEdgesOff()
+        mapper = vtkPolyDataMapper()
+        mapper.SetInputConnection(alg.GetOutputPort())
+        mapper.ScalarVisibilityOff()
+        mapper.SetRelativeCoincidentTopologyLineOffsetParameters(-OUTLINE_OFFSET, -OUTLINE_OFFSET)
+        actor = vtkActor()
+        actor.SetMapper(mapper)
+        prop = actor.GetProperty()
+        r, g, b = (int(HIGHLIGHT_COLOR[k:k + 2], 16) / 255.0 for k in (1, 3, 5))
+        prop.SetColor(r, g, b)
+        prop.SetLineWidth(3.5)
+        prop.LightingOff()
+        actor._hyparflow_filter = alg  # keep the pipeline alive with the actor
+        return actor
 
     def set_show_edges(self, flag: bool) -> None:
         """Show or hide the mesh edges of every surface."""
@@ -420,14 +626,21 @@ class QtViewport(QWidget):
             act.setChecked(self._show_edges)
         for items in self._items.values():
             for item in items.values():
-                if item.visual.role == "surface":
+                if item.visual.role == "surface" and not item.visual.construction:
                     item.actor.prop.show_edges = self._show_edges
                     item.actor.prop.edge_color = EDGE_COLOR
         self.schedule_render()
 
     # ------------------------------------------------------------------ camera
+    def set_design_nodes(self, node_ids) -> None:
+        """The nodes whose geometry is the design surface (the graph's main output): framed first,
+        and the measure of what construction geometry would dwarf."""
+        self._design = tuple(dict.fromkeys(node_ids or ()))
+        if self._update_construction():
+            self.schedule_render()
+
     def set_camera(self, preset: str) -> None:
-        """Look from a preset direction ("iso", "top", "front") and frame everything."""
+        """Look from a preset direction ("iso", "top", "front") and frame everything shown."""
         if preset not in CAMERA_PRESETS:
             raise ValueError(f"camera preset: expected one of {sorted(CAMERA_PRESETS)}, got {preset!r}")
         if self._closed:
@@ -437,10 +650,40 @@ class QtViewport(QWidget):
         self.reset_camera()
 
     def reset_camera(self) -> None:
-        """Frame everything shown, keeping the view direction."""
+        """Zoom extents: frame everything shown (hidden construction geometry aside), keeping the view direction."""
         if self._closed:
             return
-        self.plotter.renderer.reset_camera(render=False)  # Plotter.reset_camera renders regardless
+        self._frame(None)
+
+    def frame_design(self) -> bool:
+        """Frame the design surface (else the largest geometry shown); False when nothing is shown."""
+        if self._closed:
+            return False
+        bounds = self._design_bounds()
+        if bounds is None:
+            shown = [it.bounds for its in self._items.values() for it in its.values()
+                     if not it.hidden and it.bounds is not None]
+            if not shown:
+                return False
+            bounds = max(shown, key=_diagonal)
+        self._frame(bounds)
+        return True
+
+    def settle(self) -> None:
+        """Everything due is drawn (the studio calls this when the previews of an evaluation are in):
+        a framing still pending (a document without a design surface shown) happens now, once."""
+        if self._frame_pending and self._items and self.frame_design():
+            self._frame_pending = False
+
+    def _on_user_camera(self) -> None:
+        self._frame_pending = False  # the user moved the camera: it is theirs
+
+    def _frame(self, bounds) -> None:
+        renderer = self.plotter.renderer
+        if bounds is None:
+            renderer.reset_camera(render=False)  # Plotter.reset_camera renders regardless
+        else:
+            renderer.ResetCamera(*bounds)
         n_bars = len(self.plotter.scalar_bars)
         if n_bars:  # leave the bottom strip with the scalar bars free: shrink a little and lift the picture
             frac = min(0.5, 0.03 + 0.13 * n_bars)
@@ -452,8 +695,30 @@ class QtViewport(QWidget):
             shift = -up / (np.linalg.norm(up) or 1.0) * height * frac / 2.0
             cam.focal_point = (fp + shift).tolist()
             cam.position = (pos + shift).tolist()
-            self.plotter.renderer.reset_camera_clipping_range()
+        renderer.reset_camera_clipping_range()
         self.schedule_render()
+
+    def camera_state(self) -> tuple:
+        """(position, focal point, view up) of the camera, for tests and bookmarks."""
+        cam = self.plotter.camera
+        return tuple(cam.position), tuple(cam.focal_point), tuple(cam.up)
+
+    def in_view(self, bounds, margin: float = 0.0) -> bool:
+        """Whether the eight corners of ``bounds`` project inside the picture (``margin``: a fraction kept free)."""
+        renderer = self.plotter.renderer
+        w, h = self.plotter.window_size
+        xs = bounds[0:2]
+        ys = bounds[2:4]
+        zs = bounds[4:6]
+        for x in xs:
+            for y in ys:
+                for z in zs:
+                    renderer.SetWorldPoint(x, y, z, 1.0)
+                    renderer.WorldToDisplay()
+                    dx, dy, _ = renderer.GetDisplayPoint()
+                    if not (margin * w <= dx <= (1 - margin) * w and margin * h <= dy <= (1 - margin) * h):
+                        return False
+        return True
 
     # ------------------------------------------------------------------ rendering
     def schedule_render(self) -> None:
@@ -462,10 +727,15 @@ class QtViewport(QWidget):
             self._timer.start()
 
     def render(self) -> None:
-        """Render now (and emit :attr:`rendered`)."""
+        """Render now (and emit :attr:`rendered`); a viewport that is not visible defers it until shown."""
         if self._closed:
             return
         self._timer.stop()
+        if not self.isVisible():
+            self._render_deferred = True
+            return
+        self._render_deferred = False
+        self.render_count += 1
         if self.interactive:
             self.plotter._render()  # synchronous, on the GUI thread
         else:
@@ -475,6 +745,11 @@ class QtViewport(QWidget):
                 rw.SetMultiSamples(samples)
             self._show_image(self._grab())
         self.rendered.emit()
+
+    def showEvent(self, event):  # noqa: N802 - Qt API
+        super().showEvent(event)
+        if self._render_deferred:
+            self.schedule_render()
 
     def _set_dragging(self, flag: bool) -> None:
         self._dragging = bool(flag)
@@ -527,6 +802,10 @@ class QtViewport(QWidget):
         if self.interactive:
             self.render()
             return np.ascontiguousarray(np.asarray(self.plotter.screenshot(return_img=True))[..., :3])
+        if not self.isVisible():  # asked for explicitly: render though hidden
+            self.render_count += 1
+            self._show_image(self._grab())
+            return self._last_image
         self.render()
         return self._last_image
 

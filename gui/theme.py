@@ -35,11 +35,13 @@ NODE_BODY_BYPASS = "#2a2c30"
 TEXT = "#e3e6ea"
 TEXT_DIM = "#9aa1ab"
 ACCENT = "#4f8fe6"
+PREVIEW_NOTE = "#d8b25a"      # "this preview is decimated / hidden"
 
 #: border colours of a node by evaluation state
 STATE_COLORS = {
     "ok": "#4caf50",
     "warning": "#ff9800",
+    "waiting": "#ffa726",   # a required input is not connected yet: incomplete, not failed (Grasshopper's orange)
     "error": "#f44336",
     "blocked": "#8e2b2b",
     "stale": "#6b7078",

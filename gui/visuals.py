@@ -9,23 +9,36 @@ strings, tables) draw nothing.
 =====================  ========================================================
 value                  visuals
 =====================  ========================================================
-``Mesh``               smooth surface (its normals as point normals)
+``Mesh``               smooth surface (its normals as point normals);
+                       ``role == "target"``: semi-transparent reference geometry
 ``AffineMinimalNet``   the two families of net polylines (+ vertices if small)
 ``(M, N, 3)`` array    as an affine minimal net
-``TranslationalNet``   co-normal net: purple polylines over a faint purple skin
+``TranslationalNet``   co-normal net (construction geometry): thin ghosted
+                       purple polylines over a faint purple skin
 ``(K, 3)`` array       one polyline
 ``Lines``              line segments
 ``Field``              the net coloured by the values, with a scalar bar:
                        vertex values as point data, face values as cell data
-                       of the quads, edge values on coloured edges
-``Glyphs``             arrows
+                       of the quads, edge values on coloured edges; a field
+                       constant up to round-off is one colour, marked "exact"
+``Glyphs``             arrows (construction geometry)
 ``list`` / ``tuple``   the visuals of each item
 =====================  ========================================================
+
+Previews are display data with a size **budget** (vertices per visual,
+:data:`DEFAULT_BUDGET`): every builder counts what it would make *before*
+allocating, and beyond the budget draws a decimated version — every s-th
+polyline and vertex of a net, a coarser sampling of a field, whose values are
+then the extremes of each block (so a defect never disappears from the
+picture), every s-th segment or arrow, a clustered mesh — and says so in
+:attr:`Visual.note`.  The values themselves, and what exports write, are
+never touched.
 
 A viewport keeps the dataset of a visual across evaluations:
 :func:`update_dataset` copies new points (and arrays) into the old dataset
 when the connectivity is unchanged — a slider drag then moves points, it
-never rebuilds a pipeline.
+never rebuilds a pipeline.  Builders are plain functions of numpy arrays: the
+studio runs them on a worker thread.
 
 Examples
 --------
@@ -37,10 +50,15 @@ Examples
 >>> old = visuals_for(net, name="f")[0].dataset
 >>> update_dataset(old, visuals_for(net + 1.0, name="f")[0]), float(old.points[0, 0])
 (True, 1.0)
+>>> big = np.zeros((2000, 2000, 3)); big[..., 0], big[..., 1] = np.mgrid[0:2000, 0:2000]
+>>> vis = visuals_for(big, "f", budget=260_000)[0]
+>>> vis.dataset.n_points <= 260_000, vis.note
+(True, 'drawn 501 × 501 of 2000 × 2000 (every 4th row and column)')
 """
 from __future__ import annotations
 
 import functools
+import math
 import os
 from collections.abc import Callable
 
@@ -58,9 +76,14 @@ __all__ = [
     "VISUALS",
     "register_visual",
     "visuals_for",
+    "preview_visuals",
     "update_dataset",
     "scalar_title",
+    "grid_take",
+    "block_extremes",
+    "net_stride",
     "SURFACE_COLOR",
+    "TARGET_COLOR",
     "NET_COLOR",
     "CONORMAL_COLOR",
     "LINES_COLOR",
@@ -68,25 +91,40 @@ __all__ = [
     "POLYLINE_COLOR",
     "GLYPH_COLOR",
     "HIGHLIGHT_COLOR",
+    "EXACT_COLOR",
     "MAX_NET_VERTICES",
+    "MAX_NET_POLYLINES",
     "FIELD_SAMPLES",
+    "DEFAULT_BUDGET",
+    "BYTES_PER_VERTEX",
 ]
 
 SURFACE_COLOR = "#e2cfae"      # the bilinear surface: warm light stone
+TARGET_COLOR = "#8fb8de"       # imported reference geometry (a fit's target), drawn see-through
 NET_COLOR = "#3d8fe0"          # net polylines: reads on the warm surface and on the dark background
 CONORMAL_COLOR = "#b07cff"     # the co-normal (translational) net
 LINES_COLOR = "#ffd54f"        # rulings and other segments
 POLYLINE_COLOR = "#ff9f43"     # curves
 GLYPH_COLOR = "#ef5350"        # arrows
 HIGHLIGHT_COLOR = "#ff8c00"    # the selected nodes' geometry
+EXACT_COLOR = "#4caf50"        # a field that is constant up to round-off ("exact")
 #: colours of line families by ``Lines.name`` (others: LINES_COLOR)
 LINE_COLORS = {"net": NET_COLOR, "rulings": LINES_COLOR, "polylines": NET_COLOR}
 #: cells per patch side of the bilinear surface a vertex or face field is drawn on (as surface.bilinear's samples)
 FIELD_SAMPLES = 4
 #: nets with at most this many vertices also show their vertices as dots
 MAX_NET_VERTICES = 1600
+#: at most this many polylines per family of a net are drawn (beyond, the net reads as a hatch)
+MAX_NET_POLYLINES = 400
+#: vertices one visual may have before it is decimated (the studio's "Preview budget" setting)
+DEFAULT_BUDGET = 1_000_000
+#: what a drawn vertex costs, about: points, normals and a scalar in the dataset and in VTK's render buffers,
+#: plus two triangles of indices (the memory estimate made before anything is built)
+BYTES_PER_VERTEX = 2 * (3 + 3 + 1) * 8 + 2 * 3 * 8
 
 _SURFACE_LOOK = dict(ambient=0.2, diffuse=0.8, specular=0.3, specular_power=30.0, interpolation="phong")
+#: the look of construction geometry (co-normal nets, glyphs): thin and ghosted behind the design
+CONSTRUCTION_OPACITY = 0.4
 
 
 class Visual:
@@ -112,12 +150,20 @@ class Visual:
         and named (V, ...) point arrays the dataset is made of.  With them
         :func:`update_dataset` updates an old dataset without building the
         new one.
+    construction : bool
+        Construction geometry (a co-normal net, arrows): drawn ghosted, and a
+        viewer may hide it where it would dwarf the design surface.
+    note : str or None
+        How the preview differs from the value (decimated to the budget).
+    exact : float or None
+        For a field constant up to round-off: its largest magnitude.
     """
 
     def __init__(self, name: str, dataset: pv.DataSet | None = None, style: dict | None = None,
                  role: str = "surface", layer: int = 0, *, build: Callable[[], pv.DataSet] | None = None,
                  points: np.ndarray | None = None, triangles: np.ndarray | None = None,
-                 point_arrays: dict | None = None):
+                 point_arrays: dict | None = None, construction: bool = False, note: str | None = None,
+                 exact: float | None = None):
         if dataset is None and build is None:
             raise ValueError(f"visual {name!r}: give a dataset or a build function")
         self.name = name
@@ -127,8 +173,12 @@ class Visual:
         self.points = points
         self.triangles = triangles
         self.point_arrays = point_arrays
+        self.construction = construction
+        self.note = note
+        self.exact = exact
         self._dataset = dataset
         self._build = build
+        self._bounds = None
 
     @property
     def dataset(self) -> pv.DataSet:
@@ -136,17 +186,31 @@ class Visual:
             self._dataset = self._build()
         return self._dataset
 
+    @property
+    def bounds(self) -> tuple[float, float, float, float, float, float] | None:
+        """(xmin, xmax, ymin, ymax, zmin, zmax) of what is drawn (None: nothing)."""
+        if self._bounds is None:
+            pts = self.points if self.points is not None else (self.dataset.points if self.dataset.n_points else None)
+            if pts is None or not len(pts):
+                return None
+            lo, hi = np.min(pts, axis=0), np.max(pts, axis=0)
+            self._bounds = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]), float(lo[2]), float(hi[2]))
+        return self._bounds
+
     def __repr__(self) -> str:
         return f"Visual({self.name!r}, role={self.role!r})"
 
 
-Builder = Callable[[object, str], list[Visual]]
-#: value type -> builder(value, name) -> list of visuals
+Builder = Callable[[object, str, int], list[Visual]]
+#: value type -> builder(value, name, budget) -> list of visuals
 VISUALS: dict[type, Builder] = {}
 
 
 def register_visual(value_type: type):
-    """Register a builder ``fn(value, name) -> list[Visual]`` for ``value_type`` (a decorator)."""
+    """Register a builder ``fn(value, name, budget) -> list[Visual]`` for ``value_type`` (a decorator).
+
+    ``budget`` is the most vertices one visual may have; a builder decimates beyond it.
+    """
 
     def deco(fn: Builder) -> Builder:
         VISUALS[value_type] = fn
@@ -155,8 +219,8 @@ def register_visual(value_type: type):
     return deco
 
 
-def visuals_for(value, name: str = "value") -> list[Visual]:
-    """The visuals of ``value``, named after ``name`` (the output port).
+def visuals_for(value, name: str = "value", budget: int | None = None) -> list[Visual]:
+    """The visuals of ``value``, named after ``name`` (the output port), each within ``budget`` vertices.
 
     The builder is found in :data:`VISUALS` along ``type(value).__mro__``;
     a value no builder knows (a number, a string, a table) gives ``[]``.
@@ -164,14 +228,91 @@ def visuals_for(value, name: str = "value") -> list[Visual]:
     >>> visuals_for(3.5), visuals_for("text")
     ([], [])
     """
+    budget = DEFAULT_BUDGET if budget is None else max(int(budget), 64)
     for cls in type(value).__mro__:
         builder = VISUALS.get(cls)
         if builder is not None:
-            return builder(value, name)
+            return builder(value, name, budget)
     return []
 
 
-# ----------------------------------------------------------------------------- checks and small helpers
+def preview_visuals(values: dict, budget: int | None = None) -> tuple[list[Visual], list[str]]:
+    """The visuals of a node's outputs ``{port: value}`` and the problems of those that cannot be drawn.
+
+    Bounds are worked out here too, so whoever calls this off the GUI thread
+    leaves the viewport nothing to compute.
+    """
+    visuals: list[Visual] = []
+    problems: list[str] = []
+    for port, value in (values or {}).items():
+        try:
+            found = visuals_for(value, str(port), budget)
+        except (TypeError, ValueError) as exc:
+            problems.append(f"{port}: {exc}")
+            continue
+        for vis in found:
+            _ = vis.bounds
+        visuals.extend(found)
+    return visuals, problems
+
+
+# ----------------------------------------------------------------------------- decimation
+
+def net_stride(M: int, N: int, budget: int) -> int:
+    """The stride s so that every s-th row and column of an M x N grid (and the last) fit ``budget`` points.
+
+    >>> net_stride(17, 17, 1_000_000), net_stride(2000, 2000, 1_000_000), net_stride(2001, 2001, 1_002_001)
+    (1, 3, 2)
+    """
+    s = max(1, math.ceil(math.sqrt(M * N / max(budget, 1))))
+    while (-(-(M - 1) // s) + 1) * (-(-(N - 1) // s) + 1) > budget and s < max(M, N):
+        s += 1
+    return s
+
+
+def grid_take(n: int, s: int) -> np.ndarray:
+    """Indices 0, s, 2s, ... of an n-long axis, always ending with n - 1.
+
+    >>> grid_take(10, 4).tolist(), grid_take(9, 4).tolist(), grid_take(5, 1).tolist()
+    ([0, 4, 8, 9], [0, 4, 8], [0, 1, 2, 3, 4])
+    """
+    idx = np.arange(0, n, max(1, s))
+    if idx[-1] != n - 1:
+        idx = np.append(idx, n - 1)
+    return idx
+
+
+def block_extremes(values: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The value of largest magnitude in each block ``[rows[k], rows[k+1]) x [cols[l], cols[l+1])``
+    (the last block runs to the end), its sign kept: a decimated field still shows its worst values.
+
+    >>> v = np.array([[0.0, 1.0, 0.0], [0.0, -5.0, 2.0], [0.0, 0.0, 0.0]])
+    >>> block_extremes(v, np.array([0, 2]), np.array([0, 2])).tolist()
+    [[-5.0, 2.0], [0.0, 0.0]]
+    """
+    v = np.asarray(values, dtype=np.float64)
+    hi = np.maximum.reduceat(np.maximum.reduceat(v, rows, axis=0), cols, axis=1)
+    lo = np.minimum.reduceat(np.minimum.reduceat(v, rows, axis=0), cols, axis=1)
+    out = np.where(np.abs(lo) > np.abs(hi), lo, hi)
+    nan = np.isnan(v)
+    if nan.any():  # a NaN anywhere in a block shows as NaN (the magenta of a broken value)
+        has = np.maximum.reduceat(np.maximum.reduceat(nan.astype(np.int8), rows, axis=0), cols, axis=1) > 0
+        out[has] = np.nan
+    return out
+
+
+def _ordinal(s: int) -> str:
+    return {2: "2nd", 3: "3rd"}.get(s, f"{s}th")
+
+
+def _decimated_net(points: np.ndarray, budget: int) -> tuple[np.ndarray, np.ndarray, str | None]:
+    """(rows, cols, note) of the net vertices kept within ``budget``."""
+    M, N = points.shape[:2]
+    s = net_stride(M, N, budget)
+    rows, cols = grid_take(M, s), grid_take(N, s)
+    note = None if s == 1 else f"drawn {len(rows)} × {len(cols)} of {M} × {N} (every {_ordinal(s)} row and column)"
+    return rows, cols, note
+
 
 def _points(what: str, a, shape_text: str, ndim: int) -> np.ndarray:
     arr = np.asarray(a, dtype=np.float64)
@@ -288,7 +429,8 @@ def _patch_triangles(P: int, k: int) -> np.ndarray:
 
 
 def _surface_visual(name: str, points: np.ndarray, triangles: np.ndarray, arrays: dict, style: dict,
-                    role: str = "surface", layer: int = 0) -> Visual:
+                    role: str = "surface", layer: int = 0, *, note: str | None = None,
+                    exact: float | None = None) -> Visual:
     """A triangle-surface visual from arrays, its dataset built only when first needed.
 
     ``arrays`` are point arrays ("Normals" becomes the active normals).  All
@@ -304,7 +446,7 @@ def _surface_visual(name: str, points: np.ndarray, triangles: np.ndarray, arrays
         return poly
 
     return Visual(name, style=style, role=role, layer=layer, build=build, points=points, triangles=triangles,
-                  point_arrays=arrays)
+                  point_arrays=arrays, note=note, exact=exact)
 
 
 def _shading_normals(points: np.ndarray, k: int) -> np.ndarray:
@@ -333,12 +475,14 @@ def _patch_surface(points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, 
     return grid[rr, cc].reshape(-1, 3), _patch_triangles((M - 1) * (N - 1), k), normals[rr, cc].reshape(-1, 3)
 
 
-def _net_lines(M: int, N: int) -> np.ndarray:
-    """Line cells of the M polylines f_i. and the N polylines f_.j of an M x N grid."""
+def _net_lines(M: int, N: int, rows=None, cols=None) -> np.ndarray:
+    """Line cells of the polylines f_i. (i in ``rows``, default all) and f_.j (j in ``cols``) of an M x N grid."""
     idx = np.arange(M * N).reshape(M, N)
-    rows = np.concatenate([np.full((M, 1), N), idx], axis=1).ravel()
-    cols = np.concatenate([np.full((N, 1), M), idx.T], axis=1).ravel()
-    return np.concatenate([rows, cols])
+    rows = np.arange(M) if rows is None else np.asarray(rows)
+    cols = np.arange(N) if cols is None else np.asarray(cols)
+    r = np.concatenate([np.full((len(rows), 1), N), idx[rows]], axis=1).ravel()
+    c = np.concatenate([np.full((len(cols), 1), M), idx[:, cols].T], axis=1).ravel()
+    return np.concatenate([r, c])
 
 
 def _segment_lines(L: int) -> np.ndarray:
@@ -358,12 +502,32 @@ def scalar_title(f: Field) -> str:
 ROUND_OFF = 1e-12
 
 
+def _exact(values: np.ndarray) -> float | None:
+    """The largest magnitude of a field that is constant up to floating-point round-off, else None.
+
+    A smoothness certificate of an exact construction has every value about
+    1e-15: that is "exact", not a variation to spread over a colour map.
+
+    >>> _exact(np.array([0.0, 6.5e-16, 1.95e-15]))
+    1.95e-15
+    >>> _exact(np.array([84.6, 89.6])) is None, _exact(np.array([np.nan])) is None
+    (True, True)
+    """
+    finite = values[np.isfinite(values)]
+    if finite.size == 0 or finite.size != values.size:
+        return None
+    lo, hi = float(finite.min()), float(finite.max())
+    scale = max(1.0, abs(lo), abs(hi))
+    if hi - lo <= ROUND_OFF * scale:
+        return max(abs(lo), abs(hi))
+    return None
+
+
 def _clim(values: np.ndarray, diverging: bool) -> list[float] | None:
     """The colour range of a field's values.
 
-    A field that is constant up to floating-point round-off (a smoothness
-    certificate of an exact construction: every value about 1e-15) gets the
-    range of a constant, so the noise is not spread over the whole colour map.
+    A field that is constant up to floating-point round-off gets the range of
+    a constant, so the noise is not spread over the whole colour map.
 
     >>> _clim(np.array([0.0, 6.5e-16, 1.95e-15]), False)
     [-0.5, 0.5]
@@ -388,10 +552,16 @@ def _clim(values: np.ndarray, diverging: bool) -> list[float] | None:
     return [lo, hi]
 
 
+def _stride_note(kept: int, total: int, what: str) -> str | None:
+    if kept >= total:
+        return None
+    return f"drawn {kept:,} of {total:,} {what} (budget)"
+
+
 # ----------------------------------------------------------------------------- builders
 
 @register_visual(Mesh)
-def _mesh_visuals(mesh: Mesh, name: str) -> list[Visual]:
+def _mesh_visuals(mesh: Mesh, name: str, budget: int) -> list[Visual]:
     vertices = _points(f"{name}: mesh vertices", mesh.vertices, "(V, 3)", 2)
     triangles = np.asarray(mesh.triangles)
     if triangles.ndim != 2 or triangles.shape[1] != 3 or (triangles.size and triangles.dtype.kind not in "iu"):
@@ -403,84 +573,163 @@ def _mesh_visuals(mesh: Mesh, name: str) -> list[Visual]:
             k = int(np.argmax((triangles < 0).any(axis=1) | (triangles >= len(vertices)).any(axis=1)))
             raise ValueError(f"{name}: mesh triangle {k} = {triangles[k].tolist()} indexes outside the "
                              f"{len(vertices)} vertices")
+    normals = None
     if mesh.normals is not None:
         normals = _points(f"{name}: mesh normals", mesh.normals, "(V, 3)", 2)
         if normals.shape != vertices.shape:
             raise ValueError(f"{name}: mesh normals: expected shape {vertices.shape}, got {normals.shape}")
-    elif mesh.grid_shape is not None and int(np.prod(mesh.grid_shape)) == len(vertices):
-        normals = _grid_normals(vertices.reshape(*mesh.grid_shape, 3))
-    else:
-        normals = _triangle_normals(vertices, triangles)
-    arrays = {"Normals": normals}
+    scalars = {}
     for key, values in (mesh.scalars or {}).items():
         arr = np.asarray(values, dtype=np.float64).reshape(-1)
         if arr.shape[0] != len(vertices):
             raise ValueError(f"{name}: mesh scalars {key!r}: expected {len(vertices)} values, got {arr.shape[0]}")
-        arrays[str(key)] = arr
+        scalars[str(key)] = arr
+    grid = mesh.grid_shape is not None and int(np.prod(mesh.grid_shape)) == len(vertices)
+    note = None
+    if len(vertices) > budget and grid:  # a tessellated net: every s-th grid row and column
+        R, C = (int(x) for x in mesh.grid_shape)
+        s = net_stride(R, C, budget)
+        rows, cols = grid_take(R, s), grid_take(C, s)
+        take = (rows[:, None] * C + cols[None, :]).reshape(-1)
+        vertices = vertices[take]
+        normals = None if normals is None else normals[take]
+        scalars = {k: v[take] for k, v in scalars.items()}
+        triangles = _grid_triangles(len(rows), len(cols))
+        note = f"drawn {len(rows)} × {len(cols)} of a {R} × {C} vertex grid (budget)"
+        R, C = len(rows), len(cols)
+    elif len(vertices) > budget:  # any other mesh: clustered to about the budget
+        return [_clustered_mesh(mesh, name, vertices, triangles, budget)]
+    else:
+        R, C = mesh.grid_shape if grid else (None, None)
+    if normals is None:
+        normals = (_grid_normals(vertices.reshape(R, C, 3)) if R is not None
+                   else _triangle_normals(vertices, triangles))
+    arrays = {"Normals": normals, **scalars}
+    role = getattr(mesh, "role", "surface")
+    if role == "target":  # imported reference geometry: see-through, under the design
+        style = dict(color=TARGET_COLOR, opacity=0.35, **_SURFACE_LOOK, scalars=None, show_scalar_bar=False)
+    else:
+        style = dict(color=SURFACE_COLOR, **_SURFACE_LOOK, scalars=None, show_scalar_bar=False)
+    return [_surface_visual(name, vertices, triangles, arrays, style, note=note)]
 
-    style = dict(color=SURFACE_COLOR, **_SURFACE_LOOK, scalars=None, show_scalar_bar=False)
-    return [_surface_visual(name, vertices, triangles, arrays, style)]
+
+def _clustered_mesh(mesh: Mesh, name: str, vertices: np.ndarray, triangles: np.ndarray, budget: int) -> Visual:
+    """A mesh that is not a grid, over budget: vertex clustering (``vtkQuadricClustering``) to about ``budget``."""
+    from vtkmodules.vtkFiltersCore import vtkQuadricClustering
+
+    poly = pv.PolyData.from_regular_faces(vertices, np.asarray(triangles, dtype=np.int64))
+    n = max(2, int(round(math.sqrt(budget / 2.0))))
+    alg = vtkQuadricClustering()
+    alg.SetInputData(poly)
+    alg.SetNumberOfDivisions(n, n, n)
+    alg.AutoAdjustNumberOfDivisionsOn()
+    alg.Update()
+    out = pv.wrap(alg.GetOutput()).compute_normals(cell_normals=False, auto_orient_normals=False)
+    role = getattr(mesh, "role", "surface")
+    style = dict(color=TARGET_COLOR if role == "target" else SURFACE_COLOR, **_SURFACE_LOOK, scalars=None,
+                 show_scalar_bar=False)
+    if role == "target":
+        style["opacity"] = 0.35
+    note = f"drawn as {out.n_points:,} clustered vertices of {len(vertices):,} (budget)"
+    return Visual(name, out, style, "surface", note=note)
 
 
-def _net_visuals(points: np.ndarray, name: str, *, color: str, vertices: bool = True,
-                 opacity: float = 1.0) -> list[Visual]:
+def _net_visuals(points: np.ndarray, name: str, budget: int, *, color: str, vertices: bool = True,
+                 construction: bool = False) -> list[Visual]:
     M, N = points.shape[:2]
-    lines = pv.PolyData(_flat_points(points), lines=_net_lines(M, N))
-    out = [Visual(name, lines, dict(color=color, line_width=2.0, opacity=opacity, lighting=False), "lines")]
+    rows, cols, note = _decimated_net(points, budget)
+    grid = points if note is None else points[rows][:, cols]
+    m, n = grid.shape[:2]
+    # at most MAX_NET_POLYLINES of each family (the others would not show as lines any more)
+    t_r = max(1, -(-m // MAX_NET_POLYLINES))
+    t_c = max(1, -(-n // MAX_NET_POLYLINES))
+    lines = _net_lines(m, n, grid_take(m, t_r), grid_take(n, t_c))
+    if (t_r > 1 or t_c > 1) and note is None:
+        note = f"every {_ordinal(max(t_r, t_c))} polyline of a {M} × {N} net drawn"
+    width, opacity = (1.0, CONSTRUCTION_OPACITY) if construction else (2.0, 1.0)
+    out = [Visual(name, pv.PolyData(_flat_points(grid), lines=lines),
+                  dict(color=color, line_width=width, opacity=opacity, lighting=False), "lines",
+                  construction=construction, note=note)]
     if vertices and M * N <= MAX_NET_VERTICES:
         dots = pv.PolyData(_flat_points(points))
-        out.append(Visual(f"{name}.vertices", dots, dict(color=color, point_size=6.0, opacity=opacity,
-                                                        render_points_as_spheres=True), "points"))
+        out.append(Visual(f"{name}.vertices", dots, dict(color=color, point_size=4.0 if construction else 6.0,
+                                                        opacity=opacity, render_points_as_spheres=True), "points",
+                          construction=construction))
     return out
 
 
 @register_visual(AffineMinimalNet)
-def _affine_net_visuals(net: AffineMinimalNet, name: str) -> list[Visual]:
+def _affine_net_visuals(net: AffineMinimalNet, name: str, budget: int) -> list[Visual]:
     points = _points(f"{name}: net", net.points, "(M, N, 3)", 3)
-    return _net_visuals(points, name, color=NET_COLOR)
+    return _net_visuals(points, name, budget, color=NET_COLOR)
 
 
 @register_visual(TranslationalNet)
-def _translational_net_visuals(net: TranslationalNet, name: str) -> list[Visual]:
+def _translational_net_visuals(net: TranslationalNet, name: str, budget: int) -> list[Visual]:
     points = _points(f"{name}: co-normal net", net.points, "(M, N, 3)", 3)
     M, N = points.shape[:2]
-    out = _net_visuals(points, name, color=CONORMAL_COLOR, opacity=0.85)
+    out = _net_visuals(points, name, budget, color=CONORMAL_COLOR, construction=True)
     if M > 1 and N > 1:
-        skin = pv.PolyData.from_regular_faces(_flat_points(points), _quad_faces(M, N))
-        skin.point_data["Normals"] = _grid_normals(points)
+        rows, cols, note = _decimated_net(points, budget)
+        grid = points if note is None else points[rows][:, cols]
+        m, n = grid.shape[:2]
+        skin = pv.PolyData.from_regular_faces(_flat_points(grid), _quad_faces(m, n))
+        skin.point_data["Normals"] = _grid_normals(grid)
         skin.point_data.active_normals_name = "Normals"
-        out.insert(0, Visual(f"{name}.faces", skin, dict(color=CONORMAL_COLOR, opacity=0.22, **_SURFACE_LOOK),
-                             "surface"))
+        out.insert(0, Visual(f"{name}.faces", skin, dict(color=CONORMAL_COLOR, opacity=0.12, **_SURFACE_LOOK),
+                             "surface", construction=True, note=note))
     return out
 
 
 @register_visual(np.ndarray)
-def _array_visuals(arr: np.ndarray, name: str) -> list[Visual]:
+def _array_visuals(arr: np.ndarray, name: str, budget: int) -> list[Visual]:
     if arr.ndim == 3 and arr.shape[-1] == 3 and arr.dtype.kind in "fiu":
-        return _net_visuals(_points(f"{name}: net", arr, "(M, N, 3)", 3), name, color=NET_COLOR)
+        return _net_visuals(_points(f"{name}: net", arr, "(M, N, 3)", 3), name, budget, color=NET_COLOR)
     if arr.ndim == 2 and arr.shape[-1] == 3 and arr.dtype.kind in "fiu" and arr.shape[0] >= 2:
         pts = _points(f"{name}: polyline", arr, "(K, 3)", 2)
+        note = None
+        if len(pts) > budget:
+            keep = grid_take(len(pts), -(-len(pts) // budget))
+            note = _stride_note(len(keep), len(pts), "polyline vertices")
+            pts = pts[keep]
         poly = pv.PolyData(_flat_points(pts), lines=np.concatenate([[len(pts)], np.arange(len(pts))]))
-        return [Visual(name, poly, dict(color=POLYLINE_COLOR, line_width=3.0, lighting=False), "lines")]
+        return [Visual(name, poly, dict(color=POLYLINE_COLOR, line_width=3.0, lighting=False), "lines", note=note)]
     return []  # vectors, scalars, other arrays: nothing to draw
 
 
 @register_visual(Lines)
-def _lines_visuals(lines: Lines, name: str) -> list[Visual]:
-    seg = np.asarray(lines.segments, dtype=np.float64)
+def _lines_visuals(lines: Lines, name: str, budget: int) -> list[Visual]:
+    seg = np.asarray(lines.segments)
     if seg.size == 0:
         return []
     if seg.ndim != 3 or seg.shape[1:] != (2, 3):
         raise ValueError(f"{name}: lines {lines.name!r}: expected segments of shape (L, 2, 3), got {seg.shape}")
+    L = seg.shape[0]
+    note = None
+    if 2 * L > budget:  # every s-th segment, counted before anything is copied
+        s = -(-2 * L // budget)
+        seg = seg[::s]
+        note = _stride_note(len(seg), L, "segments")
     seg = _points(f"{name}: lines {lines.name!r}", seg, "(L, 2, 3)", 3)
     poly = pv.PolyData(_flat_points(seg), lines=_segment_lines(seg.shape[0]))
     color = LINE_COLORS.get(lines.name, LINES_COLOR)
-    return [Visual(name, poly, dict(color=color, line_width=1.5, lighting=False), "lines")]
+    return [Visual(name, poly, dict(color=color, line_width=1.5, lighting=False), "lines", note=note)]
+
+
+def _field_samples(M: int, N: int, budget: int, per_patch: bool) -> int:
+    """Cells per patch side of a field's surface within ``budget`` vertices (0: even 1 is too many)."""
+    for k in range(FIELD_SAMPLES, 0, -1):
+        n = (M - 1) * (N - 1) * (k + 1) ** 2 if per_patch else ((M - 1) * k + 1) * ((N - 1) * k + 1)
+        if n <= budget:
+            return k
+    return 0
 
 
 @register_visual(Field)
-def _field_visuals(f: Field, name: str) -> list[Visual]:
-    points = _points(f"{name}: field {f.name!r} net", f.points, "(M, N, 3)", 3)
+def _field_visuals(f: Field, name: str, budget: int) -> list[Visual]:
+    points = np.asarray(f.points)
+    if points.ndim != 3 or points.shape[-1] != 3:
+        raise ValueError(f"{name}: field {f.name!r} net: expected shape (M, N, 3), got {points.shape}")
     M, N = points.shape[:2]
     values = np.asarray(f.values, dtype=np.float64)
     expected = {"vertex": (M, N), "face": (M - 1, N - 1), "edge_u": (M - 1, N), "edge_v": (M, N - 1)}
@@ -490,29 +739,54 @@ def _field_visuals(f: Field, name: str) -> list[Visual]:
         raise ValueError(f"{name}: field {f.name!r} ({f.location}): expected values of shape "
                          f"{expected[f.location]} for a {M} x {N} net, got {values.shape}")
     title = scalar_title(f)
+    exact = _exact(values)
     diverging = bool(np.nanmin(values, initial=0.0) < 0.0 < np.nanmax(values, initial=0.0))
-    style = dict(scalars=title, cmap="coolwarm" if diverging else "viridis", clim=_clim(values, diverging),
-                 nan_color="#ff00ff", show_scalar_bar=True,
-                 scalar_bar_args=dict(title=title, vertical=True, position_x=0.86, position_y=0.1, width=0.07,
-                                      height=0.6, fmt="%.3g", n_labels=5, color="#e3e6ea",
-                                      title_font_size=14, label_font_size=12))
+    bar = dict(title=title, vertical=True, position_x=0.86, position_y=0.1, width=0.07, height=0.6, fmt="%.3g",
+               n_labels=5, color="#e3e6ea", title_font_size=14, label_font_size=12)
+    if exact is not None:  # constant up to round-off: one colour, and the bar says "exact"
+        mid = float(np.mean(values))
+        style = dict(scalars=title, cmap=[EXACT_COLOR, EXACT_COLOR], clim=[mid - 1.0, mid + 1.0],
+                     nan_color="#ff00ff", show_scalar_bar=True, scalar_bar_args=dict(bar, n_labels=0))
+    else:
+        style = dict(scalars=title, cmap="coolwarm" if diverging else "viridis", clim=_clim(values, diverging),
+                     nan_color="#ff00ff", show_scalar_bar=True, scalar_bar_args=bar)
+    # decimation, decided from the counts before anything is allocated
+    per_patch = f.location == "face"
+    k = _field_samples(M, N, budget, per_patch) if f.location in ("vertex", "face") else 1
+    note = None
+    if k == 0 or (f.location in ("edge_u", "edge_v") and 2 * values.size > budget):
+        per = 4 if per_patch else 1
+        rows, cols, _ = _decimated_net(points, max(budget // per, 4) if f.location in ("vertex", "face")
+                                       else max(budget // 4, 4))
+        points = points[rows][:, cols]
+        if f.location == "vertex":
+            values = block_extremes(values, rows, cols)
+        elif f.location == "face":
+            values = block_extremes(values, rows[:-1], cols[:-1])
+        elif f.location == "edge_u":
+            values = block_extremes(values, rows[:-1], cols)
+        else:
+            values = block_extremes(values, rows, cols[:-1])
+        note = (f"drawn on {len(rows)} × {len(cols)} of {M} × {N} vertices; each shows the extreme value "
+                "of its block (budget)")
+        k = 1
+    points = _points(f"{name}: field {f.name!r} net", points, "(M, N, 3)", 3)
     if f.location in ("edge_u", "edge_v"):
-        return _edge_field(f, name, points, values, title, style)
-    # values as point data (a face value repeated on its patch's own vertices): one kind of surface,
-    # updated in place like the mesh
+        return [_edge_field(f, name, points, values, title, style, note, exact)]
     if f.location == "vertex":
-        pts, tris, normals = _bilinear_surface(points, FIELD_SAMPLES)
+        pts, tris, normals = _bilinear_surface(points, k)
         # bilinear interpolation of the vertex values over each patch, like the surface itself
-        colours = _bilinear_grid(values[..., None], FIELD_SAMPLES).reshape(-1)
+        colours = _bilinear_grid(values[..., None], k).reshape(-1)
     else:
         # every patch has its own vertices, all carrying the patch's value: flat colours per patch
-        pts, tris, normals = _patch_surface(points, FIELD_SAMPLES)
-        colours = np.repeat(values.reshape(-1), (FIELD_SAMPLES + 1) ** 2)
+        pts, tris, normals = _patch_surface(points, k)
+        colours = np.repeat(values.reshape(-1), (k + 1) ** 2)
     style.update(_SURFACE_LOOK, preference="point")
-    return [_surface_visual(name, pts, tris, {"Normals": normals, title: colours}, style, layer=1)]
+    return [_surface_visual(name, pts, tris, {"Normals": normals, title: colours}, style, layer=1, note=note,
+                            exact=exact)]
 
 
-def _edge_field(f: Field, name: str, points: np.ndarray, values: np.ndarray, title: str, style: dict):
+def _edge_field(f: Field, name: str, points: np.ndarray, values: np.ndarray, title: str, style: dict, note, exact):
     if f.location == "edge_u":
         seg = np.stack([points[:-1, :], points[1:, :]], axis=2)
     else:
@@ -521,33 +795,42 @@ def _edge_field(f: Field, name: str, points: np.ndarray, values: np.ndarray, tit
     poly = pv.PolyData(_flat_points(seg), lines=_segment_lines(seg.shape[0]))
     poly.point_data[title] = np.repeat(values.reshape(-1), 2)  # both ends of each edge: one colour per edge
     style.update(line_width=4.0, lighting=False, preference="point")
-    return [Visual(name, poly, style, "lines", layer=1)]
+    return Visual(name, poly, style, "lines", layer=1, note=note, exact=exact)
 
 
 _ARROW = pv.Arrow(tip_length=0.25, tip_radius=0.08, shaft_radius=0.025, tip_resolution=12, shaft_resolution=12)
 
 
 @register_visual(Glyphs)
-def _glyph_visuals(g: Glyphs, name: str) -> list[Visual]:
-    origins = _points(f"{name}: glyphs {g.name!r} origins", g.origins, "(K, 3)", 2)
-    directions = _points(f"{name}: glyphs {g.name!r} directions", g.directions, "(K, 3)", 2)
+def _glyph_visuals(g: Glyphs, name: str, budget: int) -> list[Visual]:
+    origins = np.asarray(g.origins)
+    directions = np.asarray(g.directions)
     if origins.shape != directions.shape:
         raise ValueError(f"{name}: glyphs {g.name!r}: {origins.shape[0]} origins but {directions.shape[0]} directions")
     if len(origins) == 0:
         return []
+    note = None
+    per = _ARROW.n_points
+    if len(origins) * per > budget:  # every s-th arrow
+        s = -(-len(origins) * per // budget)
+        origins, directions = origins[::s], directions[::s]
+        note = _stride_note(len(origins), len(g.origins), "arrows")
+    origins = _points(f"{name}: glyphs {g.name!r} origins", origins, "(K, 3)", 2)
+    directions = _points(f"{name}: glyphs {g.name!r} directions", directions, "(K, 3)", 2)
     seeds = pv.PolyData(np.ascontiguousarray(origins))
     seeds.point_data["vectors"] = directions
     arrows = seeds.glyph(orient="vectors", scale="vectors", factor=1.0, geom=_ARROW)
     for key in list(arrows.point_data.keys()):  # colour is uniform; keep only the geometry
         if key != "Normals":
             del arrows.point_data[key]
-    return [Visual(name, arrows, dict(color=GLYPH_COLOR, **_SURFACE_LOOK, scalars=None), "glyphs")]
+    return [Visual(name, arrows, dict(color=GLYPH_COLOR, **_SURFACE_LOOK, scalars=None, opacity=0.8), "glyphs",
+                   construction=True, note=note)]
 
 
-def _sequence_visuals(items, name: str) -> list[Visual]:
+def _sequence_visuals(items, name: str, budget: int) -> list[Visual]:
     out: list[Visual] = []
     for k, item in enumerate(items):
-        out.extend(visuals_for(item, f"{name}[{k}]"))
+        out.extend(visuals_for(item, f"{name}[{k}]", budget))
     return out
 
 
