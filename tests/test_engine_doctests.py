@@ -14,6 +14,11 @@ MODULES = [
     "graph_engine.cache",
     "graph_engine.evaluate",
     "graph_engine.commands",
+    "graph_engine.layout",
+    "graph_engine.names",
+    "graph_engine.fileformat",
+    "graph_engine.placeholder",
+    "graph_engine.options",
 ]
 
 
