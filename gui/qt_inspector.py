@@ -15,7 +15,9 @@ from PySide6.QtWidgets import (
     QFormLayout,
     QFrame,
     QGridLayout,
+    QHBoxLayout,
     QLabel,
+    QLineEdit,
     QScrollArea,
     QStyle,
     QToolButton,
@@ -144,12 +146,36 @@ class QtInspector(QScrollArea):
         col = QVBoxLayout(root)
         col.setContentsMargins(10, 8, 10, 8)
         col.setSpacing(6)
-        title = QLabel(f"{html.escape(cls.title)}  <span style='color:{theme.TEXT_DIM}; font-size:9pt'>"
+        heading = html.escape(inst.nickname or cls.title)
+        title = QLabel(f"{heading}  <span style='color:{theme.TEXT_DIM}; font-size:9pt'>"
                        f"{node_id} · {cls.type_id} v{cls.version}</span>")
         title.setObjectName("InspectorTitle")
         title.setTextFormat(Qt.RichText)
         title.setWordWrap(True)
         col.addWidget(title)
+        row = QHBoxLayout()
+        row.addWidget(QLabel("name"))
+        self.name_edit = QLineEdit(inst.nickname)
+        self.name_edit.setPlaceholderText(f"{cls.title} (a nickname shown on the node, in legends and messages)")
+        self.name_edit.setToolTip("The node's nickname (F2 or a double-click on its title renames it too)")
+        self.name_edit.editingFinished.connect(self._on_name_edited)
+        row.addWidget(self.name_edit, 1)
+        col.addLayout(row)
+        if inst.placeholder_for is not None:
+            missing = QLabel(f"<span style='color:{theme.STATE_COLORS['missing']}'><b>not installed</b>: the node "
+                             f"type {html.escape(inst.placeholder_for)} v{cls.version} is not in this installation. "
+                             "The node keeps its params and links and is saved back unchanged.</span>")
+            missing.setTextFormat(Qt.RichText)
+            missing.setWordWrap(True)
+            col.addWidget(missing)
+            if inst.params:
+                col.addWidget(_section("Stored parameters"))
+                stored = QLabel("<br>".join(f"<b>{html.escape(str(k))}</b> = {html.escape(_short(v))}"
+                                            for k, v in inst.params.items()))
+                stored.setTextFormat(Qt.RichText)
+                stored.setWordWrap(True)
+                stored.setTextInteractionFlags(Qt.TextSelectableByMouse)
+                col.addWidget(stored)
         doc = cls.doc()
         if doc:
             d = QLabel(html.escape(plain_doc(doc)))
@@ -245,6 +271,13 @@ class QtInspector(QScrollArea):
         self.setWidget(root)
         self.refresh_state()
 
+    def _on_name_edited(self) -> None:
+        if self.scene is not None and self.node_id is not None and self.node_id in self.scene.graph:
+            text = self.name_edit.text()
+            if text.strip() != self.scene.graph.node(self.node_id).nickname:
+                if not self.scene.set_nickname(self.node_id, text):
+                    self.name_edit.setText(self.scene.graph.node(self.node_id).nickname)
+
     def set_preview_note(self, note: str | None) -> None:
         """How the node's preview differs from its values (decimated to the budget, hidden)."""
         label = getattr(self, "_note_label", None)
@@ -308,6 +341,16 @@ class QtInspector(QScrollArea):
         g = self.scene.graph
         p = g.param_spec(self.node_id, name)
         btn.setEnabled(g.node(self.node_id).params.get(name) != p.default)
+
+
+def _short(value, limit: int = 120) -> str:
+    import json
+
+    try:
+        text = json.dumps(value, ensure_ascii=False)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _section(text: str) -> QLabel:

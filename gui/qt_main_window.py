@@ -116,13 +116,14 @@ def ask_save_path(parent, start: str) -> str | None:
 
 
 def ask_preview_budget(parent, current: int) -> int | None:
-    """Ask for the preview budget (vertices per preview); None when cancelled."""
+    """Ask for the preview budget (vertices the 3D view may draw, shared by the previews); None when cancelled."""
     from PySide6.QtWidgets import QInputDialog
 
     value, ok = QInputDialog.getInt(
         parent, "Preview budget",
-        "Most vertices one preview may have before it is drawn decimated\n"
-        "(the values and the exports always keep every vertex):", current, 10_000, 50_000_000, 100_000)
+        "Vertices the 3D view may draw, shared by the previewed nodes; a larger\n"
+        "preview is drawn decimated (the values and the exports keep every vertex):", current, 10_000,
+        50_000_000, 100_000)
     return int(value) if ok else None
 
 
@@ -226,6 +227,11 @@ class QtMainWindow(QMainWindow):
         self._wire_evaluation()
         self.messages.node_activated.connect(self.select_node)
         self.messages.status_of = self._shown_status
+        self.messages.label_of = lambda node_id: self.scene.label(node_id)
+        if self.plots is not None:
+            self.plots.set_node_label(lambda node_id: self.scene.label(node_id))
+        if self.viewport is not None:
+            self.viewport.set_node_label(lambda node_id: self.scene.label(node_id))
         self.sweeper = QtSweep(self)
         self.sweeper.progress.connect(self._on_sweep_progress)
         self.sweeper.finished.connect(self._on_sweep_finished)
@@ -394,6 +400,10 @@ class QtMainWindow(QMainWindow):
                   self.editor.delete_action, self.editor.select_all_action):
             e.addAction(a)
         e.addSeparator()
+        for a in (self.editor.rename_action, self.editor.group_action, self.editor.ungroup_action,
+                  self.editor.add_note_action):
+            e.addAction(a)
+        e.addSeparator()
         e.addAction(self.editor.search_action)
         v = mb.addMenu("&View")
         v.addAction(self.editor.frame_action)
@@ -464,6 +474,7 @@ class QtMainWindow(QMainWindow):
             ev.connect("flags_changed", self._on_flags_changed),
             ev.connect("signature_changed", lambda node_id: self._graph_changed([node_id])),
             ev.connect("io_changed", self._on_io_changed),
+            ev.connect("nickname_changed", self._on_nickname_changed),
         ]
         self.scene.selected_nodes_changed.connect(self._on_selection)
         self.scene.status.connect(self._show_status)
@@ -729,6 +740,17 @@ class QtMainWindow(QMainWindow):
             return "waiting"
         return state.status if state is not None else "stale"
 
+    def _on_nickname_changed(self, node_id: str, nickname: str) -> None:
+        """A node was renamed: every place that names it follows (legends, messages, the inspector)."""
+        if self.plots is not None:
+            self.plots.rename_node(node_id)
+        if self.viewport is not None:
+            self.viewport.rename_node(node_id)
+        self.messages.refresh()
+        if self.inspector.node_id == node_id:
+            self.inspector.show_node(node_id)
+            self.inspector.refresh_state(self._values_or_none(node_id))
+
     def _on_io_changed(self) -> None:
         if self.viewport is not None:
             self.viewport.set_design_nodes(self.design_nodes())
@@ -773,6 +795,8 @@ class QtMainWindow(QMainWindow):
         self.progress_bar.setFormat(f"{done}/{total}  {node_id}")
 
     def _on_busy(self, busy: bool) -> None:
+        if self.viewport is not None:
+            self.viewport.set_busy(busy or self.previews.busy)
         if busy:
             self._progress_timer.start()
             self.eval_label.setText("evaluating…")
@@ -793,8 +817,7 @@ class QtMainWindow(QMainWindow):
             if node_id in self.scene.node_items:
                 self.scene.set_node_state(node_id, state)
         self.messages.set_states({n: s for n, s in states.items() if n in self.graph})
-        for node_id in self.graph.node_ids():
-            self._update_preview(node_id)
+        self._update_previews(self.graph.node_ids())
         if self.viewport is not None:
             self.viewport.set_highlight(set(self.scene.selected_node_ids()))
             if not self.previews.busy:
@@ -871,22 +894,30 @@ class QtMainWindow(QMainWindow):
             item.set_preview_note(None)
 
     def _update_preview(self, node_id: str) -> None:
-        if node_id not in self.graph:
-            return
-        inst = self.graph.node(node_id)
-        st = self.evaluation.state(node_id)
-        values = None
-        if inst.preview and not inst.type.is_export and st is not None and st.status in ("ok", "warning"):
-            values = self.preview_values(node_id)
-        if values is None:
-            if st is not None and st.status == "stale" and inst.preview:
-                return  # keep the last picture until a new one arrives
-            if node_id in self._preview_tokens:
-                self._drop_preview(node_id)
-            return
-        token = tuple((k, id(v)) for k, v in values.items())
-        self._preview_tokens[node_id] = token
-        self._request_preview(node_id, values, token)
+        self._update_previews([node_id])
+
+    def _update_previews(self, node_ids) -> None:
+        """Bring the previews of ``node_ids`` up to their values (the scene's budget shared by all previewed)."""
+        wanted = {}
+        for node_id in node_ids:
+            if node_id not in self.graph:
+                continue
+            inst = self.graph.node(node_id)
+            st = self.evaluation.state(node_id)
+            values = None
+            if inst.preview and not inst.type.is_export and st is not None and st.status in ("ok", "warning"):
+                values = self.preview_values(node_id)
+            if values is None:
+                if st is not None and st.status == "stale" and inst.preview:
+                    continue  # keep the last picture until a new one arrives
+                if node_id in self._preview_tokens:
+                    self._drop_preview(node_id)
+                continue
+            token = tuple((k, id(v)) for k, v in values.items())
+            self._preview_tokens[node_id] = token
+            wanted[node_id] = (values, token)
+        for node_id, (values, token) in wanted.items():
+            self._request_preview(node_id, values, token)
 
     def _request_preview(self, node_id: str, values: dict, token) -> None:
         """Ask for what the visible docks lack of this node's preview (a hidden dock gets nothing built)."""
@@ -895,7 +926,10 @@ class QtMainWindow(QMainWindow):
         want_curves = self._plots_live() and got.get("curves") != token
         if want_visuals or want_curves:
             shown = self.viewport.shown_counts(node_id) if want_visuals else None
-            self.previews.request(node_id, values, token, visuals=want_visuals, curves=want_curves, shown=shown)
+            self.previews.request(node_id, values, token, visuals=want_visuals, curves=want_curves, shown=shown,
+                                  share=len(self._preview_tokens))
+            if self.viewport is not None:
+                self.viewport.set_busy(True)
 
     def _on_preview_ready(self, node_id: str, preview) -> None:
         if self._preview_tokens.get(node_id) != preview.token or node_id not in self.graph:
@@ -916,6 +950,7 @@ class QtMainWindow(QMainWindow):
 
     def _on_previews_idle(self) -> None:
         if self.viewport is not None and not self.evaluation.busy:
+            self.viewport.set_busy(False)
             self.viewport.settle()
 
     def _on_dock_visibility(self, _visible: bool = True) -> None:
@@ -934,16 +969,16 @@ class QtMainWindow(QMainWindow):
             self.inspector.set_preview_note(notes.get(self.inspector.node_id))
 
     def _saved_budget(self) -> int:
-        from .visuals import DEFAULT_BUDGET
+        from .visuals import SCENE_BUDGET
 
         try:
-            value = int(self.settings.value("previewBudget", DEFAULT_BUDGET))
+            value = int(self.settings.value("previewBudget", SCENE_BUDGET))
         except (TypeError, ValueError):
-            value = DEFAULT_BUDGET
+            value = SCENE_BUDGET
         return max(10_000, value)
 
     def set_preview_budget(self, vertices: int) -> None:
-        """Vertices a preview may have before it is decimated (kept in the settings); previews are rebuilt."""
+        """Vertices the 3D view may draw, shared by the previews (kept in the settings); previews are rebuilt."""
         vertices = max(10_000, int(vertices))
         self.settings.setValue("previewBudget", vertices)
         if vertices == self.previews.budget:
@@ -967,8 +1002,11 @@ class QtMainWindow(QMainWindow):
         actions = [self.new_action, self.open_action, self.save_action, self.save_as_action, self.undo_action,
                    self.redo_action, self.editor.copy_action, self.editor.paste_action,
                    self.editor.duplicate_action, self.editor.delete_action, self.editor.select_all_action,
-                   self.editor.search_action, self.editor.frame_action, self.editor.arrange_action,
+                   self.editor.search_action, self.editor.rename_action, self.editor.group_action,
+                   self.editor.ungroup_action, self.editor.frame_action, self.editor.arrange_action,
                    self.evaluate_action, self.run_exports_action, self.cancel_action]
+        if self.zoom_extents_action is not None:
+            actions.append(self.zoom_extents_action)
         for a in actions:
             keys = ", ".join(k.toString(QKeySequence.NativeText) for k in a.shortcuts())
             rows.append(f"<tr><td>{a.text().replace('&', '')}</td><td><b>{keys}</b></td></tr>")
@@ -978,6 +1016,9 @@ class QtMainWindow(QMainWindow):
             ("Zoom", "mouse wheel (around the cursor)"),
             ("Pan", "middle-drag, or Space + drag"),
             ("Select", "click, Shift/Ctrl+click, or drag a rectangle"),
+            ("Rename a node", "double-click its title, or F2"),
+            ("Move a group", "drag its title bar"),
+            ("3D view", "left-drag orbits, middle-drag pans, wheel zooms; Home: zoom extents"),
         )]
         return "<table cellspacing=6>" + "".join(rows) + "</table>"
 
@@ -1036,8 +1077,8 @@ class QtMainWindow(QMainWindow):
     def grab_window(self):
         """A picture of the whole window with the viewport freshly rendered."""
         QApplication.processEvents()
-        if self.viewport is not None:
-            self.viewport.render()
+        if self.viewport is not None and self.viewport.isVisible():
+            self.viewport.image(quality=True)  # the picture shown, multisampled
         QApplication.processEvents()
         pix = self.grab()
         vp = self.viewport

@@ -64,6 +64,10 @@ class QtMessages(QTreeWidget):
         self._states = {}
         self._rebuild()
 
+    def refresh(self) -> None:
+        """Show the rows again (a node was renamed)."""
+        self._rebuild()
+
     def rows(self) -> list[tuple[str, str, str]]:
         """(node id, state, message) of every row, in display order."""
         return [(self.topLevelItem(i).text(0), self.topLevelItem(i).text(1), self.topLevelItem(i).text(2))

@@ -26,6 +26,7 @@ from graph_engine.graph import LinkError
 from graph_engine.node import ParamError
 
 from . import theme
+from .qt_canvas_items import GROUP_COLORS, QtGroupItem, QtNoteItem
 from .qt_commands import push
 from .qt_node_item import QtNodeItem, QtPortItem
 from .qt_search import NODE_TYPE_MIME, QtQuickSearch
@@ -62,6 +63,8 @@ class QtNodeScene(QGraphicsScene):
 
     status = Signal(str, int)
     selected_nodes_changed = Signal(list)
+    #: the view should open an inline editor: ("node", id) a nickname, ("group", id) a title, ("note", id) a text
+    edit_requested = Signal(str, str)
 
     def __init__(self, graph, undo_stack, parent=None):
         super().__init__(parent)
@@ -84,15 +87,23 @@ class QtNodeScene(QGraphicsScene):
         self._refused_timer.timeout.connect(self._clear_refused_wires)
         self.setSceneRect(QRectF(-50_000, -50_000, 100_000, 100_000))
         self.setItemIndexMethod(QGraphicsScene.NoIndex)
+        self.group_items: dict[str, QtGroupItem] = {}
+        self.note_items: dict[str, QtNoteItem] = {}
         self._offs = [
             graph.events.connect(name, getattr(self, f"_on_{name}"))
             for name in ("node_added", "node_removed", "link_added", "link_removed", "param_changed",
-                         "node_moved", "flags_changed", "signature_changed")
+                         "node_moved", "flags_changed", "signature_changed", "nickname_changed",
+                         "group_added", "group_removed", "group_changed", "note_added", "note_removed",
+                         "note_changed")
         ]
         for node_id in graph.node_ids():
             self._on_node_added(node_id)
         for lk in graph.links():
             self._on_link_added(lk.src, lk.dst)
+        for group_id in graph.groups:
+            self._on_group_added(group_id)
+        for note_id in graph.notes:
+            self._on_note_added(note_id)
         self.selectionChanged.connect(self._on_selection_changed)
 
     def close(self) -> None:
@@ -181,8 +192,129 @@ class QtNodeScene(QGraphicsScene):
             self._on_link_added(lk.src, lk.dst)
         self.node_items[node_id].setSelected(selected)
 
+    def _on_nickname_changed(self, node_id: str, nickname: str) -> None:
+        item = self.node_items.get(node_id)
+        if item is not None:
+            item.set_nickname(nickname)
+            self._refresh_groups_of(node_id)
+
+    def _on_group_added(self, group_id: str) -> None:
+        item = QtGroupItem(self, group_id)
+        self.addItem(item)
+        self.group_items[group_id] = item
+
+    def _on_group_removed(self, group_id: str) -> None:
+        item = self.group_items.pop(group_id, None)
+        if item is not None:
+            self.removeItem(item)
+
+    def _on_group_changed(self, group_id: str) -> None:
+        item = self.group_items.get(group_id)
+        if item is not None and group_id in self.graph.groups:
+            item.refresh()
+
+    def _on_note_added(self, note_id: str) -> None:
+        item = QtNoteItem(self, note_id)
+        self.addItem(item)
+        self.note_items[note_id] = item
+
+    def _on_note_removed(self, note_id: str) -> None:
+        item = self.note_items.pop(note_id, None)
+        if item is not None:
+            self.removeItem(item)
+
+    def _on_note_changed(self, note_id: str) -> None:
+        item = self.note_items.get(note_id)
+        if item is not None and note_id in self.graph.notes:
+            item.refresh()
+
+    def _refresh_groups_of(self, node_id: str) -> None:
+        for gid, item in self.group_items.items():
+            if node_id in self.graph.group(gid).nodes:
+                item.refresh()
+
     def _on_selection_changed(self) -> None:
         self.selected_nodes_changed.emit(self.selected_node_ids())
+
+    # -- names, groups and notes ------------------------------------------------------------------
+    def label(self, node_id: str) -> str:
+        """How a node is named to the user: its nickname, else its id."""
+        inst = self.graph.node(node_id) if node_id in self.graph else None
+        return (inst.nickname or node_id) if inst is not None else node_id
+
+    def set_nickname(self, node_id: str, text: str) -> bool:
+        """Rename a node ("" removes the nickname): one undo step; refused text says why on the status bar."""
+        text = str(text).strip()
+        if node_id not in self.graph or self.graph.node(node_id).nickname == text:
+            return False
+        return self._push(_commands().SetNickname(node_id, text))
+
+    def selected_group_ids(self) -> list[str]:
+        return [it.group_id for it in self.selectedItems() if isinstance(it, QtGroupItem)]
+
+    def selected_note_ids(self) -> list[str]:
+        return [it.note_id for it in self.selectedItems() if isinstance(it, QtNoteItem)]
+
+    def group_selection(self, title: str = "Group") -> str | None:
+        """Frame the selected nodes in a new group (one undo step); returns its id."""
+        from graph_engine.layout import Group
+
+        nodes = self.selected_node_ids()
+        if not nodes:
+            self.status.emit("select the nodes to group first", 4000)
+            return None
+        gid = _fresh_id("group", set(self.graph.groups))
+        color = GROUP_COLORS[len(self.graph.groups) % len(GROUP_COLORS)]
+        if not self._push(_commands().AddGroup(Group(gid, title, color, tuple(nodes)))):
+            return None
+        return gid
+
+    def ungroup_selection(self) -> bool:
+        """Remove the selected groups, or the groups of the selected nodes (their nodes stay)."""
+        gids = self.selected_group_ids()
+        if not gids:
+            chosen = set(self.selected_node_ids())
+            gids = [g for g, grp in self.graph.groups.items() if chosen & set(grp.nodes)]
+        if not gids:
+            return False
+        c = _commands()
+        parts = [c.RemoveGroup(g) for g in gids]
+        return self._push(parts[0] if len(parts) == 1 else c.Compound(f"Ungroup {len(parts)} groups", parts))
+
+    def edit_group(self, group_id: str, **changes) -> bool:
+        return self._push(_commands().EditGroup(group_id, **changes))
+
+    def add_note(self, pos=(0.0, 0.0), text: str = "", size=(220.0, 90.0)) -> str | None:
+        """Add a note at scene position ``pos`` (one undo step); returns its id."""
+        from graph_engine.layout import Note
+
+        if isinstance(pos, QPointF):
+            pos = (pos.x(), pos.y())
+        nid = _fresh_id("note", set(self.graph.notes))
+        if not self._push(_commands().AddNote(Note(nid, text, (round(pos[0]), round(pos[1])), size))):
+            return None
+        return nid
+
+    def edit_note(self, note_id: str, **changes) -> bool:
+        if note_id not in self.graph.notes:
+            return False
+        note = self.graph.note(note_id)
+        if all(tuple(getattr(note, k)) == tuple(v) if isinstance(v, (tuple, list)) else getattr(note, k) == v
+               for k, v in changes.items()):
+            return False
+        ok = self._push(_commands().EditNote(note_id, **changes))
+        if not ok:
+            self.note_items[note_id].refresh()
+        return ok
+
+    def request_rename_group(self, group_id: str) -> None:
+        self.edit_requested.emit("group", group_id)
+
+    def request_edit_note(self, note_id: str) -> None:
+        self.edit_requested.emit("note", note_id)
+
+    def request_rename(self, node_id: str) -> None:
+        self.edit_requested.emit("node", node_id)
 
     def set_detail(self, full: bool) -> None:
         """Full node detail, or (zoomed out) boxes with their titles only."""
@@ -293,15 +425,17 @@ class QtNodeScene(QGraphicsScene):
         return self._push(c.Compound(f"Delete {len(node_ids)} nodes", [c.RemoveNode(n) for n in node_ids]))
 
     def delete_selection(self) -> bool:
-        """Delete the selected nodes and wires (one undo step)."""
+        """Delete the selected nodes, wires, groups (not their nodes) and notes (one undo step)."""
         nodes = self.selected_node_ids()
         gone = set(nodes)
         wires = [it.dst for it in self.selectedItems() if isinstance(it, QtWireItem)
                  and it.src_port.node_item.node_id not in gone and it.dst_port.node_item.node_id not in gone]
-        if not nodes and not wires:
+        groups, notes = self.selected_group_ids(), self.selected_note_ids()
+        if not nodes and not wires and not groups and not notes:
             return False
         c = _commands()
-        parts = [c.RemoveLink(d) for d in wires] + [c.RemoveNode(n) for n in nodes]
+        parts = ([c.RemoveLink(d) for d in wires] + [c.RemoveGroup(g) for g in groups]
+                 + [c.RemoveNote(n) for n in notes] + [c.RemoveNode(n) for n in nodes])
         if len(parts) == 1:
             return self._push(parts[0])
         return self._push(c.Compound(f"Delete {len(parts)} items", parts))
@@ -395,6 +529,8 @@ class QtNodeScene(QGraphicsScene):
         for w in self.wires.values():
             if w.src_port.node_item is item or w.dst_port.node_item is item:
                 w.update_path()
+        if self.group_items:
+            self._refresh_groups_of(item.node_id)
 
     # -- clipboard -------------------------------------------------------------------------------
     def copy_selection(self) -> str | None:
@@ -706,6 +842,7 @@ class QtNodeEditor(QGraphicsView):
         self._space = False
         self.search: QtQuickSearch | None = None
         self._search_pos = QPointF()
+        self._inline = None   # (kind, id, editor) of the open inline editor
         if scene is not None:
             self.setScene(scene)
         self._make_actions()
@@ -729,10 +866,110 @@ class QtNodeEditor(QGraphicsView):
         self.select_all_action = act("Select &All", QKeySequence(QKeySequence.SelectAll), self.select_all)
         self.search_action = act("&Add Node…", QKeySequence(Qt.Key_Tab), lambda: self.open_search())
         self.arrange_action = act("A&rrange Nodes", QKeySequence("Ctrl+L"), self.arrange)
+        self.rename_action = act("Re&name…", QKeySequence(Qt.Key_F2), self.rename_selection)
+        self.group_action = act("&Group", QKeySequence("Ctrl+G"), lambda: self.node_scene.group_selection())
+        self.ungroup_action = act("U&ngroup", QKeySequence("Ctrl+Shift+G"), lambda: self.node_scene.ungroup_selection())
+        self.add_note_action = act("Add &Note", [], lambda: self.add_note_at_cursor())
 
     @property
     def node_scene(self) -> QtNodeScene:
         return self.scene()
+
+    # -- names, groups, notes: edited in place -------------------------------------------------------
+    def rename_selection(self) -> None:
+        """F2: rename the selected node (or group) where its name shows."""
+        scene = self.node_scene
+        nodes, groups = scene.selected_node_ids(), scene.selected_group_ids()
+        if len(nodes) == 1:
+            self.edit_inline("node", nodes[0])
+        elif not nodes and len(groups) == 1:
+            self.edit_inline("group", groups[0])
+
+    def add_note_at_cursor(self) -> str | None:
+        cursor = self.mapFromGlobal(self.cursor().pos())
+        if not self.viewport().rect().contains(cursor):
+            cursor = self.viewport().rect().center()
+        note = self.node_scene.add_note(self.mapToScene(cursor))
+        if note is not None:
+            self.edit_inline("note", note)
+        return note
+
+    def edit_inline(self, kind: str, item_id: str):
+        """Open the inline editor of a node's nickname, a group's title or a note's text; returns it.
+
+        Enter (Ctrl+Enter in a note) or leaving the field commits, as one undo step; Esc cancels.
+        """
+        from PySide6.QtWidgets import QLineEdit, QPlainTextEdit
+
+        scene = self.node_scene
+        self.close_inline(commit=True)
+        if kind == "node" and item_id in scene.node_items:
+            item = scene.node_items[item_id]
+            rect, text = item.mapRectToScene(item.title_rect()), scene.graph.node(item_id).nickname
+            editor = QLineEdit(self.viewport())
+            editor.setPlaceholderText(item.cls.title)
+        elif kind == "group" and item_id in scene.group_items:
+            item = scene.group_items[item_id]
+            rect, text = item.title_rect(), scene.graph.group(item_id).title
+            editor = QLineEdit(self.viewport())
+        elif kind == "note" and item_id in scene.note_items:
+            item = scene.note_items[item_id]
+            rect, text = item.mapRectToScene(item.rect()), scene.graph.note(item_id).text
+            editor = QPlainTextEdit(self.viewport())
+        else:
+            return None
+        editor.setObjectName("InlineEditor")
+        view = self.mapFromScene(rect).boundingRect()
+        editor.setGeometry(view.adjusted(0, 0, 0, 2) if kind != "note" else view)
+        if isinstance(editor, QLineEdit):
+            editor.setText(text)
+            editor.selectAll()
+            editor.returnPressed.connect(lambda: self.close_inline(commit=True))
+        else:
+            editor.setPlainText(text)
+        editor.installEventFilter(self)
+        self._inline = (kind, item_id, editor)
+        editor.show()
+        editor.setFocus()
+        return editor
+
+    def close_inline(self, *, commit: bool) -> None:
+        inline, self._inline = getattr(self, "_inline", None), None
+        if inline is None:
+            return
+        kind, item_id, editor = inline
+        text = editor.text() if hasattr(editor, "text") else editor.toPlainText()
+        editor.removeEventFilter(self)
+        editor.hide()
+        editor.deleteLater()
+        if commit:
+            scene = self.node_scene
+            if kind == "node":
+                scene.set_nickname(item_id, text)
+            elif kind == "group" and item_id in scene.graph.groups and text != scene.graph.group(item_id).title:
+                scene.edit_group(item_id, title=text)
+            elif kind == "note":
+                scene.edit_note(item_id, text=text)
+        self.setFocus()
+
+    def eventFilter(self, obj, event):  # noqa: N802
+        inline = getattr(self, "_inline", None)
+        if inline is not None and obj is inline[2]:
+            t = event.type()
+            if t == QEvent.ShortcutOverride and event.key() in (Qt.Key_Escape, Qt.Key_Tab, Qt.Key_Delete,
+                                                                 Qt.Key_Backspace, Qt.Key_F2):
+                event.accept()  # the field's keys, not the window's shortcuts (Esc cancels an evaluation there)
+                return True
+            if t == QEvent.KeyPress and event.key() == Qt.Key_Escape:
+                self.close_inline(commit=False)
+                return True
+            if (t == QEvent.KeyPress and event.key() in (Qt.Key_Return, Qt.Key_Enter)
+                    and event.modifiers() & Qt.ControlModifier):
+                self.close_inline(commit=True)
+                return True
+            if t == QEvent.FocusOut:
+                QTimer.singleShot(0, lambda: self.close_inline(commit=True))
+        return super().eventFilter(obj, event)
 
     # -- editing shortcuts --------------------------------------------------------------------------
     def copy(self) -> None:
@@ -928,13 +1165,14 @@ class QtNodeEditor(QGraphicsView):
         scene = self.node_scene
         pos = self.mapToScene(event.pos())
         item = self.itemAt(event.pos())
-        while item is not None and not isinstance(item, (QtNodeItem, QtWireItem)):
+        while item is not None and not isinstance(item, (QtNodeItem, QtWireItem, QtGroupItem, QtNoteItem)):
             item = item.parentItem()
         menu = QMenu(self)
         if isinstance(item, QtNodeItem):
             if not item.isSelected():
                 scene.select_nodes([item.node_id])
             inst = scene.graph.node(item.node_id)
+            menu.addAction(self.rename_action)
             a = menu.addAction("Preview", lambda: scene.set_flag(item.node_id, "preview", not inst.preview))
             a.setCheckable(True)
             a.setChecked(inst.preview)
@@ -942,14 +1180,34 @@ class QtNodeEditor(QGraphicsView):
             b.setCheckable(True)
             b.setChecked(inst.bypass)
             menu.addSeparator()
+            menu.addAction(self.group_action)
+            if any(item.node_id in g.nodes for g in scene.graph.groups.values()):
+                menu.addAction(self.ungroup_action)
+            menu.addSeparator()
             menu.addAction(self.copy_action)
             menu.addAction(self.duplicate_action)
             menu.addAction(self.delete_action)
         elif isinstance(item, QtWireItem):
             dst = item.dst
             menu.addAction(f"Unlink {dst}", lambda: scene.unlink(dst))
+        elif isinstance(item, QtGroupItem):
+            gid = item.group_id
+            scene.clearSelection()
+            item.setSelected(True)
+            menu.addAction("Rename Group…", lambda: self.edit_inline("group", gid))
+            colours = menu.addMenu("Colour")
+            for color in GROUP_COLORS:
+                a = colours.addAction(_swatch_icon(color), color, lambda c=color: scene.edit_group(gid, color=c))
+                a.setCheckable(True)
+                a.setChecked(scene.graph.group(gid).color == color)
+            menu.addAction(self.ungroup_action)
+        elif isinstance(item, QtNoteItem):
+            nid = item.note_id
+            menu.addAction("Edit Note", lambda: self.edit_inline("note", nid))
+            menu.addAction("Delete Note", lambda: scene._push(_commands().RemoveNote(nid)))
         else:
             menu.addAction("Add Node…", lambda: self.open_search(pos))
+            menu.addAction("Add Note", lambda: self.edit_inline("note", scene.add_note(pos)))
             menu.addAction(self.paste_action)
             menu.addSeparator()
             menu.addAction(self.select_all_action)
@@ -958,7 +1216,9 @@ class QtNodeEditor(QGraphicsView):
         menu.exec(event.globalPos())
 
     def mouseDoubleClickEvent(self, event):  # noqa: N802
-        if event.button() == Qt.LeftButton and self.itemAt(event.position().toPoint()) is None:
+        under = self.itemAt(event.position().toPoint())
+        if event.button() == Qt.LeftButton and (under is None or (isinstance(under, QtGroupItem) and not
+                                                 under.title_rect().contains(self.mapToScene(event.position().toPoint())))):
             self.open_search(self.mapToScene(event.position().toPoint()))
             event.accept()
             return
@@ -984,6 +1244,14 @@ class QtNodeEditor(QGraphicsView):
             self.setFocus()
         else:
             super().dropEvent(event)
+
+
+def _swatch_icon(color: str):
+    from PySide6.QtGui import QIcon, QPixmap
+
+    pm = QPixmap(12, 12)
+    pm.fill(QColor(color))
+    return QIcon(pm)
 
 
 _clipboard_hook = False

@@ -154,6 +154,8 @@ class QtNodeItem(QGraphicsObject):
         self._proxies: dict[str, QGraphicsProxyWidget] = {}
         self._linked_from: dict[str, str] = {}
         self.preview_note: str | None = None   # how the 3D view's picture differs from the values
+        self.nickname = inst.nickname
+        self.placeholder_for = inst.placeholder_for   # the missing type of a node whose type is not installed
         self._detail = True                     # False when zoomed out: box and title only
         self.setFlags(
             QGraphicsItem.ItemIsMovable
@@ -281,7 +283,12 @@ class QtNodeItem(QGraphicsObject):
 
     def _update_tooltip(self) -> None:
         doc = plain_doc(self.cls.doc())
-        tip = state_tooltip(self.node_id, self.cls.type_id, self.state, self.shown_status())
+        label = f"{self.nickname} ({self.node_id})" if self.nickname else self.node_id
+        tip = state_tooltip(label, self.cls.type_id, self.state, self.shown_status())
+        if self.placeholder_for is not None:
+            tip += (f"<br><span style='color:{theme.STATE_COLORS['missing']}'>the node type "
+                    f"{html.escape(self.placeholder_for)} v{self.cls.version} is not installed: the node keeps "
+                    "its params and links and is saved back unchanged</span>")
         if self.preview_note:
             tip += f"<br><span style='color:{theme.PREVIEW_NOTE}'>preview: {html.escape(self.preview_note)}</span>"
         if doc:
@@ -307,7 +314,10 @@ class QtNodeItem(QGraphicsObject):
     # -- painting ----------------------------------------------------------------
     def shown_status(self) -> str:
         """The state the node shows: the engine's, except ``waiting`` for a node whose required
-        input is not connected yet (incomplete, not failed: orange, as in Grasshopper)."""
+        input is not connected yet (incomplete, not failed: orange, as in Grasshopper) and
+        ``missing`` for a node whose type is not installed."""
+        if self.placeholder_for is not None:
+            return "missing"
         status = self.state.status if self.state is not None else "stale"
         if status == "error" and self.waiting_for_input():
             return "waiting"
@@ -326,8 +336,16 @@ class QtNodeItem(QGraphicsObject):
         self.update()
 
     def title_text(self) -> str:
-        """What the title bar says: the node type's title."""
-        return self.cls.title
+        """What the title bar says: the node's nickname, else its type's title."""
+        return self.nickname or self.cls.title
+
+    def set_nickname(self, nickname: str) -> None:
+        self.nickname = nickname or ""
+        self._update_tooltip()
+        self.update()
+
+    def title_rect(self) -> QRectF:
+        return QRectF(0, 0, self.width - 48, TITLE_H)
 
     def paint(self, painter: QPainter, option, widget=None) -> None:
         painter.setRenderHint(QPainter.Antialiasing)
@@ -356,11 +374,14 @@ class QtNodeItem(QGraphicsObject):
         title.setFillRule(Qt.WindingFill)
         title.addRoundedRect(QRectF(0, 0, self.width, TITLE_H), RADIUS, RADIUS)
         title.addRect(QRectF(0, TITLE_H - RADIUS, self.width, RADIUS))
-        color = theme.category_color(self.cls.category)
+        color = theme.category_color(self.cls.category) if status != "missing" else QColor(theme.MISSING_TITLE)
         if status == "stale":
             color = color.darker(135)
         painter.setBrush(color)
         painter.drawPath(title.simplified())
+        if status == "missing":  # a type that is not installed: cross-hatched, like a missing plug-in
+            painter.setBrush(QBrush(QColor(theme.STATE_COLORS["missing"]).darker(160), Qt.DiagCrossPattern))
+            painter.drawRoundedRect(body, RADIUS, RADIUS)
         # blocked: hatched body
         if status == "blocked":
             painter.setBrush(QBrush(QColor(160, 50, 50, 90), Qt.BDiagPattern))
@@ -411,7 +432,7 @@ class QtNodeItem(QGraphicsObject):
             painter.drawText(QRectF(9, self.height - FOOTER_H - 1, self.width - 18, FOOTER_H),
                              Qt.AlignVCenter | Qt.AlignRight, f"◐ {tag}")
         # border: state colour; selection outside it
-        width = 2.0 if status in ("error", "warning", "blocked", "waiting") else 1.3
+        width = 2.0 if status in ("error", "warning", "blocked", "waiting", "missing") else 1.3
         painter.setBrush(Qt.NoBrush)
         painter.setPen(QPen(state_color, width))
         painter.drawRoundedRect(body.adjusted(0.5, 0.5, -0.5, -0.5), RADIUS, RADIUS)
@@ -445,6 +466,8 @@ class QtNodeItem(QGraphicsObject):
             painter.drawRoundedRect(body.adjusted(-3, -3, 3, 3), RADIUS + 2, RADIUS + 2)
 
     def _footer_text(self, status: str) -> str:
+        if self.placeholder_for is not None:
+            return f"missing type {self.placeholder_for} v{self.cls.version}"
         if self.bypass:
             return "bypassed"
         st = self.state
@@ -507,6 +530,13 @@ class QtNodeItem(QGraphicsObject):
                 event.accept()
                 return
         super().mousePressEvent(event)
+
+    def mouseDoubleClickEvent(self, event):  # noqa: N802
+        if event.button() == Qt.LeftButton and self.title_rect().contains(event.pos()):
+            self.ctrl.request_rename(self.node_id)  # Grasshopper: the name is edited where it shows
+            event.accept()
+            return
+        super().mouseDoubleClickEvent(event)
 
     def itemChange(self, change, value):  # noqa: N802
         if change == QGraphicsItem.ItemPositionHasChanged:

@@ -39,7 +39,9 @@ U_COLOR = "#ff7a59"   # the generating polyline u (index i)
 V_COLOR = "#4dd0b5"   # the generating polyline v (index j)
 SWEEP_COLOR = "#ffd54f"
 #: points one value's curves may have (a larger net is plotted by every s-th row and column)
-PLOT_BUDGET = 200_000
+PLOT_BUDGET = 20_000
+#: curves with more points are drawn without antialiasing (several times faster to paint)
+SMOOTH_POINTS = 2_000
 
 # (plot name, curve label or None, x, y, pen colour, symbol or None); x and y may hold NaN gaps
 Curve = tuple[str, str, np.ndarray, np.ndarray, str, str | None]
@@ -196,14 +198,16 @@ class QtPlots(QWidget):
             == pg.mkColor(c[4]).name() for (plot, item), c in zip(old, curves))
         if same:
             for (plot, item), (_, _, x, y, _, _) in zip(old, curves):
-                item.setData(x, y)
+                item.setData(x, y, antialias=len(x) <= SMOOTH_POINTS)
             return
         self.remove_node(node_id)
         items = []
         for plot, label, x, y, color, symbol in curves:
             pen = pg.mkPen(color, width=2 if plot == "curves" else 1.2)
             kw = dict(symbol=symbol, symbolSize=6, symbolBrush=color, symbolPen=None) if symbol else {}
-            item = pg.PlotDataItem(x, y, pen=pen, connect="finite", name=self._legend(node_id, label), **kw)
+            item = pg.PlotDataItem(x, y, pen=pen, connect="finite", name=self._legend(node_id, label),
+                                   antialias=len(x) <= SMOOTH_POINTS, **kw)
+            item.curve_label = label  # the legend is "<node name>.<label>": renaming the node rebuilds it
             self.plots[plot].addItem(item)
             items.append((plot, item))
         if items:
@@ -224,12 +228,10 @@ class QtPlots(QWidget):
         items = self._items.get(node_id)
         if not items:
             return
-        curves = [(plot, item) for plot, item in items]
-        for plot, item in curves:
-            name = item.opts.get("name")
-            if name is None:
+        for plot, item in items:
+            label = getattr(item, "curve_label", None)
+            if label is None:
                 continue
-            label = name.split(".", 1)[1] if "." in name else name
             new = self._legend(node_id, label)
             item.opts["name"] = new
             legend = self.plots[plot].getPlotItem().legend

@@ -1,9 +1,9 @@
 """Previews built off the GUI thread, within a size budget, the latest request per node winning.
 
 A preview is display data: the viewport's :class:`~gui.visuals.Visual` datasets
-and the plots' curves of one node's outputs, decimated to the budget
-(vertices per visual; :data:`gui.visuals.DEFAULT_BUDGET`) where the values are
-larger. Building them — tessellating a field over a 2000 x 2000 net, gathering
+and the plots' curves of one node's outputs, decimated to the budget where
+the values are larger: the 3D view's budget (vertices, :data:`gui.visuals.SCENE_BUDGET`)
+is shared by the nodes that show a preview. Building them — tessellating a field over a 2000 x 2000 net, gathering
 polylines, making VTK datasets — takes long enough to stall the event loop, so
 :class:`QtPreviews` does it on one worker thread (numpy and VTK release the
 GIL while they work); the GUI thread only copies the result into the
@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 from PySide6.QtCore import QCoreApplication, QElapsedTimer, QEventLoop, QObject, Qt, QThread, Signal, Slot
 
-from .visuals import DEFAULT_BUDGET, preview_visuals
+from .visuals import SCENE_BUDGET, preview_visuals
 
 __all__ = ["QtPreviews", "Preview"]
 
@@ -66,7 +66,10 @@ class QtPreviews(QObject):
     idle = Signal()
     _done = Signal(int, str, object)
 
-    def __init__(self, parent=None, *, budget: int = DEFAULT_BUDGET):
+    #: the least budget of one node, however many share the scene's
+    MIN_NODE_BUDGET = 20_000
+
+    def __init__(self, parent=None, *, budget: int = SCENE_BUDGET):
         super().__init__(parent)
         self.budget = int(budget)
         self._pending: dict[str, _Job] = {}
@@ -78,12 +81,17 @@ class QtPreviews(QObject):
         self.built = 0        # previews built (tests: work done, or not done while docks are hidden)
         self._done.connect(self._on_done, Qt.QueuedConnection)
 
+    def node_budget(self, share: int = 1) -> int:
+        """The vertices one of ``share`` previewed nodes may draw (each of its visuals)."""
+        return max(self.MIN_NODE_BUDGET, self.budget // max(1, int(share)))
+
     def request(self, node_id: str, values: dict, token=None, *, visuals: bool = True, curves: bool = True,
-                shown: dict | None = None) -> None:
+                shown: dict | None = None, share: int = 1) -> None:
         """Build the preview of ``node_id``'s ``values`` (replacing a request for it that has not started).
 
         ``shown``: the points of each visual the viewport already shows for the node
-        (a visual it can update in place gets no dataset built).
+        (a visual it can update in place gets no dataset built); ``share``: how many
+        previewed nodes share the scene's budget.
         """
         if self._closed or not (visuals or curves):
             return
@@ -91,7 +99,7 @@ class QtPreviews(QObject):
         self._latest[node_id] = self._serial
         self._pending.pop(node_id, None)  # re-queued at the end: the newest request for a node goes last
         self._pending[node_id] = _Job(self._serial, node_id, dict(values), token, bool(visuals), bool(curves),
-                                      dict(shown or {}), self.budget)
+                                      dict(shown or {}), self.node_budget(share))
         self._kick()
 
     def discard(self, node_id: str) -> None:

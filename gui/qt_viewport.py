@@ -37,6 +37,7 @@ from __future__ import annotations
 import logging
 import os
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -64,7 +65,15 @@ BACKGROUND_BOTTOM = "#1b1e23"   # matches the app's dark window colour
 BACKGROUND_TOP = "#3a4049"
 EDGE_COLOR = "#2a2d33"
 _RENDER_INTERVAL_MS = 15        # coalescing window of scheduled renders
-_MULTI_SAMPLES = 8              # anti-aliasing of the off-screen picture
+_MULTI_SAMPLES = 8              # anti-aliasing of a picture saved on purpose (a screenshot)
+#: a render this soon after the previous one is part of a stream (a drag, a scrub, previews arriving):
+#: drawn without anti-aliasing, and one anti-aliased frame follows when the stream stops
+_STREAM_GAP_S = 0.25
+_REFINE_MS = 300
+#: a fast frame slower than this is not followed by an anti-aliased one (the wait would outweigh the looks)
+_REFINE_LIMIT_S = 0.08
+#: while the studio is busy, a change waits at most this long for its frame
+_BUSY_DEFER_S = 1.0
 
 
 #: how much of the highlight colour a selected plain surface takes on
@@ -120,6 +129,36 @@ def _style_key(style: dict) -> dict:
     return {k: v for k, v in style.items() if k != "clim"}
 
 
+def _legend_actor(entries):
+    """A 2D legend box at the top left: a colour swatch and a name per entry."""
+    import pyvista as pv
+    from vtkmodules.vtkRenderingAnnotation import vtkLegendBoxActor
+
+    legend = vtkLegendBoxActor()
+    legend.SetNumberOfEntries(len(entries))
+    swatch = pv.Rectangle([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]).triangulate()
+    for k, (label, color) in enumerate(entries):
+        rgb = [int(color[i:i + 2], 16) / 255.0 for i in (1, 3, 5)] if color.startswith("#") else [0.8, 0.8, 0.8]
+        legend.SetEntry(k, swatch, label, rgb)
+    longest = max(len(label) for label, _ in entries)
+    height = min(0.4, 0.034 * len(entries))   # the box sets the text size: about 12 px a line
+    legend.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+    legend.GetPositionCoordinate().SetValue(0.015, 0.975 - height)
+    legend.GetPosition2Coordinate().SetCoordinateSystemToNormalizedViewport()
+    legend.GetPosition2Coordinate().SetValue(min(0.45, 0.03 + 0.0105 * longest), height)
+    legend.BorderOff()
+    legend.UseBackgroundOn()
+    legend.SetBackgroundColor(0.11, 0.12, 0.14)
+    legend.SetBackgroundOpacity(0.55)
+    prop = legend.GetEntryTextProperty()
+    prop.SetColor(0.89, 0.90, 0.92)
+    prop.SetFontSize(13)
+    prop.BoldOff()
+    prop.ShadowOff()
+    legend.SetPickable(False)
+    return legend
+
+
 class _ImageView(QLabel):
     """The picture of an off-screen plotter, with mouse orbit, pan and zoom."""
 
@@ -173,7 +212,7 @@ class _ImageView(QLabel):
             cam.focal_point = (fp + shift).tolist()
             cam.position = (pos3 + shift).tolist()
         self._viewport.plotter.reset_camera_clipping_range()
-        self._viewport.schedule_render()
+        self._viewport.schedule_render(urgent=True)
         event.accept()
 
     def wheelEvent(self, event):  # noqa: N802 - Qt API
@@ -181,7 +220,7 @@ class _ImageView(QLabel):
         steps = event.angleDelta().y() / 120.0
         self._viewport.plotter.camera.Zoom(1.15 ** steps)
         self._viewport.plotter.reset_camera_clipping_range()
-        self._viewport.schedule_render()
+        self._viewport.schedule_render(urgent=True)
         event.accept()
 
 
@@ -222,6 +261,11 @@ class QtViewport(QWidget):
         self._render_deferred = False
         self.construction_mode = "auto"
         self.render_count = 0             # renders made (tests and benchmarks count them)
+        self.render_times: list[float] = []  # seconds of the latest renders
+        self.node_label = lambda node_id: node_id
+        self._show_legend = True
+        self._legend = None
+        self.legend_entries: list[tuple[str, str]] = []   # (label, colour) of the 3D legend
         self.problems: dict[str, str] = {}  # node id -> why a value could not be drawn
 
         layout = QVBoxLayout(self)
@@ -233,7 +277,8 @@ class QtViewport(QWidget):
         if self.interactive:
             from pyvistaqt import QtInteractor
 
-            self.plotter = QtInteractor(self, off_screen=False, auto_update=False, multi_samples=4)
+            # no multisampling: with software OpenGL it costs several times a frame; FXAA smooths idle frames
+            self.plotter = QtInteractor(self, off_screen=False, auto_update=False, multi_samples=0)
             self._view = self.plotter.interactor
         else:
             import pyvista as pv
@@ -246,6 +291,17 @@ class QtViewport(QWidget):
         self._timer.setSingleShot(True)
         self._timer.setInterval(_RENDER_INTERVAL_MS)
         self._timer.timeout.connect(self.render)
+        self._refine_timer = QTimer(self)  # the anti-aliased frame after a stream of fast ones
+        self._refine_timer.setSingleShot(True)
+        self._refine_timer.setInterval(_REFINE_MS)
+        self._refine_timer.timeout.connect(self._refine)
+        self._last_render = -1.0
+        self._fast_shown = False
+        self.busy = False                 # the studio is evaluating or building previews: frames wait for it
+        self._busy_deferred = False
+        self._defer_timer = QTimer(self)
+        self._defer_timer.setSingleShot(True)
+        self._defer_timer.timeout.connect(self._on_defer_timeout)
 
         self._setup_scene()
         self.vtk_renders = 0              # every Render() of the window, whoever asked for it
@@ -302,6 +358,12 @@ class QtViewport(QWidget):
         act.setToolTip("Show the mesh edges of surfaces")
         act.toggled.connect(self.set_show_edges)
         self.actions_by_name["edges"] = act
+        act = bar.addAction("Legend")
+        act.setCheckable(True)
+        act.setChecked(True)
+        act.setToolTip("Name the nodes drawn (by their nicknames)")
+        act.toggled.connect(self.set_show_legend)
+        self.actions_by_name["legend"] = act
         bar.addSeparator()
         act = bar.addAction("Screenshot…", self._on_screenshot_action)
         act.setToolTip("Save the view as a PNG picture")
@@ -315,8 +377,7 @@ class QtViewport(QWidget):
         p = self.plotter
         p.set_background(BACKGROUND_BOTTOM, top=BACKGROUND_TOP)
         p.add_axes(line_width=2, color="#d7dbe0", labels_off=False)
-        if not self.interactive:  # QtInteractor multisamples itself; EGL has no FXAA
-            p.render_window.SetMultiSamples(_MULTI_SAMPLES)
+        p.render_window.SetMultiSamples(0)
         self.set_camera("iso")
 
     # ------------------------------------------------------------------ values
@@ -376,8 +437,50 @@ class QtViewport(QWidget):
                 self.frame_design()
                 if self._design:
                     self._frame_pending = False  # the design surface is framed: the camera stays from now on
+        self._update_legend()
         self.schedule_render()
         self.notes_changed.emit()
+
+    # ------------------------------------------------------------------ legend
+    def set_node_label(self, fn) -> None:
+        """How nodes are named in the 3D legend (``fn(node_id) -> str``: their nicknames)."""
+        self.node_label = fn
+        self._update_legend()
+
+    def rename_node(self, node_id: str) -> None:
+        if node_id in self._items:
+            self._update_legend()
+
+    def set_show_legend(self, flag: bool) -> None:
+        self._show_legend = bool(flag)
+        act = self.actions_by_name["legend"]
+        if act.isChecked() != self._show_legend:
+            act.setChecked(self._show_legend)
+        self._update_legend()
+
+    def _update_legend(self) -> None:
+        """One entry per drawn node (visible), in its colour, named by its label; no render of its own."""
+        if self._closed:
+            return
+        entries = []
+        for node_id, items in self._items.items():
+            shown = [it for it in items.values() if not it.hidden]
+            if not shown:
+                continue
+            main = next((it for it in shown if not it.visual.construction), shown[0])
+            color = main.visual.style.get("color") or "#c9ced6"
+            entries.append((str(self.node_label(node_id)), color))
+        if entries == self.legend_entries and (self._legend is not None) == (self._show_legend and bool(entries)):
+            return
+        self.legend_entries = entries
+        renderer = self.plotter.renderer
+        if self._legend is not None:
+            renderer.RemoveViewProp(self._legend)
+            self._legend = None
+        if self._show_legend and entries:
+            self._legend = _legend_actor(entries)
+            renderer.AddViewProp(self._legend)  # straight in: pyvista's add_legend would render at once
+        self.schedule_render()
 
     def shown_counts(self, node_id: str) -> dict[str, int]:
         """Points of each visual shown for ``node_id`` (a builder may skip making datasets it can update)."""
@@ -451,6 +554,7 @@ class QtViewport(QWidget):
             self._frame_pending = True  # the next geometry is framed afresh
         if items:
             self._update_construction()
+            self._update_legend()
             self.schedule_render()
             self.notes_changed.emit()
 
@@ -497,6 +601,7 @@ class QtViewport(QWidget):
         if not act.isChecked():
             act.setChecked(True)
         if self._update_construction():
+            self._update_legend()
             self.schedule_render()
         self.notes_changed.emit()
 
@@ -721,9 +826,22 @@ class QtViewport(QWidget):
         return True
 
     # ------------------------------------------------------------------ rendering
-    def schedule_render(self) -> None:
-        """Render soon, once for any number of changes in a short while."""
-        if not self._closed and not self._timer.isActive():
+    def schedule_render(self, *, urgent: bool = False) -> None:
+        """Render soon, once for any number of changes in a short while.
+
+        While the studio is busy (an evaluation or its previews under way) a change
+        waits for the end of it — at most :data:`_BUSY_DEFER_S` — and everything
+        arrives in one frame, as Grasshopper redraws once a solution is done;
+        ``urgent`` (the user moving the camera) renders at once anyway.
+        """
+        if self._closed:
+            return
+        if self.busy and not urgent:
+            self._busy_deferred = True
+            if not self._defer_timer.isActive():
+                self._defer_timer.start(int(1000 * _BUSY_DEFER_S))
+            return
+        if not self._timer.isActive():
             self._timer.start()
 
     def render(self) -> None:
@@ -731,20 +849,69 @@ class QtViewport(QWidget):
         if self._closed:
             return
         self._timer.stop()
+        self._busy_deferred = False
         if not self.isVisible():
             self._render_deferred = True
             return
         self._render_deferred = False
+        now = time.perf_counter()
+        fast = self._dragging or now - self._last_render < _STREAM_GAP_S
+        self._draw(antialias=not fast)
+        self._last_render = time.perf_counter()
+        # a fast frame is followed by an anti-aliased one once the stream stops -- unless frames are
+        # slow here (software OpenGL on a busy machine): then the fast frame stays
+        self._fast_shown = fast and self.render_times[-1] < _REFINE_LIMIT_S
+        if self._fast_shown:
+            self._refine_timer.start()
+        else:
+            self._refine_timer.stop()
+        self.rendered.emit()
+
+    def _draw(self, *, antialias: bool, samples: int = 0) -> None:
+        """One render: FXAA when ``antialias`` (a cheap pass), ``samples`` multisamples (pictures on purpose)."""
         self.render_count += 1
+        t0 = time.perf_counter()
+        renderer = self.plotter.renderer
+        if bool(renderer.GetUseFXAA()) != (antialias and not samples):
+            renderer.SetUseFXAA(antialias and not samples)
         if self.interactive:
             self.plotter._render()  # synchronous, on the GUI thread
         else:
             rw = self.plotter.render_window
-            samples = 0 if self._dragging else _MULTI_SAMPLES  # software GL: fast frames while the mouse drags
             if rw.GetMultiSamples() != samples:
                 rw.SetMultiSamples(samples)
             self._show_image(self._grab())
+        self.render_times.append(time.perf_counter() - t0)
+        del self.render_times[:-64]
+
+    def _refine(self) -> None:
+        if self._closed or not self._fast_shown:
+            return
+        if self._dragging or self.busy or self._timer.isActive():
+            self._refine_timer.start()  # still streaming: wait for it to end
+            return
+        if not self.isVisible():
+            self._render_deferred = True
+            return
+        self._draw(antialias=True)
+        self._last_render = -1.0
+        self._fast_shown = False
         self.rendered.emit()
+
+    def set_busy(self, busy: bool) -> None:
+        """While the studio evaluates or builds previews, changes wait for one frame at the end
+        (:meth:`schedule_render`), drawn fast if others follow."""
+        self.busy = bool(busy)
+        if not self.busy and self._busy_deferred:
+            self._busy_deferred = False
+            self._defer_timer.stop()
+            self.schedule_render()
+
+    def _on_defer_timeout(self) -> None:
+        if self._busy_deferred:  # busy for long: show what there is, then wait again
+            self._busy_deferred = False
+            if not self._timer.isActive():
+                self._timer.start()
 
     def showEvent(self, event):  # noqa: N802 - Qt API
         super().showEvent(event)
@@ -797,16 +964,16 @@ class QtViewport(QWidget):
             self.plotter.window_size = size
             self.schedule_render()
 
-    def image(self) -> np.ndarray:
-        """The current picture, (H, W, 3) uint8, rendered now."""
+    def image(self, *, quality: bool = False) -> np.ndarray:
+        """The current picture, (H, W, 3) uint8, rendered now (``quality``: multisampled, for a saved picture)."""
+        if self._closed:
+            raise RuntimeError("the viewport is closed")
+        self._timer.stop()
         if self.interactive:
-            self.render()
+            self._draw(antialias=True)
             return np.ascontiguousarray(np.asarray(self.plotter.screenshot(return_img=True))[..., :3])
-        if not self.isVisible():  # asked for explicitly: render though hidden
-            self.render_count += 1
-            self._show_image(self._grab())
-            return self._last_image
-        self.render()
+        self._draw(antialias=True, samples=_MULTI_SAMPLES if quality else 0)
+        self._fast_shown = False
         return self._last_image
 
     def screenshot(self, path) -> Path:
@@ -814,7 +981,7 @@ class QtViewport(QWidget):
         path = Path(path)
         if path.suffix.lower() != ".png":
             raise ValueError(f"screenshot: expected a .png path, got {str(path)!r}")
-        img = self.image()
+        img = self.image(quality=True)
         h, w = img.shape[:2]
         qimg = QImage(img.data, w, h, 3 * w, QImage.Format.Format_RGB888)
         path.parent.mkdir(parents=True, exist_ok=True)

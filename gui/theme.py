@@ -36,6 +36,7 @@ TEXT = "#e3e6ea"
 TEXT_DIM = "#9aa1ab"
 ACCENT = "#4f8fe6"
 PREVIEW_NOTE = "#d8b25a"      # "this preview is decimated / hidden"
+MISSING_TITLE = "#5b5560"     # title bar of a node whose type is not installed
 
 #: border colours of a node by evaluation state
 STATE_COLORS = {
@@ -45,6 +46,7 @@ STATE_COLORS = {
     "error": "#f44336",
     "blocked": "#8e2b2b",
     "stale": "#6b7078",
+    "missing": "#c678dd",   # the node type is not installed (a placeholder that keeps the file's node)
 }
 
 _CATEGORY_COLORS = {

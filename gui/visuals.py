@@ -96,6 +96,7 @@ __all__ = [
     "MAX_NET_POLYLINES",
     "FIELD_SAMPLES",
     "DEFAULT_BUDGET",
+    "SCENE_BUDGET",
     "BYTES_PER_VERTEX",
 ]
 
@@ -115,9 +116,12 @@ FIELD_SAMPLES = 4
 #: nets with at most this many vertices also show their vertices as dots
 MAX_NET_VERTICES = 1600
 #: at most this many polylines per family of a net are drawn (beyond, the net reads as a hatch)
-MAX_NET_POLYLINES = 400
-#: vertices one visual may have before it is decimated (the studio's "Preview budget" setting)
-DEFAULT_BUDGET = 1_000_000
+MAX_NET_POLYLINES = 200
+#: vertices one visual may have before it is decimated (a 500 x 500 grid)
+DEFAULT_BUDGET = 250_000
+#: vertices the whole 3D view may have, shared by the previewed nodes (the studio's "Preview budget"
+#: setting): what software OpenGL still draws in a fraction of a second
+SCENE_BUDGET = 600_000
 #: what a drawn vertex costs, about: points, normals and a scalar in the dataset and in VTK's render buffers,
 #: plus two triangles of indices (the memory estimate made before anything is built)
 BYTES_PER_VERTEX = 2 * (3 + 3 + 1) * 8 + 2 * 3 * 8

@@ -295,9 +295,8 @@ def test_mouse_drag_orbits_and_wheel_zooms_the_image_view(viewport, qtbot):
     after = np.subtract(cam.position, cam.focal_point)
     assert np.linalg.norm(after - before) > 1e-3 * np.linalg.norm(before)  # orbited
     assert np.isclose(np.linalg.norm(after), np.linalg.norm(before))  # around the focal point
-    with qtbot.waitSignal(viewport.rendered, timeout=5000):
-        pass  # the full-quality picture after the drag
-    assert viewport.plotter.render_window.GetMultiSamples() > 0
+    # frames during the drag are fast; once it stops, one anti-aliased frame follows
+    qtbot.waitUntil(lambda: not viewport._fast_shown and viewport.plotter.renderer.GetUseFXAA(), timeout=5000)
 
 
 def test_plots_docstring_examples():
