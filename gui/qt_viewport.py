@@ -429,6 +429,8 @@ class QtViewport(QWidget):
             self._remove_item(node_id, items.pop(name))
         if not items:
             del self._items[node_id]
+        if self.plotter.scalar_bars:
+            self._layout_scalar_bars()
         if was_empty and self._items:
             self._frame_pending = True  # geometry in an empty view: frame it once it has settled
         self._update_construction()
@@ -502,8 +504,6 @@ class QtViewport(QWidget):
             mapper = actor.mapper
             mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(-1.0 * vis.layer, -1.0 * vis.layer)
             mapper.SetRelativeCoincidentTopologyLineOffsetParameters(-1.0 * vis.layer, -1.0 * vis.layer)
-        if (bar or {}).get("title"):
-            self._layout_scalar_bars()
         item = _Item(vis, actor, bounds=vis.bounds)
         if node_id in self._highlight:
             self._apply_highlight(node_id, item, True)

@@ -693,7 +693,7 @@ def _array_visuals(arr: np.ndarray, name: str, budget: int) -> list[Visual]:
         pts = _points(f"{name}: polyline", arr, "(K, 3)", 2)
         note = None
         if len(pts) > budget:
-            keep = grid_take(len(pts), -(-len(pts) // budget))
+            keep = grid_take(len(pts), -(-(len(pts) - 1) // (budget - 1)))
             note = _stride_note(len(keep), len(pts), "polyline vertices")
             pts = pts[keep]
         poly = pv.PolyData(_flat_points(pts), lines=np.concatenate([[len(pts)], np.arange(len(pts))]))

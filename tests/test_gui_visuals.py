@@ -277,3 +277,83 @@ def test_a_field_that_is_zero_up_to_round_off_is_coloured_as_a_constant(noise):
     small = np.array([[1e-6, 2e-6], [3e-6, 4e-6]])
     (vis,) = visuals_for(Field(f, small, "face", "twist"), "t")
     assert vis.style["clim"] == [1e-6, 4e-6]
+
+
+# ----------------------------------------------------------------------------- budget and decimation
+
+def test_a_net_over_budget_is_drawn_by_every_sth_row_and_column_and_says_so():
+    f = saddle(1001, 801)
+    (lines,) = [v for v in visuals_for(f, "f", budget=40_000) if v.name == "f"]
+    assert lines.dataset.n_points <= 40_000
+    assert lines.note.startswith("drawn") and "of 1001 × 801" in lines.note
+    pts = lines.dataset.points.reshape(-1, 3)
+    corners = f[[0, 0, -1, -1], [0, -1, 0, -1]]
+    for c in corners:                                  # the boundary is kept: the decimated net spans the net
+        assert np.min(np.linalg.norm(pts - c, axis=1)) < 1e-12
+    assert len(visuals_for(f, "f", budget=2_000_000)[0].dataset.points) == 1001 * 801   # within: everything
+    assert f.shape == (1001, 801, 3)
+
+
+def test_block_extremes_keep_the_worst_value_of_each_block():
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(300, 300)) * 1e-15
+    v[123, 77] = -5e-9                                   # one defect among round-off
+    f = saddle(300, 300)
+    (vis,) = visuals_for(Field(f, v, "vertex", "star"), "s", budget=5_000)
+    colours = vis.dataset.point_data["star"]
+    assert vis.dataset.n_points <= 5_000 and "extreme value" in vis.note
+    assert colours.min() == -5e-9                        # still in the picture, at its magnitude
+    # a plain subsample would have lost it (the negative control)
+    rows = V.grid_take(300, V.net_stride(300, 300, 5_000))
+    assert v[np.ix_(rows, rows)].min() > -1e-12
+
+
+def test_a_large_tessellated_mesh_keeps_its_grid_and_a_free_mesh_is_clustered():
+    f = saddle(120, 120)
+    mesh = grid_mesh(f, 4)                               # 477 x 477 vertices
+    (vis,) = visuals_for(mesh, "m", budget=20_000)
+    assert vis.dataset.n_points <= 20_000 and "vertex grid" in vis.note
+    assert np.allclose(vis.dataset.points[0], mesh.vertices[0]) and np.allclose(vis.dataset.points[-1],
+                                                                               mesh.vertices[-1])
+    free = Mesh(mesh.vertices, mesh.triangles, mesh.normals)          # no grid_shape
+    (vis,) = visuals_for(free, "m", budget=20_000)
+    assert vis.dataset.n_points <= 40_000 and "clustered" in vis.note
+    b0, b1 = np.asarray(vis.dataset.bounds), np.asarray(pv.PolyData(mesh.vertices).bounds)
+    assert np.allclose(b0, b1, atol=0.05)
+
+
+def test_lines_glyphs_and_polylines_over_budget_are_strided():
+    seg = np.zeros((50_000, 2, 3))
+    seg[:, 1, 0] = 1.0
+    seg[:, :, 1] = np.arange(50_000)[:, None]
+    (vis,) = visuals_for(Lines(seg, "rulings"), "r", budget=10_000)
+    assert vis.dataset.n_points <= 10_000 and "of 50,000 segments" in vis.note
+    g = Glyphs(np.zeros((5_000, 3)) + np.arange(5_000)[:, None], np.ones((5_000, 3)))
+    (vis,) = visuals_for(g, "g", budget=20_000)
+    assert vis.construction and vis.dataset.n_points <= 20_000 and "arrows" in vis.note
+    poly = np.stack([np.arange(30_000.0), np.zeros(30_000), np.zeros(30_000)], axis=1)
+    (vis,) = visuals_for(poly, "p", budget=1_000)
+    assert vis.dataset.n_points <= 1_000 and np.allclose(vis.dataset.points[-1], poly[-1])
+
+
+def test_construction_geometry_is_ghosted_and_a_target_mesh_is_see_through():
+    n = thomsen_type1(0.6, (-1.2, 1.2), (-0.8, 0.8), 9, 9)
+    vis = by_name(visuals_for(n, "n"))
+    assert all(v.construction for v in vis.values())
+    assert vis["n"].style["line_width"] <= 1.0 and vis["n"].style["opacity"] < 1.0
+    assert not any(v.construction for v in visuals_for(lelievre_net(n), "f"))
+
+    target = grid_mesh(saddle(), 2)
+    object.__setattr__(target, "role", "target")   # what an imported reference mesh carries
+    (vis,) = visuals_for(target, "t")
+    assert vis.style["opacity"] < 0.5 and vis.style["color"] == V.TARGET_COLOR
+    (plain,) = visuals_for(grid_mesh(saddle(), 2), "t")
+    assert plain.style.get("opacity", 1.0) == 1.0
+
+
+def test_a_round_off_field_is_marked_exact_and_one_coloured():
+    f = saddle(5, 5)
+    (vis,) = visuals_for(Field(f, np.full((5, 5), 1e-16), "vertex", "star"), "s")
+    assert vis.exact == pytest.approx(1e-16) and vis.style["cmap"][0] == vis.style["cmap"][1]
+    (vis,) = visuals_for(Field(f, np.arange(25.0).reshape(5, 5), "vertex", "height"), "h")
+    assert vis.exact is None and vis.style["cmap"] == "viridis"
