@@ -186,6 +186,8 @@ class QtMainWindow(QMainWindow):
 
     document_changed = Signal()
     evaluation_done = Signal()
+    baked = Signal(object, str)        # the BakeReport (None) and the error ("")
+    _bake_relay = Signal(object, object)
 
     def __init__(self, *, registry=None, settings: QSettings | None = None, recovery_directory=None,
                  viewport: bool = True, plots: bool = True, autosave_interval_ms: int = AUTOSAVE_INTERVAL_MS):
@@ -196,6 +198,9 @@ class QtMainWindow(QMainWindow):
         self.path: Path | None = None
         self.example_name: str | None = None
         self._forced_dirty = False
+        self._bake_path: Path | None = None
+        self._bake_future = None
+        self._bake_executor = None
         self._preview_tokens: dict[str, tuple] = {}      # node -> identity of the values it previews
         self._delivered: dict[str, dict[str, tuple]] = {}  # node -> {"visuals"/"curves": token shown}
         self._bypassed: dict[str, bool] = {}
@@ -238,6 +243,8 @@ class QtMainWindow(QMainWindow):
         self.sweeper.failed.connect(lambda text: self._show_status(f"sweep failed: {text}", 10000))
         self.palette_widget.activated.connect(self.editor.add_node_at_center)
 
+        self._bake_relay.connect(self._on_baked, Qt.QueuedConnection)
+        self.editor.node_menu_actions = [self.bake_action]
         self.previews = QtPreviews(self, budget=self._saved_budget())
         self.previews.ready.connect(self._on_preview_ready)
         self.previews.idle.connect(self._on_previews_idle)
@@ -361,6 +368,10 @@ class QtMainWindow(QMainWindow):
                                       "Evaluate and write every export node's files")
         self.cancel_action = act("&Cancel Evaluation", self.cancel_evaluation, QKeySequence(Qt.Key_Escape),
                                  "Stop the running evaluation")
+        self.bake_action = act("&Bake Selection to .3dm", lambda: self.bake_selection(), QKeySequence("Ctrl+B"),
+                               "Write the selected nodes' geometry to a Rhino model next to the graph")
+        self.bake_as_action = act("Bake Selection &As…", self.bake_selection_as, None,
+                                  "Write the selected nodes' geometry to a Rhino model you name")
         self.sweep_action = act("&Sweep…", self.open_sweep_dialog, None,
                                 "Vary a number param and plot a scalar output against it")
         self.zoom_extents_action = None
@@ -388,6 +399,9 @@ class QtMainWindow(QMainWindow):
         m.addSeparator()
         m.addAction(self.save_action)
         m.addAction(self.save_as_action)
+        m.addSeparator()
+        m.addAction(self.bake_action)
+        m.addAction(self.bake_as_action)
         m.addSeparator()
         m.addAction(self.screenshot_action)
         m.addSeparator()
@@ -500,6 +514,7 @@ class QtMainWindow(QMainWindow):
         self.graph = graph
         self.path = Path(path).resolve() if path is not None else None
         self.example_name = example
+        self._bake_path = None
         self._forced_dirty = dirty
         self.scene = QtNodeScene(graph, self.undo_stack, self)
         self.editor.setScene(self.scene)
@@ -999,7 +1014,8 @@ class QtMainWindow(QMainWindow):
     def shortcut_text(self) -> str:
         """Every shortcut of the studio as an HTML table (Help ▸ Keyboard Shortcuts)."""
         rows = []
-        actions = [self.new_action, self.open_action, self.save_action, self.save_as_action, self.undo_action,
+        actions = [self.new_action, self.open_action, self.save_action, self.save_as_action, self.bake_action,
+                   self.undo_action,
                    self.redo_action, self.editor.copy_action, self.editor.paste_action,
                    self.editor.duplicate_action, self.editor.delete_action, self.editor.select_all_action,
                    self.editor.search_action, self.editor.rename_action, self.editor.group_action,
@@ -1024,6 +1040,75 @@ class QtMainWindow(QMainWindow):
 
     def show_shortcuts(self) -> None:
         QMessageBox.information(self, "Keyboard shortcuts", self.shortcut_text())
+
+    # -- bake -------------------------------------------------------------------------------------------------
+    def bake_target(self) -> Path:
+        """Where a one-click bake writes: the path chosen last for this document, else ``<graph>.bake.3dm``
+        next to the graph file (``out/`` under the working folder for an untitled graph)."""
+        if self._bake_path is not None:
+            return self._bake_path
+        if self.path is not None:
+            return self.path.with_name(f"{self.path.stem}.bake.3dm")
+        stem = Path(self.example_name).stem if self.example_name else "untitled"
+        return Path(os.getcwd()) / "out" / f"{stem}.bake.3dm"
+
+    def bake_selection(self, path=None) -> bool:
+        """Bake the selected nodes' current geometry into one .3dm (off the GUI thread); False when
+        there is nothing to bake. :attr:`baked` reports the result."""
+        nodes = self.scene.selected_node_ids()
+        if not nodes:
+            self._show_status("bake: select the nodes whose geometry to bake", 5000)
+            return False
+        items, missing = [], []
+        for n in nodes:
+            values = self._values_or_none(n)
+            if values is None or self.graph.node(n).type.is_export:
+                missing.append(self.scene.label(n))
+                continue
+            items.append((self.scene.label(n), values))
+        if not items:
+            self._show_status(f"bake: no results to bake ({', '.join(missing)} not evaluated or failed)", 6000)
+            return False
+        target = Path(path) if path is not None else self.bake_target()
+        if self._bake_future is not None and not self._bake_future.done():
+            self._show_status("bake: the previous bake is still being written", 4000)
+            return False
+        from concurrent.futures import ThreadPoolExecutor
+
+        from .bake import bake_3dm
+
+        title = str(self.graph.meta.get("title") or self.document_name())
+        if self._bake_executor is None:
+            self._bake_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hyparflow-bake")
+        self._show_status(f"baking {len(items)} node{'s' if len(items) > 1 else ''} to {target}…", 0)
+        fut = self._bake_executor.submit(bake_3dm, items, target, title=title)
+        self._bake_future = fut
+        fut.add_done_callback(lambda f: self._bake_relay.emit(f, missing))
+        return True
+
+    def bake_selection_as(self) -> bool:
+        start = str(self.bake_target())
+        path, _ = QFileDialog.getSaveFileName(self, "Bake selection to", start, "Rhino models (*.3dm)")
+        if not path:
+            return False
+        if not path.lower().endswith(".3dm"):
+            path += ".3dm"
+        self._bake_path = Path(path)
+        return self.bake_selection(self._bake_path)
+
+    def _on_baked(self, future, missing) -> None:
+        exc = future.exception()
+        if exc is not None:
+            self._show_status(f"bake failed: {exc}", 10000)
+            self.baked.emit(None, str(exc))
+            return
+        report = future.result()
+        bits = [f"baked {report.objects:,} object{'s' if report.objects != 1 else ''} from "
+                f"{len(report.layers)} node{'s' if len(report.layers) != 1 else ''} to {report.path}"]
+        if report.skipped or missing:
+            bits.append("left out: " + "; ".join(report.skipped + [f"{m} (no result)" for m in missing]))
+        self._show_status(" — ".join(bits), 10000)
+        self.baked.emit(report, "")
 
     # -- sweeps ---------------------------------------------------------------------------------------------
     def open_sweep_dialog(self) -> None:
@@ -1116,6 +1201,8 @@ class QtMainWindow(QMainWindow):
         self._shut_down = True
         self.previews.shutdown()
         self.evaluation.shutdown()
+        if self._bake_executor is not None:
+            self._bake_executor.shutdown(wait=True)  # a model being written is finished, not cut off
         self.autosaver.close()
         if self.viewport is not None:
             self.viewport.close_plotter()

@@ -843,6 +843,7 @@ class QtNodeEditor(QGraphicsView):
         self.search: QtQuickSearch | None = None
         self._search_pos = QPointF()
         self._inline = None   # (kind, id, editor) of the open inline editor
+        self.node_menu_actions: list = []   # more actions for a node's context menu (the window's Bake)
         if scene is not None:
             self.setScene(scene)
         self._make_actions()
@@ -1187,6 +1188,10 @@ class QtNodeEditor(QGraphicsView):
             menu.addAction(self.copy_action)
             menu.addAction(self.duplicate_action)
             menu.addAction(self.delete_action)
+            if self.node_menu_actions:
+                menu.addSeparator()
+                for a in self.node_menu_actions:
+                    menu.addAction(a)
         elif isinstance(item, QtWireItem):
             dst = item.dst
             menu.addAction(f"Unlink {dst}", lambda: scene.unlink(dst))

@@ -385,3 +385,42 @@ def test_the_sweep_dialog_paints_into_a_picture(tmp_path):
                        capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.startswith("ok ")
+
+
+def test_bake_selection_writes_the_selected_geometry_to_one_3dm_in_one_click(make_window, qtbot, tmp_path):
+    rhino3dm = pytest.importorskip("rhino3dm")
+    w = make_window()
+    s = w.scene
+    n = s.add_node("net.thomsen", (0, 0))
+    s.edit_param(n, "u_count", 5)
+    s.edit_param(n, "v_count", 4)
+    f = s.add_node("transform.lelievre", (300, 0))
+    rul = s.add_node("surface.rulings", (600, 0))
+    num = s.add_node("demo.number", (0, 300))
+    s.link(f"{n}.net", f"{f}.normals")
+    s.link(f"{f}.net", f"{rul}.net")
+    s.set_nickname(f, "roof")
+    assert w.save_as(tmp_path / "roof.json") and w.wait_for_evaluation()
+    s.select_nodes([f, rul, num])
+    with qtbot.waitSignal(w.baked, timeout=30000) as got:
+        w.bake_action.trigger()                                   # Ctrl+B: no dialog
+    report, error = got.args
+    assert error == "" and report.path == tmp_path / "roof.bake.3dm"
+    model = rhino3dm.File3dm.Read(str(report.path))
+    layers = {model.Layers[k].Index: model.Layers[k].Name for k in range(len(model.Layers))}
+    objects = [(layers[o.Attributes.LayerIndex], o.Attributes.Name, o.Geometry) for o in model.Objects]
+    patches = [g for layer, name, g in objects if layer == "roof" and "patch" in name]
+    assert len(patches) == 4 * 3 and len([1 for layer, name, _ in objects if layer == "roof" and "row" in name]) == 5
+    # each patch is the bilinear patch of its quad: corners exactly the net's
+    pts = w.evaluation.values(f)["net"].points
+    srf = next(g for layer, name, g in objects if name == "net patch 1,2")
+    corner = srf.PointAt(srf.Domain(0).T1, srf.Domain(1).T1)
+    assert np.allclose([corner.X, corner.Y, corner.Z], pts[2, 3], atol=1e-12)
+    rulings = [1 for layer, name, g in objects if layer == rul]
+    assert len(rulings) == len(w.evaluation.values(rul)["lines"].segments)
+    assert "no result" not in w.statusBar().currentMessage() and "left out" in w.statusBar().currentMessage()
+    # nothing to bake is said, and no file is written
+    s.select_nodes([num])
+    assert w.bake_selection(tmp_path / "none.3dm")
+    qtbot.waitUntil(lambda: "bake failed" in w.statusBar().currentMessage(), timeout=10000)
+    assert not (tmp_path / "none.3dm").exists()
