@@ -36,3 +36,46 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if str(item.fspath).startswith(here):
             item.add_marker(pytest.mark.viewport)
+
+
+@pytest.fixture
+def studio(qapp, qtbot, tmp_path, monkeypatch):
+    """``studio(**kw)`` -> a shown main window with the OpenGL viewport (closed at teardown)."""
+    import sys
+    from pathlib import Path
+
+    from PySide6.QtCore import QSettings
+
+    import gui.qt_main_window as mw
+    from gui.theme import apply_dark_theme
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "fixtures"))
+    import demo_nodes
+
+    import nodes.library
+    from graph_engine.registry import Registry
+
+    registry = Registry()
+    nodes.library.register(registry)
+    demo_nodes.register(registry)
+    apply_dark_theme(qapp)
+    monkeypatch.setattr(mw, "ask_save_changes", lambda parent, name: "discard")
+    errors = []
+    monkeypatch.setattr(mw, "show_error", lambda parent, title, text: errors.append(text))
+    made = []
+
+    def make(*, plots=True, size=(1300, 850)):
+        w = mw.QtMainWindow(registry=registry, settings=QSettings(str(tmp_path / "s.ini"), QSettings.IniFormat),
+                            recovery_directory=tmp_path / "rec", viewport=True, plots=plots)
+        w.resize(*size)
+        w.show()
+        qtbot.waitExposed(w)
+        w.errors = errors
+        made.append(w)
+        return w
+
+    yield make
+    for w in made:
+        w.close()
+        w.deleteLater()
+    qapp.processEvents()
