@@ -1,153 +1,328 @@
-"""Slider to viewport: a 100 x 100 Thomsen net, 4 x 4 cells per patch, through the engine into the viewport.
+"""The studio at work: slider to pixels on the 3D view, and a 2000 x 2000 net opened, shown and cancelled.
 
-The graph is the studio's: ``net.thomsen`` (100 x 100) -> ``transform.lelievre``
--> ``surface.bilinear`` (samples = 4: a 397 x 397 vertex grid, 313 632
-triangles), evaluated by the engine's ``Evaluator`` with the real node
-registry. One "frame" of a slider drag is
+Two measurements, each through the studio itself (its main window, its evaluation
+worker, its preview worker, its viewport), measured side by side in one run:
 
-    graph.set_param("thomsen", "alpha", a)          # the slider moved
-    evaluator.evaluate(["surface"])                  # thomsen, lelievre, bilinear recompute
-    viewport.show_values("surface", values)          # the mesh's points copied in place
+1. **Slider to pixels.** A Thomsen net (``--size``, default 100 x 100) ->
+   ``transform.lelievre`` -> ``surface.bilinear`` (``--samples`` 4: a 397 x 397
+   vertex grid, 313 632 triangles), only the mesh previewed. One frame is a
+   value set on alpha's slider in the inspector until the 3D view has rendered
+   the new mesh: evaluation, preview, copy into the viewport's buffers and the
+   render, all of it. Side by side, frame by frame: ``bare_render_ms``, pyvista
+   rendering the same mesh alone (its points changed, rendered and read back,
+   in a plotter of the same size and kind). Printed:
 
-and it ends when the viewport's pipeline holds the new mesh (the dataset the
-actor draws has the new points; its topology is unchanged, so no actor is
-rebuilt — checked on every frame).  The render that follows is timed
-separately: software OpenGL here, so it is reported, not judged.
+   * ``slider_to_pixels_ms`` and ``bare_render_ms`` (medians) and their ratio;
+     goal: slider_to_pixels <= 1.3 x bare_render + 15 ms;
+   * the parts: ``evaluation_ms``, ``preview_ms``, ``studio_render_ms``.
 
-Measured side by side in one run (medians over ``--frames`` slider values):
+2. **A 2000 x 2000 net** (``--scale``), in a child process of its own so its
+   memory is its own: ``examples/thomsen.json`` with u_count = v_count = 2000
+   and every node's preview on is opened, evaluated and shown, then alpha is
+   changed and the evaluation cancelled 0.7 s after it began. Printed:
 
-* ``slider_to_viewport_ms`` — the frame above (goal: <= 33 ms, 30 frames a second);
-* ``engine_ms`` and ``viewport_update_ms`` — its two parts;
-* ``render_ms`` — one render of the updated scene (off-screen, EGL, read back into the view);
-* ``viewport_rebuild_ms`` and ``rebuild_render_ms`` — the same, with the
-  actor rebuilt on every frame instead (what the in-place update avoids),
-  and ``rebuild_over_inplace_update`` the ratio of the two update times.
-  The render times of software OpenGL on a shared machine vary by 2x from
-  run to run; they are not compared.
+   * ``event_loop_p99_ms_2000``: the 99th percentile, over the time from
+     opening until everything is shown, of how long the event loop would take
+     to answer (a 10 ms timer's intervals; a random moment inside an interval of
+     length d waits up to d); goal <= 50;
+   * ``cancel_ms_2000``: Cancel (what Esc does) until the studio is idle again
+     (goal <= 300), and ``cancel_worker_ms_2000`` until the evaluation's worker
+     has stopped;
+   * ``peak_rss_gib_2000``: the child's peak resident memory (goal <= 3).
 
-Run: ``.venv/bin/python benchmarks/bench_viewport.py [--frames 30] [--size 100] [--samples 4]``
-(the off-screen viewport; with ``--interactive`` under ``QT_QPA_PLATFORM=xcb xvfb-run -a`` the QtInteractor one).
+Software OpenGL on a shared machine varies by 2x from run to run: the goals are
+reported with the load average, never asserted.
+
+Run: ``.venv/bin/python benchmarks/bench_viewport.py [--frames 20] [--size 100] [--samples 4] [--scale 2000]``
+(``--scale 0`` skips part 2; the off-screen viewport; with ``--interactive`` under
+``QT_QPA_PLATFORM=xcb xvfb-run -a`` the QtInteractor one).
 """
 from __future__ import annotations
 
 import argparse
-import gc
+import json
 import os
+import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+os.environ.setdefault("HYPARFLOW_NO_AUTOSAVE_PROMPT", "1")
 
 import numpy as np  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
 
-def build_graph(size: int, samples: int):
-    from graph_engine import Evaluator, Graph, Registry
-    import nodes.library
 
-    reg = Registry()
-    nodes.library.register(reg)
-    g = Graph(reg)
-    g.add_node("net.thomsen", "thomsen", params={"alpha": 0.6, "u_count": size, "v_count": size})
+def _window(app, interactive: bool):
+    from PySide6.QtCore import QSettings
+
+    from gui.qt_main_window import QtMainWindow
+
+    folder = Path(tempfile.mkdtemp(prefix="hyparflow-bench-"))
+    w = QtMainWindow(settings=QSettings(str(folder / "studio.ini"), QSettings.IniFormat),
+                     recovery_directory=folder / "recovery", plots=True)
+    w.resize(1600, 1000)
+    w.show()
+    for _ in range(5):
+        app.processEvents()
+        time.sleep(0.01)
+    if w.viewport.interactive != interactive:
+        raise SystemExit(f"bench_viewport: the viewport is {'' if w.viewport.interactive else 'not '}interactive; "
+                         "--interactive needs QT_QPA_PLATFORM=xcb and an X server (xvfb-run -a)")
+    return w
+
+
+def _idle(w) -> bool:
+    return not (w._eval_timer.isActive() or w.evaluation.busy or w.previews.busy)
+
+
+def _spin(app, until, timeout: float = 120.0) -> None:
+    deadline = time.perf_counter() + timeout
+    while not until():
+        if time.perf_counter() > deadline:
+            raise SystemExit("bench_viewport: timed out")
+        app.processEvents()
+        time.sleep(0.0005)
+
+
+# ----------------------------------------------------------------------------- 1. slider to pixels
+
+def slider_to_pixels(app, args) -> dict:
+    import pyvista as pv
+
+    from graph_engine import Graph
+
+    w = _window(app, args.interactive)
+    g = Graph(w.registry)
+    g.add_node("net.thomsen", "thomsen", params={"alpha": 0.6, "u_count": args.size, "v_count": args.size})
     g.add_node("transform.lelievre", "lelievre")
-    g.add_node("surface.bilinear", "surface", params={"samples": samples})
+    g.add_node("surface.bilinear", "mesh", params={"samples": args.samples})
     g.link("thomsen.net", "lelievre.normals")
-    g.link("lelievre.net", "surface.net")
-    return g, Evaluator(g)
+    g.link("lelievre.net", "mesh.net")
+    g.set_preview("thomsen", False)
+    g.set_preview("lelievre", False)
+    w._set_document(g, None)
+    if not w.wait_for_evaluation(300):
+        raise SystemExit("bench_viewport: the first evaluation did not finish")
+    vp = w.viewport
+    shown = vp.actors_for("mesh")["mesh"]
+    mesh = w.evaluation.values("mesh")["mesh"]
+    print(f"net {args.size} x {args.size}, samples {args.samples}: mesh {len(mesh.vertices):,} vertices, "
+          f"{len(mesh.triangles):,} triangles; shown {shown.n_points:,} points; viewport "
+          f"{vp.plotter.window_size[0]} x {vp.plotter.window_size[1]} "
+          f"({'QtInteractor' if vp.interactive else 'off-screen'})")
+    w.scene.select_nodes(["thomsen"])  # its own preview is off: the selection outlines nothing
+    slider = w.inspector.editors["alpha"].slider
+
+    # the same mesh alone, in a plotter of the same kind and size
+    bare_ds = shown.copy(deep=True)
+    if vp.interactive:
+        from pyvistaqt import QtInteractor
+
+        bare = QtInteractor(None, off_screen=False, auto_update=False, multi_samples=0)
+        bare.resize(*vp.plotter.window_size)
+        bare.show()
+        app.processEvents()
+    else:
+        bare = pv.Plotter(off_screen=True, window_size=tuple(vp.plotter.window_size))
+        bare.render_window.SetMultiSamples(0)  # as the studio's frames
+    bare.set_background("#1b1e23")
+    bare.add_mesh(bare_ds, **{k: v for k, v in vp._items["mesh"]["mesh"].visual.style.items()
+                              if k not in ("scalars", "show_scalar_bar")})
+    bare.camera_position = vp.plotter.camera_position
+    bare.render()
+
+    from vtkmodules.vtkRenderingCore import vtkWindowToImageFilter
+
+    def bare_frame(points, fxaa: bool) -> float:
+        bare.renderer.SetUseFXAA(fxaa)  # the same anti-aliasing as the studio's frame
+        t0 = time.perf_counter()
+        np.copyto(bare_ds.points, points)
+        bare_ds.GetPoints().Modified()
+        bare_ds.Modified()
+        if vp.interactive:
+            bare._render()
+        else:  # render and read the frame back, as the studio's off-screen picture is
+            bare.render_window.Render()
+            grab = vtkWindowToImageFilter()
+            grab.SetInput(bare.render_window)
+            grab.SetInputBufferTypeToRGB()
+            grab.ReadFrontBufferOff()
+            grab.ShouldRerenderOff()
+            grab.Update()
+        return time.perf_counter() - t0
+
+    rendered = []
+    vp.rendered.connect(lambda: rendered.append(time.perf_counter()))
+    delivered = []
+    w.previews.ready.connect(lambda node_id, preview: delivered.append(time.perf_counter()))
+    total, evaluation, preview, render, bare_ms = [], [], [], [], []
+    positions = np.linspace(0.3, 0.6, args.frames + 1) * slider.maximum()
+    for k, pos in enumerate(positions):
+        rendered.clear()
+        delivered.clear()
+        t0 = time.perf_counter()
+        slider.setValue(int(pos))  # what a groove click does: one new value
+        _spin(app, lambda: _idle(w) and delivered and rendered and rendered[-1] > delivered[-1])
+        t1 = rendered[-1]
+        if k:  # the first frame warms up
+            total.append(t1 - t0)
+            evaluation.append(w.evaluation.last_time)
+            preview.append(delivered[-1] - t0 - w.evaluation.last_time)
+            render.append(vp.render_times[-1])
+            bare_ms.append(bare_frame(np.asarray(vp.actors_for("mesh")["mesh"].points),
+                                      bool(vp.plotter.renderer.GetUseFXAA())))
+        time.sleep(0.02)
+        app.processEvents()
+    ms = lambda xs: 1000.0 * statistics.median(xs)  # noqa: E731
+    out = {"slider_to_pixels_ms": ms(total), "bare_render_ms": ms(bare_ms), "evaluation_ms": ms(evaluation),
+           "preview_ms": ms(preview), "studio_render_ms": ms(render), "frames": len(total)}
+    bare.close()
+    w._on_shutdown()
+    w.hide()
+    return out
+
+
+# ----------------------------------------------------------------------------- 2. a 2000 x 2000 net
+
+def _time_weighted_p99(intervals) -> float:
+    """The 99th percentile of the wait of a random moment: in an interval of length d it waits U(0, d)."""
+    d = np.sort(np.asarray(intervals, dtype=float))
+    if not len(d):
+        return 0.0
+    # P(wait > x) = sum over intervals of max(d - x, 0) / sum(d); find x with P = 1 %
+    total = d.sum()
+    lo, hi = 0.0, float(d[-1])
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if np.maximum(d - mid, 0.0).sum() / total > 0.01:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def at_scale(app, args) -> dict:
+    from PySide6.QtCore import QTimer
+
+    from graph_engine import fileformat
+
+    w = _window(app, args.interactive)
+    g = fileformat.load(ROOT / "examples" / "thomsen.json", registry=w.registry)
+    for node_id in g.node_ids():
+        g.set_preview(node_id, True)
+    g.set_param("normals", "u_count", args.scale)
+    g.set_param("normals", "v_count", args.scale)
+    ticks = []
+    last = [time.perf_counter()]
+
+    def tick():
+        now = time.perf_counter()
+        ticks.append(now - last[0])
+        last[0] = now
+
+    timer = QTimer()
+    timer.timeout.connect(tick)
+    timer.start(10)
+    app.processEvents()
+    t0 = time.perf_counter()
+    last[0] = t0
+    w._set_document(g, None, example="thomsen.json")
+    _spin(app, lambda: _idle(w), timeout=1800)
+    _spin(app, lambda: time.perf_counter() - t0 > 0 and w.viewport._timer.isActive() is False, timeout=60)
+    shown_at = time.perf_counter()
+    end = shown_at + 1.0                               # and a second after, for the last frames
+    while time.perf_counter() < end:
+        app.processEvents()
+        time.sleep(0.001)
+    timer.stop()
+    states = {n: s.status for n, s in w.evaluation.states.items()}
+    notes = w.viewport.notes()
+
+    # cancel 0.7 s into a new evaluation
+    w.scene.edit_param("normals", "alpha", 0.7)
+    _spin(app, lambda: w.evaluation.busy, timeout=30)
+    started = time.perf_counter()
+    while time.perf_counter() - started < 0.7:
+        app.processEvents()
+        time.sleep(0.002)
+    future = w.evaluation._future
+    c0 = time.perf_counter()
+    w.cancel_action.trigger()
+    _spin(app, lambda: not w.evaluation.busy, timeout=600)
+    idle_ms = 1000 * (time.perf_counter() - c0)
+    if future is not None:
+        while not future.done():
+            time.sleep(0.001)
+    worker_ms = 1000 * (time.perf_counter() - c0)
+    cancelled = {n: s.status for n, s in w.evaluation.states.items() if s.status != states.get(n)}
+    w._on_shutdown()
+    return {"event_loop_p99_ms": 1000 * _time_weighted_p99(ticks), "event_loop_max_ms": 1000 * max(ticks),
+            "open_to_shown_s": shown_at - t0, "cancel_ms": idle_ms, "cancel_worker_ms": worker_ms,
+            "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+            "states": states, "changed_by_cancel": cancelled, "notes": notes,
+            "renders": w.viewport.render_count}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=30)
-    ap.add_argument("--size", type=int, default=100, help="net size M = N")
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--size", type=int, default=100, help="net size M = N of the slider graph")
     ap.add_argument("--samples", type=int, default=4, help="cells per patch side (surface.bilinear samples)")
+    ap.add_argument("--scale", type=int, default=2000, help="net size of part 2 (0: skip it)")
     ap.add_argument("--interactive", action="store_true",
                     help="use the QtInteractor viewport (needs an X server: QT_QPA_PLATFORM=xcb xvfb-run -a ...)")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    sys.path.insert(0, str(ROOT))
 
     from PySide6.QtWidgets import QApplication
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
-    from gui.qt_viewport import QtViewport
+    from gui.theme import apply_dark_theme
 
-    graph, ev = build_graph(args.size, args.samples)
-    vp = QtViewport(interactive=args.interactive)
-    vp.resize(960, 720)
-    vp.show()
-    app.processEvents()
+    apply_dark_theme(app)
+    if args.child:
+        print(json.dumps(at_scale(app, args)))
+        return 0
 
-    def evaluate():
-        states = ev.evaluate(["surface"])
-        bad = {k: s for k, s in states.items() if s.status not in ("ok", "warning")}
-        if bad:
-            raise SystemExit(f"bench_viewport: evaluation failed: {bad}")
-        return ev.values("surface")
+    r = slider_to_pixels(app, args)
+    goal = 1.3 * r["bare_render_ms"] + 15.0
+    print(f"evaluation_ms={r['evaluation_ms']:.1f}  preview_ms={r['preview_ms']:.1f}  "
+          f"studio_render_ms={r['studio_render_ms']:.1f}  (medians over {r['frames']} frames)")
+    print(f"bare_render_ms={r['bare_render_ms']:.1f}")
+    print(f"slider_to_pixels_ms={r['slider_to_pixels_ms']:.1f}  (goal <= 1.3 x bare_render + 15 = {goal:.1f}: "
+          f"{'met' if r['slider_to_pixels_ms'] <= goal else 'NOT met'}; load average {os.getloadavg()[0]:.2f})")
+    print(f"slider_to_pixels_over_bare_render={r['slider_to_pixels_ms'] / r['bare_render_ms']:.2f}")
 
-    values = evaluate()
-    vp.show_values("surface", values)
-    vp.render()
-    dataset = vp.actors_for("surface")["mesh"]
-    mesh = values["mesh"]
-    print(f"net {args.size} x {args.size}, samples {args.samples}: mesh {len(mesh.vertices)} vertices, "
-          f"{len(mesh.triangles)} triangles")
-
-    total, engine, update, render, rebuild, rebuild_render = [], [], [], [], [], []
-    alphas = 0.45 + 0.5 * np.arange(args.frames + 1) / args.frames  # every frame a new value: no cache hits
-    gc.collect()
-    gc.disable()
-    try:
-        for k, alpha in enumerate(alphas):  # the slider drag: points updated in place
-            t0 = time.perf_counter()
-            graph.set_param("thomsen", "alpha", float(alpha))
-            values = evaluate()
-            t1 = time.perf_counter()
-            vp.show_values("surface", values)
-            t2 = time.perf_counter()
-            shown = vp.actors_for("surface")["mesh"]
-            if shown is not dataset or not np.array_equal(shown.points[-5:], values["mesh"].vertices[-5:]):
-                raise SystemExit("bench_viewport: the mesh was not updated in place")
-            vp.render()
-            t3 = time.perf_counter()
-            if k:  # the first frame warms up
-                total.append(t2 - t0)
-                engine.append(t1 - t0)
-                update.append(t2 - t1)
-                render.append(t3 - t2)
-            gc.collect(0)
-        # side by side: the actor rebuilt on every frame (a second node stays shown, so the camera is kept)
-        vp.show_values("anchor", {"curve": np.array([[0.0, 0.0, 0.0], [1e-3, 0.0, 0.0]])})
-        for k, alpha in enumerate(alphas[:: max(1, len(alphas) // 10)]):
-            graph.set_param("thomsen", "alpha", float(alpha) + 1e-3)
-            values = evaluate()
-            vp.remove_node("surface")
-            t1 = time.perf_counter()
-            vp.show_values("surface", values)
-            t2 = time.perf_counter()
-            vp.render()
-            t3 = time.perf_counter()
-            if k:
-                rebuild.append(t2 - t1)
-                rebuild_render.append(t3 - t2)
-            gc.collect(0)
-    finally:
-        gc.enable()
-    ms = lambda xs: 1000.0 * statistics.median(xs)  # noqa: E731
-    med = statistics.median
-    print(f"engine_ms={ms(engine):.2f}")
-    print(f"viewport_update_ms={ms(update):.2f}  (in place)")
-    print(f"viewport_rebuild_ms={ms(rebuild):.2f}  (new actor, for comparison)")
-    kind = "QtInteractor" if vp.interactive else "off-screen"
-    print(f"render_ms={ms(render):.1f}  (after the in-place update; {kind}, software OpenGL, "
-          f"{vp.plotter.window_size[0]} x {vp.plotter.window_size[1]}: reported, not judged)")
-    print(f"rebuild_render_ms={ms(rebuild_render):.1f}")
-    print(f"rebuild_over_inplace_update={med(rebuild) / med(update):.2f}")
-    median = ms(total)
-    verdict = "met" if median <= 33.0 else "NOT met"
-    print(f"slider_to_viewport_ms={median:.2f}  (goal <= 33 {verdict}; max {1000 * max(total):.2f} over "
-          f"{len(total)} frames; load average {os.getloadavg()[0]:.2f})")
-    vp.close_plotter()
+    if args.scale:
+        cmd = [sys.executable, __file__, "--child", "--scale", str(args.scale)]
+        if args.interactive:
+            cmd.append("--interactive")
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+        if proc.returncode != 0:
+            print(proc.stderr[-3000:], file=sys.stderr)
+            raise SystemExit(f"bench_viewport: the {args.scale} x {args.scale} run failed")
+        s = json.loads(proc.stdout.strip().splitlines()[-1])
+        n = args.scale
+        load = os.getloadavg()[0]
+        print(f"{n} x {n} thomsen, every preview on: shown {s['open_to_shown_s']:.1f} s after opening, "
+              f"{s['renders']} renders; states {sorted(set(s['states'].values()))}")
+        for node_id, note in sorted(s["notes"].items()):
+            print(f"  {node_id}: {note}")
+        print(f"event_loop_p99_ms_{n}={s['event_loop_p99_ms']:.1f}  (goal <= 50: "
+              f"{'met' if s['event_loop_p99_ms'] <= 50 else 'NOT met'}; longest wait {s['event_loop_max_ms']:.0f} ms; "
+              f"load average {load:.2f})")
+        print(f"cancel_ms_{n}={s['cancel_ms']:.0f}  (goal <= 300: {'met' if s['cancel_ms'] <= 300 else 'NOT met'}); "
+              f"cancel_worker_ms_{n}={s['cancel_worker_ms']:.0f}; nodes left stale: "
+              f"{sorted(k for k, v in s['changed_by_cancel'].items() if v == 'stale')}")
+        print(f"peak_rss_gib_{n}={s['peak_rss_gib']:.2f}  (goal <= 3: {'met' if s['peak_rss_gib'] <= 3 else 'NOT met'})")
     return 0
 
 

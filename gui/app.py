@@ -153,7 +153,7 @@ def _screenshot(app, window, out: Path, timeout: float) -> int:
     if sources:  # show a node's parameters in the inspector
         window.scene.select_nodes(sources[:1])
     if window.viewport is not None:
-        window.viewport.reset_camera()
+        window.viewport.frame_design()  # what opening the document frames: the design surface
     window.wait_for_evaluation(max(1.0, deadline - time.monotonic()))
     path = window.save_screenshot(out)
     print(f"wrote {path}")

@@ -47,6 +47,9 @@ def describe_value(value) -> str:
         return f"array {tuple(value.shape)}"
     if isinstance(value, str):
         return value if len(value) < 60 else value[:57] + "..."
+    shape = getattr(value, "shape", None)  # a net knows its shape without making its points (u_i + v_j)
+    if isinstance(shape, tuple) and len(shape) == 2 and all(isinstance(k, (int, np.integer)) for k in shape):
+        return f"{type(value).__name__} {shape[0]}×{shape[1]}"
     pts = getattr(value, "points", None)
     if isinstance(pts, np.ndarray):
         return f"{type(value).__name__} {pts.shape[0]}×{pts.shape[1]}" if pts.ndim == 3 else f"{type(value).__name__}"

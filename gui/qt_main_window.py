@@ -1009,7 +1009,10 @@ class QtMainWindow(QMainWindow):
         value = ask_preview_budget(self, self.previews.budget)
         if value is not None:
             self.set_preview_budget(value)
-            self._show_status(f"previews decimated beyond {value:,} vertices", 5000)
+            from .visuals import BYTES_PER_VERTEX
+
+            self._show_status(f"the 3D view draws at most {value:,} vertices (about "
+                              f"{value * BYTES_PER_VERTEX / 2**20:,.0f} MB); larger previews are decimated", 6000)
 
     def shortcut_text(self) -> str:
         """Every shortcut of the studio as an HTML table (Help ▸ Keyboard Shortcuts)."""

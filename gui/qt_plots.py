@@ -101,7 +101,9 @@ def iso_projection(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _translational_curves(n: TranslationalNet, port: str, budget: int) -> list[Curve]:
-    curves = _families(n.points, CONORMAL_COLOR, port, budget)
+    from gui.visuals import translational_grid
+
+    curves = _families(translational_grid(n, budget // 2)[0], CONORMAL_COLOR, port, budget)
     for label, poly, color, symbol in (("u", n.u, U_COLOR, "o"), ("v", n.v, V_COLOR, "s")):
         r, u = iso_projection(poly)
         curves.append(("curves", f"{port} {label}", r, u, color, symbol))

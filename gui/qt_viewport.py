@@ -849,6 +849,7 @@ class QtViewport(QWidget):
         if self._closed:
             return
         self._timer.stop()
+        self._timer.setInterval(_RENDER_INTERVAL_MS)
         self._busy_deferred = False
         if not self.isVisible():
             self._render_deferred = True
@@ -905,7 +906,7 @@ class QtViewport(QWidget):
         if not self.busy and self._busy_deferred:
             self._busy_deferred = False
             self._defer_timer.stop()
-            self.schedule_render()
+            self._timer.start(0)  # everything has arrived: the frame now, not after the coalescing window
 
     def _on_defer_timeout(self) -> None:
         if self._busy_deferred:  # busy for long: show what there is, then wait again

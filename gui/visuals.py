@@ -82,6 +82,7 @@ __all__ = [
     "grid_take",
     "block_extremes",
     "net_stride",
+    "translational_grid",
     "SURFACE_COLOR",
     "TARGET_COLOR",
     "NET_COLOR",
@@ -121,7 +122,7 @@ MAX_NET_POLYLINES = 200
 DEFAULT_BUDGET = 250_000
 #: vertices the whole 3D view may have, shared by the previewed nodes (the studio's "Preview budget"
 #: setting): what software OpenGL still draws in a fraction of a second
-SCENE_BUDGET = 600_000
+SCENE_BUDGET = 300_000
 #: what a drawn vertex costs, about: points, normals and a scalar in the dataset and in VTK's render buffers,
 #: plus two triangles of indices (the memory estimate made before anything is built)
 BYTES_PER_VERTEX = 2 * (3 + 3 + 1) * 8 + 2 * 3 * 8
@@ -197,8 +198,9 @@ class Visual:
             pts = self.points if self.points is not None else (self.dataset.points if self.dataset.n_points else None)
             if pts is None or not len(pts):
                 return None
-            lo, hi = np.min(pts, axis=0), np.max(pts, axis=0)
-            self._bounds = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]), float(lo[2]), float(hi[2]))
+            pts = np.asarray(pts).reshape(-1, 3)
+            # column by column: a reduction along axis 0 of an (n, 3) array is some 15 times slower
+            self._bounds = tuple(float(f(pts[:, k])) for k in range(3) for f in (np.min, np.max))
         return self._bounds
 
     def __repr__(self) -> str:
@@ -668,14 +670,25 @@ def _affine_net_visuals(net: AffineMinimalNet, name: str, budget: int) -> list[V
     return _net_visuals(points, name, budget, color=NET_COLOR)
 
 
+def translational_grid(net: TranslationalNet, budget: int) -> tuple[np.ndarray, str | None, tuple[int, int]]:
+    """The points u_i + v_j of a co-normal net at the rows and columns kept within ``budget``
+    (the full net's points are never made), a decimation note, and the full (M, N)."""
+    u, v = np.asarray(net.u, dtype=np.float64), np.asarray(net.v, dtype=np.float64)
+    M, N = len(u), len(v)
+    s = net_stride(M, N, budget)
+    rows, cols = grid_take(M, s), grid_take(N, s)
+    note = None if s == 1 else f"drawn {len(rows)} × {len(cols)} of {M} × {N} (every {_ordinal(s)} row and column)"
+    return u[rows][:, None, :] + v[cols][None, :, :], note, (M, N)
+
+
 @register_visual(TranslationalNet)
 def _translational_net_visuals(net: TranslationalNet, name: str, budget: int) -> list[Visual]:
-    points = _points(f"{name}: co-normal net", net.points, "(M, N, 3)", 3)
-    M, N = points.shape[:2]
-    out = _net_visuals(points, name, budget, color=CONORMAL_COLOR, construction=True)
+    grid, note, (M, N) = translational_grid(net, budget)
+    grid = _points(f"{name}: co-normal net", grid, "(M, N, 3)", 3)
+    out = _net_visuals(grid, name, budget, color=CONORMAL_COLOR, construction=True, vertices=M * N <= MAX_NET_VERTICES)
+    if note is not None:
+        out[0].note = note  # of the whole net, not of the grid kept
     if M > 1 and N > 1:
-        rows, cols, note = _decimated_net(points, budget)
-        grid = points if note is None else points[rows][:, cols]
         m, n = grid.shape[:2]
         skin = pv.PolyData.from_regular_faces(_flat_points(grid), _quad_faces(m, n))
         skin.point_data["Normals"] = _grid_normals(grid)
