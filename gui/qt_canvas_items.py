@@ -14,7 +14,7 @@ direct changes.
 from __future__ import annotations
 
 from PySide6.QtCore import QPointF, QRectF, Qt
-from PySide6.QtGui import QColor, QFont, QFontMetricsF, QPainter, QPen, QTextOption
+from PySide6.QtGui import QColor, QFontMetricsF, QPainter, QPen, QTextOption
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsObject
 
 from . import theme
@@ -28,11 +28,7 @@ GROUP_TITLE_H = 26.0
 NOTE_HANDLE = 12.0
 
 
-def _font(size: float, bold: bool = False) -> QFont:
-    f = QFont()
-    f.setPointSizeF(size)
-    f.setBold(bold)
-    return f
+_font = theme.font
 
 
 class QtGroupItem(QGraphicsObject):

@@ -28,7 +28,7 @@ from concurrent.futures import wait as wait_futures
 
 from PySide6.QtCore import QCoreApplication, QElapsedTimer, QEventLoop, QObject, Qt, QThread, Signal, Slot
 
-__all__ = ["QtEvaluation"]
+__all__ = ["QtEvaluation", "process_events_while"]
 
 
 class QtEvaluation(QObject):
@@ -176,14 +176,8 @@ class QtEvaluation(QObject):
 
     def wait(self, timeout: float = 60.0) -> bool:
         """Process events until nothing runs or waits (for scripts and tests); False on timeout."""
-        timer = QElapsedTimer()
-        timer.start()
-        while self.busy:
-            if timer.elapsed() > timeout * 1000:
-                return False
-            QCoreApplication.processEvents(QEventLoop.AllEvents, 20)
-            if self.busy:
-                QThread.msleep(2)
+        if not process_events_while(lambda: self.busy, timeout):
+            return False
         QCoreApplication.processEvents()
         return True
 
@@ -250,6 +244,19 @@ class QtEvaluation(QObject):
             self._start(nxt)
         elif self._running is None:
             self.busy_changed.emit(False)
+
+
+def process_events_while(busy, timeout: float) -> bool:
+    """Process events while ``busy()`` (scripts and tests wait so; the studio itself never does); False on timeout."""
+    timer = QElapsedTimer()
+    timer.start()
+    while busy():
+        if timer.elapsed() > timeout * 1000:
+            return False
+        QCoreApplication.processEvents(QEventLoop.AllEvents, 20)
+        if busy():
+            QThread.msleep(2)
+    return True
 
 
 def _merge_requests(a: dict, b: dict) -> dict:

@@ -19,7 +19,7 @@ import logging
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
-from PySide6.QtCore import QCoreApplication, QElapsedTimer, QEventLoop, QObject, Qt, QThread, Signal, Slot
+from PySide6.QtCore import QObject, Qt, Signal, Slot
 
 from .visuals import SCENE_BUDGET, preview_visuals
 
@@ -156,15 +156,9 @@ class QtPreviews(QObject):
 
     def wait(self, timeout: float = 30.0) -> bool:
         """Process events until nothing is built or waits (scripts and tests); False on timeout."""
-        timer = QElapsedTimer()
-        timer.start()
-        while self.busy:
-            if timer.elapsed() > timeout * 1000:
-                return False
-            QCoreApplication.processEvents(QEventLoop.AllEvents, 20)
-            if self.busy:
-                QThread.msleep(2)
-        return True
+        from .qt_evaluation import process_events_while
+
+        return process_events_while(lambda: self.busy, timeout)
 
     def shutdown(self) -> None:
         """Stop: drop what waits and let the worker end after its current build (not waited for)."""

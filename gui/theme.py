@@ -9,7 +9,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-from PySide6.QtGui import QColor, QPalette
+from PySide6.QtGui import QColor, QFont, QPalette
 from PySide6.QtWidgets import QApplication
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "ACCENT",
     "STATE_COLORS",
     "category_color",
+    "font",
     "apply_dark_theme",
 ]
 
@@ -78,6 +79,14 @@ def category_color(category: str) -> QColor:
         return QColor(hexcode)
     h = int(hashlib.sha1(category.encode("utf-8")).hexdigest()[:4], 16) % 360
     return QColor.fromHsl(h, 90, 95)
+
+
+def font(size: float = 9.0, bold: bool = False) -> QFont:
+    """The canvas's font at ``size`` points."""
+    f = QFont()
+    f.setPointSizeF(size)
+    f.setBold(bold)
+    return f
 
 
 def _palette() -> QPalette:
