@@ -80,14 +80,15 @@ import math
 import numbers
 import threading
 import time
+from collections.abc import Iterable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from .cache import Cache, sizeof
 from .events import Events
-from .node import Cancelled, NodeContext, NodeError
+from .node import Cancelled, NodeContext, NodeError, PointLedger
 from .options import EvalOptions
 from .types import compatible
 
@@ -225,9 +226,30 @@ class _Entry:
 
     __slots__ = (
         "id", "idx", "type_id", "obj", "type_key", "links", "srcs", "defaults", "static_error", "succ",
-        "out_names", "out_set", "is_export", "uncacheable", "shared", "reusable", "ctx", "bypass_map", "stale",
+        "out_names", "out_set", "size", "is_export", "uncacheable", "shared", "reusable", "ctx", "bypass_map", "stale",
         "sig",
     )
+    id: str
+    idx: int
+    type_id: str
+    obj: Any
+    type_key: bytes
+    links: tuple  # (name, source index, source port, Param or None, cast or None) per linked input
+    srcs: tuple[int, ...]
+    defaults: tuple
+    static_error: str | None
+    succ: tuple[int, ...]
+    out_names: tuple[str, ...]
+    out_set: frozenset
+    size: int
+    is_export: bool
+    uncacheable: bool
+    shared: bool
+    reusable: bool
+    ctx: NodeContext
+    bypass_map: tuple | None
+    stale: NodeState
+    sig: Any
 
 
 @dataclass(slots=True)
@@ -248,7 +270,7 @@ class _Slot:
 class _Plan:
     """Order, wiring and contexts of every node of one topology version of a graph."""
 
-    def __init__(self, graph, ev: "Evaluator"):
+    def __init__(self, graph, ev: Evaluator):
         self.topo_version = graph.topology_version
         self.base_dir = graph.base_dir
         self.ctx_version = ev._ctx_version
@@ -309,6 +331,10 @@ class _Plan:
             e.type_key = _digest(json.dumps([cls.type_id, cls.version, sig.token, wiring, opts.max_points]).encode())
             e.out_names = tuple(o.name for o in sig.outputs)
             e.out_set = frozenset(e.out_names)
+            try:
+                e.size = 1 if sig.error else max(1, int(cls.node_count(sig.token, graph.registry)))
+            except Exception:  # a node type's count that fails counts as one node
+                e.size = 1
             e.is_export = bool(cls.is_export)
             e.uncacheable = not cls.cacheable
             e.shared = cls.cacheable and not cls.is_export  # results go to the shared cache
@@ -317,6 +343,8 @@ class _Plan:
             ctx.__dict__.update(base_ctx)
             ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
             ctx.signature_token = sig.token
+            ctx.ledger = None if ev._own_ledger else ev._ledger  # charged by check_size inside subgraphs
+            ctx.subgraph_ledger = ev._ledger  # what a subgraph instance hands to its file's evaluator
             e.ctx = ctx
             e.sig = sig
             e.bypass_map = None  # worked out when first bypassed
@@ -330,7 +358,7 @@ class _Plan:
         self._needed: dict = {}
 
     def needed(self, targets, run_exports: bool):
-        """(sorted indices, frozenset) of the nodes to evaluate for ``targets``."""
+        """(sorted indices, frozenset, nodes run counting subgraphs) of the nodes to evaluate for ``targets``."""
         key = (targets, run_exports)
         hit = self._needed.get(key)
         if hit is not None:
@@ -362,7 +390,7 @@ class _Plan:
                 stack.extend(entries[i].srcs)
             idx = [i for i in seen if i not in skip]
         idx.sort()
-        hit = (tuple(idx), frozenset(idx))
+        hit = (tuple(idx), frozenset(idx), sum(entries[i].size for i in idx))
         if len(self._needed) > 64:
             self._needed.clear()
         self._needed[key] = hit
@@ -371,6 +399,14 @@ class _Plan:
 
 class _Snapshot:
     __slots__ = ("seq", "plan", "params", "changed", "prev", "topo_version", "change_version", "base_dir")
+    seq: int
+    plan: _Plan
+    params: list
+    changed: list[int] | None
+    prev: _Snapshot | None
+    topo_version: int
+    change_version: int
+    base_dir: Path | None
 
 
 class _AnyEvent:
@@ -392,36 +428,8 @@ class _AnyEvent:
 
 
 def _topological_order(graph) -> list[str]:
-    """Node ids, dependencies first, ties broken by insertion order (Kahn's algorithm).
-
-    Same result as ``graph.evaluation_order()`` without networkx overhead.
-    """
-    import heapq
-
-    ids = graph.node_ids()
-    rank = {nid: i for i, nid in enumerate(ids)}
-    indeg = [0] * len(ids)
-    succ: list[list[int]] = [[] for _ in ids]
-    seen = set()
-    for lk in graph.links():
-        pair = (rank[lk.src_node], rank[lk.dst_node])
-        if pair not in seen:
-            seen.add(pair)
-            succ[pair[0]].append(pair[1])
-            indeg[pair[1]] += 1
-    heap = [i for i, d in enumerate(indeg) if d == 0]
-    heapq.heapify(heap)
-    out = []
-    while heap:
-        i = heapq.heappop(heap)
-        out.append(ids[i])
-        for j in succ[i]:
-            indeg[j] -= 1
-            if indeg[j] == 0:
-                heapq.heappush(heap, j)
-    if len(out) != len(ids):  # pragma: no cover - Graph.link refuses cycles
-        raise ValueError("the graph has a cycle")
-    return out
+    """Node ids, dependencies first, ties broken by insertion order (the graph's own order)."""
+    return graph.evaluation_order()
 
 
 def _bypass_map(sig) -> tuple:
@@ -459,6 +467,9 @@ class Evaluator:
         Let exports write outside ``out_dir``.
     cache_budget : int, optional
         Budget in bytes of the private cache (default 2 GiB).
+    ledger : PointLedger, optional
+        Given by a subgraph instance to the evaluator of its file: the points
+        its nodes hold count against one budget with every other instance's.
 
     Attributes
     ----------
@@ -498,6 +509,7 @@ class Evaluator:
         max_points: int | None = None,
         allow_outside_out: bool | None = None,
         cache_budget: int | None = None,
+        ledger: PointLedger | None = None,
     ):
         opts = options if options is not None else EvalOptions()
         given = {"out_dir": out_dir, "max_points": max_points, "allow_outside_out": allow_outside_out}
@@ -505,6 +517,9 @@ class Evaluator:
         self._options = opts.replace(**given) if given else opts
         self.graph = graph
         self.events = Events(RUN_EVENTS)
+        # inside a subgraph instance: the points of every instance of the outer evaluation add up
+        self._own_ledger = ledger is None
+        self._ledger = ledger if ledger is not None else PointLedger(self._options.max_points)
         self.cache = cache if cache is not None else (Cache(cache_budget) if cache_budget else Cache())
         self._computed_gone: dict[str, int] = {}  # compute() calls of nodes no longer in the plan
         self.last_cancelled = False
@@ -630,7 +645,7 @@ class Evaluator:
             self._adopt(snap.plan)
         else:
             changed: set[int] = set()
-            s = snap
+            s: _Snapshot | None = snap
             full = False
             while s is not None and s.seq > self._absorbed:
                 if s.changed is None or s.plan is not snap.plan:
@@ -676,7 +691,7 @@ class Evaluator:
         invalid = self._invalid
         if i in invalid:
             return
-        entries, slots, states = self._plan.entries, self._slots, self._states
+        entries, slots, states = self._entries, self._slots, self._states
         stack = [i]
         while stack:
             j = stack.pop()
@@ -688,6 +703,12 @@ class Evaluator:
             s.code, s.state = _STALE, e.stale
             states[e.id] = e.stale
             stack.extend(e.succ)
+
+    @property
+    def _entries(self) -> list[_Entry]:
+        plan = self._plan
+        assert plan is not None, "no plan adopted yet"
+        return plan.entries
 
     def _export_fresh(self, e: _Entry) -> bool:
         info = self._export_info.get(e.id)
@@ -701,7 +722,7 @@ class Evaluator:
         with self._run_lock:
             self._runner = threading.get_ident()
             try:
-                if not self._absorb(snap):
+                if not self._absorb(snap) and self._absorbed_snap is not None:
                     # a later snapshot was absorbed meanwhile (state() after an edit): evaluate that one
                     snap = self._absorbed_snap
                 if cancel is not None and cancel.is_set():
@@ -714,7 +735,12 @@ class Evaluator:
     def _evaluate_locked(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> dict[str, NodeState]:
         plan = snap.plan
         entries, slots, P = plan.entries, self._slots, snap.params
-        need_t, need_s = plan.needed(targets, run_exports)
+        need_t, need_s, work = plan.needed(targets, run_exports)
+        if self._own_ledger:
+            self._ledger.reset(self.max_points)
+        over = None
+        if work > self._options.max_nodes:  # a subgraph fan-out: refused by name, before any work
+            over = {i: self._over_budget(entries[i], work) for i in need_t if entries[i].size > 1}
         invalid = self._invalid
         for i in plan.uncacheable:
             if i in need_s:
@@ -744,7 +770,9 @@ class Evaluator:
                 break
             e = entries[i]
             s = slots[i]
-            if not run_node(e, s, P[i], cancel):
+            if over is not None and i in over:
+                self._settle(s, _ERR, NodeState("error", [over[i]]), e.id)
+            elif not run_node(e, s, P[i], cancel):
                 cancelled = True
                 break
             states[e.id] = s.state
@@ -774,10 +802,10 @@ class Evaluator:
             return self._settle(s, _ERR, NodeState("error", [e.static_error]), e.id)
         slots = self._slots
         if e.srcs:
-            deps = []
+            deps: list[bytes] = []
             for si in e.srcs:
                 src = slots[si]
-                if src.code > _WARN:
+                if src.code > _WARN or src.out_key is None:
                     return self._blocked(s, si, src)
                 deps.append(src.out_key)
             tail = b"".join(deps)
@@ -805,14 +833,14 @@ class Evaluator:
         for name, si, sp, spec, cast in e.links:
             v = slots[si].outs.get(sp, _MISSING)
             if v is _MISSING:
-                src_id = self._plan.entries[si].id
+                src_id = self._entries[si].id
                 msg = f"upstream node {src_id!r} is bypassed and passes no value to output {sp!r}"
                 return self._settle(s, _BLOCKED, NodeState("blocked", [msg]), src_id)
             if spec is not None:
                 try:
                     v = spec.validate(v)
                 except Exception as exc:
-                    msg = f"linked value from {self._plan.entries[si].id}.{sp}: {exc}"
+                    msg = f"linked value from {self._entries[si].id}.{sp}: {exc}"
                     return self._settle(s, _ERR, NodeState("error", [msg]), e.id, k, basis=basis)
             elif cast is not None:
                 v = cast(v)
@@ -864,9 +892,13 @@ class Evaluator:
         s.root, s.in_key, s.out_key, s.outs, s.basis = None, k, out_key, res, basis
         return True
 
+    def _over_budget(self, e: _Entry, work: int) -> str:
+        return (f"this evaluation would run {work:,} nodes counting those inside subgraphs ({e.id!r} alone "
+                f"{e.size:,}), over the budget of {self._options.max_nodes:,} (raise it with --max-nodes)")
+
     def _blocked(self, s: _Slot, si: int, src: _Slot) -> bool:
         if src.code == _STALE:
-            root = self._plan.entries[si].id
+            root = self._entries[si].id
             return self._settle(s, _BLOCKED, NodeState("blocked", [f"upstream node {root!r} was not evaluated"]), root)
         return self._settle(s, _BLOCKED, NodeState("blocked", [f"upstream node {src.root!r} failed"]), src.root)
 
@@ -1013,6 +1045,7 @@ class Evaluator:
         with self._run_lock:
             self._absorb(snap)
             plan = self._plan
+            assert plan is not None
             ids = plan.ids if node_ids is None else [node_ids] if isinstance(node_ids, str) else list(node_ids)
             for nid in ids:
                 i = plan.index.get(nid)

@@ -41,14 +41,15 @@ import copy
 import json
 import math
 import numbers
-import os
-import tempfile
+import re
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple, NoReturn, TypeGuard
 
+from .atomic import atomic_write
 from .graph import Graph
 from .layout import Group, LayoutError, Note, check_nickname
-from .names import IDENTIFIER, is_identifier, is_type_id, split_endpoint
+from .names import IDENTIFIER, endpoint_node, is_identifier, is_type_id, split_endpoint
 from .node import Param
 from .placeholder import missing_hint, placeholder_type
 from .registry import Registry, default_registry
@@ -59,6 +60,7 @@ __all__ = [
     "VERSION",
     "MAX_FILE_BYTES",
     "MAX_DEPTH",
+    "MAX_VALUES",
     "Problem",
     "GraphFileError",
     "load",
@@ -66,6 +68,8 @@ __all__ = [
     "dumps",
     "to_dict",
     "save",
+    "dumps_fragment",
+    "loads_fragment",
     "register_format_migration",
 ]
 
@@ -75,6 +79,9 @@ MAX_FILE_BYTES = 32 * 1024 * 1024
 """Files larger than this are refused before parsing."""
 MAX_DEPTH = 32
 """Deepest nesting of JSON arrays/objects accepted (a graph file needs about 6)."""
+MAX_VALUES = 2_000_000
+"""Most JSON values (numbers, texts, lists, objects...) a file may hold: counted before parsing,
+so the memory loading takes is bounded (about 100 bytes per value) whatever the file holds."""
 _MAX_INT_DIGITS = 30
 
 _TOP_KEYS = ("format", "version", "meta", "nodes", "links", "inputs", "outputs", "layout")
@@ -123,7 +130,7 @@ class _Problems:
     def add(self, node_id: str | None, field: str, expected: str, found: str) -> None:
         self.items.append(Problem(node_id, field, expected, found))
 
-    def fail(self, node_id, field, expected, found):
+    def fail(self, node_id, field, expected, found) -> NoReturn:
         self.add(node_id, field, expected, found)
         raise GraphFileError(self.items, self.source)
 
@@ -203,6 +210,7 @@ def _parse(data: str | bytes, problems: _Problems) -> Any:
             problems.fail(None, "file", f"at most {MAX_FILE_BYTES:,} characters", f"{len(text):,} characters")
     else:
         problems.fail(None, "file", "text or bytes", type(data).__name__)
+    _check_value_count(text, problems)
     duplicates: list[str] = []
 
     def pairs(items):
@@ -235,9 +243,27 @@ def _parse(data: str | bytes, problems: _Problems) -> Any:
     return doc
 
 
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
+
+
+def _check_value_count(text: str, problems: _Problems) -> None:
+    """Refuse, before building any Python object, a file with more than MAX_VALUES values.
+
+    Each ``,`` outside strings separates two values and each ``[``/``{`` opens one, so
+    counting them bounds, from below, the objects ``json.loads`` would make.
+    """
+    if max(text.count(",") + 1, text.count("[") + text.count("{")) <= MAX_VALUES:
+        return  # the common case: no closer look needed
+    bare = _STRING.sub('""', text)
+    n = max(bare.count(",") + 1, bare.count("[") + bare.count("{"))  # at least this many values
+    if n > MAX_VALUES:
+        problems.fail(None, "file", f"at most {MAX_VALUES:,} JSON values (a graph file holds a few thousand)",
+                      f"at least {n:,} values")
+
+
 def _check_tree(doc: Any, problems: _Problems) -> None:
     """Refuse deep nesting and text that cannot be written back as UTF-8 (lone surrogates)."""
-    stack = [(doc, 1, "")]
+    stack: list[tuple[Any, int, str]] = [(doc, 1, "")]
     while stack:
         value, depth, where = stack.pop()
         if isinstance(value, (dict, list)):
@@ -247,7 +273,7 @@ def _check_tree(doc: Any, problems: _Problems) -> None:
             for k, v in items:
                 if isinstance(k, str):
                     _check_text(k, where or "file", problems)
-                child = f"{where}[{k}]" if isinstance(value, list) else (f"{where}.{k}" if where else k)
+                child = f"{where}[{k}]" if isinstance(value, list) else (f"{where}.{k}" if where else str(k))
                 stack.append((v, depth + 1, child))
         elif isinstance(value, str):
             _check_text(value, where or "file", problems)
@@ -403,7 +429,7 @@ def _param_expectation(p: Param) -> str:
     if k == "bool":
         return "true or false"
     if k in ("str", "path"):
-        return "text"
+        return "text without NUL characters"
     if k == "choice":
         return f"one of {list(p.choices)}"
     if k == "vector":
@@ -416,7 +442,7 @@ def _param_expectation(p: Param) -> str:
 _ref = split_endpoint
 
 
-def _is_int(v: Any) -> bool:
+def _is_int(v: Any) -> TypeGuard[int]:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
@@ -465,7 +491,7 @@ def _check_layout(doc: dict, problems: _Problems) -> tuple[dict[str, dict], list
             if key == "pos":
                 if (
                     isinstance(value, list) and len(value) == 2
-                    and all(isinstance(c, numbers.Real) and not isinstance(c, bool) and math.isfinite(c)
+                    and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
                             and abs(c) < 1e9 for c in value)
                 ):
                     item["pos"] = (value[0], value[1])
@@ -636,8 +662,8 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
         if not isinstance(bypass, bool):
             problems.add(nid, "bypass", "true or false", _described(bypass))
             bypass = None
-        if missing and tv is not None and params is not None and bypass is not None:
-            ins, outs = ports.get(nid, ((), ()))
+        if missing and isinstance(type_id, str) and tv is not None and params is not None and bypass is not None:
+            ins, outs = ports.get(nid, ([], []))
             cls = placeholder_type(type_id, tv, inputs=ins, outputs=outs, hint=missing_hint(type_id, registry))
             lay = layout.get(nid, {})
             graph.add_node(cls, node_id=nid, params=params, pos=lay.get("pos", (0, 0)),
@@ -693,7 +719,7 @@ def _check_links(doc, graph: Graph, declared: set[str], problems: _Problems) -> 
         for key in link:
             if key not in ("from", "to"):
                 problems.add(None, f"{where}.{key}", 'only the keys ["from", "to"]', "an unknown key")
-        ends = []
+        ends: list[tuple[str, str, Any] | None] = []
         for end, outward in (("from", True), ("to", False)):
             value = link.get(end)
             ref = _ref(value)
@@ -716,15 +742,18 @@ def _check_links(doc, graph: Graph, declared: set[str], problems: _Problems) -> 
                 side = "an output" if outward else "an input"
                 type_id = graph.node(nid).type_id
                 sig_error = graph.signature(nid).error
-                why = f"no such port ({sig_error})" if sig_error else "no such port"
-                problems.add(nid, f"{where}.{end}", f"{side} port of {type_id!r} (one of {list(ports)})",
-                             f"{value!r}: {why}")
+                if sig_error:  # its ports cannot be known (a subgraph whose file is missing)
+                    problems.add(nid, f"{where}.{end}", f"{side} port of {type_id!r}",
+                                 f"{value!r}, but the node's ports are unknown: {sig_error}")
+                else:
+                    problems.add(nid, f"{where}.{end}", f"{side} port of {type_id!r} (one of {list(ports)})",
+                                 f"{value!r}: no such port")
                 ends.append(None)
                 continue
             ends.append((nid, port, ports[port]))
         if None in ends:
             continue
-        (sn, sp, st), (dn, dp, dt) = ends
+        (sn, sp, st), (dn, dp, dt) = ends  # type: ignore[misc]  # no None left: checked above
         dst = f"{dn}.{dp}"
         if not compatible(st, dt):
             problems.add(dn, where, f"a source of type {dt.name!r} for {dst}", f"{sn}.{sp} of type {st.name!r}")
@@ -765,6 +794,11 @@ def _check_io(doc, graph: Graph, declared: set[str], problems: _Problems) -> Non
                 continue
             names = list(graph.output_ports(nid)) if outward else [p.name for p in graph.params_of(nid)]
             kind = "output" if outward else "param"
+            sig_error = graph.signature(nid).error
+            if port not in names and sig_error and graph.node(nid).placeholder_for is None:
+                problems.add(nid, where, f"a{'n' if outward else ''} {kind} of {graph.node(nid).type_id!r}",
+                             f"{value!r}, but the node's ports are unknown: {sig_error}")
+                continue
             if port not in names and graph.node(nid).placeholder_for is None:
                 problems.add(nid, where, f"a{'n' if outward else ''} {kind} of {graph.node(nid).type_id!r} "
                              f"(one of {names})", f"{value!r}: no such {kind}")
@@ -872,7 +906,7 @@ def to_dict(graph: Graph) -> dict:
         pi = ports.index(link.dst_port) if link.dst_port in ports else len(ports)
         return (index.get(link.dst_node, len(ids)), pi, link.dst_port, link.src)
 
-    links = [{"from": l.src, "to": l.dst} for l in sorted(graph.links(), key=link_key)]
+    links = [{"from": lk.src, "to": lk.dst} for lk in sorted(graph.links(), key=link_key)]
     return {
         "format": FORMAT,
         "version": VERSION,
@@ -945,35 +979,51 @@ def dumps(graph: Graph) -> str:
     return "".join(out) + "\n"
 
 
+def dumps_fragment(graph: Graph, node_ids) -> str:
+    """Some nodes of ``graph`` as a graph file of their own (the clipboard's format).
+
+    The fragment holds those nodes (in graph order), the links between them,
+    their layout entries and the groups made only of them; graph inputs,
+    outputs and notes stay behind. :func:`loads_fragment` reads it back
+    through the same checks as any file.
+    """
+    keep = set(node_ids)
+    for nid in keep:
+        graph.node(nid)  # KeyError naming close ids
+    d = to_dict(graph)
+    d["nodes"] = [n for n in d["nodes"] if n["id"] in keep]
+    d["links"] = [lk for lk in d["links"] if endpoint_node(lk["from"]) in keep and endpoint_node(lk["to"]) in keep]
+    d["inputs"], d["outputs"] = {}, {}
+    d["meta"] = {"created_with": d["meta"]["created_with"]}
+    lay = d["layout"]
+    lay["nodes"] = {k: v for k, v in lay["nodes"].items() if k in keep}
+    lay["groups"] = [g for g in lay["groups"] if g["nodes"] and set(g["nodes"]) <= keep]
+    lay["notes"] = []
+    out: list[str] = []
+    _write(d, (), out)
+    return "".join(out) + "\n"
+
+
+def loads_fragment(text: str | bytes, *, registry: Registry | None = None, base_dir=None) -> Graph:
+    """A fragment (or any graph file's text) as a :class:`Graph`, checked like a file
+    (:class:`GraphFileError` lists every problem)."""
+    return loads(text, base_dir=base_dir, registry=registry, source="the clipboard")
+
+
 def save(graph: Graph, path) -> Path:
-    """Write ``graph`` to ``path`` atomically: a temp file in the same folder, then ``os.replace``.
+    """Write ``graph`` to ``path`` atomically (:func:`graph_engine.atomic.atomic_write`): a
+    temporary file in the same folder, flushed to the disk, renamed over the target, the folder
+    flushed; the mode of the file it replaces is kept.
 
     When ``path`` is a symlink, the file it points to is replaced and the link kept.
-
-    If anything fails before the rename, the old file is left untouched and
-    the temp file removed. Returns the path written.
+    If anything fails before the rename, the old file is left untouched and the
+    temporary file removed. Returns the path written.
     """
     path = Path(path)
     data = dumps(graph).encode("utf-8")
     real = path.resolve()  # through a symlink: the file it points to is replaced, the link stays
-    fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=".tmp")
-    try:
-        try:  # keep the old file's permissions; a new file gets the usual 0o666 & ~umask
-            mode = os.stat(real).st_mode & 0o777
-        except OSError:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
-        os.chmod(tmp, mode)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, real)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    def write(tmp: Path) -> None:
+        tmp.write_bytes(data)
+
+    atomic_write(real, write, what="save")
     return path

@@ -2,9 +2,11 @@
 
 A :class:`Graph` holds node instances (a type, validated params, a position, a
 nickname and two flags), links ``"node.port" -> "node.port"``, and the editor's
-groups and notes (:mod:`graph_engine.layout`). The topology is a
-``networkx.MultiDiGraph`` (``Graph.nx``, one edge per link, keyed by the
-destination port); the small functions below work on any ``networkx`` digraph.
+groups and notes (:mod:`graph_engine.layout`). Its topology is kept as plain
+successor and predecessor tables; ``Graph.nx`` gives it as a
+``networkx.MultiDiGraph`` (one edge per link, keyed by the destination port) for
+analysis, and the small functions below work on any ``networkx`` digraph
+(networkx is imported only when one of them is used).
 
 Rules enforced when linking: both ends exist, the port types are compatible
 (:func:`graph_engine.types.compatible`), an input takes one link (an output
@@ -39,16 +41,20 @@ from __future__ import annotations
 
 import copy as _copy
 import dataclasses
+import heapq
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any
 
-import networkx as nx
+if TYPE_CHECKING:
+    import networkx as nx
 
+from .evaluate import Evaluator
 from .events import Events
 from .layout import Group, LayoutError, Note, check_nickname
-from .names import endpoint_node, is_identifier, split_endpoint, type_name
+from .names import endpoint, endpoint_node, is_identifier, split_endpoint, type_name
 from .node import In, Node, Out, Param, ParamError
 from .registry import Registry, default_registry
 from .types import PortType, compatible
@@ -64,6 +70,7 @@ __all__ = [
     "evaluation_order",
     "find_cycle",
     "parse_endpoint",
+    "EvaluationError",
 ]
 
 _LOG_LIMIT = 4096  # change-log entries kept for incremental snapshots
@@ -73,26 +80,40 @@ class LinkError(ValueError):
     """A link was refused: unknown node/port, incompatible types, taken input, or a cycle."""
 
 
+class EvaluationError(RuntimeError):
+    """:meth:`Graph.evaluate` could not give every output: ``states`` holds the failed nodes' states."""
+
+    def __init__(self, message: str, states: dict):
+        super().__init__(message)
+        self.states = states
+
+
 # -- functions over a networkx digraph ------------------------------------------------------
 
 
 def upstream(g: nx.DiGraph, node: str) -> set[str]:
     """Every node ``node`` depends on (its ancestors).
 
+    >>> import networkx as nx
     >>> g = nx.DiGraph([("a", "b"), ("b", "c")])
     >>> sorted(upstream(g, "c")), sorted(upstream(g, "a"))
     (['a', 'b'], [])
     """
+    import networkx as nx
+
     return set(nx.ancestors(g, node))
 
 
 def downstream(g: nx.DiGraph, node: str) -> set[str]:
     """Every node that depends on ``node`` (its descendants).
 
+    >>> import networkx as nx
     >>> g = nx.DiGraph([("a", "b"), ("b", "c")])
     >>> sorted(downstream(g, "a")), sorted(downstream(g, "c"))
     (['b', 'c'], [])
     """
+    import networkx as nx
+
     return set(nx.descendants(g, node))
 
 
@@ -102,6 +123,7 @@ def evaluation_order(g: nx.DiGraph, targets: Iterable[str] | None = None, order=
     Ties are broken by ``order`` (a mapping node -> rank; default: the
     digraph's node order), so the result is deterministic.
 
+    >>> import networkx as nx
     >>> g = nx.DiGraph([("c", "b"), ("b", "a")])
     >>> g.add_node("d")
     >>> evaluation_order(g)
@@ -109,6 +131,8 @@ def evaluation_order(g: nx.DiGraph, targets: Iterable[str] | None = None, order=
     >>> evaluation_order(g, ["b"])
     ['c', 'b']
     """
+    import networkx as nx
+
     if order is None:
         order = {n: i for i, n in enumerate(g.nodes)}
     if targets is None:
@@ -128,11 +152,14 @@ def evaluation_order(g: nx.DiGraph, targets: Iterable[str] | None = None, order=
 def find_cycle(g: nx.DiGraph) -> list[str] | None:
     """A cycle as a closed node list ``[a, b, ..., a]``, or None for a DAG.
 
+    >>> import networkx as nx
     >>> find_cycle(nx.DiGraph([("a", "b"), ("b", "c")])) is None
     True
     >>> find_cycle(nx.DiGraph([("a", "b"), ("b", "c"), ("c", "a")]))
     ['a', 'b', 'c', 'a']
     """
+    import networkx as nx
+
     try:
         edges = nx.find_cycle(g)
     except nx.NetworkXNoCycle:
@@ -182,7 +209,7 @@ class Signature:
         s(self, "input_ports", ports)
         s(self, "output_ports", {o.name: o.type for o in self.outputs})
 
-    def same_as(self, other: "Signature") -> bool:
+    def same_as(self, other: Signature) -> bool:
         return (
             self.inputs == other.inputs
             and self.outputs == other.outputs
@@ -206,7 +233,7 @@ class NodeInstance:
     pos: tuple[float, float] = (0.0, 0.0)
     preview: bool = True
     bypass: bool = False
-    signature: Signature | None = field(default=None, repr=False, compare=False)
+    signature: Signature = field(default_factory=lambda: Signature((), (), ()), repr=False, compare=False)
     nickname: str = ""
 
     @property
@@ -241,11 +268,14 @@ class Link:
         return f"{self.src} -> {self.dst}"
 
 
+_CLASS_SIGNATURES: dict[type, Signature] = {}
+_NODE_SIGNATURE = Node.__dict__["signature"].__func__
+
+
 def _class_signature(cls: type[Node]) -> Signature:
-    sig = cls.__dict__.get("_hyparflow_signature")
+    sig = _CLASS_SIGNATURES.get(cls)
     if sig is None:
-        sig = Signature(cls.inputs, cls.outputs, cls.params)
-        setattr(cls, "_hyparflow_signature", sig)
+        sig = _CLASS_SIGNATURES[cls] = Signature(cls.inputs, cls.outputs, cls.params)
     return sig
 
 
@@ -292,7 +322,9 @@ class Graph:
         self._base_dir = Path(base_dir) if base_dir is not None else None
         self.inputs: dict[str, str] = {}
         self.outputs: dict[str, str] = {}
-        self.nx = nx.MultiDiGraph()
+        self._succ: dict[str, dict[str, int]] = {}  # node -> {successor: number of links}
+        self._pred: dict[str, dict[str, int]] = {}
+        self._nx_cache: tuple | None = None
         self._nodes: dict[str, NodeInstance] = {}
         self._links: dict[tuple[str, str], Link] = {}
         self._groups: dict[str, Group] = {}
@@ -355,7 +387,7 @@ class Graph:
         return f"{stem}{n}"
 
     def _signature(self, cls: type[Node], params: dict) -> Signature:
-        if cls.signature.__func__ is Node.signature.__func__:
+        if getattr(cls.signature, "__func__", None) is _NODE_SIGNATURE:
             return _class_signature(cls)
         try:
             res = cls.signature(dict(params), self._base_dir, self.registry)
@@ -402,7 +434,7 @@ class Graph:
         full = _fill_params(node_id, cls, sig, given)
         inst = NodeInstance(node_id, cls, full, _pos(pos), bool(preview), bool(bypass), sig, nickname)
         _insert_at(self._nodes, node_id, inst, index)
-        self.nx.add_node(node_id)
+        self._succ[node_id], self._pred[node_id] = {}, {}
         self._topology_changed(node_id)
         self.events.emit("node_added", node_id=node_id)
         return node_id
@@ -423,7 +455,7 @@ class Graph:
                 del table[name]
                 io = True
         del self._nodes[node_id]
-        self.nx.remove_node(node_id)
+        del self._succ[node_id], self._pred[node_id]
         self._topology_changed(node_id)
         if io:
             self.events.emit("io_changed")
@@ -709,8 +741,8 @@ class Graph:
                 raise LinkError(f"cannot link {src} to {dst}: {dst} is already linked from {old.src} (unlink it first)")
         if sn == dn:
             raise LinkError(f"cannot link {src} to {dst}: it would close the cycle {sn} -> {sn}")
-        if nx.has_path(self.nx, dn, sn):
-            path = nx.shortest_path(self.nx, dn, sn)
+        path = self._path(dn, sn)
+        if path is not None:
             chain = " -> ".join([sn] + path)
             raise LinkError(f"cannot link {src} to {dst}: it would close the cycle {chain}")
         if old is not None:
@@ -719,7 +751,8 @@ class Graph:
             self.unlink(dst)
         lk = Link(sn, sp, dn, dp)
         _insert_at(self._links, (dn, dp), lk, index)
-        self.nx.add_edge(sn, dn, key=dp, src_port=sp)
+        self._succ[sn][dn] = self._succ[sn].get(dn, 0) + 1
+        self._pred[dn][sn] = self._pred[dn].get(sn, 0) + 1
         self._topology_changed(dn)
         self.events.emit("link_added", src=lk.src, dst=lk.dst)
         return lk
@@ -730,7 +763,12 @@ class Graph:
         lk = self._links.pop((dn, dp), None)
         if lk is None:
             return None
-        self.nx.remove_edge(lk.src_node, dn, key=dp)
+        for table, a, b in ((self._succ, lk.src_node, dn), (self._pred, dn, lk.src_node)):
+            n = table[a][b] - 1
+            if n:
+                table[a][b] = n
+            else:
+                del table[a][b]
         self._topology_changed(dn)
         self.events.emit("link_removed", src=lk.src, dst=lk.dst)
         return lk
@@ -783,21 +821,141 @@ class Graph:
             self.events.emit("io_changed")
 
     # -- topology queries ----------------------------------------------------------------------
+    @property
+    def nx(self) -> nx.MultiDiGraph:
+        """The topology as a ``networkx.MultiDiGraph`` (one edge per link, keyed by the destination
+        port; a snapshot, rebuilt after a change): for analysis, not for editing."""
+        cached = self._nx_cache
+        if cached is not None and cached[0] == self._topo_version:
+            return cached[1]
+        import networkx as nx
+
+        g = nx.MultiDiGraph()
+        g.add_nodes_from(self._nodes)
+        for lk in self._links.values():
+            g.add_edge(lk.src_node, lk.dst_node, key=lk.dst_port, src_port=lk.src_port)
+        self._nx_cache = (self._topo_version, g)
+        return g
+
+    def _reach(self, start: Iterable[str], table: dict) -> set[str]:
+        seen: set[str] = set()
+        stack = list(start)
+        while stack:
+            n = stack.pop()
+            for m in table[n]:
+                if m not in seen:
+                    seen.add(m)
+                    stack.append(m)
+        return seen
+
+    def _path(self, a: str, b: str) -> list[str] | None:
+        """A shortest path of links from ``a`` to ``b`` (both ends included), or None."""
+        if a == b:
+            return [a]
+        back: dict[str, str | None] = {a: None}
+        frontier = [a]
+        while frontier:
+            nxt = []
+            for n in frontier:
+                for m in self._succ[n]:
+                    if m not in back:
+                        back[m] = n
+                        if m == b:
+                            path = [m]
+                            prev = back[m]
+                            while prev is not None:
+                                path.append(prev)
+                                prev = back[prev]
+                            return path[::-1]
+                        nxt.append(m)
+            frontier = nxt
+        return None
+
     def upstream(self, node_id: str) -> set[str]:
+        """Every node ``node_id`` depends on."""
         self.node(node_id)
-        return upstream(self.nx, node_id)
+        return self._reach([node_id], self._pred)
 
     def downstream(self, node_id: str) -> set[str]:
+        """Every node that depends on ``node_id``."""
         self.node(node_id)
-        return downstream(self.nx, node_id)
+        return self._reach([node_id], self._succ)
 
     def evaluation_order(self, targets: Iterable[str] | None = None) -> list[str]:
-        """Nodes needed for ``targets`` (default all), dependencies first, ties by insertion order."""
-        order = {n: i for i, n in enumerate(self._nodes)}
-        return evaluation_order(self.nx, targets, order)
+        """Nodes needed for ``targets`` (default all), dependencies first, ties by insertion order
+        (Kahn's algorithm with the insertion rank as priority)."""
+        ids = list(self._nodes)
+        if targets is not None:
+            targets = list(targets)
+            for t in targets:
+                if t not in self._nodes:
+                    raise KeyError(f"no node {t!r}")
+            need = self._reach(targets, self._pred) | set(targets)
+            ids = [n for n in ids if n in need]
+        rank = {n: i for i, n in enumerate(ids)}
+        indeg = {n: sum(1 for m in self._pred[n] if m in rank) for n in ids}
+        heap = [rank[n] for n in ids if indeg[n] == 0]
+        heapq.heapify(heap)
+        out = []
+        while heap:
+            n = ids[heapq.heappop(heap)]
+            out.append(n)
+            for m in self._succ[n]:
+                if m in rank:
+                    indeg[m] -= 1
+                    if indeg[m] == 0:
+                        heapq.heappush(heap, rank[m])
+        return out
+
+    # -- scripting: set inputs by name, evaluate the outputs ---------------------------------
+    def set(self, values: dict | None = None, /, **inputs: Any) -> None:
+        """Set graph inputs by name (``alpha=0.8``), or ``"node.param"`` keys in ``values``.
+
+        Each value is validated like a typed-in one (:class:`ParamError` names it);
+        an unknown name is a KeyError listing the graph's inputs.
+        """
+        for name, value in {**(values or {}), **inputs}.items():
+            target = self.inputs.get(name)
+            if target is None:
+                ends = split_endpoint(name)
+                if ends is None or ends[0] not in self._nodes:
+                    raise KeyError(f"no graph input {name!r}; inputs: {sorted(self.inputs)}")
+                target = name
+            nid, param = parse_endpoint(target)
+            self.set_param(nid, param, value)
+
+    def evaluate(self, **options: Any) -> dict[str, Any]:
+        """Compute the graph outputs and return their values by name.
+
+        ``options`` are :class:`~graph_engine.options.EvalOptions` fields
+        (``out_dir="out"`` also runs the exports into that folder). The graph
+        keeps one evaluator and its cache, so evaluating again after
+        :meth:`set` recomputes only what changed. A node that fails is an
+        :class:`EvaluationError` naming it and its message.
+        """
+        ev = getattr(self, "_script_evaluator", None)
+        if ev is None:
+            ev = self._script_evaluator = Evaluator(self)
+        if options:
+            ev.options = ev.options.replace(**options)
+        targets = list(dict.fromkeys(endpoint_node(s) for s in self.outputs.values()))
+        run_exports = ev.options.out_dir is not None
+        if run_exports:
+            targets += [n for n in self.export_nodes() if n not in targets]
+        states = ev.evaluate(targets, run_exports=run_exports)
+        failed = {n: st for n in self.evaluation_order(targets) if not (st := states[n]).ok}
+        if failed:
+            lines = [f"{n} ({self._nodes[n].type_id}): {st.status}: {'; '.join(st.messages)}"
+                     for n, st in failed.items()]
+            raise EvaluationError("the graph could not be evaluated:\n  " + "\n  ".join(lines), failed)
+        out = {}
+        for name, source in self.outputs.items():
+            nid, port = endpoint(source)
+            out[name] = ev.value(nid, port)
+        return out
 
     # -- copies ------------------------------------------------------------------------------
-    def copy(self) -> "Graph":
+    def copy(self) -> Graph:
         """An independent copy (same registry and base_dir; no event listeners)."""
         g = Graph(self.registry, meta=_copy.deepcopy(self.meta), base_dir=self._base_dir)
         for nid, inst in self._nodes.items():
@@ -805,10 +963,9 @@ class Graph:
                 nid, inst.type, _copy.deepcopy(inst.params), inst.pos, inst.preview, inst.bypass, inst.signature,
                 inst.nickname,
             )
-            g.nx.add_node(nid)
+            g._succ[nid], g._pred[nid] = dict(self._succ[nid]), dict(self._pred[nid])
         for key, lk in self._links.items():
             g._links[key] = lk
-            g.nx.add_edge(lk.src_node, lk.dst_node, key=lk.dst_port, src_port=lk.src_port)
         g.inputs = dict(self.inputs)
         g.outputs = dict(self.outputs)
         g._groups = dict(self._groups)

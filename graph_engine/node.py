@@ -16,6 +16,14 @@ Every :class:`Param` is also an input port of the same name (Grasshopper's habit
 a slider may drive any parameter); a link to it overrides the stored value, and
 the linked value is validated like a typed-in one. ``compute`` receives every
 input and every parameter by name and returns a dict of outputs by name.
+
+>>> alpha = Param("alpha", "float", 0.6, min=0.0, max=1.5, unit="rad")
+>>> alpha.validate(1), alpha.port_type.name
+(1.0, 'float')
+>>> alpha.validate(2)
+Traceback (most recent call last):
+...
+graph_engine.node.ParamError: param 'alpha': must be <= 1.5, got 2
 """
 from __future__ import annotations
 
@@ -23,6 +31,8 @@ import math
 import numbers
 import os
 import stat
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -31,7 +41,7 @@ from .names import is_identifier, is_type_id, type_category, type_name
 from .options import EvalOptions
 from .types import ANY, BOOL, FLOAT, INT, LIST, STRING, VECTOR, PortType, port_type
 
-__all__ = ["In", "Out", "Param", "Node", "NodeContext", "NodeError", "ParamError", "Cancelled"]
+__all__ = ["In", "Out", "Param", "Node", "NodeContext", "NodeError", "ParamError", "Cancelled", "PointLedger"]
 
 
 class NodeError(Exception):
@@ -125,6 +135,11 @@ class Param:
         The message names the parameter and the value.
         """
         k = self.kind
+        t = type(value)
+        if (t is float and k == "float" and math.isfinite(value)) or (t is int and k == "int"):
+            # the common case of a linked number, without the numbers ABCs (slow isinstance)
+            if (self.min is None or value >= self.min) and (self.max is None or value <= self.max):
+                return value
         bad = lambda why: ParamError(f"param {self.name!r}: {why}, got {_short(value)}")  # noqa: E731
         if k == "bool":
             if isinstance(value, bool):
@@ -149,7 +164,7 @@ class Param:
                 if isinstance(value, numbers.Integral):
                     v: Any = int(value)
                 elif float(value).is_integer():
-                    v = int(value)
+                    v = int(float(value))
                 else:
                     raise bad("expected an integer")
             else:
@@ -204,6 +219,33 @@ def _short(value: Any, limit: int = 80) -> str:
     except Exception:  # pragma: no cover
         text = f"<{type(value).__name__}>"
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class PointLedger:
+    """The points the nodes inside subgraph instances hold, added up over one evaluation.
+
+    Each instance's nodes pass ``check_size`` on their own; together, across
+    every instance of one evaluation, they stay within ``max_points`` too.
+    """
+
+    def __init__(self, limit: int):
+        self.limit = int(limit)
+        self.total = 0
+        self._lock = threading.Lock()
+
+    def reset(self, limit: int) -> None:
+        with self._lock:
+            self.limit, self.total = int(limit), 0
+
+    def charge(self, n_points: int, what: str) -> None:
+        with self._lock:
+            total = self.total + int(n_points)
+            if total > self.limit:
+                raise NodeError(
+                    f"{what} would bring the subgraph instances of this evaluation to {total:,} points "
+                    f"together, over the budget of {self.limit:,} (raise it with --max-points)"
+                )
+            self.total = total
 
 
 class NodeContext:
@@ -267,6 +309,8 @@ class NodeContext:
         self.signature_token = ""
         self.warnings: list[str] = []
         self.written: list[Path] = []
+        self.ledger: PointLedger | None = None  # set inside subgraph instances: their points add up
+        self.subgraph_ledger: PointLedger | None = None  # the evaluation's, for the subgraphs it runs
 
     @property
     def cancel_event(self):
@@ -289,6 +333,8 @@ class NodeContext:
                 f"{what} would have {int(n_points):,} points, over the budget of "
                 f"{self.max_points:,} (raise it with --max-points)"
             )
+        if self.ledger is not None:
+            self.ledger.charge(n_points, what)
 
     def input_path(self, value: str, *, param: str = "path", max_bytes: int = 512 * 1024**2) -> Path:
         """Resolve a file to read, relative to the graph file's folder (``base_dir``).
@@ -347,6 +393,10 @@ class NodeContext:
             ) from None
         self.written.append(target)
         return target
+
+
+def _compute(self, ctx: NodeContext, **values: Any) -> dict[str, Any]:  # pragma: no cover
+    raise NotImplementedError(f"{type(self).__name__} defines no compute")
 
 
 class Node:
@@ -414,13 +464,13 @@ class Node:
     @classmethod
     def input_ports(cls) -> dict[str, PortType]:
         """Every linkable input: declared inputs, then params (by name -> type)."""
-        ports = {i.name: i.type for i in cls.inputs}
+        ports = {i.name: port_type(i.type) for i in cls.inputs}
         ports.update({p.name: p.port_type for p in cls.params})
         return ports
 
     @classmethod
     def output_ports(cls) -> dict[str, PortType]:
-        return {o.name: o.type for o in cls.outputs}
+        return {o.name: port_type(o.type) for o in cls.outputs}
 
     @classmethod
     def param(cls, name: str) -> Param:
@@ -449,5 +499,12 @@ class Node:
         """
         return cls.inputs, cls.outputs, cls.params
 
-    def compute(self, ctx: NodeContext, **values) -> dict[str, Any]:  # pragma: no cover
-        raise NotImplementedError
+    @classmethod
+    def node_count(cls, token: str, registry=None) -> int:
+        """How many nodes one instance runs: 1 (a subgraph: the nodes of its file, nested ones
+        included); ``token`` is the instance's signature token. Counted against ``--max-nodes``."""
+        return 1
+
+    compute: Callable[..., dict[str, Any]] = _compute
+    """``compute(ctx, **inputs_and_params) -> {output: value}``: each node type defines its own,
+    with the names of its ports as parameters."""

@@ -24,10 +24,7 @@ from pathlib import Path
 
 __all__ = ["EvalOptions", "DEFAULT_MAX_POINTS", "DEFAULT_MAX_NODES"]
 
-DEFAULT_MAX_POINTS = 20_000_000
-"""Largest node output, in points, unless raised (``--max-points``)."""
-DEFAULT_MAX_NODES = 100_000
-"""Most nodes one evaluation may run, counting the nodes inside every subgraph instance (``--max-nodes``)."""
+from .limits import DEFAULT_MAX_NODES, DEFAULT_MAX_POINTS
 
 
 @dataclass(frozen=True)
@@ -67,6 +64,6 @@ class EvalOptions:
         for name in ("allow_outside_out", "allow_outside_in"):
             object.__setattr__(self, name, bool(getattr(self, name)))
 
-    def replace(self, **changes) -> "EvalOptions":
+    def replace(self, **changes) -> EvalOptions:
         """A copy with ``changes``."""
         return dataclasses.replace(self, **changes)
