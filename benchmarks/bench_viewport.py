@@ -322,7 +322,8 @@ def main(argv=None) -> int:
         print(f"cancel_ms_{n}={s['cancel_ms']:.0f}  (goal <= 300: {'met' if s['cancel_ms'] <= 300 else 'NOT met'}); "
               f"cancel_worker_ms_{n}={s['cancel_worker_ms']:.0f}; nodes left stale: "
               f"{sorted(k for k, v in s['changed_by_cancel'].items() if v == 'stale')}")
-        print(f"peak_rss_gib_{n}={s['peak_rss_gib']:.2f}  (goal <= 3: {'met' if s['peak_rss_gib'] <= 3 else 'NOT met'})")
+        met = "met" if s["peak_rss_gib"] <= 3 else "NOT met"
+        print(f"peak_rss_gib_{n}={s['peak_rss_gib']:.2f}  (goal <= 3: {met})")
     return 0
 
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import threading
 import time
-
 from concurrent.futures import wait as wait_futures
 
 from PySide6.QtCore import QCoreApplication, QElapsedTimer, QEventLoop, QObject, Qt, QThread, Signal, Slot

@@ -880,8 +880,8 @@ class QtMainWindow(QMainWindow):
         construction geometry against them."""
         geometric = ("net", "affine_minimal_net", "mesh")
         found = []
-        for name, source in sorted(self.graph.outputs.items(),
-                                   key=lambda kv: (kv[0] not in ("net", "surface", "mesh"), kv[0])):
+        for _name, source in sorted(self.graph.outputs.items(),
+                                    key=lambda kv: (kv[0] not in ("net", "surface", "mesh"), kv[0])):
             node, port = source.split(".", 1)
             if node not in self.graph:
                 continue

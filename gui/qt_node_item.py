@@ -424,7 +424,8 @@ class QtNodeItem(QGraphicsObject):
                          Qt.AlignVCenter | Qt.AlignLeft, self._footer_text(status))
         if self.preview_note:  # the picture is not the whole value: say so where the eye is looked at
             painter.setPen(QColor(theme.PREVIEW_NOTE))
-            tag = "hidden" if "hidden" in self.preview_note else "decimated" if "drawn" in self.preview_note else "preview"
+            note = self.preview_note
+            tag = "hidden" if "hidden" in note else "decimated" if "drawn" in note else "preview"
             painter.drawText(QRectF(9, self.height - FOOTER_H - 1, self.width - 18, FOOTER_H),
                              Qt.AlignVCenter | Qt.AlignRight, f"◐ {tag}")
         # border: state colour; selection outside it

@@ -199,7 +199,7 @@ class QtPlots(QWidget):
             plot == c[0] and item.opts.get("name") == self._legend(node_id, c[1]) and item.opts["pen"].color().name()
             == pg.mkColor(c[4]).name() for (plot, item), c in zip(old, curves))
         if same:
-            for (plot, item), (_, _, x, y, _, _) in zip(old, curves):
+            for (_, item), (_, _, x, y, _, _) in zip(old, curves):
                 item.setData(x, y, antialias=len(x) <= SMOOTH_POINTS)
             return
         self.remove_node(node_id)

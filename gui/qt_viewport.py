@@ -613,7 +613,7 @@ class QtViewport(QWidget):
         """Show or hide construction visuals by the mode; True when any changed."""
         design = _diagonal(self._design_bounds())
         changed = False
-        for node_id, items in self._items.items():
+        for items in self._items.values():
             for item in items.values():
                 if not item.visual.construction:
                     continue

@@ -153,7 +153,8 @@ def test_a_certificate_field_of_an_exact_construction_is_shown_as_exact(make_win
     (bar,) = [b for t, b in bars.items() if t.startswith("star")]
     assert "exact" in bar.GetTitle() and bar.GetNumberOfLabels() == 0
     lut = item.actor.mapper.lookup_table
-    assert np.ptp(np.asarray([lut.GetTableValue(k)[:3] for k in range(lut.GetNumberOfTableValues())]), axis=0).max() < 1e-6
+    table = np.asarray([lut.GetTableValue(k)[:3] for k in range(lut.GetNumberOfTableValues())])
+    assert np.ptp(table, axis=0).max() < 1e-6
 
 
 def test_plots_update_their_curves_in_place(make_window):
