@@ -15,7 +15,7 @@ Examples
 >>> g.set(alpha=2.0)
 Traceback (most recent call last):
 ...
-graph_engine.node.ParamError: param 'alpha': must be <= 1.57..., got 2.0
+graph_engine.node.ParamError: param 'alpha': must be < 1.57..., got 2.0
 """
 from __future__ import annotations
 

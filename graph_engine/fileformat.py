@@ -419,12 +419,13 @@ def _param_expectation(p: Param) -> str:
     k = p.kind
     if k in ("float", "int"):
         word = "a number" if k == "float" else "an integer"
+        lo, hi = ("(", ">") if p.min_exclusive else ("[", ">="), (")", "<") if p.max_exclusive else ("]", "<=")
         if p.min is not None and p.max is not None:
-            return f"{word} in [{p.min}, {p.max}]"
+            return f"{word} in {lo[0]}{p.min}, {p.max}{hi[0]}"
         if p.min is not None:
-            return f"{word} >= {p.min}"
+            return f"{word} {lo[1]} {p.min}"
         if p.max is not None:
-            return f"{word} <= {p.max}"
+            return f"{word} {hi[1]} {p.max}"
         return f"{word} (finite)"
     if k == "bool":
         return "true or false"

@@ -138,7 +138,8 @@ class Param:
         t = type(value)
         if (t is float and k == "float" and math.isfinite(value)) or (t is int and k == "int"):
             # the common case of a linked number, without the numbers ABCs (slow isinstance)
-            if (self.min is None or value >= self.min) and (self.max is None or value <= self.max):
+            if ((self.min is None or value > self.min or (value == self.min and not self.min_exclusive))
+                    and (self.max is None or value < self.max or (value == self.max and not self.max_exclusive))):
                 return value
         bad = lambda why: ParamError(f"param {self.name!r}: {why}, got {_short(value)}")  # noqa: E731
         if k == "bool":

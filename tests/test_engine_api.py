@@ -41,7 +41,7 @@ def test_errors_name_what_is_wrong(tmp_path):
         g.set(u_count=-3)
     g.set(alpha=0.6)
     assert g.node("normals").params["u_count"] == 17  # untouched by the refused value
-    text = THOMSEN.read_text(encoding="utf-8").replace('"alpha": 0.6', '"alpha": 0.0')
+    text = THOMSEN.read_text(encoding="utf-8").replace('"v_min": -1.0', '"v_min": -800.0')  # cosh overflows
     (tmp_path / "bad.json").write_text(text, encoding="utf-8")
     with pytest.raises(EvaluationError, match="normals \\(net.thomsen\\): error: ") as info:
         graph_engine.load(tmp_path / "bad.json").evaluate()

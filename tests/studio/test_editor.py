@@ -577,3 +577,13 @@ def test_open_bounds_refuse_a_typed_value_with_the_reason_and_keep_the_old_one(m
     # on the canvas the same refusal reaches the status bar
     s.node_items[n].editors["u_count"].spin.setValue(1)
     assert w.graph.node(n).params["u_count"] == 17 and "must be >= 2, got 1" in w.statusBar().currentMessage()
+
+
+def test_a_file_with_a_value_on_an_open_bound_is_refused_saying_the_bound_is_open(registry, tmp_path):
+    from graph_engine import fileformat
+
+    from gui.qt_main_window import examples_dir
+
+    text = (examples_dir() / "thomsen.json").read_text(encoding="utf-8").replace('"alpha": 0.6', '"alpha": 0.0')
+    with pytest.raises(fileformat.GraphFileError, match=r"'params.alpha': expected a number in \(0.0, 1.57"):
+        fileformat.loads(text, registry=registry)
