@@ -203,6 +203,7 @@ class QtMainWindow(QMainWindow):
         self._bake_executor = None
         self._preview_tokens: dict[str, tuple] = {}      # node -> identity of the values it previews
         self._delivered: dict[str, dict[str, tuple]] = {}  # node -> {"visuals"/"curves": token shown}
+        self._asked: dict[str, tuple] = {}                 # node -> (token, visuals, curves) last requested
         self._bypassed: dict[str, bool] = {}
         self._offs = []
         self.setWindowTitle(APP_NAME)
@@ -530,6 +531,7 @@ class QtMainWindow(QMainWindow):
         self._attach_graph(graph)
         self._preview_tokens.clear()
         self._delivered.clear()
+        self._asked.clear()
         self._bypassed = {n: graph.node(n).bypass for n in graph.node_ids()}
         if self.viewport is not None:
             self.viewport.clear()
@@ -799,6 +801,9 @@ class QtMainWindow(QMainWindow):
 
     def _on_node_state(self, node_id: str, state) -> None:
         self._stale_pending.discard(node_id)
+        if state is not None and state.status in ("ok", "warning") and node_id in self.graph:
+            # its preview is built while the rest evaluates (the frame waits for the whole evaluation)
+            self._update_previews([node_id])
         self.scene.set_node_state(node_id, state)
         self.messages.set_state(node_id, state)
         if node_id == self.inspector.node_id:
@@ -898,6 +903,7 @@ class QtMainWindow(QMainWindow):
 
     def _drop_preview(self, node_id: str) -> None:
         self._preview_tokens.pop(node_id, None)
+        self._asked.pop(node_id, None)
         self._delivered.pop(node_id, None)
         self.previews.discard(node_id)
         if self.viewport is not None:
@@ -939,12 +945,23 @@ class QtMainWindow(QMainWindow):
         got = self._delivered.get(node_id, {})
         want_visuals = self._viewport_live() and got.get("visuals") != token
         want_curves = self._plots_live() and got.get("curves") != token
+        asked = self._asked.get(node_id)
+        if asked is not None and asked[0] == token and self.previews.pending(node_id):
+            if not ((want_visuals and not asked[1]) or (want_curves and not asked[2])):
+                return  # what is wanted is on its way
+            want_visuals, want_curves = want_visuals or asked[1], want_curves or asked[2]  # one request for both
         if want_visuals or want_curves:
+            self._asked[node_id] = (token, want_visuals, want_curves)
             shown = self.viewport.shown_counts(node_id) if want_visuals else None
             self.previews.request(node_id, values, token, visuals=want_visuals, curves=want_curves, shown=shown,
-                                  share=len(self._preview_tokens))
+                                  share=self._preview_share())
             if self.viewport is not None:
                 self.viewport.set_busy(True)
+
+    def _preview_share(self) -> int:
+        """How many nodes share the 3D view's budget: those whose eye is open (exports aside)."""
+        g = self.graph
+        return max(1, sum(1 for n in g.node_ids() if g.node(n).preview and not g.node(n).type.is_export))
 
     def _on_preview_ready(self, node_id: str, preview) -> None:
         if self._preview_tokens.get(node_id) != preview.token or node_id not in self.graph:
@@ -1000,6 +1017,7 @@ class QtMainWindow(QMainWindow):
             return
         self.previews.budget = vertices
         self._delivered.clear()
+        self._asked.clear()
         for node_id in list(self._preview_tokens):
             values = self.preview_values(node_id)
             if values is not None:

@@ -112,6 +112,11 @@ class QtPreviews(QObject):
         self._pending.clear()
         self._latest.clear()
 
+    def pending(self, node_id: str) -> bool:
+        """Whether a request for ``node_id`` waits or is being built (its result still to come)."""
+        return node_id in self._latest and (node_id in self._pending or (
+            self._running is not None and self._running.node_id == node_id))
+
     @property
     def busy(self) -> bool:
         return self._running is not None or bool(self._pending)
@@ -149,6 +154,7 @@ class QtPreviews(QObject):
         self._running = None
         self.built += 1
         if not self._closed and self._latest.get(node_id) == serial:
+            del self._latest[node_id]
             self.ready.emit(node_id, preview)
         self._kick()
         if not self.busy:
