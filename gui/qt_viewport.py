@@ -266,6 +266,7 @@ class QtViewport(QWidget):
         self._show_legend = True
         self._legend = None
         self.legend_entries: list[tuple[str, str]] = []   # (label, colour) of the 3D legend
+        self._warmed = False
         self.problems: dict[str, str] = {}  # node id -> why a value could not be drawn
 
         layout = QVBoxLayout(self)
@@ -916,8 +917,42 @@ class QtViewport(QWidget):
 
     def showEvent(self, event):  # noqa: N802 - Qt API
         super().showEvent(event)
+        if not self._warmed:
+            self._warmed = True
+            QTimer.singleShot(0, self._warm_up)
         if self._render_deferred:
             self.schedule_render()
+
+    def _warm_up(self) -> None:
+        """Compile the shader programs of the previews' looks once, as the window opens.
+
+        With software OpenGL each one takes tens of milliseconds the first time it
+        draws; done here, the first document's first frame does not pay for them.
+        A speck of each look is drawn once at the focal point and removed.
+        """
+        if self._closed or self._items:
+            return
+        import pyvista as pv
+
+        from gui.visuals import warm_up_visuals
+
+        cam = self.plotter.camera
+        speck = 1e-6 * max(cam.distance, 1e-9)
+        added = []
+        for vis in warm_up_visuals(center=cam.focal_point, size=speck):
+            style = dict(vis.style)
+            bar = style.pop("scalar_bar_args", None)
+            style["show_scalar_bar"] = False if bar is not None else style.get("show_scalar_bar", False)
+            added.append(self.plotter.add_mesh(vis.dataset, reset_camera=False, render=False, **style))
+        renderer = self.plotter.renderer
+        for fxaa in (False, True):
+            renderer.SetUseFXAA(fxaa)
+            self.plotter.render_window.Render()
+        for actor in added:
+            self.plotter.remove_actor(actor, render=False)
+        renderer.SetUseFXAA(False)
+        del pv
+        self.schedule_render()
 
     def _set_dragging(self, flag: bool) -> None:
         self._dragging = bool(flag)

@@ -242,6 +242,24 @@ def visuals_for(value, name: str = "value", budget: int | None = None) -> list[V
     return []
 
 
+def warm_up_visuals(center=(0.0, 0.0, 0.0), size: float = 1.0) -> list[Visual]:
+    """One tiny visual of every look the builders make (a surface, a field, net lines, an edge field,
+    vertices, a ghosted co-normal net and its skin, arrows): what a viewer draws once to have its
+    shader programs ready."""
+    i, j = np.meshgrid(np.linspace(-1.0, 1.0, 3), np.linspace(-1.0, 1.0, 3), indexing="ij")
+    net = np.asarray(center, dtype=float) + size * np.stack([i, j, i * j], axis=-1)
+    values = {
+        "mesh": Mesh(*_bilinear_surface(net, 1), grid_shape=(3, 3)),
+        "net": net,
+        "field": Field(net, i * j, "vertex", "warm-up"),
+        "face": Field(net, np.arange(4.0).reshape(2, 2), "face", "warm-up face"),
+        "edge": Field(net, np.arange(6.0).reshape(2, 3), "edge_u", "warm-up edge"),
+        "n": TranslationalNet(net[:, 0], net[0, :] - net[0, 0]),
+        "g": Glyphs(net.reshape(-1, 3)[:2], np.full((2, 3), size)),
+    }
+    return preview_visuals(values)[0]
+
+
 def preview_visuals(values: dict, budget: int | None = None) -> tuple[list[Visual], list[str]]:
     """The visuals of a node's outputs ``{port: value}`` and the problems of those that cannot be drawn.
 
