@@ -163,6 +163,7 @@ def slider_to_pixels(app, args) -> dict:
     delivered = []
     w.previews.ready.connect(lambda node_id, preview: delivered.append(time.perf_counter()))
     total, evaluation, preview, render, bare_ms = [], [], [], [], []
+    vtk_before, ours_before = vp.vtk_renders, vp.render_count
     positions = np.linspace(0.3, 0.6, args.frames + 1) * slider.maximum()
     for k, pos in enumerate(positions):
         rendered.clear()
@@ -181,6 +182,9 @@ def slider_to_pixels(app, args) -> dict:
         time.sleep(0.02)
         app.processEvents()
     ms = lambda xs: 1000.0 * statistics.median(xs)  # noqa: E731
+    frames = len(positions)
+    print(f"renders per frame: {(vp.vtk_renders - vtk_before) / frames:.2f} of the render window, "
+          f"{(vp.render_count - ours_before) / frames:.2f} asked for by the viewport")
     out = {"slider_to_pixels_ms": ms(total), "bare_render_ms": ms(bare_ms), "evaluation_ms": ms(evaluation),
            "preview_ms": ms(preview), "studio_render_ms": ms(render), "frames": len(total)}
     bare.close()

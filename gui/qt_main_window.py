@@ -265,6 +265,16 @@ class QtMainWindow(QMainWindow):
         self._stale_timer.setInterval(250)
         self._stale_timer.timeout.connect(self._mark_pending_stale)
         self._stale_pending: set[str] = set()
+        self._final_states: dict | None = None   # a finished evaluation's states, shown with its previews
+        self._final_timer = QTimer(self)
+        self._final_timer.setSingleShot(True)
+        self._final_timer.setInterval(250)       # previews slower than this: the states show first
+        self._final_timer.timeout.connect(self._show_final_states)
+        self._state_buffer: dict = {}
+        self._state_timer = QTimer(self)
+        self._state_timer.setSingleShot(True)
+        self._state_timer.setInterval(120)
+        self._state_timer.timeout.connect(self._flush_states)
         self._progress_timer = QTimer(self)
         self._progress_timer.setSingleShot(True)
         self._progress_timer.setInterval(300)
@@ -804,10 +814,22 @@ class QtMainWindow(QMainWindow):
         if state is not None and state.status in ("ok", "warning") and node_id in self.graph:
             # its preview is built while the rest evaluates (the frame waits for the whole evaluation)
             self._update_previews([node_id])
-        self.scene.set_node_state(node_id, state)
-        self.messages.set_state(node_id, state)
-        if node_id == self.inspector.node_id:
-            self.inspector.refresh_state(self._values_or_none(node_id))
+        # shown with the others that arrive in the next moment: one repaint of the window, not one per node
+        # (with software OpenGL every repaint of a window holding the 3D view costs a composition)
+        self._state_buffer[node_id] = state
+        if not self._state_timer.isActive():
+            self._state_timer.start()
+
+    def _flush_states(self) -> None:
+        self._state_timer.stop()
+        buffered, self._state_buffer = self._state_buffer, {}
+        for node_id, state in buffered.items():
+            if node_id not in self.graph:
+                continue
+            self.scene.set_node_state(node_id, state)
+            self.messages.set_state(node_id, state)
+            if node_id == self.inspector.node_id:
+                self.inspector.refresh_state(self._values_or_none(node_id))
 
     def _on_progress(self, done: int, total: int, node_id: str) -> None:
         self.progress_bar.setMaximum(max(total, 1))
@@ -818,8 +840,7 @@ class QtMainWindow(QMainWindow):
         if self.viewport is not None:
             self.viewport.set_busy(busy or self.previews.busy)
         if busy:
-            self._progress_timer.start()
-            self.eval_label.setText("evaluating…")
+            self._progress_timer.start()  # "evaluating…" and the bar show only for an evaluation that lasts
         else:
             self._progress_timer.stop()
             self.progress_bar.setVisible(False)
@@ -829,19 +850,35 @@ class QtMainWindow(QMainWindow):
 
     def _show_progress(self) -> None:
         if self.evaluation.busy:
+            self.eval_label.setText("evaluating…")
             self.progress_bar.setVisible(True)
             self.cancel_button.setVisible(True)
 
     def _on_evaluation_finished(self, states: dict) -> None:
+        self._state_buffer.clear()  # the final states supersede what was buffered
+        self._state_timer.stop()
+        self._update_previews(self.graph.node_ids())
+        if self.viewport is not None:
+            self.viewport.set_highlight(set(self.scene.selected_node_ids()))
+        self._final_states = states
+        if self.previews.busy and self._viewport_live():
+            # the nodes' colours change in the frame that shows their previews: one repaint of the window
+            self._final_timer.start()
+        else:
+            self._show_final_states()
+
+    def _show_final_states(self) -> None:
+        """The finished evaluation's states on the canvas, in the messages, the inspector and the status bar."""
+        self._final_timer.stop()
+        states, self._final_states = self._final_states, None
+        if states is None:
+            return
         for node_id, state in states.items():
             if node_id in self.scene.node_items:
                 self.scene.set_node_state(node_id, state)
         self.messages.set_states({n: s for n, s in states.items() if n in self.graph})
-        self._update_previews(self.graph.node_ids())
-        if self.viewport is not None:
-            self.viewport.set_highlight(set(self.scene.selected_node_ids()))
-            if not self.previews.busy:
-                self.viewport.settle()
+        if self.viewport is not None and not self.previews.busy:
+            self.viewport.settle()
         if self.inspector.node_id is not None:
             self.inspector.refresh_state(self._values_or_none(self.inspector.node_id))
         counts = self.messages.counts()
@@ -984,6 +1021,10 @@ class QtMainWindow(QMainWindow):
         if self.viewport is not None and not self.evaluation.busy:
             self.viewport.set_busy(False)
             self.viewport.settle()
+            if self._final_states is not None:
+                self.viewport.render_now_if_due()  # the frame and the nodes' new colours in one repaint
+        if self._final_states is not None and not self.evaluation.busy:
+            self._show_final_states()
 
     def _on_dock_visibility(self, _visible: bool = True) -> None:
         """A dock came into view: build what it missed while hidden (the latest values only)."""

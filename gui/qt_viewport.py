@@ -900,6 +900,11 @@ class QtViewport(QWidget):
         self._fast_shown = False
         self.rendered.emit()
 
+    def render_now_if_due(self) -> None:
+        """Render now if a render is scheduled (to share one repaint of the window with other changes)."""
+        if self._timer.isActive():
+            self.render()
+
     def set_busy(self, busy: bool) -> None:
         """While the studio evaluates or builds previews, changes wait for one frame at the end
         (:meth:`schedule_render`), drawn fast if others follow."""
