@@ -322,7 +322,7 @@ def test_a_value_out_of_range_names_the_input(server):
     req["values"][0]["InnerTree"]["{0}"][0]["data"] = "2.0"
     status, ans = solve(server, req)
     assert status == 200
-    assert one_line(ans).startswith("input 'alpha': param 'alpha': must be <= 1.57")
+    assert one_line(ans).startswith("input 'alpha': param 'alpha': must be < 1.57")
     req["values"][1]["InnerTree"]["{0}"][0] = {"type": "Rhino.Geometry.Point3d", "data": '{"X":1.0,"Y":2.0,"Z":3.0}'}
     status, ans = solve(server, req)
     assert any(e.startswith("input 'u_count': item 0 is a Rhino.Geometry.Point3d") for e in ans["errors"])
