@@ -43,12 +43,13 @@ def run_bounded(code: str, *, seconds: float = 60, address_space: int = 2 * GIB,
 
 CLI = """
 from graph_engine import cli
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 code = cli.main({argv!r})
-print(json.dumps({{"exit": code, "seconds": time.perf_counter() - t0}}))
+print(json.dumps({{"exit": code, "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0}}))
 """
 
 
 def run_cli_bounded(argv, **kw) -> dict:
-    """``hyparflow ARGV`` in a bounded child; ``result`` holds its exit code and the seconds it took."""
+    """``hyparflow ARGV`` in a bounded child; ``result`` holds its exit code and the seconds it took
+    (``seconds`` by the wall clock, ``cpu_seconds`` of the child's CPU: the measure of its work on a busy machine)."""
     return run_bounded(CLI.format(argv=[str(a) for a in argv]), **kw)

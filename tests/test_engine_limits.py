@@ -44,7 +44,7 @@ def fan_out(tmp_path: Path, depth: int) -> Path:
 def test_a_chain_of_150_subgraphs_is_refused_by_its_nesting_limit(tmp_path):
     r = run_cli_bounded(["run", chain(tmp_path, 150), "--out", tmp_path / "out"])
     assert r["result"] is not None, r["stderr"][-2000:]
-    assert r["result"]["exit"] == 2 and r["result"]["seconds"] < 2.0
+    assert r["result"]["exit"] == 2 and r["result"]["cpu_seconds"] < 2.0
     assert "nests subgraphs more than 32 levels deep (c149.json -> c148.json -> ... -> c117.json)" in r["stderr"]
     assert r["stderr"].count("nests subgraphs") == 2 and ")))" not in r["stderr"]  # once per problem, not per level
 
@@ -58,7 +58,7 @@ def test_a_chain_within_the_limit_runs(tmp_path):
 def test_a_subgraph_fan_out_bomb_is_refused_by_the_node_budget(tmp_path):
     r = run_cli_bounded(["run", fan_out(tmp_path, 20), "--out", tmp_path / "out"])
     assert r["result"] is not None, r["stderr"][-2000:]
-    assert r["result"]["exit"] == 1 and r["result"]["seconds"] < 2.0
+    assert r["result"]["exit"] == 1 and r["result"]["cpu_seconds"] < 2.0
     expanded = 2 * (5 * 2**19 - 3) + 1  # an instance of level k runs 5 * 2**k - 3 nodes
     assert f"this evaluation would run {expanded:,} nodes counting those inside subgraphs" in r["stdout"]
     assert "over the budget of 100,000 (raise it with --max-nodes)" in r["stdout"]

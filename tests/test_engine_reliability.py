@@ -35,7 +35,7 @@ def test_a_file_of_ten_million_empty_lists_is_refused_before_parsing(tmp_path):
     assert big.stat().st_size > 30_000_000
     r = run_cli_bounded(["inspect", big], address_space=1 * GIB)
     assert r["result"] is not None, r["stderr"][-1000:]
-    assert r["result"]["exit"] == 2 and r["result"]["seconds"] < 10
+    assert r["result"]["exit"] == 2 and r["result"]["cpu_seconds"] < 10
     assert "expected at most 2,000,000 JSON values" in r["stderr"] and "at least 10,000,00" in r["stderr"]
 
 
