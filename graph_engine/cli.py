@@ -1,4 +1,5 @@
-"""The ``hyparflow`` command line: run, inspect and sweep graph files, list node types, open the studio.
+"""The ``hyparflow`` command line: run, inspect and sweep graph files, list node types, and the
+commands installed packages add (the studio).
 
 A thin shell over the engine (``fileformat``, ``Evaluator``, ``sweep``). It
 never shows a traceback: every failure is one clear line on stderr (an invalid
@@ -11,6 +12,9 @@ graph file lists each problem) and an exit code —
 ====  ==========================================================
 
 Extra node packs: ``HYPARFLOW_EXTRA_NODES=module:function[,...]`` (see FORMAT.md).
+More commands come from the entry point group ``hyparflow.commands``: each
+names a function ``main(argv) -> int`` that parses its own arguments (the
+``studio`` command is the desktop app's).
 
 Examples
 --------
@@ -21,23 +25,30 @@ hyparflow ...
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
-import logging
 import math
 import os
 import sys
 import textwrap
 import time
-from pathlib import Path
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["main", "build_parser", "CliError", "EXIT_OK", "EXIT_FAILED", "EXIT_INVALID"]
+if TYPE_CHECKING:
+    from pathlib import Path
 
-log = logging.getLogger(__name__)
+__all__ = ["main", "build_parser", "CliError", "EXIT_OK", "EXIT_FAILED", "EXIT_INVALID", "COMMANDS"]
+
+
+
+def _log():
+    import logging  # imported when something is logged, not for --help
+
+    return logging.getLogger(__name__)
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
-GUI_MISSING = "the desktop app needs the gui extra: pip install 'hyparflow[gui]'"
+COMMANDS = "hyparflow.commands"
+"""Entry point group of the commands installed packages add (``name = "module:main [extra]"``)."""
 
 
 class CliError(Exception):
@@ -72,18 +83,91 @@ def _count(text: str) -> int:
     return int(v)
 
 
+class _Command:
+    """An installed command, read from a distribution's ``entry_points.txt``; loaded when run."""
+
+    def __init__(self, name: str, value: str, dist: str):
+        self.name, self.dist = name, dist
+        target, _, extras = value.partition("[")
+        self.value = target.strip()
+        self.extras = [e.strip() for e in extras.rstrip("] ").split(",") if e.strip()]
+
+    def load(self):
+        import importlib
+
+        module, _, attr = self.value.partition(":")
+        obj = importlib.import_module(module.strip())
+        for part in filter(None, attr.strip().split(".")):
+            obj = getattr(obj, part)
+        return obj
+
+
+def _commands() -> dict:
+    """The installed commands by name (entry points of :data:`COMMANDS`), not loaded yet.
+
+    The entry point tables are read directly (``*.dist-info/entry_points.txt`` on
+    ``sys.path``) rather than through ``importlib.metadata``, whose import costs more
+    than the rest of ``hyparflow --help``.
+    """
+    found: dict = {}
+    for folder in sys.path:
+        try:
+            names = os.listdir(folder or ".")
+        except OSError:
+            continue
+        for info in names:
+            if not info.endswith((".dist-info", ".egg-info")):
+                continue
+            try:
+                with open(os.path.join(folder or ".", info, "entry_points.txt"), encoding="utf-8") as f:
+                    text = f.read()
+            except OSError:
+                continue
+            if COMMANDS not in text:
+                continue
+            section = None
+            dist = info.rsplit(".", 1)[0].split("-")[0]
+            for line in text.splitlines():
+                line = line.strip()
+                if line.startswith("[") and line.endswith("]"):
+                    section = line[1:-1].strip()
+                elif section == COMMANDS and "=" in line and not line.startswith(("#", ";")):
+                    name, _, value = line.partition("=")
+                    found.setdefault(name.strip(), _Command(name.strip(), value.strip(), dist))
+    return dict(sorted(found.items()))
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: the installed version, looked up only when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        sys.stdout.write(f"hyparflow {_version()}\n")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``hyparflow`` (subcommands run, nodes, inspect, sweep, studio)."""
+    """The argument parser of ``hyparflow`` (run, nodes, inspect, sweep and the installed commands)."""
     p = _Parser(prog="hyparflow", description="Parametric node graphs for smooth surfaces from hypar patches.")
-    p.add_argument("--version", action="version", version=f"hyparflow {_version()}")
+    p.add_argument("--version", action=_VersionAction, help="show the version and exit")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
     def limits(sp):
+        from .limits import DEFAULT_MAX_NODES, DEFAULT_MAX_POINTS
+
         sp.add_argument("--allow-outside-out", action="store_true",
                         help="let export paths in the graph leave the output folder (absolute or ../ paths)")
-        sp.add_argument("--max-points", type=_count, default=20_000_000, metavar="N",
-                        help="refuse node outputs with more points than N (default 2e7)")
+        sp.add_argument("--max-points", type=_count, default=DEFAULT_MAX_POINTS, metavar="N",
+                        help=f"refuse node outputs with more points than N (default {DEFAULT_MAX_POINTS:.0e})")
+        if sp.prog.endswith(" run"):
+            sp.add_argument("--max-nodes", type=_count, default=DEFAULT_MAX_NODES, metavar="N",
+                            help="refuse to run more than N nodes, counting those inside every subgraph "
+                                 f"(default {DEFAULT_MAX_NODES:,})")
+            sp.add_argument("--allow-outside", action="store_true",
+                            help="let nodes read files outside the graph file's folder (absolute or ../ paths)")
 
     r = sub.add_parser("run", help="evaluate a graph and write its exports")
     r.add_argument("graph", metavar="GRAPH", help="graph file (.json)")
@@ -113,12 +197,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a scalar graph output or node.output to record (default: the scalar graph outputs)")
     s.add_argument("--scheduler", default="inprocess", metavar="WHERE",
                    help="inprocess (default), processes, dask (local cluster) or tcp://HOST:PORT")
-    s.add_argument("--workers", type=_count, default=None, metavar="N", help="worker processes (default: CPUs)")
+    s.add_argument("--workers", type=_sweep_workers, default=None, metavar="N",
+                   help="worker processes (default: CPUs; never more than variants)")
+    s.add_argument("--workers-only", action="store_true",
+                   help="run every variant on the workers, even a sweep too small to pay for starting them")
     s.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
+    s.add_argument("--resume", action="store_true",
+                   help="finish an interrupted sweep in DIR: keep its rows, run only the missing variants")
     s.add_argument("--exports", action="store_true",
                    help="write each variant's exports to DIR/variant-NNNN/ (NNNN: the row's variant number)")
     limits(s)
     s.set_defaults(func=cmd_sweep)
+
+    from .limits import DEFAULT_MAX_POINTS
 
     sv = sub.add_parser("serve", help="serve graphs to Grasshopper's Hops component (http://HOST:PORT/<name>)")
     sv.add_argument("graphs", nargs="+", metavar="GRAPH|FOLDER", help="graph files, or folders of them (*.json)")
@@ -126,14 +217,18 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--port", type=int, default=5000, help="port (default 5000; 0 takes a free one)")
     sv.add_argument("--out", default=None, metavar="DIR",
                     help="let export nodes write, under DIR/<name>/ (default: exports do not run)")
-    sv.add_argument("--max-points", type=_count, default=20_000_000, metavar="N",
-                    help="refuse node outputs and curves coming in with more points than N (default 2e7)")
+    sv.add_argument("--max-points", type=_count, default=DEFAULT_MAX_POINTS, metavar="N",
+                    help="refuse node outputs and curves coming in with more points than N "
+                         f"(default {DEFAULT_MAX_POINTS:.0e})")
     sv.set_defaults(func=cmd_serve)
 
-    st = sub.add_parser("studio", help="open the desktop editor (needs the gui extra)", add_help=False)
-    st.add_argument("args", nargs=argparse.REMAINDER, metavar="[GRAPH] [--screenshot FILE.png] ...",
-                    help="passed to the desktop app as they are")
-    st.set_defaults(func=lambda args: cmd_studio(args.args))
+    for name, ep in _commands().items():
+        if name in sub.choices:
+            continue  # a plugin cannot replace a built-in command
+        dist = ep.dist or "a plugin"
+        c = sub.add_parser(name, help=f"installed by {dist} ({name} --help: its options)", add_help=False)
+        c.add_argument("args", nargs=argparse.REMAINDER, help="passed to the command as they are")
+        c.set_defaults(func=lambda args, ep=ep: cmd_installed(ep, args.args))
     return p
 
 
@@ -141,8 +236,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (never raises, never prints a traceback)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        if argv[:1] == ["studio"]:  # the app parses its own options (and --help)
-            return cmd_studio(argv[1:])
+        if argv and not argv[0].startswith("-") and argv[0] not in _BUILTIN:
+            ep = _commands().get(argv[0])
+            if ep is not None:  # an installed command parses its own options (and --help)
+                return cmd_installed(ep, argv[1:])
         parser = build_parser()
         try:
             args = parser.parse_args(argv)
@@ -167,23 +264,44 @@ def main(argv: Sequence[str] | None = None) -> int:
         if isinstance(e, GraphFileError):
             _err(f"hyparflow: error: {e}")
             return EXIT_INVALID
-        log.debug("unexpected error", exc_info=True)
+        _log().debug("unexpected error", exc_info=True)
         _err(f"hyparflow: internal error: {type(e).__name__}: {e}")
         return EXIT_FAILED
 
 
 # -- helpers -------------------------------------------------------------------------------
-def _err(text: str) -> None:
-    stream = sys.stderr
+def _write(stream, text: str) -> None:
     enc = getattr(stream, "encoding", None) or "utf-8"
     stream.write(text.encode(enc, "backslashreplace").decode(enc, "replace") + "\n")
-    stream.flush()
+
+
+def _err(text: str) -> None:
+    """One message on stderr; control characters from files escaped (``terminal.clean``)."""
+    from .terminal import clean
+
+    _write(sys.stderr, clean(text, newlines=True))
+    sys.stderr.flush()
 
 
 def _out(text: str = "") -> None:
-    stream = sys.stdout
-    enc = getattr(stream, "encoding", None) or "utf-8"
-    stream.write(text.encode(enc, "backslashreplace").decode(enc, "replace") + "\n")
+    """One line (or lines the program laid out) on stdout; control characters from files escaped."""
+    from .terminal import clean
+
+    _write(sys.stdout, clean(text, newlines=True))
+
+
+def _out_json(doc: Any) -> None:
+    """A JSON document on stdout; the characters JSON leaves raw that a terminal acts on escaped too."""
+    from .terminal import clean_json
+
+    _write(sys.stdout, clean_json(json.dumps(doc, indent=2, sort_keys=True, ensure_ascii=False)))
+
+
+def _one_line(text: Any) -> str:
+    """Text from a file for one line of output: line breaks escaped too."""
+    from .terminal import clean
+
+    return clean(text)
 
 
 def _registry():
@@ -209,6 +327,8 @@ def _load(path: str):
     from .fileformat import loads
 
     data = _read(path)
+    from pathlib import Path
+
     return loads(data, base_dir=Path(path).resolve().parent, registry=_registry(), source=path), data
 
 
@@ -259,23 +379,74 @@ def _jsonable(value: Any) -> Any:
 
 
 # -- run ---------------------------------------------------------------------------------------
+def _out_folder(text: str) -> Path:
+    """The ``--out`` folder, refused by name when it cannot be one."""
+    if not text:
+        raise CliError("--out '': an output folder is needed (the default is ./out)")
+    if "\x00" in text:
+        raise CliError(f"--out {text!r}: the path contains a NUL character")
+    from pathlib import Path
+
+    out_dir = Path(text)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CliError(f"--out {text!r} is a file, not a folder")
+    return out_dir
+
+
+class _holding:
+    """While exports write: the ``--out`` folder locked (a second run exits 2 naming the holder's pid),
+    and the temporary files of dead runs in it removed first."""
+
+    def __init__(self, folder: Path, writes: bool):
+        self.folder, self.writes = folder, writes
+        self._lock: Any = None
+
+    def __enter__(self):
+        if not self.writes:
+            return self
+        from .atomic import FolderLocked, lock_folder, remove_stale_temps
+
+        self._lock = lock_folder(self.folder)
+        try:
+            self._lock.__enter__()
+        except FolderLocked as e:
+            self._lock = None
+            who = f"pid {e.pid}" if e.pid else "another process"
+            raise CliError(f"--out {str(self.folder)!r} is in use by another hyparflow run ({who}); "
+                           "wait for it or choose another folder", EXIT_INVALID) from None
+        except OSError as e:
+            self._lock = None
+            raise CliError(f"--out {str(self.folder)!r}: cannot use the folder: {e.strerror or e}") from None
+        for p in remove_stale_temps(self.folder):
+            _log().info("removed %s, left by a run that died", p)
+        return self
+
+    def __exit__(self, *exc):
+        if self._lock is not None:
+            self._lock.__exit__(*exc)
+        return False
+
+
 def cmd_run(args) -> int:
     from .evaluate import Evaluator
+    from .names import endpoint, endpoint_node
+    from .options import EvalOptions
     from .progress import ProgressBar
     from .sweep import scalar_value
 
+    out_dir = _out_folder(args.out)
     graph, _ = _load(args.graph)
     _apply_sets(graph, _parse_sets(args.set))
-    out_dir = Path(args.out)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise CliError(f"--out {args.out!r} is a file, not a folder")
-    targets = list(dict.fromkeys(graph.export_nodes() + [s.split(".", 1)[0] for s in graph.outputs.values()]))
-    ev = Evaluator(graph, out_dir=out_dir, max_points=args.max_points, allow_outside_out=args.allow_outside_out)
+    targets = list(dict.fromkeys(graph.export_nodes() + [endpoint_node(s) for s in graph.outputs.values()]))
+    options = EvalOptions(out_dir=out_dir, max_points=args.max_points, max_nodes=args.max_nodes,
+                          allow_outside_out=args.allow_outside_out, allow_outside_in=args.allow_outside)
+    ev = Evaluator(graph, options=options)
     t0 = time.perf_counter()
     bar = ProgressBar()
-    detach = bar.attach(graph.events)
+    detach = bar.attach(ev.events)
     try:
-        states = ev.evaluate(targets or None, run_exports=True)
+        with _holding(out_dir, bool(graph.export_nodes())):
+            states = ev.evaluate(targets or None, run_exports=True)
     finally:
         detach()
         bar.close()
@@ -285,9 +456,10 @@ def cmd_run(args) -> int:
     states = {n: states[n] for n in order}  # the nodes this run needed
     failed = [nid for nid, st in states.items() if st.status in ("error", "blocked", "stale")]
     code = EXIT_FAILED if failed else EXIT_OK
-    outputs, non_scalar = {}, {}
+    outputs: dict[str, Any] = {}
+    non_scalar: dict[str, str] = {}
     for name, source in graph.outputs.items():
-        nid, port = source.split(".", 1)
+        nid, port = endpoint(source)
         st = states.get(nid)
         if st is None or st.status not in ("ok", "warning"):
             outputs[name] = None
@@ -317,7 +489,7 @@ def cmd_run(args) -> int:
             "non_scalar_outputs": non_scalar,
             "files": files,
         }
-        _out(json.dumps(report, indent=2, sort_keys=True, ensure_ascii=False))
+        _out_json(report)
         return code
     width = max((len(n) for n in order), default=4)
     for nid in order:
@@ -326,13 +498,13 @@ def cmd_run(args) -> int:
         cached = "  (cached)" if getattr(st, "cached", False) else ""
         _out(f"{st.status:<8} {st.time:8.3f}s  {nid:<{width}}  {type_id}{cached}")
         for m in st.messages:
-            _out(f"{'':8} {'':9}  {nid} ({type_id}): {m}")
+            _out(f"{'':8} {'':9}  {nid} ({type_id}): {_one_line(m)}")
     for name, value in outputs.items():
         if value is not None:
             _out(f"output   {name} = {value!r}")
     for f in files:
-        _out(f"wrote    {f}")
-    counts = {}
+        _out(f"wrote    {_one_line(f)}")
+    counts: dict[str, int] = {}
     for st in states.values():
         counts[st.status] = counts.get(st.status, 0) + 1
     summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
@@ -365,8 +537,7 @@ def cmd_nodes(args) -> int:
     registry = _registry()
     cat = _catalogue(registry)
     if args.json:
-        _out(json.dumps({"nodes": cat, "load_errors": list(getattr(registry, "load_errors", []))},
-                        indent=2, sort_keys=True, ensure_ascii=False))
+        _out_json({"nodes": cat, "load_errors": list(getattr(registry, "load_errors", []))})
         return EXIT_OK
     for err in getattr(registry, "load_errors", []):
         _err(f"hyparflow: warning: {err}")
@@ -397,19 +568,27 @@ def cmd_nodes(args) -> int:
 
 # -- inspect ---------------------------------------------------------------------------------
 def _describe(graph, path: str) -> dict:
+    from .names import endpoint
+
     def param_value(target):
-        nid, p = target.split(".", 1)
+        nid, p = endpoint(target)
         return graph.node(nid).params.get(p)
+
+    def param_kind(target):
+        nid, p = endpoint(target)
+        spec = graph.node(nid).signature.param_map.get(p)
+        return spec.kind if spec is not None else "unknown"  # a placeholder's params are not known
 
     return {
         "graph": path,
         "meta": dict(graph.meta),
         "inputs": {name: {"target": t, "value": _jsonable(param_value(t)),
-                          "kind": graph.param_spec(*t.split(".", 1)).kind} for name, t in graph.inputs.items()},
-        "outputs": {name: {"source": s, "type": graph.output_ports(s.split(".", 1)[0])[s.split(".", 1)[1]].name}
+                          "kind": param_kind(t)} for name, t in graph.inputs.items()},
+        "outputs": {name: {"source": s, "type": graph.output_ports(endpoint(s)[0])[endpoint(s)[1]].name}
                     for name, s in graph.outputs.items()},
         "nodes": [{"id": nid, "type": graph.node(nid).type_id, "params": _jsonable(graph.node(nid).params),
-                   "bypass": graph.node(nid).bypass, "error": graph.signature(nid).error}
+                   "bypass": graph.node(nid).bypass, "error": graph.signature(nid).error,
+                   "installed": graph.node(nid).placeholder_for is None}
                   for nid in graph.node_ids()],
         "links": [{"from": lk.src, "to": lk.dst} for lk in graph.links()],
         "exports": [{"id": nid, "type": graph.node(nid).type_id,
@@ -421,12 +600,13 @@ def cmd_inspect(args) -> int:
     graph, _ = _load(args.graph)
     info = _describe(graph, args.graph)
     if args.json:
-        _out(json.dumps(info, indent=2, sort_keys=True, ensure_ascii=False))
+        _out_json(info)
         return EXIT_OK
     title = info["meta"].get("title") or "(untitled)"
-    _out(f"{args.graph}: {title}")
+    _out(f"{_one_line(args.graph)}: {_one_line(title)}")
     if info["meta"].get("description"):
-        _out(textwrap.fill(info["meta"]["description"], width=100, initial_indent="  ", subsequent_indent="  "))
+        _out(textwrap.fill(_one_line(info["meta"]["description"]), width=100, initial_indent="  ",
+                           subsequent_indent="  "))
     _out(f"inputs ({len(info['inputs'])}):")
     for name, d in info["inputs"].items():
         _out(f"  {name} = {d['value']!r}  ({d['target']}, {d['kind']})")
@@ -436,48 +616,60 @@ def cmd_inspect(args) -> int:
     _out(f"nodes ({len(info['nodes'])}):")
     for d in info["nodes"]:
         params = ", ".join(f"{k}={v!r}" for k, v in d["params"].items())
-        flags = "  [bypass]" if d["bypass"] else ""
+        flags = ("  [bypass]" if d["bypass"] else "") + ("" if d["installed"] else "  [not installed]")
         _out(f"  {d['id']}  {d['type']}{flags}" + (f"  {params}" if params else ""))
         if d["error"]:
-            _out(f"    error: {d['error']}")
+            _out(f"    error: {_one_line(d['error'])}")
     _out(f"links ({len(info['links'])}):")
     for d in info["links"]:
         _out(f"  {d['from']} -> {d['to']}")
     _out(f"exports ({len(info['exports'])}):")
     for d in info["exports"]:
-        _out(f"  {d['id']}  {d['type']}" + (f"  -> {d['path']}" if d["path"] else ""))
+        _out(f"  {d['id']}  {d['type']}" + (f"  -> {_one_line(d['path'])}" if d["path"] else ""))
     return EXIT_OK
 
 
 # -- sweep ---------------------------------------------------------------------------------------
+def _sweep_workers(text: str) -> int:
+    from .sweep import workers_arg
+
+    return workers_arg(text)
+
+
 def cmd_sweep(args) -> int:
+    from pathlib import Path
+
     from .progress import ProgressBar
-    from .sweep import SweepError, sweep
+    from .sweep import SweepError, SweepInterrupted, SweepOptions, SweepWriteError, sweep
 
     graph, data = _load(args.graph)  # invalid files stop here with exit 2
     out_dir = Path(args.out)
+    notes: list[str] = []
     bar = ProgressBar()
     t0 = time.perf_counter()
+    options = SweepOptions(
+        zip=args.zip, metrics=args.metric, scheduler=args.scheduler, workers=args.workers, out_dir=out_dir,
+        exports=args.exports, base_dir=Path(args.graph).resolve().parent, max_points=args.max_points,
+        allow_outside_out=args.allow_outside_out, resume=args.resume, workers_only=args.workers_only,
+        progress=lambda done, total: bar.update(done, total, "variants"), note=notes.append,
+    )
     try:
-        rows = sweep(
-            data,
-            args.vary,
-            zip=args.zip,
-            metrics=args.metric,
-            scheduler=args.scheduler,
-            workers=args.workers,
-            out_dir=out_dir,
-            exports=args.exports,
-            base_dir=Path(args.graph).resolve().parent,
-            max_points=args.max_points,
-            allow_outside_out=args.allow_outside_out,
-            progress=lambda done, total: bar.update(done, total, "variants"),
-        )
+        rows = sweep(data, args.vary, options)
     except SweepError as e:
         raise CliError(str(e)) from None
+    except SweepInterrupted as e:
+        bar.close()
+        _err(f"hyparflow: interrupted: {e.kept} of {e.total} variants are done"
+             + (f" and kept in {e.path}; run the same command with --resume to finish" if e.path else ""))
+        return 128 + int(e.signal)
+    except SweepWriteError as e:
+        raise CliError(f"{e}; the {e.kept} rows written before are kept in {e.path}: free some space, then run "
+                       "the same command with --resume", EXIT_FAILED) from None
     finally:
         bar.close()
     wall = time.perf_counter() - t0
+    for text in notes:
+        _out(text)
     counts: dict[str, int] = {}
     for row in rows:
         counts[row["state"]] = counts.get(row["state"], 0) + 1
@@ -502,16 +694,22 @@ def cmd_serve(args) -> int:
         raise CliError(str(e)) from None
 
 
-# -- studio ------------------------------------------------------------------------------------
-def cmd_studio(argv: Sequence[str]) -> int:
-    """Hand ``argv`` to the desktop app, imported only now (``gui.app.main``)."""
+# -- installed commands (the studio) -------------------------------------------------------------
+_BUILTIN = frozenset({"run", "nodes", "inspect", "sweep", "serve"})
+
+
+def cmd_installed(ep, argv: Sequence[str]) -> int:
+    """Hand ``argv`` to the command of entry point ``ep``, loaded only now."""
     try:
-        app = importlib.import_module("gui.app")
+        fn = ep.load()
     except ImportError as e:
-        log.debug("gui import failed: %s", e)
-        raise CliError(GUI_MISSING, EXIT_INVALID) from None
+        _log().debug("command %s failed to load: %s", ep.name, e)
+        extras = list(getattr(ep, "extras", None) or [])
+        hint = f"pip install 'hyparflow[{','.join(extras)}]'" if extras else f"({type(e).__name__}: {e})"
+        need = f"the {'/'.join(extras)} extra" if extras else "a package that is not installed"
+        raise CliError(f"the {ep.name!r} command needs {need}: {hint}", EXIT_INVALID) from None
     try:
-        rc = app.main(list(argv))
-    except SystemExit as e:  # an app that exits through sys.exit
+        rc = fn(list(argv))
+    except SystemExit as e:  # a command that exits through sys.exit
         rc = e.code if isinstance(e.code, int) or e.code is None else EXIT_INVALID
     return int(rc or 0)

@@ -1,7 +1,8 @@
 """Synchronous, named events: the model emits, views and progress bars listen.
 
 The engine never imports Qt. Callbacks run synchronously on the thread that
-emits — evaluation events (``node_state``, ``progress``, ...) come from the
+emits. A graph's events are model edits (:data:`GRAPH_EVENTS`); an evaluation's
+progress is emitted by its own evaluator (``Evaluator.events``), from the
 evaluation thread when :meth:`Evaluator.submit` is used, so a GUI forwards them
 to its own thread (a queued signal). An exception in a callback is logged and
 never reaches the emitter.
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 __all__ = ["Events", "GRAPH_EVENTS"]
 
@@ -36,13 +37,16 @@ GRAPH_EVENTS: dict[str, tuple[str, ...]] = {
     "param_changed": ("node_id", "name", "value"),
     "node_moved": ("node_id", "pos"),
     "flags_changed": ("node_id", "preview", "bypass"),
+    "nickname_changed": ("node_id", "nickname"),
+    "group_added": ("group_id",),
+    "group_removed": ("group_id",),
+    "group_changed": ("group_id",),
+    "note_added": ("note_id",),
+    "note_removed": ("note_id",),
+    "note_changed": ("note_id",),
     "signature_changed": ("node_id",),
     "io_changed": (),
     "meta_changed": (),
-    "node_state": ("node_id", "state"),
-    "evaluation_started": ("targets",),
-    "evaluation_finished": ("states",),
-    "progress": ("done", "total", "node_id"),
 }
 
 

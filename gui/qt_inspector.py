@@ -15,7 +15,9 @@ from PySide6.QtWidgets import (
     QFormLayout,
     QFrame,
     QGridLayout,
+    QHBoxLayout,
     QLabel,
+    QLineEdit,
     QScrollArea,
     QStyle,
     QToolButton,
@@ -45,6 +47,9 @@ def describe_value(value) -> str:
         return f"array {tuple(value.shape)}"
     if isinstance(value, str):
         return value if len(value) < 60 else value[:57] + "..."
+    shape = getattr(value, "shape", None)  # a net knows its shape without making its points (u_i + v_j)
+    if isinstance(shape, tuple) and len(shape) == 2 and all(isinstance(k, (int, np.integer)) for k in shape):
+        return f"{type(value).__name__} {shape[0]}×{shape[1]}"
     pts = getattr(value, "points", None)
     if isinstance(pts, np.ndarray):
         return f"{type(value).__name__} {pts.shape[0]}×{pts.shape[1]}" if pts.ndim == 3 else f"{type(value).__name__}"
@@ -127,6 +132,7 @@ class QtInspector(QScrollArea):
         self.reset_buttons = {}
         self._value_labels = {}
         self._state_label = None
+        self._note_label = None
 
     def show_node(self, node_id: str | None) -> None:
         """Show ``node_id`` (None: nothing)."""
@@ -143,12 +149,36 @@ class QtInspector(QScrollArea):
         col = QVBoxLayout(root)
         col.setContentsMargins(10, 8, 10, 8)
         col.setSpacing(6)
-        title = QLabel(f"{html.escape(cls.title)}  <span style='color:{theme.TEXT_DIM}; font-size:9pt'>"
+        heading = html.escape(inst.nickname or cls.title)
+        title = QLabel(f"{heading}  <span style='color:{theme.TEXT_DIM}; font-size:9pt'>"
                        f"{node_id} · {cls.type_id} v{cls.version}</span>")
         title.setObjectName("InspectorTitle")
         title.setTextFormat(Qt.RichText)
         title.setWordWrap(True)
         col.addWidget(title)
+        row = QHBoxLayout()
+        row.addWidget(QLabel("name"))
+        self.name_edit = QLineEdit(inst.nickname)
+        self.name_edit.setPlaceholderText(f"{cls.title} (a nickname shown on the node, in legends and messages)")
+        self.name_edit.setToolTip("The node's nickname (F2 or a double-click on its title renames it too)")
+        self.name_edit.editingFinished.connect(self._on_name_edited)
+        row.addWidget(self.name_edit, 1)
+        col.addLayout(row)
+        if inst.placeholder_for is not None:
+            missing = QLabel(f"<span style='color:{theme.STATE_COLORS['missing']}'><b>not installed</b>: the node "
+                             f"type {html.escape(inst.placeholder_for)} v{cls.version} is not in this installation. "
+                             "The node keeps its params and links and is saved back unchanged.</span>")
+            missing.setTextFormat(Qt.RichText)
+            missing.setWordWrap(True)
+            col.addWidget(missing)
+            if inst.params:
+                col.addWidget(_section("Stored parameters"))
+                stored = QLabel("<br>".join(f"<b>{html.escape(str(k))}</b> = {html.escape(_short(v))}"
+                                            for k, v in inst.params.items()))
+                stored.setTextFormat(Qt.RichText)
+                stored.setWordWrap(True)
+                stored.setTextInteractionFlags(Qt.TextSelectableByMouse)
+                col.addWidget(stored)
         doc = cls.doc()
         if doc:
             d = QLabel(html.escape(plain_doc(doc)))
@@ -161,6 +191,13 @@ class QtInspector(QScrollArea):
         self._state_label.setWordWrap(True)
         self._state_label.setTextFormat(Qt.RichText)
         col.addWidget(self._state_label)
+        self._note_label = QLabel()
+        self._note_label.setWordWrap(True)
+        self._note_label.setStyleSheet(f"color: {theme.PREVIEW_NOTE};")
+        self._note_label.setVisible(False)
+        col.addWidget(self._note_label)
+        item = self.scene.node_items.get(node_id) if hasattr(self.scene, "node_items") else None
+        self.set_preview_note(getattr(item, "preview_note", None))
         self.editors = {}
         self.reset_buttons = {}
         if sig.params:
@@ -178,6 +215,7 @@ class QtInspector(QScrollArea):
                 lk = g.link_to(f"{node_id}.{p.name}")
                 editor = make_param_widget(p, inst.params.get(p.name, p.default), compact=False)
                 editor.edited.connect(lambda value, key, n=p.name: self._edit(n, value, key))
+                editor.refused.connect(self._on_refused)
                 editor.setEnabled(lk is None)
                 editor.setMinimumWidth(60)
                 self.editors[p.name] = editor
@@ -236,6 +274,21 @@ class QtInspector(QScrollArea):
         self.setWidget(root)
         self.refresh_state()
 
+    def _on_name_edited(self) -> None:
+        if self.scene is not None and self.node_id is not None and self.node_id in self.scene.graph:
+            text = self.name_edit.text()
+            if text.strip() != self.scene.graph.node(self.node_id).nickname:
+                if not self.scene.set_nickname(self.node_id, text):
+                    self.name_edit.setText(self.scene.graph.node(self.node_id).nickname)
+
+    def set_preview_note(self, note: str | None) -> None:
+        """How the node's preview differs from its values (decimated to the budget, hidden)."""
+        label = getattr(self, "_note_label", None)
+        if label is None or self.node_id is None:
+            return
+        label.setText(f"preview: {note}" if note else "")
+        label.setVisible(bool(note))
+
     def refresh_state(self, values: dict | None = None) -> None:
         """Update the state line and output summaries (``values``: the node's outputs, if known)."""
         if self.node_id is None or self._state_label is None:
@@ -244,10 +297,12 @@ class QtInspector(QScrollArea):
         if st is None:
             self._state_label.setText(f"<span style='color:{theme.TEXT_DIM}'>not evaluated yet</span>")
         else:
-            color = theme.STATE_COLORS.get(st.status, theme.TEXT)
+            item = self.scene.node_items.get(self.node_id)
+            status = item.shown_status() if item is not None and item.state is st else st.status
+            color = theme.STATE_COLORS.get(status, theme.TEXT)
             when = "cached" if st.cached else f"{st.time * 1000:.1f} ms"
             msgs = "".join(f"<br>{html.escape(m)}" for m in st.messages)
-            self._state_label.setText(f"<span style='color:{color}'><b>{st.status}</b></span> · {when}{msgs}")
+            self._state_label.setText(f"<span style='color:{color}'><b>{status}</b></span> · {when}{msgs}")
         for name, (lab, o) in self._value_labels.items():
             v = None if values is None else values.get(name)
             text = describe_value(v) if v is not None else "—"
@@ -257,8 +312,14 @@ class QtInspector(QScrollArea):
     def _edit(self, name: str, value, key) -> None:
         if self.scene is not None and self.node_id is not None:
             ok = self.scene.edit_param(self.node_id, name, value, key)
-            if not ok:
-                self.editors[name].set_value(self.scene.graph.node(self.node_id).params[name])
+            if not ok:  # the engine refused it: the stored value stays, and the field says why
+                editor = self.editors[name]
+                editor.set_value(self.scene.graph.node(self.node_id).params[name])
+                editor.show_refusal(self.scene.last_error or f"param {name!r}: refused")
+
+    def _on_refused(self, reason: str) -> None:
+        if self.scene is not None:
+            self.scene.status.emit(reason, 6000)
 
     def reset_param(self, name: str) -> None:
         """Set ``name`` back to its default (one undo step)."""
@@ -283,6 +344,16 @@ class QtInspector(QScrollArea):
         g = self.scene.graph
         p = g.param_spec(self.node_id, name)
         btn.setEnabled(g.node(self.node_id).params.get(name) != p.default)
+
+
+def _short(value, limit: int = 120) -> str:
+    import json
+
+    try:
+        text = json.dumps(value, ensure_ascii=False)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _section(text: str) -> QLabel:

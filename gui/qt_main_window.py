@@ -41,6 +41,7 @@ from .qt_evaluation import QtEvaluation
 from .qt_inspector import QtInspector
 from .qt_messages import QtMessages
 from .qt_node_editor import QtNodeEditor, QtNodeScene
+from .qt_previews import QtPreviews
 from .qt_search import QtPalette
 from .qt_sweep import QtSweep, QtSweepDialog
 from .recovery import AUTOSAVE_INTERVAL_MS, Autosaver, RecentFiles, Recovery, find_recoveries
@@ -53,6 +54,7 @@ __all__ = [
     "ask_recover",
     "ask_open_path",
     "ask_save_path",
+    "ask_preview_budget",
     "show_error",
 ]
 
@@ -80,20 +82,25 @@ def ask_save_changes(parent, name: str) -> str:
     return {QMessageBox.Save: "save", QMessageBox.Discard: "discard"}.get(answer, "cancel")
 
 
-def ask_recover(parent, recovery: Recovery) -> bool:
-    """Offer a recovery file left by a studio that did not exit cleanly."""
+def ask_recover(parent, recovery: Recovery) -> str:
+    """Offer a recovery file left by a studio that did not exit cleanly: "recover", "discard" or "later"."""
     import time
 
     what = recovery.source or "an untitled graph"
     when = time.strftime("%Y-%m-%d %H:%M", time.localtime(recovery.saved_at)) if recovery.saved_at else "earlier"
-    answer = QMessageBox.question(
-        parent,
-        APP_NAME,
-        f"hyparflow studio did not close properly. Work on {what} was autosaved at {when}.\n\nRecover it?",
-        QMessageBox.Yes | QMessageBox.No,
-        QMessageBox.Yes,
-    )
-    return answer == QMessageBox.Yes
+    box = QMessageBox(parent)
+    box.setIcon(QMessageBox.Question)
+    box.setWindowTitle(APP_NAME)
+    box.setText(f"hyparflow studio did not close properly. Work on {what} was autosaved at {when}.")
+    box.setInformativeText("Recover it now, discard it, or keep it to decide at the next start?")
+    recover = box.addButton("Recover", QMessageBox.AcceptRole)
+    discard = box.addButton("Discard", QMessageBox.DestructiveRole)
+    later = box.addButton("Later", QMessageBox.RejectRole)
+    box.setDefaultButton(recover)
+    box.setEscapeButton(later)
+    box.exec()
+    clicked = box.clickedButton()
+    return "recover" if clicked is recover else "discard" if clicked is discard else "later"
 
 
 def ask_open_path(parent, start: str) -> str | None:
@@ -106,6 +113,18 @@ def ask_save_path(parent, start: str) -> str | None:
     if path and not Path(path).suffix:
         path += ".json"
     return path or None
+
+
+def ask_preview_budget(parent, current: int) -> int | None:
+    """Ask for the preview budget (vertices the 3D view may draw, shared by the previews); None when cancelled."""
+    from PySide6.QtWidgets import QInputDialog
+
+    value, ok = QInputDialog.getInt(
+        parent, "Preview budget",
+        "Vertices the 3D view may draw, shared by the previewed nodes; a larger\n"
+        "preview is drawn decimated (the values and the exports keep every vertex):", current, 10_000,
+        50_000_000, 100_000)
+    return int(value) if ok else None
 
 
 def show_error(parent, title: str, text: str) -> None:
@@ -167,6 +186,8 @@ class QtMainWindow(QMainWindow):
 
     document_changed = Signal()
     evaluation_done = Signal()
+    baked = Signal(object, str)        # the BakeReport (None) and the error ("")
+    _bake_relay = Signal(object, object)
 
     def __init__(self, *, registry=None, settings: QSettings | None = None, recovery_directory=None,
                  viewport: bool = True, plots: bool = True, autosave_interval_ms: int = AUTOSAVE_INTERVAL_MS):
@@ -177,9 +198,13 @@ class QtMainWindow(QMainWindow):
         self.path: Path | None = None
         self.example_name: str | None = None
         self._forced_dirty = False
-        self._shown: dict[str, tuple] = {}
+        self._bake_path: Path | None = None
+        self._bake_future = None
+        self._bake_executor = None
+        self._preview_tokens: dict[str, tuple] = {}      # node -> identity of the values it previews
+        self._delivered: dict[str, dict[str, tuple]] = {}  # node -> {"visuals"/"curves": token shown}
+        self._asked: dict[str, tuple] = {}                 # node -> (token, visuals, curves) last requested
         self._bypassed: dict[str, bool] = {}
-        self._frame_viewport = True
         self._offs = []
         self.setWindowTitle(APP_NAME)
         self.setDockOptions(QMainWindow.AnimatedDocks | QMainWindow.AllowTabbedDocks)
@@ -207,11 +232,28 @@ class QtMainWindow(QMainWindow):
         self._build_menus()
         self._wire_evaluation()
         self.messages.node_activated.connect(self.select_node)
+        self.messages.status_of = self._shown_status
+        self.messages.label_of = lambda node_id: self.scene.label(node_id)
+        if self.plots is not None:
+            self.plots.set_node_label(lambda node_id: self.scene.label(node_id))
+        if self.viewport is not None:
+            self.viewport.set_node_label(lambda node_id: self.scene.label(node_id))
         self.sweeper = QtSweep(self)
         self.sweeper.progress.connect(self._on_sweep_progress)
         self.sweeper.finished.connect(self._on_sweep_finished)
         self.sweeper.failed.connect(lambda text: self._show_status(f"sweep failed: {text}", 10000))
         self.palette_widget.activated.connect(self.editor.add_node_at_center)
+
+        self._bake_relay.connect(self._on_baked, Qt.QueuedConnection)
+        self.editor.node_menu_actions = [self.bake_action]
+        self.previews = QtPreviews(self, budget=self._saved_budget())
+        self.previews.ready.connect(self._on_preview_ready)
+        self.previews.idle.connect(self._on_previews_idle)
+        for dock in (self.viewport_dock, self.plots_dock):
+            if dock is not None:
+                dock.visibilityChanged.connect(self._on_dock_visibility)
+        if self.viewport is not None:
+            self.viewport.notes_changed.connect(self._update_preview_notes)
 
         self.autosaver = Autosaver(self._autosave_snapshot, recovery_directory, autosave_interval_ms, self)
         self._eval_timer = QTimer(self)
@@ -223,6 +265,16 @@ class QtMainWindow(QMainWindow):
         self._stale_timer.setInterval(250)
         self._stale_timer.timeout.connect(self._mark_pending_stale)
         self._stale_pending: set[str] = set()
+        self._final_states: dict | None = None   # a finished evaluation's states, shown with its previews
+        self._final_timer = QTimer(self)
+        self._final_timer.setSingleShot(True)
+        self._final_timer.setInterval(250)       # previews slower than this: the states show first
+        self._final_timer.timeout.connect(self._show_final_states)
+        self._state_buffer: dict = {}
+        self._state_timer = QTimer(self)
+        self._state_timer.setSingleShot(True)
+        self._state_timer.setInterval(120)
+        self._state_timer.timeout.connect(self._flush_states)
         self._progress_timer = QTimer(self)
         self._progress_timer.setSingleShot(True)
         self._progress_timer.setInterval(300)
@@ -327,8 +379,20 @@ class QtMainWindow(QMainWindow):
                                       "Evaluate and write every export node's files")
         self.cancel_action = act("&Cancel Evaluation", self.cancel_evaluation, QKeySequence(Qt.Key_Escape),
                                  "Stop the running evaluation")
+        self.bake_action = act("&Bake Selection to .3dm", lambda: self.bake_selection(), QKeySequence("Ctrl+B"),
+                               "Write the selected nodes' geometry to a Rhino model next to the graph")
+        self.bake_as_action = act("Bake Selection &As…", self.bake_selection_as, None,
+                                  "Write the selected nodes' geometry to a Rhino model you name")
         self.sweep_action = act("&Sweep…", self.open_sweep_dialog, None,
                                 "Vary a number param and plot a scalar output against it")
+        self.zoom_extents_action = None
+        if self.viewport is not None:
+            from .qt_viewport import ZOOM_EXTENTS_KEYS
+
+            self.zoom_extents_action = act("&Zoom Extents", self.viewport.reset_camera,
+                                           QKeySequence(ZOOM_EXTENTS_KEYS[0]), "Frame everything the 3D view shows")
+        self.preview_budget_action = act("Preview &Budget…", self.choose_preview_budget, None,
+                                         "How many vertices a preview may have before it is drawn decimated")
         self.auto_action = QAction("&Auto Evaluate", self)
         self.auto_action.setCheckable(True)
         self.auto_action.setChecked(True)
@@ -347,6 +411,9 @@ class QtMainWindow(QMainWindow):
         m.addAction(self.save_action)
         m.addAction(self.save_as_action)
         m.addSeparator()
+        m.addAction(self.bake_action)
+        m.addAction(self.bake_as_action)
+        m.addSeparator()
         m.addAction(self.screenshot_action)
         m.addSeparator()
         m.addAction(self.quit_action)
@@ -358,6 +425,10 @@ class QtMainWindow(QMainWindow):
                   self.editor.delete_action, self.editor.select_all_action):
             e.addAction(a)
         e.addSeparator()
+        for a in (self.editor.rename_action, self.editor.group_action, self.editor.ungroup_action,
+                  self.editor.add_note_action):
+            e.addAction(a)
+        e.addSeparator()
         e.addAction(self.editor.search_action)
         v = mb.addMenu("&View")
         v.addAction(self.editor.frame_action)
@@ -366,7 +437,12 @@ class QtMainWindow(QMainWindow):
             cams = v.addMenu("&Camera")
             for preset in ("iso", "top", "front"):
                 cams.addAction(preset.capitalize(), lambda p=preset: self.viewport.set_camera(p))
-            cams.addAction("Reset", self.viewport.reset_camera)
+            cams.addSeparator()
+            cams.addAction(self.zoom_extents_action)
+            cons = v.addMenu("C&onstruction Geometry")
+            for mode in ("auto", "show", "hide"):
+                cons.addAction(self.viewport.actions_by_name[f"construction.{mode}"])
+        v.addAction(self.preview_budget_action)
         v.addSeparator()
         for dock in (self.palette_dock, self.inspector_dock, self.viewport_dock, self.plots_dock, self.messages_dock,
                      self.history_dock):
@@ -422,15 +498,22 @@ class QtMainWindow(QMainWindow):
             ev.connect("node_removed", self._on_node_removed),
             ev.connect("flags_changed", self._on_flags_changed),
             ev.connect("signature_changed", lambda node_id: self._graph_changed([node_id])),
+            ev.connect("io_changed", self._on_io_changed),
+            ev.connect("nickname_changed", self._on_nickname_changed),
         ]
         self.scene.selected_nodes_changed.connect(self._on_selection)
         self.scene.status.connect(self._show_status)
         self.inspector.set_scene(self.scene)
 
     def _set_document(self, graph: Graph, path: Path | None, *, example: str | None = None, dirty: bool = False) -> None:
-        """Make ``graph`` the open document (the views follow it)."""
+        """Make ``graph`` the open document (the views follow it).
+
+        A running evaluation of the old document is cancelled and not waited for
+        (no event loop runs in here): its results, when its worker gets to its
+        next check, are dropped.
+        """
         self.evaluation.cancel()
-        self.evaluation.wait(30.0)
+        self.previews.clear()
         old_scene = self.scene
         old_scene.close()
         try:
@@ -442,6 +525,7 @@ class QtMainWindow(QMainWindow):
         self.graph = graph
         self.path = Path(path).resolve() if path is not None else None
         self.example_name = example
+        self._bake_path = None
         self._forced_dirty = dirty
         self.scene = QtNodeScene(graph, self.undo_stack, self)
         self.editor.setScene(self.scene)
@@ -453,13 +537,15 @@ class QtMainWindow(QMainWindow):
             MoveNodes(self.scene.arranged_positions()).do(graph)
         elif self.scene.overlapping():
             self._show_status("some nodes overlap: View ▸ Arrange Nodes (Ctrl+L) lays them out", 8000)
-        self._frame_viewport = True
         self.evaluation.set_graph(graph)
         self._attach_graph(graph)
-        self._shown.clear()
+        self._preview_tokens.clear()
+        self._delivered.clear()
+        self._asked.clear()
         self._bypassed = {n: graph.node(n).bypass for n in graph.node_ids()}
         if self.viewport is not None:
             self.viewport.clear()
+            self.viewport.set_design_nodes(self.design_nodes())
         if self.plots is not None:
             self.plots.clear()
         self.messages.clear_all()
@@ -469,8 +555,8 @@ class QtMainWindow(QMainWindow):
             self.autosaver.mark_dirty()
         else:
             self.autosaver.discard()
-        QTimer.singleShot(0, self.editor.frame_all)
-        self.editor.frame_all()
+        QTimer.singleShot(0, lambda: self.editor.frame_all(readable=True))  # again once the docks have their size
+        self.editor.frame_all(readable=True)
         self.document_changed.emit()
         self.schedule_evaluation()
 
@@ -584,24 +670,44 @@ class QtMainWindow(QMainWindow):
         return fileformat.dumps(self.graph), self.path
 
     def offer_recovery(self) -> bool:
-        """If a studio crashed with autosaved work, offer it back; True when a recovery was opened."""
-        found = find_recoveries(self.autosaver.directory)
-        for rec in found:
-            if not ask_recover(self, rec):
-                rec.discard()
-                continue
+        """Offer every unclaimed recovery file (a studio that crashed); True when one was opened.
+
+        Each is recovered, discarded or kept for the next start, as the user
+        chooses; a file is removed only after that choice, a recovered one once
+        this session has written its own copy. After one is recovered the others
+        stay for the next start (one document at a time).
+        """
+        found = find_recoveries(self.autosaver.directory, own_session=self.autosaver.session)
+        for k, rec in enumerate(found):
+            lock = rec.claim()
+            if rec.lock_path is not None and lock is None:
+                continue  # another studio starting now offers it
             try:
-                base = Path(rec.source).parent if rec.source else None
-                graph = fileformat.loads(rec.text(), base_dir=base, registry=self.registry)
-            except (fileformat.GraphFileError, OSError) as exc:
-                show_error(self, "Cannot recover", f"{rec.path}:\n{exc}")
-                rec.discard()
-                continue
-            self._set_document(graph, rec.source, dirty=True)
-            rec.discard()
-            self.autosaver.autosave(force=True)
-            self._show_status("recovered the autosaved graph — save it to keep it", 8000)
-            return True  # further recovery files are offered at the next start
+                answer = ask_recover(self, rec)
+                if answer == "discard":
+                    rec.discard()
+                    continue
+                if answer != "recover":
+                    continue
+                try:
+                    base = Path(rec.source).parent if rec.source else None
+                    graph = fileformat.loads(rec.text(), base_dir=base, registry=self.registry)
+                except (fileformat.GraphFileError, OSError) as exc:
+                    show_error(self, "Cannot recover", f"{rec.path}:\n{exc}\n\nThe file is kept in "
+                               f"{rec.path.parent}.")
+                    continue
+                if not self.maybe_save():
+                    return False
+                self._set_document(graph, rec.source, dirty=True)
+                if self.autosaver.autosave(force=True):  # our own copy first, then the crashed one goes
+                    rec.discard()
+                rest = len(found) - k - 1
+                more = f" ({rest} more recovery file{'s' if rest > 1 else ''} kept for the next start)" if rest else ""
+                self._show_status("recovered the autosaved graph — save it to keep it" + more, 8000)
+                return True
+            finally:
+                if lock is not None:
+                    lock.release()
         return False
 
     # -- evaluation ---------------------------------------------------------------------------------------
@@ -633,8 +739,10 @@ class QtMainWindow(QMainWindow):
                 self.evaluate()
             if not self.evaluation.wait(max(0.0, deadline - time.monotonic())):
                 return False
+            if not self.previews.wait(max(0.0, deadline - time.monotonic())):
+                return False
             QApplication.processEvents()
-            if not self._eval_timer.isActive() and not self.evaluation.busy:
+            if not self._eval_timer.isActive() and not self.evaluation.busy and not self.previews.busy:
                 return True
             if time.monotonic() > deadline:
                 return False
@@ -653,6 +761,27 @@ class QtMainWindow(QMainWindow):
             self.eval_label.setText("cancelling…")
             self._show_status("evaluation cancelled", 4000)
 
+    def _shown_status(self, node_id: str, state) -> str:
+        item = self.scene.node_items.get(node_id)
+        if state is not None and state.status == "error" and item is not None and item.waiting_for_input():
+            return "waiting"
+        return state.status if state is not None else "stale"
+
+    def _on_nickname_changed(self, node_id: str, nickname: str) -> None:
+        """A node was renamed: every place that names it follows (legends, messages, the inspector)."""
+        if self.plots is not None:
+            self.plots.rename_node(node_id)
+        if self.viewport is not None:
+            self.viewport.rename_node(node_id)
+        self.messages.refresh()
+        if self.inspector.node_id == node_id:
+            self.inspector.show_node(node_id)
+            self.inspector.refresh_state(self._values_or_none(node_id))
+
+    def _on_io_changed(self) -> None:
+        if self.viewport is not None:
+            self.viewport.set_design_nodes(self.design_nodes())
+
     def _graph_changed(self, node_ids) -> None:
         cone = set()
         for n in node_ids:
@@ -670,11 +799,7 @@ class QtMainWindow(QMainWindow):
         self._stale_pending = set()
 
     def _on_node_removed(self, node_id: str) -> None:
-        self._shown.pop(node_id, None)
-        if self.viewport is not None:
-            self.viewport.remove_node(node_id)
-        if self.plots is not None:
-            self.plots.remove_node(node_id)
+        self._drop_preview(node_id)
         self.messages.remove_node(node_id)
         self._graph_changed([])
 
@@ -686,10 +811,25 @@ class QtMainWindow(QMainWindow):
 
     def _on_node_state(self, node_id: str, state) -> None:
         self._stale_pending.discard(node_id)
-        self.scene.set_node_state(node_id, state)
-        self.messages.set_state(node_id, state)
-        if node_id == self.inspector.node_id:
-            self.inspector.refresh_state(self._values_or_none(node_id))
+        if state is not None and state.status in ("ok", "warning") and node_id in self.graph:
+            # its preview is built while the rest evaluates (the frame waits for the whole evaluation)
+            self._update_previews([node_id])
+        # shown with the others that arrive in the next moment: one repaint of the window, not one per node
+        # (with software OpenGL every repaint of a window holding the 3D view costs a composition)
+        self._state_buffer[node_id] = state
+        if not self._state_timer.isActive():
+            self._state_timer.start()
+
+    def _flush_states(self) -> None:
+        self._state_timer.stop()
+        buffered, self._state_buffer = self._state_buffer, {}
+        for node_id, state in buffered.items():
+            if node_id not in self.graph:
+                continue
+            self.scene.set_node_state(node_id, state)
+            self.messages.set_state(node_id, state)
+            if node_id == self.inspector.node_id:
+                self.inspector.refresh_state(self._values_or_none(node_id))
 
     def _on_progress(self, done: int, total: int, node_id: str) -> None:
         self.progress_bar.setMaximum(max(total, 1))
@@ -697,9 +837,10 @@ class QtMainWindow(QMainWindow):
         self.progress_bar.setFormat(f"{done}/{total}  {node_id}")
 
     def _on_busy(self, busy: bool) -> None:
+        if self.viewport is not None:
+            self.viewport.set_busy(busy or self.previews.busy)
         if busy:
-            self._progress_timer.start()
-            self.eval_label.setText("evaluating…")
+            self._progress_timer.start()  # "evaluating…" and the bar show only for an evaluation that lasts
         else:
             self._progress_timer.stop()
             self.progress_bar.setVisible(False)
@@ -709,21 +850,35 @@ class QtMainWindow(QMainWindow):
 
     def _show_progress(self) -> None:
         if self.evaluation.busy:
+            self.eval_label.setText("evaluating…")
             self.progress_bar.setVisible(True)
             self.cancel_button.setVisible(True)
 
     def _on_evaluation_finished(self, states: dict) -> None:
+        self._state_buffer.clear()  # the final states supersede what was buffered
+        self._state_timer.stop()
+        self._update_previews(self.graph.node_ids())
+        if self.viewport is not None:
+            self.viewport.set_highlight(set(self.scene.selected_node_ids()))
+        self._final_states = states
+        if self.previews.busy and self._viewport_live():
+            # the nodes' colours change in the frame that shows their previews: one repaint of the window
+            self._final_timer.start()
+        else:
+            self._show_final_states()
+
+    def _show_final_states(self) -> None:
+        """The finished evaluation's states on the canvas, in the messages, the inspector and the status bar."""
+        self._final_timer.stop()
+        states, self._final_states = self._final_states, None
+        if states is None:
+            return
         for node_id, state in states.items():
             if node_id in self.scene.node_items:
                 self.scene.set_node_state(node_id, state)
         self.messages.set_states({n: s for n, s in states.items() if n in self.graph})
-        for node_id in self.graph.node_ids():
-            self._update_preview(node_id)
-        if self.viewport is not None:
-            self.viewport.set_highlight(set(self.scene.selected_node_ids()))
-            if self._frame_viewport and self._shown:
-                self._frame_viewport = False  # a new document: frame everything it shows, once
-                self.viewport.reset_camera()
+        if self.viewport is not None and not self.previews.busy:
+            self.viewport.settle()
         if self.inspector.node_id is not None:
             self.inspector.refresh_state(self._values_or_none(self.inspector.node_id))
         counts = self.messages.counts()
@@ -732,6 +887,8 @@ class QtMainWindow(QMainWindow):
             bits.append("cancelled")
         if counts["error"]:
             bits.append(f"{counts['error']} error{'s' if counts['error'] > 1 else ''}")
+        if counts["waiting"]:
+            bits.append(f"{counts['waiting']} waiting for input")
         if counts["warning"]:
             bits.append(f"{counts['warning']} warning{'s' if counts['warning'] > 1 else ''}")
         self.eval_label.setText(" · ".join(bits))
@@ -758,46 +915,176 @@ class QtMainWindow(QMainWindow):
             return {name: values[name]}
         return dict(values)
 
-    def _update_preview(self, node_id: str) -> None:
-        if node_id not in self.graph:
-            return
-        inst = self.graph.node(node_id)
-        st = self.evaluation.state(node_id)
-        values = None
-        if inst.preview and not inst.type.is_export and st is not None and st.status in ("ok", "warning"):
-            values = self.preview_values(node_id)
-        if values is None:
-            if st is not None and st.status == "stale" and inst.preview:
-                return  # keep the last picture until a new one arrives
-            if self._shown.pop(node_id, None) is not None:
-                if self.viewport is not None:
-                    self.viewport.remove_node(node_id)
-                if self.plots is not None:
-                    self.plots.remove_node(node_id)
-            return
-        key = tuple((k, id(v)) for k, v in values.items())
-        if self._shown.get(node_id) == key:
-            return
-        self._shown[node_id] = key
+    # -- previews: built off the GUI thread, only for the docks that show --------------------------------
+    def design_nodes(self) -> list[str]:
+        """The nodes of the design surface: the graph's geometric outputs (a net or a mesh), the
+        one named ``net``/``surface``/``mesh`` first. The viewport frames them and measures
+        construction geometry against them."""
+        geometric = ("net", "affine_minimal_net", "mesh")
+        found = []
+        for _name, source in sorted(self.graph.outputs.items(),
+                                    key=lambda kv: (kv[0] not in ("net", "surface", "mesh"), kv[0])):
+            node, port = source.split(".", 1)
+            if node not in self.graph:
+                continue
+            ptype = self.graph.output_ports(node).get(port)
+            if ptype is not None and (ptype.name in geometric or set(getattr(ptype, "parents", ())) & {"net"}):
+                found.append(node)
+        return list(dict.fromkeys(found))
+
+    def _viewport_live(self) -> bool:
+        return self.viewport is not None and self.viewport.isVisible()
+
+    def _plots_live(self) -> bool:
+        return self.plots is not None and self.plots.isVisible()
+
+    def _drop_preview(self, node_id: str) -> None:
+        self._preview_tokens.pop(node_id, None)
+        self._asked.pop(node_id, None)
+        self._delivered.pop(node_id, None)
+        self.previews.discard(node_id)
         if self.viewport is not None:
+            self.viewport.remove_node(node_id)
+        if self.plots is not None:
+            self.plots.remove_node(node_id)
+        item = self.scene.node_items.get(node_id)
+        if item is not None:
+            item.set_preview_note(None)
+
+    def _update_preview(self, node_id: str) -> None:
+        self._update_previews([node_id])
+
+    def _update_previews(self, node_ids) -> None:
+        """Bring the previews of ``node_ids`` up to their values (the scene's budget shared by all previewed)."""
+        wanted = {}
+        for node_id in node_ids:
+            if node_id not in self.graph:
+                continue
+            inst = self.graph.node(node_id)
+            st = self.evaluation.state(node_id)
+            values = None
+            if inst.preview and not inst.type.is_export and st is not None and st.status in ("ok", "warning"):
+                values = self.preview_values(node_id)
+            if values is None:
+                if st is not None and st.status == "stale" and inst.preview:
+                    continue  # keep the last picture until a new one arrives
+                if node_id in self._preview_tokens:
+                    self._drop_preview(node_id)
+                continue
+            token = tuple((k, id(v)) for k, v in values.items())
+            self._preview_tokens[node_id] = token
+            wanted[node_id] = (values, token)
+        for node_id, (values, token) in wanted.items():
+            self._request_preview(node_id, values, token)
+
+    def _request_preview(self, node_id: str, values: dict, token) -> None:
+        """Ask for what the visible docks lack of this node's preview (a hidden dock gets nothing built)."""
+        got = self._delivered.get(node_id, {})
+        want_visuals = self._viewport_live() and got.get("visuals") != token
+        want_curves = self._plots_live() and got.get("curves") != token
+        asked = self._asked.get(node_id)
+        if asked is not None and asked[0] == token and self.previews.pending(node_id):
+            if not ((want_visuals and not asked[1]) or (want_curves and not asked[2])):
+                return  # what is wanted is on its way
+            want_visuals, want_curves = want_visuals or asked[1], want_curves or asked[2]  # one request for both
+        if want_visuals or want_curves:
+            self._asked[node_id] = (token, want_visuals, want_curves)
+            shown = self.viewport.shown_counts(node_id) if want_visuals else None
+            self.previews.request(node_id, values, token, visuals=want_visuals, curves=want_curves, shown=shown,
+                                  share=self._preview_share())
+            if self.viewport is not None:
+                self.viewport.set_busy(True)
+
+    def _preview_share(self) -> int:
+        """How many nodes share the 3D view's budget: those whose eye is open (exports aside)."""
+        g = self.graph
+        return max(1, sum(1 for n in g.node_ids() if g.node(n).preview and not g.node(n).type.is_export))
+
+    def _on_preview_ready(self, node_id: str, preview) -> None:
+        if self._preview_tokens.get(node_id) != preview.token or node_id not in self.graph:
+            return  # superseded, or the node is gone
+        got = self._delivered.setdefault(node_id, {})
+        if preview.visuals is not None and self.viewport is not None:
             try:
-                self.viewport.show_values(node_id, values)
+                self.viewport.show_visuals(node_id, preview.visuals, preview.problems)
             except Exception as exc:  # a value the viewport cannot draw must not stop the others
                 log.warning("viewport: %s: %s", node_id, exc)
-        if self.plots is not None:
+            got["visuals"] = preview.token
+        if preview.curves is not None and self.plots is not None:
             try:
-                self.plots.show_values(node_id, values)
+                self.plots.show_curves(node_id, preview.curves)
             except Exception as exc:
                 log.warning("plots: %s: %s", node_id, exc)
+            got["curves"] = preview.token
+
+    def _on_previews_idle(self) -> None:
+        if self.viewport is not None and not self.evaluation.busy:
+            self.viewport.set_busy(False)
+            self.viewport.settle()
+            if self._final_states is not None:
+                self.viewport.render_now_if_due()  # the frame and the nodes' new colours in one repaint
+        if self._final_states is not None and not self.evaluation.busy:
+            self._show_final_states()
+
+    def _on_dock_visibility(self, _visible: bool = True) -> None:
+        """A dock came into view: build what it missed while hidden (the latest values only)."""
+        for node_id, token in list(self._preview_tokens.items()):
+            values = self.preview_values(node_id)
+            if values is not None and tuple((k, id(v)) for k, v in values.items()) == token:
+                self._request_preview(node_id, values, token)
+
+    def _update_preview_notes(self) -> None:
+        """Tell each node how its picture differs from its values (decimated, hidden, not drawable)."""
+        notes = self.viewport.notes() if self.viewport is not None else {}
+        for node_id, item in self.scene.node_items.items():
+            item.set_preview_note(notes.get(node_id))
+        if self.inspector.node_id is not None:
+            self.inspector.set_preview_note(notes.get(self.inspector.node_id))
+
+    def _saved_budget(self) -> int:
+        from .visuals import SCENE_BUDGET
+
+        try:
+            value = int(self.settings.value("previewBudget", SCENE_BUDGET))
+        except (TypeError, ValueError):
+            value = SCENE_BUDGET
+        return max(10_000, value)
+
+    def set_preview_budget(self, vertices: int) -> None:
+        """Vertices the 3D view may draw, shared by the previews (kept in the settings); previews are rebuilt."""
+        vertices = max(10_000, int(vertices))
+        self.settings.setValue("previewBudget", vertices)
+        if vertices == self.previews.budget:
+            return
+        self.previews.budget = vertices
+        self._delivered.clear()
+        self._asked.clear()
+        for node_id in list(self._preview_tokens):
+            values = self.preview_values(node_id)
+            if values is not None:
+                self._request_preview(node_id, values, self._preview_tokens[node_id])
+
+    def choose_preview_budget(self) -> None:
+        value = ask_preview_budget(self, self.previews.budget)
+        if value is not None:
+            self.set_preview_budget(value)
+            from .visuals import BYTES_PER_VERTEX
+
+            self._show_status(f"the 3D view draws at most {value:,} vertices (about "
+                              f"{value * BYTES_PER_VERTEX / 2**20:,.0f} MB); larger previews are decimated", 6000)
 
     def shortcut_text(self) -> str:
         """Every shortcut of the studio as an HTML table (Help ▸ Keyboard Shortcuts)."""
         rows = []
-        actions = [self.new_action, self.open_action, self.save_action, self.save_as_action, self.undo_action,
+        actions = [self.new_action, self.open_action, self.save_action, self.save_as_action, self.bake_action,
+                   self.undo_action,
                    self.redo_action, self.editor.copy_action, self.editor.paste_action,
                    self.editor.duplicate_action, self.editor.delete_action, self.editor.select_all_action,
-                   self.editor.search_action, self.editor.frame_action, self.editor.arrange_action,
+                   self.editor.search_action, self.editor.rename_action, self.editor.group_action,
+                   self.editor.ungroup_action, self.editor.frame_action, self.editor.arrange_action,
                    self.evaluate_action, self.run_exports_action, self.cancel_action]
+        if self.zoom_extents_action is not None:
+            actions.append(self.zoom_extents_action)
         for a in actions:
             keys = ", ".join(k.toString(QKeySequence.NativeText) for k in a.shortcuts())
             rows.append(f"<tr><td>{a.text().replace('&', '')}</td><td><b>{keys}</b></td></tr>")
@@ -807,11 +1094,83 @@ class QtMainWindow(QMainWindow):
             ("Zoom", "mouse wheel (around the cursor)"),
             ("Pan", "middle-drag, or Space + drag"),
             ("Select", "click, Shift/Ctrl+click, or drag a rectangle"),
+            ("Rename a node", "double-click its title, or F2"),
+            ("Move a group", "drag its title bar"),
+            ("3D view", "left-drag orbits, middle-drag pans, wheel zooms; Home: zoom extents"),
         )]
         return "<table cellspacing=6>" + "".join(rows) + "</table>"
 
     def show_shortcuts(self) -> None:
         QMessageBox.information(self, "Keyboard shortcuts", self.shortcut_text())
+
+    # -- bake -------------------------------------------------------------------------------------------------
+    def bake_target(self) -> Path:
+        """Where a one-click bake writes: the path chosen last for this document, else ``<graph>.bake.3dm``
+        next to the graph file (``out/`` under the working folder for an untitled graph)."""
+        if self._bake_path is not None:
+            return self._bake_path
+        if self.path is not None:
+            return self.path.with_name(f"{self.path.stem}.bake.3dm")
+        stem = Path(self.example_name).stem if self.example_name else "untitled"
+        return Path(os.getcwd()) / "out" / f"{stem}.bake.3dm"
+
+    def bake_selection(self, path=None) -> bool:
+        """Bake the selected nodes' current geometry into one .3dm (off the GUI thread); False when
+        there is nothing to bake. :attr:`baked` reports the result."""
+        nodes = self.scene.selected_node_ids()
+        if not nodes:
+            self._show_status("bake: select the nodes whose geometry to bake", 5000)
+            return False
+        items, missing = [], []
+        for n in nodes:
+            values = self._values_or_none(n)
+            if values is None or self.graph.node(n).type.is_export:
+                missing.append(self.scene.label(n))
+                continue
+            items.append((self.scene.label(n), values))
+        if not items:
+            self._show_status(f"bake: no results to bake ({', '.join(missing)} not evaluated or failed)", 6000)
+            return False
+        target = Path(path) if path is not None else self.bake_target()
+        if self._bake_future is not None and not self._bake_future.done():
+            self._show_status("bake: the previous bake is still being written", 4000)
+            return False
+        from concurrent.futures import ThreadPoolExecutor
+
+        from .bake import bake_3dm
+
+        title = str(self.graph.meta.get("title") or self.document_name())
+        if self._bake_executor is None:
+            self._bake_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hyparflow-bake")
+        self._show_status(f"baking {len(items)} node{'s' if len(items) > 1 else ''} to {target}…", 0)
+        fut = self._bake_executor.submit(bake_3dm, items, target, title=title)
+        self._bake_future = fut
+        fut.add_done_callback(lambda f: self._bake_relay.emit(f, missing))
+        return True
+
+    def bake_selection_as(self) -> bool:
+        start = str(self.bake_target())
+        path, _ = QFileDialog.getSaveFileName(self, "Bake selection to", start, "Rhino models (*.3dm)")
+        if not path:
+            return False
+        if not path.lower().endswith(".3dm"):
+            path += ".3dm"
+        self._bake_path = Path(path)
+        return self.bake_selection(self._bake_path)
+
+    def _on_baked(self, future, missing) -> None:
+        exc = future.exception()
+        if exc is not None:
+            self._show_status(f"bake failed: {exc}", 10000)
+            self.baked.emit(None, str(exc))
+            return
+        report = future.result()
+        bits = [f"baked {report.objects:,} object{'s' if report.objects != 1 else ''} from "
+                f"{len(report.layers)} node{'s' if len(report.layers) != 1 else ''} to {report.path}"]
+        if report.skipped or missing:
+            bits.append("left out: " + "; ".join(report.skipped + [f"{m} (no result)" for m in missing]))
+        self._show_status(" — ".join(bits), 10000)
+        self.baked.emit(report, "")
 
     # -- sweeps ---------------------------------------------------------------------------------------------
     def open_sweep_dialog(self) -> None:
@@ -865,8 +1224,8 @@ class QtMainWindow(QMainWindow):
     def grab_window(self):
         """A picture of the whole window with the viewport freshly rendered."""
         QApplication.processEvents()
-        if self.viewport is not None:
-            self.viewport.render()
+        if self.viewport is not None and self.viewport.isVisible():
+            self.viewport.image(quality=True)  # the picture shown, multisampled
         QApplication.processEvents()
         pix = self.grab()
         vp = self.viewport
@@ -902,9 +1261,11 @@ class QtMainWindow(QMainWindow):
     def _on_shutdown(self) -> None:
         """Stop evaluating and autosaving; the work is saved or knowingly discarded."""
         self._shut_down = True
-        self.autosaver.stop()
+        self.previews.shutdown()
         self.evaluation.shutdown()
-        self.autosaver.discard()
+        if self._bake_executor is not None:
+            self._bake_executor.shutdown(wait=True)  # a model being written is finished, not cut off
+        self.autosaver.close()
         if self.viewport is not None:
             self.viewport.close_plotter()
 
@@ -916,6 +1277,7 @@ class QtMainWindow(QMainWindow):
             self.autosaver.autosave(force=True)
             self.autosaver.stop()
             self._shut_down = True
+            self.previews.shutdown()
             self.evaluation.shutdown()
             if self.viewport is not None:
                 self.viewport.close_plotter()

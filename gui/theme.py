@@ -9,7 +9,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-from PySide6.QtGui import QColor, QPalette
+from PySide6.QtGui import QColor, QFont, QPalette
 from PySide6.QtWidgets import QApplication
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "ACCENT",
     "STATE_COLORS",
     "category_color",
+    "font",
     "apply_dark_theme",
 ]
 
@@ -35,14 +36,18 @@ NODE_BODY_BYPASS = "#2a2c30"
 TEXT = "#e3e6ea"
 TEXT_DIM = "#9aa1ab"
 ACCENT = "#4f8fe6"
+PREVIEW_NOTE = "#d8b25a"      # "this preview is decimated / hidden"
+MISSING_TITLE = "#5b5560"     # title bar of a node whose type is not installed
 
 #: border colours of a node by evaluation state
 STATE_COLORS = {
     "ok": "#4caf50",
     "warning": "#ff9800",
+    "waiting": "#ffa726",   # a required input is not connected yet: incomplete, not failed (Grasshopper's orange)
     "error": "#f44336",
     "blocked": "#8e2b2b",
     "stale": "#6b7078",
+    "missing": "#c678dd",   # the node type is not installed (a placeholder that keeps the file's node)
 }
 
 _CATEGORY_COLORS = {
@@ -74,6 +79,14 @@ def category_color(category: str) -> QColor:
         return QColor(hexcode)
     h = int(hashlib.sha1(category.encode("utf-8")).hexdigest()[:4], 16) % 360
     return QColor.fromHsl(h, 90, 95)
+
+
+def font(size: float = 9.0, bold: bool = False) -> QFont:
+    """The canvas's font at ``size`` points."""
+    f = QFont()
+    f.setPointSizeF(size)
+    f.setBold(bold)
+    return f
 
 
 def _palette() -> QPalette:

@@ -1,4 +1,6 @@
-"""The certificates and panel measures as first written (per sample, per patch): the reference the faster kernel is checked against.
+"""The certificates and panel measures as first written (per sample, per patch).
+
+They are the reference the faster kernel is checked against.
 
 Kept verbatim (imports made absolute) from the kernel before it was vectorised
 and chunked; the tests compare the kernel's results with these.
@@ -7,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nodes.geometry.errors import DegenerateError, ShapeError, as_integer, as_net
+from nodes.geometry.errors import DegenerateError, as_integer, as_net
 from nodes.geometry.types import AffineMinimalNet
 
 __all__ = [

@@ -184,8 +184,10 @@ def test_rhino_patches_are_exact_bilinear_surfaces(tmp_path, normals):
             assert (srf.OrderU, srf.OrderV, srf.Points.CountU, srf.Points.CountV) == (2, 2, 2, 2)
             assert not srf.IsRational
             (u0, u1), (v0, v1) = (srf.Domain(0).T0, srf.Domain(0).T1), (srf.Domain(1).T0, srf.Domain(1).T1)
-            at = (lambda s, t: srf.PointAt(v0 + t * (v1 - v0), u0 + s * (u1 - u0))) if turned else \
-                (lambda s, t: srf.PointAt(u0 + s * (u1 - u0), v0 + t * (v1 - v0)))  # noqa: E731
+
+            def at(s, t, srf=srf, u0=u0, u1=u1, v0=v0, v1=v1):  # x(s, t): a turned patch runs u along the net's j
+                u, v = u0 + s * (u1 - u0), v0 + t * (v1 - v0)
+                return srf.PointAt(v, u) if turned else srf.PointAt(u, v)
             for (s, t), want in (((0, 0), f[i, j]), ((1, 0), f[i + 1, j]), ((0, 1), f[i, j + 1]),
                                  ((1, 1), f[i + 1, j + 1]), ((0.5, 0.5), 0.25 * (f[i, j] + f[i + 1, j] + f[i, j + 1]
                                                                                    + f[i + 1, j + 1]))):

@@ -63,7 +63,7 @@ def test_canonical_text(reg):
     top = [ln.split('"')[1] for ln in lines if ln.startswith('  "')]
     assert top == sorted(top) == ["format", "inputs", "layout", "links", "meta", "nodes", "outputs", "version"]
     assert '    {"from": "a.value", "to": "s.x"},' in lines  # one line per link
-    assert '    "s": {"pos": [260, 0]},' in lines  # one line per layout entry
+    assert '      "s": {"pos": [260, 0]},' in lines  # one line per layout entry
     assert all((len(ln) - len(ln.lstrip(" "))) % 2 == 0 for ln in lines)
     assert json.loads(text)["nodes"][0]["params"] == {"value": 2.0}
 
@@ -83,7 +83,8 @@ def test_moving_a_node_changes_one_line(reg):
     g.move_node("s", (300, -20.5))
     after = ff.dumps(g).splitlines()
     changed = [(a, b) for a, b in zip(before, after) if a != b]
-    assert len(before) == len(after) and changed == [('    "s": {"pos": [260, 0]},', '    "s": {"pos": [300, -20.5]},')]
+    assert len(before) == len(after) and changed == [('      "s": {"pos": [260, 0]},',
+                                                     '      "s": {"pos": [300, -20.5]},')]
 
 
 def test_node_and_link_order_is_stable(reg):
@@ -102,11 +103,13 @@ def test_flags_and_meta_round_trip(reg, tmp_path):
     g.meta["title"] = "Käferböck — Pottmann"
     path = ff.save(g, tmp_path / "g.json")
     raw = path.read_bytes()
-    assert "Käferböck".encode("utf-8") in raw  # UTF-8, not \u escapes
+    assert "Käferböck".encode() in raw  # UTF-8, not \u escapes
     back = ff.load(path, registry=reg)
     assert back.node("a").preview is False and back.node("s").bypass is True
     assert back.meta["title"] == "Käferböck — Pottmann"
-    assert json.loads(raw)["layout"]["a"] == {"pos": [0, 0], "preview": False}
+    saved = json.loads(raw)
+    assert saved["layout"]["nodes"]["a"] == {"pos": [0, 0], "preview": False}
+    assert saved["nodes"][1]["bypass"] is True and "bypass" not in saved["nodes"][0]  # bypass changes results
     assert back.base_dir == tmp_path.resolve()
 
 
@@ -162,7 +165,7 @@ def test_v0_fixture_is_migrated(reg, tmp_path):
     # demo.scale was at version 1 then (param "k"); the node type migration renamed it
     assert g.node("s").params == {"factor": 4.0}
     saved = json.loads(ff.dumps(g))
-    assert saved["format"] == "hyparflow-graph" and saved["version"] == 1
+    assert saved["format"] == "hyparflow-graph" and saved["version"] == ff.VERSION
     assert {n["id"]: n["type_version"] for n in saved["nodes"]} == {"a": 1, "s": 2, "save": 1}
     states = Evaluator(g, out_dir=tmp_path).evaluate(["save"], run_exports=True)
     assert states["save"].status == "ok"
@@ -210,7 +213,7 @@ def test_many_problems_reported_at_once(reg):
         "nodes": [
             {"id": "a", "type": "demo.number", "type_version": 1, "params": {"value": 2e7}},  # out of range
             {"id": "a", "type": "demo.number", "type_version": 1, "params": {}},  # duplicate id
-            {"id": "t", "type": "demo.scael", "type_version": 1, "params": {}},  # unknown type
+            {"id": "t", "type": "demo.Scale", "type_version": 1, "params": {}},  # not a type id
             {"id": "c", "type": "demo.check", "type_version": 1, "params": {"limit": "ten", "colour": 1}},
             {"id": "d", "type": "demo.check", "type_version": 1, "params": {}},
             {"id": "2bad", "type": "demo.number", "type_version": 1},
@@ -253,20 +256,20 @@ def test_many_problems_reported_at_once(reg):
         ("c", "inputs.y"),
         ("c", "inputs.z"),
         ("c", "outputs.r"),
-        (None, "layout.ghost"),
-        ("d", "layout.d.pos"),
-        ("d", "layout.d.colour"),
+        (None, "layout.nodes.ghost"),
+        ("d", "layout.nodes.d.pos"),
+        ("d", "layout.nodes.d.colour"),
     }
     assert got == expected, sorted(got ^ expected, key=str)
     by = {(p.node_id, p.field): p for p in probs}
-    assert "closest: 'demo.scale'" in by[("t", "type")].expected
+    assert by[("t", "type")].expected.startswith("a node type id 'category.snake_name' (closest: 'demo.scale'")
     assert by[("a", "params.value")].expected == "a number in [-1000000.0, 1000000.0]"
     assert by[("a", "params.value")].found == "number 20000000.0"
     assert "cycle" in by[(None, "links[1]")].found and by[(None, "links[1]")].expected == "an acyclic graph"
     assert "one of ['a', 'b', 'c']" in by[("l", "params.mode")].expected
     text = str(ff.GraphFileError(probs, "g.json"))
     assert text.startswith(f"g.json: {len(probs)} problems")
-    assert "node 't', field 'type': expected a known node type (closest: 'demo.scale'" in text
+    assert "node 't', field 'type': expected a node type id 'category.snake_name' (closest: 'demo.scale'" in text
 
 
 @pytest.mark.parametrize(
@@ -313,7 +316,7 @@ def test_names_must_be_identifiers_to_the_end(reg):
 
 
 def test_newer_version_says_so(reg):
-    (p,) = problems_of('{"format": "hyparflow-graph", "version": 2, "nodes": []}', reg)
+    (p,) = problems_of(f'{{"format": "hyparflow-graph", "version": {ff.VERSION + 1}, "nodes": []}}', reg)
     assert "newer hyparflow" in p.expected
 
 
@@ -352,10 +355,15 @@ def test_two_links_into_one_input(reg):
 def test_nothing_in_a_file_is_imported_or_evaluated(reg):
     before = set(sys.modules)
     d = doc()
-    d["nodes"][0]["type"] = "json.tool"  # an importable module name is still just an unknown type id
+    d["nodes"][0]["type"] = "json.tool"  # an importable module name is still just a type id: not installed
     d["nodes"][1]["params"] = {"factor": "__import__('os').system('false')"}
     probs = problems_of(json.dumps(d), reg)
-    assert {p.field for p in probs} >= {"type", "params.factor"}
+    assert [p.field for p in probs] == ["params.factor"]
+    d["nodes"][1]["params"] = {}
+    g = ff.loads(json.dumps(d), registry=reg)
+    assert g.node("a").placeholder_for == "json.tool"
+    assert Evaluator(g).evaluate()["a"].messages == ["node type 'json.tool' is not installed "
+                                                     "(install the node library that provides it)"]
     assert "json.tool" not in sys.modules
     assert not {m for m in set(sys.modules) - before if m.startswith(("json", "os"))}
 

@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 
 import tests.reference_certificates as ref
-from nodes.geometry import _vec
 from nodes.geometry import (
+    _vec,
     bilinear_mesh,
     c1_defect,
     conoidal_defect,
     lelievre,
     panel_table,
     patch_area,
-    rulings,
     ruling_angles,
+    rulings,
     singular_faces,
     smoothness,
     smoothness_fields,

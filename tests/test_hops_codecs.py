@@ -15,7 +15,17 @@ rhino3dm = pytest.importorskip("rhino3dm")
 from graph_engine import Graph, Out, default_registry  # noqa: E402
 from graph_engine.fileformat import save  # noqa: E402
 from graph_engine.hops import (  # noqa: E402
-    Codec, EncodeError, HopsApp, InputError, Item, RequestError, Wire, codec_for, parse_path, parse_request, path_text,
+    Codec,
+    EncodeError,
+    HopsApp,
+    InputError,
+    Item,
+    RequestError,
+    Wire,
+    codec_for,
+    parse_path,
+    parse_request,
+    path_text,
     register_codec,
 )
 from nodes import hops as codecs  # noqa: E402
@@ -146,7 +156,8 @@ def test_lines_arrows_polylines_tables_and_fields():
 
 
 def test_scalars_vectors_and_lists():
-    enc = lambda t, v, p=0, w=Wire(): items(codec_for(t).encode(v, w, p))  # noqa: E731
+    wire = Wire()
+    enc = lambda t, v, p=0, w=wire: items(codec_for(t).encode(v, w, p))  # noqa: E731
     assert enc("float", 2.5, 2, MM) == [[("System.Double", 2.5e6)]]
     assert enc("int", np.int64(7)) == [[("System.Int32", 7)]] and enc("bool", True) == [[("System.Boolean", True)]]
     assert enc("str", "a \"b\"\nc") == [[("System.String", "a \"b\"\nc")]]

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import nodes.geometry.panels as pn
-from nodes.geometry import GeometryError, lelievre, panel_table, thomsen_type1
 from graph_engine.node import ParamError
+from nodes.geometry import GeometryError, lelievre, panel_table, thomsen_type1
 from tests.node_helpers import run
 
 

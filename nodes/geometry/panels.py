@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._vec import Check, CHUNK_ELEMENTS
+from ._vec import CHUNK_ELEMENTS, Check
 from .errors import GeometryError, ShapeError, as_points, as_real
 
 __all__ = ["RELABELLINGS", "corner_distances", "signed_volumes", "volume_bound", "congruent", "panel_families",
@@ -280,7 +280,7 @@ def _families_by_pairs(leader, pending, probes, order, starts, counts, inv, t, r
     matching pairs are kept), then resolved in rounds."""
     C, dist, vol, reach = inv
     step = max(1, CHUNK_ELEMENTS // 8)
-    hits_k, hits_l = [], []
+    hits_lo, hits_hi = [], []
     for a in range(0, len(pending), step):
         if check is not None:
             check()
@@ -289,24 +289,24 @@ def _families_by_pairs(leader, pending, probes, order, starts, counts, inv, t, r
         k_of = ks[slot_k]
         c_of = probes[k_of, slot]
         n_of = counts[c_of]
-        # the members of every probed cell, as pairs (k, l): a ragged arange over the cells
-        k = np.repeat(k_of, n_of)
+        # the members of every probed cell, as pairs (lo, hi): a ragged arange over the cells
+        lo = np.repeat(k_of, n_of)
         first = np.repeat(starts[c_of] - np.cumsum(n_of) + n_of, n_of)
-        l = order[first + np.arange(len(k))]
-        keep = l > k
-        k, l = k[keep], l[keep]
-        keep = _near(dist[k], dist[l], r)
-        k, l = k[keep], l[keep]
-        hit = _matches(_centred(C[k]), dist[k], vol[k], reach[k], _centred(C[l]), dist[l], vol[l], reach[l],
+        hi = order[first + np.arange(len(lo))]
+        keep = hi > lo
+        lo, hi = lo[keep], hi[keep]
+        keep = _near(dist[lo], dist[hi], r)
+        lo, hi = lo[keep], hi[keep]
+        hit = _matches(_centred(C[lo]), dist[lo], vol[lo], reach[lo], _centred(C[hi]), dist[hi], vol[hi], reach[hi],
                        t, r, mirror)
-        hits_k.append(k[hit])
-        hits_l.append(l[hit])
-    k, l = np.concatenate(hits_k), np.concatenate(hits_l)
-    _resolve(leader, pending, k, l)
+        hits_lo.append(lo[hit])
+        hits_hi.append(hi[hit])
+    lo, hi = np.concatenate(hits_lo), np.concatenate(hits_hi)
+    _resolve(leader, pending, lo, hi)
 
 
-def _resolve(leader: np.ndarray, pending: np.ndarray, k: np.ndarray, l: np.ndarray) -> None:
-    """The families of the ``pending`` panels from their matching pairs (k < l), in rounds, as panel order gives them.
+def _resolve(leader: np.ndarray, pending: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """The families of the ``pending`` panels from their matching pairs (lo < hi), in rounds, as panel order gives them.
 
     The rule (that of a pass in panel order): a panel leads a family unless it matches an earlier leader, and
     then joins the earliest one it matches.  Each round, a panel with no undecided earlier match and no leader
@@ -322,24 +322,24 @@ def _resolve(leader: np.ndarray, pending: np.ndarray, k: np.ndarray, l: np.ndarr
     todo = pending
 
     def blocked():
-        both = undecided[k] & undecided[l]
+        both = undecided[lo] & undecided[hi]
         out = np.full(P, none)
-        np.minimum.at(out, l[both], k[both])  # the earliest undecided panel each panel matches
+        np.minimum.at(out, hi[both], lo[both])  # the earliest undecided panel each panel matches
         return out
 
     while todo.size:
         heads = todo[(blocked()[todo] == none) & (lead_of[todo] == none)]
         leader[heads] = heads
         undecided[heads] = False
-        led = ~undecided[k] & (leader[k] == k) & undecided[l]
-        np.minimum.at(lead_of, l[led], k[led])
+        led = ~undecided[lo] & (leader[lo] == lo) & undecided[hi]
+        np.minimum.at(lead_of, hi[led], lo[led])
         early = blocked()
         join = todo[undecided[todo] & (lead_of[todo] < early[todo])]
         leader[join] = lead_of[join]
         undecided[join] = False
         todo = todo[undecided[todo]]
-        keep = undecided[l] & undecided[k]  # the leaders' pairs are in lead_of; members' pairs no longer matter
-        k, l = k[keep], l[keep]
+        keep = undecided[hi] & undecided[lo]  # the leaders' pairs are in lead_of; members' pairs no longer matter
+        lo, hi = lo[keep], hi[keep]
 
 
 def _families_one_by_one(leader, pending, probes, order, starts, counts, inv, t, r, mirror, check) -> None:
@@ -371,9 +371,9 @@ def _families_one_by_one(leader, pending, probes, order, starts, counts, inv, t,
         a0 = _centred(C[k : k + 1])
         for a in range(0, len(cand), step):
             sub = cand[a : a + step]
-            n_sub = len(sub)
-            rep = lambda x: np.broadcast_to(x, (n_sub,) + x.shape[1:])  # noqa: E731
-            sub = sub[_matches(rep(a0), rep(dist[k : k + 1]), rep(vol[k : k + 1]), rep(reach[k : k + 1]),
+            m = len(sub)
+            sub = sub[_matches(np.broadcast_to(a0, (m, 4, 3)), np.broadcast_to(dist[k], (m, 6)),
+                               np.broadcast_to(vol[k], (m,)), np.broadcast_to(reach[k], (m,)),
                                _centred(C[sub]), dist[sub], vol[sub], reach[sub], t, r, mirror)]
             leader[sub] = k
             done[sub] = True

@@ -11,10 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from .affine import affine_map_to_corners
-from .lelievre import _check_star_shaped
 from .curves import subdivide_4pt
 from .errors import GeometryError, RegularityError, ShapeError, as_integer, as_points, as_real
-from .lelievre import lelievre
+from .lelievre import _check_star_shaped, lelievre
 from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = ["net_from_corners_and_normals", "refine"]

@@ -222,7 +222,8 @@ def set_3dm_properties(path, *, notes: str | None = None, file_name: str | None 
     path.write_bytes(b"".join(out))
 
 
-def rhino_objects(M: int, N: int, rulings: int, extra_lines: int = 0, mode: str = "patches", target: bool = False) -> int:
+def rhino_objects(M: int, N: int, rulings: int, extra_lines: int = 0, mode: str = "patches",
+                  target: bool = False) -> int:
     """The number of objects a model of an M x N net holds: panels, net polylines, rulings, extra curves, target.
 
     >>> rhino_objects(17, 17, 2)
