@@ -123,7 +123,7 @@ def test_net_parameter_errors():
         "r": ("net.enneper", {"u_min": 1.0, "u_max": -1.0}),
         "big": ("net.thomsen", {"v_min": -800.0, "v_max": 1.0, "u_count": 3, "v_count": 3}),
     }, [("a0.value", "t.alpha")])
-    assert_error(st["t"], "param 'alpha'", "0.0", "pi/2")
+    assert_error(st["t"], "param 'alpha'", "0.0", "must be > 0.0")   # an open bound: 0 < alpha < pi/2
     assert_error(st["r"], "param 'u_max'", "u_min = 1.0", "-1.0")
     assert_error(st["big"], "param 'v_min'", "-800.0")
 
@@ -319,7 +319,7 @@ def test_panel_of_the_hypar_z_xy_by_hand(h):
     ev, st = run({"p": ("net.points", {"points": pts, "columns": 2}), "t": ("analyze.panels", {})},
                  [("p.net", "t.net")])
     assert st["t"].status == "ok", st["t"]
-    row = {k: float(np.asarray(v)[0]) for k, v in ev.value("t", "table").columns.items()}
+    row = {k: float(np.asarray(v)[0]) for k, v in ev.value("t", "table").columns.items() if k != "id"}
     mean_edge = (2.0 + 2.0 * math.hypot(1.0, h)) / 4.0
     assert [row["axis_x"], row["axis_y"], abs(row["axis_z"])] == pytest.approx([0.0, 0.0, 1.0])
     assert row["twist"] == pytest.approx(h / mean_edge)  # |f00 - f10 + f11 - f01| / mean edge length
