@@ -236,12 +236,13 @@ class TriangleSet:
         every triangle that could be closer has its centroid within u + R, so
         the centroids within rho = u + R + 2 ``slack`` (a ball query) are the
         candidates, and the closest of them is exact.  Returns (q, t, d,
-        region, (indptr, candidates, lower bounds |c_t - p| - r_t, slack per
-        point)): while point k moves by at most (rho - d - R) / 2 >= ``slack``
-        its closest triangle stays among its candidates.  Points farther than
+        region, (indptr, candidates, lower bounds |c_t - p| - r_t, rho per
+        point)): the candidates hold the closest triangle of every point
+        within ``slack`` of p (see :class:`Footpoints`).  Points farther than
         8 R from the mesh take the closest of their ``k_far`` nearest
         centroids' triangles (within about twice the triangle size of the
-        distance, a small part of it) and no slack.  ``slack`` defaults to R / 4.
+        distance, a small part of it) and rho = -inf (never reused).
+        ``slack`` defaults to R / 4.
         """
         p = np.asarray(p, dtype=np.float64)
         K, m = len(p), len(self.triangles)
@@ -276,8 +277,8 @@ class TriangleSet:
         w = self.centroids[cand] - p[owner]
         lb0 = np.sqrt(_dot(w, w)) - self.radii[cand]
         q, t, d, reg = self._closest_among(p, owner, cand, lb0 <= ub[owner], ub, c1)
-        room = np.where(far, np.inf if kf == m else 0.0, 0.5 * (rho - d - R))
-        return q, t, d, reg, (indptr, cand, lb0, room)
+        reach = np.where(far, np.inf if kf == m else -np.inf, rho)
+        return q, t, d, reg, (indptr, cand, lb0, reach)
 
     def _closest_among(self, p, owner, cand, keep, ub, anchor):
         """The closest of each point's candidates (``owner``-sorted pairs) that pass ``keep`` and the disk bound.
@@ -331,14 +332,16 @@ def _first_of_least(values: np.ndarray, owners: np.ndarray) -> np.ndarray:
 class Footpoints:
     """Closest points on a :class:`TriangleSet` of K query points that move a little between queries.
 
-    Each point keeps the candidates of its last tree search (its nearest
-    centroids, gathered at p0) and their slack s = (rho - d0 - R) / 2, with
-    rho the farthest candidate's centroid distance and d0 the distance found
-    at p0.  At a point p with |p - p0| <= s the closest triangle is among the
-    candidates: its distance d <= d0 + |p - p0|, and a triangle holding a point
-    that near has its centroid within d + R of p, hence within
-    d0 + R + 2 |p - p0| <= rho of p0.  Points that moved farther are searched
-    afresh.
+    Each point keeps the candidates of its last search: the triangles whose
+    centroids lie within rho of where it was, p0.  At a new position p, let u
+    be the distance to the point's last closest triangle: a triangle closer
+    than u has its centroid within u + R of p, hence within
+    |p - p0| + u + R of p0.  If that is at most rho, the closest triangle is
+    among the candidates (and the bounds |c - p0| - r - |p - p0| and the disk
+    bound leave few of them to measure); otherwise the point is searched
+    afresh.  So a point keeps its candidates while it moves by up to about
+    rho - d - R, twice the search's ``slack``, and longer while it moves
+    towards the surface.
 
     Examples
     --------
@@ -377,41 +380,39 @@ class Footpoints:
             self.p0, self.best = p.copy(), t.copy()
             self.searched += len(p)
             return q, t, d, reg
-        indptr, cand, lb0, room = self.csr
+        indptr, cand, lb0, reach = self.csr
         moved = np.sqrt(_dot(p - self.p0, p - self.p0))
-        fresh = moved <= room - mesh.eps
+        # an upper bound: the distance to the last closest triangle
+        t0 = self.best
+        q0, _ = closest_with_region(p, mesh.a[t0], mesh.b[t0], mesh.c[t0])
+        ub = np.sqrt(_dot(q0 - p, q0 - p)) + mesh.eps
+        fresh = moved + ub + mesh.radius + 2.0 * mesh.eps <= reach
         q = np.empty_like(p)
         t = np.empty(len(p), dtype=np.int64)
         d = np.empty(len(p))
         reg = np.empty(len(p), dtype=np.int8)
         rows = np.flatnonzero(fresh)
         if rows.size:
-            # an upper bound: the previous closest triangle (among the candidates)
-            t0 = self.best[rows]
-            q0, _ = closest_with_region(p[rows], mesh.a[t0], mesh.b[t0], mesh.c[t0])
-            ub = np.full(len(p), -np.inf)
-            ub[rows] = np.sqrt(_dot(q0 - p[rows], q0 - p[rows])) + mesh.eps
             # |c - p| - r >= |c - p0| - r - |p - p0|: the stored bounds first, then the disk bound
             owner = np.repeat(np.arange(len(p)), indptr[1:] - indptr[:-1])
-            anchor = np.full(len(p), -1, dtype=np.int64)
-            anchor[rows] = t0
-            qq, tt, dd, rr = mesh._closest_among(p, owner, cand, lb0 <= (ub + moved + mesh.eps)[owner], ub, anchor)
+            bound = np.where(fresh, ub + moved + mesh.eps, -np.inf)
+            qq, tt, dd, rr = mesh._closest_among(p, owner, cand, lb0 <= bound[owner], ub, t0)
             q[rows], t[rows], d[rows], reg[rows] = qq, tt, dd, rr
             self.best[rows] = tt
         stale = np.flatnonzero(~fresh)
         if stale.size:
-            qs, ts, ds, rs, (ip2, c2, e2, room2) = mesh.search(p[stale], slack=self.want)
+            qs, ts, ds, rs, found = mesh.search(p[stale], slack=self.want)
             q[stale], t[stale], d[stale], reg[stale] = qs, ts, ds, rs
             self.p0[stale], self.best[stale] = p[stale], ts
             self.searched += stale.size
-            self.csr = _merge_csr(self.csr, fresh, (ip2, c2, e2, room2))
+            self.csr = _merge_csr(self.csr, fresh, found)
         return q, t, d, reg
 
 
 def _merge_csr(old, keep: np.ndarray, new):
     """The candidate lists of the points kept from ``old`` and, in order, of the others from ``new``."""
-    indptr, cand, cdist, room = old
-    ip2, c2, e2, room2 = new
+    indptr, cand, cdist, reach = old
+    ip2, c2, e2, reach2 = new
     counts = indptr[1:] - indptr[:-1]
     counts2 = ip2[1:] - ip2[:-1]
     out_counts = counts.copy()
@@ -423,6 +424,6 @@ def _merge_csr(old, keep: np.ndarray, new):
     out_e = np.empty(out_ptr[-1])
     out_c[~src_new], out_e[~src_new] = cand[keep_flat], cdist[keep_flat]
     out_c[src_new], out_e[src_new] = c2, e2
-    out_room = room.copy()
-    out_room[~keep] = room2
-    return out_ptr, out_c, out_e, out_room
+    out_reach = reach.copy()
+    out_reach[~keep] = reach2
+    return out_ptr, out_c, out_e, out_reach

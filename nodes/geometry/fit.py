@@ -488,6 +488,7 @@ class _Level:
                            3 + 3 * (m + n) + 3 * i, 6 + 3 * (m + n) + 3 * i,
                            3 + 6 * m + 3 * n + 3 * j, 6 + 6 * m + 3 * n + 3 * j], axis=1)
         self.zidx = (blocks[:, :, None] + np.arange(3)).reshape(self.Q, 27)
+        self._flat = None
 
     # -- evaluation ---------------------------------------------------------------------
 
@@ -720,6 +721,18 @@ class _Level:
             L[:, s, :, 7 + dj] = -_skew(u[smp.patch_i + di])
         return L.reshape(self.Q, 12, 27)
 
+    def _scatter_index(self, Z: int, chunk: int = 2_000_000 // 729):
+        """(first patch, flat indices into the Z x Z matrix of its patches' 27 x 27 blocks), chunk by chunk."""
+        if self._flat is not None:
+            return self._flat
+        out = []
+        for q0 in range(0, self.Q, chunk):
+            idx = self.zidx[q0:q0 + chunk]
+            out.append((q0, (idx[:, :, None] * Z + idx[:, None, :]).ravel()))
+        if len(out) == 1:  # one chunk: kept for the next iterations
+            self._flat = out
+        return out
+
     def normal(self, terms: _Terms):
         """J^T J and J^T r in the unknowns x, gathered patch by patch in z (see the module docstring)."""
         m, n, Q = self.m, self.n, self.Q
@@ -752,11 +765,8 @@ class _Level:
             Gp[:, 15:, 15:] += S[:, :, None] * S[:, None, :]
             gp[:, 15:] += S * rsr[:, None]
         Gz = np.zeros(Z * Z)
-        chunk = max(1, 2_000_000 // 729)
-        for q0 in range(0, Q, chunk):
-            idx = self.zidx[q0:q0 + chunk]
-            flat = (idx[:, :, None] * Z + idx[:, None, :]).ravel()
-            Gz += np.bincount(flat, Gp[q0:q0 + chunk].ravel(), minlength=Z * Z)
+        for q0, flat in self._scatter_index(Z):
+            Gz += np.bincount(flat, Gp[q0:q0 + len(flat) // 729].ravel(), minlength=Z * Z)
         gz = np.bincount(self.zidx.ravel(), gp.ravel(), minlength=Z)
         if len(terms.chain_cols):
             cc, cv = terms.chain_cols, terms.chain_vals
@@ -1449,7 +1459,8 @@ def _result(target: FitTarget, solver: _Solver, terms: _Terms, start: str, conve
     x_v, q_v, n_v = stats.pop("feet")
     kinked_local = _onto_planes(x_v, q_v, n_v).reshape(M, N, 3)
     kinked = target.to_world(kinked_local)
-    kstats = _surface_stats(target, level.samples, kinked_local)
+    # the kinked samples lie near the fit's (a vertex moves by its deviation): the fit's candidates mostly hold them
+    kstats = _surface_stats(target, level.samples, kinked_local, level.feet.copy())
     kstats.pop("feet")
     if "hypar" in memo:
         hyp, hrow = memo["hypar"]
