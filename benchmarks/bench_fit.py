@@ -1,15 +1,26 @@
-"""Fitting a net to a target: time of the construct.fit node, cold and warm, and the quality on the shipped roof.
+"""Fitting a net to a target: time of the construct.fit node, cold, warm and dragging, and the quality on the roof.
 
 * ``fit_21x21_ms``: a cold fit of a 21 x 21 net to a 20,000-point target (the
   roof of ``examples/make_roof.py`` sampled on a 160 x 125 grid), through the
-  library node, report included (goal <= 500).  Beside it, in the same run,
-  ``fit_iteration_ms``: one evaluation of the residuals and the Jacobian at
-  that size (the unit of work), and their ratio.
-* ``fit_warm_ms``: the same node evaluated again after moving one handle by 1 %
-  of the size, warm from the cached solution (goal <= 50); best of
-  ``--repeats``.
+  library node, target preparation and report included (goal <= 500).
+  Beside it, in the same run, the unit of work at that size: one evaluation
+  of the residuals with its normal equations, the closest points searched
+  afresh (``fit_iteration_ms``) and reused (``fit_iteration_cached_ms``).
+* ``fit_warm_ms``: the same node evaluated again after moving the middle
+  vertex's handle up by 1 % of the size, warm from the cached solution (goal
+  <= 50), median of ``--repeats``, each from the cold solution; and
+  ``fit_warm_down_ms`` for the move down, which pulls the net into the roof's
+  sag (a larger change of the fit: more iterations).
+* ``fit_drag_17x17_ms``: the studio's case, a 17 x 17 net re-fitted at every
+  step of a drag (8 steps of 0.25 % of the size), the slowest step (goal <= 100).
 * ``fit_rms_vs_best_hypar`` (goal <= 0.5), ``fit_rms_vs_kinked`` and
-  ``kinked_max_kink_deg``: ``examples/fit_roof.json`` evaluated as shipped.
+  ``kinked_max_kink_deg``: ``examples/fit_roof.json`` evaluated as shipped;
+  ``fit_rms_vs_best_hypar_straight_roof``: the same on a saddle with straight
+  edges and a sag, which no smooth net can fit better than a hypar (an
+  affine minimal net whose boundary rows are straight is, in general, a hypar).
+
+Times are wall clock; the ``_cpu_ms`` lines are the process's CPU time over
+the same work (less sensitive to a busy machine).
 
 Run:  .venv/bin/python benchmarks/bench_fit.py [--repeats 3]
 """
@@ -17,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -37,11 +49,21 @@ from nodes.geometry import fit as kernel  # noqa: E402
 from nodes.types import Mesh  # noqa: E402
 
 
-def roof_mesh(nx: int = 160, ny: int = 125) -> Mesh:
-    V = roof_points(nx, ny).reshape(-1, 3)
+def grid_mesh(P: np.ndarray) -> Mesh:
+    nx, ny = P.shape[:2]
     idx = np.arange(nx * ny).reshape(nx, ny)
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    return Mesh(V, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]), role="target")
+    return Mesh(P.reshape(-1, 3), np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]), role="target")
+
+
+def roof_mesh(nx: int = 160, ny: int = 125) -> Mesh:
+    return grid_mesh(roof_points(nx, ny))
+
+
+def straight_roof_mesh(nx: int = 49, ny: int = 37) -> Mesh:
+    x, y = np.meshgrid(np.linspace(-12, 12, nx), np.linspace(-9, 9, ny), indexing="ij")
+    z = 6.0 - x * y / 30.0 + 0.8 * (1 - x * x / 144) * (1 - y * y / 81)
+    return grid_mesh(np.stack([x, y, z], axis=-1))
 
 
 def node_values(**kw):
@@ -49,6 +71,12 @@ def node_values(**kw):
     values.update(rows=21, columns=21)
     values.update(kw)
     return values
+
+
+def timed(fn):
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, 1e3 * (time.perf_counter() - t0), 1e3 * (time.process_time() - c0)
 
 
 def main(argv=None) -> int:
@@ -61,44 +89,62 @@ def main(argv=None) -> int:
 
     # cold: a fresh cache, the node prepares the target and solves from the hypar
     cache = Cache()
-    t0 = time.perf_counter()
-    out = Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh, **node_values())
-    cold_ms = 1e3 * (time.perf_counter() - t0)
-    iterations = out["iterations"]
-    # the unit of work at this size: one residual + Jacobian evaluation
+    out, cold_ms, cold_cpu = timed(lambda: Fit().compute(NodeContext("fit", "construct.fit", cache=cache),
+                                                         target=mesh, **node_values()))
+    cold = cache.get(("fit-warm-start", "fit", 21, 21))
+    # the unit of work at this size: residuals and normal equations, closest points searched and reused
     tgt = target_of(NodeContext("fit", "construct.fit", cache=cache), mesh)
-    res = cache.get(("fit-warm-start", "fit", 21, 21))
     (ba, bb), bs = kernel._border_data(tgt, "free", None, None, 21, 21)
     spec = kernel._Spec(tgt, 21, 21, kernel.FitWeights(), "free", (ba, bb), bs, np.zeros((0, 5)), 1.0)
     lvl = kernel._Level(spec, 21, 21)
-    best = float("inf")
+    lvl.evaluate(cold.x)
+    fresh = cached = float("inf")
     for _ in range(max(3, args.repeats)):
-        t0 = time.perf_counter()
-        lvl.normal(lvl.evaluate(res.x, tgt.footpoints()))
-        best = min(best, time.perf_counter() - t0)
-    it_ms = 1e3 * best
+        fresh = min(fresh, timed(lambda: lvl.normal(lvl.evaluate(cold.x, tgt.footpoints())))[1])
+        cached = min(cached, timed(lambda: lvl.normal(lvl.evaluate(cold.x)))[1])
     print(f"fit_21x21_ms={cold_ms:.1f}")
-    print(f"fit_iteration_ms={it_ms:.2f}")
-    print(f"fit_21x21_iterations={iterations}")
-    print(f"ratio_fit_to_iteration={cold_ms / it_ms:.1f}")
+    print(f"fit_21x21_cpu_ms={cold_cpu:.1f}")
+    print(f"fit_21x21_iterations={out['iterations']}")
+    print(f"fit_iteration_ms={fresh:.2f}")
+    print(f"fit_iteration_cached_ms={cached:.2f}")
+    print(f"ratio_fit_to_iteration={cold_ms / fresh:.1f}")
     print(f"fit_21x21_goal_met={cold_ms <= 500}")
 
-    # warm: move one handle by 1 % of the size, re-evaluate the same node from the cache
+    # warm: move the middle handle by 1 % of the size, from the cold solution each time
     size = float(np.linalg.norm(mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0)))
     f = out["net"].points
-    warm_best = float("inf")
-    for k in range(args.repeats):
-        p = f[10, 10] + np.array([0.0, 0.0, 0.01 * size * (1 if k % 2 == 0 else -1)])
-        t0 = time.perf_counter()
-        Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh,
-                      **node_values(handles=[[10, 10, *p]]))
-        warm_best = min(warm_best, time.perf_counter() - t0)
-    warm_ms = 1e3 * warm_best
-    print(f"fit_warm_ms={warm_ms:.1f}")
-    print(f"ratio_warm_to_cold={warm_ms / cold_ms:.3f}")
-    print(f"fit_warm_goal_met={warm_ms <= 50}")
+    for name, sign in (("fit_warm", 1.0), ("fit_warm_down", -1.0)):
+        walls, cpus, its = [], [], []
+        for _ in range(args.repeats):
+            cache.put(("fit-warm-start", "fit", 21, 21), cold)
+            p = f[10, 10] + np.array([0.0, 0.0, 0.01 * size * sign])
+            res, ms, cpu = timed(lambda: Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh,
+                                                       **node_values(handles=[[10, 10, *p]])))
+            walls.append(ms)
+            cpus.append(cpu)
+            its.append(res["iterations"])
+        print(f"{name}_ms={statistics.median(walls):.1f}")
+        print(f"{name}_cpu_ms={statistics.median(cpus):.1f}")
+        print(f"{name}_iterations={max(its)}")
+        if sign > 0:
+            print(f"ratio_warm_to_cold={statistics.median(walls) / cold_ms:.3f}")
+            print(f"fit_warm_goal_met={statistics.median(walls) <= 50}")
 
-    # quality on the shipped example
+    # the studio: a 17 x 17 net re-fitted at every step of a drag
+    drag = Cache()
+    first = Fit().compute(NodeContext("fit", "construct.fit", cache=drag), target=mesh,
+                          **node_values(rows=17, columns=17))
+    p0 = first["net"].points[8, 8]
+    steps = []
+    for k in range(1, 9):
+        p = p0 + np.array([0.0, 0.0, 0.0025 * size * k])
+        steps.append(timed(lambda: Fit().compute(NodeContext("fit", "construct.fit", cache=drag), target=mesh,
+                                                 **node_values(rows=17, columns=17, handles=[[8, 8, *p]])))[1])
+    print(f"fit_drag_17x17_ms={max(steps):.1f}")
+    print(f"fit_drag_17x17_median_ms={statistics.median(steps):.1f}")
+    print(f"fit_drag_goal_met={max(steps) <= 100}")
+
+    # quality on the shipped example, and on a roof no smooth net can follow
     graph = load(ROOT / "examples" / "fit_roof.json")
     ev = Evaluator(graph)
     ev.evaluate(["fit"], run_exports=False)
@@ -107,6 +153,9 @@ def main(argv=None) -> int:
     print(f"fit_rms_vs_best_hypar_goal_met={rms / hyp <= 0.5}")
     print(f"fit_rms_vs_kinked={rms / kinked:.3f}")
     print(f"kinked_max_kink_deg={ev.value('fit', 'kinked_kink_deg'):.2f}")
+    straight = Fit().compute(NodeContext("s", "construct.fit"), target=straight_roof_mesh(),
+                             **node_values(rows=17, columns=13))
+    print(f"fit_rms_vs_best_hypar_straight_roof={straight['rms'] / straight['hypar_rms']:.3f}")
     print(f"loadavg_end={os.getloadavg()[0]:.2f}")
     return 0
 

@@ -352,7 +352,7 @@ def clifford_sweep() -> Graph:
 def fit_roof() -> Graph:
     nodes = [
         ("roof", "import.rhino", {"path": "data/roof.3dm", "layer": "roof", "samples": 64}),
-        ("fit", "construct.fit", {"rows": 17, "columns": 13, "tolerance": 1e-5}),
+        ("fit", "construct.fit", {"rows": 17, "columns": 13}),
         ("mesh", "surface.bilinear", {"samples": 6}),
         ("panels", "analyze.panels", {"title": "Roof fitted by 192 hypar panels: panel schedule"}),
         ("rhino", "export.rhino", {"path": "fit_roof.3dm"}),
@@ -362,18 +362,20 @@ def fit_roof() -> Graph:
     ]
     links = [
         ("roof.mesh", "fit.target"), ("fit.net", "mesh.net"), ("fit.net", "panels.net"), ("fit.net", "rhino.net"),
+        ("roof.mesh", "rhino.target"),
         ("panels.table", "schedule.table"), ("fit.report", "report.table"), ("fit.net", "picture.net"),
         ("fit.deviation", "picture.field"),
     ]
     _finish("fit", "fit_roof", nodes, links)
     return build(
         "Design to a target: a NURBS roof fitted by smooth hypar panels",
-        "A saddle roof drawn in Rhino (examples/data/roof.3dm, 24 m x 18 m, a NURBS surface that is not affine "
-        "minimal) is read by import.rhino and fitted by a 17 x 13 affine minimal net (construct.fit): 192 "
-        "bilinear panels that join smoothly (C1 to round-off). The picture colours the net by its distance to "
-        "the roof; the report compares the fit with the best single hypar and with the kinked patchwork (the "
-        "roof sampled on the same grid, panels not smooth). Writes the Rhino model, the panel schedule, the "
-        "report and the net.",
+        "A saddle roof drawn in Rhino (examples/data/roof.3dm: 24 m x 18 m over a cushion-shaped plan, a NURBS "
+        "surface with a 25 cm sag that is not affine minimal) is read by import.rhino and fitted by a 17 x 13 "
+        "affine minimal net (construct.fit): 192 bilinear panels that join smoothly (C1 to round-off). The "
+        "picture colours the net by its distance to the roof; the report compares the fit with the best single "
+        "hypar and with the kinked patchwork (the roof sampled on the same grid, panels not smooth). Writes the "
+        "Rhino model (the net, its panels and the roof on its own layer), the panel schedule, the report and "
+        "the net.",
         nodes, links,
         inputs={"rows": "fit.rows", "columns": "fit.columns", "fairness": "fit.fairness"},
         outputs={"net": "fit.net", "rms": "fit.rms", "max": "fit.max", "iterations": "fit.iterations",

@@ -8,9 +8,10 @@ patches that do not join smoothly).
 
 Direct manipulation: input ``handles`` takes rows ``[i, j, x, y, z]`` (vertex
 f_ij pulled to the point). Moving one handle and evaluating again re-fits from
-the last solution of this node (kept in the engine's cache), which converges
-in a few iterations; a warm start that does not converge or ends worse than
-the single hypar falls back to the cold start, so it changes only the time.
+the last solution of this node (kept in the engine's cache, with its closest
+points and its best single hypar), which converges in a few iterations; a warm
+start that does not converge (or ends with singular faces) falls back to the
+cold start.
 """
 from __future__ import annotations
 
@@ -99,8 +100,9 @@ class Fit(Node):
     from this node's last solution.
 
     Outputs: ``net``; ``deviation`` (distance of each vertex to the target, a
-    colour map); ``rms`` and ``max`` (the net's bilinear surface to the target,
-    4 x 4 samples per patch); ``iterations``; ``report``, a table of the fit,
+    colour map); ``rms`` (weighted by area) and ``max`` of the distance of the
+    net's bilinear surface to the target, on the fit's samples (vertices, edge
+    midpoints, patch centres); ``iterations``; ``report``, a table of the fit,
     the best single hypar and the kinked patchwork (the target sampled on the
     same grid: rms, max, coverage gap and largest kink angle across edges);
     ``hypar_rms``, ``kinked_rms``, ``kinked_kink_deg`` from it; ``hypar`` and

@@ -280,6 +280,13 @@ def test_plan_rectangle_and_boundary_curves():
     assert res2.report["fit"]["coverage"] < 0.05
 
 
+def test_the_kernel_exports_the_fitting_api():
+    assert g.fit_net is F.fit and g.prepare_target is F.prepare_target and g.FitWeights is F.FitWeights
+    assert {"fit_net", "prepare_target", "FitResult", "net_deviation", "kinked_patchwork"} <= set(g.__all__)
+    with pytest.raises(AttributeError, match="no attribute 'fit_nets'"):
+        g.fit_nets  # noqa: B018
+
+
 def test_point_cloud_target():
     truth = truth_net(6, 7, 7)
     V, _, _ = g.bilinear_mesh(truth, k=6)

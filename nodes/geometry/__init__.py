@@ -116,3 +116,17 @@ from .refine import __all__ as _refine_all  # noqa: E402
 from .isotropic import __all__ as _isotropic_all  # noqa: E402
 
 __all__ += _bjorling_all + _zigzag_all + _refine_all + _isotropic_all
+
+# design to a target (nodes.geometry.fit, which needs scipy): loaded on first use, so importing the kernel stays light
+_FIT_API = {"fit_net": "fit", "prepare_target": "prepare_target", "FitTarget": "FitTarget", "FitWeights": "FitWeights",
+            "FitResult": "FitResult", "hypar_start": "hypar_start", "net_deviation": "net_deviation",
+            "kinked_patchwork": "kinked_patchwork"}
+__all__ += list(_FIT_API)
+
+
+def __getattr__(name):
+    if name in _FIT_API:
+        from . import fit as _fit
+
+        return getattr(_fit, _FIT_API[name])
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
