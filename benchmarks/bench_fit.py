@@ -118,8 +118,8 @@ def main(argv=None) -> int:
         for _ in range(args.repeats):
             cache.put(("fit-warm-start", "fit", 21, 21), cold)
             p = f[10, 10] + np.array([0.0, 0.0, 0.01 * size * sign])
-            res, ms, cpu = timed(lambda: Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh,
-                                                       **node_values(handles=[[10, 10, *p]])))
+            res, ms, cpu = timed(lambda p=p: Fit().compute(NodeContext("fit", "construct.fit", cache=cache),
+                                                           target=mesh, **node_values(handles=[[10, 10, *p]])))
             walls.append(ms)
             cpus.append(cpu)
             its.append(res["iterations"])
@@ -138,8 +138,8 @@ def main(argv=None) -> int:
     steps = []
     for k in range(1, 9):
         p = p0 + np.array([0.0, 0.0, 0.0025 * size * k])
-        steps.append(timed(lambda: Fit().compute(NodeContext("fit", "construct.fit", cache=drag), target=mesh,
-                                                 **node_values(rows=17, columns=17, handles=[[8, 8, *p]])))[1])
+        steps.append(timed(lambda p=p: Fit().compute(NodeContext("fit", "construct.fit", cache=drag), target=mesh,
+                                                     **node_values(rows=17, columns=17, handles=[[8, 8, *p]])))[1])
     print(f"fit_drag_17x17_ms={max(steps):.1f}")
     print(f"fit_drag_17x17_median_ms={statistics.median(steps):.1f}")
     print(f"fit_drag_goal_met={max(steps) <= 100}")
