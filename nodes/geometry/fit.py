@@ -705,21 +705,21 @@ class _Level:
 
     # -- the normal equations ---------------------------------------------------------------
 
-    def _lift(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """(Q, 12, 27): d f(patch vertices) / d z(patch coordinates).
+    def _lift(self, u: np.ndarray, v: np.ndarray, patches=slice(None)) -> np.ndarray:
+        """(Q, 12, 27): d f(patch vertices) / d z(patch coordinates), for the patches selected.
 
         df_ij = df_00 + da_i + db_j + [v_j]x du_i - [u_i]x dv_j.
         """
-        smp = self.samples
-        L = np.zeros((self.Q, 4, 3, 9, 3))
+        pi, pj = self.samples.patch_i[patches], self.samples.patch_j[patches]
+        L = np.zeros((len(pi), 4, 3, 9, 3))
         eye = np.eye(3)
         for s, (di, dj) in enumerate(zip(_SLOT_I, _SLOT_J)):
             L[:, s, :, 0] = eye
             L[:, s, :, 1 + di] = eye
             L[:, s, :, 3 + dj] = eye
-            L[:, s, :, 5 + di] = _skew(v[smp.patch_j + dj])
-            L[:, s, :, 7 + dj] = -_skew(u[smp.patch_i + di])
-        return L.reshape(self.Q, 12, 27)
+            L[:, s, :, 5 + di] = _skew(v[pj + dj])
+            L[:, s, :, 7 + dj] = -_skew(u[pi + di])
+        return L.reshape(len(pi), 12, 27)
 
     def _scatter_index(self, Z: int, chunk: int = 2_000_000 // 729):
         """(first patch, flat indices into the Z x Z matrix of its patches' 27 x 27 blocks), chunk by chunk."""
@@ -755,19 +755,21 @@ class _Level:
             rp[seg, pos] = rd[order]
             H[ps[starts]] = Yp.transpose(0, 2, 1) @ Yp
             h[ps[starts]] = np.einsum("sci,sc->si", Yp, rp)
-        L = self._lift(u, v)
-        Lt = L.transpose(0, 2, 1)
-        Gp = Lt @ H @ L
-        gp = np.einsum("qab,qb->qa", Lt, h)
-        if terms.star_y is not None:
-            S = terms.star_y.reshape(Q, 12)
-            rsr = terms.r[terms.n_data:terms.n_data + terms.n_star]
-            Gp[:, 15:, 15:] += S[:, :, None] * S[:, None, :]
-            gp[:, 15:] += S * rsr[:, None]
+        S = None if terms.star_y is None else terms.star_y.reshape(Q, 12)
+        rsr = terms.r[terms.n_data:terms.n_data + terms.n_star]
         Gz = np.zeros(Z * Z)
-        for q0, flat in self._scatter_index(Z):
-            Gz += np.bincount(flat, Gp[q0:q0 + len(flat) // 729].ravel(), minlength=Z * Z)
-        gz = np.bincount(self.zidx.ravel(), gp.ravel(), minlength=Z)
+        gz = np.zeros(Z)
+        for q0, flat in self._scatter_index(Z):  # in chunks of patches: the 27 x 27 blocks stay small
+            c = slice(q0, q0 + len(flat) // 729)
+            L = self._lift(u, v, c)
+            Lt = L.transpose(0, 2, 1)
+            Gp = Lt @ (H[c] @ L)
+            gp = np.einsum("qab,qb->qa", Lt, h[c])
+            if S is not None:
+                Gp[:, 15:, 15:] += S[c, :, None] * S[c, None, :]
+                gp[:, 15:] += S[c] * rsr[c, None]
+            Gz += np.bincount(flat, Gp.ravel(), minlength=Z * Z)
+            gz += np.bincount(self.zidx[c].ravel(), gp.ravel(), minlength=Z)
         if len(terms.chain_cols):
             cc, cv = terms.chain_cols, terms.chain_vals
             rc = terms.r[terms.n_data + terms.n_star:]
