@@ -3,19 +3,19 @@
 :class:`TriangleSet` holds a triangle mesh with a k-d tree of its triangle
 centroids.  :meth:`TriangleSet.closest` returns, for every query point, the
 exact closest point on the union of the triangles.  A triangle t can hold a
-point at distance <= d from p only if its centroid c_t lies within d + r_t of
-p (r_t: the largest centroid-to-corner distance of t), so among the k nearest
-centroids only those passing that test are measured, against d = the distance
-to the nearest centroid's triangle; the answer is certified when the k-th
-centroid lies beyond d + R (R: the largest r_t), and otherwise the search
-widens (for queries within a few triangle sizes of the mesh; farther away the
-closest of the 4 k nearest centroids' triangles is taken).
+point at distance <= u from p only if its centroid c_t lies within u + r_t of
+p (r_t: the largest centroid-to-corner distance of t, R the largest r_t).
+With u the distance to the nearest centroid's triangle, the centroids within
+u + R of p (a ball query) are the candidates; of those, the ones whose
+circumscribed disk (in the triangle's plane, radius r_t) lies within u of p
+are measured (for queries within 8 R of the mesh; farther away the closest
+of the 128 nearest centroids' triangles is taken).
 
 :class:`Footpoints` keeps the closest points of a set of query points that
-moves (the samples of a net being fitted): a point that moved by at most
-``slack`` since its candidates were gathered is measured against those
-candidates only -- the same exact answer without a tree search (the bound is
-in :meth:`Footpoints.closest`).
+moves (the samples of a net being fitted): a point whose candidates still
+certify the answer where it moved to is measured against them only -- the
+same exact answer without a tree search (the bound is in
+:class:`Footpoints`).
 """
 from __future__ import annotations
 

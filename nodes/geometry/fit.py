@@ -47,8 +47,8 @@ The solve is a Levenberg-Marquardt iteration on those 3 (M + N) normal
 equations (Marquardt's scaling, Nielsen's damping update).  It stops when
 the Gauss-Newton model says the next iteration could improve the root mean
 square of the residuals by less than ``tolerance`` (a length: the fraction of
-the target's bounding-box diagonal), i.e. when the rms deviation would change
-by less than the tolerance.
+the target's bounding-box diagonal), or when two iterations in a row
+improved it by less: the rms deviation changes by less than the tolerance.
 
 The start.  Cold: the best-fitting single hypar -- a hyperbolic paraboloid
 z = q(x, y) fitted in the target's principal frame, written over its
