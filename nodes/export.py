@@ -3,9 +3,9 @@
 Every export has a param ``path``, relative to the output directory (resolved
 by :meth:`NodeContext.output_path`, which refuses absolute and escaping paths),
 chooses its format by the extension, writes atomically (a temporary file in the
-target's folder, then ``os.replace``: a reader never sees a half-written file,
-a failed write leaves the old file as it was) and outputs ``path``, the file
-written.
+target's folder, flushed to the disk, then renamed: a reader never sees a
+half-written file, a failed write or a crash leaves the old file as it was, and
+a replaced file keeps its mode) and outputs ``path``, the file written.
 
 =================  =====================  ===========================================
 type id            formats                inputs
@@ -19,20 +19,18 @@ type id            formats                inputs
 """
 from __future__ import annotations
 
-import contextlib
-import os
-import secrets
 from pathlib import Path
 
 import numpy as np
 
+from graph_engine.atomic import atomic_write as _atomic_write
 from graph_engine.node import UNITS, In, Node, NodeError, Out, Param, ParamError
 from graph_engine.types import STRING
-from nodes.types import FIELD, LINES, MESH, NET, TABLE, Field, Lines, Mesh, Table, net_conormals, net_points
+from nodes.types import FIELD, LINES, MESH, NET, TABLE, Field, Lines, Mesh, Table, net_conormals
 from nodes.writers import WRITERS, suffixes
 from nodes.writers.mesh import write_obj
-from nodes.writers.rhino import RHINO_MODES, RHINO_UNITS, Model3dm, rhino_objects, set_3dm_properties, write_3dm
-from nodes.writers.table import _nested, write_csv, write_json
+from nodes.writers.rhino import RHINO_MODES, RHINO_UNITS, Model3dm, rhino_objects, set_3dm_properties
+from nodes.writers.table import _nested
 from nodes.writers.units import UNIT_SYSTEMS
 
 __all__ = [
@@ -112,12 +110,12 @@ def export_target(ctx, path: str, suffixes: tuple[str, ...], type_id: str) -> Pa
 
 
 def atomic_write(target: Path, write, *, what: str = "param 'path'") -> Path:
-    """Write ``target`` through ``write(tmp_path)`` into a temporary file beside it, then ``os.replace``.
+    """Write ``target`` through ``write(tmp_path)`` atomically (:func:`graph_engine.atomic.atomic_write`).
 
-    The temporary file is named ``.<name>.<random>.tmp<suffix>`` (it keeps the
-    suffix, which some writers dispatch on) and is removed whatever happens;
-    the old ``target`` stays intact unless the rename succeeds.  An OSError
-    becomes a NodeError naming ``what`` and the file.
+    A temporary file beside the target (keeping its suffix, carrying this
+    process's id), flushed to the disk and renamed over the target with the
+    mode of the file it replaces; the old ``target`` stays intact unless the
+    rename succeeds. An OSError becomes a NodeError naming ``what`` and the file.
 
     Examples
     --------
@@ -127,19 +125,7 @@ def atomic_write(target: Path, write, *, what: str = "param 'path'") -> Path:
     >>> (d / "a.txt").read_text(), sorted(q.name for q in d.iterdir())
     ('hello', ['a.txt'])
     """
-    target = Path(target)
-    tmp = target.with_name(f".{target.stem}.{secrets.token_hex(4)}.tmp{target.suffix}")
-    try:
-        # O_EXCL: never reuse or follow an existing file; the umask applies as for any new file
-        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-        write(tmp)
-        os.replace(tmp, target)
-    except OSError as exc:
-        raise NodeError(f"{what}: could not write {str(target)!r}: {exc.strerror or exc}") from None
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-    return target
+    return _atomic_write(target, write, what=what)
 
 
 def _check_array(what: str, a, *, shape_tail: tuple, dtype=np.float64, finite: bool = True) -> np.ndarray:
