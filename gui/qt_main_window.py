@@ -205,6 +205,7 @@ class QtMainWindow(QMainWindow):
         self._delivered: dict[str, dict[str, tuple]] = {}  # node -> {"visuals"/"curves": token shown}
         self._asked: dict[str, tuple] = {}                 # node -> (token, visuals, curves) last requested
         self._bypassed: dict[str, bool] = {}
+        self._needs: dict[str, tuple] = {}                 # node -> (token, vertices its preview needs)
         self._offs = []
         self.setWindowTitle(APP_NAME)
         self.setDockOptions(QMainWindow.AnimatedDocks | QMainWindow.AllowTabbedDocks)
@@ -393,6 +394,12 @@ class QtMainWindow(QMainWindow):
                                            QKeySequence(ZOOM_EXTENTS_KEYS[0]), "Frame everything the 3D view shows")
         self.preview_budget_action = act("Preview &Budget…", self.choose_preview_budget, None,
                                          "How many vertices a preview may have before it is drawn decimated")
+        self.frame_limit_action = QAction("Keep &Frames Fast", self)
+        self.frame_limit_action.setCheckable(True)
+        self.frame_limit_action.setChecked(self._saved_frame_limit())
+        self.frame_limit_action.setToolTip("Draw previews no larger than this machine renders in a frame's time "
+                                           "(off: up to the Preview Budget, however long a frame takes)")
+        self.frame_limit_action.toggled.connect(self.set_frame_limited)
         self.auto_action = QAction("&Auto Evaluate", self)
         self.auto_action.setCheckable(True)
         self.auto_action.setChecked(True)
@@ -443,6 +450,8 @@ class QtMainWindow(QMainWindow):
             for mode in ("auto", "show", "hide"):
                 cons.addAction(self.viewport.actions_by_name[f"construction.{mode}"])
         v.addAction(self.preview_budget_action)
+        if self.viewport is not None:
+            v.addAction(self.frame_limit_action)
         v.addSeparator()
         for dock in (self.palette_dock, self.inspector_dock, self.viewport_dock, self.plots_dock, self.messages_dock,
                      self.history_dock):
@@ -540,6 +549,7 @@ class QtMainWindow(QMainWindow):
         self.evaluation.set_graph(graph)
         self._attach_graph(graph)
         self._preview_tokens.clear()
+        self._needs.clear()
         self._delivered.clear()
         self._asked.clear()
         self._bypassed = {n: graph.node(n).bypass for n in graph.node_ids()}
@@ -991,7 +1001,7 @@ class QtMainWindow(QMainWindow):
             self._asked[node_id] = (token, want_visuals, want_curves)
             shown = self.viewport.shown_counts(node_id) if want_visuals else None
             self.previews.request(node_id, values, token, visuals=want_visuals, curves=want_curves, shown=shown,
-                                  share=self._preview_share())
+                                  budget=self.preview_budgets().get(node_id))
             if self.viewport is not None:
                 self.viewport.set_busy(True)
 
@@ -999,6 +1009,30 @@ class QtMainWindow(QMainWindow):
         """How many nodes share the 3D view's budget: those whose eye is open (exports aside)."""
         g = self.graph
         return max(1, sum(1 for n in g.node_ids() if g.node(n).preview and not g.node(n).type.is_export))
+
+    def preview_budgets(self) -> dict[str, int]:
+        """The vertices each previewed node may draw: :meth:`scene_budget` shared by what each needs
+        (a small preview is drawn whole and leaves the rest to the large ones; a node not evaluated
+        yet counts for an equal share)."""
+        from .visuals import preview_size, share_budget
+
+        g = self.graph
+        needs: dict[str, int | None] = {}
+        for node_id in g.node_ids():
+            inst = g.node(node_id)
+            if not inst.preview or inst.type.is_export:
+                continue
+            st = self.evaluation.state(node_id)
+            values = self.preview_values(node_id) if st is not None and st.status in ("ok", "warning") else None
+            if values is None:
+                needs[node_id] = None
+                continue
+            token = tuple((k, id(v)) for k, v in values.items())
+            known = self._needs.get(node_id)
+            if known is None or known[0] != token:
+                known = self._needs[node_id] = (token, sum(preview_size(v) for v in values.values()))
+            needs[node_id] = known[1]
+        return share_budget(needs, self.scene_budget(), least=self.previews.MIN_NODE_BUDGET)
 
     def _on_preview_ready(self, node_id: str, preview) -> None:
         if self._preview_tokens.get(node_id) != preview.token or node_id not in self.graph:
@@ -1050,6 +1084,28 @@ class QtMainWindow(QMainWindow):
             value = SCENE_BUDGET
         return max(10_000, value)
 
+    def scene_budget(self) -> int:
+        """The vertices the 3D view may draw now, shared by the previews: the Preview Budget, and with
+        Keep Frames Fast no more than this machine renders in a frame's time (measured by the viewport)."""
+        budget = self.previews.budget
+        if self.viewport is not None and self.frame_limit_action.isChecked():
+            fits = self.viewport.frame_budget()
+            if fits is not None:
+                budget = min(budget, fits)
+        return budget
+
+    def _saved_frame_limit(self) -> bool:
+        return str(self.settings.value("keepFramesFast", "true")).lower() not in ("false", "0")
+
+    def set_frame_limited(self, flag: bool) -> None:
+        """Keep Frames Fast on or off (kept in the settings); previews are rebuilt."""
+        flag = bool(flag)
+        self.settings.setValue("keepFramesFast", "true" if flag else "false")
+        if self.frame_limit_action.isChecked() != flag:
+            self.frame_limit_action.setChecked(flag)  # comes back here through toggled
+            return
+        self._rebuild_previews()
+
     def set_preview_budget(self, vertices: int) -> None:
         """Vertices the 3D view may draw, shared by the previews (kept in the settings); previews are rebuilt."""
         vertices = max(10_000, int(vertices))
@@ -1057,6 +1113,9 @@ class QtMainWindow(QMainWindow):
         if vertices == self.previews.budget:
             return
         self.previews.budget = vertices
+        self._rebuild_previews()
+
+    def _rebuild_previews(self) -> None:
         self._delivered.clear()
         self._asked.clear()
         for node_id in list(self._preview_tokens):

@@ -31,7 +31,7 @@ from nodes.geometry.types import AffineMinimalNet, TranslationalNet
 from nodes.types import Lines
 
 __all__ = ["QtPlots", "PLOTTERS", "PLOT_BACKGROUND", "U_COLOR", "V_COLOR", "ISO_VIEW", "iso_projection", "curves_for",
-           "PLOT_BUDGET"]
+           "PLOT_BUDGET", "MAX_SYMBOLS"]
 
 PLOT_BACKGROUND = "#1f2227"
 PLOT_FOREGROUND = "#c9ced6"
@@ -39,9 +39,12 @@ U_COLOR = "#ff7a59"   # the generating polyline u (index i)
 V_COLOR = "#4dd0b5"   # the generating polyline v (index j)
 SWEEP_COLOR = "#ffd54f"
 #: points one value's curves may have (a larger net is plotted by every s-th row and column)
-PLOT_BUDGET = 20_000
+PLOT_BUDGET = 8_000
 #: curves with more points are drawn without antialiasing (several times faster to paint)
 SMOOTH_POINTS = 2_000
+#: curves with more points show no vertex symbols (thousands of markers read as a thick line, and
+#: cost tens of milliseconds to make)
+MAX_SYMBOLS = 200
 
 # (plot name, curve label or None, x, y, pen colour, symbol or None); x and y may hold NaN gaps
 Curve = tuple[str, str, np.ndarray, np.ndarray, str, str | None]
@@ -199,14 +202,16 @@ class QtPlots(QWidget):
             plot == c[0] and item.opts.get("name") == self._legend(node_id, c[1]) and item.opts["pen"].color().name()
             == pg.mkColor(c[4]).name() for (plot, item), c in zip(old, curves))
         if same:
-            for (_, item), (_, _, x, y, _, _) in zip(old, curves):
-                item.setData(x, y, antialias=len(x) <= SMOOTH_POINTS)
+            for (_, item), (_, _, x, y, _, symbol) in zip(old, curves):
+                item.setData(x, y, antialias=len(x) <= SMOOTH_POINTS,
+                             symbol=symbol if symbol and len(x) <= MAX_SYMBOLS else None)
             return
         self.remove_node(node_id)
         items = []
         for plot, label, x, y, color, symbol in curves:
             pen = pg.mkPen(color, width=2 if plot == "curves" else 1.2)
-            kw = dict(symbol=symbol, symbolSize=6, symbolBrush=color, symbolPen=None) if symbol else {}
+            kw = dict(symbolSize=6, symbolBrush=color, symbolPen=None)
+            kw["symbol"] = symbol if symbol and len(x) <= MAX_SYMBOLS else None
             item = pg.PlotDataItem(x, y, pen=pen, connect="finite", name=self._legend(node_id, label),
                                    antialias=len(x) <= SMOOTH_POINTS, **kw)
             item.curve_label = label  # the legend is "<node name>.<label>": renaming the node rebuilds it

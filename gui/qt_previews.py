@@ -66,8 +66,8 @@ class QtPreviews(QObject):
     idle = Signal()
     _done = Signal(int, str, object)
 
-    #: the least budget of one node, however many share the scene's
-    MIN_NODE_BUDGET = 20_000
+    #: the least budget of one node, however many share the scene's (a 45 x 45 grid)
+    MIN_NODE_BUDGET = 2_000
 
     def __init__(self, parent=None, *, budget: int = SCENE_BUDGET):
         super().__init__(parent)
@@ -82,16 +82,16 @@ class QtPreviews(QObject):
         self._done.connect(self._on_done, Qt.QueuedConnection)
 
     def node_budget(self, share: int = 1) -> int:
-        """The vertices one of ``share`` previewed nodes may draw (each of its visuals)."""
+        """The vertices one of ``share`` previewed nodes may draw (each of its visuals), shared equally."""
         return max(self.MIN_NODE_BUDGET, self.budget // max(1, int(share)))
 
     def request(self, node_id: str, values: dict, token=None, *, visuals: bool = True, curves: bool = True,
-                shown: dict | None = None, share: int = 1) -> None:
+                shown: dict | None = None, share: int = 1, budget: int | None = None) -> None:
         """Build the preview of ``node_id``'s ``values`` (replacing a request for it that has not started).
 
         ``shown``: the points of each visual the viewport already shows for the node
         (a visual it can update in place gets no dataset built); ``share``: how many
-        previewed nodes share the scene's budget.
+        previewed nodes share the scene's budget equally, unless ``budget`` says what this one may draw.
         """
         if self._closed or not (visuals or curves):
             return
@@ -99,7 +99,8 @@ class QtPreviews(QObject):
         self._latest[node_id] = self._serial
         self._pending.pop(node_id, None)  # re-queued at the end: the newest request for a node goes last
         self._pending[node_id] = _Job(self._serial, node_id, dict(values), token, bool(visuals), bool(curves),
-                                      dict(shown or {}), self.node_budget(share))
+                                      dict(shown or {}),
+                                      self.node_budget(share) if budget is None else max(64, int(budget)))
         self._kick()
 
     def discard(self, node_id: str) -> None:

@@ -46,10 +46,11 @@ from PySide6.QtCore import QSize, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QActionGroup, QGuiApplication, QImage, QKeySequence, QPixmap
 from PySide6.QtWidgets import QFileDialog, QLabel, QMenu, QSizePolicy, QToolBar, QToolButton, QVBoxLayout, QWidget
 
+from gui.render_cost import RenderCost
 from gui.visuals import HIGHLIGHT_COLOR, Visual, preview_visuals, update_dataset
 
 __all__ = ["QtViewport", "CAMERA_PRESETS", "GL_PLATFORMS", "BACKGROUND_BOTTOM", "BACKGROUND_TOP", "DWARF_RATIO",
-           "CONSTRUCTION_MODES", "ZOOM_EXTENTS_KEYS"]
+           "CONSTRUCTION_MODES", "ZOOM_EXTENTS_KEYS", "FRAME_TIME_LIMIT_S", "MIN_FRAME_BUDGET"]
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +75,14 @@ _REFINE_MS = 300
 _REFINE_LIMIT_S = 0.08
 #: while the studio is busy, a change waits at most this long for its frame
 _BUSY_DEFER_S = 1.0
+#: the longest a frame of the 3D view should take: the event loop waits for it. The previews are
+#: sized to what this machine draws in that time (:meth:`QtViewport.frame_budget`)
+FRAME_TIME_LIMIT_S = 0.035
+#: the least the 3D view may draw, however slow the machine (a 170 x 170 grid: the design still reads,
+#: and a document of the examples' size is drawn whole)
+MIN_FRAME_BUDGET = 30_000
+#: the view-filling surfaces the cost of a frame is measured with as the viewport opens (grid sides)
+_CALIBRATION_SIDES = (32, 200)
 
 
 #: how much of the highlight colour a selected plain surface takes on
@@ -267,6 +276,7 @@ class QtViewport(QWidget):
         self._legend = None
         self.legend_entries: list[tuple[str, str]] = []   # (label, colour) of the 3D legend
         self._warmed = False
+        self.render_cost = RenderCost()   # what a frame costs here (calibrated as the viewport opens)
         self.problems: dict[str, str] = {}  # node id -> why a value could not be drawn
 
         layout = QVBoxLayout(self)
@@ -379,6 +389,9 @@ class QtViewport(QWidget):
         p.set_background(BACKGROUND_BOTTOM, top=BACKGROUND_TOP)
         p.add_axes(line_width=2, color="#d7dbe0", labels_off=False)
         p.render_window.SetMultiSamples(0)
+        # ghosted construction geometry blends plainly: order-independent translucency adds full-view
+        # passes to every frame (software OpenGL: 20-40 ms at 600 x 600)
+        p.renderer.SetUseOIT(False)
         self.set_camera("iso")
 
     # ------------------------------------------------------------------ values
@@ -858,11 +871,12 @@ class QtViewport(QWidget):
         self._render_deferred = False
         now = time.perf_counter()
         fast = self._dragging or now - self._last_render < _STREAM_GAP_S
-        self._draw(antialias=not fast)
+        affordable = self.antialias_affordable()
+        self._draw(antialias=affordable and not fast)
         self._last_render = time.perf_counter()
-        # a fast frame is followed by an anti-aliased one once the stream stops -- unless frames are
-        # slow here (software OpenGL on a busy machine): then the fast frame stays
-        self._fast_shown = fast and self.render_times[-1] < _REFINE_LIMIT_S
+        # a fast frame is followed by an anti-aliased one once the stream stops -- unless that would
+        # take longer than a frame may here (software OpenGL on a busy machine): then the fast frame stays
+        self._fast_shown = fast and affordable and self.render_times[-1] < _REFINE_LIMIT_S
         if self._fast_shown:
             self._refine_timer.start()
         else:
@@ -883,8 +897,28 @@ class QtViewport(QWidget):
             if rw.GetMultiSamples() != samples:
                 rw.SetMultiSamples(samples)
             self._show_image(self._grab())
-        self.render_times.append(time.perf_counter() - t0)
+        seconds = time.perf_counter() - t0
+        self.render_times.append(seconds)
         del self.render_times[:-64]
+        if not samples:  # a multisampled picture on purpose says nothing about interactive frames
+            self.render_cost.observe(self.drawn_vertices(), seconds, antialias=antialias)
+
+    def drawn_vertices(self) -> int:
+        """The vertices of the visuals shown (hidden construction geometry aside)."""
+        return sum(it.visual.dataset.n_points for its in self._items.values() for it in its.values() if not it.hidden)
+
+    def frame_budget(self, seconds: float = FRAME_TIME_LIMIT_S) -> int | None:
+        """The vertices a frame may draw here within ``seconds`` (at least :data:`MIN_FRAME_BUDGET`),
+        from the measured cost of frames (:class:`gui.render_cost.RenderCost`); None before it is known."""
+        budget = self.render_cost.budget(seconds)
+        return None if budget is None else max(MIN_FRAME_BUDGET, budget)
+
+    def antialias_affordable(self) -> bool:
+        """Whether an anti-aliased frame of what is shown stays within :data:`FRAME_TIME_LIMIT_S`
+        (software OpenGL: FXAA can double a frame; then frames stay plain)."""
+        if not self.render_cost.calibrated:
+            return True
+        return self.render_cost.predict(self.drawn_vertices(), antialias=True) <= FRAME_TIME_LIMIT_S
 
     def _refine(self) -> None:
         if self._closed or not self._fast_shown:
@@ -894,6 +928,9 @@ class QtViewport(QWidget):
             return
         if not self.isVisible():
             self._render_deferred = True
+            return
+        if not self.antialias_affordable():  # the scene grew since: the fast frame stays
+            self._fast_shown = False
             return
         self._draw(antialias=True)
         self._last_render = -1.0
@@ -955,9 +992,37 @@ class QtViewport(QWidget):
             self.plotter.render_window.Render()
         for actor in added:
             self.plotter.remove_actor(actor, render=False)
+        try:
+            self._calibrate()
+        except Exception as exc:  # a view that cannot measure itself keeps the vertex budget alone
+            log.warning("viewport: the cost of a frame could not be measured: %s", exc)
         renderer.SetUseFXAA(False)
+        renderer.ResetCameraClippingRange()
         del pv
         self.schedule_render()
+
+    def _calibrate(self) -> None:
+        """Measure what a frame costs here: a surface filling the view at two sizes (three renders)."""
+        from gui.visuals import calibration_visual
+
+        cam = self.plotter.camera
+        fp, pos, up = (np.asarray(v, dtype=float) for v in (cam.focal_point, cam.position, cam.up))
+        distance = float(np.linalg.norm(pos - fp)) or 1.0
+        half = 0.95 * distance * np.tan(np.radians(cam.view_angle) / 2.0)
+        renderer, rw = self.plotter.renderer, self.plotter.render_window
+        times = []
+        for n in _CALIBRATION_SIDES:
+            vis = calibration_visual(fp, (pos - fp) / distance, up, half, n)
+            actor = self.plotter.add_mesh(vis.dataset, reset_camera=False, render=False, **vis.style)
+            renderer.ResetCameraClippingRange()
+            for fxaa in ((False, True) if n == _CALIBRATION_SIDES[0] else (True,)):
+                renderer.SetUseFXAA(fxaa)
+                t0 = time.perf_counter()
+                rw.Render()
+                times.append((vis.dataset.n_points, time.perf_counter() - t0))
+            self.plotter.remove_actor(actor, render=False)
+        (v1, plain), (_, aa), (v2, aa2) = times
+        self.render_cost.calibrate(coarse=(v1, plain, aa), fine=(v2, aa2))
 
     def _set_dragging(self, flag: bool) -> None:
         self._dragging = bool(flag)

@@ -98,6 +98,9 @@ __all__ = [
     "FIELD_SAMPLES",
     "DEFAULT_BUDGET",
     "SCENE_BUDGET",
+    "calibration_visual",
+    "preview_size",
+    "share_budget",
     "BYTES_PER_VERTEX",
 ]
 
@@ -260,6 +263,20 @@ def warm_up_visuals(center=(0.0, 0.0, 0.0), size: float = 1.0) -> list[Visual]:
     return preview_visuals(values)[0]
 
 
+def calibration_visual(center, toward_camera, up, half: float, n: int) -> Visual:
+    """A gently curved n x n design surface facing the camera, 2 ``half`` wide, in the look of a design
+    surface: what a viewer draws to measure what a frame costs it."""
+    back = np.asarray(toward_camera, dtype=float)
+    back /= np.linalg.norm(back) or 1.0
+    right = np.cross(np.asarray(up, dtype=float), back)
+    right /= np.linalg.norm(right) or 1.0
+    true_up = np.cross(back, right)
+    s, t = np.meshgrid(np.linspace(-1.0, 1.0, n), np.linspace(-1.0, 1.0, n), indexing="ij")
+    net = np.asarray(center, dtype=float) + half * (s[..., None] * right + t[..., None] * true_up
+                                                    + 0.1 * (s * s - t * t)[..., None] * back)
+    return visuals_for(Mesh(*_bilinear_surface(net, 1), grid_shape=(n, n)), "calibration", n * n)[0]
+
+
 def preview_visuals(values: dict, budget: int | None = None) -> tuple[list[Visual], list[str]]:
     """The visuals of a node's outputs ``{port: value}`` and the problems of those that cannot be drawn.
 
@@ -278,6 +295,68 @@ def preview_visuals(values: dict, budget: int | None = None) -> tuple[list[Visua
             _ = vis.bounds
         visuals.extend(found)
     return visuals, problems
+
+
+# ----------------------------------------------------------------------------- sizes and shares
+
+def preview_size(value) -> int:
+    """About how many vertices the visuals of ``value`` have when nothing is decimated, from its
+    shape alone (nothing is built): what a preview would need of the scene's budget.
+
+    >>> field = Field(np.zeros((17, 17, 3)), np.zeros((17, 17)), "vertex", "f")
+    >>> preview_size(np.zeros((30, 20, 3))), preview_size(field)
+    (600, 4225)
+    >>> preview_size([np.zeros((5, 3)), 2.0, "text"])
+    5
+    """
+    if isinstance(value, (list, tuple)):
+        return sum(preview_size(v) for v in value)
+    if isinstance(value, Mesh):
+        return len(value.vertices)
+    if isinstance(value, AffineMinimalNet):
+        M, N = np.shape(value.points)[:2]
+        return M * N
+    if isinstance(value, TranslationalNet):
+        return 2 * len(value.u) * len(value.v)          # the net and its faint skin
+    if isinstance(value, Field):
+        M, N = np.shape(value.points)[:2]
+        k = FIELD_SAMPLES
+        return {"vertex": ((M - 1) * k + 1) * ((N - 1) * k + 1), "face": (M - 1) * (N - 1) * (k + 1) ** 2
+                }.get(value.location, 2 * int(np.size(value.values)))
+    if isinstance(value, Lines):
+        return 2 * len(value.segments)
+    if isinstance(value, Glyphs):
+        return len(value.origins) * _ARROW.n_points
+    if isinstance(value, np.ndarray) and value.dtype.kind in "fiu" and value.shape[-1:] == (3,):
+        return int(np.prod(value.shape[:-1])) if value.ndim in (2, 3) else 0
+    return 0
+
+
+def share_budget(needs: dict, total: int, least: int = 0) -> dict:
+    """Split ``total`` vertices among previews by what each needs (``None``: not known yet).
+
+    Water-filling: a preview that needs less than an equal share gets what it needs,
+    and what it leaves goes to the others; the rest share equally, none below ``least``.
+
+    >>> share_budget({"net": 300, "mesh": 16_641, "field": 4_225}, 30_000)
+    {'net': 300, 'mesh': 16641, 'field': 4225}
+    >>> share_budget({"net": 300, "mesh": 4_000_000, "field": 4_000_000}, 30_000)
+    {'net': 300, 'mesh': 14850, 'field': 14850}
+    >>> share_budget({"a": None, "b": 10}, 1_000, least=800)
+    {'a': 990, 'b': 10}
+    """
+    out: dict = {}
+    left, rest = int(total), dict(needs)
+    for key, need in sorted(((k, n) for k, n in needs.items() if n is not None), key=lambda kv: kv[1]):
+        fair = left // max(1, len(rest))
+        if need > fair:
+            break
+        out[key] = need
+        left -= need
+        del rest[key]
+    for key in rest:
+        out[key] = max(int(least), left // len(rest))
+    return {k: out[k] for k in needs}
 
 
 # ----------------------------------------------------------------------------- decimation

@@ -39,11 +39,62 @@ def test_a_large_net_is_drawn_decimated_within_the_budget_and_the_node_says_so(m
     assert note and "of 301 × 301" in note
     w.scene.select_nodes([f])
     assert "of 301 × 301" in w.inspector._note_label.text()
-    # within the budget: no note (the negative control)
+    # within the budget: no note (the negative control); frames however long they take
+    w.set_frame_limited(False)
     w.set_preview_budget(2_000_000)
     assert w.wait_for_evaluation(120)
     assert w.viewport.actors_for(f)["net"].n_points == 301 * 301
     assert "of 301 × 301 (every" not in (w.scene.node_items[f].preview_note or "")   # every vertex drawn
+
+
+def test_previews_are_sized_to_what_a_frame_may_draw_here(make_window, qtbot):
+    from gui.qt_viewport import FRAME_TIME_LIMIT_S, MIN_FRAME_BUDGET
+
+    w = make_window(viewport=True, plots=True)
+    cost = w.viewport.render_cost
+    qtbot.waitUntil(lambda: cost.calibrated, timeout=5000)   # measured as the viewport opened
+    assert cost.per_vertex > 0 and cost.fixed >= 0
+    # a machine that draws 1e6 vertices a second over 10 ms a frame: 25 000 vertices fit a frame
+    cost.fixed, cost.fxaa, cost.per_vertex, cost.scale = 0.010, 0.010, 1e-6, 1.0
+    cost.observe = lambda *a, **k: None                   # the model stays as set
+    fits = int(round((FRAME_TIME_LIMIT_S - 0.010) / 1e-6)) // 500 * 500
+    assert w.viewport.frame_budget() == max(MIN_FRAME_BUDGET, fits)
+    w.set_preview_budget(2_000_000)
+    assert w.scene_budget() == max(MIN_FRAME_BUDGET, fits)
+    n, f = _surface(w, 301)
+    assert w.wait_for_evaluation(120)
+    budgets = w.preview_budgets()
+    assert sum(budgets.values()) <= w.scene_budget()
+    assert w.viewport.actors_for(f)["net"].n_points <= budgets[f]
+    assert "of 301 × 301" in w.scene.node_items[f].preview_note
+    # a slower machine: fewer vertices, down to the least the view is given
+    cost.scale = 100.0
+    assert w.viewport.frame_budget() == MIN_FRAME_BUDGET
+    assert not w.viewport.antialias_affordable()           # an anti-aliased frame would be too slow: plain
+    # Keep Frames Fast off: the Preview Budget alone (the negative control)
+    w.set_frame_limited(False)
+    assert w.scene_budget() == 2_000_000
+    assert w.wait_for_evaluation(120)
+    assert w.viewport.actors_for(f)["net"].n_points == 301 * 301
+    assert w.settings.value("keepFramesFast") == "false"
+
+
+def test_a_frame_too_slow_for_anti_aliasing_stays_plain(make_window, qtbot):
+    w = make_window(viewport=True)
+    _surface(w)
+    assert w.wait_for_evaluation()
+    vp = w.viewport
+    cost = vp.render_cost
+    assert cost.calibrated
+    cost.observe = lambda *a, **k: None
+    cost.fixed, cost.fxaa, cost.per_vertex, cost.scale = 0.001, 1.0, 1e-9, 1.0   # FXAA: a second a frame
+    vp._last_render = -1.0
+    vp.render()
+    assert not vp.plotter.renderer.GetUseFXAA()
+    cost.fxaa = 0.0                                                             # free: the frame is smooth
+    vp._last_render = -1.0
+    vp.render()
+    assert vp.plotter.renderer.GetUseFXAA()
 
 
 def test_a_hidden_viewport_and_plot_dock_do_no_work_and_catch_up_when_shown(make_window, qtbot):
@@ -167,6 +218,20 @@ def test_plots_update_their_curves_in_place(make_window):
     assert w.wait_for_evaluation()
     assert w.plots.items_for(f) == items                      # the same curve objects ...
     assert not np.array_equal(items[0].xData, before, equal_nan=True)  # ... with new points
+
+
+def test_long_generating_curves_are_plotted_without_vertex_symbols(make_window):
+    from gui.qt_plots import MAX_SYMBOLS
+
+    w = make_window(plots=True)
+    small = w.scene.add_node("net.thomsen", (0, 0))
+    large = w.scene.add_node("net.thomsen", (0, 300))
+    w.scene.edit_param(large, "u_count", MAX_SYMBOLS + 50)
+    assert w.wait_for_evaluation()
+    symbols = {node: [item.opts["symbol"] for item in w.plots.items_for(node) if item.curve_label
+                      and item.curve_label.endswith((" u", " v"))] for node in (small, large)}
+    assert symbols[small] == ["o", "s"]           # a short polyline shows its vertices
+    assert symbols[large][0] is None              # a long one is a line
 
 
 def _no_nested_loop(call):
