@@ -265,9 +265,16 @@ class QtNodeItem(QGraphicsObject):
         self.update()
 
     def set_state(self, state) -> None:
+        """Show ``state``: the whole node repaints when its status changes, else only its footer (the
+        time), and nothing when that reads the same (a repaint of the inline editors is the dear part)."""
+        before = (self.shown_status(), self._footer_text(self.shown_status())) if self.state is not None else None
         self.state = state
         self._update_tooltip()
-        self.update()
+        status = self.shown_status()
+        if before is None or before[0] != status:
+            self.update()
+        elif before[1] != self._footer_text(status):
+            self.update(QRectF(0, self.height - FOOTER_H - 3, self.width, FOOTER_H + 3))
 
     def set_preview_note(self, note: str | None) -> None:
         """Say on the node how its preview differs from its values (decimated, hidden), or nothing."""
