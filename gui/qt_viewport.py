@@ -47,7 +47,7 @@ from PySide6.QtGui import QAction, QActionGroup, QGuiApplication, QImage, QKeySe
 from PySide6.QtWidgets import QFileDialog, QLabel, QMenu, QSizePolicy, QToolBar, QToolButton, QVBoxLayout, QWidget
 
 from gui.render_cost import RenderCost
-from gui.visuals import HIGHLIGHT_COLOR, Visual, preview_visuals, update_dataset
+from gui.visuals import HIGHLIGHT_COLOR, Visual, label_format, preview_visuals, update_dataset
 
 __all__ = ["QtViewport", "CAMERA_PRESETS", "GL_PLATFORMS", "BACKGROUND_BOTTOM", "BACKGROUND_TOP", "DWARF_RATIO",
            "CONSTRUCTION_MODES", "ZOOM_EXTENTS_KEYS", "FRAME_TIME_LIMIT_S", "MIN_FRAME_BUDGET"]
@@ -554,6 +554,9 @@ class QtViewport(QWidget):
                 bar.SetTitle(f"{title}: exact")
             else:
                 bar.SetNumberOfLabels(4)
+                lut = bar.GetLookupTable()
+                if lut is not None:  # as many digits as the range shown needs ("89.91 ... 90.00", not "90 ... 90")
+                    bar.SetLabelFormat(label_format(*lut.GetRange(), 4))
                 bar.SetTitle(title)
             bar.GetTitleTextProperty().SetBold(False)
             bar.GetLabelTextProperty().SetBold(False)

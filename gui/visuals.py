@@ -100,6 +100,7 @@ __all__ = [
     "SCENE_BUDGET",
     "calibration_visual",
     "preview_size",
+    "label_format",
     "share_budget",
     "BYTES_PER_VERTEX",
 ]
@@ -624,6 +625,27 @@ def _exact(values: np.ndarray) -> float | None:
     if hi - lo <= ROUND_OFF * scale:
         return max(abs(lo), abs(hi))
     return None
+
+
+def label_format(lo: float, hi: float, labels: int = 4) -> str:
+    """A printf format that tells ``labels`` evenly spaced values from ``lo`` to ``hi`` apart.
+
+    ``%.3g`` prints 89.91, 89.94, 89.97 and 90.0 all as "90"; the digits follow from the step.
+
+    >>> label_format(89.91, 90.0), label_format(0.0, 1.0), label_format(-3e-7, 3e-7), label_format(0, 2.5e6)
+    ('%.2f', '%.1f', '%.1e', '%.2e')
+    >>> [label_format(89.91, 90.0) % v for v in np.linspace(89.91, 90.0, 4)]
+    ['89.91', '89.94', '89.97', '90.00']
+    """
+    lo, hi = float(lo), float(hi)
+    step = abs(hi - lo) / max(int(labels) - 1, 1)
+    big = max(abs(lo), abs(hi))
+    if not (np.isfinite(step) and np.isfinite(big)) or step == 0.0:
+        return "%.4g"
+    if 1e-3 <= big < 1e5:
+        return f"%.{max(0, min(8, -math.floor(math.log10(step))))}f"
+    digits = max(0, math.floor(math.log10(big)) - math.floor(math.log10(step)) + 1)
+    return f"%.{min(8, digits)}e"
 
 
 def _clim(values: np.ndarray, diverging: bool) -> list[float] | None:

@@ -351,3 +351,19 @@ def test_after_close_the_viewport_ignores_new_values(qtbot):
     vp.render()
     assert vp.node_ids() == []
     vp.close_plotter()  # idempotent
+
+
+def test_scalar_bar_labels_tell_a_narrow_range_apart(qapp):
+    """A ruling angle of 89.96 ... 90.00 degrees is labelled with the digits that tell the values apart."""
+    vp = QtViewport(interactive=False)
+    try:
+        i, j = np.meshgrid(np.linspace(0.0, 1.0, 5), np.linspace(0.0, 1.0, 5), indexing="ij")
+        net = np.stack([i, j, 0.0 * i], axis=-1)
+        vp.show_values("rulings", {"field": Field(net, 89.96 + 0.04 * i[:-1, :-1], "face", "ruling_angle", "deg")})
+        bar = vp.plotter.scalar_bars["ruling_angle [deg]"]
+        lo, hi = bar.GetLookupTable().GetRange()
+        labels = [bar.GetLabelFormat() % v for v in np.linspace(lo, hi, bar.GetNumberOfLabels())]
+        assert len(set(labels)) == len(labels) and labels[0] == "89.96"
+        assert {"%.3g" % v for v in np.linspace(lo, hi, 4)} == {"90"}   # what every label read before
+    finally:
+        vp.close_plotter()
