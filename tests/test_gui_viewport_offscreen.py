@@ -364,6 +364,6 @@ def test_scalar_bar_labels_tell_a_narrow_range_apart(qapp):
         lo, hi = bar.GetLookupTable().GetRange()
         labels = [bar.GetLabelFormat() % v for v in np.linspace(lo, hi, bar.GetNumberOfLabels())]
         assert len(set(labels)) == len(labels) and labels[0] == "89.96"
-        assert {"%.3g" % v for v in np.linspace(lo, hi, 4)} == {"90"}   # what every label read before
+        assert {f"{v:.3g}" for v in np.linspace(lo, hi, 4)} == {"90"}   # what every label read before
     finally:
         vp.close_plotter()
