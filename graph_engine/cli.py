@@ -526,8 +526,7 @@ def _catalogue(registry) -> list[dict]:
             "inputs": [{"name": i.name, "type": i.type.name, "optional": i.optional,
                         "default": _jsonable(i.default), "doc": i.doc} for i in cls.inputs],
             "params": [{"name": p.name, "kind": p.kind, "default": _jsonable(p.default), "min": p.min,
-                        "max": p.max, "min_exclusive": p.min_exclusive, "max_exclusive": p.max_exclusive,
-                        "step": p.step, "choices": _jsonable(list(p.choices)), "unit": p.unit,
+                        "max": p.max, "step": p.step, "choices": _jsonable(list(p.choices)), "unit": p.unit,
                         "doc": p.doc} for p in cls.params],
             "outputs": [{"name": o.name, "type": o.type.name, "doc": o.doc} for o in cls.outputs],
         })
