@@ -351,15 +351,18 @@ def _parse_sets(items: Sequence[str]) -> dict[str, tuple[Any, str]]:
 def _apply_sets(graph, sets: dict[str, tuple[Any, str]]) -> None:
     """Set each value; a text param takes the text as typed (``--set title=2024`` is the text "2024")."""
     from .node import ParamError
-    from .sweep import SweepError, apply_overrides, resolve_input
+    from .sweep import SweepError, apply_overrides, json_input
 
     for name, (value, text) in sets.items():
         try:
+            nid, param = json_input(graph, name)
+            sig = graph.node(nid).signature
+            spec = sig.param_map.get(param)
             if not isinstance(value, str):
-                nid, param = resolve_input(graph, name)
-                spec = graph.param_spec(nid, param)
-                if spec.kind in ("str", "path") or (spec.kind == "choice" and text in spec.choices
-                                                    and value not in spec.choices):
+                if spec is not None and (spec.kind in ("str", "path") or (
+                        spec.kind == "choice" and text in spec.choices and value not in spec.choices)):
+                    value = text
+                elif param in sig.in_map and sig.in_map[param].type.name == "str":
                     value = text
             apply_overrides(graph, {name: value})
         except (SweepError, ParamError) as e:
@@ -576,7 +579,10 @@ def _describe(graph, path: str) -> dict:
 
     def param_kind(target):
         nid, p = endpoint(target)
-        spec = graph.node(nid).signature.param_map.get(p)
+        sig = graph.node(nid).signature
+        spec = sig.param_map.get(p)
+        if spec is None and p in sig.in_map:  # an input port: no value in the file
+            return f"input port, {sig.in_map[p].type.name}"
         return spec.kind if spec is not None else "unknown"  # a placeholder's params are not known
 
     return {

@@ -78,6 +78,7 @@ import json
 import logging
 import math
 import numbers
+import struct
 import threading
 import time
 from collections.abc import Iterable
@@ -110,6 +111,7 @@ _MISSING = object()
 _perf = time.perf_counter
 _SCALARS = frozenset((int, float, bool, type(None)))
 _blake2b = hashlib.blake2b
+_pack_float = struct.Struct("<d").pack
 
 
 @dataclass(slots=True)
@@ -156,6 +158,87 @@ _encode = json.JSONEncoder(sort_keys=True, separators=(",", ":"), default=_json_
 def _params_key(params: dict) -> bytes:
     """Content key of validated params: the digest of their canonical JSON text."""
     return _digest(_encode(params).encode("utf-8", "surrogatepass"))
+
+
+def _param_entry(inst) -> tuple:
+    """``(values, key, bypass)`` of a node: its params, with the values given to its unlinked input ports."""
+    params = inst.params
+    given = inst.port_values
+    if not given:
+        return (dict(params), _params_key(params), inst.bypass)
+    values = dict(params)
+    values.update(given)
+    h = _blake2b(_params_key(params), digest_size=16)
+    for name in sorted(given):
+        h.update(name.encode() + b"\0" + value_key(given[name]))
+    return (values, h.digest(), inst.bypass)
+
+
+_NONCE = itertools.count()
+
+
+def value_key(value: Any) -> bytes:
+    """A 16-byte content key of a value: equal for equal content (scalars, text, numpy arrays, lists,
+    dicts, dataclass-like objects, compared as :func:`_same` does), unique for anything else.
+
+    >>> import numpy as np
+    >>> value_key(np.arange(3.0)) == value_key(np.arange(3.0)), value_key([1.0]) == value_key([1])
+    (True, False)
+    """
+    h = _blake2b(digest_size=16)
+    _feed(h, value, 0)
+    return h.digest()
+
+
+def _feed(h, v: Any, depth: int) -> None:
+    t = type(v)
+    name = f"{t.__module__}.{t.__qualname__}".encode()
+    if t is float:
+        h.update(b"f" + _pack_float(v))
+        return
+    if t is int or t is bool or v is None:
+        h.update(b"i" + name + b":" + repr(v).encode() + b";")
+        return
+    if t is str or t is bytes:
+        data = v.encode("utf-8", "surrogatepass") if t is str else v
+        h.update(b"s" + name + len(data).to_bytes(8, "little") + data)
+        return
+    if depth > 8:
+        h.update(b"n" + next(_NONCE).to_bytes(8, "little") + id(v).to_bytes(8, "little"))
+        return
+    if t is list or t is tuple:
+        h.update(b"l" + name + len(v).to_bytes(8, "little"))
+        for x in v:
+            _feed(h, x, depth + 1)
+        return
+    if t is dict:
+        h.update(b"d" + len(v).to_bytes(8, "little"))
+        for k in sorted(v, key=repr):
+            _feed(h, k, depth + 1)
+            _feed(h, v[k], depth + 1)
+        return
+    if hasattr(v, "dtype") and hasattr(v, "shape") and hasattr(v, "tobytes"):
+        if not v.dtype.hasobject:
+            head = f"{v.dtype.str}{tuple(v.shape)}".encode()
+            h.update(b"a" + name + len(head).to_bytes(8, "little") + head)
+            flat = v.reshape(-1) if v.flags.c_contiguous else v.ravel()  # ravel copies only when it must
+            step = max(1, _CHUNK // max(1, v.itemsize))
+            for i in range(0, flat.size, step):
+                h.update(flat[i:i + step].tobytes())
+            return
+    else:
+        d = getattr(v, "__dict__", None)
+        slots = getattr(t, "__slots__", None)
+        if isinstance(d, dict) or slots:
+            h.update(b"o" + name + b";")
+            if isinstance(d, dict):
+                _feed(h, d, depth + 1)
+            else:
+                names: Iterable[str] = (slots,) if isinstance(slots, str) else (slots or ())
+                for n in names:
+                    _feed(h, getattr(v, n, None), depth + 1)
+            return
+    h.update(b"n" + next(_NONCE).to_bytes(8, "little") + id(v).to_bytes(8, "little"))  # unknown: never equal
 
 
 def _to_float(v):
@@ -278,6 +361,7 @@ class _Plan:
         order = _topological_order(graph)
         self.ids = order
         index = self.index = {nid: i for i, nid in enumerate(order)}
+        fed = {target: name for name, target in graph.inputs.items()}  # graph inputs by what they set
         into: dict[str, dict[str, Any]] = {}
         for lk in graph.links():
             into.setdefault(lk.dst_node, {})[lk.dst_port] = lk
@@ -301,12 +385,15 @@ class _Plan:
                 e.obj, init_error = None, f"{type(exc).__name__}: {exc}"
             links_in = into.get(nid, {})
             links, defaults, missing = [], [], []
+            given = inst.port_values
             for inp in sig.inputs:
                 lk = links_in.get(inp.name)
                 if lk is not None:
                     src_t = graph.node(lk.src_node).signature.output_ports[lk.src_port]
                     cast = _to_float if (inp.type.name == "float" and src_t.name != "float") else None
                     links.append((inp.name, index[lk.src_node], lk.src_port, None, cast))
+                elif inp.name in given:
+                    pass  # a value given through a graph input: it comes with the params (_param_entry)
                 elif inp.optional:
                     defaults.append((inp.name, inp.default))
                 else:
@@ -324,7 +411,10 @@ class _Plan:
             if sig.error or init_error:
                 e.static_error = sig.error or init_error
             elif missing:
-                e.static_error = "; ".join(f"input {m!r} is not connected" for m in missing)
+                e.static_error = "; ".join(
+                    f"input {m!r} is not connected" + (f" and graph input {fed[f'{nid}.{m}']!r} gives it no value"
+                                                       if f"{nid}.{m}" in fed else "")
+                    for m in missing)
             else:
                 e.static_error = None
             wiring = [[name, sp] for name, _, sp, _, _ in links]
@@ -614,8 +704,7 @@ class Evaluator:
                 for nid in plan.ids:
                     pe = old.get(nid) if (dirty is not None and nid not in dirty) else None
                     if pe is None:
-                        inst = nodes[nid]
-                        pe = (dict(inst.params), _params_key(inst.params), inst.bypass)
+                        pe = _param_entry(nodes[nid])
                     params.append(pe)
                 changed = None
             else:
@@ -627,7 +716,7 @@ class Evaluator:
                     inst = nodes.get(nid)
                     if i is None or inst is None:
                         continue
-                    params[i] = (dict(inst.params), _params_key(inst.params), inst.bypass)
+                    params[i] = _param_entry(inst)
                     changed.append(i)
             self._seq += 1
             n = _Snapshot()

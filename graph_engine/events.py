@@ -35,6 +35,7 @@ GRAPH_EVENTS: dict[str, tuple[str, ...]] = {
     "link_added": ("src", "dst"),
     "link_removed": ("src", "dst"),
     "param_changed": ("node_id", "name", "value"),
+    "input_value_changed": ("node_id", "name"),
     "node_moved": ("node_id", "pos"),
     "flags_changed": ("node_id", "preview", "bypass"),
     "nickname_changed": ("node_id", "nickname"),

@@ -774,7 +774,7 @@ def _check_io(doc, graph: Graph, declared: set[str], problems: _Problems) -> Non
     for section, outward in (("inputs", False), ("outputs", True)):
         raw = doc.get(section, {})
         if not isinstance(raw, dict):
-            problems.add(None, section, '{"name": "node.output"}' if outward else '{"name": "node.param"}',
+            problems.add(None, section, '{"name": "node.output"}' if outward else '{"name": "node.param_or_port"}',
                          _short(raw))
             continue
         for name, value in raw.items():
@@ -784,7 +784,8 @@ def _check_io(doc, graph: Graph, declared: set[str], problems: _Problems) -> Non
                 continue
             ref = _ref(value)
             if ref is None:
-                problems.add(None, where, '"node.output"' if outward else '"node.param"', _described(value))
+                problems.add(None, where, '"node.output"' if outward else '"node.param" or "node.port"',
+                             _described(value))
                 continue
             nid, port = ref
             if nid not in declared:
@@ -792,8 +793,11 @@ def _check_io(doc, graph: Graph, declared: set[str], problems: _Problems) -> Non
                 continue
             if nid not in graph:
                 continue
-            names = list(graph.output_ports(nid)) if outward else [p.name for p in graph.params_of(nid)]
-            kind = "output" if outward else "param"
+            if outward:
+                names = list(graph.output_ports(nid))
+            else:
+                names = [p.name for p in graph.params_of(nid)] + [i.name for i in graph.inputs_of(nid)]
+            kind = "output" if outward else "param or input port"
             sig_error = graph.signature(nid).error
             if port not in names and sig_error and graph.node(nid).placeholder_for is None:
                 problems.add(nid, where, f"a{'n' if outward else ''} {kind} of {graph.node(nid).type_id!r}",

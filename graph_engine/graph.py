@@ -57,7 +57,7 @@ from .layout import Group, LayoutError, Note, check_nickname
 from .names import endpoint, endpoint_node, is_identifier, split_endpoint, type_name
 from .node import In, Node, Out, Param, ParamError
 from .registry import Registry, default_registry
-from .types import PortType, compatible
+from .types import PortType, compatible, port_type
 
 __all__ = [
     "NodeInstance",
@@ -71,6 +71,7 @@ __all__ = [
     "find_cycle",
     "parse_endpoint",
     "EvaluationError",
+    "JSON_PORT_TYPES",
 ]
 
 _LOG_LIMIT = 4096  # change-log entries kept for incremental snapshots
@@ -235,6 +236,8 @@ class NodeInstance:
     bypass: bool = False
     signature: Signature = field(default_factory=lambda: Signature((), (), ()), repr=False, compare=False)
     nickname: str = ""
+    port_values: dict = field(default_factory=dict)
+    """Values given to unlinked input ports through graph inputs (:meth:`Graph.set`); never saved."""
 
     @property
     def type_id(self) -> str:
@@ -793,14 +796,56 @@ class Graph:
 
     # -- graph inputs / outputs --------------------------------------------------------------
     def set_input(self, name: str, target: str) -> None:
-        """Declare graph input ``name`` bound to param ``target`` ("node.param")."""
+        """Declare graph input ``name`` bound to ``target`` ("node.param" or "node.port", an input port).
+
+        A graph input on an input port gives that port a value while it is not
+        linked (:meth:`set`); the graph file stores no value for it.
+        """
         if not is_identifier(name):
             raise ValueError(f"graph input name {name!r} is not an identifier")
         n, p = parse_endpoint(target)
-        if self.node(n).placeholder_for is None:  # a placeholder's params are unknown: kept as the file says
+        inst = self.node(n)
+        if inst.placeholder_for is None and p not in inst.signature.in_map:  # a placeholder's: kept as is
             self.param_spec(n, p)
         self.inputs[name] = target
         self.events.emit("io_changed")
+
+    def input_target(self, name: str) -> tuple[str, str]:
+        """``(node, param or port)`` a graph input ``name`` (or a ``"node.param"`` / ``"node.port"``) sets.
+
+        KeyError listing the graph's inputs when ``name`` is neither; a
+        ParamError when the node has no such param or input port.
+        """
+        target = self.inputs.get(name)
+        if target is not None:
+            return parse_endpoint(target)
+        ends = split_endpoint(name)
+        if ends is None or ends[0] not in self._nodes:
+            raise KeyError(f"no graph input {name!r}; inputs: {sorted(self.inputs)}")
+        nid, port = ends
+        sig = self._nodes[nid].signature
+        if port not in sig.param_map and port not in sig.in_map:
+            self.param_spec(nid, port)  # the error naming the node's params
+        return ends
+
+    def is_port_input(self, node_id: str, name: str) -> bool:
+        """Whether ``name`` is an input port of ``node_id`` (declared with ``In``), not a param."""
+        return name in self.node(node_id).signature.in_map
+
+    def json_refusal(self, node_id: str, name: str) -> str | None:
+        """Why a value for ``node_id.name`` cannot be written as JSON (a mesh, a net), or None when it can.
+
+        Params and input ports of the generic types (numbers, text, vectors,
+        lists, ``any``) take JSON values; a port of a node library's own type
+        takes only the library's objects (through a link, a subgraph, Hops or
+        :meth:`set` from Python).
+        """
+        inp = self.node(node_id).signature.in_map.get(name)
+        if inp is None or inp.type.name in JSON_PORT_TYPES:
+            return None
+        return (f"{node_id}.{name} is an input port of type {inp.type.name!r}, which takes no value written as "
+                "JSON (text or a number); link it inside the graph, include the graph as a subgraph, or serve "
+                "it to Grasshopper (hyparflow serve)")
 
     def set_output(self, name: str, source: str) -> None:
         """Declare graph output ``name`` as output port ``source`` ("node.port")."""
@@ -915,14 +960,46 @@ class Graph:
         an unknown name is a KeyError listing the graph's inputs.
         """
         for name, value in {**(values or {}), **inputs}.items():
-            target = self.inputs.get(name)
-            if target is None:
-                ends = split_endpoint(name)
-                if ends is None or ends[0] not in self._nodes:
-                    raise KeyError(f"no graph input {name!r}; inputs: {sorted(self.inputs)}")
-                target = name
-            nid, param = parse_endpoint(target)
-            self.set_param(nid, param, value)
+            nid, port = self.input_target(name)
+            self.set_value(nid, port, value)
+
+    def set_value(self, node_id: str, name: str, value: Any) -> Any:
+        """Set param ``name`` (:meth:`set_param`) or give input port ``name`` a value (:meth:`set_port_value`)."""
+        if name in self.node(node_id).signature.in_map:
+            return self.set_port_value(node_id, name, value)
+        return self.set_param(node_id, name, value)
+
+    def set_port_value(self, node_id: str, port: str, value: Any) -> Any:
+        """Give the input port ``port`` of ``node_id`` a value, used while no link feeds it; returns it.
+
+        ``None`` takes the value away (the port's default applies again, or
+        it is unconnected). A value for a port of a generic type is validated
+        like a param of that kind (a ``float`` port takes a finite number, a
+        ``vector`` three); other values reach the node as given, and the node
+        checks them. Emits ``input_value_changed(node_id, name)``.
+        """
+        inst = self.node(node_id)
+        inp = inst.signature.in_map.get(port)
+        if inp is None:
+            raise ParamError(f"node {node_id!r} ({inst.type_id}) has no input port {port!r}; "
+                             f"input ports: {list(inst.signature.in_map)}")
+        old = inst.port_values.get(port, _MISSING)
+        if value is None:
+            if old is _MISSING:
+                return None
+            del inst.port_values[port]
+            self._topology_changed(node_id)  # the port is unconnected (or takes its default) again
+        else:
+            value = _port_value(node_id, inp, value)
+            if old is value:
+                return value
+            inst.port_values[port] = value
+            if old is _MISSING:
+                self._topology_changed(node_id)
+            else:
+                self._touch(node_id)
+        self.events.emit("input_value_changed", node_id=node_id, name=port)
+        return value
 
     def evaluate(self, **options: Any) -> dict[str, Any]:
         """Compute the graph outputs and return their values by name.
@@ -961,7 +1038,7 @@ class Graph:
         for nid, inst in self._nodes.items():
             g._nodes[nid] = NodeInstance(
                 nid, inst.type, _copy.deepcopy(inst.params), inst.pos, inst.preview, inst.bypass, inst.signature,
-                inst.nickname,
+                inst.nickname, dict(inst.port_values),
             )
             g._succ[nid], g._pred[nid] = dict(self._succ[nid]), dict(self._pred[nid])
         for key, lk in self._links.items():
@@ -978,6 +1055,36 @@ class Graph:
 
 
 _MISSING = object()
+
+#: Port types whose values JSON can carry (``--set``, sweeps): the generic ones and ``any``.
+JSON_PORT_TYPES = frozenset(("float", "int", "bool", "str", "vector", "list", "any"))
+_PORT_KINDS = {"float": "float", "int": "int", "bool": "bool", "str": "str", "vector": "vector"}
+
+
+def _port_value(node_id: str, inp: In, value: Any) -> Any:
+    """``value`` checked for the input port ``inp`` (generic types only; the node checks the others)."""
+    name = port_type(inp.type).name
+    kind = _PORT_KINDS.get(name)
+    if kind is not None:
+        try:
+            return _port_param(kind).validate(value)
+        except ParamError as e:
+            why = str(e).partition(": ")[2]
+            raise ParamError(f"node {node_id!r}: input {inp.name!r}: {why}") from None
+    if name == "list" and not isinstance(value, (list, tuple)) and not hasattr(value, "tolist"):
+        raise ParamError(f"node {node_id!r}: input {inp.name!r}: expected a list, got {type(value).__name__}")
+    return value
+
+
+_PORT_PARAMS: dict[str, Param] = {}
+
+
+def _port_param(kind: str) -> Param:
+    p = _PORT_PARAMS.get(kind)
+    if p is None:
+        default = {"float": 0.0, "int": 0, "bool": False, "str": "", "vector": [0.0, 0.0, 0.0]}[kind]
+        p = _PORT_PARAMS[kind] = Param("value", kind, default)
+    return p
 
 
 def _fill_params(node_id: str, cls: type[Node], sig: Signature, given: dict) -> dict:

@@ -60,6 +60,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from .cache import Cache
+from .names import endpoint
 from .node import UNITS
 from .types import PortType, port_type
 
@@ -200,12 +201,16 @@ class Codec:
     cache : bool
         Keep encoded values (by the identity of the value the engine holds for
         a content key): for geometry, whose encoding costs more than its computing.
+    many : bool
+        An input of this type takes a list of items (Hops ``AtMost`` unbounded),
+        all decoded into one value (meshes joined, points gathered).
     """
 
     param_type: str
     encode: Encoder | None = None
     decode: Decoder | None = None
     cache: bool = False
+    many: bool = False
 
 
 _CODECS: dict[str, Codec] = {}
@@ -335,14 +340,6 @@ def _encode_list(value, wire, power):
     return [numbers_of(value, "item")]
 
 
-register_codec("float", Codec("Number", _encode_float))
-register_codec("int", Codec("Integer", _encode_int))
-register_codec("bool", Codec("Boolean", _encode_bool))
-register_codec("str", Codec("Text", _encode_str))
-register_codec("vector", Codec("Vector", _encode_vector))
-register_codec("list", Codec("Number", _encode_list))
-
-
 _NUMBER_TYPES = frozenset(("System.Double", "System.Int32", "System.Int64", "System.Single", "System.Decimal"))
 _XYZ_TYPES = frozenset(("Rhino.Geometry.Point3d", "Rhino.Geometry.Vector3d", "Rhino.Geometry.Point3f",
                         "Rhino.Geometry.Vector3f"))
@@ -397,6 +394,24 @@ def _decode_vector(items, wire, power):
 def _decode_points(items, wire, power):
     wire.check_points(len(items), "the points")
     return [_point(it, wire, power, k) for k, it in enumerate(items)]
+
+
+def _decode_numbers(items, wire, power):
+    out = []
+    for k, it in enumerate(items):
+        x = _expect(it, _NUMBER_TYPES, "a number", k)
+        if not _real(x):
+            raise InputError(f"item {k}: expected a finite number, got {x!r:.40}")
+        out.append(wire.from_model(float(x), power))
+    return out
+
+
+register_codec("float", Codec("Number", _encode_float, _decode_number))
+register_codec("int", Codec("Integer", _encode_int, _decode_integer))
+register_codec("bool", Codec("Boolean", _encode_bool, _decode_bool))
+register_codec("str", Codec("Text", _encode_str, _decode_text))
+register_codec("vector", Codec("Vector", _encode_vector, _decode_vector))
+register_codec("list", Codec("Number", _encode_list, _decode_numbers, many=True))
 
 
 class _Kind(NamedTuple):
@@ -592,12 +607,13 @@ def _endpoint_name(pointer: str) -> str:
 class _Input:
     name: str
     node: str
-    param: str
+    param: str  # the param, or the input port (``port``) the input sets
     param_type: str
     decode: Decoder
     many: bool
     power: int
     meta: dict
+    port: bool = False
 
 
 @dataclass
@@ -656,13 +672,18 @@ class Endpoint:
         self.outputs: list[_Output] = []
         self.notes: list[str] = []
         for name, target in graph.inputs.items():
-            nid, param = target.split(".", 1)
-            inp = self._input(name, nid, param)
+            nid, param = endpoint(target)
+            link = graph.link_to(target)
+            if link is not None:
+                self.notes.append(f"input {name!r} is left out: {target} is linked from {link.src}")
+                continue
+            inp = self._port_input(name, nid, param) if graph.is_port_input(nid, param) else \
+                self._input(name, nid, param)
             if inp is not None:
                 self.inputs.append(inp)
-                self.base[name] = graph.node(nid).params.get(param)
+                self.base[name] = None if inp.port else graph.node(nid).params.get(param)
         for name, source in graph.outputs.items():
-            nid, port = source.split(".", 1)
+            nid, port = endpoint(source)
             out = next((o for o in graph.outputs_of(nid) if o.name == port), None)
             ptype = graph.output_ports(nid)[port]
             codec = codec_for(ptype)
@@ -682,13 +703,37 @@ class Endpoint:
         self._stamp = stamp
         self.error = None
 
+    def _port_input(self, name: str, nid: str, port: str) -> _Input | None:
+        """A graph input on an input port: offered with the codec of the port's type."""
+        inp = self.graph.node(nid).signature.in_map[port]
+        codec = codec_for(inp.type)
+        if codec is None or codec.decode is None:
+            self.notes.append(f"input {name!r} ({inp.type.name}) is left out: Grasshopper has no type for it")
+            return None
+        doc = inp.doc or f"{nid}.{port}"
+        if codec.param_type in ("Mesh", "Geometry", "Curve", "Point", "Surface", "Brep"):
+            doc += " (in the model's units"
+            if codec.param_type in ("Mesh", "Geometry"):
+                doc += "; surfaces and breps are sampled within the model's absolute tolerance"
+            doc += ")"
+        if inp.optional:
+            doc += "; unconnected: none"
+        meta = {
+            "Name": name,
+            "Nickname": name,
+            "Description": doc,
+            "ParamType": codec.param_type,
+            "AtLeast": 0 if inp.optional else 1,
+            "AtMost": _LIST_MAX if codec.many else 1,
+            "Default": None,
+            "Minimum": None,
+            "Maximum": None,
+        }
+        return _Input(name, nid, port, codec.param_type, codec.decode, codec.many, 0, meta, port=True)
+
     def _input(self, name: str, nid: str, param: str) -> _Input | None:
         graph = self.graph
         spec = graph.param_spec(nid, param)
-        link = graph.link_to(f"{nid}.{param}")
-        if link is not None:
-            self.notes.append(f"input {name!r} is left out: {nid}.{param} is linked from {link.src}")
-            return None
         if spec.kind == "path":
             self.notes.append(f"input {name!r} is left out: requests cannot name files")
             return None
@@ -701,7 +746,7 @@ class Endpoint:
             outs = graph.outputs_of(nid)
             codec = codec_for(outs[0].type) if len(outs) == 1 else None
             if codec is not None and codec.decode is not None:
-                param_type, decode, many = codec.param_type, codec.decode, False
+                param_type, decode, many = codec.param_type, codec.decode, codec.many
         power = UNITS.get(spec.unit, 0)
         value = _json_value(graph.node(nid).params.get(param))
         optional = power != 0 or spec.kind == "points"
@@ -794,7 +839,7 @@ class Endpoint:
                 paths.update(p for p in tree if tree[p])
                 try:
                     value = self._decode(inp, items, wire)
-                    self.graph.set_param(inp.node, inp.param, value)
+                    self.graph.set_value(inp.node, inp.param, value)
                 except (InputError, ValueError) as e:
                     errors.append(f"input {inp.name!r}: {_one_line(e)}")
                 except Exception as e:  # a decoder's bug: the input's error, never a traceback
@@ -854,6 +899,8 @@ class Endpoint:
         if not inp.many and len(items) > 1:
             raise InputError(f"takes one value, got {len(items)}")
         value = inp.decode(items, wire, inp.power)
+        if inp.port:  # the graph checks what it can of a port's value (set_port_value), the node the rest
+            return value
         spec = self.graph.param_spec(inp.node, inp.param)
         try:
             return spec.validate(value)

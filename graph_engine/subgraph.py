@@ -2,11 +2,13 @@
 
 The included file's declared ``inputs`` (graph input name -> ``node.param``)
 become this node's params — and so its linkable inputs, since every param is
-a port — with the inner param's kind, range and current value as default; its
-``outputs`` (name -> ``node.port``) become this node's outputs with the inner
-port types. The ports are therefore per instance: :meth:`Subgraph.signature`
-computes them from the ``path`` param, and the graph asks again when ``path``
-changes.
+a port — with the inner param's kind, range and current value as default; an
+input naming an inner input port (``node.port``) becomes an input port of this
+node, of the inner port's type (optional, with its default, when the inner
+one is), whose value feeds the inner port; its ``outputs`` (name ->
+``node.port``) become this node's outputs with the inner port types and units.
+The ports are therefore per instance: :meth:`Subgraph.signature` computes them
+from the ``path`` param, and the graph asks again when ``path`` changes.
 
 ``path`` is relative to the including graph's folder (``Graph.base_dir``).
 A file that includes itself, directly or through other files, is refused: the
@@ -207,6 +209,7 @@ class Subgraph(Node):
             return cls.inputs, cls.outputs, cls.params
         graph, token = _load(path, base_dir, registry, cls.loads)
         prms = [cls.params[0]]
+        ins = []
         for name, target in graph.inputs.items():
             if name == "path":
                 raise SubgraphError(f"param 'path': {path!r} declares an input named 'path', "
@@ -216,13 +219,19 @@ class Subgraph(Node):
             if lk is not None:  # the link would override every value given through this node
                 raise SubgraphError(f"param 'path': {path!r} declares the input {name!r} on {target}, which is "
                                     f"linked from {lk.src}, so a value set here would be ignored")
+            inner = graph.node(n).signature.in_map.get(p)
+            if inner is not None:  # an input port inside: an input port of this node, of its type
+                ins.append(dataclasses.replace(inner, name=name, doc=f"{target} of {Path(path).name}"))
+                continue
             spec = graph.param_spec(n, p)
             prms.append(dataclasses.replace(spec, name=name, default=graph.node(n).params[p]))
         outs = []
         for name, source in graph.outputs.items():
             n, p = endpoint(source)
-            outs.append(Out(name, graph.output_ports(n)[p], doc=f"{source} of {Path(path).name}"))
-        return (), tuple(outs), tuple(prms), token
+            inner_out = next(o for o in graph.outputs_of(n) if o.name == p)
+            outs.append(Out(name, inner_out.type, doc=f"{source} of {Path(path).name}",
+                            unit=inner_out.unit))
+        return tuple(ins), tuple(outs), tuple(prms), token
 
     @classmethod
     def node_count(cls, token: str, registry=None) -> int:
@@ -261,7 +270,7 @@ class Subgraph(Node):
         for name, target in g.inputs.items():
             n, p = endpoint(target)
             if name in values:
-                g.set_param(n, p, values[name])
+                g.set_value(n, p, values[name])
         targets = list(dict.fromkeys(endpoint_node(src) for src in g.outputs.values()))
         ev = Evaluator(g, cache=ctx.cache, options=ctx.options,
                        ledger=ctx.subgraph_ledger or PointLedger(ctx.max_points))

@@ -56,6 +56,7 @@ from .sweep_spec import (
     check_workers,
     configured_registry,
     extra_node_specs,
+    json_input,
     load_extra_nodes,
     max_workers,
     parse_vary,
@@ -87,6 +88,7 @@ __all__ = [
     "resolve_input",
     "resolve_metric",
     "apply_overrides",
+    "json_input",
     "scalar_value",
     "scalar_outputs",
     "max_workers",
@@ -278,7 +280,7 @@ def _plan(graph_json: str | bytes, varies, opts: SweepOptions) -> _Plan:
     combos = Variants(varies, zip=opts.zip)
     names = combos.names
     for name in names:
-        resolve_input(graph, name)
+        json_input(graph, name)
     metrics = list(dict.fromkeys(opts.metrics)) if opts.metrics else scalar_outputs(graph)
     for m in metrics:
         resolve_metric(graph, m)

@@ -33,6 +33,7 @@ from collections.abc import Iterable, Mapping
 from decimal import Decimal, localcontext
 from typing import Any
 
+from .names import IDENTIFIER, endpoint, split_endpoint
 from .node import ParamError
 from .registry import Registry, default_registry
 from .types import BOOL, FLOAT, STRING, compatible
@@ -53,6 +54,7 @@ __all__ = [
     "load_extra_nodes",
     "configured_registry",
     "resolve_input",
+    "json_input",
     "resolve_metric",
     "apply_overrides",
     "scalar_value",
@@ -68,8 +70,7 @@ MAX_VARIANTS = 1_000_000
 WORKERS_PER_CPU = 4
 """``workers`` may be at most this many times the CPUs of the machine."""
 
-_SPEC = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*:[A-Za-z_][A-Za-z0-9_]*\Z")
-_REF = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_]*)\Z")
+_SPEC = re.compile(rf"{IDENTIFIER}(\.{IDENTIFIER})*:{IDENTIFIER}\Z")  # module:function
 _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?\Z")
 
 
@@ -164,10 +165,11 @@ def configured_registry(specs: Iterable[str] | None = None):
 
 # -- names and values ---------------------------------------------------------------------
 def resolve_input(graph, name: str) -> tuple[str, str]:
-    """``(node_id, param)`` for a graph input name or a ``node.param``; SweepError otherwise.
+    """``(node_id, param or port)`` for a graph input name, a ``node.param`` or a ``node.port``; SweepError
+    otherwise.
 
-    A linked param is refused too: its link overrides any value set, so every
-    variant would compute the same thing.
+    A linked param or port is refused too: its link overrides any value set,
+    so every variant would compute the same thing.
     """
     nid, param = _resolve_input(graph, name)
     lk = graph.link_to(f"{nid}.{param}")
@@ -183,23 +185,33 @@ def resolve_input(graph, name: str) -> tuple[str, str]:
 def _resolve_input(graph, name: str) -> tuple[str, str]:
     target = graph.inputs.get(name)
     if target is not None:
-        nid, param = target.split(".", 1)
-        return nid, param
-    m = _REF.match(name)
-    if m and m.group(1) in graph:
-        nid, param = m.groups()
-        if param in {p.name for p in graph.params_of(nid)}:
+        return endpoint(target)
+    ends = split_endpoint(name)
+    if ends is not None and ends[0] in graph:
+        nid, param = ends
+        if param in {p.name for p in graph.params_of(nid)} or graph.is_port_input(nid, param):
             return nid, param
         raise SweepError(
             f"{name!r}: node {nid!r} has no param {param!r} (params: {[p.name for p in graph.params_of(nid)]})"
         )
-    if m:
-        raise SweepError(f"{name!r}: there is no node {m.group(1)!r}")
+    if ends is not None:
+        raise SweepError(f"{name!r}: there is no node {ends[0]!r}")
     raise SweepError(f"{name!r} is neither a graph input (inputs: {sorted(graph.inputs)}) nor 'node.param'")
 
 
+def json_input(graph, name: str) -> tuple[str, str]:
+    """:func:`resolve_input` for a value written as JSON (``--set``, ``--vary``): a port that takes no
+    JSON value (a mesh) is a SweepError naming it."""
+    nid, port = resolve_input(graph, name)
+    why = graph.json_refusal(nid, port)
+    if why is not None:
+        shown = f"graph input {name!r}: " if name in graph.inputs else ""
+        raise SweepError(shown + why)
+    return nid, port
+
+
 def apply_overrides(graph, overrides: Mapping[str, Any]) -> dict[tuple[str, str], Any]:
-    """Set each ``name -> value`` (graph input or ``node.param``) through ``Graph.set_param``.
+    """Set each ``name -> value`` (graph input, ``node.param`` or ``node.port``) through ``Graph.set_value``.
 
     Returns ``{(node_id, param): stored value}``; a bad name is a SweepError,
     a bad value the param's ParamError (naming the param and the value).
@@ -208,7 +220,7 @@ def apply_overrides(graph, overrides: Mapping[str, Any]) -> dict[tuple[str, str]
     for name, value in overrides.items():
         nid, param = resolve_input(graph, name)
         try:
-            done[(nid, param)] = graph.set_param(nid, param, value)
+            done[(nid, param)] = graph.set_value(nid, param, value)
         except ParamError as e:
             raise ParamError(f"node {nid!r} ({graph.node(nid).type.type_id}): {e}") from None
     return done
@@ -218,17 +230,16 @@ def resolve_metric(graph, name: str) -> tuple[str, str]:
     """``(node_id, output)`` for a graph output name or ``node.output``."""
     source = graph.outputs.get(name)
     if source is not None:
-        nid, port = source.split(".", 1)
-        return nid, port
-    m = _REF.match(name)
-    if m and m.group(1) in graph:
-        nid, port = m.groups()
+        return endpoint(source)
+    ends = split_endpoint(name)
+    if ends is not None and ends[0] in graph:
+        nid, port = ends
         if port in graph.output_ports(nid):
             return nid, port
         outs = list(graph.output_ports(nid))
         raise SweepError(f"metric {name!r}: node {nid!r} has no output {port!r} (outputs: {outs})")
-    if m:
-        raise SweepError(f"metric {name!r}: there is no node {m.group(1)!r}")
+    if ends is not None:
+        raise SweepError(f"metric {name!r}: there is no node {ends[0]!r}")
     raise SweepError(f"metric {name!r} is neither a graph output (outputs: {sorted(graph.outputs)}) nor 'node.output'")
 
 
@@ -236,7 +247,7 @@ def scalar_outputs(graph) -> list[str]:
     """Names of the graph outputs whose port type is a scalar (number, bool or text): the default metrics."""
     names = []
     for name, source in graph.outputs.items():
-        nid, port = source.split(".", 1)
+        nid, port = endpoint(source)
         t = graph.output_ports(nid).get(port)
         if t is not None and t.name != "any" and any(compatible(t, s) for s in (FLOAT, BOOL, STRING)):
             names.append(name)

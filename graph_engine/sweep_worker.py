@@ -180,10 +180,10 @@ def _run_variant(result: dict, job: Job, overrides: Mapping[str, Any], out_dir: 
     graph = entry.graph
     keys = {resolve_input(graph, name): value for name, value in overrides.items()}
     for nid, param in sorted(entry.touched - set(keys)):  # undo what earlier variants set
-        graph.set_param(nid, param, entry.pristine[nid][param])
+        graph.set_value(nid, param, entry.pristine[nid].get(param))  # a port had no value (None)
     entry.touched |= set(keys)
     for (nid, param), value in keys.items():
-        graph.set_param(nid, param, value)
+        graph.set_value(nid, param, value)
     wanted = {m: resolve_metric(graph, m) for m in job.metrics}
     exports = job.exports
     targets = list(dict.fromkeys([nid for nid, _ in wanted.values()] + (graph.export_nodes() if exports else [])))

@@ -138,13 +138,13 @@ class Fit(Node):
     outputs = (
         Out("net", AFFINE_MINIMAL_NET, doc="the fitted affine minimal net"),
         Out("deviation", FIELD, doc="distance of each vertex to the target"),
-        Out("rms", FLOAT, doc="rms distance of the net's surface to the target"),
-        Out("max", FLOAT, doc="largest distance of the net's surface to the target"),
+        Out("rms", FLOAT, unit="m", doc="rms distance of the net's surface to the target"),
+        Out("max", FLOAT, unit="m", doc="largest distance of the net's surface to the target"),
         Out("iterations", INT, doc="Levenberg-Marquardt iterations"),
         Out("report", TABLE, doc="fit vs best single hypar vs kinked patchwork"),
-        Out("hypar_rms", FLOAT, doc="rms distance of the best single hypar to the target"),
-        Out("kinked_rms", FLOAT, doc="rms distance of the kinked patchwork to the target"),
-        Out("kinked_kink_deg", FLOAT, doc="largest kink angle of the kinked patchwork across an edge, degrees"),
+        Out("hypar_rms", FLOAT, unit="m", doc="rms distance of the best single hypar to the target"),
+        Out("kinked_rms", FLOAT, unit="m", doc="rms distance of the kinked patchwork to the target"),
+        Out("kinked_kink_deg", FLOAT, unit="deg", doc="largest kink angle of the kinked patchwork across an edge, degrees"),
         Out("hypar", AFFINE_MINIMAL_NET, doc="the best single hypar, on the same grid"),
         Out("kinked", NET, doc="the kinked patchwork: the target sampled on the same grid"),
     )
@@ -214,7 +214,7 @@ class Fit(Node):
         }, title=f"fit of a {rows} x {columns} net: fit vs best single hypar vs kinked patchwork")
         return {
             "net": res.net,
-            "deviation": Field(res.net.points, res.deviation, "vertex", "deviation"),
+            "deviation": Field(res.net.points, res.deviation, "vertex", "deviation", unit="m"),
             "rms": res.rms,
             "max": res.max,
             "iterations": res.iterations,

@@ -9,12 +9,19 @@ port type              Hops type    what goes out
 ``net`` and subtypes   Surface      each patch an exact degree-(1, 1) NURBS surface (its four
                                     corners the control points), one branch per patch row i
 ``mesh``               Mesh         one mesh: double-precision vertices, triangles, the exact
-                                    normals
+                                    normals; coming in, meshes, surfaces and breps joined into
+                                    one mesh (role "target"): a mesh as it is, a surface or a
+                                    brep's faces (untrimmed) sampled on a grid within the
+                                    model's absolute tolerance (rhino3dm cannot mesh a brep)
 ``lines``              Line         one line per segment (rulings, net edges)
 ``glyphs``             Line         one line per arrow, from its origin to origin + direction
 ``polyline``           Curve        a polyline curve; coming in, any curve: a polyline's
                                     vertices, else points sampled to the model's absolute
                                     tolerance
+``polylines``          Curve        one polyline curve each; coming in, curves as above
+``points``             Point        the points; coming in, points and point clouds joined
+``any`` (coming in)    Geometry     meshes, surfaces and breps as one target mesh (below),
+                                    points as a point cloud, curves as polylines
 ``table``              Text         the header ``i,j,...`` then one comma-separated row each
 ``field``              Number       the values, one branch per row, in the field's unit
 =====================  ===========  ==========================================================
@@ -33,9 +40,11 @@ import json
 import numpy as np
 
 from graph_engine.hops import Codec, EncodeError, InputError, Item, Wire, register_codec
+from nodes import rhino_geometry as rg
 from nodes.types import Field, Glyphs, Lines, Mesh, Table, net_points
 
-__all__ = ["CODECS", "register_codecs", "sample_curve", "bilinear_surface"]
+__all__ = ["CODECS", "register_codecs", "sample_curve", "bilinear_surface", "decode_mesh", "decode_points",
+           "decode_curves", "decode_geometry"]
 
 _SURFACE_BYTES = 520  # JSON of one encoded degree-(1, 1) surface, with its item wrapper
 _RHINO3DM = "rhino3dm is not installed (pip install 'hyparflow[rhino]')"
@@ -170,6 +179,26 @@ def encode_polyline(value, wire: Wire, power: int):
     return [[("Rhino.Geometry.PolylineCurve", _encoded(curve))]]
 
 
+def encode_polylines(value, wire: Wire, power: int):
+    """A list of (K, 3) polylines as PolylineCurves, one item each."""
+    items = []
+    for k, p in enumerate(value or []):
+        try:
+            items.extend(encode_polyline(p, wire, power)[0])
+        except EncodeError as e:
+            raise EncodeError(f"polyline {k}: {e}") from None
+    return [items]
+
+
+def encode_points(value, wire: Wire, power: int):
+    """A (K, 3) point cloud as points."""
+    p = np.asarray(value, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise EncodeError(f"expected (K, 3) points, got shape {p.shape}")
+    wire.check_bytes(len(p) * 90, f"{len(p):,} points")
+    return [[("Rhino.Geometry.Point3d", _xyz(q)) for q in _finite(wire.to_model(p), "the points").tolist()]]
+
+
 def _cell(v) -> str:
     if isinstance(v, (float, np.floating)):
         return repr(float(v))
@@ -277,41 +306,193 @@ def sample_curve(curve, tolerance: float, max_points: int) -> np.ndarray:
     return np.asarray(out)
 
 
-def decode_curve(items: list[Item], wire: Wire, power: int):
-    """One curve coming in: its points (metres) for a polyline param, sampled to the model's tolerance."""
-    it = items[0]
+def _decoded(it: Item, k: int, want: str):
+    """The rhino3dm object an item carries (``Encode()`` data); InputError naming item ``k`` otherwise."""
+    if not (it.type.startswith("Rhino.Geometry.") and isinstance(it.data, dict)):
+        raise InputError(f"item {k}: expected {want}, got a {it.type or 'value without a type'}")
+    rhino3dm = _rhino(InputError)
+    try:
+        obj = rhino3dm.CommonObject.Decode(it.data)
+    except Exception as e:  # rhino3dm raises KeyError, RuntimeError, IndexError ... on bad archives
+        raise InputError(f"item {k}: the {it.type} cannot be read ({type(e).__name__})") from None
+    if obj is None:
+        raise InputError(f"item {k}: expected {want}, the {it.type} holds nothing readable")
+    return obj
+
+
+def _line_points(it: Item) -> np.ndarray:
+    try:
+        return np.array([[float(it.data[e][c]) for c in "XYZ"] for e in ("From", "To")])
+    except (KeyError, TypeError, ValueError):
+        raise InputError("a line needs \"From\" and \"To\" points {\"X\", \"Y\", \"Z\"}") from None
+
+
+def _curve_points(it: Item, k: int, wire: Wire) -> np.ndarray:
+    """One curve item's points in model units (a line's ends, a polyline's vertices, else sampled)."""
     if it.type == "Rhino.Geometry.Line" and isinstance(it.data, dict):
-        try:
-            ends = [[float(it.data[e][c]) for c in "XYZ"] for e in ("From", "To")]
-        except (KeyError, TypeError, ValueError):
-            raise InputError("a line needs \"From\" and \"To\" points {\"X\", \"Y\", \"Z\"}") from None
-        pts = np.asarray(ends)
+        pts = _line_points(it)
     else:
-        if not (it.type.startswith("Rhino.Geometry.") and isinstance(it.data, dict)):
-            raise InputError(f"expected a curve, got a {it.type or 'value without a type'}")
-        rhino3dm = _rhino(InputError)
-        try:
-            obj = rhino3dm.CommonObject.Decode(it.data)
-        except Exception as e:  # rhino3dm raises KeyError, RuntimeError, IndexError ... on bad archives
-            raise InputError(f"the {it.type} cannot be read ({type(e).__name__})") from None
-        if obj is None or not isinstance(obj, rhino3dm.Curve):
-            got = "nothing readable" if obj is None else type(obj).__name__
-            raise InputError(f"expected a curve, the {it.type} holds {got}")
+        obj = _decoded(it, k, "a curve")
+        if not isinstance(obj, _rhino(InputError).Curve):
+            raise InputError(f"item {k}: expected a curve, the {it.type} holds {type(obj).__name__}")
         pts = sample_curve(obj, wire.tolerance, wire.max_points)
     if not np.isfinite(pts).all():
-        raise InputError("the curve has non-finite points")
+        raise InputError(f"item {k}: the curve has non-finite points")
     wire.check_points(len(pts), "the curve")
+    return pts
+
+
+def decode_curve(items: list[Item], wire: Wire, power: int):
+    """One curve coming in: its points (metres) for a polyline param, sampled to the model's tolerance."""
+    pts = _curve_points(items[0], 0, wire)
     return wire.from_model(pts).tolist()
+
+
+def decode_curves(items: list[Item], wire: Wire, power: int) -> list[np.ndarray]:
+    """Curves coming in: one (K, 3) polyline (metres) each, sampled to the model's tolerance."""
+    out, total = [], 0
+    for k, it in enumerate(items):
+        pts = _curve_points(it, k, wire)
+        total += len(pts)
+        wire.check_points(total, "the curves")
+        out.append(wire.from_model(pts))
+    return out
+
+
+_POINT_TYPES = frozenset(("Rhino.Geometry.Point3d", "Rhino.Geometry.Point3f"))
+
+
+def _item_points(it: Item, k: int) -> np.ndarray | None:
+    """A point item's points (model units): (1, 3) for a point, (K, 3) for a point cloud; None for other
+    items."""
+    if it.type in _POINT_TYPES:
+        d = it.data
+        if not isinstance(d, dict) or not all(isinstance(d.get(c), (int, float)) for c in "XYZ"):
+            raise InputError(f"item {k}: expected a point {{\"X\": x, \"Y\": y, \"Z\": z}} of numbers")
+        return np.array([[float(d["X"]), float(d["Y"]), float(d["Z"])]])
+    if it.type == "Rhino.Geometry.Point":
+        p = _decoded(it, k, "a point").Location
+        return np.array([[p.X, p.Y, p.Z]])
+    if it.type == "Rhino.Geometry.PointCloud":
+        return np.array([(p.X, p.Y, p.Z) for p in _decoded(it, k, "a point cloud").GetPoints()],
+                        dtype=np.float64).reshape(-1, 3)
+    return None
+
+
+def decode_points(items: list[Item], wire: Wire, power: int) -> np.ndarray:
+    """Points and point clouds coming in as one (K, 3) point cloud (metres)."""
+    wire.check_points(len(items), "the points")
+    parts = []
+    for k, it in enumerate(items):
+        pts = _item_points(it, k)
+        if pts is None:
+            raise InputError(f"item {k}: expected a point or a point cloud, got a {it.type or 'value without a type'}")
+        parts.append(pts)
+    pts = np.concatenate(parts) if parts else np.zeros((0, 3))
+    wire.check_points(len(pts), "the points")
+    if not np.isfinite(pts).all():
+        raise InputError("the points have non-finite coordinates")
+    return wire.from_model(pts)
+
+
+def _item_mesh(it: Item, k: int, wire: Wire, budget: int):
+    """A mesh, surface, brep or extrusion item as (vertices, triangles) in model units; None for other items.
+
+    Surfaces (a brep's faces untrimmed) are sampled on a grid within the model's absolute tolerance
+    (:func:`nodes.rhino_geometry.sample_surface_within`)."""
+    kind = it.type.rpartition(".")[2]
+    if kind != "Mesh" and kind not in rg.SURFACE_KINDS and kind not in rg.BREP_KINDS:
+        return None
+    obj = _decoded(it, k, "a mesh, a surface or a brep")
+    name = type(obj).__name__
+    if name == "Mesh":
+        V, T = rg.mesh_arrays(obj)
+        wire.check_points(len(V), "the meshes")
+        return V, T
+    surfaces = rg.surfaces_of(obj)
+    if surfaces is None:
+        raise InputError(f"item {k}: expected a mesh, a surface or a brep, the {it.type} holds {name}")
+    parts = []
+    for srf in surfaces:
+        try:
+            parts.append(rg.sample_surface_within(srf, wire.tolerance, budget - sum(len(V) for V, _ in parts)))
+        except ValueError as e:
+            raise InputError(f"item {k} ({name}): {e} (the server's --max-points; a coarser model tolerance "
+                             "samples fewer)") from None
+    return rg.join_meshes(parts)
+
+
+def decode_mesh(items: list[Item], wire: Wire, power: int) -> Mesh:
+    """Meshes, surfaces and breps coming in, joined into one target mesh (metres, ``role="target"``).
+
+    A mesh keeps its vertices (in double precision when it has them; quads are
+    split); a surface or a brep, which rhino3dm cannot mesh, is evaluated on a
+    grid of each face's surface (untrimmed) that lies within the model's
+    absolute tolerance of it.
+    """
+    parts = []
+    total = 0
+    for k, it in enumerate(items):
+        part = _item_mesh(it, k, wire, wire.max_points - total)
+        if part is None:
+            raise InputError(f"item {k}: expected a mesh, a surface or a brep, got a "
+                             f"{it.type or 'value without a type'}")
+        total += len(part[0])
+        wire.check_points(total, "the meshes")
+        parts.append(part)
+    return _target_mesh(parts, wire)
+
+
+def _target_mesh(parts, wire: Wire) -> Mesh:
+    V, T = rg.join_meshes(parts)
+    if len(T) == 0:
+        raise InputError("the meshes have no faces")
+    if not np.isfinite(V).all():
+        raise InputError("the mesh has non-finite vertices")
+    return Mesh(np.ascontiguousarray(wire.from_model(V), dtype=np.float64), np.ascontiguousarray(T, dtype=np.int64),
+                role="target")
+
+
+def decode_geometry(items: list[Item], wire: Wire, power: int):
+    """Any geometry coming in, as the library's value of its kind: meshes, surfaces and breps joined into one
+    target :class:`~nodes.types.Mesh`; points and point clouds as one (K, 3) point cloud; curves as a list of
+    (K, 3) polylines. Items of two kinds at once are refused."""
+    if not items:
+        raise InputError("no geometry")
+    kinds = []
+    for k, it in enumerate(items):
+        if it.type in _POINT_TYPES or it.type in ("Rhino.Geometry.Point", "Rhino.Geometry.PointCloud"):
+            kinds.append("points")
+        elif it.type.rpartition(".")[2] in ("Mesh", *rg.SURFACE_KINDS, *rg.BREP_KINDS):
+            kinds.append("meshes, surfaces or breps")
+        elif it.type == "Rhino.Geometry.Line" or it.type.endswith("Curve"):
+            kinds.append("curves")
+        else:
+            raise InputError(f"item {k}: expected a mesh, a surface, a brep, points or curves, got a "
+                             f"{it.type or 'value without a type'}")
+    if len(set(kinds)) > 1:
+        first = kinds[0]
+        k = next(i for i, kind in enumerate(kinds) if kind != first)
+        raise InputError(f"items of two kinds: item 0 is one of {first}, item {k} one of {kinds[k]}; "
+                         "send one kind")
+    if kinds[0] == "points":
+        return decode_points(items, wire, power)
+    if kinds[0] == "curves":
+        return decode_curves(items, wire, power)
+    return decode_mesh(items, wire, power)
 
 
 CODECS = {
     "net": Codec("Surface", encode_net, cache=True),
-    "mesh": Codec("Mesh", encode_mesh, cache=True),
+    "mesh": Codec("Mesh", encode_mesh, decode_mesh, cache=True, many=True),
     "lines": Codec("Line", encode_lines, cache=True),
     "glyphs": Codec("Line", encode_glyphs, cache=True),
     "polyline": Codec("Curve", encode_polyline, decode_curve, cache=True),
+    "polylines": Codec("Curve", encode_polylines, decode_curves, cache=True, many=True),
+    "points": Codec("Point", encode_points, decode_points, cache=True, many=True),
     "table": Codec("Text", encode_table, cache=True),
     "field": Codec("Number", encode_field, cache=True),
+    "any": Codec("Geometry", decode=decode_geometry, many=True),
 }
 """The codec of each port type of the library (subtypes of ``net`` use the net's)."""
 

@@ -27,6 +27,8 @@ import numpy as np
 
 from graph_engine.node import Node, NodeError, Out, Param, ParamError
 from graph_engine.types import INT
+from nodes.rhino_geometry import mesh_arrays as _rhino_mesh  # moved there (nodes.hops reads meshes too)
+from nodes.rhino_geometry import sample_surface as _sample_surface  # likewise
 from nodes.types import MESH, POINTS, POLYLINES, Mesh
 
 __all__ = ["ImportRhino", "ImportMesh", "input_path", "MAX_IMPORT_BYTES"]
@@ -160,30 +162,6 @@ def _sample_curve(curve, tolerance: float, max_points: int = 4097) -> np.ndarray
         if dev.max(initial=0.0) <= tolerance or n + 1 >= max_points:
             return pts
         n *= 2
-
-
-def _sample_surface(srf, samples: int):
-    """Vertices and triangles of a surface evaluated on a samples x samples grid of its domain."""
-    du, dv = srf.Domain(0), srf.Domain(1)
-    us = np.linspace(du.T0, du.T1, samples)
-    vs = np.linspace(dv.T0, dv.T1, samples)
-    V = np.array([[p.X, p.Y, p.Z] for u in us for p in (srf.PointAt(float(u), float(v)) for v in vs)],
-                 dtype=np.float64)
-    idx = np.arange(samples * samples).reshape(samples, samples)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    return V, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
-
-
-def _rhino_mesh(mesh):
-    n = len(mesh.Vertices)
-    V = np.array([[p.X, p.Y, p.Z] for p in (mesh.Vertices[k] for k in range(n))], dtype=np.float64)
-    tris = []
-    for k in range(len(mesh.Faces)):
-        a, b, c, d = mesh.Faces[k]
-        tris.append((a, b, c))
-        if c != d:
-            tris.append((a, c, d))
-    return V, np.array(tris, dtype=np.int64).reshape(-1, 3)
 
 
 def import_rhino3dm():

@@ -88,7 +88,10 @@ def test_data_tree_paths():
 # -- the codec registry -------------------------------------------------------------------------------------
 def test_codecs_are_found_by_type_and_parents():
     assert codec_for("affine_minimal_net") is codecs.CODECS["net"] is codec_for("translational_net")
-    assert codec_for("int").param_type == "Integer" and codec_for("any") is None
+    assert codec_for("int").param_type == "Integer" and codec_for("int").decode is not None
+    # an input of type any comes in as Grasshopper geometry; nothing of type any goes out
+    assert codec_for("any").param_type == "Geometry" and codec_for("any").encode is None
+    assert codec_for("no_such_type") is None
     with pytest.raises(ValueError, match="already has a different Hops codec"):
         register_codec("mesh", Codec("Brep"))
     codecs.register_codecs()  # again: the same codecs, no error
