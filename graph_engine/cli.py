@@ -531,7 +531,7 @@ def _catalogue(registry) -> list[dict]:
             "params": [{"name": p.name, "kind": p.kind, "default": _jsonable(p.default), "min": p.min,
                         "max": p.max, "step": p.step, "choices": _jsonable(list(p.choices)), "unit": p.unit,
                         "doc": p.doc} for p in cls.params],
-            "outputs": [{"name": o.name, "type": o.type.name, "doc": o.doc} for o in cls.outputs],
+            "outputs": [{"name": o.name, "type": o.type.name, "unit": o.unit, "doc": o.doc} for o in cls.outputs],
         })
     return out
 
@@ -564,7 +564,8 @@ def cmd_nodes(args) -> int:
             _out(f"    param  {p['name']}: {p['kind']} = {p['default']!r}{rng}{choices}{unit}"
                  + (f" — {p['doc']}" if p["doc"] else ""))
         for o in entry["outputs"]:
-            _out(f"    out    {o['name']}: {o['type']}" + (f" — {o['doc']}" if o["doc"] else ""))
+            unit = f" [{o['unit']}]" if o["unit"] else ""
+            _out(f"    out    {o['name']}: {o['type']}{unit}" + (f" — {o['doc']}" if o["doc"] else ""))
     _out(f"{len(cat)} node types")
     return EXIT_OK
 

@@ -189,10 +189,14 @@ def test_nodes_catalogue(capsys):
     num = cat["demo.number"]
     assert num["params"] == [{"name": "value", "kind": "float", "default": 1.0, "min": -1e6, "max": 1e6,
                               "step": None, "choices": [], "unit": "m", "doc": "the number"}]
-    assert num["outputs"] == [{"name": "value", "type": "float", "doc": ""}]
+    assert num["outputs"] == [{"name": "value", "type": "float", "unit": "", "doc": ""}]
+    area = next(o for o in cat["analyze.panels"]["outputs"] if o["name"] == "total_area")
+    assert area == {"name": "total_area", "type": "float", "unit": "m^2", "doc": "sum of the patch areas"}
     assert cat["demo.write"]["is_export"] and "graph.subgraph" in cat
     code, out, _ = run(["nodes"], capsys)
     assert code == 0 and "demo.scale  v2" in out and "    param  factor: float = 2.0 [-100.0, 100.0]" in out
+    assert "    out    total_area: float [m^2] — sum of the patch areas" in out
+    assert "    out    value: float\n" in out  # no unit, no brackets
 
 
 def test_inspect(capsys):

@@ -199,3 +199,22 @@ def test_max_points_applies_to_meshes_and_surfaces_coming_in():
     (msg,) = solve(app, mesh_request([item(srf)], tolerance=0.01))["errors"]
     assert msg.startswith("input 'target': item 0 (NurbsSurface): sampling the surface to the tolerance 0.01 "
                           "takes more than 50 points")
+
+
+def test_a_subgraph_output_keeps_its_unit_on_the_wire(tmp_path):
+    """thomsen.json included as a subgraph: its total_area reaches a millimetre model in mm², as served alone."""
+    root = FIX.parents[2]
+    shutil.copy(root / "examples" / "thomsen.json", tmp_path / "thomsen.json")
+    doc = {"format": "hyparflow-graph", "version": 2,
+           "nodes": [{"id": "t", "type": "graph.subgraph", "type_version": 1, "params": {"path": "thomsen.json"}}],
+           "inputs": {n: f"t.{n}" for n in ("alpha", "u_count", "v_count")},
+           "outputs": {"total_area": "t.total_area", "c1_angle": "t.c1_angle"}}
+    (tmp_path / "wrapped.json").write_text(json.dumps(doc))
+    reg = configured_registry()
+    app = HopsApp(find_graphs([tmp_path / "thomsen.json", tmp_path / "wrapped.json"], registry=reg), registry=reg)
+    req = json.loads((FIX / "thomsen_mm.json").read_text())
+    alone = outputs(solve(app, req))
+    req["pointer"] = "wrapped"
+    wrapped = outputs(solve(app, req))
+    assert scalar(wrapped["total_area"]) == scalar(alone["total_area"]) > 1e5  # mm², not m²
+    assert scalar(wrapped["c1_angle"]) == scalar(alone["c1_angle"])
