@@ -2,7 +2,10 @@
 
 Keys are computed by the evaluator from a node's type id, type version,
 validated params and the keys of its inputs, so equal work has equal keys:
-undoing a change, or revisiting a sweep point, finds the old result.
+undoing a change, or revisiting a sweep point, finds the old result. The
+evaluator's keys are small integers that :meth:`Cache.key` hands out for
+*signatures* (tuples of content digests and other keys), compared for
+equality: two different signatures never share a key.
 
 Sizes are estimated without copying: anything with an integer ``nbytes``
 (numpy arrays, and value classes that define it) counts that; containers and
@@ -21,6 +24,7 @@ Examples
 """
 from __future__ import annotations
 
+import itertools
 import sys
 import threading
 from collections import OrderedDict
@@ -99,6 +103,36 @@ class Cache:
         self.hits = 0
         self.misses = 0
         self.evictions = 0
+        self._keys: dict[tuple, int] = {}  # signature -> key (the recent ones)
+        self._old_keys: dict[tuple, int] = {}  # the generation before
+        self._next_key = itertools.count(1)
+
+    #: Signatures kept per generation of :meth:`key` (two generations are kept).
+    KEY_GENERATION = 1 << 18
+
+    def key(self, signature: tuple) -> int:
+        """The key of ``signature`` (a tuple of hashable parts): equal signatures get the same key,
+        different ones never share one.
+
+        Keys stay the same while the signature is used: the table keeps the
+        signatures of two generations of :data:`KEY_GENERATION` each, so one
+        not asked for in that long gets a new key (its old results are not found
+        again; never a wrong one).
+
+        >>> c = Cache()
+        >>> k = c.key((b"type", b"params", False))
+        >>> c.key((b"type", b"params", False)) == k, c.key((b"type", b"params", True)) == k
+        (True, False)
+        """
+        k = self._keys.get(signature)
+        if k is None:
+            k = self._old_keys.get(signature)
+            if k is None:
+                k = next(self._next_key)
+            if len(self._keys) >= self.KEY_GENERATION:
+                self._old_keys, self._keys = self._keys, {}
+            k = self._keys.setdefault(signature, k)
+        return k
 
     @property
     def budget_bytes(self) -> int:
@@ -114,6 +148,32 @@ class Cache:
     def nbytes(self) -> int:
         """Summed estimated size of the stored results."""
         return self._bytes
+
+    def lookup(self, signature: tuple) -> tuple[int, Any]:
+        """``(key(signature), the value stored under it or None)``; a signature never seen before is
+        not looked up (nothing can be stored under a new key)."""
+        k = self._keys.get(signature)
+        if k is None:
+            k = self._old_keys.get(signature)
+            if k is None:
+                if len(self._keys) >= self.KEY_GENERATION:
+                    self._old_keys, self._keys = self._keys, {}
+                k = self._keys.setdefault(signature, next(self._next_key))
+                self.misses += 1
+                return k, None
+            if len(self._keys) >= self.KEY_GENERATION:
+                self._old_keys, self._keys = self._keys, {}
+            k = self._keys.setdefault(signature, k)
+        item = self._d.get(k)
+        if item is None:
+            self.misses += 1
+            return k, None
+        try:
+            self._d.move_to_end(k)
+        except KeyError:  # evicted by another thread meanwhile; the value is still good
+            pass
+        self.hits += 1
+        return k, item[0]
 
     def get(self, key: Hashable, default: Any = None) -> Any:
         """The value stored under ``key`` (and mark it recently used), else ``default``."""
@@ -141,6 +201,23 @@ class Cache:
             d[key] = (value, n)
             self._bytes += n
             if self._bytes > self._budget:
+                self._evict()
+
+    def put_many(self, items) -> None:
+        """Store each ``(key, value, nbytes)`` of ``items`` (one lock for all: an evaluation's results)."""
+        with self._lock:
+            d = self._d
+            budget = self._budget
+            added = 0
+            for key, value, n in items:
+                old = d.pop(key, None)
+                if old is not None:
+                    added -= old[1]
+                if n <= budget:
+                    d[key] = (value, n)
+                    added += n
+            self._bytes += added
+            if self._bytes > budget:
                 self._evict()
 
     def _evict(self) -> None:

@@ -3,17 +3,18 @@
 Evaluating targets computes only what they depend on. Every node runs through
 one function, :meth:`Evaluator._run_node`, whatever the mode (plain, bypassed,
 uncacheable, export, blocked). Its result is stored in a
-:class:`~graph_engine.cache.Cache` under a *content key*, a 128-bit BLAKE2b
-digest of a canonical encoding::
+:class:`~graph_engine.cache.Cache` under the key of its *signature*::
 
-    key = blake2b(type key | params key | bypass | output keys of the linked sources)
-    type key = blake2b(json [type id, type version, signature token, wiring, max_points])
-    params key = blake2b(canonical json of the validated params, sorted keys)
+    signature = (type key, params key, bypass, output keys of the linked sources)
+    type key = blake2b-128(json [type id, type version, signature token, wiring, max_points])
+    params key = the canonical text of the validated params (repr of the sorted items; its
+                 blake2b-128 when long), and the content digests of values given to input ports
 
-Each part has a fixed length, so the encoding is unambiguous, and two different
-computations share a key only if BLAKE2b collides (odds about ``n**2 / 2**129``
-for ``n`` stored results: never, in practice). Changing a param recomputes its
-downstream cone; setting it back (undo) finds every old result in the cache.
+The cache hands out a key per signature (:meth:`Cache.key`), comparing
+signatures for equality: two different computations never share a key, and
+nothing is hashed per node but a tuple of objects whose hashes are kept.
+Changing a param recomputes what it reaches; setting it back (undo) finds every
+old result in the cache.
 
 Early cutoff
 ------------
@@ -21,20 +22,21 @@ A node's *output key* names its outputs' content: the key it was computed under,
 unless its new outputs equal its previous ones (compared exactly: scalars by
 value and sign, arrays by shape, dtype and bytes, containers and plain value
 objects item by item), in which case it keeps the previous output key
-("backdating"). Downstream keys are built from output keys, so a change that
-does not change a node's outputs (a clamp whose input moves inside the clamped
-range) stops there: the nodes below are checked, not recomputed.
+("backdating"). Downstream signatures are built from output keys, so a change
+that does not change a node's outputs (a clamp whose input moves inside the
+clamped range) stops there: the nodes below are not even visited.
 
 Incremental work
 ----------------
 The evaluator reads the graph through *snapshots* taken on the calling
 thread: an immutable plan per topology version (order, wiring, per-node
-contexts) and per-node param entries, copied only for the nodes the graph's
-change log names. A node is *valid* when its result reflects the current
-snapshot; a change invalidates the node and its downstream cone (stopping at
-nodes already invalid), and an evaluation visits only invalid nodes among the
-targets' ancestors. A visited node whose type key, params and source output
-keys are the ones its result was made from takes that result back at once.
+contexts) and per-node params entries, read again only for the nodes the
+graph's change log names. Those nodes become *dirty*. An evaluation visits the
+dirty nodes among the targets' ancestors in topological order, and the
+successors of every node whose output key (or failure) changed — nothing else.
+A visited node whose signature is the one its result was made from takes that
+result back at once. A node is *stale* while it, or a node upstream of it, is
+dirty; that is worked out when a state is asked for.
 
 Values flow by reference: a compute must not modify its inputs in place (the
 same object is the cached result of the node upstream). The evaluator keeps
@@ -61,9 +63,10 @@ Events and threads
 ------------------
 Run events belong to the evaluator, not the graph (whose events are model
 edits): ``Evaluator.events`` emits ``evaluation_started(targets)``,
-``node_state(node_id, state)``, ``progress(done, total, node_id)`` and
-``evaluation_finished(states)`` (:data:`RUN_EVENTS`), on the thread that
-evaluates. :meth:`Evaluator.submit` evaluates on one worker thread; a newer
+``node_state(node_id, state)`` for each node visited, ``progress(done,
+total, node_id)`` (``total``: the nodes visited so far and those queued, which
+grows as changes propagate) and ``evaluation_finished(states)``
+(:data:`RUN_EVENTS`), on the thread that evaluates. :meth:`Evaluator.submit` evaluates on one worker thread; a newer
 request (submit or evaluate) cancels an older one, which stops between nodes
 (and inside nodes that call ``ctx.check_cancelled``). Snapshots are taken on
 the caller's thread at request time, so the graph may be edited while a
@@ -73,6 +76,7 @@ always stores a new validated object); don't mutate them in place.
 from __future__ import annotations
 
 import hashlib
+import heapq
 import itertools
 import json
 import logging
@@ -81,7 +85,7 @@ import numbers
 import struct
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,7 +110,7 @@ RUN_EVENTS: dict[str, tuple[str, ...]] = {
 }
 
 _OK, _WARN, _ERR, _BLOCKED, _STALE = 0, 1, 2, 3, 4
-_CODES = {"ok": _OK, "warning": _WARN, "error": _ERR, "blocked": _BLOCKED, "stale": _STALE}
+_NAMES = ("ok", "warning", "error", "blocked", "stale")
 _MISSING = object()
 _perf = time.perf_counter
 _SCALARS = frozenset((int, float, bool, type(None)))
@@ -146,18 +150,15 @@ def _digest(data: bytes) -> bytes:
     return _blake2b(data, digest_size=16).digest()
 
 
-def _json_default(v):
-    if hasattr(v, "tolist"):
-        return v.tolist()
-    return repr(v)
+def _params_key(params: dict) -> str | bytes:
+    """Content key of validated params: their canonical text (``repr`` of the sorted items, which tells
+    ``1``, ``1.0``, ``True``, ``"1"`` and ``-0.0`` apart), or its digest when that text is long.
 
-
-_encode = json.JSONEncoder(sort_keys=True, separators=(",", ":"), default=_json_default).encode
-
-
-def _params_key(params: dict) -> bytes:
-    """Content key of validated params: the digest of their canonical JSON text."""
-    return _digest(_encode(params).encode("utf-8", "surrogatepass"))
+    >>> _params_key({"b": 1.0, "a": -0.0})
+    "[('a', -0.0), ('b', 1.0)]"
+    """
+    text = repr(sorted(params.items()))
+    return text if len(text) <= 200 else _digest(text.encode("utf-8", "surrogatepass"))
 
 
 def _param_entry(inst) -> tuple:
@@ -168,9 +169,10 @@ def _param_entry(inst) -> tuple:
         return (dict(params), _params_key(params), inst.bypass)
     values = dict(params)
     values.update(given)
-    h = _blake2b(_params_key(params), digest_size=16)
+    pkey = _params_key(params)
+    h = _blake2b(pkey.encode("utf-8", "surrogatepass") if isinstance(pkey, str) else pkey, digest_size=16)
     for name in sorted(given):
-        h.update(name.encode() + b"\0" + value_key(given[name]))
+        h.update(b"\0" + name.encode() + b"\0" + value_key(given[name]))
     return (values, h.digest(), inst.bypass)
 
 
@@ -337,17 +339,34 @@ class _Entry:
 
 @dataclass(slots=True)
 class _Slot:
-    """What the evaluator knows of one node (worker side): its result and what it was made from."""
+    """What the evaluator knows of one node (worker side): its result and what it was made from.
 
-    state: NodeState
-    code: int = _STALE
-    last: NodeState | None = None  # the last state it settled in (not stale)
+    The state is kept as its parts (``code``, ``msgs``, ``time``, ``cached``); the
+    :class:`NodeState` is made when asked for. A slot never holds "stale": whether a
+    node is stale is worked out from the evaluator's dirty nodes (:meth:`Evaluator._stale_set`).
+    """
+
+    stale: NodeState  # the node's state while it is stale
+    code: int = _STALE  # _STALE here: never evaluated
+    msgs: tuple = ()
+    time: float = 0.0
+    cached: bool = False
     root: str | None = None  # the failed node behind an error or blocked state
-    in_key: bytes | None = None
-    out_key: bytes | None = None
+    key: int | None = None  # the cache key of the result held (an interned signature)
+    out_key: Any = None  # names the outputs' content: ``key``, or an older key when they did not change
     outs: dict | None = None
-    basis: tuple | None = None  # (type key, params entry, source output keys joined) of ``outs``
+    sig: tuple | None = None  # the signature the result was made from (type key, params key, bypass, inputs)
     computed: int = 0
+    made: NodeState | None = None  # the state made from the parts, until they change
+
+    @property
+    def state(self) -> NodeState:
+        st = self.made
+        if st is None:
+            if self.code == _STALE:
+                return self.stale
+            st = self.made = NodeState(_NAMES[self.code], list(self.msgs), self.time, self.cached)
+        return st
 
 
 class _Plan:
@@ -488,15 +507,87 @@ class _Plan:
 
 
 class _Snapshot:
-    __slots__ = ("seq", "plan", "params", "changed", "prev", "topo_version", "change_version", "base_dir")
+    """What the caller's thread read of the graph: a plan, and the params entries that changed since the
+    snapshot before (``changes``), or all of them for a new plan (``full``)."""
+
+    __slots__ = ("seq", "plan", "full", "changes", "prev", "topo_version", "change_version", "base_dir")
     seq: int
     plan: _Plan
-    params: list
-    changed: list[int] | None
+    full: list | None
+    changes: dict[int, tuple] | None
     prev: _Snapshot | None
     topo_version: int
     change_version: int
     base_dir: Path | None
+
+
+class _States(Mapping):
+    """The states an evaluation ends with, read-only: node id -> :class:`NodeState` (stale ones included).
+
+    A view of the evaluator's per-node results, not a copy: a later evaluation
+    shows through. ``dict(states)`` copies it.
+    """
+
+    __slots__ = ("_plan", "_slots", "_dirty", "_stale")
+
+    def __init__(self, plan: _Plan | None, slots: list, dirty):
+        self._plan, self._slots = plan, slots
+        self._dirty = frozenset(dirty)
+        self._stale: set[int] | None = None
+
+    def _stale_set(self) -> set[int]:
+        st = self._stale
+        if st is None:
+            st = self._stale = _cone(self._plan.entries, self._dirty) if self._dirty else set()  # type: ignore[union-attr]
+        return st
+
+    def __getitem__(self, node_id: str) -> NodeState:
+        plan = self._plan
+        if plan is None:
+            raise KeyError(node_id)
+        i = plan.index[node_id]
+        if self._dirty and i in self._stale_set():
+            return plan.entries[i].stale
+        return self._slots[i].state
+
+    def __iter__(self):
+        return iter(self._plan.ids if self._plan is not None else ())
+
+    def __len__(self) -> int:
+        return len(self._plan.ids) if self._plan is not None else 0
+
+    def __contains__(self, node_id: object) -> bool:
+        return self._plan is not None and node_id in self._plan.index
+
+    def __repr__(self) -> str:
+        return f"<states of {len(self)} nodes>"
+
+
+def _cone(entries, start) -> set[int]:
+    """``start`` and everything downstream of it."""
+    seen = set(start)
+    stack = list(seen)
+    while stack:
+        for j in entries[stack.pop()].succ:
+            if j not in seen:
+                seen.add(j)
+                stack.append(j)
+    return seen
+
+
+class _Flag:
+    """A request's own cancel flag: ``is_set`` and ``set`` like a ``threading.Event`` (nobody waits on it)."""
+
+    __slots__ = ("_on",)
+
+    def __init__(self):
+        self._on = False
+
+    def is_set(self) -> bool:
+        return self._on
+
+    def set(self) -> None:
+        self._on = True
 
 
 class _AnyEvent:
@@ -620,19 +711,22 @@ class Evaluator:
         self._snap: _Snapshot | None = None
         self._seq = 0
         # worker-side state (under _run_lock)
+        self._cparams: list = []  # caller side: the params entries of the latest snapshot's plan
         self._plan: _Plan | None = None
         self._slots: list[_Slot] = []
+        self._params: list = []  # worker side: the params entries of the adopted plan
         self._view: tuple = (None, [])
         self._absorbed = 0
         self._absorbed_snap: _Snapshot | None = None
-        self._invalid: set[int] = set()
-        self._states: dict[str, NodeState] = {}
+        self._dirty: set[int] = set()  # nodes to visit: their own inputs changed, or never evaluated
+        self._pending: dict = {}  # key -> (result, bytes) for the cache, stored when the evaluation ends
+        self._stale_memo: tuple = (frozenset(), set())
         self._export_info: dict[str, tuple] = {}
         self._nonce = itertools.count()
         # requests
         self._executor: ThreadPoolExecutor | None = None
         self._req_lock = threading.Lock()
-        self._req_cancel: threading.Event | None = None
+        self._req_cancel: _Flag | None = None
         self._req_future: Future | None = None
 
     # -- settings passed to every NodeContext --------------------------------------------------
@@ -692,6 +786,7 @@ class Evaluator:
             else:
                 now, dirty = g.changes_since(s.change_version)
             nodes = g._nodes
+            n = _Snapshot()
             if (
                 s is None
                 or s.topo_version != g.topology_version
@@ -699,63 +794,72 @@ class Evaluator:
                 or s.plan.ctx_version != self._ctx_version
             ):
                 plan = _Plan(g, self)
-                old = {} if s is None else dict(zip(s.plan.ids, s.params))
+                old = {} if s is None else dict(zip(s.plan.ids, self._cparams))
                 params = []
                 for nid in plan.ids:
                     pe = old.get(nid) if (dirty is not None and nid not in dirty) else None
-                    if pe is None:
-                        pe = _param_entry(nodes[nid])
-                    params.append(pe)
-                changed = None
+                    params.append(pe if pe is not None else _param_entry(nodes[nid]))
+                self._cparams = params
+                n.full, n.changes = list(params), None
             else:
                 plan = s.plan
-                params = list(s.params)
-                changed = []
+                changes = {}
+                params = self._cparams
                 for nid in (dirty if dirty is not None else plan.ids):
                     i = plan.index.get(nid)
                     inst = nodes.get(nid)
                     if i is None or inst is None:
                         continue
-                    params[i] = _param_entry(inst)
-                    changed.append(i)
+                    params[i] = changes[i] = _param_entry(inst)
+                n.full, n.changes = None, changes
             self._seq += 1
-            n = _Snapshot()
-            n.seq, n.plan, n.params, n.changed, n.prev = self._seq, plan, params, changed, s
+            n.seq, n.plan, n.prev = self._seq, plan, s
             n.topo_version, n.change_version, n.base_dir = g.topology_version, now, g.base_dir
             self._snap = n
             return n
 
     # -- worker side ---------------------------------------------------------------------------------
     def _absorb(self, snap: _Snapshot) -> bool:
-        """Bring the per-node results up to ``snap``; False if ``snap`` is older than what we hold."""
+        """Bring the per-node results up to ``snap``; False if ``snap`` is older than what we hold.
+
+        The nodes whose params entries changed become dirty (nothing else: their
+        downstream is visited only if their outputs change)."""
         if snap.seq <= self._absorbed:
             return snap.seq == self._absorbed
-        if snap.plan is not self._plan:
-            self._adopt(snap.plan)
-        else:
-            changed: set[int] = set()
-            s: _Snapshot | None = snap
-            full = False
-            while s is not None and s.seq > self._absorbed:
-                if s.changed is None or s.plan is not snap.plan:
-                    full = True
-                    break
-                changed.update(s.changed)
-                s = s.prev
-            if s is None and self._absorbed:
-                full = True
-            if full:
-                for i in range(len(snap.plan.entries)):
-                    self._invalidate(i)
-            else:
-                for i in changed:
-                    self._invalidate(i)
+        prev = snap.prev
+        if snap.full is None and prev is not None and prev.seq == self._absorbed and snap.plan is self._plan:
+            params, dirty = self._params, self._dirty  # the common case: one edit since the last evaluation
+            for i, pe in snap.changes.items():  # type: ignore[union-attr]
+                params[i] = pe
+                dirty.add(i)
+            self._absorbed, self._absorbed_snap = snap.seq, snap
+            snap.prev = None
+            return True
+        chain = []
+        s: _Snapshot | None = snap
+        while s is not None and s.seq > self._absorbed:
+            chain.append(s)
+            if s.full is not None:
+                break
+            s = s.prev
+        chain.reverse()
+        start = next((k for k in range(len(chain) - 1, -1, -1) if chain[k].full is not None), None)
+        if start is not None:
+            self._adopt(chain[start].plan, chain[start].full)  # type: ignore[arg-type]
+            chain = chain[start + 1:]
+        elif snap.plan is not self._plan or s is None and self._absorbed:  # pragma: no cover - a broken chain
+            raise RuntimeError("evaluator snapshots out of order")
+        params, dirty = self._params, self._dirty
+        for c in chain:
+            for i, pe in c.changes.items():  # type: ignore[union-attr]
+                params[i] = pe
+                dirty.add(i)
         self._absorbed = snap.seq
         self._absorbed_snap = snap
         snap.prev = None
         return True
 
-    def _adopt(self, plan: _Plan) -> None:
+    def _adopt(self, plan: _Plan, params: list) -> None:
         old, old_slots = self._plan, self._slots
         by_id = dict(zip(old.ids, old_slots)) if old is not None else {}
         slots = []
@@ -763,35 +867,18 @@ class Evaluator:
             s = by_id.pop(e.id, None)
             if s is None:
                 s = _Slot(e.stale)
-            s.code, s.state = _STALE, e.stale
+            else:
+                s.stale, s.made = e.stale, None
             slots.append(s)
         for nid, s in by_id.items():  # nodes that are gone: keep their compute counts
             if s.computed:
                 self._computed_gone[nid] = self._computed_gone.get(nid, 0) + s.computed
         self._plan = plan
         self._slots = slots
+        self._params = list(params)
         self._view = (plan, slots)  # read together by values() on other threads
-        self._invalid = set(range(len(slots)))
-        self._states = {e.id: e.stale for e in plan.entries}
+        self._dirty = set(range(len(slots)))
         self._export_info = {k: v for k, v in self._export_info.items() if k in plan.index}
-
-    def _invalidate(self, i: int) -> None:
-        # invariant: an invalid node's downstream is invalid too, so the walk stops there
-        invalid = self._invalid
-        if i in invalid:
-            return
-        entries, slots, states = self._entries, self._slots, self._states
-        stack = [i]
-        while stack:
-            j = stack.pop()
-            if j in invalid:
-                continue
-            invalid.add(j)
-            e = entries[j]
-            s = slots[j]
-            s.code, s.state = _STALE, e.stale
-            states[e.id] = e.stale
-            stack.extend(e.succ)
 
     @property
     def _entries(self) -> list[_Entry]:
@@ -805,7 +892,10 @@ class Evaluator:
             return False
         return all(p.exists() for p in info[1])
 
-    def _run(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> dict[str, NodeState]:
+    def _view_states(self) -> _States:
+        return _States(self._plan, self._slots, self._dirty)
+
+    def _run(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> Mapping[str, NodeState]:
         if self._runner == threading.get_ident():
             raise RuntimeError("evaluate() was called from inside an evaluation (an event callback or a compute)")
         with self._run_lock:
@@ -816,63 +906,81 @@ class Evaluator:
                     snap = self._absorbed_snap
                 if cancel is not None and cancel.is_set():
                     self.last_cancelled = True
-                    return dict(self._states)
+                    return self._view_states()
                 return self._evaluate_locked(snap, targets, run_exports, cancel)
             finally:
                 self._runner = None
 
-    def _evaluate_locked(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> dict[str, NodeState]:
+    def _evaluate_locked(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> Mapping[str, NodeState]:
+        """Visit the dirty nodes the targets need, in topological order (indices are that order), and the
+        successors of every node whose outputs (or failure) changed: the rest keep their results."""
         plan = snap.plan
-        entries, slots, P = plan.entries, self._slots, snap.params
+        entries, slots, P = plan.entries, self._slots, self._params
         need_t, need_s, work = plan.needed(targets, run_exports)
-        if self._own_ledger:
-            self._ledger.reset(self.max_points)
+        ledger = self._ledger
+        if self._own_ledger and (ledger.total or ledger.limit != self._options.max_points):
+            ledger.reset(self._options.max_points)
         over = None
         if work > self._options.max_nodes:  # a subgraph fan-out: refused by name, before any work
             over = {i: self._over_budget(entries[i], work) for i in need_t if entries[i].size > 1}
-        invalid = self._invalid
+        dirty = self._dirty
         for i in plan.uncacheable:
             if i in need_s:
-                self._invalidate(i)
+                dirty.add(i)
         if run_exports:
             for i in plan.exports:
-                if i in need_s and i not in invalid and not self._export_fresh(entries[i]):
-                    self._invalidate(i)
-        if len(invalid) * 4 < len(need_t):
-            todo = sorted(invalid.intersection(need_s))
-        else:
-            todo = [i for i in need_t if i in invalid]
+                if i in need_s and i not in dirty and not self._export_fresh(entries[i]):
+                    dirty.add(i)
+        heap = sorted(dirty.intersection(need_s)) if len(dirty) * 4 < len(need_t) else \
+            [i for i in need_t if i in dirty]
+        queued = set(heap)
         events = self.events
         emit_state = events.has_listeners("node_state")
         emit_prog = events.has_listeners("progress")
         if events.has_listeners("evaluation_started"):
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
-        states = self._states
         run_node = self._run_node
         is_set = cancel.is_set if cancel is not None else None
-        total = len(todo)
+        pop, push = heapq.heappop, heapq.heappush
+        pending = self._pending = {}  # results for the cache by key, stored together at the end
         done = 0
         cancelled = False
-        for i in todo:
-            if is_set is not None and is_set():
-                cancelled = True
-                break
-            e = entries[i]
-            s = slots[i]
-            if over is not None and i in over:
-                self._settle(s, _ERR, NodeState("error", [over[i]]), e.id)
-            elif not run_node(e, s, P[i], cancel):
-                cancelled = True
-                break
-            states[e.id] = s.state
-            done += 1
-            if emit_state:
-                events.emit("node_state", node_id=e.id, state=s.state)
-            if emit_prog:
-                events.emit("progress", done=done, total=total, node_id=e.id)
-        invalid.difference_update(todo if done == total else todo[:done])
+        try:
+            while heap:
+                if is_set is not None and is_set():
+                    cancelled = True
+                    break
+                i = pop(heap)
+                e = entries[i]
+                s = slots[i]
+                out0, root0, bad0 = s.out_key, s.root, s.code > _WARN
+                if over is not None and i in over:
+                    self._settle(s, _ERR, (over[i],), e.id)
+                elif not run_node(e, s, P[i], cancel):
+                    cancelled = True
+                    break
+                dirty.discard(i)
+                if s.out_key != out0 or s.root != root0 or (s.code > _WARN) is not bad0:
+                    for j in e.succ:  # what this node gives changed: its successors look again
+                        if j in need_s:
+                            if j not in queued:
+                                queued.add(j)
+                                push(heap, j)
+                        else:
+                            dirty.add(j)
+                done += 1
+                if emit_state:
+                    events.emit("node_state", node_id=e.id, state=s.state)
+                if emit_prog:
+                    events.emit("progress", done=done, total=done + len(heap), node_id=e.id)
+        finally:
+            if pending:
+                self.cache.put_many([(k, v, n) for k, (v, n) in pending.items()])
+            self._pending = {}
+        if cancelled:
+            dirty.update(heap)  # the node cancelled is still dirty, and the ones queued behind it
         self.last_cancelled = cancelled
-        result = dict(states)
+        result = self._view_states()
         if events.has_listeners("evaluation_finished"):
             events.emit("evaluation_finished", states=result)
         return result
@@ -881,56 +989,62 @@ class Evaluator:
         """Bring node ``e`` up to date (every evaluation mode goes through here); False when cancelled.
 
         In order: the node's own static error; an upstream node that failed
-        or was not evaluated (blocked); the result it holds, when nothing it
-        was made from changed; the shared cache; otherwise gather the inputs
-        (a linked value a param refuses is an error) and bypass or compute.
-        A computed result equal to the previous one keeps its output key.
+        (blocked); the result it holds, when its signature (type key, params
+        key, bypass and the output keys of its sources) is the one that result
+        was made from; the shared cache under the signature's key; otherwise
+        gather the inputs (a linked value a param refuses is an error) and
+        bypass or compute. A computed result equal to the previous one keeps
+        its output key.
         """
         params, pkey, bypass = pe
         if e.static_error is not None and not bypass:  # its own fault first: a missing type, an unlinked input
-            return self._settle(s, _ERR, NodeState("error", [e.static_error]), e.id)
+            return self._settle(s, _ERR, (e.static_error,), e.id)
         slots = self._slots
-        if e.srcs:
-            deps: list[bytes] = []
-            for si in e.srcs:
-                src = slots[si]
+        srcs = e.srcs
+        if srcs:
+            if len(srcs) == 1:
+                src = slots[srcs[0]]
                 if src.code > _WARN or src.out_key is None:
-                    return self._blocked(s, si, src)
-                deps.append(src.out_key)
-            tail = b"".join(deps)
+                    return self._blocked(s, srcs[0], src)
+                sig: tuple = (e.type_key, pkey, bypass, src.out_key)
+            else:
+                deps = [e.type_key, pkey, bypass]
+                for si in srcs:
+                    src = slots[si]
+                    if src.code > _WARN or src.out_key is None:
+                        return self._blocked(s, si, src)
+                    deps.append(src.out_key)
+                sig = tuple(deps)
         else:
-            tail = b""
-        last = s.last
-        if (e.reusable and last is not None and s.basis is not None and s.basis[2] == tail and s.basis[1] is pe
-                and s.basis[0] is e.type_key and (not e.is_export or self._export_fresh(e))):
-            return self._reuse(s, last)
-        basis = (e.type_key, pe, tail)
-        k = _blake2b(e.type_key + pkey + (b"\1" if bypass else b"\0") + tail, digest_size=16).digest()
+            sig = (e.type_key, pkey, bypass)
+        if sig == s.sig and e.reusable and s.code != _STALE and (not e.is_export or self._export_fresh(e)):
+            return self._reuse(s)
         if e.uncacheable:
-            k = _digest(k + next(self._nonce).to_bytes(8, "little"))
-        elif k == s.in_key and last is not None and s.basis is not None and not e.is_export:
-            s.basis = basis  # the same content through other objects (a param set back and forth)
-            return self._reuse(s, last)
-        if e.shared:
-            hit = self.cache.get(k)
+            k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
+        elif e.shared:
+            k, hit = self.cache.lookup(sig)
+            if hit is None and self._pending:  # computed earlier in this evaluation (an identical node)
+                hit = self._pending.get(k)
+                hit = hit[0] if hit is not None else None
             if hit is not None:
                 res, warns, out_key = hit
-                st = NodeState("warning", list(warns), 0.0, True) if warns else NodeState("ok", [], 0.0, True)
-                return self._settle(s, _WARN if warns else _OK, st, None, k, out_key, res, basis)
+                return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
+        else:
+            k = self.cache.key(sig)
         # gather the inputs
         values = params.copy()
         for name, si, sp, spec, cast in e.links:
-            v = slots[si].outs.get(sp, _MISSING)
+            v = slots[si].outs.get(sp, _MISSING)  # a source that passed has outputs
             if v is _MISSING:
                 src_id = self._entries[si].id
                 msg = f"upstream node {src_id!r} is bypassed and passes no value to output {sp!r}"
-                return self._settle(s, _BLOCKED, NodeState("blocked", [msg]), src_id)
+                return self._settle(s, _BLOCKED, (msg,), src_id)
             if spec is not None:
                 try:
                     v = spec.validate(v)
                 except Exception as exc:
                     msg = f"linked value from {self._entries[si].id}.{sp}: {exc}"
-                    return self._settle(s, _ERR, NodeState("error", [msg]), e.id, k, basis=basis)
+                    return self._settle(s, _ERR, (msg,), e.id, k, sig=sig)
             elif cast is not None:
                 v = cast(v)
             values[name] = v
@@ -940,9 +1054,9 @@ class Evaluator:
             if e.bypass_map is None:
                 e.bypass_map = _bypass_map(e.sig)
             res = {o: values[n] for o, n in e.bypass_map if n is not None and n in values}
-            msgs = ["bypassed"] + [f"bypassed: no input passes a value to output {o!r}"
-                                   for o in e.out_names if o not in res]
-            return self._settle(s, _OK, NodeState("ok", msgs), None, k, self._out_key(s, k, res), res, basis)
+            msgs = ("bypassed",) + tuple(f"bypassed: no input passes a value to output {o!r}"
+                                         for o in e.out_names if o not in res)
+            return self._settle(s, _OK, msgs, None, k, _out_key(s, k, res), res, sig)
         # compute
         ctx = e.ctx
         ctx._cancel = cancel
@@ -966,19 +1080,19 @@ class Evaluator:
         if err is None and (type(res) is not dict or res.keys() != e.out_set):
             err = _bad_result(res, e.out_names)
         if err is not None:
-            return self._settle(s, _ERR, NodeState("error", [err], dt), e.id, k, basis=basis)
-        out_key = self._out_key(s, k, res)
-        warns = tuple(ctx.warnings)
+            return self._settle(s, _ERR, (err,), e.id, k, sig=sig, time=dt)
+        out_key = _out_key(s, k, res)
+        warns = tuple(ctx.warnings) if ctx.warnings else ()
         if e.is_export:
             self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
         elif e.shared:
             nb = 64
             for v in res.values():
                 nb += 32 if type(v) in _SCALARS else sizeof(v)
-            self.cache.put(k, (res, warns, out_key), nb)
+            self._pending[k] = ((res, warns, out_key), nb)  # into the cache when the evaluation ends
         s.code = _WARN if warns else _OK
-        s.state = s.last = NodeState("warning", list(warns), dt) if warns else NodeState("ok", [], dt)
-        s.root, s.in_key, s.out_key, s.outs, s.basis = None, k, out_key, res, basis
+        s.msgs, s.time, s.cached, s.made = warns, dt, False, None
+        s.root, s.key, s.out_key, s.outs, s.sig = None, k, out_key, res, sig
         return True
 
     def _over_budget(self, e: _Entry, work: int) -> str:
@@ -988,40 +1102,21 @@ class Evaluator:
     def _blocked(self, s: _Slot, si: int, src: _Slot) -> bool:
         if src.code == _STALE:
             root = self._entries[si].id
-            return self._settle(s, _BLOCKED, NodeState("blocked", [f"upstream node {root!r} was not evaluated"]), root)
-        return self._settle(s, _BLOCKED, NodeState("blocked", [f"upstream node {src.root!r} failed"]), src.root)
+            return self._settle(s, _BLOCKED, (f"upstream node {root!r} was not evaluated",), root)
+        return self._settle(s, _BLOCKED, (f"upstream node {src.root!r} failed",), src.root)
 
     @staticmethod
-    def _out_key(s: _Slot, k: bytes, res: dict) -> bytes:
-        """``k``, or the previous output key when the outputs did not change (early cutoff)."""
-        old = s.outs
-        if old is None or s.out_key is None or len(old) != len(res):
-            return k
-        for name, v in res.items():
-            o = old.get(name, _MISSING)
-            if v is o:
-                continue
-            if type(v) is float and type(o) is float:  # the common scalar, inline
-                if v != o or (v == 0.0 and math.copysign(1.0, v) != math.copysign(1.0, o)):
-                    return k
-            elif not _same(v, o):
-                return k
-        return s.out_key
-
-    @staticmethod
-    def _settle(s: _Slot, code: int, state: NodeState, root: str | None, in_key: bytes | None = None,
-                out_key: bytes | None = None, outs: dict | None = None, basis: tuple | None = None) -> bool:
-        s.code, s.state, s.last, s.root = code, state, state, root
-        s.in_key, s.out_key, s.outs, s.basis = in_key, out_key, outs, basis
+    def _settle(s: _Slot, code: int, msgs: tuple, root: str | None, key: int | None = None, out_key=None,
+                outs: dict | None = None, sig: tuple | None = None, time: float = 0.0, cached: bool = False) -> bool:
+        s.code, s.msgs, s.time, s.cached, s.made, s.root = code, msgs, time, cached, None, root
+        s.key, s.out_key, s.outs, s.sig = key, out_key, outs, sig
         return True
 
     @staticmethod
-    def _reuse(s: _Slot, last: NodeState) -> bool:
-        if last.status == "ok" or last.status == "warning":
-            s.state = NodeState(last.status, list(last.messages), 0.0, True)
-        else:
-            s.state = last
-        s.code = _CODES[last.status]
+    def _reuse(s: _Slot) -> bool:
+        """The result the node holds is still good: as a cache hit (no time spent)."""
+        if s.code <= _WARN and not s.cached:
+            s.time, s.cached, s.made = 0.0, True, None
         return True
 
     @property
@@ -1047,12 +1142,14 @@ class Evaluator:
         *,
         run_exports: bool | None = None,
         cancel_event: threading.Event | None = None,
-    ) -> dict[str, NodeState]:
+    ) -> Mapping[str, NodeState]:
         """Evaluate ``targets`` (node ids; None = every node) and return every node's state.
 
         Only the targets' ancestors are computed, and of those only the ones
-        changed since the last evaluation. Exports run only when
-        ``run_exports`` is True. Supersedes a running :meth:`submit`.
+        changed since the last evaluation, and below them only what their
+        changed outputs reach. Exports run only when ``run_exports`` is True.
+        Supersedes a running :meth:`submit`. The states are a read-only view
+        (``dict(states)`` copies them).
         """
         if self._runner == threading.get_ident():
             raise RuntimeError("evaluate() was called from inside an evaluation (an event callback or a compute)")
@@ -1094,8 +1191,8 @@ class Evaluator:
                     self.graph.node(t)  # KeyError naming close ids
         return targets
 
-    def _new_request(self) -> threading.Event:
-        ev = threading.Event()
+    def _new_request(self) -> _Flag:
+        ev = _Flag()
         with self._req_lock:
             old, oldf = self._req_cancel, self._req_future
             self._req_cancel, self._req_future = ev, None
@@ -1124,7 +1221,8 @@ class Evaluator:
 
     def invalidate(self, node_ids: Iterable[str] | None = None) -> None:
         """Forget the results of ``node_ids`` (None: every node) so the next evaluation computes
-        them and their downstream again (a "recompute" after files they read changed).
+        them again (a "recompute" after files they read changed), and their downstream when the
+        results differ.
 
         Their entries leave the cache too; waits for a running evaluation to finish its node.
         """
@@ -1141,10 +1239,10 @@ class Evaluator:
                 if i is None:
                     raise KeyError(f"no node {nid!r}")
                 slot = self._slots[i]
-                if slot.in_key is not None:
-                    self.cache.discard(slot.in_key)
-                slot.in_key = slot.out_key = slot.basis = slot.last = slot.outs = None
-                self._invalidate(i)
+                if slot.key is not None:
+                    self.cache.discard(slot.key)
+                slot.sig = None  # computed again; its outputs stay to compare with (early cutoff)
+                self._dirty.add(i)
 
     def _refresh(self) -> None:
         snap = self._snapshot()
@@ -1154,18 +1252,30 @@ class Evaluator:
             finally:
                 self._run_lock.release()
 
+    def _stale_set(self) -> set[int]:
+        """The dirty nodes and their downstream (worked out when asked, then kept while they stay dirty)."""
+        dirty = frozenset(self._dirty)
+        memo = self._stale_memo
+        if memo[0] != dirty:
+            plan = self._plan
+            memo = self._stale_memo = (dirty, _cone(plan.entries, dirty) if plan is not None and dirty else set())
+        return memo[1]
+
     def state(self, node_id: str) -> NodeState:
         """The node's state: ``stale`` before its first evaluation and after an upstream change."""
         self._refresh()
-        try:
-            return self._states[node_id]
-        except KeyError:
-            raise KeyError(f"no node {node_id!r}") from None
+        plan, slots = self._view
+        i = plan.index.get(node_id) if plan is not None else None
+        if i is None:
+            raise KeyError(f"no node {node_id!r}")
+        if self._dirty and i in self._stale_set():
+            return plan.entries[i].stale
+        return slots[i].state
 
     def states(self) -> dict[str, NodeState]:
-        """Every node's current state."""
+        """Every node's current state (a copy)."""
         self._refresh()
-        return dict(self._states)
+        return dict(self._view_states())
 
     def values(self, node_id: str) -> dict[str, Any]:
         """The outputs of ``node_id`` from its last successful evaluation (may be stale: see :meth:`state`)."""
@@ -1201,6 +1311,23 @@ class Evaluator:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _out_key(s: _Slot, k: int, res: dict):
+    """``k``, or the previous output key when the outputs did not change (early cutoff)."""
+    old = s.outs
+    if old is None or s.out_key is None or len(old) != len(res):
+        return k
+    for name, v in res.items():
+        o = old.get(name, _MISSING)
+        if v is o:
+            continue
+        if type(v) is float and type(o) is float:  # the common scalar, inline
+            if v != o or (v == 0.0 and math.copysign(1.0, v) != math.copysign(1.0, o)):
+                return k
+        elif not _same(v, o):
+            return k
+    return s.out_key
 
 
 def _norm_targets(targets):

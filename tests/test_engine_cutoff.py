@@ -131,14 +131,17 @@ def test_an_uncacheable_node_runs_every_time_but_its_cone_only_when_its_output_c
     assert ev.compute_counts == {"clock": 3, "a": 2} and ev.value("a", "value") == 2.0
 
 
-def test_keys_are_128_bit_digests_and_undo_still_hits_the_cache(reg):
+def test_keys_are_interned_signatures_and_undo_still_hits_the_cache(reg):
     g, ids = clamp_chain(reg, 5)
     cache = Cache()
     cache.put(("warm start", 3), "a node library's own entry")  # any hashable key still works
     ev = Evaluator(g, cache=cache)
     ev.evaluate()
     keys = [k for k in list(cache._d) if not isinstance(k, tuple)]
-    assert len(keys) == 6 and all(type(k) is bytes and len(k) == 16 for k in keys)
+    assert len(keys) == 6 and all(type(k) is int for k in keys) and len(set(keys)) == 6
+    # a key stands for its signature, compared for equality: never shared by two signatures
+    sigs = {cache_sig for cache_sig, k in cache._keys.items() if k in keys}
+    assert len(sigs) == 6 and {cache.key(sig) for sig in sigs} == set(keys)
     assert cache.get(("warm start", 3)) == "a node library's own entry"
     n = ev.compute_count
     g.set_param("clamp", "x", 0.25)
@@ -175,3 +178,14 @@ def test_exact_equality_of_values():
             self.points = pts
 
     assert _same(Net(a), Net(a.copy())) and not _same(Net(a), Net(a + 1))
+
+
+def test_a_key_is_never_shared_by_two_signatures():
+    cache = Cache()
+    cache.KEY_GENERATION = 64  # many generations: signatures dropped and asked for again get new keys
+    sigs = [(b"t", f"p{k % 300}", k % 2 == 0, k % 7) for k in range(2000)]
+    seen: dict = {}
+    for sig in sigs:
+        k = cache.key(sig)
+        assert seen.setdefault(k, sig) == sig  # a key handed out again is for the same signature
+    assert cache.key(sigs[-1]) == cache.key(sigs[-1]) and cache.key((0.0,)) != cache.key((-0.0, 1))
