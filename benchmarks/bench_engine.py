@@ -5,6 +5,9 @@ next one's param ``a`` (a linked param: the engine validates every value it pass
 in one process, interleaved, best of several rounds:
 
 * ``plain``: the same 1000 ``compute`` calls in a Python loop (the work itself, no engine);
+* ``floor``: what the engine must do per node at the least, in a bare loop: validate the
+  linked value, call ``compute`` with its inputs by name, time it, check its outputs, key its
+  signature (``Cache.key``) and keep the result for the cache — the limit of this design;
 * ``engine``: the first node's param changed, evaluate: every node gets a new key, misses the
   cache and runs (dirty propagation, BLAKE2b keys, input gathering and validation, output
   checks, early-cutoff comparison, states and cache inserts included);
@@ -12,13 +15,15 @@ in one process, interleaved, best of several rounds:
   library computes in ryvencore 0.5's data flow, the first node's input changed and pushed;
 * ``single_change``: the last node's param changed, evaluate: one node's work plus finding it;
 * ``cutoff``: a clamp in front of the chain, its input moved inside the clamped range: one
-  node recomputed, the 1000 below only checked;
-* ``keys``: the cost of one key, BLAKE2b-128 of the canonical encoding vs. a 64-bit ``hash``;
+  node recomputed, its output key unchanged, so the 1000 below are not even visited;
+* ``keys``: the cost of one key: a new signature interned by ``Cache.key`` (what the engine
+  does), BLAKE2b-128 of the concatenated parts, and a 64-bit ``hash`` (which could collide);
 * ``help``: the CPU time of ``hyparflow --help`` against ``python -c pass``.
 
-Prints ``engine_us_per_node``, ``ryvencore_us_per_node``, ``ratio_vs_ryvencore`` (goal <= 0.3),
-``single_change_1000_us`` (goal <= 20), ``cutoff_1000_us``, ``key_blake2b_us``/``key_hash_us``,
-``help_cpu_ratio`` (goal <= 3) and the load average.
+Prints ``engine_us_per_node``, ``floor_us_per_node``, ``engine_vs_floor``, ``ryvencore_us_per_node``,
+``ratio_vs_ryvencore`` (goal <= 0.3), ``single_change_1000_us`` (goal <= 20), ``cutoff_1000_us``,
+``key_intern_us``/``key_blake2b_us``/``key_hash_us``, ``help_cpu_ratio`` (goal <= 3) and the load
+average.
 
 Run: ``.venv/bin/python benchmarks/bench_engine.py [--nodes N] [--repeats R]``
 """
@@ -34,7 +39,7 @@ import sys
 import time
 from pathlib import Path
 
-from graph_engine import Evaluator, Graph, Node, Out, Param, Registry
+from graph_engine import Cache, Evaluator, Graph, Node, Out, Param, Registry
 from nodes.library import register as register_library
 from nodes.math import Add
 
@@ -71,6 +76,33 @@ def plain_calls(n: int) -> float:
     for node in nodes:
         x = node.compute(None, a=x, b=1.0)["value"]
     dt = time.perf_counter() - t0
+    assert x == float(n)
+    return dt
+
+
+def floor_loop(n: int) -> float:
+    """The engine's least work per node, without the engine: validate, compute by name, time, check, key, keep."""
+    nodes = [Add() for _ in range(n)]
+    spec = Add.params[0]  # the linked param 'a'
+    outs = frozenset(o.name for o in Add.outputs)
+    cache = Cache()
+    head = (hashlib.blake2b(b"math.add", digest_size=16).digest(), "(('a', 0.0), ('b', 1.0))", False)
+    perf = time.perf_counter
+    kept = {}
+    t0 = perf()
+    x, key = 0.0, 0
+    for node in nodes:
+        values = {"a": spec.validate(x), "b": 1.0}
+        ta = perf()
+        res = node.compute(None, **values)
+        dt = perf() - ta
+        if type(res) is not dict or res.keys() != outs:
+            raise AssertionError(res)
+        key = cache.key((*head, key))
+        kept[key] = ((res, (), key), 96 + dt * 0)
+        x = res["value"]
+    cache.put_many(kept)
+    dt = perf() - t0
     assert x == float(n)
     return dt
 
@@ -178,6 +210,14 @@ def main(argv=None) -> int:
 
     parts = (os.urandom(16), os.urandom(16), b"\0", os.urandom(16))
     ints = (hash(parts[0]), hash(parts[1]), False, hash(parts[3]))
+    keyed = Cache()
+    fresh = iter(range(10**12))
+
+    def key_intern() -> float:
+        t0 = time.perf_counter()
+        for _ in range(10_000):
+            keyed.key((parts[0], parts[1], False, next(fresh)))  # a new signature each time, as after a change
+        return (time.perf_counter() - t0) / 10_000
 
     def key_blake() -> float:
         t0 = time.perf_counter()
@@ -191,14 +231,17 @@ def main(argv=None) -> int:
             hash(ints)
         return (time.perf_counter() - t0) / 10_000
 
-    res: dict[str, list[float]] = {k: [] for k in ("plain", "engine", "ryven", "single", "cutoff", "blake", "hash")}
+    res: dict[str, list[float]] = {k: [] for k in ("plain", "floor", "engine", "ryven", "single", "cutoff", "intern",
+                                                   "blake", "hash")}
     for _ in range(r):  # interleaved, so machine noise hits them alike
         res["plain"].append(best(lambda: plain_calls(n), 3))
+        res["floor"].append(best(lambda: floor_loop(n), 3))
         res["engine"].append(best(engine, 3))
         if ry is not None:
             res["ryven"].append(best(ryven, 3))
         res["single"].append(best(single_change, 10))
         res["cutoff"].append(best(cutoff, 3))
+        res["intern"].append(best(key_intern, 3))
         res["blake"].append(best(key_blake, 3))
         res["hash"].append(best(key_hash, 3))
     b = {k: min(v) for k, v in res.items() if v}
@@ -211,13 +254,16 @@ def main(argv=None) -> int:
     print(f"plain_calls_us_per_node={b['plain'] / n * 1e6:.2f}")
     print(f"engine_us_per_node={b['engine'] / n * 1e6:.2f}")
     print(f"engine_overhead_us_per_node={(b['engine'] - b['plain']) / n * 1e6:.2f}")
+    print(f"floor_us_per_node={b['floor'] / n * 1e6:.2f}")
+    print(f"engine_vs_floor={b['engine'] / b['floor']:.2f}")
     if "ryven" in b:
         print(f"ryvencore_us_per_node={b['ryven'] / n * 1e6:.2f}")
         print(f"ratio_vs_ryvencore={b['engine'] / b['ryven']:.2f}  (goal <= 0.3)")
     else:
         print("ryvencore_us_per_node=nan  (not installed: pip install 'hyparflow[bench]')")
     print(f"single_change_{n}_us={b['single'] * 1e6:.1f}  (goal <= 20)")
-    print(f"cutoff_{n}_us={b['cutoff'] * 1e6:.1f}  (1 node recomputed, {n} checked)")
+    print(f"cutoff_{n}_us={b['cutoff'] * 1e6:.1f}  (1 node recomputed, the {n} below it not visited)")
+    print(f"key_intern_us={b['intern'] * 1e6:.3f}")
     print(f"key_blake2b_us={b['blake'] * 1e6:.3f}")
     print(f"key_hash_us={b['hash'] * 1e6:.3f}")
     print(f"help_cpu_s={help_cpu:.3f} python_pass_cpu_s={pass_cpu:.3f}")

@@ -203,13 +203,13 @@ class Cache:
             if self._bytes > self._budget:
                 self._evict()
 
-    def put_many(self, items) -> None:
-        """Store each ``(key, value, nbytes)`` of ``items`` (one lock for all: an evaluation's results)."""
+    def put_many(self, items: dict) -> None:
+        """Store each ``key: (value, nbytes)`` of ``items`` (one lock for all: an evaluation's results)."""
         with self._lock:
             d = self._d
             budget = self._budget
             added = 0
-            for key, value, n in items:
+            for key, (value, n) in items.items():
                 old = d.pop(key, None)
                 if old is not None:
                     added -= old[1]

@@ -151,13 +151,17 @@ def _digest(data: bytes) -> bytes:
 
 
 def _params_key(params: dict) -> str | bytes:
-    """Content key of validated params: their canonical text (``repr`` of the sorted items, which tells
-    ``1``, ``1.0``, ``True``, ``"1"`` and ``-0.0`` apart), or its digest when that text is long.
+    """Content key of validated params: their text (``repr`` of the items, which tells ``1``, ``1.0``,
+    ``True``, ``"1"`` and ``-0.0`` apart), or its digest when that text is long.
 
-    >>> _params_key({"b": 1.0, "a": -0.0})
-    "[('a', -0.0), ('b', 1.0)]"
+    A node's params are always in the order its signature declares them (the
+    graph fills them so), and every signature holds the type key too, so the
+    items need no sorting.
+
+    >>> _params_key({"a": -0.0, "b": 1.0})
+    "(('a', -0.0), ('b', 1.0))"
     """
-    text = repr(sorted(params.items()))
+    text = repr(tuple(params.items()))
     return text if len(text) <= 200 else _digest(text.encode("utf-8", "surrogatepass"))
 
 
@@ -521,6 +525,9 @@ class _Snapshot:
     base_dir: Path | None
 
 
+_NONE: frozenset = frozenset()
+
+
 class _States(Mapping):
     """The states an evaluation ends with, read-only: node id -> :class:`NodeState` (stale ones included).
 
@@ -532,7 +539,7 @@ class _States(Mapping):
 
     def __init__(self, plan: _Plan | None, slots: list, dirty):
         self._plan, self._slots = plan, slots
-        self._dirty = frozenset(dirty)
+        self._dirty = frozenset(dirty) if dirty else _NONE
         self._stale: set[int] | None = None
 
     def _stale_set(self) -> set[int]:
@@ -893,12 +900,10 @@ class Evaluator:
         return all(p.exists() for p in info[1])
 
     def _view_states(self) -> _States:
-        return _States(self._plan, self._slots, self._dirty)
+        return _States(self._plan, self._slots, self._dirty or ())
 
     def _run(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> Mapping[str, NodeState]:
-        if self._runner == threading.get_ident():
-            raise RuntimeError("evaluate() was called from inside an evaluation (an event callback or a compute)")
-        with self._run_lock:
+        with self._run_lock:  # (evaluate() and submit()'s worker check that this is no re-entry)
             self._runner = threading.get_ident()
             try:
                 if not self._absorb(snap) and self._absorbed_snap is not None:
@@ -935,9 +940,10 @@ class Evaluator:
             [i for i in need_t if i in dirty]
         queued = set(heap)
         events = self.events
-        emit_state = events.has_listeners("node_state")
-        emit_prog = events.has_listeners("progress")
-        if events.has_listeners("evaluation_started"):
+        listening = events.any_listeners()
+        emit_state = listening and events.has_listeners("node_state")
+        emit_prog = listening and events.has_listeners("progress")
+        if listening and events.has_listeners("evaluation_started"):
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
         run_node = self._run_node
         is_set = cancel.is_set if cancel is not None else None
@@ -975,13 +981,13 @@ class Evaluator:
                     events.emit("progress", done=done, total=done + len(heap), node_id=e.id)
         finally:
             if pending:
-                self.cache.put_many([(k, v, n) for k, (v, n) in pending.items()])
+                self.cache.put_many(pending)
             self._pending = {}
         if cancelled:
             dirty.update(heap)  # the node cancelled is still dirty, and the ones queued behind it
         self.last_cancelled = cancelled
         result = self._view_states()
-        if events.has_listeners("evaluation_finished"):
+        if listening and events.has_listeners("evaluation_finished"):
             events.emit("evaluation_finished", states=result)
         return result
 

@@ -98,6 +98,10 @@ class Events:
 
         return disconnect
 
+    def any_listeners(self) -> bool:
+        """Whether any callback is connected at all (one check before a hot loop)."""
+        return bool(self._any) or any(self._callbacks.values())
+
     def has_listeners(self, name: str) -> bool:
         """Whether emitting ``name`` would call anything (lets hot loops skip building payloads)."""
         return bool(self._any) or name in self._callbacks
