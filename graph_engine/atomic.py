@@ -38,7 +38,10 @@ _LEGACY_AGE = 3600.0  # seconds: a temp file of an earlier release this old was 
 
 
 class AtomicWriteError(NodeError, OSError):
-    """A file could not be written; the old one, if any, is intact. Names what and where."""
+    """A file could not be written; the old one, if any, is intact. Names what and where;
+    ``reason`` is the system's own words (``No space left on device``)."""
+
+    reason: str = ""
 
     def __str__(self) -> str:
         return str(self.strerror)
@@ -86,8 +89,10 @@ def atomic_write(target: Path, write: Callable[[Path], None], *, what: str = "pa
         os.replace(tmp, target)
         _fsync_folder(target.parent)
     except OSError as exc:
-        raise AtomicWriteError(exc.errno or errno.EIO,
-                               f"{what}: could not write {str(target)!r}: {exc.strerror or exc}") from None
+        reason = str(exc.strerror or exc)
+        err = AtomicWriteError(exc.errno or errno.EIO, f"{what}: could not write {str(target)!r}: {reason}")
+        err.reason = reason
+        raise err from None
     finally:
         with contextlib.suppress(FileNotFoundError, NotADirectoryError):
             os.unlink(tmp)

@@ -676,13 +676,13 @@ def cmd_sweep(args) -> int:
         bar.close()
     wall = time.perf_counter() - t0
     for text in notes:
-        _out(text)
+        _out(_one_line(text))
     counts: dict[str, int] = {}
     for row in rows:
         counts[row["state"]] = counts.get(row["state"], 0) + 1
     failed = [row for row in rows if row["state"] == "error"]
     for row in failed[:10]:
-        _out(f"variant {row['variant']:04d}: error: {row['error']}")
+        _out(f"variant {row['variant']:04d}: error: {_one_line(row['error'])}")
     if len(failed) > 10:
         _out(f"... and {len(failed) - 10} more failed variants (see sweep.csv)")
     summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))

@@ -832,7 +832,7 @@ class Endpoint:
                     f"{self.name!r} has no input {unknown[0]!r} (inputs: {sorted(known)}); refresh the component",
                     500, first="Bad inputs")
             errors: list[str] = []
-            paths: set[str] = set()
+            paths: set[tuple[int, ...]] = set()
             for inp in self.inputs:
                 tree = req.values.get(inp.name, {})
                 items = [it for p in sorted(tree) for it in tree[p]]
@@ -845,7 +845,7 @@ class Endpoint:
                 except Exception as e:  # a decoder's bug: the input's error, never a traceback
                     log.debug("decoding input %s failed", inp.name, exc_info=True)
                     errors.append(f"input {inp.name!r}: internal error: {type(e).__name__}: {_one_line(e)}")
-            base = next(iter(paths)) if len(paths) == 1 else (0,)
+            base: tuple[int, ...] = next(iter(paths)) if len(paths) == 1 else (0,)
             outputs = self.outputs
             if errors:
                 return [_tree_text(o.name, [], base) for o in outputs], errors, []
@@ -860,7 +860,7 @@ class Endpoint:
                     errors.extend(f"{label}: {m}" for m in st.messages)
                 elif st.status == "warning":
                     warnings.extend(f"{label}: {m}" for m in st.messages)
-            values: list[dict] = []
+            values: list[Any] = []
             for o in outputs:
                 st = states.get(o.node)
                 if o.node in self.idle:
@@ -917,9 +917,11 @@ class Endpoint:
             hit = encoded.get(key)
             if hit is not None and hit[0] is value:
                 return hit[1]
+        if codec.encode is None:  # pragma: no cover - outputs without an encoder are left out when planned
+            raise EncodeError(f"no way out for {o.name!r}")
         branches = [_branch_text(b) for b in codec.encode(value, wire, o.power)]
-        if key is not None:
-            encoded.put(key, (value, branches), 256 + sum(len(b) for b in branches))  # type: ignore[union-attr]
+        if key is not None and encoded is not None:
+            encoded.put(key, (value, branches), 256 + sum(len(b) for b in branches))
         return branches
 
 

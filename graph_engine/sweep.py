@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import logging
 import os
 import signal
 import threading
@@ -42,6 +43,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from .atomic import FolderLocked, lock_folder, remove_stale_temps
 from .fileformat import loads
 from .sweep_dask import DaskBackend, dask_installed
 from .sweep_schedulers import ProcessPool, drive, preload_modules
@@ -69,6 +71,8 @@ from .sweep_spec import (
 )
 from .sweep_table import SweepTable, write_csv
 from .sweep_worker import Job, run_variant
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "EXTRA_NODES_ENV",
@@ -207,8 +211,10 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
     def run_here(k: int) -> dict:
         return run_variant(plan.job, combos[k], out_dir=plan.folder(k))
 
+    held = contextlib.ExitStack()
     try:
         if plan.out is not None:
+            _hold(plan.out, held)
             table = _open_table(plan, opts.resume, note)
             for k, row in table.kept.items():
                 rows[k] = row
@@ -226,6 +232,7 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
             backend.close(wait=False)
         if table is not None:
             table.close()
+        held.close()
         raise
     try:
         if table is not None:
@@ -233,7 +240,23 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
     finally:
         if backend is not None:
             backend.close(wait=True)
+        held.close()
     return rows  # type: ignore[return-value]
+
+
+def _hold(out: Path, held: contextlib.ExitStack) -> None:
+    """Lock the output folder for this sweep, as ``hyparflow run`` does (another run or sweep holding it is
+    a SweepError naming its pid), and remove the temporary files dead runs left in it."""
+    try:
+        held.enter_context(lock_folder(out))
+    except FolderLocked as e:
+        who = f"pid {e.pid}" if e.pid else "another process"
+        raise SweepError(f"the output folder {str(out)!r} is in use by another hyparflow run ({who}); "
+                         "wait for it or choose another folder") from None
+    except OSError as e:
+        raise SweepError(f"cannot use {str(out)!r} as the output folder: {e.strerror or e}") from None
+    for p in remove_stale_temps(out):
+        log.info("removed %s, left by a run that died", p)
 
 
 @dataclass(frozen=True)

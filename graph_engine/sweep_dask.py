@@ -14,6 +14,7 @@ import logging
 import threading
 from collections import deque
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from .sweep_schedulers import Task, failed_result, worker_context
 from .sweep_spec import SweepError
@@ -54,8 +55,8 @@ class DaskBackend:
         self.metrics = job.metrics
         self.task = task
         self.pending = pending
-        self.cluster = None
-        self.client = None
+        self.cluster: Any = None
+        self.client: Any = None  # a distributed.Client once started
         self.plugin = f"hyparflow-sweep-{job.key[:16]}"
         self.futures: dict = {}  # future -> variant numbers of its batch
         self.attempts: dict[int, int] = {}
@@ -67,7 +68,7 @@ class DaskBackend:
         self._finished = threading.Event()  # set when a batch finishes
         self._thread: threading.Thread | None = None
         self._error: str | None = None
-        self.dd = None
+        self.dd: Any = None  # the cluster module, imported when the cluster starts
         if address is None:
             self.workers = int(workers)
             self.start_seconds = 1.5

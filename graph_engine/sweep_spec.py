@@ -299,10 +299,10 @@ def parse_vary(text: str) -> tuple[str, list]:
     parts = rng.split(":")
     if len(parts) != 3:
         raise SweepError(f"--vary {text!r}: expected NAME=START:STOP:COUNT")
-    start, stop, count = (_number(p, name) for p in parts)
-    if count != count.to_integral_value() or count < 1 or "." in parts[2] or "e" in parts[2].lower():
+    start, stop, how_many = (_number(p, name) for p in parts)
+    if how_many != how_many.to_integral_value() or how_many < 1 or "." in parts[2] or "e" in parts[2].lower():
         raise SweepError(f"--vary {name}: COUNT must be a whole number >= 1, got {parts[2].strip()!r}")
-    count = int(count)
+    count = int(how_many)
     if count > 1_000_000:
         raise SweepError(f"--vary {name}: COUNT {count} is more than 1,000,000 variants")
     whole = all(re.match(r"^[+-]?\d+$", p.strip()) for p in parts[:2])
@@ -400,7 +400,7 @@ def check_workers(workers) -> int | None:
     if workers is None:
         return None
     cap = max_workers()
-    if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or not 1 <= workers <= cap:
+    if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or not 1 <= int(workers) <= cap:
         raise SweepError(f"workers: expected a whole number from 1 to {cap} ({WORKERS_PER_CPU} per CPU), "
                          f"got {workers!r}")
     return int(workers)

@@ -4,7 +4,7 @@ While a sweep runs, each finished row is appended to ``sweep.csv.partial`` and
 flushed. Its first line says which sweep it belongs to (a digest of the graph,
 the ranges, the metrics and the options); then come the header and the rows in
 the order they finished. At the end the rows are sorted by variant into
-``sweep.csv`` (temp file, fsync, rename) and the partial file is removed.
+``sweep.csv`` (:func:`graph_engine.atomic.atomic_write`) and the partial file is removed.
 
 An interrupted sweep, or one whose disk filled up, leaves ``sweep.csv.partial``
 behind; the same sweep with ``resume`` reads its rows back (a row cut short by
@@ -20,13 +20,12 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
-import os
 import re
-import secrets
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from .atomic import AtomicWriteError, atomic_write
 from .sweep_spec import SweepError, SweepWriteError
 
 __all__ = ["SweepTable", "write_csv", "atomic_write_text"]
@@ -45,7 +44,7 @@ class SweepTable:
         self.key = key
         self.path = self.folder / name
         self.partial = self.folder / f"{name}.partial"
-        self._file = None
+        self._file: Any = None  # the partial file, open for appending while the sweep runs
         self.written = 0
         self.kept: dict[int, dict[str, Any]] = {}
 
@@ -174,7 +173,7 @@ class SweepTable:
 
 # -- whole files -------------------------------------------------------------------------------
 def write_csv(rows: Sequence[Mapping[str, Any]], path, columns: Sequence[str]) -> Path:
-    """Write ``rows`` as CSV (``columns`` in order; None as empty) atomically: temp file + ``os.replace``."""
+    """Write ``rows`` as CSV (``columns`` in order; None as empty) atomically (:func:`atomic_write_text`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
@@ -187,34 +186,20 @@ def write_csv(rows: Sequence[Mapping[str, Any]], path, columns: Sequence[str]) -
 
 
 def atomic_write_text(path, text: str) -> None:
-    """Replace ``path`` by ``text`` all at once: a temp file in the same folder, fsync, rename, fsync the folder.
+    """Replace ``path`` by ``text`` all at once (:func:`graph_engine.atomic.atomic_write`: a temp file
+    beside it named for this process, fsync, rename, fsync the folder; a replaced file keeps its mode).
 
-    The temp name carries the process id; a replaced file keeps its mode (a
-    new one gets 0644).
+    An OSError carries the system's reason (``No space left on device``).
     """
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
-        mode = path.stat().st_mode & 0o7777
-    except OSError:
-        mode = 0o644
-    try:
-        with open(tmp, "x", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    with contextlib.suppress(OSError):  # the rename itself, against power loss (not on every platform)
-        fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        atomic_write(path, lambda tmp: _write_text(tmp, text), what=path.name)
+    except AtomicWriteError as e:
+        raise OSError(e.errno, e.reason or str(e)) from None
+
+
+def _write_text(path: Path, text: str) -> None:
+    path.write_text(text, encoding="utf-8", newline="")
 
 
 def _cell(v: Any) -> str:

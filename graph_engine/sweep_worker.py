@@ -27,6 +27,7 @@ from typing import Any
 from .cache import Cache
 from .evaluate import Evaluator
 from .fileformat import loads
+from .options import EvalOptions
 from .sweep_spec import configured_registry, resolve_input, resolve_metric, scalar_value
 
 __all__ = ["Job", "run_variant", "run_batch", "run_batch_of", "remember", "warm", "pool_worker", "THREAD_VARIABLES"]
@@ -48,6 +49,11 @@ class Job:
     exports: bool = False
     max_points: int = 20_000_000
     allow_outside_out: bool = False
+
+    def options(self, out_dir: str | None = None) -> EvalOptions:
+        """The evaluation settings of a variant writing its exports to ``out_dir``."""
+        return EvalOptions(out_dir=None if out_dir is None else Path(out_dir), max_points=self.max_points,
+                           allow_outside_out=self.allow_outside_out)
 
     @property
     def key(self) -> str:
@@ -82,7 +88,7 @@ def _loaded(job: Job) -> _Loaded:
     entry = _WORKER_GRAPHS.get(key)
     if entry is None:
         graph = loads(job.graph_json, base_dir=job.base_dir, registry=configured_registry(job.extra_nodes))
-        entry = _Loaded(graph, Evaluator(graph, cache=Cache(budget_bytes=_WORKER_CACHE_BYTES)))
+        entry = _Loaded(graph, Evaluator(graph, options=job.options(), cache=Cache(budget_bytes=_WORKER_CACHE_BYTES)))
         if len(_WORKER_GRAPHS) >= _WORKER_MAX:
             _WORKER_GRAPHS.pop(next(iter(_WORKER_GRAPHS)))
         _WORKER_GRAPHS[key] = entry
@@ -188,10 +194,7 @@ def _run_variant(result: dict, job: Job, overrides: Mapping[str, Any], out_dir: 
     exports = job.exports
     targets = list(dict.fromkeys([nid for nid, _ in wanted.values()] + (graph.export_nodes() if exports else [])))
     ev = entry.evaluator
-    if ev.max_points != job.max_points:
-        ev.max_points = job.max_points
-    ev.allow_outside_out = job.allow_outside_out
-    ev.out_dir = out_dir
+    ev.options = job.options(out_dir)  # the same settings as before: nothing is planned again
     needed = graph.evaluation_order(targets or None)
     states = ev.evaluate(targets or None, run_exports=exports)
     states = {nid: states[nid] for nid in needed if nid in states and (exports or not graph.node(nid).type.is_export)}

@@ -323,3 +323,54 @@ def test_variants_run_here_while_the_workers_start(monkeypatch):
     here = int(notes[0].split(": ")[1].split(" of ")[0])
     assert notes[0].startswith("2 worker processes: ") and "while the workers started" in notes[0]
     assert 1 <= here < 24  # some here, the rest on the workers
+
+
+# -- one run per output folder, and nothing raw from a file on the terminal ------------------------
+def test_a_sweep_locks_its_output_folder_and_removes_dead_runs_temp_files(tmp_path, capsys):
+    from graph_engine.atomic import lock_folder
+
+    out = tmp_path / "out"
+    out.mkdir()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    stale = out / f".sweep.csv.{dead}-0123abcd.tmp.csv"
+    live = out / f".sweep.csv.{os.getpid()}-89abcdef.tmp.csv"  # this live process's
+    for p in (stale, live):
+        p.write_text("half")
+    with lock_folder(out):  # another run holds the folder
+        code = cli.main(["sweep", str(DEMO), "--vary", "value=1:2:2", "--out", str(out)])
+        _, err = capsys.readouterr()
+        assert code == 2 and not (out / "sweep.csv").exists()
+        assert f"the output folder {str(out)!r} is in use by another hyparflow run (pid {os.getpid()})" in err
+    assert stale.exists()  # untouched while the folder was held
+    code = cli.main(["sweep", str(DEMO), "--vary", "value=1:2:2", "--out", str(out)])
+    capsys.readouterr()
+    assert code == 0 and (out / "sweep.csv").exists()
+    assert not stale.exists() and live.exists()
+    # the table is written through the engine's atomic writer: its temp files carry the writer's pid
+    from graph_engine.sweep_table import atomic_write_text
+
+    atomic_write_text(out / "t.csv", "a,b\n")
+    assert (out / "t.csv").read_text() == "a,b\n" and not list(out.glob(".t.csv*"))
+    with pytest.raises(OSError, match="^\\[Errno 2\\] No such file or directory$"):
+        atomic_write_text(out / "missing" / "t.csv", "x")
+
+
+def test_a_sweep_prints_nothing_from_a_file_raw(tmp_path, capsys):
+    """A failing variant's message and the notes, with a newline and ESC from a file name, stay one line."""
+    evil = "evil\n\x1b[2Jname.json"
+    inner = {"format": "hyparflow-graph", "version": 2,
+             "nodes": [{"id": "c", "type": "demo.check", "type_version": 1, "params": {"limit": 1.5}},
+                       {"id": "a", "type": "demo.number", "type_version": 1, "params": {}}],
+             "links": [{"from": "a.value", "to": "c.x"}],
+             "inputs": {"value": "a.value"}, "outputs": {"out": "c.value"}}
+    (tmp_path / evil).write_text(json.dumps(inner))
+    outer = {"format": "hyparflow-graph", "version": 2,
+             "nodes": [{"id": "s", "type": "graph.subgraph", "type_version": 1, "params": {"path": evil}}],
+             "inputs": {"value": "s.value"}, "outputs": {"out": "s.out"}}
+    (tmp_path / "outer.json").write_text(json.dumps(outer))
+    code = cli.main(["sweep", str(tmp_path / "outer.json"), "--vary", "value=1:2:2", "--out", str(tmp_path / "o")])
+    out, _ = capsys.readouterr()
+    assert code == 1 and "\x1b" not in out
+    (line,) = [ln for ln in out.splitlines() if ln.startswith("variant 0001")]
+    assert line.startswith("variant 0001: error: s (graph.subgraph): evil\\n\\x1b[2Jname.json: inner node 'c'")
