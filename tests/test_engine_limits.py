@@ -54,8 +54,9 @@ def fan_out(tmp_path: Path, depth: int) -> Path:
                  {"id": "p", "type": "demo.add", "type_version": 1, "params": {}},
                  sub("s0", f"f{k - 1}.json"), sub("s1", f"f{k - 1}.json"),
                  {"id": "sum", "type": "demo.add", "type_version": 1, "params": {}}]
-        links = [{"from": "v.value", "to": "h.x"}, {"from": "h.value", "to": "p.a"}, {"from": "half.value", "to": "p.b"},
-                 {"from": "h.value", "to": "s0.value"}, {"from": "p.value", "to": "s1.value"},
+        links = [{"from": "v.value", "to": "h.x"}, {"from": "h.value", "to": "p.a"},
+                 {"from": "half.value", "to": "p.b"}, {"from": "h.value", "to": "s0.value"},
+                 {"from": "p.value", "to": "s1.value"},
                  {"from": "s0.out", "to": "sum.a"}, {"from": "s1.out", "to": "sum.b"}]
         _file(tmp_path / f"f{k}.json", nodes, links, inputs={"value": "v.value"}, outputs={"out": "sum.value"})
     return tmp_path / f"f{depth}.json"
