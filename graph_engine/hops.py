@@ -234,7 +234,7 @@ def register_codec(type_name: str, codec: Codec) -> Codec:
 def codec_for(ptype: PortType | str) -> Codec | None:
     """The codec of a port type: its own, else the nearest parent's; None when there is none.
 
-    >>> codec_for("int").param_type, codec_for("any")
+    >>> codec_for("int").param_type, codec_for("no_such_type")
     ('Integer', None)
     """
     seen: set[str] = set()
