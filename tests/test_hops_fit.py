@@ -86,7 +86,13 @@ def run_with_the_same_target(tmp_path, capsys) -> tuple[dict, np.ndarray]:
 
 def test_the_fixture_carries_the_target_mesh():
     V, Q = make.target_arrays()
-    assert json.loads((FIX / "fit_target_mm.json").read_text()) == make.request()
+    req = json.loads((FIX / "fit_target_mm.json").read_text())
+    (tree,) = req["values"]
+    (item,) = tree["InnerTree"]["{0}"]
+    m = rhino3dm.CommonObject.Decode(json.loads(item["data"]))  # what make_fit_target.py encoded
+    assert (req["modelunits"], tree["ParamName"], item["type"]) == ("Millimeters", "target", "Rhino.Geometry.Mesh")
+    np.testing.assert_array_equal([[p.X, p.Y, p.Z] for p in m.Vertices.ToPoint3dArray()], V * 1000.0)
+    assert [tuple(m.Faces[k]) for k in range(len(m.Faces))] == [tuple(q) for q in Q.tolist()]
     np.testing.assert_array_equal((V * 1024) % 1, 0)  # dyadic: metres -> millimetres -> metres is exact
     np.testing.assert_array_equal(V * 1000 / 1000, V)
 
