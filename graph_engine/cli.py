@@ -351,15 +351,18 @@ def _parse_sets(items: Sequence[str]) -> dict[str, tuple[Any, str]]:
 def _apply_sets(graph, sets: dict[str, tuple[Any, str]]) -> None:
     """Set each value; a text param takes the text as typed (``--set title=2024`` is the text "2024")."""
     from .node import ParamError
-    from .sweep import SweepError, apply_overrides, resolve_input
+    from .sweep import SweepError, apply_overrides, json_input
 
     for name, (value, text) in sets.items():
         try:
+            nid, param = json_input(graph, name)
+            sig = graph.node(nid).signature
+            spec = sig.param_map.get(param)
             if not isinstance(value, str):
-                nid, param = resolve_input(graph, name)
-                spec = graph.param_spec(nid, param)
-                if spec.kind in ("str", "path") or (spec.kind == "choice" and text in spec.choices
-                                                    and value not in spec.choices):
+                if spec is not None and (spec.kind in ("str", "path") or (
+                        spec.kind == "choice" and text in spec.choices and value not in spec.choices)):
+                    value = text
+                elif param in sig.in_map and sig.in_map[param].type.name == "str":
                     value = text
             apply_overrides(graph, {name: value})
         except (SweepError, ParamError) as e:
@@ -528,7 +531,7 @@ def _catalogue(registry) -> list[dict]:
             "params": [{"name": p.name, "kind": p.kind, "default": _jsonable(p.default), "min": p.min,
                         "max": p.max, "step": p.step, "choices": _jsonable(list(p.choices)), "unit": p.unit,
                         "doc": p.doc} for p in cls.params],
-            "outputs": [{"name": o.name, "type": o.type.name, "doc": o.doc} for o in cls.outputs],
+            "outputs": [{"name": o.name, "type": o.type.name, "unit": o.unit, "doc": o.doc} for o in cls.outputs],
         })
     return out
 
@@ -561,7 +564,8 @@ def cmd_nodes(args) -> int:
             _out(f"    param  {p['name']}: {p['kind']} = {p['default']!r}{rng}{choices}{unit}"
                  + (f" — {p['doc']}" if p["doc"] else ""))
         for o in entry["outputs"]:
-            _out(f"    out    {o['name']}: {o['type']}" + (f" — {o['doc']}" if o["doc"] else ""))
+            unit = f" [{o['unit']}]" if o["unit"] else ""
+            _out(f"    out    {o['name']}: {o['type']}{unit}" + (f" — {o['doc']}" if o["doc"] else ""))
     _out(f"{len(cat)} node types")
     return EXIT_OK
 
@@ -576,7 +580,10 @@ def _describe(graph, path: str) -> dict:
 
     def param_kind(target):
         nid, p = endpoint(target)
-        spec = graph.node(nid).signature.param_map.get(p)
+        sig = graph.node(nid).signature
+        spec = sig.param_map.get(p)
+        if spec is None and p in sig.in_map:  # an input port: no value in the file
+            return f"input port, {sig.in_map[p].type.name}"
         return spec.kind if spec is not None else "unknown"  # a placeholder's params are not known
 
     return {
@@ -669,13 +676,13 @@ def cmd_sweep(args) -> int:
         bar.close()
     wall = time.perf_counter() - t0
     for text in notes:
-        _out(text)
+        _out(_one_line(text))
     counts: dict[str, int] = {}
     for row in rows:
         counts[row["state"]] = counts.get(row["state"], 0) + 1
     failed = [row for row in rows if row["state"] == "error"]
     for row in failed[:10]:
-        _out(f"variant {row['variant']:04d}: error: {row['error']}")
+        _out(f"variant {row['variant']:04d}: error: {_one_line(row['error'])}")
     if len(failed) > 10:
         _out(f"... and {len(failed) - 10} more failed variants (see sweep.csv)")
     summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))

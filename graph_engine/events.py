@@ -35,6 +35,7 @@ GRAPH_EVENTS: dict[str, tuple[str, ...]] = {
     "link_added": ("src", "dst"),
     "link_removed": ("src", "dst"),
     "param_changed": ("node_id", "name", "value"),
+    "input_value_changed": ("node_id", "name"),
     "node_moved": ("node_id", "pos"),
     "flags_changed": ("node_id", "preview", "bypass"),
     "nickname_changed": ("node_id", "nickname"),
@@ -96,6 +97,10 @@ class Events:
                 self._any = [c for c in self._any if c is not callback]
 
         return disconnect
+
+    def any_listeners(self) -> bool:
+        """Whether any callback is connected at all (one check before a hot loop)."""
+        return bool(self._any) or any(self._callbacks.values())
 
     def has_listeners(self, name: str) -> bool:
         """Whether emitting ``name`` would call anything (lets hot loops skip building payloads)."""
