@@ -9,9 +9,12 @@ the machine's load average while it ran.
   (eq. 5, with the fig. 3 star-shape check) vs ``np.full`` of the (2000, 2000, 3)
   net.  Goal <= 2.
 * ``smoothness_vs_write``: :func:`smoothness` (star planarity, conoidal
-  strips, C1 angle at 5 samples per edge) of the 2000 x 2000 affine minimal
-  net vs ``np.full`` of the per-vertex, per-edge and per-strip arrays it
-  certifies (:func:`smoothness_fields`' shapes).  Goal <= 20.
+  strips, the closed-form C1 angle along every edge) of the 2000 x 2000
+  affine minimal net vs ``np.full`` of the per-vertex, per-edge and
+  per-strip arrays it certifies (:func:`smoothness_fields`' shapes).  Goal
+  <= 20.  ``smoothness_steps_vs_write`` splits it: the input check, the
+  edges alone, the C1 pass, C1 with the stars, and the conoidal strips of
+  rows and of columns (each step includes the edges).
 * ``bilinear_mesh_vs_write``: :func:`bilinear_mesh` of a 500 x 500 net at
   k = 8 (15.9M vertices, normals, 31.8M triangles) vs ``np.full`` of its
   vertices, normals and triangles.  Goal <= 3.
@@ -94,9 +97,33 @@ def bench_smoothness(repeats: int, M: int = 2000) -> None:
     f = lelievre(thomsen_type1(0.6, u_count=M, v_count=M))
     specs = [((M, M), np.float64), ((M - 1,), np.float64), ((M - 1,), np.float64),
              ((M - 2, M - 1), np.float64), ((M - 1, M - 2), np.float64)]
-    tw, tb = best_pair(lambda: smoothness(f), write_limit(*specs), repeats)
+    write = write_limit(*specs)
+    tw, tb = best_pair(lambda: smoothness(f), write, repeats)
     report("smoothness_vs_write", tw, tb, 20.0)
     print("smoothness_2000 " + " ".join(f"{k}={v:.2e}" for k, v in smoothness(f).items()), flush=True)
+    # where the time goes: the steps of smoothness() one by one, each against the same write limit
+    from nodes.geometry import _certify
+    from nodes.geometry.analysis import _net_magnitude
+
+    def step(**flags):
+        def go():
+            with np.errstate(all="ignore"):
+                return _certify.certify(f, None, _certify.Deferred(), reduce=True, **flags)
+        return go
+
+    parts = {
+        "validate": lambda: _net_magnitude(f),
+        "edges": step(star=False, c1=False, conoidal=False),
+        "c1": step(star=False, c1=True, conoidal=False),
+        "c1_and_stars": step(star=True, c1=True, conoidal=False),
+        "conoidal_rows": step(star=False, c1=False, conoidal=True),
+        "conoidal_cols": lambda: _certify.column_strip_defects(f, None),
+    }
+    ratios = []
+    for name, fn in parts.items():
+        t1, t0 = best_pair(fn, write, repeats)
+        ratios.append(f"{name}={t1 / t0:.1f}")
+    print("smoothness_steps_vs_write " + " ".join(ratios) + f" {load()}", flush=True)
 
 
 def bench_bilinear_mesh(repeats: int, M: int = 500, k: int = 8) -> None:

@@ -145,16 +145,65 @@ def test_certificates_agree_with_the_per_sample_code(noise):
         assert np.abs(star - ref.star_planarity(f)).max() < 1e-14
     for new, old in zip(conoidal_defect(f), ref.conoidal_defect(f)):
         assert np.abs(new - old).max() < 1e-14
-    for new, old in zip(c1_defect(f, 5), ref.c1_defect(f, 5)):
-        assert np.array_equal(new, old)  # the same closed forms per sample, only chunked
-    s, r = smoothness(f), ref.smoothness(f)
+    _assert_bounds_the_angle_along_every_edge(f)
+    s, r = smoothness(f), ref.smoothness(f, 1000)
     assert s.keys() == r.keys()
-    for k in s:
-        assert abs(s[k] - r[k]) <= 1e-14 + (1e-9 * r[k] if k != "star_planarity" or noise <= 1e-5 else r[k])
+    assert abs(s["conoidal"] - r["conoidal"]) <= 1e-14
+    assert abs(s["star_planarity"] - r["star_planarity"]) <= 1e-14 + (1e-9 if noise <= 1e-5 else 1.0) * r["star_planarity"]
+    assert s["c1_angle"] >= r["c1_angle"] - 1e-15  # the whole edge, not 1000 samples of it
+    assert s["c1_angle"] == max(a.max() for a in c1_defect(f))  # smoothness() is the maximum of the fields
     if noise == 0.0:
         assert max(s.values()) < 1e-12  # a Lelievre net is smooth (thm 3)
     else:
         assert min(s.values()) > 1e-3 * noise  # and a perturbed one is not: the negative control
+
+
+def _assert_bounds_the_angle_along_every_edge(f):
+    """c1_defect is never below the angle at any of 1000 points of an edge, and is the largest one above 1e-12."""
+    from nodes.geometry._certify import EXACT_ABOVE
+
+    for new, fine in zip(c1_defect(f), ref.c1_defect(f, 1000)):
+        assert new.shape == fine.shape
+        assert (new >= fine - 1e-14 * (1.0 + fine)).all()
+        # where the maximum is smooth in t, 1000 samples find it to ~1e-6; at a fold (pi) it is a kink
+        big = (new > EXACT_ABOVE) & (new < np.pi - 1e-3)
+        assert np.allclose(new[big], fine[big], rtol=1e-5, atol=0.0)
+        assert (new <= np.pi).all()
+
+
+@pytest.mark.parametrize("scale", [1e-60, 1.0, 1e40, 1e99])
+@pytest.mark.parametrize("kind", ["smooth", "perturbed", "random"])
+def test_closed_form_c1_bounds_the_sampled_angle_at_any_scale(kind, scale):
+    """The closed-form C1 angle against the per-sample code on smooth, perturbed and random nets, huge and tiny."""
+    rng = np.random.default_rng(7)
+    if kind == "random":  # no structure at all: angles up to pi, folds, middles that decide
+        i, j = np.meshgrid(np.arange(9.0), np.arange(8.0), indexing="ij")
+        f = np.stack([i, j, np.zeros_like(i)], axis=-1) + 0.6 * rng.standard_normal((9, 8, 3))
+    else:
+        f = lelievre(thomsen_type1(0.6, u_count=11, v_count=9))
+        if kind == "perturbed":
+            f = f + 3e-3 * rng.standard_normal(f.shape)
+    f = f * scale
+    _assert_bounds_the_angle_along_every_edge(f)
+    rows, cols = c1_defect(f)
+    if kind == "smooth":
+        assert max(rows.max(), cols.max()) < 1e-12
+    else:
+        assert min(np.median(rows), np.median(cols)) > 1e-4  # the negative control
+
+
+def test_the_middle_of_an_edge_counts():
+    """Planar stars without conoidal strips (a projective image of an A-net): the angle is 0 at both ends of every
+    edge and peaks inside, where the conoidal coefficient puts it; the closed form finds the peak."""
+    f = lelievre(thomsen_type1(0.6, u_count=9, v_count=9))
+    H = np.array([[1.0, 0.1, 0.0, 0.2], [0.0, 1.0, 0.1, 0.0], [0.0, 0.0, 1.0, 0.0], [0.15, 0.1, 0.05, 1.0]])
+    h = np.concatenate([f, np.ones(f.shape[:2] + (1,))], axis=-1) @ H.T
+    g = h[..., :3] / h[..., 3:]
+    ends = ref.c1_defect(g, 2)  # the angle at the two ends of each edge only
+    assert max(a.max() for a in ends) < 1e-12
+    for new, fine in zip(c1_defect(g), ref.c1_defect(g, 1000)):
+        assert fine.max() > 1e-4
+        assert np.allclose(new, fine, rtol=1e-5, atol=1e-15)
 
 
 def test_panel_measures_agree_with_the_per_patch_code():

@@ -15,8 +15,8 @@ The certificates are
 
 * :func:`star_planarity` -- (i), per vertex;
 * :func:`conoidal_defect` -- (ii), per strip;
-* :func:`c1_defect` -- the tangent-plane angle across every interior edge,
-  computed from the exact partial derivatives of the two patches;
+* :func:`c1_defect` -- the largest angle between the tangent planes of the
+  two patches along every interior edge, in closed form (Lemma 1);
 * :func:`smoothness` -- the maxima of the three, as floats.
 
 Every function accepts an (M, N, 3) array or an
@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._vec import Check, chunk_rows, cross, dot, norm, planes, row_chunks, scross, sdot, snorm, unit
-from .errors import DegenerateError, ShapeError, as_integer, as_net
+from ._certify import Deferred, certify, column_strip_defects
+from ._vec import Check, dot, norm, planes, row_chunks, scross, sdot
+from .errors import DegenerateError, as_integer, points_and_magnitude
 from .types import AffineMinimalNet
 
 __all__ = [
@@ -48,25 +49,29 @@ __all__ = [
 
 
 def _net(f, name: str = "net") -> np.ndarray:
+    return _net_magnitude(f, name)[0]
+
+
+def _net_magnitude(f, name: str = "net") -> tuple[np.ndarray, float]:
+    """The validated net and its largest |coordinate| (from the same check)."""
     if isinstance(f, AffineMinimalNet):
         f = f.points
-    return as_net(name, f)
+    return points_and_magnitude(name, f, ndim=3, min_shape=(2, 2))
 
 
-def _scale(P: np.ndarray) -> float:
-    """Diagonal of the bounding box of a component-first net (3, M, N)."""
-    ext = np.array([float(P[k].max()) - float(P[k].min()) for k in range(3)])
+def _scale(f: np.ndarray) -> float:
+    """Diagonal of the bounding box of a net (M, N, 3)."""
+    ext = np.array([float(f[..., k].max()) - float(f[..., k].min()) for k in range(3)])
     return float(np.sqrt((ext * ext).sum()))
 
 
-def _first_zero_edge(P: np.ndarray, tol: float, name: str) -> None:
+def _first_zero_edge(f: np.ndarray, tol: float, name: str) -> None:
     """Raise DegenerateError for the first edge shorter than ``tol`` (edges along i first, then along j)."""
-    for axis, label in ((1, "f[i+1,j] - f[i,j]"), (2, "f[i,j+1] - f[i,j]")):
-        n_rows = P.shape[1] - (axis == 1)
-        for i0, i1 in row_chunks(n_rows, P.shape[2]):
-            g = P[:, i0 : i1 + (axis == 1)]
-            e = np.diff(g, axis=axis)
-            ee = sdot(e, e)
+    for axis, label in ((0, "f[i+1,j] - f[i,j]"), (1, "f[i,j+1] - f[i,j]")):
+        n_rows = f.shape[0] - (axis == 0)
+        for i0, i1 in row_chunks(n_rows, f.shape[1]):
+            e = np.diff(f[i0 : i1 + (axis == 0)], axis=axis)
+            ee = dot(e, e)
             bad = ee <= tol * tol
             if bad.any():
                 a, b = (int(k) for k in np.argwhere(bad)[0])
@@ -76,265 +81,97 @@ def _first_zero_edge(P: np.ndarray, tol: float, name: str) -> None:
                 )
 
 
-def _edge_tolerance(P: np.ndarray, rtol: float = 1e-13) -> float:
-    return rtol * max(_scale(P), np.finfo(float).tiny)
+_EDGE_RTOL = 1e-13  # an edge shorter than this times the net's bounding-box diagonal has zero length
 
 
-def _check_edges(f: np.ndarray, name: str = "net", *, rtol: float = 1e-13, check: Check = None) -> None:
+def _zero_edges(f: np.ndarray, shortest2: float, magnitude: float, name: str) -> None:
+    """Raise DegenerateError if the shortest squared edge length ``shortest2`` is zero relative to the net.
+
+    The diagonal is at most 2 sqrt(3) times the largest |coordinate|, so the
+    bounding box is only computed when the shortest edge is near that bound.
+    """
+    tiny = np.finfo(float).tiny
+    if shortest2 > (_EDGE_RTOL * max(2.0 * np.sqrt(3.0) * magnitude, tiny)) ** 2:
+        return
+    tol = _EDGE_RTOL * max(_scale(f), tiny)
+    if shortest2 <= tol * tol:
+        _first_zero_edge(f, tol, name)
+
+
+def _check_edges(f: np.ndarray, name: str = "net", *, check: Check = None, magnitude: float | None = None) -> None:
     """Raise DegenerateError for the first zero-length edge (relative to the net's size)."""
-    P = planes(f)
-    tol = _edge_tolerance(P, rtol)
+    M, N = f.shape[:2]
     shortest = np.inf
-    for i0, i1 in row_chunks(P.shape[1], P.shape[2], check):
-        g = P[:, max(i0 - 1, 0) : i1]
-        for e in (g[:, 1:] - g[:, :-1], g[:, -(i1 - i0) :, 1:] - g[:, -(i1 - i0) :, :-1]):
+    for i0, i1 in row_chunks(M, 2 * N, check):
+        g = f[max(i0 - 1, 0) : i1]
+        for e in (g[1:] - g[:-1], g[-(i1 - i0) :, 1:] - g[-(i1 - i0) :, :-1]):
             if e.size:
-                shortest = min(shortest, float(sdot(e, e).min()))
-    if shortest <= tol * tol:
-        _first_zero_edge(P, tol, name)
+                shortest = min(shortest, float(np.einsum("...k,...k->...", e, e).min()))
+    _zero_edges(f, shortest, _magnitude(f) if magnitude is None else magnitude, name)
 
 
 def _magnitude(f: np.ndarray) -> float:
     return max(float(f.max()), -float(f.min())) if f.size else 0.0
 
 
-def _dimensionless(f: np.ndarray) -> np.ndarray:
+def _dimensionless(f: np.ndarray, magnitude: float | None = None) -> np.ndarray:
     """``f`` scaled by a power of two when its coordinates are huge or tiny.
 
     The certificates and panel ratios are invariant under uniform scaling, but
     they multiply up to about ten coordinates, which overflows float64 for
     coordinates near 1e30 (and underflows for tiny ones). A power-of-two scale
     is exact, and nets of ordinary size are returned untouched, bit for bit.
+    ``magnitude``: the largest |coordinate| if known.
     """
-    m = _magnitude(f)
+    m = _magnitude(f) if magnitude is None else magnitude
     if m == 0.0 or 2.0**-32 <= m <= 2.0**32:
         return f
     return np.ldexp(f, -int(np.frexp(m)[1]))
 
 
-# --------------------------------------------------------------------------- the passes
+# --------------------------------------------------------------------------- the pass
 
 
-class _Deferred:
-    """The first failure met in a pass, raised after it so that the cheapest diagnosis comes first."""
+def _certificates(f: np.ndarray, check: Check, *, magnitude: float, star: bool = False, c1: bool = False,
+                  conoidal: bool = False, reduce: bool = False, name: str = "net"):
+    """star (M, N), (c1 along rows, c1 along cols), (conoidal rows, cols) of a validated net; errors in order.
 
-    def __init__(self):
-        self.shortest = np.inf
-        self.collinear: tuple[int, int] | None = None
-        self.singular: tuple[int, int, float] | None = None
-
-
-def _star_chunk(W1: np.ndarray, W2: np.ndarray, rows: np.ndarray, R: int, C: int) -> tuple[np.ndarray, np.ndarray]:
-    """Star planarity of a block of vertex rows from its zero-padded unit edges.
-
-    ``W1`` (3, r + 1, C): unit edges between consecutive rows (W1[:, k] ends
-    at row k of the block), zero where the net has none; ``W2`` (3, r, C + 1):
-    unit edges along the rows, zero-padded at both ends.  Returns the defects
-    and the mask of stars whose edges are all collinear.
-
-    The squared singular values s1 >= s2 >= s3 of the k x 3 matrix of the
-    unit edges a, b, c, d are the roots of x^3 - e1 x^2 + e2 x - e3 with
-    e1 = sum |e|^2, e2 = sum over pairs |e_k x e_l|^2 and e3 = sum over
-    triples det(e_k, e_l, e_m)^2 (Cauchy-Binet).  Each is a sum of squares of
-    quantities computed directly from the edges, so e3 keeps its relative
-    precision however planar the star is; Newton's method from 0 converges
-    monotonically to the smallest root s3 (the cubic is concave there).
+    One pass over the rows computes what is asked for (see :mod:`._certify`);
+    the conoidal strips between columns take a second pass over blocks of
+    columns.  The first failure is raised after the pass: a zero-length edge,
+    then a star with collinear edges, then a point without tangent plane.
+    ``magnitude``: the net's largest |coordinate|.  With ``reduce`` the star
+    and C1 results are their maxima.
     """
-    a, c = W1[:, 1:], W1[:, :-1]  # to i+1 and (negated) to i-1: signs do not matter below
-    b, d = W2[:, :, 1:], W2[:, :, :-1]  # to j+1 and (negated) to j-1
-    ab, cd = scross(a, b), scross(c, d)
-    e3 = sdot(ab, c) ** 2 + sdot(ab, d) ** 2 + sdot(a, cd) ** 2 + sdot(b, cd) ** 2
-    na, nb, nc, nd = sdot(a, a), sdot(b, b), sdot(c, c), sdot(d, d)  # 1, or 0 where there is no edge
-    e1 = na + nb + nc + nd
-    e2 = sdot(ab, ab) + sdot(cd, cd)
-    for x, y, nx, ny in ((a, c, na, nc), (a, d, na, nd), (b, c, nb, nc), (b, d, nb, nd)):
-        xy = sdot(x, y)
-        e2 += nx * ny - xy * xy
-    cols = np.arange(C)[None, :]
-    nedges = (rows < R - 1).astype(np.int8) + (rows > 0) + (cols < C - 1) + (cols > 0)
-    collinear = (e2 < 1e-24) & (nedges > 2)
-    e2 = np.where(collinear, 1.0, e2)
-    x = e3 / e2
-
-    def newton(x, e1, e2, e3):  # on p(x) = x^3 - e1 x^2 + e2 x - e3, from the left
-        return x - (((x - e1) * x + e2) * x - e3) / ((3.0 * x - 2.0 * e1) * x + e2)
-
-    x = newton(x, e1, e2, e3)  # a near-planar star (x << e2) is done after one step; far ones go on
-    far = np.flatnonzero(x > 1e-6 * e2)
-    if far.size:
-        xf, a1, a2, a3 = (v.ravel()[far] for v in (x, e1, e2, e3))
-        for _ in range(60):
-            xn = newton(xf, a1, a2, a3)
-            if np.array_equal(xn, xf):
-                break
-            xf = xn
-        x.ravel()[far] = xf
-    out = np.sqrt(np.maximum(x, 0.0))
-    out[nedges <= 2] = 0.0
-    return out, collinear
-
-
-def _plane_defects(U: np.ndarray) -> np.ndarray:
-    """Smallest singular value of each strip of unit vectors, U (3, S, K) -> (S,).
-
-    The best plane normal is the eigenvector of the smallest eigenvalue of
-    the 3 x 3 Gram matrix; the residuals <u_k, m> are then computed directly
-    and refined by one least-squares step in the eigenbasis, so the defect is
-    accurate to rounding even when it is 1e-16 (the Gram matrix alone squares
-    it away).  Sums run along contiguous rows: the same for any chunking.
-    """
-    S, K = U.shape[1], U.shape[2]
-    if K < 3 or S == 0:
-        return np.zeros(S)
-
-    def tot(x):
-        return np.ascontiguousarray(x).sum(axis=-1)
-
-    G = np.empty((S, 3, 3))
-    for a in range(3):
-        for b in range(a, 3):
-            G[:, a, b] = G[:, b, a] = tot(U[a] * U[b])
-    G[~np.isfinite(G)] = 0.0  # a zero edge (reported after the pass): keep eigh quiet
-    _, V = np.linalg.eigh(G)  # ascending: V[..., 0] is the normal m, V[..., 1:] span the plane
-    m, t1, t2 = (V[:, :, k] for k in range(3))
-
-    def comp(w):
-        return w[:, 0, None] * U[0] + w[:, 1, None] * U[1] + w[:, 2, None] * U[2]
-
-    r, p, q = comp(m), comp(t1), comp(t2)
-    Spp, Spq, Sqq = tot(p * p), tot(p * q), tot(q * q)
-    Spr, Sqr, Srr = tot(p * r), tot(q * r), tot(r * r)
-    det = Spp * Sqq - Spq * Spq
-    ok = np.abs(det) > 1e-12 * np.maximum(Spp * Sqq, 1e-300)
-    det = np.where(ok, det, 1.0)
-    x1 = np.where(ok, -(Sqq * Spr - Spq * Sqr) / det, 0.0)
-    x2 = np.where(ok, -(Spp * Sqr - Spq * Spr) / det, 0.0)
-    Q = np.maximum(Srr + x1 * Spr + x2 * Sqr, 0.0)
-    return np.sqrt(Q / (1.0 + x1 * x1 + x2 * x2))
-
-
-def _c1_chunk(E1: np.ndarray, e: np.ndarray, ts: np.ndarray, i_first: int, bad: _Deferred) -> np.ndarray:
-    """Largest tangent-plane angle across the edges ``e`` (3, r, C-1) between the patches on either side.
-
-    ``E1`` (3, r + 1, C): the edges across (from the row before to the edge's
-    row, and from it to the next).  Every quantity is a polynomial in the edge
-    parameter t; the angle atan2(num, den) is compared between samples as rays
-    in the upper half plane, without evaluating atan2 per sample.
-    """
-    ee = sdot(e, e)
-    lo0, lo1 = E1[:, :-1, :-1], E1[:, :-1, 1:]  # patch P_{i-1,j}: x_s at s = 1
-    hi0, hi1 = E1[:, 1:, :-1], E1[:, 1:, 1:]  # patch P_{i,j}:   x_s at s = 0
-    L = snorm(E1)
-    nA0, nA1, nB0, nB1 = L[:-1, :-1], L[:-1, 1:], L[1:, :-1], L[1:, 1:]
-    A0, B0 = lo0, hi0
-    dA, dB = lo1 - lo0, hi1 - hi0
-    w0, w1 = scross(e, B0), scross(e, dB)
-    c0, c1, c2 = sdot(A0, w0), sdot(dA, w0) + sdot(A0, w1), sdot(dA, w1)  # det(A, e, B)
-    p0, p1, p2 = sdot(A0, B0), sdot(dA, B0) + sdot(A0, dB), sdot(dA, dB)  # <A, B>
-    a0, a1 = sdot(A0, e), sdot(dA, e)  # <A, e>
-    b0, b1 = sdot(B0, e), sdot(dB, e)  # <B, e>
-    le = np.sqrt(ee)
-    bn = bd = worst = tworst = None
-    for t in ts:
-        # n_lo = A x e, n_hi = B x e; |n_lo x n_hi| = |det(A, e, B)| |e|
-        num = np.abs(c0 + t * (c1 + t * c2)) * le
-        den = (p0 + t * (p1 + t * p2)) * ee - (a0 + t * a1) * (b0 + t * b1)
-        hyp2 = num * num + den * den  # = (|n_lo| |n_hi|)^2
-        if bn is None:
-            bn, bd, worst, tworst = num, den, hyp2, np.full(hyp2.shape, t)
-            continue
-        low = hyp2 < worst
-        worst = np.where(low, hyp2, worst)
-        tworst[low] = t
-        cr = num * bd - den * bn  # > 0: the new ray has the larger angle
-        up = (cr > 0) | ((cr == 0) & (den < bd))
-        bn = np.where(up, num, bn)
-        bd = np.where(up, den, bd)
-    scale = np.maximum(nA0, nA1) * np.maximum(nB0, nB1) * ee
-    sing = worst <= (1e-14 * scale) ** 2
-    if bad.singular is None and sing.any():
-        i, j = (int(k) for k in np.argwhere(sing)[0])
-        bad.singular = (i + i_first, j, float(tworst[i, j]))
-    return np.arctan2(bn, bd)
-
-
-def _family_pass(G: np.ndarray, check: Check, bad: _Deferred, *, star: bool = False, samples: int = 0,
-                 conoidal: bool = False, edges: bool = False):
-    """One pass over the rows of a component-first net G (3, R, C), in chunks of rows.
-
-    Computes what is asked for: the star defects (R, C), the C1 angles across
-    the edges along the rows (R-2, C-1; ``samples`` points per edge), the
-    conoidal defects of the strips between consecutive rows (R-1,), and (with
-    ``edges``) the shortest edge.  Failures are recorded in ``bad``.
-    """
-    _, R, C = G.shape
-    out_star = np.empty((R, C)) if star else None
-    out_c1 = np.empty((max(R - 2, 0), C - 1)) if samples else None
-    out_con = np.empty(R - 1) if conoidal else None
-    ts = (np.linspace(0.0, 1.0, samples) if samples > 1 else np.array([0.5])) if samples else None
-    for i0, i1 in row_chunks(R, C, check):
-        lo, hi = max(i0 - 1, 0), min(i1 + 1, R)
-        g = G[:, lo:hi]
-        E1 = g[:, 1:] - g[:, :-1]  # E1[:, k]: the edges from row lo + k to lo + k + 1
-        need_e2 = star or samples or edges
-        if need_e2:
-            gi = g[:, i0 - lo : i1 - lo]
-            E2 = gi[:, :, 1:] - gi[:, :, :-1]  # the edges along the rows i0..i1-1
-        if edges:
-            bad.shortest = min(bad.shortest, float(sdot(E1, E1).min()), float(sdot(E2, E2).min()) if E2.size else np.inf)
-        U1 = None
-        if star or conoidal:
-            U1 = E1 / snorm(E1)
-        if star:
-            rr = i1 - i0
-            W1 = np.zeros((3, rr + 1, C))
-            ka, kb = max(0, 1 - i0), min(rr + 1, R - i0)  # W1[:, k] ends at vertex row i0 + k
-            W1[:, ka:kb] = U1[:, i0 - 1 + ka - lo : i0 - 1 + kb - lo]
-            W2 = np.zeros((3, rr, C + 1))
-            W2[:, :, 1:C] = E2 / snorm(E2)
-            s, col = _star_chunk(W1, W2, np.arange(i0, i1)[:, None], R, C)
-            out_star[i0:i1] = s
-            if bad.collinear is None and col.any():
-                a, b = (int(k) for k in np.argwhere(col)[0])
-                bad.collinear = (a + i0, b)
-        if conoidal:
-            s0, s1 = i0, min(i1, R - 1)
-            if s1 > s0:
-                out_con[s0:s1] = _plane_defects(U1[:, s0 - lo : s1 - lo])
-        if samples:
-            ra, rb = max(i0, 1), min(i1, R - 1)  # interior rows of the chunk
-            if rb > ra:
-                out_c1[ra - 1 : rb - 1] = _c1_chunk(E1[:, ra - 1 - lo : rb - lo], E2[:, ra - i0 : rb - i0], ts, ra, bad)
-    return out_star, out_c1, out_con
-
-
-def _certificates(f: np.ndarray, check: Check, *, star: bool = False, samples: int = 0, conoidal: bool = False,
-                  name: str = "net"):
-    """star (M, N), (c1 along rows, c1 along cols), (conoidal rows, cols) of a validated net; errors in order."""
-    P = planes(_dimensionless(f))
-    bad = _Deferred()
+    m = magnitude
+    g = _dimensionless(f, m)
+    if g is not f:
+        m = _magnitude(g)
+    bad = Deferred()
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        st, c1r, conr = _family_pass(P, check, bad, star=star, samples=samples, conoidal=conoidal, edges=True)
-        tol = _edge_tolerance(P)
-        if bad.shortest <= tol * tol:
-            _first_zero_edge(P, tol, name)
+        res = certify(g, check, bad, star=star, c1=c1, conoidal=conoidal, reduce=reduce)
+        _zero_edges(g, bad.shortest, m, name)
         if bad.collinear is not None:
             i, j = bad.collinear
             raise DegenerateError(f"{name}: vertex star at index (i, j) = ({i}, {j}) has collinear edges")
-        c1c = conc = None
-        if samples or conoidal:
-            _, c1c, conc = _family_pass(P.transpose(0, 2, 1), check, bad, samples=samples, conoidal=conoidal)
-    if bad.singular is not None:
-        i, j, t = bad.singular
-        # (i, j) index the family the edge belongs to: for the edges f_ij f_i+1,j it is (j, i) of f
+        conc = column_strip_defects(g, check) if conoidal else None
+    if bad.singular_rows is not None:
+        i, j, t = bad.singular_rows
         raise DegenerateError(
             f"{name}: a patch next to the edge f[i,j] f[i,j+1] at (i, j) = ({i}, {j}) "
             f"has no tangent plane at parameter t = {t:g} (singular point)"
         )
-    return st, (c1r, None if c1c is None else c1c.T), (conr, conc)
-
-
-# --------------------------------------------------------------------------- (i) planar stars
+    if bad.singular_cols is not None:
+        i, j, t = bad.singular_cols
+        raise DegenerateError(
+            f"{name}: a patch next to the edge f[i,j] f[i+1,j] at (i, j) = ({i}, {j}) "
+            f"has no tangent plane at parameter s = {t:g} (singular point)"
+        )
+    if reduce:
+        st, c1m, conr = res
+        return st, c1m, (conr, conc)
+    st, c1r, c1c, conr = res
+    return st, (c1r, c1c), (conr, conc)
 
 
 # --------------------------------------------------------------------------- (i) planar stars
@@ -376,8 +213,8 @@ def star_planarity(f, *, check: Check = None) -> np.ndarray:
     >>> bool(star_planarity(bent)[1, 1] > 0.1)
     True
     """
-    f = _net(f)
-    return _certificates(f, check, star=True)[0]
+    f, m = _net_magnitude(f)
+    return _certificates(f, check, magnitude=m, star=True)[0]
 
 
 # --------------------------------------------------------------------------- (ii) conoidal strips
@@ -406,28 +243,33 @@ def conoidal_defect(f, *, check: Check = None) -> tuple[np.ndarray, np.ndarray]:
     >>> rows.shape, cols.shape, bool(max(rows.max(), cols.max()) < 1e-12)
     ((2,), (3,), True)
     """
-    f = _net(f)
-    return _certificates(f, check, conoidal=True)[2]
+    f, m = _net_magnitude(f)
+    return _certificates(f, check, magnitude=m, conoidal=True)[2]
 
 
 # --------------------------------------------------------------------------- C1 across edges
 
 
 def c1_defect(f, samples: int = 5, *, check: Check = None) -> tuple[np.ndarray, np.ndarray]:
-    """Angle between the tangent planes of the two patches at every interior edge.
+    """Largest angle between the tangent planes of the two patches along every interior edge.
 
-    At ``samples`` equally spaced points of each shared edge (end points
-    included) the normals x_s x x_t of both bilinear patches are computed from
-    their exact partial derivatives; the result is the largest angle (radians,
-    in [0, pi]) between them.  Lemma 1: the angle is a quadratic form in the
-    edge parameter, so it vanishes along the edge iff it vanishes at the two
-    end points (planar stars) and in the middle (conoidal strip).
+    Lemma 1 in closed form: along an edge the normals x_s x x_t of both
+    bilinear patches are linear in the edge parameter t, so the sine and the
+    cosine of the angle between them are quadratics in t (times |e|): the
+    sine's has the determinants of the vertex stars at the two ends and the
+    conoidal determinant of the strip as its coefficients.  The result
+    (radians, in [0, pi]) is the largest angle over the whole edge, never
+    below it: exact (to rounding) where it exceeds 1e-12 or is attained at an
+    end of the edge, and otherwise a bound from the Bernstein coefficients
+    (see :mod:`nodes.geometry._certify`).  No sampling: three determinants and
+    three dot products per edge.
 
     Parameters
     ----------
     f : (M, N, 3) array or AffineMinimalNet
     samples : int >= 1
-        Points per edge (1 means the edge midpoint).
+        Accepted for compatibility and checked, no longer used: the angle
+        is the largest over the whole edge, not over samples.
 
     Returns
     -------
@@ -441,7 +283,8 @@ def c1_defect(f, samples: int = 5, *, check: Check = None) -> tuple[np.ndarray, 
     Raises
     ------
     DegenerateError
-        For a zero-length edge or a patch without tangent plane at a sample.
+        For a zero-length edge or a patch without tangent plane at a point of
+        an edge (naming the edge and the parameter).
 
     Examples
     --------
@@ -450,10 +293,13 @@ def c1_defect(f, samples: int = 5, *, check: Check = None) -> tuple[np.ndarray, 
     >>> rows, cols = c1_defect(f)
     >>> rows.shape, cols.shape, bool(max(rows.max(), cols.max()) < 1e-12)
     ((2, 3), (3, 2), True)
+    >>> f[1, 1, 2] += 0.1                             # a kink at f_11
+    >>> bool(c1_defect(f)[0][0, 0] > 0.01)
+    True
     """
-    f = _net(f)
+    f, m = _net_magnitude(f)
     samples = as_integer("c1_defect: samples", samples, 1, 1000)
-    return _certificates(f, check, samples=samples)[1]
+    return _certificates(f, check, magnitude=m, c1=True)[1]
 
 
 def smoothness(f, samples: int = 5, *, check: Check = None) -> dict[str, float]:
@@ -465,6 +311,8 @@ def smoothness(f, samples: int = 5, *, check: Check = None) -> dict[str, float]:
         ``star_planarity`` (max of :func:`star_planarity`), ``conoidal`` (max of
         both arrays of :func:`conoidal_defect`) and ``c1_angle`` (radians, max of
         :func:`c1_defect`), all Python floats (0.0 where there is nothing to test).
+        Computed in one pass without the per-edge arrays; ``samples`` as in
+        :func:`c1_defect` (unused).
 
     Examples
     --------
@@ -473,22 +321,18 @@ def smoothness(f, samples: int = 5, *, check: Check = None) -> dict[str, float]:
     >>> sorted(s), all(v < 1e-12 for v in s.values())
     (['c1_angle', 'conoidal', 'star_planarity'], True)
     """
-    f = _net(f)
+    f, m = _net_magnitude(f)
     samples = as_integer("smoothness: samples", samples, 1, 1000)
-    st, c1, con = _certificates(f, check, star=True, samples=samples, conoidal=True)
-
-    def mx(*arrays):
-        return float(max((a.max() for a in arrays if a.size), default=0.0))
-
+    st, c1, con = _certificates(f, check, magnitude=m, star=True, c1=True, conoidal=True, reduce=True)
     return {
-        "star_planarity": mx(st),
-        "conoidal": mx(*con),
-        "c1_angle": mx(*c1),
+        "star_planarity": st,
+        "conoidal": float(max((a.max() for a in con if a.size), default=0.0)),
+        "c1_angle": c1,
     }
 
 
 def smoothness_fields(f, samples: int = 5, *, check: Check = None) -> dict[str, np.ndarray]:
-    """All three certificates at once, per vertex, strip and edge (one pass over the net for each family).
+    """All three certificates at once, per vertex, strip and edge (one pass over the rows, one over the column strips).
 
     Returns
     -------
@@ -505,9 +349,9 @@ def smoothness_fields(f, samples: int = 5, *, check: Check = None) -> dict[str, 
     >>> d["star"].shape, d["c1_along_rows"].shape, d["conoidal_cols"].shape
     ((3, 4), (1, 3), (3,))
     """
-    f = _net(f)
+    f, m = _net_magnitude(f)
     samples = as_integer("smoothness: samples", samples, 1, 1000)
-    st, (c1r, c1c), (conr, conc) = _certificates(f, check, star=True, samples=samples, conoidal=True)
+    st, (c1r, c1c), (conr, conc) = _certificates(f, check, magnitude=m, star=True, c1=True, conoidal=True)
     return {"star": st, "conoidal_rows": conr, "conoidal_cols": conc, "c1_along_rows": c1r, "c1_along_cols": c1c}
 
 

@@ -82,6 +82,11 @@ def as_points(name: str, a, *, ndim: int, min_shape: tuple[int, ...] = ()) -> np
     Raises ShapeError for a wrong shape or too few points and NonFiniteError for
     NaN or inf, naming ``name`` and the offending index.
     """
+    return points_and_magnitude(name, a, ndim=ndim, min_shape=min_shape)[0]
+
+
+def points_and_magnitude(name: str, a, *, ndim: int, min_shape: tuple[int, ...] = ()) -> tuple[np.ndarray, float]:
+    """:func:`as_points` and the largest |coordinate| (found by the same check, 0.0 for no points)."""
     try:
         arr = np.asarray(a, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -92,14 +97,13 @@ def as_points(name: str, a, *, ndim: int, min_shape: tuple[int, ...] = ()) -> np
     for axis, m in enumerate(min_shape):
         if arr.shape[axis] < m:
             raise ShapeError(f"{name}: needs at least {m} points along axis {axis}, got {arr.shape[axis]}")
-    _check_magnitude(name, arr)
-    return arr
+    return arr, _check_magnitude(name, arr)
 
 
-def _check_magnitude(name: str, arr: np.ndarray) -> None:
-    """NonFiniteError for NaN, inf or a value beyond MAX_COORDINATE (two reductions, no temporary)."""
+def _check_magnitude(name: str, arr: np.ndarray) -> float:
+    """The largest |value|; NonFiniteError for NaN, inf or a value beyond MAX_COORDINATE (two reductions)."""
     if not arr.size:
-        return
+        return 0.0
     hi, lo = float(arr.max()), float(arr.min())
     if not (np.isfinite(hi) and np.isfinite(lo)):
         raise NonFiniteError(f"{name}: non-finite value at index {_first_bad(arr)}")
@@ -109,6 +113,7 @@ def _check_magnitude(name: str, arr: np.ndarray) -> None:
             f"{name}: value {arr[idx]:.3g} at index {idx} exceeds {MAX_COORDINATE:g} in magnitude "
             "(the computation would overflow)"
         )
+    return max(hi, -lo)
 
 
 def as_polyline(name: str, a, *, min_points: int = 2) -> np.ndarray:

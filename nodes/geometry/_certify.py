@@ -1,0 +1,505 @@
+"""The smoothness certificates in one pass over the net (private: the public functions are in ``analysis``).
+
+Theorem 2 / Lemma 1: the patches join C^1 iff every vertex star is planar and
+every strip is conoidal.  All three certificates are computed from the same
+few quantities per patch: its edges and its four corner normals (the normal
+x_s x x_t of a bilinear patch is bilinear in (s, t), so along an edge it is
+the linear interpolant of the two corner normals there).
+
+The C^1 angle in closed form (Lemma 1).  Along an edge e shared by the patch
+below (across edges A(t) = (1-t) A0 + t A1) and the patch above
+(B(t) = (1-t) B0 + t B1), the normals are n_lo(t) = A(t) x e and
+n_hi(t) = B(t) x e, both linear in t, both orthogonal to e, and
+
+    n_lo x n_hi = -D(t) e,   D(t) = det(A(t), e, B(t)),   <n_lo, n_hi> = P(t),
+
+so the angle between the tangent planes is theta(t) = atan2(|D(t)| |e|, P(t)).
+D and P are quadratics; in the Bernstein basis (1-t)^2, 2t(1-t), t^2 their
+coefficients are
+
+    D: <L0, B0>, (<L0, B1> + <L1, B0>) / 2, <L1, B1>
+    P: <L0, H0>, (<L0, H1> + <L1, H0>) / 2, <L1, H1>
+
+with the corner normals L_k = A_k x e, H_k = B_k x e.  The end coefficients
+of D are the determinants of three edges of the vertex stars at the two ends
+(zero iff the star is planar, Lemma 1 (1.)); with them D is the quadratic
+form lambda^2 D(1,0) + lambda mu C + mu^2 D(0,1) of the paper's proof, and
+D(-1, 1) = -det(e_prev, e, e_next) is the conoidal determinant of the three
+parallel edges (Lemma 1 (2.)).  When every coefficient of P is positive, the
+Bernstein convex-hull property bounds the ratio, tan theta(t) <= |e| max_k
+|D_k| / P_k, exactly at the ends; where the middle coefficient gives the
+maximum and the bound exceeds ``EXACT_ABOVE``, and wherever a coefficient
+of P is not positive (angles near or above pi/2, singular points), the
+largest angle is computed exactly instead: theta is extremal at the ends, at
+the roots of D'P - DP' (a quadratic: the cubic terms cancel) and at the
+roots of D.  So the certificate is never below the largest angle along the
+edge (to rounding), equals it wherever that is attained at an end or exceeds
+``EXACT_ABOVE``, and costs the three Bernstein coefficients of D and of P
+per edge (eight dot products of corner normals with edges and normals, the
+two end determinants shared with the stars), with no samples.
+
+Stars: the squared singular values of the k x 3 matrix of the unit edges
+are the roots of x^3 - e1 x^2 + e2 x - e3 (e1 = k, e2 = the sum of the
+squared sines of the angles between pairs of edges, e3 = the sum of the
+squared determinants of triples, Cauchy-Binet).  The four determinants at a
+vertex are the end coefficients of D of the four edges leaving it, and the
+sines of the four corner angles are those of the corner normals, so the star
+costs little beyond the C^1 pass.  Newton's method from 0 converges
+monotonically to the smallest root (the cubic is concave there).
+
+Conoidal strips: the smallest singular value of each strip's unit edges, from
+the eigenvectors of the 3 x 3 Gram matrix and the residuals computed directly
+(see :func:`plane_defects`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._vec import Check, row_chunks, sdot
+
+__all__ = ["Deferred", "certify", "column_strip_defects", "plane_defects", "EXACT_ABOVE"]
+
+EXACT_ABOVE = 1e-12
+"""A C^1 angle bound above this (radians) that the middle of the edge decides is replaced by the exact largest angle."""
+
+_SINGULAR = 1e-14  # a normal shorter than this times |A| |e| is no tangent plane
+
+
+class Deferred:
+    """The first failure met in a pass, raised after it so that the cheapest diagnosis comes first."""
+
+    def __init__(self):
+        self.shortest = np.inf
+        self.collinear: tuple[int, int] | None = None
+        # the first point without tangent plane per family: (i, j, t) of the edge
+        self.singular_rows: tuple[int, int, float] | None = None
+        self.singular_cols: tuple[int, int, float] | None = None
+
+
+# --------------------------------------------------------------------------- products into buffers
+
+
+def _dot(a, b, out, tmp):
+    """<a, b> of component-first arrays into ``out`` (``tmp``: scratch of the same shape)."""
+    np.multiply(a[0], b[0], out=out)
+    out += np.multiply(a[1], b[1], out=tmp)
+    out += np.multiply(a[2], b[2], out=tmp)
+    return out
+
+
+def _cross(a, b, out, tmp):
+    """a x b of component-first arrays into ``out`` (3, ...)."""
+    for k, (x, y) in enumerate(((1, 2), (2, 0), (0, 1))):
+        np.multiply(a[x], b[y], out=out[k])
+        out[k] -= np.multiply(a[y], b[x], out=tmp)
+    return out
+
+
+# --------------------------------------------------------------------------- C1 along the edges
+
+
+def _roots01(a, b, c) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Candidates for the real roots of a t^2 + b t + c in [0, 1]: any value in [0, 1], roots where they exist."""
+    disc = b * b - 4.0 * a * c
+    q = -0.5 * (b + np.copysign(np.sqrt(np.maximum(disc, 0.0)), b))
+    out = []
+    for r in (q / a, c / q, -c / b):  # both roots (stable form) and the root of the linear case
+        out.append(np.clip(np.nan_to_num(r, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0))
+    return tuple(out)
+
+
+def _largest_angle(d0, dx, d2, p0, px, p2, le):
+    """max over t in [0, 1] of atan2(|D(t)| sqrt(le), P(t)), D and P given by Bernstein coefficients (d1 = dx / 2)."""
+    a0, a1, a2 = d0, dx - 2.0 * d0, d0 - dx + d2  # power basis
+    b0, b1, b2 = p0, px - 2.0 * p0, p0 - px + p2
+    s = np.sqrt(le)
+    best = np.maximum(np.arctan2(np.abs(d0) * s, p0), np.arctan2(np.abs(d2) * s, p2))
+    # theta is extremal where (D'P - DP') = 0 and (theta = 0 or pi) where D = 0
+    for t in _roots01(a2 * b1 - a1 * b2, 2.0 * (a2 * b0 - a0 * b2), a1 * b0 - a0 * b1) + _roots01(a2, a1, a0):
+        D = a0 + t * (a1 + t * a2)
+        P = b0 + t * (b1 + t * b2)
+        best = np.maximum(best, np.arctan2(np.abs(D) * s, P))
+    return best
+
+
+def _vanishing(X0, X1, scale2):
+    """(mask, t) where the normal (1-t) X0 + t X1 comes within sqrt(scale2) * _SINGULAR of zero for t in [0, 1]."""
+    dX = X1 - X0
+    dd = sdot(dX, dX)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.clip(np.nan_to_num(-sdot(X0, dX) / dd, nan=0.0), 0.0, 1.0)
+    m = X0 + t * dX
+    return sdot(m, m) <= _SINGULAR * _SINGULAR * scale2, t
+
+
+class _Edges:
+    """A block of edges of one family, as flat (3, m) views: e (the edges), A0, A1 / B0, B1 (the across edges
+    below / above at the edge's two ends), L0, L1 / H0, H1 (the corner normals below / above there)."""
+
+    __slots__ = ("e", "A0", "A1", "B0", "B1", "L0", "L1", "H0", "H1")
+
+    def __init__(self, **kw):
+        for k, v in kw.items():
+            setattr(self, k, v)
+
+
+def _c1_edges(E: _Edges, le, screen: float, C: int, pad: list[int], out, first: int, slot: str, bad: Deferred,
+              origin: tuple[int, int]):
+    """The C^1 angles of a block of edges; returns (their maximum, D0, D2).
+
+    The block is ``le.size // C`` rows of ``C`` edges, flat; the columns in
+    ``pad`` are padding (not edges) and are neutralised (D = 0, P = 1).
+    ``out`` (rows, C - len(pad)) receives the angles of columns ``first`` ..
+    (None: only the maximum is computed).  ``screen``: a scale no smaller than
+    |A| |B| |e|^2 of any edge of the block; a coefficient of P below 1e-14
+    times it sends the edge to the exact computation, where a point without
+    tangent plane is recorded in ``bad.<slot>`` with its (i, j) (``origin``
+    added to the block's row and column).
+    """
+    m = le.size
+    rows = m // C
+    tmp = np.empty(m)
+    d0, d2, dx, p0, p2, px = (np.empty(m) for _ in range(6))
+    _dot(E.L0, E.B0, d0, tmp)
+    _dot(E.L1, E.B1, d2, tmp)
+    _dot(E.L0, E.B1, dx, tmp)
+    dx += _dot(E.L1, E.B0, p0, tmp)
+    _dot(E.L0, E.H1, px, tmp)
+    px += _dot(E.L1, E.H0, p0, tmp)
+    _dot(E.L0, E.H0, p0, tmp)
+    _dot(E.L1, E.H1, p2, tmp)
+    for a, v in ((d0, 0.0), (d2, 0.0), (dx, 0.0), (p0, 1.0), (p2, 1.0), (px, 2.0)):
+        a.reshape(rows, C)[:, pad] = v
+    # tan theta <= |e| max_k |D_k| / P_k (Bernstein), exact at the ends
+    r0 = np.abs(d0)
+    r0 /= p0
+    r1 = np.abs(dx)
+    r1 /= px
+    tb = np.abs(d2)
+    tb /= p2
+    ends = np.maximum(r0, tb, out=r0)
+    np.maximum(ends, r1, out=tb)
+    tb *= np.sqrt(le, out=tmp)
+    # every coefficient of P well above zero: no singular point, theta < pi/2, and the bound holds
+    pmin = np.minimum(p0, p2, out=tmp)
+    np.minimum(pmin, np.multiply(px, 0.5, out=r1), out=pmin)
+    unsafe = ~(pmin > _SINGULAR * screen)  # NaN too (a zero edge, reported after the pass)
+    big = tb > EXACT_ABOVE
+    idx = None
+    if unsafe.any() or big.any():
+        exact = unsafe | (big & (np.abs(dx) / px > ends))
+        if unsafe.any():
+            _record_singular(E, le, unsafe, C, slot, bad, origin)
+        idx = np.flatnonzero(exact)
+        exact_angles = _largest_angle(d0[idx], dx[idx], d2[idx], p0[idx], px[idx], p2[idx], le[idx])
+    if out is not None:
+        np.arctan(tb.reshape(rows, C)[:, first : first + out.shape[1]], out=out)
+        if idx is not None and idx.size:
+            r, c = np.divmod(idx, C)
+            out[r, c - first] = exact_angles
+        return 0.0, d0, d2
+    best = 0.0
+    if idx is not None and idx.size:
+        best = float(exact_angles.max())
+        tb[idx] = 0.0
+    return max(best, float(np.arctan(tb.max())) if m else 0.0), d0, d2
+
+
+def _record_singular(E: _Edges, le, mask, C: int, slot, bad, origin):
+    """Record the first edge of ``mask`` along which a patch normal vanishes (relative to |A| |e| or |B| |e|)."""
+    where = np.flatnonzero(mask)
+    first = None
+    for X0, X1, Y0, Y1 in ((E.L0, E.L1, E.A0, E.A1), (E.H0, E.H1, E.B0, E.B1)):
+        Y0, Y1 = Y0[:, where], Y1[:, where]
+        la = np.maximum(sdot(Y0, Y0), sdot(Y1, Y1))
+        sing, t = _vanishing(X0[:, where], X1[:, where], la * le[where])
+        if sing.any():
+            k = int(np.argmax(sing))
+            r, c = divmod(int(where[k]), C)
+            cand = (r + origin[0], c + origin[1], float(t[k]) + 0.0)
+            if first is None or cand[:2] < first[:2]:
+                first = cand
+    cur = getattr(bad, slot)
+    if first is not None and (cur is None or first[:2] < cur[:2]):
+        setattr(bad, slot, first)
+
+
+# --------------------------------------------------------------------------- the pass
+
+
+def _newton(x, e1, e2, e3):
+    """One Newton step on p(x) = x^3 - e1 x^2 + e2 x - e3."""
+    return x - (((x - e1) * x + e2) * x - e3) / ((3.0 * x - 2.0 * e1) * x + e2)
+
+
+def _star_defects(e1, e2, e3, C: int, first_row: int, bad: Deferred) -> np.ndarray:
+    """sqrt of the smallest root of x^3 - e1 x^2 + e2 x - e3 (flat rows of C; e1: the number of edges)."""
+    collinear = (e2 < 1e-24) & (e1 > 2)
+    if collinear.any():
+        if bad.collinear is None:
+            a, b = divmod(int(np.argmax(collinear)), C)
+            bad.collinear = (a + first_row, b)
+        e2 = np.where(collinear, 1.0, e2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x = _newton(e3 / e2, e1, e2, e3)  # a near-planar star (x << e2) is done after one step; far ones go on
+    far = np.flatnonzero(x > 1e-6 * e2)
+    if far.size:
+        xf, a1, a2, a3 = (v[far] for v in (x, e1, e2, e3))
+        for _ in range(60):
+            xn = _newton(xf, a1, a2, a3)
+            if np.array_equal(xn, xf):
+                break
+            xf = xn
+        x[far] = xf
+    np.maximum(x, 0.0, out=x)
+    x[e1 <= 2] = 0.0
+    return np.sqrt(x, out=x)
+
+
+def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool, conoidal: bool,
+            reduce: bool = False):
+    """Stars (R, C), C^1 angles along rows (R-2, C-1) and columns (R-1, C-2), conoidal rows (R-1,) of a net (R, C, 3).
+
+    One pass over chunks of patch rows.  A chunk hands on to the next what its
+    last patch row gives the vertex row below it (the corner normals there and
+    the partial sums of the stars), so nothing is computed twice, and the sums
+    of a star are made in the same order whatever the chunks.  Inside a chunk
+    every quantity is a flat array of rows of C (the per-edge and per-patch
+    ones padded to C), so that the neighbours (i, j+1) and (i+1, j) are flat
+    slices one and C further on; the padding is neutralised where it would
+    reach a result.  Only what is asked for is computed (the stars need the
+    C^1 determinants, so ``star`` computes them too).  With ``reduce`` the
+    maxima are returned as floats instead of the arrays.  Failures are
+    recorded in ``bad``; the results are then meaningless and the caller raises.
+    """
+    R, C = f.shape[:2]
+    need_c1 = c1 or star
+    out_star = None if (reduce or not star) else np.empty((R, C))
+    out_rows = None if (reduce or not c1) else np.empty((max(R - 2, 0), C - 1))
+    out_cols = None if (reduce or not c1) else np.empty((R - 1, max(C - 2, 0)))
+    out_con = np.empty(R - 1) if conoidal else None
+    top = {"star": 0.0, "c1": 0.0}
+    jj = np.arange(C)
+    col_edges = (jj > 0).astype(float) + (jj < C - 1)
+    carry = None
+    for p0, p1 in row_chunks(R - 1, 4 * C, check):
+        n = p1 - p0
+        Lp, Lv = n * C, (n + 1) * C  # patches (edge rows) and vertices of the chunk, flat
+        g = f[p0 : p1 + 1].reshape(Lv, 3)
+        # E1x[:, 1 + C + k]: the edge across from vertex k (row p0 + k // C) down; E1x[:, 1 : 1 + C]: the row above;
+        # E2s[:, 1 + k]: the edge along from vertex k to k + 1 (padding at the last column); component-first
+        E1x, E2s = np.empty((3, Lv + 2)), np.empty((3, Lv + 2))
+        E1x[:, : 1 + C] = E1x[:, -1] = E2s[:, 0] = E2s[:, Lv:] = 0.0  # slack and the row above (if any: below)
+        for k in range(3):
+            np.subtract(g[C:, k], g[:-C, k], out=E1x[k, 1 + C : 1 + Lv])
+            np.subtract(g[1:, k], g[:-1, k], out=E2s[k, 1:Lv])
+        l1x = np.empty(Lv + 2)
+        l1x[: 1 + C] = l1x[-1] = 1.0
+        tmp = np.empty(Lv + 2)
+        _dot(E1x[:, 1 + C : 1 + Lv], E1x[:, 1 + C : 1 + Lv], l1x[1 + C : 1 + Lv], tmp[1 + C : 1 + Lv])
+        l2s = _dot(E2s, E2s, np.empty(Lv + 2), tmp)
+        l2s[1 : 1 + Lv].reshape(n + 1, C)[:, C - 1] = 1.0  # padding: finite and harmless
+        l2s[0] = l2s[-1] = 1.0
+        l1 = l1x[1 + C : 1 + C + Lp]
+        l2v = l2s[1 : 1 + Lv].reshape(n + 1, C)[:, : C - 1]
+        bad.shortest = min(bad.shortest, float(l1.min()), float(l2v.min()) if l2v.size else np.inf)
+        if conoidal:
+            E1 = E1x[:, 1 + C : 1 + C + Lp].reshape(3, n, C)
+            out_con[p0:p1] = plane_defects(E1 / np.sqrt(l1.reshape(n, C)))
+        if not need_c1:
+            continue
+        if carry is not None:
+            E1x[:, 1 : 1 + C], l1x[1 : 1 + C] = carry["E1"], carry["l1"]
+        k0 = 0 if p0 > 0 else 1  # the first edge row of the chunk with a patch row above it
+        # the corner normals x_s x x_t of the chunk's patches, patch k at 1 + k (N10x, N11x: at 1 + C + k, the
+        # chunk above's last row before); the padding column is zero
+        Ea, Eb = E1x[:, 1 + C : 1 + C + Lp], E1x[:, 2 + C : 2 + C + Lp]
+        Et, Eu = E2s[:, 1 : 1 + Lp], E2s[:, 1 + C : 1 + C + Lp]
+        N00s, N01s = np.empty((3, Lp + 2)), np.empty((3, Lp + 2))
+        N10x, N11x = np.empty((3, C + Lp + 2)), np.empty((3, C + Lp + 2))
+        for N in (N00s, N01s):
+            N[:, 0] = N[:, -1] = 0.0
+        for N in (N10x, N11x):
+            N[:, : 1 + C] = N[:, -1] = 0.0
+        t = tmp[:Lp]
+        N00 = _cross(Ea, Et, N00s[:, 1 : 1 + Lp], t)
+        N01 = _cross(Eb, Et, N01s[:, 1 : 1 + Lp], t)
+        N10 = _cross(Ea, Eu, N10x[:, 1 + C : 1 + C + Lp], t)
+        N11 = _cross(Eb, Eu, N11x[:, 1 + C : 1 + C + Lp], t)
+        for N in (N00, N01, N10, N11):
+            N.reshape(3, n, C)[:, :, C - 1] = 0.0
+        if carry is not None:
+            N10x[:, 1 : 1 + C], N11x[:, 1 : 1 + C] = carry["N10"], carry["N11"]
+        l2max = float(l2v.max()) if l2v.size else 0.0
+        screen = max(float(l1.max()), float(l1x[1 : 1 + C].max()) if carry is not None else 0.0) * l2max
+        # C1 across the edges along the rows, edge rows p0 + k0 .. p1 - 1 (between patch rows i - 1 and i)
+        rows = None
+        if n > k0:
+            a, b = 1 + k0 * C, 1 + Lp
+            fam = _Edges(e=E2s[:, a:b], A0=E1x[:, a:b], A1=E1x[:, a + 1 : b + 1], B0=E1x[:, a + C : b + C],
+                         B1=E1x[:, a + C + 1 : b + C + 1], L0=N10x[:, a:b], L1=N11x[:, a:b], H0=N00s[:, a:b],
+                         H1=N01s[:, a:b])
+            target = out_rows[p0 + k0 - 1 : p1 - 1] if out_rows is not None else None
+            rows = (fam,) + _c1_edges(fam, l2s[a:b], screen, C, [C - 1], target, 0, "singular_rows", bad,
+                                      (p0 + k0, 0))
+            top["c1"] = max(top["c1"], rows[1])
+        # C1 across the edges along the columns, edge rows p0 .. p1 - 1, columns 1 .. C-2
+        cols = None
+        if C > 2:
+            fam = _Edges(e=E1x[:, 1 + C : 1 + C + Lp], A0=E2s[:, 0:Lp], A1=E2s[:, C : C + Lp], B0=E2s[:, 1 : 1 + Lp],
+                         B1=E2s[:, 1 + C : 1 + C + Lp], L0=N01s[:, 0:Lp], L1=N11x[:, C : C + Lp],
+                         H0=N00s[:, 1 : 1 + Lp], H1=N10x[:, 1 + C : 1 + C + Lp])
+            target = out_cols[p0:p1] if out_cols is not None else None
+            cols = (fam,) + _c1_edges(fam, l1, screen, C, [0, C - 1], target, 1, "singular_cols", bad, (p0, 0))
+            top["c1"] = max(top["c1"], cols[1])
+        if not star:
+            carry = {"E1": E1x[:, 1 + Lp : 1 + Lp + C].copy(), "l1": l1x[1 + Lp : 1 + Lp + C].copy(),
+                     "N10": N10x[:, 1 + Lp : 1 + Lp + C].copy(), "N11": N11x[:, 1 + Lp : 1 + Lp + C].copy()}
+            continue
+        # ---- the stars of vertex rows p0 .. p1 - 1 (flat 0 .. Lp); row p1 goes on to the next chunk
+        with np.errstate(divide="ignore"):
+            il1x = np.divide(1.0, l1x)
+            il2s = np.divide(1.0, l2s)
+        # e2, e3 of the vertex rows p0 .. p1 (flat 0 .. Lv; Lv: slack); row p0 from the chunk above.  Each patch
+        # row adds to the vertex row below it first, then to its own: the same order of sums whatever the chunks
+        e3, e2 = np.empty(Lv + 1), np.empty(Lv + 1)
+        if carry is not None:
+            e3[:C], e2[:C] = carry["e3"], carry["e2"]
+        else:
+            e3[:C] = e2[:C] = 0.0
+        e3[Lv] = e2[Lv] = 0.0
+        w = np.empty(Lp)
+        i1a, i1b = il1x[1 + C : 1 + C + Lp], il1x[2 + C : 2 + C + Lp]  # 1 / |Ea|^2, 1 / |Eb|^2
+        i2t, i2u = il2s[1 : 1 + Lp], il2s[1 + C : 1 + C + Lp]  # 1 / |Et|^2, 1 / |Eu|^2
+        Q2 = il2s[: Lv] * il2s[1 : 1 + Lv]  # at each vertex: 1 / the squared lengths of the two edges along
+
+        def sin2(N, ia, ib, into, assign=False):  # squared sine of a corner angle |x_s x x_t|^2 / (|x_s| |x_t|)^2
+            _dot(N, N, w, t)
+            np.multiply(w, ia, out=w)
+            if assign:
+                np.multiply(w, ib, out=into)
+            else:
+                into += np.multiply(w, ib, out=w)
+
+        def det2(d, wa, wb, into, assign=False):  # a squared determinant of three unit edges
+            np.multiply(d, d, out=w[: d.size])
+            w[: d.size] *= wa
+            if assign:
+                np.multiply(w[: d.size], wb, out=into)
+            else:
+                into += np.multiply(w[: d.size], wb, out=w[: d.size])
+
+        sin2(N10, i1a, i2u, e2[C : C + Lp], assign=True)
+        sin2(N11, i1b, i2u, e2[C + 1 : C + 1 + Lp])
+        if cols is not None:
+            _, _, d0, d2 = cols
+            il_e = il1x[1 + C : 1 + C + Lp]
+            det2(d2, il_e, Q2[C : C + Lp], e3[C : C + Lp], assign=True)  # D2 of a column edge: its lower vertex
+            det2(d0, il_e, Q2[:Lp], e3[:Lp])  # D0: its upper vertex
+        else:
+            e3[C : C + Lp] = 0.0
+        sin2(N00, i1a, i2t, e2[:Lp])
+        sin2(N01, i1b, i2t, e2[1 : 1 + Lp])
+        if rows is not None:
+            _, _, d0, d2 = rows
+            a, b = 1 + k0 * C, 1 + Lp
+            Q1 = il1x[a : b + 1] * il1x[a + C : b + C + 1]  # at vertices a-1 .. b-1: the two edges across
+            il_e = il2s[a:b]
+            det2(d0, il_e, Q1[:-1], e3[a - 1 : b - 1])  # D0 of a row edge: its left vertex
+            det2(d2, il_e, Q1[1:], e3[a:b])  # D2: its right vertex
+            c = _dot(E1x[:, a + C : b + C], E1x[:, a:b], w[: b - a], t[: b - a])  # opposite edges across
+            c *= c
+            c *= Q1[:-1]
+            e2[a - 1 : b - 1] -= c
+            e2[a - 1 : b - 1] += 1.0
+        if C > 2:
+            c = _dot(E2s[:, 1 : 1 + Lp], E2s[:, 0:Lp], w, t)  # opposite edges along
+            c *= c
+            c *= Q2[:Lp]
+            np.subtract(1.0, c, out=c)
+            c.reshape(n, C)[:, [0, C - 1]] = 0.0
+            e2[:Lp] += c
+        rw = np.arange(p0, p1)
+        e1 = (col_edges[None, :] + ((rw > 0).astype(float) + 1.0)[:, None]).reshape(-1)
+        d = _star_defects(e1, e2[:Lp], e3[:Lp], C, p0, bad)
+        if reduce:
+            top["star"] = max(top["star"], float(d.max()))
+        else:
+            out_star[p0:p1] = d.reshape(n, C)
+        carry = {"E1": E1x[:, 1 + Lp : 1 + Lp + C].copy(), "l1": l1x[1 + Lp : 1 + Lp + C].copy(),
+                 "N10": N10x[:, 1 + Lp : 1 + Lp + C].copy(), "N11": N11x[:, 1 + Lp : 1 + Lp + C].copy(),
+                 "e3": e3[Lp : Lp + C].copy(), "e2": e2[Lp : Lp + C].copy(),
+                 "E2": E2s[:, 1 + Lp : 1 + Lp + C].copy(), "il2": il2s[1 + Lp : 1 + Lp + C].copy()}
+    if star and carry is not None:  # the last vertex row
+        e2, e3 = carry["e2"], carry["e3"]
+        if C > 2:
+            E2, il2 = carry["E2"], carry["il2"]
+            c = sdot(E2[:, 1:-1], E2[:, :-2])
+            e2[1:-1] += 1.0 - c * c * (il2[1:-1] * il2[:-2])
+        d = _star_defects(col_edges + 1.0, e2, e3, C, R - 1, bad)
+        if reduce:
+            top["star"] = max(top["star"], float(d.max()))
+        else:
+            out_star[R - 1] = d
+    if reduce:
+        return (top["star"] if star else None), (top["c1"] if c1 else None), out_con
+    return out_star, out_rows, out_cols, out_con
+
+
+# --------------------------------------------------------------------------- conoidal strips
+
+
+def plane_defects(U: np.ndarray) -> np.ndarray:
+    """Smallest singular value of each strip of unit vectors, U (3, S, K) -> (S,).
+
+    The best plane normal m is the eigenvector of the smallest eigenvalue of
+    the 3 x 3 Gram matrix G (its trace is K: the third diagonal entry is the
+    rest).  The residuals r_k = <u_k, m> are then computed directly (the
+    eigenvalue alone would square a defect of 1e-16 away), and m is refined
+    by one least-squares step in the eigenbasis (t1, t2), where G is
+    diagonal: the step needs <t, sum_k u_k r_k>, one more direct sum per
+    component.  So an error of eigh's m (about eps lambda_3 / lambda_2) does
+    not reach the defect, which is as accurate as the singular value's own
+    rounding.  Sums run along contiguous rows: the same for any chunking.
+    """
+    S, K = U.shape[1], U.shape[2]
+    if K < 3 or S == 0:
+        return np.zeros(S)
+
+    def tot(x, y):
+        return np.einsum("ij,ij->i", x, y)
+
+    G = np.empty((S, 3, 3))
+    for a, b in ((0, 0), (1, 1), (0, 1), (0, 2), (1, 2)):
+        G[:, a, b] = G[:, b, a] = tot(U[a], U[b])
+    G[:, 2, 2] = K - G[:, 0, 0] - G[:, 1, 1]
+    G[~np.isfinite(G)] = 0.0  # a zero edge (reported after the pass): keep eigh quiet
+    lam, V = np.linalg.eigh(G)  # ascending: V[..., 0] is the normal m, V[..., 1:] span the plane
+    m = V[:, :, 0]
+    r = m[:, 0, None] * U[0] + m[:, 1, None] * U[1] + m[:, 2, None] * U[2]
+    Srr = tot(r, r)
+    v = np.stack([tot(U[a], r) for a in range(3)], axis=1)  # sum_k u_k r_k, (S, 3)
+    Spr, Sqr = (np.einsum("si,si->s", V[:, :, k], v) for k in (1, 2))
+    Spp, Sqq = lam[:, 1], lam[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x1 = np.where(Spp > 1e-12 * Sqq, -Spr / Spp, 0.0)
+        x2 = np.where(Sqq > 0.0, -Sqr / Sqq, 0.0)
+    Q = np.maximum(Srr + x1 * Spr + x2 * Sqr, 0.0)
+    return np.sqrt(Q / (1.0 + x1 * x1 + x2 * x2))
+
+
+def column_strip_defects(f: np.ndarray, check: Check) -> np.ndarray:
+    """The conoidal defects of the strips between consecutive columns of a net (R, C, 3) -> (C-1,).
+
+    Works on blocks of columns: the edges f_{i,j+1} - f_ij of a block are
+    taken along the rows and transposed in the block, so that every strip
+    (i = 0..R-1) is a contiguous row summed in the same order whatever the
+    block.
+    """
+    R, C = f.shape[:2]
+    out = np.empty(C - 1)
+    for j0, j1 in row_chunks(C - 1, R, check):
+        E = np.ascontiguousarray(np.diff(f[:, j0 : j1 + 1], axis=1).transpose(2, 1, 0))  # (3, j1 - j0, R)
+        E /= np.sqrt(sdot(E, E))
+        out[j0:j1] = plane_defects(E)
+    return out
