@@ -5,7 +5,7 @@ import warnings
 
 import numpy as np
 
-from ._vec import Check, row_chunks
+from ._vec import Check, chunk_rows, row_chunks
 from .errors import DegenerateError, GeometryError, InputTypeError, RegularityError, SingularFacesWarning, as_vector
 from .types import AffineMinimalNet, TranslationalNet
 
@@ -35,18 +35,23 @@ def _determinants(u: np.ndarray, v: np.ndarray, rows: slice = slice(None)) -> np
 
 
 def _sign_summary(u: np.ndarray, v: np.ndarray, check: Check = None) -> tuple[bool, float, float]:
-    """(every face has one sign, smallest |det|, largest |det|) in chunks of face rows."""
+    """(every face has one sign, smallest |det|, largest |det|) in chunks of face rows.
+
+    Two reductions per chunk (its smallest and largest determinant): when all
+    have one sign they give the smallest and largest |det| too; when the signs
+    are mixed the caller looks at the faces one by one anyway.
+    """
     left, right = _determinant_factors(u, v)
-    pos = neg = False
-    lo, hi = np.inf, 0.0
-    for i0, i1 in row_chunks(left.shape[0], right.shape[1], check):
-        d = left[i0:i1] @ right
-        dmin, dmax = float(d.min()), float(d.max())
-        pos |= dmax > 0 or dmin > 0
-        neg |= dmin < 0 or dmax < 0
-        a = np.abs(d)
-        lo, hi = min(lo, float(a.min())), max(hi, float(a.max()))
-    return not (pos and neg), lo, hi
+    dmin, dmax = np.inf, -np.inf
+    d = np.empty((chunk_rows(4 * right.shape[1]), right.shape[1]))
+    for i0, i1 in row_chunks(left.shape[0], 4 * right.shape[1], check):
+        c = np.matmul(left[i0:i1], right, out=d[: i1 - i0])
+        dmin, dmax = min(dmin, float(c.min())), max(dmax, float(c.max()))
+    if dmin > 0.0:
+        return True, dmin, dmax
+    if dmax < 0.0:
+        return True, -dmax, -dmin
+    return dmin == dmax == 0.0, 0.0, max(-dmin, dmax, 0.0)
 
 
 def _singular(d: np.ndarray, rtol: float) -> np.ndarray:
