@@ -363,6 +363,15 @@ def test_bilinear_mesh_is_exact_and_watertight(k):
     nn = np.cross(xs, xt)
     if k == 3:
         assert np.allclose(Nv.reshape(R, C, 3)[i * k + 1, j * k], nn / np.linalg.norm(nn))
+    # the net's own vertices are grid points bit for bit; every normal is the owning patch's x_s x x_t
+    assert np.array_equal(G[::k, ::k], f)
+    I, J = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")
+    i, j = np.minimum(I // k, M - 2), np.minimum(J // k, N - 2)
+    s, t = (I / k - i)[..., None], (J / k - j)[..., None]
+    xs = (1 - t) * (f[i + 1, j] - f[i, j]) + t * (f[i + 1, j + 1] - f[i, j + 1])
+    xt = (1 - s) * (f[i, j + 1] - f[i, j]) + s * (f[i + 1, j + 1] - f[i + 1, j])
+    nn = np.cross(xs, xt)
+    assert np.allclose(Nv.reshape(R, C, 3), nn / np.linalg.norm(nn, axis=-1, keepdims=True), atol=1e-14)
 
 
 def test_bilinear_mesh_normals_agree_across_c1_borders():

@@ -5,7 +5,7 @@ import weakref
 
 import numpy as np
 
-from ._vec import Check, chunk_rows, cross, dot, row_chunks
+from ._vec import Check, cross, dot, row_chunks
 from .analysis import _check_edges, _net
 from .errors import DegenerateError, ShapeError, as_integer
 
@@ -24,49 +24,94 @@ def _count(name: str, k, minimum: int, per: int = 1) -> int:
     return kk
 
 
-def _patchwise_grid(c00, c10, c01, c11, k: int, out: np.ndarray, *, normalize: bool = False, check: Check = None):
-    """Write the bilinear interpolants of per-patch corner values onto the global grid.
+def _along_rows(c0: np.ndarray, c1: np.ndarray, k: int, *, planes: bool = False) -> np.ndarray:
+    """(1 - t) c0 + t c1 at t = b / k, b = 0..k-1, for every patch column, then t = 1 of the last one.
 
-    c.. are (M-1, N-1, 3); out is (R, C, 3) with R = (M-1)k+1, C = (N-1)k+1.
-    Grid point (ik + a, jk + b) gets patch (i, j) at (s, t) = (a/k, b/k); the
-    last grid row/column takes s = 1 / t = 1 of the last patch.  Works in
-    blocks of grid rows so that the strided writes stay in cache, calling
-    ``check`` between them.
-    With ``normalize`` the rows are scaled to unit length in the same pass and
-    the flat index of the first (near-)zero vector is returned (or -1).
+    c0, c1 (r, Q, 3): values at the t = 0 / t = 1 sides of a row of patches;
+    returns (r, Q k + 1, 3), or component-first (3, r, Q k + 1) with
+    ``planes``.  At b = 0 the value is c0 itself, bit for bit.
     """
-    first_bad = -1
-    ref = float(np.sqrt(max(dot(c, c).max() for c in (c00, c10, c01, c11)))) if normalize else 0.0
-    P, Q = c00.shape[:2]
-    R = P * k + 1
-    d0, d1 = c10 - c00, c11 - c01
-    rows = chunk_rows(3 * out.shape[1])
-    for r0 in range(0, R, rows):
-        if check is not None:
-            check()
-        r1 = min(r0 + rows, R)
-        I = np.arange(r0, r1)
-        i = np.minimum(I // k, P - 1)
-        s = (I - i * k)[:, None, None] / k
-        L0 = c00[i] + s * d0[i]  # (r, Q, 3) on the edge t = 0
-        D = c01[i] + s * d1[i]  # on the edge t = 1
-        D -= L0
-        body = out[r0:r1, :-1].reshape(r1 - r0, Q, k, 3)
-        tmp = np.empty_like(L0)
+    r, Q = c0.shape[:2]
+    out = np.empty((3, r, Q * k + 1)) if planes else np.empty((r, Q * k + 1, 3))
+    d = c1 - c0
+    for c in range(3):
+        oc = out[c] if planes else out[..., c]
+        body = oc[:, :-1].reshape(r, Q, k) if planes else None
         for b in range(k):
-            np.multiply(D, b / k, out=tmp)
-            np.add(tmp, L0, out=body[:, :, b])
-        np.add(L0[:, -1], D[:, -1], out=out[r0:r1, -1])
-        if normalize:
-            blk = out[r0:r1]
-            ln = np.sqrt(dot(blk, blk))
-            bad = ln <= 1e-13 * ref
-            if bad.any() and first_bad < 0:
-                a, b = np.argwhere(bad)[0]
-                first_bad = (r0 + int(a)) * out.shape[1] + int(b)
-                ln[bad] = 1.0
-            blk /= ln[..., None]
-    return first_bad if normalize else out
+            dest = body[:, :, b] if planes else oc[:, b : Q * k : k]
+            np.multiply(d[..., c], b / k, out=dest)
+            dest += c0[..., c]
+        oc[:, -1] = c1[:, -1, c]
+    return out
+
+
+def _between_rows(E0: np.ndarray, E1: np.ndarray, k: int, out: np.ndarray) -> None:
+    """out (n k, C, 3): grid row i k + a = E0[i] + (a / k) (E1[i] - E0[i]), a = 0..k-1; one pass along whole rows."""
+    n = E0.shape[0]
+    blk = out.reshape(n, k, -1)
+    s = (np.arange(k) / k)[None, :, None]
+    np.multiply((E1 - E0).reshape(n, 1, -1), s, out=blk)
+    blk += E0.reshape(n, 1, -1)
+
+
+def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None) -> np.ndarray:
+    """The points x(a/k, b/k) of every patch on the global ((M-1)k+1, (N-1)k+1) grid.
+
+    Along each net row first (the segments f_ij f_i,j+1 are shared by the
+    patches on both sides), then between consecutive rows: the net's vertices
+    are grid points bit for bit.
+    """
+    M = f.shape[0]
+    E = None
+    for i0, i1 in row_chunks(M - 1, out.shape[1] * 3, check):
+        top = _along_rows(f[i0 + (E is not None) : i1 + 1, :-1], f[i0 + (E is not None) : i1 + 1, 1:], k)
+        E = top if E is None else np.concatenate([E[-1:], top])  # the chunk above's last row, not recomputed
+        _between_rows(E[:-1], E[1:], k, out[i0 * k : i1 * k])
+    out[-1] = E[-1]
+    return out
+
+
+def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = None) -> int:
+    """The unit normals of every patch (bilinear in its corner normals) on the global grid, into ``out``.
+
+    Returns the flat index of the first grid point whose normal is (near)
+    zero, or -1.  In chunks of patch rows, each patch row's k grid rows built
+    component-first and normalised along whole rows before they are written.
+    """
+    P = N00.shape[0]
+    C = out.shape[1]
+    ref2 = max(float(dot(c, c).max()) for c in (N00, N10, N01, N11))
+    first_bad = -1
+    s = (np.arange(k) / k)[:, None]
+    G = np.empty((3, k + 1, C))
+    ln = np.empty((k + 1, C))
+    for i0, i1 in row_chunks(P, C * 3, check):
+        E0 = _along_rows(N00[i0:i1], N01[i0:i1], k, planes=True)  # (3, n, C): the side s = 0 of each patch row
+        E1 = _along_rows(N10[i0:i1], N11[i0:i1], k, planes=True)  # s = 1
+        for i in range(i0, i1):
+            rows = k + (i == P - 1)  # the last patch row also gives the grid's last row (s = 1)
+            g, l2 = G[:, :rows], ln[:rows]
+            for c in range(3):
+                e0 = E0[c, i - i0]
+                np.multiply(E1[c, i - i0] - e0, s, out=g[c, :k])
+                g[c, :k] += e0
+                if rows > k:
+                    g[c, k] = E1[c, i - i0]
+            np.multiply(g[0], g[0], out=l2)
+            l2 += g[1] * g[1]
+            l2 += g[2] * g[2]
+            bad = l2 <= 1e-26 * ref2
+            if bad.any():
+                if first_bad < 0:
+                    a, b = np.argwhere(bad)[0]
+                    first_bad = (i * k + int(a)) * C + int(b)
+                l2[bad] = 1.0
+            np.sqrt(l2, out=l2)
+            np.divide(1.0, l2, out=l2)
+            blk = out[i * k : i * k + rows]
+            for c in range(3):
+                np.multiply(g[c], l2, out=blk[..., c])
+    return first_bad
 
 
 _TRIANGLES: "weakref.WeakValueDictionary[tuple[int, int], np.ndarray]" = weakref.WeakValueDictionary()
@@ -79,16 +124,17 @@ def _grid_triangles(R: int, C: int, check: Check = None) -> np.ndarray:
 
     The index depends on the grid size only, so it is cached (read-only): as
     long as a mesh of that size is alive, and the last one below 64 MB always.
+    One row of cells is built once; every other row is it plus a multiple of C
+    (one pass over the output, along whole rows).
     """
     tri = _TRIANGLES.get((R, C))
     if tri is not None:
         return tri
-    tri = np.empty((R - 1, C - 1, 2, 3), dtype=np.int64)
-    off = np.array([[0, C, C + 1], [0, C + 1, 1]], dtype=np.int64)
-    cols = np.arange(C - 1, dtype=np.int64)[None, :, None, None]
+    tri = np.empty((R - 1, 6 * (C - 1)), dtype=np.int64)
+    cols = np.arange(C - 1, dtype=np.int64)[:, None]
+    first = (cols + np.array([0, C, C + 1, 0, C + 1, 1], dtype=np.int64)).reshape(-1)  # (00, 10, 11), (00, 11, 01)
     for r0, r1 in row_chunks(R - 1, 6 * (C - 1), check):
-        base = np.arange(r0, r1, dtype=np.int64)[:, None, None, None] * C + cols
-        np.add(base, off, out=tri[r0:r1])
+        np.add(first, (np.arange(r0, r1, dtype=np.int64) * C)[:, None], out=tri[r0:r1])
     tri = tri.reshape(-1, 3)
     tri.flags.writeable = False
     _TRIANGLES[(R, C)] = tri
@@ -149,13 +195,13 @@ def bilinear_mesh(f, k: int = 4, *, check: Check = None) -> tuple[np.ndarray, np
         raise ShapeError(f"bilinear_mesh: k = {k} gives more than {MAX_SAMPLES} vertices for a {M} x {N} net")
     _check_edges(f, check=check)
     R, C = (M - 1) * k + 1, (N - 1) * k + 1
-    f00, f10, f11, f01 = f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]
-    V = _patchwise_grid(f00, f10, f01, f11, k, np.empty((R, C, 3)), check=check)
+    V = _vertex_grid(f, k, np.empty((R, C, 3)), check)
     # x_s = (1-t) P + t Q, x_t = (1-s) Rr + s S; x_s x x_t is bilinear in (s, t) per patch
+    f00, f10, f11, f01 = f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]
     P, Q = f10 - f00, f11 - f01
     Rr, S = f01 - f00, f11 - f10
     Nn = np.empty((R, C, 3))
-    g = _patchwise_grid(cross(P, Rr), cross(P, S), cross(Q, Rr), cross(Q, S), k, Nn, normalize=True, check=check)
+    g = _normal_grid(cross(P, Rr), cross(P, S), cross(Q, Rr), cross(Q, S), k, Nn, check)
     if g >= 0:
         a, b = divmod(g, C)
         raise DegenerateError(
