@@ -18,8 +18,10 @@ the machine's load average while it ran.
 * ``bilinear_mesh_vs_write``: :func:`bilinear_mesh` of a 500 x 500 net at
   k = 8 (15.9M vertices, normals, 31.8M triangles) vs ``np.full`` of its
   vertices, normals and triangles.  Goal <= 3.
-* ``panel_table_vs_write``: :func:`panel_table` of a 500 x 500 net vs
-  ``np.full`` of its columns.  Goal <= 10.
+* ``panel_table_vs_write``: :func:`panel_table` of a 500 x 500 net (areas
+  to 1e-9 relative) vs ``np.full`` of its columns.  Goal <= 10.  The write
+  limit of these 42 MB swings between about 3 and 25 ms with the state of the
+  allocator (reused pages or fresh ones): read it with its seconds.
 * ``lelievre_blas_1_vs_2``: the matrix products of the transform (the
   star-shape check's) with one OpenBLAS thread vs two (threadpoolctl).
 

@@ -96,7 +96,7 @@ POLY_CALLS = {
 }
 POINTWISE = {"apply_affine", "clifford_translation", "duality_plane", "i_angle", "i_distance"}  # empty in, empty out
 OPTIONAL = {"diagonal_strip axis offsets", "diagonal_strip normal offsets", "initial_diagonal_normals scale",
-            "zigzag_net parameter"}  # None is the default
+            "zigzag_net parameter", "patch_area order"}  # None is the default
 SCALAR_CALLS = {
     "line samples": lambda s: g.line([0, 0, 0], [1, 0, 0], s),
     "ellipse_arc t_max": lambda s: g.ellipse_arc([0, 0, 0], [1, 0, 0], [0, 1, 0], 0, s),

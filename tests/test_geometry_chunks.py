@@ -212,10 +212,14 @@ def test_panel_measures_agree_with_the_per_patch_code():
     new, old = panel_table(f), ref.panel_table(f)
     assert new.keys() == old.keys()
     for k in new:
-        if new[k].dtype.kind == "f":
+        if k == "area":  # now to 1e-10, against 30 x 30 points; the first code's 4 x 4 was off by 3e-9 here
+            assert np.allclose(new[k], old[k], rtol=1e-8, atol=0.0)
+            assert np.allclose(new[k], ref.patch_area(f, 30).ravel(), rtol=1e-12, atol=0.0)
+        elif new[k].dtype.kind == "f":
             assert np.allclose(new[k], old[k], rtol=1e-13, atol=1e-15, equal_nan=True), k
         else:
             assert np.array_equal(new[k], old[k]), k
+    assert np.array_equal(new["area"], patch_area(f).ravel())
     assert np.allclose(patch_area(f, 6), ref.patch_area(f, 6), rtol=1e-13)
     assert np.array_equal(twist(f), ref.twist(f)) and np.array_equal(warp(f), ref.warp(f))
 

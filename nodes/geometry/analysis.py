@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._area import areas as exact_areas
 from ._certify import Deferred, certify, column_strip_defects
 from ._vec import Check, dot, norm, planes, row_chunks, scross, sdot
 from .errors import DegenerateError, as_integer, points_and_magnitude
@@ -548,13 +549,34 @@ def _area_kernel(g: np.ndarray, W: np.ndarray, wts: np.ndarray) -> np.ndarray:
     return (wts @ np.sqrt(sq)).reshape(shape)
 
 
-def patch_area(f, order: int = 4, *, check: Check = None) -> np.ndarray:
-    """Area of every bilinear patch by order x order Gauss-Legendre quadrature.
+def _power_of_two(f: np.ndarray, g: np.ndarray) -> float:
+    """The exact factor f / g of a net and its :func:`_dimensionless` copy (1.0 when they are the same)."""
+    if g is f:
+        return 1.0
+    m = _magnitude(f)
+    return float(np.ldexp(1.0, int(np.frexp(m)[1]))) if m else 1.0
 
-    The integrand |x_s x x_t| is the norm of a bilinear vector polynomial; the
-    rule is exact for planar parallelograms and converges fast otherwise (the
-    default order 4 gives ~1e-7 relative error for a patch twisted like z = xy
-    on the unit square).
+
+def patch_area(f, order: int | None = None, *, check: Check = None) -> np.ndarray:
+    """Area of every bilinear patch, to 1e-9 relative (or by a fixed Gauss rule).
+
+    The normal x_s x x_t of a bilinear patch is affine in (s, t), so its
+    length is analytic on the unit square; its distance from zero bounds the
+    Gauss-Legendre error, which chooses the number of points per patch: 3 x 3
+    for the patches of a fine net, more for twisted ones, and a patch twisted
+    beyond what 24 x 24 points reach is split into four (see
+    :mod:`nodes.geometry._area`).  Exact for parallelograms; good to 1e-9
+    relative (a bound, not an estimate) for any patch with a tangent plane
+    everywhere, flat or twisted by pi/2 and more (checked against nested
+    adaptive quadrature).
+
+    Parameters
+    ----------
+    f : (M, N, 3) array or AffineMinimalNet
+    order : int, optional
+        Use the order x order Gauss-Legendre rule on every patch instead (the
+        former behaviour: order 4 is off by up to 5 % on patches twisted by
+        pi/2 whose normal nearly vanishes inside).
 
     Returns
     -------
@@ -565,11 +587,139 @@ def patch_area(f, order: int = 4, *, check: Check = None) -> np.ndarray:
     >>> f = np.array([[[0, 0, 0], [0, 2, 0]], [[3, 0, 0], [3, 2, 0]]], float)
     >>> round(float(patch_area(f)[0, 0]), 12)
     6.0
+    >>> h = np.array([[[0, 0, 0], [0, 1, 0]], [[1, 0, 0], [1, 1, 1]]], float)   # z = xy on the unit square
+    >>> round(float(patch_area(h)[0, 0]), 12)   # the integral of sqrt(1 + x^2 + y^2)
+    1.280789275273
     """
-    f = _net(f)
-    order = as_integer("patch_area: order", order, 1, 100)
-    W, wts = _area_weights(order)
-    return _per_patch(f, lambda g: _area_kernel(g, W, wts), check, ratios=False)
+    if order is not None:
+        f = _net(f)
+        order = as_integer("patch_area: order", order, 1, 100)
+        W, wts = _area_weights(order)
+        return _per_patch(f, lambda g: _area_kernel(g, W, wts), check, ratios=False)
+    f, m = _net_magnitude(f)
+    M, N = f.shape[:2]
+    g = _dimensionless(f, m)
+    scale = _power_of_two(f, g)
+    gm = m if g is f else _magnitude(g)
+    out = np.empty((M - 1, N - 1))
+    for i0, i1 in row_chunks(M - 1, 4 * N, check):
+        E1, E2, _, _ = _flat_edges(planes(g[i0 : i1 + 1]), lambda sh: _zero_edges(g, sh, gm, "net"))
+        r, L = i1 - i0, (i1 - i0) * N
+        P, S, R = E1[:, :L], E1[:, 1 : L + 1], E2[:, :L]
+        N0, a, b = _flat_normals(P, R, S - P, r, N)
+        out[i0:i1] = exact_areas(N0, a, b).reshape(r, N)[:, : N - 1]
+    return out * (scale * scale) if scale != 1.0 else out
+
+
+def _flat_edges(g: np.ndarray, edges_ok):
+    """The edges of component-first rows g (3, r + 1, C) as flat rows of C, and their squared lengths.
+
+    E1[:, k] runs from vertex k down (f_i+1,j - f_ij), E2[:, k] from vertex k
+    to k + 1 (the last of each row is padding); both have a zero slack after
+    the last row, so that the edges of patch k are E1[:, k], E1[:, k + 1],
+    E2[:, k], E2[:, k + C].  ``edges_ok(shortest2)`` gets the shortest squared
+    edge (it raises for a zero-length one).
+    """
+    _, r1, C = g.shape
+    L = (r1 - 1) * C
+    G = g.reshape(3, r1 * C)
+    E1 = np.zeros((3, L + 1))
+    np.subtract(G[:, C:], G[:, :-C], out=E1[:, :L])
+    E2 = np.zeros((3, L + C))
+    np.subtract(G[:, 1:], G[:, :-1], out=E2[:, : L + C - 1])
+    l1, l2 = sdot(E1, E1), sdot(E2, E2)
+    edges_ok(min(float(l1[:L].min()), float(l2[: L + C].reshape(r1, C)[:, : C - 1].min())))
+    return E1, E2, l1, l2
+
+
+def _flat_normals(P, R, T, r: int, C: int):
+    """N0, a, b (N(s, t) = N0 + s a + t b, see :mod:`._area`) of flat patch rows; the padding copies its neighbour."""
+    N0, a, b = scross(P, R), scross(P, T), scross(T, R)
+    for v in (N0, a, b):  # the padding patch gets its left neighbour's rule: nothing to split, no extra group
+        v2 = v.reshape(3, r, C)
+        v2[:, :, C - 1] = v2[:, :, C - 2]
+    return N0, a, b
+
+
+def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) -> tuple[int, int] | None:
+    """The measures of the patches of component-first rows g (3, r + 1, C) into ``out[key][sl]`` (flat).
+
+    Everything comes from the edges and the affine normal N0 + s a + t b of
+    each patch (see :mod:`._area`): its corner normals are N0, N0 + a, N0 + b,
+    N0 + a + b (the sines of the ruling angles), the cross product of its
+    diagonals is 2 N(1/2, 1/2) (the warp), and the twist vector T gives the
+    axis.  The patches are flat rows of C (the last of each row padding, made
+    a unit square), so that every edge of a patch is a contiguous slice.
+    ``edges_ok(shortest2)`` is called with the shortest squared edge before
+    anything else (it raises for a zero-length edge).  Returns the first patch
+    with parallel diagonals (or None).
+    """
+    r, C = g.shape[1] - 1, g.shape[2]
+    L = r * C
+    E1, E2, l1, l2 = _flat_edges(g, edges_ok)
+    np.sqrt(l1, out=l1)
+    np.sqrt(l2, out=l2)
+    P, S, R, Q = E1[:, :L], E1[:, 1 : L + 1], E2[:, :L], E2[:, C : C + L]  # f10-f00, f11-f01, f01-f00, f11-f10
+    mean_edge = l1[:L] + l1[1 : L + 1]
+    mean_edge += l2[:L]
+    mean_edge += l2[C : C + L]
+    mean_edge *= 0.25
+    T = S - P  # f00 - f10 + f11 - f01
+    tn = np.sqrt(sdot(T, T))
+
+    def put(key, v, c=None):  # the valid patches of a flat row-padded result
+        dest = out[key][sl] if c is None else out[key][sl, c]
+        dest[:] = v.reshape(r, C)[:, : C - 1].reshape(-1)
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        put("twist", tn / mean_edge)
+        ax = np.divide(1.0, tn)
+    flat = tn <= 1e-14 * mean_edge
+    if flat.any():  # an untwisted patch has no axis
+        ax[flat] = np.nan
+    for c in range(3):
+        put("axis", T[c] * ax, c)
+    N0, a, b = _flat_normals(P, R, T, r, C)
+    Nmid = N0 + 0.5 * (a + b)  # N(1/2, 1/2)
+    valid = np.ones((r, C), bool)
+    valid[:, C - 1] = False
+    valid = valid.reshape(-1)
+    area = exact_areas(N0, a, b, Nmid)
+    put("area", area)
+    # ruling angles: at each corner atan2(|corner normal|, |<edge, edge>|) = min(theta, pi - theta)
+    ratio = None
+    Nc = np.empty_like(N0)
+    for corner, (x, y) in enumerate(((P, R), (P, Q), (S, Q), (R, S))):
+        if corner == 0:
+            Nc = N0
+        elif corner == 1:
+            Nc = N0 + a
+        elif corner == 2:
+            Nc = Nc + b
+        else:
+            Nc = N0 + b
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rr = np.sqrt(sdot(Nc, Nc))
+            rr /= np.abs(sdot(x, y))
+        ratio = rr if ratio is None else np.minimum(ratio, rr, out=ratio)
+    put("ruling_angle", np.arctan(ratio))
+    # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
+    cn = 2.0 * np.sqrt(sdot(Nmid, Nmid))
+    parallel = None
+    low = (cn <= 1e-14 * 16.0 * mean_edge * mean_edge) & valid  # |d1||d2| <= 16 mean_edge^2: only these can
+    if low.any():
+        d1 = (P + Q)[:, low]  # f11 - f00
+        d2 = (R - P)[:, low]  # f01 - f10
+        bad = cn[low] <= 1e-14 * np.sqrt(sdot(d1, d1) * sdot(d2, d2))
+        if bad.any():
+            k = int(np.flatnonzero(low)[np.argmax(bad)])
+            parallel = (first_row + k // C, k % C)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = np.abs(sdot(a, R))
+        w /= cn
+        w /= mean_edge
+    put("warp", w)
+    return parallel
 
 
 def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
@@ -578,9 +728,11 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     Keys: ``i``, ``j`` (int, patch index), ``corners`` (P, 4, 3) in the order
     f_ij, f_{i+1,j}, f_{i+1,j+1}, f_{i,j+1}, ``axis`` (P, 3) the unit axis
     direction (parallel to f_ij - f_{i+1,j} + f_{i+1,j+1} - f_{i,j+1}; NaN for an
-    untwisted, planar patch, which has no axis), ``twist``, ``area``,
-    ``ruling_angle`` (the sharpest corner angle min(theta, pi - theta) over the
-    four corners, radians) and ``warp``; patches in row-major order.
+    untwisted, planar patch, which has no axis), ``twist``, ``area`` (to 1e-9
+    relative, see :func:`patch_area`), ``ruling_angle`` (the sharpest corner
+    angle min(theta, pi - theta) over the four corners, radians) and
+    ``warp``; patches in row-major order.  One pass over the rows computes
+    every column from the patches' edges and normals.
 
     Examples
     --------
@@ -589,45 +741,39 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     >>> len(t["i"]), t["corners"].shape, t["axis"][0].tolist()
     (6, (6, 4, 3), [0.0, 0.0, 1.0])
     """
-    f = _net(f)
-    _check_edges(f, check=check)
+    f, m = _net_magnitude(f)
     M, N = f.shape[:2]
     P = (M - 1) * (N - 1)
     out = {
-        "i": np.repeat(np.arange(M - 1), N - 1),
-        "j": np.tile(np.arange(N - 1), M - 1),
+        "i": np.empty(P, dtype=np.int64),
+        "j": np.empty(P, dtype=np.int64),
         "corners": np.empty((M - 1, N - 1, 4, 3)),
-        "axis": np.empty((M - 1, N - 1, 3)),
-        "twist": np.empty((M - 1, N - 1)),
-        "area": np.empty((M - 1, N - 1)),
-        "ruling_angle": np.empty((M - 1, N - 1)),
-        "warp": np.empty((M - 1, N - 1)),
+        "axis": np.empty((P, 3)),
+        "twist": np.empty(P),
+        "area": np.empty(P),
+        "ruling_angle": np.empty(P),
+        "warp": np.empty(P),
     }
-    W, wts = _area_weights(4)
-    g = _dimensionless(f)
-    for i0, i1 in row_chunks(M - 1, 16 * N, check):
-        rows = f[i0 : i1 + 1]
-        f00, f10, f11, f01 = _corners(rows)
-        c = out["corners"][i0:i1]
-        c[:, :, 0], c[:, :, 1], c[:, :, 2], c[:, :, 3] = f00, f10, f11, f01
-        tv = (f00 - f10) + (f11 - f01)
-        tn = norm(tv)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out["axis"][i0:i1] = np.where((tn > 1e-14 * _mean_edge(f00, f10, f11, f01))[..., None],
-                                          tv / tn[..., None], np.nan)
-        pr = planes(rows)
-        out["area"][i0:i1] = _area_kernel(pr, W, wts)
-        pg = planes(g[i0 : i1 + 1])
-        ang = _ruling_kernel(pg)
-        out["ruling_angle"][i0:i1] = np.minimum(ang, np.pi - ang).min(axis=-1)
-        out["twist"][i0:i1] = _twist_kernel(pg)
-        try:
-            out["warp"][i0:i1] = _warp_kernel(pg)
-        except _ParallelDiagonals as exc:
-            i, j = (int(k) for k in exc.where)
-            raise DegenerateError(f"net: patch (i, j) = ({i + i0}, {j}) has parallel diagonals") from None
-    out["corners"] = out["corners"].reshape(P, 4, 3)
-    out["axis"] = out["axis"].reshape(P, 3)
-    for key in ("twist", "area", "ruling_angle", "warp"):
-        out[key] = out[key].reshape(P)
+    out["i"].reshape(M - 1, N - 1)[:] = np.arange(M - 1)[:, None]
+    out["j"].reshape(M - 1, N - 1)[:] = np.arange(N - 1)[None, :]
+    g = _dimensionless(f, m)
+    scale = _power_of_two(f, g)
+    gm = m if g is f else _magnitude(g)
+    parallel = None
+    c = out["corners"]
+    point = np.dtype((np.void, 24))  # a point as one item: the copies below run along whole rows
+    cv, fv = c.view(point)[..., 0], f.view(point)[..., 0]
+    for i0, i1 in row_chunks(M - 1, 4 * N, check):
+        for k, (di, dj) in enumerate(((0, 0), (1, 0), (1, 1), (0, 1))):
+            cv[i0:i1, :, k] = fv[i0 + di : i1 + di, dj : N - 1 + dj]
+        # a zero-length edge is the first error, raised before any measure of its chunk is computed
+        par = _panel_chunk(planes(g[i0 : i1 + 1]), out, slice(i0 * (N - 1), i1 * (N - 1)), i0,
+                           lambda sh: _zero_edges(g, sh, gm, "net"))
+        if parallel is None:
+            parallel = par
+    if parallel is not None:
+        raise DegenerateError(f"net: patch (i, j) = ({parallel[0]}, {parallel[1]}) has parallel diagonals")
+    if scale != 1.0:
+        out["area"] *= scale * scale
+    out["corners"] = c.reshape(P, 4, 3)
     return out

@@ -1,0 +1,224 @@
+"""Areas of bilinear patches to a relative accuracy of 1e-9 (private: used by ``analysis``).
+
+The patch x(s, t) = f00 + s P + t R + s t T (P = f10 - f00, R = f01 - f00,
+T = f00 - f10 + f11 - f01) has x_s = P + t T and x_t = R + s T, so its normal
+
+    N(s, t) = x_s x x_t = N0 + s a + t b,   N0 = P x R, a = P x T, b = T x R,
+
+is *affine* in (s, t) (the s t term is T x T = 0), and the area is the
+integral of |N| over the unit square.  sqrt(N . N) is analytic as long as the
+imaginary part Y of N stays shorter than its real part X (then Re(N . N) > 0).
+On the square |N| >= m0 = |Nc| (1 - kappa), Nc = N(1/2, 1/2),
+kappa = (|a| + |b|) / (2 |Nc|), and |N| <= |Nc| (1 + kappa); in both variables
+the Bernstein ellipse of parameter rho around [0, 1] reaches (rho - 1) / 2
+beyond the square (real and imaginary parts together), so sqrt(N . N) is
+analytic in the polyellipse of rho = 1 + 0.95 (1 - kappa) / kappa, bounded by
+sqrt(5) max|N| there.  Trefethen's bound for n-point Gauss-Legendre
+(64/15 M rho^-2n / (rho^2 - 1) on [-1, 1]), applied in s and in t, then gives
+the order n(kappa) that reaches ``TOL`` relative to the area (>= m0): 3 x 3
+points for the panels of a fine net (kappa ~ 0.003 .. 0.02), 6 x 6 at
+kappa ~ 0.1.
+A panel whose kappa needs more than ``N_MAX`` points (a twist near pi/2, or a
+normal nearly vanishing inside) is split into four: each quarter is a
+bilinear patch again, N0 + s0 a + t0 b + u (a / 2) + v (b / 2), with half the
+kappa or less (after six rounds, where the normal vanishes inside the patch,
+the quarters take N_MAX points).  The bound is rigorous up to rounding for
+patches with a tangent plane everywhere; the tests check the result against
+nested adaptive quadrature to 1e-9, from flat patches to twists beyond pi/2.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._vec import sdot
+
+__all__ = ["TOL", "N_MAX", "affine_normals", "areas", "order_for"]
+
+TOL = 1e-9
+"""Relative accuracy of every area: a bound on the quadrature error, not an estimate."""
+
+N_MAX = 24
+"""Most Gauss points per direction before a panel is split into four."""
+
+_MAX_SPLITS = 6  # a normal that vanishes inside (no tangent plane there) stops being split here
+
+
+def _bound(n: int, kappa: float) -> float:
+    """The error bound of the n x n rule at ``kappa``, relative to the area (s and t together).
+
+    For f analytic in the Bernstein ellipse E_rho with |f| <= M, the
+    Chebyshev coefficients are |a_k| <= 2 M rho^-k; the n-point Gauss rule
+    integrates T_k exactly for k < 2n, odd k vanish by symmetry, and for even
+    k >= 2n |I(T_k) - I_n(T_k)| <= 32/15 (Trefethen), so on [-1, 1] the error
+    is at most (64/15) M rho^(2 - 2n) / (rho^2 - 1); half that on [0, 1].
+    """
+    if kappa <= 0.0:
+        return 0.0 if n >= 1 else np.inf
+    if kappa >= 1.0:
+        return np.inf
+    rho = 1.0 + 0.95 * (1.0 - kappa) / kappa
+    M_over_area = np.sqrt(5.0) * (1.0 + kappa) / (1.0 - kappa)  # max |f| on the polyellipse / m0
+    return 2.0 * (32.0 / 15.0) * M_over_area / (rho * rho - 1.0) * rho ** (2.0 - 2.0 * n)
+
+
+def _thresholds() -> np.ndarray:
+    """The largest kappa for which n points per direction reach TOL, n = 1..N_MAX (bisection)."""
+    out = np.empty(N_MAX)
+    for n in range(1, N_MAX + 1):
+        lo, hi = 0.0, 1.0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if _bound(n, mid) <= TOL:
+                lo = mid
+            else:
+                hi = mid
+        out[n - 1] = lo
+    return out
+
+
+_KAPPA = _thresholds()
+_RULES = {n: tuple(0.5 * v for v in np.polynomial.legendre.leggauss(n)) for n in range(1, N_MAX + 1)}
+"""Gauss-Legendre points and weights for [-1/2, 1/2]."""
+
+
+_KAPPA2 = _KAPPA * _KAPPA
+
+
+def order_for(kappa: np.ndarray) -> np.ndarray:
+    """Gauss points per direction for each ``kappa`` (N_MAX + 1: split the panel).
+
+    >>> order_for(np.array([0.0, 0.003, 0.1, 0.99])).tolist()
+    [1, 2, 6, 25]
+    """
+    return np.searchsorted(_KAPPA, kappa, side="left") + 1
+
+
+def _order_for_squared(kappa2: np.ndarray) -> np.ndarray:
+    return np.searchsorted(_KAPPA2, kappa2, side="left") + 1
+
+
+def affine_normals(f00, f10, f01, f11) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(N0, a, b) of patches given by component-first corners (3, ...): N(s, t) = N0 + s a + t b."""
+    P, R = f10 - f00, f01 - f00
+    T = (f00 - f10) + (f11 - f01)
+    return _cross(P, R), _cross(P, T), _cross(T, R)
+
+
+def _cross(a, b):
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _gauss(N0, a, b, n: int, Nc=None) -> np.ndarray:
+    """The n x n Gauss-Legendre rule for the integral of |N0 + s a + t b| over the unit square, (3, k) -> (k,).
+
+    Around the centre: N = Nc + u a + v b, u, v = x - 1/2 in +-pairs (the
+    products u a, v b are computed once per pair: a negation is exact).  The
+    sum runs over the points in one fixed order, so a patch's area does not
+    depend on the patches it is computed with.
+    """
+    x, w = _RULES[n]
+    if Nc is None:
+        Nc = N0 + 0.5 * (a + b)
+    k = N0.shape[1]
+    if k * n * n <= 8192:  # few patches: all points at once, the same arithmetic and the same order of the sum
+        Ni = Nc[:, :, None] + a[:, :, None] * x  # (3, k, n); a x for x < 0 is -(a |x|) exactly
+        N = Ni[:, :, :, None] + (b[:, :, None] * x)[:, :, None, :]
+        q = N[0] * N[0]
+        q += N[1] * N[1]
+        q += N[2] * N[2]
+        np.sqrt(q, out=q)
+        q *= w[:, None] * w[None, :]
+        out = np.zeros(k)
+        for i in range(n):
+            for j in range(n):
+                out += q[:, i, j]
+        return out
+    half = (n + 1) // 2  # x[i] = -x[n - 1 - i]; x[n // 2] = 0 for odd n
+    A = [a * x[n - 1 - i] for i in range(half)]  # u a for u >= 0
+    B = [b * x[n - 1 - j] for j in range(half)]
+
+    out = np.zeros(k)
+    Ni = np.empty_like(Nc)
+    N = np.empty_like(Nc)
+    q = np.empty(k)
+    tmp = np.empty(k)
+    for i in range(n):  # point i takes +A[n-1-i] on the positive side, -A[i] on the negative one
+        vi, neg = (A[n - 1 - i], False) if n - 1 - i < half else (A[i], True)
+        if x[i] == 0.0:
+            Ni[...] = Nc
+        elif neg:
+            np.subtract(Nc, vi, out=Ni)
+        else:
+            np.add(Nc, vi, out=Ni)
+        for j in range(n):
+            vj, negj = (B[n - 1 - j], False) if n - 1 - j < half else (B[j], True)
+            if x[j] == 0.0:
+                N[...] = Ni
+            elif negj:
+                np.subtract(Ni, vj, out=N)
+            else:
+                np.add(Ni, vj, out=N)
+            np.multiply(N[0], N[0], out=q)
+            q += np.multiply(N[1], N[1], out=tmp)
+            q += np.multiply(N[2], N[2], out=tmp)
+            np.sqrt(q, out=q)
+            q *= w[i] * w[j]
+            out += q
+    return out
+
+
+def _orders(a, b, Nc) -> np.ndarray:
+    """The Gauss points per direction of each patch (N_MAX + 1: split it), from kappa."""
+    # kappa <= sqrt((|a|^2 + |b|^2) / 2) / |Nc|: no square roots, the squares are compared
+    spread2 = sdot(a, a)
+    spread2 += sdot(b, b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa2 = spread2 / sdot(Nc, Nc)
+    kappa2 *= 0.5
+    kappa2[spread2 == 0.0] = 0.0  # a parallelogram: one point is exact (also when it has no area)
+    kappa2[np.isnan(kappa2)] = np.inf
+    return _order_for_squared(kappa2)
+
+
+def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None) -> np.ndarray:
+    """The integral of |N0 + s a + t b| over the unit square for each column of (3, k) arrays, to TOL relative.
+
+    ``Nc``: N(1/2, 1/2) if already known.  Patches are grouped by their order;
+    those beyond N_MAX are split into quarters, all the quarters of a round
+    together (each quarter's area is a quarter of its own unit-square
+    integral).  A patch's arithmetic does not depend on the patches it is
+    computed with.
+    """
+    k = N0.shape[1]
+    if k == 0:
+        return np.zeros(0)
+    if Nc is None:
+        Nc = N0 + 0.5 * (a + b)
+    order = _orders(a, b, Nc)
+    lo, hi = int(order.min()), int(order.max())
+    if lo == hi <= N_MAX:  # the usual case: one rule for the whole block
+        return _gauss(N0, a, b, lo, Nc)
+    out = np.zeros(k)
+    owner = np.arange(k)
+    weight = np.ones(k)
+    for depth in range(_MAX_SPLITS + 1):
+        if depth == _MAX_SPLITS:  # no tangent plane somewhere inside: the finest quarters take N_MAX points
+            order = np.minimum(order, N_MAX)
+        split = order > N_MAX
+        for n in np.unique(order[~split]):
+            sel = np.flatnonzero(order == n)
+            part = _gauss(N0[:, sel], a[:, sel], b[:, sel], int(n), Nc[:, sel])
+            np.add.at(out, owner[sel], weight[sel] * part)
+        if not split.any():
+            break
+        sel = np.flatnonzero(split)
+        ha, hb = 0.5 * a[:, sel], 0.5 * b[:, sel]
+        base = N0[:, sel]
+        quarters = [base + s0 * a[:, sel] + t0 * b[:, sel] for s0, t0 in ((0.0, 0.0), (0.5, 0.0), (0.0, 0.5), (0.5, 0.5))]
+        N0 = np.concatenate(quarters, axis=1)
+        a, b = np.concatenate([ha] * 4, axis=1), np.concatenate([hb] * 4, axis=1)
+        owner = np.tile(owner[sel], 4)
+        weight = np.tile(0.25 * weight[sel], 4)
+        Nc = N0 + 0.5 * (a + b)
+        order = _orders(a, b, Nc)
+    return out
