@@ -1,17 +1,21 @@
-"""Off-screen pictures of nets, meshes, lines and fields (pyvista, EGL).
+"""Off-screen pictures of nets, meshes, lines and fields (VTK, EGL).
 
-One scene builder serves every picture of hyparflow: ``export.image``, the
-README's pictures (``examples/render_pictures.py``) and any viewer that wants
-the same look (:func:`add_scene` takes any pyvista plotter).
+One scene builder serves every picture of hyparflow: ``export.image`` and the
+README's pictures (``examples/render_pictures.py``); :func:`add_scene` fills
+any ``vtkRenderer``.
 
 The look: the bilinear surface smoothly shaded in a warm light colour, the net
 polylines as thin dark lines over it, rulings and other lines in a darker tone,
 a field as a colour map with a scalar bar, on a soft gradient background (or a
 dark one), anti-aliased, the camera framed on the object.
 
-pyvista is imported inside the functions, so importing this module is cheap;
-``VTK_DEFAULT_OPENGL_WINDOW`` defaults to EGL before the first import (no
-display is needed).
+The picture is drawn by VTK's own classes (``vtkmodules``): a render window
+off-screen, one ``vtkPolyDataMapper`` and actor per part, VTK's light kit, a
+super-sampling pass; no plotting library and no colour-map library is loaded
+(the viridis map is kept here), so a picture's fixed cost is VTK's import and
+its OpenGL context.  VTK is imported inside the functions, so importing this
+module is cheap; ``VTK_DEFAULT_OPENGL_WINDOW`` defaults to EGL before the
+first import (no display is needed).
 
 Examples
 --------
@@ -36,7 +40,7 @@ __all__ = [
     "SURFACE_COLOR",
     "NET_COLOR",
     "LINES_COLOR",
-    "import_pyvista",
+    "import_vtk",
     "net_mesh",
     "mesh_polydata",
     "picture_mesh",
@@ -73,12 +77,54 @@ _DARK_NET_COLOR = "#d8dde4"
 _DARK_LINES_COLOR = "#f0a35e"
 
 
-def import_pyvista():
-    """Import pyvista for off-screen rendering (EGL unless the environment chose otherwise)."""
-    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    import pyvista
+_VIRIDIS = (  # matplotlib's viridis, 256 colours as hex triples (CC0: N. Smith, S. van der Walt, E. Firing)
+    "44015444025544035745055845065a45085b46095c460b5e460c5f460e61470f62471163471265471466471567471669"
+    "47186a48196b481a6c481c6e481d6f481e70482071482172482273482374472575472676472777472878472a79472b7a"
+    "472c7b462d7c462f7c46307d46317e45327f45347f453580453681443781443982433a83433b83433c84423d84423e85"
+    "4240854141864142864043874044873f45873f47883e48883e49893d4a893d4b893d4c893c4d8a3c4e8a3b508a3b518a"
+    "3a528b3a538b39548b39558b38568b38578c37588c37598c365a8c365b8c355c8c355d8c345e8d345f8d33608d33618d"
+    "32628d32638d31648d31658d31668d30678d30688d2f698d2f6a8d2e6b8e2e6c8e2e6d8e2d6e8e2d6f8e2c708e2c718e"
+    "2c728e2b738e2b748e2a758e2a768e2a778e29788e29798e287a8e287a8e287b8e277c8e277d8e277e8e267f8e26808e"
+    "26818e25828e25838d24848d24858d24868d23878d23888d23898d22898d228a8d228b8d218c8d218d8c218e8c208f8c"
+    "20908c20918c1f928c1f938b1f948b1f958b1f968b1e978a1e988a1e998a1e998a1e9a891e9b891e9c891e9d881e9e88"
+    "1e9f881ea0871fa1871fa2861fa38620a48520a58521a68521a78422a78423a88323a98224aa8225ab8126ac8127ad80"
+    "28ae7f29af7f2ab07e2bb17d2cb17d2eb27c2fb37b30b47a32b57a33b67935b77836b87738b97639b9763bba753dbb74"
+    "3ebc7340bd7242be7144be7045bf6f47c06e49c16d4bc26c4dc26b4fc36951c46853c56755c66657c66559c7645bc862"
+    "5ec96160c96062ca5f64cb5d67cc5c69cc5b6bcd596dce5870ce5672cf5574d05477d05279d1517cd24f7ed24e81d34c"
+    "83d34b86d44988d5478bd5468dd64490d64392d74195d73f97d83e9ad83c9dd93a9fd938a2da37a5da35a7db33aadb32"
+    "addc30afdc2eb2dd2cb5dd2bb7dd29bade27bdde26bfdf24c2df22c5df21c7e01fcae01ecde01dcfe11cd2e11bd4e11a"
+    "d7e219dae218dce218dfe318e1e318e4e318e7e419e9e419ece41aeee51bf1e51cf3e51ef6e61ff8e621fae622fde724"
+)
 
-    return pyvista
+
+def import_vtk():
+    """The VTK modules a picture needs, as a namespace (imported on first use; EGL unless the environment chose)."""
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    import types
+
+    import vtkmodules.vtkRenderingFreeType  # noqa: F401  (text for the scalar bar)
+    from vtkmodules import vtkCommonCore, vtkCommonDataModel, vtkRenderingAnnotation, vtkRenderingCore
+    from vtkmodules import vtkRenderingOpenGL2  # the OpenGL render window, mappers and passes
+    from vtkmodules.util import numpy_support
+
+    ns = types.SimpleNamespace(numpy_support=numpy_support)
+    for mod in (vtkCommonCore, vtkCommonDataModel, vtkRenderingCore, vtkRenderingAnnotation, vtkRenderingOpenGL2):
+        for name in dir(mod):
+            if name.startswith("vtk"):
+                setattr(ns, name, getattr(mod, name))
+    return ns
+
+
+def _rgb(color: str) -> tuple[float, float, float]:
+    """'#rrggbb' as floats in [0, 1]."""
+    c = color.lstrip("#")
+    return tuple(int(c[k : k + 2], 16) / 255.0 for k in (0, 2, 4))
+
+
+def _viridis() -> np.ndarray:
+    """(256, 3) floats of the viridis colour map."""
+    h = "".join(_VIRIDIS)
+    return np.array([[int(h[6 * i + 2 * k : 6 * i + 2 * k + 2], 16) / 255.0 for k in range(3)] for i in range(256)])
 
 
 def net_mesh(net, samples: int = 4) -> Mesh:
@@ -92,24 +138,49 @@ def net_mesh(net, samples: int = 4) -> Mesh:
     return Mesh(vertices, triangles, normals, grid_shape=((M - 1) * k + 1, (N - 1) * k + 1))
 
 
-def _polydata_faces(faces: np.ndarray) -> np.ndarray:
-    """VTK's flat cell array [n, i0, ..., n, ...] of an (F, n) int array."""
-    faces = np.asarray(faces, dtype=np.int64)
-    cells = np.empty((faces.shape[0], faces.shape[1] + 1), dtype=np.int64)
-    cells[:, 0] = faces.shape[1]
-    cells[:, 1:] = faces
-    return cells.ravel()
+def _polydata(points: np.ndarray, *, polys: np.ndarray | None = None, lines=None):
+    """A ``vtkPolyData`` of (V, 3) points and (F, n) polygons or line cells (offsets, connectivity)."""
+    vtk = import_vtk()
+    ns = vtk.numpy_support
+    pts = vtk.vtkPoints()
+    pts.SetData(ns.numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3), deep=True))
+    poly = vtk.vtkPolyData()
+    poly.SetPoints(pts)
+    if polys is not None:
+        faces = np.asarray(polys, dtype=np.int64)
+        offsets = np.arange(0, faces.size + 1, faces.shape[1], dtype=np.int64)
+        cells = vtk.vtkCellArray()
+        cells.SetData(ns.numpy_to_vtkIdTypeArray(offsets, deep=True),
+                      ns.numpy_to_vtkIdTypeArray(np.ascontiguousarray(faces.ravel()), deep=True))
+        poly.SetPolys(cells)
+    if lines is not None:
+        offsets, conn = lines
+        cells = vtk.vtkCellArray()
+        cells.SetData(ns.numpy_to_vtkIdTypeArray(np.asarray(offsets, dtype=np.int64), deep=True),
+                      ns.numpy_to_vtkIdTypeArray(np.asarray(conn, dtype=np.int64), deep=True))
+        poly.SetLines(cells)
+    return poly
+
+
+def _point_array(poly, name: str, values: np.ndarray, *, cells: bool = False, normals: bool = False):
+    vtk = import_vtk()
+    arr = vtk.numpy_support.numpy_to_vtk(np.ascontiguousarray(values, dtype=np.float64), deep=True)
+    arr.SetName(name)
+    data = poly.GetCellData() if cells else poly.GetPointData()
+    if normals:
+        data.SetNormals(arr)
+    else:
+        data.AddArray(arr)
+    return arr
 
 
 def mesh_polydata(mesh: Mesh):
-    """A pyvista ``PolyData`` of a :class:`Mesh` (its normals as the active normals, scalars as point data)."""
-    pv = import_pyvista()
-    poly = pv.PolyData(np.asarray(mesh.vertices, dtype=np.float64), _polydata_faces(mesh.triangles))
+    """A ``vtkPolyData`` of a :class:`Mesh` (its normals as the active normals, scalars as point data)."""
+    poly = _polydata(mesh.vertices, polys=mesh.triangles)
     if mesh.normals is not None:
-        poly.point_data["Normals"] = np.asarray(mesh.normals, dtype=np.float64)
-        poly.point_data.active_normals_name = "Normals"
+        _point_array(poly, "Normals", mesh.normals, normals=True)
     for name, values in (mesh.scalars or {}).items():
-        poly.point_data[str(name)] = np.asarray(values)
+        _point_array(poly, str(name), np.asarray(values))
     return poly
 
 
@@ -157,30 +228,26 @@ def quad_faces(shape: tuple[int, int]) -> np.ndarray:
 
 
 def quad_polydata(points: np.ndarray):
-    """The quads of an (M, N, 3) net as a pyvista ``PolyData`` (vertices row-major)."""
-    pv = import_pyvista()
+    """The quads of an (M, N, 3) net as a ``vtkPolyData`` (vertices row-major)."""
     f = np.asarray(points, dtype=np.float64)
-    return pv.PolyData(f.reshape(-1, 3).copy(), _polydata_faces(quad_faces(f.shape[:2])))
+    return _polydata(f.reshape(-1, 3), polys=quad_faces(f.shape[:2]))
 
 
 def polyline_polydata(points: np.ndarray):
     """The row polylines f_i. and column polylines f_.j of an (M, N, 3) net as line cells."""
-    pv = import_pyvista()
     f = np.asarray(points, dtype=np.float64)
     M, N = f.shape[:2]
     idx = np.arange(M * N).reshape(M, N)
-    rows = np.concatenate([np.full((M, 1), N), idx], axis=1).ravel()
-    cols = np.concatenate([np.full((N, 1), M), idx.T], axis=1).ravel()
-    return pv.PolyData(f.reshape(-1, 3).copy(), lines=np.concatenate([rows, cols]))
+    conn = np.concatenate([idx.ravel(), idx.T.ravel()])
+    offsets = np.concatenate([np.arange(0, M * N + 1, N), M * N + np.arange(M, M * N + 1, M)])
+    return _polydata(f.reshape(-1, 3), lines=(offsets, conn))
 
 
 def segments_polydata(segments: np.ndarray):
-    """(L, 2, 3) line segments as a pyvista ``PolyData`` of L lines."""
-    pv = import_pyvista()
+    """(L, 2, 3) line segments as a ``vtkPolyData`` of L lines."""
     seg = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 3)
     L = seg.shape[0]
-    cells = np.column_stack([np.full(L, 2), 2 * np.arange(L), 2 * np.arange(L) + 1]).ravel()
-    return pv.PolyData(seg.reshape(-1, 3).copy(), lines=cells)
+    return _polydata(seg.reshape(-1, 3), lines=(np.arange(0, 2 * L + 1, 2), np.arange(2 * L)))
 
 
 def _field_polydata(field: Field, samples: int = 4):
@@ -188,7 +255,8 @@ def _field_polydata(field: Field, samples: int = 4):
 
     A vertex field is interpolated bilinearly over each patch; a face field is
     constant on each patch (each triangle of the tessellation takes the value
-    of the patch it lies in).
+    of the patch it lies in).  Returns (polydata, array name, drawn as lines,
+    values on the cells).
     """
     f = np.asarray(field.points, dtype=np.float64)
     values = np.asarray(field.values, dtype=np.float64)
@@ -210,14 +278,14 @@ def _field_polydata(field: Field, samples: int = 4):
             I, J = np.meshgrid(i, j, indexing="ij")
             grid = ((1 - a) * (1 - b) * vals[I, J] + a * (1 - b) * vals[I + 1, J]
                     + (1 - a) * b * vals[I, J + 1] + a * b * vals[I + 1, J + 1])
-            poly.point_data[name] = grid.ravel()
+            _point_array(poly, name, grid.ravel())
         else:
             tri = np.asarray(mesh.triangles)
             rows, cols = tri // C, tri % C
             pi = np.minimum(rows.min(axis=1) // k, M - 2)
             pj = np.minimum(cols.min(axis=1) // k, N - 2)
-            poly.cell_data[name] = values.reshape(M - 1, N - 1)[pi, pj]
-        return poly, name, False
+            _point_array(poly, name, values.reshape(M - 1, N - 1)[pi, pj], cells=True)
+        return poly, name, False, field.location == "face"
     if field.location == "edge_u":
         seg = np.stack([f[:-1, :], f[1:, :]], axis=2).reshape(-1, 2, 3)
     elif field.location == "edge_v":
@@ -225,12 +293,101 @@ def _field_polydata(field: Field, samples: int = 4):
     else:
         raise ValueError(f"field {field.name!r}: unknown location {field.location!r}")
     poly = segments_polydata(seg)
-    poly.cell_data[name] = values.reshape(-1)
-    return poly, name, True
+    _point_array(poly, name, values.reshape(-1), cells=True)
+    return poly, name, True, True
+
+
+_SURFACE_LOOK = dict(ambient=0.26, diffuse=0.72, specular=0.22, specular_power=24.0)
+_FIELD_SURFACE_COLOR = "#add8e6"  # the prop colour under a colour map: only its specular highlights show it
+_BAR_FONT_SIZE = 18
+
+
+def _lookup_table(vtk, clim):
+    """The viridis lookup table over ``clim``, NaN in magenta."""
+    lut = vtk.vtkLookupTable()
+    lut.SetNumberOfTableValues(256)
+    for i, (r, g, b) in enumerate(_viridis()):
+        lut.SetTableValue(i, r, g, b, 1.0)
+    lut.SetTableRange(*clim)
+    lut.SetNanColor(1.0, 0.0, 1.0, 1.0)
+    return lut
+
+
+def _actor(vtk, poly, *, color: str, smooth: bool = False, lighting: bool = True, line_width: float | None = None,
+           scalars: str | None = None, lut=None, clim=None, cells: bool = False):
+    """An actor with its mapper; surfaces are pushed back in depth so that lines on them are drawn without z-fighting."""
+    mapper = vtk.vtkPolyDataMapper()
+    mapper.SetInputData(poly)
+    mapper.SetInterpolateScalarsBeforeMapping(True)
+    if scalars is None:
+        mapper.ScalarVisibilityOff()
+    else:
+        mapper.SetLookupTable(lut)
+        mapper.SetScalarRange(*clim)
+        mapper.UseLookupTableScalarRangeOff()
+        mapper.SetColorModeToMapScalars()
+        if cells:
+            mapper.SetScalarModeToUseCellFieldData()
+        else:
+            mapper.SetScalarModeToUsePointFieldData()
+        mapper.SelectColorArray(scalars)
+        mapper.ScalarVisibilityOn()
+    mapper.SetResolveCoincidentTopologyToPolygonOffset()
+    mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(2.0, 4.0)
+    mapper.SetRelativeCoincidentTopologyLineOffsetParameters(-1.0, -2.0)
+    actor = vtk.vtkActor()
+    actor.SetMapper(mapper)
+    prop = actor.GetProperty()
+    prop.SetColor(*_rgb(color))  # ambient, diffuse and specular colour
+    if smooth:
+        prop.SetInterpolationToPhong()
+        prop.SetAmbient(_SURFACE_LOOK["ambient"])
+        prop.SetDiffuse(_SURFACE_LOOK["diffuse"])
+        prop.SetSpecular(_SURFACE_LOOK["specular"])
+        prop.SetSpecularPower(_SURFACE_LOOK["specular_power"])
+    else:
+        prop.SetInterpolationToFlat()
+        prop.SetAmbient(0.0)
+        prop.SetDiffuse(1.0)
+        prop.SetSpecular(0.0)
+        prop.SetSpecularPower(100.0)
+    prop.SetLighting(lighting)
+    if line_width is not None:
+        prop.SetLineWidth(line_width)
+    return actor
+
+
+def _scalar_bar(vtk, lut, title: str, color: str):
+    """A vertical scalar bar at the right of the picture, labelled in Arial."""
+    bar = vtk.vtkScalarBarActor()
+    bar.SetLookupTable(lut)
+    bar.SetMaximumNumberOfColors(256)
+    bar.SetDrawTickLabels(True)
+    bar.SetNumberOfLabels(5)
+    bar.SetHeight(0.7)
+    bar.SetWidth(0.06)
+    bar.SetPosition(0.88, 0.12)
+    bar.SetLabelFormat("%.3g")
+    bar.SetOrientationToVertical()
+    bar.SetUnconstrainedFontSize(True)
+    bar.SetAnnotationTextScaling(False)
+    bar.SetUseOpacity(True)
+    bar.SetDrawFrame(False)
+    bar.SetTitle(title)
+    rgb = _rgb(color)
+    for text in (bar.GetLabelTextProperty(), bar.GetAnnotationTextProperty(), bar.GetTitleTextProperty()):
+        text.SetColor(*rgb)
+        text.SetShadow(False)
+        text.SetFontFamilyToArial()
+        text.SetItalic(False)
+        text.SetBold(False)
+        text.SetFontSize(_BAR_FONT_SIZE)
+    bar.GetTitleTextProperty().SetJustificationToCentered()
+    return bar
 
 
 def add_scene(
-    plotter,
+    renderer,
     *,
     mesh: Mesh | None = None,
     net=None,
@@ -240,7 +397,7 @@ def add_scene(
     line_scale: float = 1.0,
     surface_samples: int = 4,
 ) -> list:
-    """Add the actors of a scene to ``plotter``; returns them.
+    """Add the actors of a scene to a ``vtkRenderer``; returns them.
 
     ``mesh`` is drawn as a smooth surface; a ``net`` adds its polylines (and,
     without a ``mesh``, its bilinear surface, ``surface_samples`` cells per
@@ -249,59 +406,55 @@ def add_scene(
     colours the edges; both with a scalar bar.  ``line_scale`` thickens lines
     for large pictures.
     """
+    vtk = import_vtk()
     actors = []
     net_color = _DARK_NET_COLOR if dark else NET_COLOR
     lines_color = _DARK_LINES_COLOR if dark else LINES_COLOR
-    surface_opts = dict(smooth_shading=True, ambient=0.26, diffuse=0.72, specular=0.22, specular_power=24)
     covers_surface = field is not None and field.location in ("vertex", "face")
     if mesh is None and net is not None and not covers_surface:
         mesh = net_mesh(net, surface_samples)
     if mesh is not None and not covers_surface:
-        actors.append(plotter.add_mesh(mesh_polydata(mesh), color=SURFACE_COLOR, **surface_opts))
+        actors.append(_actor(vtk, mesh_polydata(mesh), color=SURFACE_COLOR, smooth=True))
     if field is not None:
-        poly, name, is_lines = _field_polydata(field, surface_samples)
-        bar = dict(title=name, color="#e8e8e8" if dark else "#222222", vertical=True, position_x=0.88,
-                   position_y=0.12, height=0.7, width=0.06, fmt="%.3g", n_labels=5)
+        poly, name, is_lines, cells = _field_polydata(field, surface_samples)
         finite = np.asarray(field.values, dtype=float)
         finite = finite[np.isfinite(finite)]
-        clim = [float(finite.min()), float(finite.max())] if finite.size else None
-        if clim is not None and clim[0] == clim[1]:
+        clim = [float(finite.min()), float(finite.max())] if finite.size else [0.0, 1.0]
+        if clim[0] == clim[1]:
             clim = [clim[0] - 0.5, clim[1] + 0.5]
+        lut = _lookup_table(vtk, clim)
         if is_lines:
-            actors.append(plotter.add_mesh(poly, scalars=name, cmap="viridis", clim=clim, line_width=3.0 * line_scale,
-                                           scalar_bar_args=bar, nan_color="#ff00ff"))
+            actors.append(_actor(vtk, poly, color=_FIELD_SURFACE_COLOR, line_width=3.0 * line_scale, scalars=name,
+                                 lut=lut, clim=clim, cells=cells))
         else:
-            actors.append(plotter.add_mesh(poly, scalars=name, cmap="viridis", clim=clim, scalar_bar_args=bar,
-                                           nan_color="#ff00ff", **surface_opts))
+            actors.append(_actor(vtk, poly, color=_FIELD_SURFACE_COLOR, smooth=True, scalars=name, lut=lut,
+                                 clim=clim, cells=cells))
+        renderer.AddViewProp(_scalar_bar(vtk, lut, name, "#e8e8e8" if dark else "#222222"))
     if net is not None:
-        actors.append(plotter.add_mesh(polyline_polydata(net_points(net)), color=net_color,
-                                       line_width=1.2 * line_scale, lighting=False))
+        actors.append(_actor(vtk, polyline_polydata(net_points(net)), color=net_color, lighting=False,
+                             line_width=1.2 * line_scale))
     if lines is not None and len(lines.segments):
-        actors.append(plotter.add_mesh(segments_polydata(lines.segments), color=lines_color,
-                                       line_width=0.9 * line_scale, lighting=False))
-    for actor in actors:  # surfaces pushed back in depth: lines on them are drawn without z-fighting
-        mapper = getattr(actor, "mapper", None)
-        if mapper is not None:
-            mapper.SetResolveCoincidentTopologyToPolygonOffset()
-            mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(2.0, 4.0)
-            mapper.SetRelativeCoincidentTopologyLineOffsetParameters(-1.0, -2.0)
+        actors.append(_actor(vtk, segments_polydata(lines.segments), color=lines_color, lighting=False,
+                             line_width=0.9 * line_scale))
+    for actor in actors:
+        renderer.AddActor(actor)
     return actors
 
 
-def frame_camera(plotter, view: str = "iso", points=None, margin: float = 1.12) -> None:
-    """Point the camera along ``view`` ("iso", "top", "front") and frame ``points`` tightly.
+def frame_camera(renderer, size: tuple[int, int], view: str = "iso", points=None, margin: float = 1.12) -> None:
+    """Point the renderer's camera along ``view`` ("iso", "top", "front") and frame ``points`` tightly.
 
-    ``points`` ((K, 3); default: the eight corners of the actors' bounds) are
-    centred in the picture and fill it up to ``margin`` (1.12: a 12 % border
-    on the tighter side), measured in the perspective projection itself: the
-    camera is moved across and along the view direction a few times until the
-    projected extent settles.
+    ``size``: the picture's (width, height).  ``points`` ((K, 3); default: the
+    eight corners of the actors' bounds) are centred in the picture and fill it
+    up to ``margin`` (1.12: a 12 % border on the tighter side), measured in the
+    perspective projection itself: the camera is moved across and along the
+    view direction a few times until the projected extent settles.
     """
     if view not in VIEWS:
         raise ValueError(f"view: expected one of {sorted(VIEWS)}, got {view!r}")
     direction, up = VIEWS[view]
     if points is None:
-        b = np.asarray(plotter.bounds, dtype=float)
+        b = np.asarray(renderer.ComputeVisiblePropBounds(), dtype=float)
         lo, hi = b[0::2], b[1::2]
         points = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     points = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -312,8 +465,9 @@ def frame_camera(plotter, view: str = "iso", points=None, margin: float = 1.12) 
     right = np.cross(-back, np.asarray(up, dtype=float))
     right /= np.linalg.norm(right)
     true_up = np.cross(right, -back)
-    width, height = plotter.window_size
-    tan_v = np.tan(np.radians(plotter.camera.view_angle) / 2.0)
+    width, height = size
+    cam = renderer.GetActiveCamera()
+    tan_v = np.tan(np.radians(cam.GetViewAngle()) / 2.0)
     tan_h = tan_v * width / max(height, 1)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-9)
     dist = radius / tan_v * margin + radius
@@ -329,11 +483,10 @@ def frame_camera(plotter, view: str = "iso", points=None, margin: float = 1.12) 
         near = float(np.mean(dist - depth))
         dist = near + (dist - near) * extent * margin
         dist = max(dist, float(np.max((points - focal) @ back)) + 1e-6 * radius)
-    cam = plotter.camera
-    cam.focal_point = focal.tolist()
-    cam.position = (focal + back * dist).tolist()
-    cam.up = true_up.tolist()
-    plotter.reset_camera_clipping_range()
+    cam.SetFocalPoint(*focal.tolist())
+    cam.SetPosition(*(focal + back * dist).tolist())
+    cam.SetViewUp(*true_up.tolist())
+    renderer.ResetCameraClippingRange()
 
 
 def _scene_points(mesh, net, lines, field, limit: int = 200_000) -> np.ndarray:
@@ -368,7 +521,8 @@ def render_image(
     """Render a scene off-screen; returns the (height, width, 3) uint8 picture.
 
     See :func:`add_scene` for what is drawn; ``background`` is one of
-    :data:`BACKGROUNDS`, ``view`` one of :data:`VIEWS`.
+    :data:`BACKGROUNDS`, ``view`` one of :data:`VIEWS`.  Every picture gets a
+    render window of its own, released after it.
     """
     if mesh is None and net is None and lines is None and field is None:
         raise ValueError("render_image: nothing to draw (give a mesh, net, lines or field)")
@@ -376,49 +530,49 @@ def render_image(
         raise ValueError(f"background: expected one of {sorted(BACKGROUNDS)}, got {background!r}")
     if mesh is not None:
         mesh = picture_mesh(mesh, width, height)
-    pv = import_pyvista()
-    plotter = _shared_plotter(pv, int(width), int(height))
+    width, height = int(width), int(height)
+    vtk = import_vtk()
+    window = vtk.vtkRenderWindow()
+    window.SetOffScreenRendering(1)
+    window.SetSize(width, height)
+    window.SetMultiSamples(0)
+    window.SetAlphaBitPlanes(1)
     try:
+        renderer = vtk.vtkRenderer()
+        window.AddRenderer(renderer)
         bottom, top = BACKGROUNDS[background]
-        plotter.set_background(bottom, top=top)
+        renderer.SetBackground(*_rgb(bottom))
+        renderer.SetBackground2(*_rgb(top))
+        renderer.GradientBackgroundOn()
+        renderer.AutomaticLightCreationOff()
+        vtk.vtkLightKit().AddLightsToRenderer(renderer)  # a key, fill, head and two back lights
+        renderer.LightFollowCameraOn()
         scale = max(1.0, min(width, height) / 700.0)
-        add_scene(plotter, mesh=mesh, net=net, lines=lines, field=field, dark=background == "dark",
+        add_scene(renderer, mesh=mesh, net=net, lines=lines, field=field, dark=background == "dark",
                   line_scale=scale, surface_samples=surface_samples)
         if anti_aliasing and max(width, height) <= SSAA_MAX_SIZE:
-            plotter.enable_anti_aliasing("ssaa")
-        frame_camera(plotter, view, points=_scene_points(mesh, net, lines, field))
-        img = plotter.screenshot(return_img=True)
-    except BaseException:
-        _drop_plotter()
-        raise
+            steps = vtk.vtkRenderPassCollection()
+            steps.AddItem(vtk.vtkRenderStepsPass())
+            sequence = vtk.vtkSequencePass()
+            sequence.SetPasses(steps)
+            camera_pass = vtk.vtkCameraPass()
+            camera_pass.SetDelegatePass(sequence)
+            ssaa = vtk.vtkSSAAPass()  # renders at twice the size and filters down
+            ssaa.SetDelegatePass(camera_pass)
+            renderer.SetPass(ssaa)
+        frame_camera(renderer, (width, height), view, points=_scene_points(mesh, net, lines, field))
+        window.Render()
+        grab = vtk.vtkWindowToImageFilter()
+        grab.SetInput(window)
+        grab.SetInputBufferTypeToRGB()
+        grab.ReadFrontBufferOff()
+        grab.ShouldRerenderOff()  # the frame just rendered (a second render would cost as much again)
+        grab.Update()
+        pixels = vtk.numpy_support.vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars())
+        img = pixels.reshape(height, width, -1)[::-1, :, :3]
     finally:
-        # a fresh plotter for every picture: a plotter emptied and used again draws the next scene differently
-        # (the net's lines through the surface, measured up to 160 grey levels off), so none is reused
-        _drop_plotter()
-    return np.ascontiguousarray(np.asarray(img)[..., :3], dtype=np.uint8)
-
-
-_PLOTTER: list = []  # the plotter of the picture being rendered (at most one)
-
-
-def _shared_plotter(pv, width: int, height: int):
-    """The off-screen plotter of the picture being made (dropped after it: see :func:`render_image`)."""
-    if _PLOTTER and not getattr(_PLOTTER[0], "_closed", False):
-        plotter = _PLOTTER[0]
-        plotter.window_size = (width, height)
-        return plotter
-    plotter = pv.Plotter(off_screen=True, window_size=(width, height))
-    _PLOTTER[:] = [plotter]
-    return plotter
-
-
-def _drop_plotter() -> None:
-    if _PLOTTER:
-        plotter = _PLOTTER.pop()
-        try:
-            plotter.close()
-        except Exception:  # pragma: no cover
-            pass
+        window.Finalize()
+    return np.ascontiguousarray(img, dtype=np.uint8)
 
 
 def write_png(file, image: np.ndarray) -> None:

@@ -31,3 +31,74 @@ def test_a_grid_finer_than_the_picture_is_drawn_as_its_sub_grid(monkeypatch):
     monkeypatch.setattr(render, "picture_mesh", lambda m, w, h: m)
     full = render.render_image(mesh=mesh, width=60, height=40)
     assert np.abs(drawn.astype(int) - full).max() <= 24 and np.abs(drawn.astype(int) - full).mean() < 1.0
+
+
+# ------------------------------------------------------------------ drawn by VTK itself, looking as before
+
+
+def _scenes():
+    from nodes.geometry import rulings, twist
+    from nodes.types import Field, Lines
+
+    f = lelievre(thomsen_type1(0.6, u_count=9, v_count=11))
+    v, t, n = bilinear_mesh(f, 4)
+    return {
+        "mesh and net": dict(mesh=Mesh(v, t, n, grid_shape=(33, 41)), net=f),
+        "net, dark, rulings": dict(net=f, lines=Lines(rulings(f, 2)), background="dark"),
+        "net from the top": dict(net=f, view="top", background="white"),
+        "vertex field": dict(field=Field(f, f[..., 2], "vertex", "z", "m"), net=f),
+        "face field": dict(field=Field(f, twist(f), "face", "twist", "")),
+        "edge field": dict(field=Field(f, np.linalg.norm(f[1:] - f[:-1], axis=-1), "edge_u", "length", "m")),
+    }
+
+
+def test_pictures_look_as_the_pyvista_renderer_drew_them():
+    """The same scenes through the pyvista renderer the pictures were first drawn with (tests/reference_render.py):
+    the same to a few grey levels (anti-aliased line pixels), scalar bars included."""
+    import tests.reference_render as before
+
+    def same(a, b) -> bool:
+        d = np.abs(a.astype(int) - b)
+        return a.shape == b.shape and (d.max(axis=2) > 8).mean() < 1e-3 and d.mean() < 0.05 and d.max() <= 48
+
+    for name, scene in _scenes().items():
+        a = render.render_image(**scene, width=240, height=180)
+        b = before.render_image(**scene, width=240, height=180)
+        assert a.shape == (180, 240, 3) and same(a, b), name
+        assert len(np.unique(a.reshape(-1, 3), axis=0)) > 100, name  # a picture, not a blank
+    # the negative control: the same net a little turned, or without its lights' warmth, is not the same picture
+    f = lelievre(thomsen_type1(0.6, u_count=9, v_count=11))
+    b = before.render_image(net=f, width=240, height=180)
+    assert not same(render.render_image(net=f @ np.array([[1, 0.02, 0], [-0.02, 1, 0], [0, 0, 1.0]]), width=240,
+                                        height=180), b)
+    assert not same(render.render_image(net=f, width=240, height=180, anti_aliasing=False), b)
+
+
+def test_a_picture_loads_neither_pyvista_nor_matplotlib_and_a_run_without_one_loads_no_vtk(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    picture = ("import sys; import numpy as np; from nodes.render import render_image; "
+               "i, j = np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5), indexing='ij'); "
+               "img = render_image(net=np.stack([i, j, i * j], axis=-1), width=64, height=48); "
+               "print(img.shape, sorted({m.split('.')[0] for m in sys.modules} & {'pyvista', 'matplotlib', 'vtkmodules'}))")
+    out = subprocess.run([sys.executable, "-c", picture], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "(48, 64, 3) ['vtkmodules']", out
+    # the flagship without its picture: every other export, and no VTK at all
+    root = Path(__file__).resolve().parents[1]
+    g = json.loads((root / "examples" / "thomsen.json").read_text())
+    g["nodes"] = [n for n in g["nodes"] if n["type"] != "export.image"]
+    ids = {n["id"] for n in g["nodes"]}
+    g["links"] = [lk for lk in g["links"] if lk["to"].split(".")[0] in ids]
+    g["layout"] = {k: v for k, v in g["layout"].items() if k in ids}
+    path = tmp_path / "no_picture.json"
+    path.write_text(json.dumps(g))
+    run = ("import sys; from graph_engine.cli import main\n"
+           "try:\n    main(['run', sys.argv[1], '--out', sys.argv[2]])\nexcept SystemExit as exc:\n    assert not exc.code\n"
+           "print(sorted(m for m in sys.modules if m.split('.')[0] in ('vtkmodules', 'vtk', 'pyvista', 'matplotlib')))")
+    res = subprocess.run([sys.executable, "-c", run, str(path), str(tmp_path / "out")], capture_output=True, text=True,
+                         check=True)
+    assert res.stdout.strip().splitlines()[-1] == "[]", res.stdout
+    assert (tmp_path / "out" / "thomsen.obj").exists() and not (tmp_path / "out" / "thomsen.png").exists()
