@@ -29,19 +29,24 @@ def test_every_value_reads_back_bit_for_bit():
     assert np.array_equal(back.view(np.int64), x.view(np.int64))  # bit for bit, the sign of zero too
     assert np.array_equal(np.array(text, dtype=float).view(np.int64), x.view(np.int64))  # numpy's C parser
     assert all(len(t) <= 24 for t in text)
-    assert text[:5] == ["0.0", "-0.0", "1.0", "-1.0", "0.5"] and "5e-324" in text and "inf" in text
+    assert text[:5] == ["0.0", "-0.0", "1.0", "-1.0", "5.0e-01"] and "4.9406564584124654e-324" in text and "inf" in text
 
 
 def test_negative_control_a_wrong_digit_does_not_read_back():
-    x = np.array([0.1, 2.0 / 3.0, 123.456])
+    x = np.array([0.1 + 0.2, 1.0000000000000002, 2.0**0.5, -123.45678901234568])  # their shortest repr: 17 digits
+    assert all(len(repr(v).lstrip("-").replace(".", "").lstrip("0")) == 17 for v in x.tolist())
     text = [bytes(r[r != 0]).decode() for r in format_floats(x)]
     assert [float(t) for t in text] == x.tolist()
-    cut = [t[:-2] for t in text]  # two digits fewer: no longer the same double
-    assert [float(t) for t in cut] != x.tolist()
+    cut = [t.split("e")[0][:-1] + ("e" + t.split("e")[1] if "e" in t else "") for t in text]  # the last digit dropped
+    assert all(float(c) != v for c, v in zip(cut, x.tolist()))  # 16 digits cannot read back as these
 
 
 def test_rows_and_integers():
-    assert float_rows("vn", np.array([[0.0, -0.5, 1e300], [2.0, 3.0, 4.0]])) == b"vn 0.0 -0.5 1e+300\nvn 2.0 3.0 4.0\n"
+    assert float_rows("vn", np.array([[0.0, -0.5, 1e300], [2.0, 3.0, 4.0]])) == b"vn 0.0 -5.0e-01 1.0000000000000001e+300\nvn 2.0 3.0 4.0\n"
+    # a 3-digit exponent in a middle field does not fit its 24 bytes: that row is written by Python
+    row = float_rows("v", np.array([[-1e-300, -1e-200, 1.0]]))
+    assert row.startswith(b"v -") and b"e-300 -" in row and row.endswith(b" 1.0\n")
+    assert [float(t) for t in row.split()[1:]] == [-1e-300, -1e-200, 1.0]
     assert int_rows("f", np.array([[1, 10, 9], [100000000000, 7, 0]])) == b"f 1 10 9\nf 100000000000 7 0\n"
     assert int_rows("f", np.array([[3, 40, 5]]), repeat=2) == b"f 3//3 40//40 5//5\n"
     assert float_rows("v", np.zeros((0, 3))) == b""

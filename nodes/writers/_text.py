@@ -2,43 +2,166 @@
 
 :func:`float_rows` writes every float64 with 17 significant digits, which
 reads back as the same float64 (any correctly rounding parser: C's strtod,
-Python's float, VTK's OBJ reader), without a Python call per value.  The
-digits are found with integer arithmetic: for x > 0 and q = 16 - floor(log10 x),
-the product x 10^q is formed exactly as a double-double (Dekker's two-product)
-and rounded to the integer m; the decimal m 10^-q is accepted only if it lies
-within half a unit in the last place of x (a strict, conservative test), which
-is the condition for it to read back as x.  Zeros, values outside
-[1e-5, 1e17) and the rare value that fails the test are written with Python's
-``repr`` (shortest round-trip) instead, so every value is exact.
+Python's float, VTK's OBJ reader), without a Python call per value.
 
-The output is positional (``-0.0012345678901234567``), trailing zeros dropped
-but one digit kept after the point (``1.0``).
+The digits are found with integer arithmetic: for x != 0 with decimal
+exponent e (from the binary exponent of x and one comparison with 10^(e+1)),
+x 10^(16-e) is formed as a double-double (Dekker's two-product, in two steps
+when 16 - e > 22 so that every power of ten is exact) and rounded to the
+17-digit integer m; the decimal m 10^(e-16) is accepted only if it lies within
+half a unit in the last place of x (a strict, conservative test), which is the
+condition for it to read back as x.  Values outside [1e-27, 1e17) and the
+rare value that fails the test are written by Python's ``%.16e`` instead
+(correctly rounded to 17 digits), so every value is exact.
+
+The text is ``d.dddddddddddddddde-XX`` with trailing zeros dropped (``5.0e-01``,
+``0.0``) and no exponent for e = 0 (``1.2345678901234567``).  A field is six
+4-byte items (separator and sign, the leading digit and the point, four groups
+of four digits, the exponent) taken from small tables, NUL where a character
+is dropped; a row is squeezed of its NULs in one pass.
 """
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["float_rows", "int_rows", "format_floats"]
+__all__ = ["float_rows", "float_row_blocks", "int_rows", "int_row_blocks", "format_floats"]
 
-_DIGITS = 18  # m < 10^18: 17 significant digits (18 when floor(log10 x) came out one too small)
-_W = 24  # sign, "0." and 3 zeros, 18 digits; also the longest repr, "-1.2345678901234568e-300"
-_LO, _HI = 1e-5, 1e17
+_W = 24  # bytes of a float field: " -d." + 16 digits + "e-dd"; the text itself is at most 23 (and the separator)
+_LO, _HI = 1e-27, 1e17
 _SPLIT = 134217729.0  # 2^27 + 1
 _POW10 = 10.0 ** np.arange(23)  # exact doubles
-_LUT4 = np.frombuffer("".join(f"{k:04d}" for k in range(10000)).encode("ascii"), dtype="<u4")  # k -> 4 digits
+_POW10_ALL = 10.0 ** np.arange(-30, 31).astype(np.float64)  # for the exponent's comparison: 10^(e+1), e in -30..29
+_V4 = np.dtype((np.void, 4))
 
 
-def _two_product(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """p, e with a b = p + e exactly (Dekker; no overflow in the fast path's range)."""
-    p = a * b
-    c = _SPLIT * a
-    ah = c - (c - a)
-    al = a - ah
+def _table(strings) -> np.ndarray:
+    """4-byte items, each string NUL-padded on the right."""
+    return np.frombuffer(b"".join(s.encode("ascii").ljust(4, b"\0") for s in strings), dtype=_V4)
+
+
+_GROUPS = _table([f"{k:04d}" for k in range(10000)]  # four digits
+                 + [f"{k:04d}".rstrip("0") for k in range(10000)]  # four digits, trailing zeros dropped
+                 + ["", "0"])  # nothing; the "0" of an all-zero fraction
+_NOTHING, _ZERO = 20000, 20001
+_HEADS = _table([f" {'-' if neg else ''}{d}." for neg in (0, 1) for d in range(10)])  # " d." / " -d."
+_EXPONENTS = _table(["" if e == 0 else f"e{'-' if e < 0 else '+'}{abs(e):02d}" for e in range(-30, 31)])  # e + 30
+_LEADING = _table([str(k) if k else "" for k in range(10000)])  # the first digits of an integer: no leading zeros
+_GROUP4 = _GROUPS[:10000]
+
+
+def _split(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Dekker's split: b = hi + lo, each with at most 26 significant bits."""
     c = _SPLIT * b
-    bh = c - (c - b)
-    bl = b - bh
+    hi = c - (c - b)
+    return hi, b - hi
+
+
+_POW10_HI, _POW10_LO = _split(_POW10)
+
+
+def _two_product(a: np.ndarray, b: np.ndarray, bh=None, bl=None) -> tuple[np.ndarray, np.ndarray]:
+    """p, e with a b = p + e exactly (Dekker; ``bh``, ``bl``: b's split if known; no overflow in our range)."""
+    p = a * b
+    ah, al = _split(a)
+    if bh is None:
+        bh, bl = _split(b)
     e = ((ah * bh - p) + ah * bl + al * bh) + al * bl
     return p, e
+
+
+def _fields(x: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Write the 24-byte field of each value of x (n,) into ``out`` (..., 6) of 4-byte items (n fields, a view into
+    the text); returns the indices of the values left for Python's formatting.
+
+    The field is " -d.dddd...de-XX" with NUL for every dropped character.
+    """
+    n = x.size
+    bits = x.view(np.int64)
+    a = np.abs(x)
+    fast = (a >= _LO) & (a < _HI)
+    a[~fast] = 1.0
+    abits = a.view(np.int64)
+    E2 = (abits >> 52) - 1023  # a in [2^E2, 2^(E2+1))
+    e = (E2 * 78913) >> 18  # floor(E2 log10 2): e or e - 1
+    e += a >= _POW10_ALL[e + 31]  # 10^(e+1)
+    q = 16 - e  # 0 .. 43: a 10^q in [1e16, 1e17)
+    q1 = np.minimum(q, 22)
+    P = _POW10[q1]
+    p, err = _two_product(a, P, _POW10_HI[q1], _POW10_LO[q1])
+    big = q > 22
+    if big.any():  # the second exact power of ten: (p + err) 10^(q-22) as a double-double
+        P2 = _POW10[np.maximum(q - 22, 0)]
+        p2, e2 = _two_product(p, P2)
+        p = np.where(big, p2, p)
+        err = np.where(big, e2 + err * P2, err)
+        P = P * P2
+    m0 = np.rint(p)
+    t = (p - m0) + err  # p - m0 is exact
+    k = np.rint(t)
+    # accept m if |a 10^q - m| is below half the spacing of the doubles just under a (the narrower side):
+    # 2^(E2-52), halved when a is a power of two
+    below = E2 + (1023 - 52)
+    below -= (abits & ((1 << 52) - 1)) == 0
+    P *= (below << 52).view(np.float64)
+    P *= 0.4995
+    t -= k
+    fast &= np.abs(t, out=t) < P
+    m = m0.astype(np.int64)
+    m += k.astype(np.int64)
+    up = m >= 10**17  # rounded up to a power of ten: one digit more
+    if up.any():
+        m[up] //= 10
+        e[up] += 1
+    fast &= (m >= 10**16) & (m < 10**17)
+    zero = x == 0.0
+    slow = ~fast
+    m[slow] = 0
+    e[slow] = 0
+    hi = m // 100_000_000  # the leading digit and eight more
+    lo = m - hi * 100_000_000
+    d0 = hi // 100_000_000
+    hi -= d0 * 100_000_000
+    g = np.empty((4, n), dtype=np.int64)
+    g[0] = hi // 10000
+    g[1] = hi - g[0] * 10000
+    g[2] = lo // 10000
+    g[3] = lo - g[2] * 10000
+    # trailing zeros dropped: the last group loses its own; where it is 0000 (rare), the groups after the last
+    # nonzero one are nothing and that one loses its own (an all-zero fraction keeps one "0")
+    short = np.flatnonzero(g[3] == 0)
+    g[3] += 10000
+    if short.size:
+        gs = g[:, short] - np.array([0, 0, 0, 10000])[:, None]
+        nz = gs != 0
+        last = np.where(nz[2], 2, np.where(nz[1], 1, np.where(nz[0], 0, -1)))
+        for c in range(3):
+            gs[c] += np.where(last == c, 10000, 0)
+            gs[c] = np.where(last < c, _NOTHING, gs[c])
+        gs[3] = _NOTHING
+        gs[0] = np.where(last < 0, _ZERO, gs[0])
+        g[:, short] = gs
+    shape = out.shape[:-1]
+    d0 += (bits >> 63) & 10  # the sign: the heads of negative values come after those of positive ones
+    out[..., 0] = _HEADS[d0].reshape(shape)
+    for c in range(4):
+        out[..., 1 + c] = _GROUPS[g[c]].reshape(shape)
+    e += 30
+    out[..., 5] = _EXPONENTS[e].reshape(shape)
+    fast |= zero
+    return np.flatnonzero(~fast)
+
+
+def _slow(x: float) -> bytes:
+    """A value's field by Python: 17 significant digits, correctly rounded, same layout where it fits."""
+    s = f"{x:.16e}"
+    if "e" not in s:  # inf, nan
+        return (" " + s).encode("ascii")
+    mant, exp = s.split("e")
+    mant = mant.rstrip("0")
+    if mant.endswith("."):
+        mant += "0"
+    ex = int(exp)
+    return (" " + mant + ("" if ex == 0 else f"e{'-' if ex < 0 else '+'}{abs(ex):02d}")).encode("ascii")
 
 
 def format_floats(x: np.ndarray) -> np.ndarray:
@@ -46,118 +169,116 @@ def format_floats(x: np.ndarray) -> np.ndarray:
 
     >>> t = format_floats(np.array([0.1, -2.5, 1.0, 0.0, 1e-300, 123.0, 0.00012]))
     >>> [bytes(r[r != 0]).decode() for r in t]
-    ['0.10000000000000001', '-2.5', '1.0', '0.0', '1e-300', '123.0', '0.00012']
+    ['1.0000000000000001e-01', '-2.5', '1.0', '0.0', '1.0e-300', '1.23e+02', '1.2e-04']
     """
     x = np.asarray(x, dtype=np.float64).ravel()
-    n = x.size
-    out = np.zeros((n, _W), dtype=np.uint8)
-    if n == 0:
-        return out
-    a = np.abs(x)
-    fast = (a >= _LO) & (a < _HI)
-    a = np.where(fast, a, 1.0)
-    q = 16 - np.floor(np.log10(a)).astype(np.int64)  # in [0, 21], but for log10 rounding up to 17 at 1e17 - 16
-    np.clip(q, 0, 22, out=q)
-    P = _POW10[q]
-    p, err = _two_product(a, P)
-    m0 = np.rint(p)
-    t = (p - m0) + err  # p - m0 is exact
-    k = np.rint(t)
-    # accept m if |x 10^q - m| is below half the spacing of the doubles just under |x| (the narrower side)
-    fast &= np.abs(t - k) < (0.4995 * P) * np.spacing(np.nextafter(a, 0.0))
-    fast &= (m0 + k) < 1e18
-    m = np.where(fast, m0, 0.0).astype(np.int64)
-    m += np.where(fast, k, 0.0).astype(np.int64)
-    g = np.empty((n, 5), dtype=np.int64)  # m in 4-digit groups, most significant first
-    for c in range(4, 0, -1):
-        m, g[:, c] = np.divmod(m, 10000)
-    g[:, 0] = m
-    # column-major (digit position, value): every step below is one pass over contiguous rows of n bytes
-    dd = np.full((23, n), 48, dtype=np.uint8)  # the digits, after 0-4 zeros for x < 0.1: "0.0ddd"
-    dd[:_DIGITS] = _LUT4[g].view(np.uint8).reshape(n, 20)[:, 2:].T  # the 18 digits of m as text
-    E = _DIGITS - q  # digits before the point: x = 0.d0 d1 ... d17 x 10^E, E in [-3, 18]
-    for z in range(1, 5):
-        rows = np.flatnonzero(E == 1 - z)
-        if rows.size:
-            dd[z : z + _DIGITS, rows] = dd[:_DIGITS, rows]
-            dd[:z, rows] = 48
-    E = np.maximum(E, 1).astype(np.int8)  # digits of dd before the point
-    E2 = E[None, :]
-    J = np.arange(23, dtype=np.int8)[:, None]
-    zero = dd == 48
-    lead = np.zeros_like(zero)  # leading zeros, but the units digit: m >= 10^15, so at most two of them
-    np.logical_and(zero[0], E > 1, out=lead[0])
-    np.logical_and(lead[0], zero[1], out=lead[1])
-    lead[1] &= E > 2
-    trail = zero  # trailing zeros, but one digit after the point (rows of n: fast, unlike accumulate on axis 0)
-    for j in range(21, -1, -1):
-        trail[j] &= trail[j + 1]
-    body = np.zeros((23, n), dtype=np.uint8)  # the digits before the point, the point, the rest
-    np.copyto(body, dd, where=(J < E2) & ~lead)
-    np.copyto(body[1:], dd[:-1], where=(J[:-1] >= E2) & (~trail[:-1] | (J[:-1] == E2)))
-    body[E, np.arange(n)] = 46  # "."
-    out[:, 1:] = body.T
-    out[:, 0] = np.where(x < 0, 45, 0)  # "-"
-    out[~fast] = 0
-    slow = np.flatnonzero(~fast)
-    for i, v in zip(slow.tolist(), x[slow].tolist()):
-        s = repr(v).encode("ascii")
+    out = np.zeros((x.size, _W + 1), dtype=np.uint8)
+    fields = out[:, :_W].view(_V4)
+    for i in _fields(x.copy(), fields):
+        s = _slow(float(x[i]))
         out[i, : len(s)] = np.frombuffer(s, dtype=np.uint8)
-    return out
+        out[i, len(s):] = 0
+    return out[:, 1:]  # without the separator
+
+
+_BLOCK = 2048  # rows formatted at a time: every temporary stays in the cache
 
 
 def float_rows(prefix: str, values: np.ndarray) -> bytes:
     """``prefix v0 v1 ...\\n`` for every row of the (n, k) float64 ``values``, each value exact.
 
-    >>> float_rows("v", np.array([[0.0, 1.5, -2.0]]))
-    b'v 0.0 1.5 -2.0\\n'
+    >>> float_rows("v", np.array([[0.0, 1.5, -2.0], [12.5, 0.1, 1e-20]]))
+    b'v 0.0 1.5 -2.0\\nv 1.25e+01 1.0000000000000001e-01 9.9999999999999995e-21\\n'
     """
+    return b"".join(float_row_blocks(prefix, values))
+
+
+def float_row_blocks(prefix: str, values: np.ndarray):
+    """:func:`float_rows` as the bytes of consecutive blocks of rows (to be written one after the other)."""
     v = np.asarray(values, dtype=np.float64)
     n, k = v.shape
-    head = (prefix + " ").encode("ascii")
-    buf = np.zeros((n, len(head) + k * (_W + 1)), dtype=np.uint8)
-    buf[:, : len(head)] = np.frombuffer(head, dtype=np.uint8)
-    cells = buf[:, len(head):].reshape(n, k, _W + 1)
-    cells[:, :, :_W] = format_floats(v.reshape(-1)).reshape(n, k, _W)
-    cells[:, :, _W] = 32
-    cells[:, -1, _W] = 10
-    return buf[buf != 0].tobytes()
+    head = prefix.encode("ascii")
+    h = len(head)
+    rows = max(1, _BLOCK * 3 // max(k, 1))
+    buf = np.zeros((min(rows, n), h + k * _W + 2), dtype=np.uint8)  # a NUL before the line end: room for a slow field
+    buf[:, :h] = np.frombuffer(head, dtype=np.uint8)
+    for r0 in range(0, n, rows):
+        r1 = min(r0 + rows, n)
+        b = buf[: r1 - r0]
+        b[:, -1] = 10
+        b[:, -2] = 0
+        fields = b[:, h : h + k * _W].view(_V4).reshape(r1 - r0, k, 6)  # a view: every row's k fields
+        flat = np.ascontiguousarray(v[r0:r1]).reshape(-1)
+        for i in _fields(flat, fields).tolist():
+            s = _slow(float(flat[i]))
+            r, c = divmod(i, k)
+            start = h + c * _W
+            room = _W if c < k - 1 else _W + 1
+            if len(s) > room:  # a 3-digit exponent in a middle field: the row by Python
+                line = head + b"".join(_slow(float(y)) for y in flat[r * k : (r + 1) * k]) + b"\n"
+                b[r] = 0
+                b[r, : len(line)] = np.frombuffer(line, dtype=np.uint8)
+                continue
+            b[r, start : start + room] = 0
+            b[r, start : start + len(s)] = np.frombuffer(s, dtype=np.uint8)
+        yield b[b != 0].tobytes()
 
 
 def int_rows(prefix: str, values: np.ndarray, *, repeat: int = 1, sep: str = "//") -> bytes:
     """``prefix a b c\\n`` for the (n, k) non-negative integers; with ``repeat=2`` each as ``a//a``.
+
+    Integers below 10^8 as two 4-digit items from tables (leading zeros
+    NUL), larger ones by Python.
 
     >>> int_rows("f", np.array([[1, 20, 300]]))
     b'f 1 20 300\\n'
     >>> int_rows("f", np.array([[1, 20, 300]]), repeat=2)
     b'f 1//1 20//20 300//300\\n'
     """
+    return b"".join(int_row_blocks(prefix, values, repeat=repeat, sep=sep))
+
+
+def int_row_blocks(prefix: str, values: np.ndarray, *, repeat: int = 1, sep: str = "//"):
+    """:func:`int_rows` as the bytes of consecutive blocks of rows."""
     v = np.asarray(values, dtype=np.int64)
     n, k = v.shape
     if n and v.min() < 0:
         raise ValueError("int_rows: negative integer")
-    width = max(1, len(str(int(v.max())))) if n else 1
-    d = np.zeros((n, k, width), dtype=np.uint8)
-    mm = v.copy()
-    for c in range(width - 1, -1, -1):
-        mm, r = np.divmod(mm, 10)
-        d[:, :, c] = r + 48
-    # blank the leading zeros (but keep the last digit)
-    lead = np.cumsum(d[:, :, :-1] != 48, axis=2) == 0
-    d[:, :, :-1][lead] = 0
-    head = (prefix + " ").encode("ascii")
-    sepb = np.frombuffer(sep.encode("ascii"), dtype=np.uint8)
-    cell = width * repeat + len(sepb) * (repeat - 1) + 1
-    buf = np.zeros((n, len(head) + k * cell), dtype=np.uint8)
+    if n and v.max() >= 10**8:
+        lines = [prefix + "".join(" " + sep.join([str(int(a))] * repeat) for a in row) + "\n" for row in v.tolist()]
+        yield "".join(lines).encode("ascii")
+        return
+    head = prefix.encode("ascii")
+    if len(sep.encode("ascii")) > 4:
+        raise ValueError("int_rows: separator longer than 4 characters")
+    space, zero, sepi = _table([" "])[0], _table(["0"])[0], _table([sep])[0]
+    items = 1 + 2 * repeat + (repeat - 1)  # " ", the number (twice), the separator(s)
+    rows = max(1, 4 * _BLOCK // max(k, 1))
+    buf = np.zeros((min(rows, n), len(head) + k * items * 4 + 1), dtype=np.uint8)
     buf[:, : len(head)] = np.frombuffer(head, dtype=np.uint8)
-    cells = buf[:, len(head):].reshape(n, k, cell)
-    pos = 0
-    for rep in range(repeat):
-        cells[:, :, pos:pos + width] = d
-        pos += width
-        if rep < repeat - 1:
-            cells[:, :, pos:pos + len(sepb)] = sepb
-            pos += len(sepb)
-    cells[:, :, pos] = 32
-    cells[:, -1, pos] = 10
-    return buf[buf != 0].tobytes()
+    buf[:, -1] = 10
+    cells_all = buf[:, len(head) : -1].view(_V4).reshape(len(buf), k, items)
+    cells_all[:, :, 0] = space
+    pos = 3
+    for rep in range(repeat - 1):
+        cells_all[:, :, pos] = sepi
+        pos += 3
+    for r0 in range(0, n, rows):
+        r1 = min(r0 + rows, n)
+        blk = v[r0:r1]
+        hi = blk // 10000
+        lo = blk - hi * 10000
+        first = _LEADING[hi]  # no leading zeros
+        second = _GROUP4[lo]
+        alone = hi == 0  # below 10000: the second group without its leading zeros, "0" for zero
+        if alone.any():
+            second[alone] = _LEADING[lo[alone]]
+            second[alone & (lo == 0)] = zero
+        cells = cells_all[: r1 - r0]
+        pos = 1
+        for rep in range(repeat):
+            cells[:, :, pos] = first
+            cells[:, :, pos + 1] = second
+            pos += 3
+        b = buf[: r1 - r0]
+        yield b[b != 0].tobytes()

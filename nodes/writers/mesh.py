@@ -11,7 +11,7 @@ import struct
 
 import numpy as np
 
-from ._text import float_rows, int_rows
+from ._text import float_row_blocks, int_row_blocks
 
 __all__ = ["write_obj", "write_ply", "write_stl", "write_vtp", "CHUNK_ROWS"]
 
@@ -32,9 +32,9 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     """Write a Wavefront OBJ to a binary file: ``v`` lines, ``vn`` lines (if ``normals``) and 1-based ``f`` lines.
 
     Every coordinate is written exactly: reading the file back gives the same
-    float64 values (17 significant digits, or Python's shortest round-trip repr
-    for zeros and values outside [1e-5, 1e17); see :mod:`nodes.writers._text`,
-    which formats them with numpy, not one Python call per value).  Faces may
+    float64 values (17 significant digits, ``1.2345678901234567e-02``, trailing
+    zeros dropped; see :mod:`nodes.writers._text`, which formats them with
+    numpy, not one Python call per value).  Faces may
     be triangles or quads ((F, 3) or (F, 4) vertex indices); with normals every
     corner is ``v//vn`` (normal k belongs to vertex k).  The text is ASCII but
     for the comment (UTF-8), with Unix line ends.
@@ -46,7 +46,7 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     >>> print(buf.getvalue().decode().strip())
     v 0.0 0.0 0.0
     v 1.0 0.0 0.0
-    v 0.0 0.10000000000000001 0.0
+    v 0.0 1.0000000000000001e-01 0.0
     f 1 2 3
     """
     v = np.asarray(vertices, dtype=np.float64)
@@ -54,13 +54,16 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     if comment:
         file.write("".join(f"# {line}\n" for line in comment.splitlines()).encode("utf-8"))
     for a, b in _chunks(len(v), check):
-        file.write(float_rows("v", v[a:b]))
+        for block in float_row_blocks("v", v[a:b]):
+            file.write(block)
     if normals is not None:
         n = np.asarray(normals, dtype=np.float64)
         for a, b in _chunks(len(n), check):
-            file.write(float_rows("vn", n[a:b]))
+            for block in float_row_blocks("vn", n[a:b]):
+                file.write(block)
     for a, b in _chunks(len(faces), check):
-        file.write(int_rows("f", faces[a:b] + 1, repeat=2 if normals is not None else 1))
+        for block in int_row_blocks("f", faces[a:b] + 1, repeat=2 if normals is not None else 1):
+            file.write(block)
 
 
 def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None, *, comment: str = "",
