@@ -45,7 +45,6 @@ from nodes.geometry import (
     lelievre,
     panel_table,
     smoothness,
-    smoothness_fields,
     thomsen_type1,
 )
 

@@ -20,7 +20,7 @@ Examples
 ...         return {"value": value}
 >>> reg = Registry()
 >>> _ = reg.register(Number)
->>> g = loads('{"format": "hyparflow-graph", "version": 1, '
+>>> g = loads('{"format": "hyparflow-graph", "version": 2, '
 ...           '"nodes": [{"id": "n", "type": "doc.number", "type_version": 1, "params": {}}]}',
 ...           registry=reg)
 >>> g.node("n").params
@@ -28,12 +28,12 @@ Examples
 >>> loads(dumps(g), registry=reg).node("n").params == g.node("n").params
 True
 >>> try:
-...     loads('{"format": "hyparflow-graph", "version": 1, "nodes": '
-...           '[{"id": "n", "type": "doc.numbr", "type_version": 1, "params": {"value": -1}}]}',
+...     loads('{"format": "hyparflow-graph", "version": 2, "nodes": '
+...           '[{"id": "n", "type": "doc.number", "type_version": 1, "params": {"value": -1}}]}',
 ...           registry=reg)
 ... except GraphFileError as e:
-...     print(e.problems[0].expected)
-a known node type (closest: 'doc.number')
+...     print(e.problems[0])
+node 'n', field 'params.value': expected a number >= 0.0, found number -1
 """
 from __future__ import annotations
 
@@ -41,14 +41,17 @@ import copy
 import json
 import math
 import numbers
-import os
 import re
-import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple, NoReturn, TypeGuard
 
+from .atomic import atomic_write
 from .graph import Graph
+from .layout import Group, LayoutError, Note, check_nickname
+from .names import IDENTIFIER, endpoint_node, is_identifier, is_type_id, split_endpoint
 from .node import Param
+from .placeholder import missing_hint, placeholder_type
 from .registry import Registry, default_registry
 from .types import compatible
 
@@ -57,6 +60,7 @@ __all__ = [
     "VERSION",
     "MAX_FILE_BYTES",
     "MAX_DEPTH",
+    "MAX_VALUES",
     "Problem",
     "GraphFileError",
     "load",
@@ -64,22 +68,28 @@ __all__ = [
     "dumps",
     "to_dict",
     "save",
+    "dumps_fragment",
+    "loads_fragment",
     "register_format_migration",
 ]
 
 FORMAT = "hyparflow-graph"
-VERSION = 1
+VERSION = 2
 MAX_FILE_BYTES = 32 * 1024 * 1024
 """Files larger than this are refused before parsing."""
 MAX_DEPTH = 32
 """Deepest nesting of JSON arrays/objects accepted (a graph file needs about 6)."""
+MAX_VALUES = 2_000_000
+"""Most JSON values (numbers, texts, lists, objects...) a file may hold: counted before parsing,
+so the memory loading takes is bounded (about 100 bytes per value) whatever the file holds."""
 _MAX_INT_DIGITS = 30
 
-_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
-_REF = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_]*)\Z")
 _TOP_KEYS = ("format", "version", "meta", "nodes", "links", "inputs", "outputs", "layout")
-_NODE_KEYS = ("id", "type", "type_version", "params")
-_LAYOUT_KEYS = ("pos", "preview", "bypass")
+_NODE_KEYS = ("id", "type", "type_version", "params", "bypass")
+_LAYOUT_KEYS = ("nodes", "groups", "notes")
+_LAYOUT_NODE_KEYS = ("pos", "preview", "nickname")
+_GROUP_KEYS = ("id", "title", "color", "nodes")
+_NOTE_KEYS = ("id", "text", "pos", "size")
 
 
 # -- problems -----------------------------------------------------------------
@@ -120,7 +130,7 @@ class _Problems:
     def add(self, node_id: str | None, field: str, expected: str, found: str) -> None:
         self.items.append(Problem(node_id, field, expected, found))
 
-    def fail(self, node_id, field, expected, found):
+    def fail(self, node_id, field, expected, found) -> NoReturn:
         self.add(node_id, field, expected, found)
         raise GraphFileError(self.items, self.source)
 
@@ -200,6 +210,7 @@ def _parse(data: str | bytes, problems: _Problems) -> Any:
             problems.fail(None, "file", f"at most {MAX_FILE_BYTES:,} characters", f"{len(text):,} characters")
     else:
         problems.fail(None, "file", "text or bytes", type(data).__name__)
+    _check_value_count(text, problems)
     duplicates: list[str] = []
 
     def pairs(items):
@@ -232,9 +243,27 @@ def _parse(data: str | bytes, problems: _Problems) -> Any:
     return doc
 
 
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
+
+
+def _check_value_count(text: str, problems: _Problems) -> None:
+    """Refuse, before building any Python object, a file with more than MAX_VALUES values.
+
+    Each ``,`` outside strings separates two values and each ``[``/``{`` opens one, so
+    counting them bounds, from below, the objects ``json.loads`` would make.
+    """
+    if max(text.count(",") + 1, text.count("[") + text.count("{")) <= MAX_VALUES:
+        return  # the common case: no closer look needed
+    bare = _STRING.sub('""', text)
+    n = max(bare.count(",") + 1, bare.count("[") + bare.count("{"))  # at least this many values
+    if n > MAX_VALUES:
+        problems.fail(None, "file", f"at most {MAX_VALUES:,} JSON values (a graph file holds a few thousand)",
+                      f"at least {n:,} values")
+
+
 def _check_tree(doc: Any, problems: _Problems) -> None:
     """Refuse deep nesting and text that cannot be written back as UTF-8 (lone surrogates)."""
-    stack = [(doc, 1, "")]
+    stack: list[tuple[Any, int, str]] = [(doc, 1, "")]
     while stack:
         value, depth, where = stack.pop()
         if isinstance(value, (dict, list)):
@@ -244,7 +273,7 @@ def _check_tree(doc: Any, problems: _Problems) -> None:
             for k, v in items:
                 if isinstance(k, str):
                     _check_text(k, where or "file", problems)
-                child = f"{where}[{k}]" if isinstance(value, list) else (f"{where}.{k}" if where else k)
+                child = f"{where}[{k}]" if isinstance(value, list) else (f"{where}.{k}" if where else str(k))
                 stack.append((v, depth + 1, child))
         elif isinstance(value, str):
             _check_text(value, where or "file", problems)
@@ -316,6 +345,34 @@ def _v0_to_v1(doc: dict) -> dict:
 register_format_migration(0, _v0_to_v1)
 
 
+def _v1_to_v2(doc: dict) -> dict:
+    """Version 1 kept ``bypass`` in ``layout`` (which holds editor state, while bypass changes
+    results) and had no groups, notes or nicknames: see FORMAT.md, "Version 1".
+
+    Each node's ``bypass`` moves into its node entry; the per-node layout
+    entries move under ``layout.nodes``.
+    """
+    layout = doc.get("layout", {})
+    if not isinstance(layout, dict):
+        return doc  # left for validation to report
+    nodes = doc.get("nodes")
+    by_id = {n["id"]: n for n in nodes if isinstance(n, dict) and isinstance(n.get("id"), str)} \
+        if isinstance(nodes, list) else {}
+    entries = {}
+    for nid, entry in layout.items():
+        if isinstance(entry, dict) and "bypass" in entry and nid in by_id:
+            entry = dict(entry)
+            bypass = entry.pop("bypass")
+            if bypass is not False:  # true, or something validation reports on the node
+                by_id[nid]["bypass"] = bypass
+        entries[nid] = entry
+    doc["layout"] = {"nodes": entries, "groups": [], "notes": []}
+    return doc
+
+
+register_format_migration(1, _v1_to_v2)
+
+
 def _upgrade(doc: Any, problems: _Problems) -> dict:
     if not isinstance(doc, dict):
         problems.fail(None, "file", f"a JSON object with \"format\": \"{FORMAT}\"", _short(doc))
@@ -362,17 +419,18 @@ def _param_expectation(p: Param) -> str:
     k = p.kind
     if k in ("float", "int"):
         word = "a number" if k == "float" else "an integer"
+        lo, hi = ("(", ">") if p.min_exclusive else ("[", ">="), (")", "<") if p.max_exclusive else ("]", "<=")
         if p.min is not None and p.max is not None:
-            return f"{word} in [{p.min}, {p.max}]"
+            return f"{word} in {lo[0]}{p.min}, {p.max}{hi[0]}"
         if p.min is not None:
-            return f"{word} >= {p.min}"
+            return f"{word} {lo[1]} {p.min}"
         if p.max is not None:
-            return f"{word} <= {p.max}"
+            return f"{word} {hi[1]} {p.max}"
         return f"{word} (finite)"
     if k == "bool":
         return "true or false"
     if k in ("str", "path"):
-        return "text"
+        return "text without NUL characters"
     if k == "choice":
         return f"one of {list(p.choices)}"
     if k == "vector":
@@ -382,15 +440,10 @@ def _param_expectation(p: Param) -> str:
     return k  # pragma: no cover
 
 
-def _ref(value: Any) -> tuple[str, str] | None:
-    if isinstance(value, str):
-        m = _REF.match(value)
-        if m:
-            return m.group(1), m.group(2)
-    return None
+_ref = split_endpoint
 
 
-def _is_int(v: Any) -> bool:
+def _is_int(v: Any) -> TypeGuard[int]:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
@@ -414,16 +467,24 @@ def _check_meta(doc: dict, problems: _Problems) -> dict:
     return {k: v for k, v in meta.items() if isinstance(v, str)}
 
 
-def _check_layout(doc: dict, problems: _Problems) -> dict[str, dict]:
+def _check_layout(doc: dict, problems: _Problems) -> tuple[dict[str, dict], list, list]:
+    """The per-node layout entries (checked), and the raw groups and notes (checked once nodes exist)."""
     layout: dict[str, dict] = {}
     raw = doc.get("layout", {})
     if not isinstance(raw, dict):
-        problems.add(None, "layout", 'an object {"node_id": {"pos": [x, y]}}', _short(raw))
-        return layout
-    for nid, entry in raw.items():
-        where = f"layout.{nid}"
+        problems.add(None, "layout", 'an object {"nodes": {...}, "groups": [...], "notes": [...]}', _short(raw))
+        return layout, [], []
+    for key in raw:
+        if key not in _LAYOUT_KEYS:
+            problems.add(None, f"layout.{key}", f"only the keys {list(_LAYOUT_KEYS)}", "an unknown key")
+    entries = raw.get("nodes", {})
+    if not isinstance(entries, dict):
+        problems.add(None, "layout.nodes", 'an object {"node_id": {"pos": [x, y]}}', _short(entries))
+        entries = {}
+    for nid, entry in entries.items():
+        where = f"layout.nodes.{nid}"
         if not isinstance(entry, dict):
-            problems.add(nid, where, '{"pos": [x, y], "preview"?: bool, "bypass"?: bool}', _short(entry))
+            problems.add(nid, where, '{"pos": [x, y], "preview"?: false, "nickname"?: text}', _short(entry))
             layout[nid] = {}
             continue
         item: dict[str, Any] = {}
@@ -431,21 +492,73 @@ def _check_layout(doc: dict, problems: _Problems) -> dict[str, dict]:
             if key == "pos":
                 if (
                     isinstance(value, list) and len(value) == 2
-                    and all(isinstance(c, numbers.Real) and not isinstance(c, bool) and math.isfinite(c)
+                    and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
                             and abs(c) < 1e9 for c in value)
                 ):
                     item["pos"] = (value[0], value[1])
                 else:
                     problems.add(nid, f"{where}.pos", "[x, y] with finite numbers (|x|, |y| < 1e9)", _short(value))
-            elif key in ("preview", "bypass"):
+            elif key == "preview":
                 if isinstance(value, bool):
                     item[key] = value
                 else:
                     problems.add(nid, f"{where}.{key}", "true or false", _described(value))
+            elif key == "nickname":
+                try:
+                    item[key] = check_nickname(value)
+                except LayoutError as e:
+                    problems.add(nid, f"{where}.{key}", e.expected, e.found)
             else:
-                problems.add(nid, f"{where}.{key}", f"only the keys {list(_LAYOUT_KEYS)}", "an unknown key")
+                problems.add(nid, f"{where}.{key}", f"only the keys {list(_LAYOUT_NODE_KEYS)}", "an unknown key")
         layout[nid] = item
-    return layout
+    lists = []
+    for key in ("groups", "notes"):
+        items = raw.get(key, [])
+        if not isinstance(items, list):
+            problems.add(None, f"layout.{key}", f"a list of {key}", _short(items))
+            items = []
+        lists.append(items)
+    return layout, lists[0], lists[1]
+
+
+def _check_layout_items(graph: Graph, groups: list, notes: list, declared: set[str], problems: _Problems) -> None:
+    """Validate the groups and notes and add them to ``graph``."""
+    for key, items, cls, keys in (("groups", groups, Group, _GROUP_KEYS), ("notes", notes, Note, _NOTE_KEYS)):
+        seen: set[str] = set()
+        for i, item in enumerate(items):
+            where = f"layout.{key}[{i}]"
+            if not isinstance(item, dict):
+                problems.add(None, where, "an object {" + ", ".join(keys) + "}", _short(item))
+                continue
+            bad = False
+            for k in item:
+                if k not in keys:
+                    problems.add(None, f"{where}.{k}", f"only the keys {list(keys)}", "an unknown key")
+                    bad = True
+            missing = [k for k in keys if k not in item]
+            for k in missing:
+                problems.add(None, f"{where}.{k}", "a value", "nothing (the key is missing)")
+            if bad or missing:
+                continue
+            try:
+                obj = cls(**item)
+            except LayoutError as e:
+                problems.add(None, f"{where}.{e.field}", e.expected, e.found)
+                continue
+            if obj.id in seen:
+                problems.add(None, f"{where}.id", f"an id unique among the {key}", f"a second {obj.id!r}")
+                continue
+            seen.add(obj.id)
+            if isinstance(obj, Group):
+                ghosts = [j for j, n in enumerate(obj.nodes) if n not in declared]
+                for j in ghosts:
+                    problems.add(None, f"{where}.nodes[{j}]", "the id of a node of the graph",
+                                 f"{obj.nodes[j]!r}: no node has this id")
+                if ghosts or any(n not in graph for n in obj.nodes):
+                    continue  # a broken node is reported already
+                graph.add_group(obj)
+            else:
+                graph.add_note(obj)
 
 
 def _check_params(nid, cls, params: dict, specs: dict, keep_unknown: bool, problems: _Problems) -> dict:
@@ -466,6 +579,29 @@ def _check_params(nid, cls, params: dict, specs: dict, keep_unknown: bool, probl
     return valid
 
 
+def _used_ports(doc: dict) -> dict[str, tuple[list[str], list[str]]]:
+    """node id -> (input ports, output ports) the links and graph outputs name, in file order:
+    the ports of a placeholder (its type is not installed, so only the file knows them)."""
+    ports: dict[str, tuple[list[str], list[str]]] = {}
+
+    def note(endpoint, side: int) -> None:
+        ref = _ref(endpoint)
+        if ref is not None:
+            names = ports.setdefault(ref[0], ([], []))[side]
+            if ref[1] not in names:
+                names.append(ref[1])
+
+    links = doc.get("links")
+    for link in links if isinstance(links, list) else ():
+        if isinstance(link, dict):
+            note(link.get("to"), 0)
+            note(link.get("from"), 1)
+    outputs = doc.get("outputs")
+    for source in outputs.values() if isinstance(outputs, dict) else ():
+        note(source, 1)
+    return ports
+
+
 def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[str]:
     """Validate ``doc["nodes"]`` and add the valid ones to ``graph``; returns every declared id."""
     registry = graph.registry
@@ -477,14 +613,15 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
     if not isinstance(raw_nodes, list):
         problems.add(None, "nodes", "a list of nodes", _short(raw_nodes))
         return declared
+    ports = _used_ports(doc)
     for i, node in enumerate(raw_nodes):
         where = f"nodes[{i}]"
         if not isinstance(node, dict):
             problems.add(None, where, "a node object {id, type, type_version, params}", _short(node))
             continue
         nid = node.get("id")
-        if not isinstance(nid, str) or not _ID.match(nid):
-            problems.add(None, f"{where}.id", "an identifier ([A-Za-z_][A-Za-z0-9_]*)",
+        if not is_identifier(nid):
+            problems.add(None, f"{where}.id", f"an identifier ({IDENTIFIER})",
                          "nothing (the key is missing)" if "id" not in node else _described(nid))
             continue
         if nid in declared:
@@ -496,15 +633,18 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
                 problems.add(nid, str(key), f"only the keys {list(_NODE_KEYS)}", "an unknown key")
         type_id = node.get("type")
         cls = None
+        missing = False
         if not isinstance(type_id, str):
             problems.add(nid, "type", "a node type id (text)",
                          "nothing (the key is missing)" if "type" not in node else _described(type_id))
-        elif type_id not in registry:
-            near = registry.closest(type_id)
-            hint = f" (closest: {', '.join(map(repr, near))})" if near else " (none is close)"
-            problems.add(nid, "type", f"a known node type{hint}", repr(type_id)[:80])
-        else:
+        elif type_id in registry:
             cls = registry.get(type_id)
+        elif is_type_id(type_id):
+            missing = True  # not installed here: a placeholder keeps it
+        else:
+            near = registry.closest(type_id)
+            hint = f" (closest: {', '.join(map(repr, near))})" if near else ""
+            problems.add(nid, "type", f"a node type id 'category.snake_name'{hint}", repr(type_id)[:80])
         tv = node.get("type_version")
         if not _is_int(tv) or tv < 1:
             problems.add(nid, "type_version", "an integer >= 1",
@@ -519,7 +659,18 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
         if not isinstance(params, dict):
             problems.add(nid, "params", "an object of parameter values", _short(params))
             params = None
-        if cls is None or tv is None or params is None:
+        bypass = node.get("bypass", False)
+        if not isinstance(bypass, bool):
+            problems.add(nid, "bypass", "true or false", _described(bypass))
+            bypass = None
+        if missing and isinstance(type_id, str) and tv is not None and params is not None and bypass is not None:
+            ins, outs = ports.get(nid, ([], []))
+            cls = placeholder_type(type_id, tv, inputs=ins, outputs=outs, hint=missing_hint(type_id, registry))
+            lay = layout.get(nid, {})
+            graph.add_node(cls, node_id=nid, params=params, pos=lay.get("pos", (0, 0)),
+                           preview=lay.get("preview", True), bypass=bypass, nickname=lay.get("nickname", ""))
+            continue
+        if cls is None or tv is None or params is None or bypass is None:
             continue
         if tv < cls.version:
             try:
@@ -545,13 +696,13 @@ def _check_nodes(doc, graph: Graph, layout: dict, problems: _Problems) -> set[st
         valid = _check_params(nid, cls, params, specs, keep, problems)
         lay = layout.get(nid, {})
         try:
-            graph.add_node(cls.type_id, node_id=nid, params=valid, pos=lay.get("pos", (0, 0)),
-                           preview=lay.get("preview", True), bypass=lay.get("bypass", False))
+            graph.add_node(cls, node_id=nid, params=valid, pos=lay.get("pos", (0, 0)),
+                           preview=lay.get("preview", True), bypass=bypass, nickname=lay.get("nickname", ""))
         except Exception as e:  # the engine refused something the checks let through
             problems.add(nid, "params", "values the node type accepts", f"{type(e).__name__}: {str(e)[:160]}")
     for nid in layout:
         if nid not in declared:
-            problems.add(None, f"layout.{nid}", "the layout of an existing node", "no node has this id")
+            problems.add(None, f"layout.nodes.{nid}", "the layout of an existing node", "no node has this id")
     return declared
 
 
@@ -569,7 +720,7 @@ def _check_links(doc, graph: Graph, declared: set[str], problems: _Problems) -> 
         for key in link:
             if key not in ("from", "to"):
                 problems.add(None, f"{where}.{key}", 'only the keys ["from", "to"]', "an unknown key")
-        ends = []
+        ends: list[tuple[str, str, Any] | None] = []
         for end, outward in (("from", True), ("to", False)):
             value = link.get(end)
             ref = _ref(value)
@@ -592,15 +743,18 @@ def _check_links(doc, graph: Graph, declared: set[str], problems: _Problems) -> 
                 side = "an output" if outward else "an input"
                 type_id = graph.node(nid).type_id
                 sig_error = graph.signature(nid).error
-                why = f"no such port ({sig_error})" if sig_error else "no such port"
-                problems.add(nid, f"{where}.{end}", f"{side} port of {type_id!r} (one of {list(ports)})",
-                             f"{value!r}: {why}")
+                if sig_error:  # its ports cannot be known (a subgraph whose file is missing)
+                    problems.add(nid, f"{where}.{end}", f"{side} port of {type_id!r}",
+                                 f"{value!r}, but the node's ports are unknown: {sig_error}")
+                else:
+                    problems.add(nid, f"{where}.{end}", f"{side} port of {type_id!r} (one of {list(ports)})",
+                                 f"{value!r}: no such port")
                 ends.append(None)
                 continue
             ends.append((nid, port, ports[port]))
         if None in ends:
             continue
-        (sn, sp, st), (dn, dp, dt) = ends
+        (sn, sp, st), (dn, dp, dt) = ends  # type: ignore[misc]  # no None left: checked above
         dst = f"{dn}.{dp}"
         if not compatible(st, dt):
             problems.add(dn, where, f"a source of type {dt.name!r} for {dst}", f"{sn}.{sp} of type {st.name!r}")
@@ -626,8 +780,8 @@ def _check_io(doc, graph: Graph, declared: set[str], problems: _Problems) -> Non
             continue
         for name, value in raw.items():
             where = f"{section}.{name}"
-            if not _ID.match(name):
-                problems.add(None, where, "a name matching [A-Za-z_][A-Za-z0-9_]*", repr(name)[:60])
+            if not is_identifier(name):
+                problems.add(None, where, f"a name matching {IDENTIFIER}", repr(name)[:60])
                 continue
             ref = _ref(value)
             if ref is None:
@@ -641,7 +795,12 @@ def _check_io(doc, graph: Graph, declared: set[str], problems: _Problems) -> Non
                 continue
             names = list(graph.output_ports(nid)) if outward else [p.name for p in graph.params_of(nid)]
             kind = "output" if outward else "param"
-            if port not in names:
+            sig_error = graph.signature(nid).error
+            if port not in names and sig_error and graph.node(nid).placeholder_for is None:
+                problems.add(nid, where, f"a{'n' if outward else ''} {kind} of {graph.node(nid).type_id!r}",
+                             f"{value!r}, but the node's ports are unknown: {sig_error}")
+                continue
+            if port not in names and graph.node(nid).placeholder_for is None:
                 problems.add(nid, where, f"a{'n' if outward else ''} {kind} of {graph.node(nid).type_id!r} "
                              f"(one of {names})", f"{value!r}: no such {kind}")
                 continue
@@ -657,10 +816,11 @@ def _load_doc(doc: dict, registry: Registry, base_dir, problems: _Problems) -> G
         if key not in _TOP_KEYS:
             problems.add(None, str(key), f"only the keys {list(_TOP_KEYS)}", "an unknown key")
     graph = Graph(registry, meta=_check_meta(doc, problems), base_dir=base_dir)
-    layout = _check_layout(doc, problems)
+    layout, groups, notes = _check_layout(doc, problems)
     declared = _check_nodes(doc, graph, layout, problems)
     _check_links(doc, graph, declared, problems)
     _check_io(doc, graph, declared, problems)
+    _check_layout_items(graph, groups, notes, declared, problems)
     problems.raise_if_any()
     return graph
 
@@ -728,20 +888,26 @@ def to_dict(graph: Graph) -> dict:
     for nid in ids:
         inst = graph.node(nid)
         params = {str(k): _jsonable(v) for k, v in inst.params.items()}
-        nodes.append({"id": nid, "type": inst.type.type_id, "type_version": inst.type.version, "params": params})
-        entry: dict[str, Any] = {"pos": [_coord(inst.pos[0]), _coord(inst.pos[1])]}
+        node: dict[str, Any] = {"id": nid, "type": inst.type.type_id, "type_version": inst.type.version,
+                                "params": params}
+        if inst.bypass:
+            node["bypass"] = True
+        nodes.append(node)
+        entry: dict[str, Any] = {"pos": _pair(inst.pos)}
         if not inst.preview:
             entry["preview"] = False
-        if inst.bypass:
-            entry["bypass"] = True
+        if inst.nickname:
+            entry["nickname"] = inst.nickname
         layout[nid] = entry
+    groups = [{"id": g.id, "title": g.title, "color": g.color, "nodes": list(g.nodes)} for g in graph.groups.values()]
+    notes = [{"id": n.id, "text": n.text, "pos": _pair(n.pos), "size": _pair(n.size)} for n in graph.notes.values()]
 
     def link_key(link):
         ports = list(graph.input_ports(link.dst_node))
         pi = ports.index(link.dst_port) if link.dst_port in ports else len(ports)
         return (index.get(link.dst_node, len(ids)), pi, link.dst_port, link.src)
 
-    links = [{"from": l.src, "to": l.dst} for l in sorted(graph.links(), key=link_key)]
+    links = [{"from": lk.src, "to": lk.dst} for lk in sorted(graph.links(), key=link_key)]
     return {
         "format": FORMAT,
         "version": VERSION,
@@ -750,8 +916,12 @@ def to_dict(graph: Graph) -> dict:
         "links": links,
         "inputs": dict(graph.inputs),
         "outputs": dict(graph.outputs),
-        "layout": layout,
+        "layout": {"nodes": layout, "groups": groups, "notes": notes},
     }
+
+
+def _pair(xy) -> list:
+    return [_coord(xy[0]), _coord(xy[1])]
 
 
 def _jsonable(value: Any) -> Any:
@@ -764,14 +934,18 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-_INLINE = {("links", "*"), ("layout", "*")}
-"""Paths whose value is written on one line: each link, each node's layout entry."""
+_INLINE = (("links", "*"), ("layout", "nodes", "*"), ("layout", "groups", "*"))
+"""Paths whose value is written on one line: each link, each node's layout entry, each group."""
+
+
+def _inline(path: tuple) -> bool:
+    return any(len(p) == len(path) and all(a == "*" or a == b for a, b in zip(p, path)) for p in _INLINE)
 
 
 def _write(value: Any, path: tuple, out: list[str]) -> None:
-    """Canonical JSON: sorted keys, 2-space indent; scalar arrays, links and layout entries on one line."""
+    """Canonical JSON: sorted keys, 2-space indent; scalar arrays, links, layout entries and groups on one line."""
     pad = "  " * len(path)
-    inline = len(path) == 2 and (path[0], "*") in _INLINE
+    inline = _inline(path)
     if isinstance(value, dict) and value and not inline:
         out.append("{")
         keys = sorted(value)
@@ -806,35 +980,51 @@ def dumps(graph: Graph) -> str:
     return "".join(out) + "\n"
 
 
+def dumps_fragment(graph: Graph, node_ids) -> str:
+    """Some nodes of ``graph`` as a graph file of their own (the clipboard's format).
+
+    The fragment holds those nodes (in graph order), the links between them,
+    their layout entries and the groups made only of them; graph inputs,
+    outputs and notes stay behind. :func:`loads_fragment` reads it back
+    through the same checks as any file.
+    """
+    keep = set(node_ids)
+    for nid in keep:
+        graph.node(nid)  # KeyError naming close ids
+    d = to_dict(graph)
+    d["nodes"] = [n for n in d["nodes"] if n["id"] in keep]
+    d["links"] = [lk for lk in d["links"] if endpoint_node(lk["from"]) in keep and endpoint_node(lk["to"]) in keep]
+    d["inputs"], d["outputs"] = {}, {}
+    d["meta"] = {"created_with": d["meta"]["created_with"]}
+    lay = d["layout"]
+    lay["nodes"] = {k: v for k, v in lay["nodes"].items() if k in keep}
+    lay["groups"] = [g for g in lay["groups"] if g["nodes"] and set(g["nodes"]) <= keep]
+    lay["notes"] = []
+    out: list[str] = []
+    _write(d, (), out)
+    return "".join(out) + "\n"
+
+
+def loads_fragment(text: str | bytes, *, registry: Registry | None = None, base_dir=None) -> Graph:
+    """A fragment (or any graph file's text) as a :class:`Graph`, checked like a file
+    (:class:`GraphFileError` lists every problem)."""
+    return loads(text, base_dir=base_dir, registry=registry, source="the clipboard")
+
+
 def save(graph: Graph, path) -> Path:
-    """Write ``graph`` to ``path`` atomically: a temp file in the same folder, then ``os.replace``.
+    """Write ``graph`` to ``path`` atomically (:func:`graph_engine.atomic.atomic_write`): a
+    temporary file in the same folder, flushed to the disk, renamed over the target, the folder
+    flushed; the mode of the file it replaces is kept.
 
     When ``path`` is a symlink, the file it points to is replaced and the link kept.
-
-    If anything fails before the rename, the old file is left untouched and
-    the temp file removed. Returns the path written.
+    If anything fails before the rename, the old file is left untouched and the
+    temporary file removed. Returns the path written.
     """
     path = Path(path)
     data = dumps(graph).encode("utf-8")
     real = path.resolve()  # through a symlink: the file it points to is replaced, the link stays
-    fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=".tmp")
-    try:
-        try:  # keep the old file's permissions; a new file gets the usual 0o666 & ~umask
-            mode = os.stat(real).st_mode & 0o777
-        except OSError:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
-        os.chmod(tmp, mode)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, real)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    def write(tmp: Path) -> None:
+        tmp.write_bytes(data)
+
+    atomic_write(real, write, what="save")
     return path

@@ -1,9 +1,12 @@
 """The graph model: node instances, typed links, and functions over its topology.
 
-A :class:`Graph` holds node instances (a type, validated params, a position and
-two flags) and links ``"node.port" -> "node.port"``. The topology is a
-``networkx.MultiDiGraph`` (``Graph.nx``, one edge per link, keyed by the
-destination port); the small functions below work on any ``networkx`` digraph.
+A :class:`Graph` holds node instances (a type, validated params, a position, a
+nickname and two flags), links ``"node.port" -> "node.port"``, and the editor's
+groups and notes (:mod:`graph_engine.layout`). Its topology is kept as plain
+successor and predecessor tables; ``Graph.nx`` gives it as a
+``networkx.MultiDiGraph`` (one edge per link, keyed by the destination port) for
+analysis, and the small functions below work on any ``networkx`` digraph
+(networkx is imported only when one of them is used).
 
 Rules enforced when linking: both ends exist, the port types are compatible
 (:func:`graph_engine.types.compatible`), an input takes one link (an output
@@ -37,15 +40,21 @@ graph_engine.graph.LinkError: cannot link num2.value to num1.x: it would close t
 from __future__ import annotations
 
 import copy as _copy
+import dataclasses
+import heapq
 import math
-import re
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any
 
-import networkx as nx
+if TYPE_CHECKING:
+    import networkx as nx
 
+from .evaluate import Evaluator
 from .events import Events
+from .layout import Group, LayoutError, Note, check_nickname
+from .names import endpoint, endpoint_node, is_identifier, split_endpoint, type_name
 from .node import In, Node, Out, Param, ParamError
 from .registry import Registry, default_registry
 from .types import PortType, compatible
@@ -61,14 +70,22 @@ __all__ = [
     "evaluation_order",
     "find_cycle",
     "parse_endpoint",
+    "EvaluationError",
 ]
 
-_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
 _LOG_LIMIT = 4096  # change-log entries kept for incremental snapshots
 
 
 class LinkError(ValueError):
     """A link was refused: unknown node/port, incompatible types, taken input, or a cycle."""
+
+
+class EvaluationError(RuntimeError):
+    """:meth:`Graph.evaluate` could not give every output: ``states`` holds the failed nodes' states."""
+
+    def __init__(self, message: str, states: dict):
+        super().__init__(message)
+        self.states = states
 
 
 # -- functions over a networkx digraph ------------------------------------------------------
@@ -77,20 +94,26 @@ class LinkError(ValueError):
 def upstream(g: nx.DiGraph, node: str) -> set[str]:
     """Every node ``node`` depends on (its ancestors).
 
+    >>> import networkx as nx
     >>> g = nx.DiGraph([("a", "b"), ("b", "c")])
     >>> sorted(upstream(g, "c")), sorted(upstream(g, "a"))
     (['a', 'b'], [])
     """
+    import networkx as nx
+
     return set(nx.ancestors(g, node))
 
 
 def downstream(g: nx.DiGraph, node: str) -> set[str]:
     """Every node that depends on ``node`` (its descendants).
 
+    >>> import networkx as nx
     >>> g = nx.DiGraph([("a", "b"), ("b", "c")])
     >>> sorted(downstream(g, "a")), sorted(downstream(g, "c"))
     (['b', 'c'], [])
     """
+    import networkx as nx
+
     return set(nx.descendants(g, node))
 
 
@@ -100,6 +123,7 @@ def evaluation_order(g: nx.DiGraph, targets: Iterable[str] | None = None, order=
     Ties are broken by ``order`` (a mapping node -> rank; default: the
     digraph's node order), so the result is deterministic.
 
+    >>> import networkx as nx
     >>> g = nx.DiGraph([("c", "b"), ("b", "a")])
     >>> g.add_node("d")
     >>> evaluation_order(g)
@@ -107,6 +131,8 @@ def evaluation_order(g: nx.DiGraph, targets: Iterable[str] | None = None, order=
     >>> evaluation_order(g, ["b"])
     ['c', 'b']
     """
+    import networkx as nx
+
     if order is None:
         order = {n: i for i, n in enumerate(g.nodes)}
     if targets is None:
@@ -126,11 +152,14 @@ def evaluation_order(g: nx.DiGraph, targets: Iterable[str] | None = None, order=
 def find_cycle(g: nx.DiGraph) -> list[str] | None:
     """A cycle as a closed node list ``[a, b, ..., a]``, or None for a DAG.
 
+    >>> import networkx as nx
     >>> find_cycle(nx.DiGraph([("a", "b"), ("b", "c")])) is None
     True
     >>> find_cycle(nx.DiGraph([("a", "b"), ("b", "c"), ("c", "a")]))
     ['a', 'b', 'c', 'a']
     """
+    import networkx as nx
+
     try:
         edges = nx.find_cycle(g)
     except nx.NetworkXNoCycle:
@@ -145,12 +174,10 @@ def parse_endpoint(text: str) -> tuple[str, str]:
     >>> parse_endpoint("grid1.net")
     ('grid1', 'net')
     """
-    if not isinstance(text, str) or text.count(".") != 1:
+    ends = split_endpoint(text)
+    if ends is None:
         raise LinkError(f"link endpoint {text!r} is not 'node.port'")
-    node, port = text.split(".")
-    if not node or not port:
-        raise LinkError(f"link endpoint {text!r} is not 'node.port'")
-    return node, port
+    return ends
 
 
 # -- model objects ----------------------------------------------------------------------------
@@ -182,7 +209,7 @@ class Signature:
         s(self, "input_ports", ports)
         s(self, "output_ports", {o.name: o.type for o in self.outputs})
 
-    def same_as(self, other: "Signature") -> bool:
+    def same_as(self, other: Signature) -> bool:
         return (
             self.inputs == other.inputs
             and self.outputs == other.outputs
@@ -194,7 +221,11 @@ class Signature:
 
 @dataclass
 class NodeInstance:
-    """One node of a graph. ``params`` is complete and validated."""
+    """One node of a graph. ``params`` is complete and validated.
+
+    ``nickname`` is the name the user gave it ("" for none: editors show the
+    type's title); it is editor state and changes no result.
+    """
 
     id: str
     type: type[Node]
@@ -202,11 +233,18 @@ class NodeInstance:
     pos: tuple[float, float] = (0.0, 0.0)
     preview: bool = True
     bypass: bool = False
-    signature: Signature | None = field(default=None, repr=False, compare=False)
+    signature: Signature = field(default_factory=lambda: Signature((), (), ()), repr=False, compare=False)
+    nickname: str = ""
 
     @property
     def type_id(self) -> str:
         return self.type.type_id
+
+    @property
+    def placeholder_for(self) -> str | None:
+        """The type id of a node type that is not installed, for a placeholder node; else None
+        (see :mod:`graph_engine.placeholder`)."""
+        return getattr(self.type, "placeholder_for", None)
 
 
 @dataclass(frozen=True)
@@ -230,11 +268,14 @@ class Link:
         return f"{self.src} -> {self.dst}"
 
 
+_CLASS_SIGNATURES: dict[type, Signature] = {}
+_NODE_SIGNATURE = Node.__dict__["signature"].__func__
+
+
 def _class_signature(cls: type[Node]) -> Signature:
-    sig = cls.__dict__.get("_hyparflow_signature")
+    sig = _CLASS_SIGNATURES.get(cls)
     if sig is None:
-        sig = Signature(cls.inputs, cls.outputs, cls.params)
-        setattr(cls, "_hyparflow_signature", sig)
+        sig = _CLASS_SIGNATURES[cls] = Signature(cls.inputs, cls.outputs, cls.params)
     return sig
 
 
@@ -281,9 +322,13 @@ class Graph:
         self._base_dir = Path(base_dir) if base_dir is not None else None
         self.inputs: dict[str, str] = {}
         self.outputs: dict[str, str] = {}
-        self.nx = nx.MultiDiGraph()
+        self._succ: dict[str, dict[str, int]] = {}  # node -> {successor: number of links}
+        self._pred: dict[str, dict[str, int]] = {}
+        self._nx_cache: tuple | None = None
         self._nodes: dict[str, NodeInstance] = {}
         self._links: dict[tuple[str, str], Link] = {}
+        self._groups: dict[str, Group] = {}
+        self._notes: dict[str, Note] = {}
         self._next_n: dict[str, int] = {}
         self._topo_version = 0
         self._log: list[str] = []
@@ -334,7 +379,7 @@ class Graph:
 
     # -- nodes -----------------------------------------------------------------------------
     def _new_id(self, cls: type[Node]) -> str:
-        stem = cls.type_id.split(".", 1)[1]
+        stem = type_name(cls.type_id)
         n = self._next_n.get(stem, 1)
         while f"{stem}{n}" in self._nodes:
             n += 1
@@ -342,7 +387,7 @@ class Graph:
         return f"{stem}{n}"
 
     def _signature(self, cls: type[Node], params: dict) -> Signature:
-        if cls.signature.__func__ is Node.signature.__func__:
+        if getattr(cls.signature, "__func__", None) is _NODE_SIGNATURE:
             return _class_signature(cls)
         try:
             res = cls.signature(dict(params), self._base_dir, self.registry)
@@ -358,51 +403,59 @@ class Graph:
 
     def add_node(
         self,
-        type_id: str,
+        type_id: str | type[Node],
         node_id: str | None = None,
         params: dict | None = None,
         pos=(0, 0),
         *,
         preview: bool = True,
         bypass: bool = False,
+        nickname: str = "",
         index: int | None = None,
     ) -> str:
         """Add a node of ``type_id``; returns its id (auto: type name + number, ``add1``).
 
-        ``params`` may be partial (the rest are defaults); each value is
-        validated (:class:`ParamError` names the param and value). ``index``
-        inserts at that position of :meth:`node_ids` (used by undo).
+        ``type_id`` is a registered id, or a node class itself (undo passes the
+        class of the node it removed). ``params`` may be partial (the rest are
+        defaults); each value is validated (:class:`ParamError` names the param
+        and value). ``index`` inserts at that position of :meth:`node_ids` (used by undo).
         """
-        cls = self.registry.get(type_id)
+        cls = type_id if isinstance(type_id, type) else self.registry.get(type_id)
         if node_id is None:
             node_id = self._new_id(cls)
-        elif not isinstance(node_id, str) or not _ID.match(node_id):
+        elif not is_identifier(node_id):
             raise ValueError(f"node id {node_id!r} is not an identifier (letters, digits, _)")
         elif node_id in self._nodes:
             raise ValueError(f"node id {node_id!r} is already taken")
+        nickname = check_nickname(nickname)
         given = dict(params or {})
         raw = {**cls.default_params(), **given}
         sig = self._signature(cls, raw)
         full = _fill_params(node_id, cls, sig, given)
-        inst = NodeInstance(node_id, cls, full, _pos(pos), bool(preview), bool(bypass), sig)
+        inst = NodeInstance(node_id, cls, full, _pos(pos), bool(preview), bool(bypass), sig, nickname)
         _insert_at(self._nodes, node_id, inst, index)
-        self.nx.add_node(node_id)
+        self._succ[node_id], self._pred[node_id] = {}, {}
         self._topology_changed(node_id)
         self.events.emit("node_added", node_id=node_id)
         return node_id
 
     def remove_node(self, node_id: str) -> None:
-        """Remove a node, its links (``link_removed`` first) and graph inputs/outputs naming it."""
+        """Remove a node, its links (``link_removed`` first), graph inputs/outputs naming it,
+        and its place in groups (``group_changed``)."""
         self.node(node_id)
         for lk in [lk for lk in self._links.values() if node_id in (lk.src_node, lk.dst_node)]:
             self.unlink(lk.dst)
+        for gid, grp in list(self._groups.items()):
+            if node_id in grp.nodes:
+                self._groups[gid] = dataclasses.replace(grp, nodes=tuple(n for n in grp.nodes if n != node_id))
+                self.events.emit("group_changed", group_id=gid)
         io = False
         for table in (self.inputs, self.outputs):
-            for name in [k for k, v in table.items() if v.split(".", 1)[0] == node_id]:
+            for name in [k for k, v in table.items() if endpoint_node(v) == node_id]:
                 del table[name]
                 io = True
         del self._nodes[node_id]
-        self.nx.remove_node(node_id)
+        del self._succ[node_id], self._pred[node_id]
         self._topology_changed(node_id)
         if io:
             self.events.emit("io_changed")
@@ -506,6 +559,8 @@ class Graph:
         try:
             return inst.signature.param_map[name]
         except KeyError:
+            if inst.placeholder_for is not None:
+                raise ParamError(f"node {node_id!r}: {inst.signature.error}; its params cannot be set") from None
             known = list(inst.signature.param_map)
             raise ParamError(f"node {node_id!r} ({inst.type_id}) has no param {name!r}; params: {known}") from None
 
@@ -550,6 +605,102 @@ class Graph:
         self.meta[key] = value
         self.events.emit("meta_changed")
 
+    def set_nickname(self, node_id: str, text: str) -> None:
+        """Name a node (printable, at most 80 characters; "" removes the nickname).
+
+        A :class:`~graph_engine.layout.LayoutError` (a ValueError) refuses other text.
+        Emits ``nickname_changed(node_id, nickname)`` when it changes.
+        """
+        inst = self.node(node_id)
+        text = check_nickname(text)
+        if text != inst.nickname:
+            inst.nickname = text
+            self.events.emit("nickname_changed", node_id=node_id, nickname=text)
+
+    # -- groups and notes (editor objects; they change no result) ----------------------------
+    @property
+    def groups(self) -> dict[str, Group]:
+        """The groups by id, in the order they were added (a copy: edit through the methods)."""
+        return dict(self._groups)
+
+    @property
+    def notes(self) -> dict[str, Note]:
+        """The notes by id, in the order they were added (a copy: edit through the methods)."""
+        return dict(self._notes)
+
+    def _check_group_nodes(self, group: Group) -> None:
+        for i, nid in enumerate(group.nodes):
+            if nid not in self._nodes:
+                raise LayoutError(f"nodes[{i}]", "the id of a node of the graph", repr(nid))
+
+    def add_group(self, group: Group, *, index: int | None = None) -> None:
+        """Add ``group`` (its id not taken, its nodes in the graph); emits ``group_added(group_id)``."""
+        if not isinstance(group, Group):
+            raise TypeError(f"add_group expects a Group, got {type(group).__name__}")
+        if group.id in self._groups:
+            raise ValueError(f"group id {group.id!r} is already taken")
+        self._check_group_nodes(group)
+        _insert_at(self._groups, group.id, group, index)
+        self.events.emit("group_added", group_id=group.id)
+
+    def remove_group(self, group_id: str) -> Group:
+        """Remove a group (its nodes stay); emits ``group_removed(group_id)``; returns it."""
+        grp = self.group(group_id)
+        del self._groups[group_id]
+        self.events.emit("group_removed", group_id=group_id)
+        return grp
+
+    def update_group(self, group_id: str, **changes) -> Group:
+        """Change ``title``, ``color`` or ``nodes`` of a group (validated); emits ``group_changed``."""
+        grp = self.group(group_id)
+        if "id" in changes:
+            raise ValueError("a group's id cannot change (remove it and add another)")
+        new = dataclasses.replace(grp, **changes)
+        self._check_group_nodes(new)
+        if new != grp:
+            self._groups[group_id] = new
+            self.events.emit("group_changed", group_id=group_id)
+        return new
+
+    def group(self, group_id: str) -> Group:
+        try:
+            return self._groups[group_id]
+        except (KeyError, TypeError):
+            raise KeyError(f"no group {group_id!r}") from None
+
+    def add_note(self, note: Note, *, index: int | None = None) -> None:
+        """Add ``note`` (its id not taken); emits ``note_added(note_id)``."""
+        if not isinstance(note, Note):
+            raise TypeError(f"add_note expects a Note, got {type(note).__name__}")
+        if note.id in self._notes:
+            raise ValueError(f"note id {note.id!r} is already taken")
+        _insert_at(self._notes, note.id, note, index)
+        self.events.emit("note_added", note_id=note.id)
+
+    def remove_note(self, note_id: str) -> Note:
+        """Remove a note; emits ``note_removed(note_id)``; returns it."""
+        note = self.note(note_id)
+        del self._notes[note_id]
+        self.events.emit("note_removed", note_id=note_id)
+        return note
+
+    def update_note(self, note_id: str, **changes) -> Note:
+        """Change ``text``, ``pos`` or ``size`` of a note (validated); emits ``note_changed``."""
+        note = self.note(note_id)
+        if "id" in changes:
+            raise ValueError("a note's id cannot change (remove it and add another)")
+        new = dataclasses.replace(note, **changes)
+        if new != note:
+            self._notes[note_id] = new
+            self.events.emit("note_changed", note_id=note_id)
+        return new
+
+    def note(self, note_id: str) -> Note:
+        try:
+            return self._notes[note_id]
+        except (KeyError, TypeError):
+            raise KeyError(f"no note {note_id!r}") from None
+
     # -- links -----------------------------------------------------------------------------
     def link(self, src: str, dst: str, *, replace: bool = False, index: int | None = None) -> Link:
         """Link output ``src`` ("node.port") to input ``dst``; returns the Link.
@@ -590,8 +741,8 @@ class Graph:
                 raise LinkError(f"cannot link {src} to {dst}: {dst} is already linked from {old.src} (unlink it first)")
         if sn == dn:
             raise LinkError(f"cannot link {src} to {dst}: it would close the cycle {sn} -> {sn}")
-        if nx.has_path(self.nx, dn, sn):
-            path = nx.shortest_path(self.nx, dn, sn)
+        path = self._path(dn, sn)
+        if path is not None:
             chain = " -> ".join([sn] + path)
             raise LinkError(f"cannot link {src} to {dst}: it would close the cycle {chain}")
         if old is not None:
@@ -600,7 +751,8 @@ class Graph:
             self.unlink(dst)
         lk = Link(sn, sp, dn, dp)
         _insert_at(self._links, (dn, dp), lk, index)
-        self.nx.add_edge(sn, dn, key=dp, src_port=sp)
+        self._succ[sn][dn] = self._succ[sn].get(dn, 0) + 1
+        self._pred[dn][sn] = self._pred[dn].get(sn, 0) + 1
         self._topology_changed(dn)
         self.events.emit("link_added", src=lk.src, dst=lk.dst)
         return lk
@@ -611,7 +763,12 @@ class Graph:
         lk = self._links.pop((dn, dp), None)
         if lk is None:
             return None
-        self.nx.remove_edge(lk.src_node, dn, key=dp)
+        for table, a, b in ((self._succ, lk.src_node, dn), (self._pred, dn, lk.src_node)):
+            n = table[a][b] - 1
+            if n:
+                table[a][b] = n
+            else:
+                del table[a][b]
         self._topology_changed(dn)
         self.events.emit("link_removed", src=lk.src, dst=lk.dst)
         return lk
@@ -637,16 +794,17 @@ class Graph:
     # -- graph inputs / outputs --------------------------------------------------------------
     def set_input(self, name: str, target: str) -> None:
         """Declare graph input ``name`` bound to param ``target`` ("node.param")."""
-        if not _ID.match(name):
+        if not is_identifier(name):
             raise ValueError(f"graph input name {name!r} is not an identifier")
         n, p = parse_endpoint(target)
-        self.param_spec(n, p)
+        if self.node(n).placeholder_for is None:  # a placeholder's params are unknown: kept as the file says
+            self.param_spec(n, p)
         self.inputs[name] = target
         self.events.emit("io_changed")
 
     def set_output(self, name: str, source: str) -> None:
         """Declare graph output ``name`` as output port ``source`` ("node.port")."""
-        if not _ID.match(name):
+        if not is_identifier(name):
             raise ValueError(f"graph output name {name!r} is not an identifier")
         n, p = parse_endpoint(source)
         if p not in self.node(n).signature.output_ports:
@@ -663,33 +821,155 @@ class Graph:
             self.events.emit("io_changed")
 
     # -- topology queries ----------------------------------------------------------------------
+    @property
+    def nx(self) -> nx.MultiDiGraph:
+        """The topology as a ``networkx.MultiDiGraph`` (one edge per link, keyed by the destination
+        port; a snapshot, rebuilt after a change): for analysis, not for editing."""
+        cached = self._nx_cache
+        if cached is not None and cached[0] == self._topo_version:
+            return cached[1]
+        import networkx as nx
+
+        g = nx.MultiDiGraph()
+        g.add_nodes_from(self._nodes)
+        for lk in self._links.values():
+            g.add_edge(lk.src_node, lk.dst_node, key=lk.dst_port, src_port=lk.src_port)
+        self._nx_cache = (self._topo_version, g)
+        return g
+
+    def _reach(self, start: Iterable[str], table: dict) -> set[str]:
+        seen: set[str] = set()
+        stack = list(start)
+        while stack:
+            n = stack.pop()
+            for m in table[n]:
+                if m not in seen:
+                    seen.add(m)
+                    stack.append(m)
+        return seen
+
+    def _path(self, a: str, b: str) -> list[str] | None:
+        """A shortest path of links from ``a`` to ``b`` (both ends included), or None."""
+        if a == b:
+            return [a]
+        back: dict[str, str | None] = {a: None}
+        frontier = [a]
+        while frontier:
+            nxt = []
+            for n in frontier:
+                for m in self._succ[n]:
+                    if m not in back:
+                        back[m] = n
+                        if m == b:
+                            path = [m]
+                            prev = back[m]
+                            while prev is not None:
+                                path.append(prev)
+                                prev = back[prev]
+                            return path[::-1]
+                        nxt.append(m)
+            frontier = nxt
+        return None
+
     def upstream(self, node_id: str) -> set[str]:
+        """Every node ``node_id`` depends on."""
         self.node(node_id)
-        return upstream(self.nx, node_id)
+        return self._reach([node_id], self._pred)
 
     def downstream(self, node_id: str) -> set[str]:
+        """Every node that depends on ``node_id``."""
         self.node(node_id)
-        return downstream(self.nx, node_id)
+        return self._reach([node_id], self._succ)
 
     def evaluation_order(self, targets: Iterable[str] | None = None) -> list[str]:
-        """Nodes needed for ``targets`` (default all), dependencies first, ties by insertion order."""
-        order = {n: i for i, n in enumerate(self._nodes)}
-        return evaluation_order(self.nx, targets, order)
+        """Nodes needed for ``targets`` (default all), dependencies first, ties by insertion order
+        (Kahn's algorithm with the insertion rank as priority)."""
+        ids = list(self._nodes)
+        if targets is not None:
+            targets = list(targets)
+            for t in targets:
+                if t not in self._nodes:
+                    raise KeyError(f"no node {t!r}")
+            need = self._reach(targets, self._pred) | set(targets)
+            ids = [n for n in ids if n in need]
+        rank = {n: i for i, n in enumerate(ids)}
+        indeg = {n: sum(1 for m in self._pred[n] if m in rank) for n in ids}
+        heap = [rank[n] for n in ids if indeg[n] == 0]
+        heapq.heapify(heap)
+        out = []
+        while heap:
+            n = ids[heapq.heappop(heap)]
+            out.append(n)
+            for m in self._succ[n]:
+                if m in rank:
+                    indeg[m] -= 1
+                    if indeg[m] == 0:
+                        heapq.heappush(heap, rank[m])
+        return out
+
+    # -- scripting: set inputs by name, evaluate the outputs ---------------------------------
+    def set(self, values: dict | None = None, /, **inputs: Any) -> None:
+        """Set graph inputs by name (``alpha=0.8``), or ``"node.param"`` keys in ``values``.
+
+        Each value is validated like a typed-in one (:class:`ParamError` names it);
+        an unknown name is a KeyError listing the graph's inputs.
+        """
+        for name, value in {**(values or {}), **inputs}.items():
+            target = self.inputs.get(name)
+            if target is None:
+                ends = split_endpoint(name)
+                if ends is None or ends[0] not in self._nodes:
+                    raise KeyError(f"no graph input {name!r}; inputs: {sorted(self.inputs)}")
+                target = name
+            nid, param = parse_endpoint(target)
+            self.set_param(nid, param, value)
+
+    def evaluate(self, **options: Any) -> dict[str, Any]:
+        """Compute the graph outputs and return their values by name.
+
+        ``options`` are :class:`~graph_engine.options.EvalOptions` fields
+        (``out_dir="out"`` also runs the exports into that folder). The graph
+        keeps one evaluator and its cache, so evaluating again after
+        :meth:`set` recomputes only what changed. A node that fails is an
+        :class:`EvaluationError` naming it and its message.
+        """
+        ev = getattr(self, "_script_evaluator", None)
+        if ev is None:
+            ev = self._script_evaluator = Evaluator(self)
+        if options:
+            ev.options = ev.options.replace(**options)
+        targets = list(dict.fromkeys(endpoint_node(s) for s in self.outputs.values()))
+        run_exports = ev.options.out_dir is not None
+        if run_exports:
+            targets += [n for n in self.export_nodes() if n not in targets]
+        states = ev.evaluate(targets, run_exports=run_exports)
+        failed = {n: st for n in self.evaluation_order(targets) if not (st := states[n]).ok}
+        if failed:
+            lines = [f"{n} ({self._nodes[n].type_id}): {st.status}: {'; '.join(st.messages)}"
+                     for n, st in failed.items()]
+            raise EvaluationError("the graph could not be evaluated:\n  " + "\n  ".join(lines), failed)
+        out = {}
+        for name, source in self.outputs.items():
+            nid, port = endpoint(source)
+            out[name] = ev.value(nid, port)
+        return out
 
     # -- copies ------------------------------------------------------------------------------
-    def copy(self) -> "Graph":
+    def copy(self) -> Graph:
         """An independent copy (same registry and base_dir; no event listeners)."""
         g = Graph(self.registry, meta=_copy.deepcopy(self.meta), base_dir=self._base_dir)
         for nid, inst in self._nodes.items():
             g._nodes[nid] = NodeInstance(
-                nid, inst.type, _copy.deepcopy(inst.params), inst.pos, inst.preview, inst.bypass, inst.signature
+                nid, inst.type, _copy.deepcopy(inst.params), inst.pos, inst.preview, inst.bypass, inst.signature,
+                inst.nickname,
             )
-            g.nx.add_node(nid)
+            g._succ[nid], g._pred[nid] = dict(self._succ[nid]), dict(self._pred[nid])
         for key, lk in self._links.items():
             g._links[key] = lk
-            g.nx.add_edge(lk.src_node, lk.dst_node, key=lk.dst_port, src_port=lk.src_port)
         g.inputs = dict(self.inputs)
         g.outputs = dict(self.outputs)
+        g._groups = dict(self._groups)
+        g._notes = dict(self._notes)
         g._next_n = dict(self._next_n)
         return g
 

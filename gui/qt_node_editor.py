@@ -15,7 +15,6 @@ double-click for the quick search, and drops from the palette.
 """
 from __future__ import annotations
 
-import json
 import re
 
 from PySide6.QtCore import QEvent, QPointF, QRectF, Qt, QTimer, Signal
@@ -26,6 +25,7 @@ from graph_engine.graph import LinkError
 from graph_engine.node import ParamError
 
 from . import theme
+from .qt_canvas_items import GROUP_COLORS, QtGroupItem, QtNoteItem
 from .qt_commands import push
 from .qt_node_item import QtNodeItem, QtPortItem
 from .qt_search import NODE_TYPE_MIME, QtQuickSearch
@@ -62,6 +62,8 @@ class QtNodeScene(QGraphicsScene):
 
     status = Signal(str, int)
     selected_nodes_changed = Signal(list)
+    #: the view should open an inline editor: ("node", id) a nickname, ("group", id) a title, ("note", id) a text
+    edit_requested = Signal(str, str)
 
     def __init__(self, graph, undo_stack, parent=None):
         super().__init__(parent)
@@ -71,6 +73,8 @@ class QtNodeScene(QGraphicsScene):
         self.wires: dict[str, QtWireItem] = {}   # by destination "node.port"
         self.states: dict[str, object] = {}
         self.last_refusal: str | None = None
+        self.last_error: str | None = None   # the engine's reason for the last refused edit
+        self.detail = True                   # False when the view is zoomed out below DETAIL_ZOOM
         self._drag = None          # wire being drawn: dict(wire, fixed port, picked-up link)
         self._hover_port = None
         self._syncing = False
@@ -82,15 +86,23 @@ class QtNodeScene(QGraphicsScene):
         self._refused_timer.timeout.connect(self._clear_refused_wires)
         self.setSceneRect(QRectF(-50_000, -50_000, 100_000, 100_000))
         self.setItemIndexMethod(QGraphicsScene.NoIndex)
+        self.group_items: dict[str, QtGroupItem] = {}
+        self.note_items: dict[str, QtNoteItem] = {}
         self._offs = [
             graph.events.connect(name, getattr(self, f"_on_{name}"))
             for name in ("node_added", "node_removed", "link_added", "link_removed", "param_changed",
-                         "node_moved", "flags_changed", "signature_changed")
+                         "node_moved", "flags_changed", "signature_changed", "nickname_changed",
+                         "group_added", "group_removed", "group_changed", "note_added", "note_removed",
+                         "note_changed")
         ]
         for node_id in graph.node_ids():
             self._on_node_added(node_id)
         for lk in graph.links():
             self._on_link_added(lk.src, lk.dst)
+        for group_id in graph.groups:
+            self._on_group_added(group_id)
+        for note_id in graph.notes:
+            self._on_note_added(note_id)
         self.selectionChanged.connect(self._on_selection_changed)
 
     def close(self) -> None:
@@ -106,6 +118,7 @@ class QtNodeScene(QGraphicsScene):
         self.node_items[node_id] = item
         inst = self.graph.node(node_id)
         item.set_flags(inst.preview, inst.bypass)
+        item.set_detail(self.detail)
         if node_id in self.states:
             item.set_state(self.states[node_id])
 
@@ -178,8 +191,137 @@ class QtNodeScene(QGraphicsScene):
             self._on_link_added(lk.src, lk.dst)
         self.node_items[node_id].setSelected(selected)
 
+    def _on_nickname_changed(self, node_id: str, nickname: str) -> None:
+        item = self.node_items.get(node_id)
+        if item is not None:
+            item.set_nickname(nickname)
+            self._refresh_groups_of(node_id)
+
+    def _on_group_added(self, group_id: str) -> None:
+        item = QtGroupItem(self, group_id)
+        self.addItem(item)
+        self.group_items[group_id] = item
+
+    def _on_group_removed(self, group_id: str) -> None:
+        item = self.group_items.pop(group_id, None)
+        if item is not None:
+            self.removeItem(item)
+
+    def _on_group_changed(self, group_id: str) -> None:
+        item = self.group_items.get(group_id)
+        if item is not None and group_id in self.graph.groups:
+            item.refresh()
+
+    def _on_note_added(self, note_id: str) -> None:
+        item = QtNoteItem(self, note_id)
+        self.addItem(item)
+        self.note_items[note_id] = item
+
+    def _on_note_removed(self, note_id: str) -> None:
+        item = self.note_items.pop(note_id, None)
+        if item is not None:
+            self.removeItem(item)
+
+    def _on_note_changed(self, note_id: str) -> None:
+        item = self.note_items.get(note_id)
+        if item is not None and note_id in self.graph.notes:
+            item.refresh()
+
+    def _refresh_groups_of(self, node_id: str) -> None:
+        for gid, item in self.group_items.items():
+            if node_id in self.graph.group(gid).nodes:
+                item.refresh()
+
     def _on_selection_changed(self) -> None:
         self.selected_nodes_changed.emit(self.selected_node_ids())
+
+    # -- names, groups and notes ------------------------------------------------------------------
+    def label(self, node_id: str) -> str:
+        """How a node is named to the user: its nickname, else its id."""
+        inst = self.graph.node(node_id) if node_id in self.graph else None
+        return (inst.nickname or node_id) if inst is not None else node_id
+
+    def set_nickname(self, node_id: str, text: str) -> bool:
+        """Rename a node ("" removes the nickname): one undo step; refused text says why on the status bar."""
+        text = str(text).strip()
+        if node_id not in self.graph or self.graph.node(node_id).nickname == text:
+            return False
+        return self._push(_commands().SetNickname(node_id, text))
+
+    def selected_group_ids(self) -> list[str]:
+        return [it.group_id for it in self.selectedItems() if isinstance(it, QtGroupItem)]
+
+    def selected_note_ids(self) -> list[str]:
+        return [it.note_id for it in self.selectedItems() if isinstance(it, QtNoteItem)]
+
+    def group_selection(self, title: str = "Group") -> str | None:
+        """Frame the selected nodes in a new group (one undo step); returns its id."""
+        from graph_engine.layout import Group
+
+        nodes = self.selected_node_ids()
+        if not nodes:
+            self.status.emit("select the nodes to group first", 4000)
+            return None
+        gid = _fresh_id("group", set(self.graph.groups))
+        color = GROUP_COLORS[len(self.graph.groups) % len(GROUP_COLORS)]
+        if not self._push(_commands().AddGroup(Group(gid, title, color, tuple(nodes)))):
+            return None
+        return gid
+
+    def ungroup_selection(self) -> bool:
+        """Remove the selected groups, or the groups of the selected nodes (their nodes stay)."""
+        gids = self.selected_group_ids()
+        if not gids:
+            chosen = set(self.selected_node_ids())
+            gids = [g for g, grp in self.graph.groups.items() if chosen & set(grp.nodes)]
+        if not gids:
+            return False
+        c = _commands()
+        parts = [c.RemoveGroup(g) for g in gids]
+        return self._push(parts[0] if len(parts) == 1 else c.Compound(f"Ungroup {len(parts)} groups", parts))
+
+    def edit_group(self, group_id: str, **changes) -> bool:
+        return self._push(_commands().EditGroup(group_id, **changes))
+
+    def add_note(self, pos=(0.0, 0.0), text: str = "", size=(220.0, 90.0)) -> str | None:
+        """Add a note at scene position ``pos`` (one undo step); returns its id."""
+        from graph_engine.layout import Note
+
+        if isinstance(pos, QPointF):
+            pos = (pos.x(), pos.y())
+        nid = _fresh_id("note", set(self.graph.notes))
+        if not self._push(_commands().AddNote(Note(nid, text, (round(pos[0]), round(pos[1])), size))):
+            return None
+        return nid
+
+    def edit_note(self, note_id: str, **changes) -> bool:
+        if note_id not in self.graph.notes:
+            return False
+        note = self.graph.note(note_id)
+        if all(tuple(getattr(note, k)) == tuple(v) if isinstance(v, (tuple, list)) else getattr(note, k) == v
+               for k, v in changes.items()):
+            return False
+        ok = self._push(_commands().EditNote(note_id, **changes))
+        if not ok:
+            self.note_items[note_id].refresh()
+        return ok
+
+    def request_rename_group(self, group_id: str) -> None:
+        self.edit_requested.emit("group", group_id)
+
+    def request_edit_note(self, note_id: str) -> None:
+        self.edit_requested.emit("note", note_id)
+
+    def request_rename(self, node_id: str) -> None:
+        self.edit_requested.emit("node", node_id)
+
+    def set_detail(self, full: bool) -> None:
+        """Full node detail, or (zoomed out) boxes with their titles only."""
+        full = bool(full)
+        if full != self.detail:
+            self.detail = full
+            for item in self.node_items.values():
+                item.set_detail(full)
 
     # -- evaluation states ---------------------------------------------------------------------
     def set_node_state(self, node_id: str, state) -> None:
@@ -217,8 +359,10 @@ class QtNodeScene(QGraphicsScene):
             push(self.undo_stack, self.graph, command)
         except (LinkError, ParamError, KeyError, ValueError) as exc:
             msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+            self.last_error = str(msg)
             self.status.emit(str(msg), 6000)
             return False
+        self.last_error = None
         return True
 
     def add_node(self, type_id: str, pos=(0.0, 0.0), params: dict | None = None) -> str | None:
@@ -280,15 +424,17 @@ class QtNodeScene(QGraphicsScene):
         return self._push(c.Compound(f"Delete {len(node_ids)} nodes", [c.RemoveNode(n) for n in node_ids]))
 
     def delete_selection(self) -> bool:
-        """Delete the selected nodes and wires (one undo step)."""
+        """Delete the selected nodes, wires, groups (not their nodes) and notes (one undo step)."""
         nodes = self.selected_node_ids()
         gone = set(nodes)
         wires = [it.dst for it in self.selectedItems() if isinstance(it, QtWireItem)
                  and it.src_port.node_item.node_id not in gone and it.dst_port.node_item.node_id not in gone]
-        if not nodes and not wires:
+        groups, notes = self.selected_group_ids(), self.selected_note_ids()
+        if not nodes and not wires and not groups and not notes:
             return False
         c = _commands()
-        parts = [c.RemoveLink(d) for d in wires] + [c.RemoveNode(n) for n in nodes]
+        parts = ([c.RemoveLink(d) for d in wires] + [c.RemoveGroup(g) for g in groups]
+                 + [c.RemoveNote(n) for n in notes] + [c.RemoveNode(n) for n in nodes])
         if len(parts) == 1:
             return self._push(parts[0])
         return self._push(c.Compound(f"Delete {len(parts)} items", parts))
@@ -382,46 +528,39 @@ class QtNodeScene(QGraphicsScene):
         for w in self.wires.values():
             if w.src_port.node_item is item or w.dst_port.node_item is item:
                 w.update_path()
+        if self.group_items:
+            self._refresh_groups_of(item.node_id)
 
     # -- clipboard -------------------------------------------------------------------------------
     def copy_selection(self) -> str | None:
-        """The selected nodes and the links between them as clipboard JSON (None if nothing selected)."""
+        """The selected nodes and the links between them as a graph fragment (None if nothing selected)."""
         ids = self.selected_node_ids()
         if not ids:
             return None
-        keep = set(ids)
-        nodes = []
-        for n in ids:
-            inst = self.graph.node(n)
-            nodes.append({"id": n, "type": inst.type_id, "params": inst.params, "pos": list(inst.pos),
-                          "preview": inst.preview, "bypass": inst.bypass})
-        links = [{"from": lk.src, "to": lk.dst} for lk in self.graph.links()
-                 if lk.src_node in keep and lk.dst_node in keep]
-        return json.dumps({"format": CLIPBOARD_MIME, "nodes": nodes, "links": links}, default=_json_default)
+        from graph_engine.fileformat import dumps_fragment
+
+        return dumps_fragment(self.graph, ids)
 
     def paste(self, text: str, at: QPointF | None = None) -> list[str]:
-        """Add the nodes of clipboard JSON ``text`` (as one undo step); returns the new ids.
+        """Add the nodes of a graph fragment ``text`` (as one undo step); returns the new ids.
 
         ``at``: scene position of the pasted group's top-left (default: offset from the originals).
-        Only JSON is read; unknown types are reported and skipped.
+        The fragment is checked by the graph file loader; nodes of types that are not installed
+        come in as placeholders.
         """
+        from graph_engine.fileformat import loads_fragment
+
         try:
-            doc = json.loads(text)
-        except (TypeError, ValueError):
+            frag = loads_fragment(text, registry=self.graph.registry, base_dir=self.graph.base_dir)
+        except (TypeError, ValueError):  # GraphFileError is a ValueError
             self.status.emit("paste: the clipboard holds no hyparflow nodes", 4000)
             return []
-        if not isinstance(doc, dict) or doc.get("format") != CLIPBOARD_MIME or not isinstance(doc.get("nodes"), list):
+        ids = frag.node_ids()
+        if not ids:
             self.status.emit("paste: the clipboard holds no hyparflow nodes", 4000)
             return []
-        entries = [e for e in doc["nodes"] if isinstance(e, dict) and isinstance(e.get("type"), str)]
-        unknown = sorted({e["type"] for e in entries if e["type"] not in self.graph.registry})
-        entries = [e for e in entries if e["type"] in self.graph.registry]
-        if not entries:
-            if unknown:
-                self.status.emit(f"paste: unknown node types {unknown}", 6000)
-            return []
-        xs = [float(e.get("pos", [0, 0])[0]) for e in entries]
-        ys = [float(e.get("pos", [0, 0])[1]) for e in entries]
+        xs = [frag.node(n).pos[0] for n in ids]
+        ys = [frag.node(n).pos[1] for n in ids]
         if at is None:
             self._paste_count += 1
             dx = dy = 40.0 * self._paste_count
@@ -431,27 +570,19 @@ class QtNodeScene(QGraphicsScene):
         id_map: dict[str, str] = {}
         c = _commands()
         parts = []
-        for e, x, y in zip(entries, xs, ys):
-            old = str(e.get("id", "node"))
+        for old, x, y in zip(ids, xs, ys):
+            inst = frag.node(old)
             new = _fresh_id(old, taken)
             taken.add(new)
             id_map[old] = new
-            params = e.get("params") if isinstance(e.get("params"), dict) else None
-            parts.append(c.AddNode(e["type"], new, params, (round(x + dx), round(y + dy)),
-                                   preview=e.get("preview") is not False, bypass=e.get("bypass") is True))
-        for lk in doc.get("links", []):
-            try:
-                (sn, sp), (dn, dp) = lk["from"].split("."), lk["to"].split(".")
-            except (KeyError, TypeError, ValueError, AttributeError):
-                continue
-            if sn in id_map and dn in id_map:
-                parts.append(c.AddLink(f"{id_map[sn]}.{sp}", f"{id_map[dn]}.{dp}"))
-        if not self._push(c.Compound(f"Paste {len(entries)} nodes", parts)):
+            parts.append(c.AddNode(inst.type, new, inst.params, (round(x + dx), round(y + dy)),
+                                   preview=inst.preview, bypass=inst.bypass, nickname=inst.nickname))
+        for lk in frag.links():
+            parts.append(c.AddLink(f"{id_map[lk.src_node]}.{lk.src_port}", f"{id_map[lk.dst_node]}.{lk.dst_port}"))
+        if not self._push(c.Compound(f"Paste {len(ids)} nodes", parts)):
             return []
         new_ids = list(id_map.values())
         self.select_nodes(new_ids)
-        if unknown:
-            self.status.emit(f"paste: skipped unknown node types {unknown}", 6000)
         return new_ids
 
     def duplicate_selection(self) -> list[str]:
@@ -656,12 +787,6 @@ def _fresh_id(old: str, taken: set[str]) -> str:
     return f"{stem}{n}"
 
 
-def _json_default(value):
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    raise TypeError(f"cannot copy a value of type {type(value).__name__}")
-
-
 class QtNodeEditor(QGraphicsView):
     """The view of a :class:`QtNodeScene`: zoom, pan, frame, quick search, palette drops.
 
@@ -671,11 +796,17 @@ class QtNodeEditor(QGraphicsView):
     """
 
     MIN_ZOOM, MAX_ZOOM = 0.15, 2.5
+    #: below this zoom nodes show their box and title only (rows and inline editors would not be readable)
+    DETAIL_ZOOM = 0.5
+    #: the smallest on-screen size (px) of the nodes' row text when a document opens
+    READABLE_PX = 9.0
 
     def __init__(self, scene: QtNodeScene | None = None, parent=None):
         super().__init__(parent)
         self.setRenderHints(QPainter.Antialiasing | QPainter.TextAntialiasing | QPainter.SmoothPixmapTransform)
-        self.setViewportUpdateMode(QGraphicsView.FullViewportUpdate)
+        # repaint what changed, not the whole canvas: a node's state or a slider repaints that node only
+        self.setViewportUpdateMode(QGraphicsView.SmartViewportUpdate)
+        self.setCacheMode(QGraphicsView.CacheBackground)
         self.setDragMode(QGraphicsView.RubberBandDrag)
         self.setRubberBandSelectionMode(Qt.IntersectsItemShape)
         self.setTransformationAnchor(QGraphicsView.AnchorUnderMouse)
@@ -689,6 +820,8 @@ class QtNodeEditor(QGraphicsView):
         self._space = False
         self.search: QtQuickSearch | None = None
         self._search_pos = QPointF()
+        self._inline = None   # (kind, id, editor) of the open inline editor
+        self.node_menu_actions: list = []   # more actions for a node's context menu (the window's Bake)
         if scene is not None:
             self.setScene(scene)
         self._make_actions()
@@ -712,10 +845,110 @@ class QtNodeEditor(QGraphicsView):
         self.select_all_action = act("Select &All", QKeySequence(QKeySequence.SelectAll), self.select_all)
         self.search_action = act("&Add Node…", QKeySequence(Qt.Key_Tab), lambda: self.open_search())
         self.arrange_action = act("A&rrange Nodes", QKeySequence("Ctrl+L"), self.arrange)
+        self.rename_action = act("Re&name…", QKeySequence(Qt.Key_F2), self.rename_selection)
+        self.group_action = act("&Group", QKeySequence("Ctrl+G"), lambda: self.node_scene.group_selection())
+        self.ungroup_action = act("U&ngroup", QKeySequence("Ctrl+Shift+G"), lambda: self.node_scene.ungroup_selection())
+        self.add_note_action = act("Add &Note", [], lambda: self.add_note_at_cursor())
 
     @property
     def node_scene(self) -> QtNodeScene:
         return self.scene()
+
+    # -- names, groups, notes: edited in place -------------------------------------------------------
+    def rename_selection(self) -> None:
+        """F2: rename the selected node (or group) where its name shows."""
+        scene = self.node_scene
+        nodes, groups = scene.selected_node_ids(), scene.selected_group_ids()
+        if len(nodes) == 1:
+            self.edit_inline("node", nodes[0])
+        elif not nodes and len(groups) == 1:
+            self.edit_inline("group", groups[0])
+
+    def add_note_at_cursor(self) -> str | None:
+        cursor = self.mapFromGlobal(self.cursor().pos())
+        if not self.viewport().rect().contains(cursor):
+            cursor = self.viewport().rect().center()
+        note = self.node_scene.add_note(self.mapToScene(cursor))
+        if note is not None:
+            self.edit_inline("note", note)
+        return note
+
+    def edit_inline(self, kind: str, item_id: str):
+        """Open the inline editor of a node's nickname, a group's title or a note's text; returns it.
+
+        Enter (Ctrl+Enter in a note) or leaving the field commits, as one undo step; Esc cancels.
+        """
+        from PySide6.QtWidgets import QLineEdit, QPlainTextEdit
+
+        scene = self.node_scene
+        self.close_inline(commit=True)
+        if kind == "node" and item_id in scene.node_items:
+            item = scene.node_items[item_id]
+            rect, text = item.mapRectToScene(item.title_rect()), scene.graph.node(item_id).nickname
+            editor = QLineEdit(self.viewport())
+            editor.setPlaceholderText(item.cls.title)
+        elif kind == "group" and item_id in scene.group_items:
+            item = scene.group_items[item_id]
+            rect, text = item.title_rect(), scene.graph.group(item_id).title
+            editor = QLineEdit(self.viewport())
+        elif kind == "note" and item_id in scene.note_items:
+            item = scene.note_items[item_id]
+            rect, text = item.mapRectToScene(item.rect()), scene.graph.note(item_id).text
+            editor = QPlainTextEdit(self.viewport())
+        else:
+            return None
+        editor.setObjectName("InlineEditor")
+        view = self.mapFromScene(rect).boundingRect()
+        editor.setGeometry(view.adjusted(0, 0, 0, 2) if kind != "note" else view)
+        if isinstance(editor, QLineEdit):
+            editor.setText(text)
+            editor.selectAll()
+            editor.returnPressed.connect(lambda: self.close_inline(commit=True))
+        else:
+            editor.setPlainText(text)
+        editor.installEventFilter(self)
+        self._inline = (kind, item_id, editor)
+        editor.show()
+        editor.setFocus()
+        return editor
+
+    def close_inline(self, *, commit: bool) -> None:
+        inline, self._inline = getattr(self, "_inline", None), None
+        if inline is None:
+            return
+        kind, item_id, editor = inline
+        text = editor.text() if hasattr(editor, "text") else editor.toPlainText()
+        editor.removeEventFilter(self)
+        editor.hide()
+        editor.deleteLater()
+        if commit:
+            scene = self.node_scene
+            if kind == "node":
+                scene.set_nickname(item_id, text)
+            elif kind == "group" and item_id in scene.graph.groups and text != scene.graph.group(item_id).title:
+                scene.edit_group(item_id, title=text)
+            elif kind == "note":
+                scene.edit_note(item_id, text=text)
+        self.setFocus()
+
+    def eventFilter(self, obj, event):  # noqa: N802
+        inline = getattr(self, "_inline", None)
+        if inline is not None and obj is inline[2]:
+            t = event.type()
+            if t == QEvent.ShortcutOverride and event.key() in (Qt.Key_Escape, Qt.Key_Tab, Qt.Key_Delete,
+                                                                 Qt.Key_Backspace, Qt.Key_F2):
+                event.accept()  # the field's keys, not the window's shortcuts (Esc cancels an evaluation there)
+                return True
+            if t == QEvent.KeyPress and event.key() == Qt.Key_Escape:
+                self.close_inline(commit=False)
+                return True
+            if (t == QEvent.KeyPress and event.key() in (Qt.Key_Return, Qt.Key_Enter)
+                    and event.modifiers() & Qt.ControlModifier):
+                self.close_inline(commit=True)
+                return True
+            if t == QEvent.FocusOut:
+                QTimer.singleShot(0, lambda: self.close_inline(commit=True))
+        return super().eventFilter(obj, event)
 
     # -- editing shortcuts --------------------------------------------------------------------------
     def copy(self) -> None:
@@ -756,27 +989,57 @@ class QtNodeEditor(QGraphicsView):
         if self.node_scene.arrange():
             self.frame_all()
 
-    def frame_all(self) -> None:
-        """Fit every node in the view (zoom capped at 1:1)."""
+    def frame_all(self, *, readable: bool = False) -> None:
+        """Fit every node in the view (zoom capped at 1:1).
+
+        ``readable``: never below the zoom at which the nodes' text is
+        :data:`READABLE_PX` pixels tall; a graph too large for that shows its
+        top-left part (where its inputs are) — what opening a document does.
+        """
         items = list(self.node_scene.node_items.values())
         if not items:
             self.resetTransform()
             self.centerOn(0, 0)
+            self._zoom_changed()
             return
         rect = items[0].sceneBoundingRect()
         for it in items[1:]:
             rect = rect.united(it.sceneBoundingRect())
         rect = rect.adjusted(-40, -40, 40, 40)
         self.fitInView(rect, Qt.KeepAspectRatio)
+        least = max(self.MIN_ZOOM, self.readable_zoom()) if readable else self.MIN_ZOOM
         if self.transform().m11() > 1.0:
             self.setTransform(QTransform())
             self.centerOn(rect.center())
-        elif self.transform().m11() < self.MIN_ZOOM:
-            self.setTransform(QTransform.fromScale(self.MIN_ZOOM, self.MIN_ZOOM))
-            self.centerOn(rect.center())
+        elif self.transform().m11() < least:
+            self.setTransform(QTransform.fromScale(least, least))
+            if readable:  # the top-left corner of the graph at the top-left of the view
+                view = self.viewport().rect()
+                self.centerOn(rect.left() + view.width() / (2 * least), rect.top() + view.height() / (2 * least))
+            else:
+                self.centerOn(rect.center())
+        self._zoom_changed()
+
+    def readable_zoom(self) -> float:
+        """The zoom at which the nodes' row text (8.5 pt) is :data:`READABLE_PX` pixels tall."""
+        px = 8.5 * max(self.logicalDpiY(), 1) / 72.0
+        return min(1.0, self.READABLE_PX / px)
+
+    def text_px(self) -> float:
+        """How tall the nodes' row text is on screen now (px)."""
+        return 8.5 * max(self.logicalDpiY(), 1) / 72.0 * self.zoom()
 
     def zoom(self) -> float:
         return self.transform().m11()
+
+    def _zoom_changed(self) -> None:
+        scene = self.scene()
+        if isinstance(scene, QtNodeScene):
+            scene.set_detail(self.zoom() >= self.DETAIL_ZOOM)
+
+    def setScene(self, scene) -> None:  # noqa: N802 - Qt API
+        super().setScene(scene)
+        self._zoom_changed()
 
     # -- quick search ---------------------------------------------------------------------------------
     def open_search(self, scene_pos: QPointF | None = None) -> QtQuickSearch:
@@ -824,6 +1087,7 @@ class QtNodeEditor(QGraphicsView):
         z = self.zoom()
         factor = max(self.MIN_ZOOM / z, min(self.MAX_ZOOM / z, factor))
         self.scale(factor, factor)
+        self._zoom_changed()
         event.accept()
 
     def keyPressEvent(self, event):  # noqa: N802
@@ -880,13 +1144,14 @@ class QtNodeEditor(QGraphicsView):
         scene = self.node_scene
         pos = self.mapToScene(event.pos())
         item = self.itemAt(event.pos())
-        while item is not None and not isinstance(item, (QtNodeItem, QtWireItem)):
+        while item is not None and not isinstance(item, (QtNodeItem, QtWireItem, QtGroupItem, QtNoteItem)):
             item = item.parentItem()
         menu = QMenu(self)
         if isinstance(item, QtNodeItem):
             if not item.isSelected():
                 scene.select_nodes([item.node_id])
             inst = scene.graph.node(item.node_id)
+            menu.addAction(self.rename_action)
             a = menu.addAction("Preview", lambda: scene.set_flag(item.node_id, "preview", not inst.preview))
             a.setCheckable(True)
             a.setChecked(inst.preview)
@@ -894,14 +1159,38 @@ class QtNodeEditor(QGraphicsView):
             b.setCheckable(True)
             b.setChecked(inst.bypass)
             menu.addSeparator()
+            menu.addAction(self.group_action)
+            if any(item.node_id in g.nodes for g in scene.graph.groups.values()):
+                menu.addAction(self.ungroup_action)
+            menu.addSeparator()
             menu.addAction(self.copy_action)
             menu.addAction(self.duplicate_action)
             menu.addAction(self.delete_action)
+            if self.node_menu_actions:
+                menu.addSeparator()
+                for a in self.node_menu_actions:
+                    menu.addAction(a)
         elif isinstance(item, QtWireItem):
             dst = item.dst
             menu.addAction(f"Unlink {dst}", lambda: scene.unlink(dst))
+        elif isinstance(item, QtGroupItem):
+            gid = item.group_id
+            scene.clearSelection()
+            item.setSelected(True)
+            menu.addAction("Rename Group…", lambda: self.edit_inline("group", gid))
+            colours = menu.addMenu("Colour")
+            for color in GROUP_COLORS:
+                a = colours.addAction(_swatch_icon(color), color, lambda c=color: scene.edit_group(gid, color=c))
+                a.setCheckable(True)
+                a.setChecked(scene.graph.group(gid).color == color)
+            menu.addAction(self.ungroup_action)
+        elif isinstance(item, QtNoteItem):
+            nid = item.note_id
+            menu.addAction("Edit Note", lambda: self.edit_inline("note", nid))
+            menu.addAction("Delete Note", lambda: scene._push(_commands().RemoveNote(nid)))
         else:
             menu.addAction("Add Node…", lambda: self.open_search(pos))
+            menu.addAction("Add Note", lambda: self.edit_inline("note", scene.add_note(pos)))
             menu.addAction(self.paste_action)
             menu.addSeparator()
             menu.addAction(self.select_all_action)
@@ -910,7 +1199,9 @@ class QtNodeEditor(QGraphicsView):
         menu.exec(event.globalPos())
 
     def mouseDoubleClickEvent(self, event):  # noqa: N802
-        if event.button() == Qt.LeftButton and self.itemAt(event.position().toPoint()) is None:
+        under = self.itemAt(event.position().toPoint())
+        if event.button() == Qt.LeftButton and (under is None or (isinstance(under, QtGroupItem) and not
+                                                 under.title_rect().contains(self.mapToScene(event.position().toPoint())))):
             self.open_search(self.mapToScene(event.position().toPoint()))
             event.accept()
             return
@@ -936,6 +1227,14 @@ class QtNodeEditor(QGraphicsView):
             self.setFocus()
         else:
             super().dropEvent(event)
+
+
+def _swatch_icon(color: str):
+    from PySide6.QtGui import QIcon, QPixmap
+
+    pm = QPixmap(12, 12)
+    pm.fill(QColor(color))
+    return QIcon(pm)
 
 
 _clipboard_hook = False

@@ -41,6 +41,7 @@ __all__ = [
     "NET_COLOR",
     "LINES_COLOR",
     "import_vtk",
+    "import_pyvista",
     "net_mesh",
     "mesh_polydata",
     "picture_mesh",
@@ -103,8 +104,13 @@ def import_vtk():
     import types
 
     import vtkmodules.vtkRenderingFreeType  # noqa: F401  (text for the scalar bar)
-    from vtkmodules import vtkCommonCore, vtkCommonDataModel, vtkRenderingAnnotation, vtkRenderingCore
-    from vtkmodules import vtkRenderingOpenGL2  # the OpenGL render window, mappers and passes
+    from vtkmodules import (
+        vtkCommonCore,
+        vtkCommonDataModel,
+        vtkRenderingAnnotation,
+        vtkRenderingCore,
+        vtkRenderingOpenGL2,  # the OpenGL render window, mappers and passes
+    )
     from vtkmodules.util import numpy_support
 
     ns = types.SimpleNamespace(numpy_support=numpy_support)
@@ -113,6 +119,14 @@ def import_vtk():
             if name.startswith("vtk"):
                 setattr(ns, name, getattr(mod, name))
     return ns
+
+
+def import_pyvista():
+    """Import pyvista (its readers: ``import.mesh``), EGL unless the environment chose otherwise; pictures do not."""
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    import pyvista
+
+    return pyvista
 
 
 def _rgb(color: str) -> tuple[float, float, float]:
@@ -315,7 +329,7 @@ def _lookup_table(vtk, clim):
 
 def _actor(vtk, poly, *, color: str, smooth: bool = False, lighting: bool = True, line_width: float | None = None,
            scalars: str | None = None, lut=None, clim=None, cells: bool = False):
-    """An actor with its mapper; surfaces are pushed back in depth so that lines on them are drawn without z-fighting."""
+    """An actor with its mapper; surfaces pushed back in depth, so that lines on them are drawn without z-fighting."""
     mapper = vtk.vtkPolyDataMapper()
     mapper.SetInputData(poly)
     mapper.SetInterpolateScalarsBeforeMapping(True)

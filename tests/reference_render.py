@@ -189,7 +189,7 @@ def _field_polydata(field: Field, samples: int = 4):
             j = np.minimum(c.astype(int), N - 2)
             a = (r - i)[:, None]
             b = (c - j)[None, :]
-            I, J = np.meshgrid(i, j, indexing="ij")
+            I, J = np.meshgrid(i, j, indexing="ij")  # noqa: E741
             grid = ((1 - a) * (1 - b) * vals[I, J] + a * (1 - b) * vals[I + 1, J]
                     + (1 - a) * b * vals[I, J + 1] + a * b * vals[I + 1, J + 1])
             poly.point_data[name] = grid.ravel()

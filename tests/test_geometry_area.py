@@ -33,7 +33,8 @@ def reference_area(f) -> float:
     """The integral of |x_s x x_t| over the unit square, nested adaptive quadrature (inner to 1e-15, outer 1e-14)."""
     f00, f10, f01, f11 = (np.asarray(f[i, j], float) for i, j in ((0, 0), (1, 0), (0, 1), (1, 1)))
 
-    def normal_length(s, t):  # (len(s), len(t)); x_s = (1-t)(f10 - f00) + t(f11 - f01), x_t = (1-s)(f01 - f00) + s(f11 - f10)
+    def normal_length(s, t):  # (len(s), len(t)) values of |x_s x x_t|
+        # x_s = (1-t)(f10 - f00) + t(f11 - f01), x_t = (1-s)(f01 - f00) + s(f11 - f10)
         xs = (1 - t)[None, :, None] * (f10 - f00) + t[None, :, None] * (f11 - f01)
         xt = (1 - s)[:, None, None] * (f01 - f00) + s[:, None, None] * (f11 - f10)
         return np.linalg.norm(np.cross(xs, xt), axis=2)
@@ -93,11 +94,11 @@ def test_the_fixed_four_point_rule_is_not_enough():
 def test_parallelograms_and_the_hypar_z_xy_in_closed_form():
     par = np.array([[[0, 0, 0], [1, 2, 0]], [[3, 0, 1], [4, 2, 1]]], float)
     assert float(patch_area(par)[0, 0]) == pytest.approx(np.linalg.norm(np.cross([3, 0, 1], [1, 2, 0])), rel=1e-15)
-    # the integral of sqrt(1 + x^2 + y^2) over the unit square, in closed form
+    # z = xy: the integral of sqrt(1 + x^2 + y^2) over the unit square is (sqrt 3 + 2 ln(2 + sqrt 3)) / 3 - pi / 18
     s3 = np.sqrt(3.0)
-    exact = (2 * s3 / 3 + 4 / 3 * np.log((1 + s3) / np.sqrt(2)) - np.pi / 6) / 2 + s3 / 6 + 2 / 3 * np.log(
-        (1 + s3) / np.sqrt(2)) - np.pi / 12 + 0 * 1.0
-    assert float(patch_area(hypar(1.0))[0, 0]) == pytest.approx(reference_area(hypar(1.0)), rel=1e-13)
+    exact = (s3 + 2.0 * np.log(2.0 + s3)) / 3.0 - np.pi / 18.0
+    assert float(patch_area(hypar(1.0))[0, 0]) == pytest.approx(exact, rel=1e-14)
+    assert reference_area(hypar(1.0)) == pytest.approx(exact, rel=1e-14)  # and the reference agrees
 
 
 @pytest.mark.parametrize("scale", [1e-60, 1e99])

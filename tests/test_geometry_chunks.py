@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 
 import tests.reference_certificates as ref
-from nodes.geometry import _vec
 from nodes.geometry import (
+    _vec,
     bilinear_mesh,
     c1_defect,
     conoidal_defect,
     lelievre,
     panel_table,
     patch_area,
-    rulings,
     ruling_angles,
+    rulings,
     singular_faces,
     smoothness,
     smoothness_fields,
@@ -149,7 +149,8 @@ def test_certificates_agree_with_the_per_sample_code(noise):
     s, r = smoothness(f), ref.smoothness(f, 1000)
     assert s.keys() == r.keys()
     assert abs(s["conoidal"] - r["conoidal"]) <= 1e-14
-    assert abs(s["star_planarity"] - r["star_planarity"]) <= 1e-14 + (1e-9 if noise <= 1e-5 else 1.0) * r["star_planarity"]
+    rel = 1e-9 if noise <= 1e-5 else 1.0  # where the first code's star refinement was accurate
+    assert abs(s["star_planarity"] - r["star_planarity"]) <= 1e-14 + rel * r["star_planarity"]
     assert s["c1_angle"] >= r["c1_angle"] - 1e-15  # the whole edge, not 1000 samples of it
     assert s["c1_angle"] == max(a.max() for a in c1_defect(f))  # smoothness() is the maximum of the fields
     if noise == 0.0:

@@ -1,4 +1,4 @@
-"""Pictures: the same scene gives the same picture whatever was rendered before; a fine grid is drawn as its sub-grid."""
+"""Pictures: a scene gives the same picture whatever was rendered before; a fine grid is drawn as its sub-grid."""
 from __future__ import annotations
 
 import numpy as np
@@ -83,7 +83,8 @@ def test_a_picture_loads_neither_pyvista_nor_matplotlib_and_a_run_without_one_lo
     picture = ("import sys; import numpy as np; from nodes.render import render_image; "
                "i, j = np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5), indexing='ij'); "
                "img = render_image(net=np.stack([i, j, i * j], axis=-1), width=64, height=48); "
-               "print(img.shape, sorted({m.split('.')[0] for m in sys.modules} & {'pyvista', 'matplotlib', 'vtkmodules'}))")
+               "loaded = {m.split('.')[0] for m in sys.modules}; "
+               "print(img.shape, sorted(loaded & {'pyvista', 'matplotlib', 'vtkmodules'}))")
     out = subprocess.run([sys.executable, "-c", picture], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "(48, 64, 3) ['vtkmodules']", out
     # the flagship without its picture: every other export, and no VTK at all
@@ -96,7 +97,8 @@ def test_a_picture_loads_neither_pyvista_nor_matplotlib_and_a_run_without_one_lo
     path = tmp_path / "no_picture.json"
     path.write_text(json.dumps(g))
     run = ("import sys; from graph_engine.cli import main\n"
-           "try:\n    main(['run', sys.argv[1], '--out', sys.argv[2]])\nexcept SystemExit as exc:\n    assert not exc.code\n"
+           "try:\n    main(['run', sys.argv[1], '--out', sys.argv[2]])\n"
+           "except SystemExit as exc:\n    assert not exc.code\n"
            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('vtkmodules', 'vtk', 'pyvista', 'matplotlib')))")
     res = subprocess.run([sys.executable, "-c", run, str(path), str(tmp_path / "out")], capture_output=True, text=True,
                          check=True)

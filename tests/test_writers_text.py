@@ -42,7 +42,8 @@ def test_negative_control_a_wrong_digit_does_not_read_back():
 
 
 def test_rows_and_integers():
-    assert float_rows("vn", np.array([[0.0, -0.5, 1e300], [2.0, 3.0, 4.0]])) == b"vn 0.0 -5.0e-01 1.0000000000000001e+300\nvn 2.0 3.0 4.0\n"
+    rows = float_rows("vn", np.array([[0.0, -0.5, 1e300], [2.0, 3.0, 4.0]]))
+    assert rows == b"vn 0.0 -5.0e-01 1.0000000000000001e+300\nvn 2.0 3.0 4.0\n"
     # a 3-digit exponent in a middle field does not fit its 24 bytes: that row is written by Python
     row = float_rows("v", np.array([[-1e-300, -1e-200, 1.0]]))
     assert row.startswith(b"v -") and b"e-300 -" in row and row.endswith(b" 1.0\n")

@@ -214,7 +214,8 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
         sel = np.flatnonzero(split)
         ha, hb = 0.5 * a[:, sel], 0.5 * b[:, sel]
         base = N0[:, sel]
-        quarters = [base + s0 * a[:, sel] + t0 * b[:, sel] for s0, t0 in ((0.0, 0.0), (0.5, 0.0), (0.0, 0.5), (0.5, 0.5))]
+        corners = ((0.0, 0.0), (0.5, 0.0), (0.0, 0.5), (0.5, 0.5))
+        quarters = [base + s0 * a[:, sel] + t0 * b[:, sel] for s0, t0 in corners]
         N0 = np.concatenate(quarters, axis=1)
         a, b = np.concatenate([ha] * 4, axis=1), np.concatenate([hb] * 4, axis=1)
         owner = np.tile(owner[sel], 4)

@@ -256,6 +256,27 @@ def _star_defects(e1, e2, e3, C: int, first_row: int, bad: Deferred) -> np.ndarr
     return np.sqrt(x, out=x)
 
 
+def _sin2(N, ia, ib, into, w, t, assign: bool) -> None:
+    """``into`` (+)= the squared sine of a corner angle, |x_s x x_t|^2 / (|x_s| |x_t|)^2 (``w``, ``t``: scratch)."""
+    _dot(N, N, w, t)
+    np.multiply(w, ia, out=w)
+    if assign:
+        np.multiply(w, ib, out=into)
+    else:
+        into += np.multiply(w, ib, out=w)
+
+
+def _det2(d, wa, wb, into, w, assign: bool) -> None:
+    """``into`` (+)= d^2 wa wb: a squared determinant of three unit edges (``w``: scratch)."""
+    w = w[: d.size]
+    np.multiply(d, d, out=w)
+    w *= wa
+    if assign:
+        np.multiply(w, wb, out=into)
+    else:
+        into += np.multiply(w, wb, out=w)
+
+
 def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool, conoidal: bool,
             reduce: bool = False):
     """Stars (R, C), C^1 angles along rows (R-2, C-1) and columns (R-1, C-2), conoidal rows (R-1,) of a net (R, C, 3).
@@ -373,40 +394,24 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
         i2t, i2u = il2s[1 : 1 + Lp], il2s[1 + C : 1 + C + Lp]  # 1 / |Et|^2, 1 / |Eu|^2
         Q2 = il2s[: Lv] * il2s[1 : 1 + Lv]  # at each vertex: 1 / the squared lengths of the two edges along
 
-        def sin2(N, ia, ib, into, assign=False):  # squared sine of a corner angle |x_s x x_t|^2 / (|x_s| |x_t|)^2
-            _dot(N, N, w, t)
-            np.multiply(w, ia, out=w)
-            if assign:
-                np.multiply(w, ib, out=into)
-            else:
-                into += np.multiply(w, ib, out=w)
-
-        def det2(d, wa, wb, into, assign=False):  # a squared determinant of three unit edges
-            np.multiply(d, d, out=w[: d.size])
-            w[: d.size] *= wa
-            if assign:
-                np.multiply(w[: d.size], wb, out=into)
-            else:
-                into += np.multiply(w[: d.size], wb, out=w[: d.size])
-
-        sin2(N10, i1a, i2u, e2[C : C + Lp], assign=True)
-        sin2(N11, i1b, i2u, e2[C + 1 : C + 1 + Lp])
+        _sin2(N10, i1a, i2u, e2[C : C + Lp], w, t, True)
+        _sin2(N11, i1b, i2u, e2[C + 1 : C + 1 + Lp], w, t, False)
         if cols is not None:
             _, _, d0, d2 = cols
             il_e = il1x[1 + C : 1 + C + Lp]
-            det2(d2, il_e, Q2[C : C + Lp], e3[C : C + Lp], assign=True)  # D2 of a column edge: its lower vertex
-            det2(d0, il_e, Q2[:Lp], e3[:Lp])  # D0: its upper vertex
+            _det2(d2, il_e, Q2[C : C + Lp], e3[C : C + Lp], w, True)  # D2 of a column edge: its lower vertex
+            _det2(d0, il_e, Q2[:Lp], e3[:Lp], w, False)  # D0: its upper vertex
         else:
             e3[C : C + Lp] = 0.0
-        sin2(N00, i1a, i2t, e2[:Lp])
-        sin2(N01, i1b, i2t, e2[1 : 1 + Lp])
+        _sin2(N00, i1a, i2t, e2[:Lp], w, t, False)
+        _sin2(N01, i1b, i2t, e2[1 : 1 + Lp], w, t, False)
         if rows is not None:
             _, _, d0, d2 = rows
             a, b = 1 + k0 * C, 1 + Lp
             Q1 = il1x[a : b + 1] * il1x[a + C : b + C + 1]  # at vertices a-1 .. b-1: the two edges across
             il_e = il2s[a:b]
-            det2(d0, il_e, Q1[:-1], e3[a - 1 : b - 1])  # D0 of a row edge: its left vertex
-            det2(d2, il_e, Q1[1:], e3[a:b])  # D2: its right vertex
+            _det2(d0, il_e, Q1[:-1], e3[a - 1 : b - 1], w, False)  # D0 of a row edge: its left vertex
+            _det2(d2, il_e, Q1[1:], e3[a:b], w, False)  # D2: its right vertex
             c = _dot(E1x[:, a + C : b + C], E1x[:, a:b], w[: b - a], t[: b - a])  # opposite edges across
             c *= c
             c *= Q1[:-1]

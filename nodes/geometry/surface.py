@@ -114,7 +114,7 @@ def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = Non
     return first_bad
 
 
-_TRIANGLES: "weakref.WeakValueDictionary[tuple[int, int], np.ndarray]" = weakref.WeakValueDictionary()
+_TRIANGLES: weakref.WeakValueDictionary[tuple[int, int], np.ndarray] = weakref.WeakValueDictionary()
 _LAST_TRIANGLES: list = []  # the most recent small index, kept alive (a slider moves, the grid stays)
 _KEEP_BYTES = 64 << 20
 

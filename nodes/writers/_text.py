@@ -259,10 +259,8 @@ def int_row_blocks(prefix: str, values: np.ndarray, *, repeat: int = 1, sep: str
     buf[:, -1] = 10
     cells_all = buf[:, len(head) : -1].view(_V4).reshape(len(buf), k, items)
     cells_all[:, :, 0] = space
-    pos = 3
-    for rep in range(repeat - 1):
+    for pos in range(3, 3 * repeat, 3):
         cells_all[:, :, pos] = sepi
-        pos += 3
     for r0 in range(0, n, rows):
         r1 = min(r0 + rows, n)
         blk = v[r0:r1]
@@ -275,10 +273,8 @@ def int_row_blocks(prefix: str, values: np.ndarray, *, repeat: int = 1, sep: str
             second[alone] = _LEADING[lo[alone]]
             second[alone & (lo == 0)] = zero
         cells = cells_all[: r1 - r0]
-        pos = 1
-        for rep in range(repeat):
+        for pos in range(1, 3 * repeat, 3):
             cells[:, :, pos] = first
             cells[:, :, pos + 1] = second
-            pos += 3
         b = buf[: r1 - r0]
         yield b[b != 0].tobytes()

@@ -1,0 +1,164 @@
+"""Fitting a net to a target: time of the construct.fit node, cold, warm and dragging, and the quality on the roof.
+
+* ``fit_21x21_ms``: a cold fit of a 21 x 21 net to a 20,000-point target (the
+  roof of ``examples/make_roof.py`` sampled on a 160 x 125 grid), through the
+  library node, target preparation and report included (goal <= 500).
+  Beside it, in the same run, the unit of work at that size: one evaluation
+  of the residuals with its normal equations, the closest points searched
+  afresh (``fit_iteration_ms``) and reused (``fit_iteration_cached_ms``).
+* ``fit_warm_ms``: the same node evaluated again after moving the middle
+  vertex's handle up by 1 % of the size, warm from the cached solution (goal
+  <= 50), median of ``--repeats``, each from the cold solution; and
+  ``fit_warm_down_ms`` for the move down, which pulls the net into the roof's
+  sag (a larger change of the fit: more iterations).
+* ``fit_drag_17x17_ms``: the studio's case, a 17 x 17 net re-fitted at every
+  step of a drag (8 steps of 0.25 % of the size), the slowest step (goal <= 100).
+* ``fit_rms_vs_best_hypar`` (goal <= 0.5), ``fit_rms_vs_kinked`` and
+  ``kinked_max_kink_deg``: ``examples/fit_roof.json`` evaluated as shipped;
+  ``fit_rms_vs_best_hypar_straight_roof``: the same on a saddle with straight
+  edges and a sag, which no smooth net can fit better than a hypar (an
+  affine minimal net whose boundary rows are straight is, in general, a hypar).
+
+Times are wall clock; the ``_cpu_ms`` lines are the process's CPU time over
+the same work (less sensitive to a busy machine).
+
+Run:  .venv/bin/python benchmarks/bench_fit.py [--repeats 3]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "examples"))
+
+from make_roof import roof_points  # noqa: E402
+
+from graph_engine import Evaluator  # noqa: E402
+from graph_engine.cache import Cache  # noqa: E402
+from graph_engine.fileformat import load  # noqa: E402
+from graph_engine.node import NodeContext  # noqa: E402
+from nodes.fit import Fit, target_of  # noqa: E402
+from nodes.geometry import fit as kernel  # noqa: E402
+from nodes.types import Mesh  # noqa: E402
+
+
+def grid_mesh(P: np.ndarray) -> Mesh:
+    nx, ny = P.shape[:2]
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    return Mesh(P.reshape(-1, 3), np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]), role="target")
+
+
+def roof_mesh(nx: int = 160, ny: int = 125) -> Mesh:
+    return grid_mesh(roof_points(nx, ny))
+
+
+def straight_roof_mesh(nx: int = 49, ny: int = 37) -> Mesh:
+    x, y = np.meshgrid(np.linspace(-12, 12, nx), np.linspace(-9, 9, ny), indexing="ij")
+    z = 6.0 - x * y / 30.0 + 0.8 * (1 - x * x / 144) * (1 - y * y / 81)
+    return grid_mesh(np.stack([x, y, z], axis=-1))
+
+
+def node_values(**kw):
+    values = {p.name: p.default for p in Fit.params}
+    values.update(rows=21, columns=21)
+    values.update(kw)
+    return values
+
+
+def timed(fn):
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, 1e3 * (time.perf_counter() - t0), 1e3 * (time.process_time() - c0)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args(argv)
+    mesh = roof_mesh()
+    print(f"target_points={len(mesh.vertices)}")
+    print(f"loadavg={os.getloadavg()[0]:.2f}")
+
+    # cold: a fresh cache, the node prepares the target and solves from the hypar
+    cache = Cache()
+    out, cold_ms, cold_cpu = timed(lambda: Fit().compute(NodeContext("fit", "construct.fit", cache=cache),
+                                                         target=mesh, **node_values()))
+    cold = cache.get(("fit-warm-start", "fit", 21, 21))
+    # the unit of work at this size: residuals and normal equations, closest points searched and reused
+    tgt = target_of(NodeContext("fit", "construct.fit", cache=cache), mesh)
+    (ba, bb), bs = kernel._border_data(tgt, "free", None, None, 21, 21)
+    spec = kernel._Spec(tgt, 21, 21, kernel.FitWeights(), "free", (ba, bb), bs, np.zeros((0, 5)), 1.0)
+    lvl = kernel._Level(spec, 21, 21)
+    lvl.evaluate(cold.x)
+    fresh = cached = float("inf")
+    for _ in range(max(3, args.repeats)):
+        fresh = min(fresh, timed(lambda: lvl.normal(lvl.evaluate(cold.x, tgt.footpoints())))[1])
+        cached = min(cached, timed(lambda: lvl.normal(lvl.evaluate(cold.x)))[1])
+    print(f"fit_21x21_ms={cold_ms:.1f}")
+    print(f"fit_21x21_cpu_ms={cold_cpu:.1f}")
+    print(f"fit_21x21_iterations={out['iterations']}")
+    print(f"fit_iteration_ms={fresh:.2f}")
+    print(f"fit_iteration_cached_ms={cached:.2f}")
+    print(f"ratio_fit_to_iteration={cold_ms / fresh:.1f}")
+    print(f"fit_21x21_goal_met={cold_ms <= 500}")
+
+    # warm: move the middle handle by 1 % of the size, from the cold solution each time
+    size = float(np.linalg.norm(mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0)))
+    f = out["net"].points
+    for name, sign in (("fit_warm", 1.0), ("fit_warm_down", -1.0)):
+        walls, cpus, its = [], [], []
+        for _ in range(args.repeats):
+            cache.put(("fit-warm-start", "fit", 21, 21), cold)
+            p = f[10, 10] + np.array([0.0, 0.0, 0.01 * size * sign])
+            res, ms, cpu = timed(lambda p=p: Fit().compute(NodeContext("fit", "construct.fit", cache=cache),
+                                                           target=mesh, **node_values(handles=[[10, 10, *p]])))
+            walls.append(ms)
+            cpus.append(cpu)
+            its.append(res["iterations"])
+        print(f"{name}_ms={statistics.median(walls):.1f}")
+        print(f"{name}_cpu_ms={statistics.median(cpus):.1f}")
+        print(f"{name}_iterations={max(its)}")
+        if sign > 0:
+            print(f"ratio_warm_to_cold={statistics.median(walls) / cold_ms:.3f}")
+            print(f"fit_warm_goal_met={statistics.median(walls) <= 50}")
+
+    # the studio: a 17 x 17 net re-fitted at every step of a drag
+    drag = Cache()
+    first = Fit().compute(NodeContext("fit", "construct.fit", cache=drag), target=mesh,
+                          **node_values(rows=17, columns=17))
+    p0 = first["net"].points[8, 8]
+    steps = []
+    for k in range(1, 9):
+        p = p0 + np.array([0.0, 0.0, 0.0025 * size * k])
+        steps.append(timed(lambda p=p: Fit().compute(NodeContext("fit", "construct.fit", cache=drag), target=mesh,
+                                                     **node_values(rows=17, columns=17, handles=[[8, 8, *p]])))[1])
+    print(f"fit_drag_17x17_ms={max(steps):.1f}")
+    print(f"fit_drag_17x17_median_ms={statistics.median(steps):.1f}")
+    print(f"fit_drag_goal_met={max(steps) <= 100}")
+
+    # quality on the shipped example, and on a roof no smooth net can follow
+    graph = load(ROOT / "examples" / "fit_roof.json")
+    ev = Evaluator(graph)
+    ev.evaluate(["fit"], run_exports=False)
+    rms, hyp, kinked = (ev.value("fit", p) for p in ("rms", "hypar_rms", "kinked_rms"))
+    print(f"fit_rms_vs_best_hypar={rms / hyp:.3f}")
+    print(f"fit_rms_vs_best_hypar_goal_met={rms / hyp <= 0.5}")
+    print(f"fit_rms_vs_kinked={rms / kinked:.3f}")
+    print(f"kinked_max_kink_deg={ev.value('fit', 'kinked_kink_deg'):.2f}")
+    straight = Fit().compute(NodeContext("s", "construct.fit"), target=straight_roof_mesh(),
+                             **node_values(rows=17, columns=13))
+    print(f"fit_rms_vs_best_hypar_straight_roof={straight['rms'] / straight['hypar_rms']:.3f}")
+    print(f"loadavg_end={os.getloadavg()[0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
