@@ -11,6 +11,7 @@ from nodes.geometry import (
     bilinear_mesh,
     c1_defect,
     conoidal_defect,
+    enneper,
     lelievre,
     panel_table,
     patch_area,
@@ -56,7 +57,7 @@ N = 120  # small enough to be quick, large enough for many chunks once they are 
 
 @pytest.fixture
 def small_chunks(monkeypatch):
-    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 512)
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 128)
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +67,8 @@ def net():
 
 STEPS = {
     "lelievre": lambda n, f, check: lelievre(n, check=check),
-    "singular_faces": lambda n, f, check: singular_faces(n, check=check),
+    # an Enneper co-normal net: its determinants' bound cannot tell them from zero, so the exact pass runs
+    "singular_faces": lambda n, f, check: singular_faces(enneper(u_count=N, v_count=N - 7), check=check),
     "smoothness": lambda n, f, check: smoothness(f, check=check),
     "bilinear_mesh": lambda n, f, check: bilinear_mesh(f, 3, check=check),
     "panel_table": lambda n, f, check: panel_table(f, check=check),
@@ -85,6 +87,25 @@ def test_a_raising_check_stops_the_step_early(net, small_chunks, name):
     with pytest.raises(Stop):
         step(net, f, check)
     assert calls["n"] == 3  # it stopped at the first check that raised, not at the end
+
+
+def test_star_shaped_nets_are_told_by_the_bound_and_the_others_face_by_face():
+    """singular_faces: the bound of the determinants decides a star-shaped net with one check; a net with a face of
+    the other sign (the bound cannot tell) is searched face by face and the face is found."""
+    import importlib
+
+    lel = importlib.import_module("nodes.geometry.lelievre")
+    n = thomsen_type1(0.6, u_count=N, v_count=N - 7)
+    left, right = lel._determinant_factors(n.u, n.v)
+    bounded = lel._bounded_summary(left, right)
+    d = left @ right
+    assert bounded is not None and bounded[0]
+    assert bounded[1] <= np.abs(d).min() and bounded[2] >= np.abs(d).max()  # bounds, not guesses
+    assert _count(lambda check: singular_faces(n, check=check)) == 1 and len(singular_faces(n)) == 0
+    v = n.v.copy()
+    v[40] = -v[40]  # one column of faces flips its sign
+    bad = singular_faces(type(n)(n.u, v))
+    assert len(bad) > 0 and lel._bounded_summary(*lel._determinant_factors(n.u, v)) is None
 
 
 def _equal(a, b) -> bool:

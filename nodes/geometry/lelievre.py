@@ -34,14 +34,54 @@ def _determinants(u: np.ndarray, v: np.ndarray, rows: slice = slice(None)) -> np
     return left[rows] @ right
 
 
-def _sign_summary(u: np.ndarray, v: np.ndarray, check: Check = None) -> tuple[bool, float, float]:
-    """(every face has one sign, smallest |det|, largest |det|) in chunks of face rows.
+_BOUND_COLUMNS = 64  # face columns per block of the determinants' bound
 
-    Two reductions per chunk (its smallest and largest determinant): when all
-    have one sign they give the smallest and largest |det| too; when the signs
-    are mixed the caller looks at the faces one by one anyway.
+
+def _bounded_summary(left: np.ndarray, right: np.ndarray) -> tuple[bool, float, float] | None:
+    """(True, a lower bound of the smallest |det|, an upper bound of the largest) when the bound shows one sign.
+
+    det_ij = <left_i, right_j>; for the columns j of a block with centre c and
+    radius r (the largest |right_j - c|), <left_i, right_j> lies within
+    <left_i, c> +- |left_i| r (Cauchy-Schwarz), widened by 1e-9 of the scale
+    for rounding.  The determinants vary smoothly along a net, so blocks of
+    64 columns bound them tightly: one product of 1/64 the size instead of
+    all of them.  None when a block cannot tell (the exact pass decides).
+    """
+    cols = right.shape[1]
+    if cols == 0 or left.shape[0] == 0:
+        return None
+    starts = np.arange(0, cols, _BOUND_COLUMNS)
+    centres = np.add.reduceat(right, starts, axis=1) / np.diff(np.r_[starts, cols])
+    block = np.repeat(np.arange(len(starts)), np.diff(np.r_[starts, cols]))
+    radius = np.sqrt(((right - centres[:, block]) ** 2).sum(axis=0))
+    rad = np.maximum.reduceat(radius, starts)
+    rad += 1e-9 * (np.sqrt((centres**2).sum(axis=0)) + rad)
+    mid = left @ centres  # (faces rows, blocks)
+    spread = np.sqrt((left**2).sum(axis=1))[:, None] * rad[None, :]
+    lower, upper = mid - spread, mid + spread
+    if lower.min() > 0.0:
+        return True, float(lower.min()), float(upper.max())
+    if upper.max() < 0.0:
+        return True, float(-upper.max()), float(-lower.min())
+    return None
+
+
+def _sign_summary(u: np.ndarray, v: np.ndarray, check: Check = None) -> tuple[bool, float, float]:
+    """(every face has one sign, smallest |det|, largest |det|), or bounds of the two that show the sign.
+
+    First the bound of :func:`_bounded_summary`; if it cannot tell, two
+    reductions per chunk of face rows (its smallest and largest determinant):
+    when all have one sign they give the smallest and largest |det| too; when
+    the signs are mixed the caller looks at the faces one by one anyway.  The
+    callers only ask whether the faces are clearly of one sign and far from
+    zero, so bounds give the same answers.
     """
     left, right = _determinant_factors(u, v)
+    if check is not None:
+        check()
+    bounded = _bounded_summary(left, right)
+    if bounded is not None:
+        return bounded
     dmin, dmax = np.inf, -np.inf
     d = np.empty((chunk_rows(4 * right.shape[1]), right.shape[1]))
     for i0, i1 in row_chunks(left.shape[0], 4 * right.shape[1], check):
@@ -92,7 +132,7 @@ def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True, 
     with a_0 = b_0 = 0, so that f_00 = v_0 x u_0 + ``origin``.  The (M, N, 3)
     result is one matrix product of the (M, 7) rows (u_i, 1, a_i) with a
     (7, 3N) matrix built from the v_j, a single pass over the output.  The
-    products are thin (inner dimension 7, in chunks of rows), so they are
+    products are thin (inner dimension 7, in blocks of rows), so they are
     bound by writing the output, not by arithmetic: one OpenBLAS thread does
     them as fast as two (``benchmarks/bench_kernel.py --only blas`` measured
     1-thread / 2-thread time 0.94 on a 2000 x 2000 net with the machine
@@ -158,7 +198,9 @@ def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True, 
     right[6, :, 2] = 1.0
     right = right.reshape(7, 3 * N)
     f = np.empty((M, 3 * N))
-    for i0, i1 in row_chunks(M, 3 * N, check):
+    # sixteen chunks' worth of rows a product (written straight into f, no temporaries): OpenBLAS runs these
+    # thin products (inner dimension 7) 1.5 x faster over 160 rows than over 10 (2000 x 2000)
+    for i0, i1 in row_chunks(M, max(1, 3 * N // 16), check):
         np.matmul(left[i0:i1], right, out=f[i0:i1])
     return f.reshape(M, N, 3)
 
