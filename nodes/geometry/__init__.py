@@ -15,19 +15,16 @@ lists them in.  Bad input raises a :class:`GeometryError` subclass naming the
 quantity and the index; a co-normal net that is not star-shaped gives a
 :class:`SingularFacesWarning` from :func:`lelievre`.
 """
-from .errors import (
-    DegenerateError,
-    GeometryError,
-    InputTypeError,
-    NonFiniteError,
-    RegularityError,
-    ShapeError,
-    SingularFacesWarning,
+from .affine import (
+    affine_map_to_corners,
+    affine_normals,
+    apply_affine,
+    conormals,
+    corner_points,
+    fit_corners,
+    gauss_image,
+    patch_axes,
 )
-from .types import AffineMinimalNet, TranslationalNet
-from .lelievre import conormal_determinants, lelievre, lelievre_net, shift_origin, singular_faces
-from .curves import ellipse_arc, hyperbola, line, parabola, polyline, subdivide_4pt
-from .translational import enneper, enneper_surface, thomsen_type1, thomsen_type1_surface, translational_net
 from .analysis import (
     c1_defect,
     conoidal_defect,
@@ -40,17 +37,20 @@ from .analysis import (
     twist,
     warp,
 )
-from .affine import (
-    affine_map_to_corners,
-    affine_normals,
-    apply_affine,
-    conormals,
-    corner_points,
-    fit_corners,
-    gauss_image,
-    patch_axes,
+from .curves import ellipse_arc, hyperbola, line, parabola, polyline, subdivide_4pt
+from .errors import (
+    DegenerateError,
+    GeometryError,
+    InputTypeError,
+    NonFiniteError,
+    RegularityError,
+    ShapeError,
+    SingularFacesWarning,
 )
+from .lelievre import conormal_determinants, lelievre, lelievre_net, shift_origin, singular_faces
 from .surface import bilinear_mesh, rulings
+from .translational import enneper, enneper_surface, thomsen_type1, thomsen_type1_surface, translational_net
+from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = [
     # errors and types
@@ -107,13 +107,13 @@ __all__ = [
     "rulings",
 ]
 from .bjorling import *  # noqa: E402,F401,F403  (sec. 3.1-3.2)
-from .zigzag import *  # noqa: E402,F401,F403  (sec. 3.3)
-from .refine import *  # noqa: E402,F401,F403  (sec. 3.4)
-from .isotropic import *  # noqa: E402,F401,F403  (sec. 4)
 from .bjorling import __all__ as _bjorling_all  # noqa: E402
-from .zigzag import __all__ as _zigzag_all  # noqa: E402
-from .refine import __all__ as _refine_all  # noqa: E402
+from .isotropic import *  # noqa: E402,F401,F403  (sec. 4)
 from .isotropic import __all__ as _isotropic_all  # noqa: E402
+from .refine import *  # noqa: E402,F401,F403  (sec. 3.4)
+from .refine import __all__ as _refine_all  # noqa: E402
+from .zigzag import *  # noqa: E402,F401,F403  (sec. 3.3)
+from .zigzag import __all__ as _zigzag_all  # noqa: E402
 
 __all__ += _bjorling_all + _zigzag_all + _refine_all + _isotropic_all
 

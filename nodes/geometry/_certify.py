@@ -53,6 +53,8 @@ the eigenvectors of the 3 x 3 Gram matrix and the residuals computed directly
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ._vec import Check, row_chunks, sdot
@@ -132,15 +134,20 @@ def _vanishing(X0, X1, scale2):
     return sdot(m, m) <= _SINGULAR * _SINGULAR * scale2, t
 
 
+@dataclass(slots=True)
 class _Edges:
     """A block of edges of one family, as flat (3, m) views: e (the edges), A0, A1 / B0, B1 (the across edges
     below / above at the edge's two ends), L0, L1 / H0, H1 (the corner normals below / above there)."""
 
-    __slots__ = ("e", "A0", "A1", "B0", "B1", "L0", "L1", "H0", "H1")
-
-    def __init__(self, **kw):
-        for k, v in kw.items():
-            setattr(self, k, v)
+    e: np.ndarray
+    A0: np.ndarray
+    A1: np.ndarray
+    B0: np.ndarray
+    B1: np.ndarray
+    L0: np.ndarray
+    L1: np.ndarray
+    H0: np.ndarray
+    H1: np.ndarray
 
 
 def _c1_edges(E: _Edges, le, screen: float, C: int, pad: list[int], out, first: int, slot: str, bad: Deferred,
@@ -324,7 +331,7 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
         l1 = l1x[1 + C : 1 + C + Lp]
         l2v = l2s[1 : 1 + Lv].reshape(n + 1, C)[:, : C - 1]
         bad.shortest = min(bad.shortest, float(l1.min()), float(l2v.min()) if l2v.size else np.inf)
-        if conoidal:
+        if out_con is not None:  # conoidal
             E1 = E1x[:, 1 + C : 1 + C + Lp].reshape(3, n, C)
             out_con[p0:p1] = plane_defects(E1 / np.sqrt(l1.reshape(n, C)))
         if not need_c1:
@@ -427,7 +434,7 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
         rw = np.arange(p0, p1)
         e1 = (col_edges[None, :] + ((rw > 0).astype(float) + 1.0)[:, None]).reshape(-1)
         d = _star_defects(e1, e2[:Lp], e3[:Lp], C, p0, bad)
-        if reduce:
+        if out_star is None:  # reduce
             top["star"] = max(top["star"], float(d.max()))
         else:
             out_star[p0:p1] = d.reshape(n, C)
@@ -442,7 +449,7 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
             c = sdot(E2[:, 1:-1], E2[:, :-2])
             e2[1:-1] += 1.0 - c * c * (il2[1:-1] * il2[:-2])
         d = _star_defects(col_edges + 1.0, e2, e3, C, R - 1, bad)
-        if reduce:
+        if out_star is None:  # reduce
             top["star"] = max(top["star"], float(d.max()))
         else:
             out_star[R - 1] = d

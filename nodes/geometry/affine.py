@@ -116,8 +116,8 @@ def conormals(f, *, rtol: float | None = 1e-7, return_orientation: bool = False)
         (1, 1): _cross(f11 - f01, f10 - f11),
         (1, 0): _cross(f10 - f11, f00 - f10),
     }
-    for k in est:
-        est[k] *= lam[..., None]
+    for corner in est:
+        est[corner] *= lam[..., None]
     # relative signs of neighbouring patches from their estimates at a shared vertex
     P, Q = vol.shape
     sgn = np.ones((P, Q))

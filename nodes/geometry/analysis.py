@@ -702,6 +702,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) 
             rr = np.sqrt(sdot(Nc, Nc))
             rr /= np.abs(sdot(x, y))
         ratio = rr if ratio is None else np.minimum(ratio, rr, out=ratio)
+    assert ratio is not None  # four corners
     put("ruling_angle", np.arctan(ratio))
     # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
     cn = 2.0 * np.sqrt(sdot(Nmid, Nmid))

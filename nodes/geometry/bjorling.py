@@ -69,7 +69,9 @@ def _net_from_diagonal_and_subdiagonal(diag: np.ndarray, sub: np.ndarray) -> Tra
     return TranslationalNet(u, v)
 
 
-def _net_from_diagonal_normals(points: np.ndarray, normals: np.ndarray, axes: np.ndarray, who: str, allow_singular: bool):
+def _net_from_diagonal_normals(
+    points: np.ndarray, normals: np.ndarray, axes: np.ndarray, who: str, allow_singular: bool
+) -> AffineMinimalNet:
     """Eq. 12 for the off-diagonal co-normals, then the translational completion and Lelievre (thm 7)."""
     df = np.diff(points, axis=0)
     sub = 0.5 * (normals[:-1] + normals[1:] - np.cross(axes, df))  # eq. 12: n_{i+1,i}
@@ -83,7 +85,9 @@ def _net_from_diagonal_normals(points: np.ndarray, normals: np.ndarray, axes: np
 def _axes_input(axes, N: int):
     a = as_polyline("bjorling: diagonal_axes", axes, min_points=1)
     if a.shape[0] not in (N - 1, N):
-        raise ShapeError(f"bjorling: diagonal_axes must have shape ({N - 1}, 3) or ({N}, 3) for {N} knots, got {a.shape}")
+        raise ShapeError(
+            f"bjorling: diagonal_axes must have shape ({N - 1}, 3) or ({N}, 3) for {N} knots, got {a.shape}"
+        )
     z = np.sqrt(_dot(a, a)) == 0.0
     if z.any():
         raise DegenerateError(f"bjorling: diagonal axis a_ii is the zero vector at i = {int(np.argmax(z))}")
@@ -164,7 +168,9 @@ def bjorling(
     a = _axes_input(diagonal_axes, N)
     if a.shape[0] == N:
         if last_axis is not None:
-            raise ShapeError("bjorling: give the extra axis a_NN either as an N-th row of diagonal_axes or as last_axis, not both")
+            raise ShapeError(
+                "bjorling: give the extra axis a_NN either as an N-th row of diagonal_axes or as last_axis, not both"
+            )
         last = a[-1]
         a = a[:-1]
     else:
@@ -182,7 +188,9 @@ def _bjorling_normals(p, df, a, first_normal, last) -> np.ndarray:
         n0 = as_vector("bjorling: first_normal", first_normal)
     s = float(_dot(a[0], n0))
     if abs(s) <= 1e-12 * np.linalg.norm(a[0]) * np.linalg.norm(n0):
-        raise RegularityError(f"bjorling: first_normal {n0.tolist()} is orthogonal to a_00 (eq. 9 needs <a_00, n_00> = 1)")
+        raise RegularityError(
+            f"bjorling: first_normal {n0.tolist()} is orthogonal to a_00 (eq. 9 needs <a_00, n_00> = 1)"
+        )
     normals = np.empty((N, 3))
     normals[0] = n0 / s
     for i in range(N - 1):
@@ -262,7 +270,9 @@ def initial_diagonal_normals(diagonal_points, *, first_normal=None, scale=None) 
             raise ShapeError("initial_diagonal_normals: the default first normal needs N >= 3 knots; give first_normal")
         b = np.cross(df[0], df[1])
         if np.linalg.norm(b) <= 1e-12 * np.linalg.norm(df[0]) * np.linalg.norm(df[1]):
-            raise DegenerateError("initial_diagonal_normals: knots 0, 1, 2 are collinear (no binormal); give first_normal")
+            raise DegenerateError(
+                "initial_diagonal_normals: knots 0, 1, 2 are collinear (no binormal); give first_normal"
+            )
         x, y = df[0], df[0] + df[1]
         r = np.cross(_dot(x, x) * y - _dot(y, y) * x, b) / (2.0 * _dot(b, b))  # f_00 -> circumcentre
         n0 = b / np.linalg.norm(b) + r / np.linalg.norm(r)
@@ -290,8 +300,9 @@ def initial_diagonal_normals(diagonal_points, *, first_normal=None, scale=None) 
     return n * scale
 
 
-def _binormal_directions(p: np.ndarray) -> np.ndarray:
-    """(f_{i-1} - f_i) x (f_{i+1} - f_i) for the interior knots, unit, ends copied from the neighbour."""
+def _binormal_directions(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(f_{i-1} - f_i) x (f_{i+1} - f_i) for the interior knots, unit, ends copied from the neighbour; and
+    whether each is defined (the knots not collinear there)."""
     N = p.shape[0]
     if N < 3:
         raise ShapeError(f"offset_normals: needs at least 3 diagonal knots, got {N}")

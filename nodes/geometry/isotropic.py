@@ -37,7 +37,15 @@ import numpy as np
 
 from ._vec import cross2 as _cross2
 from .affine import apply_affine
-from .errors import DegenerateError, GeometryError, NonFiniteError, RegularityError, ShapeError, _check_magnitude, as_net
+from .errors import (
+    DegenerateError,
+    GeometryError,
+    NonFiniteError,
+    RegularityError,
+    ShapeError,
+    _check_magnitude,
+    as_net,
+)
 from .lelievre import lelievre
 from .types import AffineMinimalNet, TranslationalNet
 
@@ -184,11 +192,15 @@ def tangent_planes(f) -> np.ndarray:
     bad = ~(mn > 1e-13 * ref)
     if bad.any():
         i, j = (int(k) for k in np.argwhere(bad)[0])
-        raise DegenerateError(f"tangent_planes: the edges at vertex (i, j) = ({i}, {j}) are parallel (no tangent plane)")
+        raise DegenerateError(
+            f"tangent_planes: the edges at vertex (i, j) = ({i}, {j}) are parallel (no tangent plane)"
+        )
     bad = np.abs(m[..., 2]) <= 1e-12 * mn
     if bad.any():
         i, j = (int(k) for k in np.argwhere(bad)[0])
-        raise DegenerateError(f"tangent_planes: the tangent plane at vertex (i, j) = ({i}, {j}) is vertical (isotropic)")
+        raise DegenerateError(
+            f"tangent_planes: the tangent plane at vertex (i, j) = ({i}, {j}) is vertical (isotropic)"
+        )
     a = -m[..., 0] / m[..., 2]
     b = -m[..., 1] / m[..., 2]
     return np.stack([a, b, f[..., 2] - a * f[..., 0] - b * f[..., 1]], axis=-1)
@@ -199,7 +211,9 @@ def _edge_torsion(E: np.ndarray, dg: np.ndarray, label: str) -> np.ndarray:
     bad = ee == 0.0
     if bad.any():
         i, j = (int(k) for k in np.argwhere(bad)[0])
-        raise DegenerateError(f"isotropic_torsion: the {label} edge at (i, j) = ({i}, {j}) is vertical (isotropic; zero i-length)")
+        raise DegenerateError(
+            f"isotropic_torsion: the {label} edge at (i, j) = ({i}, {j}) is vertical (isotropic; zero i-length)"
+        )
     return _cross2(E, dg) / ee
 
 
@@ -356,7 +370,9 @@ def _isotropic_fit(base: AffineMinimalNet, lam: float, c0: float, c1: float, c2:
 def _check_top_view(tu: np.ndarray, tv: np.ndarray, who: str) -> None:
     scale = max(float(np.ptp(np.vstack([tu, tv]), axis=0).max()), np.finfo(float).tiny)
     if np.abs(tu[0] - tv[0]).max() > 1e-12 * scale:
-        raise GeometryError(f"{who}: top_u[0] = {tu[0].tolist()} and top_v[0] = {tv[0].tolist()} must be the same point f'_00")
+        raise GeometryError(
+            f"{who}: top_u[0] = {tu[0].tolist()} and top_v[0] = {tv[0].tolist()} must be the same point f'_00"
+        )
     for name, t in (("top_u", tu), ("top_v", tv)):
         L = np.linalg.norm(np.diff(t, axis=0), axis=1)
         bad = L <= 1e-14 * scale
@@ -370,7 +386,9 @@ def _check_top_view(tu: np.ndarray, tv: np.ndarray, who: str) -> None:
     bad = np.abs(cr) <= 1e-12 * ref
     if bad.any():
         i, j = (int(k) for k in np.argwhere(bad)[0])
-        raise DegenerateError(f"{who}: the top view of patch (i, j) = ({i}, {j}) is degenerate (top_u and top_v steps parallel)")
+        raise DegenerateError(
+            f"{who}: the top view of patch (i, j) = ({i}, {j}) is degenerate (top_u and top_v steps parallel)"
+        )
     s = np.sign(cr)
     if (s != s.flat[0]).any():
         i, j = (int(k) for k in np.argwhere(s != s.flat[0])[0])

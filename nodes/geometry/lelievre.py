@@ -6,7 +6,7 @@ import warnings
 import numpy as np
 
 from ._vec import Check, chunk_rows, row_chunks
-from .errors import DegenerateError, GeometryError, InputTypeError, RegularityError, SingularFacesWarning, as_vector
+from .errors import GeometryError, InputTypeError, RegularityError, SingularFacesWarning, as_vector
 from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = ["lelievre", "lelievre_net", "conormal_determinants", "singular_faces", "shift_origin"]
@@ -183,7 +183,7 @@ def lelievre(n: TranslationalNet, origin=(0.0, 0.0, 0.0), *, warn: bool = True, 
     left[:, 3] = 1.0
     left[:, 4:] = a
     # right (7, N, 3): (v_j x u)_k = sum_m W[j, k, m] u_m with W[j] = skew(v_j)
-    right = np.zeros((7, N, 3))
+    right: np.ndarray = np.zeros((7, N, 3))  # flattened to (7, 3 N) below
     vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
     # (v x u)_0 = vy*uz - vz*uy ; _1 = vz*ux - vx*uz ; _2 = vx*uy - vy*ux
     right[2, :, 0] = vy

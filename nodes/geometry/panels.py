@@ -35,6 +35,8 @@ were hashed.
 """
 from __future__ import annotations
 
+from typing import overload
+
 import numpy as np
 
 from ._vec import CHUNK_ELEMENTS, Check
@@ -96,6 +98,10 @@ def signed_volumes(corners) -> np.ndarray:
     return np.einsum("pi,pi->p", a, np.cross(b, d))
 
 
+@overload
+def volume_bound(t: float, length: float) -> float: ...
+@overload
+def volume_bound(t: float, length: np.ndarray) -> np.ndarray: ...
 def volume_bound(t: float, length: np.ndarray | float) -> np.ndarray | float:
     """How far :func:`signed_volumes` can move when each corner moves by at most ``t``.
 
@@ -129,6 +135,7 @@ def _kabsch_deviation(a: np.ndarray, b: np.ndarray, *, mirror: bool) -> np.ndarr
         moved = np.einsum("nkj,nij->nki", b, R)  # R b_k
         dev = np.linalg.norm(moved - a, axis=-1).max(axis=1)
         out = dev if out is None else np.minimum(out, dev)
+    assert out is not None  # one sign at least
     return out
 
 

@@ -172,7 +172,9 @@ def net_from_corners_and_normals(corners, normal_directions, *, allow_singular: 
     """
     c = as_points("net_from_corners_and_normals: corners", corners, ndim=2)
     if c.shape != (4, 3):
-        raise ShapeError(f"net_from_corners_and_normals: corners must be (4, 3) (f_00, f_20, f_22, f_02), got {c.shape}")
+        raise ShapeError(
+            f"net_from_corners_and_normals: corners must be (4, 3) (f_00, f_20, f_22, f_02), got {c.shape}"
+        )
     d = as_points("net_from_corners_and_normals: normal_directions", normal_directions, ndim=2)
     if d.shape != (3, 3):
         raise ShapeError(

@@ -38,7 +38,7 @@ def _along_rows(c0: np.ndarray, c1: np.ndarray, k: int, *, planes: bool = False)
         oc = out[c] if planes else out[..., c]
         body = oc[:, :-1].reshape(r, Q, k) if planes else None
         for b in range(k):
-            dest = body[:, :, b] if planes else oc[:, b : Q * k : k]
+            dest = body[:, :, b] if body is not None else oc[:, b : Q * k : k]
             np.multiply(d[..., c], b / k, out=dest)
             dest += c0[..., c]
         oc[:, -1] = c1[:, -1, c]
@@ -67,6 +67,7 @@ def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None) ->
         top = _along_rows(f[i0 + (E is not None) : i1 + 1, :-1], f[i0 + (E is not None) : i1 + 1, 1:], k)
         E = top if E is None else np.concatenate([E[-1:], top])  # the chunk above's last row, not recomputed
         _between_rows(E[:-1], E[1:], k, out[i0 * k : i1 * k])
+    assert E is not None  # M >= 2: one chunk at least
     out[-1] = E[-1]
     return out
 
@@ -205,7 +206,8 @@ def bilinear_mesh(f, k: int = 4, *, check: Check = None) -> tuple[np.ndarray, np
     if g >= 0:
         a, b = divmod(g, C)
         raise DegenerateError(
-            f"bilinear_mesh: no tangent plane at grid point ({a}, {b}) of patch ({min(a // k, M - 2)}, {min(b // k, N - 2)})"
+            f"bilinear_mesh: no tangent plane at grid point ({a}, {b}) "
+            f"of patch ({min(a // k, M - 2)}, {min(b // k, N - 2)})"
         )
     Nn = Nn.reshape(-1, 3)
     return V.reshape(-1, 3), _grid_triangles(R, C, check), Nn

@@ -15,8 +15,7 @@ import math
 
 import numpy as np
 
-from .curves import _check_steps
-from .curves import MAX_POINTS
+from .curves import MAX_POINTS, _check_steps
 from .errors import GeometryError, NonFiniteError, ShapeError, as_integer, as_polyline, as_real
 from .types import TranslationalNet
 

@@ -51,7 +51,7 @@ class TranslationalNet:
         """The (M, N, 3) vertices n_ij = u_i + v_j (a new contiguous array)."""
         return self.u[:, None, :] + self.v[None, :, :]
 
-    def shifted(self, vector) -> "TranslationalNet":
+    def shifted(self, vector) -> TranslationalNet:
         """n + vector (moving the origin by -vector; paper sec. 3, fig. 8)."""
         return TranslationalNet(self.u + np.asarray(vector, dtype=float), self.v)
 

@@ -89,7 +89,9 @@ def zigzag_polygon(curve, vector, count: int | None = None) -> np.ndarray:
             except Exception as exc:  # noqa: BLE001 - report the user's curve failing, with the parameter
                 raise GeometryError(f"zigzag_polygon: curve(t) failed at t = {0.5 * k}: {exc}") from exc
             if c.shape != (3,):
-                raise ShapeError(f"zigzag_polygon: curve(t) must return a 3-vector, got shape {c.shape} at t = {0.5 * k}")
+                raise ShapeError(
+                    f"zigzag_polygon: curve(t) must return a 3-vector, got shape {c.shape} at t = {0.5 * k}"
+                )
             samples.append(c)
         c = as_polyline("zigzag_polygon: curve samples", np.array(samples), min_points=3)
     else:
@@ -223,7 +225,9 @@ def _setup(who: str, polygon, first_normal, last_normal):
     bad = L <= 1e-13 * scale
     if bad.any():
         k = int(np.argmax(bad))
-        raise DegenerateError(f"{who}: polygon vertices {k} and {k + 1} ({_vertex_name(k)}, {_vertex_name(k + 1)}) coincide")
+        raise DegenerateError(
+            f"{who}: polygon vertices {k} and {k + 1} ({_vertex_name(k)}, {_vertex_name(k + 1)}) coincide"
+        )
     # knot planes
     d = np.empty((K, 3))
     inner = np.cross(e[:-1], e[1:])
@@ -231,7 +235,9 @@ def _setup(who: str, polygon, first_normal, last_normal):
     bad = ni <= 1e-12 * L[:-1] * L[1:]
     if bad.any():
         k = int(np.argmax(bad)) + 1
-        raise DegenerateError(f"{who}: the two polygon edges at vertex {k} ({_vertex_name(k)}) are collinear (no knot plane)")
+        raise DegenerateError(
+            f"{who}: the two polygon edges at vertex {k} ({_vertex_name(k)}) are collinear (no knot plane)"
+        )
     d[1:-1] = inner / ni[:, None]
     d[0] = _end_direction(who, "first_normal", first_normal, e[0], None if K < 5 else 2.0 * e[1] - e[3])
     d[-1] = _end_direction(who, "last_normal", last_normal, e[-1], None if K < 5 else -(2.0 * e[-2] - e[-4]))
@@ -260,7 +266,8 @@ def _setup(who: str, polygon, first_normal, last_normal):
         if q[0] < 0:
             raise RegularityError(
                 f"{who}: the torsion signs det(e_k-1, e_k, e_k+1) of the polygon alternate in the opposite phase "
-                f"(det = {tau[0]:.3g} at edge 1, must be negative): it is the mirror image of a zigzag of this labelling; "
+                f"(det = {tau[0]:.3g} at edge 1, must be negative): "
+                "it is the mirror image of a zigzag of this labelling; "
                 "reverse the order of the polygon"
             )
     # products lambda_k lambda_{k+1} = c_k
@@ -288,7 +295,7 @@ def _setup(who: str, polygon, first_normal, last_normal):
     return p, d, lam, abs(c[1]) * w02 / (diag0 * abs(c[0]))
 
 
-def _parts(lam: np.ndarray, d: np.ndarray) -> tuple[TranslationalNet, TranslationalNet]:
+def _parts(lam: np.ndarray, d: np.ndarray) -> tuple[_Pair, _Pair]:
     """The co-normal net as t * even + odd / t: the parts from the knots f_ii and from the knots f_i,i+1."""
     nk = lam[:, None] * d
     K = nk.shape[0]
@@ -321,13 +328,15 @@ class _Pair:
 
 def _face_polynomials(even: _Pair, odd: _Pair) -> np.ndarray:
     """Coefficients (c3, c2, c1, c0) per face of t^3 det(n_ij, n_i+1,j, n_i,j+1) as a cubic in s = t^2."""
-    E, O = even.points, odd.points
 
     def det(a, b, c):
         return np.einsum("...k,...k->...", a, np.cross(b, c))
 
-    Ea, Eb, Ec = E[:-1, :-1], E[1:, :-1], E[:-1, 1:]
-    Oa, Ob, Oc = O[:-1, :-1], O[1:, :-1], O[:-1, 1:]
+    def corners(p):  # n_ij, n_i+1,j, n_i,j+1 of every face
+        return p[:-1, :-1], p[1:, :-1], p[:-1, 1:]
+
+    Ea, Eb, Ec = corners(even.points)
+    Oa, Ob, Oc = corners(odd.points)
     return np.stack(
         [
             det(Ea, Eb, Ec),
