@@ -81,7 +81,8 @@ def input_net(port: str, value, *, min_shape=(2, 2)) -> np.ndarray:
         raise NodeError(f"input {port!r}: expected a quad net, got {type(value).__name__} ({exc})") from None
     if pts.shape[0] < min_shape[0] or pts.shape[1] < min_shape[1]:
         raise NodeError(
-            f"input {port!r}: needs at least {min_shape[0]} x {min_shape[1]} vertices, got {pts.shape[0]} x {pts.shape[1]}"
+            f"input {port!r}: needs at least {min_shape[0]} x {min_shape[1]} vertices, "
+            f"got {pts.shape[0]} x {pts.shape[1]}"
         )
     if not np.isfinite(pts).all():
         idx = tuple(int(i) for i in np.argwhere(~np.isfinite(pts))[0][:2])

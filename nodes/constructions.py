@@ -18,10 +18,10 @@ from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
 from graph_engine.types import FLOAT, LIST
 from nodes.base import check_magnitude, input_polyline, kernel_errors
 from nodes.geometry.affine import affine_normals
-from nodes.geometry.errors import GeometryError
-from nodes.geometry.lelievre import singular_faces
 from nodes.geometry.bjorling import bjorling, diagonal_strip, initial_axes, initial_diagonal_normals
+from nodes.geometry.errors import GeometryError
 from nodes.geometry.isotropic import clifford_sweep, vertical_axis_net
+from nodes.geometry.lelievre import singular_faces
 from nodes.geometry.refine import net_from_corners_and_normals, refine
 from nodes.geometry.types import AffineMinimalNet
 from nodes.geometry.zigzag import zigzag_net
@@ -68,14 +68,16 @@ def _offsets(port: str, values, count: int, uniform: float) -> np.ndarray:
     except TypeError as exc:
         raise NodeError(f"input {port!r}: expected a list of numbers, got {type(values).__name__} ({exc})") from None
     if arr.size != count:
-        raise NodeError(f"input {port!r}: expected {count} values (one per {'knot' if 'normal' in port else 'diagonal patch'}), got {arr.size}")
+        per = "knot" if "normal" in port else "diagonal patch"
+        raise NodeError(f"input {port!r}: expected {count} values (one per {per}), got {arr.size}")
     if not np.isfinite(arr).all():
         raise NodeError(f"input {port!r}: non-finite value at index {int(np.argwhere(~np.isfinite(arr))[0][0])}")
     check_magnitude(**{port: arr})
     return out + arr
 
 
-_SINGULAR = Param("allow_singular", "bool", False, doc="accept co-normals that are not star-shaped (singular edges, fig. 3)")
+_SINGULAR = Param("allow_singular", "bool", False,
+                  doc="accept co-normals that are not star-shaped (singular edges, fig. 3)")
 
 
 class Bjorling(Node):
@@ -211,7 +213,8 @@ class Zigzag(Node):
     type_id = "construct.zigzag"
     inputs = (In("polygon", POLYLINE, doc="the zigzag polygon f_00, f_01, f_11, ... (odd number of points)"),)
     params = (
-        Param("parameter", "float", 0.0, min=0.0, doc="Theorem 9's free parameter |f_10 - f_01| / |f_11 - f_00| (zero: balanced)"),
+        Param("parameter", "float", 0.0, min=0.0,
+              doc="Theorem 9's free parameter |f_10 - f_01| / |f_11 - f_00| (zero: balanced)"),
         Param("first_normal", "vector", [0.0, 0.0, 0.0], doc="normal direction at f_00 (zero: automatic)"),
         Param("last_normal", "vector", [0.0, 0.0, 0.0], doc="normal direction at f_N-1,N-1 (zero: automatic)"),
         _SINGULAR,
@@ -255,7 +258,10 @@ class Refine(Node):
     """
 
     type_id = "construct.refine"
-    inputs = (In("net", NET, optional=True, doc="a coarse affine minimal net (default: the 3 x 3 net of corners and normals)"),)
+    inputs = (
+        In("net", NET, optional=True,
+           doc="a coarse affine minimal net (default: the 3 x 3 net of corners and normals)"),
+    )
     params = (
         Param("corners", "points", [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 1.0], [0.0, 2.0, 0.0]],
               min_count=4, unit="m", doc="the coarse 3 x 3 net's corners f_00, f_M0, f_MN, f_0N"),
@@ -301,7 +307,7 @@ class Refine(Node):
 
 
 class VerticalAxes(Node):
-    """An affine minimal net whose patches all have vertical axes, from its top view and four corner heights (sec. 4.1, fig. 13).
+    """An affine minimal net with vertical patch axes, from its top view and four corner heights (sec. 4.1, fig. 13).
 
     The top view is the translational net f'_ij = top_u[i] + top_v[j] - top_u[0]
     of two plan polygons (``top_u``: f_00, f_10, ..., f_M-1,0; ``top_v``:
@@ -363,7 +369,8 @@ class CliffordSweep(Node):
     )
     params = (
         Param("tau", "float", 0.5, unit="1/m", doc="isotropic torsion of the generator (nonzero); K = -tau^2"),
-        Param("step", "vector", [0.0, 1.0, 0.0], unit="m", doc="top-view step of each translation (when translations is unconnected)"),
+        Param("step", "vector", [0.0, 1.0, 0.0], unit="m",
+              doc="top-view step of each translation (when translations is unconnected)"),
         Param("count", "int", 8, min=1, max=100_000, doc="number of translations (when translations is unconnected)"),
         Param("use_heights", "bool", False, doc="keep the generator's heights (it must have torsion tau)"),
     )

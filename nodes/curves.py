@@ -7,19 +7,20 @@ eq. 6, the parabolas of eq. 7.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
+import nodes.geometry.curves as kernel
 from graph_engine.node import In, Node, Out, Param, ParamError
 from nodes.base import MAX_COORDINATE, check_magnitude, input_polyline, kernel_errors, param_vector
-import nodes.geometry.curves as kernel
 from nodes.geometry.zigzag import zigzag_polygon
 from nodes.types import POLYLINE
 
 __all__ = ["Line", "Ellipse", "Hyperbola", "Parabola", "Points", "Subdivide", "Zigzag", "Translate"]
 
 _COSH_LIMIT = math.floor(math.acosh(MAX_COORDINATE))  # 69
-_SAMPLES = dict(min=2, max=1_000_000, doc="number of points on the curve")
+_SAMPLES: dict[str, Any] = dict(min=2, max=1_000_000, doc="number of points on the curve")
 
 
 def _conic_params(a, b, t_min, t_max, samples, origin_doc):
@@ -43,7 +44,8 @@ def _sampled(curve: np.ndarray, names: str) -> dict:
     if not np.isfinite(curve).all() or np.abs(curve).max() > MAX_COORDINATE:
         big = np.abs(np.nan_to_num(curve, nan=np.inf)).max()
         raise ParamError(
-            f"params {names}: the curve reaches a coordinate of {big:.3g}, beyond {MAX_COORDINATE:g} (it would overflow)"
+            f"params {names}: the curve reaches a coordinate of {big:.3g}, "
+            f"beyond {MAX_COORDINATE:g} (it would overflow)"
         )
     return {"curve": curve}
 
@@ -108,8 +110,8 @@ class Hyperbola(Node):
         for name, t in (("t_min", t_min), ("t_max", t_max)):
             if abs(t) > _COSH_LIMIT:
                 raise ParamError(
-                    f"param {name!r}: cosh t overflows the coordinate range ({MAX_COORDINATE:g}) for |t| > {_COSH_LIMIT:g}, "
-                    f"got {t!r}"
+                    f"param {name!r}: cosh t overflows the coordinate range ({MAX_COORDINATE:g}) "
+                    f"for |t| > {_COSH_LIMIT:g}, got {t!r}"
                 )
         _t_range(t_min, t_max)
         ctx.check_size(samples, "curve")
@@ -168,7 +170,8 @@ class Subdivide(Node):
     inputs = (In("curve", POLYLINE, doc="the polyline to refine"),)
     params = (
         Param("levels", "int", 1, min=0, max=12, doc="number of subdivision steps"),
-        Param("w", "float", 1.0 / 16.0, min=-0.5, max=0.5, doc="tension (1/16: cubic precision; C1 limit for 0 < w < 0.154)"),
+        Param("w", "float", 1.0 / 16.0, min=-0.5, max=0.5,
+              doc="tension (1/16: cubic precision; C1 limit for 0 < w < 0.154)"),
     )
     outputs = (Out("curve", POLYLINE, doc="the refined polyline"),)
 

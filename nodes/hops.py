@@ -414,7 +414,7 @@ def _item_mesh(it: Item, k: int, wire: Wire, budget: int):
     surfaces = rg.surfaces_of(obj)
     if surfaces is None:
         raise InputError(f"item {k}: expected a mesh, a surface or a brep, the {it.type} holds {name}")
-    parts = []
+    parts: list[tuple[np.ndarray, np.ndarray]] = []  # vertices, triangles
     for srf in surfaces:
         try:
             parts.append(rg.sample_surface_within(srf, wire.tolerance, budget - sum(len(V) for V, _ in parts)))

@@ -14,9 +14,20 @@ True
 from __future__ import annotations
 
 from graph_engine.node import Node
-
 from nodes import (
-    analysis, constructions, curves, export, fit, hops, imports, inputs, lists, math, nets, surface, transforms,
+    analysis,
+    constructions,
+    curves,
+    export,
+    fit,
+    hops,
+    imports,
+    inputs,
+    lists,
+    math,
+    nets,
+    surface,
+    transforms,
 )
 
 __all__ = ["MODULES", "node_types", "register"]

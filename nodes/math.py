@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import math
 import operator
+from collections.abc import Callable
 
 from graph_engine.node import Node, NodeError, Out, Param, ParamError
 from graph_engine.types import FLOAT, LIST, VECTOR
@@ -97,7 +98,7 @@ class Divide(Node):
 
 # -- formulas -----------------------------------------------------------------
 
-FUNCTIONS = {
+FUNCTIONS: dict[str, Callable[..., float]] = {
     "sin": math.sin, "cos": math.cos, "tan": math.tan,
     "asin": math.asin, "acos": math.acos, "atan": math.atan, "atan2": math.atan2,
     "sinh": math.sinh, "cosh": math.cosh, "tanh": math.tanh,
@@ -115,11 +116,11 @@ CONSTANTS = {"pi": math.pi, "e": math.e, "tau": math.tau}
 """Named constants a formula may use besides the variables x, y, z."""
 
 _VARIABLES = ("x", "y", "z")
-_BINOPS = {
+_BINOPS: dict[type[ast.operator], Callable[[float, float], float]] = {
     ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
     ast.Div: operator.truediv, ast.Pow: operator.pow, ast.Mod: operator.mod,
 }
-_UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
+_UNARY: dict[type[ast.unaryop], Callable[[float], float]] = {ast.USub: operator.neg, ast.UAdd: operator.pos}
 _MAX_FORMULA = 1000
 
 
@@ -191,6 +192,7 @@ def _eval(node: ast.AST, env: dict) -> float:
     if isinstance(node, ast.Expression):
         return _eval(node.body, env)
     if isinstance(node, ast.Constant):
+        assert isinstance(node.value, (int, float))  # parse_formula let nothing else through
         return float(node.value)
     if isinstance(node, ast.Name):
         return env[node.id]
@@ -199,6 +201,7 @@ def _eval(node: ast.AST, env: dict) -> float:
     if isinstance(node, ast.UnaryOp):
         return _UNARY[type(node.op)](_eval(node.operand, env))
     if isinstance(node, ast.Call):
+        assert isinstance(node.func, ast.Name)  # a whitelisted function, by name
         return float(FUNCTIONS[node.func.id](*[_eval(a, env) for a in node.args]))  # floats only
     raise AssertionError(type(node))  # parse_formula let nothing else through
 

@@ -9,13 +9,19 @@ import math
 
 import numpy as np
 
-from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
+import nodes.geometry.translational as trans
+from graph_engine.node import In, Node, Out, Param, ParamError
 from graph_engine.types import LIST
 from nodes.base import (
-    MAX_CONORMAL, check_magnitude, input_net, input_polyline, input_translational, kernel_errors, param_vector,
+    MAX_CONORMAL,
+    check_magnitude,
+    input_net,
+    input_polyline,
+    input_translational,
+    kernel_errors,
+    param_vector,
 )
 from nodes.geometry.lelievre import shift_origin
-import nodes.geometry.translational as trans
 from nodes.types import NET, POLYLINE, TRANSLATIONAL_NET
 
 __all__ = ["Translational", "Thomsen", "Enneper", "Shift", "PointGrid", "Generators", "Corners"]
@@ -78,7 +84,8 @@ class Thomsen(Node):
 
     type_id = "net.thomsen"
     params = (
-        Param("alpha", "float", 0.6, min=0.0, max=math.pi / 2, min_exclusive=True, max_exclusive=True, unit="rad", doc="the constant alpha of eq. 6, 0 < alpha < pi/2"),
+        Param("alpha", "float", 0.6, min=0.0, max=math.pi / 2, min_exclusive=True, max_exclusive=True, unit="rad",
+              doc="the constant alpha of eq. 6, 0 < alpha < pi/2"),
         *_grid_params(-math.pi / 2, math.pi / 2, -1.0, 1.0, 17),
     )
     outputs = (Out("net", TRANSLATIONAL_NET, doc="the co-normal net n of eq. 6"),)

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+import nodes.geometry.surface as kernel
 from graph_engine.node import In, Node, Out, Param
 from nodes.base import input_net, kernel_errors
-import nodes.geometry.surface as kernel
 from nodes.types import LINES, MESH, NET, Lines, Mesh
 
 __all__ = ["Bilinear", "Rulings", "Polylines"]

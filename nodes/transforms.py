@@ -12,12 +12,12 @@ import math
 
 import numpy as np
 
-from graph_engine.node import In, Node, NodeError, Out, Param, ParamError
-from nodes.base import check_magnitude, input_net, input_translational, kernel_errors, param_vector
-from graph_engine.types import FLOAT
 import nodes.geometry.affine as affine
+from graph_engine.node import In, Node, Out, Param, ParamError
+from graph_engine.types import FLOAT
+from nodes.base import check_magnitude, input_net, input_translational, kernel_errors, param_vector
 from nodes.geometry.lelievre import lelievre_net, singular_faces
-from nodes.geometry.types import AffineMinimalNet, TranslationalNet
+from nodes.geometry.types import AffineMinimalNet
 from nodes.types import AFFINE_MINIMAL_NET, NET, TRANSLATIONAL_NET, net_conormals
 
 __all__ = ["Lelievre", "Conormals", "Affine", "FitCorners"]
@@ -35,7 +35,10 @@ class Lelievre(Node):
 
     type_id = "transform.lelievre"
     inputs = (In("normals", TRANSLATIONAL_NET, doc="the co-normal net n (eq. 4)"),)
-    params = (Param("origin", "vector", [0.0, 0.0, 0.0], unit="m", doc="translation added to every f_ij (integration constant)"),)
+    params = (
+        Param("origin", "vector", [0.0, 0.0, 0.0], unit="m",
+              doc="translation added to every f_ij (integration constant)"),
+    )
     outputs = (Out("net", AFFINE_MINIMAL_NET, doc="the affine minimal net f with co-normals n"),)
 
     def compute(self, ctx, *, normals, origin):
@@ -70,7 +73,9 @@ class Conormals(Node):
 
     type_id = "transform.conormals"
     inputs = (In("net", NET, doc="an affine minimal net f"),)
-    params = (Param("tolerance", "float", 1e-7, min=0.0, max=1.0, doc="relative agreement required of the patch estimates"),)
+    params = (
+        Param("tolerance", "float", 1e-7, min=0.0, max=1.0, doc="relative agreement required of the patch estimates"),
+    )
     outputs = (
         Out("net", TRANSLATIONAL_NET, doc="the co-normal net n with lelievre(n) = orientation * f + c"),
         Out("orientation", "int", doc="+1, or -1 for a mirrored (orientation-reversed) net"),

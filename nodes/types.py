@@ -38,7 +38,8 @@ TRANSLATIONAL_NET = register_port_type(
     PortType("translational_net", parents=("net",), doc="a translational net n_ij = u_i + v_j (eq. 4)", color="#9c27b0")
 )
 AFFINE_MINIMAL_NET = register_port_type(
-    PortType("affine_minimal_net", parents=("net",), doc="a discrete affine minimal net with its co-normals", color="#03a9f4")
+    PortType("affine_minimal_net", parents=("net",), doc="a discrete affine minimal net with its co-normals",
+             color="#03a9f4")
 )
 MESH = register_port_type(PortType("mesh", doc="a triangle mesh of the bilinear surface", color="#cddc39"))
 LINES = register_port_type(PortType("lines", doc="line segments (rulings, polylines)", color="#795548"))
