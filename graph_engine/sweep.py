@@ -39,9 +39,10 @@ import os
 import signal
 import threading
 from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from .atomic import FolderLocked, lock_folder, remove_stale_temps
 from .fileformat import loads
