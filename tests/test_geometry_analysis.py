@@ -82,7 +82,8 @@ def polyline_strategy(base, direction, count):
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(u=polyline_strategy((0.0, 0.0, -1.5), (1.0, 0.0, 0.0), 9), v=polyline_strategy((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 8))
+@given(u=polyline_strategy((0.0, 0.0, -1.5), (1.0, 0.0, 0.0), 9),
+       v=polyline_strategy((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 8))
 def test_random_translational_nets_give_c1_patchworks(u, v):
     n = TranslationalNet(u, v)
     assume(len(singular_faces(n)) == 0)

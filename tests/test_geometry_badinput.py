@@ -127,8 +127,10 @@ SCALAR_CALLS = {
     "diagonal_strip axis offsets": lambda s: g.diagonal_strip(HELIX, None, s),
     "shift_origin": lambda s: g.shift_origin(N_, [s, 0, 0]),
     "lelievre origin": lambda s: g.lelievre(N_, [s, 0, 0]),
-    "vertical_axis_net heights": lambda s: g.vertical_axis_net([[0, 0], [1, 0], [2, 0.2]], [[0, 0], [0, 1], [0.1, 2]], [0, 0, s, 0]),
-    "bjorling first_normal": lambda s: g.bjorling(HELIX, g.initial_axes(g.initial_diagonal_normals(HELIX)), first_normal=[s, 0, 1]),
+    "vertical_axis_net heights": lambda s: g.vertical_axis_net([[0, 0], [1, 0], [2, 0.2]], [[0, 0], [0, 1], [0.1, 2]],
+                                                               [0, 0, s, 0]),
+    "bjorling first_normal": lambda s: g.bjorling(HELIX, g.initial_axes(g.initial_diagonal_normals(HELIX)),
+                                                  first_normal=[s, 0, 1]),
     "apply_affine A": lambda s: g.apply_affine(F, [[s, 0, 0], [0, 1, 0], [0, 0, 1]]),
     "fit_corners target": lambda s: g.fit_corners(CORNERS, [[s, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 1]]),
 }
@@ -174,7 +176,8 @@ def test_net_functions_refuse_bad_nets(fn):
 def test_polyline_inputs_refuse_bad_points(name):
     for tag, bad in BAD_POLYS.items():
         exc = _run(POLY_CALLS[name], bad)
-        if tag in ("nan", "inf", "overflow", "string", "None", "ragged") or (tag == "no point" and name not in POINTWISE):
+        refused = tag in ("nan", "inf", "overflow", "string", "None", "ragged")
+        if refused or (tag == "no point" and name not in POINTWISE):
             assert exc is not None, f"{name} accepted {tag}"
 
 
@@ -182,7 +185,8 @@ def test_polyline_inputs_refuse_bad_points(name):
 def test_scalar_parameters_refuse_bad_values(name):
     for bad in BAD_SCALARS:
         exc = _run(SCALAR_CALLS[name], bad)
-        if isinstance(bad, str) or (bad is None and name not in OPTIONAL) or (isinstance(bad, float) and not math.isfinite(bad)):
+        not_finite = isinstance(bad, float) and not math.isfinite(bad)
+        if isinstance(bad, str) or (bad is None and name not in OPTIONAL) or not_finite:
             assert exc is not None, f"{name} accepted {bad!r}"
 
 

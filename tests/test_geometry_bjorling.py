@@ -122,7 +122,8 @@ def test_the_family_is_three_dimensional():
     w /= np.linalg.norm(w)
 
     def net(x):
-        g = bjorling(diag(f), ad, first_normal=n0 + 0.02 * np.linalg.norm(n0) * (x[0] * e1 + x[1] * e2), last_axis=a_star + 0.02 * np.linalg.norm(a_star) * x[2] * w)
+        g = bjorling(diag(f), ad, first_normal=n0 + 0.02 * np.linalg.norm(n0) * (x[0] * e1 + x[1] * e2),
+                     last_axis=a_star + 0.02 * np.linalg.norm(a_star) * x[2] * w)
         certified(g)
         assert np.abs(diag(g.points) - diag(f)).max() < 1e-12
         return g.points.ravel()

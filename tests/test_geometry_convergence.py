@@ -10,6 +10,8 @@ f_00.  Halving h must divide the error by 4.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -45,19 +47,19 @@ def test_lelievre_net_converges_with_order_h_squared(case):
     assert 3.6 < r1 < 4.4 and 3.8 < r2 < 4.2, (e, r1, r2)
 
 
+def _thomsen_normals(alpha, u, v):
+    """The smooth co-normal field n(u, v) of eq. 6 (s = sin alpha, c = cos alpha)."""
+    c, s = np.cos(alpha), np.sin(alpha)
+    return np.array([np.sin(u), np.sinh(v), -(np.cos(u) + s * np.cosh(v)) / c])
+
+
 def test_smooth_surfaces_satisfy_the_lelievre_equations():
     # finite-difference check of f_u = n x n_u, f_v = n_v x n for the closed forms
     h = 1e-5
     u, v = 0.3, -0.4
     for alpha in (0.6, 1.2):
-        c, s = np.cos(alpha), np.sin(alpha)
-
-        def n(u, v):
-            return np.array([np.sin(u), np.sinh(v), -(np.cos(u) + s * np.cosh(v)) / c])
-
-        def f(u, v):
-            return thomsen_type1_surface(alpha, u, v)
-
+        n = functools.partial(_thomsen_normals, alpha)
+        f = functools.partial(thomsen_type1_surface, alpha)
         nu = (n(u + h, v) - n(u - h, v)) / (2 * h)
         nv = (n(u, v + h) - n(u, v - h)) / (2 * h)
         assert np.allclose((f(u + h, v) - f(u - h, v)) / (2 * h), np.cross(n(u, v), nu), atol=1e-8)

@@ -341,7 +341,7 @@ def test_bilinear_mesh_is_exact_and_watertight(k):
     assert T.dtype == np.int64 and T.min() == 0 and T.max() == R * C - 1
     G = V.reshape(R, C, 3)
     # every grid point lies on its patch, from either side at patch borders
-    for I in range(R):
+    for I in range(R):  # noqa: E741 - I, J: a grid point; i, j: its patch
         for J in range(C):
             i, j = min(I // k, M - 2), min(J // k, N - 2)
             assert np.allclose(G[I, J], bilinear(f, i, j, I / k - i, J / k - j), atol=1e-13)
@@ -365,7 +365,7 @@ def test_bilinear_mesh_is_exact_and_watertight(k):
         assert np.allclose(Nv.reshape(R, C, 3)[i * k + 1, j * k], nn / np.linalg.norm(nn))
     # the net's own vertices are grid points bit for bit; every normal is the owning patch's x_s x x_t
     assert np.array_equal(G[::k, ::k], f)
-    I, J = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")
+    I, J = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")  # noqa: E741 - grid points, as above
     i, j = np.minimum(I // k, M - 2), np.minimum(J // k, N - 2)
     s, t = (I / k - i)[..., None], (J / k - j)[..., None]
     xs = (1 - t) * (f[i + 1, j] - f[i, j]) + t * (f[i + 1, j + 1] - f[i, j + 1])

@@ -88,7 +88,8 @@ def test_relative_curvature_agrees_with_the_smooth_hessian():
 
 def test_non_vertical_nets_have_varying_torsion():
     s = np.linspace(-0.3, 0.3, 6)
-    n = TranslationalNet(np.stack([s, 0.2 * s**2, s**2 - 0.25 + 0.3 * s**3], 1), np.stack([0.1 * s, s, s**2 + 0.2 * s**3], 1))
+    n = TranslationalNet(np.stack([s, 0.2 * s**2, s**2 - 0.25 + 0.3 * s**3], 1),
+                         np.stack([0.1 * s, s, s**2 + 0.2 * s**3], 1))
     t1, t2 = isotropic_torsion(lelievre(n))
     assert np.ptp(t1) > 1e-2 * np.abs(t1).max()
 

@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from nodes import geometry as g
 from nodes.geometry import RegularityError
 
-SETTINGS = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+SETTINGS = settings(max_examples=20, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 C1 = 1e-9
 SMOOTH = 1e-10
 small = st.floats(-0.3, 0.3, allow_nan=False)
@@ -106,7 +107,8 @@ def test_zigzag_nets_are_c1_and_contain_the_polygon(p, q, r, t, shift, N, factor
     except RegularityError:
         assume(False)
     h = net.points
-    assert np.abs(np.array([h[k // 2, k // 2 + k % 2] for k in range(2 * N - 1)]) - z).max() < 1e-10 * (1 + np.abs(z).max())
+    zigzag = np.array([h[k // 2, k // 2 + k % 2] for k in range(2 * N - 1)])  # f_00, f_01, f_11, ...
+    assert np.abs(zigzag - z).max() < 1e-10 * (1 + np.abs(z).max())
     assume(well_conditioned(h))
     assert_c1(h)
 

@@ -67,11 +67,13 @@ def test_corners_and_normal_directions_are_met():
 def test_the_bilinear_patch_through_the_corners_is_a_solution():
     # x(s, t) = f00 + s A + t B + s t C sampled at s, t in {0, 1/2, 1}, with its co-normals
     # n(s, t) = (A x B + s A x C + t C x B) / sqrt(det(A, B, C)) (the start of the solver)
-    f00, A, B, C = np.array([0.2, 0.1, 0.0]), np.array([2.0, 0.1, 0.3]), np.array([0.2, 1.5, -0.1]), np.array([0.1, 0.0, 0.8])
+    f00, A = np.array([0.2, 0.1, 0.0]), np.array([2.0, 0.1, 0.3])
+    B, C = np.array([0.2, 1.5, -0.1]), np.array([0.1, 0.0, 0.8])
     st = np.array([0.0, 0.5, 1.0])
     S, T = np.meshgrid(st, st, indexing="ij")
     f = f00 + S[..., None] * A + T[..., None] * B + (S * T)[..., None] * C
-    n = (np.cross(A, B) + S[..., None] * np.cross(A, C) + T[..., None] * np.cross(C, B)) / np.sqrt(np.linalg.det([A, B, C]))
+    n = np.cross(A, B) + S[..., None] * np.cross(A, C) + T[..., None] * np.cross(C, B)
+    n /= np.sqrt(np.linalg.det([A, B, C]))
     assert np.abs((f[1:] - f[:-1]) - np.cross(n[:-1], n[1:])).max() < 1e-14  # eq. 5
     assert np.abs((f[:, 1:] - f[:, :-1]) - np.cross(n[:, 1:], n[:, :-1])).max() < 1e-14
     net = net_from_corners_and_normals(corners_of(f), [n[0, 0], n[1, 1], n[2, 2]])

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from node_helpers import assert_error, assert_smooth, run
 
 from nodes.geometry.types import AffineMinimalNet
-from node_helpers import TOL, assert_error, assert_smooth, run
 
 
 def helix(count=6):
@@ -80,7 +80,8 @@ def test_bjorling_errors_name_the_place():
     _, st = run({"d": ("curve.points", {"points": diag.tolist()}), "a": ("input.points", {"points": same}),
                  "b": ("construct.bjorling", {}),
                  "few": ("input.points", {"points": same[:2]}), "b2": ("construct.bjorling", {})},
-                [("d.curve", "b.diagonal"), ("a.curve", "b.axes"), ("d.curve", "b2.diagonal"), ("few.curve", "b2.axes")])
+                [("d.curve", "b.diagonal"), ("a.curve", "b.axes"),
+                 ("d.curve", "b2.diagonal"), ("few.curve", "b2.axes")])
     assert_error(st["b"], "(11)", "i = 0")
     assert_error(st["b2"], "input 'axes'", "expected 3 axes", "got 2")
 
@@ -107,7 +108,8 @@ def test_zigzag_net_contains_the_polygon_and_has_a_free_parameter():
     ev2, st2 = run({**ZIG, "n": ("construct.zigzag", {"parameter": 0.8 * p0})}, ZIG_LINKS + [("z.curve", "n.polygon")])
     other = ev2.value("n", "net").points
     assert np.allclose(other[k, k], z[0::2]) and not np.allclose(other, net)  # same polygon, another member
-    assert np.linalg.norm(other[1, 0] - other[0, 1]) / np.linalg.norm(other[1, 1] - other[0, 0]) == pytest.approx(0.8 * p0)
+    ratio = np.linalg.norm(other[1, 0] - other[0, 1]) / np.linalg.norm(other[1, 1] - other[0, 0])
+    assert ratio == pytest.approx(0.8 * p0)
     assert_smooth(other)
 
 
@@ -172,7 +174,8 @@ def test_vertical_axes_net():
         "mirror": ("construct.vertical_axes", {"height_00": 0.0, "height_m0": 1.0, "height_mn": 0.0, "height_0n": 0.0}),
         "off": ("curve.points", {"points": [[1, 0, 0], [1, 1, 0]]}), "va2": ("construct.vertical_axes", {}),
     }, [("pu.curve", "va.top_u"), ("pv.curve", "va.top_v"), ("va.net", "iso.net"), ("va.net", "ax.net"),
-        ("pu.curve", "mirror.top_u"), ("pv.curve", "mirror.top_v"), ("pu.curve", "va2.top_u"), ("off.curve", "va2.top_v")])
+        ("pu.curve", "mirror.top_u"), ("pv.curve", "mirror.top_v"),
+        ("pu.curve", "va2.top_u"), ("off.curve", "va2.top_v")])
     assert st["va"].status == "ok", st["va"]
     f = ev.value("va", "net").points
     assert np.allclose(f[..., :2][:, 0], [[0, 0], [1, 0], [2, 0.2]])  # the plan of the first column

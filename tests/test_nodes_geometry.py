@@ -5,14 +5,13 @@ import math
 
 import numpy as np
 import pytest
+from node_helpers import TOL, assert_error, assert_smooth, run
 
 from graph_engine import Graph, default_registry
 from nodes.geometry.analysis import smoothness
 from nodes.geometry.lelievre import lelievre
 from nodes.geometry.types import AffineMinimalNet, TranslationalNet
 from nodes.types import Field, Glyphs, Lines, Mesh, Table, net_points
-from node_helpers import TOL, assert_error, assert_smooth, run
-
 
 THOMSEN = {"n": ("net.thomsen", {"alpha": 0.6, "u_count": 7, "v_count": 6}), "f": ("transform.lelievre", {})}
 THOMSEN_LINKS = [("n.net", "f.normals")]
@@ -49,11 +48,13 @@ def test_curves_shapes_and_formulas():
     "nodes, node, needles",
     [
         ({"l": ("curve.line", {"start": [1, 1, 1], "end": [1, 1, 1]})}, "l", ("param 'end'", "[1.0, 1.0, 1.0]")),
-        ({"e": ("curve.ellipse", {"a": [1, 0, 0], "b": [2, 0, 0]})}, "e", ("a=[1.0, 0.0, 0.0]", "linearly independent")),
+        ({"e": ("curve.ellipse", {"a": [1, 0, 0], "b": [2, 0, 0]})}, "e",
+         ("a=[1.0, 0.0, 0.0]", "linearly independent")),
         ({"e": ("curve.parabola", {"t_min": 1.0, "t_max": 1.0})}, "e", ("param 't_max'", "t_min = 1.0")),
         ({"h": ("curve.hyperbola", {"t_min": -800.0, "t_max": 1.0})}, "h", ("param 't_min'", "overflows", "-800.0")),
         ({"h": ("curve.hyperbola", {"t_max": 100.0})}, "h", ("param 't_max'", "overflows", "100.0")),
-        ({"p": ("curve.points", {"points": [[0, 0, 0], [0, 0, 0], [1, 0, 0]]})}, "p", ("param 'points'", "between points 0 and 1")),
+        ({"p": ("curve.points", {"points": [[0, 0, 0], [0, 0, 0], [1, 0, 0]]})}, "p",
+         ("param 'points'", "between points 0 and 1")),
     ],
 )
 def test_curve_errors(nodes, node, needles):
@@ -366,10 +367,10 @@ def test_generators_corners_extent_and_lists():
                   "nt": ("net.translational", {}), "c": ("net.corners", {}), "fit": ("transform.fit_corners", {}),
                   "x": ("analyze.extent", {}), "last": ("list.item", {"index": -1}), "len": ("list.length", {}),
                   "oob": ("list.item", {"index": 4})},
-                 THOMSEN_LINKS + [("n.net", "gen.net"), ("gen.u", "sub.curve"), ("sub.curve", "nt.u"), ("gen.v", "nt.v"),
-                                  ("f.net", "c.net"), ("f.net", "fit.net"), ("c.corners", "fit.corners"),
-                                  ("f.net", "x.net"), ("c.corners", "last.values"), ("c.corners", "len.values"),
-                                  ("c.corners", "oob.values")])
+                 THOMSEN_LINKS + [("n.net", "gen.net"), ("gen.u", "sub.curve"), ("sub.curve", "nt.u"),
+                                  ("gen.v", "nt.v"), ("f.net", "c.net"), ("f.net", "fit.net"),
+                                  ("c.corners", "fit.corners"), ("f.net", "x.net"), ("c.corners", "last.values"),
+                                  ("c.corners", "len.values"), ("c.corners", "oob.values")])
     n = ev.value("n", "net")
     assert np.allclose(ev.value("gen", "u"), n.u) and np.allclose(ev.value("gen", "v"), n.v)
     assert ev.value("nt", "net").shape == (13, 6)  # the u generator subdivided once (sec. 3.4)

@@ -2,17 +2,16 @@
 from __future__ import annotations
 
 import math
+import re
 
+import numpy as np
 import pytest
-
-from graph_engine import Evaluator, Graph, Registry, default_registry
-from graph_engine.node import Node, Out, Param
-from graph_engine.node import NodeError, ParamError
-from nodes import library
-from nodes.math import evaluate_formula, parse_formula
-
 from node_helpers import assert_error, run
 
+from graph_engine import Evaluator, Graph, Registry, default_registry
+from graph_engine.node import Node, NodeError, Out, Param, ParamError
+from nodes import library
+from nodes.math import evaluate_formula, parse_formula
 
 # -- the catalogue ---------------------------------------------------------------------------
 
@@ -220,8 +219,9 @@ def test_expression_whitelist_refuses(formula, token):
 
 @pytest.mark.parametrize(
     "formula, x, expected",
-    [("2 ** 10", 0, 1024.0), ("-x + pi", 1.0, math.pi - 1.0), ("max(x, 3, 1)", 5.0, 5.0), ("max(x)", 5.0, 5.0), ("min(x, -1)", 5.0, -1.0),
-     ("sqrt(abs(x))", -4.0, 2.0), ("atan2(1, 1) * 4", 0, math.pi), ("7 % 3", 0, 1.0), ("e ** 0", 0, 1.0)],
+    [("2 ** 10", 0, 1024.0), ("-x + pi", 1.0, math.pi - 1.0), ("max(x, 3, 1)", 5.0, 5.0), ("max(x)", 5.0, 5.0),
+     ("min(x, -1)", 5.0, -1.0), ("sqrt(abs(x))", -4.0, 2.0), ("atan2(1, 1) * 4", 0, math.pi), ("7 % 3", 0, 1.0),
+     ("e ** 0", 0, 1.0)],
 )
 def test_expression_values(formula, x, expected):
     assert type(evaluate_formula(formula, x)) is float
@@ -250,7 +250,8 @@ def test_expression_deep_nesting_is_evaluated_or_refused_cleanly(text):
 
 
 @pytest.mark.timeout(30)
-@pytest.mark.parametrize("formula", ["floor(9.0) ** floor(9e7)", "floor(1e300) * ceil(1e300)", "abs(floor(1e300)) * 1e300"])
+@pytest.mark.parametrize("formula",
+                         ["floor(9.0) ** floor(9e7)", "floor(1e300) * ceil(1e300)", "abs(floor(1e300)) * 1e300"])
 def test_expression_integer_results_stay_floats(formula):
     """floor and ceil give floats: no exact big-integer arithmetic (minutes of it), an overflow named as such."""
     with pytest.raises(NodeError) as info:
@@ -276,10 +277,6 @@ def test_series_range_vector():
 
 
 # -- robustness: defaults and degenerate inputs never crash a node -------------------------------
-
-import re
-
-import numpy as np
 
 _CRASH = re.compile(r"^[A-Za-z_.]*(Error|Exception|Warning)\b.*:")
 

@@ -16,7 +16,8 @@ import pytest
 FIXTURES = Path(__file__).parent / "fixtures"
 sys.path.insert(0, str(FIXTURES))
 
-from graph_engine import cli, sweep as sw, sweep_worker  # noqa: E402
+from graph_engine import cli, sweep_worker  # noqa: E402
+from graph_engine import sweep as sw  # noqa: E402
 from graph_engine.fileformat import GraphFileError  # noqa: E402
 from graph_engine.progress import ProgressBar  # noqa: E402
 
