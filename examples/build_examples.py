@@ -54,7 +54,7 @@ def arrange(g: Graph) -> None:
     """Columns by depth, boxes stacked by height; analysis previews off."""
     depth: dict[str, int] = {}
     for nid in g.evaluation_order():
-        depth[nid] = max((depth[l.src_node] + 1 for l in g.links_into(nid)), default=0)
+        depth[nid] = max((depth[link.src_node] + 1 for link in g.links_into(nid)), default=0)
     tops: dict[int, int] = {}
     for nid in g.node_ids():
         col = depth[nid]
@@ -128,7 +128,8 @@ def enneper() -> Graph:
     return build(
         "Discrete Enneper surface (fig. 5)",
         "The rotational paraboloid n(u, v) = (u, v, u^2 + v^2 - 1/4) of eq. 7, focus at the origin, sampled on a "
-        "count x count grid of [-size, size]^2 (13 x 13 of [-1/2, 1/2]^2), through the Lelievre transform (eq. 5): a smooth union of bilinear patches, a discrete "
+        "count x count grid of [-size, size]^2 (13 x 13 of [-1/2, 1/2]^2), through the Lelievre transform (eq. 5): "
+        "a smooth union of bilinear patches, a discrete "
         "Enneper minimal surface (Thomsen's type 2).",
         nodes, links,
         inputs={"size": "size.value", "count": "count.value"},
@@ -158,7 +159,8 @@ def twist() -> Graph:
     return build(
         "Twisting by bending the normals (fig. 6)",
         "A translational co-normal net whose u polyline is a horizontal arc bent around the vertical axis by the "
-        "angle 'bend' (10 to 120 degrees; at 0 the arc would be a single point) and whose v polyline is a near-vertical parabola: its column polylines are near-vertical "
+        "angle 'bend' (10 to 120 degrees; at 0 the arc would be a single point) and whose v polyline is a "
+        "near-vertical parabola: its column polylines are near-vertical "
         "curves turned against each other by that angle, and the affine minimal net (eq. 5) is twisted by roughly "
         "the same angle between its top and bottom boundary polylines (sec. 3).",
         nodes, links,
@@ -316,7 +318,8 @@ def vertical_axes() -> Graph:
         "Hypar patches with vertical axes from a plan and corner heights (fig. 13)",
         "A roof of 80 hypar panels whose axes are all vertical (sec. 4.1) over a curved quadrilateral plan with "
         "corners (0, 0), (10, 2), (8.08, 10) and (-1.92, 8) m: the plan is the translational net of two parabolic "
-        "polygons (10 m along x rising 2 m, 8 m along y bending back 1.92 m), the co-normals lie in a horizontal plane, and the four corner heights "
+        "polygons (10 m along x rising 2 m, 8 m along y bending back 1.92 m), the co-normals lie in a horizontal "
+        "plane, and the four corner heights "
         "(6 m, 4 m, 6 m, 4 m) fix the rest. In isotropic geometry it has constant relative curvature K = -tau^2 "
         "(sec. 4.3).",
         nodes, links,
@@ -400,7 +403,8 @@ EXAMPLES = {
 
 
 def _zigzag_other() -> float:
-    """A second member of the zigzag family: 1.15 times the balanced parameter, rounded (the regular window is narrow)."""
+    """A second member of the zigzag family: 1.15 times the balanced parameter, rounded (the regular window is
+    narrow)."""
     from graph_engine import Evaluator
 
     g = zigzag()

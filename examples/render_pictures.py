@@ -62,7 +62,8 @@ def render_example(path: Path, out: Path, *, width: int, height: int) -> Path:
     states = ev.evaluate(run_exports=False)
     failed = {nid: s for nid, s in states.items() if s.status in ("error", "blocked")}
     if failed:
-        raise RuntimeError("; ".join(f"{nid}: {s.messages[0] if s.messages else s.status}" for nid, s in failed.items()))
+        raise RuntimeError("; ".join(f"{nid}: {s.messages[0] if s.messages else s.status}"
+                                     for nid, s in failed.items()))
     image = render_image(width=width, height=height, **{k: v for k, v in scene_of(graph, ev).items() if v is not None})
     target = out / f"{path.stem}.png"
 
