@@ -48,7 +48,7 @@ GOALS = {("thomsen64", "processes"): 0.95, ("thomsen64", "dask"): 0.95,  # not s
 
 def _load() -> str:
     try:
-        return "%.2f" % os.getloadavg()[0]
+        return f"{os.getloadavg()[0]:.2f}"
     except OSError:  # pragma: no cover - not on this platform
         return "n/a"
 
