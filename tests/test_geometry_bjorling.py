@@ -1,7 +1,4 @@
 """Affine Björling (sec. 3.1, thm 7) and diagonal strips (sec. 3.2): formulas checked on known nets, certificates."""
-import doctest
-import importlib
-
 import numpy as np
 import pytest
 
@@ -268,10 +265,6 @@ def test_diagonal_strip_errors():
         diagonal_strip(helix(), np.zeros(3))
     with pytest.raises(DegenerateError, match="parallel at i = 0"):
         initial_axes([[0, 0, 1], [0, 0, 2]])
-
-
-def test_doctests():
-    assert doctest.testmod(importlib.import_module("nodes.geometry.bjorling")).failed == 0
 
 
 # ----------------------------------------------------------------------------- property: the round trip

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -418,14 +419,13 @@ def test_rulings_are_straight_lines_of_the_patches():
 # ------------------------------------------------------------------ docstring examples
 
 
-@pytest.mark.parametrize("module", ["analysis", "curves", "translational", "affine", "surface", "errors", "lelievre"])
-def test_docstring_examples(module):
-    import doctest
-    import importlib
+def test_every_public_kernel_module_shows_examples():
+    """pytest --doctest-modules (pyproject) runs them; each public module of the kernel has some."""
+    import nodes.geometry
 
-    mod = importlib.import_module(f"nodes.geometry.{module}")
-    result = doctest.testmod(mod, extraglobs={"np": np}, optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
+    modules = Path(nodes.geometry.__file__).parent.glob("*.py")
+    bare = [p.name for p in modules if not p.name.startswith("_") and ">>>" not in p.read_text(encoding="utf-8")]
+    assert bare == []
 
 
 def test_lelievre_warns_about_singular_faces_and_still_returns_the_net():

@@ -1,7 +1,4 @@
 """Vertical-axis nets in isotropic space (sec. 4): construction, torsion +-tau, K = -tau^2, Clifford sweeps."""
-import doctest
-import importlib
-
 import numpy as np
 import pytest
 
@@ -215,10 +212,6 @@ def test_tangent_planes_of_a_vertical_axis_net_are_its_conormal_planes():
     g = tangent_planes(net)
     n = net.conormals.points
     assert np.allclose(g[..., :2], -n[..., :2] / n[..., 2:3])
-
-
-def test_doctests():
-    assert doctest.testmod(importlib.import_module("nodes.geometry.isotropic")).failed == 0
 
 
 from hypothesis import given, settings  # noqa: E402

@@ -1,7 +1,4 @@
 """3 x 3 nets from corners and diagonal normals, refinement through the co-normal net (sec. 3.4, fig. 12)."""
-import doctest
-import importlib
-
 import numpy as np
 import pytest
 
@@ -165,10 +162,6 @@ def test_refine_needs_consistent_conormals():
         refine(AffineMinimalNet(bent, ref.conormals), 1)
     with pytest.raises(GeometryError, match="AffineMinimalNet"):
         refine(ref.points, 1)
-
-
-def test_doctests():
-    assert doctest.testmod(importlib.import_module("nodes.geometry.refine")).failed == 0
 
 
 def test_one_corner_order_for_every_corner_argument():

@@ -1,7 +1,4 @@
 """Zigzag nets (sec. 3.3, thm 9, remark 10): exact reconstruction, certificates, the torsion condition."""
-import doctest
-import importlib
-
 import numpy as np
 import pytest
 
@@ -205,10 +202,6 @@ def test_the_window_contains_the_true_parameter_of_a_known_net():
     P = n.points
     win = zigzag_parameter_window(staircase(f), P[0, 0], P[-1, -1])
     assert any(a < ratio(f) < b for a, b in win)
-
-
-def test_doctests():
-    assert doctest.testmod(importlib.import_module("nodes.geometry.zigzag")).failed == 0
 
 
 from hypothesis import given, settings  # noqa: E402

@@ -356,12 +356,3 @@ def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
     monkeypatch.setattr(sweep_dask, "CONNECT_TIMEOUT", "1s")
     with pytest.raises(sw.SweepError, match="cannot connect"):
         sw.sweep(WORK, ["x=0:1:2"], scheduler="tcp://127.0.0.1:9", extra_nodes=EXTRA)
-
-
-@pytest.mark.parametrize("name", ["graph_engine.sweep_spec", "graph_engine.sweep_table"])
-def test_docstring_examples(name):
-    import doctest
-    import importlib
-
-    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
