@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import reference_certificates as ref
 
-import tests.reference_certificates as ref
 from nodes.geometry import (
     _vec,
     bilinear_mesh,

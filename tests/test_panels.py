@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from node_helpers import run
 
 import nodes.geometry.panels as pn
 from graph_engine.node import ParamError
 from nodes.geometry import GeometryError, lelievre, panel_table, thomsen_type1
-from tests.node_helpers import run
 
 
 def _quads(f: np.ndarray) -> np.ndarray:
