@@ -437,6 +437,8 @@ def _param_expectation(p: Param) -> str:
         return "a vector [x, y, z] of finite numbers"
     if k == "points":
         return f"a list of at least {p.min_count} points [x, y, z]"
+    if k == "rows":
+        return f"a list of at most {p.max_rows} rows of {p.width} finite numbers"
     return k  # pragma: no cover
 
 

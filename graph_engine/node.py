@@ -101,6 +101,7 @@ _KIND_TYPES = {
     "path": STRING,
     "vector": VECTOR,
     "points": LIST,
+    "rows": LIST,
 }
 
 
@@ -109,8 +110,10 @@ class Param:
     """A typed parameter: what a slider, spin box, check box or text field edits.
 
     ``kind`` is one of ``float``, ``int``, ``bool``, ``str``, ``choice``, ``path``,
-    ``vector`` (three floats) or ``points`` (a list of three-float points).
-    Values are stored in graph files as JSON (vectors and points as lists).
+    ``vector`` (three floats), ``points`` (a list of three-float points) or
+    ``rows`` (a table: a list of at most ``max_rows`` rows of ``width`` finite
+    numbers each, integers kept as integers).
+    Values are stored in graph files as JSON (vectors, points and rows as lists).
     ``min_exclusive`` / ``max_exclusive`` make a bound open: the value must be
     strictly above ``min`` / below ``max`` (alpha in (0, pi/2)).
     """
@@ -127,10 +130,16 @@ class Param:
     min_count: int = 0  # for kind "points": fewest points accepted
     min_exclusive: bool = False  # the value must be > min (an open bound), not >= min
     max_exclusive: bool = False  # the value must be < max, not <= max
+    width: int = 0  # for kind "rows": the numbers in every row (>= 1)
+    max_rows: int = 10_000  # for kind "rows": most rows accepted
 
     def __post_init__(self):
         if self.kind not in _KIND_TYPES:
             raise ValueError(f"param {self.name!r}: unknown kind {self.kind!r}")
+        if self.kind == "rows" and not (type(self.width) is int and self.width >= 1
+                                        and type(self.max_rows) is int and self.max_rows >= 0):
+            raise ValueError(f"param {self.name!r}: kind 'rows' needs an integer width >= 1 and max_rows >= 0, "
+                             f"got width={self.width!r}, max_rows={self.max_rows!r}")
         object.__setattr__(self, "choices", tuple(self.choices))
         # the default must itself be valid
         object.__setattr__(self, "default", self.validate(self.default))
@@ -208,7 +217,45 @@ class Param:
             if len(pts) < self.min_count:
                 raise bad(f"expected at least {self.min_count} points")
             return pts
+        if k == "rows":
+            return _rows(value, self.name, self.width, self.max_rows)
         raise AssertionError(k)  # pragma: no cover
+
+
+def _rows(value, name: str, width: int, max_rows: int) -> list:
+    """A list of rows of ``width`` finite numbers (ints stay ints, other reals become floats).
+
+    >>> pins = Param("pins", "rows", [], width=3, max_rows=2)
+    >>> pins.validate([[1, 2, 0.5], (3, 4.0, -1)])
+    [[1, 2, 0.5], [3, 4.0, -1]]
+    >>> pins.validate([[1, 2, 0.5], [1, 2]])
+    Traceback (most recent call last):
+    ...
+    graph_engine.node.ParamError: param 'pins': row 1: expected 3 finite numbers, got [1, 2]
+    >>> pins.validate([[0, 0, 0]] * 3)
+    Traceback (most recent call last):
+    ...
+    graph_engine.node.ParamError: param 'pins': expected at most 2 rows, got 3 rows
+    """
+    if hasattr(value, "tolist"):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)):
+        raise ParamError(f"param {name!r}: expected a list of rows of {width} numbers, got {_short(value)}")
+    if len(value) > max_rows:
+        raise ParamError(f"param {name!r}: expected at most {max_rows} rows, got {len(value)} rows")
+    out = []
+    for k, row in enumerate(value):
+        if hasattr(row, "tolist"):
+            row = row.tolist()
+        if not isinstance(row, (list, tuple)) or len(row) != width:
+            raise ParamError(f"param {name!r}: row {k}: expected {width} finite numbers, got {_short(row)}")
+        cells = []
+        for c in row:
+            if isinstance(c, bool) or not isinstance(c, numbers.Real) or not math.isfinite(float(c)):
+                raise ParamError(f"param {name!r}: row {k}: expected {width} finite numbers, got {_short(row)}")
+            cells.append(int(c) if isinstance(c, numbers.Integral) else float(c))
+        out.append(cells)
+    return out
 
 
 def _vector(value, bad):

@@ -118,6 +118,8 @@ def format_value(param, value) -> str:
         return "(" + ", ".join(f"{float(c):g}" for c in value) + ")"
     if param.kind == "points":
         return f"{len(value)} points"
+    if param.kind == "rows":
+        return f"{len(value)} rows"
     return str(value)
 
 
@@ -145,6 +147,29 @@ def parse_points(text: str) -> list[list[float]]:
             raise ValueError(f"line {k}: expected three numbers x, y, z, got {stripped!r}")
         points.append([float(n) for n in nums])
     return points
+
+
+def parse_rows(text: str, width: int) -> list[list[float]]:
+    """Rows of ``width`` numbers from text, one row per line (numbers only; whole numbers stay integers).
+
+    >>> parse_rows("4, 3, 0, 1.5, 2\\n0 0 1 2 3", 5)
+    [[4, 3, 0, 1.5, 2], [0, 0, 1, 2, 3]]
+    >>> parse_rows("1, 2", 5)
+    Traceback (most recent call last):
+    ...
+    ValueError: line 1: expected 5 numbers, got '1, 2'
+    """
+    rows = []
+    for k, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        rest = _NUMBER.sub(" ", stripped).replace(",", " ").replace(";", " ").strip()
+        nums = _NUMBER.findall(stripped)
+        if rest or len(nums) != width:
+            raise ValueError(f"line {k}: expected {width} numbers, got {stripped!r}")
+        rows.append([int(n) if re.fullmatch(r"[-+]?\d+", n) else float(n) for n in nums])
+    return rows
 
 
 def _compact_spin(spin, compact: bool) -> None:
@@ -718,6 +743,30 @@ class _PointsWidget(QtParamWidget):
         self._emit(pts)
 
 
+class _RowsWidget(_PointsWidget):
+    """Rows of numbers (a fit's pins ``i, j, x, y, z``): a count on the canvas, one row per line in the inspector."""
+
+    def __init__(self, param, parent=None, *, compact=True):
+        super().__init__(param, parent, compact=compact)
+        if self.text is not None:
+            self.text.setPlaceholderText(f"{param.width} numbers per line")
+
+    def _show(self, value) -> None:
+        if self.text is None:
+            self.label.setText(f"{len(value)} rows")
+        else:
+            self.text.setPlainText("\n".join(", ".join(f"{c:.15g}" for c in row) for row in value))
+
+    def _apply(self) -> None:
+        try:
+            rows = parse_rows(self.text.toPlainText(), self.param.width)
+        except ValueError as exc:
+            self.error.setText(f"{self.param.name}: {exc}")
+            return
+        self.error.setText("")
+        self._emit(rows)
+
+
 _EDITORS = {
     "float": _NumberWidget,
     "int": _NumberWidget,
@@ -727,6 +776,7 @@ _EDITORS = {
     "str": _TextWidget,
     "path": _TextWidget,
     "points": _PointsWidget,
+    "rows": _RowsWidget,
 }
 
 

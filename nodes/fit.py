@@ -6,12 +6,15 @@ two things an architect compares it with: the best single hypar, and the
 kinked patchwork (the target sampled on the same grid, filled with bilinear
 patches that do not join smoothly).
 
-Direct manipulation: input ``handles`` takes rows ``[i, j, x, y, z]`` (vertex
-f_ij pulled to the point). Moving one handle and evaluating again re-fits from
-the last solution of this node (kept in the engine's cache, with its closest
-points and its best single hypar), which converges in a few iterations; a warm
-start that does not converge (or ends with singular faces) falls back to the
-cold start.
+Direct manipulation: param ``pins`` holds the vertices the user placed by
+hand, rows ``[i, j, x, y, z]`` saved with the graph (vertex f_ij held at the
+point: it lands there to well within the tolerance wherever the net can reach
+it); input ``handles`` takes rows of the same form that pull more gently (a
+pin overrides a handle on its vertex). Moving a pin and evaluating again
+re-fits from the last solution of this node (kept in the engine's cache, with
+its closest points and its best single hypar), which converges in a few
+iterations; a warm start that does not converge (or ends with singular faces)
+falls back to the cold start.
 """
 from __future__ import annotations
 
@@ -25,7 +28,10 @@ from nodes.geometry.errors import GeometryError
 from nodes.geometry.types import AffineMinimalNet
 from nodes.types import AFFINE_MINIMAL_NET, FIELD, NET, POLYLINE, TABLE, Field, Mesh, Table, real_array
 
-__all__ = ["Fit", "target_of"]
+__all__ = ["Fit", "target_of", "MAX_PINS"]
+
+MAX_PINS = 1000
+"""Most pins a fit takes (more than rows + columns of them over-determine the net anyway)."""
 
 
 def target_of(ctx, value) -> kernel.FitTarget:
@@ -93,7 +99,9 @@ class Fit(Node):
     target (``weight_surface``), makes the net cover the target
     (``weight_boundary``: its border, a plan rectangle, or the polylines at
     input ``boundary``, by ``boundary_mode``), pulls vertices to ``handles``
-    (rows ``[i, j, x, y, z]``; ``corners``: f_00, f_M0, f_MN, f_0N) and keeps
+    (rows ``[i, j, x, y, z]``; ``corners``: f_00, f_M0, f_MN, f_0N), holds the
+    vertices of ``pins`` on their points (rows of the same form, placed by
+    hand and saved with the graph; a pin overrides a handle) and keeps
     the generators fair (``fairness``) and evenly stepped (``spacing``), the rulings apart (``min_ruling_angle``,
     soft, degrees) and the co-normals star-shaped (no singular edges, fig. 3).
     It starts from the best single hypar, aligned, or warm from ``initial`` or
@@ -137,6 +145,9 @@ class Fit(Node):
         Param("tolerance", "float", 1e-5, min=1e-15, max=0.1,
               doc="stop when an iteration changes the rms by less than this fraction of the target's diagonal"),
         Param("warm_start", "bool", True, doc="start from this node's last solution when there is one"),
+        Param("pins", "rows", [], width=5, max_rows=MAX_PINS,
+              doc="vertices placed by hand: rows [i, j, x, y, z], vertex f_ij held at (x, y, z); "
+                  "a pin overrides a handle on its vertex"),
     )
     outputs = (
         Out("net", AFFINE_MINIMAL_NET, doc="the fitted affine minimal net"),
@@ -155,7 +166,7 @@ class Fit(Node):
 
     def compute(self, ctx, *, target, boundary=None, handles=None, corners=None, initial=None, rows, columns,
                 boundary_mode, plan_x_min, plan_y_min, plan_x_max, plan_y_max, weight_surface, weight_boundary,
-                weight_handles, fairness, spacing, min_ruling_angle, max_iterations, tolerance, warm_start):
+                weight_handles, fairness, spacing, min_ruling_angle, max_iterations, tolerance, warm_start, pins=()):
         tgt = target_of(ctx, target)
         curves = _polylines(boundary)
         if boundary_mode == "curves" and not curves:
@@ -167,6 +178,8 @@ class Fit(Node):
             raise NodeError(f"params 'plan_x_min' .. 'plan_y_max': the rectangle needs max > min, got {plan}")
         with kernel_errors("input 'handles': "):
             h = kernel._check_handles(handles, rows, columns)
+        with kernel_errors("param 'pins': "):
+            pn = kernel._check_handles(pins, rows, columns, "pins")
         c4 = None
         if corners is not None:
             c4 = real_array(corners)
@@ -192,7 +205,7 @@ class Fit(Node):
                                     fairness=fairness, spacing=spacing)
         try:
             res = kernel.fit(tgt, rows, columns, boundary=curves or None, boundary_mode=boundary_mode, plan=plan,
-                             handles=h, corners=c4, initial=start, weights=weights,
+                             handles=h, corners=c4, pins=pn, initial=start, weights=weights,
                              min_ruling_angle=min_ruling_angle, max_iterations=max_iterations, tolerance=tolerance,
                              callback=callback)
         except GeometryError as exc:

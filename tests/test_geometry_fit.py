@@ -106,9 +106,10 @@ def test_closest_points_are_exact_and_reused_while_they_move_little():
 # --------------------------------------------------------------------------- the Jacobian and the normal equations
 
 
-def _level(target, M, N, weights, handles, angle, mode="free"):
+def _level(target, M, N, weights, handles, angle, mode="free", pins=None):
     (ba, bb), bs = F._border_data(target, mode, None, None, M, N)
-    spec = F._Spec(target, M, N, weights, mode, (ba, bb), bs, handles, math.cos(math.radians(angle)))
+    spec = F._Spec(target, M, N, weights, mode, (ba, bb), bs, handles, math.cos(math.radians(angle)),
+                   np.zeros((0, 5)) if pins is None else pins)
     return F._Level(spec, M, N)
 
 
@@ -129,7 +130,9 @@ def test_analytic_jacobian_and_normal_equations():
     truth = truth_net(2, M, N)
     target = target_of(truth, 6)
     handles = np.array([[2, 3, *target.to_local(truth[2, 3] + 0.3)], [6, 0, *target.to_local(truth[6, 0])]])
-    lvl = _level(target, M, N, F.FitWeights(fairness=1e-2, spacing=1e-1, ruling=1.0, star=1.0), handles, 75.0)
+    pins = np.array([[4, 2, *target.to_local(truth[4, 2] - 0.2)], [0, 5, *target.to_local(truth[0, 5])]])
+    lvl = _level(target, M, N, F.FitWeights(fairness=1e-2, spacing=1e-1, ruling=1.0, star=1.0, pins=3.0), handles,
+                 75.0, pins=pins)
     n = g.conormals(truth)
     sc = 1 / math.sqrt(target.scale)
     nn = g.TranslationalNet(n.u * sc + 0.02 * rng.normal(size=(M, 3)), n.v * sc + 0.02 * rng.normal(size=(N, 3)))
@@ -137,10 +140,13 @@ def test_analytic_jacobian_and_normal_equations():
     r, J = lvl.jacobian(x)
     Jfd = _fd(lambda y: lvl.evaluate(y, target.footpoints()).r, x)
     assert np.abs(J - Jfd).max() <= 1e-6 * np.abs(J).max()
-    G, grad = lvl.normal(lvl.evaluate(x))
+    G, grad, scale = lvl.normal(lvl.evaluate(x))
     assert np.abs(G - J.T @ J).max() <= 1e-12 * np.abs(G).max()
     assert np.abs(grad - J.T @ r).max() <= 1e-12 * np.abs(grad).max()
+    Jn = J[:len(r) - 6]  # Marquardt's scaling: the diagonal of J^T J without the pins' rows
+    assert np.abs(scale - np.einsum("rk,rk->k", Jn, Jn)).max() <= 1e-12 * np.abs(G).max()
     terms = lvl.evaluate(x)
+    assert terms.n_pin == 6 and np.count_nonzero(terms.r[-6:]) == 6
     assert np.count_nonzero(terms.r[:terms.n_data]) > 0.5 * terms.n_data
     assert np.count_nonzero(terms.chain_vals) > 0
     # the ruling hinge and the star hinge are active somewhere, and their Jacobians are right too
@@ -156,6 +162,11 @@ def test_analytic_jacobian_and_normal_equations():
     lift = lvl._lift
     lvl._lift = lambda u, v, patches=slice(None): np.where(np.abs(lift(u, v, patches)) == 1.0, lift(u, v, patches), 0.0)
     assert np.abs(lvl.normal(lvl.evaluate(x))[0] - J.T @ J).max() > 1e-3 * np.abs(G).max()
+    # and pins at fractional vertices of a coarser level: the same exact Jacobian
+    coarse = F._Level(lvl.spec, 4, 4)
+    xc = F._refine_x(x, M, N, 4, 4)
+    rc, Jc = coarse.jacobian(xc)
+    assert np.abs(Jc - _fd(lambda y: coarse.evaluate(y, target.footpoints()).r, xc)).max() <= 1e-6 * np.abs(Jc).max()
 
 
 def test_the_lift_is_the_exact_jacobian_of_the_lelievre_net():
@@ -322,6 +333,31 @@ def test_handles_and_warm_restart():
         F.fit(target, 11, 9, initial=bad)
 
 
+def test_pins_hold_their_vertices_and_replace_handles():
+    target = roof(37, 29)
+    tol = 1e-5
+    cold = F.fit(target, 11, 9, tolerance=tol)
+    p = cold.net.points[3, 2] + np.array([0.0, 0.0, 0.02 * target.scale])  # 2 % of the size up
+    soft = F.fit(target, 11, 9, handles=[[3, 2, *p]], initial=cold, tolerance=tol)
+    pinned = F.fit(target, 11, 9, pins=[[3, 2, *p]], initial=cold, tolerance=tol)
+    assert pinned.converged and pinned.start == "warm"
+    assert np.linalg.norm(pinned.net.points[3, 2] - p) <= tol * target.scale  # the vertex is where it was put
+    assert np.linalg.norm(soft.net.points[3, 2] - p) > 0.1 * np.linalg.norm(cold.net.points[3, 2] - p)  # a handle pulls
+    assert max(g.smoothness(pinned.net).values()) <= 1e-9
+    # a pin replaces a handle on its vertex (the handle elsewhere stays); of two pins on one vertex the last counts
+    both = F.fit(target, 11, 9, handles=[[3, 2, *(p + 5.0)], [7, 7, *cold.net.points[7, 7]]],
+                 pins=[[3, 2, *(p - 5.0)], [3, 2, *p]], initial=cold, tolerance=tol)
+    assert np.linalg.norm(both.net.points[3, 2] - p) <= tol * target.scale
+    # from scratch: the same vertex on the same point, the same surface
+    fresh = F.fit(target, 11, 9, pins=[[3, 2, *p]], tolerance=tol)
+    assert np.linalg.norm(fresh.net.points[3, 2] - p) <= tol * target.scale
+    assert abs(fresh.rms - pinned.rms) <= 1e-3 * target.scale
+    with pytest.raises(GeometryError, match=r"pins row 1: vertex \(i, j\) = \(11, 0\) is outside the 11 x 9 net"):
+        F.fit(target, 11, 9, pins=[[0, 0, *p], [11, 0, *p]])
+    with pytest.raises(GeometryError, match=r"pins row 0: \(i, j\) = \(1.5, 0\) names no vertex"):
+        F.fit(target, 11, 9, pins=[[1.5, 0, *p]])
+
+
 def test_corners_pull_the_corners():
     target = straight_roof()
     free = F.fit(target, 7, 7)
@@ -359,7 +395,7 @@ def test_normal_equations_of_a_large_net_without_its_jacobian():
     rng = np.random.default_rng(2)
     sc = 1 / math.sqrt(target.scale)
     x = F._gauge(g.TranslationalNet(n.u * sc + 1e-3 * rng.normal(size=(M, 3)), n.v * sc), target.to_local(truth[0, 0]))
-    G, grad = lvl.normal(lvl.evaluate(x))
+    G, grad, _ = lvl.normal(lvl.evaluate(x))
     assert G.shape == (3 * (M + N),) * 2 and np.allclose(G, G.T)
     for _ in range(2):
         e = rng.normal(size=x.shape) * 1e-7

@@ -1,6 +1,7 @@
 """construct.fit as a node: in a graph with import.rhino, warm starts from the cache, cancel, bad input by port."""
 from __future__ import annotations
 
+import shutil
 import threading
 from pathlib import Path
 
@@ -11,7 +12,8 @@ from test_geometry_fit import grid_mesh, make_roof
 
 from graph_engine import Evaluator, Graph, default_registry
 from graph_engine.cache import Cache
-from graph_engine.node import Cancelled, NodeContext, NodeError
+from graph_engine.fileformat import GraphFileError, dumps, load, loads, save
+from graph_engine.node import Cancelled, NodeContext, NodeError, ParamError
 from nodes import geometry as g
 from nodes.fit import Fit
 from nodes.types import Field, Mesh, Table
@@ -115,3 +117,93 @@ def test_the_fit_node_in_a_graph_without_target_is_an_error():
     assert states["fit"].status in ("error", "blocked")
     if states["fit"].status == "error":
         assert_error(states["fit"], "target")
+
+
+# --------------------------------------------------------------------------- pins: vertices placed by hand
+
+
+def test_pins_param_is_checked_by_name():
+    spec = Fit.param("pins")
+    assert spec.kind == "rows" and spec.default == []
+    assert spec.validate([(4, 3, 1.0, 2, 3.5)]) == [[4, 3, 1.0, 2, 3.5]]
+    assert spec.validate(np.array([[4, 3, 1.0, 2, 3.5]])) == [[4.0, 3.0, 1.0, 2.0, 3.5]]
+    cases = [
+        ([[4, 3, 1, 2, 3], [0, 0, 1, 2, 3], [1, 2, 3]],
+         "param 'pins': row 2: expected 5 finite numbers, got [1, 2, 3]"),
+        ([[0, 0, 1, float("nan"), 3]], "param 'pins': row 0: expected 5 finite numbers, got [0, 0, 1, nan, 3]"),
+        ([[0, 0, 1, True, 3]], "param 'pins': row 0: expected 5 finite numbers"),
+        ([[0, 0, 1, "2", 3]], "param 'pins': row 0: expected 5 finite numbers"),
+        ([5, 5], "param 'pins': row 0: expected 5 finite numbers, got 5"),
+        ("pins", "param 'pins': expected a list of rows of 5 numbers, got 'pins'"),
+        ([[0, 0, 0, 0, 0]] * 1001, "param 'pins': expected at most 1000 rows, got 1001 rows"),
+    ]
+    for value, needle in cases:
+        with pytest.raises(ParamError) as info:
+            spec.validate(value)
+        assert needle in str(info.value), (needle, str(info.value))
+    graph = Graph(default_registry())
+    graph.add_node("construct.fit", "fit", params={"pins": [[1, 1, 0.0, 0.0, 0.0]]})
+    with pytest.raises(ParamError, match=r"param 'pins': row 0: expected 5 finite numbers"):
+        graph.set_param("fit", "pins", [[1, 1, 0.0]])
+    assert graph.node("fit").params["pins"] == [[1, 1, 0.0, 0.0, 0.0]]  # the old value stays
+    # a file with a bad row is refused by its place
+    text = dumps(graph).replace("[1, 1, 0.0, 0.0, 0.0]", "[1, 1, 0.0]")
+    with pytest.raises(GraphFileError, match=r"params.pins.*a list of at most 1000 rows of 5 finite numbers"):
+        loads(text, registry=default_registry())
+
+
+def test_a_pin_outside_the_net_is_refused_by_name():
+    ctx = NodeContext("fit", "construct.fit")
+    cases = (([[9, 0, 0.0, 0.0, 0.0]], "param 'pins': fit: pins row 0: vertex (i, j) = (9, 0) is outside "
+                                       "the 9 x 7 net (0 <= i < 9, 0 <= j < 7)"),
+             ([[0, 0, 0, 0, 0], [2, -1, 0, 0, 0]], "param 'pins': fit: pins row 1: vertex (i, j) = (2, -1)"),
+             ([[2.5, 1, 0, 0, 0]], "param 'pins': fit: pins row 0: (i, j) = (2.5, 1) names no vertex"))
+    for pins, needle in cases:
+        with pytest.raises(NodeError) as info:
+            compute(ctx, pins=pins)
+        assert needle in str(info.value), (needle, str(info.value))
+
+
+def test_pins_round_trip_through_a_saved_file_and_hold_their_vertices(tmp_path):
+    """A pin saved in the graph file moves its vertex to its point (to the fit's tolerance), the net stays
+    exactly smooth, a pin edit re-fits warm, and the reopened file gives the same net from a cold start."""
+    shutil.copy(EXAMPLES / "data" / "roof.3dm", tmp_path / "roof.3dm")
+    reg = default_registry()
+    graph = Graph(reg, base_dir=tmp_path)
+    graph.add_node("import.rhino", "roof", params={"path": "roof.3dm", "layer": "roof", "samples": 30})
+    graph.add_node("construct.fit", "fit", params={"rows": 9, "columns": 7})
+    graph.link("roof.mesh", "fit.target")
+    ev = Evaluator(graph)
+    ev.evaluate(["fit"])
+    free = ev.value("fit", "net").points
+    mesh = ev.value("roof", "mesh")
+    diag = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    tol = graph.node("fit").params["tolerance"] * diag
+    # a drag: the pin moved up in four steps of 0.5 % of the size, each re-fitted from the last solution
+    path = [[3, 2, *(free[3, 2] + [0.0, 0.0, 0.005 * k * diag]).tolist()] for k in range(1, 5)]
+    for pin in path:
+        graph.set_param("fit", "pins", [pin])
+        ev.evaluate(["fit"])
+        net = ev.value("fit", "net")
+        assert ev.cache.get(("fit-warm-start", "fit", 9, 7)).start == "warm"  # re-fitted from the last solution
+        assert np.linalg.norm(net.points[3, 2] - pin[2:]) <= tol  # the vertex is where it was put
+        assert max(g.smoothness(net).values()) <= 1e-9
+    assert np.linalg.norm(free[3, 2] - pin[2:]) > 500 * tol  # it did move
+    pin2 = pin
+    net2 = net
+    # saved and reopened: the pins come back as written (integers as integers), byte for byte
+    path = tmp_path / "pinned.json"
+    save(graph, path)
+    text = path.read_text()
+    assert '"pins": [\n' in text and f"[3, 2, {pin2[2]!r}, {pin2[3]!r}, {pin2[4]!r}]" in text
+    again = load(path, registry=reg)
+    assert again.node("fit").params["pins"] == [pin2]
+    assert dumps(again) == text
+    ev2 = Evaluator(again)
+    ev2.evaluate(["fit"])
+    cold = ev2.value("fit", "net")
+    assert ev2.cache.get(("fit-warm-start", "fit", 9, 7)).start == "cold"
+    assert np.linalg.norm(cold.points[3, 2] - pin2[2:]) <= tol
+    # the same surface from scratch: the same rms to the tolerance (the vertices may slide along the target)
+    assert abs(ev2.value("fit", "rms") - ev.value("fit", "rms")) <= tol
+    assert np.abs(cold.points - net2.points).max() <= 0.01 * diag

@@ -29,6 +29,10 @@ What is measured (each group with a weight):
   net's boundary vertices to the target's border (in plan only, for a plan
   rectangle);
 * ``handles``: vertex (i, j) at a point; corners are handles at the four corners;
+* ``pins``: vertices placed by hand, held firmly (a large weight each): a
+  pinned vertex lands on its point to well within the tolerance wherever the
+  net can reach it, and as near as it can get where it cannot (pins that ask
+  for a non-planar vertex star);
 * regularisers: ``fairness`` (second differences of the generators),
   ``spacing`` (even steps along the generators), ``ruling`` (a soft lower
   bound on the angle between the rulings) and ``star`` (co-normals kept
@@ -59,14 +63,18 @@ affine map (f -> A f + b, co-normals n -> sqrt(det A) A^-T n), then fitted
 coarse to fine: a net of about 6 x 6, its generators refined by the 4-point
 scheme (sec. 3.4) and fitted again at every doubling up to M x N.  From the
 aligned hypar the fit lands in the basin of a net near a hypar: it recovers
-such a net from its surface to round-off.  Warm: from a given net (a re-fit
-after a small change); it is kept when it converges, and the cold start runs
-only when it does not (or ends with singular faces).  Closest points are
+such a net from its surface to round-off.  With pins, the cold start fits
+the net without them first and then holds the pins from there, as dragging
+them there would (so a file reopened with its pins gives the surface the
+drag ended on, to the tolerance in its rms).  Warm: from a given net (a
+re-fit after a small change); it is kept when it converges, and the cold
+start runs only when it does not (or ends with singular faces).  Closest points are
 reused between iterations and between warm re-fits while the samples move
 less than a certified bound (:class:`~nodes.geometry._closest.Footpoints`).
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 from dataclasses import dataclass, field
@@ -121,13 +129,14 @@ class FitWeights:
     surface: float = 1.0
     boundary: float = 3.0
     handles: float = 1.0
-    fairness: float = 1e-4
+    pins: float = 300.0
+    fairness: float = 1e-2
     spacing: float = 1e-1
     ruling: float = 1.0
     star: float = 1.0
 
     def checked(self) -> FitWeights:
-        for name in ("surface", "boundary", "handles", "fairness", "spacing", "ruling", "star"):
+        for name in ("surface", "boundary", "handles", "pins", "fairness", "spacing", "ruling", "star"):
             w = as_real(f"fit: weight {name}", getattr(self, name))
             if w < 0:
                 raise GeometryError(f"fit: weight {name} must be >= 0, got {w}")
@@ -427,6 +436,7 @@ class _Spec:
     border_samples: np.ndarray  # (K, 3) or (K, 2)
     handles: np.ndarray  # (H, 5): i, j, x, y, z in the final net's indices, normalised points
     min_ruling_cos: float  # cos of the smallest ruling angle allowed (1: off)
+    pins: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))  # (P, 5) like handles, held firmly
 
 
 @dataclass
@@ -436,7 +446,9 @@ class _Terms:
     Data rows depend on the vertices of one patch: ``pid`` (R,), per-vertex
     gradients ``Y`` (R, 4, 3) in slot order.  Star rows: one per patch,
     gradients ``star_y`` (Q, 4, 3) on u_i, u_i+1, v_j, v_j+1.  Chain rows
-    (fairness, spacing): z-columns ``chain_cols`` (C, 9) and values.
+    (fairness, spacing): z-columns ``chain_cols`` (C, 9) and values.  Pin
+    rows come last (``n_pin`` of them: three per pin); their Jacobian is
+    formed densely in the normal equations (they are few).
     """
 
     x: np.ndarray
@@ -451,6 +463,7 @@ class _Terms:
     chain_cols: np.ndarray
     chain_vals: np.ndarray
     seen: tuple | None = None  # the surface samples: (X, area elements, closest points, normals, distances)
+    n_pin: int = 0
 
 
 class _Level:
@@ -472,16 +485,9 @@ class _Level:
         si, sj = np.minimum(np.minimum(li, ni), m - 2), np.minimum(np.minimum(lj, nj), n - 2)
         self.seg_pid = si * (n - 1) + sj
         self.seg_slots = np.stack([(li - si) + 2 * (lj - sj), (ni - si) + 2 * (nj - sj)], axis=1)
-        # handles at fractional positions of this level
-        h = spec.handles
-        if len(h):
-            fi = h[:, 0] * (m - 1) / (spec.M - 1)
-            fj = h[:, 1] * (n - 1) / (spec.N - 1)
-            hi = np.minimum(np.floor(fi).astype(np.int64), m - 2)
-            hj = np.minimum(np.floor(fj).astype(np.int64), n - 2)
-            ha, hb = fi - hi, fj - hj
-            self.h_pid = hi * (n - 1) + hj
-            self.h_w = np.stack([(1 - ha) * (1 - hb), ha * (1 - hb), (1 - ha) * hb, ha * hb], axis=1)
+        # handles and pins at fractional positions of this level
+        self.h_pid, self.h_w = self._fractional(spec.handles)
+        self.p_pid, self.p_w = self._fractional(spec.pins)
         # z-indices of every patch's 27 coordinates: f_00, a_i, a_i+1, b_j, b_j+1, u_i, u_i+1, v_j, v_j+1
         i, j = smp.patch_i, smp.patch_j
         blocks = np.stack([np.zeros_like(i), 3 + 3 * i, 6 + 3 * i, 3 + 3 * m + 3 * j, 6 + 3 * m + 3 * j,
@@ -489,6 +495,21 @@ class _Level:
                            3 + 6 * m + 3 * n + 3 * j, 6 + 6 * m + 3 * n + 3 * j], axis=1)
         self.zidx = (blocks[:, :, None] + np.arange(3)).reshape(self.Q, 27)
         self._flat = None
+
+    def _fractional(self, rows: np.ndarray):
+        """(patch, bilinear weights (K, 4)) of the vertices (i, j) of the final net, at this level."""
+        m, n, spec = self.m, self.n, self.spec
+        fi = rows[:, 0] * (m - 1) / (spec.M - 1)
+        fj = rows[:, 1] * (n - 1) / (spec.N - 1)
+        hi = np.minimum(np.floor(fi).astype(np.int64), m - 2)
+        hj = np.minimum(np.floor(fj).astype(np.int64), n - 2)
+        ha, hb = fi - hi, fj - hj
+        return hi * (n - 1) + hj, np.stack([(1 - ha) * (1 - hb), ha * (1 - hb), (1 - ha) * hb, ha * hb], axis=1)
+
+    def _at(self, f: np.ndarray, pid: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """The points of the net f at fractional vertices (patch ``pid``, bilinear weights ``w``)."""
+        F = f[(pid // (self.n - 1))[:, None] + _SLOT_I, (pid % (self.n - 1))[:, None] + _SLOT_J]
+        return np.einsum("hc,hck->hk", w, F)
 
     # -- evaluation ---------------------------------------------------------------------
 
@@ -505,13 +526,16 @@ class _Level:
             rs.append(star_r)
         chain_r, cols, vals = self._chains(u, v)
         rs.append(chain_r)
+        n_pin = 3 * len(self.p_pid)
+        if n_pin:
+            rs.append(self.spec.weights.pins * (self._at(f, self.p_pid, self.p_w) - self.spec.pins[:, 2:5]).ravel())
         r = np.concatenate(rs) if rs else np.zeros(0)
         if not np.isfinite(r).all():
             raise NonFiniteError("fit: non-finite residuals (the net degenerated)")
         pid = np.concatenate(pids) if pids else np.zeros(0, np.int64)
         Y = np.concatenate(Ys) if Ys else np.zeros((0, 4, 3))
         return _Terms(x, f, r, 0.5 * float(r @ r), n_data, pid, Y, star_y, 0 if star_r is None else len(star_r),
-                      cols, vals, seen)
+                      cols, vals, seen, n_pin)
 
     def _data_terms(self, f, rs, pids, Ys, feet):
         """Append the data rows (residuals, patches, per-vertex gradients); returns what the surface samples saw."""
@@ -549,9 +573,7 @@ class _Level:
         # handles (and corners)
         if len(spec.handles) and w.handles > 0:
             Hn = len(spec.handles)
-            F = f[(self.h_pid // (self.n - 1))[:, None] + _SLOT_I, (self.h_pid % (self.n - 1))[:, None] + _SLOT_J]
-            X = np.einsum("hc,hck->hk", self.h_w, F)
-            d = X - spec.handles[:, 2:5]
+            d = self._at(f, self.h_pid, self.h_w) - spec.handles[:, 2:5]
             coef = w.handles / math.sqrt(Hn)
             Y = np.zeros((Hn, 3, 4, 3))
             for a in range(3):
@@ -772,14 +794,30 @@ class _Level:
             gz += np.bincount(self.zidx[c].ravel(), gp.ravel(), minlength=Z)
         if len(terms.chain_cols):
             cc, cv = terms.chain_cols, terms.chain_vals
-            rc = terms.r[terms.n_data + terms.n_star:]
+            rc = terms.r[terms.n_data + terms.n_star:len(terms.r) - terms.n_pin]
             Gz += np.bincount((cc[:, :, None] * Z + cc[:, None, :]).ravel(),
                               (cv[:, :, None] * cv[:, None, :]).ravel(), minlength=Z * Z)
             gz += np.bincount(cc.ravel(), (cv * rc[:, None]).ravel(), minlength=Z)
         Gz = Gz.reshape(Z, Z)
         G = _transpose_lift(u, v, _transpose_lift(u, v, Gz).T.copy())
         g = _transpose_lift(u, v, gz[:, None])[:, 0]
-        return 0.5 * (G + G.T), g
+        G = 0.5 * (G + G.T)
+        scale = np.diag(G).copy()  # Marquardt's scaling leaves the pins out: their rows would freeze the unknowns
+        if terms.n_pin:
+            Jp = self.spec.weights.pins * self._pin_jacobian(u, v)
+            G += Jp @ Jp.T
+            g += Jp @ terms.r[len(terms.r) - terms.n_pin:]
+        return G, g, scale
+
+    def _pin_jacobian(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """(unknowns, 3 P): d (the pinned points) / d x, transposed (the bilinear weights of the lift)."""
+        P = len(self.p_pid)
+        L = self._lift(u, v, self.p_pid).reshape(P, 4, 3, 27)
+        dX = np.einsum("ks,ksaz->kaz", self.p_w, L)  # (P, 3, 27): the pinned point in the patch's z
+        gz = np.zeros((_z_size(self.m, self.n), 3 * P))
+        cols = np.arange(3 * P).reshape(P, 3)
+        gz[self.zidx[self.p_pid][:, None, :], cols[:, :, None]] = dX
+        return _transpose_lift(u, v, gz)
 
     def jacobian(self, x: np.ndarray):
         """(r, J): the residuals and their dense Jacobian in x (for checks on small nets)."""
@@ -800,7 +838,10 @@ class _Level:
         rows = nd + terms.n_star + np.arange(len(terms.chain_cols))
         np.add.at(Jz, (np.repeat(rows, 9), terms.chain_cols.ravel()), terms.chain_vals.ravel())
         T = _transpose_lift(u, v, np.eye(Z)).T
-        return terms.r, Jz @ T
+        J = Jz @ T
+        if terms.n_pin:
+            J[len(terms.r) - terms.n_pin:] = self.spec.weights.pins * self._pin_jacobian(u, v).T
+        return terms.r, J
 
     # -- the affine alignment ---------------------------------------------------------------
 
@@ -853,13 +894,13 @@ def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance
     iterations = 0
     small = 0  # consecutive iterations that lowered |r| by less than the tolerance
     while True:
-        G, g = normal(terms)
+        G, g, *scale = normal(terms)
         iterations += 1
         if callback is not None:
             callback(stage, iterations, cost)
         if not (np.isfinite(G).all() and np.isfinite(g).all()):
             raise NonFiniteError(f"fit: non-finite Jacobian in stage {stage} (the net degenerated)")
-        diag = np.diag(G)
+        diag = scale[0] if scale else np.diag(G)
         D = np.maximum(diag, 1e-12 * max(float(diag.max(initial=0.0)), 1e-300))
         gn = _solve_damped(G, g, D, 1e-10)
         if gn is not None:
@@ -1193,7 +1234,10 @@ def _check_handles(handles, M: int, N: int, name: str = "handles") -> np.ndarray
         k = int(np.argwhere(~np.isfinite(h))[0][0])
         raise NonFiniteError(f"fit: {name} row {k} is not finite: {h[k].tolist()}")
     for k, (i, j) in enumerate(h[:, :2]):
-        if i != int(i) or j != int(j) or not (0 <= i < M) or not (0 <= j < N):
+        if i != int(i) or j != int(j):
+            raise ShapeError(f"fit: {name} row {k}: (i, j) = ({i:g}, {j:g}) names no vertex (i and j are whole "
+                             "numbers)")
+        if not (0 <= i < M) or not (0 <= j < N):
             raise ShapeError(f"fit: {name} row {k}: vertex (i, j) = ({i:g}, {j:g}) is outside the {M} x {N} net "
                              f"(0 <= i < {M}, 0 <= j < {N})")
     return h
@@ -1248,6 +1292,7 @@ def _fit(
     plan=None,
     handles=None,
     corners=None,
+    pins=None,
     initial=None,
     weights: FitWeights = FitWeights(),
     min_ruling_angle: float = 0.0,
@@ -1274,6 +1319,11 @@ def _fit(
         This is what direct manipulation sets: move one row and re-fit warm.
     corners : (4, 3) array, optional
         f_00, f_M0, f_MN, f_0N (the kernel's corner order): handles at the corners.
+    pins : rows (i, j, x, y, z), optional
+        Vertices placed by hand: handles held firmly (weight ``weights.pins``
+        each; the vertex lands on its point to well within the tolerance
+        where the net can reach it).  A pin replaces the handles and corners
+        on its vertex; of two pins on one vertex the last counts.
     initial : AffineMinimalNet or FitResult, optional
         A warm start (same size, or resampled to it).  Kept when its solve
         converges without singular faces; otherwise the cold start runs.  A
@@ -1344,12 +1394,18 @@ def _fit(
             raise ShapeError(f"fit: corners must be (4, 3) (f_00, f_M0, f_MN, f_0N), got {c4.shape}")
         idx = np.array([[0, 0], [M - 1, 0], [M - 1, N - 1], [0, N - 1]], float)
         h = np.concatenate([h, np.concatenate([idx, c4], axis=1)])
-    hl = h.copy()
+    pn = _last_per_vertex(_check_handles(pins, M, N, "pins"))
+    if len(pn) and len(h):
+        pinned = {(int(i), int(j)) for i, j in pn[:, :2]}
+        h = h[[(int(i), int(j)) not in pinned for i, j in h[:, :2]]]
+    hl, pl = h.copy(), pn.copy()
     if len(hl):
         hl[:, 2:] = target.to_local(h[:, 2:])
+    if len(pl):
+        pl[:, 2:] = target.to_local(pn[:, 2:])
     (ba, bb), bs = _border_data(target, boundary_mode, boundary, plan, M, N)
     spec = _Spec(target, M, N, weights, boundary_mode, (ba, bb), bs, hl,
-                 math.cos(math.radians(angle)) if angle > 0 else 1.0)
+                 math.cos(math.radians(angle)) if angle > 0 else 1.0, pl)
     solver = _Solver(spec, max_iterations=max_iterations, tolerance=tolerance, callback=callback)
     plan_local = None
     if boundary_mode == "plan":
@@ -1376,27 +1432,59 @@ def _fit(
     m0, n0 = levels[0]
     if result is None or "hypar" not in memo:
         xh = solver.align(hypar_start(target, m0, n0, mode=boundary_mode, plan=plan_local)[0], m0, n0)
-        if len(h):  # handles name vertices: take the labelling (i and/or j reversed, eq. 5 keeps) that suits them
+        if len(h) or len(pn):  # handles name vertices: the labelling (i and/or j reversed, eq. 5 keeps) that suits them
             labellings = [_relabel(xh, m0, n0, ri, rj) for ri in (False, True) for rj in (False, True)]
             xh = min(labellings, key=lambda z: solver.cost(z, m0, n0))
     else:
         xh = memo["hypar_x"]
+    if result is None and len(pn):
+        # cold with pins: the net fitted without them, then the pins from there (what dragging them does);
+        # from scratch with the pins held if that fails
+        free = _Solver(dataclasses.replace(spec, pins=np.zeros((0, 5))), max_iterations=max_iterations,
+                       tolerance=tolerance, callback=callback)
+        x, _, _ = _coarse_to_fine(free, xh, levels, tolerance)
+        solver.iterations += free.iterations
+        final.feet = free.level(M, N).feet
+        try:
+            x, terms, ok = solver.solve(x, M, N, "fit pins")
+        except NonFiniteError:
+            ok = False
+        if ok and not _has_singular(x, M, N):
+            result = (x, terms, "cold", ok)
     if result is None:  # cold: coarse to fine from the aligned hypar
-        x, (m, n) = xh, levels[0]
-        for k, (m2, n2) in enumerate(levels):
-            x = _refine_x(x, m, n, m2, n2)
-            m, n = m2, n2
-            last = k == len(levels) - 1
-            tol = tolerance
-            if not last:
-                r0 = math.sqrt(2.0 * solver.cost(x, m, n))
-                tol = max(tolerance, _COARSE_GAIN * r0)
-            x, terms, ok = solver.solve(x, m, n, "fit" if last else f"fit {m} x {n}", tol)
+        x, terms, ok = _coarse_to_fine(solver, xh, levels, tolerance)
         result = (x, terms, "cold", ok)
     x, terms, start, ok = result
     out = _result(target, solver, terms, start, ok, xh, levels[0], memo)
     out.memo.update(key=key, feet=final.feet.copy(), hypar_x=xh)
     return out
+
+
+def _coarse_to_fine(solver: _Solver, x: np.ndarray, levels, tolerance: float):
+    """(x, terms, converged) of the fit from x at the coarsest level, refined (4-point scheme) level by level."""
+    m, n = levels[0]
+    for k, (m2, n2) in enumerate(levels):
+        x = _refine_x(x, m, n, m2, n2)
+        m, n = m2, n2
+        last = k == len(levels) - 1
+        tol = tolerance
+        if not last:
+            r0 = math.sqrt(2.0 * solver.cost(x, m, n))
+            tol = max(tolerance, _COARSE_GAIN * r0)
+        x, terms, ok = solver.solve(x, m, n, "fit" if last else f"fit {m} x {n}", tol)
+    return x, terms, ok
+
+
+def _last_per_vertex(rows: np.ndarray) -> np.ndarray:
+    """The rows (i, j, ...) with one per vertex, the last given, in the order of the vertices' first rows."""
+    last: dict[tuple[int, int], int] = {}
+    first: list[tuple[int, int]] = []
+    for k, (i, j) in enumerate(rows[:, :2]):
+        key = (int(i), int(j))
+        if key not in last:
+            first.append(key)
+        last[key] = k
+    return rows[[last[key] for key in first]] if len(rows) else rows
 
 
 def _relabel(x: np.ndarray, M: int, N: int, reverse_i: bool, reverse_j: bool) -> np.ndarray:
