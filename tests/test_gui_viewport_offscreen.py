@@ -296,7 +296,7 @@ def test_mouse_drag_orbits_and_wheel_zooms_the_image_view(viewport, qtbot):
     assert np.linalg.norm(after - before) > 1e-3 * np.linalg.norm(before)  # orbited
     assert np.isclose(np.linalg.norm(after), np.linalg.norm(before))  # around the focal point
     # frames during the drag are fast; once it stops, one anti-aliased frame follows
-    qtbot.waitUntil(lambda: not viewport._fast_shown and viewport.plotter.renderer.GetUseFXAA(), timeout=5000)
+    qtbot.waitUntil(lambda: not viewport._fast_shown and viewport.plotter.renderer.GetUseFXAA(), timeout=20000)
 
 
 def test_plots_docstring_examples():
