@@ -280,8 +280,14 @@ def test_scalar_bars_of_several_fields_do_not_overlap(viewport):
     assert viewport.plotter.scalar_bars["x [m]"].GetPositionCoordinate().GetValue()[1] == pytest.approx(y0)
 
 
-def test_mouse_drag_orbits_and_wheel_zooms_the_image_view(viewport, qtbot):
+def test_mouse_drag_orbits_and_wheel_zooms_the_image_view(viewport, qtbot, monkeypatch):
     from PySide6.QtCore import QPoint, Qt
+
+    import gui.qt_viewport
+
+    # frames affordable whatever the machine's load (a busy machine keeps the fast frame, by design)
+    monkeypatch.setattr(viewport, "antialias_affordable", lambda: True)
+    monkeypatch.setattr(gui.qt_viewport, "_REFINE_LIMIT_S", 60.0)
 
     viewport.show_values("surface", {"mesh": mesh_of(lelievre_net(thomsen()).points)})
     cam = viewport.plotter.camera
@@ -296,7 +302,7 @@ def test_mouse_drag_orbits_and_wheel_zooms_the_image_view(viewport, qtbot):
     assert np.linalg.norm(after - before) > 1e-3 * np.linalg.norm(before)  # orbited
     assert np.isclose(np.linalg.norm(after), np.linalg.norm(before))  # around the focal point
     # frames during the drag are fast; once it stops, one anti-aliased frame follows
-    qtbot.waitUntil(lambda: not viewport._fast_shown and viewport.plotter.renderer.GetUseFXAA(), timeout=20000)
+    qtbot.waitUntil(lambda: not viewport._fast_shown and viewport.plotter.renderer.GetUseFXAA(), timeout=10000)
 
 
 def test_plots_docstring_examples():
