@@ -528,12 +528,22 @@ def _catalogue(registry) -> list[dict]:
             "is_export": bool(cls.is_export),
             "inputs": [{"name": i.name, "type": i.type.name, "optional": i.optional,
                         "default": _jsonable(i.default), "doc": i.doc} for i in cls.inputs],
-            "params": [{"name": p.name, "kind": p.kind, "default": _jsonable(p.default), "min": p.min,
-                        "max": p.max, "step": p.step, "choices": _jsonable(list(p.choices)), "unit": p.unit,
-                        "doc": p.doc} for p in cls.params],
+            "params": [_param_entry(p) for p in cls.params],
             "outputs": [{"name": o.name, "type": o.type.name, "unit": o.unit, "doc": o.doc} for o in cls.outputs],
         })
     return out
+
+
+def _param_entry(p) -> dict:
+    """One param of the catalogue; open bounds, and the size limits of ``points`` and ``rows``."""
+    entry = {"name": p.name, "kind": p.kind, "default": _jsonable(p.default), "min": p.min,
+             "max": p.max, "min_exclusive": p.min_exclusive, "max_exclusive": p.max_exclusive,
+             "step": p.step, "choices": _jsonable(list(p.choices)), "unit": p.unit, "doc": p.doc}
+    if p.kind == "points":
+        entry["min_count"] = p.min_count
+    if p.kind == "rows":
+        entry.update(width=p.width, max_rows=p.max_rows)
+    return entry
 
 
 def cmd_nodes(args) -> int:
@@ -558,7 +568,7 @@ def cmd_nodes(args) -> int:
             if p["min"] is not None or p["max"] is not None:
                 lo = "" if p["min"] is None else p["min"]
                 hi = "" if p["max"] is None else p["max"]
-                rng = f" [{lo}, {hi}]"
+                rng = f" {'(' if p['min_exclusive'] else '['}{lo}, {hi}{')' if p['max_exclusive'] else ']'}"
             choices = f" {p['choices']}" if p["choices"] else ""
             unit = f" {p['unit']}" if p["unit"] else ""
             _out(f"    param  {p['name']}: {p['kind']} = {p['default']!r}{rng}{choices}{unit}"
