@@ -35,21 +35,24 @@ class Smoothness(Node):
     vertex stars, Thm 2 (i); dimensionless), ``conoidal`` (edges joining two
     neighbouring net polylines parallel to a plane, Thm 2 (ii); dimensionless)
     and ``c1_angle`` (the largest angle in radians between the tangent planes
-    of neighbouring patches, sampled at ``samples`` points along every
-    interior edge). All three vanish (to rounding) exactly when the patches
-    join to a C1 surface.
+    of neighbouring patches over the whole of every interior edge, in closed
+    form: the normals of both patches are linear along the edge). All three
+    vanish (to rounding) exactly when the patches join to a C1 surface.
 
     Field outputs, for colour maps: ``star_field`` per vertex; ``conoidal_u``
     per edge f_ij f_i+1,j (the value of its strip i) and ``conoidal_v`` per
     edge f_ij f_i,j+1 (strip j); ``c1_u`` per edge f_ij f_i+1,j and ``c1_v``
     per edge f_ij f_i,j+1 (border edges, shared by one patch only, are 0).
     A maximum above ``tolerance`` is reported as a warning naming where it is.
+
+    ``samples`` is deprecated: it is accepted (graph files written before the
+    closed form keep opening and give the same results) and ignored.
     """
 
     type_id = "analyze.smoothness"
     inputs = (In("net", NET, doc="any quad net"),)
     params = (
-        Param("samples", "int", 5, min=1, max=65, doc="points per edge at which the tangent planes are compared"),
+        Param("samples", "int", 5, min=1, max=65, doc="deprecated, ignored: the angle is taken over the whole edge"),
         Param("tolerance", "float", 1e-8, min=0.0, doc="warn when a certificate exceeds this"),
     )
     outputs = (

@@ -1,10 +1,14 @@
 """``hyparflow nodes``: what the catalogue says about the library's params (open bounds, table sizes, deprecations)."""
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 
+import numpy as np
 import pytest
+from node_helpers import run
 
 from graph_engine import cli
 
@@ -15,9 +19,6 @@ def catalogue():
 
 
 def _json(argv):
-    import contextlib
-    import io
-
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         assert cli.main(argv) == 0
@@ -50,3 +51,21 @@ def test_text_catalogue_writes_open_bounds_with_parentheses(capsys):
     out = capsys.readouterr().out
     assert f"    param  alpha: float = 0.6 (0.0, {math.pi / 2})" in out
     assert "    param  tolerance: float = 1e-08 [0.0, ]" in out
+
+
+def test_smoothness_samples_is_deprecated_accepted_and_ignored(catalogue):
+    samples = catalogue["analyze.smoothness"]["samples"]
+    assert samples["doc"].startswith("deprecated")
+    i, j = np.meshgrid(np.arange(4.0), np.arange(5.0), indexing="ij")
+    pts = np.stack([i, j, i * j], -1)
+    pts[1, 2, 2] += 0.2  # not smooth: every certificate is nonzero somewhere
+    points = {"p": ("net.points", {"points": pts.reshape(-1, 3).tolist(), "columns": 5})}
+    results = []
+    for k in (1, 65):
+        ev, st = run({**points, "s": ("analyze.smoothness", {"samples": k})}, [("p.net", "s.net")])
+        assert st["s"].status == "warning"
+        results.append({name: ev.value("s", name) for name in ("star_planarity", "conoidal", "c1_angle")}
+                       | {name: ev.value("s", name).values for name in ("c1_u", "c1_v")})
+    assert results[0]["c1_angle"] > 1e-3
+    for name, value in results[0].items():
+        np.testing.assert_array_equal(value, results[1][name], err_msg=name)
