@@ -42,9 +42,10 @@ import numpy as np
 from graph_engine.hops import Codec, EncodeError, InputError, Item, Wire, register_codec
 from nodes import rhino_geometry as rg
 from nodes.types import Field, Glyphs, Lines, Mesh, Table, net_points
+from nodes.writers.rhino import bilinear_nurbs
 from nodes.writers.units import labelled
 
-__all__ = ["CODECS", "register_codecs", "sample_curve", "bilinear_surface", "decode_mesh", "decode_points",
+__all__ = ["CODECS", "register_codecs", "sample_curve", "decode_mesh", "decode_points",
            "decode_curves", "decode_geometry"]
 
 _SURFACE_BYTES = 520  # JSON of one encoded degree-(1, 1) surface, with its item wrapper
@@ -74,24 +75,6 @@ def _xyz(p) -> str:
 
 
 # -- out -------------------------------------------------------------------------------------------------
-def bilinear_surface(rhino3dm, f00, f10, f01, f11):
-    """The bilinear patch (1-s)(1-t) f00 + s(1-t) f10 + (1-s)t f01 + st f11 as a rhino3dm NurbsSurface.
-
-    Degree 1 x 1, two control points each way (the corners: point [a, b] is
-    f_ab, u along the net's rows i), knots (0, 1), not rational: exact.
-    """
-    srf = rhino3dm.NurbsSurface.Create(3, False, 2, 2, 2, 2)
-    pts, p4 = srf.Points, rhino3dm.Point4d
-    pts[0, 0] = p4(f00[0], f00[1], f00[2], 1.0)
-    pts[1, 0] = p4(f10[0], f10[1], f10[2], 1.0)
-    pts[0, 1] = p4(f01[0], f01[1], f01[2], 1.0)
-    pts[1, 1] = p4(f11[0], f11[1], f11[2], 1.0)
-    for knots in (srf.KnotsU, srf.KnotsV):
-        knots[0] = 0.0
-        knots[1] = 1.0
-    return srf
-
-
 def encode_net(value, wire: Wire, power: int):
     """A net's patches as exact surfaces, one branch per patch row (Hops reads them as Brep-backed surfaces)."""
     try:
@@ -108,7 +91,7 @@ def encode_net(value, wire: Wire, power: int):
     branches = []
     for i in range(M - 1):
         a, b = rows[i], rows[i + 1]
-        branches.append([("Rhino.Geometry.NurbsSurface", _encoded(bilinear_surface(r, a[j], b[j], a[j + 1], b[j + 1])))
+        branches.append([("Rhino.Geometry.NurbsSurface", _encoded(bilinear_nurbs(r, a[j], b[j], a[j + 1], b[j + 1])))
                          for j in range(N - 1)])
     return branches
 
