@@ -188,7 +188,8 @@ def test_nodes_catalogue(capsys):
     cat = {n["type_id"]: n for n in json.loads(out)["nodes"]}
     num = cat["demo.number"]
     assert num["params"] == [{"name": "value", "kind": "float", "default": 1.0, "min": -1e6, "max": 1e6,
-                              "min_exclusive": False, "max_exclusive": False, "step": None, "choices": [], "unit": "m", "doc": "the number"}]
+                              "min_exclusive": False, "max_exclusive": False, "step": None, "choices": [],
+                              "unit": "m", "doc": "the number"}]
     assert num["outputs"] == [{"name": "value", "type": "float", "unit": "", "doc": ""}]
     area = next(o for o in cat["analyze.panels"]["outputs"] if o["name"] == "total_area")
     assert area == {"name": "total_area", "type": "float", "unit": "m^2", "doc": "sum of the patch areas"}

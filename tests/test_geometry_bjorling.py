@@ -271,6 +271,7 @@ def test_diagonal_strip_errors():
 
 from hypothesis import assume, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
+from random_nets import random_conormals  # noqa: E402
 
 coef = st.floats(-0.5, 0.5, allow_nan=False)
 
@@ -278,10 +279,7 @@ coef = st.floats(-0.5, 0.5, allow_nan=False)
 @settings(max_examples=25, deadline=None)
 @given(coef, coef, coef, coef, st.tuples(coef, coef, coef), st.integers(3, 7))
 def test_bjorling_round_trip_on_random_lelievre_nets(p, q, r, t, shift, N):
-    s = np.linspace(-0.3, 0.3, N)
-    u = np.stack([s, p * s**2, s**2 - 0.25 + q * s**3], 1) + 0.1 * np.array(shift)
-    v = np.stack([r * s, s, s**2 + t * s**3], 1)
-    n = TranslationalNet(u, v)
+    n = random_conormals(p, q, r, t, shift, N)
     f, P = lelievre(n), n.points
     ad = diag(printed_axes(f, P))
     df = np.diff(diag(f), axis=0)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from random_nets import random_conormals
 
 from nodes import geometry as g
 from nodes.geometry import RegularityError
@@ -66,13 +67,6 @@ def test_diagonal_strips_of_random_space_curves(radius, pitch, wobble, N, normal
 
 
 # ------------------------------------------------------------------ sec. 3.1 Björling and 3.3 zigzag, C^1
-
-
-def random_conormals(p, q, r, t, shift, N):
-    s = np.linspace(-0.3, 0.3, N)
-    u = np.stack([s, p * s**2, s**2 - 0.25 + q * s**3], 1) + 0.1 * np.array(shift)
-    v = np.stack([r * s, s, s**2 + t * s**3], 1)
-    return g.TranslationalNet(u, v)
 
 
 @SETTINGS

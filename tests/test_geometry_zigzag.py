@@ -206,6 +206,7 @@ def test_the_window_contains_the_true_parameter_of_a_known_net():
 
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
+from random_nets import random_conormals  # noqa: E402
 
 coef = st.floats(-0.5, 0.5, allow_nan=False)
 
@@ -213,10 +214,7 @@ coef = st.floats(-0.5, 0.5, allow_nan=False)
 @settings(max_examples=25, deadline=None)
 @given(coef, coef, coef, coef, st.tuples(coef, coef, coef), st.integers(2, 7))
 def test_zigzag_round_trip_on_random_lelievre_nets(p, q, r, t, shift, N):
-    s = np.linspace(-0.3, 0.3, N)
-    u = np.stack([s, p * s**2, s**2 - 0.25 + q * s**3], 1) + 0.1 * np.array(shift)
-    v = np.stack([r * s, s, s**2 + t * s**3], 1)
-    n = TranslationalNet(u, v)
+    n = random_conormals(p, q, r, t, shift, N)
     f, P = lelievre(n), n.points
     g = zigzag_net(staircase(f), P[0, 0], P[-1, -1], ratio(f), allow_singular=True)
     assert np.abs(g.points - f).max() < 1e-9 * (1 + np.abs(f).max())
