@@ -1,4 +1,4 @@
-"""The README's Python examples run as written."""
+"""The README's Python examples run as written; the commands, options and make targets it names exist."""
 import re
 from pathlib import Path
 
@@ -42,3 +42,34 @@ def test_node_declaration_example_works():
     graph.link("n.net", "f.normals")
     states = Evaluator(graph).evaluate()
     assert states["f"].status == "ok", states["f"].messages
+
+
+def _command_lines(program: str) -> list[list[str]]:
+    """The lines of the README's plain code blocks that run ``program``, split into words (comments dropped)."""
+    text = README.read_text(encoding="utf-8")
+    lines = [ln.split("#")[0].split() for block in re.findall(r"```\n(.*?)```", text, flags=re.S)
+             for ln in block.splitlines()]
+    return [words for words in lines if words[:1] == [program]]
+
+
+def test_every_make_target_the_readme_names_exists():
+    makefile = (README.parent / "Makefile").read_text(encoding="utf-8")
+    targets = set(re.findall(r"^([a-z][a-z-]*):", makefile, flags=re.M))
+    in_prose = re.findall(r"`make ([a-z-]+)", README.read_text(encoding="utf-8"))
+    named = {words[1] for words in _command_lines("make")} | set(in_prose)
+    assert {"demo", "test", "pictures"} <= named and named <= targets, named - targets
+
+
+def test_every_command_and_option_the_readme_names_exists(capsys):
+    from graph_engine import cli
+
+    lines = _command_lines("hyparflow")
+    commands = {words[1] for words in lines}
+    assert {"run", "sweep", "serve", "nodes", "inspect", "studio"} <= commands
+    for command in sorted(commands):
+        assert cli.main([command, "--help"]) == 0, command
+        usage = capsys.readouterr().out
+        for words in lines:
+            if words[1] == command:
+                for option in (w.split("=")[0] for w in words[2:] if w.startswith("--")):
+                    assert f"{option} " in usage or f"{option}\n" in usage or f"{option}=" in usage, (command, option)
