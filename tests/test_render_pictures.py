@@ -55,7 +55,7 @@ def _scenes():
 def test_pictures_look_as_the_pyvista_renderer_drew_them():
     """The same scenes through the pyvista renderer the pictures were first drawn with (tests/reference_render.py):
     the same to a few grey levels (anti-aliased line pixels), scalar bars included."""
-    import tests.reference_render as before
+    import reference_render as before
 
     def same(a, b) -> bool:
         d = np.abs(a.astype(int) - b)
