@@ -253,3 +253,21 @@ def test_triangle_index_is_shared_per_grid_size():
     assert t1 is t2 and not t1.flags.writeable
     _, t3, _ = bilinear_mesh(f, 2)
     assert t3 is not t1 and t3.shape == (2 * 8 * 7 * 4, 3)
+
+
+def test_panel_table_written_in_place_agrees_on_a_random_net(monkeypatch):
+    """The columns written straight into the table (squared ruling ratios, strided axis) against the per-patch code,
+    over many chunks, with flat patches (no axis) and right-angled corners (ruling angle pi/2) among them."""
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 200)
+    rng = np.random.default_rng(5)
+    i, j = np.meshgrid(np.arange(9.0), np.arange(7.0), indexing="ij")
+    f = np.stack([i, j, np.zeros_like(i)], axis=-1)
+    f[4:] += 0.3 * rng.standard_normal((5, 7, 3))  # rows 0..3: a flat square grid
+    new, old = panel_table(f), ref.panel_table(f)
+    for k in ("twist", "warp", "ruling_angle", "axis"):
+        assert np.allclose(new[k], old[k], rtol=1e-13, atol=1e-15, equal_nan=True), k
+    assert np.isnan(new["axis"][:18]).all() and np.allclose(new["ruling_angle"][:18], np.pi / 2)
+    g = f.copy()
+    g[6, 3, 2] += 0.1  # negative control: the four patches around f_63 change, no other
+    moved = ~np.isclose(panel_table(g)["ruling_angle"], new["ruling_angle"], rtol=1e-12, atol=0.0)
+    assert sorted(np.flatnonzero(moved).tolist()) == [5 * 6 + 2, 5 * 6 + 3, 6 * 6 + 2, 6 * 6 + 3]

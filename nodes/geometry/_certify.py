@@ -58,6 +58,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._vec import Check, row_chunks, sdot
+from ._vec import scross_into as _cross
+from ._vec import sdot_into as _dot
 
 __all__ = ["Deferred", "certify", "column_strip_defects", "plane_defects", "EXACT_ABOVE"]
 
@@ -76,25 +78,6 @@ class Deferred:
         # the first point without tangent plane per family: (i, j, t) of the edge
         self.singular_rows: tuple[int, int, float] | None = None
         self.singular_cols: tuple[int, int, float] | None = None
-
-
-# --------------------------------------------------------------------------- products into buffers
-
-
-def _dot(a, b, out, tmp):
-    """<a, b> of component-first arrays into ``out`` (``tmp``: scratch of the same shape)."""
-    np.multiply(a[0], b[0], out=out)
-    out += np.multiply(a[1], b[1], out=tmp)
-    out += np.multiply(a[2], b[2], out=tmp)
-    return out
-
-
-def _cross(a, b, out, tmp):
-    """a x b of component-first arrays into ``out`` (3, ...)."""
-    for k, (x, y) in enumerate(((1, 2), (2, 0), (0, 1))):
-        np.multiply(a[x], b[y], out=out[k])
-        out[k] -= np.multiply(a[y], b[x], out=tmp)
-    return out
 
 
 # --------------------------------------------------------------------------- C1 along the edges
@@ -150,13 +133,13 @@ class _Edges:
     H1: np.ndarray
 
 
-def _c1_edges(E: _Edges, le, screen: float, C: int, pad: list[int], out, first: int, slot: str, bad: Deferred,
+def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int, slot: str, bad: Deferred,
               origin: tuple[int, int]):
     """The C^1 angles of a block of edges; returns (their maximum, D0, D2).
 
-    The block is ``le.size // C`` rows of ``C`` edges, flat; the columns in
-    ``pad`` are padding (not edges) and are neutralised (D = 0, P = 1).
-    ``out`` (rows, C - len(pad)) receives the angles of columns ``first`` ..
+    The block is ``le.size // C`` rows of ``C`` edges, flat; the columns
+    ``pad`` (a slice) are padding (not edges) and are neutralised (D = 0, P = 1).
+    ``out`` (rows, the other columns) receives the angles of columns ``first`` ..
     (None: only the maximum is computed).  ``screen``: a scale no smaller than
     |A| |B| |e|^2 of any edge of the block; a coefficient of P below 1e-14
     times it sends the edge to the exact computation, where a point without
@@ -190,11 +173,12 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: list[int], out, first: 
     # every coefficient of P well above zero: no singular point, theta < pi/2, and the bound holds
     pmin = np.minimum(p0, p2, out=tmp)
     np.minimum(pmin, np.multiply(px, 0.5, out=r1), out=pmin)
-    unsafe = ~(pmin > _SINGULAR * screen)  # NaN too (a zero edge, reported after the pass)
-    big = tb > EXACT_ABOVE
     idx = None
-    if unsafe.any() or big.any():
-        exact = unsafe | (big & (np.abs(dx) / px > ends))
+    # two reductions decide whether any edge needs more (the usual answer: none); NaN (a zero edge, reported after
+    # the pass) fails the first test
+    if m and not (float(pmin.min()) > _SINGULAR * screen and float(tb.max()) <= EXACT_ABOVE):
+        unsafe = ~(pmin > _SINGULAR * screen)
+        exact = unsafe | ((tb > EXACT_ABOVE) & (np.abs(dx) / px > ends))
         if unsafe.any():
             _record_singular(E, le, unsafe, C, slot, bad, origin)
         idx = np.flatnonzero(exact)
@@ -368,7 +352,7 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
                          B1=E1x[:, a + C + 1 : b + C + 1], L0=N10x[:, a:b], L1=N11x[:, a:b], H0=N00s[:, a:b],
                          H1=N01s[:, a:b])
             target = out_rows[p0 + k0 - 1 : p1 - 1] if out_rows is not None else None
-            rows = (fam,) + _c1_edges(fam, l2s[a:b], screen, C, [C - 1], target, 0, "singular_rows", bad,
+            rows = (fam,) + _c1_edges(fam, l2s[a:b], screen, C, slice(C - 1, C), target, 0, "singular_rows", bad,
                                       (p0 + k0, 0))
             top["c1"] = max(top["c1"], rows[1])
         # C1 across the edges along the columns, edge rows p0 .. p1 - 1, columns 1 .. C-2
@@ -378,7 +362,7 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
                          B1=E2s[:, 1 + C : 1 + C + Lp], L0=N01s[:, 0:Lp], L1=N11x[:, C : C + Lp],
                          H0=N00s[:, 1 : 1 + Lp], H1=N10x[:, 1 + C : 1 + C + Lp])
             target = out_cols[p0:p1] if out_cols is not None else None
-            cols = (fam,) + _c1_edges(fam, l1, screen, C, [0, C - 1], target, 1, "singular_cols", bad, (p0, 0))
+            cols = (fam,) + _c1_edges(fam, l1, screen, C, slice(0, C, C - 1), target, 1, "singular_cols", bad, (p0, 0))
             top["c1"] = max(top["c1"], cols[1])
         if not star:
             carry = {"E1": E1x[:, 1 + Lp : 1 + Lp + C].copy(), "l1": l1x[1 + Lp : 1 + Lp + C].copy(),

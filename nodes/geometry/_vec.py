@@ -30,6 +30,8 @@ __all__ = [
     "sdot",
     "scross",
     "snorm",
+    "sdot_into",
+    "scross_into",
     "planes",
     "row_chunks",
     "chunk_rows",
@@ -103,6 +105,25 @@ def scross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def snorm(a: np.ndarray) -> np.ndarray:
     """|a| of a component-first (3, ...) array."""
     return np.sqrt(sdot(a, a))
+
+
+def sdot_into(a: np.ndarray, b: np.ndarray, out: np.ndarray, tmp: np.ndarray) -> np.ndarray:
+    """<a, b> of component-first arrays into ``out``, no temporaries (``tmp``: scratch of ``out``'s shape).
+
+    The same arithmetic as :func:`sdot`, bit for bit.
+    """
+    np.multiply(a[0], b[0], out=out)
+    out += np.multiply(a[1], b[1], out=tmp)
+    out += np.multiply(a[2], b[2], out=tmp)
+    return out
+
+
+def scross_into(a: np.ndarray, b: np.ndarray, out: np.ndarray, tmp: np.ndarray) -> np.ndarray:
+    """a x b of component-first arrays into ``out`` (3, ...), as :func:`scross` (``tmp``: scratch of one plane)."""
+    for k, (x, y) in enumerate(((1, 2), (2, 0), (0, 1))):
+        np.multiply(a[x], b[y], out=out[k])
+        out[k] -= np.multiply(a[y], b[x], out=tmp)
+    return out
 
 
 def planes(f: np.ndarray) -> np.ndarray:

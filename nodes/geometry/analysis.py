@@ -28,7 +28,7 @@ import numpy as np
 
 from ._area import areas as exact_areas
 from ._certify import Deferred, certify, column_strip_defects
-from ._vec import Check, dot, norm, planes, row_chunks, scross, sdot
+from ._vec import Check, dot, norm, planes, row_chunks, scross, sdot, sdot_into
 from .errors import DegenerateError, as_integer, points_and_magnitude
 from .types import AffineMinimalNet
 
@@ -667,47 +667,53 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) 
     T = S - P  # f00 - f10 + f11 - f01
     tn = np.sqrt(sdot(T, T))
 
-    def put(key, v, c=None):  # the valid patches of a flat row-padded result
-        dest = out[key][sl] if c is None else out[key][sl, c]
-        dest[:] = v.reshape(r, C)[:, : C - 1].reshape(-1)
+    def dest(key):  # the valid patches of ``key`` in this chunk, as (r, C - 1) (axis: (3, r, C - 1)), a view
+        o = out[key][sl]
+        return o.reshape(r, C - 1) if o.ndim == 1 else np.moveaxis(o.reshape(r, C - 1, 3), -1, 0)
+
+    def valid(v):  # the valid patches of a flat row-padded result (a view)
+        return v.reshape(v.shape[:-1] + (r, C))[..., : C - 1]
 
     with np.errstate(invalid="ignore", divide="ignore"):
-        put("twist", tn / mean_edge)
+        np.divide(valid(tn), valid(mean_edge), out=dest("twist"))
         ax = np.divide(1.0, tn)
     flat = tn <= 1e-14 * mean_edge
     if flat.any():  # an untwisted patch has no axis
         ax[flat] = np.nan
-    for c in range(3):
-        put("axis", T[c] * ax, c)
+    np.multiply(valid(T), valid(ax), out=dest("axis"))
     N0, a, b = _flat_normals(P, R, T, r, C)
-    Nmid = N0 + 0.5 * (a + b)  # N(1/2, 1/2)
-    valid = np.ones((r, C), bool)
-    valid[:, C - 1] = False
-    valid = valid.reshape(-1)
-    area = exact_areas(N0, a, b, Nmid)
-    put("area", area)
-    # ruling angles: at each corner atan2(|corner normal|, |<edge, edge>|) = min(theta, pi - theta)
-    ratio = None
-    Nc = np.empty_like(N0)
+    Nmid = np.add(a, b)
+    Nmid *= 0.5
+    Nmid += N0  # N(1/2, 1/2)
+    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid))
+    # ruling angles: at each corner atan2(|corner normal|, |<edge, edge>|) = min(theta, pi - theta); the squared
+    # ratios are compared (one square root at the end)
+    ratio, rr, cc, tmp = np.empty(L), np.empty(L), np.empty(L), np.empty(L)
+    buf = np.empty_like(N0)
     for corner, (x, y) in enumerate(((P, R), (P, Q), (S, Q), (R, S))):
         if corner == 0:
             Nc = N0
         elif corner == 1:
-            Nc = N0 + a
+            Nc = np.add(N0, a, out=buf)
         elif corner == 2:
-            Nc = Nc + b
+            Nc += b
         else:
-            Nc = N0 + b
+            Nc = np.add(N0, b, out=buf)
+        sdot_into(x, y, cc, tmp)
+        cc *= cc
         with np.errstate(invalid="ignore", divide="ignore"):
-            rr = np.sqrt(sdot(Nc, Nc))
-            rr /= np.abs(sdot(x, y))
-        ratio = rr if ratio is None else np.minimum(ratio, rr, out=ratio)
-    assert ratio is not None  # four corners
-    put("ruling_angle", np.arctan(ratio))
+            np.divide(sdot_into(Nc, Nc, rr, tmp), cc, out=ratio if corner == 0 else rr)
+        if corner:
+            np.minimum(ratio, rr, out=ratio)
+    np.sqrt(ratio, out=ratio)
+    np.arctan(valid(ratio), out=dest("ruling_angle"))
+    real = np.ones((r, C), bool)
+    real[:, C - 1] = False
+    real = real.reshape(-1)
     # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
     cn = 2.0 * np.sqrt(sdot(Nmid, Nmid))
     parallel = None
-    low = (cn <= 1e-14 * 16.0 * mean_edge * mean_edge) & valid  # |d1||d2| <= 16 mean_edge^2: only these can
+    low = (cn <= 1e-14 * 16.0 * mean_edge * mean_edge) & real  # |d1||d2| <= 16 mean_edge^2: only these can
     if low.any():
         d1 = (P + Q)[:, low]  # f11 - f00
         d2 = (R - P)[:, low]  # f01 - f10
@@ -718,8 +724,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) 
     with np.errstate(invalid="ignore", divide="ignore"):
         w = np.abs(sdot(a, R))
         w /= cn
-        w /= mean_edge
-    put("warp", w)
+        np.divide(valid(w), valid(mean_edge), out=dest("warp"))
     return parallel
 
 
@@ -764,7 +769,9 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     c = out["corners"]
     point = np.dtype((np.void, 24))  # a point as one item: the copies below run along whole rows
     cv, fv = c.view(point)[..., 0], f.view(point)[..., 0]
-    for i0, i1 in row_chunks(M - 1, 4 * N, check):
+    # half the rows of the other steps: a patch keeps about 30 temporaries alive here, and chunks of 8k patches
+    # (a few MB in all) ran about 25 % faster than 16k (less fresh memory from the allocator per chunk)
+    for i0, i1 in row_chunks(M - 1, 8 * N, check):
         for k, (di, dj) in enumerate(((0, 0), (1, 0), (1, 1), (0, 1))):
             cv[i0:i1, :, k] = fv[i0 + di : i1 + di, dj : N - 1 + dj]
         # a zero-length edge is the first error, raised before any measure of its chunk is computed
