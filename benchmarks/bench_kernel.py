@@ -22,6 +22,11 @@ the machine's load average while it ran.
   to 1e-9 relative) vs ``np.full`` of its columns.  Goal <= 10.  The write
   limit of these 42 MB swings between about 3 and 25 ms with the state of the
   allocator (reused pages or fresh ones): read it with its seconds.
+* ``smoothness_floor_vs_write``, ``panel_table_floor_vs_write``: the
+  arithmetic floor of a numpy kernel, measured: the elementwise passes per
+  vertex (patch) that the closed forms cannot avoid, each as a multiply of
+  two cache-resident chunks, against the same write limit.  A goal below
+  its floor is out of reach without fusing the passes in compiled code.
 * ``lelievre_blas_1_vs_2``: the matrix products of the transform (the
   star-shape check's) with one OpenBLAS thread vs two (threadpoolctl).
 
@@ -88,6 +93,33 @@ def write_limit(*specs):
     return baseline
 
 
+def arithmetic_floor(passes: int, elements: int, chunk: int = 1 << 14):
+    """``passes`` elementwise numpy operations over ``elements`` values, in cache-sized chunks.
+
+    The floor of a kernel written as numpy array operations: every float
+    operation per element (a multiply, an add, a square root) is one pass of
+    one ufunc over a chunk, and none can run faster than a multiply of two
+    chunks already in cache.
+    """
+    a, b, c = np.ones(chunk), np.ones(chunk), np.empty(chunk)
+    calls = max(1, passes * elements // chunk)
+
+    def go():
+        for _ in range(calls):
+            np.multiply(a, b, out=c)
+        return c
+    return go
+
+
+# Elementwise passes per vertex that the closed forms cannot do without: 2 edges (6), their squared lengths (10),
+# four corner normals (36), the 16 dot products of the C1 coefficients of both edge families (80), the squared sines
+# of the star (20), the conoidal Gram sums and residuals of both strip families (58)
+SMOOTHNESS_PASSES = 210
+# per patch: edges and lengths (18), twist and axis (10), three affine normals (27) and the centre (6), the order
+# and a 3 x 3 Gauss rule (18 + 100), four ruling ratios (40), the warp (10)
+PANEL_PASSES = 230
+
+
 def bench_lelievre(repeats: int, M: int = 2000) -> None:
     n = thomsen_type1(0.6, u_count=M, v_count=M)
     tw, tb = best_pair(lambda: lelievre(n), write_limit(((M, M, 3), np.float64)), repeats)
@@ -101,6 +133,8 @@ def bench_smoothness(repeats: int, M: int = 2000) -> None:
     write = write_limit(*specs)
     tw, tb = best_pair(lambda: smoothness(f), write, repeats)
     report("smoothness_vs_write", tw, tb, 20.0)
+    tf, tb = best_pair(arithmetic_floor(SMOOTHNESS_PASSES, M * M), write, repeats)
+    print(f"smoothness_floor_vs_write={tf / tb:.2f} ({SMOOTHNESS_PASSES} numpy passes per vertex) {load()}", flush=True)
     print("smoothness_2000 " + " ".join(f"{k}={v:.2e}" for k, v in smoothness(f).items()), flush=True)
     # where the time goes: the steps of smoothness() one by one, each against the same write limit
     from nodes.geometry import _certify
@@ -142,6 +176,8 @@ def bench_panel_table(repeats: int, M: int = 500) -> None:
     specs = [(((M - 1) ** 2,) + a.shape[1:], a.dtype) for a in panel_table(f[:3, :3]).values()]  # 4 patches
     tw, tb = best_pair(lambda: panel_table(f), write_limit(*specs), repeats)
     report("panel_table_vs_write", tw, tb, 10.0)
+    tf, tb = best_pair(arithmetic_floor(PANEL_PASSES, (M - 1) ** 2), write_limit(*specs), repeats)
+    print(f"panel_table_floor_vs_write={tf / tb:.2f} ({PANEL_PASSES} numpy passes per patch) {load()}", flush=True)
 
 
 def bench_blas(repeats: int, M: int = 2000) -> None:
