@@ -207,3 +207,26 @@ def test_pins_round_trip_through_a_saved_file_and_hold_their_vertices(tmp_path):
     # the same surface from scratch: the same rms to the tolerance (the vertices may slide along the target)
     assert abs(ev2.value("fit", "rms") - ev.value("fit", "rms")) <= tol
     assert np.abs(cold.points - net2.points).max() <= 0.01 * diag
+
+
+def _modules_after(code: str) -> set:
+    """The top-level modules a fresh interpreter has imported after running ``code``."""
+    import json
+    import subprocess
+    import sys
+
+    probe = code + "\nimport json, sys\nprint(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=True)
+    return set(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def test_scipy_is_imported_only_by_a_solve():
+    light = _modules_after("import nodes.library\nfrom graph_engine import default_registry\ndefault_registry()")
+    assert "scipy" not in light and "threadpoolctl" not in light
+    cli = _modules_after("from graph_engine.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass")
+    assert "scipy" not in cli
+    # negative control: preparing a target (its k-d tree) does import scipy, so the probe sees it
+    solved = _modules_after("import numpy as np\nfrom nodes.geometry import fit\n"
+                            "i, j = np.meshgrid(np.arange(5.0), np.arange(5.0))\n"
+                            "fit.prepare_target(np.stack([i, j, i * j], -1).reshape(-1, 3))")
+    assert "scipy" in solved

@@ -22,7 +22,6 @@ from __future__ import annotations
 from itertools import chain
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 __all__ = ["TriangleSet", "Footpoints", "closest_on_triangles", "closest_on_segments", "boundary_edges",
            "FACE", "EDGES", "VERTICES"]
@@ -187,6 +186,8 @@ class TriangleSet:
         self.radius = float(self.radii.max()) if len(self.radii) else 0.0
         # rounding of the distances computed here, in absolute terms: bounds are widened by it
         self.eps = 1e-10 * max(scale, float(np.abs(v).max(initial=0.0)), np.finfo(float).tiny)
+        from scipy.spatial import cKDTree  # here, not at the top: importing the kernel stays light
+
         self.tree = cKDTree(cen)
         # the boundary: edges used once, and their end points
         T = len(self.triangles)

@@ -80,10 +80,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import LinAlgError, cho_factor, cho_solve
-from scipy.spatial import Delaunay
-from threadpoolctl import threadpool_limits
-
 from ._closest import Footpoints, TriangleSet, closest_on_segments
 from .analysis import c1_defect
 from .curves import subdivide_4pt
@@ -157,6 +153,8 @@ def _content_token(*arrays) -> str:
 
 def _triangulate_cloud(p: np.ndarray) -> np.ndarray:
     """Triangles of a point cloud: Delaunay in its principal plane, long border triangles dropped."""
+    from scipy.spatial import Delaunay
+
     c = p - p.mean(axis=0)
     _, _, vt = np.linalg.svd(c, full_matrices=False)
     uv = c @ vt[:2].T
@@ -872,6 +870,8 @@ class _Level:
 
 def _solve_damped(G: np.ndarray, g: np.ndarray, D: np.ndarray, lam: float):
     """The step of (G + lam D) s = -g (D: Marquardt's diagonal), or None if the system is not definite."""
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve
+
     try:
         return cho_solve(cho_factor(G + lam * np.diag(D), check_finite=False), -g, check_finite=False)
     except LinAlgError:
@@ -1278,6 +1278,8 @@ def fit(target, rows, columns, **options) -> FitResult:
     BLAS runs single-threaded inside: the matrices are small, and on a busy
     machine threaded BLAS makes them tens of times slower.
     """
+    from threadpoolctl import threadpool_limits
+
     with threadpool_limits(limits=1, user_api="blas"):
         return _fit(target, rows, columns, **options)
 
