@@ -55,8 +55,15 @@ def target_of(ctx, value) -> kernel.FitTarget:
         raise NodeError(f"input 'target': non-finite point at index {int(np.argwhere(~np.isfinite(pts))[0][0])}")
     if tri is not None and len(tri) == 0:
         raise NodeError("input 'target': the mesh has no triangles")
-    token = kernel._content_token(pts, np.zeros(0) if tri is None else np.asarray(tri))
     cache = getattr(ctx, "cache", None)
+    # the same value again (the engine hands a node the cached output upstream): its token without hashing it again
+    seen = cache.get(("fit-target-of", id(value))) if cache is not None else None
+    if seen is not None and seen[0] is value:
+        token = seen[1]
+    else:
+        token = kernel._content_token(pts, np.zeros(0) if tri is None else np.asarray(tri))
+        if cache is not None:
+            cache.put(("fit-target-of", id(value)), (value, token), nbytes=int(pts.nbytes))
     key = ("fit-target", token)
     if cache is not None:
         hit = cache.get(key)

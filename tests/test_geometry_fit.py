@@ -143,6 +143,8 @@ def test_analytic_jacobian_and_normal_equations():
     G, grad, scale = lvl.normal(lvl.evaluate(x))
     assert np.abs(G - J.T @ J).max() <= 1e-12 * np.abs(G).max()
     assert np.abs(grad - J.T @ r).max() <= 1e-12 * np.abs(grad).max()
+    # the gradient alone (the stopping test after a step) is the same J^T r
+    assert np.abs(lvl.gradient(lvl.evaluate(x)) - J.T @ r).max() <= 1e-12 * np.abs(grad).max()
     Jn = J[:len(r) - 6]  # Marquardt's scaling: the diagonal of J^T J without the pins' rows
     assert np.abs(scale - np.einsum("rk,rk->k", Jn, Jn)).max() <= 1e-12 * np.abs(G).max()
     terms = lvl.evaluate(x)

@@ -364,17 +364,26 @@ class Footpoints:
         self.best = None
         self.csr = None
         self.searched = 0  # points searched in the tree so far (the rest reused their candidates)
+        self.last = None  # (the last query's points, its answer): asked again for the same points, it is the answer
 
     def copy(self) -> Footpoints:
         out = Footpoints(self.mesh, self.want)
         if self.p0 is not None:
             out.p0, out.best = self.p0.copy(), self.best.copy()
             out.csr = tuple(a.copy() for a in self.csr)
+            out.last = self.last  # never written to: shared
         return out
 
     def closest(self, p: np.ndarray):
         """Exact closest points of ``p`` (K, 3): (points, triangle index, distance, region), as TriangleSet.closest."""
         p = np.asarray(p, dtype=np.float64)
+        if self.last is not None and np.array_equal(self.last[0], p):
+            return tuple(a.copy() for a in self.last[1])
+        out = self._closest(p)
+        self.last = (p.copy(), tuple(a.copy() for a in out))
+        return out
+
+    def _closest(self, p: np.ndarray):
         mesh = self.mesh
         if self.p0 is None or len(self.p0) != len(p):
             q, t, d, reg, self.csr = mesh.search(p, slack=self.want)

@@ -807,6 +807,28 @@ class _Level:
             g += Jp @ terms.r[len(terms.r) - terms.n_pin:]
         return G, g, scale
 
+    def gradient(self, terms: _Terms) -> np.ndarray:
+        """J^T r in the unknowns x alone (what :meth:`normal` gives as g, without the Gram matrix)."""
+        m, n, Q = self.m, self.n, self.Q
+        _, u, v = _unpack(terms.x, m, n)
+        Z = _z_size(m, n)
+        rd = terms.r[:terms.n_data]
+        h = np.zeros((Q, 12))
+        if len(rd):
+            cols = (terms.pid[:, None] * 12 + np.arange(12)).ravel()
+            h = np.bincount(cols, (terms.Y.reshape(-1, 12) * rd[:, None]).ravel(), minlength=Q * 12).reshape(Q, 12)
+        gp = np.einsum("qba,qb->qa", self._lift(u, v), h)
+        if terms.star_y is not None:
+            gp[:, 15:] += terms.star_y.reshape(Q, 12) * terms.r[terms.n_data:terms.n_data + terms.n_star, None]
+        gz = np.bincount(self.zidx.ravel(), gp.ravel(), minlength=Z)
+        if len(terms.chain_cols):
+            rc = terms.r[terms.n_data + terms.n_star:len(terms.r) - terms.n_pin]
+            gz += np.bincount(terms.chain_cols.ravel(), (terms.chain_vals * rc[:, None]).ravel(), minlength=Z)
+        g = _transpose_lift(u, v, gz[:, None])[:, 0]
+        if terms.n_pin:
+            g += self.spec.weights.pins * (self._pin_jacobian(u, v) @ terms.r[len(terms.r) - terms.n_pin:])
+        return g
+
     def _pin_jacobian(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """(unknowns, 3 P): d (the pinned points) / d x, transposed (the bilinear weights of the lift)."""
         P = len(self.p_pid)
@@ -868,17 +890,31 @@ class _Level:
 # --------------------------------------------------------------------------- Levenberg-Marquardt
 
 
-def _solve_damped(G: np.ndarray, g: np.ndarray, D: np.ndarray, lam: float):
-    """The step of (G + lam D) s = -g (D: Marquardt's diagonal), or None if the system is not definite."""
-    from scipy.linalg import LinAlgError, cho_factor, cho_solve
+def _factor_damped(G: np.ndarray, D: np.ndarray, lam: float):
+    """The Cholesky factor of G + lam D (D: Marquardt's diagonal), or None if the system is not definite."""
+    from scipy.linalg import LinAlgError, cho_factor
 
     try:
-        return cho_solve(cho_factor(G + lam * np.diag(D), check_finite=False), -g, check_finite=False)
+        return cho_factor(G + lam * np.diag(D), check_finite=False)
     except LinAlgError:
         return None
 
 
-def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance: float, stage: str, callback=None):
+def _solve_factored(factor, g: np.ndarray) -> np.ndarray:
+    """The step s of (G + lam D) s = -g for the factor of :func:`_factor_damped`."""
+    from scipy.linalg import cho_solve
+
+    return cho_solve(factor, -g, check_finite=False)
+
+
+def _solve_damped(G: np.ndarray, g: np.ndarray, D: np.ndarray, lam: float):
+    """The step of (G + lam D) s = -g (D: Marquardt's diagonal), or None if the system is not definite."""
+    factor = _factor_damped(G, D, lam)
+    return None if factor is None else _solve_factored(factor, g)
+
+
+def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance: float, stage: str, callback=None,
+                         gradient=None):
     """Minimise 0.5 |r(x)|^2: (x, terms, iterations, converged).
 
     An iteration forms the normal equations at x, then tries damped steps
@@ -887,6 +923,14 @@ def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance
     iterations each lowered it by less than that (on a target the net cannot
     meet exactly the iteration would otherwise creep along a shallow valley);
     or no step lowers the cost any more (a minimum to round-off).
+
+    ``gradient`` (terms -> J^T r): after a step the model predicted well,
+    the Gauss-Newton gain at the new point is first estimated with the new
+    gradient and the Gram matrix of the last point (it changes to first order
+    in the step, and forming it is most of an iteration's work); when that
+    gain is below the tolerance the iteration stops there without forming
+    the normal equations again.  A warm re-fit after a small change so
+    costs one Gram matrix instead of two.
     """
     terms = evaluate(x0)
     x, cost = np.array(x0, dtype=float), terms.cost
@@ -902,8 +946,9 @@ def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance
             raise NonFiniteError(f"fit: non-finite Jacobian in stage {stage} (the net degenerated)")
         diag = scale[0] if scale else np.diag(G)
         D = np.maximum(diag, 1e-12 * max(float(diag.max(initial=0.0)), 1e-300))
-        gn = _solve_damped(G, g, D, 1e-10)
-        if gn is not None:
+        gn_factor = _factor_damped(G, D, 1e-10)
+        if gn_factor is not None:
+            gn = _solve_factored(gn_factor, g)
             model = max(cost + float(g @ gn) + 0.5 * float(gn @ G @ gn), 0.0)
             if math.sqrt(2.0 * cost) - math.sqrt(2.0 * model) <= tolerance:
                 return x, terms, iterations, True
@@ -927,6 +972,12 @@ def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance
                         x, terms, cost = trial.x, trial, trial.cost
                         lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                         nu = 2.0
+                        if gradient is not None and gn_factor is not None and rho >= 0.75:
+                            g1 = gradient(terms)
+                            s1 = _solve_factored(gn_factor, g1)
+                            model = max(cost + float(g1 @ s1) + 0.5 * float(s1 @ G @ s1), 0.0)
+                            if math.sqrt(2.0 * cost) - math.sqrt(2.0 * model) <= tolerance:
+                                return x, terms, iterations, True
                         break
                 if float(np.linalg.norm(step)) <= 1e-15 * (float(np.linalg.norm(x)) + 1e-15):
                     return x, terms, iterations, True  # no step lowers the cost: a minimum to round-off
@@ -975,7 +1026,8 @@ class _Solver:
         lvl = self.level(m, n)
         x, terms, its, ok = _levenberg_marquardt(
             lvl.evaluate, lvl.normal, x0, max_iterations=self.max_iterations,
-            tolerance=self.tolerance if tolerance is None else tolerance, stage=stage, callback=self.callback)
+            tolerance=self.tolerance if tolerance is None else tolerance, stage=stage, callback=self.callback,
+            gradient=lvl.gradient)
         self.iterations += its
         return x, terms, ok
 
