@@ -11,8 +11,15 @@
   <= 50), median of ``--repeats``, each from the cold solution; and
   ``fit_warm_down_ms`` for the move down, which pulls the net into the roof's
   sag (a larger change of the fit: more iterations).
+  ``fit_warm_evaluations``, ``fit_warm_gram_matrices`` and
+  ``fit_warm_points_searched``: what one warm re-fit does (residual
+  evaluations, normal equations formed, closest points searched in the k-d
+  tree rather than reused), counted in a separate run.
 * ``fit_drag_17x17_ms``: the studio's case, a 17 x 17 net re-fitted at every
-  step of a drag (8 steps of 0.25 % of the size), the slowest step (goal <= 100).
+  step of a drag (8 steps of 0.25 % of the size), the slowest step (goal <= 100);
+  ``fit_drag_step_ms_median`` and ``fit_drag_step_ms_max`` (the same as
+  ``fit_drag_17x17_ms``), ``fit_drag_cold_restarts`` (steps whose warm start
+  was given up: they cost a cold fit).
 * ``fit_rms_vs_best_hypar`` (goal <= 0.5), ``fit_rms_vs_kinked`` and
   ``kinked_max_kink_deg``: ``examples/fit_roof.json`` evaluated as shipped;
   ``fit_rms_vs_best_hypar_straight_roof``: the same on a saddle with straight
@@ -79,6 +86,35 @@ def timed(fn):
     return out, 1e3 * (time.perf_counter() - t0), 1e3 * (time.process_time() - c0)
 
 
+def _count_warm(cache, cold, mesh, p) -> dict:
+    """Residual evaluations, normal equations and points searched in the k-d tree of one warm re-fit."""
+    from nodes.geometry import _closest
+
+    counts = {"evaluations": 0, "gram_matrices": 0, "points_searched": 0}
+    originals = kernel._Level.evaluate, kernel._Level.normal, _closest.TriangleSet.search
+
+    def evaluate(self, *a, **kw):
+        counts["evaluations"] += 1
+        return originals[0](self, *a, **kw)
+
+    def normal(self, *a, **kw):
+        counts["gram_matrices"] += 1
+        return originals[1](self, *a, **kw)
+
+    def search(self, points, **kw):
+        counts["points_searched"] += len(points)
+        return originals[2](self, points, **kw)
+
+    kernel._Level.evaluate, kernel._Level.normal, _closest.TriangleSet.search = evaluate, normal, search
+    try:
+        cache.put(("fit-warm-start", "fit", 21, 21), cold)
+        Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh,
+                      **node_values(handles=[[10, 10, *p]]))
+    finally:
+        kernel._Level.evaluate, kernel._Level.normal, _closest.TriangleSet.search = originals
+    return counts
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -130,18 +166,28 @@ def main(argv=None) -> int:
             print(f"ratio_warm_to_cold={statistics.median(walls) / cold_ms:.3f}")
             print(f"fit_warm_goal_met={statistics.median(walls) <= 50}")
 
+    # what one warm re-fit does, counted apart from the timing
+    counts = _count_warm(cache, cold, mesh, f[10, 10] + np.array([0.0, 0.0, 0.01 * size]))
+    for k, v in counts.items():
+        print(f"fit_warm_{k}={v}")
+
     # the studio: a 17 x 17 net re-fitted at every step of a drag
     drag = Cache()
     first = Fit().compute(NodeContext("fit", "construct.fit", cache=drag), target=mesh,
                           **node_values(rows=17, columns=17))
     p0 = first["net"].points[8, 8]
-    steps = []
+    steps, restarts = [], 0
     for k in range(1, 9):
         p = p0 + np.array([0.0, 0.0, 0.0025 * size * k])
         steps.append(timed(lambda p=p: Fit().compute(NodeContext("fit", "construct.fit", cache=drag), target=mesh,
                                                      **node_values(rows=17, columns=17, handles=[[8, 8, *p]])))[1])
+        restarts += drag.get(("fit-warm-start", "fit", 17, 17)).start != "warm"
     print(f"fit_drag_17x17_ms={max(steps):.1f}")
     print(f"fit_drag_17x17_median_ms={statistics.median(steps):.1f}")
+    print(f"fit_drag_step_ms_median={statistics.median(steps):.1f}")
+    print(f"fit_drag_step_ms_max={max(steps):.1f}")
+    print(f"fit_drag_cold_restarts={restarts}")
+    print(f"ratio_drag_step_max_to_median={max(steps) / statistics.median(steps):.2f}")
     print(f"fit_drag_goal_met={max(steps) <= 100}")
 
     # quality on the shipped example, and on a roof no smooth net can follow
