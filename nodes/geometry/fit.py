@@ -80,6 +80,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from ._closest import Footpoints, TriangleSet, closest_on_segments
 from .analysis import c1_defect
 from .curves import subdivide_4pt
