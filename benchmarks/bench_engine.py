@@ -21,7 +21,8 @@ in one process, interleaved, best of several rounds:
 * ``help``: the CPU time of ``hyparflow --help`` against ``python -c pass``.
 
 Prints ``engine_us_per_node``, ``floor_us_per_node``, ``engine_vs_floor``, ``ryvencore_us_per_node``,
-``ratio_vs_ryvencore`` (goal <= 0.3), ``single_change_1000_us`` (goal <= 20), ``cutoff_1000_us``,
+``ratio_vs_ryvencore`` (goal <= 0.3), ``ratio_floor_vs_ryvencore`` (the floor's, the ratio within reach),
+``single_change_1000_us`` (goal <= 20), ``cutoff_1000_us``,
 ``key_intern_us``/``key_blake2b_us``/``key_hash_us``, ``help_cpu_ratio`` (goal <= 3) and the load
 average.
 
@@ -259,6 +260,7 @@ def main(argv=None) -> int:
     if "ryven" in b:
         print(f"ryvencore_us_per_node={b['ryven'] / n * 1e6:.2f}")
         print(f"ratio_vs_ryvencore={b['engine'] / b['ryven']:.2f}  (goal <= 0.3)")
+        print(f"ratio_floor_vs_ryvencore={b['floor'] / b['ryven']:.2f}  (the least this design can reach)")
     else:
         print("ryvencore_us_per_node=nan  (not installed: pip install 'hyparflow[bench]')")
     print(f"single_change_{n}_us={b['single'] * 1e6:.1f}  (goal <= 20)")
