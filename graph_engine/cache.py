@@ -103,36 +103,41 @@ class Cache:
         self.hits = 0
         self.misses = 0
         self.evictions = 0
-        self._keys: dict[tuple, int] = {}  # signature -> key (the recent ones)
-        self._old_keys: dict[tuple, int] = {}  # the generation before
+        self._keys: dict[tuple, int] = {}  # signature -> key
         self._next_key = itertools.count(1)
 
-    #: Signatures kept per generation of :meth:`key` (two generations are kept).
-    KEY_GENERATION = 1 << 18
+    #: Signatures whose keys are kept: past that, only the keys of stored results stay.
+    KEY_LIMIT = 1 << 19
 
     def key(self, signature: tuple) -> int:
         """The key of ``signature`` (a tuple of hashable parts): equal signatures get the same key,
         different ones never share one.
 
-        Keys stay the same while the signature is used: the table keeps the
-        signatures of two generations of :data:`KEY_GENERATION` each, so one
-        not asked for in that long gets a new key (its old results are not found
-        again; never a wrong one).
+        Keys stay the same while the signature is used: when :data:`KEY_LIMIT`
+        signatures are known, those whose results are no longer stored are
+        forgotten, so such a signature gets a new key (its old results were gone
+        anyway; never a wrong one).
 
         >>> c = Cache()
         >>> k = c.key((b"type", b"params", False))
         >>> c.key((b"type", b"params", False)) == k, c.key((b"type", b"params", True)) == k
         (True, False)
         """
-        k = self._keys.get(signature)
+        keys = self._keys
+        k = keys.get(signature)
         if k is None:
-            k = self._old_keys.get(signature)
-            if k is None:
-                k = next(self._next_key)
-            if len(self._keys) >= self.KEY_GENERATION:
-                self._old_keys, self._keys = self._keys, {}
-            k = self._keys.setdefault(signature, k)
+            if len(keys) >= self.KEY_LIMIT:
+                keys = self._forget_keys()
+            k = keys.setdefault(signature, next(self._next_key))
         return k
+
+    def _forget_keys(self) -> dict:
+        """Keep the keys of stored results (the newest half of the limit at most)."""
+        with self._lock:
+            d = self._d
+            kept = [(sig, k) for sig, k in self._keys.items() if k in d]
+            keys = self._keys = dict(kept[-(self.KEY_LIMIT // 2):])
+        return keys
 
     @property
     def budget_bytes(self) -> int:
@@ -152,18 +157,13 @@ class Cache:
     def lookup(self, signature: tuple) -> tuple[int, Any]:
         """``(key(signature), the value stored under it or None)``; a signature never seen before is
         not looked up (nothing can be stored under a new key)."""
-        k = self._keys.get(signature)
+        keys = self._keys
+        k = keys.get(signature)
         if k is None:
-            k = self._old_keys.get(signature)
-            if k is None:
-                if len(self._keys) >= self.KEY_GENERATION:
-                    self._old_keys, self._keys = self._keys, {}
-                k = self._keys.setdefault(signature, next(self._next_key))
-                self.misses += 1
-                return k, None
-            if len(self._keys) >= self.KEY_GENERATION:
-                self._old_keys, self._keys = self._keys, {}
-            k = self._keys.setdefault(signature, k)
+            if len(keys) >= self.KEY_LIMIT:
+                keys = self._forget_keys()
+            self.misses += 1
+            return keys.setdefault(signature, next(self._next_key)), None
         item = self._d.get(k)
         if item is None:
             self.misses += 1

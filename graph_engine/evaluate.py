@@ -323,9 +323,9 @@ class _Entry:
     type_id: str
     obj: Any
     type_key: bytes
-    links: tuple  # (name, source index, source port, Param or None, cast or None) per linked input
+    links: tuple  # (name, source index, source port, validate or cast or None) per linked input
     srcs: tuple[int, ...]
-    defaults: tuple
+    defaults: dict
     static_error: str | None
     succ: tuple[int, ...]
     out_names: tuple[str, ...]
@@ -362,6 +362,7 @@ class _Slot:
     sig: tuple | None = None  # the signature the result was made from (type key, params key, bypass, inputs)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
+    ins: tuple = ()  # the input gathering plan: (name, source slot, source port, validate or cast, source index)
 
     @property
     def state(self) -> NodeState:
@@ -414,7 +415,7 @@ class _Plan:
                 if lk is not None:
                     src_t = graph.node(lk.src_node).signature.output_ports[lk.src_port]
                     cast = _to_float if (inp.type.name == "float" and src_t.name != "float") else None
-                    links.append((inp.name, index[lk.src_node], lk.src_port, None, cast))
+                    links.append((inp.name, index[lk.src_node], lk.src_port, cast))
                 elif inp.name in given:
                     pass  # a value given through a graph input: it comes with the params (_param_entry)
                 elif inp.optional:
@@ -424,10 +425,10 @@ class _Plan:
             for p in sig.params:
                 lk = links_in.get(p.name)
                 if lk is not None:
-                    links.append((p.name, index[lk.src_node], lk.src_port, p, None))
+                    links.append((p.name, index[lk.src_node], lk.src_port, p.validate))
             e.links = tuple(links)
             e.srcs = tuple(lk[1] for lk in links)
-            e.defaults = tuple(defaults)
+            e.defaults = dict(defaults)
             for si in e.srcs:
                 if i not in succ[si]:
                     succ[si].append(i)
@@ -440,7 +441,7 @@ class _Plan:
                     for m in missing)
             else:
                 e.static_error = None
-            wiring = [[name, sp] for name, _, sp, _, _ in links]
+            wiring = [[name, sp] for name, _, sp, _ in links]
             e.type_key = _digest(json.dumps([cls.type_id, cls.version, sig.token, wiring, opts.max_points]).encode())
             e.out_names = tuple(o.name for o in sig.outputs)
             e.out_set = frozenset(e.out_names)
@@ -877,6 +878,8 @@ class Evaluator:
             else:
                 s.stale, s.made = e.stale, None
             slots.append(s)
+        for e, s in zip(plan.entries, slots):
+            s.ins = tuple((name, slots[si], sp, conv, si) for name, si, sp, conv in e.links)
         for nid, s in by_id.items():  # nodes that are gone: keep their compute counts
             if s.computed:
                 self._computed_gone[nid] = self._computed_gone.get(nid, 0) + s.computed
@@ -948,43 +951,57 @@ class Evaluator:
         run_node = self._run_node
         is_set = cancel.is_set if cancel is not None else None
         pop, push = heapq.heappop, heapq.heappush
+        every = len(need_t) == len(entries)  # nothing outside the targets' needs: no membership tests
         pending = self._pending = {}  # results for the cache by key, stored together at the end
         done = 0
         cancelled = False
+        nxt = -1  # the next node when it is smaller than every queued one (a chain needs no heap)
         try:
-            while heap:
+            while nxt >= 0 or heap:
                 if is_set is not None and is_set():
                     cancelled = True
                     break
-                i = pop(heap)
+                if nxt >= 0:
+                    i, nxt = nxt, -1
+                else:
+                    i = pop(heap)
                 e = entries[i]
                 s = slots[i]
-                out0, root0, bad0 = s.out_key, s.root, s.code > _WARN
+                out0, root0, code0 = s.out_key, s.root, s.code
                 if over is not None and i in over:
                     self._settle(s, _ERR, (over[i],), e.id)
                 elif not run_node(e, s, P[i], cancel):
                     cancelled = True
+                    dirty.add(i)  # cancelled inside its compute: still to do
                     break
                 dirty.discard(i)
-                if s.out_key != out0 or s.root != root0 or (s.code > _WARN) is not bad0:
+                if s.out_key != out0 or s.root != root0 or (s.code > _WARN) is not (code0 > _WARN):
                     for j in e.succ:  # what this node gives changed: its successors look again
-                        if j in need_s:
+                        if every or j in need_s:
                             if j not in queued:
                                 queued.add(j)
-                                push(heap, j)
+                                if nxt < 0 and (not heap or j < heap[0]):
+                                    nxt = j
+                                elif nxt >= 0 and j < nxt:
+                                    push(heap, nxt)
+                                    nxt = j
+                                else:
+                                    push(heap, j)
                         else:
                             dirty.add(j)
                 done += 1
                 if emit_state:
                     events.emit("node_state", node_id=e.id, state=s.state)
                 if emit_prog:
-                    events.emit("progress", done=done, total=done + len(heap), node_id=e.id)
+                    events.emit("progress", done=done, total=done + len(heap) + (nxt >= 0), node_id=e.id)
         finally:
             if pending:
                 self.cache.put_many(pending)
             self._pending = {}
         if cancelled:
             dirty.update(heap)  # the node cancelled is still dirty, and the ones queued behind it
+            if nxt >= 0:
+                dirty.add(nxt)
         self.last_cancelled = cancelled
         result = self._view_states()
         if listening and events.has_listeners("evaluation_finished"):
@@ -1005,18 +1022,16 @@ class Evaluator:
         params, pkey, bypass = pe
         if e.static_error is not None and not bypass:  # its own fault first: a missing type, an unlinked input
             return self._settle(s, _ERR, (e.static_error,), e.id)
-        slots = self._slots
-        srcs = e.srcs
-        if srcs:
-            if len(srcs) == 1:
-                src = slots[srcs[0]]
+        ins = s.ins
+        if ins:
+            if len(ins) == 1:
+                src = ins[0][1]
                 if src.code > _WARN or src.out_key is None:
-                    return self._blocked(s, srcs[0], src)
+                    return self._blocked(s, ins[0][4], src)
                 sig: tuple = (e.type_key, pkey, bypass, src.out_key)
             else:
                 deps = [e.type_key, pkey, bypass]
-                for si in srcs:
-                    src = slots[si]
+                for _, src, _, _, si in ins:
                     if src.code > _WARN or src.out_key is None:
                         return self._blocked(s, si, src)
                     deps.append(src.out_key)
@@ -1025,9 +1040,7 @@ class Evaluator:
             sig = (e.type_key, pkey, bypass)
         if sig == s.sig and e.reusable and s.code != _STALE and (not e.is_export or self._export_fresh(e)):
             return self._reuse(s)
-        if e.uncacheable:
-            k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
-        elif e.shared:
+        if e.shared:
             k, hit = self.cache.lookup(sig)
             if hit is None and self._pending:  # computed earlier in this evaluation (an identical node)
                 hit = self._pending.get(k)
@@ -1035,27 +1048,27 @@ class Evaluator:
             if hit is not None:
                 res, warns, out_key = hit
                 return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
+        elif e.uncacheable:
+            k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
         else:
             k = self.cache.key(sig)
-        # gather the inputs
+        # gather the inputs: (name, source slot, source port, validate or cast, source index) per link
         values = params.copy()
-        for name, si, sp, spec, cast in e.links:
-            v = slots[si].outs.get(sp, _MISSING)  # a source that passed has outputs
+        for name, src, sp, conv, si in ins:
+            v = src.outs.get(sp, _MISSING)  # a source that passed has outputs
             if v is _MISSING:
                 src_id = self._entries[si].id
                 msg = f"upstream node {src_id!r} is bypassed and passes no value to output {sp!r}"
                 return self._settle(s, _BLOCKED, (msg,), src_id)
-            if spec is not None:
+            if conv is not None:
                 try:
-                    v = spec.validate(v)
+                    v = conv(v)
                 except Exception as exc:
                     msg = f"linked value from {self._entries[si].id}.{sp}: {exc}"
                     return self._settle(s, _ERR, (msg,), e.id, k, sig=sig)
-            elif cast is not None:
-                v = cast(v)
             values[name] = v
-        for name, default in e.defaults:
-            values[name] = default
+        if e.defaults:
+            values.update(e.defaults)
         if bypass:
             if e.bypass_map is None:
                 e.bypass_map = _bypass_map(e.sig)
@@ -1070,36 +1083,42 @@ class Evaluator:
             ctx.warnings = []
         if ctx.written:
             ctx.written = []
-        err = None
         t0 = _perf()
         try:
             res = e.obj.compute(ctx, **values)
         except Cancelled:
             return False
         except NodeError as exc:
-            err = str(exc) or type(exc).__name__
+            return self._failed(e, s, str(exc) or type(exc).__name__, k, sig, _perf() - t0)
         except Exception as exc:
-            err = f"{type(exc).__name__}: {exc}"
             log.debug("node %s raised", e.id, exc_info=True)
+            return self._failed(e, s, f"{type(exc).__name__}: {exc}", k, sig, _perf() - t0)
         dt = _perf() - t0
+        if type(res) is not dict or res.keys() != e.out_set:
+            return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
         s.computed += 1
-        if err is None and (type(res) is not dict or res.keys() != e.out_set):
-            err = _bad_result(res, e.out_names)
-        if err is not None:
-            return self._settle(s, _ERR, (err,), e.id, k, sig=sig, time=dt)
-        out_key = _out_key(s, k, res)
-        warns = tuple(ctx.warnings) if ctx.warnings else ()
-        if e.is_export:
-            self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
-        elif e.shared:
+        out_key = k if s.outs is None else _out_key(s, k, res)  # the previous one for equal outputs (cutoff)
+        warns = ctx.warnings
+        if warns:
+            warns = tuple(warns)
+            s.code = _WARN
+        else:
+            warns = ()
+            s.code = _OK
+        if e.shared:
             nb = 64
             for v in res.values():
                 nb += 32 if type(v) in _SCALARS else sizeof(v)
             self._pending[k] = ((res, warns, out_key), nb)  # into the cache when the evaluation ends
-        s.code = _WARN if warns else _OK
+        elif e.is_export:
+            self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
         s.msgs, s.time, s.cached, s.made = warns, dt, False, None
         s.root, s.key, s.out_key, s.outs, s.sig = None, k, out_key, res, sig
         return True
+
+    def _failed(self, e: _Entry, s: _Slot, err: str, k, sig, dt: float) -> bool:
+        s.computed += 1
+        return self._settle(s, _ERR, (err,), e.id, k, sig=sig, time=dt)
 
     def _over_budget(self, e: _Entry, work: int) -> str:
         return (f"this evaluation would run {work:,} nodes counting those inside subgraphs ({e.id!r} alone "

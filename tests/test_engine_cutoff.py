@@ -182,10 +182,24 @@ def test_exact_equality_of_values():
 
 def test_a_key_is_never_shared_by_two_signatures():
     cache = Cache()
-    cache.KEY_GENERATION = 64  # many generations: signatures dropped and asked for again get new keys
+    cache.KEY_LIMIT = 64  # signatures forgotten often: asked for again, they get new keys
     sigs = [(b"t", f"p{k % 300}", k % 2 == 0, k % 7) for k in range(2000)]
     seen: dict = {}
     for sig in sigs:
         k = cache.key(sig)
         assert seen.setdefault(k, sig) == sig  # a key handed out again is for the same signature
     assert cache.key(sigs[-1]) == cache.key(sigs[-1]) and cache.key((0.0,)) != cache.key((-0.0, 1))
+
+
+def test_a_stored_result_keeps_its_key_when_signatures_are_forgotten():
+    cache = Cache()
+    cache.KEY_LIMIT = 64
+    k, hit = cache.lookup((b"kept",))
+    assert hit is None
+    cache.put(k, "result")
+    gone = cache.key((b"gone",))
+    for n in range(1000):  # many new signatures: the table is trimmed several times
+        cache.key((b"other", n))
+    assert len(cache._keys) <= 64
+    assert cache.lookup((b"kept",)) == (k, "result")
+    assert cache.key((b"gone",)) != gone  # its result was never stored: a new key, never the old one reused

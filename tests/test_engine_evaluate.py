@@ -464,6 +464,42 @@ def test_cancel_inside_a_slow_node(g):
     ev.close()
 
 
+class WaitOnBig(Node):
+    """value = a; waits (checking for cancellation) while a is above 2."""
+
+    type_id = "t.wait_on_big"
+    inputs = (In("a", "float"),)
+    outputs = (Out("value", "float"),)
+    started = threading.Event()
+
+    def compute(self, ctx, a):
+        WaitOnBig.started.set()
+        for _ in range(2000 if a > 2 else 0):
+            ctx.check_cancelled()
+            time.sleep(0.002)
+        return {"value": a}
+
+
+def test_a_node_cancelled_inside_after_an_upstream_change_runs_next_time(g):
+    g.registry.register(WaitOnBig)
+    g.add_node("t.number", "n", params={"value": 1.0})
+    g.add_node("t.wait_on_big", "w")
+    g.link("n.value", "w.a")
+    ev = Evaluator(g)
+    ev.evaluate()
+    g.set_param("n", "value", 5.0)  # w itself is not edited: the change reaching it brings it up
+    WaitOnBig.started.clear()
+    fut = ev.submit()
+    assert WaitOnBig.started.wait(5)
+    ev.cancel()
+    states = fut.result(timeout=5)
+    assert ev.last_cancelled and states["w"].status == "stale"
+    g.set_param("n", "value", 2.0)
+    states = ev.evaluate()
+    assert states["w"].status == "ok" and ev.value("w", "value") == 2.0
+    ev.close()
+
+
 def test_submit_supersedes_and_reads_a_snapshot(g):
     g.add_node("t.slow", "slow")
     g.add_node("t.add", "a")
