@@ -7,8 +7,9 @@ uncacheable, export, blocked). Its result is stored in a
 
     signature = (type key, params key, bypass, output keys of the linked sources)
     type key = blake2b-128(json [type id, type version, signature token, wiring, max_points])
-    params key = the canonical text of the validated params (repr of the sorted items; its
-                 blake2b-128 when long), and the content digests of values given to input ports
+    params key = a tuple of the validated params' values, each tagged with its type where equality
+                 would confuse them (1 and 1.0, 0.0 and -0.0); with values given to input ports,
+                 the blake2b-128 of the params' text and those values' content digests
 
 The cache hands out a key per signature (:meth:`Cache.key`), comparing
 signatures for equality: two different computations never share a key, and
@@ -150,19 +151,31 @@ def _digest(data: bytes) -> bytes:
     return _blake2b(data, digest_size=16).digest()
 
 
-def _params_key(params: dict) -> str | bytes:
-    """Content key of validated params: their text (``repr`` of the items, which tells ``1``, ``1.0``,
-    ``True``, ``"1"`` and ``-0.0`` apart), or its digest when that text is long.
+def _params_key(params: dict) -> tuple:
+    """Content key of validated params, compared for equality only: a tuple with a part per value that
+    tells ``1``, ``1.0``, ``True``, ``"1"`` and ``-0.0`` apart.
 
-    A node's params are always in the order its signature declares them (the
-    graph fills them so), and every signature holds the type key too, so the
-    items need no sorting.
+    Nonzero floats, text and None stand for themselves; other numbers go with their type (a zero float
+    with its sign's text); anything else is its type and ``repr`` (a digest when that is long). A
+    node's params are always in the order its signature declares them (the graph fills them so), and
+    every signature holds the type key too, so the names need not be in the key.
 
-    >>> _params_key({"a": -0.0, "b": 1.0})
-    "(('a', -0.0), ('b', 1.0))"
+    >>> _params_key({"a": -0.0, "b": 1.0, "c": 2, "d": "x"})
+    ((<class 'float'>, '-0.0'), 1.0, (<class 'int'>, 2), 'x')
     """
-    text = repr(tuple(params.items()))
-    return text if len(text) <= 200 else _digest(text.encode("utf-8", "surrogatepass"))
+    parts = []
+    for v in params.values():
+        t = type(v)
+        if (t is float and v) or t is str or v is None:
+            parts.append(v)
+        elif t is float:
+            parts.append((t, repr(v)))
+        elif t is int or t is bool:
+            parts.append((t, v))
+        else:
+            text = repr(v)
+            parts.append((t, text if len(text) <= 200 else _digest(text.encode("utf-8", "surrogatepass"))))
+    return tuple(parts)
 
 
 def _param_entry(inst) -> tuple:
@@ -173,8 +186,7 @@ def _param_entry(inst) -> tuple:
         return (dict(params), _params_key(params), inst.bypass)
     values = dict(params)
     values.update(given)
-    pkey = _params_key(params)
-    h = _blake2b(pkey.encode("utf-8", "surrogatepass") if isinstance(pkey, str) else pkey, digest_size=16)
+    h = _blake2b(repr(tuple(params.items())).encode("utf-8", "surrogatepass"), digest_size=16)
     for name in sorted(given):
         h.update(b"\0" + name.encode() + b"\0" + value_key(given[name]))
     return (values, h.digest(), inst.bypass)

@@ -152,13 +152,14 @@ def test_keys_are_interned_signatures_and_undo_still_hits_the_cache(reg):
 
 
 def test_distinct_params_give_distinct_keys(reg):
-    # keys are digests of a canonical encoding: params that print alike are still apart
+    # params keys are compared for equality: values that compare equal in Python are still apart
     from graph_engine.evaluate import _params_key
 
     pairs = [({"x": 1.0}, {"x": 1}), ({"x": "1"}, {"x": 1}), ({"a": [1, 2]}, {"a": [12]}),
              ({"a": 0.1 + 0.2}, {"a": 0.3}), ({"x": -0.0}, {"x": 0.0})]
-    for a, b in pairs[:4]:
+    for a, b in pairs + [({"x": True}, {"x": 1}), ({"x": [1.0]}, {"x": (1.0,)}), ({"x": 0.0}, {"x": "0.0"})]:
         assert _params_key(a) != _params_key(b)
+        assert _params_key(a) == _params_key(dict(a))
     assert len({_params_key(p) for p, _ in pairs}) == len(pairs)
 
 
