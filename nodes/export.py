@@ -29,7 +29,7 @@ from graph_engine.types import STRING
 from nodes.types import FIELD, LINES, MESH, NET, TABLE, Field, Lines, Mesh, Table, net_conormals
 from nodes.writers import WRITERS, suffixes
 from nodes.writers.mesh import write_obj
-from nodes.writers.rhino import RHINO_MODES, RHINO_UNITS, Model3dm, rhino_objects, set_3dm_properties
+from nodes.writers.rhino import RHINO_MODES, RHINO_UNITS, RULINGS_AS, Model3dm, rhino_objects, set_3dm_properties
 from nodes.writers.table import _nested
 from nodes.writers.units import UNIT_SYSTEMS
 
@@ -47,6 +47,7 @@ __all__ = [
     "set_3dm_properties",
     "table_records",
     "RHINO_UNITS",
+    "RULINGS_AS",
     "RHINO_OBJECT_POINTS",
     "NORMALS",
     "STL_TOLERANCE",
@@ -379,7 +380,16 @@ class ExportRhino(Node):
     ``i``, ``j``, ``area``, ``twist``, ``warp``, ``ruling_angle``, ``axis``,
     ``units``; see :data:`nodes.writers.rhino.PATCH_KEYS`); ``net``: the net
     polylines (``row i``: f_i0 .. f_i,N-1; ``column j``); ``rulings``:
-    ``rulings`` straight lines of each family per patch (``surface.rulings``);
+    ``rulings`` straight lines of each family per patch (``surface.rulings``),
+    by default joined across their strips: within a conoidal strip the
+    ruling of one parameter ends on the edge a patch shares with the next
+    exactly where the next one's begins, so each is one polyline
+    (``ruling e2 row i k`` through the patches of row i, ``ruling e1 column
+    j k``) whose segments are exactly the patches' rulings, (M-1) r + (N-1) r
+    objects instead of 2 r (M-1)(N-1) (a 257 x 257 net at r = 2: 1,024
+    polylines instead of 262,144 lines, a model written several times
+    faster and lighter to work with in Rhino); ``rulings_as="lines"`` writes
+    one line per patch and ruling instead (``ruling e2 i,j k``);
     ``curves``: the segments of the optional input ``lines``; ``target``: the
     optional input mesh ``target`` (the reference surface a design was fitted
     to), as given.  The model's unit system is ``units``: coordinates are
@@ -395,9 +405,9 @@ class ExportRhino(Node):
     per-patch user text; rhino3dm cannot join surfaces, so there is no
     polysurface option).  The model is written in parts, so its memory stays
     that of one part whatever its size.  The model's objects count against
-    ``--max-points`` (:data:`RHINO_OBJECT_POINTS` each, a target mesh's
-    vertices one point each): a model that would not fit is refused before
-    it is built, naming the param.
+    ``--max-points`` (:data:`RHINO_OBJECT_POINTS` each, a polyline's or a
+    target mesh's vertices one point each): a model that would not fit is
+    refused before it is built, naming the param.
     """
 
     type_id = "export.rhino"
@@ -411,6 +421,9 @@ class ExportRhino(Node):
         Param("path", "path", "surface.3dm", doc="file under the output directory: .3dm"),
         Param("units", "choice", "meters", choices=tuple(RHINO_UNITS), doc="the model's unit system"),
         Param("rulings", "int", 2, min=0, max=32, doc="rulings of each family per patch"),
+        Param("rulings_as", "choice", "polylines", choices=RULINGS_AS,
+              doc="the rulings of one parameter joined across their strip into one polyline (their segments are "
+                  "exactly the patches' rulings), or one line per patch"),
         Param("panels", "choice", "patches", choices=RHINO_MODES,
               doc="one NURBS surface per patch, or one joined mesh of the quads (for very large nets); "
                   "rhino3dm cannot join surfaces into a polysurface (no Brep join), so that is not offered"),
@@ -423,7 +436,8 @@ class ExportRhino(Node):
     SUFFIXES = suffixes("rhino")
     VERSION = 7  # 3dm archive version: Rhino 7 and 8 read it
 
-    def compute(self, ctx, *, net, lines=None, target=None, path, units, rulings, panels="patches", normals="up"):
+    def compute(self, ctx, *, net, lines=None, target=None, path, units, rulings, panels="patches", normals="up",
+                rulings_as="polylines"):
         from nodes.base import kernel_errors
         from nodes.geometry.analysis import panel_table
 
@@ -435,11 +449,15 @@ class ExportRhino(Node):
             v, t, _ = _mesh_arrays(target)
             mesh = (v, t)
         M, N = f.shape[:2]
-        objects = rhino_objects(M, N, rulings, 0 if extra is None else len(extra), panels, mesh is not None)
-        param = "rulings" if rulings and 2 * rulings * (M - 1) * (N - 1) > (M - 1) * (N - 1) else "panels"
-        ctx.check_size(objects * RHINO_OBJECT_POINTS + (0 if mesh is None else len(mesh[0])),
+        objects = rhino_objects(M, N, rulings, 0 if extra is None else len(extra), panels, mesh is not None,
+                                rulings_as)
+        ruled = rhino_objects(M, N, rulings, rulings_as=rulings_as) - rhino_objects(M, N, 0)
+        param = "rulings" if ruled > (M - 1) * (N - 1) else "panels"
+        polyline_points = 2 * M * N + (rulings * (2 * M * N - M - N) if rulings_as == "polylines" else 0)
+        ctx.check_size(objects * RHINO_OBJECT_POINTS + polyline_points + (0 if mesh is None else len(mesh[0])),
                        f"param {param!r}: the Rhino model of {objects:,} objects ({M} x {N} net, "
-                       f"rulings={rulings}, panels={panels!r}; {RHINO_OBJECT_POINTS} points each"
+                       f"rulings={rulings}, rulings_as={rulings_as!r}, panels={panels!r}; {RHINO_OBJECT_POINTS} "
+                       f"points each, and the polylines' {polyline_points:,} vertices"
                        + ("" if mesh is None else f", and the target's {len(mesh[0]):,} vertices") + ")")
         schedule = None
         if panels == "patches":
@@ -449,7 +467,8 @@ class ExportRhino(Node):
         meta = ctx.meta
         content = Model3dm(f, units=units, title=str(meta.get("title", "") or ""),
                            description=str(meta.get("description", "") or ""), mode=panels,
-                           flip=_turn_over(normals, net_upness(f)), rulings=segs, ruling_count=rulings, lines=extra,
+                           flip=_turn_over(normals, net_upness(f)), rulings=segs, ruling_count=rulings,
+                           rulings_as=rulings_as, lines=extra,
                            lines_name=lines.name if lines is not None else "lines", target=mesh, schedule=schedule)
         write_file(out, ".3dm", content, file_name=str(out), version=self.VERSION, check=ctx.check_cancelled)
         return {"path": str(out)}

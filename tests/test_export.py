@@ -207,8 +207,8 @@ def test_rhino_patches_are_exact_bilinear_surfaces(tmp_path, normals):
     assert isinstance(row, rhino3dm.PolylineCurve) and row.PointCount == N
     assert np.allclose([[row.Point(k).X, row.Point(k).Y, row.Point(k).Z] for k in range(N)], f[2], atol=1e-12 * scale)
     rulings = [g for _, layer, g in objects if layer.endswith("::rulings")]
-    assert len(rulings) == 2 * 2 * (M - 1) * (N - 1)
-    assert all(isinstance(r, rhino3dm.LineCurve) for r in rulings)
+    assert len(rulings) == 2 * (M - 1) + 2 * (N - 1)  # joined across their strips (rulings_as="polylines")
+    assert all(isinstance(r, rhino3dm.PolylineCurve) for r in rulings)
 
 
 def test_rhino_units_scale_and_extra_curves(tmp_path):
@@ -472,11 +472,17 @@ def test_check_suffix_is_case_insensitive_and_names_the_value():
 
 
 def test_rhino_rulings_are_named_by_patch_and_family(tmp_path):
-    ev, state = _export(tmp_path, "export.rhino", {"path": "r.3dm", "rulings": 1}, [("surface.net", "save.net")])
+    import rhino3dm
+
+    ev, state = _export(tmp_path, "export.rhino", {"path": "r.3dm", "rulings": 1, "rulings_as": "lines"},
+                        [("surface.net", "save.net")])
     assert state.status == "ok", state.messages
     f = _net(ev)
     _, objects = _read_3dm(tmp_path / "r.3dm")
     rulings = {name: g for name, layer, g in objects if layer.endswith("::rulings")}
+    M, N = f.shape[:2]  # one line per patch, family and ruling
+    assert len(rulings) == 2 * (M - 1) * (N - 1) and all(isinstance(g, rhino3dm.LineCurve) for g in rulings.values())
+    assert set(rulings) == {f"ruling e{e} {i},{j} 0" for e in (1, 2) for i in range(M - 1) for j in range(N - 1)}
     # the single e2 ruling of P_ij runs from x(1/2, 0) to x(1/2, 1), the e1 ruling from x(0, 1/2) to x(1, 1/2)
     i, j = 3, 2
     e2, e1 = rulings[f"ruling e2 {i},{j} 0"], rulings[f"ruling e1 {i},{j} 0"]

@@ -41,7 +41,7 @@ CASES = {
                       ("x", "export.image", {"path": "a.png", "width": 8192, "height": 8192})],
                      NET_LINKS + [("f.net", "x.net")], "x", 2_000_000, "params 'width', 'height'"),
     # 199^2 patches, 64 rulings each and the polylines: 2.6M objects
-    "rhino_rulings": (NET + [("x", "export.rhino", {"path": "a.3dm", "rulings": 32})],
+    "rhino_rulings": (NET + [("x", "export.rhino", {"path": "a.3dm", "rulings": 32, "rulings_as": "lines"})],
                       NET_LINKS + [("f.net", "x.net")], "x", 20_000_000, "param 'rulings'"),
     # 199^2 panels: their schedule and the families' temporaries, 20 points each
     "panels": (NET + [("p", "analyze.panels", {}), ("x", "export.table", {"path": "a.csv"})],

@@ -41,12 +41,12 @@ def _read(path):
     return model, out
 
 
-@pytest.mark.parametrize("mode", ["patches", "mesh"])
-def test_parts_join_into_the_same_model(tmp_path, monkeypatch, mode):
+@pytest.mark.parametrize("mode, rulings_as", [("patches", "polylines"), ("mesh", "lines")])
+def test_parts_join_into_the_same_model(tmp_path, monkeypatch, mode, rulings_as):
     f = _net()
     seg = np.asarray(rulings(f, 2)).reshape(-1, 2, 3)
     V, T, _ = bilinear_mesh(f, 2)
-    content = _content(f, units="millimeters", rulings=seg, ruling_count=2, lines=seg[:5] + 1.0,
+    content = _content(f, units="millimeters", rulings=seg, ruling_count=2, rulings_as=rulings_as, lines=seg[:5] + 1.0,
                        title="Roof", description="two\nlines", mode=mode, flip=True, target=(V + 0.5, T))
     whole = tmp_path / "whole.3dm"
     rh.write_3dm(whole, content, file_name=str(whole))
@@ -55,7 +55,7 @@ def test_parts_join_into_the_same_model(tmp_path, monkeypatch, mode):
     rh.write_3dm(parts, content, file_name=str(parts))
     a, objs_a = _read(whole)
     b, objs_b = _read(parts)
-    n = rh.rhino_objects(9, 7, 2, 5, mode, target=True)
+    n = rh.rhino_objects(9, 7, 2, 5, mode, target=True, rulings_as=rulings_as)
     assert len(objs_a) == n and objs_b == objs_a  # every object, in order, on its layer, named, its text and group
     assert len({o.Attributes.Id for o in b.Objects}) == n
     assert [g.Name for g in b.Groups] == ([f"P {i}" for i in range(8)] if mode == "patches" else [])
@@ -163,3 +163,65 @@ def test_a_failed_part_leaves_no_file(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         rh.write_3dm(tmp_path / "x.3dm", rh.Model3dm(_net()), check=check)
     assert list(tmp_path.iterdir()) == []
+
+
+def _points(curve):
+    return np.array([_xyz(curve.Point(k)) for k in range(curve.PointCount)])
+
+
+def test_ruling_polylines_are_exactly_the_patches_rulings(tmp_path):
+    """Each polyline's segments are the rulings of the patches of its strip, bit for bit; every vertex lies on both
+    patches beside it, every segment on its patch; a parameter off by 1e-9 is not on them (the negative control)."""
+    M, N, r = 6, 5, 3
+    f = _net(M, N)
+    seg = np.asarray(rulings(f, r)).reshape(-1, 2, 3)
+    models = {}
+    for mode in ("polylines", "lines"):
+        path = tmp_path / f"{mode}.3dm"
+        rh.write_3dm(path, rh.Model3dm(f, rulings=seg, ruling_count=r, rulings_as=mode), file_name=str(path))
+        models[mode] = {o.Attributes.Name: o.Geometry for o in rhino3dm.File3dm.Read(str(path)).Objects}
+    poly, lines = models["polylines"], models["lines"]
+    assert sum(name.startswith("ruling") for name in poly) == r * (M - 1) + r * (N - 1)
+    assert sum(name.startswith("ruling") for name in lines) == 2 * r * (M - 1) * (N - 1)
+    ends = lambda c: np.array([_xyz(c.PointAtStart), _xyz(c.PointAtEnd)])  # noqa: E731
+    on = lambda srf, s, t, p, tol=1e-13: np.allclose(_xyz(srf.PointAt(s, t)), p, rtol=0, atol=tol)  # noqa: E731
+    bent = 0
+    for k in range(r):
+        c = (k + 0.5) / r
+        for i in range(M - 1):  # e2: s = c through the patches j = 0 .. N-2 of row i
+            pts = _points(poly[f"ruling e2 row {i} {k}"])
+            assert pts.shape == (N, 3)
+            for j in range(N - 1):
+                assert np.array_equal(pts[j : j + 2], ends(lines[f"ruling e2 {i},{j} {k}"]))  # the same bits
+                srf = poly[f"P {i}-{j}"]
+                assert on(srf, c, 0.0, pts[j]) and on(srf, c, 1.0, pts[j + 1])  # both ends on this patch
+                for lam in (0.25, 0.5, 0.9):  # and the segment between them
+                    assert on(srf, c, lam, (1 - lam) * pts[j] + lam * pts[j + 1])
+                assert not on(srf, c + 1e-9, 0.5, 0.5 * (pts[j] + pts[j + 1]), 1e-12)
+            u = pts[1:] - pts[:-1]
+            bent += int(np.abs(np.cross(u[1:], u[:-1])).max() > 1e-9)  # a polyline, not one straight line
+        for j in range(N - 1):  # e1: t = c through the patches i = 0 .. M-2 of column j
+            pts = _points(poly[f"ruling e1 column {j} {k}"])
+            assert pts.shape == (M, 3)
+            for i in range(M - 1):
+                assert np.array_equal(pts[i : i + 2], ends(lines[f"ruling e1 {i},{j} {k}"]))
+                srf = poly[f"P {i}-{j}"]
+                assert on(srf, 0.0, c, pts[i]) and on(srf, 1.0, c, pts[i + 1])
+                assert on(srf, 0.5, c, 0.5 * (pts[i] + pts[i + 1]))
+                assert not on(srf, 0.5, c + 1e-9, 0.5 * (pts[i] + pts[i + 1]), 1e-12)
+    assert bent > 0
+    s = seg.reshape(2, M - 1, N - 1, r, 2, 3)  # the kernel's neighbouring rulings meet, bit for bit
+    assert np.array_equal(s[0, :, 1:, :, 0], s[0, :, :-1, :, 1])
+    assert np.array_equal(s[1, 1:, :, :, 0], s[1, :-1, :, :, 1])
+
+
+@pytest.mark.parametrize("family, end", [(0, 1), (1, 0)])
+def test_ruling_polylines_refuse_rulings_that_do_not_meet(family, end):
+    """Negative control: one ruling end moved by one ulp (of an inner edge) is not joined into a polyline."""
+    M, N, r = 5, 4, 2
+    seg = np.asarray(rulings(_net(M, N), r)).reshape(2, M - 1, N - 1, r, 2, 3).copy()
+    e2, e1 = rh.ruling_polylines(seg.reshape(-1, 2, 3), M, N, r)  # as given: joined
+    assert np.array_equal(e2[1, 1, 1:3], seg[0, 1, 0:2, 1, 1]) and np.array_equal(e1[2, 0, 2:4], seg[1, 1:3, 2, 0, 1])
+    seg[family, 1, 1, 1, end, 2] = np.nextafter(seg[family, 1, 1, 1, end, 2], np.inf)
+    with pytest.raises(ValueError, match="do not meet exactly"):
+        rh.ruling_polylines(seg.reshape(-1, 2, 3), M, N, r)

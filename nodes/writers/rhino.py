@@ -9,10 +9,9 @@ group ``P i`` of its patch row, carrying the panel schedule as user text
 """
 from __future__ import annotations
 
-import contextlib
+import base64
 import functools
 import itertools
-import os
 import re
 import struct
 import zlib
@@ -23,15 +22,24 @@ import numpy as np
 
 from .units import UNIT_SYSTEMS, unit_factor, unit_label
 
-__all__ = ["RHINO_UNITS", "RHINO_MODES", "PATCH_KEYS", "Model3dm", "bilinear_nurbs", "ruling_names", "layer_name",
-           "patch_id", "set_3dm_properties", "rhino_objects", "rhino_model", "write_3dm", "release_memory",
-           "BATCH_OBJECTS"]
+__all__ = ["RHINO_UNITS", "RHINO_MODES", "RULINGS_AS", "PATCH_KEYS", "Model3dm", "bilinear_nurbs", "ruling_names",
+           "layer_name", "patch_id", "set_3dm_properties", "rhino_objects", "ruling_polylines", "ruling_polyline_names",
+           "rhino_model", "write_3dm", "release_memory", "BATCH_OBJECTS"]
 
 #: Rhino unit system name -> (rhino3dm.UnitSystem member, model units per metre).
 RHINO_UNITS = {name: (member, per_metre) for name, (member, _, per_metre) in UNIT_SYSTEMS.items()}
 
 RHINO_MODES = ("patches", "mesh")
 """How the panels go into the model: one NURBS surface per patch, or one joined mesh of all the quads."""
+
+RULINGS_AS = ("polylines", "lines")
+"""How the rulings go into the model: joined across their strips into one polyline each (the default), or one
+line per patch.  Within a conoidal strip the ruling s = c of patch P_ij ends on the edge it shares with P_i,j+1
+exactly where the ruling s = c of P_i,j+1 begins (both are f_i,j+1 + c (f_i+1,j+1 - f_i,j+1): neighbouring
+patches share their edge's parametrisation), so the lines of one parameter c form one polyline across the strip
+whose segments are exactly the patches' rulings: (M-1) r + (N-1) r objects instead of 2 r (M-1)(N-1), a model
+much smaller and quicker to write and to select in.  ``lines`` keeps a line per patch and ruling (to pick them
+one by one)."""
 
 PATCH_KEYS = ("id", "i", "j", "area", "twist", "warp", "ruling_angle", "axis", "units")
 """The user text of every patch object: ``id`` (its name, ``P i-j``), the patch index ``i``, ``j``, its ``area``
@@ -54,6 +62,10 @@ _LAYERS = {  # sublayer -> colour
 class Model3dm:
     """What goes into a Rhino model: the net (metres) and everything else written beside it.
 
+    ``rulings``: the segments of :func:`nodes.geometry.surface.rulings`
+    (``ruling_count`` of each family per patch), written as they are
+    (``rulings_as="lines"``) or joined across their strips
+    (``"polylines"``, :func:`ruling_polylines`).
     ``schedule``: per-patch arrays of the panel schedule (``area`` in m^2,
     ``twist``, ``warp``, ``ruling_angle`` in radians, ``axis`` (P, 3)), in
     row-major patch order, for the patches' user text; ``flip``: the patches
@@ -69,6 +81,7 @@ class Model3dm:
     flip: bool = False
     rulings: np.ndarray | None = None
     ruling_count: int = 0
+    rulings_as: str = "polylines"
     lines: np.ndarray | None = None
     lines_name: str = "lines"
     target: tuple[np.ndarray, np.ndarray] | None = None
@@ -123,6 +136,43 @@ def ruling_names(M: int, N: int, count: int) -> list[str]:
     """
     return [f"ruling {fam} {i},{j} {k}" for fam in ("e2", "e1") for i in range(M - 1) for j in range(N - 1)
             for k in range(count)]
+
+
+def ruling_polylines(segments: np.ndarray, M: int, N: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The rulings of :func:`nodes.geometry.surface.rulings` joined across their strips (see :data:`RULINGS_AS`).
+
+    Returns ``(e2, e1)``: ``e2`` (M-1, count, N, 3), the polyline of the k-th
+    e^2-ruling of patch row i through its patches j = 0 .. N-2 (the start of
+    the first segment, then every segment's end); ``e1`` (N-1, count, M, 3),
+    the k-th e^1-ruling of patch column j through i = 0 .. M-2.  Every
+    vertex is a segment's end point, exactly; consecutive segments meet on
+    the edge their patches share, which is checked bit for bit (segments that
+    do not meet raise ValueError rather than be joined into other lines).
+
+    >>> f = np.array([[[0, 0, 0], [0, 1, 0], [0, 2, 0]], [[1, 0, 0], [1, 1, 1], [1, 2, 0]]], float)
+    >>> from nodes.geometry.surface import rulings
+    >>> e2, e1 = ruling_polylines(rulings(f, 1), 2, 3, 1)
+    >>> e2.shape, e1.shape, e2[0, 0].tolist()
+    ((1, 1, 3, 3), (2, 1, 2, 3), [[0.5, 0.0, 0.0], [0.5, 1.0, 0.5], [0.5, 2.0, 0.0]])
+    """
+    seg = np.asarray(segments, dtype=np.float64).reshape(2, M - 1, N - 1, count, 2, 3)
+    if not (np.array_equal(seg[0, :, 1:, :, 0], seg[0, :, :-1, :, 1])
+            and np.array_equal(seg[1, 1:, :, :, 0], seg[1, :-1, :, :, 1])):
+        raise ValueError("rulings: the rulings of neighbouring patches do not meet exactly on their shared edge, "
+                         "so they cannot be joined into polylines; write them as lines (rulings_as='lines')")
+    e2 = np.concatenate([seg[0, :, :1, :, 0], seg[0, :, :, :, 1]], axis=1).transpose(0, 2, 1, 3)
+    e1 = np.concatenate([seg[1, :1, :, :, 0], seg[1, :, :, :, 1]], axis=0).transpose(1, 2, 0, 3)
+    return e2, e1
+
+
+def ruling_polyline_names(M: int, N: int, count: int) -> list[str]:
+    """Names of the polylines of :func:`ruling_polylines`, in its order (``e2`` by patch row, then ``e1``).
+
+    >>> ruling_polyline_names(3, 2, 1)
+    ['ruling e2 row 0 0', 'ruling e2 row 1 0', 'ruling e1 column 0 0']
+    """
+    return [f"ruling e2 row {i} {k}" for i in range(M - 1) for k in range(count)] + \
+        [f"ruling e1 column {j} {k}" for j in range(N - 1) for k in range(count)]
 
 
 def layer_name(title: str) -> str:
@@ -195,19 +245,29 @@ def set_3dm_properties(path, *, notes: str | None = None, file_name: str | None 
     data = path.read_bytes()
     if data[:24] != b"3D Geometry File Format " or not data[24:32].strip().isdigit():
         raise OSError(f"{str(path)!r} is not a .3dm file")
+    path.write_bytes(_with_properties(data, notes=notes, file_name=file_name, what=repr(str(path))))
+
+
+def _with_properties(data: bytes, *, notes: str | None = None, file_name: str | None = None,
+                     what: str = "the archive") -> bytes:
+    """The .3dm archive ``data`` with its notes and saved file name set (:func:`set_3dm_properties`)."""
     if int(data[24:32]) < 50:
-        raise OSError(f"{str(path)!r}: 3dm archive version {int(data[24:32])} is older than 5")
+        raise OSError(f"{what}: 3dm archive version {int(data[24:32])} is older than 5")
     top = _3dm_chunks(data, 32, len(data))
     out = [data[:32]]
     for tc, a, b in top:
         if tc == _TCODE_PROPERTIES_TABLE:
             records = []
-            for rtc, ra, rb in _3dm_chunks(data, a + 12, b):
+            chunks = _3dm_chunks(data, a + 12, b)
+            named = any(rtc == _TCODE_PROPERTIES_AS_FILE_NAME for rtc, _, _ in chunks)
+            for k, (rtc, ra, rb) in enumerate(chunks):
                 if rtc == _TCODE_PROPERTIES_NOTES and notes is not None:
                     continue
                 if rtc == _TCODE_PROPERTIES_AS_FILE_NAME and file_name is not None:
                     records.append(_3dm_crc_record(rtc, _3dm_string(file_name)))
                     continue
+                if k == 1 and not named and file_name is not None:  # after the openNURBS version, as Rhino has it
+                    records.append(_3dm_crc_record(_TCODE_PROPERTIES_AS_FILE_NAME, _3dm_string(file_name)))
                 if rtc == _TCODE_ENDOFTABLE and notes:
                     body = bytes([0x10]) + struct.pack("<i", 0) + _3dm_string(notes) + struct.pack("<5i", 0, 0, 0, 0, 0)
                     records.append(_3dm_crc_record(_TCODE_PROPERTIES_NOTES, body))
@@ -219,23 +279,25 @@ def set_3dm_properties(path, *, notes: str | None = None, file_name: str | None 
             out.append(struct.pack("<IqQ", tc, 8, size) + data[a + 20:b])
         else:
             out.append(data[a:b])
-    path.write_bytes(b"".join(out))
+    return b"".join(out)
 
 
 def rhino_objects(M: int, N: int, rulings: int, extra_lines: int = 0, mode: str = "patches",
-                  target: bool = False) -> int:
+                  target: bool = False, rulings_as: str = "polylines") -> int:
     """The number of objects a model of an M x N net holds: panels, net polylines, rulings, extra curves, target.
 
-    >>> rhino_objects(17, 17, 2)
-    1314
+    >>> rhino_objects(17, 17, 2), rhino_objects(17, 17, 2, rulings_as="lines")
+    (354, 1314)
     """
     panels = (M - 1) * (N - 1) if mode == "patches" else 1
-    return panels + M + N + 2 * rulings * (M - 1) * (N - 1) + extra_lines + int(target)
+    ruled = rulings * (M - 1 + N - 1) if rulings_as == "polylines" else 2 * rulings * (M - 1) * (N - 1)
+    return panels + M + N + ruled + extra_lines + int(target)
 
 
-BATCH_OBJECTS = 32768
-"""Objects per part of a streamed .3dm (:func:`write_3dm`): a part's model is built, written and freed before the
-next, so a model of millions of objects needs the memory of one part (about 2.5 KB an object in rhino3dm)."""
+BATCH_OBJECTS = 16384
+"""Objects per part of a streamed .3dm (:func:`write_3dm`): a part's model is built, encoded, appended to the file
+and freed before the next, so a model of millions of objects needs the memory of one part (about 2.5 KB an object
+in rhino3dm, and its encoded records: about 1.5 KB a patch with its user text)."""
 
 
 def _new_model(rhino3dm, content: Model3dm):
@@ -276,21 +338,24 @@ def _new_model(rhino3dm, content: Model3dm):
     return model, per_layer
 
 
-def _schedule_rows(content: Model3dm):
-    """Per patch row i, the user text values of its patches: lists of strings (area, twist, warp, angle, axis)."""
-    M, N = content.net.shape[:2]
-    t = content.schedule
+def _row_texts(content: Model3dm, i: int) -> list[tuple[str, ...]]:
+    """The user text values that change from patch to patch of row i, in :data:`PATCH_KEYS` order but ``i`` and
+    ``units`` (the same for the whole row): (id, j, area, twist, warp, ruling_angle, axis) per patch."""
+    N = content.net.shape[1]
+    names = [f"P {i}-{j}" for j in range(N - 1)]
+    js = [str(j) for j in range(N - 1)]
+    if content.schedule is None:
+        return list(zip(names, js))
     n = N - 1
-    area = np.asarray(t["area"], dtype=np.float64) * unit_factor("m^2", content.units)
-    angle = np.degrees(np.asarray(t["ruling_angle"], dtype=np.float64))
-    axis = np.asarray(t["axis"], dtype=np.float64)
-    axis = np.where(np.isfinite(axis), axis, 0.0)
-    for i in range(M - 1):
-        rows = slice(i * n, i * n + n)
-        ax = axis[rows].tolist()
-        yield list(zip(map(repr, area[rows].tolist()), map(repr, np.asarray(t["twist"][rows]).tolist()),
-                       map(repr, np.asarray(t["warp"][rows]).tolist()), map(repr, angle[rows].tolist()),
-                       (f"{x!r},{y!r},{z!r}" for x, y, z in ax)))
+    t = content.schedule
+    rows = slice(i * n, i * n + n)
+    area = (np.asarray(t["area"][rows], dtype=np.float64) * unit_factor("m^2", content.units)).tolist()
+    angle = np.degrees(np.asarray(t["ruling_angle"][rows], dtype=np.float64)).tolist()
+    axis = np.asarray(t["axis"][rows], dtype=np.float64)
+    axis = np.where(np.isfinite(axis), axis, 0.0).tolist()
+    return list(zip(names, js, map(repr, area), map(repr, np.asarray(t["twist"][rows], dtype=np.float64).tolist()),
+                    map(repr, np.asarray(t["warp"][rows], dtype=np.float64).tolist()), map(repr, angle),
+                    [f"{x!r},{y!r},{z!r}" for x, y, z in axis]))
 
 
 def _units_text(system: str) -> str:
@@ -323,8 +388,72 @@ def _mesh(rhino3dm, vertices: np.ndarray, faces, check):
     return mesh
 
 
+def _unit_patch(rhino3dm):
+    """A degree-(1, 1) NURBS surface on [0, 1]^2 with two control points each way: what every patch copies."""
+    srf = rhino3dm.NurbsSurface.Create(3, False, 2, 2, 2, 2)
+    for knots in (srf.KnotsU, srf.KnotsV):
+        knots[0] = 0.0
+        knots[1] = 1.0
+    return srf
+
+
+def _add_patch_rows(rhino3dm, model, per_layer: dict, content: Model3dm, rows: list, i0: int, i1: int,
+                    check) -> int:
+    """Add the patches of rows i0 .. i1-1 to ``model`` (each in the group of its row, with its user text).
+
+    ``rows``: the scaled net as nested lists of (x, y, z, 1.0).  Only what
+    rhino3dm needs is done per patch: a copy of the unit patch, its four
+    control points, the name and the seven user strings that change (``i`` and
+    ``units`` are set once per row, on the row's attributes, in the order of
+    :data:`PATCH_KEYS`); the strings are made a row at a time.
+    """
+    P4 = rhino3dm.Point4d
+    unit = _unit_patch(rhino3dm)
+    copy = unit.Duplicate
+    add = model.Objects.AddSurface
+    layer = per_layer["patches"].LayerIndex
+    units = _units_text(content.units)
+    flip = content.flip
+    n = 0
+    for i in range(i0, i1):
+        if check is not None:
+            check()
+        attributes = rhino3dm.ObjectAttributes()
+        attributes.LayerIndex = layer
+        attributes.AddToGroup(i)
+        texts = _row_texts(content, i)
+        set_text = attributes.SetUserString
+        keys = PATCH_KEYS if content.schedule is not None else ("id", "i", "j", "units")
+        first = dict(zip((k for k in keys if k not in ("i", "units")), texts[0]), i=str(i), units=units)
+        for key in keys:  # the order of the keys in the file
+            set_text(key, first[key])
+        varying = [k for k in keys if k not in ("i", "units")]
+        r0, r1 = rows[i], rows[i + 1]
+        for j, values in enumerate(texts):
+            if flip:  # u along the net's j: the same surface, facing the other way
+                a, b, c, d = r0[j], r0[j + 1], r1[j], r1[j + 1]
+            else:
+                a, b, c, d = r0[j], r1[j], r0[j + 1], r1[j + 1]
+            srf = copy()
+            pts = srf.Points
+            pts[0, 0] = P4(*a)
+            pts[1, 0] = P4(*b)
+            pts[0, 1] = P4(*c)
+            pts[1, 1] = P4(*d)
+            attributes.Name = values[0]
+            for key, value in zip(varying, values):
+                set_text(key, value)
+            add(srf, attributes)
+        n += len(texts)
+    return n
+
+
 def _objects(rhino3dm, content: Model3dm, check):
-    """(add method, layer, name, geometry, group, user text) of every object of the model, in order."""
+    """(add method, layer, name, geometry, group, user text) of the model's objects after its patches, in order.
+
+    The patches themselves (``mode="patches"``) are added by :func:`_add_patch_rows`; ``mode="mesh"`` yields the
+    joined mesh first.
+    """
     fs = content.net * content.scale
     M, N = fs.shape[:2]
     P = rhino3dm.Point3d
@@ -337,45 +466,23 @@ def _objects(rhino3dm, content: Model3dm, check):
 
         yield ("AddMesh", "patches", "panels", _mesh(rhino3dm, fs.reshape(-1, 3), quads(), check), -1,
                (("units", _units_text(content.units)),))
-    else:
-        rows = fs.tolist()
-        units = ("units", _units_text(content.units))
-        schedule = _schedule_rows(content) if content.schedule is not None else None
-        for i in range(M - 1):
-            if check is not None:
-                check()
-            r0, r1 = rows[i], rows[i + 1]
-            values = next(schedule) if schedule is not None else None
-            si = str(i)
-            for j in range(N - 1):
-                name = f"P {i}-{j}"
-                if content.flip:
-                    srf = bilinear_nurbs(rhino3dm, r0[j], r0[j + 1], r1[j], r1[j + 1])
-                else:
-                    srf = bilinear_nurbs(rhino3dm, r0[j], r1[j], r0[j + 1], r1[j + 1])
-                if values is None:
-                    text = (("id", name), ("i", si), ("j", str(j)), units)
-                else:
-                    area, twist, warp, angle, axis = values[j]
-                    text = (("id", name), ("i", si), ("j", str(j)), ("area", area), ("twist", twist),
-                            ("warp", warp), ("ruling_angle", angle), ("axis", axis), units)
-                yield "AddSurface", "patches", name, srf, i, text
     for i in range(M):
         yield "AddCurve", "net", f"row {i}", rhino3dm.PolylineCurve([P(*p) for p in fs[i].tolist()]), -1, ()
     for j in range(N):
         yield "AddCurve", "net", f"column {j}", rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()]), -1, ()
-    lines = []
-    if content.rulings is not None and content.ruling_count:
-        lines.append(("rulings", content.rulings * content.scale, ruling_names(M, N, content.ruling_count)))
+    count = content.ruling_count
+    if content.rulings is not None and count:
+        if content.rulings_as == "polylines":
+            e2, e1 = ruling_polylines(content.rulings, M, N, count)
+            polylines = itertools.chain((e2 * content.scale).reshape(-1, N, 3), (e1 * content.scale).reshape(-1, M, 3))
+            for name, points in zip(ruling_polyline_names(M, N, count), polylines):
+                yield "AddCurve", "rulings", name, rhino3dm.PolylineCurve([P(*p) for p in points.tolist()]), -1, ()
+        else:
+            yield from _line_objects(rhino3dm, "rulings", content.rulings * content.scale,
+                                     ruling_names(M, N, count), check)
     if content.lines is not None:
-        lines.append(("curves", content.lines * content.scale,
-                      (f"{content.lines_name} {k}" for k in range(len(content.lines)))))
-    line = rhino3dm.LineCurve
-    for layer, segments, names in lines:
-        for k, ((a, b), name) in enumerate(zip(segments.tolist(), names)):
-            if check is not None and k % 65536 == 0:
-                check()
-            yield "AddCurve", layer, name, line(P(*a), P(*b)), -1, ()
+        yield from _line_objects(rhino3dm, "curves", content.lines * content.scale,
+                                 (f"{content.lines_name} {k}" for k in range(len(content.lines))), check)
     if content.target is not None:
         vertices, faces = content.target
         faces = np.asarray(faces)
@@ -383,32 +490,49 @@ def _objects(rhino3dm, content: Model3dm, check):
         yield "AddMesh", "target", "target", _mesh(rhino3dm, vertices * content.scale, blocks, check), -1, ()
 
 
-def _fill(rhino3dm, model, per_layer: dict, objects, limit: int | None = None) -> int:
-    """Add up to ``limit`` objects of the stream ``objects`` to ``model``; the number added.
+def _line_objects(rhino3dm, layer: str, segments: np.ndarray, names, check):
+    P, line = rhino3dm.Point3d, rhino3dm.LineCurve
+    for k, ((a, b), name) in enumerate(zip(segments.tolist(), names)):
+        if check is not None and k % 65536 == 0:
+            check()
+        yield "AddCurve", layer, name, line(P(*a), P(*b)), -1, ()
 
-    Objects of a group take that group's attributes (made on first use, on the layer of the object); the
-    user text is set on the attributes before each add (every patch sets the same keys, so none is stale).
-    """
+
+def _fill(rhino3dm, model, per_layer: dict, objects, limit: int | None = None) -> int:
+    """Add up to ``limit`` objects of the stream ``objects`` (of :func:`_objects`) to ``model``; the number added."""
     table = model.Objects
     adders = {"AddSurface": table.AddSurface, "AddCurve": table.AddCurve, "AddMesh": table.AddMesh}
-    grouped: dict[int, object] = {}
     n = 0
-    for method, layer, name, geometry, group, text in objects if limit is None else itertools.islice(objects, limit):
-        if group < 0:
-            attributes = per_layer[layer]
-        else:
-            attributes = grouped.get(group)
-            if attributes is None:
-                attributes = grouped[group] = rhino3dm.ObjectAttributes()
-                attributes.LayerIndex = per_layer[layer].LayerIndex
-                attributes.AddToGroup(group)
+    for method, layer, name, geometry, _group, text in objects if limit is None else itertools.islice(objects, limit):
+        attributes = per_layer[layer]
         attributes.Name = name
-        set_text = attributes.SetUserString
         for key, value in text:
-            set_text(key, value)
+            attributes.SetUserString(key, value)
         adders[method](geometry, attributes)
         n += 1
     return n
+
+
+def _parts(rhino3dm, content: Model3dm, check):
+    """The model's objects as parts of at most :data:`BATCH_OBJECTS`: functions ``fill(model, per_layer) -> n``.
+
+    Patches go by whole rows (a row's attributes are made once); the other objects follow in the order of
+    :func:`_objects`.  Each part is called before the next is asked for.
+    """
+    M, N = content.net.shape[:2]
+    if content.mode == "patches":
+        rows = np.concatenate([content.net * content.scale, np.ones((M, N, 1))], axis=2).tolist()
+        per = max(1, BATCH_OBJECTS // (N - 1))
+        for i0 in range(0, M - 1, per):
+            yield functools.partial(_add_patch_rows, rhino3dm, content=content, rows=rows, i0=i0,
+                                    i1=min(i0 + per, M - 1), check=check)
+    rest = _objects(rhino3dm, content, check)
+    for first in rest:
+        yield functools.partial(_fill_with, rhino3dm, first, rest)
+
+
+def _fill_with(rhino3dm, first, rest, model, per_layer: dict) -> int:
+    return _fill(rhino3dm, model, per_layer, itertools.chain((first,), rest), BATCH_OBJECTS)
 
 
 def rhino_model(content: Model3dm, *, check=None):
@@ -418,12 +542,13 @@ def rhino_model(content: Model3dm, *, check=None):
     degree-(1, 1) NURBS surface per patch, ``P i-j``, in the group ``P i``,
     with the user text :data:`PATCH_KEYS`; or with ``mode="mesh"`` one joined
     mesh ``panels`` of all the quads), ``net`` (``row i``, ``column j``
-    polylines), ``rulings``, ``curves`` and ``target``.  ``check()`` is called
-    between rows of patches.
+    polylines), ``rulings`` (polylines ``ruling e2 row i k``, ``ruling e1
+    column j k``, or lines ``ruling e2 i,j k``: :data:`RULINGS_AS`),
+    ``curves`` and ``target``.  ``check()`` is called between rows of patches.
 
-    rhino3dm builds every object through its Python binding (a NurbsSurface
-    takes its four control points and knots one call each, every user string
-    one call); this adds only the formatting of the numbers to that work.
+    rhino3dm builds every object through its Python binding (a patch takes a
+    copy of the unit patch, its four control points, its name and seven user
+    strings, one call each); the strings are formatted a row at a time.
     rhino3dm (8.x) has no way to join surfaces into a polysurface (no
     ``Brep.Join``/``JoinBreps``, nor the edge and trim tables to build one),
     so the joined alternative is the mesh.
@@ -431,7 +556,8 @@ def rhino_model(content: Model3dm, *, check=None):
     import rhino3dm
 
     model, per_layer = _new_model(rhino3dm, content)
-    _fill(rhino3dm, model, per_layer, _objects(rhino3dm, content, check))
+    for fill in _parts(rhino3dm, content, check):
+        fill(model, per_layer)
     return model
 
 
@@ -449,81 +575,68 @@ def _object_records(data: bytes) -> tuple[int, int, int, int]:
     raise OSError("3dm archive without an object table")
 
 
-def _merge_objects(head: Path, parts: list[Path], target: Path) -> None:
-    """Write ``target``: the archive ``head`` with the object records of every archive of ``parts`` appended to its
-    object table (the parts have the same layers, in the same order), the end-of-file size updated."""
-    data = head.read_bytes()
-    t0, t1, r0, r1 = _object_records(data)
-    spans = []
-    for part in parts:
-        pdata = part.read_bytes()
-        _, _, a, b = _object_records(pdata)
-        spans.append((a, b))
-        del pdata
-    end = data[r1:t1]  # the end-of-table record
-    length = (r1 - r0) + sum(b - a for a, b in spans) + len(end)
-    with open(target, "wb") as out:
-        out.write(data[:t0])
-        out.write(struct.pack("<Iq", _TCODE_OBJECT_TABLE, length))
-        out.write(data[r0:r1])
-        for part, (a, b) in zip(parts, spans):
-            with open(part, "rb") as fh:
-                fh.seek(a)
-                remaining = b - a
-                while remaining:
-                    block = fh.read(min(remaining, 1 << 24))
-                    out.write(block)
-                    remaining -= len(block)
-        out.write(end)
-        for tc, a, b in _3dm_chunks(data, t1, len(data)):
-            if tc == _TCODE_ENDOFFILE:
-                size = out.tell() + (b - a)
-                out.write(struct.pack("<IqQ", tc, 8, size) + data[a + 20 : b])
-            else:
-                out.write(data[a:b])
+def _encoded(rhino3dm, model, version: int) -> bytes:
+    """The bytes of ``model`` as a .3dm archive of ``version``, made in memory.
+
+    ``File3dm.Write`` writes through a C file that openNURBS seeks back in
+    to fill in every chunk's length (a flush and a system call each, several
+    per object: a third of the export's time); ``Encode`` writes the same
+    archive into a memory buffer (openNURBS's ``ON_Write3dmBufferArchive``),
+    returned base64-encoded.
+    """
+    options = rhino3dm.File3dmWriteOptions()
+    options.Version = version
+    return base64.b64decode(model.Encode(options))
 
 
 def write_3dm(path, content: Model3dm, *, file_name: str | None = None, version: int = 7, check=None) -> None:
     """Write the model of ``content`` (that of :func:`rhino_model`) to ``path``, with the notes and file name set.
 
-    The model is streamed: its objects are built and written :data:`BATCH_OBJECTS`
-    at a time (each part a model of its own, in temporary files beside
-    ``path``), and the parts' object records are joined into one object
-    table, so the memory needed is that of one part, whatever the net's size.
+    The model is streamed: the archive of an empty model with the layers and
+    groups (its notes and file name set) is written up to its object table,
+    then the objects are built :data:`BATCH_OBJECTS` at a time (each part a
+    model of its own, with the same layers and groups, encoded in memory) and
+    their records appended to the one object table, whose length is written
+    last; then the rest of the first archive.  The memory needed is that of
+    one part, whatever the net's size.
     """
     import rhino3dm
 
     path = Path(path)
-    objects = _objects(rhino3dm, content, check)
-    new = functools.partial(_new_model, rhino3dm, content)
     notes = content.title + (("\n\n" + content.description) if content.description else "")
-    head = path.with_name(path.name + ".head")
-    parts: list[Path] = []
+    new = functools.partial(_new_model, rhino3dm, content)
+    done = False
     try:
-        model, per_layer = new()
-        _fill(rhino3dm, model, per_layer, objects, BATCH_OBJECTS)
-        ok = model.Write(str(head), version)
-        del model
-        while ok:
-            model, per_layer = new()
-            if not _fill(rhino3dm, model, per_layer, objects, BATCH_OBJECTS):
-                break
-            parts.append(path.with_name(f"{path.name}.part{len(parts)}"))
-            ok = model.Write(str(parts[-1]), version)
-            del model
-            release_memory()
-        if not ok:
-            raise OSError(f"rhino3dm could not write a version {version} .3dm")
-        set_3dm_properties(head, notes=notes or None, file_name=file_name)
-        if parts:
-            _merge_objects(head, parts, path)
-        else:
-            os.replace(head, path)
+        head = _with_properties(_encoded(rhino3dm, new()[0], version), notes=notes or None, file_name=file_name)
+        t0, t1, r0, r1 = _object_records(head)
+        with open(path, "wb") as out:
+            out.write(head[:t0])
+            out.write(struct.pack("<Iq", _TCODE_OBJECT_TABLE, 0))  # the length, written when known
+            out.write(head[r0:r1])
+            for fill in _parts(rhino3dm, content, check):
+                model, per_layer = new()
+                fill(model, per_layer)
+                data = _encoded(rhino3dm, model, version)
+                del model
+                _, _, a, b = _object_records(data)
+                out.write(memoryview(data)[a:b])
+                del data
+                release_memory()
+            out.write(head[r1:t1])  # the end-of-table record
+            length = out.tell() - (t0 + 12)
+            for tc, a, b in _3dm_chunks(head, t1, len(head)):
+                if tc == _TCODE_ENDOFFILE:
+                    size = out.tell() + (b - a)
+                    out.write(struct.pack("<IqQ", tc, 8, size) + head[a + 20 : b])
+                else:
+                    out.write(head[a:b])
+            out.seek(t0 + 4)
+            out.write(struct.pack("<q", length))
+        done = True
     finally:
         release_memory()
-        for p in [head, *parts]:
-            with contextlib.suppress(FileNotFoundError):
-                p.unlink()
+        if not done:  # a failed or cancelled write leaves no file behind
+            path.unlink(missing_ok=True)
 
 
 def release_memory() -> None:
