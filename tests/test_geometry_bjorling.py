@@ -1,7 +1,4 @@
 """Affine Björling (sec. 3.1, thm 7) and diagonal strips (sec. 3.2): formulas checked on known nets, certificates."""
-import doctest
-import importlib
-
 import numpy as np
 import pytest
 
@@ -122,7 +119,8 @@ def test_the_family_is_three_dimensional():
     w /= np.linalg.norm(w)
 
     def net(x):
-        g = bjorling(diag(f), ad, first_normal=n0 + 0.02 * np.linalg.norm(n0) * (x[0] * e1 + x[1] * e2), last_axis=a_star + 0.02 * np.linalg.norm(a_star) * x[2] * w)
+        g = bjorling(diag(f), ad, first_normal=n0 + 0.02 * np.linalg.norm(n0) * (x[0] * e1 + x[1] * e2),
+                     last_axis=a_star + 0.02 * np.linalg.norm(a_star) * x[2] * w)
         certified(g)
         assert np.abs(diag(g.points) - diag(f)).max() < 1e-12
         return g.points.ravel()
@@ -267,10 +265,6 @@ def test_diagonal_strip_errors():
         diagonal_strip(helix(), np.zeros(3))
     with pytest.raises(DegenerateError, match="parallel at i = 0"):
         initial_axes([[0, 0, 1], [0, 0, 2]])
-
-
-def test_doctests():
-    assert doctest.testmod(importlib.import_module("nodes.geometry.bjorling")).failed == 0
 
 
 # ----------------------------------------------------------------------------- property: the round trip

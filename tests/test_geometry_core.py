@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -341,7 +342,7 @@ def test_bilinear_mesh_is_exact_and_watertight(k):
     assert T.dtype == np.int64 and T.min() == 0 and T.max() == R * C - 1
     G = V.reshape(R, C, 3)
     # every grid point lies on its patch, from either side at patch borders
-    for I in range(R):
+    for I in range(R):  # noqa: E741 - I, J: a grid point; i, j: its patch
         for J in range(C):
             i, j = min(I // k, M - 2), min(J // k, N - 2)
             assert np.allclose(G[I, J], bilinear(f, i, j, I / k - i, J / k - j), atol=1e-13)
@@ -365,7 +366,7 @@ def test_bilinear_mesh_is_exact_and_watertight(k):
         assert np.allclose(Nv.reshape(R, C, 3)[i * k + 1, j * k], nn / np.linalg.norm(nn))
     # the net's own vertices are grid points bit for bit; every normal is the owning patch's x_s x x_t
     assert np.array_equal(G[::k, ::k], f)
-    I, J = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")
+    I, J = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")  # noqa: E741 - grid points, as above
     i, j = np.minimum(I // k, M - 2), np.minimum(J // k, N - 2)
     s, t = (I / k - i)[..., None], (J / k - j)[..., None]
     xs = (1 - t) * (f[i + 1, j] - f[i, j]) + t * (f[i + 1, j + 1] - f[i, j + 1])
@@ -418,14 +419,13 @@ def test_rulings_are_straight_lines_of_the_patches():
 # ------------------------------------------------------------------ docstring examples
 
 
-@pytest.mark.parametrize("module", ["analysis", "curves", "translational", "affine", "surface", "errors", "lelievre"])
-def test_docstring_examples(module):
-    import doctest
-    import importlib
+def test_every_public_kernel_module_shows_examples():
+    """pytest --doctest-modules (pyproject) runs them; each public module of the kernel has some."""
+    import nodes.geometry
 
-    mod = importlib.import_module(f"nodes.geometry.{module}")
-    result = doctest.testmod(mod, extraglobs={"np": np}, optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
+    modules = Path(nodes.geometry.__file__).parent.glob("*.py")
+    bare = [p.name for p in modules if not p.name.startswith("_") and ">>>" not in p.read_text(encoding="utf-8")]
+    assert bare == []
 
 
 def test_lelievre_warns_about_singular_faces_and_still_returns_the_net():

@@ -1,7 +1,4 @@
 """Vertical-axis nets in isotropic space (sec. 4): construction, torsion +-tau, K = -tau^2, Clifford sweeps."""
-import doctest
-import importlib
-
 import numpy as np
 import pytest
 
@@ -88,7 +85,8 @@ def test_relative_curvature_agrees_with_the_smooth_hessian():
 
 def test_non_vertical_nets_have_varying_torsion():
     s = np.linspace(-0.3, 0.3, 6)
-    n = TranslationalNet(np.stack([s, 0.2 * s**2, s**2 - 0.25 + 0.3 * s**3], 1), np.stack([0.1 * s, s, s**2 + 0.2 * s**3], 1))
+    n = TranslationalNet(np.stack([s, 0.2 * s**2, s**2 - 0.25 + 0.3 * s**3], 1),
+                         np.stack([0.1 * s, s, s**2 + 0.2 * s**3], 1))
     t1, t2 = isotropic_torsion(lelievre(n))
     assert np.ptp(t1) > 1e-2 * np.abs(t1).max()
 
@@ -214,10 +212,6 @@ def test_tangent_planes_of_a_vertical_axis_net_are_its_conormal_planes():
     g = tangent_planes(net)
     n = net.conormals.points
     assert np.allclose(g[..., :2], -n[..., :2] / n[..., 2:3])
-
-
-def test_doctests():
-    assert doctest.testmod(importlib.import_module("nodes.geometry.isotropic")).failed == 0
 
 
 from hypothesis import given, settings  # noqa: E402

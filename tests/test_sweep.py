@@ -16,7 +16,8 @@ import pytest
 FIXTURES = Path(__file__).parent / "fixtures"
 sys.path.insert(0, str(FIXTURES))
 
-from graph_engine import cli, sweep as sw, sweep_worker  # noqa: E402
+from graph_engine import cli, sweep_worker  # noqa: E402
+from graph_engine import sweep as sw  # noqa: E402
 from graph_engine.fileformat import GraphFileError  # noqa: E402
 from graph_engine.progress import ProgressBar  # noqa: E402
 
@@ -355,12 +356,3 @@ def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
     monkeypatch.setattr(sweep_dask, "CONNECT_TIMEOUT", "1s")
     with pytest.raises(sw.SweepError, match="cannot connect"):
         sw.sweep(WORK, ["x=0:1:2"], scheduler="tcp://127.0.0.1:9", extra_nodes=EXTRA)
-
-
-@pytest.mark.parametrize("name", ["graph_engine.sweep_spec", "graph_engine.sweep_table"])
-def test_docstring_examples(name):
-    import doctest
-    import importlib
-
-    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
