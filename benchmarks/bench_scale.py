@@ -21,8 +21,9 @@ Lines (``name=value``, then the figures behind it and the load average):
   per-object work.  Goal <= 1.5.  Beside it ``bare_floor_seconds``: the
   floor with the patches added without names, user text or groups, to show
   what those cost in rhino3dm itself.  ``rhino_rulings_vs_floor``: the same with
-  the shipped rulings=2 (65 536 more named lines) vs a floor that also
-  creates and adds those lines with their names.
+  the shipped rulings=2 (512 more named polylines of 129 vertices: the
+  rulings joined across their strips, ``rulings_as="polylines"``) vs a floor
+  that also creates and adds those polylines with their names.
 * ``picture_17_s``: the seconds of the shipped ``examples/thomsen.json``'s
   ``export.image`` node in a fresh ``hyparflow run`` (17 x 17, its first
   picture: the pyvista import and the off-screen context included), beside
@@ -157,14 +158,15 @@ def bench_rhino(repeats: int, M: int = 129) -> None:
     seg = np.asarray(rulings(f, 2), dtype=np.float64).reshape(-1, 2, 3)
     title = "Thomsen surface, type 1"
     flip = net_upness(f) < 0  # normals=up, as the node does
-    names = rh.ruling_names(M, M, 2)
     # the floor's user text, made before the clock starts: the strings rhino_model writes
     content = rh.Model3dm(f, title=title, flip=flip, schedule=panel_table(f))
     texts = []
-    for i, row in enumerate(rh._schedule_rows(content)):
-        for j, values in enumerate(row):
-            texts.append(tuple(zip(rh.PATCH_KEYS, (f"P {i}-{j}", str(i), str(j), *values,
-                                                    rh._units_text("meters")))))
+    for i in range(M - 1):
+        for name, j, *values in rh._row_texts(content, i):
+            texts.append(tuple(zip(rh.PATCH_KEYS, (name, str(i), j, *values, rh._units_text("meters")))))
+    e2, e1 = rh.ruling_polylines(seg, M, M, 2)
+    polylines = list(zip(rh.ruling_polyline_names(M, M, 2), [*e2.reshape(-1, M, 3).tolist(),
+                                                              *e1.reshape(-1, M, 3).tolist()]))
 
     def floor(lines: bool, bare: bool = False):
         model, per_layer = rh._new_model(rhino3dm, content)
@@ -196,10 +198,10 @@ def bench_rhino(repeats: int, M: int = 129) -> None:
             net.Name = f"column {j}"
             addc(rhino3dm.PolylineCurve([P(*p) for p in f[:, j].tolist()]), net)
         if lines:
-            line, ruled = rhino3dm.LineCurve, per_layer["rulings"]
-            for (a, b), name in zip(seg.tolist(), names):
+            ruled = per_layer["rulings"]
+            for name, points in polylines:
                 ruled.Name = name
-                addc(line(P(*a), P(*b)), ruled)
+                addc(rhino3dm.PolylineCurve([P(*p) for p in points]), ruled)
         return model
 
     def ours(count: int):

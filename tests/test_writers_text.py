@@ -71,3 +71,30 @@ def test_obj_reads_back_exactly_in_pyvista(tmp_path):
     write_obj(buf, v, t, n)
     lines = buf.getvalue().decode("ascii").splitlines()
     assert np.array_equal(np.array([ln.split()[1:] for ln in lines if ln.startswith("vn ")], dtype=float), n)
+
+
+@pytest.mark.parametrize("cols", [
+    [("id", np.array(["P 0-0", "P 0-1", "P 1-0"])), ("x", np.array([0.1, np.nan, -1e300])),
+     ("ok", np.array([True, False, True])), ("n", np.array([1, -2, 3], dtype=np.int16)),
+     ("v", np.array([[1.5, 2.0], [np.inf, 5e-324], [-0.0, 1 / 3]], dtype=np.float32))],  # joined, no quoting
+    [("id", np.array(['a,"b', "c\nd", ""])), ("x", np.array([1.0, 2.0, 3.0]))],  # fields the csv module quotes
+    [("only", np.array(["", "x", ""]))],  # a lone empty field is written as ""
+])
+def test_csv_is_what_the_csv_module_writes(cols):
+    """write_csv's rows are exactly csv.writer's of the same texts: repr of every float, quoting where needed."""
+    import csv
+
+    from nodes.writers.table import _column_names, _csv_text, write_csv
+
+    buf = io.StringIO()
+    write_csv(buf, cols)
+    ref = io.StringIO()
+    writer = csv.writer(ref, lineterminator="\n")
+    writer.writerow([n for name, a in cols for n in _column_names(name, a.shape[1:])])
+    flat = [a.reshape(len(a), -1).tolist() for _, a in cols]
+    writer.writerows([_csv_text(v) for col in flat for v in col[r]] for r in range(len(cols[0][1])))
+    assert buf.getvalue() == ref.getvalue()
+    back = list(csv.reader(io.StringIO(buf.getvalue())))
+    assert len(back) == 1 + len(cols[0][1])
+    if len(cols) > 1:  # the floats read back exactly
+        assert np.array_equal([float(r[1]) for r in back[1:]], cols[1][1], equal_nan=True)

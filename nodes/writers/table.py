@@ -123,8 +123,35 @@ def write_csv(file, cols, *, units: dict | None = None, system: str = "meters", 
         if check is not None:
             check()
         b = min(a + CHUNK_ROWS, n)
-        lists = [x[a:b].tolist() for x in flat]
-        writer.writerows([_csv_text(v) for cells in lists for v in cells[r]] for r in range(b - a))
+        columns = [texts for x in flat for texts in _csv_columns(x[a:b])]
+        if len(columns) > 1 and not any(map(_csv_special, columns)):  # no field is quoted: a row is its fields joined
+            file.write("".join([",".join(row) + "\n" for row in zip(*columns)]))
+        else:  # the csv module quotes the fields that need it (and writes a lone empty field as "")
+            writer.writerows(zip(*columns))
+
+
+def _csv_special(texts: list[str]) -> bool:
+    """Whether any of the fields ``texts`` holds a character the csv module quotes a field for.
+
+    >>> _csv_special(["P 1-2", "P 1-3"]), _csv_special(["a", 'b"'])
+    (False, True)
+    """
+    joined = "".join(texts)
+    return any(c in joined for c in ',"\r\n')
+
+
+def _csv_columns(x: np.ndarray) -> list[list[str]]:
+    """The CSV text of each column of the (rows, columns) block ``x``: :func:`_csv_text` of every value, made a
+    column at a time (one conversion per value, no per-value type tests)."""
+    kind = x.dtype.kind
+    columns = x.T.tolist()
+    if kind == "f":
+        return [list(map(repr, c)) for c in columns]
+    if kind in "iu":
+        return [list(map(str, c)) for c in columns]
+    if kind == "b":
+        return [["true" if v else "false" for v in c] for c in columns]
+    return [list(map(_csv_text, c)) for c in columns]
 
 
 def write_json(file, cols, title: str, *, units: dict | None = None, system: str = "meters", check=None) -> None:
