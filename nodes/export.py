@@ -29,7 +29,15 @@ from graph_engine.types import STRING
 from nodes.types import FIELD, LINES, MESH, NET, TABLE, Field, Lines, Mesh, Table, net_conormals
 from nodes.writers import WRITERS, suffixes
 from nodes.writers.mesh import write_obj
-from nodes.writers.rhino import RHINO_MODES, RHINO_UNITS, RULINGS_AS, Model3dm, rhino_objects, set_3dm_properties
+from nodes.writers.rhino import (
+    RHINO_MODES,
+    RHINO_UNITS,
+    RULINGS_AS,
+    Model3dm,
+    release_memory,
+    rhino_objects,
+    set_3dm_properties,
+)
 from nodes.writers.table import _nested
 from nodes.writers.units import UNIT_SYSTEMS
 
@@ -686,6 +694,7 @@ class ExportImage(Node):
                        f"params 'width', 'height': a {width} x {height} picture ({ssaa} samples a pixel, "
                        f"{PIXELS_PER_POINT} pixels a point)")
 
+        release_memory()  # the picture's buffers join a heap the exports before it may have left in pieces
         with kernel_errors("input 'net': "):
             image = render_image(mesh=mesh, net=net, lines=lines, field=field, width=width, height=height,
                                  view=view, background=background, surface_samples=samples)

@@ -152,33 +152,55 @@ def net_mesh(net, samples: int = 4) -> Mesh:
     return Mesh(vertices, triangles, normals, grid_shape=((M - 1) * k + 1, (N - 1) * k + 1))
 
 
-def _polydata(points: np.ndarray, *, polys: np.ndarray | None = None, lines=None):
-    """A ``vtkPolyData`` of (V, 3) points and (F, n) polygons or line cells (offsets, connectivity)."""
+def _cell_arrays(ns, offsets: np.ndarray, conn: np.ndarray, keep: list | None):
+    """VTK arrays of a cell array's offsets and connectivity: 32-bit where the indices fit (half the memory).
+
+    With ``keep`` (a list the caller holds until the picture is drawn) VTK shares the numpy arrays, which are
+    appended to it, instead of copying them.
+    """
+    small = conn.size < 2**31 and (conn.size == 0 or int(conn.max()) < 2**31)
+    dtype = np.int32 if small else np.int64
+    offsets = np.ascontiguousarray(offsets, dtype=dtype)
+    conn = np.ascontiguousarray(conn, dtype=dtype).ravel()
+    if keep is not None:
+        keep += [offsets, conn]
+    return ns.numpy_to_vtk(offsets, deep=keep is None), ns.numpy_to_vtk(conn, deep=keep is None)
+
+
+def _polydata(points: np.ndarray, *, polys: np.ndarray | None = None, lines=None, keep: list | None = None):
+    """A ``vtkPolyData`` of (V, 3) points and (F, n) polygons or line cells (offsets, connectivity).
+
+    ``keep``: share the arrays with VTK instead of copying them (see :func:`_cell_arrays`).
+    """
     vtk = import_vtk()
     ns = vtk.numpy_support
     pts = vtk.vtkPoints()
-    pts.SetData(ns.numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3), deep=True))
+    points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    if keep is not None:
+        keep.append(points)
+    pts.SetData(ns.numpy_to_vtk(points, deep=keep is None))
     poly = vtk.vtkPolyData()
     poly.SetPoints(pts)
     if polys is not None:
-        faces = np.asarray(polys, dtype=np.int64)
-        offsets = np.arange(0, faces.size + 1, faces.shape[1], dtype=np.int64)
+        faces = np.asarray(polys)
         cells = vtk.vtkCellArray()
-        cells.SetData(ns.numpy_to_vtkIdTypeArray(offsets, deep=True),
-                      ns.numpy_to_vtkIdTypeArray(np.ascontiguousarray(faces.ravel()), deep=True))
+        cells.SetData(*_cell_arrays(ns, np.arange(0, faces.size + 1, max(faces.shape[1], 1)), faces, keep))
         poly.SetPolys(cells)
     if lines is not None:
         offsets, conn = lines
         cells = vtk.vtkCellArray()
-        cells.SetData(ns.numpy_to_vtkIdTypeArray(np.asarray(offsets, dtype=np.int64), deep=True),
-                      ns.numpy_to_vtkIdTypeArray(np.asarray(conn, dtype=np.int64), deep=True))
+        cells.SetData(*_cell_arrays(ns, np.asarray(offsets), np.asarray(conn), keep))
         poly.SetLines(cells)
     return poly
 
 
-def _point_array(poly, name: str, values: np.ndarray, *, cells: bool = False, normals: bool = False):
+def _point_array(poly, name: str, values: np.ndarray, *, cells: bool = False, normals: bool = False,
+                 keep: list | None = None):
     vtk = import_vtk()
-    arr = vtk.numpy_support.numpy_to_vtk(np.ascontiguousarray(values, dtype=np.float64), deep=True)
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    if keep is not None:
+        keep.append(values)
+    arr = vtk.numpy_support.numpy_to_vtk(values, deep=keep is None)
     arr.SetName(name)
     data = poly.GetCellData() if cells else poly.GetPointData()
     if normals:
@@ -188,13 +210,17 @@ def _point_array(poly, name: str, values: np.ndarray, *, cells: bool = False, no
     return arr
 
 
-def mesh_polydata(mesh: Mesh):
-    """A ``vtkPolyData`` of a :class:`Mesh` (its normals as the active normals, scalars as point data)."""
-    poly = _polydata(mesh.vertices, polys=mesh.triangles)
+def mesh_polydata(mesh: Mesh, *, keep: list | None = None):
+    """A ``vtkPolyData`` of a :class:`Mesh` (its normals as the active normals, scalars as point data).
+
+    ``keep``: a list the caller holds while the polydata is in use; VTK then shares the mesh's arrays (appended to
+    it) instead of copying them.
+    """
+    poly = _polydata(mesh.vertices, polys=mesh.triangles, keep=keep)
     if mesh.normals is not None:
-        _point_array(poly, "Normals", mesh.normals, normals=True)
+        _point_array(poly, "Normals", mesh.normals, normals=True, keep=keep)
     for name, values in (mesh.scalars or {}).items():
-        _point_array(poly, str(name), np.asarray(values))
+        _point_array(poly, str(name), np.asarray(values), keep=keep)
     return poly
 
 
@@ -224,6 +250,8 @@ def picture_mesh(mesh: Mesh, width: int, height: int) -> Mesh:
     cols = np.unique(np.r_[np.arange(0, C, step), C - 1])
     keep = (rows[:, None] * C + cols[None, :]).ravel()
     q = quad_faces((len(rows), len(cols)))
+    if q.size < 2**31:  # 32-bit indices, as VTK is given them (half the memory)
+        q = q.astype(np.int32)
     tri = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3)  # as bilinear_mesh orients them
     pick = (lambda a: None if a is None else np.asarray(a)[keep])
     return Mesh(np.asarray(mesh.vertices)[keep], tri, pick(mesh.normals), grid_shape=(len(rows), len(cols)),
@@ -410,6 +438,7 @@ def add_scene(
     dark: bool = False,
     line_scale: float = 1.0,
     surface_samples: int = 4,
+    keep: list | None = None,
 ) -> list:
     """Add the actors of a scene to a ``vtkRenderer``; returns them.
 
@@ -418,7 +447,8 @@ def add_scene(
     patch side); ``lines`` are drawn as thin lines; a vertex or face ``field`` colours
     its net's quads (taking the place of the plain surface), an edge field
     colours the edges; both with a scalar bar.  ``line_scale`` thickens lines
-    for large pictures.
+    for large pictures.  ``keep``: a list the caller holds until the scene is
+    drawn; the surface's arrays are then shared with VTK, not copied.
     """
     vtk = import_vtk()
     actors = []
@@ -428,7 +458,7 @@ def add_scene(
     if mesh is None and net is not None and not covers_surface:
         mesh = net_mesh(net, surface_samples)
     if mesh is not None and not covers_surface:
-        actors.append(_actor(vtk, mesh_polydata(mesh), color=SURFACE_COLOR, smooth=True))
+        actors.append(_actor(vtk, mesh_polydata(mesh, keep=keep), color=SURFACE_COLOR, smooth=True))
     if field is not None:
         poly, name, is_lines, cells = _field_polydata(field, surface_samples)
         finite = np.asarray(field.values, dtype=float)
@@ -551,6 +581,7 @@ def render_image(
     window.SetSize(width, height)
     window.SetMultiSamples(0)
     window.SetAlphaBitPlanes(1)
+    shared: list = []  # the arrays VTK draws from, alive until the window is released
     try:
         renderer = vtk.vtkRenderer()
         window.AddRenderer(renderer)
@@ -563,7 +594,7 @@ def render_image(
         renderer.LightFollowCameraOn()
         scale = max(1.0, min(width, height) / 700.0)
         add_scene(renderer, mesh=mesh, net=net, lines=lines, field=field, dark=background == "dark",
-                  line_scale=scale, surface_samples=surface_samples)
+                  line_scale=scale, surface_samples=surface_samples, keep=shared)
         if anti_aliasing and max(width, height) <= SSAA_MAX_SIZE:
             steps = vtk.vtkRenderPassCollection()
             steps.AddItem(vtk.vtkRenderStepsPass())
@@ -586,6 +617,7 @@ def render_image(
         img = pixels.reshape(height, width, -1)[::-1, :, :3]
     finally:
         window.Finalize()
+        shared.clear()
     return np.ascontiguousarray(img, dtype=np.uint8)
 
 
