@@ -217,6 +217,11 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
         if plan.out is not None:
             _hold(plan.out, held)
             table = _open_table(plan, opts.resume, note)
+            if table.complete:  # resume of a finished sweep: nothing runs
+                if backend is not None:
+                    backend.close(wait=True)
+                held.close()
+                return [table.kept[k] for k in range(total)]
             for k, row in table.kept.items():
                 rows[k] = row
             pending.clear()
@@ -345,6 +350,12 @@ def _open_table(plan: _Plan, resume: bool, note) -> SweepTable:
     except OSError as e:
         raise SweepError(f"cannot use {str(out)!r} as the output folder: {e.strerror or e}") from None
     table = SweepTable(out, plan.columns, plan.key)
+    if resume:
+        finished = table.finished(plan.combos.__getitem__, len(plan.combos), plan.combos.names)
+        if finished is not None:
+            note(f"the sweep in {str(out)!r} is complete: all {len(finished)} variants were done, none ran again")
+            table.kept, table.complete = finished, True
+            return table
     unfinished = table.partial.is_file()
     table.start(plan.combos.__getitem__, len(plan.combos), plan.combos.names, resume=resume)
     if resume:

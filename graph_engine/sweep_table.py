@@ -8,7 +8,9 @@ the order they finished. At the end the rows are sorted by variant into
 
 An interrupted sweep, or one whose disk filled up, leaves ``sweep.csv.partial``
 behind; the same sweep with ``resume`` reads its rows back (a row cut short by
-the stop is dropped) and runs only the variants missing from it.
+the stop is dropped) and runs only the variants missing from it. A finished
+sweep leaves the digest beside its table, in ``.sweep.csv.key``, so that
+``resume`` of a sweep that is complete runs nothing.
 
 Examples
 --------
@@ -44,9 +46,11 @@ class SweepTable:
         self.key = key
         self.path = self.folder / name
         self.partial = self.folder / f"{name}.partial"
+        self.key_file = self.folder / f".{name}.key"
         self._file: Any = None  # the partial file, open for appending while the sweep runs
         self.written = 0
         self.kept: dict[int, dict[str, Any]] = {}
+        self.complete = False  # resume found this sweep finished (kept holds every row)
 
     # -- start -----------------------------------------------------------------------------------
     def start(self, variant: Callable[[int], Mapping[str, Any]], total: int, names: Sequence[str], *,
@@ -60,6 +64,8 @@ class SweepTable:
         kept: dict[int, dict[str, Any]] = {}
         if resume and self.partial.is_file():
             kept = self._read(variant, total, names)
+        with contextlib.suppress(OSError):  # sweep.csv is about to be another table
+            self.key_file.unlink()
         lines = io.StringIO()
         lines.write(_MARK + self.key + "\n")
         w = csv.writer(lines, lineterminator="\n")
@@ -75,6 +81,22 @@ class SweepTable:
         self.kept = kept
         return kept
 
+    def finished(self, variant: Callable[[int], Mapping[str, Any]], total: int,
+                 names: Sequence[str]) -> dict[int, dict[str, Any]] | None:
+        """The rows of ``sweep.csv`` when it is this sweep's, finished (its digest beside it), else None."""
+        try:
+            if self.partial.exists() or self.key_file.read_text(encoding="utf-8").strip() != self.key:
+                return None
+            with open(self.path, encoding="utf-8", newline="") as f:
+                text = f.read()
+        except (OSError, UnicodeDecodeError):
+            return None
+        try:
+            kept = self._rows(text, self.path, variant, total, names)
+        except SweepError:  # edited since: not the table this sweep wrote
+            return None
+        return kept if len(kept) == total else None
+
     def _read(self, variant, total: int, names: Sequence[str]) -> dict[int, dict[str, Any]]:
         try:
             with open(self.partial, encoding="utf-8", newline="") as f:
@@ -86,20 +108,24 @@ class SweepTable:
                         f"--resume: {str(self.partial)!r} holds another sweep (another graph file, ranges, metrics "
                         f"or options); run without --resume to start this one afresh")
                 text = f.read()
-            reader = csv.reader(io.StringIO(text[:text.rfind("\n") + 1]), strict=True)  # a cut-short row ends no line
-            if next(reader, None) != self.columns:
-                raise SweepError(f"--resume: {str(self.partial)!r} has other columns than this sweep")
-            kept: dict[int, dict[str, Any]] = {}
-            try:
-                for cells in reader:
-                    row = self._row(cells, variant, total, names)
-                    if row is not None:
-                        kept.setdefault(row["variant"], row)
-            except csv.Error:  # a row cut short inside a quoted cell: the rows before it count
-                pass
         except (OSError, UnicodeDecodeError) as e:
             raise SweepError(f"--resume: cannot read {str(self.partial)!r}: {getattr(e, 'strerror', None) or e}") \
                 from None
+        return self._rows(text, self.partial, variant, total, names)
+
+    def _rows(self, text: str, path: Path, variant, total: int, names: Sequence[str]) -> dict[int, dict[str, Any]]:
+        """The rows of the table ``text`` (header first) that match their variants; SweepError for other columns."""
+        reader = csv.reader(io.StringIO(text[:text.rfind("\n") + 1]), strict=True)  # a cut-short row ends no line
+        if next(reader, None) != self.columns:
+            raise SweepError(f"--resume: {str(path)!r} has other columns than this sweep")
+        kept: dict[int, dict[str, Any]] = {}
+        try:
+            for cells in reader:
+                row = self._row(cells, variant, total, names)
+                if row is not None:
+                    kept.setdefault(row["variant"], row)
+        except csv.Error:  # a row cut short inside a quoted cell: the rows before it count
+            pass
         return kept
 
     def _row(self, cells: list[str], variant, total: int, names: Sequence[str]) -> dict[str, Any] | None:
@@ -141,10 +167,12 @@ class SweepTable:
         self.written += 1
 
     def finish(self, rows: Sequence[Mapping[str, Any]]) -> Path:
-        """Write every row, sorted by variant, to ``sweep.csv`` (atomically) and remove the partial file."""
+        """Write every row, sorted by variant, to ``sweep.csv`` (atomically), its digest beside it, and remove
+        the partial file."""
         self.close()
         try:
             write_csv(sorted(rows, key=lambda r: r["variant"]), self.path, self.columns)
+            atomic_write_text(self.key_file, self.key + "\n")
         except OSError as e:
             raise SweepWriteError(f"cannot write {self.path}: {e.strerror or e}", kept=self.written,
                                   path=self.partial) from None

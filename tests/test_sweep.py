@@ -77,7 +77,7 @@ def test_grid_sweep_rows_and_csv(tmp_path):
     assert list(table[0]) == ["variant", "value", "factor", "result", "s.value", "state", "time", "error"]
     assert [float(r["result"]) for r in table] == [r["result"] for r in rows]
     assert [int(r["variant"]) for r in table] == list(range(8))
-    assert not [p for p in tmp_path.iterdir() if p.name != "sweep.csv"]  # no temp files, no exports
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".sweep.csv.key", "sweep.csv"]  # no temp files, exports
 
 
 def test_zip_sweep_and_default_metrics(tmp_path):

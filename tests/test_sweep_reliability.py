@@ -176,7 +176,7 @@ def test_an_interrupted_sweep_keeps_its_rows_and_resume_finishes_it(tmp_path, mo
     assert [r["variant"] for r in rows] == list(range(8)) and [r["result"] for r in rows] == \
         [float(v * f) for v in range(4) for f in (1, 2)]
     assert without_time(read_csv(out / "sweep.csv")) == without_time(reference)
-    assert sorted(p.name for p in out.iterdir()) == ["sweep.csv"]  # the partial file is gone
+    assert sorted(p.name for p in out.iterdir()) == [".sweep.csv.key", "sweep.csv"]  # the partial file is gone
 
 
 def test_resume_refuses_the_rows_of_another_sweep(tmp_path):
@@ -374,3 +374,31 @@ def test_a_sweep_prints_nothing_from_a_file_raw(tmp_path, capsys):
     assert code == 1 and "\x1b" not in out
     (line,) = [ln for ln in out.splitlines() if ln.startswith("variant 0001")]
     assert line.startswith("variant 0001: error: s (graph.subgraph): evil\\n\\x1b[2Jname.json: inner node 'c'")
+
+
+def test_resume_of_a_finished_sweep_runs_nothing(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    args = ["sweep", DEMO, "--vary", "value=0:3:4", "--out", out]
+    assert hyparflow(*args).returncode == 0
+    table = (out / "sweep.csv").read_bytes()
+    for scheduler in ("inprocess", "processes"):
+        proc = hyparflow(*args, "--resume", "--scheduler", scheduler)
+        assert proc.returncode == 0, proc.stderr
+        assert "is complete: all 4 variants were done, none ran again" in proc.stdout
+        assert "nothing to resume" not in proc.stdout
+        assert (out / "sweep.csv").read_bytes() == table  # not written again (its time column would differ)
+    ran = []
+    real = sw.run_variant
+    same = dict(out_dir=out, base_dir=DEMO.resolve().parent, resume=True)
+    fresh = sw.sweep(TEXT, ["value=0:3:4"], out_dir=tmp_path / "fresh", base_dir=DEMO.resolve().parent)
+    monkeypatch.setattr(sw, "run_variant", lambda *a, **kw: ran.append(a[1]) or real(*a, **kw))
+    rows = sw.sweep(TEXT, ["value=0:3:4"], **same)
+    assert ran == [] and without_time(rows) == without_time(fresh)
+    notes = []  # another sweep into that folder (another range) runs every variant
+    sw.sweep(TEXT, ["value=0:3:5"], **same, note=notes.append)
+    assert len(ran) == 5 and notes[0].startswith("nothing to resume")
+    sw.sweep(TEXT, ["value=0:3:5"], **same)
+    assert len(ran) == 5  # complete now
+    (out / "sweep.csv").write_text((out / "sweep.csv").read_text().replace("\n4,", "\n9,"))  # edited: a row gone
+    sw.sweep(TEXT, ["value=0:3:5"], **same)
+    assert len(ran) == 10
