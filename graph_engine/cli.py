@@ -206,6 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="finish an interrupted sweep in DIR: keep its rows, run only the missing variants")
     s.add_argument("--exports", action="store_true",
                    help="write each variant's exports to DIR/variant-NNNN/ (NNNN: the row's variant number)")
+    s.add_argument("--stats", action="store_true",
+                   help="print where the time went: the CPU seconds of the evaluations, start-up, sending, the table")
     limits(s)
     s.set_defaults(func=cmd_sweep)
 
@@ -669,6 +671,7 @@ def cmd_sweep(args) -> int:
         exports=args.exports, base_dir=Path(args.graph).resolve().parent, max_points=args.max_points,
         allow_outside_out=args.allow_outside_out, resume=args.resume, workers_only=args.workers_only,
         progress=lambda done, total: bar.update(done, total, "variants"), note=notes.append,
+        stats=(lambda st: notes.append("stats: " + st.line())) if args.stats else None,
     )
     try:
         rows = sweep(data, args.vary, options)

@@ -38,6 +38,7 @@ import logging
 import os
 import signal
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -47,7 +48,7 @@ from typing import Any
 from .atomic import FolderLocked, lock_folder, remove_stale_temps
 from .fileformat import loads
 from .sweep_dask import DaskBackend, dask_installed
-from .sweep_schedulers import ProcessPool, drive, preload_modules
+from .sweep_schedulers import ProcessPool, SweepStats, drive, preload_modules
 from .sweep_spec import (
     EXTRA_NODES_ENV,
     MAX_VARIANTS,
@@ -81,6 +82,7 @@ __all__ = [
     "SweepError",
     "SweepInterrupted",
     "SweepOptions",
+    "SweepStats",
     "SweepWriteError",
     "parse_vary",
     "variants",
@@ -140,6 +142,9 @@ class SweepOptions:
         ``progress(done, total)`` after each variant.
     note : callable, optional
         ``note(text)`` with what the sweep decided (where its variants ran, rows resumed).
+    stats : callable, optional
+        ``stats(SweepStats)`` once the sweep has finished: where its time went (the CPU seconds of the
+        evaluations themselves, and the rest).
     """
 
     zip: bool = False
@@ -156,6 +161,7 @@ class SweepOptions:
     workers_only: bool = False
     progress: Callable[[int, int], None] | None = None
     note: Callable[[str], None] | None = None
+    stats: Callable[[SweepStats], None] | None = None
 
 
 def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, /, **changes) -> list[dict[str, Any]]:
@@ -187,9 +193,11 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
     SweepWriteError
         The rows could no longer be written (a full disk); the ones written are kept.
     """
+    t0 = time.perf_counter()
     opts = replace(options or SweepOptions(), **changes)
     note = opts.note or (lambda text: None)
     plan = _plan(graph_json, varies, opts)
+    stats = SweepStats(plan=time.perf_counter() - t0)
     combos, total = plan.combos, len(plan.combos)
     rows: list[dict[str, Any] | None] = [None] * total
     pending: deque[int] = deque(range(total))
@@ -229,7 +237,8 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
         done = total - len(pending)
         with _sigterm_interrupts():
             try:
-                drive(pending, run_here, finished, backend=backend, workers_only=opts.workers_only, note=note)
+                drive(pending, run_here, finished, backend=backend, workers_only=opts.workers_only, note=note,
+                      stats=stats)
             except KeyboardInterrupt as e:
                 raise SweepInterrupted(signal=getattr(e, "signal", signal.SIGINT), kept=done, total=total,
                                        path=None if table is None else table.partial) from None
@@ -247,6 +256,10 @@ def sweep(graph_json: str | bytes, varies, options: SweepOptions | None = None, 
         if backend is not None:
             backend.close(wait=True)
         held.close()
+    if opts.stats is not None:
+        stats.wall = time.perf_counter() - t0
+        stats.worker = dict(getattr(backend, "worker_stats", None) or {})
+        opts.stats(stats)
     return rows  # type: ignore[return-value]
 
 

@@ -8,9 +8,10 @@ batches, sized so that a batch takes about :data:`BATCH_SECONDS`. A sweep too
 small for workers runs in this process from start to end, and says so.
 
 The process pool (:class:`ProcessPool`) keeps its workers warm: they fork from
-a fork server that has the engine and the node packs imported
-(:func:`worker_context`), and each loads the graph once, before its first
-variant. It answers per variant, so a worker that dies (killed, out of memory) loses only the variant it
+this process when it runs no other thread (:func:`fork_safe`: they start with
+the graph loaded), else from a fork server that has the engine and the node
+packs imported (:func:`worker_context`) and load the graph once, before their
+first variant. Each runs one BLAS thread. It answers per variant, so a worker that dies (killed, out of memory) loses only the variant it
 was running: the worker is replaced, that variant runs again once, and a
 variant whose worker dies twice is a failed row that says so.
 """
@@ -25,14 +26,15 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from multiprocessing import forkserver
 from multiprocessing.connection import wait
 from typing import Any, Protocol
 
 from .sweep_worker import THREAD_VARIABLES, Job, pool_worker
 
-__all__ = ["BATCH_SECONDS", "PAYOFF", "Backend", "ProcessPool", "drive", "failed_result", "worker_context",
-           "preload_modules", "exit_reason"]
+__all__ = ["BATCH_SECONDS", "PAYOFF", "Backend", "ProcessPool", "SweepStats", "drive", "failed_result",
+           "worker_context", "preload_modules", "exit_reason"]
 
 log = logging.getLogger(__name__)
 
@@ -71,8 +73,53 @@ class Backend(Protocol):
 
 def failed_result(reason: str, metrics) -> dict[str, Any]:
     """The result of a variant that no worker could run."""
-    return {"state": "error", "time": 0.0, "metrics": {m: None for m in metrics}, "error": reason,
+    return {"state": "error", "time": 0.0, "cpu": 0.0, "metrics": {m: None for m in metrics}, "error": reason,
             "warnings": [], "files": [], "worker": None}
+
+
+@dataclass
+class SweepStats:
+    """Where the time of a sweep went: what evaluating its variants cost, and what everything else did.
+
+    Seconds of wall-clock time unless named CPU. ``eval_cpu_here`` and
+    ``eval_cpu_workers`` are the CPU seconds of the evaluations themselves (in
+    this process and on the workers), so ``1 - eval_cpu / (workers x wall)``
+    is the share of the workers' time that went to anything else — starting,
+    loading, sending, waiting, the parent's bookkeeping, other programs.
+
+    >>> s = SweepStats(wall=2.0, workers=2, eval_cpu_workers=3.0)
+    >>> round(s.overhead_fraction, 2)
+    0.25
+    """
+
+    wall: float = 0.0  # the whole sweep, checks and the graph load in this process included
+    plan: float = 0.0  # checking the sweep, loading its graph in this process
+    workers: int = 0  # worker processes that ran variants (0: all ran here)
+    here: int = 0  # variants run in this process
+    there: int = 0  # variants run on the workers
+    eval_cpu_here: float = 0.0
+    eval_cpu_workers: float = 0.0
+    collect: float = 0.0  # this process's handling of the finished rows (the table, the progress)
+    start: float = 0.0  # from starting the workers to the first one ready (variants run here meanwhile)
+    worker: dict[str, float] = field(default_factory=dict)  # sums over the pool's workers: warm, wait, send, cpu
+
+    @property
+    def eval_cpu(self) -> float:
+        return self.eval_cpu_here + self.eval_cpu_workers
+
+    @property
+    def overhead_fraction(self) -> float:
+        """``1 - eval_cpu / (max(workers, 1) x wall)``: the share of the CPUs paid for not spent evaluating."""
+        return 1.0 - self.eval_cpu / (max(self.workers, 1) * self.wall) if self.wall > 0 else 0.0
+
+    def line(self) -> str:
+        """``name=value`` pairs, one line."""
+        pairs = {"wall_s": self.wall, "plan_s": self.plan, "workers": self.workers, "here": self.here,
+                 "there": self.there, "eval_cpu_here_s": self.eval_cpu_here,
+                 "eval_cpu_workers_s": self.eval_cpu_workers, "collect_s": self.collect, "start_s": self.start,
+                 **{f"worker_{k}_s": v for k, v in sorted(self.worker.items())},
+                 "overhead_fraction": self.overhead_fraction}
+        return " ".join(f"{k}={v:.4f}" if isinstance(v, float) else f"{k}={v}" for k, v in pairs.items())
 
 
 class _Timing:
@@ -116,21 +163,33 @@ def drive(
     backend: Backend | None = None,
     workers_only: bool = False,
     note: Callable[[str], None] = lambda text: None,
+    stats: SweepStats | None = None,
 ) -> None:
     """Run the variant numbers in ``pending``: here with ``run_here(k)``, or on ``backend``.
 
     ``finished(k, result)`` is called once per variant as it finishes. With
     ``workers_only`` every variant runs on the backend; otherwise variants run
     here until the estimate says the backend pays, and while it starts. The
-    caller closes the backend.
+    caller closes the backend; ``stats`` (when given) is filled in as the sweep runs.
     """
     timing = _Timing()
+    stats = stats if stats is not None else SweepStats()
+
+    def done(k: int, res: dict, *, here: bool) -> None:
+        timing.add(res["time"])
+        t = time.perf_counter()
+        finished(k, res)
+        stats.collect += time.perf_counter() - t
+        if here:
+            stats.here += 1
+            stats.eval_cpu_here += res.get("cpu", 0.0)
+        else:
+            stats.there += 1
+            stats.eval_cpu_workers += res.get("cpu", 0.0)
 
     def here() -> None:
         k = pending.popleft()
-        res = run_here(k)
-        timing.add(res["time"])
-        finished(k, res)
+        done(k, run_here(k), here=True)
 
     if backend is None:
         while pending:
@@ -142,15 +201,19 @@ def drive(
             here()
         if not pending:
             per = timing.per_variant() or 0.0
+            stats.workers = 0
             why = ("one worker process is not faster than this one" if backend.workers < 2 else
                    f"they cost less than starting {backend.label} would save (--workers-only runs them there)")
             note(f"ran in-process: {total} variants of about {_ms(per)}; {why}")
             return
     measured = total - len(pending)
     meanwhile = 0
+    started = time.perf_counter()
     backend.start()
     sizes = _batches(pending, backend, timing)
     while pending or backend.busy():
+        if not stats.start and not backend.starting():
+            stats.start = time.perf_counter() - started
         backend.dispatch(pending, sizes)
         if pending and not backend.alive():
             if workers_only:
@@ -168,8 +231,8 @@ def drive(
         else:
             results = backend.poll(0.25)
         for k, res in results:
-            timing.add(res["time"])
-            finished(k, res)
+            done(k, res, here=False)
+    stats.workers = backend.workers if stats.there else 0
     deaths, replaced = backend.deaths, backend.replaced
     if deaths:
         one = len(deaths) == 1
@@ -233,6 +296,19 @@ def worker_context(preload: Sequence[str] = ()):
     return ctx
 
 
+def fork_safe() -> bool:
+    """Whether workers can fork from this process itself: it has ``fork`` and no thread but the main one.
+
+    A forked worker starts in milliseconds with everything this process has
+    loaded — the engine, the node packs, the sweep's graph with its cache — where
+    a fork server first has to import them all in a fresh interpreter (about a
+    second). With other threads running (a GUI, a Dask client) a fork could copy
+    a lock some thread holds, so the fork server is used then.
+    """
+    return ("fork" in multiprocessing.get_all_start_methods() and threading.current_thread() is threading.main_thread()
+            and threading.active_count() == 1)
+
+
 def preload_modules(registry) -> list[str]:
     """The modules of the node types in ``registry`` (what a worker imports to run them)."""
     return sorted({cls.__module__ for cls in registry.types()})
@@ -278,10 +354,13 @@ class ProcessPool:
     driver's queue, into which the variants of a dead worker go back.
     """
 
-    start_seconds = 0.5
+    start_seconds = 0.5  # forked from a fork server that imports everything first
+    fork_start_seconds = 0.05  # forked from this process (fork_safe)
 
     def __init__(self, job: Job, task: Callable[[int], Task], workers: int, pending: deque,
                  preload: Sequence[str] = ()):
+        if fork_safe():
+            self.start_seconds = min(self.start_seconds, self.fork_start_seconds)
         self.job = job
         self.task = task
         self.workers = int(workers)
@@ -296,6 +375,7 @@ class ProcessPool:
         self.replaced = 0
         self._why = "no reason given"
         self.metrics = job.metrics
+        self.worker_stats: dict[str, float] = {}  # summed over the workers that closed cleanly
 
     def why(self) -> str:
         return self._why
@@ -303,7 +383,7 @@ class ProcessPool:
     def start(self) -> None:
         self.workers = max(1, min(self.workers, len(self.pending)))  # never more workers than variants
         self.label = f"{self.workers} worker process" + ("es" if self.workers != 1 else "")
-        self.ctx = worker_context(self.preload)
+        self.ctx = multiprocessing.get_context("fork") if fork_safe() else worker_context(self.preload)
         self.slots = [slot for slot in (self._spawn() for _ in range(self.workers)) if slot is not None]
 
     def _spawn(self) -> _Slot | None:
@@ -406,6 +486,9 @@ class ProcessPool:
             else:
                 slot.process.terminate()
         deadline = time.monotonic() + (5.0 if wait else 2.0)
+        if wait:
+            for slot in self._live():
+                self._collect_stats(slot, deadline)
         for slot in self.slots:
             slot.process.join(max(0.0, deadline - time.monotonic()))
             if slot.process.is_alive():
@@ -414,3 +497,15 @@ class ProcessPool:
             if not slot.dead:
                 slot.conn.close()
                 slot.dead = True
+
+    def _collect_stats(self, slot: _Slot, deadline: float) -> None:
+        """Read the ``("stats", ...)`` a worker answers to its last ``None``."""
+        try:
+            while slot.conn.poll(max(0.0, deadline - time.monotonic())):
+                msg = slot.conn.recv()
+                if msg[0] == "stats":
+                    for k, v in msg[1].items():
+                        self.worker_stats[k] = self.worker_stats.get(k, 0) + v
+                    return
+        except (EOFError, OSError):
+            return

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import threadpoolctl
+
 from .cache import Cache
 from .evaluate import Evaluator
 from .fileformat import loads
@@ -137,13 +139,15 @@ def run_variant(
     "metrics", "error", "warnings", "files", "worker"}`` — ``state`` is ``ok``,
     ``warning`` or ``error``; ``time`` the seconds the variant took in its
     worker (loading the graph included if it was not loaded yet); ``metrics``
-    name -> scalar (None when unavailable); ``worker`` the process id.
+    name -> scalar (None when unavailable); ``cpu`` the CPU seconds of its
+    thread (a worker runs one BLAS thread); ``worker`` the process id. Only
+    these plain values travel back, never the graph's values.
     """
     job = graph_json if isinstance(graph_json, Job) else Job(
         graph_json, None if base_dir is None else str(base_dir), tuple(extra_nodes), tuple(metrics), bool(exports),
         int(max_points), bool(allow_outside_out))
-    t0 = time.perf_counter()
-    result: dict[str, Any] = {"state": "error", "time": 0.0, "metrics": {m: None for m in job.metrics},
+    t0, c0 = time.perf_counter(), time.thread_time()
+    result: dict[str, Any] = {"state": "error", "time": 0.0, "cpu": 0.0, "metrics": {m: None for m in job.metrics},
                               "error": "", "warnings": [], "files": [], "worker": os.getpid()}
     try:
         with _WORKER_LOCK:
@@ -153,6 +157,7 @@ def run_variant(
         result["state"] = "error"
         result["error"] = str(e) if isinstance(e, (ValueError, KeyError)) else f"{type(e).__name__}: {e}"
     result["time"] = time.perf_counter() - t0
+    result["cpu"] = time.thread_time() - c0
     return result
 
 
@@ -221,21 +226,36 @@ def pool_worker(conn, job: Job) -> None:
     """Main function of a pool worker process: warm up, say ``("ready", pid)``, then run the batches received.
 
     Each variant is answered ``("done", number, result)`` as soon as it is
-    done. The worker ignores Ctrl-C (its parent stops it), runs one BLAS thread
+    done; at ``None`` the worker answers ``("stats", {...})`` — its seconds
+    warming up, waiting for batches and sending results, its evaluation and
+    total CPU — and ends. The worker ignores Ctrl-C (its parent stops it), runs one BLAS thread
     unless the user set the ``THREAD_VARIABLES`` (its siblings use the other
     CPUs), and ends at ``None`` or when its parent goes away.
     """
+    t0 = time.perf_counter()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if not any(os.environ.get(var) for var in THREAD_VARIABLES):  # forked: the BLAS libraries are loaded
+        threadpoolctl.threadpool_limits(1)
     for var in THREAD_VARIABLES:  # in a spawned worker, before numpy is imported
         os.environ.setdefault(var, "1")
+    stats = {"warm": 0.0, "wait": 0.0, "send": 0.0, "eval_cpu": 0.0, "cpu": 0.0}
     try:
         warm(job)
+        stats["warm"] = time.perf_counter() - t0
         conn.send(("ready", os.getpid()))
         while True:
+            t = time.perf_counter()
             batch = conn.recv()
+            stats["wait"] += time.perf_counter() - t
             if batch is None:
+                stats["cpu"] = time.process_time()
+                conn.send(("stats", stats))
                 return
             for k, combo, vdir in batch:
-                conn.send(("done", k, run_variant(job, combo, out_dir=vdir)))
+                res = run_variant(job, combo, out_dir=vdir)
+                t = time.perf_counter()
+                conn.send(("done", k, res))
+                stats["send"] += time.perf_counter() - t
+                stats["eval_cpu"] += res["cpu"]
     except (EOFError, BrokenPipeError, ConnectionResetError):  # the parent is gone
         return

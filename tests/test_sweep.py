@@ -278,6 +278,34 @@ def test_process_pool_equals_in_process():
     assert notes == []  # every variant ran on the workers
 
 
+def test_stats_account_for_where_the_time_went(capsys, tmp_path):
+    varies = ["x=0:3:4", "iterations=20:40:2"]
+    seen = []
+    sw.sweep(WORK, varies, extra_nodes=EXTRA, stats=seen.append)
+    sw.sweep(WORK, varies, scheduler="processes", workers=2, workers_only=True, extra_nodes=EXTRA, stats=seen.append)
+    here, pool = seen
+    assert (here.here, here.there, here.workers, here.eval_cpu_workers, here.worker) == (8, 0, 0, 0.0, {})
+    assert (pool.here, pool.there, pool.workers, pool.eval_cpu_here) == (0, 8, 2, 0.0)
+    for st in seen:
+        assert 0 < st.eval_cpu <= st.wall * max(1, st.workers) and 0 <= st.overhead_fraction < 1
+        assert 0 < st.plan < st.wall and 0 < st.collect < st.wall
+    # the workers' own account: their evaluations are the rows' CPU, within their whole CPU
+    assert pool.worker["eval_cpu"] == pytest.approx(pool.eval_cpu_workers)
+    assert pool.worker["cpu"] >= pool.worker["eval_cpu"] and pool.start > 0
+    assert {"warm", "wait", "send"} <= set(pool.worker)
+    assert cli.main(["sweep", str(DEMO), "--vary", "value=0:1:3", "--stats", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "stats: wall_s=" in out and " here=3 " in out and "overhead_fraction=" in out
+
+
+def test_a_variant_sends_back_plain_values_only():
+    import pickle
+
+    res = sw.run_variant(WORK, {"x": 1.0}, metrics=("y", "w"), extra_nodes=EXTRA)
+    assert set(res) == {"state", "time", "cpu", "metrics", "error", "warnings", "files", "worker"}
+    assert res["state"] == "ok" and 0 < res["cpu"] and len(pickle.dumps(res)) < 1000
+
+
 def test_pool_workers_load_the_graph_once_and_take_batches():
     from collections import deque
 
