@@ -11,9 +11,10 @@ The process pool (:class:`ProcessPool`) keeps its workers warm: they fork from
 this process when it runs no other thread (:func:`fork_safe`: they start with
 the graph loaded), else from a fork server that has the engine and the node
 packs imported (:func:`worker_context`) and load the graph once, before their
-first variant. Each runs one BLAS thread. It answers per variant, so a worker that dies (killed, out of memory) loses only the variant it
-was running: the worker is replaced, that variant runs again once, and a
-variant whose worker dies twice is a failed row that says so.
+first variant. Each runs one BLAS thread. It answers per variant, so a worker
+that dies (killed, out of memory) loses only the variant it was running: the
+worker is replaced, that variant runs again once, and a variant whose worker
+dies twice is a failed row that says so.
 """
 from __future__ import annotations
 
@@ -367,7 +368,7 @@ class ProcessPool:
         self.pending = pending
         self.preload = list(preload)
         self.label = f"{self.workers} worker process" + ("es" if self.workers != 1 else "")
-        self.ctx = None
+        self.ctx: Any = None
         self.slots: list[_Slot] = []
         self.attempts: dict[int, int] = {}
         self.start_failures = 0
