@@ -7,8 +7,8 @@ output recorded, no exports:
   a few ms a variant, too little work to pay for starting workers: the parallel
   schedulers must not be slower than in-process (they run it in-process and say
   so). The same with ``--workers-only`` shows what starting the workers costs.
-- ``heavy``: the same graph at u_count = v_count = 129 (about 50 ms a variant)
-  x 256 values of alpha: the parallel schedulers must pay off.
+- ``heavy``: the same graph at u_count = v_count = 49 (about 60 ms of CPU a
+  variant) x 128 values of alpha: the parallel schedulers must pay off.
 
 Each sweep runs in-process, on 2 worker processes and on a local Dask cluster of
 2 workers, one after the other in this one run, each a fresh command (its start,
@@ -23,7 +23,12 @@ machine lowers the speed-ups.
 
 Run:  .venv/bin/python benchmarks/bench_sweep.py [--heavy-variants 256] [--heavy-size 129] [--repeat 3]
       [--heavy-repeat 1] [--no-dask] [--no-forced]
-Prints ``sweep_<name>_<scheduler>_s=X`` and ``sweep_<name>_<scheduler>_speedup=Y`` (in-process time / X).
+Prints ``sweep_<name>_<scheduler>_s=X`` and ``sweep_<name>_<scheduler>_speedup=Y`` (in-process time / X), and
+from each command's own account (``--stats``) ``sweep_<name>_overhead_fraction_<scheduler>=F`` — 1 - the CPU
+seconds of the evaluations / (workers x wall): the share of the workers' time that went to anything but
+evaluating (start-up, loading, sending, the table, other programs) — and
+``sweep_<name>_eval_cpu_ratio_<scheduler>=R``, the evaluations' CPU there / in-process (1: a worker does the
+same work at the same cost).
 Goals on 2 cores: thomsen64 speed-ups >= 1 (not slower: >= 0.95 allows for the noise of runs that do the same
 in-process work), heavy: processes >= 1.7, dask >= 1.6.
 """
@@ -58,22 +63,44 @@ def _command() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "graph_engine"]
 
 
-def run(graph: Path, count: int, scheduler: str, out: Path, *extra: str) -> tuple[float, list[str], list]:
-    """One ``hyparflow sweep``: (wall seconds, its notes, its table)."""
+def run(graph: Path, count: int, scheduler: str, out: Path, *extra: str) -> tuple[float, list[str], list, dict]:
+    """One ``hyparflow sweep``: (wall seconds, its notes, its table, its ``--stats``)."""
     cmd = _command() + ["sweep", str(graph), "--vary", f"alpha=0.2:1.2:{count}", "--out", str(out),
-                        "--scheduler", scheduler, "--workers", "2", *extra]
+                        "--scheduler", scheduler, "--workers", "2", "--stats", *extra]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stdout}{proc.stderr}")
     notes = [line for line in proc.stdout.splitlines() if not line.startswith(f"{count} variants (")]
+    stats = {}
+    for line in notes:
+        if line.startswith("stats: "):
+            stats = {k: float(v) for k, v in (pair.split("=") for pair in line[len("stats: "):].split())}
     with open(out / "sweep.csv", newline="", encoding="utf-8") as f:
         table = list(csv.DictReader(f))
     bad = [r for r in table if r["state"] != "ok"]
     if bad:
         raise SystemExit(f"{scheduler}: {len(bad)} variants failed, first: {bad[0]['error']}")
-    return wall, notes, table
+    return wall, notes, table, stats
+
+
+def _overhead(st: dict, wall: float) -> float:
+    """1 - evaluation CPU / (workers x the command's wall time); 2 workers even where all ran in-process."""
+    cpu = st["eval_cpu_here_s"] + st["eval_cpu_workers_s"]
+    return 1 - cpu / (max(1, st["workers"] or (2 if st["there"] else 1)) * wall)
+
+
+def _account(st: dict, wall: float) -> str:
+    """Where one command's time went, from its ``--stats``."""
+    worker = {k[len("worker_"):-2]: v for k, v in st.items() if k.startswith("worker_")}
+    text = (f"evaluations {st['eval_cpu_here_s']:.2f} s CPU here ({int(st['here'])}) + "
+            f"{st['eval_cpu_workers_s']:.2f} s on {int(st['workers'])} workers ({int(st['there'])}); "
+            f"command {wall:.2f} s, sweep {st['wall_s']:.2f} s (graph load {st['plan_s']:.3f}, "
+            f"table {st['collect_s']:.3f}, workers ready after {st['start_s']:.2f})")
+    if worker:
+        text += ("; workers: " + ", ".join(f"{k} {v:.2f} s" for k, v in sorted(worker.items())))
+    return text
 
 
 def limit(graph: Path, count: int, out: Path) -> float:
@@ -104,8 +131,8 @@ def _halves(count: int) -> list[tuple[float, float, int]]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--heavy-variants", type=int, default=256)
-    ap.add_argument("--heavy-size", type=int, default=129, help="u_count = v_count of the heavy sweep")
+    ap.add_argument("--heavy-variants", type=int, default=128)
+    ap.add_argument("--heavy-size", type=int, default=49, help="u_count = v_count of the heavy sweep")
     ap.add_argument("--repeat", type=int, default=3, help="rounds of thomsen64; the best time of each command counts")
     ap.add_argument("--heavy-repeat", type=int, default=1, help="rounds of the heavy sweep")
     ap.add_argument("--no-dask", action="store_true")
@@ -136,12 +163,14 @@ def main(argv=None) -> int:
         met = True
         for name, graph, count, rounds, runs in sweeps:
             best: dict[str, float] = {}
+            account: dict[str, dict] = {}  # the --stats of each command's best run
             reference = None
             for r in range(rounds):
                 for scheduler, extra in runs:
                     label = scheduler + ("_forced" if extra else "")
                     load = _load()
-                    wall, notes, table = run(graph, count, scheduler, Path(tmp) / f"{name}-{label}-{r}", *extra)
+                    wall, notes, table, stats = run(graph, count, scheduler, Path(tmp) / f"{name}-{label}-{r}",
+                                                    *extra)
                     values = [{k: v for k, v in row.items() if k != "time"} for row in table]
                     per = statistics.median(float(row["time"]) for row in table)
                     if reference is None:
@@ -151,9 +180,12 @@ def main(argv=None) -> int:
                         diff = next(i for i, (a, b) in enumerate(zip(reference, values)) if a != b)
                         raise SystemExit(f"{name} {label}: variant {diff} differs from in-process: "
                                          f"{values[diff]} != {reference[diff]}")
-                    best[label] = min(best.get(label, float("inf")), wall)
+                    if wall < best.get(label, float("inf")):
+                        best[label] = wall
+                        account[label] = stats
                     print(f"  {label:<20} {wall:6.2f} s   median variant {per * 1000:4.0f} ms   load {load}"
-                          + "".join(f"\n    {n}" for n in notes))
+                          + "".join(f"\n    {n}" for n in notes if not n.startswith("stats: "))
+                          + f"\n    {_account(stats, wall)}")
             if name == "heavy":
                 load = _load()
                 wall = limit(graph, count, Path(tmp) / "limit")
@@ -161,6 +193,13 @@ def main(argv=None) -> int:
                 print(f"  {'limit':<20} {wall:6.2f} s   load {load}\n    two in-process commands at once, on half "
                       "of the variants each, one BLAS thread each: the best 2 workers can do")
             print(f"sweep_{name}_inprocess_s={best['inprocess']:.3f}")
+            cpu_here = account["inprocess"]["eval_cpu_here_s"]
+            print(f"sweep_{name}_eval_cpu_per_variant_ms={cpu_here / count * 1000:.1f}")
+            for label, st in account.items():
+                cpu = st["eval_cpu_here_s"] + st["eval_cpu_workers_s"]
+                print(f"sweep_{name}_overhead_fraction_{label}={_overhead(st, best[label]):.3f}")
+                if label != "inprocess":
+                    print(f"sweep_{name}_eval_cpu_ratio_{label}={cpu / cpu_here:.3f}")
             for label, wall in best.items():
                 if label == "inprocess":
                     continue

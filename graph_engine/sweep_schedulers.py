@@ -42,8 +42,9 @@ log = logging.getLogger(__name__)
 BATCH_SECONDS = 0.25
 """About how long one batch of variants sent to a worker runs."""
 
-PAYOFF = 2.0
-"""Workers start only when the time they would save is more than this many times their start-up."""
+PAYOFF = 1.0
+"""Workers start only when the time they would save is more than this many times their start-up (which
+variants in this process overlap)."""
 
 _OUTSTANDING = 2  # batches sent to a worker ahead, so it never waits for its parent
 _MAX_BATCH = 64
