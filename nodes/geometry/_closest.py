@@ -177,12 +177,14 @@ class TriangleSet:
         keep = area2 > 1e-14 * max(scale, np.finfo(float).tiny) ** 2
         self.vertices = v
         self.triangles = t[keep]
-        self.a, self.b, self.c = a[keep], b[keep], c[keep]
-        self.normals = n[keep] / area2[keep, None]
+        a, b, c = a[keep], b[keep], c[keep]
+        cen = (a + b + c) / 3.0
+        radii = np.sqrt(np.max([_dot(x - cen, x - cen) for x in (a, b, c)], axis=0))
+        # one row per triangle, a candidate's data in one gather: a, b, c, centroid, unit normal, radius
+        self.rows = np.concatenate([a, b, c, cen, n[keep] / area2[keep, None], radii[:, None]], axis=1)
+        self.a, self.b, self.c, self.centroids, self.normals = (self.rows[:, k:k + 3] for k in range(0, 15, 3))
+        self.radii = self.rows[:, 15]
         self.areas = 0.5 * area2[keep]
-        cen = (self.a + self.b + self.c) / 3.0
-        self.centroids = cen
-        self.radii = np.sqrt(np.max([_dot(x - cen, x - cen) for x in (self.a, self.b, self.c)], axis=0))
         self.radius = float(self.radii.max()) if len(self.radii) else 0.0
         # rounding of the distances computed here, in absolute terms: bounds are widened by it
         self.eps = 1e-10 * max(scale, float(np.abs(v).max(initial=0.0)), np.finfo(float).tiny)
@@ -225,10 +227,7 @@ class TriangleSet:
         The disk lies in the triangle's plane, centred at its centroid with
         radius r_t; it is much tighter than |p - c_t| - r_t above the surface.
         """
-        w = p - self.centroids[t]
-        h = _dot(w, self.normals[t])
-        rho = np.sqrt(np.maximum(_dot(w, w) - h * h, 0.0))
-        return np.sqrt(h * h + np.maximum(rho - self.radii[t], 0.0) ** 2)
+        return _disk_bound(p, np.take(self.rows, t, axis=0))
 
     def search(self, p: np.ndarray, *, slack: float | None = None, k_far: int = 128):
         """:meth:`closest`, and per point its candidate triangles with the slack they leave.
@@ -251,7 +250,8 @@ class TriangleSet:
         R = self.radius + self.eps
         _, c1 = self.tree.query(p, k=1)
         c1 = np.asarray(c1, dtype=np.int64).reshape(K)
-        q1, _ = closest_with_region(p, self.a[c1], self.b[c1], self.c[c1])
+        r1 = np.take(self.rows, c1, axis=0)
+        q1, _ = closest_with_region(p, r1[:, 0:3], r1[:, 3:6], r1[:, 6:9])
         ub = np.sqrt(_dot(q1 - p, q1 - p)) + self.eps
         far = ub > 8.0 * self.radius
         near = np.flatnonzero(~far)
@@ -274,51 +274,41 @@ class TriangleSet:
             cand[at] = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=len(at))
         if rows_far.size:
             cand[(indptr[rows_far][:, None] + np.arange(kf)).ravel()] = cf.ravel()
+        rows = np.take(self.rows, cand, axis=0)
+        pk = np.repeat(p, counts, axis=0)
+        w = rows[:, 9:12] - pk
+        lb0 = np.sqrt(_dot(w, w)) - rows[:, 15]
         owner = np.repeat(np.arange(K), counts)
-        w = self.centroids[cand] - p[owner]
-        lb0 = np.sqrt(_dot(w, w)) - self.radii[cand]
-        q, t, d, reg = self._closest_among(p, owner, cand, lb0 <= ub[owner], ub, c1)
+        q, t, d, reg = self._closest_among(p, owner, cand, rows, lb0 <= ub[owner], ub, c1)
         reach = np.where(far, np.inf if kf == m else -np.inf, rho)
         return q, t, d, reg, (indptr, cand, lb0, reach)
 
-    def _closest_among(self, p, owner, cand, keep, ub, anchor):
-        """The closest of each point's candidates (``owner``-sorted pairs) that pass ``keep`` and the disk bound.
+    def _closest_among(self, p, owner, cand, rows, keep, ub, anchor):
+        """The closest of each point's candidates that pass ``keep`` and the disk bound.
 
-        ``anchor``: per point the triangle whose distance is the bound ``ub`` (measured whatever the bounds say).
+        Candidate k is triangle ``cand[k]`` (its data row ``rows[k]``; None: gathered here) of the point
+        ``p[owner[k]]`` (``owner`` sorted); ``anchor``: per point the triangle whose distance is the bound
+        ``ub`` (measured whatever the bounds say).
         """
         sel = np.flatnonzero(keep)
         owner, tri = owner[sel], cand[sel]
-        ok = (self.disk_bound(p[owner], tri) <= ub[owner]) | (tri == anchor[owner])
-        owner, tri = owner[ok], tri[ok]
-        qq, rr = closest_with_region(p[owner], self.a[tri], self.b[tri], self.c[tri])
-        diff = qq - p[owner]
+        rows = np.take(self.rows, tri, axis=0) if rows is None else np.take(rows, sel, axis=0)
+        pk = np.take(p, owner, axis=0)
+        ok = (_disk_bound(pk, rows) <= ub[owner]) | (tri == anchor[owner])
+        owner, tri, rows, pk = owner[ok], tri[ok], rows[ok], pk[ok]
+        qq, rr = closest_with_region(pk, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9])
+        diff = qq - pk
         d2 = _dot(diff, diff)
         pick = _first_of_least(d2, owner)
         return qq[pick], tri[pick], np.sqrt(d2[pick]), rr[pick]
 
-    def _best(self, p: np.ndarray, cand: np.ndarray, dist):
-        """The closest of each row's candidate triangles; ``dist``: centroid distances (None: measure all)."""
-        K, k = cand.shape
-        rows = np.arange(K)
-        if dist is None or k == 1:
-            ri, ci = np.nonzero(np.ones((K, k), dtype=bool))
-        else:  # measure the nearest centroid's triangle, then only those that could be closer
-            t0 = cand[:, 0]
-            q0, _ = closest_with_region(p, self.a[t0], self.b[t0], self.c[t0])
-            ub = np.sqrt(_dot(q0 - p, q0 - p)) + self.eps
-            ri, ci = np.nonzero(dist - self.radii[cand] <= ub[:, None] + self.eps)
-            keep = self.disk_bound(p[ri], cand[ri, ci]) <= ub[ri]
-            keep |= ci == 0
-            ri, ci = ri[keep], ci[keep]
-        tri = cand[ri, ci]
-        q, reg = closest_with_region(p[ri], self.a[tri], self.b[tri], self.c[tri])
-        diff = q - p[ri]
-        d2 = np.full((K, k), np.inf)
-        d2[ri, ci] = _dot(diff, diff)
-        where = np.full((K, k), -1, dtype=np.int64)
-        where[ri, ci] = np.arange(len(ri))
-        sel = where[rows, np.argmin(d2, axis=1)]
-        return q[sel], tri[sel], np.sqrt(_dot(diff[sel], diff[sel])), reg[sel]
+
+def _disk_bound(p: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """:meth:`TriangleSet.disk_bound` of p_k and the triangle whose data row is ``rows[k]``."""
+    w = p - rows[:, 9:12]
+    h = _dot(w, rows[:, 12:15])
+    rho = np.sqrt(np.maximum(_dot(w, w) - h * h, 0.0))
+    return np.sqrt(h * h + np.maximum(rho - rows[:, 15], 0.0) ** 2)
 
 
 def _first_of_least(values: np.ndarray, owners: np.ndarray) -> np.ndarray:
@@ -394,7 +384,8 @@ class Footpoints:
         moved = np.sqrt(_dot(p - self.p0, p - self.p0))
         # an upper bound: the distance to the last closest triangle
         t0 = self.best
-        q0, _ = closest_with_region(p, mesh.a[t0], mesh.b[t0], mesh.c[t0])
+        r0 = np.take(mesh.rows, t0, axis=0)
+        q0, _ = closest_with_region(p, r0[:, 0:3], r0[:, 3:6], r0[:, 6:9])
         ub = np.sqrt(_dot(q0 - p, q0 - p)) + mesh.eps
         fresh = moved + ub + mesh.radius + 2.0 * mesh.eps <= reach
         q = np.empty_like(p)
@@ -404,9 +395,10 @@ class Footpoints:
         rows = np.flatnonzero(fresh)
         if rows.size:
             # |c - p| - r >= |c - p0| - r - |p - p0|: the stored bounds first, then the disk bound
-            owner = np.repeat(np.arange(len(p)), indptr[1:] - indptr[:-1])
+            counts = indptr[1:] - indptr[:-1]
+            owner = np.repeat(np.arange(len(p)), counts)
             bound = np.where(fresh, ub + moved + mesh.eps, -np.inf)
-            qq, tt, dd, rr = mesh._closest_among(p, owner, cand, lb0 <= bound[owner], ub, t0)
+            qq, tt, dd, rr = mesh._closest_among(p, owner, cand, None, lb0 <= bound[owner], ub, t0)
             q[rows], t[rows], d[rows], reg[rows] = qq, tt, dd, rr
             self.best[rows] = tt
         stale = np.flatnonzero(~fresh)
