@@ -326,6 +326,9 @@ def test_handles_and_warm_restart():
     assert error_modulo_labelling(warm.net.points, fresh.net.points) < 0.05 * target.scale
     assert max(g.smoothness(warm.net).values()) <= 1e-9
     assert warm.report["best_hypar"] == cold.report["best_hypar"]  # the hypar came with the warm start
+    # the closest points came with it too, with their count of points searched in the k-d tree
+    assert cold.memo["feet"].searched >= len(cold.net.points.reshape(-1, 3))
+    assert warm.memo["feet"].searched >= cold.memo["feet"].searched
     # a warm start that truly fails (it cannot converge in the iterations allowed) falls back to the cold start
     again = F.fit(target, 11, 9, handles=[[5, 4, *(moved + 0.05 * target.scale)]], initial=cold, max_iterations=2)
     assert again.start == "cold"

@@ -357,7 +357,9 @@ class Footpoints:
         self.last = None  # (the last query's points, its answer): asked again for the same points, it is the answer
 
     def copy(self) -> Footpoints:
+        """An independent copy (its candidates and its count of points searched so far)."""
         out = Footpoints(self.mesh, self.want)
+        out.searched = self.searched
         if self.p0 is not None:
             out.p0, out.best = self.p0.copy(), self.best.copy()
             out.csr = tuple(a.copy() for a in self.csr)
