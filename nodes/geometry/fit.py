@@ -1331,10 +1331,21 @@ def fit(target, rows, columns, **options) -> FitResult:
     BLAS runs single-threaded inside: the matrices are small, and on a busy
     machine threaded BLAS makes them tens of times slower.
     """
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
+    with _blas_controller().limit(limits=1, user_api="blas"):
         return _fit(target, rows, columns, **options)
+
+
+_BLAS = []
+
+
+def _blas_controller():
+    """The BLAS libraries of this process, found once (looking them up costs a millisecond per fit)."""
+    if not _BLAS:
+        import scipy.linalg  # noqa: F401  (loaded first, so its BLAS is among those found)
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS.append(ThreadpoolController())
+    return _BLAS[0]
 
 
 def _fit(
