@@ -338,6 +338,21 @@ def test_handles_and_warm_restart():
         F.fit(target, 11, 9, initial=bad)
 
 
+def test_a_warm_report_is_the_report_measured_afresh():
+    target = roof(37, 29)
+    cold = F.fit(target, 11, 9)
+    handles = [[5, 4, *(cold.net.points[5, 4] + np.array([0.0, 0.0, 0.01 * target.scale]))]]
+    lent = F.fit(target, 11, 9, handles=handles, initial=cold)  # the hypar and closest points lent by cold
+    afresh = F.fit(target, 11, 9, handles=handles, initial=cold.net)  # the same start, nothing lent
+    assert lent.start == afresh.start == "warm"
+    assert lent.report == afresh.report
+    assert np.array_equal(lent.net.points, afresh.net.points)
+    # negative control: a result of another target lends nothing (its hypar is not this target's)
+    other = F.fit(roof(31, 23), 11, 9)
+    borrowed = F.fit(target, 11, 9, handles=handles, initial=other)
+    assert borrowed.report["best_hypar"] == afresh.report["best_hypar"] != other.report["best_hypar"]
+
+
 def test_pins_hold_their_vertices_and_replace_handles():
     target = roof(37, 29)
     tol = 1e-5

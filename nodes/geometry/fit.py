@@ -1496,13 +1496,22 @@ def _fit(
             result = (x, terms, "warm", True)
     levels = _levels(M, N)
     m0, n0 = levels[0]
-    if result is None or "hypar" not in memo:
+    xh = memo.get("hypar_x")
+    if result is None:  # the cold start: the best single hypar aligned to the target (and to the handles and pins)
         xh = solver.align(hypar_start(target, m0, n0, mode=boundary_mode, plan=plan_local)[0], m0, n0)
         if len(h) or len(pn):  # handles name vertices: the labelling (i and/or j reversed, eq. 5 keeps) that suits them
             labellings = [_relabel(xh, m0, n0, ri, rj) for ri in (False, True) for rj in (False, True)]
             xh = min(labellings, key=lambda z: solver.cost(z, m0, n0))
+    # the report's best single hypar: of the target alone (no handles, no pins), the same for every drag step
+    hkey = (key, weights, spec.min_ruling_cos)
+    if memo.get("hypar_key") == hkey:
+        xr = None
+    elif xh is not None and result is None and not len(h) and not len(pn):
+        xr = xh
     else:
-        xh = memo["hypar_x"]
+        bare = _Solver(dataclasses.replace(spec, handles=np.zeros((0, 5)), pins=np.zeros((0, 5))),
+                       max_iterations=max_iterations, tolerance=tolerance, callback=callback)
+        xr = bare.align(hypar_start(target, m0, n0, mode=boundary_mode, plan=plan_local)[0], m0, n0)
     if result is None and len(pn):
         # cold with pins: the net fitted without them, then the pins from there (what dragging them does);
         # from scratch with the pins held if that fails
@@ -1521,8 +1530,9 @@ def _fit(
         x, terms, ok = _coarse_to_fine(solver, xh, levels, tolerance)
         result = (x, terms, "cold", ok)
     x, terms, start, ok = result
-    out = _result(target, solver, terms, start, ok, xh, levels[0], memo)
-    out.memo.update(key=key, feet=final.feet.copy(), hypar_x=xh)
+    out = _result(target, solver, terms, start, ok, xr, levels[0], memo)
+    out.hypar_x = xh
+    out.memo.update(key=key, feet=final.feet.copy(), hypar_x=xh, hypar_key=hkey)
     return out
 
 
@@ -1603,9 +1613,9 @@ def _world_net(target: FitTarget, x: np.ndarray, M: int, N: int) -> AffineMinima
     return AffineMinimalNet(f, n)
 
 
-def _result(target: FitTarget, solver: _Solver, terms: _Terms, start: str, converged: bool, xh: np.ndarray,
+def _result(target: FitTarget, solver: _Solver, terms: _Terms, start: str, converged: bool, xh: np.ndarray | None,
             coarsest, memo) -> FitResult:
-    """The fitted net with its report (the best single hypar from ``memo`` when it holds it)."""
+    """The fitted net with its report (the best single hypar ``xh`` at the coarsest level; None: from ``memo``)."""
     spec = solver.spec
     M, N = spec.M, spec.N
     level = solver.level(M, N)
@@ -1618,7 +1628,7 @@ def _result(target: FitTarget, solver: _Solver, terms: _Terms, start: str, conve
     # the kinked samples lie near the fit's (a vertex moves by its deviation): the fit's candidates mostly hold them
     kstats = _surface_stats(target, level.samples, kinked_local, level.feet.copy())
     kstats.pop("feet")
-    if "hypar" in memo:
+    if xh is None:
         hyp, hrow = memo["hypar"]
     else:
         hx = _refine_x(xh, *coarsest, M, N)  # a hypar's generators are straight: exact
