@@ -326,6 +326,9 @@ def test_handles_and_warm_restart():
     assert error_modulo_labelling(warm.net.points, fresh.net.points) < 0.05 * target.scale
     assert max(g.smoothness(warm.net).values()) <= 1e-9
     assert warm.report["best_hypar"] == cold.report["best_hypar"]  # the hypar came with the warm start
+    # the closest points came with it too, with their count of points searched in the k-d tree
+    assert cold.memo["feet"].searched >= len(cold.net.points.reshape(-1, 3))
+    assert warm.memo["feet"].searched >= cold.memo["feet"].searched
     # a warm start that truly fails (it cannot converge in the iterations allowed) falls back to the cold start
     again = F.fit(target, 11, 9, handles=[[5, 4, *(moved + 0.05 * target.scale)]], initial=cold, max_iterations=2)
     assert again.start == "cold"
@@ -333,6 +336,21 @@ def test_handles_and_warm_restart():
     bad = g.AffineMinimalNet(cold.net.points[::-1].copy(), cold.net.conormals)
     with pytest.raises(GeometryError, match="initial: its co-normals do not give its points"):
         F.fit(target, 11, 9, initial=bad)
+
+
+def test_a_warm_report_is_the_report_measured_afresh():
+    target = roof(37, 29)
+    cold = F.fit(target, 11, 9)
+    handles = [[5, 4, *(cold.net.points[5, 4] + np.array([0.0, 0.0, 0.01 * target.scale]))]]
+    lent = F.fit(target, 11, 9, handles=handles, initial=cold)  # the hypar and closest points lent by cold
+    afresh = F.fit(target, 11, 9, handles=handles, initial=cold.net)  # the same start, nothing lent
+    assert lent.start == afresh.start == "warm"
+    assert lent.report == afresh.report
+    assert np.array_equal(lent.net.points, afresh.net.points)
+    # negative control: a result of another target lends nothing (its hypar is not this target's)
+    other = F.fit(roof(31, 23), 11, 9)
+    borrowed = F.fit(target, 11, 9, handles=handles, initial=other)
+    assert borrowed.report["best_hypar"] == afresh.report["best_hypar"] != other.report["best_hypar"]
 
 
 def test_pins_hold_their_vertices_and_replace_handles():
