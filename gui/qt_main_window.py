@@ -255,6 +255,15 @@ class QtMainWindow(QMainWindow):
                 dock.visibilityChanged.connect(self._on_dock_visibility)
         if self.viewport is not None:
             self.viewport.notes_changed.connect(self._update_preview_notes)
+        self.vertex_drag = None   # "Drag Vertices": shape a fit's net by hand in the 3D view
+        if self.viewport is not None:
+            from .qt_vertex_drag import QtVertexDrag
+
+            self.vertex_drag = QtVertexDrag(
+                self.viewport, graph_of=lambda: self.graph, values_of=self._values_or_none,
+                edit=lambda node_id, name, value, key: self.scene.edit_param(node_id, name, value, merge_key=key),
+                budget_of=self.scene_budget, parent=self)
+            self.evaluation.finished.connect(lambda _states: self.vertex_drag.refresh())
 
         self.autosaver = Autosaver(self._autosave_snapshot, recovery_directory, autosave_interval_ms, self)
         self._eval_timer = QTimer(self)
@@ -449,6 +458,7 @@ class QtMainWindow(QMainWindow):
             cons = v.addMenu("C&onstruction Geometry")
             for mode in ("auto", "show", "hide"):
                 cons.addAction(self.viewport.actions_by_name[f"construction.{mode}"])
+            v.addAction(self.viewport.actions_by_name["drag"])
         v.addAction(self.preview_budget_action)
         if self.viewport is not None:
             v.addAction(self.frame_limit_action)
@@ -556,6 +566,8 @@ class QtMainWindow(QMainWindow):
         if self.viewport is not None:
             self.viewport.clear()
             self.viewport.set_design_nodes(self.design_nodes())
+        if self.vertex_drag is not None:
+            self.vertex_drag.set_selection([])
         if self.plots is not None:
             self.plots.clear()
         self.messages.clear_all()
@@ -1144,6 +1156,8 @@ class QtMainWindow(QMainWindow):
                    self.evaluate_action, self.run_exports_action, self.cancel_action]
         if self.zoom_extents_action is not None:
             actions.append(self.zoom_extents_action)
+        if self.viewport is not None:
+            actions.append(self.viewport.actions_by_name["drag"])
         for a in actions:
             keys = ", ".join(k.toString(QKeySequence.NativeText) for k in a.shortcuts())
             rows.append(f"<tr><td>{a.text().replace('&', '')}</td><td><b>{keys}</b></td></tr>")
@@ -1156,6 +1170,7 @@ class QtMainWindow(QMainWindow):
             ("Rename a node", "double-click its title, or F2"),
             ("Move a group", "drag its title bar"),
             ("3D view", "left-drag orbits, middle-drag pans, wheel zooms; Home: zoom extents"),
+            ("Shape a fit by hand", "select a Fit To Target node, G, then drag a vertex of its net"),
         )]
         return "<table cellspacing=6>" + "".join(rows) + "</table>"
 
@@ -1268,6 +1283,8 @@ class QtMainWindow(QMainWindow):
             self.inspector.refresh_state(self._values_or_none(node_ids[0]))
         if self.viewport is not None:
             self.viewport.set_highlight(set(node_ids))
+        if self.vertex_drag is not None:
+            self.vertex_drag.set_selection(node_ids)
 
     def select_node(self, node_id: str) -> None:
         """Select ``node_id`` and bring it into view (what clicking a message does)."""

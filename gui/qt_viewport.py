@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QSize, Qt, QTimer, Signal
+from PySide6.QtCore import QEvent, QSize, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QActionGroup, QGuiApplication, QImage, QKeySequence, QPixmap
 from PySide6.QtWidgets import QFileDialog, QLabel, QMenu, QSizePolicy, QToolBar, QToolButton, QVBoxLayout, QWidget
 
@@ -50,7 +50,7 @@ from gui.render_cost import RenderCost
 from gui.visuals import HIGHLIGHT_COLOR, Visual, label_format, preview_visuals, update_dataset
 
 __all__ = ["QtViewport", "CAMERA_PRESETS", "GL_PLATFORMS", "BACKGROUND_BOTTOM", "BACKGROUND_TOP", "DWARF_RATIO",
-           "CONSTRUCTION_MODES", "ZOOM_EXTENTS_KEYS", "FRAME_TIME_LIMIT_S", "MIN_FRAME_BUDGET"]
+           "CONSTRUCTION_MODES", "ZOOM_EXTENTS_KEYS", "DRAG_VERTICES_KEY", "FRAME_TIME_LIMIT_S", "MIN_FRAME_BUDGET"]
 
 log = logging.getLogger(__name__)
 
@@ -98,6 +98,12 @@ DWARF_RATIO = 1.5
 CONSTRUCTION_MODES = ("auto", "show", "hide")
 #: "Zoom Extents": Rhino's key, and Home (the view-all key of most 3D programs)
 ZOOM_EXTENTS_KEYS = ("Ctrl+Shift+E", "Home")
+#: "Drag Vertices": Blender's grab key
+DRAG_VERTICES_KEY = "G"
+
+
+#: coincident-topology offset of point markers (drawn over the surface through the vertices they mark)
+_MARKER_OFFSET = 12.0
 
 
 def _blend(a: str, b: str, t: float) -> str:
@@ -166,6 +172,10 @@ def _legend_actor(entries):
     prop.ShadowOff()
     legend.SetPickable(False)
     return legend
+
+
+_MOUSE_KINDS = {QEvent.Type.MouseButtonPress: "press", QEvent.Type.MouseMove: "move",
+                QEvent.Type.MouseButtonRelease: "release"}
 
 
 class _ImageView(QLabel):
@@ -278,6 +288,8 @@ class QtViewport(QWidget):
         self._warmed = False
         self.render_cost = RenderCost()   # what a frame costs here (calibrated as the viewport opens)
         self.problems: dict[str, str] = {}  # node id -> why a value could not be drawn
+        self.tool = None                  # takes the view's mouse events first (a vertex drag): see set_tool
+        self._markers: dict[str, object] = {}   # key -> point-marker actor drawn over the previews
 
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
@@ -297,6 +309,7 @@ class QtViewport(QWidget):
             self.plotter = pv.Plotter(off_screen=True, window_size=(640, 480))
             self._view = _ImageView(self)
         layout.addWidget(self._view, 1)
+        self._view.installEventFilter(self)
 
         self._timer = QTimer(self)
         self._timer.setSingleShot(True)
@@ -375,6 +388,14 @@ class QtViewport(QWidget):
         act.setToolTip("Name the nodes drawn (by their nicknames)")
         act.toggled.connect(self.set_show_legend)
         self.actions_by_name["legend"] = act
+        bar.addSeparator()
+        act = bar.addAction("Drag Vertices")
+        act.setCheckable(True)
+        act.setShortcut(QKeySequence(DRAG_VERTICES_KEY))
+        act.setShortcutContext(Qt.ShortcutContext.WindowShortcut)
+        act.setToolTip(f"Pick a vertex of the selected fit's net and drag it: it is pinned where you let go "
+                       f"({DRAG_VERTICES_KEY}; one undo step per drag)")
+        self.actions_by_name["drag"] = act
         bar.addSeparator()
         act = bar.addAction("Screenshot…", self._on_screenshot_action)
         act.setToolTip("Save the view as a PNG picture")
@@ -842,6 +863,110 @@ class QtViewport(QWidget):
                         return False
         return True
 
+    # ------------------------------------------------------------------ tools, markers, screen projection
+    def set_tool(self, tool) -> None:
+        """Give the view's mouse events to ``tool`` first (None: the camera has them all).
+
+        ``tool.mouse_event(kind, x, y, button)`` gets ``kind`` "press", "move" or
+        "release" at widget coordinates; it returns True when it took the event,
+        and the camera then never sees it: a drag the tool starts does not orbit.
+        """
+        self.tool = tool
+
+    def eventFilter(self, obj, event):  # noqa: N802 - Qt API
+        tool = self.tool
+        if tool is not None and obj is self._view and not self._closed:
+            kind = _MOUSE_KINDS.get(event.type())
+            if kind is not None:
+                pos = event.position()
+                if tool.mouse_event(kind, pos.x(), pos.y(), event.button()):
+                    event.accept()
+                    return True
+        return super().eventFilter(obj, event)
+
+    @property
+    def view_widget(self) -> QWidget:
+        """The widget that shows the picture and gets the mouse (the interactor or the image)."""
+        return self._view
+
+    def set_markers(self, key: str, points, *, color: str, size: float) -> None:
+        """Draw ``points`` (K, 3) as round point markers of ``size`` pixels over the previews (no render
+        of its own). Markers are not previews: no legend entry, no bounds, no selection outline."""
+        import pyvista as pv
+
+        pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        if self._closed:
+            return
+        if not len(pts):
+            self.clear_markers(key)
+            return
+        actor = self._markers.get(key)
+        if actor is not None and actor.mapper.dataset.n_points == len(pts):
+            data = actor.mapper.dataset
+            data.points = pts
+            data.Modified()
+            prop = actor.prop
+            prop.color, prop.point_size = color, size
+        else:
+            if actor is not None:
+                self.plotter.remove_actor(actor, render=False)
+            cloud = pv.PolyData(pts)
+            actor = self.plotter.add_mesh(cloud, name=f"markers/{key}", color=color, point_size=size,
+                                          render_points_as_spheres=True, reset_camera=False, render=False,
+                                          pickable=False, lighting=False)
+            mapper = actor.mapper  # in front of the surface their vertices lie on
+            mapper.SetRelativeCoincidentTopologyPointOffsetParameter(-_MARKER_OFFSET)
+            self._markers[key] = actor
+        self.schedule_render(urgent=True)
+
+    def clear_markers(self, key: str | None = None) -> None:
+        """Remove the markers of ``key`` (None: all of them)."""
+        for k in [key] if key is not None else list(self._markers):
+            actor = self._markers.pop(k, None)
+            if actor is not None and not self._closed:
+                self.plotter.remove_actor(actor, render=False)
+                self.schedule_render(urgent=True)
+
+    def markers(self) -> dict[str, np.ndarray]:
+        """The marker points drawn, by key."""
+        return {k: np.asarray(a.mapper.dataset.points) for k, a in self._markers.items()}
+
+    def _projection(self) -> np.ndarray:
+        renderer = self.plotter.renderer
+        m = self.plotter.camera.GetCompositeProjectionTransformMatrix(renderer.GetTiledAspectRatio(), -1.0, 1.0)
+        return np.array([[m.GetElement(r, c) for c in range(4)] for r in range(4)])
+
+    def project(self, points) -> np.ndarray:
+        """Widget coordinates (K, 2) of world ``points`` (K, 3) in the current view (x right, y down, pixels);
+        points behind the camera get NaN."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        clip = np.c_[pts, np.ones(len(pts))] @ self._projection().T
+        w = clip[:, 3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ndc = clip[:, :2] / np.where(w > 0, w, np.nan)[:, None]
+        size = self._view.width(), self._view.height()
+        return np.c_[(ndc[:, 0] + 1.0) * 0.5 * size[0], (1.0 - ndc[:, 1]) * 0.5 * size[1]]
+
+    def view_ray(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+        """The line of sight through widget point (x, y): (a point on it, its unit direction away from the eye)."""
+        w, h = max(self._view.width(), 1), max(self._view.height(), 1)
+        nx, ny = 2.0 * x / w - 1.0, 1.0 - 2.0 * y / h
+        inv = np.linalg.inv(self._projection())
+        near, far = (inv @ np.array([nx, ny, z, 1.0]) for z in (-1.0, 1.0))
+        near, far = near[:3] / near[3], far[:3] / far[3]
+        d = far - near
+        return near, d / (np.linalg.norm(d) or 1.0)
+
+    def on_view_plane(self, x: float, y: float, through) -> np.ndarray:
+        """The point under widget point (x, y) on the plane through ``through`` parallel to the view plane."""
+        p0 = np.asarray(through, dtype=np.float64)
+        normal = np.asarray(self.plotter.camera.GetDirectionOfProjection(), dtype=np.float64)
+        origin, d = self.view_ray(x, y)
+        denom = float(d @ normal)
+        if abs(denom) < 1e-12:
+            return p0.copy()
+        return origin + d * (float((p0 - origin) @ normal) / denom)
+
     # ------------------------------------------------------------------ rendering
     def schedule_render(self, *, urgent: bool = False) -> None:
         """Render soon, once for any number of changes in a short while.
@@ -1026,6 +1151,10 @@ class QtViewport(QWidget):
             self.plotter.remove_actor(actor, render=False)
         (v1, plain), (_, aa), (v2, aa2) = times
         self.render_cost.calibrate(coarse=(v1, plain, aa), fine=(v2, aa2))
+
+    def set_dragging(self, flag: bool) -> None:
+        """A drag in the view (the camera's or a tool's) is under way: frames are drawn fast until it ends."""
+        self._set_dragging(flag)
 
     def _set_dragging(self, flag: bool) -> None:
         self._dragging = bool(flag)

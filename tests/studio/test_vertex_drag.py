@@ -1,0 +1,149 @@
+"""Shaping a fit by hand: drag a vertex of a construct.fit net in the 3D view (offscreen image back end).
+
+The drag is driven through the view widget's own mouse events, at the projected
+screen position of a vertex, as a user's mouse would."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QEvent, QPointF, Qt
+from PySide6.QtGui import QMouseEvent
+from PySide6.QtWidgets import QApplication
+
+from gui.qt_vertex_drag import PICK_RADIUS_PX, marker_grid, with_pin
+from nodes.geometry.analysis import smoothness
+
+pytestmark = pytest.mark.gui
+
+REPO = Path(__file__).resolve().parents[2]
+VERTEX = (8, 6)
+
+
+def wait_eval(window, timeout=60.0):
+    assert window.wait_for_evaluation(timeout), "evaluation did not finish"
+
+
+def send(widget, kind, x, y, button=Qt.MouseButton.LeftButton):
+    types = {"press": QEvent.Type.MouseButtonPress, "move": QEvent.Type.MouseMove,
+             "release": QEvent.Type.MouseButtonRelease}
+    held = Qt.MouseButton.NoButton if kind == "release" else button
+    pos = QPointF(x, y)
+    which = Qt.MouseButton.NoButton if kind == "move" else button
+    event = QMouseEvent(types[kind], pos, widget.mapToGlobal(pos), which, held, Qt.KeyboardModifier.NoModifier)
+    QApplication.sendEvent(widget, event)
+
+
+@pytest.fixture
+def fit_window(make_window):
+    w = make_window(viewport=True, size=(1300, 850))
+    assert w.open_file(REPO / "examples" / "fit_roof.json")
+    wait_eval(w, 60)
+    w.scene.select_nodes(["fit"])
+    w.vertex_drag.set_enabled(True)
+    QApplication.processEvents()
+    return w
+
+
+def certificates_ok(f) -> bool:
+    return max(smoothness(f).values()) <= 1e-9
+
+
+def test_pure_helpers():
+    assert with_pin([[1, 1, 0.0, 0.0, 0.0]], 1, 1, (1, 2, 3)) == [[1, 1, 1.0, 2.0, 3.0]]
+    grid = marker_grid(1000, 1000, 5000)
+    assert len(grid) <= 5000 and {0, 999} <= set(grid[:, 0]) and {0, 999} <= set(grid[:, 1])
+    assert len(marker_grid(17, 13, 5000)) == 17 * 13
+
+
+def test_drag_a_vertex_pins_it_refits_smoothly_and_undoes_in_one_step(fit_window):
+    w = fit_window
+    vp, drag, view = w.viewport, w.vertex_drag, w.viewport.view_widget
+    net0 = np.array(w.evaluation.values("fit")["net"].points)
+    assert certificates_ok(net0)
+    assert len(vp.markers()["vertices"]) == net0.shape[0] * net0.shape[1]  # every vertex offered
+    assert "pins" not in vp.markers()
+    old_pins = list(w.graph.node("fit").params["pins"])
+    p = net0[VERTEX]
+    x, y = vp.project(p)[0]
+    assert 0 < x < view.width() and 0 < y < view.height()
+    camera = vp.camera_state()
+    undo_count = w.undo_stack.count()
+
+    send(view, "press", x + 2, y - 1)   # a couple of pixels off: the vertex is still the nearest
+    assert drag.drag is not None and (drag.drag.i, drag.drag.j) == VERTEX
+    for k in range(1, 6):
+        send(view, "move", x + 2, y - 1 - 4 * k)   # up the screen, 20 px in 5 steps
+    send(view, "release", x + 2, y - 21)
+    assert drag.drag is None
+    assert vp.camera_state() == camera                 # the camera never saw the drag
+    assert w.undo_stack.count() == undo_count + 1      # one undo step for the whole drag
+
+    pins = w.graph.node("fit").params["pins"]
+    assert len(pins) == 1 and pins[0][:2] == list(VERTEX)
+    target = np.array(pins[0][2:])
+    assert np.allclose(target, vp.on_view_plane(x, y - 20, p), atol=1e-9)
+    # the pin lies where the mouse let go, in the plane through the vertex parallel to the view
+    normal = np.asarray(vp.plotter.camera.GetDirectionOfProjection())
+    assert abs((target - p) @ normal) < 1e-9 * np.linalg.norm(p)
+    assert np.allclose(vp.project(target)[0], (x, y - 20), atol=1e-6)
+    assert np.allclose(vp.markers()["pins"], [target])
+
+    wait_eval(w, 60)
+    net1 = np.array(w.evaluation.values("fit")["net"].points)
+    moved = np.linalg.norm(target - p)
+    assert moved > 1e-3 * np.ptp(net0.reshape(-1, 3), axis=0).max()
+    assert np.linalg.norm(net1[VERTEX] - target) < 0.1 * moved    # the vertex followed the drag
+    assert certificates_ok(net1)                                  # and the net stays smooth
+    bent = net1.copy()
+    bent[VERTEX] += 0.02 * moved * normal                          # negative control: a kink fails
+    assert not certificates_ok(bent)
+    assert np.allclose(vp.markers()["vertices"][VERTEX[0] * net1.shape[1] + VERTEX[1]], net1[VERTEX])
+
+    w.undo_stack.undo()
+    assert w.graph.node("fit").params["pins"] == old_pins
+    wait_eval(w, 60)
+    net2 = np.array(w.evaluation.values("fit")["net"].points)
+    assert np.linalg.norm(net2[VERTEX] - p) < 0.1 * moved
+    assert "pins" not in vp.markers()
+
+    # a second drag of the same vertex replaces its pin, and is its own undo step
+    x1, y1 = vp.project(net2[VERTEX])[0]
+    send(view, "press", x1, y1)
+    send(view, "move", x1 + 25, y1)
+    send(view, "release", x1 + 25, y1)
+    assert w.undo_stack.count() == undo_count + 1 and len(w.graph.node("fit").params["pins"]) == 1
+    wait_eval(w, 60)
+
+
+def test_presses_away_from_the_net_or_with_the_mode_off_go_to_the_camera(fit_window):
+    w = fit_window
+    vp, drag, view = w.viewport, w.vertex_drag, w.viewport.view_widget
+    net = np.array(w.evaluation.values("fit")["net"].points)
+    screen = vp.project(net.reshape(-1, 3))
+    far = np.array([view.width() - 3.0, 3.0])
+    assert np.linalg.norm(screen - far, axis=1).min() > PICK_RADIUS_PX
+    assert drag.mouse_event("press", *far, Qt.MouseButton.LeftButton) is False   # orbit as usual
+    x, y = vp.project(net[VERTEX])[0]
+    assert drag.mouse_event("press", x, y, Qt.MouseButton.RightButton) is False
+    drag.set_enabled(False)
+    assert "vertices" not in vp.markers()
+    assert drag.mouse_event("press", x, y, Qt.MouseButton.LeftButton) is False
+    drag.set_enabled(True)
+    w.scene.select_nodes(["mesh"])          # not a fit: nothing offered
+    QApplication.processEvents()
+    assert drag.node_id is None and "vertices" not in vp.markers()
+    assert drag.mouse_event("press", x, y, Qt.MouseButton.LeftButton) is False
+    # the camera still orbits with the mode on
+    camera = vp.camera_state()
+    send(view, "press", *far)
+    send(view, "move", far[0] - 30, far[1] + 10)
+    send(view, "release", far[0] - 30, far[1] + 10)
+    assert vp.camera_state() != camera
+
+
+def test_the_key_toggles_the_mode(fit_window):
+    act = fit_window.viewport.actions_by_name["drag"]
+    assert act.shortcut().toString() == "G"
+    assert "Drag Vertices" in fit_window.shortcut_text()
