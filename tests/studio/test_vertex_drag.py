@@ -143,7 +143,13 @@ def test_presses_away_from_the_net_or_with_the_mode_off_go_to_the_camera(fit_win
     assert vp.camera_state() != camera
 
 
-def test_the_key_toggles_the_mode(fit_window):
-    act = fit_window.viewport.actions_by_name["drag"]
-    assert act.shortcut().toString() == "G"
-    assert "Drag Vertices" in fit_window.shortcut_text()
+def test_the_key_toggles_the_mode(fit_window, qtbot):
+    w = fit_window
+    act = w.viewport.actions_by_name["drag"]
+    assert act.shortcut().toString() == "G" and "Drag Vertices" in w.shortcut_text()
+    w.activateWindow()
+    w.editor.setFocus()
+    qtbot.keyClick(w.editor, Qt.Key.Key_G)          # typed on the canvas
+    assert not w.vertex_drag.enabled and "vertices" not in w.viewport.markers()
+    qtbot.keyClick(w.editor, Qt.Key.Key_G)
+    assert w.vertex_drag.enabled and "vertices" in w.viewport.markers()
