@@ -2,7 +2,7 @@
 
 With **Drag Vertices** on (the 3D view's toolbar, key ``G``) and one fit node
 selected, the net's vertices are drawn as point markers and its pins (param
-``pins``, rows ``[i, j, x, y, z]``) as larger orange ones. A left press within
+``pins``, rows ``[i, j, x, y, z]``) as larger blue ones. A left press within
 :data:`PICK_RADIUS_PX` of a marker (the nearest on screen) takes that vertex;
 moving the mouse drags it in the plane through it parallel to the view plane,
 and every move sets the vertex's pin (its row replaced, or appended) through
@@ -31,9 +31,9 @@ FIT_TYPE = "construct.fit"
 #: a press this close to a marker (screen pixels) takes its vertex
 PICK_RADIUS_PX = 14.0
 VERTEX_COLOR = "#dfe3e8"
-PIN_COLOR = "#ff9f1c"
-VERTEX_SIZE = 7.0
-PIN_SIZE = 13.0
+PIN_COLOR = "#2fb8ff"   # apart from the orange of the selection
+VERTEX_SIZE = 11.0
+PIN_SIZE = 16.0
 
 
 def with_pin(pins, i: int, j: int, point) -> list:
