@@ -159,7 +159,8 @@ def _mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     t = np.asarray(mesh.triangles)
     if t.ndim != 2 or t.shape[1] != 3 or (t.size and t.dtype.kind not in "iu"):
         raise NodeError(f"input 'mesh': triangles must be an (n, 3) integer array, got shape {t.shape} {t.dtype}")
-    t = np.asarray(t, dtype=np.int64)  # no copy of an int64 (e.g. the shared, read-only) index
+    if t.dtype not in (np.int32, np.int64):
+        t = t.astype(np.int64)  # int32 and int64 as they are: no copy of the shared, read-only index
     if t.size and (t.min() < 0 or t.max() >= len(v)):
         k = int(np.argwhere((t < 0) | (t >= len(v)))[0][0])
         raise NodeError(f"input 'mesh': triangle {k} has vertex indices {t[k].tolist()} outside 0..{len(v) - 1}")

@@ -158,7 +158,7 @@ def _cell_arrays(ns, offsets: np.ndarray, conn: np.ndarray, keep: list | None):
     With ``keep`` (a list the caller holds until the picture is drawn) VTK shares the numpy arrays, which are
     appended to it, instead of copying them.
     """
-    small = conn.size < 2**31 and (conn.size == 0 or int(conn.max()) < 2**31)
+    small = conn.size < 2**31 and (conn.dtype == np.int32 or conn.size == 0 or int(conn.max()) < 2**31)
     dtype = np.int32 if small else np.int64
     offsets = np.ascontiguousarray(offsets, dtype=dtype)
     conn = np.ascontiguousarray(conn, dtype=dtype).ravel()

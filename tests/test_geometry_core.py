@@ -339,7 +339,7 @@ def test_bilinear_mesh_is_exact_and_watertight(k):
     V, T, Nv = bilinear_mesh(f, k)
     R, C = (M - 1) * k + 1, (N - 1) * k + 1
     assert V.shape == (R * C, 3) and Nv.shape == (R * C, 3) and T.shape == (2 * (R - 1) * (C - 1), 3)
-    assert T.dtype == np.int64 and T.min() == 0 and T.max() == R * C - 1
+    assert T.dtype == np.int32 and T.min() == 0 and T.max() == R * C - 1  # 32-bit below 2^31 vertices
     G = V.reshape(R, C, 3)
     # every grid point lies on its patch, from either side at patch borders
     for I in range(R):  # noqa: E741 - I, J: a grid point; i, j: its patch

@@ -9,7 +9,7 @@ from ._vec import Check, cross, dot, row_chunks
 from .analysis import _check_edges, _net
 from .errors import DegenerateError, ShapeError, as_integer
 
-__all__ = ["bilinear_mesh", "rulings"]
+__all__ = ["bilinear_mesh", "rulings", "index_dtype"]
 
 
 #: Most sample points (vertices, segment ends) one call may produce.
@@ -115,6 +115,18 @@ def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = Non
     return first_bad
 
 
+def index_dtype(count: int) -> type:
+    """The integer type of indices into ``count`` vertices: int32 below 2^31 vertices (half the memory), else int64.
+
+    The writers form anything derived from an index (OBJ's 1-based numbers)
+    in int64, so an index near 2^31 - 1 cannot overflow there.
+
+    >>> index_dtype(4_000_000).__name__, index_dtype(2**31).__name__
+    ('int32', 'int64')
+    """
+    return np.int32 if int(count) < 2**31 else np.int64
+
+
 _TRIANGLES: weakref.WeakValueDictionary[tuple[int, int], np.ndarray] = weakref.WeakValueDictionary()
 _LAST_TRIANGLES: list = []  # the most recent small index, kept alive (a slider moves, the grid stays)
 _KEEP_BYTES = 64 << 20
@@ -126,16 +138,18 @@ def _grid_triangles(R: int, C: int, check: Check = None) -> np.ndarray:
     The index depends on the grid size only, so it is cached (read-only): as
     long as a mesh of that size is alive, and the last one below 64 MB always.
     One row of cells is built once; every other row is it plus a multiple of C
-    (one pass over the output, along whole rows).
+    (one pass over the output, along whole rows).  32-bit while the vertex
+    ids fit (:func:`index_dtype`).
     """
     tri = _TRIANGLES.get((R, C))
     if tri is not None:
         return tri
-    tri = np.empty((R - 1, 6 * (C - 1)), dtype=np.int64)
-    cols = np.arange(C - 1, dtype=np.int64)[:, None]
-    first = (cols + np.array([0, C, C + 1, 0, C + 1, 1], dtype=np.int64)).reshape(-1)  # (00, 10, 11), (00, 11, 01)
+    dt = index_dtype(R * C)
+    tri = np.empty((R - 1, 6 * (C - 1)), dtype=dt)
+    cols = np.arange(C - 1, dtype=dt)[:, None]
+    first = (cols + np.array([0, C, C + 1, 0, C + 1, 1], dtype=dt)).reshape(-1)  # (00, 10, 11), (00, 11, 01)
     for r0, r1 in row_chunks(R - 1, 6 * (C - 1), check):
-        np.add(first, (np.arange(r0, r1, dtype=np.int64) * C)[:, None], out=tri[r0:r1])
+        np.add(first, (np.arange(r0, r1, dtype=dt) * C)[:, None], out=tri[r0:r1])
     tri = tri.reshape(-1, 3)
     tri.flags.writeable = False
     _TRIANGLES[(R, C)] = tri
@@ -170,8 +184,9 @@ def bilinear_mesh(f, k: int = 4, *, check: Check = None) -> tuple[np.ndarray, np
     Returns
     -------
     vertices : (V, 3) float array, V = ((M-1)k+1)((N-1)k+1), row-major
-    triangles : (T, 3) int64 array, T = 2 (M-1)(N-1) k^2, read-only (shared
-        by every mesh of the same grid size)
+    triangles : (T, 3) int32 array (int64 from 2^31 vertices on, see
+        :func:`index_dtype`), T = 2 (M-1)(N-1) k^2, read-only (shared by
+        every mesh of the same grid size)
     normals : (V, 3) float array of unit vectors
 
     Raises

@@ -26,6 +26,12 @@ def _chunks(n: int, check=None, rows: int | None = None):
         yield a, min(a + step, n)
 
 
+def _indices(faces) -> np.ndarray:
+    """The face index array as it is when int32 or int64 (no copy of a mesh's shared index), else as int64."""
+    f = np.asarray(faces)
+    return f if f.dtype in (np.int32, np.int64) else f.astype(np.int64)
+
+
 def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None,
               *, comment: str = "", check=None) -> None:
     """Write a Wavefront OBJ to a binary file: ``v`` lines, ``vn`` lines (if ``normals``) and 1-based ``f`` lines.
@@ -50,7 +56,7 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     f 1 2 3
     """
     v = np.asarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces, dtype=np.int64)
+    faces = _indices(faces)
     if comment:
         file.write("".join(f"# {line}\n" for line in comment.splitlines()).encode("utf-8"))
     for a, b in _chunks(len(v), check):
@@ -61,8 +67,9 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
         for a, b in _chunks(len(n), check):
             for block in float_row_blocks("vn", n[a:b]):
                 file.write(block)
+    repeat = 2 if normals is not None else 1
     for a, b in _chunks(len(faces), check):
-        for block in int_row_blocks("f", faces[a:b] + 1, repeat=2 if normals is not None else 1):
+        for block in int_row_blocks("f", np.add(faces[a:b], 1, dtype=np.int64), repeat=repeat):  # 1-based, 64-bit
             file.write(block)
 
 
@@ -79,7 +86,7 @@ def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     ['ply', 'format binary_little_endian 1.0', 'element vertex 3', 'property double x']
     """
     v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
+    f = _indices(faces)
     head = ["ply", "format binary_little_endian 1.0"]
     head += [f"comment {line}" for line in comment.splitlines()]
     head += [f"element vertex {len(v)}", "property double x", "property double y", "property double z"]
@@ -117,7 +124,7 @@ def write_stl(file, vertices: np.ndarray, faces: np.ndarray, normals=None, *, co
     (134, 1)
     """
     v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
+    f = _indices(faces)
     if f.shape[1] == 4:
         f = np.concatenate([f[:, [0, 1, 2]], f[:, [0, 2, 3]]])
     header = (comment.splitlines()[0] if comment else "hyparflow").encode("ascii", "replace")[:80].ljust(80, b" ")
@@ -155,7 +162,7 @@ def write_vtp(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     True
     """
     v = np.ascontiguousarray(vertices, dtype="<f8")
-    f = np.asarray(faces, dtype=np.int64)
+    f = _indices(faces)  # written as Int64, a chunk at a time
     k = f.shape[1]
     point_data = []
     if normals is not None:
