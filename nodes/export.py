@@ -264,11 +264,11 @@ def net_upness(f: np.ndarray) -> float:
 def mesh_upness(vertices: np.ndarray, triangles: np.ndarray) -> float:
     """Twice the z component of the vector area of a triangle mesh (> 0: it faces up on average)."""
     total = 0.0
-    for a in range(0, len(triangles), 1 << 20):
-        t = triangles[a : a + (1 << 20)]
-        p, q, r = vertices[t[:, 0], :2], vertices[t[:, 1], :2], vertices[t[:, 2], :2]
-        u, w = q - p, r - p
-        total += float((u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]).sum())
+    x, y = vertices[:, 0], vertices[:, 1]
+    for a in range(0, len(triangles), 1 << 16):  # 64k triangles: every temporary stays in the cache
+        p, q, r = triangles[a : a + (1 << 16)].T.astype(np.intp)  # contiguous native indices: a strided int32
+        px, py = x[p], y[p]  # column is gathered several times slower
+        total += float(np.dot(x[q] - px, y[r] - py) - np.dot(y[q] - py, x[r] - px))
     return total
 
 
@@ -352,9 +352,6 @@ class ExportMesh(Node):
             what = f"{f.shape[0]} x {f.shape[1]} net, {len(faces)} quads"
             flip = _turn_over(facing, net_upness(f))
         ctx.check_size(len(vertices), "input 'mesh': the exported mesh")
-        if flip:  # the same faces, the other way round (each still starting at its first vertex)
-            faces = faces[:, [0, *range(faces.shape[1] - 1, 0, -1)]]
-            normals = None if normals is None else -normals
         if suffix == ".stl":
             loss, size = _float32_loss(vertices)
             if loss > STL_TOLERANCE * size:
@@ -364,7 +361,10 @@ class ExportMesh(Node):
         title = str(ctx.meta.get("title", "") or "")
         comment = "hyparflow export.mesh" + (f": {title}" if title else "") + f"\n{what}"
         extra = {"scalars": scalars} if suffix == ".vtp" else {}
-        write_file(target, suffix, vertices, faces, normals, comment=comment, check=ctx.check_cancelled, **extra)
+        # turned over by the writer a chunk at a time (the same faces the other way round, each still starting at its
+        # first vertex; the normals negated), not by copying the faces and normals
+        write_file(target, suffix, vertices, faces, normals, comment=comment, reverse=flip, check=ctx.check_cancelled,
+                   **extra)
         return {"path": str(target)}
 
 

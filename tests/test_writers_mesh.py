@@ -27,9 +27,9 @@ def _example():
     return bilinear_mesh(np.stack([i, j, i * j + 0.1 * np.sin(3 * i)], -1), 5)
 
 
-def _written(write, V, T, N) -> bytes:
+def _written(write, V, T, N, **kw) -> bytes:
     buf = io.BytesIO()
-    write(buf, V, T, None if write is write_stl else N, comment="c")
+    write(buf, V, T, None if write is write_stl else N, comment="c", **kw)
     return buf.getvalue()
 
 
@@ -58,6 +58,19 @@ def test_mesh_files_are_byte_identical_to_the_int64_ones(write):
         assert hashlib.sha256(data).hexdigest()[:16] == HASHES[(write.__name__, flip)]
     # negative control: another vertex order is another file
     assert hashlib.sha256(_written(write, V, T[:, [1, 2, 0]], N)).hexdigest()[:16] != HASHES[(write.__name__, False)]
+
+
+@pytest.mark.parametrize("write", WRITERS, ids=lambda w: w.__name__)
+def test_reverse_turns_the_surface_over_as_a_copy_of_faces_and_normals_would(write, monkeypatch):
+    import nodes.writers.mesh as mesh_writers
+
+    monkeypatch.setattr(mesh_writers, "CHUNK_ROWS", 37)  # many chunks, one of them short
+    V, T, N = _example()
+    turned = _written(write, V, T, N, reverse=True)
+    assert turned == _written(write, V, T[:, [0, 2, 1]], -N)
+    assert turned != _written(write, V, T, N)
+    Q = np.arange(12).reshape(3, 4)[:, [0, 1, 3, 2]]  # quads: (0, 1, 3, 2) turned is (0, 2, 3, 1)
+    assert _written(write, V[:12], Q, N[:12], reverse=True) == _written(write, V[:12], Q[:, [0, 3, 2, 1]], -N[:12])
 
 
 def test_obj_numbers_an_int32_index_at_its_limit_without_overflow():

@@ -2,7 +2,10 @@
 
 Pure numpy: no VTK. Every writer takes an open binary file and writes in
 chunks of rows, so its temporaries stay a few megabytes whatever the mesh's
-size, and calls ``check()`` between chunks (cancellation).
+size, and calls ``check()`` between chunks (cancellation).  With
+``reverse=True`` a writer turns the surface over as it goes (each face the
+other way round, still starting at its first vertex; the normals negated), a
+chunk at a time, instead of the caller copying the faces and normals.
 """
 from __future__ import annotations
 
@@ -32,8 +35,17 @@ def _indices(faces) -> np.ndarray:
     return f if f.dtype in (np.int32, np.int64) else f.astype(np.int64)
 
 
+def _turned(faces: np.ndarray, reverse: bool) -> np.ndarray:
+    """Faces (a chunk of rows) as they are, or the other way round, each still starting at its first vertex."""
+    return faces[:, [0, *range(faces.shape[1] - 1, 0, -1)]] if reverse else faces
+
+
+def _signed(normals: np.ndarray, reverse: bool) -> np.ndarray:
+    return np.negative(normals, dtype=np.float64) if reverse else normals
+
+
 def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None,
-              *, comment: str = "", check=None) -> None:
+              *, comment: str = "", reverse: bool = False, check=None) -> None:
     """Write a Wavefront OBJ to a binary file: ``v`` lines, ``vn`` lines (if ``normals``) and 1-based ``f`` lines.
 
     Every coordinate is written exactly: reading the file back gives the same
@@ -65,16 +77,17 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     if normals is not None:
         n = np.asarray(normals, dtype=np.float64)
         for a, b in _chunks(len(n), check):
-            for block in float_row_blocks("vn", n[a:b]):
+            for block in float_row_blocks("vn", _signed(n[a:b], reverse)):
                 file.write(block)
     repeat = 2 if normals is not None else 1
     for a, b in _chunks(len(faces), check):
-        for block in int_row_blocks("f", np.add(faces[a:b], 1, dtype=np.int64), repeat=repeat):  # 1-based, 64-bit
+        one_based = np.add(_turned(faces[a:b], reverse), 1, dtype=np.int64)  # 64-bit: no overflow at 2^31 - 1
+        for block in int_row_blocks("f", one_based, repeat=repeat):
             file.write(block)
 
 
 def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None, *, comment: str = "",
-              check=None) -> None:
+              reverse: bool = False, check=None) -> None:
     """Binary little-endian PLY: vertex x y z (and nx ny nz) as float64 ("double"), faces as uchar + int32 lists.
 
     Examples
@@ -99,18 +112,19 @@ def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
         block = np.empty((b - a, cols), dtype="<f8")
         block[:, :3] = v[a:b]
         if normals is not None:
-            block[:, 3:] = np.asarray(normals[a:b], dtype=np.float64)
+            block[:, 3:] = _signed(np.asarray(normals[a:b], dtype=np.float64), reverse)
         file.write(block.tobytes())
     k = f.shape[1]
     rec = np.dtype([("n", "u1"), ("idx", "<i4", (k,))])
     for a, b in _chunks(len(f), check):
         block = np.empty(b - a, dtype=rec)
         block["n"] = k
-        block["idx"] = f[a:b]
+        block["idx"] = _turned(f[a:b], reverse)
         file.write(block.tobytes())
 
 
-def write_stl(file, vertices: np.ndarray, faces: np.ndarray, normals=None, *, comment: str = "", check=None) -> None:
+def write_stl(file, vertices: np.ndarray, faces: np.ndarray, normals=None, *, comment: str = "", reverse: bool = False,
+              check=None) -> None:
     """Binary STL (float32, as the format prescribes): triangles only; quads split along their first diagonal.
 
     Facet normals are those of the triangles (right-handed with the vertex order).
@@ -125,13 +139,15 @@ def write_stl(file, vertices: np.ndarray, faces: np.ndarray, normals=None, *, co
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = _indices(faces)
-    if f.shape[1] == 4:
+    if f.shape[1] == 4:  # a net's quads (a copy of M N rows, small)
+        f = _turned(f, reverse)
         f = np.concatenate([f[:, [0, 1, 2]], f[:, [0, 2, 3]]])
+        reverse = False
     header = (comment.splitlines()[0] if comment else "hyparflow").encode("ascii", "replace")[:80].ljust(80, b" ")
     file.write(header + struct.pack("<I", len(f)))
     rec = np.dtype([("n", "<f4", (3,)), ("p", "<f4", (3, 3)), ("attr", "<u2")])
     for a, b in _chunks(len(f), check):
-        tri = v[f[a:b]]  # (t, 3, 3)
+        tri = v[_turned(f[a:b], reverse)]  # (t, 3, 3)
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         ln = np.linalg.norm(n, axis=1)
         n /= np.where(ln > 0, ln, 1.0)[:, None]
@@ -149,7 +165,7 @@ def _vtp_array(name: str, a: np.ndarray, components: int, offset: int) -> tuple[
 
 
 def write_vtp(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None, *,
-              scalars: dict | None = None, comment: str = "", check=None) -> None:
+              scalars: dict | None = None, comment: str = "", reverse: bool = False, check=None) -> None:
     """VTK XML PolyData (.vtp, version 1.0, raw appended little-endian data, UInt64 headers): float64 points,
     the faces as polygons, the normals and per-vertex scalars as point data; ParaView and pyvista read it.
 
@@ -164,21 +180,23 @@ def write_vtp(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     v = np.ascontiguousarray(vertices, dtype="<f8")
     f = _indices(faces)  # written as Int64, a chunk at a time
     k = f.shape[1]
-    point_data = []
+    same = (lambda rows: rows)
+    point_data = []  # (name, values, components, what to do with a chunk of rows before it is written)
     if normals is not None:
-        point_data.append(("Normals", np.ascontiguousarray(normals, dtype="<f8"), 3))
+        point_data.append(("Normals", np.ascontiguousarray(normals, dtype="<f8"), 3, lambda n: _signed(n, reverse)))
     for name, values in (scalars or {}).items():
         values = np.asarray(values)
         if values.shape[:1] == (len(v),) and values.dtype.kind in "fiub":
             values = np.ascontiguousarray(values, dtype="<f8" if values.dtype.kind == "f" else "<i8")
-            point_data.append((str(name), values, int(np.prod(values.shape[1:], dtype=np.int64)) or 1))
+            point_data.append((str(name), values, int(np.prod(values.shape[1:], dtype=np.int64)) or 1, same))
     offsets = (np.arange(1, len(f) + 1, dtype="<i8") * k)
     arrays, tags, offset = [], {}, 0
-    for group, name, a, comps in ([("point", n, a, c) for n, a, c in point_data] + [("points", "Points", v, 3)]
-                                  + [("polys", "connectivity", f, 1), ("polys", "offsets", offsets, 1)]):
+    for group, name, a, comps, how in ([("point", *d) for d in point_data] + [("points", "Points", v, 3, same)]
+                                       + [("polys", "connectivity", f, 1, lambda t: _turned(t, reverse)),
+                                          ("polys", "offsets", offsets, 1, same)]):
         tag, nxt = _vtp_array(name, a, comps, offset)
         tags.setdefault(group, []).append(tag)
-        arrays.append(a)
+        arrays.append((a, how))
         offset = nxt
     normals_attr = ' Normals="Normals"' if normals is not None else ""
     xml = (
@@ -195,12 +213,9 @@ def write_vtp(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
         + '<AppendedData encoding="raw">\n_'
     )
     file.write(xml.encode("utf-8"))
-    for a in arrays:
-        flat = a.reshape(-1)
-        file.write(struct.pack("<Q", flat.size * 8))
-        step = 3 * CHUNK_ROWS
-        for s in range(0, flat.size, step):
-            if check is not None:
-                check()
-            file.write(np.ascontiguousarray(flat[s:s + step], dtype="<i8" if a.dtype.kind in "iu" else "<f8").tobytes())
+    for a, how in arrays:
+        file.write(struct.pack("<Q", a.size * 8))
+        rows = a.reshape(len(a), -1)
+        for r0, r1 in _chunks(len(rows), check):
+            file.write(np.ascontiguousarray(how(rows[r0:r1]), dtype="<i8" if a.dtype.kind in "iu" else "<f8").tobytes())
     file.write(b"\n</AppendedData>\n</VTKFile>\n")
