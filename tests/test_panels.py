@@ -214,3 +214,33 @@ def test_analyze_panels_reports_families():
     assert table.units["area"] == "m^2" and table.units["c00_x"] == "m" and "family" not in table.units
     with pytest.raises(ParamError, match="param 'tolerance': must be >= 0"):
         run({"p": nodes["p"], "t": ("analyze.panels", {"tolerance": -1.0})}, [("p.net", "t.net")])
+
+
+@pytest.mark.parametrize("mirror", [False, True])
+def test_the_best_relabelling_first_answers_as_trying_every_agreeing_one(mirror):
+    """Near-squares (many relabellings agree on the distances), moved, relabelled and shaken by about t."""
+    rng = np.random.default_rng(5)
+    n, t = 4000, 0.02
+    sq = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    A = sq + rng.normal(scale=0.01, size=(n, 4, 3))
+    B = A[np.arange(n)[:, None], pn.RELABELLINGS[rng.integers(0, 8, n)]] @ _rotation(3).T + 2.0
+    B = B + rng.normal(scale=0.6 * t, size=B.shape)
+    if mirror:
+        B[::3, :, 2] *= -1.0
+    A, B = pn._centred(A), pn._centred(B)
+    dA, dB = pn.corner_distances(A), pn.corner_distances(B)
+    vA, vB = pn.signed_volumes(A), pn.signed_volumes(B)
+    lA, lB = dA.max(axis=1), dB.max(axis=1)
+    got = pn._matches(A, dA, vA, lA, B, dB, vB, lB, t, 2 * t, mirror)
+    # every relabelling whose distances (and volume) agree, verified by Kabsch
+    mismatch = np.abs(dB[:, pn._DIST_PERM] - dA[:, None, :]).max(axis=2)
+    beta = pn.volume_bound(t, np.maximum(lA, lB) + 2 * t)
+    vol_ok = (np.abs(np.abs(vB) - np.abs(vA)) <= beta)[:, None] if mirror else \
+        np.abs(vB[:, None] * pn._PARITY - vA[:, None]) <= beta[:, None]
+    dev = np.stack([pn._kabsch_deviation(A, B[:, s], mirror=mirror) for s in pn.RELABELLINGS], axis=1)
+    agree = (mismatch <= 2 * t) & vol_ok
+    want = (agree & (dev <= t)).any(axis=1)
+    assert np.array_equal(got, want)
+    assert 0 < want.sum() < n  # some pairs match and some do not
+    best = np.where(agree, mismatch, np.inf).argmin(axis=1)
+    assert ((dev[np.arange(n), best] > t) & want).any()  # and the best relabelling alone would have missed some

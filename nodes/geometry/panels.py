@@ -390,16 +390,32 @@ def _matches(A, dA, vA, lA, B, dB, vB, lB, t: float, r: float, mirror: bool) -> 
     """Whether each panel B[n] matches A[n] within t (centred corners, distances, volumes and reaches of both)."""
     n = len(B)
     # (n, 8): the relabellings whose six distances (and, without mirror, signed volume) agree
-    agree = np.abs(dB[:, _DIST_PERM] - dA[:, None, :]).max(axis=2) <= r
+    mismatch = np.abs(dB[:, _DIST_PERM] - dA[:, None, :]).max(axis=2)
+    agree = mismatch <= r
     beta = volume_bound(t, np.maximum(lA, lB) + 2.0 * t)
     if mirror:
         agree &= (np.abs(np.abs(vB) - np.abs(vA)) <= beta)[:, None]
     else:
         agree &= np.abs(vB[:, None] * _PARITY - vA[:, None]) <= beta[:, None]
-    rows, perms = np.nonzero(agree)
     ok = np.zeros(n, dtype=bool)
+    # first the relabelling whose distances agree best (the one that matches, nearly always), then the other
+    # agreeing ones of the pairs it did not match: the same answer as trying them all, with a fraction of the SVDs
+    # (a near-symmetric panel has up to eight agreeing relabellings)
+    rows = np.flatnonzero(agree.any(axis=1))
+    if not rows.size:
+        return ok
+    best = np.where(agree[rows], mismatch[rows], np.inf).argmin(axis=1)
+    hit = _deviation(A, B, rows, best, mirror) <= t
+    ok[rows[hit]] = True
+    agree[rows, best] = False
+    agree[ok] = False
+    rows, perms = np.nonzero(agree)
     if rows.size:
-        Bs = B[rows[:, None], RELABELLINGS[perms]]  # (m, 4, 3) relabelled
-        hit = _kabsch_deviation(A[rows], Bs, mirror=mirror) <= t
+        hit = _deviation(A, B, rows, perms, mirror) <= t
         ok[rows[hit]] = True
     return ok
+
+
+def _deviation(A, B, rows: np.ndarray, perms: np.ndarray, mirror: bool) -> np.ndarray:
+    """:func:`_kabsch_deviation` of A[rows] and B[rows] relabelled by ``perms``."""
+    return _kabsch_deviation(A[rows], B[rows[:, None], RELABELLINGS[perms]], mirror=mirror)
