@@ -115,7 +115,7 @@ def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = Non
     return first_bad
 
 
-def index_dtype(count: int) -> type:
+def index_dtype(count: int) -> type[np.signedinteger]:
     """The integer type of indices into ``count`` vertices: int32 below 2^31 vertices (half the memory), else int64.
 
     The writers form anything derived from an index (OBJ's 1-based numbers)
@@ -146,7 +146,7 @@ def _grid_triangles(R: int, C: int, check: Check = None) -> np.ndarray:
         return tri
     dt = index_dtype(R * C)
     tri = np.empty((R - 1, 6 * (C - 1)), dtype=dt)
-    cols = np.arange(C - 1, dtype=dt)[:, None]
+    cols: np.ndarray = np.arange(C - 1, dtype=dt)[:, None]
     first = (cols + np.array([0, C, C + 1, 0, C + 1, 1], dtype=dt)).reshape(-1)  # (00, 10, 11), (00, 11, 01)
     for r0, r1 in row_chunks(R - 1, 6 * (C - 1), check):
         np.add(first, (np.arange(r0, r1, dtype=dt) * C)[:, None], out=tri[r0:r1])
