@@ -724,7 +724,7 @@ class Evaluator:
         self.cache = cache if cache is not None else (Cache(cache_budget) if cache_budget else Cache())
         self._computed_gone: dict[str, int] = {}  # compute() calls of nodes no longer in the plan
         self.last_cancelled = False
-        self._snap_lock = threading.Lock()
+        self._lock = threading.Lock()  # the caller side: snapshots and requests
         self._ctx_version = 0
         self._run_lock = threading.Lock()
         self._runner: int | None = None  # thread id of the running evaluation
@@ -740,12 +740,13 @@ class Evaluator:
         self._absorbed_snap: _Snapshot | None = None
         self._dirty: set[int] = set()  # nodes to visit: their own inputs changed, or never evaluated
         self._pending: dict = {}  # key -> (result, bytes) for the cache, stored when the evaluation ends
+        self._queued: set[int] = set()  # the nodes queued in the running evaluation
+        self._states_view: _States | None = None  # the states view handed out last
         self._stale_memo: tuple = (frozenset(), set())
         self._export_info: dict[str, tuple] = {}
         self._nonce = itertools.count()
         # requests
         self._executor: ThreadPoolExecutor | None = None
-        self._req_lock = threading.Lock()
         self._req_cancel: _Flag | None = None
         self._req_future: Future | None = None
 
@@ -761,7 +762,7 @@ class Evaluator:
             raise TypeError(f"options must be EvalOptions, got {type(value).__name__}")
         if value != self._options:
             self._options = value
-            with self._snap_lock:  # the next snapshot plans again with new contexts (and keys)
+            with self._lock:  # the next snapshot plans again with new contexts (and keys)
                 self._ctx_version += 1
 
     @property
@@ -790,53 +791,51 @@ class Evaluator:
 
     # -- snapshots (caller's thread) ---------------------------------------------------------------
     def _snapshot(self) -> _Snapshot:
+        with self._lock:
+            return self._snapshot_locked()
+
+    def _snapshot_locked(self) -> _Snapshot:
+        """The graph as it is now: the snapshot before when nothing changed; with the same plan and only the
+        changed nodes' params entries read again when only params changed (the topology version, base
+        directory and contexts are the plan's); a new plan otherwise."""
         g = self.graph
-        with self._snap_lock:
-            s = self._snap
-            if (
-                s is not None
-                and s.topo_version == g.topology_version
-                and s.change_version == g.change_version
-                and s.base_dir == g.base_dir
-                and s.plan.ctx_version == self._ctx_version
-            ):
-                return s
-            if s is None:
-                now, dirty = g.change_version, None
-            else:
-                now, dirty = g.changes_since(s.change_version)
-            nodes = g._nodes
-            n = _Snapshot()
-            if (
-                s is None
-                or s.topo_version != g.topology_version
-                or s.base_dir != g.base_dir
-                or s.plan.ctx_version != self._ctx_version
-            ):
-                plan = _Plan(g, self)
-                old = {} if s is None else dict(zip(s.plan.ids, self._cparams))
-                params = []
-                for nid in plan.ids:
-                    pe = old.get(nid) if (dirty is not None and nid not in dirty) else None
-                    params.append(pe if pe is not None else _param_entry(nodes[nid]))
-                self._cparams = params
-                n.full, n.changes = list(params), None
-            else:
-                plan = s.plan
-                changes = {}
-                params = self._cparams
-                for nid in (dirty if dirty is not None else plan.ids):
-                    i = plan.index.get(nid)
-                    inst = nodes.get(nid)
-                    if i is None or inst is None:
-                        continue
+        s = self._snap
+        topo, base_dir = g.topology_version, g.base_dir
+        same_plan = (s is not None and s.topo_version == topo and s.base_dir == base_dir
+                     and s.plan.ctx_version == self._ctx_version)
+        if same_plan and s.change_version == g.change_version:  # type: ignore[union-attr]
+            return s  # type: ignore[return-value]
+        if s is None:
+            now, dirty = g.change_version, None
+        else:
+            now, dirty = g.changes_since(s.change_version)
+        nodes = g._nodes
+        n = _Snapshot()
+        if not same_plan:
+            plan = _Plan(g, self)
+            old = {} if s is None else dict(zip(s.plan.ids, self._cparams))
+            params = []
+            for nid in plan.ids:
+                pe = old.get(nid) if (dirty is not None and nid not in dirty) else None
+                params.append(pe if pe is not None else _param_entry(nodes[nid]))
+            self._cparams = params
+            n.full, n.changes = list(params), None
+        else:
+            plan = s.plan  # type: ignore[union-attr]
+            changes = {}
+            params = self._cparams
+            index = plan.index
+            for nid in (dirty if dirty is not None else plan.ids):
+                i = index.get(nid)
+                inst = nodes.get(nid)
+                if i is not None and inst is not None:
                     params[i] = changes[i] = _param_entry(inst)
-                n.full, n.changes = None, changes
-            self._seq += 1
-            n.seq, n.plan, n.prev = self._seq, plan, s
-            n.topo_version, n.change_version, n.base_dir = g.topology_version, now, g.base_dir
-            self._snap = n
-            return n
+            n.full, n.changes = None, changes
+        self._seq += 1
+        n.seq, n.plan, n.prev = self._seq, plan, s
+        n.topo_version, n.change_version, n.base_dir = topo, now, base_dir
+        self._snap = n
+        return n
 
     # -- worker side ---------------------------------------------------------------------------------
     def _absorb(self, snap: _Snapshot) -> bool:
@@ -915,7 +914,13 @@ class Evaluator:
         return all(p.exists() for p in info[1])
 
     def _view_states(self) -> _States:
-        return _States(self._plan, self._slots, self._dirty or ())
+        """The states view (the one handed out before when the plan is the same and no node is dirty)."""
+        v = self._states_view
+        dirty = self._dirty
+        if v is not None and not dirty and not v._dirty and v._plan is self._plan and v._slots is self._slots:
+            return v
+        v = self._states_view = _States(self._plan, self._slots, dirty)
+        return v
 
     def _run(self, snap: _Snapshot, targets, run_exports: bool, cancel) -> Mapping[str, NodeState]:
         with self._run_lock:  # (evaluate() and submit()'s worker check that this is no re-entry)
@@ -951,11 +956,19 @@ class Evaluator:
             for i in plan.exports:
                 if i in need_s and i not in dirty and not self._export_fresh(entries[i]):
                     dirty.add(i)
-        heap = sorted(dirty.intersection(need_s)) if len(dirty) * 4 < len(need_t) else \
-            [i for i in need_t if i in dirty]
-        queued = set(heap)
+        every = len(need_t) == len(entries)  # nothing outside the targets' needs: no membership tests
+        if not dirty:
+            heap = []
+        elif every:
+            heap = sorted(dirty)
+        elif len(dirty) * 4 < len(need_t):
+            heap = sorted(dirty.intersection(need_s))
+        else:
+            heap = [i for i in need_t if i in dirty]
+        queued = self._queued  # kept and cleared, not made per evaluation
+        queued.update(heap)
         events = self.events
-        listening = events.any_listeners()
+        listening = events.any_listeners()  # no payloads built when nobody listens
         emit_state = listening and events.has_listeners("node_state")
         emit_prog = listening and events.has_listeners("progress")
         if listening and events.has_listeners("evaluation_started"):
@@ -963,8 +976,7 @@ class Evaluator:
         run_node = self._run_node
         is_set = cancel.is_set if cancel is not None else None
         pop, push = heapq.heappop, heapq.heappush
-        every = len(need_t) == len(entries)  # nothing outside the targets' needs: no membership tests
-        pending = self._pending = {}  # results for the cache by key, stored together at the end
+        pending = self._pending  # results for the cache by key, stored together at the end
         done = 0
         cancelled = False
         nxt = -1  # the next node when it is smaller than every queued one (a chain needs no heap)
@@ -1009,11 +1021,14 @@ class Evaluator:
         finally:
             if pending:
                 self.cache.put_many(pending)
-            self._pending = {}
+                pending.clear()
+            queued.clear()
         if cancelled:
             dirty.update(heap)  # the node cancelled is still dirty, and the ones queued behind it
             if nxt >= 0:
                 dirty.add(nxt)
+        elif not dirty:
+            dirty.clear()  # an emptied set keeps its table: iterating it would cost what it once held
         self.last_cancelled = cancelled
         result = self._view_states()
         if listening and events.has_listeners("evaluation_finished"):
@@ -1190,9 +1205,9 @@ class Evaluator:
         """
         if self._runner == threading.get_ident():
             raise RuntimeError("evaluate() was called from inside an evaluation (an event callback or a compute)")
-        targets = self._check_targets(targets)
-        snap = self._snapshot()
-        own = self._new_request()
+        if targets is not None:
+            targets = self._check_targets(targets)
+        snap, own = self._new_request()
         cancel = _AnyEvent(own, cancel_event) if cancel_event is not None else own
         return self._run(snap, targets, bool(run_exports), cancel)
 
@@ -1210,13 +1225,12 @@ class Evaluator:
         nodes and gives the states so far, the rest ``stale``).
         """
         targets = self._check_targets(targets)
-        snap = self._snapshot()
-        own = self._new_request()
+        snap, own = self._new_request()
         cancel = _AnyEvent(own, cancel_event) if cancel_event is not None else own
         if self._executor is None:
             self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hyparflow-eval")
         fut = self._executor.submit(self._run, snap, targets, bool(run_exports), cancel)
-        with self._req_lock:
+        with self._lock:
             self._req_future = fut
         return fut
 
@@ -1228,20 +1242,22 @@ class Evaluator:
                     self.graph.node(t)  # KeyError naming close ids
         return targets
 
-    def _new_request(self) -> _Flag:
+    def _new_request(self) -> tuple[_Snapshot, _Flag]:
+        """A snapshot of the graph and a new request's cancel flag (one lock for both); cancels the older request."""
         ev = _Flag()
-        with self._req_lock:
+        with self._lock:
+            snap = self._snapshot_locked()
             old, oldf = self._req_cancel, self._req_future
             self._req_cancel, self._req_future = ev, None
         if old is not None:
             old.set()
         if oldf is not None:
             oldf.cancel()
-        return ev
+        return snap, ev
 
     def cancel(self) -> None:
         """Cancel the running or queued request, if any."""
-        with self._req_lock:
+        with self._lock:
             ev, fut = self._req_cancel, self._req_future
         if ev is not None:
             ev.set()

@@ -100,7 +100,7 @@ class Events:
 
     def any_listeners(self) -> bool:
         """Whether any callback is connected at all (one check before a hot loop)."""
-        return bool(self._any) or any(self._callbacks.values())
+        return bool(self._any or self._callbacks)  # a name's list is removed with its last callback
 
     def has_listeners(self, name: str) -> bool:
         """Whether emitting ``name`` would call anything (lets hot loops skip building payloads)."""
