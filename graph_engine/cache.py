@@ -123,12 +123,10 @@ class Cache:
         >>> c.key((b"type", b"params", False)) == k, c.key((b"type", b"params", True)) == k
         (True, False)
         """
-        keys = self._keys
-        k = keys.get(signature)
-        if k is None:
-            if len(keys) >= self.KEY_LIMIT:
-                keys = self._forget_keys()
-            k = keys.setdefault(signature, next(self._next_key))
+        new = next(self._next_key)  # spent whether or not it is needed: keys only have to differ
+        k = self._keys.setdefault(signature, new)  # one hash of the signature, not two
+        if k == new and len(self._keys) > self.KEY_LIMIT:
+            self._forget_keys()[signature] = k
         return k
 
     def _forget_keys(self) -> dict:
@@ -157,13 +155,13 @@ class Cache:
     def lookup(self, signature: tuple) -> tuple[int, Any]:
         """``(key(signature), the value stored under it or None)``; a signature never seen before is
         not looked up (nothing can be stored under a new key)."""
-        keys = self._keys
-        k = keys.get(signature)
-        if k is None:
-            if len(keys) >= self.KEY_LIMIT:
-                keys = self._forget_keys()
+        new = next(self._next_key)
+        k = self._keys.setdefault(signature, new)  # one hash of the signature, not two
+        if k == new:
+            if len(self._keys) > self.KEY_LIMIT:
+                self._forget_keys()[signature] = k
             self.misses += 1
-            return keys.setdefault(signature, next(self._next_key)), None
+            return k, None
         item = self._d.get(k)
         if item is None:
             self.misses += 1
@@ -205,20 +203,24 @@ class Cache:
 
     def put_many(self, items: dict) -> None:
         """Store each ``key: (value, nbytes)`` of ``items`` (one lock for all: an evaluation's results)."""
-        with self._lock:
+        lock = self._lock
+        lock.acquire()  # rather than ``with``: a third of the cost, once per evaluation
+        try:
             d = self._d
             budget = self._budget
             added = 0
-            for key, (value, n) in items.items():
-                old = d.pop(key, None)
-                if old is not None:
-                    added -= old[1]
+            for key, item in items.items():
+                if key in d:
+                    added -= d.pop(key)[1]
+                n = item[1]
                 if n <= budget:
-                    d[key] = (value, n)
+                    d[key] = item
                     added += n
             self._bytes += added
             if self._bytes > budget:
                 self._evict()
+        finally:
+            lock.release()
 
     def _evict(self) -> None:
         d = self._d
