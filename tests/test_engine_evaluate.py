@@ -224,6 +224,43 @@ def test_topology_change_reuses_results(g):
     assert ev.value("c", "value") == 12.0
 
 
+def test_param_changes_keep_the_plan_and_a_later_link_is_honoured(g):
+    diamond(g)
+    ev = Evaluator(g)
+    ev.evaluate()
+    plan = ev._plan
+    for v in (2.0, 3.0, 4.0):  # params only: the plan holds, only the changed node's entry is read again
+        g.set_param("s1", "value", v)
+        states = ev.evaluate()
+        assert ev._plan is plan and ev.value("b", "value") == v + 2.0 and not states["b"].cached
+    # negative control: a link added after those evaluations is a new topology, and it is honoured
+    g.add_node("t.number", "s3", params={"value": 10.0})
+    g.link("s3.value", "b.b", replace=True)
+    states = ev.evaluate()
+    assert ev._plan is not plan and states["b"].status == "ok"
+    assert ev.value("b", "value") == 4.0 + 2.0 + 10.0
+    g.set_param("s3", "value", 20.0)  # and the new plan serves param changes again
+    ev.evaluate()
+    assert ev.value("b", "value") == 26.0
+
+
+def test_states_view_shows_each_evaluation_and_stale_nodes(g):
+    diamond(g)
+    ev = Evaluator(g)
+    first = ev.evaluate()
+    assert first["b"].status == "ok" and dict(first) == ev.states()
+    g.set_param("s1", "value", 0.5)
+    second = ev.evaluate()
+    assert not second["b"].cached and dict(second) == ev.states() and ev.value("b", "value") == 2.5
+    assert first["b"] == second["b"]  # a view of the evaluator's results: the later evaluation shows through
+    g.set_param("s1", "value", 8.0)
+    partial = ev.evaluate(["c"])  # a and b are left dirty: their states say stale
+    assert partial["a"].status == "stale" and partial["b"].status == "stale" and partial["c"].status == "ok"
+    full = ev.evaluate()
+    assert full["b"].status == "ok" and ev.value("b", "value") == 10.0
+    assert dict(full) == ev.states()
+
+
 def test_lru_eviction_by_memory_budget(g):
     g.add_node("t.array", "arr", params={"n": 1000})  # 8000 bytes each
     cache = Cache(budget_bytes=20_000)
