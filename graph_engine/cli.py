@@ -543,6 +543,8 @@ def _param_entry(p) -> dict:
         entry["min_count"] = p.min_count
     if p.kind == "rows":
         entry.update(width=p.width, max_rows=p.max_rows)
+    if p.deprecated:
+        entry["deprecated"] = True
     return entry
 
 
@@ -571,7 +573,8 @@ def cmd_nodes(args) -> int:
                 rng = f" {'(' if p['min_exclusive'] else '['}{lo}, {hi}{')' if p['max_exclusive'] else ']'}"
             choices = f" {p['choices']}" if p["choices"] else ""
             unit = f" {p['unit']}" if p["unit"] else ""
-            _out(f"    param  {p['name']}: {p['kind']} = {p['default']!r}{rng}{choices}{unit}"
+            old = " (deprecated)" if p.get("deprecated") else ""
+            _out(f"    param  {p['name']}: {p['kind']} = {p['default']!r}{rng}{choices}{unit}{old}"
                  + (f" — {p['doc']}" if p["doc"] else ""))
         for o in entry["outputs"]:
             unit = f" [{o['unit']}]" if o["unit"] else ""

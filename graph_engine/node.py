@@ -116,6 +116,9 @@ class Param:
     Values are stored in graph files as JSON (vectors, points and rows as lists).
     ``min_exclusive`` / ``max_exclusive`` make a bound open: the value must be
     strictly above ``min`` / below ``max`` (alpha in (0, pi/2)).
+    ``deprecated=True`` marks a param kept for old files: it is still read from files
+    and ``--set``, validated, passed to ``compute`` and saved like any other;
+    ``hyparflow nodes`` lists it as ``(deprecated)`` and an editor may hide it.
     """
 
     name: str
@@ -132,6 +135,7 @@ class Param:
     max_exclusive: bool = False  # the value must be < max, not <= max
     width: int = 0  # for kind "rows": the numbers in every row (>= 1)
     max_rows: int = 10_000  # for kind "rows": most rows accepted
+    deprecated: bool = False  # kept for old files: accepted and saved, listed as deprecated
 
     def __post_init__(self):
         if self.kind not in _KIND_TYPES:

@@ -52,7 +52,7 @@ class Smoothness(Node):
     type_id = "analyze.smoothness"
     inputs = (In("net", NET, doc="any quad net"),)
     params = (
-        Param("samples", "int", 5, min=1, max=65, doc="deprecated, ignored: the angle is taken over the whole edge"),
+        Param("samples", "int", 5, min=1, max=65, deprecated=True, doc="ignored: the angle spans the whole edge"),
         Param("tolerance", "float", 1e-8, min=0.0, doc="warn when a certificate exceeds this"),
     )
     outputs = (

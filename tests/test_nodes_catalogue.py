@@ -53,9 +53,38 @@ def test_text_catalogue_writes_open_bounds_with_parentheses(capsys):
     assert "    param  tolerance: float = 1e-08 [0.0, ]" in out
 
 
+def test_deprecated_params_are_marked_in_the_catalogue(catalogue, capsys):
+    assert catalogue["analyze.smoothness"]["samples"]["deprecated"] is True
+    marked = {(t, name) for t, params in catalogue.items() for name, p in params.items() if "deprecated" in p}
+    assert marked == {("analyze.smoothness", "samples")}  # the others carry no mark
+    assert cli.main(["nodes"]) == 0
+    out = capsys.readouterr().out
+    assert "    param  samples: int = 5 [1, 65] (deprecated) — ignored" in out
+    assert out.count("(deprecated)") == 1  # the other params are not marked
+
+
+def test_a_deprecated_param_is_still_read_set_and_saved(tmp_path, capsys):
+    from graph_engine import Graph, default_registry, load, save
+
+    g = Graph(default_registry())
+    g.add_node("net.thomsen", "t")
+    g.add_node("transform.lelievre", "f")
+    g.add_node("analyze.smoothness", "s", params={"samples": 9})
+    g.link("t.net", "f.normals")
+    g.link("f.net", "s.net")
+    g.set_input("samples", "s.samples")
+    path = save(g, tmp_path / "g.json")
+    assert json.loads(path.read_text())["nodes"][2]["params"]["samples"] == 9
+    assert load(path).node("s").params["samples"] == 9
+    assert cli.main(["run", str(path), "--set", "samples=3", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["nodes"]["s"]["state"] == "ok"
+    assert cli.main(["run", str(path), "--set", "samples=0"]) != 0  # still validated: below its min
+    assert "samples" in capsys.readouterr().err
+
+
 def test_smoothness_samples_is_deprecated_accepted_and_ignored(catalogue):
     samples = catalogue["analyze.smoothness"]["samples"]
-    assert samples["doc"].startswith("deprecated")
+    assert samples["deprecated"] is True and samples["doc"].startswith("ignored")
     i, j = np.meshgrid(np.arange(4.0), np.arange(5.0), indexing="ij")
     pts = np.stack([i, j, i * j], -1)
     pts[1, 2, 2] += 0.2  # not smooth: every certificate is nonzero somewhere
