@@ -15,7 +15,7 @@ import numpy as np
 
 from ._text import float_row_blocks, int_row_blocks
 
-__all__ = ["write_obj", "write_ply", "write_stl", "write_vtp", "CHUNK_ROWS"]
+__all__ = ["write_obj", "write_ply", "ply_index_type", "write_stl", "write_vtp", "CHUNK_ROWS"]
 
 CHUNK_ROWS = 100_000
 """Vertices or faces formatted per chunk."""
@@ -86,9 +86,27 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
             file.write(block)
 
 
+def ply_index_type(count: int) -> tuple[str, str]:
+    """The PLY type of the face indices of a mesh of ``count`` vertices: its name in the header and numpy code.
+
+    >>> ply_index_type(3), ply_index_type(2**31), ply_index_type(2**31 + 1), ply_index_type(2**32)
+    (('int', '<i4'), ('int', '<i4'), ('uint', '<u4'), ('uint', '<u4'))
+    >>> ply_index_type(2**32 + 1)
+    Traceback (most recent call last):
+    ...
+    ValueError: a PLY face index is at most 32 bits: a mesh of 4,294,967,297 vertices cannot be written as .ply
+    """
+    if count <= 2**31:
+        return "int", "<i4"
+    if count <= 2**32:
+        return "uint", "<u4"
+    raise ValueError(f"a PLY face index is at most 32 bits: a mesh of {count:,} vertices cannot be written as .ply")
+
+
 def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None, *, comment: str = "",
               reverse: bool = False, check=None) -> None:
-    """Binary little-endian PLY: vertex x y z (and nx ny nz) as float64 ("double"), faces as uchar + int32 lists.
+    """Binary little-endian PLY: vertex x y z (and nx ny nz) as float64 ("double"), faces as uchar + int32 lists
+    (uint32 from 2^31 vertices on; a mesh of more than 2^32 vertices cannot be a PLY and is refused).
 
     Examples
     --------
@@ -105,7 +123,8 @@ def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     head += [f"element vertex {len(v)}", "property double x", "property double y", "property double z"]
     if normals is not None:
         head += ["property double nx", "property double ny", "property double nz"]
-    head += [f"element face {len(f)}", "property list uchar int vertex_indices", "end_header"]
+    name, code = ply_index_type(len(v))
+    head += [f"element face {len(f)}", f"property list uchar {name} vertex_indices", "end_header"]
     file.write(("\n".join(head) + "\n").encode("ascii", "replace"))
     cols = 6 if normals is not None else 3
     for a, b in _chunks(len(v), check):
@@ -115,7 +134,7 @@ def write_ply(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
             block[:, 3:] = _signed(np.asarray(normals[a:b], dtype=np.float64), reverse)
         file.write(block.tobytes())
     k = f.shape[1]
-    rec = np.dtype([("n", "u1"), ("idx", "<i4", (k,))])
+    rec = np.dtype([("n", "u1"), ("idx", code, (k,))])
     for a, b in _chunks(len(f), check):
         block = np.empty(b - a, dtype=rec)
         block["n"] = k
