@@ -13,8 +13,10 @@ it); input ``handles`` takes rows of the same form that pull more gently (a
 pin overrides a handle on its vertex). Moving a pin and evaluating again
 re-fits from the last solution of this node (kept in the engine's cache, with
 its closest points and its best single hypar), which converges in a few
-iterations; a warm start that does not converge (or ends with singular faces)
-falls back to the cold start.
+iterations; a warm start that does not converge falls back to the cold start.
+No solve folds the net (a barrier keeps every co-normal star turned one way,
+fig. 3); pins that only a folded surface meets are held short, and the node
+warns, naming the vertex and how far short it stays.
 """
 from __future__ import annotations
 
@@ -223,7 +225,9 @@ class Fit(Node):
             raise NodeError(msg) from None
         if cache is not None:
             cache.put(key, res)
-        if not res.converged:
+        for msg in kernel.fit_messages(res, " m"):
+            ctx.warn(f"param 'pins': {msg}" if msg.startswith("the pin") else f"construct.fit: {msg}")
+        if not res.converged and not res.folded:
             ctx.warn(f"construct.fit: stopped after max_iterations = {max_iterations} before the tolerance was met "
                      f"(rms {res.rms:.3g})")
         rep = res.report

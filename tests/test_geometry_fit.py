@@ -449,3 +449,65 @@ def test_bad_input_is_named():
         F.fit(target, 5, 5, weights=F.FitWeights(surface=-1))
     with pytest.raises(GeometryError, match="tolerance must lie in"):
         F.fit(target, 5, 5, tolerance=0.0)
+
+
+# --------------------------------------------------------------------------- folds
+
+
+def patch_normal_sides(net) -> np.ndarray:
+    """The side of each patch's normal (at its centre) with respect to the mean normal: +1 or -1 per patch."""
+    f = np.asarray(net.points if hasattr(net, "points") else net)
+    nrm = np.cross(f[1:, 1:] - f[:-1, :-1], f[:-1, 1:] - f[1:, :-1]).reshape(-1, 3)
+    return np.sign(nrm @ nrm.sum(axis=0))
+
+
+def test_the_fold_detector_flags_a_folded_net():
+    """Negative control: a co-normal net whose generator turns back is a net whose patches fold over."""
+    target = roof(37, 29)
+    net = F.fit(target, 11, 9).net
+    assert len(F.folded_faces(net)) == 0 and (patch_normal_sides(net) > 0).all()
+    u, v = net.conormals.u.copy(), net.conormals.v.copy()
+    u[6] = 2 * u[5] - u[6]  # du_5 reversed: the faces of row 5 turn their co-normal stars the other way
+    u[7:] += u[6] - net.conormals.u[6]
+    folded = g.AffineMinimalNet(g.lelievre(g.TranslationalNet(u, v), warn=False), g.TranslationalNet(u, v))
+    faces = F.folded_faces(folded)
+    assert sorted({int(i) for i in faces[:, 0]}) == [5] and len(faces) == 8
+    assert g.smoothness(folded)["c1_angle"] > 3.0  # the join across row 5's edges: the surface turned over
+    assert (patch_normal_sides(folded) < 0).sum() == 8
+
+
+def test_a_far_pin_moves_the_surface_without_folding_it():
+    """A pin 3 m up (a tenth of the size) is met by a net that does not fold (the star barrier keeps every
+    co-normal star turned one way), dragged there and from scratch; a moderate pin (1 %) lands as before."""
+    target = roof(37, 29)
+    tol = 1e-5
+    cold = F.fit(target, 11, 9, tolerance=tol)
+    p = cold.net.points[5, 4] + np.array([0.0, 0.0, 0.01 * target.scale])
+    moderate = F.fit(target, 11, 9, pins=[[5, 4, *p]], initial=cold, tolerance=tol)
+    assert moderate.start == "warm" and moderate.converged and not F.fit_messages(moderate)
+    assert np.linalg.norm(moderate.net.points[5, 4] - p) <= tol * target.scale
+    far = cold.net.points[5, 4] + np.array([0.0, 0.0, 3.0])
+    for start in (cold, None):  # dragged there, and from scratch
+        res = F.fit(target, 11, 9, pins=[[5, 4, *far]], initial=start, tolerance=tol)
+        assert len(F.folded_faces(res.net)) == 0 and (patch_normal_sides(res.net) > 0).all()
+        assert max(g.smoothness(res.net).values()) <= 1e-9
+        assert np.linalg.norm(res.net.points[5, 4] - far) <= tol * target.scale
+        assert res.converged and not res.pins_short and not F.fit_messages(res)
+
+
+def test_a_pin_beyond_reach_stops_short_of_a_fold_and_says_so():
+    """Vertex (5, 4) pinned beyond (7, 4) with (6, 4) and (7, 4) held: the row would have to turn back on
+    itself, which only a folded net does.  The fit stops short (unfolded, exactly smooth) and names the pins."""
+    target = roof(37, 29)
+    cold = F.fit(target, 11, 9)
+    f = cold.net.points
+    pins = [[6, 4, *f[6, 4]], [7, 4, *f[7, 4]], [5, 4, *(2 * f[7, 4] - f[6, 4])]]
+    res = F.fit(target, 11, 9, pins=pins, initial=cold)
+    assert len(F.folded_faces(res.net)) == 0 and (patch_normal_sides(res.net) > 0).all() and not res.folded
+    assert max(g.smoothness(res.net).values()) <= 1e-9
+    short = {v: d for v, d, _ in res.pins_short}
+    assert {v for v, _, cause in res.pins_short if cause == "fold"} >= {(5, 4), (6, 4)}
+    d54 = float(np.linalg.norm(res.net.points[5, 4] - pins[2][2:]))
+    assert short[(5, 4)] == pytest.approx(d54) and 0.1 < d54 < np.linalg.norm(f[5, 4] - pins[2][2:])
+    msg = F.fit_messages(res, " m")
+    assert f"the pin of vertex (5, 4) cannot be reached without folding the surface; held {d54:.2g} m short" in msg

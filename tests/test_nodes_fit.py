@@ -16,6 +16,7 @@ from graph_engine.fileformat import GraphFileError, dumps, load, loads, save
 from graph_engine.node import Cancelled, NodeContext, NodeError, ParamError
 from nodes import geometry as g
 from nodes.fit import Fit
+from nodes.geometry import fit as fit_kernel
 from nodes.types import Field, Mesh, Table
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -230,3 +231,36 @@ def test_scipy_is_imported_only_by_a_solve():
                             "i, j = np.meshgrid(np.arange(5.0), np.arange(5.0))\n"
                             "fit.prepare_target(np.stack([i, j, i * j], -1).reshape(-1, 3))")
     assert "scipy" in solved
+
+
+def _patch_sides(f):
+    nrm = np.cross(f[1:, 1:] - f[:-1, :-1], f[:-1, 1:] - f[1:, :-1]).reshape(-1, 3)
+    return np.sign(nrm @ nrm.sum(axis=0))
+
+
+def test_a_far_pin_on_the_shipped_roof_does_not_fold_it():
+    """The shipped roof: vertex (8, 6) pinned 3 m up (an eighth of the 24 m span) is met by an unfolded,
+    exactly smooth net; pins that only a folded net meets are held short, with a warning naming them."""
+    graph = load(EXAMPLES / "fit_roof.json")
+    ev = Evaluator(graph)
+    ev.evaluate(["fit"], run_exports=False)
+    free = ev.value("fit", "net").points
+    pin = [8, 6, *(free[8, 6] + [0.0, 0.0, 3.0]).tolist()]
+    graph.set_param("fit", "pins", [pin])
+    ev.evaluate(["fit"], run_exports=False)
+    net = ev.value("fit", "net")
+    assert max(g.smoothness(net).values()) <= 1e-9  # c1_angle included: no edge folded back
+    assert (_patch_sides(net.points) > 0).all()  # every patch's normal on one side
+    assert np.linalg.norm(net.points[8, 6] - pin[2:]) <= 1e-3
+    assert ev.state("fit").status == "ok"
+    # the row through (8, 6) asked to turn back on itself: held short, said so
+    f = free
+    graph.set_param("fit", "pins", [[9, 6, *f[9, 6]], [10, 6, *f[10, 6]], [8, 6, *(2 * f[10, 6] - f[9, 6])]])
+    ev.evaluate(["fit"], run_exports=False)
+    net = ev.value("fit", "net")
+    assert max(g.smoothness(net).values()) <= 1e-9 and len(fit_kernel.folded_faces(net)) == 0
+    short = float(np.linalg.norm(net.points[8, 6] - (2 * f[10, 6] - f[9, 6])))
+    state = ev.state("fit")
+    assert state.status == "warning"
+    assert ("param 'pins': the pin of vertex (8, 6) cannot be reached without folding the surface; "
+            f"held {short:.2g} m short") in state.messages, state.messages

@@ -36,7 +36,16 @@ What is measured (each group with a weight):
 * regularisers: ``fairness`` (second differences of the generators),
   ``spacing`` (even steps along the generators), ``ruling`` (a soft lower
   bound on the angle between the rulings) and ``star`` (co-normals kept
-  star-shaped, no singular faces, fig. 3).
+  star-shaped, no singular faces, fig. 3: a barrier that grows without bound
+  as a face nears singular).
+
+No fold.  Two neighbouring patches whose co-normal stars turn opposite ways
+have opposite normals along their shared edge: the surface folds back on
+itself (a C^1 angle of pi) while its stars stay planar and its strips
+conoidal.  Every solve holds the orientation of its start: a step that turns
+a face over is refused (a shorter one is tried), so a fit from an unfolded
+start never folds; a pin only a folded net meets is held short, and
+:func:`fit_messages` says which and by how much (``FitResult.pins_short``).
 
 The normal equations.  Every residual above depends on the vertices of one
 patch (data terms) or on u_i, u_i+1, v_j, v_j+1 (regularisers), so its
@@ -68,7 +77,8 @@ the net without them first and then holds the pins from there, as dragging
 them there would (so a file reopened with its pins gives the surface the
 drag ended on, to the tolerance in its rms).  Warm: from a given net (a
 re-fit after a small change); it is kept when it converges, and the cold
-start runs only when it does not (or ends with singular faces).  Closest points are
+start runs only when it does not (an unfolded solve that ran out of
+iterations is kept over a cold fit that folds).  Closest points are
 reused between iterations and between warm re-fits while the samples move
 less than a certified bound (:class:`~nodes.geometry._closest.Footpoints`).
 """
@@ -85,7 +95,7 @@ from ._closest import Footpoints, TriangleSet, closest_on_segments
 from .analysis import c1_defect
 from .curves import subdivide_4pt
 from .errors import GeometryError, NonFiniteError, ShapeError, as_integer, as_points, as_real
-from .lelievre import conormal_determinants, lelievre
+from .lelievre import _determinants, lelievre, singular_faces
 from .types import AffineMinimalNet, TranslationalNet
 
 __all__ = [
@@ -97,6 +107,8 @@ __all__ = [
     "hypar_start",
     "net_deviation",
     "kinked_patchwork",
+    "folded_faces",
+    "fit_messages",
     "BOUNDARY_MODES",
     "MAX_FIT_VERTICES",
 ]
@@ -111,6 +123,7 @@ Larger nets: fit a coarser one and refine it (sec. 3.4, :func:`~nodes.geometry.r
 
 _MAX_BOUNDARY_SAMPLES = 600
 _COARSE_GAIN = 1e-2  # a coarse stage stops when an iteration could gain less than 1 % of its rms
+_STAR_TAU = 0.05  # the barrier on the co-normal stars acts below this normalised determinant
 _SLOT_I = np.array([0, 1, 0, 1])  # the vertices of a patch: (0, 0), (1, 0), (0, 1), (1, 1)
 _SLOT_J = np.array([0, 0, 1, 1])
 
@@ -465,6 +478,10 @@ class _Terms:
     n_pin: int = 0
 
 
+class _FoldError(GeometryError):
+    """A step of the solve would turn a face of the co-normal net over: the net would fold (see _Level._star)."""
+
+
 class _Level:
     """Residuals and normal equations of one net size (m x n) for a :class:`_Spec`."""
 
@@ -512,15 +529,16 @@ class _Level:
 
     # -- evaluation ---------------------------------------------------------------------
 
-    def evaluate(self, x: np.ndarray, feet: Footpoints | None = None) -> _Terms:
-        """All residuals at x (``feet``: the closest-point cache of the surface samples; default the level's)."""
+    def evaluate(self, x: np.ndarray, feet: Footpoints | None = None, orient=None) -> _Terms:
+        """All residuals at x (``feet``: the closest-point cache of the surface samples, default the level's;
+        ``orient``: the orientation held, see :meth:`orientation`, default the net's own)."""
         m, n = self.m, self.n
         f = _net(x, m, n)
         rs, pids, Ys = [], [], []
         seen = self._data_terms(f, rs, pids, Ys, self.feet if feet is None else feet)
         n_data = sum(len(r) for r in rs)
         _, u, v = _unpack(x, m, n)
-        star_r, star_y = self._star(u, v)
+        star_r, star_y = self._star(u, v, orient)
         if star_r is not None:
             rs.append(star_r)
         chain_r, cols, vals = self._chains(u, v)
@@ -653,27 +671,56 @@ class _Level:
             pids.append(np.arange(Q))
             Ys.append(Y)
 
-    def _star(self, u, v):
-        """Co-normals kept star-shaped: a hinge on det(n_ij, du_i, dv_j) / (|n| |du| |dv|) (fig. 3)."""
+    def orientation(self, x: np.ndarray):
+        """(sigma, folded) of the net x: the sign of most co-normal stars, and the faces turned the other way.
+
+        A solve from x holds this orientation: a step that turns another face over (a fold) is refused.
+        """
+        _, u, v = _unpack(x, self.m, self.n)
+        D = _determinants(u, v)
+        sigma = 1.0 if (D > 0).sum() >= (D < 0).sum() else -1.0
+        return sigma, sigma * D <= 0
+
+    def _star(self, u, v, orient=None):
+        """Co-normals kept star-shaped, no singular faces (fig. 3): a barrier on s = det(n_ij, du_i, dv_j) /
+        (|n| |du| |dv|) in the orientation ``orient`` (of the start; default of u, v).
+
+        Per face, r = tau (tau - s) / s for 0 < s < tau: like the hinge tau - s near tau, and growing without
+        bound as the face nears singular, so no finite pull folds the net.  A face already turned over at the
+        start (``orient[1]``) gets the hinge, which turns it back; any other face reaching s <= 0 raises
+        :class:`_FoldError` (the step that would fold the net is refused).
+        """
         w = self.spec.weights.star
-        if not w > 0:
-            return None, None
         nn = u[:-1, None, :] + v[None, :-1, :]
         du = np.broadcast_to((u[1:] - u[:-1])[:, None, :], nn.shape)
         dv = np.broadcast_to((v[1:] - v[:-1])[None, :, :], nn.shape)
-        D = np.einsum("ijk,ijk->ij", nn, np.cross(du, dv))
+        cr = np.cross(du, dv)
+        D = np.einsum("ijk,ijk->ij", nn, cr)
+        if orient is None:
+            sigma = 1.0 if (D > 0).sum() >= (D < 0).sum() else -1.0
+            hinge = sigma * D <= 0
+        else:
+            sigma, hinge = orient
+        s = sigma * D
+        if (~hinge & (s <= 0)).any():
+            raise _FoldError("fit: the step folds the net")
+        if not w > 0:
+            return None, None
         ln, lu, lv = (np.maximum(np.linalg.norm(a, axis=-1), 1e-300) for a in (nn, du, dv))
         P = ln * lu * lv
         Dt = D / P
-        sigma = 1.0 if (Dt > 0).sum() >= (Dt < 0).sum() else -1.0
-        tau = 0.05
-        act = (tau - sigma * Dt) > 0
+        s = s / P
+        tau = _STAR_TAU
         coef = w / math.sqrt(D.size)
-        r = coef * np.where(act, tau - sigma * Dt, 0.0)
-        gn = np.cross(du, dv) / P[..., None] - Dt[..., None] * nn / (ln * ln)[..., None]
+        act = s < tau
+        bar = act & ~hinge
+        sb = np.where(bar, s, tau)
+        r = coef * np.where(bar, tau * (tau - sb) / sb, np.where(act, tau - s, 0.0))
+        drds = coef * np.where(bar, -(tau / sb) ** 2, np.where(act, -1.0, 0.0))
+        gn = cr / P[..., None] - Dt[..., None] * nn / (ln * ln)[..., None]
         gdu = np.cross(dv, nn) / P[..., None] - Dt[..., None] * du / (lu * lu)[..., None]
         gdv = np.cross(nn, du) / P[..., None] - Dt[..., None] * dv / (lv * lv)[..., None]
-        fac = (-sigma * coef * act)[..., None]
+        fac = (sigma * drds)[..., None]
         gn, gdu, gdv = gn * fac, gdu * fac, gdv * fac
         # n = u_i + v_j, du = u_i+1 - u_i, dv = v_j+1 - v_j
         Y = np.stack([gn - gdu, gdu, gn - gdv, gdv], axis=2).reshape(-1, 4, 3)
@@ -963,7 +1010,7 @@ def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance
                 pred = -float(g @ step) - 0.5 * float(step @ G @ step)
                 try:
                     trial = evaluate(x + step)
-                except NonFiniteError:
+                except (NonFiniteError, _FoldError):  # the net degenerated or folded: a shorter step
                     trial = None
                 if trial is not None and pred > 0 and trial.cost < cost:
                     rho = (cost - trial.cost) / pred
@@ -1025,8 +1072,13 @@ class _Solver:
     def solve(self, x0: np.ndarray, m: int, n: int, stage: str, tolerance: float | None = None):
         """(x, terms, converged) of Levenberg-Marquardt at size m x n."""
         lvl = self.level(m, n)
+        orient = lvl.orientation(x0)  # held: no step may fold the net
+
+        def evaluate(x):
+            return lvl.evaluate(x, orient=orient)
+
         x, terms, its, ok = _levenberg_marquardt(
-            lvl.evaluate, lvl.normal, x0, max_iterations=self.max_iterations,
+            evaluate, lvl.normal, x0, max_iterations=self.max_iterations,
             tolerance=self.tolerance if tolerance is None else tolerance, stage=stage, callback=self.callback,
             gradient=lvl.gradient)
         self.iterations += its
@@ -1173,6 +1225,8 @@ class FitResult:
     kinked: np.ndarray | None = None
     hypar_x: np.ndarray | None = field(default=None, repr=False)
     target_token: str = ""
+    pins_short: list = field(default_factory=list)  # ((i, j), distance, "fold" or "net") per pin not reached
+    folded: bool = False  # the net folds (a folded start the fit could not turn back); never so otherwise
     memo: dict = field(default_factory=dict, repr=False)  # what a warm re-fit of the same target reuses
 
 
@@ -1392,7 +1446,7 @@ def _fit(
         on its vertex; of two pins on one vertex the last counts.
     initial : AffineMinimalNet or FitResult, optional
         A warm start (same size, or resampled to it).  Kept when its solve
-        converges without singular faces; otherwise the cold start runs.  A
+        converges; otherwise the cold start runs.  A
         FitResult of the same target also lends its closest points and its
         best single hypar.
     weights : FitWeights
@@ -1486,14 +1540,18 @@ def _fit(
 
     # warm: kept when it converges by itself
     result = None
+    unfolded = []  # solves that did not converge but do not fold: kept over a cold fit that folds
     if initial is not None:
         x0 = _initial_x(initial, target, M, N)
         try:
             x, terms, ok = solver.solve(x0, M, N, "warm")
         except NonFiniteError:
-            ok = False
-        if ok and not _has_singular(x, M, N):
-            result = (x, terms, "warm", True)
+            ok, terms = False, None
+        if terms is not None and not _has_singular(x, M, N):
+            if ok:
+                result = (x, terms, "warm", True)
+            else:
+                unfolded.append((x, terms, "warm", False))
     levels = _levels(M, N)
     m0, n0 = levels[0]
     xh = memo.get("hypar_x")
@@ -1523,16 +1581,68 @@ def _fit(
         try:
             x, terms, ok = solver.solve(x, M, N, "fit pins")
         except NonFiniteError:
-            ok = False
-        if ok and not _has_singular(x, M, N):
-            result = (x, terms, "cold", ok)
+            ok, terms = False, None
+        if terms is not None and not _has_singular(x, M, N):
+            if ok:
+                result = (x, terms, "cold", ok)
+            else:
+                unfolded.append((x, terms, "cold", False))
     if result is None:  # cold: coarse to fine from the aligned hypar
         x, terms, ok = _coarse_to_fine(solver, xh, levels, tolerance)
         result = (x, terms, "cold", ok)
+        if unfolded and (_has_singular(x, M, N) or not ok):
+            # a refinement step can hand a level a folded start; an unfolded solve that ran out of iterations
+            # is the better answer then (and of unconverged ones, the lower cost)
+            best = min(unfolded, key=lambda c: c[1].cost)
+            if _has_singular(x, M, N) or best[1].cost < terms.cost:
+                result = best
     x, terms, start, ok = result
-    out = _result(target, solver, terms, start, ok, xr, levels[0], memo)
+    folded = _has_singular(x, M, N)
+    out = _result(target, solver, terms, start, ok and not folded, xr, levels[0], memo)
+    out.folded = folded
+    out.pins_short = _pins_short(solver.level(M, N), x, out.net.points, pn, tolerance * target.scale)
     out.hypar_x = xh
     out.memo.update(key=key, feet=final.feet.copy(), hypar_x=xh, hypar_key=hkey)
+    return out
+
+
+def _pins_short(level: _Level, x: np.ndarray, f: np.ndarray, pins: np.ndarray, reach: float) -> list:
+    """((i, j), distance, cause) of the pins whose vertex stays farther than ``reach`` from its point.
+
+    The cause: ``"fold"`` when the net is held at the star barrier (a face of the co-normal net nearer singular
+    than the barrier lets it be unpulled: meeting the pin would turn the surface over), ``"net"`` otherwise (the
+    pins ask for what no affine minimal net does, a non-planar vertex star).
+    """
+    out = []
+    if not len(pins):
+        return out
+    short = np.linalg.norm(f[pins[:, 0].astype(int), pins[:, 1].astype(int)] - pins[:, 2:5], axis=1)
+    if not (short > reach).any():
+        return out
+    _, u, v = _unpack(x, level.m, level.n)
+    nn = u[:-1, None, :] + v[None, :-1, :]
+    du, dv = (u[1:] - u[:-1])[:, None, :], (v[1:] - v[:-1])[None, :, :]
+    D = _determinants(u, v)
+    P = np.linalg.norm(nn, axis=-1) * np.linalg.norm(du, axis=-1) * np.linalg.norm(dv, axis=-1)
+    s = np.abs(D) / np.maximum(P, 1e-300)
+    cause = "fold" if float(s.min()) < _STAR_TAU else "net"
+    for (i, j), d in zip(pins[:, :2].astype(int), short):
+        if d > reach:
+            out.append(((int(i), int(j)), float(d), cause))
+    return out
+
+
+def fit_messages(result: FitResult, unit: str = "") -> list[str]:
+    """What a user should know about a fit, in words: pins not reached (and why), a folded net.
+
+    ``unit``: appended to lengths (world units), e.g. ``" m"``.
+    """
+    out = []
+    for (i, j), d, cause in result.pins_short:
+        why = "without folding the surface" if cause == "fold" else "by an affine minimal net (with the other pins)"
+        out.append(f"the pin of vertex ({i}, {j}) cannot be reached {why}; held {d:.2g}{unit} short")
+    if result.folded:
+        out.append(f"the net folds over at {len(folded_faces(result.net))} face(s) (a folded start not turned back)")
     return out
 
 
@@ -1575,9 +1685,35 @@ def _relabel(x: np.ndarray, M: int, N: int, reverse_i: bool, reverse_j: bool) ->
 
 
 def _has_singular(x: np.ndarray, M: int, N: int) -> bool:
+    """Whether the net x folds: its co-normal stars not all turned one way (fig. 3; see :func:`folded_faces`)."""
     c, u, v = _unpack(x, M, N)
-    d = conormal_determinants(TranslationalNet(u, v))
+    d = _determinants(u, v)
     return not ((d > 0).all() or (d < 0).all())
+
+
+def folded_faces(net: AffineMinimalNet) -> np.ndarray:
+    """The (k, 2) faces (i, j) where an affine minimal net folds over: the surface turned back on itself.
+
+    At a vertex the four patches' normals are -det(n_ij, du_i, dv_j) n_ij (eq. 5: the edges are
+    n_i+1,j x n_ij and n_ij x n_i,j+1), so two neighbouring patches whose co-normal stars turn opposite ways
+    (fig. 3) have opposite normals along their shared edge: a C1 join at an angle of pi, which the smoothness
+    certificates of a net with planar stars and conoidal strips do not see as a kink.  These are the faces
+    turned against the majority, or singular (determinant 0).  An empty array: the net does not fold.
+
+    Examples
+    --------
+    >>> from nodes.geometry.lelievre import lelievre_net
+    >>> n = TranslationalNet([[0, 0, 1], [1, 0, 1], [2, 0, 1]], [[0, 0, 0], [0, 1, 0], [0, 2, 0]])
+    >>> folded_faces(lelievre_net(n)).shape
+    (0, 2)
+    >>> n2 = TranslationalNet([[0, 0, 1], [1, 0, 1], [0, 0, 1]], [[0, 0, 0], [0, 1, 0], [0, 2, 0]])
+    >>> folded_faces(lelievre_net(n2, warn=False)).tolist()  # u turns back: row 1 of faces is turned over
+    [[1, 0], [1, 1]]
+    """
+    if not isinstance(net, AffineMinimalNet) or net.conormals is None:
+        raise GeometryError(f"folded_faces: expected an affine minimal net with its co-normals, got "
+                            f"{type(net).__name__}")
+    return singular_faces(net.conormals, rtol=0.0)
 
 
 def _initial_x(initial, target: FitTarget, M: int, N: int) -> np.ndarray:
