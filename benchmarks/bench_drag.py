@@ -7,14 +7,26 @@ and dragged ``--steps`` times (2 px up each) through the view widget's own
 mouse events; each step waits for its result before the next. Printed:
 
 * ``drag_step_ms`` (median) and ``drag_step_max_ms``: from the mouse event to
-  the evaluated result (the graph's evaluation done: the fit re-solved warm from
-  its last solution, and the nodes downstream of it), render excluded;
-  goal <= 100;
-* ``drag_to_pixels_ms`` (median) and ``drag_to_pixels_max_ms``: to the frame
-  that shows the new net (previews built and rendered);
+  the fit's new net in the viewport's data (the fit re-solved warm from its
+  last solution, alone, and its preview built and handed to the viewport),
+  render excluded; goal <= 100;
+* ``drag_full_ms``: to the end of the whole evaluation (the nodes downstream
+  of the fit too, which follow the fit's net on screen);
+* ``drag_to_pixels_ms``: to the frame that shows the new net (rendered);
+* ``breakdown_*_ms`` (medians), the step's timeline: ``edit`` (the mouse event
+  handled: the pin set through the undo stack, up to the evaluation request),
+  ``queue`` (request to the worker starting), ``fit_solve`` (the fit's compute),
+  ``fit_engine`` (the rest of the worker's time to the fit's result),
+  ``deliver`` (worker to GUI thread), ``preview`` (the net's preview built and in
+  the viewport), ``downstream`` and ``node_<id>`` (computes after the fit);
 * ``fit_warm_step_ms``: in the same run, the same pins set on the library node
   alone (``Fit.compute`` with its cache: the warm re-solve the studio waits
-  for at least), and the ratio ``drag_step_over_fit``.
+  for at least), the ratio ``drag_step_over_fit`` and the difference
+  ``drag_studio_adds_ms``.
+
+Each step waits for everything before the next, so the follow-up of the
+downstream nodes is never superseded here (a faster drag cancels it: see the
+studio's tests).
 
 Absolute times on a shared machine vary by 2x: the goal is reported with the
 load average, never asserted.
@@ -83,25 +95,74 @@ def studio_drag(app, args) -> dict:
     w.vertex_drag.set_enabled(True)
     vp, view = w.viewport, w.viewport.view_widget
     _spin(app, lambda: idle() and not vp._timer.isActive())
+    ev = w.evaluation.evaluator
+    mid = (args.size // 2, args.size // 2)
+
+    # the timeline of each step: GUI-thread signals and the evaluation worker's own events
+    marks: dict[str, float] = {}
+    computes: dict[str, float] = {}
+
+    def on_worker_start(targets):  # worker thread
+        marks.setdefault("worker_start", time.perf_counter())
+
+    def on_worker_state(node_id, state):  # worker thread
+        if node_id == "fit":
+            marks.setdefault("fit_done", time.perf_counter())
+        if not state.cached and state.status in ("ok", "warning"):
+            computes[node_id] = computes.get(node_id, 0.0) + state.time
+
+    def net_in_view() -> bool:
+        """The fit's evaluated net (for the pins as they are now) is in the viewport's data."""
+        st = ev.state("fit")
+        if not st.ok:
+            return False
+        p = np.asarray(ev.values("fit")["net"].points)[mid]
+        for data in vp.actors_for("fit").values():
+            pts = np.asarray(getattr(data, "points", np.zeros((0, 3))))
+            if len(pts) and float(np.min(np.linalg.norm(pts - p, axis=1))) < 1e-9:
+                return True
+        return False
+
+    def on_shown():
+        if "shown" not in marks and "t0" in marks and net_in_view():
+            marks["shown"] = time.perf_counter()
+
+    offs = [ev.events.connect("evaluation_started", on_worker_start),
+            ev.events.connect("node_state", on_worker_state)]
+    w.evaluation.started.connect(lambda: marks.setdefault("request", time.perf_counter()))
+    w.evaluation.node_state.connect(
+        lambda node_id, _s: marks.setdefault("fit_gui", time.perf_counter()) if node_id == "fit" else None)
+    vp.notes_changed.connect(on_shown)
     renders: list[float] = []
     vp.rendered.connect(lambda: renders.append(time.perf_counter()))
 
     net = np.array(w.evaluation.values("fit")["net"].points)
-    mid = (args.size // 2, args.size // 2)
     x, y = vp.project(net[mid])[0]
     undo = w.undo_stack.count()
     _mouse(view, "press", x, y)
     assert w.vertex_drag.drag is not None, "the press did not take the vertex"
-    to_result, to_pixels, pins_seq = [], [], []
+    steps, pins_seq = [], []
     for k in range(1, args.steps + 1):
-        t0 = time.perf_counter()
+        marks.clear()
+        computes.clear()
+        t0 = marks["t0"] = time.perf_counter()
         _mouse(view, "move", x, y - 2.0 * k)
+        _spin(app, lambda: "shown" in marks)
         _spin(app, lambda: not (w._eval_timer.isActive() or w.evaluation.busy))
-        to_result.append(time.perf_counter() - t0)
+        full = time.perf_counter()
         _spin(app, lambda: idle() and not vp._timer.isActive())
-        to_pixels.append((renders[-1] if renders and renders[-1] > t0 else time.perf_counter()) - t0)
+        pixels = renders[-1] if renders and renders[-1] > t0 else time.perf_counter()
+        steps.append({"step": marks["shown"] - t0, "full": full - t0, "pixels": pixels - t0,
+                      "edit": marks["request"] - t0, "queue": marks["worker_start"] - marks["request"],
+                      "fit_solve": computes.get("fit", 0.0),
+                      "fit_engine": marks["fit_done"] - marks["worker_start"] - computes.get("fit", 0.0),
+                      "deliver": marks["fit_gui"] - marks["fit_done"], "preview": marks["shown"] - marks["fit_gui"],
+                      "downstream": sum(v for n, v in computes.items() if n != "fit"),
+                      "nodes": {n: v for n, v in computes.items() if n != "fit"}})
         pins_seq.append(list(w.graph.node("fit").params["pins"]))
     _mouse(view, "release", x, y - 2.0 * args.steps)
+    for off in offs:
+        off()
     assert w.undo_stack.count() == undo + 1, "the drag was not one undo step"
     f = np.array(w.evaluation.values("fit")["net"].points)
     from nodes.geometry.analysis import smoothness
@@ -110,7 +171,7 @@ def studio_drag(app, args) -> dict:
     target = np.array(pins_seq[-1][0][2:])
     moved = float(np.linalg.norm(f[mid] - net[mid]))
     w.hide()  # (closing would ask about the unsaved drag)
-    return {"to_result": to_result, "to_pixels": to_pixels, "pins": pins_seq, "certificate": certificate,
+    return {"steps": steps, "pins": pins_seq, "certificate": certificate,
             "reached": float(np.linalg.norm(f[mid] - target)), "moved": moved}
 
 
@@ -150,16 +211,26 @@ def main(argv=None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     got = studio_drag(app, args)
     alone = fit_alone(got["pins"], args.size)
-    ms = lambda s: 1e3 * s  # noqa: E731
-    step, pix, fit = (ms(statistics.median(v)) for v in (got["to_result"], got["to_pixels"], alone))
+    steps = got["steps"]
+
+    def med(key):
+        return 1e3 * statistics.median(st[key] for st in steps)
+
+    step, fit = med("step"), 1e3 * statistics.median(alone)
+    step_max = 1e3 * max(st["step"] for st in steps)
     print(f"drag_step_ms={step:.1f}")
-    print(f"drag_step_max_ms={ms(max(got['to_result'])):.1f}")
-    print(f"drag_to_pixels_ms={pix:.1f}")
-    print(f"drag_to_pixels_max_ms={ms(max(got['to_pixels'])):.1f}")
+    print(f"drag_step_max_ms={step_max:.1f}")
+    print(f"drag_full_ms={med('full'):.1f}")
+    print(f"drag_to_pixels_ms={med('pixels'):.1f}")
     print(f"fit_warm_step_ms={fit:.1f}")
-    print(f"fit_warm_step_max_ms={ms(max(alone)):.1f}")
+    print(f"fit_warm_step_max_ms={1e3 * max(alone):.1f}")
     print(f"drag_step_over_fit={step / fit:.2f}")
-    print(f"drag_goal_met={ms(max(got['to_result'])) <= 100}")
+    print(f"drag_studio_adds_ms={step - fit:.1f}")
+    print(f"drag_goal_met={step_max <= 100}")
+    for key in ("edit", "queue", "fit_solve", "fit_engine", "deliver", "preview", "downstream"):
+        print(f"breakdown_{key}_ms={med(key):.1f}")
+    for node in sorted({n for st in steps for n in st["nodes"]}):
+        print(f"breakdown_node_{node}_ms={1e3 * statistics.median(st['nodes'].get(node, 0.0) for st in steps):.1f}")
     print(f"drag_vertex_moved_m={got['moved']:.3f}")
     print(f"drag_vertex_off_pin_m={got['reached']:.2e}")
     print(f"drag_smoothness_certificate={got['certificate']:.1e}")

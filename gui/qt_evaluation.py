@@ -14,6 +14,14 @@ worker thread; they reach the GUI thread as queued Qt signals, as does the
 end of the request. :meth:`QtEvaluation.cancel` stops the running evaluation
 between nodes (and inside nodes that check) and drops the waiting request.
 
+A request may name nodes to evaluate **first** (``request(first=[...])``, what a
+vertex drag does for the fit it shapes): they are evaluated alone (with what
+they need), reported, and then the rest follows as a second evaluation. That
+follow-up is superseded by the next such request: it is cancelled between
+nodes (its unfinished nodes stay ``stale``, never failed) and the new request
+runs its first nodes at once. The last request's follow-up runs to its end,
+so the graph ends as one evaluation of everything would leave it.
+
 No event loop runs inside this class: another document (:meth:`set_graph`)
 gets a fresh evaluator at once while the old one's worker finishes its node
 unobserved, and :meth:`shutdown` blocks (without processing events) until the
@@ -72,6 +80,9 @@ class QtEvaluation(QObject):
         self._number = 0
         self._running: tuple[int, threading.Event, float] | None = None
         self._pending: dict | None = None
+        self._follow: dict | None = None     # the rest of a request whose first nodes are running
+        self._running_rest: dict | None = None  # the running evaluation is such a rest (the next first supersedes it)
+        self._superseded = False
         self._future = None
         self.evaluator = None
         self.graph = None
@@ -99,6 +110,7 @@ class QtEvaluation(QObject):
             off()
         self._release_evaluator()
         self._running = None    # its end, when it comes, names a request that is no longer running
+        self._running_rest = self._follow = None
         self._future = None
         self.graph = graph
         self.evaluator = Evaluator(graph, out_dir=self.out_dir)
@@ -120,18 +132,36 @@ class QtEvaluation(QObject):
         self._progress_relay.emit(running[0] if running else 0, int(done), int(total), str(node_id or ""))
 
     # -- requests ---------------------------------------------------------------------------------
-    def request(self, targets=None, *, run_exports: bool = False) -> None:
-        """Evaluate ``targets`` (None: every node) of the graph as it is when the evaluation starts."""
+    def request(self, targets=None, *, run_exports: bool = False, first=None) -> None:
+        """Evaluate ``targets`` (None: every node) of the graph as it is when the evaluation starts.
+
+        ``first``: node ids evaluated before the rest, in an evaluation of their own (their
+        states and values are in as soon as it ends); a running follow-up of an earlier
+        request with ``first`` is cancelled to make way.
+        """
         self.requests += 1
-        req = {"targets": None if targets is None else list(targets), "run_exports": bool(run_exports)}
+        req = {"targets": None if targets is None else list(targets), "run_exports": bool(run_exports),
+               "first": None if first is None else list(first)}
         if self._running is None:
             self._start(req)
-        else:
-            if self._pending is not None:
-                req = _merge_requests(self._pending, req)
-            self._pending = req
+            return
+        if self._pending is not None:
+            req = _merge_requests(self._pending, req)
+        self._pending = req
+        if req["first"] is not None and self._running_rest is not None:
+            self._pending = _merge_requests(self._running_rest, req)  # what the rest still had to do
+            self._running_rest = None
+            self._superseded = True
+            self._running[1].set()  # the rest of the last step gives way; its nodes stay stale
 
     def _start(self, req: dict) -> None:
+        if self._follow is not None:  # a request's rest still to do: the next request carries it
+            req, self._follow = _merge_requests(self._follow, req), None
+        self._running_rest = req if req.pop("rest", False) else None
+        if req.get("first") is not None:
+            first = req["first"]
+            self._follow = {"targets": req["targets"], "run_exports": req["run_exports"], "first": None, "rest": True}
+            req = {"targets": first, "run_exports": False, "first": None}
         was_busy = self._running is not None
         self._number += 1
         number = self._number
@@ -147,6 +177,7 @@ class QtEvaluation(QObject):
             fut = self.evaluator.submit(req["targets"], run_exports=req["run_exports"], cancel_event=cancel)
         except Exception as exc:  # e.g. an unknown target id
             self._running = None
+            self._follow = None
             self.failed.emit(f"{type(exc).__name__}: {exc}")
             self.busy_changed.emit(False)
             return
@@ -156,6 +187,7 @@ class QtEvaluation(QObject):
     def cancel(self) -> bool:
         """Cancel the running evaluation and drop the waiting request; returns whether one was running."""
         self._pending = None
+        self._follow = None
         if self._running is not None:
             self._running[1].set()
             return True
@@ -163,7 +195,7 @@ class QtEvaluation(QObject):
 
     @property
     def busy(self) -> bool:
-        return self._running is not None or self._pending is not None
+        return self._running is not None or self._pending is not None or self._follow is not None
 
     # -- results ------------------------------------------------------------------------------------
     def values(self, node_id: str) -> dict:
@@ -218,7 +250,8 @@ class QtEvaluation(QObject):
         if self._running is None or number != self._running[0]:
             return
         t0 = self._running[2]
-        self._running = None
+        self._running = self._running_rest = None
+        superseded, self._superseded = self._superseded, False
         self._future = None
         self.last_time = t_end - t0
         error = None
@@ -231,7 +264,8 @@ class QtEvaluation(QObject):
                 error = f"{type(exc).__name__}: {exc}"
             else:
                 states = future.result()
-                self.last_cancelled = bool(getattr(self.evaluator, "last_cancelled", False))
+                # a rest superseded by the next step was not cancelled by the user
+                self.last_cancelled = bool(getattr(self.evaluator, "last_cancelled", False)) and not superseded
         if states is not None:
             self.states = dict(states)
         if error is not None:
@@ -239,6 +273,8 @@ class QtEvaluation(QObject):
         else:
             self.finished.emit(self.states)
         nxt, self._pending = self._pending, None
+        if nxt is None and self._follow is not None:
+            nxt, self._follow = self._follow, None
         if nxt is not None:
             self._start(nxt)
         elif self._running is None:
@@ -259,8 +295,16 @@ def process_events_while(busy, timeout: float) -> bool:
 
 
 def _merge_requests(a: dict, b: dict) -> dict:
+    """One request doing what both ask: the union of their targets (None: every node) and of their first nodes.
+
+    >>> _merge_requests({"targets": ["a"], "run_exports": False, "first": None},
+    ...                 {"targets": ["b", "a"], "run_exports": True, "first": ["f"]})
+    {'targets': ['a', 'b'], 'run_exports': True, 'first': ['f']}
+    """
     if a["targets"] is None or b["targets"] is None:
         targets = None
     else:
         targets = list(dict.fromkeys(a["targets"] + b["targets"]))
-    return {"targets": targets, "run_exports": a["run_exports"] or b["run_exports"]}
+    fa, fb = a.get("first"), b.get("first")
+    first = None if fa is None and fb is None else list(dict.fromkeys((fa or []) + (fb or [])))
+    return {"targets": targets, "run_exports": a["run_exports"] or b["run_exports"], "first": first}

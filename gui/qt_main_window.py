@@ -742,13 +742,19 @@ class QtMainWindow(QMainWindow):
         ev.busy_changed.connect(self._on_busy)
 
     def schedule_evaluation(self) -> None:
-        """Evaluate soon (edits of one event-loop turn make one request)."""
-        if self.auto_action.isChecked() and not self._eval_timer.isActive():
+        """Evaluate soon (edits of one event-loop turn make one request); a vertex drag's step at once."""
+        if not self.auto_action.isChecked():
+            return
+        if self.vertex_drag is not None and self.vertex_drag.dragged_node() is not None:
+            self.evaluate()  # one edit per mouse event: nothing to gather, and the fit starts before the repaints
+        elif not self._eval_timer.isActive():
             self._eval_timer.start()
 
     def evaluate(self) -> None:
         self._eval_timer.stop()
-        self.evaluation.request()
+        # while a vertex is dragged, its fit is evaluated (and shown) first; the rest follows
+        dragged = self.vertex_drag.dragged_node() if self.vertex_drag is not None else None
+        self.evaluation.request(first=None if dragged is None else [dragged])
 
     def wait_for_evaluation(self, timeout: float = 60.0) -> bool:
         """Process events until the scheduled and running evaluations are done; False on timeout."""

@@ -7,9 +7,12 @@ selected, the net's vertices are drawn as point markers and its pins (param
 moving the mouse drags it in the plane through it parallel to the view plane,
 and every move sets the vertex's pin (its row replaced, or appended) through
 the undo stack with one merge key, so the whole drag is one undo step. Each
-step re-evaluates the fit, warm from its last solution; the studio's
-evaluation coalesces steps (a step made while one evaluates supersedes any
-other waiting), and the net stays an exact affine minimal net throughout.
+step re-evaluates the fit, warm from its last solution, first and alone: its
+net is shown as soon as it is solved, and the nodes downstream of it follow
+in a second evaluation that the next step cancels (they stay stale meanwhile;
+after the last step they finish). The studio's evaluation coalesces steps (a
+step made while one evaluates supersedes any other waiting), and the net
+stays an exact affine minimal net throughout.
 A press away from the markers orbits the camera as usual; during a vertex drag
 the camera sees none of the mouse's events.
 
@@ -136,6 +139,10 @@ class QtVertexDrag(QObject):
     def enabled(self) -> bool:
         """The mode is on (markers drawn for the selected fit, presses on them drag)."""
         return self.action.isChecked()
+
+    def dragged_node(self) -> str | None:
+        """The fit whose vertex is being dragged (None: no drag in progress)."""
+        return self.node_id if self.drag is not None else None
 
     def set_enabled(self, flag: bool) -> None:
         self.action.setChecked(bool(flag))

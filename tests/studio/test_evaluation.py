@@ -194,3 +194,65 @@ def test_error_and_warning_nodes_are_washed_in_their_colour_even_when_selected(m
     assert s.node_items[fresh].waiting_for_input()
     plain = _body_colour(s, s.node_items[fresh])
     assert abs(plain.red() - plain.blue()) < 12
+
+
+def test_first_nodes_come_before_the_rest_which_the_next_request_supersedes(qapp, registry):
+    """``request(first=...)``: the named nodes are evaluated alone and reported; the rest follows, is
+    cancelled (stale, not failed) by the next such request, and the last one's rest finishes like a
+    normal evaluation of everything."""
+    from graph_engine.evaluate import Evaluator
+    from graph_engine.graph import Graph
+    from gui.qt_evaluation import QtEvaluation, process_events_while
+
+    g = Graph(registry)
+    num, slow, after = g.add_node("demo.number"), g.add_node("test.slow"), g.add_node("demo.scale")
+    g.set_param(slow, "seconds", 0.6)
+    g.link(f"{num}.value", f"{slow}.x")
+    g.link(f"{slow}.value", f"{after}.x")
+    ev = QtEvaluation(g)
+    ends = []
+    ev.finished.connect(lambda states: ends.append({n: s.status for n, s in states.items()}))
+    try:
+        g.set_param(num, "value", 1.0)
+        ev.request(first=[num])
+        assert process_events_while(lambda: not ends, 30)
+        assert ends[0] == {num: "ok", slow: "stale", after: "stale"}   # the first node alone, reported at once
+        assert ev.values(num)["value"] == 1.0 and ev.busy                # ... while the rest runs
+        process_events_while(lambda: True, 0.15)                         # the rest is inside the slow node
+        assert len(ends) == 1
+        g.set_param(num, "value", 2.0)
+        ev.request(first=[num])                                          # the next step supersedes that rest
+        assert ev.wait(30)
+        assert ends[1] == {num: "ok", slow: "stale", after: "stale"}    # cancelled: stale, never failed
+        assert ends[2] == {num: "ok", slow: "stale", after: "stale"}    # the new first node
+        assert ends[3] == {num: "ok", slow: "ok", after: "ok"}          # and its rest, to the end
+        assert len(ends) == 4 and not ev.last_cancelled                  # superseded is not "cancelled"
+        assert ev.evaluator.compute_counts[slow] == 1                    # the superseded compute did not finish
+
+        fresh = Evaluator(g)                                             # the same as evaluating it all at once
+        states = fresh.evaluate()
+        for node in (num, slow, after):
+            assert ev.state(node).status == states[node].status == "ok"
+            assert ev.values(node) == fresh.values(node)
+        assert ev.values(after)["value"] == fresh.values(after)["value"] != 0
+    finally:
+        ev.shutdown()
+
+
+def test_a_plain_request_during_the_first_nodes_carries_their_rest(qapp, registry):
+    from graph_engine.graph import Graph
+    from gui.qt_evaluation import QtEvaluation
+
+    g = Graph(registry)
+    num, slow = g.add_node("demo.number"), g.add_node("test.slow")
+    g.set_param(slow, "seconds", 0.05)
+    g.link(f"{num}.value", f"{slow}.x")
+    ev = QtEvaluation(g)
+    try:
+        ev.request(first=[num])
+        ev.request()            # waits: when it starts it does the rest too, in one evaluation
+        assert ev.wait(30)
+        assert ev.evaluations == 2 and ev.state(slow).status == "ok"
+        assert ev.cancel() is False and not ev.busy
+    finally:
+        ev.shutdown()

@@ -153,3 +153,49 @@ def test_the_key_toggles_the_mode(fit_window, qtbot):
     assert not w.vertex_drag.enabled and "vertices" not in w.viewport.markers()
     qtbot.keyClick(w.editor, Qt.Key.Key_G)
     assert w.vertex_drag.enabled and "vertices" in w.viewport.markers()
+
+
+def test_a_drag_step_shows_the_fit_first_and_the_release_ends_as_a_normal_evaluation(fit_window):
+    """Each step evaluates the fit alone first (its net goes to the viewport before the nodes
+    downstream of it finish); a faster next step cancels the downstream follow-up, which stays
+    stale, never failed; after the release everything is as a normal evaluation leaves it."""
+    from graph_engine.evaluate import Evaluator, value_key
+    from gui.qt_evaluation import process_events_while
+
+    w = fit_window
+    vp, view = w.viewport, w.viewport.view_widget
+    downstream = ("mesh", "panels", "smooth")
+    ends = []
+    w.evaluation.finished.connect(lambda states: ends.append({n: s.status for n, s in states.items()}))
+    net0 = np.array(w.evaluation.values("fit")["net"].points)
+    x, y = vp.project(net0[VERTEX])[0]
+    send(view, "press", x, y)
+    send(view, "move", x, y - 6)
+    assert w.evaluation.busy and not w._eval_timer.isActive()    # the step's evaluation began at once
+    assert process_events_while(lambda: not ends, 60)
+    first = ends[0]
+    assert first["fit"] == "ok" and all(first[n] == "stale" for n in downstream)
+    net1 = np.array(w.evaluation.values("fit")["net"].points)
+    assert not np.allclose(net1[VERTEX], net0[VERTEX])
+    assert process_events_while(lambda: not any(                    # the new net in the viewport's data ...
+        np.min(np.linalg.norm(np.asarray(d.points) - net1[VERTEX], axis=1)) < 1e-9
+        for d in vp.actors_for("fit").values() if getattr(d, "n_points", 0)), 30)
+    assert len(ends) == 1 and w.evaluation.busy                     # ... before the downstream is done
+    send(view, "move", x, y - 12)                                   # the next step supersedes that follow-up
+    send(view, "release", x, y - 12)
+    wait_eval(w, 60)
+    assert len(ends) >= 3
+    for states in ends:                                             # nothing failed on the way
+        assert set(states.values()) <= {"ok", "warning", "stale"}, states
+    assert all(w.scene.node_items[n].state.status in ("ok", "warning") for n in ("fit", *downstream))
+    assert w.messages.rows() == [] or all(r[1] == "warning" for r in w.messages.rows())
+
+    # the final state is that of one evaluation of everything (the fit's result taken from the cache)
+    fresh = Evaluator(w.graph, cache=w.evaluation.evaluator.cache)
+    states = fresh.evaluate()
+    assert "fit" not in fresh.compute_counts                        # the same fit result ...
+    for node in w.graph.node_ids():
+        assert w.evaluation.evaluator.state(node).status == states[node].status, node
+        if states[node].ok:
+            mine, theirs = w.evaluation.values(node), fresh.values(node)
+            assert {k: value_key(v) for k, v in mine.items()} == {k: value_key(v) for k, v in theirs.items()}, node
