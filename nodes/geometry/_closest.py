@@ -184,6 +184,7 @@ class TriangleSet:
         self.rows = np.concatenate([a, b, c, cen, n[keep] / area2[keep, None], radii[:, None]], axis=1)
         self.a, self.b, self.c, self.centroids, self.normals = (self.rows[:, k:k + 3] for k in range(0, 15, 3))
         self.radii = self.rows[:, 15]
+        self.balls = np.ascontiguousarray(self.rows[:, [9, 10, 11, 15]])  # centroid and radius: the bounds' data
         self.areas = 0.5 * area2[keep]
         self.radius = float(self.radii.max()) if len(self.radii) else 0.0
         # rounding of the distances computed here, in absolute terms: bounds are widened by it
@@ -229,7 +230,7 @@ class TriangleSet:
         """
         return _disk_bound(p, np.take(self.rows, t, axis=0))
 
-    def search(self, p: np.ndarray, *, slack: float | None = None, k_far: int = 128):
+    def search(self, p: np.ndarray, *, slack: float | None = None, k_far: int = 128, bound=None):
         """:meth:`closest`, and per point its candidate triangles with the slack they leave.
 
         The nearest centroid's triangle gives an upper bound u of the distance;
@@ -242,17 +243,26 @@ class TriangleSet:
         8 R from the mesh take the closest of their ``k_far`` nearest
         centroids' triangles (within about twice the triangle size of the
         distance, a small part of it) and rho = -inf (never reused).
-        ``slack`` defaults to R / 4.
+        ``slack`` defaults to R / 4.  ``bound``: (u, t) per point, an upper
+        bound of the distance (rounding included) and the triangle at that
+        distance, known already (a point that moved: its last closest
+        triangle); the nearest centroid is then looked up only where u > 8 R.
         """
         p = np.asarray(p, dtype=np.float64)
         K, m = len(p), len(self.triangles)
         want = 0.25 * self.radius if slack is None else float(slack)
         R = self.radius + self.eps
-        _, c1 = self.tree.query(p, k=1)
-        c1 = np.asarray(c1, dtype=np.int64).reshape(K)
-        r1 = np.take(self.rows, c1, axis=0)
-        q1, _ = closest_with_region(p, r1[:, 0:3], r1[:, 3:6], r1[:, 6:9])
-        ub = np.sqrt(_dot(q1 - p, q1 - p)) + self.eps
+        if bound is None:
+            ub, c1 = np.full(K, np.inf), np.zeros(K, dtype=np.int64)
+        else:
+            ub, c1 = np.array(bound[0], dtype=np.float64), np.array(bound[1], dtype=np.int64)
+        look = np.flatnonzero(~(ub <= 8.0 * self.radius))
+        if look.size:
+            _, cl = self.tree.query(p[look], k=1)
+            c1[look] = np.asarray(cl, dtype=np.int64).reshape(look.size)
+            r1 = np.take(self.rows, c1[look], axis=0)
+            q1, _ = closest_with_region(p[look], r1[:, 0:3], r1[:, 3:6], r1[:, 6:9])
+            ub[look] = np.sqrt(_dot(q1 - p[look], q1 - p[look])) + self.eps
         far = ub > 8.0 * self.radius
         near = np.flatnonzero(~far)
         rho = np.full(K, np.inf)
@@ -267,19 +277,21 @@ class TriangleSet:
             cf = np.asarray(cf, dtype=np.int64).reshape(len(rows_far), kf)
             counts[rows_far] = kf
         indptr = np.concatenate([[0], np.cumsum(counts)])
-        cand = np.empty(indptr[-1], dtype=np.int64)
-        if near.size:
-            at = np.repeat(indptr[near], counts[near]) + np.arange(counts[near].sum()) - \
-                np.repeat(np.concatenate([[0], np.cumsum(counts[near])[:-1]]), counts[near])
-            cand[at] = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=len(at))
-        if rows_far.size:
+        if not rows_far.size:
+            cand = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=int(indptr[-1]))
+        else:
+            cand = np.empty(indptr[-1], dtype=np.int64)
+            if near.size:
+                at = np.repeat(indptr[near], counts[near]) + np.arange(counts[near].sum()) - \
+                    np.repeat(np.concatenate([[0], np.cumsum(counts[near])[:-1]]), counts[near])
+                cand[at] = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=len(at))
             cand[(indptr[rows_far][:, None] + np.arange(kf)).ravel()] = cf.ravel()
-        rows = np.take(self.rows, cand, axis=0)
-        pk = np.repeat(p, counts, axis=0)
-        w = rows[:, 9:12] - pk
-        lb0 = np.sqrt(_dot(w, w)) - rows[:, 15]
         owner = np.repeat(np.arange(K), counts)
-        q, t, d, reg = self._closest_among(p, owner, cand, rows, lb0 <= ub[owner], ub, c1)
+        # |c_t - p| - r_t from the centroids and radii alone: the full rows are gathered for the few that pass
+        w = np.take(self.balls, cand, axis=0)
+        w[:, :3] -= np.take(p, owner, axis=0)
+        lb0 = np.sqrt(_dot(w[:, :3], w[:, :3])) - w[:, 3]
+        q, t, d, reg = self._closest_among(p, owner, cand, None, lb0 <= ub[owner], ub, c1)
         reach = np.where(far, np.inf if kf == m else -np.inf, rho)
         return q, t, d, reg, (indptr, cand, lb0, reach)
 
@@ -405,12 +417,18 @@ class Footpoints:
             self.best[rows] = tt
         stale = np.flatnonzero(~fresh)
         if stale.size:
-            qs, ts, ds, rs, found = mesh.search(p[stale], slack=self.want)
+            # a point that moved little has its last closest triangle about as near as the nearest centroid's
+            # (no tree lookup for it); one that moved far looks the nearest centroid up
+            near = np.where(moved[stale] <= _NEAR_MOVE * mesh.radius, ub[stale], np.inf)
+            qs, ts, ds, rs, found = mesh.search(p[stale], slack=self.want, bound=(near, t0[stale]))
             q[stale], t[stale], d[stale], reg[stale] = qs, ts, ds, rs
             self.p0[stale], self.best[stale] = p[stale], ts
             self.searched += stale.size
             self.csr = _merge_csr(self.csr, fresh, found)
         return q, t, d, reg
+
+
+_NEAR_MOVE = 1.0
 
 
 def _merge_csr(old, keep: np.ndarray, new):
