@@ -54,34 +54,38 @@ def closest_with_region(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarr
     vb = d5 * d2 - d1 * d6
     vc = d1 * d4 - d3 * d2
     region = np.zeros(len(p), dtype=np.int8)
+    # barycentric (1 - s - t, s, t) of the closest point, region by region (later ones win, as in Ericson);
+    # each region's parameter computed on its points alone
     with np.errstate(divide="ignore", invalid="ignore"):
         denom = va + vb + vc
-        v = np.where(denom != 0, vb / denom, 0.0)
-        w = np.where(denom != 0, vc / denom, 0.0)
-        e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        e_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
-        t_ab = np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0)
-        t_ac = np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0)
-        t_bc = np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0)
-    # barycentric (1 - s - t, s, t) of the closest point, region by region (later ones win, as in Ericson)
-    s = np.where(e_ab, t_ab, v)
-    t = np.where(e_ab, 0.0, w)
-    region[e_ab] = 1
-    s = np.where(e_ac, 0.0, s)
-    t = np.where(e_ac, t_ac, t)
-    region[e_ac] = 3
-    s = np.where(e_bc, 1.0 - t_bc, s)
-    t = np.where(e_bc, t_bc, t)
-    region[e_bc] = 2
+        s = vb / denom
+        t = vc / denom
+    flat = denom == 0
+    s[flat] = 0.0
+    t[flat] = 0.0
+    for code, on, num, den in ((1, (vc <= 0) & (d1 >= 0) & (d3 <= 0), d1, d1 - d3),
+                               (3, (vb <= 0) & (d2 >= 0) & (d6 <= 0), d2, d2 - d6),
+                               (2, (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0), d4 - d3, (d4 - d3) + (d5 - d6))):
+        k = np.flatnonzero(on)
+        if not k.size:
+            continue
+        nk, dk = num[k], den[k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            par = np.where(dk != 0, nk / dk, 0.0)
+        if code == 1:  # ab: (par, 0)
+            s[k], t[k] = par, 0.0
+        elif code == 3:  # ca: (0, par)
+            s[k], t[k] = 0.0, par
+        else:  # bc: (1 - par, par)
+            s[k], t[k] = 1.0 - par, par
+        region[k] = code
     at_a = (d1 <= 0) & (d2 <= 0)
-    at_b = (d3 >= 0) & (d4 <= d3)
-    at_c = (d6 >= 0) & (d5 <= d6)
-    s = np.where(at_a, 0.0, np.where(at_b, 1.0, np.where(at_c, 0.0, s)))
-    t = np.where(at_a, 0.0, np.where(at_b, 0.0, np.where(at_c, 1.0, t)))
-    region[at_a] = 4
-    region[at_b & ~at_a] = 5
-    region[at_c & ~at_a & ~at_b] = 6
+    at_b = (d3 >= 0) & (d4 <= d3) & ~at_a
+    at_c = (d6 >= 0) & (d5 <= d6) & ~at_a & ~at_b
+    for code, at, sv, tv in ((4, at_a, 0.0, 0.0), (5, at_b, 1.0, 0.0), (6, at_c, 0.0, 1.0)):
+        k = np.flatnonzero(at)
+        if k.size:
+            s[k], t[k], region[k] = sv, tv, code
     return a + s[:, None] * ab + t[:, None] * ac, region
 
 
