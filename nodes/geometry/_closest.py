@@ -54,34 +54,38 @@ def closest_with_region(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarr
     vb = d5 * d2 - d1 * d6
     vc = d1 * d4 - d3 * d2
     region = np.zeros(len(p), dtype=np.int8)
+    # barycentric (1 - s - t, s, t) of the closest point, region by region (later ones win, as in Ericson);
+    # each region's parameter computed on its points alone
     with np.errstate(divide="ignore", invalid="ignore"):
         denom = va + vb + vc
-        v = np.where(denom != 0, vb / denom, 0.0)
-        w = np.where(denom != 0, vc / denom, 0.0)
-        e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        e_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
-        t_ab = np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0)
-        t_ac = np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0)
-        t_bc = np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0)
-    # barycentric (1 - s - t, s, t) of the closest point, region by region (later ones win, as in Ericson)
-    s = np.where(e_ab, t_ab, v)
-    t = np.where(e_ab, 0.0, w)
-    region[e_ab] = 1
-    s = np.where(e_ac, 0.0, s)
-    t = np.where(e_ac, t_ac, t)
-    region[e_ac] = 3
-    s = np.where(e_bc, 1.0 - t_bc, s)
-    t = np.where(e_bc, t_bc, t)
-    region[e_bc] = 2
+        s = vb / denom
+        t = vc / denom
+    flat = denom == 0
+    s[flat] = 0.0
+    t[flat] = 0.0
+    for code, on, num, den in ((1, (vc <= 0) & (d1 >= 0) & (d3 <= 0), d1, d1 - d3),
+                               (3, (vb <= 0) & (d2 >= 0) & (d6 <= 0), d2, d2 - d6),
+                               (2, (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0), d4 - d3, (d4 - d3) + (d5 - d6))):
+        k = np.flatnonzero(on)
+        if not k.size:
+            continue
+        nk, dk = num[k], den[k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            par = np.where(dk != 0, nk / dk, 0.0)
+        if code == 1:  # ab: (par, 0)
+            s[k], t[k] = par, 0.0
+        elif code == 3:  # ca: (0, par)
+            s[k], t[k] = 0.0, par
+        else:  # bc: (1 - par, par)
+            s[k], t[k] = 1.0 - par, par
+        region[k] = code
     at_a = (d1 <= 0) & (d2 <= 0)
-    at_b = (d3 >= 0) & (d4 <= d3)
-    at_c = (d6 >= 0) & (d5 <= d6)
-    s = np.where(at_a, 0.0, np.where(at_b, 1.0, np.where(at_c, 0.0, s)))
-    t = np.where(at_a, 0.0, np.where(at_b, 0.0, np.where(at_c, 1.0, t)))
-    region[at_a] = 4
-    region[at_b & ~at_a] = 5
-    region[at_c & ~at_a & ~at_b] = 6
+    at_b = (d3 >= 0) & (d4 <= d3) & ~at_a
+    at_c = (d6 >= 0) & (d5 <= d6) & ~at_a & ~at_b
+    for code, at, sv, tv in ((4, at_a, 0.0, 0.0), (5, at_b, 1.0, 0.0), (6, at_c, 0.0, 1.0)):
+        k = np.flatnonzero(at)
+        if k.size:
+            s[k], t[k], region[k] = sv, tv, code
     return a + s[:, None] * ab + t[:, None] * ac, region
 
 
@@ -184,6 +188,7 @@ class TriangleSet:
         self.rows = np.concatenate([a, b, c, cen, n[keep] / area2[keep, None], radii[:, None]], axis=1)
         self.a, self.b, self.c, self.centroids, self.normals = (self.rows[:, k:k + 3] for k in range(0, 15, 3))
         self.radii = self.rows[:, 15]
+        self.balls = np.ascontiguousarray(self.rows[:, [9, 10, 11, 15]])  # centroid and radius: the bounds' data
         self.areas = 0.5 * area2[keep]
         self.radius = float(self.radii.max()) if len(self.radii) else 0.0
         # rounding of the distances computed here, in absolute terms: bounds are widened by it
@@ -229,7 +234,7 @@ class TriangleSet:
         """
         return _disk_bound(p, np.take(self.rows, t, axis=0))
 
-    def search(self, p: np.ndarray, *, slack: float | None = None, k_far: int = 128):
+    def search(self, p: np.ndarray, *, slack: float | None = None, k_far: int = 128, bound=None):
         """:meth:`closest`, and per point its candidate triangles with the slack they leave.
 
         The nearest centroid's triangle gives an upper bound u of the distance;
@@ -242,17 +247,26 @@ class TriangleSet:
         8 R from the mesh take the closest of their ``k_far`` nearest
         centroids' triangles (within about twice the triangle size of the
         distance, a small part of it) and rho = -inf (never reused).
-        ``slack`` defaults to R / 4.
+        ``slack`` defaults to R / 4.  ``bound``: (u, t) per point, an upper
+        bound of the distance (rounding included) and the triangle at that
+        distance, known already (a point that moved: its last closest
+        triangle); the nearest centroid is then looked up only where u > 8 R.
         """
         p = np.asarray(p, dtype=np.float64)
         K, m = len(p), len(self.triangles)
         want = 0.25 * self.radius if slack is None else float(slack)
         R = self.radius + self.eps
-        _, c1 = self.tree.query(p, k=1)
-        c1 = np.asarray(c1, dtype=np.int64).reshape(K)
-        r1 = np.take(self.rows, c1, axis=0)
-        q1, _ = closest_with_region(p, r1[:, 0:3], r1[:, 3:6], r1[:, 6:9])
-        ub = np.sqrt(_dot(q1 - p, q1 - p)) + self.eps
+        if bound is None:
+            ub, c1 = np.full(K, np.inf), np.zeros(K, dtype=np.int64)
+        else:
+            ub, c1 = np.array(bound[0], dtype=np.float64), np.array(bound[1], dtype=np.int64)
+        look = np.flatnonzero(~(ub <= 8.0 * self.radius))
+        if look.size:
+            _, cl = self.tree.query(p[look], k=1)
+            c1[look] = np.asarray(cl, dtype=np.int64).reshape(look.size)
+            r1 = np.take(self.rows, c1[look], axis=0)
+            q1, _ = closest_with_region(p[look], r1[:, 0:3], r1[:, 3:6], r1[:, 6:9])
+            ub[look] = np.sqrt(_dot(q1 - p[look], q1 - p[look])) + self.eps
         far = ub > 8.0 * self.radius
         near = np.flatnonzero(~far)
         rho = np.full(K, np.inf)
@@ -267,19 +281,21 @@ class TriangleSet:
             cf = np.asarray(cf, dtype=np.int64).reshape(len(rows_far), kf)
             counts[rows_far] = kf
         indptr = np.concatenate([[0], np.cumsum(counts)])
-        cand = np.empty(indptr[-1], dtype=np.int64)
-        if near.size:
-            at = np.repeat(indptr[near], counts[near]) + np.arange(counts[near].sum()) - \
-                np.repeat(np.concatenate([[0], np.cumsum(counts[near])[:-1]]), counts[near])
-            cand[at] = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=len(at))
-        if rows_far.size:
+        if not rows_far.size:
+            cand = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=int(indptr[-1]))
+        else:
+            cand = np.empty(indptr[-1], dtype=np.int64)
+            if near.size:
+                at = np.repeat(indptr[near], counts[near]) + np.arange(counts[near].sum()) - \
+                    np.repeat(np.concatenate([[0], np.cumsum(counts[near])[:-1]]), counts[near])
+                cand[at] = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=len(at))
             cand[(indptr[rows_far][:, None] + np.arange(kf)).ravel()] = cf.ravel()
-        rows = np.take(self.rows, cand, axis=0)
-        pk = np.repeat(p, counts, axis=0)
-        w = rows[:, 9:12] - pk
-        lb0 = np.sqrt(_dot(w, w)) - rows[:, 15]
         owner = np.repeat(np.arange(K), counts)
-        q, t, d, reg = self._closest_among(p, owner, cand, rows, lb0 <= ub[owner], ub, c1)
+        # |c_t - p| - r_t from the centroids and radii alone: the full rows are gathered for the few that pass
+        w = np.take(self.balls, cand, axis=0)
+        w[:, :3] -= np.take(p, owner, axis=0)
+        lb0 = np.sqrt(_dot(w[:, :3], w[:, :3])) - w[:, 3]
+        q, t, d, reg = self._closest_among(p, owner, cand, None, lb0 <= ub[owner], ub, c1)
         reach = np.where(far, np.inf if kf == m else -np.inf, rho)
         return q, t, d, reg, (indptr, cand, lb0, reach)
 
@@ -405,12 +421,18 @@ class Footpoints:
             self.best[rows] = tt
         stale = np.flatnonzero(~fresh)
         if stale.size:
-            qs, ts, ds, rs, found = mesh.search(p[stale], slack=self.want)
+            # a point that moved little has its last closest triangle about as near as the nearest centroid's
+            # (no tree lookup for it); one that moved far looks the nearest centroid up
+            near = np.where(moved[stale] <= _NEAR_MOVE * mesh.radius, ub[stale], np.inf)
+            qs, ts, ds, rs, found = mesh.search(p[stale], slack=self.want, bound=(near, t0[stale]))
             q[stale], t[stale], d[stale], reg[stale] = qs, ts, ds, rs
             self.p0[stale], self.best[stale] = p[stale], ts
             self.searched += stale.size
             self.csr = _merge_csr(self.csr, fresh, found)
         return q, t, d, reg
+
+
+_NEAR_MOVE = 1.0
 
 
 def _merge_csr(old, keep: np.ndarray, new):
