@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import html
 
-from PySide6.QtCore import QPointF, QRectF, Qt
+from PySide6.QtCore import QPointF, QRectF, Qt, QTimer
 from PySide6.QtGui import QBrush, QColor, QFontMetricsF, QPainter, QPainterPath, QPen
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget
 
@@ -26,6 +26,8 @@ FOOTER_H = 15.0
 PORT_R = 5.5
 RADIUS = 7.0
 LABEL_W = 70.0
+#: the longest an inline editor's new value (set elsewhere) waits for the node's state to be painted
+HOLD_REPAINT_MS = 300
 
 
 _font = theme.font
@@ -153,6 +155,11 @@ class QtNodeItem(QGraphicsObject):
         self.nickname = inst.nickname
         self.placeholder_for = inst.placeholder_for   # the missing type of a node whose type is not installed
         self._detail = True                     # False when zoomed out: box and title only
+        self._held: list = []                   # inline editors whose new values paint with the next state
+        self._release_timer = QTimer(self)      # ... or after this, when no state comes
+        self._release_timer.setSingleShot(True)
+        self._release_timer.setInterval(HOLD_REPAINT_MS)
+        self._release_timer.timeout.connect(self.release_repaints)
         self.setFlags(
             QGraphicsItem.ItemIsMovable
             | QGraphicsItem.ItemIsSelectable
@@ -229,11 +236,42 @@ class QtNodeItem(QGraphicsObject):
 
     # -- updates from the scene ------------------------------------------------
     def set_param(self, name: str, value) -> None:
+        """Show a param's new value in its inline editor.
+
+        A value set elsewhere (the inspector, undo) is shown at once but painted with the node's
+        next state, in the frame that shows what it computed: with software OpenGL every repaint
+        of a window holding the 3D view costs a composition of the whole window, and a slider
+        stream would otherwise pay one for the canvas on every step, while the evaluation runs.
+        The editor being dragged here is not held: it already shows its value.
+        """
         editor = self.editors.get(name)
         if editor is not None:
+            if self._shows_other(editor, value) and editor.isVisible():
+                self._hold_repaint(editor)
             editor.set_value(value)
         if name in ("min", "max", "step"):
             self._update_slider_range(self.ctrl.graph.node(self.node_id).params)
+
+    @staticmethod
+    def _shows_other(editor, value) -> bool:
+        try:
+            return bool(editor.value() != value)
+        except (TypeError, ValueError):  # arrays and the like: assume it changed
+            return True
+
+    def _hold_repaint(self, editor) -> None:
+        if editor.updatesEnabled():
+            editor.setUpdatesEnabled(False)
+            self._held.append(editor)
+        if not self._release_timer.isActive():
+            self._release_timer.start()
+
+    def release_repaints(self) -> None:
+        """Paint the inline editors whose new values were held for the node's next state."""
+        self._release_timer.stop()
+        held, self._held = self._held, []
+        for editor in held:
+            editor.setUpdatesEnabled(True)  # (and repaints it)
 
     def set_linked(self, name: str, src: str | None) -> None:
         """Mark an input or param port as linked from ``src`` (None: unlinked)."""
@@ -269,6 +307,7 @@ class QtNodeItem(QGraphicsObject):
         time), and nothing when that reads the same (a repaint of the inline editors is the dear part)."""
         before = (self.shown_status(), self._footer_text(self.shown_status())) if self.state is not None else None
         self.state = state
+        self.release_repaints()
         self._update_tooltip()
         status = self.shown_status()
         if before is None or before[0] != status:
