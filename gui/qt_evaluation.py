@@ -26,16 +26,27 @@ No event loop runs inside this class: another document (:meth:`set_graph`)
 gets a fresh evaluator at once while the old one's worker finishes its node
 unobserved, and :meth:`shutdown` blocks (without processing events) until the
 worker has stopped. Only :meth:`wait`, for scripts and tests, processes events.
+Nothing the worker reports is emitted once :meth:`shutdown` has returned.
+
+Python's cycle collector runs on whichever thread happens to allocate, and a
+cycle of Qt or VTK objects collected on a worker thread is destroyed there
+(PySide releases the GIL in the C++ destructor, so the GUI thread runs on
+meanwhile): a crash. While a studio window is open, :func:`collect_on_gui_thread`
+therefore turns automatic collection off and collects on the GUI thread instead.
 """
 from __future__ import annotations
 
+import gc
 import threading
 import time
 from concurrent.futures import wait as wait_futures
 
 from PySide6.QtCore import QCoreApplication, QElapsedTimer, QEventLoop, QObject, Qt, QThread, Signal, Slot
 
-__all__ = ["QtEvaluation", "process_events_while"]
+__all__ = ["QtEvaluation", "process_events_while", "collect_on_gui_thread", "GC_INTERVAL_MS"]
+
+#: how often the GUI thread collects reference cycles while the studio is open
+GC_INTERVAL_MS = 100
 
 
 class QtEvaluation(QObject):
@@ -78,6 +89,8 @@ class QtEvaluation(QObject):
         self._progress_relay.connect(self._on_progress, Qt.QueuedConnection)
         self._done_relay.connect(self._on_done, Qt.QueuedConnection)
         self._number = 0
+        self._emit_lock = threading.Lock()  # the worker emits only under it, and never after shutdown()
+        self._closed = False
         self._running: tuple[int, threading.Event, float] | None = None
         self._pending: dict | None = None
         self._follow: dict | None = None     # the rest of a request whose first nodes are running
@@ -122,14 +135,24 @@ class QtEvaluation(QObject):
         if was_busy:
             self.busy_changed.emit(False)
 
-    # worker thread -> queued signals
+    # worker thread -> queued signals (none once shut down: the QObject may be gone by then)
     def _relay_state(self, node_id, state) -> None:
         running = self._running
-        self._state_relay.emit(running[0] if running else 0, str(node_id), state)
+        with self._emit_lock:
+            if not self._closed:
+                self._state_relay.emit(running[0] if running else 0, str(node_id), state)
 
     def _relay_progress(self, done, total, node_id) -> None:
         running = self._running
-        self._progress_relay.emit(running[0] if running else 0, int(done), int(total), str(node_id or ""))
+        with self._emit_lock:
+            if not self._closed:
+                self._progress_relay.emit(running[0] if running else 0, int(done), int(total), str(node_id or ""))
+
+    def _relay_done(self, number: int, future) -> None:
+        t_end = time.perf_counter()
+        with self._emit_lock:
+            if not self._closed:
+                self._done_relay.emit(number, future, t_end)
 
     # -- requests ---------------------------------------------------------------------------------
     def request(self, targets=None, *, run_exports: bool = False, first=None) -> None:
@@ -182,7 +205,7 @@ class QtEvaluation(QObject):
             self.busy_changed.emit(False)
             return
         self._future = fut
-        fut.add_done_callback(lambda f, n=number: self._done_relay.emit(n, f, time.perf_counter()))
+        fut.add_done_callback(lambda f, n=number: self._relay_done(n, f))
 
     def cancel(self) -> bool:
         """Cancel the running evaluation and drop the waiting request; returns whether one was running."""
@@ -216,9 +239,12 @@ class QtEvaluation(QObject):
         """Cancel, stop listening to the graph, and wait (no events processed) for the worker to stop.
 
         Returns False when the worker was still inside a node after ``timeout`` seconds
-        (it then ends on its own; nothing it reports is shown).
+        (it then ends on its own; nothing it reports is shown). Either way nothing is
+        emitted from the worker after this returns.
         """
         self.cancel()
+        with self._emit_lock:  # an emit under way finishes first
+            self._closed = True
         for off in self._offs:
             off()
         self._offs = []
@@ -279,6 +305,80 @@ class QtEvaluation(QObject):
             self._start(nxt)
         elif self._running is None:
             self.busy_changed.emit(False)
+
+
+class _GuiThreadCollector:
+    """Automatic cycle collection off, and the GUI thread collecting instead (while anyone holds it)."""
+
+    def __init__(self):
+        self.users = 0
+        self.timer = None
+        self.collections = 0     # collections made here (tests)
+        self._was_enabled = True
+        self._threshold = gc.get_threshold()
+
+    def acquire(self):
+        from PySide6.QtCore import QTimer
+
+        app = QCoreApplication.instance()
+        if app is None:
+            raise RuntimeError("collect_on_gui_thread: no QApplication")
+        if self.users == 0:
+            self._was_enabled, self._threshold = gc.isenabled(), gc.get_threshold()
+            self.timer = QTimer(app)  # the application's, on its thread
+            self.timer.setInterval(GC_INTERVAL_MS)
+            self.timer.timeout.connect(self.collect)
+            self.timer.start()
+            gc.disable()
+        self.users += 1
+        released = False
+
+        def release() -> None:
+            nonlocal released
+            if not released:
+                released = True
+                self._release()
+
+        return release
+
+    def _release(self) -> None:
+        self.users -= 1
+        if self.users == 0:
+            timer, self.timer = self.timer, None
+            if timer is not None:
+                timer.stop()
+                timer.deleteLater()
+            self.collect()
+            if self._was_enabled:
+                gc.enable()
+
+    def collect(self) -> None:
+        """What the automatic collector would do now, by its thresholds: the youngest generation(s) due."""
+        counts, threshold = gc.get_count(), self._threshold
+        if threshold[0] <= 0 or counts[0] <= threshold[0]:
+            return
+        generation = 0
+        if counts[1] > threshold[1]:
+            generation = 2 if counts[2] > threshold[2] else 1
+        gc.collect(generation)
+        self.collections += 1
+
+
+_collector = _GuiThreadCollector()
+
+
+def collect_on_gui_thread():
+    """Collect reference cycles on the GUI thread only, until the returned ``release()`` is called.
+
+    Python runs its cycle collector on whichever thread allocates when a threshold is
+    crossed; a cycle holding Qt or VTK objects (widgets, timers, a plotter's interactor
+    style) collected on an evaluation or preview worker is destroyed on that thread,
+    concurrently with the GUI thread: a segmentation fault. While any holder keeps it,
+    automatic collection is off and a timer on the GUI thread collects every
+    :data:`GC_INTERVAL_MS` by the same thresholds; the last ``release()`` turns
+    automatic collection back on (if it was on). Needs a running QApplication.
+    """
+    return _collector.acquire()
 
 
 def process_events_while(busy, timeout: float) -> bool:

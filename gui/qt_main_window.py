@@ -37,7 +37,7 @@ from graph_engine.graph import Graph
 from graph_engine.registry import default_registry
 
 from . import theme
-from .qt_evaluation import QtEvaluation
+from .qt_evaluation import QtEvaluation, collect_on_gui_thread
 from .qt_inspector import QtInspector
 from .qt_messages import QtMessages
 from .qt_node_editor import QtNodeEditor, QtNodeScene
@@ -221,6 +221,8 @@ class QtMainWindow(QMainWindow):
         self.editor = QtNodeEditor(self.scene, self)
         self.setCentralWidget(self.editor)
         self.evaluation = QtEvaluation(self.graph, self)
+        # reference cycles (of Qt and VTK objects too) are collected on this thread, never on a worker's
+        self._release_collector = collect_on_gui_thread()
 
         self.viewport = _make_viewport(self) if viewport else None
         self.plots = _make_plots(self) if plots else None
@@ -1350,6 +1352,7 @@ class QtMainWindow(QMainWindow):
         self.autosaver.close()
         if self.viewport is not None:
             self.viewport.close_plotter()
+        self._release_collector()
 
     def on_quit(self) -> None:
         """The application quits without closing this window: keep unsaved work for recovery."""
@@ -1363,6 +1366,7 @@ class QtMainWindow(QMainWindow):
             self.evaluation.shutdown()
             if self.viewport is not None:
                 self.viewport.close_plotter()
+            self._release_collector()
         else:
             self._on_shutdown()
 

@@ -16,6 +16,7 @@ node's latest request is dropped.
 from __future__ import annotations
 
 import logging
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -78,6 +79,7 @@ class QtPreviews(QObject):
         self._serial = 0
         self._executor: ThreadPoolExecutor | None = None
         self._closed = False
+        self._emit_lock = threading.Lock()  # the worker emits only under it, and never after shutdown()
         self.built = 0        # previews built (tests: work done, or not done while docks are hidden)
         self._done.connect(self._on_done, Qt.QueuedConnection)
 
@@ -148,7 +150,9 @@ class QtPreviews(QObject):
             log.warning("preview of %r failed", job.node_id, exc_info=True)
             preview = Preview(token=job.token, problems=[f"preview failed: {type(exc).__name__}: {exc}"],
                               visuals=[] if job.visuals else None, curves=[] if job.curves else None)
-        self._done.emit(job.serial, job.node_id, preview)
+        with self._emit_lock:  # once shut down this QObject may be gone: the result is dropped here
+            if not self._closed:
+                self._done.emit(job.serial, job.node_id, preview)
 
     @Slot(int, str, object)
     def _on_done(self, serial: int, node_id: str, preview) -> None:
@@ -168,8 +172,10 @@ class QtPreviews(QObject):
         return process_events_while(lambda: self.busy, timeout)
 
     def shutdown(self) -> None:
-        """Stop: drop what waits and let the worker end after its current build (not waited for)."""
-        self._closed = True
+        """Stop: drop what waits and let the worker end after its current build (not waited for;
+        nothing is emitted from it after this returns)."""
+        with self._emit_lock:
+            self._closed = True
         self.clear()
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)

@@ -1,13 +1,16 @@
 """Evaluation off the GUI thread: failures turn nodes red, requests coalesce, long runs cancel."""
 from __future__ import annotations
 
+import threading
 import time
 
 import pytest
 from PySide6.QtCore import QTimer
+from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
 
 from gui import theme
+from gui.qt_evaluation import GC_INTERVAL_MS
 
 pytestmark = pytest.mark.gui
 
@@ -256,3 +259,96 @@ def test_a_plain_request_during_the_first_nodes_carries_their_rest(qapp, registr
         assert ev.cancel() is False and not ev.busy
     finally:
         ev.shutdown()
+
+
+class _Cycle:
+    def __init__(self):
+        self.me = self
+
+
+def _collections_by_thread(run):
+    """Run ``run()`` and return the names of the threads Python's cycle collector ran on meanwhile."""
+    import gc
+    import threading
+
+    threads = []
+
+    def note(phase, info):
+        if phase == "start":
+            threads.append(threading.current_thread().name)
+
+    gc.callbacks.append(note)
+    try:
+        run()
+    finally:
+        gc.callbacks.remove(note)
+    return threads
+
+
+def _cycles_on_a_worker():
+    import threading
+
+    def work():
+        for _ in range(50_000):  # far over the collector's first threshold
+            _Cycle()
+
+    t = threading.Thread(target=work, name="cycle-maker")
+    t.start()
+    while t.is_alive():
+        t.join(0.01)
+        QApplication.processEvents()
+
+
+def test_reference_cycles_are_collected_on_the_gui_thread_only_while_the_studio_is_open(make_window):
+    import gc
+
+    assert gc.isenabled()
+    # negative control: without the studio, a worker that makes cycles collects them itself
+    assert "cycle-maker" in _collections_by_thread(_cycles_on_a_worker)
+    w = make_window()
+    assert not gc.isenabled()
+    seen = _collections_by_thread(_cycles_on_a_worker)
+    assert "cycle-maker" not in seen
+    # ... the GUI thread collects them instead, as the event loop runs
+    seen += _collections_by_thread(lambda: QTest.qWait(3 * GC_INTERVAL_MS))
+    assert seen and set(seen) == {threading.main_thread().name}
+    # and an evaluation's worker never collects either
+    s = w.scene
+    num = s.add_node("demo.number", (0, 0))
+    slow = s.add_node("test.slow", (250, 0))
+    s.link(f"{num}.value", f"{slow}.x")
+
+    def evaluate():
+        for k in range(5):
+            s.edit_param(num, "value", float(k))
+            assert w.wait_for_evaluation()
+
+    assert set(_collections_by_thread(evaluate)) <= {threading.main_thread().name}
+    w.close()
+    assert gc.isenabled()   # the last window closed: automatic collection is back
+
+
+def test_nothing_is_emitted_from_the_worker_after_shutdown(qapp, registry):
+    from graph_engine.graph import Graph
+    from gui.qt_evaluation import QtEvaluation
+
+    g = Graph(registry)
+    slow = g.add_node("test.slow", params={"seconds": 0.05})
+    ev = QtEvaluation(g)
+    got = []
+    ev.node_state.connect(lambda node_id, state: got.append(node_id))
+    ev.request([slow])
+
+    def report_from_a_worker():  # what the engine's worker does as a node ends
+        t = threading.Thread(target=lambda: ev._relay_state(slow, None))
+        t.start()
+        t.join()
+        QApplication.processEvents()
+
+    report_from_a_worker()
+    assert got == [slow]            # negative control: delivered while the evaluation runs
+    assert ev.shutdown()
+    got.clear()
+    report_from_a_worker()          # a report still on its way as shutdown() returns ...
+    QApplication.processEvents()
+    assert got == []                # ... is dropped: the window (and this QObject) may be gone
