@@ -200,13 +200,16 @@ class QtInspector(QScrollArea):
         self.set_preview_note(getattr(item, "preview_note", None))
         self.editors = {}
         self.reset_buttons = {}
-        if sig.params:
+        # a deprecated param is kept for old files (read, checked and saved back unchanged) but not offered,
+        # unless a link feeds it (the inspector then says from where)
+        shown = [p for p in sig.params if not p.deprecated or g.link_to(f"{node_id}.{p.name}") is not None]
+        if shown:
             col.addWidget(_section("Parameters"))
             grid = QGridLayout()
             grid.setHorizontalSpacing(6)
             grid.setVerticalSpacing(2)
             row = 0
-            for p in sig.params:
+            for p in shown:
                 name = QLabel(f"<b>{html.escape(p.name)}</b>" + (f" <span style='color:{theme.TEXT_DIM}'>[{html.escape(p.unit)}]</span>" if p.unit else ""))
                 name.setTextFormat(Qt.RichText)
                 name.setWordWrap(True)

@@ -587,3 +587,29 @@ def test_a_file_with_a_value_on_an_open_bound_is_refused_saying_the_bound_is_ope
     text = (examples_dir() / "thomsen.json").read_text(encoding="utf-8").replace('"alpha": 0.6', '"alpha": 0.0')
     with pytest.raises(fileformat.GraphFileError, match=r"'params.alpha': expected a number in \(0.0, 1.57"):
         fileformat.loads(text, registry=registry)
+
+
+def test_a_deprecated_param_is_not_offered_but_kept_and_saved_back(make_window, tmp_path):
+    import json
+    from pathlib import Path
+
+    src = json.loads((Path(__file__).resolve().parents[2] / "examples" / "enneper.json").read_text())
+    smooth = next(n for n in src["nodes"] if n["type"] == "analyze.smoothness")
+    smooth["params"]["samples"] = 9                 # an old file's value, not the default
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(src))
+    w = make_window()
+    assert w.open_file(old)
+    assert w.graph.param_spec(smooth["id"], "samples").deprecated
+    w.scene.select_nodes([smooth["id"]])
+    insp = w.inspector
+    assert insp.node_id == smooth["id"]
+    assert "tolerance" in insp.editors                       # negative control: a live param is offered
+    assert "samples" not in insp.editors and "samples" not in insp.reset_buttons
+    text = " ".join(lab.text() for lab in insp.findChildren(QLabel))
+    assert "samples" not in text and "ignored" not in text
+    assert w.scene.edit_param(smooth["id"], "tolerance", 1e-7)   # an edit of another param ...
+    saved = tmp_path / "saved.json"
+    assert w.save_as(saved)
+    back = next(n for n in json.loads(saved.read_text())["nodes"] if n["id"] == smooth["id"])
+    assert back["params"] == {"samples": 9, "tolerance": 1e-7}   # ... and the deprecated one is saved unchanged
