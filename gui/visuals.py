@@ -517,9 +517,14 @@ def _grid_triangles(R: int, C: int) -> np.ndarray:
     Cached and read-only: a slider drag asks for the same grid again and again.
     """
     q = _quad_faces(R, C)
-    tris = np.stack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3)
+    tris = _indices(np.stack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3), R * C)
     tris.flags.writeable = False
     return tris
+
+
+def _indices(ids: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Vertex ids as int32 where the vertices allow (VTK then keeps its cells in 32 bits: half the memory)."""
+    return ids.astype(np.int32, copy=False) if n_vertices < 2**31 else ids
 
 
 @functools.lru_cache(maxsize=16)
@@ -527,7 +532,7 @@ def _patch_triangles(P: int, k: int) -> np.ndarray:
     """The triangles of P patches of (k+1)^2 vertices each (patch-major), each a k x k grid."""
     local = _grid_triangles(k + 1, k + 1)
     offsets = (np.arange(P) * ((k + 1) ** 2))[:, None, None]
-    tris = (local[None] + offsets).reshape(-1, 3)
+    tris = _indices((local[None] + offsets).reshape(-1, 3), P * (k + 1) ** 2)
     tris.flags.writeable = False
     return tris
 
@@ -537,12 +542,14 @@ def _surface_visual(name: str, points: np.ndarray, triangles: np.ndarray, arrays
                     exact: float | None = None) -> Visual:
     """A triangle-surface visual from arrays, its dataset built only when first needed.
 
-    ``arrays`` are point arrays ("Normals" becomes the active normals).  All
-    are copied into the dataset, so it owns its buffers.
+    ``arrays`` are point arrays ("Normals" becomes the active normals).  The
+    points and arrays are copied into the dataset, so it owns the buffers the
+    viewport writes into; the triangles, which nothing writes, are shared
+    (:func:`_triangle_polydata`).
     """
 
     def build() -> pv.PolyData:
-        poly = pv.PolyData.from_regular_faces(_flat_points(points), np.array(triangles, dtype=np.int64))
+        poly = _triangle_polydata(_flat_points(points), triangles)
         for key, arr in arrays.items():
             poly.point_data[key] = np.array(arr, copy=True)
         if "Normals" in arrays:
@@ -551,6 +558,23 @@ def _surface_visual(name: str, points: np.ndarray, triangles: np.ndarray, arrays
 
     return Visual(name, style=style, role=role, layer=layer, build=build, points=points, triangles=triangles,
                   point_arrays=arrays, note=note, exact=exact)
+
+
+def _triangle_polydata(points: np.ndarray, triangles: np.ndarray) -> pv.PolyData:
+    """A triangle surface whose cells are ``triangles`` as they are: an int32 (T, 3) array (the kernel's, and
+    :func:`_grid_triangles`) becomes 32-bit VTK cells sharing its buffer, with implicit offsets; no 64-bit copy.
+
+    ``points`` are wrapped as given (pass a copy the dataset may own: :func:`_flat_points`).
+
+    >>> tris = np.array([[0, 1, 2]], dtype=np.int32)
+    >>> poly = _triangle_polydata(np.eye(3), tris)
+    >>> poly.GetPolys().GetConnectivityArray().GetDataTypeSize(), poly.regular_faces.tolist()
+    (4, [[0, 1, 2]])
+    """
+    tris = np.asarray(triangles)
+    if tris.dtype != np.int32 and tris.size and int(tris.max()) < 2**31:
+        tris = tris.astype(np.int32)  # an int64 array from elsewhere: 32-bit cells still, from a half-size copy
+    return pv.PolyData.from_regular_faces(points, np.ascontiguousarray(tris))
 
 
 def _shading_normals(points: np.ndarray, k: int) -> np.ndarray:
@@ -742,7 +766,7 @@ def _clustered_mesh(mesh: Mesh, name: str, vertices: np.ndarray, triangles: np.n
     """A mesh that is not a grid, over budget: vertex clustering (``vtkQuadricClustering``) to about ``budget``."""
     from vtkmodules.vtkFiltersCore import vtkQuadricClustering
 
-    poly = pv.PolyData.from_regular_faces(vertices, np.asarray(triangles, dtype=np.int64))
+    poly = _triangle_polydata(vertices, triangles)
     n = max(2, int(round(math.sqrt(budget / 2.0))))
     alg = vtkQuadricClustering()
     alg.SetInputData(poly)

@@ -357,3 +357,48 @@ def test_a_round_off_field_is_marked_exact_and_one_coloured():
     assert vis.exact == pytest.approx(1e-16) and vis.style["cmap"][0] == vis.style["cmap"][1]
     (vis,) = visuals_for(Field(f, np.arange(25.0).reshape(5, 5), "vertex", "height"), "h")
     assert vis.exact is None and vis.style["cmap"] == "viridis"
+
+
+def test_a_mesh_preview_keeps_the_kernels_32_bit_triangles_without_a_64_bit_copy():
+    import tracemalloc
+
+    f = saddle(60, 50, lift=0.2)
+    mesh = grid_mesh(f, 4)
+    assert mesh.triangles.dtype == np.int32
+    (vis,) = visuals_for(mesh, "mesh")
+    tracemalloc.start()
+    try:
+        ds = vis.dataset
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    polys = ds.GetPolys()
+    assert polys.GetConnectivityArray().GetDataTypeSize() == 4 and polys.IsHomogeneous() == 3
+    # the points and normals are copied (the viewport writes into them); no copy of the triangles was made
+    assert peak < mesh.vertices.nbytes + mesh.normals.nbytes + mesh.triangles.nbytes // 4
+    # the same preview as 64-bit cells give: the same cells, points, normals and picture
+    old = pv.PolyData.from_regular_faces(np.array(mesh.vertices, dtype=float), np.array(mesh.triangles, np.int64))
+    old.point_data["Normals"] = mesh.normals
+    old.point_data.active_normals_name = "Normals"
+    assert old.GetPolys().GetConnectivityArray().GetDataTypeSize() == 8
+    assert np.array_equal(ds.regular_faces, old.regular_faces) and np.array_equal(ds.points, old.points)
+    assert np.array_equal(ds.point_data["Normals"], old.point_data["Normals"])
+    pictures = []
+    for dataset in (ds, old):
+        plotter = pv.Plotter(off_screen=True, window_size=(240, 180))
+        try:
+            plotter.add_mesh(dataset, **vis.style)
+            plotter.view_isometric()
+            pictures.append(plotter.screenshot(return_img=True))
+        finally:
+            plotter.close()
+    assert pictures[0].std() > 5 and np.array_equal(pictures[0], pictures[1])
+    # a field over the tessellated net and a clustered free mesh get 32-bit cells too
+    field = visuals_for(Field(f, f[..., 2].copy(), "vertex", "z"), "z")[0].dataset
+    assert field.GetPolys().GetConnectivityArray().GetDataTypeSize() == 4
+    free = Mesh(mesh.vertices, mesh.triangles, mesh.normals)
+    (clustered,) = visuals_for(free, "free", budget=2_000)
+    assert clustered.note and clustered.dataset.n_points < len(mesh.vertices)
+    # and the in-place update still recognises the topology
+    (again,) = visuals_for(grid_mesh(f * 1.5, 4), "mesh")
+    assert update_dataset(ds, again) and np.allclose(ds.points, again.points)
