@@ -19,6 +19,8 @@ mouse events; each step waits for its result before the next. Printed:
   ``fit_engine`` (the rest of the worker's time to the fit's result),
   ``deliver`` (worker to GUI thread), ``preview`` (the net's preview built and in
   the viewport), ``downstream`` and ``node_<id>`` (computes after the fit);
+* ``renders_per_step`` and ``renders_before_net_per_step`` (medians): the frames a
+  step draws, and those drawn before its net was in (while the fit solved);
 * ``fit_warm_step_ms``: in the same run, the same pins set on the library node
   alone (``Fit.compute`` with its cache: the warm re-solve the studio waits
   for at least), the ratio ``drag_step_over_fit`` and the difference
@@ -152,7 +154,9 @@ def studio_drag(app, args) -> dict:
         full = time.perf_counter()
         _spin(app, lambda: idle() and not vp._timer.isActive())
         pixels = renders[-1] if renders and renders[-1] > t0 else time.perf_counter()
-        steps.append({"step": marks["shown"] - t0, "full": full - t0, "pixels": pixels - t0,
+        before_shown = sum(1 for r in renders if t0 < r < marks["shown"])
+        steps.append({"renders": sum(1 for r in renders if r > t0), "renders_before_net": before_shown,
+                      "step": marks["shown"] - t0, "full": full - t0, "pixels": pixels - t0,
                       "edit": marks["request"] - t0, "queue": marks["worker_start"] - marks["request"],
                       "fit_solve": computes.get("fit", 0.0),
                       "fit_engine": marks["fit_done"] - marks["worker_start"] - computes.get("fit", 0.0),
@@ -227,6 +231,9 @@ def main(argv=None) -> int:
     print(f"drag_step_over_fit={step / fit:.2f}")
     print(f"drag_studio_adds_ms={step - fit:.1f}")
     print(f"drag_goal_met={step_max <= 100}")
+    # frames a step draws (goal 1: the new net with its pin), and those drawn while the fit was still solving
+    print(f"renders_per_step={statistics.median(st['renders'] for st in steps):.0f}")
+    print(f"renders_before_net_per_step={statistics.median(st['renders_before_net'] for st in steps):.0f}")
     for key in ("edit", "queue", "fit_solve", "fit_engine", "deliver", "preview", "downstream"):
         print(f"breakdown_{key}_ms={med(key):.1f}")
     for node in sorted({n for st in steps for n in st["nodes"]}):

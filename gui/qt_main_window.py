@@ -1064,6 +1064,8 @@ class QtMainWindow(QMainWindow):
             except Exception as exc:  # a value the viewport cannot draw must not stop the others
                 log.warning("viewport: %s: %s", node_id, exc)
             got["visuals"] = preview.token
+            if self.vertex_drag is not None and node_id == self.vertex_drag.dragged_node():
+                self.viewport.schedule_render(urgent=True)  # the step's frame: its net, pin and markers at once
         if preview.curves is not None and self.plots is not None:
             try:
                 self.plots.show_curves(node_id, preview.curves)

@@ -200,15 +200,16 @@ class QtVertexDrag(QObject):
         budget = self._budget_of() if self._budget_of is not None else None
         ij = marker_grid(pts.shape[0], pts.shape[1], budget)
         self._ij, self._points = ij, pts[ij[:, 0], ij[:, 1]]
-        vp.set_markers("vertices", self._points, color=VERTEX_COLOR, size=VERTEX_SIZE)
-        self._show_pins(self.pins())
+        urgent = self.drag is None  # during a drag: drawn in the frame of the new net (one render a step)
+        vp.set_markers("vertices", self._points, color=VERTEX_COLOR, size=VERTEX_SIZE, urgent=urgent)
+        self._show_pins(self.pins(), urgent=urgent)
 
-    def _show_pins(self, pins) -> None:
+    def _show_pins(self, pins, *, urgent: bool = True) -> None:
         if pins:
             self.viewport.set_markers("pins", np.array([r[2:5] for r in pins], dtype=float),
-                                      color=PIN_COLOR, size=PIN_SIZE)
+                                      color=PIN_COLOR, size=PIN_SIZE, urgent=urgent)
         else:
-            self.viewport.clear_markers("pins")
+            self.viewport.clear_markers("pins", urgent=urgent)
 
     def pick(self, x: float, y: float) -> tuple[int, int, np.ndarray, np.ndarray] | None:
         """The vertex whose marker is nearest to widget point (x, y) within :data:`PICK_RADIUS_PX`:
@@ -266,7 +267,9 @@ class QtVertexDrag(QObject):
             self._end_drag()  # refused (the editor says why in the status bar)
             return
         d.steps += 1
-        self._show_pins(pins)  # the pin follows the mouse at once; the net when its evaluation is in
+        # the pin is drawn with the net it shapes, in one frame when the fit's preview is in: a render now
+        # would take a CPU from the fit's solve
+        self._show_pins(pins, urgent=False)
         self.stepped.emit(self.node_id, d.i, d.j)
 
     def _end_drag(self) -> None:

@@ -889,9 +889,12 @@ class QtViewport(QWidget):
         """The widget that shows the picture and gets the mouse (the interactor or the image)."""
         return self._view
 
-    def set_markers(self, key: str, points, *, color: str, size: float) -> None:
+    def set_markers(self, key: str, points, *, color: str, size: float, urgent: bool = True) -> None:
         """Draw ``points`` (K, 3) as round point markers of ``size`` pixels over the previews (no render
-        of its own). Markers are not previews: no legend entry, no bounds, no selection outline."""
+        of its own). Markers are not previews: no legend entry, no bounds, no selection outline.
+
+        ``urgent``: drawn at once even while the studio is busy (:meth:`schedule_render`); False: with
+        the next frame (a vertex drag's pin shows in the frame of the net it shapes)."""
         import pyvista as pv
 
         pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
@@ -917,15 +920,15 @@ class QtViewport(QWidget):
             mapper = actor.mapper  # in front of the surface their vertices lie on
             mapper.SetRelativeCoincidentTopologyPointOffsetParameter(-_MARKER_OFFSET)
             self._markers[key] = actor
-        self.schedule_render(urgent=True)
+        self.schedule_render(urgent=urgent)
 
-    def clear_markers(self, key: str | None = None) -> None:
-        """Remove the markers of ``key`` (None: all of them)."""
+    def clear_markers(self, key: str | None = None, *, urgent: bool = True) -> None:
+        """Remove the markers of ``key`` (None: all of them); ``urgent`` as in :meth:`set_markers`."""
         for k in [key] if key is not None else list(self._markers):
             actor = self._markers.pop(k, None)
             if actor is not None and not self._closed:
                 self.plotter.remove_actor(actor, render=False)
-                self.schedule_render(urgent=True)
+                self.schedule_render(urgent=urgent)
 
     def markers(self) -> dict[str, np.ndarray]:
         """The marker points drawn, by key."""

@@ -165,14 +165,19 @@ def test_a_drag_step_shows_the_fit_first_and_the_release_ends_as_a_normal_evalua
     w = fit_window
     vp, view = w.viewport, w.viewport.view_widget
     downstream = ("mesh", "panels", "smooth")
+    # a downstream that lasts (a fine tessellation), so the fit's preview surely comes before its end
+    assert w.scene.edit_param("mesh", "samples", 48)
+    wait_eval(w, 60)
     ends = []
     w.evaluation.finished.connect(lambda states: ends.append({n: s.status for n, s in states.items()}))
     net0 = np.array(w.evaluation.values("fit")["net"].points)
     x, y = vp.project(net0[VERTEX])[0]
     send(view, "press", x, y)
+    renders = vp.render_count
     send(view, "move", x, y - 6)
     assert w.evaluation.busy and not w._eval_timer.isActive()    # the step's evaluation began at once
     assert process_events_while(lambda: not ends, 60)
+    assert vp.render_count == renders          # no frame took a CPU from the fit's solve: the pin waits for its net
     first = ends[0]
     assert first["fit"] == "ok" and all(first[n] == "stale" for n in downstream)
     net1 = np.array(w.evaluation.values("fit")["net"].points)
@@ -181,6 +186,8 @@ def test_a_drag_step_shows_the_fit_first_and_the_release_ends_as_a_normal_evalua
         np.min(np.linalg.norm(np.asarray(d.points) - net1[VERTEX], axis=1)) < 1e-9
         for d in vp.actors_for("fit").values() if getattr(d, "n_points", 0)), 30)
     assert len(ends) == 1 and w.evaluation.busy                     # ... before the downstream is done
+    assert process_events_while(lambda: vp.render_count == renders, 5)   # and drawn at once, with the pin
+    assert np.allclose(vp.markers()["pins"], [w.graph.node("fit").params["pins"][0][2:]])
     send(view, "move", x, y - 12)                                   # the next step supersedes that follow-up
     send(view, "release", x, y - 12)
     wait_eval(w, 60)
