@@ -14,7 +14,12 @@ worker, its preview worker, its viewport), measured side by side in one run:
 
    * ``slider_to_pixels_ms`` and ``bare_render_ms`` (medians) and their ratio;
      goal: slider_to_pixels <= 1.3 x bare_render + 15 ms;
-   * the parts: ``evaluation_ms``, ``preview_ms``, ``studio_render_ms``.
+   * the parts, one after the other: ``edit_ms`` (the slider's value until the
+     evaluation starts: the inspector, the undo stack, the repaint of the
+     window's widgets), ``evaluation_ms`` (the engine: the kernel and its
+     caching), ``preview_ms`` (the evaluated mesh until the viewport's VTK
+     buffers hold it: the preview worker and the copy in place) and
+     ``studio_render_ms`` (the render and read-back).
 
 2. **A 2000 x 2000 net** (``--scale``), in a child process of its own so its
    memory is its own: ``examples/thomsen.json`` with u_count = v_count = 2000
@@ -162,20 +167,24 @@ def slider_to_pixels(app, args) -> dict:
     vp.rendered.connect(lambda: rendered.append(time.perf_counter()))
     delivered = []
     w.previews.ready.connect(lambda node_id, preview: delivered.append(time.perf_counter()))
-    total, evaluation, preview, render, bare_ms = [], [], [], [], []
+    started = []
+    w.evaluation.started.connect(lambda: started.append(time.perf_counter()))
+    total, edit, evaluation, preview, render, bare_ms = [], [], [], [], [], []
     vtk_before, ours_before = vp.vtk_renders, vp.render_count
     positions = np.linspace(0.3, 0.6, args.frames + 1) * slider.maximum()
     for k, pos in enumerate(positions):
         rendered.clear()
         delivered.clear()
+        started.clear()
         t0 = time.perf_counter()
         slider.setValue(int(pos))  # what a groove click does: one new value
         _spin(app, lambda: _idle(w) and delivered and rendered and rendered[-1] > delivered[-1])
         t1 = rendered[-1]
         if k:  # the first frame warms up
             total.append(t1 - t0)
+            edit.append(started[-1] - t0)
             evaluation.append(w.evaluation.last_time)
-            preview.append(delivered[-1] - t0 - w.evaluation.last_time)
+            preview.append(delivered[-1] - started[-1] - w.evaluation.last_time)
             render.append(vp.render_times[-1])
             bare_ms.append(bare_frame(np.asarray(vp.actors_for("mesh")["mesh"].points),
                                       bool(vp.plotter.renderer.GetUseFXAA())))
@@ -185,7 +194,8 @@ def slider_to_pixels(app, args) -> dict:
     frames = len(positions)
     print(f"renders per frame: {(vp.vtk_renders - vtk_before) / frames:.2f} of the render window, "
           f"{(vp.render_count - ours_before) / frames:.2f} asked for by the viewport")
-    out = {"slider_to_pixels_ms": ms(total), "bare_render_ms": ms(bare_ms), "evaluation_ms": ms(evaluation),
+    out = {"slider_to_pixels_ms": ms(total), "bare_render_ms": ms(bare_ms), "edit_ms": ms(edit),
+           "evaluation_ms": ms(evaluation),
            "preview_ms": ms(preview), "studio_render_ms": ms(render), "frames": len(total)}
     bare.close()
     w._on_shutdown()
@@ -298,7 +308,7 @@ def main(argv=None) -> int:
 
     r = slider_to_pixels(app, args)
     goal = 1.3 * r["bare_render_ms"] + 15.0
-    print(f"evaluation_ms={r['evaluation_ms']:.1f}  preview_ms={r['preview_ms']:.1f}  "
+    print(f"edit_ms={r['edit_ms']:.1f}  evaluation_ms={r['evaluation_ms']:.1f}  preview_ms={r['preview_ms']:.1f}  "
           f"studio_render_ms={r['studio_render_ms']:.1f}  (medians over {r['frames']} frames)")
     print(f"bare_render_ms={r['bare_render_ms']:.1f}")
     print(f"slider_to_pixels_ms={r['slider_to_pixels_ms']:.1f}  (goal <= 1.3 x bare_render + 15 = {goal:.1f}: "
