@@ -961,8 +961,14 @@ class Evaluator:
                 if i in need_s and i not in dirty and not self._export_fresh(entries[i]):
                     dirty.add(i)
         every = len(need_t) == len(entries)  # nothing outside the targets' needs: no membership tests
+        nxt = -1  # the next node when it is smaller than every queued one (a chain needs no heap)
         if not dirty:
             heap = []
+        elif len(dirty) == 1:  # one edit: no sort, no heap
+            heap = []
+            for i in dirty:
+                if every or i in need_s:
+                    nxt = i
         elif every:
             heap = sorted(dirty)
         elif len(dirty) * 4 < len(need_t):
@@ -971,6 +977,8 @@ class Evaluator:
             heap = [i for i in need_t if i in dirty]
         queued = self._queued  # kept and cleared, not made per evaluation
         queued.update(heap)
+        if nxt >= 0:
+            queued.add(nxt)
         events = self.events
         listening = events.any_listeners()  # no payloads built when nobody listens
         emit_state = listening and events.has_listeners("node_state")
@@ -983,7 +991,6 @@ class Evaluator:
         pending = self._pending  # results for the cache by key, stored together at the end
         done = 0
         cancelled = False
-        nxt = -1  # the next node when it is smaller than every queued one (a chain needs no heap)
         try:
             while nxt >= 0 or heap:
                 if is_set is not None and is_set():
@@ -1128,7 +1135,9 @@ class Evaluator:
         if type(res) is not dict or res.keys() != e.out_set:
             return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
         s.computed += 1
-        out_key = k if s.outs is None else _out_key(s, k, res)  # the previous one for equal outputs (cutoff)
+        # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
+        # without successors has nothing to cut off (a link added later finds a fresh key: a miss, never wrong)
+        out_key = k if s.outs is None or not e.succ else _out_key(s, k, res)
         warns = ctx.warnings
         if warns:
             warns = tuple(warns)

@@ -204,3 +204,23 @@ def test_a_stored_result_keeps_its_key_when_signatures_are_forgotten():
     assert len(cache._keys) <= 64
     assert cache.lookup((b"kept",)) == (k, "result")
     assert cache.key((b"gone",)) != gone  # its result was never stored: a new key, never the old one reused
+
+
+def test_a_node_without_successors_then_linked_gives_its_new_successor_the_right_value(reg):
+    g = Graph(reg)
+    g.add_node("cut.clamp", "clamp", params={"x": 5.0})
+    ev = Evaluator(g)
+    ev.evaluate()
+    g.set_param("clamp", "x", 7.0)  # recomputed, output equal: nothing downstream to cut off yet
+    ev.evaluate()
+    g.add_node("cut.add_one", "after")
+    g.link("clamp.value", "after.x")
+    ev.evaluate()
+    assert ev.value("after", "value") == 2.0
+    g.set_param("clamp", "x", 9.0)  # equal output again, now with a successor: it is cut off
+    before = ev.compute_counts
+    ev.evaluate()
+    assert ev.compute_counts["after"] == before["after"] and ev.compute_counts["clamp"] == before["clamp"] + 1
+    g.set_param("clamp", "x", 0.25)  # negative control: a new output reaches it
+    ev.evaluate()
+    assert ev.value("after", "value") == 1.25
