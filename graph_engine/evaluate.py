@@ -962,6 +962,7 @@ class Evaluator:
                     dirty.add(i)
         every = len(need_t) == len(entries)  # nothing outside the targets' needs: no membership tests
         nxt = -1  # the next node when it is smaller than every queued one (a chain needs no heap)
+        heap: list[int]
         if not dirty:
             heap = []
         elif len(dirty) == 1:  # one edit: no sort, no heap
