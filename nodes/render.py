@@ -197,7 +197,8 @@ def _polydata(points: np.ndarray, *, polys: np.ndarray | None = None, lines=None
 def _point_array(poly, name: str, values: np.ndarray, *, cells: bool = False, normals: bool = False,
                  keep: list | None = None):
     vtk = import_vtk()
-    values = np.ascontiguousarray(values, dtype=np.float64)
+    values = np.asarray(values)
+    values = np.ascontiguousarray(values, dtype=np.float32 if normals and values.dtype == np.float32 else np.float64)
     if keep is not None:
         keep.append(values)
     arr = vtk.numpy_support.numpy_to_vtk(values, deep=keep is None)
@@ -254,7 +255,9 @@ def picture_mesh(mesh: Mesh, width: int, height: int) -> Mesh:
         q = q.astype(np.int32)
     tri = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3)  # as bilinear_mesh orients them
     pick = (lambda a: None if a is None else np.asarray(a)[keep])
-    return Mesh(np.asarray(mesh.vertices)[keep], tri, pick(mesh.normals), grid_shape=(len(rows), len(cols)),
+    # the normals as the float32 VTK draws them from anyway (the same rounding: the same pixels, half the memory)
+    normals = None if mesh.normals is None else np.asarray(mesh.normals)[keep].astype(np.float32)
+    return Mesh(np.asarray(mesh.vertices)[keep], tri, normals, grid_shape=(len(rows), len(cols)),
                 scalars={k: pick(v) for k, v in (mesh.scalars or {}).items()})
 
 

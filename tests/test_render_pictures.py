@@ -33,6 +33,24 @@ def test_a_grid_finer_than_the_picture_is_drawn_as_its_sub_grid(monkeypatch):
     assert np.abs(drawn.astype(int) - full).max() <= 24 and np.abs(drawn.astype(int) - full).mean() < 1.0
 
 
+def test_the_sub_grid_normals_are_float32_and_draw_the_same_picture(monkeypatch):
+    """VTK draws normals as float32: the sub-grid hands them over so (half the memory), the picture to the bit."""
+    f = lelievre(thomsen_type1(0.6, u_count=17, v_count=17))
+    v, t, n = bilinear_mesh(f, 8)
+    mesh = Mesh(v, t, n, grid_shape=(129, 129))
+    sub = render.picture_mesh(mesh, 60, 40)
+    assert sub.normals.dtype == np.float32 and sub.vertices.dtype == np.float64
+    drawn = render.render_image(mesh=mesh, width=60, height=40)
+    wide = render.picture_mesh
+
+    def float64_normals(m, w, h):
+        s = wide(m, w, h)
+        return Mesh(s.vertices, s.triangles, s.normals.astype(np.float64), grid_shape=s.grid_shape)
+
+    monkeypatch.setattr(render, "picture_mesh", float64_normals)
+    assert np.array_equal(drawn, render.render_image(mesh=mesh, width=60, height=40))
+
+
 # ------------------------------------------------------------------ drawn by VTK itself, looking as before
 
 
