@@ -24,24 +24,21 @@ def _count(name: str, k, minimum: int, per: int = 1) -> int:
     return kk
 
 
-def _along_rows(c0: np.ndarray, c1: np.ndarray, k: int, *, planes: bool = False) -> np.ndarray:
+def _along_rows(c0: np.ndarray, c1: np.ndarray, k: int) -> np.ndarray:
     """(1 - t) c0 + t c1 at t = b / k, b = 0..k-1, for every patch column, then t = 1 of the last one.
 
     c0, c1 (r, Q, 3): values at the t = 0 / t = 1 sides of a row of patches;
-    returns (r, Q k + 1, 3), or component-first (3, r, Q k + 1) with
-    ``planes``.  At b = 0 the value is c0 itself, bit for bit.
+    returns (r, Q k + 1, 3).  c0 and c1 - c0 are repeated k times along the
+    row first, so that both passes run along whole grid rows (not along the
+    3 coordinates of one point).  At b = 0 the value is c0 itself, bit for bit.
     """
     r, Q = c0.shape[:2]
-    out = np.empty((3, r, Q * k + 1)) if planes else np.empty((r, Q * k + 1, 3))
-    d = c1 - c0
-    for c in range(3):
-        oc = out[c] if planes else out[..., c]
-        body = oc[:, :-1].reshape(r, Q, k) if planes else None
-        for b in range(k):
-            dest = body[:, :, b] if body is not None else oc[:, b : Q * k : k]
-            np.multiply(d[..., c], b / k, out=dest)
-            dest += c0[..., c]
-        oc[:, -1] = c1[:, -1, c]
+    out = np.empty((r, Q * k + 1, 3))
+    body = out[:, :-1].reshape(r, Q * k * 3)  # a view: the grid rows without their last point
+    t = np.tile(np.repeat(np.arange(k) / k, 3), Q)  # b / k for every coordinate of the row
+    np.multiply(np.repeat(c1 - c0, k, axis=1).reshape(r, -1), t, out=body)
+    body += np.repeat(c0, k, axis=1).reshape(r, -1)
+    out[:, -1] = c1[:, -1]
     return out
 
 
@@ -77,30 +74,30 @@ def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = Non
 
     Returns the flat index of the first grid point whose normal is (near)
     zero, or -1.  In chunks of patch rows, each patch row's k grid rows built
-    component-first and normalised along whole rows before they are written.
+    in place in ``out`` (two passes along whole rows) and normalised there
+    while they are still in cache.
     """
     P = N00.shape[0]
     C = out.shape[1]
     ref2 = max(float(dot(c, c).max()) for c in (N00, N10, N01, N11))
     first_bad = -1
-    s = (np.arange(k) / k)[:, None]
-    G = np.empty((3, k + 1, C))
+    s = (np.arange(k) / k)[:, None, None]
     ln = np.empty((k + 1, C))
+    sq = np.empty((k + 1, C))
     for i0, i1 in row_chunks(P, C * 3, check):
-        E0 = _along_rows(N00[i0:i1], N01[i0:i1], k, planes=True)  # (3, n, C): the side s = 0 of each patch row
-        E1 = _along_rows(N10[i0:i1], N11[i0:i1], k, planes=True)  # s = 1
+        E0 = _along_rows(N00[i0:i1], N01[i0:i1], k)  # (n, C, 3): the side s = 0 of each patch row
+        E1 = _along_rows(N10[i0:i1], N11[i0:i1], k)  # s = 1
+        D = E1 - E0
         for i in range(i0, i1):
             rows = k + (i == P - 1)  # the last patch row also gives the grid's last row (s = 1)
-            g, l2 = G[:, :rows], ln[:rows]
-            for c in range(3):
-                e0 = E0[c, i - i0]
-                np.multiply(E1[c, i - i0] - e0, s, out=g[c, :k])
-                g[c, :k] += e0
-                if rows > k:
-                    g[c, k] = E1[c, i - i0]
-            np.multiply(g[0], g[0], out=l2)
-            l2 += g[1] * g[1]
-            l2 += g[2] * g[2]
+            g, l2, q = out[i * k : i * k + rows], ln[:rows], sq[:rows]  # built in place, rows of whole grid rows
+            np.multiply(D[i - i0], s, out=g[:k])
+            g[:k] += E0[i - i0]
+            if rows > k:
+                g[k] = E1[i - i0]
+            np.multiply(g[..., 0], g[..., 0], out=l2)
+            l2 += np.multiply(g[..., 1], g[..., 1], out=q)
+            l2 += np.multiply(g[..., 2], g[..., 2], out=q)
             bad = l2 <= 1e-26 * ref2
             if bad.any():
                 if first_bad < 0:
@@ -109,9 +106,8 @@ def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = Non
                 l2[bad] = 1.0
             np.sqrt(l2, out=l2)
             np.divide(1.0, l2, out=l2)
-            blk = out[i * k : i * k + rows]
             for c in range(3):
-                np.multiply(g[c], l2, out=blk[..., c])
+                g[..., c] *= l2
     return first_bad
 
 
