@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import logging
+import sys
 import threading
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -28,6 +29,16 @@ CONNECT_TIMEOUT = "20s"
 """How long to try reaching a ``tcp://`` Dask scheduler."""
 
 _OUTSTANDING = 2  # batches per worker thread in flight
+
+_START_SWITCH_INTERVAL = 0.0005
+"""The interpreter's thread switch interval (seconds) while the cluster starts.
+
+The variants that run in this process meanwhile hold the GIL; at Python's
+default of 5 ms every step of the start-up handshake (scheduler, nannies,
+workers, the plugin) waits up to that long for it, which made the start 1.5 to
+several times longer under a busy main thread in measurements. A shorter
+interval lets the cluster's threads in at once; the default is put back as
+soon as the workers are ready."""
 
 
 def dask_installed() -> bool:
@@ -97,6 +108,8 @@ class DaskBackend:
         self._thread.start()
 
     def _start(self) -> None:
+        interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(interval, _START_SWITCH_INTERVAL))
         try:
             if self.address is None:
                 self.dd = _cluster_module()
@@ -110,6 +123,8 @@ class DaskBackend:
         except Exception as e:
             log.debug("starting the Dask cluster failed", exc_info=True)
             self._error = f"{type(e).__name__}: {e}"
+        finally:
+            sys.setswitchinterval(interval)
 
     def starting(self) -> bool:
         return not self._ready.is_set() and self._error is None

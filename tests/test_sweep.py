@@ -347,10 +347,12 @@ def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
             super().__init__(*args, **kwargs)
             with sweep_dask_cluster.Client(self, set_as_default=False) as client:
                 env = client.run(lambda: __import__("os").environ.get("MALLOC_TRIM_THRESHOLD_"))
-            started.append((len(self.scheduler_info["workers"]), sorted(set(env.values()), key=str)))
+            started.append((len(self.scheduler_info["workers"]), sorted(set(env.values()), key=str),
+                            sys.getswitchinterval()))  # short while it starts: the variants here hold the GIL
 
     monkeypatch.setattr(sweep_dask_cluster, "LocalCluster", Spy)
     before = os.environ.get("MALLOC_TRIM_THRESHOLD_")
+    interval = sys.getswitchinterval()
     two = ["x=0:3:2"]  # x = 0 passes the check, x = 3 fails it
     local = sw.sweep(WORK, two, extra_nodes=EXTRA)
     holder = socket.socket()  # another cluster's port: the sweep's own cluster does not warn about it
@@ -362,7 +364,8 @@ def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
         remote = sw.sweep(WORK, two, scheduler="dask", workers=min(8, sw.max_workers()), workers_only=True,
                           extra_nodes=EXTRA, out_dir=tmp_path)
     assert not [w for w in caught if "already in use" in str(w.message)]
-    assert started == [(2, [None])]  # one worker per variant, not 8; glibc's malloc tuning, not Dask's
+    assert started == [(2, [None], sweep_dask._START_SWITCH_INTERVAL)]  # a worker per variant, not 8; glibc's malloc
+    assert sys.getswitchinterval() == interval  # put back once the workers are ready
     assert os.environ.get("MALLOC_TRIM_THRESHOLD_") == before  # nothing leaked into this process
     assert _values(remote) == _values(local) and [r["state"] for r in local] == ["ok", "error"]
     assert [r["w"] for r in remote] == [r["w"] for r in local]  # bit for bit
