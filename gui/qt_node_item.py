@@ -202,7 +202,11 @@ class QtNodeItem(QGraphicsObject):
                 self.ports[inp.name] = port
                 self._rows.append(("input", inp.name, yc, both))
             y += ROW_H
+        graph = self.ctrl.graph
         for p in sig.params:
+            # a deprecated param is kept for old files but not offered, unless a link feeds it
+            if p.deprecated and graph.link_to(f"{self.node_id}.{p.name}") is None:
+                continue
             yc = y + ROW_H / 2
             port = QtPortItem(self, p.name, p.port_type, kind="param", doc=p.doc)
             port.setPos(0, yc)

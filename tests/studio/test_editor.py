@@ -608,6 +608,8 @@ def test_a_deprecated_param_is_not_offered_but_kept_and_saved_back(make_window, 
     assert "samples" not in insp.editors and "samples" not in insp.reset_buttons
     text = " ".join(lab.text() for lab in insp.findChildren(QLabel))
     assert "samples" not in text and "ignored" not in text
+    item = w.scene.node_items[smooth["id"]]                  # nor on the canvas's node
+    assert "tolerance" in item.editors and "samples" not in item.editors and "samples" not in item.ports
     assert w.scene.edit_param(smooth["id"], "tolerance", 1e-7)   # an edit of another param ...
     saved = tmp_path / "saved.json"
     assert w.save_as(saved)
