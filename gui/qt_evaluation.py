@@ -43,7 +43,7 @@ from concurrent.futures import wait as wait_futures
 
 from PySide6.QtCore import QCoreApplication, QElapsedTimer, QEventLoop, QObject, Qt, QThread, Signal, Slot
 
-__all__ = ["QtEvaluation", "process_events_while", "collect_on_gui_thread", "GC_INTERVAL_MS"]
+__all__ = ["QtEvaluation", "process_events_while", "collect_on_gui_thread", "settle", "GC_INTERVAL_MS"]
 
 #: how often the GUI thread collects reference cycles while the studio is open
 GC_INTERVAL_MS = 100
@@ -348,23 +348,51 @@ class _GuiThreadCollector:
             if timer is not None:
                 timer.stop()
                 timer.deleteLater()
+            gc.unfreeze()  # what settle() set aside is collectable again
             self.collect()
             if self._was_enabled:
                 gc.enable()
 
     def collect(self) -> None:
-        """What the automatic collector would do now, by its thresholds: the youngest generation(s) due."""
+        """The youngest generation when due; the older ones when due and the process is quiet (or long overdue).
+
+        A collection of generation 1 or 2 walks every object in it: while a document opens
+        (its node items, the modules its previews import) that is 50-250 ms of a blocked
+        GUI thread. So they wait for a tick with fewer allocations than the youngest
+        generation's threshold since the last one (nothing is being built), or until
+        :data:`_OVERDUE` times their threshold has passed; the youngest is collected on every
+        tick it is due, as the automatic collector would.
+        """
         counts, threshold = gc.get_count(), self._threshold
-        if threshold[0] <= 0 or counts[0] <= threshold[0]:
+        if threshold[0] <= 0:
             return
-        generation = 0
-        if counts[1] > threshold[1]:
-            generation = 2 if counts[2] > threshold[2] else 1
+        quiet = counts[0] <= threshold[0]
+        generation = -1 if quiet else 0
+        if counts[1] > threshold[1] and (quiet or counts[1] > _OVERDUE * threshold[1]):
+            generation = 1
+            if counts[2] > threshold[2] and (quiet or counts[2] > _OVERDUE * threshold[2]):
+                generation = 2
+        if generation < 0:
+            return
         gc.collect(generation)
         self.collections += 1
 
 
+#: a busy process still collects an older generation once this many times its threshold is due
+_OVERDUE = 10
+
+
 _collector = _GuiThreadCollector()
+
+
+def settle() -> None:
+    """The objects alive now are long-lived (a window just built): no collection walks them again (``gc.freeze``).
+
+    The studio calls it once its main window is built; the last ``release()`` of
+    :func:`collect_on_gui_thread` makes them collectable again (``gc.unfreeze``).
+    """
+    if _collector.users:
+        gc.freeze()
 
 
 def collect_on_gui_thread():

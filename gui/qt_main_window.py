@@ -37,7 +37,7 @@ from graph_engine.graph import Graph
 from graph_engine.registry import default_registry
 
 from . import theme
-from .qt_evaluation import QtEvaluation, collect_on_gui_thread
+from .qt_evaluation import QtEvaluation, collect_on_gui_thread, settle
 from .qt_inspector import QtInspector
 from .qt_messages import QtMessages
 from .qt_node_editor import QtNodeEditor, QtNodeScene
@@ -296,6 +296,7 @@ class QtMainWindow(QMainWindow):
         self.resize(1600, 1000)
         self._docks_sized = False
         self._update_title()
+        settle()   # the window's objects (and the modules it imported) live as long as it: no collection walks them
 
     # -- layout ---------------------------------------------------------------------------------------
     def _dock(self, title: str, widget: QWidget, area, name: str) -> QDockWidget:
