@@ -26,7 +26,7 @@ from PySide6.QtWidgets import (
 )
 
 from . import theme
-from .qt_param_widgets import format_value, make_param_widget, plain_doc, range_text, slider_range
+from .qt_param_widgets import format_value, make_param_widget, offered_params, plain_doc, range_text, slider_range
 
 __all__ = ["QtInspector", "describe_value"]
 
@@ -200,9 +200,7 @@ class QtInspector(QScrollArea):
         self.set_preview_note(getattr(item, "preview_note", None))
         self.editors = {}
         self.reset_buttons = {}
-        # a deprecated param is kept for old files (read, checked and saved back unchanged) but not offered,
-        # unless a link feeds it (the inspector then says from where)
-        shown = [p for p in sig.params if not p.deprecated or g.link_to(f"{node_id}.{p.name}") is not None]
+        shown = offered_params(g, node_id, sig.params)
         if shown:
             col.addWidget(_section("Parameters"))
             grid = QGridLayout()

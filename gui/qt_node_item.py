@@ -16,7 +16,7 @@ from PySide6.QtGui import QBrush, QColor, QFontMetricsF, QPainter, QPainterPath,
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget
 
 from . import theme
-from .qt_param_widgets import fit_height, make_param_widget, plain_doc, slider_range
+from .qt_param_widgets import fit_height, make_param_widget, offered_params, plain_doc, slider_range
 
 __all__ = ["QtNodeItem", "QtPortItem", "state_tooltip"]
 
@@ -202,11 +202,7 @@ class QtNodeItem(QGraphicsObject):
                 self.ports[inp.name] = port
                 self._rows.append(("input", inp.name, yc, both))
             y += ROW_H
-        graph = self.ctrl.graph
-        for p in sig.params:
-            # a deprecated param is kept for old files but not offered, unless a link feeds it
-            if p.deprecated and graph.link_to(f"{self.node_id}.{p.name}") is None:
-                continue
+        for p in offered_params(self.ctrl.graph, self.node_id, sig.params):
             yc = y + ROW_H / 2
             port = QtPortItem(self, p.name, p.port_type, kind="param", doc=p.doc)
             port.setPos(0, yc)

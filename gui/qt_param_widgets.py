@@ -42,7 +42,7 @@ from PySide6.QtWidgets import (
 )
 
 __all__ = ["QtParamWidget", "make_param_widget", "decimals_for", "parse_points", "format_value", "slider_range",
-           "plain_doc", "fit_height"]
+           "plain_doc", "fit_height", "offered_params"]
 
 _INT_LIMIT = 2**31 - 1
 _FLOAT_LIMIT = 1e300  # what a float entry takes as typed (the param refuses what it must)
@@ -727,44 +727,41 @@ class _PointsWidget(QtParamWidget):
             self.row.addWidget(box, 1)
         self.set_value(param.default)
 
+    NOUN = "points"      # what the canvas counts
+    NUMBER = "g"         # how the inspector writes each number
+
+    def _parse(self, text: str) -> list:
+        return parse_points(text)
+
     def _show(self, value) -> None:
         if self.text is None:
-            self.label.setText(f"{len(value)} points")
+            self.label.setText(f"{len(value)} {self.NOUN}")
         else:
-            self.text.setPlainText("\n".join(", ".join(f"{c:g}" for c in p) for p in value))
+            self.text.setPlainText("\n".join(", ".join(format(c, self.NUMBER) for c in p) for p in value))
 
     def _apply(self) -> None:
         try:
-            pts = parse_points(self.text.toPlainText())
+            value = self._parse(self.text.toPlainText())
         except ValueError as exc:
             self.error.setText(f"{self.param.name}: {exc}")
             return
         self.error.setText("")
-        self._emit(pts)
+        self._emit(value)
 
 
 class _RowsWidget(_PointsWidget):
     """Rows of numbers (a fit's pins ``i, j, x, y, z``): a count on the canvas, one row per line in the inspector."""
+
+    NOUN = "rows"
+    NUMBER = ".15g"
 
     def __init__(self, param, parent=None, *, compact=True):
         super().__init__(param, parent, compact=compact)
         if self.text is not None:
             self.text.setPlaceholderText(f"{param.width} numbers per line")
 
-    def _show(self, value) -> None:
-        if self.text is None:
-            self.label.setText(f"{len(value)} rows")
-        else:
-            self.text.setPlainText("\n".join(", ".join(f"{c:.15g}" for c in row) for row in value))
-
-    def _apply(self) -> None:
-        try:
-            rows = parse_rows(self.text.toPlainText(), self.param.width)
-        except ValueError as exc:
-            self.error.setText(f"{self.param.name}: {exc}")
-            return
-        self.error.setText("")
-        self._emit(rows)
+    def _parse(self, text: str) -> list:
+        return parse_rows(text, self.param.width)
 
 
 _EDITORS = {
@@ -800,6 +797,12 @@ def fit_height(editor: QWidget, height: int) -> None:
         if child.minimumWidth() == 0 and child.minimumSizeHint().width() > 40:
             child.setMinimumWidth(28)
     editor.setFixedHeight(height)
+
+
+def offered_params(graph, node_id: str, params_spec) -> list:
+    """The params a node offers for editing: a deprecated one is kept for old files (read, checked and saved
+    back unchanged) but not offered, unless a link feeds it (then it shows where its value comes from)."""
+    return [p for p in params_spec if not p.deprecated or graph.link_to(f"{node_id}.{p.name}") is not None]
 
 
 def slider_range(params_spec, values: dict):
