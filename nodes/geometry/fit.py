@@ -1541,17 +1541,22 @@ def _fit(
     # warm: kept when it converges by itself
     result = None
     unfolded = []  # solves that did not converge but do not fold: kept over a cold fit that folds
-    if initial is not None:
-        x0 = _initial_x(initial, target, M, N)
+
+    def attempt(x0, stage: str, start: str) -> None:
+        """One solve from x0: the result when it converges unfolded, kept among the unfolded ones if it does not."""
+        nonlocal result
         try:
-            x, terms, ok = solver.solve(x0, M, N, "warm")
+            x, terms, ok = solver.solve(x0, M, N, stage)
         except NonFiniteError:
-            ok, terms = False, None
+            return
         if terms is not None and not _has_singular(x, M, N):
             if ok:
-                result = (x, terms, "warm", True)
+                result = (x, terms, start, True)
             else:
-                unfolded.append((x, terms, "warm", False))
+                unfolded.append((x, terms, start, False))
+
+    if initial is not None:
+        attempt(_initial_x(initial, target, M, N), "warm", "warm")
     levels = _levels(M, N)
     m0, n0 = levels[0]
     xh = memo.get("hypar_x")
@@ -1578,15 +1583,7 @@ def _fit(
         x, _, _ = _coarse_to_fine(free, xh, levels, tolerance)
         solver.iterations += free.iterations
         final.feet = free.level(M, N).feet
-        try:
-            x, terms, ok = solver.solve(x, M, N, "fit pins")
-        except NonFiniteError:
-            ok, terms = False, None
-        if terms is not None and not _has_singular(x, M, N):
-            if ok:
-                result = (x, terms, "cold", ok)
-            else:
-                unfolded.append((x, terms, "cold", False))
+        attempt(x, "fit pins", "cold")
     if result is None:  # cold: coarse to fine from the aligned hypar
         x, terms, ok = _coarse_to_fine(solver, xh, levels, tolerance)
         result = (x, terms, "cold", ok)
