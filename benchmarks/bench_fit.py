@@ -5,7 +5,9 @@
   library node, target preparation and report included (goal <= 500).
   The solver's libraries are loaded once per process, at the first fit
   (importing hyparflow stays light): that cost is measured on its own
-  first, ``solver_import_ms``, and is not part of the cold fit.
+  first, ``solver_import_ms``, and is not part of the cold fit;
+  ``fit_21x21_first_in_process_ms`` is the two together, what the first fit
+  of a ``hyparflow run`` or a studio session waits for.
   Beside it, in the same run, the unit of work at that size: one evaluation
   of the residuals with its normal equations, the closest points searched
   afresh (``fit_iteration_ms``) and reused (``fit_iteration_cached_ms``).
@@ -153,6 +155,7 @@ def main(argv=None) -> int:
     print(f"fit_iteration_cached_ms={cached:.2f}")
     print(f"ratio_fit_to_iteration={cold_ms / fresh:.1f}")
     print(f"fit_21x21_goal_met={cold_ms <= 500}")
+    print(f"fit_21x21_first_in_process_ms={import_ms + cold_ms:.1f}")  # what the first fit of a run waits for
 
     # warm: move the middle handle by 1 % of the size, from the cold solution each time
     size = float(np.linalg.norm(mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0)))
