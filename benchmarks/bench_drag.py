@@ -54,13 +54,26 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+#: (start, end) of the GUI thread's event processing that took over 1 ms (what it did while the fit solved)
+_busy: list[tuple[float, float]] = []
+
+
 def _spin(app, until, timeout: float = 120.0) -> None:
     deadline = time.perf_counter() + timeout
     while not until():
         if time.perf_counter() > deadline:
             raise SystemExit("bench_drag: timed out")
+        t = time.perf_counter()
         app.processEvents()
+        e = time.perf_counter()
+        if e - t > 0.001:
+            _busy.append((t, e))
         time.sleep(0.0005)
+
+
+def _overlap(a: float, b: float) -> float:
+    """Seconds of GUI-thread event processing inside [a, b]."""
+    return sum(max(0.0, min(e, b) - max(t, a)) for t, e in _busy)
 
 
 def _mouse(widget, kind: str, x: float, y: float) -> None:
@@ -147,6 +160,7 @@ def studio_drag(app, args) -> dict:
     for k in range(1, args.steps + 1):
         marks.clear()
         computes.clear()
+        _busy.clear()
         t0 = marks["t0"] = time.perf_counter()
         _mouse(view, "move", x, y - 2.0 * k)
         _spin(app, lambda: "shown" in marks)
@@ -159,6 +173,7 @@ def studio_drag(app, args) -> dict:
                       "step": marks["shown"] - t0, "full": full - t0, "pixels": pixels - t0,
                       "edit": marks["request"] - t0, "queue": marks["worker_start"] - marks["request"],
                       "fit_solve": computes.get("fit", 0.0),
+                      "gui_during_fit": _overlap(marks["worker_start"], marks["fit_done"]),
                       "fit_engine": marks["fit_done"] - marks["worker_start"] - computes.get("fit", 0.0),
                       "deliver": marks["fit_gui"] - marks["fit_done"], "preview": marks["shown"] - marks["fit_gui"],
                       "downstream": sum(v for n, v in computes.items() if n != "fit"),
@@ -224,6 +239,7 @@ def main(argv=None) -> int:
     step_max = 1e3 * max(st["step"] for st in steps)
     print(f"drag_step_ms={step:.1f}")
     print(f"drag_step_max_ms={step_max:.1f}")
+    print("drag_steps_ms=" + ",".join(f"{1e3 * st['step']:.0f}" for st in steps))
     print(f"drag_full_ms={med('full'):.1f}")
     print(f"drag_to_pixels_ms={med('pixels'):.1f}")
     print(f"fit_warm_step_ms={fit:.1f}")
@@ -234,7 +250,7 @@ def main(argv=None) -> int:
     # frames a step draws (goal 1: the new net with its pin), and those drawn while the fit was still solving
     print(f"renders_per_step={statistics.median(st['renders'] for st in steps):.0f}")
     print(f"renders_before_net_per_step={statistics.median(st['renders_before_net'] for st in steps):.0f}")
-    for key in ("edit", "queue", "fit_solve", "fit_engine", "deliver", "preview", "downstream"):
+    for key in ("edit", "queue", "fit_solve", "gui_during_fit", "fit_engine", "deliver", "preview", "downstream"):
         print(f"breakdown_{key}_ms={med(key):.1f}")
     for node in sorted({n for st in steps for n in st["nodes"]}):
         print(f"breakdown_node_{node}_ms={1e3 * statistics.median(st['nodes'].get(node, 0.0) for st in steps):.1f}")

@@ -606,6 +606,10 @@ class QtMainWindow(QMainWindow):
     def _on_undo_index(self, _i: int) -> None:
         self.autosaver.mark_dirty()
         self._update_title()
+        if self._eval_timer.isActive():
+            # the edit's command is complete: its evaluation starts now, before the window repaints
+            # (the timer would fire after them, and the worker would wait for the composition)
+            self.evaluate()
 
     def maybe_save(self) -> bool:
         """With unsaved changes, ask Save / Discard / Cancel; True when it is fine to go on."""
