@@ -169,15 +169,73 @@ def _gauss(N0, a, b, n: int, Nc=None) -> np.ndarray:
 
 def _orders(a, b, Nc) -> np.ndarray:
     """The Gauss points per direction of each patch (N_MAX + 1: split it), from kappa."""
+    return _orders_from(sdot(a, a), sdot(b, b), sdot(Nc, Nc))
+
+
+def _orders_from(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
+    """:func:`_orders` from |a|^2, |b|^2 and |Nc|^2."""
     # kappa <= sqrt((|a|^2 + |b|^2) / 2) / |Nc|: no square roots, the squares are compared
-    spread2 = sdot(a, a)
-    spread2 += sdot(b, b)
+    spread2 = aa + bb
     with np.errstate(divide="ignore", invalid="ignore"):
-        kappa2 = spread2 / sdot(Nc, Nc)
+        kappa2 = spread2 / cc
     kappa2 *= 0.5
     kappa2[spread2 == 0.0] = 0.0  # a parallelogram: one point is exact (also when it has no area)
     kappa2[np.isnan(kappa2)] = np.inf
     return _order_for_squared(kappa2)
+
+
+QUADRATIC_MAX = 6
+"""Up to this many points per direction (kappa <= 0.14) the rule runs on |N|^2 as a quadratic in (s, t)."""
+
+
+def _gauss_quadratic(cc, ca, cb, aa, ab, bb, n: int) -> np.ndarray:
+    """The n x n rule of :func:`_gauss` from the six coefficients of |N|^2, each (k,).
+
+    Around the centre, |Nc + u a + v b|^2 = cc + 2u ca + 2v cb + u^2 aa + 2uv ab + v^2 bb
+    (cc = |Nc|^2, ca = <Nc, a>, ...): about four passes per point instead of
+    eleven.  For n <= QUADRATIC_MAX, |N| >= (1 - kappa) |Nc| > 0.86 |Nc| on the
+    square, so the expansion loses nothing but a few ulps (no cancellation).
+    The points v = +-x are taken in pairs; the sum runs in one fixed order.
+    """
+    x, w = _RULES[n]
+    k = len(cc)
+    half = n // 2  # x[n - 1 - j] = -x[j] for j < half; x[half] = 0 for odd n
+    pos = [(x[n - 1 - j], w[n - 1 - j]) for j in range(half)]
+    bbv = [bb * (v * v) for v, _ in pos]
+    out = np.zeros(k)
+    al, be, s, d, qm, inner = (np.empty(k) for _ in range(6))
+    for i in range(n):
+        u = x[i]
+        np.multiply(aa, u * u, out=al)
+        al += np.multiply(ca, 2.0 * u, out=s)
+        al += cc  # |N|^2 at v = 0
+        np.multiply(ab, u, out=be)
+        be += cb  # half the v coefficient
+        if n % 2:
+            np.sqrt(al, out=inner)
+            inner *= w[half]
+        else:
+            inner[...] = 0.0
+        for (v, wv), bv in zip(pos, bbv):
+            np.add(al, bv, out=s)
+            np.multiply(be, 2.0 * v, out=d)
+            np.subtract(s, d, out=qm)
+            s += d
+            np.sqrt(s, out=s)
+            np.sqrt(qm, out=qm)
+            s += qm
+            s *= wv
+            inner += s
+        inner *= w[i]
+        out += inner
+    return out
+
+
+def _coefficients(N0, a, b, Nc):
+    """Nc and the six coefficients (cc, ca, cb, aa, ab, bb) of |N|^2 around the centre (see _gauss_quadratic)."""
+    if Nc is None:
+        Nc = N0 + 0.5 * (a + b)
+    return Nc, (sdot(Nc, Nc), sdot(Nc, a), sdot(Nc, b), sdot(a, a), sdot(a, b), sdot(b, b))
 
 
 def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None) -> np.ndarray:
@@ -187,17 +245,25 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     those beyond N_MAX are split into quarters, all the quarters of a round
     together (each quarter's area is a quarter of its own unit-square
     integral).  A patch's arithmetic does not depend on the patches it is
-    computed with.
+    computed with: its order alone picks the rule (up to QUADRATIC_MAX points
+    the quadratic form of |N|^2, above it the normals themselves).
     """
     k = N0.shape[1]
     if k == 0:
         return np.zeros(0)
-    if Nc is None:
-        Nc = N0 + 0.5 * (a + b)
-    order = _orders(a, b, Nc)
+    Nc, q6 = _coefficients(N0, a, b, Nc)
+    cc, _, _, aa, _, bb = q6
+    order = _orders_from(aa, bb, cc)
     lo, hi = int(order.min()), int(order.max())
-    if lo == hi <= N_MAX:  # the usual case: one rule for the whole block
-        return _gauss(N0, a, b, lo, Nc)
+    if hi <= QUADRATIC_MAX:  # the usual case: every patch on the quadratic form, one group per order
+        if lo == hi:
+            return _gauss_quadratic(*q6, lo)
+        out = np.empty(k)
+        for n in range(lo, hi + 1):
+            sel = np.flatnonzero(order == n)
+            if sel.size:
+                out[sel] = _gauss_quadratic(*(c[sel] for c in q6), n)
+        return out
     out = np.zeros(k)
     owner = np.arange(k)
     weight = np.ones(k)
@@ -207,7 +273,10 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
         split = order > N_MAX
         for n in np.unique(order[~split]):
             sel = np.flatnonzero(order == n)
-            part = _gauss(N0[:, sel], a[:, sel], b[:, sel], int(n), Nc[:, sel])
+            if n <= QUADRATIC_MAX:
+                part = _gauss_quadratic(*_coefficients(None, a[:, sel], b[:, sel], Nc[:, sel])[1], int(n))
+            else:
+                part = _gauss(N0[:, sel], a[:, sel], b[:, sel], int(n), Nc[:, sel])
             np.add.at(out, owner[sel], weight[sel] * part)
         if not split.any():
             break
