@@ -188,8 +188,8 @@ QUADRATIC_MAX = 6
 """Up to this many points per direction (kappa <= 0.14) the rule runs on |N|^2 as a quadratic in (s, t)."""
 
 
-def _gauss_quadratic(cc, ca, cb, aa, ab, bb, n: int) -> np.ndarray:
-    """The n x n rule of :func:`_gauss` from the six coefficients of |N|^2, each (k,).
+def _gauss_quadratic(q6, n: int) -> np.ndarray:
+    """The n x n rule of :func:`_gauss` from the six coefficients q6 = (cc, ca, cb, aa, ab, bb) of |N|^2, each (k,).
 
     Around the centre, |Nc + u a + v b|^2 = cc + 2u ca + 2v cb + u^2 aa + 2uv ab + v^2 bb
     (cc = |Nc|^2, ca = <Nc, a>, ...): about four passes per point instead of
@@ -197,6 +197,7 @@ def _gauss_quadratic(cc, ca, cb, aa, ab, bb, n: int) -> np.ndarray:
     square, so the expansion loses nothing but a few ulps (no cancellation).
     The points v = +-x are taken in pairs; the sum runs in one fixed order.
     """
+    cc, ca, cb, aa, ab, bb = q6
     x, w = _RULES[n]
     k = len(cc)
     half = n // 2  # x[n - 1 - j] = -x[j] for j < half; x[half] = 0 for odd n
@@ -257,12 +258,12 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     lo, hi = int(order.min()), int(order.max())
     if hi <= QUADRATIC_MAX:  # the usual case: every patch on the quadratic form, one group per order
         if lo == hi:
-            return _gauss_quadratic(*q6, lo)
+            return _gauss_quadratic(q6, lo)
         out = np.empty(k)
         for n in range(lo, hi + 1):
             sel = np.flatnonzero(order == n)
             if sel.size:
-                out[sel] = _gauss_quadratic(*(c[sel] for c in q6), n)
+                out[sel] = _gauss_quadratic(tuple(c[sel] for c in q6), n)
         return out
     out = np.zeros(k)
     owner = np.arange(k)
@@ -274,7 +275,7 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
         for n in np.unique(order[~split]):
             sel = np.flatnonzero(order == n)
             if n <= QUADRATIC_MAX:
-                part = _gauss_quadratic(*_coefficients(None, a[:, sel], b[:, sel], Nc[:, sel])[1], int(n))
+                part = _gauss_quadratic(_coefficients(None, a[:, sel], b[:, sel], Nc[:, sel])[1], int(n))
             else:
                 part = _gauss(N0[:, sel], a[:, sel], b[:, sel], int(n), Nc[:, sel])
             np.add.at(out, owner[sel], weight[sel] * part)
