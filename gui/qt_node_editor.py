@@ -16,6 +16,7 @@ double-click for the quick search, and drops from the palette.
 from __future__ import annotations
 
 import re
+import time
 
 from PySide6.QtCore import QEvent, QPointF, QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QColor, QCursor, QKeySequence, QPainter, QPen, QTransform
@@ -34,6 +35,8 @@ from .qt_wire_item import QtWireItem
 __all__ = ["QtNodeScene", "QtNodeEditor", "CLIPBOARD_MIME"]
 
 CLIPBOARD_MIME = "application/x-hyparflow-nodes"
+#: how long one event-loop turn may spend building inline editors (a large graph's come over a few frames)
+EDITOR_SLICE_S = 0.008
 _TRAILING_DIGITS = re.compile(r"\d+$")
 
 
@@ -86,6 +89,10 @@ class QtNodeScene(QGraphicsScene):
         self._refused_timer.timeout.connect(self._clear_refused_wires)
         self.setSceneRect(QRectF(-50_000, -50_000, 100_000, 100_000))
         self.setItemIndexMethod(QGraphicsScene.NoIndex)
+        self._unbuilt_editors: list[QtNodeItem] = []   # node boxes whose inline editors are still to build
+        self._editor_timer = QTimer(self)
+        self._editor_timer.setInterval(0)
+        self._editor_timer.timeout.connect(self._build_some_editors)
         self.group_items: dict[str, QtGroupItem] = {}
         self.note_items: dict[str, QtNoteItem] = {}
         self._offs = [
@@ -110,6 +117,8 @@ class QtNodeScene(QGraphicsScene):
         for off in self._offs:
             off()
         self._offs = []
+        self._editor_timer.stop()
+        self._unbuilt_editors.clear()
 
     # -- model -> view -------------------------------------------------------------------------
     def _on_node_added(self, node_id: str) -> None:
@@ -121,6 +130,34 @@ class QtNodeScene(QGraphicsScene):
         item.set_detail(self.detail)
         if node_id in self.states:
             item.set_state(self.states[node_id])
+        if item.editors_pending:
+            self._unbuilt_editors.append(item)
+            self._editor_timer.start()
+
+    def _build_some_editors(self) -> None:
+        """Build inline editors for about :data:`EDITOR_SLICE_S` of this event-loop turn (a graph opens
+        with its boxes at once and their editors over the next few frames, never in one long stall)."""
+        deadline = time.perf_counter() + EDITOR_SLICE_S
+        built = False
+        while self._unbuilt_editors:
+            item = self._unbuilt_editors[0]
+            if self.node_items.get(item.node_id) is not item:  # removed or rebuilt meanwhile
+                self._unbuilt_editors.pop(0)
+                continue
+            left = deadline - time.perf_counter()
+            if built and left <= 0:
+                return
+            built = True                                       # (one at least, every turn)
+            if item.build_editors(max(left, 0.0)):
+                self._unbuilt_editors.pop(0)
+        self._editor_timer.stop()
+
+    def build_all_editors(self) -> None:
+        """Build every inline editor still pending now."""
+        for item in self._unbuilt_editors:
+            item.build_editors()
+        self._unbuilt_editors.clear()
+        self._editor_timer.stop()
 
     def _on_node_removed(self, node_id: str) -> None:
         item = self.node_items.pop(node_id, None)

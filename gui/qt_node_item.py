@@ -10,6 +10,7 @@ names the source.
 from __future__ import annotations
 
 import html
+import time
 
 from PySide6.QtCore import QPointF, QRectF, Qt, QTimer
 from PySide6.QtGui import QBrush, QColor, QFontMetricsF, QPainter, QPainterPath, QPen
@@ -31,6 +32,17 @@ HOLD_REPAINT_MS = 300
 
 
 _font = theme.font
+
+
+def _value_text(value) -> str:
+    """A param's value as a row shows it before its inline editor is there."""
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (int, str)):
+        return str(value)
+    return "…"
 
 
 class QtPortItem(QGraphicsItem):
@@ -148,8 +160,9 @@ class QtNodeItem(QGraphicsObject):
         self.state = None
         self.ports: dict[str, QtPortItem] = {}      # inputs and params by name
         self.outputs: dict[str, QtPortItem] = {}
-        self.editors: dict[str, object] = {}        # param name -> QtParamWidget
-        self._proxies: dict[str, QGraphicsProxyWidget] = {}
+        self._editors: dict[str, object] = {}       # param name -> QtParamWidget (built so far)
+        self._proxy_widgets: dict[str, QGraphicsProxyWidget] = {}
+        self._unbuilt: list[tuple[object, float]] = []   # (param spec, row top) of editors still to build
         self._linked_from: dict[str, str] = {}
         self.preview_note: str | None = None   # how the 3D view's picture differs from the values
         self.nickname = inst.nickname
@@ -207,30 +220,70 @@ class QtNodeItem(QGraphicsObject):
             port = QtPortItem(self, p.name, p.port_type, kind="param", doc=p.doc)
             port.setPos(0, yc)
             self.ports[p.name] = port
-            editor = make_param_widget(p, inst.params.get(p.name, p.default), compact=True)
-            editor.setAttribute(Qt.WA_TranslucentBackground)
-            editor.setFont(_font(8.0))
-            fit_height(editor, int(ROW_H - 3))
-            editor.edited.connect(lambda value, key, name=p.name: self.ctrl.edit_param(self.node_id, name, value, key))
-            editor.refused.connect(lambda reason: self.ctrl.status.emit(reason, 6000))
-            proxy = QGraphicsProxyWidget(self)
-            proxy.setWidget(editor)
-            proxy.setZValue(3)
-            proxy.setMinimumSize(0, 0)
-            proxy.resize(self.width - LABEL_W - 10, ROW_H - 3)
-            proxy.setPos(LABEL_W, y + 1.5)
-            proxy.setMaximumSize(self.width - LABEL_W - 10, ROW_H - 3)
-            self.editors[p.name] = editor
-            self._proxies[p.name] = proxy
+            self._unbuilt.append((p, y))
             self._rows.append(("param", p.name, yc, False))
             y += ROW_H
         self.height = y + 2 + FOOTER_H
         self.prepareGeometryChange()
-        self._update_slider_range(inst.params)
+
+    # -- inline editors: built after the box, a few per event-loop turn (QtNodeScene), or on demand
+    @property
+    def editors(self) -> dict:
+        """Param name -> its inline editor (QtParamWidget), every one of them (built now if still pending)."""
+        self.build_editors()
+        return self._editors
+
+    @property
+    def _proxies(self) -> dict:
+        self.build_editors()
+        return self._proxy_widgets
+
+    @property
+    def editors_pending(self) -> bool:
+        return bool(self._unbuilt)
+
+    def build_editors(self, budget_s: float | None = None) -> bool:
+        """Build the inline editors still pending: all of them, or until ``budget_s`` seconds have passed
+        (at least one). A widget in a proxy costs a millisecond or two: a large graph opened at once
+        would hold the event loop for all of its editors. Returns whether none is left."""
+        if not self._unbuilt:
+            return True
+        graph = self.ctrl.graph
+        if self.node_id not in graph:  # the node is gone: its box is being dropped
+            self._unbuilt.clear()
+            return True
+        params = graph.node(self.node_id).params
+        t0 = time.perf_counter()
+        while self._unbuilt:
+            p, y = self._unbuilt.pop(0)
+            self._make_editor(p, y, params.get(p.name, p.default))
+            if budget_s is not None and time.perf_counter() - t0 >= budget_s:
+                break
+        self._update_slider_range(params)
+        return not self._unbuilt
+
+    def _make_editor(self, p, y: float, value) -> None:
+        editor = make_param_widget(p, value, compact=True)
+        editor.setAttribute(Qt.WA_TranslucentBackground)
+        editor.setFont(_font(8.0))
+        fit_height(editor, int(ROW_H - 3))
+        editor.edited.connect(lambda value, key, name=p.name: self.ctrl.edit_param(self.node_id, name, value, key))
+        editor.refused.connect(lambda reason: self.ctrl.status.emit(reason, 6000))
+        proxy = QGraphicsProxyWidget(self)
+        proxy.setWidget(editor)
+        proxy.setZValue(3)
+        proxy.setMinimumSize(0, 0)
+        proxy.resize(self.width - LABEL_W - 10, ROW_H - 3)
+        proxy.setPos(LABEL_W, y + 1.5)
+        proxy.setMaximumSize(self.width - LABEL_W - 10, ROW_H - 3)
+        proxy.setVisible(self._detail and p.name not in self._linked_from)
+        self._editors[p.name] = editor
+        self._proxy_widgets[p.name] = proxy
+        self.update(QRectF(LABEL_W, y, self.width - LABEL_W, ROW_H))  # the value painted in its place
 
     def _update_slider_range(self, params: dict) -> None:
         rng = slider_range(self.sig.params, params)
-        editor = self.editors.get("value")
+        editor = self._editors.get("value")
         if rng is not None and hasattr(editor, "set_range"):
             editor.set_range(*rng)
 
@@ -244,7 +297,7 @@ class QtNodeItem(QGraphicsObject):
         stream would otherwise pay one for the canvas on every step, while the evaluation runs.
         The editor being dragged here is not held: it already shows its value.
         """
-        editor = self.editors.get(name)
+        editor = self._editors.get(name)  # (one still to build shows the graph's value when it is)
         if editor is not None:
             if self._shows_other(editor, value) and editor.isVisible():
                 self._hold_repaint(editor)
@@ -284,7 +337,7 @@ class QtNodeItem(QGraphicsObject):
             self._linked_from.pop(name, None)
         else:
             self._linked_from[name] = src
-        proxy = self._proxies.get(name)
+        proxy = self._proxy_widgets.get(name)
         if proxy is not None:
             proxy.setVisible(src is None and self._detail)
         self._update_tooltip()  # "waiting" comes and goes with the required links
@@ -371,7 +424,7 @@ class QtNodeItem(QGraphicsObject):
         if full == self._detail:
             return
         self._detail = full
-        for name, proxy in self._proxies.items():
+        for name, proxy in self._proxy_widgets.items():
             proxy.setVisible(full and name not in self._linked_from)
         for port in list(self.ports.values()) + list(self.outputs.values()):
             port.setVisible(full)
@@ -439,6 +492,7 @@ class QtNodeItem(QGraphicsObject):
         painter.setFont(_font(8.5))
         fm = QFontMetricsF(painter.font())
         half = self.width / 2 - 14
+        unbuilt = self._unbuilt_values()
         for kind, name, yc, shared in self._rows:
             rect = QRectF(11, yc - ROW_H / 2, self.width - 22, ROW_H)
             room = half if shared else rect.width()
@@ -462,6 +516,11 @@ class QtNodeItem(QGraphicsObject):
                     w = self.width - LABEL_W - 10
                     painter.drawText(QRectF(LABEL_W, rect.y(), w, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
                                      fm.elidedText(f"← {src}", Qt.ElideLeft, w))
+                elif name in unbuilt:  # its editor comes in a moment: its value meanwhile
+                    painter.setPen(QColor(theme.TEXT_DIM))
+                    w = self.width - LABEL_W - 10
+                    painter.drawText(QRectF(LABEL_W + 4, rect.y(), w - 4, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
+                                     fm.elidedText(unbuilt[name], Qt.ElideRight, w - 4))
         # footer: state and time
         painter.setFont(_font(7.5))
         state_color = QColor(theme.STATE_COLORS.get(status, theme.TEXT_DIM))
@@ -482,6 +541,13 @@ class QtNodeItem(QGraphicsObject):
         if self.isSelected():
             painter.setPen(QPen(QColor(theme.ACCENT).lighter(120), 2.2))
             painter.drawRoundedRect(body.adjusted(-2.5, -2.5, 2.5, 2.5), RADIUS + 2, RADIUS + 2)
+
+    def _unbuilt_values(self) -> dict[str, str]:
+        """The params whose inline editor is still to be built, and their values as text."""
+        if not self._unbuilt or self.node_id not in self.ctrl.graph:
+            return {}
+        params = self.ctrl.graph.node(self.node_id).params
+        return {p.name: _value_text(params.get(p.name, p.default)) for p, _ in self._unbuilt}
 
     def _paint_overview(self, painter: QPainter, option, body: QRectF, status: str) -> None:
         """Zoomed out: the box in its category colour, its state border and its title, large enough to read."""
