@@ -24,7 +24,8 @@ from collections.abc import Callable
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtWidgets import QTabWidget, QVBoxLayout, QWidget
+from PySide6.QtCore import QRectF
+from PySide6.QtWidgets import QGraphicsItem, QTabWidget, QVBoxLayout, QWidget
 
 from gui.visuals import CONORMAL_COLOR, LINES_COLOR, NET_COLOR, POLYLINE_COLOR
 from nodes.geometry.types import AffineMinimalNet, TranslationalNet
@@ -45,9 +46,20 @@ SMOOTH_POINTS = 2_000
 #: curves with more points show no vertex symbols (thousands of markers read as a thick line, and
 #: cost tens of milliseconds to make)
 MAX_SYMBOLS = 200
+#: a plot that follows its curves re-frames them when they leave the view or fill less of it than this
+REFRAME_FILL = 0.6
 
 # (plot name, curve label or None, x, y, pen colour, symbol or None); x and y may hold NaN gaps
 Curve = tuple[str, str, np.ndarray, np.ndarray, str, str | None]
+
+
+def _box(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float] | None:
+    """(x min, x max, y min, y max) of a curve's finite points (None: it has none)."""
+    ok = np.isfinite(x) & np.isfinite(y)
+    if not ok.any():
+        return None
+    xs, ys = np.asarray(x)[ok], np.asarray(y)[ok]
+    return float(xs.min()), float(xs.max()), float(ys.min()), float(ys.max())
 
 
 def _gapped(polylines) -> tuple[np.ndarray, np.ndarray]:
@@ -181,9 +193,20 @@ class QtPlots(QWidget):
             if equal:
                 w.setAspectLocked(True)
             item.addLegend(offset=(8, 8), labelTextColor=PLOT_FOREGROUND, brush=pg.mkBrush(31, 34, 39, 200))
+            for side in ("left", "bottom", "top", "right"):
+                # the axes (and the grid they draw) are re-drawn from a pixmap unless their range or size
+                # changed: a curve's new points repaint the curve, not the grid's dozens of translucent lines
+                item.getAxis(side).setCacheMode(QGraphicsItem.DeviceCoordinateCache)
+            if key != "sweep":
+                # framed by show_curves (once, and only when the curves leave the view): pyqtgraph's auto
+                # range re-frames on every new point and re-lays the axes out each time, a second paint
+                item.getViewBox().disableAutoRange()
+                item.getViewBox().sigRangeChangedManually.connect(lambda *_, key=key: self._stop_following(key))
             self.plots[key] = w
             self.tabs.addTab(w, title)
+        self._follow = {key: True for key in self.plots}   # False once the user zoomed or panned the plot
         self._items: dict[str, list[tuple[str, pg.PlotDataItem]]] = {}
+        self._bounds: dict[int, tuple[float, float, float, float] | None] = {}   # id(curve) -> its data's box
         self.sweep_item: pg.PlotDataItem | None = None
         self.node_label = lambda node_id: node_id
 
@@ -195,7 +218,8 @@ class QtPlots(QWidget):
     def show_curves(self, node_id: str, curves: list) -> None:
         """Show a node's curves: in place (``setData``) when they are the same curves with new points.
 
-        The view keeps the user's zoom then; new curves re-frame their plot.
+        New curves re-frame their plot; new points keep the view while they stay in it and fill it
+        (see :meth:`_frame`), and a view the user zoomed or panned is kept.
         """
         old = self._items.get(node_id, [])
         same = len(old) == len(curves) and all(
@@ -205,8 +229,11 @@ class QtPlots(QWidget):
             for (_, item), (_, _, x, y, _, symbol) in zip(old, curves):
                 item.setData(x, y, antialias=len(x) <= SMOOTH_POINTS,
                              symbol=symbol if symbol and len(x) <= MAX_SYMBOLS else None)
+                self._bounds[id(item)] = _box(x, y)
+            for plot in {p for p, _ in old}:
+                self._frame(plot, new=False)
             return
-        self.remove_node(node_id)
+        self.remove_node(node_id, frame=False)
         items = []
         for plot, label, x, y, color, symbol in curves:
             pen = pg.mkPen(color, width=2 if plot == "curves" else 1.2)
@@ -216,11 +243,43 @@ class QtPlots(QWidget):
                                    antialias=len(x) <= SMOOTH_POINTS, **kw)
             item.curve_label = label  # the legend is "<node name>.<label>": renaming the node rebuilds it
             self.plots[plot].addItem(item)
+            self._bounds[id(item)] = _box(x, y)
             items.append((plot, item))
         if items:
             self._items[node_id] = items
-            for plot in {p for p, _ in items}:
-                self.plots[plot].getPlotItem().enableAutoRange()
+        for plot in {p for p, _ in items} | {p for p, _ in old}:
+            self._frame(plot, new=any(p == plot for p, _ in items))
+
+    def _stop_following(self, plot: str) -> None:
+        """The user zoomed or panned ``plot``: keep that view."""
+        self._follow[plot] = False
+
+    def _frame(self, plot: str, *, new: bool) -> None:
+        """Frame a plot's curves: new curves always; changed ones, while the plot follows them (the user has
+        not zoomed or panned it since, or asked for auto range again with its "A" button), only when they
+        leave the view or fill less than :data:`REFRAME_FILL` of it. One range change, one layout of the axes."""
+        vb = self.plots[plot].getPlotItem().getViewBox()
+        if any(vb.autoRangeEnabled()):     # the "A" button: follow the curves again (framed here, not by pyqtgraph)
+            vb.disableAutoRange()
+            self._follow[plot] = True
+            new = True
+        if new:
+            self._follow[plot] = True
+        elif not self._follow[plot]:
+            return
+        boxes = [b for node in self._items.values() for p, item in node if p == plot
+                 for b in (self._bounds.get(id(item)),) if b is not None]
+        if not boxes:
+            return
+        x0, x1 = min(b[0] for b in boxes), max(b[1] for b in boxes)
+        y0, y1 = min(b[2] for b in boxes), max(b[3] for b in boxes)
+        if not new:
+            (vx0, vx1), (vy0, vy1) = vb.viewRange()
+            inside = vx0 <= x0 and x1 <= vx1 and vy0 <= y0 and y1 <= vy1
+            fill = max((x1 - x0) / max(vx1 - vx0, 1e-300), (y1 - y0) / max(vy1 - vy0, 1e-300))
+            if inside and fill >= REFRAME_FILL:
+                return
+        vb.setRange(QRectF(x0, y0, x1 - x0, y1 - y0), disableAutoRange=False)
 
     def _legend(self, node_id: str, label: str | None) -> str | None:
         """The legend entry of a curve: the node's name (its nickname) and the curve's label (None: none)."""
@@ -250,15 +309,20 @@ class QtPlots(QWidget):
         """The curves currently plotted for ``node_id``."""
         return [item for _, item in self._items.get(node_id, [])]
 
-    def remove_node(self, node_id: str) -> None:
-        """Remove a node's curves (no error if it has none)."""
-        for plot, item in self._items.pop(node_id, []):
+    def remove_node(self, node_id: str, *, frame: bool = True) -> None:
+        """Remove a node's curves (no error if it has none); the plots that follow their curves frame the rest."""
+        removed = self._items.pop(node_id, [])
+        for plot, item in removed:
             self.plots[plot].removeItem(item)
+            self._bounds.pop(id(item), None)
+        if frame:
+            for plot in {p for p, _ in removed}:
+                self._frame(plot, new=False)
 
     def clear(self) -> None:
         """Remove every node's curves and the sweep."""
         for node_id in list(self._items):
-            self.remove_node(node_id)
+            self.remove_node(node_id, frame=False)
         if self.sweep_item is not None:
             self.plots["sweep"].removeItem(self.sweep_item)
             self.sweep_item = None
