@@ -345,8 +345,15 @@ def test_a_warm_report_is_the_report_measured_afresh():
     lent = F.fit(target, 11, 9, handles=handles, initial=cold)  # the hypar and closest points lent by cold
     afresh = F.fit(target, 11, 9, handles=handles, initial=cold.net)  # the same start, nothing lent
     assert lent.start == afresh.start == "warm"
-    assert lent.report == afresh.report
-    assert np.array_equal(lent.net.points, afresh.net.points)
+    assert lent.iterations == afresh.iterations
+    # the result lends its own unknowns; the net's are found again from its world points (round-off apart)
+    assert lent.report.keys() == afresh.report.keys()
+    for name in ("fit", "best_hypar", "kinked"):
+        assert lent.report[name].keys() == afresh.report[name].keys()
+        for k, v in lent.report[name].items():
+            assert v == pytest.approx(afresh.report[name][k], rel=1e-9, abs=1e-12 * target.scale), (name, k)
+    assert lent.report["best_hypar"] == afresh.report["best_hypar"]
+    assert np.abs(lent.net.points - afresh.net.points).max() <= 1e-12 * target.scale
     # negative control: a result of another target lends nothing (its hypar is not this target's)
     other = F.fit(roof(31, 23), 11, 9)
     borrowed = F.fit(target, 11, 9, handles=handles, initial=other)

@@ -85,6 +85,7 @@ less than a certified bound (:class:`~nodes.geometry._closest.Footpoints`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import math
 from dataclasses import dataclass, field
@@ -482,12 +483,51 @@ class _FoldError(GeometryError):
     """A step of the solve would turn a face of the co-normal net over: the net would fold (see _Level._star)."""
 
 
+_SCATTER_CHUNK = 2_000_000 // 729  # patches whose 27 x 27 blocks are gathered at once
+
+
+@functools.lru_cache(maxsize=8)
+def _level_structure(m: int, n: int):
+    """The surface samples of an m x n net and the z-indices (Q, 27) of every patch's coordinates.
+
+    They depend on the size alone (a warm re-fit, a drag step, reuses them); read-only.
+    """
+    smp = _Samples(m, n, 2 if max(m, n) > 8 else 4)
+    # z-indices of every patch's 27 coordinates: f_00, a_i, a_i+1, b_j, b_j+1, u_i, u_i+1, v_j, v_j+1
+    i, j = smp.patch_i, smp.patch_j
+    blocks = np.stack([np.zeros_like(i), 3 + 3 * i, 6 + 3 * i, 3 + 3 * m + 3 * j, 6 + 3 * m + 3 * j,
+                       3 + 3 * (m + n) + 3 * i, 6 + 3 * (m + n) + 3 * i,
+                       3 + 6 * m + 3 * n + 3 * j, 6 + 6 * m + 3 * n + 3 * j], axis=1)
+    zidx = (blocks[:, :, None] + np.arange(3)).reshape(len(i), 27)
+    for a in (*vars(smp).values(), zidx):
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
+    return smp, zidx
+
+
+def _scatter_chunks(zidx: np.ndarray, Z: int) -> list:
+    out = []
+    for q0 in range(0, len(zidx), _SCATTER_CHUNK):
+        idx = zidx[q0:q0 + _SCATTER_CHUNK]
+        out.append((q0, (idx[:, :, None] * Z + idx[:, None, :]).ravel()))
+    return out
+
+
+@functools.lru_cache(maxsize=4)
+def _one_scatter_index(m: int, n: int) -> list:
+    """:func:`_scatter_chunks` of a net small enough for one chunk, kept (read-only)."""
+    out = _scatter_chunks(_level_structure(m, n)[1], _z_size(m, n))
+    out[0][1].setflags(write=False)
+    return out
+
+
 class _Level:
     """Residuals and normal equations of one net size (m x n) for a :class:`_Spec`."""
 
     def __init__(self, spec: _Spec, m: int, n: int):
         self.spec, self.m, self.n = spec, m, n
-        self.samples = smp = _Samples(m, n, 2 if max(m, n) > 8 else 4)
+        smp, self.zidx = _level_structure(m, n)
+        self.samples = smp
         self.quad = smp.quad / spec.target.area
         self.Q = (m - 1) * (n - 1)
         self.feet = spec.target.footpoints()
@@ -504,13 +544,6 @@ class _Level:
         # handles and pins at fractional positions of this level
         self.h_pid, self.h_w = self._fractional(spec.handles)
         self.p_pid, self.p_w = self._fractional(spec.pins)
-        # z-indices of every patch's 27 coordinates: f_00, a_i, a_i+1, b_j, b_j+1, u_i, u_i+1, v_j, v_j+1
-        i, j = smp.patch_i, smp.patch_j
-        blocks = np.stack([np.zeros_like(i), 3 + 3 * i, 6 + 3 * i, 3 + 3 * m + 3 * j, 6 + 3 * m + 3 * j,
-                           3 + 3 * (m + n) + 3 * i, 6 + 3 * (m + n) + 3 * i,
-                           3 + 6 * m + 3 * n + 3 * j, 6 + 6 * m + 3 * n + 3 * j], axis=1)
-        self.zidx = (blocks[:, :, None] + np.arange(3)).reshape(self.Q, 27)
-        self._flat = None
 
     def _fractional(self, rows: np.ndarray):
         """(patch, bilinear weights (K, 4)) of the vertices (i, j) of the final net, at this level."""
@@ -789,17 +822,11 @@ class _Level:
             L[:, s, :, 7 + dj] = -_skew(u[pi + di])
         return L.reshape(len(pi), 12, 27)
 
-    def _scatter_index(self, Z: int, chunk: int = 2_000_000 // 729):
+    def _scatter_index(self, Z: int):
         """(first patch, flat indices into the Z x Z matrix of its patches' 27 x 27 blocks), chunk by chunk."""
-        if self._flat is not None:
-            return self._flat
-        out = []
-        for q0 in range(0, self.Q, chunk):
-            idx = self.zidx[q0:q0 + chunk]
-            out.append((q0, (idx[:, :, None] * Z + idx[:, None, :]).ravel()))
-        if len(out) == 1:  # one chunk: kept for the next iterations
-            self._flat = out
-        return out
+        if self.Q <= _SCATTER_CHUNK:  # one chunk: kept for the next fits of this size
+            return _one_scatter_index(self.m, self.n)
+        return _scatter_chunks(self.zidx, Z)
 
     def normal(self, terms: _Terms):
         """J^T J and J^T r in the unknowns x, gathered patch by patch in z (see the module docstring)."""
@@ -1556,7 +1583,10 @@ def _fit(
                 unfolded.append((x, terms, start, False))
 
     if initial is not None:
-        attempt(_initial_x(initial, target, M, N), "warm", "warm")
+        # a result of this fit (same target and size): its own unknowns, bit for bit, so the closest points of its
+        # samples are the ones its feet hold already
+        same = bool(memo) and initial.x.shape == (3 * (M + N),)
+        attempt(initial.x.copy() if same else _initial_x(initial, target, M, N), "warm", "warm")
     levels = _levels(M, N)
     m0, n0 = levels[0]
     xh = memo.get("hypar_x")
