@@ -44,12 +44,26 @@ def closest_with_region(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarr
     Returns (points (K, 3), region (K,) int8): :data:`FACE`, an edge code of
     :data:`EDGES` (ab, bc, ca) or a corner code of :data:`VERTICES` (a, b, c).
     """
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = _dot(ab, ap), _dot(ac, ap)
-    bp = p - b
-    d3, d4 = _dot(ab, bp), _dot(ac, bp)
-    cp = p - c
-    d5, d6 = _dot(ab, cp), _dot(ac, cp)
+    return _closest_on_rows(p, _triangle_rows(a, b, c))
+
+
+def _triangle_rows(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(K, 12) rows a, ab, ac, |ab|^2, |ac|^2, ab.ac: what a closest point on the triangle needs of it."""
+    ab, ac = b - a, c - a
+    return np.concatenate([a, ab, ac, _dot(ab, ab)[:, None], _dot(ac, ac)[:, None], _dot(ab, ac)[:, None]], axis=1)
+
+
+def _closest_on_rows(p: np.ndarray, rows: np.ndarray):
+    """:func:`closest_with_region` of p_k and the triangle of row ``rows[k]`` (see :func:`_triangle_rows`).
+
+    Ericson's six dot products are two here: with ap = p - a, bp = ap - ab and
+    cp = ap - ac, so ab.bp = ab.ap - |ab|^2 and so on.
+    """
+    ap = p - rows[:, 0:3]
+    d1 = ap[:, 0] * rows[:, 3] + ap[:, 1] * rows[:, 4] + ap[:, 2] * rows[:, 5]  # ab.ap
+    d2 = ap[:, 0] * rows[:, 6] + ap[:, 1] * rows[:, 7] + ap[:, 2] * rows[:, 8]  # ac.ap
+    d3, d4 = d1 - rows[:, 9], d2 - rows[:, 11]  # ab.bp, ac.bp
+    d5, d6 = d1 - rows[:, 11], d2 - rows[:, 10]  # ab.cp, ac.cp
     va = d3 * d6 - d5 * d4
     vb = d5 * d2 - d1 * d6
     vc = d1 * d4 - d3 * d2
@@ -86,7 +100,7 @@ def closest_with_region(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarr
         k = np.flatnonzero(at)
         if k.size:
             s[k], t[k], region[k] = sv, tv, code
-    return a + s[:, None] * ab + t[:, None] * ac, region
+    return rows[:, 0:3] + s[:, None] * rows[:, 3:6] + t[:, None] * rows[:, 6:9], region
 
 
 def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -184,18 +198,21 @@ class TriangleSet:
         a, b, c = a[keep], b[keep], c[keep]
         cen = (a + b + c) / 3.0
         radii = np.sqrt(np.max([_dot(x - cen, x - cen) for x in (a, b, c)], axis=0))
-        # one row per triangle, a candidate's data in one gather: a, b, c, centroid, unit normal, radius
-        self.rows = np.concatenate([a, b, c, cen, n[keep] / area2[keep, None], radii[:, None]], axis=1)
-        self.a, self.b, self.c, self.centroids, self.normals = (self.rows[:, k:k + 3] for k in range(0, 15, 3))
-        self.radii = self.rows[:, 15]
-        self.balls = np.ascontiguousarray(self.rows[:, [9, 10, 11, 15]])  # centroid and radius: the bounds' data
+        # a candidate's data in one gather per test: the disk bound's (centroid, unit normal, radius), then for
+        # the few that pass, the closest point's (a, ab, ac and their dot products); the centroids' coordinates
+        # and the radii apart, for the first bound |c - p| - r of many candidates
+        self.disks = np.concatenate([cen, n[keep] / area2[keep, None], radii[:, None]], axis=1)
+        self.tri_rows = _triangle_rows(a, b, c)
+        self.a, self.centroids, self.normals = self.tri_rows[:, 0:3], self.disks[:, 0:3], self.disks[:, 3:6]
+        self.radii = np.ascontiguousarray(self.disks[:, 6])
+        self._cx, self._cy, self._cz = (np.ascontiguousarray(cen[:, k]) for k in range(3))
         self.areas = 0.5 * area2[keep]
         self.radius = float(self.radii.max()) if len(self.radii) else 0.0
         # rounding of the distances computed here, in absolute terms: bounds are widened by it
         self.eps = 1e-10 * max(scale, float(np.abs(v).max(initial=0.0)), np.finfo(float).tiny)
         from scipy.spatial import cKDTree  # here, not at the top: importing the kernel stays light
 
-        self.tree = cKDTree(cen)
+        self.tree = cKDTree(cen, leafsize=32)  # measured: a little faster than 16 for these queries
         # the boundary: edges used once, and their end points
         T = len(self.triangles)
         e, key = _edge_keys(self.triangles)
@@ -206,6 +223,16 @@ class TriangleSet:
         on_border[e[once].ravel()] = True
         self.border_vertex = on_border[self.triangles]
         self.boundary = e[once]
+
+    @property
+    def b(self) -> np.ndarray:
+        """(T, 3): the second corner of every triangle."""
+        return self.vertices[self.triangles[:, 1]]
+
+    @property
+    def c(self) -> np.ndarray:
+        """(T, 3): the third corner of every triangle."""
+        return self.vertices[self.triangles[:, 2]]
 
     def __len__(self) -> int:
         return len(self.triangles)
@@ -232,7 +259,7 @@ class TriangleSet:
         The disk lies in the triangle's plane, centred at its centroid with
         radius r_t; it is much tighter than |p - c_t| - r_t above the surface.
         """
-        return _disk_bound(p, np.take(self.rows, t, axis=0))
+        return _disk_bound(p, np.take(self.disks, t, axis=0))
 
     def search(self, p: np.ndarray, *, slack: float | None = None, k_far: int = 128, bound=None):
         """:meth:`closest`, and per point its candidate triangles with the slack they leave.
@@ -264,8 +291,7 @@ class TriangleSet:
         if look.size:
             _, cl = self.tree.query(p[look], k=1)
             c1[look] = np.asarray(cl, dtype=np.int64).reshape(look.size)
-            r1 = np.take(self.rows, c1[look], axis=0)
-            q1, _ = closest_with_region(p[look], r1[:, 0:3], r1[:, 3:6], r1[:, 6:9])
+            q1, _ = _closest_on_rows(p[look], np.take(self.tri_rows, c1[look], axis=0))
             ub[look] = np.sqrt(_dot(q1 - p[look], q1 - p[look])) + self.eps
         far = ub > 8.0 * self.radius
         near = np.flatnonzero(~far)
@@ -291,40 +317,46 @@ class TriangleSet:
                 cand[at] = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=len(at))
             cand[(indptr[rows_far][:, None] + np.arange(kf)).ravel()] = cf.ravel()
         owner = np.repeat(np.arange(K), counts)
-        # |c_t - p| - r_t from the centroids and radii alone: the full rows are gathered for the few that pass
-        w = np.take(self.balls, cand, axis=0)
-        w[:, :3] -= np.take(p, owner, axis=0)
-        lb0 = np.sqrt(_dot(w[:, :3], w[:, :3])) - w[:, 3]
-        q, t, d, reg = self._closest_among(p, owner, cand, None, lb0 <= ub[owner], ub, c1)
+        lb0 = self._centroid_bound(p, owner, cand)
+        q, t, d, reg = self._closest_among(p, owner, cand, lb0 <= ub[owner], ub, c1)
         reach = np.where(far, np.inf if kf == m else -np.inf, rho)
         return q, t, d, reg, (indptr, cand, lb0, reach)
 
-    def _closest_among(self, p, owner, cand, rows, keep, ub, anchor):
+    def _centroid_bound(self, p, owner, cand) -> np.ndarray:
+        """|c_t - p_k| - r_t for triangle ``cand[k]`` and point ``p[owner[k]]``, coordinate by coordinate."""
+        d2 = None
+        for k, ck in enumerate((self._cx, self._cy, self._cz)):
+            e = np.take(ck, cand)
+            e -= np.take(np.ascontiguousarray(p[:, k]), owner)
+            e *= e
+            d2 = e if d2 is None else np.add(d2, e, out=d2)
+        return np.sqrt(d2, out=d2) - np.take(self.radii, cand)
+
+    def _closest_among(self, p, owner, cand, keep, ub, anchor):
         """The closest of each point's candidates that pass ``keep`` and the disk bound.
 
-        Candidate k is triangle ``cand[k]`` (its data row ``rows[k]``; None: gathered here) of the point
-        ``p[owner[k]]`` (``owner`` sorted); ``anchor``: per point the triangle whose distance is the bound
-        ``ub`` (measured whatever the bounds say).
+        Candidate k is triangle ``cand[k]`` of the point ``p[owner[k]]`` (``owner`` sorted); ``anchor``: per
+        point the triangle whose distance is the bound ``ub`` (measured whatever the bounds say).
         """
         sel = np.flatnonzero(keep)
         owner, tri = owner[sel], cand[sel]
-        rows = np.take(self.rows, tri, axis=0) if rows is None else np.take(rows, sel, axis=0)
         pk = np.take(p, owner, axis=0)
-        ok = (_disk_bound(pk, rows) <= ub[owner]) | (tri == anchor[owner])
-        owner, tri, rows, pk = owner[ok], tri[ok], rows[ok], pk[ok]
-        qq, rr = closest_with_region(pk, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9])
+        ok = np.flatnonzero((_disk_bound(pk, np.take(self.disks, tri, axis=0)) <= ub[owner]) | (tri == anchor[owner]))
+        owner, tri, pk = owner[ok], tri[ok], pk[ok]
+        qq, rr = _closest_on_rows(pk, np.take(self.tri_rows, tri, axis=0))
         diff = qq - pk
         d2 = _dot(diff, diff)
         pick = _first_of_least(d2, owner)
         return qq[pick], tri[pick], np.sqrt(d2[pick]), rr[pick]
 
 
-def _disk_bound(p: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """:meth:`TriangleSet.disk_bound` of p_k and the triangle whose data row is ``rows[k]``."""
-    w = p - rows[:, 9:12]
-    h = _dot(w, rows[:, 12:15])
+def _disk_bound(p: np.ndarray, disks: np.ndarray) -> np.ndarray:
+    """:meth:`TriangleSet.disk_bound` of p_k and the triangle whose disk (centroid, unit normal, radius) is
+    ``disks[k]``."""
+    w = p - disks[:, 0:3]
+    h = w[:, 0] * disks[:, 3] + w[:, 1] * disks[:, 4] + w[:, 2] * disks[:, 5]
     rho = np.sqrt(np.maximum(_dot(w, w) - h * h, 0.0))
-    return np.sqrt(h * h + np.maximum(rho - rows[:, 15], 0.0) ** 2)
+    return np.sqrt(h * h + np.maximum(rho - disks[:, 6], 0.0) ** 2)
 
 
 def _first_of_least(values: np.ndarray, owners: np.ndarray) -> np.ndarray:
@@ -402,8 +434,7 @@ class Footpoints:
         moved = np.sqrt(_dot(p - self.p0, p - self.p0))
         # an upper bound: the distance to the last closest triangle
         t0 = self.best
-        r0 = np.take(mesh.rows, t0, axis=0)
-        q0, _ = closest_with_region(p, r0[:, 0:3], r0[:, 3:6], r0[:, 6:9])
+        q0, _ = _closest_on_rows(p, np.take(mesh.tri_rows, t0, axis=0))
         ub = np.sqrt(_dot(q0 - p, q0 - p)) + mesh.eps
         fresh = moved + ub + mesh.radius + 2.0 * mesh.eps <= reach
         q = np.empty_like(p)
@@ -416,7 +447,7 @@ class Footpoints:
             counts = indptr[1:] - indptr[:-1]
             owner = np.repeat(np.arange(len(p)), counts)
             bound = np.where(fresh, ub + moved + mesh.eps, -np.inf)
-            qq, tt, dd, rr = mesh._closest_among(p, owner, cand, None, lb0 <= bound[owner], ub, t0)
+            qq, tt, dd, rr = mesh._closest_among(p, owner, cand, lb0 <= bound[owner], ub, t0)
             q[rows], t[rows], d[rows], reg[rows] = qq, tt, dd, rr
             self.best[rows] = tt
         stale = np.flatnonzero(~fresh)
