@@ -683,14 +683,14 @@ class ExportImage(Node):
                 raise NodeError(f"input 'field': {field.location} values of {field.name!r} must have shape "
                                 f"{shapes[field.location]} on a {M} x {N} net, got {np.shape(field.values)}")
         from nodes.base import kernel_errors
-        from nodes.render import SSAA_MAX_SIZE, render_image
+        from nodes.render import SSAA_MAX_SIZE, SUPERSAMPLING, render_image
 
         surface = mesh is None and (net is not None or (field is not None and field.location in ("vertex", "face")))
         if surface:
             M, N = _net_arrays(net if net is not None else field.points).shape[:2]
             ctx.check_size(((M - 1) * samples + 1) * ((N - 1) * samples + 1),
                            f"param 'samples': the picture's surface at samples={samples} ({M} x {N} net)")
-        ssaa = 4 if max(width, height) <= SSAA_MAX_SIZE else 1
+        ssaa = SUPERSAMPLING**2 if max(width, height) <= SSAA_MAX_SIZE else 1
         ctx.check_size(width * height * ssaa // PIXELS_PER_POINT,
                        f"params 'width', 'height': a {width} x {height} picture ({ssaa} samples a pixel, "
                        f"{PIXELS_PER_POINT} pixels a point)")

@@ -10,11 +10,12 @@ a field as a colour map with a scalar bar, on a soft gradient background (or a
 dark one), anti-aliased, the camera framed on the object.
 
 The picture is drawn by VTK's own classes (``vtkmodules``): a render window
-off-screen, one ``vtkPolyDataMapper`` and actor per part, VTK's light kit, a
-super-sampling pass; no plotting library and no colour-map library is loaded
-(the viridis map is kept here), so a picture's fixed cost is VTK's import and
-its OpenGL context.  VTK is imported inside the functions, so importing this
-module is cheap; ``VTK_DEFAULT_OPENGL_WINDOW`` defaults to EGL before the
+off-screen, one ``vtkPolyDataMapper`` and actor per part, VTK's light kit,
+drawn at twice the size and filtered down (anti-aliasing); no plotting library
+and no colour-map library is loaded (the viridis map is kept here), so a
+picture's fixed cost is VTK's import and its OpenGL context.  VTK is imported
+inside the functions, so importing this module is cheap;
+``VTK_DEFAULT_OPENGL_WINDOW`` defaults to EGL before the
 first import (no display is needed).
 
 Examples
@@ -51,6 +52,7 @@ __all__ = [
     "segments_polydata",
     "add_scene",
     "frame_camera",
+    "SUPERSAMPLING",
     "render_image",
     "write_png",
 ]
@@ -68,9 +70,9 @@ BACKGROUNDS = {
     "white": ("#ffffff", "#ffffff"),
 }
 SSAA_MAX_SIZE = 4096
-"""Widest picture side rendered with super-sampling: VTK's SSAA pass renders at twice the size, and beyond
-the graphics driver's largest framebuffer (8192 x 2 already fails off-screen with EGL) the picture comes back
-blank. Pictures this large have pixels small enough to go without it."""
+"""Widest picture side rendered with super-sampling: at :data:`SUPERSAMPLING` times the size, the render window
+reaches the graphics driver's largest framebuffer (8192 x 2 already fails off-screen with EGL, and the picture comes
+back blank). Pictures this large have pixels small enough to go without it."""
 SURFACE_COLOR = "#e2cfae"
 NET_COLOR = "#2a2d33"
 LINES_COLOR = "#8a3b12"
@@ -99,26 +101,34 @@ _VIRIDIS = (  # matplotlib's viridis, 256 colours as hex triples (CC0: N. Smith,
 
 
 def import_vtk():
-    """The VTK modules a picture needs, as a namespace (imported on first use; EGL unless the environment chose)."""
-    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    import types
+    """The VTK modules a picture needs, as a namespace (imported on first use; EGL unless the environment chose).
 
-    import vtkmodules.vtkRenderingFreeType  # noqa: F401  (text for the scalar bar)
-    from vtkmodules import (
-        vtkCommonCore,
-        vtkCommonDataModel,
-        vtkRenderingAnnotation,
-        vtkRenderingCore,
-        vtkRenderingOpenGL2,  # the OpenGL render window, mappers and passes
-    )
-    from vtkmodules.util import numpy_support
+    VTK's text (FreeType) and its scalar bar are imported by :func:`_scalar_bar` alone: a picture without a field
+    does not load them.
+    """
+    global _VTK
+    if _VTK is None:
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+        import types
 
-    ns = types.SimpleNamespace(numpy_support=numpy_support)
-    for mod in (vtkCommonCore, vtkCommonDataModel, vtkRenderingCore, vtkRenderingAnnotation, vtkRenderingOpenGL2):
-        for name in dir(mod):
-            if name.startswith("vtk"):
-                setattr(ns, name, getattr(mod, name))
-    return ns
+        from vtkmodules import (
+            vtkCommonCore,
+            vtkCommonDataModel,
+            vtkRenderingCore,
+            vtkRenderingOpenGL2,  # the OpenGL render window and mappers
+        )
+        from vtkmodules.util import numpy_support
+
+        ns = types.SimpleNamespace(numpy_support=numpy_support)
+        for mod in (vtkCommonCore, vtkCommonDataModel, vtkRenderingCore, vtkRenderingOpenGL2):
+            for name in dir(mod):
+                if name.startswith("vtk"):
+                    setattr(ns, name, getattr(mod, name))
+        _VTK = ns
+    return _VTK
+
+
+_VTK = None
 
 
 def import_pyvista():
@@ -404,7 +414,10 @@ def _actor(vtk, poly, *, color: str, smooth: bool = False, lighting: bool = True
 
 def _scalar_bar(vtk, lut, title: str, color: str):
     """A vertical scalar bar at the right of the picture, labelled in Arial."""
-    bar = vtk.vtkScalarBarActor()
+    import vtkmodules.vtkRenderingFreeType  # noqa: F401  (VTK's text)
+    from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
+
+    bar = vtkScalarBarActor()
     bar.SetLookupTable(lut)
     bar.SetMaximumNumberOfColors(256)
     bar.SetDrawTickLabels(True)
@@ -552,6 +565,11 @@ def _scene_points(mesh, net, lines, field, limit: int = 200_000) -> np.ndarray:
     return pts[::step] if step > 1 else pts
 
 
+SUPERSAMPLING = 2
+"""An anti-aliased picture is rendered at this many times its width and height and filtered down (a triangle
+filter two of its pixels wide): the look of VTK's own SSAA pass, at a fraction of its cost on a software renderer."""
+
+
 def render_image(
     *,
     mesh: Mesh | None = None,
@@ -568,7 +586,10 @@ def render_image(
     """Render a scene off-screen; returns the (height, width, 3) uint8 picture.
 
     See :func:`add_scene` for what is drawn; ``background`` is one of
-    :data:`BACKGROUNDS`, ``view`` one of :data:`VIEWS`.  Every picture gets a
+    :data:`BACKGROUNDS`, ``view`` one of :data:`VIEWS`.  Anti-aliased (up to
+    :data:`SSAA_MAX_SIZE`): drawn at :data:`SUPERSAMPLING` times the size, lines
+    as many pixels wide as in the picture (so they come out thin) and text at
+    as many times the resolution, then filtered down.  Every picture gets a
     render window of its own, released after it.
     """
     if mesh is None and net is None and lines is None and field is None:
@@ -578,10 +599,12 @@ def render_image(
     if mesh is not None:
         mesh = picture_mesh(mesh, width, height)
     width, height = int(width), int(height)
+    k = SUPERSAMPLING if anti_aliasing and max(width, height) <= SSAA_MAX_SIZE else 1
     vtk = import_vtk()
     window = vtk.vtkRenderWindow()
     window.SetOffScreenRendering(1)
-    window.SetSize(width, height)
+    window.SetSize(k * width, k * height)
+    window.SetDPI(72 * k)  # text at k times the resolution, the same size in the picture
     window.SetMultiSamples(0)
     window.SetAlphaBitPlanes(1)
     shared: list = []  # the arrays VTK draws from, alive until the window is released
@@ -598,30 +621,30 @@ def render_image(
         scale = max(1.0, min(width, height) / 700.0)
         add_scene(renderer, mesh=mesh, net=net, lines=lines, field=field, dark=background == "dark",
                   line_scale=scale, surface_samples=surface_samples, keep=shared)
-        if anti_aliasing and max(width, height) <= SSAA_MAX_SIZE:
-            steps = vtk.vtkRenderPassCollection()
-            steps.AddItem(vtk.vtkRenderStepsPass())
-            sequence = vtk.vtkSequencePass()
-            sequence.SetPasses(steps)
-            camera_pass = vtk.vtkCameraPass()
-            camera_pass.SetDelegatePass(sequence)
-            ssaa = vtk.vtkSSAAPass()  # renders at twice the size and filters down
-            ssaa.SetDelegatePass(camera_pass)
-            renderer.SetPass(ssaa)
         frame_camera(renderer, (width, height), view, points=_scene_points(mesh, net, lines, field))
         window.Render()
-        grab = vtk.vtkWindowToImageFilter()
-        grab.SetInput(window)
-        grab.SetInputBufferTypeToRGB()
-        grab.ReadFrontBufferOff()
-        grab.ShouldRerenderOff()  # the frame just rendered (a second render would cost as much again)
-        grab.Update()
-        pixels = vtk.numpy_support.vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars())
-        img = pixels.reshape(height, width, -1)[::-1, :, :3]
+        pixels = vtk.vtkUnsignedCharArray()  # the frame just rendered, RGB from the back buffer
+        window.GetPixelData(0, 0, k * width - 1, k * height - 1, 0, pixels, 0)
+        img = vtk.numpy_support.vtk_to_numpy(pixels).reshape(k * height, k * width, 3)
+        if k > 1:
+            img = _downsample(img, width, height)
+        img = img[::-1]  # VTK's rows run bottom to top
     finally:
         window.Finalize()
         shared.clear()
     return np.ascontiguousarray(img, dtype=np.uint8)
+
+
+def _downsample(img: np.ndarray, width: int, height: int) -> np.ndarray:
+    """An (k h, k w, 3) uint8 picture filtered down to (h, w, 3) by a triangle filter (Pillow's bilinear reduction).
+
+    >>> a = np.zeros((8, 8, 3), np.uint8); a[:, 4:] = 255
+    >>> _downsample(a, 4, 4)[0, :, 0].tolist()  # the edge between two pixels, each side 1/8 across it
+    [0, 32, 223, 255]
+    """
+    from PIL import Image
+
+    return np.asarray(Image.fromarray(np.ascontiguousarray(img)).resize((width, height), Image.BILINEAR))
 
 
 def write_png(file, image: np.ndarray) -> None:

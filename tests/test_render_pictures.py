@@ -70,26 +70,48 @@ def _scenes():
     }
 
 
-def test_pictures_look_as_the_pyvista_renderer_drew_them():
-    """The same scenes through the pyvista renderer the pictures were first drawn with (tests/reference_render.py):
-    the same to a few grey levels (anti-aliased line pixels), scalar bars included."""
-    import reference_render as before
+def _seen(a: np.ndarray) -> np.ndarray:
+    """A picture as seen from a little further off (a Gaussian blur of one pixel): where the anti-aliasing put its
+    samples no longer shows, shapes, shading and line weights do."""
+    from PIL import Image, ImageFilter
 
-    def same(a, b) -> bool:
-        d = np.abs(a.astype(int) - b)
-        return a.shape == b.shape and (d.max(axis=2) > 8).mean() < 1e-3 and d.mean() < 0.05 and d.max() <= 48
+    return np.asarray(Image.fromarray(np.ascontiguousarray(a)).filter(ImageFilter.GaussianBlur(1.0))).astype(int)
+
+
+def _looks_the_same(a: np.ndarray, b: np.ndarray) -> bool:
+    d = np.abs(_seen(a) - _seen(b)).max(axis=2)
+    return a.shape == b.shape and d.mean() < 2.0 and (d > 16).mean() < 0.015
+
+
+def _ink(a: np.ndarray) -> np.ndarray:
+    """The pixels far from the (vertical gradient) background, read off the picture's left column."""
+    return (np.abs(a.astype(int) - a[:, :1].astype(int)).max(axis=2) > 60)
+
+
+def test_pictures_look_as_the_pyvista_renderer_drew_them():
+    """The same scenes through the pyvista renderer the pictures were first drawn with (tests/reference_render.py),
+    whose anti-aliasing was VTK's SSAA pass (drawn at 2.24 times the size, a Lanczos filter down): the drawing looks
+    the same (within two grey levels on average, seen a pixel's blur off; a net turned by 1 degree is 3 off), and a
+    scalar bar's text is the same size (drawn at twice the resolution now, a touch crisper)."""
+    import reference_render as before
 
     for name, scene in _scenes().items():
         a = render.render_image(**scene, width=240, height=180)
         b = before.render_image(**scene, width=240, height=180)
-        assert a.shape == (180, 240, 3) and same(a, b), name
+        assert a.shape == (180, 240, 3), name
+        drawing = slice(None, 168) if "field" in scene else slice(None)  # the scalar bar and its title: right 30 %
+        assert _looks_the_same(a[:, drawing], b[:, drawing]), name
         assert len(np.unique(a.reshape(-1, 3), axis=0)) > 100, name  # a picture, not a blank
-    # the negative control: the same net a little turned, or without its lights' warmth, is not the same picture
+        if "field" in scene:  # the bar's title as tall (its top row within 2 px: 7 px lower at half the size)
+            top_a, top_b = (int(np.nonzero(_ink(p[:, 168:]).any(axis=1))[0][0]) for p in (a, b))
+            assert abs(top_a - top_b) <= 2, (name, top_a, top_b)
+    # the negative controls: the same net a little turned, or not anti-aliased, does not look the same
     f = lelievre(thomsen_type1(0.6, u_count=9, v_count=11))
     b = before.render_image(net=f, width=240, height=180)
-    assert not same(render.render_image(net=f @ np.array([[1, 0.02, 0], [-0.02, 1, 0], [0, 0, 1.0]]), width=240,
-                                        height=180), b)
-    assert not same(render.render_image(net=f, width=240, height=180, anti_aliasing=False), b)
+    assert _looks_the_same(render.render_image(net=f, width=240, height=180), b)
+    assert not _looks_the_same(render.render_image(net=f @ np.array([[1, 0.02, 0], [-0.02, 1, 0], [0, 0, 1.0]]),
+                                                   width=240, height=180), b)
+    assert not _looks_the_same(render.render_image(net=f, width=240, height=180, anti_aliasing=False), b)
 
 
 def test_a_picture_loads_neither_pyvista_nor_matplotlib_and_a_run_without_one_loads_no_vtk(tmp_path):
