@@ -25,8 +25,9 @@ Lines (``name=value``, then the figures behind it and the load average):
   rulings joined across their strips, ``rulings_as="polylines"``) vs a floor
   that also creates and adds those polylines with their names.
 * ``picture_17_s``: the seconds of the shipped ``examples/thomsen.json``'s
-  ``export.image`` node in a fresh ``hyparflow run`` (17 x 17, its first
-  picture: the pyvista import and the off-screen context included), beside
+  ``export.image`` node in a fresh ``hyparflow run`` (17 x 17 at 1200 x 900,
+  the run's first picture: VTK's import, the off-screen EGL context, the
+  render at twice the size, the filter down and the PNG all included), beside
   ``python_start_s``, the same interpreter starting and importing numpy.
   Goal <= 0.6 s.
 * ``flagship_257_s``, ``flagship_257_rss_gib`` (``--flagship``, takes about a

@@ -103,8 +103,8 @@ _VIRIDIS = (  # matplotlib's viridis, 256 colours as hex triples (CC0: N. Smith,
 def import_vtk():
     """The VTK modules a picture needs, as a namespace (imported on first use; EGL unless the environment chose).
 
-    VTK's text (FreeType) and its scalar bar are imported by :func:`_scalar_bar` alone: a picture without a field
-    does not load them.
+    VTK's scalar bar (``vtkRenderingAnnotation``) is imported by :func:`_scalar_bar` alone: a picture without a
+    field does not load it (VTK's text, FreeType, comes with its OpenGL module anyway).
     """
     global _VTK
     if _VTK is None:

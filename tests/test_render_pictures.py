@@ -124,9 +124,10 @@ def test_a_picture_loads_neither_pyvista_nor_matplotlib_and_a_run_without_one_lo
                "i, j = np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5), indexing='ij'); "
                "img = render_image(net=np.stack([i, j, i * j], axis=-1), width=64, height=48); "
                "loaded = {m.split('.')[0] for m in sys.modules}; "
-               "print(img.shape, sorted(loaded & {'pyvista', 'matplotlib', 'vtkmodules'}))")
+               "print(img.shape, sorted(loaded & {'pyvista', 'matplotlib', 'vtkmodules'}), "
+               "'vtkmodules.vtkRenderingAnnotation' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", picture], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "(48, 64, 3) ['vtkmodules']", out
+    assert out.strip() == "(48, 64, 3) ['vtkmodules'] False", out  # VTK's scalar bar only for a field
     # the flagship without its picture: every other export, and no VTK at all
     root = Path(__file__).resolve().parents[1]
     g = json.loads((root / "examples" / "thomsen.json").read_text())
