@@ -32,6 +32,18 @@ __all__ = ["Client", "WarmGraph", "local_cluster", "close_cluster"]
 _PRE_SPAWN = "distributed.nanny.pre-spawn-environ"
 _DASK_TRIM = "65536"  # distributed's shipped default for MALLOC_TRIM_THRESHOLD_
 
+_QUIET = {
+    "distributed.worker.profile.enabled": False,  # no dashboard: no 10 ms stack sampling
+    # Fewer wake-ups of the event loops: each takes the GIL from a thread evaluating a variant (on a
+    # worker, and in this process while the workers start), and the private cluster has nobody to show
+    # the figures they gather to.
+    "distributed.admin.tick.interval": "1s",  # event loop health checks, 20 ms by default
+    "distributed.admin.system-monitor.interval": "5s",  # CPU/memory sampling, 500 ms by default
+    "distributed.worker.memory.monitor-interval": "1s",  # the nannies' memory check, 100 ms by default
+    # The batches are alike and as many as the workers take: moving a queued one costs a round trip
+    "distributed.scheduler.work-stealing": False,
+}
+
 
 class WarmGraph(WorkerPlugin):
     """Load a sweep's graph on each worker as it joins: imports and loading once per worker, not per task."""
@@ -52,7 +64,7 @@ def local_cluster(workers: int) -> LocalCluster:
     environment; they are put back as they were.
     """
     env = dask.config.get(_PRE_SPAWN, default={}) or {}
-    changes: dict = {"distributed.worker.profile.enabled": False}  # no dashboard: no 10 ms stack sampling
+    changes: dict = dict(_QUIET)
     if "forkserver" in multiprocessing.get_all_start_methods():  # see sweep_schedulers.worker_context
         changes["distributed.worker.multiprocessing-method"] = "forkserver"
     if str(env.get("MALLOC_TRIM_THRESHOLD_")) == _DASK_TRIM and "MALLOC_TRIM_THRESHOLD_" not in os.environ:

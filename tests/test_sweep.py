@@ -347,8 +347,10 @@ def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
             super().__init__(*args, **kwargs)
             with sweep_dask_cluster.Client(self, set_as_default=False) as client:
                 env = client.run(lambda: __import__("os").environ.get("MALLOC_TRIM_THRESHOLD_"))
+                ticks = client.run(lambda: __import__("dask").config.get("distributed.admin.tick.interval"))
             started.append((len(self.scheduler_info["workers"]), sorted(set(env.values()), key=str),
                             sys.getswitchinterval()))  # short while it starts: the variants here hold the GIL
+            started.append(sorted(set(ticks.values())))  # the workers' event loops wake up seldom
 
     monkeypatch.setattr(sweep_dask_cluster, "LocalCluster", Spy)
     before = os.environ.get("MALLOC_TRIM_THRESHOLD_")
@@ -364,7 +366,8 @@ def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
         remote = sw.sweep(WORK, two, scheduler="dask", workers=min(8, sw.max_workers()), workers_only=True,
                           extra_nodes=EXTRA, out_dir=tmp_path)
     assert not [w for w in caught if "already in use" in str(w.message)]
-    assert started == [(2, [None], sweep_dask._START_SWITCH_INTERVAL)]  # a worker per variant, not 8; glibc's malloc
+    assert started == [(2, [None], sweep_dask._START_SWITCH_INTERVAL),  # a worker per variant, not 8; glibc's malloc
+                       [sweep_dask_cluster._QUIET["distributed.admin.tick.interval"]]]
     assert sys.getswitchinterval() == interval  # put back once the workers are ready
     assert os.environ.get("MALLOC_TRIM_THRESHOLD_") == before  # nothing leaked into this process
     assert _values(remote) == _values(local) and [r["state"] for r in local] == ["ok", "error"]
