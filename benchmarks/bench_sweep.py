@@ -14,7 +14,9 @@ Each sweep runs in-process, on 2 worker processes and on a local Dask cluster of
 2 workers, one after the other in this one run, each a fresh command (its start,
 imports and the cluster's start and stop included). For the heavy sweep the
 physical limit is measured too: two in-process commands at once, on half of the
-variants each (``sweep_heavy_limit_speedup``). The tables must be equal
+variants each (``sweep_heavy_limit_speedup``), and the floor of a local Dask cluster: the limit plus
+the CPU time of importing ``distributed`` once, which the sweep's process and the process its
+workers fork from each pay while they could evaluate (``sweep_heavy_dask_floor_speedup``). The tables must be equal
 value for value (the time column aside). Nothing is pinned: no thread counts set
 here (the workers run one BLAS thread each, as Dask's do; in-process keeps the
 default), no waiting for idle CPUs; the median time of a variant (in its
@@ -123,6 +125,19 @@ def limit(graph: Path, count: int, out: Path) -> float:
     return wall
 
 
+def import_cpu(module: str) -> float:
+    """CPU seconds a fresh interpreter spends importing ``module`` (its own start-up subtracted)."""
+    import resource
+
+    def cpu(code: str) -> float:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        subprocess.run([sys.executable, "-c", code], check=True)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+    return max(0.0, min(cpu(f"import {module}") for _ in range(3)) - min(cpu("pass") for _ in range(3)))
+
+
 def _halves(count: int) -> list[tuple[float, float, int]]:
     step = (1.2 - 0.2) / (count - 1)
     first = count // 2
@@ -192,6 +207,14 @@ def main(argv=None) -> int:
                 best["limit"] = wall
                 print(f"  {'limit':<20} {wall:6.2f} s   load {load}\n    two in-process commands at once, on half "
                       "of the variants each, one BLAS thread each: the best 2 workers can do")
+                if "dask" in best:
+                    # A local Dask cluster imports distributed twice (here, for the client and the scheduler,
+                    # and in the process its workers fork from) while each CPU could be evaluating instead:
+                    # on 2 CPUs that costs at least one import's CPU time of wall time over the limit.
+                    cost = import_cpu("distributed")
+                    best["dask_floor"] = wall + cost
+                    print(f"  {'dask_floor':<20} {wall + cost:6.2f} s   the limit + importing distributed "
+                          f"({cost:.2f} s CPU), paid on each of the 2 CPUs")
             print(f"sweep_{name}_inprocess_s={best['inprocess']:.3f}")
             cpu_here = account["inprocess"]["eval_cpu_here_s"]
             print(f"sweep_{name}_eval_cpu_per_variant_ms={cpu_here / count * 1000:.1f}")
