@@ -152,9 +152,18 @@ class Cache:
         """Summed estimated size of the stored results."""
         return self._bytes
 
-    def lookup(self, signature: tuple) -> tuple[int, Any]:
+    def lookup(self, signature: tuple, pending: dict | None = None) -> tuple[int, Any]:
         """``(key(signature), the value stored under it or None)``; a signature never seen before is
-        not looked up (nothing can be stored under a new key)."""
+        not looked up (nothing can be stored under a new key).
+
+        ``pending`` (``key: (value, nbytes)``, results not yet stored, as :meth:`put_many` takes
+        them) is looked in too, after the cache, for a signature seen before.
+
+        >>> c = Cache()
+        >>> k, hit = c.lookup((b"t", 1))
+        >>> hit, c.lookup((b"t", 1), {k: ("r", 60)})
+        (None, (1, 'r'))
+        """
         new = next(self._next_key)
         k = self._keys.setdefault(signature, new)  # one hash of the signature, not two
         if k == new:
@@ -164,6 +173,10 @@ class Cache:
             return k, None
         item = self._d.get(k)
         if item is None:
+            if pending:
+                item = pending.get(k)
+                if item is not None:
+                    return k, item[0]
             self.misses += 1
             return k, None
         try:

@@ -111,6 +111,8 @@ RUN_EVENTS: dict[str, tuple[str, ...]] = {
 }
 
 _OK, _WARN, _ERR, _BLOCKED, _STALE = 0, 1, 2, 3, 4
+#: What :meth:`Evaluator._run_node` returns: cancelled (falsy), or whether what the node gives changed
+_CANCELLED, _SAME, _CHANGED = 0, 1, 2
 _NAMES = ("ok", "warning", "error", "blocked", "stale")
 _MISSING = object()
 _perf = time.perf_counter
@@ -987,14 +989,19 @@ class Evaluator:
         if listening and events.has_listeners("evaluation_started"):
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
         run_node = self._run_node
-        is_set = cancel.is_set if cancel is not None else None
+        own = cancel if type(cancel) is _Flag else None  # the request's own flag: read, not called
+        is_set = cancel.is_set if cancel is not None and own is None else None
         pop, push = heapq.heappop, heapq.heappush
         pending = self._pending  # results for the cache by key, stored together at the end
         done = 0
         cancelled = False
         try:
             while nxt >= 0 or heap:
-                if is_set is not None and is_set():
+                if own is not None:
+                    if own._on:
+                        cancelled = True
+                        break
+                elif is_set is not None and is_set():
                     cancelled = True
                     break
                 if nxt >= 0:
@@ -1003,15 +1010,16 @@ class Evaluator:
                     i = pop(heap)
                 e = entries[i]
                 s = slots[i]
-                out0, root0, code0 = s.out_key, s.root, s.code
                 if over is not None and i in over:
-                    self._settle(s, _ERR, (over[i],), e.id)
-                elif not run_node(e, s, P[i], cancel):
-                    cancelled = True
-                    dirty.add(i)  # cancelled inside its compute: still to do
-                    break
+                    r = self._settle(s, _ERR, (over[i],), e.id)
+                else:
+                    r = run_node(e, s, P[i], cancel)
+                    if not r:
+                        cancelled = True
+                        dirty.add(i)  # cancelled inside its compute: still to do
+                        break
                 dirty.discard(i)
-                if s.out_key != out0 or s.root != root0 or (s.code > _WARN) is not (code0 > _WARN):
+                if r == _CHANGED:
                     for j in e.succ:  # what this node gives changed: its successors look again
                         if every or j in need_s:
                             if j not in queued:
@@ -1047,8 +1055,12 @@ class Evaluator:
             events.emit("evaluation_finished", states=result)
         return result
 
-    def _run_node(self, e: _Entry, s: _Slot, pe: tuple, cancel) -> bool:
-        """Bring node ``e`` up to date (every evaluation mode goes through here); False when cancelled.
+    def _run_node(self, e: _Entry, s: _Slot, pe: tuple, cancel) -> int:
+        """Bring node ``e`` up to date (every evaluation mode goes through here).
+
+        Returns ``_CANCELLED`` (0: cancelled inside its compute), ``_SAME`` when
+        what it gives its successors (output key, failure) is what it gave
+        before, ``_CHANGED`` otherwise.
 
         In order: the node's own static error; an upstream node that failed
         (blocked); the result it holds, when its signature (type key, params
@@ -1080,10 +1092,8 @@ class Evaluator:
         if sig == s.sig and e.reusable and s.code != _STALE and (not e.is_export or self._export_fresh(e)):
             return self._reuse(s)
         if e.shared:
-            k, hit = self.cache.lookup(sig)
-            if hit is None and self._pending:  # computed earlier in this evaluation (an identical node)
-                hit = self._pending.get(k)
-                hit = hit[0] if hit is not None else None
+            # a hit from the cache, or computed earlier in this evaluation (an identical node)
+            k, hit = self.cache.lookup(sig, self._pending)
             if hit is not None:
                 res, warns, out_key = hit
                 return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
@@ -1126,7 +1136,7 @@ class Evaluator:
         try:
             res = e.obj.compute(ctx, **values)
         except Cancelled:
-            return False
+            return _CANCELLED
         except NodeError as exc:
             return self._failed(e, s, str(exc) or type(exc).__name__, k, sig, _perf() - t0)
         except Exception as exc:
@@ -1139,6 +1149,7 @@ class Evaluator:
         # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
         # without successors has nothing to cut off (a link added later finds a fresh key: a miss, never wrong)
         out_key = k if s.outs is None or not e.succ else _out_key(s, k, res)
+        r = _CHANGED if out_key != s.out_key or s.code > _WARN else _SAME  # a success: root is None
         warns = ctx.warnings
         if warns:
             warns = tuple(warns)
@@ -1155,9 +1166,9 @@ class Evaluator:
             self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
         s.msgs, s.time, s.cached, s.made = warns, dt, False, None
         s.root, s.key, s.out_key, s.outs, s.sig = None, k, out_key, res, sig
-        return True
+        return r
 
-    def _failed(self, e: _Entry, s: _Slot, err: str, k, sig, dt: float) -> bool:
+    def _failed(self, e: _Entry, s: _Slot, err: str, k, sig, dt: float) -> int:
         s.computed += 1
         return self._settle(s, _ERR, (err,), e.id, k, sig=sig, time=dt)
 
@@ -1165,7 +1176,7 @@ class Evaluator:
         return (f"this evaluation would run {work:,} nodes counting those inside subgraphs ({e.id!r} alone "
                 f"{e.size:,}), over the budget of {self._options.max_nodes:,} (raise it with --max-nodes)")
 
-    def _blocked(self, s: _Slot, si: int, src: _Slot) -> bool:
+    def _blocked(self, s: _Slot, si: int, src: _Slot) -> int:
         if src.code == _STALE:
             root = self._entries[si].id
             return self._settle(s, _BLOCKED, (f"upstream node {root!r} was not evaluated",), root)
@@ -1173,17 +1184,20 @@ class Evaluator:
 
     @staticmethod
     def _settle(s: _Slot, code: int, msgs: tuple, root: str | None, key: int | None = None, out_key=None,
-                outs: dict | None = None, sig: tuple | None = None, time: float = 0.0, cached: bool = False) -> bool:
+                outs: dict | None = None, sig: tuple | None = None, time: float = 0.0, cached: bool = False) -> int:
+        """Set the slot's result; ``_CHANGED`` when its output key, failed root or failure changed."""
+        r = (_CHANGED if out_key != s.out_key or root != s.root or (code > _WARN) is not (s.code > _WARN)
+             else _SAME)
         s.code, s.msgs, s.time, s.cached, s.made, s.root = code, msgs, time, cached, None, root
         s.key, s.out_key, s.outs, s.sig = key, out_key, outs, sig
-        return True
+        return r
 
     @staticmethod
-    def _reuse(s: _Slot) -> bool:
+    def _reuse(s: _Slot) -> int:
         """The result the node holds is still good: as a cache hit (no time spent)."""
         if s.code <= _WARN and not s.cached:
             s.time, s.cached, s.made = 0.0, True, None
-        return True
+        return _SAME
 
     @property
     def compute_count(self) -> int:
