@@ -309,6 +309,11 @@ def _same(a: Any, b: Any, depth: int = 0) -> bool:
     return False
 
 
+def _same_float(a: float, b: float) -> bool:
+    """Two floats equal, zeros of the same sign (NaN never equal)."""
+    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
 def _same_array(a, b) -> bool:
     """Arrays equal byte for byte (shape and dtype too); compared in 1 MiB pieces, never copied whole."""
     try:
@@ -329,7 +334,7 @@ class _Entry:
 
     __slots__ = (
         "id", "idx", "type_id", "obj", "type_key", "links", "srcs", "defaults", "static_error", "succ",
-        "out_names", "out_set", "size", "is_export", "uncacheable", "shared", "reusable", "ctx", "bypass_map", "stale",
+        "out_names", "out_set", "out1", "compute", "size", "is_export", "uncacheable", "shared", "reusable", "ctx", "bypass_map", "stale",
         "sig",
     )
     id: str
@@ -344,6 +349,8 @@ class _Entry:
     succ: tuple[int, ...]
     out_names: tuple[str, ...]
     out_set: frozenset
+    out1: str | None  # the output's name when there is one
+    compute: Any  # the node's bound compute method (None: the class could not be made)
     size: int
     is_export: bool
     uncacheable: bool
@@ -376,7 +383,8 @@ class _Slot:
     sig: tuple | None = None  # the signature the result was made from (type key, params key, bypass, inputs)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
-    ins: tuple = ()  # the input gathering plan: (name, source slot, source port, validate or cast, source index)
+    ins: tuple = ()  # the input gathering plan: (name, source slot, source port, validate or cast, source index,
+    #                  whether a finite float passes the validation as it is)
 
     @property
     def state(self) -> NodeState:
@@ -429,7 +437,7 @@ class _Plan:
                 if lk is not None:
                     src_t = graph.node(lk.src_node).signature.output_ports[lk.src_port]
                     cast = _to_float if (inp.type.name == "float" and src_t.name != "float") else None
-                    links.append((inp.name, index[lk.src_node], lk.src_port, cast))
+                    links.append((inp.name, index[lk.src_node], lk.src_port, cast, False))
                 elif inp.name in given:
                     pass  # a value given through a graph input: it comes with the params (_param_entry)
                 elif inp.optional:
@@ -439,7 +447,9 @@ class _Plan:
             for p in sig.params:
                 lk = links_in.get(p.name)
                 if lk is not None:
-                    links.append((p.name, index[lk.src_node], lk.src_port, p.validate))
+                    # an unbounded float param returns a finite float as it is: checked inline
+                    fin = p.kind == "float" and p.min is None and p.max is None
+                    links.append((p.name, index[lk.src_node], lk.src_port, p.validate, fin))
             e.links = tuple(links)
             e.srcs = tuple(lk[1] for lk in links)
             e.defaults = dict(defaults)
@@ -455,10 +465,12 @@ class _Plan:
                     for m in missing)
             else:
                 e.static_error = None
-            wiring = [[name, sp] for name, _, sp, _ in links]
+            wiring = [[lk[0], lk[2]] for lk in links]
             e.type_key = _digest(json.dumps([cls.type_id, cls.version, sig.token, wiring, opts.max_points]).encode())
             e.out_names = tuple(o.name for o in sig.outputs)
             e.out_set = frozenset(e.out_names)
+            e.out1 = e.out_names[0] if len(e.out_names) == 1 else None
+            e.compute = e.obj.compute if e.obj is not None else None
             try:
                 e.size = 1 if sig.error else max(1, int(cls.node_count(sig.token, graph.registry)))
             except Exception:  # a node type's count that fails counts as one node
@@ -892,7 +904,7 @@ class Evaluator:
                 s.stale, s.made = e.stale, None
             slots.append(s)
         for e, s in zip(plan.entries, slots):
-            s.ins = tuple((name, slots[si], sp, conv, si) for name, si, sp, conv in e.links)
+            s.ins = tuple((name, slots[si], sp, conv, si, fin) for name, si, sp, conv, fin in e.links)
         for nid, s in by_id.items():  # nodes that are gone: keep their compute counts
             if s.computed:
                 self._computed_gone[nid] = self._computed_gone.get(nid, 0) + s.computed
@@ -1082,7 +1094,7 @@ class Evaluator:
                 sig: tuple = (e.type_key, pkey, bypass, src.out_key)
             else:
                 deps = [e.type_key, pkey, bypass]
-                for _, src, _, _, si in ins:
+                for _, src, _, _, si, _ in ins:
                     if src.code > _WARN or src.out_key is None:
                         return self._blocked(s, si, src)
                     deps.append(src.out_key)
@@ -1101,15 +1113,15 @@ class Evaluator:
             k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
         else:
             k = self.cache.key(sig)
-        # gather the inputs: (name, source slot, source port, validate or cast, source index) per link
+        # gather the inputs: (name, source slot, source port, validate or cast, source index, fin) per link
         values = params.copy()
-        for name, src, sp, conv, si in ins:
+        for name, src, sp, conv, si, fin in ins:
             v = src.outs.get(sp, _MISSING)  # a source that passed has outputs
             if v is _MISSING:
                 src_id = self._entries[si].id
                 msg = f"upstream node {src_id!r} is bypassed and passes no value to output {sp!r}"
                 return self._settle(s, _BLOCKED, (msg,), src_id)
-            if conv is not None:
+            if conv is not None and not (fin and type(v) is float and v - v == 0.0):  # v - v == 0.0: finite
                 try:
                     v = conv(v)
                 except Exception as exc:
@@ -1134,7 +1146,7 @@ class Evaluator:
             ctx.written = []
         t0 = _perf()
         try:
-            res = e.obj.compute(ctx, **values)
+            res = e.compute(ctx, **values)
         except Cancelled:
             return _CANCELLED
         except NodeError as exc:
@@ -1148,7 +1160,18 @@ class Evaluator:
         s.computed += 1
         # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
         # without successors has nothing to cut off (a link added later finds a fresh key: a miss, never wrong)
-        out_key = k if s.outs is None or not e.succ else _out_key(s, k, res)
+        old = s.outs
+        out1 = e.out1
+        if old is None or not e.succ or s.out_key is None:
+            out_key = k
+        elif out1 is not None and len(old) == 1:  # one output (the common case), compared inline
+            v, o = res[out1], old.get(out1, _MISSING)
+            if v is o or (_same_float(v, o) if type(v) is float and type(o) is float else _same(v, o)):
+                out_key = s.out_key
+            else:
+                out_key = k
+        else:
+            out_key = _out_key(s, k, res)
         r = _CHANGED if out_key != s.out_key or s.code > _WARN else _SAME  # a success: root is None
         warns = ctx.warnings
         if warns:
@@ -1158,9 +1181,13 @@ class Evaluator:
             warns = ()
             s.code = _OK
         if e.shared:
-            nb = 64
-            for v in res.values():
-                nb += 32 if type(v) in _SCALARS else sizeof(v)
+            if out1 is not None:
+                v = res[out1]
+                nb = 96 if type(v) in _SCALARS else 64 + sizeof(v)
+            else:
+                nb = 64
+                for v in res.values():
+                    nb += 32 if type(v) in _SCALARS else sizeof(v)
             self._pending[k] = ((res, warns, out_key), nb)  # into the cache when the evaluation ends
         elif e.is_export:
             self._export_info[e.id] = (self.out_dir, tuple(ctx.written))

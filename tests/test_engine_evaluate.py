@@ -1,6 +1,7 @@
 """Evaluation: lazy pulls, content-keyed caching, states, bypass, exports, threads and cancellation."""
 from __future__ import annotations
 
+import math
 import threading
 import time
 from concurrent.futures import CancelledError
@@ -708,3 +709,45 @@ def test_invalidate_forces_a_recompute_of_the_cone(g):
     assert ev.compute_counts == {"s1": 2, "s2": 2, "a": 3, "b": 2, "c": 2}
     with pytest.raises(KeyError, match="no node 'zz'"):
         ev.invalidate("zz")
+
+
+def test_linked_unbounded_float_param_refuses_non_finite_values():
+    """A finite float passes an unbounded float param as it is; inf and NaN are refused by name, an int is made a float."""
+    from graph_engine.node import Node, Out, Param
+    from graph_engine.registry import Registry
+
+    reg = Registry()
+
+    @reg.register
+    class Give(Node):
+        type_id = "t.give"
+        params = (Param("which", "choice", "finite", choices=("finite", "inf", "nan", "int")),)
+        outputs = (Out("value", "any"),)
+
+        def compute(self, ctx, which):
+            return {"value": {"finite": 1.5, "inf": math.inf, "nan": math.nan, "int": 2}[which]}
+
+    @reg.register
+    class Take(Node):
+        type_id = "t.take"
+        params = (Param("x", "float", 0.0),)
+        outputs = (Out("value", "any"),)
+
+        def compute(self, ctx, x):
+            return {"value": x}
+
+    g = Graph(reg)
+    g.add_node("t.give", "src")
+    g.add_node("t.take", "dst")
+    g.link("src.value", "dst.x")
+    ev = Evaluator(g)
+    assert ev.evaluate()["dst"].status == "ok" and ev.value("dst", "value") == 1.5
+    for which in ("inf", "nan"):
+        g.set_param("src", "which", which)
+        st = ev.evaluate()["dst"]
+        assert st.status == "error", which
+        assert st.messages[0].startswith("linked value from src.value: param 'x': expected a finite number"), st.messages
+    g.set_param("src", "which", "int")
+    assert ev.evaluate()["dst"].status == "ok"
+    v = ev.value("dst", "value")
+    assert v == 2.0 and type(v) is float
