@@ -334,8 +334,8 @@ class _Entry:
 
     __slots__ = (
         "id", "idx", "type_id", "obj", "type_key", "links", "srcs", "defaults", "static_error", "succ",
-        "out_names", "out_set", "out1", "compute", "size", "is_export", "uncacheable", "shared", "reusable", "ctx", "bypass_map", "stale",
-        "sig",
+        "out_names", "out_set", "out1", "compute", "size", "is_export", "uncacheable", "shared", "reusable", "ctx",
+        "bypass_map", "stale", "sig",
     )
     id: str
     idx: int

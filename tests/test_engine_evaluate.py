@@ -712,7 +712,8 @@ def test_invalidate_forces_a_recompute_of_the_cone(g):
 
 
 def test_linked_unbounded_float_param_refuses_non_finite_values():
-    """A finite float passes an unbounded float param as it is; inf and NaN are refused by name, an int is made a float."""
+    """A finite float passes an unbounded float param as it is; inf and NaN are refused by name,
+    an int is made a float."""
     from graph_engine.node import Node, Out, Param
     from graph_engine.registry import Registry
 
@@ -746,7 +747,8 @@ def test_linked_unbounded_float_param_refuses_non_finite_values():
         g.set_param("src", "which", which)
         st = ev.evaluate()["dst"]
         assert st.status == "error", which
-        assert st.messages[0].startswith("linked value from src.value: param 'x': expected a finite number"), st.messages
+        expected = "linked value from src.value: param 'x': expected a finite number"
+        assert st.messages[0].startswith(expected), st.messages
     g.set_param("src", "which", "int")
     assert ev.evaluate()["dst"].status == "ok"
     v = ev.value("dst", "value")
