@@ -40,6 +40,7 @@ import argparse
 import csv
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -49,8 +50,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 THOMSEN = ROOT / "examples" / "thomsen.json"
+CLUSTER = "dask_cluster"  # an existing cluster (tcp://), started before the command, stopped after it
 GOALS = {("thomsen64", "processes"): 0.95, ("thomsen64", "dask"): 0.95,  # not slower, within 5 % of noise
-         ("heavy", "processes"): 1.7, ("heavy", "dask"): 1.6}
+         ("thomsen64", CLUSTER): 0.95, ("heavy", "processes"): 1.7, ("heavy", "dask"): 1.6, ("heavy", CLUSTER): 1.6}
 
 
 def _load() -> str:
@@ -69,9 +71,12 @@ def run(graph: Path, count: int, scheduler: str, out: Path, *extra: str) -> tupl
     """One ``hyparflow sweep``: (wall seconds, its notes, its table, its ``--stats``)."""
     cmd = _command() + ["sweep", str(graph), "--vary", f"alpha=0.2:1.2:{count}", "--out", str(out),
                         "--scheduler", scheduler, "--workers", "2", "--stats", *extra]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stdout}{proc.stderr}")
     notes = [line for line in proc.stdout.splitlines() if not line.startswith(f"{count} variants (")]
@@ -79,6 +84,7 @@ def run(graph: Path, count: int, scheduler: str, out: Path, *extra: str) -> tupl
     for line in notes:
         if line.startswith("stats: "):
             stats = {k: float(v) for k, v in (pair.split("=") for pair in line[len("stats: "):].split())}
+    stats["command_cpu_s"] = cpu
     with open(out / "sweep.csv", newline="", encoding="utf-8") as f:
         table = list(csv.DictReader(f))
     bad = [r for r in table if r["state"] != "ok"]
@@ -98,8 +104,12 @@ def _account(st: dict, wall: float) -> str:
     worker = {k[len("worker_"):-2]: v for k, v in st.items() if k.startswith("worker_")}
     text = (f"evaluations {st['eval_cpu_here_s']:.2f} s CPU here ({int(st['here'])}) + "
             f"{st['eval_cpu_workers_s']:.2f} s on {int(st['workers'])} workers ({int(st['there'])}); "
-            f"command {wall:.2f} s, sweep {st['wall_s']:.2f} s (graph load {st['plan_s']:.3f}, "
+            f"command {wall:.2f} s ({st['command_cpu_s']:.2f} s CPU), sweep {st['wall_s']:.2f} s "
+            f"(graph load {st['plan_s']:.3f}, "
             f"table {st['collect_s']:.3f}, workers ready after {st['start_s']:.2f})")
+    if "cluster_cpu_s" in st:
+        text += (f"; the cluster's processes meanwhile {st['cluster_cpu_s']:.2f} s CPU "
+                 f"(workers {st['cluster_workers_cpu_s']:.2f})")
     if worker:
         text += ("; workers: " + ", ".join(f"{k} {v:.2f} s" for k, v in sorted(worker.items())))
     return text
@@ -125,10 +135,103 @@ def limit(graph: Path, count: int, out: Path) -> float:
     return wall
 
 
+CLUSTER_CONFIG = """\
+distributed:
+  nanny:
+    pre-spawn-environ:
+      MALLOC_TRIM_THRESHOLD_: null
+"""
+"""What the README tells users to put in the Dask configuration of the machines that start the workers."""
+
+
+class ExistingCluster:
+    """A Dask cluster of ``workers`` single-threaded workers in processes of its own, as a user starts one.
+
+    ``dask scheduler`` and ``dask worker --nworkers N --nthreads 1`` from this
+    environment, with the README's worker configuration (in a configuration
+    folder of their own, ``DASK_CONFIG``) and ``MALLOC_TRIM_THRESHOLD_`` left out
+    of their environment; Dask's defaults otherwise (one BLAS thread per worker).
+    Started before the timed command, with its workers registered; shut down after it.
+    """
+
+    def __init__(self, folder: Path, workers: int = 2):
+        self.folder = folder
+        self.workers = workers
+        self.procs: list[subprocess.Popen] = []
+        self.address = ""
+        self.environ: dict = {}
+
+    def __enter__(self) -> ExistingCluster:
+        from distributed import Client
+
+        config = self.folder / "dask-config"
+        config.mkdir(parents=True, exist_ok=True)
+        (config / "hyparflow.yaml").write_text(CLUSTER_CONFIG, encoding="utf-8")
+        env = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
+        env["DASK_CONFIG"] = str(config)
+        info = self.folder / "scheduler.json"
+        info.unlink(missing_ok=True)
+        bindir = Path(sys.executable).parent
+        common = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "env": env, "cwd": self.folder}
+        try:
+            self.procs.append(subprocess.Popen(
+                [str(bindir / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                 "--scheduler-file", str(info)], **common))
+            self.procs.append(subprocess.Popen(
+                [str(bindir / "dask"), "worker", "--scheduler-file", str(info), "--nworkers", str(self.workers),
+                 "--nthreads", "1", "--no-dashboard", "--local-directory", str(self.folder / "workers")], **common))
+            deadline = time.monotonic() + 60
+            while not info.exists() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            with Client(scheduler_file=str(info), timeout="30s", set_as_default=False) as client:
+                client.wait_for_workers(self.workers, timeout=60)
+                self.address = client.scheduler.address
+                self.environ = next(iter(client.run(_worker_environ).values()))
+        except BaseException:
+            self.__exit__()
+            raise
+        return self
+
+    def cpu(self) -> tuple[float, float]:
+        """CPU seconds so far of the cluster's processes: (all of them, the worker processes alone)."""
+        import psutil  # distributed needs it
+
+        total = workers = 0.0
+        for i, p in enumerate(self.procs):  # the scheduler, the nannies (the worker processes are theirs)
+            try:
+                top = psutil.Process(p.pid)
+                procs = [top, *top.children(recursive=True)]
+            except psutil.NoSuchProcess:
+                continue
+            for q in procs:
+                try:
+                    t = q.cpu_times()
+                except psutil.NoSuchProcess:
+                    continue
+                total += t.user + t.system
+                if i == 1 and q is not top:
+                    workers += t.user + t.system
+        return total, workers
+
+    def __exit__(self, *exc) -> None:
+        for p in reversed(self.procs):  # the workers first, then the scheduler
+            p.terminate()
+            try:
+                p.wait(20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        self.procs.clear()
+
+
+def _worker_environ() -> dict:
+    """The allocator and BLAS thread variables of a worker (run on it)."""
+    return {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                           "MKL_NUM_THREADS")}
+
+
 def import_cpu(module: str) -> float:
     """CPU seconds a fresh interpreter spends importing ``module`` (its own start-up subtracted)."""
-    import resource
-
     def cpu(code: str) -> float:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         subprocess.run([sys.executable, "-c", code], check=True)
@@ -151,6 +254,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="rounds of thomsen64; the best time of each command counts")
     ap.add_argument("--heavy-repeat", type=int, default=1, help="rounds of the heavy sweep")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--schedulers", default="", help="a comma-separated subset of processes,dask,dask_cluster "
+                    "(in-process always runs: it is the reference)")
     ap.add_argument("--no-forced", action="store_true", help="skip the thomsen64 runs with --workers-only")
     args = ap.parse_args(argv)
 
@@ -161,7 +266,10 @@ def main(argv=None) -> int:
         print("dask: distributed not installed, skipped")
     else:
         if not args.no_dask:
-            schedulers.append("dask")
+            schedulers += ["dask", CLUSTER]
+    if args.schedulers:
+        wanted = set(args.schedulers.split(","))
+        schedulers = [s for s in schedulers if s == "inprocess" or s in wanted]
     print(f"{os.cpu_count()} CPUs, load average {_load()}; best of {args.repeat} round(s) of thomsen64, "
           f"{args.heavy_repeat} of heavy; "
           f"the physical limit on 2 workers is a speed-up of {min(2, os.cpu_count() or 1)}")
@@ -176,6 +284,7 @@ def main(argv=None) -> int:
                    + ([] if args.no_forced else [(s, ("--workers-only",)) for s in schedulers[1:]])),
                   ("heavy", heavy, args.heavy_variants, args.heavy_repeat, [(s, ()) for s in schedulers])]
         met = True
+        cluster_env: dict = {}
         for name, graph, count, rounds, runs in sweeps:
             best: dict[str, float] = {}
             account: dict[str, dict] = {}  # the --stats of each command's best run
@@ -183,9 +292,22 @@ def main(argv=None) -> int:
             for r in range(rounds):
                 for scheduler, extra in runs:
                     label = scheduler + ("_forced" if extra else "")
-                    load = _load()
-                    wall, notes, table, stats = run(graph, count, scheduler, Path(tmp) / f"{name}-{label}-{r}",
-                                                    *extra)
+                    out = Path(tmp) / f"{name}-{label}-{r}"
+                    if scheduler == CLUSTER:
+                        with ExistingCluster(Path(tmp) / "cluster") as cluster:
+                            if not cluster_env:
+                                cluster_env.update(cluster.environ)
+                                print("  (the existing cluster: 2 workers of 1 thread, their environment "
+                                      f"{cluster_env})")
+                            load = _load()
+                            cpu0 = cluster.cpu()
+                            wall, notes, table, stats = run(graph, count, cluster.address, out, *extra)
+                            cpu1 = cluster.cpu()
+                            stats["cluster_cpu_s"] = cpu1[0] - cpu0[0]
+                            stats["cluster_workers_cpu_s"] = cpu1[1] - cpu0[1]
+                    else:
+                        load = _load()
+                        wall, notes, table, stats = run(graph, count, scheduler, out, *extra)
                     values = [{k: v for k, v in row.items() if k != "time"} for row in table]
                     per = statistics.median(float(row["time"]) for row in table)
                     if reference is None:
