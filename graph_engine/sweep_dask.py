@@ -2,8 +2,8 @@
 
 :class:`DaskBackend` runs batches of variants on the workers for
 :func:`~graph_engine.sweep_schedulers.drive`. It imports ``distributed`` only
-when it connects (``tcp://``) or starts its local cluster — in a thread, while
-the first variants run in this process. The cluster itself, its allocator
+when the sweep is worth workers: it connects (``tcp://``) or starts its local
+cluster (in a thread, while the first variants run in this process). The cluster itself, its allocator
 environment and the worker plugin are in :mod:`graph_engine.sweep_dask_cluster`.
 """
 from __future__ import annotations
@@ -54,8 +54,9 @@ class DaskBackend:
     """The workers of a Dask cluster, as a backend of :func:`~graph_engine.sweep_schedulers.drive`.
 
     ``address`` None starts a local cluster when the sweep needs it (at most a
-    worker per remaining variant); a ``tcp://`` address is connected to at
-    once (a SweepError when it cannot be reached).
+    worker per remaining variant); a ``tcp://`` address is connected to when
+    the sweep needs it (a SweepError when it cannot be reached), its worker
+    threads counted then (``workers`` is the estimate until then).
     """
 
     def __init__(self, address: str | None, job: Job, task: Callable[[int], Task], workers: int, pending: deque,
@@ -80,18 +81,20 @@ class DaskBackend:
         self._thread: threading.Thread | None = None
         self._error: str | None = None
         self.dd: Any = None  # the cluster module, imported when the cluster starts
-        if address is None:
-            self.workers = int(workers)
-            self.start_seconds = 1.5
-        else:
-            self.dd = _cluster_module()
-            try:
-                self.client = self.dd.Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
-            except Exception as e:
-                raise SweepError(f"cannot connect to the Dask scheduler {address}: {e}") from None
-            self.workers = max(1, sum(self.client.nthreads().values()))
-            self.start_seconds = 0.5
+        # Until it starts: ``workers`` as the estimate (a tcp:// cluster is contacted only when the sweep
+        # is worth it, so that a sweep that runs here does not pay for importing distributed)
+        self.workers = int(workers)
+        self.start_seconds = 1.5 if address is None else 0.5
         self.label = self._label()
+
+    def _connect(self) -> None:
+        """Connect to the ``tcp://`` scheduler (SweepError when it cannot be reached); its threads are the workers."""
+        self.dd = _cluster_module()
+        try:
+            self.client = self.dd.Client(self.address, timeout=CONNECT_TIMEOUT, set_as_default=False)
+        except Exception as e:
+            raise SweepError(f"cannot connect to the Dask scheduler {self.address}: {e}") from None
+        self.workers = max(1, sum(self.client.nthreads().values()))
 
     def _label(self) -> str:
         if self.address is None:
@@ -104,6 +107,8 @@ class DaskBackend:
             self.workers = max(1, min(self.workers, len(self.pending)))  # never more workers than variants
             self.label = self._label()
             worker_context([*self.preload, "distributed"])  # the cluster's workers fork from it (main thread)
+        else:
+            self._connect()
         self._thread = threading.Thread(target=self._start, name="hyparflow-dask-start", daemon=True)
         self._thread.start()
 
@@ -131,6 +136,11 @@ class DaskBackend:
 
     def alive(self) -> bool:
         return self._error is None
+
+    def use(self) -> str:
+        if self.address is None:
+            return f"starting {self.label}"
+        return f"using {self.label}" + (" (not contacted)" if self.client is None else "")
 
     def why(self) -> str:
         return self._error or "no reason given"

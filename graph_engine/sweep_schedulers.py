@@ -63,6 +63,7 @@ class Backend(Protocol):
     replaced: int  # how many of them were replaced
 
     def why(self) -> str: ...  # why workers are gone (the last exit reason)
+    def use(self) -> str: ...  # what getting the workers takes: "starting 2 worker processes"
 
     def start(self) -> None: ...
     def starting(self) -> bool: ...  # some workers are still starting: this process keeps computing
@@ -205,7 +206,7 @@ def drive(
             per = timing.per_variant() or 0.0
             stats.workers = 0
             why = ("one worker process is not faster than this one" if backend.workers < 2 else
-                   f"they cost less than starting {backend.label} would save (--workers-only runs them there)")
+                   f"they cost less than {backend.use()} would save (--workers-only runs them there)")
             note(f"ran in-process: {total} variants of about {_ms(per)}; {why}")
             return
     measured = total - len(pending)
@@ -381,6 +382,9 @@ class ProcessPool:
 
     def why(self) -> str:
         return self._why
+
+    def use(self) -> str:
+        return f"starting {self.label}"
 
     def start(self) -> None:
         self.workers = max(1, min(self.workers, len(self.pending)))  # never more workers than variants

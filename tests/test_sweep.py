@@ -336,6 +336,20 @@ def test_pool_workers_load_the_graph_once_and_take_batches():
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
+def test_a_small_sweep_on_a_tcp_cluster_does_not_import_distributed(tmp_path):
+    """The command a user waits for: a sweep that runs in-process pays nothing for the cluster it does not use."""
+    import subprocess
+
+    code = ("import sys\nfrom graph_engine import cli\n"
+            f"code = cli.main(['sweep', {str(DEMO)!r}, '--vary', 'value=0:1:3', '--scheduler', 'tcp://127.0.0.1:9', "
+            f"'--out', {str(tmp_path)!r}])\n"
+            "print(code, 'distributed' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.stdout.splitlines()[-1] == "0 False", proc.stdout + proc.stderr
+    assert "(not contacted)" in proc.stdout
+    assert len(read_csv(tmp_path / "sweep.csv")) == 3
+
+
 def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
     pytest.importorskip("distributed")
     from graph_engine import sweep_dask, sweep_dask_cluster
@@ -389,4 +403,11 @@ def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
     assert not [p for names in plugins.values() for p in names if p.startswith("hyparflow")]  # removed again
     monkeypatch.setattr(sweep_dask, "CONNECT_TIMEOUT", "1s")
     with pytest.raises(sw.SweepError, match="cannot connect"):
-        sw.sweep(WORK, ["x=0:1:2"], scheduler="tcp://127.0.0.1:9", extra_nodes=EXTRA)
+        sw.sweep(WORK, ["x=0:1:2"], scheduler="tcp://127.0.0.1:9", workers_only=True, extra_nodes=EXTRA)
+    # a sweep too small for workers runs here without contacting the cluster
+    notes: list[str] = []
+    rows = sw.sweep(WORK, ["x=0:1:2"], scheduler="tcp://127.0.0.1:9", extra_nodes=EXTRA, note=notes.append)
+    assert [r["state"] for r in rows] == ["ok", "ok"]
+    assert notes == ["ran in-process: 2 variants of about " + notes[0].split("about ")[1].split(";")[0]
+                     + "; they cost less than using the Dask cluster at tcp://127.0.0.1:9 (not contacted) would "
+                     "save (--workers-only runs them there)"]
