@@ -13,8 +13,11 @@ The picture is drawn by VTK's own classes (``vtkmodules``): a render window
 off-screen, one ``vtkPolyDataMapper`` and actor per part, VTK's light kit,
 drawn at twice the size and filtered down (anti-aliasing); no plotting library
 and no colour-map library is loaded (the viridis map is kept here), so a
-picture's fixed cost is VTK's import and its OpenGL context.  VTK is imported
-inside the functions, so importing this module is cheap;
+picture's fixed cost is VTK's import and its OpenGL context, paid once a
+thread: the pictures a thread draws (a run's, a sweep worker's, the studio's
+evaluation thread's) share its render window and context, and draw the same
+pixels as a fresh window.  VTK is imported inside the functions, so importing
+this module is cheap;
 ``VTK_DEFAULT_OPENGL_WINDOW`` defaults to EGL before the
 first import (no display is needed).
 
@@ -28,7 +31,9 @@ Examples
 """
 from __future__ import annotations
 
+import atexit
 import os
+import threading
 
 import numpy as np
 
@@ -53,6 +58,7 @@ __all__ = [
     "add_scene",
     "frame_camera",
     "SUPERSAMPLING",
+    "KEEP_WINDOW_PIXELS",
     "render_image",
     "write_png",
 ]
@@ -570,6 +576,83 @@ SUPERSAMPLING = 2
 filter two of its pixels wide): the look of VTK's own SSAA pass, at a fraction of its cost on a software renderer."""
 
 
+KEEP_WINDOW_PIXELS = 2400 * 1800
+"""The largest render window (in pixels, supersampling counted) kept for the thread's next picture: the default
+1200 x 900 picture's (drawn at 2400 x 1800; idle, it holds about 170 MB: its framebuffers, its context and Mesa's
+driver).  A larger one is released after its picture (its render outweighs the window's making), so that a
+long-lived process (the studio, a sweep's workers) does not hold hundreds of MB of idle framebuffers."""
+
+WINDOWS_MADE = 0
+"""How many off-screen render windows this process has made (one per thread that draws pictures, more after a large
+picture or a fork)."""
+
+_LOCAL = threading.local()
+_EGL_LOCK = threading.Lock()  # VTK counts the users of EGL's display in a plain map: made and released one at a time
+
+
+class _Window:
+    """An off-screen render window and the thread and process it belongs to.
+
+    Its OpenGL context (EGL) is made on the thread that made the window and is
+    drawn with and released there only.  Released (``Finalize``) when its
+    thread ends (a thread's locals go with it, on that thread), at the
+    interpreter's exit for the main thread, and before this process forks (a
+    child gets no live context: Mesa's threads do not survive a fork).  One
+    found anywhere else (another thread's, in the interpreter's teardown, or
+    the parent's in a forked child) is never finalized: that would run OpenGL
+    calls without its context.  It is left to the OS at the process's end.
+    """
+
+    __slots__ = ("window", "thread", "pid", "new", "_keep")
+
+    def __init__(self, vtk):
+        import ctypes
+
+        global WINDOWS_MADE
+        self.window = vtk.vtkRenderWindow()
+        self.window.SetOffScreenRendering(1)
+        self.window.SetMultiSamples(0)
+        self.window.SetAlphaBitPlanes(1)
+        self.thread = threading.get_ident()
+        self.pid = os.getpid()
+        self.new = True  # its context is made by its first render
+        self._keep = lambda obj, incref=ctypes.pythonapi.Py_IncRef, py=ctypes.py_object: incref(py(obj))
+        WINDOWS_MADE += 1
+
+    def release(self, _ident=threading.get_ident, _pid=os.getpid) -> None:  # bound now: safe in the teardown
+        window, self.window = self.window, None
+        if window is None:
+            return
+        if self.thread == _ident() and self.pid == _pid():
+            window.MakeCurrent()  # released after each picture: its resources go in its own context
+            with _EGL_LOCK:
+                window.Finalize()  # its context and surface, and EGL's display with the last window
+        else:
+            self._keep(window)  # never freed
+
+    __del__ = release
+
+
+def _thread_window() -> _Window:
+    """This thread's off-screen render window, made on its first picture."""
+    kept = getattr(_LOCAL, "window", None)
+    if kept is None or kept.window is None or kept.pid != os.getpid():
+        kept = _LOCAL.window = _Window(import_vtk())
+    return kept
+
+
+def _release_thread_window() -> None:
+    """Release this thread's render window (the next picture makes a new one)."""
+    kept = getattr(_LOCAL, "window", None)
+    _LOCAL.window = None
+    if kept is not None:
+        kept.release()
+
+
+atexit.register(_release_thread_window)  # atexit runs on the main thread: its window
+os.register_at_fork(before=_release_thread_window)
+
+
 def render_image(
     *,
     mesh: Mesh | None = None,
@@ -589,27 +672,28 @@ def render_image(
     :data:`BACKGROUNDS`, ``view`` one of :data:`VIEWS`.  Anti-aliased (up to
     :data:`SSAA_MAX_SIZE`): drawn at :data:`SUPERSAMPLING` times the size, lines
     as many pixels wide as in the picture (so they come out thin) and text at
-    as many times the resolution, then filtered down.  Every picture gets a
-    render window of its own, released after it.
+    as many times the resolution, then filtered down.  Pictures on one thread
+    share its off-screen render window (see :func:`_thread_window`).
     """
     if mesh is None and net is None and lines is None and field is None:
         raise ValueError("render_image: nothing to draw (give a mesh, net, lines or field)")
     if background not in BACKGROUNDS:
         raise ValueError(f"background: expected one of {sorted(BACKGROUNDS)}, got {background!r}")
+    if view not in VIEWS:
+        raise ValueError(f"view: expected one of {sorted(VIEWS)}, got {view!r}")
     if mesh is not None:
         mesh = picture_mesh(mesh, width, height)
     width, height = int(width), int(height)
     k = SUPERSAMPLING if anti_aliasing and max(width, height) <= SSAA_MAX_SIZE else 1
     vtk = import_vtk()
-    window = vtk.vtkRenderWindow()
-    window.SetOffScreenRendering(1)
+    kept = _thread_window()
+    window = kept.window
     window.SetSize(k * width, k * height)
     window.SetDPI(72 * k)  # text at k times the resolution, the same size in the picture
-    window.SetMultiSamples(0)
-    window.SetAlphaBitPlanes(1)
-    shared: list = []  # the arrays VTK draws from, alive until the window is released
+    shared: list = []  # the arrays VTK draws from, alive until the renderer leaves the window
+    renderer = vtk.vtkRenderer()
+    drawn = False
     try:
-        renderer = vtk.vtkRenderer()
         window.AddRenderer(renderer)
         bottom, top = BACKGROUNDS[background]
         renderer.SetBackground(*_rgb(bottom))
@@ -622,16 +706,27 @@ def render_image(
         add_scene(renderer, mesh=mesh, net=net, lines=lines, field=field, dark=background == "dark",
                   line_scale=scale, surface_samples=surface_samples, keep=shared)
         frame_camera(renderer, (width, height), view, points=_scene_points(mesh, net, lines, field))
-        window.Render()
+        if kept.new:  # the context and EGL's display made here
+            with _EGL_LOCK:
+                window.Render()
+            kept.new = False
+        else:
+            window.Render()
         pixels = vtk.vtkUnsignedCharArray()  # the frame just rendered, RGB from the back buffer
         window.GetPixelData(0, 0, k * width - 1, k * height - 1, 0, pixels, 0)
         img = vtk.numpy_support.vtk_to_numpy(pixels).reshape(k * height, k * width, 3)
         if k > 1:
             img = _downsample(img, width, height)
         img = img[::-1]  # VTK's rows run bottom to top
+        drawn = True
     finally:
-        window.Finalize()
+        window.RemoveRenderer(renderer)  # its actors' buffers and textures released in the window's context
+        del renderer
         shared.clear()
+        if drawn and k * k * width * height <= KEEP_WINDOW_PIXELS:
+            window.ReleaseCurrent()  # the context off this thread until its next picture (other OpenGL users)
+        else:  # a failed render, or a window too large to keep idle: made afresh for the next picture
+            _release_thread_window()
     return np.ascontiguousarray(img, dtype=np.uint8)
 
 

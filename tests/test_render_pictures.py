@@ -145,3 +145,90 @@ def test_a_picture_loads_neither_pyvista_nor_matplotlib_and_a_run_without_one_lo
                          check=True)
     assert res.stdout.strip().splitlines()[-1] == "[]", res.stdout
     assert (tmp_path / "out" / "thomsen.obj").exists() and not (tmp_path / "out" / "thomsen.png").exists()
+
+
+# ------------------------------------------------------------------ one render window a thread, reused
+
+
+def test_a_reused_window_draws_what_a_fresh_one_draws():
+    """Pictures on one thread share its render window: after other scenes (larger, with a field and its scalar bar,
+    dark, from the top, anti-aliasing off) a scene is drawn to the bit as a fresh window (another thread's) draws it."""
+    import threading
+
+    from nodes.types import Field
+
+    f = lelievre(thomsen_type1(0.6, u_count=9, v_count=11))
+    g = lelievre(thomsen_type1(0.5, u_count=5, v_count=7))
+    render.render_image(net=g, width=40, height=30)  # this thread's window exists
+    made = render.WINDOWS_MADE
+    render.render_image(field=Field(g, g[..., 2], "vertex", "z", "m"), net=g, width=320, height=200, view="front")
+    render.render_image(net=g, width=90, height=70, background="dark", view="top", anti_aliasing=False)
+    render.render_image(field=Field(g, np.linalg.norm(g[1:] - g[:-1], axis=-1), "edge_u", "length", "m"))
+    reused = render.render_image(net=f, width=160, height=120)
+    assert render.WINDOWS_MADE == made  # one window for all of them
+    fresh = []
+    worker = threading.Thread(target=lambda: fresh.append(render.render_image(net=f, width=160, height=120)))
+    worker.start()
+    worker.join()
+    assert render.WINDOWS_MADE == made + 1  # the thread's own, released as it ended
+    assert np.array_equal(reused, fresh[0])
+
+
+def test_a_large_or_failed_picture_releases_its_window(monkeypatch):
+    f = lelievre(thomsen_type1(0.6, u_count=5, v_count=5))
+    a = render.render_image(net=f, width=64, height=48)
+    made = render.WINDOWS_MADE
+    monkeypatch.setattr(render, "KEEP_WINDOW_PIXELS", 4 * 64 * 48 - 1)  # this picture's window too large to keep
+    assert np.array_equal(render.render_image(net=f, width=64, height=48), a)
+    assert render._LOCAL.window is None  # released after it
+    assert np.array_equal(render.render_image(net=f, width=64, height=48), a)
+    assert render._LOCAL.window is None and render.WINDOWS_MADE == made + 1  # made afresh, released again
+    monkeypatch.undo()
+    render.render_image(net=f, width=64, height=48)
+    assert render._LOCAL.window is not None and render.WINDOWS_MADE == made + 2  # kept
+    monkeypatch.setattr(render, "frame_camera", lambda *a, **k: 1 / 0)
+    try:
+        render.render_image(net=f, width=64, height=48)
+    except ZeroDivisionError:
+        pass
+    assert render._LOCAL.window is None  # a render that failed half-way: its window is not kept
+    monkeypatch.undo()
+    assert np.array_equal(render.render_image(net=f, width=64, height=48), a)
+
+
+def test_windows_on_threads_and_forks_are_released_cleanly_at_exit():
+    """The main thread's window before a fork (the child draws with its own) and at exit; a pool thread's as the pool
+    ends at exit; a daemon thread still holding one at exit: the process ends with 0 and says nothing."""
+    import subprocess
+    import sys
+
+    script = """if True:
+        import os, sys, threading
+        from concurrent.futures import ThreadPoolExecutor
+        import numpy as np
+        from nodes import render
+        from nodes.geometry import lelievre, thomsen_type1
+        f = lelievre(thomsen_type1(0.6, u_count=5, v_count=5))
+        draw = lambda: render.render_image(net=f, width=64, height=48)
+        a = draw()
+        pid = os.fork()
+        if pid == 0:  # the child: a window of its own, released at its exit
+            sys.exit(0 if np.array_equal(draw(), a) and render._LOCAL.window.pid == os.getpid() else 3)
+        child = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+        same = [np.array_equal(draw(), a)]
+        pool = ThreadPoolExecutor(1)  # as the studio's evaluation thread: alive until the exit
+        same += [np.array_equal(pool.submit(draw).result(), a) for _ in range(2)]
+        held, hold = [], threading.Event()
+        def daemon():
+            held.append(draw())
+            hold.wait()
+        threading.Thread(target=daemon, daemon=True).start()
+        while not held:
+            threading.Event().wait(0.01)
+        same.append(np.array_equal(held[0], a))
+        print(child, same, render.WINDOWS_MADE)
+    """
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and res.stderr == "", (res.returncode, res.stderr)
+    # windows: the main thread's, again after the fork released it, the pool thread's, the daemon thread's
+    assert res.stdout.split() == ["0", "[True,", "True,", "True,", "True]", "4"], res.stdout
