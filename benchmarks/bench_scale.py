@@ -29,7 +29,11 @@ Lines (``name=value``, then the figures behind it and the load average):
   the run's first picture: VTK's import, the off-screen EGL context, the
   render at twice the size, the filter down and the PNG all included), beside
   ``python_start_s``, the same interpreter starting and importing numpy.
-  Goal <= 0.6 s.
+  Goal <= 0.6 s.  ``picture_17_second_s``: the same node in the second of two
+  runs of the graph in one process (``graph_engine.cli.main`` called twice, as
+  a sweep's variants run in one process): the picture once VTK is imported and
+  the thread's render window (its EGL context, Mesa's driver, the compiled
+  shaders) is made, beside the first run's in that process and their ratio.
 * ``flagship_257_s``, ``flagship_257_rss_gib`` (``--flagship``, takes about a
   minute or more): the shipped ``examples/thomsen.json`` through the
   ``hyparflow`` console script in a subprocess with ``--set u_count=257
@@ -243,12 +247,33 @@ def bench_rhino(repeats: int, M: int = 129) -> None:
 # --------------------------------------------------------------------------- picture and flagship
 
 
+_RUNS = r"""
+import contextlib, io, json, sys
+from graph_engine.cli import main
+seconds = []
+for out in sys.argv[2:]:
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        try:
+            main(["run", sys.argv[1], "--out", out, "--json"])
+        except SystemExit as exc:
+            if exc.code:
+                raise
+    seconds.append(json.loads(text.getvalue())["nodes"]["picture"]["time"])
+print(json.dumps(seconds))
+"""
+
+
 def bench_picture(tmp: Path) -> None:
     res, report = run_graph(FLAGSHIP, tmp / "p17")
     start = measured_run([sys.executable, "-c", "import numpy"])
     s = report["nodes"]["picture"]["time"]
     print(f"picture_17_s={s:.3f} python_start_s={start['wall']:.3f} run_wall_s={res['wall']:.2f} goal<=0.6 "
           f"{'met' if s <= 0.6 else 'MISSED'} {load()}", flush=True)
+    first, second = json.loads(measured_run([sys.executable, "-c", _RUNS, str(FLAGSHIP), str(tmp / "p17a"),
+                                             str(tmp / "p17b")])["stdout"])
+    print(f"picture_17_second_s={second:.3f} first_in_that_process_s={first:.3f} second_vs_first={second / first:.2f} "
+          f"{load()}", flush=True)
 
 
 def bench_flagship_257(tmp: Path) -> None:
