@@ -25,6 +25,17 @@
   ``fit_drag_step_ms_median`` and ``fit_drag_step_ms_max`` (the same as
   ``fit_drag_17x17_ms``), ``fit_drag_cold_restarts`` (steps whose warm start
   was given up: they cost a cold fit).
+* ``fit_drag_pinned_17x17_ms`` (median) and ``fit_drag_pinned_17x17_max_ms``:
+  what the studio's Drag Vertices does (``benchmarks/bench_drag.py``):
+  ``examples/fit_roof.json`` as shipped (its roof read from the .3dm) with a
+  17 x 17 net, the middle vertex's *pin* (param ``pins``, held firmly, not a
+  handle) moved at every step by what 2 px up in the studio's view of the
+  roof moves it (0.11 m, 0.37 % of the diagonal), ``--drag-steps`` steps,
+  each warm from the last; ``_cpu_ms`` the same in CPU time,
+  ``fit_drag_pinned_iterations_max``, and at every step the vertex's distance
+  to its pin, the smoothness certificates (stars, conoidal, C1) and folds;
+  ``ratio_drag_pinned_to_iteration``: the median step over one cached
+  iteration (residuals and normal equations) of that net, same run.
 * ``fit_rms_vs_best_hypar`` (goal <= 0.5), ``fit_rms_vs_kinked`` and
   ``kinked_max_kink_deg``: ``examples/fit_roof.json`` evaluated as shipped;
   ``fit_rms_vs_best_hypar_straight_roof``: the same on a saddle with straight
@@ -120,10 +131,68 @@ def _count_warm(cache, cold, mesh, p) -> dict:
     return counts
 
 
+#: one step of the studio's vertex drag (benchmarks/bench_drag.py: 2 px up in its view of the roof), metres
+STUDIO_DRAG_STEP = np.array([0.03243685, 0.04378974, 0.09637158])
+
+
+def pinned_drag(steps: int, size: int = 17) -> None:
+    """The studio's drag: the shipped roof, a size x size net, the middle vertex's pin moved step by step."""
+    from nodes.geometry.analysis import smoothness
+
+    graph = load(ROOT / "examples" / "fit_roof.json")
+    ev = Evaluator(graph)
+    ev.evaluate(["roof"], run_exports=False)
+    mesh = ev.value("roof", "mesh")
+    params = dict(graph.node("fit").params, rows=size, columns=size)
+    values = {p.name: params.get(p.name, p.default) for p in Fit.params}
+    cache = Cache()
+    first = Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh, **values)
+    mid = size // 2
+    p0 = first["net"].points[mid, mid]
+    walls, cpus, its, off, cert, folds = [], [], [], [], [], 0
+    for k in range(1, steps + 1):
+        pin = p0 + k * STUDIO_DRAG_STEP
+        out, ms, cpu = timed(lambda pin=pin: Fit().compute(NodeContext("fit", "construct.fit", cache=cache),
+                                                           target=mesh, **dict(values, pins=[[mid, mid, *pin]])))
+        res = cache.get(("fit-warm-start", "fit", size, size))
+        walls.append(ms)
+        cpus.append(cpu)
+        its.append(out["iterations"])
+        off.append(float(np.linalg.norm(out["net"].points[mid, mid] - pin)))
+        cert.append(max(smoothness(out["net"].points).values()))
+        folds += bool(res.folded) + (res.start != "warm")
+    tgt = target_of(NodeContext("fit", "construct.fit", cache=cache), mesh)
+    lvl = kernel._Level(kernel._Spec(tgt, size, size, kernel.FitWeights(), "free",
+                                     *kernel._border_data(tgt, "free", None, None, size, size),
+                                     np.zeros((0, 5)), 1.0, np.array([[mid, mid, *tgt.to_local(pin)]])), size, size)
+    x = res.x
+    lvl.evaluate(x)
+    unit = min(timed(lambda: lvl.normal(lvl.evaluate(x)))[1] for _ in range(5))
+    print(f"fit_drag_pinned_17x17_ms={statistics.median(walls):.1f}")
+    print(f"fit_drag_pinned_17x17_max_ms={max(walls):.1f}")
+    print(f"fit_drag_pinned_17x17_cpu_ms={statistics.median(cpus):.1f}")
+    print(f"fit_drag_pinned_17x17_max_cpu_ms={max(cpus):.1f}")
+    print("fit_drag_pinned_steps_ms=" + ",".join(f"{w:.0f}" for w in walls))
+    print("fit_drag_pinned_iterations=" + ",".join(str(i) for i in its))
+    print(f"fit_drag_pinned_iterations_max={max(its)}")
+    print(f"fit_drag_pinned_iteration_ms={unit:.1f}")
+    print(f"ratio_drag_pinned_to_iteration={statistics.median(walls) / unit:.2f}")
+    print(f"fit_drag_pinned_off_pin_max_m={max(off):.1e}")
+    print(f"fit_drag_pinned_certificate_max={max(cert):.1e}")
+    print(f"fit_drag_pinned_folded_or_cold_steps={folds}")
+    print(f"fit_drag_pinned_goal_met={statistics.median(walls) <= 35 and max(cert) <= 1e-9 and not folds}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--drag-steps", type=int, default=10)
+    ap.add_argument("--pinned-drag-only", action="store_true", help="only the fit_drag_pinned_* lines")
     args = ap.parse_args(argv)
+    if args.pinned_drag_only:
+        print(f"loadavg={os.getloadavg()[0]:.2f}")
+        pinned_drag(args.drag_steps)
+        return 0
     mesh = roof_mesh()
     print(f"target_points={len(mesh.vertices)}")
     print(f"loadavg={os.getloadavg()[0]:.2f}")
@@ -200,6 +269,8 @@ def main(argv=None) -> int:
     print(f"fit_drag_cold_restarts={restarts}")
     print(f"ratio_drag_step_max_to_median={max(steps) / statistics.median(steps):.2f}")
     print(f"fit_drag_goal_met={max(steps) <= 100}")
+
+    pinned_drag(args.drag_steps)
 
     # quality on the shipped example, and on a roof no smooth net can follow
     graph = load(ROOT / "examples" / "fit_roof.json")
