@@ -518,3 +518,61 @@ def test_a_pin_beyond_reach_stops_short_of_a_fold_and_says_so():
     assert short[(5, 4)] == pytest.approx(d54) and 0.1 < d54 < np.linalg.norm(f[5, 4] - pins[2][2:])
     msg = F.fit_messages(res, " m")
     assert f"the pin of vertex (5, 4) cannot be reached without folding the surface; held {d54:.2g} m short" in msg
+
+
+def gauss_newton_gain(target: F.FitTarget, res: F.FitResult, M: int, N: int, pins, x=None) -> float:
+    """What one Gauss-Newton step from the result (or from x) could still gain in |r|, with the normal
+    equations formed afresh at its point (the fit's stopping rule, default weights, free boundary)."""
+    (ba, bb), bs = F._border_data(target, "free", None, None, M, N)
+    pl = np.array(pins, dtype=float)
+    pl[:, 2:] = target.to_local(pl[:, 2:])
+    spec = F._Spec(target, M, N, F.FitWeights(), "free", (ba, bb), bs, np.zeros((0, 5)), 1.0, pl)
+    lvl = F._Level(spec, M, N)
+    terms = lvl.evaluate(res.x if x is None else x)
+    G, grad, scale = lvl.normal(terms)
+    s = F._solve_damped(G, grad, np.maximum(scale, 1e-12 * scale.max()), 1e-10)
+    model = max(terms.cost + float(grad @ s) + 0.5 * float(s @ G @ s), 0.0)
+    return math.sqrt(2.0 * terms.cost) - math.sqrt(2.0 * model)
+
+
+def test_a_pinned_drag_keeps_its_normal_equations_and_every_step_converges(monkeypatch):
+    """A vertex's pin dragged step by step, each warm from the last (what the studio does): a step starts
+    from the last step's normal equations (their pins' rows formed afresh) and damping, and forms them anew
+    only when a kept model stops predicting well; yet every step ends converged to the tolerance by normal
+    equations formed at its point, on its pin, exactly smooth and unfolded."""
+    target = roof(37, 29)
+    tol = 1e-5
+    M, N = 11, 9
+    res = F.fit(target, M, N, tolerance=tol)
+    assert res.memo["state"] is not None  # a cold fit hands its last normal equations on
+    formed, warm_given = [0], []
+    normal_kept, lm = F._Level.normal_kept, F._levenberg_marquardt
+
+    def counting(self, terms):
+        formed[0] += 1
+        return normal_kept(self, terms)
+
+    def recording(*a, **kw):
+        if kw["stage"] == "warm":
+            warm_given.append(kw.get("warm"))
+        return lm(*a, **kw)
+
+    monkeypatch.setattr(F._Level, "normal_kept", counting)
+    monkeypatch.setattr(F, "_levenberg_marquardt", recording)
+    step = np.array([0.3, 0.4, 0.87]) * 0.004 * target.scale
+    p0, iterations = res.net.points[5, 4], 0
+    for k in range(1, 7):
+        pins = [[5, 4, *(p0 + k * step)]]
+        prev, res = res, F.fit(target, M, N, pins=pins, initial=res, tolerance=tol)
+        iterations += res.iterations
+        assert res.start == "warm" and res.converged and not res.folded
+        assert gauss_newton_gain(target, res, M, N, pins) <= tol
+        # negative control: where the step started (the last step's net, the new pin) is far from converged
+        assert gauss_newton_gain(target, res, M, N, pins, x=prev.x) > 100 * tol
+        assert np.linalg.norm(res.net.points[5, 4] - pins[0][2:]) <= tol * target.scale
+        assert max(g.smoothness(res.net).values()) <= 1e-9 and len(F.folded_faces(res.net)) == 0
+    assert all(w is not None for w in warm_given) and len(warm_given) == 6
+    assert formed[0] < iterations  # kept models served some iterations
+    # a handle on another vertex changes the normal equations: its fit starts from none kept
+    F.fit(target, M, N, pins=pins, handles=[[2, 2, *res.net.points[2, 2]]], initial=res, tolerance=tol)
+    assert warm_given[-1] is None

@@ -80,7 +80,12 @@ re-fit after a small change); it is kept when it converges, and the cold
 start runs only when it does not (an unfolded solve that ran out of
 iterations is kept over a cold fit that folds).  Closest points are
 reused between iterations and between warm re-fits while the samples move
-less than a certified bound (:class:`~nodes.geometry._closest.Footpoints`).
+less than a certified bound (:class:`~nodes.geometry._closest.Footpoints`),
+and so is the Gram matrix: an iteration after a step its model predicted
+well takes the last one with the pins' rows formed afresh (the part that
+moves most and costs least), and a warm re-fit of the same problem (a drag
+step after the last) starts from the last solve's and from its damping; the
+stopping rule is the same (``_levenberg_marquardt``).
 """
 from __future__ import annotations
 
@@ -829,7 +834,18 @@ class _Level:
         return _scatter_chunks(self.zidx, Z)
 
     def normal(self, terms: _Terms):
-        """J^T J and J^T r in the unknowns x, gathered patch by patch in z (see the module docstring)."""
+        """J^T J and J^T r in the unknowns x, gathered patch by patch in z (see the module docstring), and
+        Marquardt's scaling."""
+        return self.normal_kept(terms)[:3]
+
+    def normal_kept(self, terms: _Terms):
+        """:meth:`normal`, and the part of J^T J a later model may keep: all of it but the pins' rows.
+
+        The pins' rows carry a weight hundreds of times the others' and a
+        Jacobian that moves with the net: their part of J^T J changes most
+        from point to point, and costs least to form again (three rows a pin).
+        See :meth:`refresh`.
+        """
         m, n, Q = self.m, self.n, self.Q
         _, u, v = _unpack(terms.x, m, n)
         Z = _z_size(m, n)
@@ -876,14 +892,26 @@ class _Level:
         g = _transpose_lift(u, v, gz[:, None])[:, 0]
         G = 0.5 * (G + G.T)
         scale = np.diag(G).copy()  # Marquardt's scaling leaves the pins out: their rows would freeze the unknowns
+        kept = G
         if terms.n_pin:
             Jp = self.spec.weights.pins * self._pin_jacobian(u, v)
-            G += Jp @ Jp.T
-            g += Jp @ terms.r[len(terms.r) - terms.n_pin:]
-        return G, g, scale
+            G = kept + Jp @ Jp.T
+            g = g + Jp @ terms.r[len(terms.r) - terms.n_pin:]
+        return G, g, scale, kept
+
+    def refresh(self, terms: _Terms, kept: np.ndarray):
+        """(J^T J, J^T r) at ``terms`` from ``kept``, the data part of J^T J at a nearby point (:meth:`normal_kept`):
+        the gradient and the pins' rows exact at this point, the rest as kept (it changes to first order in the
+        step).  Costs a gradient: a model for the next step without forming the normal equations again."""
+        g, Jp = self._gradient(terms)
+        return (kept if Jp is None else kept + Jp @ Jp.T), g
 
     def gradient(self, terms: _Terms) -> np.ndarray:
         """J^T r in the unknowns x alone (what :meth:`normal` gives as g, without the Gram matrix)."""
+        return self._gradient(terms)[0]
+
+    def _gradient(self, terms: _Terms):
+        """(J^T r, the pins' rows of J transposed and weighted, or None)."""
         m, n, Q = self.m, self.n, self.Q
         _, u, v = _unpack(terms.x, m, n)
         Z = _z_size(m, n)
@@ -900,9 +928,11 @@ class _Level:
             rc = terms.r[terms.n_data + terms.n_star:len(terms.r) - terms.n_pin]
             gz += np.bincount(terms.chain_cols.ravel(), (terms.chain_vals * rc[:, None]).ravel(), minlength=Z)
         g = _transpose_lift(u, v, gz[:, None])[:, 0]
+        Jp = None
         if terms.n_pin:
-            g += self.spec.weights.pins * (self._pin_jacobian(u, v) @ terms.r[len(terms.r) - terms.n_pin:])
-        return g
+            Jp = self.spec.weights.pins * self._pin_jacobian(u, v)
+            g += Jp @ terms.r[len(terms.r) - terms.n_pin:]
+        return g, Jp
 
     def _pin_jacobian(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """(unknowns, 3 P): d (the pinned points) / d x, transposed (the bilinear weights of the lift)."""
@@ -988,9 +1018,38 @@ def _solve_damped(G: np.ndarray, g: np.ndarray, D: np.ndarray, lam: float):
     return None if factor is None else _solve_factored(factor, g)
 
 
+_KEPT_MODELS = 4  # models one Gram matrix's data part serves (see _levenberg_marquardt's refresh) before it is formed anew
+
+
+@dataclass
+class _Model:
+    """The normal equations of one Levenberg-Marquardt iteration: J^T J (``G``) and J^T r (``g``) at the
+    current point, Marquardt's diagonal ``D``, the data part ``kept`` of G (see :meth:`_Level.normal_kept`),
+    the models ``kept`` has served (``age``: 0 when it was formed at this point) and the Cholesky factor of G
+    (almost undamped) when known."""
+
+    G: np.ndarray
+    g: np.ndarray
+    D: np.ndarray
+    kept: np.ndarray | None = None
+    age: int = 0
+    factor: object = None
+
+
+@dataclass
+class _SolveState:
+    """What a solve hands the next solve of the same problem (a warm re-fit): the data part of its last Gram
+    matrix, Marquardt's diagonal, the models that Gram has served, and the damping it ended with."""
+
+    kept: np.ndarray
+    D: np.ndarray
+    age: int
+    lam: float
+
+
 def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance: float, stage: str, callback=None,
-                         gradient=None):
-    """Minimise 0.5 |r(x)|^2: (x, terms, iterations, converged).
+                         gradient=None, refresh=None, warm: _SolveState | None = None):
+    """Minimise 0.5 |r(x)|^2: (x, terms, iterations, converged, state).
 
     An iteration forms the normal equations at x, then tries damped steps
     until one lowers the cost.  Converged: the Gauss-Newton step could lower
@@ -1006,60 +1065,96 @@ def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance
     gain is below the tolerance the iteration stops there without forming
     the normal equations again.  A warm re-fit after a small change so
     costs one Gram matrix instead of two.
+
+    ``refresh`` (terms, kept -> G, g), with ``normal`` returning a fourth
+    element ``kept`` (the part of J^T J that changes slowly from point to
+    point, :meth:`_Level.normal_kept`): the same estimate with the fast part
+    formed afresh, and when it is not yet below the tolerance the next
+    iteration takes that model instead of forming the normal equations
+    (while every step it made was predicted well, for at most
+    ``_KEPT_MODELS`` models a kept part).  A step such a model predicted
+    badly, or that it cannot make, sends the iteration back to normal
+    equations formed at its point.  ``warm``: the ``state`` of a solve of
+    the same problem just before (a drag step after the last): its first
+    iteration takes its kept part (refreshed at x0) and continues from its
+    damping.  ``state``: what this solve hands the next.
     """
     terms = evaluate(x0)
     x, cost = np.array(x0, dtype=float), terms.cost
     lam, nu = 1e-3, 2.0
+    model = None
+    if warm is not None and refresh is not None:
+        lam = min(max(warm.lam, 1e-9), 1e-3)
+        if warm.age < _KEPT_MODELS:
+            G, g = refresh(terms, warm.kept)
+            model = _Model(G, g, warm.D, warm.kept, warm.age + 1)
     iterations = 0
     small = 0  # consecutive iterations that lowered |r| by less than the tolerance
+
+    def done(ok: bool):
+        state = None if m.kept is None else _SolveState(m.kept, m.D, m.age, lam)
+        return x, terms, iterations, ok, state
+
     while True:
-        G, g, *scale = normal(terms)
+        if model is None:
+            G, g, *rest = normal(terms)
+            diag = rest[0] if rest else np.diag(G)
+            D = np.maximum(diag, 1e-12 * max(float(diag.max(initial=0.0)), 1e-300))
+            model = _Model(G, g, D, rest[1] if len(rest) > 1 else None)
+        m, model = model, None
+        G, g, D = m.G, m.g, m.D
         iterations += 1
         if callback is not None:
             callback(stage, iterations, cost)
         if not (np.isfinite(G).all() and np.isfinite(g).all()):
             raise NonFiniteError(f"fit: non-finite Jacobian in stage {stage} (the net degenerated)")
-        diag = scale[0] if scale else np.diag(G)
-        D = np.maximum(diag, 1e-12 * max(float(diag.max(initial=0.0)), 1e-300))
-        gn_factor = _factor_damped(G, D, 1e-10)
+        gn_factor = m.factor if m.factor is not None else _factor_damped(G, D, 1e-10)
         if gn_factor is not None:
             gn = _solve_factored(gn_factor, g)
-            model = max(cost + float(g @ gn) + 0.5 * float(gn @ G @ gn), 0.0)
-            if math.sqrt(2.0 * cost) - math.sqrt(2.0 * model) <= tolerance:
-                return x, terms, iterations, True
+            gain = math.sqrt(2.0 * cost) - math.sqrt(2.0 * max(cost + float(g @ gn) + 0.5 * float(gn @ G @ gn), 0.0))
+            if gain <= tolerance:
+                return done(True)
         if small >= 2:
-            return x, terms, iterations, True
+            return done(True)
         if iterations >= max_iterations:
-            return x, terms, iterations, False
+            return done(False)
         while True:
             step = _solve_damped(G, g, D, lam)
+            if step is None and m.age:  # a kept model that is not definite: the normal equations at this point
+                break
             if step is not None:
                 pred = -float(g @ step) - 0.5 * float(step @ G @ step)
                 try:
                     trial = evaluate(x + step)
                 except (NonFiniteError, _FoldError):  # the net degenerated or folded: a shorter step
                     trial = None
-                if trial is not None and pred > 0 and trial.cost < cost:
-                    rho = (cost - trial.cost) / pred
-                    if rho > 1e-4:
-                        gain = math.sqrt(2.0 * cost) - math.sqrt(2.0 * trial.cost)
-                        small = small + 1 if gain < tolerance else 0
-                        x, terms, cost = trial.x, trial, trial.cost
-                        lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-                        nu = 2.0
-                        if gradient is not None and gn_factor is not None and rho >= 0.75:
-                            g1 = gradient(terms)
-                            s1 = _solve_factored(gn_factor, g1)
-                            model = max(cost + float(g1 @ s1) + 0.5 * float(s1 @ G @ s1), 0.0)
-                            if math.sqrt(2.0 * cost) - math.sqrt(2.0 * model) <= tolerance:
-                                return x, terms, iterations, True
-                        break
+                rho = (cost - trial.cost) / pred if trial is not None and pred > 0 else -1.0
+                if trial is not None and trial.cost < cost and rho > 1e-4:
+                    gain = math.sqrt(2.0 * cost) - math.sqrt(2.0 * trial.cost)
+                    small = small + 1 if gain < tolerance else 0
+                    x, terms, cost = trial.x, trial, trial.cost
+                    lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                    nu = 2.0
+                    if rho >= 0.75 and refresh is not None and m.kept is not None and m.age + 1 < _KEPT_MODELS:
+                        G1, g1 = refresh(terms, m.kept)
+                        f1 = _factor_damped(G1, D, 1e-10)
+                        if f1 is not None:
+                            model = _Model(G1, g1, D, m.kept, m.age + 1, f1)
+                    elif gradient is not None and gn_factor is not None and rho >= 0.75:
+                        g1 = gradient(terms)
+                        s1 = _solve_factored(gn_factor, g1)
+                        est = max(cost + float(g1 @ s1) + 0.5 * float(s1 @ G @ s1), 0.0)
+                        if math.sqrt(2.0 * cost) - math.sqrt(2.0 * est) <= tolerance:
+                            return done(True)
+                    break
+                if m.age:  # a kept model that predicted badly: the normal equations at this point
+                    break
                 if float(np.linalg.norm(step)) <= 1e-15 * (float(np.linalg.norm(x)) + 1e-15):
-                    return x, terms, iterations, True  # no step lowers the cost: a minimum to round-off
+                    return done(True)  # no step lowers the cost: a minimum to round-off
             lam *= nu
             nu *= 2.0
             if lam > 1e16:
-                return x, terms, iterations, True
+                return done(True)
 
 
 class _Solver:
@@ -1072,6 +1167,7 @@ class _Solver:
         self.callback = callback
         self.iterations = 0
         self.levels: dict[tuple[int, int], _Level] = {}
+        self.states: dict[tuple[int, int], _SolveState] = {}  # the last solve's at each size (see solve)
 
     def level(self, m: int, n: int) -> _Level:
         key = (m, n)
@@ -1085,8 +1181,8 @@ class _Solver:
         f0 = _net(x0, m, n)
         evaluate, normal = lvl.affine(f0)
         p0 = np.concatenate([np.eye(3).ravel(), np.zeros(3)])
-        p, _, its, _ = _levenberg_marquardt(evaluate, normal, p0, max_iterations=60, tolerance=self.tolerance,
-                                            stage="align", callback=self.callback)
+        p, _, its, _, _ = _levenberg_marquardt(evaluate, normal, p0, max_iterations=60, tolerance=self.tolerance,
+                                               stage="align", callback=self.callback)
         self.iterations += its
         A, b = p[:9].reshape(3, 3), p[9:]
         det = float(np.linalg.det(A))
@@ -1096,19 +1192,23 @@ class _Solver:
         Bn = math.sqrt(det) * np.linalg.inv(A).T
         return _gauge(TranslationalNet(u @ Bn.T, v @ Bn.T), A @ f0[0, 0] + b)
 
-    def solve(self, x0: np.ndarray, m: int, n: int, stage: str, tolerance: float | None = None):
-        """(x, terms, converged) of Levenberg-Marquardt at size m x n."""
+    def solve(self, x0: np.ndarray, m: int, n: int, stage: str, tolerance: float | None = None,
+              warm: _SolveState | None = None):
+        """(x, terms, converged) of Levenberg-Marquardt at size m x n (``warm``: see :func:`_levenberg_marquardt`;
+        the solve's own state is kept in ``states``)."""
         lvl = self.level(m, n)
         orient = lvl.orientation(x0)  # held: no step may fold the net
 
         def evaluate(x):
             return lvl.evaluate(x, orient=orient)
 
-        x, terms, its, ok = _levenberg_marquardt(
-            evaluate, lvl.normal, x0, max_iterations=self.max_iterations,
+        x, terms, its, ok, state = _levenberg_marquardt(
+            evaluate, lvl.normal_kept, x0, max_iterations=self.max_iterations,
             tolerance=self.tolerance if tolerance is None else tolerance, stage=stage, callback=self.callback,
-            gradient=lvl.gradient)
+            gradient=lvl.gradient, refresh=lvl.refresh, warm=warm)
         self.iterations += its
+        if state is not None:
+            self.states[(m, n)] = state
         return x, terms, ok
 
     def cost(self, x: np.ndarray, m: int, n: int) -> float:
@@ -1569,24 +1669,30 @@ def _fit(
     result = None
     unfolded = []  # solves that did not converge but do not fold: kept over a cold fit that folds
 
-    def attempt(x0, stage: str, start: str) -> None:
+    # what the normal equations depend on besides the unknowns and the pins: a solve of the same problem hands
+    # its last Gram matrix (but the pins' rows) and damping to the next (a drag step to the next)
+    skey = (key, weights, spec.min_ruling_cos, hl[:, :2].tobytes(), _content_token(bs))
+
+    def attempt(x0, stage: str, start: str, warm=None) -> None:
         """One solve from x0: the result when it converges unfolded, kept among the unfolded ones if it does not."""
         nonlocal result
+        solver.states.pop((M, N), None)
         try:
-            x, terms, ok = solver.solve(x0, M, N, stage)
+            x, terms, ok = solver.solve(x0, M, N, stage, warm=warm)
         except NonFiniteError:
             return
         if terms is not None and not _has_singular(x, M, N):
             if ok:
-                result = (x, terms, start, True)
+                result = (x, terms, start, True, solver.states.get((M, N)))
             else:
-                unfolded.append((x, terms, start, False))
+                unfolded.append((x, terms, start, False, solver.states.get((M, N))))
 
     if initial is not None:
         # a result of this fit (same target and size): its own unknowns, bit for bit, so the closest points of its
-        # samples are the ones its feet hold already
+        # samples are the ones its feet hold already, and the state its solve ended in
         same = bool(memo) and initial.x.shape == (3 * (M + N),)
-        attempt(initial.x.copy() if same else _initial_x(initial, target, M, N), "warm", "warm")
+        warm = memo.get("state") if same and memo.get("state_key") == skey else None
+        attempt(initial.x.copy() if same else _initial_x(initial, target, M, N), "warm", "warm", warm)
     levels = _levels(M, N)
     m0, n0 = levels[0]
     xh = memo.get("hypar_x")
@@ -1615,21 +1721,22 @@ def _fit(
         final.feet = free.level(M, N).feet
         attempt(x, "fit pins", "cold")
     if result is None:  # cold: coarse to fine from the aligned hypar
+        solver.states.pop((M, N), None)
         x, terms, ok = _coarse_to_fine(solver, xh, levels, tolerance)
-        result = (x, terms, "cold", ok)
+        result = (x, terms, "cold", ok, solver.states.get((M, N)))
         if unfolded and (_has_singular(x, M, N) or not ok):
             # a refinement step can hand a level a folded start; an unfolded solve that ran out of iterations
             # is the better answer then (and of unconverged ones, the lower cost)
             best = min(unfolded, key=lambda c: c[1].cost)
             if _has_singular(x, M, N) or best[1].cost < terms.cost:
                 result = best
-    x, terms, start, ok = result
+    x, terms, start, ok, state = result
     folded = _has_singular(x, M, N)
     out = _result(target, solver, terms, start, ok and not folded, xr, levels[0], memo)
     out.folded = folded
     out.pins_short = _pins_short(solver.level(M, N), x, out.net.points, pn, tolerance * target.scale)
     out.hypar_x = xh
-    out.memo.update(key=key, feet=final.feet.copy(), hypar_x=xh, hypar_key=hkey)
+    out.memo.update(key=key, feet=final.feet.copy(), hypar_x=xh, hypar_key=hkey, state=state, state_key=skey)
     return out
 
 
