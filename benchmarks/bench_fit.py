@@ -19,7 +19,9 @@
   ``fit_warm_evaluations``, ``fit_warm_gram_matrices`` and
   ``fit_warm_points_searched``: what one warm re-fit does (residual
   evaluations, normal equations formed, closest points searched in the k-d
-  tree rather than reused), counted in a separate run.
+  tree rather than reused), counted in a separate run; ``fit_warm_kept_models``
+  the models made from a kept Gram matrix instead (its pins' rows and gradient
+  afresh).
 * ``fit_drag_17x17_ms``: the studio's case, a 17 x 17 net re-fitted at every
   step of a drag (8 steps of 0.25 % of the size), the slowest step (goal <= 100);
   ``fit_drag_step_ms_median`` and ``fit_drag_step_ms_max`` (the same as
@@ -106,8 +108,8 @@ def _count_warm(cache, cold, mesh, p) -> dict:
     """Residual evaluations, normal equations and points searched in the k-d tree of one warm re-fit."""
     from nodes.geometry import _closest
 
-    counts = {"evaluations": 0, "gram_matrices": 0, "points_searched": 0}
-    originals = kernel._Level.evaluate, kernel._Level.normal, _closest.TriangleSet.search
+    counts = {"evaluations": 0, "gram_matrices": 0, "kept_models": 0, "points_searched": 0}
+    originals = kernel._Level.evaluate, kernel._Level.normal_kept, _closest.TriangleSet.search, kernel._Level.refresh
 
     def evaluate(self, *a, **kw):
         counts["evaluations"] += 1
@@ -121,13 +123,19 @@ def _count_warm(cache, cold, mesh, p) -> dict:
         counts["points_searched"] += len(points)
         return originals[2](self, points, **kw)
 
-    kernel._Level.evaluate, kernel._Level.normal, _closest.TriangleSet.search = evaluate, normal, search
+    def refresh(self, *a, **kw):
+        counts["kept_models"] += 1
+        return originals[3](self, *a, **kw)
+
+    kernel._Level.evaluate, kernel._Level.normal_kept, _closest.TriangleSet.search = evaluate, normal, search
+    kernel._Level.refresh = refresh
     try:
         cache.put(("fit-warm-start", "fit", 21, 21), cold)
         Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh,
                       **node_values(handles=[[10, 10, *p]]))
     finally:
-        kernel._Level.evaluate, kernel._Level.normal, _closest.TriangleSet.search = originals
+        kernel._Level.evaluate, kernel._Level.normal_kept, _closest.TriangleSet.search = originals[:3]
+        kernel._Level.refresh = originals[3]
     return counts
 
 

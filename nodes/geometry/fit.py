@@ -1018,7 +1018,7 @@ def _solve_damped(G: np.ndarray, g: np.ndarray, D: np.ndarray, lam: float):
     return None if factor is None else _solve_factored(factor, g)
 
 
-_KEPT_MODELS = 4  # models one Gram matrix's data part serves (see _levenberg_marquardt's refresh) before it is formed anew
+_KEPT_MODELS = 4  # models one Gram matrix's data part serves (_levenberg_marquardt's refresh) before it is formed anew
 
 
 @dataclass
