@@ -1,4 +1,5 @@
-"""bilinear_mesh against the closed forms it evaluates, operation for operation: bit-identical output."""
+"""bilinear_mesh against the closed forms it evaluates, operation for operation (bit-identical output),
+and its normals against the analytic normal x_s x x_t of each patch, computed independently."""
 import numpy as np
 import pytest
 
@@ -24,9 +25,12 @@ def reference_mesh(f, k):
     V = np.swapaxes(_lerp_grid(np.swapaxes(E[:-1], 0, 1), np.swapaxes(E[1:], 0, 1), k, R), 0, 1)
     f00, f10, f11, f01 = f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]
     P, Q, Rr, S = f10 - f00, f11 - f01, f01 - f00, f11 - f10
-    E0 = _lerp_grid(cross(P, Rr), cross(Q, Rr), k, C)  # the sides s = 0 / s = 1 of every patch row
-    E1 = _lerp_grid(cross(P, S), cross(Q, S), k, C)
-    g = np.swapaxes(_lerp_grid(np.swapaxes(E0, 0, 1), np.swapaxes(E1, 0, 1), k, R), 0, 1)
+    N00, N10, N01, N11 = cross(P, Rr), cross(P, S), cross(Q, Rr), cross(Q, S)
+    E0 = _lerp_grid(N00, N01, k, C)  # the side s = 0 of every patch row
+    D = _lerp_grid(N10 - N00, N11 - N01, k, C)  # the derivative in s there, linear along the row too
+    r = np.arange(R)
+    i = np.minimum(r // k, M - 2)  # the patch row of grid row r (the last row: s = 1 of the last patch row)
+    g = E0[i] + ((r - i * k) / k)[:, None, None] * D[i]
     l2 = g[..., 0] * g[..., 0] + g[..., 1] * g[..., 1] + g[..., 2] * g[..., 2]
     Nn = g * (1.0 / np.sqrt(l2))[..., None]
     return V.reshape(-1, 3), Nn.reshape(-1, 3)
@@ -50,3 +54,34 @@ def test_reference_notices_a_perturbed_sample():
     V = V.copy()
     V[17, 1] = np.nextafter(V[17, 1], np.inf)  # one ulp off
     assert not np.array_equal(V, Vr)
+
+
+def analytic_normals(f, k):
+    """x_s x x_t / |x_s x x_t| of the patch holding each grid point (the larger index at borders), point by point."""
+    M, N = f.shape[:2]
+    R, C = (M - 1) * k + 1, (N - 1) * k + 1
+    out = np.empty((R, C, 3))
+    for r in range(R):
+        i = min(r // k, M - 2)
+        s = (r - i * k) / k
+        for c in range(C):
+            j = min(c // k, N - 2)
+            t = (c - j * k) / k
+            x00, x10, x01, x11 = f[i, j], f[i + 1, j], f[i, j + 1], f[i + 1, j + 1]
+            xs = (1 - t) * (x10 - x00) + t * (x11 - x01)
+            xt = (1 - s) * (x01 - x00) + s * (x11 - x10)
+            n = np.cross(xs, xt)
+            out[r, c] = n / np.linalg.norm(n)
+    return out.reshape(-1, 3)
+
+
+@pytest.mark.parametrize("M, N, k", [(3, 4, 5), (6, 5, 3)])
+def test_bilinear_mesh_normals_are_the_analytic_normals(M, N, k):
+    i, j = np.meshgrid(np.linspace(0, 2, M), np.linspace(-1, 1.5, N), indexing="ij")
+    f = np.stack([i, j, 0.4 * i * i - 0.3 * j * j + 0.2 * i * j], -1)
+    f += np.random.default_rng(M * N + k).normal(scale=0.05, size=f.shape)
+    Nn = bilinear_mesh(f, k)[2]
+    assert np.abs(Nn - analytic_normals(f, k)).max() <= 1e-12
+    bent = f.copy()
+    bent[1, 1, 2] += 1e-9  # a corner moved by 1e-9 turns the normals of its four patches by about that much
+    assert np.abs(bilinear_mesh(bent, k)[2] - analytic_normals(f, k)).max() > 1e-11

@@ -5,7 +5,7 @@ import weakref
 
 import numpy as np
 
-from ._vec import Check, cross, dot, row_chunks
+from ._vec import Check, chunk_rows, cross, dot, row_chunks
 from .analysis import _check_edges, _net
 from .errors import DegenerateError, ShapeError, as_integer
 
@@ -72,42 +72,50 @@ def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None) ->
 def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = None) -> int:
     """The unit normals of every patch (bilinear in its corner normals) on the global grid, into ``out``.
 
-    Returns the flat index of the first grid point whose normal is (near)
-    zero, or -1.  In chunks of patch rows, each patch row's k grid rows built
-    in place in ``out`` (two passes along whole rows) and normalised there
-    while they are still in cache.
+    Grid row a of patch row i is E0 + (a / k) D: E0 the patch row's side
+    s = 0 and D its derivative in s, both linear along the row between the
+    patch corners (N00 to N01, and N10 - N00 to N11 - N01).  Returns the flat
+    index of the first grid point whose normal is (near) zero, or -1.
+
+    In chunks of a few patch rows (about a megabyte of grid rows), built in
+    place in ``out`` with two passes along whole rows and normalised there
+    while still in cache: the squares in one pass over a scratch block, the
+    sums of their components, one square root and one reciprocal per point,
+    and the three scaling passes.
     """
     P = N00.shape[0]
     C = out.shape[1]
     ref2 = max(float(dot(c, c).max()) for c in (N00, N10, N01, N11))
     first_bad = -1
-    s = (np.arange(k) / k)[:, None, None]
-    ln = np.empty((k + 1, C))
-    sq = np.empty((k + 1, C))
-    for i0, i1 in row_chunks(P, C * 3, check):
+    s = (np.arange(k) / k)[:, None]
+    per = chunk_rows(k * C * 3 // 4)  # patch rows per chunk: four times the usual elements
+    sq = np.empty((per * k + 1, C, 3))
+    ln = np.empty((per * k + 1, C))
+    for i0, i1 in row_chunks(P, k * C * 3 // 4, check):
+        n = i1 - i0
         E0 = _along_rows(N00[i0:i1], N01[i0:i1], k)  # (n, C, 3): the side s = 0 of each patch row
-        E1 = _along_rows(N10[i0:i1], N11[i0:i1], k)  # s = 1
-        D = E1 - E0
-        for i in range(i0, i1):
-            rows = k + (i == P - 1)  # the last patch row also gives the grid's last row (s = 1)
-            g, l2, q = out[i * k : i * k + rows], ln[:rows], sq[:rows]  # built in place, rows of whole grid rows
-            np.multiply(D[i - i0], s, out=g[:k])
-            g[:k] += E0[i - i0]
-            if rows > k:
-                g[k] = E1[i - i0]
-            np.multiply(g[..., 0], g[..., 0], out=l2)
-            l2 += np.multiply(g[..., 1], g[..., 1], out=q)
-            l2 += np.multiply(g[..., 2], g[..., 2], out=q)
-            bad = l2 <= 1e-26 * ref2
-            if bad.any():
-                if first_bad < 0:
-                    a, b = np.argwhere(bad)[0]
-                    first_bad = (i * k + int(a)) * C + int(b)
-                l2[bad] = 1.0
-            np.sqrt(l2, out=l2)
-            np.divide(1.0, l2, out=l2)
-            for c in range(3):
-                g[..., c] *= l2
+        D = _along_rows(N10[i0:i1] - N00[i0:i1], N11[i0:i1] - N01[i0:i1], k)  # its derivative in s
+        rows = n * k + (i1 == P)  # the last patch row also gives the grid's last row (s = 1)
+        g, q, l2 = out[i0 * k : i0 * k + rows], sq[:rows], ln[:rows]
+        blk = g[: n * k].reshape(n, k, C * 3)
+        np.multiply(D.reshape(n, 1, -1), s, out=blk)
+        blk += E0.reshape(n, 1, -1)
+        if i1 == P:
+            np.add(E0[-1], D[-1], out=g[-1])
+        np.multiply(g, g, out=q)
+        np.add(q[..., 0], q[..., 1], out=l2)
+        l2 += q[..., 2]
+        tiny = 1e-26 * ref2
+        if l2.min() <= tiny:
+            bad = l2 <= tiny
+            if first_bad < 0:
+                a, b = np.argwhere(bad)[0]
+                first_bad = (i0 * k + int(a)) * C + int(b)
+            l2[bad] = 1.0
+        np.sqrt(l2, out=l2)
+        np.divide(1.0, l2, out=l2)
+        for c in range(3):
+            g[..., c] *= l2
     return first_bad
 
 
