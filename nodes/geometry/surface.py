@@ -24,18 +24,25 @@ def _count(name: str, k, minimum: int, per: int = 1) -> int:
     return kk
 
 
-def _along_rows(c0: np.ndarray, c1: np.ndarray, k: int) -> np.ndarray:
+def _row_factors(k: int, Q: int) -> np.ndarray:
+    """b / k for every coordinate of a grid row of Q patches (b = 0..k-1 per patch): :func:`_along_rows`' factors."""
+    return np.tile(np.repeat(np.arange(k) / k, 3), Q)
+
+
+def _along_rows(c0: np.ndarray, c1: np.ndarray, k: int, t: np.ndarray | None = None) -> np.ndarray:
     """(1 - t) c0 + t c1 at t = b / k, b = 0..k-1, for every patch column, then t = 1 of the last one.
 
     c0, c1 (r, Q, 3): values at the t = 0 / t = 1 sides of a row of patches;
     returns (r, Q k + 1, 3).  c0 and c1 - c0 are repeated k times along the
     row first, so that both passes run along whole grid rows (not along the
     3 coordinates of one point).  At b = 0 the value is c0 itself, bit for bit.
+    ``t``: :func:`_row_factors` (k, Q), made once by callers that go chunk by chunk.
     """
     r, Q = c0.shape[:2]
     out = np.empty((r, Q * k + 1, 3))
     body = out[:, :-1].reshape(r, Q * k * 3)  # a view: the grid rows without their last point
-    t = np.tile(np.repeat(np.arange(k) / k, 3), Q)  # b / k for every coordinate of the row
+    if t is None:
+        t = _row_factors(k, Q)
     np.multiply(np.repeat(c1 - c0, k, axis=1).reshape(r, -1), t, out=body)
     body += np.repeat(c0, k, axis=1).reshape(r, -1)
     out[:, -1] = c1[:, -1]
@@ -58,10 +65,11 @@ def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None) ->
     patches on both sides), then between consecutive rows: the net's vertices
     are grid points bit for bit.
     """
-    M = f.shape[0]
+    M, N = f.shape[:2]
     E = None
+    t = _row_factors(k, N - 1)
     for i0, i1 in row_chunks(M - 1, out.shape[1] * 3, check):
-        top = _along_rows(f[i0 + (E is not None) : i1 + 1, :-1], f[i0 + (E is not None) : i1 + 1, 1:], k)
+        top = _along_rows(f[i0 + (E is not None) : i1 + 1, :-1], f[i0 + (E is not None) : i1 + 1, 1:], k, t)
         E = top if E is None else np.concatenate([E[-1:], top])  # the chunk above's last row, not recomputed
         _between_rows(E[:-1], E[1:], k, out[i0 * k : i1 * k])
     assert E is not None  # M >= 2: one chunk at least
@@ -91,10 +99,11 @@ def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = Non
     per = chunk_rows(k * C * 3 // 4)  # patch rows per chunk: four times the usual elements
     sq = np.empty((per * k + 1, C, 3))
     ln = np.empty((per * k + 1, C))
+    t = _row_factors(k, N00.shape[1])
     for i0, i1 in row_chunks(P, k * C * 3 // 4, check):
         n = i1 - i0
-        E0 = _along_rows(N00[i0:i1], N01[i0:i1], k)  # (n, C, 3): the side s = 0 of each patch row
-        D = _along_rows(N10[i0:i1] - N00[i0:i1], N11[i0:i1] - N01[i0:i1], k)  # its derivative in s
+        E0 = _along_rows(N00[i0:i1], N01[i0:i1], k, t)  # (n, C, 3): the side s = 0 of each patch row
+        D = _along_rows(N10[i0:i1] - N00[i0:i1], N11[i0:i1] - N01[i0:i1], k, t)  # its derivative in s
         rows = n * k + (i1 == P)  # the last patch row also gives the grid's last row (s = 1)
         g, q, l2 = out[i0 * k : i0 * k + rows], sq[:rows], ln[:rows]
         blk = g[: n * k].reshape(n, k, C * 3)
