@@ -32,7 +32,7 @@ import numpy as np
 
 from ._vec import sdot
 
-__all__ = ["TOL", "N_MAX", "affine_normals", "areas", "order_for"]
+__all__ = ["TOL", "N_MAX", "affine_normals", "areas", "coefficients", "order_for"]
 
 TOL = 1e-9
 """Relative accuracy of every area: a bound on the quadrature error, not an estimate."""
@@ -232,17 +232,18 @@ def _gauss_quadratic(q6, n: int) -> np.ndarray:
     return out
 
 
-def _coefficients(N0, a, b, Nc):
+def coefficients(N0, a, b, Nc):
     """Nc and the six coefficients (cc, ca, cb, aa, ab, bb) of |N|^2 around the centre (see _gauss_quadratic)."""
     if Nc is None:
         Nc = N0 + 0.5 * (a + b)
     return Nc, (sdot(Nc, Nc), sdot(Nc, a), sdot(Nc, b), sdot(a, a), sdot(a, b), sdot(b, b))
 
 
-def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None) -> np.ndarray:
+def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None, q6=None) -> np.ndarray:
     """The integral of |N0 + s a + t b| over the unit square for each column of (3, k) arrays, to TOL relative.
 
-    ``Nc``: N(1/2, 1/2) if already known.  Patches are grouped by their order;
+    ``Nc``: N(1/2, 1/2) if already known; ``q6``: its :func:`coefficients`
+    too (a caller that also needs |Nc|^2 computes them once).  Patches are grouped by their order;
     those beyond N_MAX are split into quarters, all the quarters of a round
     together (each quarter's area is a quarter of its own unit-square
     integral).  A patch's arithmetic does not depend on the patches it is
@@ -252,7 +253,8 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     k = N0.shape[1]
     if k == 0:
         return np.zeros(0)
-    Nc, q6 = _coefficients(N0, a, b, Nc)
+    if q6 is None:
+        Nc, q6 = coefficients(N0, a, b, Nc)
     cc, _, _, aa, _, bb = q6
     order = _orders_from(aa, bb, cc)
     lo, hi = int(order.min()), int(order.max())
@@ -275,7 +277,7 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
         for n in np.unique(order[~split]):
             sel = np.flatnonzero(order == n)
             if n <= QUADRATIC_MAX:
-                part = _gauss_quadratic(_coefficients(None, a[:, sel], b[:, sel], Nc[:, sel])[1], int(n))
+                part = _gauss_quadratic(coefficients(None, a[:, sel], b[:, sel], Nc[:, sel])[1], int(n))
             else:
                 part = _gauss(N0[:, sel], a[:, sel], b[:, sel], int(n), Nc[:, sel])
             np.add.at(out, owner[sel], weight[sel] * part)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._area import areas as exact_areas
+from ._area import coefficients as area_coefficients
 from ._certify import Deferred, certify, column_strip_defects
 from ._vec import Check, dot, norm, planes, row_chunks, scross, sdot, sdot_into
 from .errors import DegenerateError, as_integer, points_and_magnitude
@@ -685,7 +686,8 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) 
     Nmid = np.add(a, b)
     Nmid *= 0.5
     Nmid += N0  # N(1/2, 1/2)
-    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid))
+    Nmid, q6 = area_coefficients(N0, a, b, Nmid)  # q6[0] = |Nmid|^2, shared with the warp below
+    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, q6))
     # ruling angles: at each corner atan2(|corner normal|, |<edge, edge>|) = min(theta, pi - theta); the squared
     # ratios are compared (one square root at the end)
     ratio, rr, cc, tmp = np.empty(L), np.empty(L), np.empty(L), np.empty(L)
@@ -711,7 +713,8 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) 
     real[:, C - 1] = False
     real = real.reshape(-1)
     # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
-    cn = 2.0 * np.sqrt(sdot(Nmid, Nmid))
+    cn = np.sqrt(q6[0])
+    cn *= 2.0
     parallel = None
     low = (cn <= 1e-14 * 16.0 * mean_edge * mean_edge) & real  # |d1||d2| <= 16 mean_edge^2: only these can
     if low.any():
