@@ -253,7 +253,7 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     k = N0.shape[1]
     if k == 0:
         return np.zeros(0)
-    if q6 is None:
+    if q6 is None or Nc is None:  # the coefficients are those of Nc: both given, or both computed here
         Nc, q6 = coefficients(N0, a, b, Nc)
     cc, _, _, aa, _, bb = q6
     order = _orders_from(aa, bb, cc)
