@@ -145,8 +145,13 @@ def slider_to_pixels(app, args) -> dict:
 
     from vtkmodules.vtkRenderingCore import vtkWindowToImageFilter
 
-    def bare_frame(points, fxaa: bool) -> float:
+    def bare_frame(shown_now, fxaa: bool) -> float:
         bare.renderer.SetUseFXAA(fxaa)  # the same anti-aliasing as the studio's frame
+        points = np.asarray(shown_now.points)
+        if shown_now.n_points != bare_ds.n_points:
+            # the studio's level of detail follows the measured frame cost, so the shown mesh may
+            # change size between frames: the bare mesh follows it (outside the timing)
+            bare_ds.copy_from(shown_now, deep=True)
         t0 = time.perf_counter()
         np.copyto(bare_ds.points, points)
         bare_ds.GetPoints().Modified()
@@ -186,8 +191,7 @@ def slider_to_pixels(app, args) -> dict:
             evaluation.append(w.evaluation.last_time)
             preview.append(delivered[-1] - started[-1] - w.evaluation.last_time)
             render.append(vp.render_times[-1])
-            bare_ms.append(bare_frame(np.asarray(vp.actors_for("mesh")["mesh"].points),
-                                      bool(vp.plotter.renderer.GetUseFXAA())))
+            bare_ms.append(bare_frame(vp.actors_for("mesh")["mesh"], bool(vp.plotter.renderer.GetUseFXAA())))
         time.sleep(0.02)
         app.processEvents()
     ms = lambda xs: 1000.0 * statistics.median(xs)  # noqa: E731
