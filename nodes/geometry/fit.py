@@ -573,10 +573,10 @@ class _Level:
         m, n = self.m, self.n
         f = _net(x, m, n)
         rs, pids, Ys = [], [], []
+        _, u, v = _unpack(x, m, n)
+        star_r, star_y = self._star(u, v, orient)  # first: a step that folds the net is refused before closest points
         seen = self._data_terms(f, rs, pids, Ys, self.feet if feet is None else feet)
         n_data = sum(len(r) for r in rs)
-        _, u, v = _unpack(x, m, n)
-        star_r, star_y = self._star(u, v, orient)
         if star_r is not None:
             rs.append(star_r)
         chain_r, cols, vals = self._chains(u, v)
