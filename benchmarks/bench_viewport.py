@@ -96,6 +96,46 @@ def _spin(app, until, timeout: float = 120.0) -> None:
         time.sleep(0.0005)
 
 
+def _run_until(until, wake, timeout: float = 120.0) -> None:
+    """Run the event loop, as the studio's does (blocked in the system's wait while nothing is due,
+    its worker threads holding the interpreter undisturbed), until ``until()``: it is checked
+    whenever one of the signals ``wake`` fires, and every 20 ms."""
+    from PySide6.QtCore import QEventLoop, QTimer
+
+    if until():
+        return
+    loop = QEventLoop()
+    timed_out = []
+
+    def check(*_):
+        if until():
+            loop.quit()
+
+    def give_up():
+        timed_out.append(True)
+        loop.quit()
+
+    poll = QTimer()
+    poll.setInterval(20)
+    poll.timeout.connect(check)
+    deadline = QTimer()
+    deadline.setSingleShot(True)
+    deadline.timeout.connect(give_up)
+    for signal in wake:
+        signal.connect(check)
+    poll.start()
+    deadline.start(int(1000 * timeout))
+    try:
+        loop.exec()
+    finally:
+        poll.stop()
+        deadline.stop()
+        for signal in wake:
+            signal.disconnect(check)
+    if timed_out:
+        raise SystemExit("bench_viewport: timed out")
+
+
 # ----------------------------------------------------------------------------- 1. slider to pixels
 
 def slider_to_pixels(app, args) -> dict:
@@ -183,7 +223,8 @@ def slider_to_pixels(app, args) -> dict:
         started.clear()
         t0 = time.perf_counter()
         slider.setValue(int(pos))  # what a groove click does: one new value
-        _spin(app, lambda: _idle(w) and delivered and rendered and rendered[-1] > delivered[-1])
+        _run_until(lambda: _idle(w) and delivered and rendered and rendered[-1] > delivered[-1],
+                   (vp.rendered, w.previews.idle))
         t1 = rendered[-1]
         if k:  # the first frame warms up
             total.append(t1 - t0)
