@@ -64,6 +64,9 @@ CAMERA_PRESETS = {
 }
 BACKGROUND_BOTTOM = "#1b1e23"   # matches the app's dark window colour
 BACKGROUND_TOP = "#3a4049"
+#: the 3D view's background as a Qt style sheet gradient (the off-screen picture is composed over it)
+BACKGROUND_CSS = (f"qlineargradient(x1: 0, y1: 0, x2: 0, y2: 1, stop: 0 {BACKGROUND_TOP}, "
+                  f"stop: 1 {BACKGROUND_BOTTOM})")
 EDGE_COLOR = "#2a2d33"
 _RENDER_INTERVAL_MS = 15        # coalescing window of scheduled renders
 _MULTI_SAMPLES = 8              # anti-aliasing of a picture saved on purpose (a screenshot)
@@ -124,6 +127,10 @@ class _Item:
     highlight: list = field(default_factory=list)  # extra actors drawn while the node is selected
     bounds: tuple | None = None
     hidden: bool = False  # construction geometry hidden by the construction mode
+
+
+def _rgb(color: str) -> tuple[float, float, float]:
+    return tuple(int(color[i:i + 2], 16) / 255.0 for i in (1, 3, 5))
 
 
 def _diagonal(bounds) -> float:
@@ -188,7 +195,9 @@ class _ImageView(QLabel):
         self.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.setMinimumSize(64, 48)
-        self.setStyleSheet(f"background-color: {BACKGROUND_BOTTOM};")
+        # the sky behind the scene: the picture is rendered on a transparent background and composed over
+        # it here (a gradient drawn by VTK is one more full-view pass in every frame: software OpenGL 3 ms)
+        self.setStyleSheet(f"background: {BACKGROUND_CSS};")
 
     def sizeHint(self) -> QSize:  # noqa: N802 - Qt API
         return QSize(640, 480)
@@ -408,6 +417,8 @@ class QtViewport(QWidget):
         vtkMapper.SetResolveCoincidentTopologyToPolygonOffset()  # net lines over the surface they bound
         p = self.plotter
         p.set_background(BACKGROUND_BOTTOM, top=BACKGROUND_TOP)
+        if not self.interactive:
+            p.render_window.SetAlphaBitPlanes(1)  # plain frames leave the sky to the widget: see _sky
         p.add_axes(line_width=2, color="#d7dbe0", labels_off=False)
         p.render_window.SetMultiSamples(0)
         # ghosted construction geometry blends plainly: order-independent translucency adds full-view
@@ -1024,6 +1035,7 @@ class QtViewport(QWidget):
         if self.interactive:
             self.plotter._render()  # synchronous, on the GUI thread
         else:
+            self._sky(drawn=antialias or bool(samples))
             rw = self.plotter.render_window
             if rw.GetMultiSamples() != samples:
                 rw.SetMultiSamples(samples)
@@ -1033,6 +1045,22 @@ class QtViewport(QWidget):
         del self.render_times[:-64]
         if not samples:  # a multisampled picture on purpose says nothing about interactive frames
             self.render_cost.observe(self.drawn_vertices(), seconds, antialias=antialias)
+
+    def _sky(self, *, drawn: bool) -> None:
+        """The background gradient drawn by VTK (``drawn``), or left transparent for the picture's widget
+        to compose the frame over the same gradient.
+
+        The gradient is one more pass over the whole view in every frame (software OpenGL: 3 ms of
+        a 25 ms frame); composed by Qt it costs next to nothing, and the pixels are the same (within
+        1/255). An anti-aliased frame draws it itself: FXAA smooths silhouettes against the pixels
+        around them, which must then be the sky's.
+        """
+        renderer = self.plotter.renderer
+        if bool(renderer.GetGradientBackground()) == drawn:
+            return
+        renderer.SetGradientBackground(drawn)
+        renderer.SetBackground(*(_rgb(BACKGROUND_BOTTOM) if drawn else (0.0, 0.0, 0.0)))
+        renderer.SetBackgroundAlpha(1.0 if drawn else 0.0)
 
     def drawn_vertices(self) -> int:
         """The vertices of the visuals shown (hidden construction geometry aside)."""
@@ -1164,8 +1192,9 @@ class QtViewport(QWidget):
         if not flag:
             self.schedule_render()  # the full-quality picture once the mouse lets go
 
-    def _grab(self) -> np.ndarray:
-        """Render the off-screen window and read the frame it just drew (H, W, 3)."""
+    def _grab(self) -> QImage:
+        """Render the off-screen window and read the frame it just drew: premultiplied RGBA, its
+        background transparent."""
         from vtkmodules.util.numpy_support import vtk_to_numpy
         from vtkmodules.vtkRenderingCore import vtkWindowToImageFilter
 
@@ -1176,7 +1205,7 @@ class QtViewport(QWidget):
         rw.Render()
         grab = vtkWindowToImageFilter()
         grab.SetInput(rw)
-        grab.SetInputBufferTypeToRGB()
+        grab.SetInputBufferTypeToRGBA()
         # the frame just rendered: pyvista's screenshot reads the front buffer, which with EGL here
         # sometimes still held an earlier frame (removed actors visible, new ones half drawn)
         grab.ReadFrontBufferOff()
@@ -1184,17 +1213,34 @@ class QtViewport(QWidget):
         grab.Update()
         out = grab.GetOutput()
         w, h, _ = out.GetDimensions()
-        img = vtk_to_numpy(out.GetPointData().GetScalars()).reshape(h, w, 3)
-        return img[::-1]
+        rgba = vtk_to_numpy(out.GetPointData().GetScalars())
+        # VTK blends onto the transparent background as premultiplied colour; its rows go bottom up
+        img = QImage(rgba.data, w, h, 4 * w, QImage.Format.Format_RGBA8888_Premultiplied)
+        return img.flipped(Qt.Orientation.Vertical)  # a copy of its own, top row first
 
-    def _show_image(self, img: np.ndarray) -> None:
-        img = np.ascontiguousarray(np.asarray(img)[..., :3])
+    def _show_image(self, img: QImage) -> None:
         self._last_image = img
-        h, w = img.shape[:2]
-        qimg = QImage(img.data, w, h, 3 * w, QImage.Format.Format_RGB888).copy()
-        pix = QPixmap.fromImage(qimg)
+        pix = QPixmap.fromImage(img)
         pix.setDevicePixelRatio(self._view.devicePixelRatioF())
         self._view.setPixmap(pix)
+
+    def _composed(self) -> np.ndarray:
+        """The last picture over the background, as the view shows it (H, W, 3) uint8."""
+        from PySide6.QtGui import QColor, QLinearGradient, QPainter
+
+        img = self._last_image
+        w, h = img.width(), img.height()
+        out = QImage(w, h, QImage.Format.Format_RGB888)
+        sky = QLinearGradient(0, 0, 0, h)
+        sky.setColorAt(0.0, QColor(BACKGROUND_TOP))
+        sky.setColorAt(1.0, QColor(BACKGROUND_BOTTOM))
+        painter = QPainter(out)
+        painter.fillRect(0, 0, w, h, sky)
+        painter.drawImage(0, 0, img)
+        painter.end()
+        bits = out.bits()
+        rows = np.array(bits, dtype=np.uint8, copy=True)[:out.bytesPerLine() * h].reshape(h, -1)
+        return np.ascontiguousarray(rows[:, :3 * w].reshape(h, w, 3))
 
     def _on_image_resized(self) -> None:
         if self._closed:
@@ -1215,7 +1261,7 @@ class QtViewport(QWidget):
             return np.ascontiguousarray(np.asarray(self.plotter.screenshot(return_img=True))[..., :3])
         self._draw(antialias=True, samples=_MULTI_SAMPLES if quality else 0)
         self._fast_shown = False
-        return self._last_image
+        return self._composed()
 
     def screenshot(self, path) -> Path:
         """Write the view as a PNG to ``path`` (atomically: a temp file, then rename); returns the path."""
