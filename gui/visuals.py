@@ -422,6 +422,10 @@ def _points(what: str, a, shape_text: str, ndim: int) -> np.ndarray:
     arr = np.asarray(a, dtype=np.float64)
     if arr.ndim != ndim or arr.shape[-1] != 3:
         raise ValueError(f"{what}: expected shape {shape_text}, got {arr.shape}")
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = arr.sum()
+    if np.isfinite(total):  # every value finite (a sum of finite values that overflows is checked below)
+        return arr
     bad = ~np.isfinite(arr)
     if bad.any():
         idx = tuple(int(k) for k in np.argwhere(bad)[0][:-1])
@@ -716,12 +720,6 @@ def _mesh_visuals(mesh: Mesh, name: str, budget: int) -> list[Visual]:
     if triangles.ndim != 2 or triangles.shape[1] != 3 or (triangles.size and triangles.dtype.kind not in "iu"):
         raise ValueError(f"{name}: mesh triangles: expected an int array of shape (T, 3), got "
                          f"{triangles.dtype} {triangles.shape}")
-    if triangles.size:
-        lo, hi = int(triangles.min()), int(triangles.max())
-        if lo < 0 or hi >= len(vertices):
-            k = int(np.argmax((triangles < 0).any(axis=1) | (triangles >= len(vertices)).any(axis=1)))
-            raise ValueError(f"{name}: mesh triangle {k} = {triangles[k].tolist()} indexes outside the "
-                             f"{len(vertices)} vertices")
     normals = None
     if mesh.normals is not None:
         normals = _points(f"{name}: mesh normals", mesh.normals, "(V, 3)", 2)
@@ -746,9 +744,10 @@ def _mesh_visuals(mesh: Mesh, name: str, budget: int) -> list[Visual]:
         triangles = _grid_triangles(len(rows), len(cols))
         note = f"drawn {len(rows)} × {len(cols)} of a {R} × {C} vertex grid (budget)"
         R, C = len(rows), len(cols)
-    elif len(vertices) > budget:  # any other mesh: clustered to about the budget
-        return [_clustered_mesh(mesh, name, vertices, triangles, budget)]
-    else:
+    else:  # its own triangles are drawn (the grid's above are not): they must index its vertices
+        _check_triangles(name, triangles, len(vertices))
+        if len(vertices) > budget:  # any other mesh: clustered to about the budget
+            return [_clustered_mesh(mesh, name, vertices, triangles, budget)]
         R, C = mesh.grid_shape if grid else (None, None)
     if normals is None:
         normals = (_grid_normals(vertices.reshape(R, C, 3)) if R is not None
@@ -760,6 +759,15 @@ def _mesh_visuals(mesh: Mesh, name: str, budget: int) -> list[Visual]:
     else:
         style = dict(color=SURFACE_COLOR, **_SURFACE_LOOK, scalars=None, show_scalar_bar=False)
     return [_surface_visual(name, vertices, triangles, arrays, style, note=note)]
+
+
+def _check_triangles(name: str, triangles: np.ndarray, n_vertices: int) -> None:
+    if triangles.size:
+        lo, hi = int(triangles.min()), int(triangles.max())
+        if lo < 0 or hi >= n_vertices:
+            k = int(np.argmax((triangles < 0).any(axis=1) | (triangles >= n_vertices).any(axis=1)))
+            raise ValueError(f"{name}: mesh triangle {k} = {triangles[k].tolist()} indexes outside the "
+                             f"{n_vertices} vertices")
 
 
 def _clustered_mesh(mesh: Mesh, name: str, vertices: np.ndarray, triangles: np.ndarray, budget: int) -> Visual:
@@ -1037,22 +1045,30 @@ def _update_triangles(old: pv.DataSet, new: Visual) -> bool:
         return False
     polys = old.GetPolys()
     if (polys.GetNumberOfCells() != len(tris) or old.GetVerts().GetNumberOfCells() or old.GetLines().GetNumberOfCells()
-            or old.GetStrips().GetNumberOfCells() or old.cell_data.keys()):
+            or old.GetStrips().GetNumberOfCells() or old.GetCellData().GetNumberOfArrays()):
         return False
     if len(tris):
         if polys.IsHomogeneous() != 3:  # every cell a triangle (cheap: VTK keeps the offsets implicit)
             return False
         if not np.array_equal(vtk_to_numpy(polys.GetConnectivityArray()), tris.reshape(-1)):
             return False
-    pd = old.point_data
-    if set(pd.keys()) != set(arrays) or any(pd[k].shape != np.shape(a) for k, a in arrays.items()):
+    pd = old.GetPointData()  # VTK's own calls: pyvista's wrappers cost more than the checks here
+    if pd.GetNumberOfArrays() != len(arrays):
         return False
+    targets = []
+    for key, arr in arrays.items():
+        vtk_arr = pd.GetAbstractArray(key)
+        if vtk_arr is None:
+            return False
+        target = vtk_to_numpy(vtk_arr)
+        if target.size != np.size(arr) or target.shape[0] != np.shape(arr)[0]:
+            return False
+        targets.append((vtk_arr, target, arr))
     if len(pts):
         np.copyto(vtk_to_numpy(old.GetPoints().GetData()), pts)  # into the VTK buffer itself
         old.GetPoints().Modified()
-    for key, arr in arrays.items():
-        vtk_arr = pd.GetAbstractArray(key)
-        np.copyto(vtk_to_numpy(vtk_arr).reshape(np.shape(arr)), arr)
+    for vtk_arr, target, arr in targets:
+        np.copyto(target.reshape(np.shape(arr)), arr)
         vtk_arr.Modified()
     old.Modified()
     return True
