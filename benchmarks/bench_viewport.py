@@ -8,7 +8,8 @@ worker, its preview worker, its viewport), measured side by side in one run:
    vertex grid, 313 632 triangles), only the mesh previewed. One frame is a
    value set on alpha's slider in the inspector until the 3D view has rendered
    the new mesh: evaluation, preview, copy into the viewport's buffers and the
-   render, all of it, with the event loop running as in the studio (not polled). Side by side, frame by frame: ``bare_render_ms``, pyvista
+   render, all of it, with the event loop running as in the studio (not polled).
+   Side by side, frame by frame: ``bare_render_ms``, pyvista
    rendering the same mesh alone (its points changed, rendered and read back,
    in a plotter of the same size and kind). Printed:
 

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from gui.visuals import preview_visuals, update_dataset
 from nodes.geometry.lelievre import lelievre_net
