@@ -162,7 +162,8 @@ def test_analytic_jacobian_and_normal_equations():
     assert np.abs(J3 - _fd(lambda y: lvl3.evaluate(y).r, x3)).max() <= 1e-6 * np.abs(J3).max()
     # negative control: the lift without its cross-product blocks is not the Jacobian
     lift = lvl._lift
-    lvl._lift = lambda u, v, patches=slice(None): np.where(np.abs(lift(u, v, patches)) == 1.0, lift(u, v, patches), 0.0)
+    lvl._lift = lambda u, v, patches=slice(None), scratch=None: np.where(np.abs(lift(u, v, patches)) == 1.0,
+                                                                         lift(u, v, patches), 0.0)
     assert np.abs(lvl.normal(lvl.evaluate(x))[0] - J.T @ J).max() > 1e-3 * np.abs(G).max()
     # and pins at fractional vertices of a coarser level: the same exact Jacobian
     coarse = F._Level(lvl.spec, 4, 4)

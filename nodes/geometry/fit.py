@@ -93,6 +93,7 @@ import dataclasses
 import functools
 import hashlib
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -490,6 +491,31 @@ class _FoldError(GeometryError):
 
 _SCATTER_CHUNK = 2_000_000 // 729  # patches whose 27 x 27 blocks are gathered at once
 
+_WORK = threading.local()
+_WORK_BYTES = 64 << 20  # scratch kept per thread between solves, at most
+
+
+def _work(name: str, shape: tuple) -> np.ndarray:
+    """An uninitialised float array of ``shape``, kept per thread for the next call that asks for ``name``.
+
+    The normal equations pass megabytes of temporaries (the patches' 27 x 27
+    blocks) each time they are formed; memory freshly taken from the system is
+    zeroed page by page on first touch, which cost more than the products
+    themselves (a warm re-fit of a 21 x 21 net: about 2,400 page faults, 6 ms).
+    Kept scratch is touched once per process.  Larger requests than the limit
+    are plain allocations.
+    """
+    size = math.prod(shape)
+    store = getattr(_WORK, "arrays", None)
+    if store is None:
+        store = _WORK.arrays = {}
+    buf = store.get(name)
+    if buf is None or buf.size < size:
+        if 8 * (size + sum(b.size for k, b in store.items() if k != name)) > _WORK_BYTES:
+            return np.empty(shape)
+        buf = store[name] = np.empty(size)
+    return buf[:size].reshape(shape)
+
 
 @functools.lru_cache(maxsize=8)
 def _level_structure(m: int, n: int):
@@ -811,13 +837,18 @@ class _Level:
 
     # -- the normal equations ---------------------------------------------------------------
 
-    def _lift(self, u: np.ndarray, v: np.ndarray, patches=slice(None)) -> np.ndarray:
+    def _lift(self, u: np.ndarray, v: np.ndarray, patches=slice(None), scratch: str | None = None) -> np.ndarray:
         """(Q, 12, 27): d f(patch vertices) / d z(patch coordinates), for the patches selected.
 
-        df_ij = df_00 + da_i + db_j + [v_j]x du_i - [u_i]x dv_j.
+        df_ij = df_00 + da_i + db_j + [v_j]x du_i - [u_i]x dv_j.  ``scratch``: written into the thread's
+        scratch array of that name (see :func:`_work`; valid until the next call asking for it).
         """
         pi, pj = self.samples.patch_i[patches], self.samples.patch_j[patches]
-        L = np.zeros((len(pi), 4, 3, 9, 3))
+        if scratch is None:
+            L = np.zeros((len(pi), 4, 3, 9, 3))
+        else:
+            L = _work(scratch, (len(pi), 4, 3, 9, 3))
+            L.fill(0.0)
         eye = np.eye(3)
         for s, (di, dj) in enumerate(zip(_SLOT_I, _SLOT_J)):
             L[:, s, :, 0] = eye
@@ -851,7 +882,8 @@ class _Level:
         Z = _z_size(m, n)
         rd = terms.r[:terms.n_data]
         Yf = terms.Y.reshape(-1, 12)
-        H = np.zeros((Q, 12, 12))
+        H = _work("normal.H", (Q, 12, 12))
+        H.fill(0.0)
         h = np.zeros((Q, 12))
         if len(rd):  # the rows of every patch, padded to the longest: one batched product
             order = np.argsort(terms.pid, kind="stable")
@@ -860,11 +892,12 @@ class _Level:
             starts = np.flatnonzero(first)
             seg = np.cumsum(first) - 1
             pos = np.arange(len(ps)) - starts[seg]
-            Yp = np.zeros((len(starts), int(pos.max()) + 1, 12))
+            Yp = _work("normal.Yp", (len(starts), int(pos.max()) + 1, 12))
+            Yp.fill(0.0)
             Yp[seg, pos] = Yf[order]
             rp = np.zeros(Yp.shape[:2])
             rp[seg, pos] = rd[order]
-            H[ps[starts]] = Yp.transpose(0, 2, 1) @ Yp
+            H[ps[starts]] = np.matmul(Yp.transpose(0, 2, 1), Yp, out=_work("normal.YY", (len(starts), 12, 12)))
             h[ps[starts]] = np.einsum("sci,sc->si", Yp, rp)
         S = None if terms.star_y is None else terms.star_y.reshape(Q, 12)
         rsr = terms.r[terms.n_data:terms.n_data + terms.n_star]
@@ -872,9 +905,10 @@ class _Level:
         gz = np.zeros(Z)
         for q0, flat in self._scatter_index(Z):  # in chunks of patches: the 27 x 27 blocks stay small
             c = slice(q0, q0 + len(flat) // 729)
-            L = self._lift(u, v, c)
+            L = self._lift(u, v, c, scratch="normal.L")
             Lt = L.transpose(0, 2, 1)
-            Gp = Lt @ (H[c] @ L)
+            k = L.shape[0]
+            Gp = np.matmul(Lt, np.matmul(H[c], L, out=_work("normal.HL", (k, 12, 27))), out=_work("normal.Gp", (k, 27, 27)))
             gp = np.einsum("qab,qb->qa", Lt, h[c])
             if S is not None:
                 Gp[:, 15:, 15:] += S[c, :, None] * S[c, None, :]
