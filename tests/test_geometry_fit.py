@@ -122,7 +122,7 @@ def _fd(fun, x, eps=1e-6):
     return J
 
 
-def test_analytic_jacobian_and_normal_equations():
+def test_analytic_jacobian_and_normal_equations(monkeypatch):
     """J = finite differences to 1e-6 relative, every residual group active; the normal equations gathered
     patch by patch in z and lifted by suffix sums equal J^T J and J^T r of that dense J."""
     rng = np.random.default_rng(1)
@@ -143,6 +143,16 @@ def test_analytic_jacobian_and_normal_equations():
     G, grad, scale = lvl.normal(lvl.evaluate(x))
     assert np.abs(G - J.T @ J).max() <= 1e-12 * np.abs(G).max()
     assert np.abs(grad - J.T @ r).max() <= 1e-12 * np.abs(grad).max()
+    # formed in scratch kept between calls: another system (another point, in chunks of 3 patches) leaves the
+    # first as it was, and is the one formed in a single piece
+    G_first = G.copy()
+    x2 = x + 1e-2 * rng.normal(size=x.shape)
+    G2 = lvl.normal(lvl.evaluate(x2))[0]
+    monkeypatch.setattr(F, "_SCATTER_CHUNK", 3)
+    G2c = lvl.normal(lvl.evaluate(x2))[0]
+    monkeypatch.undo()
+    assert np.array_equal(G, G_first) and np.abs(G2 - G).max() > 1e-6 * np.abs(G).max()
+    assert np.abs(G2c - G2).max() <= 1e-12 * np.abs(G2).max()
     # the gradient alone (the stopping test after a step) is the same J^T r
     assert np.abs(lvl.gradient(lvl.evaluate(x)) - J.T @ r).max() <= 1e-12 * np.abs(grad).max()
     Jn = J[:len(r) - 6]  # Marquardt's scaling: the diagonal of J^T J without the pins' rows
