@@ -1534,7 +1534,7 @@ def _border_data(target: FitTarget, mode: str, boundary, plan, M: int, N: int):
     step = lengths.sum() / count
     per = np.maximum(1, np.round(lengths / max(step, 1e-300)).astype(int))
     idx = np.repeat(np.arange(len(a)), per)
-    frac = (np.concatenate([np.arange(k) for k in per]) + 0.5) / np.repeat(per, per)
+    frac = (np.arange(len(idx)) - np.repeat(np.cumsum(per) - per, per) + 0.5) / np.repeat(per, per)
     samples = a[idx] + frac[:, None] * (b - a)[idx]
     keep = lengths[idx] > 0
     return (a, b), samples[keep]
