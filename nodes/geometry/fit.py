@@ -908,7 +908,8 @@ class _Level:
             L = self._lift(u, v, c, scratch="normal.L")
             Lt = L.transpose(0, 2, 1)
             k = L.shape[0]
-            Gp = np.matmul(Lt, np.matmul(H[c], L, out=_work("normal.HL", (k, 12, 27))), out=_work("normal.Gp", (k, 27, 27)))
+            HL = np.matmul(H[c], L, out=_work("normal.HL", (k, 12, 27)))
+            Gp = np.matmul(Lt, HL, out=_work("normal.Gp", (k, 27, 27)))
             gp = np.einsum("qab,qb->qa", Lt, h[c])
             if S is not None:
                 Gp[:, 15:, 15:] += S[c, :, None] * S[c, None, :]
