@@ -406,7 +406,14 @@ def block_extremes(values: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np
 
 
 def _ordinal(s: int) -> str:
-    return {2: "2nd", 3: "3rd"}.get(s, f"{s}th")
+    """English ordinal: 2nd, 3rd, 4th, 11th, 12th, 13th, 21st, 22nd, 23rd, 101st.
+
+    >>> [_ordinal(s) for s in (2, 3, 4, 11, 12, 13, 21, 22, 23, 101, 111)]
+    ['2nd', '3rd', '4th', '11th', '12th', '13th', '21st', '22nd', '23rd', '101st', '111th']
+    """
+    if s % 100 in (11, 12, 13):
+        return f"{s}th"
+    return f"{s}" + {1: "st", 2: "nd", 3: "rd"}.get(s % 10, "th")
 
 
 def _decimated_net(points: np.ndarray, budget: int) -> tuple[np.ndarray, np.ndarray, str | None]:
