@@ -268,7 +268,54 @@ def _time_weighted_p99(intervals) -> float:
     return hi
 
 
+class _StackSampler:
+    """Samples the main thread's stack every ``period`` seconds from a helper thread, to tell what ran in
+    the event loop's long waits (``--stalls``): each sample is (time, the innermost frames in the project)."""
+
+    def __init__(self, period: float = 0.002):
+        import threading
+
+        self.period, self.samples, self._stop = period, [], threading.Event()
+        self._main = threading.main_thread().ident
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        root = str(ROOT)
+        while not self._stop.wait(self.period):
+            frame = sys._current_frames().get(self._main)
+            stack = []
+            while frame is not None:
+                code = frame.f_code
+                if code.co_filename.startswith(root) and "benchmarks" not in code.co_filename:
+                    stack.append(f"{Path(code.co_filename).stem}.{code.co_name}:{frame.f_lineno}")
+                frame = frame.f_back
+            self.samples.append((time.perf_counter(), tuple(stack[:4])))
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def report(self, gaps, threshold: float = 0.04) -> list[str]:
+        """One line per wait longer than ``threshold``: when, how long, and the stacks sampled in it."""
+        from collections import Counter
+
+        lines = []
+        for start, end in gaps:
+            if end - start < threshold:
+                continue
+            seen = Counter(stack for t, stack in self.samples if start <= t <= end)
+            top = "; ".join(f"{n}x {' < '.join(stack) or '(outside the project)'}" for stack, n in seen.most_common(3))
+            lines.append(f"  {1000 * (end - start):5.0f} ms at +{start - gaps[0][0]:6.2f} s: {top}")
+        return lines
+
+
 def at_scale(app, args) -> dict:
+    from contextlib import nullcontext
+
     from PySide6.QtCore import QTimer
 
     from graph_engine import fileformat
@@ -279,12 +326,13 @@ def at_scale(app, args) -> dict:
         g.set_preview(node_id, True)
     g.set_param("normals", "u_count", args.scale)
     g.set_param("normals", "v_count", args.scale)
-    ticks = []
+    ticks, gaps = [], []
     last = [time.perf_counter()]
 
     def tick():
         now = time.perf_counter()
         ticks.append(now - last[0])
+        gaps.append((last[0], now))
         last[0] = now
 
     timer = QTimer()
@@ -293,15 +341,19 @@ def at_scale(app, args) -> dict:
     app.processEvents()
     t0 = time.perf_counter()
     last[0] = t0
-    w._set_document(g, None, example="thomsen.json")
-    _spin(app, lambda: _idle(w), timeout=1800)
-    _spin(app, lambda: time.perf_counter() - t0 > 0 and w.viewport._timer.isActive() is False, timeout=60)
-    shown_at = time.perf_counter()
-    end = shown_at + 1.0                               # and a second after, for the last frames
-    while time.perf_counter() < end:
-        app.processEvents()
-        time.sleep(0.001)
-    timer.stop()
+    sampler = _StackSampler() if args.stalls else None
+    with sampler or nullcontext():
+        w._set_document(g, None, example="thomsen.json")
+        _spin(app, lambda: _idle(w), timeout=1800)
+        _spin(app, lambda: time.perf_counter() - t0 > 0 and w.viewport._timer.isActive() is False, timeout=60)
+        shown_at = time.perf_counter()
+        end = shown_at + 1.0                               # and a second after, for the last frames
+        while time.perf_counter() < end:
+            app.processEvents()
+            time.sleep(0.001)
+        timer.stop()
+    if sampler is not None:
+        print("waits over 40 ms, with the stacks sampled in them:", *sampler.report(gaps), sep="\n", file=sys.stderr)
     states = {n: s.status for n, s in w.evaluation.states.items()}
     notes = w.viewport.notes()
 
@@ -338,6 +390,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scale", type=int, default=2000, help="net size of part 2 (0: skip it)")
     ap.add_argument("--interactive", action="store_true",
                     help="use the QtInteractor viewport (needs an X server: QT_QPA_PLATFORM=xcb xvfb-run -a ...)")
+    ap.add_argument("--stalls", action="store_true",
+                    help="part 2: list the event loop's waits over 40 ms with the main thread's stacks sampled in them")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
@@ -363,9 +417,10 @@ def main(argv=None) -> int:
 
     if args.scale:
         cmd = [sys.executable, __file__, "--child", "--scale", str(args.scale)]
-        if args.interactive:
-            cmd.append("--interactive")
+        cmd += ["--interactive"] * args.interactive + ["--stalls"] * args.stalls
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+        if args.stalls:
+            print(proc.stderr.split("waits over 40 ms", 1)[-1][-6000:], file=sys.stderr)
         if proc.returncode != 0:
             print(proc.stderr[-3000:], file=sys.stderr)
             raise SystemExit(f"bench_viewport: the {args.scale} x {args.scale} run failed")
