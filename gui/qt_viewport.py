@@ -78,6 +78,9 @@ _REFINE_MS = 300
 _REFINE_LIMIT_S = 0.08
 #: while the studio is busy, a change waits at most this long for its frame
 _BUSY_DEFER_S = 1.0
+#: a frame bringing this many props never drawn before first draws them alone, a few per event-loop turn
+_PRIME_FROM = 2
+_PRIME_BUDGET_S = 0.012   # of drawing new props alone in one turn
 #: the longest a frame of the 3D view should take: the event loop waits for it. The previews are
 #: sized to what this machine draws in that time (:meth:`QtViewport.frame_budget`)
 FRAME_TIME_LIMIT_S = 0.035
@@ -323,7 +326,9 @@ class QtViewport(QWidget):
         self._timer = QTimer(self)
         self._timer.setSingleShot(True)
         self._timer.setInterval(_RENDER_INTERVAL_MS)
-        self._timer.timeout.connect(self.render)
+        self._timer.timeout.connect(self._on_render_timer)
+        self._drawn_props: set[str] = set()   # the props drawn in the latest frame (their addresses)
+        self._priming = False
         self._refine_timer = QTimer(self)  # the anti-aliased frame after a stream of fast ones
         self._refine_timer.setSingleShot(True)
         self._refine_timer.setInterval(_REFINE_MS)
@@ -1000,6 +1005,53 @@ class QtViewport(QWidget):
         if not self._timer.isActive():
             self._timer.start()
 
+    def _on_render_timer(self) -> None:
+        if self.isVisible() and not self._closed and self._prime_new_props():
+            self._timer.start(0)   # more of them, or the frame itself, in the next turn
+            return
+        self.render()
+
+    def _props(self) -> list:
+        return [prop for renderer in self.plotter.render_window.GetRenderers() for prop in renderer.GetViewProps()]
+
+    def _prime_new_props(self) -> bool:
+        """Draw the props this frame brings (previews, scalar bars, the legend) each alone, into the
+        off-screen window and not shown, for at most :data:`_PRIME_BUDGET_S` of this turn; whether any
+        were drawn (the frame then follows in the next turn).
+
+        With software OpenGL a prop's first draw costs several times its next ones (its buffers, its
+        shader program, the text of a scalar bar: 25-30 ms more for the first frame of a document
+        with every preview on); drawn apart, the frame costs what a frame costs.  Only where the
+        picture is read back (the on-screen view would show the props alone) and only for frames
+        bringing :data:`_PRIME_FROM` props or more (a selection's outline is drawn with its frame).
+        """
+        if self.interactive:
+            return False
+        visible = [prop for prop in self._props() if prop.GetVisibility()]
+        new = [prop for prop in visible if prop.GetAddressAsString("vtkObject") not in self._drawn_props]
+        if len(new) < _PRIME_FROM and not (new and self._priming):
+            self._priming = False
+            return False
+        self._priming = True
+        p = self.plotter
+        if p._first_time:  # pyvista frames the camera once, before the first picture
+            p._on_first_render_request()
+        t0 = time.perf_counter()
+        for prop in visible:
+            prop.VisibilityOff()
+        try:
+            for prop in new:
+                prop.VisibilityOn()
+                p.render_window.Render()
+                prop.VisibilityOff()
+                self._drawn_props.add(prop.GetAddressAsString("vtkObject"))
+                if time.perf_counter() - t0 > _PRIME_BUDGET_S:
+                    break
+        finally:
+            for prop in visible:
+                prop.VisibilityOn()
+        return True
+
     def render(self) -> None:
         """Render now (and emit :attr:`rendered`); a viewport that is not visible defers it until shown."""
         if self._closed:
@@ -1040,6 +1092,8 @@ class QtViewport(QWidget):
             if rw.GetMultiSamples() != samples:
                 rw.SetMultiSamples(samples)
             self._show_image(self._grab())
+            self._drawn_props = {prop.GetAddressAsString("vtkObject") for prop in self._props() if prop.GetVisibility()}
+            self._priming = False
         seconds = time.perf_counter() - t0
         self.render_times.append(seconds)
         del self.render_times[:-64]
