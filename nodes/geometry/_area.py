@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._vec import sdot
+from ._vec import sdot, sdot_into
 
 __all__ = ["TOL", "N_MAX", "affine_normals", "areas", "coefficients", "order_for"]
 
@@ -188,7 +188,7 @@ QUADRATIC_MAX = 6
 """Up to this many points per direction (kappa <= 0.14) the rule runs on |N|^2 as a quadratic in (s, t)."""
 
 
-def _gauss_quadratic(q6, n: int) -> np.ndarray:
+def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray | None = None) -> np.ndarray:
     """The n x n rule of :func:`_gauss` from the six coefficients q6 = (cc, ca, cb, aa, ab, bb) of |N|^2, each (k,).
 
     Around the centre, |Nc + u a + v b|^2 = cc + 2u ca + 2v cb + u^2 aa + 2uv ab + v^2 bb
@@ -196,15 +196,21 @@ def _gauss_quadratic(q6, n: int) -> np.ndarray:
     eleven.  For n <= QUADRATIC_MAX, |N| >= (1 - kappa) |Nc| > 0.86 |Nc| on the
     square, so the expansion loses nothing but a few ulps (no cancellation).
     The points v = +-x are taken in pairs; the sum runs in one fixed order.
+    ``out`` (k,) receives the areas; ``work``: scratch of at least (6 + n // 2, k).
     """
     cc, ca, cb, aa, ab, bb = q6
     x, w = _RULES[n]
     k = len(cc)
     half = n // 2  # x[n - 1 - j] = -x[j] for j < half; x[half] = 0 for odd n
     pos = [(x[n - 1 - j], w[n - 1 - j]) for j in range(half)]
-    bbv = [bb * (v * v) for v, _ in pos]
-    out = np.zeros(k)
-    al, be, s, d, qm, inner = (np.empty(k) for _ in range(6))
+    if work is None or len(work) < 6 + half or work.shape[1] < k:
+        work = np.empty((6 + half, k))
+    al, be, s, d, qm, inner = (work[m, :k] for m in range(6))
+    bbv = [np.multiply(bb, v * v, out=work[6 + m, :k]) for m, (v, _) in enumerate(pos)]
+    if out is None:
+        out = np.zeros(k)
+    else:
+        out[...] = 0.0
     for i in range(n):
         u = x[i]
         np.multiply(aa, u * u, out=al)
@@ -232,14 +238,21 @@ def _gauss_quadratic(q6, n: int) -> np.ndarray:
     return out
 
 
-def coefficients(N0, a, b, Nc):
-    """Nc and the six coefficients (cc, ca, cb, aa, ab, bb) of |N|^2 around the centre (see _gauss_quadratic)."""
+def coefficients(N0, a, b, Nc, out: np.ndarray | None = None, tmp: np.ndarray | None = None):
+    """Nc and the six coefficients (cc, ca, cb, aa, ab, bb) of |N|^2 around the centre (see _gauss_quadratic).
+
+    ``out`` (6, k) and ``tmp`` (k,): where to compute them (the same numbers, without temporaries).
+    """
     if Nc is None:
         Nc = N0 + 0.5 * (a + b)
-    return Nc, (sdot(Nc, Nc), sdot(Nc, a), sdot(Nc, b), sdot(a, a), sdot(a, b), sdot(b, b))
+    pairs = ((Nc, Nc), (Nc, a), (Nc, b), (a, a), (a, b), (b, b))
+    if out is None or tmp is None:
+        return Nc, tuple(sdot(x, y) for x, y in pairs)
+    return Nc, tuple(sdot_into(x, y, o, tmp) for (x, y), o in zip(pairs, out))
 
 
-def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None, q6=None) -> np.ndarray:
+def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None, q6=None, *,
+          work: np.ndarray | None = None) -> np.ndarray:
     """The integral of |N0 + s a + t b| over the unit square for each column of (3, k) arrays, to TOL relative.
 
     ``Nc``: N(1/2, 1/2) if already known; ``q6``: its :func:`coefficients`
@@ -248,7 +261,9 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     together (each quarter's area is a quarter of its own unit-square
     integral).  A patch's arithmetic does not depend on the patches it is
     computed with: its order alone picks the rule (up to QUADRATIC_MAX points
-    the quadratic form of |N|^2, above it the normals themselves).
+    the quadratic form of |N|^2, above it the normals themselves).  ``work``:
+    scratch of (6 + QUADRATIC_MAX // 2 + 1, k) reused by the quadratic rule (its last row holds the result,
+    returned as a view of it when every patch takes one order).
     """
     k = N0.shape[1]
     if k == 0:
@@ -260,6 +275,8 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     lo, hi = int(order.min()), int(order.max())
     if hi <= QUADRATIC_MAX:  # the usual case: every patch on the quadratic form, one group per order
         if lo == hi:
+            if work is not None:
+                return _gauss_quadratic(q6, lo, out=work[-1, :k], work=work[:-1])
             return _gauss_quadratic(q6, lo)
         out = np.empty(k)
         for n in range(lo, hi + 1):

@@ -26,10 +26,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._area import QUADRATIC_MAX as _QUADRATIC_MAX
 from ._area import areas as exact_areas
 from ._area import coefficients as area_coefficients
 from ._certify import Deferred, certify, column_strip_defects
-from ._vec import Check, dot, norm, planes, row_chunks, scross, sdot, sdot_into
+from ._vec import Check, dot, norm, planes, row_chunks, scross, scross_into, sdot, sdot_into
 from .errors import DegenerateError, as_integer, points_and_magnitude
 from .types import AffineMinimalNet
 
@@ -612,37 +613,70 @@ def patch_area(f, order: int | None = None, *, check: Check = None) -> np.ndarra
     return out * (scale * scale) if scale != 1.0 else out
 
 
-def _flat_edges(g: np.ndarray, edges_ok):
+def _flat_edges(g: np.ndarray, edges_ok, scratch: _PanelScratch | None = None):
     """The edges of component-first rows g (3, r + 1, C) as flat rows of C, and their squared lengths.
 
     E1[:, k] runs from vertex k down (f_i+1,j - f_ij), E2[:, k] from vertex k
     to k + 1 (the last of each row is padding); both have a zero slack after
     the last row, so that the edges of patch k are E1[:, k], E1[:, k + 1],
     E2[:, k], E2[:, k + C].  ``edges_ok(shortest2)`` gets the shortest squared
-    edge (it raises for a zero-length one).
+    edge (it raises for a zero-length one).  ``scratch``: the buffers to fill
+    (see :class:`_PanelScratch`), for rows of its shape.
     """
     _, r1, C = g.shape
     L = (r1 - 1) * C
     G = g.reshape(3, r1 * C)
-    E1 = np.zeros((3, L + 1))
-    np.subtract(G[:, C:], G[:, :-C], out=E1[:, :L])
-    E2 = np.zeros((3, L + C))
+    if scratch is None:
+        E1, E2 = np.zeros((3, L + 1)), np.zeros((3, L + C))
+        l1, l2, t1, t2 = np.empty(L + 1), np.empty(L + C), np.empty(L + 1), np.empty(L + C)
+    else:
+        E1, E2, l1, l2, t1, t2 = scratch.E1, scratch.E2, scratch.l1, scratch.l2, scratch.t1, scratch.t2
+    np.subtract(G[:, C:], G[:, :-C], out=E1[:, :L])  # the slack columns stay zero
     np.subtract(G[:, 1:], G[:, :-1], out=E2[:, : L + C - 1])
-    l1, l2 = sdot(E1, E1), sdot(E2, E2)
+    sdot_into(E1, E1, l1, t1)
+    sdot_into(E2, E2, l2, t2)
     edges_ok(min(float(l1[:L].min()), float(l2[: L + C].reshape(r1, C)[:, : C - 1].min())))
     return E1, E2, l1, l2
 
 
-def _flat_normals(P, R, T, r: int, C: int):
-    """N0, a, b (N(s, t) = N0 + s a + t b, see :mod:`._area`) of flat patch rows; the padding copies its neighbour."""
-    N0, a, b = scross(P, R), scross(P, T), scross(T, R)
+def _flat_normals(P, R, T, r: int, C: int, out: np.ndarray | None = None, tmp: np.ndarray | None = None):
+    """N0, a, b (N(s, t) = N0 + s a + t b, see :mod:`._area`) of flat patch rows; the padding copies its neighbour.
+
+    ``out`` (3, 3, r C) and ``tmp`` (r C,): where to compute them (the same numbers, without temporaries).
+    """
+    if out is None or tmp is None:
+        N0, a, b = scross(P, R), scross(P, T), scross(T, R)
+    else:
+        N0, a, b = (scross_into(x, y, o, tmp) for (x, y), o in zip(((P, R), (P, T), (T, R)), out))
     for v in (N0, a, b):  # the padding patch gets its left neighbour's rule: nothing to split, no extra group
         v2 = v.reshape(3, r, C)
         v2[:, :, C - 1] = v2[:, :, C - 2]
     return N0, a, b
 
 
-def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) -> tuple[int, int] | None:
+class _PanelScratch:
+    """The buffers of :func:`_panel_chunk` for chunks of r patch rows of C (padding included), reused chunk after
+    chunk: a chunk then asks the allocator for no fresh memory (pages already mapped and in cache)."""
+
+    def __init__(self, r: int, C: int):
+        L = r * C
+        self.shape = (r, C)
+        self.g = np.empty((3, r + 1, C))
+        self.E1, self.E2 = np.zeros((3, L + 1)), np.zeros((3, L + C))
+        self.l1, self.t1 = np.empty(L + 1), np.empty(L + 1)
+        self.l2, self.t2 = np.empty(L + C), np.empty(L + C)
+        self.vec = np.empty((5, 3, L))  # T, N0, a, b, N(1/2, 1/2)
+        self.q6 = np.empty((6, L))
+        self.work = np.empty((6 + _QUADRATIC_MAX // 2 + 1, L))
+        self.s = np.empty((7, L))  # mean edge, |T|, 1 / |T|, and four planes of scratch
+        self.mask = np.empty((2, L), bool)
+        real = np.ones((r, C), bool)
+        real[:, C - 1] = False
+        self.real = real.reshape(-1)
+
+
+def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
+                 scratch: _PanelScratch | None = None) -> tuple[int, int] | None:
     """The measures of the patches of component-first rows g (3, r + 1, C) into ``out[key][sl]`` (flat).
 
     Everything comes from the edges and the affine normal N0 + s a + t b of
@@ -652,21 +686,26 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) 
     axis.  The patches are flat rows of C (the last of each row padding, made
     a unit square), so that every edge of a patch is a contiguous slice.
     ``edges_ok(shortest2)`` is called with the shortest squared edge before
-    anything else (it raises for a zero-length edge).  Returns the first patch
-    with parallel diagonals (or None).
+    anything else (it raises for a zero-length edge).  ``scratch``: buffers of
+    this shape to compute in.  Returns the first patch with parallel diagonals
+    (or None).
     """
     r, C = g.shape[1] - 1, g.shape[2]
     L = r * C
-    E1, E2, l1, l2 = _flat_edges(g, edges_ok)
+    if scratch is None or scratch.shape != (r, C):
+        scratch = _PanelScratch(r, C)
+    E1, E2, l1, l2 = _flat_edges(g, edges_ok, scratch)
     np.sqrt(l1, out=l1)
     np.sqrt(l2, out=l2)
     P, S, R, Q = E1[:, :L], E1[:, 1 : L + 1], E2[:, :L], E2[:, C : C + L]  # f10-f00, f11-f01, f01-f00, f11-f10
-    mean_edge = l1[:L] + l1[1 : L + 1]
+    mean_edge, tn, ax, x1, x2, x3, x4 = scratch.s
+    np.add(l1[:L], l1[1 : L + 1], out=mean_edge)
     mean_edge += l2[:L]
     mean_edge += l2[C : C + L]
     mean_edge *= 0.25
-    T = S - P  # f00 - f10 + f11 - f01
-    tn = np.sqrt(sdot(T, T))
+    T, N0v, av, bv, Nmid = scratch.vec
+    np.subtract(S, P, out=T)  # f00 - f10 + f11 - f01
+    np.sqrt(sdot_into(T, T, tn, x1), out=tn)
 
     def dest(key):  # the valid patches of ``key`` in this chunk, as (r, C - 1) (axis: (3, r, C - 1)), a view
         o = out[key][sl]
@@ -675,23 +714,24 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) 
     def valid(v):  # the valid patches of a flat row-padded result (a view)
         return v.reshape(v.shape[:-1] + (r, C))[..., : C - 1]
 
+    flat, low = scratch.mask
     with np.errstate(invalid="ignore", divide="ignore"):
         np.divide(valid(tn), valid(mean_edge), out=dest("twist"))
-        ax = np.divide(1.0, tn)
-    flat = tn <= 1e-14 * mean_edge
+        np.divide(1.0, tn, out=ax)
+    np.less_equal(tn, np.multiply(mean_edge, 1e-14, out=x1), out=flat)
     if flat.any():  # an untwisted patch has no axis
         ax[flat] = np.nan
     np.multiply(valid(T), valid(ax), out=dest("axis"))
-    N0, a, b = _flat_normals(P, R, T, r, C)
-    Nmid = np.add(a, b)
+    N0, a, b = _flat_normals(P, R, T, r, C, scratch.vec[1:4], x1)
+    np.add(a, b, out=Nmid)
     Nmid *= 0.5
     Nmid += N0  # N(1/2, 1/2)
-    Nmid, q6 = area_coefficients(N0, a, b, Nmid)  # q6[0] = |Nmid|^2, shared with the warp below
-    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, q6))
+    Nmid, q6 = area_coefficients(N0, a, b, Nmid, scratch.q6, x1)  # q6[0] = |Nmid|^2, shared with the warp below
+    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, q6, work=scratch.work))
     # ruling angles: at each corner atan2(|corner normal|, |<edge, edge>|) = min(theta, pi - theta); the squared
     # ratios are compared (one square root at the end)
-    ratio, rr, cc, tmp = np.empty(L), np.empty(L), np.empty(L), np.empty(L)
-    buf = np.empty_like(N0)
+    ratio, rr, cc, tmp = x1, x2, x3, x4
+    buf = Nmid  # N(1/2, 1/2) is done with: the corner normals take its place
     for corner, (x, y) in enumerate(((P, R), (P, Q), (S, Q), (R, S))):
         if corner == 0:
             Nc = N0
@@ -709,14 +749,15 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) 
             np.minimum(ratio, rr, out=ratio)
     np.sqrt(ratio, out=ratio)
     np.arctan(valid(ratio), out=dest("ruling_angle"))
-    real = np.ones((r, C), bool)
-    real[:, C - 1] = False
-    real = real.reshape(-1)
     # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
-    cn = np.sqrt(q6[0])
+    cn = np.sqrt(q6[0], out=x2)
     cn *= 2.0
     parallel = None
-    low = (cn <= 1e-14 * 16.0 * mean_edge * mean_edge) & real  # |d1||d2| <= 16 mean_edge^2: only these can
+    # |d1||d2| <= 16 mean_edge^2: only these can have parallel diagonals
+    np.multiply(mean_edge, 1e-14 * 16.0, out=x3)
+    x3 *= mean_edge
+    np.less_equal(cn, x3, out=low)
+    low &= scratch.real
     if low.any():
         d1 = (P + Q)[:, low]  # f11 - f00
         d2 = (R - P)[:, low]  # f01 - f10
@@ -725,7 +766,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok) 
             k = int(np.flatnonzero(low)[np.argmax(bad)])
             parallel = (first_row + k // C, k % C)
     with np.errstate(invalid="ignore", divide="ignore"):
-        w = np.abs(sdot(a, R))
+        w = np.abs(sdot_into(a, R, x3, x4), out=x3)
         w /= cn
         np.divide(valid(w), valid(mean_edge), out=dest("warp"))
     return parallel
@@ -769,6 +810,7 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     scale = _power_of_two(f, g)
     gm = m if g is f else _magnitude(g)
     parallel = None
+    scratch: _PanelScratch | None = None
     c = out["corners"]
     point = np.dtype((np.void, 24))  # a point as one item: the copies below run along whole rows
     cv, fv = c.view(point)[..., 0], f.view(point)[..., 0]
@@ -778,8 +820,13 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
         for k, (di, dj) in enumerate(((0, 0), (1, 0), (1, 1), (0, 1))):
             cv[i0:i1, :, k] = fv[i0 + di : i1 + di, dj : N - 1 + dj]
         # a zero-length edge is the first error, raised before any measure of its chunk is computed
-        par = _panel_chunk(planes(g[i0 : i1 + 1]), out, slice(i0 * (N - 1), i1 * (N - 1)), i0,
-                           lambda sh: _zero_edges(g, sh, gm, "net"))
+        r = i1 - i0
+        if scratch is None or scratch.shape != (r, N):
+            scratch = _PanelScratch(r, N)  # one block per chunk size: the last chunk may be shorter
+        rows = scratch.g
+        np.copyto(rows, np.moveaxis(g[i0 : i1 + 1], -1, 0))
+        par = _panel_chunk(rows, out, slice(i0 * (N - 1), i1 * (N - 1)), i0,
+                           lambda sh: _zero_edges(g, sh, gm, "net"), scratch)
         if parallel is None:
             parallel = par
     if parallel is not None:
