@@ -271,3 +271,30 @@ def test_panel_table_written_in_place_agrees_on_a_random_net(monkeypatch):
     g[6, 3, 2] += 0.1  # negative control: the four patches around f_63 change, no other
     moved = ~np.isclose(panel_table(g)["ruling_angle"], new["ruling_angle"], rtol=1e-12, atol=0.0)
     assert sorted(np.flatnonzero(moved).tolist()) == [5 * 6 + 2, 5 * 6 + 3, 6 * 6 + 2, 6 * 6 + 3]
+
+
+def test_ruling_angles_from_the_area_coefficients_and_beyond_them():
+    """The corner normals' squares from |N|^2's coefficients where the quadratic rule applies, the normals themselves
+    on strongly twisted patches: both kinds in one net, every ruling angle as the per-patch code's."""
+    from nodes.geometry import _area
+    from nodes.geometry._vec import sdot
+
+    rng = np.random.default_rng(11)
+    i, j = np.meshgrid(np.arange(12.0), np.arange(9.0), indexing="ij")
+    f = np.stack([i, j, 0.05 * i * j], axis=-1)
+    f[7:] += 0.45 * rng.standard_normal((5, 9, 3))  # rows 7..: wild, twisted panels
+    f[9, 3] = f[8, 3] + 0.8 * (f[8, 4] - f[8, 3]) + [0.0, 0.0, 2e-4]  # patch (8, 3): a needle-sharp corner at f_83
+    g = np.moveaxis(f, -1, 0)
+    f00, f10, f11, f01 = g[:, :-1, :-1], g[:, 1:, :-1], g[:, 1:, 1:], g[:, :-1, 1:]
+    N0, a, b = (v.reshape(3, -1) for v in _area.affine_normals(f00, f10, f01, f11))
+    _, q6 = _area.coefficients(N0, a, b, None)
+    wide = np.empty(N0.shape[1], bool)
+    got = _area.corner_squares(q6, np.empty((6, N0.shape[1])), wide)
+    assert wide.any() and not wide.all()
+    for n, v in zip(got, (N0, N0 + a, N0 + a + b, N0 + b)):
+        exact = sdot(v, v)
+        assert np.allclose(n[~wide], exact[~wide], rtol=1e-13, atol=0.0)
+    new, old = panel_table(f)["ruling_angle"], ref.panel_table(f)["ruling_angle"]
+    assert np.allclose(new, old, rtol=1e-13, atol=0.0)
+    assert not np.allclose(new, panel_table(f + [0.0, 0.0, 1e-3] * rng.random(f.shape[:2] + (1,)))["ruling_angle"],
+                           rtol=1e-9, atol=0.0)  # negative control: moved corners move the angles

@@ -32,7 +32,7 @@ import numpy as np
 
 from ._vec import sdot, sdot_into
 
-__all__ = ["TOL", "N_MAX", "affine_normals", "areas", "coefficients", "order_for"]
+__all__ = ["TOL", "N_MAX", "affine_normals", "areas", "coefficients", "corner_squares", "order_for"]
 
 TOL = 1e-9
 """Relative accuracy of every area: a bound on the quadrature error, not an estimate."""
@@ -236,6 +236,33 @@ def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray
         inner *= w[i]
         out += inner
     return out
+
+
+def corner_squares(q6, out: np.ndarray, wide: np.ndarray) -> tuple[np.ndarray, ...]:
+    """|N|^2 at the corners (s, t) = (0, 0), (1, 0), (1, 1), (0, 1) (N0, N0 + a, N0 + a + b, N0 + b) from the
+    coefficients q6 of :func:`coefficients`, into ``out`` (6, k): 12 passes instead of 29 for the normals.
+
+    At u, v = -+1/2 the quadratic form is cc + (aa + bb) / 4 + (-+ca -+cb) + uv 2 ab.  Where the quadratic rule
+    applies (at most QUADRATIC_MAX points: kappa <= 0.14, |N| >= 0.86 |Nc| at the corners, see
+    :func:`_gauss_quadratic`) this loses a few ulps at most; the other patches are marked True in the boolean
+    ``wide`` (k,): their caller takes the corner normals themselves.
+    """
+    cc, ca, cb, aa, ab, bb = q6
+    base, h, p, m, s1, s2 = out
+    np.add(aa, bb, out=base)
+    np.greater(base, np.multiply(cc, 2.0 * _KAPPA2[QUADRATIC_MAX - 1], out=h), out=wide)  # kappa^2 bound of _orders
+    base *= 0.25
+    base += cc
+    np.multiply(ab, 0.5, out=h)
+    np.add(base, h, out=p)  # u v = +1/4
+    np.subtract(base, h, out=m)  # u v = -1/4
+    np.add(ca, cb, out=s1)
+    np.subtract(ca, cb, out=s2)
+    n0 = np.subtract(p, s1, out=base)
+    n1 = np.add(m, s2, out=h)
+    n2 = np.add(p, s1, out=p)
+    n3 = np.subtract(m, s2, out=m)
+    return n0, n1, n2, n3
 
 
 def coefficients(N0, a, b, Nc, out: np.ndarray | None = None, tmp: np.ndarray | None = None):

@@ -29,6 +29,7 @@ import numpy as np
 from ._area import QUADRATIC_MAX as _QUADRATIC_MAX
 from ._area import areas as exact_areas
 from ._area import coefficients as area_coefficients
+from ._area import corner_squares
 from ._certify import Deferred, certify, column_strip_defects
 from ._vec import Check, dot, norm, planes, row_chunks, scross, scross_into, sdot, sdot_into
 from .errors import DegenerateError, as_integer, points_and_magnitude
@@ -729,22 +730,22 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     Nmid, q6 = area_coefficients(N0, a, b, Nmid, scratch.q6, x1)  # q6[0] = |Nmid|^2, shared with the warp below
     dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, q6, work=scratch.work))
     # ruling angles: at each corner atan2(|corner normal|, |<edge, edge>|) = min(theta, pi - theta); the squared
-    # ratios are compared (one square root at the end)
+    # ratios are compared (one square root at the end).  The corner normals' squares come from the coefficients
+    # of |N|^2; the few patches beyond the quadratic rule take their corner normals themselves
+    wide = flat
+    corners = corner_squares(q6, scratch.work[:6], wide)
+    if wide.any():
+        kw = np.flatnonzero(wide)
+        n0, ak, bk = N0[:, kw], a[:, kw], b[:, kw]
+        n1 = n0 + ak
+        for nn, v in zip(corners, (n0, n1, n1 + bk, n0 + bk)):
+            nn[kw] = sdot(v, v)
     ratio, rr, cc, tmp = x1, x2, x3, x4
-    buf = Nmid  # N(1/2, 1/2) is done with: the corner normals take its place
-    for corner, (x, y) in enumerate(((P, R), (P, Q), (S, Q), (R, S))):
-        if corner == 0:
-            Nc = N0
-        elif corner == 1:
-            Nc = np.add(N0, a, out=buf)
-        elif corner == 2:
-            Nc += b
-        else:
-            Nc = np.add(N0, b, out=buf)
+    for corner, ((x, y), nn) in enumerate(zip(((P, R), (P, Q), (S, Q), (R, S)), corners)):
         sdot_into(x, y, cc, tmp)
         cc *= cc
         with np.errstate(invalid="ignore", divide="ignore"):
-            np.divide(sdot_into(Nc, Nc, rr, tmp), cc, out=ratio if corner == 0 else rr)
+            np.divide(nn, cc, out=ratio if corner == 0 else rr)
         if corner:
             np.minimum(ratio, rr, out=ratio)
     np.sqrt(ratio, out=ratio)
