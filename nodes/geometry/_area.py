@@ -188,53 +188,71 @@ QUADRATIC_MAX = 6
 """Up to this many points per direction (kappa <= 0.14) the rule runs on |N|^2 as a quadratic in (s, t)."""
 
 
+QUADRATIC_WORK = 4 * (QUADRATIC_MAX // 2) + 8
+"""Rows of scratch :func:`_gauss_quadratic` uses (for up to QUADRATIC_MAX points)."""
+
+
 def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray | None = None) -> np.ndarray:
     """The n x n rule of :func:`_gauss` from the six coefficients q6 = (cc, ca, cb, aa, ab, bb) of |N|^2, each (k,).
 
     Around the centre, |Nc + u a + v b|^2 = cc + 2u ca + 2v cb + u^2 aa + 2uv ab + v^2 bb
-    (cc = |Nc|^2, ca = <Nc, a>, ...): about four passes per point instead of
-    eleven.  For n <= QUADRATIC_MAX, |N| >= (1 - kappa) |Nc| > 0.86 |Nc| on the
+    (cc = |Nc|^2, ca = <Nc, a>, ...).  The Gauss points come in pairs +-x
+    with one weight, so the four points (+-x_i, +-x_j) share cc + x_i^2 aa +
+    x_j^2 bb, their cross term and their weight: under five passes per point.
+    For n <= QUADRATIC_MAX, |N| >= (1 - kappa) |Nc| > 0.86 |Nc| on the
     square, so the expansion loses nothing but a few ulps (no cancellation).
-    The points v = +-x are taken in pairs; the sum runs in one fixed order.
-    ``out`` (k,) receives the areas; ``work``: scratch of at least (6 + n // 2, k).
+    The sum runs in one fixed order.  ``out`` (k,) receives the areas;
+    ``work``: scratch of at least (QUADRATIC_WORK, k).
     """
     cc, ca, cb, aa, ab, bb = q6
     x, w = _RULES[n]
     k = len(cc)
     half = n // 2  # x[n - 1 - j] = -x[j] for j < half; x[half] = 0 for odd n
-    pos = [(x[n - 1 - j], w[n - 1 - j]) for j in range(half)]
-    if work is None or len(work) < 6 + half or work.shape[1] < k:
-        work = np.empty((6 + half, k))
-    al, be, s, d, qm, inner = (work[m, :k] for m in range(6))
-    bbv = [np.multiply(bb, v * v, out=work[6 + m, :k]) for m, (v, _) in enumerate(pos)]
+    pos = [(float(x[n - 1 - j]), float(w[n - 1 - j])) for j in range(half)]  # the positive points
+    rows = 4 * half + 8
+    if work is None or len(work) < rows or work.shape[1] < k:
+        work = np.empty((rows, k))
+    planes = iter(work[m, :k] for m in range(rows))
+    Au = [np.multiply(aa, c * c, out=next(planes)) for c, _ in pos]
+    for plane in Au:
+        plane += cc  # cc + u^2 aa
+    U = [np.multiply(ca, 2.0 * c, out=next(planes)) for c, _ in pos]  # 2u ca
+    Bv = [np.multiply(bb, c * c, out=next(planes)) for c, _ in pos]  # v^2 bb
+    V = [np.multiply(cb, 2.0 * c, out=next(planes)) for c, _ in pos]  # 2v cb
+    A, h, p, m, s1, s2, acc, t = (next(planes) for _ in range(8))
     if out is None:
         out = np.zeros(k)
     else:
         out[...] = 0.0
-    for i in range(n):
-        u = x[i]
-        np.multiply(aa, u * u, out=al)
-        al += np.multiply(ca, 2.0 * u, out=s)
-        al += cc  # |N|^2 at v = 0
-        np.multiply(ab, u, out=be)
-        be += cb  # half the v coefficient
-        if n % 2:
-            np.sqrt(al, out=inner)
-            inner *= w[half]
-        else:
-            inner[...] = 0.0
-        for (v, wv), bv in zip(pos, bbv):
-            np.add(al, bv, out=s)
-            np.multiply(be, 2.0 * v, out=d)
-            np.subtract(s, d, out=qm)
-            s += d
-            np.sqrt(s, out=s)
-            np.sqrt(qm, out=qm)
-            s += qm
-            s *= wv
-            inner += s
-        inner *= w[i]
-        out += inner
+    for i, (ci, wi) in enumerate(pos):
+        for j, (cj, wj) in enumerate(pos):  # the four points (+-x_i, +-x_j)
+            np.add(Au[i], Bv[j], out=A)
+            np.multiply(ab, 2.0 * ci * cj, out=h)
+            np.add(A, h, out=p)  # uv > 0
+            np.subtract(A, h, out=m)  # uv < 0
+            np.add(U[i], V[j], out=s1)
+            np.subtract(U[i], V[j], out=s2)
+            np.sqrt(np.add(p, s1, out=acc), out=acc)
+            acc += np.sqrt(np.subtract(p, s1, out=t), out=t)
+            acc += np.sqrt(np.add(m, s2, out=t), out=t)
+            acc += np.sqrt(np.subtract(m, s2, out=t), out=t)
+            acc *= wi * wj
+            out += acc
+    if n % 2:  # the points on the axes u = 0 or v = 0, then the centre
+        w0 = float(w[half])
+        for i, (_, wi) in enumerate(pos):
+            np.sqrt(np.add(Au[i], U[i], out=acc), out=acc)
+            acc += np.sqrt(np.subtract(Au[i], U[i], out=t), out=t)
+            acc *= wi * w0
+            out += acc
+            np.add(cc, Bv[i], out=A)
+            np.sqrt(np.add(A, V[i], out=acc), out=acc)
+            acc += np.sqrt(np.subtract(A, V[i], out=t), out=t)
+            acc *= wi * w0
+            out += acc
+        np.sqrt(cc, out=acc)
+        acc *= w0 * w0
+        out += acc
     return out
 
 
@@ -289,7 +307,7 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     integral).  A patch's arithmetic does not depend on the patches it is
     computed with: its order alone picks the rule (up to QUADRATIC_MAX points
     the quadratic form of |N|^2, above it the normals themselves).  ``work``:
-    scratch of (6 + QUADRATIC_MAX // 2 + 1, k) reused by the quadratic rule (its last row holds the result,
+    scratch of (QUADRATIC_WORK + 1, k) reused by the quadratic rule (its last row holds the result,
     returned as a view of it when every patch takes one order).
     """
     k = N0.shape[1]

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._area import QUADRATIC_MAX as _QUADRATIC_MAX
+from ._area import QUADRATIC_WORK as _QUADRATIC_WORK
 from ._area import areas as exact_areas
 from ._area import coefficients as area_coefficients
 from ._area import corner_squares
@@ -668,7 +668,7 @@ class _PanelScratch:
         self.l2, self.t2 = np.empty(L + C), np.empty(L + C)
         self.vec = np.empty((5, 3, L))  # T, N0, a, b, N(1/2, 1/2)
         self.q6 = np.empty((6, L))
-        self.work = np.empty((6 + _QUADRATIC_MAX // 2 + 1, L))
+        self.work = np.empty((_QUADRATIC_WORK + 1, L))
         self.s = np.empty((7, L))  # mean edge, |T|, 1 / |T|, and four planes of scratch
         self.mask = np.empty((2, L), bool)
         real = np.ones((r, C), bool)
