@@ -115,9 +115,10 @@ def arithmetic_floor(passes: int, elements: int, chunk: int = 1 << 14):
 # four corner normals (36), the 16 dot products of the C1 coefficients of both edge families (80), the squared sines
 # of the star (20), the conoidal Gram sums and residuals of both strip families (58)
 SMOOTHNESS_PASSES = 210
-# per patch: edges and lengths (18), twist and axis (10), three affine normals (27) and the centre (6), the order
-# and a 3 x 3 Gauss rule (18 + 100), four ruling ratios (40), the warp (10)
-PANEL_PASSES = 230
+# per patch: edges and lengths (18), twist and axis (10), three affine normals (27) and the centre (6), the six
+# coefficients of |N|^2 (30), the order (6) and a 3 x 3 Gauss rule on them (42), four ruling ratios from the edges'
+# dot products and the same coefficients (44), the warp (10); a square root counts as one pass (it costs about five)
+PANEL_PASSES = 193
 
 
 def bench_lelievre(repeats: int, M: int = 2000) -> None:
