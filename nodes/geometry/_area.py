@@ -30,9 +30,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._vec import sdot
+from ._vec import sdot, sdot_into
 
-__all__ = ["TOL", "N_MAX", "affine_normals", "areas", "coefficients", "order_for"]
+__all__ = ["TOL", "N_MAX", "affine_normals", "areas", "coefficients", "corner_squares", "order_for"]
 
 TOL = 1e-9
 """Relative accuracy of every area: a bound on the quadrature error, not an estimate."""
@@ -188,58 +188,116 @@ QUADRATIC_MAX = 6
 """Up to this many points per direction (kappa <= 0.14) the rule runs on |N|^2 as a quadratic in (s, t)."""
 
 
-def _gauss_quadratic(q6, n: int) -> np.ndarray:
+QUADRATIC_WORK = 4 * (QUADRATIC_MAX // 2) + 8
+"""Rows of scratch :func:`_gauss_quadratic` uses (for up to QUADRATIC_MAX points)."""
+
+
+def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray | None = None) -> np.ndarray:
     """The n x n rule of :func:`_gauss` from the six coefficients q6 = (cc, ca, cb, aa, ab, bb) of |N|^2, each (k,).
 
     Around the centre, |Nc + u a + v b|^2 = cc + 2u ca + 2v cb + u^2 aa + 2uv ab + v^2 bb
-    (cc = |Nc|^2, ca = <Nc, a>, ...): about four passes per point instead of
-    eleven.  For n <= QUADRATIC_MAX, |N| >= (1 - kappa) |Nc| > 0.86 |Nc| on the
+    (cc = |Nc|^2, ca = <Nc, a>, ...).  The Gauss points come in pairs +-x
+    with one weight, so the four points (+-x_i, +-x_j) share cc + x_i^2 aa +
+    x_j^2 bb, their cross term and their weight: under five passes per point.
+    For n <= QUADRATIC_MAX, |N| >= (1 - kappa) |Nc| > 0.86 |Nc| on the
     square, so the expansion loses nothing but a few ulps (no cancellation).
-    The points v = +-x are taken in pairs; the sum runs in one fixed order.
+    The sum runs in one fixed order.  ``out`` (k,) receives the areas;
+    ``work``: scratch of at least (QUADRATIC_WORK, k).
     """
     cc, ca, cb, aa, ab, bb = q6
     x, w = _RULES[n]
     k = len(cc)
     half = n // 2  # x[n - 1 - j] = -x[j] for j < half; x[half] = 0 for odd n
-    pos = [(x[n - 1 - j], w[n - 1 - j]) for j in range(half)]
-    bbv = [bb * (v * v) for v, _ in pos]
-    out = np.zeros(k)
-    al, be, s, d, qm, inner = (np.empty(k) for _ in range(6))
-    for i in range(n):
-        u = x[i]
-        np.multiply(aa, u * u, out=al)
-        al += np.multiply(ca, 2.0 * u, out=s)
-        al += cc  # |N|^2 at v = 0
-        np.multiply(ab, u, out=be)
-        be += cb  # half the v coefficient
-        if n % 2:
-            np.sqrt(al, out=inner)
-            inner *= w[half]
-        else:
-            inner[...] = 0.0
-        for (v, wv), bv in zip(pos, bbv):
-            np.add(al, bv, out=s)
-            np.multiply(be, 2.0 * v, out=d)
-            np.subtract(s, d, out=qm)
-            s += d
-            np.sqrt(s, out=s)
-            np.sqrt(qm, out=qm)
-            s += qm
-            s *= wv
-            inner += s
-        inner *= w[i]
-        out += inner
+    pos = [(float(x[n - 1 - j]), float(w[n - 1 - j])) for j in range(half)]  # the positive points
+    rows = 4 * half + 8
+    if work is None or len(work) < rows or work.shape[1] < k:
+        work = np.empty((rows, k))
+    planes = iter(work[m, :k] for m in range(rows))
+    Au = [np.multiply(aa, c * c, out=next(planes)) for c, _ in pos]
+    for plane in Au:
+        plane += cc  # cc + u^2 aa
+    U = [np.multiply(ca, 2.0 * c, out=next(planes)) for c, _ in pos]  # 2u ca
+    Bv = [np.multiply(bb, c * c, out=next(planes)) for c, _ in pos]  # v^2 bb
+    V = [np.multiply(cb, 2.0 * c, out=next(planes)) for c, _ in pos]  # 2v cb
+    A, h, p, m, s1, s2, acc, t = (next(planes) for _ in range(8))
+    if out is None:
+        out = np.zeros(k)
+    else:
+        out[...] = 0.0
+    for i, (ci, wi) in enumerate(pos):
+        for j, (cj, wj) in enumerate(pos):  # the four points (+-x_i, +-x_j)
+            np.add(Au[i], Bv[j], out=A)
+            np.multiply(ab, 2.0 * ci * cj, out=h)
+            np.add(A, h, out=p)  # uv > 0
+            np.subtract(A, h, out=m)  # uv < 0
+            np.add(U[i], V[j], out=s1)
+            np.subtract(U[i], V[j], out=s2)
+            np.sqrt(np.add(p, s1, out=acc), out=acc)
+            acc += np.sqrt(np.subtract(p, s1, out=t), out=t)
+            acc += np.sqrt(np.add(m, s2, out=t), out=t)
+            acc += np.sqrt(np.subtract(m, s2, out=t), out=t)
+            acc *= wi * wj
+            out += acc
+    if n % 2:  # the points on the axes u = 0 or v = 0, then the centre
+        w0 = float(w[half])
+        for i, (_, wi) in enumerate(pos):
+            np.sqrt(np.add(Au[i], U[i], out=acc), out=acc)
+            acc += np.sqrt(np.subtract(Au[i], U[i], out=t), out=t)
+            acc *= wi * w0
+            out += acc
+            np.add(cc, Bv[i], out=A)
+            np.sqrt(np.add(A, V[i], out=acc), out=acc)
+            acc += np.sqrt(np.subtract(A, V[i], out=t), out=t)
+            acc *= wi * w0
+            out += acc
+        np.sqrt(cc, out=acc)
+        acc *= w0 * w0
+        out += acc
     return out
 
 
-def coefficients(N0, a, b, Nc):
-    """Nc and the six coefficients (cc, ca, cb, aa, ab, bb) of |N|^2 around the centre (see _gauss_quadratic)."""
+def corner_squares(q6, out: np.ndarray, wide: np.ndarray) -> tuple[np.ndarray, ...]:
+    """|N|^2 at the corners (s, t) = (0, 0), (1, 0), (1, 1), (0, 1) (N0, N0 + a, N0 + a + b, N0 + b) from the
+    coefficients q6 of :func:`coefficients`, into ``out`` (6, k): 12 passes instead of 29 for the normals.
+
+    At u, v = -+1/2 the quadratic form is cc + (aa + bb) / 4 + (-+ca -+cb) + uv 2 ab.  Where the quadratic rule
+    applies (at most QUADRATIC_MAX points: kappa <= 0.14, |N| >= 0.86 |Nc| at the corners, see
+    :func:`_gauss_quadratic`) this loses a few ulps at most; the other patches are marked True in the boolean
+    ``wide`` (k,): their caller takes the corner normals themselves.
+    """
+    cc, ca, cb, aa, ab, bb = q6
+    base, h, p, m, s1, s2 = out
+    np.add(aa, bb, out=base)
+    np.greater(base, np.multiply(cc, 2.0 * _KAPPA2[QUADRATIC_MAX - 1], out=h), out=wide)  # kappa^2 bound of _orders
+    base *= 0.25
+    base += cc
+    np.multiply(ab, 0.5, out=h)
+    np.add(base, h, out=p)  # u v = +1/4
+    np.subtract(base, h, out=m)  # u v = -1/4
+    np.add(ca, cb, out=s1)
+    np.subtract(ca, cb, out=s2)
+    n0 = np.subtract(p, s1, out=base)
+    n1 = np.add(m, s2, out=h)
+    n2 = np.add(p, s1, out=p)
+    n3 = np.subtract(m, s2, out=m)
+    return n0, n1, n2, n3
+
+
+def coefficients(N0, a, b, Nc, out: np.ndarray | None = None, tmp: np.ndarray | None = None):
+    """Nc and the six coefficients (cc, ca, cb, aa, ab, bb) of |N|^2 around the centre (see _gauss_quadratic).
+
+    ``out`` (6, k) and ``tmp`` (k,): where to compute them (the same numbers, without temporaries).
+    """
     if Nc is None:
         Nc = N0 + 0.5 * (a + b)
-    return Nc, (sdot(Nc, Nc), sdot(Nc, a), sdot(Nc, b), sdot(a, a), sdot(a, b), sdot(b, b))
+    pairs = ((Nc, Nc), (Nc, a), (Nc, b), (a, a), (a, b), (b, b))
+    if out is None or tmp is None:
+        return Nc, tuple(sdot(x, y) for x, y in pairs)
+    return Nc, tuple(sdot_into(x, y, o, tmp) for (x, y), o in zip(pairs, out))
 
 
-def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None, q6=None) -> np.ndarray:
+def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None, q6=None, *,
+          work: np.ndarray | None = None) -> np.ndarray:
     """The integral of |N0 + s a + t b| over the unit square for each column of (3, k) arrays, to TOL relative.
 
     ``Nc``: N(1/2, 1/2) if already known; ``q6``: its :func:`coefficients`
@@ -248,7 +306,9 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     together (each quarter's area is a quarter of its own unit-square
     integral).  A patch's arithmetic does not depend on the patches it is
     computed with: its order alone picks the rule (up to QUADRATIC_MAX points
-    the quadratic form of |N|^2, above it the normals themselves).
+    the quadratic form of |N|^2, above it the normals themselves).  ``work``:
+    scratch of (QUADRATIC_WORK + 1, k) reused by the quadratic rule (its last row holds the result,
+    returned as a view of it when every patch takes one order).
     """
     k = N0.shape[1]
     if k == 0:
@@ -260,6 +320,8 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     lo, hi = int(order.min()), int(order.max())
     if hi <= QUADRATIC_MAX:  # the usual case: every patch on the quadratic form, one group per order
         if lo == hi:
+            if work is not None:
+                return _gauss_quadratic(q6, lo, out=work[-1, :k], work=work[:-1])
             return _gauss_quadratic(q6, lo)
         out = np.empty(k)
         for n in range(lo, hi + 1):
