@@ -7,7 +7,8 @@ in one process, interleaved, best of several rounds:
 * ``plain``: the same 1000 ``compute`` calls in a Python loop (the work itself, no engine);
 * ``floor``: what the engine must do per node at the least, in a bare loop: validate the
   linked value, call ``compute`` with its inputs by name, time it, check its outputs, key its
-  signature (``Cache.key``) and keep the result for the cache — the limit of this design;
+  signature (``Cache.key`` of the head's key and the input's key) and keep the result for the
+  cache — the limit of this design; its cache is kept from run to run, as the engine's is;
 * ``engine``: the first node's param changed, evaluate: every node gets a new key, misses the
   cache and runs (dirty propagation, BLAKE2b keys, input gathering and validation, output
   checks, early-cutoff comparison, states and cache inserts included);
@@ -81,17 +82,19 @@ def plain_calls(n: int) -> float:
     return dt
 
 
-def floor_loop(n: int) -> float:
-    """The engine's least work per node, without the engine: validate, compute by name, time, check, key, keep."""
+def floor_loop(n: int, cache: Cache) -> float:
+    """The engine's least work per node, without the engine: validate, compute by name, time, check, key, keep.
+
+    ``cache`` is kept from run to run, as the engine's is (its key table grows and is trimmed alike).
+    """
     nodes = [Add() for _ in range(n)]
     spec = Add.params[0]  # the linked param 'a'
     outs = frozenset(o.name for o in Add.outputs)
-    cache = Cache()
-    head = (hashlib.blake2b(b"math.add", digest_size=16).digest(), "(('a', 0.0), ('b', 1.0))", False)
+    head = cache.head_key((hashlib.blake2b(b"math.add", digest_size=16).digest(), (1.0,), False))
     perf = time.perf_counter
     kept = {}
     t0 = perf()
-    x, key = 0.0, 0
+    x, key = 0.0, next(_FLOOR_RUN)  # a new first key each run: all misses, as in the engine's run
     for node in nodes:
         values = {"a": spec.validate(x), "b": 1.0}
         ta = perf()
@@ -99,13 +102,16 @@ def floor_loop(n: int) -> float:
         dt = perf() - ta
         if type(res) is not dict or res.keys() != outs:
             raise AssertionError(res)
-        key = cache.key((*head, key))
-        kept[key] = ((res, (), key), 96 + dt * 0)
+        key = cache.key((head, key))
+        kept[key] = (res, (), key, 96 + dt * 0)
         x = res["value"]
     cache.put_many(kept)
     dt = perf() - t0
     assert x == float(n)
     return dt
+
+
+_FLOOR_RUN = iter(range(-1, -10**12, -1))
 
 
 def ryvencore_chain(n: int):
@@ -232,11 +238,12 @@ def main(argv=None) -> int:
             hash(ints)
         return (time.perf_counter() - t0) / 10_000
 
+    floor_cache = Cache()  # kept across runs, like the engine's
     res: dict[str, list[float]] = {k: [] for k in ("plain", "floor", "engine", "ryven", "single", "cutoff", "intern",
                                                    "blake", "hash")}
     for _ in range(r):  # interleaved, so machine noise hits them alike
         res["plain"].append(best(lambda: plain_calls(n), 3))
-        res["floor"].append(best(lambda: floor_loop(n), 3))
+        res["floor"].append(best(lambda: floor_loop(n, floor_cache), 3))
         res["engine"].append(best(engine, 3))
         if ry is not None:
             res["ryven"].append(best(ryven, 3))
@@ -255,7 +262,7 @@ def main(argv=None) -> int:
     print(f"plain_calls_us_per_node={b['plain'] / n * 1e6:.2f}")
     print(f"engine_us_per_node={b['engine'] / n * 1e6:.2f}")
     print(f"engine_overhead_us_per_node={(b['engine'] - b['plain']) / n * 1e6:.2f}")
-    print(f"floor_us_per_node={b['floor'] / n * 1e6:.2f}")
+    print(f"floor_us_per_node={b['floor'] / n * 1e6:.2f}  (its cache kept across runs, as the engine's)")
     print(f"engine_vs_floor={b['engine'] / b['floor']:.2f}")
     if "ryven" in b:
         print(f"ryvencore_us_per_node={b['ryven'] / n * 1e6:.2f}")

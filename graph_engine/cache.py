@@ -4,8 +4,9 @@ Keys are computed by the evaluator from a node's type id, type version,
 validated params and the keys of its inputs, so equal work has equal keys:
 undoing a change, or revisiting a sweep point, finds the old result. The
 evaluator's keys are small integers that :meth:`Cache.key` hands out for
-*signatures* (tuples of content digests and other keys), compared for
-equality: two different signatures never share a key.
+*signatures* and :meth:`Cache.head_key` for a node's *head* (tuples of content
+digests and other keys), compared for equality: two different signatures never
+share a key.
 
 Sizes are estimated without copying: anything with an integer ``nbytes``
 (numpy arrays, and value classes that define it) counts that; containers and
@@ -96,7 +97,7 @@ class Cache:
     """
 
     def __init__(self, budget_bytes: int = DEFAULT_BUDGET):
-        self._d: OrderedDict[Hashable, tuple[Any, int]] = OrderedDict()
+        self._d: OrderedDict[Hashable, tuple] = OrderedDict()  # key -> (value, ..., nbytes)
         self._bytes = 0
         self._budget = int(budget_bytes)
         self._lock = threading.Lock()
@@ -104,6 +105,7 @@ class Cache:
         self.misses = 0
         self.evictions = 0
         self._keys: dict[tuple, int] = {}  # signature -> key
+        self._heads: dict[tuple, int] = {}  # head -> key (the same counter: never a signature's key)
         self._next_key = itertools.count(1)
 
     #: Signatures whose keys are kept: past that, only the keys of stored results stay.
@@ -127,6 +129,28 @@ class Cache:
         k = self._keys.setdefault(signature, new)  # one hash of the signature, not two
         if k == new and len(self._keys) > self.KEY_LIMIT:
             self._forget_keys()[signature] = k
+        return k
+
+    def head_key(self, head: tuple) -> int:
+        """The key of a node's *head* (its type, params and mode), to build signatures from: equal heads
+        get the same key, different ones never share one, and no signature's key is ever a head's.
+
+        Heads are kept apart from signatures, so forgetting signatures keeps
+        them; past :data:`KEY_LIMIT` heads, the older half is forgotten (such a
+        head gets a new key: its results are missed, never mistaken).
+
+        >>> c = Cache()
+        >>> h = c.head_key((b"type", b"params", False))
+        >>> c.head_key((b"type", b"params", False)) == h, c.key((b"type", b"params", False)) == h
+        (True, False)
+        """
+        new = next(self._next_key)
+        k = self._heads.setdefault(head, new)
+        if k == new and len(self._heads) > self.KEY_LIMIT:
+            with self._lock:
+                kept = list(self._heads.items())[-(self.KEY_LIMIT // 2):]
+                self._heads = dict(kept)
+                self._heads[head] = k
         return k
 
     def _forget_keys(self) -> dict:
@@ -153,16 +177,18 @@ class Cache:
         return self._bytes
 
     def lookup(self, signature: tuple, pending: dict | None = None) -> tuple[int, Any]:
-        """``(key(signature), the value stored under it or None)``; a signature never seen before is
+        """``(key(signature), the entry stored under it or None)``; a signature never seen before is
         not looked up (nothing can be stored under a new key).
 
-        ``pending`` (``key: (value, nbytes)``, results not yet stored, as :meth:`put_many` takes
-        them) is looked in too, after the cache, for a signature seen before.
+        An entry is the tuple stored: ``(value, nbytes)`` for :meth:`put`, the
+        tuple given to :meth:`put_many` (its last item the size) otherwise.
+        ``pending`` (``key: entry``, results not yet stored, as :meth:`put_many` takes them) is looked
+        in too, after the cache, for a signature seen before.
 
         >>> c = Cache()
         >>> k, hit = c.lookup((b"t", 1))
-        >>> hit, c.lookup((b"t", 1), {k: ("r", 60)})
-        (None, (1, 'r'))
+        >>> hit, c.lookup((b"t", 1), {k: ("r", "warnings", 60)})
+        (None, (1, ('r', 'warnings', 60)))
         """
         new = next(self._next_key)
         k = self._keys.setdefault(signature, new)  # one hash of the signature, not two
@@ -171,20 +197,24 @@ class Cache:
                 self._forget_keys()[signature] = k
             self.misses += 1
             return k, None
-        item = self._d.get(k)
+        return k, self.entry(k, pending)
+
+    def entry(self, key: Hashable, pending: dict | None = None) -> tuple | None:
+        """The entry stored under ``key`` (marked recently used), else the one in ``pending``, else None."""
+        item = self._d.get(key)
         if item is None:
             if pending:
-                item = pending.get(k)
+                item = pending.get(key)
                 if item is not None:
-                    return k, item[0]
+                    return item
             self.misses += 1
-            return k, None
+            return None
         try:
-            self._d.move_to_end(k)
+            self._d.move_to_end(key)
         except KeyError:  # evicted by another thread meanwhile; the value is still good
             pass
         self.hits += 1
-        return k, item[0]
+        return item
 
     def get(self, key: Hashable, default: Any = None) -> Any:
         """The value stored under ``key`` (and mark it recently used), else ``default``."""
@@ -206,7 +236,7 @@ class Cache:
         with self._lock:
             d = self._d
             if key in d:
-                self._bytes -= d.pop(key)[1]
+                self._bytes -= d.pop(key)[-1]
             if n > self._budget:
                 return
             d[key] = (value, n)
@@ -215,7 +245,9 @@ class Cache:
                 self._evict()
 
     def put_many(self, items: dict) -> None:
-        """Store each ``key: (value, nbytes)`` of ``items`` (one lock for all: an evaluation's results)."""
+        """Store each ``key: entry`` of ``items``, an entry a tuple whose last item is its size in bytes
+        (``(value, nbytes)``, or more items before the size; :meth:`get` gives the first). One lock for
+        all: an evaluation's results."""
         lock = self._lock
         lock.acquire()  # rather than ``with``: a third of the cost, once per evaluation
         try:
@@ -224,8 +256,8 @@ class Cache:
             added = 0
             for key, item in items.items():
                 if key in d:
-                    added -= d.pop(key)[1]
-                n = item[1]
+                    added -= d.pop(key)[-1]
+                n = item[-1]
                 if n <= budget:
                     d[key] = item
                     added += n
@@ -238,7 +270,7 @@ class Cache:
     def _evict(self) -> None:
         d = self._d
         while self._bytes > self._budget and d:
-            _, (_, n) = d.popitem(last=False)
+            n = d.popitem(last=False)[1][-1]
             self._bytes -= n
             self.evictions += 1
 
@@ -246,7 +278,7 @@ class Cache:
         with self._lock:
             old = self._d.pop(key, None)
             if old is not None:
-                self._bytes -= old[1]
+                self._bytes -= old[-1]
 
     def clear(self) -> None:
         with self._lock:

@@ -5,15 +5,17 @@ one function, :meth:`Evaluator._run_node`, whatever the mode (plain, bypassed,
 uncacheable, export, blocked). Its result is stored in a
 :class:`~graph_engine.cache.Cache` under the key of its *signature*::
 
-    signature = (type key, params key, bypass, output keys of the linked sources)
+    signature = (head key, output keys of the linked sources), or the head key alone without links
+    head key = the cache's key of (type key, params key, bypass)
     type key = blake2b-128(json [type id, type version, signature token, wiring, max_points])
     params key = a tuple of the validated params' values, each tagged with its type where equality
                  would confuse them (1 and 1.0, 0.0 and -0.0); with values given to input ports,
                  the blake2b-128 of the params' text and those values' content digests
 
-The cache hands out a key per signature (:meth:`Cache.key`), comparing
-signatures for equality: two different computations never share a key, and
-nothing is hashed per node but a tuple of objects whose hashes are kept.
+The cache hands out a key per head (:meth:`Cache.head_key`, once per params
+entry) and per signature (:meth:`Cache.key`), comparing them for equality: two
+different computations never share a key, and nothing is hashed per node but
+a small tuple of integers.
 Changing a param recomputes what it reaches; setting it back (undo) finds every
 old result in the cache.
 
@@ -380,7 +382,9 @@ class _Slot:
     key: int | None = None  # the cache key of the result held (an interned signature)
     out_key: Any = None  # names the outputs' content: ``key``, or an older key when they did not change
     outs: dict | None = None
-    sig: tuple | None = None  # the signature the result was made from (type key, params key, bypass, inputs)
+    sig: Any = None  # the signature the result was made from: the head's key, with the inputs' output keys
+    hpe: tuple | None = None  # the params entry ``head`` was interned for (None: not yet, or a new plan)
+    head: int = 0  # the key of (type key, params key, bypass)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
     ins: tuple = ()  # the input gathering plan: (name, source slot, source port, validate or cast, source index,
@@ -901,7 +905,7 @@ class Evaluator:
             if s is None:
                 s = _Slot(e.stale)
             else:
-                s.stale, s.made = e.stale, None
+                s.stale, s.made, s.hpe = e.stale, None, None  # a new plan: type keys may differ
             slots.append(s)
         for e, s in zip(plan.entries, slots):
             s.ins = tuple((name, slots[si], sp, conv, si, fin) for name, si, sp, conv, fin in e.links)
@@ -1091,28 +1095,38 @@ class Evaluator:
                 src = ins[0][1]
                 if src.code > _WARN or src.out_key is None:
                     return self._blocked(s, ins[0][4], src)
-                sig: tuple = (e.type_key, pkey, bypass, src.out_key)
             else:
-                deps = [e.type_key, pkey, bypass]
                 for _, src, _, _, si, _ in ins:
                     if src.code > _WARN or src.out_key is None:
                         return self._blocked(s, si, src)
-                    deps.append(src.out_key)
-                sig = tuple(deps)
+        # the head (type key, params key, bypass) as one key, interned once per params entry and plan
+        if s.hpe is pe:
+            head = s.head
         else:
-            sig = (e.type_key, pkey, bypass)
+            head = s.head = self.cache.head_key((e.type_key, pkey, bypass))
+            s.hpe = pe
+        sig: Any
+        if not ins:
+            sig = head  # the head is the whole signature: its key is the result's key
+        elif len(ins) == 1:
+            sig = (head, src.out_key)
+        else:
+            sig = (head, *[i[1].out_key for i in ins])
         if sig == s.sig and e.reusable and s.code != _STALE and (not e.is_export or self._export_fresh(e)):
             return self._reuse(s)
         if e.shared:
             # a hit from the cache, or computed earlier in this evaluation (an identical node)
-            k, hit = self.cache.lookup(sig, self._pending)
+            if ins:
+                k, hit = self.cache.lookup(sig, self._pending)
+            else:
+                k, hit = head, self.cache.entry(head, self._pending)
             if hit is not None:
-                res, warns, out_key = hit
+                res, warns, out_key, _ = hit
                 return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
         elif e.uncacheable:
             k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
         else:
-            k = self.cache.key(sig)
+            k = self.cache.key(sig) if ins else head
         # gather the inputs: (name, source slot, source port, validate or cast, source index, fin) per link
         values = params.copy()
         for name, src, sp, conv, si, fin in ins:
@@ -1188,14 +1202,14 @@ class Evaluator:
                 nb = 64
                 for v in res.values():
                     nb += 32 if type(v) in _SCALARS else sizeof(v)
-            self._pending[k] = ((res, warns, out_key), nb)  # into the cache when the evaluation ends
+            self._pending[k] = (res, warns, out_key, nb)  # into the cache when the evaluation ends
         elif e.is_export:
             self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
         s.msgs, s.time, s.cached, s.made = warns, dt, False, None
         s.root, s.key, s.out_key, s.outs, s.sig = None, k, out_key, res, sig
         return r
 
-    def _failed(self, e: _Entry, s: _Slot, err: str, k, sig, dt: float) -> int:
+    def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float) -> int:
         s.computed += 1
         return self._settle(s, _ERR, (err,), e.id, k, sig=sig, time=dt)
 
@@ -1211,7 +1225,7 @@ class Evaluator:
 
     @staticmethod
     def _settle(s: _Slot, code: int, msgs: tuple, root: str | None, key: int | None = None, out_key=None,
-                outs: dict | None = None, sig: tuple | None = None, time: float = 0.0, cached: bool = False) -> int:
+                outs: dict | None = None, sig: Any = None, time: float = 0.0, cached: bool = False) -> int:
         """Set the slot's result; ``_CHANGED`` when its output key, failed root or failure changed."""
         r = (_CHANGED if out_key != s.out_key or root != s.root or (code > _WARN) is not (s.code > _WARN)
              else _SAME)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from graph_engine import Cache, Evaluator, Graph, In, Node, Out, Param, Registry
+from graph_engine.cache import sizeof
 from graph_engine.evaluate import _same
 
 
@@ -139,9 +140,13 @@ def test_keys_are_interned_signatures_and_undo_still_hits_the_cache(reg):
     ev.evaluate()
     keys = [k for k in list(cache._d) if not isinstance(k, tuple)]
     assert len(keys) == 6 and all(type(k) is int for k in keys) and len(set(keys)) == 6
-    # a key stands for its signature, compared for equality: never shared by two signatures
+    # a key stands for its signature, compared for equality: never shared by two signatures; the clamp (no
+    # inputs) is keyed by its head (type, params, bypass), the nodes below by (head key, input's output key)
     sigs = {cache_sig for cache_sig, k in cache._keys.items() if k in keys}
-    assert len(sigs) == 6 and {cache.key(sig) for sig in sigs} == set(keys)
+    heads = {head for head, k in cache._heads.items() if k in keys}
+    assert len(sigs) == 5 and len(heads) == 1
+    assert {cache.key(sig) for sig in sigs} | {cache.head_key(h) for h in heads} == set(keys)
+    assert all(type(part) is int for sig in sigs for part in sig)  # signatures of small integers
     assert cache.get(("warm start", 3)) == "a node library's own entry"
     n = ev.compute_count
     g.set_param("clamp", "x", 0.25)
@@ -202,8 +207,45 @@ def test_a_stored_result_keeps_its_key_when_signatures_are_forgotten():
     for n in range(1000):  # many new signatures: the table is trimmed several times
         cache.key((b"other", n))
     assert len(cache._keys) <= 64
-    assert cache.lookup((b"kept",)) == (k, "result")
+    assert cache.lookup((b"kept",)) == (k, ("result", sizeof("result")))
     assert cache.key((b"gone",)) != gone  # its result was never stored: a new key, never the old one reused
+
+
+def test_head_keys_survive_forgotten_signatures_and_are_never_shared():
+    cache = Cache()
+    cache.KEY_LIMIT = 64
+    head = (b"type", ("p",), False)
+    h = cache.head_key(head)
+    assert cache.key(head) != h  # the same tuple as a signature: another key
+    for n in range(1000):  # signatures trimmed many times: the head keeps its key
+        cache.key((h, n))
+    assert cache.head_key(head) == h
+    seen: dict = {}
+    for n in range(2000):  # heads trimmed too: a head asked for again may get a new key, never another's
+        hd = (b"type", (n % 300,), n % 2 == 0)
+        k = cache.head_key(hd)
+        assert seen.setdefault(k, hd) == hd
+    assert len(cache._heads) <= 64 and h not in set(cache._keys.values())
+
+
+def test_undo_hits_the_cache_after_signatures_are_forgotten(reg):
+    g, ids = clamp_chain(reg, 5)
+    cache = Cache()
+    cache.KEY_LIMIT = 32
+    ev = Evaluator(g, cache=cache)
+    g.set_param("clamp", "x", 0.2)
+    ev.evaluate()
+    g.set_bypass("n2", True)  # n2's head changes: its old head is in no stored signature's key
+    g.set_param("clamp", "x", 0.3)
+    ev.evaluate()
+    for n in range(1000):  # other signatures, never stored: the table is trimmed to the stored results' keys
+        cache.key((b"other", n))
+    n = ev.compute_count
+    g.set_bypass("n2", False)
+    g.set_param("clamp", "x", 0.2)  # back to stored results: every node a hit
+    states = ev.evaluate()
+    assert ev.compute_count == n and all(states[i].cached for i in ids)
+    assert ev.value(ids[-1], "value") == pytest.approx(5.2)
 
 
 def test_a_node_without_successors_then_linked_gives_its_new_successor_the_right_value(reg):
