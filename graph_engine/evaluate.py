@@ -311,11 +311,6 @@ def _same(a: Any, b: Any, depth: int = 0) -> bool:
     return False
 
 
-def _same_float(a: float, b: float) -> bool:
-    """Two floats equal, zeros of the same sign (NaN never equal)."""
-    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
-
-
 def _same_array(a, b) -> bool:
     """Arrays equal byte for byte (shape and dtype too); compared in 1 MiB pieces, never copied whole."""
     try:
@@ -1169,21 +1164,25 @@ class Evaluator:
             log.debug("node %s raised", e.id, exc_info=True)
             return self._failed(e, s, f"{type(exc).__name__}: {exc}", k, sig, _perf() - t0)
         dt = _perf() - t0
-        if type(res) is not dict or res.keys() != e.out_set:
+        out1 = e.out1
+        if type(res) is not dict or (len(res) != 1 or out1 not in res if out1 is not None
+                                     else res.keys() != e.out_set):
             return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
         s.computed += 1
         # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
         # without successors has nothing to cut off (a link added later finds a fresh key: a miss, never wrong)
         old = s.outs
-        out1 = e.out1
         if old is None or not e.succ or s.out_key is None:
             out_key = k
         elif out1 is not None and len(old) == 1:  # one output (the common case), compared inline
             v, o = res[out1], old.get(out1, _MISSING)
-            if v is o or (_same_float(v, o) if type(v) is float and type(o) is float else _same(v, o)):
+            if v is o:
                 out_key = s.out_key
+            elif type(v) is float and type(o) is float:  # equal, zeros of the same sign (NaN never equal)
+                out_key = (s.out_key if v == o and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o))
+                           else k)
             else:
-                out_key = k
+                out_key = s.out_key if _same(v, o) else k
         else:
             out_key = _out_key(s, k, res)
         r = _CHANGED if out_key != s.out_key or s.code > _WARN else _SAME  # a success: root is None

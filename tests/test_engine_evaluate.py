@@ -577,11 +577,32 @@ def test_bad_compute_result_is_an_error(reg):
         def compute(self, ctx):
             return {"y": 1.0}
 
+    class Extra(Bad):
+        type_id = "t.extra"
+
+        def compute(self, ctx):
+            return {"x": 1.0, "y": 2.0}
+
+    class NotDict(Bad):
+        type_id = "t.not_dict"
+
+        def compute(self, ctx):
+            return [("x", 1.0)]
+
     reg.register(Bad)
+    reg.register(Extra)
+    reg.register(NotDict)
     g = Graph(reg)
     g.add_node("t.bad", "b")
-    st = Evaluator(g).evaluate()["b"]
+    g.add_node("t.extra", "e")
+    g.add_node("t.not_dict", "n")
+    states = Evaluator(g).evaluate()
+    st = states["b"]
     assert st.status == "error" and st.messages == ["compute returned no value for output 'x' (outputs: ['x'])"]
+    assert states["e"].status == "error" and states["e"].messages == [
+        "compute returned unknown output 'y' (outputs: ['x'])"]
+    assert states["n"].status == "error" and states["n"].messages == [
+        "compute returned list, expected a dict of outputs ['x']"]
 
 
 def test_size_guard_reaches_nodes(reg):
