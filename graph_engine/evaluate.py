@@ -1204,8 +1204,16 @@ class Evaluator:
             self._pending[k] = (res, warns, out_key, nb)  # into the cache when the evaluation ends
         elif e.is_export:
             self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
-        s.msgs, s.time, s.cached, s.made = warns, dt, False, None
-        s.root, s.key, s.out_key, s.outs, s.sig = None, k, out_key, res, sig
+        # one store a line: a multiple assignment of more than three builds and unpacks a tuple
+        s.msgs = warns
+        s.time = dt
+        s.cached = False
+        s.made = None
+        s.root = None
+        s.key = k
+        s.out_key = out_key
+        s.outs = res
+        s.sig = sig
         return r
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float) -> int:
@@ -1228,8 +1236,16 @@ class Evaluator:
         """Set the slot's result; ``_CHANGED`` when its output key, failed root or failure changed."""
         r = (_CHANGED if out_key != s.out_key or root != s.root or (code > _WARN) is not (s.code > _WARN)
              else _SAME)
-        s.code, s.msgs, s.time, s.cached, s.made, s.root = code, msgs, time, cached, None, root
-        s.key, s.out_key, s.outs, s.sig = key, out_key, outs, sig
+        s.code = code
+        s.msgs = msgs
+        s.time = time
+        s.cached = cached
+        s.made = None
+        s.root = root
+        s.key = key
+        s.out_key = out_key
+        s.outs = outs
+        s.sig = sig
         return r
 
     @staticmethod
