@@ -1165,8 +1165,13 @@ class Evaluator:
             return self._failed(e, s, f"{type(exc).__name__}: {exc}", k, sig, _perf() - t0)
         dt = _perf() - t0
         out1 = e.out1
-        if type(res) is not dict or (len(res) != 1 or out1 not in res if out1 is not None
-                                     else res.keys() != e.out_set):
+        if type(res) is not dict:
+            return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
+        if out1 is not None:  # one output (the common case): its value, read once
+            if len(res) != 1 or out1 not in res:
+                return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
+            v = res[out1]
+        elif res.keys() != e.out_set:
             return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
         s.computed += 1
         # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
@@ -1174,8 +1179,8 @@ class Evaluator:
         old = s.outs
         if old is None or not e.succ or s.out_key is None:
             out_key = k
-        elif out1 is not None and len(old) == 1:  # one output (the common case), compared inline
-            v, o = res[out1], old.get(out1, _MISSING)
+        elif out1 is not None and len(old) == 1:  # compared inline
+            o = old.get(out1, _MISSING)
             if v is o:
                 out_key = s.out_key
             elif type(v) is float and type(o) is float:  # equal, zeros of the same sign (NaN never equal)
@@ -1195,7 +1200,6 @@ class Evaluator:
             s.code = _OK
         if e.shared:
             if out1 is not None:
-                v = res[out1]
                 nb = 96 if type(v) in _SCALARS else 64 + sizeof(v)
             else:
                 nb = 64
