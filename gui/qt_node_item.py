@@ -14,7 +14,8 @@ import time
 
 from PySide6.QtCore import QPointF, QRectF, Qt, QTimer
 from PySide6.QtGui import QBrush, QColor, QFontMetricsF, QPainter, QPainterPath, QPen
-from PySide6.QtWidgets import QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget
+from PySide6.QtWidgets import (QGraphicsEllipseItem, QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget,
+                               QGraphicsScene)
 
 from . import theme
 from .qt_param_widgets import fit_height, make_param_widget, offered_params, plain_doc, slider_range
@@ -45,11 +46,32 @@ def _value_text(value) -> str:
     return "…"
 
 
-class QtPortItem(QGraphicsItem):
-    """A port: a coloured dot on the node's edge. ``address`` is ``"node.port"``."""
+_ITEM_FACTORY: list[QGraphicsScene] = []
+
+
+def _native_ellipse(parent: QGraphicsItem) -> QGraphicsEllipseItem:
+    """An ellipse item made by Qt itself (``QGraphicsScene.addEllipse``), a child of ``parent``: unlike
+    one constructed from Python it has no Python subclass behind it, so painting it never calls into
+    (nor waits for) the interpreter."""
+    if not _ITEM_FACTORY:
+        _ITEM_FACTORY.append(QGraphicsScene())
+    item = _ITEM_FACTORY[0].addEllipse(QRectF())
+    item.setParentItem(parent)       # (out of the factory's scene, into the parent's)
+    return item
+
+
+class QtPortItem(QGraphicsEllipseItem):
+    """A port: a coloured dot on the node's edge. ``address`` is ``"node.port"``.
+
+    Drawn by Qt's own ellipse items (a hit area, the dot, the hole of an unlinked input), restyled
+    when the port's state changes: no Python runs when the canvas paints a port, so painting a
+    graph's dozens of ports neither costs their calls nor waits for the interpreter while the
+    evaluation's threads hold it.
+    """
 
     def __init__(self, node_item, name: str, ptype, *, kind: str, doc: str = ""):
-        super().__init__(node_item)
+        hit = PORT_R + 4
+        super().__init__(-hit, -hit, 2 * hit, 2 * hit, node_item)
         self.node_item = node_item
         self.name = name
         self.ptype = ptype
@@ -58,7 +80,16 @@ class QtPortItem(QGraphicsItem):
         self._hover = False
         self._hint: str | None = None  # "ok" | "refused" while a wire is dragged over it
         self.dimmed = False            # cannot take the wire being drawn
-        self.linked = False
+        self._linked = False
+        self.setPen(Qt.NoPen)          # the hit area (larger than the dot) is not drawn
+        self.setBrush(Qt.NoBrush)
+        self._dot = _native_ellipse(self)
+        self._hole = _native_ellipse(self._dot)
+        for part in (self._dot, self._hole):
+            part.setAcceptedMouseButtons(Qt.NoButton)
+        self._dot.setFlag(QGraphicsItem.ItemStacksBehindParent)   # the port (its hit area) is the topmost item
+        self._hole.setPen(Qt.NoPen)
+        self._hole.setBrush(QColor("#15171a"))
         self.setAcceptHoverEvents(True)
         self.setZValue(2)
         tip = f"<b>{html.escape(name)}</b> : {html.escape(ptype.name)}"
@@ -67,6 +98,7 @@ class QtPortItem(QGraphicsItem):
         elif ptype.doc:
             tip += f"<br>{html.escape(ptype.doc)}"
         self.setToolTip(tip)
+        self._restyle()
 
     @property
     def is_output(self) -> bool:
@@ -76,51 +108,54 @@ class QtPortItem(QGraphicsItem):
     def address(self) -> str:
         return f"{self.node_item.node_id}.{self.name}"
 
+    @property
+    def linked(self) -> bool:
+        return self._linked
+
+    @linked.setter
+    def linked(self, linked: bool) -> None:
+        if self._linked != bool(linked):
+            self._linked = bool(linked)
+            self._restyle()
+
     def anchor(self) -> QPointF:
         return self.scenePos()
 
+    def _restyle(self) -> None:
+        """The dot's size, outline and fill, and the hole of an unlinked input, from the port's state."""
+        r = PORT_R + (1.5 if self._hover or self._hint else 0)
+        color = QColor(self.ptype.color)
+        if self._hint == "refused":
+            pen = QPen(QColor("#ff4d4d"), 2.5)
+        elif self._hint == "ok":
+            pen = QPen(QColor("#ffffff"), 2.0)
+        else:
+            pen = QPen(QColor("#15171a"), 1.6)
+        filled = self._linked or self.is_output
+        self._dot.setPen(pen)
+        self._dot.setBrush(color if filled else color.darker(135))
+        self._dot.setRect(-r, -r, 2 * r, 2 * r)
+        h = r * 0.38
+        self._hole.setRect(-h, -h, 2 * h, 2 * h)
+        self._hole.setVisible(not filled)
+
     def set_hint(self, hint: str | None) -> None:
-        self._hint = hint
-        self.update()
+        if hint != self._hint:
+            self._hint = hint
+            self._restyle()
 
     def set_dimmed(self, dimmed: bool) -> None:
         if self.dimmed != dimmed:
             self.dimmed = dimmed
             self.setOpacity(0.25 if dimmed else 1.0)
 
-    def boundingRect(self) -> QRectF:  # noqa: N802
-        r = PORT_R + 4
-        return QRectF(-r, -r, 2 * r, 2 * r)
-
-    def shape(self):
-        path = QPainterPath()
-        path.addEllipse(QPointF(0, 0), PORT_R + 4, PORT_R + 4)
-        return path
-
-    def paint(self, painter: QPainter, option, widget=None) -> None:
-        r = PORT_R + (1.5 if self._hover or self._hint else 0)
-        color = QColor(self.ptype.color)
-        painter.setRenderHint(QPainter.Antialiasing)
-        if self._hint == "refused":
-            painter.setPen(QPen(QColor("#ff4d4d"), 2.5))
-        elif self._hint == "ok":
-            painter.setPen(QPen(QColor("#ffffff"), 2.0))
-        else:
-            painter.setPen(QPen(QColor("#15171a"), 1.6))
-        painter.setBrush(color if (self.linked or self.is_output) else color.darker(135))
-        painter.drawEllipse(QPointF(0, 0), r, r)
-        if not (self.linked or self.is_output):
-            painter.setPen(Qt.NoPen)
-            painter.setBrush(QColor("#15171a"))
-            painter.drawEllipse(QPointF(0, 0), r * 0.38, r * 0.38)
-
     def hoverEnterEvent(self, event):  # noqa: N802
         self._hover = True
-        self.update()
+        self._restyle()
 
     def hoverLeaveEvent(self, event):  # noqa: N802
         self._hover = False
-        self.update()
+        self._restyle()
 
 
 #: alpha of the state colour washed over a node's body
@@ -332,7 +367,6 @@ class QtNodeItem(QGraphicsObject):
         if port is None:
             return
         port.linked = src is not None
-        port.update()
         if src is None:
             self._linked_from.pop(name, None)
         else:
@@ -347,7 +381,6 @@ class QtNodeItem(QGraphicsObject):
         port = self.outputs.get(name)
         if port is not None:
             port.linked = linked
-            port.update()
 
     def set_flags(self, preview: bool, bypass: bool) -> None:
         self.preview = bool(preview)
