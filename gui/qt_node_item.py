@@ -9,11 +9,12 @@ names the source.
 """
 from __future__ import annotations
 
+import functools
 import html
 import time
 
 from PySide6.QtCore import QPointF, QRectF, Qt, QTimer
-from PySide6.QtGui import QBrush, QColor, QFontMetricsF, QPainter, QPainterPath, QPen
+from PySide6.QtGui import QBrush, QColor, QFont, QFontMetricsF, QPainter, QPainterPath, QPen
 from PySide6.QtWidgets import (QGraphicsEllipseItem, QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget,
                                QGraphicsScene)
 
@@ -32,7 +33,22 @@ LABEL_W = 70.0
 HOLD_REPAINT_MS = 300
 
 
-_font = theme.font
+@functools.lru_cache(maxsize=64)
+def _font(size: float, bold: bool = False) -> QFont:
+    """The canvas's font at ``size`` points, made once per size (a copy is what painters and widgets keep)."""
+    return theme.font(size, bold)
+
+
+@functools.lru_cache(maxsize=64)
+def _metrics(size: float, bold: bool = False) -> QFontMetricsF:
+    """The metrics of :func:`_font` (measured once per font, not per node and paint)."""
+    return QFontMetricsF(_font(size, bold))
+
+
+@functools.lru_cache(maxsize=4096)
+def _elided(text: str, size: float, bold: bool, mode: Qt.TextElideMode, width: float) -> str:
+    """``text`` elided to ``width`` in :func:`_font` (the same few labels are painted again and again)."""
+    return _metrics(size, bold).elidedText(text, mode, width)
 
 
 def _value_text(value) -> str:
@@ -203,6 +219,7 @@ class QtNodeItem(QGraphicsObject):
         self.nickname = inst.nickname
         self.placeholder_for = inst.placeholder_for   # the missing type of a node whose type is not installed
         self._detail = True                     # False when zoomed out: box and title only
+        self._path_cache = None                 # (width, title bar, eye, bypass sign): see _paths
         self._held: list = []                   # inline editors whose new values paint with the next state
         self._release_timer = QTimer(self)      # ... or after this, when no state comes
         self._release_timer.setSingleShot(True)
@@ -225,8 +242,8 @@ class QtNodeItem(QGraphicsObject):
         """Rows: inputs on the left beside outputs on the right (Grasshopper), then one row per param."""
         cls = self.cls
         sig = self.sig
-        title_w = QFontMetricsF(_font(9.5, True)).horizontalAdvance(cls.title) + 64
-        label_fm = QFontMetricsF(_font(8.5))
+        title_w = _metrics(9.5, True).horizontalAdvance(cls.title) + 64
+        label_fm = _metrics(8.5)
         ins = [i.name for i in sig.inputs]
         outs = [o.name for o in sig.outputs]
         pair_w = max([label_fm.horizontalAdvance(a) + label_fm.horizontalAdvance(b)
@@ -498,15 +515,11 @@ class QtNodeItem(QGraphicsObject):
             painter.setBrush(tint)
             painter.drawRoundedRect(body, RADIUS, RADIUS)
         # title bar
-        title = QPainterPath()
-        title.setFillRule(Qt.WindingFill)
-        title.addRoundedRect(QRectF(0, 0, self.width, TITLE_H), RADIUS, RADIUS)
-        title.addRect(QRectF(0, TITLE_H - RADIUS, self.width, RADIUS))
         color = theme.category_color(self.cls.category) if status != "missing" else QColor(theme.MISSING_TITLE)
         if status == "stale":
             color = color.darker(135)
         painter.setBrush(color)
-        painter.drawPath(title.simplified())
+        painter.drawPath(self._paths()[0])
         if status == "missing":  # a type that is not installed: cross-hatched, like a missing plug-in
             painter.setBrush(QBrush(QColor(theme.STATE_COLORS["missing"]).darker(160), Qt.DiagCrossPattern))
             painter.drawRoundedRect(body, RADIUS, RADIUS)
@@ -518,12 +531,11 @@ class QtNodeItem(QGraphicsObject):
         painter.setPen(QColor("#ffffff"))
         painter.setFont(_font(9.5, True))
         painter.drawText(QRectF(9, 0, self.width - 62, TITLE_H), Qt.AlignVCenter | Qt.AlignLeft,
-                         QFontMetricsF(_font(9.5, True)).elidedText(self.title_text(), Qt.ElideRight, self.width - 62))
+                         _elided(self.title_text(), 9.5, True, Qt.ElideRight, self.width - 62))
         self._paint_eye(painter)
         self._paint_bypass(painter)
         # rows
         painter.setFont(_font(8.5))
-        fm = QFontMetricsF(painter.font())
         half = self.width / 2 - 14
         unbuilt = self._unbuilt_values()
         for kind, name, yc, shared in self._rows:
@@ -531,11 +543,11 @@ class QtNodeItem(QGraphicsObject):
             room = half if shared else rect.width()
             if kind == "output":
                 painter.setPen(QColor(theme.TEXT))
-                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, fm.elidedText(name, Qt.ElideRight, room))
+                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, _elided(name, 8.5, False, Qt.ElideRight, room))
             elif kind == "input":
                 src = self._linked_from.get(name)
                 painter.setPen(QColor(theme.TEXT))
-                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignLeft, fm.elidedText(name, Qt.ElideRight, room))
+                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignLeft, _elided(name, 8.5, False, Qt.ElideRight, room))
                 if src is None and not self._input_optional(name) and not shared:
                     painter.setPen(QColor(theme.STATE_COLORS["warning"]).darker(115))
                     painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, "required")
@@ -543,17 +555,17 @@ class QtNodeItem(QGraphicsObject):
                 src = self._linked_from.get(name)
                 painter.setPen(QColor(theme.TEXT))
                 painter.drawText(QRectF(11, rect.y(), LABEL_W - 13, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
-                                 fm.elidedText(name, Qt.ElideRight, LABEL_W - 13))
+                                 _elided(name, 8.5, False, Qt.ElideRight, LABEL_W - 13))
                 if src is not None:
                     painter.setPen(QColor(theme.TEXT_DIM))
                     w = self.width - LABEL_W - 10
                     painter.drawText(QRectF(LABEL_W, rect.y(), w, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
-                                     fm.elidedText(f"← {src}", Qt.ElideLeft, w))
+                                     _elided(f"← {src}", 8.5, False, Qt.ElideLeft, w))
                 elif name in unbuilt:  # its editor comes in a moment: its value meanwhile
                     painter.setPen(QColor(theme.TEXT_DIM))
                     w = self.width - LABEL_W - 10
                     painter.drawText(QRectF(LABEL_W + 4, rect.y(), w - 4, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
-                                     fm.elidedText(unbuilt[name], Qt.ElideRight, w - 4))
+                                     _elided(unbuilt[name], 8.5, False, Qt.ElideRight, w - 4))
         # footer: state and time
         painter.setFont(_font(7.5))
         state_color = QColor(theme.STATE_COLORS.get(status, theme.TEXT_DIM))
@@ -620,8 +632,7 @@ class QtNodeItem(QGraphicsObject):
         first = st.messages[0] if st.messages else status
         n = len(st.messages)
         more = f"  (+{n - 1})" if n > 1 else ""
-        fm = QFontMetricsF(_font(7.5))
-        return fm.elidedText(f"{status}: {first}", Qt.ElideRight, self.width - 40 - 8 * len(more)) + more
+        return _metrics(7.5).elidedText(f"{status}: {first}", Qt.ElideRight, self.width - 40 - 8 * len(more)) + more
 
     def waiting_for_input(self) -> bool:
         """Whether a required input is unconnected (the node cannot run yet: its border, not its body, says so)."""
@@ -631,17 +642,34 @@ class QtNodeItem(QGraphicsObject):
         spec = self.sig.in_map.get(name)
         return True if spec is None else spec.optional
 
+    def _paths(self) -> tuple[QPainterPath, QPainterPath, QPainterPath]:
+        """The title bar's outline, the eye and the bypass sign, made once per node width."""
+        if self._path_cache is None or self._path_cache[0] != self.width:
+            title = QPainterPath()
+            title.setFillRule(Qt.WindingFill)
+            title.addRoundedRect(QRectF(0, 0, self.width, TITLE_H), RADIUS, RADIUS)
+            title.addRect(QRectF(0, TITLE_H - RADIUS, self.width, RADIUS))
+            r = self.eye_rect()
+            c = r.center()
+            eye = QPainterPath()
+            eye.moveTo(r.left() + 1, c.y())
+            eye.quadTo(c.x(), r.top() - 1, r.right() - 1, c.y())
+            eye.quadTo(c.x(), r.bottom() + 1, r.left() + 1, c.y())
+            r = self.bypass_rect()
+            y = r.center().y()
+            jump = QPainterPath(QPointF(r.left(), y + 2))
+            jump.cubicTo(QPointF(r.left() + 3, r.top() - 2), QPointF(r.right() - 3, r.top() - 2),
+                         QPointF(r.right(), y + 2))
+            self._path_cache = (self.width, title.simplified(), eye, jump)
+        return self._path_cache[1:]
+
     def _paint_eye(self, painter: QPainter) -> None:
         r = self.eye_rect()
         on = self.preview
         painter.setPen(QPen(QColor(255, 255, 255, 235 if on else 110), 1.5))
         painter.setBrush(Qt.NoBrush)
-        eye = QPainterPath()
         c = r.center()
-        eye.moveTo(r.left() + 1, c.y())
-        eye.quadTo(c.x(), r.top() - 1, r.right() - 1, c.y())
-        eye.quadTo(c.x(), r.bottom() + 1, r.left() + 1, c.y())
-        painter.drawPath(eye)
+        painter.drawPath(self._paths()[1])
         if on:
             painter.setBrush(QColor(255, 255, 255, 235))
             painter.drawEllipse(c, 2.6, 2.6)
@@ -656,9 +684,7 @@ class QtNodeItem(QGraphicsObject):
         y = r.center().y()
         # a wire jumping over a box: the bypass sign
         painter.drawRect(QRectF(r.left() + 4, y - 1, r.width() - 8, 7))
-        path = QPainterPath(QPointF(r.left(), y + 2))
-        path.cubicTo(QPointF(r.left() + 3, r.top() - 2), QPointF(r.right() - 3, r.top() - 2), QPointF(r.right(), y + 2))
-        painter.drawPath(path)
+        painter.drawPath(self._paths()[2])
 
     # -- interaction -------------------------------------------------------------
     def mousePressEvent(self, event):  # noqa: N802
