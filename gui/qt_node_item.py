@@ -79,15 +79,14 @@ def _native_ellipse(parent: QGraphicsItem) -> QGraphicsEllipseItem:
 class QtPortItem(QGraphicsEllipseItem):
     """A port: a coloured dot on the node's edge. ``address`` is ``"node.port"``.
 
-    Drawn by Qt's own ellipse items (a hit area, the dot, the hole of an unlinked input), restyled
-    when the port's state changes: no Python runs when the canvas paints a port, so painting a
-    graph's dozens of ports neither costs their calls nor waits for the interpreter while the
-    evaluation's threads hold it.
+    Drawn by Qt's own ellipse items (the dot, and the hole of an unlinked input), restyled
+    when the port's state changes: the canvas paints a graph's dozens of ports without a Python
+    paint for each, which would cost its calls and, while the evaluation's threads hold the
+    interpreter, a wait for it.
     """
 
     def __init__(self, node_item, name: str, ptype, *, kind: str, doc: str = ""):
-        hit = PORT_R + 4
-        super().__init__(-hit, -hit, 2 * hit, 2 * hit, node_item)
+        super().__init__(node_item)
         self.node_item = node_item
         self.name = name
         self.ptype = ptype
@@ -97,15 +96,7 @@ class QtPortItem(QGraphicsEllipseItem):
         self._hint: str | None = None  # "ok" | "refused" while a wire is dragged over it
         self.dimmed = False            # cannot take the wire being drawn
         self._linked = False
-        self.setPen(Qt.NoPen)          # the hit area (larger than the dot) is not drawn
-        self.setBrush(Qt.NoBrush)
-        self._dot = _native_ellipse(self)
-        self._hole = _native_ellipse(self._dot)
-        for part in (self._dot, self._hole):
-            part.setAcceptedMouseButtons(Qt.NoButton)
-        self._dot.setFlag(QGraphicsItem.ItemStacksBehindParent)   # the port (its hit area) is the topmost item
-        self._hole.setPen(Qt.NoPen)
-        self._hole.setBrush(QColor("#15171a"))
+        self._hole: QGraphicsEllipseItem | None = None   # the dark centre of an unlinked input (made when shown)
         self.setAcceptHoverEvents(True)
         self.setZValue(2)
         tip = f"<b>{html.escape(name)}</b> : {html.escape(ptype.name)}"
@@ -148,12 +139,18 @@ class QtPortItem(QGraphicsEllipseItem):
         else:
             pen = QPen(QColor("#15171a"), 1.6)
         filled = self._linked or self.is_output
-        self._dot.setPen(pen)
-        self._dot.setBrush(color if filled else color.darker(135))
-        self._dot.setRect(-r, -r, 2 * r, 2 * r)
-        h = r * 0.38
-        self._hole.setRect(-h, -h, 2 * h, 2 * h)
-        self._hole.setVisible(not filled)
+        self.setPen(pen)
+        self.setBrush(color if filled else color.darker(135))
+        self.setRect(-r, -r, 2 * r, 2 * r)
+        if not filled and self._hole is None:
+            self._hole = _native_ellipse(self)
+            self._hole.setAcceptedMouseButtons(Qt.NoButton)
+            self._hole.setPen(Qt.NoPen)
+            self._hole.setBrush(QColor("#15171a"))
+        if self._hole is not None:
+            h = r * 0.38
+            self._hole.setRect(-h, -h, 2 * h, 2 * h)
+            self._hole.setVisible(not filled)
 
     def set_hint(self, hint: str | None) -> None:
         if hint != self._hint:
@@ -451,8 +448,10 @@ class QtNodeItem(QGraphicsObject):
         return QRectF(self.width - 22, 4, 15, 16)
 
     def port_at(self, scene_pos: QPointF):
+        """The port within a few pixels of ``scene_pos`` (None: none)."""
         for port in list(self.ports.values()) + list(self.outputs.values()):
-            if port.contains(port.mapFromScene(scene_pos)):
+            d = port.mapFromScene(scene_pos)
+            if d.x() ** 2 + d.y() ** 2 <= (PORT_R + 4) ** 2:
                 return port
         return None
 

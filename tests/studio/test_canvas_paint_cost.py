@@ -3,6 +3,7 @@ changes), and what it paints still follows the port's state."""
 from __future__ import annotations
 
 import pytest
+from PySide6.QtCore import QPointF
 from PySide6.QtGui import QColor, QImage, QPainter
 from PySide6.QtWidgets import QGraphicsEllipseItem
 
@@ -33,7 +34,8 @@ def test_ports_have_no_python_paint_and_show_their_state(make_window):
     for name in ("paint", "boundingRect", "shape"):
         assert name not in vars(QtPortItem), name
     assert isinstance(port, QGraphicsEllipseItem)
-    assert s.port_at(port.scenePos()) is port          # the hit area is the port, not its dot
+    assert s.port_at(port.scenePos()) is port
+    assert s.node_items[b].port_at(port.scenePos() + QPointF(8, 0)) is port   # a few pixels off still hit it
     # an unlinked input shows a dark hole; linked, its dot is filled
     hole = _pixel(w, port)
     assert hole.lightness() < 40
@@ -43,8 +45,8 @@ def test_ports_have_no_python_paint_and_show_their_state(make_window):
     assert filled.name() != hole.name() and filled.lightness() > hole.lightness() + 20
     # a refused wire's hint draws the dot larger, in red
     port.set_hint("refused")
-    assert port._dot.pen().color().name() == "#ff4d4d" and port._dot.rect().width() > 2 * 5.5
+    assert port.pen().color().name() == "#ff4d4d" and port.rect().width() > 2 * 5.5
     port.set_hint(None)
-    assert port._dot.rect().width() == pytest.approx(11.0)
+    assert port.rect().width() == pytest.approx(11.0)
     assert s.unlink(f"{b}.x")
     assert not port.linked and _pixel(w, port).name() == hole.name()
