@@ -15,8 +15,7 @@ import time
 
 from PySide6.QtCore import QPointF, QRectF, Qt, QTimer
 from PySide6.QtGui import QBrush, QColor, QFont, QFontMetricsF, QPainter, QPainterPath, QPen
-from PySide6.QtWidgets import (QGraphicsEllipseItem, QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget,
-                               QGraphicsScene)
+from PySide6.QtWidgets import QGraphicsEllipseItem, QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget, QGraphicsScene
 
 from . import theme
 from .qt_param_widgets import fit_height, make_param_widget, offered_params, plain_doc, slider_range
