@@ -9,12 +9,13 @@ names the source.
 """
 from __future__ import annotations
 
+import functools
 import html
 import time
 
 from PySide6.QtCore import QPointF, QRectF, Qt, QTimer
-from PySide6.QtGui import QBrush, QColor, QFontMetricsF, QPainter, QPainterPath, QPen
-from PySide6.QtWidgets import QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget
+from PySide6.QtGui import QBrush, QColor, QFont, QFontMetricsF, QPainter, QPainterPath, QPen
+from PySide6.QtWidgets import QGraphicsEllipseItem, QGraphicsItem, QGraphicsObject, QGraphicsProxyWidget, QGraphicsScene
 
 from . import theme
 from .qt_param_widgets import fit_height, make_param_widget, offered_params, plain_doc, slider_range
@@ -31,7 +32,22 @@ LABEL_W = 70.0
 HOLD_REPAINT_MS = 300
 
 
-_font = theme.font
+@functools.lru_cache(maxsize=64)
+def _font(size: float, bold: bool = False) -> QFont:
+    """The canvas's font at ``size`` points, made once per size (a copy is what painters and widgets keep)."""
+    return theme.font(size, bold)
+
+
+@functools.lru_cache(maxsize=64)
+def _metrics(size: float, bold: bool = False) -> QFontMetricsF:
+    """The metrics of :func:`_font` (measured once per font, not per node and paint)."""
+    return QFontMetricsF(_font(size, bold))
+
+
+@functools.lru_cache(maxsize=4096)
+def _elided(text: str, size: float, bold: bool, mode: Qt.TextElideMode, width: float) -> str:
+    """``text`` elided to ``width`` in :func:`_font` (the same few labels are painted again and again)."""
+    return _metrics(size, bold).elidedText(text, mode, width)
 
 
 def _value_text(value) -> str:
@@ -45,8 +61,28 @@ def _value_text(value) -> str:
     return "…"
 
 
-class QtPortItem(QGraphicsItem):
-    """A port: a coloured dot on the node's edge. ``address`` is ``"node.port"``."""
+_ITEM_FACTORY: list[QGraphicsScene] = []
+
+
+def _native_ellipse(parent: QGraphicsItem) -> QGraphicsEllipseItem:
+    """An ellipse item made by Qt itself (``QGraphicsScene.addEllipse``), a child of ``parent``: unlike
+    one constructed from Python it has no Python subclass behind it, so painting it never calls into
+    (nor waits for) the interpreter."""
+    if not _ITEM_FACTORY:
+        _ITEM_FACTORY.append(QGraphicsScene())
+    item = _ITEM_FACTORY[0].addEllipse(QRectF())
+    item.setParentItem(parent)       # (out of the factory's scene, into the parent's)
+    return item
+
+
+class QtPortItem(QGraphicsEllipseItem):
+    """A port: a coloured dot on the node's edge. ``address`` is ``"node.port"``.
+
+    Drawn by Qt's own ellipse items (the dot, and the hole of an unlinked input), restyled
+    when the port's state changes: the canvas paints a graph's dozens of ports without a Python
+    paint for each, which would cost its calls and, while the evaluation's threads hold the
+    interpreter, a wait for it.
+    """
 
     def __init__(self, node_item, name: str, ptype, *, kind: str, doc: str = ""):
         super().__init__(node_item)
@@ -58,7 +94,8 @@ class QtPortItem(QGraphicsItem):
         self._hover = False
         self._hint: str | None = None  # "ok" | "refused" while a wire is dragged over it
         self.dimmed = False            # cannot take the wire being drawn
-        self.linked = False
+        self._linked = False
+        self._hole: QGraphicsEllipseItem | None = None   # the dark centre of an unlinked input (made when shown)
         self.setAcceptHoverEvents(True)
         self.setZValue(2)
         tip = f"<b>{html.escape(name)}</b> : {html.escape(ptype.name)}"
@@ -67,6 +104,7 @@ class QtPortItem(QGraphicsItem):
         elif ptype.doc:
             tip += f"<br>{html.escape(ptype.doc)}"
         self.setToolTip(tip)
+        self._restyle()
 
     @property
     def is_output(self) -> bool:
@@ -76,51 +114,60 @@ class QtPortItem(QGraphicsItem):
     def address(self) -> str:
         return f"{self.node_item.node_id}.{self.name}"
 
+    @property
+    def linked(self) -> bool:
+        return self._linked
+
+    @linked.setter
+    def linked(self, linked: bool) -> None:
+        if self._linked != bool(linked):
+            self._linked = bool(linked)
+            self._restyle()
+
     def anchor(self) -> QPointF:
         return self.scenePos()
 
+    def _restyle(self) -> None:
+        """The dot's size, outline and fill, and the hole of an unlinked input, from the port's state."""
+        r = PORT_R + (1.5 if self._hover or self._hint else 0)
+        color = QColor(self.ptype.color)
+        if self._hint == "refused":
+            pen = QPen(QColor("#ff4d4d"), 2.5)
+        elif self._hint == "ok":
+            pen = QPen(QColor("#ffffff"), 2.0)
+        else:
+            pen = QPen(QColor("#15171a"), 1.6)
+        filled = self._linked or self.is_output
+        self.setPen(pen)
+        self.setBrush(color if filled else color.darker(135))
+        self.setRect(-r, -r, 2 * r, 2 * r)
+        if not filled and self._hole is None:
+            self._hole = _native_ellipse(self)
+            self._hole.setAcceptedMouseButtons(Qt.NoButton)
+            self._hole.setPen(Qt.NoPen)
+            self._hole.setBrush(QColor("#15171a"))
+        if self._hole is not None:
+            h = r * 0.38
+            self._hole.setRect(-h, -h, 2 * h, 2 * h)
+            self._hole.setVisible(not filled)
+
     def set_hint(self, hint: str | None) -> None:
-        self._hint = hint
-        self.update()
+        if hint != self._hint:
+            self._hint = hint
+            self._restyle()
 
     def set_dimmed(self, dimmed: bool) -> None:
         if self.dimmed != dimmed:
             self.dimmed = dimmed
             self.setOpacity(0.25 if dimmed else 1.0)
 
-    def boundingRect(self) -> QRectF:  # noqa: N802
-        r = PORT_R + 4
-        return QRectF(-r, -r, 2 * r, 2 * r)
-
-    def shape(self):
-        path = QPainterPath()
-        path.addEllipse(QPointF(0, 0), PORT_R + 4, PORT_R + 4)
-        return path
-
-    def paint(self, painter: QPainter, option, widget=None) -> None:
-        r = PORT_R + (1.5 if self._hover or self._hint else 0)
-        color = QColor(self.ptype.color)
-        painter.setRenderHint(QPainter.Antialiasing)
-        if self._hint == "refused":
-            painter.setPen(QPen(QColor("#ff4d4d"), 2.5))
-        elif self._hint == "ok":
-            painter.setPen(QPen(QColor("#ffffff"), 2.0))
-        else:
-            painter.setPen(QPen(QColor("#15171a"), 1.6))
-        painter.setBrush(color if (self.linked or self.is_output) else color.darker(135))
-        painter.drawEllipse(QPointF(0, 0), r, r)
-        if not (self.linked or self.is_output):
-            painter.setPen(Qt.NoPen)
-            painter.setBrush(QColor("#15171a"))
-            painter.drawEllipse(QPointF(0, 0), r * 0.38, r * 0.38)
-
     def hoverEnterEvent(self, event):  # noqa: N802
         self._hover = True
-        self.update()
+        self._restyle()
 
     def hoverLeaveEvent(self, event):  # noqa: N802
         self._hover = False
-        self.update()
+        self._restyle()
 
 
 #: alpha of the state colour washed over a node's body
@@ -168,6 +215,7 @@ class QtNodeItem(QGraphicsObject):
         self.nickname = inst.nickname
         self.placeholder_for = inst.placeholder_for   # the missing type of a node whose type is not installed
         self._detail = True                     # False when zoomed out: box and title only
+        self._path_cache = None                 # (width, title bar, eye, bypass sign): see _paths
         self._held: list = []                   # inline editors whose new values paint with the next state
         self._release_timer = QTimer(self)      # ... or after this, when no state comes
         self._release_timer.setSingleShot(True)
@@ -190,8 +238,8 @@ class QtNodeItem(QGraphicsObject):
         """Rows: inputs on the left beside outputs on the right (Grasshopper), then one row per param."""
         cls = self.cls
         sig = self.sig
-        title_w = QFontMetricsF(_font(9.5, True)).horizontalAdvance(cls.title) + 64
-        label_fm = QFontMetricsF(_font(8.5))
+        title_w = _metrics(9.5, True).horizontalAdvance(cls.title) + 64
+        label_fm = _metrics(8.5)
         ins = [i.name for i in sig.inputs]
         outs = [o.name for o in sig.outputs]
         pair_w = max([label_fm.horizontalAdvance(a) + label_fm.horizontalAdvance(b)
@@ -332,7 +380,6 @@ class QtNodeItem(QGraphicsObject):
         if port is None:
             return
         port.linked = src is not None
-        port.update()
         if src is None:
             self._linked_from.pop(name, None)
         else:
@@ -347,7 +394,6 @@ class QtNodeItem(QGraphicsObject):
         port = self.outputs.get(name)
         if port is not None:
             port.linked = linked
-            port.update()
 
     def set_flags(self, preview: bool, bypass: bool) -> None:
         self.preview = bool(preview)
@@ -401,8 +447,10 @@ class QtNodeItem(QGraphicsObject):
         return QRectF(self.width - 22, 4, 15, 16)
 
     def port_at(self, scene_pos: QPointF):
+        """The port within a few pixels of ``scene_pos`` (None: none)."""
         for port in list(self.ports.values()) + list(self.outputs.values()):
-            if port.contains(port.mapFromScene(scene_pos)):
+            d = port.mapFromScene(scene_pos)
+            if d.x() ** 2 + d.y() ** 2 <= (PORT_R + 4) ** 2:
                 return port
         return None
 
@@ -465,15 +513,11 @@ class QtNodeItem(QGraphicsObject):
             painter.setBrush(tint)
             painter.drawRoundedRect(body, RADIUS, RADIUS)
         # title bar
-        title = QPainterPath()
-        title.setFillRule(Qt.WindingFill)
-        title.addRoundedRect(QRectF(0, 0, self.width, TITLE_H), RADIUS, RADIUS)
-        title.addRect(QRectF(0, TITLE_H - RADIUS, self.width, RADIUS))
         color = theme.category_color(self.cls.category) if status != "missing" else QColor(theme.MISSING_TITLE)
         if status == "stale":
             color = color.darker(135)
         painter.setBrush(color)
-        painter.drawPath(title.simplified())
+        painter.drawPath(self._paths()[0])
         if status == "missing":  # a type that is not installed: cross-hatched, like a missing plug-in
             painter.setBrush(QBrush(QColor(theme.STATE_COLORS["missing"]).darker(160), Qt.DiagCrossPattern))
             painter.drawRoundedRect(body, RADIUS, RADIUS)
@@ -485,12 +529,11 @@ class QtNodeItem(QGraphicsObject):
         painter.setPen(QColor("#ffffff"))
         painter.setFont(_font(9.5, True))
         painter.drawText(QRectF(9, 0, self.width - 62, TITLE_H), Qt.AlignVCenter | Qt.AlignLeft,
-                         QFontMetricsF(_font(9.5, True)).elidedText(self.title_text(), Qt.ElideRight, self.width - 62))
+                         _elided(self.title_text(), 9.5, True, Qt.ElideRight, self.width - 62))
         self._paint_eye(painter)
         self._paint_bypass(painter)
         # rows
         painter.setFont(_font(8.5))
-        fm = QFontMetricsF(painter.font())
         half = self.width / 2 - 14
         unbuilt = self._unbuilt_values()
         for kind, name, yc, shared in self._rows:
@@ -498,11 +541,11 @@ class QtNodeItem(QGraphicsObject):
             room = half if shared else rect.width()
             if kind == "output":
                 painter.setPen(QColor(theme.TEXT))
-                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, fm.elidedText(name, Qt.ElideRight, room))
+                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, _elided(name, 8.5, False, Qt.ElideRight, room))
             elif kind == "input":
                 src = self._linked_from.get(name)
                 painter.setPen(QColor(theme.TEXT))
-                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignLeft, fm.elidedText(name, Qt.ElideRight, room))
+                painter.drawText(rect, Qt.AlignVCenter | Qt.AlignLeft, _elided(name, 8.5, False, Qt.ElideRight, room))
                 if src is None and not self._input_optional(name) and not shared:
                     painter.setPen(QColor(theme.STATE_COLORS["warning"]).darker(115))
                     painter.drawText(rect, Qt.AlignVCenter | Qt.AlignRight, "required")
@@ -510,17 +553,17 @@ class QtNodeItem(QGraphicsObject):
                 src = self._linked_from.get(name)
                 painter.setPen(QColor(theme.TEXT))
                 painter.drawText(QRectF(11, rect.y(), LABEL_W - 13, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
-                                 fm.elidedText(name, Qt.ElideRight, LABEL_W - 13))
+                                 _elided(name, 8.5, False, Qt.ElideRight, LABEL_W - 13))
                 if src is not None:
                     painter.setPen(QColor(theme.TEXT_DIM))
                     w = self.width - LABEL_W - 10
                     painter.drawText(QRectF(LABEL_W, rect.y(), w, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
-                                     fm.elidedText(f"← {src}", Qt.ElideLeft, w))
+                                     _elided(f"← {src}", 8.5, False, Qt.ElideLeft, w))
                 elif name in unbuilt:  # its editor comes in a moment: its value meanwhile
                     painter.setPen(QColor(theme.TEXT_DIM))
                     w = self.width - LABEL_W - 10
                     painter.drawText(QRectF(LABEL_W + 4, rect.y(), w - 4, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
-                                     fm.elidedText(unbuilt[name], Qt.ElideRight, w - 4))
+                                     _elided(unbuilt[name], 8.5, False, Qt.ElideRight, w - 4))
         # footer: state and time
         painter.setFont(_font(7.5))
         state_color = QColor(theme.STATE_COLORS.get(status, theme.TEXT_DIM))
@@ -587,8 +630,7 @@ class QtNodeItem(QGraphicsObject):
         first = st.messages[0] if st.messages else status
         n = len(st.messages)
         more = f"  (+{n - 1})" if n > 1 else ""
-        fm = QFontMetricsF(_font(7.5))
-        return fm.elidedText(f"{status}: {first}", Qt.ElideRight, self.width - 40 - 8 * len(more)) + more
+        return _metrics(7.5).elidedText(f"{status}: {first}", Qt.ElideRight, self.width - 40 - 8 * len(more)) + more
 
     def waiting_for_input(self) -> bool:
         """Whether a required input is unconnected (the node cannot run yet: its border, not its body, says so)."""
@@ -598,17 +640,34 @@ class QtNodeItem(QGraphicsObject):
         spec = self.sig.in_map.get(name)
         return True if spec is None else spec.optional
 
+    def _paths(self) -> tuple[QPainterPath, QPainterPath, QPainterPath]:
+        """The title bar's outline, the eye and the bypass sign, made once per node width."""
+        if self._path_cache is None or self._path_cache[0] != self.width:
+            title = QPainterPath()
+            title.setFillRule(Qt.WindingFill)
+            title.addRoundedRect(QRectF(0, 0, self.width, TITLE_H), RADIUS, RADIUS)
+            title.addRect(QRectF(0, TITLE_H - RADIUS, self.width, RADIUS))
+            r = self.eye_rect()
+            c = r.center()
+            eye = QPainterPath()
+            eye.moveTo(r.left() + 1, c.y())
+            eye.quadTo(c.x(), r.top() - 1, r.right() - 1, c.y())
+            eye.quadTo(c.x(), r.bottom() + 1, r.left() + 1, c.y())
+            r = self.bypass_rect()
+            y = r.center().y()
+            jump = QPainterPath(QPointF(r.left(), y + 2))
+            jump.cubicTo(QPointF(r.left() + 3, r.top() - 2), QPointF(r.right() - 3, r.top() - 2),
+                         QPointF(r.right(), y + 2))
+            self._path_cache = (self.width, title.simplified(), eye, jump)
+        return self._path_cache[1:]
+
     def _paint_eye(self, painter: QPainter) -> None:
         r = self.eye_rect()
         on = self.preview
         painter.setPen(QPen(QColor(255, 255, 255, 235 if on else 110), 1.5))
         painter.setBrush(Qt.NoBrush)
-        eye = QPainterPath()
         c = r.center()
-        eye.moveTo(r.left() + 1, c.y())
-        eye.quadTo(c.x(), r.top() - 1, r.right() - 1, c.y())
-        eye.quadTo(c.x(), r.bottom() + 1, r.left() + 1, c.y())
-        painter.drawPath(eye)
+        painter.drawPath(self._paths()[1])
         if on:
             painter.setBrush(QColor(255, 255, 255, 235))
             painter.drawEllipse(c, 2.6, 2.6)
@@ -623,9 +682,7 @@ class QtNodeItem(QGraphicsObject):
         y = r.center().y()
         # a wire jumping over a box: the bypass sign
         painter.drawRect(QRectF(r.left() + 4, y - 1, r.width() - 8, 7))
-        path = QPainterPath(QPointF(r.left(), y + 2))
-        path.cubicTo(QPointF(r.left() + 3, r.top() - 2), QPointF(r.right() - 3, r.top() - 2), QPointF(r.right(), y + 2))
-        painter.drawPath(path)
+        painter.drawPath(self._paths()[2])
 
     # -- interaction -------------------------------------------------------------
     def mousePressEvent(self, event):  # noqa: N802
