@@ -59,6 +59,7 @@ __all__ = [
     "frame_camera",
     "SUPERSAMPLING",
     "KEEP_WINDOW_PIXELS",
+    "PIXELS_PER_CELL",
     "render_image",
     "write_png",
 ]
@@ -241,25 +242,34 @@ def mesh_polydata(mesh: Mesh, *, keep: list | None = None):
     return poly
 
 
+PIXELS_PER_CELL = 2
+"""A tessellated net is drawn with grid cells at least this many picture pixels wide: the exact surface points and
+normals at the cell corners shade the pixels between them as the finer grid would (within a grey level), and the
+render window's scene holds a quarter of the points of one cell per pixel."""
+
+
 def picture_mesh(mesh: Mesh, width: int, height: int) -> Mesh:
     """``mesh``, or for a tessellated net finer than the picture its every s-th grid row and column (and the last).
 
-    A grid of more rows or columns than the picture has pixels along its
-    longer side cannot show them; the sub-grid keeps exact surface points
-    (with their normals and scalars), so the picture is the same to the pixel
-    while its render costs a fraction (a 257 x 257 net at k = 8 is a
-    2049 x 2049 grid: drawn 1025 x 1025 in a 1200 x 900 picture).
+    Grid cells narrower than :data:`PIXELS_PER_CELL` picture pixels along the
+    longer side show nothing more; the sub-grid keeps exact surface points
+    (with their normals and scalars), so the shaded surface is the same within
+    about a grey level (its silhouette within a pixel) while its render and
+    its render window's copy of the scene cost a fraction (a 257 x 257 net at
+    k = 8 is a 2049 x 2049 grid: drawn 513 x 513 in a 1200 x 900 picture).
+    Net lines drawn on the surface may win or lose the depth test at other
+    pixels than over the finer grid.
 
     >>> from nodes.geometry import bilinear_mesh
     >>> i, j = np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5), indexing="ij")
     >>> v, t, n = bilinear_mesh(np.stack([i, j, i * j], axis=-1), 8)
-    >>> picture_mesh(Mesh(v, t, n, grid_shape=(33, 33)), 16, 12).grid_shape
+    >>> picture_mesh(Mesh(v, t, n, grid_shape=(33, 33)), 32, 24).grid_shape
     (17, 17)
     """
     if mesh.grid_shape is None:
         return mesh
     R, C = mesh.grid_shape
-    side = max(int(width), int(height), 2)
+    side = max(max(int(width), int(height)) // PIXELS_PER_CELL, 2)
     step = max(1, -(-(max(R, C) - 1) // side))
     if step == 1:
         return mesh

@@ -21,12 +21,14 @@ def test_a_grid_finer_than_the_picture_is_drawn_as_its_sub_grid(monkeypatch):
     f = lelievre(thomsen_type1(0.6, u_count=17, v_count=17))
     v, t, n = bilinear_mesh(f, 8)
     mesh = Mesh(v, t, n, grid_shape=(129, 129), scalars={"z": v[:, 2]})
+    assert render.PIXELS_PER_CELL == 2
     sub = render.picture_mesh(mesh, 60, 40)
-    rows = np.r_[np.arange(0, 129, 3), 128]  # every third row and column (128 / 60 -> 3) and the last: 44
-    assert sub.grid_shape == (44, 44) and len(sub.triangles) == 2 * 43 * 43
-    assert np.array_equal(sub.vertices.reshape(44, 44, 3), v.reshape(129, 129, 3)[np.ix_(rows, rows)])
+    rows = np.r_[np.arange(0, 129, 5), 128]  # cells 2 pixels wide: every fifth row and column (128 / 30) and the last
+    assert sub.grid_shape == (27, 27) and len(sub.triangles) == 2 * 26 * 26
+    assert np.array_equal(sub.vertices.reshape(27, 27, 3), v.reshape(129, 129, 3)[np.ix_(rows, rows)])
     assert np.array_equal(sub.scalars["z"], sub.vertices[:, 2]) and sub.normals.shape == sub.vertices.shape
-    assert render.picture_mesh(mesh, 200, 100) is mesh  # not finer than the picture: drawn as it is
+    assert render.picture_mesh(mesh, 400, 100) is mesh  # cells of 2 pixels or more already: drawn as it is
+    assert render.picture_mesh(mesh, 200, 100).grid_shape == (65, 65)
     drawn = render.render_image(mesh=mesh, width=60, height=40)
     monkeypatch.setattr(render, "picture_mesh", lambda m, w, h: m)
     full = render.render_image(mesh=mesh, width=60, height=40)
