@@ -26,12 +26,12 @@ mouse events; each step waits for its result before the next. Printed:
   for at least), the ratio ``drag_step_over_fit`` and the difference
   ``drag_studio_adds_ms``.
 
-Each step waits for everything before the next, the repaints it posted
-included (as a running event loop delivers them before the next mouse event),
-so the follow-up of the downstream nodes is never superseded here (a faster
-drag cancels it: see the studio's tests). ``breakdown_gui_during_fit_ms`` is
-the GUI thread's event processing while the fit solved (it shares the CPUs
-and the interpreter with the solve).
+Each step waits for its results before the next mouse move, so the
+follow-up of the downstream nodes is never superseded here (a faster drag
+cancels it: see the studio's tests). The repaints a step posts are not waited
+for: as behind a mouse that keeps moving, they run while the next step's fit
+solves. ``breakdown_gui_during_fit_ms`` is the GUI thread's event processing
+while the fit solved (it shares the CPUs and the interpreter with the solve).
 
 Absolute times on a shared machine vary by 2x: the goal is reported with the
 load average, never asserted.
@@ -71,19 +71,6 @@ def _spin(app, until, timeout: float = 120.0) -> None:
         e = time.perf_counter()
         if e - t > 0.001:
             _busy.append((t, e))
-        time.sleep(0.0005)
-
-
-def _drain(app, quiet: float = 0.005, timeout: float = 2.0) -> None:
-    """Process events until a pass finds nothing to do for ``quiet`` seconds (the repaints the step posted:
-    a running event loop delivers them before the next mouse event, so the next step does not pay them)."""
-    deadline = time.perf_counter() + timeout
-    calm = time.perf_counter()
-    while time.perf_counter() < deadline and time.perf_counter() - calm < quiet:
-        t = time.perf_counter()
-        app.processEvents()
-        if time.perf_counter() - t > 0.001:
-            calm = time.perf_counter()
         time.sleep(0.0005)
 
 
@@ -195,7 +182,6 @@ def studio_drag(app, args) -> dict:
                       "downstream": sum(v for n, v in computes.items() if n != "fit"),
                       "nodes": {n: v for n, v in computes.items() if n != "fit"}})
         pins_seq.append(list(w.graph.node("fit").params["pins"]))
-        _drain(app)
     _mouse(view, "release", x, y - 2.0 * args.steps)
     for off in offs:
         off()
