@@ -109,5 +109,19 @@ def make_window(qapp, qtbot, tmp_path, registry, monkeypatch):
     qapp.processEvents()
 
 
+@pytest.fixture
+def offscreen_viewport(qtbot):
+    """A shown off-screen 3D view, 320 x 260 (its plotter closed at teardown)."""
+    from gui.qt_viewport import QtViewport
+
+    vp = QtViewport(interactive=False)
+    qtbot.addWidget(vp)
+    vp.resize(320, 260)
+    vp.show()
+    qtbot.waitExposed(vp)
+    yield vp
+    vp.close_plotter()
+
+
 def wait_eval(window, timeout=30.0):
     assert window.wait_for_evaluation(timeout), "evaluation did not finish"

@@ -7,7 +7,6 @@ import pytest
 pytest.importorskip("PySide6")
 pytest.importorskip("pytestqt")
 
-from gui.qt_viewport import QtViewport  # noqa: E402
 from nodes.geometry.lelievre import lelievre_net  # noqa: E402
 from nodes.geometry.translational import thomsen_type1  # noqa: E402
 
@@ -15,15 +14,9 @@ pytestmark = pytest.mark.gui
 
 
 @pytest.fixture
-def viewport(qtbot):
-    vp = QtViewport(interactive=False)
-    qtbot.addWidget(vp)
-    vp.resize(320, 260)
-    vp.show()
-    qtbot.waitExposed(vp)
-    qtbot.waitUntil(lambda: not vp._timer.isActive(), timeout=5000)
-    yield vp
-    vp.close_plotter()
+def viewport(offscreen_viewport, qtbot):
+    qtbot.waitUntil(lambda: not offscreen_viewport._timer.isActive(), timeout=5000)
+    return offscreen_viewport
 
 
 def _net():

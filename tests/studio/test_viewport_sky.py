@@ -7,7 +7,7 @@ import pytest
 pytest.importorskip("PySide6")
 pytest.importorskip("pytestqt")
 
-from gui.qt_viewport import BACKGROUND_BOTTOM, BACKGROUND_TOP, QtViewport  # noqa: E402
+from gui.qt_viewport import BACKGROUND_BOTTOM, BACKGROUND_TOP  # noqa: E402
 from nodes.geometry.lelievre import lelievre_net  # noqa: E402
 from nodes.geometry.surface import bilinear_mesh  # noqa: E402
 from nodes.geometry.translational import thomsen_type1  # noqa: E402
@@ -21,18 +21,13 @@ def _rgb(color):
 
 
 @pytest.fixture
-def viewport(qtbot):
-    vp = QtViewport(interactive=False)
-    qtbot.addWidget(vp)
-    vp.resize(320, 260)
-    vp.show()
-    qtbot.waitExposed(vp)
+def viewport(offscreen_viewport):
+    vp = offscreen_viewport
     f = lelievre_net(thomsen_type1(0.6, (-1.2, 1.2), (-0.8, 0.8), 9, 9))
     v, t, n = bilinear_mesh(f, 3)
     vp.show_values("mesh", {"mesh": Mesh(v, t, n, grid_shape=(25, 25))})
     vp.frame_design()
-    yield vp
-    vp.close_plotter()
+    return vp
 
 
 def _vtk_sky_frame(vp, *, antialias):
