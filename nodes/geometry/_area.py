@@ -174,6 +174,11 @@ def _orders(a, b, Nc) -> np.ndarray:
 
 def _orders_from(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
     """:func:`_orders` from |a|^2, |b|^2 and |Nc|^2."""
+    return _order_for_squared(_kappa2(aa, bb, cc))
+
+
+def _kappa2(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
+    """The squared kappa bound of every patch that picks its order (inf where it is undefined)."""
     # kappa <= sqrt((|a|^2 + |b|^2) / 2) / |Nc|: no square roots, the squares are compared
     spread2 = aa + bb
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -181,7 +186,7 @@ def _orders_from(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
     kappa2 *= 0.5
     kappa2[spread2 == 0.0] = 0.0  # a parallelogram: one point is exact (also when it has no area)
     kappa2[np.isnan(kappa2)] = np.inf
-    return _order_for_squared(kappa2)
+    return kappa2
 
 
 QUADRATIC_MAX = 6
@@ -316,19 +321,27 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     if q6 is None or Nc is None:  # the coefficients are those of Nc: both given, or both computed here
         Nc, q6 = coefficients(N0, a, b, Nc)
     cc, _, _, aa, _, bb = q6
-    order = _orders_from(aa, bb, cc)
-    lo, hi = int(order.min()), int(order.max())
+    kappa2 = _kappa2(aa, bb, cc)
+    # the orders of the extremes bound all the others (the order grows with kappa): a block of one order, the
+    # usual case, needs no order per patch
+    lo, hi = (int(_order_for_squared(v)) for v in (kappa2.min(), kappa2.max()))
     if hi <= QUADRATIC_MAX:  # the usual case: every patch on the quadratic form, one group per order
         if lo == hi:
             if work is not None:
                 return _gauss_quadratic(q6, lo, out=work[-1, :k], work=work[:-1])
             return _gauss_quadratic(q6, lo)
+        order = _order_for_squared(kappa2)
+        counts = np.bincount(order, minlength=hi + 1)
+        main = int(counts.argmax())
         out = np.empty(k)
+        if work is not None:  # the most common order on the whole block, in scratch, kept where it applies
+            np.copyto(out, _gauss_quadratic(q6, main, out=work[-1, :k], work=work[:-1]), where=order == main)
         for n in range(lo, hi + 1):
-            sel = np.flatnonzero(order == n)
-            if sel.size:
+            if counts[n] and (n != main or work is None):  # the others gathered
+                sel = np.flatnonzero(order == n)
                 out[sel] = _gauss_quadratic(tuple(c[sel] for c in q6), n)
         return out
+    order = _order_for_squared(kappa2)
     out = np.zeros(k)
     owner = np.arange(k)
     weight = np.ones(k)
