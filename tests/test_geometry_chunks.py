@@ -298,3 +298,23 @@ def test_ruling_angles_from_the_area_coefficients_and_beyond_them():
     assert np.allclose(new, old, rtol=1e-13, atol=0.0)
     assert not np.allclose(new, panel_table(f + [0.0, 0.0, 1e-3] * rng.random(f.shape[:2] + (1,)))["ruling_angle"],
                            rtol=1e-9, atol=0.0)  # negative control: moved corners move the angles
+
+
+@pytest.mark.parametrize("chunk", [1, 97, 4096])
+def test_reduced_certificates_do_not_depend_on_the_blocks(net, monkeypatch, chunk):
+    """smoothness() (maxima only, no per-edge arrays) gives the same floats in blocks of any size, equal to the
+    maxima of the per-edge fields; the smooth net passes, the perturbed one fails every certificate."""
+    rng = np.random.default_rng(7)
+    smooth = lelievre(net)
+    rough = smooth + 1e-4 * rng.standard_normal(smooth.shape)
+    whole = {k: smoothness(g) for k, g in (("smooth", smooth), ("rough", rough))}
+    fields = smoothness_fields(rough)
+    assert whole["rough"] == {
+        "star_planarity": float(fields["star"].max()),
+        "conoidal": float(max(fields["conoidal_rows"].max(), fields["conoidal_cols"].max())),
+        "c1_angle": float(max(fields["c1_along_rows"].max(), fields["c1_along_cols"].max())),
+    }
+    assert max(whole["smooth"].values()) <= 1e-9
+    assert min(whole["rough"].values()) > 1e-7  # the negative control
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", chunk)
+    assert {k: smoothness(g) for k, g in (("smooth", smooth), ("rough", rough))} == whole
