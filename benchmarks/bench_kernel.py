@@ -27,6 +27,22 @@ the machine's load average while it ran.
   vertex (patch) that the closed forms cannot avoid, each as a multiply of
   two cache-resident chunks, against the same write limit.  A goal below
   its floor is out of reach without fusing the passes in compiled code.
+* ``smoothness_kernel_floor_vs_write``: the same floor for the passes the
+  kernel makes as written (313 per vertex, counted step by step at
+  ``SMOOTHNESS_KERNEL_PASSES``), and ``smoothness_vs_floor``,
+  ``panel_table_vs_floor``: each kernel against its own floor of
+  unavoidable passes, same run: what is left to gain in numpy.
+
+Read ``smoothness_vs_write`` with its floors: the 210 unavoidable passes
+alone cost about 24-26 x the write limit on a quiet machine, so its goal
+of 20 cannot be met by numpy array passes at all.  The kernel
+already works in blocks of about 16k vertices with one row carried from
+block to block; what it pays beyond its floor is its extra passes (313 vs
+210: the unit-edge Gram sums of the stars and strips, the padding of the
+flat rows, the Newton step) and the blocks' working set (about 30 planes
+of 16k doubles: level-3 cache, not level 2; smaller blocks cost more in
+numpy calls per element than they gain).  ``panel_table_vs_write`` reads
+the same way against ``panel_table_floor_vs_write``.
 * ``lelievre_blas_1_vs_2``: the matrix products of the transform (the
   star-shape check's) with one OpenBLAS thread vs two (threadpoolctl).
 
@@ -115,6 +131,12 @@ def arithmetic_floor(passes: int, elements: int, chunk: int = 1 << 14):
 # four corner normals (36), the 16 dot products of the C1 coefficients of both edge families (80), the squared sines
 # of the star (20), the conoidal Gram sums and residuals of both strip families (58)
 SMOOTHNESS_PASSES = 210
+# the passes of the kernel as written (nodes/geometry/_certify.py), per vertex: the edges and their squared lengths
+# (16), the conoidal strips of rows (27: unit edges, the Gram sums, the residuals) and of columns (38, with the
+# transposed copy), four corner normals (36), C1 of both edge families (110: eight dot products each, the Bernstein
+# ratios and their maxima), the stars (86: reciprocal lengths, four squared sines, four squared determinants, the
+# opposite edges, the cubic's Newton step)
+SMOOTHNESS_KERNEL_PASSES = 313
 # per patch: edges and lengths (18), twist and axis (10), three affine normals (27) and the centre (6), the six
 # coefficients of |N|^2 (30), the order (6) and a 3 x 3 Gauss rule on them (42), four ruling ratios from the edges'
 # dot products and the same coefficients (44), the warp (10); a square root counts as one pass (it costs about five)
@@ -135,7 +157,13 @@ def bench_smoothness(repeats: int, M: int = 2000) -> None:
     tw, tb = best_pair(lambda: smoothness(f), write, repeats)
     report("smoothness_vs_write", tw, tb, 20.0)
     tf, tb = best_pair(arithmetic_floor(SMOOTHNESS_PASSES, M * M), write, repeats)
-    print(f"smoothness_floor_vs_write={tf / tb:.2f} ({SMOOTHNESS_PASSES} numpy passes per vertex) {load()}", flush=True)
+    floor = tf / tb
+    print(f"smoothness_floor_vs_write={floor:.2f} ({SMOOTHNESS_PASSES} numpy passes per vertex) {load()}", flush=True)
+    tk, tb = best_pair(arithmetic_floor(SMOOTHNESS_KERNEL_PASSES, M * M), write, repeats)
+    print(f"smoothness_kernel_floor_vs_write={tk / tb:.2f} ({SMOOTHNESS_KERNEL_PASSES} numpy passes per vertex, "
+          f"the kernel as written) {load()}", flush=True)
+    print(f"smoothness_vs_floor={tw / tf:.2f} (the kernel against its {SMOOTHNESS_PASSES} unavoidable passes; the goal "
+          f"of 20 x the write limit is below the floor of {floor:.1f} x) {load()}", flush=True)
     print("smoothness_2000 " + " ".join(f"{k}={v:.2e}" for k, v in smoothness(f).items()), flush=True)
     # where the time goes: the steps of smoothness() one by one, each against the same write limit
     from nodes.geometry import _certify
@@ -179,6 +207,8 @@ def bench_panel_table(repeats: int, M: int = 500) -> None:
     report("panel_table_vs_write", tw, tb, 10.0)
     tf, tb = best_pair(arithmetic_floor(PANEL_PASSES, (M - 1) ** 2), write_limit(*specs), repeats)
     print(f"panel_table_floor_vs_write={tf / tb:.2f} ({PANEL_PASSES} numpy passes per patch) {load()}", flush=True)
+    print(f"panel_table_vs_floor={tw / tf:.2f} (the kernel against its {PANEL_PASSES} unavoidable passes) {load()}",
+          flush=True)
 
 
 def bench_blas(repeats: int, M: int = 2000) -> None:
