@@ -33,6 +33,9 @@ the machine's load average while it ran.
   ``panel_table_vs_floor``: each kernel against its own floor of
   unavoidable passes, same run: what is left to gain in numpy.
 
+* ``lelievre_blas_1_vs_2``: the matrix products of the transform (the
+  star-shape check's) with one OpenBLAS thread vs two (threadpoolctl).
+
 Read ``smoothness_vs_write`` with its floors: the 210 unavoidable passes
 alone cost about 24-26 x the write limit on a quiet machine, so its goal
 of 20 cannot be met by numpy array passes at all.  The kernel
@@ -43,8 +46,6 @@ flat rows, the Newton step) and the blocks' working set (about 30 planes
 of 16k doubles: level-3 cache, not level 2; smaller blocks cost more in
 numpy calls per element than they gain).  ``panel_table_vs_write`` reads
 the same way against ``panel_table_floor_vs_write``.
-* ``lelievre_blas_1_vs_2``: the matrix products of the transform (the
-  star-shape check's) with one OpenBLAS thread vs two (threadpoolctl).
 
 Each is the best of ``--repeats`` runs (after a warm-up), interleaved with its
 baseline so that both see the same machine load.  Peak memory: about 1.5 GB
