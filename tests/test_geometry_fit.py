@@ -513,6 +513,32 @@ def test_a_far_pin_moves_the_surface_without_folding_it():
         assert res.converged and not res.pins_short and not F.fit_messages(res)
 
 
+def test_a_step_stops_short_of_the_star_barrier():
+    """A step that would turn a face over (or run deep into the barrier) is shortened along its direction until
+    every face keeps a fraction of its star measure; a step that stays clear of the barrier is taken whole."""
+    target = roof(37, 29)
+    M, N = 7, 6
+    cold = F.fit(target, M, N)
+    lvl = _level(target, M, N, F.FitWeights(), np.zeros((0, 5)), 0.0)
+    x = cold.x
+    orient = lvl.orientation(x)
+    s0 = lvl.star_measure(x, orient)
+    assert (s0 > 0).all()
+    # a step that turns the u-generator back between u_2 and u_3: face row 2 folds
+    step = np.zeros_like(x)
+    _, u, _ = F._unpack(x, M, N)
+    step[3 + 3 * 3:3 + 3 * 4] = 2.5 * (u[2] - u[3])
+    assert F._has_singular(x + step, M, N)  # negative control: the whole step folds the net
+    short = lvl.step_limit(x, step, orient)
+    t = float(short @ step) / float(step @ step)
+    assert 0 < t < 1 and np.allclose(short, t * step)
+    floor = F._STEP_FRACTION * np.minimum(s0, F._STAR_TAU)
+    assert (lvl.star_measure(x + short, orient) >= floor).all() and not F._has_singular(x + short, M, N)
+    assert (lvl.star_measure(x + 2 * short, orient) < floor).any()  # and no longer than it must be
+    small = 1e-3 * step
+    assert lvl.step_limit(x, small, orient) is small
+
+
 def test_a_pin_beyond_reach_stops_short_of_a_fold_and_says_so():
     """Vertex (5, 4) pinned beyond (7, 4) with (6, 4) and (7, 4) held: the row would have to turn back on
     itself, which only a folded net does.  The fit stops short (unfolded, exactly smooth) and names the pins."""

@@ -130,6 +130,8 @@ Larger nets: fit a coarser one and refine it (sec. 3.4, :func:`~nodes.geometry.r
 
 _MAX_BOUNDARY_SAMPLES = 600
 _COARSE_GAIN = 1e-2  # a coarse stage stops when an iteration could gain less than 1 % of its rms
+_STEP_FRACTION = 0.25  # a step keeps every face's star measure above this fraction of min(its value, tau)
+_STEP_HALVINGS = 12  # at most, a step is halved this often to keep to it
 _STAR_TAU = 0.05  # the barrier on the co-normal stars acts below this normalised determinant
 _SLOT_I = np.array([0, 1, 0, 1])  # the vertices of a patch: (0, 0), (1, 0), (0, 1), (1, 1)
 _SLOT_J = np.array([0, 0, 1, 1])
@@ -745,6 +747,34 @@ class _Level:
         sigma = 1.0 if (D > 0).sum() >= (D < 0).sum() else -1.0
         return sigma, sigma * D <= 0
 
+    def star_measure(self, x: np.ndarray, orient) -> np.ndarray:
+        """s = sigma det(n_ij, du_i, dv_j) / (|n| |du| |dv|) of every face not turned over at the start (see
+        :meth:`_star`): what the barrier keeps positive."""
+        _, u, v = _unpack(x, self.m, self.n)
+        nn = u[:-1, None, :] + v[None, :-1, :]
+        du, dv = (u[1:] - u[:-1])[:, None, :], (v[1:] - v[:-1])[None, :, :]
+        D = _determinants(u, v)
+        P = np.linalg.norm(nn, axis=-1) * np.linalg.norm(du, axis=-1) * np.linalg.norm(dv, axis=-1)
+        sigma, hinge = orient
+        return (sigma * D / np.maximum(P, 1e-300))[~hinge]
+
+    def step_limit(self, x: np.ndarray, step: np.ndarray, orient) -> np.ndarray:
+        """``step`` halved (its direction kept) until no face's star measure falls below ``_STEP_FRACTION`` of
+        its value at x or of the barrier's threshold, whichever is less: the fraction-to-the-boundary rule of
+        interior-point methods.  A step never runs far past the barrier it is modelled on: one that folds the
+        net would be refused, and each refusal doubled the damping's growth (Nielsen), so a drag that brings a
+        face near singular crept on for iterations at a damping many orders too high."""
+        s0 = self.star_measure(x, orient)
+        if not len(s0):
+            return step
+        floor = _STEP_FRACTION * np.minimum(s0, _STAR_TAU)
+        t = 1.0
+        for _ in range(_STEP_HALVINGS):
+            if (self.star_measure(x + t * step, orient) >= floor).all():
+                break
+            t *= 0.5
+        return step if t == 1.0 else t * step
+
     def _star(self, u, v, orient=None):
         """Co-normals kept star-shaped, no singular faces (fig. 3): a barrier on s = det(n_ij, du_i, dv_j) /
         (|n| |du| |dv|) in the orientation ``orient`` (of the start; default of u, v).
@@ -1083,7 +1113,7 @@ class _SolveState:
 
 
 def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance: float, stage: str, callback=None,
-                         gradient=None, refresh=None, warm: _SolveState | None = None):
+                         gradient=None, refresh=None, warm: _SolveState | None = None, limit=None):
     """Minimise 0.5 |r(x)|^2: (x, terms, iterations, converged, state).
 
     An iteration forms the normal equations at x, then tries damped steps
@@ -1158,6 +1188,8 @@ def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance
             if step is None and m.age:  # a kept model that is not definite: the normal equations at this point
                 break
             if step is not None:
+                if limit is not None:
+                    step = limit(x, step)
                 pred = -float(g @ step) - 0.5 * float(step @ G @ step)
                 try:
                     trial = evaluate(x + step)
@@ -1240,7 +1272,8 @@ class _Solver:
         x, terms, its, ok, state = _levenberg_marquardt(
             evaluate, lvl.normal_kept, x0, max_iterations=self.max_iterations,
             tolerance=self.tolerance if tolerance is None else tolerance, stage=stage, callback=self.callback,
-            gradient=lvl.gradient, refresh=lvl.refresh, warm=warm)
+            gradient=lvl.gradient, refresh=lvl.refresh, warm=warm,
+            limit=lambda x, step: lvl.step_limit(x, step, orient))
         self.iterations += its
         if state is not None:
             self.states[(m, n)] = state
