@@ -85,7 +85,8 @@ def _window(app, interactive: bool):
 
 
 def _idle(w) -> bool:
-    return not (w._eval_timer.isActive() or w.evaluation.busy or w.previews.busy)
+    return not (w._eval_timer.isActive() or w.evaluation.busy or w.previews.busy
+                or (w.plots is not None and w.plots.pending))
 
 
 def _spin(app, until, timeout: float = 120.0) -> None:

@@ -777,7 +777,8 @@ class QtMainWindow(QMainWindow):
             if not self.previews.wait(max(0.0, deadline - time.monotonic())):
                 return False
             QApplication.processEvents()
-            if not self._eval_timer.isActive() and not self.evaluation.busy and not self.previews.busy:
+            if (not self._eval_timer.isActive() and not self.evaluation.busy and not self.previews.busy
+                    and not (self.plots is not None and self.plots.pending)):  # curves applied in the next turns
                 return True
             if time.monotonic() > deadline:
                 return False
@@ -874,6 +875,8 @@ class QtMainWindow(QMainWindow):
     def _on_busy(self, busy: bool) -> None:
         if self.viewport is not None:
             self.viewport.set_busy(busy or self.previews.busy)
+        if self.plots is not None:
+            self.plots.set_busy(busy or self.previews.busy)
         if busy:
             self._progress_timer.start()  # "evaluating…" and the bar show only for an evaluation that lasts
         else:
@@ -1029,6 +1032,8 @@ class QtMainWindow(QMainWindow):
                                   budget=self.preview_budgets().get(node_id))
             if self.viewport is not None:
                 self.viewport.set_busy(True)
+            if self.plots is not None:
+                self.plots.set_busy(True)
 
     def _preview_share(self) -> int:
         """How many nodes share the 3D view's budget: those whose eye is open (exports aside)."""
@@ -1079,6 +1084,8 @@ class QtMainWindow(QMainWindow):
             got["curves"] = preview.token
 
     def _on_previews_idle(self) -> None:
+        if self.plots is not None and not self.evaluation.busy:
+            self.plots.set_busy(False)
         if self.viewport is not None and not self.evaluation.busy:
             self.viewport.set_busy(False)
             self.viewport.settle()

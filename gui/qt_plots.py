@@ -24,7 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QRectF
+from PySide6.QtCore import QRectF, QTimer
 from PySide6.QtWidgets import QGraphicsItem, QTabWidget, QVBoxLayout, QWidget
 
 from gui.visuals import CONORMAL_COLOR, LINES_COLOR, NET_COLOR, POLYLINE_COLOR
@@ -48,6 +48,8 @@ SMOOTH_POINTS = 2_000
 MAX_SYMBOLS = 200
 #: a plot that follows its curves re-frames them when they leave the view or fill less of it than this
 REFRAME_FILL = 0.6
+#: while the studio is busy, new curves wait for its end at most this long (then what there is is shown)
+BUSY_DEFER_MS = 1000
 
 # (plot name, curve label or None, x, y, pen colour, symbol or None); x and y may hold NaN gaps
 Curve = tuple[str, str, np.ndarray, np.ndarray, str, str | None]
@@ -209,6 +211,38 @@ class QtPlots(QWidget):
         self._bounds: dict[int, tuple[float, float, float, float] | None] = {}   # id(curve) -> its data's box
         self.sweep_item: pg.PlotDataItem | None = None
         self.node_label = lambda node_id: node_id
+        self.busy = False
+        self._pending: dict[str, list] = {}   # node id -> curves waiting for the end of a busy spell
+        self._apply_timer = QTimer(self)       # applies them, one node per turn of the event loop
+        self._apply_timer.setSingleShot(True)
+        self._apply_timer.setInterval(0)
+        self._apply_timer.timeout.connect(self._apply_pending)
+        self._defer_timer = QTimer(self)
+        self._defer_timer.setSingleShot(True)
+        self._defer_timer.setInterval(BUSY_DEFER_MS)
+        self._defer_timer.timeout.connect(self._apply_timer.start)
+
+    # ------------------------------------------------------------------ busy spells
+    def set_busy(self, busy: bool) -> None:
+        """While the studio evaluates or builds previews, new curves wait for its end (at most
+        :data:`BUSY_DEFER_MS`) and are then applied one node per turn.
+
+        pyqtgraph paints in Python: next to a worker thread building previews it gets the interpreter
+        half the time, and every node's curves would repaint the plot; at the end, the plot is painted
+        once for all of them, alone.
+        """
+        self.busy = bool(busy)
+        if not self.busy and self._pending:
+            self._defer_timer.stop()
+            self._apply_timer.start()
+
+    def _apply_pending(self) -> None:
+        if not self._pending:
+            return
+        node_id = next(iter(self._pending))
+        self._show_curves_now(node_id, self._pending.pop(node_id))
+        if self._pending:
+            self._apply_timer.start()
 
     # ------------------------------------------------------------------ nodes
     def show_values(self, node_id: str, values: dict) -> None:
@@ -221,6 +255,25 @@ class QtPlots(QWidget):
         New curves re-frame their plot; new points keep the view while they stay in it and fill it
         (see :meth:`_frame`), and a view the user zoomed or panned is kept.
         """
+        if self.busy:
+            self._pending[node_id] = curves
+            if not self._defer_timer.isActive():
+                self._defer_timer.start()
+            return
+        self._pending.pop(node_id, None)
+        self._show_curves_now(node_id, curves)
+
+    @property
+    def pending(self) -> bool:
+        """Whether curves wait to be shown (the end of a busy spell, or the next turns)."""
+        return bool(self._pending)
+
+    def flush(self) -> None:
+        """Apply the curves waiting for the end of a busy spell now."""
+        while self._pending:
+            self._apply_pending()
+
+    def _show_curves_now(self, node_id: str, curves: list) -> None:
         old = self._items.get(node_id, [])
         same = len(old) == len(curves) and all(
             plot == c[0] and item.opts.get("name") == self._legend(node_id, c[1]) and item.opts["pen"].color().name()
@@ -311,6 +364,7 @@ class QtPlots(QWidget):
 
     def remove_node(self, node_id: str, *, frame: bool = True) -> None:
         """Remove a node's curves (no error if it has none); the plots that follow their curves frame the rest."""
+        self._pending.pop(node_id, None)
         removed = self._items.pop(node_id, [])
         for plot, item in removed:
             self.plots[plot].removeItem(item)
