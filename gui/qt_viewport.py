@@ -1151,9 +1151,11 @@ class QtViewport(QWidget):
         self.rendered.emit()
 
     def render_now_if_due(self) -> None:
-        """Render now if a render is scheduled (to share one repaint of the window with other changes)."""
+        """Render now if a render is scheduled (to share one repaint of the window with other changes);
+        a frame that brings new props first draws them over turns (:meth:`_prime_new_props`), as
+        every scheduled frame does."""
         if self._timer.isActive():
-            self.render()
+            self._on_render_timer()
 
     def set_busy(self, busy: bool) -> None:
         """While the studio evaluates or builds previews, changes wait for one frame at the end

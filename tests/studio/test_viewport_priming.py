@@ -58,3 +58,14 @@ def test_one_new_prop_is_drawn_with_its_frame(viewport):
     vp._timer.stop()
     vp._on_render_timer()
     assert vp.render_count == frames + 1
+
+
+def test_a_frame_rendered_now_if_due_primes_its_new_props_first(viewport, qtbot):
+    vp = viewport
+    vp.show_values("net", {"net": _net()})          # several new props: a frame is due
+    vp.schedule_render()
+    assert vp._timer.isActive()
+    vtk, frames = vp.vtk_renders, vp.render_count
+    vp.render_now_if_due()                          # (when the evaluation's end repaints the window)
+    assert vp.vtk_renders > vtk and vp.render_count == frames   # new props drawn alone, the frame next turn
+    qtbot.waitUntil(lambda: vp.render_count > frames, timeout=5000)
