@@ -29,7 +29,7 @@ import itertools
 import sys
 import threading
 from collections import OrderedDict
-from collections.abc import Hashable
+from collections.abc import Hashable, Iterator
 from typing import Any
 
 __all__ = ["Cache", "sizeof", "DEFAULT_BUDGET"]
@@ -130,6 +130,24 @@ class Cache:
         if k == new and len(self._keys) > self.KEY_LIMIT:
             self._forget_keys()[signature] = k
         return k
+
+    def key_table(self) -> tuple[dict, Iterator[int]]:
+        """The signature table and the key counter behind :meth:`key`, for a loop that interns many
+        signatures: ``table.setdefault(signature, next(counter))`` is :meth:`key` without a call, and a
+        key other than the one just drawn was there before. Call :meth:`trim_keys` when done.
+
+        >>> c = Cache()
+        >>> table, counter = c.key_table()
+        >>> k = table.setdefault((b"t", 1), next(counter))
+        >>> c.key((b"t", 1)) == k
+        True
+        """
+        return self._keys, self._next_key
+
+    def trim_keys(self) -> None:
+        """Forget the signatures of results no longer stored once :data:`KEY_LIMIT` are known."""
+        if len(self._keys) > self.KEY_LIMIT:
+            self._forget_keys()
 
     def head_key(self, head: tuple) -> int:
         """The key of a node's *head* (its type, params and mode), to build signatures from: equal heads

@@ -88,7 +88,7 @@ import numbers
 import struct
 import threading
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -482,6 +482,7 @@ class _Plan:
             ctx.__dict__.update(base_ctx)
             ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
             ctx.signature_token = sig.token
+            ctx._cancel = ev._cancel_box
             ctx.ledger = None if ev._own_ledger else ev._ledger  # charged by check_size inside subgraphs
             ctx.subgraph_ledger = ev._ledger  # what a subgraph instance hands to its file's evaluator
             e.ctx = ctx
@@ -623,6 +624,25 @@ class _Flag:
         self._on = True
 
 
+class _CancelBox:
+    """The cancel event of every context of an evaluator: the running request's (set once per evaluation,
+    not once per node); ``is_set`` and ``set`` like a ``threading.Event``."""
+
+    __slots__ = ("current",)
+
+    def __init__(self):
+        self.current = None
+
+    def is_set(self) -> bool:
+        c = self.current
+        return c is not None and c.is_set()
+
+    def set(self) -> None:
+        c = self.current
+        if c is not None:
+            c.set()
+
+
 class _AnyEvent:
     """Set when any of its events is set (a request's own event and the caller's)."""
 
@@ -630,6 +650,10 @@ class _AnyEvent:
 
     def __init__(self, *events):
         self.events = tuple(e for e in events if e is not None)
+
+    @property
+    def _on(self) -> bool:  # read between nodes, like a _Flag's
+        return self.is_set()
 
     def is_set(self) -> bool:
         for e in self.events:
@@ -753,7 +777,11 @@ class Evaluator:
         self._absorbed_snap: _Snapshot | None = None
         self._dirty: set[int] = set()  # nodes to visit: their own inputs changed, or never evaluated
         self._pending: dict = {}  # key -> (result, bytes) for the cache, stored when the evaluation ends
-        self._queued: set[int] = set()  # the nodes queued in the running evaluation
+        self._queued: list[int] = []  # per node: the number of the evaluation that queued it last
+        self._generation = 0  # the evaluations' numbers
+        self._cancel_box = _CancelBox()  # every context's cancel event: the running request's
+        self._key_table: dict = {}  # the cache's signature table and key counter, per evaluation
+        self._key_counter: Iterator[int] = itertools.count()
         self._states_view: _States | None = None  # the states view handed out last
         self._stale_memo: tuple = (frozenset(), set())
         self._export_info: dict[str, tuple] = {}
@@ -911,6 +939,7 @@ class Evaluator:
         self._slots = slots
         self._params = list(params)
         self._view = (plan, slots)  # read together by values() on other threads
+        self._queued = [0] * len(slots)
         self._dirty = set(range(len(slots)))
         self._export_info = {k: v for k, v in self._export_info.items() if k in plan.index}
 
@@ -989,30 +1018,29 @@ class Evaluator:
             heap = sorted(dirty.intersection(need_s))
         else:
             heap = [i for i in need_t if i in dirty]
-        queued = self._queued  # kept and cleared, not made per evaluation
-        queued.update(heap)
-        if nxt >= 0:
-            queued.add(nxt)
+        queued = self._queued  # a mark per node: the evaluation's number when it is queued (never cleared)
+        gen = self._generation = self._generation + 1
+        initial = (nxt,) if nxt >= 0 else tuple(heap)  # the dirty nodes visited: no longer dirty after
+        for i in initial:
+            queued[i] = gen
         events = self.events
         listening = events.any_listeners()  # no payloads built when nobody listens
         emit_state = listening and events.has_listeners("node_state")
         emit_prog = listening and events.has_listeners("progress")
+        emit = emit_state or emit_prog
         if listening and events.has_listeners("evaluation_started"):
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
+        self._cancel_box.current = cancel  # what every context's check_cancelled reads
+        self._key_table, self._key_counter = self.cache.key_table()
         run_node = self._run_node
-        own = cancel if type(cancel) is _Flag else None  # the request's own flag: read, not called
-        is_set = cancel.is_set if cancel is not None and own is None else None
         pop, push = heapq.heappop, heapq.heappush
         pending = self._pending  # results for the cache by key, stored together at the end
         done = 0
         cancelled = False
+        i, r = -1, _SAME
         try:
             while nxt >= 0 or heap:
-                if own is not None:
-                    if own._on:
-                        cancelled = True
-                        break
-                elif is_set is not None and is_set():
+                if cancel._on:  # between nodes
                     cancelled = True
                     break
                 if nxt >= 0:
@@ -1024,17 +1052,15 @@ class Evaluator:
                 if over is not None and i in over:
                     r = self._settle(s, _ERR, (over[i],), e.id)
                 else:
-                    r = run_node(e, s, P[i], cancel)
+                    r = run_node(e, s, P[i])
                     if not r:
                         cancelled = True
-                        dirty.add(i)  # cancelled inside its compute: still to do
                         break
-                dirty.discard(i)
                 if r == _CHANGED:
                     for j in e.succ:  # what this node gives changed: its successors look again
-                        if every or j in need_s:
-                            if j not in queued:
-                                queued.add(j)
+                        if queued[j] != gen:
+                            if every or j in need_s:
+                                queued[j] = gen
                                 if nxt < 0 and (not heap or j < heap[0]):
                                     nxt = j
                                 elif nxt >= 0 and j < nxt:
@@ -1042,22 +1068,27 @@ class Evaluator:
                                     nxt = j
                                 else:
                                     push(heap, j)
-                        else:
-                            dirty.add(j)
-                done += 1
-                if emit_state:
-                    events.emit("node_state", node_id=e.id, state=s.state)
-                if emit_prog:
-                    events.emit("progress", done=done, total=done + len(heap) + (nxt >= 0), node_id=e.id)
+                            else:
+                                dirty.add(j)
+                if emit:  # observers see each node's state as it is settled
+                    dirty.discard(i)
+                    done += 1
+                    if emit_state:
+                        events.emit("node_state", node_id=e.id, state=s.state)
+                    if emit_prog:
+                        events.emit("progress", done=done, total=done + len(heap) + (nxt >= 0), node_id=e.id)
         finally:
             if pending:
                 self.cache.put_many(pending)
                 pending.clear()
-            queued.clear()
+            self.cache.trim_keys()
+            dirty.difference_update(initial)
         if cancelled:
-            dirty.update(heap)  # the node cancelled is still dirty, and the ones queued behind it
+            dirty.update(heap)  # the nodes queued behind the cancel are still to do
             if nxt >= 0:
                 dirty.add(nxt)
+            if not r:
+                dirty.add(i)  # cancelled inside its compute: still to do
         elif not dirty:
             dirty.clear()  # an emptied set keeps its table: iterating it would cost what it once held
         self.last_cancelled = cancelled
@@ -1066,7 +1097,7 @@ class Evaluator:
             events.emit("evaluation_finished", states=result)
         return result
 
-    def _run_node(self, e: _Entry, s: _Slot, pe: tuple, cancel) -> int:
+    def _run_node(self, e: _Entry, s: _Slot, pe: tuple) -> int:
         """Bring node ``e`` up to date (every evaluation mode goes through here).
 
         Returns ``_CANCELLED`` (0: cancelled inside its compute), ``_SAME`` when
@@ -1080,39 +1111,42 @@ class Evaluator:
         gather the inputs (a linked value a param refuses is an error) and
         bypass or compute. A computed result equal to the previous one keeps
         its output key.
+
+        A slot holds an output key only while it succeeds (``code <= _WARN``): a
+        source without one has failed, is blocked or was never evaluated.
         """
         params, pkey, bypass = pe
         if e.static_error is not None and not bypass:  # its own fault first: a missing type, an unlinked input
             return self._settle(s, _ERR, (e.static_error,), e.id)
-        ins = s.ins
-        if ins:
-            if len(ins) == 1:
-                src = ins[0][1]
-                if src.code > _WARN or src.out_key is None:
-                    return self._blocked(s, ins[0][4], src)
-            else:
-                for _, src, _, _, si, _ in ins:
-                    if src.code > _WARN or src.out_key is None:
-                        return self._blocked(s, si, src)
         # the head (type key, params key, bypass) as one key, interned once per params entry and plan
         if s.hpe is pe:
             head = s.head
         else:
             head = s.head = self.cache.head_key((e.type_key, pkey, bypass))
             s.hpe = pe
+        ins = s.ins
         sig: Any
         if not ins:
             sig = head  # the head is the whole signature: its key is the result's key
         elif len(ins) == 1:
-            sig = (head, src.out_key)
+            src = ins[0][1]
+            sk = src.out_key
+            if sk is None:
+                return self._blocked(s, ins[0][4], src)
+            sig = (head, sk)
         else:
+            for _, src, _, _, si, _ in ins:
+                if src.out_key is None:
+                    return self._blocked(s, si, src)
             sig = (head, *[i[1].out_key for i in ins])
-        if sig == s.sig and e.reusable and s.code != _STALE and (not e.is_export or self._export_fresh(e)):
-            return self._reuse(s)
+        if sig == s.sig and e.reusable and (not e.is_export or self._export_fresh(e)):
+            return self._reuse(s)  # (a slot that never ran has no signature)
         if e.shared:
             # a hit from the cache, or computed earlier in this evaluation (an identical node)
             if ins:
-                k, hit = self.cache.lookup(sig, self._pending)
+                new = next(self._key_counter)
+                k = self._key_table.setdefault(sig, new)  # Cache.key_table: one hash of the signature
+                hit = None if k == new else self.cache.entry(k, self._pending)
             else:
                 k, hit = head, self.cache.entry(head, self._pending)
             if hit is not None:
@@ -1146,17 +1180,13 @@ class Evaluator:
             msgs = ("bypassed",) + tuple(f"bypassed: no input passes a value to output {o!r}"
                                          for o in e.out_names if o not in res)
             return self._settle(s, _OK, msgs, None, k, _out_key(s, k, res), res, sig)
-        # compute
+        # compute (the context's warnings and files written are emptied after they are read)
         ctx = e.ctx
-        ctx._cancel = cancel
-        if ctx.warnings:
-            ctx.warnings = []
-        if ctx.written:
-            ctx.written = []
         t0 = _perf()
         try:
             res = e.compute(ctx, **values)
         except Cancelled:
+            ctx.warnings, ctx.written = [], []
             return _CANCELLED
         except NodeError as exc:
             return self._failed(e, s, str(exc) or type(exc).__name__, k, sig, _perf() - t0)
@@ -1165,35 +1195,33 @@ class Evaluator:
             return self._failed(e, s, f"{type(exc).__name__}: {exc}", k, sig, _perf() - t0)
         dt = _perf() - t0
         out1 = e.out1
-        if type(res) is not dict:
-            return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
-        if out1 is not None:  # one output (the common case): its value, read once
-            if len(res) != 1 or out1 not in res:
+        if out1 is not None and type(res) is dict and len(res) == 1:  # one output (the common case): read once
+            v = res.get(out1, _MISSING)
+            if v is _MISSING:
                 return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
-            v = res[out1]
-        elif res.keys() != e.out_set:
+        elif type(res) is not dict or res.keys() != e.out_set:
             return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
         s.computed += 1
         # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
         # without successors has nothing to cut off (a link added later finds a fresh key: a miss, never wrong)
-        old = s.outs
-        if old is None or not e.succ or s.out_key is None:
+        old: Any = s.outs  # a dict whenever the slot holds an output key
+        ok = s.out_key
+        if ok is None or not e.succ:
             out_key = k
         elif out1 is not None and len(old) == 1:  # compared inline
             o = old.get(out1, _MISSING)
             if v is o:
-                out_key = s.out_key
+                out_key = ok
             elif type(v) is float and type(o) is float:  # equal, zeros of the same sign (NaN never equal)
-                out_key = (s.out_key if v == o and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o))
-                           else k)
+                out_key = ok if v == o and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o)) else k
             else:
-                out_key = s.out_key if _same(v, o) else k
+                out_key = ok if _same(v, o) else k
         else:
             out_key = _out_key(s, k, res)
-        r = _CHANGED if out_key != s.out_key or s.code > _WARN else _SAME  # a success: root is None
         warns = ctx.warnings
         if warns:
             warns = tuple(warns)
+            ctx.warnings = []
             s.code = _WARN
         else:
             warns = ()
@@ -1208,6 +1236,8 @@ class Evaluator:
             self._pending[k] = (res, warns, out_key, nb)  # into the cache when the evaluation ends
         elif e.is_export:
             self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
+        if ctx.written:
+            ctx.written = []
         # one store a line: a multiple assignment of more than three builds and unpacks a tuple
         s.msgs = warns
         s.time = dt
@@ -1218,10 +1248,12 @@ class Evaluator:
         s.out_key = out_key
         s.outs = res
         s.sig = sig
-        return r
+        # a success: changed when its output key did (a failure before had none)
+        return _SAME if out_key == ok else _CHANGED
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float) -> int:
         s.computed += 1
+        e.ctx.warnings, e.ctx.written = [], []
         return self._settle(s, _ERR, (err,), e.id, k, sig=sig, time=dt)
 
     def _over_budget(self, e: _Entry, work: int) -> str:

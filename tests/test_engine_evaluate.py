@@ -454,6 +454,45 @@ def test_export_refuses_path_outside_out_dir(g, tmp_path):
     assert not (tmp_path / "escape.txt").exists()
 
 
+def test_warnings_of_a_failed_or_cancelled_compute_do_not_carry_over(reg):
+    class WarnThenFail(Node):
+        type_id = "t.warn_then_fail"
+        params = (Param("mode", "choice", "warn", choices=("warn", "fail", "cancel", "quiet")),)
+        outputs = (Out("value", "float"),)
+
+        def compute(self, ctx, mode):
+            if mode != "quiet":
+                ctx.warn(f"mode {mode}")
+            if mode == "fail":
+                raise NodeError("asked to fail")
+            if mode == "cancel":
+                ev.cancel()
+                ctx.check_cancelled()
+            return {"value": 1.0}
+
+    reg.register(WarnThenFail)
+    g = Graph(reg)
+    g.add_node("t.warn_then_fail", "w")
+    ev = Evaluator(g)
+    assert ev.evaluate()["w"].messages == ["mode warn"]
+    for mode in ("fail", "cancel"):
+        g.set_param("w", "mode", mode)
+        st = ev.evaluate()["w"]
+        assert (st.messages == ["asked to fail"] if mode == "fail" else st.status == "stale" and ev.last_cancelled)
+        g.set_param("w", "mode", "quiet")
+        st = ev.evaluate()["w"]
+        assert st.status == "ok" and st.messages == [], (mode, st)
+
+
+def test_a_node_state_observer_reads_the_node_settled(g):
+    diamond(g)
+    ev = Evaluator(g)
+    seen = []
+    ev.events.connect("node_state", lambda node_id, state: seen.append((node_id, ev.state(node_id).status)))
+    ev.evaluate()
+    assert seen and all(status == "ok" for _, status in seen), seen
+
+
 def test_evaluation_events(g):
     diamond(g)
     ev = Evaluator(g)
