@@ -6,7 +6,8 @@ in one process, interleaved, best of several rounds:
 
 * ``plain``: the same 1000 ``compute`` calls in a Python loop (the work itself, no engine);
 * ``floor``: what the engine must do per node at the least, in a bare loop: validate the
-  linked value, call ``compute`` with its inputs by name, time it, check its outputs, key its
+  linked value (a finite float passes the unbounded float param without a call, as in the
+  engine), call ``compute`` with its inputs by name, time it, check its outputs, key its
   signature (``Cache.key`` of the head's key and the input's key) and keep the result for the
   cache — the limit of this design; its cache is kept from run to run, as the engine's is;
 * ``engine``: the first node's param changed, evaluate: every node gets a new key, misses the
@@ -89,6 +90,7 @@ def floor_loop(n: int, cache: Cache) -> float:
     """
     nodes = [Add() for _ in range(n)]
     spec = Add.params[0]  # the linked param 'a'
+    assert spec.kind == "float" and spec.min is None and spec.max is None
     outs = frozenset(o.name for o in Add.outputs)
     head = cache.head_key((hashlib.blake2b(b"math.add", digest_size=16).digest(), (1.0,), False))
     perf = time.perf_counter
@@ -96,7 +98,8 @@ def floor_loop(n: int, cache: Cache) -> float:
     t0 = perf()
     x, key = 0.0, next(_FLOOR_RUN)  # a new first key each run: all misses, as in the engine's run
     for node in nodes:
-        values = {"a": spec.validate(x), "b": 1.0}
+        # a finite float passes an unbounded float param as it is (the engine checks it so, inline)
+        values = {"a": x if type(x) is float and x - x == 0.0 else spec.validate(x), "b": 1.0}
         ta = perf()
         res = node.compute(None, **values)
         dt = perf() - ta
