@@ -34,6 +34,11 @@ Lines (``name=value``, then the figures behind it and the load average):
   a sweep's variants run in one process): the picture once VTK is imported and
   the thread's render window (its EGL context, Mesa's driver, the compiled
   shaders) is made, beside the first run's in that process and their ratio.
+  ``picture_17_parts``: where a fresh process's first picture of the same
+  net and mesh goes (``render_image`` and the PNG writer called directly):
+  ``import_s`` (VTK's modules), ``render_s`` (the render window and its EGL
+  context, the scene, the first render at twice the size and its read-back),
+  ``filter_s`` (the filter down), ``png_s``.
 * ``flagship_257_s``, ``flagship_257_rss_gib`` (``--flagship``, takes about a
   minute or more): the shipped ``examples/thomsen.json`` through the
   ``hyparflow`` console script in a subprocess with ``--set u_count=257
@@ -264,6 +269,36 @@ print(json.dumps(seconds))
 """
 
 
+_PARTS = r"""
+import io, json, time
+from nodes import render
+from nodes.geometry import bilinear_mesh, lelievre, thomsen_type1
+from nodes.types import Mesh
+from nodes.writers import write_png
+f = lelievre(thomsen_type1(0.6, u_count=17, v_count=17))  # the flagship's net and its mesh (k = 8)
+mesh = Mesh(*bilinear_mesh(f, 8), grid_shape=(129, 129))
+marks = {}
+t = time.perf_counter()
+render.import_vtk()
+marks["import_s"] = time.perf_counter() - t
+down = render._downsample
+def timed(*args):
+    t = time.perf_counter()
+    try:
+        return down(*args)
+    finally:
+        marks["filter_s"] = time.perf_counter() - t
+render._downsample = timed
+t = time.perf_counter()
+image = render.render_image(mesh=mesh, net=f, width=1200, height=900)
+marks["render_s"] = time.perf_counter() - t - marks.get("filter_s", 0.0)
+t = time.perf_counter()
+write_png(io.BytesIO(), image)
+marks["png_s"] = time.perf_counter() - t
+print(json.dumps(marks))
+"""
+
+
 def bench_picture(tmp: Path) -> None:
     res, report = run_graph(FLAGSHIP, tmp / "p17")
     start = measured_run([sys.executable, "-c", "import numpy"])
@@ -274,6 +309,8 @@ def bench_picture(tmp: Path) -> None:
                                              str(tmp / "p17b")])["stdout"])
     print(f"picture_17_second_s={second:.3f} first_in_that_process_s={first:.3f} second_vs_first={second / first:.2f} "
           f"{load()}", flush=True)
+    parts = json.loads(measured_run([sys.executable, "-c", _PARTS])["stdout"])
+    print("picture_17_parts " + " ".join(f"{k}={v:.3f}" for k, v in parts.items()) + f" {load()}", flush=True)
 
 
 def bench_flagship_257(tmp: Path) -> None:
