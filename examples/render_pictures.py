@@ -24,7 +24,8 @@ os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 from graph_engine.evaluate import Evaluator  # noqa: E402
 from graph_engine.fileformat import load  # noqa: E402
 from nodes.export import atomic_write  # noqa: E402
-from nodes.render import render_image, write_png  # noqa: E402
+from nodes.render import render_image  # noqa: E402
+from nodes.writers import write_png  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 

@@ -61,7 +61,6 @@ __all__ = [
     "KEEP_WINDOW_PIXELS",
     "PIXELS_PER_CELL",
     "render_image",
-    "write_png",
 ]
 
 #: View directions (from the object towards the camera) and up vectors.
@@ -751,9 +750,3 @@ def _downsample(img: np.ndarray, width: int, height: int) -> np.ndarray:
 
     return np.asarray(Image.fromarray(np.ascontiguousarray(img)).resize((width, height), Image.BILINEAR))
 
-
-def write_png(file, image: np.ndarray) -> None:
-    """Write an (H, W, 3) uint8 picture as PNG to a path or an open binary file."""
-    from PIL import Image
-
-    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(file, format="PNG", optimize=False)

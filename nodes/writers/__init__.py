@@ -41,8 +41,11 @@ def write_npz(file, arrays: dict, *, check=None) -> None:
 
 
 def write_png(file, image: np.ndarray, *, check=None) -> None:
-    """An (H, W, 3) uint8 picture as PNG (zlib level 2: a 1200 x 900 picture in a third of level 6's time, 20 %
-    larger)."""
+    """An (H, W, 3) uint8 picture as PNG, the one PNG writer of hyparflow (pictures, the README's pictures).
+
+    zlib level 2 with Pillow's adaptive row filters: the flagship's 1200 x 900 picture in 54 ms and 513 kB, where
+    level 6 takes 143 ms for 406 kB and level 1 50 ms for 548 kB (other zlib strategies are slower and larger).
+    """
     from PIL import Image
 
     Image.fromarray(np.asarray(image, dtype=np.uint8)).save(file, format="PNG", optimize=False, compress_level=2)
