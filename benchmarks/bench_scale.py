@@ -38,7 +38,10 @@ Lines (``name=value``, then the figures behind it and the load average):
   net and mesh goes (``render_image`` and the PNG writer called directly):
   ``import_s`` (VTK's modules), ``render_s`` (the render window and its EGL
   context, the scene, the first render at twice the size and its read-back),
-  ``filter_s`` (the filter down), ``png_s``.
+  ``filter_s`` (the filter down), ``png_s``; ``render_cpu_s``: the CPU seconds of
+  the process's threads (Mesa's rasterizer threads included) during ``render_s``
+  (the filter's seconds taken off), which a busy machine stretches less than
+  the wall seconds.
 * ``flagship_257_s``, ``flagship_257_rss_gib`` (``--flagship``, takes about a
   minute or more): the shipped ``examples/thomsen.json`` through the
   ``hyparflow`` console script in a subprocess with ``--set u_count=257
@@ -289,9 +292,10 @@ def timed(*args):
     finally:
         marks["filter_s"] = time.perf_counter() - t
 render._downsample = timed
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 image = render.render_image(mesh=mesh, net=f, width=1200, height=900)
 marks["render_s"] = time.perf_counter() - t - marks.get("filter_s", 0.0)
+marks["render_cpu_s"] = time.process_time() - c - marks.get("filter_s", 0.0)
 t = time.perf_counter()
 write_png(io.BytesIO(), image)
 marks["png_s"] = time.perf_counter() - t
