@@ -191,15 +191,59 @@ def pinned_drag(steps: int, size: int = 17) -> None:
     print(f"fit_drag_pinned_goal_met={statistics.median(walls) <= 35 and max(cert) <= 1e-9 and not folds}")
 
 
+def live_drag(steps: int, live: int, size: int = 17) -> None:
+    """The same drag as :func:`pinned_drag` as the studio makes it: every step a live one (param
+    ``live_iterations``), then the release (the param back at 0: one converged solve from the last live step),
+    compared with a cold fit with the same pin."""
+    from nodes.geometry.analysis import smoothness
+
+    graph = load(ROOT / "examples" / "fit_roof.json")
+    ev = Evaluator(graph)
+    ev.evaluate(["roof"], run_exports=False)
+    mesh = ev.value("roof", "mesh")
+    params = dict(graph.node("fit").params, rows=size, columns=size)
+    values = {p.name: params.get(p.name, p.default) for p in Fit.params}
+    cache = Cache()
+    first = Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh, **values)
+    mid = size // 2
+    p0 = first["net"].points[mid, mid]
+    walls, its, cert = [], [], []
+    pins = []
+    for k in range(1, steps + 1):
+        pins = [[mid, mid, *(p0 + k * STUDIO_DRAG_STEP)]]
+        out, ms, _ = timed(lambda: Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh,
+                                                 **dict(values, pins=pins, live_iterations=live)))
+        walls.append(ms)
+        its.append(out["iterations"])
+        cert.append(max(smoothness(out["net"].points).values()))
+    out, release_ms, _ = timed(lambda: Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh,
+                                                     **dict(values, pins=pins)))
+    cold, cold_ms, _ = timed(lambda: Fit().compute(NodeContext("fit", "construct.fit", cache=Cache()), target=mesh,
+                                                   **dict(values, pins=pins)))
+    print(f"fit_drag_live_K={live}")
+    print(f"fit_drag_live_17x17_ms={statistics.median(walls):.1f}")
+    print(f"fit_drag_live_17x17_max_ms={max(walls):.1f}")
+    print("fit_drag_live_steps_ms=" + ",".join(f"{w:.0f}" for w in walls))
+    print("fit_drag_live_iterations=" + ",".join(str(i) for i in its))
+    print(f"fit_drag_live_certificate_max={max(cert):.1e}")
+    print(f"fit_drag_live_release_ms={release_ms:.1f}")
+    print(f"fit_drag_live_release_iterations={out['iterations']}")
+    print(f"fit_drag_live_release_cold_ms={cold_ms:.1f}")
+    print(f"ratio_drag_live_release_to_cold={release_ms / cold_ms:.2f}")
+    print(f"fit_drag_live_release_rms_minus_cold_m={out['rms'] - cold['rms']:.1e}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--drag-steps", type=int, default=10)
-    ap.add_argument("--pinned-drag-only", action="store_true", help="only the fit_drag_pinned_* lines")
+    ap.add_argument("--pinned-drag-only", action="store_true", help="only the fit_drag_pinned_* and _live_ lines")
+    ap.add_argument("--live", type=int, default=3, help="live_iterations of the live drag's steps")
     args = ap.parse_args(argv)
     if args.pinned_drag_only:
         print(f"loadavg={os.getloadavg()[0]:.2f}")
         pinned_drag(args.drag_steps)
+        live_drag(args.drag_steps, args.live)
         return 0
     mesh = roof_mesh()
     print(f"target_points={len(mesh.vertices)}")

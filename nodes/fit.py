@@ -17,6 +17,14 @@ iterations; a warm start that does not converge falls back to the cold start.
 No solve folds the net (a barrier keeps every co-normal star turned one way,
 fig. 3); pins that only a folded surface meets are held short, and the node
 warns, naming the vertex and how far short it stays.
+
+While a drag is in progress (param ``live_iterations`` = K > 0, which the
+studio's Drag Vertices sets for the moves of a drag and clears on release):
+at most K Levenberg-Marquardt iterations from the last solution, so a step
+costs a bounded time however far the pin moved; every iterate is an exactly
+smooth net (eq. 5), though not yet converged, and the node warns that it is
+following the drag. With the param back at 0 it converges as usual, from
+where the drag left it.
 """
 from __future__ import annotations
 
@@ -154,6 +162,9 @@ class Fit(Node):
         Param("tolerance", "float", 1e-5, min=1e-15, max=0.1,
               doc="stop when an iteration changes the rms by less than this fraction of the target's diagonal"),
         Param("warm_start", "bool", True, doc="start from this node's last solution when there is one"),
+        Param("live_iterations", "int", 0, min=0, max=100,
+              doc="while a drag is in progress: at most this many Levenberg-Marquardt iterations from the last "
+                  "solution (every iterate is an exactly smooth net, not yet converged); 0: converge as usual"),
         Param("pins", "rows", [], width=5, max_rows=MAX_PINS,
               doc="vertices placed by hand: rows [i, j, x, y, z], vertex f_ij held at (x, y, z); "
                   "a pin overrides a handle on its vertex"),
@@ -175,7 +186,8 @@ class Fit(Node):
 
     def compute(self, ctx, *, target, boundary=None, handles=None, corners=None, initial=None, rows, columns,
                 boundary_mode, plan_x_min, plan_y_min, plan_x_max, plan_y_max, weight_surface, weight_boundary,
-                weight_handles, fairness, spacing, min_ruling_angle, max_iterations, tolerance, warm_start, pins=()):
+                weight_handles, fairness, spacing, min_ruling_angle, max_iterations, tolerance, warm_start, pins=(),
+                live_iterations=0):
         tgt = target_of(ctx, target)
         curves = _polylines(boundary)
         if boundary_mode == "curves" and not curves:
@@ -216,7 +228,7 @@ class Fit(Node):
             res = kernel.fit(tgt, rows, columns, boundary=curves or None, boundary_mode=boundary_mode, plan=plan,
                              handles=h, corners=c4, pins=pn, initial=start, weights=weights,
                              min_ruling_angle=min_ruling_angle, max_iterations=max_iterations, tolerance=tolerance,
-                             callback=callback)
+                             live_iterations=live_iterations, callback=callback)
         except GeometryError as exc:
             msg = str(exc)
             for port in ("initial", "target", "boundary", "corners"):
@@ -225,9 +237,12 @@ class Fit(Node):
             raise NodeError(msg) from None
         if cache is not None:
             cache.put(key, res)
-        for msg in kernel.fit_messages(res, " m"):
+        if res.live:  # a pin not yet reached is the drag not yet followed, not a pin out of reach
+            ctx.warn(f"construct.fit: following the drag (param 'live_iterations' = {live_iterations}): "
+                     f"{res.iterations} iteration(s) from the last solution, not converged (rms {res.rms:.3g} m)")
+        for msg in ([] if res.live else kernel.fit_messages(res, " m")):
             ctx.warn(f"param 'pins': {msg}" if msg.startswith("the pin") else f"construct.fit: {msg}")
-        if not res.converged and not res.folded:
+        if not res.converged and not res.folded and not res.live:
             ctx.warn(f"construct.fit: stopped after max_iterations = {max_iterations} before the tolerance was met "
                      f"(rms {res.rms:.3g})")
         rep = res.report

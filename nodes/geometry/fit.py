@@ -1113,7 +1113,8 @@ class _SolveState:
 
 
 def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance: float, stage: str, callback=None,
-                         gradient=None, refresh=None, warm: _SolveState | None = None, limit=None):
+                         gradient=None, refresh=None, warm: _SolveState | None = None, limit=None,
+                         max_steps: int | None = None):
     """Minimise 0.5 |r(x)|^2: (x, terms, iterations, converged, state).
 
     An iteration forms the normal equations at x, then tries damped steps
@@ -1142,7 +1143,10 @@ def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance
     equations formed at its point.  ``warm``: the ``state`` of a solve of
     the same problem just before (a drag step after the last): its first
     iteration takes its kept part (refreshed at x0) and continues from its
-    damping.  ``state``: what this solve hands the next.
+    damping.  ``state``: what this solve hands the next.  ``max_steps``: stop
+    (not converged) as soon as the iteration of that number has taken its
+    step, without forming anything more (a live solve behind a moving mouse:
+    at most that many iterations).
     """
     terms = evaluate(x0)
     x, cost = np.array(x0, dtype=float), terms.cost
@@ -1161,6 +1165,8 @@ def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance
         return x, terms, iterations, ok, state
 
     while True:
+        if max_steps is not None and iterations >= max_steps:  # the bound, also after an iteration without a step
+            return done(False)
         if model is None:
             G, g, *rest = normal(terms)
             diag = rest[0] if rest else np.diag(G)
@@ -1202,6 +1208,8 @@ def _levenberg_marquardt(evaluate, normal, x0, *, max_iterations: int, tolerance
                     x, terms, cost = trial.x, trial, trial.cost
                     lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                     nu = 2.0
+                    if max_steps is not None and iterations >= max_steps:
+                        return done(False)
                     if rho >= 0.75 and refresh is not None and m.kept is not None and m.age + 1 < _KEPT_MODELS:
                         G1, g1 = refresh(terms, m.kept)
                         f1 = _factor_damped(G1, D, 1e-10)
@@ -1260,9 +1268,9 @@ class _Solver:
         return _gauge(TranslationalNet(u @ Bn.T, v @ Bn.T), A @ f0[0, 0] + b)
 
     def solve(self, x0: np.ndarray, m: int, n: int, stage: str, tolerance: float | None = None,
-              warm: _SolveState | None = None):
-        """(x, terms, converged) of Levenberg-Marquardt at size m x n (``warm``: see :func:`_levenberg_marquardt`;
-        the solve's own state is kept in ``states``)."""
+              warm: _SolveState | None = None, max_steps: int | None = None):
+        """(x, terms, converged) of Levenberg-Marquardt at size m x n (``warm``, ``max_steps``: see
+        :func:`_levenberg_marquardt`; the solve's own state is kept in ``states``)."""
         lvl = self.level(m, n)
         orient = lvl.orientation(x0)  # held: no step may fold the net
 
@@ -1272,7 +1280,7 @@ class _Solver:
         x, terms, its, ok, state = _levenberg_marquardt(
             evaluate, lvl.normal_kept, x0, max_iterations=self.max_iterations,
             tolerance=self.tolerance if tolerance is None else tolerance, stage=stage, callback=self.callback,
-            gradient=lvl.gradient, refresh=lvl.refresh, warm=warm,
+            gradient=lvl.gradient, refresh=lvl.refresh, warm=warm, max_steps=max_steps,
             limit=lambda x, step: lvl.step_limit(x, step, orient))
         self.iterations += its
         if state is not None:
@@ -1422,6 +1430,7 @@ class FitResult:
     target_token: str = ""
     pins_short: list = field(default_factory=list)  # ((i, j), distance, "fold" or "net") per pin not reached
     folded: bool = False  # the net folds (a folded start the fit could not turn back); never so otherwise
+    live: bool = False  # a live solve stopped at its bound of iterations (live_iterations): following, not converged
     memo: dict = field(default_factory=dict, repr=False)  # what a warm re-fit of the same target reuses
 
 
@@ -1613,6 +1622,7 @@ def _fit(
     min_ruling_angle: float = 0.0,
     max_iterations: int = 100,
     tolerance: float = 1e-5,
+    live_iterations: int = 0,
     callback=None,
 ) -> FitResult:
     """Fit a rows x columns affine minimal net to a target surface (see the module docstring).
@@ -1652,6 +1662,13 @@ def _fit(
     tolerance : float
         Stop when an iteration could change the rms of the residuals by less
         than this fraction of the target's bounding-box diagonal.
+    live_iterations : int
+        0: solve to the tolerance (as above).  K > 0, with a warm start
+        ``initial``: at most K Levenberg-Marquardt iterations (a step each)
+        from it, and that iterate is the result, converged or not (no cold
+        start): a bounded solve behind a moving mouse, every iterate an exact
+        affine minimal net.  ``FitResult.live`` is True when it stopped at
+        the bound.  Without a warm start the solve is a full one.
     callback : callable(stage, iteration, cost), optional
         Called every iteration (may raise to cancel).
 
@@ -1687,6 +1704,7 @@ def _fit(
     if not 0.0 <= angle < 90.0:
         raise GeometryError(f"fit: min_ruling_angle must lie in [0, 90) degrees, got {angle}")
     max_iterations = as_integer("fit: max_iterations", max_iterations, 1, 100_000)
+    live_iterations = as_integer("fit: live_iterations", live_iterations, 0, 100_000)
     tolerance = as_real("fit: tolerance", tolerance)
     if not 0.0 < tolerance < 1.0:
         raise GeometryError(f"fit: tolerance must lie in (0, 1), got {tolerance}")
@@ -1741,12 +1759,12 @@ def _fit(
     # its last Gram matrix (but the pins' rows) and damping to the next (a drag step to the next)
     skey = (key, weights, spec.min_ruling_cos, hl[:, :2].tobytes(), _content_token(bs))
 
-    def attempt(x0, stage: str, start: str, warm=None) -> None:
+    def attempt(x0, stage: str, start: str, warm=None, max_steps=None) -> None:
         """One solve from x0: the result when it converges unfolded, kept among the unfolded ones if it does not."""
         nonlocal result
         solver.states.pop((M, N), None)
         try:
-            x, terms, ok = solver.solve(x0, M, N, stage, warm=warm)
+            x, terms, ok = solver.solve(x0, M, N, stage, warm=warm, max_steps=max_steps)
         except NonFiniteError:
             return
         if terms is not None and not _has_singular(x, M, N):
@@ -1760,7 +1778,10 @@ def _fit(
         # samples are the ones its feet hold already, and the state its solve ended in
         same = bool(memo) and initial.x.shape == (3 * (M + N),)
         warm = memo.get("state") if same and memo.get("state_key") == skey else None
-        attempt(initial.x.copy() if same else _initial_x(initial, target, M, N), "warm", "warm", warm)
+        attempt(initial.x.copy() if same else _initial_x(initial, target, M, N), "warm", "warm", warm,
+                live_iterations or None)
+        if live_iterations and result is None and unfolded:  # live: the bounded iterate is the answer
+            result = unfolded.pop()
     levels = _levels(M, N)
     m0, n0 = levels[0]
     xh = memo.get("hypar_x")
@@ -1802,6 +1823,7 @@ def _fit(
     folded = _has_singular(x, M, N)
     out = _result(target, solver, terms, start, ok and not folded, xr, levels[0], memo)
     out.folded = folded
+    out.live = bool(live_iterations) and start == "warm" and not ok
     out.pins_short = _pins_short(solver.level(M, N), x, out.net.points, pn, tolerance * target.scale)
     out.hypar_x = xh
     out.memo.update(key=key, feet=final.feet.copy(), hypar_x=xh, hypar_key=hkey, state=state, state_key=skey)
