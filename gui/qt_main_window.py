@@ -263,7 +263,7 @@ class QtMainWindow(QMainWindow):
 
             self.vertex_drag = QtVertexDrag(
                 self.viewport, graph_of=lambda: self.graph, values_of=self._values_or_none,
-                edit=lambda node_id, name, value, key: self.scene.edit_param(node_id, name, value, merge_key=key),
+                push=lambda command: self.scene._push(command),
                 budget_of=self.scene_budget, parent=self)
             self.evaluation.finished.connect(lambda _states: self.vertex_drag.refresh())
 

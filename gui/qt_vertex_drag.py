@@ -5,8 +5,13 @@ selected, the net's vertices are drawn as point markers and its pins (param
 ``pins``, rows ``[i, j, x, y, z]``) as larger blue ones. A left press within
 :data:`PICK_RADIUS_PX` of a marker (the nearest on screen) takes that vertex;
 moving the mouse drags it in the plane through it parallel to the view plane,
-and every move sets the vertex's pin (its row replaced, or appended) through
-the undo stack with one merge key, so the whole drag is one undo step. Each
+and every move sets the vertex's pin (its row replaced, or appended) and the
+fit's ``live_iterations`` (:data:`LIVE_ITERATIONS`: a step is at most that many
+iterations from the last solution, a bounded time however far the mouse
+went) through the undo stack, as one :class:`DragEdit` that merges with the
+drag's next; the release sets ``live_iterations`` back (one converged solve
+from where the drag left the net) in the same edit, so the whole drag is one
+undo step and the saved graph never holds the live setting. Each
 step re-evaluates the fit, warm from its last solution, first and alone: its
 net is shown as soon as it is solved, and the nodes downstream of it follow
 in a second evaluation that the next step cancels (they stay stale meanwhile;
@@ -22,13 +27,16 @@ k-th row and column (and its border), pins always.
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from PySide6.QtCore import QObject, Qt, Signal
 
-__all__ = ["QtVertexDrag", "FIT_TYPE", "PICK_RADIUS_PX", "with_pin", "marker_grid"]
+from graph_engine.commands import Command
+
+__all__ = ["QtVertexDrag", "DragEdit", "FIT_TYPE", "PICK_RADIUS_PX", "LIVE_ITERATIONS", "with_pin", "marker_grid"]
 
 FIT_TYPE = "construct.fit"
 #: a press this close to a marker (screen pixels) takes its vertex
@@ -37,6 +45,46 @@ VERTEX_COLOR = "#dfe3e8"
 PIN_COLOR = "#2fb8ff"   # apart from the orange of the selection
 VERTEX_SIZE = 11.0
 PIN_SIZE = 16.0
+#: the fit's ``live_iterations`` while the mouse moves (measured: benchmarks/bench_drag.py, bench_fit.py)
+LIVE_ITERATIONS = 2
+
+
+class DragEdit(Command):
+    """Params of one node set together (a drag's pin and live setting); it merges with the next ``DragEdit``
+    of the same node and ``merge_key``, so a drag is one undo step that restores every param it set."""
+
+    def __init__(self, node_id: str, values: dict, merge_key):
+        self.node_id, self.values, self.merge_key = node_id, dict(values), merge_key
+        self.text = f"Drag a vertex of {node_id}"
+        self._old: dict | None = None
+
+    def do(self, graph) -> None:
+        params = graph.node(self.node_id).params
+        if self._old is None:
+            self._old = {k: copy.deepcopy(params.get(k)) for k in self.values}
+        done = []
+        try:
+            for k, v in self.values.items():
+                graph.set_param(self.node_id, k, v)
+                done.append(k)
+        except Exception:  # all or nothing
+            for k in reversed(done):
+                graph.set_param(self.node_id, k, self._old[k])
+            raise
+
+    def undo(self, graph) -> None:
+        for k in reversed(list(self._old)):
+            graph.set_param(self.node_id, k, self._old[k])
+
+    def merge(self, other) -> bool:
+        if not (isinstance(other, DragEdit) and other.node_id == self.node_id and self.merge_key is not None
+                and other.merge_key == self.merge_key):
+            return False
+        for k, v in other.values.items():
+            if k not in self._old:
+                self._old[k] = other._old[k]
+            self.values[k] = v
+        return True
 
 
 def with_pin(pins, i: int, j: int, point) -> list:
@@ -92,6 +140,7 @@ class _Drag:
     offset: tuple          # press position minus the marker's screen position
     pins: list             # the pins when the drag began
     key: object            # merge key: every step of this drag is one undo step
+    live: int = 0          # the fit's live_iterations when the drag began (set back on release)
     steps: int = 0
 
 
@@ -105,8 +154,9 @@ class QtVertexDrag(QObject):
         ``graph_of()`` -> the document's graph (it changes with the document).
     values_of : callable
         ``values_of(node_id)`` -> the node's last evaluated outputs, or None.
-    edit : callable
-        ``edit(node_id, param, value, merge_key)`` -> bool, through the undo stack.
+    push : callable
+        ``push(command)`` -> bool: an engine command (a :class:`DragEdit`) done through the undo stack
+        (False: refused, the editor says why).
     budget_of : callable, optional
         ``budget_of()`` -> the most markers to draw (the preview budget).
 
@@ -121,10 +171,10 @@ class QtVertexDrag(QObject):
     stepped = Signal(str, int, int)
     finished = Signal(str, int, int)
 
-    def __init__(self, viewport, *, graph_of, values_of, edit, budget_of=None, parent=None):
+    def __init__(self, viewport, *, graph_of, values_of, push, budget_of=None, parent=None):
         super().__init__(parent)
         self.viewport = viewport
-        self._graph_of, self._values_of, self._edit, self._budget_of = graph_of, values_of, edit, budget_of
+        self._graph_of, self._values_of, self._push, self._budget_of = graph_of, values_of, push, budget_of
         self.node_id: str | None = None    # the selected fit (whatever the mode)
         self.drag: _Drag | None = None
         self._ij = np.zeros((0, 2), dtype=int)   # the vertices offered, and where they are
@@ -252,7 +302,8 @@ class QtVertexDrag(QObject):
         if hit is None:
             return False  # not on a vertex: the camera orbits as usual
         i, j, start, screen = hit
-        self.drag = _Drag(i, j, start, (x - screen[0], y - screen[1]), self.pins(), object())
+        live = int(self._graph_of().node(self.node_id).params.get("live_iterations") or 0)
+        self.drag = _Drag(i, j, start, (x - screen[0], y - screen[1]), self.pins(), object(), live)
         self.viewport.set_dragging(True)
         return True
 
@@ -263,7 +314,7 @@ class QtVertexDrag(QObject):
             return
         point = self.viewport.on_view_plane(x - d.offset[0], y - d.offset[1], d.start)
         pins = with_pin(d.pins, d.i, d.j, point)
-        if not self._edit(self.node_id, "pins", pins, d.key):
+        if not self._push(DragEdit(self.node_id, {"pins": pins, "live_iterations": LIVE_ITERATIONS}, d.key)):
             self._end_drag()  # refused (the editor says why in the status bar)
             return
         d.steps += 1
@@ -277,5 +328,8 @@ class QtVertexDrag(QObject):
         if d is None:
             return
         self.viewport.set_dragging(False)
+        if d.steps and self.node_id is not None and self.node_id in self._graph_of():
+            # the release: the fit converges from the last live step; the same undo step as the drag's moves
+            self._push(DragEdit(self.node_id, {"live_iterations": d.live}, d.key))
         if self.node_id is not None:
             self.finished.emit(self.node_id, d.i, d.j)

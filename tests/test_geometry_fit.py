@@ -613,3 +613,44 @@ def test_a_pinned_drag_keeps_its_normal_equations_and_every_step_converges(monke
     # a handle on another vertex changes the normal equations: its fit starts from none kept
     F.fit(target, M, N, pins=pins, handles=[[2, 2, *res.net.points[2, 2]]], initial=res, tolerance=tol)
     assert warm_given[-1] is None
+
+
+def test_a_live_drag_is_bounded_smooth_at_every_step_and_its_release_converges():
+    """live_iterations = K: every step of a pinned drag takes at most K iterations (counted by the callback,
+    which sees every one) and is an exactly smooth, unfolded net; the release (K = 0 from the last live step)
+    converges to the tolerance with the pins where they are. Negative control: the same step with the bound
+    off takes more than K iterations."""
+    target = roof(37, 29)
+    tol, K = 1e-5, 2
+    M, N = 11, 9
+    res = F.fit(target, M, N, tolerance=tol)
+    step = np.array([0.3, 0.4, 0.87]) * 0.004 * target.scale
+    p0 = res.net.points[5, 4]
+    # negative control: a fast mouse (five steps at once) with the bound off takes more than K iterations
+    fast = [[5, 4, *(p0 + 5 * step)]]
+    unbounded = F.fit(target, M, N, pins=fast, initial=res, tolerance=tol)
+    bounded = F.fit(target, M, N, pins=fast, initial=res, tolerance=tol, live_iterations=K)
+    assert unbounded.iterations > K and unbounded.converged and bounded.iterations == K and bounded.live
+    for k in range(1, 7):
+        pins = [[5, 4, *(p0 + k * step)]]
+        seen = []
+        before, res = res, F.fit(target, M, N, pins=pins, initial=res, tolerance=tol, live_iterations=K,
+                    callback=lambda stage, it, cost: seen.append(stage))
+        assert res.start == "warm" and res.iterations == len(seen) <= K and set(seen) == {"warm"}
+        assert res.live == (not res.converged)
+        assert max(g.smoothness(res.net).values()) <= 1e-9 and len(F.folded_faces(res.net)) == 0
+    live = res
+    assert live.live and gauss_newton_gain(target, live, M, N, pins) > tol   # the last live step is not converged
+    released = F.fit(target, M, N, pins=pins, initial=live, tolerance=tol)
+    assert released.start == "warm" and released.converged and not released.live
+    assert gauss_newton_gain(target, released, M, N, pins) <= tol
+    assert np.linalg.norm(released.net.points[5, 4] - pins[0][2:]) <= tol * target.scale
+    assert max(g.smoothness(released.net).values()) <= 1e-9
+    # the same pins solved to convergence from the step before the last ends on the same surface, to the tolerance
+    full = F.fit(target, M, N, pins=pins, initial=before, tolerance=tol)
+    assert full.converged and abs(released.rms - full.rms) <= 10 * tol * target.scale
+    # without a warm start a live solve is a full one
+    cold = F.fit(target, M, N, pins=pins, tolerance=tol, live_iterations=K)
+    assert cold.start == "cold" and cold.converged and not cold.live
+    with pytest.raises(GeometryError, match="live_iterations"):
+        F.fit(target, M, N, live_iterations=-1)
