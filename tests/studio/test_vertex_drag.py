@@ -206,3 +206,44 @@ def test_a_drag_step_shows_the_fit_first_and_the_release_ends_as_a_normal_evalua
         if states[node].ok:
             mine, theirs = w.evaluation.values(node), fresh.values(node)
             assert {k: value_key(v) for k, v in mine.items()} == {k: value_key(v) for k, v in theirs.items()}, node
+
+
+def test_the_moves_are_live_steps_and_the_release_converges_in_the_same_undo_step(fit_window, tmp_path):
+    """During the drag the fit's live_iterations is on (each step bounded, the node says it follows the drag);
+    the release sets it back in the same undo step: the fit converges, the saved file has it off, and undo
+    restores the pins and the live setting together."""
+    import json
+
+    from gui.qt_vertex_drag import LIVE_ITERATIONS
+
+    w = fit_window
+    vp, view = w.viewport, w.viewport.view_widget
+    params = w.graph.node("fit").params
+    old_pins, undo_count = list(params["pins"]), w.undo_stack.count()
+    assert params["live_iterations"] == 0
+    x, y = vp.project(np.array(w.evaluation.values("fit")["net"].points)[VERTEX])[0]
+    send(view, "press", x, y)
+    send(view, "move", x + 40, y - 40)    # a fast mouse: more than a live step's iterations would converge
+    assert w.graph.node("fit").params["live_iterations"] == LIVE_ITERATIONS
+    wait_eval(w, 60)
+    state = w.evaluation.evaluator.state("fit")
+    assert w.evaluation.values("fit")["iterations"] <= LIVE_ITERATIONS
+    assert certificates_ok(np.array(w.evaluation.values("fit")["net"].points))
+    assert state.status == "warning" and any("following the drag" in m for m in state.messages), state
+    send(view, "move", x + 40, y - 44)
+    send(view, "release", x + 40, y - 44)
+    assert w.graph.node("fit").params["live_iterations"] == 0
+    assert w.undo_stack.count() == undo_count + 1
+    wait_eval(w, 60)
+    state = w.evaluation.evaluator.state("fit")
+    assert not any("following the drag" in m for m in state.messages)
+    assert certificates_ok(np.array(w.evaluation.values("fit")["net"].points))
+    path = tmp_path / "dragged.json"
+    assert w.save_as(path)
+    saved = next(n for n in json.loads(path.read_text())["nodes"] if n["id"] == "fit")
+    assert saved["params"].get("live_iterations", 0) == 0 and len(saved["params"]["pins"]) == 1
+    w.undo_stack.undo()
+    assert w.graph.node("fit").params["pins"] == old_pins and w.graph.node("fit").params["live_iterations"] == 0
+    w.undo_stack.redo()
+    assert len(w.graph.node("fit").params["pins"]) == 1 and w.graph.node("fit").params["live_iterations"] == 0
+    wait_eval(w, 60)
