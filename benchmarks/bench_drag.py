@@ -10,6 +10,13 @@ mouse events; each step waits for its result before the next. Printed:
   the fit's new net in the viewport's data (the fit re-solved warm from its
   last solution, alone, and its preview built and handed to the viewport),
   render excluded; goal <= 100;
+* every step is a live one, as the studio's drag makes it (the fit's param
+  ``live_iterations`` set by the drag: at most that many iterations from the
+  last solution); ``drag_release_ms``: from the release (the param back at 0)
+  to the fit's converged net in the GUI thread, what the user waits for once
+  at the end; ``drag_release_full_ms`` to the whole evaluation done and the
+  net in the viewport; ``drag_release_solve_ms``, ``drag_release_iterations``
+  the fit's compute in it; ``fit_release_ms`` the same solve on the node alone;
 * ``drag_full_ms``: to the end of the whole evaluation (the nodes downstream
   of the fit too, which follow the fit's net on screen);
 * ``drag_to_pixels_ms``: to the frame that shows the new net (rendered);
@@ -22,8 +29,8 @@ mouse events; each step waits for its result before the next. Printed:
 * ``renders_per_step`` and ``renders_before_net_per_step`` (medians): the frames a
   step draws, and those drawn before its net was in (while the fit solved);
 * ``fit_warm_step_ms``: in the same run, the same pins set on the library node
-  alone (``Fit.compute`` with its cache: the warm re-solve the studio waits
-  for at least), the ratio ``drag_step_over_fit`` and the difference
+  alone (``Fit.compute`` with its cache, live steps too: the re-solve the studio
+  waits for at least), the ratio ``drag_step_over_fit`` and the difference
   ``drag_studio_adds_ms``.
 
 Each step waits for its results before the next mouse move, so the
@@ -182,9 +189,21 @@ def studio_drag(app, args) -> dict:
                       "downstream": sum(v for n, v in computes.items() if n != "fit"),
                       "nodes": {n: v for n, v in computes.items() if n != "fit"}})
         pins_seq.append(list(w.graph.node("fit").params["pins"]))
+    # the release: live_iterations back at 0, one converged solve from the last live step (what the user waits
+    # for once, at the end)
+    _spin(app, lambda: idle() and not vp._timer.isActive())
+    marks.clear()
+    computes.clear()
+    t0 = time.perf_counter()
     _mouse(view, "release", x, y - 2.0 * args.steps)
+    _spin(app, lambda: "fit_gui" in marks)
+    release_fit = marks["fit_gui"] - t0
+    _spin(app, lambda: idle() and not vp._timer.isActive() and net_in_view())
+    release_full = time.perf_counter() - t0
+    release_iterations = ev.values("fit")["iterations"]
     for off in offs:
         off()
+    assert w.graph.node("fit").params["live_iterations"] == 0, "the release did not end the live steps"
     assert w.undo_stack.count() == undo + 1, "the drag was not one undo step"
     f = np.array(w.evaluation.values("fit")["net"].points)
     from nodes.geometry.analysis import smoothness
@@ -194,11 +213,15 @@ def studio_drag(app, args) -> dict:
     moved = float(np.linalg.norm(f[mid] - net[mid]))
     w.hide()  # (closing would ask about the unsaved drag)
     return {"steps": steps, "pins": pins_seq, "certificate": certificate,
-            "reached": float(np.linalg.norm(f[mid] - target)), "moved": moved}
+            "reached": float(np.linalg.norm(f[mid] - target)), "moved": moved, "release_fit": release_fit,
+            "release_full": release_full, "release_iterations": release_iterations,
+            "release_solve": computes.get("fit", 0.0)}
 
 
 def fit_alone(pins_seq, size: int) -> list[float]:
-    """The same pins on the library node alone, warm from its cache (its first solve cold, not timed)."""
+    """The same pins on the library node alone, warm from its cache (its first solve cold, not timed), each a live
+    step as the studio's (``live_iterations``), and last the release (the param back at 0)."""
+    from gui.qt_vertex_drag import LIVE_ITERATIONS
     from graph_engine.cache import Cache
     from graph_engine.fileformat import load
     from graph_engine.node import NodeContext
@@ -218,8 +241,12 @@ def fit_alone(pins_seq, size: int) -> list[float]:
     times = []
     for pins in pins_seq:
         t0 = time.perf_counter()
-        Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=target, **dict(values, pins=pins))
+        Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=target,
+                      **dict(values, pins=pins, live_iterations=LIVE_ITERATIONS))
         times.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=target, **dict(values, pins=pins_seq[-1]))
+    times.append(time.perf_counter() - t0)
     return times
 
 
@@ -233,6 +260,7 @@ def main(argv=None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     got = studio_drag(app, args)
     alone = fit_alone(got["pins"], args.size)
+    alone, alone_release = alone[:-1], alone[-1]
     steps = got["steps"]
 
     def med(key):
@@ -250,6 +278,11 @@ def main(argv=None) -> int:
     print(f"drag_step_over_fit={step / fit:.2f}")
     print(f"drag_studio_adds_ms={step - fit:.1f}")
     print(f"drag_goal_met={step_max <= 100}")
+    print(f"drag_release_ms={1e3 * got['release_fit']:.1f}")
+    print(f"drag_release_full_ms={1e3 * got['release_full']:.1f}")
+    print(f"drag_release_solve_ms={1e3 * got['release_solve']:.1f}")
+    print(f"drag_release_iterations={got['release_iterations']}")
+    print(f"fit_release_ms={1e3 * alone_release:.1f}")
     # frames a step draws (goal 1: the new net with its pin), and those drawn while the fit was still solving
     print(f"renders_per_step={statistics.median(st['renders'] for st in steps):.0f}")
     print(f"renders_before_net_per_step={statistics.median(st['renders_before_net'] for st in steps):.0f}")
