@@ -221,10 +221,10 @@ def studio_drag(app, args) -> dict:
 def fit_alone(pins_seq, size: int) -> list[float]:
     """The same pins on the library node alone, warm from its cache (its first solve cold, not timed), each a live
     step as the studio's (``live_iterations``), and last the release (the param back at 0)."""
-    from gui.qt_vertex_drag import LIVE_ITERATIONS
     from graph_engine.cache import Cache
     from graph_engine.fileformat import load
     from graph_engine.node import NodeContext
+    from gui.qt_vertex_drag import LIVE_ITERATIONS
     from nodes.fit import Fit
 
     g = load(ROOT / "examples" / "fit_roof.json")

@@ -211,8 +211,9 @@ def live_drag(steps: int, live: int, size: int = 17) -> None:
     pins = []
     for k in range(1, steps + 1):
         pins = [[mid, mid, *(p0 + k * STUDIO_DRAG_STEP)]]
-        out, ms, _ = timed(lambda: Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh,
-                                                 **dict(values, pins=pins, live_iterations=live)))
+        step = dict(values, pins=pins, live_iterations=live)
+        out, ms, _ = timed(lambda step=step: Fit().compute(NodeContext("fit", "construct.fit", cache=cache),
+                                                           target=mesh, **step))
         walls.append(ms)
         its.append(out["iterations"])
         cert.append(max(smoothness(out["net"].points).values()))

@@ -635,7 +635,7 @@ def test_a_live_drag_is_bounded_smooth_at_every_step_and_its_release_converges()
         pins = [[5, 4, *(p0 + k * step)]]
         seen = []
         before, res = res, F.fit(target, M, N, pins=pins, initial=res, tolerance=tol, live_iterations=K,
-                    callback=lambda stage, it, cost: seen.append(stage))
+                    callback=lambda stage, it, cost, seen=seen: seen.append(stage))
         assert res.start == "warm" and res.iterations == len(seen) <= K and set(seen) == {"warm"}
         assert res.live == (not res.converged)
         assert max(g.smoothness(res.net).values()) <= 1e-9 and len(F.folded_faces(res.net)) == 0
