@@ -86,7 +86,7 @@ def _window(app, interactive: bool):
 
 def _idle(w) -> bool:
     return not (w._eval_timer.isActive() or w.evaluation.busy or w.previews.busy
-                or (w.plots is not None and w.plots.pending))
+                or (w.plots is not None and w.plots.pending) or w.scene.pending)
 
 
 def _spin(app, until, timeout: float = 120.0) -> None:

@@ -549,7 +549,7 @@ class QtMainWindow(QMainWindow):
         self.example_name = example
         self._bake_path = None
         self._forced_dirty = dirty
-        self.scene = QtNodeScene(graph, self.undo_stack, self)
+        self.scene = QtNodeScene(graph, self.undo_stack, self, over_turns=True)   # boxes over the next turns
         self.editor.setScene(self.scene)
         old_scene.deleteLater()
         if example is not None and self.scene.overlapping():
@@ -582,6 +582,7 @@ class QtMainWindow(QMainWindow):
             self.autosaver.discard()
         QTimer.singleShot(0, lambda: self.editor.frame_all(readable=True))  # again once the docks have their size
         self.editor.frame_all(readable=True)
+        self.scene.show_first(self.editor.mapToScene(self.editor.viewport().rect()).boundingRect())
         self.document_changed.emit()
         self.schedule_evaluation()
 
@@ -778,7 +779,8 @@ class QtMainWindow(QMainWindow):
                 return False
             QApplication.processEvents()
             if (not self._eval_timer.isActive() and not self.evaluation.busy and not self.previews.busy
-                    and not (self.plots is not None and self.plots.pending)):  # curves applied in the next turns
+                    and not (self.plots is not None and self.plots.pending)  # curves applied in the next turns
+                    and not self.scene.pending):                              # ... and a document's boxes
                 return True
             if time.monotonic() > deadline:
                 return False

@@ -37,6 +37,10 @@ __all__ = ["QtNodeScene", "QtNodeEditor", "CLIPBOARD_MIME"]
 CLIPBOARD_MIME = "application/x-hyparflow-nodes"
 #: how long one event-loop turn may spend building inline editors (a large graph's come over a few frames)
 EDITOR_SLICE_S = 0.008
+#: a document opening on the canvas adds its node boxes and wires over event-loop turns, about this
+#: long of each (the boxes in view first): painted in one turn, a graph's boxes held the event loop
+#: for tens of milliseconds
+OPEN_SLICE_S = 0.008
 _TRAILING_DIGITS = re.compile(r"\d+$")
 
 
@@ -68,7 +72,7 @@ class QtNodeScene(QGraphicsScene):
     #: the view should open an inline editor: ("node", id) a nickname, ("group", id) a title, ("note", id) a text
     edit_requested = Signal(str, str)
 
-    def __init__(self, graph, undo_stack, parent=None):
+    def __init__(self, graph, undo_stack, parent=None, *, over_turns: bool = False):
         super().__init__(parent)
         self.graph = graph
         self.undo_stack = undo_stack
@@ -95,6 +99,10 @@ class QtNodeScene(QGraphicsScene):
         self._editor_timer.timeout.connect(self._build_some_editors)
         self.group_items: dict[str, QtGroupItem] = {}
         self.note_items: dict[str, QtNoteItem] = {}
+        self._unshown: list = []   # items made but not yet on the canvas (a document opening over turns)
+        self._show_timer = QTimer(self)
+        self._show_timer.setInterval(0)
+        self._show_timer.timeout.connect(self._show_some)
         self._offs = [
             graph.events.connect(name, getattr(self, f"_on_{name}"))
             for name in ("node_added", "node_removed", "link_added", "link_removed", "param_changed",
@@ -102,6 +110,7 @@ class QtNodeScene(QGraphicsScene):
                          "group_added", "group_removed", "group_changed", "note_added", "note_removed",
                          "note_changed")
         ]
+        self._holding = bool(over_turns)
         for node_id in graph.node_ids():
             self._on_node_added(node_id)
         for lk in graph.links():
@@ -110,7 +119,10 @@ class QtNodeScene(QGraphicsScene):
             self._on_group_added(group_id)
         for note_id in graph.notes:
             self._on_note_added(note_id)
+        self._holding = False
         self.selectionChanged.connect(self._on_selection_changed)
+        if self._unshown:
+            self._show_timer.start()
 
     def close(self) -> None:
         """Stop listening to the graph (before dropping this scene)."""
@@ -119,17 +131,77 @@ class QtNodeScene(QGraphicsScene):
         self._offs = []
         self._editor_timer.stop()
         self._unbuilt_editors.clear()
+        self._show_timer.stop()
+        self._unshown.clear()
+
+    # -- opening over turns ----------------------------------------------------------------------
+    @property
+    def pending(self) -> bool:
+        """Whether node boxes, wires, groups or notes of the opened document are still to be put on the
+        canvas (over the next event-loop turns; :meth:`flush` puts them there now)."""
+        return bool(self._unshown)
+
+    def show_first(self, rect: QRectF) -> None:
+        """Put the items of the opened document that lie in ``rect`` (the view's) on the canvas first,
+        the nearest to its top-left corner first; the others follow."""
+        corner = rect.topLeft()
+
+        def order(item):
+            r = item.sceneBoundingRect()
+            d = r.topLeft() - corner
+            return (not r.intersects(rect), abs(d.x()) + abs(d.y()))
+
+        nodes = sorted((it for it in self._unshown if isinstance(it, QtNodeItem)), key=order)
+        self._unshown = nodes + [it for it in self._unshown if not isinstance(it, QtNodeItem)]
+
+    def flush(self) -> None:
+        """Put every item still waiting on the canvas now."""
+        while self._unshown:
+            self._show(self._unshown.pop(0))
+        self._show_timer.stop()
+
+    def _show_some(self) -> None:
+        """Put waiting items on the canvas for about :data:`OPEN_SLICE_S` of this turn (one at least):
+        a node box with the wires whose both ends are then shown."""
+        deadline = time.perf_counter() + OPEN_SLICE_S
+        while self._unshown:
+            self._show(self._unshown.pop(0))
+            if self._unshown and time.perf_counter() > deadline:
+                return
+        self._show_timer.stop()
+
+    def _show(self, item) -> None:
+        if isinstance(item, QtNodeItem):
+            if self.node_items.get(item.node_id) is not item:   # removed or rebuilt meanwhile
+                return
+            self.addItem(item)
+            if item.editors_pending:
+                self._unbuilt_editors.append(item)
+                self._editor_timer.start()
+            for wire in self.wires.values():
+                if wire.scene() is None and wire.src_port.node_item.scene() is self \
+                        and wire.dst_port.node_item.scene() is self:
+                    self.addItem(wire)
+        elif isinstance(item, QtGroupItem):
+            if self.group_items.get(item.group_id) is item:
+                item.refresh()
+                self.addItem(item)
+        elif self.note_items.get(item.note_id) is item:
+            self.addItem(item)
 
     # -- model -> view -------------------------------------------------------------------------
     def _on_node_added(self, node_id: str) -> None:
         item = QtNodeItem(self, node_id)
-        self.addItem(item)
         self.node_items[node_id] = item
         inst = self.graph.node(node_id)
         item.set_flags(inst.preview, inst.bypass)
         item.set_detail(self.detail)
         if node_id in self.states:
             item.set_state(self.states[node_id])
+        if self._holding:
+            self._unshown.append(item)
+            return
+        self.addItem(item)
         if item.editors_pending:
             self._unbuilt_editors.append(item)
             self._editor_timer.start()
@@ -153,7 +225,8 @@ class QtNodeScene(QGraphicsScene):
         self._editor_timer.stop()
 
     def build_all_editors(self) -> None:
-        """Build every inline editor still pending now."""
+        """Build every inline editor still pending now (the canvas completed first: :meth:`flush`)."""
+        self.flush()
         for item in self._unbuilt_editors:
             item.build_editors()
         self._unbuilt_editors.clear()
@@ -164,7 +237,11 @@ class QtNodeScene(QGraphicsScene):
         self.states.pop(node_id, None)
         if item is not None:
             for dst in [d for d, w in self.wires.items() if w.src_port.node_item is item or w.dst_port.node_item is item]:
-                self.removeItem(self.wires.pop(dst))
+                self._remove(self.wires.pop(dst))
+            self._remove(item)
+
+    def _remove(self, item) -> None:
+        if item.scene() is self:
             self.removeItem(item)
 
     def _on_link_added(self, src: str, dst: str) -> None:
@@ -175,13 +252,14 @@ class QtNodeScene(QGraphicsScene):
             return
         old = self.wires.pop(dst, None)
         if old is not None:
-            self.removeItem(old)
+            self._remove(old)
         s_port = s_item.outputs[sp]
         d_port = d_item.ports[dp]
         wire = QtWireItem(s_port, d_port, color=s_port.ptype.color)
         wire.setToolTip(f"{src} → {dst}<br><span style='color:{s_port.ptype.color}'>{s_port.ptype.name}</span>"
                         f" → {d_port.ptype.name}<br><i>right-click or select + Del to unlink</i>")
-        self.addItem(wire)
+        if s_item.scene() is self and d_item.scene() is self:
+            self.addItem(wire)   # else with the later of its two boxes (see _show)
         self.wires[dst] = wire
         d_item.set_linked(dp, src)
         s_item.set_output_linked(sp, True)
@@ -189,7 +267,7 @@ class QtNodeScene(QGraphicsScene):
     def _on_link_removed(self, src: str, dst: str) -> None:
         wire = self.wires.pop(dst, None)
         if wire is not None:
-            self.removeItem(wire)
+            self._remove(wire)
         dn, dp = dst.split(".")
         sn, sp = src.split(".")
         if dn in self.node_items:
@@ -236,13 +314,16 @@ class QtNodeScene(QGraphicsScene):
 
     def _on_group_added(self, group_id: str) -> None:
         item = QtGroupItem(self, group_id)
-        self.addItem(item)
         self.group_items[group_id] = item
+        if self._holding:
+            self._unshown.append(item)
+        else:
+            self.addItem(item)
 
     def _on_group_removed(self, group_id: str) -> None:
         item = self.group_items.pop(group_id, None)
         if item is not None:
-            self.removeItem(item)
+            self._remove(item)
 
     def _on_group_changed(self, group_id: str) -> None:
         item = self.group_items.get(group_id)
@@ -251,13 +332,16 @@ class QtNodeScene(QGraphicsScene):
 
     def _on_note_added(self, note_id: str) -> None:
         item = QtNoteItem(self, note_id)
-        self.addItem(item)
         self.note_items[note_id] = item
+        if self._holding:
+            self._unshown.append(item)
+        else:
+            self.addItem(item)
 
     def _on_note_removed(self, note_id: str) -> None:
         item = self.note_items.pop(note_id, None)
         if item is not None:
-            self.removeItem(item)
+            self._remove(item)
 
     def _on_note_changed(self, note_id: str) -> None:
         item = self.note_items.get(note_id)
@@ -380,6 +464,7 @@ class QtNodeScene(QGraphicsScene):
         return sorted(ids, key=lambda n: order.get(n, 0))
 
     def select_nodes(self, node_ids) -> None:
+        self.flush()   # a selection is made of boxes on the canvas
         self.blockSignals(True)
         try:
             self.clearSelection()

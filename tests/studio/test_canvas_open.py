@@ -1,5 +1,6 @@
-"""Opening a graph: the node boxes come at once, their inline editors over the next event-loop turns
-(a few milliseconds of each), showing the graph's values; asked for, they are built on the spot."""
+"""Opening a graph: the node boxes and wires come onto the canvas over the next event-loop turns (those in
+view first), their inline editors after them (a few milliseconds of each), showing the graph's values;
+asked for, they are built on the spot."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -48,6 +49,7 @@ def test_a_slice_builds_some_editors_and_yields(make_window, monkeypatch):
     w = make_window()
     _open(w)
     s = w.scene
+    s.flush()                                     # every box on the canvas: its editors wait their turn
     total = sum(len(it._unbuilt) for it in s.node_items.values())
     monkeypatch.setattr(qt_node_editor, "EDITOR_SLICE_S", 0.0)
     s._build_some_editors()                       # a spent budget still builds one: progress every turn
@@ -73,6 +75,59 @@ def test_a_node_removed_before_its_editors_are_built_is_skipped(make_window, qtb
     s = w.scene
     gone = s.node_items["smooth"]
     g.remove_node("smooth")
-    qtbot.waitUntil(lambda: not s._editor_timer.isActive(), timeout=5000)
+    qtbot.waitUntil(lambda: not s.pending and not s._editor_timer.isActive(), timeout=5000)
     assert "smooth" not in s.node_items and gone._editors == {}   # nothing built for a box that is gone
     assert not any(it.editors_pending for it in s.node_items.values())
+
+
+def test_the_boxes_and_wires_come_onto_the_canvas_over_turns_those_in_view_first(make_window, qtbot, monkeypatch):
+    monkeypatch.setattr(qt_node_editor, "OPEN_SLICE_S", 0.0)   # one box a turn
+    w = make_window()
+    g = _open(w)
+    s = w.scene
+    assert s.pending and set(s.node_items) == set(g.node_ids())   # every box made, with its size ...
+    assert not [it for it in s.items() if isinstance(it, qt_node_editor.QtNodeItem)]   # ... none painted yet
+    view = w.editor.mapToScene(w.editor.viewport().rect()).boundingRect()
+    in_view = {n for n, it in s.node_items.items() if it.sceneBoundingRect().intersects(view)}
+    assert in_view and in_view != set(g.node_ids())           # (the example is larger than the view)
+    order = []
+    while s.pending:
+        shown = {n for n, it in s.node_items.items() if it.scene() is s}
+        order.extend(sorted(shown - set(order)))
+        s._show_some()
+        assert len({n for n, it in s.node_items.items() if it.scene() is s}) == len(shown) + 1
+        for wire in s.wires.values():   # a wire is on the canvas once both its boxes are, never before
+            both = wire.src_port.node_item.scene() is s and wire.dst_port.node_item.scene() is s
+            assert (wire.scene() is s) == both
+    order.extend(sorted({n for n, it in s.node_items.items() if it.scene() is s} - set(order)))
+    assert set(order[:len(in_view)]) == in_view                 # the boxes in view came first
+    assert not s._show_timer.isActive()
+    assert all(wire.scene() is s for wire in s.wires.values()) and len(s.wires) == len(list(g.links()))
+    assert all(it.scene() is s for it in list(s.group_items.values()) + list(s.note_items.values()))
+
+
+def test_waiting_for_the_evaluation_includes_the_canvas_and_flush_completes_it(make_window):
+    w = make_window()
+    g = _open(w)
+    assert w.scene.pending
+    w.scene.flush()
+    assert not w.scene.pending and not w.scene._show_timer.isActive()
+    assert all(it.scene() is w.scene for it in w.scene.node_items.values())
+    g2 = fileformat.load(THOMSEN, registry=w.registry)
+    w._set_document(g2, None, example="thomsen.json")       # with its evaluation this time
+    assert w.scene.pending
+    assert w.wait_for_evaluation(60) and not w.scene.pending
+    assert all(wire.scene() is w.scene for wire in w.scene.wires.values())
+
+
+def test_a_node_removed_or_linked_while_the_canvas_fills_is_followed(make_window):
+    w = make_window()
+    g = _open(w)
+    s = w.scene
+    assert s.pending
+    gone = s.node_items["smooth"]
+    g.remove_node("smooth")                                   # before its box was shown
+    s.flush()
+    assert gone.scene() is None and "smooth" not in s.node_items
+    assert not any("smooth" in dst or wire.src.startswith("smooth.") for dst, wire in s.wires.items())
+    assert all(wire.scene() is s for wire in s.wires.values())
