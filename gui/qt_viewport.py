@@ -340,6 +340,10 @@ class QtViewport(QWidget):
         self._defer_timer = QTimer(self)
         self._defer_timer.setSingleShot(True)
         self._defer_timer.timeout.connect(self._on_defer_timeout)
+        #: the latest full frame measured, plain (False) and anti-aliased (True): (scene, seconds, frame number)
+        self._measured: dict[bool, tuple | None] = {False: None, True: None}
+        self._fxaa_extra: float | None = None   # what FXAA adds to a frame here, measured (seconds)
+        self.quality_note: str | None = None    # why the still picture is not anti-aliased (shown in the toolbar)
 
         self._setup_scene()
         self.vtk_renders = 0              # every Render() of the window, whoever asked for it
@@ -414,6 +418,11 @@ class QtViewport(QWidget):
         act = bar.addAction("Screenshot…", self._on_screenshot_action)
         act.setToolTip("Save the view as a PNG picture")
         self.actions_by_name["screenshot"] = act
+        self._quality_label = QLabel(bar)
+        self._quality_label.setStyleSheet("QLabel { color: #9aa1ab; padding: 0 6px; }")
+        self._quality_label.setVisible(False)
+        self._quality_action = bar.addWidget(self._quality_label)
+        self._quality_action.setVisible(False)
         return bar
 
     def _setup_scene(self) -> None:
@@ -1068,9 +1077,11 @@ class QtViewport(QWidget):
         affordable = self.antialias_affordable()
         self._draw(antialias=affordable and not fast)
         self._last_render = time.perf_counter()
-        # a fast frame is followed by an anti-aliased one once the stream stops -- unless that would
-        # take longer than a frame may here (software OpenGL on a busy machine): then the fast frame stays
-        self._fast_shown = fast and affordable and self.render_times[-1] < _REFINE_LIMIT_S
+        # a plain frame is followed by an anti-aliased one once the view is still and the studio idle --
+        # unless that would take longer than a frame may here (software OpenGL, a busy machine): then the
+        # plain frame stays (_refine says so)
+        self._note_quality(affordable)
+        self._fast_shown = (fast or not affordable) and self.render_times[-1] < _REFINE_LIMIT_S
         if self._fast_shown:
             self._refine_timer.start()
         else:
@@ -1099,6 +1110,50 @@ class QtViewport(QWidget):
         del self.render_times[:-64]
         if not samples:  # a multisampled picture on purpose says nothing about interactive frames
             self.render_cost.observe(self.drawn_vertices(), seconds, antialias=antialias)
+            self._measure(bool(antialias), seconds)
+
+    def _scene_key(self) -> tuple:
+        """What a frame's cost depends on besides the camera: the props drawn, their vertices, the view's size."""
+        return (self.drawn_vertices(), sum(1 for prop in self._props() if prop.GetVisibility()),
+                tuple(self.plotter.render_window.GetSize()))
+
+    def _measure(self, antialias: bool, seconds: float) -> None:
+        key = self._scene_key()
+        self._measured[antialias] = (key, seconds, self.render_count)
+        other = self._measured[not antialias]
+        if other is not None and other[0] == key:   # both kinds of frame of this scene: what FXAA adds
+            plain, aa = (other[1], seconds) if antialias else (seconds, other[1])
+            extra = max(aa - plain, 0.0)
+            self._fxaa_extra = extra if self._fxaa_extra is None else 0.5 * (self._fxaa_extra + extra)
+
+    def antialias_cost(self) -> float | None:
+        """Seconds an anti-aliased frame of what is shown takes here: measured (the latest anti-aliased
+        frame of this scene, or its latest plain one and what FXAA was measured to add), else predicted
+        by the cost model from the vertices; None before anything is known."""
+        key = self._scene_key()
+        aa, plain = self._measured[True], self._measured[False]
+        if aa is not None and aa[0] == key and not (plain is not None and plain[0] == key and plain[2] > aa[2]):
+            return aa[1]
+        if plain is not None and plain[0] == key:   # (plain frames drawn since follow the machine's load)
+            extra = self._fxaa_extra
+            if extra is None:
+                extra = self.render_cost.fxaa * self.render_cost.scale if self.render_cost.calibrated else 0.0
+            return plain[1] + extra
+        if not self.render_cost.calibrated:
+            return None
+        return self.render_cost.predict(self.drawn_vertices(), antialias=True)
+
+    def _set_quality_note(self, note: str | None) -> None:
+        if note == self.quality_note:
+            return
+        self.quality_note = note
+        self._quality_label.setText(note or "")
+        self._quality_label.setToolTip(
+            "A frame with anti-aliasing (FXAA) takes longer here than a frame may "
+            f"({1000 * FRAME_TIME_LIMIT_S:.0f} ms: the studio waits for it): the view is drawn without it. "
+            "Saved screenshots are always anti-aliased." if note else "")
+        self._quality_label.setVisible(bool(note))
+        self._quality_action.setVisible(bool(note))
 
     def _sky(self, *, drawn: bool) -> None:
         """The background gradient drawn by VTK (``drawn``), or left transparent for the picture's widget
@@ -1127,11 +1182,11 @@ class QtViewport(QWidget):
         return None if budget is None else max(MIN_FRAME_BUDGET, budget)
 
     def antialias_affordable(self) -> bool:
-        """Whether an anti-aliased frame of what is shown stays within :data:`FRAME_TIME_LIMIT_S`
-        (software OpenGL: FXAA can double a frame; then frames stay plain)."""
-        if not self.render_cost.calibrated:
-            return True
-        return self.render_cost.predict(self.drawn_vertices(), antialias=True) <= FRAME_TIME_LIMIT_S
+        """Whether an anti-aliased frame of what is shown stays within :data:`FRAME_TIME_LIMIT_S`, by the
+        measured cost of its frames (:meth:`antialias_cost`; software OpenGL: FXAA can add half a frame,
+        fill-rate bound, whatever the vertices). If not, frames are drawn plain, and the still picture too."""
+        cost = self.antialias_cost()
+        return cost is None or cost <= FRAME_TIME_LIMIT_S
 
     def _refine(self) -> None:
         if self._closed or not self._fast_shown:
@@ -1142,13 +1197,20 @@ class QtViewport(QWidget):
         if not self.isVisible():
             self._render_deferred = True
             return
-        if not self.antialias_affordable():  # the scene grew since: the fast frame stays
+        affordable = self.antialias_affordable()   # measured on the plain frames since
+        self._note_quality(affordable)
+        if not affordable:  # an anti-aliased frame would take longer than a frame may: the plain one stays
             self._fast_shown = False
             return
         self._draw(antialias=True)
         self._last_render = -1.0
         self._fast_shown = False
         self.rendered.emit()
+
+    def _note_quality(self, affordable: bool) -> None:
+        cost = self.antialias_cost()
+        self._set_quality_note(None if affordable or cost is None else
+                               f"no anti-aliasing: {1000 * cost:.0f} ms a frame with it")
 
     def render_now_if_due(self) -> None:
         """Render now if a render is scheduled (to share one repaint of the window with other changes);
