@@ -108,7 +108,7 @@ def test_the_boxes_and_wires_come_onto_the_canvas_over_turns_those_in_view_first
 
 def test_waiting_for_the_evaluation_includes_the_canvas_and_flush_completes_it(make_window):
     w = make_window()
-    g = _open(w)
+    _open(w)
     assert w.scene.pending
     w.scene.flush()
     assert not w.scene.pending and not w.scene._show_timer.isActive()
