@@ -353,6 +353,10 @@ class QtMainWindow(QMainWindow):
         self.cancel_button.setToolTip("Cancel the running evaluation (Esc)")
         self.cancel_button.setVisible(False)
         self.cancel_button.clicked.connect(self.cancel_evaluation)
+        self.quality_label = QLabel("")   # the 3D view's note on its picture quality (no anti-aliasing)
+        self.quality_label.setStyleSheet(f"color: {theme.TEXT_DIM}; padding: 0 8px;")
+        self.quality_label.setVisible(False)
+        bar.addPermanentWidget(self.quality_label)
         bar.addPermanentWidget(self.progress_bar)
         bar.addPermanentWidget(self.cancel_button)
         bar.addPermanentWidget(self.eval_label)
@@ -1110,6 +1114,9 @@ class QtMainWindow(QMainWindow):
             item.set_preview_note(notes.get(node_id))
         if self.inspector.node_id is not None:
             self.inspector.set_preview_note(notes.get(self.inspector.node_id))
+        note = self.viewport.quality_note if self.viewport is not None else None
+        self.quality_label.setText(f"3D view: {note}" if note else "")
+        self.quality_label.setVisible(bool(note))
 
     def _saved_budget(self) -> int:
         from .visuals import SCENE_BUDGET

@@ -1154,6 +1154,7 @@ class QtViewport(QWidget):
             "Saved screenshots are always anti-aliased." if note else "")
         self._quality_label.setVisible(bool(note))
         self._quality_action.setVisible(bool(note))
+        self.notes_changed.emit()   # the main window repeats the note in its status bar (the toolbar may fold it)
 
     def _sky(self, *, drawn: bool) -> None:
         """The background gradient drawn by VTK (``drawn``), or left transparent for the picture's widget

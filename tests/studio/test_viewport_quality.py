@@ -95,3 +95,13 @@ def test_the_cost_follows_the_plain_frames_drawn_since(offscreen_viewport, qtbot
     vp._fxaa_extra = 0.01                          # the machine got faster: FXAA costs next to nothing now
     assert vp.antialias_affordable()               # the latest plain frame + what FXAA adds
     assert _still(vp) is True and vp.quality_note is None
+
+
+def test_the_main_window_repeats_the_note_in_its_status_bar(make_window):
+    """The viewport's toolbar may fold its last actions into its overflow menu: the note is also in the status bar."""
+    w = make_window(viewport=True)
+    assert not w.quality_label.isVisible()
+    w.viewport._set_quality_note("no anti-aliasing: 99 ms a frame with it")
+    assert w.quality_label.isVisible() and w.quality_label.text() == "3D view: no anti-aliasing: 99 ms a frame with it"
+    w.viewport._set_quality_note(None)
+    assert not w.quality_label.isVisible()
