@@ -786,6 +786,7 @@ class Evaluator:
         self._stale_memo: tuple = (frozenset(), set())
         self._export_info: dict[str, tuple] = {}
         self._nonce = itertools.count()
+        self._clock = 0.0  # the last clock read of the running evaluation: where the next compute's time starts
         # requests
         self._executor: ThreadPoolExecutor | None = None
         self._req_cancel: _Flag | None = None
@@ -1038,6 +1039,7 @@ class Evaluator:
         done = 0
         cancelled = False
         i, r = -1, _SAME
+        self._clock = _perf()
         try:
             while nxt >= 0 or heap:
                 if cancel._on:  # between nodes
@@ -1077,6 +1079,7 @@ class Evaluator:
                         events.emit("node_state", node_id=e.id, state=s.state)
                     if emit_prog:
                         events.emit("progress", done=done, total=done + len(heap) + (nxt >= 0), node_id=e.id)
+                    self._clock = _perf()  # the observers' time is no node's
         finally:
             if pending:
                 self.cache.put_many(pending)
@@ -1180,20 +1183,23 @@ class Evaluator:
             msgs = ("bypassed",) + tuple(f"bypassed: no input passes a value to output {o!r}"
                                          for o in e.out_names if o not in res)
             return self._settle(s, _OK, msgs, None, k, _out_key(s, k, res), res, sig)
-        # compute (the context's warnings and files written are emptied after they are read)
+        # compute (the context's warnings and files written are emptied after they are read); one clock read
+        # a node: its time runs from the previous read (the end of the node before, or the evaluation's start:
+        # the engine's few microseconds between them count to it), so its validation counts as well
         ctx = e.ctx
-        t0 = _perf()
         try:
             res = e.compute(ctx, **values)
         except Cancelled:
             ctx.warnings, ctx.written = [], []
             return _CANCELLED
         except NodeError as exc:
-            return self._failed(e, s, str(exc) or type(exc).__name__, k, sig, _perf() - t0)
+            return self._failed(e, s, str(exc) or type(exc).__name__, k, sig)
         except Exception as exc:
             log.debug("node %s raised", e.id, exc_info=True)
-            return self._failed(e, s, f"{type(exc).__name__}: {exc}", k, sig, _perf() - t0)
-        dt = _perf() - t0
+            return self._failed(e, s, f"{type(exc).__name__}: {exc}", k, sig)
+        t0 = self._clock
+        dt = (t1 := _perf()) - t0
+        self._clock = t1
         out1 = e.out1
         if out1 is not None and type(res) is dict and len(res) == 1:  # one output (the common case): read once
             v = res.get(out1, _MISSING)
@@ -1251,7 +1257,11 @@ class Evaluator:
         # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
 
-    def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float) -> int:
+    def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float | None = None) -> int:
+        """A computed node failed (``dt``: its time when it returned, else from the clock's last read on)."""
+        if dt is None:
+            t1 = _perf()
+            dt, self._clock = t1 - self._clock, t1
         s.computed += 1
         e.ctx.warnings, e.ctx.written = [], []
         return self._settle(s, _ERR, (err,), e.id, k, sig=sig, time=dt)
@@ -1266,10 +1276,12 @@ class Evaluator:
             return self._settle(s, _BLOCKED, (f"upstream node {root!r} was not evaluated",), root)
         return self._settle(s, _BLOCKED, (f"upstream node {src.root!r} failed",), src.root)
 
-    @staticmethod
-    def _settle(s: _Slot, code: int, msgs: tuple, root: str | None, key: int | None = None, out_key=None,
+    def _settle(self, s: _Slot, code: int, msgs: tuple, root: str | None, key: int | None = None, out_key=None,
                 outs: dict | None = None, sig: Any = None, time: float = 0.0, cached: bool = False) -> int:
-        """Set the slot's result; ``_CHANGED`` when its output key, failed root or failure changed."""
+        """Set the slot's result; ``_CHANGED`` when its output key, failed root or failure changed.
+
+        The clock is read again: the next computed node's time starts here, not before this node's work."""
+        self._clock = _perf()
         r = (_CHANGED if out_key != s.out_key or root != s.root or (code > _WARN) is not (s.code > _WARN)
              else _SAME)
         s.code = code
@@ -1284,9 +1296,9 @@ class Evaluator:
         s.sig = sig
         return r
 
-    @staticmethod
-    def _reuse(s: _Slot) -> int:
+    def _reuse(self, s: _Slot) -> int:
         """The result the node holds is still good: as a cache hit (no time spent)."""
+        self._clock = _perf()
         if s.code <= _WARN and not s.cached:
             s.time, s.cached, s.made = 0.0, True, None
         return _SAME

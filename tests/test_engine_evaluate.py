@@ -813,3 +813,30 @@ def test_linked_unbounded_float_param_refuses_non_finite_values():
     assert ev.evaluate()["dst"].status == "ok"
     v = ev.value("dst", "value")
     assert v == 2.0 and type(v) is float
+
+
+def test_each_node_is_timed_alone(g):
+    """A node's time is its own compute's: not its predecessor's, nor an observer's, nor a failed node's."""
+    g.add_node("t.slow", "slow", params={"steps": 50})  # about 0.1 s (50 steps of 2 ms)
+    g.add_node("t.add", "after")
+    g.link("slow.value", "after.a")
+    g.add_node("t.fail", "bad", params={"how": "value"})
+    g.add_node("t.add", "late")
+    g.link("after.value", "late.a")
+    ev = Evaluator(g)
+    slept = []
+
+    def observer(node_id, state):
+        if node_id == "after":
+            time.sleep(0.1)
+            slept.append(node_id)
+
+    stop = ev.events.connect("node_state", observer)
+    states = ev.evaluate()
+    assert slept == ["after"]
+    assert states["slow"].time >= 0.09
+    assert states["after"].time < 0.05 and states["late"].time < 0.05 and states["bad"].time < 0.05
+    stop()
+    g.set_param("slow", "steps", 51)
+    states = ev.evaluate()  # no observer: one clock read a node
+    assert states["slow"].time >= 0.1 and 0.0 < states["after"].time < 0.05
