@@ -378,8 +378,9 @@ class _Slot:
     out_key: Any = None  # names the outputs' content: ``key``, or an older key when they did not change
     outs: dict | None = None
     sig: Any = None  # the signature the result was made from: the head's key, with the inputs' output keys
-    hpe: tuple | None = None  # the params entry ``head`` was interned for (None: not yet, or a new plan)
-    head: int = 0  # the key of (type key, params key, bypass)
+    # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`):
+    # (params entry, head key, params, bypass, the error it stops at or None, its one link or None)
+    step: tuple = (None,)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
     ins: tuple = ()  # the input gathering plan: (name, source slot, source port, validate or cast, source index,
@@ -929,7 +930,7 @@ class Evaluator:
             if s is None:
                 s = _Slot(e.stale)
             else:
-                s.stale, s.made, s.hpe = e.stale, None, None  # a new plan: type keys may differ
+                s.stale, s.made, s.step = e.stale, None, (None,)  # a new plan: type keys may differ
             slots.append(s)
         for e, s in zip(plan.entries, slots):
             s.ins = tuple((name, slots[si], sp, conv, si, fin) for name, si, sp, conv, fin in e.links)
@@ -1118,25 +1119,22 @@ class Evaluator:
         A slot holds an output key only while it succeeds (``code <= _WARN``): a
         source without one has failed, is blocked or was never evaluated.
         """
-        params, pkey, bypass = pe
-        if e.static_error is not None and not bypass:  # its own fault first: a missing type, an unlinked input
-            return self._settle(s, _ERR, (e.static_error,), e.id)
-        # the head (type key, params key, bypass) as one key, interned once per params entry and plan
-        if s.hpe is pe:
-            head = s.head
-        else:
-            head = s.head = self.cache.head_key((e.type_key, pkey, bypass))
-            s.hpe = pe
+        step = s.step
+        if step[0] is not pe:
+            step = self._step(e, s, pe)
+        _, head, params, bypass, err, one = step
+        if err is not None:  # its own fault first: a missing type, an unlinked input
+            return self._settle(s, _ERR, (err,), e.id)
         ins = s.ins
         sig: Any
-        if not ins:
-            sig = head  # the head is the whole signature: its key is the result's key
-        elif len(ins) == 1:
-            src = ins[0][1]
+        if one is not None:
+            src = one[1]
             sk = src.out_key
             if sk is None:
-                return self._blocked(s, ins[0][4], src)
+                return self._blocked(s, one[4], src)
             sig = (head, sk)
+        elif not ins:
+            sig = head  # the head is the whole signature: its key is the result's key
         else:
             for _, src, _, _, si, _ in ins:
                 if src.out_key is None:
@@ -1256,6 +1254,15 @@ class Evaluator:
         s.sig = sig
         # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
+
+    def _step(self, e: _Entry, s: _Slot, pe: tuple) -> tuple:
+        """The node's step for params entry ``pe``: what its run reads of ``pe`` and its plan, worked out
+        once per params entry and plan (the head, the type key with the params key and bypass, interned)."""
+        params, pkey, bypass = pe
+        head = self.cache.head_key((e.type_key, pkey, bypass))
+        err = e.static_error if not bypass else None
+        s.step = step = (pe, head, params, bypass, err, s.ins[0] if len(s.ins) == 1 else None)
+        return step
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float | None = None) -> int:
         """A computed node failed (``dt``: its time when it returned, else from the clock's last read on)."""
