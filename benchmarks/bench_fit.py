@@ -143,10 +143,9 @@ def _count_warm(cache, cold, mesh, p) -> dict:
 STUDIO_DRAG_STEP = np.array([0.03243685, 0.04378974, 0.09637158])
 
 
-def pinned_drag(steps: int, size: int = 17) -> None:
-    """The studio's drag: the shipped roof, a size x size net, the middle vertex's pin moved step by step."""
-    from nodes.geometry.analysis import smoothness
-
+def _roof_fitted(size: int):
+    """The shipped roof's target fitted once on a size x size net: (target mesh, the fit's param values,
+    its cache with the warm start, the middle index, the middle vertex)."""
     graph = load(ROOT / "examples" / "fit_roof.json")
     ev = Evaluator(graph)
     ev.evaluate(["roof"], run_exports=False)
@@ -157,6 +156,14 @@ def pinned_drag(steps: int, size: int = 17) -> None:
     first = Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh, **values)
     mid = size // 2
     p0 = first["net"].points[mid, mid]
+    return mesh, values, cache, mid, p0
+
+
+def pinned_drag(steps: int, size: int = 17) -> None:
+    """The studio's drag: the shipped roof, a size x size net, the middle vertex's pin moved step by step."""
+    from nodes.geometry.analysis import smoothness
+
+    mesh, values, cache, mid, p0 = _roof_fitted(size)
     walls, cpus, its, off, cert, folds = [], [], [], [], [], 0
     for k in range(1, steps + 1):
         pin = p0 + k * STUDIO_DRAG_STEP
@@ -197,16 +204,7 @@ def live_drag(steps: int, live: int, size: int = 17) -> None:
     compared with a cold fit with the same pin."""
     from nodes.geometry.analysis import smoothness
 
-    graph = load(ROOT / "examples" / "fit_roof.json")
-    ev = Evaluator(graph)
-    ev.evaluate(["roof"], run_exports=False)
-    mesh = ev.value("roof", "mesh")
-    params = dict(graph.node("fit").params, rows=size, columns=size)
-    values = {p.name: params.get(p.name, p.default) for p in Fit.params}
-    cache = Cache()
-    first = Fit().compute(NodeContext("fit", "construct.fit", cache=cache), target=mesh, **values)
-    mid = size // 2
-    p0 = first["net"].points[mid, mid]
+    mesh, values, cache, mid, p0 = _roof_fitted(size)
     walls, its, cert = [], [], []
     pins = []
     for k in range(1, steps + 1):
@@ -239,7 +237,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--drag-steps", type=int, default=10)
     ap.add_argument("--pinned-drag-only", action="store_true", help="only the fit_drag_pinned_* and _live_ lines")
-    ap.add_argument("--live", type=int, default=3, help="live_iterations of the live drag's steps")
+    ap.add_argument("--live", type=int, default=2, help="live_iterations of the live drag's steps (the studio's: 2)")
     args = ap.parse_args(argv)
     if args.pinned_drag_only:
         print(f"loadavg={os.getloadavg()[0]:.2f}")
