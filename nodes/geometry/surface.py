@@ -5,7 +5,7 @@ import weakref
 
 import numpy as np
 
-from ._vec import Check, chunk_rows, cross, dot, row_chunks
+from ._vec import Check, chunk_rows, planes, row_chunks, scross, sdot
 from .analysis import _check_edges, _net
 from .errors import DegenerateError, ShapeError, as_integer
 
@@ -24,107 +24,110 @@ def _count(name: str, k, minimum: int, per: int = 1) -> int:
     return kk
 
 
-def _row_factors(k: int, Q: int) -> np.ndarray:
-    """b / k for every coordinate of a grid row of Q patches (b = 0..k-1 per patch): :func:`_along_rows`' factors."""
-    return np.tile(np.repeat(np.arange(k) / k, 3), Q)
+def _lerp_rows(c0: np.ndarray, c1: np.ndarray, k: int, out: np.ndarray) -> np.ndarray:
+    """out (3, r, Q k + 1): c0 + (b / k) (c1 - c0) at b = 0..k-1 for every patch column, then c1 of the last one.
 
-
-def _along_rows(c0: np.ndarray, c1: np.ndarray, k: int, t: np.ndarray | None = None) -> np.ndarray:
-    """(1 - t) c0 + t c1 at t = b / k, b = 0..k-1, for every patch column, then t = 1 of the last one.
-
-    c0, c1 (r, Q, 3): values at the t = 0 / t = 1 sides of a row of patches;
-    returns (r, Q k + 1, 3).  c0 and c1 - c0 are repeated k times along the
-    row first, so that both passes run along whole grid rows (not along the
-    3 coordinates of one point).  At b = 0 the value is c0 itself, bit for bit.
-    ``t``: :func:`_row_factors` (k, Q), made once by callers that go chunk by chunk.
+    c0, c1 (3, r, Q): component planes of the values at the t = 0 / t = 1
+    sides of a row of patches.  One multiply and one add per b, each over
+    every component and row at once (a stride of k along the output row).
+    At b = 0 the value is c0 itself, bit for bit.
     """
-    r, Q = c0.shape[:2]
-    out = np.empty((r, Q * k + 1, 3))
-    body = out[:, :-1].reshape(r, Q * k * 3)  # a view: the grid rows without their last point
-    if t is None:
-        t = _row_factors(k, Q)
-    np.multiply(np.repeat(c1 - c0, k, axis=1).reshape(r, -1), t, out=body)
-    body += np.repeat(c0, k, axis=1).reshape(r, -1)
-    out[:, -1] = c1[:, -1]
+    Q = c0.shape[2]
+    d = c1 - c0
+    body = out[:, :, : Q * k].reshape(out.shape[0], out.shape[1], Q, k)  # a view: grid column j k + b
+    for b in range(k):
+        dst = body[..., b]
+        np.multiply(d, b / k, out=dst)
+        dst += c0
+    out[:, :, -1] = c1[:, :, -1]
     return out
 
 
-def _between_rows(E0: np.ndarray, E1: np.ndarray, k: int, out: np.ndarray) -> None:
-    """out (n k, C, 3): grid row i k + a = E0[i] + (a / k) (E1[i] - E0[i]), a = 0..k-1; one pass along whole rows."""
-    n = E0.shape[0]
-    blk = out.reshape(n, k, -1)
-    s = (np.arange(k) / k)[None, :, None]
-    np.multiply((E1 - E0).reshape(n, 1, -1), s, out=blk)
-    blk += E0.reshape(n, 1, -1)
-
-
 def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None) -> np.ndarray:
-    """The points x(a/k, b/k) of every patch on the global ((M-1)k+1, (N-1)k+1) grid.
+    """The points x(a/k, b/k) of every patch on the global ((M-1)k+1, (N-1)k+1) grid, into ``out``.
 
     Along each net row first (the segments f_ij f_i,j+1 are shared by the
-    patches on both sides), then between consecutive rows: the net's vertices
-    are grid points bit for bit.
+    patches on both sides), then between consecutive rows, E_i + (a / k)
+    (E_i+1 - E_i): the net's vertices are grid points bit for bit.  The
+    arithmetic runs on component planes (long contiguous rows; numpy is slow
+    along the 3 coordinates of a point), in chunks of a few net rows; the last
+    add of each writes the interleaved grid rows.
     """
-    M, N = f.shape[:2]
-    E = None
-    t = _row_factors(k, N - 1)
-    for i0, i1 in row_chunks(M - 1, out.shape[1] * 3, check):
-        top = _along_rows(f[i0 + (E is not None) : i1 + 1, :-1], f[i0 + (E is not None) : i1 + 1, 1:], k, t)
-        E = top if E is None else np.concatenate([E[-1:], top])  # the chunk above's last row, not recomputed
-        _between_rows(E[:-1], E[1:], k, out[i0 * k : i1 * k])
-    assert E is not None  # M >= 2: one chunk at least
-    out[-1] = E[-1]
+    M = f.shape[0]
+    C = out.shape[1]
+    fp = planes(f)  # (3, M, N)
+    per = chunk_rows(3 * C)
+    E = np.empty((3, per + 1, C))
+    d = np.empty((3, per, C))
+    tmp = np.empty((3, per, C))
+    for i0, i1 in row_chunks(M - 1, 3 * C, check):
+        n = i1 - i0
+        e = _lerp_rows(fp[:, i0 : i1 + 1, :-1], fp[:, i0 : i1 + 1, 1:], k, E[:, : n + 1])
+        np.subtract(e[:, 1:], e[:, :n], out=d[:, :n])
+        rows = out[i0 * k : i1 * k].reshape(n, k, C, 3)
+        for a in range(k):
+            np.multiply(d[:, :n], a / k, out=tmp[:, :n])
+            for c in range(3):
+                np.add(tmp[c, :n], e[c, :n], out=rows[:, a, :, c])
+        if i1 == M - 1:  # the grid's last row is the net's last row, along it
+            for c in range(3):
+                out[-1, :, c] = e[c, n]
     return out
 
 
 def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = None) -> int:
     """The unit normals of every patch (bilinear in its corner normals) on the global grid, into ``out``.
 
-    Grid row a of patch row i is E0 + (a / k) D: E0 the patch row's side
-    s = 0 and D its derivative in s, both linear along the row between the
-    patch corners (N00 to N01, and N10 - N00 to N11 - N01).  Returns the flat
-    index of the first grid point whose normal is (near) zero, or -1.
+    N00 .. N11: (3, P, Q) component planes of the corner normals.  Grid row a
+    of patch row i is E0 + (a / k) D: E0 the patch row's side s = 0 and D its
+    derivative in s, both linear along the row between the patch corners (N00
+    to N01, and N10 - N00 to N11 - N01).  Returns the flat index of the first
+    grid point whose normal is (near) zero, or -1.
 
-    In chunks of a few patch rows (about a megabyte of grid rows), built in
-    place in ``out`` with two passes along whole rows and normalised there
-    while still in cache: the squares in one pass over a scratch block, the
-    sums of their components, one square root and one reciprocal per point,
-    and the three scaling passes.
+    In chunks of a few patch rows (some hundred kilobytes, so that they stay
+    in cache), on component planes: E0, D and the unnormalised normals g,
+    |g|^2 = g0 g0 + g1 g1 + g2 g2, one square root and one reciprocal per
+    point, and the three scaling passes that write the interleaved ``out``.
     """
-    P = N00.shape[0]
+    P = N00.shape[1]
     C = out.shape[1]
-    ref2 = max(float(dot(c, c).max()) for c in (N00, N10, N01, N11))
+    ref2 = max(float(sdot(c, c).max()) for c in (N00, N10, N01, N11))
+    tiny = 1e-26 * ref2
     first_bad = -1
-    s = (np.arange(k) / k)[:, None]
-    per = chunk_rows(k * C * 3 // 4)  # patch rows per chunk: four times the usual elements
-    sq = np.empty((per * k + 1, C, 3))
-    ln = np.empty((per * k + 1, C))
-    t = _row_factors(k, N00.shape[1])
-    for i0, i1 in row_chunks(P, k * C * 3 // 4, check):
+    per = chunk_rows(k * C * 3)
+    E0 = np.empty((3, per, C))
+    D = np.empty((3, per, C))
+    g = np.empty((3, per * k + 1, C))
+    l2 = np.empty((per * k + 1, C))
+    sq = np.empty((per * k + 1, C))
+    for i0, i1 in row_chunks(P, k * C * 3, check):
         n = i1 - i0
-        E0 = _along_rows(N00[i0:i1], N01[i0:i1], k, t)  # (n, C, 3): the side s = 0 of each patch row
-        D = _along_rows(N10[i0:i1] - N00[i0:i1], N11[i0:i1] - N01[i0:i1], k, t)  # its derivative in s
+        e0 = _lerp_rows(N00[:, i0:i1], N01[:, i0:i1], k, E0[:, :n])  # the side s = 0 of each patch row
+        dd = _lerp_rows(N10[:, i0:i1] - N00[:, i0:i1], N11[:, i0:i1] - N01[:, i0:i1], k, D[:, :n])  # d/ds
         rows = n * k + (i1 == P)  # the last patch row also gives the grid's last row (s = 1)
-        g, q, l2 = out[i0 * k : i0 * k + rows], sq[:rows], ln[:rows]
-        blk = g[: n * k].reshape(n, k, C * 3)
-        np.multiply(D.reshape(n, 1, -1), s, out=blk)
-        blk += E0.reshape(n, 1, -1)
+        gg = g[:, :rows]
+        blk = gg[:, : n * k].reshape(3, n, k, C)
+        for a in range(k):
+            dst = blk[:, :, a]
+            np.multiply(dd, a / k, out=dst)
+            dst += e0
         if i1 == P:
-            np.add(E0[-1], D[-1], out=g[-1])
-        np.multiply(g, g, out=q)
-        np.add(q[..., 0], q[..., 1], out=l2)
-        l2 += q[..., 2]
-        tiny = 1e-26 * ref2
-        if l2.min() <= tiny:
-            bad = l2 <= tiny
+            np.add(e0[:, -1], dd[:, -1], out=gg[:, -1])
+        q, s2 = l2[:rows], sq[:rows]
+        np.multiply(gg[0], gg[0], out=q)
+        q += np.multiply(gg[1], gg[1], out=s2)
+        q += np.multiply(gg[2], gg[2], out=s2)
+        if q.min() <= tiny:
+            bad = q <= tiny
             if first_bad < 0:
                 a, b = np.argwhere(bad)[0]
                 first_bad = (i0 * k + int(a)) * C + int(b)
-            l2[bad] = 1.0
-        np.sqrt(l2, out=l2)
-        np.divide(1.0, l2, out=l2)
+            q[bad] = 1.0
+        np.sqrt(q, out=q)
+        np.divide(1.0, q, out=q)
+        dst = out[i0 * k : i0 * k + rows]
         for c in range(3):
-            g[..., c] *= l2
+            np.multiply(gg[c], q, out=dst[..., c])
     return first_bad
 
 
@@ -226,11 +229,12 @@ def bilinear_mesh(f, k: int = 4, *, check: Check = None) -> tuple[np.ndarray, np
     R, C = (M - 1) * k + 1, (N - 1) * k + 1
     V = _vertex_grid(f, k, np.empty((R, C, 3)), check)
     # x_s = (1-t) P + t Q, x_t = (1-s) Rr + s S; x_s x x_t is bilinear in (s, t) per patch
-    f00, f10, f11, f01 = f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]
+    fp = planes(f)
+    f00, f10, f11, f01 = fp[:, :-1, :-1], fp[:, 1:, :-1], fp[:, 1:, 1:], fp[:, :-1, 1:]
     P, Q = f10 - f00, f11 - f01
     Rr, S = f01 - f00, f11 - f10
     Nn = np.empty((R, C, 3))
-    g = _normal_grid(cross(P, Rr), cross(P, S), cross(Q, Rr), cross(Q, S), k, Nn, check)
+    g = _normal_grid(scross(P, Rr), scross(P, S), scross(Q, Rr), scross(Q, S), k, Nn, check)
     if g >= 0:
         a, b = divmod(g, C)
         raise DegenerateError(
