@@ -386,6 +386,31 @@ def grid_take(n: int, s: int) -> np.ndarray:
     return idx
 
 
+def grid_subset(a: np.ndarray, s: int) -> np.ndarray:
+    """``a[grid_take(R, s)][:, grid_take(C, s)]`` of an (R, C, ...) array, as a new contiguous array.
+
+    Copied from strided views (every s-th row and column, then the last row
+    and column where the stride misses them): some three times faster than
+    indexing with the index arrays.
+
+    >>> a = np.arange(20.0).reshape(4, 5)
+    >>> bool(np.array_equal(grid_subset(a, 3), a[grid_take(4, 3)][:, grid_take(5, 3)]))
+    True
+    """
+    R, C = a.shape[:2]
+    nr, nc = len(range(0, R, s)), len(range(0, C, s))
+    last_r, last_c = (R - 1) % s != 0, (C - 1) % s != 0
+    out = np.empty((nr + last_r, nc + last_c) + a.shape[2:], dtype=a.dtype)
+    out[:nr, :nc] = a[::s, ::s]
+    if last_r:
+        out[nr, :nc] = a[-1, ::s]
+    if last_c:
+        out[:nr, nc] = a[::s, -1]
+    if last_r and last_c:
+        out[nr, nc] = a[-1, -1]
+    return out
+
+
 def block_extremes(values: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """The value of largest magnitude in each block ``[rows[k], rows[k+1]) x [cols[l], cols[l+1])``
     (the last block runs to the end), its sign kept: a decimated field still shows its worst values.
@@ -528,7 +553,8 @@ def _grid_triangles(R: int, C: int) -> np.ndarray:
     Cached and read-only: a slider drag asks for the same grid again and again.
     """
     q = _quad_faces(R, C)
-    tris = _indices(np.stack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3), R * C)
+    # C order (fancy indexing gives Fortran order): the datasets share this buffer as their cells
+    tris = np.ascontiguousarray(_indices(np.stack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3), R * C))
     tris.flags.writeable = False
     return tris
 
@@ -543,7 +569,7 @@ def _patch_triangles(P: int, k: int) -> np.ndarray:
     """The triangles of P patches of (k+1)^2 vertices each (patch-major), each a k x k grid."""
     local = _grid_triangles(k + 1, k + 1)
     offsets = (np.arange(P) * ((k + 1) ** 2))[:, None, None]
-    tris = _indices((local[None] + offsets).reshape(-1, 3), P * (k + 1) ** 2)
+    tris = np.ascontiguousarray(_indices((local[None] + offsets).reshape(-1, 3), P * (k + 1) ** 2))
     tris.flags.writeable = False
     return tris
 
@@ -744,10 +770,9 @@ def _mesh_visuals(mesh: Mesh, name: str, budget: int) -> list[Visual]:
         R, C = (int(x) for x in mesh.grid_shape)
         s = net_stride(R, C, budget)
         rows, cols = grid_take(R, s), grid_take(C, s)
-        take = (rows[:, None] * C + cols[None, :]).reshape(-1)
-        vertices = vertices[take]
-        normals = None if normals is None else normals[take]
-        scalars = {k: v[take] for k, v in scalars.items()}
+        vertices = grid_subset(vertices.reshape(R, C, 3), s).reshape(-1, 3)
+        normals = None if normals is None else grid_subset(normals.reshape(R, C, 3), s).reshape(-1, 3)
+        scalars = {k: grid_subset(v.reshape(R, C), s).reshape(-1) for k, v in scalars.items()}
         triangles = _grid_triangles(len(rows), len(cols))
         note = f"drawn {len(rows)} × {len(cols)} of a {R} × {C} vertex grid (budget)"
         R, C = len(rows), len(cols)
@@ -1057,7 +1082,12 @@ def _update_triangles(old: pv.DataSet, new: Visual) -> bool:
     if len(tris):
         if polys.IsHomogeneous() != 3:  # every cell a triangle (cheap: VTK keeps the offsets implicit)
             return False
-        if not np.array_equal(vtk_to_numpy(polys.GetConnectivityArray()), tris.reshape(-1)):
+        con = vtk_to_numpy(polys.GetConnectivityArray())
+        # the cells share the buffer of a read-only index (the kernel's and the grids' here are cached): the same
+        # cells then, without comparing them
+        shared = (not tris.flags.writeable and con.dtype == tris.dtype and con.size == tris.size
+                  and con.ctypes.data == tris.ctypes.data)
+        if not (shared or np.array_equal(con, tris.reshape(-1))):
             return False
     pd = old.GetPointData()  # VTK's own calls: pyvista's wrappers cost more than the checks here
     if pd.GetNumberOfArrays() != len(arrays):

@@ -7,7 +7,7 @@ import pytest
 pv = pytest.importorskip("pyvista")
 
 from gui import visuals as V  # noqa: E402
-from gui.visuals import Visual, update_dataset, visuals_for  # noqa: E402
+from gui.visuals import Visual, grid_subset, grid_take, update_dataset, visuals_for  # noqa: E402
 from nodes.geometry.lelievre import lelievre_net  # noqa: E402
 from nodes.geometry.surface import bilinear_mesh  # noqa: E402
 from nodes.geometry.translational import thomsen_type1  # noqa: E402
@@ -402,3 +402,28 @@ def test_a_mesh_preview_keeps_the_kernels_32_bit_triangles_without_a_64_bit_copy
     # and the in-place update still recognises the topology
     (again,) = visuals_for(grid_mesh(f * 1.5, 4), "mesh")
     assert update_dataset(ds, again) and np.allclose(ds.points, again.points)
+
+
+def test_grid_subset_is_the_indexed_grid_for_every_stride():
+
+    rng = np.random.default_rng(5)
+    for R, C, s in [(1, 1, 1), (7, 9, 3), (9, 7, 4), (10, 10, 3), (5, 8, 2), (6, 6, 7)]:
+        a = rng.normal(size=(R, C, 3))
+        assert np.array_equal(grid_subset(a, s), a[grid_take(R, s)][:, grid_take(C, s)])
+        assert np.array_equal(grid_subset(a[..., 0], s), a[grid_take(R, s)][:, grid_take(C, s), 0])
+
+
+def test_decimated_mesh_update_shares_cells_and_still_refuses_other_cells():
+
+    i, j = np.meshgrid(np.arange(12.0), np.arange(10.0), indexing="ij")
+    f = np.stack([i, j, 0.1 * i * j], -1)
+    v, t, n = bilinear_mesh(f, 3)
+    grid = (34, 28)
+    vis = visuals_for(Mesh(v, t, n, grid_shape=grid), "m", 200)[0]
+    ds = vis.dataset
+    moved = visuals_for(Mesh(v + 1.0, t, n, grid_shape=grid), "m", 200)[0]
+    assert update_dataset(ds, moved)
+    assert np.array_equal(np.asarray(ds.points), moved.points) and np.array_equal(ds.points, vis.points + 1.0)
+    other = Visual("m", style={}, build=lambda: None, points=moved.points,
+                   triangles=np.ascontiguousarray(moved.triangles[:, ::-1]), point_arrays=moved.point_arrays)
+    assert not update_dataset(ds, other)  # same size, other cells: compared, refused
