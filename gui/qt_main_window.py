@@ -283,6 +283,7 @@ class QtMainWindow(QMainWindow):
         self._final_timer.setInterval(250)       # previews slower than this: the states show first
         self._final_timer.timeout.connect(self._show_final_states)
         self._state_buffer: dict = {}
+        self._progress_pending: tuple | None = None   # the latest (done, total, node) not yet shown
         self._state_timer = QTimer(self)
         self._state_timer.setSingleShot(True)
         self._state_timer.setInterval(120)
@@ -864,6 +865,7 @@ class QtMainWindow(QMainWindow):
 
     def _flush_states(self) -> None:
         self._state_timer.stop()
+        self._flush_progress()
         buffered, self._state_buffer = self._state_buffer, {}
         for node_id, state in buffered.items():
             if node_id not in self.graph:
@@ -874,9 +876,25 @@ class QtMainWindow(QMainWindow):
                 self.inspector.refresh_state(self._values_or_none(node_id))
 
     def _on_progress(self, done: int, total: int, node_id: str) -> None:
-        self.progress_bar.setMaximum(max(total, 1))
-        self.progress_bar.setValue(done)
-        self.progress_bar.setFormat(f"{done}/{total}  {node_id}")
+        # shown with the buffered node states, in their repaint: a progress bar repaints itself at once
+        # at every value, and with the 3D view in the window every repaint costs a composition
+        self._progress_pending = (done, total, node_id)
+        if not self._state_timer.isActive():
+            self._state_timer.start()
+
+    def _flush_progress(self) -> None:
+        pending, self._progress_pending = self._progress_pending, None
+        if pending is None:
+            return
+        done, total, node_id = pending
+        bar = self.progress_bar
+        bar.setUpdatesEnabled(False)   # one repaint, queued with the window's others (not three at once)
+        try:
+            bar.setMaximum(max(total, 1))
+            bar.setValue(done)
+            bar.setFormat(f"{done}/{total}  {node_id}")
+        finally:
+            bar.setUpdatesEnabled(True)
 
     def _on_busy(self, busy: bool) -> None:
         if self.viewport is not None:

@@ -5,7 +5,7 @@ import threading
 import time
 
 import pytest
-from PySide6.QtCore import QTimer
+from PySide6.QtCore import QObject, QTimer
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
 
@@ -352,3 +352,32 @@ def test_nothing_is_emitted_from_the_worker_after_shutdown(qapp, registry):
     report_from_a_worker()          # a report still on its way as shutdown() returns ...
     QApplication.processEvents()
     assert got == []                # ... is dropped: the window (and this QObject) may be gone
+
+
+def test_progress_is_shown_with_the_node_states_in_one_repaint(make_window, qtbot):
+    """A burst of progress events sets the bar once, with the buffered node states (a progress bar
+    repaints itself at once at every value: each repaint of the window costs a composition)."""
+    w = make_window()
+    bar = w.progress_bar
+    bar.setVisible(True)
+    repaints = []
+
+    class PaintCounter(QObject):
+        def eventFilter(self, obj, event):
+            if event.type() == event.Type.Paint:
+                repaints.append(time.perf_counter())
+            return False
+
+    counter = PaintCounter()
+    bar.installEventFilter(counter)
+    qtbot.waitUntil(lambda: not w._state_timer.isActive(), timeout=3000)
+    QApplication.processEvents()
+    repaints.clear()
+    for done in range(1, 6):
+        w.evaluation.progress.emit(done, 5, f"n{done}")
+    assert bar.value() != 5 and not repaints          # nothing painted by the events themselves
+    qtbot.waitUntil(lambda: bar.value() == 5, timeout=3000)
+    assert bar.maximum() == 5 and bar.format() == "5/5  n5"
+    QApplication.processEvents()
+    assert len(repaints) <= 1
+    bar.removeEventFilter(counter)
