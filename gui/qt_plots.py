@@ -274,34 +274,45 @@ class QtPlots(QWidget):
             self._apply_pending()
 
     def _show_curves_now(self, node_id: str, curves: list) -> None:
+        """Each curve that a node had before (the same plot, legend entry and colour) gets its new points in
+        place (``setData``); only the others are made, and those it no longer has removed."""
         old = self._items.get(node_id, [])
-        same = len(old) == len(curves) and all(
-            plot == c[0] and item.opts.get("name") == self._legend(node_id, c[1]) and item.opts["pen"].color().name()
-            == pg.mkColor(c[4]).name() for (plot, item), c in zip(old, curves))
-        if same:
-            for (_, item), (_, _, x, y, _, symbol) in zip(old, curves):
-                item.setData(x, y, antialias=len(x) <= SMOOTH_POINTS,
-                             symbol=symbol if symbol and len(x) <= MAX_SYMBOLS else None)
-                self._bounds[id(item)] = _box(x, y)
-            for plot in {p for p, _ in old}:
-                self._frame(plot, new=False)
-            return
-        self.remove_node(node_id, frame=False)
-        items = []
+        free: dict[tuple, list[pg.PlotDataItem]] = {}
+        for plot, item in old:
+            free.setdefault((plot, item.opts.get("name"), item.curve_color), []).append(item)
+        items, changed, added = [], set(), set()
         for plot, label, x, y, color, symbol in curves:
-            pen = pg.mkPen(color, width=2 if plot == "curves" else 1.2)
-            kw = dict(symbolSize=6, symbolBrush=color, symbolPen=None)
-            kw["symbol"] = symbol if symbol and len(x) <= MAX_SYMBOLS else None
-            item = pg.PlotDataItem(x, y, pen=pen, connect="finite", name=self._legend(node_id, label),
-                                   antialias=len(x) <= SMOOTH_POINTS, **kw)
-            item.curve_label = label  # the legend is "<node name>.<label>": renaming the node rebuilds it
-            self.plots[plot].addItem(item)
+            name = self._legend(node_id, label)
+            symbol = symbol if symbol and len(x) <= MAX_SYMBOLS else None
+            same = free.get((plot, name, color))
+            if same:
+                item = same.pop(0)
+                item.setData(x, y, antialias=len(x) <= SMOOTH_POINTS, symbol=symbol)
+                changed.add(plot)
+            else:
+                item = pg.PlotDataItem(x, y, pen=pg.mkPen(color, width=2 if plot == "curves" else 1.2),
+                                       connect="finite", name=name, antialias=len(x) <= SMOOTH_POINTS,
+                                       symbol=symbol, symbolSize=6, symbolBrush=color, symbolPen=None,
+                                       # a change of the vertical range does not feed every curve its data
+                                       # again (the limit guards against extreme zoom; these are drawings)
+                                       dynamicRangeLimit=None)
+                item.curve_label = label  # the legend is "<node name>.<label>": renaming the node rebuilds it
+                item.curve_color = color
+                self.plots[plot].addItem(item)
+                added.add(plot)
             self._bounds[id(item)] = _box(x, y)
             items.append((plot, item))
+        for plot, item in old:
+            if item in free.get((plot, item.opts.get("name"), item.curve_color), ()):
+                self.plots[plot].removeItem(item)
+                self._bounds.pop(id(item), None)
+                changed.add(plot)
         if items:
             self._items[node_id] = items
-        for plot in {p for p, _ in items} | {p for p, _ in old}:
-            self._frame(plot, new=any(p == plot for p, _ in items))
+        else:
+            self._items.pop(node_id, None)
+        for plot in added | changed:
+            self._frame(plot, new=plot in added)
 
     def _stop_following(self, plot: str) -> None:
         """The user zoomed or panned ``plot``: keep that view."""
