@@ -103,6 +103,9 @@ __all__ = [
     "label_format",
     "share_budget",
     "BYTES_PER_VERTEX",
+    "ColourTable",
+    "colour_table",
+    "legend_box",
 ]
 
 SURFACE_COLOR = "#e2cfae"      # the bilinear surface: warm light stone
@@ -709,6 +712,49 @@ def label_format(lo: float, hi: float, labels: int = 4) -> str:
     return f"%.{min(8, digits)}e"
 
 
+class ColourTable(pv.LookupTable):
+    """A field's colour map, made with its visual (off the GUI thread): the viewport's mapper takes it as it is.
+
+    Equal to another table of the same colour map and NaN colour whatever their ranges (the range is the
+    field's ``clim``, set on the mapper when a visual is updated in place); ``spec`` is the colour map
+    (a matplotlib name, or a list of colours).
+    """
+
+    spec: object = None
+    key: tuple = ()
+
+    def __eq__(self, other):
+        return isinstance(other, ColourTable) and self.key == other.key
+
+    def __hash__(self):
+        return hash(self.key)
+
+
+#: (colour map, number of colours) -> its RGBA values; matplotlib makes each once per process
+_TABLE_VALUES: dict[tuple, np.ndarray] = {}
+
+
+def colour_table(cmap: str | list, clim, nan_color: str, n_colors: int = 256) -> ColourTable:
+    """A :class:`ColourTable` of ``cmap`` over ``clim`` (None: 0 to 1), NaN values in ``nan_color``.
+
+    >>> t = colour_table("viridis", [2.0, 3.0], "#ff00ff")
+    >>> t.scalar_range, t.n_values, t == colour_table("viridis", [0.0, 9.0], "#ff00ff")
+    ((2.0, 3.0), 256, True)
+    """
+    spec = cmap if isinstance(cmap, str) else tuple(cmap)
+    values = _TABLE_VALUES.get((spec, n_colors))
+    if values is None:
+        lut = pv.LookupTable()
+        lut.apply_cmap(cmap if isinstance(cmap, str) else list(cmap), n_colors)
+        values = _TABLE_VALUES[(spec, n_colors)] = np.array(lut.values)
+    table = ColourTable()
+    table.values = values
+    table.scalar_range = tuple(clim) if clim is not None else (0.0, 1.0)
+    table.nan_color = nan_color
+    table.spec, table.key = cmap, (spec, n_colors, nan_color)
+    return table
+
+
 def _clim(values: np.ndarray, diverging: bool) -> list[float] | None:
     """The colour range of a field's values.
 
@@ -945,11 +991,12 @@ def _field_visuals(f: Field, name: str, budget: int) -> list[Visual]:
                n_labels=5, color="#e3e6ea", title_font_size=14, label_font_size=12)
     if exact is not None:  # constant up to round-off: one colour, and the bar says "exact"
         mid = float(np.mean(values))
-        style = dict(scalars=title, cmap=[EXACT_COLOR, EXACT_COLOR], clim=[mid - 1.0, mid + 1.0],
-                     nan_color="#ff00ff", show_scalar_bar=True, scalar_bar_args=dict(bar, n_labels=0))
+        cmap, clim, bar = [EXACT_COLOR, EXACT_COLOR], [mid - 1.0, mid + 1.0], dict(bar, n_labels=0)
     else:
-        style = dict(scalars=title, cmap="coolwarm" if diverging else "viridis", clim=_clim(values, diverging),
-                     nan_color="#ff00ff", show_scalar_bar=True, scalar_bar_args=bar)
+        cmap, clim = "coolwarm" if diverging else "viridis", _clim(values, diverging)
+    # the colour map is made here, off the GUI thread (matplotlib), once per content; the mapper takes it as is
+    style = dict(scalars=title, cmap=colour_table(cmap, clim, "#ff00ff"), clim=clim, show_scalar_bar=True,
+                 scalar_bar_args=bar)
     # decimation, decided from the counts before anything is allocated
     per_patch = f.location == "face"
     k = _field_samples(M, N, budget, per_patch) if f.location in ("vertex", "face") else 1

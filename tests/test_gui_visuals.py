@@ -142,7 +142,7 @@ def test_face_field_gives_each_patch_one_colour():
     per = (k + 1) ** 2
     assert ds.n_points == 12 * per and ds.n_cells == 12 * 2 * k * k
     assert np.array_equal(ds.point_data["K"], np.repeat(values.ravel(), per))
-    assert vis.style["cmap"] == "coolwarm" and vis.style["clim"] == [-6.0, 6.0]
+    assert vis.style["cmap"].spec == "coolwarm" and vis.style["clim"] == [-6.0, 6.0]
     # patch (1, 2)'s block of points lies on that patch
     block = ds.points[(1 * 4 + 2) * per:(1 * 4 + 3) * per]
     lo, hi = f[1:3, 2:4].reshape(-1, 3).min(0), f[1:3, 2:4].reshape(-1, 3).max(0)
@@ -354,9 +354,9 @@ def test_construction_geometry_is_ghosted_and_a_target_mesh_is_see_through():
 def test_a_round_off_field_is_marked_exact_and_one_coloured():
     f = saddle(5, 5)
     (vis,) = visuals_for(Field(f, np.full((5, 5), 1e-16), "vertex", "star"), "s")
-    assert vis.exact == pytest.approx(1e-16) and vis.style["cmap"][0] == vis.style["cmap"][1]
+    assert vis.exact == pytest.approx(1e-16) and vis.style["cmap"].spec[0] == vis.style["cmap"].spec[1]
     (vis,) = visuals_for(Field(f, np.arange(25.0).reshape(5, 5), "vertex", "height"), "h")
-    assert vis.exact is None and vis.style["cmap"] == "viridis"
+    assert vis.exact is None and vis.style["cmap"].spec == "viridis"
 
 
 def test_a_mesh_preview_keeps_the_kernels_32_bit_triangles_without_a_64_bit_copy():
@@ -427,3 +427,41 @@ def test_decimated_mesh_update_shares_cells_and_still_refuses_other_cells():
     other = Visual("m", style={}, build=lambda: None, points=moved.points,
                    triangles=np.ascontiguousarray(moved.triangles[:, ::-1]), point_arrays=moved.point_arrays)
     assert not update_dataset(ds, other)  # same size, other cells: compared, refused
+
+
+def test_a_field_brings_its_colour_table_made_once_per_content(monkeypatch):
+    """The colour map is made with the visual (off the GUI thread) and the mapper takes it as it is: adding
+    the field's mesh makes no colour map; its colours are those of the named map; a second build of the
+    same content asks matplotlib for nothing and its style is equal (the viewport updates it in place)."""
+    f = saddle(4, 5, lift=0.3)
+    values = np.linspace(1.0, 2.0, 20).reshape(4, 5)
+    values[0, 1] = np.nan
+    (vis,) = visuals_for(Field(f, values, "vertex", "height"), "h")
+    table = vis.style["cmap"]
+    assert isinstance(table, V.ColourTable) and table.scalar_range == (1.0, 2.0)
+    made = []
+    real = pv.LookupTable.apply_cmap
+    monkeypatch.setattr(pv.LookupTable, "apply_cmap", lambda self, *a, **k: (made.append(a), real(self, *a, **k)))
+    p = pv.Plotter(off_screen=True)
+    try:
+        actor = p.add_mesh(vis.dataset, render=False, **dict(vis.style, scalar_bar_args=dict(
+            vis.style["scalar_bar_args"], render=False)))
+        assert actor.mapper.lookup_table is table and actor.mapper.scalar_range == (1.0, 2.0)
+        assert [a[0] for a in made if a[0] != p.theme.cmap] == []      # the field's map was not made here
+        reference = pv.LookupTable()
+        real(reference, "viridis", 256)
+        rgba = [0.0] * 3
+        table.GetColor(1.5, rgba)
+        expected = [0.0] * 3
+        reference.SetRange(1.0, 2.0)
+        reference.GetColor(1.5, expected)
+        assert rgba == pytest.approx(expected)
+        assert table.GetNanColor()[:3] == pytest.approx((1.0, 0.0, 1.0))
+    finally:
+        p.close()
+    made.clear()
+    (again,) = visuals_for(Field(f, values * 2.0, "vertex", "height"), "h")
+    assert made == [] and again.style["cmap"] is not table and again.style["cmap"] == table
+    assert {k: v for k, v in again.style.items() if k != "clim"} == {k: v for k, v in vis.style.items() if k != "clim"}
+    (other,) = visuals_for(Field(f, values - 1.5, "vertex", "height"), "h")  # a diverging field: another map
+    assert other.style["cmap"] != table and other.style["cmap"].spec == "coolwarm"
