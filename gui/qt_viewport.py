@@ -47,7 +47,7 @@ from PySide6.QtGui import QAction, QActionGroup, QGuiApplication, QImage, QKeySe
 from PySide6.QtWidgets import QFileDialog, QLabel, QMenu, QSizePolicy, QToolBar, QToolButton, QVBoxLayout, QWidget
 
 from gui.render_cost import RenderCost
-from gui.visuals import HIGHLIGHT_COLOR, Visual, label_format, preview_visuals, update_dataset
+from gui.visuals import HIGHLIGHT_COLOR, Visual, label_format, legend_box, preview_visuals, update_dataset
 
 __all__ = ["QtViewport", "CAMERA_PRESETS", "GL_PLATFORMS", "BACKGROUND_BOTTOM", "BACKGROUND_TOP", "DWARF_RATIO",
            "CONSTRUCTION_MODES", "ZOOM_EXTENTS_KEYS", "DRAG_VERTICES_KEY", "FRAME_TIME_LIMIT_S", "MIN_FRAME_BUDGET"]
@@ -152,36 +152,6 @@ def _union(boxes) -> tuple | None:
 
 def _style_key(style: dict) -> dict:
     return {k: v for k, v in style.items() if k != "clim"}
-
-
-def _legend_actor(entries):
-    """A 2D legend box at the top left: a colour swatch and a name per entry."""
-    import pyvista as pv
-    from vtkmodules.vtkRenderingAnnotation import vtkLegendBoxActor
-
-    legend = vtkLegendBoxActor()
-    legend.SetNumberOfEntries(len(entries))
-    swatch = pv.Rectangle([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]).triangulate()
-    for k, (label, color) in enumerate(entries):
-        rgb = [int(color[i:i + 2], 16) / 255.0 for i in (1, 3, 5)] if color.startswith("#") else [0.8, 0.8, 0.8]
-        legend.SetEntry(k, swatch, label, rgb)
-    longest = max(len(label) for label, _ in entries)
-    height = min(0.4, 0.034 * len(entries))   # the box sets the text size: about 12 px a line
-    legend.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
-    legend.GetPositionCoordinate().SetValue(0.015, 0.975 - height)
-    legend.GetPosition2Coordinate().SetCoordinateSystemToNormalizedViewport()
-    legend.GetPosition2Coordinate().SetValue(min(0.45, 0.03 + 0.0105 * longest), height)
-    legend.BorderOff()
-    legend.UseBackgroundOn()
-    legend.SetBackgroundColor(0.11, 0.12, 0.14)
-    legend.SetBackgroundOpacity(0.55)
-    prop = legend.GetEntryTextProperty()
-    prop.SetColor(0.89, 0.90, 0.92)
-    prop.SetFontSize(13)
-    prop.BoldOff()
-    prop.ShadowOff()
-    legend.SetPickable(False)
-    return legend
 
 
 _MOUSE_KINDS = {QEvent.Type.MouseButtonPress: "press", QEvent.Type.MouseMove: "move",
@@ -536,12 +506,13 @@ class QtViewport(QWidget):
             return
         self.legend_entries = entries
         renderer = self.plotter.renderer
-        if self._legend is not None:
+        if self._legend is not None and not (self._show_legend and entries):
             renderer.RemoveViewProp(self._legend)
             self._legend = None
         if self._show_legend and entries:
-            self._legend = _legend_actor(entries)
-            renderer.AddViewProp(self._legend)  # straight in: pyvista's add_legend would render at once
+            shown, self._legend = self._legend, legend_box(entries, self._legend)  # updated in place
+            if shown is None:
+                renderer.AddViewProp(self._legend)  # straight in: pyvista's add_legend would render at once
         self.schedule_render()
 
     def shown_counts(self, node_id: str) -> dict[str, int]:

@@ -755,6 +755,51 @@ def colour_table(cmap: str | list, clim, nan_color: str, n_colors: int = 256) ->
     return table
 
 
+@functools.cache
+def _swatch() -> pv.PolyData:
+    """The legend's colour swatch: a unit square of two triangles, made once."""
+    return pv.Rectangle([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]).triangulate()
+
+
+def legend_box(entries: list[tuple[str, str]], legend=None):
+    """The 3D view's legend (a ``vtkLegendBoxActor`` at the top left): a colour swatch and a name per
+    ``(label, "#rrggbb")`` entry.
+
+    Given the ``legend`` shown, it is updated in place and returned: nothing changes for the same entries
+    (no new text to lay out at the next render), and a new entry is one more line of the same box.
+    """
+    from vtkmodules.vtkRenderingAnnotation import vtkLegendBoxActor
+
+    entries = [(str(label), str(color)) for label, color in entries]
+    if legend is None:
+        legend = vtkLegendBoxActor()
+        legend.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+        legend.GetPosition2Coordinate().SetCoordinateSystemToNormalizedViewport()
+        legend.BorderOff()
+        legend.UseBackgroundOn()
+        legend.SetBackgroundColor(0.11, 0.12, 0.14)
+        legend.SetBackgroundOpacity(0.55)
+        prop = legend.GetEntryTextProperty()
+        prop.SetColor(0.89, 0.90, 0.92)
+        prop.SetFontSize(13)
+        prop.BoldOff()
+        prop.ShadowOff()
+        legend.SetPickable(False)
+        legend.legend_entries = None
+    if getattr(legend, "legend_entries", None) == entries:
+        return legend
+    legend.SetNumberOfEntries(len(entries))
+    for k, (label, color) in enumerate(entries):
+        rgb = [int(color[i:i + 2], 16) / 255.0 for i in (1, 3, 5)] if color.startswith("#") else [0.8, 0.8, 0.8]
+        legend.SetEntry(k, _swatch(), label, rgb)
+    longest = max((len(label) for label, _ in entries), default=1)
+    height = min(0.4, 0.034 * len(entries))   # the box sets the text size: about 12 px a line
+    legend.GetPositionCoordinate().SetValue(0.015, 0.975 - height)
+    legend.GetPosition2Coordinate().SetValue(min(0.45, 0.03 + 0.0105 * longest), height)
+    legend.legend_entries = entries
+    return legend
+
+
 def _clim(values: np.ndarray, diverging: bool) -> list[float] | None:
     """The colour range of a field's values.
 
