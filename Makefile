@@ -20,9 +20,10 @@ test: sysdeps $(STAMP) lint
 	$(PY) -m pytest -p no:xvfb --ignore=tests/viewport -q
 	$(MAKE) --no-print-directory test-viewport
 
-# the viewport tests need an X server: pytest-xvfb starts a virtual one
+# the viewport tests need an X server: a virtual one (Xvfb) that outlives the test process, as a
+# desktop outlives the studio (VTK closes its X connection at the process's exit)
 test-viewport: sysdeps $(STAMP)
-	QT_QPA_PLATFORM=xcb $(PY) -m pytest tests/viewport -q
+	QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1920x1200x24" $(PY) -m pytest -p no:xvfb tests/viewport -q
 
 # ruff (rules in pyproject.toml) over the whole tree; mypy over the packages pyproject.toml lists
 lint: $(STAMP)

@@ -72,6 +72,14 @@ def main(argv=None) -> int:
     app.setApplicationName("hyparflow studio")
     app.setOrganizationName("hyparflow")
     apply_dark_theme(app)
+    from .qt_viewport import GL_PLATFORMS, view_kind
+
+    if app.platformName() in GL_PLATFORMS:
+        try:
+            view_kind()   # HYPARFLOW_VIEW, checked before any window exists
+        except ValueError as exc:
+            print(f"hyparflow studio: {exc}", file=sys.stderr)
+            return 2
     settings = None
     if args.screenshot:  # a picture independent of this user's saved layout and recent files
         import tempfile

@@ -21,9 +21,12 @@ would dwarf the design surface.
 
 Two back ends, one API:
 
-* ``interactive=True`` — pyvistaqt's ``QtInteractor`` (an OpenGL widget with
-  VTK's trackball interaction).  Needs a platform with OpenGL windows: xcb
-  (also on Xvfb), wayland, windows, cocoa.
+* ``interactive=True`` — VTK's trackball interaction in a window of its own:
+  on X11 a native child window (:mod:`gui.qt_native_view`: the rest of the
+  window stays on Qt's raster backing store), elsewhere pyvistaqt's
+  ``QtInteractor`` (an OpenGL widget: the whole window is composed through
+  OpenGL). ``HYPARFLOW_VIEW=native|opengl-widget`` chooses (:func:`view_kind`).
+  Needs a platform with OpenGL windows: xcb (also on Xvfb), wayland, windows, cocoa.
 * ``interactive=False`` — an off-screen pyvista ``Plotter`` (EGL where
   there is no display) rendered into an image shown in a ``QLabel``; the
   mouse orbits (left), pans (middle/right) and zooms (wheel).  This is what
@@ -49,13 +52,19 @@ from PySide6.QtWidgets import QFileDialog, QLabel, QMenu, QSizePolicy, QToolBar,
 from gui.render_cost import RenderCost
 from gui.visuals import HIGHLIGHT_COLOR, Visual, label_format, preview_visuals, update_dataset
 
-__all__ = ["QtViewport", "CAMERA_PRESETS", "GL_PLATFORMS", "BACKGROUND_BOTTOM", "BACKGROUND_TOP", "DWARF_RATIO",
+__all__ = ["QtViewport", "view_kind", "VIEW_ENV", "VIEW_KINDS", "CAMERA_PRESETS", "GL_PLATFORMS", "BACKGROUND_BOTTOM", "BACKGROUND_TOP", "DWARF_RATIO",
            "CONSTRUCTION_MODES", "ZOOM_EXTENTS_KEYS", "DRAG_VERTICES_KEY", "FRAME_TIME_LIMIT_S", "MIN_FRAME_BUDGET"]
 
 log = logging.getLogger(__name__)
 
 #: Qt platforms whose windows can hold an OpenGL context (QtInteractor works there)
 GL_PLATFORMS = frozenset({"xcb", "wayland", "wayland-egl", "windows", "cocoa", "eglfs"})
+#: chooses the interactive 3D view: "native" (a native child window, X11 only) or "opengl-widget"
+#: (pyvistaqt's QtInteractor); unset: native on xcb, the OpenGL widget elsewhere
+VIEW_ENV = "HYPARFLOW_VIEW"
+VIEW_KINDS = ("native", "opengl-widget")
+#: Qt platforms where the 3D view can be a native child window with its own X11 OpenGL context
+NATIVE_VIEW_PLATFORMS = frozenset({"xcb"})
 #: preset -> (direction from the object towards the camera, view up)
 CAMERA_PRESETS = {
     "iso": ((-1.0, -1.35, 0.95), (0.0, 0.0, 1.0)),
@@ -110,6 +119,30 @@ DRAG_VERTICES_KEY = "G"
 
 #: coincident-topology offset of point markers (drawn over the surface through the vertices they mark)
 _MARKER_OFFSET = 12.0
+
+
+def view_kind(platform: str | None = None, environ=None) -> str:
+    """The interactive 3D view for the Qt ``platform`` (default: the running one): ``"native"`` or
+    ``"opengl-widget"``, as :data:`VIEW_ENV` asks, else native where the platform allows it.
+
+    A native child window with its own OpenGL context is an X11 thing: on Wayland, macOS and
+    Windows the view is pyvistaqt's OpenGL widget, and asking for ``native`` there is refused.
+
+    >>> view_kind("xcb", {}), view_kind("wayland", {}), view_kind("xcb", {"HYPARFLOW_VIEW": "opengl-widget"})
+    ('native', 'opengl-widget', 'opengl-widget')
+    """
+    if platform is None:
+        platform = QGuiApplication.platformName()
+    env = os.environ if environ is None else environ
+    asked = env.get(VIEW_ENV, "").strip().lower()
+    if asked and asked not in VIEW_KINDS:
+        raise ValueError(f"{VIEW_ENV}: expected one of {', '.join(VIEW_KINDS)}, got {env.get(VIEW_ENV)!r}")
+    if asked == "native" and platform not in NATIVE_VIEW_PLATFORMS:
+        raise ValueError(f"{VIEW_ENV}=native: the native 3D view needs X11 (the xcb platform), "
+                         f"not {platform!r}; use opengl-widget")
+    if asked:
+        return asked
+    return "native" if platform in NATIVE_VIEW_PLATFORMS else "opengl-widget"
 
 
 def _blend(a: str, b: str, t: float) -> str:
@@ -262,8 +295,9 @@ class QtViewport(QWidget):
     ----------
     parent : QWidget, optional
     interactive : bool or None
-        True: pyvistaqt ``QtInteractor``; False: an off-screen plotter shown
-        as an image; None: ``QtInteractor`` when the Qt platform has OpenGL
+        True: the interactive view (:func:`view_kind`: a native window on X11,
+        pyvistaqt ``QtInteractor`` elsewhere); False: an off-screen plotter
+        shown as an image; None: interactive when the Qt platform has OpenGL
         windows (see :data:`GL_PLATFORMS`), else the image.
 
     Signals
@@ -309,18 +343,26 @@ class QtViewport(QWidget):
         self.toolbar = self._make_toolbar()
         layout.addWidget(self.toolbar)
 
-        if self.interactive:
+        self.view_kind = view_kind() if self.interactive else "image"
+        if self.view_kind == "native":
+            from gui.qt_native_view import NativeView
+
+            self.plotter = NativeView(self, on_lost=self.close_plotter)
+            self._view = self.plotter.interactor
+            layout.addWidget(self.plotter.widget, 1)
+        elif self.interactive:
             from pyvistaqt import QtInteractor
 
             # no multisampling: with software OpenGL it costs several times a frame; FXAA smooths idle frames
             self.plotter = QtInteractor(self, off_screen=False, auto_update=False, multi_samples=0)
             self._view = self.plotter.interactor
+            layout.addWidget(self._view, 1)
         else:
             import pyvista as pv
 
             self.plotter = pv.Plotter(off_screen=True, window_size=(640, 480))
             self._view = _ImageView(self)
-        layout.addWidget(self._view, 1)
+            layout.addWidget(self._view, 1)
         self._view.installEventFilter(self)
 
         self._timer = QTimer(self)

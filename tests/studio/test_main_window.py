@@ -247,6 +247,17 @@ def _env_without_display():
     return env
 
 
+@pytest.mark.skipif(__import__("shutil").which("xvfb-run") is None, reason="needs xvfb-run")
+def test_a_bad_view_setting_is_refused_in_one_line(tmp_path):
+    env = dict(os.environ, QT_QPA_PLATFORM="xcb", HYPARFLOW_VIEW="vulkan", HYPARFLOW_RECOVERY_DIR=str(tmp_path))
+    env.pop("DISPLAY", None)
+    r = subprocess.run(["xvfb-run", "-a", sys.executable, "-m", "gui"], env=env, capture_output=True, text=True,
+                       timeout=120, cwd=tmp_path)
+    assert r.returncode == 2
+    assert r.stderr.strip() == ("hyparflow studio: HYPARFLOW_VIEW: expected one of native, opengl-widget, "
+                                "got 'vulkan'")
+
+
 def test_no_display_says_so_in_one_line_and_exits_2():
     r = subprocess.run([sys.executable, "-m", "gui"], env=_env_without_display(), capture_output=True, text=True,
                        timeout=60, cwd=REPO)
@@ -325,17 +336,20 @@ def test_a_sweep_plots_a_metric_against_a_param(make_window):
 
 @pytest.mark.skipif(not (REPO / "examples" / "thomsen.json").exists(), reason="no thomsen example yet")
 @pytest.mark.skipif(__import__("shutil").which("xvfb-run") is None, reason="needs xvfb-run")
-def test_cli_screenshot_with_the_opengl_viewport_on_a_virtual_x_server(tmp_path):
-    """Under xcb the viewport is pyvistaqt's OpenGL widget, which QWidget.grab() misses: its own
-    rendering is painted in, so the picture's viewport area is not a flat background."""
+@pytest.mark.parametrize("view", ["native", "opengl-widget"])
+def test_cli_screenshot_with_the_interactive_viewport_on_a_virtual_x_server(tmp_path, view):
+    """Under xcb the viewport is a native window or pyvistaqt's OpenGL widget, which QWidget.grab()
+    misses: its own rendering is painted in, so the picture's viewport area is not a flat background;
+    and the studio exits cleanly (status 0: no crash as its windows and VTK's go)."""
     out = tmp_path / "studio_xcb.png"
-    env = dict(os.environ, QT_QPA_PLATFORM="xcb", HYPARFLOW_RECOVERY_DIR=str(tmp_path / "rec"))
+    env = dict(os.environ, QT_QPA_PLATFORM="xcb", HYPARFLOW_RECOVERY_DIR=str(tmp_path / "rec"), HYPARFLOW_VIEW=view)
     env.pop("VTK_DEFAULT_OPENGL_WINDOW", None)
     env.pop("DISPLAY", None)
     r = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1920x1200x24", sys.executable, "-m", "gui",
                         str(REPO / "examples" / "thomsen.json"), "--screenshot", str(out)],
                        env=env, capture_output=True, text=True, timeout=180, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
+    assert "Segmentation" not in r.stderr and "X Error" not in r.stderr, r.stderr[-2000:]
     width, height, rgb = _image_stats(out)
     assert (width, height) == (1600, 1000)
     right = rgb[80:600, 1050:1580]            # the 3D view's area in the default layout

@@ -1,14 +1,18 @@
-"""Tests that hold a real pyvistaqt ``QtInteractor`` (an OpenGL widget): they need an X server.
+"""Tests that hold a real interactive 3D view (a native X window, or pyvistaqt's ``QtInteractor``,
+an OpenGL widget): they need an X server.
 
-They run in their own pytest process, ``QT_QPA_PLATFORM=xcb pytest tests/viewport``, where the
-pytest-xvfb plugin starts a virtual X server (Xvfb) and sets DISPLAY. Anywhere else (the main
-run uses the ``offscreen`` platform, where a QOpenGLWidget cannot make a context and creating
-one crashes the process) every test here is skipped before any widget exists.
+They run in their own pytest process, ``make test-viewport``: ``QT_QPA_PLATFORM=xcb xvfb-run -a
+pytest -p no:xvfb tests/viewport``. The virtual X server (Xvfb) outlives the process, as a desktop
+outlives the studio: VTK's X render window keeps an X connection to the process's exit, and an X
+server stopped before that (the pytest-xvfb plugin stops its own at the end of the session) makes
+the exit fail. Anywhere else (the main run uses the ``offscreen`` platform, where a QOpenGLWidget
+cannot make a context and creating one crashes the process) every test here is skipped before any
+widget exists.
 
 Render windows: ``QtInteractor`` always makes its own ``vtkGenericOpenGLRenderWindow`` inside
-the Qt widget, so ``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow`` (the test-wide default for
-off-screen plotters) does not affect it; measured under Xvfb + xcb both with that variable set
-and unset. It is kept, so an off-screen ``pyvista.Plotter`` in the same process still uses EGL.
+the Qt widget and the native view its own ``vtkXOpenGLRenderWindow``, so
+``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow`` (the test-wide default for off-screen plotters)
+affects neither. It is kept, so an off-screen ``pyvista.Plotter`` in the same process still uses EGL.
 ``PYVISTA_OFF_SCREEN=true`` would make ``QtInteractor`` render off-screen by default; the
 viewport passes ``off_screen=False`` explicitly.
 """
@@ -18,7 +22,7 @@ import os
 
 import pytest
 
-REASON = "needs QT_QPA_PLATFORM=xcb and an X server (run: QT_QPA_PLATFORM=xcb pytest tests/viewport)"
+REASON = "needs QT_QPA_PLATFORM=xcb and an X server (run: make test-viewport)"
 
 
 def x_server_available() -> bool:
@@ -40,7 +44,7 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture
 def studio(qapp, qtbot, tmp_path, monkeypatch):
-    """``studio(**kw)`` -> a shown main window with the OpenGL viewport (closed at teardown)."""
+    """``studio(**kw)`` -> a shown main window with the interactive viewport (closed at teardown)."""
     import sys
     from pathlib import Path
 

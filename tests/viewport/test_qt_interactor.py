@@ -1,4 +1,5 @@
-"""The viewport on pyvistaqt's QtInteractor (OpenGL in a Qt widget), under Xvfb with the xcb platform."""
+"""The interactive viewport, both kinds (a native window; pyvistaqt's QtInteractor, an OpenGL widget), under
+Xvfb with the xcb platform."""
 from __future__ import annotations
 
 import numpy as np
@@ -23,11 +24,12 @@ def mesh_of(f, k=3):
     return Mesh(v, t, n, grid_shape=((M - 1) * k + 1, (N - 1) * k + 1))
 
 
-@pytest.fixture
-def viewport(qtbot):
+@pytest.fixture(params=["native", "opengl-widget"])
+def viewport(qtbot, monkeypatch, request):
     from gui.qt_viewport import QtViewport
 
-    vp = QtViewport()  # interactive=None picks QtInteractor on xcb
+    monkeypatch.setenv("HYPARFLOW_VIEW", request.param)
+    vp = QtViewport()  # interactive=None picks the interactive view on xcb
     qtbot.addWidget(vp)
     vp.resize(480, 360)
     vp.show()
@@ -36,10 +38,13 @@ def viewport(qtbot):
     vp.close_plotter()
 
 
-def test_xcb_picks_the_interactor(viewport):
+def test_the_setting_picks_the_view(viewport):
     from pyvistaqt import QtInteractor
 
-    assert viewport.interactive and isinstance(viewport.plotter, QtInteractor)
+    from gui.qt_native_view import NativeView
+
+    kind = NativeView if viewport.view_kind == "native" else QtInteractor
+    assert viewport.interactive and isinstance(viewport.plotter, kind)
 
 
 def test_interactor_shows_a_mesh_and_updates_it_in_place(viewport, qtbot, tmp_path):

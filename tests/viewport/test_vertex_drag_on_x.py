@@ -1,4 +1,4 @@
-"""Drag Vertices with the OpenGL viewport (pyvistaqt's QtInteractor) on a real X server: the mouse
+"""Drag Vertices with the interactive viewport (a native window, as on X11) on a real X server: the mouse
 events reach the tool before VTK's trackball, the projection matches VTK's own, and a press away
 from the net still orbits."""
 from __future__ import annotations
@@ -34,7 +34,7 @@ def test_a_vertex_drag_on_the_interactor_pins_the_vertex_and_leaves_the_camera(s
     assert w.open_example(examples_dir() / "fit_roof.json")
     assert w.wait_for_evaluation(120)
     vp = w.viewport
-    assert vp.interactive
+    assert vp.interactive and vp.view_kind == "native"   # the view X11 gets
     w.scene.select_nodes(["fit"])
     w.viewport.actions_by_name["drag"].trigger()    # (its key, G, is typed in the offscreen test)
     assert w.vertex_drag.enabled
