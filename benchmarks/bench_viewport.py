@@ -41,7 +41,8 @@ reported with the load average, never asserted.
 
 Run: ``.venv/bin/python benchmarks/bench_viewport.py [--frames 20] [--size 100] [--samples 4] [--scale 2000]``
 (``--scale 0`` skips part 2; the off-screen viewport; with ``--interactive`` under
-``QT_QPA_PLATFORM=xcb xvfb-run -a`` the QtInteractor one).
+``QT_QPA_PLATFORM=xcb xvfb-run -a`` the interactive one: the studio's native window, or pyvistaqt's
+QtInteractor with ``HYPARFLOW_VIEW=opengl-widget``; the bare render uses the same kind of window).
 """
 from __future__ import annotations
 
@@ -163,13 +164,20 @@ def slider_to_pixels(app, args) -> dict:
     print(f"net {args.size} x {args.size}, samples {args.samples}: mesh {len(mesh.vertices):,} vertices, "
           f"{len(mesh.triangles):,} triangles; shown {shown.n_points:,} points; viewport "
           f"{vp.plotter.window_size[0]} x {vp.plotter.window_size[1]} "
-          f"({'QtInteractor' if vp.interactive else 'off-screen'})")
+          f"({ {'native': 'native window', 'opengl-widget': 'QtInteractor'}.get(vp.view_kind, 'off-screen')})")
     w.scene.select_nodes(["thomsen"])  # its own preview is off: the selection outlines nothing
     slider = w.inspector.editors["alpha"].slider
 
     # the same mesh alone, in a plotter of the same kind and size
     bare_ds = shown.copy(deep=True)
-    if vp.interactive:
+    if vp.view_kind == "native":   # a native X window of its own, as the studio's view on X11
+        from gui.qt_native_view import NativeView
+
+        bare = NativeView(None)
+        bare.widget.resize(*vp.plotter.window_size)
+        bare.widget.show()
+        app.processEvents()
+    elif vp.interactive:
         from pyvistaqt import QtInteractor
 
         bare = QtInteractor(None, off_screen=False, auto_update=False, multi_samples=0)
@@ -390,7 +398,8 @@ def main(argv=None) -> int:
     ap.add_argument("--samples", type=int, default=4, help="cells per patch side (surface.bilinear samples)")
     ap.add_argument("--scale", type=int, default=2000, help="net size of part 2 (0: skip it)")
     ap.add_argument("--interactive", action="store_true",
-                    help="use the QtInteractor viewport (needs an X server: QT_QPA_PLATFORM=xcb xvfb-run -a ...)")
+                    help="use the interactive viewport (HYPARFLOW_VIEW chooses its kind; needs an X server: "
+                         "QT_QPA_PLATFORM=xcb xvfb-run -a ...)")
     ap.add_argument("--stalls", action="store_true",
                     help="part 2: list the event loop's waits over 40 ms with the main thread's stacks sampled in them")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
