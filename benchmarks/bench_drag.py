@@ -10,6 +10,9 @@ mouse events; each step waits for its result before the next. Printed:
   the fit's new net in the viewport's data (the fit re-solved warm from its
   last solution, alone, and its preview built and handed to the viewport),
   render excluded; goal <= 100;
+* ``drag_first_step_ms``, ``drag_first_step_breakdown`` (the first step's
+  timeline, as the medians below) and ``drag_first_over_later_steps``: the
+  first step of a drag adds the pin and starts the live solves;
 * every step is a live one, as the studio's drag makes it (the fit's param
   ``live_iterations`` set by the drag: at most that many iterations from the
   last solution); ``drag_release_ms``: from the release (the param back at 0)
@@ -269,6 +272,15 @@ def main(argv=None) -> int:
     step, fit = med("step"), 1e3 * statistics.median(alone)
     step_max = 1e3 * max(st["step"] for st in steps)
     print(f"drag_step_ms={step:.1f}")
+    # the first step of a drag (its first live solve, the pin added, the drag's marker made) against the rest
+    first = steps[0]
+    print(f"drag_first_step_ms={1e3 * first['step']:.1f}")
+    print("drag_first_step_breakdown=" + ",".join(
+        f"{key}:{1e3 * first[key]:.1f}" for key in ("edit", "queue", "fit_solve", "gui_during_fit", "fit_engine",
+                                                   "deliver", "preview", "downstream"))
+          + f",renders:{first['renders']}")
+    if len(steps) > 1:
+        print(f"drag_first_over_later_steps={first['step'] / statistics.median(st['step'] for st in steps[1:]):.2f}")
     print(f"drag_step_max_ms={step_max:.1f}")
     print("drag_steps_ms=" + ",".join(f"{1e3 * st['step']:.0f}" for st in steps))
     print(f"drag_full_ms={med('full'):.1f}")

@@ -9,7 +9,8 @@ and every move sets the vertex's pin (its row replaced, or appended) and the
 fit's ``live_iterations`` (:data:`LIVE_ITERATIONS`: a step is at most that many
 iterations from the last solution, a bounded time however far the mouse
 went) through the undo stack, as one :class:`DragEdit` that merges with the
-drag's next; the release sets ``live_iterations`` back (one converged solve
+drag's next (a step evaluates the fit once: the studio's evaluation of a drag step
+starts with the edit's last param); the release sets ``live_iterations`` back (one converged solve
 from where the drag left the net) in the same edit, so the whole drag is one
 undo step and the saved graph never holds the live setting. Each
 step re-evaluates the fit, warm from its last solution, first and alone: its
@@ -57,6 +58,7 @@ class DragEdit(Command):
         self.node_id, self.values, self.merge_key = node_id, dict(values), merge_key
         self.text = f"Drag a vertex of {node_id}"
         self._old: dict | None = None
+        self.settling = False  # True while ``do`` sets any value but the last
 
     def do(self, graph) -> None:
         params = graph.node(self.node_id).params
@@ -64,13 +66,16 @@ class DragEdit(Command):
             self._old = {k: copy.deepcopy(params.get(k)) for k in self.values}
         done = []
         try:
-            for k, v in self.values.items():
+            for n, (k, v) in enumerate(self.values.items()):
+                self.settling = n < len(self.values) - 1
                 graph.set_param(self.node_id, k, v)
                 done.append(k)
         except Exception:  # all or nothing
             for k in reversed(done):
                 graph.set_param(self.node_id, k, self._old[k])
             raise
+        finally:
+            self.settling = False
 
     def undo(self, graph) -> None:
         for k in reversed(list(self._old)):
@@ -177,6 +182,7 @@ class QtVertexDrag(QObject):
         self._graph_of, self._values_of, self._push, self._budget_of = graph_of, values_of, push, budget_of
         self.node_id: str | None = None    # the selected fit (whatever the mode)
         self.drag: _Drag | None = None
+        self._pushing: DragEdit | None = None   # the step's edit being done
         self._ij = np.zeros((0, 2), dtype=int)   # the vertices offered, and where they are
         self._points = np.zeros((0, 3))
         self.action = viewport.actions_by_name["drag"]
@@ -192,7 +198,9 @@ class QtVertexDrag(QObject):
 
     def dragged_node(self) -> str | None:
         """The fit whose vertex is being dragged (None: no drag in progress)."""
-        return self.node_id if self.drag is not None else None
+        if self.drag is None or (self._pushing is not None and self._pushing.settling):
+            return None  # (a step's edit half done evaluates with the rest of it, not at once)
+        return self.node_id
 
     def set_enabled(self, flag: bool) -> None:
         self.action.setChecked(bool(flag))
@@ -314,7 +322,15 @@ class QtVertexDrag(QObject):
             return
         point = self.viewport.on_view_plane(x - d.offset[0], y - d.offset[1], d.start)
         pins = with_pin(d.pins, d.i, d.j, point)
-        if not self._push(DragEdit(self.node_id, {"pins": pins, "live_iterations": LIVE_ITERATIONS}, d.key)):
+        # one evaluation per step, at the edit's last param (the studio evaluates a drag step's edit at once; while
+        # the others are set dragged_node() is None): at the first step, which sets live_iterations too, the pin
+        # alone would start a full solve, the live one waiting behind it (two solves, two previews)
+        self._pushing = cmd = DragEdit(self.node_id, {"live_iterations": LIVE_ITERATIONS, "pins": pins}, d.key)
+        try:
+            ok = self._push(cmd)
+        finally:
+            self._pushing = None
+        if not ok:
             self._end_drag()  # refused (the editor says why in the status bar)
             return
         d.steps += 1

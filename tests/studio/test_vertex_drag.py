@@ -179,7 +179,7 @@ def test_a_drag_step_shows_the_fit_first_and_the_release_ends_as_a_normal_evalua
     assert process_events_while(lambda: not ends, 60)
     assert vp.render_count == renders          # no frame took a CPU from the fit's solve: the pin waits for its net
     first = ends[0]
-    assert first["fit"] == "ok" and all(first[n] == "stale" for n in downstream)
+    assert first["fit"] in ("ok", "warning") and all(first[n] == "stale" for n in downstream)  # (a live step)
     net1 = np.array(w.evaluation.values("fit")["net"].points)
     assert not np.allclose(net1[VERTEX], net0[VERTEX])
     assert process_events_while(lambda: not any(                    # the new net in the viewport's data ...
@@ -247,3 +247,36 @@ def test_the_moves_are_live_steps_and_the_release_converges_in_the_same_undo_ste
     w.undo_stack.redo()
     assert len(w.graph.node("fit").params["pins"]) == 1 and w.graph.node("fit").params["live_iterations"] == 0
     wait_eval(w, 60)
+
+
+def test_the_first_step_of_a_drag_is_one_live_solve(fit_window, monkeypatch):
+    """The first move sets the pin and live_iterations together: the fit computes once, live, with the pin (not a
+    full solve for the pin, then the live one waiting behind it), and its net is delivered to the view once."""
+    import nodes.geometry.fit as kernel
+    from gui.qt_vertex_drag import LIVE_ITERATIONS
+
+    w = fit_window
+    vp, view = w.viewport, w.viewport.view_widget
+    computes, delivered = [], []
+    fit = kernel.fit
+
+    def counted(*a, **kw):
+        computes.append((kw.get("live_iterations"), len(kw.get("pins"))))
+        return fit(*a, **kw)
+
+    monkeypatch.setattr(kernel, "fit", counted)
+    show = vp.show_visuals
+    monkeypatch.setattr(vp, "show_visuals", lambda node_id, *a, **k: (delivered.append(node_id), show(node_id, *a, **k)))
+    x, y = vp.project(np.array(w.evaluation.values("fit")["net"].points)[VERTEX])[0]
+    send(view, "press", x, y)
+    send(view, "move", x + 10, y - 10)
+    wait_eval(w, 60)
+    assert computes == [(LIVE_ITERATIONS, 1)], computes
+    assert delivered.count("fit") == 1, delivered
+    send(view, "move", x + 10, y - 14)
+    wait_eval(w, 60)
+    assert computes == [(LIVE_ITERATIONS, 1)] * 2, computes
+    send(view, "release", x + 10, y - 14)
+    wait_eval(w, 60)
+    assert computes[-1] == (0, 1) and len(computes) == 3, computes
+    assert w.graph.node("fit").params["live_iterations"] == 0
