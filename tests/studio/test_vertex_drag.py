@@ -266,7 +266,12 @@ def test_the_first_step_of_a_drag_is_one_live_solve(fit_window, monkeypatch):
 
     monkeypatch.setattr(kernel, "fit", counted)
     show = vp.show_visuals
-    monkeypatch.setattr(vp, "show_visuals", lambda node_id, *a, **k: (delivered.append(node_id), show(node_id, *a, **k)))
+
+    def shown(node_id, *a, **k):
+        delivered.append(node_id)
+        return show(node_id, *a, **k)
+
+    monkeypatch.setattr(vp, "show_visuals", shown)
     x, y = vp.project(np.array(w.evaluation.values("fit")["net"].points)[VERTEX])[0]
     send(view, "press", x, y)
     send(view, "move", x + 10, y - 10)
