@@ -85,3 +85,15 @@ def test_bilinear_mesh_normals_are_the_analytic_normals(M, N, k):
     bent = f.copy()
     bent[1, 1, 2] += 1e-9  # a corner moved by 1e-9 turns the normals of its four patches by about that much
     assert np.abs(bilinear_mesh(bent, k)[2] - analytic_normals(f, k)).max() > 1e-11
+
+
+@pytest.mark.parametrize("k", [3, 8])
+def test_bilinear_mesh_in_many_chunks_is_its_closed_form_bit_for_bit(monkeypatch, k):
+    """Chunks of one patch row (both ways along the rows: k strided passes below k = 8, repeated rows from 8 on)."""
+    from nodes.geometry import _vec
+
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 128)
+    f = np.random.default_rng(k).normal(size=(9, 7, 3))
+    V, _, Nn = bilinear_mesh(f, k)
+    Vr, Nr = reference_mesh(f, k)
+    assert np.array_equal(V, Vr) and np.array_equal(Nn, Nr)

@@ -24,22 +24,44 @@ def _count(name: str, k, minimum: int, per: int = 1) -> int:
     return kk
 
 
-def _lerp_rows(c0: np.ndarray, c1: np.ndarray, k: int, out: np.ndarray) -> np.ndarray:
-    """out (3, r, Q k + 1): c0 + (b / k) (c1 - c0) at b = 0..k-1 for every patch column, then c1 of the last one.
+def _row_factors(k: int, Q: int) -> np.ndarray | None:
+    """b / k for every column of a grid row of Q patches, where :func:`_lerp_rows` wants them (k >= 8), else None."""
+    return np.tile(np.arange(k) / k, Q) if k >= 8 else None
 
-    c0, c1 (3, r, Q): component planes of the values at the t = 0 / t = 1
-    sides of a row of patches.  One multiply and one add per b, each over
-    every component and row at once (a stride of k along the output row).
-    At b = 0 the value is c0 itself, bit for bit.
+
+def _lerp_rows(c0: np.ndarray, d: np.ndarray, c1: np.ndarray, k: int, out: np.ndarray,
+               t: np.ndarray | None = None) -> np.ndarray:
+    """out (3, r, Q k + 1): c0 + (b / k) d at b = 0..k-1 for every patch column, then c1.
+
+    c0, d (3, r, Q): component planes of the values at the t = 0 side of a
+    row of patches and their differences to the t = 1 side (made once per
+    net, not per chunk); c1 (3, r): the t = 1 value of the last patch column.
+    Without ``t``, one multiply and one add per b, each over every component
+    and row at once, at a stride of k along the output row; from k = 8 on
+    every such write is a cache line of its own, and c0 and d repeated k
+    times along the row, then one multiply by ``t`` (:func:`_row_factors`)
+    and one add along whole rows, is faster.  At b = 0 the value is c0
+    itself, bit for bit.
     """
     Q = c0.shape[2]
-    d = c1 - c0
-    body = out[:, :, : Q * k].reshape(out.shape[0], out.shape[1], Q, k)  # a view: grid column j k + b
-    for b in range(k):
-        dst = body[..., b]
-        np.multiply(d, b / k, out=dst)
-        dst += c0
-    out[:, :, -1] = c1[:, :, -1]
+    if t is not None:
+        body = out[:, :, : Q * k]
+        np.multiply(np.repeat(d, k, axis=-1), t, out=body)
+        body += np.repeat(c0, k, axis=-1)
+    else:
+        body = out[:, :, : Q * k].reshape(out.shape[0], out.shape[1], Q, k)  # a view: grid column j k + b
+        for b in range(k):
+            dst = body[..., b]
+            np.multiply(d, b / k, out=dst)
+            dst += c0
+    out[:, :, -1] = c1
+    return out
+
+
+def _interleaved(c: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """out (..., 3): the component planes c (3, ...) point by point (three strided copies)."""
+    for i in range(3):
+        out[..., i] = c[i]
     return out
 
 
@@ -48,30 +70,33 @@ def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None) ->
 
     Along each net row first (the segments f_ij f_i,j+1 are shared by the
     patches on both sides), then between consecutive rows, E_i + (a / k)
-    (E_i+1 - E_i): the net's vertices are grid points bit for bit.  The
-    arithmetic runs on component planes (long contiguous rows; numpy is slow
-    along the 3 coordinates of a point), in chunks of a few net rows; the last
-    add of each writes the interleaved grid rows.
+    (E_i+1 - E_i): the net's vertices are grid points bit for bit.  Along
+    the rows on component planes (long contiguous rows at a stride of k;
+    numpy is slow along the 3 coordinates of a point), interleaved once per
+    net row; between the rows on interleaved grid rows, so that every write
+    of ``out`` runs along whole rows (fresh memory written at a stride of
+    three is slow).  In chunks of a few net rows.
     """
     M = f.shape[0]
     C = out.shape[1]
     fp = planes(f)  # (3, M, N)
+    dt = fp[:, :, 1:] - fp[:, :, :-1]  # along the rows, once
+    t = _row_factors(k, f.shape[1] - 1)
     per = chunk_rows(3 * C)
     E = np.empty((3, per + 1, C))
-    d = np.empty((3, per, C))
-    tmp = np.empty((3, per, C))
+    Ei = np.empty((per + 1, C, 3))
+    d = np.empty((per, 1, C * 3))
+    s = (np.arange(k) / k)[None, :, None]
     for i0, i1 in row_chunks(M - 1, 3 * C, check):
         n = i1 - i0
-        e = _lerp_rows(fp[:, i0 : i1 + 1, :-1], fp[:, i0 : i1 + 1, 1:], k, E[:, : n + 1])
-        np.subtract(e[:, 1:], e[:, :n], out=d[:, :n])
-        rows = out[i0 * k : i1 * k].reshape(n, k, C, 3)
-        for a in range(k):
-            np.multiply(d[:, :n], a / k, out=tmp[:, :n])
-            for c in range(3):
-                np.add(tmp[c, :n], e[c, :n], out=rows[:, a, :, c])
+        e = _lerp_rows(fp[:, i0 : i1 + 1, :-1], dt[:, i0 : i1 + 1], fp[:, i0 : i1 + 1, -1], k, E[:, : n + 1], t)
+        ei = _interleaved(e, Ei[: n + 1]).reshape(n + 1, 1, C * 3)
+        np.subtract(ei[1:], ei[:n], out=d[:n])
+        blk = out[i0 * k : i1 * k].reshape(n, k, C * 3)
+        np.multiply(d[:n], s, out=blk)
+        blk += ei[:n]
         if i1 == M - 1:  # the grid's last row is the net's last row, along it
-            for c in range(3):
-                out[-1, :, c] = e[c, n]
+            out[-1] = Ei[n]
     return out
 
 
@@ -81,53 +106,58 @@ def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = Non
     N00 .. N11: (3, P, Q) component planes of the corner normals.  Grid row a
     of patch row i is E0 + (a / k) D: E0 the patch row's side s = 0 and D its
     derivative in s, both linear along the row between the patch corners (N00
-    to N01, and N10 - N00 to N11 - N01).  Returns the flat index of the first
-    grid point whose normal is (near) zero, or -1.
+    to N01, and N10 - N00 to N11 - N01; these differences are made once per
+    net).  Returns the flat index of the first grid point whose normal is
+    (near) zero, or -1.
 
-    In chunks of a few patch rows (some hundred kilobytes, so that they stay
-    in cache), on component planes: E0, D and the unnormalised normals g,
-    |g|^2 = g0 g0 + g1 g1 + g2 g2, one square root and one reciprocal per
-    point, and the three scaling passes that write the interleaved ``out``.
+    E0 and D on component planes, interleaved once per patch row; the grid
+    rows built in place in ``out`` along whole rows (fresh memory written at
+    a stride of three is slow) and normalised there while still in cache:
+    the squares in one pass over a scratch block, the sums of their
+    components, one square root and one reciprocal per point, and the three
+    scaling passes.  In chunks of a few patch rows.
     """
     P = N00.shape[1]
     C = out.shape[1]
     ref2 = max(float(sdot(c, c).max()) for c in (N00, N10, N01, N11))
     tiny = 1e-26 * ref2
     first_bad = -1
-    per = chunk_rows(k * C * 3)
-    E0 = np.empty((3, per, C))
-    D = np.empty((3, per, C))
-    g = np.empty((3, per * k + 1, C))
-    l2 = np.empty((per * k + 1, C))
-    sq = np.empty((per * k + 1, C))
-    for i0, i1 in row_chunks(P, k * C * 3, check):
+    A0 = N10 - N00  # d/ds at t = 0 and t = 1 of every patch
+    A1 = N11 - N01
+    dE, dD = N01 - N00, A1 - A0  # their changes along t
+    s = (np.arange(k) / k)[None, :, None]
+    t = _row_factors(k, N00.shape[2])
+    row = 3 * k * C  # a patch row of normals; patch rows per chunk
+    per = chunk_rows(row)
+    E0, D = np.empty((3, per, C)), np.empty((3, per, C))
+    E0i, Di = np.empty((per, C, 3)), np.empty((per, C, 3))
+    sq = np.empty((per * k + 1, C, 3))
+    ln = np.empty((per * k + 1, C))
+    for i0, i1 in row_chunks(P, row, check):
         n = i1 - i0
-        e0 = _lerp_rows(N00[:, i0:i1], N01[:, i0:i1], k, E0[:, :n])  # the side s = 0 of each patch row
-        dd = _lerp_rows(N10[:, i0:i1] - N00[:, i0:i1], N11[:, i0:i1] - N01[:, i0:i1], k, D[:, :n])  # d/ds
+        e0 = _lerp_rows(N00[:, i0:i1], dE[:, i0:i1], N01[:, i0:i1, -1], k, E0[:, :n], t)  # the side s = 0
+        dd = _lerp_rows(A0[:, i0:i1], dD[:, i0:i1], A1[:, i0:i1, -1], k, D[:, :n], t)  # d/ds
+        e0, dd = _interleaved(e0, E0i[:n]), _interleaved(dd, Di[:n])
         rows = n * k + (i1 == P)  # the last patch row also gives the grid's last row (s = 1)
-        gg = g[:, :rows]
-        blk = gg[:, : n * k].reshape(3, n, k, C)
-        for a in range(k):
-            dst = blk[:, :, a]
-            np.multiply(dd, a / k, out=dst)
-            dst += e0
+        g, q, l2 = out[i0 * k : i0 * k + rows], sq[:rows], ln[:rows]
+        blk = g[: n * k].reshape(n, k, C * 3)
+        np.multiply(dd.reshape(n, 1, -1), s, out=blk)
+        blk += e0.reshape(n, 1, -1)
         if i1 == P:
-            np.add(e0[:, -1], dd[:, -1], out=gg[:, -1])
-        q, s2 = l2[:rows], sq[:rows]
-        np.multiply(gg[0], gg[0], out=q)
-        q += np.multiply(gg[1], gg[1], out=s2)
-        q += np.multiply(gg[2], gg[2], out=s2)
-        if q.min() <= tiny:
-            bad = q <= tiny
+            np.add(e0[-1], dd[-1], out=g[-1])
+        np.multiply(g, g, out=q)
+        np.add(q[..., 0], q[..., 1], out=l2)
+        l2 += q[..., 2]
+        if l2.min() <= tiny:
+            bad = l2 <= tiny
             if first_bad < 0:
                 a, b = np.argwhere(bad)[0]
                 first_bad = (i0 * k + int(a)) * C + int(b)
-            q[bad] = 1.0
-        np.sqrt(q, out=q)
-        np.divide(1.0, q, out=q)
-        dst = out[i0 * k : i0 * k + rows]
+            l2[bad] = 1.0
+        np.sqrt(l2, out=l2)
+        np.divide(1.0, l2, out=l2)
         for c in range(3):
-            np.multiply(gg[c], q, out=dst[..., c])
+            g[..., c] *= l2
     return first_bad
 
 
