@@ -6,7 +6,7 @@ import weakref
 import numpy as np
 
 from ._vec import Check, chunk_rows, planes, row_chunks, scross, sdot
-from .analysis import _check_edges, _net
+from .analysis import _check_edges, _magnitude, _net, _zero_edges
 from .errors import DegenerateError, ShapeError, as_integer
 
 __all__ = ["bilinear_mesh", "rulings", "index_dtype"]
@@ -65,7 +65,8 @@ def _interleaved(c: np.ndarray, out: np.ndarray) -> np.ndarray:
     return out
 
 
-def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None) -> np.ndarray:
+def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None,
+                 fp: np.ndarray | None = None) -> np.ndarray:
     """The points x(a/k, b/k) of every patch on the global ((M-1)k+1, (N-1)k+1) grid, into ``out``.
 
     Along each net row first (the segments f_ij f_i,j+1 are shared by the
@@ -75,11 +76,12 @@ def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None) ->
     numpy is slow along the 3 coordinates of a point), interleaved once per
     net row; between the rows on interleaved grid rows, so that every write
     of ``out`` runs along whole rows (fresh memory written at a stride of
-    three is slow).  In chunks of a few net rows.
+    three is slow).  In chunks of a few net rows.  ``fp``: the net on component planes (3, M, N), if made already.
     """
     M = f.shape[0]
     C = out.shape[1]
-    fp = planes(f)  # (3, M, N)
+    if fp is None:
+        fp = planes(f)  # (3, M, N)
     dt = fp[:, :, 1:] - fp[:, :, :-1]  # along the rows, once
     t = _row_factors(k, f.shape[1] - 1)
     per = chunk_rows(3 * C)
@@ -255,14 +257,18 @@ def bilinear_mesh(f, k: int = 4, *, check: Check = None) -> tuple[np.ndarray, np
     k = _count("bilinear_mesh: k", k, 1)
     if ((M - 1) * k + 1) * ((N - 1) * k + 1) > MAX_SAMPLES:
         raise ShapeError(f"bilinear_mesh: k = {k} gives more than {MAX_SAMPLES} vertices for a {M} x {N} net")
-    _check_edges(f, check=check)
-    R, C = (M - 1) * k + 1, (N - 1) * k + 1
-    V = _vertex_grid(f, k, np.empty((R, C, 3)), check)
     # x_s = (1-t) P + t Q, x_t = (1-s) Rr + s S; x_s x x_t is bilinear in (s, t) per patch
     fp = planes(f)
     f00, f10, f11, f01 = fp[:, :-1, :-1], fp[:, 1:, :-1], fp[:, 1:, 1:], fp[:, :-1, 1:]
     P, Q = f10 - f00, f11 - f01
     Rr, S = f01 - f00, f11 - f10
+    # the net's edges are P and the last column of Q (along i), Rr and the last row of S (along j): the zero-length
+    # check of _check_edges on them, before any sample is made
+    if check is not None:
+        check()
+    _zero_edges(f, min(float(sdot(e, e).min()) for e in (P, Q[:, :, -1:], Rr, S[:, -1:])), _magnitude(f), "net")
+    R, C = (M - 1) * k + 1, (N - 1) * k + 1
+    V = _vertex_grid(f, k, np.empty((R, C, 3)), check, fp)
     Nn = np.empty((R, C, 3))
     g = _normal_grid(scross(P, Rr), scross(P, S), scross(Q, Rr), scross(Q, S), k, Nn, check)
     if g >= 0:
