@@ -813,14 +813,20 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     parallel = None
     scratch: _PanelScratch | None = None
     c = out["corners"]
-    point = np.dtype((np.void, 24))  # a point as one item: the copies below run along whole rows
+    # a point as one item: the copies below run along whole rows.  f10, f11 (corners 1, 2) are f[i+1, j], f[i+1, j+1],
+    # 48 contiguous bytes of the net: one item of two points (numpy's copy costs about the same per item of any size)
+    f = np.ascontiguousarray(f)
+    point, pair = np.dtype((np.void, 24)), np.dtype((np.void, 48))
     cv, fv = c.view(point)[..., 0], f.view(point)[..., 0]
+    c12 = np.ndarray((M - 1, N - 1), pair, buffer=c, offset=24, strides=c.strides[:2])
+    f12 = np.ndarray((M, N - 1), pair, buffer=f, strides=(f.strides[0], 24))
     # an eighth of the rows of the other steps: a patch keeps about 50 planes of scratch alive here (a few MB per
     # chunk of 8k patches, reused chunk after chunk); 8k ran 25-40 % faster than 11k-16k (out of cache) and 10-20 %
     # faster than 4k-5k (the numpy calls per chunk, a few hundred, then weigh)
     for i0, i1 in row_chunks(M - 1, 8 * N, check):
-        for k, (di, dj) in enumerate(((0, 0), (1, 0), (1, 1), (0, 1))):
-            cv[i0:i1, :, k] = fv[i0 + di : i1 + di, dj : N - 1 + dj]
+        cv[i0:i1, :, 0] = fv[i0:i1, : N - 1]
+        c12[i0:i1] = f12[i0 + 1 : i1 + 1]
+        cv[i0:i1, :, 3] = fv[i0:i1, 1:]
         # a zero-length edge is the first error, raised before any measure of its chunk is computed
         r = i1 - i0
         if scratch is None or scratch.shape != (r, N):
