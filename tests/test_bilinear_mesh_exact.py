@@ -97,3 +97,47 @@ def test_bilinear_mesh_in_many_chunks_is_its_closed_form_bit_for_bit(monkeypatch
     V, _, Nn = bilinear_mesh(f, k)
     Vr, Nr = reference_mesh(f, k)
     assert np.array_equal(V, Vr) and np.array_equal(Nn, Nr)
+
+
+def _saddle(M, N):
+    i, j = np.meshgrid(np.arange(M, dtype=float), np.arange(N, dtype=float), indexing="ij")
+    return np.stack([i, j, 0.1 * i * j], axis=-1)
+
+
+@pytest.mark.parametrize("where, label, index", [
+    ((2, 1, 1, 1), r"f\[i\+1,j\] - f\[i,j\]", (1, 1)),  # an inner edge along i (a patch's P)
+    ((3, 5, 2, 5), r"f\[i\+1,j\] - f\[i,j\]", (2, 5)),  # along i in the last column (only a Q of the last patches)
+    ((1, 3, 1, 2), r"f\[i,j\+1\] - f\[i,j\]", (1, 2)),  # an inner edge along j (a patch's Rr)
+    ((4, 4, 4, 3), r"f\[i,j\+1\] - f\[i,j\]", (4, 3)),  # along j in the last row (only an S of the last patches)
+])
+def test_bilinear_mesh_names_every_zero_length_edge(where, label, index):
+    """The zero-length edge check runs on the patch edges the normals are made of: every edge of the net is among
+    them, the last column's and the last row's included; the message is that of the other kernels."""
+    from nodes.geometry.errors import DegenerateError
+
+    f = _saddle(5, 6)
+    a, b, c, d = where
+    f[a, b] = f[c, d]
+    with pytest.raises(DegenerateError, match=label + rf" at index \(i, j\) = \({index[0]}, {index[1]}\)"):
+        bilinear_mesh(f, 3)
+    g = _saddle(5, 6)
+    g[a, b] = g[c, d] + 1e-9 * (np.asarray(g[a, b]) - g[c, d])  # negative control: short, but not zero
+    assert np.isfinite(bilinear_mesh(g, 3)[2]).all()
+
+
+def test_bilinear_mesh_checks_before_sampling_and_names_a_nan():
+    from nodes.geometry.errors import NonFiniteError
+
+    calls = []
+
+    def check():
+        calls.append(1)
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        bilinear_mesh(_saddle(4, 4), 2, check=check)
+    assert calls == [1]
+    f = _saddle(4, 4)
+    f[3, 2, 0] = np.nan
+    with pytest.raises(NonFiniteError, match=r"net.*\(3, 2, 0\)"):
+        bilinear_mesh(f, 2)
