@@ -618,9 +618,9 @@ def _flat_edges(g: np.ndarray, edges_ok, scratch: _PanelScratch | None = None):
     """The edges of component-first rows g (3, r + 1, C) as flat rows of C, and their squared lengths.
 
     E1[:, k] runs from vertex k down (f_i+1,j - f_ij), E2[:, k] from vertex k
-    to k + 1 (the last of each row is padding); both have a zero slack after
-    the last row, so that the edges of patch k are E1[:, k], E1[:, k + 1],
-    E2[:, k], E2[:, k + C].  ``edges_ok(shortest2)`` gets the shortest squared
+    to k + 1 (the last of each row is padding, its squared length inf); both
+    have a zero slack after the last row, so that the edges of patch k are
+    E1[:, k], E1[:, k + 1], E2[:, k], E2[:, k + C].  ``edges_ok(shortest2)`` gets the shortest squared
     edge (it raises for a zero-length one).  ``scratch``: the buffers to fill
     (see :class:`_PanelScratch`), for rows of its shape.
     """
@@ -636,7 +636,8 @@ def _flat_edges(g: np.ndarray, edges_ok, scratch: _PanelScratch | None = None):
     np.subtract(G[:, 1:], G[:, :-1], out=E2[:, : L + C - 1])
     sdot_into(E1, E1, l1, t1)
     sdot_into(E2, E2, l2, t2)
-    edges_ok(min(float(l1[:L].min()), float(l2[: L + C].reshape(r1, C)[:, : C - 1].min())))
+    l2[C - 1 :: C] = np.inf  # the padding (from the end of one row to the start of the next) is no edge
+    edges_ok(min(float(l1[:L].min()), float(l2.min())))
     return E1, E2, l1, l2
 
 
