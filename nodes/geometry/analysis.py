@@ -618,9 +618,9 @@ def _flat_edges(g: np.ndarray, edges_ok, scratch: _PanelScratch | None = None):
     """The edges of component-first rows g (3, r + 1, C) as flat rows of C, and their squared lengths.
 
     E1[:, k] runs from vertex k down (f_i+1,j - f_ij), E2[:, k] from vertex k
-    to k + 1 (the last of each row is padding); both have a zero slack after
-    the last row, so that the edges of patch k are E1[:, k], E1[:, k + 1],
-    E2[:, k], E2[:, k + C].  ``edges_ok(shortest2)`` gets the shortest squared
+    to k + 1 (the last of each row is padding, its squared length inf); both
+    have a zero slack after the last row, so that the edges of patch k are
+    E1[:, k], E1[:, k + 1], E2[:, k], E2[:, k + C].  ``edges_ok(shortest2)`` gets the shortest squared
     edge (it raises for a zero-length one).  ``scratch``: the buffers to fill
     (see :class:`_PanelScratch`), for rows of its shape.
     """
@@ -636,7 +636,8 @@ def _flat_edges(g: np.ndarray, edges_ok, scratch: _PanelScratch | None = None):
     np.subtract(G[:, 1:], G[:, :-1], out=E2[:, : L + C - 1])
     sdot_into(E1, E1, l1, t1)
     sdot_into(E2, E2, l2, t2)
-    edges_ok(min(float(l1[:L].min()), float(l2[: L + C].reshape(r1, C)[:, : C - 1].min())))
+    l2[C - 1 :: C] = np.inf  # the padding (from the end of one row to the start of the next) is no edge
+    edges_ok(min(float(l1[:L].min()), float(l2.min())))
     return E1, E2, l1, l2
 
 
@@ -813,14 +814,20 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     parallel = None
     scratch: _PanelScratch | None = None
     c = out["corners"]
-    point = np.dtype((np.void, 24))  # a point as one item: the copies below run along whole rows
+    # a point as one item: the copies below run along whole rows.  f10, f11 (corners 1, 2) are f[i+1, j], f[i+1, j+1],
+    # 48 contiguous bytes of the net: one item of two points (numpy's copy costs about the same per item of any size)
+    f = np.ascontiguousarray(f)
+    point, pair = np.dtype((np.void, 24)), np.dtype((np.void, 48))
     cv, fv = c.view(point)[..., 0], f.view(point)[..., 0]
+    c12 = np.ndarray((M - 1, N - 1), pair, buffer=c, offset=24, strides=c.strides[:2])
+    f12 = np.ndarray((M, N - 1), pair, buffer=f, strides=(f.strides[0], 24))
     # an eighth of the rows of the other steps: a patch keeps about 50 planes of scratch alive here (a few MB per
     # chunk of 8k patches, reused chunk after chunk); 8k ran 25-40 % faster than 11k-16k (out of cache) and 10-20 %
     # faster than 4k-5k (the numpy calls per chunk, a few hundred, then weigh)
     for i0, i1 in row_chunks(M - 1, 8 * N, check):
-        for k, (di, dj) in enumerate(((0, 0), (1, 0), (1, 1), (0, 1))):
-            cv[i0:i1, :, k] = fv[i0 + di : i1 + di, dj : N - 1 + dj]
+        cv[i0:i1, :, 0] = fv[i0:i1, : N - 1]
+        c12[i0:i1] = f12[i0 + 1 : i1 + 1]
+        cv[i0:i1, :, 3] = fv[i0:i1, 1:]
         # a zero-length edge is the first error, raised before any measure of its chunk is computed
         r = i1 - i0
         if scratch is None or scratch.shape != (r, N):
