@@ -17,7 +17,11 @@ the machine's load average while it ran.
   rows and of columns (each step includes the edges).
 * ``bilinear_mesh_vs_write``: :func:`bilinear_mesh` of a 500 x 500 net at
   k = 8 (15.9M vertices, normals, 31.8M triangles) vs ``np.full`` of its
-  vertices, normals and triangles.  Goal <= 3.
+  vertices, normals and triangles.  Goal <= 3.  This is the first mesh of its
+  grid size in the process: its triangle index is built too.
+  ``bilinear_mesh_reeval_vs_write``: the next one while the one before is
+  still held (a re-evaluation: the evaluator's cache and the preview hold
+  it), which shares the cached index of its grid.
 * ``panel_table_vs_write``: :func:`panel_table` of a 500 x 500 net (areas
   to 1e-9 relative) vs ``np.full`` of its columns.  Goal <= 10.  The write
   limit of these 42 MB swings between about 3 and 25 ms with the state of the
@@ -199,6 +203,13 @@ def bench_bilinear_mesh(repeats: int, M: int = 500, k: int = 8) -> None:
     specs = [((V, 3), np.float64), ((V, 3), np.float64), ((T, 3), tri_dtype)]
     tw, tb = best_pair(lambda: bilinear_mesh(f, k), write_limit(*specs), repeats)
     report("bilinear_mesh_vs_write", tw, tb, 3.0)
+    # a re-evaluation (a slider step in the studio, the next variant of a sweep): the mesh before it is
+    # still held (by the evaluator's cache, the preview), so the triangle index of its grid is shared
+    held = bilinear_mesh(f, k)[1]
+    tw, tb = best_pair(lambda: bilinear_mesh(f, k), write_limit(*specs), repeats)
+    assert bilinear_mesh(f, k)[1] is held
+    del held
+    report("bilinear_mesh_reeval_vs_write", tw, tb, 3.0)
 
 
 def bench_panel_table(repeats: int, M: int = 500) -> None:
