@@ -618,13 +618,9 @@ class _Window:
         import ctypes
 
         global WINDOWS_MADE
-        self.window = vtk.vtkRenderWindow()
-        self.window.SetOffScreenRendering(1)
-        self.window.SetMultiSamples(0)
-        self.window.SetAlphaBitPlanes(1)
+        self.window, self.new = _new_window(vtk)  # new: its context is made by its first render
         self.thread = threading.get_ident()
         self.pid = os.getpid()
-        self.new = True  # its context is made by its first render
         self._keep = lambda obj, incref=ctypes.pythonapi.Py_IncRef, py=ctypes.py_object: incref(py(obj))
         WINDOWS_MADE += 1
 
@@ -640,6 +636,34 @@ class _Window:
             self._keep(window)  # never freed
 
     __del__ = release
+
+
+def _set_up(window):
+    window.SetOffScreenRendering(1)
+    window.SetMultiSamples(0)
+    window.SetAlphaBitPlanes(1)
+    return window
+
+
+def _new_window(vtk):
+    """An off-screen render window and whether its context is still to be made (by its first render).
+
+    When the environment asks for EGL (:func:`import_vtk`'s default), the EGL
+    window is made directly and its context at once: VTK's factory
+    (``vtkRenderWindow()``) would first make and tear down a whole EGL display
+    of its own to test that EGL works (Mesa's driver loaded and started twice,
+    about 50 ms of a fresh process's first picture).  If that context cannot be
+    made, the factory's window is used after all, with whatever fallback VTK
+    finds.
+    """
+    if os.environ.get("VTK_DEFAULT_OPENGL_WINDOW") == "vtkEGLRenderWindow" and hasattr(vtk, "vtkEGLRenderWindow"):
+        window = _set_up(vtk.vtkEGLRenderWindow())
+        with _EGL_LOCK:
+            window.Initialize()
+        if window.GetInitialized():
+            return window, False
+        del window
+    return _set_up(vtk.vtkRenderWindow()), True
 
 
 def _thread_window() -> _Window:

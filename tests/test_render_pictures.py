@@ -234,3 +234,45 @@ def test_windows_on_threads_and_forks_are_released_cleanly_at_exit():
     assert res.returncode == 0 and res.stderr == "", (res.returncode, res.stderr)
     # windows: the main thread's, again after the fork released it, the pool thread's, the daemon thread's
     assert res.stdout.split() == ["0", "[True,", "True,", "True,", "True]", "4"], res.stdout
+
+
+def test_the_egl_window_is_made_directly_and_draws_what_the_factory_s_draws(monkeypatch):
+    """With EGL asked for, the window is VTK's EGL window made with its context at once (not the factory's, which makes
+    and tears down an EGL display of its own first); one that cannot make its context gives way to the factory's.
+    The picture is the same to the bit either way."""
+    import threading
+
+    vtk = render.import_vtk()
+    f = lelievre(thomsen_type1(0.6, u_count=9, v_count=9))
+
+    def on_a_thread():  # a thread of its own: a window of its own
+        out = []
+        worker = threading.Thread(target=lambda: out.append((render._thread_window().new,
+                                                             render._thread_window().window.GetClassName(),
+                                                             render.render_image(net=f, width=160, height=120))))
+        worker.start()
+        worker.join()
+        return out[0]
+
+    new, name, direct = on_a_thread()
+    assert not new and name == "vtkEGLRenderWindow"
+    monkeypatch.setattr(vtk, "vtkEGLRenderWindow", lambda: _Uninitialized(), raising=False)
+    new, name, factory = on_a_thread()  # the EGL context could not be made: the factory's window
+    assert new and name == "vtkEGLRenderWindow"
+    assert np.array_equal(direct, factory)
+    monkeypatch.undo()
+    monkeypatch.setenv("VTK_DEFAULT_OPENGL_WINDOW", "vtkSomeOtherWindow")  # another window chosen: the factory's
+    made = []
+    monkeypatch.setattr(render, "_set_up", lambda window: made.append(window) or window)
+    monkeypatch.setattr(vtk, "vtkRenderWindow", lambda: "from the factory", raising=False)
+    assert render._new_window(vtk) == ("from the factory", True) and made == ["from the factory"]
+
+
+class _Uninitialized:
+    """An EGL window whose context cannot be made."""
+
+    def __getattr__(self, name):
+        return lambda *args: None
+
+    def GetInitialized(self):
+        return False

@@ -21,6 +21,8 @@ suffix            writer                                     kind
 """
 from __future__ import annotations
 
+import struct
+import zlib
 from typing import NamedTuple
 
 import numpy as np
@@ -40,15 +42,61 @@ def write_npz(file, arrays: dict, *, check=None) -> None:
     np.savez(file, **arrays)
 
 
+PNG_ROWS = 256
+"""Rows of a picture filtered and compressed at a time by :func:`write_png`."""
+
+_PNG_COLOR_TYPES = {1: 0, 3: 2, 4: 6}  # channels -> PNG colour type: grey, RGB, RGBA
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(data, zlib.crc32(kind)))
+
+
 def write_png(file, image: np.ndarray, *, check=None) -> None:
-    """An (H, W, 3) uint8 picture as PNG, the one PNG writer of hyparflow (pictures, the README's pictures).
+    """An (H, W, 3) uint8 picture (or (H, W) grey, (H, W, 4) RGBA) as PNG, the one PNG writer of hyparflow
+    (pictures, the README's pictures).
 
-    zlib level 2 with Pillow's adaptive row filters: the flagship's 1200 x 900 picture in 54 ms and 513 kB, where
-    level 6 takes 143 ms for 406 kB and level 1 50 ms for 548 kB (other zlib strategies are slower and larger).
+    Every row is filtered with PNG's ``Sub`` filter (each byte minus the one
+    a pixel to its left, done by numpy) and compressed by zlib at level 2,
+    :data:`PNG_ROWS` rows at a time, each part one ``IDAT`` chunk (so the
+    memory stays a few rows whatever the size).  On the flagship's 1200 x 900
+    picture: 26 ms and 488 kB, where Pillow's encoder (its adaptive filter
+    choice per row, level 2) takes 53 ms for 513 kB; the pixels are the same.
+
+    >>> import io
+    >>> buf = io.BytesIO()
+    >>> write_png(buf, np.array([[[255, 0, 0], [0, 128, 255]]], dtype=np.uint8))
+    >>> from PIL import Image
+    >>> np.asarray(Image.open(buf)).tolist()
+    [[[255, 0, 0], [0, 128, 255]]]
     """
-    from PIL import Image
-
-    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(file, format="PNG", optimize=False, compress_level=2)
+    a = np.asarray(image)
+    if a.dtype != np.uint8:
+        raise ValueError(f"write_png: the picture must be uint8, got {a.dtype}")
+    if a.ndim == 2:
+        a = a[:, :, None]
+    if a.ndim != 3 or a.shape[2] not in _PNG_COLOR_TYPES or 0 in a.shape[:2]:
+        raise ValueError(f"write_png: expected an (H, W), (H, W, 3) or (H, W, 4) picture, got shape {a.shape}")
+    height, width, channels = a.shape
+    file.write(b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8,
+                                                                       _PNG_COLOR_TYPES[channels], 0, 0, 0)))
+    z = zlib.compressobj(2, zlib.DEFLATED, 15, 9)
+    step = width * channels
+    rows = np.empty((min(PNG_ROWS, height), step + 1), dtype=np.uint8)
+    rows[:, 0] = 1  # the filter type of every row: Sub
+    for r0 in range(0, height, PNG_ROWS):
+        if check is not None:
+            check()
+        block = a[r0 : r0 + PNG_ROWS].reshape(-1, step)
+        out = rows[: len(block)]
+        out[:, 1 : 1 + channels] = block[:, :channels]
+        np.subtract(block[:, channels:], block[:, :-channels], out=out[:, 1 + channels :])  # modulo 256
+        data = z.compress(out)
+        if r0 + PNG_ROWS >= height:
+            data += z.flush()
+        if data:
+            file.write(_png_chunk(b"IDAT", data))
+    file.write(_png_chunk(b"IEND", b""))
 
 
 class Writer(NamedTuple):
