@@ -98,3 +98,23 @@ def test_csv_is_what_the_csv_module_writes(cols):
     assert len(back) == 1 + len(cols[0][1])
     if len(cols) > 1:  # the floats read back exactly
         assert np.array_equal([float(r[1]) for r in back[1:]], cols[1][1], equal_nan=True)
+
+
+@pytest.mark.parametrize("block", [2048, 4])
+def test_int_rows_at_fixed_widths_and_squeezed_are_the_same_text(monkeypatch, block):
+    """Blocks of one number of digits are laid out at fixed widths, mixed ones squeezed of NULs: the same text as
+    Python's, at every number of digits, across the powers of ten, for one, two and three repeats."""
+    from nodes.writers import _text
+
+    monkeypatch.setattr(_text, "_BLOCK", block)  # 4: blocks of 5 rows, most of one number of digits
+    rng = np.random.default_rng(5)
+    cases = [rng.integers(10 ** (d - 1) if d > 1 else 0, 10**d, (700, 3)) for d in range(1, 9)]
+    cases += [np.arange(0, 30000).reshape(-1, 3), np.arange(99_960, 100_050).reshape(-1, 3),
+              np.array([[99_999_999, 0]])]
+    for values in cases:
+        for repeat, sep in ((1, "//"), (2, "//"), (3, "/")):
+            expected = "".join("f" + "".join(" " + sep.join([str(int(a))] * repeat) for a in row) + "\n"
+                               for row in values)
+            assert int_rows("f", values, repeat=repeat, sep=sep) == expected.encode("ascii")
+            blocks = list(_text.int_row_blocks("f", values, repeat=repeat, sep=sep))
+            assert b"".join(blocks) == expected.encode("ascii") and all(b"\0" not in b for b in blocks)

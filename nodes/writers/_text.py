@@ -47,6 +47,7 @@ _HEADS = _table([f" {'-' if neg else ''}{d}." for neg in (0, 1) for d in range(1
 _EXPONENTS = _table(["" if e == 0 else f"e{'-' if e < 0 else '+'}{abs(e):02d}" for e in range(-30, 31)])  # e + 30
 _LEADING = _table([str(k) if k else "" for k in range(10000)])  # the first digits of an integer: no leading zeros
 _GROUP4 = _GROUPS[:10000]
+_HEADS_U32, _GROUPS_U32, _EXPONENTS_U32 = (t.view(np.uint32) for t in (_HEADS, _GROUPS, _EXPONENTS))
 
 
 def _split(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -141,12 +142,13 @@ def _fields(x: np.ndarray, out: np.ndarray) -> np.ndarray:
         gs[0] = np.where(last < 0, _ZERO, gs[0])
         g[:, short] = gs
     shape = out.shape[:-1]
+    items = out.view(np.uint32)  # as 32-bit integers: numpy's gathers and strided copies of them are the fast ones
     d0 += (bits >> 63) & 10  # the sign: the heads of negative values come after those of positive ones
-    out[..., 0] = _HEADS[d0].reshape(shape)
+    items[..., 0] = _HEADS_U32[d0].reshape(shape)
     for c in range(4):
-        out[..., 1 + c] = _GROUPS[g[c]].reshape(shape)
+        items[..., 1 + c] = _GROUPS_U32[g[c]].reshape(shape)
     e += 30
-    out[..., 5] = _EXPONENTS[e].reshape(shape)
+    items[..., 5] = _EXPONENTS_U32[e].reshape(shape)
     fast |= zero
     return np.flatnonzero(~fast)
 
@@ -239,7 +241,14 @@ def int_rows(prefix: str, values: np.ndarray, *, repeat: int = 1, sep: str = "//
 
 
 def int_row_blocks(prefix: str, values: np.ndarray, *, repeat: int = 1, sep: str = "//"):
-    """:func:`int_rows` as the bytes of consecutive blocks of rows."""
+    """:func:`int_rows` as the bytes of consecutive blocks of rows.
+
+    A block whose integers all have the same number of digits (nearly every
+    block of a mesh's faces: neighbouring faces share vertices) is laid out at
+    fixed widths, its digits copied in from the zero-padded 8-digit text of
+    each integer, with no NULs to squeeze out; a block that mixes numbers of
+    digits is written with NUL-padded items, squeezed.
+    """
     v = np.asarray(values, dtype=np.int64)
     n, k = v.shape
     if n and v.min() < 0:
@@ -261,11 +270,16 @@ def int_row_blocks(prefix: str, values: np.ndarray, *, repeat: int = 1, sep: str
     cells_all[:, :, 0] = space
     for pos in range(3, 3 * repeat, 3):
         cells_all[:, :, pos] = sepi
+    fixed = _FixedWidthRows(head, k, repeat, sep.encode("ascii"), rows)
     for r0 in range(0, n, rows):
         r1 = min(r0 + rows, n)
         blk = v[r0:r1]
         hi = blk // 10000
         lo = blk - hi * 10000
+        digits = len(str(int(blk.min())))
+        if digits == len(str(int(blk.max()))):
+            yield fixed.block(hi, lo, digits)
+            continue
         first = _LEADING[hi]  # no leading zeros
         second = _GROUP4[lo]
         alone = hi == 0  # below 10000: the second group without its leading zeros, "0" for zero
@@ -278,3 +292,47 @@ def int_row_blocks(prefix: str, values: np.ndarray, *, repeat: int = 1, sep: str
             cells[:, :, pos + 1] = second
         b = buf[: r1 - r0]
         yield b[b != 0].tobytes()
+
+
+_GROUP4_U32 = _GROUPS_U32[:10000]
+
+
+class _FixedWidthRows:
+    """The rows ``prefix a//a b//b ...`` of integers that all have ``digits`` digits (1 to 8), at fixed widths.
+
+    The row buffer of one number of digits is made once (prefix, spaces, separators and line ends in place); a
+    block writes only the digits: the last ``digits`` of each integer's zero-padded 8-digit text.
+    """
+
+    def __init__(self, head: bytes, k: int, repeat: int, sep: bytes, rows: int):
+        self.head, self.k, self.repeat, self.sep, self.rows = head, k, repeat, sep, rows
+        self.buffers: dict[int, np.ndarray] = {}
+
+    def _buffer(self, digits: int) -> np.ndarray:
+        buf = self.buffers.get(digits)
+        if buf is None:
+            h, k, sep = len(self.head), self.k, self.sep
+            width = 1 + self.repeat * digits + (self.repeat - 1) * len(sep)
+            buf = np.empty((self.rows, h + k * width + 1), dtype=np.uint8)
+            buf[:, :h] = np.frombuffer(self.head, dtype=np.uint8)
+            buf[:, -1] = 10
+            cells = buf[:, h:-1].reshape(self.rows, k, width)
+            cells[:, :, 0] = 32
+            for r in range(self.repeat - 1):
+                at = 1 + (r + 1) * digits + r * len(sep)
+                cells[:, :, at : at + len(sep)] = np.frombuffer(sep, dtype=np.uint8)
+            self.buffers[digits] = buf
+        return buf
+
+    def block(self, hi: np.ndarray, lo: np.ndarray, digits: int) -> bytes:
+        n = len(hi)
+        padded = np.empty((n, self.k, 2), dtype=np.uint32)  # the 8 digits of each integer, zero-padded
+        np.take(_GROUP4_U32, hi, out=padded[:, :, 0])
+        np.take(_GROUP4_U32, lo, out=padded[:, :, 1])
+        text = padded.view(np.uint8).reshape(n, self.k, 8)[:, :, 8 - digits :]
+        buf = self._buffer(digits)[:n]
+        cells = buf[:, len(self.head) : -1].reshape(n, self.k, -1)
+        for r in range(self.repeat):
+            at = 1 + r * (digits + len(self.sep))
+            cells[:, :, at : at + digits] = text
+        return buf.tobytes()
