@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import sys
 
 import numpy as np
 import pytest
@@ -88,3 +89,30 @@ def test_export_mesh_keeps_the_shared_index():
     assert t is T  # no 64-bit copy of the shared read-only index
     _, t16, _ = _mesh_arrays(Mesh(V, T.astype(np.int16), N))
     assert t16.dtype == np.int64 and np.array_equal(t16, T)
+
+
+def test_an_obj_file_is_handed_to_the_disk_chunk_by_chunk_and_is_the_same(tmp_path, monkeypatch):
+    """On a real file the writer starts the disk's writing after each chunk (``written_back``): the same bytes as into
+    memory, where there is nothing to hand over."""
+    from nodes.writers import mesh as mesh_writers
+
+    assert mesh_writers.written_back(io.BytesIO()) is None
+    V, T, N = _example()
+    monkeypatch.setattr(mesh_writers, "CHUNK_ROWS", 37)  # many chunks
+    pushed = []
+    real = mesh_writers.written_back
+
+    def counting(file):
+        push = real(file)
+        if push is None:
+            return None
+        return lambda: (pushed.append(file.tell()), push())
+
+    monkeypatch.setattr(mesh_writers, "written_back", counting)
+    with open(tmp_path / "a.obj", "wb") as fh:
+        write_obj(fh, V, T, N, comment="c")
+    memory = _written(write_obj, V, T, N)
+    assert (tmp_path / "a.obj").read_bytes() == memory
+    chunks = -(-len(V) // 37) * 2 + -(-len(T) // 37)
+    if sys.platform.startswith("linux"):
+        assert len(pushed) == chunks - 3 + 1 and pushed == sorted(pushed) and pushed[-1] == len(memory)

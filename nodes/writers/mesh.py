@@ -9,24 +9,87 @@ chunk at a time, instead of the caller copying the faces and normals.
 """
 from __future__ import annotations
 
+import ctypes
+import io
+import os
 import struct
+import sys
 
 import numpy as np
 
 from ._text import float_row_blocks, int_row_blocks
 
-__all__ = ["write_obj", "write_ply", "ply_index_type", "write_stl", "write_vtp", "CHUNK_ROWS"]
+__all__ = ["write_obj", "write_ply", "ply_index_type", "write_stl", "write_vtp", "written_back", "CHUNK_ROWS"]
 
 CHUNK_ROWS = 100_000
 """Vertices or faces formatted per chunk."""
 
 
-def _chunks(n: int, check=None, rows: int | None = None):
+def _chunks(n: int, check=None, rows: int | None = None, after=None):
+    """(a, b) row ranges of ``rows`` (:data:`CHUNK_ROWS`); ``check()`` before each, ``after()`` after each but the
+    last."""
     step = rows or CHUNK_ROWS
     for a in range(0, n, step):
+        if a and after is not None:
+            after()
         if check is not None:
             check()
         yield a, min(a + step, n)
+
+
+_SYNC_FILE_RANGE_WRITE = 2
+
+
+def _sync_file_range():
+    """Linux's ``sync_file_range`` (through ctypes), or None elsewhere."""
+    global _SYNC_RANGE
+    if _SYNC_RANGE is None:
+        _SYNC_RANGE = False
+        if sys.platform.startswith("linux"):
+            try:
+                fn = ctypes.CDLL(None, use_errno=True).sync_file_range
+            except (OSError, AttributeError):
+                pass
+            else:
+                fn.argtypes = (ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_uint)
+                fn.restype = ctypes.c_int
+                _SYNC_RANGE = fn
+    return _SYNC_RANGE or None
+
+
+_SYNC_RANGE = None
+
+
+def written_back(file):
+    """A function that starts the disk's writing of what ``file`` holds so far and returns at once, or None.
+
+    A large text file is formatted for seconds; its export is finished only
+    when it is on the disk (the export nodes ``fsync`` it before the rename).
+    Calling this function after each chunk hands the chunks written so far
+    to the kernel's writeback (Linux's ``sync_file_range`` with
+    ``SYNC_FILE_RANGE_WRITE``, which does not wait), so the disk writes
+    while the next chunks are formatted and the final ``fsync`` finds little
+    left.  None for a file without a descriptor (``io.BytesIO``), a pipe, or
+    another system.
+    """
+    fn = _sync_file_range()
+    if fn is None:
+        return None
+    try:
+        fd = file.fileno()
+        start = os.lseek(fd, 0, os.SEEK_CUR)
+    except (AttributeError, OSError, ValueError, io.UnsupportedOperation):
+        return None
+    done = [start]
+
+    def push() -> None:
+        file.flush()
+        end = os.lseek(fd, 0, os.SEEK_CUR)
+        if end > done[0]:
+            fn(fd, done[0], end - done[0], _SYNC_FILE_RANGE_WRITE)  # a failure (e.g. not a regular file) is harmless
+            done[0] = end
+
+    return push
 
 
 def _indices(faces) -> np.ndarray:
@@ -69,21 +132,24 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     """
     v = np.asarray(vertices, dtype=np.float64)
     faces = _indices(faces)
+    push = written_back(file)
     if comment:
         file.write("".join(f"# {line}\n" for line in comment.splitlines()).encode("utf-8"))
-    for a, b in _chunks(len(v), check):
+    for a, b in _chunks(len(v), check, after=push):
         for block in float_row_blocks("v", v[a:b]):
             file.write(block)
     if normals is not None:
         n = np.asarray(normals, dtype=np.float64)
-        for a, b in _chunks(len(n), check):
+        for a, b in _chunks(len(n), check, after=push):
             for block in float_row_blocks("vn", _signed(n[a:b], reverse)):
                 file.write(block)
     repeat = 2 if normals is not None else 1
-    for a, b in _chunks(len(faces), check):
+    for a, b in _chunks(len(faces), check, after=push):
         one_based = np.add(_turned(faces[a:b], reverse), 1, dtype=np.int64)  # 64-bit: no overflow at 2^31 - 1
         for block in int_row_blocks("f", one_based, repeat=repeat):
             file.write(block)
+    if push is not None:
+        push()
 
 
 def ply_index_type(count: int) -> tuple[str, str]:
