@@ -5,7 +5,15 @@ Lines (``name=value``, then the figures behind it and the load average):
 * ``obj_mb_per_s``: :func:`~nodes.writers.mesh.write_obj` of the 65 x 65
   flagship's surface mesh (k = 8: 263k vertices with normals, 524k triangles),
   beside ``raw_write_mb_per_s``, the speed of writing the same bytes to the same
-  folder in one call.  Goal >= 200 MB/s.
+  folder in one call.  Goal >= 200 MB/s.  Beside them ``obj_cpu_s``, the
+  process's CPU seconds of that best write, and ``obj_wall_vs_cpu``: near 1
+  the figure is the formatting's own speed; well above 1 the process waited
+  (a busy machine's other processes, or the disk).  ``obj_export_mb_per_s``:
+  the same file as ``export.mesh`` writes it (temporary file, ``fsync``,
+  rename: what the user waits for, the disk included), beside
+  ``raw_synced_mb_per_s``, the same bytes written and fsynced in one call
+  (the disk's limit), and ``dirty_mb_before``, the machine's page cache not
+  yet on the disk as the line began (other writers' backlog).
 * ``rhino_vs_floor``: building the .3dm model of a 129 x 129 net's patches as
   ``export.rhino`` does (the panel schedule by ``panel_table``, then
   :func:`~nodes.writers.rhino.rhino_model`, rulings=0, normals up: 16 384
@@ -127,7 +135,17 @@ def node_seconds(report: dict) -> str:
 # --------------------------------------------------------------------------- obj
 
 
+def _dirty_mb() -> str:
+    """The machine's page cache not yet on the disk (``Dirty`` and ``Writeback`` of /proc/meminfo), in MB."""
+    try:
+        info = {ln.split(":")[0]: int(ln.split()[1]) for ln in open("/proc/meminfo") if ":" in ln}
+        return f"{(info.get('Dirty', 0) + info.get('Writeback', 0)) / 1024:.0f}"
+    except OSError:
+        return "?"
+
+
 def bench_obj(tmp: Path, repeats: int) -> None:
+    from nodes.export import write_file
     from nodes.geometry import bilinear_mesh, lelievre, thomsen_type1
     from nodes.writers.mesh import write_obj
 
@@ -135,25 +153,40 @@ def bench_obj(tmp: Path, repeats: int) -> None:
     vertices, triangles, normals = bilinear_mesh(f, 8)
     path = tmp / "bench.obj"
     raw = tmp / "raw.bin"
-    t_obj, t_raw = [], []
+    dirty = _dirty_mb()
+    t_obj, c_obj, t_raw, t_export, t_synced = [], [], [], [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         with open(path, "wb") as fh:
             write_obj(fh, vertices, triangles, normals)
         t_obj.append(time.perf_counter() - t)
+        c_obj.append(time.process_time() - c)
         data = path.read_bytes()
         t = time.perf_counter()
         with open(raw, "wb") as fh:
             fh.write(data)
         t_raw.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        write_file(tmp / "export.obj", ".obj", vertices, triangles, normals)  # as export.mesh: fsync, rename
+        t_export.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        with open(raw, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        t_synced.append(time.perf_counter() - t)
         del data
     mb = path.stat().st_size / 1e6
-    obj, rw = mb / min(t_obj), mb / min(t_raw)
-    print(f"obj_mb_per_s={obj:.1f} raw_write_mb_per_s={rw:.0f} obj_vs_raw={min(t_obj) / min(t_raw):.1f} "
+    best = int(np.argmin(t_obj))
+    obj, rw = mb / t_obj[best], mb / min(t_raw)
+    print(f"obj_mb_per_s={obj:.1f} raw_write_mb_per_s={rw:.0f} obj_vs_raw={t_obj[best] / min(t_raw):.1f} "
+          f"obj_cpu_s={c_obj[best]:.3f} obj_wall_vs_cpu={t_obj[best] / c_obj[best]:.2f} "
           f"megabytes={mb:.1f} vertices={len(vertices)} goal>=200 {'met' if obj >= 200 else 'MISSED'} {load()}",
           flush=True)
-    path.unlink()
-    raw.unlink()
+    print(f"obj_export_mb_per_s={mb / min(t_export):.1f} raw_synced_mb_per_s={mb / min(t_synced):.0f} "
+          f"dirty_mb_before={dirty} {load()}", flush=True)
+    for p in (path, raw, tmp / "export.obj"):
+        p.unlink()
 
 
 # --------------------------------------------------------------------------- rhino
