@@ -58,8 +58,9 @@ def test_the_camera_frames_the_surface_after_an_error(studio):
     assert vp.in_view(b, 0.01)
     w.scene.edit_param("normals", "v_min", -800.0)    # the co-normal net fails: the view empties
     assert w.wait_for_evaluation(120) and not vp.node_ids()
-    w.scene.edit_param("normals", "v_min", -1.0)
-    w.scene.edit_param("normals", "v_max", 2.2)       # a larger surface comes back
+    # a larger surface comes back, in one edit: two edits may be two evaluations, the first of which
+    # brings the old surface back (framed) and the second grows it under the camera the view then keeps
+    w.scene.edit_param("normals", "v_min", -2.2)
     assert w.wait_for_evaluation(120)
     grown = vp.actors_for("surface")["net"].bounds
     assert (grown[5] - grown[4]) > 1.5 * (b[5] - b[4])
