@@ -82,6 +82,7 @@ import hashlib
 import heapq
 import itertools
 import json
+import keyword
 import logging
 import math
 import numbers
@@ -121,6 +122,40 @@ _perf = time.perf_counter
 _SCALARS = frozenset((int, float, bool, type(None)))
 _blake2b = hashlib.blake2b
 _pack_float = struct.Struct("<d").pack
+
+
+_CALLERS: dict[tuple, Any] = {}
+
+
+def _caller(names: tuple[str, ...], link: int):
+    """A function ``make(compute, params) -> call`` where ``call(ctx, v)`` is ``compute(ctx, **values)`` for
+    ``values`` the ``params`` (a tuple of values, one per name of ``names``) with ``v`` for ``names[link]``:
+    the names are written into a call, not unpacked from a dict at each call (a call with ``**`` costs
+    several times one with keywords). Made once per names and link, for names that are identifiers
+    (None otherwise: such a node calls with ``**``).
+
+    >>> make = _caller(("a", "b"), 0)
+    >>> make(lambda ctx, *, a, b: (ctx, a, b), (0.0, 2.0))("ctx", 1.0)
+    ('ctx', 1.0, 2.0)
+    """
+    key = (names, link)
+    make = _CALLERS.get(key, _MISSING)
+    if make is _MISSING:
+        if all(n.isidentifier() and not keyword.iskeyword(n) for n in names):
+            # the keywords in the order ``values`` would hold them, the linked one as its own argument
+            args = ", ".join(f"{n}=v" if j == link else f"{n}=p{j}" for j, n in enumerate(names))
+            unpack = "".join(f"    p{j} = params[{j}]\n" for j in range(len(names)) if j != link)
+            text = (f"def make(compute, params):\n{unpack}"
+                    f"    def call(ctx, v):\n        return compute(ctx, {args})\n    return call\n")
+            ns: dict = {}
+            exec(text, ns)  # noqa: S102 - the text is made of identifiers checked above
+            make = ns["make"]
+        else:
+            make = None
+        if len(_CALLERS) > 4096:
+            _CALLERS.clear()
+        _CALLERS[key] = make
+    return make
 
 
 @dataclass(slots=True)
@@ -1034,7 +1069,7 @@ class Evaluator:
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
         self._cancel_box.current = cancel  # what every context's check_cancelled reads
         self._key_table, self._key_counter = self.cache.key_table()
-        run_node = self._run_node
+        run_node, run_fast = self._run_node, self._run_fast
         pop, push = heapq.heappop, heapq.heappush
         pending = self._pending  # results for the cache by key, stored together at the end
         done = 0
@@ -1055,7 +1090,11 @@ class Evaluator:
                 if over is not None and i in over:
                     r = self._settle(s, _ERR, (over[i],), e.id)
                 else:
-                    r = run_node(e, s, P[i])
+                    step = s.step
+                    if step[0] is not P[i]:
+                        step = self._step(e, s, P[i])
+                    fast = step[6]
+                    r = run_fast(e, s, fast) if fast is not None else run_node(e, s, step)
                     if not r:
                         cancelled = True
                         break
@@ -1101,7 +1140,7 @@ class Evaluator:
             events.emit("evaluation_finished", states=result)
         return result
 
-    def _run_node(self, e: _Entry, s: _Slot, pe: tuple) -> int:
+    def _run_node(self, e: _Entry, s: _Slot, step: tuple) -> int:
         """Bring node ``e`` up to date (every evaluation mode goes through here).
 
         Returns ``_CANCELLED`` (0: cancelled inside its compute), ``_SAME`` when
@@ -1119,10 +1158,7 @@ class Evaluator:
         A slot holds an output key only while it succeeds (``code <= _WARN``): a
         source without one has failed, is blocked or was never evaluated.
         """
-        step = s.step
-        if step[0] is not pe:
-            step = self._step(e, s, pe)
-        _, head, params, bypass, err, one = step
+        _, head, params, bypass, err, one, _ = step
         if err is not None:  # its own fault first: a missing type, an unlinked input
             return self._settle(s, _ERR, (err,), e.id)
         ins = s.ins
@@ -1255,13 +1291,116 @@ class Evaluator:
         # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
 
+    def _run_fast(self, e: _Entry, s: _Slot, fast: tuple) -> int:
+        """:meth:`_run_node` for the common node, what its step's ``fast`` part says it is (one link, no
+        defaults, not bypassed, no static error, one output, computed into the shared cache): the same
+        steps in the same order, without the tests whose answers the step knows, calling compute through
+        its :func:`_caller` (the params and the linked value passed by name, without a dict)."""
+        head, src, sp, conv, fin, si, call, out1 = fast
+        sk = src.out_key
+        if sk is None:
+            return self._blocked(s, si, src)
+        sig = (head, sk)
+        if sig == s.sig:
+            return self._reuse(s)
+        # a hit from the cache, or computed earlier in this evaluation (an identical node)
+        new = next(self._key_counter)
+        k = self._key_table.setdefault(sig, new)  # Cache.key_table: one hash of the signature
+        if k != new:
+            hit = self.cache.entry(k, self._pending)
+            if hit is not None:
+                res, warns, out_key, _ = hit
+                return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
+        v = src.outs.get(sp, _MISSING)  # a source that passed has outputs
+        if v is _MISSING:
+            src_id = self._entries[si].id
+            msg = f"upstream node {src_id!r} is bypassed and passes no value to output {sp!r}"
+            return self._settle(s, _BLOCKED, (msg,), src_id)
+        if conv is not None and not (fin and type(v) is float and v - v == 0.0):  # v - v == 0.0: finite
+            try:
+                v = conv(v)
+            except Exception as exc:
+                msg = f"linked value from {self._entries[si].id}.{sp}: {exc}"
+                return self._settle(s, _ERR, (msg,), e.id, k, sig=sig)
+        ctx = e.ctx
+        try:
+            res = call(ctx, v)
+        except Cancelled:
+            ctx.warnings, ctx.written = [], []
+            return _CANCELLED
+        except NodeError as exc:
+            return self._failed(e, s, str(exc) or type(exc).__name__, k, sig)
+        except Exception as exc:
+            log.debug("node %s raised", e.id, exc_info=True)
+            return self._failed(e, s, f"{type(exc).__name__}: {exc}", k, sig)
+        t0 = self._clock
+        dt = (t1 := _perf()) - t0
+        self._clock = t1
+        if type(res) is not dict or len(res) != 1:
+            return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
+        v = res.get(out1, _MISSING)
+        if v is _MISSING:
+            return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
+        s.computed += 1
+        old: Any = s.outs  # a dict whenever the slot holds an output key
+        ok = s.out_key
+        if ok is None or not e.succ:
+            out_key = k
+        elif len(old) == 1:
+            o = old.get(out1, _MISSING)
+            if v is o:
+                out_key = ok
+            elif type(v) is float and type(o) is float:  # equal, zeros of the same sign (NaN never equal)
+                out_key = ok if v == o and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o)) else k
+            else:
+                out_key = ok if _same(v, o) else k
+        else:
+            out_key = _out_key(s, k, res)
+        warns = ctx.warnings
+        if warns:
+            warns = tuple(warns)
+            ctx.warnings = []
+            s.code = _WARN
+        else:
+            warns = ()
+            s.code = _OK
+        self._pending[k] = (res, warns, out_key, 96 if type(v) in _SCALARS else 64 + sizeof(v))
+        if ctx.written:
+            ctx.written = []
+        s.msgs = warns
+        s.time = dt
+        s.cached = False
+        s.made = None
+        s.root = None
+        s.key = k
+        s.out_key = out_key
+        s.outs = res
+        s.sig = sig
+        return _SAME if out_key == ok else _CHANGED
+
     def _step(self, e: _Entry, s: _Slot, pe: tuple) -> tuple:
         """The node's step for params entry ``pe``: what its run reads of ``pe`` and its plan, worked out
         once per params entry and plan (the head, the type key with the params key and bypass, interned)."""
         params, pkey, bypass = pe
         head = self.cache.head_key((e.type_key, pkey, bypass))
         err = e.static_error if not bypass else None
-        s.step = step = (pe, head, params, bypass, err, s.ins[0] if len(s.ins) == 1 else None)
+        ins = s.ins
+        one = ins[0] if len(ins) == 1 else None
+        fast = None
+        if (one is not None and err is None and not bypass and e.shared and e.out1 is not None and not e.defaults
+                and e.compute is not None):
+            # the common node: one link, no defaults, one output, computed into the shared cache
+            name = one[0]
+            names = tuple(params)
+            if name in params:
+                link = names.index(name)
+            else:
+                link, names = len(names), (*names, name)
+            make = _caller(names, link)
+            if make is not None:
+                call = make(e.compute, tuple(params.values()))
+                fast = (head, one[1], one[2], one[3], one[5], one[4], call, e.out1)
+        s.step = step = (pe, head, params, bypass, err, one, fast)
         return step
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float | None = None) -> int:
