@@ -128,34 +128,30 @@ _CALLERS: dict[tuple, Any] = {}
 
 
 def _caller(names: tuple[str, ...], link: int):
-    """A function ``make(compute, params) -> call`` where ``call(ctx, v)`` is ``compute(ctx, **values)`` for
-    ``values`` the ``params`` (a tuple of values, one per name of ``names``) with ``v`` for ``names[link]``:
-    the names are written into a call, not unpacked from a dict at each call (a call with ``**`` costs
-    several times one with keywords). Made once per names and link, for names that are identifiers
-    (None otherwise: such a node calls with ``**``).
+    """A function ``call(compute, ctx, v, params)`` that is ``compute(ctx, **values)`` for ``values`` the
+    ``params`` (a tuple of values, one per name of ``names``) with ``v`` for ``names[link]``: the names
+    are written into the call, not unpacked from a dict at each call (a call with ``**`` costs several
+    times one with keywords). Made once per names and link, shared by every node with them, for names
+    that are identifiers (None otherwise: such a node calls with ``**``).
 
-    >>> make = _caller(("a", "b"), 0)
-    >>> make(lambda ctx, *, a, b: (ctx, a, b), (0.0, 2.0))("ctx", 1.0)
+    >>> _caller(("a", "b"), 0)(lambda ctx, *, a, b: (ctx, a, b), "ctx", 1.0, (0.0, 2.0))
     ('ctx', 1.0, 2.0)
     """
     key = (names, link)
-    make = _CALLERS.get(key, _MISSING)
-    if make is _MISSING:
+    call = _CALLERS.get(key, _MISSING)
+    if call is _MISSING:
         if all(n.isidentifier() and not keyword.iskeyword(n) for n in names):
             # the keywords in the order ``values`` would hold them, the linked one as its own argument
-            args = ", ".join(f"{n}=v" if j == link else f"{n}=p{j}" for j, n in enumerate(names))
-            unpack = "".join(f"    p{j} = params[{j}]\n" for j in range(len(names)) if j != link)
-            text = (f"def make(compute, params):\n{unpack}"
-                    f"    def call(ctx, v):\n        return compute(ctx, {args})\n    return call\n")
+            args = ", ".join(f"{n}=v" if j == link else f"{n}=params[{j}]" for j, n in enumerate(names))
             ns: dict = {}
-            exec(text, ns)  # noqa: S102 - the text is made of identifiers checked above
-            make = ns["make"]
+            exec(f"def call(compute, ctx, v, params):\n    return compute(ctx, {args})\n", ns)  # noqa: S102
+            call = ns["call"]  # (the text is made of identifiers checked above)
         else:
-            make = None
+            call = None
         if len(_CALLERS) > 4096:
             _CALLERS.clear()
-        _CALLERS[key] = make
-    return make
+        _CALLERS[key] = call
+    return call
 
 
 @dataclass(slots=True)
@@ -1296,7 +1292,7 @@ class Evaluator:
         defaults, not bypassed, no static error, one output, computed into the shared cache): the same
         steps in the same order, without the tests whose answers the step knows, calling compute through
         its :func:`_caller` (the params and the linked value passed by name, without a dict)."""
-        head, src, sp, conv, fin, si, call, out1 = fast
+        head, src, sp, conv, fin, si, call, compute, pvals, out1 = fast
         sk = src.out_key
         if sk is None:
             return self._blocked(s, si, src)
@@ -1324,7 +1320,7 @@ class Evaluator:
                 return self._settle(s, _ERR, (msg,), e.id, k, sig=sig)
         ctx = e.ctx
         try:
-            res = call(ctx, v)
+            res = call(compute, ctx, v, pvals)
         except Cancelled:
             ctx.warnings, ctx.written = [], []
             return _CANCELLED
@@ -1396,10 +1392,9 @@ class Evaluator:
                 link = names.index(name)
             else:
                 link, names = len(names), (*names, name)
-            make = _caller(names, link)
-            if make is not None:
-                call = make(e.compute, tuple(params.values()))
-                fast = (head, one[1], one[2], one[3], one[5], one[4], call, e.out1)
+            call = _caller(names, link)
+            if call is not None:
+                fast = (head, one[1], one[2], one[3], one[5], one[4], call, e.compute, tuple(params.values()), e.out1)
         s.step = step = (pe, head, params, bypass, err, one, fast)
         return step
 
