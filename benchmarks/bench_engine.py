@@ -7,9 +7,11 @@ in one process, interleaved, best of several rounds:
 * ``plain``: the same 1000 ``compute`` calls in a Python loop (the work itself, no engine);
 * ``floor``: what the engine must do per node at the least, in a bare loop: validate the
   linked value (a finite float passes the unbounded float param without a call, as in the
-  engine), call ``compute`` with its inputs by name, time it, check its outputs, key its
-  signature (``Cache.key`` of the head's key and the input's key) and keep the result for the
-  cache — the limit of this design; its cache is kept from run to run, as the engine's is;
+  engine), call ``compute`` with its inputs by keyword (as the engine's callers do, not with
+  ``**`` of a dict, which costs several times as much), time it (one clock read a node, as in
+  the engine), check its outputs, key its signature (``Cache.key`` of the head's key and the
+  input's key) and keep the result for the cache — the limit of this design; its cache is kept
+  from run to run, as the engine's is;
 * ``engine``: the first node's param changed, evaluate: every node gets a new key, misses the
   cache and runs (dirty propagation, BLAKE2b keys, input gathering and validation, output
   checks, early-cutoff comparison, states and cache inserts included);
@@ -84,7 +86,7 @@ def plain_calls(n: int) -> float:
 
 
 def floor_loop(n: int, cache: Cache) -> float:
-    """The engine's least work per node, without the engine: validate, compute by name, time, check, key, keep.
+    """The engine's least work per node, without the engine: validate, compute by keyword, time, check, key, keep.
 
     ``cache`` is kept from run to run, as the engine's is (its key table grows and is trimmed alike).
     """
@@ -95,14 +97,13 @@ def floor_loop(n: int, cache: Cache) -> float:
     head = cache.head_key((hashlib.blake2b(b"math.add", digest_size=16).digest(), (1.0,), False))
     perf = time.perf_counter
     kept = {}
-    t0 = perf()
+    t0 = ta = perf()
     x, key = 0.0, next(_FLOOR_RUN)  # a new first key each run: all misses, as in the engine's run
     for node in nodes:
         # a finite float passes an unbounded float param as it is (the engine checks it so, inline)
-        values = {"a": x if type(x) is float and x - x == 0.0 else spec.validate(x), "b": 1.0}
-        ta = perf()
-        res = node.compute(None, **values)
-        dt = perf() - ta
+        a = x if type(x) is float and x - x == 0.0 else spec.validate(x)
+        res = node.compute(None, a=a, b=1.0)
+        dt, ta = (t1 := perf()) - ta, t1
         if type(res) is not dict or res.keys() != outs:
             raise AssertionError(res)
         key = cache.key((head, key))

@@ -410,7 +410,9 @@ class _Slot:
     outs: dict | None = None
     sig: Any = None  # the signature the result was made from: the head's key, with the inputs' output keys
     # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`):
-    # (params entry, head key, params, bypass, the error it stops at or None, its one link or None)
+    # (params entry, False, head key, params, bypass, the error it stops at or None, its one link or None),
+    # or for the common node (:meth:`Evaluator._run_fast`) (params entry, True, head key, source slot,
+    # source port, validate or cast, fin, source index, caller, compute, params' values, output, context)
     step: tuple = (None,)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
@@ -1089,8 +1091,7 @@ class Evaluator:
                     step = s.step
                     if step[0] is not P[i]:
                         step = self._step(e, s, P[i])
-                    fast = step[6]
-                    r = run_fast(e, s, fast) if fast is not None else run_node(e, s, step)
+                    r = run_fast(e, s, step) if step[1] else run_node(e, s, step)
                     if not r:
                         cancelled = True
                         break
@@ -1154,7 +1155,7 @@ class Evaluator:
         A slot holds an output key only while it succeeds (``code <= _WARN``): a
         source without one has failed, is blocked or was never evaluated.
         """
-        _, head, params, bypass, err, one, _ = step
+        _, _, head, params, bypass, err, one = step
         if err is not None:  # its own fault first: a missing type, an unlinked input
             return self._settle(s, _ERR, (err,), e.id)
         ins = s.ins
@@ -1287,12 +1288,12 @@ class Evaluator:
         # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
 
-    def _run_fast(self, e: _Entry, s: _Slot, fast: tuple) -> int:
-        """:meth:`_run_node` for the common node, what its step's ``fast`` part says it is (one link, no
+    def _run_fast(self, e: _Entry, s: _Slot, step: tuple) -> int:
+        """:meth:`_run_node` for the common node, what its step says it is (one link, no
         defaults, not bypassed, no static error, one output, computed into the shared cache): the same
         steps in the same order, without the tests whose answers the step knows, calling compute through
         its :func:`_caller` (the params and the linked value passed by name, without a dict)."""
-        head, src, sp, conv, fin, si, call, compute, pvals, out1 = fast
+        _, _, head, src, sp, conv, fin, si, call, compute, pvals, out1, ctx = step
         sk = src.out_key
         if sk is None:
             return self._blocked(s, si, src)
@@ -1318,7 +1319,6 @@ class Evaluator:
             except Exception as exc:
                 msg = f"linked value from {self._entries[si].id}.{sp}: {exc}"
                 return self._settle(s, _ERR, (msg,), e.id, k, sig=sig)
-        ctx = e.ctx
         try:
             res = call(compute, ctx, v, pvals)
         except Cancelled:
@@ -1382,7 +1382,6 @@ class Evaluator:
         err = e.static_error if not bypass else None
         ins = s.ins
         one = ins[0] if len(ins) == 1 else None
-        fast = None
         if (one is not None and err is None and not bypass and e.shared and e.out1 is not None and not e.defaults
                 and e.compute is not None):
             # the common node: one link, no defaults, one output, computed into the shared cache
@@ -1393,9 +1392,11 @@ class Evaluator:
             else:
                 link, names = len(names), (*names, name)
             call = _caller(names, link)
-            if call is not None:
-                fast = (head, one[1], one[2], one[3], one[5], one[4], call, e.compute, tuple(params.values()), e.out1)
-        s.step = step = (pe, head, params, bypass, err, one, fast)
+            if call is not None:  # one tuple holds what its run reads: fewer objects touched per node
+                s.step = step = (pe, True, head, one[1], one[2], one[3], one[5], one[4], call, e.compute,
+                                 tuple(params.values()), e.out1, e.ctx)
+                return step
+        s.step = step = (pe, False, head, params, bypass, err, one)
         return step
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float | None = None) -> int:

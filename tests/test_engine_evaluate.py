@@ -840,3 +840,65 @@ def test_each_node_is_timed_alone(g):
     g.set_param("slow", "steps", 51)
     states = ev.evaluate()  # no observer: one clock read a node
     assert states["slow"].time >= 0.1 and 0.0 < states["after"].time < 0.05
+
+
+def test_a_node_with_one_link_gets_its_values_by_name_and_its_faults_named(reg):
+    """The common node (one link, one output, no defaults) takes the engine's short run: the same values
+    in the same order, the same checks and the same messages as any other node."""
+    seen = []
+
+    class Kw(Node):
+        type_id = "t.kw"
+        inputs = (In("x", "float"),)
+        params = (Param("b", "float", 2.0), Param("c", "int", 3), Param("k", "float", 0.0, max=10.0))
+        outputs = (Out("value", "float"),)
+
+        def compute(self, ctx, **kw):
+            seen.append(list(kw.items()))
+            return {"value": kw.get("x", 0.0) + kw["k"]}
+
+    class KwParams(Kw):
+        type_id = "t.kw_params"
+        inputs = ()
+
+    class Shape(Node):
+        type_id = "t.shape"
+        inputs = (In("a", "float"),)
+        params = (Param("how", "choice", "ok", choices=("ok", "missing", "extra", "list", "raise")),)
+        outputs = (Out("x", "float"),)
+
+        def compute(self, ctx, a, how):
+            if how == "raise":
+                raise ValueError(f"cannot use a = {a}")
+            return {"ok": {"x": a}, "missing": {"y": a}, "extra": {"x": a, "y": a}, "list": [("x", a)]}[how]
+
+    reg.register(Kw)
+    reg.register(KwParams)
+    reg.register(Shape)
+    g = Graph(reg)
+    g.add_node("t.number", "n", params={"value": 4.0})
+    g.add_node("t.kw", "input")  # linked input: after the params
+    g.add_node("t.kw_params", "param")  # linked param: in its place among the params
+    g.add_node("t.shape", "s")
+    g.link("n.value", "input.x")
+    g.link("input.value", "param.k")
+    g.link("n.value", "s.a")
+    ev = Evaluator(g)
+    states = ev.evaluate()
+    assert states["param"].status == "ok" and ev.value("param", "value") == 4.0
+    assert seen == [[("b", 2.0), ("c", 3), ("k", 0.0), ("x", 4.0)], [("b", 2.0), ("c", 3), ("k", 4.0)]]
+    assert ev.value("s", "x") == 4.0
+    g.set_param("n", "value", 12.0)  # over param's k <= 10
+    assert ev.evaluate()["param"].messages == ["linked value from input.value: param 'k': must be <= 10.0, got 12.0"]
+    expected = {
+        "missing": "compute returned no value for output 'x' (outputs: ['x'])",
+        "extra": "compute returned unknown output 'y' (outputs: ['x'])",
+        "list": "compute returned list, expected a dict of outputs ['x']",
+        "raise": "ValueError: cannot use a = 12.0",
+    }
+    for how, msg in expected.items():
+        g.set_param("s", "how", how)
+        st = ev.evaluate()["s"]
+        assert st.status == "error" and st.messages == [msg], how
+    g.set_param("s", "how", "ok")
+    assert ev.evaluate()["s"].status == "ok" and ev.value("s", "x") == 12.0
