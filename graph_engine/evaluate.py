@@ -1382,6 +1382,7 @@ class Evaluator:
         err = e.static_error if not bypass else None
         ins = s.ins
         one = ins[0] if len(ins) == 1 else None
+        step: tuple
         if (one is not None and err is None and not bypass and e.shared and e.out1 is not None and not e.defaults
                 and e.compute is not None):
             # the common node: one link, no defaults, one output, computed into the shared cache
