@@ -410,9 +410,8 @@ class _Slot:
     outs: dict | None = None
     sig: Any = None  # the signature the result was made from: the head's key, with the inputs' output keys
     # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`):
-    # (params entry, False, head key, params, bypass, the error it stops at or None, its one link or None),
-    # or for the common node (:meth:`Evaluator._run_fast`) (params entry, True, head key, source slot,
-    # source port, validate or cast, fin, source index, caller, compute, params' values, output, context)
+    # (params entry, False, successors, head key, params, bypass, the error it stops at or None, its one
+    # link or None), or for the common node (:meth:`Evaluator._run_fast`) a longer one
     step: tuple = (None,)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
@@ -1083,20 +1082,21 @@ class Evaluator:
                     i, nxt = nxt, -1
                 else:
                     i = pop(heap)
-                e = entries[i]
                 s = slots[i]
                 if over is not None and i in over:
-                    r = self._settle(s, _ERR, (over[i],), e.id)
-                else:
+                    r = self._settle(s, _ERR, (over[i],), entries[i].id)
+                    succ = entries[i].succ
+                else:  # the common node's run reads its step, not its plan entry
                     step = s.step
                     if step[0] is not P[i]:
-                        step = self._step(e, s, P[i])
-                    r = run_fast(e, s, step) if step[1] else run_node(e, s, step)
+                        step = self._step(entries[i], s, P[i])
+                    r = run_fast(s, step) if step[1] else run_node(entries[i], s, step)
                     if not r:
                         cancelled = True
                         break
+                    succ = step[2]
                 if r == _CHANGED:
-                    for j in e.succ:  # what this node gives changed: its successors look again
+                    for j in succ:  # what this node gives changed: its successors look again
                         if queued[j] != gen:
                             if every or j in need_s:
                                 queued[j] = gen
@@ -1112,10 +1112,11 @@ class Evaluator:
                 if emit:  # observers see each node's state as it is settled
                     dirty.discard(i)
                     done += 1
+                    nid = entries[i].id
                     if emit_state:
-                        events.emit("node_state", node_id=e.id, state=s.state)
+                        events.emit("node_state", node_id=nid, state=s.state)
                     if emit_prog:
-                        events.emit("progress", done=done, total=done + len(heap) + (nxt >= 0), node_id=e.id)
+                        events.emit("progress", done=done, total=done + len(heap) + (nxt >= 0), node_id=nid)
                     self._clock = _perf()  # the observers' time is no node's
         finally:
             if pending:
@@ -1155,7 +1156,7 @@ class Evaluator:
         A slot holds an output key only while it succeeds (``code <= _WARN``): a
         source without one has failed, is blocked or was never evaluated.
         """
-        _, _, head, params, bypass, err, one = step
+        head, params, bypass, err, one = step[3:]
         if err is not None:  # its own fault first: a missing type, an unlinked input
             return self._settle(s, _ERR, (err,), e.id)
         ins = s.ins
@@ -1288,16 +1289,19 @@ class Evaluator:
         # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
 
-    def _run_fast(self, e: _Entry, s: _Slot, step: tuple) -> int:
+    def _run_fast(self, s: _Slot, step: tuple) -> int:
         """:meth:`_run_node` for the common node, what its step says it is (one link, no
         defaults, not bypassed, no static error, one output, computed into the shared cache): the same
         steps in the same order, without the tests whose answers the step knows, calling compute through
-        its :func:`_caller` (the params and the linked value passed by name, without a dict)."""
-        _, _, head, src, sp, conv, fin, si, call, compute, pvals, out1, ctx = step
+        its :func:`_caller` (the params and the linked value passed by name, without a dict).
+
+        The step is read item by item, each when it is needed (an unpacking would touch every object in
+        it: most of a node's time is memory, not instructions); see :meth:`_step` for its items."""
+        src = step[4]
         sk = src.out_key
         if sk is None:
-            return self._blocked(s, si, src)
-        sig = (head, sk)
+            return self._blocked(s, step[14], src)
+        sig = (step[3], sk)
         if sig == s.sig:
             return self._reuse(s)
         # a hit from the cache, or computed earlier in this evaluation (an identical node)
@@ -1308,39 +1312,39 @@ class Evaluator:
             if hit is not None:
                 res, warns, out_key, _ = hit
                 return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
-        v = src.outs.get(sp, _MISSING)  # a source that passed has outputs
+        v = src.outs.get(step[5], _MISSING)  # a source that passed has outputs
         if v is _MISSING:
-            src_id = self._entries[si].id
-            msg = f"upstream node {src_id!r} is bypassed and passes no value to output {sp!r}"
+            src_id = self._entries[step[14]].id
+            msg = f"upstream node {src_id!r} is bypassed and passes no value to output {step[5]!r}"
             return self._settle(s, _BLOCKED, (msg,), src_id)
-        if conv is not None and not (fin and type(v) is float and v - v == 0.0):  # v - v == 0.0: finite
+        # validate or cast; an unbounded float param (fin) takes a finite float as it is (v - v == 0.0: finite)
+        if (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
             try:
-                v = conv(v)
+                v = step[7](v)
             except Exception as exc:
-                msg = f"linked value from {self._entries[si].id}.{sp}: {exc}"
-                return self._settle(s, _ERR, (msg,), e.id, k, sig=sig)
+                msg = f"linked value from {self._entries[step[14]].id}.{step[5]}: {exc}"
+                return self._settle(s, _ERR, (msg,), step[13].id, k, sig=sig)
+        ctx = step[12]
         try:
-            res = call(compute, ctx, v, pvals)
+            res = step[8](step[9], ctx, v, step[10])
         except Cancelled:
             ctx.warnings, ctx.written = [], []
             return _CANCELLED
         except NodeError as exc:
-            return self._failed(e, s, str(exc) or type(exc).__name__, k, sig)
+            return self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
         except Exception as exc:
-            log.debug("node %s raised", e.id, exc_info=True)
-            return self._failed(e, s, f"{type(exc).__name__}: {exc}", k, sig)
+            log.debug("node %s raised", step[13].id, exc_info=True)
+            return self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
         t0 = self._clock
         dt = (t1 := _perf()) - t0
         self._clock = t1
-        if type(res) is not dict or len(res) != 1:
-            return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
-        v = res.get(out1, _MISSING)
-        if v is _MISSING:
-            return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
+        out1 = step[11]
+        if type(res) is not dict or len(res) != 1 or (v := res.get(out1, _MISSING)) is _MISSING:
+            return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
         s.computed += 1
         old: Any = s.outs  # a dict whenever the slot holds an output key
         ok = s.out_key
-        if ok is None or not e.succ:
+        if ok is None or not step[2]:  # no successors: nothing to cut off
             out_key = k
         elif len(old) == 1:
             o = old.get(out1, _MISSING)
@@ -1394,10 +1398,12 @@ class Evaluator:
                 link, names = len(names), (*names, name)
             call = _caller(names, link)
             if call is not None:  # one tuple holds what its run reads: fewer objects touched per node
-                s.step = step = (pe, True, head, one[1], one[2], one[3], one[5], one[4], call, e.compute,
-                                 tuple(params.values()), e.out1, e.ctx)
+                # (params entry, True, successors, head key, source slot, source port, fin, validate or
+                # cast, caller, compute, params' values, output, context, plan entry, source index)
+                s.step = step = (pe, True, e.succ, head, one[1], one[2], one[5], one[3], call, e.compute,
+                                 tuple(params.values()), e.out1, e.ctx, e, one[4])
                 return step
-        s.step = step = (pe, False, head, params, bypass, err, one)
+        s.step = step = (pe, False, e.succ, head, params, bypass, err, one)
         return step
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float | None = None) -> int:
