@@ -363,7 +363,7 @@ class _Entry:
     __slots__ = (
         "id", "idx", "type_id", "obj", "type_key", "links", "srcs", "defaults", "static_error", "succ",
         "out_names", "out_set", "out1", "compute", "size", "is_export", "uncacheable", "shared", "reusable", "ctx",
-        "bypass_map", "stale", "sig",
+        "bypass_map", "stale", "sig", "caller",
     )
     id: str
     idx: int
@@ -388,6 +388,7 @@ class _Entry:
     bypass_map: tuple | None
     stale: NodeState
     sig: Any
+    caller: tuple | None  # (the params' names, their _caller) of the node's last step
 
 
 @dataclass(slots=True)
@@ -521,6 +522,7 @@ class _Plan:
             e.ctx = ctx
             e.sig = sig
             e.bypass_map = None  # worked out when first bypassed
+            e.caller = None  # worked out by its first step
             e.stale = _stale(e)
             entries.append(e)
         for e in entries:
@@ -1389,14 +1391,17 @@ class Evaluator:
         step: tuple
         if (one is not None and err is None and not bypass and e.shared and e.out1 is not None and not e.defaults
                 and e.compute is not None):
-            # the common node: one link, no defaults, one output, computed into the shared cache
-            name = one[0]
+            # the common node: one link, no defaults, one output, computed into the shared cache; its caller
+            # is kept with the plan entry for the names it was made for (the params' names rarely change)
             names = tuple(params)
-            if name in params:
-                link = names.index(name)
+            kept = e.caller
+            if kept is not None and kept[0] == names:
+                call = kept[1]
             else:
-                link, names = len(names), (*names, name)
-            call = _caller(names, link)
+                name = one[0]
+                link, full = (names.index(name), names) if name in params else (len(names), (*names, name))
+                call = _caller(full, link)
+                e.caller = (names, call)
             if call is not None:  # one tuple holds what its run reads: fewer objects touched per node
                 # (params entry, True, successors, head key, source slot, source port, fin, validate or
                 # cast, caller, compute, params' values, output, context, plan entry, source index)
