@@ -2,7 +2,11 @@
 
 Evaluating targets computes only what they depend on. Every node runs through
 one function, :meth:`Evaluator._run_node`, whatever the mode (plain, bypassed,
-uncacheable, export, blocked). Its result is stored in a
+uncacheable, export, blocked), except the common node (one link, no defaults,
+one output, not bypassed, cached): :meth:`Evaluator._run_fast` takes the same
+steps for it without the tests its step has answered, and calls its compute by
+keyword through a caller made once per names (a call with ``**`` of a dict
+costs several times as much). A result is stored in a
 :class:`~graph_engine.cache.Cache` under the key of its *signature*::
 
     signature = (head key, output keys of the linked sources), or the head key alone without links
