@@ -2,7 +2,11 @@
 
 Evaluating targets computes only what they depend on. Every node runs through
 one function, :meth:`Evaluator._run_node`, whatever the mode (plain, bypassed,
-uncacheable, export, blocked). Its result is stored in a
+uncacheable, export, blocked), except the common node (one link, no defaults,
+one output, not bypassed, cached): :meth:`Evaluator._run_fast` takes the same
+steps for it without the tests its step has answered, and calls its compute by
+keyword through a caller made once per names (a call with ``**`` of a dict
+costs several times as much). A result is stored in a
 :class:`~graph_engine.cache.Cache` under the key of its *signature*::
 
     signature = (head key, output keys of the linked sources), or the head key alone without links
@@ -82,6 +86,7 @@ import hashlib
 import heapq
 import itertools
 import json
+import keyword
 import logging
 import math
 import numbers
@@ -121,6 +126,36 @@ _perf = time.perf_counter
 _SCALARS = frozenset((int, float, bool, type(None)))
 _blake2b = hashlib.blake2b
 _pack_float = struct.Struct("<d").pack
+
+
+_CALLERS: dict[tuple, Any] = {}
+
+
+def _caller(names: tuple[str, ...], link: int):
+    """A function ``call(compute, ctx, v, params)`` that is ``compute(ctx, **values)`` for ``values`` the
+    ``params`` (a tuple of values, one per name of ``names``) with ``v`` for ``names[link]``: the names
+    are written into the call, not unpacked from a dict at each call (a call with ``**`` costs several
+    times one with keywords). Made once per names and link, shared by every node with them, for names
+    that are identifiers (None otherwise: such a node calls with ``**``).
+
+    >>> _caller(("a", "b"), 0)(lambda ctx, *, a, b: (ctx, a, b), "ctx", 1.0, (0.0, 2.0))
+    ('ctx', 1.0, 2.0)
+    """
+    key = (names, link)
+    call = _CALLERS.get(key, _MISSING)
+    if call is _MISSING:
+        if all(n.isidentifier() and not keyword.iskeyword(n) for n in names):
+            # the keywords in the order ``values`` would hold them, the linked one as its own argument
+            args = ", ".join(f"{n}=v" if j == link else f"{n}=params[{j}]" for j, n in enumerate(names))
+            ns: dict = {}
+            exec(f"def call(compute, ctx, v, params):\n    return compute(ctx, {args})\n", ns)  # noqa: S102
+            call = ns["call"]  # (the text is made of identifiers checked above)
+        else:
+            call = None
+        if len(_CALLERS) > 4096:
+            _CALLERS.clear()
+        _CALLERS[key] = call
+    return call
 
 
 @dataclass(slots=True)
@@ -332,7 +367,7 @@ class _Entry:
     __slots__ = (
         "id", "idx", "type_id", "obj", "type_key", "links", "srcs", "defaults", "static_error", "succ",
         "out_names", "out_set", "out1", "compute", "size", "is_export", "uncacheable", "shared", "reusable", "ctx",
-        "bypass_map", "stale", "sig",
+        "bypass_map", "stale", "sig", "caller",
     )
     id: str
     idx: int
@@ -357,6 +392,7 @@ class _Entry:
     bypass_map: tuple | None
     stale: NodeState
     sig: Any
+    caller: tuple | None  # (the params' names, their _caller) of the node's last step
 
 
 @dataclass(slots=True)
@@ -379,7 +415,8 @@ class _Slot:
     outs: dict | None = None
     sig: Any = None  # the signature the result was made from: the head's key, with the inputs' output keys
     # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`):
-    # (params entry, head key, params, bypass, the error it stops at or None, its one link or None)
+    # (params entry, False, successors, head key, params, bypass, the error it stops at or None, its one
+    # link or None), or for the common node (:meth:`Evaluator._run_fast`) a longer one
     step: tuple = (None,)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
@@ -489,6 +526,7 @@ class _Plan:
             e.ctx = ctx
             e.sig = sig
             e.bypass_map = None  # worked out when first bypassed
+            e.caller = None  # worked out by its first step
             e.stale = _stale(e)
             entries.append(e)
         for e in entries:
@@ -1034,7 +1072,7 @@ class Evaluator:
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
         self._cancel_box.current = cancel  # what every context's check_cancelled reads
         self._key_table, self._key_counter = self.cache.key_table()
-        run_node = self._run_node
+        run_node, run_fast = self._run_node, self._run_fast
         pop, push = heapq.heappop, heapq.heappush
         pending = self._pending  # results for the cache by key, stored together at the end
         done = 0
@@ -1050,17 +1088,21 @@ class Evaluator:
                     i, nxt = nxt, -1
                 else:
                     i = pop(heap)
-                e = entries[i]
                 s = slots[i]
                 if over is not None and i in over:
-                    r = self._settle(s, _ERR, (over[i],), e.id)
-                else:
-                    r = run_node(e, s, P[i])
+                    r = self._settle(s, _ERR, (over[i],), entries[i].id)
+                    succ = entries[i].succ
+                else:  # the common node's run reads its step, not its plan entry
+                    step = s.step
+                    if step[0] is not P[i]:
+                        step = self._step(entries[i], s, P[i])
+                    r = run_fast(s, step) if step[1] else run_node(entries[i], s, step)
                     if not r:
                         cancelled = True
                         break
+                    succ = step[2]
                 if r == _CHANGED:
-                    for j in e.succ:  # what this node gives changed: its successors look again
+                    for j in succ:  # what this node gives changed: its successors look again
                         if queued[j] != gen:
                             if every or j in need_s:
                                 queued[j] = gen
@@ -1076,10 +1118,11 @@ class Evaluator:
                 if emit:  # observers see each node's state as it is settled
                     dirty.discard(i)
                     done += 1
+                    nid = entries[i].id
                     if emit_state:
-                        events.emit("node_state", node_id=e.id, state=s.state)
+                        events.emit("node_state", node_id=nid, state=s.state)
                     if emit_prog:
-                        events.emit("progress", done=done, total=done + len(heap) + (nxt >= 0), node_id=e.id)
+                        events.emit("progress", done=done, total=done + len(heap) + (nxt >= 0), node_id=nid)
                     self._clock = _perf()  # the observers' time is no node's
         finally:
             if pending:
@@ -1101,7 +1144,7 @@ class Evaluator:
             events.emit("evaluation_finished", states=result)
         return result
 
-    def _run_node(self, e: _Entry, s: _Slot, pe: tuple) -> int:
+    def _run_node(self, e: _Entry, s: _Slot, step: tuple) -> int:
         """Bring node ``e`` up to date (every evaluation mode goes through here).
 
         Returns ``_CANCELLED`` (0: cancelled inside its compute), ``_SAME`` when
@@ -1119,10 +1162,7 @@ class Evaluator:
         A slot holds an output key only while it succeeds (``code <= _WARN``): a
         source without one has failed, is blocked or was never evaluated.
         """
-        step = s.step
-        if step[0] is not pe:
-            step = self._step(e, s, pe)
-        _, head, params, bypass, err, one = step
+        head, params, bypass, err, one = step[3:]
         if err is not None:  # its own fault first: a missing type, an unlinked input
             return self._settle(s, _ERR, (err,), e.id)
         ins = s.ins
@@ -1255,13 +1295,124 @@ class Evaluator:
         # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
 
+    def _run_fast(self, s: _Slot, step: tuple) -> int:
+        """:meth:`_run_node` for the common node, what its step says it is (one link, no
+        defaults, not bypassed, no static error, one output, computed into the shared cache): the same
+        steps in the same order, without the tests whose answers the step knows, calling compute through
+        its :func:`_caller` (the params and the linked value passed by name, without a dict).
+
+        The step is read item by item, each when it is needed (an unpacking would touch every object in
+        it: most of a node's time is memory, not instructions); see :meth:`_step` for its items."""
+        src = step[4]
+        sk = src.out_key
+        if sk is None:
+            return self._blocked(s, step[14], src)
+        sig = (step[3], sk)
+        if sig == s.sig:
+            return self._reuse(s)
+        # a hit from the cache, or computed earlier in this evaluation (an identical node)
+        new = next(self._key_counter)
+        k = self._key_table.setdefault(sig, new)  # Cache.key_table: one hash of the signature
+        if k != new:
+            hit = self.cache.entry(k, self._pending)
+            if hit is not None:
+                res, warns, out_key, _ = hit
+                return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
+        v = src.outs.get(step[5], _MISSING)  # a source that passed has outputs
+        if v is _MISSING:
+            src_id = self._entries[step[14]].id
+            msg = f"upstream node {src_id!r} is bypassed and passes no value to output {step[5]!r}"
+            return self._settle(s, _BLOCKED, (msg,), src_id)
+        # validate or cast; an unbounded float param (fin) takes a finite float as it is (v - v == 0.0: finite)
+        if (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
+            try:
+                v = step[7](v)
+            except Exception as exc:
+                msg = f"linked value from {self._entries[step[14]].id}.{step[5]}: {exc}"
+                return self._settle(s, _ERR, (msg,), step[13].id, k, sig=sig)
+        ctx = step[12]
+        try:
+            res = step[8](step[9], ctx, v, step[10])
+        except Cancelled:
+            ctx.warnings, ctx.written = [], []
+            return _CANCELLED
+        except NodeError as exc:
+            return self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
+        except Exception as exc:
+            log.debug("node %s raised", step[13].id, exc_info=True)
+            return self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
+        t0 = self._clock
+        dt = (t1 := _perf()) - t0
+        self._clock = t1
+        out1 = step[11]
+        if type(res) is not dict or len(res) != 1 or (v := res.get(out1, _MISSING)) is _MISSING:
+            return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
+        s.computed += 1
+        old: Any = s.outs  # a dict whenever the slot holds an output key
+        ok = s.out_key
+        if ok is None or not step[2]:  # no successors: nothing to cut off
+            out_key = k
+        elif len(old) == 1:
+            o = old.get(out1, _MISSING)
+            if v is o:
+                out_key = ok
+            elif type(v) is float and type(o) is float:  # equal, zeros of the same sign (NaN never equal)
+                out_key = ok if v == o and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o)) else k
+            else:
+                out_key = ok if _same(v, o) else k
+        else:
+            out_key = _out_key(s, k, res)
+        warns = ctx.warnings
+        if warns:
+            warns = tuple(warns)
+            ctx.warnings = []
+            s.code = _WARN
+        else:
+            warns = ()
+            s.code = _OK
+        self._pending[k] = (res, warns, out_key, 96 if type(v) in _SCALARS else 64 + sizeof(v))
+        if ctx.written:
+            ctx.written = []
+        s.msgs = warns
+        s.time = dt
+        s.cached = False
+        s.made = None
+        s.root = None
+        s.key = k
+        s.out_key = out_key
+        s.outs = res
+        s.sig = sig
+        return _SAME if out_key == ok else _CHANGED
+
     def _step(self, e: _Entry, s: _Slot, pe: tuple) -> tuple:
         """The node's step for params entry ``pe``: what its run reads of ``pe`` and its plan, worked out
         once per params entry and plan (the head, the type key with the params key and bypass, interned)."""
         params, pkey, bypass = pe
         head = self.cache.head_key((e.type_key, pkey, bypass))
         err = e.static_error if not bypass else None
-        s.step = step = (pe, head, params, bypass, err, s.ins[0] if len(s.ins) == 1 else None)
+        ins = s.ins
+        one = ins[0] if len(ins) == 1 else None
+        step: tuple
+        if (one is not None and err is None and not bypass and e.shared and e.out1 is not None and not e.defaults
+                and e.compute is not None):
+            # the common node: one link, no defaults, one output, computed into the shared cache; its caller
+            # is kept with the plan entry for the names it was made for (the params' names rarely change)
+            names = tuple(params)
+            kept = e.caller
+            if kept is not None and kept[0] == names:
+                call = kept[1]
+            else:
+                name = one[0]
+                link, full = (names.index(name), names) if name in params else (len(names), (*names, name))
+                call = _caller(full, link)
+                e.caller = (names, call)
+            if call is not None:  # one tuple holds what its run reads: fewer objects touched per node
+                # (params entry, True, successors, head key, source slot, source port, fin, validate or
+                # cast, caller, compute, params' values, output, context, plan entry, source index)
+                s.step = step = (pe, True, e.succ, head, one[1], one[2], one[5], one[3], call, e.compute,
+                                 tuple(params.values()), e.out1, e.ctx, e, one[4])
+                return step
+        s.step = step = (pe, False, e.succ, head, params, bypass, err, one)
         return step
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float | None = None) -> int:
