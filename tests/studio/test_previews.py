@@ -163,8 +163,7 @@ def test_the_camera_frames_the_design_surface_again_after_an_error_emptied_the_v
     w.scene.edit_param("normals", "v_min", -800.0)
     assert w.wait_for_evaluation(120)
     assert w.evaluation.state("normals").status == "error" and not vp.node_ids()
-    w.scene.edit_param("normals", "v_min", -1.0)
-    w.scene.edit_param("normals", "v_max", 2.0)
+    w.scene.edit_param("normals", "v_min", -2.0)  # one edit: one evaluation brings it back
     assert w.wait_for_evaluation(120)
     assert vp.in_view(_bounds(vp.actors_for("surface")["net"]), 0.01)
     assert vp.camera_state() != cam
