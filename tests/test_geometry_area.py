@@ -119,3 +119,62 @@ def test_a_net_of_mixed_panels_is_computed_panel_by_panel():
         for b in range(3):
             assert whole[a, b] == float(patch_area(net[a : a + 2, b : b + 2])[0, 0])
     assert np.array_equal(panel_table(net)["area"], whole.ravel())
+
+
+def _mixed_block(seed: int = 7, k: int = 3000):
+    """(N0, a, b) of k patches of every quadratic order 1..QUADRATIC_MAX, shuffled (a few parallelograms too)."""
+    from nodes.geometry import _area
+
+    rng = np.random.default_rng(seed)
+    N0 = rng.standard_normal((3, k))
+    d = rng.standard_normal((3, 2, k))
+    d /= np.linalg.norm(d, axis=0)
+    top = 0.9 * float(np.sqrt(_area._KAPPA2[_area.QUADRATIC_MAX - 1]))  # kappa = |a| / |Nc| here (|a| = |b|)
+    kappa = rng.uniform(0.0, top, k) * np.linalg.norm(N0, axis=0)
+    a, b = d[:, 0] * kappa, d[:, 1] * kappa
+    a[:, ::97], b[:, ::97] = 0.0, 0.0  # parallelograms: one point
+    return N0 - 0.5 * (a + b), a, b  # Nc = N0 of the draw
+
+
+def test_a_block_of_mixed_orders_gives_each_patch_its_own_area():
+    """Patches of orders 1 .. 6 in one block, gathered order by order (into scratch or not, with the coefficients
+    stacked or as six arrays): each area is bit for bit the one the patch gets alone."""
+    from nodes.geometry import _area
+
+    N0, a, b = _mixed_block()
+    Nc, q6 = _area.coefficients(N0, a, b, None)
+    orders = _area._order_for_squared(_area._kappa2(q6[3], q6[5], q6[0]))
+    assert set(orders.tolist()) == set(range(1, _area.QUADRATIC_MAX + 1))
+    alone = np.array([_area.areas(N0[:, i : i + 1], a[:, i : i + 1], b[:, i : i + 1])[0] for i in range(N0.shape[1])])
+    work = np.full((_area.AREA_WORK, N0.shape[1] + 5), np.nan)
+    assert np.array_equal(_area.areas(N0, a, b), alone)
+    assert np.array_equal(_area.areas(N0, a, b, Nc, q6), alone)
+    assert np.array_equal(_area.areas(N0, a, b, Nc, np.stack(q6), work=work), alone)
+    assert np.array_equal(_area.areas(N0, a, b, Nc, q6, work=work[:-2]), alone)  # too small: its own scratch
+    # two neighbouring orders (one wave of twist across a block), the case of fine nets
+    two = np.flatnonzero((orders == 2) | (orders == 3))
+    assert np.array_equal(_area.areas(N0[:, two], a[:, two], b[:, two], work=work), alone[two])
+
+
+def test_the_order_bound_of_degenerate_patches_is_unchanged():
+    """kappa^2: 0 for a parallelogram (with or without area), inf where it is undefined (a NaN, a zero normal)."""
+    from nodes.geometry import _area
+
+    aa = np.array([1.0, 0.0, 0.0, 1.0, np.nan, 0.0, 2.0])
+    bb = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 2.0])
+    cc = np.array([4.0, 4.0, 0.0, 0.0, 1.0, np.nan, np.inf])
+    assert _area._kappa2(aa, bb, cc).tolist() == [0.25, 0.0, 0.0, np.inf, np.inf, 0.0, 0.0]
+    assert _area._kappa2(aa[:1], bb[:1], cc[:1]).tolist() == [0.25]
+
+
+def test_a_table_whose_chunks_mix_orders_matches_patch_area():
+    """A net whose twist grows along its rows (chunks of two neighbouring orders together): the table's areas are
+    patch_area's, each the patch's own, and good to 1e-9."""
+    from nodes.geometry import lelievre, thomsen_type1
+
+    f = lelievre(thomsen_type1(0.6, u_count=120, v_count=120))
+    whole = patch_area(f)
+    assert np.array_equal(panel_table(f)["area"], whole.ravel())
+    for i, j in ((0, 0), (30, 57), (60, 1), (118, 118), (90, 40)):
+        assert whole[i, j] == float(patch_area(f[i : i + 2, j : j + 2])[0, 0])
+        assert whole[i, j] == pytest.approx(reference_area(f[i : i + 2, j : j + 2]), rel=1e-9)

@@ -28,11 +28,13 @@ nested adaptive quadrature to 1e-9, from flat patches to twists beyond pi/2.
 """
 from __future__ import annotations
 
+from bisect import bisect_left
+
 import numpy as np
 
 from ._vec import sdot, sdot_into
 
-__all__ = ["TOL", "N_MAX", "affine_normals", "areas", "coefficients", "corner_squares", "order_for"]
+__all__ = ["TOL", "N_MAX", "AREA_WORK", "affine_normals", "areas", "coefficients", "corner_squares", "order_for"]
 
 TOL = 1e-9
 """Relative accuracy of every area: a bound on the quadrature error, not an estimate."""
@@ -82,6 +84,7 @@ _RULES = {n: tuple(0.5 * v for v in np.polynomial.legendre.leggauss(n)) for n in
 
 
 _KAPPA2 = _KAPPA * _KAPPA
+_KAPPA2_LIST = _KAPPA2.tolist()  # for one value at a time (bisect, not a numpy call)
 
 
 def order_for(kappa: np.ndarray) -> np.ndarray:
@@ -182,10 +185,13 @@ def _kappa2(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
     # kappa <= sqrt((|a|^2 + |b|^2) / 2) / |Nc|: no square roots, the squares are compared
     spread2 = aa + bb
     with np.errstate(divide="ignore", invalid="ignore"):
-        kappa2 = spread2 / cc
+        kappa2 = np.divide(spread2, cc)
     kappa2 *= 0.5
-    kappa2[spread2 == 0.0] = 0.0  # a parallelogram: one point is exact (also when it has no area)
-    kappa2[np.isnan(kappa2)] = np.inf
+    # a NaN comes from 0 / 0 (a parallelogram without area) or from a NaN: the only patches to mend, and any of them
+    # makes the sum NaN (one pass instead of a mask of each kind)
+    if np.isnan(kappa2.sum()):
+        kappa2[spread2 == 0.0] = 0.0  # a parallelogram: one point is exact (also when it has no area)
+        kappa2[np.isnan(kappa2)] = np.inf
     return kappa2
 
 
@@ -195,6 +201,11 @@ QUADRATIC_MAX = 6
 
 QUADRATIC_WORK = 4 * (QUADRATIC_MAX // 2) + 8
 """Rows of scratch :func:`_gauss_quadratic` uses (for up to QUADRATIC_MAX points)."""
+
+
+AREA_WORK = QUADRATIC_WORK + 8
+"""Rows of the ``work`` of :func:`areas`: the result, and for each order in turn its patches' six coefficients
+gathered, their areas and the rule's QUADRATIC_WORK rows."""
 
 
 def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray | None = None) -> np.ndarray:
@@ -305,15 +316,17 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
           work: np.ndarray | None = None) -> np.ndarray:
     """The integral of |N0 + s a + t b| over the unit square for each column of (3, k) arrays, to TOL relative.
 
-    ``Nc``: N(1/2, 1/2) if already known; ``q6``: its :func:`coefficients`
-    too (a caller that also needs |Nc|^2 computes them once).  Patches are grouped by their order;
-    those beyond N_MAX are split into quarters, all the quarters of a round
-    together (each quarter's area is a quarter of its own unit-square
-    integral).  A patch's arithmetic does not depend on the patches it is
-    computed with: its order alone picks the rule (up to QUADRATIC_MAX points
-    the quadratic form of |N|^2, above it the normals themselves).  ``work``:
-    scratch of (QUADRATIC_WORK + 1, k) reused by the quadratic rule (its last row holds the result,
-    returned as a view of it when every patch takes one order).
+    ``Nc``: N(1/2, 1/2) if already known; ``q6``: its :func:`coefficients` (six
+    arrays (k,) or one (6, k)) too (a caller that also needs |Nc|^2 computes
+    them once).  Patches are grouped by their order (the most common one
+    over the whole block, each other on its own patches gathered); those beyond N_MAX are split into
+    quarters, all the quarters of a round together (each quarter's area is a
+    quarter of its own unit-square integral).  A patch's arithmetic does not
+    depend on the patches it is computed with: its order alone picks the rule
+    (up to QUADRATIC_MAX points the quadratic form of |N|^2, above it the
+    normals themselves).  ``work``: scratch of (AREA_WORK, k), C-contiguous,
+    reused by the quadratic rule (its last row holds the result, returned as a
+    view of it when no patch takes more than QUADRATIC_MAX points).
     """
     k = N0.shape[1]
     if k == 0:
@@ -324,22 +337,38 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     kappa2 = _kappa2(aa, bb, cc)
     # the orders of the extremes bound all the others (the order grows with kappa): a block of one order, the
     # usual case, needs no order per patch
-    lo, hi = (int(_order_for_squared(v)) for v in (kappa2.min(), kappa2.max()))
+    lo, hi = (bisect_left(_KAPPA2_LIST, float(v)) + 1 for v in (kappa2.min(), kappa2.max()))  # as searchsorted
     if hi <= QUADRATIC_MAX:  # the usual case: every patch on the quadratic form, one group per order
+        if work is None or work.shape[0] < AREA_WORK or work.shape[1] < k or not work.flags.c_contiguous:
+            work = np.empty((AREA_WORK, k))
+        out = work[-1, :k]
         if lo == hi:
-            if work is not None:
-                return _gauss_quadratic(q6, lo, out=work[-1, :k], work=work[:-1])
-            return _gauss_quadratic(q6, lo)
-        order = _order_for_squared(kappa2)
-        counts = np.bincount(order, minlength=hi + 1)
-        main = int(counts.argmax())
-        out = np.empty(k)
-        if work is not None:  # the most common order on the whole block, in scratch, kept where it applies
-            np.copyto(out, _gauss_quadratic(q6, main, out=work[-1, :k], work=work[:-1]), where=order == main)
-        for n in range(lo, hi + 1):
-            if counts[n] and (n != main or work is None):  # the others gathered
-                sel = np.flatnonzero(order == n)
-                out[sel] = _gauss_quadratic(tuple(c[sel] for c in q6), n)
+            return _gauss_quadratic(q6, lo, out=out, work=work[:-1])
+        # the most common order on the whole block (no gather), each other order on its own patches gathered
+        # contiguous (a patch's arithmetic is the same in any block); two neighbouring orders (one wave of twist
+        # crossing the block, the case of fine nets) need one comparison per patch, not an order each
+        if hi == lo + 1:
+            up = kappa2 > _KAPPA2[lo - 1]  # order hi
+            main = hi if 2 * int(np.count_nonzero(up)) >= k else lo
+            others = [(lo if main == hi else hi, ~up if main == hi else up)]
+        else:
+            order = _order_for_squared(kappa2)
+            counts = np.bincount(order, minlength=hi + 1)
+            main = int(counts.argmax())
+            others = [(n, order == n) for n in range(lo, hi + 1) if counts[n] and n != main]
+        _gauss_quadratic(q6, main, out=out, work=work[:-1])
+        flat = work[:-1].reshape(-1)  # free again: (AREA_WORK - 1) k >= (7 + QUADRATIC_WORK) kn for any kn <= k
+        for n, where in others:
+            sel = np.flatnonzero(where)
+            kn = len(sel)
+            sub = flat[: 6 * kn].reshape(6, kn)
+            if isinstance(q6, np.ndarray):  # (6, k): one gather (mode clip: numpy buffers out= under "raise")
+                np.take(q6, sel, axis=1, out=sub, mode="clip")
+            else:
+                for c, o in zip(q6, sub):
+                    np.take(c, sel, out=o, mode="clip")
+            rows = flat[7 * kn : (7 + QUADRATIC_WORK) * kn].reshape(QUADRATIC_WORK, kn)
+            out[sel] = _gauss_quadratic(tuple(sub), n, out=flat[6 * kn : 7 * kn], work=rows)
         return out
     order = _order_for_squared(kappa2)
     out = np.zeros(k)

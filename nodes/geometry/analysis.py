@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._area import QUADRATIC_WORK as _QUADRATIC_WORK
+from ._area import AREA_WORK as _AREA_WORK
 from ._area import areas as exact_areas
 from ._area import coefficients as area_coefficients
 from ._area import corner_squares
@@ -669,7 +669,7 @@ class _PanelScratch:
         self.l2, self.t2 = np.empty(L + C), np.empty(L + C)
         self.vec = np.empty((5, 3, L))  # T, N0, a, b, N(1/2, 1/2)
         self.q6 = np.empty((6, L))
-        self.work = np.empty((_QUADRATIC_WORK + 1, L))
+        self.work = np.empty((_AREA_WORK, L))
         self.s = np.empty((7, L))  # mean edge, |T|, 1 / |T|, and four planes of scratch
         self.mask = np.empty((2, L), bool)
         real = np.ones((r, C), bool)
@@ -729,7 +729,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     Nmid *= 0.5
     Nmid += N0  # N(1/2, 1/2)
     Nmid, q6 = area_coefficients(N0, a, b, Nmid, scratch.q6, x1)  # q6[0] = |Nmid|^2, shared with the warp below
-    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, q6, work=scratch.work))
+    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, scratch.q6, work=scratch.work))  # q6 stacked
     # ruling angles: at each corner atan2(|corner normal|, |<edge, edge>|) = min(theta, pi - theta); the squared
     # ratios are compared (one square root at the end).  The corner normals' squares come from the coefficients
     # of |N|^2; the few patches beyond the quadratic rule take their corner normals themselves
