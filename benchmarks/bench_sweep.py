@@ -12,11 +12,15 @@ output recorded, no exports:
 
 Each sweep runs in-process, on 2 worker processes and on a local Dask cluster of
 2 workers, one after the other in this one run, each a fresh command (its start,
-imports and the cluster's start and stop included). For the heavy sweep the
-physical limit is measured too: two in-process commands at once, on half of the
-variants each (``sweep_heavy_limit_speedup``), and the floor of a local Dask cluster: the limit plus
-the CPU time of importing ``distributed`` once, which the sweep's process and the process its
-workers fork from each pay while they could evaluate (``sweep_heavy_dask_floor_speedup``). The tables must be equal
+imports and the cluster's start and stop included), timed until it exits, as a
+prompt comes back (its output goes to files: a pipe would also wait for the
+processes that inherited it, such as the fork server finishing its interpreter). For the heavy sweep two
+references are measured too: two in-process commands at once, on half of the
+variants each (``sweep_heavy_halves_speedup``: two independent commands, each paying its own start
+and warm-up; a pool of workers forked from one warm process pays them once and can do better),
+and a reference for a local Dask cluster: the halves plus the CPU time of importing ``distributed``
+once, which the sweep's process and the process its workers fork from each pay while they could
+evaluate (``sweep_heavy_dask_floor_speedup``). The tables must be equal
 value for value (the time column aside). Nothing is pinned: no thread counts set
 here (the workers run one BLAS thread each, as Dask's do; in-process keeps the
 default), no waiting for idle CPUs; the median time of a variant (in its
@@ -45,6 +49,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -71,15 +76,23 @@ def run(graph: Path, count: int, scheduler: str, out: Path, *extra: str) -> tupl
     """One ``hyparflow sweep``: (wall seconds, its notes, its table, its ``--stats``)."""
     cmd = _command() + ["sweep", str(graph), "--vary", f"alpha=0.2:1.2:{count}", "--out", str(out),
                         "--scheduler", scheduler, "--workers", "2", "--stats", *extra]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    # the command's output goes to files, and its time runs until it exits, as a prompt returns: with pipes,
+    # the wait would also last until every process that inherited them (the fork server of Dask's workers,
+    # finishing its own interpreter) has closed them
+    with tempfile.TemporaryFile("w+") as so, tempfile.TemporaryFile("w+") as se:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=so, stderr=se, text=True)
+        returncode = proc.wait()
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        so.seek(0)
+        se.seek(0)
+        stdout, stderr = so.read(), se.read()
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    if proc.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stdout}{proc.stderr}")
-    notes = [line for line in proc.stdout.splitlines() if not line.startswith(f"{count} variants (")]
+    if returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)}: exit {returncode}\n{stdout}{stderr}")
+    notes = [line for line in stdout.splitlines() if not line.startswith(f"{count} variants (")]
     stats = {}
     for line in notes:
         if line.startswith("stats: "):
@@ -115,8 +128,8 @@ def _account(st: dict, wall: float) -> str:
     return text
 
 
-def limit(graph: Path, count: int, out: Path) -> float:
-    """The physical limit of 2 workers: two in-process commands at once, each on one half of the values.
+def halves(graph: Path, count: int, out: Path) -> float:
+    """Two in-process commands at once, each on one half of the values (each pays its own start).
 
     Each runs one BLAS thread, as a worker does (``OMP_NUM_THREADS`` and its kin, where not set).
     """
@@ -128,8 +141,19 @@ def limit(graph: Path, count: int, out: Path) -> float:
         cmds.append(_command() + ["sweep", str(graph), "--vary", f"alpha={a!r}:{b!r}:{n}", "--out", str(out / str(i))])
     t0 = time.perf_counter()
     procs = [subprocess.Popen(c, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
+    ends = [0.0] * len(procs)
+
+    def wait(i: int) -> None:  # until it exits (as run() times a command), blocked in waitpid: no CPU taken
+        procs[i].wait()
+        ends[i] = time.perf_counter()
+
+    waiters = [threading.Thread(target=wait, args=(i,)) for i in range(len(procs))]
+    for t in waiters:
+        t.start()
+    for t in waiters:
+        t.join()
     errors = [p.communicate()[1] for p in procs]
-    wall = time.perf_counter() - t0
+    wall = max(ends) - t0
     if any(p.returncode for p in procs):
         raise SystemExit(f"the two halves: {errors}")
     return wall
@@ -325,17 +349,17 @@ def main(argv=None) -> int:
                           + f"\n    {_account(stats, wall)}")
             if name == "heavy":
                 load = _load()
-                wall = limit(graph, count, Path(tmp) / "limit")
-                best["limit"] = wall
-                print(f"  {'limit':<20} {wall:6.2f} s   load {load}\n    two in-process commands at once, on half "
-                      "of the variants each, one BLAS thread each: the best 2 workers can do")
+                wall = halves(graph, count, Path(tmp) / "halves")
+                best["halves"] = wall
+                print(f"  {'halves':<20} {wall:6.2f} s   load {load}\n    two in-process commands at once, on half "
+                      "of the variants each, one BLAS thread each (each pays its own start)")
                 if "dask" in best:
                     # A local Dask cluster imports distributed twice (here, for the client and the scheduler,
                     # and in the process its workers fork from) while each CPU could be evaluating instead:
-                    # on 2 CPUs that costs at least one import's CPU time of wall time over the limit.
+                    # on 2 CPUs that costs about one import's CPU time of wall time over the halves.
                     cost = import_cpu("distributed")
                     best["dask_floor"] = wall + cost
-                    print(f"  {'dask_floor':<20} {wall + cost:6.2f} s   the limit + importing distributed "
+                    print(f"  {'dask_floor':<20} {wall + cost:6.2f} s   the halves + importing distributed "
                           f"({cost:.2f} s CPU), paid on each of the 2 CPUs")
             print(f"sweep_{name}_inprocess_s={best['inprocess']:.3f}")
             cpu_here = account["inprocess"]["eval_cpu_here_s"]
