@@ -41,8 +41,10 @@ the machine's load average while it ran.
   star-shape check's) with one OpenBLAS thread vs two (threadpoolctl).
 
 Read ``smoothness_vs_write`` with its floors: the 210 unavoidable passes
-alone cost about 24-26 x the write limit on a quiet machine, so its goal
-of 20 cannot be met by numpy array passes at all.  The kernel
+alone cost about 19-26 x the write limit on a quiet machine (the ratio moves
+with the machine's memory speed against its arithmetic), so its goal of 20
+is at or below what numpy array passes can reach even with no pass beyond
+those 210.  The kernel
 already works in blocks of about 16k vertices with one row carried from
 block to block; what it pays beyond its floor is its extra passes (313 vs
 210: the unit-edge Gram sums of the stars and strips, the padding of the
@@ -167,8 +169,9 @@ def bench_smoothness(repeats: int, M: int = 2000) -> None:
     tk, tb = best_pair(arithmetic_floor(SMOOTHNESS_KERNEL_PASSES, M * M), write, repeats)
     print(f"smoothness_kernel_floor_vs_write={tk / tb:.2f} ({SMOOTHNESS_KERNEL_PASSES} numpy passes per vertex, "
           f"the kernel as written) {load()}", flush=True)
+    where = ("below" if floor > 20.0 else "within 20 % of" if floor > 16.0 else "above")
     print(f"smoothness_vs_floor={tw / tf:.2f} (the kernel against its {SMOOTHNESS_PASSES} unavoidable passes; the goal "
-          f"of 20 x the write limit is below the floor of {floor:.1f} x) {load()}", flush=True)
+          f"of 20 x the write limit is {where} their floor of {floor:.1f} x) {load()}", flush=True)
     print("smoothness_2000 " + " ".join(f"{k}={v:.2e}" for k, v in smoothness(f).items()), flush=True)
     # where the time goes: the steps of smoothness() one by one, each against the same write limit
     from nodes.geometry import _certify
