@@ -902,3 +902,18 @@ def test_a_node_with_one_link_gets_its_values_by_name_and_its_faults_named(reg):
         assert st.status == "error" and st.messages == [msg], how
     g.set_param("s", "how", "ok")
     assert ev.evaluate()["s"].status == "ok" and ev.value("s", "x") == 12.0
+
+
+def test_the_keyword_caller_is_made_of_identifiers_only():
+    """The short run's caller writes param names into a call: only names that are identifiers (and not
+    keywords) are written, and the names of its own arguments used as param names mean the params."""
+    from graph_engine.evaluate import _caller
+
+    def compute(ctx, **kw):
+        return ctx, kw
+
+    call = _caller(("v", "params", "ctx2", "compute"), 1)
+    assert call(compute, "C", 7.0, (1.0, 0.0, 2.0, 3.0)) == ("C", {"v": 1.0, "params": 7.0, "ctx2": 2.0,
+                                                                    "compute": 3.0})
+    for names in (("a", "__import__('os').system('x')"), ("a", "b c"), ("a", "lambda"), ("a", "x=1, y")):
+        assert _caller(names, 0) is None  # such a node calls compute with ** of its values
