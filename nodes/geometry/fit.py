@@ -77,7 +77,7 @@ the net without them first and then holds the pins from there, as dragging
 them there would.  A file reopened with its pins is so fitted the way a
 drag from the pin-free fit would go; after a long drag along another path
 the two may end in different local minima (each exactly smooth, each meeting
-the pins), and the reopened one is then often the lower.  Warm: from a given net (a
+the pins).  Warm: from a given net (a
 re-fit after a small change); it is kept when it converges, and the cold
 start runs only when it does not (an unfolded solve that ran out of
 iterations is kept over a cold fit that folds).  Closest points are
