@@ -77,10 +77,9 @@ the net without them first and then holds the pins from there, as dragging
 them there would.  A file reopened with its pins is so fitted the way a
 drag from the pin-free fit would go; after a long drag along another path
 the two may end in different local minima (each exactly smooth, each meeting
-the pins).  Warm: from a given net (a
-re-fit after a small change); it is kept when it converges, and the cold
-start runs only when it does not (an unfolded solve that ran out of
-iterations is kept over a cold fit that folds).  Closest points are
+the pins).  Warm: from a given net (a re-fit after a small change); it is
+kept when it converges, and the cold start runs only when it does not (an
+unfolded solve that ran out of iterations is kept over a cold fit that folds).  Closest points are
 reused between iterations and between warm re-fits while the samples move
 less than a certified bound (:class:`~nodes.geometry._closest.Footpoints`),
 and so is the Gram matrix: an iteration after a step its model predicted
