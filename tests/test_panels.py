@@ -244,3 +244,51 @@ def test_the_best_relabelling_first_answers_as_trying_every_agreeing_one(mirror)
     assert 0 < want.sum() < n  # some pairs match and some do not
     best = np.where(agree, mismatch, np.inf).argmin(axis=1)
     assert ((dev[np.arange(n), best] > t) & want).any()  # and the best relabelling alone would have missed some
+
+
+def _flagship_corners() -> np.ndarray:
+    from pathlib import Path
+
+    import graph_engine
+    from graph_engine import Evaluator
+
+    ev = Evaluator(graph_engine.load(Path(__file__).resolve().parents[1] / "examples" / "thomsen.json"))
+    ev.evaluate()
+    return np.asarray(panel_table(ev.values("surface")["net"].points)["corners"])
+
+
+def _copies_net() -> np.ndarray:
+    """Random panels with moved, relabelled, mirrored and slightly shaken copies, in a shuffled order."""
+    rng = np.random.default_rng(11)
+    base = rng.normal(size=(20, 4, 3))
+    q = np.concatenate([base, base @ _rotation(1).T + 3.0, base[:, [2, 3, 0, 1]] @ _rotation(2).T,
+                        base * [1, 1, -1], base + rng.normal(scale=3e-4, size=base.shape)])
+    return q[rng.permutation(len(q))]
+
+
+def _planar_net() -> np.ndarray:
+    i, j = np.meshgrid(np.arange(12.0), np.arange(12.0), indexing="ij")
+    return _quads(np.stack([i + 0.01 * (i % 3), j + 0.02 * (j % 2), 0 * i], axis=-1))
+
+
+@pytest.mark.parametrize("mirror", [False, True])
+@pytest.mark.parametrize("net", ["flagship", "copies", "planar", "hypar"])
+def test_every_way_of_verifying_gives_the_same_families(net, mirror, monkeypatch):
+    """The lazy verification of one chunk (only the pairs that can decide), the chunked verification of every
+    pair and the leader-by-leader search agree; on the small nets with the rule applied by hand too."""
+    q = {"flagship": _flagship_corners, "copies": _copies_net, "planar": _planar_net,
+         "hypar": lambda: _quads(_hypar(12))}[net]()
+    for t in (1e-9, 1e-3, 5e-3):
+        lazy = pn.panel_families(q, t, mirror=mirror)
+        with monkeypatch.context() as m:
+            m.setattr(pn, "CHUNK_ELEMENTS", 64)  # many chunks: every candidate pair verified, then resolved
+            chunked = pn.panel_families(q, t, mirror=mirror)
+        with monkeypatch.context() as m:
+            m.setattr(pn, "_PAIRWISE_POPULATION", -1)
+            one_by_one = pn.panel_families(q, t, mirror=mirror)
+        assert np.array_equal(lazy, chunked) and np.array_equal(lazy, one_by_one), (t, mirror)
+        if net in ("copies", "planar"):
+            assert lazy.tolist() == _by_hand(q, t, mirror), (t, mirror)
+    if net == "copies":  # the copies are found, and mirror images only with mirror
+        fam = pn.panel_families(q, 1e-3, mirror=mirror)
+        assert fam.max() + 1 == (20 if mirror else 40)

@@ -55,6 +55,7 @@ TOLERANCE_FLOOR = 1e-12
 # the six corner pairs, in the order of corner_distances: the edges c0c1, c1c2, c2c3, c3c0, the diagonals c0c2, c1c3
 _PAIRS = ((0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3))
 _SLOT = {frozenset(p): k for k, p in enumerate(_PAIRS)}
+_PAIR_TAIL, _PAIR_HEAD = np.array([p[0] for p in _PAIRS]), np.array([p[1] for p in _PAIRS])
 # distances of the relabelled panel: d(panel[sigma]) = d(panel)[_DIST_PERM[sigma]]
 _DIST_PERM = np.array([[_SLOT[frozenset((s[a], s[b]))] for a, b in _PAIRS] for s in RELABELLINGS])
 # a relabelling multiplies the oriented volume by its parity (a 4-cycle and a transposition are odd)
@@ -81,7 +82,8 @@ def corner_distances(corners) -> np.ndarray:
     [[1.0, 1.0, 1.0, 1.0, 1.414214, 1.414214]]
     """
     c = np.asarray(corners, dtype=np.float64)
-    return np.stack([np.linalg.norm(c[:, b] - c[:, a], axis=-1) for a, b in _PAIRS], axis=1)
+    e = c[:, _PAIR_HEAD] - c[:, _PAIR_TAIL]  # (P, 6, 3), all six at once: the same sums as one norm per pair
+    return np.sqrt(np.add.reduce(e * e, axis=-1))
 
 
 def signed_volumes(corners) -> np.ndarray:
@@ -115,6 +117,14 @@ def volume_bound(t: float, length: np.ndarray | float) -> np.ndarray | float:
     return 6.0 * t * length * length + 12.0 * t * t * length + 8.0 * t ** 3
 
 
+def _det3(M: np.ndarray) -> np.ndarray:
+    """The determinants of a stack of 3 x 3 matrices (n, 3, 3), by the cofactor expansion along the first row."""
+    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
+    return (a * (M[:, 1, 1] * M[:, 2, 2] - M[:, 1, 2] * M[:, 2, 1])
+            - b * (M[:, 1, 0] * M[:, 2, 2] - M[:, 1, 2] * M[:, 2, 0])
+            + c * (M[:, 1, 0] * M[:, 2, 1] - M[:, 1, 1] * M[:, 2, 0]))
+
+
 def _kabsch_deviation(a: np.ndarray, b: np.ndarray, *, mirror: bool) -> np.ndarray:
     """The largest corner distance after the least-squares rigid alignment of each centred b[n] onto centred a.
 
@@ -125,7 +135,7 @@ def _kabsch_deviation(a: np.ndarray, b: np.ndarray, *, mirror: bool) -> np.ndarr
     H = np.einsum("nki,nkj->nij", b, a)  # sum_k b_k a_k^T
     U, _, Vt = np.linalg.svd(H)
     V = np.swapaxes(Vt, 1, 2)
-    d = np.sign(np.linalg.det(V) * np.linalg.det(U))
+    d = np.sign(_det3(V) * _det3(U))  # the signs of +-1 determinants: the explicit formula is exact enough
     d[d == 0] = 1.0
     out = None
     for sign in ((1.0, -1.0) if mirror else (1.0,)):
@@ -162,12 +172,19 @@ def congruent(a, b, tolerance: float, *, mirror: bool = False) -> bool:
     return bool(dev.min() <= t)
 
 
-def _near(da: np.ndarray, db: np.ndarray, r: float) -> np.ndarray:
-    """Whether the sorted edge lengths and sorted diagonals of two panels all agree within r (any relabelling
-    permutes the edges among themselves and the diagonals among themselves)."""
-    e = np.abs(np.sort(da[:, :4], axis=1) - np.sort(db[:, :4], axis=1)).max(axis=1)
-    d = np.abs(np.sort(da[:, 4:], axis=1) - np.sort(db[:, 4:], axis=1)).max(axis=1)
-    return (e <= r) & (d <= r)
+def _sorted_distances(dist: np.ndarray) -> np.ndarray:
+    """Each panel's edge lengths sorted, then its diagonals sorted, (P, 6): any relabelling permutes the edges
+    among themselves and the diagonals among themselves, so these are kept by it."""
+    out = np.empty_like(dist)
+    out[:, :4] = np.sort(dist[:, :4], axis=1)
+    out[:, 4:] = np.sort(dist[:, 4:], axis=1)
+    return out
+
+
+def _near(sa: np.ndarray, sb: np.ndarray, r: float) -> np.ndarray:
+    """Whether the sorted edge lengths and sorted diagonals (:func:`_sorted_distances`) of two panels all agree
+    within r."""
+    return np.abs(sa - sb).max(axis=1) <= r
 
 
 def _grid(g: np.ndarray, h: float, r: float) -> tuple[np.ndarray, np.ndarray]:
@@ -231,6 +248,7 @@ def panel_families(corners, tolerance: float, *, mirror: bool = False, check: Ch
     r = 2.0 * t
 
     # stage 1: invariants, in chunks of panels
+    X = np.empty_like(C)  # the centred corners, kept for the alignments
     dist = np.empty((P, 6))
     vol = np.empty(P)
     step = max(1, CHUNK_ELEMENTS // 4)
@@ -238,9 +256,9 @@ def panel_families(corners, tolerance: float, *, mirror: bool = False, check: Ch
         if check is not None:
             check()
         b = min(a + step, P)
-        X = _centred(C[a:b])
-        dist[a:b] = corner_distances(X)
-        vol[a:b] = signed_volumes(X)
+        Xa = X[a:b] = _centred(C[a:b])
+        dist[a:b] = corner_distances(Xa)
+        vol[a:b] = signed_volumes(Xa)
     reach = dist.max(axis=1)  # bounds the corner distances, for the volume bound
 
     c1, s1 = _grid(dist[:, :4].mean(axis=1), 2.0 * r, r)
@@ -250,24 +268,28 @@ def panel_families(corners, tolerance: float, *, mirror: bool = False, check: Ch
     cell = _rank(c1, u1) * n2 + _rank(c2, u2)
     order = np.argsort(cell, kind="stable")
     cells, starts, counts = np.unique(cell[order], return_index=True, return_counts=True)
-    del cell
     probes = np.full((P, 4), -1, dtype=np.int32)  # the (up to) four cells where a panel's family can be
     population = np.zeros(P, dtype=np.int64)  # how many panels those cells hold
+    rank1 = (cell // n2, _rank(c1 + s1, u1))  # the rank of each panel's own cell and of its neighbour, per axis
+    rank2 = (cell % n2, _rank(c2 + s2, u2))
+    del cell, c1, s1, c2, s2
+    key = np.empty((4, P), dtype=np.int64)
     for k, (d1, d2) in enumerate(((0, 0), (1, 0), (0, 1), (1, 1))):
-        r1, r2 = _rank(c1 + d1 * s1, u1), _rank(c2 + d2 * s2, u2)
-        ok = (r1 >= 0) & (r2 >= 0)
-        found = np.full(P, -1, dtype=np.int64)
-        found[ok] = _rank(r1[ok] * n2 + r2[ok], cells)
-        probes[:, k] = found
-        population += np.where(found >= 0, counts[found], 0)
-        del found, ok, r1, r2
-    del c1, s1, c2, s2
+        r1, r2 = rank1[d1], rank2[d2]
+        key[k] = np.where((r1 >= 0) & (r2 >= 0), r1 * n2 + r2, -1)  # -1: no such cell (cells are >= 0)
+    del rank1, rank2
+    found = _rank(key, cells)
+    del key
+    for k in range(4):
+        probes[:, k] = found[k]
+        population += np.where(found[k] >= 0, counts[found[k]], 0)
+    del found
     # stage 2: families in panel order; a panel alone in its cells is a family of its own
     leader = np.full(P, -1, dtype=np.int64)
     alone = population <= 1
     leader[alone] = np.flatnonzero(alone)
     pending = np.flatnonzero(~alone)
-    inv = (C, dist, vol, reach)
+    inv = (X, dist, vol, reach)
     if not pending.size:
         pass
     elif population.max() <= _PAIRWISE_POPULATION:
@@ -285,31 +307,87 @@ _PAIRWISE_POPULATION = 64
 def _families_by_pairs(leader, pending, probes, order, starts, counts, inv, t, r, mirror, check) -> None:
     """Families when every cell is small: the candidate pairs verified a chunk of panels at a time (only the
     matching pairs are kept), then resolved in rounds."""
-    C, dist, vol, reach = inv
+    X, dist, vol, reach = inv
+    sdist = _sorted_distances(dist)
     step = max(1, CHUNK_ELEMENTS // 8)
+    if len(pending) <= step:  # one chunk: its pairs are all at hand, verify only those that can decide
+        if check is not None:
+            check()
+        lo, hi = _pairs(pending, probes, order, starts, counts, sdist, r)
+        _families_lazily(leader, pending, lo, hi, inv, t, r, mirror)
+        return
     hits_lo, hits_hi = [], []
     for a in range(0, len(pending), step):
         if check is not None:
             check()
-        ks = pending[a : a + step]
-        slot_k, slot = np.nonzero(probes[ks] >= 0)
-        k_of = ks[slot_k]
-        c_of = probes[k_of, slot]
-        n_of = counts[c_of]
-        # the members of every probed cell, as pairs (lo, hi): a ragged arange over the cells
-        lo = np.repeat(k_of, n_of)
-        first = np.repeat(starts[c_of] - np.cumsum(n_of) + n_of, n_of)
-        hi = order[first + np.arange(len(lo))]
-        keep = hi > lo
-        lo, hi = lo[keep], hi[keep]
-        keep = _near(dist[lo], dist[hi], r)
-        lo, hi = lo[keep], hi[keep]
-        hit = _matches(_centred(C[lo]), dist[lo], vol[lo], reach[lo], _centred(C[hi]), dist[hi], vol[hi], reach[hi],
-                       t, r, mirror)
+        lo, hi = _pairs(pending[a : a + step], probes, order, starts, counts, sdist, r)
+        hit = _matches(X[lo], dist[lo], vol[lo], reach[lo], X[hi], dist[hi], vol[hi], reach[hi], t, r, mirror)
         hits_lo.append(lo[hit])
         hits_hi.append(hi[hit])
     lo, hi = np.concatenate(hits_lo), np.concatenate(hits_hi)
     _resolve(leader, pending, lo, hi)
+
+
+def _pairs(ks, probes, order, starts, counts, sdist, r) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate pairs (lo, hi), lo < hi, of the panels ``ks``: lo in ks, hi in one of its probed cells, their
+    distances near."""
+    slot_k, slot = np.nonzero(probes[ks] >= 0)
+    k_of = ks[slot_k]
+    c_of = probes[k_of, slot]
+    n_of = counts[c_of]
+    # the members of every probed cell, as pairs (lo, hi): a ragged arange over the cells
+    lo = np.repeat(k_of, n_of)
+    first = np.repeat(starts[c_of] - np.cumsum(n_of) + n_of, n_of)
+    hi = order[first + np.arange(len(lo))]
+    keep = hi > lo
+    lo, hi = lo[keep], hi[keep]
+    keep = _near(sdist[lo], sdist[hi], r)
+    return lo[keep], hi[keep]
+
+
+def _families_lazily(leader, pending, lo, hi, inv, t, r, mirror) -> None:
+    """Families from the candidate pairs (lo, hi) of all the ``pending`` panels, verifying as few as the rule needs.
+
+    A pending panel with no earlier candidate leads (nothing earlier can take it), so its pairs are verified
+    first; a panel whose earliest matching such leader comes before all its other undecided earlier candidates
+    joins it, and its own pairs never matter (members take no one).  The pairs left (both ends undecided) are
+    verified at once and resolved as :func:`_resolve` does: two batches of alignments at most, and for a net of
+    exact copies the first decides everything.
+    """
+    X, dist, vol, reach = inv
+    none = np.iinfo(np.int64).max
+    P = len(leader)
+    undecided = np.zeros(P, dtype=bool)
+    undecided[pending] = True
+    keep = undecided[hi]  # a panel alone in its cells leads already; its pairs do not matter
+    lo, hi = lo[keep], hi[keep]
+    has_earlier = np.zeros(P, dtype=bool)
+    has_earlier[hi] = True
+    heads = pending[~has_earlier[pending]]
+    leader[heads] = heads
+    undecided[heads] = False
+    first = ~undecided[lo]
+    a, b = lo[first], hi[first]
+    hit = _matches(X[a], dist[a], vol[a], reach[a], X[b], dist[b], vol[b], reach[b], t, r, mirror)
+    a, b = a[hit], b[hit]
+    lead_of = np.full(P, none)
+    np.minimum.at(lead_of, b, a)
+    lo, hi = lo[~first], hi[~first]
+    early = np.full(P, none)
+    np.minimum.at(early, hi, lo)  # the earliest undecided candidate of each panel
+    todo = pending[undecided[pending]]
+    join = todo[lead_of[todo] < early[todo]]
+    leader[join] = lead_of[join]
+    undecided[join] = False
+    todo = todo[undecided[todo]]
+    if not todo.size:
+        return
+    keep = undecided[lo] & undecided[hi]
+    lo, hi = lo[keep], hi[keep]
+    hit = _matches(X[lo], dist[lo], vol[lo], reach[lo], X[hi], dist[hi], vol[hi], reach[hi], t, r, mirror)
+    # the leaders' matches with the panels left, and the matches among those
+    led = undecided[b]
+    _resolve(leader, todo, np.concatenate([a[led], lo[hit]]), np.concatenate([b[led], hi[hit]]))
 
 
 def _resolve(leader: np.ndarray, pending: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -326,6 +404,8 @@ def _resolve(leader: np.ndarray, pending: np.ndarray, lo: np.ndarray, hi: np.nda
     undecided = np.zeros(P, dtype=bool)
     undecided[pending] = True
     lead_of = np.full(P, none)  # the earliest leader each panel matches
+    led = ~undecided[lo] & (leader[lo] == lo) & undecided[hi]  # pairs with leaders decided before
+    np.minimum.at(lead_of, hi[led], lo[led])
     todo = pending
 
     def blocked():
@@ -351,7 +431,8 @@ def _resolve(leader: np.ndarray, pending: np.ndarray, lo: np.ndarray, hi: np.nda
 
 def _families_one_by_one(leader, pending, probes, order, starts, counts, inv, t, r, mirror, check) -> None:
     """Families when some cells are crowded: one leader at a time takes its matches (no pair list)."""
-    C, dist, vol, reach = inv
+    X, dist, vol, reach = inv
+    sdist = _sorted_distances(dist)
     done = leader >= 0
     live: dict[int, np.ndarray] = {}  # the undecided members of large cells, shrunk as they are decided
     step = max(1, CHUNK_ELEMENTS // 8)
@@ -374,14 +455,14 @@ def _families_one_by_one(leader, pending, probes, order, starts, counts, inv, t,
                 live[c] = members
             parts.append(members)
         cand = np.concatenate(parts)
-        cand = cand[_near(dist[cand], dist[k : k + 1], r)]
-        a0 = _centred(C[k : k + 1])
+        cand = cand[_near(sdist[cand], sdist[k : k + 1], r)]
+        a0 = X[k : k + 1]
         for a in range(0, len(cand), step):
             sub = cand[a : a + step]
             m = len(sub)
             sub = sub[_matches(np.broadcast_to(a0, (m, 4, 3)), np.broadcast_to(dist[k], (m, 6)),
                                np.broadcast_to(vol[k], (m,)), np.broadcast_to(reach[k], (m,)),
-                               _centred(C[sub]), dist[sub], vol[sub], reach[sub], t, r, mirror)]
+                               X[sub], dist[sub], vol[sub], reach[sub], t, r, mirror)]
             leader[sub] = k
             done[sub] = True
 
