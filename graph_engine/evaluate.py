@@ -1202,15 +1202,12 @@ class Evaluator:
         for name, src, sp, conv, si, fin in ins:
             v = src.outs.get(sp, _MISSING)  # a source that passed has outputs
             if v is _MISSING:
-                src_id = self._entries[si].id
-                msg = f"upstream node {src_id!r} is bypassed and passes no value to output {sp!r}"
-                return self._settle(s, _BLOCKED, (msg,), src_id)
+                return self._no_value(s, si, sp)
             if conv is not None and not (fin and type(v) is float and v - v == 0.0):  # v - v == 0.0: finite
                 try:
                     v = conv(v)
                 except Exception as exc:
-                    msg = f"linked value from {self._entries[si].id}.{sp}: {exc}"
-                    return self._settle(s, _ERR, (msg,), e.id, k, sig=sig)
+                    return self._refused(s, si, sp, exc, e.id, k, sig)
             values[name] = v
         if e.defaults:
             values.update(e.defaults)
@@ -1239,61 +1236,24 @@ class Evaluator:
         dt = (t1 := _perf()) - t0
         self._clock = t1
         out1 = e.out1
+        v = None
         if out1 is not None and type(res) is dict and len(res) == 1:  # one output (the common case): read once
             v = res.get(out1, _MISSING)
             if v is _MISSING:
                 return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
         elif type(res) is not dict or res.keys() != e.out_set:
             return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
-        s.computed += 1
-        # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
-        # without successors has nothing to cut off (a link added later finds a fresh key: a miss, never wrong)
-        old: Any = s.outs  # a dict whenever the slot holds an output key
-        ok = s.out_key
-        if ok is None or not e.succ:
-            out_key = k
-        elif out1 is not None and len(old) == 1:  # compared inline
-            o = old.get(out1, _MISSING)
-            if v is o:
-                out_key = ok
-            elif type(v) is float and type(o) is float:  # equal, zeros of the same sign (NaN never equal)
-                out_key = ok if v == o and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o)) else k
-            else:
-                out_key = ok if _same(v, o) else k
-        else:
-            out_key = _out_key(s, k, res)
-        warns = ctx.warnings
-        if warns:
-            warns = tuple(warns)
-            ctx.warnings = []
-            s.code = _WARN
-        else:
-            warns = ()
-            s.code = _OK
         if e.shared:
             if out1 is not None:
                 nb = 96 if type(v) in _SCALARS else 64 + sizeof(v)
             else:
                 nb = 64
-                for v in res.values():
-                    nb += 32 if type(v) in _SCALARS else sizeof(v)
-            self._pending[k] = (res, warns, out_key, nb)  # into the cache when the evaluation ends
-        elif e.is_export:
+                for x in res.values():
+                    nb += 32 if type(x) in _SCALARS else sizeof(x)
+            return self._succeeded(s, k, sig, res, v, out1, e.succ, ctx, dt, nb)  # into the cache at the end
+        if e.is_export:
             self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
-        if ctx.written:
-            ctx.written = []
-        # one store a line: a multiple assignment of more than three builds and unpacks a tuple
-        s.msgs = warns
-        s.time = dt
-        s.cached = False
-        s.made = None
-        s.root = None
-        s.key = k
-        s.out_key = out_key
-        s.outs = res
-        s.sig = sig
-        # a success: changed when its output key did (a failure before had none)
-        return _SAME if out_key == ok else _CHANGED
+        return self._succeeded(s, k, sig, res, v, out1, e.succ, ctx, dt, None)
 
     def _run_fast(self, s: _Slot, step: tuple) -> int:
         """:meth:`_run_node` for the common node, what its step says it is (one link, no
@@ -1320,16 +1280,13 @@ class Evaluator:
                 return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
         v = src.outs.get(step[5], _MISSING)  # a source that passed has outputs
         if v is _MISSING:
-            src_id = self._entries[step[14]].id
-            msg = f"upstream node {src_id!r} is bypassed and passes no value to output {step[5]!r}"
-            return self._settle(s, _BLOCKED, (msg,), src_id)
+            return self._no_value(s, step[14], step[5])
         # validate or cast; an unbounded float param (fin) takes a finite float as it is (v - v == 0.0: finite)
         if (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
             try:
                 v = step[7](v)
             except Exception as exc:
-                msg = f"linked value from {self._entries[step[14]].id}.{step[5]}: {exc}"
-                return self._settle(s, _ERR, (msg,), step[13].id, k, sig=sig)
+                return self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
         ctx = step[12]
         try:
             res = step[8](step[9], ctx, v, step[10])
@@ -1347,12 +1304,21 @@ class Evaluator:
         out1 = step[11]
         if type(res) is not dict or len(res) != 1 or (v := res.get(out1, _MISSING)) is _MISSING:
             return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
+        return self._succeeded(s, k, sig, res, v, out1, step[2], step[12], dt,
+                               96 if type(v) in _SCALARS else 64 + sizeof(v))
+
+    def _succeeded(self, s: _Slot, k, sig: Any, res: dict, v: Any, out1: str | None, succ, ctx, dt: float,
+                   nb: int | None) -> int:
+        """A compute returned ``res`` (checked): the slot's new result; ``v`` is its one output's value when
+        ``out1`` names it; ``nb``, its size for the cache (None: not cached). Returns as :meth:`_run_node`."""
         s.computed += 1
+        # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
+        # without successors has nothing to cut off (a link added later finds a fresh key: a miss, never wrong)
         old: Any = s.outs  # a dict whenever the slot holds an output key
         ok = s.out_key
-        if ok is None or not step[2]:  # no successors: nothing to cut off
+        if ok is None or not succ:
             out_key = k
-        elif len(old) == 1:
+        elif out1 is not None and len(old) == 1:  # compared inline
             o = old.get(out1, _MISSING)
             if v is o:
                 out_key = ok
@@ -1370,9 +1336,11 @@ class Evaluator:
         else:
             warns = ()
             s.code = _OK
-        self._pending[k] = (res, warns, out_key, 96 if type(v) in _SCALARS else 64 + sizeof(v))
+        if nb is not None:
+            self._pending[k] = (res, warns, out_key, nb)  # into the cache when the evaluation ends
         if ctx.written:
             ctx.written = []
+        # one store a line: a multiple assignment of more than three builds and unpacks a tuple
         s.msgs = warns
         s.time = dt
         s.cached = False
@@ -1382,7 +1350,18 @@ class Evaluator:
         s.out_key = out_key
         s.outs = res
         s.sig = sig
+        # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
+
+    def _no_value(self, s: _Slot, si: int, sp: str) -> int:
+        """A bypassed source that passes no value to the linked output: the node is blocked by it."""
+        src_id = self._entries[si].id
+        msg = f"upstream node {src_id!r} is bypassed and passes no value to output {sp!r}"
+        return self._settle(s, _BLOCKED, (msg,), src_id)
+
+    def _refused(self, s: _Slot, si: int, sp: str, exc: Exception, node_id: str, k, sig: Any) -> int:
+        """A linked value its param refuses (or cannot cast): the node's error, naming the source port."""
+        return self._settle(s, _ERR, (f"linked value from {self._entries[si].id}.{sp}: {exc}",), node_id, k, sig=sig)
 
     def _step(self, e: _Entry, s: _Slot, pe: tuple) -> tuple:
         """The node's step for params entry ``pe``: what its run reads of ``pe`` and its plan, worked out
