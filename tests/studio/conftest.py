@@ -110,6 +110,18 @@ def make_window(qapp, qtbot, tmp_path, registry, monkeypatch):
 
 
 @pytest.fixture
+def plots(qtbot):
+    """The plots dock alone, shown."""
+    from gui.qt_plots import QtPlots
+
+    w = QtPlots()
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitExposed(w)
+    return w
+
+
+@pytest.fixture
 def offscreen_viewport(qtbot):
     """A shown off-screen 3D view, 320 x 260 (its plotter closed at teardown)."""
     from gui.qt_viewport import QtViewport

@@ -7,21 +7,11 @@ import pytest
 
 pytest.importorskip("pyqtgraph")
 
-from gui.qt_plots import QtPlots  # noqa: E402
 
 
 def _circle(r):
     t = np.linspace(0, 2 * np.pi, 40)
     return [("top", "net", r * np.cos(t), r * np.sin(t), "#ffffff", None)]
-
-
-@pytest.fixture
-def plots(qtbot):
-    w = QtPlots()
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    return w
 
 
 def test_curves_wait_for_the_end_of_a_busy_spell(plots, qtbot):

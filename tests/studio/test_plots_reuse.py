@@ -9,21 +9,10 @@ pytest.importorskip("pyqtgraph")
 
 from PySide6.QtCore import QRectF  # noqa: E402
 
-from gui.qt_plots import QtPlots  # noqa: E402
-
 
 def _curve(label, r, color="#ffffff", plot="top"):
     t = np.linspace(0, 2 * np.pi, 40)
     return (plot, label, r * np.cos(t), r * np.sin(t), color, None)
-
-
-@pytest.fixture
-def plots(qtbot):
-    w = QtPlots()
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    return w
 
 
 def test_each_curve_keeps_its_item(plots):

@@ -8,25 +8,12 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
-from PySide6.QtCore import QEvent, QPointF, Qt  # noqa: E402
-from PySide6.QtGui import QMouseEvent  # noqa: E402
-from PySide6.QtWidgets import QApplication  # noqa: E402
+from PySide6.QtCore import Qt  # noqa: E402
 from test_qt_interactor import mesh_of, net  # noqa: E402 - a sibling module (rootdir on sys.path)
+from test_vertex_drag_on_x import mouse  # noqa: E402
 
 from gui.qt_main_window import examples_dir  # noqa: E402
 from gui.qt_viewport import QtViewport, view_kind  # noqa: E402
-
-_TYPES = {"press": QEvent.Type.MouseButtonPress, "move": QEvent.Type.MouseMove,
-          "release": QEvent.Type.MouseButtonRelease}
-
-
-def mouse(widget, kind, x, y):
-    pos = QPointF(x, y)
-    left = Qt.MouseButton.LeftButton
-    which = Qt.MouseButton.NoButton if kind == "move" else left
-    held = Qt.MouseButton.NoButton if kind == "release" else left
-    QApplication.sendEvent(widget, QMouseEvent(_TYPES[kind], pos, widget.mapToGlobal(pos), which, held,
-                                               Qt.KeyboardModifier.NoModifier))
 
 
 def shown(qtbot, vp, size=(480, 360)):
