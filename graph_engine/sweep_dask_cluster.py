@@ -14,7 +14,9 @@ allocation-heavy geometry kernels about 2.7 times slower. A value the user set
 (in the environment, or another value in the Dask configuration) is kept. On a
 cluster of your own, start the workers with ``MALLOC_TRIM_THRESHOLD_`` unset
 (``distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null`` in the
-Dask configuration).
+Dask configuration), and with ``HYPARFLOW_THREADS`` set to the threads each
+worker has (``1`` for single-threaded workers): the kernel runs its chunked
+passes on that many threads.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ __all__ = ["Client", "WarmGraph", "local_cluster", "close_cluster"]
 
 _PRE_SPAWN = "distributed.nanny.pre-spawn-environ"
 _DASK_TRIM = "65536"  # distributed's shipped default for MALLOC_TRIM_THRESHOLD_
+_THREADS = "HYPARFLOW_THREADS"  # the threads of the kernel's chunked passes (nodes.geometry._threads)
 
 _QUIET = {
     "distributed.worker.profile.enabled": False,  # no dashboard: no 10 ms stack sampling
@@ -69,7 +72,9 @@ def local_cluster(workers: int) -> LocalCluster:
         changes["distributed.worker.multiprocessing-method"] = "forkserver"
     if str(env.get("MALLOC_TRIM_THRESHOLD_")) == _DASK_TRIM and "MALLOC_TRIM_THRESHOLD_" not in os.environ:
         changes[f"{_PRE_SPAWN}.MALLOC_TRIM_THRESHOLD_"] = None  # None: not set in the workers at all
-    saved = {k: os.environ.get(k) for k in env}
+    if _THREADS not in os.environ and _THREADS not in env:  # one thread per worker, its chunked passes too
+        changes[f"{_PRE_SPAWN}.{_THREADS}"] = "1"
+    saved = {k: os.environ.get(k) for k in (*env, _THREADS)}
     try:
         with dask.config.set(changes):
             return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,

@@ -36,7 +36,7 @@ __all__ = ["Job", "run_variant", "run_batch", "run_batch_of", "remember", "warm"
 
 log = logging.getLogger(__name__)
 
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "HYPARFLOW_THREADS")
 """The BLAS thread counts a pool worker sets to 1 (unless the user set them), as Dask does for its workers."""
 
 

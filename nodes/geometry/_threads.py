@@ -1,0 +1,109 @@
+"""The threads the kernel's chunked passes and the writers run on (private).
+
+numpy releases the GIL inside its loops, so chunks of rows (see
+:func:`nodes.geometry._vec.row_chunks`) computed on two threads take about
+half the wall time of one thread on a two-core machine.  Every chunk's
+result is computed by the same arithmetic on whichever thread, so the
+results are bit for bit those of one thread.
+
+``HYPARFLOW_THREADS`` sets how many threads (``1``: everything on the
+calling thread); by default, as many as the CPUs this process may run on.
+Sweep workers run with ``HYPARFLOW_THREADS=1``: their parallelism is the
+workers themselves.
+"""
+from __future__ import annotations
+
+import os
+import threading
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import TypeVar
+
+__all__ = ["THREADS_ENV", "thread_count", "map_ordered"]
+
+THREADS_ENV = "HYPARFLOW_THREADS"
+
+_PREFIX = "hyparflow-chunks"
+_lock = threading.Lock()
+_pool: ThreadPoolExecutor | None = None
+_pool_size = 0
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def thread_count() -> int:
+    """The number of threads chunked work runs on: ``HYPARFLOW_THREADS``, else the CPUs this process may use.
+
+    >>> import os
+    >>> os.environ["HYPARFLOW_THREADS"] = "1"; thread_count()
+    1
+    >>> os.environ["HYPARFLOW_THREADS"] = "two"; thread_count()
+    Traceback (most recent call last):
+    ValueError: HYPARFLOW_THREADS='two': not a whole number of threads (1 or more)
+    >>> del os.environ["HYPARFLOW_THREADS"]
+    """
+    text = os.environ.get(THREADS_ENV, "").strip()
+    if text:
+        try:
+            n = int(text)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise ValueError(f"{THREADS_ENV}={text!r}: not a whole number of threads (1 or more)")
+        return n
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _shared_pool(n: int) -> ThreadPoolExecutor:
+    global _pool, _pool_size
+    with _lock:
+        if _pool is None or _pool_size != n:
+            if _pool is not None:
+                _pool.shutdown(wait=False)
+            _pool = ThreadPoolExecutor(n, thread_name_prefix=_PREFIX)
+            _pool_size = n
+        return _pool
+
+
+def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, threads: int | None = None) -> Iterator[R]:
+    """``fn(item)`` for each of ``items``, yielded in order, computed on up to ``threads`` threads at once.
+
+    ``items`` is drawn lazily on the calling thread (so a ``check()`` in it,
+    as in :func:`row_chunks`, raises there) and at most twice as many items as
+    threads are in flight: the memory of the results waiting is bounded.
+    With one thread, or when called from one of these threads (no nesting),
+    everything runs on the calling thread.  If anything raises (``fn`` or the
+    items), the items not yet started are dropped, those running are waited
+    for, and the error goes to the caller.
+
+    >>> list(map_ordered(lambda x: x * x, range(6), threads=2))
+    [0, 1, 4, 9, 16, 25]
+    """
+    n = thread_count() if threads is None else threads
+    if n <= 1 or threading.current_thread().name.startswith(_PREFIX):
+        for item in items:
+            yield fn(item)
+        return
+    pool = _shared_pool(n)
+    pending: deque[Future[R]] = deque()
+    try:
+        for item in items:
+            pending.append(pool.submit(fn, item))
+            if len(pending) >= 2 * n:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+    finally:
+        for future in pending:
+            future.cancel()
+        for future in pending:  # none is still writing when the caller goes on
+            if not future.cancelled():
+                try:
+                    future.result()
+                except BaseException:  # noqa: BLE001,S110 - the first error is already on its way to the caller
+                    pass
