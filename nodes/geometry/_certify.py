@@ -269,7 +269,7 @@ def _det2(d, wa, wb, into, w, assign: bool) -> None:
 
 
 def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool, conoidal: bool,
-            reduce: bool = False):
+            reduce: bool = False, star_rows: tuple[int, int] | None = None):
     """Stars (R, C), C^1 angles along rows (R-2, C-1) and columns (R-1, C-2), conoidal rows (R-1,) of a net (R, C, 3).
 
     One pass over chunks of patch rows.  A chunk hands on to the next what its
@@ -283,6 +283,9 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
     C^1 determinants, so ``star`` computes them too).  With ``reduce`` the
     maxima are returned as floats instead of the arrays.  Failures are
     recorded in ``bad``; the results are then meaningless and the caller raises.
+    ``star_rows`` (r0, r1): the vertex rows whose stars are computed (the
+    others' rows of the star array are left unset): ``f`` is then a band of
+    a larger net, whose first and last rows lack the rows beyond them.
     """
     R, C = f.shape[:2]
     need_c1 = c1 or star
@@ -294,6 +297,7 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
     jj = np.arange(C)
     col_edges = (jj > 0).astype(float) + (jj < C - 1)
     carry = None
+    s0, s1 = (0, R) if star_rows is None else star_rows
     for p0, p1 in row_chunks(R - 1, 4 * C, check):
         n = p1 - p0
         Lp, Lv = n * C, (n + 1) * C  # patches (edge rows) and vertices of the chunk, flat
@@ -415,18 +419,21 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
             np.subtract(1.0, c, out=c)
             c.reshape(n, C)[:, [0, C - 1]] = 0.0
             e2[:Lp] += c
-        rw = np.arange(p0, p1)
-        e1 = (col_edges[None, :] + ((rw > 0).astype(float) + 1.0)[:, None]).reshape(-1)
-        d = _star_defects(e1, e2[:Lp], e3[:Lp], C, p0, bad)
-        if out_star is None:  # reduce
-            top["star"] = max(top["star"], float(d.max()))
-        else:
-            out_star[p0:p1] = d.reshape(n, C)
+        q0, q1 = max(p0, s0), min(p1, s1)  # the rows of the chunk whose stars are asked for
+        if q1 > q0:
+            rw = np.arange(q0, q1)
+            e1 = (col_edges[None, :] + ((rw > 0).astype(float) + 1.0)[:, None]).reshape(-1)
+            own = slice((q0 - p0) * C, (q1 - p0) * C)
+            d = _star_defects(e1, e2[own], e3[own], C, q0, bad)
+            if out_star is None:  # reduce
+                top["star"] = max(top["star"], float(d.max()))
+            else:
+                out_star[q0:q1] = d.reshape(q1 - q0, C)
         carry = {"E1": E1x[:, 1 + Lp : 1 + Lp + C].copy(), "l1": l1x[1 + Lp : 1 + Lp + C].copy(),
                  "N10": N10x[:, 1 + Lp : 1 + Lp + C].copy(), "N11": N11x[:, 1 + Lp : 1 + Lp + C].copy(),
                  "e3": e3[Lp : Lp + C].copy(), "e2": e2[Lp : Lp + C].copy(),
                  "E2": E2s[:, 1 + Lp : 1 + Lp + C].copy(), "il2": il2s[1 + Lp : 1 + Lp + C].copy()}
-    if star and carry is not None:  # the last vertex row
+    if star and carry is not None and s0 <= R - 1 < s1:  # the last vertex row
         e2, e3 = carry["e2"], carry["e3"]
         if C > 2:
             E2, il2 = carry["E2"], carry["il2"]

@@ -12,9 +12,28 @@ chunks they call ``check()``, the caller's hook for cancellation (it raises to
 stop the work).  Every result element is computed by the same arithmetic
 whatever the chunk size, so chunked and unchunked results are bit for bit
 the same.
+
+A chunk's temporaries (a few MB) are freed at its end and asked for again
+by the next one.  glibc's malloc, left to itself, hands such memory back to
+the system as soon as about twice the largest block freed lies unused at
+the top of the heap, and every page of the next chunk is then a fresh page
+fault (about 4 us per 4 kB page: 0.1-0.4 s of a 2000 x 2000 ``smoothness``
+of about 1 s, 20k-110k faults a call).  So on glibc the kernel, when first
+imported, keeps up to :data:`KEEP_FREED` bytes of freed heap and serves
+blocks below :data:`MMAP_ABOVE` from the heap (:func:`keep_freed_pages`; the
+latter is what glibc's own adaptive threshold reaches after the first large
+free); a process started with ``MALLOC_TRIM_THRESHOLD_``,
+``MALLOC_MMAP_THRESHOLD_`` or ``GLIBC_TUNABLES`` keeps its own settings.
+
+Chunks, or bands of chunks (:func:`row_bands`), are the items the
+threads of :mod:`._threads` share: ``check()`` is then called on the calling
+thread as each item is handed out.
 """
 from __future__ import annotations
 
+import ctypes
+import os
+import sys
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -35,6 +54,8 @@ __all__ = [
     "planes",
     "row_chunks",
     "chunk_rows",
+    "BAND_CHUNKS",
+    "row_bands",
 ]
 
 Check = Callable[[], None] | None
@@ -43,6 +64,29 @@ Check = Callable[[], None] | None
 CHUNK_ELEMENTS = 1 << 16
 """Target number of grid elements (vertices, patches, samples) per chunk: 64k, a few MB of temporaries,
 a millisecond or so of work.  Tests shrink it to check that chunking does not change results."""
+
+
+KEEP_FREED = 64 << 20
+"""Bytes of freed heap glibc keeps mapped (``M_TRIM_THRESHOLD``): the chunk temporaries of both threads, many times."""
+MMAP_ABOVE = 32 << 20
+"""Blocks from this size on get their own mapping, returned when freed (``M_MMAP_THRESHOLD``): results, not scratch."""
+
+
+def keep_freed_pages() -> bool:
+    """Set glibc's trim and mmap thresholds (see the module's docstring); False where it does not apply."""
+    if not sys.platform.startswith("linux") or any(
+            k in os.environ for k in ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_", "GLIBC_TUNABLES")):
+        return False
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+        return False
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    return bool(mallopt(m_mmap_threshold, MMAP_ABOVE)) and bool(mallopt(m_trim_threshold, KEEP_FREED))
+
+
+KEEPS_FREED_PAGES = keep_freed_pages()
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -152,3 +196,32 @@ def row_chunks(n_rows: int, row_length: int, check: Check = None, *, start: int 
         if check is not None:
             check()
         yield i0, min(i0 + step, n_rows)
+
+
+BAND_CHUNKS = 8
+"""Chunks per band (:func:`row_bands`): a band is the unit of work one thread takes, a few tens of ms."""
+
+
+def row_bands(n_rows: int, row_length: int, check: Check = None, *, halo: int = 0) -> Iterator[tuple[int, int]]:
+    """(i0, i1) ranges of :data:`BAND_CHUNKS` chunks of rows each (see :func:`row_chunks`), ``check()`` before each.
+
+    With ``halo``, every band after the first is ``halo`` rows shorter: a
+    band that also takes the ``halo`` rows before it then still spans whole
+    chunks (blocks of one size, which the allocator hands back and forth
+    without new pages).  The bands depend on the net's shape only, never on
+    the thread count, so a result assembled from bands is the same bit for
+    bit on any number of threads.
+
+    >>> list(row_bands(20, 1 << 15))   # chunks of two rows of 32k, bands of eight chunks
+    [(0, 16), (16, 20)]
+    >>> list(row_bands(40, 1 << 15, halo=1))
+    [(0, 16), (16, 31), (31, 40)]
+    """
+    step = BAND_CHUNKS * chunk_rows(row_length)
+    i0 = 0
+    while i0 < n_rows:
+        if check is not None:
+            check()
+        i1 = min(i0 + (step if i0 == 0 else max(1, step - halo)), n_rows)
+        yield i0, i1
+        i0 = i1

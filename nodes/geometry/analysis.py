@@ -24,6 +24,8 @@ Every function accepts an (M, N, 3) array or an
 """
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from ._area import AREA_WORK as _AREA_WORK
@@ -31,7 +33,8 @@ from ._area import areas as exact_areas
 from ._area import coefficients as area_coefficients
 from ._area import corner_squares
 from ._certify import Deferred, certify, column_strip_defects
-from ._vec import Check, dot, norm, planes, row_chunks, scross, scross_into, sdot, sdot_into
+from ._threads import map_ordered
+from ._vec import Check, dot, norm, planes, row_bands, row_chunks, scross, scross_into, sdot, sdot_into
 from .errors import DegenerateError, as_integer, points_and_magnitude
 from .types import AffineMinimalNet
 
@@ -136,16 +139,95 @@ def _dimensionless(f: np.ndarray, magnitude: float | None = None) -> np.ndarray:
 # --------------------------------------------------------------------------- the pass
 
 
+def _merge_deferred(bad: Deferred, band: Deferred, lo: int) -> None:
+    """Add the failures of a band whose first row is ``lo`` to ``bad``: the shortest edge, the first (i, j) of each."""
+    bad.shortest = min(bad.shortest, band.shortest)
+    for slot in ("collinear", "singular_rows", "singular_cols"):
+        got = getattr(band, slot)
+        if got is not None:
+            got = (got[0] + lo,) + tuple(got[1:])
+            cur = getattr(bad, slot)
+            if cur is None or got[:2] < cur[:2]:
+                setattr(bad, slot, got)
+
+
+def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool, conoidal: bool,
+                   reduce: bool):
+    """:func:`certify` of a net as bands of vertex rows (:func:`row_bands`), on the threads of :mod:`._threads`.
+
+    The band of rows a .. b-1 is certified as the net of rows a-1 .. b (the
+    rows beyond it give its first and last rows their stars), its stars
+    computed for its own rows only; every edge, patch and strip it holds is
+    certified whole.  So the stars, the C^1 angles and the strips of the
+    net's rows are those of one pass (each from the same arithmetic), the
+    maxima are the maxima of the bands' and the first failures the first of
+    the bands'.  The bands depend on the net's shape only: any thread count
+    gives the same bits.  ``check()`` runs on the calling thread between bands.
+    """
+    R, C = g.shape[:2]
+
+    def band(ab):
+        a, b = ab
+        lo, hi = max(a - 1, 0), min(b + 1, R)
+        got = Deferred()
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # per thread: set it on this one
+            res = certify(g[lo:hi], None, got, star=star, c1=c1, conoidal=conoidal, reduce=reduce,
+                          star_rows=(a - lo, b - lo))
+        return a, b, lo, got, res
+
+    out_star = None if (reduce or not star) else np.empty((R, C))
+    out_rows = None if (reduce or not c1) else np.empty((max(R - 2, 0), C - 1))
+    out_cols = None if (reduce or not c1) else np.empty((R - 1, max(C - 2, 0)))
+    out_con = np.empty(R - 1) if conoidal else None
+    top_star = top_c1 = 0.0
+    for a, b, lo, got, res in map_ordered(band, row_bands(R, 4 * C, check, halo=1)):
+        _merge_deferred(bad, got, lo)
+        p1 = min(b, R - 1)  # the band's own patch rows: a .. p1 - 1
+        if reduce:
+            st, c1m, con = res
+            top_star = max(top_star, st) if star else top_star
+            top_c1 = max(top_c1, c1m) if c1 else top_c1
+        else:
+            st, c1r, c1c, con = res
+            if out_star is not None:
+                out_star[a:b] = st[a - lo : b - lo]
+            if out_rows is not None and out_cols is not None:
+                e0, e1 = max(a, 1), min(b, R - 1)  # edge rows between patch rows e - 1 and e
+                if e1 > e0:
+                    out_rows[e0 - 1 : e1 - 1] = c1r[e0 - lo - 1 : e1 - lo - 1]
+                out_cols[a:p1] = c1c[a - lo : p1 - lo]
+        if out_con is not None and con is not None:
+            out_con[a:p1] = con[a - lo : p1 - lo]
+    if reduce:
+        return (top_star if star else None), (top_c1 if c1 else None), out_con
+    return out_star, out_rows, out_cols, out_con
+
+
+def _column_strips(g: np.ndarray, check: Check) -> np.ndarray:
+    """:func:`column_strip_defects` in its blocks of columns, on the threads of :mod:`._threads` (the same bits)."""
+    R, C = g.shape[:2]
+    out = np.empty(C - 1)
+
+    def block(j):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # per thread: set it on this one
+            return j, column_strip_defects(g[:, j[0] : j[1] + 1], None)
+
+    for (j0, j1), d in map_ordered(block, row_chunks(C - 1, R, check)):
+        out[j0:j1] = d
+    return out
+
+
 def _certificates(f: np.ndarray, check: Check, *, magnitude: float, star: bool = False, c1: bool = False,
                   conoidal: bool = False, reduce: bool = False, name: str = "net"):
     """star (M, N), (c1 along rows, c1 along cols), (conoidal rows, cols) of a validated net; errors in order.
 
-    One pass over the rows computes what is asked for (see :mod:`._certify`);
-    the conoidal strips between columns take a second pass over blocks of
-    columns.  The first failure is raised after the pass: a zero-length edge,
-    then a star with collinear edges, then a point without tangent plane.
-    ``magnitude``: the net's largest |coordinate|.  With ``reduce`` the star
-    and C1 results are their maxima.
+    One pass over bands of rows computes what is asked for (see :mod:`._certify`
+    and :func:`_certify_bands`); the conoidal strips between columns take a
+    second pass over blocks of columns.  Both run on the threads of
+    :mod:`._threads`.  The first failure is raised after the pass: a
+    zero-length edge, then a star with collinear edges, then a point without
+    tangent plane.  ``magnitude``: the net's largest |coordinate|.  With
+    ``reduce`` the star and C1 results are their maxima.
     """
     m = magnitude
     g = _dimensionless(f, m)
@@ -153,12 +235,12 @@ def _certificates(f: np.ndarray, check: Check, *, magnitude: float, star: bool =
         m = _magnitude(g)
     bad = Deferred()
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        res = certify(g, check, bad, star=star, c1=c1, conoidal=conoidal, reduce=reduce)
+        res = _certify_bands(g, check, bad, star=star, c1=c1, conoidal=conoidal, reduce=reduce)
         _zero_edges(g, bad.shortest, m, name)
         if bad.collinear is not None:
             i, j = bad.collinear
             raise DegenerateError(f"{name}: vertex star at index (i, j) = ({i}, {j}) has collinear edges")
-        conc = column_strip_defects(g, check) if conoidal else None
+        conc = _column_strips(g, check) if conoidal else None
     if bad.singular_rows is not None:
         i, j, t = bad.singular_rows
         raise DegenerateError(
@@ -812,7 +894,6 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     scale = _power_of_two(f, g)
     gm = m if g is f else _magnitude(g)
     parallel = None
-    scratch: _PanelScratch | None = None
     c = out["corners"]
     # a point as one item: the copies below run along whole rows.  f10, f11 (corners 1, 2) are f[i+1, j], f[i+1, j+1],
     # 48 contiguous bytes of the net: one item of two points (numpy's copy costs about the same per item of any size)
@@ -821,21 +902,28 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     cv, fv = c.view(point)[..., 0], f.view(point)[..., 0]
     c12 = np.ndarray((M - 1, N - 1), pair, buffer=c, offset=24, strides=c.strides[:2])
     f12 = np.ndarray((M, N - 1), pair, buffer=f, strides=(f.strides[0], 24))
-    # an eighth of the rows of the other steps: a patch keeps about 50 planes of scratch alive here (a few MB per
-    # chunk of 8k patches, reused chunk after chunk); 8k ran 25-40 % faster than 11k-16k (out of cache) and 10-20 %
-    # faster than 4k-5k (the numpy calls per chunk, a few hundred, then weigh)
-    for i0, i1 in row_chunks(M - 1, 8 * N, check):
+    scratches: dict[tuple[int, int], _PanelScratch] = {}  # per thread and chunk size (the last chunk may be shorter)
+
+    def chunk(rows_range):
+        i0, i1 = rows_range
         cv[i0:i1, :, 0] = fv[i0:i1, : N - 1]
         c12[i0:i1] = f12[i0 + 1 : i1 + 1]
         cv[i0:i1, :, 3] = fv[i0:i1, 1:]
         # a zero-length edge is the first error, raised before any measure of its chunk is computed
-        r = i1 - i0
-        if scratch is None or scratch.shape != (r, N):
-            scratch = _PanelScratch(r, N)  # one block per chunk size: the last chunk may be shorter
+        key = (threading.get_ident(), i1 - i0)
+        scratch = scratches.get(key)
+        if scratch is None:
+            scratch = scratches[key] = _PanelScratch(i1 - i0, N)
         rows = scratch.g
         np.copyto(rows, np.moveaxis(g[i0 : i1 + 1], -1, 0))
-        par = _panel_chunk(rows, out, slice(i0 * (N - 1), i1 * (N - 1)), i0,
-                           lambda sh: _zero_edges(g, sh, gm, "net"), scratch)
+        return _panel_chunk(rows, out, slice(i0 * (N - 1), i1 * (N - 1)), i0,
+                            lambda sh: _zero_edges(g, sh, gm, "net"), scratch)
+
+    # an eighth of the rows of the other steps: a patch keeps about 50 planes of scratch alive here (a few MB per
+    # chunk of 8k patches, reused chunk after chunk on each thread); 8k ran 25-40 % faster than 11k-16k (out of
+    # cache) and 10-20 % faster than 4k-5k (the numpy calls per chunk, a few hundred, then weigh).  The chunks run on
+    # the threads of ._threads, each writing its own rows of the table; the first failure in row order is raised
+    for par in map_ordered(chunk, row_chunks(M - 1, 8 * N, check)):
         if parallel is None:
             parallel = par
     if parallel is not None:

@@ -1,0 +1,184 @@
+"""The kernel's chunked passes on threads: every thread count gives the same bits, the first failure in row order,
+and a raising ``check()`` stops the work with no thread still running it."""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from nodes.geometry import (
+    _threads,
+    _vec,
+    analysis,
+    bilinear_mesh,
+    c1_defect,
+    conoidal_defect,
+    lelievre,
+    panel_table,
+    patch_area,
+    smoothness,
+    smoothness_fields,
+    star_planarity,
+    surface,
+    thomsen_type1,
+)
+from nodes.geometry.errors import DegenerateError
+
+STEPS = {
+    "smoothness": smoothness,
+    "fields": smoothness_fields,
+    "star": star_planarity,
+    "conoidal": conoidal_defect,
+    "c1": c1_defect,
+    "panels": panel_table,
+    "area": patch_area,
+    "mesh": lambda f: bilinear_mesh(f, 3),
+}
+
+
+def _equal(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray):
+        return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
+    return a == b
+
+
+def _with_threads(monkeypatch, n: int, step, f):
+    monkeypatch.setenv(_threads.THREADS_ENV, str(n))
+    return step(f)
+
+
+def _random_nets():
+    rng = np.random.default_rng(23)
+    smooth = lelievre(thomsen_type1(0.6, u_count=61, v_count=47))
+    yield "smooth", smooth
+    yield "rough", smooth + 1e-4 * rng.standard_normal(smooth.shape)
+    i, j = np.meshgrid(np.arange(53.0), np.arange(38.0), indexing="ij")
+    yield "random", np.stack([i, j, np.zeros_like(i)], axis=-1) + 0.3 * rng.standard_normal((53, 38, 3))
+
+
+@pytest.mark.parametrize("chunk", [64, 700, 1 << 16])
+def test_every_thread_count_gives_the_same_bits(monkeypatch, chunk):
+    """Small chunks: many bands and chunks in flight on 2 and 3 threads, against everything on the calling thread."""
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", chunk)
+    for name, f in _random_nets():
+        for key, step in STEPS.items():
+            one = _with_threads(monkeypatch, 1, step, f)
+            for n in (2, 3):
+                assert _equal(_with_threads(monkeypatch, n, step, f), one), (name, key, n)
+
+
+def test_the_work_does_run_on_the_pool(monkeypatch):
+    """With two threads the bands and chunks are computed on the pool's threads (the equality above is not vacuous)."""
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 256)
+    seen: set[str] = set()
+    real = analysis.certify
+
+    def spy(*args, **kwargs):
+        seen.add(threading.current_thread().name)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(analysis, "certify", spy)
+    _with_threads(monkeypatch, 2, smoothness, lelievre(thomsen_type1(0.6, u_count=40, v_count=30)))
+    assert seen and all(s.startswith("hyparflow-chunks") for s in seen)
+
+
+def test_bands_hold_every_row_once():
+    """The bands of the certificates (one row of halo) cover the rows in order, each band whole chunks."""
+    for n_rows, length in ((1, 8), (17, 1 << 15), (2000, 8000), (37, 5000)):
+        bands = list(_vec.row_bands(n_rows, length, halo=1))
+        assert bands[0][0] == 0 and bands[-1][1] == n_rows
+        assert all(b[1] == c[0] and b[0] < b[1] for b, c in zip(bands, bands[1:]))
+        step = _vec.BAND_CHUNKS * _vec.chunk_rows(length)
+        assert all(b - a + 1 == step for a, b in bands[1:-1])  # with the row before: whole chunks
+
+
+def _zero_edge_net():
+    f = lelievre(thomsen_type1(0.6, u_count=60, v_count=40))
+    f[47, 11] = f[47, 12]  # a zero-length edge in a late chunk
+    f[51, 3] = f[51, 4]  # and a later one
+    return f
+
+
+@pytest.mark.parametrize("step", [smoothness, panel_table, lambda f: bilinear_mesh(f, 2)])
+def test_the_first_failure_in_row_order_reaches_the_caller(monkeypatch, step):
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 128)
+    messages = []
+    for n in (1, 2):
+        monkeypatch.setenv(_threads.THREADS_ENV, str(n))
+        with pytest.raises(DegenerateError) as e:
+            step(_zero_edge_net())
+        messages.append(str(e.value))
+    assert messages[0] == messages[1] and "(47, 11)" in messages[0]
+
+
+def test_the_first_collinear_star_of_all_bands_is_named(monkeypatch):
+    """Two stars with collinear edges in different bands: the first is named on any number of threads."""
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 128)
+    i, j = np.meshgrid(np.arange(40.0), np.arange(12.0), indexing="ij")
+    f = np.stack([i, j, 0.125 * i * j], axis=-1)  # exact in binary: the folded edges below are exactly collinear
+    for a, b in ((33, 5), (21, 7)):  # the edges across fold onto the row's line
+        f[a - 1, b] = f[a, b] + 0.5 * (f[a, b - 1] - f[a, b])
+        f[a + 1, b] = f[a, b] + 0.5 * (f[a, b + 1] - f[a, b])
+    messages = []
+    for n in (1, 2):
+        monkeypatch.setenv(_threads.THREADS_ENV, str(n))
+        with pytest.raises(DegenerateError, match="collinear") as e:
+            star_planarity(f)
+        messages.append(str(e.value))
+    assert messages[0] == messages[1] and "(21, 7)" in messages[0]
+
+
+class Stop(Exception):
+    pass
+
+
+@pytest.mark.parametrize("which", ["smoothness", "panels", "mesh"])
+def test_a_check_raising_midway_stops_every_thread(monkeypatch, which):
+    """The check raises on its 4th call: the error reaches the caller, and by then no chunk is still being computed
+    on any thread (none starts afterwards either)."""
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 256)
+    monkeypatch.setenv(_threads.THREADS_ENV, "2")
+    running = {"now": 0, "after": 0}
+    done = threading.Event()
+    lock = threading.Lock()
+
+    def counted(real):
+        def inner(*args, **kwargs):
+            with lock:
+                running["now"] += 1
+                running["after"] += done.is_set()
+            try:
+                return real(*args, **kwargs)
+            finally:
+                with lock:
+                    running["now"] -= 1
+        return inner
+
+    mod, attr = {"smoothness": (analysis, "certify"), "panels": (analysis, "_panel_chunk"),
+                 "mesh": (surface, "_lerp_rows")}[which]
+    monkeypatch.setattr(mod, attr, counted(getattr(mod, attr)))
+    calls = {"n": 0}
+
+    def check():
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise Stop
+
+    f = lelievre(thomsen_type1(0.6, u_count=80, v_count=50))
+    step = {"smoothness": lambda: smoothness(f, check=check), "panels": lambda: panel_table(f, check=check),
+            "mesh": lambda: bilinear_mesh(f, 4, check=check)}[which]
+    with pytest.raises(Stop):
+        step()
+    done.set()
+    with lock:
+        assert running["now"] == 0
+    assert calls["n"] == 4
+    import time
+
+    time.sleep(0.05)
+    assert running["after"] == 0
