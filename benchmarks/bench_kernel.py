@@ -54,7 +54,12 @@ numpy calls per element than they gain).  ``panel_table_vs_write`` reads
 the same way against ``panel_table_floor_vs_write``.
 
 Each is the best of ``--repeats`` runs (after a warm-up), interleaved with its
-baseline so that both see the same machine load.  Peak memory: about 1.5 GB
+baseline so that both see the same machine load.  The kernel lines give the
+shipped default (the chunked passes on the threads of
+``nodes.geometry._threads``, ``threads=``) and, beside it in the same
+interleaved runs, ``one_thread``: the same call with ``HYPARFLOW_THREADS=1``
+set around it.  ``bilinear_mesh_studio_ms``: a re-evaluated mesh of the
+studio's slider size (157k vertices), in milliseconds.  Peak memory: about 1.5 GB
 (the 2000 x 2000 net and its temporaries; the 500 x 500 mesh at k = 8).
 
 Run:  .venv/bin/python benchmarks/bench_kernel.py [--repeats 3] [--only NAME]
@@ -75,6 +80,7 @@ from nodes.geometry import (
     smoothness,
     thomsen_type1,
 )
+from nodes.geometry._threads import THREADS_ENV, thread_count
 
 
 def load() -> str:
@@ -103,10 +109,45 @@ def best_pair(work, baseline, repeats: int) -> tuple[float, float]:
     return min(tw), min(tb)
 
 
-def report(name: str, tw: float, tb: float, goal: float, limit: str = "write") -> None:
+def report(name: str, tw: float, tb: float, goal: float, limit: str = "write", t1: float | None = None) -> None:
     r = tw / tb
-    print(f"{name}={r:.2f} seconds={tw:.4f} {limit}_seconds={tb:.4f} goal<={goal:g} "
-          f"{'met' if r <= goal else 'MISSED'} {load()}", flush=True)
+    one = "" if t1 is None else f" one_thread={t1 / tb:.2f} one_thread_seconds={t1:.4f}"
+    print(f"{name}={r:.2f} seconds={tw:.4f}{one} {limit}_seconds={tb:.4f} goal<={goal:g} "
+          f"{'met' if r <= goal else 'MISSED'} threads={thread_count()} {load()}", flush=True)
+
+
+def one_thread(work):
+    """``work`` with ``HYPARFLOW_THREADS=1`` set around the call: everything on the calling thread."""
+    def go():
+        old = os.environ.get(THREADS_ENV)
+        os.environ[THREADS_ENV] = "1"
+        try:
+            return work()
+        finally:
+            if old is None:
+                del os.environ[THREADS_ENV]
+            else:
+                os.environ[THREADS_ENV] = old
+    return go
+
+
+def best_three(work, baseline, repeats: int) -> tuple[float, float, float]:
+    """Best-of-``repeats`` seconds of ``work`` (the shipped thread count), ``baseline`` and ``work`` on one thread,
+    run alternately so that all three see the same machine load."""
+    single = one_thread(work)
+    for fn in (work, baseline, single):  # warm-up
+        out = fn()
+        del out
+    times: list[list[float]] = [[], [], []]
+    for _ in range(repeats):
+        for k, fn in enumerate((work, baseline, single)):
+            gc.collect()
+            t = time.perf_counter()
+            out = fn()
+            times[k].append(time.perf_counter() - t)
+            del out
+    tw, tb, t1 = (min(t) for t in times)
+    return tw, tb, t1
 
 
 def write_limit(*specs):
@@ -152,8 +193,8 @@ PANEL_PASSES = 193
 
 def bench_lelievre(repeats: int, M: int = 2000) -> None:
     n = thomsen_type1(0.6, u_count=M, v_count=M)
-    tw, tb = best_pair(lambda: lelievre(n), write_limit(((M, M, 3), np.float64)), repeats)
-    report("lelievre_vs_write", tw, tb, 2.0)
+    tw, tb, t1 = best_three(lambda: lelievre(n), write_limit(((M, M, 3), np.float64)), repeats)
+    report("lelievre_vs_write", tw, tb, 2.0, t1=t1)
 
 
 def bench_smoothness(repeats: int, M: int = 2000) -> None:
@@ -161,8 +202,8 @@ def bench_smoothness(repeats: int, M: int = 2000) -> None:
     specs = [((M, M), np.float64), ((M - 1,), np.float64), ((M - 1,), np.float64),
              ((M - 2, M - 1), np.float64), ((M - 1, M - 2), np.float64)]
     write = write_limit(*specs)
-    tw, tb = best_pair(lambda: smoothness(f), write, repeats)
-    report("smoothness_vs_write", tw, tb, 20.0)
+    tw, tb, t1 = best_three(lambda: smoothness(f), write, repeats)
+    report("smoothness_vs_write", tw, tb, 20.0, t1=t1)
     tf, tb = best_pair(arithmetic_floor(SMOOTHNESS_PASSES, M * M), write, repeats)
     floor = tf / tb
     print(f"smoothness_floor_vs_write={floor:.2f} ({SMOOTHNESS_PASSES} numpy passes per vertex) {load()}", flush=True)
@@ -204,22 +245,31 @@ def bench_bilinear_mesh(repeats: int, M: int = 500, k: int = 8) -> None:
     V, T = R * R, 2 * (R - 1) * (R - 1)
     tri_dtype = bilinear_mesh(f[:3, :3], k)[1].dtype
     specs = [((V, 3), np.float64), ((V, 3), np.float64), ((T, 3), tri_dtype)]
-    tw, tb = best_pair(lambda: bilinear_mesh(f, k), write_limit(*specs), repeats)
-    report("bilinear_mesh_vs_write", tw, tb, 3.0)
+    tw, tb, t1 = best_three(lambda: bilinear_mesh(f, k), write_limit(*specs), repeats)
+    report("bilinear_mesh_vs_write", tw, tb, 3.0, t1=t1)
     # a re-evaluation (a slider step in the studio, the next variant of a sweep): the mesh before it is
     # still held (by the evaluator's cache, the preview), so the triangle index of its grid is shared
     held = bilinear_mesh(f, k)[1]
-    tw, tb = best_pair(lambda: bilinear_mesh(f, k), write_limit(*specs), repeats)
+    tw, tb, t1 = best_three(lambda: bilinear_mesh(f, k), write_limit(*specs), repeats)
     assert bilinear_mesh(f, k)[1] is held
     del held
-    report("bilinear_mesh_reeval_vs_write", tw, tb, 3.0)
+    report("bilinear_mesh_reeval_vs_write", tw, tb, 3.0, t1=t1)
+    # the studio's slider frame: a re-evaluated mesh of about 157k vertices (a 67 x 67 net at k = 6, 397 x 397)
+    fs, ks = lelievre(thomsen_type1(0.6, u_count=67, v_count=67)), 6
+    Vs = (66 * ks + 1) ** 2
+    held = bilinear_mesh(fs, ks)[1]
+    tw, tb, t1 = best_three(lambda: bilinear_mesh(fs, ks), write_limit(((Vs, 3), np.float64), ((Vs, 3), np.float64)),
+                            max(repeats, 10))
+    del held
+    print(f"bilinear_mesh_studio_ms={1e3 * tw:.2f} one_thread_ms={1e3 * t1:.2f} write_ms={1e3 * tb:.2f} "
+          f"({Vs} vertices, re-evaluated) threads={thread_count()} {load()}", flush=True)
 
 
 def bench_panel_table(repeats: int, M: int = 500) -> None:
     f = lelievre(thomsen_type1(0.6, u_count=M, v_count=M))
     specs = [(((M - 1) ** 2,) + a.shape[1:], a.dtype) for a in panel_table(f[:3, :3]).values()]  # 4 patches
-    tw, tb = best_pair(lambda: panel_table(f), write_limit(*specs), repeats)
-    report("panel_table_vs_write", tw, tb, 10.0)
+    tw, tb, t1 = best_three(lambda: panel_table(f), write_limit(*specs), repeats)
+    report("panel_table_vs_write", tw, tb, 10.0, t1=t1)
     tf, tb = best_pair(arithmetic_floor(PANEL_PASSES, (M - 1) ** 2), write_limit(*specs), repeats)
     print(f"panel_table_floor_vs_write={tf / tb:.2f} ({PANEL_PASSES} numpy passes per patch) {load()}", flush=True)
     print(f"panel_table_vs_floor={tw / tf:.2f} (the kernel against its {PANEL_PASSES} unavoidable passes) {load()}",

@@ -17,13 +17,14 @@ A chunk's temporaries (a few MB) are freed at its end and asked for again
 by the next one.  glibc's malloc, left to itself, hands such memory back to
 the system as soon as about twice the largest block freed lies unused at
 the top of the heap, and every page of the next chunk is then a fresh page
-fault (about 4 us per 4 kB page: 0.1-0.4 s of a 2000 x 2000 ``smoothness``
-of about 1 s, 20k-110k faults a call).  So on glibc the kernel, when first
-imported, keeps up to :data:`KEEP_FREED` bytes of freed heap and serves
-blocks below :data:`MMAP_ABOVE` from the heap (:func:`keep_freed_pages`; the
-latter is what glibc's own adaptive threshold reaches after the first large
-free); a process started with ``MALLOC_TRIM_THRESHOLD_``,
-``MALLOC_MMAP_THRESHOLD_`` or ``GLIBC_TUNABLES`` keeps its own settings.
+fault (about 4 us per 4 kB page: 0.1-0.4 s of system time in a 2000 x 2000
+``smoothness`` of about 1 s, 20k-110k faults a call, with the number
+depending on what ran before).  So on glibc the kernel, when first imported,
+keeps up to :data:`KEEP_FREED` bytes of freed heap and serves blocks below
+:data:`MMAP_ABOVE` from the heap, larger ones (results) from their own
+mappings, returned when freed (:func:`keep_freed_pages`); a process started
+with ``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_MMAP_THRESHOLD_`` or
+``GLIBC_TUNABLES`` keeps its own settings.
 
 Chunks, or bands of chunks (:func:`row_bands`), are the items the
 threads of :mod:`._threads` share: ``check()`` is then called on the calling
@@ -68,8 +69,9 @@ a millisecond or so of work.  Tests shrink it to check that chunking does not ch
 
 KEEP_FREED = 64 << 20
 """Bytes of freed heap glibc keeps mapped (``M_TRIM_THRESHOLD``): the chunk temporaries of both threads, many times."""
-MMAP_ABOVE = 32 << 20
-"""Blocks from this size on get their own mapping, returned when freed (``M_MMAP_THRESHOLD``): results, not scratch."""
+MMAP_ABOVE = 4 << 20
+"""Blocks from this size on get their own mapping, returned when freed (``M_MMAP_THRESHOLD``): results, not scratch
+(and on their own mapping numpy's large arrays get huge pages, which keeps writing fresh results as fast as before)."""
 
 
 def keep_freed_pages() -> bool:

@@ -21,6 +21,14 @@ The certificates are
 
 Every function accepts an (M, N, 3) array or an
 :class:`~nodes.geometry.types.AffineMinimalNet`.
+
+The certificates run over bands of rows and :func:`panel_table` over chunks
+of rows, on the threads of :mod:`nodes.geometry._threads`
+(``HYPARFLOW_THREADS``); the bands and chunks depend on the net's shape only,
+so every thread count gives the same bits, and the first failure in row
+order is the one raised.  ``check()`` is called on the calling thread as each
+band or chunk is handed out; when it raises, the work in flight is waited
+for and nothing more starts.
 """
 from __future__ import annotations
 

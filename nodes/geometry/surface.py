@@ -1,4 +1,11 @@
-"""The patchwork as a surface: triangle meshes of the hyperbolic paraboloids, and their rulings."""
+"""The patchwork as a surface: triangle meshes of the hyperbolic paraboloids, and their rulings.
+
+:func:`bilinear_mesh` builds its vertex and normal grids and its triangle
+index in chunks of rows on the threads of :mod:`nodes.geometry._threads`
+(``HYPARFLOW_THREADS``), each thread with its own scratch; every chunk
+writes its own rows with the same arithmetic, so any thread count gives the
+same mesh bit for bit.
+"""
 from __future__ import annotations
 
 import threading
