@@ -182,3 +182,43 @@ def test_a_check_raising_midway_stops_every_thread(monkeypatch, which):
 
     time.sleep(0.05)
     assert running["after"] == 0
+
+
+def test_the_allocator_setting_is_made_once_and_yields_to_the_environment():
+    """On glibc the kernel keeps freed chunk memory (see nodes.geometry._vec); a process that sets glibc's malloc
+    variables itself keeps them (the kernel then reports it left them alone)."""
+    import os
+    import platform
+    import subprocess
+    import sys
+
+    code = "from nodes.geometry import _vec; print(_vec.KEEPS_FREED_PAGES)"
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_", "GLIBC_TUNABLES")}
+    plain = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    own = subprocess.run([sys.executable, "-c", code], env={**env, "MALLOC_TRIM_THRESHOLD_": "1000000"},
+                         capture_output=True, text=True, check=True)
+    assert own.stdout.strip() == "False"
+    if sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc":
+        assert plain.stdout.strip() == "True"
+
+
+def test_a_forked_child_makes_its_own_pool():
+    """The pool's threads are not in a forked child: its chunked work runs on a pool of its own, not on the copied
+    object of the parent's (which would never run it)."""
+    import subprocess
+    import sys
+
+    code = """if True:
+        import os
+        os.environ["HYPARFLOW_THREADS"] = "2"
+        from nodes.geometry import lelievre, smoothness, thomsen_type1
+        f = lelievre(thomsen_type1(0.6, u_count=300, v_count=300))
+        a = smoothness(f)  # the parent's pool now exists
+        pid = os.fork()
+        if pid == 0:
+            os._exit(0 if smoothness(f) == a else 3)
+        print(os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]))
+    """
+    got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert got.stdout.strip() == "0"
