@@ -21,8 +21,8 @@ fault (about 4 us per 4 kB page: 0.1-0.4 s of system time in a 2000 x 2000
 ``smoothness`` of about 1 s, 20k-110k faults a call, with the number
 depending on what ran before).  So on glibc the kernel, when first imported,
 keeps up to :data:`KEEP_FREED` bytes of freed heap and serves blocks below
-:data:`MMAP_ABOVE` from the heap, larger ones (results) from their own
-mappings, returned when freed (:func:`keep_freed_pages`); a process started
+:data:`MMAP_ABOVE` from the heap, larger ones from their own mappings,
+returned when freed (:func:`keep_freed_pages`); a process started
 with ``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_MMAP_THRESHOLD_`` or
 ``GLIBC_TUNABLES`` keeps its own settings.
 
@@ -70,9 +70,9 @@ a millisecond or so of work.  Tests shrink it to check that chunking does not ch
 
 KEEP_FREED = 64 << 20
 """Bytes of freed heap glibc keeps mapped (``M_TRIM_THRESHOLD``): the chunk temporaries of both threads, many times."""
-MMAP_ABOVE = 4 << 20
-"""Blocks from this size on get their own mapping, returned when freed (``M_MMAP_THRESHOLD``): results, not scratch
-(and on their own mapping numpy's large arrays get huge pages, which keeps writing fresh results as fast as before)."""
+MMAP_ABOVE = 32 << 20
+"""Blocks from this size on get their own mapping, returned when freed (``M_MMAP_THRESHOLD``): the largest value
+glibc's own adaptive threshold reaches, fixed from the start (results below it reuse the heap's pages too)."""
 
 
 def keep_freed_pages() -> bool:
