@@ -1,19 +1,10 @@
-"""The patchwork as a surface: triangle meshes of the hyperbolic paraboloids, and their rulings.
-
-:func:`bilinear_mesh` builds its vertex and normal grids and its triangle
-index in chunks of rows on the threads of :mod:`nodes.geometry._threads`
-(``HYPARFLOW_THREADS``), each thread with its own scratch; every chunk
-writes its own rows with the same arithmetic, so any thread count gives the
-same mesh bit for bit.
-"""
+"""The patchwork as a surface: triangle meshes of the hyperbolic paraboloids, and their rulings."""
 from __future__ import annotations
 
-import threading
 import weakref
 
 import numpy as np
 
-from ._threads import map_ordered
 from ._vec import Check, chunk_rows, planes, row_chunks, scross, sdot
 from .analysis import _check_edges, _magnitude, _net, _zero_edges
 from .errors import DegenerateError, ShapeError, as_integer
@@ -67,20 +58,6 @@ def _lerp_rows(c0: np.ndarray, d: np.ndarray, c1: np.ndarray, k: int, out: np.nd
     return out
 
 
-class _Scratch:
-    """Buffers of one shape per thread (``make()`` builds a set), reused chunk after chunk by that thread."""
-
-    def __init__(self, make):
-        self._make, self._sets = make, {}
-
-    def get(self):
-        key = threading.get_ident()
-        got = self._sets.get(key)
-        if got is None:
-            got = self._sets[key] = self._make()
-        return got
-
-
 def _interleaved(c: np.ndarray, out: np.ndarray) -> np.ndarray:
     """out (..., 3): the component planes c (3, ...) point by point (three strided copies)."""
     for i in range(3):
@@ -108,12 +85,11 @@ def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None,
     dt = fp[:, :, 1:] - fp[:, :, :-1]  # along the rows, once
     t = _row_factors(k, f.shape[1] - 1)
     per = chunk_rows(3 * C)
+    E = np.empty((3, per + 1, C))
+    Ei = np.empty((per + 1, C, 3))
+    d = np.empty((per, 1, C * 3))
     s = (np.arange(k) / k)[None, :, None]
-    scratch = _Scratch(lambda: (np.empty((3, per + 1, C)), np.empty((per + 1, C, 3)), np.empty((per, 1, C * 3))))
-
-    def chunk(rows):
-        i0, i1 = rows
-        E, Ei, d = scratch.get()
+    for i0, i1 in row_chunks(M - 1, 3 * C, check):
         n = i1 - i0
         e = _lerp_rows(fp[:, i0 : i1 + 1, :-1], dt[:, i0 : i1 + 1], fp[:, i0 : i1 + 1, -1], k, E[:, : n + 1], t)
         ei = _interleaved(e, Ei[: n + 1]).reshape(n + 1, 1, C * 3)
@@ -123,9 +99,6 @@ def _vertex_grid(f: np.ndarray, k: int, out: np.ndarray, check: Check = None,
         blk += ei[:n]
         if i1 == M - 1:  # the grid's last row is the net's last row, along it
             out[-1] = Ei[n]
-
-    for _ in map_ordered(chunk, row_chunks(M - 1, 3 * C, check)):
-        pass
     return out
 
 
@@ -158,12 +131,11 @@ def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = Non
     t = _row_factors(k, N00.shape[2])
     row = 3 * k * C  # a patch row of normals; patch rows per chunk
     per = chunk_rows(row)
-    scratch = _Scratch(lambda: (np.empty((3, per, C)), np.empty((3, per, C)), np.empty((per, C, 3)),
-                                np.empty((per, C, 3)), np.empty((per * k + 1, C, 3)), np.empty((per * k + 1, C))))
-
-    def chunk(rows_range) -> int:
-        i0, i1 = rows_range
-        E0, D, E0i, Di, sq, ln = scratch.get()
+    E0, D = np.empty((3, per, C)), np.empty((3, per, C))
+    E0i, Di = np.empty((per, C, 3)), np.empty((per, C, 3))
+    sq = np.empty((per * k + 1, C, 3))
+    ln = np.empty((per * k + 1, C))
+    for i0, i1 in row_chunks(P, row, check):
         n = i1 - i0
         e0 = _lerp_rows(N00[:, i0:i1], dE[:, i0:i1], N01[:, i0:i1, -1], k, E0[:, :n], t)  # the side s = 0
         dd = _lerp_rows(A0[:, i0:i1], dD[:, i0:i1], A1[:, i0:i1, -1], k, D[:, :n], t)  # d/ds
@@ -178,21 +150,16 @@ def _normal_grid(N00, N10, N01, N11, k: int, out: np.ndarray, check: Check = Non
         np.multiply(g, g, out=q)
         np.add(q[..., 0], q[..., 1], out=l2)
         l2 += q[..., 2]
-        bad_at = -1
         if l2.min() <= tiny:
             bad = l2 <= tiny
-            a, b = np.argwhere(bad)[0]
-            bad_at = (i0 * k + int(a)) * C + int(b)
+            if first_bad < 0:
+                a, b = np.argwhere(bad)[0]
+                first_bad = (i0 * k + int(a)) * C + int(b)
             l2[bad] = 1.0
         np.sqrt(l2, out=l2)
         np.divide(1.0, l2, out=l2)
         for c in range(3):
             g[..., c] *= l2
-        return bad_at
-
-    for bad_at in map_ordered(chunk, row_chunks(P, row, check)):
-        if first_bad < 0:
-            first_bad = bad_at
     return first_bad
 
 
@@ -226,17 +193,12 @@ def _grid_triangles(R: int, C: int, check: Check = None) -> np.ndarray:
     if tri is not None:
         return tri
     dt = index_dtype(R * C)
-    rows_of = np.empty((R - 1, 6 * (C - 1)), dtype=dt)
+    tri = np.empty((R - 1, 6 * (C - 1)), dtype=dt)
     cols: np.ndarray = np.arange(C - 1, dtype=dt)[:, None]
     first = (cols + np.array([0, C, C + 1, 0, C + 1, 1], dtype=dt)).reshape(-1)  # (00, 10, 11), (00, 11, 01)
-
-    def chunk(rows):
-        r0, r1 = rows
-        np.add(first, (np.arange(r0, r1, dtype=dt) * C)[:, None], out=rows_of[r0:r1])
-
-    for _ in map_ordered(chunk, row_chunks(R - 1, 6 * (C - 1), check)):
-        pass
-    tri = rows_of.reshape(-1, 3)
+    for r0, r1 in row_chunks(R - 1, 6 * (C - 1), check):
+        np.add(first, (np.arange(r0, r1, dtype=dt) * C)[:, None], out=tri[r0:r1])
+    tri = tri.reshape(-1, 3)
     tri.flags.writeable = False
     _TRIANGLES[(R, C)] = tri
     if tri.nbytes <= _KEEP_BYTES:
