@@ -118,3 +118,26 @@ def test_int_rows_at_fixed_widths_and_squeezed_are_the_same_text(monkeypatch, bl
             assert int_rows("f", values, repeat=repeat, sep=sep) == expected.encode("ascii")
             blocks = list(_text.int_row_blocks("f", values, repeat=repeat, sep=sep))
             assert b"".join(blocks) == expected.encode("ascii") and all(b"\0" not in b for b in blocks)
+
+
+def _python_field(x: float) -> str:
+    """The reference text of a field: 17 significant digits, trailing zeros dropped, no exponent for e = 0."""
+    mant, exp = f"{x:.16e}".split("e")
+    mant = mant.rstrip("0")
+    mant += "0" if mant.endswith(".") else ""
+    return mant + ("" if int(exp) == 0 else f"e{'-' if int(exp) < 0 else '+'}{abs(int(exp)):02d}")
+
+
+def test_rows_of_python_fields_keep_every_field_and_line_end():
+    """Rows with a 3-digit exponent in a middle field are written by Python whole: a slow field after it in the same
+    row, and three 25-byte fields in one row, come out as Python's text (once a field overwrote the row's line, and
+    a full row did not fit the block's buffer)."""
+    x = -1.2345678901234567e-300
+    rows = np.array([[1.2020883448514721, -3e200, -1.5392848012903346e28],  # slow middle, slow last
+                     [x, x, x], [1.0, x, 2.0], [x, 3.0, -1e300], [-1e-300, 0.25, 1e-300], [0.1, 0.2, 0.3]])
+    for prefix in ("v", "vn"):
+        expected = "".join(prefix + "".join(" " + _python_field(float(y)) for y in r) + "\n" for r in rows)
+        assert float_rows(prefix, rows) == expected.encode("ascii")
+        assert float_rows(prefix, rows[::-1]) == "".join(reversed(expected.splitlines(True))).encode("ascii")
+    # negative control: the reference is not the shortest repr, which the fields are not
+    assert _python_field(0.1) != repr(0.1) and float(_python_field(0.1)) == 0.1

@@ -43,6 +43,7 @@ _GROUPS = _table([f"{k:04d}" for k in range(10000)]  # four digits
                  + [f"{k:04d}".rstrip("0") for k in range(10000)]  # four digits, trailing zeros dropped
                  + ["", "0"])  # nothing; the "0" of an all-zero fraction
 _NOTHING, _ZERO = 20000, 20001
+_ZERO_FRACTION = np.array([[_ZERO], [_NOTHING], [_NOTHING], [_NOTHING]])  # the groups of "0.0"
 _HEADS = _table([f" {'-' if neg else ''}{d}." for neg in (0, 1) for d in range(10)])  # " d." / " -d."
 _EXPONENTS = _table(["" if e == 0 else f"e{'-' if e < 0 else '+'}{abs(e):02d}" for e in range(-30, 31)])  # e + 30
 _LEADING = _table([str(k) if k else "" for k in range(10000)])  # the first digits of an integer: no leading zeros
@@ -132,15 +133,19 @@ def _fields(x: np.ndarray, out: np.ndarray) -> np.ndarray:
     short = np.flatnonzero(g[3] == 0)
     g[3] += 10000
     if short.size:
-        gs = g[:, short] - np.array([0, 0, 0, 10000])[:, None]
-        nz = gs != 0
-        last = np.where(nz[2], 2, np.where(nz[1], 1, np.where(nz[0], 0, -1)))
-        for c in range(3):
-            gs[c] += np.where(last == c, 10000, 0)
-            gs[c] = np.where(last < c, _NOTHING, gs[c])
-        gs[3] = _NOTHING
-        gs[0] = np.where(last < 0, _ZERO, gs[0])
-        g[:, short] = gs
+        gs = g[:, short]
+        if not gs[:3].any():  # nearly always: exact zeros (and values left for Python), "0.0"
+            g[:, short] = _ZERO_FRACTION
+        else:
+            gs[3] -= 10000
+            nz = gs != 0
+            last = np.where(nz[2], 2, np.where(nz[1], 1, np.where(nz[0], 0, -1)))
+            for c in range(3):
+                gs[c] += np.where(last == c, 10000, 0)
+                gs[c] = np.where(last < c, _NOTHING, gs[c])
+            gs[3] = _NOTHING
+            gs[0] = np.where(last < 0, _ZERO, gs[0])
+            g[:, short] = gs
     shape = out.shape[:-1]
     items = out.view(np.uint32)  # as 32-bit integers: numpy's gathers and strided copies of them are the fast ones
     d0 += (bits >> 63) & 10  # the sign: the heads of negative values come after those of positive ones
@@ -211,19 +216,33 @@ def float_row_blocks(prefix: str, values: np.ndarray):
         b[:, -2] = 0
         fields = b[:, h : h + k * _W].view(_V4).reshape(r1 - r0, k, 6)  # a view: every row's k fields
         flat = np.ascontiguousarray(v[r0:r1]).reshape(-1)
+        by_python: dict[int, bytes] = {}  # rows written whole by Python: their lines
         for i in _fields(flat, fields).tolist():
-            s = _slow(float(flat[i]))
             r, c = divmod(i, k)
+            if r in by_python:
+                continue
+            s = _slow(float(flat[i]))
             start = h + c * _W
             room = _W if c < k - 1 else _W + 1
-            if len(s) > room:  # a 3-digit exponent in a middle field: the row by Python
-                line = head + b"".join(_slow(float(y)) for y in flat[r * k : (r + 1) * k]) + b"\n"
-                b[r] = 0
-                b[r, : len(line)] = np.frombuffer(line, dtype=np.uint8)
+            if len(s) > room:  # a 3-digit exponent in a middle field: the row by Python (its other fields too)
+                by_python[r] = head + b"".join(_slow(float(y)) for y in flat[r * k : (r + 1) * k]) + b"\n"
                 continue
             b[r, start : start + room] = 0
             b[r, start : start + len(s)] = np.frombuffer(s, dtype=np.uint8)
-        yield b[b != 0].tobytes()
+        yield _squeezed(b, by_python)
+
+
+def _squeezed(b: np.ndarray, lines: dict[int, bytes]) -> bytes:
+    """The rows of ``b`` without their NULs, with ``lines[r]`` in place of row r."""
+    if not lines:
+        return b[b != 0].tobytes()
+    parts, at = [], 0
+    for r in sorted(lines):
+        rows = b[at:r]
+        parts += [rows[rows != 0].tobytes(), lines[r]]
+        at = r + 1
+    rows = b[at:]
+    return b"".join([*parts, rows[rows != 0].tobytes()])
 
 
 def int_rows(prefix: str, values: np.ndarray, *, repeat: int = 1, sep: str = "//") -> bytes:

@@ -17,6 +17,8 @@ import sys
 
 import numpy as np
 
+from nodes.geometry._threads import map_ordered
+
 from ._text import float_row_blocks, int_row_blocks
 
 __all__ = ["write_obj", "write_ply", "ply_index_type", "write_stl", "write_vtp", "written_back", "CHUNK_ROWS"]
@@ -108,7 +110,7 @@ def _signed(normals: np.ndarray, reverse: bool) -> np.ndarray:
 
 
 def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None,
-              *, comment: str = "", reverse: bool = False, check=None) -> None:
+              *, comment: str = "", reverse: bool = False, check=None, threads: int | None = None) -> None:
     """Write a Wavefront OBJ to a binary file: ``v`` lines, ``vn`` lines (if ``normals``) and 1-based ``f`` lines.
 
     Every coordinate is written exactly: reading the file back gives the same
@@ -118,6 +120,14 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     be triangles or quads ((F, 3) or (F, 4) vertex indices); with normals every
     corner is ``v//vn`` (normal k belongs to vertex k).  The text is ASCII but
     for the comment (UTF-8), with Unix line ends.
+
+    The text of each chunk of :data:`CHUNK_ROWS` rows is made on the shared
+    threads (:func:`nodes.geometry._threads.map_ordered`: ``threads``, by
+    default ``HYPARFLOW_THREADS`` or the CPUs; numpy's loops run without the
+    GIL) and written in order on the calling thread, which also calls
+    ``check()`` before each chunk; at most twice as many chunks as threads are
+    made ahead.  Every chunk's text is made by the same arithmetic whatever
+    the thread, so the file is byte for byte that of ``threads=1``.
 
     Examples
     --------
@@ -132,21 +142,33 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     """
     v = np.asarray(vertices, dtype=np.float64)
     faces = _indices(faces)
+    n = None if normals is None else np.asarray(normals, dtype=np.float64)
+    repeat = 2 if n is not None else 1
+    sections = [("v", len(v))] + ([("vn", len(n))] if n is not None else []) + [("f", len(faces))]
+
+    def parts():  # drawn on the calling thread, a few chunks ahead of the writing
+        for kind, count in sections:
+            for a, b in _chunks(count, check):
+                yield kind, a, b
+
+    def text(part: tuple[str, int, int]) -> tuple[bool, list[bytes]]:
+        kind, a, b = part
+        if kind == "v":
+            blocks = float_row_blocks("v", v[a:b])
+        elif kind == "vn":
+            blocks = float_row_blocks("vn", _signed(n[a:b], reverse))
+        else:
+            one_based = np.add(_turned(faces[a:b], reverse), 1, dtype=np.int64)  # 64-bit: no overflow at 2^31 - 1
+            blocks = int_row_blocks("f", one_based, repeat=repeat)
+        return a > 0, list(blocks)
+
     push = written_back(file)
     if comment:
         file.write("".join(f"# {line}\n" for line in comment.splitlines()).encode("utf-8"))
-    for a, b in _chunks(len(v), check, after=push):
-        for block in float_row_blocks("v", v[a:b]):
-            file.write(block)
-    if normals is not None:
-        n = np.asarray(normals, dtype=np.float64)
-        for a, b in _chunks(len(n), check, after=push):
-            for block in float_row_blocks("vn", _signed(n[a:b], reverse)):
-                file.write(block)
-    repeat = 2 if normals is not None else 1
-    for a, b in _chunks(len(faces), check, after=push):
-        one_based = np.add(_turned(faces[a:b], reverse), 1, dtype=np.int64)  # 64-bit: no overflow at 2^31 - 1
-        for block in int_row_blocks("f", one_based, repeat=repeat):
+    for later, blocks in map_ordered(text, parts(), threads=threads):
+        if later and push is not None:  # the chunks before it, on to the disk
+            push()
+        for block in blocks:
             file.write(block)
     if push is not None:
         push()
