@@ -5,10 +5,17 @@ Lines (``name=value``, then the figures behind it and the load average):
 * ``obj_mb_per_s``: :func:`~nodes.writers.mesh.write_obj` of the 65 x 65
   flagship's surface mesh (k = 8: 263k vertices with normals, 524k triangles),
   beside ``raw_write_mb_per_s``, the speed of writing the same bytes to the same
-  folder in one call.  Goal >= 200 MB/s.  Beside them ``obj_cpu_s``, the
-  process's CPU seconds of that best write, and ``obj_wall_vs_cpu``: near 1
-  the figure is the formatting's own speed; well above 1 the process waited
-  (a busy machine's other processes, or the disk).  ``obj_export_mb_per_s``:
+  folder in one call.  Goal >= 200 MB/s.  It is the shipped default: the
+  text made on ``threads`` threads (``HYPARFLOW_THREADS``, else the CPUs);
+  beside it, alternated with it in the same run, ``obj_1thread_mb_per_s``
+  (``threads=1``) and ``threads_vs_1``, the one-thread seconds over the
+  default's.  ``obj_cpu_s`` is the process's CPU seconds of the default's
+  best write and ``obj_cpu_vs_wall`` its CPU over wall seconds: up to the
+  number of threads when they ran at once, near 1 when they took turns (the
+  GIL, or a busy machine's other processes on the other CPUs).
+  ``obj_1thread_wall_vs_cpu``: near 1 the one-thread figure is the
+  formatting's own speed; well above 1 the process waited (other processes,
+  or the disk).  ``obj_mb_per_s_runs``: every run of both.  ``obj_export_mb_per_s``:
   the same file as ``export.mesh`` writes it (temporary file, ``fsync``,
   rename: what the user waits for, the disk included), beside
   ``raw_synced_mb_per_s``, the same bytes written and fsynced in one call
@@ -154,13 +161,16 @@ def bench_obj(tmp: Path, repeats: int) -> None:
     path = tmp / "bench.obj"
     raw = tmp / "raw.bin"
     dirty = _dirty_mb()
-    t_obj, c_obj, t_raw, t_export, t_synced = [], [], [], [], []
+    from nodes.geometry._threads import thread_count
+
+    t_obj, c_obj, t_one, c_one, t_raw, t_export, t_synced = [], [], [], [], [], [], []
     for _ in range(repeats):
-        t, c = time.perf_counter(), time.process_time()
-        with open(path, "wb") as fh:
-            write_obj(fh, vertices, triangles, normals)
-        t_obj.append(time.perf_counter() - t)
-        c_obj.append(time.process_time() - c)
+        for threads, walls, cpus in ((None, t_obj, c_obj), (1, t_one, c_one)):  # the shipped default, then one thread
+            t, c = time.perf_counter(), time.process_time()
+            with open(path, "wb") as fh:
+                write_obj(fh, vertices, triangles, normals, threads=threads)
+            walls.append(time.perf_counter() - t)
+            cpus.append(time.process_time() - c)
         data = path.read_bytes()
         t = time.perf_counter()
         with open(raw, "wb") as fh:
@@ -177,12 +187,16 @@ def bench_obj(tmp: Path, repeats: int) -> None:
         t_synced.append(time.perf_counter() - t)
         del data
     mb = path.stat().st_size / 1e6
-    best = int(np.argmin(t_obj))
+    best, one = int(np.argmin(t_obj)), int(np.argmin(t_one))
     obj, rw = mb / t_obj[best], mb / min(t_raw)
-    print(f"obj_mb_per_s={obj:.1f} raw_write_mb_per_s={rw:.0f} obj_vs_raw={t_obj[best] / min(t_raw):.1f} "
-          f"obj_cpu_s={c_obj[best]:.3f} obj_wall_vs_cpu={t_obj[best] / c_obj[best]:.2f} "
-          f"megabytes={mb:.1f} vertices={len(vertices)} goal>=200 {'met' if obj >= 200 else 'MISSED'} {load()}",
-          flush=True)
+    print(f"obj_mb_per_s={obj:.1f} threads={thread_count()} obj_1thread_mb_per_s={mb / t_one[one]:.1f} "
+          f"threads_vs_1={t_one[one] / t_obj[best]:.2f} raw_write_mb_per_s={rw:.0f} "
+          f"obj_vs_raw={t_obj[best] / min(t_raw):.1f} obj_cpu_s={c_obj[best]:.3f} "
+          f"obj_cpu_vs_wall={c_obj[best] / t_obj[best]:.2f} obj_1thread_cpu_s={c_one[one]:.3f} "
+          f"obj_1thread_wall_vs_cpu={t_one[one] / c_one[one]:.2f} megabytes={mb:.1f} vertices={len(vertices)} "
+          f"goal>=200 {'met' if obj >= 200 else 'MISSED'} {load()}", flush=True)
+    print(f"obj_mb_per_s_runs default={','.join(f'{mb / t:.0f}' for t in t_obj)} "
+          f"one_thread={','.join(f'{mb / t:.0f}' for t in t_one)} {load()}", flush=True)
     print(f"obj_export_mb_per_s={mb / min(t_export):.1f} raw_synced_mb_per_s={mb / min(t_synced):.0f} "
           f"dirty_mb_before={dirty} {load()}", flush=True)
     for p in (path, raw, tmp / "export.obj"):

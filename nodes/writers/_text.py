@@ -188,7 +188,7 @@ def format_floats(x: np.ndarray) -> np.ndarray:
     return out[:, 1:]  # without the separator
 
 
-_BLOCK = 2048  # rows formatted at a time: every temporary stays in the cache
+_BLOCK = 8192  # rows formatted at a time: the temporaries stay in the cache, numpy calls few
 
 
 def float_rows(prefix: str, values: np.ndarray) -> bytes:
