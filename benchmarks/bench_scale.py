@@ -15,7 +15,12 @@ Lines (``name=value``, then the figures behind it and the load average):
   GIL, or a busy machine's other processes on the other CPUs).
   ``obj_1thread_wall_vs_cpu``: near 1 the one-thread figure is the
   formatting's own speed; well above 1 the process waited (other processes,
-  or the disk).  ``obj_mb_per_s_runs``: every run of both.  ``obj_export_mb_per_s``:
+  or the disk).  ``obj_mb_per_s_runs``: every run of both.
+  ``obj_gil_share_estimate``: the share of each section's CPU seconds
+  (``v``, ``vn``, ``f`` lines) that holds the GIL, estimated as the fixed
+  cost of a block of rows (measured on blocks of one row) times the blocks:
+  at most 1 / (share + (1 - share) / 2) times faster on two threads, less
+  where a thread waits to be woken for the GIL.  ``obj_export_mb_per_s``:
   the same file as ``export.mesh`` writes it (temporary file, ``fsync``,
   rename: what the user waits for, the disk included), beside
   ``raw_synced_mb_per_s``, the same bytes written and fsynced in one call
@@ -154,6 +159,7 @@ def _dirty_mb() -> str:
 def bench_obj(tmp: Path, repeats: int) -> None:
     from nodes.export import write_file
     from nodes.geometry import bilinear_mesh, lelievre, thomsen_type1
+    from nodes.geometry._threads import thread_count
     from nodes.writers.mesh import write_obj
 
     f = lelievre(thomsen_type1(0.6, u_count=65, v_count=65))  # the flagship's ranges
@@ -161,8 +167,6 @@ def bench_obj(tmp: Path, repeats: int) -> None:
     path = tmp / "bench.obj"
     raw = tmp / "raw.bin"
     dirty = _dirty_mb()
-    from nodes.geometry._threads import thread_count
-
     t_obj, c_obj, t_one, c_one, t_raw, t_export, t_synced = [], [], [], [], [], [], []
     for _ in range(repeats):
         for threads, walls, cpus in ((None, t_obj, c_obj), (1, t_one, c_one)):  # the shipped default, then one thread
@@ -201,6 +205,40 @@ def bench_obj(tmp: Path, repeats: int) -> None:
           f"dirty_mb_before={dirty} {load()}", flush=True)
     for p in (path, raw, tmp / "export.obj"):
         p.unlink()
+    _obj_gil_share(vertices, normals, triangles, repeats)
+
+
+def _obj_gil_share(vertices, normals, triangles, repeats: int) -> None:
+    """The share of the .obj text's CPU seconds spent holding the GIL, estimated: each block of rows costs the same
+    Python and numpy-call overhead (under the GIL) whatever its size, so a block of one row (numpy's loops of fewer
+    than 500 values keep the GIL too) measures it; times the number of blocks, over the whole text's seconds."""
+    from nodes.writers import _text
+
+    sections = [("v", vertices, "float"), ("vn", normals, "float"), ("f", triangles + 1, "int")]
+    shares = []
+    for prefix, values, kind in sections:
+        make = (_text.float_row_blocks if kind == "float"
+                else lambda p, a: _text.int_row_blocks(p, a, repeat=2))
+        rows = _text._BLOCK if kind == "float" else 4 * _text._BLOCK // 3  # the blocks' rows, k = 3
+        one = values[:64:2]  # 32 rows: blocks of one row each
+        block_cpu, whole_cpu = [], []
+        for _ in range(max(repeats, 3)):
+            saved = _text._BLOCK
+            _text._BLOCK = 1
+            try:
+                c = time.process_time()
+                n_blocks = sum(1 for _ in make(prefix, one))
+                block_cpu.append((time.process_time() - c) / n_blocks)
+            finally:
+                _text._BLOCK = saved
+            c = time.process_time()
+            for _ in make(prefix, values):
+                pass
+            whole_cpu.append(time.process_time() - c)
+        blocks = -(-len(values) // rows)
+        shares.append(f"{prefix}={min(block_cpu) * blocks / min(whole_cpu):.0%}")
+    print(f"obj_gil_share_estimate {' '.join(shares)} block_rows={_text._BLOCK} (per-block overhead x blocks / CPU "
+          f"seconds of the section) {load()}", flush=True)
 
 
 # --------------------------------------------------------------------------- rhino

@@ -201,7 +201,8 @@ def float_rows(prefix: str, values: np.ndarray) -> bytes:
 
 
 def float_row_blocks(prefix: str, values: np.ndarray):
-    """:func:`float_rows` as the bytes of consecutive blocks of rows (to be written one after the other)."""
+    """:func:`float_rows` as consecutive blocks of rows (to be written one after the other), each a bytes-like
+    object: a fresh uint8 array (no copy into ``bytes``), or ``bytes`` where a row was written by Python."""
     v = np.asarray(values, dtype=np.float64)
     n, k = v.shape
     head = prefix.encode("ascii")
@@ -232,10 +233,10 @@ def float_row_blocks(prefix: str, values: np.ndarray):
         yield _squeezed(b, by_python)
 
 
-def _squeezed(b: np.ndarray, lines: dict[int, bytes]) -> bytes:
-    """The rows of ``b`` without their NULs, with ``lines[r]`` in place of row r."""
+def _squeezed(b: np.ndarray, lines: dict[int, bytes]):
+    """The rows of ``b`` without their NULs, with ``lines[r]`` in place of row r (a fresh uint8 array, or bytes)."""
     if not lines:
-        return b[b != 0].tobytes()
+        return b[b != 0]  # not copied once more into bytes: a file writes it as it is
     parts, at = [], 0
     for r in sorted(lines):
         rows = b[at:r]
