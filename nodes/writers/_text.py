@@ -19,8 +19,18 @@ The text is ``d.dddddddddddddddde-XX`` with trailing zeros dropped (``5.0e-01``,
 4-byte items (separator and sign, the leading digit and the point, four groups
 of four digits, the exponent) taken from small tables, NUL where a character
 is dropped; a row is squeezed of its NULs in one pass.
+
+Rows are made in blocks of :data:`_BLOCK` rows: few numpy calls (the
+Python between them holds the GIL, a few per cent of a block), each long
+enough for another thread's block to run beside it
+(:func:`nodes.writers.mesh.write_obj` makes chunks of rows on the shared
+threads).  The working arrays of a block are made once per thread and used
+again block after block.  The text depends on the values only, never on
+the blocks, the chunks or the thread.
 """
 from __future__ import annotations
+
+import threading
 
 import numpy as np
 
@@ -71,66 +81,119 @@ def _two_product(a: np.ndarray, b: np.ndarray, bh=None, bl=None) -> tuple[np.nda
     return p, e
 
 
-def _fields(x: np.ndarray, out: np.ndarray) -> np.ndarray:
+class _Scratch:
+    """The working arrays of :func:`_fields` for up to ``size`` values, used again block after block.
+
+    Fresh temporaries of a few hundred kB each went back to the system at the end of every block and were
+    faulted in again in the next one (a third of the time of a block went to page faults); these are made once
+    per thread (:func:`_scratch`).
+    """
+
+    def __init__(self, size: int):
+        self.size = size
+        self.f = np.empty((11, size))
+        self.i = np.empty((9, size), dtype=np.int64)
+        self.g = np.empty((4, size), dtype=np.int64)
+        self.b = np.empty((4, size), dtype=bool)
+        self.u = np.empty(size, dtype=np.uint32)
+
+
+_local = threading.local()
+
+
+def _scratch(size: int) -> _Scratch:
+    """This thread's :class:`_Scratch` for at least ``size`` values (kept for the thread's next blocks)."""
+    ws = getattr(_local, "scratch", None)
+    if ws is None or ws.size < size:
+        ws = _local.scratch = _Scratch(size)
+    return ws
+
+
+def _fields(x: np.ndarray, out: np.ndarray, ws: _Scratch | None = None) -> np.ndarray:
     """Write the 24-byte field of each value of x (n,) into ``out`` (..., 6) of 4-byte items (n fields, a view into
     the text); returns the indices of the values left for Python's formatting.
 
-    The field is " -d.dddd...de-XX" with NUL for every dropped character.
+    The field is " -d.dddd...de-XX" with NUL for every dropped character.  ``ws``: the working arrays (by default
+    this thread's); every step writes into them (``out=``), the arithmetic that of fresh arrays.
     """
     n = x.size
+    ws = _scratch(n) if ws is None else ws
+    a, P, p, err, c, ah, al, bh, bl, t, k = (w[:n] for w in ws.f)
+    E2, e, q, q1, m, hi, lo, d0, tmp = (w[:n] for w in ws.i)
+    fast, mask, zero, flag = (w[:n] for w in ws.b)
+    g = ws.g[:, :n]
+    u = ws.u[:n]
     bits = x.view(np.int64)
-    a = np.abs(x)
-    fast = (a >= _LO) & (a < _HI)
-    a[~fast] = 1.0
+    np.abs(x, out=a)
+    np.greater_equal(a, _LO, out=fast)
+    fast &= np.less(a, _HI, out=mask)
+    np.copyto(a, 1.0, where=~fast)
     abits = a.view(np.int64)
-    E2 = (abits >> 52) - 1023  # a in [2^E2, 2^(E2+1))
-    e = (E2 * 78913) >> 18  # floor(E2 log10 2): e or e - 1
-    e += a >= _POW10_ALL[e + 31]  # 10^(e+1)
-    q = 16 - e  # 0 .. 43: a 10^q in [1e16, 1e17)
-    q1 = np.minimum(q, 22)
-    P = _POW10[q1]
-    p, err = _two_product(a, P, _POW10_HI[q1], _POW10_LO[q1])
-    big = q > 22
+    np.right_shift(abits, 52, out=E2)
+    E2 -= 1023  # a in [2^E2, 2^(E2+1))
+    np.multiply(E2, 78913, out=e)
+    e >>= 18  # floor(E2 log10 2): e or e - 1
+    np.add(e, 31, out=q)
+    e += np.greater_equal(a, np.take(_POW10_ALL, q, out=c), out=mask)  # 10^(e+1)
+    np.subtract(16, e, out=q)  # 0 .. 43: a 10^q in [1e16, 1e17)
+    np.minimum(q, 22, out=q1)
+    np.take(_POW10, q1, out=P)
+    # p + err = a P exactly (Dekker's two-product with P's split from the tables)
+    np.multiply(a, P, out=p)
+    np.multiply(_SPLIT, a, out=c)
+    np.subtract(c, np.subtract(c, a, out=ah), out=ah)
+    np.subtract(a, ah, out=al)
+    np.take(_POW10_HI, q1, out=bh)
+    np.take(_POW10_LO, q1, out=bl)
+    np.multiply(ah, bh, out=err)
+    err -= p
+    err += np.multiply(ah, bl, out=c)
+    err += np.multiply(al, bh, out=c)
+    err += np.multiply(al, bl, out=c)
+    big = np.greater(q, 22, out=flag)
     if big.any():  # the second exact power of ten: (p + err) 10^(q-22) as a double-double
         P2 = _POW10[np.maximum(q - 22, 0)]
         p2, e2 = _two_product(p, P2)
-        p = np.where(big, p2, p)
-        err = np.where(big, e2 + err * P2, err)
-        P = P * P2
-    m0 = np.rint(p)
-    t = (p - m0) + err  # p - m0 is exact
-    k = np.rint(t)
+        np.copyto(err, e2 + err * P2, where=big)
+        np.copyto(p, p2, where=big)
+        P *= P2
+    m0 = np.rint(p, out=bh)
+    np.subtract(p, m0, out=t)
+    t += err  # p - m0 is exact
+    np.rint(t, out=k)
     # accept m if |a 10^q - m| is below half the spacing of the doubles just under a (the narrower side):
     # 2^(E2-52), halved when a is a power of two
-    below = E2 + (1023 - 52)
-    below -= (abits & ((1 << 52) - 1)) == 0
-    P *= (below << 52).view(np.float64)
+    below = np.add(E2, 1023 - 52, out=tmp)
+    below -= np.equal(np.bitwise_and(abits, (1 << 52) - 1, out=lo), 0, out=mask)
+    below <<= 52
+    P *= below.view(np.float64)
     P *= 0.4995
     t -= k
-    fast &= np.abs(t, out=t) < P
-    m = m0.astype(np.int64)
-    m += k.astype(np.int64)
-    up = m >= 10**17  # rounded up to a power of ten: one digit more
+    fast &= np.less(np.abs(t, out=t), P, out=mask)
+    np.copyto(m, m0, casting="unsafe")
+    np.copyto(lo, k, casting="unsafe")
+    m += lo
+    up = np.greater_equal(m, 10**17, out=flag)  # rounded up to a power of ten: one digit more
     if up.any():
         m[up] //= 10
         e[up] += 1
-    fast &= (m >= 10**16) & (m < 10**17)
-    zero = x == 0.0
-    slow = ~fast
-    m[slow] = 0
-    e[slow] = 0
-    hi = m // 100_000_000  # the leading digit and eight more
-    lo = m - hi * 100_000_000
-    d0 = hi // 100_000_000
-    hi -= d0 * 100_000_000
-    g = np.empty((4, n), dtype=np.int64)
-    g[0] = hi // 10000
-    g[1] = hi - g[0] * 10000
-    g[2] = lo // 10000
-    g[3] = lo - g[2] * 10000
+    fast &= np.greater_equal(m, 10**16, out=mask)
+    fast &= np.less(m, 10**17, out=mask)
+    np.equal(x, 0.0, out=zero)
+    slow = np.logical_not(fast, out=mask)
+    np.copyto(m, 0, where=slow)
+    np.copyto(e, 0, where=slow)
+    np.floor_divide(m, 100_000_000, out=hi)  # the leading digit and eight more
+    np.subtract(m, np.multiply(hi, 100_000_000, out=tmp), out=lo)
+    np.floor_divide(hi, 100_000_000, out=d0)
+    hi -= np.multiply(d0, 100_000_000, out=tmp)
+    np.floor_divide(hi, 10000, out=g[0])
+    np.subtract(hi, np.multiply(g[0], 10000, out=tmp), out=g[1])
+    np.floor_divide(lo, 10000, out=g[2])
+    np.subtract(lo, np.multiply(g[2], 10000, out=tmp), out=g[3])
     # trailing zeros dropped: the last group loses its own; where it is 0000 (rare), the groups after the last
     # nonzero one are nothing and that one loses its own (an all-zero fraction keeps one "0")
-    short = np.flatnonzero(g[3] == 0)
+    short = np.flatnonzero(np.equal(g[3], 0, out=flag))
     g[3] += 10000
     if short.size:
         gs = g[:, short]
@@ -140,22 +203,24 @@ def _fields(x: np.ndarray, out: np.ndarray) -> np.ndarray:
             gs[3] -= 10000
             nz = gs != 0
             last = np.where(nz[2], 2, np.where(nz[1], 1, np.where(nz[0], 0, -1)))
-            for c in range(3):
-                gs[c] += np.where(last == c, 10000, 0)
-                gs[c] = np.where(last < c, _NOTHING, gs[c])
+            for col in range(3):
+                gs[col] += np.where(last == col, 10000, 0)
+                gs[col] = np.where(last < col, _NOTHING, gs[col])
             gs[3] = _NOTHING
             gs[0] = np.where(last < 0, _ZERO, gs[0])
             g[:, short] = gs
     shape = out.shape[:-1]
     items = out.view(np.uint32)  # as 32-bit integers: numpy's gathers and strided copies of them are the fast ones
-    d0 += (bits >> 63) & 10  # the sign: the heads of negative values come after those of positive ones
-    items[..., 0] = _HEADS_U32[d0].reshape(shape)
-    for c in range(4):
-        items[..., 1 + c] = _GROUPS_U32[g[c]].reshape(shape)
+    np.right_shift(bits, 63, out=tmp)
+    tmp &= 10
+    d0 += tmp  # the sign: the heads of negative values come after those of positive ones
+    items[..., 0] = np.take(_HEADS_U32, d0, out=u, mode="clip").reshape(shape)
+    for col in range(4):
+        items[..., 1 + col] = np.take(_GROUPS_U32, g[col], out=u, mode="clip").reshape(shape)
     e += 30
-    items[..., 5] = _EXPONENTS_U32[e].reshape(shape)
+    items[..., 5] = np.take(_EXPONENTS_U32, e, out=u, mode="clip").reshape(shape)
     fast |= zero
-    return np.flatnonzero(~fast)
+    return np.flatnonzero(np.logical_not(fast, out=mask))
 
 
 def _slow(x: float) -> bytes:
@@ -209,6 +274,7 @@ def float_row_blocks(prefix: str, values: np.ndarray):
     h = len(head)
     rows = max(1, _BLOCK * 3 // max(k, 1))
     buf = np.zeros((min(rows, n), h + k * _W + 2), dtype=np.uint8)  # a NUL before the line end: room for a slow field
+    kept = np.empty(buf.shape, dtype=bool)
     buf[:, :h] = np.frombuffer(head, dtype=np.uint8)
     for r0 in range(0, n, rows):
         r1 = min(r0 + rows, n)
@@ -230,13 +296,14 @@ def float_row_blocks(prefix: str, values: np.ndarray):
                 continue
             b[r, start : start + room] = 0
             b[r, start : start + len(s)] = np.frombuffer(s, dtype=np.uint8)
-        yield _squeezed(b, by_python)
+        yield _squeezed(b, by_python, kept)
 
 
-def _squeezed(b: np.ndarray, lines: dict[int, bytes]):
-    """The rows of ``b`` without their NULs, with ``lines[r]`` in place of row r (a fresh uint8 array, or bytes)."""
+def _squeezed(b: np.ndarray, lines: dict[int, bytes], kept: np.ndarray | None = None):
+    """The rows of ``b`` without their NULs, with ``lines[r]`` in place of row r (a fresh uint8 array, or bytes);
+    ``kept``: room for the mask of b's bytes (made again for each block, it was faulted in again each time)."""
     if not lines:
-        return b[b != 0]  # not copied once more into bytes: a file writes it as it is
+        return b[np.not_equal(b, 0, out=kept[: len(b)] if kept is not None else None)]  # a file writes it as it is
     parts, at = [], 0
     for r in sorted(lines):
         rows = b[at:r]
