@@ -246,7 +246,7 @@ def format_floats(x: np.ndarray) -> np.ndarray:
     x = np.asarray(x, dtype=np.float64).ravel()
     out = np.zeros((x.size, _W + 1), dtype=np.uint8)
     fields = out[:, :_W].view(_V4)
-    for i in _fields(x.copy(), fields):
+    for i in _fields(x.copy(), fields, _Scratch(x.size)):  # its own working arrays: x may be of any size
         s = _slow(float(x[i]))
         out[i, : len(s)] = np.frombuffer(s, dtype=np.uint8)
         out[i, len(s):] = 0
