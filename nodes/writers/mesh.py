@@ -23,8 +23,9 @@ from ._text import float_row_blocks, int_row_blocks
 
 __all__ = ["write_obj", "write_ply", "ply_index_type", "write_stl", "write_vtp", "written_back", "CHUNK_ROWS"]
 
-CHUNK_ROWS = 100_000
-"""Vertices or faces formatted per chunk."""
+CHUNK_ROWS = 32_768
+"""Vertices or faces per chunk (a few MB of text: the .obj's chunks on the threads and waiting to be written add
+about 20 MB to the 257 x 257 flagship's peak)."""
 
 
 def _chunks(n: int, check=None, rows: int | None = None, after=None):
