@@ -5,10 +5,22 @@ Lines (``name=value``, then the figures behind it and the load average):
 * ``obj_mb_per_s``: :func:`~nodes.writers.mesh.write_obj` of the 65 x 65
   flagship's surface mesh (k = 8: 263k vertices with normals, 524k triangles),
   beside ``raw_write_mb_per_s``, the speed of writing the same bytes to the same
-  folder in one call.  Goal >= 200 MB/s.  Beside them ``obj_cpu_s``, the
-  process's CPU seconds of that best write, and ``obj_wall_vs_cpu``: near 1
-  the figure is the formatting's own speed; well above 1 the process waited
-  (a busy machine's other processes, or the disk).  ``obj_export_mb_per_s``:
+  folder in one call.  Goal >= 200 MB/s.  It is the shipped default: the
+  text made on ``threads`` threads (``HYPARFLOW_THREADS``, else the CPUs);
+  beside it, alternated with it in the same run, ``obj_1thread_mb_per_s``
+  (``threads=1``) and ``threads_vs_1``, the one-thread seconds over the
+  default's.  ``obj_cpu_s`` is the process's CPU seconds of the default's
+  best write and ``obj_cpu_vs_wall`` its CPU over wall seconds: up to the
+  number of threads when they ran at once, near 1 when they took turns (the
+  GIL, or a busy machine's other processes on the other CPUs).
+  ``obj_1thread_wall_vs_cpu``: near 1 the one-thread figure is the
+  formatting's own speed; well above 1 the process waited (other processes,
+  or the disk).  ``obj_mb_per_s_runs``: every run of both.
+  ``obj_gil_share_estimate``: the share of each section's CPU seconds
+  (``v``, ``vn``, ``f`` lines) that holds the GIL, estimated as the fixed
+  cost of a block of rows (measured on blocks of one row) times the blocks:
+  at most 1 / (share + (1 - share) / 2) times faster on two threads, less
+  where a thread waits to be woken for the GIL.  ``obj_export_mb_per_s``:
   the same file as ``export.mesh`` writes it (temporary file, ``fsync``,
   rename: what the user waits for, the disk included), beside
   ``raw_synced_mb_per_s``, the same bytes written and fsynced in one call
@@ -35,9 +47,15 @@ Lines (``name=value``, then the figures behind it and the load average):
 * ``picture_17_s``: the seconds of the shipped ``examples/thomsen.json``'s
   ``export.image`` node in a fresh ``hyparflow run`` (17 x 17 at 1200 x 900,
   the run's first picture: VTK's import, the off-screen EGL context, the
-  render at twice the size, the filter down and the PNG all included), beside
+  render at twice the size, the filter down and the PNG all included, less
+  what the node's warm-up, started as the evaluation begins, did on its own
+  thread while the nodes before it computed), median of three fresh runs,
+  beside ``run_wall_s`` (the whole command's wall seconds) and
   ``python_start_s``, the same interpreter starting and importing numpy.
-  Goal <= 0.6 s.  ``picture_17_second_s``: the same node in the second of two
+  Goal <= 0.6 s.  ``picture_17_no_warm_up_s``, ``run_wall_no_warm_up_s``: the
+  same runs, alternated with those, with the warm-up turned off (the whole
+  first picture in its node), and ``run_wall_ratio``, warm-up on / off: what
+  the user waits for the whole command.  ``picture_17_second_s``: the same node in the second of two
   runs of the graph in one process (``graph_engine.cli.main`` called twice, as
   a sweep's variants run in one process): the picture once VTK is imported and
   the thread's render window (its EGL context, Mesa's driver, the compiled
@@ -73,6 +91,7 @@ import gc
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -147,6 +166,7 @@ def _dirty_mb() -> str:
 def bench_obj(tmp: Path, repeats: int) -> None:
     from nodes.export import write_file
     from nodes.geometry import bilinear_mesh, lelievre, thomsen_type1
+    from nodes.geometry._threads import thread_count
     from nodes.writers.mesh import write_obj
 
     f = lelievre(thomsen_type1(0.6, u_count=65, v_count=65))  # the flagship's ranges
@@ -154,13 +174,14 @@ def bench_obj(tmp: Path, repeats: int) -> None:
     path = tmp / "bench.obj"
     raw = tmp / "raw.bin"
     dirty = _dirty_mb()
-    t_obj, c_obj, t_raw, t_export, t_synced = [], [], [], [], []
+    t_obj, c_obj, t_one, c_one, t_raw, t_export, t_synced = [], [], [], [], [], [], []
     for _ in range(repeats):
-        t, c = time.perf_counter(), time.process_time()
-        with open(path, "wb") as fh:
-            write_obj(fh, vertices, triangles, normals)
-        t_obj.append(time.perf_counter() - t)
-        c_obj.append(time.process_time() - c)
+        for threads, walls, cpus in ((None, t_obj, c_obj), (1, t_one, c_one)):  # the shipped default, then one thread
+            t, c = time.perf_counter(), time.process_time()
+            with open(path, "wb") as fh:
+                write_obj(fh, vertices, triangles, normals, threads=threads)
+            walls.append(time.perf_counter() - t)
+            cpus.append(time.process_time() - c)
         data = path.read_bytes()
         t = time.perf_counter()
         with open(raw, "wb") as fh:
@@ -177,16 +198,54 @@ def bench_obj(tmp: Path, repeats: int) -> None:
         t_synced.append(time.perf_counter() - t)
         del data
     mb = path.stat().st_size / 1e6
-    best = int(np.argmin(t_obj))
+    best, one = int(np.argmin(t_obj)), int(np.argmin(t_one))
     obj, rw = mb / t_obj[best], mb / min(t_raw)
-    print(f"obj_mb_per_s={obj:.1f} raw_write_mb_per_s={rw:.0f} obj_vs_raw={t_obj[best] / min(t_raw):.1f} "
-          f"obj_cpu_s={c_obj[best]:.3f} obj_wall_vs_cpu={t_obj[best] / c_obj[best]:.2f} "
-          f"megabytes={mb:.1f} vertices={len(vertices)} goal>=200 {'met' if obj >= 200 else 'MISSED'} {load()}",
-          flush=True)
+    print(f"obj_mb_per_s={obj:.1f} threads={thread_count()} obj_1thread_mb_per_s={mb / t_one[one]:.1f} "
+          f"threads_vs_1={t_one[one] / t_obj[best]:.2f} raw_write_mb_per_s={rw:.0f} "
+          f"obj_vs_raw={t_obj[best] / min(t_raw):.1f} obj_cpu_s={c_obj[best]:.3f} "
+          f"obj_cpu_vs_wall={c_obj[best] / t_obj[best]:.2f} obj_1thread_cpu_s={c_one[one]:.3f} "
+          f"obj_1thread_wall_vs_cpu={t_one[one] / c_one[one]:.2f} megabytes={mb:.1f} vertices={len(vertices)} "
+          f"goal>=200 {'met' if obj >= 200 else 'MISSED'} {load()}", flush=True)
+    print(f"obj_mb_per_s_runs default={','.join(f'{mb / t:.0f}' for t in t_obj)} "
+          f"one_thread={','.join(f'{mb / t:.0f}' for t in t_one)} {load()}", flush=True)
     print(f"obj_export_mb_per_s={mb / min(t_export):.1f} raw_synced_mb_per_s={mb / min(t_synced):.0f} "
           f"dirty_mb_before={dirty} {load()}", flush=True)
     for p in (path, raw, tmp / "export.obj"):
         p.unlink()
+    _obj_gil_share(vertices, normals, triangles, repeats)
+
+
+def _obj_gil_share(vertices, normals, triangles, repeats: int) -> None:
+    """The share of the .obj text's CPU seconds spent holding the GIL, estimated: each block of rows costs the same
+    Python and numpy-call overhead (under the GIL) whatever its size, so a block of one row (numpy's loops of fewer
+    than 500 values keep the GIL too) measures it; times the number of blocks, over the whole text's seconds."""
+    from nodes.writers import _text
+
+    sections = [("v", vertices, "float"), ("vn", normals, "float"), ("f", triangles + 1, "int")]
+    shares = []
+    for prefix, values, kind in sections:
+        make = (_text.float_row_blocks if kind == "float"
+                else lambda p, a: _text.int_row_blocks(p, a, repeat=2))
+        rows = _text._BLOCK if kind == "float" else 4 * _text._BLOCK // 3  # the blocks' rows, k = 3
+        one = values[:64:2]  # 32 rows: blocks of one row each
+        block_cpu, whole_cpu = [], []
+        for _ in range(max(repeats, 3)):
+            saved = _text._BLOCK
+            _text._BLOCK = 1
+            try:
+                c = time.process_time()
+                n_blocks = sum(1 for _ in make(prefix, one))
+                block_cpu.append((time.process_time() - c) / n_blocks)
+            finally:
+                _text._BLOCK = saved
+            c = time.process_time()
+            for _ in make(prefix, values):
+                pass
+            whole_cpu.append(time.process_time() - c)
+        blocks = -(-len(values) // rows)
+        shares.append(f"{prefix}={min(block_cpu) * blocks / min(whole_cpu):.0%}")
+    print(f"obj_gil_share_estimate {' '.join(shares)} block_rows={_text._BLOCK} (per-block overhead x blocks / CPU "
+          f"seconds of the section) {load()}", flush=True)
 
 
 # --------------------------------------------------------------------------- rhino
@@ -336,12 +395,32 @@ print(json.dumps(marks))
 """
 
 
-def bench_picture(tmp: Path) -> None:
-    res, report = run_graph(FLAGSHIP, tmp / "p17")
+_COLD = r"""
+import sys
+from nodes import render
+render.warm_up = lambda *args, **kwargs: None  # no warm-up: the whole first picture inside its node
+from graph_engine.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def bench_picture(tmp: Path, rounds: int = 3) -> None:
     start = measured_run([sys.executable, "-c", "import numpy"])
-    s = report["nodes"]["picture"]["time"]
-    print(f"picture_17_s={s:.3f} python_start_s={start['wall']:.3f} run_wall_s={res['wall']:.2f} goal<=0.6 "
-          f"{'met' if s <= 0.6 else 'MISSED'} {load()}", flush=True)
+    warm: list[tuple[float, float]] = []
+    cold: list[tuple[float, float]] = []
+    for r in range(rounds):  # alternated: the machine's drift falls on both
+        res, report = run_graph(FLAGSHIP, tmp / f"p17w{r}")
+        warm.append((report["nodes"]["picture"]["time"], res["wall"]))
+        argv = [sys.executable, "-c", _COLD, "run", str(FLAGSHIP), "--out", str(tmp / f"p17c{r}"), "--json"]
+        res = measured_run(argv)
+        cold.append((json.loads(res["stdout"])["nodes"]["picture"]["time"], res["wall"]))
+    s, wall = statistics.median(w[0] for w in warm), statistics.median(w[1] for w in warm)
+    cs, cwall = statistics.median(c[0] for c in cold), statistics.median(c[1] for c in cold)
+    print(f"picture_17_s={s:.3f} run_wall_s={wall:.2f} (medians of {rounds} fresh runs) python_start_s="
+          f"{start['wall']:.3f} goal<=0.6 {'met' if s <= 0.6 else 'MISSED'} {load()}", flush=True)
+    print(f"picture_17_no_warm_up_s={cs:.3f} run_wall_no_warm_up_s={cwall:.2f} run_wall_ratio={wall / cwall:.2f} "
+          f"(runs alternated: {' '.join(f'{a:.3f}/{b:.3f}' for (a, _), (b, _) in zip(warm, cold))}) {load()}",
+          flush=True)
     first, second = json.loads(measured_run([sys.executable, "-c", _RUNS, str(FLAGSHIP), str(tmp / "p17a"),
                                              str(tmp / "p17b")])["stdout"])
     print(f"picture_17_second_s={second:.3f} first_in_that_process_s={first:.3f} second_vs_first={second / first:.2f} "
