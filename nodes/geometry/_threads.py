@@ -13,6 +13,7 @@ workers themselves.
 """
 from __future__ import annotations
 
+import contextvars
 import os
 import threading
 from collections import deque
@@ -70,6 +71,18 @@ def _shared_pool(n: int) -> ThreadPoolExecutor:
         return _pool
 
 
+def _forget_pool_in_child() -> None:
+    """A forked child has none of its parent's threads: it makes its own pool when it first needs one (the parent's
+    pool object, copied, would take the child's work and never run it)."""
+    global _pool, _pool_size, _lock
+    _pool, _pool_size = None, 0
+    _lock = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool_in_child)
+
+
 def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, threads: int | None = None) -> Iterator[R]:
     """``fn(item)`` for each of ``items``, yielded in order, computed on up to ``threads`` threads at once.
 
@@ -77,7 +90,8 @@ def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, threads: int | None
     as in :func:`row_chunks`, raises there) and at most twice as many items as
     threads are in flight: the memory of the results waiting is bounded.
     With one thread, or when called from one of these threads (no nesting),
-    everything runs on the calling thread.  If anything raises (``fn`` or the
+    everything runs on the calling thread.  Each item runs in a copy of the
+    caller's context (its ``contextvars``: numpy's ``errstate`` among them).  If anything raises (``fn`` or the
     items), the items not yet started are dropped, those running are waited
     for, and the error goes to the caller.
 
@@ -91,9 +105,10 @@ def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, threads: int | None
         return
     pool = _shared_pool(n)
     pending: deque[Future[R]] = deque()
+    context = contextvars.copy_context()
     try:
         for item in items:
-            pending.append(pool.submit(fn, item))
+            pending.append(pool.submit(context.copy().run, fn, item))
             if len(pending) >= 2 * n:
                 yield pending.popleft().result()
         while pending:

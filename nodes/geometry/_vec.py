@@ -35,7 +35,6 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
-import threading
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -90,19 +89,6 @@ def keep_freed_pages() -> bool:
 
 
 KEEPS_FREED_PAGES = keep_freed_pages()
-
-
-def _forget_pool_in_child() -> None:
-    """A forked child has none of its parent's threads: it makes its own pool when it first needs one (the parent's
-    pool object, copied, would take the child's work and never run it)."""
-    from . import _threads
-
-    _threads._pool, _threads._pool_size = None, 0
-    _threads._lock = threading.Lock()
-
-
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_forget_pool_in_child)
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
