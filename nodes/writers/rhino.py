@@ -10,11 +10,17 @@ group ``P i`` of its patch row, carrying the panel schedule as user text
 from __future__ import annotations
 
 import base64
+import dataclasses
 import functools
-import itertools
+import logging
+import pickle
 import re
+import signal
 import struct
+import traceback
 import zlib
+from collections import deque
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +30,8 @@ from .units import UNIT_SYSTEMS, unit_factor, unit_label
 
 __all__ = ["RHINO_UNITS", "RHINO_MODES", "RULINGS_AS", "PATCH_KEYS", "Model3dm", "bilinear_nurbs", "ruling_names",
            "layer_name", "patch_id", "set_3dm_properties", "rhino_objects", "ruling_polylines", "ruling_polyline_names",
-           "rhino_model", "write_3dm", "release_memory", "BATCH_OBJECTS"]
+           "rhino_model", "write_3dm", "write_processes", "release_memory", "BATCH_OBJECTS",
+           "PARALLEL_OBJECTS"]
 
 #: Rhino unit system name -> (rhino3dm.UnitSystem member, model units per metre).
 RHINO_UNITS = {name: (member, per_metre) for name, (member, _, per_metre) in UNIT_SYSTEMS.items()}
@@ -397,16 +404,17 @@ def _unit_patch(rhino3dm):
     return srf
 
 
-def _add_patch_rows(rhino3dm, model, per_layer: dict, content: Model3dm, rows: list, i0: int, i1: int,
-                    check) -> int:
+def _add_patch_rows(rhino3dm, model, per_layer: dict, content: Model3dm, i0: int, i1: int, check) -> int:
     """Add the patches of rows i0 .. i1-1 to ``model`` (each in the group of its row, with its user text).
 
-    ``rows``: the scaled net as nested lists of (x, y, z, 1.0).  Only what
-    rhino3dm needs is done per patch: a copy of the unit patch, its four
-    control points, the name and the seven user strings that change (``i`` and
-    ``units`` are set once per row, on the row's attributes, in the order of
-    :data:`PATCH_KEYS`); the strings are made a row at a time.
+    Only what rhino3dm needs is done per patch: a copy of the unit patch, its
+    four control points, the name and the seven user strings that change
+    (``i`` and ``units`` are set once per row, on the row's attributes, in the
+    order of :data:`PATCH_KEYS`); the strings are made a row at a time, the
+    control points (x, y, z, 1) of the part's net rows at once.
     """
+    net = content.net[i0 : i1 + 1] * content.scale
+    rows = np.concatenate([net, np.ones(net.shape[:2] + (1,))], axis=2).tolist()
     P4 = rhino3dm.Point4d
     unit = _unit_patch(rhino3dm)
     copy = unit.Duplicate
@@ -428,7 +436,7 @@ def _add_patch_rows(rhino3dm, model, per_layer: dict, content: Model3dm, rows: l
         for key in keys:  # the order of the keys in the file
             set_text(key, first[key])
         varying = [k for k in keys if k not in ("i", "units")]
-        r0, r1 = rows[i], rows[i + 1]
+        r0, r1 = rows[i - i0], rows[i - i0 + 1]
         for j, values in enumerate(texts):
             if flip:  # u along the net's j: the same surface, facing the other way
                 a, b, c, d = r0[j], r0[j + 1], r1[j], r1[j + 1]
@@ -448,46 +456,90 @@ def _add_patch_rows(rhino3dm, model, per_layer: dict, content: Model3dm, rows: l
     return n
 
 
-def _objects(rhino3dm, content: Model3dm, check):
-    """(add method, layer, name, geometry, group, user text) of the model's objects after its patches, in order.
+def _object_runs(rhino3dm, content: Model3dm, check) -> list[tuple[int, Callable[[int, int], Iterator]]]:
+    """The model's objects after its patches as runs ``(count, objects(lo, hi))``, in order (see :func:`_objects`).
 
-    The patches themselves (``mode="patches"``) are added by :func:`_add_patch_rows`; ``mode="mesh"`` yields the
-    joined mesh first.
+    ``objects(lo, hi)`` yields the run's objects lo .. hi-1 and makes only those.
     """
-    fs = content.net * content.scale
+    scale = content.scale
+    fs = content.net * scale
     M, N = fs.shape[:2]
     P = rhino3dm.Point3d
+    runs: list[tuple[int, Callable[[int, int], Iterator]]] = []
     if content.mode == "mesh":
-        def quads():
-            for i in range(M - 1):
-                a = np.arange(i * N, i * N + N - 1)
-                q = np.stack([a, a + N, a + N + 1, a + 1], axis=1)
-                yield (q[:, [0, 3, 2, 1]] if content.flip else q).tolist()
+        def joined(lo, hi):
+            def quads():
+                for i in range(M - 1):
+                    a = np.arange(i * N, i * N + N - 1)
+                    q = np.stack([a, a + N, a + N + 1, a + 1], axis=1)
+                    yield (q[:, [0, 3, 2, 1]] if content.flip else q).tolist()
 
-        yield ("AddMesh", "patches", "panels", _mesh(rhino3dm, fs.reshape(-1, 3), quads(), check), -1,
-               (("units", _units_text(content.units)),))
-    for i in range(M):
-        yield "AddCurve", "net", f"row {i}", rhino3dm.PolylineCurve([P(*p) for p in fs[i].tolist()]), -1, ()
-    for j in range(N):
-        yield "AddCurve", "net", f"column {j}", rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()]), -1, ()
+            yield ("AddMesh", "patches", "panels", _mesh(rhino3dm, fs.reshape(-1, 3), quads(), check), -1,
+                   (("units", _units_text(content.units)),))
+
+        runs.append((1, joined))
+
+    def net_rows(lo, hi):
+        for i in range(lo, hi):
+            yield "AddCurve", "net", f"row {i}", rhino3dm.PolylineCurve([P(*p) for p in fs[i].tolist()]), -1, ()
+
+    def net_columns(lo, hi):
+        for j in range(lo, hi):
+            yield "AddCurve", "net", f"column {j}", rhino3dm.PolylineCurve([P(*p) for p in fs[:, j].tolist()]), -1, ()
+
+    runs += [(M, net_rows), (N, net_columns)]
     count = content.ruling_count
-    if content.rulings is not None and count:
+    segments, extra_lines, mesh = content.rulings, content.lines, content.target
+    if segments is not None and count:
         if content.rulings_as == "polylines":
-            e2, e1 = ruling_polylines(content.rulings, M, N, count)
-            polylines = itertools.chain((e2 * content.scale).reshape(-1, N, 3), (e1 * content.scale).reshape(-1, M, 3))
-            for name, points in zip(ruling_polyline_names(M, N, count), polylines):
-                yield "AddCurve", "rulings", name, rhino3dm.PolylineCurve([P(*p) for p in points.tolist()]), -1, ()
+            def polylines(lo, hi):
+                e2, e1 = ruling_polylines(segments, M, N, count)
+                lines = [*e2.reshape(-1, N, 3), *e1.reshape(-1, M, 3)]
+                names = ruling_polyline_names(M, N, count)
+                for k in range(lo, hi):
+                    points = (lines[k] * scale).tolist()
+                    yield "AddCurve", "rulings", names[k], rhino3dm.PolylineCurve([P(*p) for p in points]), -1, ()
+
+            runs.append((count * (M - 1 + N - 1), polylines))
         else:
-            yield from _line_objects(rhino3dm, "rulings", content.rulings * content.scale,
-                                     ruling_names(M, N, count), check)
-    if content.lines is not None:
-        yield from _line_objects(rhino3dm, "curves", content.lines * content.scale,
-                                 (f"{content.lines_name} {k}" for k in range(len(content.lines))), check)
-    if content.target is not None:
-        vertices, faces = content.target
-        faces = np.asarray(faces)
-        blocks = (faces[a : a + 65536].tolist() for a in range(0, len(faces), 65536))
-        yield "AddMesh", "target", "target", _mesh(rhino3dm, vertices * content.scale, blocks, check), -1, ()
+            def ruling_lines(lo, hi):
+                per_family = (M - 1) * (N - 1) * count
+                names = (f"ruling {('e2', 'e1')[k // per_family]} {k % per_family // ((N - 1) * count)},"
+                         f"{k % ((N - 1) * count) // count} {k % count}" for k in range(lo, hi))
+                yield from _line_objects(rhino3dm, "rulings", np.asarray(segments[lo:hi]) * scale, names,
+                                         check)
+
+            runs.append((2 * count * (M - 1) * (N - 1), ruling_lines))
+    if extra_lines is not None:
+        def extra(lo, hi):
+            names = (f"{content.lines_name} {k}" for k in range(lo, hi))
+            yield from _line_objects(rhino3dm, "curves", np.asarray(extra_lines[lo:hi]) * scale, names, check)
+
+        runs.append((len(extra_lines), extra))
+    if mesh is not None:
+        def target(lo, hi):
+            vertices, faces = mesh
+            faces = np.asarray(faces)
+            blocks = (faces[a : a + 65536].tolist() for a in range(0, len(faces), 65536))
+            yield "AddMesh", "target", "target", _mesh(rhino3dm, vertices * scale, blocks, check), -1, ()
+
+        runs.append((1, target))
+    return runs
+
+
+def _objects(rhino3dm, content: Model3dm, check, lo: int = 0, hi: int | None = None):
+    """(add method, layer, name, geometry, group, user text) of the model's objects lo .. hi-1 after its patches.
+
+    In order: the joined mesh (``mode="mesh"``; the patches themselves, ``mode="patches"``, are added by
+    :func:`_add_patch_rows`), the net's rows and columns, the rulings, the extra lines, the target mesh.  Only
+    the objects asked for are made.
+    """
+    start = 0
+    for count, objects in _object_runs(rhino3dm, content, check):
+        a, b = max(lo, start), min(start + count, count + start if hi is None else hi)
+        if a < b:
+            yield from objects(a - start, b - start)
+        start += count
 
 
 def _line_objects(rhino3dm, layer: str, segments: np.ndarray, names, check):
@@ -498,12 +550,12 @@ def _line_objects(rhino3dm, layer: str, segments: np.ndarray, names, check):
         yield "AddCurve", layer, name, line(P(*a), P(*b)), -1, ()
 
 
-def _fill(rhino3dm, model, per_layer: dict, objects, limit: int | None = None) -> int:
-    """Add up to ``limit`` objects of the stream ``objects`` (of :func:`_objects`) to ``model``; the number added."""
+def _fill(rhino3dm, model, per_layer: dict, objects) -> int:
+    """Add the objects of the stream ``objects`` (of :func:`_objects`) to ``model``; the number added."""
     table = model.Objects
     adders = {"AddSurface": table.AddSurface, "AddCurve": table.AddCurve, "AddMesh": table.AddMesh}
     n = 0
-    for method, layer, name, geometry, _group, text in objects if limit is None else itertools.islice(objects, limit):
+    for method, layer, name, geometry, _group, text in objects:
         attributes = per_layer[layer]
         attributes.Name = name
         for key, value in text:
@@ -513,26 +565,44 @@ def _fill(rhino3dm, model, per_layer: dict, objects, limit: int | None = None) -
     return n
 
 
-def _parts(rhino3dm, content: Model3dm, check):
-    """The model's objects as parts of at most :data:`BATCH_OBJECTS`: functions ``fill(model, per_layer) -> n``.
+def _rest_objects(content: Model3dm) -> int:
+    """The number of objects of :func:`_objects` (every object but the patches of ``mode="patches"``)."""
+    M, N = content.net.shape[:2]
+    ruled = content.rulings is not None and content.ruling_count > 0
+    return rhino_objects(M, N, content.ruling_count if ruled else 0, 0 if content.lines is None else len(content.lines),
+                         content.mode, content.target is not None, content.rulings_as) \
+        - ((M - 1) * (N - 1) if content.mode == "patches" else 0)
+
+
+def _plan(content: Model3dm, batch: int) -> list[tuple[str, int, int]]:
+    """The parts of the model, in order: ``("rows", i0, i1)``, the patches of rows i0 .. i1-1 (whole rows of at
+    most ``batch`` patches, at least one row), then ``("objects", a, b)``, the objects a .. b-1 of :func:`_objects`
+    (at most ``batch``)."""
+    M, N = content.net.shape[:2]
+    parts = []
+    if content.mode == "patches":
+        per = max(1, batch // (N - 1))
+        parts += [("rows", i0, min(i0 + per, M - 1)) for i0 in range(0, M - 1, per)]
+    rest = _rest_objects(content)
+    parts += [("objects", a, min(a + batch, rest)) for a in range(0, rest, batch)]
+    return parts
+
+
+def _fill_part(rhino3dm, content: Model3dm, part: tuple[str, int, int], check, model, per_layer: dict) -> int:
+    kind, a, b = part
+    if kind == "rows":
+        return _add_patch_rows(rhino3dm, model, per_layer, content, a, b, check)
+    return _fill(rhino3dm, model, per_layer, _objects(rhino3dm, content, check, a, b))
+
+
+def _parts(rhino3dm, content: Model3dm, check, batch: int | None = None):
+    """The model's objects as parts of at most ``batch`` (:data:`BATCH_OBJECTS`): ``fill(model, per_layer) -> n``.
 
     Patches go by whole rows (a row's attributes are made once); the other objects follow in the order of
-    :func:`_objects`.  Each part is called before the next is asked for.
+    :func:`_objects`.  The parts are independent: each makes only its own objects.
     """
-    M, N = content.net.shape[:2]
-    if content.mode == "patches":
-        rows = np.concatenate([content.net * content.scale, np.ones((M, N, 1))], axis=2).tolist()
-        per = max(1, BATCH_OBJECTS // (N - 1))
-        for i0 in range(0, M - 1, per):
-            yield functools.partial(_add_patch_rows, rhino3dm, content=content, rows=rows, i0=i0,
-                                    i1=min(i0 + per, M - 1), check=check)
-    rest = _objects(rhino3dm, content, check)
-    for first in rest:
-        yield functools.partial(_fill_with, rhino3dm, first, rest)
-
-
-def _fill_with(rhino3dm, first, rest, model, per_layer: dict) -> int:
-    return _fill(rhino3dm, model, per_layer, itertools.chain((first,), rest), BATCH_OBJECTS)
+    for part in _plan(content, BATCH_OBJECTS if batch is None else batch):
+        yield functools.partial(_fill_part, rhino3dm, content, part, check)
 
 
 def rhino_model(content: Model3dm, *, check=None):
@@ -589,39 +659,309 @@ def _encoded(rhino3dm, model, version: int) -> bytes:
     return base64.b64decode(model.Encode(options))
 
 
-def write_3dm(path, content: Model3dm, *, file_name: str | None = None, version: int = 7, check=None) -> None:
+def _part_records(rhino3dm, content: Model3dm, part: tuple[str, int, int], version: int, check):
+    """``(archive, a, b)``: the part's model encoded, its object records ``archive[a:b]``."""
+    model, per_layer = _new_model(rhino3dm, content)
+    _fill_part(rhino3dm, content, part, check, model, per_layer)
+    data = _encoded(rhino3dm, model, version)
+    del model, per_layer
+    _, _, a, b = _object_records(data)
+    return data, a, b
+
+
+PARALLEL_OBJECTS = 6144
+"""Objects from which :func:`write_3dm` builds the parts of a model in worker processes (with two CPUs or more):
+below it, starting the workers (about 0.7 s for the fork server, then a few hundredths of a second each, the
+model's arrays sent to each) costs more than the second CPU saves."""
+
+_PARTS_PER_WORKER = 4  # parts of a parallel write per worker: the last part ends the write sooner
+_MIN_PART_OBJECTS = 2048  # a part smaller than this costs more in its own model's layers and groups than it gains
+_IN_FLIGHT = 2  # parts asked of a worker at once: the next is ready when the parent has taken the last
+_SCHEDULE_KEYS = ("area", "twist", "warp", "ruling_angle", "axis")
+
+
+def write_processes(content: Model3dm, processes: int | None = None) -> int:
+    """How many worker processes :func:`write_3dm` builds the parts of ``content`` in (0: in this process).
+
+    ``processes=None``: as many as the CPUs this process may run on
+    (:func:`nodes.geometry._threads.thread_count`, so ``HYPARFLOW_THREADS=1``,
+    as in a sweep's workers, keeps the write in the process), none for a model
+    of fewer than :data:`PARALLEL_OBJECTS` objects; never more than the parts,
+    and none in a daemonic process (which may not start processes).
+
+    >>> f = np.zeros((9, 9, 3))
+    >>> write_processes(Model3dm(f)), write_processes(Model3dm(f), processes=2)
+    (0, 2)
+    """
+    import multiprocessing
+
+    if processes is not None and (isinstance(processes, bool) or not isinstance(processes, int) or processes < 0):
+        raise ValueError(f"write_3dm: processes={processes!r}: not a whole number of processes (0 or more)")
+    if multiprocessing.current_process().daemon:
+        return 0
+    if processes is None:
+        from nodes.geometry._threads import thread_count
+
+        M, N = content.net.shape[:2]
+        objects = _rest_objects(content) + ((M - 1) * (N - 1) if content.mode == "patches" else 0)
+        processes = thread_count() if objects >= PARALLEL_OBJECTS else 0
+        if processes < 2:
+            return 0
+    if processes == 0:
+        return 0
+    return min(processes, len(_plan(content, _part_size(content, processes))))
+
+
+def _part_size(content: Model3dm, workers: int) -> int:
+    """Objects per part of a write in ``workers`` processes: about :data:`_PARTS_PER_WORKER` parts each, at most
+    :data:`BATCH_OBJECTS` (the memory of a part), at least :data:`_MIN_PART_OBJECTS`."""
+    if workers <= 0:
+        return BATCH_OBJECTS
+    M, N = content.net.shape[:2]
+    objects = _rest_objects(content) + ((M - 1) * (N - 1) if content.mode == "patches" else 0)
+    return min(BATCH_OBJECTS, max(_MIN_PART_OBJECTS, -(-objects // (_PARTS_PER_WORKER * workers))))
+
+
+def _worker_content(content: Model3dm) -> Model3dm:
+    """``content`` as a worker needs it: the schedule's columns of the user text only, as arrays."""
+    if content.schedule is None:
+        return content
+    return dataclasses.replace(content, schedule={k: np.asarray(content.schedule[k]) for k in _SCHEDULE_KEYS})
+
+
+def _part_worker(conn, content: Model3dm, version: int) -> None:
+    """A worker process of :func:`write_3dm`: builds and encodes the parts it is sent, sends their object records.
+
+    Messages out: ``("ready",)`` once started; then for each ``(k, part)`` in, ``("part", k)`` and the records'
+    bytes, or ``("error", k, exception, traceback)``.  ``None`` in stops it; Ctrl-C is ignored (the parent stops
+    the workers).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import rhino3dm
+
+    conn.send(("ready",))
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):  # the parent is gone
+            return
+        if task is None:
+            return
+        k, part = task
+        try:
+            data, a, b = _part_records(rhino3dm, content, part, version, None)
+        except BaseException as exc:  # noqa: BLE001 -- every failure goes to the parent, with its message
+            conn.send(("error", k, _portable(exc), traceback.format_exc()))
+            return
+        conn.send(("part", k))
+        conn.send_bytes(data, a, b - a)
+        del data
+        release_memory()
+
+
+def _portable(exc: BaseException) -> BaseException:
+    """``exc`` if it survives pickling, else a RuntimeError with its type and message."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:  # noqa: BLE001 -- any exception that does not pickle is described instead
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
+
+
+class _Workers:
+    """The worker processes of one :func:`write_3dm`, each sent the content once; parts asked for by index."""
+
+    def __init__(self, content: Model3dm, version: int, count: int):
+        from graph_engine.sweep_schedulers import worker_context
+
+        ctx = worker_context(["nodes.writers.rhino", "rhino3dm"])
+        payload = _worker_content(content)
+        self.procs: list = []
+        self.conns: list = []
+        try:
+            for _ in range(count):
+                here, there = ctx.Pipe()
+                proc = ctx.Process(target=_part_worker, args=(there, payload, version), name="hyparflow-3dm-part",
+                                   daemon=True)
+                proc.start()
+                there.close()
+                self.procs.append(proc)
+                self.conns.append(here)
+        except BaseException:
+            self.stop()
+            raise
+
+    def ready(self, check) -> bool:
+        """Wait until every worker has started (``check()`` called every tenth of a second); False if one could not.
+
+        A worker that stops before it is ready never got to build anything (a script without the ``if __name__ ==
+        "__main__"`` guard that workers started from a fork server need, no memory, ...): the write then goes on in
+        this process, with a warning.
+        """
+        from multiprocessing.connection import wait
+
+        from graph_engine.sweep_schedulers import exit_reason
+
+        waiting = set(range(len(self.procs)))
+        while waiting:
+            if check is not None:
+                check()
+            for r in wait(self.conns + [p.sentinel for p in self.procs], timeout=0.1):
+                w = next(w for w in range(len(self.procs)) if r in (self.conns[w], self.procs[w].sentinel))
+                if w not in waiting:
+                    continue
+                try:
+                    if self.conns[w].poll() and self.conns[w].recv() == ("ready",):
+                        waiting.discard(w)
+                        continue
+                except (EOFError, OSError):
+                    pass
+                self.procs[w].join(1.0)
+                logging.getLogger(__name__).warning(
+                    "write_3dm: a worker process could not start (%s); the model is built in this process",
+                    exit_reason(self.procs[w].exitcode))
+                return False
+        return True
+
+    def stop(self) -> None:
+        """Stop every worker (SIGTERM, then SIGKILL for one that does not go within a second) and wait for it."""
+        for proc in self.procs:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in self.procs:
+            proc.join(1.0)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+        for conn in self.conns:
+            conn.close()
+        self.procs, self.conns = [], []
+
+    def records(self, parts: list, check):
+        """The object records of ``parts``, in order: at most :data:`_IN_FLIGHT` parts asked of each worker at
+        once, and no part asked for more than that many parts ahead of the one the caller takes next.  ``check()``
+        is called at least every tenth of a second while the workers build."""
+        from multiprocessing.connection import wait
+
+        from graph_engine.sweep_schedulers import exit_reason
+
+        total = len(parts)
+        asked: list[deque] = [deque() for _ in self.procs]
+        done: dict[int, bytes] = {}
+        state = {"next": 0, "taken": 0}
+        ahead = _IN_FLIGHT * len(self.procs)
+
+        def feed() -> None:
+            for _ in range(_IN_FLIGHT):
+                for w, conn in enumerate(self.conns):
+                    k = state["next"]
+                    if k < total and k < state["taken"] + ahead and len(asked[w]) < _IN_FLIGHT:
+                        try:
+                            conn.send((k, parts[k]))
+                        except OSError as e:
+                            raise lost(w) from e
+                        asked[w].append(k)
+                        state["next"] = k + 1
+
+        def lost(w: int) -> RuntimeError:
+            proc = self.procs[w]
+            proc.join(1.0)
+            k = asked[w][0] if asked[w] else state["taken"]
+            return RuntimeError(f"the worker process building part {k + 1} of {total} of the .3dm model stopped "
+                                f"({exit_reason(proc.exitcode)})")
+
+        feed()
+        by_object = {id(c): w for w, c in enumerate(self.conns)} | {id(p.sentinel): w for w, p in enumerate(self.procs)}
+        while state["taken"] < total:
+            k = state["taken"]
+            if k in done:
+                state["taken"] = k + 1
+                yield done.pop(k)
+                feed()
+                continue
+            if check is not None:
+                check()
+            ready = wait(self.conns + [p.sentinel for p in self.procs], timeout=0.1)
+            for w in sorted({by_object[id(r)] for r in ready}):
+                conn = self.conns[w]
+                try:
+                    if not conn.poll():
+                        raise lost(w)
+                    message = conn.recv()
+                    if message[0] == "error":
+                        _, j, exc, trace = message
+                        exc.add_note(f"(in the worker process building part {j + 1} of {total} of the .3dm model)"
+                                     f"\n{trace}")
+                        raise exc
+                    done[message[1]] = conn.recv_bytes()
+                except (EOFError, OSError, ConnectionError) as e:
+                    raise lost(w) from e
+                asked[w].popleft()
+            feed()
+        for conn in self.conns:
+            conn.send(None)
+
+
+def write_3dm(path, content: Model3dm, *, file_name: str | None = None, version: int = 7, check=None,
+              processes: int | None = None) -> None:
     """Write the model of ``content`` (that of :func:`rhino_model`) to ``path``, with the notes and file name set.
 
     The model is streamed: the archive of an empty model with the layers and
     groups (its notes and file name set) is written up to its object table,
-    then the objects are built :data:`BATCH_OBJECTS` at a time (each part a
-    model of its own, with the same layers and groups, encoded in memory) and
-    their records appended to the one object table, whose length is written
-    last; then the rest of the first archive.  The memory needed is that of
-    one part, whatever the net's size.
+    then the objects are built in parts (each part a model of its own, with
+    the same layers and groups, encoded in memory) and their records appended
+    in order to the one object table, whose length is written last; then the
+    rest of the first archive.  The parts are independent, so a model of
+    :data:`PARALLEL_OBJECTS` objects or more is built in worker processes
+    (``processes``, see :func:`write_processes`; rhino3dm holds Python's lock
+    while it builds, so threads would not help): started from the fork server
+    (never forked from a process that may run threads), each sent the
+    content once, then parts by index, about four parts per worker of at
+    most :data:`BATCH_OBJECTS`, at most two asked of a worker at once.  The
+    file is the same, byte for byte but for the random ids openNURBS gives
+    every layer, group and object, however it is split and wherever its
+    parts are built.  The memory needed is that of a few parts, whatever the
+    net's size.
+
+    ``check()`` (cancellation) is called between parts and, while workers
+    build, every tenth of a second; on any error, or an exception from
+    ``check``, the workers are stopped, the file is removed and the error
+    raised (a worker's with its message and traceback).
     """
     import rhino3dm
 
     path = Path(path)
     notes = content.title + (("\n\n" + content.description) if content.description else "")
-    new = functools.partial(_new_model, rhino3dm, content)
     done = False
+    workers = None
     try:
-        head = _with_properties(_encoded(rhino3dm, new()[0], version), notes=notes or None, file_name=file_name)
+        count = write_processes(content, processes)
+        if count:
+            try:
+                workers = _Workers(content, version, count)
+            except OSError:  # no more processes here: the parts are built in this process
+                workers = None
+            if workers is not None and not workers.ready(check):
+                workers.stop()
+                workers = None
+        parts = _plan(content, _part_size(content, len(workers.procs) if workers else 0))
+        head = _with_properties(_encoded(rhino3dm, _new_model(rhino3dm, content)[0], version), notes=notes or None,
+                                file_name=file_name)
         t0, t1, r0, r1 = _object_records(head)
         with open(path, "wb") as out:
             out.write(head[:t0])
             out.write(struct.pack("<Iq", _TCODE_OBJECT_TABLE, 0))  # the length, written when known
             out.write(head[r0:r1])
-            for fill in _parts(rhino3dm, content, check):
-                model, per_layer = new()
-                fill(model, per_layer)
-                data = _encoded(rhino3dm, model, version)
-                del model
-                _, _, a, b = _object_records(data)
-                out.write(memoryview(data)[a:b])
-                del data
-                release_memory()
+            if workers is not None:
+                for records in workers.records(parts, check):
+                    out.write(records)
+                    del records
+            else:
+                for part in parts:
+                    data, a, b = _part_records(rhino3dm, content, part, version, check)
+                    out.write(memoryview(data)[a:b])
+                    del data
+                    release_memory()
             out.write(head[r1:t1])  # the end-of-table record
             length = out.tell() - (t0 + 12)
             for tc, a, b in _3dm_chunks(head, t1, len(head)):
@@ -634,6 +974,8 @@ def write_3dm(path, content: Model3dm, *, file_name: str | None = None, version:
             out.write(struct.pack("<q", length))
         done = True
     finally:
+        if workers is not None:
+            workers.stop()
         release_memory()
         if not done:  # a failed or cancelled write leaves no file behind
             path.unlink(missing_ok=True)
