@@ -14,21 +14,29 @@ Lines (``name=value``, then the figures behind it and the load average):
   ``raw_synced_mb_per_s``, the same bytes written and fsynced in one call
   (the disk's limit), and ``dirty_mb_before``, the machine's page cache not
   yet on the disk as the line began (other writers' backlog).
-* ``rhino_vs_floor``: building the .3dm model of a 129 x 129 net's patches as
+* ``rhino_vs_floor``: writing the .3dm model of a 129 x 129 net's patches as
   ``export.rhino`` does (the panel schedule by ``panel_table``, then
-  :func:`~nodes.writers.rhino.rhino_model`, rulings=0, normals up: 16 384
+  :func:`~nodes.writers.rhino.write_3dm` as shipped: its parts built in
+  worker processes, ``processes=`` how many, the fork server's start paid
+  in the first repeat, ``first_seconds``), rulings=0, normals up: 16 384
   patches named ``P i-j`` on the ``patches`` sublayer of the title's layer,
   each with its nine user strings and in the group of its row, and the 258
   net polylines) vs the floor of rhino3dm itself: a loop that only creates
   the same NurbsSurfaces and polylines and adds them with the same
   attributes, setting the same names, the same nine user strings (their
-  text made before the clock starts) and the same groups.  The user asked
+  text made before the clock starts) and the same groups, in one model in
+  this process, encoded in memory by rhino3dm and its bytes written to a
+  file.  The user asked
   for the user text and the groups, so the floor pays for them too (each
   ``SetUserString`` is a binding call of its own, about as dear as the
   surface); what the ratio measures is what hyparflow adds to rhino3dm's
   per-object work.  Goal <= 1.5.  Beside it ``bare_floor_seconds``: the
-  floor with the patches added without names, user text or groups, to show
-  what those cost in rhino3dm itself.  ``rhino_rulings_vs_floor``: the same with
+  floor with the patches added without names, user text or groups (not
+  written), to show what those cost in rhino3dm itself.  The line after,
+  ``rhino_inline_vs_floor``, is the same write with every part built in this
+  process (``processes=0``), and ``shipped_vs_inline`` what the workers gain
+  (on a busy machine, little: they share the CPUs the others use).
+  ``rhino_rulings_vs_floor`` (and ``rhino_inline_rulings_vs_floor``): the same with
   the shipped rulings=2 (512 more named polylines of 129 vertices: the
   rulings joined across their strips, ``rulings_as="polylines"``) vs a floor
   that also creates and adds those polylines with their names.
@@ -54,12 +62,17 @@ Lines (``name=value``, then the figures behind it and the load average):
   minute or more): the shipped ``examples/thomsen.json`` through the
   ``hyparflow`` console script in a subprocess with ``--set u_count=257
   --set v_count=257`` (every export: .obj, .3dm, .csv, .npz, .png), wall
-  seconds and peak RSS of the child (``getrusage(RUSAGE_CHILDREN)``), with the
-  per-node seconds.  Goals <= 30 s, <= 1 GiB.
+  seconds and the peak of the RSS summed over the child and the processes it
+  starts (the .3dm's workers and their fork server, sampled every 50 ms;
+  beside it ``tree_pss_gib``, the same with shared pages counted once, and
+  ``largest_process_gib``, one process's peak by
+  ``getrusage(RUSAGE_CHILDREN)``), with the per-node seconds.  Goals <= 30 s,
+  <= 1 GiB.
 * ``flagship_1025_rss_ratio`` (``--heavy``, several minutes, a few GB): the
   flagship at 1025 x 1025 with ``--max-points`` raised, its mesh (.obj, at
   ``mesh.samples`` = ``--samples``, default 2) and array (.npz) exports only,
-  peak RSS / the bytes of the arrays those exports write.  Goal <= 3.
+  peak RSS (summed as above) / the bytes of the arrays those exports write.
+  Goal <= 3.
 
 Each subprocess is measured from a fresh intermediate process, so that one
 child's peak RSS is not mistaken for another's.
@@ -99,17 +112,63 @@ def hyparflow() -> str:
 
 
 _MEASURE = r"""
-import json, resource, subprocess, sys, time
+import json, os, resource, subprocess, sys, threading, time
+
+def tree(pid):
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        try:
+            for tid in os.listdir(f"/proc/{p}/task"):
+                with open(f"/proc/{p}/task/{tid}/children") as f:
+                    todo += [int(c) for c in f.read().split()]
+        except OSError:
+            pass
+    return out
+
+def field(path, name):
+    try:
+        with open(path) as f:
+            for line in f:
+                if line.startswith(name):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+peak = {"rss": 0, "pss": 0, "processes": 0}
+def sample(p):
+    while p.poll() is None:
+        pids = tree(p.pid)
+        rss = sum(field(f"/proc/{q}/status", "VmRSS:") for q in pids)
+        pss = sum(field(f"/proc/{q}/smaps_rollup", "Pss:") for q in pids)
+        peak["rss"], peak["pss"] = max(peak["rss"], rss), max(peak["pss"], pss)
+        peak["processes"] = max(peak["processes"], len(pids))
+        time.sleep(0.05)
+
 t = time.perf_counter()
-p = subprocess.run(sys.argv[1:], capture_output=True, text=True)
+p = subprocess.Popen(sys.argv[1:], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+sampler = threading.Thread(target=sample, args=(p,), daemon=True)
+sampler.start()
+stdout, stderr = p.communicate()
 wall = time.perf_counter() - t
-rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
-print(json.dumps({"code": p.returncode, "wall": wall, "rss": rss, "stdout": p.stdout, "stderr": p.stderr[-4000:]}))
+sampler.join()
+single = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+print(json.dumps({"code": p.returncode, "wall": wall, "rss": max(single, peak["rss"]), "single_rss": single,
+                  "tree_pss": peak["pss"], "processes": peak["processes"], "stdout": stdout,
+                  "stderr": stderr[-4000:]}))
 """
 
 
 def measured_run(argv: list[str]) -> dict:
-    """Run ``argv`` as the only child of a fresh Python process: its wall seconds, peak RSS (bytes), output."""
+    """Run ``argv`` as the only child of a fresh Python process: its wall seconds, peak RSS (bytes), output.
+
+    ``rss``: the peak of the RSS summed over the child and every process it starts (its worker processes, a fork
+    server), sampled every 50 ms, or the child's own peak RSS if larger; ``tree_pss``: the peak of their summed
+    proportional set sizes (pages shared between them counted once); ``single_rss``: the largest one process's
+    peak (``getrusage(RUSAGE_CHILDREN)``).
+    """
     p = subprocess.run([sys.executable, "-c", _MEASURE, *argv], capture_output=True, text=True, check=True)
     out = json.loads(p.stdout)
     if out["code"] != 0:
@@ -192,7 +251,9 @@ def bench_obj(tmp: Path, repeats: int) -> None:
 # --------------------------------------------------------------------------- rhino
 
 
-def bench_rhino(repeats: int, M: int = 129) -> None:
+def bench_rhino(tmp: Path, repeats: int, M: int = 129) -> None:
+    import base64
+
     import rhino3dm
 
     from nodes.export import net_upness
@@ -214,7 +275,7 @@ def bench_rhino(repeats: int, M: int = 129) -> None:
     polylines = list(zip(rh.ruling_polyline_names(M, M, 2), [*e2.reshape(-1, M, 3).tolist(),
                                                               *e1.reshape(-1, M, 3).tolist()]))
 
-    def floor(lines: bool, bare: bool = False):
+    def floor(lines: bool, bare: bool = False, write: bool = False):
         model, per_layer = rh._new_model(rhino3dm, content)
         add, addc = model.Objects.AddSurface, model.Objects.AddCurve
         rows = f.tolist()
@@ -248,28 +309,32 @@ def bench_rhino(repeats: int, M: int = 129) -> None:
             for name, points in polylines:
                 ruled.Name = name
                 addc(rhino3dm.PolylineCurve([P(*p) for p in points]), ruled)
+        if write:  # rhino3dm's own way to the file: the model encoded in memory, its bytes written
+            options = rhino3dm.File3dmWriteOptions()
+            options.Version = 7
+            (tmp / "floor.3dm").write_bytes(base64.b64decode(model.Encode(options)))
         return model
 
-    def ours(count: int):
+    def ours(count: int, processes: int | None = None):
         schedule = panel_table(f)
-        return rh.rhino_model(rh.Model3dm(f, title=title, flip=net_upness(f) < 0, schedule=schedule,
-                                          rulings=seg if count else None, ruling_count=count))
+        rh.write_3dm(tmp / "ours.3dm", rh.Model3dm(f, title=title, flip=net_upness(f) < 0, schedule=schedule,
+                                                   rulings=seg if count else None, ruling_count=count),
+                     file_name="ours.3dm", processes=processes)
 
-    for name, work, base in (("rhino_vs_floor", lambda: ours(0), lambda: floor(False)),
-                             ("rhino_rulings_vs_floor", lambda: ours(2), lambda: floor(True))):
-        tw, tb = [], []
-        for _ in range(repeats):
-            gc.collect()
-            t = time.perf_counter()
-            m = work()
-            tw.append(time.perf_counter() - t)
-            del m
-            gc.collect()
-            t = time.perf_counter()
-            m = base()
-            tb.append(time.perf_counter() - t)
-            del m
-        r = min(tw) / min(tb)
+    shipped = rh.write_processes(rh.Model3dm(f, schedule={}))
+    for name, count in (("rhino_vs_floor", 0), ("rhino_rulings_vs_floor", 2)):
+        tw: list[float] = []
+        ti: list[float] = []
+        tb: list[float] = []
+        for _ in range(repeats):  # alternating: shipped, inline, floor
+            for times, work, args in ((tw, ours, (count,)), (ti, ours, (count, 0)),
+                                      (tb, floor, (count > 0, False, True))):
+                gc.collect()
+                t = time.perf_counter()
+                m = work(*args)
+                times.append(time.perf_counter() - t)
+                del m
+        r, ri = min(tw) / min(tb), min(ti) / min(tb)
         bare = ""
         if name == "rhino_vs_floor":
             tbare = []
@@ -280,9 +345,11 @@ def bench_rhino(repeats: int, M: int = 129) -> None:
                 tbare.append(time.perf_counter() - t)
                 del m
             bare = f"bare_floor_seconds={min(tbare):.3f} "
-        print(f"{name}={r:.2f} seconds={min(tw):.3f} floor_seconds={min(tb):.3f} {bare}"
-              f"us_per_patch={1e6 * min(tw) / (M - 1) ** 2:.0f} goal<=1.5 {'met' if r <= 1.5 else 'MISSED'} {load()}",
-              flush=True)
+        print(f"{name}={r:.2f} seconds={min(tw):.3f} first_seconds={tw[0]:.3f} processes={shipped} "
+              f"floor_seconds={min(tb):.3f} {bare}us_per_patch={1e6 * min(tw) / (M - 1) ** 2:.0f} goal<=1.5 "
+              f"{'met' if r <= 1.5 else 'MISSED'} {load()}", flush=True)
+        print(f"{name.replace('rhino_', 'rhino_inline_')}={ri:.2f} seconds={min(ti):.3f} (in this process) "
+              f"shipped_vs_inline={min(tw) / min(ti):.2f} {load()}", flush=True)
 
 
 # --------------------------------------------------------------------------- picture and flagship
@@ -354,8 +421,9 @@ def bench_flagship_257(tmp: Path) -> None:
     res, report = run_graph(FLAGSHIP, tmp / "f257", "u_count=257", "v_count=257")
     gib = res["rss"] / GIB
     print(f"flagship_257_s={res['wall']:.1f} goal<=30 {'met' if res['wall'] <= 30 else 'MISSED'} {load()}")
-    print(f"flagship_257_rss_gib={gib:.2f} goal<=1 {'met' if gib <= 1 else 'MISSED'} nodes: {node_seconds(report)}",
-          flush=True)
+    print(f"flagship_257_rss_gib={gib:.2f} (the processes' RSS summed) tree_pss_gib={res['tree_pss'] / GIB:.2f} "
+          f"largest_process_gib={res['single_rss'] / GIB:.2f} processes={res['processes']} goal<=1 "
+          f"{'met' if gib <= 1 else 'MISSED'} nodes: {node_seconds(report)}", flush=True)
     shutil.rmtree(tmp / "f257", ignore_errors=True)
 
 
@@ -402,7 +470,7 @@ def main() -> None:
         if "obj" in only:
             bench_obj(tmp, args.repeats)
         if "rhino" in only:
-            bench_rhino(args.repeats)
+            bench_rhino(tmp, args.repeats)
         if "picture" in only:
             bench_picture(tmp)
         if "flagship" in only:

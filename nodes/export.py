@@ -65,9 +65,9 @@ __all__ = [
 
 #: Cost of one object of a Rhino model in net points (a point is 24 bytes): the budget ``--max-points`` counts a
 #: model's objects (panels, polylines, rulings, curves) at this rate. The model is written in parts of
-#: ``nodes.writers.rhino.BATCH_OBJECTS`` objects (about 2.5 KB each in rhino3dm while their part is built, about
-#: 350 bytes each in the file, a patch with its user text about 1.4 KB), so memory stays that of one part; the
-#: budget bounds the time and the file.
+#: ``nodes.writers.rhino.BATCH_OBJECTS`` objects at most (about 2.5 KB each in rhino3dm while their part is built,
+#: about 350 bytes each in the file, a patch with its user text about 1.4 KB), so memory stays that of a few parts
+#: (two per worker process); the budget bounds the time and the file.
 RHINO_OBJECT_POINTS = 40
 
 
@@ -412,8 +412,9 @@ class ExportRhino(Node):
     ``panels="mesh"`` writes the panels as one joined mesh ``panels`` instead
     (one object instead of one per patch, for very large nets, without the
     per-patch user text; rhino3dm cannot join surfaces, so there is no
-    polysurface option).  The model is written in parts, so its memory stays
-    that of one part whatever its size.  The model's objects count against
+    polysurface option).  The model is written in parts, built in worker
+    processes (one per CPU) from 6,144 objects on, so its memory stays that of
+    a few parts whatever its size.  The model's objects count against
     ``--max-points`` (:data:`RHINO_OBJECT_POINTS` each, a polyline's or a
     target mesh's vertices one point each): a model that would not fit is
     refused before it is built, naming the param.

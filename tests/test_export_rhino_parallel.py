@@ -59,8 +59,9 @@ def _timeless(data: bytes) -> bytes:
 def _same_bytes(a, b) -> bool:
     """Whether the files ``a`` and ``b`` are the same bytes but for the time they were written and their random ids.
 
-    The revision history (its times) is zeroed; every id of a layer, group or object is replaced by its rank in its own file; a byte that still differs must
-    be in a word that, in each file, is the CRC that ends a chunk (a CRC over bytes that held an id).
+    The revision history (its times) is zeroed; every id of a layer, group or object is replaced by its rank in
+    its own file; a byte that still differs must be in a word that, in each file, is the CRC that ends a chunk (a
+    CRC over bytes that held an id).
     """
     data = []
     for path in (a, b):
@@ -161,7 +162,7 @@ def test_cancelling_stops_the_workers_and_leaves_no_file(tmp_path, monkeypatch):
 
 def test_a_worker_that_dies_is_an_error_naming_it(tmp_path, monkeypatch):
     monkeypatch.setattr(rh, "BATCH_OBJECTS", 7)
-    killed = []
+    killed: list[int] = []
     path = tmp_path / "x.3dm"
 
     def check():
@@ -180,7 +181,7 @@ def test_how_many_workers(monkeypatch):
     monkeypatch.delenv("HYPARFLOW_THREADS", raising=False)
     cpus = len(os.sched_getaffinity(0))
     assert rh.write_processes(small) == 0  # too small to pay for the workers' start
-    assert rh.write_processes(large) == (cpus if cpus > 1 else 0)
+    assert rh.write_processes(large) == (min(cpus, len(rh._plan(large, rh._part_size(large, cpus)))) if cpus > 1 else 0)
     assert rh.write_processes(large, processes=0) == 0 and rh.write_processes(small, processes=3) == 2  # its two parts
     assert rh.write_processes(rh.Model3dm(np.zeros((3, 3, 3))), processes=8) == 2  # 4 patches, 6 curves: 2 parts
     monkeypatch.setenv("HYPARFLOW_THREADS", "1")  # as in a sweep's workers

@@ -302,9 +302,10 @@ def rhino_objects(M: int, N: int, rulings: int, extra_lines: int = 0, mode: str 
 
 
 BATCH_OBJECTS = 16384
-"""Objects per part of a streamed .3dm (:func:`write_3dm`): a part's model is built, encoded, appended to the file
-and freed before the next, so a model of millions of objects needs the memory of one part (about 2.5 KB an object
-in rhino3dm, and its encoded records: about 1.5 KB a patch with its user text)."""
+"""Objects per part of a streamed .3dm (:func:`write_3dm`), at most: a part's model is built, encoded, its records
+appended to the file and freed, so a model of millions of objects needs the memory of a few parts (about 2.5 KB an
+object in rhino3dm, and its encoded records: about 1.5 KB a patch with its user text), in this process or in each
+worker process with two parts asked of it at a time."""
 
 
 def _new_model(rhino3dm, content: Model3dm):
