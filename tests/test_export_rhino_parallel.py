@@ -124,6 +124,19 @@ def test_workers_write_the_same_bytes_as_one_process(tmp_path, monkeypatch, mode
     assert _workers() == []
 
 
+def test_patch_workers_without_the_curves_write_the_same_bytes(tmp_path, monkeypatch):
+    content = _content(17, 17)
+    inline = tmp_path / "inline.3dm"
+    rh.write_3dm(inline, content, file_name="roof.3dm", processes=0)
+    monkeypatch.setattr(rh, "BATCH_OBJECTS", 128)
+    monkeypatch.setattr(rh, "_MIN_PART_OBJECTS", 128)
+    kinds = [kind for kind, _, _ in rh._plan(content, rh._part_size(content, 2))]
+    assert kinds == ["rows", "rows", "objects"]  # one part of curves: the second worker gets no rulings
+    rh.write_3dm(tmp_path / "two.3dm", content, file_name="roof.3dm", processes=2)
+    assert _same_bytes(inline, tmp_path / "two.3dm")
+    assert _workers() == []
+
+
 def test_a_workers_error_reaches_the_caller_with_its_message_and_leaves_no_file(tmp_path, monkeypatch):
     content = _content()
     bent = content.rulings.copy()

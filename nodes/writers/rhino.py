@@ -723,11 +723,16 @@ def _part_size(content: Model3dm, workers: int) -> int:
     return min(BATCH_OBJECTS, max(_MIN_PART_OBJECTS, -(-objects // (_PARTS_PER_WORKER * workers))))
 
 
-def _worker_content(content: Model3dm) -> Model3dm:
-    """``content`` as a worker needs it: the schedule's columns of the user text only, as arrays."""
-    if content.schedule is None:
-        return content
-    return dataclasses.replace(content, schedule={k: np.asarray(content.schedule[k]) for k in _SCHEDULE_KEYS})
+def _worker_content(content: Model3dm, curves: bool) -> Model3dm:
+    """``content`` as a worker needs it: the schedule's columns of the user text only, as arrays; without
+    ``curves``, for a worker that builds only patches, no rulings and empty extra lines and target (whose layers
+    every part has)."""
+    schedule = None if content.schedule is None else {k: np.asarray(content.schedule[k]) for k in _SCHEDULE_KEYS}
+    if curves:
+        return dataclasses.replace(content, schedule=schedule)
+    return dataclasses.replace(content, schedule=schedule, rulings=None,
+                               lines=None if content.lines is None else np.zeros((0, 2, 3)),
+                               target=None if content.target is None else (np.zeros((0, 3)), np.zeros((0, 3), int)))
 
 
 def _part_worker(conn, content: Model3dm, version: int) -> None:
@@ -770,20 +775,26 @@ def _portable(exc: BaseException) -> BaseException:
 
 
 class _Workers:
-    """The worker processes of one :func:`write_3dm`, each sent the content once; parts asked for by index."""
+    """The worker processes of one :func:`write_3dm`, each sent the content once; parts asked for by index.
 
-    def __init__(self, content: Model3dm, version: int, count: int):
+    When the objects after the patches (the net's polylines, the rulings, extra lines and target mesh) make one
+    part, only the first worker is sent the rulings, extra lines and target, and builds that part: the others hold
+    the net and the schedule, and build patches.
+    """
+
+    def __init__(self, content: Model3dm, version: int, count: int, parts: list):
         from graph_engine.sweep_schedulers import worker_context
 
         ctx = worker_context(["nodes.writers.rhino", "rhino3dm"])
-        payload = _worker_content(content)
         self.procs: list = []
         self.conns: list = []
         try:
-            for _ in range(count):
+            self.shared = sum(kind == "objects" for kind, _, _ in parts) > 1  # every worker builds every part
+            for w in range(count):
                 here, there = ctx.Pipe()
-                proc = ctx.Process(target=_part_worker, args=(there, payload, version), name="hyparflow-3dm-part",
-                                   daemon=True)
+                curves = self.shared or w == 0
+                proc = ctx.Process(target=_part_worker, args=(there, _worker_content(content, curves), version),
+                                   name="hyparflow-3dm-part", daemon=True)
                 proc.start()
                 there.close()
                 self.procs.append(proc)
@@ -840,8 +851,9 @@ class _Workers:
 
     def records(self, parts: list, check):
         """The object records of ``parts``, in order: at most :data:`_IN_FLIGHT` parts asked of each worker at
-        once, and no part asked for more than that many parts ahead of the one the caller takes next.  ``check()``
-        is called at least every tenth of a second while the workers build."""
+        once, and no part asked for more than that many parts ahead of the one the caller takes next (but the one
+        part of curves, asked for first).  ``check()`` is called at least every tenth of a second while the
+        workers build."""
         from multiprocessing.connection import wait
 
         from graph_engine.sweep_schedulers import exit_reason
@@ -852,17 +864,24 @@ class _Workers:
         state = {"next": 0, "taken": 0}
         ahead = _IN_FLIGHT * len(self.procs)
 
+        # the one part of curves (written last, and slower per object than patches) is asked for first
+        early = {total - 1} if not self.shared and total > 1 else set()
+        order = sorted(early) + [k for k in range(total) if k not in early]
+
         def feed() -> None:
             for _ in range(_IN_FLIGHT):
                 for w, conn in enumerate(self.conns):
-                    k = state["next"]
-                    if k < total and k < state["taken"] + ahead and len(asked[w]) < _IN_FLIGHT:
+                    if state["next"] >= total:
+                        return
+                    k = order[state["next"]]
+                    if (k in early or k < state["taken"] + ahead) and len(asked[w]) < _IN_FLIGHT \
+                            and (w == 0 or self.shared or parts[k][0] == "rows"):
                         try:
                             conn.send((k, parts[k]))
                         except OSError as e:
                             raise lost(w) from e
                         asked[w].append(k)
-                        state["next"] = k + 1
+                        state["next"] += 1
 
         def lost(w: int) -> RuntimeError:
             proc = self.procs[w]
@@ -937,15 +956,17 @@ def write_3dm(path, content: Model3dm, *, file_name: str | None = None, version:
     workers = None
     try:
         count = write_processes(content, processes)
+        parts = _plan(content, _part_size(content, count))
         if count:
             try:
-                workers = _Workers(content, version, count)
+                workers = _Workers(content, version, count, parts)
             except OSError:  # no more processes here: the parts are built in this process
                 workers = None
             if workers is not None and not workers.ready(check):
                 workers.stop()
                 workers = None
-        parts = _plan(content, _part_size(content, len(workers.procs) if workers else 0))
+            if workers is None:
+                parts = _plan(content, _part_size(content, 0))
         head = _with_properties(_encoded(rhino3dm, _new_model(rhino3dm, content)[0], version), notes=notes or None,
                                 file_name=file_name)
         t0, t1, r0, r1 = _object_records(head)
