@@ -413,7 +413,7 @@ class ExportRhino(Node):
     (one object instead of one per patch, for very large nets, without the
     per-patch user text; rhino3dm cannot join surfaces, so there is no
     polysurface option).  The model is written in parts, built in worker
-    processes (one per CPU) from 6,144 objects on, so its memory stays that of
+    processes (one per CPU) from 8,192 objects on, so its memory stays that of
     a few parts whatever its size.  The model's objects count against
     ``--max-points`` (:data:`RHINO_OBJECT_POINTS` each, a polyline's or a
     target mesh's vertices one point each): a model that would not fit is

@@ -670,10 +670,12 @@ def _part_records(rhino3dm, content: Model3dm, part: tuple[str, int, int], versi
     return data, a, b
 
 
-PARALLEL_OBJECTS = 6144
-"""Objects from which :func:`write_3dm` builds the parts of a model in worker processes (with two CPUs or more):
-below it, starting the workers (about 0.7 s for the fork server, then a few hundredths of a second each, the
-model's arrays sent to each) costs more than the second CPU saves."""
+PARALLEL_OBJECTS = 8192
+"""Objects from which :func:`write_3dm` builds the parts of a model in worker processes (with two CPUs or more).
+Starting them costs about 0.7 s (the fork server's start, then a few hundredths of a second a worker, the model's
+arrays sent to each); a part costs about 0.2 ms of CPU a patch, so on an idle two-CPU machine the second CPU saves
+as much from about 6,000 objects on.  On a busy machine the workers gain less (they share the CPUs the other
+processes use), hence the margin."""
 
 _PARTS_PER_WORKER = 4  # parts of a parallel write per worker: the last part ends the write sooner
 _MIN_PART_OBJECTS = 2048  # a part smaller than this costs more in its own model's layers and groups than it gains
