@@ -677,7 +677,7 @@ arrays sent to each); a part costs about 0.2 ms of CPU a patch, so on an idle tw
 as much from about 6,000 objects on.  On a busy machine the workers gain less (they share the CPUs the other
 processes use), hence the margin."""
 
-_PARTS_PER_WORKER = 4  # parts of a parallel write per worker: the last part ends the write sooner
+_PARTS_PER_WORKER = 8  # parts of a parallel write per worker: the last ends the write sooner, each needs less memory
 _MIN_PART_OBJECTS = 2048  # a part smaller than this costs more in its own model's layers and groups than it gains
 _IN_FLIGHT = 2  # parts asked of a worker at once: the next is ready when the parent has taken the last
 _SCHEDULE_KEYS = ("area", "twist", "warp", "ruling_angle", "axis")
@@ -960,6 +960,7 @@ def write_3dm(path, content: Model3dm, *, file_name: str | None = None, version:
         count = write_processes(content, processes)
         parts = _plan(content, _part_size(content, count))
         if count:
+            release_memory()  # what earlier work left in the allocator is not held while the workers run too
             try:
                 workers = _Workers(content, version, count, parts)
             except OSError:  # no more processes here: the parts are built in this process
