@@ -55,15 +55,9 @@ Lines (``name=value``, then the figures behind it and the load average):
 * ``picture_17_s``: the seconds of the shipped ``examples/thomsen.json``'s
   ``export.image`` node in a fresh ``hyparflow run`` (17 x 17 at 1200 x 900,
   the run's first picture: VTK's import, the off-screen EGL context, the
-  render at twice the size, the filter down and the PNG all included, less
-  what the node's warm-up, started as the evaluation begins, did on its own
-  thread while the nodes before it computed), median of three fresh runs,
-  beside ``run_wall_s`` (the whole command's wall seconds) and
+  render at twice the size, the filter down and the PNG all included), beside
   ``python_start_s``, the same interpreter starting and importing numpy.
-  Goal <= 0.6 s.  ``picture_17_no_warm_up_s``, ``run_wall_no_warm_up_s``: the
-  same runs, alternated with those, with the warm-up turned off (the whole
-  first picture in its node), and ``run_wall_ratio``, warm-up on / off: what
-  the user waits for the whole command.  ``picture_17_second_s``: the same node in the second of two
+  Goal <= 0.6 s.  ``picture_17_second_s``: the same node in the second of two
   runs of the graph in one process (``graph_engine.cli.main`` called twice, as
   a sweep's variants run in one process): the picture once VTK is imported and
   the thread's render window (its EGL context, Mesa's driver, the compiled
@@ -104,7 +98,6 @@ import gc
 import json
 import os
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -462,32 +455,12 @@ print(json.dumps(marks))
 """
 
 
-_COLD = r"""
-import sys
-from nodes import render
-render.warm_up = lambda *args, **kwargs: None  # no warm-up: the whole first picture inside its node
-from graph_engine.cli import main
-sys.exit(main(sys.argv[1:]))
-"""
-
-
-def bench_picture(tmp: Path, rounds: int = 3) -> None:
+def bench_picture(tmp: Path) -> None:
+    res, report = run_graph(FLAGSHIP, tmp / "p17")
     start = measured_run([sys.executable, "-c", "import numpy"])
-    warm: list[tuple[float, float]] = []
-    cold: list[tuple[float, float]] = []
-    for r in range(rounds):  # alternated: the machine's drift falls on both
-        res, report = run_graph(FLAGSHIP, tmp / f"p17w{r}")
-        warm.append((report["nodes"]["picture"]["time"], res["wall"]))
-        argv = [sys.executable, "-c", _COLD, "run", str(FLAGSHIP), "--out", str(tmp / f"p17c{r}"), "--json"]
-        res = measured_run(argv)
-        cold.append((json.loads(res["stdout"])["nodes"]["picture"]["time"], res["wall"]))
-    s, wall = statistics.median(w[0] for w in warm), statistics.median(w[1] for w in warm)
-    cs, cwall = statistics.median(c[0] for c in cold), statistics.median(c[1] for c in cold)
-    print(f"picture_17_s={s:.3f} run_wall_s={wall:.2f} (medians of {rounds} fresh runs) python_start_s="
-          f"{start['wall']:.3f} goal<=0.6 {'met' if s <= 0.6 else 'MISSED'} {load()}", flush=True)
-    print(f"picture_17_no_warm_up_s={cs:.3f} run_wall_no_warm_up_s={cwall:.2f} run_wall_ratio={wall / cwall:.2f} "
-          f"(runs alternated: {' '.join(f'{a:.3f}/{b:.3f}' for (a, _), (b, _) in zip(warm, cold))}) {load()}",
-          flush=True)
+    s = report["nodes"]["picture"]["time"]
+    print(f"picture_17_s={s:.3f} python_start_s={start['wall']:.3f} run_wall_s={res['wall']:.2f} goal<=0.6 "
+          f"{'met' if s <= 0.6 else 'MISSED'} {load()}", flush=True)
     first, second = json.loads(measured_run([sys.executable, "-c", _RUNS, str(FLAGSHIP), str(tmp / "p17a"),
                                              str(tmp / "p17b")])["stdout"])
     print(f"picture_17_second_s={second:.3f} first_in_that_process_s={first:.3f} second_vs_first={second / first:.2f} "

@@ -101,7 +101,7 @@ from typing import Any
 
 from .cache import Cache, sizeof
 from .events import Events
-from .node import Cancelled, Node, NodeContext, NodeError, PointLedger
+from .node import Cancelled, NodeContext, NodeError, PointLedger
 from .options import EvalOptions
 from .types import compatible
 
@@ -534,7 +534,6 @@ class _Plan:
         self.entries = entries
         self.uncacheable = tuple(e.idx for e in entries if e.uncacheable)
         self.exports = tuple(e.idx for e in entries if e.is_export)
-        self.warm = tuple(e.idx for e in entries if e.obj is not None and type(e.obj).warm_up is not Node.warm_up)
         self._needed: dict = {}
 
     def needed(self, targets, run_exports: bool):
@@ -1043,8 +1042,6 @@ class Evaluator:
             for i in plan.exports:
                 if i in need_s and i not in dirty and not self._export_fresh(entries[i]):
                     dirty.add(i)
-        if plan.warm:
-            self._warm_up(plan, need_s, dirty)
         every = len(need_t) == len(entries)  # nothing outside the targets' needs: no membership tests
         nxt = -1  # the next node when it is smaller than every queued one (a chain needs no heap)
         heap: list[int]
@@ -1257,16 +1254,6 @@ class Evaluator:
         if e.is_export:
             self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
         return self._succeeded(s, k, sig, res, v, out1, e.succ, ctx, dt, None)
-
-    def _warm_up(self, plan: _Plan, need_s, dirty) -> None:
-        """Call :meth:`Node.warm_up` of the nodes that define it and are known to run (dirty and needed)."""
-        for i in plan.warm:
-            if i in dirty and i in need_s:
-                e = plan.entries[i]
-                try:
-                    e.obj.warm_up(self._params[i][0])
-                except Exception:  # the compute meets the same error, and reports it
-                    log.debug("warm-up of node %s raised", e.id, exc_info=True)
 
     def _run_fast(self, s: _Slot, step: tuple) -> int:
         """:meth:`_run_node` for the common node, what its step says it is (one link, no

@@ -485,8 +485,6 @@ class Node:
     signature_params : tuple of str
         Params whose value changes the ports (see :meth:`signature`); the graph
         asks for the signature again when one of them is set.
-
-    A node type may also define ``warm_up(self, params)`` (see :meth:`warm_up`).
     """
 
     type_id: ClassVar[str] = ""
@@ -568,18 +566,6 @@ class Node:
         """How many nodes one instance runs: 1 (a subgraph: the nodes of its file, nested ones
         included); ``token`` is the instance's signature token. Counted against ``--max-nodes``."""
         return 1
-
-    def warm_up(self, params: dict[str, Any]) -> None:
-        """Start, in the background, work this node's compute will need and that needs none of its inputs.
-
-        Called when an evaluation that will run the node begins (the node is
-        dirty and needed), with its params, before the nodes upstream of it
-        run: e.g. a library to import or a device context to make, done on a
-        thread of its own while the upstream nodes compute. It must return at
-        once, be safe to call again (and from any thread), and leave nothing
-        behind that the compute would not have made; an error it raises is
-        ignored (the compute meets it). The default does nothing.
-        """
 
     compute: Callable[..., dict[str, Any]] = _compute
     """``compute(ctx, **inputs_and_params) -> {output: value}``: each node type defines its own,

@@ -661,12 +661,6 @@ class ExportImage(Node):
     is_export = True
     SUFFIXES = suffixes("image")
 
-    def warm_up(self, params):
-        """The first picture's render window made ready while the nodes before this one compute."""
-        from nodes.render import warm_up
-
-        warm_up(int(params["width"]), int(params["height"]))
-
     def compute(self, ctx, *, mesh=None, net=None, lines=None, field=None, path, width, height, view,
                 background, samples):
         target = export_target(ctx, path, self.SUFFIXES, self.type_id)

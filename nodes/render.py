@@ -19,9 +19,7 @@ evaluation thread's) share its render window and context, and draw the same
 pixels as a fresh window.  VTK is imported inside the functions, so importing
 this module is cheap;
 ``VTK_DEFAULT_OPENGL_WINDOW`` defaults to EGL before the
-first import (no display is needed).  :func:`warm_up` makes the first
-picture's window ready on a thread of its own while the nodes before it
-compute (``export.image`` asks for it when an evaluation that runs it begins).
+first import (no display is needed).
 
 Examples
 --------
@@ -50,7 +48,6 @@ __all__ = [
     "LINES_COLOR",
     "import_vtk",
     "import_pyvista",
-    "warm_up",
     "net_mesh",
     "mesh_polydata",
     "picture_mesh",
@@ -670,85 +667,11 @@ def _new_window(vtk):
 
 
 def _thread_window() -> _Window:
-    """This thread's off-screen render window: made on its first picture, or the one :func:`warm_up` made."""
+    """This thread's off-screen render window, made on its first picture."""
     kept = getattr(_LOCAL, "window", None)
     if kept is None or kept.window is None or kept.pid != os.getpid():
-        kept = _LOCAL.window = _adopt_warm() or _Window(import_vtk())
+        kept = _LOCAL.window = _Window(import_vtk())
     return kept
-
-
-_WARM: dict = {}  # "thread", "pid": the warm-up's; "window": the window it made, on no thread until adopted
-_WARM_LOCK = threading.Lock()
-
-
-def warm_up(width: int = 1200, height: int = 900) -> None:
-    """Start making this process's first picture's render window ready, on a thread of its own; returns at once.
-
-    The thread imports VTK's modules and Pillow, makes an off-screen render
-    window (its EGL context, Mesa's driver) and draws a small net and its
-    surface in it at the size of a ``width`` x ``height`` picture (the
-    shaders of a surface and its lines compiled or read from Mesa's cache,
-    the framebuffers allocated), then leaves the window on no thread.  The
-    next picture, on whichever thread, takes that window, waiting for the
-    warm-up to end if it is still under way: what the warm-up did is what
-    that picture would have done first.  Once a process, and not at all
-    once a window was made; a window too large to be kept
-    (:data:`KEEP_WINDOW_PIXELS`) is warmed at the largest size kept.  A
-    warm-up that fails leaves nothing behind (the picture meets the error
-    again, and reports it).
-    """
-    with _WARM_LOCK:
-        if _WARM.get("pid") == os.getpid() or WINDOWS_MADE:
-            return
-        k = SUPERSAMPLING if max(width, height) <= SSAA_MAX_SIZE else 1
-        if k * k * width * height > KEEP_WINDOW_PIXELS:
-            width, height = 1200, 900
-        thread = threading.Thread(target=_warm, args=(int(width), int(height)), name="hyparflow-picture-warm-up",
-                                  daemon=True)
-        _WARM.clear()
-        _WARM.update(thread=thread, pid=os.getpid())
-        thread.start()
-
-
-def _warm(width: int, height: int) -> None:
-    try:
-        import PIL.Image  # noqa: F401 - the filter down
-
-        i, j = np.meshgrid(np.linspace(-1.0, 1.0, 3), np.linspace(-1.0, 1.0, 3), indexing="ij")
-        net = np.stack([i, j, i * j], axis=-1)
-        render_image(mesh=net_mesh(net), net=net, width=width, height=height)
-        kept = getattr(_LOCAL, "window", None)
-        _LOCAL.window = None
-        if kept is not None and kept.window is not None:
-            kept.thread = None  # released by render_image: current on no thread
-            with _WARM_LOCK:
-                _WARM["window"] = kept
-    except Exception:  # noqa: BLE001,S110 - the picture itself meets the error and reports it
-        _release_thread_window()
-
-
-def _adopt_warm() -> _Window | None:
-    """The warm-up's window for this thread (after the warm-up ended), or None."""
-    thread = _WARM.get("thread")
-    if thread is None or _WARM.get("pid") != os.getpid():
-        return None
-    if thread is not threading.current_thread():
-        thread.join()
-    with _WARM_LOCK:
-        kept = _WARM.pop("window", None)
-    if kept is not None:
-        kept.thread = threading.get_ident()
-    return kept
-
-
-def _release_warm() -> None:
-    """Release a warm-up's window that no picture took (at the interpreter's exit, on the main thread)."""
-    thread = _WARM.get("thread")
-    if thread is not None and _WARM.get("pid") == os.getpid():
-        thread.join(timeout=5.0)
-        kept = _adopt_warm() if not thread.is_alive() else None
-        if kept is not None:
-            kept.release()
 
 
 def _release_thread_window() -> None:
@@ -760,7 +683,6 @@ def _release_thread_window() -> None:
 
 
 atexit.register(_release_thread_window)  # atexit runs on the main thread: its window
-atexit.register(_release_warm)  # (atexit runs the last registered first)
 os.register_at_fork(before=_release_thread_window)
 
 

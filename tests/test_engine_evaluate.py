@@ -445,36 +445,6 @@ def test_exports_run_only_when_asked_and_when_out_of_date(g, tmp_path):
     assert ev.compute_counts["e"] == 4 and (tmp_path / "other" / "value.txt").exists()
 
 
-def test_warm_up_is_asked_for_when_an_evaluation_that_runs_the_node_begins(g, tmp_path):
-    """A node's warm_up(params) is called before anything upstream computes, only when the node is dirty and
-    needed; one that raises is ignored (the compute runs and reports its own errors)."""
-    calls = []
-
-    class Warm(Export):
-        type_id = "t.warm"
-
-        def warm_up(self, params):
-            calls.append(("warm", dict(params), tuple(ev.compute_counts.items())))
-            if params.get("path") == "raise.txt":
-                raise RuntimeError("no device")
-
-    g.registry.register(Warm)
-    g.add_node("t.number", "n", params={"value": 2.0})
-    g.add_node("t.warm", "e")
-    g.link("n.value", "e.a")
-    ev = Evaluator(g, out_dir=tmp_path)
-    ev.evaluate()  # exports not asked for: not run, not warmed
-    assert calls == []
-    ev.evaluate(run_exports=True)
-    assert [c[0] for c in calls] == ["warm"] and calls[0][1]["path"] == "value.txt"
-    assert dict(calls[0][2]).get("e", 0) == 0  # before the node itself ran
-    ev.evaluate(run_exports=True)  # fresh: not run, not warmed
-    assert len(calls) == 1
-    g.set_param("e", "path", "raise.txt")
-    assert ev.evaluate(run_exports=True)["e"].status == "ok" and len(calls) == 2
-    assert (tmp_path / "raise.txt").read_text() == "2.0\n"
-
-
 def test_export_refuses_path_outside_out_dir(g, tmp_path):
     g.add_node("t.number", "n")
     g.add_node("t.export", "e", params={"path": "../escape.txt"})

@@ -236,59 +236,6 @@ def test_windows_on_threads_and_forks_are_released_cleanly_at_exit():
     assert res.stdout.split() == ["0", "[True,", "True,", "True,", "True]", "4"], res.stdout
 
 
-def test_a_warm_up_makes_the_first_picture_s_window_on_its_own_thread_and_the_picture_is_the_same():
-    """warm_up() makes a window on a thread of its own; the first picture (on another thread) waits for it, takes
-    it and draws the same pixels as a fresh window; a second warm-up, and one after a window exists, do nothing;
-    a warm window no picture took is released at exit without a word."""
-    import subprocess
-    import sys
-
-    script = """if True:
-        import threading
-        import numpy as np
-        from nodes import render
-        from nodes.geometry import lelievre, thomsen_type1
-        f = lelievre(thomsen_type1(0.6, u_count=9, v_count=11))
-        render.warm_up(160, 120)
-        warm = render._WARM["thread"]
-        render.warm_up(160, 120)
-        assert render._WARM["thread"] is warm  # once a process
-        a = render.render_image(net=f, width=160, height=120)  # waits for the warm-up, takes its window
-        assert not warm.is_alive() and render.WINDOWS_MADE == 1, render.WINDOWS_MADE
-        assert render._LOCAL.window.thread == threading.get_ident() and "window" not in render._WARM
-        fresh = []
-        t = threading.Thread(target=lambda: fresh.append(render.render_image(net=f, width=160, height=120)))
-        t.start(); t.join()
-        assert render.WINDOWS_MADE == 2 and np.array_equal(a, fresh[0])
-        render.warm_up()
-        assert render._WARM["thread"] is warm  # not again
-        print("ok")
-    """
-    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0 and res.stderr == "" and res.stdout.split() == ["ok"], (res.stdout, res.stderr)
-    unused = ("from nodes import render\nrender.warm_up(64, 48)\nrender._WARM['thread'].join()\n"
-              "assert render._WARM['window'].thread is None and render.WINDOWS_MADE == 1\nprint('ok')")
-    res = subprocess.run([sys.executable, "-c", unused], capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0 and res.stderr == "" and res.stdout.split() == ["ok"], (res.stdout, res.stderr)
-
-
-def test_a_run_warms_its_picture_up_while_the_nodes_before_it_compute(tmp_path, monkeypatch):
-    """export.image asks for the warm-up with its size when an evaluation that runs it begins."""
-    from pathlib import Path
-
-    import graph_engine
-    from graph_engine import Evaluator
-
-    asked = []
-    monkeypatch.setattr(render, "warm_up", lambda width, height: asked.append((width, height)))
-    g = graph_engine.load(Path(__file__).parent.parent / "examples" / "thomsen.json")
-    picture = next(n for n in g.node_ids() if g.node(n).type_id == "export.image")
-    g.set_param(picture, "width", 320)
-    ev = Evaluator(g, out_dir=tmp_path)
-    ev.evaluate(run_exports=True)
-    assert asked == [(320, g.node(picture).params["height"])] and (tmp_path / "thomsen.png").exists()
-
-
 def test_the_egl_window_is_made_directly_and_draws_what_the_factory_s_draws(monkeypatch):
     """With EGL asked for, the window is VTK's EGL window made with its context at once (not the factory's, which makes
     and tears down an EGL display of its own first); one that cannot make its context gives way to the factory's.
