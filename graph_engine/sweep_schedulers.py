@@ -47,6 +47,7 @@ PAYOFF = 1.0
 variants in this process overlap)."""
 
 _OUTSTANDING = 2  # batches sent to a worker ahead, so it never waits for its parent
+_SURE = 4  # warm variants timed before a decision that is close to the line
 _MAX_BATCH = 64
 
 Task = tuple[int, dict, "str | None"]  # variant number, overrides, variant folder
@@ -155,6 +156,8 @@ def _pays(timing: _Timing, remaining: int, backend: Backend) -> bool | None:
         return None  # one more variant tells the warm time
     per = timing.per_variant() or 0.0
     saved = per * remaining * (1 - 1 / workers)
+    if len(timing.recent) < _SURE and PAYOFF * backend.start_seconds / 2 < saved < 2 * PAYOFF * backend.start_seconds:
+        return None  # close to the line: a few more variants tell (one timing of a few ms is noise)
     return saved > PAYOFF * backend.start_seconds
 
 
@@ -357,7 +360,7 @@ class ProcessPool:
     driver's queue, into which the variants of a dead worker go back.
     """
 
-    start_seconds = 0.5  # forked from a fork server that imports everything first
+    start_seconds = 0.7  # forked from a fork server that imports everything first (ready after 0.6-0.7 s measured)
     fork_start_seconds = 0.05  # forked from this process (fork_safe)
 
     def __init__(self, job: Job, task: Callable[[int], Task], workers: int, pending: deque,

@@ -37,6 +37,12 @@ STEPS = {
 }
 
 
+@pytest.fixture(autouse=True)
+def _panels_on_the_pool(monkeypatch):
+    """panel_table ships on one thread (measured fastest); its chunks on the pool must still give the same bits."""
+    monkeypatch.setattr(analysis, "PANEL_THREADS", None)
+
+
 def _equal(a, b) -> bool:
     if isinstance(a, dict):
         return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)

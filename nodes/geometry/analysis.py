@@ -864,6 +864,10 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     return parallel
 
 
+PANEL_THREADS: int | None = 1
+"""Threads of :func:`panel_table`'s chunks (None: those of :mod:`._threads`); one measured fastest."""
+
+
 def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     """A panel schedule: one row per patch, as a dict of equally long arrays.
 
@@ -930,8 +934,10 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     # an eighth of the rows of the other steps: a patch keeps about 50 planes of scratch alive here (a few MB per
     # chunk of 8k patches, reused chunk after chunk on each thread); 8k ran 25-40 % faster than 11k-16k (out of
     # cache) and 10-20 % faster than 4k-5k (the numpy calls per chunk, a few hundred, then weigh).  The chunks run on
-    # the threads of ._threads, each writing its own rows of the table; the first failure in row order is raised
-    for par in map_ordered(chunk, row_chunks(M - 1, 8 * N, check)):
+    # the calling thread: on two threads of ._threads (each writing its own rows of the table) the 500 x 500 table
+    # took 52-68 ms against 45-52 ms on one, on a quiet machine (its numpy calls are too short to leave the GIL
+    # long); ``PANEL_THREADS`` sets it.  The first failure in row order is raised
+    for par in map_ordered(chunk, row_chunks(M - 1, 8 * N, check), threads=PANEL_THREADS):
         if parallel is None:
             parallel = par
     if parallel is not None:
