@@ -361,6 +361,16 @@ def _same_array(a, b) -> bool:
 
 
 # -- plans ------------------------------------------------------------------------------------------
+SUPERSEDED_BYTES = 1 << 20
+SUPERSEDED_SECONDS = 0.25
+"""A node's result of at least ``SUPERSEDED_BYTES`` computed in at most ``SUPERSEDED_SECONDS`` replaces the
+result it supersedes in the cache: the one before is forgotten at once, not kept until the cache's budget
+pushes it out. Large results that are quick to make again (a mesh while a slider moves, a sweep's variants)
+then reuse the memory of the one before them instead of taking fresh pages from the system (a page fault
+for every 4 KB: about as long as computing a large mesh), and going back to an earlier value recomputes
+them; slow results (a fit, a refinement) are kept for undo and for going back."""
+
+
 class _Entry:
     """Per-node evaluation plan: fixed for one topology version."""
 
@@ -1338,6 +1348,8 @@ class Evaluator:
             s.code = _OK
         if nb is not None:
             self._pending[k] = (res, warns, out_key, nb)  # into the cache when the evaluation ends
+            if nb >= SUPERSEDED_BYTES and dt <= SUPERSEDED_SECONDS and s.key is not None and s.key != k:
+                self._supersede(s.key)
         if ctx.written:
             ctx.written = []
         # one store a line: a multiple assignment of more than three builds and unpacks a tuple
@@ -1352,6 +1364,11 @@ class Evaluator:
         s.sig = sig
         # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
+
+    def _supersede(self, old: Any) -> None:
+        """Forget the result a node's new large and quick one replaces (see :data:`SUPERSEDED_BYTES`)."""
+        self._pending.pop(old, None)
+        self.cache.discard(old)
 
     def _no_value(self, s: _Slot, si: int, sp: str) -> int:
         """A bypassed source that passes no value to the linked output: the node is blocked by it."""
