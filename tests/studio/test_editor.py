@@ -71,10 +71,12 @@ def test_build_thomsen_surface_through_the_ui_and_drag_a_slider(make_window, qtb
     w.undo_stack.undo()
     wait_eval(w)
     assert w.graph.node(normals).params["alpha"] == pytest.approx(0.6)
-    assert w.evaluation.states[mesh].cached               # undo is a cache hit
+    # undo: the slower nodes are cache hits; a large mesh that is quick to make is made again (the cache keeps
+    # only the latest of those: its memory is reused while a slider moves) and is the surface from before
+    assert w.evaluation.states[surface].cached
     shown = np.asarray(w.viewport.actors_for(mesh)["mesh"].points)
     np.testing.assert_allclose(shown, w.evaluation.values(mesh)["mesh"].vertices)
-    # the cached result itself is untouched by the viewport's in-place updates
+    # the result itself is untouched by the viewport's in-place updates
     np.testing.assert_allclose(shown, before)
 
 
