@@ -71,3 +71,15 @@ def test_the_thread_count_setting(monkeypatch):
             thread_count()
     monkeypatch.delenv(_threads.THREADS_ENV)
     assert thread_count() >= 1
+
+
+def test_no_thread_outlives_its_call_so_a_sweep_can_fork_from_the_process():
+    from graph_engine.sweep_schedulers import fork_safe
+
+    assert list(map_ordered(lambda i: i, range(10), threads=2)) == list(range(10))
+    gen = map_ordered(lambda i: i, range(10), threads=2)
+    next(gen)
+    gen.close()  # abandoned half-way: its threads are joined too
+    assert not [t for t in threading.enumerate() if t.name.startswith("hyparflow-chunks")]
+    if threading.active_count() == 1:
+        assert fork_safe()

@@ -14,6 +14,7 @@ workers themselves.
 from __future__ import annotations
 
 import contextvars
+import itertools
 import os
 import threading
 from collections import deque
@@ -26,9 +27,6 @@ __all__ = ["THREADS_ENV", "thread_count", "map_ordered"]
 THREADS_ENV = "HYPARFLOW_THREADS"
 
 _PREFIX = "hyparflow-chunks"
-_lock = threading.Lock()
-_pool: ThreadPoolExecutor | None = None
-_pool_size = 0
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -60,37 +58,17 @@ def thread_count() -> int:
         return os.cpu_count() or 1
 
 
-def _shared_pool(n: int) -> ThreadPoolExecutor:
-    global _pool, _pool_size
-    with _lock:
-        if _pool is None or _pool_size != n:
-            if _pool is not None:
-                _pool.shutdown(wait=False)
-            _pool = ThreadPoolExecutor(n, thread_name_prefix=_PREFIX)
-            _pool_size = n
-        return _pool
-
-
-def _forget_pool_in_child() -> None:
-    """A forked child has none of its parent's threads: it makes its own pool when it first needs one (the parent's
-    pool object, copied, would take the child's work and never run it)."""
-    global _pool, _pool_size, _lock
-    _pool, _pool_size = None, 0
-    _lock = threading.Lock()
-
-
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_forget_pool_in_child)
-
-
 def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, threads: int | None = None) -> Iterator[R]:
     """``fn(item)`` for each of ``items``, yielded in order, computed on up to ``threads`` threads at once.
 
     ``items`` is drawn lazily on the calling thread (so a ``check()`` in it,
     as in :func:`row_chunks`, raises there) and at most twice as many items as
     threads are in flight: the memory of the results waiting is bounded.
-    With one thread, or when called from one of these threads (no nesting),
-    everything runs on the calling thread.  Each item runs in a copy of the
+    With one thread, one item, or when called from one of these threads (no
+    nesting), everything runs on the calling thread.  The threads live for
+    the call only: between calls the process has no threads of its own (a
+    sweep then forks its workers from it directly, see
+    :func:`graph_engine.sweep_schedulers.fork_safe`).  Each item runs in a copy of the
     caller's context (its ``contextvars``: numpy's ``errstate`` among them).  If anything raises (``fn`` or the
     items), the items not yet started are dropped, those running are waited
     for, and the error goes to the caller.
@@ -103,11 +81,17 @@ def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, threads: int | None
         for item in items:
             yield fn(item)
         return
-    pool = _shared_pool(n)
+    it = iter(items)
+    head = list(itertools.islice(it, 2))
+    if len(head) < 2:  # one item (or none): no thread to start
+        for item in head:
+            yield fn(item)
+        return
     pending: deque[Future[R]] = deque()
     context = contextvars.copy_context()
+    pool = ThreadPoolExecutor(n, thread_name_prefix=_PREFIX)
     try:
-        for item in items:
+        for item in itertools.chain(head, it):
             pending.append(pool.submit(context.copy().run, fn, item))
             if len(pending) >= 2 * n:
                 yield pending.popleft().result()
@@ -116,9 +100,4 @@ def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, threads: int | None
     finally:
         for future in pending:
             future.cancel()
-        for future in pending:  # none is still writing when the caller goes on
-            if not future.cancelled():
-                try:
-                    future.result()
-                except BaseException:  # noqa: BLE001,S110 - the first error is already on its way to the caller
-                    pass
+        pool.shutdown(wait=True)  # the running items finish; no thread is left behind
