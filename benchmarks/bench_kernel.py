@@ -88,25 +88,26 @@ def load() -> str:
     return f"load={os.getloadavg()[0]:.2f}/{os.cpu_count()}cpu"
 
 
+def best_of(fns, repeats: int) -> list[float]:
+    """Best-of-``repeats`` seconds of each of ``fns``, run alternately so that all see the same machine load."""
+    for fn in fns:  # warm-up: first touches of fresh memory, imports, caches
+        out = fn()
+        del out
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            gc.collect()
+            t = time.perf_counter()
+            out = fn()
+            times[k].append(time.perf_counter() - t)
+            del out
+    return [min(t) for t in times]
+
+
 def best_pair(work, baseline, repeats: int) -> tuple[float, float]:
     """Best-of-``repeats`` seconds of ``work`` and ``baseline``, run alternately."""
-    out = work()
-    del out
-    out = baseline()  # warm-up: first touches of fresh memory, imports, caches
-    del out
-    tw, tb = [], []
-    for _ in range(repeats):
-        gc.collect()
-        t = time.perf_counter()
-        out = work()
-        tw.append(time.perf_counter() - t)
-        del out
-        gc.collect()
-        t = time.perf_counter()
-        out = baseline()
-        tb.append(time.perf_counter() - t)
-        del out
-    return min(tw), min(tb)
+    tw, tb = best_of((work, baseline), repeats)
+    return tw, tb
 
 
 def report(name: str, tw: float, tb: float, goal: float, limit: str = "write", t1: float | None = None) -> None:
@@ -134,19 +135,7 @@ def one_thread(work):
 def best_three(work, baseline, repeats: int) -> tuple[float, float, float]:
     """Best-of-``repeats`` seconds of ``work`` (the shipped thread count), ``baseline`` and ``work`` on one thread,
     run alternately so that all three see the same machine load."""
-    single = one_thread(work)
-    for fn in (work, baseline, single):  # warm-up
-        out = fn()
-        del out
-    times: list[list[float]] = [[], [], []]
-    for _ in range(repeats):
-        for k, fn in enumerate((work, baseline, single)):
-            gc.collect()
-            t = time.perf_counter()
-            out = fn()
-            times[k].append(time.perf_counter() - t)
-            del out
-    tw, tb, t1 = (min(t) for t in times)
+    tw, tb, t1 = best_of((work, baseline, one_thread(work)), repeats)
     return tw, tb, t1
 
 

@@ -27,13 +27,13 @@ import os
 import dask
 from distributed import Client, LocalCluster, WorkerPlugin
 
+from .sweep_worker import KERNEL_THREADS as _THREADS
 from .sweep_worker import Job, remember
 
 __all__ = ["Client", "WarmGraph", "local_cluster", "close_cluster"]
 
 _PRE_SPAWN = "distributed.nanny.pre-spawn-environ"
 _DASK_TRIM = "65536"  # distributed's shipped default for MALLOC_TRIM_THRESHOLD_
-_THREADS = "HYPARFLOW_THREADS"  # the threads of the kernel's chunked passes (nodes.geometry._threads)
 
 _QUIET = {
     "distributed.worker.profile.enabled": False,  # no dashboard: no 10 ms stack sampling

@@ -32,11 +32,15 @@ from .fileformat import loads
 from .options import EvalOptions
 from .sweep_spec import configured_registry, resolve_input, resolve_metric, scalar_value
 
-__all__ = ["Job", "run_variant", "run_batch", "run_batch_of", "remember", "warm", "pool_worker", "THREAD_VARIABLES"]
+__all__ = ["Job", "run_variant", "run_batch", "run_batch_of", "remember", "warm", "pool_worker", "THREAD_VARIABLES",
+           "KERNEL_THREADS"]
 
 log = logging.getLogger(__name__)
 
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "HYPARFLOW_THREADS")
+KERNEL_THREADS = "HYPARFLOW_THREADS"
+"""The threads of the node packs' chunked passes (``nodes.geometry._threads``): one per worker, as BLAS's."""
+
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", KERNEL_THREADS)
 """The BLAS thread counts a pool worker sets to 1 (unless the user set them), as Dask does for its workers."""
 
 

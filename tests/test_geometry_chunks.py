@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import reference_certificates as ref
+from same_bits import same_bits
 
 from nodes.geometry import (
     _vec,
@@ -108,16 +109,6 @@ def test_star_shaped_nets_are_told_by_the_bound_and_the_others_face_by_face():
     assert len(bad) > 0 and lel._bounded_summary(*lel._determinant_factors(n.u, v)) is None
 
 
-def _equal(a, b) -> bool:
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
-    if isinstance(a, (tuple, list)):
-        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
-    if isinstance(a, np.ndarray):
-        return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
-    return a == b
-
-
 @pytest.mark.parametrize("chunk", [1, 97, 4096])
 def test_chunking_changes_no_bit(net, monkeypatch, chunk):
     rng = np.random.default_rng(5)
@@ -138,7 +129,7 @@ def test_chunking_changes_no_bit(net, monkeypatch, chunk):
     whole = {k: s() for k, s in steps.items()}
     monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", chunk)
     for k, s in steps.items():
-        assert _equal(s(), whole[k]), k
+        assert same_bits(s(), whole[k]), k
 
 
 def _svd_star(f: np.ndarray) -> np.ndarray:

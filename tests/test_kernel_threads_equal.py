@@ -6,6 +6,7 @@ import threading
 
 import numpy as np
 import pytest
+from same_bits import same_bits
 
 from nodes.geometry import (
     _threads,
@@ -43,16 +44,6 @@ def _panels_on_the_pool(monkeypatch):
     monkeypatch.setattr(analysis, "PANEL_THREADS", None)
 
 
-def _equal(a, b) -> bool:
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
-    if isinstance(a, (tuple, list)):
-        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
-    if isinstance(a, np.ndarray):
-        return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
-    return a == b
-
-
 def _with_threads(monkeypatch, n: int, step, f):
     monkeypatch.setenv(_threads.THREADS_ENV, str(n))
     return step(f)
@@ -75,7 +66,7 @@ def test_every_thread_count_gives_the_same_bits(monkeypatch, chunk):
         for key, step in STEPS.items():
             one = _with_threads(monkeypatch, 1, step, f)
             for n in (2, 3):
-                assert _equal(_with_threads(monkeypatch, n, step, f), one), (name, key, n)
+                assert same_bits(_with_threads(monkeypatch, n, step, f), one), (name, key, n)
 
 
 def test_the_work_does_run_on_the_pool(monkeypatch):

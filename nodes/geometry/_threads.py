@@ -1,10 +1,13 @@
 """The threads the kernel's chunked passes and the writers run on (private).
 
 numpy releases the GIL inside its loops, so chunks of rows (see
-:func:`nodes.geometry._vec.row_chunks`) computed on two threads take about
-half the wall time of one thread on a two-core machine.  Every chunk's
-result is computed by the same arithmetic on whichever thread, so the
-results are bit for bit those of one thread.
+:func:`nodes.geometry._vec.row_chunks`) can run on two threads at once; how
+much that gains depends on how long each numpy call is against the Python
+between them (measured on two CPUs: the smoothness certificates 5-12 %
+faster, the .obj text 1.2-1.7 times with a free CPU, :func:`panel_table`
+and the bilinear mesh slower, so those stay on one).  Every chunk's result
+is computed by the same arithmetic on whichever thread, so the results are
+bit for bit those of one thread.
 
 ``HYPARFLOW_THREADS`` sets how many threads (``1``: everything on the
 calling thread); by default, as many as the CPUs this process may run on.

@@ -22,13 +22,14 @@ The certificates are
 Every function accepts an (M, N, 3) array or an
 :class:`~nodes.geometry.types.AffineMinimalNet`.
 
-The certificates run over bands of rows and :func:`panel_table` over chunks
-of rows, on the threads of :mod:`nodes.geometry._threads`
-(``HYPARFLOW_THREADS``); the bands and chunks depend on the net's shape only,
-so every thread count gives the same bits, and the first failure in row
-order is the one raised.  ``check()`` is called on the calling thread as each
-band or chunk is handed out; when it raises, the work in flight is waited
-for and nothing more starts.
+The certificates run over bands of rows on the threads of
+:mod:`nodes.geometry._threads` (``HYPARFLOW_THREADS``), and
+:func:`panel_table` over chunks of rows (on one thread: :data:`PANEL_THREADS`);
+the bands and chunks depend on the net's shape only, so every thread count
+gives the same bits, and the first failure in row order is the one raised.
+``check()`` is called on the calling thread as each band or chunk is handed
+out; when it raises, the work in flight is waited for and nothing more
+starts.
 """
 from __future__ import annotations
 
@@ -177,10 +178,9 @@ def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1
     def band(ab):
         a, b = ab
         lo, hi = max(a - 1, 0), min(b + 1, R)
-        got = Deferred()
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # per thread: set it on this one
-            res = certify(g[lo:hi], None, got, star=star, c1=c1, conoidal=conoidal, reduce=reduce,
-                          star_rows=(a - lo, b - lo))
+        got = Deferred()  # numpy's errstate is the caller's: map_ordered runs each band in a copy of its context
+        res = certify(g[lo:hi], None, got, star=star, c1=c1, conoidal=conoidal, reduce=reduce,
+                      star_rows=(a - lo, b - lo))
         return a, b, lo, got, res
 
     out_star = None if (reduce or not star) else np.empty((R, C))
@@ -216,9 +216,8 @@ def _column_strips(g: np.ndarray, check: Check) -> np.ndarray:
     R, C = g.shape[:2]
     out = np.empty(C - 1)
 
-    def block(j):
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # per thread: set it on this one
-            return j, column_strip_defects(g[:, j[0] : j[1] + 1], None)
+    def block(j):  # under the caller's errstate, as every item of map_ordered
+        return j, column_strip_defects(g[:, j[0] : j[1] + 1], None)
 
     for (j0, j1), d in map_ordered(block, row_chunks(C - 1, R, check)):
         out[j0:j1] = d

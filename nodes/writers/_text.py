@@ -23,7 +23,7 @@ is dropped; a row is squeezed of its NULs in one pass.
 Rows are made in blocks of :data:`_BLOCK` rows: few numpy calls (the
 Python between them holds the GIL, a few per cent of a block), each long
 enough for another thread's block to run beside it
-(:func:`nodes.writers.mesh.write_obj` makes chunks of rows on the shared
+(:func:`nodes.writers.mesh.write_obj` makes chunks of rows on several
 threads).  The working arrays of a block are made once per thread and used
 again block after block.  The text depends on the values only, never on
 the blocks, the chunks or the thread.

@@ -122,8 +122,8 @@ def write_obj(file, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
     corner is ``v//vn`` (normal k belongs to vertex k).  The text is ASCII but
     for the comment (UTF-8), with Unix line ends.
 
-    The text of each chunk of :data:`CHUNK_ROWS` rows is made on the shared
-    threads (:func:`nodes.geometry._threads.map_ordered`: ``threads``, by
+    The text of each chunk of :data:`CHUNK_ROWS` rows is made on up to
+    ``threads`` threads (:func:`nodes.geometry._threads.map_ordered`; by
     default ``HYPARFLOW_THREADS`` or the CPUs; numpy's loops run without the
     GIL) and written in order on the calling thread, which also calls
     ``check()`` before each chunk; at most twice as many chunks as threads are

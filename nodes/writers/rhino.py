@@ -566,13 +566,18 @@ def _fill(rhino3dm, model, per_layer: dict, objects) -> int:
     return n
 
 
-def _rest_objects(content: Model3dm) -> int:
-    """The number of objects of :func:`_objects` (every object but the patches of ``mode="patches"``)."""
+def _total_objects(content: Model3dm) -> int:
+    """The number of objects of ``content``'s model (:func:`rhino_objects`)."""
     M, N = content.net.shape[:2]
     ruled = content.rulings is not None and content.ruling_count > 0
     return rhino_objects(M, N, content.ruling_count if ruled else 0, 0 if content.lines is None else len(content.lines),
-                         content.mode, content.target is not None, content.rulings_as) \
-        - ((M - 1) * (N - 1) if content.mode == "patches" else 0)
+                         content.mode, content.target is not None, content.rulings_as)
+
+
+def _rest_objects(content: Model3dm) -> int:
+    """The number of objects of :func:`_objects` (every object but the patches of ``mode="patches"``)."""
+    M, N = content.net.shape[:2]
+    return _total_objects(content) - ((M - 1) * (N - 1) if content.mode == "patches" else 0)
 
 
 def _plan(content: Model3dm, batch: int) -> list[tuple[str, int, int]]:
@@ -705,9 +710,7 @@ def write_processes(content: Model3dm, processes: int | None = None) -> int:
     if processes is None:
         from nodes.geometry._threads import thread_count
 
-        M, N = content.net.shape[:2]
-        objects = _rest_objects(content) + ((M - 1) * (N - 1) if content.mode == "patches" else 0)
-        processes = thread_count() if objects >= PARALLEL_OBJECTS else 0
+        processes = thread_count() if _total_objects(content) >= PARALLEL_OBJECTS else 0
         if processes < 2:
             return 0
     if processes == 0:
@@ -720,8 +723,7 @@ def _part_size(content: Model3dm, workers: int) -> int:
     :data:`BATCH_OBJECTS` (the memory of a part), at least :data:`_MIN_PART_OBJECTS`."""
     if workers <= 0:
         return BATCH_OBJECTS
-    M, N = content.net.shape[:2]
-    objects = _rest_objects(content) + ((M - 1) * (N - 1) if content.mode == "patches" else 0)
+    objects = _total_objects(content)
     return min(BATCH_OBJECTS, max(_MIN_PART_OBJECTS, -(-objects // (_PARTS_PER_WORKER * workers))))
 
 
@@ -938,8 +940,9 @@ def write_3dm(path, content: Model3dm, *, file_name: str | None = None, version:
     (``processes``, see :func:`write_processes`; rhino3dm holds Python's lock
     while it builds, so threads would not help): started from the fork server
     (never forked from a process that may run threads), each sent the
-    content once, then parts by index, about four parts per worker of at
-    most :data:`BATCH_OBJECTS`, at most two asked of a worker at once.  The
+    content once, then parts by index, about eight parts per worker
+    (``_PARTS_PER_WORKER``) of at most :data:`BATCH_OBJECTS`, at most two asked
+    of a worker at once.  The
     file is the same, byte for byte but for the random ids openNURBS gives
     every layer, group and object, however it is split and wherever its
     parts are built.  The memory needed is that of a few parts, whatever the
