@@ -805,14 +805,20 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     def valid(v):  # the valid patches of a flat row-padded result (a view)
         return v.reshape(v.shape[:-1] + (r, C))[..., : C - 1]
 
+    # every column is computed on the flat rows (padding included) and then copied to its valid patches: numpy runs
+    # an arithmetic ufunc on the (r, C - 1) views through its buffered iterator, three to four times slower than
+    # on the flat rows, while a copy takes the views at about the speed of one pass
+
     flat, low = scratch.mask
     with np.errstate(invalid="ignore", divide="ignore"):
-        np.divide(valid(tn), valid(mean_edge), out=dest("twist"))
+        np.copyto(dest("twist"), valid(np.divide(tn, mean_edge, out=x1)))
         np.divide(1.0, tn, out=ax)
     np.less_equal(tn, np.multiply(mean_edge, 1e-14, out=x1), out=flat)
     if flat.any():  # an untwisted patch has no axis
         ax[flat] = np.nan
-    np.multiply(valid(T), valid(ax), out=dest("axis"))
+    axis = dest("axis")
+    for k in range(3):  # one component at a time: the (r, C - 1, 3) table takes it at a stride of three
+        np.copyto(axis[k], valid(np.multiply(T[k], ax, out=x2)))
     N0, a, b = _flat_normals(P, R, T, r, C, scratch.vec[1:4], x1)
     np.add(a, b, out=Nmid)
     Nmid *= 0.5
@@ -839,7 +845,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
         if corner:
             np.minimum(ratio, rr, out=ratio)
     np.sqrt(ratio, out=ratio)
-    np.arctan(valid(ratio), out=dest("ruling_angle"))
+    np.copyto(dest("ruling_angle"), valid(np.arctan(ratio, out=ratio)))
     # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
     cn = np.sqrt(q6[0], out=x2)
     cn *= 2.0
@@ -859,7 +865,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     with np.errstate(invalid="ignore", divide="ignore"):
         w = np.abs(sdot_into(a, R, x3, x4), out=x3)
         w /= cn
-        np.divide(valid(w), valid(mean_edge), out=dest("warp"))
+        np.copyto(dest("warp"), valid(np.divide(w, mean_edge, out=w)))
     return parallel
 
 
