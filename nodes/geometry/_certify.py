@@ -223,27 +223,56 @@ def _newton(x, e1, e2, e3):
     return x - (((x - e1) * x + e2) * x - e3) / ((3.0 * x - 2.0 * e1) * x + e2)
 
 
-def _star_defects(e1, e2, e3, C: int, first_row: int, bad: Deferred) -> np.ndarray:
-    """sqrt of the smallest root of x^3 - e1 x^2 + e2 x - e3 (flat rows of C; e1: the number of edges)."""
-    collinear = (e2 < 1e-24) & (e1 > 2)
+def _star_defects(e1, e2, e3, C: int, first_row: int, bad: Deferred, *, e1x2=None, corners: bool = True,
+                  reduce: bool = False):
+    """sqrt of the smallest root of x^3 - e1 x^2 + e2 x - e3 (flat rows of C; e1: the number of edges).
+
+    ``e1x2``: 2 e1 if the caller keeps it (the same rows of edges come chunk
+    after chunk); ``corners``: whether any vertex has two edges (e1 <= 2, no
+    star: its defect is 0).  With ``reduce`` the largest defect is returned, a
+    float: the square root of the largest root (the same number, the square
+    root being monotone and correctly rounded).  The arithmetic of every
+    vertex is :func:`_newton`'s, computed in place: about 19 passes, not 30.
+    """
+    m = e2.size
+    x, num, den = np.empty(m), np.empty(m), np.empty(m)
+    collinear = np.less(e2, 1e-24, out=np.empty(m, bool))
     if collinear.any():
-        if bad.collinear is None:
-            a, b = divmod(int(np.argmax(collinear)), C)
-            bad.collinear = (a + first_row, b)
-        e2 = np.where(collinear, 1.0, e2)
+        collinear &= e1 > 2
+        if collinear.any():
+            if bad.collinear is None:
+                a, b = divmod(int(np.argmax(collinear)), C)
+                bad.collinear = (a + first_row, b)
+            e2 = np.where(collinear, 1.0, e2)
     with np.errstate(invalid="ignore", divide="ignore"):
-        x = _newton(e3 / e2, e1, e2, e3)  # a near-planar star (x << e2) is done after one step; far ones go on
-    far = np.flatnonzero(x > 1e-6 * e2)
-    if far.size:
-        xf, a1, a2, a3 = (v[far] for v in (x, e1, e2, e3))
+        # x = _newton(e3 / e2, e1, e2, e3): a near-planar star (x << e2) is done after one step; far ones go on
+        np.divide(e3, e2, out=x)
+        np.subtract(x, e1, out=num)
+        num *= x
+        num += e2
+        num *= x
+        num -= e3
+        np.multiply(x, 3.0, out=den)
+        den -= 2.0 * e1 if e1x2 is None else e1x2
+        den *= x
+        den += e2
+        num /= den
+        x -= num
+    far = np.greater(x, np.multiply(e2, 1e-6, out=num), out=collinear)
+    if far.any():
+        far = np.flatnonzero(far)
+        xf, a1, a2, a3 = (v[far] for v in (x, np.broadcast_to(e1, (m,)), e2, e3))
         for _ in range(60):
             xn = _newton(xf, a1, a2, a3)
             if np.array_equal(xn, xf):
                 break
             xf = xn
         x[far] = xf
+    if corners:
+        x[e1 <= 2] = 0.0
+    if reduce:
+        return float(np.sqrt(np.maximum(x.max(), 0.0))) if m else 0.0
     np.maximum(x, 0.0, out=x)
-    x[e1 <= 2] = 0.0
     return np.sqrt(x, out=x)
 
 
@@ -297,6 +326,7 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
     jj = np.arange(C)
     col_edges = (jj > 0).astype(float) + (jj < C - 1)
     carry = None
+    inner = (np.empty(0), np.empty(0))  # e1 and 2 e1 of the stars of inner rows, for the chunk's number of rows
     s0, s1 = (0, R) if star_rows is None else star_rows
     for p0, p1 in row_chunks(R - 1, 4 * C, check):
         n = p1 - p0
@@ -421,12 +451,18 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
             e2[:Lp] += c
         q0, q1 = max(p0, s0), min(p1, s1)  # the rows of the chunk whose stars are asked for
         if q1 > q0:
-            rw = np.arange(q0, q1)
-            e1 = (col_edges[None, :] + ((rw > 0).astype(float) + 1.0)[:, None]).reshape(-1)
             own = slice((q0 - p0) * C, (q1 - p0) * C)
-            d = _star_defects(e1, e2[own], e3[own], C, q0, bad)
+            if q0 > 0:  # no vertex of row 0: every row has the edges of inner rows, kept from chunk to chunk
+                if len(inner[0]) != (q1 - q0) * C:
+                    inner = (np.tile(col_edges + 2.0, q1 - q0), np.tile(2.0 * (col_edges + 2.0), q1 - q0))
+                e1, e1x2, corners = inner[0], inner[1], False
+            else:
+                rw = np.arange(q0, q1)
+                e1 = (col_edges[None, :] + ((rw > 0).astype(float) + 1.0)[:, None]).reshape(-1)
+                e1x2, corners = None, True
+            d = _star_defects(e1, e2[own], e3[own], C, q0, bad, e1x2=e1x2, corners=corners, reduce=out_star is None)
             if out_star is None:  # reduce
-                top["star"] = max(top["star"], float(d.max()))
+                top["star"] = max(top["star"], d)
             else:
                 out_star[q0:q1] = d.reshape(q1 - q0, C)
         carry = {"E1": E1x[:, 1 + Lp : 1 + Lp + C].copy(), "l1": l1x[1 + Lp : 1 + Lp + C].copy(),
@@ -439,9 +475,9 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
             E2, il2 = carry["E2"], carry["il2"]
             c = sdot(E2[:, 1:-1], E2[:, :-2])
             e2[1:-1] += 1.0 - c * c * (il2[1:-1] * il2[:-2])
-        d = _star_defects(col_edges + 1.0, e2, e3, C, R - 1, bad)
+        d = _star_defects(col_edges + 1.0, e2, e3, C, R - 1, bad, reduce=out_star is None)
         if out_star is None:  # reduce
-            top["star"] = max(top["star"], float(d.max()))
+            top["star"] = max(top["star"], d)
         else:
             out_star[R - 1] = d
     if reduce:
