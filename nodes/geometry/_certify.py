@@ -171,12 +171,14 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
     np.maximum(ends, r1, out=tb)
     tb *= np.sqrt(le, out=tmp)
     # every coefficient of P well above zero: no singular point, theta < pi/2, and the bound holds
-    pmin = np.minimum(p0, p2, out=tmp)
-    np.minimum(pmin, np.multiply(px, 0.5, out=r1), out=pmin)
     idx = None
-    # two reductions decide whether any edge needs more (the usual answer: none); NaN (a zero edge, reported after
-    # the pass) fails the first test
-    if m and not (float(pmin.min()) > _SINGULAR * screen and float(tb.max()) <= EXACT_ABOVE):
+    # four reductions decide whether any edge needs more (the usual answer: none): the smallest coefficient of P is
+    # min(min p0, min p2, min px / 2) (halving is exact and monotone), no array of minima; NaN (a zero edge, reported
+    # after the pass) fails the first test
+    if m and not (float(np.min((p0.min(), p2.min(), 0.5 * px.min()))) > _SINGULAR * screen
+                  and float(tb.max()) <= EXACT_ABOVE):
+        pmin = np.minimum(p0, p2, out=tmp)
+        np.minimum(pmin, np.multiply(px, 0.5, out=r1), out=pmin)
         unsafe = ~(pmin > _SINGULAR * screen)
         exact = unsafe | ((tb > EXACT_ABOVE) & (np.abs(dx) / px > ends))
         if unsafe.any():
@@ -336,9 +338,12 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
         # E2s[:, 1 + k]: the edge along from vertex k to k + 1 (padding at the last column); component-first
         E1x, E2s = np.empty((3, Lv + 2)), np.empty((3, Lv + 2))
         E1x[:, : 1 + C] = E1x[:, -1] = E2s[:, 0] = E2s[:, Lv:] = 0.0  # slack and the row above (if any: below)
+        G = np.empty((3, Lv))
+        np.copyto(G, g.T)  # the chunk's points component-first: the differences below then run on contiguous rows
         for k in range(3):
-            np.subtract(g[C:, k], g[:-C, k], out=E1x[k, 1 + C : 1 + Lv])
-            np.subtract(g[1:, k], g[:-1, k], out=E2s[k, 1:Lv])
+            np.subtract(G[k, C:], G[k, :-C], out=E1x[k, 1 + C : 1 + Lv])
+            np.subtract(G[k, 1:], G[k, :-1], out=E2s[k, 1:Lv])
+        del G
         l1x = np.empty(Lv + 2)
         l1x[: 1 + C] = l1x[-1] = 1.0
         tmp = np.empty(Lv + 2)
