@@ -309,3 +309,56 @@ def test_reduced_certificates_do_not_depend_on_the_blocks(net, monkeypatch, chun
     assert min(whole["rough"].values()) > 1e-7  # the negative control
     monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", chunk)
     assert {k: smoothness(g) for k, g in (("smooth", smooth), ("rough", rough))} == whole
+
+
+@pytest.mark.parametrize("chunk", [1, 97, 1 << 16])
+def test_panel_table_screens_miss_no_untwisted_patch_nor_parallel_diagonals(monkeypatch, chunk):
+    """The two screens of a chunk (min twist against max mean edge, min |d1 x d2| against max mean edge^2) let
+    through every untwisted patch (NaN axis) and every patch with parallel diagonals (the error names it), in
+    chunks of any size; the negative control, the same net with the patch moved off its line, raises nothing."""
+    from nodes.geometry import DegenerateError
+
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", chunk)
+    i, j = np.meshgrid(np.arange(6.0), np.arange(5.0), indexing="ij")
+    f = np.stack([i, j, 0.1 * i * j], axis=-1)
+    f[:2] = np.stack([i, j, np.zeros_like(i)], axis=-1)[:2]  # row 0 of patches: flat squares among twisted ones
+    t = panel_table(f)
+    untwisted = np.isnan(t["axis"]).any(axis=1)
+    assert untwisted.tolist() == [True] * 4 + [False] * 16
+    assert np.allclose(t["twist"][:4], 0.0) and (t["twist"][4:] > 1e-3).all()
+    f[3, 2], f[4, 2], f[4, 3], f[3, 3] = [3, 2, 0], [4, 2, 0], [6, 2, 0], [5, 2, 0]  # patch (3, 2) on a line
+    with pytest.raises(DegenerateError, match=r"patch \(i, j\) = \(3, 2\) has parallel diagonals"):
+        panel_table(f)
+    f[4, 3] += [0.0, 0.5, 0.3]
+    assert np.isfinite(panel_table(f)["warp"]).all()
+
+
+def test_star_cubic_in_place_is_the_newton_formula():
+    """The stars' smallest root, in place with 2 e1 kept and no corners, is bit for bit the one from e1 alone and
+    the Newton formula of the definition; reduced, it is the largest defect; it is the smallest singular value
+    (numpy's SVD) of random stars, and a planar star's is zero while a bent one's is not (negative control)."""
+    from nodes.geometry import _certify
+
+    rng = np.random.default_rng(2)
+    C, rows = 7, 5
+    e1 = np.tile(np.r_[3.0, np.full(C - 2, 4.0), 3.0], rows)
+    planar = np.arange(rows * C) % 3 == 0  # every third star planar (its edges in z = 0)
+    G = []
+    for n, flat in zip(e1.astype(int), planar):
+        u = rng.standard_normal((n, 3))
+        u[:, 2] *= 0.0 if flat else 1.0
+        G.append(u / np.linalg.norm(u, axis=1)[:, None])
+    e2 = np.array([sum(np.sum(np.cross(a, b) ** 2) for x, a in enumerate(u) for b in u[x + 1 :]) for u in G])
+    e3 = np.array([sum(np.linalg.det(np.array([u[a], u[b], u[c]])) ** 2 for a in range(len(u))
+                       for b in range(a + 1, len(u)) for c in range(b + 1, len(u))) for u in G])
+    generic = _certify._star_defects(e1, e2, e3, C, 0, _certify.Deferred())
+    fast = _certify._star_defects(e1, e2, e3, C, 0, _certify.Deferred(), e1x2=2.0 * e1, corners=False)
+    assert same_bits(generic, fast)
+    assert _certify._star_defects(e1, e2, e3, C, 0, _certify.Deferred(), reduce=True) == float(generic.max())
+    x = e3 / e2  # the definition's step, written out
+    x = x - (((x - e1) * x + e2) * x - e3) / ((3.0 * x - 2.0 * e1) * x + e2)
+    near = ~(x > 1e-6 * e2)
+    assert same_bits(generic[near], np.sqrt(np.maximum(x[near], 0.0)))
+    svd = np.array([np.linalg.svd(u, compute_uv=False)[-1] for u in G])
+    assert np.allclose(generic, svd, rtol=1e-10, atol=1e-12)
+    assert (generic[planar] < 1e-7).all() and (generic[~planar] > 1e-3).all()

@@ -788,6 +788,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     E1, E2, l1, l2 = _flat_edges(g, edges_ok, scratch)
     np.sqrt(l1, out=l1)
     np.sqrt(l2, out=l2)
+    l2[C - 1 :: C] = 0.0  # the padding patches' mean edge finite (they never reach the table): the screens below
     P, S, R, Q = E1[:, :L], E1[:, 1 : L + 1], E2[:, :L], E2[:, C : C + L]  # f10-f00, f11-f01, f01-f00, f11-f10
     mean_edge, tn, ax, x1, x2, x3, x4 = scratch.s
     np.add(l1[:L], l1[1 : L + 1], out=mean_edge)
@@ -813,9 +814,13 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     with np.errstate(invalid="ignore", divide="ignore"):
         np.copyto(dest("twist"), valid(np.divide(tn, mean_edge, out=x1)))
         np.divide(1.0, tn, out=ax)
-    np.less_equal(tn, np.multiply(mean_edge, 1e-14, out=x1), out=flat)
-    if flat.any():  # an untwisted patch has no axis
-        ax[flat] = np.nan
+    # an untwisted patch has no axis.  Two reductions screen the chunk first: rounding is monotone, so no patch has
+    # tn <= 1e-14 mean_edge when min tn > 1e-14 max mean_edge (the usual answer: three passes and a mask saved)
+    me_max = float(mean_edge.max())
+    if not float(tn.min()) > 1e-14 * me_max:
+        np.less_equal(tn, np.multiply(mean_edge, 1e-14, out=x1), out=flat)
+        if flat.any():
+            ax[flat] = np.nan
     axis = dest("axis")
     for k in range(3):  # one component at a time: the (r, C - 1, 3) table takes it at a stride of three
         np.copyto(axis[k], valid(np.multiply(T[k], ax, out=x2)))
@@ -850,12 +855,16 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     cn = np.sqrt(q6[0], out=x2)
     cn *= 2.0
     parallel = None
-    # |d1||d2| <= 16 mean_edge^2: only these can have parallel diagonals
-    np.multiply(mean_edge, 1e-14 * 16.0, out=x3)
-    x3 *= mean_edge
-    np.less_equal(cn, x3, out=low)
-    low &= scratch.real
-    if low.any():
+    # |d1||d2| <= 16 mean_edge^2: only these can have parallel diagonals (screened as the untwisted ones above)
+    if not float(cn.min()) > me_max * (1e-14 * 16.0) * me_max:
+        np.multiply(mean_edge, 1e-14 * 16.0, out=x3)
+        x3 *= mean_edge
+        np.less_equal(cn, x3, out=low)
+        low &= scratch.real
+        near = bool(low.any())
+    else:
+        near = False
+    if near:
         d1 = (P + Q)[:, low]  # f11 - f00
         d2 = (R - P)[:, low]  # f01 - f10
         bad = cn[low] <= 1e-14 * np.sqrt(sdot(d1, d1) * sdot(d2, d2))
