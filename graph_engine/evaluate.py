@@ -531,6 +531,7 @@ class _Plan:
             ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
             ctx.signature_token = sig.token
             ctx._cancel = ev._cancel_box
+            ctx._noted = ev._noted  # warn and output_path note the context here: the short run reads it
             ctx.ledger = None if ev._own_ledger else ev._ledger  # charged by check_size inside subgraphs
             ctx.subgraph_ledger = ev._ledger  # what a subgraph instance hands to its file's evaluator
             e.ctx = ctx
@@ -829,6 +830,7 @@ class Evaluator:
         self._queued: list[int] = []  # per node: the number of the evaluation that queued it last
         self._generation = 0  # the evaluations' numbers
         self._cancel_box = _CancelBox()  # every context's cancel event: the running request's
+        self._noted: list = []  # every context's note that it warned or wrote a file (emptied per evaluation)
         self._key_table: dict = {}  # the cache's signature table and key counter, per evaluation
         self._key_counter: Iterator[int] = itertools.count()
         self._states_view: _States | None = None  # the states view handed out last
@@ -1085,10 +1087,15 @@ class Evaluator:
         run_node, run_fast = self._run_node, self._run_fast
         pop, push = heapq.heappop, heapq.heappush
         pending = self._pending  # results for the cache by key, stored together at the end
+        counter, intern = self._key_counter, self._key_table.setdefault  # Cache.key_table: one hash a key
+        entry = self.cache.entry
+        perf = _perf
+        noted = self._noted  # the contexts that warned or wrote (NodeContext.warn, output_path)
+        copysign = math.copysign
         done = 0
         cancelled = False
         i, r = -1, _SAME
-        self._clock = _perf()
+        self._clock = perf()
         try:
             while nxt >= 0 or heap:
                 if cancel._on:  # between nodes
@@ -1099,14 +1106,97 @@ class Evaluator:
                 else:
                     i = pop(heap)
                 s = slots[i]
+                step = s.step
                 if over is not None and i in over:
                     r = self._settle(s, _ERR, (over[i],), entries[i].id)
                     succ = entries[i].succ
                 else:  # the common node's run reads its step, not its plan entry
-                    step = s.step
                     if step[0] is not P[i]:
                         step = self._step(entries[i], s, P[i])
-                    r = run_fast(s, step) if step[1] else run_node(entries[i], s, step)
+                    if not step[1]:
+                        r = run_node(entries[i], s, step)
+                    elif (sk := step[4].out_key) is None or (sig := (step[3], sk)) == s.sig:
+                        r = run_fast(s, step)  # blocked, or its result still good
+                    elif (k := intern(sig, new := next(counter))) != new and (hit := entry(k, pending)) is not None:
+                        # a hit from the cache, or computed earlier in this evaluation (an identical node)
+                        r = self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0,
+                                         True)
+                    else:
+                        # :meth:`_run_fast`'s computing part, inline (a call per node less; see there)
+                        v = step[4].outs.get(step[5], _MISSING)  # a source that passed has outputs
+                        if v is _MISSING:
+                            r = self._no_value(s, step[14], step[5])
+                        elif (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
+                            # validate or cast; an unbounded float param (fin) takes a finite float as it is
+                            try:
+                                v = step[7](v)
+                            except Exception as exc:
+                                r = self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
+                                v = _MISSING
+                        if v is not _MISSING:  # (_MISSING: settled above)
+                            ctx = step[12]
+                            try:
+                                res = step[8](step[9], ctx, v, step[10])
+                            except Cancelled:
+                                ctx.warnings, ctx.written = [], []
+                                r = _CANCELLED
+                            except NodeError as exc:
+                                r = self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
+                            except Exception as exc:
+                                log.debug("node %s raised", step[13].id, exc_info=True)
+                                r = self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
+                            else:
+                                t0 = self._clock
+                                dt = (t1 := perf()) - t0
+                                self._clock = t1
+                                out1 = step[11]
+                                if type(res) is not dict or len(res) != 1 or (v := res.get(out1, _MISSING)) is _MISSING:
+                                    r = self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
+                                else:  # :meth:`_succeeded` inline, for one output computed into the cache
+                                    s.computed += 1
+                                    ok = s.out_key  # the previous key for equal outputs (early cutoff)
+                                    if ok is None or not step[2]:  # nothing to cut off: see _succeeded
+                                        out_key = k
+                                    elif len(old := s.outs) == 1:  # compared inline
+                                        o = old.get(out1, _MISSING)
+                                        if v is o:
+                                            out_key = ok
+                                        elif type(v) is float and type(o) is float:  # NaN never equal
+                                            out_key = ok if v == o and (v != 0.0 or copysign(1.0, v) == copysign(
+                                                1.0, o)) else k
+                                        else:
+                                            out_key = ok if _same(v, o) else k
+                                    else:
+                                        out_key = _out_key(s, k, res)
+                                    if noted:  # a context warned or wrote: maybe this one
+                                        noted.clear()
+                                        warns = ctx.warnings
+                                        if warns:
+                                            warns = tuple(warns)
+                                            ctx.warnings = []
+                                        else:
+                                            warns = ()
+                                        if ctx.written:
+                                            ctx.written = []
+                                    else:
+                                        warns = ()
+                                    nb = 96 if type(v) in _SCALARS else 64 + sizeof(v)
+                                    pending[k] = (res, warns, out_key, nb)  # into the cache at the end
+                                    if nb >= SUPERSEDED_BYTES and dt <= SUPERSEDED_SECONDS and (
+                                            (sk := s.key) is not None and sk != k):
+                                        self._supersede(sk)
+                                    # one store a line: a multiple assignment of more than three builds a tuple
+                                    s.code = _WARN if warns else _OK
+                                    s.msgs = warns
+                                    s.time = dt
+                                    s.cached = False
+                                    s.made = None
+                                    s.root = None
+                                    s.key = k
+                                    s.out_key = out_key
+                                    s.outs = res
+                                    s.sig = sig
+                                    r = _SAME if out_key == ok else _CHANGED
                     if not r:
                         cancelled = True
                         break
@@ -1135,6 +1225,7 @@ class Evaluator:
                         events.emit("progress", done=done, total=done + len(heap) + (nxt >= 0), node_id=nid)
                     self._clock = _perf()  # the observers' time is no node's
         finally:
+            noted.clear()
             if pending:
                 self.cache.put_many(pending)
                 pending.clear()

@@ -371,6 +371,7 @@ class NodeContext:
         self.signature_token = ""
         self.warnings: list[str] = []
         self.written: list[Path] = []
+        self._noted: list | None = None  # an evaluator's list its contexts append to when they warn or write
         self.ledger: PointLedger | None = None  # set inside subgraph instances: their points add up
         self.subgraph_ledger: PointLedger | None = None  # the evaluation's, for the subgraphs it runs
 
@@ -382,6 +383,8 @@ class NodeContext:
     def warn(self, message: str) -> None:
         """Record a warning; the node's state becomes ``warning``."""
         self.warnings.append(str(message))
+        if self._noted is not None:
+            self._noted.append(self)
 
     def check_cancelled(self) -> None:
         """Raise :class:`Cancelled` if evaluation was cancelled (call in long loops)."""
@@ -454,6 +457,8 @@ class NodeContext:
                 f"param 'path': cannot create the folder {str(target.parent)!r} for {relpath!r}: {e.strerror or e}"
             ) from None
         self.written.append(target)
+        if self._noted is not None:
+            self._noted.append(self)
         return target
 
 
