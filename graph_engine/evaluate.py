@@ -123,6 +123,7 @@ _CANCELLED, _SAME, _CHANGED = 0, 1, 2
 _NAMES = ("ok", "warning", "error", "blocked", "stale")
 _MISSING = object()
 _perf = time.perf_counter
+_heappop, _heappush = heapq.heappop, heapq.heappush
 _SCALARS = frozenset((int, float, bool, type(None)))
 _blake2b = hashlib.blake2b
 _pack_float = struct.Struct("<d").pack
@@ -662,10 +663,7 @@ def _cone(entries, start) -> set[int]:
 class _Flag:
     """A request's own cancel flag: ``is_set`` and ``set`` like a ``threading.Event`` (nobody waits on it)."""
 
-    __slots__ = ("_on",)
-
-    def __init__(self):
-        self._on = False
+    __slots__ = ("_on",)  # set by whoever makes one (no __init__: a call less per request)
 
     def is_set(self) -> bool:
         return self._on
@@ -1084,11 +1082,8 @@ class Evaluator:
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
         self._cancel_box.current = cancel  # what every context's check_cancelled reads
         self._key_table, self._key_counter = self.cache.key_table()
-        run_node, run_fast = self._run_node, self._run_fast
-        pop, push = heapq.heappop, heapq.heappush
         pending = self._pending  # results for the cache by key, stored together at the end
         counter, intern = self._key_counter, self._key_table.setdefault  # Cache.key_table: one hash a key
-        entry = self.cache.entry
         perf = _perf
         noted = self._noted  # the contexts that warned or wrote (NodeContext.warn, output_path)
         copysign = math.copysign
@@ -1104,7 +1099,7 @@ class Evaluator:
                 if nxt >= 0:
                     i, nxt = nxt, -1
                 else:
-                    i = pop(heap)
+                    i = _heappop(heap)
                 s = slots[i]
                 step = s.step
                 if over is not None and i in over:
@@ -1114,10 +1109,11 @@ class Evaluator:
                     if step[0] is not P[i]:
                         step = self._step(entries[i], s, P[i])
                     if not step[1]:
-                        r = run_node(entries[i], s, step)
+                        r = self._run_node(entries[i], s, step)
                     elif (sk := step[4].out_key) is None or (sig := (step[3], sk)) == s.sig:
-                        r = run_fast(s, step)  # blocked, or its result still good
-                    elif (k := intern(sig, new := next(counter))) != new and (hit := entry(k, pending)) is not None:
+                        r = self._run_fast(s, step)  # blocked, or its result still good
+                    elif (k := intern(sig, new := next(counter))) != new and (
+                            hit := self.cache.entry(k, pending)) is not None:
                         # a hit from the cache, or computed earlier in this evaluation (an identical node)
                         r = self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0,
                                          True)
@@ -1209,10 +1205,10 @@ class Evaluator:
                                 if nxt < 0 and (not heap or j < heap[0]):
                                     nxt = j
                                 elif nxt >= 0 and j < nxt:
-                                    push(heap, nxt)
+                                    _heappush(heap, nxt)
                                     nxt = j
                                 else:
-                                    push(heap, j)
+                                    _heappush(heap, j)
                             else:
                                 dirty.add(j)
                 if emit:  # observers see each node's state as it is settled
@@ -1476,6 +1472,13 @@ class Evaluator:
         once per params entry and plan (the head, the type key with the params key and bypass, interned)."""
         params, pkey, bypass = pe
         head = self.cache.head_key((e.type_key, pkey, bypass))
+        old = s.step
+        if not bypass and old[0] is not None and old[1] and old[13] is e and e.caller[0] == tuple(params):  # type: ignore[index]
+            # a common node of this plan whose params' values changed, not their names: its step before with
+            # the new entry, head and values
+            s.step = step = (pe, True, old[2], head, old[4], old[5], old[6], old[7], old[8], old[9],
+                             tuple(params.values()), old[11], old[12], e, old[14])
+            return step
         err = e.static_error if not bypass else None
         ins = s.ins
         one = ins[0] if len(ins) == 1 else None
@@ -1622,6 +1625,7 @@ class Evaluator:
     def _new_request(self) -> tuple[_Snapshot, _Flag]:
         """A snapshot of the graph and a new request's cancel flag (one lock for both); cancels the older request."""
         ev = _Flag()
+        ev._on = False
         lock = self._lock
         lock.acquire()
         try:
