@@ -191,6 +191,10 @@ def _digest(data: bytes) -> bytes:
     return _blake2b(data, digest_size=16).digest()
 
 
+_ZERO, _NEG_ZERO = (float, "0.0"), (float, "-0.0")  # _params_key's parts for the zeros (their repr)
+_copysign = math.copysign
+
+
 def _params_key(params: dict) -> tuple:
     """Content key of validated params, compared for equality only: a tuple with a part per value that
     tells ``1``, ``1.0``, ``True``, ``"1"`` and ``-0.0`` apart.
@@ -208,8 +212,9 @@ def _params_key(params: dict) -> tuple:
         t = type(v)
         if (t is float and v) or t is str or v is None:
             parts.append(v)
-        elif t is float:
-            parts.append((t, repr(v)))
+        elif t is float:  # (float, repr(v)) of a zero or NaN, without repr for the zeros
+            parts.append(_ZERO if v == 0.0 and _copysign(1.0, v) > 0.0 else
+                         _NEG_ZERO if v == 0.0 else (t, repr(v)))
         elif t is int or t is bool:
             parts.append((t, v))
         else:
@@ -547,6 +552,7 @@ class _Plan:
         self.uncacheable = tuple(e.idx for e in entries if e.uncacheable)
         self.exports = tuple(e.idx for e in entries if e.is_export)
         self._needed: dict = {}
+        self.needed_all: tuple = ()  # needed(None, False), once asked for
 
     def needed(self, targets, run_exports: bool):
         """(sorted indices, frozenset, nodes run counting subgraphs) of the nodes to evaluate for ``targets``."""
@@ -585,6 +591,8 @@ class _Plan:
         if len(self._needed) > 64:
             self._needed.clear()
         self._needed[key] = hit
+        if key == (None, False):
+            self.needed_all = hit
         return hit
 
 
@@ -891,15 +899,20 @@ class Evaluator:
         directory and contexts are the plan's); a new plan otherwise."""
         g = self.graph
         s = self._snap
-        topo, base_dir = g.topology_version, g.base_dir
+        # the graph's versions and change log read as Graph.topology_version, base_dir and changes_since do
+        # (without their calls: this runs once per evaluation)
+        topo, base_dir, log, log_base = g._topo_version, g._base_dir, g._log, g._log_base
+        now = log_base + len(log)
         same_plan = (s is not None and s.topo_version == topo and s.base_dir == base_dir
                      and s.plan.ctx_version == self._ctx_version)
-        if same_plan and s.change_version == g.change_version:  # type: ignore[union-attr]
+        if same_plan and s.change_version == now:  # type: ignore[union-attr]
             return s  # type: ignore[return-value]
-        if s is None:
-            now, dirty = g.change_version, None
-        else:
-            now, dirty = g.changes_since(s.change_version)
+        dirty: Any = None  # the ids of the nodes whose params or bypass changed (None: any node)
+        if s is not None:
+            start = s.change_version - log_base
+            if 0 <= start <= len(log):
+                # a few edits as they are (only iterated, a node twice at most read twice); else a set
+                dirty = log[start:] if same_plan and len(log) - start <= 4 else set(log[start:])
         nodes = g._nodes
         n = _Snapshot()
         if not same_plan:
@@ -1024,7 +1037,7 @@ class Evaluator:
             if not self._absorb(snap) and self._absorbed_snap is not None:
                 # a later snapshot was absorbed meanwhile (state() after an edit): evaluate that one
                 snap = self._absorbed_snap
-            if cancel is not None and cancel.is_set():
+            if cancel is not None and cancel._on:  # (a _Flag or an _AnyEvent)
                 self.last_cancelled = True
                 return self._view_states()
             return self._evaluate_locked(snap, targets, run_exports, cancel)
@@ -1037,12 +1050,13 @@ class Evaluator:
         successors of every node whose outputs (or failure) changed: the rest keep their results."""
         plan = snap.plan
         entries, slots, P = plan.entries, self._slots, self._params
-        need_t, need_s, work = plan.needed(targets, run_exports)
-        ledger = self._ledger
-        if self._own_ledger and (ledger.total or ledger.limit != self._options.max_points):
-            ledger.reset(self._options.max_points)
+        need_t, need_s, work = (plan.needed_all if targets is None and not run_exports and plan.needed_all
+                                else plan.needed(targets, run_exports))
+        ledger, opts = self._ledger, self._options
+        if self._own_ledger and (ledger.total or ledger.limit != opts.max_points):
+            ledger.reset(opts.max_points)
         over = None
-        if work > self._options.max_nodes:  # a subgraph fan-out: refused by name, before any work
+        if work > opts.max_nodes:  # a subgraph fan-out: refused by name, before any work
             over = {i: self._over_budget(entries[i], work) for i in need_t if entries[i].size > 1}
         dirty = self._dirty
         for i in plan.uncacheable:
@@ -1081,9 +1095,10 @@ class Evaluator:
         if listening and events.has_listeners("evaluation_started"):
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
         self._cancel_box.current = cancel  # what every context's check_cancelled reads
-        self._key_table, self._key_counter = self.cache.key_table()
+        cache = self.cache
+        table, counter = self._key_table, self._key_counter = cache.key_table()
+        intern = table.setdefault  # Cache.key_table: one hash a key
         pending = self._pending  # results for the cache by key, stored together at the end
-        counter, intern = self._key_counter, self._key_table.setdefault  # Cache.key_table: one hash a key
         perf = _perf
         noted = self._noted  # the contexts that warned or wrote (NodeContext.warn, output_path)
         copysign = math.copysign
@@ -1113,7 +1128,7 @@ class Evaluator:
                     elif (sk := step[4].out_key) is None or (sig := (step[3], sk)) == s.sig:
                         r = self._run_fast(s, step)  # blocked, or its result still good
                     elif (k := intern(sig, new := next(counter))) != new and (
-                            hit := self.cache.entry(k, pending)) is not None:
+                            hit := cache.entry(k, pending)) is not None:
                         # a hit from the cache, or computed earlier in this evaluation (an identical node)
                         r = self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0,
                                          True)
@@ -1223,9 +1238,10 @@ class Evaluator:
         finally:
             noted.clear()
             if pending:
-                self.cache.put_many(pending)
+                cache.put_many(pending)
                 pending.clear()
-            self.cache.trim_keys()
+            if len(table) > cache.KEY_LIMIT:
+                cache.trim_keys()
             dirty.difference_update(initial)
         if cancelled:
             dirty.update(heap)  # the nodes queued behind the cancel are still to do
@@ -1583,13 +1599,28 @@ class Evaluator:
         Supersedes a running :meth:`submit`. The states are a read-only view
         (``dict(states)`` copies them).
         """
-        if self._runner == threading.get_ident():
+        me = threading.get_ident()
+        if self._runner == me:
             raise RuntimeError("evaluate() was called from inside an evaluation (an event callback or a compute)")
         if targets is not None:
             targets = self._check_targets(targets)
-        snap, own = self._new_request()
-        cancel = _AnyEvent(own, cancel_event) if cancel_event is not None else own
-        return self._run(snap, targets, bool(run_exports), cancel)
+        snap, cancel = self._new_request()
+        if cancel_event is not None:
+            cancel = _AnyEvent(cancel, cancel_event)
+        # what _run does (the worker's function), without its call
+        lock = self._run_lock
+        lock.acquire()
+        try:
+            self._runner = me
+            if not self._absorb(snap) and self._absorbed_snap is not None:
+                snap = self._absorbed_snap  # a later snapshot was absorbed meanwhile: evaluate that one
+            if cancel._on:
+                self.last_cancelled = True
+                return self._view_states()
+            return self._evaluate_locked(snap, targets, bool(run_exports), cancel)
+        finally:
+            self._runner = None
+            lock.release()
 
     def submit(
         self,
