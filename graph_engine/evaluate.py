@@ -1168,8 +1168,8 @@ class Evaluator:
                                     ok = s.out_key  # the previous key for equal outputs (early cutoff)
                                     if ok is None or not step[2]:  # nothing to cut off: see _succeeded
                                         out_key = k
-                                    elif len(old := s.outs) == 1:  # compared inline
-                                        o = old.get(out1, _MISSING)
+                                    elif len(old := s.outs) == 1:  # type: ignore[arg-type]  # compared inline
+                                        o = old.get(out1, _MISSING)  # type: ignore[union-attr]
                                         if v is o:
                                             out_key = ok
                                         elif type(v) is float and type(o) is float:  # NaN never equal
@@ -1252,7 +1252,9 @@ class Evaluator:
         elif not dirty:
             dirty.clear()  # an emptied set keeps its table: iterating it would cost what it once held
         self.last_cancelled = cancelled
-        result = self._view_states()
+        result = self._states_view  # the view handed out before while it holds (see _view_states)
+        if result is None or dirty or result._dirty or result._plan is not self._plan or result._slots is not slots:
+            result = self._view_states()
         if listening and events.has_listeners("evaluation_finished"):
             events.emit("evaluation_finished", states=result)
         return result
@@ -1488,8 +1490,11 @@ class Evaluator:
         once per params entry and plan (the head, the type key with the params key and bypass, interned)."""
         params, pkey, bypass = pe
         head = self.cache.head_key((e.type_key, pkey, bypass))
+        step: tuple
         old = s.step
-        if not bypass and old[0] is not None and old[1] and old[13] is e and e.caller[0] == tuple(params):  # type: ignore[index]
+        kept = e.caller
+        if not bypass and old[0] is not None and old[1] and old[13] is e and kept is not None and kept[0] == tuple(
+                params):
             # a common node of this plan whose params' values changed, not their names: its step before with
             # the new entry, head and values
             s.step = step = (pe, True, old[2], head, old[4], old[5], old[6], old[7], old[8], old[9],
@@ -1498,13 +1503,11 @@ class Evaluator:
         err = e.static_error if not bypass else None
         ins = s.ins
         one = ins[0] if len(ins) == 1 else None
-        step: tuple
         if (one is not None and err is None and not bypass and e.shared and e.out1 is not None and not e.defaults
                 and e.compute is not None):
             # the common node: one link, no defaults, one output, computed into the shared cache; its caller
             # is kept with the plan entry for the names it was made for (the params' names rarely change)
             names = tuple(params)
-            kept = e.caller
             if kept is not None and kept[0] == names:
                 call = kept[1]
             else:
@@ -1604,16 +1607,39 @@ class Evaluator:
             raise RuntimeError("evaluate() was called from inside an evaluation (an event callback or a compute)")
         if targets is not None:
             targets = self._check_targets(targets)
-        snap, cancel = self._new_request()
+        # what _new_request, _run and _absorb's common case do, without their calls (once per evaluation)
+        cancel: Any = _Flag()
+        cancel._on = False
+        lock = self._lock
+        lock.acquire()
+        try:
+            snap = self._snapshot_locked()
+            old, oldf = self._req_cancel, self._req_future
+            self._req_cancel, self._req_future = cancel, None
+        finally:
+            lock.release()
+        if old is not None:
+            old.set()
+        if oldf is not None:
+            oldf.cancel()
         if cancel_event is not None:
             cancel = _AnyEvent(cancel, cancel_event)
-        # what _run does (the worker's function), without its call
         lock = self._run_lock
         lock.acquire()
         try:
             self._runner = me
-            if not self._absorb(snap) and self._absorbed_snap is not None:
-                snap = self._absorbed_snap  # a later snapshot was absorbed meanwhile: evaluate that one
+            absorbed = self._absorbed
+            if snap.seq != absorbed:
+                prev = snap.prev
+                if snap.full is None and prev is not None and prev.seq == absorbed and snap.plan is self._plan:
+                    params, dirty = self._params, self._dirty  # one edit since the last evaluation
+                    for i, pe in snap.changes.items():  # type: ignore[union-attr]
+                        params[i] = pe
+                        dirty.add(i)
+                    self._absorbed, self._absorbed_snap = snap.seq, snap
+                    snap.prev = None
+                elif not self._absorb(snap) and self._absorbed_snap is not None:
+                    snap = self._absorbed_snap  # a later snapshot was absorbed meanwhile: evaluate that one
             if cancel._on:
                 self.last_cancelled = True
                 return self._view_states()
