@@ -1088,7 +1088,8 @@ class Evaluator:
         for i in initial:
             queued[i] = gen
         events = self.events
-        listening = events.any_listeners()  # no payloads built when nobody listens
+        # no payloads built when nobody listens (Events.any_listeners, without its call)
+        listening = bool(events._any or events._callbacks)
         emit_state = listening and events.has_listeners("node_state")
         emit_prog = listening and events.has_listeners("progress")
         emit = emit_state or emit_prog
