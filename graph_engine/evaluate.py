@@ -3,10 +3,13 @@
 Evaluating targets computes only what they depend on. Every node runs through
 one function, :meth:`Evaluator._run_node`, whatever the mode (plain, bypassed,
 uncacheable, export, blocked), except the common node (one link, no defaults,
-one output, not bypassed, cached): :meth:`Evaluator._run_fast` takes the same
-steps for it without the tests its step has answered, and calls its compute by
+one output, not bypassed, cached): the evaluation loop takes the same steps
+for it inline (:meth:`Evaluator._run_fast` when it is blocked or its result is
+still good), without the tests its step has answered, and calls its compute by
 keyword through a caller made once per names (a call with ``**`` of a dict
-costs several times as much). A result is stored in a
+costs several times as much). Its context is read after compute only when some
+context noted a warning or a file written (``NodeContext.warn``,
+``output_path``). A result is stored in a
 :class:`~graph_engine.cache.Cache` under the key of its *signature*::
 
     signature = (head key, output keys of the linked sources), or the head key alone without links
@@ -1372,7 +1375,8 @@ class Evaluator:
         return self._succeeded(s, k, sig, res, v, out1, e.succ, ctx, dt, None)
 
     def _run_fast(self, s: _Slot, step: tuple) -> int:
-        """:meth:`_run_node` for the common node, what its step says it is (one link, no
+        """:meth:`_run_node` for the common node (the evaluation loop runs its computing part inline, and
+        calls this when the node is blocked or its result still good), what its step says it is (one link, no
         defaults, not bypassed, no static error, one output, computed into the shared cache): the same
         steps in the same order, without the tests whose answers the step knows, calling compute through
         its :func:`_caller` (the params and the linked value passed by name, without a dict).
