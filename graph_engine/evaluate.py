@@ -4,8 +4,7 @@ Evaluating targets computes only what they depend on. Every node runs through
 one function, :meth:`Evaluator._run_node`, whatever the mode (plain, bypassed,
 uncacheable, export, blocked), except the common node (one link, no defaults,
 one output, not bypassed, cached): the evaluation loop takes the same steps
-for it inline (:meth:`Evaluator._run_fast` when it is blocked or its result is
-still good), without the tests its step has answered, and calls its compute by
+for it inline, without the tests its step has answered, and calls its compute by
 keyword through a caller made once per names (a call with ``**`` of a dict
 costs several times as much). Its context is read after compute only when some
 context noted a warning or a file written (``NodeContext.warn``,
@@ -435,7 +434,7 @@ class _Slot:
     sig: Any = None  # the signature the result was made from: the head's key, with the inputs' output keys
     # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`):
     # (params entry, False, successors, head key, params, bypass, the error it stops at or None, its one
-    # link or None), or for the common node (:meth:`Evaluator._run_fast`) a longer one
+    # link or None), or for the common node (run inline in :meth:`Evaluator._evaluate_locked`) a longer one
     step: tuple = (None,)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
@@ -1129,15 +1128,21 @@ class Evaluator:
                         step = self._step(entries[i], s, P[i])
                     if not step[1]:
                         r = self._run_node(entries[i], s, step)
-                    elif (sk := step[4].out_key) is None or (sig := (step[3], sk)) == s.sig:
-                        r = self._run_fast(s, step)  # blocked, or its result still good
+                    # the common node (one link, no defaults, not bypassed, no static error, one output,
+                    # computed into the shared cache): :meth:`_run_node`'s steps in the same order, without
+                    # the tests whose answers its step knows (see :meth:`_step` for its items, read one by
+                    # one as needed: an unpacking would touch every object in it), inline in this loop
+                    elif (sk := step[4].out_key) is None:
+                        r = self._blocked(s, step[14], step[4])
+                    elif (sig := (step[3], sk)) == s.sig:
+                        r = self._reuse(s)  # its result still good
                     elif (k := intern(sig, new := next(counter))) != new and (
                             hit := cache.entry(k, pending)) is not None:
                         # a hit from the cache, or computed earlier in this evaluation (an identical node)
                         r = self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0,
                                          True)
                     else:
-                        # :meth:`_run_fast`'s computing part, inline (a call per node less; see there)
+                        # computed: its compute called through its :func:`_caller` (by name, no dict)
                         v = step[4].outs.get(step[5], _MISSING)  # a source that passed has outputs
                         if v is _MISSING:
                             r = self._no_value(s, step[14], step[5])
@@ -1373,59 +1378,6 @@ class Evaluator:
         if e.is_export:
             self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
         return self._succeeded(s, k, sig, res, v, out1, e.succ, ctx, dt, None)
-
-    def _run_fast(self, s: _Slot, step: tuple) -> int:
-        """:meth:`_run_node` for the common node (the evaluation loop runs its computing part inline, and
-        calls this when the node is blocked or its result still good), what its step says it is (one link, no
-        defaults, not bypassed, no static error, one output, computed into the shared cache): the same
-        steps in the same order, without the tests whose answers the step knows, calling compute through
-        its :func:`_caller` (the params and the linked value passed by name, without a dict).
-
-        The step is read item by item, each when it is needed (an unpacking would touch every object in
-        it: most of a node's time is memory, not instructions); see :meth:`_step` for its items."""
-        src = step[4]
-        sk = src.out_key
-        if sk is None:
-            return self._blocked(s, step[14], src)
-        sig = (step[3], sk)
-        if sig == s.sig:
-            return self._reuse(s)
-        # a hit from the cache, or computed earlier in this evaluation (an identical node)
-        new = next(self._key_counter)
-        k = self._key_table.setdefault(sig, new)  # Cache.key_table: one hash of the signature
-        if k != new:
-            hit = self.cache.entry(k, self._pending)
-            if hit is not None:
-                res, warns, out_key, _ = hit
-                return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
-        v = src.outs.get(step[5], _MISSING)  # a source that passed has outputs
-        if v is _MISSING:
-            return self._no_value(s, step[14], step[5])
-        # validate or cast; an unbounded float param (fin) takes a finite float as it is (v - v == 0.0: finite)
-        if (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
-            try:
-                v = step[7](v)
-            except Exception as exc:
-                return self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
-        ctx = step[12]
-        try:
-            res = step[8](step[9], ctx, v, step[10])
-        except Cancelled:
-            ctx.warnings, ctx.written = [], []
-            return _CANCELLED
-        except NodeError as exc:
-            return self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
-        except Exception as exc:
-            log.debug("node %s raised", step[13].id, exc_info=True)
-            return self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
-        t0 = self._clock
-        dt = (t1 := _perf()) - t0
-        self._clock = t1
-        out1 = step[11]
-        if type(res) is not dict or len(res) != 1 or (v := res.get(out1, _MISSING)) is _MISSING:
-            return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
-        return self._succeeded(s, k, sig, res, v, out1, step[2], step[12], dt,
-                               96 if type(v) in _SCALARS else 64 + sizeof(v))
 
     def _succeeded(self, s: _Slot, k, sig: Any, res: dict, v: Any, out1: str | None, succ, ctx, dt: float,
                    nb: int | None) -> int:
