@@ -3,10 +3,12 @@
 Evaluating targets computes only what they depend on. Every node runs through
 one function, :meth:`Evaluator._run_node`, whatever the mode (plain, bypassed,
 uncacheable, export, blocked), except the common node (one link, no defaults,
-one output, not bypassed, cached): :meth:`Evaluator._run_fast` takes the same
-steps for it without the tests its step has answered, and calls its compute by
+one output, not bypassed, cached): the evaluation loop takes the same steps
+for it inline, without the tests its step has answered, and calls its compute by
 keyword through a caller made once per names (a call with ``**`` of a dict
-costs several times as much). A result is stored in a
+costs several times as much). Its context is read after compute only when some
+context noted a warning or a file written (``NodeContext.warn``,
+``output_path``). A result is stored in a
 :class:`~graph_engine.cache.Cache` under the key of its *signature*::
 
     signature = (head key, output keys of the linked sources), or the head key alone without links
@@ -123,6 +125,7 @@ _CANCELLED, _SAME, _CHANGED = 0, 1, 2
 _NAMES = ("ok", "warning", "error", "blocked", "stale")
 _MISSING = object()
 _perf = time.perf_counter
+_heappop, _heappush = heapq.heappop, heapq.heappush
 _SCALARS = frozenset((int, float, bool, type(None)))
 _blake2b = hashlib.blake2b
 _pack_float = struct.Struct("<d").pack
@@ -190,6 +193,10 @@ def _digest(data: bytes) -> bytes:
     return _blake2b(data, digest_size=16).digest()
 
 
+_ZERO, _NEG_ZERO = (float, "0.0"), (float, "-0.0")  # _params_key's parts for the zeros (their repr)
+_copysign = math.copysign
+
+
 def _params_key(params: dict) -> tuple:
     """Content key of validated params, compared for equality only: a tuple with a part per value that
     tells ``1``, ``1.0``, ``True``, ``"1"`` and ``-0.0`` apart.
@@ -207,8 +214,9 @@ def _params_key(params: dict) -> tuple:
         t = type(v)
         if (t is float and v) or t is str or v is None:
             parts.append(v)
-        elif t is float:
-            parts.append((t, repr(v)))
+        elif t is float:  # (float, repr(v)) of a zero or NaN, without repr for the zeros
+            parts.append(_ZERO if v == 0.0 and _copysign(1.0, v) > 0.0 else
+                         _NEG_ZERO if v == 0.0 else (t, repr(v)))
         elif t is int or t is bool:
             parts.append((t, v))
         else:
@@ -426,7 +434,7 @@ class _Slot:
     sig: Any = None  # the signature the result was made from: the head's key, with the inputs' output keys
     # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`):
     # (params entry, False, successors, head key, params, bypass, the error it stops at or None, its one
-    # link or None), or for the common node (:meth:`Evaluator._run_fast`) a longer one
+    # link or None), or for the common node (run inline in :meth:`Evaluator._evaluate_locked`) a longer one
     step: tuple = (None,)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
@@ -531,6 +539,7 @@ class _Plan:
             ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
             ctx.signature_token = sig.token
             ctx._cancel = ev._cancel_box
+            ctx._noted = ev._noted  # warn and output_path note the context here: the short run reads it
             ctx.ledger = None if ev._own_ledger else ev._ledger  # charged by check_size inside subgraphs
             ctx.subgraph_ledger = ev._ledger  # what a subgraph instance hands to its file's evaluator
             e.ctx = ctx
@@ -545,6 +554,7 @@ class _Plan:
         self.uncacheable = tuple(e.idx for e in entries if e.uncacheable)
         self.exports = tuple(e.idx for e in entries if e.is_export)
         self._needed: dict = {}
+        self.needed_all: tuple = ()  # needed(None, False), once asked for
 
     def needed(self, targets, run_exports: bool):
         """(sorted indices, frozenset, nodes run counting subgraphs) of the nodes to evaluate for ``targets``."""
@@ -583,6 +593,8 @@ class _Plan:
         if len(self._needed) > 64:
             self._needed.clear()
         self._needed[key] = hit
+        if key == (None, False):
+            self.needed_all = hit
         return hit
 
 
@@ -661,10 +673,7 @@ def _cone(entries, start) -> set[int]:
 class _Flag:
     """A request's own cancel flag: ``is_set`` and ``set`` like a ``threading.Event`` (nobody waits on it)."""
 
-    __slots__ = ("_on",)
-
-    def __init__(self):
-        self._on = False
+    __slots__ = ("_on",)  # set by whoever makes one (no __init__: a call less per request)
 
     def is_set(self) -> bool:
         return self._on
@@ -829,6 +838,7 @@ class Evaluator:
         self._queued: list[int] = []  # per node: the number of the evaluation that queued it last
         self._generation = 0  # the evaluations' numbers
         self._cancel_box = _CancelBox()  # every context's cancel event: the running request's
+        self._noted: list = []  # every context's note that it warned or wrote a file (emptied per evaluation)
         self._key_table: dict = {}  # the cache's signature table and key counter, per evaluation
         self._key_counter: Iterator[int] = itertools.count()
         self._states_view: _States | None = None  # the states view handed out last
@@ -891,15 +901,20 @@ class Evaluator:
         directory and contexts are the plan's); a new plan otherwise."""
         g = self.graph
         s = self._snap
-        topo, base_dir = g.topology_version, g.base_dir
+        # the graph's versions and change log read as Graph.topology_version, base_dir and changes_since do
+        # (without their calls: this runs once per evaluation)
+        topo, base_dir, log, log_base = g._topo_version, g._base_dir, g._log, g._log_base
+        now = log_base + len(log)
         same_plan = (s is not None and s.topo_version == topo and s.base_dir == base_dir
                      and s.plan.ctx_version == self._ctx_version)
-        if same_plan and s.change_version == g.change_version:  # type: ignore[union-attr]
+        if same_plan and s.change_version == now:  # type: ignore[union-attr]
             return s  # type: ignore[return-value]
-        if s is None:
-            now, dirty = g.change_version, None
-        else:
-            now, dirty = g.changes_since(s.change_version)
+        dirty: Any = None  # the ids of the nodes whose params or bypass changed (None: any node)
+        if s is not None:
+            start = s.change_version - log_base
+            if 0 <= start <= len(log):
+                # a few edits as they are (only iterated, a node twice at most read twice); else a set
+                dirty = log[start:] if same_plan and len(log) - start <= 4 else set(log[start:])
         nodes = g._nodes
         n = _Snapshot()
         if not same_plan:
@@ -1024,7 +1039,7 @@ class Evaluator:
             if not self._absorb(snap) and self._absorbed_snap is not None:
                 # a later snapshot was absorbed meanwhile (state() after an edit): evaluate that one
                 snap = self._absorbed_snap
-            if cancel is not None and cancel.is_set():
+            if cancel is not None and cancel._on:  # (a _Flag or an _AnyEvent)
                 self.last_cancelled = True
                 return self._view_states()
             return self._evaluate_locked(snap, targets, run_exports, cancel)
@@ -1037,12 +1052,13 @@ class Evaluator:
         successors of every node whose outputs (or failure) changed: the rest keep their results."""
         plan = snap.plan
         entries, slots, P = plan.entries, self._slots, self._params
-        need_t, need_s, work = plan.needed(targets, run_exports)
-        ledger = self._ledger
-        if self._own_ledger and (ledger.total or ledger.limit != self._options.max_points):
-            ledger.reset(self._options.max_points)
+        need_t, need_s, work = (plan.needed_all if targets is None and not run_exports and plan.needed_all
+                                else plan.needed(targets, run_exports))
+        ledger, opts = self._ledger, self._options
+        if self._own_ledger and (ledger.total or ledger.limit != opts.max_points):
+            ledger.reset(opts.max_points)
         over = None
-        if work > self._options.max_nodes:  # a subgraph fan-out: refused by name, before any work
+        if work > opts.max_nodes:  # a subgraph fan-out: refused by name, before any work
             over = {i: self._over_budget(entries[i], work) for i in need_t if entries[i].size > 1}
         dirty = self._dirty
         for i in plan.uncacheable:
@@ -1074,21 +1090,25 @@ class Evaluator:
         for i in initial:
             queued[i] = gen
         events = self.events
-        listening = events.any_listeners()  # no payloads built when nobody listens
+        # no payloads built when nobody listens (Events.any_listeners, without its call)
+        listening = bool(events._any or events._callbacks)
         emit_state = listening and events.has_listeners("node_state")
         emit_prog = listening and events.has_listeners("progress")
         emit = emit_state or emit_prog
         if listening and events.has_listeners("evaluation_started"):
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
         self._cancel_box.current = cancel  # what every context's check_cancelled reads
-        self._key_table, self._key_counter = self.cache.key_table()
-        run_node, run_fast = self._run_node, self._run_fast
-        pop, push = heapq.heappop, heapq.heappush
+        cache = self.cache
+        table, counter = self._key_table, self._key_counter = cache.key_table()
+        intern = table.setdefault  # Cache.key_table: one hash a key
         pending = self._pending  # results for the cache by key, stored together at the end
+        perf = _perf
+        noted = self._noted  # the contexts that warned or wrote (NodeContext.warn, output_path)
+        copysign = math.copysign
         done = 0
         cancelled = False
         i, r = -1, _SAME
-        self._clock = _perf()
+        self._clock = perf()
         try:
             while nxt >= 0 or heap:
                 if cancel._on:  # between nodes
@@ -1097,16 +1117,106 @@ class Evaluator:
                 if nxt >= 0:
                     i, nxt = nxt, -1
                 else:
-                    i = pop(heap)
+                    i = _heappop(heap)
                 s = slots[i]
+                step = s.step
                 if over is not None and i in over:
                     r = self._settle(s, _ERR, (over[i],), entries[i].id)
                     succ = entries[i].succ
                 else:  # the common node's run reads its step, not its plan entry
-                    step = s.step
                     if step[0] is not P[i]:
                         step = self._step(entries[i], s, P[i])
-                    r = run_fast(s, step) if step[1] else run_node(entries[i], s, step)
+                    if not step[1]:
+                        r = self._run_node(entries[i], s, step)
+                    # the common node (one link, no defaults, not bypassed, no static error, one output,
+                    # computed into the shared cache): :meth:`_run_node`'s steps in the same order, without
+                    # the tests whose answers its step knows (see :meth:`_step` for its items, read one by
+                    # one as needed: an unpacking would touch every object in it), inline in this loop
+                    elif (sk := step[4].out_key) is None:
+                        r = self._blocked(s, step[14], step[4])
+                    elif (sig := (step[3], sk)) == s.sig:
+                        r = self._reuse(s)  # its result still good
+                    elif (k := intern(sig, new := next(counter))) != new and (
+                            hit := cache.entry(k, pending)) is not None:
+                        # a hit from the cache, or computed earlier in this evaluation (an identical node)
+                        r = self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0,
+                                         True)
+                    else:
+                        # computed: its compute called through its :func:`_caller` (by name, no dict)
+                        v = step[4].outs.get(step[5], _MISSING)  # a source that passed has outputs
+                        if v is _MISSING:
+                            r = self._no_value(s, step[14], step[5])
+                        elif (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
+                            # validate or cast; an unbounded float param (fin) takes a finite float as it is
+                            try:
+                                v = step[7](v)
+                            except Exception as exc:
+                                r = self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
+                                v = _MISSING
+                        if v is not _MISSING:  # (_MISSING: settled above)
+                            ctx = step[12]
+                            try:
+                                res = step[8](step[9], ctx, v, step[10])
+                            except Cancelled:
+                                ctx.warnings, ctx.written = [], []
+                                r = _CANCELLED
+                            except NodeError as exc:
+                                r = self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
+                            except Exception as exc:
+                                log.debug("node %s raised", step[13].id, exc_info=True)
+                                r = self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
+                            else:
+                                t0 = self._clock
+                                dt = (t1 := perf()) - t0
+                                self._clock = t1
+                                out1 = step[11]
+                                if type(res) is not dict or len(res) != 1 or (v := res.get(out1, _MISSING)) is _MISSING:
+                                    r = self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
+                                else:  # :meth:`_succeeded` inline, for one output computed into the cache
+                                    s.computed += 1
+                                    ok = s.out_key  # the previous key for equal outputs (early cutoff)
+                                    if ok is None or not step[2]:  # nothing to cut off: see _succeeded
+                                        out_key = k
+                                    elif len(old := s.outs) == 1:  # type: ignore[arg-type]  # compared inline
+                                        o = old.get(out1, _MISSING)  # type: ignore[union-attr]
+                                        if v is o:
+                                            out_key = ok
+                                        elif type(v) is float and type(o) is float:  # NaN never equal
+                                            out_key = ok if v == o and (v != 0.0 or copysign(1.0, v) == copysign(
+                                                1.0, o)) else k
+                                        else:
+                                            out_key = ok if _same(v, o) else k
+                                    else:
+                                        out_key = _out_key(s, k, res)
+                                    if noted:  # a context warned or wrote: maybe this one
+                                        noted.clear()
+                                        warns = ctx.warnings
+                                        if warns:
+                                            warns = tuple(warns)
+                                            ctx.warnings = []
+                                        else:
+                                            warns = ()
+                                        if ctx.written:
+                                            ctx.written = []
+                                    else:
+                                        warns = ()
+                                    nb = 96 if type(v) in _SCALARS else 64 + sizeof(v)
+                                    pending[k] = (res, warns, out_key, nb)  # into the cache at the end
+                                    if nb >= SUPERSEDED_BYTES and dt <= SUPERSEDED_SECONDS and (
+                                            (sk := s.key) is not None and sk != k):
+                                        self._supersede(sk)
+                                    # one store a line: a multiple assignment of more than three builds a tuple
+                                    s.code = _WARN if warns else _OK
+                                    s.msgs = warns
+                                    s.time = dt
+                                    s.cached = False
+                                    s.made = None
+                                    s.root = None
+                                    s.key = k
+                                    s.out_key = out_key
+                                    s.outs = res
+                                    s.sig = sig
+                                    r = _SAME if out_key == ok else _CHANGED
                     if not r:
                         cancelled = True
                         break
@@ -1119,10 +1229,10 @@ class Evaluator:
                                 if nxt < 0 and (not heap or j < heap[0]):
                                     nxt = j
                                 elif nxt >= 0 and j < nxt:
-                                    push(heap, nxt)
+                                    _heappush(heap, nxt)
                                     nxt = j
                                 else:
-                                    push(heap, j)
+                                    _heappush(heap, j)
                             else:
                                 dirty.add(j)
                 if emit:  # observers see each node's state as it is settled
@@ -1135,10 +1245,12 @@ class Evaluator:
                         events.emit("progress", done=done, total=done + len(heap) + (nxt >= 0), node_id=nid)
                     self._clock = _perf()  # the observers' time is no node's
         finally:
+            noted.clear()
             if pending:
-                self.cache.put_many(pending)
+                cache.put_many(pending)
                 pending.clear()
-            self.cache.trim_keys()
+            if len(table) > cache.KEY_LIMIT:
+                cache.trim_keys()
             dirty.difference_update(initial)
         if cancelled:
             dirty.update(heap)  # the nodes queued behind the cancel are still to do
@@ -1149,7 +1261,9 @@ class Evaluator:
         elif not dirty:
             dirty.clear()  # an emptied set keeps its table: iterating it would cost what it once held
         self.last_cancelled = cancelled
-        result = self._view_states()
+        result = self._states_view  # the view handed out before while it holds (see _view_states)
+        if result is None or dirty or result._dirty or result._plan is not self._plan or result._slots is not slots:
+            result = self._view_states()
         if listening and events.has_listeners("evaluation_finished"):
             events.emit("evaluation_finished", states=result)
         return result
@@ -1265,58 +1379,6 @@ class Evaluator:
             self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
         return self._succeeded(s, k, sig, res, v, out1, e.succ, ctx, dt, None)
 
-    def _run_fast(self, s: _Slot, step: tuple) -> int:
-        """:meth:`_run_node` for the common node, what its step says it is (one link, no
-        defaults, not bypassed, no static error, one output, computed into the shared cache): the same
-        steps in the same order, without the tests whose answers the step knows, calling compute through
-        its :func:`_caller` (the params and the linked value passed by name, without a dict).
-
-        The step is read item by item, each when it is needed (an unpacking would touch every object in
-        it: most of a node's time is memory, not instructions); see :meth:`_step` for its items."""
-        src = step[4]
-        sk = src.out_key
-        if sk is None:
-            return self._blocked(s, step[14], src)
-        sig = (step[3], sk)
-        if sig == s.sig:
-            return self._reuse(s)
-        # a hit from the cache, or computed earlier in this evaluation (an identical node)
-        new = next(self._key_counter)
-        k = self._key_table.setdefault(sig, new)  # Cache.key_table: one hash of the signature
-        if k != new:
-            hit = self.cache.entry(k, self._pending)
-            if hit is not None:
-                res, warns, out_key, _ = hit
-                return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
-        v = src.outs.get(step[5], _MISSING)  # a source that passed has outputs
-        if v is _MISSING:
-            return self._no_value(s, step[14], step[5])
-        # validate or cast; an unbounded float param (fin) takes a finite float as it is (v - v == 0.0: finite)
-        if (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
-            try:
-                v = step[7](v)
-            except Exception as exc:
-                return self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
-        ctx = step[12]
-        try:
-            res = step[8](step[9], ctx, v, step[10])
-        except Cancelled:
-            ctx.warnings, ctx.written = [], []
-            return _CANCELLED
-        except NodeError as exc:
-            return self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
-        except Exception as exc:
-            log.debug("node %s raised", step[13].id, exc_info=True)
-            return self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
-        t0 = self._clock
-        dt = (t1 := _perf()) - t0
-        self._clock = t1
-        out1 = step[11]
-        if type(res) is not dict or len(res) != 1 or (v := res.get(out1, _MISSING)) is _MISSING:
-            return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
-        return self._succeeded(s, k, sig, res, v, out1, step[2], step[12], dt,
-                               96 if type(v) in _SCALARS else 64 + sizeof(v))
-
     def _succeeded(self, s: _Slot, k, sig: Any, res: dict, v: Any, out1: str | None, succ, ctx, dt: float,
                    nb: int | None) -> int:
         """A compute returned ``res`` (checked): the slot's new result; ``v`` is its one output's value when
@@ -1385,16 +1447,24 @@ class Evaluator:
         once per params entry and plan (the head, the type key with the params key and bypass, interned)."""
         params, pkey, bypass = pe
         head = self.cache.head_key((e.type_key, pkey, bypass))
+        step: tuple
+        old = s.step
+        kept = e.caller
+        if not bypass and old[0] is not None and old[1] and old[13] is e and kept is not None and kept[0] == tuple(
+                params):
+            # a common node of this plan whose params' values changed, not their names: its step before with
+            # the new entry, head and values
+            s.step = step = (pe, True, old[2], head, old[4], old[5], old[6], old[7], old[8], old[9],
+                             tuple(params.values()), old[11], old[12], e, old[14])
+            return step
         err = e.static_error if not bypass else None
         ins = s.ins
         one = ins[0] if len(ins) == 1 else None
-        step: tuple
         if (one is not None and err is None and not bypass and e.shared and e.out1 is not None and not e.defaults
                 and e.compute is not None):
             # the common node: one link, no defaults, one output, computed into the shared cache; its caller
             # is kept with the plan entry for the names it was made for (the params' names rarely change)
             names = tuple(params)
-            kept = e.caller
             if kept is not None and kept[0] == names:
                 call = kept[1]
             else:
@@ -1489,13 +1559,51 @@ class Evaluator:
         Supersedes a running :meth:`submit`. The states are a read-only view
         (``dict(states)`` copies them).
         """
-        if self._runner == threading.get_ident():
+        me = threading.get_ident()
+        if self._runner == me:
             raise RuntimeError("evaluate() was called from inside an evaluation (an event callback or a compute)")
         if targets is not None:
             targets = self._check_targets(targets)
-        snap, own = self._new_request()
-        cancel = _AnyEvent(own, cancel_event) if cancel_event is not None else own
-        return self._run(snap, targets, bool(run_exports), cancel)
+        # what _new_request, _run and _absorb's common case do, without their calls (once per evaluation)
+        cancel: Any = _Flag()
+        cancel._on = False
+        lock = self._lock
+        lock.acquire()
+        try:
+            snap = self._snapshot_locked()
+            old, oldf = self._req_cancel, self._req_future
+            self._req_cancel, self._req_future = cancel, None
+        finally:
+            lock.release()
+        if old is not None:
+            old.set()
+        if oldf is not None:
+            oldf.cancel()
+        if cancel_event is not None:
+            cancel = _AnyEvent(cancel, cancel_event)
+        lock = self._run_lock
+        lock.acquire()
+        try:
+            self._runner = me
+            absorbed = self._absorbed
+            if snap.seq != absorbed:
+                prev = snap.prev
+                if snap.full is None and prev is not None and prev.seq == absorbed and snap.plan is self._plan:
+                    params, dirty = self._params, self._dirty  # one edit since the last evaluation
+                    for i, pe in snap.changes.items():  # type: ignore[union-attr]
+                        params[i] = pe
+                        dirty.add(i)
+                    self._absorbed, self._absorbed_snap = snap.seq, snap
+                    snap.prev = None
+                elif not self._absorb(snap) and self._absorbed_snap is not None:
+                    snap = self._absorbed_snap  # a later snapshot was absorbed meanwhile: evaluate that one
+            if cancel._on:
+                self.last_cancelled = True
+                return self._view_states()
+            return self._evaluate_locked(snap, targets, bool(run_exports), cancel)
+        finally:
+            self._runner = None
+            lock.release()
 
     def submit(
         self,
@@ -1531,6 +1639,7 @@ class Evaluator:
     def _new_request(self) -> tuple[_Snapshot, _Flag]:
         """A snapshot of the graph and a new request's cancel flag (one lock for both); cancels the older request."""
         ev = _Flag()
+        ev._on = False
         lock = self._lock
         lock.acquire()
         try:
