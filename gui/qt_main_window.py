@@ -188,6 +188,7 @@ class QtMainWindow(QMainWindow):
     evaluation_done = Signal()
     baked = Signal(object, str)        # the BakeReport (None) and the error ("")
     _bake_relay = Signal(object, object)
+    _edit_done = Signal()              # posted: an edit's evaluation starts once the edit has unwound
 
     def __init__(self, *, registry=None, settings: QSettings | None = None, recovery_directory=None,
                  viewport: bool = True, plots: bool = True, autosave_interval_ms: int = AUTOSAVE_INTERVAL_MS):
@@ -248,6 +249,7 @@ class QtMainWindow(QMainWindow):
         self.palette_widget.activated.connect(self.editor.add_node_at_center)
 
         self._bake_relay.connect(self._on_baked, Qt.QueuedConnection)
+        self._edit_done.connect(self._start_edit_evaluation, Qt.QueuedConnection)
         self.editor.node_menu_actions = [self.bake_action]
         self.previews = QtPreviews(self, budget=self._saved_budget())
         self.previews.ready.connect(self._on_preview_ready)
@@ -613,8 +615,15 @@ class QtMainWindow(QMainWindow):
         self.autosaver.mark_dirty()
         self._update_title()
         if self._eval_timer.isActive():
-            # the edit's command is complete: its evaluation starts now, before the window repaints
-            # (the timer would fire after them, and the worker would wait for the composition)
+            # the edit's command is complete: its evaluation starts as soon as the edit's handlers have
+            # returned (what the widgets, the undo stack and the canvas still do for it would otherwise
+            # share the interpreter with the worker's first nodes), and before the window repaints: a
+            # posted call comes before the low-priority repaint request (a timer would fire after it,
+            # and the worker would wait for the composition)
+            self._edit_done.emit()
+
+    def _start_edit_evaluation(self) -> None:
+        if self._eval_timer.isActive():
             self.evaluate()
 
     def maybe_save(self) -> bool:
@@ -927,6 +936,12 @@ class QtMainWindow(QMainWindow):
             # the nodes' colours change in the frame that shows their previews: one repaint of the window
             self._final_timer.start()
         else:
+            if self._viewport_live() and not self.evaluation.busy:
+                # the previews arrived while it ran: the frame now, before the states' repaint of the
+                # window (the canvas, the inspector) -- otherwise the frame's render waits behind it
+                self.viewport.set_busy(False)
+                self.viewport.settle()
+                self.viewport.render_now_if_due()
             self._show_final_states()
 
     def _show_final_states(self) -> None:

@@ -381,3 +381,63 @@ def test_progress_is_shown_with_the_node_states_in_one_repaint(make_window, qtbo
     QApplication.processEvents()
     assert len(repaints) <= 1
     bar.removeEventFilter(counter)
+
+
+def test_an_edits_evaluation_starts_once_the_edit_has_returned_and_before_the_window_repaints(make_window):
+    """The worker does not share the interpreter with the edit's own handlers (the undo stack, the
+    widgets, the canvas) and does not wait for the window's repaint either."""
+    w = make_window()
+    s = w.scene
+    num = s.add_node("demo.number", (0, 0))
+    slow = s.add_node("test.slow", (250, 0))
+    s.edit_param(slow, "seconds", 0.05)
+    s.link(f"{num}.value", f"{slow}.x")
+    assert w.wait_for_evaluation()
+    QApplication.processEvents()
+    log = []
+
+    class Repaints(QObject):
+        def eventFilter(self, obj, event):
+            if event.type() in (event.Type.UpdateRequest, event.Type.Paint):
+                log.append("repaint")
+            return False
+
+    watcher = Repaints()
+    QApplication.instance().installEventFilter(watcher)
+    w.evaluation.started.connect(lambda: log.append("started"))
+    try:
+        s.node_items[num].editors["value"].spin.setValue(3.0)   # the edit and its handlers
+        assert "started" not in log
+        QApplication.processEvents()
+    finally:
+        QApplication.instance().removeEventFilter(watcher)
+    assert "started" in log and "repaint" in log
+    assert log.index("started") < log.index("repaint"), log
+    assert w.wait_for_evaluation()
+    assert w.evaluation.values(slow)["value"] == 4.0
+
+
+def test_a_frame_whose_previews_came_during_the_evaluation_is_drawn_before_the_states_show(make_window, qtbot):
+    """The previewed net is built while a slow node evaluates after it: when the evaluation ends the
+    frame renders at once, and the nodes' states (a repaint of the canvas and the inspector) follow it."""
+    w = make_window(viewport=True)
+    s = w.scene
+    net = s.add_node("net.thomsen", (0, 0))
+    s.edit_param(net, "u_count", 30)
+    s.edit_param(net, "v_count", 30)
+    slow = s.add_node("test.slow", (0, 250))
+    s.edit_param(slow, "seconds", 0.3)
+    s.toggle_flag(slow, "preview")
+    assert w.wait_for_evaluation()
+    qtbot.wait(600)                                     # the first frames (and their refinement) are done
+    vp = w.viewport
+    log = []
+    vp.rendered.connect(lambda: log.append("rendered"))
+    w.evaluation_done.connect(lambda: log.append("states"))
+    w.previews.ready.connect(lambda node_id, _p: log.append(f"preview {node_id}"))
+    renders = vp.render_count
+    s.edit_param(net, "alpha", 0.55)
+    qtbot.waitUntil(lambda: "states" in log, timeout=10000)
+    assert log[0] == f"preview {net}", log                  # in while the slow node still ran
+    assert log.index("rendered") < log.index("states"), log
+    assert vp.render_count - renders == 1                   # one frame for the edit
