@@ -90,6 +90,8 @@ _BUSY_DEFER_S = 1.0
 #: a frame bringing this many props never drawn before first draws them alone, a few per event-loop turn
 _PRIME_FROM = 2
 _PRIME_BUDGET_S = 0.012   # of drawing new props alone in one turn
+#: the note "no anti-aliasing: N ms a frame with it" keeps its figure while the cost stays within this fraction of it
+_NOTE_TOLERANCE = 0.25
 #: the longest a frame of the 3D view should take: the event loop waits for it. The previews are
 #: sized to what this machine draws in that time (:meth:`QtViewport.frame_budget`)
 FRAME_TIME_LIMIT_S = 0.035
@@ -356,6 +358,7 @@ class QtViewport(QWidget):
         self._measured: dict[bool, tuple | None] = {False: None, True: None}
         self._fxaa_extra: float | None = None   # what FXAA adds to a frame here, measured (seconds)
         self.quality_note: str | None = None    # why the still picture is not anti-aliased (shown in the toolbar)
+        self._quality_cost: float | None = None  # the anti-aliased frame's cost the note gives
 
         self._setup_scene()
         self.vtk_renders = 0              # every Render() of the window, whoever asked for it
@@ -1223,8 +1226,16 @@ class QtViewport(QWidget):
 
     def _note_quality(self, affordable: bool) -> None:
         cost = self.antialias_cost()
-        self._set_quality_note(None if affordable or cost is None else
-                               f"no anti-aliasing: {1000 * cost:.0f} ms a frame with it")
+        if affordable or cost is None:
+            self._set_quality_note(None)
+            return
+        shown = self._quality_cost
+        if self.quality_note is not None and shown is not None and abs(cost - shown) <= _NOTE_TOLERANCE * shown:
+            # the figure moves with every frame's cost: a new text would resize the toolbar's label and
+            # the status bar's, and lay out the main window again (its docks), after every frame
+            return
+        self._quality_cost = cost
+        self._set_quality_note(f"no anti-aliasing: {1000 * cost:.0f} ms a frame with it")
 
     def render_now_if_due(self) -> None:
         """Render now if a render is scheduled (to share one repaint of the window with other changes);

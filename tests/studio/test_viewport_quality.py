@@ -105,3 +105,27 @@ def test_the_main_window_repeats_the_note_in_its_status_bar(make_window):
     assert w.quality_label.isVisible() and w.quality_label.text() == "3D view: no anti-aliasing: 99 ms a frame with it"
     w.viewport._set_quality_note(None)
     assert not w.quality_label.isVisible()
+
+
+def test_the_note_keeps_its_figure_while_the_cost_stays_near_it(offscreen_viewport, monkeypatch):
+    """Every frame's cost differs a little: a new figure each frame would resize the toolbar's label and
+    lay the main window out again after every frame; a quarter off, the note follows."""
+    vp = offscreen_viewport
+    cost = [0.050]
+    monkeypatch.setattr(vp, "antialias_cost", lambda: cost[0])
+    changes = []
+    vp.notes_changed.connect(lambda: changes.append(vp.quality_note))
+    vp._note_quality(False)
+    assert vp.quality_note == "no anti-aliasing: 50 ms a frame with it" and len(changes) == 1
+    for c in (0.046, 0.055, 0.060, 0.041):         # within 25 % of 50 ms
+        cost[0] = c
+        vp._note_quality(False)
+    assert vp.quality_note == "no anti-aliasing: 50 ms a frame with it" and len(changes) == 1
+    cost[0] = 0.070                                # the negative control: 40 % more
+    vp._note_quality(False)
+    assert vp.quality_note == "no anti-aliasing: 70 ms a frame with it" and len(changes) == 2
+    vp._note_quality(True)                         # affordable again: no note
+    assert vp.quality_note is None and len(changes) == 3
+    cost[0] = 0.071
+    vp._note_quality(False)                        # shown again: with the figure of now
+    assert vp.quality_note == "no anti-aliasing: 71 ms a frame with it"
