@@ -10,9 +10,13 @@ then. A slider drag of a hundred steps therefore evaluates a handful of times,
 always ending on the last value, and every intermediate result is shown.
 
 The engine's evaluation events (``node_state``, ``progress``) are emitted on the
-worker thread; they reach the GUI thread as queued Qt signals, as does the
-end of the request. :meth:`QtEvaluation.cancel` stops the running evaluation
-between nodes (and inside nodes that check) and drops the waiting request.
+worker thread; they reach the GUI thread in order, gathered: the worker appends
+each to a list and posts one queued call only when the list was empty, so the
+reports of nodes that end close together wake the GUI thread once (each wake-up
+runs Python there, and takes the interpreter from the worker while its next node
+computes). The end of the request follows them as a queued signal of its own.
+:meth:`QtEvaluation.cancel` stops the running evaluation between nodes (and
+inside nodes that check) and drops the waiting request.
 
 A request may name nodes to evaluate **first** (``request(first=[...])``, what a
 vertex drag does for the fit it shapes): they are evaluated alone (with what
@@ -79,14 +83,14 @@ class QtEvaluation(QObject):
     finished = Signal(object)
     failed = Signal(str)
     busy_changed = Signal(bool)
-    _state_relay = Signal(int, str, object)
-    _progress_relay = Signal(int, int, int, str)
+    _reports_relay = Signal()
     _done_relay = Signal(int, object, float)
 
     def __init__(self, graph, parent=None, *, out_dir=None):
         super().__init__(parent)
-        self._state_relay.connect(self._on_state, Qt.QueuedConnection)
-        self._progress_relay.connect(self._on_progress, Qt.QueuedConnection)
+        self._reports: list[tuple] = []       # the worker's node states and progress, not yet delivered
+        self._reports_lock = threading.Lock()
+        self._reports_relay.connect(self._on_reports, Qt.QueuedConnection)
         self._done_relay.connect(self._on_done, Qt.QueuedConnection)
         self._number = 0
         self._emit_lock = threading.Lock()  # the worker emits only under it, and never after shutdown()
@@ -138,15 +142,21 @@ class QtEvaluation(QObject):
     # worker thread -> queued signals (none once shut down: the QObject may be gone by then)
     def _relay_state(self, node_id, state) -> None:
         running = self._running
-        with self._emit_lock:
-            if not self._closed:
-                self._state_relay.emit(running[0] if running else 0, str(node_id), state)
+        self._report((self._on_state, running[0] if running else 0, str(node_id), state))
 
     def _relay_progress(self, done, total, node_id) -> None:
         running = self._running
+        self._report((self._on_progress, running[0] if running else 0, int(done), int(total), str(node_id or "")))
+
+    def _report(self, report: tuple) -> None:
         with self._emit_lock:
-            if not self._closed:
-                self._progress_relay.emit(running[0] if running else 0, int(done), int(total), str(node_id or ""))
+            if self._closed:
+                return
+            with self._reports_lock:
+                self._reports.append(report)
+                first = len(self._reports) == 1
+            if first:  # the GUI thread takes every report appended until it runs
+                self._reports_relay.emit()
 
     def _relay_done(self, number: int, future) -> None:
         t_end = time.perf_counter()
@@ -261,12 +271,19 @@ class QtEvaluation(QObject):
             self.evaluator.close(wait=False)
 
     # -- GUI thread ---------------------------------------------------------------------------------
-    @Slot(int, str, object)
+    @Slot()
+    def _on_reports(self) -> None:
+        with self._reports_lock:
+            reports, self._reports = self._reports, []
+        if self._closed:
+            return
+        for slot, *args in reports:
+            slot(*args)
+
     def _on_state(self, number: int, node_id: str, state) -> None:
         if self._running is not None and number in (0, self._running[0]):
             self.node_state.emit(node_id, state)
 
-    @Slot(int, int, int, str)
     def _on_progress(self, number: int, done: int, total: int, node_id: str) -> None:
         if self._running is not None and number in (0, self._running[0]):
             self.progress.emit(done, total, node_id)

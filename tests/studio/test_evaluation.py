@@ -441,3 +441,43 @@ def test_a_frame_whose_previews_came_during_the_evaluation_is_drawn_before_the_s
     assert log[0] == f"preview {net}", log                  # in while the slow node still ran
     assert log.index("rendered") < log.index("states"), log
     assert vp.render_count - renders == 1                   # one frame for the edit
+
+
+def test_the_workers_reports_of_a_burst_wake_the_gui_thread_once_in_order(qapp, registry):
+    from PySide6.QtCore import Qt
+
+    from graph_engine.graph import Graph
+    from gui.qt_evaluation import QtEvaluation
+
+    g = Graph(registry)
+    slow = g.add_node("test.slow", params={"seconds": 0.3})
+    ev = QtEvaluation(g)
+    got = []
+    ev.node_state.connect(lambda node_id, state: got.append(("state", node_id)))
+    ev.progress.connect(lambda done, total, node_id: got.append(("progress", done)))
+    posted = []
+    ev._reports_relay.connect(lambda: posted.append(threading.get_ident()), Qt.DirectConnection)
+    ev.request([slow])
+    QApplication.processEvents()
+    got.clear()
+    posted.clear()
+
+    def burst():  # three nodes ending close together, as the engine's worker reports them
+        for k in range(3):
+            ev._relay_state(f"n{k}", None)
+            ev._relay_progress(k + 1, 3, f"n{k}")
+
+    t = threading.Thread(target=burst)
+    t.start()
+    t.join()
+    assert got == [] and len(posted) == 1           # one queued call for the six reports, none delivered yet
+    QApplication.processEvents()
+    assert got == [("state", "n0"), ("progress", 1), ("state", "n1"), ("progress", 2),
+                   ("state", "n2"), ("progress", 3)]
+    t = threading.Thread(target=lambda: ev._relay_state("n3", None))
+    t.start()
+    t.join()
+    QApplication.processEvents()
+    assert got[-1] == ("state", "n3") and len(posted) == 2   # the next report posts again
+    assert ev.wait()
+    assert ev.shutdown()
