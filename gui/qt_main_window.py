@@ -936,9 +936,11 @@ class QtMainWindow(QMainWindow):
             # the nodes' colours change in the frame that shows their previews: one repaint of the window
             self._final_timer.start()
         else:
-            if self._viewport_live() and not self.evaluation.busy:
+            if self._viewport_live() and not self.evaluation.busy and not self.viewport.brings_new_props():
                 # the previews arrived while it ran: the frame now, before the states' repaint of the
-                # window (the canvas, the inspector) -- otherwise the frame's render waits behind it
+                # window (the canvas, the inspector) -- otherwise the frame's render waits behind it. Not
+                # a frame with new props (a document's first): their first draw is long, and with the
+                # states in the same turn the event loop would wait for both
                 self.viewport.set_busy(False)
                 self.viewport.settle()
                 self.viewport.render_now_if_due()

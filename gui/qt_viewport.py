@@ -1113,6 +1113,7 @@ class QtViewport(QWidget):
             renderer.SetUseFXAA(antialias and not samples)
         if self.interactive:
             self.plotter._render()  # synchronous, on the GUI thread
+            self._drawn_props = {prop.GetAddressAsString("vtkObject") for prop in self._props() if prop.GetVisibility()}
         else:
             self._sky(drawn=antialias or bool(samples))
             rw = self.plotter.render_window
@@ -1236,6 +1237,12 @@ class QtViewport(QWidget):
             return
         self._quality_cost = cost
         self._set_quality_note(f"no anti-aliasing: {1000 * cost:.0f} ms a frame with it")
+
+    def brings_new_props(self) -> bool:
+        """Whether the next frame draws props the latest one did not (a new preview, scalar bar, legend):
+        their first draw costs several frames' time with software OpenGL."""
+        return any(prop.GetVisibility() and prop.GetAddressAsString("vtkObject") not in self._drawn_props
+                   for prop in self._props())
 
     def render_now_if_due(self) -> None:
         """Render now if a render is scheduled (to share one repaint of the window with other changes);

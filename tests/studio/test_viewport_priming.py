@@ -69,3 +69,18 @@ def test_a_frame_rendered_now_if_due_primes_its_new_props_first(viewport, qtbot)
     vp.render_now_if_due()                          # (when the evaluation's end repaints the window)
     assert vp.vtk_renders > vtk and vp.render_count == frames   # new props drawn alone, the frame next turn
     qtbot.waitUntil(lambda: vp.render_count > frames, timeout=5000)
+
+
+def test_brings_new_props_says_whether_the_next_frame_draws_props_for_the_first_time(viewport, qtbot):
+    """What the main window asks before drawing an evaluation's frame in the same turn as its states:
+    a frame updating what is drawn is short; a frame with new props is not (their first draw)."""
+    vp = viewport
+    vp.show_values("net", {"net": _net()})
+    assert vp.brings_new_props()
+    qtbot.waitUntil(lambda: not vp._timer.isActive(), timeout=5000)   # primed, then the frame
+    assert not vp.brings_new_props()
+    vp.show_values("net", {"net": _net()})          # new points, the same props: updated in place
+    assert not vp.brings_new_props()
+    vp.render()
+    vp.show_values("line", {"points": np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 0.2]])})
+    assert vp.brings_new_props()                     # the negative control: a new preview
