@@ -28,7 +28,6 @@ from PySide6.QtWidgets import (
     QMessageBox,
     QProgressBar,
     QPushButton,
-    QUndoView,
     QWidget,
 )
 
@@ -38,6 +37,7 @@ from graph_engine.registry import default_registry
 
 from . import theme
 from .qt_evaluation import QtEvaluation, collect_on_gui_thread, settle
+from .qt_history import HistoryView
 from .qt_inspector import QtInspector
 from .qt_messages import QtMessages
 from .qt_node_editor import QtNodeEditor, QtNodeScene
@@ -323,7 +323,7 @@ class QtMainWindow(QMainWindow):
             if self.viewport_dock is not None:
                 self.splitDockWidget(self.viewport_dock, self.plots_dock, Qt.Vertical)
         self.messages_dock = self._dock("Messages", self.messages, Qt.BottomDockWidgetArea, "messages")
-        self.history = QUndoView(self.undo_stack)
+        self.history = HistoryView(self.undo_stack)
         self.history.setEmptyLabel("<opened>")
         self.history_dock = self._dock("History", self.history, Qt.BottomDockWidgetArea, "history")
         self.tabifyDockWidget(self.messages_dock, self.history_dock)
