@@ -539,7 +539,7 @@ class _Plan:
             ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
             ctx.signature_token = sig.token
             ctx._cancel = ev._cancel_box
-            ctx._noted = ev._noted  # warn and output_path note the context here: the short run reads it
+            ctx._noted = ev._noted  # warn and output_path note the context here: _succeeded reads it then
             ctx.ledger = None if ev._own_ledger else ev._ledger  # charged by check_size inside subgraphs
             ctx.subgraph_ledger = ev._ledger  # what a subgraph instance hands to its file's evaluator
             e.ctx = ctx
@@ -1104,7 +1104,6 @@ class Evaluator:
         pending = self._pending  # results for the cache by key, stored together at the end
         perf = _perf
         noted = self._noted  # the contexts that warned or wrote (NodeContext.warn, output_path)
-        copysign = math.copysign
         done = 0
         cancelled = False
         i, r = -1, _SAME
@@ -1172,51 +1171,9 @@ class Evaluator:
                                 out1 = step[11]
                                 if type(res) is not dict or len(res) != 1 or (v := res.get(out1, _MISSING)) is _MISSING:
                                     r = self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
-                                else:  # :meth:`_succeeded` inline, for one output computed into the cache
-                                    s.computed += 1
-                                    ok = s.out_key  # the previous key for equal outputs (early cutoff)
-                                    if ok is None or not step[2]:  # nothing to cut off: see _succeeded
-                                        out_key = k
-                                    elif len(old := s.outs) == 1:  # type: ignore[arg-type]  # compared inline
-                                        o = old.get(out1, _MISSING)  # type: ignore[union-attr]
-                                        if v is o:
-                                            out_key = ok
-                                        elif type(v) is float and type(o) is float:  # NaN never equal
-                                            out_key = ok if v == o and (v != 0.0 or copysign(1.0, v) == copysign(
-                                                1.0, o)) else k
-                                        else:
-                                            out_key = ok if _same(v, o) else k
-                                    else:
-                                        out_key = _out_key(s, k, res)
-                                    if noted:  # a context warned or wrote: maybe this one
-                                        noted.clear()
-                                        warns = ctx.warnings
-                                        if warns:
-                                            warns = tuple(warns)
-                                            ctx.warnings = []
-                                        else:
-                                            warns = ()
-                                        if ctx.written:
-                                            ctx.written = []
-                                    else:
-                                        warns = ()
-                                    nb = 96 if type(v) in _SCALARS else 64 + sizeof(v)
-                                    pending[k] = (res, warns, out_key, nb)  # into the cache at the end
-                                    if nb >= SUPERSEDED_BYTES and dt <= SUPERSEDED_SECONDS and (
-                                            (sk := s.key) is not None and sk != k):
-                                        self._supersede(sk)
-                                    # one store a line: a multiple assignment of more than three builds a tuple
-                                    s.code = _WARN if warns else _OK
-                                    s.msgs = warns
-                                    s.time = dt
-                                    s.cached = False
-                                    s.made = None
-                                    s.root = None
-                                    s.key = k
-                                    s.out_key = out_key
-                                    s.outs = res
-                                    s.sig = sig
-                                    r = _SAME if out_key == ok else _CHANGED
+                                else:
+                                    r = self._succeeded(s, k, sig, res, v, out1, step[2], ctx, dt,
+                                                        96 if type(v) in _SCALARS else 64 + sizeof(v))
                     if not r:
                         cancelled = True
                         break
@@ -1400,20 +1357,19 @@ class Evaluator:
                 out_key = ok if _same(v, o) else k
         else:
             out_key = _out_key(s, k, res)
-        warns = ctx.warnings
-        if warns:
-            warns = tuple(warns)
-            ctx.warnings = []
-            s.code = _WARN
-        else:
-            warns = ()
-            s.code = _OK
+        warns: tuple = ()
+        if self._noted:  # some context warned or wrote a file (NodeContext.warn, output_path): maybe this one
+            self._noted.clear()
+            if ctx.warnings:
+                warns = tuple(ctx.warnings)
+                ctx.warnings = []
+            if ctx.written:
+                ctx.written = []
+        s.code = _WARN if warns else _OK
         if nb is not None:
             self._pending[k] = (res, warns, out_key, nb)  # into the cache when the evaluation ends
             if nb >= SUPERSEDED_BYTES and dt <= SUPERSEDED_SECONDS and s.key is not None and s.key != k:
                 self._supersede(s.key)
-        if ctx.written:
-            ctx.written = []
         # one store a line: a multiple assignment of more than three builds and unpacks a tuple
         s.msgs = warns
         s.time = dt
@@ -1559,51 +1515,13 @@ class Evaluator:
         Supersedes a running :meth:`submit`. The states are a read-only view
         (``dict(states)`` copies them).
         """
-        me = threading.get_ident()
-        if self._runner == me:
+        if self._runner == threading.get_ident():
             raise RuntimeError("evaluate() was called from inside an evaluation (an event callback or a compute)")
         if targets is not None:
             targets = self._check_targets(targets)
-        # what _new_request, _run and _absorb's common case do, without their calls (once per evaluation)
-        cancel: Any = _Flag()
-        cancel._on = False
-        lock = self._lock
-        lock.acquire()
-        try:
-            snap = self._snapshot_locked()
-            old, oldf = self._req_cancel, self._req_future
-            self._req_cancel, self._req_future = cancel, None
-        finally:
-            lock.release()
-        if old is not None:
-            old.set()
-        if oldf is not None:
-            oldf.cancel()
-        if cancel_event is not None:
-            cancel = _AnyEvent(cancel, cancel_event)
-        lock = self._run_lock
-        lock.acquire()
-        try:
-            self._runner = me
-            absorbed = self._absorbed
-            if snap.seq != absorbed:
-                prev = snap.prev
-                if snap.full is None and prev is not None and prev.seq == absorbed and snap.plan is self._plan:
-                    params, dirty = self._params, self._dirty  # one edit since the last evaluation
-                    for i, pe in snap.changes.items():  # type: ignore[union-attr]
-                        params[i] = pe
-                        dirty.add(i)
-                    self._absorbed, self._absorbed_snap = snap.seq, snap
-                    snap.prev = None
-                elif not self._absorb(snap) and self._absorbed_snap is not None:
-                    snap = self._absorbed_snap  # a later snapshot was absorbed meanwhile: evaluate that one
-            if cancel._on:
-                self.last_cancelled = True
-                return self._view_states()
-            return self._evaluate_locked(snap, targets, bool(run_exports), cancel)
-        finally:
-            self._runner = None
-            lock.release()
+        snap, own = self._new_request()
+        cancel = _AnyEvent(own, cancel_event) if cancel_event is not None else own
+        return self._run(snap, targets, bool(run_exports), cancel)
 
     def submit(
         self,
