@@ -1113,15 +1113,14 @@ class QtViewport(QWidget):
             renderer.SetUseFXAA(antialias and not samples)
         if self.interactive:
             self.plotter._render()  # synchronous, on the GUI thread
-            self._drawn_props = {prop.GetAddressAsString("vtkObject") for prop in self._props() if prop.GetVisibility()}
         else:
             self._sky(drawn=antialias or bool(samples))
             rw = self.plotter.render_window
             if rw.GetMultiSamples() != samples:
                 rw.SetMultiSamples(samples)
             self._show_image(self._grab())
-            self._drawn_props = {prop.GetAddressAsString("vtkObject") for prop in self._props() if prop.GetVisibility()}
             self._priming = False
+        self._drawn_props = {prop.GetAddressAsString("vtkObject") for prop in self._props() if prop.GetVisibility()}
         seconds = time.perf_counter() - t0
         self.render_times.append(seconds)
         del self.render_times[:-64]
