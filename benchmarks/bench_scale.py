@@ -30,7 +30,8 @@ Lines (``name=value``, then the figures behind it and the load average):
   ``export.rhino`` does (the panel schedule by ``panel_table``, then
   :func:`~nodes.writers.rhino.write_3dm` as shipped: its parts built in
   worker processes, ``processes=`` how many, the fork server's start paid
-  in the first repeat, ``first_seconds``), rulings=0, normals up: 16 384
+  in the first repeat, ``first_seconds``, and ``first_vs_floor``: what a
+  one-shot run waits for), rulings=0, normals up: 16 384
   patches named ``P i-j`` on the ``patches`` sublayer of the title's layer,
   each with its nine user strings and in the group of its row, and the 258
   net polylines) vs the floor of rhino3dm itself: a loop that only creates
@@ -397,7 +398,9 @@ def bench_rhino(tmp: Path, repeats: int, M: int = 129) -> None:
                 tbare.append(time.perf_counter() - t)
                 del m
             bare = f"bare_floor_seconds={min(tbare):.3f} "
-        print(f"{name}={r:.2f} seconds={min(tw):.3f} first_seconds={tw[0]:.3f} processes={shipped} "
+        # the first repeat is what a one-shot run waits for: it starts the workers' fork server
+        print(f"{name}={r:.2f} seconds={min(tw):.3f} first_seconds={tw[0]:.3f} first_vs_floor={tw[0] / min(tb):.2f} "
+              f"processes={shipped} "
               f"floor_seconds={min(tb):.3f} {bare}us_per_patch={1e6 * min(tw) / (M - 1) ** 2:.0f} goal<=1.5 "
               f"{'met' if r <= 1.5 else 'MISSED'} {load()}", flush=True)
         print(f"{name.replace('rhino_', 'rhino_inline_')}={ri:.2f} seconds={min(ti):.3f} (in this process) "
