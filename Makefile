@@ -49,6 +49,9 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
 	$(PY) -m pip install --quiet -e '.[all]'
+	# byte-compiled once, as installing a wheel does: a fresh process then reads the .pyc files even
+	# where the environment forbids writing them (PYTHONDONTWRITEBYTECODE)
+	$(PY) -m compileall -q -j 0 nodes graph_engine gui benchmarks examples
 	touch $(STAMP)
 
 # Installs the missing system packages when running as root; otherwise prints the command to run.
