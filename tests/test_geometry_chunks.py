@@ -362,3 +362,40 @@ def test_star_cubic_in_place_is_the_newton_formula():
     svd = np.array([np.linalg.svd(u, compute_uv=False)[-1] for u in G])
     assert np.allclose(generic, svd, rtol=1e-10, atol=1e-12)
     assert (generic[planar] < 1e-7).all() and (generic[~planar] > 1e-3).all()
+
+
+def _strip_by_itself(E: np.ndarray) -> float:
+    """The conoidal defect of one strip from its edges (K, 3) alone: plane_defects of its unit edges."""
+    from nodes.geometry import _certify
+
+    U = np.ascontiguousarray(E.T)[:, None, :]  # (3, 1, K)
+    return float(_certify.plane_defects(U / np.sqrt(U[0] * U[0] + U[1] * U[1] + U[2] * U[2]))[0])
+
+
+@pytest.mark.parametrize("chunk", [1, 97, 4096])
+@pytest.mark.parametrize("batch, rows", [(1, 1), (200, 7), (1 << 16, 256)])
+def test_strips_batched_and_transposed_in_bands_are_each_strip_by_itself(net, monkeypatch, chunk, batch, rows):
+    """The strips of rows, certified many chunks at a time (``_STRIP_BATCH``: a batch smaller than a chunk, one of a
+    few chunks, one of the whole net), and the strips of columns, transposed a band of ``_TRANSPOSE_ROWS`` rows at
+    a time, give every strip the bits of that strip certified by itself, in chunks of any size.  The negative
+    control: one bent vertex f_ij makes the strips i - 1, i and j - 1, j non-conoidal, and no other."""
+    from nodes.geometry import _certify
+
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", chunk)
+    monkeypatch.setattr(_certify, "_STRIP_BATCH", batch)
+    monkeypatch.setattr(_certify, "_TRANSPOSE_ROWS", rows)
+    smooth = lelievre(net)
+    bent = smooth.copy()
+    bent[40, 30, 2] += 0.05
+    rng = np.random.default_rng(3)
+    rough = smooth + 1e-4 * rng.standard_normal(smooth.shape)
+    for f in (bent, rough):
+        con_rows, con_cols = conoidal_defect(f)
+        assert con_rows.tolist() == [_strip_by_itself(f[i + 1] - f[i]) for i in range(f.shape[0] - 1)]
+        assert con_cols.tolist() == [_strip_by_itself(f[:, j + 1] - f[:, j]) for j in range(f.shape[1] - 1)]
+        assert smoothness_fields(f)["conoidal_rows"].tolist() == con_rows.tolist()
+        assert smoothness(f)["conoidal"] == max(con_rows.max(), con_cols.max())
+    con_rows, con_cols = conoidal_defect(bent)
+    assert np.flatnonzero(con_rows > 1e-4).tolist() == [39, 40]
+    assert np.flatnonzero(con_cols > 1e-4).tolist() == [29, 30]
+    assert max(np.delete(con_rows, [39, 40]).max(), np.delete(con_cols, [29, 30]).max()) < 1e-9

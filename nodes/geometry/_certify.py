@@ -49,7 +49,10 @@ monotonically to the smallest root (the cubic is concave there).
 
 Conoidal strips: the smallest singular value of each strip's unit edges, from
 the eigenvectors of the 3 x 3 Gram matrix and the residuals computed directly
-(see :func:`plane_defects`).
+(see :func:`plane_defects`).  The strips of rows are gathered from chunk to
+chunk and certified many at a time; those of columns in blocks of columns
+(:func:`column_strip_defects`).  A strip's defect does not depend on the
+strips it is computed with.
 """
 from __future__ import annotations
 
@@ -67,6 +70,8 @@ EXACT_ABOVE = 1e-12
 """A C^1 angle bound above this (radians) that the middle of the edge decides is replaced by the exact largest angle."""
 
 _SINGULAR = 1e-14  # a normal shorter than this times |A| |e| is no tangent plane
+
+_STRIP_BATCH = 1 << 16  # unit edges of the strips of rows certified together (1.5 MB)
 
 
 class Deferred:
@@ -330,6 +335,17 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
     carry = None
     inner = (np.empty(0), np.empty(0))  # e1 and 2 e1 of the stars of inner rows, for the chunk's number of rows
     s0, s1 = (0, R) if star_rows is None else star_rows
+    # the strips' unit edges are gathered chunk after chunk and certified _STRIP_BATCH edges at a time: the eigh and
+    # the dozen numpy calls per call of plane_defects then serve many strips (a strip's result does not depend on
+    # the strips it is computed with)
+    stage = np.empty((3, max(1, _STRIP_BATCH // C) if conoidal else 0, C))
+    staged = [0, 0]  # the first strip in the stage, the number of strips in it
+
+    def flush(out: np.ndarray) -> None:
+        if staged[1]:
+            out[staged[0] : staged[0] + staged[1]] = plane_defects(stage[:, : staged[1]])
+        staged[1] = 0
+
     for p0, p1 in row_chunks(R - 1, 4 * C, check):
         n = p1 - p0
         Lp, Lv = n * C, (n + 1) * C  # patches (edge rows) and vertices of the chunk, flat
@@ -356,7 +372,15 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
         bad.shortest = min(bad.shortest, float(l1.min()), float(l2v.min()) if l2v.size else np.inf)
         if out_con is not None:  # conoidal
             E1 = E1x[:, 1 + C : 1 + C + Lp].reshape(3, n, C)
-            out_con[p0:p1] = plane_defects(E1 / np.sqrt(l1.reshape(n, C)))
+            if staged[1] + n > stage.shape[1]:
+                flush(out_con)
+            if n > stage.shape[1]:
+                out_con[p0:p1] = plane_defects(E1 / np.sqrt(l1.reshape(n, C)))
+            else:
+                if not staged[1]:
+                    staged[0] = p0
+                np.divide(E1, np.sqrt(l1.reshape(n, C)), out=stage[:, staged[1] : staged[1] + n])
+                staged[1] += n
         if not need_c1:
             continue
         if carry is not None:
@@ -474,6 +498,8 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
                  "N10": N10x[:, 1 + Lp : 1 + Lp + C].copy(), "N11": N11x[:, 1 + Lp : 1 + Lp + C].copy(),
                  "e3": e3[Lp : Lp + C].copy(), "e2": e2[Lp : Lp + C].copy(),
                  "E2": E2s[:, 1 + Lp : 1 + Lp + C].copy(), "il2": il2s[1 + Lp : 1 + Lp + C].copy()}
+    if out_con is not None:
+        flush(out_con)
     if star and carry is not None and s0 <= R - 1 < s1:  # the last vertex row
         e2, e3 = carry["e2"], carry["e3"]
         if C > 2:
@@ -535,15 +561,27 @@ def plane_defects(U: np.ndarray) -> np.ndarray:
 def column_strip_defects(f: np.ndarray, check: Check) -> np.ndarray:
     """The conoidal defects of the strips between consecutive columns of a net (R, C, 3) -> (C-1,).
 
-    Works on blocks of columns: the edges f_{i,j+1} - f_ij of a block are
-    taken along the rows and transposed in the block, so that every strip
-    (i = 0..R-1) is a contiguous row summed in the same order whatever the
-    block.
+    Works on blocks of columns: the points of a block are transposed
+    component-first (3, columns, R), a band of ``_TRANSPOSE_ROWS`` rows at a
+    time (a band's rows stay in cache while they are read across), and the
+    edges f_{i,j+1} - f_ij are the differences of neighbouring rows of it, so
+    that every strip (i = 0..R-1) is a contiguous row summed in the same
+    order whatever the block.
     """
     R, C = f.shape[:2]
     out = np.empty(C - 1)
     for j0, j1 in row_chunks(C - 1, R, check):
-        E = np.ascontiguousarray(np.diff(f[:, j0 : j1 + 1], axis=1).transpose(2, 1, 0))  # (3, j1 - j0, R)
-        E /= np.sqrt(sdot(E, E))
+        n = j1 - j0
+        G = np.empty((3, n + 1, R))
+        for i0 in range(0, R, _TRANSPOSE_ROWS):
+            i1 = min(i0 + _TRANSPOSE_ROWS, R)
+            np.copyto(G[:, :, i0:i1], f[i0:i1, j0 : j1 + 1].transpose(2, 1, 0))
+        E = np.subtract(G[:, 1:], G[:, :-1], out=np.empty((3, n, R)))  # as np.diff along the rows: the same bits
+        del G
+        length = _dot(E, E, np.empty((n, R)), np.empty((n, R)))
+        E /= np.sqrt(length, out=length)
         out[j0:j1] = plane_defects(E)
     return out
+
+
+_TRANSPOSE_ROWS = 256  # rows of a column block transposed at a time: 256 x 33 points, 200 kB
