@@ -945,13 +945,15 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
         return _panel_chunk(rows, out, slice(i0 * (N - 1), i1 * (N - 1)), i0,
                             lambda sh: _zero_edges(g, sh, gm, "net"), scratch)
 
-    # an eighth of the rows of the other steps: a patch keeps about 50 planes of scratch alive here (a few MB per
-    # chunk of 8k patches, reused chunk after chunk on each thread); 8k ran 25-40 % faster than 11k-16k (out of
-    # cache) and 10-20 % faster than 4k-5k (the numpy calls per chunk, a few hundred, then weigh).  The chunks run on
-    # the calling thread: on two threads of ._threads (each writing its own rows of the table) the 500 x 500 table
-    # took 52-68 ms against 45-52 ms on one, on a quiet machine (its numpy calls are too short to leave the GIL
-    # long); ``PANEL_THREADS`` sets it.  The first failure in row order is raised
-    for par in map_ordered(chunk, row_chunks(M - 1, 8 * N, check), threads=PANEL_THREADS):
+    # a quarter of the rows of the other steps: a patch keeps about 70 planes of scratch alive here (about 9 MB per
+    # chunk of 16k patches, reused chunk after chunk on each thread).  With the scratch reused, 16k patches ran 9-14 %
+    # faster than 8k (a chunk's few hundred numpy calls cost about 0.35 ms whatever its size: 32 chunks of the
+    # 500 x 500 table paid 11 ms of its 38) and 13k-24k about the same; from 28k on the working set falls out of
+    # the cache (62 ms against 33).  The chunks run on the calling thread: on two threads of ._threads (each writing
+    # its own rows of the table) the 500 x 500 table took 52-68 ms against 45-52 ms on one, on a quiet machine (its
+    # numpy calls are too short to leave the GIL long); ``PANEL_THREADS`` sets it.  The first failure in row order
+    # is raised
+    for par in map_ordered(chunk, row_chunks(M - 1, 4 * N, check), threads=PANEL_THREADS):
         if parallel is None:
             parallel = par
     if parallel is not None:
