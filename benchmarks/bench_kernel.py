@@ -45,12 +45,12 @@ alone cost about 19-26 x the write limit on a quiet machine (the ratio moves
 with the machine's memory speed against its arithmetic), so its goal of 20
 is at or below what numpy array passes can reach even with no pass beyond
 those 210.  The kernel
-already works in blocks of about 16k vertices with one row carried from
+already works in blocks of about 32k vertices with one row carried from
 block to block; what it pays beyond its floor is its extra passes (313 vs
 210: the unit-edge Gram sums of the stars and strips, the padding of the
 flat rows, the Newton step) and the blocks' working set (about 30 planes
-of 16k doubles: level-3 cache, not level 2; smaller blocks cost more in
-numpy calls per element than they gain).  ``panel_table_vs_write`` reads
+of 32k doubles: level-3 cache, not level 2; smaller blocks cost more in
+numpy calls per element than they gain, 64k ones leave the cache).  ``panel_table_vs_write`` reads
 the same way against ``panel_table_floor_vs_write``.
 
 Each is the best of ``--repeats`` runs (after a warm-up), interleaved with its

@@ -346,7 +346,9 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
             out[staged[0] : staged[0] + staged[1]] = plane_defects(stage[:, : staged[1]])
         staged[1] = 0
 
-    for p0, p1 in row_chunks(R - 1, 4 * C, check):
+    # chunks of about 32k vertices (twice the other steps'): a chunk's few hundred numpy calls weigh less (the
+    # 2000 x 2000 smoothness 6 % faster on one thread, 12 % on two, where the bands are four chunks); 64k ran slower
+    for p0, p1 in row_chunks(R - 1, 2 * C, check):
         n = p1 - p0
         Lp, Lv = n * C, (n + 1) * C  # patches (edge rows) and vertices of the chunk, flat
         g = f[p0 : p1 + 1].reshape(Lv, 3)
