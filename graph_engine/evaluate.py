@@ -214,9 +214,8 @@ def _params_key(params: dict) -> tuple:
         t = type(v)
         if (t is float and v) or t is str or v is None:
             parts.append(v)
-        elif t is float:  # (float, repr(v)) of a zero or NaN, without repr for the zeros
-            parts.append(_ZERO if v == 0.0 and _copysign(1.0, v) > 0.0 else
-                         _NEG_ZERO if v == 0.0 else (t, repr(v)))
+        elif t is float:  # a zero (any other float, NaN too, is true: it stands for itself above)
+            parts.append(_NEG_ZERO if _copysign(1.0, v) < 0.0 else _ZERO)
         elif t is int or t is bool:
             parts.append((t, v))
         else:
@@ -434,8 +433,9 @@ class _Slot:
     sig: Any = None  # the signature the result was made from: the head's key, with the inputs' output keys
     # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`):
     # (params entry, False, successors, head key, params, bypass, the error it stops at or None, its one
-    # link or None), or for the common node (run inline in :meth:`Evaluator._evaluate_locked`) a longer one
-    step: tuple = (None,)
+    # link or None), or for the common node (run inline in :meth:`Evaluator._evaluate_locked`) a longer one;
+    # (None, False) before the first
+    step: tuple = (None, False)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
     ins: tuple = ()  # the input gathering plan: (name, source slot, source port, validate or cast, source index,
@@ -993,7 +993,7 @@ class Evaluator:
             if s is None:
                 s = _Slot(e.stale)
             else:
-                s.stale, s.made, s.step = e.stale, None, (None,)  # a new plan: type keys may differ
+                s.stale, s.made, s.step = e.stale, None, (None, False)  # a new plan: type keys may differ
             slots.append(s)
         for e, s in zip(plan.entries, slots):
             s.ins = tuple((name, slots[si], sp, conv, si, fin) for name, si, sp, conv, fin in e.links)
@@ -1450,10 +1450,10 @@ class Evaluator:
         step: tuple
         old = s.step
         kept = e.caller
-        if not bypass and old[0] is not None and old[1] and old[13] is e and kept is not None and kept[0] == tuple(
-                params):
+        if old[1] and old[13] is e and not bypass and kept[0] == tuple(params):  # type: ignore[index]
             # a common node of this plan whose params' values changed, not their names: its step before with
-            # the new entry, head and values
+            # the new entry, head and values (a common step of this entry set ``e.caller``, so it is known;
+            # the items are copied one by one: slicing and joining tuples costs more)
             s.step = step = (pe, True, old[2], head, old[4], old[5], old[6], old[7], old[8], old[9],
                              tuple(params.values()), old[11], old[12], e, old[14])
             return step

@@ -573,7 +573,10 @@ class Graph:
         Setting the value already stored changes nothing and emits nothing.
         """
         inst = self.node(node_id)
-        v = self.param_spec(node_id, name).validate(value)
+        spec = inst.signature.param_map.get(name)  # (the node looked up once: param_spec would again)
+        if spec is None:
+            spec = self.param_spec(node_id, name)  # raises, naming the node and its params
+        v = spec.validate(value)
         old = inst.params.get(name, _MISSING)
         if old is not _MISSING and type(old) is type(v) and old == v:
             return v
