@@ -2,13 +2,14 @@
 
 Evaluating targets computes only what they depend on. Every node runs through
 one function, :meth:`Evaluator._run_node`, whatever the mode (plain, bypassed,
-uncacheable, export, blocked), except the common node (one link, no defaults,
-one output, not bypassed, cached): the evaluation loop takes the same steps
-for it inline, without the tests its step has answered, and calls its compute by
-keyword through a caller made once per names (a call with ``**`` of a dict
-costs several times as much). Its context is read after compute only when some
-context noted a warning or a file written (``NodeContext.warn``,
-``output_path``). A result is stored in a
+uncacheable, export, blocked, failed); the evaluation loop only schedules. A
+node's *step*, worked out once per params entry and plan, tells that function
+what the node needs: a node with one link and no defaults that is not bypassed
+(the common node) gathers that one value and calls its compute by keyword
+through a caller made once per names (a call with ``**`` of a dict costs
+several times as much). A context is read after compute only when some context
+noted a warning or a file written (``NodeContext.warn``, ``output_path``). A
+result is stored in a
 :class:`~graph_engine.cache.Cache` under the key of its *signature*::
 
     signature = (head key, output keys of the linked sources), or the head key alone without links
@@ -431,10 +432,8 @@ class _Slot:
     out_key: Any = None  # names the outputs' content: ``key``, or an older key when they did not change
     outs: dict | None = None
     sig: Any = None  # the signature the result was made from: the head's key, with the inputs' output keys
-    # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`):
-    # (params entry, False, successors, head key, params, bypass, the error it stops at or None, its one
-    # link or None), or for the common node (run inline in :meth:`Evaluator._evaluate_locked`) a longer one;
-    # (None, False) before the first
+    # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`,
+    # which lists its items), read by :meth:`Evaluator._run_node`; (None, False) before the first
     step: tuple = (None, False)
     computed: int = 0
     made: NodeState | None = None  # the state made from the parts, until they change
@@ -539,7 +538,7 @@ class _Plan:
             ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
             ctx.signature_token = sig.token
             ctx._cancel = ev._cancel_box
-            ctx._noted = ev._noted  # warn and output_path note the context here: _succeeded reads it then
+            ctx._noted = ev._noted  # warn and output_path note the context here: _run_node reads it then
             ctx.ledger = None if ev._own_ledger else ev._ledger  # charged by check_size inside subgraphs
             ctx.subgraph_ledger = ev._ledger  # what a subgraph instance hands to its file's evaluator
             e.ctx = ctx
@@ -1099,15 +1098,14 @@ class Evaluator:
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
         self._cancel_box.current = cancel  # what every context's check_cancelled reads
         cache = self.cache
-        table, counter = self._key_table, self._key_counter = cache.key_table()
-        intern = table.setdefault  # Cache.key_table: one hash a key
+        # the cache's signature table and key counter, read by _run_node (Cache.key_table: one hash a key)
+        table, _ = self._key_table, self._key_counter = cache.key_table()
         pending = self._pending  # results for the cache by key, stored together at the end
-        perf = _perf
         noted = self._noted  # the contexts that warned or wrote (NodeContext.warn, output_path)
         done = 0
         cancelled = False
         i, r = -1, _SAME
-        self._clock = perf()
+        self._clock = _perf()
         try:
             while nxt >= 0 or heap:
                 if cancel._on:  # between nodes
@@ -1122,58 +1120,10 @@ class Evaluator:
                 if over is not None and i in over:
                     r = self._settle(s, _ERR, (over[i],), entries[i].id)
                     succ = entries[i].succ
-                else:  # the common node's run reads its step, not its plan entry
+                else:  # every node runs through _run_node, reading its step (see _step), not its plan entry
                     if step[0] is not P[i]:
                         step = self._step(entries[i], s, P[i])
-                    if not step[1]:
-                        r = self._run_node(entries[i], s, step)
-                    # the common node (one link, no defaults, not bypassed, no static error, one output,
-                    # computed into the shared cache): :meth:`_run_node`'s steps in the same order, without
-                    # the tests whose answers its step knows (see :meth:`_step` for its items, read one by
-                    # one as needed: an unpacking would touch every object in it), inline in this loop
-                    elif (sk := step[4].out_key) is None:
-                        r = self._blocked(s, step[14], step[4])
-                    elif (sig := (step[3], sk)) == s.sig:
-                        r = self._reuse(s)  # its result still good
-                    elif (k := intern(sig, new := next(counter))) != new and (
-                            hit := cache.entry(k, pending)) is not None:
-                        # a hit from the cache, or computed earlier in this evaluation (an identical node)
-                        r = self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0,
-                                         True)
-                    else:
-                        # computed: its compute called through its :func:`_caller` (by name, no dict)
-                        v = step[4].outs.get(step[5], _MISSING)  # a source that passed has outputs
-                        if v is _MISSING:
-                            r = self._no_value(s, step[14], step[5])
-                        elif (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
-                            # validate or cast; an unbounded float param (fin) takes a finite float as it is
-                            try:
-                                v = step[7](v)
-                            except Exception as exc:
-                                r = self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
-                                v = _MISSING
-                        if v is not _MISSING:  # (_MISSING: settled above)
-                            ctx = step[12]
-                            try:
-                                res = step[8](step[9], ctx, v, step[10])
-                            except Cancelled:
-                                ctx.warnings, ctx.written = [], []
-                                r = _CANCELLED
-                            except NodeError as exc:
-                                r = self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
-                            except Exception as exc:
-                                log.debug("node %s raised", step[13].id, exc_info=True)
-                                r = self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
-                            else:
-                                t0 = self._clock
-                                dt = (t1 := perf()) - t0
-                                self._clock = t1
-                                out1 = step[11]
-                                if type(res) is not dict or len(res) != 1 or (v := res.get(out1, _MISSING)) is _MISSING:
-                                    r = self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
-                                else:
-                                    r = self._succeeded(s, k, sig, res, v, out1, step[2], ctx, dt,
-                                                        96 if type(v) in _SCALARS else 64 + sizeof(v))
+                    r = self._run_node(s, step)
                     if not r:
                         cancelled = True
                         break
@@ -1225,8 +1175,9 @@ class Evaluator:
             events.emit("evaluation_finished", states=result)
         return result
 
-    def _run_node(self, e: _Entry, s: _Slot, step: tuple) -> int:
-        """Bring node ``e`` up to date (every evaluation mode goes through here).
+    def _run_node(self, s: _Slot, step: tuple) -> int:
+        """Bring a node up to date: every node of every evaluation mode (plain, bypassed, uncacheable,
+        export, blocked, failed) runs through here, the common one included, with its step (:meth:`_step`).
 
         Returns ``_CANCELLED`` (0: cancelled inside its compute), ``_SAME`` when
         what it gives its successors (output key, failure) is what it gave
@@ -1238,125 +1189,108 @@ class Evaluator:
         was made from; the shared cache under the signature's key; otherwise
         gather the inputs (a linked value a param refuses is an error) and
         bypass or compute. A computed result equal to the previous one keeps
-        its output key.
+        its output key (early cutoff); a node without successors has nothing to
+        cut off, so it is not compared.
 
         A slot holds an output key only while it succeeds (``code <= _WARN``): a
-        source without one has failed, is blocked or was never evaluated.
+        source without one has failed, is blocked or was never evaluated. The
+        step's items are read one by one as needed (an unpacking would touch
+        every object in it).
         """
-        head, params, bypass, err, one = step[3:]
-        if err is not None:  # its own fault first: a missing type, an unlinked input
-            return self._settle(s, _ERR, (err,), e.id)
-        ins = s.ins
+        src = step[4]
         sig: Any
-        if one is not None:
-            src = one[1]
+        if src is not None:  # one link and no static error (the common node)
             sk = src.out_key
             if sk is None:
-                return self._blocked(s, one[4], src)
-            sig = (head, sk)
-        elif not ins:
-            sig = head  # the head is the whole signature: its key is the result's key
+                return self._blocked(s, step[14], src)
+            sig = (step[3], sk)
         else:
-            for _, src, _, _, si, _ in ins:
-                if src.out_key is None:
-                    return self._blocked(s, si, src)
-            sig = (head, *[i[1].out_key for i in ins])
-        if sig == s.sig and e.reusable and (not e.is_export or self._export_fresh(e)):
-            return self._reuse(s)  # (a slot that never ran has no signature)
-        if e.shared:
-            # a hit from the cache, or computed earlier in this evaluation (an identical node)
-            if ins:
+            sig, r = self._signature(s, step)
+            if r is not None:  # its own fault, or blocked
+                return r
+        if sig == s.sig:  # (a slot that never ran has no signature)
+            e = step[13]
+            if e.reusable and (not e.is_export or self._export_fresh(e)):
+                return self._reuse(s)
+        if step[18]:  # shared: a hit from the cache, or computed earlier in this evaluation (an identical node)
+            if sig is not step[3]:  # linked: the signature interned (Cache.key_table: one hash of it)
                 new = next(self._key_counter)
-                k = self._key_table.setdefault(sig, new)  # Cache.key_table: one hash of the signature
+                k = self._key_table.setdefault(sig, new)
                 hit = None if k == new else self.cache.entry(k, self._pending)
             else:
-                k, hit = head, self.cache.entry(head, self._pending)
+                k = sig
+                hit = self.cache.entry(k, self._pending)
             if hit is not None:
-                res, warns, out_key, _ = hit
-                return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
-        elif e.uncacheable:
+                return self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0, True)
+        elif step[13].uncacheable:
             k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
         else:
-            k = self.cache.key(sig) if ins else head
-        # gather the inputs: (name, source slot, source port, validate or cast, source index, fin) per link
-        values = params.copy()
-        for name, src, sp, conv, si, fin in ins:
-            v = src.outs.get(sp, _MISSING)  # a source that passed has outputs
-            if v is _MISSING:
-                return self._no_value(s, si, sp)
-            if conv is not None and not (fin and type(v) is float and v - v == 0.0):  # v - v == 0.0: finite
+            k = self.cache.key(sig) if sig is not step[3] else sig
+        call = step[8]
+        if call is not None:
+            # one link, no defaults, not bypassed: its value alone is gathered, and compute is called through
+            # the step's :func:`_caller` by keyword (no dict of values)
+            try:
+                v = src.outs[step[5]]  # a source that passed has outputs
+            except KeyError:
+                return self._no_value(s, step[14], step[5])
+            if (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
+                # validate or cast; an unbounded float param (fin) takes a finite float as it is
                 try:
-                    v = conv(v)
+                    v = step[7](v)
                 except Exception as exc:
-                    return self._refused(s, si, sp, exc, e.id, k, sig)
-            values[name] = v
-        if e.defaults:
-            values.update(e.defaults)
-        if bypass:
-            if e.bypass_map is None:
-                e.bypass_map = _bypass_map(e.sig)
-            res = {o: values[n] for o, n in e.bypass_map if n is not None and n in values}
-            msgs = ("bypassed",) + tuple(f"bypassed: no input passes a value to output {o!r}"
-                                         for o in e.out_names if o not in res)
-            return self._settle(s, _OK, msgs, None, k, _out_key(s, k, res), res, sig)
+                    return self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
+        else:
+            got = self._gather(s, step, k, sig)
+            if not isinstance(got, dict):  # a link without a value, a value refused, or bypassed: settled
+                return got
+            values = got
         # compute (the context's warnings and files written are emptied after they are read); one clock read
         # a node: its time runs from the previous read (the end of the node before, or the evaluation's start:
         # the engine's few microseconds between them count to it), so its validation counts as well
-        ctx = e.ctx
+        ctx = step[12]
         try:
-            res = e.compute(ctx, **values)
+            res = call(step[9], ctx, v, step[10]) if call is not None else step[9](ctx, **values)
         except Cancelled:
             ctx.warnings, ctx.written = [], []
             return _CANCELLED
         except NodeError as exc:
-            return self._failed(e, s, str(exc) or type(exc).__name__, k, sig)
+            return self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
         except Exception as exc:
-            log.debug("node %s raised", e.id, exc_info=True)
-            return self._failed(e, s, f"{type(exc).__name__}: {exc}", k, sig)
-        t0 = self._clock
-        dt = (t1 := _perf()) - t0
+            log.debug("node %s raised", step[13].id, exc_info=True)
+            return self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
+        dt = (t1 := _perf()) - self._clock
         self._clock = t1
-        out1 = e.out1
-        v = None
+        out1 = step[11]
         if out1 is not None and type(res) is dict and len(res) == 1:  # one output (the common case): read once
-            v = res.get(out1, _MISSING)
-            if v is _MISSING:
-                return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
-        elif type(res) is not dict or res.keys() != e.out_set:
-            return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
-        if e.shared:
-            if out1 is not None:
-                nb = 96 if type(v) in _SCALARS else 64 + sizeof(v)
-            else:
-                nb = 64
-                for x in res.values():
-                    nb += 32 if type(x) in _SCALARS else sizeof(x)
-            return self._succeeded(s, k, sig, res, v, out1, e.succ, ctx, dt, nb)  # into the cache at the end
-        if e.is_export:
-            self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
-        return self._succeeded(s, k, sig, res, v, out1, e.succ, ctx, dt, None)
-
-    def _succeeded(self, s: _Slot, k, sig: Any, res: dict, v: Any, out1: str | None, succ, ctx, dt: float,
-                   nb: int | None) -> int:
-        """A compute returned ``res`` (checked): the slot's new result; ``v`` is its one output's value when
-        ``out1`` names it; ``nb``, its size for the cache (None: not cached). Returns as :meth:`_run_node`."""
+            try:
+                v = res[out1]
+            except KeyError:
+                return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
+            tv = type(v)
+        elif type(res) is not dict or res.keys() != step[13].out_set:
+            return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
+        # the node's success
         s.computed += 1
         # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
         # without successors has nothing to cut off (a link added later finds a fresh key: a miss, never wrong)
         old: Any = s.outs  # a dict whenever the slot holds an output key
         ok = s.out_key
-        if ok is None or not succ:
+        if ok is None or not step[2]:
             out_key = k
         elif out1 is not None and len(old) == 1:  # compared inline
-            o = old.get(out1, _MISSING)
+            o = old.get(out1, _MISSING)  # (the same output, unless the node's outputs were renamed)
             if v is o:
                 out_key = ok
-            elif type(v) is float and type(o) is float:  # equal, zeros of the same sign (NaN never equal)
+            elif tv is float and type(o) is float:  # equal, zeros of the same sign (NaN never equal)
                 out_key = ok if v == o and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o)) else k
             else:
                 out_key = ok if _same(v, o) else k
         else:
             out_key = _out_key(s, k, res)
+        shared = step[18]
+        if not shared and step[13].is_export:  # the files it wrote, before its context is emptied
+            self._export_info[step[13].id] = (self.out_dir, tuple(ctx.written))
         warns: tuple = ()
         if self._noted:  # some context warned or wrote a file (NodeContext.warn, output_path): maybe this one
             self._noted.clear()
@@ -1366,8 +1300,9 @@ class Evaluator:
             if ctx.written:
                 ctx.written = []
         s.code = _WARN if warns else _OK
-        if nb is not None:
-            self._pending[k] = (res, warns, out_key, nb)  # into the cache when the evaluation ends
+        if shared:  # into the cache when the evaluation ends
+            nb = (96 if tv is float or tv in _SCALARS else 64 + sizeof(v)) if out1 is not None else _nbytes(res)
+            self._pending[k] = (res, warns, out_key, nb)
             if nb >= SUPERSEDED_BYTES and dt <= SUPERSEDED_SECONDS and s.key is not None and s.key != k:
                 self._supersede(s.key)
         # one store a line: a multiple assignment of more than three builds and unpacks a tuple
@@ -1382,6 +1317,47 @@ class Evaluator:
         s.sig = sig
         # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
+
+    def _signature(self, s: _Slot, step: tuple) -> tuple:
+        """``(signature, None)`` of a node without exactly one link, or ``(None, result)`` when it stops at
+        its own static error or is blocked by a source."""
+        err = step[17]
+        if err is not None:  # its own fault first: a missing type, an unlinked input
+            return None, self._settle(s, _ERR, (err,), step[13].id)
+        ins = s.ins
+        if not ins:
+            return step[3], None  # the head is the whole signature: its key is the result's key
+        for _, src, _, _, si, _ in ins:
+            if src.out_key is None:
+                return None, self._blocked(s, si, src)
+        return (step[3], *[i[1].out_key for i in ins]), None
+
+    def _gather(self, s: _Slot, step: tuple, k, sig: Any) -> dict | int:
+        """The values a node without a caller computes with (its params, linked values, defaults), or what it
+        settled with: a link without a value, a linked value refused, or bypassed (its outputs passed on)."""
+        # (name, source slot, source port, validate or cast, source index, fin) per link
+        values = step[15].copy()
+        for name, src, sp, conv, si, fin in s.ins:
+            v = src.outs.get(sp, _MISSING)  # a source that passed has outputs
+            if v is _MISSING:
+                return self._no_value(s, si, sp)
+            if conv is not None and not (fin and type(v) is float and v - v == 0.0):  # v - v == 0.0: finite
+                try:
+                    v = conv(v)
+                except Exception as exc:
+                    return self._refused(s, si, sp, exc, step[13].id, k, sig)
+            values[name] = v
+        e = step[13]
+        if e.defaults:
+            values.update(e.defaults)
+        if not step[16]:
+            return values
+        if e.bypass_map is None:
+            e.bypass_map = _bypass_map(e.sig)
+        res = {o: values[n] for o, n in e.bypass_map if n is not None and n in values}
+        msgs = ("bypassed",) + tuple(f"bypassed: no input passes a value to output {o!r}"
+                                     for o in e.out_names if o not in res)
+        return self._settle(s, _OK, msgs, None, k, _out_key(s, k, res), res, sig)
 
     def _supersede(self, old: Any) -> None:
         """Forget the result a node's new large and quick one replaces (see :data:`SUPERSEDED_BYTES`)."""
@@ -1399,27 +1375,35 @@ class Evaluator:
         return self._settle(s, _ERR, (f"linked value from {self._entries[si].id}.{sp}: {exc}",), node_id, k, sig=sig)
 
     def _step(self, e: _Entry, s: _Slot, pe: tuple) -> tuple:
-        """The node's step for params entry ``pe``: what its run reads of ``pe`` and its plan, worked out
-        once per params entry and plan (the head, the type key with the params key and bypass, interned)."""
+        """The node's step for params entry ``pe``: what :meth:`_run_node` reads of ``pe`` and the plan, worked
+        out once per params entry and plan, in one flat tuple (fewer objects touched per node)::
+
+            (params entry, whether compute is called through a caller, successors, head key, the one link's
+             source slot (a node with one link and no static error; else None), source port, fin, validate or
+             cast, caller (None: compute is called with ** of the values), compute, params' values (for the
+             caller), output (when it is one), context, plan entry, source index, params, bypass, static
+             error, shared)
+
+        The head is the cache's key of the type key with the params key and bypass."""
         params, pkey, bypass = pe
         head = self.cache.head_key((e.type_key, pkey, bypass))
         step: tuple
         old = s.step
         kept = e.caller
         if old[1] and old[13] is e and not bypass and kept[0] == tuple(params):  # type: ignore[index]
-            # a common node of this plan whose params' values changed, not their names: its step before with
-            # the new entry, head and values (a common step of this entry set ``e.caller``, so it is known;
+            # a node of this plan called through its caller, whose params' values changed, not their names:
+            # its step before with the new entry, head and values (that step set ``e.caller``, so it is known;
             # the items are copied one by one: slicing and joining tuples costs more)
             s.step = step = (pe, True, old[2], head, old[4], old[5], old[6], old[7], old[8], old[9],
-                             tuple(params.values()), old[11], old[12], e, old[14])
+                             tuple(params.values()), old[11], old[12], e, old[14], params, False, None, old[18])
             return step
         err = e.static_error if not bypass else None
         ins = s.ins
-        one = ins[0] if len(ins) == 1 else None
-        if (one is not None and err is None and not bypass and e.shared and e.out1 is not None and not e.defaults
-                and e.compute is not None):
-            # the common node: one link, no defaults, one output, computed into the shared cache; its caller
-            # is kept with the plan entry for the names it was made for (the params' names rarely change)
+        one = ins[0] if len(ins) == 1 and err is None else None
+        call = None
+        if one is not None and not bypass and not e.defaults:
+            # one link, no defaults: compute is called through a caller, kept with the plan entry for the
+            # names it was made for (the params' names rarely change)
             names = tuple(params)
             if kept is not None and kept[0] == names:
                 call = kept[1]
@@ -1428,13 +1412,13 @@ class Evaluator:
                 link, full = (names.index(name), names) if name in params else (len(names), (*names, name))
                 call = _caller(full, link)
                 e.caller = (names, call)
-            if call is not None:  # one tuple holds what its run reads: fewer objects touched per node
-                # (params entry, True, successors, head key, source slot, source port, fin, validate or
-                # cast, caller, compute, params' values, output, context, plan entry, source index)
-                s.step = step = (pe, True, e.succ, head, one[1], one[2], one[5], one[3], call, e.compute,
-                                 tuple(params.values()), e.out1, e.ctx, e, one[4])
-                return step
-        s.step = step = (pe, False, e.succ, head, params, bypass, err, one)
+        if one is None:
+            s.step = step = (pe, False, e.succ, head, None, None, False, None, None, e.compute, None, e.out1, e.ctx,
+                             e, -1, params, bypass, err, e.shared)
+        else:
+            s.step = step = (pe, call is not None, e.succ, head, one[1], one[2], one[5], one[3], call, e.compute,
+                             tuple(params.values()) if call is not None else None, e.out1, e.ctx, e, one[4], params,
+                             bypass, None, e.shared)
         return step
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float | None = None) -> int:
@@ -1698,6 +1682,14 @@ def _out_key(s: _Slot, k: int, res: dict):
         elif not _same(v, o):
             return k
     return s.out_key
+
+
+def _nbytes(res: dict) -> int:
+    """The size for the cache of a result of several outputs."""
+    nb = 64
+    for x in res.values():
+        nb += 32 if type(x) in _SCALARS else sizeof(x)
+    return nb
 
 
 def _norm_targets(targets):
