@@ -96,7 +96,7 @@ import numbers
 import struct
 import threading
 import time
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -133,6 +133,11 @@ _pack_float = struct.Struct("<d").pack
 
 
 _CALLERS: dict[tuple, Any] = {}
+
+
+def _call_values(compute, ctx, values: dict, _unused):
+    """The call of a node without a keyword caller: ``compute(ctx, **values)`` (called as a caller is)."""
+    return compute(ctx, **values)
 
 
 def _caller(names: tuple[str, ...], link: int):
@@ -839,7 +844,7 @@ class Evaluator:
         self._cancel_box = _CancelBox()  # every context's cancel event: the running request's
         self._noted: list = []  # every context's note that it warned or wrote a file (emptied per evaluation)
         self._key_table: dict = {}  # the cache's signature table and key counter, per evaluation
-        self._key_counter: Iterator[int] = itertools.count()
+        self._key_counter: Any = itertools.count()
         self._states_view: _States | None = None  # the states view handed out last
         self._stale_memo: tuple = (frozenset(), set())
         self._export_info: dict[str, tuple] = {}
@@ -953,9 +958,11 @@ class Evaluator:
         prev = snap.prev
         if snap.full is None and prev is not None and prev.seq == self._absorbed and snap.plan is self._plan:
             params, dirty = self._params, self._dirty  # the common case: one edit since the last evaluation
+            entries, slots = snap.plan.entries, self._slots
             for i, pe in snap.changes.items():  # type: ignore[union-attr]
                 params[i] = pe
                 dirty.add(i)
+                self._step(entries[i], slots[i], pe)  # the node's step for its new entry
             self._absorbed, self._absorbed_snap = snap.seq, snap
             snap.prev = None
             return True
@@ -974,10 +981,12 @@ class Evaluator:
         elif snap.plan is not self._plan or s is None and self._absorbed:  # pragma: no cover - a broken chain
             raise RuntimeError("evaluator snapshots out of order")
         params, dirty = self._params, self._dirty
+        entries, slots = self._entries, self._slots
         for c in chain:
             for i, pe in c.changes.items():  # type: ignore[union-attr]
                 params[i] = pe
                 dirty.add(i)
+                self._step(entries[i], slots[i], pe)
         self._absorbed = snap.seq
         self._absorbed_snap = snap
         snap.prev = None
@@ -1002,6 +1011,8 @@ class Evaluator:
         self._plan = plan
         self._slots = slots
         self._params = list(params)
+        for e, s, pe in zip(plan.entries, slots, self._params):  # every node's step for this plan
+            self._step(e, s, pe)
         self._view = (plan, slots)  # read together by values() on other threads
         self._queued = [0] * len(slots)
         self._dirty = set(range(len(slots)))
@@ -1050,7 +1061,7 @@ class Evaluator:
         """Visit the dirty nodes the targets need, in topological order (indices are that order), and the
         successors of every node whose outputs (or failure) changed: the rest keep their results."""
         plan = snap.plan
-        entries, slots, P = plan.entries, self._slots, self._params
+        entries, slots = plan.entries, self._slots
         need_t, need_s, work = (plan.needed_all if targets is None and not run_exports and plan.needed_all
                                 else plan.needed(targets, run_exports))
         ledger, opts = self._ledger, self._options
@@ -1099,36 +1110,40 @@ class Evaluator:
         self._cancel_box.current = cancel  # what every context's check_cancelled reads
         cache = self.cache
         # the cache's signature table and key counter, read by _run_node (Cache.key_table: one hash a key)
-        table, _ = self._key_table, self._key_counter = cache.key_table()
+        table, counter = cache.key_table()
+        self._key_table, self._key_counter = table, counter
         pending = self._pending  # results for the cache by key, stored together at the end
         noted = self._noted  # the contexts that warned or wrote (NodeContext.warn, output_path)
         done = 0
         cancelled = False
         i, r = -1, _SAME
         self._clock = _perf()
+        changed = _CHANGED
         try:
-            while nxt >= 0 or heap:
+            while True:
+                if nxt >= 0:
+                    i = nxt
+                    nxt = -1
+                elif heap:
+                    i = _heappop(heap)
+                else:
+                    break
                 if cancel._on:  # between nodes
                     cancelled = True
+                    nxt = i  # still to do
                     break
-                if nxt >= 0:
-                    i, nxt = nxt, -1
-                else:
-                    i = _heappop(heap)
                 s = slots[i]
-                step = s.step
                 if over is not None and i in over:
                     r = self._settle(s, _ERR, (over[i],), entries[i].id)
                     succ = entries[i].succ
-                else:  # every node runs through _run_node, reading its step (see _step), not its plan entry
-                    if step[0] is not P[i]:
-                        step = self._step(entries[i], s, P[i])
+                else:  # every node runs through _run_node, with its step (made when its params or the plan changed)
+                    step = s.step
                     r = self._run_node(s, step)
                     if not r:
                         cancelled = True
                         break
                     succ = step[2]
-                if r == _CHANGED:
+                if r == changed:
                     for j in succ:  # what this node gives changed: its successors look again
                         if queued[j] != gen:
                             if every or j in need_s:
@@ -1212,22 +1227,22 @@ class Evaluator:
             e = step[13]
             if e.reusable and (not e.is_export or self._export_fresh(e)):
                 return self._reuse(s)
-        if step[18]:  # shared: a hit from the cache, or computed earlier in this evaluation (an identical node)
-            if sig is not step[3]:  # linked: the signature interned (Cache.key_table: one hash of it)
-                new = next(self._key_counter)
-                k = self._key_table.setdefault(sig, new)
-                hit = None if k == new else self.cache.entry(k, self._pending)
-            else:
-                k = sig
-                hit = self.cache.entry(k, self._pending)
-            if hit is not None:
-                return self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0, True)
-        elif step[13].uncacheable:
-            k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
+        shared = step[18]  # into the shared cache: 2 its signature interned, 1 its head the key; 0 not shared
+        if shared == 2:  # a hit from the cache, or computed earlier in this evaluation (an identical node)
+            k = self._key_table.setdefault(sig, new := next(self._key_counter))  # Cache.key_table: one hash of it
+            hit = self.cache.entry(k, self._pending) if k != new else None
+        elif shared:
+            k = sig
+            hit = self.cache.entry(k, self._pending)
         else:
-            k = self.cache.key(sig) if sig is not step[3] else sig
-        call = step[8]
-        if call is not None:
+            hit = None
+            if step[13].uncacheable:
+                k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
+            else:
+                k = self.cache.key(sig) if sig is not step[3] else sig
+        if hit is not None:
+            return self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0, True)
+        if step[1]:
             # one link, no defaults, not bypassed: its value alone is gathered, and compute is called through
             # the step's :func:`_caller` by keyword (no dict of values)
             try:
@@ -1241,17 +1256,16 @@ class Evaluator:
                 except Exception as exc:
                     return self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
         else:
-            got = self._gather(s, step, k, sig)
-            if not isinstance(got, dict):  # a link without a value, a value refused, or bypassed: settled
-                return got
-            values = got
+            v = self._gather(s, step, k, sig)  # its values, called with ** (:func:`_call_values`)
+            if not isinstance(v, dict):  # a link without a value, a value refused, or bypassed: settled
+                return v
         # compute (the context's warnings and files written are emptied after they are read); one clock read
         # a node: its time runs from the previous read (the end of the node before, or the evaluation's start:
         # the engine's few microseconds between them count to it), so its validation counts as well
-        ctx = step[12]
         try:
-            res = call(step[9], ctx, v, step[10]) if call is not None else step[9](ctx, **values)
+            res = step[8](step[9], step[12], v, step[10])  # (the context: step[12])
         except Cancelled:
+            ctx = step[12]
             ctx.warnings, ctx.written = [], []
             return _CANCELLED
         except NodeError as exc:
@@ -1261,45 +1275,43 @@ class Evaluator:
             return self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
         dt = (t1 := _perf()) - self._clock
         self._clock = t1
+        # the node's success, its outputs checked; the previous output key for equal outputs (early cutoff),
+        # compared only when some node reads it: a node without successors has nothing to cut off (a link
+        # added later finds a fresh key: a miss, never wrong)
+        s.computed += 1
+        ok = s.out_key
         out1 = step[11]
-        if out1 is not None and type(res) is dict and len(res) == 1:  # one output (the common case): read once
+        if out1 is not None:  # one output (the common case): its value read once
+            if type(res) is not dict or len(res) != 1:
+                return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
             try:
                 v = res[out1]
             except KeyError:
                 return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
             tv = type(v)
-        elif type(res) is not dict or res.keys() != step[13].out_set:
-            return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
-        # the node's success
-        s.computed += 1
-        # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
-        # without successors has nothing to cut off (a link added later finds a fresh key: a miss, never wrong)
-        old: Any = s.outs  # a dict whenever the slot holds an output key
-        ok = s.out_key
-        if ok is None or not step[2]:
-            out_key = k
-        elif out1 is not None and len(old) == 1:  # compared inline
-            o = old.get(out1, _MISSING)  # (the same output, unless the node's outputs were renamed)
-            if v is o:
-                out_key = ok
-            elif tv is float and type(o) is float:  # equal, zeros of the same sign (NaN never equal)
-                out_key = ok if v == o and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o)) else k
+            if ok is None or not step[2]:
+                out_key = k
+            elif len(old := s.outs) == 1:  # type: ignore[arg-type]  # a dict whenever the slot holds an output key
+                o = old.get(out1, _MISSING)  # type: ignore[union-attr]  # (compared inline)
+                if tv is float:  # equal, zeros of the same sign (NaN never equal)
+                    out_key = ok if (type(o) is float and v == o
+                                     and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o))) else k
+                else:
+                    out_key = ok if _same(v, o) else k
             else:
-                out_key = ok if _same(v, o) else k
+                out_key = _out_key(s, k, res)
         else:
-            out_key = _out_key(s, k, res)
-        shared = step[18]
+            if type(res) is not dict or res.keys() != step[13].out_set:
+                return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
+            out_key = k if ok is None or not step[2] else _out_key(s, k, res)
         if not shared and step[13].is_export:  # the files it wrote, before its context is emptied
-            self._export_info[step[13].id] = (self.out_dir, tuple(ctx.written))
-        warns: tuple = ()
+            self._export_info[step[13].id] = (self.out_dir, tuple(step[12].written))
         if self._noted:  # some context warned or wrote a file (NodeContext.warn, output_path): maybe this one
-            self._noted.clear()
-            if ctx.warnings:
-                warns = tuple(ctx.warnings)
-                ctx.warnings = []
-            if ctx.written:
-                ctx.written = []
-        s.code = _WARN if warns else _OK
+            warns = self._notes(step[12])
+            s.code = _WARN if warns else _OK
+        else:
+            warns = ()
+            s.code = 0  # _OK
         if shared:  # into the cache when the evaluation ends
             nb = (96 if tv is float or tv in _SCALARS else 64 + sizeof(v)) if out1 is not None else _nbytes(res)
             self._pending[k] = (res, warns, out_key, nb)
@@ -1317,6 +1329,17 @@ class Evaluator:
         s.sig = sig
         # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
+
+    def _notes(self, ctx: NodeContext) -> tuple:
+        """The warnings a computed node's context noted (then emptied, with its files written: read already)."""
+        self._noted.clear()
+        warns: tuple = ()
+        if ctx.warnings:
+            warns = tuple(ctx.warnings)
+            ctx.warnings = []
+        if ctx.written:
+            ctx.written = []
+        return warns
 
     def _signature(self, s: _Slot, step: tuple) -> tuple:
         """``(signature, None)`` of a node without exactly one link, or ``(None, result)`` when it stops at
@@ -1378,13 +1401,15 @@ class Evaluator:
         """The node's step for params entry ``pe``: what :meth:`_run_node` reads of ``pe`` and the plan, worked
         out once per params entry and plan, in one flat tuple (fewer objects touched per node)::
 
-            (params entry, whether compute is called through a caller, successors, head key, the one link's
-             source slot (a node with one link and no static error; else None), source port, fin, validate or
-             cast, caller (None: compute is called with ** of the values), compute, params' values (for the
-             caller), output (when it is one), context, plan entry, source index, params, bypass, static
-             error, shared)
+            (params entry, whether compute is called by keyword with the one linked value, successors, head
+             key, the one link's source slot (a node with one link and no static error; else None), source
+             port, fin, validate or cast, caller (:func:`_caller`, or :func:`_call_values`: compute called
+             with ** of the values), compute, params' values (for the keyword caller), output (when it is
+             one), context, plan entry, source index, params, bypass, static error, shared (2: into the shared
+             cache under its interned signature, 1: under its head key (no links), 0: not shared))
 
-        The head is the cache's key of the type key with the params key and bypass."""
+        The head is the cache's key of the type key with the params key and bypass. Made when the params
+        entry or the plan changes (:meth:`_absorb`, :meth:`_adopt`): the loop reads it as it is."""
         params, pkey, bypass = pe
         head = self.cache.head_key((e.type_key, pkey, bypass))
         step: tuple
@@ -1412,13 +1437,16 @@ class Evaluator:
                 link, full = (names.index(name), names) if name in params else (len(names), (*names, name))
                 call = _caller(full, link)
                 e.caller = (names, call)
+        shared = (2 if ins else 1) if e.shared else 0
         if one is None:
-            s.step = step = (pe, False, e.succ, head, None, None, False, None, None, e.compute, None, e.out1, e.ctx,
-                             e, -1, params, bypass, err, e.shared)
+            s.step = step = (pe, False, e.succ, head, None, None, False, None, _call_values, e.compute, None, e.out1,
+                             e.ctx, e, -1, params, bypass, err, shared)
+        elif call is None:
+            s.step = step = (pe, False, e.succ, head, one[1], one[2], one[5], one[3], _call_values, e.compute, None,
+                             e.out1, e.ctx, e, one[4], params, bypass, None, shared)
         else:
-            s.step = step = (pe, call is not None, e.succ, head, one[1], one[2], one[5], one[3], call, e.compute,
-                             tuple(params.values()) if call is not None else None, e.out1, e.ctx, e, one[4], params,
-                             bypass, None, e.shared)
+            s.step = step = (pe, True, e.succ, head, one[1], one[2], one[5], one[3], call, e.compute,
+                             tuple(params.values()), e.out1, e.ctx, e, one[4], params, False, None, shared)
         return step
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float | None = None) -> int:

@@ -9,6 +9,7 @@ import pytest
 
 from graph_engine import Evaluator, Graph, In, Node, Out, Param, Registry
 from graph_engine.evaluate import Evaluator as _Ev
+from graph_engine.evaluate import _call_values
 
 
 class Number(Node):
@@ -128,8 +129,8 @@ def test_one_link_nodes_of_every_kind_take_the_caller(reg, tmp_path):
     ev.evaluate(run_exports=True)
     step = {nid: ev._slots[ev._plan.index[nid]].step for nid in g.node_ids()}
     for nid in ("inc", "split", "tick", "write"):
-        assert step[nid][1] and step[nid][8] is not None, nid
-    assert not step["src"][1] and step["src"][8] is None  # no link: its params with ** (negative control)
+        assert step[nid][1] and step[nid][8] not in (None, _call_values), nid
+    assert not step["src"][1] and step["src"][8] is _call_values  # no link: its params with ** (negative control)
     g.set_bypass("inc", True)
     ev.evaluate(run_exports=True)
     assert not ev._slots[ev._plan.index["inc"]].step[1]  # bypassed: no caller
