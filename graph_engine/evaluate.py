@@ -432,7 +432,8 @@ class _Slot:
     msgs: tuple = ()
     time: float = 0.0
     cached: bool = False
-    root: str | None = None  # the failed node behind an error or blocked state
+    root: str | None = None  # the failed node behind an error or blocked state (read only then: a success
+    #                          leaves it as it was)
     key: int | None = None  # the cache key of the result held (an interned signature)
     out_key: Any = None  # names the outputs' content: ``key``, or an older key when they did not change
     outs: dict | None = None
@@ -441,14 +442,16 @@ class _Slot:
     # which lists its items), read by :meth:`Evaluator._run_node`; (None, False) before the first
     step: tuple = (None, False)
     computed: int = 0
-    made: NodeState | None = None  # the state made from the parts, until they change
+    # the state made from the parts while they hold: every settle but a success clears it, and a success's
+    # time is a new float, never the one of a state made before (which holds its own): see ``state``
+    made: NodeState | None = None
     ins: tuple = ()  # the input gathering plan: (name, source slot, source port, validate or cast, source index,
     #                  whether a finite float passes the validation as it is)
 
     @property
     def state(self) -> NodeState:
         st = self.made
-        if st is None:
+        if st is None or st.time is not self.time:
             if self.code == _STALE:
                 return self.stale
             st = self.made = NodeState(_NAMES[self.code], list(self.msgs), self.time, self.cached)
@@ -799,6 +802,16 @@ class Evaluator:
     2
     """
 
+    # slots: an evaluator's attributes are read at every node (a dict of more than 30 keys is not shared, and
+    # its attributes are then looked up by hint)
+    __slots__ = (
+        "_absorbed", "_absorbed_snap", "_cancel_box", "_clock", "_computed_gone", "_cparams", "_ctx_version",
+        "_dirty", "_executor", "_export_info", "_generation", "_key_counter", "_key_table", "_ledger", "_lock",
+        "_nonce", "_noted", "_options", "_own_ledger", "_params", "_pending", "_plan", "_queued", "_req_cancel",
+        "_req_future", "_run_lock", "_runner", "_seq", "_slots", "_snap", "_stale_memo", "_states_view", "_view",
+        "cache", "events", "graph", "last_cancelled", "__weakref__",
+    )
+
     def __init__(
         self,
         graph,
@@ -1143,7 +1156,7 @@ class Evaluator:
                         cancelled = True
                         break
                     succ = step[2]
-                if r == changed:
+                if r == changed:  # (r: _CHANGED, _SAME or, cancelled inside its compute, _CANCELLED)
                     for j in succ:  # what this node gives changed: its successors look again
                         if queued[j] != gen:
                             if every or j in need_s:
@@ -1230,18 +1243,16 @@ class Evaluator:
         shared = step[18]  # into the shared cache: 2 its signature interned, 1 its head the key; 0 not shared
         if shared == 2:  # a hit from the cache, or computed earlier in this evaluation (an identical node)
             k = self._key_table.setdefault(sig, new := next(self._key_counter))  # Cache.key_table: one hash of it
-            hit = self.cache.entry(k, self._pending) if k != new else None
+            if k != new and (hit := self.cache.entry(k, self._pending)) is not None:  # a signature known before
+                return self._hit(s, k, sig, hit)
         elif shared:
             k = sig
-            hit = self.cache.entry(k, self._pending)
+            if (hit := self.cache.entry(k, self._pending)) is not None:
+                return self._hit(s, k, sig, hit)
+        elif step[13].uncacheable:
+            k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
         else:
-            hit = None
-            if step[13].uncacheable:
-                k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
-            else:
-                k = self.cache.key(sig) if sig is not step[3] else sig
-        if hit is not None:
-            return self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0, True)
+            k = self.cache.key(sig) if sig is not step[3] else sig
         if step[1]:
             # one link, no defaults, not bypassed: its value alone is gathered, and compute is called through
             # the step's :func:`_caller` by keyword (no dict of values)
@@ -1292,7 +1303,10 @@ class Evaluator:
             if ok is None or not step[2]:
                 out_key = k
             elif len(old := s.outs) == 1:  # type: ignore[arg-type]  # a dict whenever the slot holds an output key
-                o = old.get(out1, _MISSING)  # type: ignore[union-attr]  # (compared inline)
+                try:
+                    o = old[out1]  # type: ignore[index]  # (compared inline)
+                except KeyError:  # the node's outputs were renamed
+                    o = _MISSING
                 if tv is float:  # equal, zeros of the same sign (NaN never equal)
                     out_key = ok if (type(o) is float and v == o
                                      and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o))) else k
@@ -1321,14 +1335,16 @@ class Evaluator:
         s.msgs = warns
         s.time = dt
         s.cached = False
-        s.made = None
-        s.root = None
-        s.key = k
+        s.key = k  # (the state made before, and the root of a failure before: see _Slot.made and root)
         s.out_key = out_key
         s.outs = res
         s.sig = sig
         # a success: changed when its output key did (a failure before had none)
         return _SAME if out_key == ok else _CHANGED
+
+    def _hit(self, s: _Slot, k, sig: Any, hit: tuple) -> int:
+        """The node's result from the cache entry ``hit`` (stored, or computed earlier in this evaluation)."""
+        return self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0, True)
 
     def _notes(self, ctx: NodeContext) -> tuple:
         """The warnings a computed node's context noted (then emptied, with its files written: read already)."""
@@ -1474,7 +1490,8 @@ class Evaluator:
 
         The clock is read again: the next computed node's time starts here, not before this node's work."""
         self._clock = _perf()
-        r = (_CHANGED if out_key != s.out_key or root != s.root or (code > _WARN) is not (s.code > _WARN)
+        failed = s.code > _WARN  # (a slot's root counts only while it has failed)
+        r = (_CHANGED if out_key != s.out_key or root != (s.root if failed else None) or (code > _WARN) is not failed
              else _SAME)
         s.code = code
         s.msgs = msgs
