@@ -1082,7 +1082,7 @@ class Evaluator:
             ledger.reset(opts.max_points)
         over = None
         if work > opts.max_nodes:  # a subgraph fan-out: refused by name, before any work
-            over = {i: self._over_budget(entries[i], work) for i in need_t if entries[i].size > 1}
+            over = self._over_budgets(entries, need_t, work)
         dirty = self._dirty
         for i in plan.uncacheable:
             if i in need_s:
@@ -1106,7 +1106,7 @@ class Evaluator:
         elif len(dirty) * 4 < len(need_t):
             heap = sorted(dirty.intersection(need_s))
         else:
-            heap = [i for i in need_t if i in dirty]
+            heap = list(filter(dirty.__contains__, need_t))  # (need_t is sorted; no closure over ``dirty``)
         queued = self._queued  # a mark per node: the evaluation's number when it is queued (never cleared)
         gen = self._generation = self._generation + 1
         initial = (nxt,) if nxt >= 0 else tuple(heap)  # the dirty nodes visited: no longer dirty after
@@ -1152,11 +1152,8 @@ class Evaluator:
                 else:  # every node runs through _run_node, with its step (made when its params or the plan changed)
                     step = s.step
                     r = self._run_node(s, step)
-                    if not r:
-                        cancelled = True
-                        break
                     succ = step[2]
-                if r == changed:  # (r: _CHANGED, _SAME or, cancelled inside its compute, _CANCELLED)
+                if r == changed:
                     for j in succ:  # what this node gives changed: its successors look again
                         if queued[j] != gen:
                             if every or j in need_s:
@@ -1170,6 +1167,9 @@ class Evaluator:
                                     _heappush(heap, j)
                             else:
                                 dirty.add(j)
+                elif r == 0:  # _CANCELLED: cancelled inside its compute
+                    cancelled = True
+                    break
                 if emit:  # observers see each node's state as it is settled
                     dirty.discard(i)
                     done += 1
@@ -1299,25 +1299,33 @@ class Evaluator:
                 v = res[out1]
             except KeyError:
                 return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
-            tv = type(v)
-            if ok is None or not step[2]:
-                out_key = k
-            elif len(old := s.outs) == 1:  # type: ignore[arg-type]  # a dict whenever the slot holds an output key
-                try:
-                    o = old[out1]  # type: ignore[index]  # (compared inline)
-                except KeyError:  # the node's outputs were renamed
-                    o = _MISSING
-                if tv is float:  # equal, zeros of the same sign (NaN never equal)
-                    out_key = ok if (type(o) is float and v == o
-                                     and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o))) else k
+            if type(v) is float:  # the common scalar
+                nb = 96
+                if ok is None or not step[19]:
+                    out_key = k
                 else:
-                    out_key = ok if _same(v, o) else k
+                    # equal dicts first (one comparison; outputs that cannot be compared so are not equal), then
+                    # exactly (as _same): the same object, or a float of the same sign (NaN never equal)
+                    old = s.outs  # a dict whenever the slot holds an output key
+                    try:
+                        eq = res == old
+                    except Exception:
+                        eq = False
+                    out_key = ok if eq and ((o := old[out1]) is v or type(o) is float and (  # type: ignore[index]
+                        v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o))) else k
             else:
-                out_key = _out_key(s, k, res)
+                nb = (96 if type(v) in _SCALARS else 64 + sizeof(v)) if shared else 0
+                if ok is None or not step[19]:
+                    out_key = k
+                elif len(old := s.outs) == 1:  # type: ignore[arg-type]
+                    out_key = ok if _same(v, old.get(out1, _MISSING)) else k  # type: ignore[union-attr]
+                else:
+                    out_key = _out_key(s, k, res)
         else:
             if type(res) is not dict or res.keys() != step[13].out_set:
                 return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
-            out_key = k if ok is None or not step[2] else _out_key(s, k, res)
+            nb = _nbytes(res) if shared else 0
+            out_key = k if ok is None or not step[19] else _out_key(s, k, res)
         if not shared and step[13].is_export:  # the files it wrote, before its context is emptied
             self._export_info[step[13].id] = (self.out_dir, tuple(step[12].written))
         if self._noted:  # some context warned or wrote a file (NodeContext.warn, output_path): maybe this one
@@ -1327,7 +1335,6 @@ class Evaluator:
             warns = ()
             s.code = 0  # _OK
         if shared:  # into the cache when the evaluation ends
-            nb = (96 if tv is float or tv in _SCALARS else 64 + sizeof(v)) if out1 is not None else _nbytes(res)
             self._pending[k] = (res, warns, out_key, nb)
             if nb >= SUPERSEDED_BYTES and dt <= SUPERSEDED_SECONDS and s.key is not None and s.key != k:
                 self._supersede(s.key)
@@ -1422,7 +1429,8 @@ class Evaluator:
              port, fin, validate or cast, caller (:func:`_caller`, or :func:`_call_values`: compute called
              with ** of the values), compute, params' values (for the keyword caller), output (when it is
              one), context, plan entry, source index, params, bypass, static error, shared (2: into the shared
-             cache under its interned signature, 1: under its head key (no links), 0: not shared))
+             cache under its interned signature, 1: under its head key (no links), 0: not shared), whether
+             it has successors)
 
         The head is the cache's key of the type key with the params key and bypass. Made when the params
         entry or the plan changes (:meth:`_absorb`, :meth:`_adopt`): the loop reads it as it is."""
@@ -1436,7 +1444,8 @@ class Evaluator:
             # its step before with the new entry, head and values (that step set ``e.caller``, so it is known;
             # the items are copied one by one: slicing and joining tuples costs more)
             s.step = step = (pe, True, old[2], head, old[4], old[5], old[6], old[7], old[8], old[9],
-                             tuple(params.values()), old[11], old[12], e, old[14], params, False, None, old[18])
+                             tuple(params.values()), old[11], old[12], e, old[14], params, False, None, old[18],
+                             old[19])
             return step
         err = e.static_error if not bypass else None
         ins = s.ins
@@ -1454,15 +1463,16 @@ class Evaluator:
                 call = _caller(full, link)
                 e.caller = (names, call)
         shared = (2 if ins else 1) if e.shared else 0
+        cut = bool(e.succ)  # outputs compared with the previous ones (early cutoff) only when some node reads them
         if one is None:
             s.step = step = (pe, False, e.succ, head, None, None, False, None, _call_values, e.compute, None, e.out1,
-                             e.ctx, e, -1, params, bypass, err, shared)
+                             e.ctx, e, -1, params, bypass, err, shared, cut)
         elif call is None:
             s.step = step = (pe, False, e.succ, head, one[1], one[2], one[5], one[3], _call_values, e.compute, None,
-                             e.out1, e.ctx, e, one[4], params, bypass, None, shared)
+                             e.out1, e.ctx, e, one[4], params, bypass, None, shared, cut)
         else:
             s.step = step = (pe, True, e.succ, head, one[1], one[2], one[5], one[3], call, e.compute,
-                             tuple(params.values()), e.out1, e.ctx, e, one[4], params, False, None, shared)
+                             tuple(params.values()), e.out1, e.ctx, e, one[4], params, False, None, shared, cut)
         return step
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float | None = None) -> int:
@@ -1473,6 +1483,10 @@ class Evaluator:
         s.computed += 1
         e.ctx.warnings, e.ctx.written = [], []
         return self._settle(s, _ERR, (err,), e.id, k, sig=sig, time=dt)
+
+    def _over_budgets(self, entries: list, need_t: tuple, work: int) -> dict:
+        """The over-budget error of each node of ``need_t`` that runs a subgraph (several nodes)."""
+        return {i: self._over_budget(entries[i], work) for i in need_t if entries[i].size > 1}
 
     def _over_budget(self, e: _Entry, work: int) -> str:
         return (f"this evaluation would run {work:,} nodes counting those inside subgraphs ({e.id!r} alone "
