@@ -172,3 +172,83 @@ def test_several_outputs_through_the_caller_are_checked_and_cut_off(reg, tmp_pat
     states = ev.evaluate()
     assert states["split"].status == "error" and "'sign'" in states["split"].messages[0]
     assert states["tick"].status == "blocked" and states["tick"].messages == ["upstream node 'split' failed"]
+
+
+class Pick(Node):
+    """Its output by ``how``: a float (the input, its sign, a signed zero), an int, NaN, or an array."""
+
+    type_id = "p.pick"
+    inputs = (In("x", "float"),)
+    params = (Param("how", "str", "value"),)
+    outputs = (Out("value"),)
+
+    def compute(self, ctx, x, how):
+        import numpy as np
+
+        out = {"value": x, "pos": 1.0 if x > 0 else -1.0, "zero": 0.0 * x, "int": int(x), "nan": float("nan"),
+               "array": np.full(5, x), "same": _NAN}[how]
+        return {"value": out}
+
+
+_NAN = float("nan")
+
+
+class Count(Node):
+    """Below the pick: computed again only when the pick's output key changes."""
+
+    type_id = "p.count"
+    inputs = (In("x"),)
+    outputs = (Out("value", "float"),)
+
+    def compute(self, ctx, x):
+        return {"value": 1.0}
+
+
+@pytest.mark.parametrize(("how", "first", "second", "cut"), [
+    ("pos", 2.0, 3.0, True),  # an equal float: cut off
+    ("value", 2.0, 3.0, False),
+    ("zero", 2.0, -2.0, False),  # 0.0 then -0.0: equal by ==, not the same value
+    ("zero", 2.0, 3.0, True),  # 0.0 twice
+    ("nan", 2.0, 3.0, False),  # NaN is never equal to a new NaN
+    ("same", 2.0, 3.0, True),  # the same NaN object: the same value
+])
+def test_the_float_cut_off_is_exact(how, first, second, cut):
+    r = Registry()
+    for cls in (Number, Pick, Count):
+        r.register(cls)
+    g = Graph(r)
+    g.add_node("p.number", "src", params={"value": first})
+    g.add_node("p.pick", "pick", params={"how": how})
+    g.add_node("p.count", "count")
+    g.link("src.value", "pick.x")
+    g.link("pick.value", "count.x")
+    ev = Evaluator(g)
+    ev.evaluate()
+    n = ev.compute_counts["count"]
+    g.set_param("src", "value", second)
+    assert all(st.status == "ok" for st in ev.evaluate().values())
+    assert ev.compute_counts["pick"] == 2
+    assert (ev.compute_counts["count"] == n) is cut, how
+
+
+def test_an_output_that_turns_from_an_int_to_a_float_to_an_array_and_back_is_a_change():
+    r = Registry()
+    for cls in (Number, Pick, Count):
+        r.register(cls)
+    g = Graph(r)
+    g.add_node("p.number", "src", params={"value": 4.0})
+    g.add_node("p.pick", "pick", params={"how": "int"})
+    g.add_node("p.count", "count")
+    g.link("src.value", "pick.x")
+    g.link("pick.value", "count.x")
+    ev = Evaluator(g)
+    ev.evaluate()
+    # 4.0 after 4 (equal by ==, not the same value), an array after a float, a float after an array (the
+    # dicts' comparison raises: not equal): each a change, computed below (every entry new: no cache hits)
+    for how, n in (("value", 2), ("array", 3), ("zero", 4)):
+        g.set_param("pick", "how", how)
+        states = ev.evaluate()
+        assert all(st.status == "ok" for st in states.values()), (how, dict(states))
+        assert ev.compute_counts["count"] == n, how
+    g.set_param("pick", "how", "array")  # back: a cache hit, and so below it (negative control: no compute)
+    assert ev.evaluate()["count"].cached and ev.compute_counts["count"] == 4
