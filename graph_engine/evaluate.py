@@ -422,16 +422,15 @@ class _Entry:
 class _Slot:
     """What the evaluator knows of one node (worker side): its result and what it was made from.
 
-    The state is kept as its parts (``code``, ``msgs``, ``time``, ``cached``); the
-    :class:`NodeState` is made when asked for. A slot never holds "stale": whether a
+    The state is kept as its parts (``code``, ``msgs``, ``time``: None for a result from the cache or
+    still good, ``cached`` then); the :class:`NodeState` is made when asked for. A slot never holds "stale": whether a
     node is stale is worked out from the evaluator's dirty nodes (:meth:`Evaluator._stale_set`).
     """
 
     stale: NodeState  # the node's state while it is stale
     code: int = _STALE  # _STALE here: never evaluated
     msgs: tuple = ()
-    time: float = 0.0
-    cached: bool = False
+    time: float | None = 0.0  # seconds spent in compute; None: from the cache (or still good), no time spent
     root: str | None = None  # the failed node behind an error or blocked state (read only then: a success
     #                          leaves it as it was)
     key: int | None = None  # the cache key of the result held (an interned signature)
@@ -451,10 +450,11 @@ class _Slot:
     @property
     def state(self) -> NodeState:
         st = self.made
-        if st is None or st.time is not self.time:
+        t = self.time
+        if st is None or (st.time is not t and t is not None):  # (a time of None comes with ``made`` cleared)
             if self.code == _STALE:
                 return self.stale
-            st = self.made = NodeState(_NAMES[self.code], list(self.msgs), self.time, self.cached)
+            st = self.made = NodeState(_NAMES[self.code], list(self.msgs), 0.0 if t is None else t, t is None)
         return st
 
 
@@ -1132,6 +1132,7 @@ class Evaluator:
         i, r = -1, _SAME
         self._clock = _perf()
         changed = _CHANGED
+        run = self._run_node
         try:
             while True:
                 if nxt >= 0:
@@ -1146,15 +1147,12 @@ class Evaluator:
                     nxt = i  # still to do
                     break
                 s = slots[i]
-                if over is not None and i in over:
+                if over is None or i not in over:  # every node runs through _run_node, with its step
+                    r = run(s)
+                else:
                     r = self._settle(s, _ERR, (over[i],), entries[i].id)
-                    succ = entries[i].succ
-                else:  # every node runs through _run_node, with its step (made when its params or the plan changed)
-                    step = s.step
-                    r = self._run_node(s, step)
-                    succ = step[2]
                 if r == changed:
-                    for j in succ:  # what this node gives changed: its successors look again
+                    for j in s.step[2]:  # what this node gives changed: its successors look again
                         if queued[j] != gen:
                             if every or j in need_s:
                                 queued[j] = gen
@@ -1203,9 +1201,10 @@ class Evaluator:
             events.emit("evaluation_finished", states=result)
         return result
 
-    def _run_node(self, s: _Slot, step: tuple) -> int:
+    def _run_node(self, s: _Slot) -> int:
         """Bring a node up to date: every node of every evaluation mode (plain, bypassed, uncacheable,
-        export, blocked, failed) runs through here, the common one included, with its step (:meth:`_step`).
+        export, blocked, failed) runs through here, the common one included, with its step (``s.step``, made
+        by :meth:`_step`).
 
         Returns ``_CANCELLED`` (0: cancelled inside its compute), ``_SAME`` when
         what it gives its successors (output key, failure) is what it gave
@@ -1225,6 +1224,7 @@ class Evaluator:
         step's items are read one by one as needed (an unpacking would touch
         every object in it).
         """
+        step = s.step
         src = step[4]
         sig: Any
         if src is not None:  # one link and no static error (the common node)
@@ -1299,7 +1299,7 @@ class Evaluator:
                 v = res[out1]
             except KeyError:
                 return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
-            if type(v) is float:  # the common scalar
+            if type(v) is float:  # the common scalar (its size: never a superseding one)
                 nb = 96
                 if ok is None or not step[19]:
                     out_key = k
@@ -1315,6 +1315,8 @@ class Evaluator:
                         v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o))) else k
             else:
                 nb = (96 if type(v) in _SCALARS else 64 + sizeof(v)) if shared else 0
+                if nb >= SUPERSEDED_BYTES:
+                    self._superseding(s, k, dt)
                 if ok is None or not step[19]:
                     out_key = k
                 elif len(old := s.outs) == 1:  # type: ignore[arg-type]
@@ -1325,6 +1327,8 @@ class Evaluator:
             if type(res) is not dict or res.keys() != step[13].out_set:
                 return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
             nb = _nbytes(res) if shared else 0
+            if nb >= SUPERSEDED_BYTES:
+                self._superseding(s, k, dt)
             out_key = k if ok is None or not step[19] else _out_key(s, k, res)
         if not shared and step[13].is_export:  # the files it wrote, before its context is emptied
             self._export_info[step[13].id] = (self.out_dir, tuple(step[12].written))
@@ -1336,12 +1340,9 @@ class Evaluator:
             s.code = 0  # _OK
         if shared:  # into the cache when the evaluation ends
             self._pending[k] = (res, warns, out_key, nb)
-            if nb >= SUPERSEDED_BYTES and dt <= SUPERSEDED_SECONDS and s.key is not None and s.key != k:
-                self._supersede(s.key)
         # one store a line: a multiple assignment of more than three builds and unpacks a tuple
         s.msgs = warns
-        s.time = dt
-        s.cached = False
+        s.time = dt  # (not from the cache)
         s.key = k  # (the state made before, and the root of a failure before: see _Slot.made and root)
         s.out_key = out_key
         s.outs = res
@@ -1404,6 +1405,11 @@ class Evaluator:
         msgs = ("bypassed",) + tuple(f"bypassed: no input passes a value to output {o!r}"
                                      for o in e.out_names if o not in res)
         return self._settle(s, _OK, msgs, None, k, _out_key(s, k, res), res, sig)
+
+    def _superseding(self, s: _Slot, k, dt: float) -> None:
+        """A large result under ``k``, computed in ``dt``: it replaces the slot's result before if quick."""
+        if dt <= SUPERSEDED_SECONDS and s.key is not None and s.key != k:
+            self._supersede(s.key)
 
     def _supersede(self, old: Any) -> None:
         """Forget the result a node's new large and quick one replaces (see :data:`SUPERSEDED_BYTES`)."""
@@ -1509,8 +1515,7 @@ class Evaluator:
              else _SAME)
         s.code = code
         s.msgs = msgs
-        s.time = time
-        s.cached = cached
+        s.time = None if cached else time
         s.made = None
         s.root = root
         s.key = key
@@ -1522,8 +1527,8 @@ class Evaluator:
     def _reuse(self, s: _Slot) -> int:
         """The result the node holds is still good: as a cache hit (no time spent)."""
         self._clock = _perf()
-        if s.code <= _WARN and not s.cached:
-            s.time, s.cached, s.made = 0.0, True, None
+        if s.code <= _WARN and s.time is not None:
+            s.time = s.made = None
         return _SAME
 
     @property

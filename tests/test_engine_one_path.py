@@ -97,9 +97,9 @@ def _counting(monkeypatch) -> list:
     calls: list = []
     real = _Ev._run_node
 
-    def run_node(self, s, step):
-        calls.append(step[13].id)
-        return real(self, s, step)
+    def run_node(self, s):
+        calls.append(s.step[13].id)
+        return real(self, s)
 
     monkeypatch.setattr(_Ev, "_run_node", run_node)
     return calls
