@@ -807,9 +807,9 @@ class Evaluator:
     __slots__ = (
         "_absorbed", "_absorbed_snap", "_cancel_box", "_clock", "_computed_gone", "_cparams", "_ctx_version",
         "_dirty", "_executor", "_export_info", "_generation", "_key_counter", "_key_table", "_ledger", "_lock",
-        "_nonce", "_noted", "_options", "_own_ledger", "_params", "_pending", "_plan", "_queued", "_req_cancel",
-        "_req_future", "_run_lock", "_runner", "_seq", "_slots", "_snap", "_stale_memo", "_states_view", "_view",
-        "cache", "events", "graph", "last_cancelled", "__weakref__",
+        "_nonce", "_noted", "_recheck", "_sig_table", "_options", "_own_ledger", "_params", "_pending", "_plan",
+        "_queued", "_req_cancel", "_req_future", "_run_lock", "_runner", "_seq", "_slots", "_snap", "_stale_memo",
+        "_states_view", "_view", "cache", "events", "graph", "last_cancelled", "__weakref__",
     )
 
     def __init__(
@@ -858,6 +858,10 @@ class Evaluator:
         self._noted: list = []  # every context's note that it warned or wrote a file (emptied per evaluation)
         self._key_table: dict = {}  # the cache's signature table and key counter, per evaluation
         self._key_counter: Any = itertools.count()
+        # the signature table the slots' signatures were interned in (None: a new plan since); while it is the
+        # cache's, a signature new to it is no slot's signature (the table is never emptied, only replaced)
+        self._sig_table: dict | None = None
+        self._recheck = True  # this evaluation compares new signatures with the slots' too
         self._states_view: _States | None = None  # the states view handed out last
         self._stale_memo: tuple = (frozenset(), set())
         self._export_info: dict[str, tuple] = {}
@@ -1030,6 +1034,7 @@ class Evaluator:
         self._queued = [0] * len(slots)
         self._dirty = set(range(len(slots)))
         self._export_info = {k: v for k, v in self._export_info.items() if k in plan.index}
+        self._sig_table = None  # the next evaluation compares every signature with its slot's
 
     @property
     def _entries(self) -> list[_Entry]:
@@ -1125,6 +1130,8 @@ class Evaluator:
         # the cache's signature table and key counter, read by _run_node (Cache.key_table: one hash a key)
         table, counter = cache.key_table()
         self._key_table, self._key_counter = table, counter
+        self._recheck = table is not self._sig_table
+        self._sig_table = table
         pending = self._pending  # results for the cache by key, stored together at the end
         noted = self._noted  # the contexts that warned or wrote (NodeContext.warn, output_path)
         done = 0
@@ -1236,15 +1243,16 @@ class Evaluator:
             sig, r = self._signature(s, step)
             if r is not None:  # its own fault, or blocked
                 return r
-        if sig == s.sig:  # (a slot that never ran has no signature)
-            e = step[13]
-            if e.reusable and (not e.is_export or self._export_fresh(e)):
-                return self._reuse(s)
         shared = step[18]  # into the shared cache: 2 its signature interned, 1 its head the key; 0 not shared
-        if shared == 2:  # a hit from the cache, or computed earlier in this evaluation (an identical node)
+        if shared == 2:
             k = self._key_table.setdefault(sig, new := next(self._key_counter))  # Cache.key_table: one hash of it
-            if k != new and (hit := self.cache.entry(k, self._pending)) is not None:  # a signature known before
-                return self._hit(s, k, sig, hit)
+            if k != new or self._recheck:  # a signature known before (one new to the table is no slot's)
+                if sig == s.sig:  # the result it holds is still good (a shared node is reusable, no export)
+                    return self._reuse(s)
+                if k != new and (hit := self.cache.entry(k, self._pending)) is not None:
+                    return self._hit(s, k, sig, hit)  # from the cache, or computed earlier in this evaluation
+        elif sig == s.sig and (e := step[13]).reusable and (not e.is_export or self._export_fresh(e)):
+            return self._reuse(s)  # (a slot that never ran has no signature)
         elif shared:
             k = sig
             if (hit := self.cache.entry(k, self._pending)) is not None:

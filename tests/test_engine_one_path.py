@@ -252,3 +252,23 @@ def test_an_output_that_turns_from_an_int_to_a_float_to_an_array_and_back_is_a_c
         assert ev.compute_counts["count"] == n, how
     g.set_param("pick", "how", "array")  # back: a cache hit, and so below it (negative control: no compute)
     assert ev.evaluate()["count"].cached and ev.compute_counts["count"] == 4
+
+
+@pytest.mark.parametrize("forget", [False, True])
+def test_a_node_visited_with_its_signature_unchanged_is_reused_after_the_table_is_replaced(reg, forget):
+    """A signature new to the cache's table is no slot's while the table is the one the slots' were interned
+    in; once it is replaced (the cache forgot signatures), the next evaluation compares them with the slots'."""
+    g = graph(reg)
+    ev = Evaluator(g)
+    ev.evaluate()
+    counts = ev.compute_counts
+    if forget:
+        ev.cache._keys = {}  # as Cache._forget_keys does: a new table, without the slots' signatures
+    g.set_param("inc", "d", 5.0)
+    g.set_param("inc", "d", 1.0)  # back before evaluating: visited, with the signature it was made from
+    states = ev.evaluate()
+    assert ev.compute_counts == {**counts, "tick": counts["tick"] + 1}  # only the uncacheable node ran
+    assert states["inc"].cached and states["inc"].status == "ok" and ev.value("inc", "value") == 5.0
+    g.set_param("inc", "d", 2.0)  # a new value: computed (negative control)
+    ev.evaluate()
+    assert ev.compute_counts["inc"] == counts["inc"] + 1 and ev.value("inc", "value") == 6.0
