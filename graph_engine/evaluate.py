@@ -135,6 +135,16 @@ _pack_float = struct.Struct("<d").pack
 _CALLERS: dict[tuple, Any] = {}
 
 
+class _NoValue:
+    """A type no value has: a step's type for a link whose values are all validated (or cast, or passed)."""
+
+
+def _passes(fin: bool) -> type:
+    """The type of the values a link passes without validating them when they are finite: float for an
+    unbounded float param (``fin``), else none."""
+    return float if fin else _NoValue
+
+
 def _call_values(compute, ctx, values: dict, _unused):
     """The call of a node without a keyword caller: ``compute(ctx, **values)`` (called as a caller is)."""
     return compute(ctx, **values)
@@ -444,6 +454,7 @@ class _Slot:
     # the state made from the parts while they hold: every settle but a success clears it, and a success's
     # time is a new float, never the one of a state made before (which holds its own): see ``state``
     made: NodeState | None = None
+    succ: tuple = ()  # the successors' indices (the plan's)
     ins: tuple = ()  # the input gathering plan: (name, source slot, source port, validate or cast, source index,
     #                  whether a finite float passes the validation as it is)
 
@@ -1021,6 +1032,7 @@ class Evaluator:
                 s.stale, s.made, s.step = e.stale, None, (None, False)  # a new plan: type keys may differ
             slots.append(s)
         for e, s in zip(plan.entries, slots):
+            s.succ = e.succ
             s.ins = tuple((name, slots[si], sp, conv, si, fin) for name, si, sp, conv, fin in e.links)
         for nid, s in by_id.items():  # nodes that are gone: keep their compute counts
             if s.computed:
@@ -1159,7 +1171,7 @@ class Evaluator:
                 else:
                     r = self._settle(s, _ERR, (over[i],), entries[i].id)
                 if r == changed:
-                    for j in s.step[2]:  # what this node gives changed: its successors look again
+                    for j in s.succ:  # what this node gives changed: its successors look again
                         if queued[j] != gen:
                             if every or j in need_s:
                                 queued[j] = gen
@@ -1268,12 +1280,13 @@ class Evaluator:
                 v = src.outs[step[5]]  # a source that passed has outputs
             except KeyError:
                 return self._no_value(s, step[14], step[5])
-            if (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
-                # validate or cast; an unbounded float param (fin) takes a finite float as it is
-                try:
-                    v = step[7](v)
-                except Exception as exc:
-                    return self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
+            if type(v) is not step[6] or v - v != 0.0:  # not a finite float an unbounded float param takes as it is
+                conv = step[7]  # validate or cast
+                if conv is not None:
+                    try:
+                        v = conv(v)
+                    except Exception as exc:
+                        return self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
         else:
             v = self._gather(s, step, k, sig)  # its values, called with ** (:func:`_call_values`)
             if not isinstance(v, dict):  # a link without a value, a value refused, or bypassed: settled
@@ -1440,11 +1453,11 @@ class Evaluator:
 
             (params entry, whether compute is called by keyword with the one linked value, successors, head
              key, the one link's source slot (a node with one link and no static error; else None), source
-             port, fin, validate or cast, caller (:func:`_caller`, or :func:`_call_values`: compute called
-             with ** of the values), compute, params' values (for the keyword caller), output (when it is
-             one), context, plan entry, source index, params, bypass, static error, shared (2: into the shared
-             cache under its interned signature, 1: under its head key (no links), 0: not shared), whether
-             it has successors)
+             port, the type it passes as it is when finite (:func:`_passes`), validate or cast, caller
+             (:func:`_caller`, or :func:`_call_values`: compute called with ** of the values), compute,
+             params' values (for the keyword caller), output (when it is one), context, plan entry, source
+             index, params, bypass, static error, shared (2: into the shared cache under its interned
+             signature, 1: under its head key (no links), 0: not shared), whether it has successors)
 
         The head is the cache's key of the type key with the params key and bypass. Made when the params
         entry or the plan changes (:meth:`_absorb`, :meth:`_adopt`): the loop reads it as it is."""
@@ -1482,10 +1495,10 @@ class Evaluator:
             s.step = step = (pe, False, e.succ, head, None, None, False, None, _call_values, e.compute, None, e.out1,
                              e.ctx, e, -1, params, bypass, err, shared, cut)
         elif call is None:
-            s.step = step = (pe, False, e.succ, head, one[1], one[2], one[5], one[3], _call_values, e.compute, None,
-                             e.out1, e.ctx, e, one[4], params, bypass, None, shared, cut)
+            s.step = step = (pe, False, e.succ, head, one[1], one[2], _passes(one[5]), one[3], _call_values,
+                             e.compute, None, e.out1, e.ctx, e, one[4], params, bypass, None, shared, cut)
         else:
-            s.step = step = (pe, True, e.succ, head, one[1], one[2], one[5], one[3], call, e.compute,
+            s.step = step = (pe, True, e.succ, head, one[1], one[2], _passes(one[5]), one[3], call, e.compute,
                              tuple(params.values()), e.out1, e.ctx, e, one[4], params, False, None, shared, cut)
         return step
 
