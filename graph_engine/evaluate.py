@@ -433,8 +433,9 @@ class _Slot:
     """What the evaluator knows of one node (worker side): its result and what it was made from.
 
     The state is kept as its parts (``code``, ``msgs``, ``time``: None for a result from the cache or
-    still good, ``cached`` then); the :class:`NodeState` is made when asked for. A slot never holds "stale": whether a
-    node is stale is worked out from the evaluator's dirty nodes (:meth:`Evaluator._stale_set`).
+    still good, ``cached`` then); the :class:`NodeState` is made when asked for. A slot never holds
+    "stale": whether a node is stale is worked out from the evaluator's dirty nodes
+    (:meth:`Evaluator._stale_set`).
     """
 
     stale: NodeState  # the node's state while it is stale
