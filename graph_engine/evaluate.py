@@ -1253,9 +1253,9 @@ class Evaluator:
                 return self._blocked(s, step[14], src)
             sig = (step[3], sk)
         else:
-            sig, r = self._signature(s, step)
-            if r is not None:  # its own fault, or blocked
-                return r
+            sig, hit = self._signature(s, step)
+            if hit is not None:  # its own fault, or blocked: settled
+                return hit
         shared = step[18]  # into the shared cache: 2 its signature interned, 1 its head the key; 0 not shared
         if shared == 2:
             k = self._key_table.setdefault(sig, new := next(self._key_counter))  # Cache.key_table: one hash of it
@@ -1264,7 +1264,7 @@ class Evaluator:
                     return self._reuse(s)
                 if k != new and (hit := self.cache.entry(k, self._pending)) is not None:
                     return self._hit(s, k, sig, hit)  # from the cache, or computed earlier in this evaluation
-        elif sig == s.sig and (e := step[13]).reusable and (not e.is_export or self._export_fresh(e)):
+        elif sig == s.sig and step[13].reusable and (not step[13].is_export or self._export_fresh(step[13])):
             return self._reuse(s)  # (a slot that never ran has no signature)
         elif shared:
             k = sig
@@ -1281,13 +1281,12 @@ class Evaluator:
                 v = src.outs[step[5]]  # a source that passed has outputs
             except KeyError:
                 return self._no_value(s, step[14], step[5])
-            if type(v) is not step[6] or v - v != 0.0:  # not a finite float an unbounded float param takes as it is
-                conv = step[7]  # validate or cast
-                if conv is not None:
-                    try:
-                        v = conv(v)
-                    except Exception as exc:
-                        return self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
+            if (type(v) is not step[6] or v - v != 0.0) and step[7] is not None:
+                # not a finite float an unbounded float param takes as it is: validated (or cast)
+                try:
+                    v = step[7](v)
+                except Exception as exc:
+                    return self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
         else:
             v = self._gather(s, step, k, sig)  # its values, called with ** (:func:`_call_values`)
             if not isinstance(v, dict):  # a link without a value, a value refused, or bypassed: settled
@@ -1298,8 +1297,7 @@ class Evaluator:
         try:
             res = step[8](step[9], step[12], v, step[10])  # (the context: step[12])
         except Cancelled:
-            ctx = step[12]
-            ctx.warnings, ctx.written = [], []
+            step[12].warnings, step[12].written = [], []
             return _CANCELLED
         except NodeError as exc:
             return self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
@@ -1330,11 +1328,11 @@ class Evaluator:
                     # exactly (as _same): the same object, or a float of the same sign (NaN never equal)
                     old = s.outs  # a dict whenever the slot holds an output key
                     try:
-                        eq = res == old
-                    except Exception:
-                        eq = False
-                    out_key = ok if eq and ((o := old[out1]) is v or type(o) is float and (  # type: ignore[index]
-                        v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o))) else k
+                        out_key = ok if res == old and (
+                            (o := old[out1]) is v
+                            or type(o) is float and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o))) else k
+                    except Exception:  # outputs that cannot be compared so are not equal
+                        out_key = k
             else:
                 nb = (96 if type(v) in _SCALARS else 64 + sizeof(v)) if shared else 0
                 if nb >= SUPERSEDED_BYTES:
