@@ -2,13 +2,14 @@
 
 Evaluating targets computes only what they depend on. Every node runs through
 one function, :meth:`Evaluator._run_node`, whatever the mode (plain, bypassed,
-uncacheable, export, blocked), except the common node (one link, no defaults,
-one output, not bypassed, cached): the evaluation loop takes the same steps
-for it inline, without the tests its step has answered, and calls its compute by
-keyword through a caller made once per names (a call with ``**`` of a dict
-costs several times as much). Its context is read after compute only when some
-context noted a warning or a file written (``NodeContext.warn``,
-``output_path``). A result is stored in a
+uncacheable, export, blocked, failed); the evaluation loop only schedules. A
+node's *step*, worked out once per params entry and plan, tells that function
+what the node needs: a node with one link and no defaults that is not bypassed
+(the common node) gathers that one value and calls its compute by keyword
+through a caller made once per names (a call with ``**`` of a dict costs
+several times as much). A context is read after compute only when some context
+noted a warning or a file written (``NodeContext.warn``, ``output_path``). A
+result is stored in a
 :class:`~graph_engine.cache.Cache` under the key of its *signature*::
 
     signature = (head key, output keys of the linked sources), or the head key alone without links
@@ -95,7 +96,7 @@ import numbers
 import struct
 import threading
 import time
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -132,6 +133,21 @@ _pack_float = struct.Struct("<d").pack
 
 
 _CALLERS: dict[tuple, Any] = {}
+
+
+class _NoValue:
+    """A type no value has: a step's type for a link whose values are all validated (or cast, or passed)."""
+
+
+def _passes(fin: bool) -> type:
+    """The type of the values a link passes without validating them when they are finite: float for an
+    unbounded float param (``fin``), else none."""
+    return float if fin else _NoValue
+
+
+def _call_values(compute, ctx, values: dict, _unused):
+    """The call of a node without a keyword caller: ``compute(ctx, **values)`` (called as a caller is)."""
+    return compute(ctx, **values)
 
 
 def _caller(names: tuple[str, ...], link: int):
@@ -214,9 +230,8 @@ def _params_key(params: dict) -> tuple:
         t = type(v)
         if (t is float and v) or t is str or v is None:
             parts.append(v)
-        elif t is float:  # (float, repr(v)) of a zero or NaN, without repr for the zeros
-            parts.append(_ZERO if v == 0.0 and _copysign(1.0, v) > 0.0 else
-                         _NEG_ZERO if v == 0.0 else (t, repr(v)))
+        elif t is float:  # a zero (any other float, NaN too, is true: it stands for itself above)
+            parts.append(_NEG_ZERO if _copysign(1.0, v) < 0.0 else _ZERO)
         elif t is int or t is bool:
             parts.append((t, v))
         else:
@@ -417,37 +432,41 @@ class _Entry:
 class _Slot:
     """What the evaluator knows of one node (worker side): its result and what it was made from.
 
-    The state is kept as its parts (``code``, ``msgs``, ``time``, ``cached``); the
-    :class:`NodeState` is made when asked for. A slot never holds "stale": whether a
-    node is stale is worked out from the evaluator's dirty nodes (:meth:`Evaluator._stale_set`).
+    The state is kept as its parts (``code``, ``msgs``, ``time``: None for a result from the cache or
+    still good, ``cached`` then); the :class:`NodeState` is made when asked for. A slot never holds
+    "stale": whether a node is stale is worked out from the evaluator's dirty nodes
+    (:meth:`Evaluator._stale_set`).
     """
 
     stale: NodeState  # the node's state while it is stale
     code: int = _STALE  # _STALE here: never evaluated
     msgs: tuple = ()
-    time: float = 0.0
-    cached: bool = False
-    root: str | None = None  # the failed node behind an error or blocked state
+    time: float | None = 0.0  # seconds spent in compute; None: from the cache (or still good), no time spent
+    root: str | None = None  # the failed node behind an error or blocked state (read only then: a success
+    #                          leaves it as it was)
     key: int | None = None  # the cache key of the result held (an interned signature)
     out_key: Any = None  # names the outputs' content: ``key``, or an older key when they did not change
     outs: dict | None = None
     sig: Any = None  # the signature the result was made from: the head's key, with the inputs' output keys
-    # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`):
-    # (params entry, False, successors, head key, params, bypass, the error it stops at or None, its one
-    # link or None), or for the common node (run inline in :meth:`Evaluator._evaluate_locked`) a longer one
-    step: tuple = (None,)
+    # the node's step for one params entry and plan, built when either changes (:meth:`Evaluator._step`,
+    # which lists its items), read by :meth:`Evaluator._run_node`; (None, False) before the first
+    step: tuple = (None, False)
     computed: int = 0
-    made: NodeState | None = None  # the state made from the parts, until they change
+    # the state made from the parts while they hold: every settle but a success clears it, and a success's
+    # time is a new float, never the one of a state made before (which holds its own): see ``state``
+    made: NodeState | None = None
+    succ: tuple = ()  # the successors' indices (the plan's)
     ins: tuple = ()  # the input gathering plan: (name, source slot, source port, validate or cast, source index,
     #                  whether a finite float passes the validation as it is)
 
     @property
     def state(self) -> NodeState:
         st = self.made
-        if st is None:
+        t = self.time
+        if st is None or (st.time is not t and t is not None):  # (a time of None comes with ``made`` cleared)
             if self.code == _STALE:
                 return self.stale
-            st = self.made = NodeState(_NAMES[self.code], list(self.msgs), self.time, self.cached)
+            st = self.made = NodeState(_NAMES[self.code], list(self.msgs), 0.0 if t is None else t, t is None)
         return st
 
 
@@ -539,7 +558,7 @@ class _Plan:
             ctx.node_id, ctx.type_id, ctx.warnings, ctx.written = nid, cls.type_id, [], []
             ctx.signature_token = sig.token
             ctx._cancel = ev._cancel_box
-            ctx._noted = ev._noted  # warn and output_path note the context here: _succeeded reads it then
+            ctx._noted = ev._noted  # warn and output_path note the context here: _run_node reads it then
             ctx.ledger = None if ev._own_ledger else ev._ledger  # charged by check_size inside subgraphs
             ctx.subgraph_ledger = ev._ledger  # what a subgraph instance hands to its file's evaluator
             e.ctx = ctx
@@ -795,6 +814,16 @@ class Evaluator:
     2
     """
 
+    # slots: an evaluator's attributes are read at every node (a dict of more than 30 keys is not shared, and
+    # its attributes are then looked up by hint)
+    __slots__ = (
+        "_absorbed", "_absorbed_snap", "_cancel_box", "_clock", "_computed_gone", "_cparams", "_ctx_version",
+        "_dirty", "_executor", "_export_info", "_generation", "_key_counter", "_key_table", "_ledger", "_lock",
+        "_nonce", "_noted", "_recheck", "_sig_table", "_options", "_own_ledger", "_params", "_pending", "_plan",
+        "_queued", "_req_cancel", "_req_future", "_run_lock", "_runner", "_seq", "_slots", "_snap", "_stale_memo",
+        "_states_view", "_view", "cache", "events", "graph", "last_cancelled", "__weakref__",
+    )
+
     def __init__(
         self,
         graph,
@@ -840,7 +869,11 @@ class Evaluator:
         self._cancel_box = _CancelBox()  # every context's cancel event: the running request's
         self._noted: list = []  # every context's note that it warned or wrote a file (emptied per evaluation)
         self._key_table: dict = {}  # the cache's signature table and key counter, per evaluation
-        self._key_counter: Iterator[int] = itertools.count()
+        self._key_counter: Any = itertools.count()
+        # the signature table the slots' signatures were interned in (None: a new plan since); while it is the
+        # cache's, a signature new to it is no slot's signature (the table is never emptied, only replaced)
+        self._sig_table: dict | None = None
+        self._recheck = True  # this evaluation compares new signatures with the slots' too
         self._states_view: _States | None = None  # the states view handed out last
         self._stale_memo: tuple = (frozenset(), set())
         self._export_info: dict[str, tuple] = {}
@@ -954,9 +987,11 @@ class Evaluator:
         prev = snap.prev
         if snap.full is None and prev is not None and prev.seq == self._absorbed and snap.plan is self._plan:
             params, dirty = self._params, self._dirty  # the common case: one edit since the last evaluation
+            entries, slots = snap.plan.entries, self._slots
             for i, pe in snap.changes.items():  # type: ignore[union-attr]
                 params[i] = pe
                 dirty.add(i)
+                self._step(entries[i], slots[i], pe)  # the node's step for its new entry
             self._absorbed, self._absorbed_snap = snap.seq, snap
             snap.prev = None
             return True
@@ -975,10 +1010,12 @@ class Evaluator:
         elif snap.plan is not self._plan or s is None and self._absorbed:  # pragma: no cover - a broken chain
             raise RuntimeError("evaluator snapshots out of order")
         params, dirty = self._params, self._dirty
+        entries, slots = self._entries, self._slots
         for c in chain:
             for i, pe in c.changes.items():  # type: ignore[union-attr]
                 params[i] = pe
                 dirty.add(i)
+                self._step(entries[i], slots[i], pe)
         self._absorbed = snap.seq
         self._absorbed_snap = snap
         snap.prev = None
@@ -993,9 +1030,10 @@ class Evaluator:
             if s is None:
                 s = _Slot(e.stale)
             else:
-                s.stale, s.made, s.step = e.stale, None, (None,)  # a new plan: type keys may differ
+                s.stale, s.made, s.step = e.stale, None, (None, False)  # a new plan: type keys may differ
             slots.append(s)
         for e, s in zip(plan.entries, slots):
+            s.succ = e.succ
             s.ins = tuple((name, slots[si], sp, conv, si, fin) for name, si, sp, conv, fin in e.links)
         for nid, s in by_id.items():  # nodes that are gone: keep their compute counts
             if s.computed:
@@ -1003,10 +1041,13 @@ class Evaluator:
         self._plan = plan
         self._slots = slots
         self._params = list(params)
+        for e, s, pe in zip(plan.entries, slots, self._params):  # every node's step for this plan
+            self._step(e, s, pe)
         self._view = (plan, slots)  # read together by values() on other threads
         self._queued = [0] * len(slots)
         self._dirty = set(range(len(slots)))
         self._export_info = {k: v for k, v in self._export_info.items() if k in plan.index}
+        self._sig_table = None  # the next evaluation compares every signature with its slot's
 
     @property
     def _entries(self) -> list[_Entry]:
@@ -1051,7 +1092,7 @@ class Evaluator:
         """Visit the dirty nodes the targets need, in topological order (indices are that order), and the
         successors of every node whose outputs (or failure) changed: the rest keep their results."""
         plan = snap.plan
-        entries, slots, P = plan.entries, self._slots, self._params
+        entries, slots = plan.entries, self._slots
         need_t, need_s, work = (plan.needed_all if targets is None and not run_exports and plan.needed_all
                                 else plan.needed(targets, run_exports))
         ledger, opts = self._ledger, self._options
@@ -1059,7 +1100,7 @@ class Evaluator:
             ledger.reset(opts.max_points)
         over = None
         if work > opts.max_nodes:  # a subgraph fan-out: refused by name, before any work
-            over = {i: self._over_budget(entries[i], work) for i in need_t if entries[i].size > 1}
+            over = self._over_budgets(entries, need_t, work)
         dirty = self._dirty
         for i in plan.uncacheable:
             if i in need_s:
@@ -1083,7 +1124,7 @@ class Evaluator:
         elif len(dirty) * 4 < len(need_t):
             heap = sorted(dirty.intersection(need_s))
         else:
-            heap = [i for i in need_t if i in dirty]
+            heap = list(filter(dirty.__contains__, need_t))  # (need_t is sorted; no closure over ``dirty``)
         queued = self._queued  # a mark per node: the evaluation's number when it is queued (never cleared)
         gen = self._generation = self._generation + 1
         initial = (nxt,) if nxt >= 0 else tuple(heap)  # the dirty nodes visited: no longer dirty after
@@ -1099,87 +1140,39 @@ class Evaluator:
             events.emit("evaluation_started", targets=list(targets) if targets is not None else None)
         self._cancel_box.current = cancel  # what every context's check_cancelled reads
         cache = self.cache
-        table, counter = self._key_table, self._key_counter = cache.key_table()
-        intern = table.setdefault  # Cache.key_table: one hash a key
+        # the cache's signature table and key counter, read by _run_node (Cache.key_table: one hash a key)
+        table, counter = cache.key_table()
+        self._key_table, self._key_counter = table, counter
+        self._recheck = table is not self._sig_table
+        self._sig_table = table
         pending = self._pending  # results for the cache by key, stored together at the end
-        perf = _perf
         noted = self._noted  # the contexts that warned or wrote (NodeContext.warn, output_path)
         done = 0
         cancelled = False
         i, r = -1, _SAME
-        self._clock = perf()
+        self._clock = _perf()
+        changed = _CHANGED
+        run = self._run_node
         try:
-            while nxt >= 0 or heap:
+            while True:
+                if nxt >= 0:
+                    i = nxt
+                    nxt = -1
+                elif heap:
+                    i = _heappop(heap)
+                else:
+                    break
                 if cancel._on:  # between nodes
                     cancelled = True
+                    nxt = i  # still to do
                     break
-                if nxt >= 0:
-                    i, nxt = nxt, -1
-                else:
-                    i = _heappop(heap)
                 s = slots[i]
-                step = s.step
-                if over is not None and i in over:
+                if over is None or i not in over:  # every node runs through _run_node, with its step
+                    r = run(s)
+                else:
                     r = self._settle(s, _ERR, (over[i],), entries[i].id)
-                    succ = entries[i].succ
-                else:  # the common node's run reads its step, not its plan entry
-                    if step[0] is not P[i]:
-                        step = self._step(entries[i], s, P[i])
-                    if not step[1]:
-                        r = self._run_node(entries[i], s, step)
-                    # the common node (one link, no defaults, not bypassed, no static error, one output,
-                    # computed into the shared cache): :meth:`_run_node`'s steps in the same order, without
-                    # the tests whose answers its step knows (see :meth:`_step` for its items, read one by
-                    # one as needed: an unpacking would touch every object in it), inline in this loop
-                    elif (sk := step[4].out_key) is None:
-                        r = self._blocked(s, step[14], step[4])
-                    elif (sig := (step[3], sk)) == s.sig:
-                        r = self._reuse(s)  # its result still good
-                    elif (k := intern(sig, new := next(counter))) != new and (
-                            hit := cache.entry(k, pending)) is not None:
-                        # a hit from the cache, or computed earlier in this evaluation (an identical node)
-                        r = self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0,
-                                         True)
-                    else:
-                        # computed: its compute called through its :func:`_caller` (by name, no dict)
-                        v = step[4].outs.get(step[5], _MISSING)  # a source that passed has outputs
-                        if v is _MISSING:
-                            r = self._no_value(s, step[14], step[5])
-                        elif (type(v) is not float or v - v != 0.0) if step[6] else step[7] is not None:
-                            # validate or cast; an unbounded float param (fin) takes a finite float as it is
-                            try:
-                                v = step[7](v)
-                            except Exception as exc:
-                                r = self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
-                                v = _MISSING
-                        if v is not _MISSING:  # (_MISSING: settled above)
-                            ctx = step[12]
-                            try:
-                                res = step[8](step[9], ctx, v, step[10])
-                            except Cancelled:
-                                ctx.warnings, ctx.written = [], []
-                                r = _CANCELLED
-                            except NodeError as exc:
-                                r = self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
-                            except Exception as exc:
-                                log.debug("node %s raised", step[13].id, exc_info=True)
-                                r = self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
-                            else:
-                                t0 = self._clock
-                                dt = (t1 := perf()) - t0
-                                self._clock = t1
-                                out1 = step[11]
-                                if type(res) is not dict or len(res) != 1 or (v := res.get(out1, _MISSING)) is _MISSING:
-                                    r = self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
-                                else:
-                                    r = self._succeeded(s, k, sig, res, v, out1, step[2], ctx, dt,
-                                                        96 if type(v) in _SCALARS else 64 + sizeof(v))
-                    if not r:
-                        cancelled = True
-                        break
-                    succ = step[2]
-                if r == _CHANGED:
-                    for j in succ:  # what this node gives changed: its successors look again
+                if r == changed:
+                    for j in s.succ:  # what this node gives changed: its successors look again
                         if queued[j] != gen:
                             if every or j in need_s:
                                 queued[j] = gen
@@ -1192,6 +1185,9 @@ class Evaluator:
                                     _heappush(heap, j)
                             else:
                                 dirty.add(j)
+                elif r == 0:  # _CANCELLED: cancelled inside its compute
+                    cancelled = True
+                    break
                 if emit:  # observers see each node's state as it is settled
                     dirty.discard(i)
                     done += 1
@@ -1225,8 +1221,10 @@ class Evaluator:
             events.emit("evaluation_finished", states=result)
         return result
 
-    def _run_node(self, e: _Entry, s: _Slot, step: tuple) -> int:
-        """Bring node ``e`` up to date (every evaluation mode goes through here).
+    def _run_node(self, s: _Slot) -> int:
+        """Bring a node up to date: every node of every evaluation mode (plain, bypassed, uncacheable,
+        export, blocked, failed) runs through here, the common one included, with its step (``s.step``, made
+        by :meth:`_step`).
 
         Returns ``_CANCELLED`` (0: cancelled inside its compute), ``_SAME`` when
         what it gives its successors (output key, failure) is what it gave
@@ -1238,49 +1236,175 @@ class Evaluator:
         was made from; the shared cache under the signature's key; otherwise
         gather the inputs (a linked value a param refuses is an error) and
         bypass or compute. A computed result equal to the previous one keeps
-        its output key.
+        its output key (early cutoff); a node without successors has nothing to
+        cut off, so it is not compared.
 
         A slot holds an output key only while it succeeds (``code <= _WARN``): a
-        source without one has failed, is blocked or was never evaluated.
+        source without one has failed, is blocked or was never evaluated. The
+        step's items are read one by one as needed (an unpacking would touch
+        every object in it).
         """
-        head, params, bypass, err, one = step[3:]
-        if err is not None:  # its own fault first: a missing type, an unlinked input
-            return self._settle(s, _ERR, (err,), e.id)
-        ins = s.ins
+        step = s.step
+        src = step[4]
         sig: Any
-        if one is not None:
-            src = one[1]
+        if src is not None:  # one link and no static error (the common node)
             sk = src.out_key
             if sk is None:
-                return self._blocked(s, one[4], src)
-            sig = (head, sk)
-        elif not ins:
-            sig = head  # the head is the whole signature: its key is the result's key
+                return self._blocked(s, step[14], src)
+            sig = (step[3], sk)
         else:
-            for _, src, _, _, si, _ in ins:
-                if src.out_key is None:
-                    return self._blocked(s, si, src)
-            sig = (head, *[i[1].out_key for i in ins])
-        if sig == s.sig and e.reusable and (not e.is_export or self._export_fresh(e)):
+            sig, hit = self._signature(s, step)
+            if hit is not None:  # its own fault, or blocked: settled
+                return hit
+        shared = step[18]  # into the shared cache: 2 its signature interned, 1 its head the key; 0 not shared
+        if shared == 2:
+            k = self._key_table.setdefault(sig, new := next(self._key_counter))  # Cache.key_table: one hash of it
+            if k != new or self._recheck:  # a signature known before (one new to the table is no slot's)
+                if sig == s.sig:  # the result it holds is still good (a shared node is reusable, no export)
+                    return self._reuse(s)
+                if k != new and (hit := self.cache.entry(k, self._pending)) is not None:
+                    return self._hit(s, k, sig, hit)  # from the cache, or computed earlier in this evaluation
+        elif sig == s.sig and step[13].reusable and (not step[13].is_export or self._export_fresh(step[13])):
             return self._reuse(s)  # (a slot that never ran has no signature)
-        if e.shared:
-            # a hit from the cache, or computed earlier in this evaluation (an identical node)
-            if ins:
-                new = next(self._key_counter)
-                k = self._key_table.setdefault(sig, new)  # Cache.key_table: one hash of the signature
-                hit = None if k == new else self.cache.entry(k, self._pending)
-            else:
-                k, hit = head, self.cache.entry(head, self._pending)
-            if hit is not None:
-                res, warns, out_key, _ = hit
-                return self._settle(s, _WARN if warns else _OK, warns, None, k, out_key, res, sig, 0.0, True)
-        elif e.uncacheable:
+        elif shared:
+            k = sig
+            if (hit := self.cache.entry(k, self._pending)) is not None:
+                return self._hit(s, k, sig, hit)
+        elif step[13].uncacheable:
             k = -1 - next(self._nonce)  # never equal to another key: its result is never looked up
         else:
-            k = self.cache.key(sig) if ins else head
-        # gather the inputs: (name, source slot, source port, validate or cast, source index, fin) per link
-        values = params.copy()
-        for name, src, sp, conv, si, fin in ins:
+            k = self.cache.key(sig) if sig is not step[3] else sig
+        if step[1]:
+            # one link, no defaults, not bypassed: its value alone is gathered, and compute is called through
+            # the step's :func:`_caller` by keyword (no dict of values)
+            try:
+                v = src.outs[step[5]]  # a source that passed has outputs
+            except KeyError:
+                return self._no_value(s, step[14], step[5])
+            if (type(v) is not step[6] or v - v != 0.0) and step[7] is not None:
+                # not a finite float an unbounded float param takes as it is: validated (or cast)
+                try:
+                    v = step[7](v)
+                except Exception as exc:
+                    return self._refused(s, step[14], step[5], exc, step[13].id, k, sig)
+        else:
+            v = self._gather(s, step, k, sig)  # its values, called with ** (:func:`_call_values`)
+            if not isinstance(v, dict):  # a link without a value, a value refused, or bypassed: settled
+                return v
+        # compute (the context's warnings and files written are emptied after they are read); one clock read
+        # a node: its time runs from the previous read (the end of the node before, or the evaluation's start:
+        # the engine's few microseconds between them count to it), so its validation counts as well
+        try:
+            res = step[8](step[9], step[12], v, step[10])  # (the context: step[12])
+        except Cancelled:
+            step[12].warnings, step[12].written = [], []
+            return _CANCELLED
+        except NodeError as exc:
+            return self._failed(step[13], s, str(exc) or type(exc).__name__, k, sig)
+        except Exception as exc:
+            log.debug("node %s raised", step[13].id, exc_info=True)
+            return self._failed(step[13], s, f"{type(exc).__name__}: {exc}", k, sig)
+        dt = (t1 := _perf()) - self._clock
+        self._clock = t1
+        # the node's success, its outputs checked; the previous output key for equal outputs (early cutoff),
+        # compared only when some node reads it: a node without successors has nothing to cut off (a link
+        # added later finds a fresh key: a miss, never wrong)
+        s.computed += 1
+        ok = s.out_key
+        out1 = step[11]
+        if out1 is not None:  # one output (the common case): its value read once
+            if type(res) is not dict or len(res) != 1:
+                return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
+            try:
+                v = res[out1]
+            except KeyError:
+                return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
+            if type(v) is float:  # the common scalar (its size: never a superseding one)
+                nb = 96
+                if ok is None or not step[19]:
+                    out_key = k
+                else:
+                    # equal dicts first (one comparison; outputs that cannot be compared so are not equal), then
+                    # exactly (as _same): the same object, or a float of the same sign (NaN never equal)
+                    old = s.outs  # a dict whenever the slot holds an output key
+                    try:
+                        out_key = ok if res == old and (
+                            (o := old[out1]) is v
+                            or type(o) is float and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o))) else k
+                    except Exception:  # outputs that cannot be compared so are not equal
+                        out_key = k
+            else:
+                nb = (96 if type(v) in _SCALARS else 64 + sizeof(v)) if shared else 0
+                if nb >= SUPERSEDED_BYTES:
+                    self._superseding(s, k, dt)
+                if ok is None or not step[19]:
+                    out_key = k
+                elif len(old := s.outs) == 1:  # type: ignore[arg-type]
+                    out_key = ok if _same(v, old.get(out1, _MISSING)) else k  # type: ignore[union-attr]
+                else:
+                    out_key = _out_key(s, k, res)
+        else:
+            if type(res) is not dict or res.keys() != step[13].out_set:
+                return self._failed(step[13], s, _bad_result(res, step[13].out_names), k, sig, dt)
+            nb = _nbytes(res) if shared else 0
+            if nb >= SUPERSEDED_BYTES:
+                self._superseding(s, k, dt)
+            out_key = k if ok is None or not step[19] else _out_key(s, k, res)
+        if not shared and step[13].is_export:  # the files it wrote, before its context is emptied
+            self._export_info[step[13].id] = (self.out_dir, tuple(step[12].written))
+        if self._noted:  # some context warned or wrote a file (NodeContext.warn, output_path): maybe this one
+            warns = self._notes(step[12])
+            s.code = _WARN if warns else _OK
+        else:
+            warns = ()
+            s.code = 0  # _OK
+        if shared:  # into the cache when the evaluation ends
+            self._pending[k] = (res, warns, out_key, nb)
+        # one store a line: a multiple assignment of more than three builds and unpacks a tuple
+        s.msgs = warns
+        s.time = dt  # (not from the cache)
+        s.key = k  # (the state made before, and the root of a failure before: see _Slot.made and root)
+        s.out_key = out_key
+        s.outs = res
+        s.sig = sig
+        # a success: changed when its output key did (a failure before had none)
+        return _SAME if out_key == ok else _CHANGED
+
+    def _hit(self, s: _Slot, k, sig: Any, hit: tuple) -> int:
+        """The node's result from the cache entry ``hit`` (stored, or computed earlier in this evaluation)."""
+        return self._settle(s, _WARN if hit[1] else _OK, hit[1], None, k, hit[2], hit[0], sig, 0.0, True)
+
+    def _notes(self, ctx: NodeContext) -> tuple:
+        """The warnings a computed node's context noted (then emptied, with its files written: read already)."""
+        self._noted.clear()
+        warns: tuple = ()
+        if ctx.warnings:
+            warns = tuple(ctx.warnings)
+            ctx.warnings = []
+        if ctx.written:
+            ctx.written = []
+        return warns
+
+    def _signature(self, s: _Slot, step: tuple) -> tuple:
+        """``(signature, None)`` of a node without exactly one link, or ``(None, result)`` when it stops at
+        its own static error or is blocked by a source."""
+        err = step[17]
+        if err is not None:  # its own fault first: a missing type, an unlinked input
+            return None, self._settle(s, _ERR, (err,), step[13].id)
+        ins = s.ins
+        if not ins:
+            return step[3], None  # the head is the whole signature: its key is the result's key
+        for _, src, _, _, si, _ in ins:
+            if src.out_key is None:
+                return None, self._blocked(s, si, src)
+        return (step[3], *[i[1].out_key for i in ins]), None
+
+    def _gather(self, s: _Slot, step: tuple, k, sig: Any) -> dict | int:
+        """The values a node without a caller computes with (its params, linked values, defaults), or what it
+        settled with: a link without a value, a linked value refused, or bypassed (its outputs passed on)."""
+        # (name, source slot, source port, validate or cast, source index, fin) per link
+        values = step[15].copy()
+        for name, src, sp, conv, si, fin in s.ins:
             v = src.outs.get(sp, _MISSING)  # a source that passed has outputs
             if v is _MISSING:
                 return self._no_value(s, si, sp)
@@ -1288,100 +1412,24 @@ class Evaluator:
                 try:
                     v = conv(v)
                 except Exception as exc:
-                    return self._refused(s, si, sp, exc, e.id, k, sig)
+                    return self._refused(s, si, sp, exc, step[13].id, k, sig)
             values[name] = v
+        e = step[13]
         if e.defaults:
             values.update(e.defaults)
-        if bypass:
-            if e.bypass_map is None:
-                e.bypass_map = _bypass_map(e.sig)
-            res = {o: values[n] for o, n in e.bypass_map if n is not None and n in values}
-            msgs = ("bypassed",) + tuple(f"bypassed: no input passes a value to output {o!r}"
-                                         for o in e.out_names if o not in res)
-            return self._settle(s, _OK, msgs, None, k, _out_key(s, k, res), res, sig)
-        # compute (the context's warnings and files written are emptied after they are read); one clock read
-        # a node: its time runs from the previous read (the end of the node before, or the evaluation's start:
-        # the engine's few microseconds between them count to it), so its validation counts as well
-        ctx = e.ctx
-        try:
-            res = e.compute(ctx, **values)
-        except Cancelled:
-            ctx.warnings, ctx.written = [], []
-            return _CANCELLED
-        except NodeError as exc:
-            return self._failed(e, s, str(exc) or type(exc).__name__, k, sig)
-        except Exception as exc:
-            log.debug("node %s raised", e.id, exc_info=True)
-            return self._failed(e, s, f"{type(exc).__name__}: {exc}", k, sig)
-        t0 = self._clock
-        dt = (t1 := _perf()) - t0
-        self._clock = t1
-        out1 = e.out1
-        v = None
-        if out1 is not None and type(res) is dict and len(res) == 1:  # one output (the common case): read once
-            v = res.get(out1, _MISSING)
-            if v is _MISSING:
-                return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
-        elif type(res) is not dict or res.keys() != e.out_set:
-            return self._failed(e, s, _bad_result(res, e.out_names), k, sig, dt)
-        if e.shared:
-            if out1 is not None:
-                nb = 96 if type(v) in _SCALARS else 64 + sizeof(v)
-            else:
-                nb = 64
-                for x in res.values():
-                    nb += 32 if type(x) in _SCALARS else sizeof(x)
-            return self._succeeded(s, k, sig, res, v, out1, e.succ, ctx, dt, nb)  # into the cache at the end
-        if e.is_export:
-            self._export_info[e.id] = (self.out_dir, tuple(ctx.written))
-        return self._succeeded(s, k, sig, res, v, out1, e.succ, ctx, dt, None)
+        if not step[16]:
+            return values
+        if e.bypass_map is None:
+            e.bypass_map = _bypass_map(e.sig)
+        res = {o: values[n] for o, n in e.bypass_map if n is not None and n in values}
+        msgs = ("bypassed",) + tuple(f"bypassed: no input passes a value to output {o!r}"
+                                     for o in e.out_names if o not in res)
+        return self._settle(s, _OK, msgs, None, k, _out_key(s, k, res), res, sig)
 
-    def _succeeded(self, s: _Slot, k, sig: Any, res: dict, v: Any, out1: str | None, succ, ctx, dt: float,
-                   nb: int | None) -> int:
-        """A compute returned ``res`` (checked): the slot's new result; ``v`` is its one output's value when
-        ``out1`` names it; ``nb``, its size for the cache (None: not cached). Returns as :meth:`_run_node`."""
-        s.computed += 1
-        # the previous key for equal outputs (early cutoff), compared only when some node reads it: a node
-        # without successors has nothing to cut off (a link added later finds a fresh key: a miss, never wrong)
-        old: Any = s.outs  # a dict whenever the slot holds an output key
-        ok = s.out_key
-        if ok is None or not succ:
-            out_key = k
-        elif out1 is not None and len(old) == 1:  # compared inline
-            o = old.get(out1, _MISSING)
-            if v is o:
-                out_key = ok
-            elif type(v) is float and type(o) is float:  # equal, zeros of the same sign (NaN never equal)
-                out_key = ok if v == o and (v != 0.0 or math.copysign(1.0, v) == math.copysign(1.0, o)) else k
-            else:
-                out_key = ok if _same(v, o) else k
-        else:
-            out_key = _out_key(s, k, res)
-        warns: tuple = ()
-        if self._noted:  # some context warned or wrote a file (NodeContext.warn, output_path): maybe this one
-            self._noted.clear()
-            if ctx.warnings:
-                warns = tuple(ctx.warnings)
-                ctx.warnings = []
-            if ctx.written:
-                ctx.written = []
-        s.code = _WARN if warns else _OK
-        if nb is not None:
-            self._pending[k] = (res, warns, out_key, nb)  # into the cache when the evaluation ends
-            if nb >= SUPERSEDED_BYTES and dt <= SUPERSEDED_SECONDS and s.key is not None and s.key != k:
-                self._supersede(s.key)
-        # one store a line: a multiple assignment of more than three builds and unpacks a tuple
-        s.msgs = warns
-        s.time = dt
-        s.cached = False
-        s.made = None
-        s.root = None
-        s.key = k
-        s.out_key = out_key
-        s.outs = res
-        s.sig = sig
-        # a success: changed when its output key did (a failure before had none)
-        return _SAME if out_key == ok else _CHANGED
+    def _superseding(self, s: _Slot, k, dt: float) -> None:
+        """A large result under ``k``, computed in ``dt``: it replaces the slot's result before if quick."""
+        if dt <= SUPERSEDED_SECONDS and s.key is not None and s.key != k:
+            self._supersede(s.key)
 
     def _supersede(self, old: Any) -> None:
         """Forget the result a node's new large and quick one replaces (see :data:`SUPERSEDED_BYTES`)."""
@@ -1399,27 +1447,39 @@ class Evaluator:
         return self._settle(s, _ERR, (f"linked value from {self._entries[si].id}.{sp}: {exc}",), node_id, k, sig=sig)
 
     def _step(self, e: _Entry, s: _Slot, pe: tuple) -> tuple:
-        """The node's step for params entry ``pe``: what its run reads of ``pe`` and its plan, worked out
-        once per params entry and plan (the head, the type key with the params key and bypass, interned)."""
+        """The node's step for params entry ``pe``: what :meth:`_run_node` reads of ``pe`` and the plan, worked
+        out once per params entry and plan, in one flat tuple (fewer objects touched per node)::
+
+            (params entry, whether compute is called by keyword with the one linked value, successors, head
+             key, the one link's source slot (a node with one link and no static error; else None), source
+             port, the type it passes as it is when finite (:func:`_passes`), validate or cast, caller
+             (:func:`_caller`, or :func:`_call_values`: compute called with ** of the values), compute,
+             params' values (for the keyword caller), output (when it is one), context, plan entry, source
+             index, params, bypass, static error, shared (2: into the shared cache under its interned
+             signature, 1: under its head key (no links), 0: not shared), whether it has successors)
+
+        The head is the cache's key of the type key with the params key and bypass. Made when the params
+        entry or the plan changes (:meth:`_absorb`, :meth:`_adopt`): the loop reads it as it is."""
         params, pkey, bypass = pe
         head = self.cache.head_key((e.type_key, pkey, bypass))
         step: tuple
         old = s.step
         kept = e.caller
-        if not bypass and old[0] is not None and old[1] and old[13] is e and kept is not None and kept[0] == tuple(
-                params):
-            # a common node of this plan whose params' values changed, not their names: its step before with
-            # the new entry, head and values
+        if old[1] and old[13] is e and not bypass and kept[0] == tuple(params):  # type: ignore[index]
+            # a node of this plan called through its caller, whose params' values changed, not their names:
+            # its step before with the new entry, head and values (that step set ``e.caller``, so it is known;
+            # the items are copied one by one: slicing and joining tuples costs more)
             s.step = step = (pe, True, old[2], head, old[4], old[5], old[6], old[7], old[8], old[9],
-                             tuple(params.values()), old[11], old[12], e, old[14])
+                             tuple(params.values()), old[11], old[12], e, old[14], params, False, None, old[18],
+                             old[19])
             return step
         err = e.static_error if not bypass else None
         ins = s.ins
-        one = ins[0] if len(ins) == 1 else None
-        if (one is not None and err is None and not bypass and e.shared and e.out1 is not None and not e.defaults
-                and e.compute is not None):
-            # the common node: one link, no defaults, one output, computed into the shared cache; its caller
-            # is kept with the plan entry for the names it was made for (the params' names rarely change)
+        one = ins[0] if len(ins) == 1 and err is None else None
+        call = None
+        if one is not None and not bypass and not e.defaults:
+            # one link, no defaults: compute is called through a caller, kept with the plan entry for the
+            # names it was made for (the params' names rarely change)
             names = tuple(params)
             if kept is not None and kept[0] == names:
                 call = kept[1]
@@ -1428,13 +1488,17 @@ class Evaluator:
                 link, full = (names.index(name), names) if name in params else (len(names), (*names, name))
                 call = _caller(full, link)
                 e.caller = (names, call)
-            if call is not None:  # one tuple holds what its run reads: fewer objects touched per node
-                # (params entry, True, successors, head key, source slot, source port, fin, validate or
-                # cast, caller, compute, params' values, output, context, plan entry, source index)
-                s.step = step = (pe, True, e.succ, head, one[1], one[2], one[5], one[3], call, e.compute,
-                                 tuple(params.values()), e.out1, e.ctx, e, one[4])
-                return step
-        s.step = step = (pe, False, e.succ, head, params, bypass, err, one)
+        shared = (2 if ins else 1) if e.shared else 0
+        cut = bool(e.succ)  # outputs compared with the previous ones (early cutoff) only when some node reads them
+        if one is None:
+            s.step = step = (pe, False, e.succ, head, None, None, False, None, _call_values, e.compute, None, e.out1,
+                             e.ctx, e, -1, params, bypass, err, shared, cut)
+        elif call is None:
+            s.step = step = (pe, False, e.succ, head, one[1], one[2], _passes(one[5]), one[3], _call_values,
+                             e.compute, None, e.out1, e.ctx, e, one[4], params, bypass, None, shared, cut)
+        else:
+            s.step = step = (pe, True, e.succ, head, one[1], one[2], _passes(one[5]), one[3], call, e.compute,
+                             tuple(params.values()), e.out1, e.ctx, e, one[4], params, False, None, shared, cut)
         return step
 
     def _failed(self, e: _Entry, s: _Slot, err: str, k, sig: Any, dt: float | None = None) -> int:
@@ -1445,6 +1509,10 @@ class Evaluator:
         s.computed += 1
         e.ctx.warnings, e.ctx.written = [], []
         return self._settle(s, _ERR, (err,), e.id, k, sig=sig, time=dt)
+
+    def _over_budgets(self, entries: list, need_t: tuple, work: int) -> dict:
+        """The over-budget error of each node of ``need_t`` that runs a subgraph (several nodes)."""
+        return {i: self._over_budget(entries[i], work) for i in need_t if entries[i].size > 1}
 
     def _over_budget(self, e: _Entry, work: int) -> str:
         return (f"this evaluation would run {work:,} nodes counting those inside subgraphs ({e.id!r} alone "
@@ -1462,12 +1530,12 @@ class Evaluator:
 
         The clock is read again: the next computed node's time starts here, not before this node's work."""
         self._clock = _perf()
-        r = (_CHANGED if out_key != s.out_key or root != s.root or (code > _WARN) is not (s.code > _WARN)
+        failed = s.code > _WARN  # (a slot's root counts only while it has failed)
+        r = (_CHANGED if out_key != s.out_key or root != (s.root if failed else None) or (code > _WARN) is not failed
              else _SAME)
         s.code = code
         s.msgs = msgs
-        s.time = time
-        s.cached = cached
+        s.time = None if cached else time
         s.made = None
         s.root = root
         s.key = key
@@ -1479,8 +1547,8 @@ class Evaluator:
     def _reuse(self, s: _Slot) -> int:
         """The result the node holds is still good: as a cache hit (no time spent)."""
         self._clock = _perf()
-        if s.code <= _WARN and not s.cached:
-            s.time, s.cached, s.made = 0.0, True, None
+        if s.code <= _WARN and s.time is not None:
+            s.time = s.made = None
         return _SAME
 
     @property
@@ -1698,6 +1766,14 @@ def _out_key(s: _Slot, k: int, res: dict):
         elif not _same(v, o):
             return k
     return s.out_key
+
+
+def _nbytes(res: dict) -> int:
+    """The size for the cache of a result of several outputs."""
+    nb = 64
+    for x in res.values():
+        nb += 32 if type(x) in _SCALARS else sizeof(x)
+    return nb
 
 
 def _norm_targets(targets):
