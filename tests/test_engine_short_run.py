@@ -1,4 +1,4 @@
-"""The common node's short run (inline in the evaluation loop): the same states, events, warnings and
+"""The common node's short run (through `_run_node`, like every node): the same states, events, warnings and
 faults with and without observers, and after the edits that reuse its step."""
 from __future__ import annotations
 
