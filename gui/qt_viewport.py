@@ -1040,41 +1040,59 @@ class QtViewport(QWidget):
         return [prop for renderer in self.plotter.render_window.GetRenderers() for prop in renderer.GetViewProps()]
 
     def _prime_new_props(self) -> bool:
-        """Draw the props this frame brings (previews, scalar bars, the legend) each alone, into the
-        off-screen window and not shown, for at most :data:`_PRIME_BUDGET_S` of this turn; whether any
-        were drawn (the frame then follows in the next turn).
+        """Draw the props this frame brings (previews, scalar bars, the legend) each alone, not shown, for
+        at most :data:`_PRIME_BUDGET_S` of this turn, and once they all are, the whole scene once, not
+        shown, in a turn of its own (on-screen views); whether anything was drawn (the frame then follows in
+        the next turn).
 
         With software OpenGL a prop's first draw costs several times its next ones (its buffers, its
         shader program, the text of a scalar bar: 25-30 ms more for the first frame of a document
-        with every preview on); drawn apart, the frame costs what a frame costs.  Only where the
-        picture is read back (the on-screen view would show the props alone) and only for frames
-        bringing :data:`_PRIME_FROM` props or more (a selection's outline is drawn with its frame).
+        with every preview on), and the first draw of them all together still costs about twice a
+        frame on an X server (55-90 ms against 25-40 ms for the 2000 x 2000 document with every preview
+        on); drawn apart, each turn costs about a frame and the frame costs what a frame costs.  Off
+        screen the frame follows the props at once (the extra draw made the event loop's waits longer
+        there, not shorter).
+        An on-screen view draws into its back buffer with the swap of buffers off, so that the window
+        keeps showing its last frame.  Only for frames bringing :data:`_PRIME_FROM` props or more (a
+        selection's outline is drawn with its frame).
         """
-        if self.interactive:
-            return False
         visible = [prop for prop in self._props() if prop.GetVisibility()]
         new = [prop for prop in visible if prop.GetAddressAsString("vtkObject") not in self._drawn_props]
-        if len(new) < _PRIME_FROM and not (new and self._priming):
+        if not new and not (self._priming and self.interactive):  # off-screen, the frame follows at once
             self._priming = False
             return False
-        self._priming = True
+        if new and len(new) < _PRIME_FROM and not self._priming:
+            return False
+        self._priming = bool(new)  # after the props alone, the whole scene once
         p = self.plotter
         if p._first_time:  # pyvista frames the camera once, before the first picture
             p._on_first_render_request()
         t0 = time.perf_counter()
-        for prop in visible:
-            prop.VisibilityOff()
+        rw = p.render_window
+        swaps = bool(rw.GetSwapBuffers())
         try:
-            for prop in new:
-                prop.VisibilityOn()
-                p.render_window.Render()
-                prop.VisibilityOff()
-                self._drawn_props.add(prop.GetAddressAsString("vtkObject"))
-                if time.perf_counter() - t0 > _PRIME_BUDGET_S:
-                    break
-        finally:
+            if self.interactive:
+                rw.MakeCurrent()
+                rw.SwapBuffersOff()  # drawn into the back buffer only: the window keeps showing its last frame
+            if not new:
+                rw.Render()
+                return True
             for prop in visible:
-                prop.VisibilityOn()
+                prop.VisibilityOff()
+            try:
+                for prop in new:
+                    prop.VisibilityOn()
+                    rw.Render()
+                    prop.VisibilityOff()
+                    self._drawn_props.add(prop.GetAddressAsString("vtkObject"))
+                    if time.perf_counter() - t0 > _PRIME_BUDGET_S:
+                        break
+            finally:
+                for prop in visible:
+                    prop.VisibilityOn()
+        finally:
+            if swaps != bool(rw.GetSwapBuffers()):
+                rw.SetSwapBuffers(swaps)
         return True
 
     def render(self) -> None:
@@ -1119,7 +1137,7 @@ class QtViewport(QWidget):
             if rw.GetMultiSamples() != samples:
                 rw.SetMultiSamples(samples)
             self._show_image(self._grab())
-            self._priming = False
+        self._priming = False
         self._drawn_props = {prop.GetAddressAsString("vtkObject") for prop in self._props() if prop.GetVisibility()}
         seconds = time.perf_counter() - t0
         self.render_times.append(seconds)

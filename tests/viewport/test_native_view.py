@@ -142,3 +142,41 @@ def test_a_closed_native_view_draws_nothing_and_its_window_goes_cleanly(qtbot, m
     # finalised as its X window was about to go, and the viewport closed with it
     assert plotter.interactor.closed and plotter._closed and plotter.render_window is None
     qtbot.wait(50)                                    # its scheduled frames and warm-up find it closed
+
+
+def _on_screen(vp) -> np.ndarray:
+    """What the X server shows in the view's native window (not what VTK holds)."""
+    from PySide6.QtGui import QGuiApplication, QImage
+
+    image = QGuiApplication.primaryScreen().grabWindow(int(vp.view_widget.winId())).toImage()
+    image = image.convertToFormat(QImage.Format.Format_RGB888)
+    w, h, stride = image.width(), image.height(), image.bytesPerLine()
+    return np.frombuffer(image.constBits(), np.uint8, count=stride * h).reshape(h, stride)[:, : 3 * w].copy()
+
+
+def test_new_previews_are_drawn_unseen_before_their_frame(native, qtbot):
+    """A frame bringing several new previews draws them alone, then the whole scene once, each in a turn
+    of its own and into the back buffer (the window keeps showing its last frame); then the frame."""
+    vp = native
+    vp.show_values("surface", {"mesh": mesh_of(net().points)})
+    vp.render()
+    qtbot.waitUntil(lambda: not vp._timer.isActive(), timeout=5000)
+    qtbot.wait(50)
+    before = _on_screen(vp)
+    rw = vp.plotter.render_window
+    vp.show_values("net", {"net": net(0.7)})       # faces, edges, vertices and their legend entry: new props
+    vp._timer.stop()
+    vtk, frames, turns = vp.vtk_renders, vp.render_count, 0
+    while vp.render_count == frames and turns < 50:
+        vp._on_render_timer()
+        vp._timer.stop()                           # the next turn called here, not by the event loop
+        turns += 1
+        assert rw.GetSwapBuffers()                 # put back after each turn
+        if vp.render_count == frames:
+            qtbot.wait(20)
+            assert np.array_equal(_on_screen(vp), before)   # nothing of the drawing shown
+    assert vp.render_count == frames + 1
+    assert turns >= 3                              # the props alone, the whole scene, the frame
+    assert vp.vtk_renders - vtk >= turns + 1
+    qtbot.wait(50)
+    assert not np.array_equal(_on_screen(vp), before)   # the frame itself is shown (the grab sees changes)
