@@ -573,7 +573,6 @@ class _Plan:
         self.uncacheable = tuple(e.idx for e in entries if e.uncacheable)
         self.exports = tuple(e.idx for e in entries if e.is_export)
         self._needed: dict = {}
-        self.needed_all: tuple = ()  # needed(None, False), once asked for
 
     def needed(self, targets, run_exports: bool):
         """(sorted indices, frozenset, nodes run counting subgraphs) of the nodes to evaluate for ``targets``."""
@@ -612,8 +611,6 @@ class _Plan:
         if len(self._needed) > 64:
             self._needed.clear()
         self._needed[key] = hit
-        if key == (None, False):
-            self.needed_all = hit
         return hit
 
 
@@ -692,7 +689,10 @@ def _cone(entries, start) -> set[int]:
 class _Flag:
     """A request's own cancel flag: ``is_set`` and ``set`` like a ``threading.Event`` (nobody waits on it)."""
 
-    __slots__ = ("_on",)  # set by whoever makes one (no __init__: a call less per request)
+    __slots__ = ("_on",)
+
+    def __init__(self):
+        self._on = False
 
     def is_set(self) -> bool:
         return self._on
@@ -934,20 +934,15 @@ class Evaluator:
         directory and contexts are the plan's); a new plan otherwise."""
         g = self.graph
         s = self._snap
-        # the graph's versions and change log read as Graph.topology_version, base_dir and changes_since do
-        # (without their calls: this runs once per evaluation)
-        topo, base_dir, log, log_base = g._topo_version, g._base_dir, g._log, g._log_base
-        now = log_base + len(log)
+        topo, base_dir = g.topology_version, g.base_dir
         same_plan = (s is not None and s.topo_version == topo and s.base_dir == base_dir
                      and s.plan.ctx_version == self._ctx_version)
-        if same_plan and s.change_version == now:  # type: ignore[union-attr]
+        if same_plan and s.change_version == g.change_version:  # type: ignore[union-attr]
             return s  # type: ignore[return-value]
-        dirty: Any = None  # the ids of the nodes whose params or bypass changed (None: any node)
-        if s is not None:
-            start = s.change_version - log_base
-            if 0 <= start <= len(log):
-                # a few edits as they are (only iterated, a node twice at most read twice); else a set
-                dirty = log[start:] if same_plan and len(log) - start <= 4 else set(log[start:])
+        if s is None:  # dirty: the ids of the nodes whose params or bypass changed (None: any node)
+            now, dirty = g.change_version, None
+        else:
+            now, dirty = g.changes_since(s.change_version)
         nodes = g._nodes
         n = _Snapshot()
         if not same_plan:
@@ -1093,8 +1088,7 @@ class Evaluator:
         successors of every node whose outputs (or failure) changed: the rest keep their results."""
         plan = snap.plan
         entries, slots = plan.entries, self._slots
-        need_t, need_s, work = (plan.needed_all if targets is None and not run_exports and plan.needed_all
-                                else plan.needed(targets, run_exports))
+        need_t, need_s, work = plan.needed(targets, run_exports)
         ledger, opts = self._ledger, self._options
         if self._own_ledger and (ledger.total or ledger.limit != opts.max_points):
             ledger.reset(opts.max_points)
@@ -1131,8 +1125,7 @@ class Evaluator:
         for i in initial:
             queued[i] = gen
         events = self.events
-        # no payloads built when nobody listens (Events.any_listeners, without its call)
-        listening = bool(events._any or events._callbacks)
+        listening = events.any_listeners()  # no payloads built when nobody listens
         emit_state = listening and events.has_listeners("node_state")
         emit_prog = listening and events.has_listeners("progress")
         emit = emit_state or emit_prog
@@ -1202,8 +1195,7 @@ class Evaluator:
             if pending:
                 cache.put_many(pending)
                 pending.clear()
-            if len(table) > cache.KEY_LIMIT:
-                cache.trim_keys()
+            cache.trim_keys()
             dirty.difference_update(initial)
         if cancelled:
             dirty.update(heap)  # the nodes queued behind the cancel are still to do
@@ -1214,9 +1206,7 @@ class Evaluator:
         elif not dirty:
             dirty.clear()  # an emptied set keeps its table: iterating it would cost what it once held
         self.last_cancelled = cancelled
-        result = self._states_view  # the view handed out before while it holds (see _view_states)
-        if result is None or dirty or result._dirty or result._plan is not self._plan or result._slots is not slots:
-            result = self._view_states()
+        result = self._view_states()
         if listening and events.has_listeners("evaluation_finished"):
             events.emit("evaluation_finished", states=result)
         return result
@@ -1625,7 +1615,6 @@ class Evaluator:
     def _new_request(self) -> tuple[_Snapshot, _Flag]:
         """A snapshot of the graph and a new request's cancel flag (one lock for both); cancels the older request."""
         ev = _Flag()
-        ev._on = False
         lock = self._lock
         lock.acquire()
         try:
