@@ -225,9 +225,20 @@ def _record_singular(E: _Edges, le, mask, C: int, slot, bad, origin):
 # --------------------------------------------------------------------------- the pass
 
 
-def _newton(x, e1, e2, e3):
-    """One Newton step on p(x) = x^3 - e1 x^2 + e2 x - e3."""
-    return x - (((x - e1) * x + e2) * x - e3) / ((3.0 * x - 2.0 * e1) * x + e2)
+def _newton(x, e1, e2, e3, *, out=None, num=None, den=None, e1x2=None):
+    """One Newton step on p(x) = x^3 - e1 x^2 + e2 x - e3: x - p(x) / p'(x) in Horner's form, one numpy pass an
+    operation, into ``out`` (which may be ``x``); ``num``, ``den``: scratch of x's size, ``e1x2``: 2 e1 if kept."""
+    num = np.subtract(x, e1, out=num)
+    num *= x
+    num += e2
+    num *= x
+    num -= e3
+    den = np.multiply(x, 3.0, out=den)
+    den -= 2.0 * e1 if e1x2 is None else e1x2
+    den *= x
+    den += e2
+    num /= den
+    return np.subtract(x, num, out=out)
 
 
 def _star_defects(e1, e2, e3, C: int, first_row: int, bad: Deferred, *, e1x2=None, corners: bool = True,
@@ -252,19 +263,8 @@ def _star_defects(e1, e2, e3, C: int, first_row: int, bad: Deferred, *, e1x2=Non
                 bad.collinear = (a + first_row, b)
             e2 = np.where(collinear, 1.0, e2)
     with np.errstate(invalid="ignore", divide="ignore"):
-        # x = _newton(e3 / e2, e1, e2, e3): a near-planar star (x << e2) is done after one step; far ones go on
-        np.divide(e3, e2, out=x)
-        np.subtract(x, e1, out=num)
-        num *= x
-        num += e2
-        num *= x
-        num -= e3
-        np.multiply(x, 3.0, out=den)
-        den -= 2.0 * e1 if e1x2 is None else e1x2
-        den *= x
-        den += e2
-        num /= den
-        x -= num
+        # a near-planar star (x << e2) is done after one step from e3 / e2; far ones go on
+        _newton(np.divide(e3, e2, out=x), e1, e2, e3, out=x, num=num, den=den, e1x2=e1x2)
     far = np.greater(x, np.multiply(e2, 1e-6, out=num), out=collinear)
     if far.any():
         far = np.flatnonzero(far)
