@@ -56,7 +56,7 @@ Lines (``name=value``, then the figures behind it and the load average):
 * ``picture_17_s``: the seconds of the shipped ``examples/thomsen.json``'s
   ``export.image`` node in a fresh ``hyparflow run`` (17 x 17 at 1200 x 900,
   the run's first picture: VTK's import, the off-screen EGL context, the
-  render at twice the size, the filter down and the PNG all included), beside
+  render at 1.5 times the size, the filter down and the PNG all included), beside
   ``python_start_s``, the same interpreter starting and importing numpy.
   Goal <= 0.6 s.  ``picture_17_second_s``: the same node in the second of two
   runs of the graph in one process (``graph_engine.cli.main`` called twice, as
@@ -66,7 +66,7 @@ Lines (``name=value``, then the figures behind it and the load average):
   ``picture_17_parts``: where a fresh process's first picture of the same
   net and mesh goes (``render_image`` and the PNG writer called directly):
   ``import_s`` (VTK's modules), ``render_s`` (the render window and its EGL
-  context, the scene, the first render at twice the size and its read-back),
+  context, the scene, the first render at 1.5 times the size and its read-back),
   ``filter_s`` (the filter down), ``png_s``; ``render_cpu_s``: the CPU seconds of
   the process's threads (Mesa's rasterizer threads included) during ``render_s``
   (the filter's seconds taken off), which a busy machine stretches less than

@@ -691,10 +691,10 @@ class ExportImage(Node):
             M, N = _net_arrays(net if net is not None else field.points).shape[:2]
             ctx.check_size(((M - 1) * samples + 1) * ((N - 1) * samples + 1),
                            f"param 'samples': the picture's surface at samples={samples} ({M} x {N} net)")
-        ssaa = SUPERSAMPLING**2 if max(width, height) <= SSAA_MAX_SIZE else 1
-        ctx.check_size(width * height * ssaa // PIXELS_PER_POINT,
-                       f"params 'width', 'height': a {width} x {height} picture ({ssaa} samples a pixel, "
-                       f"{PIXELS_PER_POINT} pixels a point)")
+        k = SUPERSAMPLING if max(width, height) <= SSAA_MAX_SIZE else 1
+        ctx.check_size(round(k * width) * round(k * height) // PIXELS_PER_POINT,
+                       f"params 'width', 'height': a {width} x {height} picture (drawn at {round(k * width)} x "
+                       f"{round(k * height)}, {PIXELS_PER_POINT} pixels a point)")
 
         release_memory()  # the picture's buffers join a heap the exports before it may have left in pieces
         with kernel_errors("input 'net': "):

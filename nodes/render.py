@@ -11,7 +11,7 @@ dark one), anti-aliased, the camera framed on the object.
 
 The picture is drawn by VTK's own classes (``vtkmodules``): a render window
 off-screen, one ``vtkPolyDataMapper`` and actor per part, VTK's light kit,
-drawn at twice the size and filtered down (anti-aliasing); no plotting library
+drawn at 1.5 times the size and filtered down (anti-aliasing); no plotting library
 and no colour-map library is loaded (the viridis map is kept here), so a
 picture's fixed cost is VTK's import and its OpenGL context, paid once a
 thread: the pictures a thread draws (a run's, a sweep worker's, the studio's
@@ -58,6 +58,7 @@ __all__ = [
     "add_scene",
     "frame_camera",
     "SUPERSAMPLING",
+    "LINE_THINNING",
     "KEEP_WINDOW_PIXELS",
     "PIXELS_PER_CELL",
     "render_image",
@@ -580,16 +581,25 @@ def _scene_points(mesh, net, lines, field, limit: int = 200_000) -> np.ndarray:
     return pts[::step] if step > 1 else pts
 
 
-SUPERSAMPLING = 2
-"""An anti-aliased picture is rendered at this many times its width and height and filtered down (a triangle
-filter two of its pixels wide): the look of VTK's own SSAA pass, at a fraction of its cost on a software renderer."""
+SUPERSAMPLING = 1.5
+"""An anti-aliased picture is rendered at this many times its width and height (2.25 samples a pixel) and filtered
+down (a triangle filter 1.5 of its pixels wide): the look of VTK's own SSAA pass, at a fraction of its cost on a
+software renderer.  Lines are drawn as thin as at twice the size (see :data:`LINE_THINNING`).  At twice the size
+(4 samples a pixel) the 1200 x 900 picture's render took 0.42 s against 0.28-0.30 s for a fresh process's first
+picture (its render window's framebuffers, five of the window's size, are most of that) and 0.22 s against
+0.15-0.17 s for the next; the pictures are alike within a grey level on average."""
+
+LINE_THINNING = 2 / SUPERSAMPLING
+"""Line widths are divided by this in the supersampled frame: they come out as thin as they did when pictures were
+drawn at twice their size (lines drawn as many pixels wide in that frame as in the picture)."""
 
 
-KEEP_WINDOW_PIXELS = 2400 * 1800
+KEEP_WINDOW_PIXELS = 1800 * 1350
 """The largest render window (in pixels, supersampling counted) kept for the thread's next picture: the default
-1200 x 900 picture's (drawn at 2400 x 1800; idle, it holds about 170 MB: its framebuffers, its context and Mesa's
-driver).  A larger one is released after its picture (its render outweighs the window's making), so that a
-long-lived process (the studio, a sweep's workers) does not hold hundreds of MB of idle framebuffers."""
+1200 x 900 picture's (drawn at 1800 x 1350; a process's RSS stays about 220 MB above what it was before its first
+picture, 300 MB at twice the size: the window's framebuffers, its context, Mesa's driver and the heap they leave).
+A larger one is released after its picture (its render outweighs the window's making), so that a long-lived process
+(the studio, a sweep's workers) does not hold hundreds of MB of idle framebuffers."""
 
 WINDOWS_MADE = 0
 """How many off-screen render windows this process has made (one per thread that draws pictures, more after a large
@@ -704,8 +714,8 @@ def render_image(
     See :func:`add_scene` for what is drawn; ``background`` is one of
     :data:`BACKGROUNDS`, ``view`` one of :data:`VIEWS`.  Anti-aliased (up to
     :data:`SSAA_MAX_SIZE`): drawn at :data:`SUPERSAMPLING` times the size, lines
-    as many pixels wide as in the picture (so they come out thin) and text at
-    as many times the resolution, then filtered down.  Pictures on one thread
+    :data:`LINE_THINNING` times thinner there (so they come out thin) and text
+    at as many times the resolution, then filtered down.  Pictures on one thread
     share its off-screen render window (see :func:`_thread_window`).
     """
     if mesh is None and net is None and lines is None and field is None:
@@ -721,8 +731,9 @@ def render_image(
     vtk = import_vtk()
     kept = _thread_window()
     window = kept.window
-    window.SetSize(k * width, k * height)
-    window.SetDPI(72 * k)  # text at k times the resolution, the same size in the picture
+    kw, kh = round(k * width), round(k * height)
+    window.SetSize(kw, kh)
+    window.SetDPI(round(72 * k))  # text at k times the resolution, the same size in the picture
     shared: list = []  # the arrays VTK draws from, alive until the renderer leaves the window
     renderer = vtk.vtkRenderer()
     drawn = False
@@ -735,7 +746,7 @@ def render_image(
         renderer.AutomaticLightCreationOff()
         vtk.vtkLightKit().AddLightsToRenderer(renderer)  # a key, fill, head and two back lights
         renderer.LightFollowCameraOn()
-        scale = max(1.0, min(width, height) / 700.0)
+        scale = max(1.0, min(width, height) / 700.0) / (LINE_THINNING if k > 1 else 1.0)
         add_scene(renderer, mesh=mesh, net=net, lines=lines, field=field, dark=background == "dark",
                   line_scale=scale, surface_samples=surface_samples, keep=shared)
         frame_camera(renderer, (width, height), view, points=_scene_points(mesh, net, lines, field))
@@ -746,8 +757,8 @@ def render_image(
         else:
             window.Render()
         pixels = vtk.vtkUnsignedCharArray()  # the frame just rendered, RGB from the back buffer
-        window.GetPixelData(0, 0, k * width - 1, k * height - 1, 0, pixels, 0)
-        img = vtk.numpy_support.vtk_to_numpy(pixels).reshape(k * height, k * width, 3)
+        window.GetPixelData(0, 0, kw - 1, kh - 1, 0, pixels, 0)
+        img = vtk.numpy_support.vtk_to_numpy(pixels).reshape(kh, kw, 3)
         if k > 1:
             img = _downsample(img, width, height)
         img = img[::-1]  # VTK's rows run bottom to top
@@ -756,7 +767,7 @@ def render_image(
         window.RemoveRenderer(renderer)  # its actors' buffers and textures released in the window's context
         del renderer
         shared.clear()
-        if drawn and k * k * width * height <= KEEP_WINDOW_PIXELS:
+        if drawn and kw * kh <= KEEP_WINDOW_PIXELS:
             window.ReleaseCurrent()  # the context off this thread until its next picture (other OpenGL users)
         else:  # a failed render, or a window too large to keep idle: made afresh for the next picture
             _release_thread_window()

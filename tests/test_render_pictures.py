@@ -32,7 +32,8 @@ def test_a_grid_finer_than_the_picture_is_drawn_as_its_sub_grid(monkeypatch):
     drawn = render.render_image(mesh=mesh, width=60, height=40)
     monkeypatch.setattr(render, "picture_mesh", lambda m, w, h: m)
     full = render.render_image(mesh=mesh, width=60, height=40)
-    assert np.abs(drawn.astype(int) - full).max() <= 24 and np.abs(drawn.astype(int) - full).mean() < 1.0
+    # alike but for a few silhouette pixels (2.25 samples a pixel: a sample more or less there is ~30 grey levels)
+    assert np.abs(drawn.astype(int) - full).max() <= 32 and np.abs(drawn.astype(int) - full).mean() < 1.0
 
 
 def test_the_sub_grid_normals_are_float32_and_draw_the_same_picture(monkeypatch):
@@ -180,7 +181,8 @@ def test_a_large_or_failed_picture_releases_its_window(monkeypatch):
     f = lelievre(thomsen_type1(0.6, u_count=5, v_count=5))
     a = render.render_image(net=f, width=64, height=48)
     made = render.WINDOWS_MADE
-    monkeypatch.setattr(render, "KEEP_WINDOW_PIXELS", 4 * 64 * 48 - 1)  # this picture's window too large to keep
+    window = round(render.SUPERSAMPLING * 64) * round(render.SUPERSAMPLING * 48)
+    monkeypatch.setattr(render, "KEEP_WINDOW_PIXELS", window - 1)  # this picture's window too large to keep
     assert np.array_equal(render.render_image(net=f, width=64, height=48), a)
     assert render._LOCAL.window is None  # released after it
     assert np.array_equal(render.render_image(net=f, width=64, height=48), a)
