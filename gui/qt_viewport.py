@@ -1053,8 +1053,13 @@ class QtViewport(QWidget):
         screen the frame follows the props at once (the extra draw made the event loop's waits longer
         there, not shorter).
         An on-screen view draws into its back buffer with the swap of buffers off, so that the window
-        keeps showing its last frame.  Only for frames bringing :data:`_PRIME_FROM` props or more (a
-        selection's outline is drawn with its frame).
+        keeps showing its last frame.  Each draw is finished (``WaitForCompletion``) in its turn: a
+        software renderer (Mesa's llvmpipe) otherwise only queues it, until a swap or a read-back
+        rasterizes everything queued since: the whole scene's turn paid for all the props' (for the 2000 x
+        2000 document 70-90 ms of rasterizing CPU in it, 20-70 with each draw finished), and the budget
+        below counted none of it.
+        Only for frames bringing :data:`_PRIME_FROM` props or more (a selection's outline is drawn with
+        its frame).
         """
         visible = [prop for prop in self._props() if prop.GetVisibility()]
         new = [prop for prop in visible if prop.GetAddressAsString("vtkObject") not in self._drawn_props]
@@ -1076,6 +1081,7 @@ class QtViewport(QWidget):
                 rw.SwapBuffersOff()  # drawn into the back buffer only: the window keeps showing its last frame
             if not new:
                 rw.Render()
+                rw.WaitForCompletion()
                 return True
             for prop in visible:
                 prop.VisibilityOff()
@@ -1083,6 +1089,7 @@ class QtViewport(QWidget):
                 for prop in new:
                     prop.VisibilityOn()
                     rw.Render()
+                    rw.WaitForCompletion()
                     prop.VisibilityOff()
                     self._drawn_props.add(prop.GetAddressAsString("vtkObject"))
                     if time.perf_counter() - t0 > _PRIME_BUDGET_S:

@@ -155,8 +155,10 @@ def _on_screen(vp) -> np.ndarray:
 
 
 def test_new_previews_are_drawn_unseen_before_their_frame(native, qtbot):
-    """A frame bringing several new previews draws them alone, then the whole scene once, each in a turn
-    of its own and into the back buffer (the window keeps showing its last frame); then the frame."""
+    """A frame bringing several new previews draws them alone, then the whole scene once, in turns of
+    their own and into the back buffer (the window keeps showing its last frame), each unseen draw
+    finished in its turn (a software renderer would otherwise rasterize them all in the next one); then
+    the frame."""
     vp = native
     vp.show_values("surface", {"mesh": mesh_of(net().points)})
     vp.render()
@@ -164,19 +166,29 @@ def test_new_previews_are_drawn_unseen_before_their_frame(native, qtbot):
     qtbot.wait(50)
     before = _on_screen(vp)
     rw = vp.plotter.render_window
-    vp.show_values("net", {"net": net(0.7)})       # faces, edges, vertices and their legend entry: new props
+    calls: list[str] = []
+    render, finish = rw.Render, rw.WaitForCompletion
+    rw.Render = lambda: (calls.append("render"), render())[1]
+    rw.WaitForCompletion = lambda: (calls.append("finish"), finish())[1]
+    vp.show_values("net", {"net": net(0.7)})       # faces, edges, vertices: new props
     vp._timer.stop()
-    vtk, frames, turns = vp.vtk_renders, vp.render_count, 0
+    new = [p for p in vp._props() if p.GetVisibility() and p.GetAddressAsString("vtkObject") not in vp._drawn_props]
+    assert len(new) >= 2
+    frames, turns, unseen = vp.render_count, 0, 0
     while vp.render_count == frames and turns < 50:
         vp._on_render_timer()
         vp._timer.stop()                           # the next turn called here, not by the event loop
         turns += 1
         assert rw.GetSwapBuffers()                 # put back after each turn
         if vp.render_count == frames:
+            assert calls[-1] == "finish"           # every unseen draw finished before the turn ends
+            assert all(b == "finish" for a, b in zip(calls, calls[1:]) if a == "render")
+            unseen += calls.count("render")
+            calls.clear()
             qtbot.wait(20)
             assert np.array_equal(_on_screen(vp), before)   # nothing of the drawing shown
     assert vp.render_count == frames + 1
     assert turns >= 3                              # the props alone, the whole scene, the frame
-    assert vp.vtk_renders - vtk >= turns + 1
+    assert unseen == len(new) + 1                  # each new prop alone, then the whole scene
     qtbot.wait(50)
     assert not np.array_equal(_on_screen(vp), before)   # the frame itself is shown (the grab sees changes)
