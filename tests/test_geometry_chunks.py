@@ -399,3 +399,39 @@ def test_strips_batched_and_transposed_in_bands_are_each_strip_by_itself(net, mo
     assert np.flatnonzero(con_rows > 1e-4).tolist() == [39, 40]
     assert np.flatnonzero(con_cols > 1e-4).tolist() == [29, 30]
     assert max(np.delete(con_rows, [39, 40]).max(), np.delete(con_cols, [29, 30]).max()) < 1e-9
+
+
+def _angles_of(cot2: np.ndarray) -> np.ndarray:
+    from nodes.geometry import analysis
+
+    k = len(cot2)
+    w = cot2.copy()
+    scratch = [np.full(k, np.nan) for _ in range(3)]
+    return analysis.angle_from_cot2(w, *scratch, np.zeros(k, bool))
+
+
+@pytest.mark.parametrize("far", [0, 3, 400])
+def test_the_right_angle_series_is_within_an_ulp_of_the_arctangent(monkeypatch, far):
+    """Ruling angles from the squared cotangent: near a right angle (cot^2 <= RIGHT_COT2) from the series at pi/2,
+    every other one (beyond the screen, inf, NaN) from np.arctan, each within an ulp of arctan2(1, cot) whether few
+    or many of its block are far from a right angle; a screen that passes every corner to the series fails this."""
+    from nodes.geometry import analysis
+
+    rng = np.random.default_rng(17)
+    near = np.concatenate([[0.0, 1e-300, analysis.RIGHT_COT2, np.nextafter(analysis.RIGHT_COT2, 0.0)],
+                           analysis.RIGHT_COT2 * rng.random(600), 1e-12 * rng.random(100)])
+    away = np.concatenate([[np.nextafter(analysis.RIGHT_COT2, 1.0), 1.5e-4, 1e-3, 0.1, 1.0, 3.0, 1e3, 1e12, np.inf],
+                           10.0 ** rng.uniform(-4, 8, 1000)])[:far]
+    cot2 = rng.permutation(np.concatenate([near, away, [np.nan] if far else []]))
+    got = _angles_of(cot2)
+    want = np.arctan2(1.0, np.sqrt(cot2))
+    ok = ~np.isnan(cot2)
+    assert np.isnan(got[~ok]).all()
+    ulp = np.spacing(np.maximum(want[ok], np.finfo(float).tiny))
+    assert (np.abs(got[ok] - want[ok]) <= ulp).all()
+    assert got[cot2 == 0.0].tolist() == [np.pi / 2]
+    assert got[cot2 == np.inf].tolist() == [0.0] * int((cot2 == np.inf).sum())
+    if far:  # negative control: a screen that sends every corner to the series is caught
+        monkeypatch.setattr(analysis, "RIGHT_COT2", np.inf)
+        broken = _angles_of(cot2[ok])
+        assert not (np.abs(broken - want[ok]) <= ulp).all()

@@ -208,7 +208,8 @@ AREA_WORK = QUADRATIC_WORK + 8
 gathered, their areas and the rule's QUADRATIC_WORK rows."""
 
 
-def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray | None = None) -> np.ndarray:
+def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray | None = None,
+                     root_cc: np.ndarray | None = None) -> np.ndarray:
     """The n x n rule of :func:`_gauss` from the six coefficients q6 = (cc, ca, cb, aa, ab, bb) of |N|^2, each (k,).
 
     Around the centre, |Nc + u a + v b|^2 = cc + 2u ca + 2v cb + u^2 aa + 2uv ab + v^2 bb
@@ -218,7 +219,8 @@ def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray
     For n <= QUADRATIC_MAX, |N| >= (1 - kappa) |Nc| > 0.86 |Nc| on the
     square, so the expansion loses nothing but a few ulps (no cancellation).
     The sum runs in one fixed order.  ``out`` (k,) receives the areas;
-    ``work``: scratch of at least (QUADRATIC_WORK, k).
+    ``work``: scratch of at least (QUADRATIC_WORK, k); ``root_cc``: sqrt(cc)
+    if the caller has it (the centre point of an odd rule: the same bits).
     """
     cc, ca, cb, aa, ab, bb = q6
     x, w = _RULES[n]
@@ -266,8 +268,11 @@ def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray
             acc += np.sqrt(np.subtract(A, V[i], out=t), out=t)
             acc *= wi * w0
             out += acc
-        np.sqrt(cc, out=acc)
-        acc *= w0 * w0
+        if root_cc is None:
+            np.sqrt(cc, out=acc)
+            acc *= w0 * w0
+        else:
+            np.multiply(root_cc, w0 * w0, out=acc)
         out += acc
     return out
 
@@ -313,7 +318,7 @@ def coefficients(N0, a, b, Nc, out: np.ndarray | None = None, tmp: np.ndarray | 
 
 
 def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None, q6=None, *,
-          work: np.ndarray | None = None) -> np.ndarray:
+          work: np.ndarray | None = None, root_cc: np.ndarray | None = None) -> np.ndarray:
     """The integral of |N0 + s a + t b| over the unit square for each column of (3, k) arrays, to TOL relative.
 
     ``Nc``: N(1/2, 1/2) if already known; ``q6``: its :func:`coefficients` (six
@@ -326,7 +331,8 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     (up to QUADRATIC_MAX points the quadratic form of |N|^2, above it the
     normals themselves).  ``work``: scratch of (AREA_WORK, k), C-contiguous,
     reused by the quadratic rule (its last row holds the result, returned as a
-    view of it when no patch takes more than QUADRATIC_MAX points).
+    view of it when no patch takes more than QUADRATIC_MAX points).  ``root_cc``: sqrt(|Nc|^2) of every patch
+    if the caller has it (the centre point of the odd rules on the whole block takes it: the same bits).
     """
     k = N0.shape[1]
     if k == 0:
@@ -343,7 +349,7 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
             work = np.empty((AREA_WORK, k))
         out = work[-1, :k]
         if lo == hi:
-            return _gauss_quadratic(q6, lo, out=out, work=work[:-1])
+            return _gauss_quadratic(q6, lo, out=out, work=work[:-1], root_cc=root_cc)
         # the most common order on the whole block (no gather), each other order on its own patches gathered
         # contiguous (a patch's arithmetic is the same in any block); two neighbouring orders (one wave of twist
         # crossing the block, the case of fine nets) need one comparison per patch, not an order each
@@ -356,7 +362,7 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
             counts = np.bincount(order, minlength=hi + 1)
             main = int(counts.argmax())
             others = [(n, order == n) for n in range(lo, hi + 1) if counts[n] and n != main]
-        _gauss_quadratic(q6, main, out=out, work=work[:-1])
+        _gauss_quadratic(q6, main, out=out, work=work[:-1], root_cc=root_cc)
         flat = work[:-1].reshape(-1)  # free again: (AREA_WORK - 1) k >= (7 + QUADRATIC_WORK) kn for any kn <= k
         for n, where in others:
             sel = np.flatnonzero(where)

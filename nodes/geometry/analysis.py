@@ -745,6 +745,49 @@ def _flat_normals(P, R, T, r: int, C: int, out: np.ndarray | None = None, tmp: n
     return N0, a, b
 
 
+RIGHT_COT2 = 1e-4
+"""Up to this squared cotangent (corners within 0.01 rad of a right angle) :func:`angle_from_cot2` sums four terms
+of the arctangent's series at pi/2 instead of calling np.arctan."""
+
+_HALF_PI = np.pi / 2
+_HALF_PI_LO = 6.123233995736766e-17  # pi / 2 - _HALF_PI, the rest of pi / 2 beyond the double
+
+
+def angle_from_cot2(w: np.ndarray, out: np.ndarray, root: np.ndarray, alt: np.ndarray, far: np.ndarray) -> np.ndarray:
+    """arctan(1 / sqrt(w)) of every w = cot^2 >= 0 (inf gives 0, NaN stays NaN), into ``out``.
+
+    For w <= RIGHT_COT2 (the corners of a fine, nearly orthogonal net) it is
+    pi/2 - arctan(c), c = sqrt(w) <= 0.01, from c (1 - w/3 + w^2/5 - w^3/7):
+    the next term, c w^4 / 9 < 1.2e-19, is a thousandth of an ulp of pi/2,
+    so the result is within an ulp of np.arctan's (pi/2 is taken in two
+    parts).  Every other w (the screen is one maximum; NaN fails it) goes to
+    np.arctan(1 / c), gathered when it is few, else on the whole block:
+    either way a value depends on its w alone.  ``root``, ``alt`` (same
+    shape as w) and the boolean ``far`` are scratch.
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        c = np.sqrt(w, out=root)
+        q = np.multiply(w, -1.0 / 7.0, out=out)
+        q += 0.2
+        q *= w
+        q -= 1.0 / 3.0
+        q *= w
+        q += 1.0
+        q *= c  # arctan(c) to 1e-19
+        q -= _HALF_PI_LO
+        np.subtract(_HALF_PI, q, out=q)
+        if not float(w.max()) <= RIGHT_COT2:  # some corner is far from a right angle (or a NaN)
+            np.less_equal(w, RIGHT_COT2, out=far)
+            np.logical_not(far, out=far)
+            k = np.flatnonzero(far)
+            if 4 * len(k) < len(w):
+                out[k] = np.arctan(np.divide(1.0, c[k]))
+            else:
+                np.arctan(np.divide(1.0, c, out=alt), out=alt)
+                np.copyto(out, alt, where=far)
+    return out
+
+
 class _PanelScratch:
     """The buffers of :func:`_panel_chunk` for chunks of r patch rows of C (padding included), reused chunk after
     chunk: a chunk then asks the allocator for no fresh memory (pages already mapped and in cache)."""
@@ -829,9 +872,10 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     Nmid *= 0.5
     Nmid += N0  # N(1/2, 1/2)
     Nmid, q6 = area_coefficients(N0, a, b, Nmid, scratch.q6, x1)  # q6[0] = |Nmid|^2, shared with the warp below
-    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, scratch.q6, work=scratch.work))  # q6 stacked
+    root = np.sqrt(q6[0], out=ax)  # |Nmid|: the centre point of the odd Gauss rules and the warp's |d1 x d2| / 2
+    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, scratch.q6, work=scratch.work, root_cc=root))  # q6 stacked
     # ruling angles: at each corner atan2(|corner normal|, |<edge, edge>|) = min(theta, pi - theta); the squared
-    # ratios are compared (one square root at the end).  The corner normals' squares come from the coefficients
+    # cotangents are compared (one square root at the end).  The corner normals' squares come from the coefficients
     # of |N|^2; the few patches beyond the quadratic rule take their corner normals themselves
     wide = flat
     corners = corner_squares(q6, scratch.work[:6], wide)
@@ -841,19 +885,17 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
         n1 = n0 + ak
         for nn, v in zip(corners, (n0, n1, n1 + bk, n0 + bk)):
             nn[kw] = sdot(v, v)
-    ratio, rr, cc, tmp = x1, x2, x3, x4
+    cot2, rr, cc, tmp = x1, x2, x3, x4
     for corner, ((x, y), nn) in enumerate(zip(((P, R), (P, Q), (S, Q), (R, S)), corners)):
         sdot_into(x, y, cc, tmp)
         cc *= cc
         with np.errstate(invalid="ignore", divide="ignore"):
-            np.divide(nn, cc, out=ratio if corner == 0 else rr)
+            np.divide(cc, nn, out=cot2 if corner == 0 else rr)
         if corner:
-            np.minimum(ratio, rr, out=ratio)
-    np.sqrt(ratio, out=ratio)
-    np.copyto(dest("ruling_angle"), valid(np.arctan(ratio, out=ratio)))
+            np.maximum(cot2, rr, out=cot2)
+    np.copyto(dest("ruling_angle"), valid(angle_from_cot2(cot2, rr, cc, tmp, wide)))
     # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
-    cn = np.sqrt(q6[0], out=x2)
-    cn *= 2.0
+    cn = np.multiply(root, 2.0, out=x2)
     parallel = None
     # |d1||d2| <= 16 mean_edge^2: only these can have parallel diagonals (screened as the untwisted ones above)
     if not float(cn.min()) > me_max * (1e-14 * 16.0) * me_max:
