@@ -239,9 +239,19 @@ def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray
     V = [np.multiply(cb, 2.0 * c, out=next(planes)) for c, _ in pos]  # 2v cb
     A, h, p, m, s1, s2, acc, t = (next(planes) for _ in range(8))
     if out is None:
-        out = np.zeros(k)
-    else:
-        out[...] = 0.0
+        out = np.empty(k)
+    # the first group of points is written (its sum is >= +0 or NaN, so 0.0 + it would give the same bits), the
+    # others added
+    first = [True]
+
+    def add(acc, weight: float) -> None:
+        if first[0]:
+            np.multiply(acc, weight, out=out)
+            first[0] = False
+        else:
+            acc *= weight
+            np.add(out, acc, out=out)
+
     for i, (ci, wi) in enumerate(pos):
         for j, (cj, wj) in enumerate(pos):  # the four points (+-x_i, +-x_j)
             np.add(Au[i], Bv[j], out=A)
@@ -254,26 +264,22 @@ def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray
             acc += np.sqrt(np.subtract(p, s1, out=t), out=t)
             acc += np.sqrt(np.add(m, s2, out=t), out=t)
             acc += np.sqrt(np.subtract(m, s2, out=t), out=t)
-            acc *= wi * wj
-            out += acc
+            add(acc, wi * wj)
     if n % 2:  # the points on the axes u = 0 or v = 0, then the centre
         w0 = float(w[half])
         for i, (_, wi) in enumerate(pos):
             np.sqrt(np.add(Au[i], U[i], out=acc), out=acc)
             acc += np.sqrt(np.subtract(Au[i], U[i], out=t), out=t)
-            acc *= wi * w0
-            out += acc
+            add(acc, wi * w0)
             np.add(cc, Bv[i], out=A)
             np.sqrt(np.add(A, V[i], out=acc), out=acc)
             acc += np.sqrt(np.subtract(A, V[i], out=t), out=t)
-            acc *= wi * w0
-            out += acc
-        if root_cc is None:
-            np.sqrt(cc, out=acc)
-            acc *= w0 * w0
+            add(acc, wi * w0)
+        centre = np.sqrt(cc, out=acc) if root_cc is None else root_cc
+        if first[0]:  # n = 1
+            np.multiply(centre, w0 * w0, out=out)
         else:
-            np.multiply(root_cc, w0 * w0, out=acc)
-        out += acc
+            out += np.multiply(centre, w0 * w0, out=acc)
     return out
 
 
