@@ -26,6 +26,9 @@ the machine's load average while it ran.
   to 1e-9 relative) vs ``np.full`` of its columns.  Goal <= 10.  The write
   limit of these 42 MB swings between about 3 and 25 ms with the state of the
   allocator (reused pages or fresh ones): read it with its seconds.
+* ``panel_table_root_floor_vs_write``: the same floor with the square
+  roots among those passes (``PANEL_ROOTS`` per patch) as np.sqrt passes
+  (each costs about four multiplies), and ``panel_table_vs_root_floor``.
 * ``smoothness_floor_vs_write``, ``panel_table_floor_vs_write``: the
   arithmetic floor of a numpy kernel, measured: the elementwise passes per
   vertex (patch) that the closed forms cannot avoid, each as a multiply of
@@ -146,20 +149,24 @@ def write_limit(*specs):
     return baseline
 
 
-def arithmetic_floor(passes: int, elements: int, chunk: int = 1 << 14):
+def arithmetic_floor(passes: int, elements: int, chunk: int = 1 << 14, *, roots: int = 0):
     """``passes`` elementwise numpy operations over ``elements`` values, in cache-sized chunks.
 
     The floor of a kernel written as numpy array operations: every float
     operation per element (a multiply, an add, a square root) is one pass of
     one ufunc over a chunk, and none can run faster than a multiply of two
-    chunks already in cache.
+    chunks already in cache.  ``roots`` of the passes are square roots
+    (np.sqrt of a cached chunk, about four times a multiply here) instead.
     """
     a, b, c = np.ones(chunk), np.ones(chunk), np.empty(chunk)
-    calls = max(1, passes * elements // chunk)
+    calls = max(1, (passes - roots) * elements // chunk)
+    root_calls = roots * elements // chunk
 
     def go():
         for _ in range(calls):
             np.multiply(a, b, out=c)
+        for _ in range(root_calls):
+            np.sqrt(a, out=c)
         return c
     return go
 
@@ -178,6 +185,9 @@ SMOOTHNESS_KERNEL_PASSES = 313
 # coefficients of |N|^2 (30), the order (6) and a 3 x 3 Gauss rule on them (42), four ruling ratios from the edges'
 # dot products and the same coefficients (44), the warp (10); a square root counts as one pass (it costs about five)
 PANEL_PASSES = 193
+# of them square roots, per patch: two edge lengths, |T|, |N(1/2, 1/2)|, eight points of the 3 x 3 rule (the centre
+# is |N(1/2, 1/2)|) and the sharpest corner's cotangent
+PANEL_ROOTS = 13
 
 
 def bench_lelievre(repeats: int, M: int = 2000) -> None:
@@ -263,6 +273,9 @@ def bench_panel_table(repeats: int, M: int = 500) -> None:
     print(f"panel_table_floor_vs_write={tf / tb:.2f} ({PANEL_PASSES} numpy passes per patch) {load()}", flush=True)
     print(f"panel_table_vs_floor={tw / tf:.2f} (the kernel against its {PANEL_PASSES} unavoidable passes) {load()}",
           flush=True)
+    tr, tb = best_pair(arithmetic_floor(PANEL_PASSES, (M - 1) ** 2, roots=PANEL_ROOTS), write_limit(*specs), repeats)
+    print(f"panel_table_root_floor_vs_write={tr / tb:.2f} (the same passes, {PANEL_ROOTS} of them square roots) "
+          f"panel_table_vs_root_floor={tw / tr:.2f} {load()}", flush=True)
 
 
 def bench_blas(repeats: int, M: int = 2000) -> None:
