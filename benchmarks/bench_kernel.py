@@ -35,7 +35,7 @@ the machine's load average while it ran.
   two cache-resident chunks, against the same write limit.  A goal below
   its floor is out of reach without fusing the passes in compiled code.
 * ``smoothness_kernel_floor_vs_write``: the same floor for the passes the
-  kernel makes as written (313 per vertex, counted step by step at
+  kernel makes as written (300 per vertex, counted step by step at
   ``SMOOTHNESS_KERNEL_PASSES``), and ``smoothness_vs_floor``,
   ``panel_table_vs_floor``: each kernel against its own floor of
   unavoidable passes, same run: what is left to gain in numpy.
@@ -49,9 +49,9 @@ with the machine's memory speed against its arithmetic), so its goal of 20
 is at or below what numpy array passes can reach even with no pass beyond
 those 210.  The kernel
 already works in blocks of about 32k vertices with one row carried from
-block to block; what it pays beyond its floor is its extra passes (313 vs
+block to block; what it pays beyond its floor is its extra passes (300 vs
 210: the unit-edge Gram sums of the stars and strips, the padding of the
-flat rows, the Newton step) and the blocks' working set (about 30 planes
+flat rows, the stars' first guesses) and the blocks' working set (about 30 planes
 of 32k doubles: level-3 cache, not level 2; smaller blocks cost more in
 numpy calls per element than they gain, 64k ones leave the cache).  ``panel_table_vs_write`` reads
 the same way against ``panel_table_floor_vs_write``.
@@ -178,9 +178,10 @@ SMOOTHNESS_PASSES = 210
 # the passes of the kernel as written (nodes/geometry/_certify.py), per vertex: the edges and their squared lengths
 # (16), the conoidal strips of rows (27: unit edges, the Gram sums, the residuals) and of columns (38, with the
 # transposed copy), four corner normals (36), C1 of both edge families (110: eight dot products each, the Bernstein
-# ratios and their maxima), the stars (86: reciprocal lengths, four squared sines, four squared determinants, the
-# opposite edges, the cubic's Newton step)
-SMOOTHNESS_KERNEL_PASSES = 313
+# ratios and their maxima), the stars (73: reciprocal lengths, four squared sines, four squared determinants, the
+# opposite edges, the cubic's first guess e3 / e2 and its maximum; smoothness() keeps the maxima only, so the Newton
+# step and its tests, 13 passes more for the per-vertex fields, run on the few stars that can give the largest root)
+SMOOTHNESS_KERNEL_PASSES = 300
 # per patch: edges and lengths (18), twist and axis (10), three affine normals (27) and the centre (6), the six
 # coefficients of |N|^2 (30), the order (6) and a 3 x 3 Gauss rule on them (42), four ruling ratios from the edges'
 # dot products and the same coefficients (44), the warp (10); a square root counts as one pass (it costs about five)

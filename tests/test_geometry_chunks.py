@@ -435,3 +435,37 @@ def test_the_right_angle_series_is_within_an_ulp_of_the_arctangent(monkeypatch, 
         monkeypatch.setattr(analysis, "RIGHT_COT2", np.inf)
         broken = _angles_of(cot2[ok])
         assert not (np.abs(broken - want[ok]) <= ulp).all()
+
+
+def test_the_largest_star_defect_comes_from_the_few_stars_that_can_have_it(monkeypatch):
+    """Reduced, the stars' largest defect is screened: only stars whose first Newton step can reach the top take it.
+    It is bit for bit the largest of every star's own defect, also where the star with the largest e3 / e2 is not
+    the one whose step goes highest, with the net's corners (two edges, defect 0) among them, with all stars
+    planar, and with a far star (the full path); a screen that only keeps the largest e3 / e2 fails it."""
+    from nodes.geometry import _certify
+
+    def both(e1, e2, e3, **kw):
+        full = _certify._star_defects(e1, e2, e3, len(e1), 0, _certify.Deferred(), **kw)
+        return _certify._star_defects(e1, e2, e3, len(e1), 0, _certify.Deferred(), reduce=True, **kw), full
+
+    rng = np.random.default_rng(9)
+    k = 500
+    e1 = rng.choice([3.0, 4.0], k)
+    e1[[0, 7]] = 2.0  # corners: their huge e3 / e2 must not count
+    e2 = rng.uniform(0.5, 4.0, k)
+    x0 = 1e-20 * rng.random(k)
+    x0[[0, 7]] = 1.0
+    # star 1: the largest x0; star 2 just below it, but with a small e2 its step rises above star 1's
+    e1[[1, 2]], e2[[1, 2]], x0[1], x0[2] = 4.0, [4.0, 0.5], 1e-7, 1e-7 * (1.0 - 1e-7)
+    e3 = x0 * e2
+    got, full = both(e1, e2, e3)
+    assert got == float(full.max()) and int(np.argmax(full)) == 2
+    assert both(e1, e2, e3, e1x2=2.0 * e1)[0] == got
+    zero = both(e1, e2, np.where(e1 <= 2, e3, 0.0))
+    assert zero[0] == float(zero[1].max()) == 0.0
+    far = e3.copy()
+    far[3] = 0.5 * e2[3]  # a bent star: the screen gives way to the full path
+    got_far, full_far = both(e1, e2, far)
+    assert got_far == float(full_far.max()) > 0.1
+    monkeypatch.setattr(_certify, "_NEWTON_RISE", 0.0)  # negative control: the top x0 alone
+    assert both(e1, e2, e3)[0] != float(full.max())

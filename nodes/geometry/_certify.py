@@ -249,23 +249,32 @@ def _star_defects(e1, e2, e3, C: int, first_row: int, bad: Deferred, *, e1x2=Non
     after chunk); ``corners``: whether any vertex has two edges (e1 <= 2, no
     star: its defect is 0).  With ``reduce`` the largest defect is returned, a
     float: the square root of the largest root (the same number, the square
-    root being monotone and correctly rounded).  The arithmetic of every
-    vertex is :func:`_newton`'s, computed in place: about 19 passes, not 30.
+    root being monotone and correctly rounded); when no star is far from
+    planar, only the few stars that can have the largest root take the
+    Newton step (:func:`_largest_star_root`), with the same arithmetic.  The
+    arithmetic of every vertex is :func:`_newton`'s, computed in place: about
+    19 passes, not 30.
     """
     m = e2.size
     x, num, den = np.empty(m), np.empty(m), np.empty(m)
-    collinear = np.less(e2, 1e-24, out=np.empty(m, bool))
-    if collinear.any():
-        collinear &= e1 > 2
+    e2_min = float(e2.min()) if m else np.inf
+    if not e2_min >= 1e-24:  # some e2 below it (or a NaN): the mask (none is collinear when its minimum is above)
+        collinear = np.less(e2, 1e-24, out=np.empty(m, bool))
         if collinear.any():
-            if bad.collinear is None:
-                a, b = divmod(int(np.argmax(collinear)), C)
-                bad.collinear = (a + first_row, b)
-            e2 = np.where(collinear, 1.0, e2)
+            collinear &= e1 > 2
+            if collinear.any():
+                if bad.collinear is None:
+                    a, b = divmod(int(np.argmax(collinear)), C)
+                    bad.collinear = (a + first_row, b)
+                e2 = np.where(collinear, 1.0, e2)
+    elif reduce and m:  # the largest root alone, from the few stars that can have it
+        top = _largest_star_root(e1, e2, e3, x, corners=corners, e1x2=e1x2, e2_min=e2_min)
+        if top is not None:
+            return float(np.sqrt(np.maximum(top, 0.0)))
     with np.errstate(invalid="ignore", divide="ignore"):
         # a near-planar star (x << e2) is done after one step from e3 / e2; far ones go on
         _newton(np.divide(e3, e2, out=x), e1, e2, e3, out=x, num=num, den=den, e1x2=e1x2)
-    far = np.greater(x, np.multiply(e2, 1e-6, out=num), out=collinear)
+    far = np.greater(x, np.multiply(e2, 1e-6, out=num), out=np.empty(m, bool))
     if far.any():
         far = np.flatnonzero(far)
         xf, a1, a2, a3 = (v[far] for v in (x, np.broadcast_to(e1, (m,)), e2, e3))
@@ -281,6 +290,41 @@ def _star_defects(e1, e2, e3, C: int, first_row: int, bad: Deferred, *, e1x2=Non
         return float(np.sqrt(np.maximum(x.max(), 0.0))) if m else 0.0
     np.maximum(x, 0.0, out=x)
     return np.sqrt(x, out=x)
+
+
+_NEWTON_RISE = 4.01  # e1 + a margin: one Newton step from x0 = e3 / e2 raises x0 by at most e1 x0^2 / e2 (see below)
+
+
+def _largest_star_root(e1, e2, e3, x, *, corners: bool, e1x2, e2_min: float) -> float | None:
+    """The largest root :func:`_star_defects` computes (before its square root), from the few stars that can
+    have it; None when the screen cannot tell (then every star takes the full path).
+
+    Its first Newton step from x0 = e3 / e2 gives x_N = x0 + (e1 x0^2 - x0^3 - (e2 x0 - e3)) / p'(x0), where
+    e2 x0 - e3 is x0's rounding (|.| <= eps e3) and p'(x0) = e2 (1 - 2 e1 x0 / e2 + ...).  With r = x0 / e2
+    <= 1e-6 (no star is far: the screen below) x_N lies in x0 [1 - 1e-14, 1 + 4.01 r + 1e-14] (the dozen
+    roundings of the step included), so the largest x_N is that of a star whose x0 is within the factor
+    (1 + 4.01 r_max + 2e-14) of the largest x0; those few take the step (the same arithmetic), the others
+    none.  The screen: every x0 (NaN fails it) at most 0.99e-6 e2_min / (1 + 4.01e-6), so that no star can
+    reach the far test's x_N > 1e-6 e2.
+    """
+    m = e2.size
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x0 = np.divide(e3, e2, out=x)
+    if corners:
+        x0[e1 <= 2] = 0.0
+    top0 = float(x0.max())
+    if not top0 <= 0.99e-6 * e2_min / (1.0 + _NEWTON_RISE * 1e-6):
+        return None
+    if top0 == 0.0:  # every star planar to the last bit: each step gives 0 - 0 / p'(0) = 0
+        return 0.0
+    rise = 1.0 + _NEWTON_RISE * (top0 / e2_min) + 2e-14
+    cand = np.flatnonzero(x0 >= top0 * (1.0 - 1e-14) / rise)
+    e1c = np.broadcast_to(e1, (m,))[cand]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        xn = _newton(x0[cand], e1c, e2[cand], e3[cand], e1x2=None if e1x2 is None else e1x2[cand])
+    if corners:
+        xn[e1c <= 2] = 0.0
+    return float(xn.max())
 
 
 def _sin2(N, ia, ib, into, w, t, assign: bool) -> None:
