@@ -26,13 +26,16 @@ the machine's load average while it ran.
   to 1e-9 relative) vs ``np.full`` of its columns.  Goal <= 10.  The write
   limit of these 42 MB swings between about 3 and 25 ms with the state of the
   allocator (reused pages or fresh ones): read it with its seconds.
+* ``panel_table_root_floor_vs_write``: the same floor with the square
+  roots among those passes (``PANEL_ROOTS`` per patch) as np.sqrt passes
+  (each costs about four multiplies), and ``panel_table_vs_root_floor``.
 * ``smoothness_floor_vs_write``, ``panel_table_floor_vs_write``: the
   arithmetic floor of a numpy kernel, measured: the elementwise passes per
   vertex (patch) that the closed forms cannot avoid, each as a multiply of
   two cache-resident chunks, against the same write limit.  A goal below
   its floor is out of reach without fusing the passes in compiled code.
 * ``smoothness_kernel_floor_vs_write``: the same floor for the passes the
-  kernel makes as written (313 per vertex, counted step by step at
+  kernel makes as written (300 per vertex, counted step by step at
   ``SMOOTHNESS_KERNEL_PASSES``), and ``smoothness_vs_floor``,
   ``panel_table_vs_floor``: each kernel against its own floor of
   unavoidable passes, same run: what is left to gain in numpy.
@@ -46,9 +49,9 @@ with the machine's memory speed against its arithmetic), so its goal of 20
 is at or below what numpy array passes can reach even with no pass beyond
 those 210.  The kernel
 already works in blocks of about 32k vertices with one row carried from
-block to block; what it pays beyond its floor is its extra passes (313 vs
+block to block; what it pays beyond its floor is its extra passes (300 vs
 210: the unit-edge Gram sums of the stars and strips, the padding of the
-flat rows, the Newton step) and the blocks' working set (about 30 planes
+flat rows, the stars' first guesses) and the blocks' working set (about 30 planes
 of 32k doubles: level-3 cache, not level 2; smaller blocks cost more in
 numpy calls per element than they gain, 64k ones leave the cache).  ``panel_table_vs_write`` reads
 the same way against ``panel_table_floor_vs_write``.
@@ -146,20 +149,24 @@ def write_limit(*specs):
     return baseline
 
 
-def arithmetic_floor(passes: int, elements: int, chunk: int = 1 << 14):
+def arithmetic_floor(passes: int, elements: int, chunk: int = 1 << 14, *, roots: int = 0):
     """``passes`` elementwise numpy operations over ``elements`` values, in cache-sized chunks.
 
     The floor of a kernel written as numpy array operations: every float
     operation per element (a multiply, an add, a square root) is one pass of
     one ufunc over a chunk, and none can run faster than a multiply of two
-    chunks already in cache.
+    chunks already in cache.  ``roots`` of the passes are square roots
+    (np.sqrt of a cached chunk, about four times a multiply here) instead.
     """
     a, b, c = np.ones(chunk), np.ones(chunk), np.empty(chunk)
-    calls = max(1, passes * elements // chunk)
+    calls = max(1, (passes - roots) * elements // chunk)
+    root_calls = roots * elements // chunk
 
     def go():
         for _ in range(calls):
             np.multiply(a, b, out=c)
+        for _ in range(root_calls):
+            np.sqrt(a, out=c)
         return c
     return go
 
@@ -171,13 +178,17 @@ SMOOTHNESS_PASSES = 210
 # the passes of the kernel as written (nodes/geometry/_certify.py), per vertex: the edges and their squared lengths
 # (16), the conoidal strips of rows (27: unit edges, the Gram sums, the residuals) and of columns (38, with the
 # transposed copy), four corner normals (36), C1 of both edge families (110: eight dot products each, the Bernstein
-# ratios and their maxima), the stars (86: reciprocal lengths, four squared sines, four squared determinants, the
-# opposite edges, the cubic's Newton step)
-SMOOTHNESS_KERNEL_PASSES = 313
+# ratios and their maxima), the stars (73: reciprocal lengths, four squared sines, four squared determinants, the
+# opposite edges, the cubic's first guess e3 / e2 and its maximum; smoothness() keeps the maxima only, so the Newton
+# step and its tests, 13 passes more for the per-vertex fields, run on the few stars that can give the largest root)
+SMOOTHNESS_KERNEL_PASSES = 300
 # per patch: edges and lengths (18), twist and axis (10), three affine normals (27) and the centre (6), the six
 # coefficients of |N|^2 (30), the order (6) and a 3 x 3 Gauss rule on them (42), four ruling ratios from the edges'
 # dot products and the same coefficients (44), the warp (10); a square root counts as one pass (it costs about five)
 PANEL_PASSES = 193
+# of them square roots, per patch: two edge lengths, |T|, |N(1/2, 1/2)|, eight points of the 3 x 3 rule (the centre
+# is |N(1/2, 1/2)|) and the sharpest corner's cotangent
+PANEL_ROOTS = 13
 
 
 def bench_lelievre(repeats: int, M: int = 2000) -> None:
@@ -263,6 +274,9 @@ def bench_panel_table(repeats: int, M: int = 500) -> None:
     print(f"panel_table_floor_vs_write={tf / tb:.2f} ({PANEL_PASSES} numpy passes per patch) {load()}", flush=True)
     print(f"panel_table_vs_floor={tw / tf:.2f} (the kernel against its {PANEL_PASSES} unavoidable passes) {load()}",
           flush=True)
+    tr, tb = best_pair(arithmetic_floor(PANEL_PASSES, (M - 1) ** 2, roots=PANEL_ROOTS), write_limit(*specs), repeats)
+    print(f"panel_table_root_floor_vs_write={tr / tb:.2f} (the same passes, {PANEL_ROOTS} of them square roots) "
+          f"panel_table_vs_root_floor={tw / tr:.2f} {load()}", flush=True)
 
 
 def bench_blas(repeats: int, M: int = 2000) -> None:

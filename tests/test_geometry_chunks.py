@@ -399,3 +399,73 @@ def test_strips_batched_and_transposed_in_bands_are_each_strip_by_itself(net, mo
     assert np.flatnonzero(con_rows > 1e-4).tolist() == [39, 40]
     assert np.flatnonzero(con_cols > 1e-4).tolist() == [29, 30]
     assert max(np.delete(con_rows, [39, 40]).max(), np.delete(con_cols, [29, 30]).max()) < 1e-9
+
+
+def _angles_of(cot2: np.ndarray) -> np.ndarray:
+    from nodes.geometry import analysis
+
+    k = len(cot2)
+    w = cot2.copy()
+    scratch = [np.full(k, np.nan) for _ in range(3)]
+    return analysis.angle_from_cot2(w, *scratch, np.zeros(k, bool))
+
+
+@pytest.mark.parametrize("far", [0, 3, 400])
+def test_the_right_angle_series_is_within_an_ulp_of_the_arctangent(monkeypatch, far):
+    """Ruling angles from the squared cotangent: near a right angle (cot^2 <= RIGHT_COT2) from the series at pi/2,
+    every other one (beyond the screen, inf, NaN) from np.arctan, each within an ulp of arctan2(1, cot) whether few
+    or many of its block are far from a right angle; a screen that passes every corner to the series fails this."""
+    from nodes.geometry import analysis
+
+    rng = np.random.default_rng(17)
+    near = np.concatenate([[0.0, 1e-300, analysis.RIGHT_COT2, np.nextafter(analysis.RIGHT_COT2, 0.0)],
+                           analysis.RIGHT_COT2 * rng.random(600), 1e-12 * rng.random(100)])
+    away = np.concatenate([[np.nextafter(analysis.RIGHT_COT2, 1.0), 1.5e-4, 1e-3, 0.1, 1.0, 3.0, 1e3, 1e12, np.inf],
+                           10.0 ** rng.uniform(-4, 8, 1000)])[:far]
+    cot2 = rng.permutation(np.concatenate([near, away, [np.nan] if far else []]))
+    got = _angles_of(cot2)
+    want = np.arctan2(1.0, np.sqrt(cot2))
+    ok = ~np.isnan(cot2)
+    assert np.isnan(got[~ok]).all()
+    ulp = np.spacing(np.maximum(want[ok], np.finfo(float).tiny))
+    assert (np.abs(got[ok] - want[ok]) <= ulp).all()
+    assert got[cot2 == 0.0].tolist() == [np.pi / 2]
+    assert got[cot2 == np.inf].tolist() == [0.0] * int((cot2 == np.inf).sum())
+    if far:  # negative control: a screen that sends every corner to the series is caught
+        monkeypatch.setattr(analysis, "RIGHT_COT2", np.inf)
+        broken = _angles_of(cot2[ok])
+        assert not (np.abs(broken - want[ok]) <= ulp).all()
+
+
+def test_the_largest_star_defect_comes_from_the_few_stars_that_can_have_it(monkeypatch):
+    """Reduced, the stars' largest defect is screened: only stars whose first Newton step can reach the top take it.
+    It is bit for bit the largest of every star's own defect, also where the star with the largest e3 / e2 is not
+    the one whose step goes highest, with the net's corners (two edges, defect 0) among them, with all stars
+    planar, and with a far star (the full path); a screen that only keeps the largest e3 / e2 fails it."""
+    from nodes.geometry import _certify
+
+    def both(e1, e2, e3, **kw):
+        full = _certify._star_defects(e1, e2, e3, len(e1), 0, _certify.Deferred(), **kw)
+        return _certify._star_defects(e1, e2, e3, len(e1), 0, _certify.Deferred(), reduce=True, **kw), full
+
+    rng = np.random.default_rng(9)
+    k = 500
+    e1 = rng.choice([3.0, 4.0], k)
+    e1[[0, 7]] = 2.0  # corners: their huge e3 / e2 must not count
+    e2 = rng.uniform(0.5, 4.0, k)
+    x0 = 1e-20 * rng.random(k)
+    x0[[0, 7]] = 1.0
+    # star 1: the largest x0; star 2 just below it, but with a small e2 its step rises above star 1's
+    e1[[1, 2]], e2[[1, 2]], x0[1], x0[2] = 4.0, [4.0, 0.5], 1e-7, 1e-7 * (1.0 - 1e-7)
+    e3 = x0 * e2
+    got, full = both(e1, e2, e3)
+    assert got == float(full.max()) and int(np.argmax(full)) == 2
+    assert both(e1, e2, e3, e1x2=2.0 * e1)[0] == got
+    zero = both(e1, e2, np.where(e1 <= 2, e3, 0.0))
+    assert zero[0] == float(zero[1].max()) == 0.0
+    far = e3.copy()
+    far[3] = 0.5 * e2[3]  # a bent star: the screen gives way to the full path
+    got_far, full_far = both(e1, e2, far)
+    assert got_far == float(full_far.max()) > 0.1
+    monkeypatch.setattr(_certify, "_NEWTON_RISE", 0.0)  # negative control: the top x0 alone
+    assert both(e1, e2, e3)[0] != float(full.max())
