@@ -271,11 +271,34 @@ def _halves(count: int) -> list[tuple[float, float, int]]:
     return [(0.2, 0.2 + step * (first - 1), first), (0.2 + step * first, 1.2, count - first)]
 
 
+class Tally:
+    """One sweep's commands: the best time and its ``--stats`` per label; every table equal to the first."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.best: dict[str, float] = {}
+        self.account: dict[str, dict] = {}  # the --stats of each label's best run
+        self.reference: list | None = None
+
+    def record(self, label: str, wall: float, stats: dict, values: list) -> None:
+        if self.reference is None:
+            self.reference = values
+        elif values != self.reference:
+            diff = next(i for i, (a, b) in enumerate(zip(self.reference, values)) if a != b)
+            raise SystemExit(f"{self.name} {label}: variant {diff} differs from in-process: "
+                             f"{values[diff]} != {self.reference[diff]}")
+        if wall < self.best.get(label, float("inf")):
+            self.best[label] = wall
+            self.account[label] = stats
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--heavy-variants", type=int, default=128)
     ap.add_argument("--heavy-size", type=int, default=49, help="u_count = v_count of the heavy sweep")
-    ap.add_argument("--repeat", type=int, default=3, help="rounds of thomsen64; the best time of each command counts")
+    ap.add_argument("--repeat", type=int, default=3, help="rounds of thomsen64: each command runs once a "
+                    "round, right after an in-process command (its pair); the median of the pairs' ratios is its "
+                    "speed-up")
     ap.add_argument("--heavy-repeat", type=int, default=1, help="rounds of the heavy sweep")
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--schedulers", default="", help="a comma-separated subset of processes,dask,dask_cluster "
@@ -294,8 +317,8 @@ def main(argv=None) -> int:
     if args.schedulers:
         wanted = set(args.schedulers.split(","))
         schedulers = [s for s in schedulers if s == "inprocess" or s in wanted]
-    print(f"{os.cpu_count()} CPUs, load average {_load()}; best of {args.repeat} round(s) of thomsen64, "
-          f"{args.heavy_repeat} of heavy; "
+    print(f"{os.cpu_count()} CPUs, load average {_load()}; {args.repeat} round(s) of thomsen64, "
+          f"{args.heavy_repeat} of heavy, each command paired with an in-process command run just before it; "
           f"the physical limit on 2 workers is a speed-up of {min(2, os.cpu_count() or 1)}")
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
         heavy = Path(tmp) / "thomsen-heavy.json"
@@ -309,48 +332,63 @@ def main(argv=None) -> int:
                   ("heavy", heavy, args.heavy_variants, args.heavy_repeat, [(s, ()) for s in schedulers])]
         met = True
         cluster_env: dict = {}
+
+        def one(name: str, graph: Path, count: int, scheduler: str, extra: tuple, label: str, r: int) -> tuple:
+            """One command: (wall, its --stats, its table without the time column, the load before it)."""
+            out = Path(tmp) / f"{name}-{label}-{r}"
+            if scheduler == CLUSTER:
+                with ExistingCluster(Path(tmp) / "cluster") as cluster:
+                    if not cluster_env:
+                        cluster_env.update(cluster.environ)
+                        print("  (the existing cluster: 2 workers of 1 thread, their environment "
+                              f"{cluster_env})")
+                    load = _load()
+                    cpu0 = cluster.cpu()
+                    wall, notes, table, stats = run(graph, count, cluster.address, out, *extra)
+                    cpu1 = cluster.cpu()
+                    stats["cluster_cpu_s"] = cpu1[0] - cpu0[0]
+                    stats["cluster_workers_cpu_s"] = cpu1[1] - cpu0[1]
+            else:
+                load = _load()
+                wall, notes, table, stats = run(graph, count, scheduler, out, *extra)
+            per = statistics.median(float(row["time"]) for row in table)
+            print(f"  {label:<20} {wall:6.2f} s   median variant {per * 1000:4.0f} ms   load {load}"
+                  + "".join(f"\n    {n}" for n in notes if not n.startswith("stats: "))
+                  + f"\n    {_account(stats, wall)}")
+            return wall, stats, [{k: v for k, v in row.items() if k != "time"} for row in table]
+
         for name, graph, count, rounds, runs in sweeps:
-            best: dict[str, float] = {}
-            account: dict[str, dict] = {}  # the --stats of each command's best run
-            reference = None
+            tally = Tally(name)
+            best, account = tally.best, tally.account
+            ratios: dict[str, list[float]] = {}  # label -> in-process / it, a pair of commands run one after the other
+            inprocess: list[float] = []
+            print(f"{name}: {count} variants of the {graph.name} graph; each command follows an in-process "
+                  "command of its own, its pair")
+
             for r in range(rounds):
                 for scheduler, extra in runs:
+                    if scheduler == "inprocess":
+                        continue
                     label = scheduler + ("_forced" if extra else "")
-                    out = Path(tmp) / f"{name}-{label}-{r}"
-                    if scheduler == CLUSTER:
-                        with ExistingCluster(Path(tmp) / "cluster") as cluster:
-                            if not cluster_env:
-                                cluster_env.update(cluster.environ)
-                                print("  (the existing cluster: 2 workers of 1 thread, their environment "
-                                      f"{cluster_env})")
-                            load = _load()
-                            cpu0 = cluster.cpu()
-                            wall, notes, table, stats = run(graph, count, cluster.address, out, *extra)
-                            cpu1 = cluster.cpu()
-                            stats["cluster_cpu_s"] = cpu1[0] - cpu0[0]
-                            stats["cluster_workers_cpu_s"] = cpu1[1] - cpu0[1]
-                    else:
-                        load = _load()
-                        wall, notes, table, stats = run(graph, count, scheduler, out, *extra)
-                    values = [{k: v for k, v in row.items() if k != "time"} for row in table]
-                    per = statistics.median(float(row["time"]) for row in table)
-                    if reference is None:
-                        reference = values
-                        print(f"{name}: {count} variants of the {graph.name} graph")
-                    elif values != reference:
-                        diff = next(i for i, (a, b) in enumerate(zip(reference, values)) if a != b)
-                        raise SystemExit(f"{name} {label}: variant {diff} differs from in-process: "
-                                         f"{values[diff]} != {reference[diff]}")
-                    if wall < best.get(label, float("inf")):
-                        best[label] = wall
-                        account[label] = stats
-                    print(f"  {label:<20} {wall:6.2f} s   median variant {per * 1000:4.0f} ms   load {load}"
-                          + "".join(f"\n    {n}" for n in notes if not n.startswith("stats: "))
-                          + f"\n    {_account(stats, wall)}")
+                    ref = one(name, graph, count, "inprocess", (), "inprocess", r)
+                    tally.record("inprocess", *ref)
+                    inprocess.append(ref[0])
+                    got = one(name, graph, count, scheduler, extra, label, r)
+                    tally.record(label, *got)
+                    ratios.setdefault(label, []).append(ref[0] / got[0])
+                    print(f"    pair {r + 1}: in-process {ref[0]:.2f} s / {label} {got[0]:.2f} s = "
+                          f"{ref[0] / got[0]:.2f}")
+            if not ratios:  # in-process alone
+                for r in range(rounds):
+                    ref = one(name, graph, count, "inprocess", (), "inprocess", r)
+                    tally.record("inprocess", *ref)
+                    inprocess.append(ref[0])
+            middle = statistics.median(inprocess)
             if name == "heavy":
                 load = _load()
                 wall = halves(graph, count, Path(tmp) / "halves")
                 best["halves"] = wall
+                ratios["halves"] = [middle / wall]
                 print(f"  {'halves':<20} {wall:6.2f} s   load {load}\n    two in-process commands at once, on half "
                       "of the variants each, one BLAS thread each (each pays its own start)")
                 if "dask" in best:
@@ -359,9 +397,11 @@ def main(argv=None) -> int:
                     # on 2 CPUs that costs about one import's CPU time of wall time over the halves.
                     cost = import_cpu("distributed")
                     best["dask_floor"] = wall + cost
+                    ratios["dask_floor"] = [middle / (wall + cost)]
                     print(f"  {'dask_floor':<20} {wall + cost:6.2f} s   the halves + importing distributed "
                           f"({cost:.2f} s CPU), paid on each of the 2 CPUs")
             print(f"sweep_{name}_inprocess_s={best['inprocess']:.3f}")
+            print(f"sweep_{name}_inprocess_median_s={middle:.3f}")
             cpu_here = account["inprocess"]["eval_cpu_here_s"]
             print(f"sweep_{name}_eval_cpu_per_variant_ms={cpu_here / count * 1000:.1f}")
             for label, st in account.items():
@@ -372,8 +412,10 @@ def main(argv=None) -> int:
             for label, wall in best.items():
                 if label == "inprocess":
                     continue
-                speedup = best["inprocess"] / wall
+                # the median of the pairs' ratios: each pair ran one after the other, in the same load
+                speedup = statistics.median(ratios[label])
                 print(f"sweep_{name}_{label}_s={wall:.3f}")
+                print(f"sweep_{name}_{label}_pairs=" + ",".join(f"{x:.2f}" for x in ratios[label]))
                 print(f"sweep_{name}_{label}_speedup={speedup:.2f}")
                 goal = GOALS.get((name, label))
                 if goal is not None and speedup < goal:
