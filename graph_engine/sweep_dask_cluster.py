@@ -14,9 +14,13 @@ allocation-heavy geometry kernels about 2.7 times slower. A value the user set
 (in the environment, or another value in the Dask configuration) is kept. On a
 cluster of your own, start the workers with ``MALLOC_TRIM_THRESHOLD_`` unset
 (``distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null`` in the
-Dask configuration), and with ``HYPARFLOW_THREADS`` set to the threads each
-worker has (``1`` for single-threaded workers): the kernel runs its chunked
-passes on that many threads.
+Dask configuration). The plugin runs the kernel's chunked passes on one thread
+in every worker process whose environment does not say otherwise
+(``HYPARFLOW_THREADS=1`` while the plugin is registered): the workers are the
+sweep's parallelism, as on the local cluster and the process pool. Left to the
+CPUs, each worker started a thread per CPU for each chunked pass, two workers of
+one thread each on two CPUs ran four, and the heavy sweep on such a cluster
+took 1.6 to 1.8 times as long.
 """
 from __future__ import annotations
 
@@ -48,16 +52,36 @@ _QUIET = {
 }
 
 
+_HOLDERS: set[str] = set()
+"""The plugins (by key) in this worker process that set ``HYPARFLOW_THREADS`` there, while they are registered."""
+
+
 class WarmGraph(WorkerPlugin):
-    """Load a sweep's graph on each worker as it joins: imports and loading once per worker, not per task."""
+    """Load a sweep's graph on each worker as it joins: imports and loading once per worker, not per task.
+
+    While it is registered the kernel's chunked passes run on one thread in
+    the worker process, unless ``HYPARFLOW_THREADS`` was set there otherwise
+    (then it is left as it is).
+    """
 
     idempotent = True
 
     def __init__(self, job: Job):
         self.job = job
+        self.key = job.key
 
     def setup(self, worker) -> None:
+        if _THREADS not in os.environ or _HOLDERS:
+            if _THREADS not in os.environ:
+                os.environ[_THREADS] = "1"
+            _HOLDERS.add(self.key)
         remember(self.job)
+
+    def teardown(self, worker) -> None:
+        if self.key in _HOLDERS:
+            _HOLDERS.discard(self.key)
+            if not _HOLDERS:
+                os.environ.pop(_THREADS, None)
 
 
 def local_cluster(workers: int) -> LocalCluster:

@@ -350,6 +350,56 @@ def test_a_small_sweep_on_a_tcp_cluster_does_not_import_distributed(tmp_path):
     assert len(read_csv(tmp_path / "sweep.csv")) == 3
 
 
+def test_dask_sweep_plugin_runs_the_kernel_on_one_thread_per_worker(monkeypatch):
+    """On a cluster of one's own the sweep's plugin sets HYPARFLOW_THREADS=1 where workers have none, then unsets it.
+
+    Left to the CPUs, each single-threaded worker ran every chunked pass on a
+    thread per CPU (two workers on two CPUs: four threads). A value the worker's
+    environment has is kept.
+    """
+    pytest.importorskip("distributed")
+    import dask
+    from distributed import LocalCluster
+
+    from graph_engine import sweep_dask_cluster
+
+    monkeypatch.delenv("HYPARFLOW_THREADS", raising=False)  # the workers inherit this environment
+    for var in dask.config.get("distributed.nanny.pre-spawn-environ"):  # Dask's Nanny sets them here: put back
+        had = os.environ.get(var)
+        monkeypatch.setenv(var, "")  # recorded: put back (or unset) after the test
+        if had is None:
+            monkeypatch.delenv(var)
+        else:
+            monkeypatch.setenv(var, had)
+    job = sweep_worker.Job(WORK, extra_nodes=tuple(EXTRA))
+    varies = ["x=0:3:4"]
+    local = sw.sweep(WORK, varies, extra_nodes=EXTRA)
+
+    def threads():
+        return __import__("os").environ.get("HYPARFLOW_THREADS")
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      host="127.0.0.1") as cluster, \
+            sweep_dask_cluster.Client(cluster, set_as_default=False) as client:
+        assert set(client.run(threads).values()) == {None}
+        client.register_plugin(sweep_dask_cluster.WarmGraph(job), name="hyparflow-sweep-test")
+        assert set(client.run(threads).values()) == {"1"}  # one thread in each worker process
+        client.register_plugin(sweep_dask_cluster.WarmGraph(sweep_worker.Job(WORK + " ", extra_nodes=tuple(EXTRA))),
+                               name="hyparflow-sweep-other")  # a second sweep on the same workers
+        client.unregister_worker_plugin("hyparflow-sweep-test")
+        assert set(client.run(threads).values()) == {"1"}  # still held by the other sweep
+        client.unregister_worker_plugin("hyparflow-sweep-other")
+        assert set(client.run(threads).values()) == {None}  # unset with the last one
+        rows = sw.sweep(WORK, varies, scheduler=cluster.scheduler_address, workers_only=True, extra_nodes=EXTRA)
+        assert _values(rows) == _values(local)
+        assert set(client.run(threads).values()) == {None}  # put back when the sweep ends
+        client.run(lambda: __import__("os").environ.__setitem__("HYPARFLOW_THREADS", "3"))
+        client.register_plugin(sweep_dask_cluster.WarmGraph(job), name="hyparflow-sweep-test")
+        assert set(client.run(threads).values()) == {"3"}  # the worker's own value is kept
+        client.unregister_worker_plugin("hyparflow-sweep-test")
+        assert set(client.run(threads).values()) == {"3"}
+
+
 def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
     pytest.importorskip("distributed")
     from graph_engine import sweep_dask, sweep_dask_cluster
