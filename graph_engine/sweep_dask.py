@@ -116,14 +116,15 @@ class DaskBackend:
         interval = sys.getswitchinterval()
         sys.setswitchinterval(min(interval, _START_SWITCH_INTERVAL))
         try:
-            if self.address is None:
+            if self.address is None:  # the workers start with the plugin: no round trip to register it after
                 self.dd = _cluster_module()
-                self.cluster = self.dd.local_cluster(self.workers)
+                self.cluster = self.dd.local_cluster(self.workers, self.dd.WarmGraph(self.job, self.plugin))
                 self.client = self.dd.Client(self.cluster, set_as_default=False)
-            try:
-                self.client.register_plugin(self.dd.WarmGraph(self.job), name=self.plugin)
-            except Exception as e:  # the tasks report what is wrong on the workers, per variant
-                log.debug("registering the sweep worker plugin failed: %s", e)
+            else:
+                try:
+                    self.client.register_plugin(self.dd.WarmGraph(self.job, self.plugin), name=self.plugin)
+                except Exception as e:  # the tasks report what is wrong on the workers, per variant
+                    log.debug("registering the sweep worker plugin failed: %s", e)
             self._ready.set()
         except Exception as e:
             log.debug("starting the Dask cluster failed", exc_info=True)

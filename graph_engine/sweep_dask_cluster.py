@@ -66,9 +66,10 @@ class WarmGraph(WorkerPlugin):
 
     idempotent = True
 
-    def __init__(self, job: Job):
+    def __init__(self, job: Job, name: str = ""):
         self.job = job
         self.key = job.key
+        self.name = name or f"hyparflow-sweep-{job.key[:16]}"  # the worker's name for it
 
     def setup(self, worker) -> None:
         if _THREADS not in os.environ or _HOLDERS:
@@ -84,9 +85,11 @@ class WarmGraph(WorkerPlugin):
                 os.environ.pop(_THREADS, None)
 
 
-def local_cluster(workers: int) -> LocalCluster:
+def local_cluster(workers: int, plugin: WarmGraph | None = None) -> LocalCluster:
     """A loopback ``LocalCluster`` of ``workers`` single-threaded processes with glibc's own malloc tuning.
 
+    Each worker process starts with ``plugin`` set up (the sweep's graph
+    loaded) before it joins the scheduler, replacements of dead workers too.
     Dask's Nanny also copies its pre-spawn variables into this process's
     environment; they are put back as they were.
     """
@@ -105,7 +108,8 @@ def local_cluster(workers: int) -> LocalCluster:
                                 host="127.0.0.1", silence_logs=logging.CRITICAL,  # variant errors are rows
                                 # its HTTP server (health, metrics) on a free loopback port, not 8787,
                                 # which another cluster may hold (a warning on the terminal)
-                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                **({} if plugin is None else {"plugins": {plugin}}))
     finally:
         _restore(saved)
 

@@ -412,9 +412,13 @@ def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
             with sweep_dask_cluster.Client(self, set_as_default=False) as client:
                 env = client.run(lambda: __import__("os").environ.get("MALLOC_TRIM_THRESHOLD_"))
                 ticks = client.run(lambda: __import__("dask").config.get("distributed.admin.tick.interval"))
+                plugins = client.run(lambda dask_worker: sorted(dask_worker.plugins))
             started.append((len(self.scheduler_info["workers"]), sorted(set(env.values()), key=str),
                             sys.getswitchinterval()))  # short while it starts: the variants here hold the GIL
             started.append(sorted(set(ticks.values())))  # the workers' event loops wake up seldom
+            # the workers joined with the sweep's graph loaded: nothing to register after the start
+            started.append([len(names) - len([p for p in names if not p.startswith("hyparflow-sweep-")])
+                            for names in plugins.values()])
 
     monkeypatch.setattr(sweep_dask_cluster, "LocalCluster", Spy)
     before = os.environ.get("MALLOC_TRIM_THRESHOLD_")
@@ -431,7 +435,8 @@ def test_dask_local_cluster_equals_in_process(tmp_path, monkeypatch):
                           extra_nodes=EXTRA, out_dir=tmp_path)
     assert not [w for w in caught if "already in use" in str(w.message)]
     assert started == [(2, [None], sweep_dask._START_SWITCH_INTERVAL),  # a worker per variant, not 8; glibc's malloc
-                       [sweep_dask_cluster._QUIET["distributed.admin.tick.interval"]]]
+                       [sweep_dask_cluster._QUIET["distributed.admin.tick.interval"]],
+                       [1, 1]]  # the sweep's plugin on each worker as it joined
     assert sys.getswitchinterval() == interval  # put back once the workers are ready
     assert os.environ.get("MALLOC_TRIM_THRESHOLD_") == before  # nothing leaked into this process
     assert _values(remote) == _values(local) and [r["state"] for r in local] == ["ok", "error"]
