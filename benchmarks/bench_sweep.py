@@ -10,9 +10,12 @@ output recorded, no exports:
 - ``heavy``: the same graph at u_count = v_count = 49 (about 60 ms of CPU a
   variant) x 128 values of alpha: the parallel schedulers must pay off.
 
-Each sweep runs in-process, on 2 worker processes and on a local Dask cluster of
-2 workers, one after the other in this one run, each a fresh command (its start,
-imports and the cluster's start and stop included), timed until it exits, as a
+Each sweep runs on 2 worker processes, on a local Dask cluster of 2 workers and on
+an existing one, each a fresh command (its start, imports and the cluster's start
+and stop included) right after an in-process command, its pair: a speed-up is the
+median over the rounds of in-process time / its time within each pair, so that one
+command is compared with a reference run in the same seconds (every run and every
+pair's ratio is printed). Each is timed until it exits, as a
 prompt comes back (its output goes to files: a pipe would also wait for the
 processes that inherited it, such as the fork server finishing its interpreter). For the heavy sweep two
 references are measured too: two in-process commands at once, on half of the
@@ -29,7 +32,9 @@ machine lowers the speed-ups.
 
 Run:  .venv/bin/python benchmarks/bench_sweep.py [--heavy-variants 256] [--heavy-size 129] [--repeat 3]
       [--heavy-repeat 1] [--no-dask] [--no-forced]
-Prints ``sweep_<name>_<scheduler>_s=X`` and ``sweep_<name>_<scheduler>_speedup=Y`` (in-process time / X), and
+Prints ``sweep_<name>_<scheduler>_s=X`` (the best time), ``sweep_<name>_<scheduler>_pairs=...`` (in-process time /
+its time, each pair) and ``sweep_<name>_<scheduler>_speedup=Y`` (their median; the halves and dask_floor against the
+median in-process time), and
 from each command's own account (``--stats``) ``sweep_<name>_overhead_fraction_<scheduler>=F`` — 1 - the CPU
 seconds of the evaluations / (workers x wall): the share of the workers' time that went to anything but
 evaluating (start-up, loading, sending, the table, other programs) — and

@@ -18,9 +18,8 @@ Dask configuration). The plugin runs the kernel's chunked passes on one thread
 in every worker process whose environment does not say otherwise
 (``HYPARFLOW_THREADS=1`` while the plugin is registered): the workers are the
 sweep's parallelism, as on the local cluster and the process pool. Left to the
-CPUs, each worker started a thread per CPU for each chunked pass, two workers of
-one thread each on two CPUs ran four, and the heavy sweep on such a cluster
-took 1.6 to 1.8 times as long.
+CPUs, each worker would start a thread per CPU for each chunked pass: two
+workers of one thread each on two CPUs would run four.
 """
 from __future__ import annotations
 
