@@ -56,9 +56,11 @@ Lines (``name=value``, then the figures behind it and the load average):
 * ``picture_17_s``: the seconds of the shipped ``examples/thomsen.json``'s
   ``export.image`` node in a fresh ``hyparflow run`` (17 x 17 at 1200 x 900,
   the run's first picture: VTK's import, the off-screen EGL context, the
-  render at 1.5 times the size, the filter down and the PNG all included), beside
-  ``python_start_s``, the same interpreter starting and importing numpy.
-  Goal <= 0.6 s.  ``picture_17_second_s``: the same node in the second of two
+  render at 1.5 times the size, the filter down and the PNG all included): the
+  median of three fresh runs (each printed; not sampled for memory), beside
+  ``python_start_s``, the same interpreter starting and importing numpy after
+  each (its median; on this kind of machine the same command's seconds drift
+  by a third from one run to the next).  Goal <= 0.6 s.  ``picture_17_second_s``: the same node in the second of two
   runs of the graph in one process (``graph_engine.cli.main`` called twice, as
   a sweep's variants run in one process): the picture once VTK is imported and
   the thread's render window (its EGL context, Mesa's driver, the compiled
@@ -99,6 +101,7 @@ import gc
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -458,12 +461,24 @@ print(json.dumps(marks))
 """
 
 
-def bench_picture(tmp: Path) -> None:
-    res, report = run_graph(FLAGSHIP, tmp / "p17")
-    start = measured_run([sys.executable, "-c", "import numpy"])
-    s = report["nodes"]["picture"]["time"]
-    print(f"picture_17_s={s:.3f} python_start_s={start['wall']:.3f} run_wall_s={res['wall']:.2f} goal<=0.6 "
-          f"{'met' if s <= 0.6 else 'MISSED'} {load()}", flush=True)
+def bench_picture(tmp: Path, runs: int = 3) -> None:
+    seconds, starts, walls = [], [], []
+    for i in range(runs):  # fresh runs, each beside a fresh interpreter's start: the machine's speed drifts
+        # run as the user runs it: not under measured_run, whose memory sampler (smaps_rollup every 50 ms) made
+        # the picture 0.1-0.2 s slower (four pairs: 0.684/0.549, 0.629/0.536, 0.715/0.465, 0.612/0.562)
+        t = time.perf_counter()
+        p = subprocess.run([hyparflow(), "run", str(FLAGSHIP), "--out", str(tmp / f"p17-{i}"), "--json"],
+                           capture_output=True, text=True, check=True)
+        walls.append(time.perf_counter() - t)
+        seconds.append(json.loads(p.stdout)["nodes"]["picture"]["time"])
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import numpy"], check=True)
+        starts.append(time.perf_counter() - t)
+    s = statistics.median(seconds)
+    print(f"picture_17_s={s:.3f} (median of {runs} runs: {', '.join(f'{x:.3f}' for x in seconds)}) "
+          f"python_start_s={statistics.median(starts):.3f} ({', '.join(f'{x:.3f}' for x in starts)}) "
+          f"run_wall_s={statistics.median(walls):.2f} goal<=0.6 {'met' if s <= 0.6 else 'MISSED'} {load()}",
+          flush=True)
     first, second = json.loads(measured_run([sys.executable, "-c", _RUNS, str(FLAGSHIP), str(tmp / "p17a"),
                                              str(tmp / "p17b")])["stdout"])
     print(f"picture_17_second_s={second:.3f} first_in_that_process_s={first:.3f} second_vs_first={second / first:.2f} "
