@@ -30,8 +30,8 @@ default), no waiting for idle CPUs; the median time of a variant (in its
 worker) and the load average are printed with each figure — other work on the
 machine lowers the speed-ups.
 
-Run:  .venv/bin/python benchmarks/bench_sweep.py [--heavy-variants 256] [--heavy-size 129] [--repeat 3]
-      [--heavy-repeat 1] [--no-dask] [--no-forced]
+Run:  .venv/bin/python benchmarks/bench_sweep.py [--heavy-variants 256] [--heavy-size 129] [--repeat 5]
+      [--heavy-repeat 3] [--no-dask] [--no-forced]
 Prints ``sweep_<name>_<scheduler>_s=X`` (the best time), ``sweep_<name>_<scheduler>_pairs=...`` (in-process time /
 its time, each pair) and ``sweep_<name>_<scheduler>_speedup=Y`` (their median; the halves and dask_floor against the
 median in-process time), and
@@ -301,10 +301,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--heavy-variants", type=int, default=128)
     ap.add_argument("--heavy-size", type=int, default=49, help="u_count = v_count of the heavy sweep")
-    ap.add_argument("--repeat", type=int, default=3, help="rounds of thomsen64: each command runs once a "
+    ap.add_argument("--repeat", type=int, default=5, help="rounds of thomsen64: each command runs once a "
                     "round, right after an in-process command (its pair); the median of the pairs' ratios is its "
                     "speed-up")
-    ap.add_argument("--heavy-repeat", type=int, default=1, help="rounds of the heavy sweep")
+    ap.add_argument("--heavy-repeat", type=int, default=3, help="rounds of the heavy sweep (its pairs as "
+                    "thomsen64's)")
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--schedulers", default="", help="a comma-separated subset of processes,dask,dask_cluster "
                     "(in-process always runs: it is the reference)")
