@@ -1047,17 +1047,17 @@ class QtViewport(QWidget):
 
         With software OpenGL a prop's first draw costs several times its next ones (its buffers, its
         shader program, the text of a scalar bar: 25-30 ms more for the first frame of a document
-        with every preview on), and the first draw of them all together still costs about twice a
-        frame on an X server (55-90 ms against 25-40 ms for the 2000 x 2000 document with every preview
-        on); drawn apart, each turn costs about a frame and the frame costs what a frame costs.  Off
-        screen the frame follows the props at once (the extra draw made the event loop's waits longer
-        there, not shorter).
+        with every preview on), and the first draw of them all together still costs more than a frame
+        (for the 2000 x 2000 document with every preview on, 15-22 ms of the GUI thread's CPU against
+        10-14 ms for the frame after it); drawn apart, each turn costs about a frame and the frame costs
+        what a frame costs.  Off screen the frame follows the props at once (the extra draw made the
+        event loop's waits longer there, not shorter).
         An on-screen view draws into its back buffer with the swap of buffers off, so that the window
         keeps showing its last frame.  Each draw is finished (``WaitForCompletion``) in its turn: a
         software renderer (Mesa's llvmpipe) otherwise only queues it, until a swap or a read-back
-        rasterizes everything queued since: the whole scene's turn paid for all the props' (for the 2000 x
-        2000 document 70-90 ms of rasterizing CPU in it, 20-70 with each draw finished), and the budget
-        below counted none of it.
+        rasterizes everything queued since: the whole scene's turn paid for all the props' (70-90 ms of
+        rasterizing CPU in it for that document, 20-70 with each draw finished), and the budget below
+        counted none of it.
         Only for frames bringing :data:`_PRIME_FROM` props or more (a selection's outline is drawn with
         its frame).
         """

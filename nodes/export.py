@@ -684,17 +684,17 @@ class ExportImage(Node):
                 raise NodeError(f"input 'field': {field.location} values of {field.name!r} must have shape "
                                 f"{shapes[field.location]} on a {M} x {N} net, got {np.shape(field.values)}")
         from nodes.base import kernel_errors
-        from nodes.render import SSAA_MAX_SIZE, SUPERSAMPLING, render_image
+        from nodes.render import frame_size, render_image
 
         surface = mesh is None and (net is not None or (field is not None and field.location in ("vertex", "face")))
         if surface:
             M, N = _net_arrays(net if net is not None else field.points).shape[:2]
             ctx.check_size(((M - 1) * samples + 1) * ((N - 1) * samples + 1),
                            f"param 'samples': the picture's surface at samples={samples} ({M} x {N} net)")
-        k = SUPERSAMPLING if max(width, height) <= SSAA_MAX_SIZE else 1
-        ctx.check_size(round(k * width) * round(k * height) // PIXELS_PER_POINT,
-                       f"params 'width', 'height': a {width} x {height} picture (drawn at {round(k * width)} x "
-                       f"{round(k * height)}, {PIXELS_PER_POINT} pixels a point)")
+        _, kw, kh = frame_size(width, height)
+        ctx.check_size(kw * kh // PIXELS_PER_POINT,
+                       f"params 'width', 'height': a {width} x {height} picture (drawn at {kw} x {kh}, "
+                       f"{PIXELS_PER_POINT} pixels a point)")
 
         release_memory()  # the picture's buffers join a heap the exports before it may have left in pieces
         with kernel_errors("input 'net': "):

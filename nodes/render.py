@@ -59,6 +59,7 @@ __all__ = [
     "frame_camera",
     "SUPERSAMPLING",
     "LINE_THINNING",
+    "frame_size",
     "KEEP_WINDOW_PIXELS",
     "PIXELS_PER_CELL",
     "render_image",
@@ -601,6 +602,18 @@ picture, 300 MB at twice the size: the window's framebuffers, its context, Mesa'
 A larger one is released after its picture (its render outweighs the window's making), so that a long-lived process
 (the studio, a sweep's workers) does not hold hundreds of MB of idle framebuffers."""
 
+def frame_size(width: int, height: int, anti_aliasing: bool = True) -> tuple[float, int, int]:
+    """(k, k width, k height): the supersampling of a ``width`` x ``height`` picture and the frame it is drawn in.
+
+    >>> frame_size(1200, 900)
+    (1.5, 1800, 1350)
+    >>> frame_size(5000, 100), frame_size(64, 48, anti_aliasing=False)
+    ((1, 5000, 100), (1, 64, 48))
+    """
+    k = SUPERSAMPLING if anti_aliasing and max(width, height) <= SSAA_MAX_SIZE else 1
+    return k, round(k * width), round(k * height)
+
+
 WINDOWS_MADE = 0
 """How many off-screen render windows this process has made (one per thread that draws pictures, more after a large
 picture or a fork)."""
@@ -727,11 +740,10 @@ def render_image(
     if mesh is not None:
         mesh = picture_mesh(mesh, width, height)
     width, height = int(width), int(height)
-    k = SUPERSAMPLING if anti_aliasing and max(width, height) <= SSAA_MAX_SIZE else 1
+    k, kw, kh = frame_size(width, height, anti_aliasing)
     vtk = import_vtk()
     kept = _thread_window()
     window = kept.window
-    kw, kh = round(k * width), round(k * height)
     window.SetSize(kw, kh)
     window.SetDPI(round(72 * k))  # text at k times the resolution, the same size in the picture
     shared: list = []  # the arrays VTK draws from, alive until the renderer leaves the window
