@@ -461,29 +461,34 @@ print(json.dumps(marks))
 """
 
 
+def plain_run(argv: list[str]) -> dict:
+    """Run ``argv`` as the user runs it: its wall seconds and output, no memory sampled.
+
+    The pictures' figures are taken so: :func:`measured_run`'s sampler (``smaps_rollup`` every 50 ms) made the
+    17 x 17 picture 0.1-0.2 s slower (four pairs: 0.684/0.549, 0.629/0.536, 0.715/0.465, 0.612/0.562 s).
+    """
+    t = time.perf_counter()
+    p = subprocess.run(argv, capture_output=True, text=True, check=True)
+    return {"wall": time.perf_counter() - t, "stdout": p.stdout}
+
+
 def bench_picture(tmp: Path, runs: int = 3) -> None:
     seconds, starts, walls = [], [], []
     for i in range(runs):  # fresh runs, each beside a fresh interpreter's start: the machine's speed drifts
-        # run as the user runs it: not under measured_run, whose memory sampler (smaps_rollup every 50 ms) made
-        # the picture 0.1-0.2 s slower (four pairs: 0.684/0.549, 0.629/0.536, 0.715/0.465, 0.612/0.562)
-        t = time.perf_counter()
-        p = subprocess.run([hyparflow(), "run", str(FLAGSHIP), "--out", str(tmp / f"p17-{i}"), "--json"],
-                           capture_output=True, text=True, check=True)
-        walls.append(time.perf_counter() - t)
-        seconds.append(json.loads(p.stdout)["nodes"]["picture"]["time"])
-        t = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import numpy"], check=True)
-        starts.append(time.perf_counter() - t)
+        res = plain_run([hyparflow(), "run", str(FLAGSHIP), "--out", str(tmp / f"p17-{i}"), "--json"])
+        walls.append(res["wall"])
+        seconds.append(json.loads(res["stdout"])["nodes"]["picture"]["time"])
+        starts.append(plain_run([sys.executable, "-c", "import numpy"])["wall"])
     s = statistics.median(seconds)
     print(f"picture_17_s={s:.3f} (median of {runs} runs: {', '.join(f'{x:.3f}' for x in seconds)}) "
           f"python_start_s={statistics.median(starts):.3f} ({', '.join(f'{x:.3f}' for x in starts)}) "
           f"run_wall_s={statistics.median(walls):.2f} goal<=0.6 {'met' if s <= 0.6 else 'MISSED'} {load()}",
           flush=True)
-    first, second = json.loads(measured_run([sys.executable, "-c", _RUNS, str(FLAGSHIP), str(tmp / "p17a"),
-                                             str(tmp / "p17b")])["stdout"])
+    first, second = json.loads(plain_run([sys.executable, "-c", _RUNS, str(FLAGSHIP), str(tmp / "p17a"),
+                                          str(tmp / "p17b")])["stdout"])
     print(f"picture_17_second_s={second:.3f} first_in_that_process_s={first:.3f} second_vs_first={second / first:.2f} "
           f"{load()}", flush=True)
-    parts = json.loads(measured_run([sys.executable, "-c", _PARTS])["stdout"])
+    parts = json.loads(plain_run([sys.executable, "-c", _PARTS])["stdout"])
     print("picture_17_parts " + " ".join(f"{k}={v:.3f}" for k, v in parts.items()) + f" {load()}", flush=True)
 
 
