@@ -30,7 +30,7 @@ from pathlib import Path
 
 from .node import NodeError
 
-__all__ = ["AtomicWriteError", "atomic_write", "remove_stale_temps", "FolderLocked", "lock_folder"]
+__all__ = ["AtomicWriteError", "atomic_write", "remove_stale_temps", "FolderLocked", "lock_folder", "pid_alive"]
 
 _TEMP = re.compile(r"\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{8}\.tmp(?P<suffix>\..*)?\Z")
 _LEGACY = re.compile(r"\..+\.[0-9a-z_]{8}\.tmp(\..*)?\Z")  # earlier releases: no pid in the name
@@ -99,7 +99,12 @@ def atomic_write(target: Path, write: Callable[[Path], None], *, what: str = "pa
     return target
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this id runs (someone else's too); False for ids that name no process.
+
+    >>> pid_alive(os.getpid()), pid_alive(0), pid_alive(-1)
+    (True, False, False)
+    """
     if pid <= 0:
         return False
     try:
@@ -108,6 +113,8 @@ def _alive(pid: int) -> bool:
         return False
     except PermissionError:
         return True  # someone else's live process
+    except OSError:
+        return False
     return True
 
 
@@ -130,7 +137,7 @@ def remove_stale_temps(folder: Path) -> list[Path]:
             p = Path(root) / name
             m = _TEMP.match(name)
             if m is not None:
-                stale = not _alive(int(m.group("pid")))
+                stale = not pid_alive(int(m.group("pid")))
             elif _LEGACY.match(name):
                 try:
                     stale = now - p.lstat().st_mtime > _LEGACY_AGE

@@ -30,6 +30,8 @@ from pathlib import Path
 
 from PySide6.QtCore import QObject, QSettings, QStandardPaths, QTimer, Signal
 
+from graph_engine.atomic import atomic_write, pid_alive, remove_stale_temps
+
 __all__ = ["RecentFiles", "Autosaver", "Recovery", "SessionLock", "recovery_dir", "find_recoveries",
            "new_session_id", "AUTOSAVE_INTERVAL_MS"]
 
@@ -56,32 +58,10 @@ def new_session_id() -> str:
     return f"{os.getpid()}-{int(time.time() * 1000)}-{secrets.token_hex(4)}"
 
 
-def _atomic_write(path: Path, text: str) -> None:
+def _write_text(path: Path, text: str) -> None:
+    """``text`` into ``path`` through a temporary file renamed over it (:func:`graph_engine.atomic.atomic_write`)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(3)}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def _pid_alive(pid: int) -> bool:
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    except OSError:
-        return False
-    return True
+    atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8", newline="\n"), what="autosave")
 
 
 class SessionLock:
@@ -220,18 +200,20 @@ def _unclaimed(lock_path: Path, pid: int) -> bool:
     # written by a studio without session locks (a name with its pid only): another process with that
     # pid may be anything, so only a pid that is not running proves it gone -- and our own pid never
     # names a file of ours (this session's names carry its start time and a random part)
-    return pid == os.getpid() or not _pid_alive(pid)
+    return pid == os.getpid() or not pid_alive(pid)
 
 
 def find_recoveries(directory: Path | None = None, *, own_session: str | None = None) -> list[Recovery]:
     """Recovery files of studio sessions that are gone, newest first (``own_session`` is never listed).
 
-    Lock files of ended sessions that never wrote a recovery file are removed on the way.
+    Lock files of ended sessions that never wrote a recovery file, and the temporary files of autosaves
+    that a dead studio left half-written, are removed on the way.
     """
     directory = Path(directory) if directory is not None else recovery_dir()
     found = []
     if not directory.is_dir():
         return found
+    remove_stale_temps(directory)
     for info_path in directory.glob(f"{_PREFIX}*.info.json"):
         session = _session_of(info_path)
         if session == own_session:
@@ -306,10 +288,10 @@ class Autosaver(QObject):
             if not self.lock.acquire():  # pragma: no cover - a session name is never shared
                 raise OSError(f"{self.lock.path} is locked by another process")
             text, source = self.snapshot()
-            _atomic_write(self.path, text)
+            _write_text(self.path, text)
             info = {"pid": os.getpid(), "session": self.session, "started_at": self.started_at,
                     "source": None if source is None else str(source), "saved_at": time.time()}
-            _atomic_write(self.info_path, json.dumps(info, indent=2) + "\n")
+            _write_text(self.info_path, json.dumps(info, indent=2) + "\n")
         except Exception as exc:  # never let autosave take the app down; report it
             self.last_error = f"autosave failed: {exc}"
             return False

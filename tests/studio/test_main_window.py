@@ -131,6 +131,36 @@ def test_autosave_writes_a_recovery_file_and_a_crash_is_offered_back(make_window
     assert not list(rec_dir.glob("autosave-4242-2-dead*"))
 
 
+def test_autosave_is_written_atomically_and_half_written_leftovers_of_dead_studios_go(make_window, tmp_path,
+                                                                                       monkeypatch, qtbot):
+    rec_dir = tmp_path / "recovery"
+    w = make_window(recovery_directory=rec_dir)
+    _small_graph(w)
+    assert w.autosaver.autosave(force=True)
+    before = w.autosaver.path.read_text(encoding="utf-8")
+    assert not [p.name for p in rec_dir.iterdir() if ".tmp" in p.name]   # no temporary file stays
+    # a rename that fails leaves the last recovery file whole and says why
+    w.scene.edit_param("scale1", "factor", 9.0)
+
+    def no_rename(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    with monkeypatch.context() as m:
+        m.setattr(os, "replace", no_rename)
+        assert not w.autosaver.autosave(force=True)
+    assert "No space left on device" in w.autosaver.last_error
+    assert w.autosaver.path.read_text(encoding="utf-8") == before
+    assert not [p.name for p in rec_dir.iterdir() if ".tmp" in p.name]
+    # a studio killed while writing leaves its temporary file: the next look for recoveries removes it,
+    # not one that a live studio is writing
+    dead = rec_dir / f".autosave-4242-1-dead.{2**22 + 7}-0123abcd.tmp.json"
+    live = rec_dir / f".autosave-{w.autosaver.session}.{os.getpid()}-0123abcd.tmp.json"
+    for p in (dead, live):
+        p.write_text("{", encoding="utf-8")
+    assert find_recoveries(rec_dir, own_session=w.autosaver.session) == []
+    assert not dead.exists() and live.exists()
+
+
 def test_a_restarted_studio_with_the_same_pid_is_offered_the_crashed_work(make_window, tmp_path, monkeypatch,
                                                                           qtbot):
     """In a container the studio restarts as the same pid: the crashed session's file is not taken for its
