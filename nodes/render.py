@@ -115,28 +115,109 @@ def import_vtk():
     field does not load it (VTK's text, FreeType, comes with its OpenGL module anyway).
     """
     global _VTK
-    if _VTK is None:
-        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-        import types
+    if _VTK is not None:
+        return _VTK
+    with _IMPORT_LOCK:
+        if _VTK is None:
+            os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+            import types
 
-        from vtkmodules import (
-            vtkCommonCore,
-            vtkCommonDataModel,
-            vtkRenderingCore,
-            vtkRenderingOpenGL2,  # the OpenGL render window and mappers
-        )
-        from vtkmodules.util import numpy_support
+            with _quick_vtk_imports():
+                from vtkmodules import (
+                    vtkCommonCore,
+                    vtkCommonDataModel,
+                    vtkRenderingCore,
+                    vtkRenderingOpenGL2,  # the OpenGL render window and mappers
+                )
+                from vtkmodules.util import numpy_support
 
-        ns = types.SimpleNamespace(numpy_support=numpy_support)
-        for mod in (vtkCommonCore, vtkCommonDataModel, vtkRenderingCore, vtkRenderingOpenGL2):
-            for name in dir(mod):
-                if name.startswith("vtk"):
-                    setattr(ns, name, getattr(mod, name))
-        _VTK = ns
+                ns = types.SimpleNamespace(numpy_support=numpy_support)
+                for mod in (vtkCommonCore, vtkCommonDataModel, vtkRenderingCore, vtkRenderingOpenGL2):
+                    for name in dir(mod):
+                        if name.startswith("vtk"):
+                            setattr(ns, name, getattr(mod, name))
+            _VTK = ns
     return _VTK
 
 
 _VTK = None
+_IMPORT_LOCK = threading.Lock()  # one import at a time: the lookup below is swapped in and back by one thread
+
+
+class _quick_vtk_imports:
+    """While VTK's modules are imported: its library lookup from one listing of its folder, and no cyclic GC.
+
+    ``vtkmodules`` finds each compiled module (the four asked for bring fifteen more) by globbing its folder, about
+    550 files, once for each of its library suffixes and resolving every match: 1.5 ms a module, 25-30 ms of the
+    picture's 130-160 ms import.  :func:`_listed_lib_path` gives the same answer from one ``os.listdir`` of the
+    folder.  The modules' initialisation makes thousands of type objects, none of them garbage, and sets off the
+    cyclic collector about a hundred times (once over the whole heap): 20 ms of a fresh process's import.  Both are
+    put back as they were afterwards (the lookup only if it is still VTK's, the collector only if it was on), so any
+    later ``vtkmodules`` import (pyvista's, the studio's) goes through VTK's own code.
+    """
+
+    def __enter__(self):
+        import gc
+
+        self._gc = gc.isenabled()
+        gc.disable()
+        self._vtkmodules = self._find = None
+        try:
+            import vtkmodules
+        except ImportError:
+            return self  # the import below raises it where it is expected
+        find = getattr(vtkmodules, "find_lib_path", None)
+        exts = getattr(vtkmodules, "LIB_EXTS", None)
+        if callable(find) and isinstance(exts, list):
+            self._vtkmodules, self._find = vtkmodules, find
+            vtkmodules.find_lib_path = _listed_lib_path(tuple(exts))
+        return self
+
+    def __exit__(self, *exc):
+        import gc
+
+        if self._vtkmodules is not None and getattr(self._vtkmodules, "find_lib_path", None) is not self._find:
+            self._vtkmodules.find_lib_path = self._find
+        if self._gc:
+            gc.enable()
+        return False
+
+
+def _listed_lib_path(exts: tuple[str, ...]):
+    """``vtkmodules.find_lib_path`` (its ``glob(name + "[.-]*")`` over each folder, the first match by suffix order
+    that resolves to a file with that suffix) from one listing of each folder.
+
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> for n in ("vtkIOXML.so", "vtkIOXML.pyi", "vtkIOXMLParser.so", "vtkCommonCore-9.so"):
+    ...     _ = (d / n).write_text("")
+    >>> find = _listed_lib_path((".pyd", ".so"))
+    >>> [pathlib.Path(find([str(d)], m)).name for m in ("vtkIOXML", "vtkIOXMLParser", "vtkCommonCore")]
+    ['vtkIOXML.so', 'vtkIOXMLParser.so', 'vtkCommonCore-9.so']
+    >>> find([str(d)], "vtkIO") is None
+    True
+    """
+    from pathlib import Path
+
+    listings: dict[str, list[str]] = {}
+
+    def find_lib_path(paths, vtk_module_name):
+        for ext in exts:
+            for base in paths:
+                if base not in listings:
+                    try:
+                        listings[base] = sorted(os.listdir(base))
+                    except OSError:
+                        listings[base] = []
+                n = len(vtk_module_name)
+                for name in listings[base]:
+                    if len(name) > n and name.startswith(vtk_module_name) and name[n] in ".-":
+                        resolved = Path(base, name).resolve()
+                        if resolved.is_file() and ext in resolved.suffixes:
+                            return str(resolved)
+        return None
+
+    return find_lib_path
 
 
 def import_pyvista():
@@ -681,12 +762,34 @@ def _new_window(vtk):
     """
     if os.environ.get("VTK_DEFAULT_OPENGL_WINDOW") == "vtkEGLRenderWindow" and hasattr(vtk, "vtkEGLRenderWindow"):
         window = _set_up(vtk.vtkEGLRenderWindow())
+        window.SetSize(*_EGL_SURFACE)  # its own surface: neither drawn in nor read (see _size_frame)
         with _EGL_LOCK:
             window.Initialize()
         if window.GetInitialized():
             return window, False
         del window
     return _set_up(vtk.vtkRenderWindow()), True
+
+
+_EGL_SURFACE = (16, 16)
+"""The size of an EGL window's own (pbuffer) surface."""
+
+
+def _size_frame(vtk, window, width: int, height: int) -> None:
+    """Give ``window`` the frame size ``width`` x ``height``; an EGL window's own surface stays as it was made.
+
+    VTK draws an off-screen picture in framebuffers of its own (a render and a display framebuffer, five buffers of
+    the window's size) and reads it back from them; the EGL window's own surface (a pbuffer, colour and depth) is
+    neither drawn in nor read.  Its ``SetSize`` would make that surface afresh at the frame's size (two more buffers,
+    17 MB for the 1200 x 900 picture, allocated and cleared by Mesa as it is made current: 6-10 ms of a first
+    picture); the size is set as ``vtkOpenGLRenderWindow`` sets it instead (VTK's wrapping calls a class's own
+    method when it is called through the class), which sizes VTK's framebuffers alike.  The pixels are the same to
+    the bit (``tests/test_render_pictures.py``).
+    """
+    if window.IsA("vtkEGLRenderWindow"):
+        vtk.vtkOpenGLRenderWindow.SetSize(window, width, height)
+    else:
+        window.SetSize(width, height)
 
 
 def _thread_window() -> _Window:
@@ -744,7 +847,7 @@ def render_image(
     vtk = import_vtk()
     kept = _thread_window()
     window = kept.window
-    window.SetSize(kw, kh)
+    _size_frame(vtk, window, kw, kh)
     window.SetDPI(round(72 * k))  # text at k times the resolution, the same size in the picture
     shared: list = []  # the arrays VTK draws from, alive until the renderer leaves the window
     renderer = vtk.vtkRenderer()

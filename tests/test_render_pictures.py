@@ -278,3 +278,85 @@ class _Uninitialized:
 
     def GetInitialized(self):
         return False
+
+
+# ------------------------------------------------------------------ the first picture's fixed costs
+
+
+def test_vtk_is_imported_with_one_listing_of_its_folder_and_no_cyclic_collection():
+    """A fresh process's import of VTK's modules: no cyclic collection runs during it (VTK's thousands of new type
+    objects set it off about a hundred times), the modules are found by the listing lookup, which answers as VTK's
+    glob does for every module VTK lists (and for names it does not have), and afterwards VTK's own lookup and the
+    collector are back as they were (left off if it was off)."""
+    import subprocess
+    import sys
+
+    script = """if True:
+        import gc, sys
+        from nodes import render
+        import vtkmodules
+        vtks = vtkmodules.find_lib_path
+        runs, found = [], []
+        gc.callbacks.append(lambda phase, info: phase == "start" and runs.append(info["generation"]))
+        listed = render._listed_lib_path(tuple(vtkmodules.LIB_EXTS))
+        render._listed_lib_path = lambda exts: lambda p, n: found.append(n) or listed(p, n)
+        if sys.argv[1] == "off":
+            gc.disable()
+        render.import_vtk()
+        after = (vtkmodules.find_lib_path is vtks, gc.isenabled())
+        gc.callbacks.clear()
+        names = list(vtkmodules.__all__) + ["vtkNoSuchModule", "vtkIO", "vtkCommon"]
+        path = list(vtkmodules.__path__)
+        same = all(listed(path, n) == vtks(path, n) for n in names)
+        print(len(runs), len(found) >= 4, "vtkRenderingOpenGL2" in found, after, same,
+              sum(listed(path, n) is not None for n in names) > 20)
+    """
+    for gc_state, enabled in (("on", True), ("off", False)):
+        res = subprocess.run([sys.executable, "-c", script, gc_state], capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stderr
+        assert res.stdout.split() == ["0", "True", "True", "(True,", f"{enabled})", "True", "True"], res.stdout
+
+
+def test_an_egl_window_keeps_its_small_surface_and_draws_the_same_picture(monkeypatch):
+    """The EGL window's own surface (a pbuffer, never drawn in off-screen) stays the size it was made at while the
+    frame is sized for each picture; the picture is the same to the bit as with the surface made at the frame's size
+    (EGL's own ``SetSize``, the negative control, makes it so)."""
+    import ctypes
+    import threading
+
+    vtk = render.import_vtk()
+    f = lelievre(thomsen_type1(0.6, u_count=9, v_count=9))
+
+    def on_a_thread():  # a window of its own, its surface measured on its thread
+        out = []
+
+        def draw():
+            img = render.render_image(net=f, width=64, height=48)
+            window = render._LOCAL.window.window
+            window.MakeCurrent()
+            try:
+                egl = ctypes.CDLL("libEGL.so.1")
+                egl.eglGetCurrentDisplay.restype = egl.eglGetCurrentSurface.restype = ctypes.c_void_p
+                egl.eglGetCurrentSurface.argtypes = [ctypes.c_int]
+                egl.eglQuerySurface.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                                                ctypes.POINTER(ctypes.c_int)]
+                dpy, surface = egl.eglGetCurrentDisplay(), egl.eglGetCurrentSurface(0x3059)  # EGL_DRAW
+                size = [ctypes.c_int(), ctypes.c_int()]
+                for key, value in zip((0x3057, 0x3056), size):  # EGL_WIDTH, EGL_HEIGHT
+                    egl.eglQuerySurface(dpy, surface, key, ctypes.byref(value))
+            finally:
+                window.ReleaseCurrent()
+            out.append((img, (size[0].value, size[1].value), tuple(window.GetSize()), window.GetClassName()))
+
+        worker = threading.Thread(target=draw)
+        worker.start()
+        worker.join()
+        return out[0]
+
+    kept, surface, frame, name = on_a_thread()
+    assert name == "vtkEGLRenderWindow" and frame == (96, 72) and surface == render._EGL_SURFACE
+    monkeypatch.setattr(render, "_size_frame", lambda vtk, window, w, h: window.SetSize(w, h))
+    resized, surface, frame, _ = on_a_thread()
+    assert frame == (96, 72) and surface == (96, 72)
+    assert np.array_equal(kept, resized)
+    assert vtk.vtkEGLRenderWindow  # the window VTK was asked for
