@@ -67,12 +67,16 @@ Lines (``name=value``, then the figures behind it and the load average):
   shaders) is made, beside the first run's in that process and their ratio.
   ``picture_17_parts``: where a fresh process's first picture of the same
   net and mesh goes (``render_image`` and the PNG writer called directly):
-  ``import_s`` (VTK's modules), ``render_s`` (the render window and its EGL
-  context, the scene, the first render at 1.5 times the size and its read-back),
-  ``filter_s`` (the filter down), ``png_s``; ``render_cpu_s``: the CPU seconds of
-  the process's threads (Mesa's rasterizer threads included) during ``render_s``
-  (the filter's seconds taken off), which a busy machine stretches less than
-  the wall seconds.
+  ``import_s`` (VTK's modules), ``window_s`` (the thread's render window and
+  its EGL context: Mesa's driver loaded), ``render_s`` (the scene, the first
+  render at 1.5 times the size, its framebuffers made, and the read-back),
+  ``filter_s`` (the filter down, Pillow's import included), ``png_s``;
+  ``render_cpu_s``: the CPU seconds of the process's threads (Mesa's
+  rasterizer threads included) during ``render_s``, which a busy machine
+  stretches less than the wall seconds; ``page_faults``: the minor page
+  faults of each part, memory touched for the first time (about 2.5 us each
+  on this kind of machine: the five framebuffers of the frame's size that VTK
+  makes and Mesa clears as it makes them are three quarters of ``render``'s).
 * ``flagship_257_s``, ``flagship_257_rss_gib`` (``--flagship``, takes about a
   minute or more): the shipped ``examples/thomsen.json`` through the
   ``hyparflow`` console script in a subprocess with ``--set u_count=257
@@ -431,33 +435,38 @@ print(json.dumps(seconds))
 
 
 _PARTS = r"""
-import io, json, time
+import io, json, resource, time
 from nodes import render
 from nodes.geometry import bilinear_mesh, lelievre, thomsen_type1
 from nodes.types import Mesh
 from nodes.writers import write_png
 f = lelievre(thomsen_type1(0.6, u_count=17, v_count=17))  # the flagship's net and its mesh (k = 8)
 mesh = Mesh(*bilinear_mesh(f, 8), grid_shape=(129, 129))
-marks = {}
-t = time.perf_counter()
+marks, faults = {}, {}
+minflt = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+t, m = time.perf_counter(), minflt()
 render.import_vtk()
-marks["import_s"] = time.perf_counter() - t
-down = render._downsample
-def timed(*args):
-    t = time.perf_counter()
-    try:
-        return down(*args)
-    finally:
-        marks["filter_s"] = time.perf_counter() - t
-render._downsample = timed
-t, c = time.perf_counter(), time.process_time()
+marks["import_s"], faults["import"] = time.perf_counter() - t, minflt() - m
+def timed(name, fn):
+    def call(*args):
+        t, m = time.perf_counter(), minflt()
+        try:
+            return fn(*args)
+        finally:
+            marks[name + "_s"], faults[name] = time.perf_counter() - t, minflt() - m
+    return call
+render._downsample = timed("filter", render._downsample)
+render._thread_window = timed("window", render._thread_window)
+t, c, m = time.perf_counter(), time.process_time(), minflt()
 image = render.render_image(mesh=mesh, net=f, width=1200, height=900)
-marks["render_s"] = time.perf_counter() - t - marks.get("filter_s", 0.0)
-marks["render_cpu_s"] = time.process_time() - c - marks.get("filter_s", 0.0)
-t = time.perf_counter()
+taken = marks["filter_s"] + marks["window_s"]
+marks["render_s"] = time.perf_counter() - t - taken
+marks["render_cpu_s"] = time.process_time() - c - taken
+faults["render"] = minflt() - m - faults["filter"] - faults["window"]
+t, m = time.perf_counter(), minflt()
 write_png(io.BytesIO(), image)
-marks["png_s"] = time.perf_counter() - t
-print(json.dumps(marks))
+marks["png_s"], faults["png"] = time.perf_counter() - t, minflt() - m
+print(json.dumps([marks, faults]))
 """
 
 
@@ -488,8 +497,9 @@ def bench_picture(tmp: Path, runs: int = 3) -> None:
                                           str(tmp / "p17b")])["stdout"])
     print(f"picture_17_second_s={second:.3f} first_in_that_process_s={first:.3f} second_vs_first={second / first:.2f} "
           f"{load()}", flush=True)
-    parts = json.loads(plain_run([sys.executable, "-c", _PARTS])["stdout"])
-    print("picture_17_parts " + " ".join(f"{k}={v:.3f}" for k, v in parts.items()) + f" {load()}", flush=True)
+    parts, faults = json.loads(plain_run([sys.executable, "-c", _PARTS])["stdout"])
+    print("picture_17_parts " + " ".join(f"{k}={v:.3f}" for k, v in parts.items()) + " page_faults "
+          + " ".join(f"{k}={v}" for k, v in faults.items()) + f" {load()}", flush=True)
 
 
 def bench_flagship_257(tmp: Path) -> None:
