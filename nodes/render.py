@@ -152,8 +152,8 @@ class _quick_vtk_imports:
     picture's 130-160 ms import.  :func:`_listed_lib_path` gives the same answer from one ``os.listdir`` of the
     folder.  The modules' initialisation makes thousands of type objects, none of them garbage, and sets off the
     cyclic collector about a hundred times (once over the whole heap): 20 ms of a fresh process's import.  Both are
-    put back as they were afterwards (the lookup only if it is still VTK's, the collector only if it was on), so any
-    later ``vtkmodules`` import (pyvista's, the studio's) goes through VTK's own code.
+    put back afterwards (VTK's lookup unless something else replaced the listing's meanwhile, the collector only if
+    it was on), so any later ``vtkmodules`` import (pyvista's, the studio's) goes through VTK's own code.
     """
 
     def __enter__(self):
@@ -161,7 +161,7 @@ class _quick_vtk_imports:
 
         self._gc = gc.isenabled()
         gc.disable()
-        self._vtkmodules = self._find = None
+        self._vtkmodules = self._find = self._listed = None
         try:
             import vtkmodules
         except ImportError:
@@ -170,13 +170,13 @@ class _quick_vtk_imports:
         exts = getattr(vtkmodules, "LIB_EXTS", None)
         if callable(find) and isinstance(exts, list):
             self._vtkmodules, self._find = vtkmodules, find
-            vtkmodules.find_lib_path = _listed_lib_path(tuple(exts))
+            self._listed = vtkmodules.find_lib_path = _listed_lib_path(tuple(exts))
         return self
 
     def __exit__(self, *exc):
         import gc
 
-        if self._vtkmodules is not None and getattr(self._vtkmodules, "find_lib_path", None) is not self._find:
+        if self._vtkmodules is not None and getattr(self._vtkmodules, "find_lib_path", None) is self._listed:
             self._vtkmodules.find_lib_path = self._find
         if self._gc:
             gc.enable()

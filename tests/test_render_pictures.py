@@ -319,10 +319,12 @@ def test_vtk_is_imported_with_one_listing_of_its_folder_and_no_cyclic_collection
 
 def test_an_egl_window_keeps_its_small_surface_and_draws_the_same_picture(monkeypatch):
     """The EGL window's own surface (a pbuffer, never drawn in off-screen) stays the size it was made at while the
-    frame is sized for each picture; the picture is the same to the bit as with the surface made at the frame's size
-    (EGL's own ``SetSize``, the negative control, makes it so)."""
+    frame is sized for each picture; the pictures (one with a field and its scalar bar) are the same to the bit as
+    with the surface made at the frame's size (EGL's own ``SetSize``, the negative control, makes it so)."""
     import ctypes
     import threading
+
+    from nodes.types import Field
 
     vtk = render.import_vtk()
     f = lelievre(thomsen_type1(0.6, u_count=9, v_count=9))
@@ -331,7 +333,8 @@ def test_an_egl_window_keeps_its_small_surface_and_draws_the_same_picture(monkey
         out = []
 
         def draw():
-            img = render.render_image(net=f, width=64, height=48)
+            bar = render.render_image(field=Field(f, f[..., 2], "vertex", "z", "m"), net=f, width=160, height=120)
+            img = np.concatenate([render.render_image(net=f, width=64, height=48).ravel(), bar.ravel()])
             window = render._LOCAL.window.window
             window.MakeCurrent()
             try:
