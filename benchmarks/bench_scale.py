@@ -60,7 +60,9 @@ Lines (``name=value``, then the figures behind it and the load average):
   median of three fresh runs (each printed; not sampled for memory), beside
   ``python_start_s``, the same interpreter starting and importing numpy after
   each (its median; on this kind of machine the same command's seconds drift
-  by a third from one run to the next).  Goal <= 0.6 s.  ``picture_17_second_s``: the same node in the second of two
+  by a third from one run to the next), and ``bytecode_cached`` (whether the
+  project's modules run from cached bytecode, see :func:`bytecode_note`).
+  Goal <= 0.6 s.  ``picture_17_second_s``: the same node in the second of two
   runs of the graph in one process (``graph_engine.cli.main`` called twice, as
   a sweep's variants run in one process): the picture once VTK is imported and
   the thread's render window (its EGL context, Mesa's driver, the compiled
@@ -470,6 +472,19 @@ print(json.dumps([marks, faults]))
 """
 
 
+def bytecode_note() -> str:
+    """Whether the project's modules run from cached bytecode: with ``PYTHONDONTWRITEBYTECODE`` set and no
+    ``__pycache__``, every fresh run compiles them again (about 0.2 s of the graph's loading, and ``nodes.render``'s
+    10-15 ms inside the picture node), which a comparison of two trees must give both or neither."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("nodes.render")
+    if spec is None or spec.origin is None:
+        return "bytecode_cached=unknown"
+    cached = os.path.exists(importlib.util.cache_from_source(spec.origin))
+    return "bytecode_cached=yes" if cached else "bytecode_cached=NO (python -m compileall nodes graph_engine)"
+
+
 def plain_run(argv: list[str]) -> dict:
     """Run ``argv`` as the user runs it: its wall seconds and output, no memory sampled.
 
@@ -491,8 +506,8 @@ def bench_picture(tmp: Path, runs: int = 3) -> None:
     s = statistics.median(seconds)
     print(f"picture_17_s={s:.3f} (median of {runs} runs: {', '.join(f'{x:.3f}' for x in seconds)}) "
           f"python_start_s={statistics.median(starts):.3f} ({', '.join(f'{x:.3f}' for x in starts)}) "
-          f"run_wall_s={statistics.median(walls):.2f} goal<=0.6 {'met' if s <= 0.6 else 'MISSED'} {load()}",
-          flush=True)
+          f"run_wall_s={statistics.median(walls):.2f} goal<=0.6 {'met' if s <= 0.6 else 'MISSED'} {load()} "
+          f"{bytecode_note()}", flush=True)
     first, second = json.loads(plain_run([sys.executable, "-c", _RUNS, str(FLAGSHIP), str(tmp / "p17a"),
                                           str(tmp / "p17b")])["stdout"])
     print(f"picture_17_second_s={second:.3f} first_in_that_process_s={first:.3f} second_vs_first={second / first:.2f} "

@@ -141,7 +141,7 @@ def import_vtk():
 
 
 _VTK = None
-_IMPORT_LOCK = threading.Lock()  # one import at a time: the lookup below is swapped in and back by one thread
+_IMPORT_LOCK = threading.RLock()  # one import at a time: the lookup below is swapped in and back by one thread
 
 
 class _quick_vtk_imports:
