@@ -221,10 +221,17 @@ def _listed_lib_path(exts: tuple[str, ...]):
 
 
 def import_pyvista():
-    """Import pyvista (its readers: ``import.mesh``), EGL unless the environment chose otherwise; pictures do not."""
-    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    import pyvista
+    """Import pyvista (its readers: ``import.mesh``), EGL unless the environment chose otherwise; pictures do not.
 
+    Its first import goes as VTK's for a picture does (:class:`_quick_vtk_imports`): 0.26-0.28 -> 0.22-0.24 s.
+    """
+    import sys
+
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    if "pyvista" in sys.modules:
+        return sys.modules["pyvista"]
+    with _IMPORT_LOCK, _quick_vtk_imports():
+        import pyvista
     return pyvista
 
 

@@ -315,6 +315,12 @@ def test_vtk_is_imported_with_one_listing_of_its_folder_and_no_cyclic_collection
         res = subprocess.run([sys.executable, "-c", script, gc_state], capture_output=True, text=True, timeout=120)
         assert res.returncode == 0, res.stderr
         assert res.stdout.split() == ["0", "True", "True", "(True,", f"{enabled})", "True", "True"], res.stdout
+    # pyvista (import.mesh's readers) is imported so too, and leaves VTK's lookup and the collector as they were
+    script = script.replace("render.import_vtk()", "render.import_pyvista()").replace(
+        '"vtkRenderingOpenGL2" in found', '"pyvista" in sys.modules')
+    res = subprocess.run([sys.executable, "-c", script, "on"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["0", "True", "True", "(True,", "True)", "True", "True"], res.stdout
 
 
 def test_an_egl_window_keeps_its_small_surface_and_draws_the_same_picture(monkeypatch):
