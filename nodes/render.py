@@ -169,8 +169,18 @@ class _quick_vtk_imports:
         find = getattr(vtkmodules, "find_lib_path", None)
         exts = getattr(vtkmodules, "LIB_EXTS", None)
         if callable(find) and isinstance(exts, list):
+            listed = _listed_lib_path(tuple(exts))
+
+            def lookup(*args, **kwargs):  # VTK's own lookup for any call it does not make today
+                if len(args) == 2 and not kwargs:
+                    try:
+                        return listed(*args)
+                    except Exception:
+                        pass
+                return find(*args, **kwargs)
+
             self._vtkmodules, self._find = vtkmodules, find
-            self._listed = vtkmodules.find_lib_path = _listed_lib_path(tuple(exts))
+            self._listed = vtkmodules.find_lib_path = lookup
         return self
 
     def __exit__(self, *exc):

@@ -369,3 +369,27 @@ def test_an_egl_window_keeps_its_small_surface_and_draws_the_same_picture(monkey
     assert frame == (96, 72) and surface == (96, 72)
     assert np.array_equal(kept, resized)
     assert vtk.vtkEGLRenderWindow  # the window VTK was asked for
+
+
+def test_the_listing_lookup_hands_any_other_call_to_vtks_own(monkeypatch):
+    """A call the listing does not expect (another signature, or one it cannot answer) goes to VTK's own lookup,
+    and VTK's lookup is back afterwards."""
+    import sys
+    import types
+
+    calls = []
+
+    def vtks(*args, **kwargs):
+        calls.append((args, kwargs))
+        return "vtk's answer"
+
+    fake = types.SimpleNamespace(find_lib_path=vtks, LIB_EXTS=[".pyd", ".so"])
+    monkeypatch.setitem(sys.modules, "vtkmodules", fake)
+    with render._quick_vtk_imports():
+        lookup = fake.find_lib_path
+        assert lookup is not vtks
+        assert lookup(["/no/such/folder"], "vtkCommonCore") is None and not calls   # the listing answered
+        assert lookup(["/x"], "vtkCommonCore", "extra") == "vtk's answer"
+        assert lookup(None, "vtkCommonCore") == "vtk's answer"                        # the listing failed
+    assert fake.find_lib_path is vtks
+    assert [c[0][-1] for c in calls] == ["extra", "vtkCommonCore"]
