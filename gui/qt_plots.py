@@ -220,7 +220,8 @@ class QtPlots(QWidget):
         self._defer_timer = QTimer(self)
         self._defer_timer.setSingleShot(True)
         self._defer_timer.setInterval(BUSY_DEFER_MS)
-        self._defer_timer.timeout.connect(self._apply_timer.start)
+        self._defer_timer.timeout.connect(self._on_overdue)
+        self._overdue = False                 # the curves waited BUSY_DEFER_MS: shown even while busy
 
     # ------------------------------------------------------------------ busy spells
     def set_busy(self, busy: bool) -> None:
@@ -229,20 +230,35 @@ class QtPlots(QWidget):
 
         pyqtgraph paints in Python: next to a worker thread building previews it gets the interpreter
         half the time, and every node's curves would repaint the plot; at the end, the plot is painted
-        once for all of them, alone.
+        once for all of them, alone. Curves still waiting when the studio is busy again (a vertex
+        drag's next step) wait for that spell's end too: their paint would share the CPUs and the
+        interpreter with the fit the user waits for (at most :data:`BUSY_DEFER_MS` from then on).
         """
         self.busy = bool(busy)
-        if not self.busy and self._pending:
-            self._defer_timer.stop()
-            self._apply_timer.start()
-
-    def _apply_pending(self) -> None:
         if not self._pending:
             return
+        if not self.busy:
+            self._defer_timer.stop()
+            self._apply_timer.start()
+        elif not self._overdue and not self._defer_timer.isActive():
+            self._defer_timer.start()
+
+    def _on_overdue(self) -> None:
+        self._overdue = True
+        self._apply_timer.start()
+
+    def _apply_pending(self) -> None:
+        """Show the waiting curves of one node (the next turn shows the next), unless the studio is busy again."""
+        if self._pending and (not self.busy or self._overdue):
+            self._apply_one()
+        if self._pending and (not self.busy or self._overdue):
+            self._apply_timer.start()
+
+    def _apply_one(self) -> None:
         node_id = next(iter(self._pending))
         self._show_curves_now(node_id, self._pending.pop(node_id))
-        if self._pending:
-            self._apply_timer.start()
+        if not self._pending:
+            self._overdue = False
 
     # ------------------------------------------------------------------ nodes
     def show_values(self, node_id: str, values: dict) -> None:
@@ -271,7 +287,8 @@ class QtPlots(QWidget):
     def flush(self) -> None:
         """Apply the curves waiting for the end of a busy spell now."""
         while self._pending:
-            self._apply_pending()
+            self._apply_one()
+        self._defer_timer.stop()
 
     def _show_curves_now(self, node_id: str, curves: list) -> None:
         """Each curve that a node had before (the same plot, legend entry and colour) gets its new points in
@@ -376,6 +393,8 @@ class QtPlots(QWidget):
     def remove_node(self, node_id: str, *, frame: bool = True) -> None:
         """Remove a node's curves (no error if it has none); the plots that follow their curves frame the rest."""
         self._pending.pop(node_id, None)
+        if not self._pending:
+            self._overdue = False
         removed = self._items.pop(node_id, [])
         for plot, item in removed:
             self.plots[plot].removeItem(item)
