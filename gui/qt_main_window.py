@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +64,9 @@ log = logging.getLogger(__name__)
 
 #: the least default width of the palette / inspector column (px)
 SIDE_DOCK_WIDTH = 300
+#: a node changed and not evaluated again for this long, while the studio evaluates, greys out as stale:
+#: a short evaluation (a slider's or a drag's step) shows no transient state at all
+STALE_DELAY_MS = 250
 
 FILE_FILTER = "hyparflow graphs (*.json);;All files (*)"
 _LAYOUT_VERSION = "1"
@@ -276,9 +281,9 @@ class QtMainWindow(QMainWindow):
         self._eval_timer.timeout.connect(self.evaluate)
         self._stale_timer = QTimer(self)
         self._stale_timer.setSingleShot(True)
-        self._stale_timer.setInterval(250)
+        self._stale_timer.setInterval(STALE_DELAY_MS)
         self._stale_timer.timeout.connect(self._mark_pending_stale)
-        self._stale_pending: set[str] = set()
+        self._stale_pending: dict[str, float] = {}   # node -> when it changed (not evaluated since)
         self._final_states: dict | None = None   # a finished evaluation's states, shown with its previews
         self._final_timer = QTimer(self)
         self._final_timer.setSingleShot(True)
@@ -840,15 +845,30 @@ class QtMainWindow(QMainWindow):
             if n in self.graph:
                 cone.add(n)
                 cone |= self.graph.downstream(n)
-        self._stale_pending |= cone
-        if not self._stale_timer.isActive():
-            self._stale_timer.start()
+        now = time.monotonic()
+        for n in cone:
+            self._stale_pending.setdefault(n, now)   # (the first change since its last state counts)
+        if cone and not self._stale_timer.isActive():
+            self._stale_timer.start(STALE_DELAY_MS)
         self.schedule_evaluation()
 
     def _mark_pending_stale(self) -> None:
-        if self.evaluation.busy:
-            self.scene.mark_stale(self._stale_pending)
-        self._stale_pending = set()
+        """Grey out the nodes changed :data:`STALE_DELAY_MS` ago or more and not evaluated since, while the
+        studio evaluates (Grasshopper shows a node's pending state only once it lasts); the others are
+        looked at again when they are as old."""
+        if not self.evaluation.busy:
+            self._stale_pending.clear()
+            return
+        now = time.monotonic()
+        due = [n for n, t in self._stale_pending.items() if now - t >= STALE_DELAY_MS / 1000 - 0.002]
+        for n in due:
+            del self._stale_pending[n]
+        if due:
+            self.scene.mark_stale(due)
+        if self._stale_pending:
+            oldest = min(self._stale_pending.values())
+            left = STALE_DELAY_MS / 1000 - (now - oldest)
+            self._stale_timer.start(max(1, int(math.ceil(1000 * left))))
 
     def _on_node_removed(self, node_id: str) -> None:
         self._drop_preview(node_id)
@@ -862,7 +882,7 @@ class QtMainWindow(QMainWindow):
             self._graph_changed([node_id])
 
     def _on_node_state(self, node_id: str, state) -> None:
-        self._stale_pending.discard(node_id)
+        self._stale_pending.pop(node_id, None)
         if state is not None and state.status in ("ok", "warning") and node_id in self.graph:
             # its preview is built while the rest evaluates (the frame waits for the whole evaluation)
             self._update_previews([node_id])

@@ -155,6 +155,57 @@ def test_downstream_nodes_grey_out_while_a_slow_evaluation_catches_up(make_windo
     assert s.node_items[after].state.status == "ok"
 
 
+def test_a_node_greys_out_only_once_its_change_has_waited_the_stale_delay(make_window, qtbot):
+    """Grasshopper's way: a node changed while the studio evaluates shows ``stale`` only when it has waited
+    STALE_DELAY_MS since its own change, not when an older change's delay ends."""
+    from gui.qt_main_window import STALE_DELAY_MS
+
+    w = make_window()
+    s = w.scene
+    num = s.add_node("demo.number", (0, 0))
+    slow = s.add_node("test.slow", (250, 0))
+    after = s.add_node("demo.scale", (500, 0))
+    num2 = s.add_node("demo.number", (0, 250))
+    after2 = s.add_node("demo.scale", (250, 250))
+    s.edit_param(slow, "seconds", 0.02)
+    s.link(f"{num}.value", f"{slow}.x")
+    s.link(f"{slow}.value", f"{after}.x")
+    s.link(f"{num2}.value", f"{after2}.x")
+    assert w.wait_for_evaluation()
+    s.edit_param(slow, "seconds", 1.2)               # a long evaluation: ``after`` waits for it
+    qtbot.wait(STALE_DELAY_MS // 3)
+    s.edit_param(num2, "value", 3.0)                 # evaluated once it ends: ``after2`` waits too, from now
+    qtbot.waitUntil(lambda: s.node_items[after].state.status == "stale", timeout=STALE_DELAY_MS + 1000)
+    assert s.node_items[after2].state.status == "ok"         # its own delay has not passed yet
+    qtbot.waitUntil(lambda: s.node_items[after2].state.status == "stale", timeout=STALE_DELAY_MS + 1000)
+    assert w.wait_for_evaluation()
+    assert {s.node_items[n].state.status for n in (num, slow, after, num2, after2)} == {"ok"}
+
+
+def test_a_stream_of_short_evaluations_shows_no_stale_state(make_window, qtbot):
+    """Edits a few tens of milliseconds apart, each evaluated at once (a slider, a drag): the downstream
+    nodes never flash ``stale`` between two of their states."""
+    w = make_window()
+    s = w.scene
+    num = s.add_node("demo.number", (0, 0))
+    slow = s.add_node("test.slow", (250, 0))
+    after = s.add_node("demo.scale", (500, 0))
+    s.edit_param(slow, "seconds", 0.04)
+    s.link(f"{num}.value", f"{slow}.x")
+    s.link(f"{slow}.value", f"{after}.x")
+    assert w.wait_for_evaluation()
+    shown = []
+    for n in (slow, after):
+        item = s.node_items[n]
+        set_state = item.set_state
+        item.set_state = lambda state, set_state=set_state, n=n: (shown.append((n, state.status)), set_state(state))
+    for k in range(12):                               # ~0.7 s of edits, each evaluated in ~45 ms
+        s.edit_param(num, "value", float(k))
+        qtbot.wait(60)
+    assert w.wait_for_evaluation()
+    assert shown and all(status == "ok" for _, status in shown), shown
+
+
 def _body_colour(scene, item):
     """The colour drawn at an empty spot of a node's body (right end of its footer)."""
     from PySide6.QtCore import QPointF, QRectF
