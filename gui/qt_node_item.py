@@ -225,6 +225,7 @@ class QtNodeItem(QGraphicsObject):
             QGraphicsItem.ItemIsMovable
             | QGraphicsItem.ItemIsSelectable
             | QGraphicsItem.ItemSendsGeometryChanges
+            | QGraphicsItem.ItemUsesExtendedStyleOption   # paint() is told what is exposed (a footer: only it)
         )
         self.setAcceptHoverEvents(True)
         self.setZValue(1)
@@ -412,7 +413,11 @@ class QtNodeItem(QGraphicsObject):
         if before is None or before[0] != status:
             self.update()
         elif before[1] != self._footer_text(status):
-            self.update(QRectF(0, self.height - FOOTER_H - 3, self.width, FOOTER_H + 3))
+            self.update(self.footer_rect())
+
+    def footer_rect(self) -> QRectF:
+        """What a new time or message repaints: the footer's text, below the last row and its inline editor."""
+        return QRectF(0, self.height - FOOTER_H - 1, self.width, FOOTER_H + 1)
 
     def set_preview_note(self, note: str | None) -> None:
         """Say on the node how its preview differs from its values (decimated, hidden), or nothing."""
@@ -491,6 +496,9 @@ class QtNodeItem(QGraphicsObject):
         return QRectF(0, 0, self.width - 48, TITLE_H)
 
     def paint(self, painter: QPainter, option, widget=None) -> None:
+        """The node, drawn layer by layer; the title bar, the rows and the footer only where they are
+        exposed (``option.exposedRect``): a new time repaints the footer alone, and its paint runs none of
+        the rows' Python (what lies outside the exposed rect is clipped away anyway)."""
         painter.setRenderHint(QPainter.Antialiasing)
         painter.setRenderHint(QPainter.TextAntialiasing)
         body = QRectF(0, 0, self.width, self.height)
@@ -498,6 +506,8 @@ class QtNodeItem(QGraphicsObject):
         if not self._detail:
             self._paint_overview(painter, option, body, status)
             return
+        exposed = option.exposedRect
+        top, bottom = exposed.top() - 1.0, exposed.bottom() + 1.0   # (a pixel for antialiasing)
         # shadow
         painter.setPen(Qt.NoPen)
         painter.setBrush(QColor(0, 0, 0, 70))
@@ -513,11 +523,13 @@ class QtNodeItem(QGraphicsObject):
             painter.setBrush(tint)
             painter.drawRoundedRect(body, RADIUS, RADIUS)
         # title bar
-        color = theme.category_color(self.cls.category) if status != "missing" else QColor(theme.MISSING_TITLE)
-        if status == "stale":
-            color = color.darker(135)
-        painter.setBrush(color)
-        painter.drawPath(self._paths()[0])
+        title = top <= TITLE_H + 2
+        if title:
+            color = theme.category_color(self.cls.category) if status != "missing" else QColor(theme.MISSING_TITLE)
+            if status == "stale":
+                color = color.darker(135)
+            painter.setBrush(color)
+            painter.drawPath(self._paths()[0])
         if status == "missing":  # a type that is not installed: cross-hatched, like a missing plug-in
             painter.setBrush(QBrush(QColor(theme.STATE_COLORS["missing"]).darker(160), Qt.DiagCrossPattern))
             painter.drawRoundedRect(body, RADIUS, RADIUS)
@@ -526,17 +538,22 @@ class QtNodeItem(QGraphicsObject):
             painter.setBrush(QBrush(QColor(160, 50, 50, 90), Qt.BDiagPattern))
             painter.drawRoundedRect(body, RADIUS, RADIUS)
         # title text
-        painter.setPen(QColor("#ffffff"))
-        painter.setFont(_font(9.5, True))
-        painter.drawText(QRectF(9, 0, self.width - 62, TITLE_H), Qt.AlignVCenter | Qt.AlignLeft,
-                         _elided(self.title_text(), 9.5, True, Qt.ElideRight, self.width - 62))
-        self._paint_eye(painter)
-        self._paint_bypass(painter)
-        # rows
+        if title:
+            painter.setPen(QColor("#ffffff"))
+            painter.setFont(_font(9.5, True))
+            painter.drawText(QRectF(9, 0, self.width - 62, TITLE_H), Qt.AlignVCenter | Qt.AlignLeft,
+                             _elided(self.title_text(), 9.5, True, Qt.ElideRight, self.width - 62))
+            self._paint_eye(painter)
+            self._paint_bypass(painter)
+        # rows (those exposed)
         painter.setFont(_font(8.5))
         half = self.width / 2 - 14
-        unbuilt = self._unbuilt_values()
+        unbuilt = None
         for kind, name, yc, shared in self._rows:
+            if yc + ROW_H / 2 <= top or yc - ROW_H / 2 >= bottom:
+                continue
+            if unbuilt is None:
+                unbuilt = self._unbuilt_values()
             rect = QRectF(11, yc - ROW_H / 2, self.width - 22, ROW_H)
             room = half if shared else rect.width()
             if kind == "output":
@@ -567,10 +584,12 @@ class QtNodeItem(QGraphicsObject):
         # footer: state and time
         painter.setFont(_font(7.5))
         state_color = QColor(theme.STATE_COLORS.get(status, theme.TEXT_DIM))
-        painter.setPen(state_color if status != "ok" else QColor(theme.TEXT_DIM))
-        painter.drawText(QRectF(9, self.height - FOOTER_H - 1, self.width - 18, FOOTER_H),
-                         Qt.AlignVCenter | Qt.AlignLeft, self._footer_text(status))
-        if self.preview_note:  # the picture is not the whole value: say so where the eye is looked at
+        footer = bottom >= self.height - FOOTER_H - 1
+        if footer:
+            painter.setPen(state_color if status != "ok" else QColor(theme.TEXT_DIM))
+            painter.drawText(QRectF(9, self.height - FOOTER_H - 1, self.width - 18, FOOTER_H),
+                             Qt.AlignVCenter | Qt.AlignLeft, self._footer_text(status))
+        if footer and self.preview_note:  # the picture is not the whole value: say so where the eye is looked at
             painter.setPen(QColor(theme.PREVIEW_NOTE))
             note = self.preview_note
             tag = "hidden" if "hidden" in note else "decimated" if "drawn" in note else "preview"

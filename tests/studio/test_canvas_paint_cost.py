@@ -2,8 +2,10 @@
 changes), and what it paints still follows the port's state."""
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
-from PySide6.QtCore import QPointF
+from PySide6.QtCore import QPointF, QRectF
 from PySide6.QtGui import QColor, QImage, QPainter
 from PySide6.QtWidgets import QGraphicsEllipseItem
 
@@ -50,3 +52,84 @@ def test_ports_have_no_python_paint_and_show_their_state(make_window):
     assert port.rect().width() == pytest.approx(11.0)
     assert s.unlink(f"{b}.x")
     assert not port.linked and _pixel(w, port).name() == hole.name()
+
+
+def _painted(item, exposed, clip):
+    """``item`` painted into an image with ``exposed`` as its exposed rect, clipped to ``clip`` (item coordinates)."""
+    from PySide6.QtWidgets import QStyleOptionGraphicsItem
+
+    img = QImage(int(item.width) + 20, int(item.height) + 20, QImage.Format_ARGB32_Premultiplied)
+    img.fill(0)
+    painter = QPainter(img)
+    painter.translate(10, 10)
+    painter.setClipRect(clip)
+    option = QStyleOptionGraphicsItem()
+    option.exposedRect = exposed
+    item.paint(painter, option, None)
+    painter.end()
+    return img
+
+
+def _thomsen(w):
+    s = w.scene
+    node = s.add_node("net.thomsen", (0, 0))
+    assert w.wait_for_evaluation()
+    item = s.node_items[node]
+    item.build_editors()
+    w.editor.frame_all()
+    return node, item
+
+
+def test_a_new_time_repaints_the_footer_alone_and_runs_none_of_the_rows(make_window, monkeypatch, qtbot):
+    """What a short evaluation repaints on a node whose state reads the same but for its time: the footer,
+    painted without the title bar's and the rows' Python (every row is an elided text, a pen, a draw)."""
+    import gui.qt_node_item as qni
+
+    painted = []
+    paint = qni.QtNodeItem.paint       # (patched before the item is made: PySide looks its override up then)
+    monkeypatch.setattr(qni.QtNodeItem, "paint", lambda self, p, o, wd=None: (
+        painted.append(QRectF(o.exposedRect)), paint(self, p, o, wd))[1])
+    w = make_window()
+    node, item = _thomsen(w)
+    assert len(item._rows) >= 5
+    elided = []
+    real = qni._elided
+    monkeypatch.setattr(qni, "_elided", lambda *a: (elided.append(a[0]), real(*a))[1])
+    full = item.boundingRect()
+    _painted(item, full, full)
+    assert len(elided) > len(item._rows)               # a whole paint: the title and every row
+    elided.clear()
+    footer = item.footer_rect()
+    _painted(item, footer, footer)
+    assert elided == []                                # the footer alone: no row, no title
+    # on the canvas: the state of the next evaluation (another time, the same status) repaints the footer
+    qtbot.wait(50)
+    painted.clear()
+    elided.clear()
+    state = item.state
+    before = item._footer_text(item.shown_status())
+    item.set_state(dataclasses.replace(state, time=state.time + 0.0123, cached=False))
+    assert item._footer_text(item.shown_status()) != before
+    qtbot.waitUntil(lambda: bool(painted), timeout=2000)
+    assert all(r.top() > item.height - qni.FOOTER_H - 8 for r in painted), painted
+    assert len(elided) <= 2                            # (the last row's pixel next to the footer, at most)
+
+
+@pytest.mark.parametrize("status", ["ok", "stale", "error"])
+def test_what_a_partial_paint_draws_is_what_the_whole_paint_draws_there(make_window, status):
+    w = make_window()
+    node, item = _thomsen(w)
+    if status == "stale":
+        w.scene.mark_stale([node])
+    elif status == "error":
+        state = item.state
+        item.set_state(dataclasses.replace(state, status="error", messages=["param 'alpha': boom"]))
+    item.setSelected(True)
+    full = item.boundingRect()
+    bands = [item.footer_rect().adjusted(-2, -2, 2, 2),                    # a new time (with the view's margin)
+             QRectF(full.left(), 0, full.width(), 20),                     # the title bar
+             QRectF(full.left(), item._rows[2][2] - 4, full.width(), 9)]   # through a row
+    for band in bands:
+        whole = _painted(item, full, band)
+        part = _painted(item, band, band)
+        assert whole == part, (status, band)
