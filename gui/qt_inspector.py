@@ -85,6 +85,8 @@ class QtInspector(QScrollArea):
         self.reset_buttons: dict[str, QToolButton] = {}
         self._value_labels: dict[str, QLabel] = {}
         self._state_label: QLabel | None = None
+        self._time_label: QLabel | None = None
+        self._messages_label: QLabel | None = None
         self._offs = []
         self._empty()
 
@@ -132,6 +134,8 @@ class QtInspector(QScrollArea):
         self.reset_buttons = {}
         self._value_labels = {}
         self._state_label = None
+        self._time_label = None
+        self._messages_label = None
         self._note_label = None
 
     def show_node(self, node_id: str | None) -> None:
@@ -187,10 +191,27 @@ class QtInspector(QScrollArea):
             d.setObjectName("ParamDoc")
             d.setMinimumWidth(10)
             col.addWidget(d)
+        # the state: its status, then its time in a label of a fixed size (a new time, every evaluation,
+        # lays nothing out again: a word-wrapped label's new text re-lays the whole dock and the window's
+        # docks out), then its messages
+        state_row = QHBoxLayout()
+        state_row.setSpacing(0)
         self._state_label = QLabel()
-        self._state_label.setWordWrap(True)
         self._state_label.setTextFormat(Qt.RichText)
-        col.addWidget(self._state_label)
+        state_row.addWidget(self._state_label)
+        self._time_label = QLabel()
+        self._time_label.setTextFormat(Qt.PlainText)
+        self._time_label.ensurePolished()
+        fm = self._time_label.fontMetrics()
+        self._time_label.setFixedSize(fm.horizontalAdvance(" · 0000000.0 ms") + 4, fm.height() + 2)
+        state_row.addWidget(self._time_label)
+        state_row.addStretch(1)
+        col.addLayout(state_row)
+        self._messages_label = QLabel()
+        self._messages_label.setWordWrap(True)
+        self._messages_label.setTextFormat(Qt.RichText)
+        self._messages_label.setVisible(False)
+        col.addWidget(self._messages_label)
         self._note_label = QLabel()
         self._note_label.setWordWrap(True)
         self._note_label.setStyleSheet(f"color: {theme.PREVIEW_NOTE};")
@@ -297,13 +318,18 @@ class QtInspector(QScrollArea):
         st = self.scene.states.get(self.node_id) if self.scene is not None else None
         if st is None:
             self._state_label.setText(f"<span style='color:{theme.TEXT_DIM}'>not evaluated yet</span>")
+            self._time_label.setText("")
+            msgs = ""
         else:
             item = self.scene.node_items.get(self.node_id)
             status = item.shown_status() if item is not None and item.state is st else st.status
             color = theme.STATE_COLORS.get(status, theme.TEXT)
-            when = "cached" if st.cached else f"{st.time * 1000:.1f} ms"
-            msgs = "".join(f"<br>{html.escape(m)}" for m in st.messages)
-            self._state_label.setText(f"<span style='color:{color}'><b>{status}</b></span> · {when}{msgs}")
+            self._state_label.setText(f"<span style='color:{color}'><b>{status}</b></span>")
+            self._time_label.setText(" · " + ("cached" if st.cached else f"{st.time * 1000:.1f} ms"))
+            msgs = "<br>".join(html.escape(m) for m in st.messages)
+        self._messages_label.setText(msgs)   # (QLabel: the same text again is no change)
+        if self._messages_label.isHidden() == bool(msgs):
+            self._messages_label.setVisible(bool(msgs))
         for name, (lab, o) in self._value_labels.items():
             v = None if values is None else values.get(name)
             text = describe_value(v) if v is not None else "—"
