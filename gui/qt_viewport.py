@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QEvent, QSize, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QActionGroup, QGuiApplication, QImage, QKeySequence, QPixmap
+from PySide6.QtGui import QAction, QActionGroup, QGuiApplication, QImage, QKeySequence, QPainter, QPixmap
 from PySide6.QtWidgets import QFileDialog, QLabel, QMenu, QSizePolicy, QToolBar, QToolButton, QVBoxLayout, QWidget
 
 from gui.render_cost import RenderCost
@@ -206,9 +206,26 @@ class _ImageView(QLabel):
         # the sky behind the scene: the picture is rendered on a transparent background and composed over
         # it here (a gradient drawn by VTK is one more full-view pass in every frame: software OpenGL 3 ms)
         self.setStyleSheet(f"background: {BACKGROUND_CSS};")
+        self._picture: QPixmap | None = None
 
     def sizeHint(self) -> QSize:  # noqa: N802 - Qt API
         return QSize(640, 480)
+
+    def set_picture(self, pix: QPixmap) -> None:
+        """Show a new frame: painted in place (``QLabel.setPixmap`` would ask the window to lay its docks out
+        again, each frame, as a new text does)."""
+        self._picture = pix
+        self.update()
+
+    def pixmap(self) -> QPixmap:  # noqa: D102 - the frame shown (QLabel's, as it would be)
+        return self._picture if self._picture is not None else QPixmap()
+
+    def paintEvent(self, event):  # noqa: N802 - Qt API
+        super().paintEvent(event)   # the sky (the style sheet's background)
+        if self._picture is not None and not self._picture.isNull():
+            painter = QPainter(self)
+            self.style().drawItemPixmap(painter, self.contentsRect(), int(self.alignment().value), self._picture)
+            painter.end()
 
     def resizeEvent(self, event):  # noqa: N802 - Qt API
         super().resizeEvent(event)
@@ -1396,7 +1413,7 @@ class QtViewport(QWidget):
         self._last_image = img
         pix = QPixmap.fromImage(img)
         pix.setDevicePixelRatio(self._view.devicePixelRatioF())
-        self._view.setPixmap(pix)
+        self._view.set_picture(pix)
 
     def _composed(self) -> np.ndarray:
         """The last picture over the background, as the view shows it (H, W, 3) uint8."""

@@ -211,6 +211,42 @@ def test_resize_rerenders_at_the_new_size(viewport, qtbot):
     assert viewport._view.pixmap().width() == viewport.plotter.window_size[0]
 
 
+def test_a_new_frame_is_painted_in_place_and_lays_nothing_out(viewport, qtbot):
+    """Each frame's picture is painted by the view itself: ``QLabel.setPixmap`` asked the window to lay its docks
+    out again, every frame. What the view shows is the picture over the sky, centred."""
+    from PySide6.QtCore import QEvent, QObject
+
+    class Requests(QObject):
+        count = 0
+
+        def eventFilter(self, obj, event):  # noqa: N802
+            if event.type() == QEvent.Type.LayoutRequest:
+                Requests.count += 1
+            return False
+
+    viewport.show_values("surface", {"mesh": mesh_of(lelievre_net(thomsen()).points)})
+    with qtbot.waitSignal(viewport.rendered, timeout=5000):
+        pass
+    qtbot.wait(30)
+    requests = Requests()
+    viewport.installEventFilter(requests)
+    for alpha in (0.5, 0.55, 0.6):
+        with qtbot.waitSignal(viewport.rendered, timeout=5000):
+            viewport.show_values("surface", {"mesh": mesh_of(lelievre_net(thomsen(alpha)).points)})
+        qtbot.wait(20)
+    assert Requests.count == 0
+    view = viewport._view
+    assert view.pixmap().width() == viewport.plotter.window_size[0]
+    shown = view.grab().toImage().convertToFormat(QImage.Format_RGB888)
+    composed = viewport._composed()
+    h, w = composed.shape[:2]
+    assert (shown.width(), shown.height()) == (w, h)
+    bits = shown.constBits()
+    grabbed = np.frombuffer(bits, np.uint8).reshape(h, shown.bytesPerLine())[:, : 3 * w].reshape(h, w, 3)
+    assert differs_from_background(grabbed) > 0.05
+    assert np.abs(grabbed.astype(int) - composed.astype(int)).max() <= 2
+
+
 # ---------------------------------------------------------------------------------------------- plots
 
 @pytest.fixture
