@@ -327,13 +327,22 @@ class QtInspector(QScrollArea):
             self._state_label.setText(f"<span style='color:{color}'><b>{status}</b></span>")
             self._time_label.setText(" · " + ("cached" if st.cached else f"{st.time * 1000:.1f} ms"))
             msgs = "<br>".join(html.escape(m) for m in st.messages)
-        self._messages_label.setText(msgs)   # (QLabel: the same text again is no change)
+        set_steady_text(self._messages_label, msgs)
         if self._messages_label.isHidden() == bool(msgs):
             self._messages_label.setVisible(bool(msgs))
         for name, (lab, o) in self._value_labels.items():
             v = None if values is None else values.get(name)
             text = describe_value(v) if v is not None else "—"
-            lab.setText(f"<span style='color:{o.type.color}'>●</span> {html.escape(o.type.name)} · {html.escape(text)}")
+            set_steady_text(lab, f"<span style='color:{o.type.color}'>●</span> {html.escape(o.type.name)} · "
+                                 f"{html.escape(text)}")
+
+    def resizeEvent(self, event):  # noqa: N802 - Qt API
+        """Another width: the labels held at their size (:func:`set_steady_text`) follow the layout again."""
+        if event.size().width() != event.oldSize().width():
+            for lab in self.findChildren(QLabel):
+                if lab.property(_HELD):
+                    release_steady(lab)
+        super().resizeEvent(event)
 
     # -- edits ---------------------------------------------------------------------------------------------
     def _edit(self, name: str, value, key) -> None:
@@ -371,6 +380,59 @@ class QtInspector(QScrollArea):
         g = self.scene.graph
         p = g.param_spec(self.node_id, name)
         btn.setEnabled(g.node(self.node_id).params.get(name) != p.default)
+
+
+#: a label's property: held at its size by set_steady_text
+_HELD = "hyparflow_steady"
+_scratch: list[QLabel] = []
+
+
+def _fits(label: QLabel, text: str) -> bool:
+    """Whether ``text`` needs ``label``'s size as it is (a word-wrapped label: its height at its width; another:
+    no more than its size), measured on a hidden label of the same kind."""
+    if not _scratch:
+        _scratch.append(QLabel())
+    probe = _scratch[0]
+    if probe.styleSheet() != label.styleSheet():
+        probe.setStyleSheet(label.styleSheet())
+    probe.setFont(label.font())
+    probe.setTextFormat(label.textFormat())
+    probe.setWordWrap(label.wordWrap())
+    probe.setContentsMargins(label.contentsMargins())
+    probe.setText(text)
+    if label.wordWrap():
+        return probe.heightForWidth(label.width()) == label.height()
+    hint = probe.sizeHint()
+    return hint.width() <= label.width() and hint.height() <= label.height()
+
+
+def set_steady_text(label: QLabel, text: str) -> None:
+    """Set a label's text; a new text that fits the label's size as it is lays nothing out again.
+
+    A label's new text asks its layout, and the layouts above it up to the main window's docks,
+    to lay out again (a word-wrapped label: every label of the dock measured again, 2-5 ms), even
+    when it needs the same size: what every evaluation of a slider or a drag does to an output's
+    value. A label whose text keeps its size is held at that size (min = max: Qt then lays nothing
+    out for it); one that needs another size is released first, and the inspector releases them
+    all when its width changes.
+    """
+    if label.text() == text:
+        return
+    if label.isVisible() and label.width() > 0 and label.height() > 0:
+        same = _fits(label, text)
+        if same and not label.property(_HELD):
+            label.setFixedSize(label.size())   # (once: this lays out, the next texts do not)
+            label.setProperty(_HELD, True)
+        elif not same and label.property(_HELD):
+            release_steady(label)
+    label.setText(text)
+
+
+def release_steady(label: QLabel) -> None:
+    """Let a label held by :func:`set_steady_text` follow its layout again."""
+    label.setProperty(_HELD, False)
+    label.setMinimumSize(0, 0)
+    label.setMaximumSize(16777215, 16777215)
 
 
 def _short(value, limit: int = 120) -> str:

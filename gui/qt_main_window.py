@@ -40,7 +40,7 @@ from graph_engine.registry import default_registry
 from . import theme
 from .qt_evaluation import QtEvaluation, collect_on_gui_thread, settle
 from .qt_history import HistoryView
-from .qt_inspector import QtInspector
+from .qt_inspector import QtInspector, set_steady_text
 from .qt_messages import QtMessages
 from .qt_node_editor import QtNodeEditor, QtNodeScene
 from .qt_previews import QtPreviews
@@ -815,7 +815,7 @@ class QtMainWindow(QMainWindow):
             # the evaluation stops at the running node's next check (a node may finish its step first)
             self.cancel_button.setEnabled(False)
             self.cancel_button.setText("Cancelling…")
-            self.eval_label.setText("cancelling…")
+            set_steady_text(self.eval_label, "cancelling…")
             self._show_status("evaluation cancelled", 4000)
 
     def _shown_status(self, node_id: str, state) -> str:
@@ -941,7 +941,7 @@ class QtMainWindow(QMainWindow):
 
     def _show_progress(self) -> None:
         if self.evaluation.busy:
-            self.eval_label.setText("evaluating…")
+            set_steady_text(self.eval_label, "evaluating…")
             self.progress_bar.setVisible(True)
             self.cancel_button.setVisible(True)
 
@@ -990,7 +990,7 @@ class QtMainWindow(QMainWindow):
             bits.append(f"{counts['waiting']} waiting for input")
         if counts["warning"]:
             bits.append(f"{counts['warning']} warning{'s' if counts['warning'] > 1 else ''}")
-        self.eval_label.setText(" · ".join(bits))
+        set_steady_text(self.eval_label, " · ".join(bits))
         self.evaluation_done.emit()
 
     def _values_or_none(self, node_id: str):
