@@ -43,6 +43,7 @@ from __future__ import annotations
 import gc
 import threading
 import time
+import weakref
 from concurrent.futures import wait as wait_futures
 
 from PySide6.QtCore import QCoreApplication, QElapsedTimer, QEventLoop, QObject, Qt, QThread, Signal, Slot
@@ -110,6 +111,7 @@ class QtEvaluation(QObject):
         self.evaluations = 0      # evaluations started (coalescing is visible here)
         self.requests = 0
         self.out_dir = out_dir
+        _EVALUATIONS.add(self)
         self.set_graph(graph)
 
     # -- document ---------------------------------------------------------------------------------
@@ -376,18 +378,20 @@ class _GuiThreadCollector:
         A collection of generation 1 or 2 walks every object in it: while a document opens
         (its node items, the modules its previews import) that is 50-250 ms of a blocked
         GUI thread. So they wait for a tick with fewer allocations than the youngest
-        generation's threshold since the last one (nothing is being built), or until
-        :data:`_OVERDUE` times their threshold has passed; the youngest is collected on every
-        tick it is due, as the automatic collector would.
+        generation's threshold since the last one (nothing is being built) and no evaluation
+        running (the collection holds the interpreter: a slider's or a drag's evaluation would
+        wait 5-15 ms for it), or until :data:`_OVERDUE` times their threshold has passed; the
+        youngest is collected on every tick it is due, as the automatic collector would.
         """
         counts, threshold = gc.get_count(), self._threshold
         if threshold[0] <= 0:
             return
         quiet = counts[0] <= threshold[0]
+        calm = quiet and not evaluating()
         generation = -1 if quiet else 0
-        if counts[1] > threshold[1] and (quiet or counts[1] > _OVERDUE * threshold[1]):
+        if counts[1] > threshold[1] and (calm or counts[1] > _OVERDUE * threshold[1]):
             generation = 1
-            if counts[2] > threshold[2] and (quiet or counts[2] > _OVERDUE * threshold[2]):
+            if counts[2] > threshold[2] and (calm or counts[2] > _OVERDUE * threshold[2]):
                 generation = 2
         if generation < 0:
             return
@@ -397,6 +401,14 @@ class _GuiThreadCollector:
 
 #: a busy process still collects an older generation once this many times its threshold is due
 _OVERDUE = 10
+
+#: every QtEvaluation alive (what the collector asks whether an evaluation runs)
+_EVALUATIONS: weakref.WeakSet[QtEvaluation] = weakref.WeakSet()
+
+
+def evaluating() -> bool:
+    """Whether a studio evaluation is running (on its worker thread) now."""
+    return any(ev._running is not None for ev in list(_EVALUATIONS))
 
 
 _collector = _GuiThreadCollector()
