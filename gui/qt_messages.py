@@ -81,17 +81,31 @@ class QtMessages(QTreeWidget):
         return out
 
     def _rebuild(self) -> None:
-        self.clear()
+        """Show the rows of the states as they are now: nothing changes for the same rows (every evaluation
+        of a slider or a drag reports its nodes again), a message's new text is changed in its row, and
+        only other rows (another node, another state, another count) build the list again."""
         shown = {n: self.status_of(n, st) for n, st in self._states.items()}
+        rows = []
         for node_id, st in sorted(self._states.items(), key=lambda kv: (_ORDER.get(shown[kv[0]], 9), kv[0])):
             status = shown[node_id]
-            messages = st.messages or [status]
-            for m in messages:
-                item = QTreeWidgetItem([self.label_of(node_id), status, m])
-                item.setData(0, Qt.UserRole, node_id)
-                item.setForeground(1, QColor(theme.STATE_COLORS.get(status, theme.TEXT)))
-                item.setToolTip(2, m)
-                self.addTopLevelItem(item)
+            for m in st.messages or [status]:
+                rows.append((node_id, self.label_of(node_id), status, m))
+        items = [self.topLevelItem(i) for i in range(self.topLevelItemCount())]
+        if len(items) == len(rows) and all(item.data(0, Qt.UserRole) == node_id and item.text(0) == label
+                                           and item.text(1) == status
+                                           for item, (node_id, label, status, _m) in zip(items, rows)):
+            for item, (_n, _l, _s, m) in zip(items, rows):
+                if item.text(2) != m:
+                    item.setText(2, m)
+                    item.setToolTip(2, m)
+            return
+        self.clear()
+        for node_id, label, status, m in rows:
+            item = QTreeWidgetItem([label, status, m])
+            item.setData(0, Qt.UserRole, node_id)
+            item.setForeground(1, QColor(theme.STATE_COLORS.get(status, theme.TEXT)))
+            item.setToolTip(2, m)
+            self.addTopLevelItem(item)
 
     def _on_click(self, item, _col=0) -> None:
         node_id = item.data(0, Qt.UserRole)
