@@ -273,6 +273,7 @@ class QtMainWindow(QMainWindow):
                 push=lambda command: self.scene._push(command),
                 budget_of=self.scene_budget, parent=self)
             self.evaluation.finished.connect(lambda _states: self.vertex_drag.refresh())
+            self.vertex_drag.finished.connect(self._on_drag_finished)
 
         self.autosaver = Autosaver(self._autosave_snapshot, recovery_directory, autosave_interval_ms, self)
         self._eval_timer = QTimer(self)
@@ -929,7 +930,7 @@ class QtMainWindow(QMainWindow):
         if self.viewport is not None:
             self.viewport.set_busy(busy or self.previews.busy)
         if self.plots is not None:
-            self.plots.set_busy(busy or self.previews.busy)
+            self.plots.set_busy(busy or self.previews.busy or self._dragging())
         if busy:
             self._progress_timer.start()  # "evaluating…" and the bar show only for an evaluation that lasts
         else:
@@ -1144,9 +1145,19 @@ class QtMainWindow(QMainWindow):
                 log.warning("plots: %s: %s", node_id, exc)
             got["curves"] = preview.token
 
+    def _dragging(self) -> bool:
+        """A vertex of a fit is being dragged in the 3D view: the plots wait for its end (at most
+        BUSY_DEFER_MS at a time), their paint would share the CPUs and the interpreter with the next step's fit."""
+        drag = getattr(self, "vertex_drag", None)
+        return drag is not None and drag.drag is not None
+
+    def _on_drag_finished(self, *_args) -> None:
+        if self.plots is not None:
+            self.plots.set_busy(self.evaluation.busy or self.previews.busy or self._dragging())
+
     def _on_previews_idle(self) -> None:
         if self.plots is not None and not self.evaluation.busy:
-            self.plots.set_busy(False)
+            self.plots.set_busy(self._dragging())
         if self.viewport is not None and not self.evaluation.busy:
             self.viewport.set_busy(False)
             self.viewport.settle()

@@ -285,3 +285,34 @@ def test_the_first_step_of_a_drag_is_one_live_solve(fit_window, monkeypatch):
     wait_eval(w, 60)
     assert computes[-1] == (0, 1) and len(computes) == 3, computes
     assert w.graph.node("fit").params["live_iterations"] == 0
+
+
+def test_the_plots_follow_a_drag_when_it_ends(make_window):
+    """While a vertex is dragged the plots wait (their paint would share the CPUs and the interpreter with the
+    next step's fit), at most BUSY_DEFER_MS at a time; the release shows the last net in them."""
+    from gui.qt_evaluation import process_events_while
+
+    w = make_window(viewport=True, plots=True, size=(1300, 850))
+    assert w.open_file(REPO / "examples" / "fit_roof.json")
+    wait_eval(w, 60)
+    w.scene.select_nodes(["fit"])
+    w.vertex_drag.set_enabled(True)
+    QApplication.processEvents()
+    w.plots._defer_timer.setInterval(60_000)       # (no overdue showing within this test)
+    plotted = lambda: np.array(w.plots.items_for("fit")[0].getData()[0])   # noqa: E731
+    assert w.plots.items_for("fit")
+    before = plotted()
+    vp, view = w.viewport, w.viewport.view_widget
+    x, y = vp.project(np.array(w.evaluation.values("fit")["net"].points)[VERTEX])[0]
+    send(view, "press", x, y)
+    for k in (1, 2):
+        send(view, "move", x, y - 6 * k)
+        assert process_events_while(lambda: w.evaluation.busy or w.previews.busy, 60)
+        QApplication.processEvents()
+        assert w.plots.busy and w.plots.pending     # the step's curves wait for the drag's end
+        assert np.array_equal(plotted(), before, equal_nan=True)
+    send(view, "release", x, y - 12)
+    wait_eval(w, 60)
+    assert not w.plots.busy and not w.plots.pending
+    after = plotted()
+    assert after.shape != before.shape or not np.allclose(after, before, equal_nan=True)
