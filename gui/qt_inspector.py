@@ -10,7 +10,7 @@ from __future__ import annotations
 import html
 
 import numpy as np
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QEvent, Qt
 from PySide6.QtWidgets import (
     QFormLayout,
     QFrame,
@@ -339,10 +339,19 @@ class QtInspector(QScrollArea):
     def resizeEvent(self, event):  # noqa: N802 - Qt API
         """Another width: the labels held at their size (:func:`set_steady_text`) follow the layout again."""
         if event.size().width() != event.oldSize().width():
-            for lab in self.findChildren(QLabel):
-                if lab.property(_HELD):
-                    release_steady(lab)
+            self._release_held()
         super().resizeEvent(event)
+
+    def viewportEvent(self, event):  # noqa: N802 - Qt API
+        # (the view narrows without the dock when its vertical scroll bar comes)
+        if event.type() == QEvent.Type.Resize and event.size().width() != event.oldSize().width():
+            self._release_held()
+        return super().viewportEvent(event)
+
+    def _release_held(self) -> None:
+        for lab in self.findChildren(QLabel):
+            if lab.property(_HELD):
+                release_steady(lab)
 
     # -- edits ---------------------------------------------------------------------------------------------
     def _edit(self, name: str, value, key) -> None:

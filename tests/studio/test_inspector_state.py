@@ -102,6 +102,15 @@ def test_new_output_values_of_the_same_size_lay_nothing_out(make_window, qtbot):
     width = lab.width()
     w.resizeDocks([dock], [dock.width() + 80], Qt.Horizontal)   # ... and follows another width of the dock
     qtbot.waitUntil(lambda: lab.width() > width, timeout=2000)
+    insp.setVerticalScrollBarPolicy(Qt.ScrollBarAlwaysOff)   # the view widens under the dock ...
+    qtbot.wait(20)
+    for value in (0.25, 0.5):                                  # ... a label is held at that width ...
+        insp.refresh_state({"net": value})
+        qtbot.wait(20)
+    assert lab.property("hyparflow_steady")
+    insp.setVerticalScrollBarPolicy(Qt.ScrollBarAsNeeded)    # ... and its vertical scroll bar comes back
+    qtbot.waitUntil(lambda: insp.widget().width() <= insp.viewport().width(), timeout=2000)   # nothing cut off
+    assert lab.mapTo(insp.widget(), lab.rect().topRight()).x() < insp.viewport().width()
 
 
 def test_a_new_time_in_the_status_bar_lays_the_window_out_only_when_it_needs_more_room(make_window, qtbot):
