@@ -10,7 +10,7 @@ from __future__ import annotations
 import html
 
 import numpy as np
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QEvent, Qt
 from PySide6.QtWidgets import (
     QFormLayout,
     QFrame,
@@ -85,6 +85,8 @@ class QtInspector(QScrollArea):
         self.reset_buttons: dict[str, QToolButton] = {}
         self._value_labels: dict[str, QLabel] = {}
         self._state_label: QLabel | None = None
+        self._time_label: QLabel | None = None
+        self._messages_label: QLabel | None = None
         self._offs = []
         self._empty()
 
@@ -132,6 +134,8 @@ class QtInspector(QScrollArea):
         self.reset_buttons = {}
         self._value_labels = {}
         self._state_label = None
+        self._time_label = None
+        self._messages_label = None
         self._note_label = None
 
     def show_node(self, node_id: str | None) -> None:
@@ -187,10 +191,27 @@ class QtInspector(QScrollArea):
             d.setObjectName("ParamDoc")
             d.setMinimumWidth(10)
             col.addWidget(d)
+        # the state: its status, then its time in a label of a fixed size (a new time, every evaluation,
+        # lays nothing out again: a word-wrapped label's new text re-lays the whole dock and the window's
+        # docks out), then its messages
+        state_row = QHBoxLayout()
+        state_row.setSpacing(0)
         self._state_label = QLabel()
-        self._state_label.setWordWrap(True)
         self._state_label.setTextFormat(Qt.RichText)
-        col.addWidget(self._state_label)
+        state_row.addWidget(self._state_label)
+        self._time_label = QLabel()
+        self._time_label.setTextFormat(Qt.PlainText)
+        self._time_label.ensurePolished()
+        fm = self._time_label.fontMetrics()
+        self._time_label.setFixedSize(fm.horizontalAdvance(" · 0000000.0 ms") + 4, fm.height() + 2)
+        state_row.addWidget(self._time_label)
+        state_row.addStretch(1)
+        col.addLayout(state_row)
+        self._messages_label = QLabel()
+        self._messages_label.setWordWrap(True)
+        self._messages_label.setTextFormat(Qt.RichText)
+        self._messages_label.setVisible(False)
+        col.addWidget(self._messages_label)
         self._note_label = QLabel()
         self._note_label.setWordWrap(True)
         self._note_label.setStyleSheet(f"color: {theme.PREVIEW_NOTE};")
@@ -297,17 +318,40 @@ class QtInspector(QScrollArea):
         st = self.scene.states.get(self.node_id) if self.scene is not None else None
         if st is None:
             self._state_label.setText(f"<span style='color:{theme.TEXT_DIM}'>not evaluated yet</span>")
+            self._time_label.setText("")
+            msgs = ""
         else:
             item = self.scene.node_items.get(self.node_id)
             status = item.shown_status() if item is not None and item.state is st else st.status
             color = theme.STATE_COLORS.get(status, theme.TEXT)
-            when = "cached" if st.cached else f"{st.time * 1000:.1f} ms"
-            msgs = "".join(f"<br>{html.escape(m)}" for m in st.messages)
-            self._state_label.setText(f"<span style='color:{color}'><b>{status}</b></span> · {when}{msgs}")
+            self._state_label.setText(f"<span style='color:{color}'><b>{status}</b></span>")
+            self._time_label.setText(" · " + ("cached" if st.cached else f"{st.time * 1000:.1f} ms"))
+            msgs = "<br>".join(html.escape(m) for m in st.messages)
+        set_steady_text(self._messages_label, msgs)
+        if self._messages_label.isHidden() == bool(msgs):
+            self._messages_label.setVisible(bool(msgs))
         for name, (lab, o) in self._value_labels.items():
             v = None if values is None else values.get(name)
             text = describe_value(v) if v is not None else "—"
-            lab.setText(f"<span style='color:{o.type.color}'>●</span> {html.escape(o.type.name)} · {html.escape(text)}")
+            set_steady_text(lab, f"<span style='color:{o.type.color}'>●</span> {html.escape(o.type.name)} · "
+                                 f"{html.escape(text)}")
+
+    def resizeEvent(self, event):  # noqa: N802 - Qt API
+        """Another width: the labels held at their size (:func:`set_steady_text`) follow the layout again."""
+        if event.size().width() != event.oldSize().width():
+            self._release_held()
+        super().resizeEvent(event)
+
+    def viewportEvent(self, event):  # noqa: N802 - Qt API
+        # (the view narrows without the dock when its vertical scroll bar comes)
+        if event.type() == QEvent.Type.Resize and event.size().width() != event.oldSize().width():
+            self._release_held()
+        return super().viewportEvent(event)
+
+    def _release_held(self) -> None:
+        for lab in self.findChildren(QLabel):
+            if lab.property(_HELD):
+                release_steady(lab)
 
     # -- edits ---------------------------------------------------------------------------------------------
     def _edit(self, name: str, value, key) -> None:
@@ -345,6 +389,59 @@ class QtInspector(QScrollArea):
         g = self.scene.graph
         p = g.param_spec(self.node_id, name)
         btn.setEnabled(g.node(self.node_id).params.get(name) != p.default)
+
+
+#: a label's property: held at its size by set_steady_text
+_HELD = "hyparflow_steady"
+_scratch: list[QLabel] = []
+
+
+def _fits(label: QLabel, text: str) -> bool:
+    """Whether ``text`` needs ``label``'s size as it is (a word-wrapped label: its height at its width; another:
+    no more than its size), measured on a hidden label of the same kind."""
+    if not _scratch:
+        _scratch.append(QLabel())
+    probe = _scratch[0]
+    if probe.styleSheet() != label.styleSheet():
+        probe.setStyleSheet(label.styleSheet())
+    probe.setFont(label.font())
+    probe.setTextFormat(label.textFormat())
+    probe.setWordWrap(label.wordWrap())
+    probe.setContentsMargins(label.contentsMargins())
+    probe.setText(text)
+    if label.wordWrap():
+        return probe.heightForWidth(label.width()) == label.height()
+    hint = probe.sizeHint()
+    return hint.width() <= label.width() and hint.height() <= label.height()
+
+
+def set_steady_text(label: QLabel, text: str) -> None:
+    """Set a label's text; a new text that fits the label's size as it is lays nothing out again.
+
+    A label's new text asks its layout, and the layouts above it up to the main window's docks,
+    to lay out again (a word-wrapped label: every label of the dock measured again, 2-5 ms), even
+    when it needs the same size: what every evaluation of a slider or a drag does to an output's
+    value. A label whose text keeps its size is held at that size (min = max: Qt then lays nothing
+    out for it); one that needs another size is released first, and the inspector releases them
+    all when its width changes.
+    """
+    if label.text() == text:
+        return
+    if label.isVisible() and label.width() > 0 and label.height() > 0:
+        same = _fits(label, text)
+        if same and not label.property(_HELD):
+            label.setFixedSize(label.size())   # (once: this lays out, the next texts do not)
+            label.setProperty(_HELD, True)
+        elif not same and label.property(_HELD):
+            release_steady(label)
+    label.setText(text)
+
+
+def release_steady(label: QLabel) -> None:
+    """Let a label held by :func:`set_steady_text` follow its layout again."""
+    label.setProperty(_HELD, False)
+    label.setMinimumSize(0, 0)
+    label.setMaximumSize(16777215, 16777215)
 
 
 def _short(value, limit: int = 120) -> str:

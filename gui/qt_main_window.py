@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +40,7 @@ from graph_engine.registry import default_registry
 from . import theme
 from .qt_evaluation import QtEvaluation, collect_on_gui_thread, settle
 from .qt_history import HistoryView
-from .qt_inspector import QtInspector
+from .qt_inspector import QtInspector, set_steady_text
 from .qt_messages import QtMessages
 from .qt_node_editor import QtNodeEditor, QtNodeScene
 from .qt_previews import QtPreviews
@@ -62,6 +64,9 @@ log = logging.getLogger(__name__)
 
 #: the least default width of the palette / inspector column (px)
 SIDE_DOCK_WIDTH = 300
+#: a node changed and not evaluated again for this long, while the studio evaluates, greys out as stale:
+#: a short evaluation (a slider's or a drag's step) shows no transient state at all
+STALE_DELAY_MS = 250
 
 FILE_FILTER = "hyparflow graphs (*.json);;All files (*)"
 _LAYOUT_VERSION = "1"
@@ -268,6 +273,7 @@ class QtMainWindow(QMainWindow):
                 push=lambda command: self.scene._push(command),
                 budget_of=self.scene_budget, parent=self)
             self.evaluation.finished.connect(lambda _states: self.vertex_drag.refresh())
+            self.vertex_drag.finished.connect(self._on_drag_finished)
 
         self.autosaver = Autosaver(self._autosave_snapshot, recovery_directory, autosave_interval_ms, self)
         self._eval_timer = QTimer(self)
@@ -276,9 +282,9 @@ class QtMainWindow(QMainWindow):
         self._eval_timer.timeout.connect(self.evaluate)
         self._stale_timer = QTimer(self)
         self._stale_timer.setSingleShot(True)
-        self._stale_timer.setInterval(250)
+        self._stale_timer.setInterval(STALE_DELAY_MS)
         self._stale_timer.timeout.connect(self._mark_pending_stale)
-        self._stale_pending: set[str] = set()
+        self._stale_pending: dict[str, float] = {}   # node -> when it changed (not evaluated since)
         self._final_states: dict | None = None   # a finished evaluation's states, shown with its previews
         self._final_timer = QTimer(self)
         self._final_timer.setSingleShot(True)
@@ -810,7 +816,7 @@ class QtMainWindow(QMainWindow):
             # the evaluation stops at the running node's next check (a node may finish its step first)
             self.cancel_button.setEnabled(False)
             self.cancel_button.setText("Cancelling…")
-            self.eval_label.setText("cancelling…")
+            set_steady_text(self.eval_label, "cancelling…")
             self._show_status("evaluation cancelled", 4000)
 
     def _shown_status(self, node_id: str, state) -> str:
@@ -840,15 +846,30 @@ class QtMainWindow(QMainWindow):
             if n in self.graph:
                 cone.add(n)
                 cone |= self.graph.downstream(n)
-        self._stale_pending |= cone
-        if not self._stale_timer.isActive():
-            self._stale_timer.start()
+        now = time.monotonic()
+        for n in cone:
+            self._stale_pending.setdefault(n, now)   # (the first change since its last state counts)
+        if cone and not self._stale_timer.isActive():
+            self._stale_timer.start(STALE_DELAY_MS)
         self.schedule_evaluation()
 
     def _mark_pending_stale(self) -> None:
-        if self.evaluation.busy:
-            self.scene.mark_stale(self._stale_pending)
-        self._stale_pending = set()
+        """Grey out the nodes changed :data:`STALE_DELAY_MS` ago or more and not evaluated since, while the
+        studio evaluates (Grasshopper shows a node's pending state only once it lasts); the others are
+        looked at again when they are as old."""
+        if not self.evaluation.busy:
+            self._stale_pending.clear()
+            return
+        now = time.monotonic()
+        due = [n for n, t in self._stale_pending.items() if now - t >= STALE_DELAY_MS / 1000 - 0.002]
+        for n in due:
+            del self._stale_pending[n]
+        if due:
+            self.scene.mark_stale(due)
+        if self._stale_pending:
+            oldest = min(self._stale_pending.values())
+            left = STALE_DELAY_MS / 1000 - (now - oldest)
+            self._stale_timer.start(max(1, int(math.ceil(1000 * left))))
 
     def _on_node_removed(self, node_id: str) -> None:
         self._drop_preview(node_id)
@@ -862,7 +883,7 @@ class QtMainWindow(QMainWindow):
             self._graph_changed([node_id])
 
     def _on_node_state(self, node_id: str, state) -> None:
-        self._stale_pending.discard(node_id)
+        self._stale_pending.pop(node_id, None)
         if state is not None and state.status in ("ok", "warning") and node_id in self.graph:
             # its preview is built while the rest evaluates (the frame waits for the whole evaluation)
             self._update_previews([node_id])
@@ -909,7 +930,7 @@ class QtMainWindow(QMainWindow):
         if self.viewport is not None:
             self.viewport.set_busy(busy or self.previews.busy)
         if self.plots is not None:
-            self.plots.set_busy(busy or self.previews.busy)
+            self.plots.set_busy(busy or self.previews.busy or self._dragging())
         if busy:
             self._progress_timer.start()  # "evaluating…" and the bar show only for an evaluation that lasts
         else:
@@ -921,7 +942,7 @@ class QtMainWindow(QMainWindow):
 
     def _show_progress(self) -> None:
         if self.evaluation.busy:
-            self.eval_label.setText("evaluating…")
+            set_steady_text(self.eval_label, "evaluating…")
             self.progress_bar.setVisible(True)
             self.cancel_button.setVisible(True)
 
@@ -970,7 +991,7 @@ class QtMainWindow(QMainWindow):
             bits.append(f"{counts['waiting']} waiting for input")
         if counts["warning"]:
             bits.append(f"{counts['warning']} warning{'s' if counts['warning'] > 1 else ''}")
-        self.eval_label.setText(" · ".join(bits))
+        set_steady_text(self.eval_label, " · ".join(bits))
         self.evaluation_done.emit()
 
     def _values_or_none(self, node_id: str):
@@ -1124,9 +1145,19 @@ class QtMainWindow(QMainWindow):
                 log.warning("plots: %s: %s", node_id, exc)
             got["curves"] = preview.token
 
+    def _dragging(self) -> bool:
+        """A vertex of a fit is being dragged in the 3D view: the plots wait for its end (at most
+        BUSY_DEFER_MS at a time), their paint would share the CPUs and the interpreter with the next step's fit."""
+        drag = getattr(self, "vertex_drag", None)
+        return drag is not None and drag.drag is not None
+
+    def _on_drag_finished(self, *_args) -> None:
+        if self.plots is not None:
+            self.plots.set_busy(self.evaluation.busy or self.previews.busy or self._dragging())
+
     def _on_previews_idle(self) -> None:
         if self.plots is not None and not self.evaluation.busy:
-            self.plots.set_busy(False)
+            self.plots.set_busy(self._dragging())
         if self.viewport is not None and not self.evaluation.busy:
             self.viewport.set_busy(False)
             self.viewport.settle()
