@@ -167,6 +167,68 @@ def test_the_order_bound_of_degenerate_patches_is_unchanged():
     assert _area._kappa2(aa[:1], bb[:1], cc[:1]).tolist() == [0.25]
 
 
+def test_the_order_span_is_the_orders_of_kappa():
+    """order_span: |a|^2 + |b|^2, twice kappa^2 (0 for a parallelogram, inf where it is undefined) and the extreme
+    orders, the ones kappa^2 gives patch by patch; a block of one degenerate kind too."""
+    from nodes.geometry import _area
+
+    N0, a, b = _mixed_block()
+    _, q6 = _area.coefficients(N0, a, b, None)
+    cc, aa, bb = q6[0].copy(), q6[3].copy(), q6[5].copy()
+    aa[:4], bb[:4], cc[:4] = [0.0, np.nan, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [4.0, 1.0, 0.0, 0.0]
+    q6 = (cc, q6[1], q6[2], aa, q6[4], bb)
+    kappa2 = _area._kappa2(aa, bb, cc)
+    out = np.full((2, len(cc) + 3), -1.0)
+    for span in (_area.order_span(q6), _area.order_span(q6, out)):
+        spread, ratio, lo, hi = span
+        assert np.array_equal(spread, aa + bb, equal_nan=True)
+        assert np.array_equal(ratio, 2.0 * kappa2)
+        orders = _area._order_for_squared(kappa2)
+        assert (lo, hi) == (int(orders.min()), int(orders.max())) == (1, _area.N_MAX + 1)
+    assert np.shares_memory(span[1], out)
+    tame = slice(4, None)  # without the degenerate ones: the orders of the mixed block, 1 .. QUADRATIC_MAX
+    assert _area.order_span(tuple(c[tame] for c in q6))[2:] == (1, _area.QUADRATIC_MAX)
+    assert _area.order_span(tuple(c[:1] for c in q6))[2:] == (1, 1)  # a parallelogram
+    assert _area.order_span(tuple(c[1:2] for c in q6))[2:] == (_area.N_MAX + 1,) * 2  # a NaN: split
+
+
+def test_corner_squares_without_the_screen_are_the_same_numbers():
+    """corner_squares given the spread of order_span and no screen (a block within the quadratic rule) gives the
+    corners' squares of the screened call, bit for bit, and close to the corner normals' own."""
+    from nodes.geometry import _area
+    from nodes.geometry._vec import sdot
+
+    N0, a, b = _mixed_block()
+    _, q6 = _area.coefficients(N0, a, b, None)
+    k = N0.shape[1]
+    wide = np.ones(k, bool)
+    screened = [c.copy() for c in _area.corner_squares(q6, np.empty((6, k)), wide)]
+    assert not wide.any()  # every patch of the block within the quadratic rule
+    spread = _area.order_span(q6)[0]
+    for got, want, v in zip(_area.corner_squares(q6, np.empty((6, k)), None, spread), screened,
+                            (N0, N0 + a, N0 + a + b, N0 + b)):
+        assert np.array_equal(got, want)
+        assert np.allclose(got, sdot(v, v), rtol=1e-13, atol=0.0)
+
+
+@pytest.mark.parametrize("chunk", [60, 200, 1 << 16])
+def test_only_chunks_beyond_the_quadratic_rule_screen_their_corners(monkeypatch, chunk):
+    """A net of tame rows and wild ones, in chunks of several sizes: the ruling angles (corner normals from the
+    coefficients in tame chunks, screened ones in wild chunks) are the per-patch code's to 1e-13; chunks that take
+    the quadratic rule alone skip the screen, the wild ones do not (a chunk that skipped it would be off)."""
+    import reference_certificates as ref
+
+    from nodes.geometry import _vec
+
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", chunk)
+    rng = np.random.default_rng(11)
+    i, j = np.meshgrid(np.arange(14.0), np.arange(9.0), indexing="ij")
+    f = np.stack([i, j, 0.05 * i * j], axis=-1)
+    f[9:] += 0.45 * rng.standard_normal((5, 9, 3))  # rows 9..: twisted panels, some beyond the quadratic rule
+    f[11, 3] = f[10, 3] + 0.8 * (f[10, 4] - f[10, 3]) + [0.0, 0.0, 2e-4]  # patch (10, 3): a needle-sharp corner
+    assert np.allclose(panel_table(f)["ruling_angle"], ref.panel_table(f)["ruling_angle"], rtol=1e-13, atol=0.0)
+
+
 def test_a_table_whose_chunks_mix_orders_matches_patch_area():
     """A net whose twist grows along its rows (chunks of two neighbouring orders together): the table's areas are
     patch_area's, each the patch's own, and good to 1e-9."""

@@ -34,7 +34,8 @@ import numpy as np
 
 from ._vec import sdot, sdot_into
 
-__all__ = ["TOL", "N_MAX", "AREA_WORK", "affine_normals", "areas", "coefficients", "corner_squares", "order_for"]
+__all__ = ["TOL", "N_MAX", "AREA_WORK", "affine_normals", "areas", "coefficients", "corner_squares", "order_for",
+           "order_span"]
 
 TOL = 1e-9
 """Relative accuracy of every area: a bound on the quadrature error, not an estimate."""
@@ -84,7 +85,8 @@ _RULES = {n: tuple(0.5 * v for v in np.polynomial.legendre.leggauss(n)) for n in
 
 
 _KAPPA2 = _KAPPA * _KAPPA
-_KAPPA2_LIST = _KAPPA2.tolist()  # for one value at a time (bisect, not a numpy call)
+_SPREAD2 = 2.0 * _KAPPA2  # the thresholds of (|a|^2 + |b|^2) / |Nc|^2 = 2 kappa^2 (doubling is exact: the same orders)
+_SPREAD2_LIST = _SPREAD2.tolist()  # for one value at a time (bisect, not a numpy call)
 
 
 def order_for(kappa: np.ndarray) -> np.ndarray:
@@ -195,6 +197,31 @@ def _kappa2(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
     return kappa2
 
 
+def order_span(q6, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """(spread, ratio, lo, hi) of patches with the coefficients q6 of :func:`coefficients`: spread = |a|^2 + |b|^2,
+    ratio = spread / |Nc|^2 = 2 kappa^2 (0 where spread is 0, inf where it is otherwise undefined) and the fewest and
+    most Gauss points per direction among them (N_MAX + 1: split), the orders :func:`areas` gives.
+
+    ``out`` (2, k): where to compute spread and ratio.  Two passes and two reductions: the ratio against doubled
+    thresholds (no halving pass), and its maximum, NaN if any ratio is (0 / 0 or a NaN coefficient), screens for
+    the patches to mend.
+    """
+    cc, _, _, aa, _, bb = q6
+    if out is None:
+        out = np.empty((2, len(cc)))
+    spread, ratio = out[0, : len(cc)], out[1, : len(cc)]
+    np.add(aa, bb, out=spread)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        np.divide(spread, cc, out=ratio)
+    top = float(ratio.max())
+    if np.isnan(top):  # as _kappa2: a parallelogram takes one point, any other NaN splits
+        ratio[spread == 0.0] = 0.0
+        ratio[np.isnan(ratio)] = np.inf
+        top = float(ratio.max())
+    lo, hi = (bisect_left(_SPREAD2_LIST, v) + 1 for v in (float(ratio.min()), top))  # as searchsorted
+    return spread, ratio, lo, hi
+
+
 QUADRATIC_MAX = 6
 """Up to this many points per direction (kappa <= 0.14) the rule runs on |N|^2 as a quadratic in (s, t)."""
 
@@ -283,20 +310,25 @@ def _gauss_quadratic(q6, n: int, out: np.ndarray | None = None, work: np.ndarray
     return out
 
 
-def corner_squares(q6, out: np.ndarray, wide: np.ndarray) -> tuple[np.ndarray, ...]:
+def corner_squares(q6, out: np.ndarray, wide: np.ndarray | None, spread: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, ...]:
     """|N|^2 at the corners (s, t) = (0, 0), (1, 0), (1, 1), (0, 1) (N0, N0 + a, N0 + a + b, N0 + b) from the
     coefficients q6 of :func:`coefficients`, into ``out`` (6, k): 12 passes instead of 29 for the normals.
 
     At u, v = -+1/2 the quadratic form is cc + (aa + bb) / 4 + (-+ca -+cb) + uv 2 ab.  Where the quadratic rule
     applies (at most QUADRATIC_MAX points: kappa <= 0.14, |N| >= 0.86 |Nc| at the corners, see
     :func:`_gauss_quadratic`) this loses a few ulps at most; the other patches are marked True in the boolean
-    ``wide`` (k,): their caller takes the corner normals themselves.
+    ``wide`` (k,): their caller takes the corner normals themselves.  ``wide`` None: the caller knows that every
+    patch takes at most QUADRATIC_MAX points (:func:`order_span`), and nothing is marked.  ``spread``: |a|^2 + |b|^2
+    if the caller has it (:func:`order_span`'s, the same bits).
     """
     cc, ca, cb, aa, ab, bb = q6
     base, h, p, m, s1, s2 = out
-    np.add(aa, bb, out=base)
-    np.greater(base, np.multiply(cc, 2.0 * _KAPPA2[QUADRATIC_MAX - 1], out=h), out=wide)  # kappa^2 bound of _orders
-    base *= 0.25
+    if spread is None:
+        spread = np.add(aa, bb, out=base)
+    if wide is not None:
+        np.greater(spread, np.multiply(cc, _SPREAD2[QUADRATIC_MAX - 1], out=h), out=wide)  # kappa^2 bound of _orders
+    np.multiply(spread, 0.25, out=base)
     base += cc
     np.multiply(ab, 0.5, out=h)
     np.add(base, h, out=p)  # u v = +1/4
@@ -324,7 +356,7 @@ def coefficients(N0, a, b, Nc, out: np.ndarray | None = None, tmp: np.ndarray | 
 
 
 def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None, q6=None, *,
-          work: np.ndarray | None = None, root_cc: np.ndarray | None = None) -> np.ndarray:
+          work: np.ndarray | None = None, root_cc: np.ndarray | None = None, span=None) -> np.ndarray:
     """The integral of |N0 + s a + t b| over the unit square for each column of (3, k) arrays, to TOL relative.
 
     ``Nc``: N(1/2, 1/2) if already known; ``q6``: its :func:`coefficients` (six
@@ -338,18 +370,17 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
     normals themselves).  ``work``: scratch of (AREA_WORK, k), C-contiguous,
     reused by the quadratic rule (its last row holds the result, returned as a
     view of it when no patch takes more than QUADRATIC_MAX points).  ``root_cc``: sqrt(|Nc|^2) of every patch
-    if the caller has it (the centre point of the odd rules on the whole block takes it: the same bits).
+    if the caller has it (the centre point of the odd rules on the whole block takes it: the same bits).  ``span``:
+    :func:`order_span` of q6 if the caller has it (it is computed here otherwise).
     """
     k = N0.shape[1]
     if k == 0:
         return np.zeros(0)
     if q6 is None or Nc is None:  # the coefficients are those of Nc: both given, or both computed here
         Nc, q6 = coefficients(N0, a, b, Nc)
-    cc, _, _, aa, _, bb = q6
-    kappa2 = _kappa2(aa, bb, cc)
     # the orders of the extremes bound all the others (the order grows with kappa): a block of one order, the
     # usual case, needs no order per patch
-    lo, hi = (bisect_left(_KAPPA2_LIST, float(v)) + 1 for v in (kappa2.min(), kappa2.max()))  # as searchsorted
+    _, ratio, lo, hi = order_span(q6) if span is None else span
     if hi <= QUADRATIC_MAX:  # the usual case: every patch on the quadratic form, one group per order
         if work is None or work.shape[0] < AREA_WORK or work.shape[1] < k or not work.flags.c_contiguous:
             work = np.empty((AREA_WORK, k))
@@ -360,11 +391,11 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
         # contiguous (a patch's arithmetic is the same in any block); two neighbouring orders (one wave of twist
         # crossing the block, the case of fine nets) need one comparison per patch, not an order each
         if hi == lo + 1:
-            up = kappa2 > _KAPPA2[lo - 1]  # order hi
+            up = ratio > _SPREAD2[lo - 1]  # order hi
             main = hi if 2 * int(np.count_nonzero(up)) >= k else lo
             others = [(lo if main == hi else hi, ~up if main == hi else up)]
         else:
-            order = _order_for_squared(kappa2)
+            order = np.searchsorted(_SPREAD2, ratio, side="left") + 1
             counts = np.bincount(order, minlength=hi + 1)
             main = int(counts.argmax())
             others = [(n, order == n) for n in range(lo, hi + 1) if counts[n] and n != main]
@@ -382,7 +413,7 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
             rows = flat[7 * kn : (7 + QUADRATIC_WORK) * kn].reshape(QUADRATIC_WORK, kn)
             out[sel] = _gauss_quadratic(tuple(sub), n, out=flat[6 * kn : 7 * kn], work=rows)
         return out
-    order = _order_for_squared(kappa2)
+    order = np.searchsorted(_SPREAD2, ratio, side="left") + 1
     out = np.zeros(k)
     owner = np.arange(k)
     weight = np.ones(k)

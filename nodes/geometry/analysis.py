@@ -38,9 +38,9 @@ import threading
 import numpy as np
 
 from ._area import AREA_WORK as _AREA_WORK
+from ._area import QUADRATIC_MAX, corner_squares, order_span
 from ._area import areas as exact_areas
 from ._area import coefficients as area_coefficients
-from ._area import corner_squares
 from ._certify import Deferred, certify, column_strip_defects
 from ._threads import map_ordered
 from ._vec import Check, dot, norm, planes, row_bands, row_chunks, scross, scross_into, sdot, sdot_into
@@ -873,13 +873,15 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     Nmid += N0  # N(1/2, 1/2)
     Nmid, q6 = area_coefficients(N0, a, b, Nmid, scratch.q6, x1)  # q6[0] = |Nmid|^2, shared with the warp below
     root = np.sqrt(q6[0], out=ax)  # |Nmid|: the centre point of the odd Gauss rules and the warp's |d1 x d2| / 2
-    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, scratch.q6, work=scratch.work, root_cc=root))  # q6 stacked
+    span = order_span(q6, scratch.s[4:6])  # in x2, x3: |a|^2 + |b|^2 (the corners' too) and the orders
+    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, scratch.q6, work=scratch.work, root_cc=root, span=span))
     # ruling angles: at each corner atan2(|corner normal|, |<edge, edge>|) = min(theta, pi - theta); the squared
     # cotangents are compared (one square root at the end).  The corner normals' squares come from the coefficients
-    # of |N|^2; the few patches beyond the quadratic rule take their corner normals themselves
-    wide = flat
-    corners = corner_squares(q6, scratch.work[:6], wide)
-    if wide.any():
+    # of |N|^2; the few patches beyond the quadratic rule take their corner normals themselves (none when the
+    # chunk's most points per direction are within it: no screen then)
+    wide = flat if span[3] > QUADRATIC_MAX else None
+    corners = corner_squares(q6, scratch.work[:6], wide, span[0])
+    if wide is not None and wide.any():
         kw = np.flatnonzero(wide)
         n0, ak, bk = N0[:, kw], a[:, kw], b[:, kw]
         n1 = n0 + ak
@@ -893,7 +895,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
             np.divide(cc, nn, out=cot2 if corner == 0 else rr)
         if corner:
             np.maximum(cot2, rr, out=cot2)
-    np.copyto(dest("ruling_angle"), valid(angle_from_cot2(cot2, rr, cc, tmp, wide)))
+    np.copyto(dest("ruling_angle"), valid(angle_from_cot2(cot2, rr, cc, tmp, flat)))
     # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
     cn = np.multiply(root, 2.0, out=x2)
     parallel = None
