@@ -32,10 +32,10 @@ from bisect import bisect_left
 
 import numpy as np
 
-from ._vec import sdot, sdot_into
+from ._vec import sdot
 
-__all__ = ["TOL", "N_MAX", "AREA_WORK", "affine_normals", "areas", "coefficients", "corner_squares", "order_for",
-           "order_span"]
+__all__ = ["TOL", "N_MAX", "AREA_WORK", "affine_normals", "areas", "coefficients", "corner_squares", "dot_into",
+           "order_for", "order_span"]
 
 TOL = 1e-9
 """Relative accuracy of every area: a bound on the quadrature error, not an estimate."""
@@ -342,17 +342,26 @@ def corner_squares(q6, out: np.ndarray, wide: np.ndarray | None, spread: np.ndar
     return n0, n1, n2, n3
 
 
+def dot_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """<a, b> of component-first arrays (3, k) into ``out`` (k,): :func:`sdot`'s sum (a0 b0 + a1 b1) + a2 b2 in one
+    einsum pass (about a quarter faster than its five), bit for bit the same but for the sign of a zero: einsum adds
+    the products to +0, so where all three are -0 the result is +0, not -0, and a NaN may have another sign (the
+    kernel squares such dot products, takes their absolute value or adds them to a positive number)."""
+    return np.einsum("ij,ij->j", a, b, out=out)
+
+
 def coefficients(N0, a, b, Nc, out: np.ndarray | None = None, tmp: np.ndarray | None = None):
     """Nc and the six coefficients (cc, ca, cb, aa, ab, bb) of |N|^2 around the centre (see _gauss_quadratic).
 
-    ``out`` (6, k) and ``tmp`` (k,): where to compute them (the same numbers, without temporaries).
+    ``out`` (6, k) and ``tmp`` (k,): where to compute them, by :func:`dot_into` (the same numbers but for the sign
+    of a zero ca, cb or ab, without temporaries; ``tmp`` is not needed).
     """
     if Nc is None:
         Nc = N0 + 0.5 * (a + b)
     pairs = ((Nc, Nc), (Nc, a), (Nc, b), (a, a), (a, b), (b, b))
     if out is None or tmp is None:
         return Nc, tuple(sdot(x, y) for x, y in pairs)
-    return Nc, tuple(sdot_into(x, y, o, tmp) for (x, y), o in zip(pairs, out))
+    return Nc, tuple(dot_into(x, y, o) for (x, y), o in zip(pairs, out))
 
 
 def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = None, q6=None, *,

@@ -38,12 +38,12 @@ import threading
 import numpy as np
 
 from ._area import AREA_WORK as _AREA_WORK
-from ._area import QUADRATIC_MAX, corner_squares, order_span
+from ._area import QUADRATIC_MAX, corner_squares, dot_into, order_span
 from ._area import areas as exact_areas
 from ._area import coefficients as area_coefficients
 from ._certify import Deferred, certify, column_strip_defects
 from ._threads import map_ordered
-from ._vec import Check, dot, norm, planes, row_bands, row_chunks, scross, scross_into, sdot, sdot_into
+from ._vec import Check, dot, norm, planes, row_bands, row_chunks, scross, scross_into, sdot
 from .errors import DegenerateError, as_integer, points_and_magnitude
 from .types import AffineMinimalNet
 
@@ -718,13 +718,13 @@ def _flat_edges(g: np.ndarray, edges_ok, scratch: _PanelScratch | None = None):
     G = g.reshape(3, r1 * C)
     if scratch is None:
         E1, E2 = np.zeros((3, L + 1)), np.zeros((3, L + C))
-        l1, l2, t1, t2 = np.empty(L + 1), np.empty(L + C), np.empty(L + 1), np.empty(L + C)
+        l1, l2 = np.empty(L + 1), np.empty(L + C)
     else:
-        E1, E2, l1, l2, t1, t2 = scratch.E1, scratch.E2, scratch.l1, scratch.l2, scratch.t1, scratch.t2
+        E1, E2, l1, l2 = scratch.E1, scratch.E2, scratch.l1, scratch.l2
     np.subtract(G[:, C:], G[:, :-C], out=E1[:, :L])  # the slack columns stay zero
     np.subtract(G[:, 1:], G[:, :-1], out=E2[:, : L + C - 1])
-    sdot_into(E1, E1, l1, t1)
-    sdot_into(E2, E2, l2, t2)
+    dot_into(E1, E1, l1)  # squares: the same bits as sdot
+    dot_into(E2, E2, l2)
     l2[C - 1 :: C] = np.inf  # the padding (from the end of one row to the start of the next) is no edge
     edges_ok(min(float(l1[:L].min()), float(l2.min())))
     return E1, E2, l1, l2
@@ -797,8 +797,7 @@ class _PanelScratch:
         self.shape = (r, C)
         self.g = np.empty((3, r + 1, C))
         self.E1, self.E2 = np.zeros((3, L + 1)), np.zeros((3, L + C))
-        self.l1, self.t1 = np.empty(L + 1), np.empty(L + 1)
-        self.l2, self.t2 = np.empty(L + C), np.empty(L + C)
+        self.l1, self.l2 = np.empty(L + 1), np.empty(L + C)
         self.vec = np.empty((5, 3, L))  # T, N0, a, b, N(1/2, 1/2)
         self.q6 = np.empty((6, L))
         self.work = np.empty((_AREA_WORK, L))
@@ -840,7 +839,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     mean_edge *= 0.25
     T, N0v, av, bv, Nmid = scratch.vec
     np.subtract(S, P, out=T)  # f00 - f10 + f11 - f01
-    np.sqrt(sdot_into(T, T, tn, x1), out=tn)
+    np.sqrt(dot_into(T, T, tn), out=tn)
 
     def dest(key):  # the valid patches of ``key`` in this chunk, as (r, C - 1) (axis: (3, r, C - 1)), a view
         o = out[key][sl]
@@ -889,8 +888,8 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
             nn[kw] = sdot(v, v)
     cot2, rr, cc, tmp = x1, x2, x3, x4
     for corner, ((x, y), nn) in enumerate(zip(((P, R), (P, Q), (S, Q), (R, S)), corners)):
-        sdot_into(x, y, cc, tmp)
-        cc *= cc
+        dot_into(x, y, cc)
+        cc *= cc  # (a zero's sign, the one difference from sdot, goes here)
         with np.errstate(invalid="ignore", divide="ignore"):
             np.divide(cc, nn, out=cot2 if corner == 0 else rr)
         if corner:
@@ -916,7 +915,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
             k = int(np.flatnonzero(low)[np.argmax(bad)])
             parallel = (first_row + k // C, k % C)
     with np.errstate(invalid="ignore", divide="ignore"):
-        w = np.abs(sdot_into(a, R, x3, x4), out=x3)
+        w = np.abs(dot_into(a, R, x3), out=x3)
         w /= cn
         np.copyto(dest("warp"), valid(np.divide(w, mean_edge, out=w)))
     return parallel
