@@ -183,9 +183,12 @@ SMOOTHNESS_PASSES = 210
 # step and its tests, 13 passes more for the per-vertex fields, run on the few stars that can give the largest root)
 SMOOTHNESS_KERNEL_PASSES = 300
 # per patch: edges and lengths (18), twist and axis (10), three affine normals (27) and the centre (6), the six
-# coefficients of |N|^2 (30), the order (6) and a 3 x 3 Gauss rule on them (42), four ruling ratios from the edges'
-# dot products and the same coefficients (44), the warp (10); a square root counts as one pass (it costs about five)
-PANEL_PASSES = 193
+# coefficients of |N|^2 (30), the order (4: |a|^2 + |b|^2, its ratio to |Nc|^2, their minimum and maximum) and a
+# 3 x 3 Gauss rule on them (42), four ruling ratios from the edges' dot products and the same coefficients (41: the
+# corners' quadratic form shares the order's |a|^2 + |b|^2, and a chunk within the quadratic rule screens none), the
+# warp (10); a square root counts as one pass (it costs about five).  A dot product counts its five operations, also
+# where it runs as one einsum call (about a quarter faster than five passes)
+PANEL_PASSES = 188
 # of them square roots, per patch: two edge lengths, |T|, |N(1/2, 1/2)|, eight points of the 3 x 3 rule (the centre
 # is |N(1/2, 1/2)|) and the sharpest corner's cotangent
 PANEL_ROOTS = 13
