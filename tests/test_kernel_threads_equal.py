@@ -219,3 +219,70 @@ def test_a_forked_child_makes_its_own_pool():
     """
     got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert got.stdout.strip() == "0"
+
+
+def _corner_threads() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name.endswith("-corners")]
+
+
+def test_the_corner_table_is_copied_beside_the_chunks_and_joined(monkeypatch):
+    """With two threads the corner table is copied on a thread of its own while the chunks run (one per call, none
+    left after it); with one, or from a chunk thread (no nesting), or switched off, chunk by chunk: the same table,
+    every column the same bits, the corners the net's points."""
+    started = []
+    real = analysis._Background
+
+    def spy(fn, name):
+        started.append(name)
+        return real(fn, name)
+
+    monkeypatch.setattr(analysis, "_Background", spy)
+    monkeypatch.setattr(analysis, "PANEL_THREADS", 1)
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 2000)
+    f = lelievre(thomsen_type1(0.6, u_count=61, v_count=47))
+    runs = {}
+    for n, on in ((2, True), (1, True), (2, False)):
+        monkeypatch.setattr(analysis, "PANEL_COPY_THREAD", on)
+        before = len(started)
+        runs[n, on] = _with_threads(monkeypatch, n, panel_table, f)
+        assert len(started) - before == (n == 2 and on)
+        assert not _corner_threads()
+    nested = list(_threads.map_ordered(lambda g: panel_table(g), [f, f + 1.0], threads=2))
+    assert len(started) == 1  # called from the chunk threads: no thread of its own
+    for t in [*runs.values(), nested[0]]:
+        assert same_bits(t, runs[1, True])
+    c = runs[2, True]["corners"].reshape(60, 46, 4, 3)
+    assert np.array_equal(c, np.stack([f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]], axis=2))
+    assert not np.array_equal(c, nested[1]["corners"].reshape(60, 46, 4, 3))  # the negative control
+
+
+def test_a_failing_table_leaves_no_corner_thread(monkeypatch):
+    """A zero-length edge in a late chunk, or a raising check(), while the corners are copied beside the chunks:
+    the same error as on one thread, and the copying thread has ended when it reaches the caller."""
+    monkeypatch.setattr(analysis, "PANEL_THREADS", 1)
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 2000)
+    monkeypatch.setenv(_threads.THREADS_ENV, "2")
+
+    class Stop(Exception):
+        pass
+
+    def check():
+        raise Stop
+
+    with pytest.raises(DegenerateError) as two:
+        panel_table(_zero_edge_net())
+    assert not _corner_threads()
+    with pytest.raises(Stop):
+        panel_table(lelievre(thomsen_type1(0.6, u_count=400, v_count=400)), check=check)  # a long copy
+    assert not _corner_threads()
+    monkeypatch.setenv(_threads.THREADS_ENV, "1")
+    with pytest.raises(DegenerateError) as one:
+        panel_table(_zero_edge_net())
+    assert str(one.value) == str(two.value)
+
+
+def test_the_background_thread_hands_its_error_to_join():
+    job = analysis._Background(lambda: 1 / 0, "hyparflow-test")
+    with pytest.raises(ZeroDivisionError):
+        job.join()
+    analysis._Background(lambda: None, "hyparflow-test").join()

@@ -34,6 +34,7 @@ starts.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 import numpy as np
 
@@ -42,7 +43,8 @@ from ._area import QUADRATIC_MAX, corner_squares, dot_into, order_span
 from ._area import areas as exact_areas
 from ._area import coefficients as area_coefficients
 from ._certify import Deferred, certify, column_strip_defects
-from ._threads import map_ordered
+from ._threads import _PREFIX as _CHUNK_THREADS
+from ._threads import map_ordered, thread_count
 from ._vec import Check, dot, norm, planes, row_bands, row_chunks, scross, scross_into, sdot
 from .errors import DegenerateError, as_integer, points_and_magnitude
 from .types import AffineMinimalNet
@@ -924,6 +926,31 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
 PANEL_THREADS: int | None = 1
 """Threads of :func:`panel_table`'s chunks (None: those of :mod:`._threads`); one measured fastest."""
 
+PANEL_COPY_THREAD = True
+"""Whether :func:`panel_table` copies its corner table on a thread of its own while the chunks run on the calling
+thread (where :func:`._threads.thread_count` allows two threads, and not from a chunk thread: no nesting)."""
+
+
+class _Background:
+    """``fn()`` on a thread of its own, started at once; :meth:`join` waits for it and raises its error, if any."""
+
+    def __init__(self, fn: Callable[[], object], name: str):
+        self._error: BaseException | None = None
+
+        def run() -> None:
+            try:
+                fn()
+            except BaseException as e:  # handed to join()
+                self._error = e
+
+        self._thread = threading.Thread(target=run, name=name, daemon=True)
+        self._thread.start()
+
+    def join(self) -> None:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+
 
 def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     """A panel schedule: one row per patch, as a dict of equally long arrays.
@@ -973,11 +1000,22 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     f12 = np.ndarray((M, N - 1), pair, buffer=f, strides=(f.strides[0], 24))
     scratches: dict[tuple[int, int], _PanelScratch] = {}  # per thread and chunk size (the last chunk may be shorter)
 
-    def chunk(rows_range):
-        i0, i1 = rows_range
+    def corners(i0: int, i1: int) -> None:
         cv[i0:i1, :, 0] = fv[i0:i1, : N - 1]
         c12[i0:i1] = f12[i0 + 1 : i1 + 1]
         cv[i0:i1, :, 3] = fv[i0:i1, 1:]
+
+    # the corner table (24 MB of the 500 x 500 table's 42, three copies of 3-4 ms, about a tenth of the call) on a
+    # second thread: its copies are memory-bound and leave the GIL for their whole length, the chunks' arithmetic runs
+    # in the cache meanwhile (the 500 x 500 table 7-9 % faster, in-process A/B at load 1.2); else chunk by chunk
+    copier = None
+    if PANEL_COPY_THREAD and thread_count() >= 2 and not threading.current_thread().name.startswith(_CHUNK_THREADS):
+        copier = _Background(lambda: corners(0, M - 1), f"{_CHUNK_THREADS}-corners")
+
+    def chunk(rows_range):
+        i0, i1 = rows_range
+        if copier is None:
+            corners(i0, i1)
         # a zero-length edge is the first error, raised before any measure of its chunk is computed
         key = (threading.get_ident(), i1 - i0)
         scratch = scratches.get(key)
@@ -996,9 +1034,13 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     # its own rows of the table) the 500 x 500 table took 52-68 ms against 45-52 ms on one, on a quiet machine (its
     # numpy calls are too short to leave the GIL long); ``PANEL_THREADS`` sets it.  The first failure in row order
     # is raised
-    for par in map_ordered(chunk, row_chunks(M - 1, 4 * N, check), threads=PANEL_THREADS):
-        if parallel is None:
-            parallel = par
+    try:
+        for par in map_ordered(chunk, row_chunks(M - 1, 4 * N, check), threads=PANEL_THREADS):
+            if parallel is None:
+                parallel = par
+    finally:  # no thread outlives the call, whatever raised
+        if copier is not None:
+            copier.join()
     if parallel is not None:
         raise DegenerateError(f"net: patch (i, j) = ({parallel[0]}, {parallel[1]}) has parallel diagonals")
     if scale != 1.0:
