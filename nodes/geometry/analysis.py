@@ -34,16 +34,18 @@ starts.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 import numpy as np
 
 from ._area import AREA_WORK as _AREA_WORK
+from ._area import QUADRATIC_MAX, corner_squares, dot_into, order_span
 from ._area import areas as exact_areas
 from ._area import coefficients as area_coefficients
-from ._area import corner_squares
 from ._certify import Deferred, certify, column_strip_defects
-from ._threads import map_ordered
-from ._vec import Check, dot, norm, planes, row_bands, row_chunks, scross, scross_into, sdot, sdot_into
+from ._threads import _PREFIX as _CHUNK_THREADS
+from ._threads import map_ordered, thread_count
+from ._vec import Check, dot, norm, planes, row_bands, row_chunks, scross, scross_into, sdot
 from .errors import DegenerateError, as_integer, points_and_magnitude
 from .types import AffineMinimalNet
 
@@ -718,13 +720,13 @@ def _flat_edges(g: np.ndarray, edges_ok, scratch: _PanelScratch | None = None):
     G = g.reshape(3, r1 * C)
     if scratch is None:
         E1, E2 = np.zeros((3, L + 1)), np.zeros((3, L + C))
-        l1, l2, t1, t2 = np.empty(L + 1), np.empty(L + C), np.empty(L + 1), np.empty(L + C)
+        l1, l2 = np.empty(L + 1), np.empty(L + C)
     else:
-        E1, E2, l1, l2, t1, t2 = scratch.E1, scratch.E2, scratch.l1, scratch.l2, scratch.t1, scratch.t2
+        E1, E2, l1, l2 = scratch.E1, scratch.E2, scratch.l1, scratch.l2
     np.subtract(G[:, C:], G[:, :-C], out=E1[:, :L])  # the slack columns stay zero
     np.subtract(G[:, 1:], G[:, :-1], out=E2[:, : L + C - 1])
-    sdot_into(E1, E1, l1, t1)
-    sdot_into(E2, E2, l2, t2)
+    dot_into(E1, E1, l1)  # squares: the same bits as sdot
+    dot_into(E2, E2, l2)
     l2[C - 1 :: C] = np.inf  # the padding (from the end of one row to the start of the next) is no edge
     edges_ok(min(float(l1[:L].min()), float(l2.min())))
     return E1, E2, l1, l2
@@ -797,8 +799,7 @@ class _PanelScratch:
         self.shape = (r, C)
         self.g = np.empty((3, r + 1, C))
         self.E1, self.E2 = np.zeros((3, L + 1)), np.zeros((3, L + C))
-        self.l1, self.t1 = np.empty(L + 1), np.empty(L + 1)
-        self.l2, self.t2 = np.empty(L + C), np.empty(L + C)
+        self.l1, self.l2 = np.empty(L + 1), np.empty(L + C)
         self.vec = np.empty((5, 3, L))  # T, N0, a, b, N(1/2, 1/2)
         self.q6 = np.empty((6, L))
         self.work = np.empty((_AREA_WORK, L))
@@ -840,7 +841,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     mean_edge *= 0.25
     T, N0v, av, bv, Nmid = scratch.vec
     np.subtract(S, P, out=T)  # f00 - f10 + f11 - f01
-    np.sqrt(sdot_into(T, T, tn, x1), out=tn)
+    np.sqrt(dot_into(T, T, tn), out=tn)
 
     def dest(key):  # the valid patches of ``key`` in this chunk, as (r, C - 1) (axis: (3, r, C - 1)), a view
         o = out[key][sl]
@@ -873,13 +874,15 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     Nmid += N0  # N(1/2, 1/2)
     Nmid, q6 = area_coefficients(N0, a, b, Nmid, scratch.q6, x1)  # q6[0] = |Nmid|^2, shared with the warp below
     root = np.sqrt(q6[0], out=ax)  # |Nmid|: the centre point of the odd Gauss rules and the warp's |d1 x d2| / 2
-    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, scratch.q6, work=scratch.work, root_cc=root))  # q6 stacked
+    span = order_span(q6, scratch.s[4:6])  # in x2, x3: |a|^2 + |b|^2 (the corners' too) and the orders
+    dest("area")[...] = valid(exact_areas(N0, a, b, Nmid, scratch.q6, work=scratch.work, root_cc=root, span=span))
     # ruling angles: at each corner atan2(|corner normal|, |<edge, edge>|) = min(theta, pi - theta); the squared
     # cotangents are compared (one square root at the end).  The corner normals' squares come from the coefficients
-    # of |N|^2; the few patches beyond the quadratic rule take their corner normals themselves
-    wide = flat
-    corners = corner_squares(q6, scratch.work[:6], wide)
-    if wide.any():
+    # of |N|^2; the few patches beyond the quadratic rule take their corner normals themselves (none when the
+    # chunk's most points per direction are within it: no screen then)
+    wide = flat if span[3] > QUADRATIC_MAX else None
+    corners = corner_squares(q6, scratch.work[:6], wide, span[0])
+    if wide is not None and wide.any():
         kw = np.flatnonzero(wide)
         n0, ak, bk = N0[:, kw], a[:, kw], b[:, kw]
         n1 = n0 + ak
@@ -887,13 +890,13 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
             nn[kw] = sdot(v, v)
     cot2, rr, cc, tmp = x1, x2, x3, x4
     for corner, ((x, y), nn) in enumerate(zip(((P, R), (P, Q), (S, Q), (R, S)), corners)):
-        sdot_into(x, y, cc, tmp)
-        cc *= cc
+        dot_into(x, y, cc)
+        cc *= cc  # (a zero's sign, the one difference from sdot, goes here)
         with np.errstate(invalid="ignore", divide="ignore"):
             np.divide(cc, nn, out=cot2 if corner == 0 else rr)
         if corner:
             np.maximum(cot2, rr, out=cot2)
-    np.copyto(dest("ruling_angle"), valid(angle_from_cot2(cot2, rr, cc, tmp, wide)))
+    np.copyto(dest("ruling_angle"), valid(angle_from_cot2(cot2, rr, cc, tmp, flat)))
     # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
     cn = np.multiply(root, 2.0, out=x2)
     parallel = None
@@ -914,7 +917,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
             k = int(np.flatnonzero(low)[np.argmax(bad)])
             parallel = (first_row + k // C, k % C)
     with np.errstate(invalid="ignore", divide="ignore"):
-        w = np.abs(sdot_into(a, R, x3, x4), out=x3)
+        w = np.abs(dot_into(a, R, x3), out=x3)
         w /= cn
         np.copyto(dest("warp"), valid(np.divide(w, mean_edge, out=w)))
     return parallel
@@ -922,6 +925,31 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
 
 PANEL_THREADS: int | None = 1
 """Threads of :func:`panel_table`'s chunks (None: those of :mod:`._threads`); one measured fastest."""
+
+PANEL_COPY_THREAD = True
+"""Whether :func:`panel_table` copies its corner table on a thread of its own while the chunks run on the calling
+thread (where :func:`._threads.thread_count` allows two threads, and not from a chunk thread: no nesting)."""
+
+
+class _Background:
+    """``fn()`` on a thread of its own, started at once; :meth:`join` waits for it and raises its error, if any."""
+
+    def __init__(self, fn: Callable[[], object], name: str):
+        self._error: BaseException | None = None
+
+        def run() -> None:
+            try:
+                fn()
+            except BaseException as e:  # handed to join()
+                self._error = e
+
+        self._thread = threading.Thread(target=run, name=name, daemon=True)
+        self._thread.start()
+
+    def join(self) -> None:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
 
 
 def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
@@ -972,11 +1000,22 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     f12 = np.ndarray((M, N - 1), pair, buffer=f, strides=(f.strides[0], 24))
     scratches: dict[tuple[int, int], _PanelScratch] = {}  # per thread and chunk size (the last chunk may be shorter)
 
-    def chunk(rows_range):
-        i0, i1 = rows_range
+    def corners(i0: int, i1: int) -> None:
         cv[i0:i1, :, 0] = fv[i0:i1, : N - 1]
         c12[i0:i1] = f12[i0 + 1 : i1 + 1]
         cv[i0:i1, :, 3] = fv[i0:i1, 1:]
+
+    # the corner table (24 MB of the 500 x 500 table's 42, three copies of 3-4 ms, about a tenth of the call) on a
+    # second thread: its copies are memory-bound and leave the GIL for their whole length, the chunks' arithmetic runs
+    # in the cache meanwhile (the 500 x 500 table 7-9 % faster, in-process A/B at load 1.2); else chunk by chunk
+    copier = None
+    if PANEL_COPY_THREAD and thread_count() >= 2 and not threading.current_thread().name.startswith(_CHUNK_THREADS):
+        copier = _Background(lambda: corners(0, M - 1), f"{_CHUNK_THREADS}-corners")
+
+    def chunk(rows_range):
+        i0, i1 = rows_range
+        if copier is None:
+            corners(i0, i1)
         # a zero-length edge is the first error, raised before any measure of its chunk is computed
         key = (threading.get_ident(), i1 - i0)
         scratch = scratches.get(key)
@@ -995,9 +1034,13 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     # its own rows of the table) the 500 x 500 table took 52-68 ms against 45-52 ms on one, on a quiet machine (its
     # numpy calls are too short to leave the GIL long); ``PANEL_THREADS`` sets it.  The first failure in row order
     # is raised
-    for par in map_ordered(chunk, row_chunks(M - 1, 4 * N, check), threads=PANEL_THREADS):
-        if parallel is None:
-            parallel = par
+    try:
+        for par in map_ordered(chunk, row_chunks(M - 1, 4 * N, check), threads=PANEL_THREADS):
+            if parallel is None:
+                parallel = par
+    finally:  # no thread outlives the call, whatever raised
+        if copier is not None:
+            copier.join()
     if parallel is not None:
         raise DegenerateError(f"net: patch (i, j) = ({parallel[0]}, {parallel[1]}) has parallel diagonals")
     if scale != 1.0:
