@@ -247,12 +247,12 @@ def test_dot_into_is_sdot_bit_for_bit(monkeypatch, einsum):
     """dot_into (one einsum pass) gives sdot's (a0 b0 + a1 b1) + a2 b2 bit for bit on views of any strides, with
     infinities, NaNs, subnormals and cancelling terms; the one difference, the sign of a zero sum of -0 products, is
     +0 (and a NaN may come with another sign).  The negative control: a sum in another order moves bits."""
-    from nodes.geometry import _area
+    from nodes.geometry import _vec
     from nodes.geometry._vec import sdot
 
-    if einsum and not _area.EINSUM_DOTS:
+    if einsum and not _vec.EINSUM_DOTS:
         pytest.skip("this build's einsum fuses multiply and add: dot_into takes sdot's passes")
-    monkeypatch.setattr(_area, "EINSUM_DOTS", einsum)
+    monkeypatch.setattr(_vec, "EINSUM_DOTS", einsum)
     rng = np.random.default_rng(2)
     k = 5000
     a, b = rng.standard_normal((3, k + 7)) * 10.0 ** rng.integers(-30, 30, (3, k + 7)), rng.standard_normal((3, k + 7))
@@ -262,13 +262,13 @@ def test_dot_into_is_sdot_bit_for_bit(monkeypatch, einsum):
     for x, y in ((a, b), (a[:, 7:], b[:, :-7]), (a[::-1, :4000:2], b[:, 1:4000:2]), (a, a)):
         with np.errstate(all="ignore"):
             want = sdot(x, y)
-            got = _area.dot_into(x, y, out[: x.shape[1]])
+            got = _vec.dot_into(x, y, out[: x.shape[1]])
         assert np.shares_memory(got, out)
         nan = np.isnan(want)
         assert np.array_equal(np.isnan(got), nan)  # a NaN's sign is not kept
         assert got[~nan].tobytes() == want[~nan].tobytes()
     zeros = -np.zeros((3, 4))
     assert np.signbit(sdot(zeros, np.ones((3, 4)))).all()
-    assert np.signbit(_area.dot_into(zeros, np.ones((3, 4)), np.empty(4))).all() != einsum
+    assert np.signbit(_vec.dot_into(zeros, np.ones((3, 4)), np.empty(4))).all() != einsum
     a, b = a[:, 7:], b[:, 7:]  # finite
-    assert (a[0] * b[0] + (a[1] * b[1] + a[2] * b[2])).tobytes() != _area.dot_into(a, b, out[:k]).tobytes()
+    assert (a[0] * b[0] + (a[1] * b[1] + a[2] * b[2])).tobytes() != _vec.dot_into(a, b, out[:k]).tobytes()

@@ -32,9 +32,9 @@ from bisect import bisect_left
 
 import numpy as np
 
-from ._vec import sdot
+from ._vec import dot_into, sdot
 
-__all__ = ["TOL", "N_MAX", "AREA_WORK", "affine_normals", "areas", "coefficients", "corner_squares", "dot_into",
+__all__ = ["TOL", "N_MAX", "AREA_WORK", "affine_normals", "areas", "coefficients", "corner_squares",
            "order_for", "order_span"]
 
 TOL = 1e-9
@@ -340,34 +340,6 @@ def corner_squares(q6, out: np.ndarray, wide: np.ndarray | None, spread: np.ndar
     n2 = np.add(p, s1, out=p)
     n3 = np.subtract(m, s2, out=m)
     return n0, n1, n2, n3
-
-
-def _einsum_rounds_each_product() -> bool:
-    """Whether numpy's einsum rounds each product before adding it, as sdot does (a build whose einsum loop fuses
-    them, a multiply-add, would give other bits): probed once, in its vector loop and its tail."""
-    k = 67
-    x, y = np.zeros((3, k)), np.zeros((3, k))
-    x[0], y[0] = 1.0, -1.0
-    x[1], y[1] = 1.0 + 2.0**-30, 1.0 - 2.0**-30  # the product 1 - 2^-60 rounds to 1: the sum is 0 unless fused
-    return not np.einsum("ij,ij->j", x, y).any()
-
-
-EINSUM_DOTS = _einsum_rounds_each_product()
-"""Whether :func:`dot_into` takes einsum's one pass (else sdot's five)."""
-
-
-def dot_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """<a, b> of component-first arrays (3, k) into ``out`` (k,): :func:`sdot`'s sum (a0 b0 + a1 b1) + a2 b2 in one
-    einsum pass (about a quarter faster than its five), bit for bit the same but for the sign of a zero: einsum adds
-    the products to +0, so where all three are -0 the result is +0, not -0, and a NaN may have another sign (the
-    kernel squares such dot products, takes their absolute value or adds them to a positive number).  Where einsum
-    would fuse a multiply and an add (:data:`EINSUM_DOTS` False) it is sdot's passes, in ``out``."""
-    if EINSUM_DOTS:
-        return np.einsum("ij,ij->j", a, b, out=out)
-    np.multiply(a[0], b[0], out=out)
-    out += a[1] * b[1]
-    out += a[2] * b[2]
-    return out
 
 
 def coefficients(N0, a, b, Nc, out: np.ndarray | None = None, tmp: np.ndarray | None = None):

@@ -43,6 +43,7 @@ __all__ = [
     "Check",
     "CHUNK_ELEMENTS",
     "dot",
+    "dot_into",
     "cross",
     "cross2",
     "norm",
@@ -161,6 +162,34 @@ def sdot_into(a: np.ndarray, b: np.ndarray, out: np.ndarray, tmp: np.ndarray) ->
     np.multiply(a[0], b[0], out=out)
     out += np.multiply(a[1], b[1], out=tmp)
     out += np.multiply(a[2], b[2], out=tmp)
+    return out
+
+
+def _einsum_rounds_each_product() -> bool:
+    """Whether numpy's einsum rounds each product before adding it, as sdot does (a build whose einsum loop fuses
+    them, a multiply-add, would give other bits): probed once, in its vector loop and its tail."""
+    k = 67
+    x, y = np.zeros((3, k)), np.zeros((3, k))
+    x[0], y[0] = 1.0, -1.0
+    x[1], y[1] = 1.0 + 2.0**-30, 1.0 - 2.0**-30  # the product 1 - 2^-60 rounds to 1: the sum is 0 unless fused
+    return not np.einsum("ij,ij->j", x, y).any()
+
+
+EINSUM_DOTS = _einsum_rounds_each_product()
+"""Whether :func:`dot_into` takes einsum's one pass (else sdot's five)."""
+
+
+def dot_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """<a, b> of component-first arrays (3, k) into ``out`` (k,): :func:`sdot`'s sum (a0 b0 + a1 b1) + a2 b2 in one
+    einsum pass (about a quarter faster than its five), bit for bit the same but for the sign of a zero: einsum adds
+    the products to +0, so where all three are -0 the result is +0, not -0, and a NaN may have another sign (the
+    kernel squares such dot products, takes their absolute value or adds them to a positive number).  Where einsum
+    would fuse a multiply and an add (:data:`EINSUM_DOTS` False) it is sdot's passes, in ``out``."""
+    if EINSUM_DOTS:
+        return np.einsum("ij,ij->j", a, b, out=out)
+    np.multiply(a[0], b[0], out=out)
+    out += a[1] * b[1]
+    out += a[2] * b[2]
     return out
 
 
