@@ -25,11 +25,12 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TypeVar
 
-__all__ = ["THREADS_ENV", "thread_count", "map_ordered"]
+__all__ = ["THREADS_ENV", "CHUNK_THREADS", "thread_count", "map_ordered", "on_chunk_thread"]
 
 THREADS_ENV = "HYPARFLOW_THREADS"
 
-_PREFIX = "hyparflow-chunks"
+CHUNK_THREADS = "hyparflow-chunks"
+"""The name prefix of the threads :func:`map_ordered` runs items on (threads of the kernel's own take it too)."""
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -61,6 +62,15 @@ def thread_count() -> int:
         return os.cpu_count() or 1
 
 
+def on_chunk_thread() -> bool:
+    """Whether the calling thread is one of the kernel's chunk threads (work started there runs on it: no nesting).
+
+    >>> on_chunk_thread()
+    False
+    """
+    return threading.current_thread().name.startswith(CHUNK_THREADS)
+
+
 def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, threads: int | None = None) -> Iterator[R]:
     """``fn(item)`` for each of ``items``, yielded in order, computed on up to ``threads`` threads at once.
 
@@ -80,7 +90,7 @@ def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, threads: int | None
     [0, 1, 4, 9, 16, 25]
     """
     n = thread_count() if threads is None else threads
-    if n <= 1 or threading.current_thread().name.startswith(_PREFIX):
+    if n <= 1 or on_chunk_thread():
         for item in items:
             yield fn(item)
         return
@@ -92,7 +102,7 @@ def map_ordered(fn: Callable[[T], R], items: Iterable[T], *, threads: int | None
         return
     pending: deque[Future[R]] = deque()
     context = contextvars.copy_context()
-    pool = ThreadPoolExecutor(n, thread_name_prefix=_PREFIX)
+    pool = ThreadPoolExecutor(n, thread_name_prefix=CHUNK_THREADS)
     try:
         for item in itertools.chain(head, it):
             pending.append(pool.submit(context.copy().run, fn, item))

@@ -43,8 +43,7 @@ from ._area import QUADRATIC_MAX, corner_squares, dot_into, order_span
 from ._area import areas as exact_areas
 from ._area import coefficients as area_coefficients
 from ._certify import Deferred, certify, column_strip_defects
-from ._threads import _PREFIX as _CHUNK_THREADS
-from ._threads import map_ordered, thread_count
+from ._threads import CHUNK_THREADS, map_ordered, on_chunk_thread, thread_count
 from ._vec import Check, dot, norm, planes, row_bands, row_chunks, scross, scross_into, sdot
 from .errors import DegenerateError, as_integer, points_and_magnitude
 from .types import AffineMinimalNet
@@ -1009,8 +1008,8 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     # second thread: its copies are memory-bound and leave the GIL for their whole length, the chunks' arithmetic runs
     # in the cache meanwhile (the 500 x 500 table 7-9 % faster, in-process A/B at load 1.2); else chunk by chunk
     copier = None
-    if PANEL_COPY_THREAD and thread_count() >= 2 and not threading.current_thread().name.startswith(_CHUNK_THREADS):
-        copier = _Background(lambda: corners(0, M - 1), f"{_CHUNK_THREADS}-corners")
+    if PANEL_COPY_THREAD and thread_count() >= 2 and not on_chunk_thread():
+        copier = _Background(lambda: corners(0, M - 1), f"{CHUNK_THREADS}-corners")
 
     def chunk(rows_range):
         i0, i1 = rows_range
