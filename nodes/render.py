@@ -153,14 +153,18 @@ class _quick_vtk_imports:
     folder.  The modules' initialisation makes thousands of type objects, none of them garbage, and sets off the
     cyclic collector about a hundred times (once over the whole heap): 20 ms of a fresh process's import.  Both are
     put back afterwards (VTK's lookup unless something else replaced the listing's meanwhile, the collector only if
-    it was on), so any later ``vtkmodules`` import (pyvista's, the studio's) goes through VTK's own code.
+    it was on; it is paused on the main thread only), so any later ``vtkmodules`` import (pyvista's, the
+    studio's) goes through VTK's own code.
     """
 
     def __enter__(self):
         import gc
 
-        self._gc = gc.isenabled()
-        gc.disable()
+        # the collector is the process's: paused only from the main thread, where nothing else can manage it
+        # meanwhile (the studio's windows switch automatic collection off and on from there)
+        self._gc = gc.isenabled() and threading.current_thread() is threading.main_thread()
+        if self._gc:
+            gc.disable()
         self._vtkmodules = self._find = self._listed = None
         try:
             import vtkmodules

@@ -393,3 +393,28 @@ def test_the_listing_lookup_hands_any_other_call_to_vtks_own(monkeypatch):
         assert lookup(None, "vtkCommonCore") == "vtk's answer"                        # the listing failed
     assert fake.find_lib_path is vtks
     assert [c[0][-1] for c in calls] == ["extra", "vtkCommonCore"]
+
+
+def test_the_collector_is_paused_for_the_vtk_import_on_the_main_thread_only(monkeypatch):
+    """Off the main thread (a studio's worker) the import leaves the process's collector alone: the studio
+    switches automatic collection off and on from the main thread meanwhile."""
+    import gc
+    import sys
+    import threading
+    import types
+
+    monkeypatch.setitem(sys.modules, "vtkmodules", types.SimpleNamespace())
+    seen = []
+
+    def import_on_a_worker():
+        with render._quick_vtk_imports():
+            seen.append(gc.isenabled())
+
+    assert gc.isenabled()
+    t = threading.Thread(target=import_on_a_worker)
+    t.start()
+    t.join()
+    assert seen == [True] and gc.isenabled()
+    with render._quick_vtk_imports():
+        seen.append(gc.isenabled())
+    assert seen == [True, False] and gc.isenabled()

@@ -336,7 +336,8 @@ def _collections_by_thread(run):
     return threads
 
 
-def _cycles_on_a_worker():
+def _cycles_on_a_worker(events: bool = True):
+    """A worker thread makes reference cycles; the GUI thread meanwhile runs the event loop (``events``) or waits."""
     import threading
 
     def work():
@@ -347,15 +348,19 @@ def _cycles_on_a_worker():
     t.start()
     while t.is_alive():
         t.join(0.01)
-        QApplication.processEvents()
+        if events:
+            QApplication.processEvents()
 
 
 def test_reference_cycles_are_collected_on_the_gui_thread_only_while_the_studio_is_open(make_window):
     import gc
 
     assert gc.isenabled()
-    # negative control: without the studio, a worker that makes cycles collects them itself
-    assert "cycle-maker" in _collections_by_thread(_cycles_on_a_worker)
+    # negative control: without the studio, a worker that makes cycles collects them itself.  The GUI thread
+    # waits meanwhile, the garbage of earlier tests collected first: a collection of its own (Qt objects'
+    # finalizers release the interpreter) would hold off the worker's, which Python skips while one runs
+    gc.collect()
+    assert "cycle-maker" in _collections_by_thread(lambda: _cycles_on_a_worker(events=False))
     w = make_window()
     assert not gc.isenabled()
     seen = _collections_by_thread(_cycles_on_a_worker)
