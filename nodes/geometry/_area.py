@@ -179,46 +179,51 @@ def _orders(a, b, Nc) -> np.ndarray:
 
 def _orders_from(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
     """:func:`_orders` from |a|^2, |b|^2 and |Nc|^2."""
-    return _order_for_squared(_kappa2(aa, bb, cc))
+    return _order_for_ratio(_spread_ratio(aa, bb, cc)[1])
 
 
 def _kappa2(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
-    """The squared kappa bound of every patch that picks its order (inf where it is undefined)."""
-    # kappa <= sqrt((|a|^2 + |b|^2) / 2) / |Nc|: no square roots, the squares are compared
-    spread2 = aa + bb
-    with np.errstate(divide="ignore", invalid="ignore"):
-        kappa2 = np.divide(spread2, cc)
-    kappa2 *= 0.5
-    # a NaN comes from 0 / 0 (a parallelogram without area) or from a NaN: the only patches to mend, and any of them
-    # makes the sum NaN (one pass instead of a mask of each kind)
-    if np.isnan(kappa2.sum()):
-        kappa2[spread2 == 0.0] = 0.0  # a parallelogram: one point is exact (also when it has no area)
-        kappa2[np.isnan(kappa2)] = np.inf
-    return kappa2
+    """The squared kappa bound of every patch that picks its order (inf where it is undefined): half the ratio of
+    :func:`_spread_ratio` (halving is exact)."""
+    return 0.5 * _spread_ratio(aa, bb, cc)[1]
 
 
-def order_span(q6, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int, int]:
-    """(spread, ratio, lo, hi) of patches with the coefficients q6 of :func:`coefficients`: spread = |a|^2 + |b|^2,
-    ratio = spread / |Nc|^2 = 2 kappa^2 (0 where spread is 0, inf where it is otherwise undefined) and the fewest and
-    most Gauss points per direction among them (N_MAX + 1: split), the orders :func:`areas` gives.
+def _spread_ratio(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray, out: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(spread, ratio): spread = |a|^2 + |b|^2 and ratio = spread / |Nc|^2 = 2 kappa^2 of every patch (0 for a
+    parallelogram, inf where it is otherwise undefined), into ``out`` (2, k) if given.
 
-    ``out`` (2, k): where to compute spread and ratio.  Two passes and two reductions: the ratio against doubled
-    thresholds (no halving pass), and its maximum, NaN if any ratio is (0 / 0 or a NaN coefficient), screens for
-    the patches to mend.
+    kappa <= sqrt((|a|^2 + |b|^2) / 2) / |Nc|: no square roots, the squares are compared, against doubled
+    thresholds (:func:`_order_for_ratio`).  A NaN ratio comes from 0 / 0 (a parallelogram without area) or from a
+    NaN: the only patches to mend, and any of them makes the maximum NaN (one reduction instead of a mask of each
+    kind).
     """
-    cc, _, _, aa, _, bb = q6
+    k = len(cc)
     if out is None:
-        out = np.empty((2, len(cc)))
-    spread, ratio = out[0, : len(cc)], out[1, : len(cc)]
+        out = np.empty((2, k))
+    spread, ratio = out[0, :k], out[1, :k]
     np.add(aa, bb, out=spread)
     with np.errstate(divide="ignore", invalid="ignore"):
         np.divide(spread, cc, out=ratio)
-    top = float(ratio.max())
-    if np.isnan(top):  # as _kappa2: a parallelogram takes one point, any other NaN splits
-        ratio[spread == 0.0] = 0.0
+    if k and np.isnan(ratio.max()):
+        ratio[spread == 0.0] = 0.0  # a parallelogram: one point is exact (also when it has no area)
         ratio[np.isnan(ratio)] = np.inf
-        top = float(ratio.max())
-    lo, hi = (bisect_left(_SPREAD2_LIST, v) + 1 for v in (float(ratio.min()), top))  # as searchsorted
+    return spread, ratio
+
+
+def _order_for_ratio(ratio: np.ndarray) -> np.ndarray:
+    """The Gauss points per direction of each :func:`_spread_ratio` ratio (N_MAX + 1: split)."""
+    return np.searchsorted(_SPREAD2, ratio, side="left") + 1
+
+
+def order_span(q6, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """(spread, ratio, lo, hi) of patches with the coefficients q6 of :func:`coefficients`: :func:`_spread_ratio`
+    (into ``out`` (2, k) if given) and the fewest and most Gauss points per direction among them (N_MAX + 1: split),
+    the orders :func:`areas` gives, from the ratio's two extremes.
+    """
+    cc, _, _, aa, _, bb = q6
+    spread, ratio = _spread_ratio(aa, bb, cc, out)
+    lo, hi = (bisect_left(_SPREAD2_LIST, float(v)) + 1 for v in (ratio.min(), ratio.max()))  # as searchsorted
     return spread, ratio, lo, hi
 
 
@@ -396,7 +401,7 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
             main = hi if 2 * int(np.count_nonzero(up)) >= k else lo
             others = [(lo if main == hi else hi, ~up if main == hi else up)]
         else:
-            order = np.searchsorted(_SPREAD2, ratio, side="left") + 1
+            order = _order_for_ratio(ratio)
             counts = np.bincount(order, minlength=hi + 1)
             main = int(counts.argmax())
             others = [(n, order == n) for n in range(lo, hi + 1) if counts[n] and n != main]
@@ -414,7 +419,7 @@ def areas(N0: np.ndarray, a: np.ndarray, b: np.ndarray, Nc: np.ndarray | None = 
             rows = flat[7 * kn : (7 + QUADRATIC_WORK) * kn].reshape(QUADRATIC_WORK, kn)
             out[sel] = _gauss_quadratic(tuple(sub), n, out=flat[6 * kn : 7 * kn], work=rows)
         return out
-    order = np.searchsorted(_SPREAD2, ratio, side="left") + 1
+    order = _order_for_ratio(ratio)
     out = np.zeros(k)
     owner = np.arange(k)
     weight = np.ones(k)
