@@ -699,8 +699,9 @@ drawn at twice their size (lines drawn as many pixels wide in that frame as in t
 
 KEEP_WINDOW_PIXELS = 1800 * 1350
 """The largest render window (in pixels, supersampling counted) kept for the thread's next picture: the default
-1200 x 900 picture's (drawn at 1800 x 1350; a process's RSS stays about 220 MB above what it was before its first
-picture, 300 MB at twice the size: the window's framebuffers, its context, Mesa's driver and the heap they leave).
+1200 x 900 picture's (drawn at 1800 x 1350; a process's RSS stays about 270 MB above what it was before its first
+picture, 70 MB of it VTK's modules, the rest the window's framebuffers, its context, Mesa's driver and the heap they
+leave).
 A larger one is released after its picture (its render outweighs the window's making), so that a long-lived process
 (the studio, a sweep's workers) does not hold hundreds of MB of idle framebuffers."""
 

@@ -187,10 +187,7 @@ def dot_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
     would fuse a multiply and an add (:data:`EINSUM_DOTS` False) it is sdot's passes, in ``out``."""
     if EINSUM_DOTS:
         return np.einsum("ij,ij->j", a, b, out=out)
-    np.multiply(a[0], b[0], out=out)
-    out += a[1] * b[1]
-    out += a[2] * b[2]
-    return out
+    return sdot_into(a, b, out, np.empty_like(out))
 
 
 def scross_into(a: np.ndarray, b: np.ndarray, out: np.ndarray, tmp: np.ndarray) -> np.ndarray:
