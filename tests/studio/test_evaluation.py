@@ -137,15 +137,21 @@ def test_at_most_one_evaluation_runs_and_one_waits(qapp, registry):
     ev.shutdown()
 
 
-def test_downstream_nodes_grey_out_while_a_slow_evaluation_catches_up(make_window, qtbot):
-    w = make_window()
-    s = w.scene
+def _slow_chain(s, seconds: float) -> tuple[str, str, str]:
+    """number -> slow (``seconds`` an evaluation) -> scale on the canvas ``s``: their ids."""
     num = s.add_node("demo.number", (0, 0))
     slow = s.add_node("test.slow", (250, 0))
     after = s.add_node("demo.scale", (500, 0))
-    s.edit_param(slow, "seconds", 0.05)
+    s.edit_param(slow, "seconds", seconds)
     s.link(f"{num}.value", f"{slow}.x")
     s.link(f"{slow}.value", f"{after}.x")
+    return num, slow, after
+
+
+def test_downstream_nodes_grey_out_while_a_slow_evaluation_catches_up(make_window, qtbot):
+    w = make_window()
+    s = w.scene
+    num, slow, after = _slow_chain(s, 0.05)
     assert w.wait_for_evaluation()
     assert s.node_items[after].state.status == "ok"
     s.edit_param(slow, "seconds", 1.5)
@@ -162,14 +168,9 @@ def test_a_node_greys_out_only_once_its_change_has_waited_the_stale_delay(make_w
 
     w = make_window()
     s = w.scene
-    num = s.add_node("demo.number", (0, 0))
-    slow = s.add_node("test.slow", (250, 0))
-    after = s.add_node("demo.scale", (500, 0))
+    num, slow, after = _slow_chain(s, 0.02)
     num2 = s.add_node("demo.number", (0, 250))
     after2 = s.add_node("demo.scale", (250, 250))
-    s.edit_param(slow, "seconds", 0.02)
-    s.link(f"{num}.value", f"{slow}.x")
-    s.link(f"{slow}.value", f"{after}.x")
     s.link(f"{num2}.value", f"{after2}.x")
     assert w.wait_for_evaluation()
     s.edit_param(slow, "seconds", 1.2)               # a long evaluation: ``after`` waits for it
@@ -187,12 +188,7 @@ def test_a_stream_of_short_evaluations_shows_no_stale_state(make_window, qtbot):
     nodes never flash ``stale`` between two of their states."""
     w = make_window()
     s = w.scene
-    num = s.add_node("demo.number", (0, 0))
-    slow = s.add_node("test.slow", (250, 0))
-    after = s.add_node("demo.scale", (500, 0))
-    s.edit_param(slow, "seconds", 0.04)
-    s.link(f"{num}.value", f"{slow}.x")
-    s.link(f"{slow}.value", f"{after}.x")
+    num, slow, after = _slow_chain(s, 0.04)
     assert w.wait_for_evaluation()
     shown = []
     for n in (slow, after):
