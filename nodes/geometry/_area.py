@@ -189,9 +189,9 @@ def _kappa2(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
 
 
 def _spread_ratio(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray, out: np.ndarray | None = None
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """(spread, ratio): spread = |a|^2 + |b|^2 and ratio = spread / |Nc|^2 = 2 kappa^2 of every patch (0 for a
-    parallelogram, inf where it is otherwise undefined), into ``out`` (2, k) if given.
+                  ) -> tuple[np.ndarray, np.ndarray, float]:
+    """(spread, ratio, top): spread = |a|^2 + |b|^2 and ratio = spread / |Nc|^2 = 2 kappa^2 of every patch (0 for a
+    parallelogram, inf where it is otherwise undefined), into ``out`` (2, k) if given, and the largest ratio.
 
     kappa <= sqrt((|a|^2 + |b|^2) / 2) / |Nc|: no square roots, the squares are compared, against doubled
     thresholds (:func:`_order_for_ratio`).  A NaN ratio comes from 0 / 0 (a parallelogram without area) or from a
@@ -205,10 +205,12 @@ def _spread_ratio(aa: np.ndarray, bb: np.ndarray, cc: np.ndarray, out: np.ndarra
     np.add(aa, bb, out=spread)
     with np.errstate(divide="ignore", invalid="ignore"):
         np.divide(spread, cc, out=ratio)
-    if k and np.isnan(ratio.max()):
+    top = float(ratio.max()) if k else 0.0
+    if np.isnan(top):
         ratio[spread == 0.0] = 0.0  # a parallelogram: one point is exact (also when it has no area)
         ratio[np.isnan(ratio)] = np.inf
-    return spread, ratio
+        top = float(ratio.max())
+    return spread, ratio, top
 
 
 def _order_for_ratio(ratio: np.ndarray) -> np.ndarray:
@@ -222,8 +224,8 @@ def order_span(q6, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarra
     the orders :func:`areas` gives, from the ratio's two extremes.
     """
     cc, _, _, aa, _, bb = q6
-    spread, ratio = _spread_ratio(aa, bb, cc, out)
-    lo, hi = (bisect_left(_SPREAD2_LIST, float(v)) + 1 for v in (ratio.min(), ratio.max()))  # as searchsorted
+    spread, ratio, top = _spread_ratio(aa, bb, cc, out)
+    lo, hi = (bisect_left(_SPREAD2_LIST, v) + 1 for v in (float(ratio.min()), top))  # as searchsorted
     return spread, ratio, lo, hi
 
 
