@@ -168,6 +168,8 @@ def test_a_drag_step_shows_the_fit_first_and_the_release_ends_as_a_normal_evalua
     # a downstream that lasts (a fine tessellation), so the fit's preview surely comes before its end
     assert w.scene.edit_param("mesh", "samples", 48)
     wait_eval(w, 60)
+    # the frames of that evaluation drawn (its last one, and the anti-aliased one after it): the drag starts idle
+    assert process_events_while(lambda: vp._timer.isActive() or vp._refine_timer.isActive(), 10)
     ends = []
     w.evaluation.finished.connect(lambda states: ends.append({n: s.status for n, s in states.items()}))
     net0 = np.array(w.evaluation.values("fit")["net"].points)
