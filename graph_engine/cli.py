@@ -137,6 +137,10 @@ def _commands() -> dict:
     return dict(sorted(found.items()))
 
 
+_OWN_COMMANDS = {"studio": "open the desktop app: node editor, 3D view and plots"}
+"""What this package's own installed commands do, for ``hyparflow --help`` (which does not import them)."""
+
+
 class _VersionAction(argparse.Action):
     """``--version``: the installed version, looked up only when asked for."""
 
@@ -227,8 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
     for name, ep in _commands().items():
         if name in sub.choices:
             continue  # a plugin cannot replace a built-in command
-        dist = ep.dist or "a plugin"
-        c = sub.add_parser(name, help=f"installed by {dist} ({name} --help: its options)", add_help=False)
+        own = _OWN_COMMANDS.get(name) if ep.dist == "hyparflow" else None
+        summary = own or f"installed by {ep.dist or 'a plugin'}"
+        c = sub.add_parser(name, help=f"{summary} ({name} --help: its options)", add_help=False)
         c.add_argument("args", nargs=argparse.REMAINDER, help="passed to the command as they are")
         c.set_defaults(func=lambda args, ep=ep: cmd_installed(ep, args.args))
     return p

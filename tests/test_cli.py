@@ -229,6 +229,20 @@ def test_studio_dispatches_to_the_gui(monkeypatch, capsys):
     assert "studio" in run(["--help"], capsys)[1]
 
 
+def test_installed_commands_say_what_they_do(monkeypatch, capsys):
+    """``--help`` lists this package's studio by what it does, another package's command by where it comes from."""
+    monkeypatch.setattr(cli, "_commands", lambda: {
+        "studio": cli._Command("studio", "gui.app:main [gui]", "hyparflow"),
+        "mesh2net": cli._Command("mesh2net", "other.cli:main", "otherpkg"),
+        "borrowed": cli._Command("borrowed", "third.cli:main", "thirdpkg"),
+    })
+    monkeypatch.setattr(cli, "_OWN_COMMANDS", {**cli._OWN_COMMANDS, "borrowed": "not its own: not used"})
+    help_text = " ".join(run(["--help"], capsys)[1].split())  # argparse wraps the lines
+    assert "studio open the desktop app: node editor, 3D view and plots (studio --help: its options)" in help_text
+    assert "mesh2net installed by otherpkg (mesh2net --help: its options)" in help_text
+    assert "borrowed installed by thirdpkg" in help_text  # another package's command of a name we know
+
+
 def test_no_static_gui_import():
     src = (ROOT / "graph_engine" / "cli.py").read_text(encoding="utf-8")
     assert "import gui" not in src and "from gui" not in src
