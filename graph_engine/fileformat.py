@@ -230,7 +230,7 @@ def _parse(data: str | bytes, problems: _Problems) -> Any:
             parse_int=_parse_int,
         )
     except json.JSONDecodeError as e:
-        problems.fail(None, "file", "JSON", f"{e.msg} at line {e.lineno} column {e.colno}")
+        problems.fail(None, "file", "JSON", f"a syntax error at line {e.lineno} column {e.colno} ({e.msg})")
     except _Rejected as e:
         problems.fail(None, "file", "JSON with finite numbers of sensible size", str(e))
     except RecursionError:

@@ -276,7 +276,7 @@ def test_many_problems_reported_at_once(reg):
     "data, field, found",
     [
         (b"\xff\xfe{}", "file", "not UTF-8"),
-        ("{nodes: []}", "file", "line 1 column 2"),
+        ("{nodes: []}", "file", "a syntax error at line 1 column 2 (Expecting property name"),
         ('{"a": NaN}', "file", "NaN"),
         ('{"a": 1e999}', "file", "too large"),
         ('{"a": ' + "9" * 400 + "}", "file", "400 digits"),
