@@ -572,10 +572,19 @@ class QtViewport(QWidget):
             renderer.RemoveViewProp(self._legend)
             self._legend = None
         if self._show_legend and entries:
-            shown, self._legend = self._legend, legend_box(entries, self._legend)  # updated in place
+            shown, self._legend = self._legend, legend_box(entries, self._legend, *self._legend_window())
             if shown is None:
                 renderer.AddViewProp(self._legend)  # straight in: pyvista's add_legend would render at once
         self.schedule_render()
+
+    def _legend_window(self) -> tuple[tuple[int, int], float]:
+        """The render window's size and device pixel ratio, which the legend's box is laid out for."""
+        return tuple(self.plotter.render_window.GetSize()), float(self._view.devicePixelRatioF())
+
+    def _fit_legend(self) -> None:
+        """Lay the legend out again for the window's size, if that changed since (before a frame)."""
+        if self._legend is not None:
+            legend_box(self.legend_entries, self._legend, *self._legend_window())
 
     def shown_counts(self, node_id: str) -> dict[str, int]:
         """Points of each visual shown for ``node_id`` (a builder may skip making datasets it can update)."""
@@ -1151,6 +1160,7 @@ class QtViewport(QWidget):
         self.render_count += 1
         t0 = time.perf_counter()
         renderer = self.plotter.renderer
+        self._fit_legend()
         if bool(renderer.GetUseFXAA()) != (antialias and not samples):
             renderer.SetUseFXAA(antialias and not samples)
         if self.interactive:

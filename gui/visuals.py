@@ -761,12 +761,23 @@ def _swatch() -> pv.PolyData:
     return pv.Rectangle([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]).triangulate()
 
 
-def legend_box(entries: list[tuple[str, str]], legend=None):
+LEGEND_LINE_PX = 18.0
+"""The height of a line of the 3D legend, in pixels at a device pixel ratio of 1 (VTK fits the text to it)."""
+LEGEND_CHAR_PX = 7.0
+"""The width a character of a legend label takes at that height."""
+_LEGEND_MARGIN_PX = 30.0  # the swatch and the box's padding
+
+
+def legend_box(entries: list[tuple[str, str]], legend=None, window: tuple[int, int] = (1024, 768),
+               scale: float = 1.0):
     """The 3D view's legend (a ``vtkLegendBoxActor`` at the top left): a colour swatch and a name per
     ``(label, "#rrggbb")`` entry.
 
     Given the ``legend`` shown, it is updated in place and returned: nothing changes for the same entries
-    (no new text to lay out at the next render), and a new entry is one more line of the same box.
+    and window (no new text to lay out at the next render), and a new entry is one more line of the same
+    box. The box is sized in pixels of ``window`` (the render window's size; ``scale``: its device pixel
+    ratio), so that its text is the same size in any view: VTK fits the text to the box. In a view too
+    small for every line the lines get smaller, the box at most half the view's height.
     """
     from vtkmodules.vtkRenderingAnnotation import vtkLegendBoxActor
 
@@ -786,17 +797,22 @@ def legend_box(entries: list[tuple[str, str]], legend=None):
         prop.ShadowOff()
         legend.SetPickable(False)
         legend.legend_entries = None
-    if getattr(legend, "legend_entries", None) == entries:
+    layout = (tuple(int(v) for v in window), float(scale))
+    if getattr(legend, "legend_entries", None) == entries and getattr(legend, "legend_layout", None) == layout:
         return legend
-    legend.SetNumberOfEntries(len(entries))
-    for k, (label, color) in enumerate(entries):
-        rgb = [int(color[i:i + 2], 16) / 255.0 for i in (1, 3, 5)] if color.startswith("#") else [0.8, 0.8, 0.8]
-        legend.SetEntry(k, _swatch(), label, rgb)
+    if getattr(legend, "legend_entries", None) != entries:
+        legend.SetNumberOfEntries(len(entries))
+        for k, (label, color) in enumerate(entries):
+            rgb = [int(color[i:i + 2], 16) / 255.0 for i in (1, 3, 5)] if color.startswith("#") else [0.8, 0.8, 0.8]
+            legend.SetEntry(k, _swatch(), label, rgb)
+    w, h = (max(int(v), 1) for v in window)
     longest = max((len(label) for label, _ in entries), default=1)
-    height = min(0.4, 0.034 * len(entries))   # the box sets the text size: about 12 px a line
+    height = min(0.5, LEGEND_LINE_PX * scale * len(entries) / h)
+    width = min(0.45, (_LEGEND_MARGIN_PX + LEGEND_CHAR_PX * longest) * scale / w)
     legend.GetPositionCoordinate().SetValue(0.015, 0.975 - height)
-    legend.GetPosition2Coordinate().SetValue(min(0.45, 0.03 + 0.0105 * longest), height)
+    legend.GetPosition2Coordinate().SetValue(width, height)
     legend.legend_entries = entries
+    legend.legend_layout = layout
     return legend
 
 

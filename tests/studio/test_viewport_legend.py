@@ -28,3 +28,26 @@ def test_the_legend_box_is_updated_in_place(offscreen_viewport):
     assert vp.plotter.renderer.GetViewProps().IsItemPresent(box)
     vp.set_show_legend(False)
     assert vp._legend is None and not vp.plotter.renderer.GetViewProps().IsItemPresent(box)
+
+
+def test_the_legend_keeps_its_size_in_pixels_as_the_view_is_resized(offscreen_viewport):
+    """The box (and the text VTK fits into it) is as many pixels high per line in any view; a frame after a
+    resize lays it out again. A box sized as a share of the view, as before, fails the second size."""
+    from gui.visuals import LEGEND_LINE_PX
+
+    vp = offscreen_viewport
+    vp.set_show_legend(True)
+    vp.show_values("a", {"net": _net(0.2)})
+    vp.show_values("b", {"net": _net(0.6) + 2.0})
+    box = vp._legend
+    wide = []
+    for size in ((640, 480), (1600, 1000)):
+        vp.plotter.window_size = size
+        vp.image()  # a frame: the legend follows the window
+        w, h = vp.plotter.render_window.GetSize()
+        ratio = vp._view.devicePixelRatioF()
+        px_high = box.GetPosition2Coordinate().GetValue()[1] * h
+        assert px_high == pytest.approx(2 * LEGEND_LINE_PX * ratio)
+        wide.append(box.GetPosition2Coordinate().GetValue()[0] * w)
+    assert wide[0] == pytest.approx(wide[1]) and 20 < wide[0] < 80  # the swatch and a one-letter name
+    assert vp._legend is box
