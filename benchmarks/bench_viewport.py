@@ -18,8 +18,10 @@ worker, its preview worker, its viewport), measured side by side in one run:
    * the parts, one after the other: ``edit_ms`` (the slider's value until the
      evaluation starts: the inspector, the undo stack, the repaint of the
      window's widgets), ``evaluation_ms`` (the engine: the kernel and its
-     caching), ``preview_ms`` (the evaluated mesh until the viewport's VTK
-     buffers hold it: the preview worker and the copy in place) and
+     caching), ``preview_ms`` (from the evaluation's end until the viewport's
+     VTK buffers hold the evaluated mesh: the preview worker and the copy in
+     place; 0 where the preview, built as soon as its node finished, was
+     ready before the evaluation ended) and
      ``studio_render_ms`` (the render and read-back).
 
 2. **A 2000 x 2000 net** (``--scale``), in a child process of its own so its
@@ -240,7 +242,8 @@ def slider_to_pixels(app, args) -> dict:
             total.append(t1 - t0)
             edit.append(started[-1] - t0)
             evaluation.append(w.evaluation.last_time)
-            preview.append(delivered[-1] - started[-1] - w.evaluation.last_time)
+            # the preview is built as its node finishes, so it may be ready before the evaluation's end
+            preview.append(max(0.0, delivered[-1] - started[-1] - w.evaluation.last_time))
             render.append(vp.render_times[-1])
             bare_ms.append(bare_frame(vp.actors_for("mesh")["mesh"], bool(vp.plotter.renderer.GetUseFXAA())))
         time.sleep(0.02)
