@@ -164,13 +164,12 @@ def halves(graph: Path, count: int, out: Path) -> float:
     return wall
 
 
-CLUSTER_CONFIG = """\
-distributed:
-  nanny:
-    pre-spawn-environ:
-      MALLOC_TRIM_THRESHOLD_: null
-"""
-"""What the README tells users to put in the Dask configuration of the machines that start the workers."""
+def _cluster_config() -> str:
+    import yaml  # distributed needs it
+
+    from graph_engine.sweep_dask_cluster import cluster_config
+
+    return yaml.safe_dump(cluster_config(), sort_keys=False)
 
 
 class ExistingCluster:
@@ -195,7 +194,8 @@ class ExistingCluster:
 
         config = self.folder / "dask-config"
         config.mkdir(parents=True, exist_ok=True)
-        (config / "hyparflow.yaml").write_text(CLUSTER_CONFIG, encoding="utf-8")
+        # what the README tells users to put in the Dask configuration of the machines of their cluster
+        (config / "hyparflow.yaml").write_text(_cluster_config(), encoding="utf-8")
         env = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
         env["DASK_CONFIG"] = str(config)
         info = self.folder / "scheduler.json"

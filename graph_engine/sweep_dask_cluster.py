@@ -14,8 +14,11 @@ allocation-heavy geometry kernels about 2.7 times slower. A value the user set
 (in the environment, or another value in the Dask configuration) is kept. On a
 cluster of your own, start the workers with ``MALLOC_TRIM_THRESHOLD_`` unset
 (``distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null`` in the
-Dask configuration). The plugin runs the kernel's chunked passes on one thread
-in every worker process whose environment does not say otherwise
+Dask configuration); :func:`cluster_config` is the whole configuration the
+README gives for such a cluster (the allocator, the worker preload
+:mod:`graph_engine.sweep_preload`, the quiet event loops of :data:`_QUIET`).
+The plugin runs the kernel's chunked passes on one thread in every worker
+process whose environment does not say otherwise
 (``HYPARFLOW_THREADS=1`` while the plugin is registered): the workers are the
 sweep's parallelism, as on the local cluster and the process pool. Left to the
 CPUs, each worker would start a thread per CPU for each chunked pass: two
@@ -33,7 +36,7 @@ from distributed import Client, LocalCluster, WorkerPlugin
 from .sweep_worker import KERNEL_THREADS as _THREADS
 from .sweep_worker import Job, remember
 
-__all__ = ["Client", "WarmGraph", "local_cluster", "close_cluster"]
+__all__ = ["Client", "WarmGraph", "cluster_config", "local_cluster", "close_cluster"]
 
 _PRE_SPAWN = "distributed.nanny.pre-spawn-environ"
 _DASK_TRIM = "65536"  # distributed's shipped default for MALLOC_TRIM_THRESHOLD_
@@ -49,6 +52,38 @@ _QUIET = {
     # The batches are alike and as many as the workers take: moving a queued one costs a round trip
     "distributed.scheduler.work-stealing": False,
 }
+
+
+PRELOAD = "graph_engine.sweep_preload"
+"""The module the workers of a cluster of one's own import as they start (``distributed.worker.preload``)."""
+
+
+def cluster_config() -> dict:
+    """The Dask configuration the README gives for the machines of a cluster of one's own, as nested mappings.
+
+    The workers keep glibc's malloc tuning (Dask's ``MALLOC_TRIM_THRESHOLD_``
+    left out), import the engine and the node packs as they start
+    (:data:`PRELOAD`: not in the first sweep they take part in) and run with
+    the local cluster's quiet settings (:data:`_QUIET`: no statistical
+    profiler, event loops that wake up seldom, no work stealing). Measured on
+    2 CPUs, each run on a fresh cluster of 2 workers, a sweep of 128 variants
+    of 45 ms took 4.19 s with the preload and the allocator setting, 3.90 s
+    with the quiet settings too; with the quiet settings, 4.08 s without the
+    preload and 3.91 s with it (the best of four or five runs each).
+
+    >>> cfg = cluster_config()["distributed"]
+    >>> cfg["nanny"]["pre-spawn-environ"], cfg["worker"]["preload"]
+    ({'MALLOC_TRIM_THRESHOLD_': None}, ['graph_engine.sweep_preload'])
+    """
+    out: dict = {}
+    flat = {f"{_PRE_SPAWN}.MALLOC_TRIM_THRESHOLD_": None, "distributed.worker.preload": [PRELOAD], **_QUIET}
+    for key, value in flat.items():
+        *path, last = key.split(".")
+        node = out
+        for part in path:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return out
 
 
 _HOLDERS: set[str] = set()

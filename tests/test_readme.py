@@ -73,3 +73,24 @@ def test_every_command_and_option_the_readme_names_exists(capsys):
             if words[1] == command:
                 for option in (w.split("=")[0] for w in words[2:] if w.startswith("--")):
                     assert f"{option} " in usage or f"{option}\n" in usage or f"{option}=" in usage, (command, option)
+
+
+def test_the_readme_gives_the_dask_configuration_of_a_cluster_of_ones_own():
+    """The YAML the README tells users to put on their cluster's machines is the one the sweep's own local
+    cluster runs with (and the sweep benchmark's existing cluster is given), key for key."""
+    import pytest
+
+    yaml = pytest.importorskip("yaml")
+    pytest.importorskip("distributed")
+    from graph_engine.sweep_dask_cluster import _QUIET, PRELOAD, cluster_config
+
+    blocks = re.findall(r"```yaml\n(.*?)```", README.read_text(encoding="utf-8"), flags=re.S)
+    assert len(blocks) == 1
+    assert yaml.safe_load(blocks[0]) == cluster_config()
+    flat = cluster_config()["distributed"]
+    for key, value in _QUIET.items():  # every quiet setting of the local cluster is there
+        node = {"distributed": flat}
+        for part in key.split("."):
+            node = node[part]
+        assert node == value, key
+    assert flat["worker"]["preload"] == [PRELOAD]

@@ -350,6 +350,24 @@ def test_a_small_sweep_on_a_tcp_cluster_does_not_import_distributed(tmp_path):
     assert len(read_csv(tmp_path / "sweep.csv")) == 3
 
 
+def test_the_worker_preload_imports_the_engine_and_every_node_pack():
+    """``graph_engine.sweep_preload``, given to the workers of a cluster of one's own, leaves nothing for the first
+    sweep to import: the sweep worker and the module of every node type (a fresh interpreter)."""
+    import subprocess
+
+    from graph_engine.sweep import configured_registry
+    from graph_engine.sweep_schedulers import preload_modules
+
+    env = {k: v for k, v in os.environ.items() if k != "HYPARFLOW_EXTRA_NODES"}
+    wanted = preload_modules(configured_registry([]))  # worked out here: the child imports the preload alone
+    assert "nodes.analysis" in wanted
+    code = ("import sys, graph_engine.sweep_preload\n"
+            f"missing = [m for m in {wanted!r} if m not in sys.modules]\n"
+            "print(missing, 'graph_engine.sweep_worker' in sys.modules, 'distributed' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert proc.stdout.split() == ["[]", "True", "False"], proc.stdout + proc.stderr
+
+
 def test_dask_sweep_plugin_runs_the_kernel_on_one_thread_per_worker(monkeypatch):
     """On a cluster of one's own the sweep's plugin sets HYPARFLOW_THREADS=1 where workers have none, then unsets it.
 
