@@ -28,6 +28,8 @@ FOOTER_H = 15.0
 PORT_R = 5.5
 RADIUS = 7.0
 LABEL_W = 70.0
+MAX_LABEL_W = 120.0  # the widest column of param names; a longer name is elided
+MIN_VALUE_W = 130.0  # the value column beside a wider names' column: three fields of a vector (the node widens)
 #: the longest an inline editor's new value (set elsewhere) waits for the node's state to be painted
 HOLD_REPAINT_MS = 300
 
@@ -245,7 +247,11 @@ class QtNodeItem(QGraphicsObject):
         outs = [o.name for o in sig.outputs]
         pair_w = max([label_fm.horizontalAdvance(a) + label_fm.horizontalAdvance(b)
                       for a, b in zip(ins + [""] * len(outs), outs + [""] * len(ins))] or [0]) + 44
-        self.width = float(min(max(176.0 if not sig.params else 230.0, title_w, pair_w), 320.0))
+        # the param names' column: as wide as the longest name (Grasshopper shows them whole), the values beside it
+        names_w = max([label_fm.horizontalAdvance(p.name) for p in sig.params] or [0.0]) + 17
+        self.label_w = float(min(max(LABEL_W, names_w), MAX_LABEL_W))
+        base = 176.0 if not sig.params else max(230.0, self.label_w + 10 + MIN_VALUE_W)
+        self.width = float(min(max(base, title_w, pair_w), 320.0))
         y = TITLE_H + 3
         self._rows: list[tuple[str, str, float, bool]] = []  # (kind, name, y centre, shares its row)
         for k in range(max(len(ins), len(outs))):
@@ -322,13 +328,13 @@ class QtNodeItem(QGraphicsObject):
         proxy.setWidget(editor)
         proxy.setZValue(3)
         proxy.setMinimumSize(0, 0)
-        proxy.resize(self.width - LABEL_W - 10, ROW_H - 3)
-        proxy.setPos(LABEL_W, y + 1.5)
-        proxy.setMaximumSize(self.width - LABEL_W - 10, ROW_H - 3)
+        proxy.resize(self.width - self.label_w - 10, ROW_H - 3)
+        proxy.setPos(self.label_w, y + 1.5)
+        proxy.setMaximumSize(self.width - self.label_w - 10, ROW_H - 3)
         proxy.setVisible(self._detail and p.name not in self._linked_from)
         self._editors[p.name] = editor
         self._proxy_widgets[p.name] = proxy
-        self.update(QRectF(LABEL_W, y, self.width - LABEL_W, ROW_H))  # the value painted in its place
+        self.update(QRectF(self.label_w, y, self.width - self.label_w, ROW_H))  # the value painted in its place
 
     def _update_slider_range(self, params: dict) -> None:
         rng = slider_range(self.sig.params, params)
@@ -569,17 +575,17 @@ class QtNodeItem(QGraphicsObject):
             else:
                 src = self._linked_from.get(name)
                 painter.setPen(QColor(theme.TEXT))
-                painter.drawText(QRectF(11, rect.y(), LABEL_W - 13, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
-                                 _elided(name, 8.5, False, Qt.ElideRight, LABEL_W - 13))
+                painter.drawText(QRectF(11, rect.y(), self.label_w - 13, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
+                                 _elided(name, 8.5, False, Qt.ElideRight, self.label_w - 13))
                 if src is not None:
                     painter.setPen(QColor(theme.TEXT_DIM))
-                    w = self.width - LABEL_W - 10
-                    painter.drawText(QRectF(LABEL_W, rect.y(), w, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
+                    w = self.width - self.label_w - 10
+                    painter.drawText(QRectF(self.label_w, rect.y(), w, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
                                      _elided(f"← {src}", 8.5, False, Qt.ElideLeft, w))
                 elif name in unbuilt:  # its editor comes in a moment: its value meanwhile
                     painter.setPen(QColor(theme.TEXT_DIM))
-                    w = self.width - LABEL_W - 10
-                    painter.drawText(QRectF(LABEL_W + 4, rect.y(), w - 4, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
+                    w = self.width - self.label_w - 10
+                    painter.drawText(QRectF(self.label_w + 4, rect.y(), w - 4, ROW_H), Qt.AlignVCenter | Qt.AlignLeft,
                                      _elided(unbuilt[name], 8.5, False, Qt.ElideRight, w - 4))
         # footer: state and time
         painter.setFont(_font(7.5))
