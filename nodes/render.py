@@ -56,6 +56,7 @@ __all__ = [
     "polyline_polydata",
     "segments_polydata",
     "add_scene",
+    "FIELD_REGION",
     "frame_camera",
     "SUPERSAMPLING",
     "LINE_THINNING",
@@ -620,7 +621,13 @@ def add_scene(
     return actors
 
 
-def frame_camera(renderer, size: tuple[int, int], view: str = "iso", points=None, margin: float = 1.12) -> None:
+FIELD_REGION = (0.0, 0.86)
+"""The share of a picture's width its scene is framed into when a scalar bar stands at its right (0.88 .. 0.94,
+its labels beyond): the surface does not run under the bar."""
+
+
+def frame_camera(renderer, size: tuple[int, int], view: str = "iso", points=None, margin: float = 1.12,
+                 region: tuple[float, float] = (0.0, 1.0)) -> None:
     """Point the renderer's camera along ``view`` ("iso", "top", "front") and frame ``points`` tightly.
 
     ``size``: the picture's (width, height).  ``points`` ((K, 3); default: the
@@ -628,6 +635,8 @@ def frame_camera(renderer, size: tuple[int, int], view: str = "iso", points=None
     up to ``margin`` (1.12: a 12 % border on the tighter side), measured in the
     perspective projection itself: the camera is moved across and along the
     view direction a few times until the projected extent settles.
+    ``region`` (x0, x1): the share of the picture's width they are framed into
+    (``FIELD_REGION`` leaves a scalar bar its own).
     """
     if view not in VIEWS:
         raise ValueError(f"view: expected one of {sorted(VIEWS)}, got {view!r}")
@@ -650,13 +659,15 @@ def frame_camera(renderer, size: tuple[int, int], view: str = "iso", points=None
     tan_h = tan_v * width / max(height, 1)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-9)
     dist = radius / tan_v * margin + radius
+    x0, x1 = (float(v) for v in region)
+    centre, half = x0 + x1 - 1.0, x1 - x0  # the region's middle and half-width, in the projection's -1 .. 1
     for _ in range(6):
         rel = points - (focal + back * dist)  # from the camera
         depth = np.maximum(-(rel @ back), 1e-9 * dist)
         xs = (rel @ right) / depth / tan_h
         ys = (rel @ true_up) / depth / tan_v
-        cx, cy = 0.5 * (xs.max() + xs.min()), 0.5 * (ys.max() + ys.min())
-        extent = max(0.5 * (xs.max() - xs.min()), 0.5 * (ys.max() - ys.min()), 1e-12)
+        cx, cy = 0.5 * (xs.max() + xs.min()) - centre, 0.5 * (ys.max() + ys.min())
+        extent = max(0.5 * (xs.max() - xs.min()) / half, 0.5 * (ys.max() - ys.min()), 1e-12)
         focal = focal + cx * tan_h * dist * right + cy * tan_v * dist * true_up
         # a distance change scales the projection of the (near) object by about (dist - depth)/(dist' - depth)
         near = float(np.mean(dist - depth))
@@ -886,7 +897,8 @@ def render_image(
         scale = max(1.0, min(width, height) / 700.0) / (LINE_THINNING if k > 1 else 1.0)
         add_scene(renderer, mesh=mesh, net=net, lines=lines, field=field, dark=background == "dark",
                   line_scale=scale, surface_samples=surface_samples, keep=shared)
-        frame_camera(renderer, (width, height), view, points=_scene_points(mesh, net, lines, field))
+        frame_camera(renderer, (width, height), view, points=_scene_points(mesh, net, lines, field),
+                     region=FIELD_REGION if field is not None else (0.0, 1.0))
         if kept.new:  # the context and EGL's display made here
             with _EGL_LOCK:
                 window.Render()

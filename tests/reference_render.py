@@ -45,6 +45,7 @@ BACKGROUNDS = {
     "white": ("#ffffff", "#ffffff"),
 }
 SSAA_MAX_SIZE = 4096
+FIELD_REGION = (0.0, 0.86)  # the share of the width a picture with a scalar bar frames its scene into
 """Widest picture side rendered with super-sampling: VTK's SSAA pass renders at twice the size, and beyond
 the graphics driver's largest framebuffer (8192 x 2 already fails off-screen with EGL) the picture comes back
 blank. Pictures this large have pixels small enough to go without it."""
@@ -270,7 +271,8 @@ def add_scene(
     return actors
 
 
-def frame_camera(plotter, view: str = "iso", points=None, margin: float = 1.12) -> None:
+def frame_camera(plotter, view: str = "iso", points=None, margin: float = 1.12,
+                 region: tuple[float, float] = (0.0, 1.0)) -> None:
     """Point the camera along ``view`` ("iso", "top", "front") and frame ``points`` tightly.
 
     ``points`` ((K, 3); default: the eight corners of the actors' bounds) are
@@ -278,6 +280,8 @@ def frame_camera(plotter, view: str = "iso", points=None, margin: float = 1.12) 
     on the tighter side), measured in the perspective projection itself: the
     camera is moved across and along the view direction a few times until the
     projected extent settles.
+    ``region`` (x0, x1): the share of the picture's width they are framed into
+    (``FIELD_REGION`` leaves a scalar bar its own).
     """
     if view not in VIEWS:
         raise ValueError(f"view: expected one of {sorted(VIEWS)}, got {view!r}")
@@ -299,13 +303,15 @@ def frame_camera(plotter, view: str = "iso", points=None, margin: float = 1.12) 
     tan_h = tan_v * width / max(height, 1)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-9)
     dist = radius / tan_v * margin + radius
+    x0, x1 = (float(v) for v in region)
+    centre, half = x0 + x1 - 1.0, x1 - x0  # the region's middle and half-width, in the projection's -1 .. 1
     for _ in range(6):
         rel = points - (focal + back * dist)  # from the camera
         depth = np.maximum(-(rel @ back), 1e-9 * dist)
         xs = (rel @ right) / depth / tan_h
         ys = (rel @ true_up) / depth / tan_v
-        cx, cy = 0.5 * (xs.max() + xs.min()), 0.5 * (ys.max() + ys.min())
-        extent = max(0.5 * (xs.max() - xs.min()), 0.5 * (ys.max() - ys.min()), 1e-12)
+        cx, cy = 0.5 * (xs.max() + xs.min()) - centre, 0.5 * (ys.max() + ys.min())
+        extent = max(0.5 * (xs.max() - xs.min()) / half, 0.5 * (ys.max() - ys.min()), 1e-12)
         focal = focal + cx * tan_h * dist * right + cy * tan_v * dist * true_up
         # a distance change scales the projection of the (near) object by about (dist - depth)/(dist' - depth)
         near = float(np.mean(dist - depth))
@@ -368,7 +374,8 @@ def render_image(
                   line_scale=scale, surface_samples=surface_samples)
         if anti_aliasing and max(width, height) <= SSAA_MAX_SIZE:
             plotter.enable_anti_aliasing("ssaa")
-        frame_camera(plotter, view, points=_scene_points(mesh, net, lines, field))
+        frame_camera(plotter, view, points=_scene_points(mesh, net, lines, field),
+                     region=FIELD_REGION if field is not None else (0.0, 1.0))
         img = plotter.screenshot(return_img=True)
     except BaseException:
         _drop_plotter()

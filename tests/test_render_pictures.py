@@ -418,3 +418,25 @@ def test_the_collector_is_paused_for_the_vtk_import_on_the_main_thread_only(monk
     with render._quick_vtk_imports():
         seen.append(gc.isenabled())
     assert seen == [True, False] and gc.isenabled()
+
+
+def test_a_picture_with_a_scalar_bar_frames_its_scene_left_of_the_bar():
+    """With a field the scene fills the picture's left 86 % (render.FIELD_REGION), so the surface does not run under
+    the scalar bar at 0.88 .. 0.94; without one it is centred in the whole width, as before (the same bits: the
+    region's arithmetic is exact at (0, 1))."""
+    import vtkmodules.vtkRenderingCore as rc
+
+    pts = np.array([[x, y, z] for x in (0.0, 3.0) for y in (0.0, 1.0) for z in (0.0, 0.5)])
+
+    def projected_x(region):
+        ren = rc.vtkRenderer()
+        render.frame_camera(ren, (400, 300), "iso", points=pts, region=region)
+        m = ren.GetActiveCamera().GetCompositeProjectionTransformMatrix(400 / 300, -1, 1)
+        h = np.array([[m.GetElement(i, j) for j in range(4)] for i in range(4)]) @ np.c_[pts, np.ones(len(pts))].T
+        return h[0] / h[3]
+
+    whole = projected_x((0.0, 1.0))
+    assert abs(whole.max() + whole.min()) < 1e-4 and 0.8 < whole.max() < 0.95  # centred (6 steps), a 12 % border
+    left = projected_x(render.FIELD_REGION)
+    assert left.max() <= 2 * render.FIELD_REGION[1] - 1 + 1e-9 < 0.88 * 2 - 1  # left of the bar
+    assert left.min() >= -1.0 and left.max() - left.min() > 0.75 * (whole.max() - whole.min())
