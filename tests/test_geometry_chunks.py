@@ -469,3 +469,31 @@ def test_the_largest_star_defect_comes_from_the_few_stars_that_can_have_it(monke
     assert got_far == float(full_far.max()) > 0.1
     monkeypatch.setattr(_certify, "_NEWTON_RISE", 0.0)  # negative control: the top x0 alone
     assert both(e1, e2, e3)[0] != float(full.max())
+
+
+def test_the_exact_angle_takes_sdot_coefficients_to_the_sign_of_a_zero(monkeypatch):
+    """The C^1 coefficients are one einsum pass each (dot_into: +0 where sdot's sum of -0 products is -0); the edges
+    taken to the exact largest angle get sdot's own, whose zeros' signs its roots see.  On a folded net of small whole
+    numbers with such a -0 among them (the control: it is there), the exact path sees every bit it sees with sdot's
+    passes, the signs of its zeros too."""
+    from nodes.geometry import _certify
+
+    x = [[2, 1, -1, -1], [3, 1, 3, -3], [-1, 2, 1, -3], [3, 3, 2, -1]]
+    y = [[3, 0, 3, 1], [1, -3, -2, -2], [-1, -3, -2, 2], [-2, -3, -2, -2]]
+    z = [[1, 0, 1, -1], [1, 1, 0, 1], [0, -1, 1, -1], [1, -1, 0, 0]]
+    f = np.stack([x, y, z], axis=-1).astype(float)
+    seen: list[list[np.ndarray]] = []
+    largest = _certify._largest_angle
+
+    def spy(*args):
+        seen.append([a.copy() for a in args])
+        return largest(*args)
+
+    monkeypatch.setattr(_certify, "_largest_angle", spy)
+    got = c1_defect(f)
+    fast, seen[:] = [list(a) for a in seen], []
+    monkeypatch.setattr(_vec, "EINSUM_DOTS", False)  # every dot product sdot's passes
+    want = c1_defect(f)
+    assert same_bits(got, want)
+    assert [[a.tobytes() for a in call] for call in fast] == [[a.tobytes() for a in call] for call in seen]
+    assert any(np.signbit(a[a == 0.0]).any() for call in seen for a in call[:6])

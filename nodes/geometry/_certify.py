@@ -60,9 +60,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._vec import Check, row_chunks, sdot
+from ._vec import Check, dot_into, row_chunks, sdot
 from ._vec import scross_into as _cross
-from ._vec import sdot_into as _dot
 
 __all__ = ["Deferred", "certify", "column_strip_defects", "plane_defects", "EXACT_ABOVE"]
 
@@ -155,14 +154,16 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
     rows = m // C
     tmp = np.empty(m)
     d0, d2, dx, p0, p2, px = (np.empty(m) for _ in range(6))
-    _dot(E.L0, E.B0, d0, tmp)
-    _dot(E.L1, E.B1, d2, tmp)
-    _dot(E.L0, E.B1, dx, tmp)
-    dx += _dot(E.L1, E.B0, p0, tmp)
-    _dot(E.L0, E.H1, px, tmp)
-    px += _dot(E.L1, E.H0, p0, tmp)
-    _dot(E.L0, E.H0, p0, tmp)
-    _dot(E.L1, E.H1, p2, tmp)
+    # one einsum pass each (dot_into): sdot's bits but for the sign of a zero, which the ratios below do not see
+    # (|d| / p, and a zero p sends its edge to the exact computation, which takes sdot's own coefficients)
+    dot_into(E.L0, E.B0, d0)
+    dot_into(E.L1, E.B1, d2)
+    dot_into(E.L0, E.B1, dx)
+    dx += dot_into(E.L1, E.B0, p0)
+    dot_into(E.L0, E.H1, px)
+    px += dot_into(E.L1, E.H0, p0)
+    dot_into(E.L0, E.H0, p0)
+    dot_into(E.L1, E.H1, p2)
     for a, v in ((d0, 0.0), (d2, 0.0), (dx, 0.0), (p0, 1.0), (p2, 1.0), (px, 2.0)):
         a.reshape(rows, C)[:, pad] = v
     # tan theta <= |e| max_k |D_k| / P_k (Bernstein), exact at the ends
@@ -189,7 +190,8 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
         if unsafe.any():
             _record_singular(E, le, unsafe, C, slot, bad, origin)
         idx = np.flatnonzero(exact)
-        exact_angles = _largest_angle(d0[idx], dx[idx], d2[idx], p0[idx], px[idx], p2[idx], le[idx])
+        c0, cx, c2, q0, qx, q2 = _coefficients(E, idx, (d0, dx, d2, p0, px, p2))
+        exact_angles = _largest_angle(c0, cx, c2, q0, qx, q2, le[idx])
     if out is not None:
         np.arctan(tb.reshape(rows, C)[:, first : first + out.shape[1]], out=out)
         if idx is not None and idx.size:
@@ -201,6 +203,22 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
         best = float(exact_angles.max())
         tb[idx] = 0.0
     return max(best, float(np.arctan(tb.max())) if m else 0.0), d0, d2
+
+
+def _coefficients(E: _Edges, idx: np.ndarray, block):
+    """d0, dx, d2, p0, px, p2 of the edges ``idx`` of a block (``block``: the six arrays, by dot_into) as sdot gives
+    them: the nonzero ones are the same bits; a zero is recomputed by sdot for the sign it has there (-0 where all
+    its products are -0), which the exact angle's roots see (a zero coefficient of the power basis, the sign of a
+    zero denominator)."""
+    got = [a[idx] for a in block]
+    zero = np.flatnonzero(np.logical_or.reduce([a == 0.0 for a in got])) if idx.size else idx
+    if zero.size:
+        k = idx[zero]
+        L0, L1, B0, B1, H0, H1 = (X[:, k] for X in (E.L0, E.L1, E.B0, E.B1, E.H0, E.H1))
+        for a, v in zip(got, (sdot(L0, B0), sdot(L0, B1) + sdot(L1, B0), sdot(L1, B1),
+                              sdot(L0, H0), sdot(L0, H1) + sdot(L1, H0), sdot(L1, H1))):
+            a[zero] = v
+    return got
 
 
 def _record_singular(E: _Edges, le, mask, C: int, slot, bad, origin):
@@ -329,7 +347,7 @@ def _largest_star_root(e1, e2, e3, x, *, corners: bool, e1x2, e2_min: float) -> 
 
 def _sin2(N, ia, ib, into, w, t, assign: bool) -> None:
     """``into`` (+)= the squared sine of a corner angle, |x_s x x_t|^2 / (|x_s| |x_t|)^2 (``w``, ``t``: scratch)."""
-    _dot(N, N, w, t)
+    dot_into(N, N, w)  # a sum of squares: sdot's bits
     np.multiply(w, ia, out=w)
     if assign:
         np.multiply(w, ib, out=into)
@@ -409,8 +427,8 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
         l1x = np.empty(Lv + 2)
         l1x[: 1 + C] = l1x[-1] = 1.0
         tmp = np.empty(Lv + 2)
-        _dot(E1x[:, 1 + C : 1 + Lv], E1x[:, 1 + C : 1 + Lv], l1x[1 + C : 1 + Lv], tmp[1 + C : 1 + Lv])
-        l2s = _dot(E2s, E2s, np.empty(Lv + 2), tmp)
+        dot_into(E1x[:, 1 + C : 1 + Lv], E1x[:, 1 + C : 1 + Lv], l1x[1 + C : 1 + Lv])  # squares: sdot's bits
+        l2s = dot_into(E2s, E2s, np.empty(Lv + 2))
         l2s[1 : 1 + Lv].reshape(n + 1, C)[:, C - 1] = 1.0  # padding: finite and harmless
         l2s[0] = l2s[-1] = 1.0
         l1 = l1x[1 + C : 1 + C + Lp]
@@ -512,13 +530,13 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
             il_e = il2s[a:b]
             _det2(d0, il_e, Q1[:-1], e3[a - 1 : b - 1], w, False)  # D0 of a row edge: its left vertex
             _det2(d2, il_e, Q1[1:], e3[a:b], w, False)  # D2: its right vertex
-            c = _dot(E1x[:, a + C : b + C], E1x[:, a:b], w[: b - a], t[: b - a])  # opposite edges across
+            c = dot_into(E1x[:, a + C : b + C], E1x[:, a:b], w[: b - a])  # opposite edges across (squared next)
             c *= c
             c *= Q1[:-1]
             e2[a - 1 : b - 1] -= c
             e2[a - 1 : b - 1] += 1.0
         if C > 2:
-            c = _dot(E2s[:, 1 : 1 + Lp], E2s[:, 0:Lp], w, t)  # opposite edges along
+            c = dot_into(E2s[:, 1 : 1 + Lp], E2s[:, 0:Lp], w)  # opposite edges along (squared next)
             c *= c
             c *= Q2[:Lp]
             np.subtract(1.0, c, out=c)
@@ -624,7 +642,7 @@ def column_strip_defects(f: np.ndarray, check: Check) -> np.ndarray:
             np.copyto(G[:, :, i0:i1], f[i0:i1, j0 : j1 + 1].transpose(2, 1, 0))
         E = np.subtract(G[:, 1:], G[:, :-1], out=np.empty((3, n, R)))  # as np.diff along the rows: the same bits
         del G
-        length = _dot(E, E, np.empty((n, R)), np.empty((n, R)))
+        length = dot_into(E.reshape(3, n * R), E.reshape(3, n * R), np.empty(n * R)).reshape(n, R)
         E /= np.sqrt(length, out=length)
         out[j0:j1] = plane_defects(E)
     return out
