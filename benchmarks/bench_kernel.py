@@ -178,9 +178,11 @@ SMOOTHNESS_PASSES = 210
 # the passes of the kernel as written (nodes/geometry/_certify.py), per vertex: the edges and their squared lengths
 # (16), the conoidal strips of rows (27: unit edges, the Gram sums, the residuals) and of columns (38, with the
 # transposed copy), four corner normals (36), C1 of both edge families (110: eight dot products each, the Bernstein
-# ratios and their maxima), the stars (73: reciprocal lengths, four squared sines, four squared determinants, the
-# opposite edges, the cubic's first guess e3 / e2 and its maximum; smoothness() keeps the maxima only, so the Newton
-# step and its tests, 13 passes more for the per-vertex fields, run on the few stars that can give the largest root)
+# ratios and their maxima; smoothness() takes the ratios' squares times |e|^2, no square root an edge), the stars
+# (73: reciprocal lengths, four squared sines, four squared determinants, the opposite edges, the cubic's first
+# guess e3 / e2 and its maximum; smoothness() keeps the maxima only, so the Newton step and its tests, 13 passes
+# more for the per-vertex fields, run on the few stars that can give the largest root).  A dot product counts its
+# five operations, also where it runs as one einsum call
 SMOOTHNESS_KERNEL_PASSES = 300
 # per patch: edges and lengths (18), twist and axis (10), three affine normals (27) and the centre (6), the six
 # coefficients of |N|^2 (30), the order (4: |a|^2 + |b|^2, its ratio to |Nc|^2, their minimum and maximum) and a

@@ -497,3 +497,32 @@ def test_the_exact_angle_takes_sdot_coefficients_to_the_sign_of_a_zero(monkeypat
     assert same_bits(got, want)
     assert [[a.tobytes() for a in call] for call in fast] == [[a.tobytes() for a in call] for call in seen]
     assert any(np.signbit(a[a == 0.0]).any() for call in seen for a in call[:6])
+
+
+def test_the_largest_c1_bound_without_a_root_an_edge_is_each_edges_own(monkeypatch):
+    """Reduced, the C^1 pass finds its largest bound max_k |D_k| / P_k |e| from the squares (D_k / P_k)^2 |e|^2 (no
+    square root an edge) and computes only the edges within a margin of the largest: bit for bit the largest of every
+    edge's own bound, on near-ties whose order the squares' roundings change (the control: with no margin, the edge
+    of the largest square alone, it is not), with the middle coefficient deciding; beyond EXACT_ABOVE and for a
+    zero maximum it gives way (None) to the full pass."""
+    from nodes.geometry import _certify
+
+    rng = np.random.default_rng(0)  # one of the draws where the square's roundings do change the order
+    k = 4000
+    le = rng.uniform(1e-8, 1e-6, k)
+    p0, p2, px = rng.uniform(0.5, 2.0, (3, k))
+    d0 = 1e-16 * rng.uniform(-1.0, 1.0, k) * p0
+    d2 = 1e-16 * rng.uniform(-1.0, 1.0, k) * p2
+    dx = 3e-13 / np.sqrt(le) * px * rng.choice([-1.0, 1.0], k)  # every bound 3e-13 but for its roundings
+    args = (d0, dx, d2, p0, px, p2, le)
+
+    def each(d0, dx, d2, p0, px, p2, le):
+        return float((np.maximum(np.maximum(np.abs(d0) / p0, np.abs(d2) / p2), np.abs(dx) / px) * np.sqrt(le)).max())
+
+    want = each(*args)
+    assert _certify._largest_bound(*args) == want
+    assert _certify._largest_bound(d0, d0, d2, p0, px, p2, le) == each(d0, d0, d2, p0, px, p2, le)  # the ends
+    assert _certify._largest_bound(d0, 1e4 * dx, d2, p0, px, p2, le) is None  # beyond EXACT_ABOVE
+    assert _certify._largest_bound(0 * d0, 0 * dx, 0 * d2, p0, px, p2, le) is None  # planar
+    monkeypatch.setattr(_certify, "_TIE", 0.0)
+    assert _certify._largest_bound(*args) != want

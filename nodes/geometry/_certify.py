@@ -166,6 +166,14 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
     dot_into(E.L1, E.H1, p2)
     for a, v in ((d0, 0.0), (d2, 0.0), (dx, 0.0), (p0, 1.0), (p2, 1.0), (px, 2.0)):
         a.reshape(rows, C)[:, pad] = v
+    # every coefficient of P well above zero: no singular point, theta < pi/2, and the bound holds.  Three reductions
+    # tell (the usual answer): the smallest coefficient of P is min(min p0, min p2, min px / 2) (halving is exact and
+    # monotone), no array of minima; NaN (a zero edge, reported after the pass) fails the test
+    screened = bool(m) and float(np.min((p0.min(), p2.min(), 0.5 * px.min()))) > _SINGULAR * screen
+    if out is None and screened:  # reduced: the largest bound alone, if no edge needs more
+        top = _largest_bound(d0, dx, d2, p0, px, p2, le)
+        if top is not None:
+            return float(np.arctan(top)), d0, d2
     # tan theta <= |e| max_k |D_k| / P_k (Bernstein), exact at the ends
     r0 = np.abs(d0)
     r0 /= p0
@@ -176,13 +184,8 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
     ends = np.maximum(r0, tb, out=r0)
     np.maximum(ends, r1, out=tb)
     tb *= np.sqrt(le, out=tmp)
-    # every coefficient of P well above zero: no singular point, theta < pi/2, and the bound holds
     idx = None
-    # four reductions decide whether any edge needs more (the usual answer: none): the smallest coefficient of P is
-    # min(min p0, min p2, min px / 2) (halving is exact and monotone), no array of minima; NaN (a zero edge, reported
-    # after the pass) fails the first test
-    if m and not (float(np.min((p0.min(), p2.min(), 0.5 * px.min()))) > _SINGULAR * screen
-                  and float(tb.max()) <= EXACT_ABOVE):
+    if m and not (screened and float(tb.max()) <= EXACT_ABOVE):
         pmin = np.minimum(p0, p2, out=tmp)
         np.minimum(pmin, np.multiply(px, 0.5, out=r1), out=pmin)
         unsafe = ~(pmin > _SINGULAR * screen)
@@ -203,6 +206,39 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
         best = float(exact_angles.max())
         tb[idx] = 0.0
     return max(best, float(np.arctan(tb.max())) if m else 0.0), d0, d2
+
+
+_TIE = 1e-13
+"""The relative margin of :func:`_largest_bound`'s candidates (the few roundings of either form: about 1e-15)."""
+
+
+def _largest_bound(d0, dx, d2, p0, px, p2, le) -> float | None:
+    """The largest tan theta bound max_k |D_k| / P_k sqrt(le) of a block whose coefficients of P are all positive,
+    bit for bit as :func:`_c1_edges` computes each edge's, if it is at most ``EXACT_ABOVE`` (else None: an edge may
+    need the exact angle).
+
+    Without a square root an edge: the square of the bound, max_k (D_k / P_k)^2 le (no absolute values: squares),
+    is within a few roundings (relative 1e-15) of the true square, so only edges within ``_TIE`` of its largest
+    value can have the largest bound; their bounds are computed as each edge's is.  Where that largest square is
+    zero or near the ends of the floating-point range (underflow, overflow: the margin would not hold) it is None.
+    """
+    v = np.divide(d0, p0)
+    v *= v
+    w = np.divide(d2, p2)
+    w *= w
+    np.maximum(v, w, out=v)
+    np.divide(dx, px, out=w)
+    w *= w
+    np.maximum(v, w, out=v)
+    v *= le
+    top = float(v.max())
+    if not 1e-280 < top < 1e280:  # NaN fails too
+        return None
+    k = np.flatnonzero(v >= top * (1.0 - _TIE))
+    bound = np.maximum(np.maximum(np.abs(d0[k]) / p0[k], np.abs(d2[k]) / p2[k]), np.abs(dx[k]) / px[k])
+    bound *= np.sqrt(le[k])
+    best = float(bound.max())
+    return best if best <= EXACT_ABOVE else None
 
 
 def _coefficients(E: _Edges, idx: np.ndarray, block):
