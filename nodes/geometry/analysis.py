@@ -33,6 +33,7 @@ starts.
 """
 from __future__ import annotations
 
+import itertools
 import threading
 from collections.abc import Callable
 
@@ -163,7 +164,9 @@ def _merge_deferred(bad: Deferred, band: Deferred, lo: int) -> None:
 
 def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool, conoidal: bool,
                    reduce: bool):
-    """:func:`certify` of a net as bands of vertex rows (:func:`row_bands`), on the threads of :mod:`._threads`.
+    """:func:`certify` of a net as bands of vertex rows (:func:`row_bands`), on the threads of :mod:`._threads`,
+    and with ``conoidal`` the strips between columns (:func:`column_strip_defects`) in its blocks of columns, items
+    of the same threads after the bands (so the first blocks run beside the last bands).
 
     The band of rows a .. b-1 is certified as the net of rows a-1 .. b (the
     rows beyond it give its first and last rows their stars), its stars
@@ -171,8 +174,10 @@ def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1
     certified whole.  So the stars, the C^1 angles and the strips of the
     net's rows are those of one pass (each from the same arithmetic), the
     maxima are the maxima of the bands' and the first failures the first of
-    the bands'.  The bands depend on the net's shape only: any thread count
-    gives the same bits.  ``check()`` runs on the calling thread between bands.
+    the bands'.  The bands and blocks depend on the net's shape only: any
+    thread count gives the same bits.  ``check()`` runs on the calling thread
+    between items.  Returns :func:`certify`'s results and the column strips'
+    defects (None without ``conoidal``).
     """
     R, C = g.shape[:2]
 
@@ -184,12 +189,26 @@ def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1
                       star_rows=(a - lo, b - lo))
         return a, b, lo, got, res
 
+    def item(job):
+        kind, span = job
+        if kind == "block":
+            return kind, span, column_strip_defects(g[:, span[0] : span[1] + 1], None)
+        return kind, span, band(span)
+
     out_star = None if (reduce or not star) else np.empty((R, C))
     out_rows = None if (reduce or not c1) else np.empty((max(R - 2, 0), C - 1))
     out_cols = None if (reduce or not c1) else np.empty((R - 1, max(C - 2, 0)))
     out_con = np.empty(R - 1) if conoidal else None
+    out_conc = np.empty(C - 1) if conoidal else None
     top_star = top_c1 = 0.0
-    for a, b, lo, got, res in map_ordered(band, row_bands(R, 4 * C, check, halo=1)):
+    jobs = itertools.chain((("band", ab) for ab in row_bands(R, 4 * C, check, halo=1)),
+                           (("block", j) for j in (row_chunks(C - 1, R, check) if conoidal else ())))
+    for kind, span, got_item in map_ordered(item, jobs):
+        if kind == "block":
+            assert out_conc is not None
+            out_conc[span[0] : span[1]] = got_item
+            continue
+        a, b, lo, got, res = got_item
         _merge_deferred(bad, got, lo)
         p1 = min(b, R - 1)  # the band's own patch rows: a .. p1 - 1
         if reduce:
@@ -208,21 +227,8 @@ def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1
         if out_con is not None and con is not None:
             out_con[a:p1] = con[a - lo : p1 - lo]
     if reduce:
-        return (top_star if star else None), (top_c1 if c1 else None), out_con
-    return out_star, out_rows, out_cols, out_con
-
-
-def _column_strips(g: np.ndarray, check: Check) -> np.ndarray:
-    """:func:`column_strip_defects` in its blocks of columns, on the threads of :mod:`._threads` (the same bits)."""
-    R, C = g.shape[:2]
-    out = np.empty(C - 1)
-
-    def block(j):  # under the caller's errstate, as every item of map_ordered
-        return j, column_strip_defects(g[:, j[0] : j[1] + 1], None)
-
-    for (j0, j1), d in map_ordered(block, row_chunks(C - 1, R, check)):
-        out[j0:j1] = d
-    return out
+        return ((top_star if star else None), (top_c1 if c1 else None), out_con), out_conc
+    return (out_star, out_rows, out_cols, out_con), out_conc
 
 
 def _certificates(f: np.ndarray, check: Check, *, magnitude: float, star: bool = False, c1: bool = False,
@@ -231,8 +237,8 @@ def _certificates(f: np.ndarray, check: Check, *, magnitude: float, star: bool =
 
     One pass over bands of rows computes what is asked for (see :mod:`._certify`
     and :func:`_certify_bands`); the conoidal strips between columns take a
-    second pass over blocks of columns.  Both run on the threads of
-    :mod:`._threads`.  The first failure is raised after the pass: a
+    second pass over blocks of columns, items of the same threads after the
+    bands (:mod:`._threads`).  The first failure is raised after the pass: a
     zero-length edge, then a star with collinear edges, then a point without
     tangent plane.  ``magnitude``: the net's largest |coordinate|.  With
     ``reduce`` the star and C1 results are their maxima.
@@ -243,12 +249,11 @@ def _certificates(f: np.ndarray, check: Check, *, magnitude: float, star: bool =
         m = _magnitude(g)
     bad = Deferred()
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        res = _certify_bands(g, check, bad, star=star, c1=c1, conoidal=conoidal, reduce=reduce)
+        res, conc = _certify_bands(g, check, bad, star=star, c1=c1, conoidal=conoidal, reduce=reduce)
         _zero_edges(g, bad.shortest, m, name)
         if bad.collinear is not None:
             i, j = bad.collinear
             raise DegenerateError(f"{name}: vertex star at index (i, j) = ({i}, {j}) has collinear edges")
-        conc = _column_strips(g, check) if conoidal else None
     if bad.singular_rows is not None:
         i, j, t = bad.singular_rows
         raise DegenerateError(
