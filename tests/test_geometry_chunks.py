@@ -526,3 +526,26 @@ def test_the_largest_c1_bound_without_a_root_an_edge_is_each_edges_own(monkeypat
     assert _certify._largest_bound(0 * d0, 0 * dx, 0 * d2, p0, px, p2, le) is None  # planar
     monkeypatch.setattr(_certify, "_TIE", 0.0)
     assert _certify._largest_bound(*args) != want
+
+
+def test_the_padding_patches_leave_a_near_orthogonal_net_on_the_right_angle_series(monkeypatch):
+    """panel_table's flat rows end in a padding patch whose edges are no patch's; its squared cotangent is set to a
+    right angle's, so that a net whose corners are all within 0.01 rad of one (a fine Thomsen net) takes the series
+    alone in every chunk (no gather of far corners), with the same table."""
+    from nodes.geometry import analysis
+
+    f = lelievre(thomsen_type1(0.6, u_count=200, v_count=150))
+    seen: list[float] = []
+    series = analysis.angle_from_cot2
+
+    def spy(w, *args):
+        seen.append(float(w.max()))
+        return series(w, *args)
+
+    monkeypatch.setattr(analysis, "angle_from_cot2", spy)
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 4 * 150 * 20)  # chunks of 20 rows
+    got = panel_table(f)
+    assert len(seen) == 10 and max(seen) <= analysis.RIGHT_COT2
+    assert np.abs(got["ruling_angle"] - np.pi / 2).max() < 0.01
+    monkeypatch.setattr(analysis, "RIGHT_COT2", 0.0)  # every corner by np.arctan: within an ulp
+    assert np.allclose(panel_table(f)["ruling_angle"], got["ruling_angle"], rtol=3e-16, atol=0.0)

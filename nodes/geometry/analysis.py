@@ -900,6 +900,9 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
             np.divide(cc, nn, out=cot2 if corner == 0 else rr)
         if corner:
             np.maximum(cot2, rr, out=cot2)
+    # the padding patch (its edges are no patch's: a cot^2 far from the right angle) would send every chunk through
+    # the screen's gather (seven numpy calls): a right angle instead, for the one maximum; its angle is never used
+    cot2.reshape(r, C)[:, C - 1] = 0.0
     np.copyto(dest("ruling_angle"), valid(angle_from_cot2(cot2, rr, cc, tmp, flat)))
     # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
     cn = np.multiply(root, 2.0, out=x2)
