@@ -849,7 +849,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
 
     def dest(key):  # the valid patches of ``key`` in this chunk, as (r, C - 1) (axis: (3, r, C - 1)), a view
         o = out[key][sl]
-        return o.reshape(r, C - 1) if o.ndim == 1 else np.moveaxis(o.reshape(r, C - 1, 3), -1, 0)
+        return o.reshape(r, C - 1) if o.ndim == 1 else o.reshape(r, C - 1, 3).transpose(2, 0, 1)  # (moveaxis: 4 us)
 
     def valid(v):  # the valid patches of a flat row-padded result (a view)
         return v.reshape(v.shape[:-1] + (r, C))[..., : C - 1]
@@ -893,13 +893,13 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
         for nn, v in zip(corners, (n0, n1, n1 + bk, n0 + bk)):
             nn[kw] = sdot(v, v)
     cot2, rr, cc, tmp = x1, x2, x3, x4
-    for corner, ((x, y), nn) in enumerate(zip(((P, R), (P, Q), (S, Q), (R, S)), corners)):
-        dot_into(x, y, cc)
-        cc *= cc  # (a zero's sign, the one difference from sdot, goes here)
-        with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):  # for the divisions (one context, not one a corner)
+        for corner, ((x, y), nn) in enumerate(zip(((P, R), (P, Q), (S, Q), (R, S)), corners)):
+            dot_into(x, y, cc)
+            cc *= cc  # (a zero's sign, the one difference from sdot, goes here)
             np.divide(cc, nn, out=cot2 if corner == 0 else rr)
-        if corner:
-            np.maximum(cot2, rr, out=cot2)
+            if corner:
+                np.maximum(cot2, rr, out=cot2)
     # the padding patch (its edges are no patch's: a cot^2 far from the right angle) would send every chunk through
     # the screen's gather (seven numpy calls): a right angle instead, for the one maximum; its angle is never used
     cot2.reshape(r, C)[:, C - 1] = 0.0
@@ -1029,7 +1029,7 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
         if scratch is None:
             scratch = scratches[key] = _PanelScratch(i1 - i0, N)
         rows = scratch.g
-        np.copyto(rows, np.moveaxis(g[i0 : i1 + 1], -1, 0))
+        np.copyto(rows, g[i0 : i1 + 1].transpose(2, 0, 1))  # component-first
         return _panel_chunk(rows, out, slice(i0 * (N - 1), i1 * (N - 1)), i0,
                             lambda sh: _zero_edges(g, sh, gm, "net"), scratch)
 
