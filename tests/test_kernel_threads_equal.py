@@ -286,3 +286,25 @@ def test_the_background_thread_hands_its_error_to_join():
     with pytest.raises(ZeroDivisionError):
         job.join()
     analysis._Background(lambda: None, "hyparflow-test").join()
+
+
+def test_bands_on_threads_are_one_chunk_and_on_the_calling_thread_several(monkeypatch):
+    """On two threads each band of the certificates is one chunk of certify (fewer numpy calls, fewer turns of the
+    GIL); on one thread the bands keep certify's own chunks: the same bits either way (the test above)."""
+    from nodes.geometry import _certify
+
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 256)
+    f = next(_random_nets())[1]
+    calls: list[tuple[int, int | None]] = []
+    certify = _certify.certify
+
+    def spy(g, *args, **kw):
+        calls.append((g.shape[0], kw.get("chunk_rows")))
+        return certify(g, *args, **kw)
+
+    monkeypatch.setattr(analysis, "certify", spy)
+    one = _with_threads(monkeypatch, 1, smoothness, f)
+    assert len(calls) > 3 and all(rows is None for _, rows in calls)
+    calls.clear()
+    assert same_bits(_with_threads(monkeypatch, 2, smoothness, f), one)
+    assert len(calls) > 3 and all(rows == height - 1 for height, rows in calls)

@@ -403,7 +403,7 @@ def _det2(d, wa, wb, into, w, assign: bool) -> None:
 
 
 def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool, conoidal: bool,
-            reduce: bool = False, star_rows: tuple[int, int] | None = None):
+            reduce: bool = False, star_rows: tuple[int, int] | None = None, chunk_rows: int | None = None):
     """Stars (R, C), C^1 angles along rows (R-2, C-1) and columns (R-1, C-2), conoidal rows (R-1,) of a net (R, C, 3).
 
     One pass over chunks of patch rows.  A chunk hands on to the next what its
@@ -420,6 +420,7 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
     ``star_rows`` (r0, r1): the vertex rows whose stars are computed (the
     others' rows of the star array are left unset): ``f`` is then a band of
     a larger net, whose first and last rows lack the rows beyond them.
+    ``chunk_rows``: patch rows per chunk (None: about 32k vertices, see below).
     """
     R, C = f.shape[:2]
     need_c1 = c1 or star
@@ -445,8 +446,13 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
         staged[1] = 0
 
     # chunks of about 32k vertices (twice the other steps'): a chunk's few hundred numpy calls weigh less (the
-    # 2000 x 2000 smoothness 6 % faster on one thread, 12 % on two, where the bands are four chunks); 64k ran slower
-    for p0, p1 in row_chunks(R - 1, 2 * C, check):
+    # 2000 x 2000 smoothness 6 % faster on one thread than at 16k); the bands of analysis._certify_bands on threads
+    # are one chunk each (``chunk_rows``: about 130k vertices), which two threads run faster still (see there)
+    if chunk_rows is None:
+        chunks = row_chunks(R - 1, 2 * C, check)
+    else:
+        chunks = ((p, min(p + chunk_rows, R - 1)) for p in range(0, R - 1, max(1, chunk_rows)))
+    for p0, p1 in chunks:
         n = p1 - p0
         Lp, Lv = n * C, (n + 1) * C  # patches (edge rows) and vertices of the chunk, flat
         g = f[p0 : p1 + 1].reshape(Lv, 3)

@@ -176,17 +176,24 @@ def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1
     maxima are the maxima of the bands' and the first failures the first of
     the bands'.  The bands and blocks depend on the net's shape only: any
     thread count gives the same bits.  ``check()`` runs on the calling thread
-    between items.  Returns :func:`certify`'s results and the column strips'
+    between items.  On threads a band is one chunk of :func:`certify` (about
+    130k vertices, 30 MB of temporaries): its fewer numpy calls (each one a
+    turn of the GIL) made the 2000 x 2000 smoothness 7-20 % faster on two
+    threads than chunks of 32k (nets of 700 to 5700 columns 6-26 %, the net
+    with 1e-3 noise 23 %), where on one thread they were 1-3 % slower: on
+    the calling thread alone (``HYPARFLOW_THREADS=1``, the sweep workers) the
+    bands keep certify's chunks of 32k.  Returns :func:`certify`'s results and the column strips'
     defects (None without ``conoidal``).
     """
     R, C = g.shape[:2]
+    whole = thread_count() > 1 and not on_chunk_thread()  # the bands on threads (map_ordered): one chunk each
 
     def band(ab):
         a, b = ab
         lo, hi = max(a - 1, 0), min(b + 1, R)
         got = Deferred()  # numpy's errstate is the caller's: map_ordered runs each band in a copy of its context
         res = certify(g[lo:hi], None, got, star=star, c1=c1, conoidal=conoidal, reduce=reduce,
-                      star_rows=(a - lo, b - lo))
+                      star_rows=(a - lo, b - lo), chunk_rows=hi - lo - 1 if whole else None)
         return a, b, lo, got, res
 
     def item(job):
