@@ -49,11 +49,13 @@ with the machine's memory speed against its arithmetic), so its goal of 20
 is at or below what numpy array passes can reach even with no pass beyond
 those 210.  The kernel
 already works in blocks of about 32k vertices with one row carried from
-block to block; what it pays beyond its floor is its extra passes (300 vs
-210: the unit-edge Gram sums of the stars and strips, the padding of the
-flat rows, the stars' first guesses) and the blocks' working set (about 30 planes
-of 32k doubles: level-3 cache, not level 2; smaller blocks cost more in
-numpy calls per element than they gain, 64k ones leave the cache).  ``panel_table_vs_write`` reads
+block to block (on two threads each band of about 130k vertices is one
+block: fewer numpy calls, fewer turns of the GIL); what it pays beyond its
+floor is its extra passes (300 vs 210: the unit-edge Gram sums of the stars
+and strips, the padding of the flat rows, the stars' first guesses) and the
+blocks' working set (about 30 planes of 32k doubles: level-3 cache, not
+level 2; on one thread smaller blocks cost more in numpy calls per element
+than they gain, larger ones about the same).  ``panel_table_vs_write`` reads
 the same way against ``panel_table_floor_vs_write``.
 
 Each is the best of ``--repeats`` runs (after a warm-up), interleaved with its
