@@ -543,9 +543,9 @@ def test_the_padding_patches_leave_a_near_orthogonal_net_on_the_right_angle_seri
         return series(w, *args)
 
     monkeypatch.setattr(analysis, "angle_from_cot2", spy)
-    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 4 * 150 * 20)  # chunks of 20 rows
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 4 * 150 * 20)  # chunks of 20 rows (40 on the pool)
     got = panel_table(f)
-    assert len(seen) == 10 and max(seen) <= analysis.RIGHT_COT2
+    assert len(seen) >= 5 and max(seen) <= analysis.RIGHT_COT2
     assert np.abs(got["ruling_angle"] - np.pi / 2).max() < 0.01
     monkeypatch.setattr(analysis, "RIGHT_COT2", 0.0)  # every corner by np.arctan: within an ulp
     assert np.allclose(panel_table(f)["ruling_angle"], got["ruling_angle"], rtol=3e-16, atol=0.0)

@@ -24,9 +24,11 @@ Every function accepts an (M, N, 3) array or an
 
 The certificates run over bands of rows on the threads of
 :mod:`nodes.geometry._threads` (``HYPARFLOW_THREADS``), and
-:func:`panel_table` over chunks of rows (on one thread: :data:`PANEL_THREADS`);
-the bands and chunks depend on the net's shape only, so every thread count
-gives the same bits, and the first failure in row order is the one raised.
+:func:`panel_table` over chunks of rows (:data:`PANEL_THREADS`); the bands
+depend on the net's shape only, and no patch's, edge's or vertex's
+arithmetic depends on the band or chunk it is computed in, so every thread
+count gives the same bits, and the first failure in row order is the one
+raised.
 ``check()`` is called on the calling thread as each band or chunk is handed
 out; when it raises, the work in flight is waited for and nothing more
 starts.
@@ -937,12 +939,13 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     return parallel
 
 
-PANEL_THREADS: int | None = 1
-"""Threads of :func:`panel_table`'s chunks (None: those of :mod:`._threads`); one measured fastest."""
+PANEL_THREADS: int | None = None
+"""Threads of :func:`panel_table`'s chunks (None: those of :mod:`._threads`; 1: the calling thread)."""
 
 PANEL_COPY_THREAD = True
 """Whether :func:`panel_table` copies its corner table on a thread of its own while the chunks run on the calling
-thread (where :func:`._threads.thread_count` allows two threads, and not from a chunk thread: no nesting)."""
+thread (where :data:`PANEL_THREADS` is 1 but :func:`._threads.thread_count` allows two threads, and not from a chunk
+thread: no nesting)."""
 
 
 class _Background:
@@ -1022,8 +1025,10 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     # the corner table (24 MB of the 500 x 500 table's 42, three copies of 3-4 ms, about a tenth of the call) on a
     # second thread: its copies are memory-bound and leave the GIL for their whole length, the chunks' arithmetic runs
     # in the cache meanwhile (the 500 x 500 table 7-9 % faster, in-process A/B at load 1.2); else chunk by chunk
+    threads = thread_count() if PANEL_THREADS is None else PANEL_THREADS
+    pooled = threads > 1 and not on_chunk_thread()  # the chunks on map_ordered's threads
     copier = None
-    if PANEL_COPY_THREAD and thread_count() >= 2 and not on_chunk_thread():
+    if not pooled and PANEL_COPY_THREAD and thread_count() >= 2 and not on_chunk_thread():
         copier = _Background(lambda: corners(0, M - 1), f"{CHUNK_THREADS}-corners")
 
     def chunk(rows_range):
@@ -1044,12 +1049,13 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     # chunk of 16k patches, reused chunk after chunk on each thread).  With the scratch reused, 16k patches ran 9-14 %
     # faster than 8k (a chunk's few hundred numpy calls cost about 0.35 ms whatever its size: 32 chunks of the
     # 500 x 500 table paid 11 ms of its 38) and 13k-24k about the same; from 28k on the working set falls out of
-    # the cache (62 ms against 33).  The chunks run on the calling thread: on two threads of ._threads (each writing
-    # its own rows of the table) the 500 x 500 table took 52-68 ms against 45-52 ms on one, on a quiet machine (its
-    # numpy calls are too short to leave the GIL long); ``PANEL_THREADS`` sets it.  The first failure in row order
-    # is raised
+    # the cache (62 ms against 33), on one thread.  On two threads of ._threads (each writing its own rows of the
+    # table, its corners too) chunks of 16k were slower than one thread (52-68 ms against 45-52, on a quiet machine:
+    # their numpy calls too short to leave the GIL long), chunks of 32k faster: the 500 x 500 table in-process against
+    # one thread with the corners beside it, 80 alternations at load 1.4-1.6, median 0.95 and 1.02 of it, its tenth
+    # percentile 0.83, its best 0.78.  ``PANEL_THREADS`` sets the threads.  The first failure in row order is raised
     try:
-        for par in map_ordered(chunk, row_chunks(M - 1, 4 * N, check), threads=PANEL_THREADS):
+        for par in map_ordered(chunk, row_chunks(M - 1, (2 if pooled else 4) * N, check), threads=PANEL_THREADS):
             if parallel is None:
                 parallel = par
     finally:  # no thread outlives the call, whatever raised
