@@ -290,7 +290,8 @@ def test_the_background_thread_hands_its_error_to_join():
 
 def test_bands_on_threads_are_one_chunk_and_on_the_calling_thread_several(monkeypatch):
     """On two threads each band of the certificates is one chunk of certify (fewer numpy calls, fewer turns of the
-    GIL); on one thread the bands keep certify's own chunks: the same bits either way (the test above)."""
+    GIL), but for the bands beyond 4 CHUNK_ELEMENTS vertices (a very wide net's); on one thread the bands keep
+    certify's own chunks: the same bits either way (the test above)."""
     from nodes.geometry import _certify
 
     monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 256)
@@ -308,3 +309,7 @@ def test_bands_on_threads_are_one_chunk_and_on_the_calling_thread_several(monkey
     calls.clear()
     assert same_bits(_with_threads(monkeypatch, 2, smoothness, f), one)
     assert len(calls) > 3 and all(rows == height - 1 for height, rows in calls)
+    calls.clear()
+    wide = np.concatenate([f, f[:, ::-1] + [0.0, 0.0, 1.0]] * 12, axis=1)[:30]  # 1128 columns: bands of 10 rows
+    assert same_bits(_with_threads(monkeypatch, 2, smoothness, wide), _with_threads(monkeypatch, 1, smoothness, wide))
+    assert len(calls) > 6 and all(rows is None for _, rows in calls)

@@ -41,6 +41,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from . import _vec
 from ._area import AREA_WORK as _AREA_WORK
 from ._area import QUADRATIC_MAX, corner_squares, dot_into, order_span
 from ._area import areas as exact_areas
@@ -179,23 +180,27 @@ def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1
     the bands'.  The bands and blocks depend on the net's shape only: any
     thread count gives the same bits.  ``check()`` runs on the calling thread
     between items.  On threads a band is one chunk of :func:`certify` (about
-    130k vertices, 30 MB of temporaries): its fewer numpy calls (each one a
-    turn of the GIL) made the 2000 x 2000 smoothness 7-20 % faster on two
-    threads than chunks of 32k (nets of 700 to 5700 columns 6-26 %, the net
-    with 1e-3 noise 23 %), where on one thread they were 1-3 % slower: on
-    the calling thread alone (``HYPARFLOW_THREADS=1``, the sweep workers) the
-    bands keep certify's chunks of 32k.  Returns :func:`certify`'s results and the column strips'
+    130k vertices, 30 MB of temporaries; the bands of nets wider than 8k
+    columns, beyond 4 CHUNK_ELEMENTS vertices, keep certify's chunks): its
+    fewer numpy calls (each one a turn of the GIL) made the 2000 x 2000
+    smoothness 7-20 % faster on two threads than chunks of 32k (nets of 700
+    to 5700 columns 6-26 %, the net with 1e-3 noise 23 %), where on one
+    thread they were 1-3 % slower: on the calling thread alone
+    (``HYPARFLOW_THREADS=1``, the sweep workers) the bands keep certify's
+    chunks of 32k.  Returns :func:`certify`'s results and the column strips'
     defects (None without ``conoidal``).
     """
     R, C = g.shape[:2]
     whole = thread_count() > 1 and not on_chunk_thread()  # the bands on threads (map_ordered): one chunk each
+    most = 4 * _vec.CHUNK_ELEMENTS  # vertices of a band taken as one chunk (a band of a very wide net has more)
 
     def band(ab):
         a, b = ab
         lo, hi = max(a - 1, 0), min(b + 1, R)
         got = Deferred()  # numpy's errstate is the caller's: map_ordered runs each band in a copy of its context
+        rows = hi - lo - 1 if whole and (hi - lo) * C <= most else None
         res = certify(g[lo:hi], None, got, star=star, c1=c1, conoidal=conoidal, reduce=reduce,
-                      star_rows=(a - lo, b - lo), chunk_rows=hi - lo - 1 if whole else None)
+                      star_rows=(a - lo, b - lo), chunk_rows=rows)
         return a, b, lo, got, res
 
     def item(job):
