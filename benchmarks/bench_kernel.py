@@ -49,11 +49,13 @@ with the machine's memory speed against its arithmetic), so its goal of 20
 is at or below what numpy array passes can reach even with no pass beyond
 those 210.  The kernel
 already works in blocks of about 32k vertices with one row carried from
-block to block; what it pays beyond its floor is its extra passes (300 vs
-210: the unit-edge Gram sums of the stars and strips, the padding of the
-flat rows, the stars' first guesses) and the blocks' working set (about 30 planes
-of 32k doubles: level-3 cache, not level 2; smaller blocks cost more in
-numpy calls per element than they gain, 64k ones leave the cache).  ``panel_table_vs_write`` reads
+block to block (on two threads each band of about 130k vertices is one
+block: fewer numpy calls, fewer turns of the GIL); what it pays beyond its
+floor is its extra passes (300 vs 210: the unit-edge Gram sums of the stars
+and strips, the padding of the flat rows, the stars' first guesses) and the
+blocks' working set (about 30 planes of 32k doubles: level-3 cache, not
+level 2; on one thread smaller blocks cost more in numpy calls per element
+than they gain, larger ones about the same).  ``panel_table_vs_write`` reads
 the same way against ``panel_table_floor_vs_write``.
 
 Each is the best of ``--repeats`` runs (after a warm-up), interleaved with its
@@ -178,9 +180,11 @@ SMOOTHNESS_PASSES = 210
 # the passes of the kernel as written (nodes/geometry/_certify.py), per vertex: the edges and their squared lengths
 # (16), the conoidal strips of rows (27: unit edges, the Gram sums, the residuals) and of columns (38, with the
 # transposed copy), four corner normals (36), C1 of both edge families (110: eight dot products each, the Bernstein
-# ratios and their maxima), the stars (73: reciprocal lengths, four squared sines, four squared determinants, the
-# opposite edges, the cubic's first guess e3 / e2 and its maximum; smoothness() keeps the maxima only, so the Newton
-# step and its tests, 13 passes more for the per-vertex fields, run on the few stars that can give the largest root)
+# ratios and their maxima; smoothness() takes the ratios' squares times |e|^2, no square root an edge), the stars
+# (73: reciprocal lengths, four squared sines, four squared determinants, the opposite edges, the cubic's first
+# guess e3 / e2 and its maximum; smoothness() keeps the maxima only, so the Newton step and its tests, 13 passes
+# more for the per-vertex fields, run on the few stars that can give the largest root).  A dot product counts its
+# five operations, also where it runs as one einsum call
 SMOOTHNESS_KERNEL_PASSES = 300
 # per patch: edges and lengths (18), twist and axis (10), three affine normals (27) and the centre (6), the six
 # coefficients of |N|^2 (30), the order (4: |a|^2 + |b|^2, its ratio to |Nc|^2, their minimum and maximum) and a

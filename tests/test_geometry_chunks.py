@@ -469,3 +469,83 @@ def test_the_largest_star_defect_comes_from_the_few_stars_that_can_have_it(monke
     assert got_far == float(full_far.max()) > 0.1
     monkeypatch.setattr(_certify, "_NEWTON_RISE", 0.0)  # negative control: the top x0 alone
     assert both(e1, e2, e3)[0] != float(full.max())
+
+
+def test_the_exact_angle_takes_sdot_coefficients_to_the_sign_of_a_zero(monkeypatch):
+    """The C^1 coefficients are one einsum pass each (dot_into: +0 where sdot's sum of -0 products is -0); the edges
+    taken to the exact largest angle get sdot's own, whose zeros' signs its roots see.  On a folded net of small whole
+    numbers with such a -0 among them (the control: it is there), the exact path sees every bit it sees with sdot's
+    passes, the signs of its zeros too."""
+    from nodes.geometry import _certify
+
+    x = [[2, 1, -1, -1], [3, 1, 3, -3], [-1, 2, 1, -3], [3, 3, 2, -1]]
+    y = [[3, 0, 3, 1], [1, -3, -2, -2], [-1, -3, -2, 2], [-2, -3, -2, -2]]
+    z = [[1, 0, 1, -1], [1, 1, 0, 1], [0, -1, 1, -1], [1, -1, 0, 0]]
+    f = np.stack([x, y, z], axis=-1).astype(float)
+    seen: list[list[np.ndarray]] = []
+    largest = _certify._largest_angle
+
+    def spy(*args):
+        seen.append([a.copy() for a in args])
+        return largest(*args)
+
+    monkeypatch.setattr(_certify, "_largest_angle", spy)
+    got = c1_defect(f)
+    fast, seen[:] = [list(a) for a in seen], []
+    monkeypatch.setattr(_vec, "EINSUM_DOTS", False)  # every dot product sdot's passes
+    want = c1_defect(f)
+    assert same_bits(got, want)
+    assert [[a.tobytes() for a in call] for call in fast] == [[a.tobytes() for a in call] for call in seen]
+    assert any(np.signbit(a[a == 0.0]).any() for call in seen for a in call[:6])
+
+
+def test_the_largest_c1_bound_without_a_root_an_edge_is_each_edges_own(monkeypatch):
+    """Reduced, the C^1 pass finds its largest bound max_k |D_k| / P_k |e| from the squares (D_k / P_k)^2 |e|^2 (no
+    square root an edge) and computes only the edges within a margin of the largest: bit for bit the largest of every
+    edge's own bound, on near-ties whose order the squares' roundings change (the control: with no margin, the edge
+    of the largest square alone, it is not), with the middle coefficient deciding; beyond EXACT_ABOVE and for a
+    zero maximum it gives way (None) to the full pass."""
+    from nodes.geometry import _certify
+
+    rng = np.random.default_rng(0)  # one of the draws where the square's roundings do change the order
+    k = 4000
+    le = rng.uniform(1e-8, 1e-6, k)
+    p0, p2, px = rng.uniform(0.5, 2.0, (3, k))
+    d0 = 1e-16 * rng.uniform(-1.0, 1.0, k) * p0
+    d2 = 1e-16 * rng.uniform(-1.0, 1.0, k) * p2
+    dx = 3e-13 / np.sqrt(le) * px * rng.choice([-1.0, 1.0], k)  # every bound 3e-13 but for its roundings
+    args = (d0, dx, d2, p0, px, p2, le)
+
+    def each(d0, dx, d2, p0, px, p2, le):
+        return float((np.maximum(np.maximum(np.abs(d0) / p0, np.abs(d2) / p2), np.abs(dx) / px) * np.sqrt(le)).max())
+
+    want = each(*args)
+    assert _certify._largest_bound(*args) == want
+    assert _certify._largest_bound(d0, d0, d2, p0, px, p2, le) == each(d0, d0, d2, p0, px, p2, le)  # the ends
+    assert _certify._largest_bound(d0, 1e4 * dx, d2, p0, px, p2, le) is None  # beyond EXACT_ABOVE
+    assert _certify._largest_bound(0 * d0, 0 * dx, 0 * d2, p0, px, p2, le) is None  # planar
+    monkeypatch.setattr(_certify, "_TIE", 0.0)
+    assert _certify._largest_bound(*args) != want
+
+
+def test_the_padding_patches_leave_a_near_orthogonal_net_on_the_right_angle_series(monkeypatch):
+    """panel_table's flat rows end in a padding patch whose edges are no patch's; its squared cotangent is set to a
+    right angle's, so that a net whose corners are all within 0.01 rad of one (a fine Thomsen net) takes the series
+    alone in every chunk (no gather of far corners), with the same table."""
+    from nodes.geometry import analysis
+
+    f = lelievre(thomsen_type1(0.6, u_count=200, v_count=150))
+    seen: list[float] = []
+    series = analysis.angle_from_cot2
+
+    def spy(w, *args):
+        seen.append(float(w.max()))
+        return series(w, *args)
+
+    monkeypatch.setattr(analysis, "angle_from_cot2", spy)
+    monkeypatch.setattr(_vec, "CHUNK_ELEMENTS", 4 * 150 * 20)  # chunks of 20 rows (40 on the pool)
+    got = panel_table(f)
+    assert len(seen) >= 5 and max(seen) <= analysis.RIGHT_COT2
+    assert np.abs(got["ruling_angle"] - np.pi / 2).max() < 0.01
+    monkeypatch.setattr(analysis, "RIGHT_COT2", 0.0)  # every corner by np.arctan: within an ulp
+    assert np.allclose(panel_table(f)["ruling_angle"], got["ruling_angle"], rtol=3e-16, atol=0.0)

@@ -60,9 +60,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._vec import Check, row_chunks, sdot
+from ._vec import Check, dot_into, row_chunks, sdot
 from ._vec import scross_into as _cross
-from ._vec import sdot_into as _dot
 
 __all__ = ["Deferred", "certify", "column_strip_defects", "plane_defects", "EXACT_ABOVE"]
 
@@ -155,16 +154,26 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
     rows = m // C
     tmp = np.empty(m)
     d0, d2, dx, p0, p2, px = (np.empty(m) for _ in range(6))
-    _dot(E.L0, E.B0, d0, tmp)
-    _dot(E.L1, E.B1, d2, tmp)
-    _dot(E.L0, E.B1, dx, tmp)
-    dx += _dot(E.L1, E.B0, p0, tmp)
-    _dot(E.L0, E.H1, px, tmp)
-    px += _dot(E.L1, E.H0, p0, tmp)
-    _dot(E.L0, E.H0, p0, tmp)
-    _dot(E.L1, E.H1, p2, tmp)
+    # one einsum pass each (dot_into): sdot's bits but for the sign of a zero, which the ratios below do not see
+    # (|d| / p, and a zero p sends its edge to the exact computation, which takes sdot's own coefficients)
+    dot_into(E.L0, E.B0, d0)
+    dot_into(E.L1, E.B1, d2)
+    dot_into(E.L0, E.B1, dx)
+    dx += dot_into(E.L1, E.B0, p0)
+    dot_into(E.L0, E.H1, px)
+    px += dot_into(E.L1, E.H0, p0)
+    dot_into(E.L0, E.H0, p0)
+    dot_into(E.L1, E.H1, p2)
     for a, v in ((d0, 0.0), (d2, 0.0), (dx, 0.0), (p0, 1.0), (p2, 1.0), (px, 2.0)):
         a.reshape(rows, C)[:, pad] = v
+    # every coefficient of P well above zero: no singular point, theta < pi/2, and the bound holds.  Three reductions
+    # tell (the usual answer): the smallest coefficient of P is min(min p0, min p2, min px / 2) (halving is exact and
+    # monotone), no array of minima; NaN (a zero edge, reported after the pass) fails the test
+    screened = bool(m) and float(np.min((p0.min(), p2.min(), 0.5 * px.min()))) > _SINGULAR * screen
+    if out is None and screened:  # reduced: the largest bound alone, if no edge needs more
+        top = _largest_bound(d0, dx, d2, p0, px, p2, le)
+        if top is not None:
+            return float(np.arctan(top)), d0, d2
     # tan theta <= |e| max_k |D_k| / P_k (Bernstein), exact at the ends
     r0 = np.abs(d0)
     r0 /= p0
@@ -175,13 +184,8 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
     ends = np.maximum(r0, tb, out=r0)
     np.maximum(ends, r1, out=tb)
     tb *= np.sqrt(le, out=tmp)
-    # every coefficient of P well above zero: no singular point, theta < pi/2, and the bound holds
     idx = None
-    # four reductions decide whether any edge needs more (the usual answer: none): the smallest coefficient of P is
-    # min(min p0, min p2, min px / 2) (halving is exact and monotone), no array of minima; NaN (a zero edge, reported
-    # after the pass) fails the first test
-    if m and not (float(np.min((p0.min(), p2.min(), 0.5 * px.min()))) > _SINGULAR * screen
-                  and float(tb.max()) <= EXACT_ABOVE):
+    if m and not (screened and float(tb.max()) <= EXACT_ABOVE):
         pmin = np.minimum(p0, p2, out=tmp)
         np.minimum(pmin, np.multiply(px, 0.5, out=r1), out=pmin)
         unsafe = ~(pmin > _SINGULAR * screen)
@@ -189,7 +193,8 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
         if unsafe.any():
             _record_singular(E, le, unsafe, C, slot, bad, origin)
         idx = np.flatnonzero(exact)
-        exact_angles = _largest_angle(d0[idx], dx[idx], d2[idx], p0[idx], px[idx], p2[idx], le[idx])
+        c0, cx, c2, q0, qx, q2 = _coefficients(E, idx, (d0, dx, d2, p0, px, p2))
+        exact_angles = _largest_angle(c0, cx, c2, q0, qx, q2, le[idx])
     if out is not None:
         np.arctan(tb.reshape(rows, C)[:, first : first + out.shape[1]], out=out)
         if idx is not None and idx.size:
@@ -201,6 +206,55 @@ def _c1_edges(E: _Edges, le, screen: float, C: int, pad: slice, out, first: int,
         best = float(exact_angles.max())
         tb[idx] = 0.0
     return max(best, float(np.arctan(tb.max())) if m else 0.0), d0, d2
+
+
+_TIE = 1e-13
+"""The relative margin of :func:`_largest_bound`'s candidates (the few roundings of either form: about 1e-15)."""
+
+
+def _largest_bound(d0, dx, d2, p0, px, p2, le) -> float | None:
+    """The largest tan theta bound max_k |D_k| / P_k sqrt(le) of a block whose coefficients of P are all positive,
+    bit for bit as :func:`_c1_edges` computes each edge's, if it is at most ``EXACT_ABOVE`` (else None: an edge may
+    need the exact angle).
+
+    Without a square root an edge: the square of the bound, max_k (D_k / P_k)^2 le (no absolute values: squares),
+    is within a few roundings (relative 1e-15) of the true square, so only edges within ``_TIE`` of its largest
+    value can have the largest bound; their bounds are computed as each edge's is.  Where that largest square is
+    zero or near the ends of the floating-point range (underflow, overflow: the margin would not hold) it is None.
+    """
+    v = np.divide(d0, p0)
+    v *= v
+    w = np.divide(d2, p2)
+    w *= w
+    np.maximum(v, w, out=v)
+    np.divide(dx, px, out=w)
+    w *= w
+    np.maximum(v, w, out=v)
+    v *= le
+    top = float(v.max())
+    if not 1e-280 < top < 1e280:  # NaN fails too
+        return None
+    k = np.flatnonzero(v >= top * (1.0 - _TIE))
+    bound = np.maximum(np.maximum(np.abs(d0[k]) / p0[k], np.abs(d2[k]) / p2[k]), np.abs(dx[k]) / px[k])
+    bound *= np.sqrt(le[k])
+    best = float(bound.max())
+    return best if best <= EXACT_ABOVE else None
+
+
+def _coefficients(E: _Edges, idx: np.ndarray, block):
+    """d0, dx, d2, p0, px, p2 of the edges ``idx`` of a block (``block``: the six arrays, by dot_into) as sdot gives
+    them: the nonzero ones are the same bits; a zero is recomputed by sdot for the sign it has there (-0 where all
+    its products are -0), which the exact angle's roots see (a zero coefficient of the power basis, the sign of a
+    zero denominator)."""
+    got = [a[idx] for a in block]
+    zero = np.flatnonzero(np.logical_or.reduce([a == 0.0 for a in got])) if idx.size else idx
+    if zero.size:
+        k = idx[zero]
+        L0, L1, B0, B1, H0, H1 = (X[:, k] for X in (E.L0, E.L1, E.B0, E.B1, E.H0, E.H1))
+        for a, v in zip(got, (sdot(L0, B0), sdot(L0, B1) + sdot(L1, B0), sdot(L1, B1),
+                              sdot(L0, H0), sdot(L0, H1) + sdot(L1, H0), sdot(L1, H1))):
+            a[zero] = v
+    return got
 
 
 def _record_singular(E: _Edges, le, mask, C: int, slot, bad, origin):
@@ -329,7 +383,7 @@ def _largest_star_root(e1, e2, e3, x, *, corners: bool, e1x2, e2_min: float) -> 
 
 def _sin2(N, ia, ib, into, w, t, assign: bool) -> None:
     """``into`` (+)= the squared sine of a corner angle, |x_s x x_t|^2 / (|x_s| |x_t|)^2 (``w``, ``t``: scratch)."""
-    _dot(N, N, w, t)
+    dot_into(N, N, w)  # a sum of squares: sdot's bits
     np.multiply(w, ia, out=w)
     if assign:
         np.multiply(w, ib, out=into)
@@ -349,7 +403,7 @@ def _det2(d, wa, wb, into, w, assign: bool) -> None:
 
 
 def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool, conoidal: bool,
-            reduce: bool = False, star_rows: tuple[int, int] | None = None):
+            reduce: bool = False, star_rows: tuple[int, int] | None = None, chunk_rows: int | None = None):
     """Stars (R, C), C^1 angles along rows (R-2, C-1) and columns (R-1, C-2), conoidal rows (R-1,) of a net (R, C, 3).
 
     One pass over chunks of patch rows.  A chunk hands on to the next what its
@@ -366,6 +420,7 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
     ``star_rows`` (r0, r1): the vertex rows whose stars are computed (the
     others' rows of the star array are left unset): ``f`` is then a band of
     a larger net, whose first and last rows lack the rows beyond them.
+    ``chunk_rows``: patch rows per chunk (None: about 32k vertices, see below).
     """
     R, C = f.shape[:2]
     need_c1 = c1 or star
@@ -391,8 +446,13 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
         staged[1] = 0
 
     # chunks of about 32k vertices (twice the other steps'): a chunk's few hundred numpy calls weigh less (the
-    # 2000 x 2000 smoothness 6 % faster on one thread, 12 % on two, where the bands are four chunks); 64k ran slower
-    for p0, p1 in row_chunks(R - 1, 2 * C, check):
+    # 2000 x 2000 smoothness 6 % faster on one thread than at 16k); the bands of analysis._certify_bands on threads
+    # are one chunk each (``chunk_rows``: about 130k vertices), which two threads run faster still (see there)
+    if chunk_rows is None:
+        chunks = row_chunks(R - 1, 2 * C, check)
+    else:
+        chunks = ((p, min(p + chunk_rows, R - 1)) for p in range(0, R - 1, max(1, chunk_rows)))
+    for p0, p1 in chunks:
         n = p1 - p0
         Lp, Lv = n * C, (n + 1) * C  # patches (edge rows) and vertices of the chunk, flat
         g = f[p0 : p1 + 1].reshape(Lv, 3)
@@ -409,8 +469,8 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
         l1x = np.empty(Lv + 2)
         l1x[: 1 + C] = l1x[-1] = 1.0
         tmp = np.empty(Lv + 2)
-        _dot(E1x[:, 1 + C : 1 + Lv], E1x[:, 1 + C : 1 + Lv], l1x[1 + C : 1 + Lv], tmp[1 + C : 1 + Lv])
-        l2s = _dot(E2s, E2s, np.empty(Lv + 2), tmp)
+        dot_into(E1x[:, 1 + C : 1 + Lv], E1x[:, 1 + C : 1 + Lv], l1x[1 + C : 1 + Lv])  # squares: sdot's bits
+        l2s = dot_into(E2s, E2s, np.empty(Lv + 2))
         l2s[1 : 1 + Lv].reshape(n + 1, C)[:, C - 1] = 1.0  # padding: finite and harmless
         l2s[0] = l2s[-1] = 1.0
         l1 = l1x[1 + C : 1 + C + Lp]
@@ -512,13 +572,13 @@ def certify(f: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool,
             il_e = il2s[a:b]
             _det2(d0, il_e, Q1[:-1], e3[a - 1 : b - 1], w, False)  # D0 of a row edge: its left vertex
             _det2(d2, il_e, Q1[1:], e3[a:b], w, False)  # D2: its right vertex
-            c = _dot(E1x[:, a + C : b + C], E1x[:, a:b], w[: b - a], t[: b - a])  # opposite edges across
+            c = dot_into(E1x[:, a + C : b + C], E1x[:, a:b], w[: b - a])  # opposite edges across (squared next)
             c *= c
             c *= Q1[:-1]
             e2[a - 1 : b - 1] -= c
             e2[a - 1 : b - 1] += 1.0
         if C > 2:
-            c = _dot(E2s[:, 1 : 1 + Lp], E2s[:, 0:Lp], w, t)  # opposite edges along
+            c = dot_into(E2s[:, 1 : 1 + Lp], E2s[:, 0:Lp], w)  # opposite edges along (squared next)
             c *= c
             c *= Q2[:Lp]
             np.subtract(1.0, c, out=c)
@@ -624,7 +684,7 @@ def column_strip_defects(f: np.ndarray, check: Check) -> np.ndarray:
             np.copyto(G[:, :, i0:i1], f[i0:i1, j0 : j1 + 1].transpose(2, 1, 0))
         E = np.subtract(G[:, 1:], G[:, :-1], out=np.empty((3, n, R)))  # as np.diff along the rows: the same bits
         del G
-        length = _dot(E, E, np.empty((n, R)), np.empty((n, R)))
+        length = dot_into(E.reshape(3, n * R), E.reshape(3, n * R), np.empty(n * R)).reshape(n, R)
         E /= np.sqrt(length, out=length)
         out[j0:j1] = plane_defects(E)
     return out

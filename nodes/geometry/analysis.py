@@ -24,20 +24,24 @@ Every function accepts an (M, N, 3) array or an
 
 The certificates run over bands of rows on the threads of
 :mod:`nodes.geometry._threads` (``HYPARFLOW_THREADS``), and
-:func:`panel_table` over chunks of rows (on one thread: :data:`PANEL_THREADS`);
-the bands and chunks depend on the net's shape only, so every thread count
-gives the same bits, and the first failure in row order is the one raised.
+:func:`panel_table` over chunks of rows (:data:`PANEL_THREADS`); the bands
+depend on the net's shape only, and no patch's, edge's or vertex's
+arithmetic depends on the band or chunk it is computed in, so every thread
+count gives the same bits, and the first failure in row order is the one
+raised.
 ``check()`` is called on the calling thread as each band or chunk is handed
 out; when it raises, the work in flight is waited for and nothing more
 starts.
 """
 from __future__ import annotations
 
+import itertools
 import threading
 from collections.abc import Callable
 
 import numpy as np
 
+from . import _vec
 from ._area import AREA_WORK as _AREA_WORK
 from ._area import QUADRATIC_MAX, corner_squares, dot_into, order_span
 from ._area import areas as exact_areas
@@ -163,7 +167,9 @@ def _merge_deferred(bad: Deferred, band: Deferred, lo: int) -> None:
 
 def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1: bool, conoidal: bool,
                    reduce: bool):
-    """:func:`certify` of a net as bands of vertex rows (:func:`row_bands`), on the threads of :mod:`._threads`.
+    """:func:`certify` of a net as bands of vertex rows (:func:`row_bands`), on the threads of :mod:`._threads`,
+    and with ``conoidal`` the strips between columns (:func:`column_strip_defects`) in its blocks of columns, items
+    of the same threads after the bands (so the first blocks run beside the last bands).
 
     The band of rows a .. b-1 is certified as the net of rows a-1 .. b (the
     rows beyond it give its first and last rows their stars), its stars
@@ -171,25 +177,52 @@ def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1
     certified whole.  So the stars, the C^1 angles and the strips of the
     net's rows are those of one pass (each from the same arithmetic), the
     maxima are the maxima of the bands' and the first failures the first of
-    the bands'.  The bands depend on the net's shape only: any thread count
-    gives the same bits.  ``check()`` runs on the calling thread between bands.
+    the bands'.  The bands and blocks depend on the net's shape only: any
+    thread count gives the same bits.  ``check()`` runs on the calling thread
+    between items.  On threads a band is one chunk of :func:`certify` (about
+    130k vertices, 30 MB of temporaries; the bands of nets wider than 8k
+    columns, beyond 4 CHUNK_ELEMENTS vertices, keep certify's chunks): its
+    fewer numpy calls (each one a turn of the GIL) made the 2000 x 2000
+    smoothness 7-20 % faster on two threads than chunks of 32k (nets of 700
+    to 5700 columns 6-26 %, the net with 1e-3 noise 23 %), where on one
+    thread they were 1-3 % slower: on the calling thread alone
+    (``HYPARFLOW_THREADS=1``, the sweep workers) the bands keep certify's
+    chunks of 32k.  Returns :func:`certify`'s results and the column strips'
+    defects (None without ``conoidal``).
     """
     R, C = g.shape[:2]
+    whole = thread_count() > 1 and not on_chunk_thread()  # the bands on threads (map_ordered): one chunk each
+    most = 4 * _vec.CHUNK_ELEMENTS  # vertices of a band taken as one chunk (a band of a very wide net has more)
 
     def band(ab):
         a, b = ab
         lo, hi = max(a - 1, 0), min(b + 1, R)
         got = Deferred()  # numpy's errstate is the caller's: map_ordered runs each band in a copy of its context
+        rows = hi - lo - 1 if whole and (hi - lo) * C <= most else None
         res = certify(g[lo:hi], None, got, star=star, c1=c1, conoidal=conoidal, reduce=reduce,
-                      star_rows=(a - lo, b - lo))
+                      star_rows=(a - lo, b - lo), chunk_rows=rows)
         return a, b, lo, got, res
+
+    def item(job):
+        kind, span = job
+        if kind == "block":
+            return kind, span, column_strip_defects(g[:, span[0] : span[1] + 1], None)
+        return kind, span, band(span)
 
     out_star = None if (reduce or not star) else np.empty((R, C))
     out_rows = None if (reduce or not c1) else np.empty((max(R - 2, 0), C - 1))
     out_cols = None if (reduce or not c1) else np.empty((R - 1, max(C - 2, 0)))
     out_con = np.empty(R - 1) if conoidal else None
+    out_conc = np.empty(C - 1) if conoidal else None
     top_star = top_c1 = 0.0
-    for a, b, lo, got, res in map_ordered(band, row_bands(R, 4 * C, check, halo=1)):
+    jobs = itertools.chain((("band", ab) for ab in row_bands(R, 4 * C, check, halo=1)),
+                           (("block", j) for j in (row_chunks(C - 1, R, check) if conoidal else ())))
+    for kind, span, got_item in map_ordered(item, jobs):
+        if kind == "block":
+            assert out_conc is not None
+            out_conc[span[0] : span[1]] = got_item
+            continue
+        a, b, lo, got, res = got_item
         _merge_deferred(bad, got, lo)
         p1 = min(b, R - 1)  # the band's own patch rows: a .. p1 - 1
         if reduce:
@@ -208,21 +241,8 @@ def _certify_bands(g: np.ndarray, check: Check, bad: Deferred, *, star: bool, c1
         if out_con is not None and con is not None:
             out_con[a:p1] = con[a - lo : p1 - lo]
     if reduce:
-        return (top_star if star else None), (top_c1 if c1 else None), out_con
-    return out_star, out_rows, out_cols, out_con
-
-
-def _column_strips(g: np.ndarray, check: Check) -> np.ndarray:
-    """:func:`column_strip_defects` in its blocks of columns, on the threads of :mod:`._threads` (the same bits)."""
-    R, C = g.shape[:2]
-    out = np.empty(C - 1)
-
-    def block(j):  # under the caller's errstate, as every item of map_ordered
-        return j, column_strip_defects(g[:, j[0] : j[1] + 1], None)
-
-    for (j0, j1), d in map_ordered(block, row_chunks(C - 1, R, check)):
-        out[j0:j1] = d
-    return out
+        return ((top_star if star else None), (top_c1 if c1 else None), out_con), out_conc
+    return (out_star, out_rows, out_cols, out_con), out_conc
 
 
 def _certificates(f: np.ndarray, check: Check, *, magnitude: float, star: bool = False, c1: bool = False,
@@ -231,8 +251,8 @@ def _certificates(f: np.ndarray, check: Check, *, magnitude: float, star: bool =
 
     One pass over bands of rows computes what is asked for (see :mod:`._certify`
     and :func:`_certify_bands`); the conoidal strips between columns take a
-    second pass over blocks of columns.  Both run on the threads of
-    :mod:`._threads`.  The first failure is raised after the pass: a
+    second pass over blocks of columns, items of the same threads after the
+    bands (:mod:`._threads`).  The first failure is raised after the pass: a
     zero-length edge, then a star with collinear edges, then a point without
     tangent plane.  ``magnitude``: the net's largest |coordinate|.  With
     ``reduce`` the star and C1 results are their maxima.
@@ -243,12 +263,11 @@ def _certificates(f: np.ndarray, check: Check, *, magnitude: float, star: bool =
         m = _magnitude(g)
     bad = Deferred()
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        res = _certify_bands(g, check, bad, star=star, c1=c1, conoidal=conoidal, reduce=reduce)
+        res, conc = _certify_bands(g, check, bad, star=star, c1=c1, conoidal=conoidal, reduce=reduce)
         _zero_edges(g, bad.shortest, m, name)
         if bad.collinear is not None:
             i, j = bad.collinear
             raise DegenerateError(f"{name}: vertex star at index (i, j) = ({i}, {j}) has collinear edges")
-        conc = _column_strips(g, check) if conoidal else None
     if bad.singular_rows is not None:
         i, j, t = bad.singular_rows
         raise DegenerateError(
@@ -844,7 +863,7 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
 
     def dest(key):  # the valid patches of ``key`` in this chunk, as (r, C - 1) (axis: (3, r, C - 1)), a view
         o = out[key][sl]
-        return o.reshape(r, C - 1) if o.ndim == 1 else np.moveaxis(o.reshape(r, C - 1, 3), -1, 0)
+        return o.reshape(r, C - 1) if o.ndim == 1 else o.reshape(r, C - 1, 3).transpose(2, 0, 1)  # (moveaxis: 4 us)
 
     def valid(v):  # the valid patches of a flat row-padded result (a view)
         return v.reshape(v.shape[:-1] + (r, C))[..., : C - 1]
@@ -888,13 +907,16 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
         for nn, v in zip(corners, (n0, n1, n1 + bk, n0 + bk)):
             nn[kw] = sdot(v, v)
     cot2, rr, cc, tmp = x1, x2, x3, x4
-    for corner, ((x, y), nn) in enumerate(zip(((P, R), (P, Q), (S, Q), (R, S)), corners)):
-        dot_into(x, y, cc)
-        cc *= cc  # (a zero's sign, the one difference from sdot, goes here)
-        with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):  # for the divisions (one context, not one a corner)
+        for corner, ((x, y), nn) in enumerate(zip(((P, R), (P, Q), (S, Q), (R, S)), corners)):
+            dot_into(x, y, cc)
+            cc *= cc  # (a zero's sign, the one difference from sdot, goes here)
             np.divide(cc, nn, out=cot2 if corner == 0 else rr)
-        if corner:
-            np.maximum(cot2, rr, out=cot2)
+            if corner:
+                np.maximum(cot2, rr, out=cot2)
+    # the padding patch (its edges are no patch's: a cot^2 far from the right angle) would send every chunk through
+    # the screen's gather (seven numpy calls): a right angle instead, for the one maximum; its angle is never used
+    cot2.reshape(r, C)[:, C - 1] = 0.0
     np.copyto(dest("ruling_angle"), valid(angle_from_cot2(cot2, rr, cc, tmp, flat)))
     # warp: |det(f10 - f00, d1, d2)| / |d1 x d2| / mean edge, d1 x d2 = 2 N(1/2, 1/2), det = <P x T, R>
     cn = np.multiply(root, 2.0, out=x2)
@@ -922,12 +944,13 @@ def _panel_chunk(g: np.ndarray, out: dict, sl: slice, first_row: int, edges_ok,
     return parallel
 
 
-PANEL_THREADS: int | None = 1
-"""Threads of :func:`panel_table`'s chunks (None: those of :mod:`._threads`); one measured fastest."""
+PANEL_THREADS: int | None = None
+"""Threads of :func:`panel_table`'s chunks (None: those of :mod:`._threads`; 1: the calling thread)."""
 
 PANEL_COPY_THREAD = True
 """Whether :func:`panel_table` copies its corner table on a thread of its own while the chunks run on the calling
-thread (where :func:`._threads.thread_count` allows two threads, and not from a chunk thread: no nesting)."""
+thread (where :data:`PANEL_THREADS` is 1 but :func:`._threads.thread_count` allows two threads, and not from a chunk
+thread: no nesting)."""
 
 
 class _Background:
@@ -1007,8 +1030,10 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     # the corner table (24 MB of the 500 x 500 table's 42, three copies of 3-4 ms, about a tenth of the call) on a
     # second thread: its copies are memory-bound and leave the GIL for their whole length, the chunks' arithmetic runs
     # in the cache meanwhile (the 500 x 500 table 7-9 % faster, in-process A/B at load 1.2); else chunk by chunk
+    threads = thread_count() if PANEL_THREADS is None else PANEL_THREADS
+    pooled = threads > 1 and not on_chunk_thread()  # the chunks on map_ordered's threads
     copier = None
-    if PANEL_COPY_THREAD and thread_count() >= 2 and not on_chunk_thread():
+    if not pooled and PANEL_COPY_THREAD and thread_count() >= 2 and not on_chunk_thread():
         copier = _Background(lambda: corners(0, M - 1), f"{CHUNK_THREADS}-corners")
 
     def chunk(rows_range):
@@ -1021,7 +1046,7 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
         if scratch is None:
             scratch = scratches[key] = _PanelScratch(i1 - i0, N)
         rows = scratch.g
-        np.copyto(rows, np.moveaxis(g[i0 : i1 + 1], -1, 0))
+        np.copyto(rows, g[i0 : i1 + 1].transpose(2, 0, 1))  # component-first
         return _panel_chunk(rows, out, slice(i0 * (N - 1), i1 * (N - 1)), i0,
                             lambda sh: _zero_edges(g, sh, gm, "net"), scratch)
 
@@ -1029,12 +1054,13 @@ def panel_table(f, *, check: Check = None) -> dict[str, np.ndarray]:
     # chunk of 16k patches, reused chunk after chunk on each thread).  With the scratch reused, 16k patches ran 9-14 %
     # faster than 8k (a chunk's few hundred numpy calls cost about 0.35 ms whatever its size: 32 chunks of the
     # 500 x 500 table paid 11 ms of its 38) and 13k-24k about the same; from 28k on the working set falls out of
-    # the cache (62 ms against 33).  The chunks run on the calling thread: on two threads of ._threads (each writing
-    # its own rows of the table) the 500 x 500 table took 52-68 ms against 45-52 ms on one, on a quiet machine (its
-    # numpy calls are too short to leave the GIL long); ``PANEL_THREADS`` sets it.  The first failure in row order
-    # is raised
+    # the cache (62 ms against 33), on one thread.  On two threads of ._threads (each writing its own rows of the
+    # table, its corners too) chunks of 16k were slower than one thread (52-68 ms against 45-52, on a quiet machine:
+    # their numpy calls too short to leave the GIL long), chunks of 32k faster: the 500 x 500 table in-process against
+    # one thread with the corners beside it, 80 alternations at load 1.4-1.6, median 0.95 and 1.02 of it, its tenth
+    # percentile 0.83, its best 0.78.  ``PANEL_THREADS`` sets the threads.  The first failure in row order is raised
     try:
-        for par in map_ordered(chunk, row_chunks(M - 1, 4 * N, check), threads=PANEL_THREADS):
+        for par in map_ordered(chunk, row_chunks(M - 1, (2 if pooled else 4) * N, check), threads=PANEL_THREADS):
             if parallel is None:
                 parallel = par
     finally:  # no thread outlives the call, whatever raised
