@@ -149,6 +149,34 @@ def test_a_workers_error_reaches_the_caller_with_its_message_and_leaves_no_file(
     assert list(tmp_path.iterdir()) == [] and _workers() == []
 
 
+def test_a_workers_error_wins_over_the_broken_pipe_of_the_next_part_sent_to_it(tmp_path, monkeypatch):
+    """A worker that raised has sent its error and ended: the next part sent to it meets a closed pipe, and the
+    caller gets the worker's error, not "the worker process ... stopped (exit code 0)". Each send after the first
+    waits here, so that the worker has ended by then (the order one full run met by chance)."""
+    import multiprocessing.connection as mpc
+    import os
+    import time
+
+    content = _content()
+    bent = content.rulings.copy()
+    bent[1, 1, 2] += 1e-3
+    monkeypatch.setattr(rh, "BATCH_OBJECTS", 7)
+    parent, send, sent = os.getpid(), mpc.Connection.send, []
+
+    def slow_send(self, obj):
+        if os.getpid() == parent and obj is not None:
+            if sent:
+                time.sleep(0.3)
+            sent.append(obj)
+        return send(self, obj)
+
+    monkeypatch.setattr(mpc.Connection, "send", slow_send)
+    with pytest.raises(ValueError, match="rulings of neighbouring patches do not meet exactly") as err:
+        rh.write_3dm(tmp_path / "x.3dm", rh.Model3dm(**{**content.__dict__, "rulings": bent}), processes=2)
+    assert any("in the worker process building part" in note for note in err.value.__notes__)
+    assert list(tmp_path.iterdir()) == [] and _workers() == []
+
+
 class Cancelled(Exception):
     pass
 

@@ -882,8 +882,8 @@ class _Workers:
                             and (w == 0 or self.shared or parts[k][0] == "rows"):
                         try:
                             conn.send((k, parts[k]))
-                        except OSError as e:
-                            raise lost(w) from e
+                        except OSError as e:  # it ended: with an error it sent first, if it raised one
+                            raise left_error(w) or lost(w) from e
                         asked[w].append(k)
                         state["next"] += 1
 
@@ -893,6 +893,24 @@ class _Workers:
             k = asked[w][0] if asked[w] else state["taken"]
             return RuntimeError(f"the worker process building part {k + 1} of {total} of the .3dm model stopped "
                                 f"({exit_reason(proc.exitcode)})")
+
+        def raised(message) -> BaseException:
+            _, j, exc, trace = message
+            exc.add_note(f"(in the worker process building part {j + 1} of {total} of the .3dm model)\n{trace}")
+            return exc
+
+        def left_error(w: int) -> BaseException | None:
+            """The error a worker that ended sent before it did (its parts built before it are dropped)."""
+            conn = self.conns[w]
+            try:
+                while conn.poll():
+                    message = conn.recv()
+                    if message[0] == "error":
+                        return raised(message)
+                    conn.recv_bytes()
+            except (EOFError, OSError, ConnectionError):
+                pass
+            return None
 
         feed()
         by_object = {id(c): w for w, c in enumerate(self.conns)} | {id(p.sentinel): w for w, p in enumerate(self.procs)}
@@ -913,10 +931,7 @@ class _Workers:
                         raise lost(w)
                     message = conn.recv()
                     if message[0] == "error":
-                        _, j, exc, trace = message
-                        exc.add_note(f"(in the worker process building part {j + 1} of {total} of the .3dm model)"
-                                     f"\n{trace}")
-                        raise exc
+                        raise raised(message)
                     done[message[1]] = conn.recv_bytes()
                 except (EOFError, OSError, ConnectionError) as e:
                     raise lost(w) from e
