@@ -7,8 +7,9 @@ output recorded, no exports:
   a few ms a variant, too little work to pay for starting workers: the parallel
   schedulers must not be slower than in-process (they run it in-process and say
   so). The same with ``--workers-only`` shows what starting the workers costs.
-- ``heavy``: the same graph at u_count = v_count = 49 (about 60 ms of CPU a
-  variant) x 128 values of alpha: the parallel schedulers must pay off.
+- ``heavy``: the same graph at u_count = v_count = 49 (41-47 ms a variant
+  measured on the 2-CPU machine the goals are for; ``--heavy-size 65`` gives
+  about 50) x 128 values of alpha: the parallel schedulers must pay off.
 
 Each sweep runs on 2 worker processes, on a local Dask cluster of 2 workers and on
 an existing one, each a fresh command (its start, imports and the cluster's start
