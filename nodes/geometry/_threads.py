@@ -3,9 +3,10 @@
 numpy releases the GIL inside its loops, so chunks of rows (see
 :func:`nodes.geometry._vec.row_chunks`) can run on two threads at once; how
 much that gains depends on how long each numpy call is against the Python
-between them (measured on two CPUs: the smoothness certificates 5-12 %
-faster, the .obj text 1.2-1.7 times with a free CPU, :func:`panel_table`
-and the bilinear mesh slower, so those stay on one).  Every chunk's result
+between them (measured on two CPUs: the smoothness certificates, in bands
+of one chunk each, and :func:`panel_table`, in chunks of 32k patches, faster
+with a free CPU, the .obj text 1.2-1.7 times; the bilinear mesh slower, so
+it stays on one).  Every chunk's result
 is computed by the same arithmetic on whichever thread, so the results are
 bit for bit those of one thread.
 

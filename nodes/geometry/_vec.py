@@ -65,7 +65,8 @@ Check = Callable[[], None] | None
 
 CHUNK_ELEMENTS = 1 << 16
 """Target number of grid elements (vertices, patches, samples) per chunk: 64k, a few MB of temporaries,
-a millisecond or so of work.  Tests shrink it to check that chunking does not change results."""
+a millisecond or so of work (the smoothness bands on threads take up to four of them in one chunk: about 30 MB,
+within :data:`KEEP_FREED`).  Tests shrink it to check that chunking does not change results."""
 
 
 KEEP_FREED = 64 << 20
