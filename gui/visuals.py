@@ -761,9 +761,9 @@ def _swatch() -> pv.PolyData:
     return pv.Rectangle([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]).triangulate()
 
 
-LEGEND_LINE_PX = 18.0
+LEGEND_LINE_PX = 15.0
 """The height of a line of the 3D legend, in pixels at a device pixel ratio of 1 (VTK fits the text to it)."""
-LEGEND_CHAR_PX = 7.0
+LEGEND_CHAR_PX = 6.2
 """The width a character of a legend label takes at that height."""
 _LEGEND_MARGIN_PX = 30.0  # the swatch and the box's padding
 
