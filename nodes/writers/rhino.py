@@ -882,25 +882,19 @@ class _Workers:
                             and (w == 0 or self.shared or parts[k][0] == "rows"):
                         try:
                             conn.send((k, parts[k]))
-                        except OSError as e:  # it ended: with an error it sent first, if it raised one
-                            raise left_error(w) or lost(w) from e
+                        except OSError as e:  # it ended (with an error it sent first, if it raised one)
+                            raise lost(w) from e
                         asked[w].append(k)
                         state["next"] += 1
-
-        def lost(w: int) -> RuntimeError:
-            proc = self.procs[w]
-            proc.join(1.0)
-            k = asked[w][0] if asked[w] else state["taken"]
-            return RuntimeError(f"the worker process building part {k + 1} of {total} of the .3dm model stopped "
-                                f"({exit_reason(proc.exitcode)})")
 
         def raised(message) -> BaseException:
             _, j, exc, trace = message
             exc.add_note(f"(in the worker process building part {j + 1} of {total} of the .3dm model)\n{trace}")
             return exc
 
-        def left_error(w: int) -> BaseException | None:
-            """The error a worker that ended sent before it did (its parts built before it are dropped)."""
+        def lost(w: int) -> BaseException:
+            """Why worker ``w`` is gone: the error it sent before it ended, if it raised one (the parts it built
+            before are dropped), else that it stopped and how."""
             conn = self.conns[w]
             try:
                 while conn.poll():
@@ -910,7 +904,11 @@ class _Workers:
                     conn.recv_bytes()
             except (EOFError, OSError, ConnectionError):
                 pass
-            return None
+            proc = self.procs[w]
+            proc.join(1.0)
+            k = asked[w][0] if asked[w] else state["taken"]
+            return RuntimeError(f"the worker process building part {k + 1} of {total} of the .3dm model stopped "
+                                f"({exit_reason(proc.exitcode)})")
 
         feed()
         by_object = {id(c): w for w, c in enumerate(self.conns)} | {id(p.sentinel): w for w, p in enumerate(self.procs)}
